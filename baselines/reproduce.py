@@ -7,13 +7,16 @@ a table lists max |e|, final e, IAE, max |v| and TV per controller and joint.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+
+from matplotlib.figure import Figure
 
 from scara_gym.baselines.scenarios import CONTROLLERS, THESIS_FIGURES, THESIS_SCENARIOS
 from scara_gym.kernel import SimulationResult, simulate
 from scara_gym.metrics import CANONICAL_METRICS
-from scara_gym.plotting import plot_responses
+from scara_gym.plotting import plot_responses, scenario_title
 
 LABELS = {"ipd": "CDM I-PD", "fuzzy": "fuzzy I-PD (thesis)"}
 
@@ -44,8 +47,13 @@ class Reproduction:
         return "\n".join(lines)
 
 
-def reproduce(out_dir: str | Path | None = None, plant: str = "nonlinear") -> Reproduction:
-    """Run the twelve scenarios; with ``out_dir``, write fig5_4.png ... fig5_9.png there."""
+def _savefig(fig: Figure, path: Path) -> None:
+    fig.savefig(path, dpi=110)
+
+
+def reproduce(out_dir: str | Path | None = None, plant: str = "nonlinear",
+              save: Callable[[Figure, Path], object] = _savefig) -> Reproduction:
+    """Run the twelve scenarios; with ``out_dir``, write fig5_4.png ... fig5_9.png there through ``save``."""
     import dataclasses
 
     results: dict[tuple[str, str], SimulationResult] = {}
@@ -61,6 +69,7 @@ def reproduce(out_dir: str | Path | None = None, plant: str = "nonlinear") -> Re
         if out is not None:
             fig_no = THESIS_FIGURES[(scenario.joints, scenario.payload)]
             path = out / f"fig{fig_no.replace('.', '_')}.png"
-            plot_responses(pair, title=f"Figure {fig_no}: {sc.label()}", path=path)
+            title = f"Figure {fig_no}: simulation results for {scenario_title(sc)}"
+            save(plot_responses(pair, title=f"{title}, CDM I-PD vs thesis fuzzy I-PD"), path)
             figures.append(path)
     return Reproduction(results=results, figures=tuple(figures))

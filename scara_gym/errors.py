@@ -8,10 +8,16 @@ into one line on stderr and exit status 2.
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
+from typing import Any
 
 
 class ParameterError(ValueError):
     """A parameter is outside its accepted range; the message names both."""
+
+
+class UsageError(Exception):
+    """A bad command line or input file (value, path, file content): one line on stderr, exit status 2."""
 
 
 def check_finite(name: str, value: float) -> float:
@@ -43,3 +49,14 @@ def check_choice(name: str, value: str, choices: tuple[str, ...] | list[str]) ->
     if value not in choices:
         raise ParameterError(f"{name} must be one of {', '.join(map(str, choices))}; got {value!r}")
     return value
+
+
+def check_keys(what: str, data: object, accepted: tuple[str, ...] | list[str] | set[str]) -> dict[str, Any]:
+    """``data`` as a dict, or ParameterError if it is not a mapping (JSON object) or has keys outside ``accepted``."""
+    if not isinstance(data, Mapping):
+        raise ParameterError(f"{what} must be a JSON object {{...}}; got {type(data).__name__}")
+    unknown = sorted(set(data) - set(accepted))
+    if unknown:
+        raise ParameterError(f"{what}: unknown key(s) {', '.join(map(repr, unknown))}; accepted: "
+                             f"{', '.join(sorted(accepted))}")
+    return dict(data)

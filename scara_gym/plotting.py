@@ -1,50 +1,128 @@
-"""Figures of closed-loop responses, laid out like the thesis' figure 5.4 (a)-(c).
+"""Figures of closed-loop responses, laid out like the thesis' figure 5.4 (a)-(c), and what every figure shares.
 
 Rows: (a) response q with the reference, (b) tracking error, (c) control signal v; one column per
 controlled joint; one line per controller. Matplotlib with whatever backend is active (Agg in the CLI).
+:data:`CONTROLLER_COLOURS` gives each controller family one colour in every figure of the project;
+:func:`figure_problems` lists what a reader would miss in a figure (title, axis labels, legend).
 """
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 from matplotlib.figure import Figure
 
-from scara_gym.kernel import SimulationResult
+if TYPE_CHECKING:
+    from matplotlib.axes import Axes
+
+    from scara_gym.kernel import Scenario, SimulationResult
+
+CONTROLLER_COLOURS: dict[str, str] = {"CDM I-PD": "#1f77b4", "thesis fuzzy": "#ff7f0e", "tuned": "#2ca02c",
+                                      "agent": "#d62728"}
+"""One colour per controller family (matched by :func:`controller_colour`), the same in every figure."""
+_OTHER_COLOURS = ("#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
+_KEYWORDS = (("cdm", "CDM I-PD"), ("i-pd (linear)", "CDM I-PD"), ("thesis", "thesis fuzzy"), ("tuned", "tuned"),
+             ("optuna", "tuned"), ("agent", "agent"))
+
+
+def controller_colour(label: str, index: int = 0) -> str:
+    """The colour of a controller label ('CDM I-PD', 'thesis fuzzy I-PD', 'tuned fuzzy #12', 'agent', ...)."""
+    low = label.lower()
+    for key, family in _KEYWORDS:
+        if key in low:
+            return CONTROLLER_COLOURS[family]
+    return _OTHER_COLOURS[index % len(_OTHER_COLOURS)]
+
+
+def scenario_title(scenario: Scenario) -> str:
+    """The scenario as the thesis names it: '1st link (0.8 kg load)', 'both links (no load)' (+ plant if not
+    the nonlinear arm, + horizon if not 2 s)."""
+    links = {"1": "1st link", "2": "2nd link", "both": "both links"}[scenario.joints]
+    load = "no load" if scenario.payload == 0 else f"{scenario.payload:g} kg load"
+    extra = "" if scenario.plant == "nonlinear" else f", {scenario.plant} plant"
+    extra += "" if abs(scenario.horizon - 2.0) < 1e-12 else f", {scenario.horizon:g} s"
+    return f"{links} ({load}{extra})"
 
 
 def plot_responses(results: Mapping[str, SimulationResult], title: str = "", path: str | Path | None = None
                    ) -> Figure:
-    """Response, error and control signal of each labelled result; saved as PNG when ``path`` is given."""
+    """Response, error and control signal of each labelled result; saved as PNG when ``path`` is given.
+
+    ``title`` says what is compared (controllers and scenario); without one the figure is titled with the
+    controllers and the scenario.
+    """
     if not results:
         raise ValueError("results must hold at least one simulation")
     first = next(iter(results.values()))
     joints = [j for j in range(2) if first.scenario.controlled[j]]
-    fig = Figure(figsize=(5.2 * len(joints), 8.0), layout="constrained")
+    fig = Figure(figsize=(5.2 * len(joints), 8.6), layout="constrained")
     axes = fig.subplots(3, len(joints), squeeze=False, sharex=True)
+    links = ("1st link", "2nd link")
     for c, j in enumerate(joints):
         ax_q, ax_e, ax_v = axes[:, c]
         ax_q.plot(first.t, first.ref[:, j], "k--", lw=1.0, label="reference")
-        for label, res in results.items():
-            ax_q.plot(res.t, res.q[:, j], lw=1.2, label=label)
-            ax_e.plot(res.t, res.e[:, j], lw=1.2, label=label)
-            ax_v.plot(res.t, res.v[:, j], lw=0.9, label=label)
-        ax_q.set_title(f"joint {j + 1}")
-        ax_q.set_ylabel("(a) angle [deg]")
-        ax_e.set_ylabel("(b) error [deg]")
-        ax_v.set_ylabel("(c) control signal [V]")
-        ax_v.set_xlabel("time [s]")
+        for i, (label, res) in enumerate(results.items()):
+            colour = controller_colour(label, i)
+            ax_q.plot(res.t, res.q[:, j], lw=1.2, color=colour, label=label)
+            ax_e.plot(res.t, res.e[:, j], lw=1.2, color=colour, label=label)
+            ax_v.plot(res.t, res.v[:, j], lw=0.9, color=colour, label=label)
+        ax_q.set_title(f"{links[j]}: (a) response")
+        ax_e.set_title(f"{links[j]}: (b) tracking error")
+        ax_v.set_title(f"{links[j]}: (c) control signal")
+        ax_q.set_ylabel("angle [deg]")
+        ax_e.set_ylabel("error [deg]")
+        ax_v.set_ylabel("control signal [V]")
         for ax in (ax_q, ax_e, ax_v):
+            ax.set_xlabel("time [s]")
             ax.grid(True, alpha=0.3)
+            ax.legend(loc="best", fontsize=7)
         ax_e.axhline(0.0, color="k", lw=0.5)
-    axes[0, 0].legend(loc="lower right", fontsize=8)
-    if title:
-        fig.suptitle(title)
+    fig.suptitle(title or f"{', '.join(results)}: {scenario_title(first.scenario)}")
     if path is not None:
         fig.savefig(path, dpi=110)
     return fig
+
+
+def figure_problems(fig: Figure) -> list[str]:
+    """What a reader would miss: no title, an axis without a label, several lines without a legend.
+
+    A figure title (suptitle) or a title on every panel counts as the title; colour bars are checked for a
+    label; hidden axes are skipped.
+    """
+    problems: list[str] = []
+    axes = [ax for ax in fig.get_axes() if ax.get_visible() and ax.axison]
+
+    def twins(ax: Axes) -> list[Axes]:  # ax and the twinx/twiny axes drawn over it
+        bounds = ax.get_position().bounds
+        shared = {*ax.get_shared_x_axes().get_siblings(ax), *ax.get_shared_y_axes().get_siblings(ax)}
+        return [ax, *(s for s in axes if s is not ax and s in shared and s.get_position().bounds == bounds)]
+
+    def any_of(group: list[Axes], get: Callable[[Axes], object]) -> bool:
+        return any(get(a) for a in group)
+
+    sup = fig._suptitle.get_text() if fig._suptitle is not None else ""
+    if not sup and not all(any_of(twins(ax), lambda a: a.get_title() or a.get_title(loc="left")) for ax in axes):
+        problems.append("no title")
+    for k, ax in enumerate(axes):
+        name = ax.get_title() or f"axes {k}"
+        group = twins(ax)
+        if getattr(ax, "_colorbar", None) is not None:
+            if not (ax.get_ylabel() or ax.get_xlabel()):
+                problems.append(f"{name}: colour bar without a label")
+            continue
+        if not any_of(group, lambda a: a.get_xlabel()):
+            problems.append(f"{name}: x axis without a label")
+        if not ax.get_ylabel():
+            problems.append(f"{name}: y axis without a label")
+        if hasattr(ax, "get_zlabel") and not ax.get_zlabel():
+            problems.append(f"{name}: z axis without a label")
+        labelled = [a for a in (*ax.lines, *ax.collections) if a.get_label() and not a.get_label().startswith("_")]
+        if len(labelled) >= 2 and not any_of(group, lambda a: a.get_legend()) and not fig.legends:
+            problems.append(f"{name}: {len(labelled)} labelled series without a legend")
+    return problems
 
 
 def response_table(results: Mapping[str, SimulationResult], keys: tuple[str, ...]) -> list[dict[str, object]]:
@@ -54,3 +132,7 @@ def response_table(results: Mapping[str, SimulationResult], keys: tuple[str, ...
         for joint, m in res.metrics.items():
             rows.append({"controller": label, "joint": joint, **{k: float(np.round(m[k], 6)) for k in keys}})
     return rows
+
+
+__all__ = ["CONTROLLER_COLOURS", "controller_colour", "figure_problems", "plot_responses", "response_table",
+           "scenario_title"]

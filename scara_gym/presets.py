@@ -7,12 +7,13 @@ thesis fuzzy preset uses the printed K1..K4 (SPEC section 3). A preset file is J
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 from typing import Any
 
 from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
-from scara_gym.errors import ParameterError
+from scara_gym.errors import ParameterError, check_keys
 
 THESIS_IPD: tuple[IPDGains, IPDGains] = (
     IPDGains(Ki=0.7678, Kp=0.6332, Kd=0.0408),
@@ -41,8 +42,26 @@ def preset_to_dict(laws: tuple[JointLaw, JointLaw], meta: dict[str, Any] | None 
     return {"kind": kind, "joints": [law.as_dict() for law in laws], "meta": dict(meta or {})}
 
 
+PRESET_KEYS = ("kind", "joints", "meta")
+"""Top-level keys of a preset file."""
+
+
+def _check_joint_fields(kind: str, i: int, fields: object) -> dict[str, Any]:
+    """One joint's object: known field names and values of the field's type (a number where a number goes)."""
+    cls = FuzzyIPDConstants if kind == "fuzzy" else IPDGains
+    types = {f.name: str(f.type) for f in dataclasses.fields(cls)}
+    data = check_keys(f"preset 'joints'[{i}] ({kind})", fields, tuple(types))
+    for name, value in data.items():
+        if types[name] == "float" and (isinstance(value, bool) or not isinstance(value, int | float)):
+            raise ParameterError(f"preset 'joints'[{i}] field {name!r} must be a number; got {value!r}")
+        if types[name] == "bool" and not isinstance(value, bool):
+            raise ParameterError(f"preset 'joints'[{i}] field {name!r} must be true or false; got {value!r}")
+    return data
+
+
 def preset_from_dict(data: dict[str, Any]) -> tuple[JointLaw, JointLaw]:
-    """Parse the JSON form; raises ParameterError naming what is wrong."""
+    """Parse the JSON form; raises ParameterError naming what is wrong (unknown keys included)."""
+    data = check_keys("preset", data, PRESET_KEYS)
     kind = data.get("kind")
     joints = data.get("joints")
     if kind not in ("fuzzy", "ipd"):
@@ -51,7 +70,7 @@ def preset_from_dict(data: dict[str, Any]) -> tuple[JointLaw, JointLaw]:
         raise ParameterError("preset 'joints' must be a list of two objects (joint 1, joint 2)")
     cls = FuzzyIPDConstants if kind == "fuzzy" else IPDGains
     try:
-        laws = tuple(cls(**j) for j in joints)
+        laws = tuple(cls(**_check_joint_fields(kind, i, j)) for i, j in enumerate(joints))
     except TypeError as exc:
         raise ParameterError(f"preset joint fields invalid for kind {kind!r}: {exc}") from None
     return laws  # type: ignore[return-value]
@@ -74,7 +93,15 @@ def resolve_preset(name_or_path: str) -> tuple[JointLaw, JointLaw]:
         raise ParameterError(f"preset must be one of {', '.join(PRESETS)} or an existing JSON file; "
                              f"got {name_or_path!r}")
     try:
-        data = json.loads(path.read_text())
+        data = json.loads(path.read_bytes().decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"preset file {path} is not UTF-8 text (byte {exc.start}); expected a preset "
+                             "JSON file") from None
     except json.JSONDecodeError as exc:
         raise ParameterError(f"preset file {path} is not valid JSON: {exc.msg} at line {exc.lineno}") from None
-    return preset_from_dict(data)
+    except OSError as exc:
+        raise ParameterError(f"preset file {path} cannot be read: {exc.strerror}") from None
+    try:
+        return preset_from_dict(data)
+    except ParameterError as exc:
+        raise ParameterError(f"preset file {path}: {exc}") from None

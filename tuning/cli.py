@@ -1,77 +1,124 @@
-"""The ``scara`` command line: one entry point, one module per subcommand.
+"""The ``scara`` command line: a table of commands (name -> help, options, handler), as in Optuna's CLI.
 
-Each module in ``scara_gym.tuning.commands`` defines ``register(subparsers)`` (adding its parser with
-``set_defaults(func=run)``) and ``run(args) -> int``. Usage errors (bad flags, bad files, values out of
-range) print one line on stderr and exit 2, with no traceback.
+Each module of ``scara_gym.tuning.commands`` holds one command: ``HELP``, ``parents()`` (the parent parsers
+of its shared options, from :mod:`.commands.common`), ``add_arguments(parser)`` and ``run(args) -> int``. Only the
+command being run gets its full parser (the others are listed by name and help), and the commands import
+the heavy modules (python-control, scipy, matplotlib, torch, optuna) inside ``run``, so ``scara --help``
+stays fast.
+
+Errors: a usage error (bad value, bad path, bad input file) prints one line on stderr and exits 2; a
+run-time I/O error (a disk that refuses the write) or a missing optional extra one line and exit 1;
+``--debug`` (or ``SCARA_DEBUG=1``) adds the traceback.
 """
 
 from __future__ import annotations
 
 import argparse
-import importlib
+import os
 import sys
-from collections.abc import Sequence
-from typing import NoReturn
+import traceback
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from types import ModuleType
 
-from scara_gym.errors import ParameterError
-
-COMMANDS = (
-    "replay",
-    "simulate",
-    "reproduce",
-    "cdm",
-    "stability",
-    "tune",
-    "report",
-    "rl",
-)
-"""Subcommand modules under scara_gym.tuning.commands, in the order ``scara --help`` lists them."""
+from scara_gym.errors import ParameterError, UsageError
+from scara_gym.tuning.commands import cdm, replay, report, reproduce, rl, simulate, stability, tune
+from scara_gym.tuning.commands.common import DEBUG_ENV, ArgumentParser, debug_parent, missing_extra
 
 
-class UsageError(Exception):
-    """A bad command line or input file: reported as one line on stderr, exit status 2."""
+@dataclass(frozen=True)
+class Command:
+    """One row of the command table."""
+
+    help: str
+    parents: Callable[[], list[argparse.ArgumentParser]]
+    add_arguments: Callable[[argparse.ArgumentParser], None]
+    run: Callable[[argparse.Namespace], int]
+    description: str
+
+    @classmethod
+    def of(cls, module: ModuleType) -> Command:
+        """The command defined by a module of ``scara_gym.tuning.commands``."""
+        return cls(module.HELP, getattr(module, "parents", list), module.add_arguments, module.run,
+                   (module.__doc__ or "").strip().splitlines()[0])
 
 
-class ArgumentParser(argparse.ArgumentParser):
-    """argparse that reports usage errors as one line (``scara <cmd>: error: ...``) and exit 2."""
-
-    def error(self, message: str) -> NoReturn:
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
-        raise SystemExit(2)
+COMMANDS: dict[str, Command] = {name: Command.of(m) for name, m in (
+    ("replay", replay), ("simulate", simulate), ("reproduce", reproduce), ("cdm", cdm), ("stability", stability),
+    ("tune", tune), ("report", report), ("rl", rl))}
+"""The commands, in the order ``scara --help`` lists them."""
 
 
-def build_parser() -> ArgumentParser:
-    """The top-level parser with every subcommand registered."""
-    parser = ArgumentParser(prog="scara", description=__doc__.splitlines()[0])
+def build_parser(full: Sequence[str] | None = None) -> ArgumentParser:
+    """The top-level parser; the commands in ``full`` (default: all) get their options, the others only a name."""
     from scara_gym import __version__
 
+    parser = ArgumentParser(prog="scara", description=__doc__.splitlines()[0], parents=[debug_parent()])
     parser.add_argument("--version", action="version", version=f"scara-gym {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=ArgumentParser)
     sub.required = True
-    for name in COMMANDS:
-        importlib.import_module(f"scara_gym.tuning.commands.{name}").register(sub)
+    for name, cmd in COMMANDS.items():
+        if full is None or name in full:
+            p = sub.add_parser(name, help=cmd.help, description=cmd.description,
+                               parents=[debug_parent(), *cmd.parents()])
+            cmd.add_arguments(p)
+        else:
+            sub.add_parser(name, help=cmd.help, add_help=False)
     return parser
 
 
+def _selected(argv: Sequence[str]) -> list[str]:
+    """The command named on the command line (the first word that is not an option), if any."""
+    for a in argv:
+        if a == "--":
+            break
+        if not a.startswith("-"):
+            return [a] if a in COMMANDS else []
+    return []
+
+
+def _os_error(exc: OSError) -> str:
+    where = f"{exc.filename}: " if exc.filename else ""
+    return f"{where}{exc.strerror or exc}"
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``scara``; returns the exit status (0 ok, 1 failure, 2 usage error)."""
-    parser = build_parser()
+    """Run ``scara``; returns the exit status (0 ok, 1 failure, 2 usage error, 128+N killed by signal N)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    debug = os.environ.get(DEBUG_ENV, "") not in ("", "0") or "--debug" in argv
+    prog = "scara"
+
+    def fail(message: str, code: int) -> int:
+        if debug:
+            traceback.print_exc()
+        sys.stderr.write(f"{prog}: error: {' '.join(message.split())}\n")
+        return code
+
     try:
+        parser = build_parser(_selected(argv))
         args = parser.parse_args(argv)
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    try:
-        return int(args.func(args))
+        prog = f"scara {args.command}" + (f" {args.rl_command}" if getattr(args, "rl_command", None) else "")
+        return int(COMMANDS[args.command].run(args))
+    except SystemExit as exc:  # argparse: --help, --version and its own one-line usage errors
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
     except (UsageError, ParameterError) as exc:
-        sys.stderr.write(f"scara {args.command}: error: {exc}\n")
-        return 2
+        return fail(str(exc), 2)
+    except ModuleNotFoundError as exc:
+        extra = missing_extra(exc)
+        if extra is None:
+            return fail(f"{exc} (a broken installation; run with --debug for the traceback)", 1)
+        return fail(extra, 1)
+    except OSError as exc:
+        return fail(_os_error(exc), 1)
     except KeyboardInterrupt:
-        sys.stderr.write("scara: interrupted\n")
+        sys.stderr.write(f"{prog}: interrupted\n")
         return 130
+    except Exception as exc:
+        return fail(f"internal error: {type(exc).__name__}: {exc} (run with --debug for the traceback)", 1)
+
+
+__all__ = ["COMMANDS", "Command", "build_parser", "main"]
 
 
 if __name__ == "__main__":  # pragma: no cover
-    # import under the package name, so UsageError is the class the subcommands raise
-    from scara_gym.tuning.cli import main as _main
-
-    raise SystemExit(_main())
+    raise SystemExit(main())

@@ -1,24 +1,237 @@
-"""Small file helpers shared by the CLI subcommands."""
+"""The CLI's file handling: atomic writes that honour the umask, output checks made before the work, inputs.
+
+* :func:`open_atomic` is the one way the workbench writes a file: a temporary file in the same folder,
+  renamed over the target when complete (all or nothing), with the permissions a plain ``open()`` would
+  give (``0666 & ~umask``; ``mkstemp`` alone makes ``0600``). :func:`make_dir` is its folder twin.
+* :func:`check_output_file` / :func:`check_output_dir` run before any work: the output is not one of the
+  inputs (paths resolved), is a file where a file goes and a folder where a folder goes, its folder is
+  writable, and a folder is empty, ours (it holds :data:`RUN_MARKER`) or ``--force`` was given.
+* :func:`read_text` / :func:`read_json_object` turn unreadable, binary or non-UTF-8 input into one line.
+* :func:`save_figure` is the one place a figure is written; :data:`FIGURE_HOOKS` see every figure first.
+"""
 
 from __future__ import annotations
 
+import contextlib
+import json
 import os
 import tempfile
-from collections.abc import Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
+from typing import IO, TYPE_CHECKING, Any
 
 import numpy as np
 
+from scara_gym.errors import UsageError
 
-def write_csv_atomic(path: Path, header: Sequence[str], table: np.ndarray, fmt: str = "%.10g") -> None:
-    """Write a numeric table as CSV via a temporary file in the same folder, then rename (all or nothing)."""
+if TYPE_CHECKING:
+    from matplotlib.figure import Figure
+
+RUN_MARKER = ".scara-run"
+"""File that marks a folder written by ``scara`` (so later runs may write into it without ``--force``)."""
+
+FIGURE_HOOKS: list[Callable[[Figure, Path], None]] = []
+"""Called with (figure, path) by :func:`save_figure` before it writes (the figure checks of the tests)."""
+
+
+def umask() -> int:
+    """The process umask (read without changing it where /proc allows)."""
+    with contextlib.suppress(OSError, ValueError):
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+@contextlib.contextmanager
+def open_atomic(path: str | Path, mode: str = "w") -> Iterator[IO[Any]]:
+    """Open a temporary file beside ``path`` for writing; renamed onto ``path`` (0666 & ~umask) when the block
+    ends without error. A reader sees the old file or the whole new one; on an error the temporary is removed."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
-        with os.fdopen(fd, "w") as fh:
-            np.savetxt(fh, table, delimiter=",", header=",".join(header), comments="", fmt=fmt)
+        with os.fdopen(fd, mode) as fh:
+            yield fh
+        os.chmod(tmp, 0o666 & ~umask())
         os.replace(tmp, path)
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    with open_atomic(path, "w") as fh:
+        fh.write(text)
+
+
+def _json_default(obj: object) -> object:
+    """NumPy scalars and arrays, and paths, as JSON values."""
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON-serialisable: {type(obj).__name__}")
+
+
+def write_json_atomic(path: str | Path, data: Any, default: Callable[[Any], Any] = _json_default) -> None:
+    """Write ``data`` as indented JSON (NumPy values and paths converted) to ``path`` atomically."""
+    write_text_atomic(path, json.dumps(data, indent=2, default=default) + "\n")
+
+
+def write_csv_atomic(path: str | Path, header: Sequence[str], table: np.ndarray, fmt: str = "%.10g") -> None:
+    """Write a numeric table as CSV (header line, comma-separated) atomically."""
+    with open_atomic(path, "w") as fh:
+        np.savetxt(fh, table, delimiter=",", header=",".join(header), comments="", fmt=fmt)
+
+
+def make_dir(path: str | Path) -> Path:
+    """Create ``path`` (and parents) with the permissions of a plain mkdir (0777 & ~umask); returns it."""
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    return path
+
+
+def mark_run_dir(path: str | Path, command: str) -> Path:
+    """Create the run folder ``path`` and mark it as ours (:data:`RUN_MARKER`)."""
+    path = make_dir(path)
+    marker = path / RUN_MARKER
+    if not marker.exists():
+        write_text_atomic(marker, f"written by scara {command}\n")
+    return path
+
+
+def save_figure(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
+    """Write ``fig`` to ``path`` atomically in the format its suffix names (PNG for the CLI's figures), after
+    the :data:`FIGURE_HOOKS` have seen it."""
+    path = Path(path)
+    for hook in FIGURE_HOOKS:
+        hook(fig, path)
+    with open_atomic(path, "wb") as fh:
+        fig.savefig(fh, format=path.suffix.lstrip(".").lower() or "png", dpi=dpi)
+    return path
+
+
+def _resolved(p: Path) -> Path:
+    return Path(os.path.realpath(p))
+
+
+def _nearest_existing(p: Path) -> Path:
+    p = _resolved(p)
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _check_not_input(flag: str, out: Path, inputs: Iterable[tuple[str, Path | None]]) -> None:
+    r = _resolved(out)
+    for in_flag, p in inputs:
+        if p is None:
+            continue
+        q = _resolved(Path(p))
+        if r == q or (q.exists() and r.exists() and os.path.samefile(r, q)):
+            raise UsageError(f"{flag} {out} is the same path as {in_flag} {p}; give another output path (nothing "
+                             "given as input is overwritten)")
+
+
+def _check_writable(flag: str, folder: Path) -> None:
+    base = _nearest_existing(folder)
+    if not base.is_dir():
+        raise UsageError(f"{flag}: {base} is a file, not a folder (needed as folder of {folder})")
+    with contextlib.suppress(OSError):
+        if os.statvfs(base).f_flag & os.ST_RDONLY:
+            raise UsageError(f"{flag}: folder {base} is on a read-only file system")
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise UsageError(f"{flag}: folder {base} is not writable")
+
+
+def check_output_file(flag: str, path: Path, *, inputs: Iterable[tuple[str, Path | None]] = (),
+                      suffixes: Sequence[str] = ()) -> Path:
+    """Check an output file path before the work: not an input, not a folder, folder writable, suffix."""
+    path = Path(path)
+    if suffixes and path.suffix.lower().lstrip(".") not in suffixes:
+        raise UsageError(f"{flag} {path}: unsupported file type {path.suffix or '(none)'!r}; accepted: "
+                         f"{', '.join('.' + s for s in suffixes)}")
+    _check_not_input(flag, path, inputs)
+    if path.is_dir():
+        raise UsageError(f"{flag} {path} is a folder; give a file path")
+    if path.exists() and not path.is_file():
+        raise UsageError(f"{flag} {path} is not a regular file")
+    if path.exists() and not os.access(path, os.W_OK):
+        raise UsageError(f"{flag} {path}: file is not writable")
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise UsageError(f"{flag} {path}: folder {folder} does not exist")
+    _check_writable(flag, folder)
+    return path
+
+
+def check_output_dir(flag: str, path: Path, *, force: bool = False,
+                     inputs: Iterable[tuple[str, Path | None]] = ()) -> Path:
+    """Check an output folder before the work: not an input, not a file, writable, empty or ours (or --force)."""
+    path = Path(path)
+    _check_not_input(flag, path, inputs)
+    if path.exists() and not path.is_dir():
+        raise UsageError(f"{flag} {path} is a file; give a folder path")
+    if path.is_dir() and not force and not (path / RUN_MARKER).is_file() and any(path.iterdir()):
+        raise UsageError(f"{flag} {path} is a non-empty folder not written by scara (no {RUN_MARKER}); give a new "
+                         "or empty folder, or --force to write into it")
+    _check_writable(flag, path)
+    return path
+
+
+def check_within(flag: str, base: Path, path: Path) -> Path:
+    """``path`` unless it resolves outside ``base`` (a name with / or .. in it)."""
+    if _resolved(base) not in (_resolved(path), *_resolved(path).parents):
+        raise UsageError(f"{flag}: {path} lies outside {base}")
+    return path
+
+
+def figure_suffixes() -> tuple[str, ...]:
+    """File suffixes matplotlib's Agg canvas can write (png, pdf, svg, ...)."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    return tuple(sorted(FigureCanvasAgg(Figure()).get_supported_filetypes()))
+
+
+def read_text(flag: str, path: Path, what: str) -> str:
+    """The UTF-8 text of an input file; UsageError naming the option if missing, unreadable or binary."""
+    path = Path(path)
+    if not path.exists():
+        raise UsageError(f"{flag}: no such file {path}")
+    if not path.is_file():
+        raise UsageError(f"{flag}: {path} is not a file (expected {what})")
+    try:
+        data = path.read_bytes()
+    except OSError as exc:
+        raise UsageError(f"{flag}: cannot read {path} ({exc.strerror})") from None
+    if b"\0" in data:
+        raise UsageError(f"{flag}: {path} is a binary file, not {what}")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        raise UsageError(f"{flag}: {path} is not UTF-8 text (byte {exc.start}); expected {what}") from None
+
+
+def read_json_object(flag: str, path: Path, what: str) -> dict[str, Any]:
+    """An input JSON file whose top level is an object; UsageError naming the option otherwise."""
+    text = read_text(flag, path, what)
+    try:
+        data = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise UsageError(f"{flag}: {path} is not valid JSON ({exc.msg} at line {exc.lineno}); expected {what}"
+                         ) from None
+    if not isinstance(data, dict):
+        raise UsageError(f"{flag}: {path} holds a JSON {type(data).__name__}; expected {what} (a JSON object)")
+    return data
+
+
+__all__ = ["FIGURE_HOOKS", "RUN_MARKER", "check_output_dir", "check_output_file", "check_within", "figure_suffixes",
+           "make_dir", "mark_run_dir", "open_atomic", "read_json_object", "read_text", "save_figure", "umask",
+           "write_csv_atomic", "write_json_atomic", "write_text_atomic"]

@@ -16,8 +16,8 @@ control signal of the three controllers), ``history.png``, ``importances.png`` a
 
 from __future__ import annotations
 
-import json
 import math
+import textwrap
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -31,8 +31,10 @@ from optuna.trial import FrozenTrial, TrialState
 from scara_gym.controllers import JointLaw
 from scara_gym.errors import ParameterError
 from scara_gym.kernel import SimulationResult, simulate
-from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, preset_to_dict, save_preset
+from scara_gym.plotting import controller_colour
+from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, preset_to_dict
 from scara_gym.tuning.constraints import constraint_values, empirical_check
+from scara_gym.tuning.io import mark_run_dir, save_figure, write_json_atomic, write_text_atomic
 from scara_gym.tuning.objectives import PROBLEM_ATTR, Objective, Problem
 from scara_gym.tuning.workers import ORIGIN_ATTR
 
@@ -41,6 +43,16 @@ TABLE_METRICS = (("iae_deg_s", "IAE[deg s]"), ("max_abs_e_deg", "max|e|[deg]"), 
 """Per-joint columns of the comparison table: kernel metric name and header (with units)."""
 VERDICT_MODES = ("thesis", "sound")
 """Stability constraint modes reported for every controller."""
+SETTLE_BAND = 0.02
+"""A joint has settled when its final error is within this fraction of the move (2 %: 1.8 deg of 90 deg)."""
+VERDICT_FOOTNOTE = (
+    "objective: the study's objective, relative to the CDM I-PD (1 = as good as the baseline, < 1 better); "
+    "tracking: cost / CDM cost; smoothness: TV / CDM TV; status: ok, unstable (fails the study's stability "
+    "constraint) or diverged; thesis-cond: the thesis' small-gain condition (alpha ||P|| < 1; certifies "
+    "nothing, see `scara stability`); sound: the circle-criterion certificate; empirical: randomised "
+    "disturbed simulations of the nonlinear arm stay bounded and settle (tuned constants only; - = not run). "
+    "'not settled': the final error exceeds 2 % of the move at the end of the horizon.")
+"""What the verdict columns of :func:`format_table` mean (printed under the table)."""
 
 
 @dataclass(frozen=True)
@@ -97,8 +109,11 @@ def compare(problem: Problem, entries: Sequence[Entry], *, empirical: bool = Tru
             for e in entries:
                 res = results[(e.label, s_name)]
                 m = res.metrics[f"joint{j}"]
+                goal = float(res.ref[-1, j - 1])
                 rows.append({"scenario": s_name, "joint": j, "controller": e.label,
-                             **{k: float(m[k]) for k, _ in TABLE_METRICS}, "diverged": bool(res.diverged)})
+                             **{k: float(m[k]) for k, _ in TABLE_METRICS}, "diverged": bool(res.diverged),
+                             "settled": bool(abs(m["final_e_deg"]) <= SETTLE_BAND * max(abs(goal), 1.0)),
+                             "final_q_deg": float(res.q[-1, j - 1]), "goal_deg": goal})
     controllers = []
     for i, e in enumerate(entries):
         vals = [float(v) for v in scores.values[i]]
@@ -143,7 +158,9 @@ def format_table(cmp: Comparison) -> str:
         scen = f"{r['scenario']:<14} {r['joint']:>5}" if key != last else " " * 20
         last = key
         vals = "".join(f" {_fmt(r[k]):>13}" for k, _ in TABLE_METRICS)
-        lines.append(f"{scen}  {r['controller']:<{wlabel}}{vals}" + ("  diverged" if r["diverged"] else ""))
+        flag = "  diverged" if r["diverged"] else ("" if r.get("settled", True) else
+                                                   f"  not settled ({r['final_q_deg']:.1f} of {r['goal_deg']:g} deg)")
+        lines.append(f"{scen}  {r['controller']:<{wlabel}}{vals}{flag}")
     lines.append("")
     vhead = "objective" if cfg.kind == "weighted" else "values"
     h2 = (f"{'controller':<{wlabel}} {vhead:>19} {'tracking':>9} {'smoothness':>10} {'status':>9} "
@@ -161,6 +178,12 @@ def format_table(cmp: Comparison) -> str:
         if emp is not None and not emp["passed"]:
             lines.append(f"WARNING: {c['label']} fails the empirical re-check (bounded={emp['bounded']}, "
                          f"settled={emp['settled']}; worst: {emp['worst'].get('scenario')})")
+    unsettled = sorted({r["controller"] for r in cmp.rows if not r.get("settled", True) and not r["diverged"]})
+    if unsettled:
+        horizon = next(iter(cmp.results.values())).scenario.horizon
+        lines.append(f"note: {', '.join(unsettled)} not settled by the end of the {horizon:g} s horizon in some "
+                     "scenario (see 'not settled' above)")
+    lines += ["", *textwrap.wrap(VERDICT_FOOTNOTE, 118, break_on_hyphens=False)]
     return "\n".join(lines)
 
 
@@ -207,11 +230,72 @@ def baseline_entries() -> list[Entry]:
     return [Entry("CDM I-PD", THESIS_IPD), Entry("thesis fuzzy", THESIS_FUZZY)]
 
 
-def _savefig_axes(ax: Any, path: Path) -> None:
-    fig = ax.figure if not isinstance(ax, np.ndarray) else ax.ravel()[0].figure
-    fig.set_size_inches(8, 5)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
+def _optuna_figure(plot: Any, path: Path, title: str, xlabel: str | None = None, ylabel: str | None = None,
+                   **kwargs: Any) -> None:
+    """Draw one of Optuna's matplotlib plots, retitle and relabel it in the project's words, save it.
+
+    Optuna switches the global style to ggplot; the rc context keeps that from leaking into later figures.
+    """
+    import matplotlib
+    import matplotlib.pyplot as plt
+
+    with matplotlib.rc_context():
+        ax = plot(**kwargs)
+        fig = ax.figure if not isinstance(ax, np.ndarray) else ax.ravel()[0].figure
+        ax0 = ax if not isinstance(ax, np.ndarray) else ax.ravel()[0]
+        ax0.set_title(title)
+        if xlabel is not None:
+            ax0.set_xlabel(xlabel)
+        if ylabel is not None:
+            ax0.set_ylabel(ylabel)
+        fig.set_size_inches(8, 5)
+        fig.tight_layout()
+        save_figure(fig, path)
+        plt.close("all")
+
+
+def _history_figure(study: optuna.Study, problem: Problem, path: Path) -> None:
+    """Objective of every trial (log scale) with the best so far; penalised trials (unstable or diverged) are
+    drawn apart in a strip above, so that their large values do not squash the useful decades."""
+    from matplotlib.figure import Figure
+
+    multi = problem.objective.kind == "pareto"
+    done = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    ok = [t for t in done if t.user_attrs.get("status", "ok") == "ok"]
+    bad = [t for t in done if t.user_attrs.get("status", "ok") != "ok"]
+    tname = "tracking (cost / CDM cost) [-]" if multi else "objective (relative to the CDM I-PD) [-]"
+    fig = Figure(figsize=(8, 5.4), layout="constrained")
+    ax_bad, ax = fig.subplots(2, 1, sharex=True, height_ratios=(1, 5))
+    if ok:
+        n = np.array([t.number for t in ok])
+        v = np.array([t.values[0] for t in ok])
+        ax.scatter(n, v, s=10, color=controller_colour("tuned"), alpha=0.6, label="stable trials")
+        order = np.argsort(n)
+        ax.step(n[order], np.minimum.accumulate(v[order]), where="post", color="k", lw=1.2, label="best so far")
+    if bad:
+        statuses = sorted({str(t.user_attrs.get("status")) for t in bad})
+        for k, st in enumerate(statuses):
+            nb = [t.number for t in bad if t.user_attrs.get("status") == st]
+            ax_bad.scatter(nb, np.full(len(nb), k), marker="x", s=14, color="0.45" if k == 0 else "C3",
+                           label=f"{st} (penalised, {len(nb)})")
+        ax_bad.set_yticks(range(len(statuses)), statuses)
+        ax_bad.set_ylim(-0.7, len(statuses) - 0.3)
+        ax_bad.legend(loc="upper right", fontsize=7)
+    else:
+        ax_bad.set_yticks([])
+        ax_bad.text(0.5, 0.5, "no penalised trial", transform=ax_bad.transAxes, ha="center", va="center",
+                    fontsize=8)
+    ax_bad.set_ylabel("penalised")
+    ax_bad.set_xlabel("trial number")
+    ax_bad.set_title("penalised trials (unstable or diverged; values off the scale below)", fontsize=9)
+    ax.set_yscale("log")
+    ax.set_xlabel("trial number")
+    ax.set_ylabel(tname)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.axhline(1.0, color=controller_colour("CDM I-PD"), lw=0.8, ls="--", label="CDM I-PD (= 1)")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.suptitle(f"Optimisation history of study {study.study_name} ({len(done)} complete trials)")
+    save_figure(fig, path)
 
 
 def _pareto_scatter(study: optuna.Study, cmp: Comparison, path: Path) -> list[int]:
@@ -225,7 +309,7 @@ def _pareto_scatter(study: optuna.Study, cmp: Comparison, path: Path) -> list[in
     front: list[int] = []
     if trials:
         pts = np.array([[t.user_attrs["scores"]["tracking"], t.user_attrs["scores"]["smoothness"]] for t in trials])
-        ax.scatter(pts[:, 0], pts[:, 1], s=8, alpha=0.35, label="stable trials")
+        ax.scatter(pts[:, 0], pts[:, 1], s=8, alpha=0.35, color="0.5", label="stable trials")
 
         class _T:
             def __init__(self, n: int, v: np.ndarray) -> None:
@@ -234,73 +318,57 @@ def _pareto_scatter(study: optuna.Study, cmp: Comparison, path: Path) -> list[in
         nd = _non_dominated([_T(t.number, p) for t, p in zip(trials, pts, strict=True)])  # type: ignore[arg-type]
         front = sorted(int(t.number) for t in nd)
         fp = np.array(sorted((t.values for t in nd), key=lambda v: v[0]))
-        ax.step(fp[:, 0], fp[:, 1], where="post", color="C3", lw=1.2, label="non-dominated")
-    for c, mk in zip(cmp.controllers, ("s", "^", "*", "D", "P"), strict=False):
-        ax.scatter([c["tracking"]], [c["smoothness"]], marker=mk, s=90, edgecolor="k", zorder=3, label=c["label"])
+        ax.step(fp[:, 0], fp[:, 1], where="post", color="k", lw=1.2, label="non-dominated")
+    for i, (c, mk) in enumerate(zip(cmp.controllers, ("s", "^", "*", "D", "P"), strict=False)):
+        ax.scatter([c["tracking"]], [c["smoothness"]], marker=mk, s=90, edgecolor="k", zorder=3, label=c["label"],
+                   color=controller_colour(c["label"], i))
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ax.set_xlabel("tracking (cost / CDM cost)")
-    ax.set_ylabel("smoothness (TV / CDM TV)")
-    ax.set_title(f"{study.study_name}: tracking vs smoothness")
+    ax.set_xlabel("tracking (cost / CDM cost) [-]")
+    ax.set_ylabel("smoothness (TV / CDM TV) [-]")
+    ax.set_title(f"Study {study.study_name}: tracking vs smoothness of the stable trials")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
     return front
 
 
-def _optuna_png(plot: Any, path: Path, **kwargs: Any) -> Any:
-    """Draw one of Optuna's matplotlib plots into ``path``; returns its axes.
-
-    Optuna switches the global style to ggplot; the rc context keeps that from leaking into later figures.
-    """
-    import matplotlib
-    import matplotlib.pyplot as plt
-
-    with matplotlib.rc_context():
-        ax = plot(**kwargs)
-        _savefig_axes(ax, path)
-        plt.close("all")
-    return ax
-
-
 def write_figures(study: optuna.Study, cmp: Comparison, out: Path) -> dict[str, Any]:
-    """Response figures per scenario and Optuna's history, importances and Pareto front (PNG)."""
+    """Response figures per scenario, the optimisation history, the constants' importances, the Pareto plot."""
     import optuna.visualization.matplotlib as ovm
 
-    from scara_gym.plotting import plot_responses
+    from scara_gym.plotting import plot_responses, scenario_title
 
     files: dict[str, Any] = {"responses": {}}
     for s_name in cmp.problem.objective.scenarios:
         res = {e.label: cmp.results[(e.label, s_name)] for e in cmp.entries}
         p = out / f"responses_{s_name}.png"
-        plot_responses(res, title=f"{s_name}: {', '.join(res)}", path=p)
+        title = f"{' vs '.join(res)}: {scenario_title(next(iter(res.values())).scenario)}"
+        save_figure(plot_responses(res, title=title), p)
         files["responses"][s_name] = p.name
     multi = cmp.problem.objective.kind == "pareto"
     target = (lambda t: t.values[0]) if multi else None
     tname = "tracking" if multi else "objective"
     n_done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+    _history_figure(study, cmp.problem, out / "history.png")
+    files["history"] = "history.png"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-
-        def history(**kw: Any) -> Any:
-            ax = ovm.plot_optimization_history(**kw)
-            if not multi:
-                ax.set_yscale("log")
-            return ax
-
-        _optuna_png(history, out / "history.png", study=study, target=target, target_name=tname)
-        files["history"] = "history.png"
         files["importances"] = None
         n_params = len(cmp.problem.space.names)
         if n_done >= 2 and n_params >= 2:
             warnings.filterwarnings("ignore", message="PedAnovaImportanceEvaluator computes", category=UserWarning)
             # PED-ANOVA: deterministic
-            _optuna_png(ovm.plot_param_importances, out / "importances.png", study=study, target=target,
-                        target_name=tname)
+            _optuna_figure(ovm.plot_param_importances, out / "importances.png",
+                           f"Study {study.study_name}: importance of each controller constant for the {tname}",
+                           xlabel=f"importance for the {tname} (PED-ANOVA) [-]", ylabel="controller constant",
+                           study=study, target=target, target_name=tname)
             files["importances"] = "importances.png"
         if multi:
-            _optuna_png(ovm.plot_pareto_front, out / "pareto.png", study=study,
-                        target_names=["tracking", "smoothness"])
+            _optuna_figure(ovm.plot_pareto_front, out / "pareto.png",
+                           f"Study {study.study_name}: Pareto front, tracking vs smoothness",
+                           xlabel="tracking (cost / CDM cost) [-]", ylabel="smoothness (TV / CDM TV) [-]",
+                           study=study, target_names=["tracking", "smoothness"])
             files["pareto_front"] = sorted(t.number for t in study.best_trials)
         else:
             files["pareto_front"] = _pareto_scatter(study, cmp, out / "pareto.png")
@@ -337,21 +405,20 @@ def write_report(study: optuna.Study, out: str | Path, *, versus: Sequence[optun
     labels = [e.label for e in entries]
     if len(set(labels)) != len(labels):
         raise ParameterError(f"controller labels must differ, got {labels}")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = mark_run_dir(out, "report")
     cmp = compare(problem, entries, empirical=empirical)
     table = format_table(cmp)
-    (out / "table.txt").write_text(table + "\n")
+    write_text_atomic(out / "table.txt", table + "\n")
     files = write_figures(study, cmp, out)
     tuned = entries[2]
-    save_preset(out / "best_preset.json", tuned.laws,
-                meta={"study": study.study_name, "trial": tuned.trial, "storage": storage_display,
-                      "values": cmp.controllers[2]["values"], "problem": problem.to_dict()})
+    write_json_atomic(out / "best_preset.json", preset_to_dict(tuned.laws, meta={
+        "study": study.study_name, "trial": tuned.trial, "storage": storage_display,
+        "values": cmp.controllers[2]["values"], "problem": problem.to_dict()}))
     files["preset"] = "best_preset.json"
     files["table"] = "table.txt"
     report = {"storage": storage_display, "summary": study_summary(study, problem),
               "comparison": cmp.to_dict(), "files": files}
-    (out / "report.json").write_text(json.dumps(report, indent=2, default=_json_default) + "\n")
+    write_json_atomic(out / "report.json", report, default=_json_default)
     return {"table": table, "report": report, "comparison": cmp}
 
 

@@ -11,36 +11,37 @@ import argparse
 import json
 import math
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import numpy as np
+from scara_gym.errors import UsageError
+from scara_gym.tuning.commands.common import nonnegative_float, positive_float
 
-from scara_gym import cdm
-from scara_gym.errors import check_nonnegative
-from scara_gym.params import SAMPLE_TIME, ArmParams
-from scara_gym.tuning.cli import UsageError
+if TYPE_CHECKING:
+    import numpy as np
 
+HELP = "CDM I-PD design from tau and stability indices"
 FREE = "free"
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``cdm`` subcommand."""
-    p = subparsers.add_parser("cdm", help="CDM I-PD design from tau and stability indices",
-                              description=__doc__.splitlines()[0])
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The ``cdm`` options."""
+    from scara_gym.params import SAMPLE_TIME
+
     p.add_argument("--tau", required=True, help="equivalent time constant tau [s] > 0, or 'free'")
     p.add_argument("--gammas", required=True,
                    help="gamma_1,gamma_2,... (n-1 values for a degree-n characteristic polynomial: 3 for the "
                         "coupled/printed models, 2 for the decoupled one); 'free' solves for that index")
     p.add_argument("--joint", type=int, choices=(1, 2), default=1, help="joint (default 1)")
-    p.add_argument("--plant", choices=cdm.PLANTS, default="coupled",
+    # the choices (scara_gym.cdm.PLANTS) are checked in run(): importing cdm (python-control) takes a second
+    p.add_argument("--plant", default="coupled", metavar="MODEL",
                    help="joint model: coupled = P_jj of (5.9) from the arm, printed = P_jj of (5.9) as "
                         "printed, decoupled = (3.38-3.39) (default coupled)")
-    p.add_argument("--payload", type=float, default=0.0, help="end-effector payload [kg] (default 0)")
-    p.add_argument("--sample-time", type=float, default=SAMPLE_TIME,
+    p.add_argument("--payload", type=nonnegative_float, default=0.0, help="end-effector payload [kg] (default 0)")
+    p.add_argument("--sample-time", type=positive_float, default=SAMPLE_TIME,
                    help=f"sampling period T [s] for K1..K4 (default {SAMPLE_TIME})")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
-    p.add_argument("--plot", metavar="OUT.png", help="write the coefficient diagram to this PNG file")
-    p.set_defaults(func=run)
+    p.add_argument("--plot", type=Path, metavar="OUT.png", help="write the coefficient diagram to this file "
+                   "(any suffix matplotlib writes)")
 
 
 def _parse_value(name: str, text: str) -> float | None:
@@ -82,9 +83,23 @@ def _json_safe(obj: Any) -> Any:
 
 def run(args: argparse.Namespace) -> int:
     """Design, print, optionally plot; 0 on success."""
+    from scara_gym.tuning.commands.common import check_task
+    from scara_gym.tuning.io import check_output_file, figure_suffixes
+
     tau = _parse_value("--tau", args.tau)
     gammas = parse_gammas(args.gammas)
-    check_nonnegative("--payload", args.payload)
+    check_task(payload=args.payload)
+    if args.plot:
+        check_output_file("--plot", args.plot, suffixes=figure_suffixes())
+
+    import numpy as np
+
+    from scara_gym import cdm
+    from scara_gym.errors import check_choice
+    from scara_gym.params import ArmParams
+
+    check_choice("--plant", args.plant, cdm.PLANTS)
+
     params = ArmParams(payload=args.payload)
     Ap, Bp = cdm.plant_polynomials(args.joint, args.plant, params)
     design = cdm.design_ipd(Ap, Bp, tau, gammas)
@@ -95,17 +110,14 @@ def run(args: argparse.Namespace) -> int:
     d, ind = design.cdm, design.indices
 
     if args.plot:
-        out = Path(args.plot)
-        if out.suffix.lower() != ".png":
-            raise UsageError(f"--plot must name a .png file, got {args.plot!r}")
-        if not out.parent.is_dir():
-            raise UsageError(f"--plot: directory {str(out.parent)!r} does not exist")
+        from scara_gym.tuning.io import save_figure
+
         components = {r"$sA_p$": np.polymul(Ap, [1.0, 0.0]), r"$(K_ds^2+K_ps+K_i)B_p$":
                       np.polymul(Bp, [design.Kd, design.Kp, design.Ki])}
         fig = cdm.coefficient_diagram(d.polynomial, components=components,
                                       title=f"CDM I-PD, joint {args.joint} ({args.plant}), "
                                             rf"$\tau$ = {ind.tau:.4g} s")
-        fig.savefig(out, dpi=120, bbox_inches="tight")
+        save_figure(fig, args.plot, dpi=120)
 
     if args.json:
         payload: dict[str, Any] = {
@@ -124,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
                           "stated": {"tau": published.stated.tau, "gammas": list(published.stated.gammas),
                                      "source": published.stated.source},
                           "achieved": pub_ind.as_dict()},
-            "plot": args.plot,
+            "plot": None if args.plot is None else str(args.plot),
         }
         print(json.dumps(_json_safe(payload), indent=2, allow_nan=False))
         return 0

@@ -9,34 +9,41 @@ from __future__ import annotations
 
 import argparse
 import csv
+import io
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
+from scara_gym.errors import UsageError
+from scara_gym.tuning.commands.common import nonnegative_float, out_parent, positive_int
 
-from scara_gym.dynamics import PLANTS, plant_code, simulate_open_loop
-from scara_gym.errors import check_nonnegative
-from scara_gym.params import DEG, THESIS_ARM
-from scara_gym.tuning.cli import UsageError
-from scara_gym.tuning.io import write_csv_atomic
+if TYPE_CHECKING:
+    import numpy as np
+
+HELP = "replay a voltage file through the arm model (open loop)"
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("replay", help="replay a voltage file through the arm model (open loop)",
-                       description=__doc__.splitlines()[0])
+def parents() -> list[argparse.ArgumentParser]:
+    return [out_parent("file", "columns t,q1,q2,dq1,dq2", required=True, metavar="OUT.csv")]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from scara_gym.dynamics import PLANTS
+
     p.add_argument("--voltages", required=True, type=Path, metavar="IN.csv", help="columns t,v1,v2 (s, V)")
-    p.add_argument("--out", required=True, type=Path, metavar="OUT.csv", help="columns t,q1,q2,dq1,dq2")
-    p.add_argument("--payload", type=float, default=0.0, metavar="KG", help="end-effector mass [kg] (default 0)")
+    p.add_argument("--payload", type=nonnegative_float, default=0.0, metavar="KG",
+                   help="end-effector mass [kg] (default 0; the envs' range)")
     p.add_argument("--plant", choices=PLANTS, default="nonlinear", help="model to drive (default nonlinear)")
-    p.add_argument("--substeps", type=int, default=1, help="RK4 substeps per input period (default 1)")
-    p.set_defaults(func=run)
+    p.add_argument("--substeps", type=positive_int, default=1, help="RK4 substeps per input period (default 1)")
 
 
 def read_voltages(path: Path) -> tuple[np.ndarray, np.ndarray]:
     """Parse and validate IN.csv; returns t (N,) [s] and v (N, 2) [V]; UsageError names the problem."""
-    if not path.is_file():
-        raise UsageError(f"--voltages: no such file {path}")
-    with path.open(newline="") as fh:
-        rows = list(csv.reader(fh))
+    import numpy as np
+
+    from scara_gym.tuning.io import read_text
+
+    text = read_text("--voltages", path, "a CSV file with columns t,v1,v2")
+    rows = list(csv.reader(io.StringIO(text, newline="")))
     rows = [r for r in rows if any(c.strip() for c in r)]
     if not rows:
         raise UsageError(f"{path}: empty file (expected a header t,v1,v2 and data rows)")
@@ -72,10 +79,19 @@ def read_voltages(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def run(args: argparse.Namespace) -> int:
-    check_nonnegative("--payload", args.payload)
-    if args.substeps < 1:
-        raise UsageError(f"--substeps must be an integer >= 1, got {args.substeps}")
+    from scara_gym.tuning.commands.common import check_task
+    from scara_gym.tuning.io import check_output_file
+
+    check_task(payload=args.payload, plant=args.plant, substeps=args.substeps)
+    check_output_file("--out", args.out, inputs=[("--voltages", args.voltages)])
     t, v = read_voltages(args.voltages)
+
+    import numpy as np
+
+    from scara_gym.dynamics import plant_code, simulate_open_loop
+    from scara_gym.params import DEG, THESIS_ARM
+    from scara_gym.tuning.io import write_csv_atomic
+
     dt = float(t[1] - t[0])
     arm = THESIS_ARM.with_payload(args.payload)
     x = simulate_open_loop(np.zeros(4), np.ascontiguousarray(v), dt, args.substeps, arm.packed(),

@@ -6,25 +6,35 @@ import argparse
 import json
 from pathlib import Path
 
-from scara_gym.dynamics import PLANTS
+from scara_gym.tuning.commands.common import force_parent, out_parent
+
+HELP = "reproduce thesis figures 5.4-5.9 and their metrics table"
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("reproduce", help="reproduce thesis figures 5.4-5.9 and their metrics table",
-                       description=__doc__.splitlines()[0])
-    p.add_argument("--out", type=Path, default=Path("thesis_figures"), metavar="DIR",
-                   help="folder for fig5_4.png ... fig5_9.png and metrics.json (default thesis_figures)")
+def parents() -> list[argparse.ArgumentParser]:
+    return [out_parent("dir", "folder for fig5_4.png ... fig5_9.png, metrics.json and metrics.md (default "
+                       "thesis_figures)", default=Path("thesis_figures")), force_parent()]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from scara_gym.dynamics import PLANTS
+
     p.add_argument("--plant", choices=PLANTS, default="nonlinear", help="plant model (default nonlinear)")
     p.add_argument("--json", action="store_true", help="print the table as JSON instead of Markdown")
-    p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
-    from scara_gym.baselines.reproduce import reproduce
+    from scara_gym.tuning.io import check_output_dir, mark_run_dir
 
-    rep = reproduce(args.out, plant=args.plant)
-    (args.out / "metrics.json").write_text(json.dumps(rep.rows(), indent=2) + "\n")
-    (args.out / "metrics.md").write_text(rep.markdown() + "\n")
+    check_output_dir("--out", args.out, force=args.force)
+
+    from scara_gym.baselines.reproduce import reproduce
+    from scara_gym.tuning.io import save_figure, write_json_atomic, write_text_atomic
+
+    out = mark_run_dir(args.out, "reproduce")
+    rep = reproduce(out, plant=args.plant, save=save_figure)
+    write_json_atomic(out / "metrics.json", rep.rows())
+    write_text_atomic(out / "metrics.md", rep.markdown() + "\n")
     print(json.dumps(rep.rows(), indent=2) if args.json else rep.markdown())
     if not args.json:
         print(f"\nfigures: {', '.join(str(p) for p in rep.figures)}")

@@ -21,29 +21,39 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from scara_gym.tuning.cli import ArgumentParser, UsageError
+from scara_gym.errors import UsageError
+from scara_gym.tuning.commands.common import (
+    ArgumentParser,
+    debug_parent,
+    force_parent,
+    out_parent,
+    seed_parent,
+    storage_parent,
+)
+
+HELP = "train / evaluate RL agents that propose the fuzzy constants (SB3)"
+ALGO_CHOICES = ("ppo", "sac", "td3")
+"""--algo choices (the RL package's ALGOS; checked against it when a command runs)."""
 
 _TRAIN_OPTIONS = ("algo", "env", "n_envs", "seed", "out", "env_kwargs", "hyperparams", "eval_freq", "eval_episodes",
                   "checkpoint_freq", "vec_env")
 """Options that define a run; with --resume they come from the stored config (only --timesteps may change)."""
 
 
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("rl", help="train / evaluate RL agents that propose the fuzzy constants (SB3)",
-                       description=__doc__.splitlines()[0])
+def add_arguments(p: argparse.ArgumentParser) -> None:
     rl_sub = p.add_subparsers(dest="rl_command", metavar="ACTION", parser_class=ArgumentParser)
     rl_sub.required = True
 
     t = rl_sub.add_parser("train", help="train an agent (PPO, SAC or TD3) on a project env",
-                          description="Train an SB3 agent; --resume DIR continues a run exactly.")
-    t.add_argument("--algo", choices=("ppo", "sac", "td3"), help="algorithm (default ppo)")
+                          description="Train an SB3 agent; --resume DIR continues a run exactly.",
+                          parents=[debug_parent(), seed_parent(None, "seed of everything (default 0)"),
+                                   out_parent("dir", "run folder (default runs/<algo>-<env>-s<seed>)"), force_parent()])
+    t.add_argument("--algo", choices=ALGO_CHOICES, help="algorithm (default ppo)")
     t.add_argument("--env", metavar="ID", help="ScaraFuzzyIPDTune-v0 (default: one-shot gain proposal) or "
                    "ScaraFuzzyIPD-v0 (gain scheduling); any registered Gymnasium id is accepted")
     t.add_argument("--timesteps", type=int, metavar="N", help="env steps over all envs (one-shot env: simulated "
                    "episodes); default 20000; with --resume, the new total")
     t.add_argument("--n-envs", type=int, metavar="N", help=f"parallel envs (default {os.cpu_count() or 1}, the cores)")
-    t.add_argument("--seed", type=int, metavar="S", help="seed of everything (default 0)")
-    t.add_argument("--out", type=Path, metavar="DIR", help="run folder (default runs/<algo>-<env>-s<seed>)")
     t.add_argument("--env-kwargs", metavar="JSON", help="env options as a JSON object, over the default task "
                    "randomisation, e.g. '{\"payload\": [0, 0.8], \"stability\": \"sound\"}'")
     t.add_argument("--hyperparams", metavar="JSON", help="hyperparameters as a JSON object over the defaults "
@@ -65,35 +75,40 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     h = rl_sub.add_parser("tune", help="tune an agent's hyperparameters with Optuna (RL-Zoo style)",
                           description="Optuna study over the hyperparameters: each trial trains an agent and "
-                          "scores its final evaluation; storages and resume by name as in `scara tune`.")
-    h.add_argument("--algo", choices=("ppo", "sac", "td3"), default="ppo", help="algorithm (default ppo)")
+                          "scores its final evaluation; storages and resume by name as in `scara tune`.",
+                          parents=[debug_parent(),
+                                   storage_parent("study to create or resume (default scara-rl-<algo>)"),
+                                   seed_parent(0, "seed of every trial's run and of the sampler (default 0)"),
+                                   out_parent("dir", "trial runs folder (default runs/hp-<study-name>)"),
+                                   force_parent()])
+    h.add_argument("--algo", choices=ALGO_CHOICES, default="ppo", help="algorithm (default ppo)")
     h.add_argument("--env", metavar="ID", help="env id (default ScaraFuzzyIPDTune-v0)")
     h.add_argument("--env-kwargs", metavar="JSON", help="env options over the default task randomisation")
     h.add_argument("--timesteps", type=int, default=4096, metavar="N", help="training steps per trial (default 4096)")
     h.add_argument("--n-trials", type=int, default=20, metavar="N", help="trials of this run (default 20)")
     h.add_argument("--n-envs", type=int, metavar="N", help=f"parallel envs (default {os.cpu_count() or 1})")
     h.add_argument("--eval-episodes", type=int, default=64, metavar="N", help="eval tasks per trial (default 64)")
-    h.add_argument("--seed", type=int, default=0, metavar="S", help="seed of every trial's run and of the sampler")
     h.add_argument("--sampler", choices=("tpe", "random"), default="tpe", help="Optuna sampler (default tpe)")
-    h.add_argument("--storage", metavar="URL", help="Optuna storage (default sqlite:///scara_tune.db)")
-    h.add_argument("--study-name", metavar="NAME", help="study to create or resume (default scara-rl-<algo>)")
-    h.add_argument("--out", type=Path, metavar="DIR", help="trial runs folder (default runs/hp-<study-name>)")
     h.add_argument("--vec-env", choices=("subproc", "dummy"), default="dummy", help="vector env (default dummy)")
     h.add_argument("--no-progress", action="store_true", help="no progress bar")
     h.set_defaults(func=run_tune)
 
     e = rl_sub.add_parser("eval", help="evaluate a trained agent against the baselines (table, figures, preset)",
-                          description="Evaluate a trained agent on the thesis scenarios and a held-out task set.")
+                          description="Evaluate a trained agent on the thesis scenarios and a held-out task set.",
+                          parents=[debug_parent(), storage_parent("add the best constants of this `scara tune` study"),
+                                   seed_parent(None, "seed of the held-out tasks (default 2000003)"),
+                                   out_parent("dir", "output folder (default <model>/eval)"), force_parent()])
     e.add_argument("--model", type=Path, required=True, metavar="DIR", help="run folder of `scara rl train` (or a "
                    "model/checkpoint folder)")
     e.add_argument("--episodes", type=int, default=100, metavar="N", help="held-out randomised tasks (default 100)")
-    e.add_argument("--seed", type=int, metavar="S", help="seed of the held-out tasks (default 2000003)")
-    e.add_argument("--storage", metavar="URL", help="Optuna storage of --study-name (default sqlite:///scara_tune.db)")
-    e.add_argument("--study-name", metavar="NAME", help="add the best constants of this `scara tune` study")
-    e.add_argument("--out", type=Path, metavar="DIR", help="output folder (default <model>/eval)")
     e.add_argument("--no-empirical", action="store_true", help="skip the empirical re-check of tuned constants")
     e.add_argument("--json", action="store_true", help="print the held-out summary as JSON after the table")
     e.set_defaults(func=run_eval)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the chosen action (train, tune, eval)."""
+    return int(args.func(args))
 
 
 def _json_object(flag: str, text: str | None) -> dict[str, Any]:
@@ -133,6 +148,7 @@ def run_train(args: argparse.Namespace) -> int:
 
 def _train(args: argparse.Namespace) -> int:
     from scara_gym.tuning import rl
+    from scara_gym.tuning.io import check_output_dir, mark_run_dir
 
     _nonneg("--timesteps", args.timesteps, 1)
     _nonneg("--n-envs", args.n_envs, 1)
@@ -167,6 +183,8 @@ def _train(args: argparse.Namespace) -> int:
                           eval_episodes=args.eval_episodes or 32, checkpoint_freq=ckpt_freq, hyperparams=hyperparams,
                           progress_bar=progress)
     out = args.out or Path("runs") / f"{algo}-{env_id.split('-')[0]}-s{seed}"
+    check_output_dir("--out", out, force=args.force)
+    mark_run_dir(out, "rl train")
     try:
         result = rl.train(config, out, command=command)
     except KeyboardInterrupt:
@@ -204,6 +222,7 @@ def run_tune(args: argparse.Namespace) -> int:
     import optuna
 
     from scara_gym.tuning import rl
+    from scara_gym.tuning.io import check_output_dir, mark_run_dir
 
     _nonneg("--timesteps", args.timesteps, 1)
     _nonneg("--n-trials", args.n_trials, 1)
@@ -218,8 +237,11 @@ def run_tune(args: argparse.Namespace) -> int:
                         eval_freq=0, eval_episodes=args.eval_episodes)
     rl.make_env(env_id, base.env_kwargs).close()  # bad env options are a usage error before any study exists
     name = args.study_name or f"scara-rl-{args.algo}"
+    out = args.out or Path("runs") / f"hp-{name}"
+    check_output_dir("--out", out, force=args.force)
+    mark_run_dir(out, "rl tune")
     optuna.logging.set_verbosity(optuna.logging.ERROR)
-    study = rl.tune_hyperparams(base, args.out or Path("runs") / f"hp-{name}", storage=args.storage,
+    study = rl.tune_hyperparams(base, out, storage=args.storage,
                                 study_name=name, n_trials=args.n_trials, sampler=args.sampler, seed=args.seed,
                                 progress=not args.no_progress and sys.stderr.isatty())
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
@@ -236,12 +258,16 @@ def run_tune(args: argparse.Namespace) -> int:
 
 def run_eval(args: argparse.Namespace) -> int:
     from scara_gym.tuning import rl
+    from scara_gym.tuning.io import check_output_dir, mark_run_dir
 
     _nonneg("--episodes", args.episodes, 1)
     _nonneg("--seed", args.seed)
     if args.storage is not None and args.study_name is None:
         raise UsageError("--storage needs --study-name (the study whose best constants to compare)")
-    rl.resolve_model_dir(args.model)  # a missing model is a usage error before anything is loaded
+    model_dir = rl.resolve_model_dir(args.model)  # a missing model is a usage error before anything is loaded
+    out = args.out if args.out is not None else (args.model / "eval" if args.model.is_dir() else None)
+    if out is not None:
+        check_output_dir("--out", out, force=args.force, inputs=[("--model", args.model), ("--model", model_dir)])
     study = None
     if args.study_name is not None:
         import warnings
@@ -255,7 +281,9 @@ def run_eval(args: argparse.Namespace) -> int:
         spec = parse_storage(args.storage)
         check_storage(spec, create=False)
         study = load_study(open_storage(spec, heartbeat_interval=None), args.study_name)
-    ev = rl.evaluate_run(args.model, args.out, episodes=args.episodes,
+    if out is not None:
+        mark_run_dir(out, "rl eval")
+    ev = rl.evaluate_run(args.model, out, episodes=args.episodes,
                          seed=args.seed if args.seed is not None else rl.HELD_OUT_SEED, study=study,
                          empirical=not args.no_empirical)
     print(ev.table)

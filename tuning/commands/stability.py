@@ -12,44 +12,34 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from scara_gym.controllers import FuzzyIPDConstants, JointLaw
-from scara_gym.errors import check_nonnegative
-from scara_gym.presets import THESIS_FUZZY, resolve_preset
-from scara_gym.stability import (
-    IC_GROUPS,
-    PLANT_KINDS,
-    THESIS_PLANT_NORM,
-    THESIS_PRODUCT,
-    THESIS_TABLE_51,
-    certify,
-    empirical_check,
-    gain_table,
-    local_stability,
-    plant_norm_report,
-    random_scenarios,
-    table44,
-    thesis_test,
-)
-from scara_gym.tuning.cli import UsageError
+from scara_gym.errors import ParameterError, UsageError
+from scara_gym.tuning.commands.common import nonnegative_float, positive_int, seed_parent
+
+if TYPE_CHECKING:
+    from scara_gym.controllers import JointLaw
+
+HELP = "thesis small-gain test vs true norms, sound certificate, simulations"
 
 
-def register(subparsers: argparse._SubParsersAction) -> None:
-    """Add the ``stability`` subcommand."""
-    p = subparsers.add_parser("stability", help="thesis small-gain test vs true norms, sound certificate, simulations",
-                              description=__doc__.splitlines()[0])
+def parents() -> list[argparse.ArgumentParser]:
+    return [seed_parent(0, "seed of the randomised simulations (default 0)")]
+
+
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    """The ``stability`` options."""
     p.add_argument("--preset", default="thesis", metavar="thesis|cdm-ipd|FILE.json",
                    help="controller preset (default thesis)")
     p.add_argument("--joint", type=int, choices=(1, 2), default=None,
                    help="analyse one joint alone (the other unpowered); default both")
-    p.add_argument("--plant", choices=PLANT_KINDS, default="linear",
+    # the choices (stability.PLANT_KINDS) are checked in run(): importing the stability package takes a second
+    p.add_argument("--plant", default="linear", metavar="PLANT",
                    help="plant of the certificate: linear (coupled linearisation) or decoupled (default linear)")
-    p.add_argument("--payload", type=float, default=0.0, help="payload of the certificate's plant [kg] (default 0)")
-    p.add_argument("--scenarios", type=int, default=16, help="randomised simulations (default 16)")
-    p.add_argument("--seed", type=int, default=0, help="seed of the simulations (default 0)")
+    p.add_argument("--payload", type=nonnegative_float, default=0.0,
+                   help="payload of the certificate's plant [kg] (default 0; the envs' range)")
+    p.add_argument("--scenarios", type=positive_int, default=16, help="randomised simulations (default 16)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
-    p.set_defaults(func=run)
 
 
 def _safe(obj: Any) -> Any:
@@ -66,12 +56,31 @@ def _safe(obj: Any) -> Any:
 
 
 def _is_thesis(law: JointLaw, j: int) -> bool:
+    from scara_gym.controllers import FuzzyIPDConstants
+    from scara_gym.presets import THESIS_FUZZY
+
     return isinstance(law, FuzzyIPDConstants) and law == THESIS_FUZZY[j]
 
 
 def analyse(laws: tuple[JointLaw, JointLaw], joints: tuple[int, ...], plant: str, payload: float,
             n_scenarios: int, seed: int) -> dict[str, Any]:
     """Everything the command prints, as a JSON-friendly dict."""
+    from scara_gym.controllers import FuzzyIPDConstants
+    from scara_gym.stability import (
+        IC_GROUPS,
+        THESIS_PLANT_NORM,
+        THESIS_PRODUCT,
+        THESIS_TABLE_51,
+        certify,
+        empirical_check,
+        gain_table,
+        local_stability,
+        plant_norm_report,
+        random_scenarios,
+        table44,
+        thesis_test,
+    )
+
     jsel = "both" if len(joints) == 2 else str(joints[0] + 1)
     tables: list[dict[str, Any]] = []
     for j in joints:
@@ -180,10 +189,21 @@ def _print(res: dict[str, Any], preset: str) -> None:
 
 def run(args: argparse.Namespace) -> int:
     """Analyse and print; 0 on success."""
-    laws = resolve_preset(args.preset)
-    check_nonnegative("--payload", args.payload)
-    if args.scenarios < 1:
-        raise UsageError(f"--scenarios must be an integer >= 1, got {args.scenarios}")
+    from scara_gym.presets import PRESETS, resolve_preset
+    from scara_gym.tuning.commands.common import check_task
+    from scara_gym.tuning.io import read_json_object
+
+    check_task(payload=args.payload)
+    from scara_gym.errors import check_choice
+    from scara_gym.stability import PLANT_KINDS
+
+    check_choice("--plant", args.plant, PLANT_KINDS)
+    if args.preset not in PRESETS:
+        read_json_object("--preset", args.preset, "a preset JSON file")
+    try:
+        laws = resolve_preset(args.preset)
+    except ParameterError as exc:
+        raise UsageError(f"--preset: {exc}") from None
     joints = (0, 1) if args.joint is None else (args.joint - 1,)
     res = analyse(laws, joints, args.plant, args.payload, args.scenarios, args.seed)
     if args.json:

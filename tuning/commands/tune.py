@@ -14,64 +14,39 @@ import json
 import sys
 import warnings
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-from scara_gym.baselines.scenarios import THESIS_SCENARIOS
-from scara_gym.errors import ParameterError
-from scara_gym.tuning.cli import UsageError
-from scara_gym.tuning.constraints import CONSTRAINT_MODES
-from scara_gym.tuning.objectives import COSTS, DEFAULT_TV_WEIGHT, OBJECTIVE_KINDS, ObjectiveConfig, Problem
-from scara_gym.tuning.space import CONTROLLER_KINDS, DEFAULT_RATIO, SearchSpace, load_space
-from scara_gym.tuning.study import DEFAULT_GRACE_S, DEFAULT_HEARTBEAT_S, DEFAULT_STORAGE, SAMPLERS
+from scara_gym.errors import ParameterError, UsageError
+from scara_gym.tuning.commands.common import (
+    nonnegative_float,
+    positive_float,
+    positive_int,
+    seed_parent,
+    storage_parent,
+)
 
+if TYPE_CHECKING:
+    from scara_gym.tuning.objectives import Problem
+
+HELP = "tune the fuzzy I-PD constants (or the I-PD gains) with Optuna"
 DEFAULT_N_TRIALS = 500
 """Trials of a run that gives neither --n-trials, --timeout nor --max-trials (about a minute on 2 cores)."""
 
 
-def positive_int(text: str) -> int:
-    """argparse type: an integer >= 1."""
-    try:
-        v = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text!r}") from None
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {v}")
-    return v
+def parents() -> list[argparse.ArgumentParser]:
+    return [storage_parent("study to create or resume (default scara-<controller>, with -pareto for --objective "
+                           "pareto)"),
+            seed_parent(0, "sampler seed (default 0); worker k of --n-jobs uses seed+k; give every machine "
+                        "sharing a study its own seed")]
 
 
-def positive_float(text: str) -> float:
-    """argparse type: a finite number > 0."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number > 0, got {text!r}") from None
-    if not (v > 0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a finite number > 0, got {text}")
-    return v
+def add_arguments(p: argparse.ArgumentParser) -> None:
+    from scara_gym.baselines.scenarios import THESIS_SCENARIOS
+    from scara_gym.tuning.constraints import CONSTRAINT_MODES
+    from scara_gym.tuning.objectives import COSTS, DEFAULT_TV_WEIGHT, OBJECTIVE_KINDS
+    from scara_gym.tuning.space import CONTROLLER_KINDS, DEFAULT_RATIO
+    from scara_gym.tuning.study import DEFAULT_GRACE_S, DEFAULT_HEARTBEAT_S, SAMPLERS
 
-
-def nonnegative_float(text: str) -> float:
-    """argparse type: a finite number >= 0."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a number >= 0, got {text!r}") from None
-    if not (v >= 0 and v < float("inf")):
-        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text}")
-    return v
-
-
-def add_storage_args(p: argparse.ArgumentParser) -> None:
-    """--storage and --study-name, shared with ``scara report``."""
-    p.add_argument("--storage", metavar="URL", help=f"Optuna storage (default {DEFAULT_STORAGE} in the working "
-                   "directory; postgresql://USER@HOST[:PORT]/DB; journal:PATH)")
-    p.add_argument("--study-name", metavar="NAME", help="study to create or resume (default scara-<controller>, "
-                   "with -pareto for --objective pareto)")
-
-
-def register(sub: argparse._SubParsersAction) -> None:
-    p = sub.add_parser("tune", help="tune the fuzzy I-PD constants (or the I-PD gains) with Optuna",
-                       description=__doc__.splitlines()[0])
     g = p.add_argument_group("search space")
     g.add_argument("--controller", choices=CONTROLLER_KINDS, help="fuzzy (default): the fuzzy I-PD constants; "
                    "ipd: the linear I-PD gains Ki, Kp, Kd (the fair comparison)")
@@ -92,11 +67,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--constraint", choices=CONSTRAINT_MODES, help="stability constraint (default thesis: the "
                    "published condition; sound: the certificate; none)")
     g = p.add_argument_group("study")
-    add_storage_args(g)  # type: ignore[arg-type]
     g.add_argument("--sampler", choices=SAMPLERS, help="tpe (default; nsga2 for --objective pareto), cmaes, "
                    "nsga2, random")
-    g.add_argument("--seed", type=int, default=0, help="sampler seed (default 0); worker k of --n-jobs uses "
-                   "seed+k; give every machine sharing a study its own seed")
     g.add_argument("--n-trials", type=positive_int, help=f"trials this run (default {DEFAULT_N_TRIALS} unless "
                    "--timeout or --max-trials is given)")
     g.add_argument("--timeout", type=positive_float, metavar="S", help="stop starting trials after S seconds")
@@ -112,7 +84,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--no-table", action="store_true", help="do not print the comparison table at the end")
     g.add_argument("--no-empirical", action="store_true", help="skip the empirical re-check of the best trial")
     g.add_argument("--json", action="store_true", help="print the summary and comparison as JSON")
-    p.set_defaults(func=run)
 
 
 def parse_scenarios(text: str) -> tuple[tuple[str, ...], tuple[float, ...]]:
@@ -138,8 +109,17 @@ def parse_scenarios(text: str) -> tuple[tuple[str, ...], tuple[float, ...]]:
 
 def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem:
     """The problem the options describe, starting from ``base`` (a stored problem) or the defaults."""
+    from scara_gym.tuning.objectives import ObjectiveConfig, Problem
+    from scara_gym.tuning.space import SearchSpace
+
     if args.space is not None:
-        space_d: dict[str, Any] = load_space(args.space).to_dict()
+        from scara_gym.tuning.io import read_json_object
+
+        raw = read_json_object("--space", args.space, "a search space JSON file")
+        try:
+            space_d: dict[str, Any] = SearchSpace.from_dict(raw).to_dict()
+        except ParameterError as exc:
+            raise UsageError(f"--space {args.space}: {exc}") from None
     elif base is not None and args.controller in (None, base.space.controller):
         space_d = base.space.to_dict()
     else:
@@ -179,6 +159,7 @@ def _differences(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list
 def run(args: argparse.Namespace) -> int:
     import optuna
 
+    from scara_gym.tuning.commands.common import check_storage_file
     from scara_gym.tuning.report import baseline_entries, compare, format_table, study_summary, tuned_entry
     from scara_gym.tuning.study import Progress, parse_storage
     from scara_gym.tuning.workers import WorkerSpec, open_spec_storage, run_worker, run_workers, setup_study
@@ -196,6 +177,7 @@ def run(args: argparse.Namespace) -> int:
     if n_trials is None and args.timeout is None and args.max_trials is None:
         n_trials = DEFAULT_N_TRIALS
     storage_spec = parse_storage(args.storage)
+    check_storage_file(storage_spec)
     spec = WorkerSpec(storage=args.storage, study_name=name, sampler=sampler, seed=args.seed, n_trials=n_trials,
                       timeout=args.timeout, max_trials=args.max_trials, heartbeat_interval=args.heartbeat,
                       grace_period=args.grace)
@@ -237,8 +219,10 @@ def run(args: argparse.Namespace) -> int:
                           "summary": summary, "comparison": cmp.to_dict() if cmp else None}, default=str))
     else:
         ran = ", ".join(f"{v} {k}" for k, v in sorted(res.states.items())) or "no trials"
-        sys.stderr.write(f"scara tune: {ran} in {res.elapsed_s:.1f} s; best trial #{summary['best']['number']} "
-                         f"values {summary['best']['values']}\n")
+        vals = ", ".join(f"{v:.6g}" for v in summary["best"]["values"])
+        what = "objective" if n_obj == 1 else "tracking, smoothness"
+        sys.stderr.write(f"scara tune: {ran} in {res.elapsed_s:.1f} s; best trial #{summary['best']['number']}: "
+                         f"{what} {vals}\n")
         if cmp is not None:
             print(format_table(cmp))
         where = "" if args.storage is None else f" --storage {args.storage}"

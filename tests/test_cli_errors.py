@@ -1,0 +1,364 @@
+"""Every bad input of every ``scara`` command: exit status, exactly one line on stderr, no traceback, and every
+file that existed before the command byte-for-byte unchanged (nothing new written either).
+
+The cases run against real files and folders in a scratch folder (the working directory of the command):
+binary and non-UTF-8 files, JSON of the wrong kind, a foreign folder, a file where a folder goes, a journal
+that is not one, and a real read-only tmpfs mount (skipped with the reason where it cannot be mounted).
+The error comes before any simulation, so the table runs in seconds.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import subprocess
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from scara_gym.presets import THESIS_FUZZY, preset_to_dict
+from scara_gym.tuning.cli import COMMANDS, main
+from scara_gym.tuning.io import RUN_MARKER
+
+
+def _preset(**changes: object) -> dict:
+    d = preset_to_dict(THESIS_FUZZY)
+    d["joints"][0].update(changes)
+    return d
+
+
+FILES: dict[str, bytes] = {
+    "good.json": json.dumps(preset_to_dict(THESIS_FUZZY)).encode(),
+    "binary.json": bytes(range(256)) * 4,
+    "latin1.json": '{"kind": "fuzzy", "meta": {"author": "Müller"}}'.encode("latin-1"),
+    "list.json": b"[1, 2, 3]\n",
+    "string.json": b'"thesis"\n',
+    "broken.json": b'{"kind": "fuzzy", \n',
+    "wrongtype.json": json.dumps(_preset(L_e="fourteen")).encode(),
+    "booltype.json": json.dumps(_preset(K1=True)).encode(),
+    "unknownkey.json": json.dumps({**preset_to_dict(THESIS_FUZZY), "gains": [1, 2]}).encode(),
+    "unknownfield.json": json.dumps(_preset(L_ee=14.0)).encode(),
+    "badkind.json": json.dumps({**preset_to_dict(THESIS_FUZZY), "kind": "pid"}).encode(),
+    "onejoint.json": json.dumps({**preset_to_dict(THESIS_FUZZY), "joints": [{}]}).encode(),
+    "v.csv": b"t,v1,v2\n0,0.1,0\n0.001,0.1,0\n0.002,0.1,0\n",
+    "v_latin1.csv": "t,v1,v2\n0,0.1,0\n0.001,0.1,0 # é\n".encode("latin-1"),
+    "v_binary.csv": b"\x89PNG\r\n\x1a\n" + bytes(200),
+    "v_text.csv": b"t,v1,v2\n0,a,b\n0.001,0,0\n",
+    "v_nonuniform.csv": b"t,v1,v2\n0,0,0\n0.001,0,0\n0.005,0,0\n",
+    "v_missingcol.csv": b"t,v1\n0,0\n0.001,0\n",
+    "notajournal.log": b"this is a log file, not an Optuna journal\n",
+    "binary.log": bytes(range(256)),
+    "notsqlite.db": b"not a database at all" * 10,
+    "space_list.json": b"[]\n",
+    "space_unknown.json": json.dumps({"controller": "fuzzy", "bogus": 1}).encode(),
+    "space_binary.json": bytes(range(256)),
+    "existing.csv": b"t,ref\n1,2\n",
+    "foreign/notes.txt": b"someone else's folder\n",
+    "ours/" + RUN_MARKER: b"written by scara test\n",
+    "ours/old.txt": b"an old run\n",
+    "afile": b"a file where a folder goes\n",
+    "model/readme.txt": b"a folder without a model\n",
+}
+"""The scratch folder every case starts from (path -> content)."""
+
+
+def _tree(root: Path) -> dict[str, str]:
+    """Every file under root -> sha256 of its bytes (mount points skipped only if unreadable)."""
+    out = {}
+    for dirpath, _, names in os.walk(root):
+        for n in names:
+            p = Path(dirpath) / n
+            out[str(p.relative_to(root))] = hashlib.sha256(p.read_bytes()).hexdigest()
+    return out
+
+
+@pytest.fixture(scope="module")
+def ro_mount(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path | None]:
+    """A real read-only tmpfs (root only); None, with the reason recorded, where it cannot be mounted."""
+    d = tmp_path_factory.mktemp("ro")
+    reason = None
+    if shutil.which("mount") is None or os.geteuid() != 0:
+        reason = "needs root and mount(8) for a read-only tmpfs"
+    else:
+        r = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(d)], capture_output=True,
+                           text=True)
+        if r.returncode != 0:
+            reason = f"mount -t tmpfs -o ro failed: {r.stderr.strip()}"
+    if reason is not None:
+        yield None
+        return
+    try:
+        yield d
+    finally:
+        subprocess.run(["umount", str(d)], check=False)
+
+
+@pytest.fixture(scope="module")
+def full_mount(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path | None]:
+    """A real 16 KiB tmpfs that fills up mid-write (a run-time I/O error); None where it cannot be mounted."""
+    d = tmp_path_factory.mktemp("full")
+    if shutil.which("mount") is None or os.geteuid() != 0:
+        yield None
+        return
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=16k", "tmpfs", str(d)], capture_output=True)
+    if r.returncode != 0:
+        yield None
+        return
+    try:
+        yield d
+    finally:
+        subprocess.run(["umount", str(d)], check=False)
+
+
+@pytest.fixture
+def scratch(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+    for rel, data in FILES.items():
+        p = tmp_path / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_bytes(data)
+    (tmp_path / "emptydir").mkdir()
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("SCARA_DEBUG", raising=False)
+    return tmp_path
+
+
+def _check(argv: list[str], code: int, needle: str, root: Path, capsys: pytest.CaptureFixture[str]) -> str:
+    before = _tree(root)
+    rc = main(argv)
+    cap = capsys.readouterr()
+    err = cap.err
+    assert rc == code, (argv, rc, err)
+    lines = err.splitlines()
+    assert len(lines) == 1 and lines[0].strip(), f"expected one line on stderr, got {err!r}"
+    assert "Traceback" not in err
+    assert needle.lower() in err.lower(), (needle, err)
+    assert _tree(root) == before, "a file was changed, removed or added"
+    return err
+
+
+# (id, argv, exit status, text the one line must contain). Paths are relative to the scratch folder.
+CASES: list[tuple[str, list[str], int, str]] = [
+    # --- the entry point
+    ("no-command", [], 2, "required"),
+    ("unknown-command", ["fly"], 2, "invalid choice"),
+    ("unknown-option", ["--frobnicate", "simulate"], 2, "unrecognized"),
+    # --- simulate: values (one range for the CLI and the envs)
+    ("sim-controller", ["simulate", "--controller", "pid"], 2, "--controller"),
+    ("sim-joints-3", ["simulate", "--joints", "3"], 2, "--joints"),
+    ("sim-payload-neg", ["simulate", "--payload", "-2"], 2, "--payload"),
+    ("sim-payload-1e9", ["simulate", "--payload", "1e9"], 2, "[0, 5]"),
+    ("sim-payload-nan", ["simulate", "--payload", "nan"], 2, "--payload"),
+    ("sim-horizon-0", ["simulate", "--horizon", "0"], 2, "--horizon"),
+    ("sim-horizon-1e9", ["simulate", "--horizon", "1e9"], 2, "(0, 60]"),
+    ("sim-horizon-inf", ["simulate", "--horizon", "inf"], 2, "--horizon"),
+    ("sim-horizon-text", ["simulate", "--horizon", "abc"], 2, "--horizon"),
+    ("sim-noise-99", ["simulate", "--noise", "99"], 2, "--noise"),
+    ("sim-substeps-0", ["simulate", "--substeps", "0"], 2, "--substeps"),
+    ("sim-substeps-1000", ["simulate", "--substeps", "1000"], 2, "--substeps"),
+    ("sim-plant", ["simulate", "--plant", "rigid"], 2, "--plant"),
+    ("sim-seed-neg", ["simulate", "--seed", "-1"], 2, "--seed"),
+    # --- simulate: preset files
+    ("sim-preset-name", ["simulate", "--preset", "nope"], 2, "--preset"),
+    ("sim-preset-binary", ["simulate", "--preset", "binary.json"], 2, "binary"),
+    ("sim-preset-latin1", ["simulate", "--preset", "latin1.json"], 2, "UTF-8"),
+    ("sim-preset-list", ["simulate", "--preset", "list.json"], 2, "list"),
+    ("sim-preset-string", ["simulate", "--preset", "string.json"], 2, "JSON str"),
+    ("sim-preset-broken", ["simulate", "--preset", "broken.json"], 2, "not valid JSON"),
+    ("sim-preset-wrongtype", ["simulate", "--preset", "wrongtype.json"], 2, "'L_e' must be a number"),
+    ("sim-preset-bool", ["simulate", "--preset", "booltype.json"], 2, "'K1' must be a number"),
+    ("sim-preset-unknownkey", ["simulate", "--preset", "unknownkey.json"], 2, "unknown key(s) 'gains'"),
+    ("sim-preset-unknownfield", ["simulate", "--preset", "unknownfield.json"], 2, "'L_ee'"),
+    ("sim-preset-kind", ["simulate", "--preset", "badkind.json"], 2, "'kind'"),
+    ("sim-preset-onejoint", ["simulate", "--preset", "onejoint.json"], 2, "two objects"),
+    ("sim-preset-folder", ["simulate", "--preset", "emptydir"], 2, "not a file"),
+    # --- simulate: outputs (checked before the simulation)
+    ("sim-out-is-preset", ["simulate", "--preset", "good.json", "--out", "good.json"], 2, "same path"),
+    ("sim-out-is-preset-alias", ["simulate", "--preset", "good.json", "--out", "./emptydir/../good.json"], 2,
+     "same path"),
+    ("sim-plot-is-out", ["simulate", "--out", "new.png", "--plot", "new.png"], 2, "same path"),
+    ("sim-plot-is-preset", ["simulate", "--preset", "good.json", "--plot", "good.json"], 2, "--plot"),
+    ("sim-out-folder", ["simulate", "--out", "emptydir"], 2, "is a folder"),
+    ("sim-out-nofolder", ["simulate", "--out", "missing/x.csv"], 2, "does not exist"),
+    ("sim-plot-suffix", ["simulate", "--plot", "fig.xyz"], 2, ".png"),
+    ("sim-plot-nosuffix", ["simulate", "--plot", "fig"], 2, "unsupported"),
+    ("sim-plot-folder", ["simulate", "--plot", "emptydir"], 2, "--plot"),
+    ("sim-study-name", ["simulate", "--study-name", "x"], 2, "unrecognized"),
+    # --- replay
+    ("replay-missing", ["replay", "--voltages", "nope.csv", "--out", "o.csv"], 2, "no such file"),
+    ("replay-binary", ["replay", "--voltages", "v_binary.csv", "--out", "o.csv"], 2, "binary"),
+    ("replay-latin1", ["replay", "--voltages", "v_latin1.csv", "--out", "o.csv"], 2, "UTF-8"),
+    ("replay-text", ["replay", "--voltages", "v_text.csv", "--out", "o.csv"], 2, "line 2"),
+    ("replay-nonuniform", ["replay", "--voltages", "v_nonuniform.csv", "--out", "o.csv"], 2, "uniform"),
+    ("replay-missingcol", ["replay", "--voltages", "v_missingcol.csv", "--out", "o.csv"], 2, "v2"),
+    ("replay-out-is-input", ["replay", "--voltages", "v.csv", "--out", "v.csv"], 2, "same path"),
+    ("replay-out-folder", ["replay", "--voltages", "v.csv", "--out", "emptydir"], 2, "is a folder"),
+    ("replay-payload-1e9", ["replay", "--voltages", "v.csv", "--out", "o.csv", "--payload", "1e9"], 2, "--payload"),
+    ("replay-substeps-0", ["replay", "--voltages", "v.csv", "--out", "o.csv", "--substeps", "0"], 2, "--substeps"),
+    ("replay-no-out", ["replay", "--voltages", "v.csv"], 2, "--out"),
+    # --- reproduce
+    ("repro-foreign", ["reproduce", "--out", "foreign"], 2, "--force"),
+    ("repro-file", ["reproduce", "--out", "afile"], 2, "is a file"),
+    ("repro-under-file", ["reproduce", "--out", "afile/sub"], 2, "not a folder"),
+    ("repro-plant", ["reproduce", "--plant", "rigid"], 2, "--plant"),
+    # --- cdm
+    ("cdm-tau", ["cdm", "--tau", "0", "--gammas", "2.5,2,2"], 2, "--tau"),
+    ("cdm-gamma", ["cdm", "--tau", "0.75", "--gammas", "3.5,abc,1.7"], 2, "gamma_2"),
+    ("cdm-plant", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--plant", "rigid"], 2, "--plant"),
+    ("cdm-payload", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--payload", "1e9"], 2, "--payload"),
+    ("cdm-sample-time", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--sample-time", "0"], 2,
+     "--sample-time"),
+    ("cdm-plot-suffix", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--plot", "cd.doc"], 2, "--plot"),
+    ("cdm-plot-nofolder", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--plot", "missing/cd.png"], 2,
+     "does not exist"),
+    ("cdm-plot-is-file-input", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--plot", "emptydir"], 2,
+     "--plot"),
+    # --- stability
+    ("stab-plant", ["stability", "--plant", "rigid"], 2, "--plant"),
+    ("stab-payload", ["stability", "--payload", "7"], 2, "--payload"),
+    ("stab-scenarios", ["stability", "--scenarios", "0"], 2, "--scenarios"),
+    ("stab-preset-binary", ["stability", "--preset", "binary.json"], 2, "binary"),
+    ("stab-preset-wrongtype", ["stability", "--preset", "wrongtype.json"], 2, "'L_e'"),
+    ("stab-preset-list", ["stability", "--preset", "list.json"], 2, "list"),
+    # --- tune (the errors come before any storage is created)
+    ("tune-study-empty", ["tune", "--study-name", ""], 2, "must not be empty"),
+    ("tune-study-blank", ["tune", "--study-name", "  "], 2, "must not be empty"),
+    ("tune-study-slash", ["tune", "--study-name", "a/b"], 2, "--study-name"),
+    ("tune-study-dotdot", ["tune", "--study-name", ".."], 2, "--study-name"),
+    ("tune-journal-not", ["tune", "--storage", "journal:notajournal.log", "--n-trials", "1"], 2, "not an Optuna "
+     "journal"),
+    ("tune-journal-binary", ["tune", "--storage", "journal:binary.log", "--n-trials", "1"], 2, "journal"),
+    ("tune-sqlite-not", ["tune", "--storage", "sqlite:///notsqlite.db", "--n-trials", "1"], 2, "not a SQLite"),
+    ("tune-storage-scheme", ["tune", "--storage", "ftp://x/y", "--n-trials", "1"], 2, "--storage"),
+    ("tune-storage-folder", ["tune", "--storage", "sqlite:///missing/x.db", "--n-trials", "1"], 2,
+     "does not exist"),
+    ("tune-space-list", ["tune", "--space", "space_list.json"], 2, "list"),
+    ("tune-space-binary", ["tune", "--space", "space_binary.json"], 2, "binary"),
+    ("tune-space-unknown", ["tune", "--space", "space_unknown.json"], 2, "bogus"),
+    ("tune-space-missing", ["tune", "--space", "nope.json"], 2, "no such file"),
+    ("tune-ratio", ["tune", "--ratio", "0"], 2, "--ratio"),
+    ("tune-n-trials", ["tune", "--n-trials", "0"], 2, "--n-trials"),
+    ("tune-scenarios", ["tune", "--scenarios", "nowhere"], 2, "nowhere"),
+    ("tune-sampler", ["tune", "--sampler", "grid"], 2, "--sampler"),
+    ("tune-seed", ["tune", "--seed", "-3"], 2, "--seed"),
+    # --- report
+    ("report-no-db", ["report", "--storage", "sqlite:///nothere.db"], 2, "no such study file"),
+    ("report-journal-not", ["report", "--storage", "journal:notajournal.log"], 2, "not an Optuna journal"),
+    ("report-study-slash", ["report", "--study-name", "../x"], 2, "--study-name"),
+    ("report-versus-slash", ["report", "--versus", "a/b"], 2, "--versus"),
+    ("report-study-empty", ["report", "--study-name", ""], 2, "must not be empty"),
+    # --- rl (its parsers load nothing heavy; the checks come before SB3 trains anything)
+    ("rl-no-action", ["rl"], 2, "required"),
+    ("rl-train-algo", ["rl", "train", "--algo", "dqn"], 2, "--algo"),
+    ("rl-train-seed", ["rl", "train", "--seed", "-1"], 2, "--seed"),
+    ("rl-train-foreign", ["rl", "train", "--out", "foreign", "--timesteps", "8"], 2, "--force"),
+    ("rl-train-file", ["rl", "train", "--out", "afile", "--timesteps", "8"], 2, "is a file"),
+    ("rl-train-env-kwargs", ["rl", "train", "--env-kwargs", "[1]", "--out", "new"], 2, "--env-kwargs"),
+    ("rl-eval-nomodel", ["rl", "eval", "--model", "model"], 2, "--model"),
+    ("rl-eval-missing", ["rl", "eval", "--model", "nope"], 2, "--model"),
+    ("rl-tune-study-empty", ["rl", "tune", "--study-name", ""], 2, "must not be empty"),
+    ("rl-tune-foreign", ["rl", "tune", "--out", "foreign"], 2, "--force"),
+]
+
+
+def test_the_table_is_large_and_covers_every_command() -> None:
+    assert len(CASES) >= 60
+    assert len({c[0] for c in CASES}) == len(CASES)
+    named = {c[1][0] for c in CASES if c[1]}
+    assert set(COMMANDS) <= named
+
+
+@pytest.mark.parametrize(("argv", "code", "needle"), [c[1:] for c in CASES], ids=[c[0] for c in CASES])
+def test_bad_input_one_line_no_traceback_nothing_touched(scratch: Path, argv: list[str], code: int, needle: str,
+                                                         capsys: pytest.CaptureFixture[str]) -> None:
+    _check(argv, code, needle, scratch, capsys)
+
+
+RO_CASES = [
+    ("sim-out", lambda ro: ["simulate", "--out", f"{ro}/x.csv"], "read-only"),
+    ("sim-plot", lambda ro: ["simulate", "--plot", f"{ro}/x.png"], "read-only"),
+    ("replay-out", lambda ro: ["replay", "--voltages", "v.csv", "--out", f"{ro}/x.csv"], "read-only"),
+    ("repro-out", lambda ro: ["reproduce", "--out", f"{ro}/figs"], "read-only"),
+    ("repro-out-root", lambda ro: ["reproduce", "--out", str(ro)], "read-only"),
+    ("cdm-plot", lambda ro: ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--plot", f"{ro}/cd.png"], "read-only"),
+    ("tune-storage", lambda ro: ["tune", "--storage", f"sqlite:///{ro}/s.db", "--n-trials", "1"], "not writable"),
+    ("rl-train-out", lambda ro: ["rl", "train", "--out", f"{ro}/run", "--timesteps", "8"], "read-only"),
+]
+
+
+@pytest.mark.parametrize(("make", "needle"), [c[1:] for c in RO_CASES], ids=[c[0] for c in RO_CASES])
+def test_read_only_mount_is_a_usage_error_before_the_work(scratch: Path, ro_mount: Path | None, make, needle: str,
+                                                          capsys: pytest.CaptureFixture[str]) -> None:
+    if ro_mount is None:
+        pytest.skip("no read-only mount: needs root and mount(8) (mount -t tmpfs -o ro)")
+    _check(make(ro_mount), 2, needle, scratch, capsys)
+
+
+def test_a_disk_that_refuses_the_write_exits_1_and_leaves_no_partial_file(
+        scratch: Path, full_mount: Path | None, capsys: pytest.CaptureFixture[str]) -> None:
+    if full_mount is None:
+        pytest.skip("no small tmpfs: needs root and mount(8) (mount -t tmpfs -o size=16k)")
+    # a 0.3 s episode is about 20 kB of CSV: the 16 KiB file system fills up during the write
+    _check(["simulate", "--horizon", "0.3", "--out", f"{full_mount}/x.csv"], 1, "space", scratch, capsys)
+    assert list(full_mount.iterdir()) == []  # the temporary file is gone, no truncated x.csv
+
+
+def test_debug_shows_the_traceback(scratch: Path, capsys: pytest.CaptureFixture[str],
+                                   monkeypatch: pytest.MonkeyPatch) -> None:
+    assert main(["simulate", "--preset", "list.json", "--debug"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" in err and err.strip().splitlines()[-1].startswith("scara simulate: error: --preset")
+    monkeypatch.setenv("SCARA_DEBUG", "1")
+    assert main(["simulate", "--preset", "list.json"]) == 2
+    assert "Traceback" in capsys.readouterr().err
+
+
+def test_missing_extra_names_the_pip_command(scratch: Path, capsys: pytest.CaptureFixture[str],
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    for mod in [m for m in sys.modules if m == "scara_gym.tuning.rl" or m.startswith("scara_gym.tuning.rl.")]:
+        monkeypatch.delitem(sys.modules, mod)
+    monkeypatch.setitem(sys.modules, "stable_baselines3", None)  # import stable_baselines3 -> ModuleNotFoundError
+    before = _tree(scratch)
+    assert main(["rl", "train", "--timesteps", "8", "--out", "new"]) == 1
+    err = capsys.readouterr().err
+    assert err.strip() == 'scara rl train: error: this command needs stable_baselines3, which is not installed: ' \
+        'pip install "scara-gym[rl]"'
+    assert _tree(scratch) == before
+
+
+def test_our_folder_is_reused_and_a_foreign_one_needs_force(scratch: Path, capsys: pytest.CaptureFixture[str]
+                                                            ) -> None:
+    from scara_gym.tuning.io import check_output_dir
+
+    assert check_output_dir("--out", scratch / "ours") == scratch / "ours"
+    assert check_output_dir("--out", scratch / "emptydir") == scratch / "emptydir"
+    assert check_output_dir("--out", scratch / "foreign", force=True) == scratch / "foreign"
+    with pytest.raises(Exception, match="--force"):
+        check_output_dir("--out", scratch / "foreign")
+
+
+def test_writes_honour_the_umask(scratch: Path) -> None:
+    from scara_gym.tuning.io import mark_run_dir, write_csv_atomic, write_json_atomic
+
+    old = os.umask(0o027)
+    try:
+        write_csv_atomic(scratch / "a.csv", ["x"], __import__("numpy").zeros((2, 1)))
+        write_json_atomic(scratch / "a.json", {"x": 1})
+        d = mark_run_dir(scratch / "run", "test")
+    finally:
+        os.umask(old)
+    assert (scratch / "a.csv").stat().st_mode & 0o777 == 0o640
+    assert (scratch / "a.json").stat().st_mode & 0o777 == 0o640
+    assert d.stat().st_mode & 0o777 == 0o750 and (d / RUN_MARKER).stat().st_mode & 0o777 == 0o640
+    assert not [p for p in scratch.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_existing_output_file_is_replaced_whole(scratch: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """An output that is not an input may be replaced (atomically, with the umask's permissions)."""
+    assert main(["simulate", "--horizon", "0.2", "--out", "existing.csv"]) == 0
+    capsys.readouterr()
+    assert (scratch / "existing.csv").read_text().splitlines()[0] == "t,ref,q1,q2,v1,v2"
+    assert len((scratch / "existing.csv").read_text().splitlines()) == 201

@@ -1,0 +1,175 @@
+"""What the ``scara`` subcommands share: the one-line argparse, parent parsers of the shared options, types.
+
+Optuna's CLI shape: every shared option (``--debug``, ``--storage``/``--study-name``, ``--seed``, ``--out``,
+``--force``) is defined once here, as a parent parser a command lists in ``parents=``; a command's own
+default goes in through the factory's arguments. This module imports nothing heavy, so that building the
+parsers (``scara --help``) stays fast.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any, NoReturn
+
+from scara_gym.errors import ParameterError, UsageError
+
+DEBUG_ENV = "SCARA_DEBUG"
+"""Environment variable: ``SCARA_DEBUG=1`` shows tracebacks like ``--debug``."""
+
+EXTRAS = {"optuna": "tuning", "sqlalchemy": "tuning", "cmaes": "tuning", "tqdm": "tuning", "rich": "tuning",
+          "stable_baselines3": "rl", "torch": "rl", "tensorboard": "rl", "pandas": "rl"}
+"""Top-level module of an optional dependency -> the extra of pyproject.toml that installs it."""
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse that reports usage errors as one line (``scara <cmd>: error: ...``) and exit 2."""
+
+    def error(self, message: str) -> NoReturn:
+        sys.stderr.write(f"{self.prog}: error: {message}\n")
+        raise SystemExit(2)
+
+
+def _parent() -> ArgumentParser:
+    return ArgumentParser(add_help=False)
+
+
+def debug_parent() -> ArgumentParser:
+    """``--debug``: show the traceback of an error (also ``SCARA_DEBUG=1``)."""
+    p = _parent()
+    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                   help=f"show the traceback of an error (or set {DEBUG_ENV}=1)")
+    return p
+
+
+def study_name(text: str) -> str:
+    """argparse type of ``--study-name``: non-empty, and usable inside a folder name (no / \\ or leading .)."""
+    name = text.strip()
+    if not name:
+        raise argparse.ArgumentTypeError("must not be empty (leave the option out for the default study)")
+    if any(c in name for c in "/\\\0") or name.startswith("."):
+        raise argparse.ArgumentTypeError(f"must not contain / or \\ or start with '.' (it names output folders); "
+                                         f"got {text!r}")
+    return name
+
+
+def storage_parent(study_help: str) -> ArgumentParser:
+    """``--storage URL`` and ``--study-name NAME``, shared by ``tune``, ``report`` and ``rl tune|eval``."""
+    from scara_gym.tuning.study import DEFAULT_STORAGE
+
+    p = _parent()
+    p.add_argument("--storage", metavar="URL", help=f"Optuna storage (default {DEFAULT_STORAGE} in the working "
+                   "directory; postgresql://USER@HOST[:PORT]/DB; journal:PATH)")
+    p.add_argument("--study-name", metavar="NAME", type=study_name, help=study_help)
+    return p
+
+
+def seed_parent(default: int | None, help: str) -> ArgumentParser:
+    """``--seed S`` (an integer >= 0)."""
+    p = _parent()
+    p.add_argument("--seed", type=nonnegative_int, default=default, metavar="S", help=help)
+    return p
+
+
+def out_parent(kind: str, help: str, *, default: Path | None = None, required: bool = False,
+               metavar: str | None = None) -> ArgumentParser:
+    """``--out PATH`` of a command writing one file (``kind='file'``) or a run folder (``kind='dir'``)."""
+    p = _parent()
+    p.add_argument("--out", type=Path, default=default, required=required,
+                   metavar=metavar or ("DIR" if kind == "dir" else "FILE"), help=help)
+    return p
+
+
+def force_parent() -> ArgumentParser:
+    """``--force``: write into an existing folder that is not a scara run folder."""
+    p = _parent()
+    p.add_argument("--force", action="store_true", help="write into an existing non-empty folder that is not a "
+                   "scara run folder (inputs are never overwritten)")
+    return p
+
+
+def _number(kind: Callable[[str], Any], accepted: str, ok: Callable[[Any], bool]) -> Callable[[str], Any]:
+    def parse(text: str) -> Any:
+        try:
+            v = kind(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected {accepted}, got {text!r}") from None
+        if not ok(v):
+            raise argparse.ArgumentTypeError(f"expected {accepted}, got {text}")
+        return v
+
+    parse.__name__ = accepted  # argparse names the type in its messages
+    return parse
+
+
+positive_int = _number(int, "an integer >= 1", lambda v: v >= 1)
+"""argparse type: an integer >= 1."""
+nonnegative_int = _number(int, "an integer >= 0", lambda v: v >= 0)
+"""argparse type: an integer >= 0."""
+positive_float = _number(float, "a finite number > 0", lambda v: math.isfinite(v) and v > 0)
+"""argparse type: a finite number > 0."""
+nonnegative_float = _number(float, "a finite number >= 0", lambda v: math.isfinite(v) and v >= 0)
+"""argparse type: a finite number >= 0."""
+finite_float = _number(float, "a finite number", math.isfinite)
+"""argparse type: a finite number."""
+
+
+def missing_extra(exc: ModuleNotFoundError) -> str | None:
+    """The one-line 'install the extra' message for a missing optional dependency (None if not optional)."""
+    top = (exc.name or "").split(".")[0]
+    extra = EXTRAS.get(top)
+    if extra is None:
+        return None
+    return f"this command needs {top}, which is not installed: pip install \"scara-gym[{extra}]\""
+
+
+def check_storage_file(spec: Any) -> None:
+    """A ``journal:PATH`` storage that exists must be an Optuna journal (JSON lines with an ``op_code``)."""
+    import json
+
+    if spec.kind != "journal" or spec.path is None or not Path(spec.path).is_file():
+        return
+    path = Path(spec.path)
+    with path.open("rb") as fh:
+        first = fh.readline(1 << 20)
+    if not first.strip():
+        return
+    try:
+        record = json.loads(first.decode("utf-8"))
+    except (UnicodeDecodeError, json.JSONDecodeError):
+        record = None
+    if not (isinstance(record, dict) and "op_code" in record):
+        raise UsageError(f"--storage {spec.display}: {path} is not an Optuna journal file (its first line is not a "
+                         "journal record); give a journal file or a new path")
+
+
+_TASK_FLAGS = {"payload": "--payload", "horizon": "--horizon", "noise_std_deg": "--noise", "substeps": "--substeps",
+               "plant": "--plant", "joints": "--joints"}
+
+
+def check_task(**options: Any) -> None:
+    """Validate task options through the envs' own definitions (same ranges, same messages, CLI flag names).
+
+    ``options`` are env option names (``payload``, ``horizon``, ``noise_std_deg``, ``substeps``, ...).
+    """
+    from scara_gym.envs.options import CommonOptions
+
+    h = options.get("horizon")
+    if isinstance(h, float) and 0.0 < h < 1.0:
+        options.setdefault("move_duration", h)  # the CLI's thesis move (1 s) may outlast a short horizon
+    try:
+        CommonOptions(**options)
+    except ParameterError as exc:
+        msg = str(exc)
+        for name, flag in _TASK_FLAGS.items():
+            if msg.startswith(name + " "):
+                raise UsageError(flag + msg[len(name):]) from None
+        raise UsageError(msg) from None
+
+
+__all__ = ["DEBUG_ENV", "EXTRAS", "ArgumentParser", "check_storage_file", "check_task", "debug_parent",
+           "finite_float", "force_parent", "missing_extra", "nonnegative_float", "nonnegative_int", "out_parent",
+           "positive_float", "positive_int", "seed_parent", "storage_parent", "study_name"]
