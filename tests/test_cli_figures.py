@@ -23,7 +23,7 @@ def seen(monkeypatch: pytest.MonkeyPatch) -> dict[str, Figure]:
 
 def _titles(fig: Figure) -> str:
     sup = fig._suptitle.get_text() if fig._suptitle is not None else ""
-    return " | ".join([sup, *(ax.get_title() for ax in fig.get_axes())])
+    return " | ".join([sup, *(ax.get_title(loc=loc) for ax in fig.get_axes() for loc in ("left", "center", "right"))])
 
 
 def _assert_readable(figures: dict[str, Figure]) -> None:

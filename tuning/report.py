@@ -243,7 +243,10 @@ def _optuna_figure(plot: Any, path: Path, title: str, xlabel: str | None = None,
         ax = plot(**kwargs)
         fig = ax.figure if not isinstance(ax, np.ndarray) else ax.ravel()[0].figure
         ax0 = ax if not isinstance(ax, np.ndarray) else ax.ravel()[0]
+        for loc in ("left", "right"):
+            ax0.set_title("", loc=loc)  # Optuna's own ('Hyperparameter Importances', ...)
         ax0.set_title(title)
+        ax0.set_yticks(ax0.get_yticks(), [_constant_label(t.get_text()) for t in ax0.get_yticklabels()])
         if xlabel is not None:
             ax0.set_xlabel(xlabel)
         if ylabel is not None:
@@ -252,6 +255,22 @@ def _optuna_figure(plot: Any, path: Path, title: str, xlabel: str | None = None,
         fig.tight_layout()
         save_figure(fig, path)
         plt.close("all")
+
+
+def _constant_label(name: str) -> str:
+    """'j1_L_e' (a search-space name) -> 'joint 1 L_e'; anything else unchanged."""
+    if len(name) > 3 and name[0] == "j" and name[1] in "12" and name[2] == "_":
+        return f"joint {name[1]} {name[3:]}"
+    return name
+
+
+def _plain_log_ticks(ax: Any) -> None:
+    """Tick labels of a log axis as plain numbers (0.2, 0.3, 1, 2) rather than 2 x 10^-1."""
+    from matplotlib.ticker import FuncFormatter
+
+    fmt = FuncFormatter(lambda v, _: f"{v:g}")
+    ax.yaxis.set_major_formatter(fmt)
+    ax.yaxis.set_minor_formatter(fmt)
 
 
 def _history_figure(study: optuna.Study, problem: Problem, path: Path) -> None:
@@ -289,6 +308,7 @@ def _history_figure(study: optuna.Study, problem: Problem, path: Path) -> None:
     ax_bad.set_xlabel("trial number")
     ax_bad.set_title("penalised trials (unstable or diverged; values off the scale below)", fontsize=9)
     ax.set_yscale("log")
+    _plain_log_ticks(ax)
     ax.set_xlabel("trial number")
     ax.set_ylabel(tname)
     ax.grid(True, which="both", alpha=0.3)
@@ -360,7 +380,7 @@ def write_figures(study: optuna.Study, cmp: Comparison, out: Path) -> dict[str, 
             warnings.filterwarnings("ignore", message="PedAnovaImportanceEvaluator computes", category=UserWarning)
             # PED-ANOVA: deterministic
             _optuna_figure(ovm.plot_param_importances, out / "importances.png",
-                           f"Study {study.study_name}: importance of each controller constant for the {tname}",
+                           f"Study {study.study_name}: importance of each constant for the {tname}",
                            xlabel=f"importance for the {tname} (PED-ANOVA) [-]", ylabel="controller constant",
                            study=study, target=target, target_name=tname)
             files["importances"] = "importances.png"

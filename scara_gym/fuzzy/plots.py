@@ -43,13 +43,14 @@ def _draw_variable(ax: Axes, var: LinguisticVariable, n_points: int) -> None:
             ax.text(xs[k], 1.03, t, ha="center", va="bottom", fontsize=8, color=line.get_color())
     ax.set_ylim(-0.02, 1.15)
     ax.set_xlabel(var.name)
-    ax.set_ylabel("membership")
+    ax.set_ylabel("membership degree [-]")
     ax.grid(alpha=0.3)
 
 
 def plot_membership(variables: LinguisticVariable | Sequence[LinguisticVariable] | MamdaniEngine,
-                    path: PathArg = None, n_points: int = 801) -> Figure:
-    """Membership functions of one variable, several, or all of an engine's inputs and outputs (plotmf)."""
+                    path: PathArg = None, n_points: int = 801, title: str | None = None) -> Figure:
+    """Membership functions of one variable, several, or all of an engine's inputs and outputs (plotmf);
+    one panel per variable, titled with its name (``title``: a title for the whole figure)."""
     if isinstance(variables, MamdaniEngine):
         vs = list(variables.inputs + variables.outputs)
     elif isinstance(variables, LinguisticVariable):
@@ -60,28 +61,43 @@ def plot_membership(variables: LinguisticVariable | Sequence[LinguisticVariable]
         raise ParameterError("plot_membership needs at least one variable")
     fig = Figure(figsize=(5.0, 2.4 * len(vs)), layout="constrained")
     for i, v in enumerate(vs):
-        _draw_variable(fig.add_subplot(len(vs), 1, i + 1), v, n_points)
+        ax = fig.add_subplot(len(vs), 1, i + 1)
+        _draw_variable(ax, v, n_points)
+        ax.set_title(f"membership functions of {v.name}", fontsize=9)
+    if title:
+        fig.suptitle(title)
     return _save(fig, path)
 
 
 def plot_surface(engine: MamdaniEngine, x1_grid: ArrayLike, x2_grid: ArrayLike, path: PathArg = None,
-                 kind: str = "3d", output: str | None = None) -> Figure:
-    """Control surface of a two-input engine (gensurf) as a 3-D surface ("3d") or filled contours ("contour")."""
+                 kind: str = "3d", output: str | None = None, labels: Sequence[str] | None = None,
+                 title: str | None = None, unit: str = "V") -> Figure:
+    """Control surface of a two-input engine (gensurf) as a 3-D surface ("3d") or filled contours ("contour").
+
+    ``labels`` (x1, x2, output) default to the variables' names with ``unit`` (the thesis maps work in
+    volts: scaled inputs K1 e, K2 De or K3 y, K4 Dy and the output increment, all [V]); ``title`` defaults
+    to 'control surface <output> = F(<x1>, <x2>)'.
+    """
     check_choice("kind", kind, ("3d", "contour"))
     s = engine.surface(x1_grid, x2_grid, output)
+    names = (engine.inputs[0].name, engine.inputs[1].name, s.output)
+    lab = tuple(labels) if labels is not None else tuple(f"{n} [{unit}]" if unit else n for n in names)
+    if len(lab) != 3:
+        raise ParameterError(f"labels must be three strings (x1, x2, output); got {labels!r}")
     X1, X2 = np.meshgrid(s.x1, s.x2, indexing="xy")
     fig = Figure(figsize=(6.0, 4.8), layout="constrained")
     if kind == "3d":
         ax = fig.add_subplot(projection="3d")
         ax.plot_surface(X1, X2, s.z, cmap="viridis", linewidth=0, antialiased=True)
-        ax.set_zlabel(s.output)
+        ax.set_zlabel(lab[2])
     else:
         ax = fig.add_subplot()
         cs = ax.contourf(X1, X2, s.z, levels=21, cmap="viridis")
         ax.contour(X1, X2, s.z, levels=11, colors="k", linewidths=0.4)
-        fig.colorbar(cs, ax=ax, label=s.output)
-    ax.set_xlabel(engine.inputs[0].name)
-    ax.set_ylabel(engine.inputs[1].name)
+        fig.colorbar(cs, ax=ax, label=lab[2])
+    ax.set_xlabel(lab[0])
+    ax.set_ylabel(lab[1])
+    ax.set_title(title or f"control surface {names[2]} = F({names[0]}, {names[1]})")
     return _save(fig, path)
 
 
@@ -140,6 +156,8 @@ def plot_rule_view(engine: MamdaniEngine, x: Sequence[float], path: PathArg = No
     ax.axvline(crisp, color="r", lw=1.2)
     ax.set_xlabel(f"{out.name} = {crisp:.4g}", fontsize=8)
     ax.set_yticks([])
+    fig.suptitle(f"rule view at ({', '.join(f'{v:.4g}' for v in x)}): {n_r} rules, {out.name} = {crisp:.4g}",
+                 fontsize=9)
     return _save(fig, path)
 
 
@@ -159,7 +177,7 @@ def plot_regions(L1: float, L2: float, path: PathArg = None, span: float = 2.0, 
     for k in REGION_LABELS:
         sel = lab == k
         ax.text(float(X1[sel].mean()), float(X2[sel].mean()), f"IC{k}", ha="center", va="center", fontsize=9)
-    ax.set_xlabel("x1 (e.g. K1 e)")
-    ax.set_ylabel("x2 (e.g. K2 De)")
+    ax.set_xlabel("x1 (e.g. K1 e) [V]")
+    ax.set_ylabel("x2 (e.g. K2 De) [V]")
     ax.set_title(f"regions of the thesis map, L1 = {L1:g}, L2 = {L2:g}")
     return _save(fig, path)
