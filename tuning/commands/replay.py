@@ -27,12 +27,13 @@ def parents() -> list[argparse.ArgumentParser]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from scara_gym.dynamics import PLANTS
-
+    # --plant is checked in run() by the envs' own option definitions (check_task), not by argparse choices:
+    # naming them here would import numba to print --help
     p.add_argument("--voltages", required=True, type=Path, metavar="IN.csv", help="columns t,v1,v2 (s, V)")
     p.add_argument("--payload", type=nonnegative_float, default=0.0, metavar="KG",
                    help="end-effector mass [kg] (default 0; the envs' range)")
-    p.add_argument("--plant", choices=PLANTS, default="nonlinear", help="model to drive (default nonlinear)")
+    p.add_argument("--plant", default="nonlinear", metavar="PLANT",
+                   help="model to drive: nonlinear (default), linear or decoupled")
     p.add_argument("--substeps", type=positive_int, default=1, help="RK4 substeps per input period (default 1)")
 
 

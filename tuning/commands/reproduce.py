@@ -17,15 +17,17 @@ def parents() -> list[argparse.ArgumentParser]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from scara_gym.dynamics import PLANTS
-
-    p.add_argument("--plant", choices=PLANTS, default="nonlinear", help="plant model (default nonlinear)")
+    # --plant is checked in run() by the envs' own option definitions (check_task); see simulate
+    p.add_argument("--plant", default="nonlinear", metavar="PLANT",
+                   help="plant model: nonlinear (default), linear or decoupled")
     p.add_argument("--json", action="store_true", help="print the table as JSON instead of Markdown")
 
 
 def run(args: argparse.Namespace) -> int:
+    from scara_gym.tuning.commands.common import check_task
     from scara_gym.tuning.io import check_output_dir, mark_run_dir
 
+    check_task(plant=args.plant)
     check_output_dir("--out", args.out, force=args.force)
 
     from scara_gym.baselines.reproduce import reproduce

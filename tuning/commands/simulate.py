@@ -25,19 +25,19 @@ def parents() -> list[argparse.ArgumentParser]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    from scara_gym.dynamics import PLANTS
-    from scara_gym.kernel import JOINT_SETS
-
+    # --joints and --plant are checked in run() by the envs' own option definitions (check_task): naming the
+    # choices here would import the kernel (numba) to print --help
     p.add_argument("--controller", choices=sorted(CONTROLLER_PRESETS), default="fuzzy",
                    help="ipd: the CDM I-PD baseline; fuzzy: the thesis fuzzy I-PD (default)")
     p.add_argument("--preset", metavar="NAME|FILE.json", help="controller preset (overrides --controller): "
                    "'thesis', 'cdm-ipd' or a preset file written by `scara report`")
-    p.add_argument("--joints", choices=tuple(JOINT_SETS), default="both", help="controlled joints")
+    p.add_argument("--joints", default="both", metavar="1|2|both", help="controlled joints (default both)")
     p.add_argument("--payload", type=nonnegative_float, default=0.0, metavar="KG",
                    help="end-effector mass [kg] (the envs' range)")
     p.add_argument("--horizon", type=positive_float, default=2.0, metavar="S",
                    help="episode length [s] (default 2; the envs' range)")
-    p.add_argument("--plant", choices=PLANTS, default="nonlinear", help="plant model (default nonlinear)")
+    p.add_argument("--plant", default="nonlinear", metavar="PLANT",
+                   help="plant model: nonlinear (default), linear or decoupled")
     p.add_argument("--substeps", type=positive_int, default=1, help="RK4 substeps per 1 ms control period")
     p.add_argument("--noise", type=nonnegative_float, default=0.0, metavar="DEG",
                    help="measurement noise std [deg]")
