@@ -183,12 +183,15 @@ def _train(args: argparse.Namespace) -> int:
                           eval_episodes=args.eval_episodes or 32, checkpoint_freq=ckpt_freq, hyperparams=hyperparams,
                           progress_bar=progress)
     out = args.out or Path("runs") / f"{algo}-{env_id.split('-')[0]}-s{seed}"
-    check_output_dir("--out", out, force=args.force)
-    mark_run_dir(out, "rl train")
+    if not (out / rl.CONFIG_FILE).is_file():  # an existing run: rl.train says to --resume it
+        check_output_dir("--out", out, force=args.force)
     try:
         result = rl.train(config, out, command=command)
     except KeyboardInterrupt:
         return _interrupted(out)
+    finally:
+        if out.is_dir():  # rl.train validates everything before it creates the folder
+            mark_run_dir(out, "rl train")
     return _report_train(result, args.json)
 
 
@@ -239,11 +242,14 @@ def run_tune(args: argparse.Namespace) -> int:
     name = args.study_name or f"scara-rl-{args.algo}"
     out = args.out or Path("runs") / f"hp-{name}"
     check_output_dir("--out", out, force=args.force)
-    mark_run_dir(out, "rl tune")
     optuna.logging.set_verbosity(optuna.logging.ERROR)
-    study = rl.tune_hyperparams(base, out, storage=args.storage,
-                                study_name=name, n_trials=args.n_trials, sampler=args.sampler, seed=args.seed,
-                                progress=not args.no_progress and sys.stderr.isatty())
+    try:
+        study = rl.tune_hyperparams(base, out, storage=args.storage,
+                                    study_name=name, n_trials=args.n_trials, sampler=args.sampler, seed=args.seed,
+                                    progress=not args.no_progress and sys.stderr.isatty())
+    finally:
+        if out.is_dir():
+            mark_run_dir(out, "rl tune")
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     if not done:
         sys.stderr.write("scara rl tune: no trial completed\n")
@@ -281,11 +287,13 @@ def run_eval(args: argparse.Namespace) -> int:
         spec = parse_storage(args.storage)
         check_storage(spec, create=False)
         study = load_study(open_storage(spec, heartbeat_interval=None), args.study_name)
-    if out is not None:
-        mark_run_dir(out, "rl eval")
-    ev = rl.evaluate_run(args.model, out, episodes=args.episodes,
-                         seed=args.seed if args.seed is not None else rl.HELD_OUT_SEED, study=study,
-                         empirical=not args.no_empirical)
+    try:
+        ev = rl.evaluate_run(args.model, out, episodes=args.episodes,
+                             seed=args.seed if args.seed is not None else rl.HELD_OUT_SEED, study=study,
+                             empirical=not args.no_empirical)
+    finally:
+        if out is not None and out.is_dir():
+            mark_run_dir(out, "rl eval")
     print(ev.table)
     held = ev.report["heldout"]["summary"]
     print()
