@@ -42,8 +42,7 @@ def kernel_episode_us(reps: int = 400) -> tuple[float, float]:
             _reset_state(st, cs.q0[0])
             met[:] = 0.0
             t0 = time.perf_counter()
-            advance(st, N, ctrl, cs.ref[0], cs.arm[0], int(cs.plant[0]), cs.mask[0], cs.noise[0], cs.dist[0],
-                    cs.counts[0], float(cs.T[0]), 1, float(cs.v_sat[0]), met, record, rec)
+            advance(cs, 0, st, met, record, rec, ctrl, N)
             times.append(time.perf_counter() - t0)
         out.append(float(np.median(times)) * 1e6)
     return out[0], out[1]

@@ -21,6 +21,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -142,9 +143,12 @@ class Scenario:
         return f"{j}, {self.payload:g} kg, {self.plant}"
 
 
-@dataclass(frozen=True)
-class CompiledScenarios:
-    """Scenarios stacked into the arrays the jitted core reads (padded to the longest horizon)."""
+class CompiledScenarios(NamedTuple):
+    """Scenarios stacked into the arrays the jitted core reads (padded to the longest horizon).
+
+    A named tuple, so that numba takes it as one argument: the task arrays of S scenarios (or of the B slots
+    of an :class:`EpisodeBatch`) travel into the jitted code together, indexed by scenario.
+    """
 
     ref: np.ndarray  # (S, N, 2) deg
     arm: np.ndarray  # (S, 9)
@@ -163,6 +167,20 @@ class CompiledScenarios:
     def size(self) -> int:
         """Number of scenarios S."""
         return int(self.plant.shape[0])
+
+
+class BatchArrays(NamedTuple):
+    """The arrays of an :class:`EpisodeBatch` as one argument of the jitted code: tasks and episode state.
+
+    ``state`` (B, STATE_N), ``met`` (B, 2, N_METRICS), ``rec`` (B, N or 0, 12); ``record`` says whether
+    :func:`advance` writes the rows of ``rec``.
+    """
+
+    tasks: CompiledScenarios
+    state: np.ndarray
+    met: np.ndarray
+    rec: np.ndarray
+    record: bool
 
 
 def compile_scenarios(scenarios: Sequence[Scenario]) -> CompiledScenarios:
@@ -211,17 +229,20 @@ def _reset_state(st: np.ndarray, q0: np.ndarray) -> None:
 
 
 @nb.njit(cache=True, error_model="numpy")
-def advance(st: np.ndarray, n_end: int, ctrl: np.ndarray, ref: np.ndarray, arm: np.ndarray, plant: int,
-            mask: np.ndarray, noise: np.ndarray, dist: np.ndarray, counts: np.ndarray, T: float,
-            substeps: int, v_sat: float, met: np.ndarray, record: bool, rec: np.ndarray) -> int:
-    """Run ticks st[S_TICK] .. n_end-1 of one episode in place; returns the number of ticks run.
+def advance(tasks: CompiledScenarios, s: int, st: np.ndarray, met: np.ndarray, record: bool, rec: np.ndarray,
+            ctrl: np.ndarray, n_end: int) -> int:
+    """Run ticks st[S_TICK] .. n_end-1 of one episode of scenario ``s`` of ``tasks`` in place; returns the ticks run.
 
-    ``met`` (2, N_METRICS) accumulates the metrics; with ``record`` the rows of ``rec`` (N, 12) get
-    [ref1, ref2, q1, q2, dq1, dq2 (deg, deg/s), v1, v2, uI1, uI2, uPD1, uPD2] at each tick.
+    ``st`` is the episode's state vector (STATE_N), ``ctrl`` its (2, CTRL_N) joint laws; ``met`` (2, N_METRICS)
+    accumulates the metrics; with ``record`` the rows of ``rec`` (N, 12) get [ref1, ref2, q1, q2, dq1, dq2
+    (deg, deg/s), v1, v2, uI1, uI2, uPD1, uPD2] at each tick.
     """
     n0 = int(st[S_TICK])
     if st[S_DIV] >= 0.0:
         return 0
+    ref, arm, plant, mask = tasks.ref[s], tasks.arm[s], tasks.plant[s], tasks.mask[s]
+    noise, dist, counts = tasks.noise[s], tasks.dist[s], tasks.counts[s]
+    T, substeps, v_sat = tasks.T[s], tasks.substeps[s], tasks.v_sat[s]
     x = st[S_X:S_X + 4]
     mem = st[S_MEM:S_MEM + MEM_N]
     has_noise = noise.shape[0] > 0
@@ -282,20 +303,16 @@ def advance(st: np.ndarray, n_end: int, ctrl: np.ndarray, ref: np.ndarray, arm: 
 
 
 @nb.njit(cache=True, parallel=True, error_model="numpy")
-def _evaluate(ctrls: np.ndarray, ref: np.ndarray, arm: np.ndarray, plant: np.ndarray, mask: np.ndarray,
-              n_ticks: np.ndarray, noise: np.ndarray, dist: np.ndarray, counts: np.ndarray, q0: np.ndarray,
-              T: np.ndarray, substeps: np.ndarray, v_sat: np.ndarray, met: np.ndarray,
-              div: np.ndarray) -> None:
+def _evaluate(ctrls: np.ndarray, tasks: CompiledScenarios, met: np.ndarray, div: np.ndarray) -> None:
     M = ctrls.shape[0]
-    S = plant.shape[0]
+    S = tasks.plant.shape[0]
     rec = np.zeros((0, 12))
     for k in nb.prange(M * S):
         i = k // S
         s = k % S
         st = np.empty(STATE_N)
-        _reset_state(st, q0[s])
-        advance(st, n_ticks[s], ctrls[i], ref[s], arm[s], plant[s], mask[s],
-                noise[s], dist[s], counts[s], T[s], substeps[s], v_sat[s], met[i, s], False, rec)
+        _reset_state(st, tasks.q0[s])
+        advance(tasks, s, st, met[i, s], False, rec, ctrls[i], tasks.n_ticks[s])
         div[i, s] = st[S_DIV]
 
 
@@ -360,8 +377,7 @@ def simulate(laws: tuple[JointLaw, JointLaw] | np.ndarray, scenario: Scenario = 
     _reset_state(st, cs.q0[0])
     met = np.zeros((2, N_METRICS))
     rec = np.full((N, 12), np.nan)
-    advance(st, N, ctrl, cs.ref[0], cs.arm[0], int(cs.plant[0]), cs.mask[0], cs.noise[0], cs.dist[0],
-            cs.counts[0], float(cs.T[0]), int(cs.substeps[0]), float(cs.v_sat[0]), met, True, rec)
+    advance(cs, 0, st, met, True, rec, ctrl, N)
     div = int(st[S_DIV])
     t = np.arange(N) * scenario.T
     return SimulationResult(
@@ -410,20 +426,17 @@ def evaluate(ctrls: np.ndarray | Sequence[tuple[JointLaw, JointLaw]], scenarios:
     M, S = arr.shape[0], cs.size
     met = np.zeros((M, S, 2, N_METRICS))
     div = np.full((M, S), -1, dtype=np.int64)
-    _evaluate(arr, cs.ref, cs.arm, cs.plant, cs.mask, cs.n_ticks, cs.noise, cs.dist, cs.counts, cs.q0,
-              cs.T, cs.substeps, cs.v_sat, met, div)
+    _evaluate(arr, cs, met, div)
     return BatchResult(metrics=met, diverged_tick=div, scenarios=tuple(scenarios))
 
 
 @nb.njit(cache=True, parallel=True, error_model="numpy")
-def _advance_many(states: np.ndarray, n_end: np.ndarray, ctrls: np.ndarray, ref: np.ndarray, arm: np.ndarray,
-                  plant: np.ndarray, mask: np.ndarray, noise: np.ndarray, dist: np.ndarray, counts: np.ndarray,
-                  T: np.ndarray, substeps: np.ndarray, v_sat: np.ndarray, met: np.ndarray, record: bool,
-                  rec: np.ndarray, active: np.ndarray) -> None:
-    for b in nb.prange(states.shape[0]):
+def _advance_many(tasks: CompiledScenarios, state: np.ndarray, met: np.ndarray, record: bool, rec: np.ndarray,
+                  ctrls: np.ndarray, n_end: np.ndarray, active: np.ndarray) -> None:
+    # the parts of BatchArrays one by one: a parfor cannot take a tuple that holds a tuple
+    for b in nb.prange(state.shape[0]):
         if active[b]:
-            advance(states[b], n_end[b], ctrls[b], ref[b], arm[b], plant[b], mask[b], noise[b], dist[b],
-                    counts[b], T[b], substeps[b], v_sat[b], met[b], record, rec[b])
+            advance(tasks, b, state[b], met[b], record, rec[b], ctrls[b], n_end[b])
 
 
 class EpisodeBatch:
@@ -432,7 +445,8 @@ class EpisodeBatch:
     Every slot holds one scenario (its horizon at most ``max_ticks``); ``load`` puts a scenario in a slot and
     resets it; ``advance`` runs the next ``n`` ticks of every active slot with its own controller array and
     returns the metrics accumulated over that slice. With ``record`` the per-tick rows (see :func:`advance`)
-    are kept in ``rec`` (B, max_ticks, 12).
+    are kept in ``rec`` (B, max_ticks, 12). ``tasks`` holds the slots' task arrays and ``arrays`` all of
+    them as the one argument of the jitted code (built once here; ``load`` writes their rows in place).
     """
 
     def __init__(self, size: int, max_ticks: int, *, record: bool = False, noise: bool = True,
@@ -441,20 +455,24 @@ class EpisodeBatch:
             raise ParameterError("EpisodeBatch size and max_ticks must be >= 1")
         self.size, self.max_ticks, self.record = size, max_ticks, record
         B, N = size, max_ticks
+        self.tasks = CompiledScenarios(
+            ref=np.zeros((B, N, 2)),
+            arm=np.tile(THESIS_ARM.packed(), (B, 1)),
+            plant=np.zeros(B, dtype=np.int64),
+            mask=np.ones((B, 2), dtype=np.bool_),
+            n_ticks=np.full(B, N, dtype=np.int64),
+            noise=np.zeros((B, N if noise else 0, 2)),
+            dist=np.zeros((B, N if disturbances else 0, 2)),
+            counts=np.zeros((B, 2)),
+            q0=np.zeros((B, 2)),
+            T=np.full(B, SAMPLE_TIME),
+            substeps=np.ones(B, dtype=np.int64),
+            v_sat=np.full(B, V_SAT),
+        )
         self.state = np.zeros((B, STATE_N))
         self.met = np.zeros((B, 2, N_METRICS))
-        self.ref = np.zeros((B, N, 2))
-        self.arm = np.tile(THESIS_ARM.packed(), (B, 1))
-        self.plant = np.zeros(B, dtype=np.int64)
-        self.mask = np.ones((B, 2), dtype=np.bool_)
-        self.n_ticks = np.full(B, N, dtype=np.int64)
-        self.noise = np.zeros((B, N if noise else 0, 2))
-        self.dist = np.zeros((B, N if disturbances else 0, 2))
-        self.counts = np.zeros((B, 2))
-        self.T = np.full(B, SAMPLE_TIME)
-        self.substeps = np.ones(B, dtype=np.int64)
-        self.v_sat = np.full(B, V_SAT)
         self.rec = np.full((B, N if record else 0, 12), np.nan)
+        self.arrays = BatchArrays(self.tasks, self.state, self.met, self.rec, record)
 
     def load(self, b: int, scenario: Scenario) -> None:
         """Put ``scenario`` in slot b and reset its episode to tick 0."""
@@ -462,22 +480,20 @@ class EpisodeBatch:
         n = int(cs.n_ticks[0])
         if n > self.max_ticks:
             raise ParameterError(f"scenario horizon needs {n} ticks, more than max_ticks={self.max_ticks}")
-        if cs.noise.shape[1] and not self.noise.shape[1]:
+        tk = self.tasks
+        if cs.noise.shape[1] and not tk.noise.shape[1]:
             raise ParameterError("this EpisodeBatch was built with noise=False")
-        if cs.dist.shape[1] and not self.dist.shape[1]:
+        if cs.dist.shape[1] and not tk.dist.shape[1]:
             raise ParameterError("this EpisodeBatch was built with disturbances=False")
-        self.ref[b] = cs.ref[0, -1]
-        self.ref[b, :n] = cs.ref[0, :n]
-        self.arm[b], self.plant[b], self.mask[b] = cs.arm[0], cs.plant[0], cs.mask[0]
-        self.n_ticks[b] = n
-        if self.noise.shape[1]:
-            self.noise[b] = 0.0
-            self.noise[b, :cs.noise.shape[1]] = cs.noise[0]
-        if self.dist.shape[1]:
-            self.dist[b] = 0.0
-            self.dist[b, :cs.dist.shape[1]] = cs.dist[0]
-        self.counts[b], self.T[b] = cs.counts[0], cs.T[0]
-        self.substeps[b], self.v_sat[b] = cs.substeps[0], cs.v_sat[0]
+        tk.ref[b] = cs.ref[0, -1]
+        tk.ref[b, :n] = cs.ref[0, :n]
+        for name in ("noise", "dist"):  # padded to max_ticks, or absent (shape (B, 0, 2))
+            into, given = getattr(tk, name), getattr(cs, name)
+            if into.shape[1]:
+                into[b] = 0.0
+                into[b, :given.shape[1]] = given[0]
+        for name in ("arm", "plant", "mask", "n_ticks", "counts", "q0", "T", "substeps", "v_sat"):
+            getattr(tk, name)[b] = getattr(cs, name)[0]
         _reset_state(self.state[b], cs.q0[0])
         self.met[b] = 0.0
         if self.record:
@@ -499,10 +515,9 @@ class EpisodeBatch:
         """
         act = np.ones(self.size, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
         before = self.met.copy()
-        n_end = np.minimum(self.state[:, S_TICK].astype(np.int64) + n, self.n_ticks)
-        _advance_many(self.state, n_end, np.ascontiguousarray(ctrls, dtype=np.float64), self.ref, self.arm,
-                      self.plant, self.mask, self.noise, self.dist, self.counts, self.T, self.substeps,
-                      self.v_sat, self.met, self.record, self.rec, act)
+        n_end = np.minimum(self.state[:, S_TICK].astype(np.int64) + n, self.tasks.n_ticks)
+        _advance_many(self.tasks, self.state, self.met, self.record, self.rec,
+                      np.ascontiguousarray(ctrls, dtype=np.float64), n_end, act)
         slice_met = self.met - before
         # max-type and last-value metrics do not split into slices: report the episode's running values
         for k in (M_MAXE, M_MAXV, M_FINAL):
@@ -514,7 +529,9 @@ __all__ = [
     "DQ_MAX_RAD_S",
     "PLANTS",
     "Q_MAX_RAD",
+    "BatchArrays",
     "BatchResult",
+    "CompiledScenarios",
     "Disturbance",
     "EpisodeBatch",
     "Scenario",

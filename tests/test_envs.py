@@ -423,7 +423,7 @@ def test_rgb_array_shows_arm_ghost_and_control_bars() -> None:
         env.step(np.zeros(12, dtype=np.float32))
     frame = env.render()
     st = env.unwrapped.core.batch.state[0]
-    q1, r1 = st[0] / DEG, env.unwrapped.core.batch.ref[0, 200, 0]
+    q1, r1 = st[0] / DEG, env.unwrapped.core.batch.tasks.ref[0, 200, 0]
     assert r1 - q1 > 5.0
     ghost = np.all(frame[:arm_h] == (196, 204, 228), axis=-1)
     assert ghost.sum() > 100

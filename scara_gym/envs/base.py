@@ -16,6 +16,7 @@ from scara_gym.errors import ParameterError
 from scara_gym.kernel import S_TICK, S_VP, STATE_N, EpisodeBatch, Scenario
 from scara_gym.params import DEG
 
+from . import engine
 from .options import CommonOptions, parse_options
 from .render import FRAME_SIZE, HumanViewer, draw_frame
 from .spaces import laws_from_ctrl
@@ -55,6 +56,29 @@ class CoreBase:
         self.contexts: list[dict[str, Any]] = [{} for _ in range(size)]
         self.changed = np.ones(size, dtype=np.bool_)  # whether the last load put a new scenario in the slot
         self.init_state = np.zeros((size, STATE_N))  # each slot's state right after EpisodeBatch.load
+
+    def env_arrays(self) -> engine.ScheduledArrays | engine.OneShotArrays:
+        """The env's own arrays for its jitted step (each core says which)."""
+        raise NotImplementedError
+
+    def bind_arrays(self) -> None:
+        """Build ``arrays``, the one :class:`~scara_gym.envs.engine.SlotArrays` struct the jitted steps take.
+
+        Called once at the end of a core's constructor (and after unpickling: the struct itself does not
+        pickle); every array in it is only ever written in place, so it stays bound.
+        """
+        self.arrays = engine.slot_arrays(self.batch.arrays, self.skip, self.amap, self.nominal, self.par,
+                                         self.ctrls, self.stab_term, self.term_values, self.reward, self.diverged,
+                                         self.env_arrays())
+
+    def __getstate__(self) -> dict[str, Any]:
+        state = self.__dict__.copy()
+        state.pop("arrays", None)
+        return state
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        self.__dict__.update(state)
+        self.bind_arrays()
 
     # --- tasks ----------------------------------------------------------------------------------
     def load(self, b: int, rng: np.random.Generator, options: dict[str, Any] | None) -> Scenario:
@@ -155,8 +179,9 @@ class CoreBase:
         st = self.batch.state[b]
         n = int(st[S_TICK])
         i = min(n, self.batch.max_ticks - 1)
-        return draw_frame(st[0:2] / DEG, self.batch.ref[b, i], st[S_VP:S_VP + 2], float(self.batch.v_sat[b]),
-                          n / self.batch.n_ticks[b], size)
+        tasks = self.batch.tasks
+        return draw_frame(st[0:2] / DEG, tasks.ref[b, i], st[S_VP:S_VP + 2], float(tasks.v_sat[b]),
+                          n / tasks.n_ticks[b], size)
 
 
 def check_render_mode(render_mode: str | None, modes: tuple[str, ...] = RENDER_MODES) -> str | None:

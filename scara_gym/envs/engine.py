@@ -2,6 +2,7 @@
 
 They run :func:`scara_gym.kernel.advance` on the arrays of a :class:`~scara_gym.kernel.EpisodeBatch`, one
 slot per sub-env, so the single env (one slot) and the native vector env (n slots) share one code path.
+Every array of a core travels as one :class:`SlotArrays` struct, built once when the core is made.
 A single env runs its one slot serially (a 20-tick slice costs a few microseconds, less than numba's
 thread launch); the native vector envs use the ``*_parallel`` variants, which spread the slots over the
 cores with prange.
@@ -17,11 +18,14 @@ which the kernel's divergence guard should never let through, reads 0).
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
+from numba.core import types
+from numba.experimental import structref
 
-from scara_gym.kernel import M_IAE, M_TV, S_DIV, S_TICK, S_UI, S_VP, advance
+from scara_gym.kernel import M_IAE, M_TV, S_DIV, S_TICK, S_UI, S_VP, BatchArrays, CompiledScenarios, advance
 from scara_gym.params import DEG
 
 from .spaces import scale_into
@@ -45,121 +49,173 @@ def _clean(x: float) -> float:
     return min(max(x, -OBS_BOUND), OBS_BOUND)
 
 
+class ScheduledArrays(NamedTuple):
+    """The scheduled env's own arrays (the ``env`` field of its :class:`SlotArrays`).
+
+    ``k_ticks`` control ticks per decision interval, ``n_steps`` decision intervals per episode,
+    ``move_end`` (B,) end of each slot's move [s], ``steps`` (B,) decision intervals done, ``obs`` (B, D)
+    float32 observations.
+    """
+
+    k_ticks: int
+    n_steps: int
+    move_end: np.ndarray
+    steps: np.ndarray
+    obs: np.ndarray
+
+
+class OneShotArrays(NamedTuple):
+    """The one-shot env's own arrays (the ``env`` field of its :class:`SlotArrays`).
+
+    The baseline controller ``base_ctrl`` (2, CTRL_N) runs from ``init_state`` (B, STATE_N), each slot's
+    state right after loading, in ``base_state`` into ``base_met`` (B, 2, N_METRICS) and ``base_J`` (B,)
+    where ``need_base`` (B,) says so; ``J`` (B,) is the cost of the slot's own episode.
+    """
+
+    need_base: np.ndarray
+    base_ctrl: np.ndarray
+    init_state: np.ndarray
+    base_state: np.ndarray
+    base_met: np.ndarray
+    base_J: np.ndarray
+    J: np.ndarray
+
+
+@structref.register
+class SlotArraysType(types.StructRef):
+    """numba type of :class:`SlotArrays` (its fields' types, literals widened)."""
+
+    def preprocess_fields(self, fields: tuple[tuple[str, types.Type], ...]) -> tuple[tuple[str, types.Type], ...]:
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class SlotArrays(structref.StructRefProxy):
+    """Every array of a core's B slots, as the one argument of its jitted step (built once per core).
+
+    ``batch`` is the :class:`~scara_gym.kernel.EpisodeBatch`'s :class:`~scara_gym.kernel.BatchArrays`;
+    ``skip`` (B,) slots that run no ticks (an infeasible action under termination handling); ``amap`` and
+    ``nominal`` the action layout (see :func:`scara_gym.envs.spaces.scale_into`); ``par`` = [ratio,
+    tv_weight, failure_penalty]; ``ctrls`` (B, 2, CTRL_N) the laws run; ``stab_term`` (B,) the stability
+    reward term; ``terms`` (B, n_terms) the reward terms written; ``reward`` (B,); ``diverged`` (B,) bool;
+    ``env`` the env's own arrays (:class:`ScheduledArrays` or :class:`OneShotArrays`). A numba structref
+    rather than a tuple: it crosses into numba as one pointer (a tuple of 20 arrays costs microseconds of
+    argument typing per call, more than a decision interval's ticks). Python code keeps its own references
+    to the same arrays and never reads them through this proxy.
+    """
+
+    __slots__ = ()
+
+
+SLOT_FIELDS = ("batch", "skip", "amap", "nominal", "par", "ctrls", "stab_term", "terms", "reward", "diverged", "env")
+structref.define_proxy(SlotArrays, SlotArraysType, SLOT_FIELDS)
+
+
 @nb.njit(cache=True)
-def _observe(b: int, state: np.ndarray, ref: np.ndarray, mask: np.ndarray, T: np.ndarray, v_sat: np.ndarray,
-             n_ticks: np.ndarray, move_end: np.ndarray, obs: np.ndarray) -> None:
+def slot_arrays(batch: BatchArrays, skip: np.ndarray, amap: np.ndarray, nominal: np.ndarray, par: np.ndarray,
+                ctrls: np.ndarray, stab_term: np.ndarray, terms: np.ndarray, reward: np.ndarray,
+                diverged: np.ndarray, env: ScheduledArrays | OneShotArrays) -> SlotArrays:
+    """A :class:`SlotArrays` of these arrays (built in jitted, cached code: the proxy's own constructor
+    compiles afresh in every process)."""
+    return SlotArrays(batch, skip, amap, nominal, par, ctrls, stab_term, terms, reward, diverged, env)
+
+
+@nb.njit(cache=True)
+def _observe(b: int, tasks: CompiledScenarios, state: np.ndarray, move_end: np.ndarray, obs: np.ndarray) -> None:
     st = state[b]
     n = int(st[S_TICK])
+    ref = tasks.ref
     last = ref.shape[1] - 1
     i = min(n, last)
     ip = min(max(n - 1, 0), last)
+    T, v_sat = tasks.T[b], tasks.v_sat[b]
     k = 0
     for j in range(2):
-        if not mask[b, j]:
+        if not tasks.mask[b, j]:
             continue
         r = ref[b, i, j]
         q = st[j] / DEG
         dq = st[2 + j] / DEG
-        dr = (ref[b, i, j] - ref[b, ip, j]) / T[b] if n > 0 else 0.0
+        dr = (ref[b, i, j] - ref[b, ip, j]) / T if n > 0 else 0.0
         obs[b, k] = _clean(r / ANGLE_SCALE)
         obs[b, k + 1] = _clean(q / ANGLE_SCALE)
         obs[b, k + 2] = _clean((r - q) / ERROR_SCALE)
         obs[b, k + 3] = _clean((dr - dq) / RATE_SCALE)
         obs[b, k + 4] = _clean(dq / RATE_SCALE)
-        obs[b, k + 5] = _clean(st[S_VP + j] / v_sat[b])
-        obs[b, k + 6] = _clean(st[S_UI + j] / v_sat[b])
+        obs[b, k + 5] = _clean(st[S_VP + j] / v_sat)
+        obs[b, k + 6] = _clean(st[S_UI + j] / v_sat)
         k += 7
-    obs[b, k] = n / n_ticks[b]
-    obs[b, k + 1] = min(n * T[b] / move_end[b], 1.0) if move_end[b] > 0.0 else 1.0
+    obs[b, k] = n / tasks.n_ticks[b]
+    obs[b, k + 1] = min(n * T / move_end[b], 1.0) if move_end[b] > 0.0 else 1.0
 
 
 @nb.njit(cache=True)
-def observe_all(state: np.ndarray, ref: np.ndarray, mask: np.ndarray, T: np.ndarray, v_sat: np.ndarray,
-                n_ticks: np.ndarray, move_end: np.ndarray, obs: np.ndarray, which: np.ndarray) -> None:
-    """Scheduled-env observation rows of the slots in ``which`` (bool mask) into ``obs`` (B, D) float32."""
-    for b in range(state.shape[0]):
+def observe_all(a: SlotArrays, which: np.ndarray) -> None:
+    """Scheduled-env observation rows of the slots in ``which`` (bool mask) into ``a.env.obs`` (B, D) float32."""
+    for b in range(which.shape[0]):
         if which[b]:
-            _observe(b, state, ref, mask, T, v_sat, n_ticks, move_end, obs)
+            _observe(b, a.batch.tasks, a.batch.state, a.env.move_end, a.env.obs)
+
+
+# Each step below exists twice, a serial and a prange dispatcher around one jitted slot body: numba fixes
+# ``parallel`` when it decorates, and a single env's slot (a few microseconds of ticks) costs less than
+# the thread launch that a vector env's many slots repay. The twins are written out rather than built
+# from one py_func because numba's cache keys an entry by the function's bytecode, not by its flags: two
+# dispatchers of one py_func would share (and overwrite) one cache entry.
 
 
 @nb.njit(cache=True)
-def _scheduled_slot(b: int, act: np.ndarray, active: np.ndarray,
-        skip: np.ndarray, amap: np.ndarray, nominal: np.ndarray,
-                   par: np.ndarray, ctrls: np.ndarray, k_ticks: int, state: np.ndarray, ref: np.ndarray,
-                   arm: np.ndarray, plant: np.ndarray, mask: np.ndarray, noise: np.ndarray, dist: np.ndarray,
-                   counts: np.ndarray, T: np.ndarray, substeps: np.ndarray, v_sat: np.ndarray, met: np.ndarray,
-                   record: bool, rec: np.ndarray, n_ticks: np.ndarray, move_end: np.ndarray, n_steps: int,
-                   steps: np.ndarray, stab_term: np.ndarray, obs: np.ndarray, terms: np.ndarray,
-                   reward: np.ndarray, diverged: np.ndarray) -> None:
-    """One decision interval of slot b (see :func:`scheduled_step`)."""
-
-    ratio, tv_weight, fail_penalty = par[0], par[1], par[2]
-    steps_left = n_steps - 1 - steps[b]  # decision intervals after this one
-    ctrl = ctrls[b]
-    scale_into(ctrl, act[b], amap, nominal, ratio)
-    mb = met[b]
-    st = state[b]
+def _scheduled_slot(a: SlotArrays, b: int, act: np.ndarray) -> None:
+    """One decision interval of slot b: scale the action, run k_ticks, reward, count the step, observe."""
+    bt, env = a.batch, a.env
+    ratio, tv_weight, fail_penalty = a.par[0], a.par[1], a.par[2]
+    steps_left = env.n_steps - 1 - env.steps[b]  # decision intervals after this one
+    ctrl = a.ctrls[b]
+    scale_into(ctrl, act[b], a.amap, a.nominal, ratio)
+    mb = bt.met[b]
+    st = bt.state[b]
     iae = 0.0
     tv = 0.0
-    if not skip[b]:
+    if not a.skip[b]:
         before_iae = mb[0, M_IAE] + mb[1, M_IAE]
         before_tv = mb[0, M_TV] + mb[1, M_TV]
-        n_end = min(int(st[S_TICK]) + k_ticks, n_ticks[b])
-        advance(st, n_end, ctrl, ref[b], arm[b], plant[b], mask[b], noise[b], dist[b], counts[b], T[b],
-                substeps[b], v_sat[b], mb, record, rec[b])
+        n_end = min(int(st[S_TICK]) + env.k_ticks, bt.tasks.n_ticks[b])
+        advance(bt.tasks, b, st, mb, bt.record, bt.rec[b], ctrl, n_end)
         iae = (mb[0, M_IAE] + mb[1, M_IAE]) - before_iae
         tv = (mb[0, M_TV] + mb[1, M_TV]) - before_tv
     div = st[S_DIV] >= 0.0
-    diverged[b] = div
+    a.diverged[b] = div
+    terms = a.terms
     terms[b, 0] = -iae
     terms[b, 1] = -tv_weight * tv
-    terms[b, 2] = stab_term[b]
+    terms[b, 2] = a.stab_term[b]
     terms[b, 3] = -fail_penalty * (steps_left + 1) if div else 0.0
     r = 0.0
     for k in range(4):
         r += terms[b, k]
-    reward[b] = r
-    steps[b] += 1
-    _observe(b, state, ref, mask, T, v_sat, n_ticks, move_end, obs)
+    a.reward[b] = r
+    env.steps[b] += 1
+    _observe(b, bt.tasks, bt.state, env.move_end, env.obs)
 
 
 @nb.njit(cache=True)
-def scheduled_step(act: np.ndarray, active: np.ndarray, skip: np.ndarray, amap: np.ndarray, nominal: np.ndarray,
-                   par: np.ndarray, ctrls: np.ndarray, k_ticks: int, state: np.ndarray, ref: np.ndarray,
-                   arm: np.ndarray, plant: np.ndarray, mask: np.ndarray, noise: np.ndarray, dist: np.ndarray,
-                   counts: np.ndarray, T: np.ndarray, substeps: np.ndarray, v_sat: np.ndarray, met: np.ndarray,
-                   record: bool, rec: np.ndarray, n_ticks: np.ndarray, move_end: np.ndarray, n_steps: int,
-                   steps: np.ndarray, stab_term: np.ndarray, obs: np.ndarray, terms: np.ndarray,
-                   reward: np.ndarray, diverged: np.ndarray) -> None:
+def scheduled_step(a: SlotArrays, act: np.ndarray, active: np.ndarray) -> None:
     """One decision interval of every active slot: scale, run k_ticks, observe, reward, count the step.
 
-    ``par`` = [ratio, tv_weight, failure_penalty]; ``skip`` slots run no ticks (an infeasible action under
-    termination handling); ``steps`` counts the decision intervals done of ``n_steps`` (divergence charge).
-    Slots run serially here (a single env: no thread launch); :func:`scheduled_step_parallel` spreads them
-    over the cores for a vector env.
+    ``act`` (B, A) the actions; slots with ``a.skip`` run no ticks (an infeasible action under termination
+    handling); ``a.env.steps`` counts the decision intervals done of ``n_steps`` (divergence charge). Serial
+    (a single env); :func:`scheduled_step_parallel` spreads the slots over the cores.
     """
-    for b in range(act.shape[0]):
+    for b in range(active.shape[0]):
         if active[b]:
-            _scheduled_slot(b, act, active, skip, amap, nominal, par, ctrls, k_ticks, state, ref, arm, plant,
-                            mask, noise, dist, counts, T, substeps, v_sat, met, record, rec, n_ticks, move_end,
-                            n_steps, steps, stab_term, obs, terms, reward, diverged)
+            _scheduled_slot(a, b, act)
 
 
 @nb.njit(cache=True, parallel=True)
-def scheduled_step_parallel(act: np.ndarray, active: np.ndarray, skip: np.ndarray,
-        amap: np.ndarray, nominal: np.ndarray,
-                   par: np.ndarray, ctrls: np.ndarray, k_ticks: int, state: np.ndarray, ref: np.ndarray,
-                   arm: np.ndarray, plant: np.ndarray, mask: np.ndarray, noise: np.ndarray, dist: np.ndarray,
-                   counts: np.ndarray, T: np.ndarray, substeps: np.ndarray, v_sat: np.ndarray, met: np.ndarray,
-                   record: bool, rec: np.ndarray, n_ticks: np.ndarray, move_end: np.ndarray, n_steps: int,
-                   steps: np.ndarray, stab_term: np.ndarray, obs: np.ndarray, terms: np.ndarray,
-                   reward: np.ndarray, diverged: np.ndarray) -> None:
+def scheduled_step_parallel(a: SlotArrays, act: np.ndarray, active: np.ndarray) -> None:
     """:func:`scheduled_step` with the slots spread over all cores (for many slots: a vector env)."""
-    for b in nb.prange(act.shape[0]):
+    for b in nb.prange(active.shape[0]):
         if active[b]:
-            _scheduled_slot(b, act, active, skip, amap, nominal, par, ctrls, k_ticks, state, ref, arm, plant,
-                            mask, noise, dist, counts, T, substeps, v_sat, met, record, rec, n_ticks, move_end,
-                            n_steps, steps, stab_term, obs, terms, reward, diverged)
+            _scheduled_slot(a, b, act)
 
 
 @nb.njit(cache=True)
@@ -173,77 +229,59 @@ def _cost(met: np.ndarray, mask: np.ndarray, tv_weight: float) -> float:
 
 
 @nb.njit(cache=True)
-def _oneshot_slot(b: int, act: np.ndarray, skip: np.ndarray, amap: np.ndarray, nominal: np.ndarray,
-                  par: np.ndarray, ctrls: np.ndarray, state: np.ndarray, ref: np.ndarray, arm: np.ndarray,
-                  plant: np.ndarray, mask: np.ndarray, noise: np.ndarray, dist: np.ndarray, counts: np.ndarray,
-                  T: np.ndarray, substeps: np.ndarray, v_sat: np.ndarray, met: np.ndarray, record: bool,
-                  rec: np.ndarray, n_ticks: np.ndarray, need_base: np.ndarray, base_ctrl: np.ndarray,
-                  init_state: np.ndarray, base_state: np.ndarray, base_met: np.ndarray, base_J: np.ndarray,
-                  stab_term: np.ndarray, terms: np.ndarray, reward: np.ndarray, J: np.ndarray,
-                  diverged: np.ndarray) -> None:
-    ratio, tv_weight, fail_penalty = par[0], par[1], par[2]
-    scale_into(ctrls[b], act[b], amap, nominal, ratio)
-    if need_base[b]:
+def _oneshot_slot(a: SlotArrays, b: int, act: np.ndarray) -> None:
+    """The whole episode of slot b, and the baseline's first where ``need_base``; cost and reward."""
+    bt, env = a.batch, a.env
+    tasks = bt.tasks
+    ratio, tv_weight, fail_penalty = a.par[0], a.par[1], a.par[2]
+    scale_into(a.ctrls[b], act[b], a.amap, a.nominal, ratio)
+    n_ticks = tasks.n_ticks[b]
+    mask = tasks.mask[b]
+    if env.need_base[b]:
+        base_state, base_met = env.base_state, env.base_met
         for i in range(base_state.shape[1]):  # explicit loops: an array assignment compiles numba's
-            base_state[b, i] = init_state[b, i]  # shape-error formatting, seconds of compile time
+            base_state[b, i] = env.init_state[b, i]  # shape-error formatting, seconds of compile time
         for j in range(2):
             for k in range(base_met.shape[2]):
                 base_met[b, j, k] = 0.0
-        no_record = record and not record  # False typed bool: a literal False is another specialisation
-        advance(base_state[b], n_ticks[b], base_ctrl, ref[b], arm[b], plant[b], mask[b], noise[b], dist[b],
-                counts[b], T[b], substeps[b], v_sat[b], base_met[b], no_record, rec[b])
-        base_J[b] = _cost(base_met[b], mask[b], tv_weight)
-    if not skip[b]:
-        advance(state[b], n_ticks[b], ctrls[b], ref[b], arm[b], plant[b], mask[b], noise[b], dist[b], counts[b],
-                T[b], substeps[b], v_sat[b], met[b], record, rec[b])
-    div = state[b, S_DIV] >= 0.0
-    diverged[b] = div
-    cost = _cost(met[b], mask[b], tv_weight)
-    J[b] = cost
-    ok = not skip[b] and not div
-    terms[b, 0] = math.log(base_J[b] / max(cost, 1e-300)) if ok else 0.0
-    terms[b, 1] = stab_term[b]
+        no_record = bt.record and not bt.record  # False typed bool: a literal False is another specialisation
+        advance(tasks, b, base_state[b], base_met[b], no_record, bt.rec[b], env.base_ctrl, n_ticks)
+        env.base_J[b] = _cost(base_met[b], mask, tv_weight)
+    st = bt.state[b]
+    if not a.skip[b]:
+        advance(tasks, b, st, bt.met[b], bt.record, bt.rec[b], a.ctrls[b], n_ticks)
+    div = st[S_DIV] >= 0.0
+    a.diverged[b] = div
+    cost = _cost(bt.met[b], mask, tv_weight)
+    env.J[b] = cost
+    ok = not a.skip[b] and not div
+    terms = a.terms
+    terms[b, 0] = math.log(env.base_J[b] / max(cost, 1e-300)) if ok else 0.0
+    terms[b, 1] = a.stab_term[b]
     terms[b, 2] = -fail_penalty if div else 0.0
     r = 0.0
     for k in range(3):
         r += terms[b, k]
-    reward[b] = r
+    a.reward[b] = r
 
 
 @nb.njit(cache=True)
-def oneshot_step(act: np.ndarray, active: np.ndarray, skip: np.ndarray, amap: np.ndarray, nominal: np.ndarray,
-                 par: np.ndarray, ctrls: np.ndarray, state: np.ndarray, ref: np.ndarray, arm: np.ndarray,
-                 plant: np.ndarray, mask: np.ndarray, noise: np.ndarray, dist: np.ndarray, counts: np.ndarray,
-                 T: np.ndarray, substeps: np.ndarray, v_sat: np.ndarray, met: np.ndarray, record: bool,
-                 rec: np.ndarray, n_ticks: np.ndarray, need_base: np.ndarray, base_ctrl: np.ndarray,
-                 init_state: np.ndarray, base_state: np.ndarray, base_met: np.ndarray, base_J: np.ndarray,
-                 stab_term: np.ndarray, terms: np.ndarray, reward: np.ndarray, J: np.ndarray,
-                 diverged: np.ndarray) -> None:
+def oneshot_step(a: SlotArrays, act: np.ndarray, active: np.ndarray) -> None:
     """Whole episodes of every active slot, plus the baseline's where ``need_base`` (not cached).
 
     The baseline (``base_ctrl``) starts from ``init_state`` (the slot's state right after loading) and
     accumulates into ``base_met``/``base_J``; reward terms: log(J_base / J), the stability term, and
-    -failure_penalty on divergence (the log term is then 0).
+    -failure_penalty on divergence (the log term is then 0). Serial (a single env);
+    :func:`oneshot_step_parallel` spreads the slots over the cores.
     """
-    for b in range(act.shape[0]):
+    for b in range(active.shape[0]):
         if active[b]:
-            _oneshot_slot(b, act, skip, amap, nominal, par, ctrls, state, ref, arm, plant, mask, noise, dist, counts,
-                          T, substeps, v_sat, met, record, rec, n_ticks, need_base, base_ctrl, init_state, base_state,
-                          base_met, base_J, stab_term, terms, reward, J, diverged)
+            _oneshot_slot(a, b, act)
 
 
 @nb.njit(cache=True, parallel=True)
-def oneshot_step_parallel(act: np.ndarray, active: np.ndarray, skip: np.ndarray, amap: np.ndarray, nominal: np.ndarray,
-                 par: np.ndarray, ctrls: np.ndarray, state: np.ndarray, ref: np.ndarray, arm: np.ndarray,
-                 plant: np.ndarray, mask: np.ndarray, noise: np.ndarray, dist: np.ndarray, counts: np.ndarray,
-                 T: np.ndarray, substeps: np.ndarray, v_sat: np.ndarray, met: np.ndarray, record: bool,
-                 rec: np.ndarray, n_ticks: np.ndarray, need_base: np.ndarray, base_ctrl: np.ndarray,
-                 init_state: np.ndarray, base_state: np.ndarray, base_met: np.ndarray, base_J: np.ndarray,
-                 stab_term: np.ndarray, terms: np.ndarray, reward: np.ndarray, J: np.ndarray,
-                 diverged: np.ndarray) -> None:
+def oneshot_step_parallel(a: SlotArrays, act: np.ndarray, active: np.ndarray) -> None:
     """:func:`oneshot_step` with the slots spread over all cores (a vector env)."""
-    for b in nb.prange(act.shape[0]):
+    for b in nb.prange(active.shape[0]):
         if active[b]:
-            _oneshot_slot(b, act, skip, amap, nominal, par, ctrls, state, ref, arm, plant, mask, noise, dist, counts,
-                          T, substeps, v_sat, met, record, rec, n_ticks, need_base, base_ctrl, init_state, base_state,
-                          base_met, base_J, stab_term, terms, reward, J, diverged)
+            _oneshot_slot(a, b, act)

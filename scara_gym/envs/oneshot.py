@@ -65,6 +65,12 @@ class OneShotCore(CoreBase):
         self._no_steps_left = np.zeros(size, dtype=np.int64)
         self._const_idx = np.array([self.layout.packed_index(f) for f in self.layout.fields])
         self._cache: dict[Any, tuple[np.ndarray, float, bool]] = {}
+        self.bind_arrays()
+
+    def env_arrays(self) -> engine.OneShotArrays:
+        """The one-shot env's own arrays for its jitted step."""
+        return engine.OneShotArrays(self.need_base, self.base_ctrl, self.init_state, self.base_state, self.base_met,
+                                    self.base_J, self.J)
 
     def reset_slot(self, b: int, rng: np.random.Generator, options: dict[str, Any] | None,
                    observe: bool = True) -> dict[str, Any]:
@@ -88,13 +94,8 @@ class OneShotCore(CoreBase):
     def step(self, actions: np.ndarray, active: np.ndarray) -> None:
         """Run the whole episode of every active slot (actions validated, shape (B, A))."""
         run = self.apply_stability(actions, active, self._no_steps_left)
-        bt = self.batch
         step = engine.oneshot_step_parallel if self.size > 1 else engine.oneshot_step
-        step(
-            run, active, self.skip, self.amap, self.nominal, self.par, self.ctrls, bt.state, bt.ref, bt.arm,
-            bt.plant, bt.mask, bt.noise, bt.dist, bt.counts, bt.T, bt.substeps, bt.v_sat, bt.met, bt.record, bt.rec,
-            bt.n_ticks, self.need_base, self.base_ctrl, self.init_state, self.base_state, self.base_met, self.base_J,
-            self.stab_term, self.term_values, self.reward, self.J, self.diverged)
+        step(self.arrays, run, active)
         for b in np.flatnonzero(active & self.need_base):
             self.base_div[b] = self.base_state[b, S_DIV] >= 0.0
             if len(self._cache) >= CACHE_MAX:

@@ -52,11 +52,11 @@ class ScheduledCore(CoreBase):
         self.move_end = np.ones(size)
         self.steps = np.zeros(size, dtype=np.int64)
         self.steps_left = np.zeros(size, dtype=np.int64)
-        bt = self.batch  # its arrays are only ever written in place, so they can be bound once
-        self._static = (self.skip, self.amap, self.nominal, self.par, self.ctrls, self.k_ticks, bt.state, bt.ref,
-                        bt.arm, bt.plant, bt.mask, bt.noise, bt.dist, bt.counts, bt.T, bt.substeps, bt.v_sat, bt.met,
-                        bt.record, bt.rec, bt.n_ticks, self.move_end, self.n_steps, self.steps, self.stab_term,
-                        self.obs, self.term_values, self.reward, self.diverged)
+        self.bind_arrays()
+
+    def env_arrays(self) -> engine.ScheduledArrays:
+        """The scheduled env's own arrays for its jitted step."""
+        return engine.ScheduledArrays(self.k_ticks, self.n_steps, self.move_end, self.steps, self.obs)
 
     def reset_slot(self, b: int, rng: np.random.Generator, options: dict[str, Any] | None,
                    observe: bool = True) -> dict[str, Any]:
@@ -72,8 +72,7 @@ class ScheduledCore(CoreBase):
 
     def observe(self, which: np.ndarray) -> None:
         """Recompute the observation rows of the slots in ``which`` (bool mask)."""
-        bt = self.batch
-        engine.observe_all(bt.state, bt.ref, bt.mask, bt.T, bt.v_sat, bt.n_ticks, self.move_end, self.obs, which)
+        engine.observe_all(self.arrays, which)
 
     def step(self, actions: np.ndarray, active: np.ndarray) -> None:
         """Run one decision interval of the active slots (actions validated, shape (B, A))."""
@@ -82,7 +81,7 @@ class ScheduledCore(CoreBase):
             np.subtract(self.n_steps - 1, self.steps, out=self.steps_left)
             run = self.apply_stability(actions, active, self.steps_left)
         step = engine.scheduled_step_parallel if self.size > 1 else engine.scheduled_step
-        step(run, active, *self._static)
+        step(self.arrays, run, active)
 
     def terminated(self) -> np.ndarray:
         """(B,) bool: divergence, or an infeasible action under termination handling."""
