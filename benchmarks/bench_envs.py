@@ -10,34 +10,53 @@
 The candidates of each comparison are timed in alternating windows of about ``--seconds`` each,
 ``--repeats`` windows apiece, and the best window of each is kept, so that a busy machine (other
 processes, frequency changes) disturbs the ratios less. Run: ``python benchmarks/bench_envs.py``.
+``--peer DIR`` also runs the envs of another checkout (e.g. an export of main) in a subprocess, its windows
+alternating with this checkout's, and prints this checkout's rates over the peer's (same run).
 """
 
 from __future__ import annotations
 
 import argparse
+import json
+import os
+import subprocess
+import sys
 import time
 from collections.abc import Callable
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 
-import scara_gym  # noqa: F401  (registers the ids)
+import scara_gym  # registers the ids
 from scara_gym.envs import ONESHOT_ID, SCHEDULED_ID
 
 Runner = Callable[[], int]
+Window = Callable[[float], float]
+"""A timed window: runs for about the given seconds and returns the rate (steps/s)."""
 
 
-def compare(runners: dict[str, Runner], seconds: float, repeats: int) -> dict[str, float]:
-    """Best rate (steps/s) of each runner over alternating timed windows; each call returns its step count."""
-    for run in runners.values():
-        run()  # warm-up (JIT, caches)
-    best = dict.fromkeys(runners, 0.0)
+def window(run: Runner) -> Window:
+    """A timed window over a runner (each call of ``run`` returns its step count)."""
+
+    def timed(seconds: float) -> float:
+        t0 = time.perf_counter()
+        n = run()  # at least once
+        while (dt := time.perf_counter() - t0) < seconds:
+            n += run()
+        return n / dt
+
+    return timed
+
+
+def compare(windows: dict[str, Window], seconds: float, repeats: int) -> dict[str, float]:
+    """Best rate (steps/s) of each candidate over alternating timed windows (after a short warm-up each)."""
+    for timed in windows.values():
+        timed(0.0)  # warm-up (JIT, caches): one run
+    best = dict.fromkeys(windows, 0.0)
     for _ in range(repeats):
-        for name, run in runners.items():
-            n, t0 = 0, time.perf_counter()
-            while (dt := time.perf_counter() - t0) < seconds:
-                n += run()
-            best[name] = max(best[name], n / dt)
+        for name, timed in windows.items():
+            best[name] = max(best[name], timed(seconds))
     return best
 
 
@@ -76,32 +95,95 @@ def vector_env(env_id: str, num_envs: int, mode: str) -> Runner:
     return run
 
 
+def scara_runners(num_envs: int) -> dict[str, dict[str, Runner]]:
+    """The runners of this checkout's envs, by comparison group (what a peer checkout runs too)."""
+    return {
+        "single": {f"{SCHEDULED_ID} random actions": single_env(SCHEDULED_ID),
+                   f"{SCHEDULED_ID} thesis preset held": single_env(SCHEDULED_ID, zero=True),
+                   f"{ONESHOT_ID} (one episode per step)": single_env(ONESHOT_ID)},
+        "vector": {"native": vector_env(SCHEDULED_ID, num_envs, "vector_entry_point"),
+                   "sync": vector_env(SCHEDULED_ID, num_envs, "sync")},
+        "vector1": {"native": vector_env(ONESHOT_ID, num_envs, "vector_entry_point"),
+                    "sync": vector_env(ONESHOT_ID, num_envs, "sync")},
+    }
+
+
+def serve(num_envs: int) -> int:
+    """Peer mode: build :func:`scara_runners` and time windows on request ("group/name seconds" per line)."""
+    groups = scara_runners(num_envs)
+    windows = {f"{g}/{name}": window(run) for g, runs in groups.items() for name, run in runs.items()}
+    print(json.dumps({"scara_gym": scara_gym.__file__, "names": list(windows)}), flush=True)
+    for line in sys.stdin:
+        key, seconds = line.rsplit(" ", 1)
+        print(json.dumps(windows[key](float(seconds))), flush=True)
+    return 0
+
+
+class Peer:
+    """Another checkout's envs in a subprocess (``--serve`` with that checkout first on the path)."""
+
+    def __init__(self, root: Path, num_envs: int) -> None:
+        env = {**os.environ, "PYTHONPATH": os.pathsep.join([str(root), os.environ.get("PYTHONPATH", "")])}
+        self.proc = subprocess.Popen([sys.executable, __file__, "--serve", "--num-envs", str(num_envs)],
+                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True, env=env, cwd=root)
+        assert self.proc.stdin is not None and self.proc.stdout is not None
+        self._in, self._out = self.proc.stdin, self.proc.stdout
+        hello = json.loads(self._out.readline())
+        self.location, self.names = hello["scara_gym"], set(hello["names"])
+        if not Path(self.location).resolve().is_relative_to(root.resolve()):
+            raise SystemExit(f"--peer {root}: its subprocess imported scara_gym from {self.location}")
+
+    def window(self, key: str) -> Window:
+        def timed(seconds: float) -> float:
+            self._in.write(f"{key} {seconds}\n")
+            self._in.flush()
+            return float(json.loads(self._out.readline()))
+
+        return timed
+
+    def close(self) -> None:
+        self._in.close()
+        self.proc.wait()
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=1.0, help="length of one timed window [s]")
     parser.add_argument("--repeats", type=int, default=4, help="timed windows per candidate (best is kept)")
     parser.add_argument("--num-envs", type=int, default=64, help="sub-envs of the vector comparison")
+    parser.add_argument("--peer", type=Path, default=None,
+                        help="another checkout (its root folder): its envs run in a subprocess, timed in windows "
+                             "alternating with this checkout's, and the rates are compared")
+    parser.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args(argv)
     s, r, n = args.seconds, args.repeats, args.num_envs
+    if args.serve:
+        return serve(n)
+    peer = Peer(args.peer, n) if args.peer is not None else None
 
-    singles: dict[str, Runner] = {f"{SCHEDULED_ID} random actions": single_env(SCHEDULED_ID),
-                                  f"{SCHEDULED_ID} thesis preset held": single_env(SCHEDULED_ID, zero=True)}
+    groups = scara_runners(n)
     for ref_id in ("Reacher-v5", "Acrobot-v1"):
         try:
-            singles[ref_id] = single_env(ref_id)
+            groups["single"][ref_id] = single_env(ref_id)
         except (ImportError, gym.error.DependencyNotInstalled) as exc:
             print(f"{ref_id}: not available here ({exc})")
-    singles[f"{ONESHOT_ID} (one episode per step)"] = single_env(ONESHOT_ID)
-    rates = compare(singles, s, r)
-    vec = compare({"native": vector_env(SCHEDULED_ID, n, "vector_entry_point"),
-                   "sync": vector_env(SCHEDULED_ID, n, "sync")}, s, r)
-    vec1 = compare({"native": vector_env(ONESHOT_ID, n, "vector_entry_point"),
-                    "sync": vector_env(ONESHOT_ID, n, "sync")}, s, r)
+    results = {}
+    for g, runs in groups.items():
+        windows = {name: window(run) for name, run in runs.items()}
+        if peer is not None:
+            for name in list(runs):
+                if f"{g}/{name}" in peer.names:
+                    windows[f"{name} [peer]"] = peer.window(f"{g}/{name}")
+        results[g] = compare(windows, s, r)
+    if peer is not None:
+        peer.close()
+    rates, vec, vec1 = results["single"], results["vector"], results["vector1"]
     rows = [(f"{name} (gym.make)", rate) for name, rate in rates.items()]
-    rows += [(f"{SCHEDULED_ID} native vector env, {n} envs (sub-env steps)", vec["native"]),
-             (f"{SCHEDULED_ID} SyncVectorEnv, {n} envs (sub-env steps)", vec["sync"]),
-             (f"{ONESHOT_ID} native vector env, {n} envs (sub-env steps)", vec1["native"]),
-             (f"{ONESHOT_ID} SyncVectorEnv, {n} envs (sub-env steps)", vec1["sync"])]
+    for tag in ("", " [peer]") if peer is not None else ("",):
+        rows += [(f"{SCHEDULED_ID} native vector env, {n} envs (sub-env steps){tag}", vec[f"native{tag}"]),
+                 (f"{SCHEDULED_ID} SyncVectorEnv, {n} envs (sub-env steps){tag}", vec[f"sync{tag}"]),
+                 (f"{ONESHOT_ID} native vector env, {n} envs (sub-env steps){tag}", vec1[f"native{tag}"]),
+                 (f"{ONESHOT_ID} SyncVectorEnv, {n} envs (sub-env steps){tag}", vec1[f"sync{tag}"])]
     width = max(len(name) for name, _ in rows)
     print(f"{'':{width}}     steps/s")
     for name, rate in rows:
@@ -114,6 +196,12 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{ONESHOT_ID}: {rates[f'{ONESHOT_ID} (one episode per step)']:,.0f} steps/s (target >= 2,000)")
     print(f"native / SyncVectorEnv at {n} envs: {SCHEDULED_ID} {vec['native'] / vec['sync']:.1f}x (target >= 5x), "
           f"{ONESHOT_ID} {vec1['native'] / vec1['sync']:.1f}x")
+    if peer is not None:
+        print(f"\nthis checkout / peer ({peer.location}), same run (target: >= 0.95x):")
+        for g, res in results.items():
+            for name in res:
+                if f"{name} [peer]" in res:
+                    print(f"  {g + '/' + name:{width}}  {res[name] / res[f'{name} [peer]']:.3f}x")
     return 0
 
 

@@ -80,6 +80,9 @@ class Disturbance:
 class Scenario:
     """One closed-loop task: which joints, plant, arm (with payload), reference, horizon and imperfections.
 
+    The payload [kg] is given once: either as ``payload`` or on the arm (``arm=THESIS_ARM.with_payload(m)``);
+    ``payload=0`` (the default) takes the arm's, and two different non-zero values are refused. After
+    construction ``payload`` is the payload simulated.
     ``reference`` is one trajectory for both joints or a pair (joint 1, joint 2); ``noise_std_deg`` is the
     standard deviation of additive measurement noise [deg] drawn from ``seed``; ``quantise`` applies the
     encoders' resolution; ``q0_deg`` is the initial angle [deg] (controller memory starts at e(-1) =
@@ -107,6 +110,11 @@ class Scenario:
             raise ParameterError(f"joints must be one of 1, 2, both; got {self.joints!r}")
         plant_code(self.plant)
         check_nonnegative("payload", self.payload)
+        if self.payload and self.arm.payload and self.payload != self.arm.payload:
+            raise ParameterError(f"payload is given twice, as payload={self.payload:g} kg and on the arm "
+                                 f"(arm.payload={self.arm.payload:g} kg): give it once")
+        if not self.payload:
+            object.__setattr__(self, "payload", float(self.arm.payload))
         check_positive("horizon", self.horizon)
         check_positive("T", self.T)
         if not (isinstance(self.substeps, int | np.integer) and self.substeps >= 1):
@@ -132,7 +140,7 @@ class Scenario:
         return ref if isinstance(ref, tuple) else (ref, ref)
 
     def arm_params(self) -> ArmParams:
-        """The arm with this scenario's payload."""
+        """The arm with this scenario's payload (the one given, on the arm or as ``payload``)."""
         return self.arm.with_payload(self.payload)
 
     def label(self) -> str:

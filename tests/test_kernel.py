@@ -15,6 +15,7 @@ from scara_gym.controllers import JointController, pack_controllers
 from scara_gym.errors import ParameterError
 from scara_gym.kernel import Disturbance, EpisodeBatch, Scenario, evaluate, simulate
 from scara_gym.metrics import CANONICAL_METRICS, KERNEL_METRICS, joint_metrics
+from scara_gym.params import THESIS_ARM
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD
 
 from .conftest import DATA, SHARED_BENCH
@@ -58,7 +59,7 @@ def test_substeps_do_not_change_the_thesis_results_beyond_the_tolerance() -> Non
 def test_kernel_equals_the_reference_step_loop(laws) -> None:
     """The kernel's wiring (measure, control, hold, step) against JointController driving rk4_step by hand."""
     from scara_gym.dynamics import PLANT_NONLINEAR, rk4_step
-    from scara_gym.params import DEG, THESIS_ARM
+    from scara_gym.params import DEG
 
     scenario = Scenario(payload=0.8, horizon=0.5)
     res = simulate(laws, scenario)
@@ -182,6 +183,18 @@ def test_linear_and_decoupled_plants_run_and_differ() -> None:
 def test_bad_scenarios_raise_naming_the_parameter(kwargs: dict, name: str) -> None:
     with pytest.raises(ParameterError, match=name):
         Scenario(**kwargs)
+
+
+def test_payload_on_the_arm_or_on_the_scenario_is_one_task() -> None:
+    on_scenario = Scenario(joints="both", payload=0.8)
+    on_arm = Scenario(joints="both", arm=THESIS_ARM.with_payload(0.8))
+    assert on_arm.payload == 0.8 and on_scenario.arm_params() == on_arm.arm_params()
+    a, b = simulate(THESIS_FUZZY, on_scenario), simulate(THESIS_FUZZY, on_arm)
+    assert a.metrics == b.metrics
+    assert a.metrics["joint1"]["iae_deg_s"] == pytest.approx(11.14033, abs=5e-6)  # SPEC: fuzzy, both, 0.8 kg
+    assert Scenario(payload=0.8, arm=THESIS_ARM.with_payload(0.8)).payload == 0.8  # the same value twice is fine
+    with pytest.raises(ParameterError, match="payload is given twice"):
+        Scenario(payload=0.5, arm=THESIS_ARM.with_payload(0.8))
 
 
 def test_thesis_claims_hold() -> None:
