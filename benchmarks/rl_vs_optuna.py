@@ -34,6 +34,7 @@ import numpy as np
 import optuna
 
 from scara_gym.tuning import rl
+from scara_gym.tuning.rl.vec_env import tuplify
 from scara_gym.tuning.space import SearchSpace
 from scara_gym.tuning.study import make_sampler
 
@@ -50,7 +51,7 @@ def run_optuna(budget: int, k: int, seed: int, env_kwargs: dict, heldout_env: gy
                curve_points: int) -> dict:
     """TPE over the constants, each trial scored on the same k training tasks; best-so-far curve on held-out."""
     space = SearchSpace(ratio=float(env_kwargs["ratio"]))
-    venv = gym.make_vec(ENV_ID, num_envs=k, vectorization_mode="vector_entry_point", **rl._tuplify(env_kwargs))
+    venv = gym.make_vec(ENV_ID, num_envs=k, vectorization_mode="vector_entry_point", **tuplify(env_kwargs))
     layout = venv.unwrapped.core.layout
     n_trials = budget // k
     with warnings.catch_warnings():

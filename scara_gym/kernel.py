@@ -362,10 +362,13 @@ def simulate(laws: tuple[JointLaw, JointLaw] | np.ndarray, scenario: Scenario = 
     rec = np.full((N, 12), np.nan)
     advance(st, N, ctrl, cs.ref[0], cs.arm[0], int(cs.plant[0]), cs.mask[0], cs.noise[0], cs.dist[0],
             cs.counts[0], float(cs.T[0]), int(cs.substeps[0]), float(cs.v_sat[0]), met, True, rec)
-    div = int(st[S_DIV])
-    t = np.arange(N) * scenario.T
+    return _result(scenario, cs.ref[0, :N].copy(), rec, met, int(st[S_DIV]))
+
+
+def _result(scenario: Scenario, ref: np.ndarray, rec: np.ndarray, met: np.ndarray, div: int) -> SimulationResult:
+    """The SimulationResult of one recorded episode: ref (N, 2), the rows of :func:`advance` (N, 12), metrics."""
     return SimulationResult(
-        scenario=scenario, t=t, ref=cs.ref[0, :N].copy(), q=rec[:, 2:4], dq=rec[:, 4:6], v=rec[:, 6:8],
+        scenario=scenario, t=np.arange(len(ref)) * scenario.T, ref=ref, q=rec[:, 2:4], dq=rec[:, 4:6], v=rec[:, 6:8],
         u_I=rec[:, 8:10], u_PD=rec[:, 10:12], metrics=_metric_dict(met, scenario.controlled),
         diverged=div >= 0, diverged_at=(div * scenario.T) if div >= 0 else None)
 
@@ -508,6 +511,14 @@ class EpisodeBatch:
         for k in (M_MAXE, M_MAXV, M_FINAL):
             slice_met[..., k] = self.met[..., k]
         return slice_met
+
+    def result(self, b: int, scenario: Scenario) -> SimulationResult:
+        """Slot b's episode so far as a SimulationResult (needs ``record``); ``scenario`` is the one loaded in b."""
+        if not self.record:
+            raise ParameterError("EpisodeBatch.result needs an EpisodeBatch built with record=True")
+        n = int(self.n_ticks[b])
+        return _result(scenario, self.ref[b, :n].copy(), self.rec[b, :n].copy(), self.met[b],
+                       int(self.state[b, S_DIV]))
 
 
 __all__ = [

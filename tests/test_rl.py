@@ -265,7 +265,7 @@ def _alive(pid: int) -> bool:
 
 
 def test_env_error_in_a_worker_surfaces_as_the_original_exception() -> None:
-    make = rl._env_factory(TUNE, rl.resolved_env_kwargs(TUNE, {}))
+    make = rl.EnvFactory(TUNE, rl.resolved_env_kwargs(TUNE, {}))
     local = make()
     local.reset(seed=0)
     bad = np.full(12, np.nan, dtype=np.float32)
@@ -280,7 +280,7 @@ def test_env_error_in_a_worker_surfaces_as_the_original_exception() -> None:
     with pytest.raises(ParameterError) as got:
         venv.step(np.stack([np.zeros(12, np.float32), bad]))
     assert str(got.value) == str(want.value) and "finite" in str(got.value)
-    assert isinstance(got.value.__cause__, rl._RemoteTraceback)
+    assert isinstance(got.value.__cause__, rl.RemoteTraceback)
     assert "Traceback" in str(got.value.__cause__) and "validate" in str(got.value.__cause__)
     assert venv.closed
     assert not any(_alive(p) for p in pids), "orphan worker processes"
@@ -291,7 +291,7 @@ def test_env_construction_error_in_a_worker_and_no_orphans() -> None:
 
     before = {p.pid for p in mp.active_children()}
     with pytest.raises(ParameterError, match="payload"):
-        rl.WorkerVecEnv([rl._env_factory(TUNE, {"payload": -1.0})] * 2)
+        rl.WorkerVecEnv([rl.EnvFactory(TUNE, {"payload": -1.0})] * 2)
     assert {p.pid for p in mp.active_children()} - before == set()  # every worker was joined
 
 

@@ -202,19 +202,28 @@ class Objective:
             raise ParameterError("score needs at least one constant set")
         ctrls = np.stack([pack_controllers(tuple(p)) for p in laws])  # type: ignore[arg-type]
         res = evaluate(ctrls, self.scenarios, compiled=self.compiled)
-        k = COSTS[self.config.cost]
-        m = self.mask[None]
-        n_joints = self.mask.sum(axis=1)[None]
-        st = np.where(m, res.metrics[..., k] / self.base_cost[None], 0.0).sum(axis=2) / n_joints
-        ss = np.where(m, res.metrics[..., M_TV] / self.base_tv[None], 0.0).sum(axis=2) / n_joints
-        tracking, smoothness = st @ self.weights, ss @ self.weights
         cons = [constraint_values(p, self.config.constraint) for p in laws]
         C = max((len(c) for c in cons), default=0)
         constraints = np.array([list(c) + [0.0] * (C - len(c)) for c in cons], dtype=float).reshape(len(laws), C)
+        return self.score_metrics(res.metrics, res.diverged, constraints)
+
+    def score_metrics(self, metrics: np.ndarray, diverged: np.ndarray, constraints: np.ndarray) -> Scores:
+        """Score M episodes sets already run: kernel ``metrics`` (M, S, 2, N_METRICS) on this objective's
+        scenarios, ``diverged`` (M, S) and the stability ``constraints`` values (M, C; C = 0 for none).
+
+        :meth:`score` runs constant sets through the kernel and lands here; a controller that is not a
+        constant set (e.g. an RL gain schedule) is scored the same way from its own episodes.
+        """
+        k = COSTS[self.config.cost]
+        m = self.mask[None]
+        n_joints = self.mask.sum(axis=1)[None]
+        st = np.where(m, metrics[..., k] / self.base_cost[None], 0.0).sum(axis=2) / n_joints
+        ss = np.where(m, metrics[..., M_TV] / self.base_tv[None], 0.0).sum(axis=2) / n_joints
+        tracking, smoothness = st @ self.weights, ss @ self.weights
         feasible = (constraints <= 0.0).all(axis=1)
         raw = (tracking + self.config.tv_weight * smoothness)[:, None] if self.config.kind == "weighted" \
             else np.column_stack([tracking, smoothness])
-        div = res.diverged
+        div = np.asarray(diverged, dtype=bool)
         values = np.where(div.any(axis=1)[:, None], 2.0 * self.bounds[None],
                           np.where(feasible[:, None], raw, self.bounds[None] + raw))
         if not np.isfinite(values).all():

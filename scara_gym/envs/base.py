@@ -205,6 +205,14 @@ class SingleEnv(gym.Env[np.ndarray, np.ndarray]):
         self._viewer.show(frame)
         return None
 
+    def current_scenario(self) -> Scenario | None:
+        """The kernel scenario of the current episode (None before the first reset), e.g. to replay or score it."""
+        return self._core.scenarios[0]
+
+    def applied_controllers(self) -> np.ndarray:
+        """A copy of the packed (2, CTRL_N) controller array the last step ran (the nominal set before a step)."""
+        return self._core.ctrls[0].copy()
+
     def close(self) -> None:
         if self._viewer is not None:
             self._viewer.close()

@@ -14,18 +14,22 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
-import os
 import signal
 import sys
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+from scara_gym.tuning import rl
 from scara_gym.tuning.cli import ArgumentParser, UsageError
+from scara_gym.tuning.rl import defaults as d
 
 _TRAIN_OPTIONS = ("algo", "env", "n_envs", "seed", "out", "env_kwargs", "hyperparams", "eval_freq", "eval_episodes",
                   "checkpoint_freq", "vec_env")
 """Options that define a run; with --resume they come from the stored config (only --timesteps may change)."""
+_BUDGET, _N_ENVS = d.training_budget(d.DEFAULT_ALGO, d.DEFAULT_ENV)
+_ZOO = f"tuning/rl/hyperparams/<algo>.yml; {d.DEFAULT_ALGO} on {d.DEFAULT_ENV}:"
+"""Where the budget defaults live (for the help texts)."""
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -36,26 +40,27 @@ def register(sub: argparse._SubParsersAction) -> None:
 
     t = rl_sub.add_parser("train", help="train an agent (PPO, SAC or TD3) on a project env",
                           description="Train an SB3 agent; --resume DIR continues a run exactly.")
-    t.add_argument("--algo", choices=("ppo", "sac", "td3"), help="algorithm (default ppo)")
+    t.add_argument("--algo", choices=d.ALGOS, help=f"algorithm (default {d.DEFAULT_ALGO})")
     t.add_argument("--env", metavar="ID", help="ScaraFuzzyIPDTune-v0 (default: one-shot gain proposal) or "
                    "ScaraFuzzyIPD-v0 (gain scheduling); any registered Gymnasium id is accepted")
     t.add_argument("--timesteps", type=int, metavar="N", help="env steps over all envs (one-shot env: simulated "
-                   "episodes); default 20000; with --resume, the new total")
-    t.add_argument("--n-envs", type=int, metavar="N", help=f"parallel envs (default {os.cpu_count() or 1}, the cores)")
-    t.add_argument("--seed", type=int, metavar="S", help="seed of everything (default 0)")
+                   f"episodes); default: n_timesteps of {_ZOO} {_BUDGET}); with --resume, the new total")
+    t.add_argument("--n-envs", type=int, metavar="N", help=f"parallel envs (default: n_envs of {_ZOO} {_N_ENVS})")
+    t.add_argument("--seed", type=int, metavar="S", help=f"seed of everything (default {d.DEFAULT_SEED})")
     t.add_argument("--out", type=Path, metavar="DIR", help="run folder (default runs/<algo>-<env>-s<seed>)")
     t.add_argument("--env-kwargs", metavar="JSON", help="env options as a JSON object, over the default task "
                    "randomisation, e.g. '{\"payload\": [0, 0.8], \"stability\": \"sound\"}'")
     t.add_argument("--hyperparams", metavar="JSON", help="hyperparameters as a JSON object over the defaults "
                    "(stored in hyperparams.json), e.g. '{\"learning_rate\": 1e-4}'")
     t.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR from its newest checkpoint")
-    t.add_argument("--eval-freq", type=int, metavar="N", help="evaluate every N steps (default timesteps/10; 0: only "
-                   "at the end)")
-    t.add_argument("--eval-episodes", type=int, metavar="N", help="tasks per evaluation (default 32)")
+    t.add_argument("--eval-freq", type=int, metavar="N", help=f"evaluate every N steps (default timesteps/"
+                   f"{d.EVAL_FREQ_FRACTION}; 0: only at the end)")
+    t.add_argument("--eval-episodes", type=int, metavar="N", help=f"tasks per evaluation (default "
+                   f"{d.DEFAULT_EVAL_EPISODES})")
     t.add_argument("--checkpoint-freq", type=int, metavar="N", help="checkpoint every N steps (default: the "
                    "evaluation frequency; a final checkpoint is always written)")
-    t.add_argument("--vec-env", choices=("subproc", "dummy"), help="subproc: one worker process per env "
-                   "(default); dummy: all envs in this process")
+    t.add_argument("--vec-env", choices=d.VEC_ENVS, help=f"subproc: one worker process per env, dummy: all "
+                   f"envs in this process (default {d.DEFAULT_VEC_ENV})")
     bar = t.add_mutually_exclusive_group()
     bar.add_argument("--progress", dest="progress", action="store_true", default=None,
                      help="show a progress bar (default when stderr is a terminal)")
@@ -66,19 +71,24 @@ def register(sub: argparse._SubParsersAction) -> None:
     h = rl_sub.add_parser("tune", help="tune an agent's hyperparameters with Optuna (RL-Zoo style)",
                           description="Optuna study over the hyperparameters: each trial trains an agent and "
                           "scores its final evaluation; storages and resume by name as in `scara tune`.")
-    h.add_argument("--algo", choices=("ppo", "sac", "td3"), default="ppo", help="algorithm (default ppo)")
-    h.add_argument("--env", metavar="ID", help="env id (default ScaraFuzzyIPDTune-v0)")
+    h.add_argument("--algo", choices=d.ALGOS, default=d.DEFAULT_ALGO, help=f"algorithm (default {d.DEFAULT_ALGO})")
+    h.add_argument("--env", metavar="ID", help=f"env id (default {d.DEFAULT_ENV})")
     h.add_argument("--env-kwargs", metavar="JSON", help="env options over the default task randomisation")
-    h.add_argument("--timesteps", type=int, default=4096, metavar="N", help="training steps per trial (default 4096)")
-    h.add_argument("--n-trials", type=int, default=20, metavar="N", help="trials of this run (default 20)")
-    h.add_argument("--n-envs", type=int, metavar="N", help=f"parallel envs (default {os.cpu_count() or 1})")
-    h.add_argument("--eval-episodes", type=int, default=64, metavar="N", help="eval tasks per trial (default 64)")
-    h.add_argument("--seed", type=int, default=0, metavar="S", help="seed of every trial's run and of the sampler")
+    h.add_argument("--timesteps", type=int, default=d.TUNE_TIMESTEPS, metavar="N",
+                   help=f"training steps per trial (default {d.TUNE_TIMESTEPS})")
+    h.add_argument("--n-trials", type=int, default=d.TUNE_N_TRIALS, metavar="N",
+                   help=f"trials of this run (default {d.TUNE_N_TRIALS})")
+    h.add_argument("--n-envs", type=int, metavar="N", help=f"parallel envs (default: n_envs of {_ZOO} {_N_ENVS})")
+    h.add_argument("--eval-episodes", type=int, default=d.TUNE_EVAL_EPISODES, metavar="N",
+                   help=f"eval tasks per trial (default {d.TUNE_EVAL_EPISODES})")
+    h.add_argument("--seed", type=int, default=d.DEFAULT_SEED, metavar="S",
+                   help="seed of every trial's run and of the sampler")
     h.add_argument("--sampler", choices=("tpe", "random"), default="tpe", help="Optuna sampler (default tpe)")
     h.add_argument("--storage", metavar="URL", help="Optuna storage (default sqlite:///scara_tune.db)")
     h.add_argument("--study-name", metavar="NAME", help="study to create or resume (default scara-rl-<algo>)")
     h.add_argument("--out", type=Path, metavar="DIR", help="trial runs folder (default runs/hp-<study-name>)")
-    h.add_argument("--vec-env", choices=("subproc", "dummy"), default="dummy", help="vector env (default dummy)")
+    h.add_argument("--vec-env", choices=d.VEC_ENVS, default=d.TUNE_VEC_ENV,
+                   help=f"vector env (default {d.TUNE_VEC_ENV})")
     h.add_argument("--no-progress", action="store_true", help="no progress bar")
     h.set_defaults(func=run_tune)
 
@@ -86,8 +96,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                           description="Evaluate a trained agent on the thesis scenarios and a held-out task set.")
     e.add_argument("--model", type=Path, required=True, metavar="DIR", help="run folder of `scara rl train` (or a "
                    "model/checkpoint folder)")
-    e.add_argument("--episodes", type=int, default=100, metavar="N", help="held-out randomised tasks (default 100)")
-    e.add_argument("--seed", type=int, metavar="S", help="seed of the held-out tasks (default 2000003)")
+    e.add_argument("--episodes", type=int, default=d.HELD_OUT_EPISODES, metavar="N",
+                   help=f"held-out randomised tasks (default {d.HELD_OUT_EPISODES})")
+    e.add_argument("--seed", type=int, default=d.HELD_OUT_SEED, metavar="S",
+                   help=f"seed of the held-out tasks (default {d.HELD_OUT_SEED})")
     e.add_argument("--storage", metavar="URL", help="Optuna storage of --study-name (default sqlite:///scara_tune.db)")
     e.add_argument("--study-name", metavar="NAME", help="add the best constants of this `scara tune` study")
     e.add_argument("--out", type=Path, metavar="DIR", help="output folder (default <model>/eval)")
@@ -132,8 +144,6 @@ def run_train(args: argparse.Namespace) -> int:
 
 
 def _train(args: argparse.Namespace) -> int:
-    from scara_gym.tuning import rl
-
     _nonneg("--timesteps", args.timesteps, 1)
     _nonneg("--n-envs", args.n_envs, 1)
     _nonneg("--seed", args.seed)
@@ -154,19 +164,14 @@ def _train(args: argparse.Namespace) -> int:
         except KeyboardInterrupt:
             return _interrupted(args.resume)
         return _report_train(result, args.json)
-    algo = args.algo or "ppo"
-    env_id = args.env or rl.DEFAULT_ENV
-    rl.check_env_id(env_id)
-    timesteps = args.timesteps if args.timesteps is not None else 20_000
-    n_envs = args.n_envs if args.n_envs is not None else (os.cpu_count() or 1)
-    seed = args.seed if args.seed is not None else 0
-    eval_freq = args.eval_freq if args.eval_freq is not None else max(n_envs, timesteps // 10 // n_envs * n_envs)
-    ckpt_freq = args.checkpoint_freq if args.checkpoint_freq is not None else eval_freq
-    config = rl.RunConfig(algo=algo, env_id=env_id, env_kwargs=env_kwargs, timesteps=timesteps, n_envs=n_envs,
-                          seed=seed, vec_env=args.vec_env or "subproc", eval_freq=eval_freq,
-                          eval_episodes=args.eval_episodes or 32, checkpoint_freq=ckpt_freq, hyperparams=hyperparams,
-                          progress_bar=progress)
-    out = args.out or Path("runs") / f"{algo}-{env_id.split('-')[0]}-s{seed}"
+    if args.env is not None:
+        rl.check_env_id(args.env)
+    given = {"algo": args.algo, "env_id": args.env, "timesteps": args.timesteps, "n_envs": args.n_envs,
+             "seed": args.seed, "vec_env": args.vec_env, "eval_freq": args.eval_freq,
+             "eval_episodes": args.eval_episodes, "checkpoint_freq": args.checkpoint_freq}
+    config = rl.RunConfig(**{k: v for k, v in given.items() if v is not None}, env_kwargs=env_kwargs,
+                          hyperparams=hyperparams, progress_bar=progress)  # what is not given: the defaults
+    out = args.out or Path("runs") / f"{config.algo}-{config.env_id.split('-')[0]}-s{config.seed}"
     try:
         result = rl.train(config, out, command=command)
     except KeyboardInterrupt:
@@ -175,8 +180,6 @@ def _train(args: argparse.Namespace) -> int:
 
 
 def _interrupted(run_dir: Path) -> int:
-    from scara_gym.tuning import rl
-
     ck = rl.latest_checkpoint(run_dir)
     where = f"newest checkpoint: {ck.name}" if ck is not None else "no checkpoint yet"
     sys.stderr.write(f"scara rl train: interrupted ({where}); continue with: scara rl train --resume {run_dir}\n")
@@ -203,18 +206,15 @@ def _report_train(result: Any, as_json: bool) -> int:
 def run_tune(args: argparse.Namespace) -> int:
     import optuna
 
-    from scara_gym.tuning import rl
-
     _nonneg("--timesteps", args.timesteps, 1)
     _nonneg("--n-trials", args.n_trials, 1)
     _nonneg("--n-envs", args.n_envs, 1)
     _nonneg("--eval-episodes", args.eval_episodes, 1)
     _nonneg("--seed", args.seed)
-    env_id = args.env or rl.DEFAULT_ENV
+    env_id = args.env or d.DEFAULT_ENV
     rl.check_env_id(env_id)
-    n_envs = args.n_envs or (os.cpu_count() or 1)
     base = rl.RunConfig(algo=args.algo, env_id=env_id, env_kwargs=_json_object("--env-kwargs", args.env_kwargs),
-                        timesteps=args.timesteps, n_envs=n_envs, seed=args.seed, vec_env=args.vec_env,
+                        timesteps=args.timesteps, n_envs=args.n_envs, seed=args.seed, vec_env=args.vec_env,
                         eval_freq=0, eval_episodes=args.eval_episodes)
     rl.make_env(env_id, base.env_kwargs).close()  # bad env options are a usage error before any study exists
     name = args.study_name or f"scara-rl-{args.algo}"
@@ -235,8 +235,6 @@ def run_tune(args: argparse.Namespace) -> int:
 
 
 def run_eval(args: argparse.Namespace) -> int:
-    from scara_gym.tuning import rl
-
     _nonneg("--episodes", args.episodes, 1)
     _nonneg("--seed", args.seed)
     if args.storage is not None and args.study_name is None:
@@ -256,7 +254,7 @@ def run_eval(args: argparse.Namespace) -> int:
         check_storage(spec, create=False)
         study = load_study(open_storage(spec, heartbeat_interval=None), args.study_name)
     ev = rl.evaluate_run(args.model, args.out, episodes=args.episodes,
-                         seed=args.seed if args.seed is not None else rl.HELD_OUT_SEED, study=study,
+                         seed=args.seed, study=study,
                          empirical=not args.no_empirical)
     print(ev.table)
     held = ev.report["heldout"]["summary"]

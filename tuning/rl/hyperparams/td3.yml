@@ -1,0 +1,29 @@
+# TD3 on scara-gym's envs, in RL Zoo's format (see ppo.yml): a short warm-up, one gradient step per env step,
+# Gaussian exploration noise of std 0.2 in action units.
+ScaraFuzzyIPDTune-v0: &oneshot
+  n_timesteps: 20000
+  n_envs: 2
+  policy: MlpPolicy
+  learning_rate: !!float 1e-3
+  buffer_size: 100000
+  learning_starts: 200
+  batch_size: 128
+  tau: 0.005
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 1
+  policy_delay: 2
+  target_policy_noise: 0.2
+  target_noise_clip: 0.5
+  noise_type: normal
+  noise_std: 0.2
+  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.ReLU)"
+  normalize: false
+
+# gain scheduler: a longer warm-up (episodes of 100 decisions), rewards normalised
+ScaraFuzzyIPD-v0:
+  <<: *oneshot
+  learning_starts: 1000
+  normalize: "dict(norm_obs=False, norm_reward=True)"
+
+default: *oneshot
