@@ -98,7 +98,7 @@ def _reference_value(laws: tuple, cost_index: int, tv_weight: float, names: tupl
 def test_objective_fixed_trial_equals_kernel_recomputation(cost: str, index: int) -> None:
     sp = SearchSpace(ratio=10.0)
     raw = {n: v * (1.3 if i % 2 else 0.8) for i, (n, v) in enumerate(sp.centre_raw().items())}
-    obj = Objective(sp, ObjectiveConfig(cost=cost, tv_weight=0.02, constraint="none"))
+    obj = Objective(sp, ObjectiveConfig(cost=cost, tv_weight=0.02, constraint="none", envelope=False))
     trial = optuna.trial.FixedTrial(raw)
     value = obj(trial)
     track, smooth = _reference_value(sp.to_params(raw), index, 0.02)
@@ -108,7 +108,7 @@ def test_objective_fixed_trial_equals_kernel_recomputation(cost: str, index: int
 
 
 def test_objective_reference_values_of_the_presets() -> None:
-    obj = Objective(SearchSpace(), ObjectiveConfig(constraint="none"))
+    obj = Objective(SearchSpace(), ObjectiveConfig(constraint="none", envelope=False))
     sc = obj.score([THESIS_IPD, THESIS_FUZZY])
     assert sc.tracking[0] == pytest.approx(1.0, abs=1e-12) and sc.smoothness[0] == pytest.approx(1.0, abs=1e-12)
     assert sc.values[0, 0] == pytest.approx(1.01, abs=1e-12)
@@ -120,7 +120,7 @@ def test_objective_reference_values_of_the_presets() -> None:
 
 def test_pareto_objective_weights_and_scenario_subset() -> None:
     names = ("both-0kg", "joint1-0.8kg")
-    cfg = ObjectiveConfig(scenarios=names, weights=(3.0, 1.0), kind="pareto", constraint="none")
+    cfg = ObjectiveConfig(scenarios=names, weights=(3.0, 1.0), kind="pareto", constraint="none", envelope=False)
     sp = SearchSpace()
     obj = Objective(sp, cfg)
     raw = {**sp.centre_raw(), "j1_H_PD": 150.0, "j2_L_y": 60.0}
@@ -138,14 +138,15 @@ def test_pareto_objective_weights_and_scenario_subset() -> None:
 
 def test_unstable_and_diverged_trials_get_finite_penalties() -> None:
     sp = SearchSpace(ratio=10.0)
-    obj = Objective(sp, ObjectiveConfig(constraint="thesis"))
+    cfg = ObjectiveConfig(constraint="thesis", envelope=False)
+    obj = Objective(sp, cfg, set_constraints=False)  # a sampler that ignores constraints: penalties
     loud = (THESIS_FUZZY[0].replace(H_PD=2000.0), THESIS_FUZZY[1])  # violates the thesis condition on joint 1
     assert stability_constraints(loud, "thesis")[0] > 0
     diverging = sp.to_params({"j1_L_e": 26.3, "j1_L_De": 17.3, "j1_L_y": 9.06, "j1_L_Dy": 10.25, "j1_H_I": 867.6,
                               "j1_H_PD": 669.1, "j2_L_e": 26.1, "j2_L_De": 143.9, "j2_L_y": 116.1, "j2_L_Dy": 685.9,
                               "j2_H_I": 877.9, "j2_H_PD": 11.14})
     sc = obj.score([THESIS_FUZZY, loud, diverging])
-    free = Objective(sp, ObjectiveConfig(constraint="none")).score([loud])
+    free = Objective(sp, ObjectiveConfig(constraint="none", envelope=False)).score([loud])
     B = obj.bounds[0]
     assert [sc.status(i) for i in range(3)] == ["ok", "unstable", "diverged"]
     assert np.isfinite(sc.values).all() and np.isfinite(sc.tracking).all()
@@ -153,8 +154,14 @@ def test_unstable_and_diverged_trials_get_finite_penalties() -> None:
     assert sc.values[2, 0] == 2 * B and sc.diverged[2].any()
     # the bound is a true bound of every bounded episode: here far above any realistic score
     assert B > 100 * sc.values[0, 0]
+    # a constraint-aware sampler sees the real value of the infeasible set and a graded constraint instead
+    real = Objective(sp, cfg).score([THESIS_FUZZY, loud, diverging])
+    assert [real.status(i) for i in range(3)] == ["ok", "unstable", "diverged"]
+    assert real.values[1, 0] == pytest.approx(free.values[0, 0], rel=1e-12) and real.values[2, 0] >= B
+    assert real.trial_constraints(1)["stability"] == pytest.approx(max(stability_constraints(loud, "thesis")))
+    assert real.trial_constraints(1)["diverged"] == 0.0 and real.trial_constraints(2)["diverged"] > 0.0
     trial = optuna.trial.FixedTrial(sp.centre_raw())
-    obj(trial)
+    Objective(sp, cfg)(trial)
     assert trial.user_attrs["scores"]["constraint"] == pytest.approx(list(stability_constraints(THESIS_FUZZY,
                                                                                                "thesis")))
 
@@ -194,7 +201,7 @@ def test_storage_urls_are_validated_before_anything_is_created(tmp_path: Path) -
 
 def test_journal_storage_runs_a_study(tmp_path: Path) -> None:
     spec = WorkerSpec(storage=f"journal:{tmp_path}/study.log", study_name="j", n_trials=6, sampler="random")
-    study, problem, created = setup_study(spec, Problem(SearchSpace(), ObjectiveConfig(constraint="none")))
+    study, problem, created = setup_study(spec, Problem(SearchSpace(), ObjectiveConfig(constraint="none", envelope=False)))
     assert created
     run_worker(spec, study, problem)
     again = optuna.load_study(study_name="j", storage=open_storage(parse_storage(spec.storage)))

@@ -72,7 +72,11 @@ def test_report_files_table_json_and_preset(studies: str, tmp_path: Path, capsys
     row = next(r for r in rows if r["controller"] == tuned["label"] and r["scenario"] == "both-0kg"
                and r["joint"] == 2)
     assert row["tv_v"] == pytest.approx(res.metrics["joint2"]["tv_v"], rel=1e-12)
-    assert best.values[0] <= study.trials[0].values[0]  # never worse than the enqueued thesis preset
+    # the best is the best feasible trial; the thesis preset (trial 0) is infeasible under the default constraints
+    feasible = [t for t in study.trials if all(v <= 0 for v in t.constraints.values())]
+    assert best.user_attrs["status"] == "ok" and best in feasible
+    assert best.values[0] == min(t.values[0] for t in feasible)
+    assert study.trials[0].user_attrs["status"] == "unstable" and study.trials[0] not in feasible
 
 
 def test_pareto_study_report(studies: str, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:

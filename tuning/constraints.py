@@ -1,59 +1,134 @@
-"""Thin adapter between the tuning workbench and :mod:`scara_gym.stability` (the stability constraints).
+"""The tuning workbench's constraints: the stability certificate and the operating envelope, Optuna-style.
 
-``constraint_values(laws, mode)`` returns Optuna-style constraint values (feasible when all are <= 0):
-'thesis' is the published condition (4.25), 'sound' the project's sufficient certificate, 'none' no
-constraint at all (always available). ``empirical_check(laws)`` runs the randomised disturbed simulations
-of the stability module and returns its verdict as a JSON-friendly dict.
+Every value follows Optuna's convention (feasible when <= 0) and is graded and finite, so that a sampler
+has something to follow among infeasible trials:
+
+* ``constraint_values(laws, mode)``: :func:`scara_gym.stability.constraint_values` ('thesis': the
+  published condition (4.25), not a proof; 'sound': the project's certificate; 'none': no value).
+* :class:`EnvelopeCheck`: the empirical check's task families run as a constraint (randomised goals,
+  initial offsets, payloads and load-torque pulses of :func:`scara_gym.stability.empirical.random_scenarios`,
+  plus holds near 0 deg, where the fuzzy PD map is flattest). Its scenarios are drawn from another seed
+  than the re-check of the best trial (:func:`empirical_check`, seed 0), so the re-check stays independent.
+* ``empirical_check(laws)``: the stability module's randomised disturbed simulations as a JSON verdict.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import importlib
-from collections.abc import Callable
 from typing import Any
 
-from scara_gym.controllers import JointLaw
-from scara_gym.errors import ParameterError
+import numpy as np
 
-CONSTRAINT_MODES = ("thesis", "sound", "none")
-"""Accepted ``--constraint`` values."""
-
-
-_MODULES = {"constraint_values": "scara_gym.stability.constraints", "empirical_check": "scara_gym.stability.empirical"}
-
-
-def _stability(name: str) -> Callable[..., Any]:
-    """The stability module's function ``name`` (ParameterError when that part of the module is missing)."""
-    modname = _MODULES[name]
-    try:
-        mod = importlib.import_module(modname)
-    except ModuleNotFoundError as exc:
-        if exc.name is not None and modname.startswith(exc.name):
-            raise ParameterError(f"{modname} is not available; use --constraint none") from None
-        raise
-    fn = getattr(mod, name, None)
-    if fn is None:
-        raise ParameterError(f"{modname} has no {name}(); use --constraint none")
-    return fn  # type: ignore[no-any-return]
+from scara_gym.controllers import JointLaw, pack_controllers
+from scara_gym.errors import ParameterError, check_choice, check_positive
+from scara_gym.kernel import Disturbance, Scenario, compile_scenarios, evaluate
+from scara_gym.metrics import KERNEL_METRICS
+from scara_gym.params import THESIS_ARM, V_SAT
+from scara_gym.stability import CONSTRAINT_MODES
+from scara_gym.stability import constraint_values as _stability_constraint_values
+from scara_gym.stability import empirical_check as _stability_empirical_check
+from scara_gym.stability.empirical import random_scenarios
+from scara_gym.trajectory import THESIS_MOVE, Move
 
 
 def check_mode(mode: str) -> str:
     """Return ``mode`` or raise ParameterError listing the accepted constraint modes."""
-    if mode not in CONSTRAINT_MODES:
-        raise ParameterError(f"constraint must be one of {', '.join(CONSTRAINT_MODES)}; got {mode!r}")
-    if mode != "none":
-        _stability("constraint_values")
-    return mode
+    return check_choice("constraint", mode, CONSTRAINT_MODES)
 
 
 def constraint_values(laws: tuple[JointLaw, JointLaw], mode: str) -> tuple[float, ...]:
     """Constraint values of a pair of joint laws under ``mode`` (feasible when every value is <= 0)."""
+    check_mode(mode)
     if mode == "none":
         return ()
-    check_mode(mode)
-    values = _stability("constraint_values")(laws, mode=mode)
-    return tuple(float(v) for v in values)
+    return tuple(float(v) for v in _stability_constraint_values(laws, mode=mode))
+
+
+ENVELOPE_SEED = 1
+"""Seed of the envelope constraint's random tasks (the re-check of the best trial uses seed 0)."""
+ENVELOPE_N_RANDOM = 16
+"""Random tasks of the envelope constraint (the empirical check's families), thesis tasks included."""
+ENVELOPE_HOLD_OFFSETS_DEG = (0.5, 5.0, -20.0)
+"""Initial offsets [deg] of the hold-at-0-deg tasks (both joints; the last one with a load pulse)."""
+ENVELOPE_HORIZON_S = 6.0
+"""Horizon of every envelope task [s] (as the empirical check)."""
+ENVELOPE_SETTLE_DEG = 1.0
+"""An envelope task is settled when |e| at the end and its mean over the last 0.5 s are <= this [deg]."""
+ENVELOPE_TAIL_S = 0.5
+"""Length of the settling window at the end of every envelope task [s]."""
+ENVELOPE_BOUND_DEG = 360.0
+"""An envelope task is bounded when max |e| <= this [deg] and the kernel's divergence guard never fired."""
+
+_IAE = KERNEL_METRICS.index("iae_deg_s")
+_MAXE = KERNEL_METRICS.index("max_abs_e_deg")
+_FINAL = KERNEL_METRICS.index("final_e_deg")
+
+
+def envelope_scenarios(n_random: int = ENVELOPE_N_RANDOM, seed: int = ENVELOPE_SEED,
+                       horizon: float = ENVELOPE_HORIZON_S) -> tuple[Scenario, ...]:
+    """The envelope constraint's tasks: ``n_random`` of the empirical check's families (the two thesis tasks
+    first) and one hold at 0 deg from each of :data:`ENVELOPE_HOLD_OFFSETS_DEG` (the last with a pulse of a
+    third of joint 1's stall torque after 2 s)."""
+    scs = list(random_scenarios(n_random, seed, horizon=horizon))
+    hold = Move(0.0, 0.0, THESIS_MOVE.duration)
+    stall1 = THESIS_ARM.K_M1 * V_SAT
+    for k, q in enumerate(ENVELOPE_HOLD_OFFSETS_DEG):
+        last = k == len(ENVELOPE_HOLD_OFFSETS_DEG) - 1
+        dist = (Disturbance(1, 2.0, 2.1, stall1 / 3.0),) if last else ()
+        scs.append(Scenario(horizon=horizon, q0_deg=(q, q), reference=(hold, hold), disturbances=dist,
+                            name=f"hold at 0 deg from {q:+g} deg" + (", load pulse on joint 1" if last else "")))
+    return tuple(scs)
+
+
+class EnvelopeCheck:
+    """The operating envelope as one graded constraint value (feasible iff every task is settled and bounded).
+
+    Per task, with the larger of |e(end)| and the tail's mean |e| (both joints), and max |e|:
+    ``g = max(log10(max(final, tail) / settle_deg), log10(max|e| / bound_deg))`` (<= 0 iff the task is
+    settled and bounded; a diverged task counts at least ``log10(Q_MAX / settle_deg)``). The constraint
+    value is the mean over the tasks of max(g, 0) when some task fails (the fewer and the smaller the
+    failures, the better), else max g (<= 0, the margin of the worst task). Dimensionless, finite.
+    """
+
+    def __init__(self, scenarios: tuple[Scenario, ...] | None = None, *, tail_s: float = ENVELOPE_TAIL_S,
+                 settle_deg: float = ENVELOPE_SETTLE_DEG, bound_deg: float = ENVELOPE_BOUND_DEG) -> None:
+        self.scenarios = scenarios if scenarios is not None else envelope_scenarios()
+        if not self.scenarios:
+            raise ParameterError("the envelope needs at least one scenario")
+        self.tail_s = check_positive("tail_s", tail_s)
+        self.settle_deg = check_positive("settle_deg", settle_deg)
+        self.bound_deg = check_positive("bound_deg", bound_deg)
+        for s in self.scenarios:
+            if s.horizon <= tail_s:
+                raise ParameterError(f"every envelope scenario's horizon must exceed tail_s = {tail_s} s")
+        short = tuple(dataclasses.replace(s, horizon=s.horizon - tail_s) for s in self.scenarios)
+        self._all = (*self.scenarios, *short)
+        self._compiled = compile_scenarios(self._all)
+        self._ctrl = np.array([s.controlled for s in self.scenarios])
+
+    def task_values(self, laws: list[tuple[JointLaw, JointLaw]]) -> np.ndarray:
+        """(M, S) per-task values g (<= 0: settled and bounded)."""
+        arr = np.stack([pack_controllers(tuple(p)) for p in laws])  # type: ignore[arg-type]
+        res = evaluate(arr, self._all, compiled=self._compiled)
+        S = len(self.scenarios)
+        full, cut = res.metrics[:, :S], res.metrics[:, S:]
+        tail = np.abs(full[..., _IAE] - cut[..., _IAE]) / self.tail_s
+        m = self._ctrl[None]
+        maxe = np.where(m, full[..., _MAXE], 0.0).max(axis=2)
+        fin = np.where(m, np.abs(full[..., _FINAL]), 0.0).max(axis=2)
+        tl = np.where(m, tail, 0.0).max(axis=2)
+        div = res.diverged[:, :S] | res.diverged[:, S:]
+        tiny = 1e-9
+        g = np.maximum(np.log10(np.maximum(np.maximum(fin, tl), tiny) / self.settle_deg),
+                       np.log10(np.maximum(maxe, tiny) / self.bound_deg))
+        g = np.where(div, np.maximum(g, np.log10(self.bound_deg / self.settle_deg)), g)
+        return np.clip(g, -9.0, 9.0)
+
+    def values(self, laws: list[tuple[JointLaw, JointLaw]]) -> np.ndarray:
+        """(M,) constraint values (see the class docstring)."""
+        g = self.task_values(laws)
+        fail = (g > 0).any(axis=1)
+        return np.where(fail, np.maximum(g, 0.0).mean(axis=1), g.max(axis=1))
 
 
 def _jsonable(x: Any) -> Any:
@@ -68,27 +143,15 @@ def _jsonable(x: Any) -> Any:
     return x
 
 
-EMPIRICAL_CHECK = "empirical_check"
-"""Name of the stability module's randomised disturbed-simulation check."""
-
-
-def empirical_available() -> bool:
-    """Whether the stability module offers the empirical check."""
-    try:
-        _stability(EMPIRICAL_CHECK)
-    except ParameterError:
-        return False
-    return True
-
-
 def empirical_check(laws: tuple[JointLaw, JointLaw], seed: int = 0) -> dict[str, Any]:
     """Verdict of the randomised disturbed simulations for ``laws``: 'passed' (bounded and settled on every
     random scenario), 'bounded', 'settled', the number of scenarios and the worst episode."""
-    res = _stability(EMPIRICAL_CHECK)([laws], seed=seed)
+    res = _stability_empirical_check([laws], seed=seed)
     bounded, settled = bool(res.bounded[0]), bool(res.settled[0])
     return {"passed": bounded and settled, "bounded": bounded, "settled": settled, "seed": seed,
             "n_scenarios": len(res.scenarios), "bound_deg": float(res.bound_deg),
             "settle_deg": float(res.settle_deg), "worst": _jsonable(res.worst)}
 
 
-__all__ = ["CONSTRAINT_MODES", "check_mode", "constraint_values", "empirical_available", "empirical_check"]
+__all__ = ["CONSTRAINT_MODES", "ENVELOPE_SEED", "EnvelopeCheck", "check_mode", "constraint_values",
+           "empirical_check", "envelope_scenarios"]

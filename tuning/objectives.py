@@ -13,11 +13,18 @@ Default set: the six thesis tasks (joint 1, joint 2, both; no load and 0.8 kg), 
 and without the payload. The thesis fuzzy preset scores about 0.165 tracking and 9.2 smoothness (its TV
 is 5-22x the baseline's), i.e. 0.257 with the default tv_weight 0.01; the CDM baseline scores 1.01.
 
-Penalties, never NaN: every bounded episode scores below a bound B computed from the kernel's divergence
-guard (|e| <= max|ref| + Q_MAX, TV <= 2 v_sat N). A trial whose constants violate the stability
-constraint scores B + its value; a trial with a diverged episode scores 2B. The trial's user attributes
-say which: ``status`` ('ok', 'unstable', 'diverged') and ``scores`` (tracking, smoothness, diverged
-scenarios, constraint values).
+Constraints (Optuna's ``trial.set_constraint``, feasible when <= 0, graded and finite), what the sampler
+follows among infeasible trials: ``stability`` (the largest value of the ``constraint`` mode: by default
+'sound', the certificate; 'thesis' is the published test), ``envelope`` (the operating envelope of
+:class:`~scara_gym.tuning.constraints.EnvelopeCheck`: random goals, offsets, payloads, load pulses, holds
+near 0 deg; on by default) and ``diverged`` (the share of the objective's scenarios on which the kernel's
+divergence guard fired). An infeasible trial keeps its real objective value; a diverged episode's value
+is the bound B below which every bounded episode scores (computed from the divergence guard: |e| <=
+max|ref| + Q_MAX, TV <= 2 v_sat N). The best trial is the best *feasible* one.
+
+Samplers that ignore constraints (CMA-ES, ``set_constraints=False``) get penalties instead: an infeasible
+trial scores B + its value, a diverged one 2B. The trial's user attributes say which: ``status`` ('ok',
+'unstable', 'diverged') and ``scores`` (tracking, smoothness, diverged scenarios, constraint values).
 """
 
 from __future__ import annotations
@@ -35,7 +42,7 @@ from scara_gym.errors import ParameterError, check_nonnegative
 from scara_gym.kernel import M_IAE, M_ISE, M_ITAE, M_TV, Q_MAX_RAD, compile_scenarios, evaluate
 from scara_gym.params import DEG
 from scara_gym.presets import THESIS_IPD
-from scara_gym.tuning.constraints import CONSTRAINT_MODES, check_mode, constraint_values
+from scara_gym.tuning.constraints import CONSTRAINT_MODES, EnvelopeCheck, check_mode, constraint_values
 from scara_gym.tuning.space import SearchSpace
 
 if TYPE_CHECKING:
@@ -47,12 +54,19 @@ OBJECTIVE_KINDS = ("weighted", "pareto")
 """'weighted': one value, tracking + tv_weight * smoothness; 'pareto': (tracking, smoothness)."""
 DEFAULT_TV_WEIGHT = 0.01
 """Default weight of the smoothness term (the thesis preset's TV is ~9x the baseline's: 0.09 of 0.26)."""
+DEFAULT_CONSTRAINT = "sound"
+"""Default stability constraint: the certificate ('thesis' is the published test, not a proof)."""
+DEFAULT_ENVELOPE = True
+"""Whether the operating envelope is a constraint by default."""
+CONSTRAINT_NAMES = ("stability", "envelope", "diverged")
+"""Names of the constraints a trial records (Optuna ``trial.set_constraint``), in this order."""
 STATUS_OK, STATUS_UNSTABLE, STATUS_DIVERGED = "ok", "unstable", "diverged"
 
 
 @dataclass(frozen=True)
 class ObjectiveConfig:
-    """What a study minimises: scenarios (names of THESIS_SCENARIOS) and weights, cost, smoothness, constraint.
+    """What a study minimises: scenarios (names of THESIS_SCENARIOS) and weights, cost, smoothness, and
+    subject to what: the stability ``constraint`` mode and the operating ``envelope`` (module docstring).
 
     ``weights`` empty means uniform; otherwise one non-negative weight per scenario (normalised to sum 1).
     """
@@ -62,7 +76,8 @@ class ObjectiveConfig:
     cost: str = "iae"
     tv_weight: float = DEFAULT_TV_WEIGHT
     kind: str = "weighted"
-    constraint: str = "thesis"
+    constraint: str = DEFAULT_CONSTRAINT
+    envelope: bool = DEFAULT_ENVELOPE
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "scenarios", tuple(self.scenarios))
@@ -87,6 +102,8 @@ class ObjectiveConfig:
             raise ParameterError(f"objective must be one of {', '.join(OBJECTIVE_KINDS)}; got {self.kind!r}")
         if self.constraint not in CONSTRAINT_MODES:
             raise ParameterError(f"constraint must be one of {', '.join(CONSTRAINT_MODES)}; got {self.constraint!r}")
+        if not isinstance(self.envelope, bool):
+            raise ParameterError(f"envelope must be true or false, got {self.envelope!r}")
 
     @property
     def n_objectives(self) -> int:
@@ -106,12 +123,13 @@ class ObjectiveConfig:
     def to_dict(self) -> dict[str, Any]:
         """JSON form (stored in the study)."""
         return {"scenarios": list(self.scenarios), "weights": list(self.weights), "cost": self.cost,
-                "tv_weight": self.tv_weight, "kind": self.kind, "constraint": self.constraint}
+                "tv_weight": self.tv_weight, "kind": self.kind, "constraint": self.constraint,
+                "envelope": self.envelope}
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ObjectiveConfig:
         """Inverse of :meth:`to_dict`; unknown keys raise."""
-        known = {"scenarios", "weights", "cost", "tv_weight", "kind", "constraint"}
+        known = {"scenarios", "weights", "cost", "tv_weight", "kind", "constraint", "envelope"}
         unknown = set(data) - known
         if unknown:
             raise ParameterError(f"objective config: unknown key(s) {sorted(unknown)}; accepted: {sorted(known)}")
@@ -122,7 +140,9 @@ class ObjectiveConfig:
 class Scores:
     """Scores of M constant sets: components (M,), per scenario (M, S), flags and the objective values (M, K).
 
-    ``constraints`` is (M, C) (C = 0 without a constraint); ``feasible`` all constraint values <= 0.
+    ``constraints`` is (M, C): the stability mode's values (C = 0 for 'none'); ``envelope`` (M,) the envelope
+    constraint (NaN when it is off); ``feasible``: every stability and envelope value <= 0 and no scenario
+    diverged.
     """
 
     tracking: np.ndarray
@@ -131,6 +151,7 @@ class Scores:
     scenario_smoothness: np.ndarray
     diverged: np.ndarray
     constraints: np.ndarray
+    envelope: np.ndarray
     feasible: np.ndarray
     values: np.ndarray
     scenario_names: tuple[str, ...]
@@ -145,7 +166,17 @@ class Scores:
         """JSON-friendly summary of constant set i (stored as the trial's ``scores`` user attribute)."""
         return {"tracking": float(self.tracking[i]), "smoothness": float(self.smoothness[i]),
                 "diverged": [n for n, d in zip(self.scenario_names, self.diverged[i], strict=True) if d],
-                "constraint": [float(c) for c in self.constraints[i]]}
+                "constraint": [float(c) for c in self.constraints[i]],
+                "envelope": None if np.isnan(self.envelope[i]) else float(self.envelope[i])}
+
+    def trial_constraints(self, i: int) -> dict[str, float]:
+        """The named Optuna constraint values of set i (:data:`CONSTRAINT_NAMES`; feasible when all <= 0)."""
+        out = {"diverged": float(self.diverged[i].mean())}
+        if self.constraints.shape[1]:
+            out["stability"] = float(self.constraints[i].max())
+        if not np.isnan(self.envelope[i]):
+            out["envelope"] = float(self.envelope[i])
+        return {k: out[k] for k in CONSTRAINT_NAMES if k in out}
 
 
 class Objective:
@@ -153,8 +184,8 @@ class Objective:
 
     The CDM baseline's metrics on the scenario set are computed once here; ``score`` evaluates many constant
     sets in one kernel call; ``__call__(trial)`` samples the space, scores one set, records the user
-    attributes (and the stability constraint via ``trial.set_constraint`` when ``set_constraints``) and
-    returns the value(s).
+    attributes and the constraints (``trial.set_constraint``; with ``set_constraints=False`` they become
+    penalties instead, for samplers that ignore constraints) and returns the value(s).
     """
 
     def __init__(self, space: SearchSpace, config: ObjectiveConfig, *, set_constraints: bool = True) -> None:
@@ -174,6 +205,7 @@ class Objective:
         if (self.base_cost <= 0).any() or (self.base_tv <= 0).any():
             raise ParameterError("the CDM baseline has a zero cost or TV on a scenario; cannot normalise")
         self.bounds = self._bounds()
+        self.envelope = EnvelopeCheck() if config.envelope else None
 
     def _bounds(self) -> np.ndarray:
         """Upper bounds (K,) of the objective values of any episode the divergence guard lets finish."""
@@ -211,16 +243,20 @@ class Objective:
         cons = [constraint_values(p, self.config.constraint) for p in laws]
         C = max((len(c) for c in cons), default=0)
         constraints = np.array([list(c) + [0.0] * (C - len(c)) for c in cons], dtype=float).reshape(len(laws), C)
-        feasible = (constraints <= 0.0).all(axis=1)
+        env = self.envelope.values(list(laws)) if self.envelope is not None else np.full(len(laws), np.nan)
+        div = res.diverged
+        feasible = (constraints <= 0.0).all(axis=1) & ~(env > 0.0) & ~div.any(axis=1)
         raw = (tracking + self.config.tv_weight * smoothness)[:, None] if self.config.kind == "weighted" \
             else np.column_stack([tracking, smoothness])
-        div = res.diverged
-        values = np.where(div.any(axis=1)[:, None], 2.0 * self.bounds[None],
-                          np.where(feasible[:, None], raw, self.bounds[None] + raw))
+        if self.set_constraints:  # the sampler sees the constraints: real values, diverged episodes at the bound
+            values = np.where(div.any(axis=1)[:, None], np.maximum(raw, self.bounds[None]), raw)
+        else:  # penalties for samplers that ignore constraints
+            values = np.where(div.any(axis=1)[:, None], 2.0 * self.bounds[None],
+                              np.where(feasible[:, None], raw, self.bounds[None] + raw))
         if not np.isfinite(values).all():
             raise ParameterError("objective produced a non-finite value for a non-diverged episode")
         return Scores(tracking=tracking, smoothness=smoothness, scenario_tracking=st, scenario_smoothness=ss,
-                      diverged=div, constraints=constraints, feasible=feasible, values=values,
+                      diverged=div, constraints=constraints, envelope=env, feasible=feasible, values=values,
                       scenario_names=tuple(s.name or s.label() for s in self.scenarios))
 
     def score_raw(self, raws: Sequence[Mapping[str, float]]) -> Scores:
@@ -237,8 +273,9 @@ class Objective:
         sc = self.score([self.space.to_params(raw)])
         trial.set_user_attr("status", sc.status(0))
         trial.set_user_attr("scores", sc.attrs(0))
-        if self.set_constraints and sc.constraints.shape[1]:
-            trial.set_constraint("stability", float(sc.constraints[0].max()))
+        if self.set_constraints:
+            for key, value in sc.trial_constraints(0).items():
+                trial.set_constraint(key, value)
         v = sc.values[0]
         assert all(math.isfinite(x) for x in v)
         return float(v[0]) if self.config.kind == "weighted" else tuple(float(x) for x in v)
@@ -271,5 +308,5 @@ class Problem:
         return cls(SearchSpace.from_dict(data["space"]), ObjectiveConfig.from_dict(data["objective"]))
 
 
-__all__ = ["COSTS", "DEFAULT_TV_WEIGHT", "OBJECTIVE_KINDS", "PROBLEM_ATTR", "Objective", "ObjectiveConfig",
-           "Problem", "Scores"]
+__all__ = ["CONSTRAINT_NAMES", "COSTS", "DEFAULT_CONSTRAINT", "DEFAULT_ENVELOPE", "DEFAULT_TV_WEIGHT",
+           "OBJECTIVE_KINDS", "PROBLEM_ATTR", "Objective", "ObjectiveConfig", "Problem", "Scores"]

@@ -5,9 +5,10 @@ For every scenario of the study's problem and every controlled joint: IAE [deg s
 the study's objective, the stability verdicts (thesis condition, sound certificate) and, for tuned
 constants, the empirical re-check (randomised disturbed simulations; flagged when it fails).
 
-The best trial of a single-objective study is the COMPLETE trial of lowest value (the penalties put every
-unstable or diverged trial above every stable one); of a Pareto study, the trial of the front with the
-lowest tracking + tv_weight * smoothness.
+The best trial of a single-objective study is the *feasible* COMPLETE trial (status 'ok': every constraint
+<= 0, nothing diverged) of lowest value; of a Pareto study, the trial of the feasible front with the lowest
+tracking + tv_weight * smoothness. Without a feasible trial it is the least infeasible one (smallest sum of
+constraint violations), and its status says so.
 
 :func:`write_report` writes ``report.json``, ``table.txt``, ``best_preset.json`` (a preset file for
 ``scara simulate --preset``, the envs and ``scara rl``), ``responses_<scenario>.png`` (response, error and
@@ -177,10 +178,15 @@ def best_trial(study: optuna.Study, problem: Problem) -> FrozenTrial:
     done = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     if not done:
         raise ParameterError(f"study {study.study_name!r} has no COMPLETE trial yet")
+    ok = [t for t in done if t.user_attrs.get("status") == "ok"]
+    if not ok:
+        def violation(t: FrozenTrial) -> float:
+            return sum(max(v, 0.0) for v in t.constraints.values())
+        least = min(violation(t) for t in done)
+        ok = [t for t in done if violation(t) == least]
     if problem.objective.kind == "weighted":
-        return min(done, key=lambda t: (t.values[0], t.number))
+        return min(ok, key=lambda t: (t.values[0], t.number))
     w = problem.objective.tv_weight
-    ok = [t for t in done if t.user_attrs.get("status") == "ok"] or done
     front = _non_dominated(ok)
     return min(front, key=lambda t: (t.values[0] + w * t.values[1], t.number))
 

@@ -43,7 +43,25 @@ PARAM_GROUPS: dict[str, dict[str, tuple[str, ...]]] = {
 'gains' = K1..K4, 'all' = both; for I-PD 'ipd'/'all' = Ki, Kp, Kd."""
 
 DEFAULT_PARAMS = {"fuzzy": FUZZY_FIELDS, "ipd": IPD_FIELDS}
-"""Tuned by default: the six fuzzy constants L_e, L_De, L_y, L_Dy, H_I, H_PD per joint; Ki, Kp, Kd for I-PD."""
+"""Tuned without a sound constraint: the six fuzzy constants L_e, L_De, L_y, L_Dy, H_I, H_PD per joint;
+Ki, Kp, Kd for I-PD."""
+SOUND_PARAMS = {"fuzzy": FUZZY_FIELDS + GAIN_FIELDS, "ipd": IPD_FIELDS}
+"""Tuned by default under the sound constraint: the fuzzy constants and the gains K1..K4 (the certificate
+bounds the loop gains H K / L, which the fuzzy constants alone reach only by flattening the maps)."""
+
+
+def default_params(controller: str, constraint: str) -> tuple[str, ...]:
+    """The parameters a study searches when ``params`` is not given: :data:`SOUND_PARAMS` under the 'sound'
+    constraint, else :data:`DEFAULT_PARAMS`."""
+    if controller not in CONTROLLER_KINDS:
+        raise ParameterError(f"controller must be one of {', '.join(CONTROLLER_KINDS)}; got {controller!r}")
+    return (SOUND_PARAMS if constraint == "sound" else DEFAULT_PARAMS)[controller]
+
+
+START_SCALES = (2.0, 3.0, 5.0, 10.0)
+"""Widths of the linear range of the feasible-start candidates, as multiples of the centre's L constants."""
+START_GAINS = (1.0, 1.5, 2.0)
+"""Loop-gain multiples of the CDM I-PD tried as feasible starts when the gains K1..K4 are searched."""
 
 DEFAULT_RATIO = 10.0
 """Default half-width of every log range: x0/10 .. 10 x0 (a decade each way). Wide enough that the tuned
@@ -168,6 +186,50 @@ class SearchSpace:
         laws = tuple(dataclasses.replace(law, **ch) for law, ch in zip(self.centre, changes, strict=True))
         return laws  # type: ignore[return-value]
 
+    def start_candidates(self) -> list[dict[str, float]]:
+        """Raw dicts of fuzzy I-PDs whose linearisation at the origin (:meth:`FuzzyIPDConstants.linear_equivalent`:
+        K1' = H_I K1 / (4 L_e), K3' = H_PD K3 / (4 L_y), K4' = H_PD K4 / (4 L_Dy)) is the CDM I-PD, its gains
+        times g (:data:`START_GAINS`, when K1..K4 are searched), with the maps' linear ranges widened by
+        :data:`START_SCALES`: candidates for a feasible first trial. Only candidates this space can express
+        (every changed constant searched and inside its range) are returned; none for ``controller='ipd'``
+        (its centre, the CDM I-PD, is one)."""
+        assert self.centre is not None
+        if self.controller != "fuzzy":
+            return []
+        dims = {d.name: d for d in self.dimensions()}
+        gains_searched = all(f"j{j}_{f}" in dims for j in self.joints for f in GAIN_FIELDS)
+        out: list[dict[str, float]] = []
+        for g in START_GAINS if gains_searched else (1.0,):
+            for c in START_SCALES:
+                raw: dict[str, float] | None = {}
+                for j in self.joints:
+                    law, cdm = self.centre[j - 1], THESIS_IPD[j - 1]
+                    assert isinstance(law, FuzzyIPDConstants)
+                    k1, k2, k3, k4 = (g * k for k in cdm.digital) if gains_searched else \
+                        (law.K1, law.K2, law.K3, law.K4)
+                    t1, _, t3, t4 = (g * k for k in cdm.digital)
+                    L_e, L_De, L_y = c * law.L_e, c * law.L_De, c * law.L_y
+                    H_I, H_PD = 4.0 * L_e * t1 / k1, 4.0 * L_y * t3 / k3
+                    want = {"K1": k1, "K2": k2, "K3": k3, "K4": k4, "L_e": L_e, "L_De": L_De, "L_y": L_y,
+                            "L_Dy": H_PD * k4 / (4.0 * t4), "H_I": H_I, "H_PD": H_PD}
+                    for f, v in want.items():
+                        d = dims.get(f"j{j}_{f}")
+                        if d is None:
+                            if not math.isclose(getattr(law, f), v, rel_tol=1e-12):
+                                raw = None
+                                break
+                        elif d.low <= v <= d.high:
+                            assert raw is not None
+                            raw[d.name] = float(v)
+                        else:
+                            raw = None
+                            break
+                    if raw is None:
+                        break
+                if raw is not None:
+                    out.append(raw)
+        return out
+
     def centre_raw(self) -> dict[str, float]:
         """The raw dict of the centre preset (enqueued as a study's first trial)."""
         return {d.name: d.centre for d in self.dimensions() if d.low <= d.centre <= d.high}
@@ -222,5 +284,5 @@ def load_space(path: str | Path) -> SearchSpace:
     return SearchSpace.from_dict(data)
 
 
-__all__ = ["CONTROLLER_KINDS", "DEFAULT_PARAMS", "DEFAULT_RATIO", "IPD_FIELDS", "PARAM_GROUPS", "Dimension",
-           "SearchSpace", "load_space"]
+__all__ = ["CONTROLLER_KINDS", "DEFAULT_PARAMS", "DEFAULT_RATIO", "IPD_FIELDS", "PARAM_GROUPS", "SOUND_PARAMS",
+           "START_GAINS", "START_SCALES", "Dimension", "SearchSpace", "default_params", "load_space"]

@@ -426,7 +426,7 @@ class Interrupt:
 
 
 class Progress:
-    """A tqdm progress bar fed by an Optuna callback (one tick per finished trial, best value shown)."""
+    """A tqdm progress bar fed by an Optuna callback (one tick per finished trial, best feasible value shown)."""
 
     def __init__(self, total: int | None, enabled: bool | None = None, desc: str = "trials") -> None:
         from tqdm.auto import tqdm
@@ -444,7 +444,9 @@ class Progress:
 
     def callback(self, study: optuna.Study, trial: FrozenTrial) -> None:
         """Optuna callback."""
-        best = trial.value if (trial.state == TrialState.COMPLETE and len(trial.values or ()) == 1) else None
+        feasible = trial.user_attrs.get("status", "ok") == "ok"
+        best = trial.value if (trial.state == TrialState.COMPLETE and len(trial.values or ()) == 1
+                               and feasible) else None
         self.update(1, best)
 
     def close(self) -> None:

@@ -22,6 +22,7 @@ import warnings
 from dataclasses import dataclass
 from types import FrameType
 
+import numpy as np
 import optuna
 from optuna.trial import TrialState
 
@@ -43,7 +44,37 @@ from scara_gym.tuning.study import (
 )
 
 ORIGIN_ATTR = "origin"
-"""Trial user attribute of the enqueued centre preset ('centre preset')."""
+"""Trial user attribute of the enqueued trials: 'centre preset', 'feasible start'."""
+N_STARTS = 2
+"""Feasible starts enqueued after the centre preset when a study is created (the best feasible candidates
+of :meth:`SearchSpace.start_candidates <scara_gym.tuning.space.SearchSpace.start_candidates>`)."""
+
+
+def sampler_seed(seed: int | None, rank: int, n_trials: int) -> int | None:
+    """The sampler seed of worker ``rank`` joining a study that already holds ``n_trials`` trials.
+
+    ``seed + rank`` for a new study (0 trials: reproducible runs); otherwise a seed derived from (seed, rank,
+    n_trials), so that resuming a study with the same ``--seed`` continues the search instead of drawing
+    the first run's parameters again.
+    """
+    if seed is None:
+        return None
+    if n_trials == 0:
+        return seed + rank
+    return int(np.random.SeedSequence([seed, rank, n_trials]).generate_state(1)[0])
+
+
+def feasible_starts(problem: Problem, n: int = N_STARTS) -> list[dict[str, float]]:
+    """Up to ``n`` start candidates of the problem's space that satisfy all its constraints, best first
+    (empty when the problem has no constraint but divergence)."""
+    if problem.objective.constraint == "none" and not problem.objective.envelope:
+        return []
+    cands = problem.space.start_candidates()
+    if not cands:
+        return []
+    sc = problem.build().score_raw(cands)
+    order = [i for i in np.argsort(sc.values[:, 0], kind="stable") if sc.feasible[i]]
+    return [cands[i] for i in order[:n]]
 
 
 @dataclass(frozen=True)
@@ -96,26 +127,34 @@ def stored_problem(storage: optuna.storages.BaseStorage, name: str) -> Problem |
 
 def setup_study(spec: WorkerSpec, problem: Problem, storage: optuna.storages.BaseStorage | None = None
                 ) -> tuple[optuna.Study, Problem, bool]:
-    """Create the study (recording ``problem`` and enqueuing the centre preset) or load it.
+    """Create the study (recording ``problem``, enqueuing the centre preset and the feasible starts) or load it.
 
     Returns (study, the problem the study holds, created). A loaded study keeps its stored problem; the
-    caller decides whether a differing ``problem`` is an error.
+    caller decides whether a differing ``problem`` is an error. The sampler is seeded by
+    :func:`sampler_seed` from the number of trials the study held before this run.
     """
     if storage is None:
         storage = _open(spec, create=True)
 
     def on_create(study: optuna.Study) -> None:
+        starts = feasible_starts(problem)
         study.set_user_attr(PROBLEM_ATTR, problem.to_dict())
         names = ["objective"] if problem.objective.kind == "weighted" else ["tracking", "smoothness"]
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             study.set_metric_names(names)
         study.enqueue_trial(problem.space.centre_raw(), user_attrs={ORIGIN_ATTR: "centre preset"})
+        for raw in starts:
+            study.enqueue_trial(raw, user_attrs={ORIGIN_ATTR: "feasible start"})
 
     sampler = make_sampler(spec.sampler, spec.seed, n_objectives=problem.objective.n_objectives)
     study, created = create_or_load_study(storage, spec.study_name, problem.objective.directions, sampler,
                                           on_create=on_create)
     stored = Problem.from_dict(wait_for_study_attr(study, PROBLEM_ATTR))
+    if not created:
+        n = len(study.get_trials(deepcopy=False))
+        study.sampler = make_sampler(spec.sampler, sampler_seed(spec.seed, 0, n),
+                                     n_objectives=stored.objective.n_objectives)
     return study, stored, created
 
 
@@ -126,7 +165,7 @@ def load_worker_study(spec: WorkerSpec, rank: int = 0) -> tuple[optuna.Study, Pr
 
     probe = load_study(storage, spec.study_name)
     problem = Problem.from_dict(wait_for_study_attr(probe, PROBLEM_ATTR))
-    seed = None if spec.seed is None else spec.seed + rank
+    seed = sampler_seed(spec.seed, rank, len(probe.get_trials(deepcopy=False)))
     sampler = make_sampler(spec.sampler, seed, n_objectives=problem.objective.n_objectives)
     return optuna.load_study(storage=storage, study_name=spec.study_name, sampler=sampler), problem
 
@@ -196,7 +235,10 @@ def run_workers(spec: WorkerSpec, n_jobs: int, progress: Progress | None = None,
                 now = n_done()
                 best = None
                 if len(study.directions) == 1 and storage.get_n_trials(sid, TrialState.COMPLETE):
-                    best = storage.get_best_trial(sid).value
+                    try:  # the best feasible trial (Optuna filters by the trials' constraints)
+                        best = study.best_value
+                    except ValueError:  # no feasible trial yet
+                        best = None
                 progress.update(now - seen, best)
                 seen = now
         outs = [p.communicate()[0] for p in procs]
@@ -228,5 +270,5 @@ if __name__ == "__main__":  # pragma: no cover - exercised through run_workers i
     raise SystemExit(_main(sys.argv[1:]))
 
 
-__all__ = ["ORIGIN_ATTR", "WorkerSpec", "load_worker_study", "open_spec_storage", "run_worker", "run_workers",
-           "setup_study", "stored_problem"]
+__all__ = ["N_STARTS", "ORIGIN_ATTR", "WorkerSpec", "feasible_starts", "load_worker_study", "open_spec_storage",
+           "run_worker", "run_workers", "sampler_seed", "setup_study", "stored_problem"]

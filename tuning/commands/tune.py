@@ -20,8 +20,15 @@ from scara_gym.baselines.scenarios import THESIS_SCENARIOS
 from scara_gym.errors import ParameterError
 from scara_gym.tuning.cli import UsageError
 from scara_gym.tuning.constraints import CONSTRAINT_MODES
-from scara_gym.tuning.objectives import COSTS, DEFAULT_TV_WEIGHT, OBJECTIVE_KINDS, ObjectiveConfig, Problem
-from scara_gym.tuning.space import CONTROLLER_KINDS, DEFAULT_RATIO, SearchSpace, load_space
+from scara_gym.tuning.objectives import (
+    COSTS,
+    DEFAULT_CONSTRAINT,
+    DEFAULT_TV_WEIGHT,
+    OBJECTIVE_KINDS,
+    ObjectiveConfig,
+    Problem,
+)
+from scara_gym.tuning.space import CONTROLLER_KINDS, DEFAULT_RATIO, SearchSpace, default_params, load_space
 from scara_gym.tuning.study import DEFAULT_GRACE_S, DEFAULT_HEARTBEAT_S, DEFAULT_STORAGE, SAMPLERS
 
 DEFAULT_N_TRIALS = 500
@@ -76,7 +83,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--controller", choices=CONTROLLER_KINDS, help="fuzzy (default): the fuzzy I-PD constants; "
                    "ipd: the linear I-PD gains Ki, Kp, Kd (the fair comparison)")
     g.add_argument("--params", metavar="LIST", help="comma-separated constants per joint: L_e,L_De,L_y,L_Dy,H_I,"
-                   "H_PD,K1..K4 or the groups fuzzy (default), gains, all; for ipd: Ki,Kp,Kd")
+                   "H_PD,K1..K4 or the groups fuzzy, gains, all (default all under --constraint sound, else "
+                   "fuzzy); for ipd: Ki,Kp,Kd")
     g.add_argument("--ratio", type=positive_float, help=f"log range x0/R .. x0*R around the centre preset "
                    f"(default {DEFAULT_RATIO:g})")
     g.add_argument("--space", type=Path, metavar="FILE.json", help="search space file (keys controller, params, "
@@ -89,8 +97,10 @@ def register(sub: argparse._SubParsersAction) -> None:
                    f"{DEFAULT_TV_WEIGHT:g})")
     g.add_argument("--scenarios", metavar="LIST", help="comma-separated NAME[:WEIGHT] of "
                    f"{', '.join(THESIS_SCENARIOS)} (default all six, equal weights)")
-    g.add_argument("--constraint", choices=CONSTRAINT_MODES, help="stability constraint (default thesis: the "
-                   "published condition; sound: the certificate; none)")
+    g.add_argument("--constraint", choices=CONSTRAINT_MODES, help=f"stability constraint (default "
+                   f"{DEFAULT_CONSTRAINT}; sound: the certificate; thesis: the published test, not a proof; none)")
+    g.add_argument("--no-envelope", action="store_true", help="drop the operating-envelope constraint (random "
+                   "goals, offsets, payloads, load pulses, holds near 0 deg must settle)")
     g = p.add_argument_group("study")
     add_storage_args(g)  # type: ignore[arg-type]
     g.add_argument("--sampler", choices=SAMPLERS, help="tpe (default; nsga2 for --objective pareto), cmaes, "
@@ -149,6 +159,9 @@ def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem
             raise ParameterError(f"--controller {args.controller} contradicts the space file's controller "
                                  f"{space_d.get('controller')!r}")
         space_d = {"controller": args.controller}
+    if args.space is None and "params" not in space_d:  # a new space: the default depends on the constraint
+        mode = args.constraint or (base.objective.constraint if base is not None else DEFAULT_CONSTRAINT)
+        space_d["params"] = list(default_params(str(space_d["controller"]), mode))
     if args.params is not None:
         space_d["params"] = [s.strip() for s in args.params.split(",") if s.strip()]
         space_d.pop("bounds", None)
@@ -160,6 +173,8 @@ def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem
                      ("constraint", args.constraint)):
         if val is not None:
             obj_d[key] = val
+    if args.no_envelope:
+        obj_d["envelope"] = False
     if args.scenarios is not None:
         obj_d["scenarios"], obj_d["weights"] = parse_scenarios(args.scenarios)
     return Problem(space, ObjectiveConfig.from_dict(obj_d))
