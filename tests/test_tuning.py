@@ -201,7 +201,8 @@ def test_storage_urls_are_validated_before_anything_is_created(tmp_path: Path) -
 
 def test_journal_storage_runs_a_study(tmp_path: Path) -> None:
     spec = WorkerSpec(storage=f"journal:{tmp_path}/study.log", study_name="j", n_trials=6, sampler="random")
-    study, problem, created = setup_study(spec, Problem(SearchSpace(), ObjectiveConfig(constraint="none", envelope=False)))
+    problem_in = Problem(SearchSpace(), ObjectiveConfig(constraint="none", envelope=False))
+    study, problem, created = setup_study(spec, problem_in)
     assert created
     run_worker(spec, study, problem)
     again = optuna.load_study(study_name="j", storage=open_storage(parse_storage(spec.storage)))

@@ -20,7 +20,8 @@ from scara_gym.tuning.objectives import ObjectiveConfig, Problem  # noqa: E402
 from scara_gym.tuning.space import SearchSpace  # noqa: E402
 from scara_gym.tuning.workers import WorkerSpec, run_worker, setup_study  # noqa: E402
 
-PROBLEM = Problem(SearchSpace(), ObjectiveConfig(scenarios=("both-0kg", "both-0.8kg"), constraint="none", envelope=False))
+PROBLEM = Problem(SearchSpace(), ObjectiveConfig(scenarios=("both-0kg", "both-0.8kg"), constraint="none",
+                                                 envelope=False))
 
 
 def main(argv: list[str]) -> int:
