@@ -33,8 +33,9 @@ class Reproduction:
         out: list[dict[str, object]] = []
         for (name, ctrl), res in self.results.items():
             for joint, m in res.metrics.items():
-                out.append({"scenario": name, "controller": ctrl, "joint": joint,
-                            **{k: m[k] for k in CANONICAL_METRICS}})
+                out.append(
+                    {"scenario": name, "controller": ctrl, "joint": joint, **{k: m[k] for k in CANONICAL_METRICS}}
+                )
         return out
 
     def markdown(self) -> str:
@@ -51,8 +52,9 @@ def _savefig(fig: Figure, path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
-def reproduce(out_dir: str | Path | None = None, plant: str = "nonlinear",
-              save: Callable[[Figure, Path], object] = _savefig) -> Reproduction:
+def reproduce(
+    out_dir: str | Path | None = None, plant: str = "nonlinear", save: Callable[[Figure, Path], object] = _savefig
+) -> Reproduction:
     """Run the twelve scenarios; with ``out_dir``, write fig5_4.png ... fig5_9.png there through ``save``."""
     import dataclasses
 

@@ -32,8 +32,20 @@ except SystemExit:
 sys.stderr.write("\\nHEAVY " + ",".join(m for m in {heavy!r} if m in sys.modules) + "\\n")
 """
 
-COMMAND_LINES = ([], ["simulate"], ["replay"], ["reproduce"], ["cdm"], ["stability"], ["tune"], ["report"], ["rl"],
-                 ["rl", "train"], ["rl", "tune"], ["rl", "eval"])
+COMMAND_LINES = (
+    [],
+    ["simulate"],
+    ["replay"],
+    ["reproduce"],
+    ["cdm"],
+    ["stability"],
+    ["tune"],
+    ["report"],
+    ["rl"],
+    ["rl", "train"],
+    ["rl", "tune"],
+    ["rl", "eval"],
+)
 
 
 def _time(code: str, repeat: int) -> tuple[list[float], list[float], str]:
@@ -60,23 +72,42 @@ def main() -> None:
     rows = []
     for label, code in (("python -c pass", "pass"), ("import scara_gym", "import scara_gym")):
         t, c, _ = _time(code, args.repeat)
-        rows.append({"command": label, "best_s": min(t), "median_s": statistics.median(t), "cpu_s": min(c),
-                     "target_s": None, "heavy": ""})
+        rows.append(
+            {
+                "command": label,
+                "best_s": min(t),
+                "median_s": statistics.median(t),
+                "cpu_s": min(c),
+                "target_s": None,
+                "heavy": "",
+            }
+        )
     for argv in COMMAND_LINES:
         t, c, heavy = _time(PROBE.format(argv=[*argv, "--help"], heavy=HEAVY), args.repeat)
-        rows.append({"command": " ".join(["scara", *argv, "--help"]), "best_s": min(t),
-                     "median_s": statistics.median(t), "cpu_s": min(c), "target_s": 0.5 if not argv else 1.0,
-                     "heavy": heavy})
+        rows.append(
+            {
+                "command": " ".join(["scara", *argv, "--help"]),
+                "best_s": min(t),
+                "median_s": statistics.median(t),
+                "cpu_s": min(c),
+                "target_s": 0.5 if not argv else 1.0,
+                "heavy": heavy,
+            }
+        )
     load = os.getloadavg()[0]
     print(f"{os.cpu_count()} cores, load average {load:.2f} (wall times grow with the load; CPU times less)")
     w = max(len(r["command"]) for r in rows)
-    print(f"{'command':<{w}}  {'best [s]':>8}  {'median [s]':>10}  {'cpu [s]':>7}  {'target':>6}        "
-          "heavy modules imported")
+    print(
+        f"{'command':<{w}}  {'best [s]':>8}  {'median [s]':>10}  {'cpu [s]':>7}  {'target':>6}        "
+        "heavy modules imported"
+    )
     for r in rows:
         target = "" if r["target_s"] is None else f"<= {r['target_s']:g}"
         ok = "" if r["target_s"] is None else ("  ok" if r["best_s"] <= r["target_s"] else "  OVER")
-        print(f"{r['command']:<{w}}  {r['best_s']:8.3f}  {r['median_s']:10.3f}  {r['cpu_s']:7.3f}  {target:>6}"
-              f"{ok:<6}  {r['heavy'] or '-'}")
+        print(
+            f"{r['command']:<{w}}  {r['best_s']:8.3f}  {r['median_s']:10.3f}  {r['cpu_s']:7.3f}  {target:>6}"
+            f"{ok:<6}  {r['heavy'] or '-'}"
+        )
     if args.json:
         print(json.dumps(rows, indent=2))
 

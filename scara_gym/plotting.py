@@ -20,12 +20,22 @@ if TYPE_CHECKING:
 
     from scara_gym.kernel import Scenario, SimulationResult
 
-CONTROLLER_COLOURS: dict[str, str] = {"CDM I-PD": "#1f77b4", "thesis fuzzy": "#ff7f0e", "tuned": "#2ca02c",
-                                      "agent": "#d62728"}
+CONTROLLER_COLOURS: dict[str, str] = {
+    "CDM I-PD": "#1f77b4",
+    "thesis fuzzy": "#ff7f0e",
+    "tuned": "#2ca02c",
+    "agent": "#d62728",
+}
 """One colour per controller family (matched by :func:`controller_colour`), the same in every figure."""
 _OTHER_COLOURS = ("#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
-_KEYWORDS = (("cdm", "CDM I-PD"), ("i-pd (linear)", "CDM I-PD"), ("thesis", "thesis fuzzy"), ("tuned", "tuned"),
-             ("optuna", "tuned"), ("agent", "agent"))
+_KEYWORDS = (
+    ("cdm", "CDM I-PD"),
+    ("i-pd (linear)", "CDM I-PD"),
+    ("thesis", "thesis fuzzy"),
+    ("tuned", "tuned"),
+    ("optuna", "tuned"),
+    ("agent", "agent"),
+)
 
 
 def controller_colour(label: str, index: int = 0) -> str:
@@ -35,6 +45,18 @@ def controller_colour(label: str, index: int = 0) -> str:
         if key in low:
             return CONTROLLER_COLOURS[family]
     return _OTHER_COLOURS[index % len(_OTHER_COLOURS)]
+
+
+def plain_log_ticks(ax: Axes) -> None:
+    """Tick labels of a log y axis as plain numbers (0.2, 0.3, 1, 2) rather than 2 x 10^-1."""
+    from matplotlib.ticker import FuncFormatter
+
+    def minor(v: float, _: object) -> str:  # labelled only where the axis spans about a decade or less
+        lo, hi = ax.get_ylim()
+        return f"{v:g}" if lo > 0 and hi / lo <= 12.0 else ""
+
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.yaxis.set_minor_formatter(FuncFormatter(minor))
 
 
 def scenario_title(scenario: Scenario) -> str:
@@ -47,8 +69,7 @@ def scenario_title(scenario: Scenario) -> str:
     return f"{links} ({load}{extra})"
 
 
-def plot_responses(results: Mapping[str, SimulationResult], title: str = "", path: str | Path | None = None
-                   ) -> Figure:
+def plot_responses(results: Mapping[str, SimulationResult], title: str = "", path: str | Path | None = None) -> Figure:
     """Response, error and control signal of each labelled result; saved as PNG when ``path`` is given.
 
     ``title`` says what is compared (controllers and scenario); without one the figure is titled with the
@@ -134,5 +155,12 @@ def response_table(results: Mapping[str, SimulationResult], keys: tuple[str, ...
     return rows
 
 
-__all__ = ["CONTROLLER_COLOURS", "controller_colour", "figure_problems", "plot_responses", "response_table",
-           "scenario_title"]
+__all__ = [
+    "CONTROLLER_COLOURS",
+    "controller_colour",
+    "figure_problems",
+    "plain_log_ticks",
+    "plot_responses",
+    "response_table",
+    "scenario_title",
+]

@@ -84,8 +84,9 @@ def ro_mount(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path | None]:
     if shutil.which("mount") is None or os.geteuid() != 0:
         reason = "needs root and mount(8) for a read-only tmpfs"
     else:
-        r = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(d)], capture_output=True,
-                           text=True)
+        r = subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(d)], capture_output=True, text=True
+        )
         if r.returncode != 0:
             reason = f"mount -t tmpfs -o ro failed: {r.stderr.strip()}"
     if reason is not None:
@@ -177,8 +178,12 @@ CASES: list[tuple[str, list[str], int, str]] = [
     ("sim-preset-folder", ["simulate", "--preset", "emptydir"], 2, "not a file"),
     # --- simulate: outputs (checked before the simulation)
     ("sim-out-is-preset", ["simulate", "--preset", "good.json", "--out", "good.json"], 2, "same path"),
-    ("sim-out-is-preset-alias", ["simulate", "--preset", "good.json", "--out", "./emptydir/../good.json"], 2,
-     "same path"),
+    (
+        "sim-out-is-preset-alias",
+        ["simulate", "--preset", "good.json", "--out", "./emptydir/../good.json"],
+        2,
+        "same path",
+    ),
     ("sim-plot-is-out", ["simulate", "--out", "new.png", "--plot", "new.png"], 2, "same path"),
     ("sim-plot-is-preset", ["simulate", "--preset", "good.json", "--plot", "good.json"], 2, "--plot"),
     ("sim-out-folder", ["simulate", "--out", "emptydir"], 2, "is a folder"),
@@ -209,13 +214,15 @@ CASES: list[tuple[str, list[str], int, str]] = [
     ("cdm-gamma", ["cdm", "--tau", "0.75", "--gammas", "3.5,abc,1.7"], 2, "gamma_2"),
     ("cdm-plant", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--plant", "rigid"], 2, "--plant"),
     ("cdm-payload", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--payload", "1e9"], 2, "--payload"),
-    ("cdm-sample-time", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--sample-time", "0"], 2,
-     "--sample-time"),
+    ("cdm-sample-time", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--sample-time", "0"], 2, "--sample-time"),
     ("cdm-plot-suffix", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--plot", "cd.doc"], 2, "--plot"),
-    ("cdm-plot-nofolder", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--plot", "missing/cd.png"], 2,
-     "does not exist"),
-    ("cdm-plot-is-file-input", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--plot", "emptydir"], 2,
-     "--plot"),
+    (
+        "cdm-plot-nofolder",
+        ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--plot", "missing/cd.png"],
+        2,
+        "does not exist",
+    ),
+    ("cdm-plot-is-file-input", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--plot", "emptydir"], 2, "--plot"),
     # --- stability
     ("stab-plant", ["stability", "--plant", "rigid"], 2, "--plant"),
     ("stab-payload", ["stability", "--payload", "7"], 2, "--payload"),
@@ -228,13 +235,16 @@ CASES: list[tuple[str, list[str], int, str]] = [
     ("tune-study-blank", ["tune", "--study-name", "  "], 2, "must not be empty"),
     ("tune-study-slash", ["tune", "--study-name", "a/b"], 2, "--study-name"),
     ("tune-study-dotdot", ["tune", "--study-name", ".."], 2, "--study-name"),
-    ("tune-journal-not", ["tune", "--storage", "journal:notajournal.log", "--n-trials", "1"], 2, "not an Optuna "
-     "journal"),
+    (
+        "tune-journal-not",
+        ["tune", "--storage", "journal:notajournal.log", "--n-trials", "1"],
+        2,
+        "not an Optuna journal",
+    ),
     ("tune-journal-binary", ["tune", "--storage", "journal:binary.log", "--n-trials", "1"], 2, "journal"),
     ("tune-sqlite-not", ["tune", "--storage", "sqlite:///notsqlite.db", "--n-trials", "1"], 2, "not a SQLite"),
     ("tune-storage-scheme", ["tune", "--storage", "ftp://x/y", "--n-trials", "1"], 2, "--storage"),
-    ("tune-storage-folder", ["tune", "--storage", "sqlite:///missing/x.db", "--n-trials", "1"], 2,
-     "does not exist"),
+    ("tune-storage-folder", ["tune", "--storage", "sqlite:///missing/x.db", "--n-trials", "1"], 2, "does not exist"),
     ("tune-space-list", ["tune", "--space", "space_list.json"], 2, "list"),
     ("tune-space-binary", ["tune", "--space", "space_binary.json"], 2, "binary"),
     ("tune-space-unknown", ["tune", "--space", "space_unknown.json"], 2, "bogus"),
@@ -272,8 +282,9 @@ def test_the_table_is_large_and_covers_every_command() -> None:
 
 
 @pytest.mark.parametrize(("argv", "code", "needle"), [c[1:] for c in CASES], ids=[c[0] for c in CASES])
-def test_bad_input_one_line_no_traceback_nothing_touched(scratch: Path, argv: list[str], code: int, needle: str,
-                                                         capsys: pytest.CaptureFixture[str]) -> None:
+def test_bad_input_one_line_no_traceback_nothing_touched(
+    scratch: Path, argv: list[str], code: int, needle: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     _check(argv, code, needle, scratch, capsys)
 
 
@@ -290,15 +301,17 @@ RO_CASES = [
 
 
 @pytest.mark.parametrize(("make", "needle"), [c[1:] for c in RO_CASES], ids=[c[0] for c in RO_CASES])
-def test_read_only_mount_is_a_usage_error_before_the_work(scratch: Path, ro_mount: Path | None, make, needle: str,
-                                                          capsys: pytest.CaptureFixture[str]) -> None:
+def test_read_only_mount_is_a_usage_error_before_the_work(
+    scratch: Path, ro_mount: Path | None, make, needle: str, capsys: pytest.CaptureFixture[str]
+) -> None:
     if ro_mount is None:
         pytest.skip("no read-only mount: needs root and mount(8) (mount -t tmpfs -o ro)")
     _check(make(ro_mount), 2, needle, scratch, capsys)
 
 
 def test_a_disk_that_refuses_the_write_exits_1_and_leaves_no_partial_file(
-        scratch: Path, full_mount: Path | None, capsys: pytest.CaptureFixture[str]) -> None:
+    scratch: Path, full_mount: Path | None, capsys: pytest.CaptureFixture[str]
+) -> None:
     if full_mount is None:
         pytest.skip("no small tmpfs: needs root and mount(8) (mount -t tmpfs -o size=16k)")
     # a 0.3 s episode is about 20 kB of CSV: the 16 KiB file system fills up during the write
@@ -306,8 +319,9 @@ def test_a_disk_that_refuses_the_write_exits_1_and_leaves_no_partial_file(
     assert list(full_mount.iterdir()) == []  # the temporary file is gone, no truncated x.csv
 
 
-def test_debug_shows_the_traceback(scratch: Path, capsys: pytest.CaptureFixture[str],
-                                   monkeypatch: pytest.MonkeyPatch) -> None:
+def test_debug_shows_the_traceback(
+    scratch: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     assert main(["simulate", "--preset", "list.json", "--debug"]) == 2
     err = capsys.readouterr().err
     assert "Traceback" in err and err.strip().splitlines()[-1].startswith("scara simulate: error: --preset")
@@ -316,21 +330,23 @@ def test_debug_shows_the_traceback(scratch: Path, capsys: pytest.CaptureFixture[
     assert "Traceback" in capsys.readouterr().err
 
 
-def test_missing_extra_names_the_pip_command(scratch: Path, capsys: pytest.CaptureFixture[str],
-                                             monkeypatch: pytest.MonkeyPatch) -> None:
+def test_missing_extra_names_the_pip_command(
+    scratch: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
     for mod in [m for m in sys.modules if m == "scara_gym.tuning.rl" or m.startswith("scara_gym.tuning.rl.")]:
         monkeypatch.delitem(sys.modules, mod)
     monkeypatch.setitem(sys.modules, "stable_baselines3", None)  # import stable_baselines3 -> ModuleNotFoundError
     before = _tree(scratch)
     assert main(["rl", "train", "--timesteps", "8", "--out", "new"]) == 1
     err = capsys.readouterr().err
-    assert err.strip() == 'scara rl train: error: this command needs stable_baselines3, which is not installed: ' \
+    assert (
+        err.strip() == "scara rl train: error: this command needs stable_baselines3, which is not installed: "
         'pip install "scara-gym[rl]"'
+    )
     assert _tree(scratch) == before
 
 
-def test_our_folder_is_reused_and_a_foreign_one_needs_force(scratch: Path, capsys: pytest.CaptureFixture[str]
-                                                            ) -> None:
+def test_our_folder_is_reused_and_a_foreign_one_needs_force(scratch: Path, capsys: pytest.CaptureFixture[str]) -> None:
     from scara_gym.tuning.io import check_output_dir
 
     assert check_output_dir("--out", scratch / "ours") == scratch / "ours"

@@ -37,8 +37,12 @@ def test_figure_problems_finds_what_a_reader_misses() -> None:
     ax = fig.subplots()
     ax.plot([0, 1], label="a")
     ax.plot([1, 0], label="b")
-    assert set(figure_problems(fig)) == {"no title", "axes 0: x axis without a label", "axes 0: y axis without a label",
-                                         "axes 0: 2 labelled series without a legend"}
+    assert set(figure_problems(fig)) == {
+        "no title",
+        "axes 0: x axis without a label",
+        "axes 0: y axis without a label",
+        "axes 0: 2 labelled series without a legend",
+    }
     ax.set_title("t")
     ax.set_xlabel("time [s]")
     ax.set_ylabel("angle [deg]")
@@ -49,16 +53,38 @@ def test_figure_problems_finds_what_a_reader_misses() -> None:
 def test_one_colour_per_controller_family() -> None:
     assert len(set(CONTROLLER_COLOURS.values())) == len(CONTROLLER_COLOURS)
     assert controller_colour("CDM I-PD") == controller_colour("CDM I-PD (linear)") == CONTROLLER_COLOURS["CDM I-PD"]
-    assert controller_colour("thesis fuzzy") == controller_colour("fuzzy I-PD (thesis)") == \
-        CONTROLLER_COLOURS["thesis fuzzy"]
-    assert controller_colour("tuned fuzzy #12") == controller_colour("tuned ipd (scara-ipd)") == \
-        CONTROLLER_COLOURS["tuned"]
+    assert (
+        controller_colour("thesis fuzzy")
+        == controller_colour("fuzzy I-PD (thesis)")
+        == CONTROLLER_COLOURS["thesis fuzzy"]
+    )
+    assert (
+        controller_colour("tuned fuzzy #12")
+        == controller_colour("tuned ipd (scara-ipd)")
+        == CONTROLLER_COLOURS["tuned"]
+    )
     assert controller_colour("agent") == CONTROLLER_COLOURS["agent"]
 
 
 def test_simulate_and_cdm_figures(tmp_path: Path, seen: dict[str, Figure], capsys: pytest.CaptureFixture) -> None:
-    assert main(["simulate", "--controller", "ipd", "--joints", "1", "--payload", "0.8", "--horizon", "0.5",
-                 "--plot", str(tmp_path / "sim.png")]) == 0
+    assert (
+        main(
+            [
+                "simulate",
+                "--controller",
+                "ipd",
+                "--joints",
+                "1",
+                "--payload",
+                "0.8",
+                "--horizon",
+                "0.5",
+                "--plot",
+                str(tmp_path / "sim.png"),
+            ]
+        )
+        == 0
+    )
     assert main(["cdm", "--tau", "0.75", "--gammas", "free,3.9809,1.7717", "--plot", str(tmp_path / "cd.svg")]) == 0
     capsys.readouterr()
     _assert_readable(seen)
@@ -70,8 +96,9 @@ def test_simulate_and_cdm_figures(tmp_path: Path, seen: dict[str, Figure], capsy
     assert (tmp_path / "cd.svg").read_bytes().lstrip().startswith(b"<?xml")
 
 
-def test_reproduce_figures_name_the_thesis_figure(tmp_path: Path, seen: dict[str, Figure],
-                                                   capsys: pytest.CaptureFixture) -> None:
+def test_reproduce_figures_name_the_thesis_figure(
+    tmp_path: Path, seen: dict[str, Figure], capsys: pytest.CaptureFixture
+) -> None:
     assert main(["reproduce", "--out", str(tmp_path / "figs")]) == 0
     capsys.readouterr()
     _assert_readable(seen)
@@ -82,8 +109,24 @@ def test_reproduce_figures_name_the_thesis_figure(tmp_path: Path, seen: dict[str
 
 def test_report_figures(tmp_path: Path, seen: dict[str, Figure], capsys: pytest.CaptureFixture) -> None:
     db = f"sqlite:///{tmp_path}/s.db"
-    assert main(["tune", "--storage", db, "--n-trials", "6", "--scenarios", "joint1-0kg", "--no-progress",
-                 "--no-table", "--params", "L_e,H_I"]) == 0
+    assert (
+        main(
+            [
+                "tune",
+                "--storage",
+                db,
+                "--n-trials",
+                "6",
+                "--scenarios",
+                "joint1-0kg",
+                "--no-progress",
+                "--no-table",
+                "--params",
+                "L_e,H_I",
+            ]
+        )
+        == 0
+    )
     assert main(["report", "--storage", db, "--out", str(tmp_path / "rep"), "--no-empirical"]) == 0
     out = capsys.readouterr().out
     assert "thesis-cond:" in out and "not settled" in out  # the footnote; the CDM I-PD ends at 76 of 90 deg
@@ -95,3 +138,42 @@ def test_report_figures(tmp_path: Path, seen: dict[str, Figure], capsys: pytest.
     assert all("Hyperparameter" not in ax.get_xlabel() + ax.get_ylabel() for ax in imp.get_axes())
     hist = seen["history.png"]
     assert "penalised" in _titles(hist)
+
+
+@pytest.mark.slow
+def test_rl_eval_figures(tmp_path: Path, seen: dict[str, Figure], capsys: pytest.CaptureFixture) -> None:
+    pytest.importorskip("stable_baselines3")
+    run = tmp_path / "run"
+    hp = '{"n_steps": 32, "batch_size": 32}'
+    assert (
+        main(
+            [
+                "rl",
+                "train",
+                "--timesteps",
+                "64",
+                "--n-envs",
+                "2",
+                "--vec-env",
+                "dummy",
+                "--eval-freq",
+                "0",
+                "--eval-episodes",
+                "4",
+                "--hyperparams",
+                hp,
+                "--out",
+                str(run),
+                "--no-progress",
+            ]
+        )
+        == 0
+    )
+    assert main(["rl", "eval", "--model", str(run), "--episodes", "12", "--no-empirical"]) == 0
+    capsys.readouterr()
+    _assert_readable(seen)
+    assert {"constants.png", "heldout_returns.png", "responses_both-0.8kg.png"} <= set(seen)
+    const = seen["constants.png"]
+    assert len(const.get_axes()) <= 6  # one row per joint, one panel per kind of constant (L, H, K)
+    assert all("[" in ax.get_ylabel() and "[" in ax.get_xlabel() for ax in const.get_axes())  # units
+    assert "held-out tasks" in _titles(const)

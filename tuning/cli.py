@@ -39,13 +39,28 @@ class Command:
     @classmethod
     def of(cls, module: ModuleType) -> Command:
         """The command defined by a module of ``scara_gym.tuning.commands``."""
-        return cls(module.HELP, getattr(module, "parents", list), module.add_arguments, module.run,
-                   (module.__doc__ or "").strip().splitlines()[0])
+        return cls(
+            module.HELP,
+            getattr(module, "parents", list),
+            module.add_arguments,
+            module.run,
+            (module.__doc__ or "").strip().splitlines()[0],
+        )
 
 
-COMMANDS: dict[str, Command] = {name: Command.of(m) for name, m in (
-    ("replay", replay), ("simulate", simulate), ("reproduce", reproduce), ("cdm", cdm), ("stability", stability),
-    ("tune", tune), ("report", report), ("rl", rl))}
+COMMANDS: dict[str, Command] = {
+    name: Command.of(m)
+    for name, m in (
+        ("replay", replay),
+        ("simulate", simulate),
+        ("reproduce", reproduce),
+        ("cdm", cdm),
+        ("stability", stability),
+        ("tune", tune),
+        ("report", report),
+        ("rl", rl),
+    )
+}
 """The commands, in the order ``scara --help`` lists them."""
 
 
@@ -59,8 +74,9 @@ def build_parser(full: Sequence[str] | None = None) -> ArgumentParser:
     sub.required = True
     for name, cmd in COMMANDS.items():
         if full is None or name in full:
-            p = sub.add_parser(name, help=cmd.help, description=cmd.description,
-                               parents=[debug_parent(), *cmd.parents()])
+            p = sub.add_parser(
+                name, help=cmd.help, description=cmd.description, parents=[debug_parent(), *cmd.parents()]
+            )
             cmd.add_arguments(p)
         else:
             sub.add_parser(name, help=cmd.help, add_help=False)

@@ -135,8 +135,10 @@ def _check_not_input(flag: str, out: Path, inputs: Iterable[tuple[str, Path | No
             continue
         q = _resolved(Path(p))
         if r == q or (q.exists() and r.exists() and os.path.samefile(r, q)):
-            raise UsageError(f"{flag} {out} is the same path as {in_flag} {p}; give another output path (nothing "
-                             "given as input is overwritten)")
+            raise UsageError(
+                f"{flag} {out} is the same path as {in_flag} {p}; give another output path (nothing "
+                "given as input is overwritten)"
+            )
 
 
 def _check_writable(flag: str, folder: Path) -> None:
@@ -150,13 +152,16 @@ def _check_writable(flag: str, folder: Path) -> None:
         raise UsageError(f"{flag}: folder {base} is not writable")
 
 
-def check_output_file(flag: str, path: Path, *, inputs: Iterable[tuple[str, Path | None]] = (),
-                      suffixes: Sequence[str] = ()) -> Path:
+def check_output_file(
+    flag: str, path: Path, *, inputs: Iterable[tuple[str, Path | None]] = (), suffixes: Sequence[str] = ()
+) -> Path:
     """Check an output file path before the work: not an input, not a folder, folder writable, suffix."""
     path = Path(path)
     if suffixes and path.suffix.lower().lstrip(".") not in suffixes:
-        raise UsageError(f"{flag} {path}: unsupported file type {path.suffix or '(none)'!r}; accepted: "
-                         f"{', '.join('.' + s for s in suffixes)}")
+        raise UsageError(
+            f"{flag} {path}: unsupported file type {path.suffix or '(none)'!r}; accepted: "
+            f"{', '.join('.' + s for s in suffixes)}"
+        )
     _check_not_input(flag, path, inputs)
     if path.is_dir():
         raise UsageError(f"{flag} {path} is a folder; give a file path")
@@ -171,16 +176,19 @@ def check_output_file(flag: str, path: Path, *, inputs: Iterable[tuple[str, Path
     return path
 
 
-def check_output_dir(flag: str, path: Path, *, force: bool = False,
-                     inputs: Iterable[tuple[str, Path | None]] = ()) -> Path:
+def check_output_dir(
+    flag: str, path: Path, *, force: bool = False, inputs: Iterable[tuple[str, Path | None]] = ()
+) -> Path:
     """Check an output folder before the work: not an input, not a file, writable, empty or ours (or --force)."""
     path = Path(path)
     _check_not_input(flag, path, inputs)
     if path.exists() and not path.is_dir():
         raise UsageError(f"{flag} {path} is a file; give a folder path")
     if path.is_dir() and not force and not (path / RUN_MARKER).is_file() and any(path.iterdir()):
-        raise UsageError(f"{flag} {path} is a non-empty folder not written by scara (no {RUN_MARKER}); give a new "
-                         "or empty folder, or --force to write into it")
+        raise UsageError(
+            f"{flag} {path} is a non-empty folder not written by scara (no {RUN_MARKER}); give a new "
+            "or empty folder, or --force to write into it"
+        )
     _check_writable(flag, path)
     return path
 
@@ -225,13 +233,29 @@ def read_json_object(flag: str, path: Path, what: str) -> dict[str, Any]:
     try:
         data = json.loads(text)
     except json.JSONDecodeError as exc:
-        raise UsageError(f"{flag}: {path} is not valid JSON ({exc.msg} at line {exc.lineno}); expected {what}"
-                         ) from None
+        raise UsageError(
+            f"{flag}: {path} is not valid JSON ({exc.msg} at line {exc.lineno}); expected {what}"
+        ) from None
     if not isinstance(data, dict):
         raise UsageError(f"{flag}: {path} holds a JSON {type(data).__name__}; expected {what} (a JSON object)")
     return data
 
 
-__all__ = ["FIGURE_HOOKS", "RUN_MARKER", "check_output_dir", "check_output_file", "check_within", "figure_suffixes",
-           "make_dir", "mark_run_dir", "open_atomic", "read_json_object", "read_text", "save_figure", "umask",
-           "write_csv_atomic", "write_json_atomic", "write_text_atomic"]
+__all__ = [
+    "FIGURE_HOOKS",
+    "RUN_MARKER",
+    "check_output_dir",
+    "check_output_file",
+    "check_within",
+    "figure_suffixes",
+    "make_dir",
+    "mark_run_dir",
+    "open_atomic",
+    "read_json_object",
+    "read_text",
+    "save_figure",
+    "umask",
+    "write_csv_atomic",
+    "write_json_atomic",
+    "write_text_atomic",
+]

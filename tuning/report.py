@@ -32,15 +32,20 @@ from optuna.trial import FrozenTrial, TrialState
 from scara_gym.controllers import JointLaw
 from scara_gym.errors import ParameterError
 from scara_gym.kernel import SimulationResult, simulate
-from scara_gym.plotting import controller_colour
+from scara_gym.plotting import controller_colour, plain_log_ticks
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, preset_to_dict
 from scara_gym.tuning.constraints import constraint_values, empirical_check
 from scara_gym.tuning.io import mark_run_dir, save_figure, write_json_atomic, write_text_atomic
 from scara_gym.tuning.objectives import PROBLEM_ATTR, Objective, Problem
 from scara_gym.tuning.workers import ORIGIN_ATTR
 
-TABLE_METRICS = (("iae_deg_s", "IAE[deg s]"), ("max_abs_e_deg", "max|e|[deg]"), ("final_e_deg", "final e[deg]"),
-                 ("max_abs_v", "max|v|[V]"), ("tv_v", "TV[V]"))
+TABLE_METRICS = (
+    ("iae_deg_s", "IAE[deg s]"),
+    ("max_abs_e_deg", "max|e|[deg]"),
+    ("final_e_deg", "final e[deg]"),
+    ("max_abs_v", "max|v|[V]"),
+    ("tv_v", "TV[V]"),
+)
 """Per-joint columns of the comparison table: kernel metric name and header (with units)."""
 VERDICT_MODES = ("thesis", "sound")
 """Stability constraint modes reported for every controller."""
@@ -52,7 +57,8 @@ VERDICT_FOOTNOTE = (
     "constraint) or diverged; thesis-cond: the thesis' small-gain condition (alpha ||P|| < 1; certifies "
     "nothing, see `scara stability`); sound: the circle-criterion certificate; empirical: randomised "
     "disturbed simulations of the nonlinear arm stay bounded and settle (tuned constants only; - = not run). "
-    "'not settled': the final error exceeds 2 % of the move at the end of the horizon.")
+    "'not settled': the final error exceeds 2 % of the move at the end of the horizon."
+)
 """What the verdict columns of :func:`format_table` mean (printed under the table)."""
 
 
@@ -93,8 +99,9 @@ def _verdict(laws: tuple[JointLaw, JointLaw], mode: str) -> dict[str, Any]:
     return {"feasible": bool(all(v <= 0.0 for v in vals)), "values": list(vals)}
 
 
-def compare(problem: Problem, entries: Sequence[Entry], *, empirical: bool = True,
-            objective: Objective | None = None) -> Comparison:
+def compare(
+    problem: Problem, entries: Sequence[Entry], *, empirical: bool = True, objective: Objective | None = None
+) -> Comparison:
     """Simulate every entry on the problem's scenarios and score it; ``empirical`` re-checks tuned entries."""
     obj = objective if objective is not None else problem.build()
     scores = obj.score([e.laws for e in entries])
@@ -111,17 +118,31 @@ def compare(problem: Problem, entries: Sequence[Entry], *, empirical: bool = Tru
                 res = results[(e.label, s_name)]
                 m = res.metrics[f"joint{j}"]
                 goal = float(res.ref[-1, j - 1])
-                rows.append({"scenario": s_name, "joint": j, "controller": e.label,
-                             **{k: float(m[k]) for k, _ in TABLE_METRICS}, "diverged": bool(res.diverged),
-                             "settled": bool(abs(m["final_e_deg"]) <= SETTLE_BAND * max(abs(goal), 1.0)),
-                             "final_q_deg": float(res.q[-1, j - 1]), "goal_deg": goal})
+                rows.append(
+                    {
+                        "scenario": s_name,
+                        "joint": j,
+                        "controller": e.label,
+                        **{k: float(m[k]) for k, _ in TABLE_METRICS},
+                        "diverged": bool(res.diverged),
+                        "settled": bool(abs(m["final_e_deg"]) <= SETTLE_BAND * max(abs(goal), 1.0)),
+                        "final_q_deg": float(res.q[-1, j - 1]),
+                        "goal_deg": goal,
+                    }
+                )
     controllers = []
     for i, e in enumerate(entries):
         vals = [float(v) for v in scores.values[i]]
-        info: dict[str, Any] = {"label": e.label, "study": e.study, "trial": e.trial,
-                                "values": vals, "tracking": float(scores.tracking[i]),
-                                "smoothness": float(scores.smoothness[i]), "status": scores.status(i),
-                                "preset": preset_to_dict(e.laws)}
+        info: dict[str, Any] = {
+            "label": e.label,
+            "study": e.study,
+            "trial": e.trial,
+            "values": vals,
+            "tracking": float(scores.tracking[i]),
+            "smoothness": float(scores.smoothness[i]),
+            "status": scores.status(i),
+            "preset": preset_to_dict(e.laws),
+        }
         info["stability"] = {m: _verdict(e.laws, m) for m in VERDICT_MODES}
         if empirical and e.trial is not None:
             chk = empirical_check(e.laws)
@@ -150,40 +171,55 @@ def format_table(cmp: Comparison) -> str:
     cfg = cmp.problem.objective
     wlabel = max(len(e.label) for e in cmp.entries)
     head = f"{'scenario':<14} {'joint':>5}  {'controller':<{wlabel}}" + "".join(f" {h:>13}" for _, h in TABLE_METRICS)
-    lines = [f"Comparison on {len(cfg.scenarios)} scenario(s); objective {cfg.kind} {cfg.cost.upper()}/CDM"
-             + (f" + {cfg.tv_weight:g} TV/CDM" if cfg.kind == "weighted" else " vs TV/CDM")
-             + f"; constraint {cfg.constraint}", head, "-" * len(head)]
+    lines = [
+        f"Comparison on {len(cfg.scenarios)} scenario(s); objective {cfg.kind} {cfg.cost.upper()}/CDM"
+        + (f" + {cfg.tv_weight:g} TV/CDM" if cfg.kind == "weighted" else " vs TV/CDM")
+        + f"; constraint {cfg.constraint}",
+        head,
+        "-" * len(head),
+    ]
     last = None
     for r in cmp.rows:
         key = (r["scenario"], r["joint"])
         scen = f"{r['scenario']:<14} {r['joint']:>5}" if key != last else " " * 20
         last = key
         vals = "".join(f" {_fmt(r[k]):>13}" for k, _ in TABLE_METRICS)
-        flag = "  diverged" if r["diverged"] else ("" if r.get("settled", True) else
-                                                   f"  not settled ({r['final_q_deg']:.1f} of {r['goal_deg']:g} deg)")
+        flag = (
+            "  diverged"
+            if r["diverged"]
+            else ("" if r.get("settled", True) else f"  not settled ({r['final_q_deg']:.1f} of {r['goal_deg']:g} deg)")
+        )
         lines.append(f"{scen}  {r['controller']:<{wlabel}}{vals}{flag}")
     lines.append("")
     vhead = "objective" if cfg.kind == "weighted" else "values"
-    h2 = (f"{'controller':<{wlabel}} {vhead:>19} {'tracking':>9} {'smoothness':>10} {'status':>9} "
-          f"{'thesis-cond':>11} {'sound':>6} {'empirical':>10}")
+    h2 = (
+        f"{'controller':<{wlabel}} {vhead:>19} {'tracking':>9} {'smoothness':>10} {'status':>9} "
+        f"{'thesis-cond':>11} {'sound':>6} {'empirical':>10}"
+    )
     lines += [h2, "-" * len(h2)]
     for c in cmp.controllers:
         v = ", ".join(_fmt(x) for x in c["values"])
         emp = c["empirical"]
         e_txt = "-" if emp is None else ("pass" if emp["passed"] else "FAIL")
-        lines.append(f"{c['label']:<{wlabel}} {v:>19} {_fmt(c['tracking']):>9} {_fmt(c['smoothness']):>10} "
-                     f"{c['status']:>9} {_yes(c['stability']['thesis']['feasible']):>11} "
-                     f"{_yes(c['stability']['sound']['feasible']):>6} {e_txt:>10}")
+        lines.append(
+            f"{c['label']:<{wlabel}} {v:>19} {_fmt(c['tracking']):>9} {_fmt(c['smoothness']):>10} "
+            f"{c['status']:>9} {_yes(c['stability']['thesis']['feasible']):>11} "
+            f"{_yes(c['stability']['sound']['feasible']):>6} {e_txt:>10}"
+        )
     for c in cmp.controllers:
         emp = c["empirical"]
         if emp is not None and not emp["passed"]:
-            lines.append(f"WARNING: {c['label']} fails the empirical re-check (bounded={emp['bounded']}, "
-                         f"settled={emp['settled']}; worst: {emp['worst'].get('scenario')})")
+            lines.append(
+                f"WARNING: {c['label']} fails the empirical re-check (bounded={emp['bounded']}, "
+                f"settled={emp['settled']}; worst: {emp['worst'].get('scenario')})"
+            )
     unsettled = sorted({r["controller"] for r in cmp.rows if not r.get("settled", True) and not r["diverged"]})
     if unsettled:
         horizon = next(iter(cmp.results.values())).scenario.horizon
-        lines.append(f"note: {', '.join(unsettled)} not settled by the end of the {horizon:g} s horizon in some "
-                     "scenario (see 'not settled' above)")
+        lines.append(
+            f"note: {', '.join(unsettled)} not settled by the end of the {horizon:g} s horizon in some "
+            "scenario (see 'not settled' above)"
+        )
     lines += ["", *textwrap.wrap(VERDICT_FOOTNOTE, 118, break_on_hyphens=False)]
     return "\n".join(lines)
 
@@ -203,8 +239,10 @@ def best_trial(study: optuna.Study, problem: Problem) -> FrozenTrial:
         raise ParameterError(f"study {study.study_name!r} has no COMPLETE trial yet")
     ok = [t for t in done if t.user_attrs.get("status") == "ok"]
     if not ok:
+
         def violation(t: FrozenTrial) -> float:
             return sum(max(v, 0.0) for v in t.constraints.values())
+
         least = min(violation(t) for t in done)
         ok = [t for t in done if violation(t) == least]
     if problem.objective.kind == "weighted":
@@ -236,8 +274,9 @@ def baseline_entries() -> list[Entry]:
     return [Entry("CDM I-PD", THESIS_IPD), Entry("thesis fuzzy", THESIS_FUZZY)]
 
 
-def _optuna_figure(plot: Any, path: Path, title: str, xlabel: str | None = None, ylabel: str | None = None,
-                   **kwargs: Any) -> None:
+def _optuna_figure(
+    plot: Any, path: Path, title: str, xlabel: str | None = None, ylabel: str | None = None, **kwargs: Any
+) -> None:
     """Draw one of Optuna's matplotlib plots, retitle and relabel it in the project's words, save it.
 
     Optuna switches the global style to ggplot; the rc context keeps that from leaking into later figures.
@@ -270,15 +309,6 @@ def _constant_label(name: str) -> str:
     return name
 
 
-def _plain_log_ticks(ax: Any) -> None:
-    """Tick labels of a log axis as plain numbers (0.2, 0.3, 1, 2) rather than 2 x 10^-1."""
-    from matplotlib.ticker import FuncFormatter
-
-    fmt = FuncFormatter(lambda v, _: f"{v:g}")
-    ax.yaxis.set_major_formatter(fmt)
-    ax.yaxis.set_minor_formatter(fmt)
-
-
 def _history_figure(study: optuna.Study, problem: Problem, path: Path) -> None:
     """Objective of every trial (log scale) with the best so far; penalised trials (unstable or diverged) are
     drawn apart in a strip above, so that their large values do not squash the useful decades."""
@@ -301,20 +331,25 @@ def _history_figure(study: optuna.Study, problem: Problem, path: Path) -> None:
         statuses = sorted({str(t.user_attrs.get("status")) for t in bad})
         for k, st in enumerate(statuses):
             nb = [t.number for t in bad if t.user_attrs.get("status") == st]
-            ax_bad.scatter(nb, np.full(len(nb), k), marker="x", s=14, color="0.45" if k == 0 else "C3",
-                           label=f"{st} (penalised, {len(nb)})")
+            ax_bad.scatter(
+                nb,
+                np.full(len(nb), k),
+                marker="x",
+                s=14,
+                color="0.45" if k == 0 else "C3",
+                label=f"{st} (penalised, {len(nb)})",
+            )
         ax_bad.set_yticks(range(len(statuses)), statuses)
         ax_bad.set_ylim(-0.7, len(statuses) - 0.3)
         ax_bad.legend(loc="upper right", fontsize=7)
     else:
         ax_bad.set_yticks([])
-        ax_bad.text(0.5, 0.5, "no penalised trial", transform=ax_bad.transAxes, ha="center", va="center",
-                    fontsize=8)
+        ax_bad.text(0.5, 0.5, "no penalised trial", transform=ax_bad.transAxes, ha="center", va="center", fontsize=8)
     ax_bad.set_ylabel("penalised")
     ax_bad.set_xlabel("trial number")
     ax_bad.set_title("penalised trials (unstable or diverged; values off the scale below)", fontsize=9)
     ax.set_yscale("log")
-    _plain_log_ticks(ax)
+    plain_log_ticks(ax)
     ax.set_xlabel("trial number")
     ax.set_ylabel(tname)
     ax.grid(True, which="both", alpha=0.3)
@@ -328,8 +363,11 @@ def _pareto_scatter(study: optuna.Study, cmp: Comparison, path: Path) -> list[in
     """Tracking vs smoothness of every stable trial, its non-dominated set and the baselines; returns the front."""
     from matplotlib.figure import Figure
 
-    trials = [t for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-              if t.user_attrs.get("status") == "ok" and "scores" in t.user_attrs]
+    trials = [
+        t
+        for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+        if t.user_attrs.get("status") == "ok" and "scores" in t.user_attrs
+    ]
     fig = Figure(figsize=(7, 5), layout="constrained")
     ax = fig.subplots()
     front: list[int] = []
@@ -346,8 +384,16 @@ def _pareto_scatter(study: optuna.Study, cmp: Comparison, path: Path) -> list[in
         fp = np.array(sorted((t.values for t in nd), key=lambda v: v[0]))
         ax.step(fp[:, 0], fp[:, 1], where="post", color="k", lw=1.2, label="non-dominated")
     for i, (c, mk) in enumerate(zip(cmp.controllers, ("s", "^", "*", "D", "P"), strict=False)):
-        ax.scatter([c["tracking"]], [c["smoothness"]], marker=mk, s=90, edgecolor="k", zorder=3, label=c["label"],
-                   color=controller_colour(c["label"], i))
+        ax.scatter(
+            [c["tracking"]],
+            [c["smoothness"]],
+            marker=mk,
+            s=90,
+            edgecolor="k",
+            zorder=3,
+            label=c["label"],
+            color=controller_colour(c["label"], i),
+        )
     ax.set_xscale("log")
     ax.set_yscale("log")
     ax.set_xlabel("tracking (cost / CDM cost) [-]")
@@ -385,16 +431,27 @@ def write_figures(study: optuna.Study, cmp: Comparison, out: Path) -> dict[str, 
         if n_done >= 2 and n_params >= 2:
             warnings.filterwarnings("ignore", message="PedAnovaImportanceEvaluator computes", category=UserWarning)
             # PED-ANOVA: deterministic
-            _optuna_figure(ovm.plot_param_importances, out / "importances.png",
-                           f"Study {study.study_name}: importance of each constant for the {tname}",
-                           xlabel=f"importance for the {tname} (PED-ANOVA) [-]", ylabel="controller constant",
-                           study=study, target=target, target_name=tname)
+            _optuna_figure(
+                ovm.plot_param_importances,
+                out / "importances.png",
+                f"Study {study.study_name}: importance of each constant for the {tname}",
+                xlabel=f"importance for the {tname} (PED-ANOVA) [-]",
+                ylabel="controller constant",
+                study=study,
+                target=target,
+                target_name=tname,
+            )
             files["importances"] = "importances.png"
         if multi:
-            _optuna_figure(ovm.plot_pareto_front, out / "pareto.png",
-                           f"Study {study.study_name}: Pareto front, tracking vs smoothness",
-                           xlabel="tracking (cost / CDM cost) [-]", ylabel="smoothness (TV / CDM TV) [-]",
-                           study=study, target_names=["tracking", "smoothness"])
+            _optuna_figure(
+                ovm.plot_pareto_front,
+                out / "pareto.png",
+                f"Study {study.study_name}: Pareto front, tracking vs smoothness",
+                xlabel="tracking (cost / CDM cost) [-]",
+                ylabel="smoothness (TV / CDM TV) [-]",
+                study=study,
+                target_names=["tracking", "smoothness"],
+            )
             files["pareto_front"] = sorted(t.number for t in study.best_trials)
         else:
             files["pareto_front"] = _pareto_scatter(study, cmp, out / "pareto.png")
@@ -414,14 +471,29 @@ def study_summary(study: optuna.Study, problem: Problem) -> dict[str, Any]:
             statuses[s] = statuses.get(s, 0) + 1
     best = best_trial(study, problem)
     centre = [t.number for t in trials if t.user_attrs.get(ORIGIN_ATTR) == "centre preset"]
-    return {"study": study.study_name, "n_trials": len(trials), "states": states, "statuses": statuses,
-            "best": {"number": best.number, "values": list(best.values), "params": best.params,
-                     "user_attrs": best.user_attrs},
-            "centre_trial": centre[0] if centre else None}
+    return {
+        "study": study.study_name,
+        "n_trials": len(trials),
+        "states": states,
+        "statuses": statuses,
+        "best": {
+            "number": best.number,
+            "values": list(best.values),
+            "params": best.params,
+            "user_attrs": best.user_attrs,
+        },
+        "centre_trial": centre[0] if centre else None,
+    }
 
 
-def write_report(study: optuna.Study, out: str | Path, *, versus: Sequence[optuna.Study] = (),
-                 empirical: bool = True, storage_display: str = "") -> dict[str, Any]:
+def write_report(
+    study: optuna.Study,
+    out: str | Path,
+    *,
+    versus: Sequence[optuna.Study] = (),
+    empirical: bool = True,
+    storage_display: str = "",
+) -> dict[str, Any]:
     """Write the report of ``study`` (and tuned entries of the ``versus`` studies) into folder ``out``."""
     problem = study_problem(study)
     entries = [*baseline_entries(), tuned_entry(study, problem)]
@@ -437,13 +509,27 @@ def write_report(study: optuna.Study, out: str | Path, *, versus: Sequence[optun
     write_text_atomic(out / "table.txt", table + "\n")
     files = write_figures(study, cmp, out)
     tuned = entries[2]
-    write_json_atomic(out / "best_preset.json", preset_to_dict(tuned.laws, meta={
-        "study": study.study_name, "trial": tuned.trial, "storage": storage_display,
-        "values": cmp.controllers[2]["values"], "problem": problem.to_dict()}))
+    write_json_atomic(
+        out / "best_preset.json",
+        preset_to_dict(
+            tuned.laws,
+            meta={
+                "study": study.study_name,
+                "trial": tuned.trial,
+                "storage": storage_display,
+                "values": cmp.controllers[2]["values"],
+                "problem": problem.to_dict(),
+            },
+        ),
+    )
     files["preset"] = "best_preset.json"
     files["table"] = "table.txt"
-    report = {"storage": storage_display, "summary": study_summary(study, problem),
-              "comparison": cmp.to_dict(), "files": files}
+    report = {
+        "storage": storage_display,
+        "summary": study_summary(study, problem),
+        "comparison": cmp.to_dict(),
+        "files": files,
+    }
     write_json_atomic(out / "report.json", report, default=_json_default)
     return {"table": table, "report": report, "comparison": cmp}
 
@@ -456,5 +542,17 @@ def _json_default(x: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(x).__name__}")
 
 
-__all__ = ["TABLE_METRICS", "Comparison", "Entry", "baseline_entries", "best_trial", "compare", "format_table",
-           "study_problem", "study_summary", "tuned_entry", "write_figures", "write_report"]
+__all__ = [
+    "TABLE_METRICS",
+    "Comparison",
+    "Entry",
+    "baseline_entries",
+    "best_trial",
+    "compare",
+    "format_table",
+    "study_problem",
+    "study_summary",
+    "tuned_entry",
+    "write_figures",
+    "write_report",
+]

@@ -47,8 +47,12 @@ def _draw_variable(ax: Axes, var: LinguisticVariable, n_points: int) -> None:
     ax.grid(alpha=0.3)
 
 
-def plot_membership(variables: LinguisticVariable | Sequence[LinguisticVariable] | MamdaniEngine,
-                    path: PathArg = None, n_points: int = 801, title: str | None = None) -> Figure:
+def plot_membership(
+    variables: LinguisticVariable | Sequence[LinguisticVariable] | MamdaniEngine,
+    path: PathArg = None,
+    n_points: int = 801,
+    title: str | None = None,
+) -> Figure:
     """Membership functions of one variable, several, or all of an engine's inputs and outputs (plotmf);
     one panel per variable, titled with its name (``title``: a title for the whole figure)."""
     if isinstance(variables, MamdaniEngine):
@@ -69,9 +73,17 @@ def plot_membership(variables: LinguisticVariable | Sequence[LinguisticVariable]
     return _save(fig, path)
 
 
-def plot_surface(engine: MamdaniEngine, x1_grid: ArrayLike, x2_grid: ArrayLike, path: PathArg = None,
-                 kind: str = "3d", output: str | None = None, labels: Sequence[str] | None = None,
-                 title: str | None = None, unit: str = "V") -> Figure:
+def plot_surface(
+    engine: MamdaniEngine,
+    x1_grid: ArrayLike,
+    x2_grid: ArrayLike,
+    path: PathArg = None,
+    kind: str = "3d",
+    output: str | None = None,
+    labels: Sequence[str] | None = None,
+    title: str | None = None,
+    unit: str = "V",
+) -> Figure:
     """Control surface of a two-input engine (gensurf) as a 3-D surface ("3d") or filled contours ("contour").
 
     ``labels`` (x1, x2, output) default to the variables' names with ``unit`` (the thesis maps work in
@@ -101,8 +113,9 @@ def plot_surface(engine: MamdaniEngine, x1_grid: ArrayLike, x2_grid: ArrayLike, 
     return _save(fig, path)
 
 
-def plot_rule_view(engine: MamdaniEngine, x: Sequence[float], path: PathArg = None,
-                   output: str | None = None, n_points: int = 401) -> Figure:
+def plot_rule_view(
+    engine: MamdaniEngine, x: Sequence[float], path: PathArg = None, output: str | None = None, n_points: int = 401
+) -> Figure:
     """Rule view at one input point (ruleview): one row per rule, antecedents shaded to their degree, the
     rule's implied outcome, and a last row with the aggregated outcome and the crisp output."""
     n_points = int(check_positive("n_points", n_points))
@@ -156,8 +169,9 @@ def plot_rule_view(engine: MamdaniEngine, x: Sequence[float], path: PathArg = No
     ax.axvline(crisp, color="r", lw=1.2)
     ax.set_xlabel(f"{out.name} = {crisp:.4g}", fontsize=8)
     ax.set_yticks([])
-    fig.suptitle(f"rule view at ({', '.join(f'{v:.4g}' for v in x)}): {n_r} rules, {out.name} = {crisp:.4g}",
-                 fontsize=9)
+    fig.suptitle(
+        f"rule view at ({', '.join(f'{v:.4g}' for v in x)}): {n_r} rules, {out.name} = {crisp:.4g}", fontsize=9
+    )
     return _save(fig, path)
 
 

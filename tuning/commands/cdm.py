@@ -28,20 +28,35 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from scara_gym.params import SAMPLE_TIME
 
     p.add_argument("--tau", required=True, help="equivalent time constant tau [s] > 0, or 'free'")
-    p.add_argument("--gammas", required=True,
-                   help="gamma_1,gamma_2,... (n-1 values for a degree-n characteristic polynomial: 3 for the "
-                        "coupled/printed models, 2 for the decoupled one); 'free' solves for that index")
+    p.add_argument(
+        "--gammas",
+        required=True,
+        help="gamma_1,gamma_2,... (n-1 values for a degree-n characteristic polynomial: 3 for the "
+        "coupled/printed models, 2 for the decoupled one); 'free' solves for that index",
+    )
     p.add_argument("--joint", type=int, choices=(1, 2), default=1, help="joint (default 1)")
     # the choices (scara_gym.cdm.PLANTS) are checked in run(): importing cdm (python-control) takes a second
-    p.add_argument("--plant", default="coupled", metavar="MODEL",
-                   help="joint model: coupled = P_jj of (5.9) from the arm, printed = P_jj of (5.9) as "
-                        "printed, decoupled = (3.38-3.39) (default coupled)")
+    p.add_argument(
+        "--plant",
+        default="coupled",
+        metavar="MODEL",
+        help="joint model: coupled = P_jj of (5.9) from the arm, printed = P_jj of (5.9) as "
+        "printed, decoupled = (3.38-3.39) (default coupled)",
+    )
     p.add_argument("--payload", type=nonnegative_float, default=0.0, help="end-effector payload [kg] (default 0)")
-    p.add_argument("--sample-time", type=positive_float, default=SAMPLE_TIME,
-                   help=f"sampling period T [s] for K1..K4 (default {SAMPLE_TIME})")
+    p.add_argument(
+        "--sample-time",
+        type=positive_float,
+        default=SAMPLE_TIME,
+        help=f"sampling period T [s] for K1..K4 (default {SAMPLE_TIME})",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
-    p.add_argument("--plot", type=Path, metavar="OUT.png", help="write the coefficient diagram to this file "
-                   "(any suffix matplotlib writes)")
+    p.add_argument(
+        "--plot",
+        type=Path,
+        metavar="OUT.png",
+        help="write the coefficient diagram to this file (any suffix matplotlib writes)",
+    )
 
 
 def _parse_value(name: str, text: str) -> float | None:
@@ -112,61 +127,93 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         from scara_gym.tuning.io import save_figure
 
-        components = {r"$sA_p$": np.polymul(Ap, [1.0, 0.0]), r"$(K_ds^2+K_ps+K_i)B_p$":
-                      np.polymul(Bp, [design.Kd, design.Kp, design.Ki])}
-        fig = cdm.coefficient_diagram(d.polynomial, components=components,
-                                      title=f"CDM I-PD, joint {args.joint} ({args.plant}), "
-                                            rf"$\tau$ = {ind.tau:.4g} s")
+        components = {
+            r"$sA_p$": np.polymul(Ap, [1.0, 0.0]),
+            r"$(K_ds^2+K_ps+K_i)B_p$": np.polymul(Bp, [design.Kd, design.Kp, design.Ki]),
+        }
+        fig = cdm.coefficient_diagram(
+            d.polynomial,
+            components=components,
+            title=f"CDM I-PD, joint {args.joint} ({args.plant}), "
+            rf"$\tau$ = {ind.tau:.4g} s",
+        )
         save_figure(fig, args.plot, dpi=120)
 
     if args.json:
         payload: dict[str, Any] = {
-            "joint": args.joint, "plant": args.plant, "payload": args.payload,
-            "Ap": Ap.tolist(), "Bp": Bp.tolist(),
+            "joint": args.joint,
+            "plant": args.plant,
+            "payload": args.payload,
+            "Ap": Ap.tolist(),
+            "Bp": Bp.tolist(),
             "target": {"tau": d.tau_target, "gammas": d.gammas_target.tolist(), "free": list(d.free)},
-            "gains": {"Ki": design.Ki, "Kp": design.Kp, "Kd": design.Kd,
-                      "nonnegative": min(design.Ki, design.Kp, design.Kd) >= 0},
+            "gains": {
+                "Ki": design.Ki,
+                "Kp": design.Kp,
+                "Kd": design.Kd,
+                "nonnegative": min(design.Ki, design.Kp, design.Kd) >= 0,
+            },
             "digital": {"T": T, "K1": K1, "K2": K2, "K3": K3, "K4": K4},
             "achieved": ind.as_dict(),
-            "fit": {"residual": d.residual, "errors": d.errors.tolist(), "square": d.square, "exact": d.exact,
-                    "at_bound": list(d.at_bound),
-                    "n_equations": d.n_equations, "n_unknowns": d.n_unknowns},
-            "published": {"gains": {"Ki": published.gains.Ki, "Kp": published.gains.Kp,
-                                    "Kd": published.gains.Kd},
-                          "stated": {"tau": published.stated.tau, "gammas": list(published.stated.gammas),
-                                     "source": published.stated.source},
-                          "achieved": pub_ind.as_dict()},
+            "fit": {
+                "residual": d.residual,
+                "errors": d.errors.tolist(),
+                "square": d.square,
+                "exact": d.exact,
+                "at_bound": list(d.at_bound),
+                "n_equations": d.n_equations,
+                "n_unknowns": d.n_unknowns,
+            },
+            "published": {
+                "gains": {"Ki": published.gains.Ki, "Kp": published.gains.Kp, "Kd": published.gains.Kd},
+                "stated": {
+                    "tau": published.stated.tau,
+                    "gammas": list(published.stated.gammas),
+                    "source": published.stated.source,
+                },
+                "achieved": pub_ind.as_dict(),
+            },
             "plot": None if args.plot is None else str(args.plot),
         }
         print(json.dumps(_json_safe(payload), indent=2, allow_nan=False))
         return 0
 
     free = set(d.free)
-    tgt = ", ".join(f"{g:.5g}" + (" (free)" if f"gamma_{i}" in free else "")
-                    for i, g in enumerate(d.gammas_target, start=1))
+    tgt = ", ".join(
+        f"{g:.5g}" + (" (free)" if f"gamma_{i}" in free else "") for i, g in enumerate(d.gammas_target, start=1)
+    )
     print(f"CDM I-PD design, joint {args.joint}, plant {args.plant} (payload {args.payload:g} kg)")
     print(f"  Ap = {_fmt(Ap)}, Bp = {_fmt(Bp)} (highest power first)")
     print(f"  target: tau = {d.tau_target:.5g} s{' (free)' if 'tau' in free else ''}, gamma_1.. = [{tgt}]")
     print(f"  gains: Ki = {design.Ki:.6g} V/(deg s), Kp = {design.Kp:.6g} V/deg, Kd = {design.Kd:.6g} V s/deg")
     print(f"  digital (T = {T:g} s): K1 = {K1:.6g}, K2 = {K2:.6g}, K3 = {K3:.6g}, K4 = {K4:.6g}")
     print(f"  achieved: tau = {ind.tau:.5g} s, gamma = {_fmt(ind.gammas)}, limits gamma* = {_fmt(ind.gamma_limits)}")
-    print(f"            satisfied (gamma > gamma*): {ind.satisfied}, Lipatov-sufficient (> 1.12 gamma*): "
-          f"{ind.lipatov_sufficient}, Hurwitz: {cdm.is_hurwitz(d.polynomial)}")
+    print(
+        f"            satisfied (gamma > gamma*): {ind.satisfied}, Lipatov-sufficient (> 1.12 gamma*): "
+        f"{ind.lipatov_sufficient}, Hurwitz: {cdm.is_hurwitz(d.polynomial)}"
+    )
     negative = [k for k, v in (("Ki", design.Ki), ("Kp", design.Kp), ("Kd", design.Kd)) if v < 0]
     if negative:
-        print(f"  warning: negative {', '.join(negative)}: these indices are out of reach of an I-PD on this plant "
-              "(try another tau)")
+        print(
+            f"  warning: negative {', '.join(negative)}: these indices are out of reach of an I-PD on this plant "
+            "(try another tau)"
+        )
     kind = ("square" if d.square else "over-determined") + (", exact" if d.exact else ", least squares")
-    print(f"  fit: {kind}, {d.n_equations} equations / {d.n_unknowns} unknowns, "
-          f"max relative coefficient error {d.residual:.3g}")
+    print(
+        f"  fit: {kind}, {d.n_equations} equations / {d.n_unknowns} unknowns, "
+        f"max relative coefficient error {d.residual:.3g}"
+    )
     if d.at_bound:
         print(f"  warning: free {', '.join(d.at_bound)} ended at the edge of its search range: no exact solution")
     g = published.gains
-    print(f"published gains (Ki {g.Ki:g}, Kp {g.Kp:g}, Kd {g.Kd:g}) on this plant: tau = {pub_ind.tau:.5g} s, "
-          f"gamma = {_fmt(pub_ind.gammas)}, limits = {_fmt(pub_ind.gamma_limits)}")
-    print(f"  the thesis states ({published.stated.source}): tau = {published.stated.tau:g} s, "
-          f"gamma = {_fmt(list(published.stated.gammas))}")
+    print(
+        f"published gains (Ki {g.Ki:g}, Kp {g.Kp:g}, Kd {g.Kd:g}) on this plant: tau = {pub_ind.tau:.5g} s, "
+        f"gamma = {_fmt(pub_ind.gammas)}, limits = {_fmt(pub_ind.gamma_limits)}"
+    )
+    print(
+        f"  the thesis states ({published.stated.source}): tau = {published.stated.tau:g} s, "
+        f"gamma = {_fmt(list(published.stated.gammas))}"
+    )
     if args.plot:
         print(f"coefficient diagram: {args.plot}")
     return 0
-

@@ -20,8 +20,17 @@ from scara_gym.errors import ParameterError, UsageError
 DEBUG_ENV = "SCARA_DEBUG"
 """Environment variable: ``SCARA_DEBUG=1`` shows tracebacks like ``--debug``."""
 
-EXTRAS = {"optuna": "tuning", "sqlalchemy": "tuning", "cmaes": "tuning", "tqdm": "tuning", "rich": "tuning",
-          "stable_baselines3": "rl", "torch": "rl", "tensorboard": "rl", "pandas": "rl"}
+EXTRAS = {
+    "optuna": "tuning",
+    "sqlalchemy": "tuning",
+    "cmaes": "tuning",
+    "tqdm": "tuning",
+    "rich": "tuning",
+    "stable_baselines3": "rl",
+    "torch": "rl",
+    "tensorboard": "rl",
+    "pandas": "rl",
+}
 """Top-level module of an optional dependency -> the extra of pyproject.toml that installs it."""
 
 
@@ -40,8 +49,12 @@ def _parent() -> ArgumentParser:
 def debug_parent() -> ArgumentParser:
     """``--debug``: show the traceback of an error (also ``SCARA_DEBUG=1``)."""
     p = _parent()
-    p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
-                   help=f"show the traceback of an error (or set {DEBUG_ENV}=1)")
+    p.add_argument(
+        "--debug",
+        action="store_true",
+        default=argparse.SUPPRESS,
+        help=f"show the traceback of an error (or set {DEBUG_ENV}=1)",
+    )
     return p
 
 
@@ -51,8 +64,9 @@ def study_name(text: str) -> str:
     if not name:
         raise argparse.ArgumentTypeError("must not be empty (leave the option out for the default study)")
     if any(c in name for c in "/\\\0") or name.startswith("."):
-        raise argparse.ArgumentTypeError(f"must not contain / or \\ or start with '.' (it names output folders); "
-                                         f"got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"must not contain / or \\ or start with '.' (it names output folders); got {text!r}"
+        )
     return name
 
 
@@ -61,8 +75,12 @@ def storage_parent(study_help: str) -> ArgumentParser:
     from scara_gym.tuning.study import DEFAULT_STORAGE
 
     p = _parent()
-    p.add_argument("--storage", metavar="URL", help=f"Optuna storage (default {DEFAULT_STORAGE} in the working "
-                   "directory; postgresql://USER@HOST[:PORT]/DB; journal:PATH)")
+    p.add_argument(
+        "--storage",
+        metavar="URL",
+        help=f"Optuna storage (default {DEFAULT_STORAGE} in the working "
+        "directory; postgresql://USER@HOST[:PORT]/DB; journal:PATH)",
+    )
     p.add_argument("--study-name", metavar="NAME", type=study_name, help=study_help)
     return p
 
@@ -74,20 +92,30 @@ def seed_parent(default: int | None, help: str) -> ArgumentParser:
     return p
 
 
-def out_parent(kind: str, help: str, *, default: Path | None = None, required: bool = False,
-               metavar: str | None = None) -> ArgumentParser:
+def out_parent(
+    kind: str, help: str, *, default: Path | None = None, required: bool = False, metavar: str | None = None
+) -> ArgumentParser:
     """``--out PATH`` of a command writing one file (``kind='file'``) or a run folder (``kind='dir'``)."""
     p = _parent()
-    p.add_argument("--out", type=Path, default=default, required=required,
-                   metavar=metavar or ("DIR" if kind == "dir" else "FILE"), help=help)
+    p.add_argument(
+        "--out",
+        type=Path,
+        default=default,
+        required=required,
+        metavar=metavar or ("DIR" if kind == "dir" else "FILE"),
+        help=help,
+    )
     return p
 
 
 def force_parent() -> ArgumentParser:
     """``--force``: write into an existing folder that is not a scara run folder."""
     p = _parent()
-    p.add_argument("--force", action="store_true", help="write into an existing non-empty folder that is not a "
-                   "scara run folder (inputs are never overwritten)")
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="write into an existing non-empty folder that is not a scara run folder (inputs are never overwritten)",
+    )
     return p
 
 
@@ -123,7 +151,7 @@ def missing_extra(exc: ModuleNotFoundError) -> str | None:
     extra = EXTRAS.get(top)
     if extra is None:
         return None
-    return f"this command needs {top}, which is not installed: pip install \"scara-gym[{extra}]\""
+    return f'this command needs {top}, which is not installed: pip install "scara-gym[{extra}]"'
 
 
 def check_storage_file(spec: Any) -> None:
@@ -142,12 +170,20 @@ def check_storage_file(spec: Any) -> None:
     except (UnicodeDecodeError, json.JSONDecodeError):
         record = None
     if not (isinstance(record, dict) and "op_code" in record):
-        raise UsageError(f"--storage {spec.display}: {path} is not an Optuna journal file (its first line is not a "
-                         "journal record); give a journal file or a new path")
+        raise UsageError(
+            f"--storage {spec.display}: {path} is not an Optuna journal file (its first line is not a "
+            "journal record); give a journal file or a new path"
+        )
 
 
-_TASK_FLAGS = {"payload": "--payload", "horizon": "--horizon", "noise_std_deg": "--noise", "substeps": "--substeps",
-               "plant": "--plant", "joints": "--joints"}
+_TASK_FLAGS = {
+    "payload": "--payload",
+    "horizon": "--horizon",
+    "noise_std_deg": "--noise",
+    "substeps": "--substeps",
+    "plant": "--plant",
+    "joints": "--joints",
+}
 
 
 def check_task(**options: Any) -> None:
@@ -166,10 +202,26 @@ def check_task(**options: Any) -> None:
         msg = str(exc)
         for name, flag in _TASK_FLAGS.items():
             if msg.startswith(name + " "):
-                raise UsageError(flag + msg[len(name):]) from None
+                raise UsageError(flag + msg[len(name) :]) from None
         raise UsageError(msg) from None
 
 
-__all__ = ["DEBUG_ENV", "EXTRAS", "ArgumentParser", "check_storage_file", "check_task", "debug_parent",
-           "finite_float", "force_parent", "missing_extra", "nonnegative_float", "nonnegative_int", "out_parent",
-           "positive_float", "positive_int", "seed_parent", "storage_parent", "study_name"]
+__all__ = [
+    "DEBUG_ENV",
+    "EXTRAS",
+    "ArgumentParser",
+    "check_storage_file",
+    "check_task",
+    "debug_parent",
+    "finite_float",
+    "force_parent",
+    "missing_extra",
+    "nonnegative_float",
+    "nonnegative_int",
+    "out_parent",
+    "positive_float",
+    "positive_int",
+    "seed_parent",
+    "storage_parent",
+    "study_name",
+]

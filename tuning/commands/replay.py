@@ -30,10 +30,16 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     # --plant is checked in run() by the envs' own option definitions (check_task), not by argparse choices:
     # naming them here would import numba to print --help
     p.add_argument("--voltages", required=True, type=Path, metavar="IN.csv", help="columns t,v1,v2 (s, V)")
-    p.add_argument("--payload", type=nonnegative_float, default=0.0, metavar="KG",
-                   help="end-effector mass [kg] (default 0; the envs' range)")
-    p.add_argument("--plant", default="nonlinear", metavar="PLANT",
-                   help="model to drive: nonlinear (default), linear or decoupled")
+    p.add_argument(
+        "--payload",
+        type=nonnegative_float,
+        default=0.0,
+        metavar="KG",
+        help="end-effector mass [kg] (default 0; the envs' range)",
+    )
+    p.add_argument(
+        "--plant", default="nonlinear", metavar="PLANT", help="model to drive: nonlinear (default), linear or decoupled"
+    )
     p.add_argument("--substeps", type=positive_int, default=1, help="RK4 substeps per input period (default 1)")
 
 
@@ -72,8 +78,10 @@ def read_voltages(path: Path) -> tuple[np.ndarray, np.ndarray]:
         if np.any(dt <= 0):
             raise UsageError(f"{path}: t must increase strictly (line {int(np.argmax(dt <= 0)) + 3})")
         if np.max(np.abs(dt - dt[0])) > 1e-6 * dt[0]:
-            raise UsageError(f"{path}: t is not on a uniform grid (step {dt[0]:g} s, line "
-                             f"{int(np.argmax(np.abs(dt - dt[0]) > 1e-6 * dt[0])) + 3} differs)")
+            raise UsageError(
+                f"{path}: t is not on a uniform grid (step {dt[0]:g} s, line "
+                f"{int(np.argmax(np.abs(dt - dt[0]) > 1e-6 * dt[0])) + 3} differs)"
+            )
     else:
         raise UsageError(f"{path}: need at least two rows to define the time step")
     return t, out[:, 1:]
@@ -95,8 +103,9 @@ def run(args: argparse.Namespace) -> int:
 
     dt = float(t[1] - t[0])
     arm = THESIS_ARM.with_payload(args.payload)
-    x = simulate_open_loop(np.zeros(4), np.ascontiguousarray(v), dt, args.substeps, arm.packed(),
-                           plant_code(args.plant))
+    x = simulate_open_loop(
+        np.zeros(4), np.ascontiguousarray(v), dt, args.substeps, arm.packed(), plant_code(args.plant)
+    )
     tt = np.append(t, t[-1] + dt)
     table = np.column_stack([tt, x / DEG])
     write_csv_atomic(args.out, ["t", "q1", "q2", "dq1", "dq2"], table)

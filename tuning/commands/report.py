@@ -14,13 +14,22 @@ DEFAULT_STUDY = "scara-fuzzy"
 
 
 def parents() -> list[argparse.ArgumentParser]:
-    return [storage_parent(f"study to report (default {DEFAULT_STUDY})"),
-            out_parent("dir", "output folder (default report-<study-name>)"), force_parent()]
+    return [
+        storage_parent(f"study to report (default {DEFAULT_STUDY})"),
+        out_parent("dir", "output folder (default report-<study-name>)"),
+        force_parent(),
+    ]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--versus", action="append", default=[], metavar="STUDY", type=study_name,
-                   help="add the best constants of another study of the same storage (e.g. scara-ipd); repeatable")
+    p.add_argument(
+        "--versus",
+        action="append",
+        default=[],
+        metavar="STUDY",
+        type=study_name,
+        help="add the best constants of another study of the same storage (e.g. scara-ipd); repeatable",
+    )
     p.add_argument("--no-empirical", action="store_true", help="skip the empirical re-check of tuned constants")
 
 
@@ -49,8 +58,7 @@ def run(args: argparse.Namespace) -> int:
 
     from scara_gym.tuning.report import write_report
 
-    rep = write_report(study, out, versus=versus, empirical=not args.no_empirical,
-                       storage_display=spec.display)
+    rep = write_report(study, out, versus=versus, empirical=not args.no_empirical, storage_display=spec.display)
     print(rep["table"])
     sys.stderr.write(f"scara report: wrote {out}/ (report.json, table.txt, best_preset.json, figures)\n")
     return 0

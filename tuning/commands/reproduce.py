@@ -12,14 +12,21 @@ HELP = "reproduce thesis figures 5.4-5.9 and their metrics table"
 
 
 def parents() -> list[argparse.ArgumentParser]:
-    return [out_parent("dir", "folder for fig5_4.png ... fig5_9.png, metrics.json and metrics.md (default "
-                       "thesis_figures)", default=Path("thesis_figures")), force_parent()]
+    return [
+        out_parent(
+            "dir",
+            "folder for fig5_4.png ... fig5_9.png, metrics.json and metrics.md (default thesis_figures)",
+            default=Path("thesis_figures"),
+        ),
+        force_parent(),
+    ]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     # --plant is checked in run() by the envs' own option definitions (check_task); see simulate
-    p.add_argument("--plant", default="nonlinear", metavar="PLANT",
-                   help="plant model: nonlinear (default), linear or decoupled")
+    p.add_argument(
+        "--plant", default="nonlinear", metavar="PLANT", help="plant model: nonlinear (default), linear or decoupled"
+    )
     p.add_argument("--json", action="store_true", help="print the table as JSON instead of Markdown")
 
 

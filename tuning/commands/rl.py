@@ -33,8 +33,19 @@ from scara_gym.tuning.io import check_output_dir, mark_run_dir
 
 HELP = "train / evaluate RL agents that propose the fuzzy constants (SB3)"
 
-_TRAIN_OPTIONS = ("algo", "env", "n_envs", "seed", "out", "env_kwargs", "hyperparams", "eval_freq", "eval_episodes",
-                  "checkpoint_freq", "vec_env")
+_TRAIN_OPTIONS = (
+    "algo",
+    "env",
+    "n_envs",
+    "seed",
+    "out",
+    "env_kwargs",
+    "hyperparams",
+    "eval_freq",
+    "eval_episodes",
+    "checkpoint_freq",
+    "vec_env",
+)
 """Options that define a run; with --resume they come from the stored config (only --timesteps may change)."""
 
 
@@ -48,70 +59,148 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     rl_sub = p.add_subparsers(dest="rl_command", metavar="ACTION", parser_class=ArgumentParser)
     rl_sub.required = True
 
-    t = rl_sub.add_parser("train", help="train an agent (PPO, SAC or TD3) on a project env",
-                          description="Train an SB3 agent; --resume DIR continues a run exactly.",
-                          parents=[debug_parent(), seed_parent(None, f"seed of everything (default {d.DEFAULT_SEED})"),
-                                   out_parent("dir", "run folder (default runs/<algo>-<env>-s<seed>)"), force_parent()])
+    t = rl_sub.add_parser(
+        "train",
+        help="train an agent (PPO, SAC or TD3) on a project env",
+        description="Train an SB3 agent; --resume DIR continues a run exactly.",
+        parents=[
+            debug_parent(),
+            seed_parent(None, f"seed of everything (default {d.DEFAULT_SEED})"),
+            out_parent("dir", "run folder (default runs/<algo>-<env>-s<seed>)"),
+            force_parent(),
+        ],
+    )
     t.add_argument("--algo", choices=d.ALGOS, help=f"algorithm (default {d.DEFAULT_ALGO})")
-    t.add_argument("--env", metavar="ID", help="ScaraFuzzyIPDTune-v0 (default: one-shot gain proposal) or "
-                   "ScaraFuzzyIPD-v0 (gain scheduling); any registered Gymnasium id is accepted")
-    t.add_argument("--timesteps", type=int, metavar="N", help="env steps over all envs (one-shot env: simulated "
-                   f"episodes); default: n_timesteps of {zoo} {budget}); with --resume, the new total")
+    t.add_argument(
+        "--env",
+        metavar="ID",
+        help="ScaraFuzzyIPDTune-v0 (default: one-shot gain proposal) or "
+        "ScaraFuzzyIPD-v0 (gain scheduling); any registered Gymnasium id is accepted",
+    )
+    t.add_argument(
+        "--timesteps",
+        type=int,
+        metavar="N",
+        help="env steps over all envs (one-shot env: simulated "
+        f"episodes); default: n_timesteps of {zoo} {budget}); with --resume, the new total",
+    )
     t.add_argument("--n-envs", type=int, metavar="N", help=f"parallel envs (default: n_envs of {zoo} {n_envs})")
-    t.add_argument("--env-kwargs", metavar="JSON", help="env options as a JSON object, over the default task "
-                   "randomisation, e.g. '{\"payload\": [0, 0.8], \"stability\": \"sound\"}'")
-    t.add_argument("--hyperparams", metavar="JSON", help="hyperparameters as a JSON object over the defaults "
-                   "(stored in hyperparams.json), e.g. '{\"learning_rate\": 1e-4}'")
+    t.add_argument(
+        "--env-kwargs",
+        metavar="JSON",
+        help="env options as a JSON object, over the default task "
+        'randomisation, e.g. \'{"payload": [0, 0.8], "stability": "sound"}\'',
+    )
+    t.add_argument(
+        "--hyperparams",
+        metavar="JSON",
+        help="hyperparameters as a JSON object over the defaults "
+        "(stored in hyperparams.json), e.g. '{\"learning_rate\": 1e-4}'",
+    )
     t.add_argument("--resume", type=Path, metavar="DIR", help="continue the run in DIR from its newest checkpoint")
-    t.add_argument("--eval-freq", type=int, metavar="N", help=f"evaluate every N steps (default timesteps/"
-                   f"{d.EVAL_FREQ_FRACTION}; 0: only at the end)")
-    t.add_argument("--eval-episodes", type=int, metavar="N", help=f"tasks per evaluation (default "
-                   f"{d.DEFAULT_EVAL_EPISODES})")
-    t.add_argument("--checkpoint-freq", type=int, metavar="N", help="checkpoint every N steps (default: the "
-                   "evaluation frequency; a final checkpoint is always written)")
-    t.add_argument("--vec-env", choices=d.VEC_ENVS, help=f"subproc: one worker process per env, dummy: all "
-                   f"envs in this process (default {d.DEFAULT_VEC_ENV})")
+    t.add_argument(
+        "--eval-freq",
+        type=int,
+        metavar="N",
+        help=f"evaluate every N steps (default timesteps/{d.EVAL_FREQ_FRACTION}; 0: only at the end)",
+    )
+    t.add_argument(
+        "--eval-episodes", type=int, metavar="N", help=f"tasks per evaluation (default {d.DEFAULT_EVAL_EPISODES})"
+    )
+    t.add_argument(
+        "--checkpoint-freq",
+        type=int,
+        metavar="N",
+        help="checkpoint every N steps (default: the evaluation frequency; a final checkpoint is always written)",
+    )
+    t.add_argument(
+        "--vec-env",
+        choices=d.VEC_ENVS,
+        help=f"subproc: one worker process per env, dummy: all envs in this process (default {d.DEFAULT_VEC_ENV})",
+    )
     bar = t.add_mutually_exclusive_group()
-    bar.add_argument("--progress", dest="progress", action="store_true", default=None,
-                     help="show a progress bar (default when stderr is a terminal)")
+    bar.add_argument(
+        "--progress",
+        dest="progress",
+        action="store_true",
+        default=None,
+        help="show a progress bar (default when stderr is a terminal)",
+    )
     bar.add_argument("--no-progress", dest="progress", action="store_false", help="no progress bar")
     t.add_argument("--json", action="store_true", help="print the final summary as JSON")
     t.set_defaults(func=run_train)
 
-    h = rl_sub.add_parser("tune", help="tune an agent's hyperparameters with Optuna (RL-Zoo style)",
-                          description="Optuna study over the hyperparameters: each trial trains an agent and "
-                          "scores its final evaluation; storages and resume by name as in `scara tune`.",
-                          parents=[debug_parent(),
-                                   storage_parent("study to create or resume (default scara-rl-<algo>)"),
-                                   seed_parent(d.DEFAULT_SEED, "seed of every trial's run and of the sampler "
-                                               f"(default {d.DEFAULT_SEED})"),
-                                   out_parent("dir", "trial runs folder (default runs/hp-<study-name>)"),
-                                   force_parent()])
+    h = rl_sub.add_parser(
+        "tune",
+        help="tune an agent's hyperparameters with Optuna (RL-Zoo style)",
+        description="Optuna study over the hyperparameters: each trial trains an agent and "
+        "scores its final evaluation; storages and resume by name as in `scara tune`.",
+        parents=[
+            debug_parent(),
+            storage_parent("study to create or resume (default scara-rl-<algo>)"),
+            seed_parent(d.DEFAULT_SEED, f"seed of every trial's run and of the sampler (default {d.DEFAULT_SEED})"),
+            out_parent("dir", "trial runs folder (default runs/hp-<study-name>)"),
+            force_parent(),
+        ],
+    )
     h.add_argument("--algo", choices=d.ALGOS, default=d.DEFAULT_ALGO, help=f"algorithm (default {d.DEFAULT_ALGO})")
     h.add_argument("--env", metavar="ID", help=f"env id (default {d.DEFAULT_ENV})")
     h.add_argument("--env-kwargs", metavar="JSON", help="env options over the default task randomisation")
-    h.add_argument("--timesteps", type=int, default=d.TUNE_TIMESTEPS, metavar="N",
-                   help=f"training steps per trial (default {d.TUNE_TIMESTEPS})")
-    h.add_argument("--n-trials", type=int, default=d.TUNE_N_TRIALS, metavar="N",
-                   help=f"trials of this run (default {d.TUNE_N_TRIALS})")
+    h.add_argument(
+        "--timesteps",
+        type=int,
+        default=d.TUNE_TIMESTEPS,
+        metavar="N",
+        help=f"training steps per trial (default {d.TUNE_TIMESTEPS})",
+    )
+    h.add_argument(
+        "--n-trials",
+        type=int,
+        default=d.TUNE_N_TRIALS,
+        metavar="N",
+        help=f"trials of this run (default {d.TUNE_N_TRIALS})",
+    )
     h.add_argument("--n-envs", type=int, metavar="N", help=f"parallel envs (default: n_envs of {zoo} {n_envs})")
-    h.add_argument("--eval-episodes", type=int, default=d.TUNE_EVAL_EPISODES, metavar="N",
-                   help=f"eval tasks per trial (default {d.TUNE_EVAL_EPISODES})")
+    h.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=d.TUNE_EVAL_EPISODES,
+        metavar="N",
+        help=f"eval tasks per trial (default {d.TUNE_EVAL_EPISODES})",
+    )
     h.add_argument("--sampler", choices=("tpe", "random"), default="tpe", help="Optuna sampler (default tpe)")
-    h.add_argument("--vec-env", choices=d.VEC_ENVS, default=d.TUNE_VEC_ENV,
-                   help=f"vector env (default {d.TUNE_VEC_ENV})")
+    h.add_argument(
+        "--vec-env", choices=d.VEC_ENVS, default=d.TUNE_VEC_ENV, help=f"vector env (default {d.TUNE_VEC_ENV})"
+    )
     h.add_argument("--no-progress", action="store_true", help="no progress bar")
     h.set_defaults(func=run_tune)
 
-    e = rl_sub.add_parser("eval", help="evaluate a trained agent against the baselines (table, figures, preset)",
-                          description="Evaluate a trained agent on the thesis scenarios and a held-out task set.",
-                          parents=[debug_parent(), storage_parent("add the best constants of this `scara tune` study"),
-                                   seed_parent(None, f"seed of the held-out tasks (default {d.HELD_OUT_SEED})"),
-                                   out_parent("dir", "output folder (default <model>/eval)"), force_parent()])
-    e.add_argument("--model", type=Path, required=True, metavar="DIR", help="run folder of `scara rl train` (or a "
-                   "model/checkpoint folder)")
-    e.add_argument("--episodes", type=int, default=d.HELD_OUT_EPISODES, metavar="N",
-                   help=f"held-out randomised tasks (default {d.HELD_OUT_EPISODES})")
+    e = rl_sub.add_parser(
+        "eval",
+        help="evaluate a trained agent against the baselines (table, figures, preset)",
+        description="Evaluate a trained agent on the thesis scenarios and a held-out task set.",
+        parents=[
+            debug_parent(),
+            storage_parent("add the best constants of this `scara tune` study"),
+            seed_parent(None, f"seed of the held-out tasks (default {d.HELD_OUT_SEED})"),
+            out_parent("dir", "output folder (default <model>/eval)"),
+            force_parent(),
+        ],
+    )
+    e.add_argument(
+        "--model",
+        type=Path,
+        required=True,
+        metavar="DIR",
+        help="run folder of `scara rl train` (or a model/checkpoint folder)",
+    )
+    e.add_argument(
+        "--episodes",
+        type=int,
+        default=d.HELD_OUT_EPISODES,
+        metavar="N",
+        help=f"held-out randomised tasks (default {d.HELD_OUT_EPISODES})",
+    )
     e.add_argument("--no-empirical", action="store_true", help="skip the empirical re-check of tuned constants")
     e.add_argument("--json", action="store_true", help="print the held-out summary as JSON after the table")
     e.set_defaults(func=run_eval)
@@ -130,7 +219,7 @@ def _json_object(flag: str, text: str | None) -> dict[str, Any]:
     except json.JSONDecodeError as exc:
         raise UsageError(f"{flag} is not valid JSON: {exc.msg} at character {exc.pos}") from None
     if not isinstance(value, dict):
-        raise UsageError(f"{flag} must be a JSON object {{\"name\": value, ...}}; got {type(value).__name__}")
+        raise UsageError(f'{flag} must be a JSON object {{"name": value, ...}}; got {type(value).__name__}')
     return value
 
 
@@ -142,6 +231,7 @@ def _nonneg(flag: str, value: int | None, lo: int = 0) -> None:
 @contextlib.contextmanager
 def _sigterm_as_interrupt() -> Iterator[None]:
     """SIGTERM ends training like Ctrl-C: workers closed, the newest checkpoint kept, exit status 130."""
+
     def handler(signum: int, frame: object) -> None:
         raise KeyboardInterrupt(f"signal {signum}")
 
@@ -174,8 +264,10 @@ def _train(args: argparse.Namespace) -> int:
     if args.resume is not None:
         given = [f"--{o.replace('_', '-')}" for o in _TRAIN_OPTIONS if getattr(args, o) is not None]
         if given:
-            raise UsageError(f"--resume takes the run's stored options; drop {', '.join(given)} (only --timesteps "
-                             "may change the budget)")
+            raise UsageError(
+                f"--resume takes the run's stored options; drop {', '.join(given)} (only --timesteps "
+                "may change the budget)"
+            )
         try:
             result = rl.resume(args.resume, timesteps=args.timesteps, progress_bar=progress, command=command)
         except KeyboardInterrupt:
@@ -183,11 +275,23 @@ def _train(args: argparse.Namespace) -> int:
         return _report_train(result, args.json)
     if args.env is not None:
         rl.check_env_id(args.env)
-    given = {"algo": args.algo, "env_id": args.env, "timesteps": args.timesteps, "n_envs": args.n_envs,
-             "seed": args.seed, "vec_env": args.vec_env, "eval_freq": args.eval_freq,
-             "eval_episodes": args.eval_episodes, "checkpoint_freq": args.checkpoint_freq}
-    config = rl.RunConfig(**{k: v for k, v in given.items() if v is not None}, env_kwargs=env_kwargs,
-                          hyperparams=hyperparams, progress_bar=progress)  # what is not given: the defaults
+    given = {
+        "algo": args.algo,
+        "env_id": args.env,
+        "timesteps": args.timesteps,
+        "n_envs": args.n_envs,
+        "seed": args.seed,
+        "vec_env": args.vec_env,
+        "eval_freq": args.eval_freq,
+        "eval_episodes": args.eval_episodes,
+        "checkpoint_freq": args.checkpoint_freq,
+    }
+    config = rl.RunConfig(
+        **{k: v for k, v in given.items() if v is not None},
+        env_kwargs=env_kwargs,
+        hyperparams=hyperparams,
+        progress_bar=progress,
+    )  # what is not given: the defaults
     out = args.out or Path("runs") / f"{config.algo}-{config.env_id.split('-')[0]}-s{config.seed}"
     if not (out / d.CONFIG_FILE).is_file():  # an existing run: rl.train says to --resume it
         check_output_dir("--out", out, force=args.force)
@@ -217,13 +321,17 @@ def _report_train(result: Any, as_json: bool) -> int:
         return 0
     print(f"trained {s['timesteps']} steps; model in {s['model_dir']}")
     if s["untrained_steps"]:
-        print(f"note: the budget ended inside a rollout; its last {s['untrained_steps']} steps were collected but not "
-              "trained on (use a multiple of n_steps x n_envs to avoid this)")
+        print(
+            f"note: the budget ended inside a rollout; its last {s['untrained_steps']} steps were collected but not "
+            "trained on (use a multiple of n_steps x n_envs to avoid this)"
+        )
     ev = s["final_eval"]
     if ev is not None:
-        print(f"final evaluation: agent {ev['agent_mean']:.4f} +- {ev['agent_std']:.4f}, thesis preset "
-              f"{ev['thesis_mean']:.4f}, CDM I-PD {ev['cdm_mean']:.4f} (agent beats the thesis preset on "
-              f"{100 * ev['agent_beats_thesis_frac']:.0f}% of the tasks)")
+        print(
+            f"final evaluation: agent {ev['agent_mean']:.4f} +- {ev['agent_std']:.4f}, thesis preset "
+            f"{ev['thesis_mean']:.4f}, CDM I-PD {ev['cdm_mean']:.4f} (agent beats the thesis preset on "
+            f"{100 * ev['agent_beats_thesis_frac']:.0f}% of the tasks)"
+        )
     return 0
 
 
@@ -240,18 +348,33 @@ def run_tune(args: argparse.Namespace) -> int:
     _nonneg("--seed", args.seed)
     env_id = args.env or d.DEFAULT_ENV
     rl.check_env_id(env_id)
-    base = rl.RunConfig(algo=args.algo, env_id=env_id, env_kwargs=_json_object("--env-kwargs", args.env_kwargs),
-                        timesteps=args.timesteps, n_envs=args.n_envs, seed=args.seed, vec_env=args.vec_env,
-                        eval_freq=0, eval_episodes=args.eval_episodes)
+    base = rl.RunConfig(
+        algo=args.algo,
+        env_id=env_id,
+        env_kwargs=_json_object("--env-kwargs", args.env_kwargs),
+        timesteps=args.timesteps,
+        n_envs=args.n_envs,
+        seed=args.seed,
+        vec_env=args.vec_env,
+        eval_freq=0,
+        eval_episodes=args.eval_episodes,
+    )
     rl.make_env(env_id, base.env_kwargs).close()  # bad env options are a usage error before any study exists
     name = args.study_name or f"scara-rl-{args.algo}"
     out = args.out or Path("runs") / f"hp-{name}"
     check_output_dir("--out", out, force=args.force)
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     try:
-        study = rl.tune_hyperparams(base, out, storage=args.storage,
-                                    study_name=name, n_trials=args.n_trials, sampler=args.sampler, seed=args.seed,
-                                    progress=not args.no_progress and sys.stderr.isatty())
+        study = rl.tune_hyperparams(
+            base,
+            out,
+            storage=args.storage,
+            study_name=name,
+            n_trials=args.n_trials,
+            sampler=args.sampler,
+            seed=args.seed,
+            progress=not args.no_progress and sys.stderr.isatty(),
+        )
     finally:
         if out.is_dir():
             mark_run_dir(out, "rl tune")
@@ -261,8 +384,10 @@ def run_tune(args: argparse.Namespace) -> int:
         return 1
     best = study.best_trial
     overrides = {k: v for k, v in best.user_attrs["hyperparams"].items() if base.hyperparams.get(k) != v}
-    print(f"study {name}: {len(done)} complete trial(s); best #{best.number}: mean eval return {best.value:.4f} "
-          f"(run {best.user_attrs['run_dir']})")
+    print(
+        f"study {name}: {len(done)} complete trial(s); best #{best.number}: mean eval return {best.value:.4f} "
+        f"(run {best.user_attrs['run_dir']})"
+    )
     print(f"train with it: scara rl train --algo {args.algo} --hyperparams '{json.dumps(overrides)}'")
     return 0
 
@@ -293,9 +418,14 @@ def run_eval(args: argparse.Namespace) -> int:
         check_storage(spec, create=False)
         study = load_study(open_storage(spec, heartbeat_interval=None), args.study_name)
     try:
-        ev = rl.evaluate_run(args.model, out, episodes=args.episodes,
-                             seed=args.seed if args.seed is not None else d.HELD_OUT_SEED, study=study,
-                             empirical=not args.no_empirical)
+        ev = rl.evaluate_run(
+            args.model,
+            out,
+            episodes=args.episodes,
+            seed=args.seed if args.seed is not None else d.HELD_OUT_SEED,
+            study=study,
+            empirical=not args.no_empirical,
+        )
     finally:
         if out is not None and out.is_dir():
             mark_run_dir(out, "rl eval")
@@ -310,6 +440,7 @@ def run_eval(args: argparse.Namespace) -> int:
     print(f"  the agent beats the thesis preset on {100 * held['agent_beats_thesis_frac']:.0f}% of the tasks")
     if args.json:
         print(json.dumps(held))
-    sys.stderr.write(f"scara rl eval: wrote {ev.out}/ (table.txt, eval.json, heldout.csv, agent_preset.json, "
-                     "figures)\n")
+    sys.stderr.write(
+        f"scara rl eval: wrote {ev.out}/ (table.txt, eval.json, heldout.csv, agent_preset.json, figures)\n"
+    )
     return 0

@@ -20,30 +20,50 @@ CONTROLLER_PRESETS = {"ipd": "cdm-ipd", "fuzzy": "thesis"}
 
 
 def parents() -> list[argparse.ArgumentParser]:
-    return [seed_parent(0, "seed of the measurement noise (default 0)"),
-            out_parent("file", "write t,ref,q1,q2,v1,v2 (s, deg, deg, deg, V, V)", metavar="OUT.csv")]
+    return [
+        seed_parent(0, "seed of the measurement noise (default 0)"),
+        out_parent("file", "write t,ref,q1,q2,v1,v2 (s, deg, deg, deg, V, V)", metavar="OUT.csv"),
+    ]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
     # --joints and --plant are checked in run() by the envs' own option definitions (check_task): naming the
     # choices here would import the kernel (numba) to print --help
-    p.add_argument("--controller", choices=sorted(CONTROLLER_PRESETS), default="fuzzy",
-                   help="ipd: the CDM I-PD baseline; fuzzy: the thesis fuzzy I-PD (default)")
-    p.add_argument("--preset", metavar="NAME|FILE.json", help="controller preset (overrides --controller): "
-                   "'thesis', 'cdm-ipd' or a preset file written by `scara report`")
+    p.add_argument(
+        "--controller",
+        choices=sorted(CONTROLLER_PRESETS),
+        default="fuzzy",
+        help="ipd: the CDM I-PD baseline; fuzzy: the thesis fuzzy I-PD (default)",
+    )
+    p.add_argument(
+        "--preset",
+        metavar="NAME|FILE.json",
+        help="controller preset (overrides --controller): "
+        "'thesis', 'cdm-ipd' or a preset file written by `scara report`",
+    )
     p.add_argument("--joints", default="both", metavar="1|2|both", help="controlled joints (default both)")
-    p.add_argument("--payload", type=nonnegative_float, default=0.0, metavar="KG",
-                   help="end-effector mass [kg] (the envs' range)")
-    p.add_argument("--horizon", type=positive_float, default=2.0, metavar="S",
-                   help="episode length [s] (default 2; the envs' range)")
-    p.add_argument("--plant", default="nonlinear", metavar="PLANT",
-                   help="plant model: nonlinear (default), linear or decoupled")
+    p.add_argument(
+        "--payload", type=nonnegative_float, default=0.0, metavar="KG", help="end-effector mass [kg] (the envs' range)"
+    )
+    p.add_argument(
+        "--horizon",
+        type=positive_float,
+        default=2.0,
+        metavar="S",
+        help="episode length [s] (default 2; the envs' range)",
+    )
+    p.add_argument(
+        "--plant", default="nonlinear", metavar="PLANT", help="plant model: nonlinear (default), linear or decoupled"
+    )
     p.add_argument("--substeps", type=positive_int, default=1, help="RK4 substeps per 1 ms control period")
-    p.add_argument("--noise", type=nonnegative_float, default=0.0, metavar="DEG",
-                   help="measurement noise std [deg]")
+    p.add_argument("--noise", type=nonnegative_float, default=0.0, metavar="DEG", help="measurement noise std [deg]")
     p.add_argument("--quantise", action="store_true", help="quantise angles to the encoders' resolution")
-    p.add_argument("--plot", type=Path, metavar="OUT.png", help="write the response/error/control figure "
-                   "(any suffix matplotlib writes: png, pdf, svg, ...)")
+    p.add_argument(
+        "--plot",
+        type=Path,
+        metavar="OUT.png",
+        help="write the response/error/control figure (any suffix matplotlib writes: png, pdf, svg, ...)",
+    )
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
 
 
@@ -59,8 +79,15 @@ def run(args: argparse.Namespace) -> int:
     from scara_gym.tuning.commands.common import check_task
     from scara_gym.tuning.io import check_output_file, figure_suffixes, read_json_object
 
-    check_task(joints=args.joints, payload=args.payload, horizon=args.horizon, plant=args.plant,
-               substeps=args.substeps, noise_std_deg=args.noise, quantise=args.quantise)
+    check_task(
+        joints=args.joints,
+        payload=args.payload,
+        horizon=args.horizon,
+        plant=args.plant,
+        substeps=args.substeps,
+        noise_std_deg=args.noise,
+        quantise=args.quantise,
+    )
     preset = args.preset or CONTROLLER_PRESETS[args.controller]
     preset_path = None
     if preset not in CONTROLLER_PRESETS.values():
@@ -82,14 +109,23 @@ def run(args: argparse.Namespace) -> int:
         laws = resolve_preset(preset)
     except ParameterError as exc:
         raise UsageError(f"--preset: {exc}") from None
-    scenario = Scenario(joints=args.joints, payload=args.payload, horizon=args.horizon, plant=args.plant,
-                        substeps=args.substeps, noise_std_deg=args.noise, quantise=args.quantise, seed=args.seed)
+    scenario = Scenario(
+        joints=args.joints,
+        payload=args.payload,
+        horizon=args.horizon,
+        plant=args.plant,
+        substeps=args.substeps,
+        noise_std_deg=args.noise,
+        quantise=args.quantise,
+        seed=args.seed,
+    )
     res = simulate(laws, scenario)
     if args.out:
         from scara_gym.tuning.io import write_csv_atomic
 
-        write_csv_atomic(args.out, ["t", "ref", "q1", "q2", "v1", "v2"],
-                         np.column_stack([res.t, res.ref[:, 0], res.q, res.v]))
+        write_csv_atomic(
+            args.out, ["t", "ref", "q1", "q2", "v1", "v2"], np.column_stack([res.t, res.ref[:, 0], res.q, res.v])
+        )
     if args.plot:
         from scara_gym.plotting import plot_responses, scenario_title
         from scara_gym.tuning.io import save_figure

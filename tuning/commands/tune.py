@@ -34,10 +34,14 @@ DEFAULT_N_TRIALS = 500
 
 
 def parents() -> list[argparse.ArgumentParser]:
-    return [storage_parent("study to create or resume (default scara-<controller>, with -pareto for --objective "
-                           "pareto)"),
-            seed_parent(0, "sampler seed (default 0); worker k of --n-jobs uses seed+k; give every machine "
-                        "sharing a study its own seed")]
+    return [
+        storage_parent("study to create or resume (default scara-<controller>, with -pareto for --objective pareto)"),
+        seed_parent(
+            0,
+            "sampler seed (default 0); worker k of --n-jobs uses seed+k; give every machine "
+            "sharing a study its own seed",
+        ),
+    ]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -48,40 +52,89 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from scara_gym.tuning.study import DEFAULT_GRACE_S, DEFAULT_HEARTBEAT_S, SAMPLERS
 
     g = p.add_argument_group("search space")
-    g.add_argument("--controller", choices=CONTROLLER_KINDS, help="fuzzy (default): the fuzzy I-PD constants; "
-                   "ipd: the linear I-PD gains Ki, Kp, Kd (the fair comparison)")
-    g.add_argument("--params", metavar="LIST", help="comma-separated constants per joint: L_e,L_De,L_y,L_Dy,H_I,"
-                   "H_PD,K1..K4 or the groups fuzzy, gains, all (default all under --constraint sound, else "
-                   "fuzzy); for ipd: Ki,Kp,Kd")
-    g.add_argument("--ratio", type=positive_float, help=f"log range x0/R .. x0*R around the centre preset "
-                   f"(default {DEFAULT_RATIO:g})")
-    g.add_argument("--space", type=Path, metavar="FILE.json", help="search space file (keys controller, params, "
-                   "ratio, joints, bounds {name: [low, high]}, centre (preset name, file or object))")
+    g.add_argument(
+        "--controller",
+        choices=CONTROLLER_KINDS,
+        help="fuzzy (default): the fuzzy I-PD constants; ipd: the linear I-PD gains Ki, Kp, Kd (the fair comparison)",
+    )
+    g.add_argument(
+        "--params",
+        metavar="LIST",
+        help="comma-separated constants per joint: L_e,L_De,L_y,L_Dy,H_I,"
+        "H_PD,K1..K4 or the groups fuzzy, gains, all (default all under --constraint sound, else "
+        "fuzzy); for ipd: Ki,Kp,Kd",
+    )
+    g.add_argument(
+        "--ratio",
+        type=positive_float,
+        help=f"log range x0/R .. x0*R around the centre preset (default {DEFAULT_RATIO:g})",
+    )
+    g.add_argument(
+        "--space",
+        type=Path,
+        metavar="FILE.json",
+        help="search space file (keys controller, params, "
+        "ratio, joints, bounds {name: [low, high]}, centre (preset name, file or object))",
+    )
     g = p.add_argument_group("objective")
-    g.add_argument("--objective", choices=OBJECTIVE_KINDS, help="weighted (default): cost + tv-weight * TV, "
-                   "both relative to the CDM baseline; pareto: tracking vs smoothness (NSGA-II)")
+    g.add_argument(
+        "--objective",
+        choices=OBJECTIVE_KINDS,
+        help="weighted (default): cost + tv-weight * TV, "
+        "both relative to the CDM baseline; pareto: tracking vs smoothness (NSGA-II)",
+    )
     g.add_argument("--cost", choices=tuple(COSTS), help="tracking cost (default iae)")
-    g.add_argument("--tv-weight", type=nonnegative_float, help=f"weight of the smoothness term (default "
-                   f"{DEFAULT_TV_WEIGHT:g})")
-    g.add_argument("--scenarios", metavar="LIST", help="comma-separated NAME[:WEIGHT] of "
-                   f"{', '.join(THESIS_SCENARIOS)} (default all six, equal weights)")
-    g.add_argument("--constraint", choices=CONSTRAINT_MODES, help=f"stability constraint (default "
-                   f"{DEFAULT_CONSTRAINT}; sound: the certificate; thesis: the published test, not a proof; none)")
-    g.add_argument("--no-envelope", action="store_true", help="drop the operating-envelope constraint (random "
-                   "goals, offsets, payloads, load pulses, holds near 0 deg must settle)")
+    g.add_argument(
+        "--tv-weight", type=nonnegative_float, help=f"weight of the smoothness term (default {DEFAULT_TV_WEIGHT:g})"
+    )
+    g.add_argument(
+        "--scenarios",
+        metavar="LIST",
+        help=f"comma-separated NAME[:WEIGHT] of {', '.join(THESIS_SCENARIOS)} (default all six, equal weights)",
+    )
+    g.add_argument(
+        "--constraint",
+        choices=CONSTRAINT_MODES,
+        help=f"stability constraint (default "
+        f"{DEFAULT_CONSTRAINT}; sound: the certificate; thesis: the published test, not a proof; none)",
+    )
+    g.add_argument(
+        "--no-envelope",
+        action="store_true",
+        help="drop the operating-envelope constraint (random "
+        "goals, offsets, payloads, load pulses, holds near 0 deg must settle)",
+    )
     g = p.add_argument_group("study")
-    g.add_argument("--sampler", choices=SAMPLERS, help="tpe (default; nsga2 for --objective pareto), cmaes, "
-                   "nsga2, random")
-    g.add_argument("--n-trials", type=positive_int, help=f"trials this run (default {DEFAULT_N_TRIALS} unless "
-                   "--timeout or --max-trials is given)")
+    g.add_argument(
+        "--sampler", choices=SAMPLERS, help="tpe (default; nsga2 for --objective pareto), cmaes, nsga2, random"
+    )
+    g.add_argument(
+        "--n-trials",
+        type=positive_int,
+        help=f"trials this run (default {DEFAULT_N_TRIALS} unless --timeout or --max-trials is given)",
+    )
     g.add_argument("--timeout", type=positive_float, metavar="S", help="stop starting trials after S seconds")
-    g.add_argument("--max-trials", type=positive_int, metavar="N", help="stop once the study holds N COMPLETE "
-                   "trials (all workers together)")
+    g.add_argument(
+        "--max-trials",
+        type=positive_int,
+        metavar="N",
+        help="stop once the study holds N COMPLETE trials (all workers together)",
+    )
     g.add_argument("--n-jobs", type=positive_int, default=1, help="worker processes on this machine (default 1)")
-    g.add_argument("--heartbeat", type=positive_int, default=DEFAULT_HEARTBEAT_S, metavar="S",
-                   help=f"heartbeat interval on SQLite/PostgreSQL (default {DEFAULT_HEARTBEAT_S} s)")
-    g.add_argument("--grace", type=positive_int, default=DEFAULT_GRACE_S, metavar="S",
-                   help=f"a trial without heartbeat for S s is failed and retried (default {DEFAULT_GRACE_S} s)")
+    g.add_argument(
+        "--heartbeat",
+        type=positive_int,
+        default=DEFAULT_HEARTBEAT_S,
+        metavar="S",
+        help=f"heartbeat interval on SQLite/PostgreSQL (default {DEFAULT_HEARTBEAT_S} s)",
+    )
+    g.add_argument(
+        "--grace",
+        type=positive_int,
+        default=DEFAULT_GRACE_S,
+        metavar="S",
+        help=f"a trial without heartbeat for S s is failed and retried (default {DEFAULT_GRACE_S} s)",
+    )
     g = p.add_argument_group("output")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     g.add_argument("--no-table", action="store_true", help="do not print the comparison table at the end")
@@ -129,8 +182,9 @@ def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem
         space_d = {"controller": args.controller or "fuzzy"}
     if args.controller is not None and space_d.get("controller") != args.controller:
         if args.space is not None:
-            raise ParameterError(f"--controller {args.controller} contradicts the space file's controller "
-                                 f"{space_d.get('controller')!r}")
+            raise ParameterError(
+                f"--controller {args.controller} contradicts the space file's controller {space_d.get('controller')!r}"
+            )
         space_d = {"controller": args.controller}
     if args.space is None and "params" not in space_d:  # a new space: the default depends on the constraint
         mode = args.constraint or (base.objective.constraint if base is not None else DEFAULT_CONSTRAINT)
@@ -142,8 +196,12 @@ def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem
         space_d["ratio"] = args.ratio
     space = SearchSpace.from_dict(space_d)
     obj_d: dict[str, Any] = base.objective.to_dict() if base is not None else {}
-    for key, val in (("kind", args.objective), ("cost", args.cost), ("tv_weight", args.tv_weight),
-                     ("constraint", args.constraint)):
+    for key, val in (
+        ("kind", args.objective),
+        ("cost", args.cost),
+        ("tv_weight", args.tv_weight),
+        ("constraint", args.constraint),
+    ):
         if val is not None:
             obj_d[key] = val
     if args.no_envelope:
@@ -186,24 +244,36 @@ def run(args: argparse.Namespace) -> int:
         n_trials = DEFAULT_N_TRIALS
     storage_spec = parse_storage(args.storage)
     check_storage_file(storage_spec)
-    spec = WorkerSpec(storage=args.storage, study_name=name, sampler=sampler, seed=args.seed, n_trials=n_trials,
-                      timeout=args.timeout, max_trials=args.max_trials, heartbeat_interval=args.heartbeat,
-                      grace_period=args.grace)
+    spec = WorkerSpec(
+        storage=args.storage,
+        study_name=name,
+        sampler=sampler,
+        seed=args.seed,
+        n_trials=n_trials,
+        timeout=args.timeout,
+        max_trials=args.max_trials,
+        heartbeat_interval=args.heartbeat,
+        grace_period=args.grace,
+    )
     storage = open_spec_storage(spec, create=True)
     stored = get_stored(storage, name)
     problem = fresh if stored is None else problem_from_args(args, stored)
     if stored is not None and problem.to_dict() != stored.to_dict():
         diff = "; ".join(_differences(stored.to_dict(), problem.to_dict()))
-        raise UsageError(f"study {name!r} exists with another problem ({diff[:300]}); resume it without those "
-                         "options or pick a new --study-name")
+        raise UsageError(
+            f"study {name!r} exists with another problem ({diff[:300]}); resume it without those "
+            "options or pick a new --study-name"
+        )
     study, held, created = setup_study(spec, problem, storage)
     if held.to_dict() != problem.to_dict():
         raise UsageError(f"study {name!r} was just created by another worker with another problem")
     before = len(study.get_trials(deepcopy=False))
     if not args.json:
         verb = "created" if created else f"resumed ({before} trials so far)"
-        sys.stderr.write(f"scara tune: study {name!r} {verb} in {storage_spec.display}; sampler {sampler}, "
-                         f"seed {args.seed}, {args.n_jobs} worker(s)\n")
+        sys.stderr.write(
+            f"scara tune: study {name!r} {verb} in {storage_spec.display}; sampler {sampler}, "
+            f"seed {args.seed}, {args.n_jobs} worker(s)\n"
+        )
     total = n_trials
     if total is None and args.max_trials is not None:
         done = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)))
@@ -223,20 +293,30 @@ def run(args: argparse.Namespace) -> int:
         # the verdict travels with the study (optuna-dashboard shows study user attributes)
         study.set_user_attr(f"empirical_check_trial_{entries[2].trial}", cmp.controllers[2]["empirical"])
     if args.json:
-        print(json.dumps({"run": {"states": res.states, "interrupted": res.interrupted, "elapsed_s": res.elapsed_s},
-                          "summary": summary, "comparison": cmp.to_dict() if cmp else None}, default=str))
+        print(
+            json.dumps(
+                {
+                    "run": {"states": res.states, "interrupted": res.interrupted, "elapsed_s": res.elapsed_s},
+                    "summary": summary,
+                    "comparison": cmp.to_dict() if cmp else None,
+                },
+                default=str,
+            )
+        )
     else:
         ran = ", ".join(f"{v} {k}" for k, v in sorted(res.states.items())) or "no trials"
         vals = ", ".join(f"{v:.6g}" for v in summary["best"]["values"])
         what = "objective" if n_obj == 1 else "tracking, smoothness"
-        sys.stderr.write(f"scara tune: {ran} in {res.elapsed_s:.1f} s; best trial #{summary['best']['number']}: "
-                         f"{what} {vals}\n")
+        sys.stderr.write(
+            f"scara tune: {ran} in {res.elapsed_s:.1f} s; best trial #{summary['best']['number']}: {what} {vals}\n"
+        )
         if cmp is not None:
             print(format_table(cmp))
         where = "" if args.storage is None else f" --storage {args.storage}"
         sys.stderr.write(f"figures and preset: scara report --study-name {name}{where}\n")
     if res.interrupted is not None:
-        sys.stderr.write(f"scara tune: interrupted by signal {res.interrupted}; a trial in flight was "
-                         "recorded as FAIL\n")
+        sys.stderr.write(
+            f"scara tune: interrupted by signal {res.interrupted}; a trial in flight was recorded as FAIL\n"
+        )
         return 128 + res.interrupted
     return 0

@@ -25,10 +25,10 @@ from scara_gym.envs.tasks import task_context
 from scara_gym.errors import ParameterError
 from scara_gym.kernel import JOINT_SETS, Scenario, SimulationResult, simulate
 from scara_gym.metrics import KERNEL_METRICS
-from scara_gym.plotting import plot_responses
+from scara_gym.plotting import plot_responses, scenario_title
 from scara_gym.presets import save_preset
 from scara_gym.tuning.constraints import constraint_values, empirical_check
-from scara_gym.tuning.io import write_json_atomic, write_text_atomic
+from scara_gym.tuning.io import save_figure, write_json_atomic, write_text_atomic
 from scara_gym.tuning.objectives import Objective, Problem
 from scara_gym.tuning.report import (
     TABLE_METRICS,
@@ -284,7 +284,8 @@ def _write_files(
     files: dict[str, Any] = {"responses": {}}
     for name in cmp.problem.objective.scenarios:
         res = {e.label: cmp.results[(e.label, name)] for e in cmp.entries}
-        plot_responses(res, title=f"{name}: {', '.join(res)}", path=out / f"responses_{name}.png")
+        title = f"{' vs '.join(res)}: {scenario_title(next(iter(res.values())).scenario)}"
+        save_figure(plot_responses(res, title=title), out / f"responses_{name}.png")
         files["responses"][name] = f"responses_{name}.png"
     plot_heldout(held, out / "heldout_returns.png")
     files["heldout_returns"] = "heldout_returns.png"

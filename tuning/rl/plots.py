@@ -11,7 +11,9 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from scara_gym.envs.spaces import ActionLayout
-from scara_gym.tuning.io import open_atomic, write_csv_atomic
+from scara_gym.plotting import controller_colour, plain_log_ticks
+from scara_gym.presets import THESIS_FUZZY
+from scara_gym.tuning.io import open_atomic, save_figure, write_csv_atomic
 
 HELDOUT_CONTEXT = ("goal1_deg", "goal2_deg", "move_end_s", "payload_kg")
 """Numeric task-context columns of heldout.csv (then the plant, then each controller's return)."""
@@ -41,38 +43,106 @@ def write_schedule_csv(layout: ActionLayout, decision_interval: float, ctrls: np
     write_csv_atomic(path, ["t_s", *layout.names], table)
 
 
+CONTROLLER_NAMES = {"agent": "agent", "thesis": "thesis fuzzy", "optuna": "tuned (study)", "cdm": "CDM I-PD"}
+"""Figure names of the held-out controllers (their colours come from :func:`scara_gym.plotting.controller_colour`)."""
+CONTEXT_AXES = {
+    "payload_kg": "payload [kg]",
+    "goal1_deg": "joint 1 goal [deg]",
+    "goal2_deg": "joint 2 goal [deg]",
+    "move_end_s": "end of the move [s]",
+}
+"""Task variables a proposal may follow, with their axis labels."""
+_GROUPS = (
+    ("ramp half-widths L", ("L_e", "L_De", "L_y", "L_Dy"), "V"),
+    ("output singletons H", ("H_I", "H_PD"), "V"),
+    ("scaling gains K", ("K1", "K2", "K3", "K4"), "V/deg"),
+)
+
+
 def plot_heldout(held: Mapping[str, Any], path: Path) -> None:
     """Box plot of every controller's return over the held-out tasks."""
     fig = Figure(figsize=(7, 4.5), layout="constrained")
     ax = fig.subplots()
     data = held["returns"]
     names = list(data)
-    ax.boxplot([data[n] for n in names], tick_labels=names, showmeans=True)
+    box = ax.boxplot(
+        [data[n] for n in names],
+        tick_labels=[CONTROLLER_NAMES.get(n, n) for n in names],
+        showmeans=True,
+        patch_artist=True,
+    )
+    for i, (patch, n) in enumerate(zip(box["boxes"], names, strict=True)):
+        patch.set_facecolor(controller_colour(CONTROLLER_NAMES.get(n, n), i))
+        patch.set_alpha(0.6)
     ax.axhline(0.0, color="k", lw=0.6)
-    ax.set_ylabel("return per task")
-    ax.set_title(f"held-out tasks ({len(data['agent'])}): {held['summary']['reward']}", fontsize=9)
+    ax.set_xlabel("controller")
+    ax.set_ylabel("return per task [-]")
+    ax.set_title(
+        f"Returns on {len(data['agent'])} held-out tasks (higher is better)\n{held['summary']['reward']}", fontsize=10
+    )
     ax.grid(True, axis="y", alpha=0.3)
-    fig.savefig(path, dpi=110)
+    save_figure(fig, path)
+
+
+def explaining_variable(held: Mapping[str, Any]) -> str:
+    """The task variable (of :data:`CONTEXT_AXES`) that best explains the proposals: the largest mean |rank
+    correlation| with the log constants (the payload when nothing varies)."""
+    consts = held["constants"]
+    logs = np.log(np.array([[v for j in c.values() for v in j.values()] for c in consts], dtype=float))
+    best, score = "payload_kg", -1.0
+    for key in CONTEXT_AXES:
+        x = np.array([c[key] for c in held["contexts"]], dtype=float)
+        if np.ptp(x) == 0.0 or len(x) < 3:
+            continue
+        rx = np.argsort(np.argsort(x))
+        cors = [abs(np.corrcoef(rx, np.argsort(np.argsort(col)))[0, 1]) for col in logs.T if np.ptp(col) > 0]
+        s = float(np.mean(cors)) if cors else 0.0
+        if s > score:
+            best, score = key, s
+    return best
 
 
 def plot_constants(held: Mapping[str, Any], path: Path) -> None:
-    """The agent's proposed constants against the payload of each held-out task (the contextual proposals)."""
+    """The agent's proposed constants against the task variable that explains them best, one row per joint and
+    one panel per kind of constant (L, H, K: at most three), with the thesis preset's values dashed."""
     consts = held["constants"]
-    payload = np.array([c["payload_kg"] for c in held["contexts"]])
+    key = explaining_variable(held)
+    x = np.array([c[key] for c in held["contexts"]], dtype=float)
+    order = np.argsort(x)
     joints = list(consts[0])
     fields = list(consts[0][joints[0]])
-    fig = Figure(figsize=(3.0 * len(fields), 2.8 * len(joints)), layout="constrained")
-    axes = fig.subplots(len(joints), len(fields), squeeze=False)
+    groups = [(t, [f for f in fs if f in fields], u) for t, fs, u in _GROUPS if any(f in fields for f in fs)]
+    fig = Figure(figsize=(4.6 * len(groups), 3.6 * len(joints)), layout="constrained")
+    axes = fig.subplots(len(joints), len(groups), squeeze=False)
     for r, j in enumerate(joints):
-        for c, f in enumerate(fields):
+        thesis = THESIS_FUZZY[int(j[-1]) - 1] if j[-1] in "12" else None
+        for c, (title, fs, unit) in enumerate(groups):
             ax = axes[r, c]
-            ax.scatter(payload, [k[j][f] for k in consts], s=8)
+            for k, f in enumerate(fs):
+                colour = f"C{k}"
+                ax.plot(x[order], np.array([t[j][f] for t in consts])[order], "o", ms=3, color=colour, label=f)
+                if thesis is not None:
+                    ax.axhline(getattr(thesis, f), color=colour, ls="--", lw=0.9)
             ax.set_yscale("log")
-            ax.set_title(f"{j} {f}", fontsize=9)
-            ax.set_xlabel("payload [kg]", fontsize=8)
-            ax.grid(True, alpha=0.3)
-    fig.suptitle("agent's constants per held-out task")
-    fig.savefig(path, dpi=100)
+            plain_log_ticks(ax)
+            ax.set_title(f"{j.replace('joint', 'joint ')}: {title}", fontsize=10)
+            ax.set_xlabel(CONTEXT_AXES[key])
+            ax.set_ylabel(f"{title.split()[-1]} [{unit}]")
+            ax.grid(True, which="both", alpha=0.3)
+            ax.legend(fontsize=7, ncol=2, title="dashed: thesis", title_fontsize=7)
+    fig.suptitle(
+        f"Constants the agent proposes on {len(consts)} held-out tasks, against the {CONTEXT_AXES[key].split(' [')[0]}"
+    )
+    save_figure(fig, path)
 
 
-__all__ = ["HELDOUT_CONTEXT", "plot_constants", "plot_heldout", "write_heldout_csv", "write_schedule_csv"]
+__all__ = [
+    "CONTEXT_AXES",
+    "CONTROLLER_NAMES",
+    "HELDOUT_CONTEXT",
+    "explaining_variable",
+    "plot_constants",
+    "plot_heldout",
+    "write_heldout_csv",
+    "write_schedule_csv",
+]
