@@ -397,6 +397,29 @@ def test_config_validation() -> None:
     assert rl.RunConfig.from_dict(c.to_dict()) == c
 
 
+def test_hyperparams_files_read_as_rl_zoo_reads_them() -> None:
+    """The defaults are RL Zoo entries: what RL Zoo evaluates (kwargs strings, noise, normalize) is what a run uses."""
+    import torch.nn as nn
+
+    from scara_gym.tuning.rl import config, defaults
+
+    for algo in rl.ALGOS:
+        for env_id in (TUNE, SCHED, "Pendulum-v1"):
+            entry = defaults.zoo_entry(algo, env_id)
+            assert isinstance(entry["n_timesteps"], int) and entry["policy"] == "MlpPolicy"
+            hp = rl.default_hyperparams(algo, env_id)
+            zoo_pk = eval(entry["policy_kwargs"], {"nn": nn})  # RL Zoo's own reading of the string
+            assert config.model_kwargs(algo, hp, 12)["policy_kwargs"] == zoo_pk
+            norm = entry["normalize"]
+            want = False if norm is False else {**eval(norm), "gamma": entry["gamma"]}
+            assert hp["normalize"] == want and (want is False) == (env_id != SCHED)
+            assert hp.get("action_noise_std") == (entry["noise_std"] if "noise_type" in entry else None)
+    assert rl.RunConfig(algo="td3").timesteps == defaults.zoo_entry("td3", TUNE)["n_timesteps"]
+    for bad in ("dict(net_arch=__import__('os'))", "dict(activation_fn=nn.Sigmoid)", "[1, 2]", "dict(("):
+        with pytest.raises(ParameterError):
+            defaults.parse_kwargs(bad)
+
+
 def test_hyperparameter_search_through_the_study_storage(tmp_path: Path) -> None:
     import optuna
 

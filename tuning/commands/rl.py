@@ -44,7 +44,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     t.add_argument("--env", metavar="ID", help="ScaraFuzzyIPDTune-v0 (default: one-shot gain proposal) or "
                    "ScaraFuzzyIPD-v0 (gain scheduling); any registered Gymnasium id is accepted")
     t.add_argument("--timesteps", type=int, metavar="N", help="env steps over all envs (one-shot env: simulated "
-                   f"episodes); default: n_timesteps of {_ZOO} {_BUDGET}); with --resume, the new total")
+                   f"episodes); default: n_timesteps of {_ZOO} {_BUDGET}; with --resume, the new total")
     t.add_argument("--n-envs", type=int, metavar="N", help=f"parallel envs (default: n_envs of {_ZOO} {_N_ENVS})")
     t.add_argument("--seed", type=int, metavar="S", help=f"seed of everything (default {d.DEFAULT_SEED})")
     t.add_argument("--out", type=Path, metavar="DIR", help="run folder (default runs/<algo>-<env>-s<seed>)")
