@@ -5,14 +5,14 @@ observation is the task context (goal angles, move duration, payload when observ
 action is the set of fuzzy constants, rewarded by log(J_CDM / J) against the CDM I-PD baseline on the same
 task. On ``ScaraFuzzyIPD-v0`` it is a gain scheduler that resets the constants every decision interval.
 
-The package follows RL Zoo's split, one job a module, each importing only those above it in this list:
+The package follows RL Zoo's split, one job a module, each importing only modules listed before it:
 
 * :mod:`.defaults`: every default (names, seeds, files, task randomisation); the hyperparameters and budgets
   are the RL Zoo files ``hyperparams/<algo>.yml`` (``rl_zoo3.train --conf-file`` reads them too);
 * :mod:`.config`: :class:`RunConfig`, the hyperparameters checked against SB3;
+* :mod:`.checkpoints`: checkpoints and RNG state (exact resume);
 * :mod:`.vec_env`: replayable sub-envs and :class:`WorkerVecEnv`, whose worker errors keep their type;
 * :mod:`.evaluation`: returns of a policy, the thesis preset and the CDM baseline on seeded tasks;
-* :mod:`.checkpoints`: checkpoints and RNG state (exact resume);
 * :mod:`.session`, :mod:`.callbacks`, :mod:`.exp_manager`: :func:`train` and :func:`resume`;
 * :mod:`.agent`: :func:`load_agent`, :func:`propose`, :func:`schedule`;
 * :mod:`.plots`, :mod:`.eval_report`: :func:`evaluate_run` (``scara rl eval``);
@@ -64,7 +64,7 @@ _EXPORTS: dict[str, tuple[str, ...]] = {
         "make_env",
         "make_vec_env",
     ),
-    "evaluation": ("EvalResult", "cdm_returns", "rollout_returns"),
+    "evaluation": ("EvalResult", "HeldOut", "cdm_returns", "rollout_returns"),
     "checkpoints": ("latest_checkpoint",),
     "callbacks": ("EVAL_COLUMNS", "RunCallback"),
     "exp_manager": ("TrainResult", "resume", "train"),

@@ -4,11 +4,10 @@ from __future__ import annotations
 
 import csv
 import math
-from collections.abc import Mapping
-from typing import Any
 
 from stable_baselines3.common.callbacks import BaseCallback
 
+from .checkpoints import CallbackState
 from .defaults import BEST_DIR, EVAL_FILE, ON_POLICY
 from .evaluation import EvalResult
 from .session import Session
@@ -23,8 +22,6 @@ EVAL_COLUMNS = (
     "agent_beats_thesis_frac",
 )
 """Columns of evaluations.csv (one row per evaluation; the names of :meth:`EvalResult.summary`)."""
-_STATE_KEYS = ("next_eval", "next_ckpt", "last_eval_step", "best", "eval_rows")
-"""The counters a checkpoint keeps (see :meth:`RunCallback.state_dict`)."""
 
 
 class RunCallback(BaseCallback):
@@ -46,14 +43,20 @@ class RunCallback(BaseCallback):
         self.eval_rows = 0
         self.stopped_mid_rollout = False
 
-    def state_dict(self) -> dict[str, Any]:
+    def state_dict(self) -> CallbackState:
         """The counters to checkpoint."""
-        return {k: getattr(self, k) for k in _STATE_KEYS}
+        return CallbackState(
+            next_eval=self.next_eval,
+            next_ckpt=self.next_ckpt,
+            last_eval_step=self.last_eval_step,
+            best=self.best,
+            eval_rows=self.eval_rows,
+        )
 
-    def load_state_dict(self, state: Mapping[str, Any]) -> None:
+    def load_state_dict(self, state: CallbackState) -> None:
         """Restore the counters of :meth:`state_dict`."""
-        for k in _STATE_KEYS:
-            setattr(self, k, state[k])
+        self.next_eval, self.next_ckpt = state["next_eval"], state["next_ckpt"]
+        self.last_eval_step, self.best, self.eval_rows = state["last_eval_step"], state["best"], state["eval_rows"]
 
     def _on_rollout_start(self) -> None:
         n = self.model.num_timesteps

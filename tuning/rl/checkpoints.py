@@ -17,7 +17,7 @@ import shutil
 import tempfile
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, TypedDict
 
 import numpy as np
 import torch
@@ -41,8 +41,61 @@ from .defaults import (
     JSONValue,
 )
 
-RngStates = dict[str, Any]
-"""The global RNG states SB3 draws from (see :func:`rng_states`)."""
+
+class RngStates(TypedDict):
+    """The global RNG states SB3 draws from (see :func:`rng_states`)."""
+
+    python: tuple[Any, ...]
+    numpy: tuple[Any, ...]
+    torch: torch.Tensor
+
+
+class ReplayRecord(TypedDict):
+    """What a sub-env needs to replay itself (:class:`~.vec_env.ReplayableEnv`): the seed or RNG before its
+    last reset, the reset options and the actions since."""
+
+    seed: int | None
+    rng: np.random.Generator | None
+    options: dict[str, Any] | None
+    actions: list[np.ndarray]
+
+
+class CallbackState(TypedDict):
+    """The counters of :class:`~.callbacks.RunCallback` (next evaluation and checkpoint, best return so far)."""
+
+    next_eval: int
+    next_ckpt: int
+    last_eval_step: int
+    best: float
+    eval_rows: int
+
+
+class MonitorState(TypedDict):
+    """The episode monitor's counters: returns and lengths of the running episodes, episodes done."""
+
+    returns: np.ndarray
+    lengths: np.ndarray
+    count: int
+
+
+class SdeState(TypedDict):
+    """gSDE's exploration matrices."""
+
+    mat: torch.Tensor
+    mats: torch.Tensor
+
+
+class CheckpointState(TypedDict):
+    """The state record of a checkpoint (state.pkl), next to the model, buffer and VecNormalize files."""
+
+    num_timesteps: int
+    rng: RngStates
+    action_space_rng: np.random.Generator
+    envs: list[ReplayRecord]
+    monitor: MonitorState
+    vecnorm_returns: np.ndarray | None
+    sde: SdeState | None
+    callback: CallbackState
 
 
 def rng_states() -> RngStates:
@@ -50,7 +103,7 @@ def rng_states() -> RngStates:
     return {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}  # noqa: NPY002
 
 
-def set_rng_states(states: Mapping[str, Any]) -> None:
+def set_rng_states(states: RngStates) -> None:
     """Restore what :func:`rng_states` returned."""
     random.setstate(states["python"])
     np.random.set_state(states["numpy"])  # noqa: NPY002
@@ -66,7 +119,7 @@ def _sde_net(model: BaseAlgorithm) -> torch.nn.Module:
     return model.policy if isinstance(model, OnPolicyAlgorithm) else model.actor
 
 
-def sde_state(model: BaseAlgorithm) -> dict[str, torch.Tensor] | None:
+def sde_state(model: BaseAlgorithm) -> SdeState | None:
     """gSDE's exploration matrices (drawn at the start of each rollout, before the checkpoint is taken)."""
     if not getattr(model, "use_sde", False):
         return None
@@ -74,7 +127,7 @@ def sde_state(model: BaseAlgorithm) -> dict[str, torch.Tensor] | None:
     return {"mat": dist.exploration_mat.detach().clone(), "mats": dist.exploration_matrices.detach().clone()}
 
 
-def restore_sde(model: BaseAlgorithm, state: Mapping[str, torch.Tensor] | None) -> None:
+def restore_sde(model: BaseAlgorithm, state: SdeState | None) -> None:
     """Put the checkpoint's gSDE matrices back and skip the one redraw that resuming the rollout would add."""
     if state is None:
         return
@@ -111,7 +164,7 @@ def latest_checkpoint(run_dir: str | Path) -> Path | None:
     return path if (path / STATE_FILE).is_file() else None
 
 
-def read_state(ckpt: Path) -> dict[str, Any]:
+def read_state(ckpt: Path) -> CheckpointState:
     """The state record of checkpoint folder ``ckpt`` (see :func:`save_checkpoint`)."""
     with open(ckpt / STATE_FILE, "rb") as fh:
         return pickle.load(fh)
@@ -131,7 +184,7 @@ def save_checkpoint(
     venv: VecEnv,
     monitor: VecMonitor,
     normalize: VecNormalize | None,
-    callback_state: Mapping[str, Any],
+    callback_state: CallbackState,
 ) -> Path:
     """Write a complete checkpoint of the current (clean) training state into ``run_dir``; returns its folder.
 
@@ -148,7 +201,7 @@ def save_checkpoint(
             model.save_replay_buffer(tmp / BUFFER_FILE)
         if normalize is not None:
             normalize.save(str(tmp / VECNORM_FILE))
-        state = {
+        state: CheckpointState = {
             "num_timesteps": int(model.num_timesteps),
             "rng": rng_states(),
             "action_space_rng": copy.deepcopy(model.action_space.np_random),
@@ -160,7 +213,7 @@ def save_checkpoint(
             },
             "vecnorm_returns": None if normalize is None else normalize.returns.copy(),
             "sde": sde_state(model),
-            "callback": dict(callback_state),
+            "callback": callback_state,
         }
         with open(tmp / STATE_FILE, "wb") as fh:
             pickle.dump(state, fh)
@@ -191,7 +244,12 @@ def save_model(dest: Path, model: BaseAlgorithm, normalize: VecNormalize | None,
 
 
 __all__ = [
+    "CallbackState",
+    "CheckpointState",
+    "MonitorState",
+    "ReplayRecord",
     "RngStates",
+    "SdeState",
     "latest_checkpoint",
     "publish_dir",
     "read_state",

@@ -44,7 +44,7 @@ from scara_gym.tuning.report import (
 
 from .agent import Agent, Laws, laws_to_action, load_agent, project_env, propose, schedule
 from .defaults import HELD_OUT_EPISODES, HELD_OUT_SEED, PROJECT_ENVS
-from .evaluation import Policy, cdm_returns, nominal_policy, rollout_returns, task_scenarios
+from .evaluation import HeldOut, Policy, cdm_returns, nominal_policy, rollout_returns, task_scenarios
 from .plots import plot_constants, plot_heldout, write_heldout_csv, write_schedule_csv
 
 PRESET_SCENARIO = "both-0kg"
@@ -223,9 +223,9 @@ def schedule_preset(env: SingleEnv, ctrls: np.ndarray) -> Laws:
     return laws_from_ctrl(env.options.layout.nominal_laws, mean)
 
 
-def _summary(returns: dict[str, np.ndarray], note: str | None, scheduler: bool) -> dict[str, Any]:
+def _summary(returns: dict[str, np.ndarray], note: str | None, scheduler: bool) -> dict[str, object]:
     """Statistics of every controller's held-out returns and the agent's win rates."""
-    summary: dict[str, Any] = {
+    summary: dict[str, object] = {
         name: {
             "mean": float(np.mean(r)),
             "median": float(np.median(r)),
@@ -248,9 +248,7 @@ def _summary(returns: dict[str, np.ndarray], note: str | None, scheduler: bool) 
     return summary
 
 
-def heldout(
-    agent: Agent, env: gym.Env, episodes: int, seed: int, optuna_laws: Laws | None, scheduler: bool
-) -> dict[str, Any]:
+def heldout(agent: Agent, env: gym.Env, episodes: int, seed: int, optuna_laws: Laws | None, scheduler: bool) -> HeldOut:
     """Returns of the agent, the thesis preset, the CDM baseline and the study's best on seeded held-out tasks."""
     policies: dict[str, Policy] = {"agent": agent.act, "thesis": nominal_policy(env)}
     note = None
@@ -259,21 +257,21 @@ def heldout(
         policies["optuna"] = lambda _o: opt_action
         if amax > 1.0 + 1e-9:
             note = f"the study's best lies outside the env's action box (max |a| = {amax:.3f}); clipped"
-    out: dict[str, Any] = {"returns": {}, "constants": []}
+    returns: dict[str, np.ndarray] = {}
+    constants: list[dict[str, dict[str, float]]] = []
     for name, pol in policies.items():
-        out["returns"][name], infos = rollout_returns(pol, env, episodes, seed)
+        returns[name], infos = rollout_returns(pol, env, episodes, seed)
         if name == "agent" and not scheduler:
-            out["constants"] = [i["constants"] for i in infos]
-    out["contexts"] = [task_context(sc) for sc in task_scenarios(env, episodes, seed)]
-    out["returns"]["cdm"] = cdm_returns(env, episodes, seed)
-    out["summary"] = _summary(out["returns"], note, scheduler)
-    return out
+            constants = [i["constants"] for i in infos]
+    contexts = [task_context(sc) for sc in task_scenarios(env, episodes, seed)]
+    returns["cdm"] = cdm_returns(env, episodes, seed)
+    return HeldOut(returns, contexts, constants, _summary(returns, note, scheduler))
 
 
 def _write_files(
     out: Path,
     cmp: Comparison,
-    held: dict[str, Any],
+    held: HeldOut,
     runs: AgentRuns,
     env: SingleEnv,
     meta: dict[str, Any],
@@ -359,7 +357,7 @@ def evaluate_run(
         "agent": meta,
         "comparison": cmp.to_dict(),
         "notes": notes,
-        "heldout": {"seed": seed, "episodes": episodes, "summary": held["summary"]},
+        "heldout": {"seed": seed, "episodes": episodes, "summary": held.summary},
         "files": files,
     }
     write_json_atomic(out / "eval.json", report)

@@ -49,6 +49,20 @@ class EvalResult:
         }
 
 
+@dataclass(frozen=True)
+class HeldOut:
+    """Every controller's return on the held-out tasks (by name), the tasks' contexts, the agent's proposals.
+
+    ``constants``: per task, the constants the agent proposed (one-shot env; empty for a scheduler);
+    ``summary``: the statistics and win rates of ``scara rl eval`` (JSON).
+    """
+
+    returns: dict[str, np.ndarray]
+    contexts: list[dict[str, float | str]]
+    constants: list[dict[str, dict[str, float]]]
+    summary: dict[str, object]
+
+
 def nominal_policy(env: gym.Env) -> Policy:
     """The policy that always plays action 0: the env's nominal constants (the thesis preset by default)."""
     zero = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
@@ -112,4 +126,4 @@ def cdm_returns(env: gym.Env, episodes: int, seed: int) -> np.ndarray:
     return -np.array(costs, dtype=float)
 
 
-__all__ = ["EvalResult", "Policy", "cdm_returns", "nominal_policy", "rollout_returns", "task_scenarios"]
+__all__ = ["EvalResult", "HeldOut", "Policy", "cdm_returns", "nominal_policy", "rollout_returns", "task_scenarios"]

@@ -17,7 +17,6 @@ import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -32,7 +31,15 @@ from scara_gym.errors import ParameterError
 from scara_gym.tuning.io import write_json_atomic
 
 from .callbacks import RunCallback
-from .checkpoints import latest_checkpoint, read_state, restore_sde, set_rng_states, set_threads, truncate_csv
+from .checkpoints import (
+    CheckpointState,
+    latest_checkpoint,
+    read_state,
+    restore_sde,
+    set_rng_states,
+    set_threads,
+    truncate_csv,
+)
 from .config import RunConfig, algo_class, model_kwargs
 from .defaults import (
     BUFFER_FILE,
@@ -213,7 +220,7 @@ def resume(
         session.close()
 
 
-def _restore(session: Session, ckpt: Path, state: dict[str, Any]) -> None:
+def _restore(session: Session, ckpt: Path, state: CheckpointState) -> None:
     """Bring the session's envs, model, buffers and RNGs to checkpoint ``ckpt`` (its state record ``state``)."""
     config, run_dir = session.config, session.out
     monitor_state = state["monitor"]

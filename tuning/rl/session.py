@@ -5,7 +5,6 @@ from __future__ import annotations
 import contextlib
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
 import gymnasium as gym
 import numpy as np
@@ -13,7 +12,7 @@ from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.monitor import ResultsWriter
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
-from .checkpoints import rng_states, save_checkpoint, save_model, set_rng_states, truncate_csv
+from .checkpoints import CallbackState, rng_states, save_checkpoint, save_model, set_rng_states, truncate_csv
 from .config import RunConfig
 from .defaults import MONITOR_FILE, JSONValue
 from .evaluation import EvalResult, cdm_returns, nominal_policy, rollout_returns
@@ -88,7 +87,7 @@ class Session:
         action, _ = self.trained.predict(x, deterministic=True)
         return action
 
-    def save_checkpoint(self, callback_state: Mapping[str, Any]) -> Path:
+    def save_checkpoint(self, callback_state: CallbackState) -> Path:
         """Write a complete checkpoint of the current (clean) training state; returns its folder."""
         assert self.venv is not None and self.monitor is not None
         return save_checkpoint(self.out, self.trained, self.venv, self.monitor, self.normalize, callback_state)

@@ -33,6 +33,7 @@ from stable_baselines3.common.vec_env.subproc_vec_env import _stack_obs
 import scara_gym  # noqa: F401  (registers the project's envs, also in a spawned worker that unpickles a factory)
 from scara_gym.errors import ParameterError
 
+from .checkpoints import ReplayRecord
 from .config import RunConfig
 from .defaults import PROJECT_ENVS, JSONValue
 
@@ -101,7 +102,7 @@ class ReplayableEnv(gym.Wrapper):
         self._actions.append(np.array(action, copy=True))
         return self.env.step(action)
 
-    def get_replay_state(self) -> dict[str, Any]:
+    def get_replay_state(self) -> ReplayRecord:
         """The record (picklable): seed or RNG before the last reset, reset options, actions since."""
         if not self._has_reset:
             raise RuntimeError(
@@ -114,7 +115,7 @@ class ReplayableEnv(gym.Wrapper):
             "actions": [a.copy() for a in self._actions],
         }
 
-    def set_replay_state(self, state: Mapping[str, Any]) -> np.ndarray:
+    def set_replay_state(self, state: ReplayRecord) -> np.ndarray:
         """Bring the env to the recorded state (reset, then the recorded actions); returns the observation."""
         seed = state["seed"]
         if seed is None:
