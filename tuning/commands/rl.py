@@ -16,13 +16,17 @@ import contextlib
 import json
 import signal
 import sys
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
+import optuna
+
 from scara_gym.tuning import rl
 from scara_gym.tuning.cli import ArgumentParser, UsageError
 from scara_gym.tuning.rl import defaults as d
+from scara_gym.tuning.study import check_storage, load_study, open_storage, parse_storage
 
 _TRAIN_OPTIONS = ("algo", "env", "n_envs", "seed", "out", "env_kwargs", "hyperparams", "eval_freq", "eval_episodes",
                   "checkpoint_freq", "vec_env")
@@ -204,8 +208,6 @@ def _report_train(result: Any, as_json: bool) -> int:
 
 
 def run_tune(args: argparse.Namespace) -> int:
-    import optuna
-
     _nonneg("--timesteps", args.timesteps, 1)
     _nonneg("--n-trials", args.n_trials, 1)
     _nonneg("--n-envs", args.n_envs, 1)
@@ -242,12 +244,6 @@ def run_eval(args: argparse.Namespace) -> int:
     rl.resolve_model_dir(args.model)  # a missing model is a usage error before anything is loaded
     study = None
     if args.study_name is not None:
-        import warnings
-
-        import optuna
-
-        from scara_gym.tuning.study import check_storage, load_study, open_storage, parse_storage
-
         optuna.logging.set_verbosity(optuna.logging.ERROR)
         warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
         spec = parse_storage(args.storage)
