@@ -3,9 +3,7 @@
 from __future__ import annotations
 
 import csv
-from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
 
 import numpy as np
 from matplotlib.figure import Figure
@@ -15,23 +13,25 @@ from scara_gym.plotting import controller_colour, plain_log_ticks
 from scara_gym.presets import THESIS_FUZZY
 from scara_gym.tuning.io import open_atomic, save_figure, write_csv_atomic
 
+from .evaluation import HeldOut
+
 HELDOUT_CONTEXT = ("goal1_deg", "goal2_deg", "move_end_s", "payload_kg")
 """Numeric task-context columns of heldout.csv (then the plant, then each controller's return)."""
 
 
-def write_heldout_csv(held: Mapping[str, Any], path: Path) -> None:
+def write_heldout_csv(held: HeldOut, path: Path) -> None:
     """One row per held-out task: its context and every controller's return."""
-    names = list(held["returns"])
+    names = list(held.returns)
     with open_atomic(path, "w") as fh:
         w = csv.writer(fh)
         w.writerow(["task", *HELDOUT_CONTEXT, "plant", *[f"return_{n}" for n in names]])
-        for i, ctx in enumerate(held["contexts"]):
+        for i, ctx in enumerate(held.contexts):
             w.writerow(
                 [
                     i,
                     *(f"{ctx[k]:.6g}" for k in HELDOUT_CONTEXT),
                     ctx["plant"],
-                    *(f"{held['returns'][n][i]:.8g}" for n in names),
+                    *(f"{held.returns[n][i]:.8g}" for n in names),
                 ]
             )
 
@@ -59,11 +59,11 @@ _GROUPS = (
 )
 
 
-def plot_heldout(held: Mapping[str, Any], path: Path) -> None:
+def plot_heldout(held: HeldOut, path: Path) -> None:
     """Box plot of every controller's return over the held-out tasks."""
     fig = Figure(figsize=(7, 4.5), layout="constrained")
     ax = fig.subplots()
-    data = held["returns"]
+    data = held.returns
     names = list(data)
     box = ax.boxplot(
         [data[n] for n in names],
@@ -78,20 +78,20 @@ def plot_heldout(held: Mapping[str, Any], path: Path) -> None:
     ax.set_xlabel("controller")
     ax.set_ylabel("return per task [-]")
     ax.set_title(
-        f"Returns on {len(data['agent'])} held-out tasks (higher is better)\n{held['summary']['reward']}", fontsize=10
+        f"Returns on {len(data['agent'])} held-out tasks (higher is better)\n{held.summary['reward']}", fontsize=10
     )
     ax.grid(True, axis="y", alpha=0.3)
     save_figure(fig, path)
 
 
-def explaining_variable(held: Mapping[str, Any]) -> str:
+def explaining_variable(held: HeldOut) -> str:
     """The task variable (of :data:`CONTEXT_AXES`) that best explains the proposals: the largest mean |rank
     correlation| with the log constants (the payload when nothing varies)."""
-    consts = held["constants"]
+    consts = held.constants
     logs = np.log(np.array([[v for j in c.values() for v in j.values()] for c in consts], dtype=float))
     best, score = "payload_kg", -1.0
     for key in CONTEXT_AXES:
-        x = np.array([c[key] for c in held["contexts"]], dtype=float)
+        x = np.array([c[key] for c in held.contexts], dtype=float)
         if np.ptp(x) == 0.0 or len(x) < 3:
             continue
         rx = np.argsort(np.argsort(x))
@@ -102,12 +102,12 @@ def explaining_variable(held: Mapping[str, Any]) -> str:
     return best
 
 
-def plot_constants(held: Mapping[str, Any], path: Path) -> None:
+def plot_constants(held: HeldOut, path: Path) -> None:
     """The agent's proposed constants against the task variable that explains them best, one row per joint and
     one panel per kind of constant (L, H, K: at most three), with the thesis preset's values dashed."""
-    consts = held["constants"]
+    consts = held.constants
     key = explaining_variable(held)
-    x = np.array([c[key] for c in held["contexts"]], dtype=float)
+    x = np.array([c[key] for c in held.contexts], dtype=float)
     order = np.argsort(x)
     joints = list(consts[0])
     fields = list(consts[0][joints[0]])
