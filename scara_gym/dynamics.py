@@ -96,13 +96,27 @@ def _rotate(c: float, s: float, d: float) -> tuple[float, float]:
     return c * cd - s * sd, s * cd + c * sd
 
 
-@nb.njit(cache=True, error_model="numpy")
-def rk4_step(x: np.ndarray, v1: float, v2: float, d1: float, d2: float, dt: float, substeps: int,
-             p: np.ndarray, plant: int) -> None:
-    """Advance x in place by ``dt`` seconds with ``substeps`` classical RK4 steps, input held (ZOH)."""
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def params_tuple(p: np.ndarray) -> tuple[float, float, float, float, float, float, float, float, float]:
+    """The packed parameters as a tuple of floats, for hot loops.
+
+    Every inlined call that takes an array updates its reference count (an atomic call that also stops the
+    compiler from keeping anything in registers across it); a tuple of floats costs nothing. The functions
+    here index either alike.
+    """
+    return p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]  # the N_PACKED entries
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def rk4(q1: float, q2: float, w1: float, w2: float, v1: float, v2: float, d1: float, d2: float, dt: float,
+        substeps: int, p: np.ndarray, plant: int) -> tuple[float, float, float, float]:
+    """The state (q1, q2, dq1, dq2) after ``dt`` seconds of ``substeps`` classical RK4 steps, input held (ZOH).
+
+    On scalars, so that a caller's loop keeps the state in registers (see :func:`rk4_step` for arrays);
+    ``p`` is :meth:`ArmParams.packed` or, in a hot loop, its :func:`params_tuple`.
+    """
     h = dt / substeps
     for _ in range(substeps):
-        q1, q2, w1, w2 = x[0], x[1], x[2], x[3]
         c, s = math.cos(q2), math.sin(q2)
         a1, b1 = _accel_cs(c, s, w1, w2, v1, v2, d1, d2, p, plant)
         k2w1, k2w2 = w1 + 0.5 * h * a1, w2 + 0.5 * h * b1
@@ -114,10 +128,18 @@ def rk4_step(x: np.ndarray, v1: float, v2: float, d1: float, d2: float, dt: floa
         k4w1, k4w2 = w1 + h * a3, w2 + h * b3
         c4, s4 = _rotate(c, s, h * k3w2)
         a4, b4 = _accel_cs(c4, s4, k4w1, k4w2, v1, v2, d1, d2, p, plant)
-        x[0] = q1 + h / 6.0 * (w1 + 2.0 * k2w1 + 2.0 * k3w1 + k4w1)
-        x[1] = q2 + h / 6.0 * (w2 + 2.0 * k2w2 + 2.0 * k3w2 + k4w2)
-        x[2] = w1 + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4)
-        x[3] = w2 + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4)
+        q1, q2, w1, w2 = (q1 + h / 6.0 * (w1 + 2.0 * k2w1 + 2.0 * k3w1 + k4w1),
+                          q2 + h / 6.0 * (w2 + 2.0 * k2w2 + 2.0 * k3w2 + k4w2),
+                          w1 + h / 6.0 * (a1 + 2.0 * a2 + 2.0 * a3 + a4),
+                          w2 + h / 6.0 * (b1 + 2.0 * b2 + 2.0 * b3 + b4))
+    return q1, q2, w1, w2
+
+
+@nb.njit(cache=True, error_model="numpy")
+def rk4_step(x: np.ndarray, v1: float, v2: float, d1: float, d2: float, dt: float, substeps: int,
+             p: np.ndarray, plant: int) -> None:
+    """Advance x in place by ``dt`` seconds with ``substeps`` classical RK4 steps, input held (ZOH)."""
+    x[0], x[1], x[2], x[3] = rk4(x[0], x[1], x[2], x[3], v1, v2, d1, d2, dt, substeps, params_tuple(p), plant)
 
 
 @nb.njit(cache=True, error_model="numpy")

@@ -27,7 +27,7 @@ import numba as nb
 import numpy as np
 
 from scara_gym.controllers import CTRL_N, MEM_EP, MEM_N, MEM_UI, MEM_UPD, MEM_YP, JointLaw, law_step, pack_controllers
-from scara_gym.dynamics import PLANTS, plant_code, rk4_step
+from scara_gym.dynamics import PLANTS, params_tuple, plant_code, rk4
 from scara_gym.errors import ParameterError, check_nonnegative, check_positive
 from scara_gym.metrics import KERNEL_METRICS, joint_metrics
 from scara_gym.params import DEG, ENCODER_COUNTS, SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
@@ -107,7 +107,7 @@ class Scenario:
 
     def __post_init__(self) -> None:
         if self.joints not in JOINT_SETS:
-            raise ParameterError(f"joints must be one of 1, 2, both; got {self.joints!r}")
+            raise ParameterError(f"joints must be one of {', '.join(JOINT_SETS)}; got {self.joints!r}")
         plant_code(self.plant)
         check_nonnegative("payload", self.payload)
         if self.payload and self.arm.payload and self.payload != self.arm.payload:
@@ -248,13 +248,15 @@ def advance(tasks: CompiledScenarios, s: int, st: np.ndarray, met: np.ndarray, r
     n0 = int(st[S_TICK])
     if st[S_DIV] >= 0.0:
         return 0
-    ref, arm, plant, mask = tasks.ref[s], tasks.arm[s], tasks.plant[s], tasks.mask[s]
+    ref, plant, mask = tasks.ref[s], tasks.plant[s], tasks.mask[s]
     noise, dist, counts = tasks.noise[s], tasks.dist[s], tasks.counts[s]
     T, substeps, v_sat = tasks.T[s], tasks.substeps[s], tasks.v_sat[s]
-    x = st[S_X:S_X + 4]
+    arm = params_tuple(tasks.arm[s])  # floats, not an array: no reference counting in the RK4 stages
     mem = st[S_MEM:S_MEM + MEM_N]
     has_noise = noise.shape[0] > 0
     has_dist = dist.shape[0] > 0
+    q1, q2, w1, w2 = st[S_X], st[S_X + 1], st[S_X + 2], st[S_X + 3]  # the plant state lives in registers
+    done = n_end
     for n in range(n0, n_end):
         t = n * T
         v1 = 0.0
@@ -262,7 +264,7 @@ def advance(tasks: CompiledScenarios, s: int, st: np.ndarray, met: np.ndarray, r
         for j in range(2):
             if not mask[j]:
                 continue
-            q_deg = x[j] / DEG
+            q_deg = (q1 if j == 0 else q2) / DEG
             y = q_deg
             if counts[j] > 0.0:
                 y = round(q_deg * counts[j] / 360.0) * 360.0 / counts[j]
@@ -288,10 +290,10 @@ def advance(tasks: CompiledScenarios, s: int, st: np.ndarray, met: np.ndarray, r
         if record:
             rec[n, 0] = ref[n, 0]
             rec[n, 1] = ref[n, 1]
-            rec[n, 2] = x[0] / DEG
-            rec[n, 3] = x[1] / DEG
-            rec[n, 4] = x[2] / DEG
-            rec[n, 5] = x[3] / DEG
+            rec[n, 2] = q1 / DEG
+            rec[n, 3] = q2 / DEG
+            rec[n, 4] = w1 / DEG
+            rec[n, 5] = w2 / DEG
             rec[n, 6] = v1
             rec[n, 7] = v2
             rec[n, 8] = st[S_UI]
@@ -300,14 +302,15 @@ def advance(tasks: CompiledScenarios, s: int, st: np.ndarray, met: np.ndarray, r
             rec[n, 11] = st[S_UPD + 1]
         d1 = dist[n, 0] if has_dist else 0.0
         d2 = dist[n, 1] if has_dist else 0.0
-        rk4_step(x, v1, v2, d1, d2, T, substeps, arm, plant)
-        st[S_TICK] = n + 1
-        ok = (abs(x[0]) <= Q_MAX_RAD and abs(x[1]) <= Q_MAX_RAD and abs(x[2]) <= DQ_MAX_RAD_S
-              and abs(x[3]) <= DQ_MAX_RAD_S and math.isfinite(v1) and math.isfinite(v2))
-        if not ok:
+        q1, q2, w1, w2 = rk4(q1, q2, w1, w2, v1, v2, d1, d2, T, substeps, arm, plant)
+        if not (abs(q1) <= Q_MAX_RAD and abs(q2) <= Q_MAX_RAD and abs(w1) <= DQ_MAX_RAD_S
+                and abs(w2) <= DQ_MAX_RAD_S and math.isfinite(v1) and math.isfinite(v2)):
             st[S_DIV] = n
-            return n + 1 - n0
-    return n_end - n0
+            done = n + 1
+            break
+    st[S_X], st[S_X + 1], st[S_X + 2], st[S_X + 3] = q1, q2, w1, w2
+    st[S_TICK] = max(done, n0)
+    return max(done - n0, 0)
 
 
 @nb.njit(cache=True, parallel=True, error_model="numpy")
@@ -535,6 +538,7 @@ class EpisodeBatch:
 
 __all__ = [
     "DQ_MAX_RAD_S",
+    "JOINT_SETS",
     "PLANTS",
     "Q_MAX_RAD",
     "BatchArrays",
