@@ -18,6 +18,7 @@ import numpy as np
 import optuna
 
 from scara_gym.baselines.scenarios import THESIS_SCENARIOS
+from scara_gym.controllers import pack_controllers
 from scara_gym.envs import SCHEDULED_ID
 from scara_gym.envs.base import SingleEnv
 from scara_gym.envs.spaces import laws_from_ctrl
@@ -248,19 +249,31 @@ def _summary(returns: dict[str, np.ndarray], note: str | None, scheduler: bool) 
     return summary
 
 
+def _same_gains(laws: Laws, env: SingleEnv) -> bool:
+    """Whether ``laws`` keep the nominal K1..K4 (packed indices 0-3), so the env's own action expresses them."""
+    ctrl, nominal = pack_controllers(tuple(laws)), env.options.layout.nominal
+    return bool(np.allclose(ctrl[:, :4], nominal[:, :4], rtol=1e-9, atol=0.0))
+
+
 def heldout(agent: Agent, env: gym.Env, episodes: int, seed: int, optuna_laws: Laws | None, scheduler: bool) -> HeldOut:
     """Returns of the agent, the thesis preset, the CDM baseline and the study's best on seeded held-out tasks."""
     policies: dict[str, Policy] = {"agent": agent.act, "thesis": nominal_policy(env)}
+    envs = {"agent": env, "thesis": env}
     note = None
     if optuna_laws is not None:
-        opt_action, amax = laws_to_action(project_env(env).options.layout, optuna_laws)
+        envs["optuna"] = env
+        if not project_env(env).options.layout.tune_gains and not _same_gains(optuna_laws, project_env(env)):
+            # the study also tuned K1..K4: its constants run through the same env with the gains in the action
+            # (same seeded tasks and reward; only the action layout differs)
+            envs["optuna"] = agent.make_env(tune_gains=True)
+        opt_action, amax = laws_to_action(project_env(envs["optuna"]).options.layout, optuna_laws)
         policies["optuna"] = lambda _o: opt_action
         if amax > 1.0 + 1e-9:
             note = f"the study's best lies outside the env's action box (max |a| = {amax:.3f}); clipped"
     returns: dict[str, np.ndarray] = {}
     constants: list[dict[str, dict[str, float]]] = []
     for name, pol in policies.items():
-        returns[name], infos = rollout_returns(pol, env, episodes, seed)
+        returns[name], infos = rollout_returns(pol, envs[name], episodes, seed)
         if name == "agent" and not scheduler:
             constants = [i["constants"] for i in infos]
     contexts = [task_context(sc) for sc in task_scenarios(env, episodes, seed)]
