@@ -107,7 +107,9 @@ class Scenario:
 
     def __post_init__(self) -> None:
         if self.joints not in JOINT_SETS:
-            raise ParameterError(f"joints must be one of 1, 2, both; got {self.joints!r}")
+            j = self.joints
+            got = repr(j) if isinstance(j, str) else f"{j!r} of type {type(j).__name__} (give the string {str(j)!r})"
+            raise ParameterError(f"joints must be one of the strings '1', '2', 'both'; got {got}")
         plant_code(self.plant)
         check_nonnegative("payload", self.payload)
         if self.payload and self.arm.payload and self.payload != self.arm.payload:

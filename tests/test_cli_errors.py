@@ -378,3 +378,34 @@ def test_existing_output_file_is_replaced_whole(scratch: Path, capsys: pytest.Ca
     capsys.readouterr()
     assert (scratch / "existing.csv").read_text().splitlines()[0] == "t,ref,q1,q2,v1,v2"
     assert len((scratch / "existing.csv").read_text().splitlines()) == 201
+
+
+def test_an_int_for_joints_is_named_as_such() -> None:
+    import gymnasium as gym
+
+    from scara_gym.errors import ParameterError
+    from scara_gym.kernel import Scenario
+
+    for make in (lambda: gym.make("ScaraFuzzyIPDTune-v0", joints=1), lambda: Scenario(joints=1)):
+        with pytest.raises(
+            ParameterError, match=r"strings '1', '2', 'both'; got 1 of type int \(give the string '1'\)"
+        ):
+            make()
+
+
+def test_one_unknown_key_check_for_every_from_dict() -> None:
+    import gymnasium as gym
+
+    from scara_gym.errors import ParameterError
+    from scara_gym.presets import preset_from_dict
+    from scara_gym.tuning.objectives import ObjectiveConfig
+    from scara_gym.tuning.space import SearchSpace
+
+    for parse, what in (
+        (lambda d: preset_from_dict(d), "preset"),
+        (SearchSpace.from_dict, "search space"),
+        (ObjectiveConfig.from_dict, "objective config"),
+        (lambda d: gym.make("ScaraFuzzyIPDTune-v0", **d), "env"),
+    ):
+        with pytest.raises(ParameterError, match=rf"^{what}: unknown (key|option)\(s\) 'zzz'; accepted: "):
+            parse({"zzz": 1})

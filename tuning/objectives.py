@@ -38,7 +38,7 @@ import numpy as np
 
 from scara_gym.baselines.scenarios import THESIS_SCENARIOS, scenario_set
 from scara_gym.controllers import JointLaw, pack_controllers
-from scara_gym.errors import ParameterError, check_nonnegative
+from scara_gym.errors import ParameterError, check_keys, check_nonnegative
 from scara_gym.kernel import M_IAE, M_ISE, M_ITAE, M_TV, Q_MAX_RAD, compile_scenarios, evaluate
 from scara_gym.params import DEG
 from scara_gym.presets import THESIS_IPD
@@ -130,9 +130,7 @@ class ObjectiveConfig:
     def from_dict(cls, data: Mapping[str, Any]) -> ObjectiveConfig:
         """Inverse of :meth:`to_dict`; unknown keys raise."""
         known = {"scenarios", "weights", "cost", "tv_weight", "kind", "constraint", "envelope"}
-        unknown = set(data) - known
-        if unknown:
-            raise ParameterError(f"objective config: unknown key(s) {sorted(unknown)}; accepted: {sorted(known)}")
+        data = check_keys("objective config", data, known)
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
 

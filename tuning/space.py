@@ -23,7 +23,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from scara_gym.controllers import FUZZY_FIELDS, GAIN_FIELDS, FuzzyIPDConstants, IPDGains, JointLaw
-from scara_gym.errors import ParameterError, check_positive
+from scara_gym.errors import ParameterError, check_keys, check_positive
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, preset_from_dict, preset_to_dict, resolve_preset
 
 if TYPE_CHECKING:
@@ -245,9 +245,7 @@ class SearchSpace:
     def from_dict(cls, data: Mapping[str, Any]) -> SearchSpace:
         """Inverse of :meth:`to_dict`; ``centre`` may also be a preset name or file path. Unknown keys raise."""
         known = {"controller", "params", "ratio", "joints", "bounds", "centre"}
-        unknown = set(data) - known
-        if unknown:
-            raise ParameterError(f"search space: unknown key(s) {sorted(unknown)}; accepted: {sorted(known)}")
+        data = check_keys("search space", data, known)
         centre = data.get("centre")
         if isinstance(centre, str):
             centre = resolve_preset(centre)

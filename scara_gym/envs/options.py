@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from typing import Any, TypeVar
 
 from scara_gym.controllers import JointLaw
-from scara_gym.errors import ParameterError, check_nonnegative
+from scara_gym.errors import ParameterError, check_keys, check_nonnegative
 from scara_gym.params import SAMPLE_TIME
 from scara_gym.presets import resolve_preset
 
@@ -168,8 +168,4 @@ O = TypeVar("O", bound=CommonOptions)
 
 def parse_options(cls: type[O], options: dict[str, Any]) -> O:
     """``cls(**options)``, turning an unknown option name into a ParameterError that lists the accepted ones."""
-    names = [f.name for f in dataclasses.fields(cls)]
-    unknown = sorted(set(options) - set(names))
-    if unknown:
-        raise ParameterError(f"unknown option(s) {', '.join(map(repr, unknown))}; accepted: {', '.join(names)}")
-    return cls(**options)
+    return cls(**check_keys("env", options, [f.name for f in dataclasses.fields(cls)], kind="option"))

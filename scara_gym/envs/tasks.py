@@ -88,7 +88,9 @@ class TaskDistribution:
 
     def __post_init__(self) -> None:
         if self.joints not in JOINT_SETS:
-            raise ParameterError(f"joints must be one of 1, 2, both; got {self.joints!r}")
+            j = self.joints
+            got = repr(j) if isinstance(j, str) else f"{j!r} of type {type(j).__name__} (give the string {str(j)!r})"
+            raise ParameterError(f"joints must be one of the strings '1', '2', 'both'; got {got}")
         plants = (self.plant,) if isinstance(self.plant, str) else self.plant
         plants = tuple(plants) if isinstance(plants, tuple | list) else plants
         if not (isinstance(plants, tuple) and plants and all(isinstance(p, str) and p in PLANTS for p in plants)):

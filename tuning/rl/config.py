@@ -21,7 +21,7 @@ from stable_baselines3 import PPO, SAC, TD3
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.noise import NormalActionNoise
 
-from scara_gym.errors import ParameterError
+from scara_gym.errors import ParameterError, check_keys
 
 from .defaults import (
     ACTIVATIONS,
@@ -188,10 +188,7 @@ class RunConfig:
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> RunConfig:
         """Inverse of :meth:`to_dict` (unknown keys raise ParameterError)."""
-        unknown = sorted(set(data) - {f.name for f in dataclasses.fields(cls)})
-        if unknown:
-            raise ParameterError(f"run config: unknown key(s) {unknown}")
-        return cls(**dict(data))
+        return cls(**check_keys("run config", data, {f.name for f in dataclasses.fields(cls)}))
 
 
 __all__ = ["ALGO_CLASSES", "RunConfig", "algo_class", "check_hyperparams", "model_kwargs"]
