@@ -64,11 +64,22 @@ COMMANDS: dict[str, Command] = {
 """The commands, in the order ``scara --help`` lists them."""
 
 
+DESCRIPTION = (
+    "scara-gym: simulate the thesis SCARA arm, design its CDM I-PD, analyse stability, tune the fuzzy "
+    "I-PD with Optuna and train RL agents that propose its constants."
+)
+EPILOG = (
+    "Exit status: 0 done, 1 a run-time failure (a disk that refuses a write, a missing extra), 2 a usage "
+    "error (one line on stderr; nothing written). tune and report need scara-gym[tuning], rl needs "
+    "scara-gym[rl]. `scara COMMAND --help` lists a command's options."
+)
+
+
 def build_parser(full: Sequence[str] | None = None) -> ArgumentParser:
     """The top-level parser; the commands in ``full`` (default: all) get their options, the others only a name."""
     from scara_gym import __version__
 
-    parser = ArgumentParser(prog="scara", description=__doc__.splitlines()[0], parents=[debug_parent()])
+    parser = ArgumentParser(prog="scara", description=DESCRIPTION, epilog=EPILOG, parents=[debug_parent()])
     parser.add_argument("--version", action="version", version=f"scara-gym {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=ArgumentParser)
     sub.required = True
