@@ -409,3 +409,19 @@ def test_one_unknown_key_check_for_every_from_dict() -> None:
     ):
         with pytest.raises(ParameterError, match=rf"^{what}: unknown (key|option)\(s\) 'zzz'; accepted: "):
             parse({"zzz": 1})
+
+
+def test_the_extras_table_matches_pyproject() -> None:
+    """Each module of EXTRAS is installed by the extra it names (pyproject.toml's optional-dependencies)."""
+    import re
+    import tomllib
+
+    from scara_gym.tuning.commands.common import EXTRAS
+
+    from .conftest import REPO
+
+    extras = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]["optional-dependencies"]
+    by_extra = {k: {re.match(r"[A-Za-z0-9_.-]+", r).group(0).lower() for r in v} for k, v in extras.items()}
+    dist = {"yaml": "pyyaml"}
+    for module, extra in EXTRAS.items():
+        assert dist.get(module, module.replace("_", "-")) in by_extra[extra], (module, extra)

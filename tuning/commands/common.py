@@ -30,6 +30,7 @@ EXTRAS = {
     "torch": "rl",
     "tensorboard": "rl",
     "pandas": "rl",
+    "yaml": "rl",
 }
 """Top-level module of an optional dependency -> the extra of pyproject.toml that installs it."""
 
