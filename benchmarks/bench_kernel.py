@@ -1,7 +1,10 @@
 """Benchmark of the closed-loop kernel: prints figures and ratios, asserts nothing.
 
-1. Median time of the 2 s two-joint fuzzy episode in the kernel vs ``../shared/bench/reference.sh time``
-   (the compiled-C floor), measured in the same run.
+1. The 2 s two-joint fuzzy episode in the kernel against the compiled-C floor (``shared/bench``), in the
+   same run: ``reference.sh time`` as it stands, and then ``--rounds`` rounds that alternate short blocks
+   (``--block`` episodes) of the kernel and of the C program built with reference.sh's flags. A round's
+   ratio takes each side's fastest block (the one least disturbed by other processes); the median ratio
+   over the rounds is the figure to quote, and holds up on a loaded machine.
 2. Batch throughput (episodes/s) of :func:`scara_gym.kernel.evaluate` on all cores vs one core.
 3. The first episode in a fresh process with the JIT cache warm (import + first simulate).
 
@@ -10,11 +13,14 @@ Run: ``python benchmarks/bench_kernel.py``.
 
 from __future__ import annotations
 
+import argparse
 import json
 import shutil
 import subprocess
 import sys
+import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numba
@@ -24,36 +30,79 @@ from scara_gym.controllers import pack_controllers
 from scara_gym.kernel import N_METRICS, STATE_N, Scenario, _reset_state, advance, compile_scenarios, evaluate
 from scara_gym.presets import THESIS_FUZZY
 
-REFERENCE = Path(__file__).resolve().parents[2] / "shared" / "bench" / "reference.sh"
+REFERENCE = next((d / "shared" / "bench" / "reference.sh" for d in Path(__file__).resolve().parents
+                  if (d / "shared" / "bench" / "reference.sh").exists()), None)
+"""The C reference: ``shared/bench/reference.sh`` beside the checkout or beside one of its parents."""
 
 
-def kernel_episode_us(reps: int = 400) -> tuple[float, float]:
-    """Median microseconds of one 2 s two-joint fuzzy episode: metrics only, and with the trajectory recorded."""
+def _episode() -> tuple[Callable[[bool], None], int]:
+    """A function running the 2 s two-joint fuzzy episode once (metrics only, or with its trajectory)."""
     cs = compile_scenarios([Scenario()])
     ctrl = pack_controllers(THESIS_FUZZY)
     st = np.empty(STATE_N)
     met = np.zeros((2, N_METRICS))
     N = int(cs.n_ticks[0])
+    recs = {False: np.zeros((0, 12)), True: np.zeros((N, 12))}
+
+    def run(record: bool) -> None:
+        _reset_state(st, cs.q0[0])
+        met[:] = 0.0
+        advance(cs, 0, st, met, record, recs[record], ctrl, N)
+
+    run(False)
+    run(True)
+    return run, N
+
+
+def kernel_episode_us(reps: int = 400) -> tuple[float, float]:
+    """Median microseconds of one episode: metrics only, and with the trajectory recorded."""
+    run, _ = _episode()
     out = []
     for record in (False, True):
-        rec = np.zeros((N if record else 0, 12))
         times = []
         for _ in range(reps):
-            _reset_state(st, cs.q0[0])
-            met[:] = 0.0
             t0 = time.perf_counter()
-            advance(cs, 0, st, met, record, rec, ctrl, N)
+            run(record)
             times.append(time.perf_counter() - t0)
         out.append(float(np.median(times)) * 1e6)
     return out[0], out[1]
 
 
 def c_reference_us() -> float | None:
-    """Median microseconds of the C reference, or None where it cannot run here."""
-    if not REFERENCE.exists() or shutil.which("cc") is None:
+    """Median microseconds of ``reference.sh time``, or None where it cannot run here."""
+    if REFERENCE is None or shutil.which("cc") is None:
         return None
     res = subprocess.run(["bash", str(REFERENCE), "time"], capture_output=True, text=True, check=True)
     return float(json.loads(res.stdout)["episode_us_median"])
+
+
+def interleaved_ratios(rounds: int, blocks: int, block: int, tmp: Path) -> list[tuple[float, float]] | None:
+    """(kernel us, C us) per round: the fastest of ``blocks`` alternating blocks of ``block`` episodes each."""
+    if REFERENCE is None or shutil.which("cc") is None:
+        return None
+    binary = tmp / "closed_loop"
+    subprocess.run(["cc", "-O3", "-march=native", "-o", str(binary), str(REFERENCE.parent / "closed_loop.c"), "-lm"],
+                   check=True)
+    run, _ = _episode()
+
+    def c_block() -> float:  # the program times its own episodes (mode 1 = fuzzy, no load, both joints)
+        out = subprocess.run([str(binary), "1", "0", "3", str(block)], capture_output=True, text=True, check=True)
+        return float(out.stdout.split()[1])
+
+    def k_block() -> float:
+        t0 = time.perf_counter()
+        for _ in range(block):
+            run(False)
+        return (time.perf_counter() - t0) / block * 1e6
+
+    out = []
+    for _ in range(rounds):
+        k_us, c_us = [], []
+        for _ in range(blocks):
+            k_us.append(k_block())
+            c_us.append(c_block())
+        out.append((min(k_us), min(c_us)))
+    return out
 
 
 def batch_rate(threads: int, m: int = 512) -> float:
@@ -88,18 +137,29 @@ def first_episode_s() -> float:
     return float(np.median(runs))
 
 
-def main() -> None:
-    kernel_episode_us(10)
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--rounds", type=int, default=5, help="rounds of alternating kernel / C blocks")
+    parser.add_argument("--blocks", type=int, default=40, help="blocks of each side per round")
+    parser.add_argument("--block", type=int, default=5, help="episodes per block")
+    args = parser.parse_args(argv)
     k_us, k_rec_us = kernel_episode_us()
     c_us = c_reference_us()
     print("closed-loop kernel, 2 s two-joint fuzzy episode (2000 ticks, RK4, nonlinear arm)")
-    print(f"  kernel, metrics only     : {k_us:8.1f} us/episode")
-    print(f"  kernel, trajectory kept  : {k_rec_us:8.1f} us/episode")
-    if c_us is not None:
-        print(f"  C reference (cc -O3)     : {c_us:8.1f} us/episode")
-        print(f"  ratio kernel / C         : {k_us / c_us:8.2f}x   (target <= 1.3x)")
+    print(f"  kernel, metrics only     : {k_us:8.1f} us/episode (median)")
+    print(f"  kernel, trajectory kept  : {k_rec_us:8.1f} us/episode (median)")
+    with tempfile.TemporaryDirectory() as tmp:
+        pairs = interleaved_ratios(args.rounds, args.blocks, args.block, Path(tmp))
+    if c_us is None or pairs is None:
+        print("  C reference not available here (shared/bench/reference.sh and cc)")
     else:
-        print("  C reference not available here (../shared/bench/reference.sh)")
+        print(f"  reference.sh time        : {c_us:8.1f} us/episode (its median of 5 runs)")
+        ratios = [k / c for k, c in pairs]
+        for i, (k, c) in enumerate(pairs):
+            print(f"  round {i + 1}: kernel {k:7.1f} us, C {c:7.1f} us (fastest of {args.blocks} alternating blocks "
+                  f"of {args.block}): {k / c:.3f}x")
+        print(f"  ratio kernel / C         : {float(np.median(ratios)):8.2f}x   (median of {len(ratios)} rounds; "
+              f"target <= 1.15x)")
     cores = numba.config.NUMBA_NUM_THREADS
     r1, rn = batch_rate(1), batch_rate(cores)
     print(f"batch evaluate, 512 sets x 6 scenarios: {r1:,.0f} episodes/s on 1 core, {rn:,.0f} on {cores} cores")

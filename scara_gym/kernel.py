@@ -10,10 +10,11 @@ A divergence guard stops an episode whose state turns non-finite or leaves the p
 (|q| > ``Q_MAX_RAD`` or |dq| > ``DQ_MAX_RAD_S``); it is reported by ``diverged`` and the tick, never as
 NaN metrics (the metrics then cover the ticks before it).
 
-Layers: :class:`Scenario` (the task data) -> :func:`compile_scenarios` (stacked arrays) -> the jitted
-``advance`` core -> :func:`simulate` (one episode, full trajectory, :class:`SimulationResult`),
-:func:`evaluate` (many constant sets x scenarios in parallel, metrics only) and :class:`EpisodeBatch`
-(B episodes advanced slice by slice in one call: the envs' engine).
+Layers: :class:`Scenario` (the task data) -> :func:`compile_scenarios` (the stacked arrays, one
+:class:`CompiledScenarios` named tuple that crosses into numba as one argument) -> the jitted ``advance``
+core -> :func:`simulate` (one episode, full trajectory, :class:`SimulationResult`), :func:`evaluate` (many
+constant sets x scenarios in parallel, metrics only) and :class:`EpisodeBatch` (B episodes advanced slice
+by slice in one call: the envs' engine).
 """
 
 from __future__ import annotations
@@ -83,6 +84,7 @@ class Scenario:
     The payload [kg] is given once: either as ``payload`` or on the arm (``arm=THESIS_ARM.with_payload(m)``);
     ``payload=0`` (the default) takes the arm's, and two different non-zero values are refused. After
     construction ``payload`` is the payload simulated.
+
     ``reference`` is one trajectory for both joints or a pair (joint 1, joint 2); ``noise_std_deg`` is the
     standard deviation of additive measurement noise [deg] drawn from ``seed``; ``quantise`` applies the
     encoders' resolution; ``q0_deg`` is the initial angle [deg] (controller memory starts at e(-1) =
