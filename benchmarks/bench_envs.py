@@ -146,6 +146,35 @@ class Peer:
         self.proc.wait()
 
 
+def report(results: dict[str, dict[str, float]], n: int, peer: str | None) -> None:
+    """Print the rates, the ratios against the targets and, with a peer, this checkout's over the peer's."""
+    rates, vec, vec1 = results["single"], results["vector"], results["vector1"]
+    rows = [(f"{name} (gym.make)", rate) for name, rate in rates.items()]
+    for tag in ("", " [peer]") if peer is not None else ("",):
+        rows += [(f"{SCHEDULED_ID} native vector env, {n} envs (sub-env steps){tag}", vec[f"native{tag}"]),
+                 (f"{SCHEDULED_ID} SyncVectorEnv, {n} envs (sub-env steps){tag}", vec[f"sync{tag}"]),
+                 (f"{ONESHOT_ID} native vector env, {n} envs (sub-env steps){tag}", vec1[f"native{tag}"]),
+                 (f"{ONESHOT_ID} SyncVectorEnv, {n} envs (sub-env steps){tag}", vec1[f"sync{tag}"])]
+    width = max(len(name) for name, _ in rows)
+    print(f"{'':{width}}     steps/s")
+    for name, rate in rows:
+        print(f"{name:{width}}  {rate:>10,.0f}")
+    print()
+    scara = rates[f"{SCHEDULED_ID} random actions"]
+    for ref_id, note in (("Reacher-v5", " (target >= 2x)"), ("Acrobot-v1", "")):
+        if ref_id in rates:
+            print(f"{SCHEDULED_ID} / {ref_id}: {scara / rates[ref_id]:.2f}x{note}")
+    print(f"{ONESHOT_ID}: {rates[f'{ONESHOT_ID} (one episode per step)']:,.0f} steps/s (target >= 2,000)")
+    print(f"native / SyncVectorEnv at {n} envs: {SCHEDULED_ID} {vec['native'] / vec['sync']:.1f}x (target >= 5x), "
+          f"{ONESHOT_ID} {vec1['native'] / vec1['sync']:.1f}x")
+    if peer is not None:
+        print(f"\nthis checkout / peer ({peer}), same run (target: >= 0.95x):")
+        for g, res in results.items():
+            for name in res:
+                if f"{name} [peer]" in res:
+                    print(f"  {g + '/' + name:{width}}  {res[name] / res[f'{name} [peer]']:.3f}x")
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--seconds", type=float, default=1.0, help="length of one timed window [s]")
@@ -177,31 +206,7 @@ def main(argv: list[str] | None = None) -> int:
         results[g] = compare(windows, s, r)
     if peer is not None:
         peer.close()
-    rates, vec, vec1 = results["single"], results["vector"], results["vector1"]
-    rows = [(f"{name} (gym.make)", rate) for name, rate in rates.items()]
-    for tag in ("", " [peer]") if peer is not None else ("",):
-        rows += [(f"{SCHEDULED_ID} native vector env, {n} envs (sub-env steps){tag}", vec[f"native{tag}"]),
-                 (f"{SCHEDULED_ID} SyncVectorEnv, {n} envs (sub-env steps){tag}", vec[f"sync{tag}"]),
-                 (f"{ONESHOT_ID} native vector env, {n} envs (sub-env steps){tag}", vec1[f"native{tag}"]),
-                 (f"{ONESHOT_ID} SyncVectorEnv, {n} envs (sub-env steps){tag}", vec1[f"sync{tag}"])]
-    width = max(len(name) for name, _ in rows)
-    print(f"{'':{width}}     steps/s")
-    for name, rate in rows:
-        print(f"{name:{width}}  {rate:>10,.0f}")
-    print()
-    scara = rates[f"{SCHEDULED_ID} random actions"]
-    for ref_id, note in (("Reacher-v5", " (target >= 2x)"), ("Acrobot-v1", "")):
-        if ref_id in rates:
-            print(f"{SCHEDULED_ID} / {ref_id}: {scara / rates[ref_id]:.2f}x{note}")
-    print(f"{ONESHOT_ID}: {rates[f'{ONESHOT_ID} (one episode per step)']:,.0f} steps/s (target >= 2,000)")
-    print(f"native / SyncVectorEnv at {n} envs: {SCHEDULED_ID} {vec['native'] / vec['sync']:.1f}x (target >= 5x), "
-          f"{ONESHOT_ID} {vec1['native'] / vec1['sync']:.1f}x")
-    if peer is not None:
-        print(f"\nthis checkout / peer ({peer.location}), same run (target: >= 0.95x):")
-        for g, res in results.items():
-            for name in res:
-                if f"{name} [peer]" in res:
-                    print(f"  {g + '/' + name:{width}}  {res[name] / res[f'{name} [peer]']:.3f}x")
+    report(results, n, peer.location if peer is not None else None)
     return 0
 
 

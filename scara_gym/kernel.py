@@ -238,6 +238,8 @@ def _reset_state(st: np.ndarray, q0: np.ndarray) -> None:
     st[S_DIV] = -1.0
 
 
+# One jitted body on purpose (over the complexity checks' C901/PLR0915 limits): the tick loop is the hot
+# path, and a helper that took arrays would pay reference counting per call (see dynamics.params_tuple).
 @nb.njit(cache=True, error_model="numpy")
 def advance(tasks: CompiledScenarios, s: int, st: np.ndarray, met: np.ndarray, record: bool, rec: np.ndarray,
             ctrl: np.ndarray, n_end: int) -> int:
