@@ -114,8 +114,10 @@ structref.define_proxy(SlotArrays, SlotArraysType, SLOT_FIELDS)
 def slot_arrays(batch: BatchArrays, skip: np.ndarray, amap: np.ndarray, nominal: np.ndarray, par: np.ndarray,
                 ctrls: np.ndarray, stab_term: np.ndarray, terms: np.ndarray, reward: np.ndarray,
                 diverged: np.ndarray, env: ScheduledArrays | OneShotArrays) -> SlotArrays:
-    """A :class:`SlotArrays` of these arrays (built in jitted, cached code: the proxy's own constructor
-    compiles afresh in every process)."""
+    """A :class:`SlotArrays` of these arrays.
+
+    Built in jitted, cached code: the proxy's own constructor would compile afresh in every process.
+    """
     return SlotArrays(batch, skip, amap, nominal, par, ctrls, stab_term, terms, reward, diverged, env)
 
 
@@ -285,3 +287,22 @@ def oneshot_step_parallel(a: SlotArrays, act: np.ndarray, active: np.ndarray) ->
     for b in nb.prange(active.shape[0]):
         if active[b]:
             _oneshot_slot(a, b, act)
+
+
+__all__ = [
+    "JOINT_FEATURES",
+    "OBS_BOUND",
+    "ONESHOT_TERMS",
+    "SCHEDULED_TERMS",
+    "SLOT_FIELDS",
+    "OneShotArrays",
+    "ScheduledArrays",
+    "SlotArrays",
+    "SlotArraysType",
+    "observe_all",
+    "oneshot_step",
+    "oneshot_step_parallel",
+    "scheduled_step",
+    "scheduled_step_parallel",
+    "slot_arrays",
+]
