@@ -158,7 +158,8 @@ def test_unstable_and_diverged_trials_get_finite_penalties() -> None:
     real = Objective(sp, cfg).score([THESIS_FUZZY, loud, diverging])
     assert [real.status(i) for i in range(3)] == ["ok", "unstable", "diverged"]
     assert real.values[1, 0] == pytest.approx(free.values[0, 0], rel=1e-12) and real.values[2, 0] >= B
-    assert real.trial_constraints(1)["stability"] == pytest.approx(max(stability_constraints(loud, "thesis")))
+    g = max(stability_constraints(loud, "thesis"))
+    assert real.trial_constraints(1)["stability"] == pytest.approx(math.log10(1.0 + g)) and g > 0
     assert real.trial_constraints(1)["diverged"] == 0.0 and real.trial_constraints(2)["diverged"] > 0.0
     trial = optuna.trial.FixedTrial(sp.centre_raw())
     Objective(sp, cfg)(trial)

@@ -49,6 +49,8 @@ def constrained(tmp_path_factory: pytest.TempPathFactory) -> tuple[optuna.Study,
 
 def test_the_mode_list_is_the_stability_modules() -> None:
     assert tuning_constraints.CONSTRAINT_MODES is STABILITY_MODES
+    assert tuple(tuning_constraints.CONSTRAINT_LABELS) == STABILITY_MODES  # every mode named in the tables
+    assert "published test" in tuning_constraints.CONSTRAINT_LABELS["thesis"]
     assert not hasattr(tuning_constraints, "importlib") and not hasattr(tuning_constraints, "_stability")
     assert tuning_constraints.constraint_values(THESIS_IPD, "sound") == stability_constraint_values(THESIS_IPD,
                                                                                                    mode="sound")

@@ -30,6 +30,10 @@ from scara_gym.stability import empirical_check as _stability_empirical_check
 from scara_gym.stability.empirical import random_scenarios
 from scara_gym.trajectory import THESIS_MOVE, Move
 
+CONSTRAINT_LABELS = {"thesis": "thesis (the published test, not a proof)", "sound": "sound (the certificate)",
+                     "none": "none"}
+"""How tables name each constraint mode."""
+
 
 def check_mode(mode: str) -> str:
     """Return ``mode`` or raise ParameterError listing the accepted constraint modes."""
@@ -153,5 +157,5 @@ def empirical_check(laws: tuple[JointLaw, JointLaw], seed: int = 0) -> dict[str,
             "settle_deg": float(res.settle_deg), "worst": _jsonable(res.worst)}
 
 
-__all__ = ["CONSTRAINT_MODES", "ENVELOPE_SEED", "EnvelopeCheck", "check_mode", "constraint_values",
+__all__ = ["CONSTRAINT_LABELS", "CONSTRAINT_MODES", "ENVELOPE_SEED", "EnvelopeCheck", "check_mode", "constraint_values",
            "empirical_check", "envelope_scenarios"]

@@ -14,8 +14,9 @@ and without the payload. The thesis fuzzy preset scores about 0.165 tracking and
 is 5-22x the baseline's), i.e. 0.257 with the default tv_weight 0.01; the CDM baseline scores 1.01.
 
 Constraints (Optuna's ``trial.set_constraint``, feasible when <= 0, graded and finite), what the sampler
-follows among infeasible trials: ``stability`` (the largest value of the ``constraint`` mode: by default
-'sound', the certificate; 'thesis' is the published test), ``envelope`` (the operating envelope of
+follows among infeasible trials: ``stability`` (the largest value of the ``constraint`` mode, by default
+'sound', the certificate, 'thesis' being the published test; violations on a decade scale, :func:`graded`),
+``envelope`` (the operating envelope of
 :class:`~scara_gym.tuning.constraints.EnvelopeCheck`: random goals, offsets, payloads, load pulses, holds
 near 0 deg; on by default) and ``diverged`` (the share of the objective's scenarios on which the kernel's
 divergence guard fired). An infeasible trial keeps its real objective value; a diverged episode's value
@@ -136,6 +137,15 @@ class ObjectiveConfig:
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
 
 
+def graded(g: float) -> float:
+    """A violation on the envelope's decade scale: log10(1 + g) for g > 0, g itself when feasible (g <= 0).
+
+    Monotone and sign-preserving, so feasibility is unchanged; it keeps one huge violation (the certificate's
+    cap of 1e6 for an unstable nominal loop) from drowning the other constraints in TPE's sum of violations.
+    """
+    return math.log10(1.0 + g) if g > 0.0 else g
+
+
 @dataclass(frozen=True)
 class Scores:
     """Scores of M constant sets: components (M,), per scenario (M, S), flags and the objective values (M, K).
@@ -173,7 +183,7 @@ class Scores:
         """The named Optuna constraint values of set i (:data:`CONSTRAINT_NAMES`; feasible when all <= 0)."""
         out = {"diverged": float(self.diverged[i].mean())}
         if self.constraints.shape[1]:
-            out["stability"] = float(self.constraints[i].max())
+            out["stability"] = graded(float(self.constraints[i].max()))
         if not np.isnan(self.envelope[i]):
             out["envelope"] = float(self.envelope[i])
         return {k: out[k] for k in CONSTRAINT_NAMES if k in out}

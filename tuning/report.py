@@ -33,7 +33,7 @@ from scara_gym.controllers import JointLaw
 from scara_gym.errors import ParameterError
 from scara_gym.kernel import SimulationResult, simulate
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, preset_to_dict, save_preset
-from scara_gym.tuning.constraints import constraint_values, empirical_check
+from scara_gym.tuning.constraints import CONSTRAINT_LABELS, constraint_values, empirical_check
 from scara_gym.tuning.objectives import PROBLEM_ATTR, Objective, Problem
 from scara_gym.tuning.workers import ORIGIN_ATTR
 
@@ -106,6 +106,7 @@ def compare(problem: Problem, entries: Sequence[Entry], *, empirical: bool = Tru
         info: dict[str, Any] = {"label": e.label, "study": e.study, "trial": e.trial,
                                 "values": vals, "tracking": float(scores.tracking[i]),
                                 "smoothness": float(scores.smoothness[i]), "status": scores.status(i),
+                                "envelope": None if np.isnan(scores.envelope[i]) else float(scores.envelope[i]),
                                 "preset": preset_to_dict(e.laws)}
         info["stability"] = {m: _verdict(e.laws, m) for m in VERDICT_MODES}
         if empirical and e.trial is not None:
@@ -137,7 +138,8 @@ def format_table(cmp: Comparison) -> str:
     head = f"{'scenario':<14} {'joint':>5}  {'controller':<{wlabel}}" + "".join(f" {h:>13}" for _, h in TABLE_METRICS)
     lines = [f"Comparison on {len(cfg.scenarios)} scenario(s); objective {cfg.kind} {cfg.cost.upper()}/CDM"
              + (f" + {cfg.tv_weight:g} TV/CDM" if cfg.kind == "weighted" else " vs TV/CDM")
-             + f"; constraint {cfg.constraint}", head, "-" * len(head)]
+             + f"; constraint {CONSTRAINT_LABELS[cfg.constraint]}" + (" + operating envelope" if cfg.envelope else ""),
+             head, "-" * len(head)]
     last = None
     for r in cmp.rows:
         key = (r["scenario"], r["joint"])

@@ -83,8 +83,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     g.add_argument("--controller", choices=CONTROLLER_KINDS, help="fuzzy (default): the fuzzy I-PD constants; "
                    "ipd: the linear I-PD gains Ki, Kp, Kd (the fair comparison)")
     g.add_argument("--params", metavar="LIST", help="comma-separated constants per joint: L_e,L_De,L_y,L_Dy,H_I,"
-                   "H_PD,K1..K4 or the groups fuzzy, gains, all (default all under --constraint sound, else "
-                   "fuzzy); for ipd: Ki,Kp,Kd")
+                   "H_PD,K1..K4 or the groups fuzzy, gains, loop (K1..K4,H_I,H_PD), all (default loop under "
+                   "--constraint sound, else fuzzy); for ipd: Ki,Kp,Kd")
     g.add_argument("--ratio", type=positive_float, help=f"log range x0/R .. x0*R around the centre preset "
                    f"(default {DEFAULT_RATIO:g})")
     g.add_argument("--space", type=Path, metavar="FILE.json", help="search space file (keys controller, params, "
