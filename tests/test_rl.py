@@ -265,7 +265,7 @@ def _alive(pid: int) -> bool:
 
 
 def test_env_error_in_a_worker_surfaces_as_the_original_exception() -> None:
-    make = rl._env_factory(TUNE, rl.resolved_env_kwargs(TUNE, {}))
+    make = rl.EnvFactory(TUNE, rl.resolved_env_kwargs(TUNE, {}))
     local = make()
     local.reset(seed=0)
     bad = np.full(12, np.nan, dtype=np.float32)
@@ -280,7 +280,7 @@ def test_env_error_in_a_worker_surfaces_as_the_original_exception() -> None:
     with pytest.raises(ParameterError) as got:
         venv.step(np.stack([np.zeros(12, np.float32), bad]))
     assert str(got.value) == str(want.value) and "finite" in str(got.value)
-    assert isinstance(got.value.__cause__, rl._RemoteTraceback)
+    assert isinstance(got.value.__cause__, rl.RemoteTraceback)
     assert "Traceback" in str(got.value.__cause__) and "validate" in str(got.value.__cause__)
     assert venv.closed
     assert not any(_alive(p) for p in pids), "orphan worker processes"
@@ -291,7 +291,7 @@ def test_env_construction_error_in_a_worker_and_no_orphans() -> None:
 
     before = {p.pid for p in mp.active_children()}
     with pytest.raises(ParameterError, match="payload"):
-        rl.WorkerVecEnv([rl._env_factory(TUNE, {"payload": -1.0})] * 2)
+        rl.WorkerVecEnv([rl.EnvFactory(TUNE, {"payload": -1.0})] * 2)
     assert {p.pid for p in mp.active_children()} - before == set()  # every worker was joined
 
 
@@ -395,6 +395,29 @@ def test_config_validation() -> None:
     c = rl.RunConfig(env_kwargs={"payload": [0.0, 0.8]})
     assert c.env_kwargs["payload"] == [0.0, 0.8] and c.env_kwargs["ratio"] == rl.DEFAULT_ENV_KWARGS[TUNE]["ratio"]
     assert rl.RunConfig.from_dict(c.to_dict()) == c
+
+
+def test_hyperparams_files_read_as_rl_zoo_reads_them() -> None:
+    """The defaults are RL Zoo entries: what RL Zoo evaluates (kwargs strings, noise, normalize) is what a run uses."""
+    import torch.nn as nn
+
+    from scara_gym.tuning.rl import config, defaults
+
+    for algo in rl.ALGOS:
+        for env_id in (TUNE, SCHED, "Pendulum-v1"):
+            entry = defaults.zoo_entry(algo, env_id)
+            assert isinstance(entry["n_timesteps"], int) and entry["policy"] == "MlpPolicy"
+            hp = rl.default_hyperparams(algo, env_id)
+            zoo_pk = eval(entry["policy_kwargs"], {"nn": nn})  # RL Zoo's own reading of the string
+            assert config.model_kwargs(algo, hp, 12)["policy_kwargs"] == zoo_pk
+            norm = entry["normalize"]
+            want = False if norm is False else {**eval(norm), "gamma": entry["gamma"]}
+            assert hp["normalize"] == want and (want is False) == (env_id != SCHED)
+            assert hp.get("action_noise_std") == (entry["noise_std"] if "noise_type" in entry else None)
+    assert rl.RunConfig(algo="td3").timesteps == defaults.zoo_entry("td3", TUNE)["n_timesteps"]
+    for bad in ("dict(net_arch=__import__('os'))", "dict(activation_fn=nn.Sigmoid)", "[1, 2]", "dict(("):
+        with pytest.raises(ParameterError):
+            defaults.parse_kwargs(bad)
 
 
 def test_hyperparameter_search_through_the_study_storage(tmp_path: Path) -> None:

@@ -17,8 +17,8 @@ control signal of the three controllers), ``history.png``, ``importances.png`` a
 
 from __future__ import annotations
 
-import json
 import math
+import textwrap
 import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -32,16 +32,35 @@ from optuna.trial import FrozenTrial, TrialState
 from scara_gym.controllers import JointLaw
 from scara_gym.errors import ParameterError
 from scara_gym.kernel import SimulationResult, simulate
-from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, preset_to_dict, save_preset
+from scara_gym.plotting import controller_colour, plain_log_ticks
+from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, preset_to_dict
 from scara_gym.tuning.constraints import CONSTRAINT_LABELS, constraint_values, empirical_check
+from scara_gym.tuning.io import mark_run_dir, save_figure, write_json_atomic, write_text_atomic
 from scara_gym.tuning.objectives import PROBLEM_ATTR, Objective, Problem
 from scara_gym.tuning.workers import ORIGIN_ATTR
 
-TABLE_METRICS = (("iae_deg_s", "IAE[deg s]"), ("max_abs_e_deg", "max|e|[deg]"), ("final_e_deg", "final e[deg]"),
-                 ("max_abs_v", "max|v|[V]"), ("tv_v", "TV[V]"))
+TABLE_METRICS = (
+    ("iae_deg_s", "IAE[deg s]"),
+    ("max_abs_e_deg", "max|e|[deg]"),
+    ("final_e_deg", "final e[deg]"),
+    ("max_abs_v", "max|v|[V]"),
+    ("tv_v", "TV[V]"),
+)
 """Per-joint columns of the comparison table: kernel metric name and header (with units)."""
 VERDICT_MODES = ("thesis", "sound")
 """Stability constraint modes reported for every controller."""
+SETTLE_BAND = 0.02
+"""A joint has settled when its final error is within this fraction of the move (2 %: 1.8 deg of 90 deg)."""
+VERDICT_FOOTNOTE = (
+    "objective: the study's objective, relative to the CDM I-PD (1 = as good as the baseline, < 1 better); "
+    "tracking: cost / CDM cost; smoothness: TV / CDM TV; status: ok, unstable (fails one of the study's "
+    "constraints: stability, operating envelope) or diverged; thesis-cond: the thesis' small-gain condition, "
+    "the published test (alpha ||P|| < 1; certifies nothing, see `scara stability`); sound: the "
+    "circle-criterion certificate; empirical: the re-check, randomised disturbed simulations of the nonlinear "
+    "arm (seed 0, other tasks than the envelope's) stay bounded and settle (tuned constants only; - = not run). "
+    "'not settled': the final error exceeds 2 % of the move at the end of the horizon."
+)
+"""What the verdict columns of :func:`format_table` mean (printed under the table)."""
 
 
 @dataclass(frozen=True)
@@ -81,8 +100,9 @@ def _verdict(laws: tuple[JointLaw, JointLaw], mode: str) -> dict[str, Any]:
     return {"feasible": bool(all(v <= 0.0 for v in vals)), "values": list(vals)}
 
 
-def compare(problem: Problem, entries: Sequence[Entry], *, empirical: bool = True,
-            objective: Objective | None = None) -> Comparison:
+def compare(
+    problem: Problem, entries: Sequence[Entry], *, empirical: bool = True, objective: Objective | None = None
+) -> Comparison:
     """Simulate every entry on the problem's scenarios and score it; ``empirical`` re-checks tuned entries."""
     obj = objective if objective is not None else problem.build()
     scores = obj.score([e.laws for e in entries])
@@ -98,16 +118,33 @@ def compare(problem: Problem, entries: Sequence[Entry], *, empirical: bool = Tru
             for e in entries:
                 res = results[(e.label, s_name)]
                 m = res.metrics[f"joint{j}"]
-                rows.append({"scenario": s_name, "joint": j, "controller": e.label,
-                             **{k: float(m[k]) for k, _ in TABLE_METRICS}, "diverged": bool(res.diverged)})
+                goal = float(res.ref[-1, j - 1])
+                rows.append(
+                    {
+                        "scenario": s_name,
+                        "joint": j,
+                        "controller": e.label,
+                        **{k: float(m[k]) for k, _ in TABLE_METRICS},
+                        "diverged": bool(res.diverged),
+                        "settled": bool(abs(m["final_e_deg"]) <= SETTLE_BAND * max(abs(goal), 1.0)),
+                        "final_q_deg": float(res.q[-1, j - 1]),
+                        "goal_deg": goal,
+                    }
+                )
     controllers = []
     for i, e in enumerate(entries):
         vals = [float(v) for v in scores.values[i]]
-        info: dict[str, Any] = {"label": e.label, "study": e.study, "trial": e.trial,
-                                "values": vals, "tracking": float(scores.tracking[i]),
-                                "smoothness": float(scores.smoothness[i]), "status": scores.status(i),
-                                "envelope": None if np.isnan(scores.envelope[i]) else float(scores.envelope[i]),
-                                "preset": preset_to_dict(e.laws)}
+        info: dict[str, Any] = {
+            "label": e.label,
+            "study": e.study,
+            "trial": e.trial,
+            "values": vals,
+            "tracking": float(scores.tracking[i]),
+            "smoothness": float(scores.smoothness[i]),
+            "status": scores.status(i),
+            "envelope": None if np.isnan(scores.envelope[i]) else float(scores.envelope[i]),
+            "preset": preset_to_dict(e.laws),
+        }
         info["stability"] = {m: _verdict(e.laws, m) for m in VERDICT_MODES}
         if empirical and e.trial is not None:
             chk = empirical_check(e.laws)
@@ -136,34 +173,57 @@ def format_table(cmp: Comparison) -> str:
     cfg = cmp.problem.objective
     wlabel = max(len(e.label) for e in cmp.entries)
     head = f"{'scenario':<14} {'joint':>5}  {'controller':<{wlabel}}" + "".join(f" {h:>13}" for _, h in TABLE_METRICS)
-    lines = [f"Comparison on {len(cfg.scenarios)} scenario(s); objective {cfg.kind} {cfg.cost.upper()}/CDM"
-             + (f" + {cfg.tv_weight:g} TV/CDM" if cfg.kind == "weighted" else " vs TV/CDM")
-             + f"; constraint {CONSTRAINT_LABELS[cfg.constraint]}" + (" + operating envelope" if cfg.envelope else ""),
-             head, "-" * len(head)]
+    lines = [
+        f"Comparison on {len(cfg.scenarios)} scenario(s); objective {cfg.kind} {cfg.cost.upper()}/CDM"
+        + (f" + {cfg.tv_weight:g} TV/CDM" if cfg.kind == "weighted" else " vs TV/CDM")
+        + f"; constraint {CONSTRAINT_LABELS[cfg.constraint]}"
+        + (" + operating envelope" if cfg.envelope else ""),
+        head,
+        "-" * len(head),
+    ]
     last = None
     for r in cmp.rows:
         key = (r["scenario"], r["joint"])
         scen = f"{r['scenario']:<14} {r['joint']:>5}" if key != last else " " * 20
         last = key
         vals = "".join(f" {_fmt(r[k]):>13}" for k, _ in TABLE_METRICS)
-        lines.append(f"{scen}  {r['controller']:<{wlabel}}{vals}" + ("  diverged" if r["diverged"] else ""))
+        flag = (
+            "  diverged"
+            if r["diverged"]
+            else ("" if r.get("settled", True) else f"  not settled ({r['final_q_deg']:.1f} of {r['goal_deg']:g} deg)")
+        )
+        lines.append(f"{scen}  {r['controller']:<{wlabel}}{vals}{flag}")
     lines.append("")
     vhead = "objective" if cfg.kind == "weighted" else "values"
-    h2 = (f"{'controller':<{wlabel}} {vhead:>19} {'tracking':>9} {'smoothness':>10} {'status':>9} "
-          f"{'thesis-cond':>11} {'sound':>6} {'empirical':>10}")
+    h2 = (
+        f"{'controller':<{wlabel}} {vhead:>19} {'tracking':>9} {'smoothness':>10} {'status':>9} "
+        f"{'thesis-cond':>11} {'sound':>6} {'empirical':>10}"
+    )
     lines += [h2, "-" * len(h2)]
     for c in cmp.controllers:
         v = ", ".join(_fmt(x) for x in c["values"])
         emp = c["empirical"]
         e_txt = "-" if emp is None else ("pass" if emp["passed"] else "FAIL")
-        lines.append(f"{c['label']:<{wlabel}} {v:>19} {_fmt(c['tracking']):>9} {_fmt(c['smoothness']):>10} "
-                     f"{c['status']:>9} {_yes(c['stability']['thesis']['feasible']):>11} "
-                     f"{_yes(c['stability']['sound']['feasible']):>6} {e_txt:>10}")
+        lines.append(
+            f"{c['label']:<{wlabel}} {v:>19} {_fmt(c['tracking']):>9} {_fmt(c['smoothness']):>10} "
+            f"{c['status']:>9} {_yes(c['stability']['thesis']['feasible']):>11} "
+            f"{_yes(c['stability']['sound']['feasible']):>6} {e_txt:>10}"
+        )
     for c in cmp.controllers:
         emp = c["empirical"]
         if emp is not None and not emp["passed"]:
-            lines.append(f"WARNING: {c['label']} fails the empirical re-check (bounded={emp['bounded']}, "
-                         f"settled={emp['settled']}; worst: {emp['worst'].get('scenario')})")
+            lines.append(
+                f"WARNING: {c['label']} fails the empirical re-check (bounded={emp['bounded']}, "
+                f"settled={emp['settled']}; worst: {emp['worst'].get('scenario')})"
+            )
+    unsettled = sorted({r["controller"] for r in cmp.rows if not r.get("settled", True) and not r["diverged"]})
+    if unsettled:
+        horizon = next(iter(cmp.results.values())).scenario.horizon
+        lines.append(
+            f"note: {', '.join(unsettled)} not settled by the end of the {horizon:g} s horizon in some "
+            "scenario (see 'not settled' above)"
+        )
+    lines += ["", *textwrap.wrap(VERDICT_FOOTNOTE, 118, break_on_hyphens=False)]
     return "\n".join(lines)
 
 
@@ -182,8 +242,10 @@ def best_trial(study: optuna.Study, problem: Problem) -> FrozenTrial:
         raise ParameterError(f"study {study.study_name!r} has no COMPLETE trial yet")
     ok = [t for t in done if t.user_attrs.get("status") == "ok"]
     if not ok:
+
         def violation(t: FrozenTrial) -> float:
             return sum(max(v, 0.0) for v in t.constraints.values())
+
         least = min(violation(t) for t in done)
         ok = [t for t in done if violation(t) == least]
     if problem.objective.kind == "weighted":
@@ -215,49 +277,10 @@ def baseline_entries() -> list[Entry]:
     return [Entry("CDM I-PD", THESIS_IPD), Entry("thesis fuzzy", THESIS_FUZZY)]
 
 
-def _savefig_axes(ax: Any, path: Path) -> None:
-    fig = ax.figure if not isinstance(ax, np.ndarray) else ax.ravel()[0].figure
-    fig.set_size_inches(8, 5)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-
-
-def _pareto_scatter(study: optuna.Study, cmp: Comparison, path: Path) -> list[int]:
-    """Tracking vs smoothness of every stable trial, its non-dominated set and the baselines; returns the front."""
-    from matplotlib.figure import Figure
-
-    trials = [t for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
-              if t.user_attrs.get("status") == "ok" and "scores" in t.user_attrs]
-    fig = Figure(figsize=(7, 5), layout="constrained")
-    ax = fig.subplots()
-    front: list[int] = []
-    if trials:
-        pts = np.array([[t.user_attrs["scores"]["tracking"], t.user_attrs["scores"]["smoothness"]] for t in trials])
-        ax.scatter(pts[:, 0], pts[:, 1], s=8, alpha=0.35, label="stable trials")
-
-        class _T:
-            def __init__(self, n: int, v: np.ndarray) -> None:
-                self.number, self.values = n, list(v)
-
-        nd = _non_dominated([_T(t.number, p) for t, p in zip(trials, pts, strict=True)])  # type: ignore[arg-type]
-        front = sorted(int(t.number) for t in nd)
-        fp = np.array(sorted((t.values for t in nd), key=lambda v: v[0]))
-        ax.step(fp[:, 0], fp[:, 1], where="post", color="C3", lw=1.2, label="non-dominated")
-    for c, mk in zip(cmp.controllers, ("s", "^", "*", "D", "P"), strict=False):
-        ax.scatter([c["tracking"]], [c["smoothness"]], marker=mk, s=90, edgecolor="k", zorder=3, label=c["label"])
-    ax.set_xscale("log")
-    ax.set_yscale("log")
-    ax.set_xlabel("tracking (cost / CDM cost)")
-    ax.set_ylabel("smoothness (TV / CDM TV)")
-    ax.set_title(f"{study.study_name}: tracking vs smoothness")
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.savefig(path, dpi=110)
-    return front
-
-
-def _optuna_png(plot: Any, path: Path, **kwargs: Any) -> Any:
-    """Draw one of Optuna's matplotlib plots into ``path``; returns its axes.
+def _optuna_figure(
+    plot: Any, path: Path, title: str, xlabel: str | None = None, ylabel: str | None = None, **kwargs: Any
+) -> None:
+    """Draw one of Optuna's matplotlib plots, retitle and relabel it in the project's words, save it.
 
     Optuna switches the global style to ggplot; the rc context keeps that from leaking into later figures.
     """
@@ -266,49 +289,172 @@ def _optuna_png(plot: Any, path: Path, **kwargs: Any) -> Any:
 
     with matplotlib.rc_context():
         ax = plot(**kwargs)
-        _savefig_axes(ax, path)
+        fig = ax.figure if not isinstance(ax, np.ndarray) else ax.ravel()[0].figure
+        ax0 = ax if not isinstance(ax, np.ndarray) else ax.ravel()[0]
+        for loc in ("left", "right"):
+            ax0.set_title("", loc=loc)  # Optuna's own ('Hyperparameter Importances', ...)
+        ax0.set_title(title)
+        ax0.set_yticks(ax0.get_yticks(), [_constant_label(t.get_text()) for t in ax0.get_yticklabels()])
+        if xlabel is not None:
+            ax0.set_xlabel(xlabel)
+        if ylabel is not None:
+            ax0.set_ylabel(ylabel)
+        fig.set_size_inches(8, 5)
+        fig.tight_layout()
+        save_figure(fig, path)
         plt.close("all")
-    return ax
+
+
+def _constant_label(name: str) -> str:
+    """'j1_L_e' (a search-space name) -> 'joint 1 L_e'; anything else unchanged."""
+    if len(name) > 3 and name[0] == "j" and name[1] in "12" and name[2] == "_":
+        return f"joint {name[1]} {name[3:]}"
+    return name
+
+
+def _history_figure(study: optuna.Study, problem: Problem, path: Path) -> None:
+    """Objective of every trial (log scale) with the best so far; penalised trials (unstable or diverged) are
+    drawn apart in a strip above, so that their large values do not squash the useful decades."""
+    from matplotlib.figure import Figure
+
+    multi = problem.objective.kind == "pareto"
+    done = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+    ok = [t for t in done if t.user_attrs.get("status", "ok") == "ok"]
+    bad = [t for t in done if t.user_attrs.get("status", "ok") != "ok"]
+    tname = "tracking (cost / CDM cost) [-]" if multi else "objective (relative to the CDM I-PD) [-]"
+    fig = Figure(figsize=(8, 5.4), layout="constrained")
+    ax_bad, ax = fig.subplots(2, 1, sharex=True, height_ratios=(1, 5))
+    if ok:
+        n = np.array([t.number for t in ok])
+        v = np.array([t.values[0] for t in ok])
+        ax.scatter(n, v, s=10, color=controller_colour("tuned"), alpha=0.6, label="stable trials")
+        order = np.argsort(n)
+        ax.step(n[order], np.minimum.accumulate(v[order]), where="post", color="k", lw=1.2, label="best so far")
+    if bad:
+        statuses = sorted({str(t.user_attrs.get("status")) for t in bad})
+        for k, st in enumerate(statuses):
+            nb = [t.number for t in bad if t.user_attrs.get("status") == st]
+            ax_bad.scatter(
+                nb,
+                np.full(len(nb), k),
+                marker="x",
+                s=14,
+                color="0.45" if k == 0 else "C3",
+                label=f"{st} (penalised, {len(nb)})",
+            )
+        ax_bad.set_yticks(range(len(statuses)), statuses)
+        ax_bad.set_ylim(-0.7, len(statuses) - 0.3)
+        ax_bad.legend(loc="upper right", fontsize=7)
+    else:
+        ax_bad.set_yticks([])
+        ax_bad.text(0.5, 0.5, "no penalised trial", transform=ax_bad.transAxes, ha="center", va="center", fontsize=8)
+    ax_bad.set_ylabel("penalised")
+    ax_bad.set_xlabel("trial number")
+    ax_bad.set_title("penalised trials (unstable or diverged; values off the scale below)", fontsize=9)
+    ax.set_yscale("log")
+    plain_log_ticks(ax)
+    ax.set_xlabel("trial number")
+    ax.set_ylabel(tname)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.axhline(1.0, color=controller_colour("CDM I-PD"), lw=0.8, ls="--", label="CDM I-PD (= 1)")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.suptitle(f"Optimisation history of study {study.study_name} ({len(done)} complete trials)")
+    save_figure(fig, path)
+
+
+def _pareto_scatter(study: optuna.Study, cmp: Comparison, path: Path) -> list[int]:
+    """Tracking vs smoothness of every stable trial, its non-dominated set and the baselines; returns the front."""
+    from matplotlib.figure import Figure
+
+    trials = [
+        t
+        for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
+        if t.user_attrs.get("status") == "ok" and "scores" in t.user_attrs
+    ]
+    fig = Figure(figsize=(7, 5), layout="constrained")
+    ax = fig.subplots()
+    front: list[int] = []
+    if trials:
+        pts = np.array([[t.user_attrs["scores"]["tracking"], t.user_attrs["scores"]["smoothness"]] for t in trials])
+        ax.scatter(pts[:, 0], pts[:, 1], s=8, alpha=0.35, color="0.5", label="stable trials")
+
+        class _T:
+            def __init__(self, n: int, v: np.ndarray) -> None:
+                self.number, self.values = n, list(v)
+
+        nd = _non_dominated([_T(t.number, p) for t, p in zip(trials, pts, strict=True)])  # type: ignore[arg-type]
+        front = sorted(int(t.number) for t in nd)
+        fp = np.array(sorted((t.values for t in nd), key=lambda v: v[0]))
+        ax.step(fp[:, 0], fp[:, 1], where="post", color="k", lw=1.2, label="non-dominated")
+    for i, (c, mk) in enumerate(zip(cmp.controllers, ("s", "^", "*", "D", "P"), strict=False)):
+        ax.scatter(
+            [c["tracking"]],
+            [c["smoothness"]],
+            marker=mk,
+            s=90,
+            edgecolor="k",
+            zorder=3,
+            label=c["label"],
+            color=controller_colour(c["label"], i),
+        )
+    ax.set_xscale("log")
+    ax.set_yscale("log")
+    ax.set_xlabel("tracking (cost / CDM cost) [-]")
+    ax.set_ylabel("smoothness (TV / CDM TV) [-]")
+    ax.set_title(f"Study {study.study_name}: tracking vs smoothness of the stable trials")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend(fontsize=8)
+    save_figure(fig, path)
+    return front
 
 
 def write_figures(study: optuna.Study, cmp: Comparison, out: Path) -> dict[str, Any]:
-    """Response figures per scenario and Optuna's history, importances and Pareto front (PNG)."""
+    """Response figures per scenario, the optimisation history, the constants' importances, the Pareto plot."""
     import optuna.visualization.matplotlib as ovm
 
-    from scara_gym.plotting import plot_responses
+    from scara_gym.plotting import plot_responses, scenario_title
 
     files: dict[str, Any] = {"responses": {}}
     for s_name in cmp.problem.objective.scenarios:
         res = {e.label: cmp.results[(e.label, s_name)] for e in cmp.entries}
         p = out / f"responses_{s_name}.png"
-        plot_responses(res, title=f"{s_name}: {', '.join(res)}", path=p)
+        title = f"{' vs '.join(res)}: {scenario_title(next(iter(res.values())).scenario)}"
+        save_figure(plot_responses(res, title=title), p)
         files["responses"][s_name] = p.name
     multi = cmp.problem.objective.kind == "pareto"
     target = (lambda t: t.values[0]) if multi else None
     tname = "tracking" if multi else "objective"
     n_done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
+    _history_figure(study, cmp.problem, out / "history.png")
+    files["history"] = "history.png"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-
-        def history(**kw: Any) -> Any:
-            ax = ovm.plot_optimization_history(**kw)
-            if not multi:
-                ax.set_yscale("log")
-            return ax
-
-        _optuna_png(history, out / "history.png", study=study, target=target, target_name=tname)
-        files["history"] = "history.png"
         files["importances"] = None
         n_params = len(cmp.problem.space.names)
         if n_done >= 2 and n_params >= 2:
             warnings.filterwarnings("ignore", message="PedAnovaImportanceEvaluator computes", category=UserWarning)
             # PED-ANOVA: deterministic
-            _optuna_png(ovm.plot_param_importances, out / "importances.png", study=study, target=target,
-                        target_name=tname)
+            _optuna_figure(
+                ovm.plot_param_importances,
+                out / "importances.png",
+                f"Study {study.study_name}: importance of each constant for the {tname}",
+                xlabel=f"importance for the {tname} (PED-ANOVA) [-]",
+                ylabel="controller constant",
+                study=study,
+                target=target,
+                target_name=tname,
+            )
             files["importances"] = "importances.png"
         if multi:
-            _optuna_png(ovm.plot_pareto_front, out / "pareto.png", study=study,
-                        target_names=["tracking", "smoothness"])
+            _optuna_figure(
+                ovm.plot_pareto_front,
+                out / "pareto.png",
+                f"Study {study.study_name}: Pareto front, tracking vs smoothness",
+                xlabel="tracking (cost / CDM cost) [-]",
+                ylabel="smoothness (TV / CDM TV) [-]",
+                study=study,
+                target_names=["tracking", "smoothness"],
+            )
             files["pareto_front"] = sorted(t.number for t in study.best_trials)
         else:
             files["pareto_front"] = _pareto_scatter(study, cmp, out / "pareto.png")
@@ -328,14 +474,29 @@ def study_summary(study: optuna.Study, problem: Problem) -> dict[str, Any]:
             statuses[s] = statuses.get(s, 0) + 1
     best = best_trial(study, problem)
     centre = [t.number for t in trials if t.user_attrs.get(ORIGIN_ATTR) == "centre preset"]
-    return {"study": study.study_name, "n_trials": len(trials), "states": states, "statuses": statuses,
-            "best": {"number": best.number, "values": list(best.values), "params": best.params,
-                     "user_attrs": best.user_attrs},
-            "centre_trial": centre[0] if centre else None}
+    return {
+        "study": study.study_name,
+        "n_trials": len(trials),
+        "states": states,
+        "statuses": statuses,
+        "best": {
+            "number": best.number,
+            "values": list(best.values),
+            "params": best.params,
+            "user_attrs": best.user_attrs,
+        },
+        "centre_trial": centre[0] if centre else None,
+    }
 
 
-def write_report(study: optuna.Study, out: str | Path, *, versus: Sequence[optuna.Study] = (),
-                 empirical: bool = True, storage_display: str = "") -> dict[str, Any]:
+def write_report(
+    study: optuna.Study,
+    out: str | Path,
+    *,
+    versus: Sequence[optuna.Study] = (),
+    empirical: bool = True,
+    storage_display: str = "",
+) -> dict[str, Any]:
     """Write the report of ``study`` (and tuned entries of the ``versus`` studies) into folder ``out``."""
     problem = study_problem(study)
     entries = [*baseline_entries(), tuned_entry(study, problem)]
@@ -345,21 +506,34 @@ def write_report(study: optuna.Study, out: str | Path, *, versus: Sequence[optun
     labels = [e.label for e in entries]
     if len(set(labels)) != len(labels):
         raise ParameterError(f"controller labels must differ, got {labels}")
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = mark_run_dir(out, "report")
     cmp = compare(problem, entries, empirical=empirical)
     table = format_table(cmp)
-    (out / "table.txt").write_text(table + "\n")
+    write_text_atomic(out / "table.txt", table + "\n")
     files = write_figures(study, cmp, out)
     tuned = entries[2]
-    save_preset(out / "best_preset.json", tuned.laws,
-                meta={"study": study.study_name, "trial": tuned.trial, "storage": storage_display,
-                      "values": cmp.controllers[2]["values"], "problem": problem.to_dict()})
+    write_json_atomic(
+        out / "best_preset.json",
+        preset_to_dict(
+            tuned.laws,
+            meta={
+                "study": study.study_name,
+                "trial": tuned.trial,
+                "storage": storage_display,
+                "values": cmp.controllers[2]["values"],
+                "problem": problem.to_dict(),
+            },
+        ),
+    )
     files["preset"] = "best_preset.json"
     files["table"] = "table.txt"
-    report = {"storage": storage_display, "summary": study_summary(study, problem),
-              "comparison": cmp.to_dict(), "files": files}
-    (out / "report.json").write_text(json.dumps(report, indent=2, default=_json_default) + "\n")
+    report = {
+        "storage": storage_display,
+        "summary": study_summary(study, problem),
+        "comparison": cmp.to_dict(),
+        "files": files,
+    }
+    write_json_atomic(out / "report.json", report, default=_json_default)
     return {"table": table, "report": report, "comparison": cmp}
 
 
@@ -371,5 +545,17 @@ def _json_default(x: Any) -> Any:
     raise TypeError(f"not JSON serialisable: {type(x).__name__}")
 
 
-__all__ = ["TABLE_METRICS", "Comparison", "Entry", "baseline_entries", "best_trial", "compare", "format_table",
-           "study_problem", "study_summary", "tuned_entry", "write_figures", "write_report"]
+__all__ = [
+    "TABLE_METRICS",
+    "Comparison",
+    "Entry",
+    "baseline_entries",
+    "best_trial",
+    "compare",
+    "format_table",
+    "study_problem",
+    "study_summary",
+    "tuned_entry",
+    "write_figures",
+    "write_report",
+]

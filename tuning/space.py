@@ -57,6 +57,20 @@ dimensions) widens K / L to x/ratio**2 but searches worse (500 trials, seed 0, s
 objective 0.42 with 'all', 0.18 with 'loop')."""
 
 
+SOUND_RATIO = 30.0
+"""Default ``ratio`` of a fuzzy study under the sound constraint: H_PD x/30 and K / L x/30 around the thesis
+preset. The certified sets that track best lie near H_PD = 9 x the preset's (on the edge of the x/10 box); 500
+trials, seed 0, sound + envelope: best objective 0.116 at ratio 30, 0.180 at ratio 10."""
+
+
+def default_ratio(controller: str, constraint: str) -> float:
+    """The ``ratio`` of a new study that gives none: :data:`SOUND_RATIO` for fuzzy constants under the 'sound'
+    constraint, else :data:`DEFAULT_RATIO`."""
+    if controller not in CONTROLLER_KINDS:
+        raise ParameterError(f"controller must be one of {', '.join(CONTROLLER_KINDS)}; got {controller!r}")
+    return SOUND_RATIO if (constraint == "sound" and controller == "fuzzy") else DEFAULT_RATIO
+
+
 def default_params(controller: str, constraint: str) -> tuple[str, ...]:
     """The parameters a study searches when ``params`` is not given: :data:`SOUND_PARAMS` under the 'sound'
     constraint, else :data:`DEFAULT_PARAMS`."""
@@ -290,4 +304,5 @@ def load_space(path: str | Path) -> SearchSpace:
 
 
 __all__ = ["CONTROLLER_KINDS", "DEFAULT_PARAMS", "DEFAULT_RATIO", "IPD_FIELDS", "LOOP_FIELDS", "PARAM_GROUPS",
-           "SOUND_PARAMS", "START_GAINS", "START_SCALES", "Dimension", "SearchSpace", "default_params", "load_space"]
+           "SOUND_PARAMS", "SOUND_RATIO", "START_GAINS", "START_SCALES", "Dimension", "SearchSpace", "default_params",
+           "default_ratio", "load_space"]
