@@ -34,7 +34,7 @@ from scara_gym.errors import ParameterError
 from scara_gym.kernel import SimulationResult, simulate
 from scara_gym.plotting import controller_colour, plain_log_ticks
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, preset_to_dict
-from scara_gym.tuning.constraints import constraint_values, empirical_check
+from scara_gym.tuning.constraints import CONSTRAINT_LABELS, constraint_values, empirical_check
 from scara_gym.tuning.io import mark_run_dir, save_figure, write_json_atomic, write_text_atomic
 from scara_gym.tuning.objectives import PROBLEM_ATTR, Objective, Problem
 from scara_gym.tuning.workers import ORIGIN_ATTR
@@ -53,10 +53,11 @@ SETTLE_BAND = 0.02
 """A joint has settled when its final error is within this fraction of the move (2 %: 1.8 deg of 90 deg)."""
 VERDICT_FOOTNOTE = (
     "objective: the study's objective, relative to the CDM I-PD (1 = as good as the baseline, < 1 better); "
-    "tracking: cost / CDM cost; smoothness: TV / CDM TV; status: ok, unstable (fails the study's stability "
-    "constraint) or diverged; thesis-cond: the thesis' small-gain condition (alpha ||P|| < 1; certifies "
-    "nothing, see `scara stability`); sound: the circle-criterion certificate; empirical: randomised "
-    "disturbed simulations of the nonlinear arm stay bounded and settle (tuned constants only; - = not run). "
+    "tracking: cost / CDM cost; smoothness: TV / CDM TV; status: ok, unstable (fails one of the study's "
+    "constraints: stability, operating envelope) or diverged; thesis-cond: the thesis' small-gain condition, "
+    "the published test (alpha ||P|| < 1; certifies nothing, see `scara stability`); sound: the "
+    "circle-criterion certificate; empirical: the re-check, randomised disturbed simulations of the nonlinear "
+    "arm (seed 0, other tasks than the envelope's) stay bounded and settle (tuned constants only; - = not run). "
     "'not settled': the final error exceeds 2 % of the move at the end of the horizon."
 )
 """What the verdict columns of :func:`format_table` mean (printed under the table)."""
@@ -141,6 +142,7 @@ def compare(
             "tracking": float(scores.tracking[i]),
             "smoothness": float(scores.smoothness[i]),
             "status": scores.status(i),
+            "envelope": None if np.isnan(scores.envelope[i]) else float(scores.envelope[i]),
             "preset": preset_to_dict(e.laws),
         }
         info["stability"] = {m: _verdict(e.laws, m) for m in VERDICT_MODES}
@@ -174,7 +176,8 @@ def format_table(cmp: Comparison) -> str:
     lines = [
         f"Comparison on {len(cfg.scenarios)} scenario(s); objective {cfg.kind} {cfg.cost.upper()}/CDM"
         + (f" + {cfg.tv_weight:g} TV/CDM" if cfg.kind == "weighted" else " vs TV/CDM")
-        + f"; constraint {cfg.constraint}",
+        + f"; constraint {CONSTRAINT_LABELS[cfg.constraint]}"
+        + (" + operating envelope" if cfg.envelope else ""),
         head,
         "-" * len(head),
     ]

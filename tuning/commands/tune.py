@@ -48,7 +48,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from scara_gym.baselines.scenarios import THESIS_SCENARIOS
     from scara_gym.tuning.constraints import CONSTRAINT_MODES
     from scara_gym.tuning.objectives import COSTS, DEFAULT_CONSTRAINT, DEFAULT_TV_WEIGHT, OBJECTIVE_KINDS
-    from scara_gym.tuning.space import CONTROLLER_KINDS, DEFAULT_RATIO
+    from scara_gym.tuning.space import CONTROLLER_KINDS, DEFAULT_RATIO, SOUND_RATIO
     from scara_gym.tuning.study import DEFAULT_GRACE_S, DEFAULT_HEARTBEAT_S, SAMPLERS
 
     g = p.add_argument_group("search space")
@@ -61,13 +61,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "--params",
         metavar="LIST",
         help="comma-separated constants per joint: L_e,L_De,L_y,L_Dy,H_I,"
-        "H_PD,K1..K4 or the groups fuzzy, gains, all (default all under --constraint sound, else "
-        "fuzzy); for ipd: Ki,Kp,Kd",
+        "H_PD,K1..K4 or the groups fuzzy, gains, loop (K1..K4,H_I,H_PD), all (default loop under "
+        "--constraint sound, else fuzzy); for ipd: Ki,Kp,Kd",
     )
     g.add_argument(
         "--ratio",
         type=positive_float,
-        help=f"log range x0/R .. x0*R around the centre preset (default {DEFAULT_RATIO:g})",
+        help=f"log range x0/R .. x0*R around the centre preset (default {SOUND_RATIO:g} for fuzzy constants "
+        f"under --constraint sound, else {DEFAULT_RATIO:g})",
     )
     g.add_argument(
         "--space",
@@ -166,7 +167,7 @@ def parse_scenarios(text: str) -> tuple[tuple[str, ...], tuple[float, ...]]:
 def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem:
     """The problem the options describe, starting from ``base`` (a stored problem) or the defaults."""
     from scara_gym.tuning.objectives import DEFAULT_CONSTRAINT, ObjectiveConfig, Problem
-    from scara_gym.tuning.space import SearchSpace, default_params
+    from scara_gym.tuning.space import SearchSpace, default_params, default_ratio
 
     if args.space is not None:
         from scara_gym.tuning.io import read_json_object
@@ -189,6 +190,7 @@ def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem
     if args.space is None and "params" not in space_d:  # a new space: the default depends on the constraint
         mode = args.constraint or (base.objective.constraint if base is not None else DEFAULT_CONSTRAINT)
         space_d["params"] = list(default_params(str(space_d["controller"]), mode))
+        space_d["ratio"] = default_ratio(str(space_d["controller"]), mode)
     if args.params is not None:
         space_d["params"] = [s.strip() for s in args.params.split(",") if s.strip()]
         space_d.pop("bounds", None)
