@@ -27,6 +27,13 @@ COMBOS = {
         {"stability": "thesis", "stability_handling": "termination", "decision_interval": 0.05,
          "max_episode_steps": 40},
     ],
+    "ScaraFuzzyIPD-v1": [
+        {},
+        {"action_mode": "absolute", "baseline": "cdm-ipd", "payload": (0.0, 1.0), "goal_deg": (20.0, 120.0)},
+        {"joints": "2", "tune_gains": True, "max_step": 0.5, "decision_interval": 0.02, "max_episode_steps": 100},
+        {"stability": "thesis", "stability_handling": "projection"},
+        {"stability": "thesis", "stability_handling": "termination", "ratio": 30.0},
+    ],
     "ScaraFuzzyIPDTune-v0": [
         {},
         {"joints": "2", "tune_gains": True, "payload": (0.0, 0.8), "payload_observable": False},

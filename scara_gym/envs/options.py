@@ -130,6 +130,57 @@ class ScheduledOptions(CommonOptions):
         return self.tasks.n_ticks // self.interval_ticks
 
 
+def resolve_baseline(baseline: object) -> tuple[JointLaw, JointLaw]:
+    """The laws of a ``baseline`` option (a preset name, 'cdm-ipd', or a preset JSON path); ParameterError if bad."""
+    if not isinstance(baseline, str):
+        raise ParameterError(f"baseline must be a preset name or a preset JSON path; got {baseline!r}")
+    try:
+        return resolve_preset(baseline)
+    except ParameterError as exc:
+        raise ParameterError(f"baseline: {exc}") from None
+
+
+ACTION_MODES = ("delta", "absolute")
+"""ScaraFuzzyIPD-v1 action modes: a rate-limited change of the constants in log space, or the constants themselves."""
+MAX_STEP_MAX = 2.0
+"""Largest ``max_step`` of ScaraFuzzyIPD-v1 (action units per decision: the whole box [-1, 1] in one step)."""
+
+
+@dataclass(frozen=True)
+class ScheduledV1Options(ScheduledOptions):
+    """Options of ScaraFuzzyIPD-v1: :class:`ScheduledOptions` plus ``action_mode``, ``max_step``, ``baseline``.
+
+    ``action_mode`` 'delta' (default): the action is a rate command, the constants' log-space position p (in
+    action units, c = c_nominal * ratio**p) moves by ``max_step`` * clip(a, -1, 1) per decision and is clipped
+    to [-1, 1], starting at 0 (the nominal preset); 'absolute': p = a as in v0. ``baseline``: the controller
+    whose cost over the same interval the reward is measured against (default the thesis preset, where the
+    scheduler starts; 'cdm-ipd' or a preset JSON path also work). ``failure_penalty`` is in units of the
+    baseline's episode cost here (default 1: a divergence scores like doubling the baseline's cost), and the
+    decision interval defaults to 50 ms (40 decisions over the 2 s horizon).
+    """
+
+    decision_interval: float = 0.05
+    failure_penalty: float = 1.0
+    action_mode: str = "delta"
+    max_step: float = 0.1
+    baseline: str = "thesis"
+
+    def __post_init__(self) -> None:
+        super().__post_init__()
+        if self.action_mode not in ACTION_MODES:
+            raise ParameterError(f"action_mode must be one of {', '.join(ACTION_MODES)}; got {self.action_mode!r}")
+        m = self.max_step
+        if isinstance(m, bool) or not isinstance(m, int | float) or not (math.isfinite(m) and 0.0 < m <= MAX_STEP_MAX):
+            raise ParameterError(f"max_step must be a number in (0, {MAX_STEP_MAX:g}] (action units per decision); "
+                                 f"got {m!r}")
+        object.__setattr__(self, "_baseline_laws", resolve_baseline(self.baseline))
+
+    @property
+    def baseline_laws(self) -> tuple[JointLaw, JointLaw]:
+        """The baseline controller of the reward."""
+        return self._baseline_laws  # type: ignore[attr-defined,no-any-return]
+
+
 @dataclass(frozen=True)
 class OneShotOptions(CommonOptions):
     """Options of ScaraFuzzyIPDTune-v0: :class:`CommonOptions` plus ``payload_observable`` and ``baseline``.
@@ -146,13 +197,7 @@ class OneShotOptions(CommonOptions):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        if not isinstance(self.baseline, str):
-            raise ParameterError(f"baseline must be a preset name or a preset JSON path; got {self.baseline!r}")
-        try:
-            laws = resolve_preset(self.baseline)
-        except ParameterError as exc:
-            raise ParameterError(f"baseline: {exc}") from None
-        object.__setattr__(self, "_baseline_laws", laws)
+        object.__setattr__(self, "_baseline_laws", resolve_baseline(self.baseline))
 
     def _payload_observable(self) -> bool:
         return self.payload_observable

@@ -77,10 +77,17 @@ class ScheduledCore(CoreBase):
 
     def step(self, actions: np.ndarray, active: np.ndarray) -> None:
         """Run one decision interval of the active slots (actions validated, shape (B, A))."""
-        run = actions
-        if self.constraint.active:
-            np.subtract(self.n_steps - 1, self.steps, out=self.steps_left)
-            run = self.apply_stability(actions, active, self.steps_left)
+        self.run_interval(self.stable_actions(actions, active), active)
+
+    def stable_actions(self, actions: np.ndarray, active: np.ndarray) -> np.ndarray:
+        """The actions to run after stability handling (the actions themselves with stability='none')."""
+        if not self.constraint.active:
+            return actions
+        np.subtract(self.n_steps - 1, self.steps, out=self.steps_left)
+        return self.apply_stability(actions, active, self.steps_left)
+
+    def run_interval(self, run: np.ndarray, active: np.ndarray) -> None:
+        """Run one decision interval of the active slots with the (absolute) actions ``run`` in the kernel."""
         step = engine.scheduled_step_parallel if self.size > 1 else engine.scheduled_step
         step(run, active, *self._static)
 
