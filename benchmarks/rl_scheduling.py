@@ -1,0 +1,305 @@
+"""Does changing the constants during the move beat the best constants chosen per task? The gain scheduler
+(ScaraFuzzyIPD-v1, PPO and SAC, several seeds) against fixed constants on the same held-out tasks.
+
+Tasks: the RL default distribution (:data:`scara_gym.tuning.rl.DEFAULT_ENV_KWARGS`): payload 0-1 kg, goals
+20-120 deg per joint, moves of 0.5-1.5 s on the 2 s horizon, the constants within x/10 .. 10x of the thesis
+preset. Score of a controller on a task: 1 - J / J_thesis (J = IAE + 0.1 TV summed over the joints [deg s],
+J_thesis the thesis preset's on the same task), the return of ScaraFuzzyIPD-v1 (a divergence scores
+-failure_penalty = -1 on top of what was earned until then). 0 is the thesis preset; 0.2 is 20 % less cost.
+
+Compared on the same ``--heldout`` tasks (seed :data:`HELD_OUT_SEED`):
+
+* the thesis preset (0 by definition) and the CDM I-PD (the one-shot env's baseline);
+* the best fixed constants of an Optuna TPE study (seeded, the preset enqueued first), each trial scored by
+  the mean score on ``--tasks-per-trial`` training tasks of another seed: one constant set for all tasks;
+* the one-shot contextual agent (PPO on ScaraFuzzyIPDTune-v0 with its default hyperparameters): constants
+  chosen per task, held over the move;
+* the scheduler: PPO and SAC on ScaraFuzzyIPD-v1 with the hyperparameters of the RL Zoo files
+  (``rl.default_hyperparams``), ``--seeds`` seeds each, evaluated every budget / ``--curve-points`` steps on
+  the first ``--curve-tasks`` held-out tasks (deterministic policy), the final policy on all of them.
+
+``--budget`` is the env steps per scheduler run and the one-shot agent's episodes (the issue's full run:
+200000); Optuna spends budget / 40 trials x tasks-per-trial episodes (an episode of the scheduler is 40
+steps, so both see the same number of simulated episodes). Prints the table and the wall time per run
+(and the estimate for the full run), writes ``rl_scheduling/results.json`` and the learning curves of all
+seeds with the baselines as lines to ``rl_scheduling/curves.png``.
+Run: ``nice -n 10 python benchmarks/rl_scheduling.py --budget 20000 --seeds 3``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+import warnings
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import matplotlib.pyplot as plt
+import numpy as np
+import optuna
+import torch
+from stable_baselines3.common.base_class import BaseAlgorithm
+from stable_baselines3.common.callbacks import BaseCallback
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+import scara_gym  # noqa: F401  (registers the envs)
+from scara_gym.envs import ONESHOT_ID, SCHEDULED_V1_ID
+from scara_gym.tuning import rl
+from scara_gym.tuning.space import SearchSpace
+from scara_gym.tuning.study import make_sampler
+
+HELD_OUT_SEED = 2_000_003
+TRAIN_TASKS_SEED = 3_000_017
+FULL_BUDGET = 200_000
+Policy = Any
+
+
+def task_kwargs() -> dict[str, Any]:
+    """The RL default task distribution (JSON lists as tuples, as the envs take them)."""
+    return rl._tuplify(dict(rl.DEFAULT_ENV_KWARGS[rl.PROJECT_ENVS[0]]))
+
+
+def oneshot_env(**extra: Any) -> gym.Env:
+    """The one-shot env scored against the thesis preset (its return is then log(J_thesis / J))."""
+    return gym.make(ONESHOT_ID, **{**task_kwargs(), "stability": "none", "baseline": "thesis", **extra})
+
+
+def fixed_scores(env: gym.Env, act: Any, n: int, seed: int = HELD_OUT_SEED) -> np.ndarray:
+    """Score 1 - J / J_thesis of constants held per task (act(obs) -> action) on n tasks."""
+    out = np.empty(n)
+    pen = float(gym.make(SCHEDULED_V1_ID).unwrapped.options.failure_penalty)
+    for i in range(n):
+        obs, _ = env.reset(seed=seed + i)
+        _, _, _, _, info = env.step(np.asarray(act(obs), dtype=np.float32))
+        out[i] = -pen if info["diverged"] else 1.0 - info["J"] / info["J_baseline"]
+    return out
+
+
+def cdm_scores(n: int) -> np.ndarray:
+    """The CDM I-PD's score: the one-shot env with the CDM baseline reports J_CDM beside the thesis' J."""
+    env = gym.make(ONESHOT_ID, **{**task_kwargs(), "stability": "none", "baseline": "cdm-ipd"})
+    zero = np.zeros(env.action_space.shape, np.float32)
+    out = np.empty(n)
+    for i in range(n):
+        env.reset(seed=HELD_OUT_SEED + i)
+        _, _, _, _, info = env.step(zero)
+        out[i] = 1.0 - info["J_baseline"] / info["J"]  # J here is the thesis preset's (action 0)
+    return out
+
+
+def scheduler_scores(policy: Policy, n: int) -> np.ndarray:
+    """The scheduler's v1 return (deterministic policy) on the first n held-out tasks."""
+    env = gym.make(SCHEDULED_V1_ID, **task_kwargs())
+    out = np.empty(n)
+    for i in range(n):
+        obs, _ = env.reset(seed=HELD_OUT_SEED + i)
+        ret, done = 0.0, False
+        while not done:
+            obs, r, term, trunc, _ = env.step(policy(obs))
+            ret += float(r)
+            done = term or trunc
+        out[i] = ret
+    return out
+
+
+def run_optuna(n_trials: int, k: int, seed: int, n_heldout: int) -> dict[str, Any]:
+    """TPE over the constants, each trial scored on the same k training tasks."""
+    space = SearchSpace(ratio=float(task_kwargs()["ratio"]))
+    venv = gym.make_vec(
+        ONESHOT_ID,
+        num_envs=k,
+        vectorization_mode="vector_entry_point",
+        **{**task_kwargs(), "stability": "none", "baseline": "thesis"},
+    )
+    layout = venv.unwrapped.core.layout
+
+    def objective(trial: optuna.Trial) -> float:
+        a, _ = rl.laws_to_action(layout, space.to_params(space.sample(trial)))
+        venv.reset(seed=TRAIN_TASKS_SEED)
+        _, _, _, _, info = venv.step(np.tile(a, (k, 1)))
+        return float(np.mean(np.where(info["diverged"], -1.0, 1.0 - info["J"] / info["J_baseline"])))
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        study = optuna.create_study(direction="maximize", sampler=make_sampler("tpe", seed))
+    study.enqueue_trial(space.centre_raw())
+    t0 = time.perf_counter()
+    study.optimize(objective, n_trials=n_trials)
+    a, _ = rl.laws_to_action(layout, space.to_params(study.best_trial.params))
+    return {
+        "name": f"Optuna fixed constants ({n_trials} trials x {k} tasks)",
+        "wall_s": time.perf_counter() - t0,
+        "scores": fixed_scores(oneshot_env(), lambda _o: a, n_heldout),
+        "train_value": float(study.best_value),
+    }
+
+
+HP_OVERRIDES: dict[str, dict[str, Any]] = {}
+"""--hp: per-algorithm updates of the scheduler's hyperparameters (for experiments; empty by default)."""
+
+
+def make_model(algo: str, env_id: str, seed: int, n_envs: int | None = None) -> BaseAlgorithm:
+    """An SB3 model with the project's hyperparameters of ``algo`` on ``env_id`` (the RL Zoo files)."""
+    hp = {**rl.default_hyperparams(algo, env_id), **(HP_OVERRIDES.get(algo, {}) if env_id == SCHEDULED_V1_ID else {})}
+    n = int(n_envs or hp.get("n_envs", 2) or 2)
+    if hp.get("normalize"):
+        raise SystemExit(f"{algo} on {env_id}: this benchmark expects normalize: false (the v1 reward is scaled)")
+    venv = DummyVecEnv([lambda: gym.make(env_id, **task_kwargs()) for _ in range(n)])
+    venv.seed(seed)
+    hp = {k: v for k, v in hp.items() if k not in ("n_timesteps", "n_envs")}
+    cls = rl.algo_class(algo) if hasattr(rl, "algo_class") else rl._algo_class(algo)
+    return cls(
+        env=venv, seed=seed, verbose=0, device="cpu", **rl.model_kwargs(algo, hp, int(np.prod(venv.action_space.shape)))
+    )
+
+
+def policy_of(model: BaseAlgorithm) -> Policy:
+    return lambda obs: model.predict(obs, deterministic=True)[0]
+
+
+class Curve(BaseCallback):
+    """Held-out mean score every ``every`` steps (and at the start)."""
+
+    def __init__(self, every: int, n_tasks: int) -> None:
+        super().__init__()
+        self.every, self.n_tasks, self.next = every, n_tasks, 0
+        self.points: list[tuple[int, float]] = []
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps >= self.next:
+            self.next += self.every
+            self.points.append(
+                (self.num_timesteps, float(scheduler_scores(policy_of(self.model), self.n_tasks).mean()))
+            )
+        return True
+
+
+def run_scheduler(
+    algo: str, seed: int, budget: int, curve_points: int, curve_tasks: int, n_heldout: int
+) -> dict[str, Any]:
+    torch.set_num_threads(1)
+    model = make_model(algo, SCHEDULED_V1_ID, seed)
+    cb = Curve(max(1, budget // curve_points), curve_tasks)
+    t0 = time.perf_counter()
+    model.learn(budget, callback=cb)
+    wall = time.perf_counter() - t0
+    scores = scheduler_scores(policy_of(model), n_heldout)
+    cb.points.append((model.num_timesteps, float(scores[:curve_tasks].mean())))
+    best = max(p[1] for p in cb.points)
+    return {
+        "name": f"{algo.upper()} scheduler seed {seed}",
+        "algo": algo,
+        "seed": seed,
+        "wall_s": wall,
+        "scores": scores,
+        "curve": cb.points,
+        "best_checkpoint": best,
+        "final_curve": cb.points[-1][1],
+    }
+
+
+def run_oneshot(budget: int, seed: int, n_heldout: int) -> dict[str, Any]:
+    torch.set_num_threads(1)
+    model = make_model("ppo", ONESHOT_ID, seed)
+    t0 = time.perf_counter()
+    model.learn(budget)
+    wall = time.perf_counter() - t0
+    env = oneshot_env()
+    return {
+        "name": f"one-shot contextual PPO ({budget} episodes)",
+        "wall_s": wall,
+        "scores": fixed_scores(env, policy_of(model), n_heldout),
+    }
+
+
+def plot(results: list[dict[str, Any]], lines: list[dict[str, Any]], path: Path, budget: int) -> None:
+    fig, ax = plt.subplots(figsize=(8, 5))
+    colours = {"ppo": "tab:blue", "sac": "tab:orange"}
+    for r in results:
+        x, y = zip(*r["curve"], strict=True)
+        ax.plot(
+            x,
+            y,
+            color=colours.get(r["algo"], "k"),
+            alpha=0.8,
+            marker=".",
+            label=f"{r['algo'].upper()} seed {r['seed']}",
+        )
+    for ln, style in zip(lines, ("-", "--", "-.", ":"), strict=False):
+        ax.axhline(float(np.mean(ln["scores"])), color="grey", linestyle=style, label=ln["name"])
+    ax.set_xlabel("scheduler env steps (50 ms decisions)")
+    ax.set_ylabel("mean score 1 - J / J_thesis on held-out tasks")
+    ax.set_title(f"Gain scheduling on ScaraFuzzyIPD-v1 (budget {budget} steps per run)")
+    ax.legend(fontsize=7, loc="lower right")
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--budget", type=int, default=FULL_BUDGET, help=f"env steps per run (full run: {FULL_BUDGET})")
+    ap.add_argument("--seeds", type=int, default=3)
+    ap.add_argument("--algos", default="ppo,sac")
+    ap.add_argument("--heldout", type=int, default=64)
+    ap.add_argument("--curve-points", type=int, default=10)
+    ap.add_argument("--curve-tasks", type=int, default=16)
+    ap.add_argument("--tasks-per-trial", type=int, default=16)
+    ap.add_argument("--out", type=Path, default=Path("rl_scheduling"))
+    ap.add_argument(
+        "--hp", default="{}", help='JSON {"ppo": {...}, "sac": {...}} updating the scheduler hyperparameters'
+    )
+    args = ap.parse_args()
+    HP_OVERRIDES.update(json.loads(args.hp))
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
+    args.out.mkdir(parents=True, exist_ok=True)
+    n = args.heldout
+    t_start = time.perf_counter()
+    lines = [
+        {"name": "thesis preset", "scores": fixed_scores(oneshot_env(), lambda _o: np.zeros(12), n)},
+        {"name": "CDM I-PD", "scores": cdm_scores(n)},
+    ]
+    lines.append(run_optuna(max(1, args.budget // 40), args.tasks_per_trial, 0, n))
+    lines.append(run_oneshot(args.budget, 0, n))
+    runs = []
+    for algo in [a.strip() for a in args.algos.split(",") if a.strip()]:
+        for seed in range(args.seeds):
+            r = run_scheduler(algo, seed, args.budget, args.curve_points, args.curve_tasks, n)
+            print(f"  {r['name']}: {r['wall_s']:.0f} s, held-out mean {r['scores'].mean():.3f}", flush=True)
+            runs.append(r)
+    thesis, optuna_mean = lines[0]["scores"].mean(), lines[2]["scores"].mean()
+    print(f"\nheld-out tasks: {n} (seed {HELD_OUT_SEED}); score = 1 - J / J_thesis (0 = thesis preset)")
+    print(f"{'method':<46} {'mean':>7} {'median':>7} {'min':>7} {'< thesis':>8} {'wall s':>7}")
+    for r in lines + runs:
+        s = r["scores"]
+        print(
+            f"{r['name']:<46} {s.mean():7.3f} {np.median(s):7.3f} {s.min():7.3f} {int((s < 0).sum()):8d}"
+            f" {r.get('wall_s', 0.0):7.0f}"
+        )
+    print("\nper scheduler run: beats thesis by >= 0.2 / beats Optuna / final within 5 % of best checkpoint")
+    for r in runs:
+        m = r["scores"].mean()
+        collapse_ok = r["final_curve"] >= r["best_checkpoint"] - 0.05 * abs(r["best_checkpoint"])
+        print(
+            f"  {r['name']:<28} {m - thesis >= 0.2!s:>6} {m > optuna_mean!s:>6} {collapse_ok!s:>6}"
+            f"  (best checkpoint {r['best_checkpoint']:.3f}, final {r['final_curve']:.3f})"
+        )
+    for algo in {r["algo"] for r in runs}:
+        walls = [r["wall_s"] for r in runs if r["algo"] == algo]
+        per = np.mean(walls) / args.budget
+        print(
+            f"{algo}: {args.budget / np.mean(walls):.0f} steps/s with evaluation; the full run "
+            f"({args.seeds} seeds x {FULL_BUDGET} steps) would take about {per * FULL_BUDGET * args.seeds / 3600:.1f} h"
+        )
+    print(f"total wall time {time.perf_counter() - t_start:.0f} s")
+    plot(runs, lines, args.out / "curves.png", args.budget)
+    data = [{**{k: v for k, v in r.items() if k != "scores"}, "scores": r["scores"].tolist()} for r in lines + runs]
+    (args.out / "results.json").write_text(json.dumps({"budget": args.budget, "heldout": n, "results": data}, indent=1))
+    print(f"wrote {args.out / 'curves.png'} and {args.out / 'results.json'}")
+
+
+if __name__ == "__main__":
+    main()
