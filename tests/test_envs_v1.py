@@ -1,0 +1,162 @@
+"""ScaraFuzzyIPD-v1: rate-limited constants, their observation, the reward relative to a baseline, v0 parity."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import scara_gym  # noqa: F401  (registers the ids)
+from scara_gym.errors import ParameterError
+from scara_gym.kernel import Scenario, simulate
+from scara_gym.presets import THESIS_FUZZY, save_preset
+
+V0, V1, TUNE = "ScaraFuzzyIPD-v0", "ScaraFuzzyIPD-v1", "ScaraFuzzyIPDTune-v0"
+TASKS = {"payload": (0.0, 1.0), "goal_deg": (20.0, 120.0), "move_duration": (0.5, 1.5)}
+
+
+def _episode(env: gym.Env, actions: np.ndarray, seed: int) -> tuple[float, list[dict], list[np.ndarray]]:
+    obs, info0 = env.reset(seed=seed)
+    ret, infos, obs_seq = 0.0, [info0], [obs]
+    for a in actions:
+        obs, r, term, trunc, info = env.step(a.astype(np.float32))
+        ret += r
+        info["reward"] = r
+        infos.append(info)
+        obs_seq.append(obs)
+        if term or trunc:
+            break
+    return ret, infos, obs_seq
+
+
+def test_v0_stays_registered_and_v1_is_registered_beside_it() -> None:
+    assert gym.spec(V0).max_episode_steps == 100 and gym.spec(V1).max_episode_steps == 40
+    v0, v1 = gym.make(V0), gym.make(V1)
+    assert v0.observation_space.shape == (16,)
+    assert v1.observation_space.shape == (16 + 2 + 2 + 12,)
+    assert v1.action_space == v0.action_space
+
+
+def test_the_thesis_preset_scores_zero_against_itself() -> None:
+    env = gym.make(V1, **TASKS)
+    for seed in range(3):
+        ret, infos, _ = _episode(env, np.zeros((40, 12)), seed)
+        assert len(infos) == 41
+        assert abs(ret) < 1e-9
+        assert infos[-1]["J"] == pytest.approx(infos[-1]["baseline_J"], rel=1e-12)
+
+
+def test_the_baseline_cost_is_the_kernels_whole_episode_cost() -> None:
+    """v1 runs the baseline in 50 ms slices; the kernel runs it in one go: the same J (IAE + 0.1 TV)."""
+    env = gym.make(V1)
+    _, info = env.reset(seed=0, options={"scenario": Scenario(payload=0.8)})
+    res = simulate(THESIS_FUZZY, Scenario(payload=0.8))
+    j = sum(m["iae_deg_s"] + 0.1 * m["tv_v"] for m in res.metrics.values())
+    assert info["baseline_J"] == pytest.approx(j, rel=1e-12)
+
+
+def test_a_return_without_failure_is_one_minus_the_cost_ratio() -> None:
+    env = gym.make(V1, **TASKS)
+    rng = np.random.default_rng(0)
+    for seed in range(3):
+        ret, infos, _ = _episode(env, rng.uniform(-1, 1, (40, 12)), seed)
+        last = infos[-1]
+        assert not last["diverged"]
+        assert ret == pytest.approx(1.0 - last["J"] / last["baseline_J"], abs=1e-9)
+        for info in infos[1:]:
+            assert sum(info["reward_terms"].values()) == pytest.approx(info["reward"], abs=1e-12)
+
+
+def test_delta_mode_moves_the_constants_at_most_max_step_and_observes_them() -> None:
+    env = gym.make(V1, max_step=0.2, **TASKS)
+    core = env.unwrapped.core
+    rng = np.random.default_rng(1)
+    acts = rng.uniform(-3, 3, (40, 12))  # out of the box: clipped to +-1 first
+    _, infos, obs = _episode(env, acts, 5)
+    pos = np.array([np.zeros(12)] + [i["position"] for i in infos[1:]])
+    steps = np.diff(pos, axis=0)
+    assert np.abs(steps).max() <= 0.2 + 1e-12
+    assert np.abs(pos).max() <= 1.0
+    expected = np.clip(pos[:-1] + 0.2 * np.clip(acts[: len(steps)], -1, 1), -1, 1)
+    np.testing.assert_allclose(pos[1:], expected, atol=1e-6)  # the env got float32 actions
+    np.testing.assert_allclose(np.array(obs)[:, -12:], pos, atol=1e-6)  # float32 observation
+    nominal = core.layout.nominal_laws[0]
+    assert env.unwrapped.constants()["joint1"]["L_e"] == pytest.approx(nominal.L_e * 10.0 ** pos[-1, 0], rel=1e-12)
+
+
+def test_the_context_is_observed() -> None:
+    env = gym.make(V1, **TASKS)
+    obs, info = env.reset(seed=3)
+    task = info["task"]
+    np.testing.assert_allclose(
+        obs[16:20],
+        [task["goal1_deg"] / 90, task["goal2_deg"] / 90, task["move_end_s"] / 2.0, task["payload_kg"]],
+        rtol=1e-6,
+    )
+
+
+def test_absolute_mode_runs_the_constants_v0_runs() -> None:
+    """Same actions, same 50 ms intervals: v1 'absolute' and v0 accumulate the same cost."""
+    kw = {**TASKS, "decision_interval": 0.05}
+    v0 = gym.make(V0, max_episode_steps=40, **kw)
+    v1 = gym.make(V1, action_mode="absolute", **kw)
+    acts = np.random.default_rng(2).uniform(-0.5, 0.5, (40, 12))
+    r0, _, _ = _episode(v0, acts, 7)
+    _, infos, _ = _episode(v1, acts, 7)
+    assert infos[-1]["J"] == pytest.approx(-r0, rel=1e-12)
+    np.testing.assert_allclose(infos[-1]["position"], acts[-1], atol=1e-12)
+
+
+def test_the_cdm_baseline_agrees_with_the_one_shot_env() -> None:
+    v1 = gym.make(V1, baseline="cdm-ipd", **TASKS)
+    tune = gym.make(TUNE, stability="none", **TASKS)
+    for seed in range(3):
+        _, info = v1.reset(seed=seed)
+        tune.reset(seed=seed)
+        _, _, _, _, tinfo = tune.step(np.zeros(12, np.float32))
+        assert info["baseline_J"] == pytest.approx(tinfo["J_baseline"], rel=1e-12)
+
+
+def test_divergence_costs_the_failure_penalty_once(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    laws = tuple(law.replace(de_sign="linear", K2=1.0, L_De=1.0) for law in THESIS_FUZZY)
+    path = tmp_path / "diverging.json"
+    save_preset(path, laws)  # type: ignore[arg-type]
+    env = gym.make(V1, preset=str(path), failure_penalty=1.5)
+    _, infos, _ = _episode(env, np.zeros((40, 12)), 0)
+    last = infos[-1]
+    assert last["diverged"] and len(infos) < 41
+    assert last["reward_terms"]["divergence"] == -1.5
+    assert all(i["reward_terms"]["divergence"] == 0.0 for i in infos[1:-1])
+
+
+def test_the_vector_env_matches_the_single_env() -> None:
+    vec = gym.make_vec(V1, num_envs=3, vectorization_mode="vector_entry_point", **TASKS)
+    singles = [gym.make(V1, **TASKS) for _ in range(3)]
+    obs, _ = vec.reset(seed=10)
+    for i, s in enumerate(singles):
+        o, _ = s.reset(seed=10 + i)
+        np.testing.assert_array_equal(obs[i], o)
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        a = rng.uniform(-1, 1, (3, 12)).astype(np.float32)
+        obs, rew, *_ = vec.step(a)
+        for i, s in enumerate(singles):
+            o, r, *_ = s.step(a[i])
+            np.testing.assert_array_equal(obs[i], o)
+            assert rew[i] == r
+
+
+@pytest.mark.parametrize(
+    ("option", "value", "needle"),
+    [
+        ("action_mode", "rate", "action_mode must be one of delta, absolute"),
+        ("max_step", 0.0, "max_step must be a number in (0, 2]"),
+        ("max_step", 2.5, "max_step must be a number in (0, 2]"),
+        ("baseline", 3, "baseline must be a preset name"),
+        ("baseline", "no-such-preset", "baseline:"),
+    ],
+)
+def test_bad_options_name_the_option(option: str, value: object, needle: str) -> None:
+    with pytest.raises(ParameterError) as exc:
+        gym.make(V1, **{option: value})
+    assert needle in str(exc.value)
