@@ -19,6 +19,8 @@ SCHEDULED_ID = "ScaraFuzzyIPD-v0"
 SCHEDULED_V1_ID = "ScaraFuzzyIPD-v1"
 ONESHOT_ID = "ScaraFuzzyIPDTune-v0"
 ENV_IDS = (SCHEDULED_ID, ONESHOT_ID, SCHEDULED_V1_ID)
+SCHEDULER_IDS = (SCHEDULED_ID, SCHEDULED_V1_ID)
+"""The gain-scheduling ids (many decisions per episode), as opposed to the one-shot proposer."""
 SCHEDULED_MAX_EPISODE_STEPS = 100
 """Registered TimeLimit of ScaraFuzzyIPD-v0: the default 2 s horizon over 20 ms decision intervals."""
 SCHEDULED_V1_MAX_EPISODE_STEPS = 40
@@ -42,5 +44,13 @@ def register_envs() -> None:
                      vector_entry_point="scara_gym.envs.vector:ScaraFuzzyIPDTuneVectorEnv")
 
 
-__all__ = ["ENV_IDS", "ONESHOT_ID", "SCHEDULED_ID", "SCHEDULED_MAX_EPISODE_STEPS", "SCHEDULED_V1_ID",
-           "SCHEDULED_V1_MAX_EPISODE_STEPS", "register_envs"]
+__all__ = [
+    "ENV_IDS",
+    "ONESHOT_ID",
+    "SCHEDULED_ID",
+    "SCHEDULED_MAX_EPISODE_STEPS",
+    "SCHEDULED_V1_ID",
+    "SCHEDULED_V1_MAX_EPISODE_STEPS",
+    "SCHEDULER_IDS",
+    "register_envs",
+]
