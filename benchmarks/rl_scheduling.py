@@ -42,11 +42,14 @@ import optuna
 import torch
 from stable_baselines3.common.base_class import BaseAlgorithm
 from stable_baselines3.common.callbacks import BaseCallback
-from stable_baselines3.common.vec_env import DummyVecEnv
+from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import scara_gym  # noqa: F401  (registers the envs)
 from scara_gym.envs import ONESHOT_ID, SCHEDULED_V1_ID
 from scara_gym.tuning import rl
+from scara_gym.tuning.rl.config import algo_class
+from scara_gym.tuning.rl.defaults import training_budget
+from scara_gym.tuning.rl.vec_env import tuplify
 from scara_gym.tuning.space import SearchSpace
 from scara_gym.tuning.study import make_sampler
 
@@ -58,7 +61,7 @@ Policy = Any
 
 def task_kwargs() -> dict[str, Any]:
     """The RL default task distribution (JSON lists as tuples, as the envs take them)."""
-    return rl._tuplify(dict(rl.DEFAULT_ENV_KWARGS[rl.PROJECT_ENVS[0]]))
+    return tuplify(dict(rl.DEFAULT_ENV_KWARGS[SCHEDULED_V1_ID]))
 
 
 def oneshot_env(**extra: Any) -> gym.Env:
@@ -143,19 +146,24 @@ HP_OVERRIDES: dict[str, dict[str, Any]] = {}
 def make_model(algo: str, env_id: str, seed: int, n_envs: int | None = None) -> BaseAlgorithm:
     """An SB3 model with the project's hyperparameters of ``algo`` on ``env_id`` (the RL Zoo files)."""
     hp = {**rl.default_hyperparams(algo, env_id), **(HP_OVERRIDES.get(algo, {}) if env_id == SCHEDULED_V1_ID else {})}
-    n = int(n_envs or hp.get("n_envs", 2) or 2)
-    if hp.get("normalize"):
-        raise SystemExit(f"{algo} on {env_id}: this benchmark expects normalize: false (the v1 reward is scaled)")
-    venv = DummyVecEnv([lambda: gym.make(env_id, **task_kwargs()) for _ in range(n)])
+    n = int(n_envs or training_budget(algo, env_id)[1])
+    venv: Any = DummyVecEnv([lambda: gym.make(env_id, **task_kwargs()) for _ in range(n)])
     venv.seed(seed)
+    norm = hp.pop("normalize", False)
+    if norm:
+        venv = VecNormalize(venv, **norm)
     hp = {k: v for k, v in hp.items() if k not in ("n_timesteps", "n_envs")}
-    cls = rl.algo_class(algo) if hasattr(rl, "algo_class") else rl._algo_class(algo)
+    cls = algo_class(algo)
     return cls(
         env=venv, seed=seed, verbose=0, device="cpu", **rl.model_kwargs(algo, hp, int(np.prod(venv.action_space.shape)))
     )
 
 
 def policy_of(model: BaseAlgorithm) -> Policy:
+    """The deterministic policy on raw observations (normalised as in training where VecNormalize is used)."""
+    venv = model.get_env()
+    if isinstance(venv, VecNormalize):
+        return lambda obs: model.predict(venv.normalize_obs(obs), deterministic=True)[0]
     return lambda obs: model.predict(obs, deterministic=True)[0]
 
 

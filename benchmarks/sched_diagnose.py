@@ -35,12 +35,13 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import scara_gym  # noqa: F401  (registers the envs)
 from scara_gym.tuning import rl
+from scara_gym.tuning.rl.vec_env import tuplify
 
 HELD_OUT_SEED = 2_000_003
 
 
 def make(env_id: str, kwargs: dict[str, Any]) -> gym.Env:
-    return gym.make(env_id, **rl._tuplify(kwargs))
+    return gym.make(env_id, **tuplify(kwargs))
 
 
 def episode(env: gym.Env, policy: Any, seed: int) -> dict[str, Any]:

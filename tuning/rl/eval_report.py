@@ -18,7 +18,7 @@ import numpy as np
 import optuna
 
 from scara_gym.baselines.scenarios import THESIS_SCENARIOS
-from scara_gym.envs import SCHEDULED_ID
+from scara_gym.envs import SCHEDULER_IDS
 from scara_gym.envs.base import SingleEnv
 from scara_gym.envs.spaces import laws_from_ctrl
 from scara_gym.envs.tasks import task_context
@@ -331,7 +331,7 @@ def evaluate_run(
     agent = load_agent(model)
     if agent.env_id not in PROJECT_ENVS:
         raise ParameterError(f"evaluate_run needs an agent of {', '.join(PROJECT_ENVS)}; this one is {agent.env_id}")
-    scheduler = agent.env_id == SCHEDULED_ID
+    scheduler = agent.env_id in SCHEDULER_IDS
     out = Path(out) if out is not None else Path(model) / "eval"
     out.mkdir(parents=True, exist_ok=True)
     label = f"agent ({agent.algo}{', scheduled' if scheduler else ''})"

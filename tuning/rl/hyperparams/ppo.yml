@@ -35,5 +35,15 @@ ScaraFuzzyIPD-v0:
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh, log_std_init=-4.0)"
   normalize: "dict(norm_obs=False, norm_reward=True)"
 
+# Gain scheduler v1 (benchmarks/sched_diagnose.py, benchmarks/rl_scheduling.py): the action is a rate command
+# (delta mode), so independent Gaussian noise per decision is already a smooth random walk of the constants:
+# no gSDE; std exp(-1) = 0.37 in rate units (0.037 action units per 50 ms with max_step 0.1). The reward is
+# already in units of the baseline's episode cost (returns within about [-1, 0.5]): no VecNormalize.
+ScaraFuzzyIPD-v1:
+  <<: *oneshot
+  n_steps: 256
+  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh, log_std_init=-1.0)"
+  normalize: false
+
 # any other env id
 default: *oneshot

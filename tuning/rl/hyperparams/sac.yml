@@ -21,4 +21,10 @@ ScaraFuzzyIPD-v0:
   learning_starts: 1000
   normalize: "dict(norm_obs=False, norm_reward=True)"
 
+# gain scheduler v1: the same warm-up as v0 (uniform random rate commands: a random walk of the constants);
+# the reward is already scaled (no VecNormalize)
+ScaraFuzzyIPD-v1:
+  <<: *oneshot
+  learning_starts: 1000
+
 default: *oneshot
