@@ -5,6 +5,9 @@
 - :mod:`.gains`: the fuzzy map's true slopes and sectors, from its closed form and measured on it.
 - :mod:`.certificate`: the multivariable circle criterion for the loop with saturation (sound, local), and
   Lyapunov's indirect method at a set point.
+- :mod:`.slopes`: sound boxes of the fuzzy map's gradient over a box of inputs (the maps as an LDI).
+- :mod:`.setpoint`: the set-point certificate over a task family on the nonlinear arm (experimental: sound as
+  checked, it certifies nothing of the thesis family yet; see its module docstring).
 - :mod:`.empirical`: randomised disturbed simulations of the nonlinear arm (bounded? settled?).
 - :mod:`.constraints`: :func:`constraint_values` for tuning (feasible <= 0).
 """
@@ -44,6 +47,13 @@ from scara_gym.stability.norms import (
     sigma_max,
     tf_matrix_hinf,
 )
+from scara_gym.stability.setpoint import (
+    THESIS_FAMILY,
+    SetpointCertificate,
+    TaskFamily,
+    certify_setpoint,
+)
+from scara_gym.stability.slopes import gradient_box
 from scara_gym.stability.thesis import (
     IC_GROUPS,
     MODES,
@@ -67,6 +77,7 @@ __all__ = [
     "PLANT_KINDS",
     "PRINTED_510",
     "THESIS_CONTROLLER_NORM",
+    "THESIS_FAMILY",
     "THESIS_PLANT_NORM",
     "THESIS_PRODUCT",
     "THESIS_TABLE_51",
@@ -81,14 +92,18 @@ __all__ = [
     "PlantNormReport",
     "Region",
     "Sector",
+    "SetpointCertificate",
+    "TaskFamily",
     "ThesisTest",
     "certify",
+    "certify_setpoint",
     "constraint_values",
     "controller_norm",
     "crossing_frequencies",
     "discrete_plant",
     "empirical_check",
     "gain_table",
+    "gradient_box",
     "hinf_norm",
     "local_stability",
     "loop_system",

@@ -105,20 +105,34 @@ class DiscretePlant:
     description: str
 
 
+def _one_payload(arm: ArmParams, payload: float | None) -> float:
+    """The payload [kg] given either by ``payload`` or by ``arm`` (issue 13: never both)."""
+    if payload is None:
+        return arm.payload
+    check_nonnegative("payload", payload)
+    if arm.payload != 0.0 and payload != arm.payload:
+        raise ParameterError(f"payload given twice: payload={payload!r} kg and an arm carrying {arm.payload!r} kg; "
+                             "pass the payload in one of them only")
+    return float(payload)
+
+
 @functools.lru_cache(maxsize=64)
-def discrete_plant(kind: PlantKind = "linear", *, joints: str = "both", payload: float = 0.0,
+def discrete_plant(kind: PlantKind = "linear", *, joints: str = "both", payload: float | None = None,
                    q2_deg: float = 0.0, arm: ArmParams = THESIS_ARM, T: float = SAMPLE_TIME) -> DiscretePlant:
     """The plant seen by the controlled joints (cached: one matrix exponential per configuration).
 
     'linear': the linearisation of (3.28) at rest with q2 = ``q2_deg`` and the payload (every coupling term);
     'decoupled': (3.36-3.39), each joint alone with its q2 = 0 inertia. With one controlled joint the other
     joint's voltage is 0 and its angle (which feeds nothing back at rest) is dropped.
+
+    The payload is given one way only: ``payload`` [kg] for an arm without one, or an ``arm`` that carries it
+    (``payload=None``, the default, takes the arm's own); both at once raise ParameterError.
     """
     check_choice("plant", kind, PLANT_KINDS)
     check_choice("joints", joints, tuple(JOINTS))
-    check_nonnegative("payload", payload)
     check_finite("q2_deg", q2_deg)
     check_positive("T", T)
+    payload = _one_payload(arm, payload)
     p = arm.with_payload(payload)
     if kind == "linear":
         Ac, Bc = jacobians(np.array([0.0, q2_deg * DEG, 0.0, 0.0]), np.zeros(2), p.packed())
@@ -365,7 +379,7 @@ class _Prepared:
     info: dict[str, float]
 
 
-def _prepare(laws: tuple[JointLaw, JointLaw], plant: PlantKind | DiscretePlant, joints: str, payload: float,
+def _prepare(laws: tuple[JointLaw, JointLaw], plant: PlantKind | DiscretePlant, joints: str, payload: float | None,
              q2_deg: float, arm: ArmParams, T: float, region: Region | None, center: Center,
              v_sat: float) -> _Prepared:
     if len(laws) != 2:
@@ -503,7 +517,7 @@ def _evaluate(prep: _Prepared, eps: float, theta: np.ndarray, verify: bool, min_
 
 
 def certify(laws: tuple[JointLaw, JointLaw], plant: PlantKind | DiscretePlant = "linear", *,
-            joints: str = "both", payload: float = 0.0, q2_deg: float = 0.0, arm: ArmParams = THESIS_ARM,
+            joints: str = "both", payload: float | None = None, q2_deg: float = 0.0, arm: ArmParams = THESIS_ARM,
             T: float = SAMPLE_TIME, v_sat: float = V_SAT, region: Region | None = DEFAULT_REGION,
             sat_lower: float | None = None, center: Center = "sector", min_margin: float = 1e-3,
             n_grid: int = 400, verify: bool = True, search_steps: int = 8) -> Certificate:
@@ -577,7 +591,7 @@ def _map_gradient(x1: float, L1: float, x2: float, L2: float, H: float) -> tuple
 
 
 def local_stability(laws: tuple[JointLaw, JointLaw], setpoint_deg: tuple[float, float] = (90.0, 90.0),
-                    plant: PlantKind = "linear", *, joints: str = "both", payload: float = 0.0,
+                    plant: PlantKind = "linear", *, joints: str = "both", payload: float | None = None,
                     arm: ArmParams = THESIS_ARM, T: float = SAMPLE_TIME) -> LocalStability:
     """Linearise the whole loop at rest at the set point (the arm at q2 = set point 2 for 'linear') and
     return its spectral radius: the exact local verdict the sector certificate cannot give."""

@@ -31,7 +31,7 @@ CONSTRAINT_CAP = 1e6
 
 def constraint_values(laws: tuple[JointLaw, JointLaw], mode: ConstraintMode = "thesis", *,
                       thesis_mode: Mode = "thesis", plant_norm: float = THESIS_PLANT_NORM,
-                      plant: PlantKind = "linear", payload: float = 0.0, region: Region | None = DEFAULT_REGION,
+                      plant: PlantKind = "linear", payload: float | None = None, region: Region | None = DEFAULT_REGION,
                       sat_lower: float = 1.0, min_margin: float = 1e-3, n_grid: int = 400) -> tuple[float, ...]:
     """Constraint values for a pair of joint laws; feasible iff every value is <= 0 (module docstring)."""
     check_choice("mode", mode, CONSTRAINT_MODES)
