@@ -43,6 +43,20 @@ Method (one quadratic Lyapunov function V(x~) = x~' P x~ for the whole family, p
    ``method="lmi"``: a cvxpy/Clarabel SDP minimising the vertices' common contraction. Either way the
    numbers above are recomputed from P in numpy: the solver's status is never used as a proof.
 
+Status (measured; why it certifies nothing of the thesis family yet). Every step above is implemented and
+checked (the loop matrix reproduces the kernel on the frozen-inertia plant to 1e-11 deg; the gradient boxes
+contain every finite-difference gradient), so a ``certified`` verdict would be sound. But on the default
+family the plant margin of step 3 is orders of magnitude above the available contraction: for the CDM
+I-PD, with a P from an SDP over the corner nodes the vertex contraction is rho = 0.99980 per tick (room
+2e-4), while the cell/intra-tick/Coriolis margin is 1.76 (q2 cells 2 deg, payload cells 0.05 kg), 0.43 (0.5
+deg, 0.01 kg), of which about 0.19 is Coriolis at 150 deg/s. The triangle-inequality margin multiplies a
+few-percent inertia error by the loop's per-tick feedback gain through v (O(1) in the P-norm: K4 = Kd / T),
+which the fast modes absorb but the bound cannot see. What would fix it: treat M^-1 (three entries) and
+the Coriolis factors r sin q2 q_i' as LPV vertex parameters of the ZOH (multilinear interpolation of exact
+ZOH vertices, remainder O(T^2)), or as norm-bounded uncertainty in an S-procedure LMI whose solution is
+verified by its eigenvalues; and a cutting-plane SDP over the worst vertices (the full SDP over all nodes
+is too slow for tuning, the central Lyapunov P far too poor: rho = 3.19).
+
 What is not claimed: the result holds for the task family only (start at rest at 0 deg; other starts or
 offsets ``q0_max_deg`` must be named in the family), for the nominal arm parameters (no mass/damping
 scaling), no measurement noise or quantisation, and RK4 is taken as the arm (the kernel's integrator error at
