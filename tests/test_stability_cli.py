@@ -50,3 +50,10 @@ def test_bad_preset_file_exits_2(capsys: pytest.CaptureFixture[str], tmp_path: P
     assert main(["stability", "--preset", str(bad)]) == 2
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "joints" in err
+
+
+def test_the_setpoint_certificate_is_printed_with_its_family(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["stability", "--json", "--scenarios", "1"]) == 0
+    sp = json.loads(capsys.readouterr().out)["setpoint"]
+    assert sp["certified"] is False and sp["margin"] < 0  # the thesis preset is unstable at 0 deg
+    assert "goals in [0, 90] deg" in sp["family"] and "|q'|" in sp["region"] and sp["text"].startswith("Set-point")

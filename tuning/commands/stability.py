@@ -4,7 +4,8 @@ Prints, for a preset (``thesis``, ``cdm-ipd`` or a preset JSON file): Table 5.1 
 group) as published, as the thesis computes it, as printed and by our derivation, with the fuzzy maps' true
 gains; the thesis verdict (alpha ||P|| with ||P|| = 0.0179, and the norm 0.4747 implies); the plant's true
 H-infinity norm (infinite) and where sigma_max = 0.0179; the circle-criterion certificate with its margin
-and hypotheses; Lyapunov's indirect method at the set points 0 and 90 deg; randomised simulations.
+and hypotheses; the set-point certificate over the thesis task family (experimental); Lyapunov's indirect
+method at the set points 0 and 90 deg; randomised simulations.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from scara_gym.stability import (
     THESIS_PRODUCT,
     THESIS_TABLE_51,
     certify,
+    certify_setpoint,
     empirical_check,
     gain_table,
     local_stability,
@@ -108,6 +110,12 @@ def analyse(laws: tuple[JointLaw, JointLaw], joints: tuple[int, ...], plant: str
              "sat_lower": cert.sat_lower, "method": cert.method, "plant": cert.plant, "region": cert.region,
              "sectors": [{"channel": s.channel, "lower": s.lower, "upper": s.upper, "center": s.center,
                           "radius": s.radius} for s in cert.sectors], "notes": list(cert.notes)}
+    setpoint = None
+    if len(joints) == 2:  # the set-point certificate covers the two-joint task family
+        spc = certify_setpoint(laws)
+        setpoint = {"certified": spc.certified, "margin": spc.margin, "rho_total": spc.rho_total,
+                    "decay_per_s": spc.decay_per_s, "family": spc.family.describe(), "region": spc.region.describe(),
+                    "notes": list(spc.notes), "text": spc.describe()}
     local = []
     for sp in (0.0, 90.0):
         ls = local_stability(laws, (sp, sp), plant, joints=jsel, payload=payload)  # type: ignore[arg-type]
@@ -120,7 +128,7 @@ def analyse(laws: tuple[JointLaw, JointLaw], joints: tuple[int, ...], plant: str
                  "episodes_bounded": int(emp.bounded_episode.sum()), "episodes_settled": int(emp.settled_episode.sum()),
                  "worst": emp.worst}
     return {"joints": [j + 1 for j in joints], "tables": tables, "thesis": thesis, "plant_norm": norms,
-            "sound": sound, "local": local, "empirical": empirical}
+            "sound": sound, "setpoint": setpoint, "local": local, "empirical": empirical}
 
 
 def _f(x: float, spec: str = ".4f") -> str:
@@ -165,6 +173,8 @@ def _print(res: dict[str, Any], preset: str) -> None:
     print("  hypotheses: " + ", ".join(f"{k} {_f(v, '.4g')}" for k, v in s["region"].items()))
     for n in s["notes"]:
         print(f"  note: {n}")
+    if res["setpoint"] is not None:
+        print("\n" + res["setpoint"]["text"])
     for loc in res["local"]:
         v = "stable" if loc["stable"] else ("UNSTABLE" if loc["unstable"] else "marginal")
         print(f"  local (indirect Lyapunov) at set point {loc['setpoint_deg']:g} deg: spectral radius "
