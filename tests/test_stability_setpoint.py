@@ -8,11 +8,12 @@ import math
 import numpy as np
 import pytest
 
+from scara_gym.controllers import pack_controllers
 from scara_gym.errors import ParameterError
-from scara_gym.kernel import Scenario, simulate
+from scara_gym.kernel import EpisodeBatch, Scenario, simulate
 from scara_gym.params import DEG, THESIS_ARM, THESIS_PAYLOAD_KG
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD
-from scara_gym.stability import discrete_plant, map_grid
+from scara_gym.stability import certify, certify_box, discrete_plant, map_grid
 from scara_gym.stability.setpoint import (
     IQ,
     N_STATE,
@@ -106,3 +107,39 @@ def test_discrete_plant_takes_the_payload_one_way_only() -> None:
     assert np.array_equal(same.A, a.A)
     with pytest.raises(ParameterError, match="payload given twice"):
         discrete_plant("linear", payload=0.5, arm=THESIS_ARM.with_payload(0.8))
+
+
+def _h_box(laws: tuple, f: float) -> tuple[tuple, tuple]:
+    lo = tuple(c.replace(H_I=c.H_I / f, H_PD=c.H_PD / f) for c in laws)
+    hi = tuple(c.replace(H_I=c.H_I * f, H_PD=c.H_PD * f) for c in laws)
+    return lo, hi
+
+
+def test_certify_box_covers_switching_among_the_h_box() -> None:
+    """A box of H_I, H_PD (the channels fixed): a point box is the law's own certificate, a certified box
+    certifies its corners, a wide one is refused, and switching among the corners stays bounded."""
+    s = next(x for x in _neighbourhood(300, seed=1) if certify(x).certified)
+    assert certify_box(s, s).margin == pytest.approx(certify(s).margin, rel=1e-9)
+    lo, hi = _h_box(s, 1.05)
+    box = certify_box(lo, hi)
+    assert box.certified
+    assert certify(lo).certified and certify(hi).certified
+    assert not certify_box(*_h_box(s, 3.0)).certified  # x/÷ 3 is too wide
+    assert not certify_box(*_h_box(THESIS_FUZZY, 1.001)).certified  # the preset itself is unstable at 0 deg
+    # switching every 50 ms between the corners on the linear plant, holding at 0 from a 5 deg offset: bounded
+    eb = EpisodeBatch(1, 8000)
+    eb.load(0, Scenario(plant="linear", horizon=8.0, reference=Move(0.0, 0.0, 1.0), q0_deg=(5.0, -5.0)))
+    corners = [pack_controllers(lo)[None], pack_controllers(hi)[None]]
+    for k in range(160):
+        eb.advance(corners[k % 2], 50)
+    assert not eb.diverged()[0] and abs(eb.state[0, 0]) / DEG < 5.0
+
+
+def test_certify_box_refuses_boxes_it_cannot_handle() -> None:
+    with pytest.raises(ParameterError, match="H_I and H_PD only"):
+        certify_box(THESIS_FUZZY, tuple(c.replace(L_y=c.L_y * 2) for c in THESIS_FUZZY))
+    with pytest.raises(ParameterError, match=r"lo\.H_I <= hi\.H_I"):
+        certify_box(*reversed(_h_box(THESIS_FUZZY, 1.1)))
+    with pytest.raises(ParameterError, match="linear I-PD"):
+        certify_box(THESIS_IPD, (THESIS_IPD[0], THESIS_IPD[0]))
+    assert certify_box(THESIS_IPD, THESIS_IPD, sat_lower=0.5).certified

@@ -66,6 +66,7 @@ unstable (spectral radius 1.00065, a 2 Hz oscillation growing at 0.65 /s with bo
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
@@ -534,6 +535,12 @@ def certify(laws: tuple[JointLaw, JointLaw], plant: PlantKind | DiscretePlant = 
     check_positive("v_sat", v_sat)
     check_nonnegative("min_margin", min_margin)
     prep = _prepare(laws, plant, joints, payload, q2_deg, arm, T, region, center, v_sat)
+    return _certify_prepared(prep, laws, n_grid, sat_lower, verify, min_margin, v_sat, search_steps)
+
+
+def _certify_prepared(prep: _Prepared, laws: tuple[JointLaw, JointLaw], n_grid: int, sat_lower: float | None,
+                      verify: bool, min_margin: float, v_sat: float, search_steps: int) -> Certificate:
+    """The saturation-sector search of :func:`certify` on prepared channels and sectors."""
     theta = _grid(n_grid)
     windup = any(getattr(laws[j], "anti_windup", False) for j in prep.plant.joints)
     if sat_lower is not None:
@@ -559,6 +566,53 @@ def certify(laws: tuple[JointLaw, JointLaw], plant: PlantKind | DiscretePlant = 
         else:
             lo = mid
     return best
+
+
+def _box_pair(lo: JointLaw, hi: JointLaw, j: int) -> None:
+    """Check that lo and hi bound a box of H_I, H_PD only (the circle criterion's channels fix the rest)."""
+    if isinstance(lo, IPDGains) or isinstance(hi, IPDGains):
+        if lo != hi:
+            raise ParameterError(f"joint {j + 1}: a box of linear I-PD gains is not supported (lo must equal hi)")
+        return
+    if not (isinstance(lo, FuzzyIPDConstants) and isinstance(hi, FuzzyIPDConstants)):
+        raise ParameterError(f"joint {j + 1}: lo and hi must both be FuzzyIPDConstants or equal IPDGains")
+    if dataclasses.replace(hi, H_I=lo.H_I, H_PD=lo.H_PD) != lo:
+        raise ParameterError(
+            f"joint {j + 1}: lo and hi may differ in H_I and H_PD only (K1..K4 and the L's fix the channels "
+            "sigma = K e / L of the circle criterion; a box in them has no common channel)")
+    if lo.H_I > hi.H_I or lo.H_PD > hi.H_PD:
+        raise ParameterError(f"joint {j + 1}: need lo.H_I <= hi.H_I and lo.H_PD <= hi.H_PD")
+
+
+def certify_box(lo: tuple[JointLaw, JointLaw], hi: tuple[JointLaw, JointLaw],
+                plant: PlantKind | DiscretePlant = "linear", *, joints: str = "both", payload: float | None = None,
+                q2_deg: float = 0.0, arm: ArmParams = THESIS_ARM, T: float = SAMPLE_TIME, v_sat: float = V_SAT,
+                region: Region | None = DEFAULT_REGION, sat_lower: float | None = None, center: Center = "sector",
+                min_margin: float = 1e-3, n_grid: int = 400, verify: bool = True,
+                search_steps: int = 8) -> Certificate:
+    """Circle-criterion certificate of every law with H_I, H_PD between ``lo``'s and ``hi``'s, switching
+    arbitrarily in time (certified switching, issue 11 part 5).
+
+    Sound because the circle criterion already allows a time-varying gain phi(n) in each sector: F = phi *
+    sigma with sigma = K1 e / L_e + s K2 De / L_De (resp. the PD channel) independent of H, and phi's sector
+    scales with H, so the union over the box is [lower(H_lo), upper(H_hi)]; the integral state u_I carries
+    over a switch without a jump. The other constants must be equal in lo and hi (they define the
+    channels). Arguments as :func:`certify`.
+    """
+    check_positive("v_sat", v_sat)
+    check_nonnegative("min_margin", min_margin)
+    if len(lo) != 2 or len(hi) != 2:
+        raise ParameterError("lo and hi must be pairs (joint 1, joint 2)")
+    for j in (0, 1):
+        _box_pair(lo[j], hi[j], j)
+    p_lo = _prepare(lo, plant, joints, payload, q2_deg, arm, T, region, center, v_sat)
+    p_hi = _prepare(hi, plant, joints, payload, q2_deg, arm, T, region, center, v_sat)
+    secs = []
+    for a, b in zip(p_lo.map_sectors, p_hi.map_sectors, strict=True):
+        lin = 0.5 * (a.center + b.center) if center == "linear" else 0.0
+        secs.append(_centre(a.channel, min(a.lower, b.lower), max(a.upper, b.upper), lin, center, a.unit))
+    prep = _Prepared(p_lo.plant, p_lo.coefs, secs, p_lo.laws, center, p_lo.info)
+    return _certify_prepared(prep, lo, n_grid, sat_lower, verify, min_margin, v_sat, search_steps)
 
 
 # ------------------------------------------------------------------------------ local (indirect) test
@@ -645,6 +699,7 @@ __all__ = [
     "Region",
     "Sector",
     "certify",
+    "certify_box",
     "discrete_plant",
     "local_stability",
     "loop_system",
