@@ -157,7 +157,10 @@ def test_constraint_values_sign_convention() -> None:
     assert constraint_values(THESIS_FUZZY, "sound")[0] > 0  # not certified: infeasible
     assert constraint_values(THESIS_FUZZY, "none") == ()
     unstable = tuple(c.replace(H_PD=c.H_PD / 50) for c in THESIS_FUZZY)
-    assert constraint_values(unstable, "sound") == (CONSTRAINT_CAP,)
+    worse = tuple(c.replace(H_PD=c.H_PD / 500) for c in THESIS_FUZZY)
+    rho = certify(unstable, sat_lower=1.0).spectral_radius
+    assert rho > 1.0 and constraint_values(unstable, "sound") == pytest.approx((1.0 + 1e3 * (rho - 1.0),))
+    assert 1.0 < constraint_values(unstable, "sound")[0] < constraint_values(worse, "sound")[0] < CONSTRAINT_CAP
     with pytest.raises(ParameterError, match="mode"):
         constraint_values(THESIS_FUZZY, "strict")  # type: ignore[arg-type]
     constraint_values(THESIS_FUZZY, "sound")

@@ -7,7 +7,8 @@ Optuna's ``constraints_func`` convention: a tuple of floats, a trial is feasible
   constrains the integral constants; kept because users asked for it.
 * ``mode="sound"``: (min_margin - margin,) of :func:`scara_gym.stability.certificate.certify` at a fixed
   saturation sector (default eps = 1: the certificate assumes the actuator does not saturate): <= 0 exactly
-  when certified. An unstable nominal loop gives ``CONSTRAINT_CAP``. About 10 ms per call (the plant's
+  when certified. An unstable nominal loop gives 1 + 1e3 (rho - 1) (rho: its spectral radius), graded so a
+  sampler can follow it; ``CONSTRAINT_CAP`` only where not even rho is finite. About 10 ms per call (the plant's
   discretisation and the frequency grid are cached).
 * ``mode="none"``: () - no constraint.
 """
@@ -26,7 +27,10 @@ ConstraintMode = Literal["thesis", "sound", "none"]
 CONSTRAINT_MODES: tuple[str, ...] = ("thesis", "sound", "none")
 """Accepted values of ``mode``."""
 CONSTRAINT_CAP = 1e6
-"""Value reported for a violated constraint without a finite measure (unstable nominal loop)."""
+"""Value reported for a violated constraint without any finite measure (a non-finite spectral radius)."""
+UNSTABLE_SLOPE = 1e3
+"""Slope of the 'sound' value in the nominal loop's spectral radius when that loop is unstable: 1 + 1e3 (rho - 1)
+(per-tick radius; 1e-3 above 1 is a growth of about 1 /s)."""
 
 
 def constraint_values(laws: tuple[JointLaw, JointLaw], mode: ConstraintMode = "thesis", *,
@@ -43,7 +47,10 @@ def constraint_values(laws: tuple[JointLaw, JointLaw], mode: ConstraintMode = "t
     c = certify(laws, plant, payload=payload, region=region, sat_lower=sat_lower, min_margin=min_margin,
                 n_grid=n_grid)
     value = min_margin - c.margin
+    if not math.isfinite(value):
+        # unstable nominal loop: graded by how unstable it is (spectral radius rho >= 1), never a flat cap
+        value = 1.0 + UNSTABLE_SLOPE * (c.spectral_radius - 1.0)
     return (value if math.isfinite(value) and value < CONSTRAINT_CAP else CONSTRAINT_CAP,)
 
 
-__all__ = ["CONSTRAINT_CAP", "CONSTRAINT_MODES", "ConstraintMode", "constraint_values"]
+__all__ = ["CONSTRAINT_CAP", "CONSTRAINT_MODES", "UNSTABLE_SLOPE", "ConstraintMode", "constraint_values"]
