@@ -57,6 +57,13 @@ ZOH vertices, remainder O(T^2)), or as norm-bounded uncertainty in an S-procedur
 verified by its eigenvalues; and a cutting-plane SDP over the worst vertices (the full SDP over all nodes
 is too slow for tuning, the central Lyapunov P far too poor: rho = 3.19).
 
+Ceilings measured on the thesis neighbourhood (300 sets, seed 1): 23 are locally stable at 0 and at 90 deg,
+12 at every set point of a 10 deg grid of [0, 90]^2 with 0 and 1 kg, and only 10 have every vertex of the
+per-component gradient-box LDI Schur stable even for a tiny region (|e| <= 0.5 deg, no saturation; 5 with
+|e| <= 2 deg and eps = 0.5): boxes lose the correlation of dF/da and dF/db along the set-point band, so half
+of the 23 is out of reach of this LDI whatever P is; polytopic gradient sets (the band is a curve) or a
+set-point-dependent Lyapunov function would be needed.
+
 What is not claimed: the result holds for the task family only (start at rest at 0 deg; other starts or
 offsets ``q0_max_deg`` must be named in the family), for the nominal arm parameters (no mass/damping
 scaling), no measurement noise or quantisation, and RK4 is taken as the arm (the kernel's integrator error at
