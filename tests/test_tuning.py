@@ -62,8 +62,14 @@ def test_space_groups_bounds_ipd_and_json_round_trip(tmp_path: Path) -> None:
     ipd = load_space(f)
     assert ipd.names == ("j1_Ki", "j1_Kd", "j2_Ki", "j2_Kd")
     assert ipd.to_params(ipd.centre_raw()) == THESIS_IPD
-    for bad in ({"params": ["nope"]}, {"ratio": 1.0}, {"bounds": {"j1_L_e": [5, 1]}}, {"bounds": {"j9_x": [1, 2]}},
-                {"joints": [3]}, {"colour": "red"}):
+    for bad in (
+        {"params": ["nope"]},
+        {"ratio": 1.0},
+        {"bounds": {"j1_L_e": [5, 1]}},
+        {"bounds": {"j9_x": [1, 2]}},
+        {"joints": [3]},
+        {"colour": "red"},
+    ):
         with pytest.raises(ParameterError):
             SearchSpace.from_dict(bad)
 
@@ -80,8 +86,13 @@ def test_space_samples_inside_its_ranges() -> None:
 # ---------------------------------------------------------------- objectives
 
 
-def _reference_value(laws: tuple, cost_index: int, tv_weight: float, names: tuple[str, ...] = tuple(THESIS_SCENARIOS),
-                     weights: np.ndarray | None = None) -> tuple[float, float]:
+def _reference_value(
+    laws: tuple,
+    cost_index: int,
+    tv_weight: float,
+    names: tuple[str, ...] = tuple(THESIS_SCENARIOS),
+    weights: np.ndarray | None = None,
+) -> tuple[float, float]:
     """Tracking and smoothness recomputed from kernel.evaluate, independently of tuning.objectives."""
     scs = scenario_set(names)
     both = evaluate([laws, THESIS_IPD], scs).metrics  # (2, S, 2, 7)
@@ -142,9 +153,22 @@ def test_unstable_and_diverged_trials_get_finite_penalties() -> None:
     obj = Objective(sp, cfg, set_constraints=False)  # a sampler that ignores constraints: penalties
     loud = (THESIS_FUZZY[0].replace(H_PD=2000.0), THESIS_FUZZY[1])  # violates the thesis condition on joint 1
     assert stability_constraints(loud, "thesis")[0] > 0
-    diverging = sp.to_params({"j1_L_e": 26.3, "j1_L_De": 17.3, "j1_L_y": 9.06, "j1_L_Dy": 10.25, "j1_H_I": 867.6,
-                              "j1_H_PD": 669.1, "j2_L_e": 26.1, "j2_L_De": 143.9, "j2_L_y": 116.1, "j2_L_Dy": 685.9,
-                              "j2_H_I": 877.9, "j2_H_PD": 11.14})
+    diverging = sp.to_params(
+        {
+            "j1_L_e": 26.3,
+            "j1_L_De": 17.3,
+            "j1_L_y": 9.06,
+            "j1_L_Dy": 10.25,
+            "j1_H_I": 867.6,
+            "j1_H_PD": 669.1,
+            "j2_L_e": 26.1,
+            "j2_L_De": 143.9,
+            "j2_L_y": 116.1,
+            "j2_L_Dy": 685.9,
+            "j2_H_I": 877.9,
+            "j2_H_PD": 11.14,
+        }
+    )
     sc = obj.score([THESIS_FUZZY, loud, diverging])
     free = Objective(sp, ObjectiveConfig(constraint="none", envelope=False)).score([loud])
     B = obj.bounds[0]
@@ -163,8 +187,9 @@ def test_unstable_and_diverged_trials_get_finite_penalties() -> None:
     assert real.trial_constraints(1)["diverged"] == 0.0 and real.trial_constraints(2)["diverged"] > 0.0
     trial = optuna.trial.FixedTrial(sp.centre_raw())
     Objective(sp, cfg)(trial)
-    assert trial.user_attrs["scores"]["constraint"] == pytest.approx(list(stability_constraints(THESIS_FUZZY,
-                                                                                               "thesis")))
+    assert trial.user_attrs["scores"]["constraint"] == pytest.approx(
+        list(stability_constraints(THESIS_FUZZY, "thesis"))
+    )
 
 
 def test_problem_round_trip() -> None:
@@ -215,8 +240,14 @@ def test_journal_storage_runs_a_study(tmp_path: Path) -> None:
 def test_seeded_studies_reproduce(tmp_path: Path, sampler: str) -> None:
     runs = []
     for k, seed in enumerate((7, 7, 8)):
-        spec = WorkerSpec(storage=f"sqlite:///{tmp_path}/s{k}.db", study_name="s", sampler=sampler, seed=seed,
-                          n_trials=12, heartbeat_interval=None)
+        spec = WorkerSpec(
+            storage=f"sqlite:///{tmp_path}/s{k}.db",
+            study_name="s",
+            sampler=sampler,
+            seed=seed,
+            n_trials=12,
+            heartbeat_interval=None,
+        )
         study, problem, _ = setup_study(spec, Problem(SearchSpace(), ObjectiveConfig()))
         run_worker(spec, study, problem)
         runs.append([(t.params, t.values, t.user_attrs["status"]) for t in study.trials])
@@ -265,21 +296,24 @@ def _states(db: Path) -> list[str]:
         return [r[0] for r in con.execute("SELECT state FROM trials ORDER BY number")]
 
 
-@pytest.mark.parametrize("argv,needle", [
-    (["--sampler", "bayes"], "invalid choice"),
-    (["--n-trials", "-5"], "--n-trials"),
-    (["--n-trials", "0"], "--n-trials"),
-    (["--storage", "sqlite:///nowhere/x.db"], "does not exist"),
-    (["--storage", "postgresql://nobody@127.0.0.1:9/none"], "cannot connect"),
-    (["--storage", "::bad::"], "not a valid URL"),
-    (["--scenarios", "both-0kg,moon-0kg"], "unknown scenario"),
-    (["--objective", "pareto", "--sampler", "cmaes"], "single-objective"),
-    (["--ratio", "0.5"], "ratio"),
-    (["--params", "L_e,Q"], "unknown fuzzy parameter"),
-])
-def test_cli_usage_errors_exit_2_with_one_line_and_no_file(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                           capsys: pytest.CaptureFixture, argv: list[str],
-                                                           needle: str) -> None:
+@pytest.mark.parametrize(
+    "argv,needle",
+    [
+        (["--sampler", "bayes"], "invalid choice"),
+        (["--n-trials", "-5"], "--n-trials"),
+        (["--n-trials", "0"], "--n-trials"),
+        (["--storage", "sqlite:///nowhere/x.db"], "does not exist"),
+        (["--storage", "postgresql://nobody@127.0.0.1:9/none"], "cannot connect"),
+        (["--storage", "::bad::"], "not a valid URL"),
+        (["--scenarios", "both-0kg,moon-0kg"], "unknown scenario"),
+        (["--objective", "pareto", "--sampler", "cmaes"], "single-objective"),
+        (["--ratio", "0.5"], "ratio"),
+        (["--params", "L_e,Q"], "unknown fuzzy parameter"),
+    ],
+)
+def test_cli_usage_errors_exit_2_with_one_line_and_no_file(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture, argv: list[str], needle: str
+) -> None:
     monkeypatch.chdir(tmp_path)
     assert main(["tune", "--n-trials", "3", *argv]) == 2
     err = capsys.readouterr().err
@@ -289,18 +323,29 @@ def test_cli_usage_errors_exit_2_with_one_line_and_no_file(tmp_path: Path, monke
 
 
 def test_cli_usage_error_in_a_real_process(tmp_path: Path) -> None:
-    proc = subprocess.run([*SCARA, "tune", "--storage", "postgresql://nobody@127.0.0.1:9/none", "--n-trials", "-1"],
-                          cwd=tmp_path, capture_output=True, text=True, env=ENV, timeout=120)
+    proc = subprocess.run(
+        [*SCARA, "tune", "--storage", "postgresql://nobody@127.0.0.1:9/none", "--n-trials", "-1"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=120,
+    )
     assert proc.returncode == 2 and proc.stdout == ""
     assert len(proc.stderr.strip().splitlines()) == 1 and "--n-trials" in proc.stderr
-    proc = subprocess.run([*SCARA, "tune", "--storage", "postgresql://nobody@127.0.0.1:9/none"],
-                          cwd=tmp_path, capture_output=True, text=True, env=ENV, timeout=120)
+    proc = subprocess.run(
+        [*SCARA, "tune", "--storage", "postgresql://nobody@127.0.0.1:9/none"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=120,
+    )
     assert proc.returncode == 2 and "cannot connect" in proc.stderr and "Traceback" not in proc.stderr
     assert len(proc.stderr.strip().splitlines()) == 1 and list(tmp_path.iterdir()) == []
 
 
-def test_cli_tune_resumes_by_name_and_refuses_a_changed_problem(tmp_path: Path, capsys: pytest.CaptureFixture
-                                                                ) -> None:
+def test_cli_tune_resumes_by_name_and_refuses_a_changed_problem(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     db = tmp_path / "t.db"
     base = ["tune", "--storage", f"sqlite:///{db}", "--no-progress", "--no-empirical", "--n-trials"]
     assert main([*base, "6", "--scenarios", "both-0kg,both-0.8kg", "--seed", "1"]) == 0
@@ -323,9 +368,25 @@ def test_cli_tune_resumes_by_name_and_refuses_a_changed_problem(tmp_path: Path, 
 
 def test_cli_sigint_ends_the_running_trial_as_fail(tmp_path: Path) -> None:
     db = tmp_path / "i.db"
-    proc = subprocess.Popen([*SCARA, "tune", "--storage", f"sqlite:///{db}",
-                             "--n-trials", "100000", "--no-table", "--no-progress", "--sampler", "random"],
-                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+    proc = subprocess.Popen(
+        [
+            *SCARA,
+            "tune",
+            "--storage",
+            f"sqlite:///{db}",
+            "--n-trials",
+            "100000",
+            "--no-table",
+            "--no-progress",
+            "--sampler",
+            "random",
+        ],
+        cwd=tmp_path,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=ENV,
+    )
     deadline = time.monotonic() + 90
     while time.monotonic() < deadline:
         time.sleep(0.3)

@@ -93,19 +93,29 @@ def pg() -> Iterator[PgServer]:
             name, pw = "nobody", pwd.getpwnam("nobody")
         os.chown(base, pw.pw_uid, pw.pw_gid)
         runuser = shutil.which("runuser")
-        as_user = [runuser, "-u", name, "--"] if runuser else \
-            ["setpriv", f"--reuid={pw.pw_uid}", f"--regid={pw.pw_gid}", "--clear-groups"]
+        as_user = (
+            [runuser, "-u", name, "--"]
+            if runuser
+            else ["setpriv", f"--reuid={pw.pw_uid}", f"--regid={pw.pw_gid}", "--clear-groups"]
+        )
     data, port = base / "data", _free_port()
-    subprocess.run([*as_user, initdb, "-D", str(data), "-U", "postgres", "--auth=trust", "-E", "UTF8", "--no-sync"],
-                   check=True, capture_output=True, timeout=120)
+    subprocess.run(
+        [*as_user, initdb, "-D", str(data), "-U", "postgres", "--auth=trust", "-E", "UTF8", "--no-sync"],
+        check=True,
+        capture_output=True,
+        timeout=120,
+    )
     opts = f"-p {port} -k {base} -c listen_addresses=127.0.0.1 -c fsync=off -c max_connections=300"
-    subprocess.run([*as_user, pg_ctl, "-D", str(data), "-l", str(base / "log"), "-w", "-t", "60", "-o", opts,
-                    "start"], check=True, capture_output=True, timeout=120)
+    subprocess.run(
+        [*as_user, pg_ctl, "-D", str(data), "-l", str(base / "log"), "-w", "-t", "60", "-o", opts, "start"],
+        check=True,
+        capture_output=True,
+        timeout=120,
+    )
     try:
         yield PgServer(port)
     finally:
-        subprocess.run([*as_user, pg_ctl, "-D", str(data), "-m", "immediate", "stop"], capture_output=True,
-                       timeout=60)
+        subprocess.run([*as_user, pg_ctl, "-D", str(data), "-m", "immediate", "stop"], capture_output=True, timeout=60)
         shutil.rmtree(base, ignore_errors=True)
 
 
@@ -119,9 +129,16 @@ def _study(url: str, name: str) -> optuna.Study:
 def _start_workers_at_once(url: str, name: str, n_workers: int, n_trials: int, sync: Path) -> list[dict]:
     """Start the worker script n times, release them together once all have imported; their JSON results."""
     sync.mkdir()
-    procs = [subprocess.Popen([sys.executable, str(WORKER), url, name, str(n_trials), str(k), str(sync)],
-                              stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-             for k in range(n_workers)]
+    procs = [
+        subprocess.Popen(
+            [sys.executable, str(WORKER), url, name, str(n_trials), str(k), str(sync)],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=ENV,
+        )
+        for k in range(n_workers)
+    ]
     deadline = time.monotonic() + 150
     while len(list(sync.glob("ready-*"))) < n_workers:
         assert time.monotonic() < deadline, "workers did not start"
@@ -156,10 +173,31 @@ def _sqlite_states(db: Path) -> list[tuple[int, str]]:
 
 def test_two_cli_processes_share_one_sqlite_study(tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path}/two.db"
-    procs = [subprocess.Popen([*SCARA, "tune", "--storage", url, "--study-name", "two", "--n-trials", "50",
-                               "--seed", str(seed), "--no-table", "--no-progress", "--no-empirical"],
-                              cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
-             for seed in (0, 1)]
+    procs = [
+        subprocess.Popen(
+            [
+                *SCARA,
+                "tune",
+                "--storage",
+                url,
+                "--study-name",
+                "two",
+                "--n-trials",
+                "50",
+                "--seed",
+                str(seed),
+                "--no-table",
+                "--no-progress",
+                "--no-empirical",
+            ],
+            cwd=tmp_path,
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=ENV,
+        )
+        for seed in (0, 1)
+    ]
     for p in procs:
         _, err = p.communicate(timeout=300)
         assert p.returncode == 0, err
@@ -178,12 +216,30 @@ def test_sixteen_workers_create_one_new_sqlite_study_at_once(tmp_path: Path) -> 
 
 def test_sigkilled_worker_trial_is_failed_and_retried_with_its_parameters(tmp_path: Path) -> None:
     db = tmp_path / "kill.db"
-    common = ["tune", "--storage", f"sqlite:///{db}", "--study-name", "k", "--heartbeat", "1", "--grace", "2",
-              "--no-table", "--no-progress", "--no-empirical"]
+    common = [
+        "tune",
+        "--storage",
+        f"sqlite:///{db}",
+        "--study-name",
+        "k",
+        "--heartbeat",
+        "1",
+        "--grace",
+        "2",
+        "--no-table",
+        "--no-progress",
+        "--no-empirical",
+    ]
     killed: tuple[int, str] | None = None
     for attempt in range(5):  # the kill may land between two trials: then try again
-        proc = subprocess.Popen([*SCARA, *common, "--n-trials", "100000", "--seed", str(attempt)], cwd=tmp_path,
-                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True, env=ENV)
+        proc = subprocess.Popen(
+            [*SCARA, *common, "--n-trials", "100000", "--seed", str(attempt)],
+            cwd=tmp_path,
+            stdout=subprocess.DEVNULL,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=ENV,
+        )
         deadline = time.monotonic() + 120
         target = 5 * (attempt + 1)
         while time.monotonic() < deadline:
@@ -207,8 +263,14 @@ def test_sigkilled_worker_trial_is_failed_and_retried_with_its_parameters(tmp_pa
     n_complete = sum(t.state.name == "COMPLETE" for t in study.trials)
     time.sleep(3.5)  # past the grace period
     target = n_complete + 5
-    done = subprocess.run([*SCARA, *common, "--max-trials", str(target), "--seed", "99"], cwd=tmp_path,
-                          capture_output=True, text=True, env=ENV, timeout=300)
+    done = subprocess.run(
+        [*SCARA, *common, "--max-trials", str(target), "--seed", "99"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        env=ENV,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr
     study = _study(f"sqlite:///{db}", "k")
     states = [t.state.name for t in study.trials]

@@ -52,8 +52,9 @@ def test_the_mode_list_is_the_stability_modules() -> None:
     assert tuple(tuning_constraints.CONSTRAINT_LABELS) == STABILITY_MODES  # every mode named in the tables
     assert "published test" in tuning_constraints.CONSTRAINT_LABELS["thesis"]
     assert not hasattr(tuning_constraints, "importlib") and not hasattr(tuning_constraints, "_stability")
-    assert tuning_constraints.constraint_values(THESIS_IPD, "sound") == stability_constraint_values(THESIS_IPD,
-                                                                                                   mode="sound")
+    assert tuning_constraints.constraint_values(THESIS_IPD, "sound") == stability_constraint_values(
+        THESIS_IPD, mode="sound"
+    )
     assert tuning_constraints.constraint_values(THESIS_IPD, "none") == ()
 
 
@@ -138,11 +139,30 @@ def test_sampler_seed_of_a_resumed_study() -> None:
 
 
 @pytest.mark.parametrize("sampler", ["tpe", "random"])
-def test_a_resumed_study_never_resamples_its_trials(tmp_path: Path, sampler: str,
-                                                    capsys: pytest.CaptureFixture) -> None:
+def test_a_resumed_study_never_resamples_its_trials(
+    tmp_path: Path, sampler: str, capsys: pytest.CaptureFixture
+) -> None:
     url = f"sqlite:///{tmp_path}/resume.db"
-    args = ["tune", "--storage", url, "--study-name", "r", "--sampler", sampler, "--seed", "0", "--n-trials", "14",
-            "--constraint", "none", "--no-envelope", "--scenarios", "both-0kg", "--no-progress", "--no-table"]
+    args = [
+        "tune",
+        "--storage",
+        url,
+        "--study-name",
+        "r",
+        "--sampler",
+        sampler,
+        "--seed",
+        "0",
+        "--n-trials",
+        "14",
+        "--constraint",
+        "none",
+        "--no-envelope",
+        "--scenarios",
+        "both-0kg",
+        "--no-progress",
+        "--no-table",
+    ]
     assert main(args) == 0
     assert main(args) == 0  # the same command again: resumes the study
     capsys.readouterr()

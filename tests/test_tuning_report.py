@@ -42,13 +42,16 @@ def test_n_jobs_workers_fill_the_study(studies: str) -> None:
 
 def test_report_files_table_json_and_preset(studies: str, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     out = tmp_path / "rep"
-    assert main(["report", "--storage", studies, "--study-name", "scara-fuzzy", "--versus", "scara-ipd",
-                 "--out", str(out)]) == 0
+    assert (
+        main(
+            ["report", "--storage", studies, "--study-name", "scara-fuzzy", "--versus", "scara-ipd", "--out", str(out)]
+        )
+        == 0
+    )
     table = capsys.readouterr().out
     for label in ("CDM I-PD", "thesis fuzzy", "tuned fuzzy #", "tuned ipd (scara-ipd)", "empirical", "both-0.8kg"):
         assert label in table
-    for name in ("history.png", "importances.png", "pareto.png", "responses_both-0kg.png",
-                 "responses_both-0.8kg.png"):
+    for name in ("history.png", "importances.png", "pareto.png", "responses_both-0kg.png", "responses_both-0.8kg.png"):
         assert (out / name).read_bytes()[:8] == PNG, name
     rep = json.loads((out / "report.json").read_text())
     assert (out / "table.txt").read_text().strip() == table.strip()
@@ -69,8 +72,7 @@ def test_report_files_table_json_and_preset(studies: str, tmp_path: Path, capsys
     laws = resolve_preset(str(out / "best_preset.json"))
     assert laws == problem.space.to_params(best.params)
     res = simulate(laws, problem.build().scenarios[0])
-    row = next(r for r in rows if r["controller"] == tuned["label"] and r["scenario"] == "both-0kg"
-               and r["joint"] == 2)
+    row = next(r for r in rows if r["controller"] == tuned["label"] and r["scenario"] == "both-0kg" and r["joint"] == 2)
     assert row["tv_v"] == pytest.approx(res.metrics["joint2"]["tv_v"], rel=1e-12)
     # the best is the best feasible trial; the thesis preset (trial 0) is infeasible under the default constraints
     feasible = [t for t in study.trials if all(v <= 0 for v in t.constraints.values())]
@@ -81,8 +83,12 @@ def test_report_files_table_json_and_preset(studies: str, tmp_path: Path, capsys
 
 def test_pareto_study_report(studies: str, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     out = tmp_path / "par"
-    assert main(["report", "--storage", studies, "--study-name", "scara-fuzzy-pareto", "--out", str(out),
-                 "--no-empirical"]) == 0
+    assert (
+        main(
+            ["report", "--storage", studies, "--study-name", "scara-fuzzy-pareto", "--out", str(out), "--no-empirical"]
+        )
+        == 0
+    )
     capsys.readouterr()
     rep = json.loads((out / "report.json").read_text())
     study = _load(studies, "scara-fuzzy-pareto")
@@ -97,12 +103,14 @@ def test_compare_and_table_of_the_baselines_alone() -> None:
     from scara_gym.tuning.objectives import ObjectiveConfig, Problem
     from scara_gym.tuning.space import SearchSpace
 
-    cmp = compare(Problem(SearchSpace(), ObjectiveConfig(scenarios=("joint1-0kg",))), baseline_entries(),
-                  empirical=False)
+    cmp = compare(
+        Problem(SearchSpace(), ObjectiveConfig(scenarios=("joint1-0kg",))), baseline_entries(), empirical=False
+    )
     assert [c["label"] for c in cmp.controllers] == ["CDM I-PD", "thesis fuzzy"]
     assert [c["preset"]["kind"] for c in cmp.controllers] == ["ipd", "fuzzy"]
     text = format_table(cmp)
     assert "joint1-0kg" in text and "63.72" in text and "10.89" in text
     assert cmp.results[("thesis fuzzy", "joint1-0kg")].metrics["joint1"]["iae_deg_s"] == pytest.approx(
-        simulate(THESIS_FUZZY, cmp.results[("CDM I-PD", "joint1-0kg")].scenario).metrics["joint1"]["iae_deg_s"])
+        simulate(THESIS_FUZZY, cmp.results[("CDM I-PD", "joint1-0kg")].scenario).metrics["joint1"]["iae_deg_s"]
+    )
     assert cmp.entries[0].laws == THESIS_IPD

@@ -20,15 +20,17 @@ from scara_gym.tuning.objectives import ObjectiveConfig, Problem  # noqa: E402
 from scara_gym.tuning.space import SearchSpace  # noqa: E402
 from scara_gym.tuning.workers import WorkerSpec, run_worker, setup_study  # noqa: E402
 
-PROBLEM = Problem(SearchSpace(), ObjectiveConfig(scenarios=("both-0kg", "both-0.8kg"), constraint="none",
-                                                 envelope=False))
+PROBLEM = Problem(
+    SearchSpace(), ObjectiveConfig(scenarios=("both-0kg", "both-0.8kg"), constraint="none", envelope=False)
+)
 
 
 def main(argv: list[str]) -> int:
     storage, name, n_trials, seed, sync = argv[0], argv[1], int(argv[2]), int(argv[3]), Path(argv[4])
     optuna.logging.set_verbosity(optuna.logging.ERROR)
-    spec = WorkerSpec(storage=storage, study_name=name, seed=seed, n_trials=n_trials, heartbeat_interval=5,
-                      grace_period=10)
+    spec = WorkerSpec(
+        storage=storage, study_name=name, seed=seed, n_trials=n_trials, heartbeat_interval=5, grace_period=10
+    )
     (sync / f"ready-{seed}").touch()
     while not (sync / "go").exists():
         time.sleep(0.001)

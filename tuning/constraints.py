@@ -30,8 +30,11 @@ from scara_gym.stability import empirical_check as _stability_empirical_check
 from scara_gym.stability.empirical import random_scenarios
 from scara_gym.trajectory import THESIS_MOVE, Move
 
-CONSTRAINT_LABELS = {"thesis": "thesis (the published test, not a proof)", "sound": "sound (the certificate)",
-                     "none": "none"}
+CONSTRAINT_LABELS = {
+    "thesis": "thesis (the published test, not a proof)",
+    "sound": "sound (the certificate)",
+    "none": "none",
+}
 """How tables name each constraint mode."""
 
 
@@ -68,8 +71,9 @@ _MAXE = KERNEL_METRICS.index("max_abs_e_deg")
 _FINAL = KERNEL_METRICS.index("final_e_deg")
 
 
-def envelope_scenarios(n_random: int = ENVELOPE_N_RANDOM, seed: int = ENVELOPE_SEED,
-                       horizon: float = ENVELOPE_HORIZON_S) -> tuple[Scenario, ...]:
+def envelope_scenarios(
+    n_random: int = ENVELOPE_N_RANDOM, seed: int = ENVELOPE_SEED, horizon: float = ENVELOPE_HORIZON_S
+) -> tuple[Scenario, ...]:
     """The envelope constraint's tasks: ``n_random`` of the empirical check's families (the two thesis tasks
     first) and one hold at 0 deg from each of :data:`ENVELOPE_HOLD_OFFSETS_DEG` (the last with a pulse of a
     third of joint 1's stall torque after 2 s)."""
@@ -79,8 +83,15 @@ def envelope_scenarios(n_random: int = ENVELOPE_N_RANDOM, seed: int = ENVELOPE_S
     for k, q in enumerate(ENVELOPE_HOLD_OFFSETS_DEG):
         last = k == len(ENVELOPE_HOLD_OFFSETS_DEG) - 1
         dist = (Disturbance(1, 2.0, 2.1, stall1 / 3.0),) if last else ()
-        scs.append(Scenario(horizon=horizon, q0_deg=(q, q), reference=(hold, hold), disturbances=dist,
-                            name=f"hold at 0 deg from {q:+g} deg" + (", load pulse on joint 1" if last else "")))
+        scs.append(
+            Scenario(
+                horizon=horizon,
+                q0_deg=(q, q),
+                reference=(hold, hold),
+                disturbances=dist,
+                name=f"hold at 0 deg from {q:+g} deg" + (", load pulse on joint 1" if last else ""),
+            )
+        )
     return tuple(scs)
 
 
@@ -94,8 +105,14 @@ class EnvelopeCheck:
     failures, the better), else max g (<= 0, the margin of the worst task). Dimensionless, finite.
     """
 
-    def __init__(self, scenarios: tuple[Scenario, ...] | None = None, *, tail_s: float = ENVELOPE_TAIL_S,
-                 settle_deg: float = ENVELOPE_SETTLE_DEG, bound_deg: float = ENVELOPE_BOUND_DEG) -> None:
+    def __init__(
+        self,
+        scenarios: tuple[Scenario, ...] | None = None,
+        *,
+        tail_s: float = ENVELOPE_TAIL_S,
+        settle_deg: float = ENVELOPE_SETTLE_DEG,
+        bound_deg: float = ENVELOPE_BOUND_DEG,
+    ) -> None:
         self.scenarios = scenarios if scenarios is not None else envelope_scenarios()
         if not self.scenarios:
             raise ParameterError("the envelope needs at least one scenario")
@@ -123,8 +140,10 @@ class EnvelopeCheck:
         tl = np.where(m, tail, 0.0).max(axis=2)
         div = res.diverged[:, :S] | res.diverged[:, S:]
         tiny = 1e-9
-        g = np.maximum(np.log10(np.maximum(np.maximum(fin, tl), tiny) / self.settle_deg),
-                       np.log10(np.maximum(maxe, tiny) / self.bound_deg))
+        g = np.maximum(
+            np.log10(np.maximum(np.maximum(fin, tl), tiny) / self.settle_deg),
+            np.log10(np.maximum(maxe, tiny) / self.bound_deg),
+        )
         g = np.where(div, np.maximum(g, np.log10(self.bound_deg / self.settle_deg)), g)
         return np.clip(g, -9.0, 9.0)
 
@@ -152,10 +171,25 @@ def empirical_check(laws: tuple[JointLaw, JointLaw], seed: int = 0) -> dict[str,
     random scenario), 'bounded', 'settled', the number of scenarios and the worst episode."""
     res = _stability_empirical_check([laws], seed=seed)
     bounded, settled = bool(res.bounded[0]), bool(res.settled[0])
-    return {"passed": bounded and settled, "bounded": bounded, "settled": settled, "seed": seed,
-            "n_scenarios": len(res.scenarios), "bound_deg": float(res.bound_deg),
-            "settle_deg": float(res.settle_deg), "worst": _jsonable(res.worst)}
+    return {
+        "passed": bounded and settled,
+        "bounded": bounded,
+        "settled": settled,
+        "seed": seed,
+        "n_scenarios": len(res.scenarios),
+        "bound_deg": float(res.bound_deg),
+        "settle_deg": float(res.settle_deg),
+        "worst": _jsonable(res.worst),
+    }
 
 
-__all__ = ["CONSTRAINT_LABELS", "CONSTRAINT_MODES", "ENVELOPE_SEED", "EnvelopeCheck", "check_mode", "constraint_values",
-           "empirical_check", "envelope_scenarios"]
+__all__ = [
+    "CONSTRAINT_LABELS",
+    "CONSTRAINT_MODES",
+    "ENVELOPE_SEED",
+    "EnvelopeCheck",
+    "check_mode",
+    "constraint_values",
+    "empirical_check",
+    "envelope_scenarios",
+]

@@ -90,8 +90,9 @@ class ObjectiveConfig:
             raise ParameterError(f"scenarios must not repeat a name, got {list(self.scenarios)}")
         if self.weights:
             if len(self.weights) != len(self.scenarios):
-                raise ParameterError(f"weights must give one value per scenario ({len(self.scenarios)}), "
-                                     f"got {len(self.weights)}")
+                raise ParameterError(
+                    f"weights must give one value per scenario ({len(self.scenarios)}), got {len(self.weights)}"
+                )
             for w in self.weights:
                 check_nonnegative("scenario weight", w)
             if sum(self.weights) <= 0.0:
@@ -123,9 +124,15 @@ class ObjectiveConfig:
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form (stored in the study)."""
-        return {"scenarios": list(self.scenarios), "weights": list(self.weights), "cost": self.cost,
-                "tv_weight": self.tv_weight, "kind": self.kind, "constraint": self.constraint,
-                "envelope": self.envelope}
+        return {
+            "scenarios": list(self.scenarios),
+            "weights": list(self.weights),
+            "cost": self.cost,
+            "tv_weight": self.tv_weight,
+            "kind": self.kind,
+            "constraint": self.constraint,
+            "envelope": self.envelope,
+        }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ObjectiveConfig:
@@ -172,10 +179,13 @@ class Scores:
 
     def attrs(self, i: int) -> dict[str, Any]:
         """JSON-friendly summary of constant set i (stored as the trial's ``scores`` user attribute)."""
-        return {"tracking": float(self.tracking[i]), "smoothness": float(self.smoothness[i]),
-                "diverged": [n for n, d in zip(self.scenario_names, self.diverged[i], strict=True) if d],
-                "constraint": [float(c) for c in self.constraints[i]],
-                "envelope": None if np.isnan(self.envelope[i]) else float(self.envelope[i])}
+        return {
+            "tracking": float(self.tracking[i]),
+            "smoothness": float(self.smoothness[i]),
+            "diverged": [n for n, d in zip(self.scenario_names, self.diverged[i], strict=True) if d],
+            "constraint": [float(c) for c in self.constraints[i]],
+            "envelope": None if np.isnan(self.envelope[i]) else float(self.envelope[i]),
+        }
 
     def trial_constraints(self, i: int) -> dict[str, float]:
         """The named Optuna constraint values of set i (:data:`CONSTRAINT_NAMES`; feasible when all <= 0)."""
@@ -248,8 +258,9 @@ class Objective:
         env = self.envelope.values(list(laws)) if self.envelope is not None else None
         return self.score_metrics(res.metrics, res.diverged, constraints, env)
 
-    def score_metrics(self, metrics: np.ndarray, diverged: np.ndarray, constraints: np.ndarray,
-                      envelope: np.ndarray | None = None) -> Scores:
+    def score_metrics(
+        self, metrics: np.ndarray, diverged: np.ndarray, constraints: np.ndarray, envelope: np.ndarray | None = None
+    ) -> Scores:
         """Score M episodes sets already run: kernel ``metrics`` (M, S, 2, N_METRICS) on this objective's
         scenarios, ``diverged`` (M, S), the stability ``constraints`` values (M, C; C = 0 for none) and the
         ``envelope`` constraint (M,; None: not checked).
@@ -266,18 +277,33 @@ class Objective:
         env = np.full(len(metrics), np.nan) if envelope is None else np.asarray(envelope, dtype=float)
         div = np.asarray(diverged, dtype=bool)
         feasible = (constraints <= 0.0).all(axis=1) & ~(env > 0.0) & ~div.any(axis=1)
-        raw = (tracking + self.config.tv_weight * smoothness)[:, None] if self.config.kind == "weighted" \
+        raw = (
+            (tracking + self.config.tv_weight * smoothness)[:, None]
+            if self.config.kind == "weighted"
             else np.column_stack([tracking, smoothness])
+        )
         if self.set_constraints:  # the sampler sees the constraints: real values, diverged episodes at the bound
             values = np.where(div.any(axis=1)[:, None], np.maximum(raw, self.bounds[None]), raw)
         else:  # penalties for samplers that ignore constraints
-            values = np.where(div.any(axis=1)[:, None], 2.0 * self.bounds[None],
-                              np.where(feasible[:, None], raw, self.bounds[None] + raw))
+            values = np.where(
+                div.any(axis=1)[:, None],
+                2.0 * self.bounds[None],
+                np.where(feasible[:, None], raw, self.bounds[None] + raw),
+            )
         if not np.isfinite(values).all():
             raise ParameterError("objective produced a non-finite value for a non-diverged episode")
-        return Scores(tracking=tracking, smoothness=smoothness, scenario_tracking=st, scenario_smoothness=ss,
-                      diverged=div, constraints=constraints, envelope=env, feasible=feasible, values=values,
-                      scenario_names=tuple(s.name or s.label() for s in self.scenarios))
+        return Scores(
+            tracking=tracking,
+            smoothness=smoothness,
+            scenario_tracking=st,
+            scenario_smoothness=ss,
+            diverged=div,
+            constraints=constraints,
+            envelope=env,
+            feasible=feasible,
+            values=values,
+            scenario_names=tuple(s.name or s.label() for s in self.scenarios),
+        )
 
     def score_raw(self, raws: Sequence[Mapping[str, float]]) -> Scores:
         """Score raw parameter dicts of this space."""
@@ -328,5 +354,16 @@ class Problem:
         return cls(SearchSpace.from_dict(data["space"]), ObjectiveConfig.from_dict(data["objective"]))
 
 
-__all__ = ["CONSTRAINT_NAMES", "COSTS", "DEFAULT_CONSTRAINT", "DEFAULT_ENVELOPE", "DEFAULT_TV_WEIGHT",
-           "OBJECTIVE_KINDS", "PROBLEM_ATTR", "Objective", "ObjectiveConfig", "Problem", "Scores"]
+__all__ = [
+    "CONSTRAINT_NAMES",
+    "COSTS",
+    "DEFAULT_CONSTRAINT",
+    "DEFAULT_ENVELOPE",
+    "DEFAULT_TV_WEIGHT",
+    "OBJECTIVE_KINDS",
+    "PROBLEM_ATTR",
+    "Objective",
+    "ObjectiveConfig",
+    "Problem",
+    "Scores",
+]

@@ -111,8 +111,10 @@ def _expand_params(controller: str, params: tuple[str, ...]) -> tuple[str, ...]:
         names = groups.get(p, (p,))
         for n in names:
             if n not in fields:
-                raise ParameterError(f"params: unknown {controller} parameter {n!r}; accepted: "
-                                     f"{', '.join(fields)} or the groups {', '.join(groups)}")
+                raise ParameterError(
+                    f"params: unknown {controller} parameter {n!r}; accepted: "
+                    f"{', '.join(fields)} or the groups {', '.join(groups)}"
+                )
             if n not in out:
                 out.append(n)
     if not out:
@@ -138,8 +140,9 @@ class SearchSpace:
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLER_KINDS:
             raise ParameterError(f"controller must be one of {', '.join(CONTROLLER_KINDS)}; got {self.controller!r}")
-        object.__setattr__(self, "params", _expand_params(self.controller, tuple(self.params or
-                                                                                DEFAULT_PARAMS[self.controller])))
+        object.__setattr__(
+            self, "params", _expand_params(self.controller, tuple(self.params or DEFAULT_PARAMS[self.controller]))
+        )
         check_positive("ratio", self.ratio)
         if not self.ratio > 1.0:
             raise ParameterError(f"ratio must be > 1 (the range is centre/ratio .. centre*ratio), got {self.ratio}")
@@ -229,8 +232,9 @@ class SearchSpace:
                     t = cdm.digital  # the CDM's K1..K4
                     widths = (c * law.L_e, c * law.L_De, c * law.L_y, c * law.L_y)  # L of the target law
                     want: dict[str, float] = {"H_I": 4.0 * g * widths[0], "H_PD": 4.0 * g * widths[2]}
-                    for (kf, lf), k, width in zip(zip(GAIN_FIELDS, ("L_e", "L_De", "L_y", "L_Dy"), strict=True), t,
-                                                  widths, strict=True):
+                    for (kf, lf), k, width in zip(
+                        zip(GAIN_FIELDS, ("L_e", "L_De", "L_y", "L_Dy"), strict=True), t, widths, strict=True
+                    ):
                         ratio = k / width  # what the map sees: K / L
                         if f"j{j}_{lf}" in dims:
                             L = width if f"j{j}_{kf}" in dims else getattr(law, kf) / ratio
@@ -256,9 +260,14 @@ class SearchSpace:
     def to_dict(self) -> dict[str, Any]:
         """JSON form (stored in the study so that a resume or a report rebuilds the same space)."""
         assert self.centre is not None
-        return {"controller": self.controller, "params": list(self.params or ()), "ratio": self.ratio,
-                "joints": list(self.joints), "bounds": {n: [lo, hi] for n, lo, hi in self.bounds},
-                "centre": preset_to_dict(self.centre)}
+        return {
+            "controller": self.controller,
+            "params": list(self.params or ()),
+            "ratio": self.ratio,
+            "joints": list(self.joints),
+            "bounds": {n: [lo, hi] for n, lo, hi in self.bounds},
+            "centre": preset_to_dict(self.centre),
+        }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> SearchSpace:
@@ -280,11 +289,14 @@ class SearchSpace:
         params = data.get("params")
         if isinstance(params, str):
             params = [p.strip() for p in params.split(",") if p.strip()]
-        return cls(controller=str(data.get("controller", "fuzzy")),
-                   params=tuple(params) if params else None,
-                   ratio=float(data.get("ratio", DEFAULT_RATIO)),
-                   joints=tuple(int(j) for j in data.get("joints", (1, 2))),
-                   bounds=btuple, centre=centre)  # type: ignore[arg-type]
+        return cls(
+            controller=str(data.get("controller", "fuzzy")),
+            params=tuple(params) if params else None,
+            ratio=float(data.get("ratio", DEFAULT_RATIO)),
+            joints=tuple(int(j) for j in data.get("joints", (1, 2))),
+            bounds=btuple,
+            centre=centre,
+        )  # type: ignore[arg-type]
 
 
 def load_space(path: str | Path) -> SearchSpace:
@@ -301,6 +313,20 @@ def load_space(path: str | Path) -> SearchSpace:
     return SearchSpace.from_dict(data)
 
 
-__all__ = ["CONTROLLER_KINDS", "DEFAULT_PARAMS", "DEFAULT_RATIO", "IPD_FIELDS", "LOOP_FIELDS", "PARAM_GROUPS",
-           "SOUND_PARAMS", "SOUND_RATIO", "START_GAINS", "START_SCALES", "Dimension", "SearchSpace", "default_params",
-           "default_ratio", "load_space"]
+__all__ = [
+    "CONTROLLER_KINDS",
+    "DEFAULT_PARAMS",
+    "DEFAULT_RATIO",
+    "IPD_FIELDS",
+    "LOOP_FIELDS",
+    "PARAM_GROUPS",
+    "SOUND_PARAMS",
+    "SOUND_RATIO",
+    "START_GAINS",
+    "START_SCALES",
+    "Dimension",
+    "SearchSpace",
+    "default_params",
+    "default_ratio",
+    "load_space",
+]

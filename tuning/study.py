@@ -95,7 +95,7 @@ def parse_storage(storage: str | None) -> StorageSpec:
     if not text:
         raise ParameterError("--storage must not be empty")
     if text.startswith("journal:"):
-        path = text[len("journal:"):]
+        path = text[len("journal:") :]
         if path.startswith("//"):
             path = path[2:]
         if not path:
@@ -105,24 +105,28 @@ def parse_storage(storage: str | None) -> StorageSpec:
     try:
         url = make_url(text)
     except ArgumentError:
-        raise ParameterError(f"--storage {text!r} is not a valid URL; use sqlite:///FILE.db, "
-                             "postgresql://USER@HOST[:PORT]/DB or journal:PATH") from None
+        raise ParameterError(
+            f"--storage {text!r} is not a valid URL; use sqlite:///FILE.db, "
+            "postgresql://USER@HOST[:PORT]/DB or journal:PATH"
+        ) from None
     backend = url.get_backend_name()
     if backend == "sqlite":
         db = url.database
         if not db or db == ":memory:" or "mode=memory" in str(url.query):
-            raise ParameterError("--storage: an in-memory SQLite database would lose the study; "
-                                 "use sqlite:///FILE.db")
+            raise ParameterError("--storage: an in-memory SQLite database would lose the study; use sqlite:///FILE.db")
         p = Path(db)
         return StorageSpec("sqlite", url.render_as_string(hide_password=False), p, f"sqlite:///{p}")
     if backend in ("postgresql", "mysql"):
         if not url.database:
             raise ParameterError(f"--storage {url.render_as_string(hide_password=True)}: no database name")
         url = _fix_postgres_driver(url)
-        return StorageSpec("server", url.render_as_string(hide_password=False), None,
-                           url.render_as_string(hide_password=True))
-    raise ParameterError(f"--storage scheme {url.drivername!r} is not supported; use sqlite:///FILE.db, "
-                         "postgresql://USER@HOST[:PORT]/DB or journal:PATH")
+        return StorageSpec(
+            "server", url.render_as_string(hide_password=False), None, url.render_as_string(hide_password=True)
+        )
+    raise ParameterError(
+        f"--storage scheme {url.drivername!r} is not supported; use sqlite:///FILE.db, "
+        "postgresql://USER@HOST[:PORT]/DB or journal:PATH"
+    )
 
 
 def check_storage(spec: StorageSpec, *, create: bool) -> None:
@@ -163,8 +167,9 @@ def check_storage(spec: StorageSpec, *, create: bool) -> None:
             pass
     except (DBAPIError, SQLAlchemyError) as exc:
         reason = str(getattr(exc, "orig", exc)).strip().splitlines()
-        raise ParameterError(f"--storage {spec.display}: cannot connect ({reason[0] if reason else type(exc).__name__})"
-                             ) from None
+        raise ParameterError(
+            f"--storage {spec.display}: cannot connect ({reason[0] if reason else type(exc).__name__})"
+        ) from None
     finally:
         engine.dispose()
 
@@ -214,14 +219,14 @@ class WorkbenchRDBStorage(RDBStorage):
         import sqlalchemy
 
         now = datetime.datetime.now().strftime("%Y-%m-%d %H:%M:%S.%f")
-        query = sqlalchemy.text(f"UPDATE trials SET state = :new, {stamp} = :now "
-                                "WHERE trial_id = :tid AND state = :old")
+        query = sqlalchemy.text(
+            f"UPDATE trials SET state = :new, {stamp} = :now WHERE trial_id = :tid AND state = :old"
+        )
         with self.engine.begin() as conn:
             res = conn.execute(query, {"new": new.name, "now": now, "tid": trial_id, "old": old.name})
         return bool(res.rowcount == 1)
 
-    def set_trial_state_values(self, trial_id: int, state: TrialState, values: Sequence[float] | None = None
-                               ) -> bool:
+    def set_trial_state_values(self, trial_id: int, state: TrialState, values: Sequence[float] | None = None) -> bool:
         if self._is_sqlite() and state == TrialState.RUNNING:
             ok = self._claim(trial_id, TrialState.RUNNING, TrialState.WAITING, "datetime_start")
         elif self._is_sqlite() and state == TrialState.FAIL and values is None:
@@ -229,7 +234,8 @@ class WorkbenchRDBStorage(RDBStorage):
             if not ok:
                 number = self.get_trial(trial_id).number
                 raise optuna.exceptions.UpdateFinishedTrialError(
-                    f"Trial#{number} has already finished and can not be updated.")
+                    f"Trial#{number} has already finished and can not be updated."
+                )
         else:
             ok = super().set_trial_state_values(trial_id, state, values)
         if ok and state == TrialState.RUNNING and self.heartbeat_interval is not None:
@@ -247,7 +253,8 @@ class WorkbenchRDBStorage(RDBStorage):
         cutoff = datetime.datetime.now() - datetime.timedelta(seconds=grace)
         query = sqlalchemy.text(
             "SELECT t.trial_id FROM trials t LEFT JOIN trial_heartbeats h ON h.trial_id = t.trial_id "
-            "WHERE t.study_id = :sid AND t.state = 'RUNNING' AND h.trial_id IS NULL AND t.datetime_start < :cutoff")
+            "WHERE t.study_id = :sid AND t.state = 'RUNNING' AND h.trial_id IS NULL AND t.datetime_start < :cutoff"
+        )
         with self.engine.connect() as conn:
             orphans = [int(r[0]) for r in conn.execute(query, {"sid": study_id, "cutoff": cutoff})]
         return stale + [t for t in orphans if t not in stale]
@@ -279,9 +286,13 @@ def _retry(what: str, fn: Callable[[], Any], attempts: int = 12, first_wait: flo
     raise AssertionError(f"unreachable: {what}")
 
 
-def open_storage(spec: StorageSpec, *, heartbeat_interval: int | None = DEFAULT_HEARTBEAT_S,
-                 grace_period: int | None = DEFAULT_GRACE_S, max_retry: int | None = 3
-                 ) -> optuna.storages.BaseStorage:
+def open_storage(
+    spec: StorageSpec,
+    *,
+    heartbeat_interval: int | None = DEFAULT_HEARTBEAT_S,
+    grace_period: int | None = DEFAULT_GRACE_S,
+    max_retry: int | None = 3,
+) -> optuna.storages.BaseStorage:
     """Open (creating tables if needed) the storage of ``spec``; RDB storages get heartbeats and retries.
 
     ``heartbeat_interval=None`` turns heartbeats off. Call :func:`check_storage` first.
@@ -294,9 +305,11 @@ def open_storage(spec: StorageSpec, *, heartbeat_interval: int | None = DEFAULT_
     if heartbeat_interval is not None:
         if heartbeat_interval < 1 or (grace_period is not None and grace_period < 1):
             raise ParameterError("heartbeat interval and grace period must be integers >= 1 [s]")
-        hb = {"heartbeat_interval": int(heartbeat_interval),
-              "grace_period": int(grace_period) if grace_period is not None else 2 * int(heartbeat_interval),
-              "heartbeat_stale_trial_callback": None}
+        hb = {
+            "heartbeat_interval": int(heartbeat_interval),
+            "grace_period": int(grace_period) if grace_period is not None else 2 * int(heartbeat_interval),
+            "heartbeat_stale_trial_callback": None,
+        }
         with warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             hb["heartbeat_stale_trial_callback"] = RetryHeartbeatStaleTrialCallback(max_retry=max_retry)
@@ -327,19 +340,25 @@ def make_sampler(name: str, seed: int | None, *, n_objectives: int = 1) -> optun
         return optuna.samplers.RandomSampler(seed=seed)
 
 
-def create_or_load_study(storage: optuna.storages.BaseStorage, name: str, directions: Sequence[str],
-                         sampler: optuna.samplers.BaseSampler | None = None,
-                         on_create: Callable[[optuna.Study], None] | None = None) -> tuple[optuna.Study, bool]:
+def create_or_load_study(
+    storage: optuna.storages.BaseStorage,
+    name: str,
+    directions: Sequence[str],
+    sampler: optuna.samplers.BaseSampler | None = None,
+    on_create: Callable[[optuna.Study], None] | None = None,
+) -> tuple[optuna.Study, bool]:
     """Create study ``name`` or load it if it exists; returns (study, created). Safe under concurrency.
 
     Exactly one of many simultaneous callers gets ``created=True`` and runs ``on_create`` (e.g. to record the
     problem and enqueue the centre preset); the others load the study. A loaded study must have the same
     directions, else ParameterError.
     """
+
     def attempt() -> tuple[optuna.Study, bool]:
         try:
-            study = optuna.create_study(storage=storage, study_name=name, directions=list(directions),
-                                        sampler=sampler, load_if_exists=False)
+            study = optuna.create_study(
+                storage=storage, study_name=name, directions=list(directions), sampler=sampler, load_if_exists=False
+            )
         except optuna.exceptions.DuplicatedStudyError:
             study = optuna.load_study(storage=storage, study_name=name, sampler=sampler)
             return study, False
@@ -348,16 +367,21 @@ def create_or_load_study(storage: optuna.storages.BaseStorage, name: str, direct
     study, created = _retry("create study", attempt)
     if created and on_create is not None:
         _retry("set up study", lambda: on_create(study))
-    want = [optuna.study.StudyDirection.MINIMIZE if d == "minimize" else optuna.study.StudyDirection.MAXIMIZE
-            for d in directions]
+    want = [
+        optuna.study.StudyDirection.MINIMIZE if d == "minimize" else optuna.study.StudyDirection.MAXIMIZE
+        for d in directions
+    ]
     if list(study.directions) != want:
-        raise ParameterError(f"study {name!r} exists with {len(study.directions)} objective(s) "
-                             f"{[d.name.lower() for d in study.directions]}; this run needs {list(directions)}")
+        raise ParameterError(
+            f"study {name!r} exists with {len(study.directions)} objective(s) "
+            f"{[d.name.lower() for d in study.directions]}; this run needs {list(directions)}"
+        )
     return study, created
 
 
-def load_study(storage: optuna.storages.BaseStorage, name: str,
-               sampler: optuna.samplers.BaseSampler | None = None) -> optuna.Study:
+def load_study(
+    storage: optuna.storages.BaseStorage, name: str, sampler: optuna.samplers.BaseSampler | None = None
+) -> optuna.Study:
     """Load an existing study; ParameterError naming the studies that exist when it does not."""
     names = [s.study_name for s in optuna.get_all_study_summaries(storage, include_best_trial=False)]
     if name not in names:
@@ -374,8 +398,9 @@ def wait_for_study_attr(study: optuna.Study, key: str, timeout: float = 60.0) ->
         if key in attrs:
             return attrs[key]
         if time.monotonic() > deadline:
-            raise ParameterError(f"study {study.study_name!r} has no {key!r} attribute: "
-                                 "it was not created by `scara tune`")
+            raise ParameterError(
+                f"study {study.study_name!r} has no {key!r} attribute: it was not created by `scara tune`"
+            )
         time.sleep(wait)
         wait = min(wait * 2, 1.0)
 
@@ -409,6 +434,7 @@ class Interrupt:
 
     def wrap(self, objective: Callable[[optuna.trial.Trial], Any]) -> Callable[[optuna.trial.Trial], Any]:
         """``objective`` that raises KeyboardInterrupt (trial -> FAIL) once a signal has arrived."""
+
         def run(trial: optuna.trial.Trial) -> Any:
             if self.signum is not None:
                 raise KeyboardInterrupt(f"signal {self.signum} before the trial")
@@ -417,6 +443,7 @@ class Interrupt:
                 trial.set_user_attr("interrupted", signal.Signals(self.signum).name)
                 raise KeyboardInterrupt(f"signal {self.signum} during the trial")
             return value
+
         return run
 
     def callback(self, study: optuna.Study, trial: FrozenTrial) -> None:
@@ -431,8 +458,14 @@ class Progress:
     def __init__(self, total: int | None, enabled: bool | None = None, desc: str = "trials") -> None:
         from tqdm.auto import tqdm
 
-        self.bar = tqdm(total=total, desc=desc, unit="trial", disable=(None if enabled is None else not enabled),
-                        dynamic_ncols=True, leave=True)
+        self.bar = tqdm(
+            total=total,
+            desc=desc,
+            unit="trial",
+            disable=(None if enabled is None else not enabled),
+            dynamic_ncols=True,
+            leave=True,
+        )
         self.best = math.inf
 
     def update(self, n: int = 1, best: float | None = None) -> None:
@@ -445,8 +478,9 @@ class Progress:
     def callback(self, study: optuna.Study, trial: FrozenTrial) -> None:
         """Optuna callback."""
         feasible = trial.user_attrs.get("status", "ok") == "ok"
-        best = trial.value if (trial.state == TrialState.COMPLETE and len(trial.values or ()) == 1
-                               and feasible) else None
+        best = (
+            trial.value if (trial.state == TrialState.COMPLETE and len(trial.values or ()) == 1 and feasible) else None
+        )
         self.update(1, best)
 
     def close(self) -> None:
@@ -463,9 +497,16 @@ class RunResult:
     elapsed_s: float
 
 
-def optimize(study: optuna.Study, objective: Callable[[optuna.trial.Trial], Any], *, n_trials: int | None,
-             timeout: float | None = None, max_trials: int | None = None, progress: Progress | None = None,
-             callbacks: Sequence[Callable[[optuna.Study, FrozenTrial], None]] = ()) -> RunResult:
+def optimize(
+    study: optuna.Study,
+    objective: Callable[[optuna.trial.Trial], Any],
+    *,
+    n_trials: int | None,
+    timeout: float | None = None,
+    max_trials: int | None = None,
+    progress: Progress | None = None,
+    callbacks: Sequence[Callable[[optuna.Study, FrozenTrial], None]] = (),
+) -> RunResult:
     """Run trials until ``n_trials`` (this call), ``timeout`` [s] or ``max_trials`` COMPLETE in the study.
 
     SIGINT/SIGTERM end the trial in flight as FAIL and return with ``interrupted`` set (no exception).
@@ -488,8 +529,9 @@ def optimize(study: optuna.Study, objective: Callable[[optuna.trial.Trial], Any]
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         cbs.append(intr.callback)
         try:
-            study.optimize(intr.wrap(objective), n_trials=n_trials, timeout=timeout, callbacks=cbs,
-                           catch=(), gc_after_trial=False)
+            study.optimize(
+                intr.wrap(objective), n_trials=n_trials, timeout=timeout, callbacks=cbs, catch=(), gc_after_trial=False
+            )
         except KeyboardInterrupt:
             if intr.signum is None:
                 raise

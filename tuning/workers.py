@@ -125,8 +125,9 @@ def stored_problem(storage: optuna.storages.BaseStorage, name: str) -> Problem |
     return Problem.from_dict(wait_for_study_attr(optuna.load_study(storage=storage, study_name=name), PROBLEM_ATTR))
 
 
-def setup_study(spec: WorkerSpec, problem: Problem, storage: optuna.storages.BaseStorage | None = None
-                ) -> tuple[optuna.Study, Problem, bool]:
+def setup_study(
+    spec: WorkerSpec, problem: Problem, storage: optuna.storages.BaseStorage | None = None
+) -> tuple[optuna.Study, Problem, bool]:
     """Create the study (recording ``problem``, enqueuing the centre preset and the feasible starts) or load it.
 
     Returns (study, the problem the study holds, created). A loaded study keeps its stored problem; the
@@ -148,13 +149,15 @@ def setup_study(spec: WorkerSpec, problem: Problem, storage: optuna.storages.Bas
             study.enqueue_trial(raw, user_attrs={ORIGIN_ATTR: "feasible start"})
 
     sampler = make_sampler(spec.sampler, spec.seed, n_objectives=problem.objective.n_objectives)
-    study, created = create_or_load_study(storage, spec.study_name, problem.objective.directions, sampler,
-                                          on_create=on_create)
+    study, created = create_or_load_study(
+        storage, spec.study_name, problem.objective.directions, sampler, on_create=on_create
+    )
     stored = Problem.from_dict(wait_for_study_attr(study, PROBLEM_ATTR))
     if not created:
         n = len(study.get_trials(deepcopy=False))
-        study.sampler = make_sampler(spec.sampler, sampler_seed(spec.seed, 0, n),
-                                     n_objectives=stored.objective.n_objectives)
+        study.sampler = make_sampler(
+            spec.sampler, sampler_seed(spec.seed, 0, n), n_objectives=stored.objective.n_objectives
+        )
     return study, stored, created
 
 
@@ -170,8 +173,14 @@ def load_worker_study(spec: WorkerSpec, rank: int = 0) -> tuple[optuna.Study, Pr
     return optuna.load_study(storage=storage, study_name=spec.study_name, sampler=sampler), problem
 
 
-def run_worker(spec: WorkerSpec, study: optuna.Study | None = None, problem: Problem | None = None, *,
-               rank: int = 0, progress: Progress | None = None) -> RunResult:
+def run_worker(
+    spec: WorkerSpec,
+    study: optuna.Study | None = None,
+    problem: Problem | None = None,
+    *,
+    rank: int = 0,
+    progress: Progress | None = None,
+) -> RunResult:
     """Run one worker's trials on the study (loaded from the storage unless given)."""
     if spec.numba_threads is not None:
         import numba
@@ -180,8 +189,9 @@ def run_worker(spec: WorkerSpec, study: optuna.Study | None = None, problem: Pro
     if study is None or problem is None:
         study, problem = load_worker_study(spec, rank)
     objective = problem.build(set_constraints=spec.sampler in CONSTRAINT_SAMPLERS)
-    return optimize(study, objective, n_trials=spec.n_trials, timeout=spec.timeout, max_trials=spec.max_trials,
-                    progress=progress)
+    return optimize(
+        study, objective, n_trials=spec.n_trials, timeout=spec.timeout, max_trials=spec.max_trials, progress=progress
+    )
 
 
 def _split(n: int | None, k: int) -> list[int | None]:
@@ -190,8 +200,7 @@ def _split(n: int | None, k: int) -> list[int | None]:
     return [n // k + (1 if r < n % k else 0) for r in range(k)]
 
 
-def run_workers(spec: WorkerSpec, n_jobs: int, progress: Progress | None = None,
-                poll_s: float = 0.5) -> RunResult:
+def run_workers(spec: WorkerSpec, n_jobs: int, progress: Progress | None = None, poll_s: float = 0.5) -> RunResult:
     """Run ``n_jobs`` worker processes on the (existing) study; ``spec.n_trials`` is split between them.
 
     The children run in their own sessions; SIGINT/SIGTERM to this process are forwarded once as SIGTERM,
@@ -215,8 +224,14 @@ def run_workers(spec: WorkerSpec, n_jobs: int, progress: Progress | None = None,
         if n == 0:
             continue
         child = dataclasses.replace(spec, n_trials=n)
-        procs.append(subprocess.Popen([sys.executable, "-m", "scara_gym.tuning.workers", child.to_json(), str(rank)],
-                                      stdout=subprocess.PIPE, start_new_session=True, text=True))
+        procs.append(
+            subprocess.Popen(
+                [sys.executable, "-m", "scara_gym.tuning.workers", child.to_json(), str(rank)],
+                stdout=subprocess.PIPE,
+                start_new_session=True,
+                text=True,
+            )
+        )
     got: list[int] = []
 
     def forward(signum: int, frame: FrameType | None) -> None:
@@ -270,5 +285,16 @@ if __name__ == "__main__":  # pragma: no cover - exercised through run_workers i
     raise SystemExit(_main(sys.argv[1:]))
 
 
-__all__ = ["N_STARTS", "ORIGIN_ATTR", "WorkerSpec", "feasible_starts", "load_worker_study", "open_spec_storage",
-           "run_worker", "run_workers", "sampler_seed", "setup_study", "stored_problem"]
+__all__ = [
+    "N_STARTS",
+    "ORIGIN_ATTR",
+    "WorkerSpec",
+    "feasible_starts",
+    "load_worker_study",
+    "open_spec_storage",
+    "run_worker",
+    "run_workers",
+    "sampler_seed",
+    "setup_study",
+    "stored_problem",
+]
