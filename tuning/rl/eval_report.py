@@ -248,24 +248,42 @@ def _summary(returns: dict[str, np.ndarray], note: str | None, scheduler: bool) 
     return summary
 
 
+def _study_returns(agent: Agent, env: gym.Env, laws: Laws, episodes: int, seed: int) -> tuple[np.ndarray, list[str]]:
+    """The study's best held on the held-out tasks, and notes: on ``env``, or when the constants change fields
+    the env's action does not set (the gains), on the same env with ``tune_gains`` (the same tasks by the seed)."""
+    notes = []
+    target = env
+    try:
+        action, amax = laws_to_action(project_env(env).options.layout, laws)
+    except ParameterError:
+        target = agent.make_env(tune_gains=True)
+        action, amax = laws_to_action(project_env(target).options.layout, laws)
+        notes.append("the study's best also sets the gains: held on the agent's env with tune_gains=True")
+    try:
+        returns, _ = rollout_returns(lambda _o: action, target, episodes, seed)
+    finally:
+        if target is not env:
+            target.close()
+    if amax > 1.0 + 1e-9:
+        notes.append(f"the study's best lies outside the env's action box (max |a| = {amax:.3f}); clipped")
+    return returns, notes
+
+
 def heldout(agent: Agent, env: gym.Env, episodes: int, seed: int, optuna_laws: Laws | None, scheduler: bool) -> HeldOut:
     """Returns of the agent, the thesis preset, the CDM baseline and the study's best on seeded held-out tasks."""
-    policies: dict[str, Policy] = {"agent": agent.act, "thesis": nominal_policy(env)}
-    note = None
-    if optuna_laws is not None:
-        opt_action, amax = laws_to_action(project_env(env).options.layout, optuna_laws)
-        policies["optuna"] = lambda _o: opt_action
-        if amax > 1.0 + 1e-9:
-            note = f"the study's best lies outside the env's action box (max |a| = {amax:.3f}); clipped"
     returns: dict[str, np.ndarray] = {}
     constants: list[dict[str, dict[str, float]]] = []
+    policies: dict[str, Policy] = {"agent": agent.act, "thesis": nominal_policy(env)}
     for name, pol in policies.items():
         returns[name], infos = rollout_returns(pol, env, episodes, seed)
         if name == "agent" and not scheduler:
             constants = [i["constants"] for i in infos]
+    notes: list[str] = []
+    if optuna_laws is not None:
+        returns["optuna"], notes = _study_returns(agent, env, optuna_laws, episodes, seed)
     contexts = [task_context(sc) for sc in task_scenarios(env, episodes, seed)]
     returns["cdm"] = cdm_returns(env, episodes, seed)
-    return HeldOut(returns, contexts, constants, _summary(returns, note, scheduler))
+    return HeldOut(returns, contexts, constants, _summary(returns, "; ".join(notes) or None, scheduler))
 
 
 def _write_files(
