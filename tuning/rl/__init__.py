@@ -15,7 +15,7 @@ The package follows RL Zoo's split, one job a module, each importing only module
 * :mod:`.evaluation`: returns of a policy, the thesis preset and the CDM baseline on seeded tasks;
 * :mod:`.session`, :mod:`.callbacks`, :mod:`.exp_manager`: :func:`train` and :func:`resume`;
 * :mod:`.agent`: :func:`load_agent`, :func:`propose`, :func:`schedule`;
-* :mod:`.plots`, :mod:`.eval_report`: :func:`evaluate_run` (``scara rl eval``);
+* :mod:`.plots`, :mod:`.held_out`, :mod:`.eval_report`: :func:`evaluate_run` (``scara rl eval``);
 * :mod:`.hyperparams_opt`: :func:`tune_hyperparams` (``scara rl tune``).
 
 Every public name is importable from here; a submodule is imported on first use of one of its names, so

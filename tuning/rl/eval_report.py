@@ -21,7 +21,6 @@ from scara_gym.baselines.scenarios import THESIS_SCENARIOS
 from scara_gym.envs import SCHEDULED_ID
 from scara_gym.envs.base import SingleEnv
 from scara_gym.envs.spaces import laws_from_ctrl
-from scara_gym.envs.tasks import task_context
 from scara_gym.errors import ParameterError
 from scara_gym.kernel import JOINT_SETS, Scenario, SimulationResult, simulate
 from scara_gym.metrics import KERNEL_METRICS
@@ -42,9 +41,10 @@ from scara_gym.tuning.report import (
     tuned_entry,
 )
 
-from .agent import Agent, Laws, laws_to_action, load_agent, project_env, propose, schedule
+from .agent import Agent, Laws, load_agent, project_env, propose, schedule
 from .defaults import HELD_OUT_EPISODES, HELD_OUT_SEED, PROJECT_ENVS
-from .evaluation import HeldOut, Policy, cdm_returns, nominal_policy, rollout_returns, task_scenarios
+from .evaluation import HeldOut
+from .held_out import heldout
 from .plots import plot_constants, plot_heldout, write_heldout_csv, write_schedule_csv
 
 PRESET_SCENARIO = "both-0kg"
@@ -223,69 +223,6 @@ def schedule_preset(env: SingleEnv, ctrls: np.ndarray) -> Laws:
     return laws_from_ctrl(env.options.layout.nominal_laws, mean)
 
 
-def _summary(returns: dict[str, np.ndarray], note: str | None, scheduler: bool) -> dict[str, object]:
-    """Statistics of every controller's held-out returns and the agent's win rates."""
-    summary: dict[str, object] = {
-        name: {
-            "mean": float(np.mean(r)),
-            "median": float(np.median(r)),
-            "min": float(np.min(r)),
-            "std": float(np.std(r)),
-        }
-        for name, r in returns.items()
-    }
-    a = returns["agent"]
-    for other in ("thesis", "cdm", "optuna"):
-        if other in returns:
-            summary[f"agent_beats_{other}_frac"] = float(np.mean(a > returns[other]))
-    if note:
-        summary["note"] = note
-    summary["reward"] = (
-        "log(J_CDM / J) per task (0 = the CDM I-PD baseline)"
-        if not scheduler
-        else "-(IAE + tv_weight TV) summed over joints, per task"
-    )
-    return summary
-
-
-def _study_returns(agent: Agent, env: gym.Env, laws: Laws, episodes: int, seed: int) -> tuple[np.ndarray, list[str]]:
-    """The study's best held on the held-out tasks, and notes: on ``env``, or when the constants change fields
-    the env's action does not set (the gains), on the same env with ``tune_gains`` (the same tasks by the seed)."""
-    notes = []
-    target = env
-    try:
-        action, amax = laws_to_action(project_env(env).options.layout, laws)
-    except ParameterError:
-        target = agent.make_env(tune_gains=True)
-        action, amax = laws_to_action(project_env(target).options.layout, laws)
-        notes.append("the study's best also sets the gains: held on the agent's env with tune_gains=True")
-    try:
-        returns, _ = rollout_returns(lambda _o: action, target, episodes, seed)
-    finally:
-        if target is not env:
-            target.close()
-    if amax > 1.0 + 1e-9:
-        notes.append(f"the study's best lies outside the env's action box (max |a| = {amax:.3f}); clipped")
-    return returns, notes
-
-
-def heldout(agent: Agent, env: gym.Env, episodes: int, seed: int, optuna_laws: Laws | None, scheduler: bool) -> HeldOut:
-    """Returns of the agent, the thesis preset, the CDM baseline and the study's best on seeded held-out tasks."""
-    returns: dict[str, np.ndarray] = {}
-    constants: list[dict[str, dict[str, float]]] = []
-    policies: dict[str, Policy] = {"agent": agent.act, "thesis": nominal_policy(env)}
-    for name, pol in policies.items():
-        returns[name], infos = rollout_returns(pol, env, episodes, seed)
-        if name == "agent" and not scheduler:
-            constants = [i["constants"] for i in infos]
-    notes: list[str] = []
-    if optuna_laws is not None:
-        returns["optuna"], notes = _study_returns(agent, env, optuna_laws, episodes, seed)
-    contexts = [task_context(sc) for sc in task_scenarios(env, episodes, seed)]
-    returns["cdm"] = cdm_returns(env, episodes, seed)
-    return HeldOut(returns, contexts, constants, _summary(returns, "; ".join(notes) or None, scheduler))
-
-
 def _write_files(
     out: Path,
     cmp: Comparison,
@@ -389,7 +326,6 @@ __all__ = [
     "RunEvaluation",
     "agent_controller",
     "evaluate_run",
-    "heldout",
     "run_agent",
     "schedule_preset",
     "thesis_scenarios_for",
