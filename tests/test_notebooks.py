@@ -33,6 +33,7 @@ from scara_gym.stability import (
     thesis_test,
 )
 from scara_gym.tuning.cli import main
+from scara_gym.tuning.io import RUN_MARKER
 
 NOTEBOOKS = Path(__file__).resolve().parents[1] / "notebooks"
 NOTEBOOK_NAMES = ("01_reproduce_thesis.ipynb", "02_tuning_with_optuna.ipynb", "03_rl_gain_proposal.ipynb")
@@ -80,8 +81,9 @@ def same_pixels(a: Path, b: Path) -> bool:
 
 
 def assert_same_files(ours: Path, cli: Path) -> None:
-    """Every file the CLI wrote is in ``ours`` with the same content (PNGs: same pixels; JSON: same data)."""
-    files = sorted(p.relative_to(cli) for p in cli.rglob("*") if p.is_file())
+    """Every file the CLI wrote is in ``ours`` with the same content (PNGs: same pixels; JSON: same data); the
+    CLI's run-folder marker (:data:`RUN_MARKER`, its own bookkeeping, not a result) aside."""
+    files = sorted(p.relative_to(cli) for p in cli.rglob("*") if p.is_file() and p.name != RUN_MARKER)
     assert files, f"the CLI wrote nothing into {cli}"
     for rel in files:
         a, b = ours / rel, cli / rel
