@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import importlib.util
+import subprocess
 import sys
 from pathlib import Path
 
@@ -15,19 +17,21 @@ from scara_gym.tuning import rl
 from scara_gym.tuning.rl.defaults import HYPERPARAMS_DIR
 from scara_gym.tuning.rl.vec_env import tuplify
 
-rl_zoo3 = pytest.importorskip("rl_zoo3")
-from rl_zoo3 import train as zoo_train  # noqa: E402
+# RL Zoo runs in a child process, as its command line does: importing rl_zoo3 patches gymnasium's TimeLimit for
+# the whole process (its gym_patches module), which would change every later env test's infos
+needs_zoo = pytest.mark.skipif(importlib.util.find_spec("rl_zoo3") is None, reason="rl_zoo3 is not installed")
 
 HELD_OUT_SEED = 2_000_003
 
 
+@needs_zoo
 @pytest.mark.parametrize("env_id", ENV_IDS)
-def test_rl_zoo_trains_every_registered_id_with_the_project_hyperparameters(
-    env_id: str, tmp_path: Path, monkeypatch: pytest.MonkeyPatch
-) -> None:
+def test_rl_zoo_trains_every_registered_id_with_the_project_hyperparameters(env_id: str, tmp_path: Path) -> None:
     """``python -m rl_zoo3.train --gym-packages scara_gym --conf-file <ours>`` for a few hundred steps."""
     conf = HYPERPARAMS_DIR / "ppo.yml"
     argv = [
+        sys.executable,
+        "-m",
         "rl_zoo3.train",
         "--algo",
         "ppo",
@@ -50,8 +54,8 @@ def test_rl_zoo_trains_every_registered_id_with_the_project_hyperparameters(
         "--device",
         "cpu",
     ]
-    monkeypatch.setattr(sys, "argv", argv)
-    zoo_train.train()
+    done = subprocess.run(argv, capture_output=True, text=True, timeout=600, check=False)
+    assert done.returncode == 0, done.stderr[-3000:]
     runs = list((tmp_path / "ppo").glob(f"{env_id}_*"))
     assert len(runs) == 1 and (runs[0] / f"{env_id}.zip").is_file()
 
