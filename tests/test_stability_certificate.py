@@ -27,7 +27,7 @@ from scara_gym.stability import (
     random_scenarios,
     thesis_test,
 )
-from scara_gym.stability.certificate import _rate_bounds
+from scara_gym.stability.sectors import rate_bounds as _rate_bounds
 from scara_gym.trajectory import Move
 
 HOLD_ZERO = Move(0.0, 0.0, 1.0)

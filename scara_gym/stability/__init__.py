@@ -4,10 +4,12 @@
 - :mod:`.norms`: H-infinity norms (Hamiltonian-verified), the plant's true norm (infinite), sigma_max.
 - :mod:`.gains`: the fuzzy map's true slopes and sectors, from its closed form and measured on it.
 - :mod:`.certificate`: the multivariable circle criterion for the loop with saturation (sound, local), and
-  Lyapunov's indirect method at a set point.
+  Lyapunov's indirect method at a set point; :mod:`.plant` (the ZOH plant it closes the loop with) and
+  :mod:`.sectors` (its region and the maps' gain sectors).
 - :mod:`.slopes`: sound boxes of the fuzzy map's gradient over a box of inputs (the maps as an LDI).
 - :mod:`.setpoint`: the set-point certificate over a task family on the nonlinear arm (experimental: sound as
-  checked, it certifies nothing of the thesis family yet; see its module docstring).
+  checked, it certifies nothing of the thesis family yet; see its module docstring); :mod:`.family` (the task
+  family and region it covers) and :mod:`.ldi` (its loop as a linear differential inclusion).
 - :mod:`.empirical`: randomised disturbed simulations of the nonlinear arm (bounded? settled?).
 - :mod:`.constraints`: :func:`constraint_values` for tuning (feasible <= 0).
 """

@@ -70,211 +70,28 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
-from typing import Literal
 
 import numpy as np
-from scipy.linalg import expm
 
 from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
-from scara_gym.dynamics import jacobians
 from scara_gym.errors import ParameterError, check_choice, check_finite, check_nonnegative, check_positive
-from scara_gym.linear import RAD2DEG
-from scara_gym.params import DEG, SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
-from scara_gym.stability.gains import sector_bounds
+from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
 from scara_gym.stability.norms import default_grid, freq_response_ss, hinf_norm, spectral_radius
+from scara_gym.stability.plant import JOINTS, PLANT_KINDS, DiscretePlant, PlantKind, discrete_plant
+from scara_gym.stability.sectors import (
+    DEFAULT_REGION,
+    REFERENCE_STEP_DEG,
+    Center,
+    Region,
+    Sector,
+    centred,
+    joint_channels,
+    region_ratios,
+    sat_sector,
+)
 
-PlantKind = Literal["linear", "decoupled"]
-PLANT_KINDS: tuple[str, ...] = ("linear", "decoupled")
-"""Plants the certificate closes the loop with: the coupled linearisation at rest ('linear', the model of
-(5.9) at q2 = 0) and the independent joint models (3.36-3.39) ('decoupled')."""
-JOINTS = {"1": (0,), "2": (1,), "both": (0, 1)}
-Center = Literal["sector", "linear"]
 METHOD = "multivariable circle criterion (scaled small gain, Hamiltonian-verified H-inf bound)"
 
-
-# ------------------------------------------------------------------------------------------------ plant
-
-@dataclass(frozen=True, eq=False)
-class DiscretePlant:
-    """ZOH-discretised plant x+ = A x + B v, y = C x (y in deg of the controlled joints, v in V)."""
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    T: float
-    joints: tuple[int, ...]
-    description: str
-
-
-def _one_payload(arm: ArmParams, payload: float | None) -> float:
-    """The payload [kg] given either by ``payload`` or by ``arm`` (issue 13: never both)."""
-    if payload is None:
-        return arm.payload
-    check_nonnegative("payload", payload)
-    if arm.payload != 0.0 and payload != arm.payload:
-        raise ParameterError(f"payload given twice: payload={payload!r} kg and an arm carrying {arm.payload!r} kg; "
-                             "pass the payload in one of them only")
-    return float(payload)
-
-
-@functools.lru_cache(maxsize=64)
-def discrete_plant(kind: PlantKind = "linear", *, joints: str = "both", payload: float | None = None,
-                   q2_deg: float = 0.0, arm: ArmParams = THESIS_ARM, T: float = SAMPLE_TIME) -> DiscretePlant:
-    """The plant seen by the controlled joints (cached: one matrix exponential per configuration).
-
-    'linear': the linearisation of (3.28) at rest with q2 = ``q2_deg`` and the payload (every coupling term);
-    'decoupled': (3.36-3.39), each joint alone with its q2 = 0 inertia. With one controlled joint the other
-    joint's voltage is 0 and its angle (which feeds nothing back at rest) is dropped.
-
-    The payload is given one way only: ``payload`` [kg] for an arm without one, or an ``arm`` that carries it
-    (``payload=None``, the default, takes the arm's own); both at once raise ParameterError.
-    """
-    check_choice("plant", kind, PLANT_KINDS)
-    check_choice("joints", joints, tuple(JOINTS))
-    check_finite("q2_deg", q2_deg)
-    check_positive("T", T)
-    payload = _one_payload(arm, payload)
-    p = arm.with_payload(payload)
-    if kind == "linear":
-        Ac, Bc = jacobians(np.array([0.0, q2_deg * DEG, 0.0, 0.0]), np.zeros(2), p.packed())
-        desc = f"linearised arm at rest, q2 = {q2_deg:g} deg, payload {payload:g} kg"
-    else:
-        if q2_deg != 0.0:
-            raise ParameterError("q2_deg applies to the 'linear' plant only (the decoupled model is at q2 = 0)")
-        M1, M2 = p.decoupled_inertia()
-        Ac = np.zeros((4, 4))
-        Ac[0, 2] = Ac[1, 3] = 1.0
-        Ac[2, 2], Ac[3, 3] = -p.B_M1 / M1, -p.B_M2 / M2
-        Bc = np.zeros((4, 2))
-        Bc[2, 0], Bc[3, 1] = p.K_M1 / M1, p.K_M2 / M2
-        desc = f"decoupled joint models, payload {payload:g} kg"
-    js = JOINTS[joints]
-    keep = [*js, 2, 3]  # the controlled angles and both rates
-    Ac, Bc = Ac[np.ix_(keep, keep)], Bc[np.ix_(keep, list(js))]
-    n, m = Ac.shape[0], Bc.shape[1]
-    big = np.zeros((n + m, n + m))
-    big[:n, :n], big[:n, n:] = Ac * T, Bc * T
-    E = expm(big)
-    C = np.zeros((len(js), n))
-    for i in range(len(js)):
-        C[i, i] = RAD2DEG
-    A, B = E[:n, :n], E[:n, n:]
-    for a in (A, B, C):
-        a.setflags(write=False)
-    return DiscretePlant(A=A, B=B, C=C, T=T, joints=js, description=desc)
-
-
-# --------------------------------------------------------------------------------------------- sectors
-
-@dataclass(frozen=True)
-class Region:
-    """Signal bounds (every controlled joint) under which the certificate's sectors hold.
-
-    ``y_max_deg`` bounds |y| and ``e_max_deg`` |e| [deg]; ``dy_max_deg`` |Dy| and ``de_max_deg`` |De|
-    [deg per tick]. ``None`` for dy_max means the a-priori bound of the linear plant at rest without load
-    torque: |Dy_j| <= v_sat * sum_i ||h_ji||_1 (the l1 norm of the impulse response from v_i to Dy_j, i.e.
-    its peak-to-peak gain), valid whatever the controller does; ``None`` for de_max means dy_max plus the
-    steepest thesis reference step (1.5 * 90 deg/s * T). The defaults cover the thesis move 0 -> 90 deg
-    with room for offsets and overshoot.
-    """
-
-    y_max_deg: float = 135.0
-    e_max_deg: float = 225.0
-    dy_max_deg: float | None = None
-    de_max_deg: float | None = None
-
-    def __post_init__(self) -> None:
-        check_positive("y_max_deg", self.y_max_deg)
-        check_positive("e_max_deg", self.e_max_deg)
-        if self.dy_max_deg is not None:
-            check_positive("dy_max_deg", self.dy_max_deg)
-        if self.de_max_deg is not None:
-            check_positive("de_max_deg", self.de_max_deg)
-
-
-DEFAULT_REGION = Region()
-"""The default hypotheses: |y| <= 135 deg, |e| <= 225 deg, a-priori rate bounds."""
-
-REFERENCE_STEP_DEG = 1.5 * 90.0 * SAMPLE_TIME
-"""Largest per-tick step of the thesis reference (the cubic's peak speed 135 deg/s times T) [deg]."""
-
-
-@functools.lru_cache(maxsize=64)
-def _rate_bounds(plant: DiscretePlant, v_sat: float) -> tuple[float, ...]:
-    """a-priori |Dy_j| bound per controlled joint: v_sat times the l1 norm of v -> Dy (linear plant)."""
-    A, B, C = plant.A, plant.B, plant.C
-    # Dy(n) = C (x(n) - x(n-1)): impulse response C (A - I) A^(k-1) B for k >= 1, C B at k = 0
-    n = A.shape[0]
-    total = np.abs(C @ B).copy()
-    X = (A - np.eye(n)) @ B
-    for _ in range(200000):
-        term = np.abs(C @ X)
-        total += term
-        X = A @ X
-        if term.max() < 1e-16 * max(total.max(), 1e-300):
-            break
-    return tuple(float(v_sat * total[i].sum()) for i in range(C.shape[0]))
-
-
-def region_ratios(law: FuzzyIPDConstants, j: int, region: Region, plant: DiscretePlant, v_sat: float
-                  ) -> tuple[tuple[float, float], tuple[float, float], dict[str, float]]:
-    """(R_e, R_De) of the I map, (R_y, R_Dy) of the PD map (bounds of |x / L|) and the bounds used [deg]."""
-    k = plant.joints.index(j)
-    dy = region.dy_max_deg if region.dy_max_deg is not None else _rate_bounds(plant, v_sat)[k]
-    de = region.de_max_deg if region.de_max_deg is not None else dy + REFERENCE_STEP_DEG
-    bounds = {"y": region.y_max_deg, "e": region.e_max_deg, "Dy": dy, "De": de}
-    return ((law.K1 * region.e_max_deg / law.L_e, law.K2 * de / law.L_De),
-            (law.K3 * region.y_max_deg / law.L_y, law.K4 * dy / law.L_Dy), bounds)
-
-
-@dataclass(frozen=True)
-class Sector:
-    """A gain sector [lower, upper] of one nonlinearity channel and the centre/radius the test used."""
-
-    channel: str
-    lower: float
-    upper: float
-    center: float
-    radius: float
-    unit: str
-
-
-def _centre(name: str, lo: float, hi: float, lin: float, center: Center, unit: str) -> Sector:
-    if center == "sector":
-        return Sector(name, lo, hi, 0.5 * (lo + hi), 0.5 * (hi - lo), unit)
-    return Sector(name, lo, hi, lin, max(hi - lin, lin - lo), unit)
-
-
-def _joint_channels(law: JointLaw, j: int, region: Region | None, center: Center, plant: DiscretePlant,
-                    v_sat: float) -> tuple[tuple[float, float, float, float], list[Sector], dict[str, float]]:
-    """(a1, a2, b1, b2) of sigma_I = a1 e + a2 De, sigma_PD = b1 y + b2 Dy, the I and PD sectors and the
-    region bounds (with the map ratios R)."""
-    if isinstance(law, IPDGains):
-        K1, K2, K3, K4 = law.digital
-        return (K1, -K2, K3, K4), [Sector(f"I{j + 1}", 1.0, 1.0, 1.0, 0.0, "-"),
-                                   Sector(f"PD{j + 1}", 1.0, 1.0, 1.0, 0.0, "-")], {}
-    if not isinstance(law, FuzzyIPDConstants):
-        raise ParameterError(f"law must be IPDGains or FuzzyIPDConstants, got {type(law).__name__}")
-    s = 1.0 if law.de_sign == "published" else -1.0
-    coef = (law.K1 / law.L_e, s * law.K2 / law.L_De, law.K3 / law.L_y, law.K4 / law.L_Dy)
-    info: dict[str, float] = {}
-    if region is None:
-        rI = rP = (None, None)
-    else:
-        rI, rP, bounds = region_ratios(law, j, region, plant, v_sat)
-        for key, val in bounds.items():
-            info[f"|{key}{j + 1}| max [deg{'/tick' if key.startswith('D') else ''}]"] = val
-        for key, val in zip(("R_e", "R_De", "R_y", "R_Dy"), (*rI, *rP), strict=True):
-            info[f"{key}{j + 1}"] = val
-    out = []
-    for name, H, (R1, R2) in ((f"I{j + 1}", law.H_I, rI), (f"PD{j + 1}", law.H_PD, rP)):
-        lo, hi = sector_bounds(H, R1, R2)
-        out.append(_centre(name, lo, hi, H / 4.0, center, "V"))
-    return coef, out, info
-
-
-def _sat_sector(j: int, eps: float, center: Center) -> Sector:
-    return _centre(f"sat{j + 1}", eps, 1.0, 1.0, center, "-")
 
 
 # ------------------------------------------------------------------------------------------ the loop
@@ -391,7 +208,7 @@ def _prepare(laws: tuple[JointLaw, JointLaw], plant: PlantKind | DiscretePlant, 
     coefs, secs_I, secs_P = [], [], []
     info: dict[str, float] = {}
     for j in pl.joints:
-        c, (sI, sP), inf_j = _joint_channels(laws[j], j, region, center, pl, v_sat)
+        c, (sI, sP), inf_j = joint_channels(laws[j], j, region, center, pl, v_sat)
         coefs.append(c)
         secs_I.append(sI)
         secs_P.append(sP)
@@ -414,6 +231,28 @@ def _perron_scaling(M: np.ndarray) -> np.ndarray:
     lft = np.abs(vl[:, int(np.argmax(wl.real))])
     d = np.sqrt(np.maximum(lft, 1e-300) / np.maximum(r, 1e-300))
     return d / d.max()
+
+
+def _coordinate_search(Gs: np.ndarray, d0: np.ndarray) -> np.ndarray:
+    """log D from coordinate descent, from ``d0``, on the peak of sigma_max(D Gs D^-1) over the frequencies of
+    ``Gs``: steps of 0.7 in each coordinate, shrunk by 0.3 when none improves, 12 sweeps at most."""
+    logd = np.log(d0)
+    cur, _ = _peak(Gs, d0)
+    step = 0.7
+    for _ in range(12):
+        improved = False
+        for q in range(logd.size):
+            for sgn in (1.0, -1.0):
+                trial = logd.copy()
+                trial[q] += sgn * step
+                val, _ = _peak(Gs, np.exp(trial))
+                if val < cur * (1 - 1e-9):
+                    cur, logd, improved = val, trial, True
+        if not improved:
+            step *= 0.3
+            if step < 1e-3:
+                break
+    return logd
 
 
 def _scaled_gain(sys: LoopSystem, radii: np.ndarray, theta: np.ndarray) -> tuple[float, np.ndarray, float]:
@@ -441,24 +280,7 @@ def _scaled_gain(sys: LoopSystem, radii: np.ndarray, theta: np.ndarray) -> tuple
             best, bestd, ib = val, d, i
     for _ in range(2):
         s = np.linalg.svd(bestd[None, :, None] * G / bestd[None, None, :], compute_uv=False)[:, 0]
-        sub = np.argsort(s)[-24:]
-        Gs = G[sub]
-        logd = np.log(bestd)
-        cur, _ = _peak(Gs, bestd)
-        step = 0.7
-        for _ in range(12):
-            improved = False
-            for q in range(k):
-                for sgn in (1.0, -1.0):
-                    trial = logd.copy()
-                    trial[q] += sgn * step
-                    val, _ = _peak(Gs, np.exp(trial))
-                    if val < cur * (1 - 1e-9):
-                        cur, logd, improved = val, trial, True
-            if not improved:
-                step *= 0.3
-                if step < 1e-3:
-                    break
+        logd = _coordinate_search(G[np.argsort(s)[-24:]], bestd)
         d = np.exp(logd - logd.max())
         val, i = _peak(G, d)
         if val < best:
@@ -469,7 +291,7 @@ def _scaled_gain(sys: LoopSystem, radii: np.ndarray, theta: np.ndarray) -> tuple
 
 
 def _nominal_radii(prep: _Prepared, eps: float) -> tuple[list[Sector], np.ndarray, np.ndarray]:
-    sat = [_sat_sector(j, eps, prep.center) for j in prep.plant.joints]
+    sat = [sat_sector(j, eps, prep.center) for j in prep.plant.joints]
     sectors = [*prep.map_sectors, *sat]
     return sectors, np.array([s.center for s in sectors]), np.array([s.radius for s in sectors])
 
@@ -610,7 +432,7 @@ def certify_box(lo: tuple[JointLaw, JointLaw], hi: tuple[JointLaw, JointLaw],
     secs = []
     for a, b in zip(p_lo.map_sectors, p_hi.map_sectors, strict=True):
         lin = 0.5 * (a.center + b.center) if center == "linear" else 0.0
-        secs.append(_centre(a.channel, min(a.lower, b.lower), max(a.upper, b.upper), lin, center, a.unit))
+        secs.append(centred(a.channel, min(a.lower, b.lower), max(a.upper, b.upper), lin, center, a.unit))
     prep = _Prepared(p_lo.plant, p_lo.coefs, secs, p_lo.laws, center, p_lo.info)
     return _certify_prepared(prep, lo, n_grid, sat_lower, verify, min_margin, v_sat, search_steps)
 

@@ -73,249 +73,36 @@ acts there).
 
 from __future__ import annotations
 
-import functools
 import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy.linalg import expm, solve_discrete_lyapunov
+from scipy.linalg import solve_discrete_lyapunov
 
 from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
-from scara_gym.errors import ParameterError, check_finite, check_nonnegative, check_positive
+from scara_gym.errors import ParameterError, check_nonnegative, check_positive
 from scara_gym.params import DEG, SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
-from scara_gym.stability.slopes import gradient_box
+from scara_gym.stability.family import THESIS_FAMILY, Region, TaskFamily
+from scara_gym.stability.ldi import (
+    IE,
+    IQ,
+    IU,
+    IW,
+    IY,
+    N_STATE,
+    PAYLOAD_STEP,
+    Q2_STEP_DEG,
+    RAD2DEG,
+    PlantNodes,
+    coefficient_intervals,
+    corners,
+    loop_matrices,
+    plant_nodes,
+    z_rows,
+)
 from scara_gym.trajectory import Move
 
-RAD2DEG = 1.0 / DEG
-N_STATE = 10
-"""x~ = (q1, q2 [rad], q1', q2' [rad/s], u_I1, u_I2 [V], e1(n-1), e2(n-1), y1(n-1), y2(n-1) [deg])."""
-IQ, IW, IU, IE, IY = 0, 2, 4, 6, 8
 METHOD_SP = "common quadratic Lyapunov function over the LDI of the maps' gradients, saturation and inertia"
-
-
-# ---------------------------------------------------------------------------------------------- family
-
-@dataclass(frozen=True)
-class TaskFamily:
-    """The tasks a set-point certificate covers.
-
-    ``goal_deg[j]``: range of joint j's goal [deg] (a move from ``start_deg`` = 0, along ``profile`` over
-    ``duration`` s); ``payload``: range [kg]; ``load_torque``: bound on |d_j| [N m] of the load torque on
-    each joint; ``load_ticks``: total number of ticks (1 ms) during which a load acts (any placement, any
-    number of pulses); ``q0_max_deg``: bound on the initial offset |q_j(0)| (the controller memory starts at
-    zero, e(-1) = y(-1) = 0, as in the kernel).
-    """
-
-    goal_deg: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 90.0), (0.0, 90.0))
-    duration: float = 1.0
-    profile: str = "cubic"
-    payload: tuple[float, float] = (0.0, 1.0)
-    load_torque: tuple[float, float] = (1.0, 0.5)
-    load_ticks: int = 200
-    q0_max_deg: float = 0.0
-
-    def __post_init__(self) -> None:
-        for j in (0, 1):
-            lo, hi = self.goal_deg[j]
-            check_finite(f"goal_deg[{j}]", lo)
-            check_finite(f"goal_deg[{j}]", hi)
-            if lo > hi:
-                raise ParameterError(f"goal_deg[{j}] must be an ordered pair (lo <= hi), got {self.goal_deg[j]}")
-            check_nonnegative(f"load_torque[{j}]", self.load_torque[j])
-        check_positive("duration", self.duration)
-        Move(0.0, 1.0, self.duration, profile=self.profile)  # validates the profile
-        check_nonnegative("payload[0]", self.payload[0])
-        if not self.payload[1] >= self.payload[0]:
-            raise ParameterError(f"payload must be an ordered pair (lo <= hi) of kg, got {self.payload}")
-        if int(self.load_ticks) != self.load_ticks or self.load_ticks < 0:
-            raise ParameterError(f"load_ticks must be an integer >= 0, got {self.load_ticks!r}")
-        check_nonnegative("q0_max_deg", self.q0_max_deg)
-
-    def setpoint_range(self, j: int) -> tuple[float, float]:
-        """Range of joint j's set point over the family [deg] (the move starts at 0)."""
-        lo, hi = self.goal_deg[j]
-        return min(0.0, lo), max(0.0, hi)
-
-    def describe(self) -> str:
-        """The family in words."""
-        g = self.goal_deg
-        off = f" (offsets up to {self.q0_max_deg:g} deg)" if self.q0_max_deg else ""
-        return (f"both joints from rest at 0 deg{off}"
-                f", {self.profile} move over {self.duration:g} s to goals in [{g[0][0]:g}, {g[0][1]:g}] deg "
-                f"(joint 1) and [{g[1][0]:g}, {g[1][1]:g}] deg (joint 2), payload {self.payload[0]:g}-"
-                f"{self.payload[1]:g} kg, load torque up to {self.load_torque[0]:g} N m (joint 1) and "
-                f"{self.load_torque[1]:g} N m (joint 2) during at most {self.load_ticks} ms in all")
-
-
-THESIS_FAMILY = TaskFamily()
-"""The default family: goals 0-90 deg on both joints, the thesis' cubic 1 s move, 0-1 kg, pulses up to
-1 N m (joint 1) and 0.5 N m (joint 2) for at most 200 ms in all."""
-
-
-@dataclass(frozen=True)
-class Region:
-    """Invariant region of the certificate, per joint: |e| [deg], |Dy|, |De| [deg per tick], |q'| [deg/s],
-    |z| = |u_I - u_PD - v*| [V] (the saturation's sector [v_sat / z, 1] holds there)."""
-
-    e_deg: tuple[float, float]
-    dy_deg: tuple[float, float]
-    de_deg: tuple[float, float]
-    w_deg_s: tuple[float, float]
-    z_volt: tuple[float, float]
-
-    def as_array(self) -> np.ndarray:
-        """(5, 2): rows e, Dy, De, q', z."""
-        return np.array([self.e_deg, self.dy_deg, self.de_deg, self.w_deg_s, self.z_volt], dtype=float)
-
-    @staticmethod
-    def from_array(a: np.ndarray) -> Region:
-        """Inverse of :meth:`as_array`."""
-        t = [(float(r[0]), float(r[1])) for r in a]
-        return Region(*t)  # type: ignore[arg-type]
-
-    def describe(self) -> str:
-        """The region in words."""
-        return (f"|e| <= {self.e_deg[0]:.3g} / {self.e_deg[1]:.3g} deg, |Dy| <= {self.dy_deg[0]:.3g} / "
-                f"{self.dy_deg[1]:.3g} deg per tick, |De| <= {self.de_deg[0]:.3g} / {self.de_deg[1]:.3g} deg per "
-                f"tick, |q'| <= {self.w_deg_s[0]:.3g} / {self.w_deg_s[1]:.3g} deg/s, |u_I - u_PD - v*| <= "
-                f"{self.z_volt[0]:.3g} / {self.z_volt[1]:.3g} V (joint 1 / joint 2)")
-
-
-# ------------------------------------------------------------------------------------------------ plant
-
-Q2_STEP_DEG = 2.0
-"""Grid spacing of q2 for the frozen-inertia plant nodes [deg]."""
-PAYLOAD_STEP = 0.05
-"""Grid spacing of the payload nodes [kg]."""
-
-
-@dataclass(frozen=True, eq=False)
-class _Nodes:
-    """ZOH plant at grid nodes: A (K, 4, 4), B (K, 4, 2); lam = lambda_min(M) at each node; dM = sup
-    ||M(theta) - M(node)|| over a cell; r_max = the coupling inertia r at the largest payload."""
-
-    q2_deg: np.ndarray
-    payload: np.ndarray
-    A: np.ndarray
-    B: np.ndarray
-    Ac: np.ndarray
-    lam: np.ndarray
-    dM: float
-    r_max: float
-
-
-def _mass(arm: ArmParams, q2: float, payload: float) -> np.ndarray:
-    p = arm.with_payload(payload)
-    J1, J2, r = p.J1, p.J2, p.r
-    c2 = math.cos(q2)
-    return np.array([[J1 + J2 + arm.J_M1 + 2 * r * c2, J2 + r * c2], [J2 + r * c2, J2 + arm.J_M2]])
-
-
-@functools.lru_cache(maxsize=64)
-def _nodes(arm: ArmParams, q2_lo: float, q2_hi: float, m_lo: float, m_hi: float, T: float, q2_step: float,
-           m_step: float) -> _Nodes:
-    """Grid nodes covering q2 in [q2_lo, q2_hi] deg and payload in [m_lo, m_hi] kg: cell centres of equal
-    cells at most ``q2_step`` by ``m_step`` wide (every theta of the box lies in some cell)."""
-    nq = max(1, math.ceil((q2_hi - q2_lo) / q2_step - 1e-9))
-    hq = (q2_hi - q2_lo) / nq
-    q2s = q2_lo + hq * (np.arange(nq) + 0.5)
-    nm = max(1, math.ceil((m_hi - m_lo) / m_step - 1e-9))
-    hm = (m_hi - m_lo) / nm
-    ms = m_lo + hm * (np.arange(nm) + 0.5)
-    Bm = np.diag([arm.B_M1, arm.B_M2])
-    Km = np.diag([arm.K_M1, arm.K_M2])
-    r_max = arm.with_payload(m_hi).r
-    l1, l2 = arm.l1, arm.l2
-    # ||dM/dm|| <= its Frobenius norm with |cos q2| <= 1; ||dM/dcos q2|| = r ||[[2, 1], [1, 0]]|| = (1 + sqrt 2) r
-    dMdm = math.sqrt((l1 * l1 + l2 * l2 + 2 * l1 * l2) ** 2 + 2 * (l2 * l2 + l1 * l2) ** 2 + l2**4)
-    dM = (1.0 + math.sqrt(2.0)) * r_max * (0.5 * hq * DEG) + dMdm * 0.5 * hm
-    out_q, out_m, As, Bs, Acs, lams = [], [], [], [], [], []
-    for q in q2s:
-        for m in ms:
-            M = _mass(arm, q * DEG, m)
-            Minv = np.linalg.inv(M)
-            Ac = np.zeros((4, 4))
-            Ac[0, 2] = Ac[1, 3] = 1.0
-            Ac[2:, 2:] = -Minv @ Bm
-            Bc = np.zeros((4, 2))
-            Bc[2:] = Minv @ Km
-            big = np.zeros((6, 6))
-            big[:4, :4], big[:4, 4:] = Ac * T, Bc * T
-            E = expm(big)
-            As.append(E[:4, :4])
-            Bs.append(E[:4, 4:])
-            Acs.append(Ac)
-            lams.append(float(np.linalg.eigvalsh(M)[0]))
-            out_q.append(q)
-            out_m.append(m)
-    return _Nodes(q2_deg=np.array(out_q), payload=np.array(out_m), A=np.array(As), B=np.array(Bs),
-                  Ac=np.array(Acs), lam=np.array(lams), dM=dM, r_max=r_max)
-
-
-# ----------------------------------------------------------------------------------------- loop matrices
-
-def _interval(lo: float, hi: float) -> tuple[float, float]:
-    return (min(lo, hi), max(lo, hi))
-
-
-def coefficient_intervals(law: JointLaw, j: int, family: TaskFamily, region: Region
-                          ) -> dict[str, tuple[float, float]]:
-    """Intervals of kI1 = dDu_I/de, kI2 = dDu_I/dDe, kP1 = du_PD/dy, kP2 = du_PD/dDy [V/deg] over the region
-    (module docstring, step 2); point intervals for a linear I-PD."""
-    if isinstance(law, IPDGains):
-        K1, K2, K3, K4 = law.digital
-        return {"kI1": (K1, K1), "kI2": (-K2, -K2), "kP1": (K3, K3), "kP2": (K4, K4)}
-    if not isinstance(law, FuzzyIPDConstants):
-        raise ParameterError(f"law must be IPDGains or FuzzyIPDConstants, got {type(law).__name__}")
-    e, dy, de = region.e_deg[j], region.dy_deg[j], region.de_deg[j]
-    lo, hi = family.setpoint_range(j)
-    s = 1.0 if law.de_sign == "published" else -1.0
-    ia, ib = gradient_box(law.H_I, (-law.K1 * e / law.L_e, law.K1 * e / law.L_e),
-                          (-law.K2 * de / law.L_De, law.K2 * de / law.L_De))
-    pa, pb = gradient_box(law.H_PD, (law.K3 * (lo - e) / law.L_y, law.K3 * (hi + e) / law.L_y),
-                          (-law.K4 * dy / law.L_Dy, law.K4 * dy / law.L_Dy))
-    cI1, cI2, cP1, cP2 = law.K1 / law.L_e, s * law.K2 / law.L_De, law.K3 / law.L_y, law.K4 / law.L_Dy
-    return {"kI1": _interval(cI1 * ia[0], cI1 * ia[1]), "kI2": _interval(cI2 * ib[0], cI2 * ib[1]),
-            "kP1": _interval(cP1 * pa[0], cP1 * pa[1]), "kP2": _interval(cP2 * pb[0], cP2 * pb[1])}
-
-
-def _rows_z(kI1: np.ndarray, kI2: np.ndarray, kP1: np.ndarray, kP2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rows (..., 2, 10) of u_I(n) - u_I* (``uin``) and z = u_I(n) - u_PD(n) - v* (``z``) for coefficient
-    arrays (..., 2)."""
-    shape = kI1.shape[:-1]
-    uin = np.zeros((*shape, 2, N_STATE))
-    for j in (0, 1):
-        uin[..., j, IU + j] = 1.0
-        uin[..., j, IQ + j] = -(kI1[..., j] + kI2[..., j]) * RAD2DEG
-        uin[..., j, IE + j] = -kI2[..., j]
-    z = uin.copy()
-    for j in (0, 1):
-        z[..., j, IQ + j] -= (kP1[..., j] + kP2[..., j]) * RAD2DEG
-        z[..., j, IY + j] += kP2[..., j]
-    return uin, z
-
-
-def _loop(Ad: np.ndarray, Bd: np.ndarray, kI1: np.ndarray, kI2: np.ndarray, kP1: np.ndarray, kP2: np.ndarray,
-          psi: np.ndarray) -> np.ndarray:
-    """Closed-loop step matrices (..., 10, 10) of x~ for plant (..., 4, 4), (..., 4, 2) and coefficients
-    (..., 2) (broadcast)."""
-    kI1, kI2, kP1, kP2, psi = np.broadcast_arrays(kI1, kI2, kP1, kP2, psi)
-    uin, z = _rows_z(kI1, kI2, kP1, kP2)
-    shape = np.broadcast_shapes(Ad.shape[:-2], kI1.shape[:-1])
-    A = np.zeros((*shape, N_STATE, N_STATE))
-    A[..., :4, :4] = Ad
-    A[..., :4, :] += np.einsum("...ij,...jk->...ik", Bd, psi[..., :, None] * z)
-    A[..., IU:IU + 2, :] = uin
-    for j in (0, 1):
-        A[..., IE + j, IQ + j] = -RAD2DEG
-        A[..., IY + j, IQ + j] = RAD2DEG
-    return A
-
-
-def _corners(iv: list[tuple[float, float]]) -> np.ndarray:
-    """All 2^k corners of a box given as k intervals, shape (2^k, k)."""
-    grids = np.meshgrid(*[np.array(v) for v in iv], indexing="ij")
-    return np.stack([g.ravel() for g in grids], axis=1)
 
 
 def _profile_steps(family: TaskFamily, T: float) -> np.ndarray:
@@ -342,12 +129,12 @@ class _Assessment:
     n_vertices: int
 
 
-def _central(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region, nodes: _Nodes, eps: np.ndarray
+def _central(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region, nodes: PlantNodes, eps: np.ndarray
              ) -> tuple[np.ndarray, list[dict[str, tuple[float, float]]]]:
     iv = [coefficient_intervals(laws[j], j, family, region) for j in (0, 1)]
     mid = {k: np.array([0.5 * (iv[j][k][0] + iv[j][k][1]) for j in (0, 1)]) for k in ("kI1", "kI2", "kP1", "kP2")}
     k0 = len(nodes.q2_deg) // 2
-    A0 = _loop(nodes.A[k0], nodes.B[k0], mid["kI1"], mid["kI2"], mid["kP1"], mid["kP2"], 0.5 * (1.0 + eps))
+    A0 = loop_matrices(nodes.A[k0], nodes.B[k0], mid["kI1"], mid["kI2"], mid["kP1"], mid["kP2"], 0.5 * (1.0 + eps))
     return A0, iv
 
 
@@ -365,40 +152,30 @@ def _lyapunov_P(A0: np.ndarray) -> np.ndarray | None:
     return S @ X @ S
 
 
-def _assess(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region, arm: ArmParams, T: float,
-            v_sat: float, P: np.ndarray | None, q2_step: float, m_step: float) -> _Assessment | tuple[float, str]:
-    """Check one region with P (None: the central Lyapunov P). Returns the assessment, or (spectral radius
-    of the central vertex, why no assessment exists)."""
-    R = region
+def _sat_lower(laws: tuple[JointLaw, JointLaw], region: Region, v_sat: float) -> np.ndarray:
+    """eps per joint: the saturation's sector [eps, 1] on |z| <= z_volt (1 for anti-windup laws)."""
     aw = tuple(bool(getattr(law, "anti_windup", False)) for law in laws)
-    eps = np.array([1.0 if aw[j] else min(1.0, v_sat / R.z_volt[j]) for j in (0, 1)])
-    q2_lo, q2_hi = family.setpoint_range(1)
-    nodes = _nodes(arm, q2_lo - R.e_deg[1], q2_hi + R.e_deg[1], family.payload[0], family.payload[1], T,
-                   q2_step, m_step)
-    A0, iv = _central(laws, family, region, nodes, eps)
-    rad0 = float(np.max(np.abs(np.linalg.eigvals(A0))))
-    if P is None:
-        P = _lyapunov_P(A0)
-        if P is None:
-            return rad0, "the central vertex (mid gradients, mid saturation, middle node) is not Schur stable"
-    try:
-        L = np.linalg.cholesky(P)
-    except np.linalg.LinAlgError:
-        return rad0, "the candidate P is not positive definite"
-    Lt = L.T
-    Linv = np.linalg.inv(L)  # ||x||_P = ||L' x||; P^-1 = Linv' Linv
-    LtInvT = Linv.T  # (L')^-1
-    # vertices of (kP1, kP2, psi) per joint, I map at its centre
+    return np.array([1.0 if aw[j] else min(1.0, v_sat / region.z_volt[j]) for j in (0, 1)])
+
+
+def _vertex_contraction(nodes: PlantNodes, iv: list[dict[str, tuple[float, float]]], box: list[tuple[float, float]],
+                        Lt: np.ndarray, LtInvT: np.ndarray) -> tuple[float, int]:
+    """(rho, number of vertex matrices): the largest P-norm gain over every node and every vertex of (kP1, kP2,
+    psi) per joint, the I map at its centre (step 4)."""
     cI1 = np.array([0.5 * sum(iv[j]["kI1"]) for j in (0, 1)])
     cI2 = np.array([0.5 * sum(iv[j]["kI2"]) for j in (0, 1)])
-    box = [iv[0]["kP1"], iv[1]["kP1"], iv[0]["kP2"], iv[1]["kP2"], (eps[0], 1.0), (eps[1], 1.0)]
-    V = _corners(box)
+    V = corners(box)
     V = np.unique(V, axis=0)
     kP1, kP2, psi = V[:, 0:2], V[:, 2:4], V[:, 4:6]
-    Av = _loop(nodes.A[:, None], nodes.B[:, None], cI1, cI2, kP1[None], kP2[None], psi[None])  # (K, nv, 10, 10)
+    Av = loop_matrices(nodes.A[:, None], nodes.B[:, None], cI1, cI2, kP1[None], kP2[None], psi[None])  # (K, nv, 10, 10)
     G = Lt @ Av @ LtInvT
-    rho = float(np.max(np.linalg.norm(G, 2, axis=(-2, -1))))
-    # I-map deviation: dA/dkI1_j = u v1', dA/dkI2_j = u v2' with u = [B_d[:, j] psi_j; e_U_j]
+    return float(np.max(np.linalg.norm(G, 2, axis=(-2, -1)))), int(Av.shape[0] * Av.shape[1])
+
+
+def _margin_I(nodes: PlantNodes, iv: list[dict[str, tuple[float, float]]], eps: np.ndarray, L: np.ndarray,
+              Linv: np.ndarray) -> float:
+    """The I map's deviation from its centre by the triangle inequality: dA/dkI1_j = u v1', dA/dkI2_j = u v2'
+    with u = [B_d[:, j] psi_j; e_U_j] (``margins['I']``)."""
     margin_I = 0.0
     for j in (0, 1):
         v1 = np.zeros(N_STATE)
@@ -414,15 +191,40 @@ def _assess(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region,
         r1 = 0.5 * (iv[j]["kI1"][1] - iv[j]["kI1"][0])
         r2 = 0.5 * (iv[j]["kI2"][1] - iv[j]["kI2"][0])
         margin_I += best * (r1 * float(np.linalg.norm(Linv @ v1)) + r2 * float(np.linalg.norm(Linv @ v2)))
-    # plant deviation (cells, intra-tick motion, Coriolis): bound on ||L' dx|| per unit ||x~||_P
-    w_max = np.array(R.w_deg_s) * DEG
+    return margin_I
+
+
+@dataclass(frozen=True, eq=False)
+class _TickBound:
+    """The one-tick (Gronwall) bound of the frozen-inertia plant's error per node (step 3): a deviation of
+    the acceleration by ``acc_w`` per unit speed and ``mu kK`` per unit voltage moves the next state by at
+    most T Gam (...) / den in the P-norm."""
+
+    T: float
+    Gam: np.ndarray
+    nu: np.ndarray
+    mu: np.ndarray
+    acc_w: np.ndarray
+    den: np.ndarray
+    kK: float
+
+    def margin(self, beta_w: float, beta_v: float) -> float:
+        """``margins['plant']``: the bound per unit ||x~||_P, with ||q'|| <= beta_w and ||v|| <= beta_v times it."""
+        T, nu, kK = self.T, self.nu, self.kK
+        m_pl = T * self.Gam * (self.acc_w * (beta_w + T * nu * kK * beta_v) / self.den + self.mu * kK * beta_v)
+        return float(np.max(m_pl))
+
+
+def _tick_bound(arm: ArmParams, nodes: PlantNodes, region: Region, T: float, Lt: np.ndarray) -> _TickBound | str:
+    """The plant deviation (cells, intra-tick motion, Coriolis) as a :class:`_TickBound`, or why it has none."""
+    w_max = np.array(region.w_deg_s) * DEG
     kB = max(arm.B_M1, arm.B_M2)
     kK = max(arm.K_M1, arm.K_M2)
     kC = nodes.r_max * math.sqrt((2 * w_max[0] + w_max[1]) ** 2 + w_max[0] ** 2)
     dM = nodes.dM + (1.0 + math.sqrt(2.0)) * nodes.r_max * T * w_max[1]
     lam_cell = nodes.lam - dM
     if np.any(lam_cell <= 0):
-        return rad0, "the inertia cells are too coarse to bound M^-1 (refine payload_step or q2_step)"
+        return "the inertia cells are too coarse to bound M^-1 (refine payload_step or q2_step)"
     nu = 1.0 / lam_cell  # sup ||M^-1|| over a cell
     mu = nu / nodes.lam * dM  # sup ||M^-1(theta) - M^-1(node)||
     Epad = np.zeros((N_STATE, 2))
@@ -433,53 +235,72 @@ def _assess(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region,
     g_end = np.linalg.norm(Lt @ (Epad[None] + T * AE), 2, axis=(1, 2))
     Lt_pl = float(np.linalg.norm(Lt[:, :4], 2))
     Gam = np.maximum(float(np.linalg.norm(Lt @ Epad, 2)), g_end) + Lt_pl * (T * a_n) ** 2 * np.exp(T * a_n) / 2
-    Sw = np.zeros((2, N_STATE))
-    Sw[:, IW:IW + 2] = np.eye(2)
-    beta_w = float(np.linalg.norm(Sw @ LtInvT, 2))
-    # ||v|| <= beta_v ||x~||_P: v = psi z, multi-affine in (kI, kP, psi): the max is at a vertex
-    boxv = [iv[0]["kI1"], iv[1]["kI1"], iv[0]["kI2"], iv[1]["kI2"], *box]
-    Vv = np.unique(_corners(boxv), axis=0)
-    _, zr = _rows_z(Vv[:, 0:2], Vv[:, 2:4], Vv[:, 4:6], Vv[:, 6:8])
-    vrows = Vv[:, 8:10, None] * zr
-    beta_v = float(np.max(np.linalg.norm(vrows @ LtInvT, 2, axis=(1, 2))))
     den = 1.0 - T * nu * (kB + kC)
     if np.any(den <= 0):
-        return rad0, "the speed bound is too large for the one-tick Gronwall bound"
-    acc_w = mu * kB + nu * kC
-    m_pl = T * Gam * (acc_w * (beta_w + T * nu * kK * beta_v) / den + mu * kK * beta_v)
-    margin_plant = float(np.max(m_pl))
-    rho_total = rho + margin_I + margin_plant
-    # disturbances
+        return "the speed bound is too large for the one-tick Gronwall bound"
+    return _TickBound(T=T, Gam=Gam, nu=nu, mu=mu, acc_w=mu * kB + nu * kC, den=den, kK=kK)
+
+
+def _speed_gain(LtInvT: np.ndarray) -> float:
+    """beta_w: ||q'|| <= beta_w ||x~||_P."""
+    Sw = np.zeros((2, N_STATE))
+    Sw[:, IW:IW + 2] = np.eye(2)
+    return float(np.linalg.norm(Sw @ LtInvT, 2))
+
+
+def _voltage_gain(iv: list[dict[str, tuple[float, float]]], box: list[tuple[float, float]], LtInvT: np.ndarray
+                  ) -> tuple[float, np.ndarray]:
+    """(beta_v, z rows at the vertices): ||v|| <= beta_v ||x~||_P, v = psi z multi-affine in (kI, kP, psi), so
+    the max is at a vertex."""
+    boxv = [iv[0]["kI1"], iv[1]["kI1"], iv[0]["kI2"], iv[1]["kI2"], *box]
+    Vv = np.unique(corners(boxv), axis=0)
+    _, zr = z_rows(Vv[:, 0:2], Vv[:, 2:4], Vv[:, 4:6], Vv[:, 6:8])
+    vrows = Vv[:, 8:10, None] * zr
+    return float(np.max(np.linalg.norm(vrows @ LtInvT, 2, axis=(1, 2)))), zr
+
+
+def _load_gain(family: TaskFamily, arm: ArmParams, nodes: PlantNodes, L: np.ndarray, tick: _TickBound) -> float:
+    """kappa_load: the largest ||d_n||_P of a load-torque tick (through the ZOH and the cell variation)."""
     D = np.array(family.load_torque)
+    if not (family.load_ticks > 0 and D.any()):
+        return 0.0
+    T, nu, den, mu = tick.T, tick.nu, tick.den, tick.mu
     Kinv = np.diag([1.0 / arm.K_M1, 1.0 / arm.K_M2])
-    kap_load = 0.0
-    if family.load_ticks > 0 and D.any():
-        dv = _corners([(-D[0], D[0]), (-D[1], D[1])])
-        wl = -np.einsum("kij,jl,vl->kvi", nodes.B, Kinv, dv)
-        wpad = np.zeros((*wl.shape[:2], N_STATE))
-        wpad[..., :4] = wl
-        extra = T * Gam * (acc_w * T * nu * float(np.linalg.norm(D)) / den + mu * float(np.linalg.norm(D)))
-        kap_load = float(np.max(np.linalg.norm(wpad @ L, axis=-1))) + float(np.max(extra))
-    gv = _corners([family.goal_deg[0], family.goal_deg[1], iv[0]["kP1"], iv[1]["kP1"]])
+    dv = corners([(-D[0], D[0]), (-D[1], D[1])])
+    wl = -np.einsum("kij,jl,vl->kvi", nodes.B, Kinv, dv)
+    wpad = np.zeros((*wl.shape[:2], N_STATE))
+    wpad[..., :4] = wl
+    extra = T * tick.Gam * (tick.acc_w * T * nu * float(np.linalg.norm(D)) / den + mu * float(np.linalg.norm(D)))
+    return float(np.max(np.linalg.norm(wpad @ L, axis=-1))) + float(np.max(extra))
+
+
+def _c_max(family: TaskFamily, iv: list[dict[str, tuple[float, float]]], L: np.ndarray, T: float,
+           rho_total: float, kap_load: float) -> float:
+    """c_max >= ||x~(n)||_P for all n (step 5): the initial offset, c(n+1) = rho_total c(n) + kappa_ref |Delta
+    s(n)| over the profile, and the load ticks at their worst placement; inf without contraction."""
+    gv = corners([family.goal_deg[0], family.goal_deg[1], iv[0]["kP1"], iv[1]["kP1"]])
     dref = np.zeros((len(gv), N_STATE))
     for j in (0, 1):
         dref[:, IQ + j] = gv[:, j] * DEG
         dref[:, IU + j] = gv[:, 2 + j] * gv[:, j]
         dref[:, IY + j] = gv[:, j]
     kap_ref = float(np.max(np.linalg.norm(dref @ L, axis=1)))
-    q0 = _corners([(-family.q0_max_deg, family.q0_max_deg)] * 2)
+    q0 = corners([(-family.q0_max_deg, family.q0_max_deg)] * 2)
     x0 = np.zeros((len(q0), N_STATE))
     x0[:, IQ:IQ + 2] = q0 * DEG
     c = float(np.max(np.linalg.norm(x0 @ L, axis=1)))
     if rho_total >= 1.0:
-        c_max = math.inf
-    else:
-        c_max = c
-        for ds in _profile_steps(family, T):
-            c = rho_total * c + kap_ref * ds
-            c_max = max(c_max, c)
-        c_max += kap_load * (1.0 - rho_total ** family.load_ticks) / (1.0 - rho_total)
-    # implied region: sup over the ellipsoid of each functional
+        return math.inf
+    c_max = c
+    for ds in _profile_steps(family, T):
+        c = rho_total * c + kap_ref * ds
+        c_max = max(c_max, c)
+    return c_max + kap_load * (1.0 - rho_total ** family.load_ticks) / (1.0 - rho_total)
+
+
+def _functional_norms(Linv: np.ndarray, zr: np.ndarray) -> np.ndarray:
+    """(5, 2): sqrt(h' P^-1 h) of each region functional (e, Dy, De, q', z per joint): the implied region per
+    unit c_max."""
     H = np.zeros((4, 2, N_STATE))
     for j in (0, 1):
         H[0, j, IQ + j] = RAD2DEG
@@ -488,10 +309,45 @@ def _assess(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region,
         H[3, j, IW + j] = RAD2DEG
     hn = np.linalg.norm(H @ Linv.T, axis=-1)  # (4, 2): sqrt(h' P^-1 h)
     zn = np.linalg.norm(zr @ Linv.T, axis=-1).max(axis=0)  # (2,)
-    implied = c_max * np.vstack([hn, zn[None]])
+    return np.vstack([hn, zn[None]])
+
+
+def _assess(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region, arm: ArmParams, T: float,
+            v_sat: float, P: np.ndarray | None, q2_step: float, m_step: float) -> _Assessment | tuple[float, str]:
+    """Check one region with P (None: the central Lyapunov P). Returns the assessment, or (spectral radius
+    of the central vertex, why no assessment exists)."""
+    R = region
+    eps = _sat_lower(laws, R, v_sat)
+    q2_lo, q2_hi = family.setpoint_range(1)
+    nodes = plant_nodes(arm, q2_lo - R.e_deg[1], q2_hi + R.e_deg[1], family.payload[0], family.payload[1], T,
+                        q2_step, m_step)
+    A0, iv = _central(laws, family, region, nodes, eps)
+    rad0 = float(np.max(np.abs(np.linalg.eigvals(A0))))
+    if P is None:
+        P = _lyapunov_P(A0)
+        if P is None:
+            return rad0, "the central vertex (mid gradients, mid saturation, middle node) is not Schur stable"
+    try:
+        L = np.linalg.cholesky(P)
+    except np.linalg.LinAlgError:
+        return rad0, "the candidate P is not positive definite"
+    Lt = L.T
+    Linv = np.linalg.inv(L)  # ||x||_P = ||L' x||; P^-1 = Linv' Linv
+    LtInvT = Linv.T  # (L')^-1
+    box = [iv[0]["kP1"], iv[1]["kP1"], iv[0]["kP2"], iv[1]["kP2"], (eps[0], 1.0), (eps[1], 1.0)]
+    rho, n_vertices = _vertex_contraction(nodes, iv, box, Lt, LtInvT)
+    margin_I = _margin_I(nodes, iv, eps, L, Linv)
+    tick = _tick_bound(arm, nodes, R, T, Lt)
+    if isinstance(tick, str):
+        return rad0, tick
+    beta_v, zr = _voltage_gain(iv, box, LtInvT)
+    margin_plant = tick.margin(_speed_gain(LtInvT), beta_v)
+    rho_total = rho + margin_I + margin_plant
+    c_max = _c_max(family, iv, L, T, rho_total, _load_gain(family, arm, nodes, L, tick))
+    implied = c_max * _functional_norms(Linv, zr)
     return _Assessment(P=P, rho=rho, margin_I=margin_I, margin_plant=margin_plant, rho_total=rho_total,
                        c_max=c_max, implied=implied, eps=(float(eps[0]), float(eps[1])), intervals=tuple(iv),
-                       central_radius=rad0, n_vertices=int(Av.shape[0] * Av.shape[1]))
+                       central_radius=rad0, n_vertices=n_vertices)
 
 
 def _lmi_P(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region, arm: ArmParams, T: float,
@@ -501,22 +357,21 @@ def _lmi_P(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region, 
     number in scaled coordinates. Only a candidate: :func:`_assess` verifies it on every node in numpy."""
     import cvxpy as cp
 
-    aw = tuple(bool(getattr(law, "anti_windup", False)) for law in laws)
-    eps = np.array([1.0 if aw[j] else min(1.0, v_sat / region.z_volt[j]) for j in (0, 1)])
+    eps = _sat_lower(laws, region, v_sat)
     q2_lo, q2_hi = family.setpoint_range(1)
     q2s = (q2_lo - region.e_deg[1], 0.5 * (q2_lo + q2_hi), q2_hi + region.e_deg[1])
     As, Bs = [], []
     for q in q2s:
         for m in sorted(set(family.payload)):
-            nd = _nodes(arm, q - 1e-6, q + 1e-6, m, m, T, 1.0, 1.0)
+            nd = plant_nodes(arm, q - 1e-6, q + 1e-6, m, m, T, 1.0, 1.0)
             As.append(nd.A[0])
             Bs.append(nd.B[0])
     iv = [coefficient_intervals(laws[j], j, family, region) for j in (0, 1)]
     cI1 = np.array([0.5 * sum(iv[j]["kI1"]) for j in (0, 1)])
     cI2 = np.array([0.5 * sum(iv[j]["kI2"]) for j in (0, 1)])
-    V = np.unique(_corners([iv[0]["kP1"], iv[1]["kP1"], iv[0]["kP2"], iv[1]["kP2"], (eps[0], 1.0), (eps[1], 1.0)]),
+    V = np.unique(corners([iv[0]["kP1"], iv[1]["kP1"], iv[0]["kP2"], iv[1]["kP2"], (eps[0], 1.0), (eps[1], 1.0)]),
                   axis=0)
-    Av = _loop(np.array(As)[:, None], np.array(Bs)[:, None], cI1, cI2, V[None, :, 0:2], V[None, :, 2:4],
+    Av = loop_matrices(np.array(As)[:, None], np.array(Bs)[:, None], cI1, cI2, V[None, :, 0:2], V[None, :, 2:4],
                V[None, :, 4:6]).reshape(-1, N_STATE, N_STATE)
     sc = np.array([RAD2DEG, RAD2DEG, RAD2DEG * 0.05, RAD2DEG * 0.05, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
     Asc = np.diag(sc) @ Av @ np.diag(1.0 / sc)
@@ -598,16 +453,7 @@ def certify_setpoint(laws: tuple[JointLaw, JointLaw], family: TaskFamily = THESI
     either P is verified in numpy. ``region``: check this region only (no iteration); otherwise start from
     :data:`SMALL_REGION` and enlarge to the implied region (x 1.2) for up to ``iterations`` rounds.
     """
-    if len(laws) != 2:
-        raise ParameterError(f"laws must be a pair (joint 1, joint 2), got {len(laws)}")
-    if method not in ("lyapunov", "lmi"):
-        raise ParameterError(f"method must be 'lyapunov' or 'lmi', got {method!r}")
-    check_positive("T", T)
-    check_positive("v_sat", v_sat)
-    check_nonnegative("min_margin", min_margin)
-    for law in laws:
-        if not isinstance(law, IPDGains | FuzzyIPDConstants):
-            raise ParameterError(f"law must be IPDGains or FuzzyIPDConstants, got {type(law).__name__}")
+    _check_arguments(laws, method, T, v_sat, min_margin)
     name = f"{METHOD_SP} (P: {'central Lyapunov equation' if method == 'lyapunov' else 'SDP, Clarabel'})"
     reg = region if region is not None else SMALL_REGION
     cap = REGION_CAP.as_array()
@@ -626,6 +472,27 @@ def certify_setpoint(laws: tuple[JointLaw, JointLaw], family: TaskFamily = THESI
         if np.any(nxt > cap):
             break
         reg = Region.from_array(nxt)
+    return _verdict(last, reg, family, name, T, min_margin)
+
+
+def _check_arguments(laws: tuple[JointLaw, JointLaw], method: str, T: float, v_sat: float,
+                     min_margin: float) -> None:
+    """The arguments of :func:`certify_setpoint` that :class:`TaskFamily` and :class:`Region` do not check."""
+    if len(laws) != 2:
+        raise ParameterError(f"laws must be a pair (joint 1, joint 2), got {len(laws)}")
+    if method not in ("lyapunov", "lmi"):
+        raise ParameterError(f"method must be 'lyapunov' or 'lmi', got {method!r}")
+    check_positive("T", T)
+    check_positive("v_sat", v_sat)
+    check_nonnegative("min_margin", min_margin)
+    for law in laws:
+        if not isinstance(law, IPDGains | FuzzyIPDConstants):
+            raise ParameterError(f"law must be IPDGains or FuzzyIPDConstants, got {type(law).__name__}")
+
+
+def _verdict(last: _Assessment | tuple[float, str], reg: Region, family: TaskFamily, name: str, T: float,
+             min_margin: float) -> SetpointCertificate:
+    """The certificate of the last assessment of region ``reg``: the graded margin and the notes."""
     if isinstance(last, tuple):
         rad, why = last
         m = min((1.0 - rad) / T, 0.0) - 1.0  # below every assessed margin's floor, still graded by the radius

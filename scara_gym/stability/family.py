@@ -1,0 +1,100 @@
+"""What the set-point certificate covers: the task family (goals, payloads, load pulses) and the invariant
+region of its state (tracking error, rates, speeds, controller signal)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from scara_gym.errors import ParameterError, check_finite, check_nonnegative, check_positive
+from scara_gym.trajectory import Move
+
+
+@dataclass(frozen=True)
+class TaskFamily:
+    """The tasks a set-point certificate covers.
+
+    ``goal_deg[j]``: range of joint j's goal [deg] (a move from ``start_deg`` = 0, along ``profile`` over
+    ``duration`` s); ``payload``: range [kg]; ``load_torque``: bound on |d_j| [N m] of the load torque on
+    each joint; ``load_ticks``: total number of ticks (1 ms) during which a load acts (any placement, any
+    number of pulses); ``q0_max_deg``: bound on the initial offset |q_j(0)| (the controller memory starts at
+    zero, e(-1) = y(-1) = 0, as in the kernel).
+    """
+
+    goal_deg: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 90.0), (0.0, 90.0))
+    duration: float = 1.0
+    profile: str = "cubic"
+    payload: tuple[float, float] = (0.0, 1.0)
+    load_torque: tuple[float, float] = (1.0, 0.5)
+    load_ticks: int = 200
+    q0_max_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        for j in (0, 1):
+            lo, hi = self.goal_deg[j]
+            check_finite(f"goal_deg[{j}]", lo)
+            check_finite(f"goal_deg[{j}]", hi)
+            if lo > hi:
+                raise ParameterError(f"goal_deg[{j}] must be an ordered pair (lo <= hi), got {self.goal_deg[j]}")
+            check_nonnegative(f"load_torque[{j}]", self.load_torque[j])
+        check_positive("duration", self.duration)
+        Move(0.0, 1.0, self.duration, profile=self.profile)  # validates the profile
+        check_nonnegative("payload[0]", self.payload[0])
+        if not self.payload[1] >= self.payload[0]:
+            raise ParameterError(f"payload must be an ordered pair (lo <= hi) of kg, got {self.payload}")
+        if int(self.load_ticks) != self.load_ticks or self.load_ticks < 0:
+            raise ParameterError(f"load_ticks must be an integer >= 0, got {self.load_ticks!r}")
+        check_nonnegative("q0_max_deg", self.q0_max_deg)
+
+    def setpoint_range(self, j: int) -> tuple[float, float]:
+        """Range of joint j's set point over the family [deg] (the move starts at 0)."""
+        lo, hi = self.goal_deg[j]
+        return min(0.0, lo), max(0.0, hi)
+
+    def describe(self) -> str:
+        """The family in words."""
+        g = self.goal_deg
+        off = f" (offsets up to {self.q0_max_deg:g} deg)" if self.q0_max_deg else ""
+        return (f"both joints from rest at 0 deg{off}"
+                f", {self.profile} move over {self.duration:g} s to goals in [{g[0][0]:g}, {g[0][1]:g}] deg "
+                f"(joint 1) and [{g[1][0]:g}, {g[1][1]:g}] deg (joint 2), payload {self.payload[0]:g}-"
+                f"{self.payload[1]:g} kg, load torque up to {self.load_torque[0]:g} N m (joint 1) and "
+                f"{self.load_torque[1]:g} N m (joint 2) during at most {self.load_ticks} ms in all")
+
+
+THESIS_FAMILY = TaskFamily()
+"""The default family: goals 0-90 deg on both joints, the thesis' cubic 1 s move, 0-1 kg, pulses up to
+1 N m (joint 1) and 0.5 N m (joint 2) for at most 200 ms in all."""
+
+
+@dataclass(frozen=True)
+class Region:
+    """Invariant region of the certificate, per joint: |e| [deg], |Dy|, |De| [deg per tick], |q'| [deg/s],
+    |z| = |u_I - u_PD - v*| [V] (the saturation's sector [v_sat / z, 1] holds there)."""
+
+    e_deg: tuple[float, float]
+    dy_deg: tuple[float, float]
+    de_deg: tuple[float, float]
+    w_deg_s: tuple[float, float]
+    z_volt: tuple[float, float]
+
+    def as_array(self) -> np.ndarray:
+        """(5, 2): rows e, Dy, De, q', z."""
+        return np.array([self.e_deg, self.dy_deg, self.de_deg, self.w_deg_s, self.z_volt], dtype=float)
+
+    @staticmethod
+    def from_array(a: np.ndarray) -> Region:
+        """Inverse of :meth:`as_array`."""
+        t = [(float(r[0]), float(r[1])) for r in a]
+        return Region(*t)  # type: ignore[arg-type]
+
+    def describe(self) -> str:
+        """The region in words."""
+        return (f"|e| <= {self.e_deg[0]:.3g} / {self.e_deg[1]:.3g} deg, |Dy| <= {self.dy_deg[0]:.3g} / "
+                f"{self.dy_deg[1]:.3g} deg per tick, |De| <= {self.de_deg[0]:.3g} / {self.de_deg[1]:.3g} deg per "
+                f"tick, |q'| <= {self.w_deg_s[0]:.3g} / {self.w_deg_s[1]:.3g} deg/s, |u_I - u_PD - v*| <= "
+                f"{self.z_volt[0]:.3g} / {self.z_volt[1]:.3g} V (joint 1 / joint 2)")
+
+
+__all__ = ["THESIS_FAMILY", "Region", "TaskFamily"]

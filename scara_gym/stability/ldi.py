@@ -1,0 +1,158 @@
+"""The set-point certificate's loop as a linear differential inclusion: the arm's ZOH with the inertia frozen
+at grid nodes of (q2, payload), the intervals of the fuzzy maps' gradients, and the closed-loop step matrices
+of the error state x~ (see :mod:`scara_gym.stability.setpoint`, steps 1-4)."""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
+from scara_gym.errors import ParameterError
+from scara_gym.params import DEG, ArmParams
+from scara_gym.stability.family import Region, TaskFamily
+from scara_gym.stability.plant import zoh_matrices
+from scara_gym.stability.slopes import gradient_box
+
+RAD2DEG = 1.0 / DEG
+N_STATE = 10
+"""x~ = (q1, q2 [rad], q1', q2' [rad/s], u_I1, u_I2 [V], e1(n-1), e2(n-1), y1(n-1), y2(n-1) [deg])."""
+IQ, IW, IU, IE, IY = 0, 2, 4, 6, 8
+"""Offsets of q, q', u_I, e(n-1), y(n-1) in x~."""
+
+Q2_STEP_DEG = 2.0
+"""Grid spacing of q2 for the frozen-inertia plant nodes [deg]."""
+PAYLOAD_STEP = 0.05
+"""Grid spacing of the payload nodes [kg]."""
+
+
+@dataclass(frozen=True, eq=False)
+class PlantNodes:
+    """ZOH plant at grid nodes: A (K, 4, 4), B (K, 4, 2); lam = lambda_min(M) at each node; dM = sup
+    ||M(theta) - M(node)|| over a cell; r_max = the coupling inertia r at the largest payload."""
+
+    q2_deg: np.ndarray
+    payload: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    Ac: np.ndarray
+    lam: np.ndarray
+    dM: float
+    r_max: float
+
+
+def mass_matrix(arm: ArmParams, q2: float, payload: float) -> np.ndarray:
+    p = arm.with_payload(payload)
+    J1, J2, r = p.J1, p.J2, p.r
+    c2 = math.cos(q2)
+    return np.array([[J1 + J2 + arm.J_M1 + 2 * r * c2, J2 + r * c2], [J2 + r * c2, J2 + arm.J_M2]])
+
+
+@functools.lru_cache(maxsize=64)
+def plant_nodes(arm: ArmParams, q2_lo: float, q2_hi: float, m_lo: float, m_hi: float, T: float, q2_step: float,
+           m_step: float) -> PlantNodes:
+    """Grid nodes covering q2 in [q2_lo, q2_hi] deg and payload in [m_lo, m_hi] kg: cell centres of equal
+    cells at most ``q2_step`` by ``m_step`` wide (every theta of the box lies in some cell)."""
+    nq = max(1, math.ceil((q2_hi - q2_lo) / q2_step - 1e-9))
+    hq = (q2_hi - q2_lo) / nq
+    q2s = q2_lo + hq * (np.arange(nq) + 0.5)
+    nm = max(1, math.ceil((m_hi - m_lo) / m_step - 1e-9))
+    hm = (m_hi - m_lo) / nm
+    ms = m_lo + hm * (np.arange(nm) + 0.5)
+    Bm = np.diag([arm.B_M1, arm.B_M2])
+    Km = np.diag([arm.K_M1, arm.K_M2])
+    r_max = arm.with_payload(m_hi).r
+    l1, l2 = arm.l1, arm.l2
+    # ||dM/dm|| <= its Frobenius norm with |cos q2| <= 1; ||dM/dcos q2|| = r ||[[2, 1], [1, 0]]|| = (1 + sqrt 2) r
+    dMdm = math.sqrt((l1 * l1 + l2 * l2 + 2 * l1 * l2) ** 2 + 2 * (l2 * l2 + l1 * l2) ** 2 + l2**4)
+    dM = (1.0 + math.sqrt(2.0)) * r_max * (0.5 * hq * DEG) + dMdm * 0.5 * hm
+    out_q, out_m, As, Bs, Acs, lams = [], [], [], [], [], []
+    for q in q2s:
+        for m in ms:
+            M = mass_matrix(arm, q * DEG, m)
+            Minv = np.linalg.inv(M)
+            Ac = np.zeros((4, 4))
+            Ac[0, 2] = Ac[1, 3] = 1.0
+            Ac[2:, 2:] = -Minv @ Bm
+            Bc = np.zeros((4, 2))
+            Bc[2:] = Minv @ Km
+            Ad, Bd = zoh_matrices(Ac, Bc, T)
+            As.append(Ad)
+            Bs.append(Bd)
+            Acs.append(Ac)
+            lams.append(float(np.linalg.eigvalsh(M)[0]))
+            out_q.append(q)
+            out_m.append(m)
+    return PlantNodes(q2_deg=np.array(out_q), payload=np.array(out_m), A=np.array(As), B=np.array(Bs),
+                  Ac=np.array(Acs), lam=np.array(lams), dM=dM, r_max=r_max)
+
+
+def _interval(lo: float, hi: float) -> tuple[float, float]:
+    return (min(lo, hi), max(lo, hi))
+
+
+def coefficient_intervals(law: JointLaw, j: int, family: TaskFamily, region: Region
+                          ) -> dict[str, tuple[float, float]]:
+    """Intervals of kI1 = dDu_I/de, kI2 = dDu_I/dDe, kP1 = du_PD/dy, kP2 = du_PD/dDy [V/deg] over the region
+    (module docstring, step 2); point intervals for a linear I-PD."""
+    if isinstance(law, IPDGains):
+        K1, K2, K3, K4 = law.digital
+        return {"kI1": (K1, K1), "kI2": (-K2, -K2), "kP1": (K3, K3), "kP2": (K4, K4)}
+    if not isinstance(law, FuzzyIPDConstants):
+        raise ParameterError(f"law must be IPDGains or FuzzyIPDConstants, got {type(law).__name__}")
+    e, dy, de = region.e_deg[j], region.dy_deg[j], region.de_deg[j]
+    lo, hi = family.setpoint_range(j)
+    s = 1.0 if law.de_sign == "published" else -1.0
+    ia, ib = gradient_box(law.H_I, (-law.K1 * e / law.L_e, law.K1 * e / law.L_e),
+                          (-law.K2 * de / law.L_De, law.K2 * de / law.L_De))
+    pa, pb = gradient_box(law.H_PD, (law.K3 * (lo - e) / law.L_y, law.K3 * (hi + e) / law.L_y),
+                          (-law.K4 * dy / law.L_Dy, law.K4 * dy / law.L_Dy))
+    cI1, cI2, cP1, cP2 = law.K1 / law.L_e, s * law.K2 / law.L_De, law.K3 / law.L_y, law.K4 / law.L_Dy
+    return {"kI1": _interval(cI1 * ia[0], cI1 * ia[1]), "kI2": _interval(cI2 * ib[0], cI2 * ib[1]),
+            "kP1": _interval(cP1 * pa[0], cP1 * pa[1]), "kP2": _interval(cP2 * pb[0], cP2 * pb[1])}
+
+
+def z_rows(kI1: np.ndarray, kI2: np.ndarray, kP1: np.ndarray, kP2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows (..., 2, 10) of u_I(n) - u_I* (``uin``) and z = u_I(n) - u_PD(n) - v* (``z``) for coefficient
+    arrays (..., 2)."""
+    shape = kI1.shape[:-1]
+    uin = np.zeros((*shape, 2, N_STATE))
+    for j in (0, 1):
+        uin[..., j, IU + j] = 1.0
+        uin[..., j, IQ + j] = -(kI1[..., j] + kI2[..., j]) * RAD2DEG
+        uin[..., j, IE + j] = -kI2[..., j]
+    z = uin.copy()
+    for j in (0, 1):
+        z[..., j, IQ + j] -= (kP1[..., j] + kP2[..., j]) * RAD2DEG
+        z[..., j, IY + j] += kP2[..., j]
+    return uin, z
+
+
+def loop_matrices(Ad: np.ndarray, Bd: np.ndarray, kI1: np.ndarray, kI2: np.ndarray, kP1: np.ndarray, kP2: np.ndarray,
+          psi: np.ndarray) -> np.ndarray:
+    """Closed-loop step matrices (..., 10, 10) of x~ for plant (..., 4, 4), (..., 4, 2) and coefficients
+    (..., 2) (broadcast)."""
+    kI1, kI2, kP1, kP2, psi = np.broadcast_arrays(kI1, kI2, kP1, kP2, psi)
+    uin, z = z_rows(kI1, kI2, kP1, kP2)
+    shape = np.broadcast_shapes(Ad.shape[:-2], kI1.shape[:-1])
+    A = np.zeros((*shape, N_STATE, N_STATE))
+    A[..., :4, :4] = Ad
+    A[..., :4, :] += np.einsum("...ij,...jk->...ik", Bd, psi[..., :, None] * z)
+    A[..., IU:IU + 2, :] = uin
+    for j in (0, 1):
+        A[..., IE + j, IQ + j] = -RAD2DEG
+        A[..., IY + j, IQ + j] = RAD2DEG
+    return A
+
+
+def corners(iv: list[tuple[float, float]]) -> np.ndarray:
+    """All 2^k corners of a box given as k intervals, shape (2^k, k)."""
+    grids = np.meshgrid(*[np.array(v) for v in iv], indexing="ij")
+    return np.stack([g.ravel() for g in grids], axis=1)
+
+
+__all__ = ["IE", "IQ", "IU", "IW", "IY", "N_STATE", "PAYLOAD_STEP", "Q2_STEP_DEG", "RAD2DEG", "PlantNodes",
+           "coefficient_intervals", "corners", "loop_matrices", "mass_matrix", "plant_nodes", "z_rows"]

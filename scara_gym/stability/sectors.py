@@ -1,0 +1,136 @@
+"""The circle criterion's hypotheses: the signal region and the gain sectors of the fuzzy maps and the
+saturation within it (each sector as centre + radius for the loop transformation)."""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from typing import Literal
+
+import numpy as np
+
+from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
+from scara_gym.errors import ParameterError, check_positive
+from scara_gym.params import SAMPLE_TIME
+from scara_gym.stability.gains import sector_bounds
+from scara_gym.stability.plant import DiscretePlant
+
+Center = Literal["sector", "linear"]
+
+
+@dataclass(frozen=True)
+class Region:
+    """Signal bounds (every controlled joint) under which the certificate's sectors hold.
+
+    ``y_max_deg`` bounds |y| and ``e_max_deg`` |e| [deg]; ``dy_max_deg`` |Dy| and ``de_max_deg`` |De|
+    [deg per tick]. ``None`` for dy_max means the a-priori bound of the linear plant at rest without load
+    torque: |Dy_j| <= v_sat * sum_i ||h_ji||_1 (the l1 norm of the impulse response from v_i to Dy_j, i.e.
+    its peak-to-peak gain), valid whatever the controller does; ``None`` for de_max means dy_max plus the
+    steepest thesis reference step (1.5 * 90 deg/s * T). The defaults cover the thesis move 0 -> 90 deg
+    with room for offsets and overshoot.
+    """
+
+    y_max_deg: float = 135.0
+    e_max_deg: float = 225.0
+    dy_max_deg: float | None = None
+    de_max_deg: float | None = None
+
+    def __post_init__(self) -> None:
+        check_positive("y_max_deg", self.y_max_deg)
+        check_positive("e_max_deg", self.e_max_deg)
+        if self.dy_max_deg is not None:
+            check_positive("dy_max_deg", self.dy_max_deg)
+        if self.de_max_deg is not None:
+            check_positive("de_max_deg", self.de_max_deg)
+
+
+DEFAULT_REGION = Region()
+"""The default hypotheses: |y| <= 135 deg, |e| <= 225 deg, a-priori rate bounds."""
+
+REFERENCE_STEP_DEG = 1.5 * 90.0 * SAMPLE_TIME
+"""Largest per-tick step of the thesis reference (the cubic's peak speed 135 deg/s times T) [deg]."""
+
+
+@functools.lru_cache(maxsize=64)
+def rate_bounds(plant: DiscretePlant, v_sat: float) -> tuple[float, ...]:
+    """a-priori |Dy_j| bound per controlled joint: v_sat times the l1 norm of v -> Dy (linear plant)."""
+    A, B, C = plant.A, plant.B, plant.C
+    # Dy(n) = C (x(n) - x(n-1)): impulse response C (A - I) A^(k-1) B for k >= 1, C B at k = 0
+    n = A.shape[0]
+    total = np.abs(C @ B).copy()
+    X = (A - np.eye(n)) @ B
+    for _ in range(200000):
+        term = np.abs(C @ X)
+        total += term
+        X = A @ X
+        if term.max() < 1e-16 * max(total.max(), 1e-300):
+            break
+    return tuple(float(v_sat * total[i].sum()) for i in range(C.shape[0]))
+
+
+def region_ratios(law: FuzzyIPDConstants, j: int, region: Region, plant: DiscretePlant, v_sat: float
+                  ) -> tuple[tuple[float, float], tuple[float, float], dict[str, float]]:
+    """(R_e, R_De) of the I map, (R_y, R_Dy) of the PD map (bounds of |x / L|) and the bounds used [deg]."""
+    k = plant.joints.index(j)
+    dy = region.dy_max_deg if region.dy_max_deg is not None else rate_bounds(plant, v_sat)[k]
+    de = region.de_max_deg if region.de_max_deg is not None else dy + REFERENCE_STEP_DEG
+    bounds = {"y": region.y_max_deg, "e": region.e_max_deg, "Dy": dy, "De": de}
+    return ((law.K1 * region.e_max_deg / law.L_e, law.K2 * de / law.L_De),
+            (law.K3 * region.y_max_deg / law.L_y, law.K4 * dy / law.L_Dy), bounds)
+
+
+@dataclass(frozen=True)
+class Sector:
+    """A gain sector [lower, upper] of one nonlinearity channel and the centre/radius the test used."""
+
+    channel: str
+    lower: float
+    upper: float
+    center: float
+    radius: float
+    unit: str
+
+
+def centred(name: str, lo: float, hi: float, lin: float, center: Center, unit: str) -> Sector:
+    """The sector [lo, hi] with its centre and radius: the midpoint (``center="sector"``) or ``lin`` (the
+    linearisation at the origin, ``"linear"``) and the largest deviation from it."""
+    if center == "sector":
+        return Sector(name, lo, hi, 0.5 * (lo + hi), 0.5 * (hi - lo), unit)
+    return Sector(name, lo, hi, lin, max(hi - lin, lin - lo), unit)
+
+
+def joint_channels(law: JointLaw, j: int, region: Region | None, center: Center, plant: DiscretePlant,
+                    v_sat: float) -> tuple[tuple[float, float, float, float], list[Sector], dict[str, float]]:
+    """(a1, a2, b1, b2) of sigma_I = a1 e + a2 De, sigma_PD = b1 y + b2 Dy, the I and PD sectors and the
+    region bounds (with the map ratios R)."""
+    if isinstance(law, IPDGains):
+        K1, K2, K3, K4 = law.digital
+        return (K1, -K2, K3, K4), [Sector(f"I{j + 1}", 1.0, 1.0, 1.0, 0.0, "-"),
+                                   Sector(f"PD{j + 1}", 1.0, 1.0, 1.0, 0.0, "-")], {}
+    if not isinstance(law, FuzzyIPDConstants):
+        raise ParameterError(f"law must be IPDGains or FuzzyIPDConstants, got {type(law).__name__}")
+    s = 1.0 if law.de_sign == "published" else -1.0
+    coef = (law.K1 / law.L_e, s * law.K2 / law.L_De, law.K3 / law.L_y, law.K4 / law.L_Dy)
+    info: dict[str, float] = {}
+    if region is None:
+        rI = rP = (None, None)
+    else:
+        rI, rP, bounds = region_ratios(law, j, region, plant, v_sat)
+        for key, val in bounds.items():
+            info[f"|{key}{j + 1}| max [deg{'/tick' if key.startswith('D') else ''}]"] = val
+        for key, val in zip(("R_e", "R_De", "R_y", "R_Dy"), (*rI, *rP), strict=True):
+            info[f"{key}{j + 1}"] = val
+    out = []
+    for name, H, (R1, R2) in ((f"I{j + 1}", law.H_I, rI), (f"PD{j + 1}", law.H_PD, rP)):
+        lo, hi = sector_bounds(H, R1, R2)
+        out.append(centred(name, lo, hi, H / 4.0, center, "V"))
+    return coef, out, info
+
+
+def sat_sector(j: int, eps: float, center: Center) -> Sector:
+    """The saturation channel of joint j: sat(z) = psi z with psi in [eps, 1], centred per ``center``."""
+    return centred(f"sat{j + 1}", eps, 1.0, 1.0, center, "-")
+
+
+__all__ = ["DEFAULT_REGION", "REFERENCE_STEP_DEG", "Center", "Region", "Sector", "centred", "joint_channels",
+           "rate_bounds", "region_ratios", "sat_sector"]
