@@ -343,25 +343,9 @@ def design(Ap: Sequence[float], Bp: Sequence[float], Ac: Template, Bc: Template,
     ap, bp = _poly("Ap", Ap), _poly("Bp", Bp)
     prob = _Problem(ap, bp, Ac, Bc)
     n = prob.n
-    if n < 1:
-        raise ParameterError("the characteristic polynomial must have degree >= 1")
-    if isinstance(gammas, str) or len(gammas) != n - 1:
-        raise ParameterError(f"gammas must list gamma_1..gamma_{n - 1} ({n - 1} values: the characteristic "
-                             f"polynomial has degree {n}), got {len(gammas)}: {list(gammas)!r}")
-    tau_v = _free_value("tau", tau)
-    g_v = [_free_value(f"gamma_{i}", g) for i, g in enumerate(gammas, start=1)]
-    free_names = (("tau",) if tau_v is None else ()) + tuple(f"gamma_{i}" for i, g in enumerate(g_v, 1)
-                                                                if g is None)
-    if len(free_names) > MAX_FREE:
-        raise ParameterError(f"at most {MAX_FREE} of tau and the gammas may be free, got {len(free_names)}")
+    tau_v, g_v, free_names = _check_indices(n, tau, gammas)
     n_unknowns = prob.n_linear + len(free_names)
-    if prob.n_linear == 0:
-        raise ParameterError("Ac and Bc have no free coefficient: nothing to design")
-    if n_unknowns > n + 1:
-        raise ParameterError(f"under-determined: {n_unknowns} unknowns for {n + 1} coefficient equations; fix "
-                             "controller coefficients or indices")
-    if np.linalg.matrix_rank(prob.M) < prob.M.shape[1]:
-        raise ParameterError("the free controller coefficients are not independent (rank-deficient design)")
+    _check_determined(prob, n, n_unknowns)
 
     def unpack(theta: np.ndarray) -> tuple[float, np.ndarray]:
         it = iter(np.exp(theta))
@@ -373,23 +357,7 @@ def design(Ap: Sequence[float], Bp: Sequence[float], Ac: Template, Bc: Template,
         t, g = unpack(theta)
         return prob.solve(_asc_target(t, g))[2]
 
-    theta = np.zeros(0)
-    at_bound: tuple[str, ...] = ()
-    if free_names:
-        lo = np.array([_TAU_BOUNDS[0] if name == "tau" else _GAMMA_BOUNDS[0] for name in free_names])
-        hi = np.array([_TAU_BOUNDS[1] if name == "tau" else _GAMMA_BOUNDS[1] for name in free_names])
-        grids = [np.log(_TAU_GRID if name == "tau" else _GAMMA_GRID) for name in free_names]
-        starts = sorted(itertools.product(*grids), key=lambda th: _safe_norm(errors, np.array(th)))[:4]
-        best = None
-        for th0 in starts:
-            fit = least_squares(errors, np.array(th0), bounds=(np.log(lo), np.log(hi)), method="trf",
-                                xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=2000)
-            if best is None or fit.cost < best.cost:
-                best = fit
-        assert best is not None
-        theta = best.x
-        edge = np.isclose(theta, np.log(lo), atol=1e-6) | np.isclose(theta, np.log(hi), atol=1e-6)
-        at_bound = tuple(name for name, e in zip(free_names, edge, strict=True) if e)
+    theta, at_bound = _fit_indices(errors, free_names)
     t_sol, g_sol = unpack(theta)
     c = _asc_target(t_sol, g_sol)
     x, a0, err = prob.solve(c)
@@ -399,6 +367,56 @@ def design(Ap: Sequence[float], Bp: Sequence[float], Ac: Template, Bc: Template,
     return CDMDesign(Ac=ac, Bc=bc, polynomial=poly, target=target, tau_target=t_sol, gammas_target=g_sol,
                      free=free_names, at_bound=at_bound, errors=err[::-1], residual=float(np.max(np.abs(err))),
                      n_equations=n + 1, n_unknowns=n_unknowns, indices=_indices_or_nan(poly))
+
+
+def _check_indices(n: int, tau: float | None, gammas: Sequence[float | None]
+                   ) -> tuple[float | None, list[float | None], tuple[str, ...]]:
+    """Validated (tau, gammas, names of the free ones) for a characteristic polynomial of degree ``n``."""
+    if n < 1:
+        raise ParameterError("the characteristic polynomial must have degree >= 1")
+    if isinstance(gammas, str) or len(gammas) != n - 1:
+        raise ParameterError(f"gammas must list gamma_1..gamma_{n - 1} ({n - 1} values: the characteristic "
+                             f"polynomial has degree {n}), got {len(gammas)}: {list(gammas)!r}")
+    tau_v = _free_value("tau", tau)
+    g_v = [_free_value(f"gamma_{i}", g) for i, g in enumerate(gammas, start=1)]
+    free_names = (("tau",) if tau_v is None else ()) + tuple(f"gamma_{i}" for i, g in enumerate(g_v, 1)
+                                                                if g is None)
+    if len(free_names) > MAX_FREE:
+        raise ParameterError(f"at most {MAX_FREE} of tau and the gammas may be free, got {len(free_names)}")
+    return tau_v, g_v, free_names
+
+
+def _check_determined(prob: _Problem, n: int, n_unknowns: int) -> None:
+    """Refuse a design with nothing free, more unknowns than the n + 1 equations, or dependent unknowns."""
+    if prob.n_linear == 0:
+        raise ParameterError("Ac and Bc have no free coefficient: nothing to design")
+    if n_unknowns > n + 1:
+        raise ParameterError(f"under-determined: {n_unknowns} unknowns for {n + 1} coefficient equations; fix "
+                             "controller coefficients or indices")
+    if np.linalg.matrix_rank(prob.M) < prob.M.shape[1]:
+        raise ParameterError("the free controller coefficients are not independent (rank-deficient design)")
+
+
+def _fit_indices(errors: Callable[[np.ndarray], np.ndarray], free_names: tuple[str, ...]
+                 ) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Log-indices minimising ``errors`` (multi-start bounded least squares from the 4 best grid points) and
+    the names of those that ended on a bound; empty when nothing is free."""
+    if not free_names:
+        return np.zeros(0), ()
+    lo = np.array([_TAU_BOUNDS[0] if name == "tau" else _GAMMA_BOUNDS[0] for name in free_names])
+    hi = np.array([_TAU_BOUNDS[1] if name == "tau" else _GAMMA_BOUNDS[1] for name in free_names])
+    grids = [np.log(_TAU_GRID if name == "tau" else _GAMMA_GRID) for name in free_names]
+    starts = sorted(itertools.product(*grids), key=lambda th: _safe_norm(errors, np.array(th)))[:4]
+    best = None
+    for th0 in starts:
+        fit = least_squares(errors, np.array(th0), bounds=(np.log(lo), np.log(hi)), method="trf",
+                            xtol=1e-15, ftol=1e-15, gtol=1e-15, max_nfev=2000)
+        if best is None or fit.cost < best.cost:
+            best = fit
+    assert best is not None
+    theta = best.x
+    edge = np.isclose(theta, np.log(lo), atol=1e-6) | np.isclose(theta, np.log(hi), atol=1e-6)
+    return theta, tuple(name for name, e in zip(free_names, edge, strict=True) if e)
 
 
 def _safe_norm(fun: Callable[[np.ndarray], np.ndarray], theta: np.ndarray) -> float:
@@ -587,3 +605,31 @@ def coefficient_diagram(a: Sequence[float] | np.ndarray, ax: Axes | None = None,
     ax.legend(h1 + h2, l1 + l2, loc="best", fontsize="small")
     ax.set_title(title or rf"coefficient diagram, $\tau$ = {ind.tau:.4g} s")
     return ax.figure  # type: ignore[return-value]
+
+
+__all__ = [
+    "APPENDIX_B_STATED",
+    "LIPATOV_FACTOR",
+    "MAX_FREE",
+    "PLANTS",
+    "THESIS_STATED",
+    "CDMDesign",
+    "CDMIndices",
+    "IPDDesign",
+    "Plant",
+    "PublishedJointReport",
+    "StatedIndices",
+    "Template",
+    "cdm_indices",
+    "characteristic_polynomial",
+    "coefficient_diagram",
+    "design",
+    "design_ipd",
+    "equivalent_time_constant",
+    "is_hurwitz",
+    "plant_polynomials",
+    "report_published",
+    "stability_indices",
+    "stability_limits",
+    "target_polynomial",
+]

@@ -243,7 +243,7 @@ def _reset_state(st: np.ndarray, q0: np.ndarray) -> None:
 # One jitted body on purpose (over the complexity checks' C901/PLR0915 limits): the tick loop is the hot
 # path, and a helper that took arrays would pay reference counting per call (see dynamics.params_tuple).
 @nb.njit(cache=True, error_model="numpy")
-def advance(tasks: CompiledScenarios, s: int, st: np.ndarray, met: np.ndarray, record: bool, rec: np.ndarray,
+def advance(tasks: CompiledScenarios, s: int, st: np.ndarray, met: np.ndarray, record: bool, rec: np.ndarray,  # noqa: C901, PLR0915 (the hot loop, above)
             ctrl: np.ndarray, n_end: int) -> int:
     """Run ticks st[S_TICK] .. n_end-1 of one episode of scenario ``s`` of ``tasks`` in place; returns the ticks run.
 

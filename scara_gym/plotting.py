@@ -115,34 +115,40 @@ def figure_problems(fig: Figure) -> list[str]:
     """
     problems: list[str] = []
     axes = [ax for ax in fig.get_axes() if ax.get_visible() and ax.axison]
-
-    def twins(ax: Axes) -> list[Axes]:  # ax and the twinx/twiny axes drawn over it
-        bounds = ax.get_position().bounds
-        shared = {*ax.get_shared_x_axes().get_siblings(ax), *ax.get_shared_y_axes().get_siblings(ax)}
-        return [ax, *(s for s in axes if s is not ax and s in shared and s.get_position().bounds == bounds)]
-
-    def any_of(group: list[Axes], get: Callable[[Axes], object]) -> bool:
-        return any(get(a) for a in group)
-
     sup = fig._suptitle.get_text() if fig._suptitle is not None else ""
-    if not sup and not all(any_of(twins(ax), lambda a: a.get_title() or a.get_title(loc="left")) for ax in axes):
+    if not sup and not all(_any_of(_twins(ax, axes), lambda a: a.get_title() or a.get_title(loc="left"))
+                           for ax in axes):
         problems.append("no title")
     for k, ax in enumerate(axes):
-        name = ax.get_title() or f"axes {k}"
-        group = twins(ax)
-        if getattr(ax, "_colorbar", None) is not None:
-            if not (ax.get_ylabel() or ax.get_xlabel()):
-                problems.append(f"{name}: colour bar without a label")
-            continue
-        if not any_of(group, lambda a: a.get_xlabel()):
-            problems.append(f"{name}: x axis without a label")
-        if not ax.get_ylabel():
-            problems.append(f"{name}: y axis without a label")
-        if hasattr(ax, "get_zlabel") and not ax.get_zlabel():
-            problems.append(f"{name}: z axis without a label")
-        labelled = [a for a in (*ax.lines, *ax.collections) if a.get_label() and not a.get_label().startswith("_")]
-        if len(labelled) >= 2 and not any_of(group, lambda a: a.get_legend()) and not fig.legends:
-            problems.append(f"{name}: {len(labelled)} labelled series without a legend")
+        problems += _axes_problems(fig, ax, ax.get_title() or f"axes {k}", _twins(ax, axes))
+    return problems
+
+
+def _twins(ax: Axes, axes: list[Axes]) -> list[Axes]:
+    """``ax`` and the twinx/twiny axes of ``axes`` drawn over it."""
+    bounds = ax.get_position().bounds
+    shared = {*ax.get_shared_x_axes().get_siblings(ax), *ax.get_shared_y_axes().get_siblings(ax)}
+    return [ax, *(s for s in axes if s is not ax and s in shared and s.get_position().bounds == bounds)]
+
+
+def _any_of(group: list[Axes], get: Callable[[Axes], object]) -> bool:
+    return any(get(a) for a in group)
+
+
+def _axes_problems(fig: Figure, ax: Axes, name: str, group: list[Axes]) -> list[str]:
+    """Missing axis labels and legend of one panel (``group``: it and its twins; a colour bar: its label)."""
+    if getattr(ax, "_colorbar", None) is not None:
+        return [] if ax.get_ylabel() or ax.get_xlabel() else [f"{name}: colour bar without a label"]
+    problems = []
+    if not _any_of(group, lambda a: a.get_xlabel()):
+        problems.append(f"{name}: x axis without a label")
+    if not ax.get_ylabel():
+        problems.append(f"{name}: y axis without a label")
+    if hasattr(ax, "get_zlabel") and not ax.get_zlabel():
+        problems.append(f"{name}: z axis without a label")
+    labelled = [a for a in (*ax.lines, *ax.collections) if a.get_label() and not a.get_label().startswith("_")]
+    if len(labelled) >= 2 and not _any_of(group, lambda a: a.get_legend()) and not fig.legends:
+        problems.append(f"{name}: {len(labelled)} labelled series without a legend")
     return problems
 
 

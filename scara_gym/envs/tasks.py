@@ -62,6 +62,20 @@ def _lerp(pair: tuple[float, float], u: float) -> float:
     return a if a == b else a + (b - a) * u
 
 
+def _check_plants(joints: object, plant: object) -> tuple[str, ...]:
+    """Check ``joints`` (a JOINT_SETS key) and return ``plant`` (a name or a non-empty sequence of names) as a tuple."""
+    if joints not in JOINT_SETS:
+        j = joints
+        got = repr(j) if isinstance(j, str) else f"{j!r} of type {type(j).__name__} (give the string {str(j)!r})"
+        raise ParameterError(f"joints must be one of the strings '1', '2', 'both'; got {got}")
+    plants = (plant,) if isinstance(plant, str) else plant
+    plants = tuple(plants) if isinstance(plants, tuple | list) else plants
+    if not (isinstance(plants, tuple) and plants and all(isinstance(p, str) and p in PLANTS for p in plants)):
+        raise ParameterError(f"plant must be one of {', '.join(PLANTS)} or a non-empty tuple of them; "
+                             f"got {plant!r}")
+    return plants
+
+
 @dataclass(frozen=True, kw_only=True)
 class TaskDistribution:
     """The distribution of tasks an env draws from at each reset (see the module docstring).
@@ -87,15 +101,7 @@ class TaskDistribution:
     arm: ArmParams = THESIS_ARM
 
     def __post_init__(self) -> None:
-        if self.joints not in JOINT_SETS:
-            j = self.joints
-            got = repr(j) if isinstance(j, str) else f"{j!r} of type {type(j).__name__} (give the string {str(j)!r})"
-            raise ParameterError(f"joints must be one of the strings '1', '2', 'both'; got {got}")
-        plants = (self.plant,) if isinstance(self.plant, str) else self.plant
-        plants = tuple(plants) if isinstance(plants, tuple | list) else plants
-        if not (isinstance(plants, tuple) and plants and all(isinstance(p, str) and p in PLANTS for p in plants)):
-            raise ParameterError(f"plant must be one of {', '.join(PLANTS)} or a non-empty tuple of them; "
-                                 f"got {self.plant!r}")
+        plants = _check_plants(self.joints, self.plant)
         object.__setattr__(self, "_plants", plants)
         h = check_range("horizon", self.horizon, 0.0, HORIZON_MAX_S, lo_open=True)
         if h[0] != h[1]:
@@ -110,6 +116,14 @@ class TaskDistribution:
                 raise ParameterError(f"{name} must be a single number in [0, {PERTURBATION_MAX:g}]; "
                                      f"got {getattr(self, name)!r}")
         object.__setattr__(self, "_noise", check_range("noise_std_deg", self.noise_std_deg, 0.0, NOISE_MAX_DEG))
+        self._check_settings()
+        fixed = (all(r[0] == r[1] for r in (self._payload, self._goal, self._duration, self._noise))  # type: ignore[attr-defined]
+                 and self._noise[1] == 0.0 and len(plants) == 1  # type: ignore[attr-defined]
+                 and self.mass_perturbation == self.damping_perturbation == self.torque_perturbation == 0.0)
+        object.__setattr__(self, "_fixed", self._build(np.zeros(_N_UNIFORM), 0) if fixed else None)
+
+    def _check_settings(self) -> None:
+        """The non-range fields: profile, the two flags, substeps and the arm."""
         if self.profile not in ("cubic", "quintic"):
             raise ParameterError(f"profile must be 'cubic' or 'quintic'; got {self.profile!r}")
         for name in ("quantise", "payload_observable"):
@@ -120,10 +134,6 @@ class TaskDistribution:
             raise ParameterError(f"substeps must be an integer in [1, {SUBSTEPS_MAX}]; got {self.substeps!r}")
         if not isinstance(self.arm, ArmParams):
             raise ParameterError(f"arm must be an ArmParams; got {type(self.arm).__name__}")
-        fixed = (all(r[0] == r[1] for r in (self._payload, self._goal, self._duration, self._noise))  # type: ignore[attr-defined]
-                 and self._noise[1] == 0.0 and len(plants) == 1  # type: ignore[attr-defined]
-                 and self.mass_perturbation == self.damping_perturbation == self.torque_perturbation == 0.0)
-        object.__setattr__(self, "_fixed", self._build(np.zeros(_N_UNIFORM), 0) if fixed else None)
 
     @property
     def plants(self) -> tuple[str, ...]:
@@ -192,3 +202,18 @@ def task_context(scenario: Scenario) -> dict[str, float | str]:
         "torque_scale": float(arm.torque_scale),
         "noise_std_deg": float(scenario.noise_std_deg),
     }
+
+
+__all__ = [
+    "ANGLE_SCALE_DEG",
+    "GOAL_MAX_DEG",
+    "HORIZON_MAX_S",
+    "NOISE_MAX_DEG",
+    "PAYLOAD_MAX_KG",
+    "PERTURBATION_MAX",
+    "SUBSTEPS_MAX",
+    "Range",
+    "TaskDistribution",
+    "check_range",
+    "task_context",
+]

@@ -239,6 +239,21 @@ class MamdaniEngine:
         object.__setattr__(self, "alpha", _check_alpha(self.alpha))
         if isinstance(self.grid_points, bool) or not isinstance(self.grid_points, int) or self.grid_points < 3:
             raise ParameterError(f"grid_points must be an integer >= 3, got {self.grid_points!r}")
+        self._check_variables()
+        if not self.rules:
+            raise ParameterError("rules must hold at least one Rule")
+        for k, r in enumerate(self.rules):
+            self._check_rule(k, r)
+        index = []
+        for j, v in enumerate(self.outputs):
+            idx = tuple(k for k, r in enumerate(self.rules) if r.consequent[j] is not None)
+            if not idx:
+                raise ParameterError(f"no rule has a consequent for output {v.name!r}")
+            index.append(idx)
+        object.__setattr__(self, "_rule_index", tuple(index))
+
+    def _check_variables(self) -> None:
+        """Inputs and outputs: non-empty, LinguisticVariable, unique names; each output of one term kind."""
         for kind, vs in (("inputs", self.inputs), ("outputs", self.outputs)):
             if not vs or not all(isinstance(v, LinguisticVariable) for v in vs):
                 raise ParameterError(f"{kind} must be a non-empty tuple of LinguisticVariable")
@@ -252,29 +267,22 @@ class MamdaniEngine:
             if not v.singleton_valued and v.universe is None:
                 raise ParameterError(f"output {v.name!r} has set-valued terms and needs universe=(lo, hi) "
                                      "for the defuzzification grid")
-        if not self.rules:
-            raise ParameterError("rules must hold at least one Rule")
-        index = []
-        for k, r in enumerate(self.rules):
-            if not isinstance(r, Rule):
-                raise ParameterError(f"rules[{k}] must be a Rule, got {r!r}")
-            if len(r.antecedent) != len(self.inputs) or len(r.consequent) != len(self.outputs):
-                raise ParameterError(f"rules[{k}] must have {len(self.inputs)} antecedent and "
-                                     f"{len(self.outputs)} consequent entries, got {r}")
-            for v, t in zip(self.inputs, r.antecedent, strict=True):
-                if t != ANY and t not in v.terms:
-                    raise ParameterError(f"rules[{k}]: input {v.name!r} has no term {t!r}; "
-                                         f"accepted: {', '.join((*v.term_names, ANY))}")
-            for v, t in zip(self.outputs, r.consequent, strict=True):
-                if t is not None and t not in v.terms:
-                    raise ParameterError(f"rules[{k}]: output {v.name!r} has no term {t!r}; "
-                                         f"accepted: {', '.join(v.term_names)} or None")
-        for j, v in enumerate(self.outputs):
-            idx = tuple(k for k, r in enumerate(self.rules) if r.consequent[j] is not None)
-            if not idx:
-                raise ParameterError(f"no rule has a consequent for output {v.name!r}")
-            index.append(idx)
-        object.__setattr__(self, "_rule_index", tuple(index))
+
+    def _check_rule(self, k: int, r: object) -> None:
+        """rules[k]: a Rule with one known term (or ANY) per input and one known term (or None) per output."""
+        if not isinstance(r, Rule):
+            raise ParameterError(f"rules[{k}] must be a Rule, got {r!r}")
+        if len(r.antecedent) != len(self.inputs) or len(r.consequent) != len(self.outputs):
+            raise ParameterError(f"rules[{k}] must have {len(self.inputs)} antecedent and "
+                                 f"{len(self.outputs)} consequent entries, got {r}")
+        for v, t in zip(self.inputs, r.antecedent, strict=True):
+            if t != ANY and t not in v.terms:
+                raise ParameterError(f"rules[{k}]: input {v.name!r} has no term {t!r}; "
+                                     f"accepted: {', '.join((*v.term_names, ANY))}")
+        for v, t in zip(self.outputs, r.consequent, strict=True):
+            if t is not None and t not in v.terms:
+                raise ParameterError(f"rules[{k}]: output {v.name!r} has no term {t!r}; "
+                                     f"accepted: {', '.join(v.term_names)} or None")
 
     # ------------------------------------------------------------------------------------- evaluation
     @property
@@ -467,3 +475,21 @@ def thesis_engine(L1: float, L2: float, H: float, aggregation: str = "rule") -> 
     )
     return MamdaniEngine((x1, x2), (u,), rules, and_method="min", inference="mamdani_min",
                          aggregation=aggregation, alpha=1.0)
+
+
+__all__ = [
+    "AGGREGATIONS",
+    "AND_METHODS",
+    "ANY",
+    "INFERENCE_METHODS",
+    "MOM_RTOL",
+    "LinguisticVariable",
+    "MamdaniEngine",
+    "Rule",
+    "RuleActivations",
+    "Surface",
+    "and_combine",
+    "generalized_defuzzify",
+    "implication",
+    "thesis_engine",
+]

@@ -113,6 +113,30 @@ def plot_surface(
     return _save(fig, path)
 
 
+def _antecedent_cell(ax: Axes, var: LinguisticVariable, term: str, degree: float, x: float, n_points: int) -> None:
+    """One antecedent of the rule view: the term's membership shaded up to its degree, the input as a red line."""
+    lo, hi = var.span()
+    xs = np.linspace(lo, hi, n_points)
+    if term != ANY:
+        mu = var.terms[term](xs)
+        ax.plot(xs, mu, lw=1)
+        ax.fill_between(xs, np.minimum(mu, degree), alpha=0.5)
+    ax.axvline(x, color="r", lw=0.8)
+    ax.set_ylim(0, 1.05)
+    ax.set_yticks([])
+
+
+def _consequent_cell(ax: Axes, out: LinguisticVariable, term: str, y: np.ndarray, m: np.ndarray) -> None:
+    """One rule's implied outcome: a spike of height m at y (singleton output) or the clipped set m(y)."""
+    if out.singleton_valued:
+        ax.vlines(y, 0.0, m, lw=3)
+        lo, hi = out.span()
+        ax.set_xlim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
+    else:
+        ax.plot(y, out.terms[term](y), lw=0.8, color="0.5")
+        ax.fill_between(y, m, alpha=0.6)
+
+
 def plot_rule_view(
     engine: MamdaniEngine, x: Sequence[float], path: PathArg = None, output: str | None = None, n_points: int = 401
 ) -> Figure:
@@ -132,32 +156,20 @@ def plot_rule_view(
     for k, rule in enumerate(engine.rules):
         for i, (var, t) in enumerate(zip(engine.inputs, rule.antecedent, strict=True)):
             ax = fig.add_subplot(grid[k, i])
-            lo, hi = var.span()
-            xs = np.linspace(lo, hi, n_points)
-            if t != ANY:
-                mu = var.terms[t](xs)
-                ax.plot(xs, mu, lw=1)
-                ax.fill_between(xs, np.minimum(mu, act.degrees[k, i]), alpha=0.5)
-            ax.axvline(act.x[i], color="r", lw=0.8)
-            ax.set_ylim(0, 1.05)
+            _antecedent_cell(ax, var, t, float(act.degrees[k, i]), float(act.x[i]), n_points)
             if k < n_r - 1:
                 ax.set_xticks([])
             else:
                 ax.set_xlabel(var.name, fontsize=8)
-            ax.set_yticks([])
             if i == 0:
                 ax.set_ylabel(f"R{k + 1}", rotation=0, labelpad=12, fontsize=8)
         ax = fig.add_subplot(grid[k, n_in])
         if k in rows_with_output:
             row = rows_with_output.index(k)
-            if out.singleton_valued:
-                ax.vlines(y[row], 0.0, m[row], lw=3)
-                lo, hi = out.span()
-                ax.set_xlim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
-            else:
-                ax.plot(y, out.terms[rule.consequent[j]](y), lw=0.8, color="0.5")
-                ax.fill_between(y, m[row], alpha=0.6)
-            ax.set_title(f"{rule.consequent[j]}  w={act.per_output[out.name][k]:.3g}", fontsize=7)
+            term = rule.consequent[j]
+            assert term is not None
+            _consequent_cell(ax, out, term, y[row] if out.singleton_valued else y, m[row])
+            ax.set_title(f"{term}  w={act.per_output[out.name][k]:.3g}", fontsize=7)
         ax.set_ylim(0, 1.05)
         ax.set_xticks([])
         ax.set_yticks([])
@@ -195,3 +207,6 @@ def plot_regions(L1: float, L2: float, path: PathArg = None, span: float = 2.0, 
     ax.set_ylabel("x2 (e.g. K2 De) [V]")
     ax.set_title(f"regions of the thesis map, L1 = {L1:g}, L2 = {L2:g}")
     return _save(fig, path)
+
+
+__all__ = ["PathArg", "plot_membership", "plot_regions", "plot_rule_view", "plot_surface"]
