@@ -75,3 +75,6 @@ def reproduce(
             save(plot_responses(pair, title=f"{title}, CDM I-PD vs thesis fuzzy I-PD"), path)
             figures.append(path)
     return Reproduction(results=results, figures=tuple(figures))
+
+
+__all__ = ["LABELS", "Reproduction", "reproduce"]

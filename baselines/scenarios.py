@@ -52,3 +52,6 @@ def scenario_set(names: Iterable[str] | None = None, *, plant: str | None = None
             changes["horizon"] = horizon
         out.append(dataclasses.replace(s, **changes) if changes else s)  # type: ignore[arg-type]
     return out
+
+
+__all__ = ["CONTROLLERS", "THESIS_FIGURES", "THESIS_SCENARIOS", "scenario_set"]

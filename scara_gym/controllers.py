@@ -215,3 +215,37 @@ class JointController:
     def step(self, sp: float, y: float) -> float:
         """One control period: returns sat(u_I(n) - u_PD(n)) [V]."""
         return law_step(0, check_finite("sp", sp), check_finite("y", y), self._mem, self._packed, self.v_sat)
+
+
+__all__ = [
+    "CTRL_N",
+    "C_AW",
+    "C_DESIGN",
+    "C_HI",
+    "C_HPD",
+    "C_K1",
+    "C_K2",
+    "C_K3",
+    "C_K4",
+    "C_KIND",
+    "C_LDE",
+    "C_LDY",
+    "C_LE",
+    "C_LY",
+    "FUZZY_FIELDS",
+    "GAIN_FIELDS",
+    "KIND_FUZZY",
+    "KIND_IPD",
+    "MEM_EP",
+    "MEM_N",
+    "MEM_UI",
+    "MEM_UPD",
+    "MEM_YP",
+    "DeSign",
+    "FuzzyIPDConstants",
+    "IPDGains",
+    "JointController",
+    "JointLaw",
+    "law_step",
+    "pack_controllers",
+]

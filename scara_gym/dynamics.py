@@ -208,3 +208,22 @@ def kinetic_energy(x: np.ndarray, p: np.ndarray) -> float:
     """Kinetic energy 0.5 q'^T M~(q) q' of arm and rotors [J]."""
     m11, m12, m22 = mass_matrix(x[1], p, PLANT_NONLINEAR)
     return 0.5 * (m11 * x[2] ** 2 + 2.0 * m12 * x[2] * x[3] + m22 * x[3] ** 2)
+
+
+__all__ = [
+    "PLANTS",
+    "PLANT_DECOUPLED",
+    "PLANT_LINEAR",
+    "PLANT_NONLINEAR",
+    "SMALL_ANGLE",
+    "accel",
+    "derivative",
+    "jacobians",
+    "kinetic_energy",
+    "mass_matrix",
+    "params_tuple",
+    "plant_code",
+    "rk4",
+    "rk4_step",
+    "simulate_open_loop",
+]

@@ -62,3 +62,14 @@ def check_keys(what: str, data: object, accepted: tuple[str, ...] | list[str] | 
         raise ParameterError(f"{what}: unknown {kind}(s) {', '.join(map(repr, unknown))}; accepted: "
                              f"{', '.join(sorted(accepted))}")
     return dict(data)
+
+
+__all__ = [
+    "ParameterError",
+    "UsageError",
+    "check_choice",
+    "check_finite",
+    "check_keys",
+    "check_nonnegative",
+    "check_positive",
+]

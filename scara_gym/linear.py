@@ -117,3 +117,19 @@ def zoh(elements: list[list[control.TransferFunction]], dt: float = SAMPLE_TIME
             out_row.append(control.tf(num / den[0], den / den[0], dt))
         out.append(out_row)
     return out
+
+
+__all__ = [
+    "PRINTED_59_DEN",
+    "PRINTED_59_NUM",
+    "RAD2DEG",
+    "TransferCoefficients",
+    "decoupled_models",
+    "discrete_state_space",
+    "discrete_transfer_matrix",
+    "printed_transfer_matrix",
+    "state_space",
+    "transfer_coefficients",
+    "transfer_matrix",
+    "zoh",
+]

@@ -55,3 +55,6 @@ def joint_metrics(t: np.ndarray, ref: np.ndarray, y: np.ndarray, v: np.ndarray, 
     k = max(1, round(tail / T))
     out["steady_state_e_deg"] = float(np.mean(e[-k:]))
     return out
+
+
+__all__ = ["CANONICAL_METRICS", "KERNEL_METRICS", "joint_metrics"]

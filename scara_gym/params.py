@@ -151,3 +151,24 @@ V_SAT = 8.0
 
 ENCODER_COUNTS = (614_400, 507_904)
 """Encoder resolution of joints 1 and 2 [counts/rev]."""
+
+
+__all__ = [
+    "DEG",
+    "ENCODER_COUNTS",
+    "N_PACKED",
+    "P_B1",
+    "P_B2",
+    "P_J1",
+    "P_J2",
+    "P_JM1",
+    "P_JM2",
+    "P_K1",
+    "P_K2",
+    "P_R",
+    "SAMPLE_TIME",
+    "THESIS_ARM",
+    "THESIS_PAYLOAD_KG",
+    "V_SAT",
+    "ArmParams",
+]

@@ -105,3 +105,15 @@ def resolve_preset(name_or_path: str) -> tuple[JointLaw, JointLaw]:
         return preset_from_dict(data)
     except ParameterError as exc:
         raise ParameterError(f"preset file {path}: {exc}") from None
+
+
+__all__ = [
+    "PRESETS",
+    "PRESET_KEYS",
+    "THESIS_FUZZY",
+    "THESIS_IPD",
+    "preset_from_dict",
+    "preset_to_dict",
+    "resolve_preset",
+    "save_preset",
+]

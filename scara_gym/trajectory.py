@@ -112,3 +112,6 @@ class Waypoints:
 
 THESIS_MOVE = Move(0.0, 90.0, 1.0)
 """The thesis trajectory (C.7): 0 to 90 deg in 1 s, q_d = 270 t^2 - 180 t^3, held after."""
+
+
+__all__ = ["THESIS_MOVE", "Move", "Waypoints"]

@@ -247,3 +247,6 @@ class SingleEnv(gym.Env[np.ndarray, np.ndarray]):
         state = self.__dict__.copy()
         state["_viewer"] = None
         return state
+
+
+__all__ = ["RENDER_MODES", "RESET_OPTIONS", "CoreBase", "SingleEnv", "check_render_mode"]

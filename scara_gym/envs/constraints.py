@@ -107,3 +107,6 @@ class StabilityConstraint:
             else:
                 hi = mid
         return lo * a, lo
+
+
+__all__ = ["HANDLINGS", "PROJECTION_TOL", "STABILITY_MODES", "Laws", "StabilityConstraint"]

@@ -169,3 +169,6 @@ class ScaraFuzzyIPDTuneEnv(SingleEnv):
         if self.render_mode == "human":
             self.render()
         return core.obs[0].copy(), float(core.reward[0]), True, False, info
+
+
+__all__ = ["CACHE_MAX", "OneShotCore", "ScaraFuzzyIPDTuneEnv"]

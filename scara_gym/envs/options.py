@@ -214,3 +214,15 @@ O = TypeVar("O", bound=CommonOptions)
 def parse_options(cls: type[O], options: dict[str, Any]) -> O:
     """``cls(**options)``, turning an unknown option name into a ParameterError that lists the accepted ones."""
     return cls(**check_keys("env", options, [f.name for f in dataclasses.fields(cls)], kind="option"))
+
+
+__all__ = [
+    "ACTION_MODES",
+    "MAX_STEP_MAX",
+    "CommonOptions",
+    "OneShotOptions",
+    "ScheduledOptions",
+    "ScheduledV1Options",
+    "parse_options",
+    "resolve_baseline",
+]

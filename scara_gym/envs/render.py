@@ -133,3 +133,6 @@ class HumanViewer:
 
             plt.close(self._fig)
             self._fig = self._im = None
+
+
+__all__ = ["FRAME_SIZE", "HumanViewer", "draw_frame"]

@@ -155,3 +155,6 @@ class ScaraFuzzyIPDEnv(SingleEnv):
     def constants(self) -> dict[str, dict[str, float]]:
         """The constants the last step ran with, per controlled joint."""
         return self._core.layout.constants(self._core.ctrls[0])
+
+
+__all__ = ["ScaraFuzzyIPDEnv", "ScheduledCore"]

@@ -166,3 +166,5 @@ def laws_from_ctrl(nominal: tuple[FuzzyIPDConstants, FuzzyIPDConstants], ctrl: n
         out.append(nominal[j].replace(**changes))
     return out[0], out[1]
 
+
+__all__ = ["RATIO_MAX", "ActionLayout", "laws_from_ctrl", "scale_into"]

@@ -182,3 +182,6 @@ class ScaraFuzzyIPDTuneVectorEnv(NativeVectorEnv):
     options_class = OneShotOptions
     core_class = OneShotCore
     core: OneShotCore
+
+
+__all__ = ["NativeVectorEnv", "ScaraFuzzyIPDTuneVectorEnv", "ScaraFuzzyIPDVectorEnv"]

@@ -190,3 +190,15 @@ def check_membership(name: str, mf: object) -> MembershipFunction:
     if not (math.isfinite(lo) and math.isfinite(hi)):
         raise ParameterError(f"{name} must have a finite extent, got {(lo, hi)!r}")
     return mf
+
+
+__all__ = [
+    "Gaussian",
+    "MembershipFunction",
+    "Ramp",
+    "Singleton",
+    "Trapezoid",
+    "Triangle",
+    "check_membership",
+    "is_singleton",
+]

@@ -208,3 +208,15 @@ def max_gains(L1: float, L2: float, H: float) -> MapGains:
         lipschitz=2.0 * H,
         bound=H,
     )
+
+
+__all__ = [
+    "REGION_DESCRIPTIONS",
+    "REGION_LABELS",
+    "MapGains",
+    "closed_form",
+    "closed_form_memberships",
+    "max_gains",
+    "region_of",
+    "regions",
+]

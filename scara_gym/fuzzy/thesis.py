@@ -23,3 +23,6 @@ def thesis_map(x1: float, L1: float, x2: float, L2: float, H: float) -> float:
     mu_pn = min(p1, n2)
     mu_pp = min(p1, p2)
     return H * (mu_pp - mu_nn) / (mu_nn + mu_np + mu_pn + mu_pp)
+
+
+__all__ = ["thesis_map"]
