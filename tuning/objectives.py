@@ -89,14 +89,7 @@ class ObjectiveConfig:
         if len(set(self.scenarios)) != len(self.scenarios):
             raise ParameterError(f"scenarios must not repeat a name, got {list(self.scenarios)}")
         if self.weights:
-            if len(self.weights) != len(self.scenarios):
-                raise ParameterError(
-                    f"weights must give one value per scenario ({len(self.scenarios)}), got {len(self.weights)}"
-                )
-            for w in self.weights:
-                check_nonnegative("scenario weight", w)
-            if sum(self.weights) <= 0.0:
-                raise ParameterError("scenario weights must not all be zero")
+            self._check_weights()
         if self.cost not in COSTS:
             raise ParameterError(f"cost must be one of {', '.join(COSTS)}; got {self.cost!r}")
         check_nonnegative("tv_weight", self.tv_weight)
@@ -106,6 +99,17 @@ class ObjectiveConfig:
             raise ParameterError(f"constraint must be one of {', '.join(CONSTRAINT_MODES)}; got {self.constraint!r}")
         if not isinstance(self.envelope, bool):
             raise ParameterError(f"envelope must be true or false, got {self.envelope!r}")
+
+    def _check_weights(self) -> None:
+        """One non-negative weight per scenario, not all zero (ParameterError otherwise)."""
+        if len(self.weights) != len(self.scenarios):
+            raise ParameterError(
+                f"weights must give one value per scenario ({len(self.scenarios)}), got {len(self.weights)}"
+            )
+        for w in self.weights:
+            check_nonnegative("scenario weight", w)
+        if sum(self.weights) <= 0.0:
+            raise ParameterError("scenario weights must not all be zero")
 
     @property
     def n_objectives(self) -> int:

@@ -122,6 +122,38 @@ def _expand_params(controller: str, params: tuple[str, ...]) -> tuple[str, ...]:
     return tuple(out)
 
 
+ALL_FIELDS = FUZZY_FIELDS + GAIN_FIELDS
+"""Every constant of a fuzzy joint law that a space may search."""
+
+
+def _start_joint(
+    law: FuzzyIPDConstants, cdm: IPDGains, g: float, c: float, dims: Mapping[str, Dimension | None]
+) -> dict[str, float] | None:
+    """One joint of :meth:`SearchSpace.start_candidates`: the raw values ({Optuna name: value}) of the law whose
+    linearisation is ``g`` times ``cdm`` with linear ranges ``c`` times ``law``'s, expressed in the searched
+    ``dims`` (field -> Dimension, None if held at ``law``'s value); None when the space cannot express it."""
+    widths = (c * law.L_e, c * law.L_De, c * law.L_y, c * law.L_y)  # L of the target law
+    want: dict[str, float] = {"H_I": 4.0 * g * widths[0], "H_PD": 4.0 * g * widths[2]}
+    for kf, lf, k, width in zip(GAIN_FIELDS, ("L_e", "L_De", "L_y", "L_Dy"), cdm.digital, widths, strict=True):
+        ratio = k / width  # what the map sees: K / L
+        if dims[lf] is not None:
+            L = width if dims[kf] is not None else getattr(law, kf) / ratio
+            want[lf], want[kf] = L, ratio * L
+        else:
+            want[kf] = ratio * getattr(law, lf)
+    raw: dict[str, float] = {}
+    for f, v in want.items():
+        d = dims[f]
+        if d is None:
+            if not math.isclose(getattr(law, f), v, rel_tol=1e-9):
+                return None
+        elif d.low <= v <= d.high:
+            raw[d.name] = float(v)
+        else:
+            return None
+    return raw
+
+
 @dataclass(frozen=True)
 class SearchSpace:
     """Log-uniform ranges around ``centre`` for ``params`` of the ``joints`` (see the module docstring).
@@ -225,31 +257,14 @@ class SearchSpace:
         for g in START_GAINS:
             for c in START_SCALES:
                 raw: dict[str, float] = {}
-                ok = True
                 for j in self.joints:
-                    law, cdm = self.centre[j - 1], THESIS_IPD[j - 1]
+                    law = self.centre[j - 1]
                     assert isinstance(law, FuzzyIPDConstants)
-                    t = cdm.digital  # the CDM's K1..K4
-                    widths = (c * law.L_e, c * law.L_De, c * law.L_y, c * law.L_y)  # L of the target law
-                    want: dict[str, float] = {"H_I": 4.0 * g * widths[0], "H_PD": 4.0 * g * widths[2]}
-                    for (kf, lf), k, width in zip(
-                        zip(GAIN_FIELDS, ("L_e", "L_De", "L_y", "L_Dy"), strict=True), t, widths, strict=True
-                    ):
-                        ratio = k / width  # what the map sees: K / L
-                        if f"j{j}_{lf}" in dims:
-                            L = width if f"j{j}_{kf}" in dims else getattr(law, kf) / ratio
-                            want[lf], want[kf] = L, ratio * L
-                        else:
-                            want[kf] = ratio * getattr(law, lf)
-                    for f, v in want.items():
-                        d = dims.get(f"j{j}_{f}")
-                        if d is None:
-                            ok = ok and math.isclose(getattr(law, f), v, rel_tol=1e-9)
-                        elif d.low <= v <= d.high:
-                            raw[d.name] = float(v)
-                        else:
-                            ok = False
-                if ok:
+                    part = _start_joint(law, THESIS_IPD[j - 1], g, c, {f: dims.get(f"j{j}_{f}") for f in ALL_FIELDS})
+                    if part is None:
+                        break
+                    raw.update(part)
+                else:
                     out.append(raw)
         return out
 

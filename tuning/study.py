@@ -129,6 +129,27 @@ def parse_storage(storage: str | None) -> StorageSpec:
     )
 
 
+def _check_file_storage(spec: StorageSpec, *, create: bool) -> None:
+    """The file part of :func:`check_storage`: an existing file of the right kind, or a writable folder."""
+    assert spec.path is not None
+    p = spec.path
+    parent = p.parent if str(p.parent) else Path(".")
+    if p.exists():
+        if not p.is_file():
+            raise ParameterError(f"--storage {spec.display}: {p} is not a file")
+        if spec.kind == "sqlite" and p.stat().st_size > 0:
+            with p.open("rb") as fh:
+                if fh.read(16) != _SQLITE_MAGIC:
+                    raise ParameterError(f"--storage {spec.display}: {p} is not a SQLite database")
+        return
+    if not create:
+        raise ParameterError(f"--storage {spec.display}: no such study file {p}")
+    if not parent.is_dir():
+        raise ParameterError(f"--storage {spec.display}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise ParameterError(f"--storage {spec.display}: folder {parent} is not writable")
+
+
 def check_storage(spec: StorageSpec, *, create: bool) -> None:
     """Check that ``spec`` can be opened (and, unless ``create``, that it already exists) without creating it.
 
@@ -136,23 +157,7 @@ def check_storage(spec: StorageSpec, *, create: bool) -> None:
     Servers: one connection is opened (and closed) with a short timeout.
     """
     if spec.kind in ("sqlite", "journal"):
-        assert spec.path is not None
-        p = spec.path
-        parent = p.parent if str(p.parent) else Path(".")
-        if p.exists():
-            if not p.is_file():
-                raise ParameterError(f"--storage {spec.display}: {p} is not a file")
-            if spec.kind == "sqlite" and p.stat().st_size > 0:
-                with p.open("rb") as fh:
-                    if fh.read(16) != _SQLITE_MAGIC:
-                        raise ParameterError(f"--storage {spec.display}: {p} is not a SQLite database")
-        else:
-            if not create:
-                raise ParameterError(f"--storage {spec.display}: no such study file {p}")
-            if not parent.is_dir():
-                raise ParameterError(f"--storage {spec.display}: folder {parent} does not exist")
-            if not os.access(parent, os.W_OK):
-                raise ParameterError(f"--storage {spec.display}: folder {parent} is not writable")
+        _check_file_storage(spec, create=create)
         return
     import sqlalchemy
     from sqlalchemy.exc import DBAPIError, NoSuchModuleError, SQLAlchemyError

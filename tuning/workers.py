@@ -19,6 +19,7 @@ import subprocess
 import sys
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from types import FrameType
 
@@ -200,6 +201,59 @@ def _split(n: int | None, k: int) -> list[int | None]:
     return [n // k + (1 if r < n % k else 0) for r in range(k)]
 
 
+def _spawn(spec: WorkerSpec, n_jobs: int) -> list[subprocess.Popen[str]]:
+    """Start the worker processes of :func:`run_workers` (rank r gets its share of ``spec.n_trials``)."""
+    procs = []
+    for rank, n in enumerate(_split(spec.n_trials, n_jobs)):
+        if n == 0:
+            continue
+        child = dataclasses.replace(spec, n_trials=n)
+        procs.append(
+            subprocess.Popen(
+                [sys.executable, "-m", "scara_gym.tuning.workers", child.to_json(), str(rank)],
+                stdout=subprocess.PIPE,
+                start_new_session=True,
+                text=True,
+            )
+        )
+    return procs
+
+
+def _forwarder(procs: list[subprocess.Popen[str]], got: list[int]) -> Callable[[int, FrameType | None], None]:
+    """A signal handler that forwards the first SIGINT/SIGTERM to the live workers as SIGTERM (recorded in ``got``)."""
+
+    def forward(signum: int, frame: FrameType | None) -> None:
+        if not got:
+            got.append(signum)
+            for p in procs:
+                if p.poll() is None:
+                    p.send_signal(signal.SIGTERM)
+
+    return forward
+
+
+def _best_feasible(study: optuna.Study) -> float | None:
+    """The best feasible value of a single-objective study (Optuna filters by the constraints), else None."""
+    if len(study.directions) != 1:
+        return None
+    try:
+        return study.best_value
+    except ValueError:  # nothing complete, or no feasible trial yet
+        return None
+
+
+def _collect(procs: list[subprocess.Popen[str]], outs: list[str]) -> dict[str, int]:
+    """Sum the workers' trial counts by state from their last JSON line (RuntimeError if one failed)."""
+    states: dict[str, int] = {}
+    for p, out in zip(procs, outs, strict=True):
+        lines = [ln for ln in out.splitlines() if ln.startswith("{")]
+        if p.returncode != 0 or not lines:
+            raise RuntimeError(f"worker process {p.args[-1]} exited with status {p.returncode}")
+        for k, v in json.loads(lines[-1])["states"].items():
+            states[k] = states.get(k, 0) + v
+    return states
+
+
 def run_workers(spec: WorkerSpec, n_jobs: int, progress: Progress | None = None, poll_s: float = 0.5) -> RunResult:
     """Run ``n_jobs`` worker processes on the (existing) study; ``spec.n_trials`` is split between them.
 
@@ -217,56 +271,24 @@ def run_workers(spec: WorkerSpec, n_jobs: int, progress: Progress | None = None,
     def n_done() -> int:
         return sum(storage.get_n_trials(sid, s) for s in done_states)
 
-    start = n_done()
-    procs = []
+    seen = n_done()
     t0 = time.perf_counter()
-    for rank, n in enumerate(_split(spec.n_trials, n_jobs)):
-        if n == 0:
-            continue
-        child = dataclasses.replace(spec, n_trials=n)
-        procs.append(
-            subprocess.Popen(
-                [sys.executable, "-m", "scara_gym.tuning.workers", child.to_json(), str(rank)],
-                stdout=subprocess.PIPE,
-                start_new_session=True,
-                text=True,
-            )
-        )
+    procs = _spawn(spec, n_jobs)
     got: list[int] = []
-
-    def forward(signum: int, frame: FrameType | None) -> None:
-        if not got:
-            got.append(signum)
-            for p in procs:
-                if p.poll() is None:
-                    p.send_signal(signal.SIGTERM)
-
+    forward = _forwarder(procs, got)
     old = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        seen = start
         while any(p.poll() is None for p in procs):
             time.sleep(poll_s)
             if progress is not None:
                 now = n_done()
-                best = None
-                if len(study.directions) == 1 and storage.get_n_trials(sid, TrialState.COMPLETE):
-                    try:  # the best feasible trial (Optuna filters by the trials' constraints)
-                        best = study.best_value
-                    except ValueError:  # no feasible trial yet
-                        best = None
-                progress.update(now - seen, best)
+                progress.update(now - seen, _best_feasible(study))
                 seen = now
         outs = [p.communicate()[0] for p in procs]
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-    states: dict[str, int] = {}
-    for p, out in zip(procs, outs, strict=True):
-        lines = [ln for ln in out.splitlines() if ln.startswith("{")]
-        if p.returncode != 0 or not lines:
-            raise RuntimeError(f"worker process {p.args[-1]} exited with status {p.returncode}")
-        for k, v in json.loads(lines[-1])["states"].items():
-            states[k] = states.get(k, 0) + v
+    states = _collect(procs, outs)
     if progress is not None:
         progress.update(n_done() - seen)
     return RunResult(states, got[0] if got else None, time.perf_counter() - t0)

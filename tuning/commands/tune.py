@@ -164,9 +164,9 @@ def parse_scenarios(text: str) -> tuple[tuple[str, ...], tuple[float, ...]]:
     return tuple(names), tuple(weights) if any_w else ()
 
 
-def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem:
-    """The problem the options describe, starting from ``base`` (a stored problem) or the defaults."""
-    from scara_gym.tuning.objectives import DEFAULT_CONSTRAINT, ObjectiveConfig, Problem
+def _space_dict(args: argparse.Namespace, base: Problem | None) -> dict[str, Any]:
+    """The search space (JSON form) the options describe, from ``base``'s, a ``--space`` file or the defaults."""
+    from scara_gym.tuning.objectives import DEFAULT_CONSTRAINT
     from scara_gym.tuning.space import SearchSpace, default_params, default_ratio
 
     if args.space is not None:
@@ -196,7 +196,15 @@ def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem
         space_d.pop("bounds", None)
     if args.ratio is not None:
         space_d["ratio"] = args.ratio
-    space = SearchSpace.from_dict(space_d)
+    return space_d
+
+
+def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem:
+    """The problem the options describe, starting from ``base`` (a stored problem) or the defaults."""
+    from scara_gym.tuning.objectives import ObjectiveConfig, Problem
+    from scara_gym.tuning.space import SearchSpace
+
+    space = SearchSpace.from_dict(_space_dict(args, base))
     obj_d: dict[str, Any] = base.objective.to_dict() if base is not None else {}
     for key, val in (
         ("kind", args.objective),
@@ -224,17 +232,16 @@ def _differences(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list
     return out
 
 
-def run(args: argparse.Namespace) -> int:
-    import optuna
+def _open_study(args: argparse.Namespace) -> tuple[Any, Any, Problem, int | None]:
+    """Validate the options, open the storage and create or resume the study.
 
+    Returns (worker spec, study, problem, n_trials of this run).
+    """
     from scara_gym.tuning.commands.common import check_storage_file
-    from scara_gym.tuning.report import baseline_entries, compare, format_table, study_summary, tuned_entry
-    from scara_gym.tuning.study import Progress, parse_storage
-    from scara_gym.tuning.workers import WorkerSpec, open_spec_storage, run_worker, run_workers, setup_study
+    from scara_gym.tuning.study import parse_storage
+    from scara_gym.tuning.workers import WorkerSpec, open_spec_storage, setup_study
     from scara_gym.tuning.workers import stored_problem as get_stored
 
-    optuna.logging.set_verbosity(optuna.logging.ERROR)
-    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
     fresh = problem_from_args(args, None)  # validates every option before any storage is touched
     n_obj = fresh.objective.n_objectives
     sampler = args.sampler or ("nsga2" if n_obj > 1 else "tpe")
@@ -269,13 +276,23 @@ def run(args: argparse.Namespace) -> int:
     study, held, created = setup_study(spec, problem, storage)
     if held.to_dict() != problem.to_dict():
         raise UsageError(f"study {name!r} was just created by another worker with another problem")
-    before = len(study.get_trials(deepcopy=False))
     if not args.json:
+        before = len(study.get_trials(deepcopy=False))
         verb = "created" if created else f"resumed ({before} trials so far)"
         sys.stderr.write(
             f"scara tune: study {name!r} {verb} in {storage_spec.display}; sampler {sampler}, "
             f"seed {args.seed}, {args.n_jobs} worker(s)\n"
         )
+    return spec, study, problem, n_trials
+
+
+def _run_trials(args: argparse.Namespace, spec: Any, study: Any, problem: Problem, n_trials: int | None) -> Any:
+    """Run this invocation's trials (one worker here or ``--n-jobs`` processes) behind a progress bar."""
+    import optuna
+
+    from scara_gym.tuning.study import Progress
+    from scara_gym.tuning.workers import run_worker, run_workers
+
     total = n_trials
     if total is None and args.max_trials is not None:
         done = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)))
@@ -283,11 +300,22 @@ def run(args: argparse.Namespace) -> int:
     progress = Progress(total, enabled=False if (args.no_progress or args.json) else None)
     try:
         if args.n_jobs == 1:
-            res = run_worker(spec, study, problem, progress=progress)
-        else:
-            res = run_workers(spec, args.n_jobs, progress=progress)
+            return run_worker(spec, study, problem, progress=progress)
+        return run_workers(spec, args.n_jobs, progress=progress)
     finally:
         progress.close()
+
+
+def run(args: argparse.Namespace) -> int:
+    import optuna
+
+    from scara_gym.tuning.report import baseline_entries, compare, format_table, study_summary, tuned_entry
+
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+    spec, study, problem, n_trials = _open_study(args)
+    name, n_obj = spec.study_name, problem.objective.n_objectives
+    res = _run_trials(args, spec, study, problem, n_trials)
     summary = study_summary(study, problem)
     entries = [*baseline_entries(), tuned_entry(study, problem)]
     cmp = None if args.no_table and not args.json else compare(problem, entries, empirical=not args.no_empirical)
