@@ -111,13 +111,47 @@ def _expand_params(controller: str, params: tuple[str, ...]) -> tuple[str, ...]:
         names = groups.get(p, (p,))
         for n in names:
             if n not in fields:
-                raise ParameterError(f"params: unknown {controller} parameter {n!r}; accepted: "
-                                     f"{', '.join(fields)} or the groups {', '.join(groups)}")
+                raise ParameterError(
+                    f"params: unknown {controller} parameter {n!r}; accepted: "
+                    f"{', '.join(fields)} or the groups {', '.join(groups)}"
+                )
             if n not in out:
                 out.append(n)
     if not out:
         raise ParameterError("params must name at least one parameter")
     return tuple(out)
+
+
+ALL_FIELDS = FUZZY_FIELDS + GAIN_FIELDS
+"""Every constant of a fuzzy joint law that a space may search."""
+
+
+def _start_joint(
+    law: FuzzyIPDConstants, cdm: IPDGains, g: float, c: float, dims: Mapping[str, Dimension | None]
+) -> dict[str, float] | None:
+    """One joint of :meth:`SearchSpace.start_candidates`: the raw values ({Optuna name: value}) of the law whose
+    linearisation is ``g`` times ``cdm`` with linear ranges ``c`` times ``law``'s, expressed in the searched
+    ``dims`` (field -> Dimension, None if held at ``law``'s value); None when the space cannot express it."""
+    widths = (c * law.L_e, c * law.L_De, c * law.L_y, c * law.L_y)  # L of the target law
+    want: dict[str, float] = {"H_I": 4.0 * g * widths[0], "H_PD": 4.0 * g * widths[2]}
+    for kf, lf, k, width in zip(GAIN_FIELDS, ("L_e", "L_De", "L_y", "L_Dy"), cdm.digital, widths, strict=True):
+        ratio = k / width  # what the map sees: K / L
+        if dims[lf] is not None:
+            L = width if dims[kf] is not None else getattr(law, kf) / ratio
+            want[lf], want[kf] = L, ratio * L
+        else:
+            want[kf] = ratio * getattr(law, lf)
+    raw: dict[str, float] = {}
+    for f, v in want.items():
+        d = dims[f]
+        if d is None:
+            if not math.isclose(getattr(law, f), v, rel_tol=1e-9):
+                return None
+        elif d.low <= v <= d.high:
+            raw[d.name] = float(v)
+        else:
+            return None
+    return raw
 
 
 @dataclass(frozen=True)
@@ -138,8 +172,9 @@ class SearchSpace:
     def __post_init__(self) -> None:
         if self.controller not in CONTROLLER_KINDS:
             raise ParameterError(f"controller must be one of {', '.join(CONTROLLER_KINDS)}; got {self.controller!r}")
-        object.__setattr__(self, "params", _expand_params(self.controller, tuple(self.params or
-                                                                                DEFAULT_PARAMS[self.controller])))
+        object.__setattr__(
+            self, "params", _expand_params(self.controller, tuple(self.params or DEFAULT_PARAMS[self.controller]))
+        )
         check_positive("ratio", self.ratio)
         if not self.ratio > 1.0:
             raise ParameterError(f"ratio must be > 1 (the range is centre/ratio .. centre*ratio), got {self.ratio}")
@@ -222,30 +257,14 @@ class SearchSpace:
         for g in START_GAINS:
             for c in START_SCALES:
                 raw: dict[str, float] = {}
-                ok = True
                 for j in self.joints:
-                    law, cdm = self.centre[j - 1], THESIS_IPD[j - 1]
+                    law = self.centre[j - 1]
                     assert isinstance(law, FuzzyIPDConstants)
-                    t = cdm.digital  # the CDM's K1..K4
-                    widths = (c * law.L_e, c * law.L_De, c * law.L_y, c * law.L_y)  # L of the target law
-                    want: dict[str, float] = {"H_I": 4.0 * g * widths[0], "H_PD": 4.0 * g * widths[2]}
-                    for (kf, lf), k, width in zip(zip(GAIN_FIELDS, ("L_e", "L_De", "L_y", "L_Dy"), strict=True), t,
-                                                  widths, strict=True):
-                        ratio = k / width  # what the map sees: K / L
-                        if f"j{j}_{lf}" in dims:
-                            L = width if f"j{j}_{kf}" in dims else getattr(law, kf) / ratio
-                            want[lf], want[kf] = L, ratio * L
-                        else:
-                            want[kf] = ratio * getattr(law, lf)
-                    for f, v in want.items():
-                        d = dims.get(f"j{j}_{f}")
-                        if d is None:
-                            ok = ok and math.isclose(getattr(law, f), v, rel_tol=1e-9)
-                        elif d.low <= v <= d.high:
-                            raw[d.name] = float(v)
-                        else:
-                            ok = False
-                if ok:
+                    part = _start_joint(law, THESIS_IPD[j - 1], g, c, {f: dims.get(f"j{j}_{f}") for f in ALL_FIELDS})
+                    if part is None:
+                        break
+                    raw.update(part)
+                else:
                     out.append(raw)
         return out
 
@@ -256,9 +275,14 @@ class SearchSpace:
     def to_dict(self) -> dict[str, Any]:
         """JSON form (stored in the study so that a resume or a report rebuilds the same space)."""
         assert self.centre is not None
-        return {"controller": self.controller, "params": list(self.params or ()), "ratio": self.ratio,
-                "joints": list(self.joints), "bounds": {n: [lo, hi] for n, lo, hi in self.bounds},
-                "centre": preset_to_dict(self.centre)}
+        return {
+            "controller": self.controller,
+            "params": list(self.params or ()),
+            "ratio": self.ratio,
+            "joints": list(self.joints),
+            "bounds": {n: [lo, hi] for n, lo, hi in self.bounds},
+            "centre": preset_to_dict(self.centre),
+        }
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> SearchSpace:
@@ -280,11 +304,14 @@ class SearchSpace:
         params = data.get("params")
         if isinstance(params, str):
             params = [p.strip() for p in params.split(",") if p.strip()]
-        return cls(controller=str(data.get("controller", "fuzzy")),
-                   params=tuple(params) if params else None,
-                   ratio=float(data.get("ratio", DEFAULT_RATIO)),
-                   joints=tuple(int(j) for j in data.get("joints", (1, 2))),
-                   bounds=btuple, centre=centre)  # type: ignore[arg-type]
+        return cls(
+            controller=str(data.get("controller", "fuzzy")),
+            params=tuple(params) if params else None,
+            ratio=float(data.get("ratio", DEFAULT_RATIO)),
+            joints=tuple(int(j) for j in data.get("joints", (1, 2))),
+            bounds=btuple,
+            centre=centre,
+        )  # type: ignore[arg-type]
 
 
 def load_space(path: str | Path) -> SearchSpace:
@@ -301,6 +328,20 @@ def load_space(path: str | Path) -> SearchSpace:
     return SearchSpace.from_dict(data)
 
 
-__all__ = ["CONTROLLER_KINDS", "DEFAULT_PARAMS", "DEFAULT_RATIO", "IPD_FIELDS", "LOOP_FIELDS", "PARAM_GROUPS",
-           "SOUND_PARAMS", "SOUND_RATIO", "START_GAINS", "START_SCALES", "Dimension", "SearchSpace", "default_params",
-           "default_ratio", "load_space"]
+__all__ = [
+    "CONTROLLER_KINDS",
+    "DEFAULT_PARAMS",
+    "DEFAULT_RATIO",
+    "IPD_FIELDS",
+    "LOOP_FIELDS",
+    "PARAM_GROUPS",
+    "SOUND_PARAMS",
+    "SOUND_RATIO",
+    "START_GAINS",
+    "START_SCALES",
+    "Dimension",
+    "SearchSpace",
+    "default_params",
+    "default_ratio",
+    "load_space",
+]

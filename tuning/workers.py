@@ -19,6 +19,7 @@ import subprocess
 import sys
 import time
 import warnings
+from collections.abc import Callable
 from dataclasses import dataclass
 from types import FrameType
 
@@ -125,8 +126,9 @@ def stored_problem(storage: optuna.storages.BaseStorage, name: str) -> Problem |
     return Problem.from_dict(wait_for_study_attr(optuna.load_study(storage=storage, study_name=name), PROBLEM_ATTR))
 
 
-def setup_study(spec: WorkerSpec, problem: Problem, storage: optuna.storages.BaseStorage | None = None
-                ) -> tuple[optuna.Study, Problem, bool]:
+def setup_study(
+    spec: WorkerSpec, problem: Problem, storage: optuna.storages.BaseStorage | None = None
+) -> tuple[optuna.Study, Problem, bool]:
     """Create the study (recording ``problem``, enqueuing the centre preset and the feasible starts) or load it.
 
     Returns (study, the problem the study holds, created). A loaded study keeps its stored problem; the
@@ -148,13 +150,15 @@ def setup_study(spec: WorkerSpec, problem: Problem, storage: optuna.storages.Bas
             study.enqueue_trial(raw, user_attrs={ORIGIN_ATTR: "feasible start"})
 
     sampler = make_sampler(spec.sampler, spec.seed, n_objectives=problem.objective.n_objectives)
-    study, created = create_or_load_study(storage, spec.study_name, problem.objective.directions, sampler,
-                                          on_create=on_create)
+    study, created = create_or_load_study(
+        storage, spec.study_name, problem.objective.directions, sampler, on_create=on_create
+    )
     stored = Problem.from_dict(wait_for_study_attr(study, PROBLEM_ATTR))
     if not created:
         n = len(study.get_trials(deepcopy=False))
-        study.sampler = make_sampler(spec.sampler, sampler_seed(spec.seed, 0, n),
-                                     n_objectives=stored.objective.n_objectives)
+        study.sampler = make_sampler(
+            spec.sampler, sampler_seed(spec.seed, 0, n), n_objectives=stored.objective.n_objectives
+        )
     return study, stored, created
 
 
@@ -170,8 +174,14 @@ def load_worker_study(spec: WorkerSpec, rank: int = 0) -> tuple[optuna.Study, Pr
     return optuna.load_study(storage=storage, study_name=spec.study_name, sampler=sampler), problem
 
 
-def run_worker(spec: WorkerSpec, study: optuna.Study | None = None, problem: Problem | None = None, *,
-               rank: int = 0, progress: Progress | None = None) -> RunResult:
+def run_worker(
+    spec: WorkerSpec,
+    study: optuna.Study | None = None,
+    problem: Problem | None = None,
+    *,
+    rank: int = 0,
+    progress: Progress | None = None,
+) -> RunResult:
     """Run one worker's trials on the study (loaded from the storage unless given)."""
     if spec.numba_threads is not None:
         import numba
@@ -180,8 +190,9 @@ def run_worker(spec: WorkerSpec, study: optuna.Study | None = None, problem: Pro
     if study is None or problem is None:
         study, problem = load_worker_study(spec, rank)
     objective = problem.build(set_constraints=spec.sampler in CONSTRAINT_SAMPLERS)
-    return optimize(study, objective, n_trials=spec.n_trials, timeout=spec.timeout, max_trials=spec.max_trials,
-                    progress=progress)
+    return optimize(
+        study, objective, n_trials=spec.n_trials, timeout=spec.timeout, max_trials=spec.max_trials, progress=progress
+    )
 
 
 def _split(n: int | None, k: int) -> list[int | None]:
@@ -190,8 +201,60 @@ def _split(n: int | None, k: int) -> list[int | None]:
     return [n // k + (1 if r < n % k else 0) for r in range(k)]
 
 
-def run_workers(spec: WorkerSpec, n_jobs: int, progress: Progress | None = None,
-                poll_s: float = 0.5) -> RunResult:
+def _spawn(spec: WorkerSpec, n_jobs: int) -> list[subprocess.Popen[str]]:
+    """Start the worker processes of :func:`run_workers` (rank r gets its share of ``spec.n_trials``)."""
+    procs = []
+    for rank, n in enumerate(_split(spec.n_trials, n_jobs)):
+        if n == 0:
+            continue
+        child = dataclasses.replace(spec, n_trials=n)
+        procs.append(
+            subprocess.Popen(
+                [sys.executable, "-m", "scara_gym.tuning.workers", child.to_json(), str(rank)],
+                stdout=subprocess.PIPE,
+                start_new_session=True,
+                text=True,
+            )
+        )
+    return procs
+
+
+def _forwarder(procs: list[subprocess.Popen[str]], got: list[int]) -> Callable[[int, FrameType | None], None]:
+    """A signal handler that forwards the first SIGINT/SIGTERM to the live workers as SIGTERM (recorded in ``got``)."""
+
+    def forward(signum: int, frame: FrameType | None) -> None:
+        if not got:
+            got.append(signum)
+            for p in procs:
+                if p.poll() is None:
+                    p.send_signal(signal.SIGTERM)
+
+    return forward
+
+
+def _best_feasible(study: optuna.Study) -> float | None:
+    """The best feasible value of a single-objective study (Optuna filters by the constraints), else None."""
+    if len(study.directions) != 1:
+        return None
+    try:
+        return study.best_value
+    except ValueError:  # nothing complete, or no feasible trial yet
+        return None
+
+
+def _collect(procs: list[subprocess.Popen[str]], outs: list[str]) -> dict[str, int]:
+    """Sum the workers' trial counts by state from their last JSON line (RuntimeError if one failed)."""
+    states: dict[str, int] = {}
+    for p, out in zip(procs, outs, strict=True):
+        lines = [ln for ln in out.splitlines() if ln.startswith("{")]
+        if p.returncode != 0 or not lines:
+            raise RuntimeError(f"worker process {p.args[-1]} exited with status {p.returncode}")
+        for k, v in json.loads(lines[-1])["states"].items():
+            states[k] = states.get(k, 0) + v
+    return states
+
+
+def run_workers(spec: WorkerSpec, n_jobs: int, progress: Progress | None = None, poll_s: float = 0.5) -> RunResult:
     """Run ``n_jobs`` worker processes on the (existing) study; ``spec.n_trials`` is split between them.
 
     The children run in their own sessions; SIGINT/SIGTERM to this process are forwarded once as SIGTERM,
@@ -208,50 +271,24 @@ def run_workers(spec: WorkerSpec, n_jobs: int, progress: Progress | None = None,
     def n_done() -> int:
         return sum(storage.get_n_trials(sid, s) for s in done_states)
 
-    start = n_done()
-    procs = []
+    seen = n_done()
     t0 = time.perf_counter()
-    for rank, n in enumerate(_split(spec.n_trials, n_jobs)):
-        if n == 0:
-            continue
-        child = dataclasses.replace(spec, n_trials=n)
-        procs.append(subprocess.Popen([sys.executable, "-m", "scara_gym.tuning.workers", child.to_json(), str(rank)],
-                                      stdout=subprocess.PIPE, start_new_session=True, text=True))
+    procs = _spawn(spec, n_jobs)
     got: list[int] = []
-
-    def forward(signum: int, frame: FrameType | None) -> None:
-        if not got:
-            got.append(signum)
-            for p in procs:
-                if p.poll() is None:
-                    p.send_signal(signal.SIGTERM)
-
+    forward = _forwarder(procs, got)
     old = {s: signal.signal(s, forward) for s in (signal.SIGINT, signal.SIGTERM)}
     try:
-        seen = start
         while any(p.poll() is None for p in procs):
             time.sleep(poll_s)
             if progress is not None:
                 now = n_done()
-                best = None
-                if len(study.directions) == 1 and storage.get_n_trials(sid, TrialState.COMPLETE):
-                    try:  # the best feasible trial (Optuna filters by the trials' constraints)
-                        best = study.best_value
-                    except ValueError:  # no feasible trial yet
-                        best = None
-                progress.update(now - seen, best)
+                progress.update(now - seen, _best_feasible(study))
                 seen = now
         outs = [p.communicate()[0] for p in procs]
     finally:
         for s, h in old.items():
             signal.signal(s, h)
-    states: dict[str, int] = {}
-    for p, out in zip(procs, outs, strict=True):
-        lines = [ln for ln in out.splitlines() if ln.startswith("{")]
-        if p.returncode != 0 or not lines:
-            raise RuntimeError(f"worker process {p.args[-1]} exited with status {p.returncode}")
-        for k, v in json.loads(lines[-1])["states"].items():
-            states[k] = states.get(k, 0) + v
+    states = _collect(procs, outs)
     if progress is not None:
         progress.update(n_done() - seen)
     return RunResult(states, got[0] if got else None, time.perf_counter() - t0)
@@ -270,5 +307,16 @@ if __name__ == "__main__":  # pragma: no cover - exercised through run_workers i
     raise SystemExit(_main(sys.argv[1:]))
 
 
-__all__ = ["N_STARTS", "ORIGIN_ATTR", "WorkerSpec", "feasible_starts", "load_worker_study", "open_spec_storage",
-           "run_worker", "run_workers", "sampler_seed", "setup_study", "stored_problem"]
+__all__ = [
+    "N_STARTS",
+    "ORIGIN_ATTR",
+    "WorkerSpec",
+    "feasible_starts",
+    "load_worker_study",
+    "open_spec_storage",
+    "run_worker",
+    "run_workers",
+    "sampler_seed",
+    "setup_study",
+    "stored_problem",
+]
