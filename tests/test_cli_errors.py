@@ -254,6 +254,9 @@ CASES: list[tuple[str, list[str], int, str]] = [
     ("tune-scenarios", ["tune", "--scenarios", "nowhere"], 2, "nowhere"),
     ("tune-sampler", ["tune", "--sampler", "grid"], 2, "--sampler"),
     ("tune-seed", ["tune", "--seed", "-3"], 2, "--seed"),
+    ("tune-cost", ["tune", "--cost", "l2"], 2, "--cost must be one of iae"),
+    ("tune-objective", ["tune", "--objective", "single"], 2, "--objective must be one of"),
+    ("tune-constraint", ["tune", "--constraint", "lyapunov"], 2, "--constraint must be one of"),
     # --- report
     ("report-no-db", ["report", "--storage", "sqlite:///nothere.db"], 2, "no such study file"),
     ("report-journal-not", ["report", "--storage", "journal:notajournal.log"], 2, "not an Optuna journal"),
@@ -425,3 +428,23 @@ def test_the_extras_table_matches_pyproject() -> None:
     dist = {"yaml": "pyyaml"}
     for module, extra in EXTRAS.items():
         assert dist.get(module, module.replace("_", "-")) in by_extra[extra], (module, extra)
+
+
+def test_tune_help_names_the_objectives_choices_and_defaults(capsys: pytest.CaptureFixture[str]) -> None:
+    """`scara tune --help` states the objective's choices in words (to stay fast); they must be the real ones."""
+    from scara_gym.tuning.objectives import (
+        CONSTRAINT_MODES,
+        COSTS,
+        DEFAULT_CONSTRAINT,
+        DEFAULT_TV_WEIGHT,
+        OBJECTIVE_KINDS,
+        ObjectiveConfig,
+    )
+
+    assert main(["tune", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"{next(iter(COSTS))} (default), " + ", ".join(list(COSTS)[1:-1]) in text and list(COSTS)[-1] in text
+    assert ObjectiveConfig().cost == next(iter(COSTS)) and ObjectiveConfig().kind == OBJECTIVE_KINDS[0]
+    assert f"{OBJECTIVE_KINDS[0]} (default)" in text and all(k in text for k in OBJECTIVE_KINDS)
+    assert f"{DEFAULT_CONSTRAINT} (default)" in text and all(f"{m}" in text for m in CONSTRAINT_MODES)
+    assert f"smoothness term (default {DEFAULT_TV_WEIGHT:g})" in text

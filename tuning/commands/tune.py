@@ -45,9 +45,10 @@ def parents() -> list[argparse.ArgumentParser]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    # --objective, --cost, --tv-weight and --constraint are checked by ObjectiveConfig when the command runs, and
+    # their help names the choices and defaults in words (tests/test_cli_errors.py checks them against
+    # tuning.objectives): importing the objectives loads the stability package (python-control), 1-2 s
     from scara_gym.baselines.scenarios import THESIS_SCENARIOS
-    from scara_gym.tuning.constraints import CONSTRAINT_MODES
-    from scara_gym.tuning.objectives import COSTS, DEFAULT_CONSTRAINT, DEFAULT_TV_WEIGHT, OBJECTIVE_KINDS
     from scara_gym.tuning.space import CONTROLLER_KINDS, DEFAULT_RATIO, SOUND_RATIO
     from scara_gym.tuning.study import DEFAULT_GRACE_S, DEFAULT_HEARTBEAT_S, SAMPLERS
 
@@ -80,14 +81,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("objective")
     g.add_argument(
         "--objective",
-        choices=OBJECTIVE_KINDS,
+        metavar="KIND",
         help="weighted (default): cost + tv-weight * TV, "
         "both relative to the CDM baseline; pareto: tracking vs smoothness (NSGA-II)",
     )
-    g.add_argument("--cost", choices=tuple(COSTS), help="tracking cost (default iae)")
-    g.add_argument(
-        "--tv-weight", type=nonnegative_float, help=f"weight of the smoothness term (default {DEFAULT_TV_WEIGHT:g})"
-    )
+    g.add_argument("--cost", metavar="COST", help="tracking cost: iae (default), itae or ise")
+    g.add_argument("--tv-weight", type=nonnegative_float, help="weight of the smoothness term (default 0.01)")
     g.add_argument(
         "--scenarios",
         metavar="LIST",
@@ -95,9 +94,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--constraint",
-        choices=CONSTRAINT_MODES,
-        help=f"stability constraint (default "
-        f"{DEFAULT_CONSTRAINT}; sound: the certificate; thesis: the published test, not a proof; none)",
+        metavar="MODE",
+        help="stability constraint: sound (default): the certificate; thesis: the published test, not a proof; none",
     )
     g.add_argument(
         "--no-envelope",
@@ -210,7 +208,20 @@ def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem
         obj_d["envelope"] = False
     if args.scenarios is not None:
         obj_d["scenarios"], obj_d["weights"] = parse_scenarios(args.scenarios)
-    return Problem(space, ObjectiveConfig.from_dict(obj_d))
+    try:
+        objective = ObjectiveConfig.from_dict(obj_d)
+    except ParameterError as exc:
+        msg = str(exc)
+        for name, flag in (
+            ("objective", "--objective"),
+            ("cost", "--cost"),
+            ("constraint", "--constraint"),
+            ("tv_weight", "--tv-weight"),
+        ):
+            if msg.startswith(name + " must"):
+                raise UsageError(flag + msg[len(name) :]) from None
+        raise
+    return Problem(space, objective)
 
 
 def _differences(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list[str]:
