@@ -18,11 +18,9 @@ import numpy as np
 import optuna
 
 from scara_gym.baselines.scenarios import THESIS_SCENARIOS
-from scara_gym.controllers import pack_controllers
 from scara_gym.envs import SCHEDULER_IDS
 from scara_gym.envs.base import SingleEnv
 from scara_gym.envs.spaces import laws_from_ctrl
-from scara_gym.envs.tasks import task_context
 from scara_gym.errors import ParameterError
 from scara_gym.kernel import JOINT_SETS, Scenario, SimulationResult, simulate
 from scara_gym.metrics import KERNEL_METRICS
@@ -43,9 +41,10 @@ from scara_gym.tuning.report import (
     tuned_entry,
 )
 
-from .agent import Agent, Laws, laws_to_action, load_agent, project_env, propose, schedule
+from .agent import Agent, Laws, load_agent, project_env, propose, schedule
 from .defaults import HELD_OUT_EPISODES, HELD_OUT_SEED, PROJECT_ENVS
-from .evaluation import HeldOut, Policy, cdm_returns, nominal_policy, rollout_returns, task_scenarios
+from .evaluation import HeldOut
+from .held_out import heldout
 from .plots import plot_constants, plot_heldout, write_heldout_csv, write_schedule_csv
 
 PRESET_SCENARIO = "both-0kg"
@@ -224,63 +223,6 @@ def schedule_preset(env: SingleEnv, ctrls: np.ndarray) -> Laws:
     return laws_from_ctrl(env.options.layout.nominal_laws, mean)
 
 
-def _summary(returns: dict[str, np.ndarray], note: str | None, scheduler: bool) -> dict[str, object]:
-    """Statistics of every controller's held-out returns and the agent's win rates."""
-    summary: dict[str, object] = {
-        name: {
-            "mean": float(np.mean(r)),
-            "median": float(np.median(r)),
-            "min": float(np.min(r)),
-            "std": float(np.std(r)),
-        }
-        for name, r in returns.items()
-    }
-    a = returns["agent"]
-    for other in ("thesis", "cdm", "optuna"):
-        if other in returns:
-            summary[f"agent_beats_{other}_frac"] = float(np.mean(a > returns[other]))
-    if note:
-        summary["note"] = note
-    summary["reward"] = (
-        "log(J_CDM / J) per task (0 = the CDM I-PD baseline)"
-        if not scheduler
-        else "-(IAE + tv_weight TV) summed over joints, per task"
-    )
-    return summary
-
-
-def _same_gains(laws: Laws, env: SingleEnv) -> bool:
-    """Whether ``laws`` keep the nominal K1..K4 (packed indices 0-3), so the env's own action expresses them."""
-    ctrl, nominal = pack_controllers(tuple(laws)), env.options.layout.nominal
-    return bool(np.allclose(ctrl[:, :4], nominal[:, :4], rtol=1e-9, atol=0.0))
-
-
-def heldout(agent: Agent, env: gym.Env, episodes: int, seed: int, optuna_laws: Laws | None, scheduler: bool) -> HeldOut:
-    """Returns of the agent, the thesis preset, the CDM baseline and the study's best on seeded held-out tasks."""
-    policies: dict[str, Policy] = {"agent": agent.act, "thesis": nominal_policy(env)}
-    envs = {"agent": env, "thesis": env}
-    note = None
-    if optuna_laws is not None:
-        envs["optuna"] = env
-        if not project_env(env).options.layout.tune_gains and not _same_gains(optuna_laws, project_env(env)):
-            # the study also tuned K1..K4: its constants run through the same env with the gains in the action
-            # (same seeded tasks and reward; only the action layout differs)
-            envs["optuna"] = agent.make_env(tune_gains=True)
-        opt_action, amax = laws_to_action(project_env(envs["optuna"]).options.layout, optuna_laws)
-        policies["optuna"] = lambda _o: opt_action
-        if amax > 1.0 + 1e-9:
-            note = f"the study's best lies outside the env's action box (max |a| = {amax:.3f}); clipped"
-    returns: dict[str, np.ndarray] = {}
-    constants: list[dict[str, dict[str, float]]] = []
-    for name, pol in policies.items():
-        returns[name], infos = rollout_returns(pol, envs[name], episodes, seed)
-        if name == "agent" and not scheduler:
-            constants = [i["constants"] for i in infos]
-    contexts = [task_context(sc) for sc in task_scenarios(env, episodes, seed)]
-    returns["cdm"] = cdm_returns(env, episodes, seed)
-    return HeldOut(returns, contexts, constants, _summary(returns, note, scheduler))
-
-
 def _write_files(
     out: Path,
     cmp: Comparison,
@@ -384,7 +326,6 @@ __all__ = [
     "RunEvaluation",
     "agent_controller",
     "evaluate_run",
-    "heldout",
     "run_agent",
     "schedule_preset",
     "thesis_scenarios_for",
