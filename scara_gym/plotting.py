@@ -116,8 +116,9 @@ def figure_problems(fig: Figure) -> list[str]:
     problems: list[str] = []
     axes = [ax for ax in fig.get_axes() if ax.get_visible() and ax.axison]
     sup = fig._suptitle.get_text() if fig._suptitle is not None else ""
-    if not sup and not all(_any_of(_twins(ax, axes), lambda a: a.get_title() or a.get_title(loc="left"))
-                           for ax in axes):
+    if not sup and not all(
+        _any_of(_twins(ax, axes), lambda a: a.get_title() or a.get_title(loc="left")) for ax in axes
+    ):
         problems.append("no title")
     for k, ax in enumerate(axes):
         problems += _axes_problems(fig, ax, ax.get_title() or f"axes {k}", _twins(ax, axes))

@@ -170,9 +170,16 @@ def analyse(
     setpoint = None
     if len(joints) == 2:  # the set-point certificate covers the two-joint task family
         spc = certify_setpoint(laws)
-        setpoint = {"certified": spc.certified, "margin": spc.margin, "rho_total": spc.rho_total,
-                    "decay_per_s": spc.decay_per_s, "family": spc.family.describe(), "region": spc.region.describe(),
-                    "notes": list(spc.notes), "text": spc.describe()}
+        setpoint = {
+            "certified": spc.certified,
+            "margin": spc.margin,
+            "rho_total": spc.rho_total,
+            "decay_per_s": spc.decay_per_s,
+            "family": spc.family.describe(),
+            "region": spc.region.describe(),
+            "notes": list(spc.notes),
+            "text": spc.describe(),
+        }
     local = []
     for sp in (0.0, 90.0):
         ls = local_stability(laws, (sp, sp), plant, joints=jsel, payload=payload)  # type: ignore[arg-type]

@@ -26,7 +26,8 @@ from scara_gym.tuning.commands.common import (
 )
 
 if TYPE_CHECKING:
-    from scara_gym.tuning.objectives import Problem
+    from scara_gym.tuning.objectives import ObjectiveConfig, Problem
+    from scara_gym.tuning.workers import WorkerSpec
 
 HELP = "tune the fuzzy I-PD constants (or the I-PD gains) with Optuna"
 DEFAULT_N_TRIALS = 500
@@ -162,9 +163,9 @@ def parse_scenarios(text: str) -> tuple[tuple[str, ...], tuple[float, ...]]:
     return tuple(names), tuple(weights) if any_w else ()
 
 
-def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem:
-    """The problem the options describe, starting from ``base`` (a stored problem) or the defaults."""
-    from scara_gym.tuning.objectives import DEFAULT_CONSTRAINT, ObjectiveConfig, Problem
+def _space_dict(args: argparse.Namespace, base: Problem | None) -> dict[str, Any]:
+    """The search space (as a dict) that --space, --controller, --params and --ratio describe over ``base``."""
+    from scara_gym.tuning.objectives import DEFAULT_CONSTRAINT
     from scara_gym.tuning.space import SearchSpace, default_params, default_ratio
 
     if args.space is not None:
@@ -175,16 +176,14 @@ def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem
             space_d: dict[str, Any] = SearchSpace.from_dict(raw).to_dict()
         except ParameterError as exc:
             raise UsageError(f"--space {args.space}: {exc}") from None
+        if args.controller not in (None, space_d.get("controller")):
+            raise ParameterError(
+                f"--controller {args.controller} contradicts the space file's controller {space_d.get('controller')!r}"
+            )
     elif base is not None and args.controller in (None, base.space.controller):
         space_d = base.space.to_dict()
     else:
         space_d = {"controller": args.controller or "fuzzy"}
-    if args.controller is not None and space_d.get("controller") != args.controller:
-        if args.space is not None:
-            raise ParameterError(
-                f"--controller {args.controller} contradicts the space file's controller {space_d.get('controller')!r}"
-            )
-        space_d = {"controller": args.controller}
     if args.space is None and "params" not in space_d:  # a new space: the default depends on the constraint
         mode = args.constraint or (base.objective.constraint if base is not None else DEFAULT_CONSTRAINT)
         space_d["params"] = list(default_params(str(space_d["controller"]), mode))
@@ -194,34 +193,40 @@ def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem
         space_d.pop("bounds", None)
     if args.ratio is not None:
         space_d["ratio"] = args.ratio
-    space = SearchSpace.from_dict(space_d)
+    return space_d
+
+
+_OBJECTIVE_FLAGS = {"kind": "--objective", "cost": "--cost", "tv_weight": "--tv-weight", "constraint": "--constraint"}
+"""ObjectiveConfig field -> the option that sets it."""
+
+
+def _objective(args: argparse.Namespace, base: Problem | None) -> ObjectiveConfig:
+    """The objective the options describe over ``base``; a bad value is a UsageError naming its option."""
+    from scara_gym.tuning.objectives import ObjectiveConfig
+
     obj_d: dict[str, Any] = base.objective.to_dict() if base is not None else {}
-    for key, val in (
-        ("kind", args.objective),
-        ("cost", args.cost),
-        ("tv_weight", args.tv_weight),
-        ("constraint", args.constraint),
-    ):
-        if val is not None:
-            obj_d[key] = val
+    given = {"kind": args.objective, "cost": args.cost, "tv_weight": args.tv_weight, "constraint": args.constraint}
+    obj_d.update({k: v for k, v in given.items() if v is not None})
     if args.no_envelope:
         obj_d["envelope"] = False
     if args.scenarios is not None:
         obj_d["scenarios"], obj_d["weights"] = parse_scenarios(args.scenarios)
     try:
-        objective = ObjectiveConfig.from_dict(obj_d)
+        return ObjectiveConfig.from_dict(obj_d)
     except ParameterError as exc:
         msg = str(exc)
-        for name, flag in (
-            ("objective", "--objective"),
-            ("cost", "--cost"),
-            ("constraint", "--constraint"),
-            ("tv_weight", "--tv-weight"),
-        ):
+        for name, flag in (("objective", "--objective"), *_OBJECTIVE_FLAGS.items()):
             if msg.startswith(name + " must"):
                 raise UsageError(flag + msg[len(name) :]) from None
         raise
-    return Problem(space, objective)
+
+
+def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem:
+    """The problem the options describe, starting from ``base`` (a stored problem) or the defaults."""
+    from scara_gym.tuning.objectives import Problem
+    from scara_gym.tuning.space import SearchSpace
+
+    return Problem(SearchSpace.from_dict(_space_dict(args, base)), _objective(args, base))
 
 
 def _differences(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list[str]:
@@ -235,18 +240,10 @@ def _differences(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list
     return out
 
 
-def run(args: argparse.Namespace) -> int:
-    import optuna
+def _worker_spec(args: argparse.Namespace, fresh: Problem) -> WorkerSpec:
+    """Study name, sampler and budget of this run (validated before any storage is touched)."""
+    from scara_gym.tuning.workers import WorkerSpec
 
-    from scara_gym.tuning.commands.common import check_storage_file
-    from scara_gym.tuning.report import baseline_entries, compare, format_table, study_summary, tuned_entry
-    from scara_gym.tuning.study import Progress, parse_storage
-    from scara_gym.tuning.workers import WorkerSpec, open_spec_storage, run_worker, run_workers, setup_study
-    from scara_gym.tuning.workers import stored_problem as get_stored
-
-    optuna.logging.set_verbosity(optuna.logging.ERROR)
-    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
-    fresh = problem_from_args(args, None)  # validates every option before any storage is touched
     n_obj = fresh.objective.n_objectives
     sampler = args.sampler or ("nsga2" if n_obj > 1 else "tpe")
     if sampler == "cmaes" and n_obj > 1:
@@ -255,9 +252,7 @@ def run(args: argparse.Namespace) -> int:
     n_trials = args.n_trials
     if n_trials is None and args.timeout is None and args.max_trials is None:
         n_trials = DEFAULT_N_TRIALS
-    storage_spec = parse_storage(args.storage)
-    check_storage_file(storage_spec)
-    spec = WorkerSpec(
+    return WorkerSpec(
         storage=args.storage,
         study_name=name,
         sampler=sampler,
@@ -268,6 +263,14 @@ def run(args: argparse.Namespace) -> int:
         heartbeat_interval=args.heartbeat,
         grace_period=args.grace,
     )
+
+
+def _open_study(args: argparse.Namespace, spec: WorkerSpec, fresh: Problem) -> tuple[Any, Problem, bool]:
+    """Create or resume the study; a resumed study must hold the problem the options describe."""
+    from scara_gym.tuning.workers import open_spec_storage, setup_study
+    from scara_gym.tuning.workers import stored_problem as get_stored
+
+    name = spec.study_name
     storage = open_spec_storage(spec, create=True)
     stored = get_stored(storage, name)
     problem = fresh if stored is None else problem_from_args(args, stored)
@@ -280,25 +283,33 @@ def run(args: argparse.Namespace) -> int:
     study, held, created = setup_study(spec, problem, storage)
     if held.to_dict() != problem.to_dict():
         raise UsageError(f"study {name!r} was just created by another worker with another problem")
-    before = len(study.get_trials(deepcopy=False))
-    if not args.json:
-        verb = "created" if created else f"resumed ({before} trials so far)"
-        sys.stderr.write(
-            f"scara tune: study {name!r} {verb} in {storage_spec.display}; sampler {sampler}, "
-            f"seed {args.seed}, {args.n_jobs} worker(s)\n"
-        )
-    total = n_trials
+    return study, problem, created
+
+
+def _run_trials(args: argparse.Namespace, spec: WorkerSpec, study: Any, problem: Problem) -> Any:
+    """Run this run's trials in one or ``--n-jobs`` worker processes, with a progress bar."""
+    import optuna
+
+    from scara_gym.tuning.study import Progress
+    from scara_gym.tuning.workers import run_worker, run_workers
+
+    total = spec.n_trials
     if total is None and args.max_trials is not None:
         done = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)))
         total = max(0, args.max_trials - done)
     progress = Progress(total, enabled=False if (args.no_progress or args.json) else None)
     try:
         if args.n_jobs == 1:
-            res = run_worker(spec, study, problem, progress=progress)
-        else:
-            res = run_workers(spec, args.n_jobs, progress=progress)
+            return run_worker(spec, study, problem, progress=progress)
+        return run_workers(spec, args.n_jobs, progress=progress)
     finally:
         progress.close()
+
+
+def _print_result(args: argparse.Namespace, spec: WorkerSpec, study: Any, problem: Problem, res: Any) -> None:
+    """The run's summary (stderr), the comparison table (stdout), or one JSON object."""
+    from scara_gym.tuning.report import baseline_entries, compare, format_table, study_summary, tuned_entry
+
     summary = study_summary(study, problem)
     entries = [*baseline_entries(), tuned_entry(study, problem)]
     cmp = None if args.no_table and not args.json else compare(problem, entries, empirical=not args.no_empirical)
@@ -306,27 +317,43 @@ def run(args: argparse.Namespace) -> int:
         # the verdict travels with the study (optuna-dashboard shows study user attributes)
         study.set_user_attr(f"empirical_check_trial_{entries[2].trial}", cmp.controllers[2]["empirical"])
     if args.json:
-        print(
-            json.dumps(
-                {
-                    "run": {"states": res.states, "interrupted": res.interrupted, "elapsed_s": res.elapsed_s},
-                    "summary": summary,
-                    "comparison": cmp.to_dict() if cmp else None,
-                },
-                default=str,
-            )
-        )
-    else:
-        ran = ", ".join(f"{v} {k}" for k, v in sorted(res.states.items())) or "no trials"
-        vals = ", ".join(f"{v:.6g}" for v in summary["best"]["values"])
-        what = "objective" if n_obj == 1 else "tracking, smoothness"
+        run = {"states": res.states, "interrupted": res.interrupted, "elapsed_s": res.elapsed_s}
+        print(json.dumps({"run": run, "summary": summary, "comparison": cmp.to_dict() if cmp else None}, default=str))
+        return
+    ran = ", ".join(f"{v} {k}" for k, v in sorted(res.states.items())) or "no trials"
+    vals = ", ".join(f"{v:.6g}" for v in summary["best"]["values"])
+    what = "objective" if problem.objective.n_objectives == 1 else "tracking, smoothness"
+    sys.stderr.write(
+        f"scara tune: {ran} in {res.elapsed_s:.1f} s; best trial #{summary['best']['number']}: {what} {vals}\n"
+    )
+    if cmp is not None:
+        print(format_table(cmp))
+    where = "" if args.storage is None else f" --storage {args.storage}"
+    sys.stderr.write(f"figures and preset: scara report --study-name {spec.study_name}{where}\n")
+
+
+def run(args: argparse.Namespace) -> int:
+    import optuna
+
+    from scara_gym.tuning.commands.common import check_storage_file
+    from scara_gym.tuning.study import parse_storage
+
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+    fresh = problem_from_args(args, None)  # validates every option before any storage is touched
+    spec = _worker_spec(args, fresh)
+    storage_spec = parse_storage(args.storage)
+    check_storage_file(storage_spec)
+    study, problem, created = _open_study(args, spec, fresh)
+    if not args.json:
+        before = len(study.get_trials(deepcopy=False))
+        verb = "created" if created else f"resumed ({before} trials so far)"
         sys.stderr.write(
-            f"scara tune: {ran} in {res.elapsed_s:.1f} s; best trial #{summary['best']['number']}: {what} {vals}\n"
+            f"scara tune: study {spec.study_name!r} {verb} in {storage_spec.display}; sampler {spec.sampler}, "
+            f"seed {args.seed}, {args.n_jobs} worker(s)\n"
         )
-        if cmp is not None:
-            print(format_table(cmp))
-        where = "" if args.storage is None else f" --storage {args.storage}"
-        sys.stderr.write(f"figures and preset: scara report --study-name {name}{where}\n")
+    res = _run_trials(args, spec, study, problem)
+    _print_result(args, spec, study, problem, res)
     if res.interrupted is not None:
         sys.stderr.write(
             f"scara tune: interrupted by signal {res.interrupted}; a trial in flight was recorded as FAIL\n"
