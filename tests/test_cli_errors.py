@@ -360,18 +360,20 @@ def test_our_folder_is_reused_and_a_foreign_one_needs_force(scratch: Path, capsy
 
 
 def test_writes_honour_the_umask(scratch: Path) -> None:
-    from scara_gym.tuning.io import mark_run_dir, write_csv_atomic, write_json_atomic
+    from scara_gym.tuning.io import make_temp_dir, mark_run_dir, write_csv_atomic, write_json_atomic
 
     old = os.umask(0o027)
     try:
         write_csv_atomic(scratch / "a.csv", ["x"], __import__("numpy").zeros((2, 1)))
         write_json_atomic(scratch / "a.json", {"x": 1})
         d = mark_run_dir(scratch / "run", "test")
+        t = make_temp_dir(scratch, ".model.")
     finally:
         os.umask(old)
     assert (scratch / "a.csv").stat().st_mode & 0o777 == 0o640
     assert (scratch / "a.json").stat().st_mode & 0o777 == 0o640
     assert d.stat().st_mode & 0o777 == 0o750 and (d / RUN_MARKER).stat().st_mode & 0o777 == 0o640
+    assert t.stat().st_mode & 0o777 == 0o750  # mkdtemp alone: 0700 (the RL model/, best/ and checkpoints)
     assert not [p for p in scratch.iterdir() if p.name.endswith(".tmp")]
 
 

@@ -4,6 +4,7 @@ helper (:data:`scara_gym.tuning.io.FIGURE_HOOKS`), just before each figure is wr
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
@@ -170,6 +171,10 @@ def test_rl_eval_figures(tmp_path: Path, seen: dict[str, Figure], capsys: pytest
         == 0
     )
     assert main(["rl", "eval", "--model", str(run), "--episodes", "12", "--no-empirical"]) == 0
+    mask = os.umask(0)
+    os.umask(mask)
+    for folder in (run / "model", run / "best", *(run / "checkpoints").glob("step_*")):  # mkdtemp'd, then renamed
+        assert folder.stat().st_mode & 0o777 == 0o777 & ~mask, folder
     capsys.readouterr()
     _assert_readable(seen)
     assert {"constants.png", "heldout_returns.png", "responses_both-0.8kg.png"} <= set(seen)

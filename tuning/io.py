@@ -97,6 +97,14 @@ def make_dir(path: str | Path) -> Path:
     return path
 
 
+def make_temp_dir(parent: str | Path, prefix: str) -> Path:
+    """A new temporary folder in ``parent`` (to be renamed into place) with a plain mkdir's permissions
+    (``mkdtemp`` alone makes 0700, which a colleague or a service cannot read)."""
+    tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=parent))
+    os.chmod(tmp, 0o777 & ~umask())
+    return tmp
+
+
 def mark_run_dir(path: str | Path, command: str) -> Path:
     """Create the run folder ``path`` and mark it as ours (:data:`RUN_MARKER`)."""
     path = make_dir(path)
@@ -249,6 +257,7 @@ __all__ = [
     "check_within",
     "figure_suffixes",
     "make_dir",
+    "make_temp_dir",
     "mark_run_dir",
     "open_atomic",
     "read_json_object",

@@ -14,7 +14,6 @@ import os
 import pickle
 import random
 import shutil
-import tempfile
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any, TypedDict
@@ -26,7 +25,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
-from scara_gym.tuning.io import write_json_atomic, write_text_atomic
+from scara_gym.tuning.io import make_temp_dir, write_json_atomic, write_text_atomic
 
 from .defaults import (
     BUFFER_FILE,
@@ -194,7 +193,7 @@ def save_checkpoint(
     ckdir = run_dir / CHECKPOINTS_DIR
     ckdir.mkdir(parents=True, exist_ok=True)
     name = f"step_{model.num_timesteps:012d}"
-    tmp = Path(tempfile.mkdtemp(prefix=f".{name}.", dir=ckdir))
+    tmp = make_temp_dir(ckdir, f".{name}.")
     try:
         model.save(tmp / MODEL_FILE)
         if isinstance(model, OffPolicyAlgorithm):
@@ -231,7 +230,7 @@ def save_checkpoint(
 def save_model(dest: Path, model: BaseAlgorithm, normalize: VecNormalize | None, meta: Mapping[str, JSONValue]) -> None:
     """The policy for :func:`~.agent.load_agent` (model.zip, VecNormalize statistics, meta.json), atomically."""
     dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", dir=dest.parent))
+    tmp = make_temp_dir(dest.parent, f".{dest.name}.")
     try:
         model.save(tmp / MODEL_FILE)
         if normalize is not None:
