@@ -163,6 +163,17 @@ def parse_scenarios(text: str) -> tuple[tuple[str, ...], tuple[float, ...]]:
     return tuple(names), tuple(weights) if any_w else ()
 
 
+def _parses(parse: Any, data: dict[str, Any]) -> bool:
+    """Whether ``parse(data)`` succeeds (a ParameterError counts as parsed: the type was right)."""
+    try:
+        parse(data)
+    except ParameterError:
+        return True
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
 def _space_dict(args: argparse.Namespace, base: Problem | None) -> dict[str, Any]:
     """The search space (as a dict) that --space, --controller, --params and --ratio describe over ``base``."""
     from scara_gym.tuning.objectives import DEFAULT_CONSTRAINT
@@ -176,6 +187,10 @@ def _space_dict(args: argparse.Namespace, base: Problem | None) -> dict[str, Any
             space_d: dict[str, Any] = SearchSpace.from_dict(raw).to_dict()
         except ParameterError as exc:
             raise UsageError(f"--space {args.space}: {exc}") from None
+        except (TypeError, ValueError) as exc:  # a value of the wrong type: name its key
+            key = next((k for k in raw if not _parses(SearchSpace.from_dict, {k: raw[k]})), None)
+            what = f"{key!r} = {raw[key]!r} has the wrong type" if key is not None else "a value has the wrong type"
+            raise UsageError(f"--space {args.space}: {what} ({exc})") from None
         if args.controller not in (None, space_d.get("controller")):
             raise ParameterError(
                 f"--controller {args.controller} contradicts the space file's controller {space_d.get('controller')!r}"
