@@ -56,6 +56,8 @@ FILES: dict[str, bytes] = {
     "space_list.json": b"[]\n",
     "space_unknown.json": json.dumps({"controller": "fuzzy", "bogus": 1}).encode(),
     "space_binary.json": bytes(range(256)),
+    "space_ratio_text.json": b'{"ratio": "ten"}',
+    "space_params_int.json": b'{"params": 5}',
     "existing.csv": b"t,ref\n1,2\n",
     "foreign/notes.txt": b"someone else's folder\n",
     "ours/" + RUN_MARKER: b"written by scara test\n",
@@ -248,12 +250,17 @@ CASES: list[tuple[str, list[str], int, str]] = [
     ("tune-space-list", ["tune", "--space", "space_list.json"], 2, "list"),
     ("tune-space-binary", ["tune", "--space", "space_binary.json"], 2, "binary"),
     ("tune-space-unknown", ["tune", "--space", "space_unknown.json"], 2, "bogus"),
+    ("tune-space-ratio-text", ["tune", "--space", "space_ratio_text.json"], 2, "'ratio' = 'ten' has the wrong type"),
+    ("tune-space-params-int", ["tune", "--space", "space_params_int.json"], 2, "'params' = 5"),
     ("tune-space-missing", ["tune", "--space", "nope.json"], 2, "no such file"),
     ("tune-ratio", ["tune", "--ratio", "0"], 2, "--ratio"),
     ("tune-n-trials", ["tune", "--n-trials", "0"], 2, "--n-trials"),
     ("tune-scenarios", ["tune", "--scenarios", "nowhere"], 2, "nowhere"),
     ("tune-sampler", ["tune", "--sampler", "grid"], 2, "--sampler"),
     ("tune-seed", ["tune", "--seed", "-3"], 2, "--seed"),
+    ("tune-cost", ["tune", "--cost", "l2"], 2, "--cost must be one of iae"),
+    ("tune-objective", ["tune", "--objective", "single"], 2, "--objective must be one of"),
+    ("tune-constraint", ["tune", "--constraint", "lyapunov"], 2, "--constraint must be one of"),
     # --- report
     ("report-no-db", ["report", "--storage", "sqlite:///nothere.db"], 2, "no such study file"),
     ("report-journal-not", ["report", "--storage", "journal:notajournal.log"], 2, "not an Optuna journal"),
@@ -357,18 +364,20 @@ def test_our_folder_is_reused_and_a_foreign_one_needs_force(scratch: Path, capsy
 
 
 def test_writes_honour_the_umask(scratch: Path) -> None:
-    from scara_gym.tuning.io import mark_run_dir, write_csv_atomic, write_json_atomic
+    from scara_gym.tuning.io import make_temp_dir, mark_run_dir, write_csv_atomic, write_json_atomic
 
     old = os.umask(0o027)
     try:
         write_csv_atomic(scratch / "a.csv", ["x"], __import__("numpy").zeros((2, 1)))
         write_json_atomic(scratch / "a.json", {"x": 1})
         d = mark_run_dir(scratch / "run", "test")
+        t = make_temp_dir(scratch, ".model.")
     finally:
         os.umask(old)
     assert (scratch / "a.csv").stat().st_mode & 0o777 == 0o640
     assert (scratch / "a.json").stat().st_mode & 0o777 == 0o640
     assert d.stat().st_mode & 0o777 == 0o750 and (d / RUN_MARKER).stat().st_mode & 0o777 == 0o640
+    assert t.stat().st_mode & 0o777 == 0o750  # mkdtemp alone: 0700 (the RL model/, best/ and checkpoints)
     assert not [p for p in scratch.iterdir() if p.name.endswith(".tmp")]
 
 
@@ -425,3 +434,23 @@ def test_the_extras_table_matches_pyproject() -> None:
     dist = {"yaml": "pyyaml"}
     for module, extra in EXTRAS.items():
         assert dist.get(module, module.replace("_", "-")) in by_extra[extra], (module, extra)
+
+
+def test_tune_help_names_the_objectives_choices_and_defaults(capsys: pytest.CaptureFixture[str]) -> None:
+    """`scara tune --help` states the objective's choices in words (to stay fast); they must be the real ones."""
+    from scara_gym.tuning.objectives import (
+        CONSTRAINT_MODES,
+        COSTS,
+        DEFAULT_CONSTRAINT,
+        DEFAULT_TV_WEIGHT,
+        OBJECTIVE_KINDS,
+        ObjectiveConfig,
+    )
+
+    assert main(["tune", "--help"]) == 0
+    text = " ".join(capsys.readouterr().out.split())
+    assert f"{next(iter(COSTS))} (default), " + ", ".join(list(COSTS)[1:-1]) in text and list(COSTS)[-1] in text
+    assert ObjectiveConfig().cost == next(iter(COSTS)) and ObjectiveConfig().kind == OBJECTIVE_KINDS[0]
+    assert f"{OBJECTIVE_KINDS[0]} (default)" in text and all(k in text for k in OBJECTIVE_KINDS)
+    assert f"{DEFAULT_CONSTRAINT} (default)" in text and all(f"{m}" in text for m in CONSTRAINT_MODES)
+    assert f"smoothness term (default {DEFAULT_TV_WEIGHT:g})" in text
