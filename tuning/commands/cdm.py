@@ -217,3 +217,6 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         print(f"coefficient diagram: {args.plot}")
     return 0
+
+
+__all__ = ["FREE", "HELP", "add_arguments", "parse_gammas", "run"]

@@ -110,3 +110,6 @@ def run(args: argparse.Namespace) -> int:
     table = np.column_stack([tt, x / DEG])
     write_csv_atomic(args.out, ["t", "q1", "q2", "dq1", "dq2"], table)
     return 0
+
+
+__all__ = ["HELP", "add_arguments", "parents", "read_voltages", "run"]

@@ -62,3 +62,6 @@ def run(args: argparse.Namespace) -> int:
     print(rep["table"])
     sys.stderr.write(f"scara report: wrote {out}/ (report.json, table.txt, best_preset.json, figures)\n")
     return 0
+
+
+__all__ = ["DEFAULT_STUDY", "HELP", "add_arguments", "parents", "run"]

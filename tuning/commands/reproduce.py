@@ -48,3 +48,6 @@ def run(args: argparse.Namespace) -> int:
     if not args.json:
         print(f"\nfigures: {', '.join(str(p) for p in rep.figures)}")
     return 0
+
+
+__all__ = ["HELP", "add_arguments", "parents", "run"]

@@ -444,3 +444,6 @@ def run_eval(args: argparse.Namespace) -> int:
         f"scara rl eval: wrote {ev.out}/ (table.txt, eval.json, heldout.csv, agent_preset.json, figures)\n"
     )
     return 0
+
+
+__all__ = ["HELP", "add_arguments", "run", "run_eval", "run_train", "run_tune"]

@@ -141,3 +141,6 @@ def run(args: argparse.Namespace) -> int:
         if res.diverged:
             print(f"diverged at t = {res.diverged_at:.3f} s")
     return 0
+
+
+__all__ = ["CONTROLLER_PRESETS", "HELP", "add_arguments", "controller_name", "parents", "run"]

@@ -310,3 +310,6 @@ def run(args: argparse.Namespace) -> int:
     else:
         _print(res, args.preset)
     return 0
+
+
+__all__ = ["HELP", "add_arguments", "analyse", "parents", "run"]

@@ -375,3 +375,6 @@ def run(args: argparse.Namespace) -> int:
         )
         return 128 + res.interrupted
     return 0
+
+
+__all__ = ["DEFAULT_N_TRIALS", "HELP", "add_arguments", "parents", "parse_scenarios", "problem_from_args", "run"]
