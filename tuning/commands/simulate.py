@@ -79,15 +79,16 @@ def run(args: argparse.Namespace) -> int:
     from scara_gym.tuning.commands.common import check_task
     from scara_gym.tuning.io import check_output_file, figure_suffixes, read_json_object
 
-    check_task(
-        joints=args.joints,
-        payload=args.payload,
-        horizon=args.horizon,
-        plant=args.plant,
-        substeps=args.substeps,
-        noise_std_deg=args.noise,
-        quantise=args.quantise,
-    )
+    task = {
+        "joints": args.joints,
+        "payload": args.payload,
+        "horizon": args.horizon,
+        "plant": args.plant,
+        "substeps": args.substeps,
+        "noise_std_deg": args.noise,
+        "quantise": args.quantise,
+    }
+    check_task(**task)  # the envs' ranges, before any work
     preset = args.preset or CONTROLLER_PRESETS[args.controller]
     preset_path = None
     if preset not in CONTROLLER_PRESETS.values():
@@ -109,16 +110,7 @@ def run(args: argparse.Namespace) -> int:
         laws = resolve_preset(preset)
     except ParameterError as exc:
         raise UsageError(f"--preset: {exc}") from None
-    scenario = Scenario(
-        joints=args.joints,
-        payload=args.payload,
-        horizon=args.horizon,
-        plant=args.plant,
-        substeps=args.substeps,
-        noise_std_deg=args.noise,
-        quantise=args.quantise,
-        seed=args.seed,
-    )
+    scenario = Scenario(**task, seed=args.seed)
     res = simulate(laws, scenario)
     if args.out:
         from scara_gym.tuning.io import write_csv_atomic
