@@ -8,10 +8,13 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+import torch
+from stable_baselines3.common.vec_env import DummyVecEnv
 
 import scara_gym  # noqa: F401  (registers the ids)
 from scara_gym.envs import ENV_IDS, SCHEDULED_V1_ID
 from scara_gym.tuning import rl
+from scara_gym.tuning.rl.config import algo_class
 from scara_gym.tuning.rl.defaults import HYPERPARAMS_DIR
 from scara_gym.tuning.rl.vec_env import tuplify
 
@@ -68,3 +71,27 @@ def _score(model, n: int) -> np.ndarray:  # type: ignore[no-untyped-def]
             done = term or trunc
         out[i] = ret
     return out
+
+
+SCHEDULER_STEPS = 20_000
+"""PPO steps of the CI-sized scheduler run (about 15 s on 2 cores): seeds 0, 1, 2 reach 0.30, 0.38, 0.37 on
+64 held-out tasks at this budget (benchmarks/rl_scheduling.py), the thesis preset 0 by definition."""
+
+
+def test_the_v1_scheduler_beats_the_thesis_preset_on_held_out_tasks() -> None:
+    """PPO with the project's hyperparameters, seeded; score 1 - J / J_thesis on 16 held-out tasks."""
+    torch.set_num_threads(1)
+    hp = {k: v for k, v in rl.default_hyperparams("ppo", SCHEDULED_V1_ID).items() if k != "normalize"}
+    assert rl.default_hyperparams("ppo", SCHEDULED_V1_ID)["normalize"] is False
+    kwargs = tuplify(dict(rl.DEFAULT_ENV_KWARGS[SCHEDULED_V1_ID]))
+    venv = DummyVecEnv([lambda: gym.make(SCHEDULED_V1_ID, **kwargs) for _ in range(2)])
+    venv.seed(0)
+    model = algo_class("ppo")(
+        env=venv, seed=0, device="cpu", verbose=0, **rl.model_kwargs("ppo", hp, venv.action_space.shape[0])
+    )
+    before = _score(model, 16)
+    model.learn(SCHEDULER_STEPS)
+    after = _score(model, 16)
+    assert abs(before.mean()) < 0.05  # the untrained policy stays near the preset (a ~ 0: p ~ 0)
+    assert after.mean() > 0.15, after
+    assert (after > 0).mean() >= 0.75, after

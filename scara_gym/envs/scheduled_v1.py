@@ -23,12 +23,13 @@ from __future__ import annotations
 
 from typing import Any
 
+import numba as nb
 import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode
 
 from scara_gym.controllers import pack_controllers
-from scara_gym.kernel import JOINT_SETS, M_IAE, M_TV, EpisodeBatch, Scenario
+from scara_gym.kernel import JOINT_SETS, M_IAE, M_TV, S_TICK, CompiledScenarios, EpisodeBatch, Scenario, advance
 
 from .options import ScheduledV1Options
 from .scheduled import ScaraFuzzyIPDEnv, ScheduledCore
@@ -39,6 +40,31 @@ CACHE_MAX = 4096
 """Baseline interval costs kept per env (scenario -> per-interval IAE and TV); cleared when full."""
 J_FLOOR = 1e-9
 """Smallest baseline cost a reward is divided by [deg s] (a baseline that tracks perfectly)."""
+
+
+@nb.njit(cache=True)
+def baseline_intervals(
+    tasks: CompiledScenarios,
+    b: int,
+    st: np.ndarray,
+    met: np.ndarray,
+    record: bool,
+    rec: np.ndarray,
+    ctrl: np.ndarray,
+    k_ticks: int,
+    iae: np.ndarray,
+    tv: np.ndarray,
+) -> None:
+    """Run slot b's episode from its loaded state with ``ctrl`` in slices of ``k_ticks``; IAE and TV per slice.
+
+    One jitted call per reset (the kernel's per-slice metric, summed over both joints as v0's terms are).
+    """
+    for k in range(iae.shape[0]):
+        i0 = met[0, M_IAE] + met[1, M_IAE]
+        t0 = met[0, M_TV] + met[1, M_TV]
+        advance(tasks, b, st, met, record, rec, ctrl, min(int(st[S_TICK]) + k_ticks, tasks.n_ticks[b]))
+        iae[k] = (met[0, M_IAE] + met[1, M_IAE]) - i0
+        tv[k] = (met[0, M_TV] + met[1, M_TV]) - t0
 
 
 class ScheduledV1Core(ScheduledCore):
@@ -75,12 +101,10 @@ class ScheduledV1Core(ScheduledCore):
         if hit is None:
             bb = self.base_batch
             bb.load(b, scenario)
-            only = np.zeros(self.size, dtype=np.bool_)
-            only[b] = True
             iae, tv = np.zeros(self.n_steps), np.zeros(self.n_steps)
-            for k in range(self.n_steps):
-                met = bb.advance(self.base_ctrls, self.k_ticks, only)[b]
-                iae[k], tv[k] = met[:, M_IAE].sum(), met[:, M_TV].sum()
+            baseline_intervals(
+                bb.tasks, b, bb.state[b], bb.met[b], bb.record, bb.rec[b], self.base_ctrls[b], self.k_ticks, iae, tv
+            )
             if len(self._cache) >= CACHE_MAX:
                 self._cache.clear()
             hit = self._cache[scenario] = (iae, tv)
