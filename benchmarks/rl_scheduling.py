@@ -225,18 +225,23 @@ def run_oneshot(budget: int, seed: int, n_heldout: int) -> dict[str, Any]:
 def plot(results: list[dict[str, Any]], lines: list[dict[str, Any]], path: Path, budget: int) -> None:
     fig, ax = plt.subplots(figsize=(8, 5))
     colours = {"ppo": "tab:blue", "sac": "tab:orange"}
+    styles = ("-", "--", ":", "-.")
     for r in results:
         x, y = zip(*r["curve"], strict=True)
         ax.plot(
             x,
             y,
             color=colours.get(r["algo"], "k"),
-            alpha=0.8,
+            linestyle=styles[r["seed"] % len(styles)],
+            alpha=0.85,
             marker=".",
             label=f"{r['algo'].upper()} seed {r['seed']}",
         )
-    for ln, style in zip(lines, ("-", "--", "-.", ":"), strict=False):
-        ax.axhline(float(np.mean(ln["scores"])), color="grey", linestyle=style, label=ln["name"])
+    lows = [min(p[1] for p in r["curve"]) for r in results] or [0.0]
+    for ln, colour in zip(lines, ("black", "tab:red", "tab:green", "tab:purple"), strict=False):
+        m = float(np.mean(ln["scores"]))
+        ax.axhline(m, color=colour, linestyle="-", linewidth=1, alpha=0.7, label=f"{ln['name']} ({m:.2f})")
+    ax.set_ylim(max(-1.5, min(lows) - 0.1), None)  # the CDM I-PD (about -3.7) may lie below: see its label
     ax.set_xlabel("scheduler env steps (50 ms decisions)")
     ax.set_ylabel("mean score 1 - J / J_thesis on held-out tasks")
     ax.set_title(f"Gain scheduling on ScaraFuzzyIPD-v1 (budget {budget} steps per run)")
