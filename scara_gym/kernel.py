@@ -10,10 +10,11 @@ A divergence guard stops an episode whose state turns non-finite or leaves the p
 (|q| > ``Q_MAX_RAD`` or |dq| > ``DQ_MAX_RAD_S``); it is reported by ``diverged`` and the tick, never as
 NaN metrics (the metrics then cover the ticks before it).
 
-Layers: :class:`Scenario` (the task data) -> :func:`compile_scenarios` (stacked arrays) -> the jitted
-``advance`` core -> :func:`simulate` (one episode, full trajectory, :class:`SimulationResult`),
-:func:`evaluate` (many constant sets x scenarios in parallel, metrics only) and :class:`EpisodeBatch`
-(B episodes advanced slice by slice in one call: the envs' engine).
+Layers: :class:`Scenario` (the task data) -> :func:`compile_scenarios` (the stacked arrays, one
+:class:`CompiledScenarios` named tuple that crosses into numba as one argument) -> the jitted ``advance``
+core -> :func:`simulate` (one episode, full trajectory, :class:`SimulationResult`), :func:`evaluate` (many
+constant sets x scenarios in parallel, metrics only) and :class:`EpisodeBatch` (B episodes advanced slice
+by slice in one call: the envs' engine).
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ import numba as nb
 import numpy as np
 
 from scara_gym.controllers import CTRL_N, MEM_EP, MEM_N, MEM_UI, MEM_UPD, MEM_YP, JointLaw, law_step, pack_controllers
-from scara_gym.dynamics import PLANTS, plant_code, rk4_step
+from scara_gym.dynamics import PLANTS, params_tuple, plant_code, rk4
 from scara_gym.errors import ParameterError, check_nonnegative, check_positive
 from scara_gym.metrics import KERNEL_METRICS, joint_metrics
 from scara_gym.params import DEG, ENCODER_COUNTS, SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
@@ -83,6 +84,7 @@ class Scenario:
     The payload [kg] is given once: either as ``payload`` or on the arm (``arm=THESIS_ARM.with_payload(m)``);
     ``payload=0`` (the default) takes the arm's, and two different non-zero values are refused. After
     construction ``payload`` is the payload simulated.
+
     ``reference`` is one trajectory for both joints or a pair (joint 1, joint 2); ``noise_std_deg`` is the
     standard deviation of additive measurement noise [deg] drawn from ``seed``; ``quantise`` applies the
     encoders' resolution; ``q0_deg`` is the initial angle [deg] (controller memory starts at e(-1) =
@@ -107,7 +109,9 @@ class Scenario:
 
     def __post_init__(self) -> None:
         if self.joints not in JOINT_SETS:
-            raise ParameterError(f"joints must be one of 1, 2, both; got {self.joints!r}")
+            j = self.joints
+            got = repr(j) if isinstance(j, str) else f"{j!r} of type {type(j).__name__} (give the string {str(j)!r})"
+            raise ParameterError(f"joints must be one of the strings {', '.join(map(repr, JOINT_SETS))}; got {got}")
         plant_code(self.plant)
         check_nonnegative("payload", self.payload)
         if self.payload and self.arm.payload and self.payload != self.arm.payload:
@@ -236,8 +240,10 @@ def _reset_state(st: np.ndarray, q0: np.ndarray) -> None:
     st[S_DIV] = -1.0
 
 
+# One jitted body on purpose (over the complexity checks' C901/PLR0915 limits): the tick loop is the hot
+# path, and a helper that took arrays would pay reference counting per call (see dynamics.params_tuple).
 @nb.njit(cache=True, error_model="numpy")
-def advance(tasks: CompiledScenarios, s: int, st: np.ndarray, met: np.ndarray, record: bool, rec: np.ndarray,
+def advance(tasks: CompiledScenarios, s: int, st: np.ndarray, met: np.ndarray, record: bool, rec: np.ndarray,  # noqa: C901, PLR0915 (the hot loop, above)
             ctrl: np.ndarray, n_end: int) -> int:
     """Run ticks st[S_TICK] .. n_end-1 of one episode of scenario ``s`` of ``tasks`` in place; returns the ticks run.
 
@@ -248,13 +254,15 @@ def advance(tasks: CompiledScenarios, s: int, st: np.ndarray, met: np.ndarray, r
     n0 = int(st[S_TICK])
     if st[S_DIV] >= 0.0:
         return 0
-    ref, arm, plant, mask = tasks.ref[s], tasks.arm[s], tasks.plant[s], tasks.mask[s]
+    ref, plant, mask = tasks.ref[s], tasks.plant[s], tasks.mask[s]
     noise, dist, counts = tasks.noise[s], tasks.dist[s], tasks.counts[s]
     T, substeps, v_sat = tasks.T[s], tasks.substeps[s], tasks.v_sat[s]
-    x = st[S_X:S_X + 4]
+    arm = params_tuple(tasks.arm[s])  # floats, not an array: no reference counting in the RK4 stages
     mem = st[S_MEM:S_MEM + MEM_N]
     has_noise = noise.shape[0] > 0
     has_dist = dist.shape[0] > 0
+    q1, q2, w1, w2 = st[S_X], st[S_X + 1], st[S_X + 2], st[S_X + 3]  # the plant state lives in registers
+    done = n_end
     for n in range(n0, n_end):
         t = n * T
         v1 = 0.0
@@ -262,7 +270,7 @@ def advance(tasks: CompiledScenarios, s: int, st: np.ndarray, met: np.ndarray, r
         for j in range(2):
             if not mask[j]:
                 continue
-            q_deg = x[j] / DEG
+            q_deg = (q1 if j == 0 else q2) / DEG
             y = q_deg
             if counts[j] > 0.0:
                 y = round(q_deg * counts[j] / 360.0) * 360.0 / counts[j]
@@ -288,10 +296,10 @@ def advance(tasks: CompiledScenarios, s: int, st: np.ndarray, met: np.ndarray, r
         if record:
             rec[n, 0] = ref[n, 0]
             rec[n, 1] = ref[n, 1]
-            rec[n, 2] = x[0] / DEG
-            rec[n, 3] = x[1] / DEG
-            rec[n, 4] = x[2] / DEG
-            rec[n, 5] = x[3] / DEG
+            rec[n, 2] = q1 / DEG
+            rec[n, 3] = q2 / DEG
+            rec[n, 4] = w1 / DEG
+            rec[n, 5] = w2 / DEG
             rec[n, 6] = v1
             rec[n, 7] = v2
             rec[n, 8] = st[S_UI]
@@ -300,14 +308,15 @@ def advance(tasks: CompiledScenarios, s: int, st: np.ndarray, met: np.ndarray, r
             rec[n, 11] = st[S_UPD + 1]
         d1 = dist[n, 0] if has_dist else 0.0
         d2 = dist[n, 1] if has_dist else 0.0
-        rk4_step(x, v1, v2, d1, d2, T, substeps, arm, plant)
-        st[S_TICK] = n + 1
-        ok = (abs(x[0]) <= Q_MAX_RAD and abs(x[1]) <= Q_MAX_RAD and abs(x[2]) <= DQ_MAX_RAD_S
-              and abs(x[3]) <= DQ_MAX_RAD_S and math.isfinite(v1) and math.isfinite(v2))
-        if not ok:
+        q1, q2, w1, w2 = rk4(q1, q2, w1, w2, v1, v2, d1, d2, T, substeps, arm, plant)
+        if not (abs(q1) <= Q_MAX_RAD and abs(q2) <= Q_MAX_RAD and abs(w1) <= DQ_MAX_RAD_S
+                and abs(w2) <= DQ_MAX_RAD_S and math.isfinite(v1) and math.isfinite(v2)):
             st[S_DIV] = n
-            return n + 1 - n0
-    return n_end - n0
+            done = n + 1
+            break
+    st[S_X], st[S_X + 1], st[S_X + 2], st[S_X + 3] = q1, q2, w1, w2
+    st[S_TICK] = max(done, n0)
+    return max(done - n0, 0)
 
 
 @nb.njit(cache=True, parallel=True, error_model="numpy")
@@ -546,6 +555,7 @@ class EpisodeBatch:
 
 __all__ = [
     "DQ_MAX_RAD_S",
+    "JOINT_SETS",
     "PLANTS",
     "Q_MAX_RAD",
     "BatchArrays",

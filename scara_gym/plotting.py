@@ -20,12 +20,22 @@ if TYPE_CHECKING:
 
     from scara_gym.kernel import Scenario, SimulationResult
 
-CONTROLLER_COLOURS: dict[str, str] = {"CDM I-PD": "#1f77b4", "thesis fuzzy": "#ff7f0e", "tuned": "#2ca02c",
-                                      "agent": "#d62728"}
+CONTROLLER_COLOURS: dict[str, str] = {
+    "CDM I-PD": "#1f77b4",
+    "thesis fuzzy": "#ff7f0e",
+    "tuned": "#2ca02c",
+    "agent": "#d62728",
+}
 """One colour per controller family (matched by :func:`controller_colour`), the same in every figure."""
 _OTHER_COLOURS = ("#9467bd", "#8c564b", "#e377c2", "#7f7f7f", "#bcbd22", "#17becf")
-_KEYWORDS = (("cdm", "CDM I-PD"), ("i-pd (linear)", "CDM I-PD"), ("thesis", "thesis fuzzy"), ("tuned", "tuned"),
-             ("optuna", "tuned"), ("agent", "agent"))
+_KEYWORDS = (
+    ("cdm", "CDM I-PD"),
+    ("i-pd (linear)", "CDM I-PD"),
+    ("thesis", "thesis fuzzy"),
+    ("tuned", "tuned"),
+    ("optuna", "tuned"),
+    ("agent", "agent"),
+)
 
 
 def controller_colour(label: str, index: int = 0) -> str:
@@ -35,6 +45,18 @@ def controller_colour(label: str, index: int = 0) -> str:
         if key in low:
             return CONTROLLER_COLOURS[family]
     return _OTHER_COLOURS[index % len(_OTHER_COLOURS)]
+
+
+def plain_log_ticks(ax: Axes) -> None:
+    """Tick labels of a log y axis as plain numbers (0.2, 0.3, 1, 2) rather than 2 x 10^-1."""
+    from matplotlib.ticker import FuncFormatter
+
+    def minor(v: float, _: object) -> str:  # labelled only where the axis spans about a decade or less
+        lo, hi = ax.get_ylim()
+        return f"{v:g}" if lo > 0 and hi / lo <= 12.0 else ""
+
+    ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax.yaxis.set_minor_formatter(FuncFormatter(minor))
 
 
 def scenario_title(scenario: Scenario) -> str:
@@ -47,8 +69,7 @@ def scenario_title(scenario: Scenario) -> str:
     return f"{links} ({load}{extra})"
 
 
-def plot_responses(results: Mapping[str, SimulationResult], title: str = "", path: str | Path | None = None
-                   ) -> Figure:
+def plot_responses(results: Mapping[str, SimulationResult], title: str = "", path: str | Path | None = None) -> Figure:
     """Response, error and control signal of each labelled result; saved as PNG when ``path`` is given.
 
     ``title`` says what is compared (controllers and scenario); without one the figure is titled with the
@@ -94,34 +115,40 @@ def figure_problems(fig: Figure) -> list[str]:
     """
     problems: list[str] = []
     axes = [ax for ax in fig.get_axes() if ax.get_visible() and ax.axison]
-
-    def twins(ax: Axes) -> list[Axes]:  # ax and the twinx/twiny axes drawn over it
-        bounds = ax.get_position().bounds
-        shared = {*ax.get_shared_x_axes().get_siblings(ax), *ax.get_shared_y_axes().get_siblings(ax)}
-        return [ax, *(s for s in axes if s is not ax and s in shared and s.get_position().bounds == bounds)]
-
-    def any_of(group: list[Axes], get: Callable[[Axes], object]) -> bool:
-        return any(get(a) for a in group)
-
     sup = fig._suptitle.get_text() if fig._suptitle is not None else ""
-    if not sup and not all(any_of(twins(ax), lambda a: a.get_title() or a.get_title(loc="left")) for ax in axes):
+    if not sup and not all(_any_of(_twins(ax, axes), lambda a: a.get_title() or a.get_title(loc="left"))
+                           for ax in axes):
         problems.append("no title")
     for k, ax in enumerate(axes):
-        name = ax.get_title() or f"axes {k}"
-        group = twins(ax)
-        if getattr(ax, "_colorbar", None) is not None:
-            if not (ax.get_ylabel() or ax.get_xlabel()):
-                problems.append(f"{name}: colour bar without a label")
-            continue
-        if not any_of(group, lambda a: a.get_xlabel()):
-            problems.append(f"{name}: x axis without a label")
-        if not ax.get_ylabel():
-            problems.append(f"{name}: y axis without a label")
-        if hasattr(ax, "get_zlabel") and not ax.get_zlabel():
-            problems.append(f"{name}: z axis without a label")
-        labelled = [a for a in (*ax.lines, *ax.collections) if a.get_label() and not a.get_label().startswith("_")]
-        if len(labelled) >= 2 and not any_of(group, lambda a: a.get_legend()) and not fig.legends:
-            problems.append(f"{name}: {len(labelled)} labelled series without a legend")
+        problems += _axes_problems(fig, ax, ax.get_title() or f"axes {k}", _twins(ax, axes))
+    return problems
+
+
+def _twins(ax: Axes, axes: list[Axes]) -> list[Axes]:
+    """``ax`` and the twinx/twiny axes of ``axes`` drawn over it."""
+    bounds = ax.get_position().bounds
+    shared = {*ax.get_shared_x_axes().get_siblings(ax), *ax.get_shared_y_axes().get_siblings(ax)}
+    return [ax, *(s for s in axes if s is not ax and s in shared and s.get_position().bounds == bounds)]
+
+
+def _any_of(group: list[Axes], get: Callable[[Axes], object]) -> bool:
+    return any(get(a) for a in group)
+
+
+def _axes_problems(fig: Figure, ax: Axes, name: str, group: list[Axes]) -> list[str]:
+    """Missing axis labels and legend of one panel (``group``: it and its twins; a colour bar: its label)."""
+    if getattr(ax, "_colorbar", None) is not None:
+        return [] if ax.get_ylabel() or ax.get_xlabel() else [f"{name}: colour bar without a label"]
+    problems = []
+    if not _any_of(group, lambda a: a.get_xlabel()):
+        problems.append(f"{name}: x axis without a label")
+    if not ax.get_ylabel():
+        problems.append(f"{name}: y axis without a label")
+    if hasattr(ax, "get_zlabel") and not ax.get_zlabel():
+        problems.append(f"{name}: z axis without a label")
+    labelled = [a for a in (*ax.lines, *ax.collections) if a.get_label() and not a.get_label().startswith("_")]
+    if len(labelled) >= 2 and not _any_of(group, lambda a: a.get_legend()) and not fig.legends:
+        problems.append(f"{name}: {len(labelled)} labelled series without a legend")
     return problems
 
 
@@ -134,5 +161,12 @@ def response_table(results: Mapping[str, SimulationResult], keys: tuple[str, ...
     return rows
 
 
-__all__ = ["CONTROLLER_COLOURS", "controller_colour", "figure_problems", "plot_responses", "response_table",
-           "scenario_title"]
+__all__ = [
+    "CONTROLLER_COLOURS",
+    "controller_colour",
+    "figure_problems",
+    "plain_log_ticks",
+    "plot_responses",
+    "response_table",
+    "scenario_title",
+]

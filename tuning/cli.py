@@ -39,28 +39,55 @@ class Command:
     @classmethod
     def of(cls, module: ModuleType) -> Command:
         """The command defined by a module of ``scara_gym.tuning.commands``."""
-        return cls(module.HELP, getattr(module, "parents", list), module.add_arguments, module.run,
-                   (module.__doc__ or "").strip().splitlines()[0])
+        return cls(
+            module.HELP,
+            getattr(module, "parents", list),
+            module.add_arguments,
+            module.run,
+            (module.__doc__ or "").strip().splitlines()[0],
+        )
 
 
-COMMANDS: dict[str, Command] = {name: Command.of(m) for name, m in (
-    ("replay", replay), ("simulate", simulate), ("reproduce", reproduce), ("cdm", cdm), ("stability", stability),
-    ("tune", tune), ("report", report), ("rl", rl))}
+COMMANDS: dict[str, Command] = {
+    name: Command.of(m)
+    for name, m in (
+        ("replay", replay),
+        ("simulate", simulate),
+        ("reproduce", reproduce),
+        ("cdm", cdm),
+        ("stability", stability),
+        ("tune", tune),
+        ("report", report),
+        ("rl", rl),
+    )
+}
 """The commands, in the order ``scara --help`` lists them."""
+
+
+DESCRIPTION = (
+    "scara-gym: simulate the thesis SCARA arm, design its CDM I-PD, analyse stability, tune the fuzzy "
+    "I-PD with Optuna and train RL agents that propose its constants."
+)
+EPILOG = (
+    "Exit status: 0 done, 1 a run-time failure (a disk that refuses a write, a missing extra), 2 a usage "
+    "error (one line on stderr; nothing written). tune and report need scara-gym[tuning], rl needs "
+    "scara-gym[rl]. `scara COMMAND --help` lists a command's options."
+)
 
 
 def build_parser(full: Sequence[str] | None = None) -> ArgumentParser:
     """The top-level parser; the commands in ``full`` (default: all) get their options, the others only a name."""
     from scara_gym import __version__
 
-    parser = ArgumentParser(prog="scara", description=__doc__.splitlines()[0], parents=[debug_parent()])
+    parser = ArgumentParser(prog="scara", description=DESCRIPTION, epilog=EPILOG, parents=[debug_parent()])
     parser.add_argument("--version", action="version", version=f"scara-gym {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=ArgumentParser)
     sub.required = True
     for name, cmd in COMMANDS.items():
         if full is None or name in full:
-            p = sub.add_parser(name, help=cmd.help, description=cmd.description,
-                               parents=[debug_parent(), *cmd.parents()])
+            p = sub.add_parser(
+                name, help=cmd.help, description=cmd.description, parents=[debug_parent(), *cmd.parents()]
+            )
             cmd.add_arguments(p)
         else:
             sub.add_parser(name, help=cmd.help, add_help=False)

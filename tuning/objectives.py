@@ -14,8 +14,9 @@ and without the payload. The thesis fuzzy preset scores about 0.165 tracking and
 is 5-22x the baseline's), i.e. 0.257 with the default tv_weight 0.01; the CDM baseline scores 1.01.
 
 Constraints (Optuna's ``trial.set_constraint``, feasible when <= 0, graded and finite), what the sampler
-follows among infeasible trials: ``stability`` (the largest value of the ``constraint`` mode: by default
-'sound', the certificate; 'thesis' is the published test), ``envelope`` (the operating envelope of
+follows among infeasible trials: ``stability`` (the largest value of the ``constraint`` mode, by default
+'sound', the certificate, 'thesis' being the published test; violations on a decade scale, :func:`graded`),
+``envelope`` (the operating envelope of
 :class:`~scara_gym.tuning.constraints.EnvelopeCheck`: random goals, offsets, payloads, load pulses, holds
 near 0 deg; on by default) and ``diverged`` (the share of the objective's scenarios on which the kernel's
 divergence guard fired). An infeasible trial keeps its real objective value; a diverged episode's value
@@ -38,7 +39,7 @@ import numpy as np
 
 from scara_gym.baselines.scenarios import THESIS_SCENARIOS, scenario_set
 from scara_gym.controllers import JointLaw, pack_controllers
-from scara_gym.errors import ParameterError, check_nonnegative
+from scara_gym.errors import ParameterError, check_keys, check_nonnegative
 from scara_gym.kernel import M_IAE, M_ISE, M_ITAE, M_TV, Q_MAX_RAD, compile_scenarios, evaluate
 from scara_gym.params import DEG
 from scara_gym.presets import THESIS_IPD
@@ -130,10 +131,17 @@ class ObjectiveConfig:
     def from_dict(cls, data: Mapping[str, Any]) -> ObjectiveConfig:
         """Inverse of :meth:`to_dict`; unknown keys raise."""
         known = {"scenarios", "weights", "cost", "tv_weight", "kind", "constraint", "envelope"}
-        unknown = set(data) - known
-        if unknown:
-            raise ParameterError(f"objective config: unknown key(s) {sorted(unknown)}; accepted: {sorted(known)}")
+        data = check_keys("objective config", data, known)
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
+
+
+def graded(g: float) -> float:
+    """A violation on the envelope's decade scale: log10(1 + g) for g > 0, g itself when feasible (g <= 0).
+
+    Monotone and sign-preserving, so feasibility is unchanged; it keeps one huge violation (the certificate's
+    cap of 1e6 for an unstable nominal loop) from drowning the other constraints in TPE's sum of violations.
+    """
+    return math.log10(1.0 + g) if g > 0.0 else g
 
 
 @dataclass(frozen=True)
@@ -173,7 +181,7 @@ class Scores:
         """The named Optuna constraint values of set i (:data:`CONSTRAINT_NAMES`; feasible when all <= 0)."""
         out = {"diverged": float(self.diverged[i].mean())}
         if self.constraints.shape[1]:
-            out["stability"] = float(self.constraints[i].max())
+            out["stability"] = graded(float(self.constraints[i].max()))
         if not np.isnan(self.envelope[i]):
             out["envelope"] = float(self.envelope[i])
         return {k: out[k] for k in CONSTRAINT_NAMES if k in out}

@@ -47,8 +47,12 @@ def _draw_variable(ax: Axes, var: LinguisticVariable, n_points: int) -> None:
     ax.grid(alpha=0.3)
 
 
-def plot_membership(variables: LinguisticVariable | Sequence[LinguisticVariable] | MamdaniEngine,
-                    path: PathArg = None, n_points: int = 801, title: str | None = None) -> Figure:
+def plot_membership(
+    variables: LinguisticVariable | Sequence[LinguisticVariable] | MamdaniEngine,
+    path: PathArg = None,
+    n_points: int = 801,
+    title: str | None = None,
+) -> Figure:
     """Membership functions of one variable, several, or all of an engine's inputs and outputs (plotmf);
     one panel per variable, titled with its name (``title``: a title for the whole figure)."""
     if isinstance(variables, MamdaniEngine):
@@ -69,9 +73,17 @@ def plot_membership(variables: LinguisticVariable | Sequence[LinguisticVariable]
     return _save(fig, path)
 
 
-def plot_surface(engine: MamdaniEngine, x1_grid: ArrayLike, x2_grid: ArrayLike, path: PathArg = None,
-                 kind: str = "3d", output: str | None = None, labels: Sequence[str] | None = None,
-                 title: str | None = None, unit: str = "V") -> Figure:
+def plot_surface(
+    engine: MamdaniEngine,
+    x1_grid: ArrayLike,
+    x2_grid: ArrayLike,
+    path: PathArg = None,
+    kind: str = "3d",
+    output: str | None = None,
+    labels: Sequence[str] | None = None,
+    title: str | None = None,
+    unit: str = "V",
+) -> Figure:
     """Control surface of a two-input engine (gensurf) as a 3-D surface ("3d") or filled contours ("contour").
 
     ``labels`` (x1, x2, output) default to the variables' names with ``unit`` (the thesis maps work in
@@ -101,8 +113,33 @@ def plot_surface(engine: MamdaniEngine, x1_grid: ArrayLike, x2_grid: ArrayLike, 
     return _save(fig, path)
 
 
-def plot_rule_view(engine: MamdaniEngine, x: Sequence[float], path: PathArg = None,
-                   output: str | None = None, n_points: int = 401) -> Figure:
+def _antecedent_cell(ax: Axes, var: LinguisticVariable, term: str, degree: float, x: float, n_points: int) -> None:
+    """One antecedent of the rule view: the term's membership shaded up to its degree, the input as a red line."""
+    lo, hi = var.span()
+    xs = np.linspace(lo, hi, n_points)
+    if term != ANY:
+        mu = var.terms[term](xs)
+        ax.plot(xs, mu, lw=1)
+        ax.fill_between(xs, np.minimum(mu, degree), alpha=0.5)
+    ax.axvline(x, color="r", lw=0.8)
+    ax.set_ylim(0, 1.05)
+    ax.set_yticks([])
+
+
+def _consequent_cell(ax: Axes, out: LinguisticVariable, term: str, y: np.ndarray, m: np.ndarray) -> None:
+    """One rule's implied outcome: a spike of height m at y (singleton output) or the clipped set m(y)."""
+    if out.singleton_valued:
+        ax.vlines(y, 0.0, m, lw=3)
+        lo, hi = out.span()
+        ax.set_xlim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
+    else:
+        ax.plot(y, out.terms[term](y), lw=0.8, color="0.5")
+        ax.fill_between(y, m, alpha=0.6)
+
+
+def plot_rule_view(
+    engine: MamdaniEngine, x: Sequence[float], path: PathArg = None, output: str | None = None, n_points: int = 401
+) -> Figure:
     """Rule view at one input point (ruleview): one row per rule, antecedents shaded to their degree, the
     rule's implied outcome, and a last row with the aggregated outcome and the crisp output."""
     n_points = int(check_positive("n_points", n_points))
@@ -119,32 +156,20 @@ def plot_rule_view(engine: MamdaniEngine, x: Sequence[float], path: PathArg = No
     for k, rule in enumerate(engine.rules):
         for i, (var, t) in enumerate(zip(engine.inputs, rule.antecedent, strict=True)):
             ax = fig.add_subplot(grid[k, i])
-            lo, hi = var.span()
-            xs = np.linspace(lo, hi, n_points)
-            if t != ANY:
-                mu = var.terms[t](xs)
-                ax.plot(xs, mu, lw=1)
-                ax.fill_between(xs, np.minimum(mu, act.degrees[k, i]), alpha=0.5)
-            ax.axvline(act.x[i], color="r", lw=0.8)
-            ax.set_ylim(0, 1.05)
+            _antecedent_cell(ax, var, t, float(act.degrees[k, i]), float(act.x[i]), n_points)
             if k < n_r - 1:
                 ax.set_xticks([])
             else:
                 ax.set_xlabel(var.name, fontsize=8)
-            ax.set_yticks([])
             if i == 0:
                 ax.set_ylabel(f"R{k + 1}", rotation=0, labelpad=12, fontsize=8)
         ax = fig.add_subplot(grid[k, n_in])
         if k in rows_with_output:
             row = rows_with_output.index(k)
-            if out.singleton_valued:
-                ax.vlines(y[row], 0.0, m[row], lw=3)
-                lo, hi = out.span()
-                ax.set_xlim(lo - 0.05 * (hi - lo), hi + 0.05 * (hi - lo))
-            else:
-                ax.plot(y, out.terms[rule.consequent[j]](y), lw=0.8, color="0.5")
-                ax.fill_between(y, m[row], alpha=0.6)
-            ax.set_title(f"{rule.consequent[j]}  w={act.per_output[out.name][k]:.3g}", fontsize=7)
+            term = rule.consequent[j]
+            assert term is not None
+            _consequent_cell(ax, out, term, y[row] if out.singleton_valued else y, m[row])
+            ax.set_title(f"{term}  w={act.per_output[out.name][k]:.3g}", fontsize=7)
         ax.set_ylim(0, 1.05)
         ax.set_xticks([])
         ax.set_yticks([])
@@ -156,8 +181,9 @@ def plot_rule_view(engine: MamdaniEngine, x: Sequence[float], path: PathArg = No
     ax.axvline(crisp, color="r", lw=1.2)
     ax.set_xlabel(f"{out.name} = {crisp:.4g}", fontsize=8)
     ax.set_yticks([])
-    fig.suptitle(f"rule view at ({', '.join(f'{v:.4g}' for v in x)}): {n_r} rules, {out.name} = {crisp:.4g}",
-                 fontsize=9)
+    fig.suptitle(
+        f"rule view at ({', '.join(f'{v:.4g}' for v in x)}): {n_r} rules, {out.name} = {crisp:.4g}", fontsize=9
+    )
     return _save(fig, path)
 
 
@@ -181,3 +207,6 @@ def plot_regions(L1: float, L2: float, path: PathArg = None, span: float = 2.0, 
     ax.set_ylabel("x2 (e.g. K2 De) [V]")
     ax.set_title(f"regions of the thesis map, L1 = {L1:g}, L2 = {L2:g}")
     return _save(fig, path)
+
+
+__all__ = ["PathArg", "plot_membership", "plot_regions", "plot_rule_view", "plot_surface"]

@@ -4,7 +4,12 @@
 - :mod:`.norms`: H-infinity norms (Hamiltonian-verified), the plant's true norm (infinite), sigma_max.
 - :mod:`.gains`: the fuzzy map's true slopes and sectors, from its closed form and measured on it.
 - :mod:`.certificate`: the multivariable circle criterion for the loop with saturation (sound, local), and
-  Lyapunov's indirect method at a set point.
+  Lyapunov's indirect method at a set point; :mod:`.plant` (the ZOH plant it closes the loop with) and
+  :mod:`.sectors` (its region and the maps' gain sectors).
+- :mod:`.slopes`: sound boxes of the fuzzy map's gradient over a box of inputs (the maps as an LDI).
+- :mod:`.setpoint`: the set-point certificate over a task family on the nonlinear arm (experimental: sound as
+  checked, it certifies nothing of the thesis family yet; see its module docstring); :mod:`.family` (the task
+  family and region it covers) and :mod:`.ldi` (its loop as a linear differential inclusion).
 - :mod:`.empirical`: randomised disturbed simulations of the nonlinear arm (bounded? settled?).
 - :mod:`.constraints`: :func:`constraint_values` for tuning (feasible <= 0).
 """
@@ -18,6 +23,7 @@ from scara_gym.stability.certificate import (
     Region,
     Sector,
     certify,
+    certify_box,
     discrete_plant,
     local_stability,
     loop_system,
@@ -44,6 +50,13 @@ from scara_gym.stability.norms import (
     sigma_max,
     tf_matrix_hinf,
 )
+from scara_gym.stability.setpoint import (
+    THESIS_FAMILY,
+    SetpointCertificate,
+    TaskFamily,
+    certify_setpoint,
+)
+from scara_gym.stability.slopes import gradient_box
 from scara_gym.stability.thesis import (
     IC_GROUPS,
     MODES,
@@ -67,6 +80,7 @@ __all__ = [
     "PLANT_KINDS",
     "PRINTED_510",
     "THESIS_CONTROLLER_NORM",
+    "THESIS_FAMILY",
     "THESIS_PLANT_NORM",
     "THESIS_PRODUCT",
     "THESIS_TABLE_51",
@@ -81,14 +95,19 @@ __all__ = [
     "PlantNormReport",
     "Region",
     "Sector",
+    "SetpointCertificate",
+    "TaskFamily",
     "ThesisTest",
     "certify",
+    "certify_box",
+    "certify_setpoint",
     "constraint_values",
     "controller_norm",
     "crossing_frequencies",
     "discrete_plant",
     "empirical_check",
     "gain_table",
+    "gradient_box",
     "hinf_norm",
     "local_stability",
     "loop_system",

@@ -21,14 +21,13 @@ from scara_gym.baselines.scenarios import THESIS_SCENARIOS
 from scara_gym.envs import SCHEDULER_IDS
 from scara_gym.envs.base import SingleEnv
 from scara_gym.envs.spaces import laws_from_ctrl
-from scara_gym.envs.tasks import task_context
 from scara_gym.errors import ParameterError
 from scara_gym.kernel import JOINT_SETS, Scenario, SimulationResult, simulate
 from scara_gym.metrics import KERNEL_METRICS
-from scara_gym.plotting import plot_responses
+from scara_gym.plotting import plot_responses, scenario_title
 from scara_gym.presets import save_preset
 from scara_gym.tuning.constraints import constraint_values, empirical_check
-from scara_gym.tuning.io import write_json_atomic, write_text_atomic
+from scara_gym.tuning.io import save_figure, write_json_atomic, write_text_atomic
 from scara_gym.tuning.objectives import Objective, Problem
 from scara_gym.tuning.report import (
     TABLE_METRICS,
@@ -42,9 +41,10 @@ from scara_gym.tuning.report import (
     tuned_entry,
 )
 
-from .agent import Agent, Laws, laws_to_action, load_agent, project_env, propose, schedule
+from .agent import Agent, Laws, load_agent, project_env, propose, schedule
 from .defaults import HELD_OUT_EPISODES, HELD_OUT_SEED, PROJECT_ENVS
-from .evaluation import Policy, cdm_returns, nominal_policy, rollout_returns, task_scenarios
+from .evaluation import HeldOut
+from .held_out import heldout
 from .plots import plot_constants, plot_heldout, write_heldout_csv, write_schedule_csv
 
 PRESET_SCENARIO = "both-0kg"
@@ -223,57 +223,10 @@ def schedule_preset(env: SingleEnv, ctrls: np.ndarray) -> Laws:
     return laws_from_ctrl(env.options.layout.nominal_laws, mean)
 
 
-def _summary(returns: dict[str, np.ndarray], note: str | None, scheduler: bool) -> dict[str, Any]:
-    """Statistics of every controller's held-out returns and the agent's win rates."""
-    summary: dict[str, Any] = {
-        name: {
-            "mean": float(np.mean(r)),
-            "median": float(np.median(r)),
-            "min": float(np.min(r)),
-            "std": float(np.std(r)),
-        }
-        for name, r in returns.items()
-    }
-    a = returns["agent"]
-    for other in ("thesis", "cdm", "optuna"):
-        if other in returns:
-            summary[f"agent_beats_{other}_frac"] = float(np.mean(a > returns[other]))
-    if note:
-        summary["note"] = note
-    summary["reward"] = (
-        "log(J_CDM / J) per task (0 = the CDM I-PD baseline)"
-        if not scheduler
-        else "-(IAE + tv_weight TV) summed over joints, per task"
-    )
-    return summary
-
-
-def heldout(
-    agent: Agent, env: gym.Env, episodes: int, seed: int, optuna_laws: Laws | None, scheduler: bool
-) -> dict[str, Any]:
-    """Returns of the agent, the thesis preset, the CDM baseline and the study's best on seeded held-out tasks."""
-    policies: dict[str, Policy] = {"agent": agent.act, "thesis": nominal_policy(env)}
-    note = None
-    if optuna_laws is not None:
-        opt_action, amax = laws_to_action(project_env(env).options.layout, optuna_laws)
-        policies["optuna"] = lambda _o: opt_action
-        if amax > 1.0 + 1e-9:
-            note = f"the study's best lies outside the env's action box (max |a| = {amax:.3f}); clipped"
-    out: dict[str, Any] = {"returns": {}, "constants": []}
-    for name, pol in policies.items():
-        out["returns"][name], infos = rollout_returns(pol, env, episodes, seed)
-        if name == "agent" and not scheduler:
-            out["constants"] = [i["constants"] for i in infos]
-    out["contexts"] = [task_context(sc) for sc in task_scenarios(env, episodes, seed)]
-    out["returns"]["cdm"] = cdm_returns(env, episodes, seed)
-    out["summary"] = _summary(out["returns"], note, scheduler)
-    return out
-
-
 def _write_files(
     out: Path,
     cmp: Comparison,
-    held: dict[str, Any],
+    held: HeldOut,
     runs: AgentRuns,
     env: SingleEnv,
     meta: dict[str, Any],
@@ -284,7 +237,8 @@ def _write_files(
     files: dict[str, Any] = {"responses": {}}
     for name in cmp.problem.objective.scenarios:
         res = {e.label: cmp.results[(e.label, name)] for e in cmp.entries}
-        plot_responses(res, title=f"{name}: {', '.join(res)}", path=out / f"responses_{name}.png")
+        title = f"{' vs '.join(res)}: {scenario_title(next(iter(res.values())).scenario)}"
+        save_figure(plot_responses(res, title=title), out / f"responses_{name}.png")
         files["responses"][name] = f"responses_{name}.png"
     plot_heldout(held, out / "heldout_returns.png")
     files["heldout_returns"] = "heldout_returns.png"
@@ -359,7 +313,7 @@ def evaluate_run(
         "agent": meta,
         "comparison": cmp.to_dict(),
         "notes": notes,
-        "heldout": {"seed": seed, "episodes": episodes, "summary": held["summary"]},
+        "heldout": {"seed": seed, "episodes": episodes, "summary": held.summary},
         "files": files,
     }
     write_json_atomic(out / "eval.json", report)
@@ -372,7 +326,6 @@ __all__ = [
     "RunEvaluation",
     "agent_controller",
     "evaluate_run",
-    "heldout",
     "run_agent",
     "schedule_preset",
     "thesis_scenarios_for",
