@@ -26,7 +26,8 @@ from scara_gym.tuning.commands.common import (
 )
 
 if TYPE_CHECKING:
-    from scara_gym.tuning.objectives import Problem
+    from scara_gym.tuning.objectives import ObjectiveConfig, Problem
+    from scara_gym.tuning.workers import WorkerSpec
 
 HELP = "tune the fuzzy I-PD constants (or the I-PD gains) with Optuna"
 DEFAULT_N_TRIALS = 500
@@ -45,9 +46,10 @@ def parents() -> list[argparse.ArgumentParser]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    # --objective, --cost, --tv-weight and --constraint are checked by ObjectiveConfig when the command runs, and
+    # their help names the choices and defaults in words (tests/test_cli_errors.py checks them against
+    # tuning.objectives): importing the objectives loads the stability package (python-control), 1-2 s
     from scara_gym.baselines.scenarios import THESIS_SCENARIOS
-    from scara_gym.tuning.constraints import CONSTRAINT_MODES
-    from scara_gym.tuning.objectives import COSTS, DEFAULT_CONSTRAINT, DEFAULT_TV_WEIGHT, OBJECTIVE_KINDS
     from scara_gym.tuning.space import CONTROLLER_KINDS, DEFAULT_RATIO, SOUND_RATIO
     from scara_gym.tuning.study import DEFAULT_GRACE_S, DEFAULT_HEARTBEAT_S, SAMPLERS
 
@@ -80,14 +82,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g = p.add_argument_group("objective")
     g.add_argument(
         "--objective",
-        choices=OBJECTIVE_KINDS,
+        metavar="KIND",
         help="weighted (default): cost + tv-weight * TV, "
         "both relative to the CDM baseline; pareto: tracking vs smoothness (NSGA-II)",
     )
-    g.add_argument("--cost", choices=tuple(COSTS), help="tracking cost (default iae)")
-    g.add_argument(
-        "--tv-weight", type=nonnegative_float, help=f"weight of the smoothness term (default {DEFAULT_TV_WEIGHT:g})"
-    )
+    g.add_argument("--cost", metavar="COST", help="tracking cost: iae (default), itae or ise")
+    g.add_argument("--tv-weight", type=nonnegative_float, help="weight of the smoothness term (default 0.01)")
     g.add_argument(
         "--scenarios",
         metavar="LIST",
@@ -95,9 +95,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     g.add_argument(
         "--constraint",
-        choices=CONSTRAINT_MODES,
-        help=f"stability constraint (default "
-        f"{DEFAULT_CONSTRAINT}; sound: the certificate; thesis: the published test, not a proof; none)",
+        metavar="MODE",
+        help="stability constraint: sound (default): the certificate; thesis: the published test, not a proof; none",
     )
     g.add_argument(
         "--no-envelope",
@@ -164,9 +163,20 @@ def parse_scenarios(text: str) -> tuple[tuple[str, ...], tuple[float, ...]]:
     return tuple(names), tuple(weights) if any_w else ()
 
 
-def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem:
-    """The problem the options describe, starting from ``base`` (a stored problem) or the defaults."""
-    from scara_gym.tuning.objectives import DEFAULT_CONSTRAINT, ObjectiveConfig, Problem
+def _parses(parse: Any, data: dict[str, Any]) -> bool:
+    """Whether ``parse(data)`` succeeds (a ParameterError counts as parsed: the type was right)."""
+    try:
+        parse(data)
+    except ParameterError:
+        return True
+    except (TypeError, ValueError):
+        return False
+    return True
+
+
+def _space_dict(args: argparse.Namespace, base: Problem | None) -> dict[str, Any]:
+    """The search space (as a dict) that --space, --controller, --params and --ratio describe over ``base``."""
+    from scara_gym.tuning.objectives import DEFAULT_CONSTRAINT
     from scara_gym.tuning.space import SearchSpace, default_params, default_ratio
 
     if args.space is not None:
@@ -177,16 +187,18 @@ def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem
             space_d: dict[str, Any] = SearchSpace.from_dict(raw).to_dict()
         except ParameterError as exc:
             raise UsageError(f"--space {args.space}: {exc}") from None
+        except (TypeError, ValueError) as exc:  # a value of the wrong type: name its key
+            key = next((k for k in raw if not _parses(SearchSpace.from_dict, {k: raw[k]})), None)
+            what = f"{key!r} = {raw[key]!r} has the wrong type" if key is not None else "a value has the wrong type"
+            raise UsageError(f"--space {args.space}: {what} ({exc})") from None
+        if args.controller not in (None, space_d.get("controller")):
+            raise ParameterError(
+                f"--controller {args.controller} contradicts the space file's controller {space_d.get('controller')!r}"
+            )
     elif base is not None and args.controller in (None, base.space.controller):
         space_d = base.space.to_dict()
     else:
         space_d = {"controller": args.controller or "fuzzy"}
-    if args.controller is not None and space_d.get("controller") != args.controller:
-        if args.space is not None:
-            raise ParameterError(
-                f"--controller {args.controller} contradicts the space file's controller {space_d.get('controller')!r}"
-            )
-        space_d = {"controller": args.controller}
     if args.space is None and "params" not in space_d:  # a new space: the default depends on the constraint
         mode = args.constraint or (base.objective.constraint if base is not None else DEFAULT_CONSTRAINT)
         space_d["params"] = list(default_params(str(space_d["controller"]), mode))
@@ -196,21 +208,40 @@ def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem
         space_d.pop("bounds", None)
     if args.ratio is not None:
         space_d["ratio"] = args.ratio
-    space = SearchSpace.from_dict(space_d)
+    return space_d
+
+
+_OBJECTIVE_FLAGS = {"kind": "--objective", "cost": "--cost", "tv_weight": "--tv-weight", "constraint": "--constraint"}
+"""ObjectiveConfig field -> the option that sets it."""
+
+
+def _objective(args: argparse.Namespace, base: Problem | None) -> ObjectiveConfig:
+    """The objective the options describe over ``base``; a bad value is a UsageError naming its option."""
+    from scara_gym.tuning.objectives import ObjectiveConfig
+
     obj_d: dict[str, Any] = base.objective.to_dict() if base is not None else {}
-    for key, val in (
-        ("kind", args.objective),
-        ("cost", args.cost),
-        ("tv_weight", args.tv_weight),
-        ("constraint", args.constraint),
-    ):
-        if val is not None:
-            obj_d[key] = val
+    given = {"kind": args.objective, "cost": args.cost, "tv_weight": args.tv_weight, "constraint": args.constraint}
+    obj_d.update({k: v for k, v in given.items() if v is not None})
     if args.no_envelope:
         obj_d["envelope"] = False
     if args.scenarios is not None:
         obj_d["scenarios"], obj_d["weights"] = parse_scenarios(args.scenarios)
-    return Problem(space, ObjectiveConfig.from_dict(obj_d))
+    try:
+        return ObjectiveConfig.from_dict(obj_d)
+    except ParameterError as exc:
+        msg = str(exc)
+        for name, flag in (("objective", "--objective"), *_OBJECTIVE_FLAGS.items()):
+            if msg.startswith(name + " must"):
+                raise UsageError(flag + msg[len(name) :]) from None
+        raise
+
+
+def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem:
+    """The problem the options describe, starting from ``base`` (a stored problem) or the defaults."""
+    from scara_gym.tuning.objectives import Problem
+    from scara_gym.tuning.space import SearchSpace
+
+    return Problem(SearchSpace.from_dict(_space_dict(args, base)), _objective(args, base))
 
 
 def _differences(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list[str]:
@@ -224,18 +255,10 @@ def _differences(a: dict[str, Any], b: dict[str, Any], prefix: str = "") -> list
     return out
 
 
-def run(args: argparse.Namespace) -> int:
-    import optuna
+def _worker_spec(args: argparse.Namespace, fresh: Problem) -> WorkerSpec:
+    """Study name, sampler and budget of this run (validated before any storage is touched)."""
+    from scara_gym.tuning.workers import WorkerSpec
 
-    from scara_gym.tuning.commands.common import check_storage_file
-    from scara_gym.tuning.report import baseline_entries, compare, format_table, study_summary, tuned_entry
-    from scara_gym.tuning.study import Progress, parse_storage
-    from scara_gym.tuning.workers import WorkerSpec, open_spec_storage, run_worker, run_workers, setup_study
-    from scara_gym.tuning.workers import stored_problem as get_stored
-
-    optuna.logging.set_verbosity(optuna.logging.ERROR)
-    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
-    fresh = problem_from_args(args, None)  # validates every option before any storage is touched
     n_obj = fresh.objective.n_objectives
     sampler = args.sampler or ("nsga2" if n_obj > 1 else "tpe")
     if sampler == "cmaes" and n_obj > 1:
@@ -244,9 +267,7 @@ def run(args: argparse.Namespace) -> int:
     n_trials = args.n_trials
     if n_trials is None and args.timeout is None and args.max_trials is None:
         n_trials = DEFAULT_N_TRIALS
-    storage_spec = parse_storage(args.storage)
-    check_storage_file(storage_spec)
-    spec = WorkerSpec(
+    return WorkerSpec(
         storage=args.storage,
         study_name=name,
         sampler=sampler,
@@ -257,6 +278,14 @@ def run(args: argparse.Namespace) -> int:
         heartbeat_interval=args.heartbeat,
         grace_period=args.grace,
     )
+
+
+def _open_study(args: argparse.Namespace, spec: WorkerSpec, fresh: Problem) -> tuple[Any, Problem, bool]:
+    """Create or resume the study; a resumed study must hold the problem the options describe."""
+    from scara_gym.tuning.workers import open_spec_storage, setup_study
+    from scara_gym.tuning.workers import stored_problem as get_stored
+
+    name = spec.study_name
     storage = open_spec_storage(spec, create=True)
     stored = get_stored(storage, name)
     problem = fresh if stored is None else problem_from_args(args, stored)
@@ -269,25 +298,33 @@ def run(args: argparse.Namespace) -> int:
     study, held, created = setup_study(spec, problem, storage)
     if held.to_dict() != problem.to_dict():
         raise UsageError(f"study {name!r} was just created by another worker with another problem")
-    before = len(study.get_trials(deepcopy=False))
-    if not args.json:
-        verb = "created" if created else f"resumed ({before} trials so far)"
-        sys.stderr.write(
-            f"scara tune: study {name!r} {verb} in {storage_spec.display}; sampler {sampler}, "
-            f"seed {args.seed}, {args.n_jobs} worker(s)\n"
-        )
-    total = n_trials
+    return study, problem, created
+
+
+def _run_trials(args: argparse.Namespace, spec: WorkerSpec, study: Any, problem: Problem) -> Any:
+    """Run this run's trials in one or ``--n-jobs`` worker processes, with a progress bar."""
+    import optuna
+
+    from scara_gym.tuning.study import Progress
+    from scara_gym.tuning.workers import run_worker, run_workers
+
+    total = spec.n_trials
     if total is None and args.max_trials is not None:
         done = len(study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)))
         total = max(0, args.max_trials - done)
     progress = Progress(total, enabled=False if (args.no_progress or args.json) else None)
     try:
         if args.n_jobs == 1:
-            res = run_worker(spec, study, problem, progress=progress)
-        else:
-            res = run_workers(spec, args.n_jobs, progress=progress)
+            return run_worker(spec, study, problem, progress=progress)
+        return run_workers(spec, args.n_jobs, progress=progress)
     finally:
         progress.close()
+
+
+def _print_result(args: argparse.Namespace, spec: WorkerSpec, study: Any, problem: Problem, res: Any) -> None:
+    """The run's summary (stderr), the comparison table (stdout), or one JSON object."""
+    from scara_gym.tuning.report import baseline_entries, compare, format_table, study_summary, tuned_entry
+
     summary = study_summary(study, problem)
     entries = [*baseline_entries(), tuned_entry(study, problem)]
     cmp = None if args.no_table and not args.json else compare(problem, entries, empirical=not args.no_empirical)
@@ -295,30 +332,49 @@ def run(args: argparse.Namespace) -> int:
         # the verdict travels with the study (optuna-dashboard shows study user attributes)
         study.set_user_attr(f"empirical_check_trial_{entries[2].trial}", cmp.controllers[2]["empirical"])
     if args.json:
-        print(
-            json.dumps(
-                {
-                    "run": {"states": res.states, "interrupted": res.interrupted, "elapsed_s": res.elapsed_s},
-                    "summary": summary,
-                    "comparison": cmp.to_dict() if cmp else None,
-                },
-                default=str,
-            )
-        )
-    else:
-        ran = ", ".join(f"{v} {k}" for k, v in sorted(res.states.items())) or "no trials"
-        vals = ", ".join(f"{v:.6g}" for v in summary["best"]["values"])
-        what = "objective" if n_obj == 1 else "tracking, smoothness"
+        run = {"states": res.states, "interrupted": res.interrupted, "elapsed_s": res.elapsed_s}
+        print(json.dumps({"run": run, "summary": summary, "comparison": cmp.to_dict() if cmp else None}, default=str))
+        return
+    ran = ", ".join(f"{v} {k}" for k, v in sorted(res.states.items())) or "no trials"
+    vals = ", ".join(f"{v:.6g}" for v in summary["best"]["values"])
+    what = "objective" if problem.objective.n_objectives == 1 else "tracking, smoothness"
+    sys.stderr.write(
+        f"scara tune: {ran} in {res.elapsed_s:.1f} s; best trial #{summary['best']['number']}: {what} {vals}\n"
+    )
+    if cmp is not None:
+        print(format_table(cmp))
+    where = "" if args.storage is None else f" --storage {args.storage}"
+    sys.stderr.write(f"figures and preset: scara report --study-name {spec.study_name}{where}\n")
+
+
+def run(args: argparse.Namespace) -> int:
+    import optuna
+
+    from scara_gym.tuning.commands.common import check_storage_file
+    from scara_gym.tuning.study import parse_storage
+
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
+    warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+    fresh = problem_from_args(args, None)  # validates every option before any storage is touched
+    spec = _worker_spec(args, fresh)
+    storage_spec = parse_storage(args.storage)
+    check_storage_file(storage_spec)
+    study, problem, created = _open_study(args, spec, fresh)
+    if not args.json:
+        before = len(study.get_trials(deepcopy=False))
+        verb = "created" if created else f"resumed ({before} trials so far)"
         sys.stderr.write(
-            f"scara tune: {ran} in {res.elapsed_s:.1f} s; best trial #{summary['best']['number']}: {what} {vals}\n"
+            f"scara tune: study {spec.study_name!r} {verb} in {storage_spec.display}; sampler {spec.sampler}, "
+            f"seed {args.seed}, {args.n_jobs} worker(s)\n"
         )
-        if cmp is not None:
-            print(format_table(cmp))
-        where = "" if args.storage is None else f" --storage {args.storage}"
-        sys.stderr.write(f"figures and preset: scara report --study-name {name}{where}\n")
+    res = _run_trials(args, spec, study, problem)
+    _print_result(args, spec, study, problem, res)
     if res.interrupted is not None:
         sys.stderr.write(
             f"scara tune: interrupted by signal {res.interrupted}; a trial in flight was recorded as FAIL\n"
         )
         return 128 + res.interrupted
     return 0
+
+
+__all__ = ["DEFAULT_N_TRIALS", "HELP", "add_arguments", "parents", "parse_scenarios", "problem_from_args", "run"]
