@@ -66,6 +66,7 @@ def check_hyperparams(algo: str, hp: Mapping[str, JSONValue]) -> Hyperparams:
             f"hyperparameters {unknown} are not accepted by {algo}; accepted: {', '.join(sorted(accepted))}"
         )
     out: Hyperparams = json.loads(json.dumps(dict(hp)))  # a deep, JSON-clean copy
+    _check_value_types(algo, out)
     pk = out.get("policy_kwargs", {})
     if not isinstance(pk, dict):
         raise ParameterError("hyperparameter policy_kwargs must be a JSON object")
@@ -84,6 +85,30 @@ def check_hyperparams(algo: str, hp: Mapping[str, JSONValue]) -> Hyperparams:
     if std is not None and not (isinstance(std, int | float) and math.isfinite(std) and std >= 0):
         raise ParameterError(f"action_noise_std must be a number >= 0; got {std!r}")
     return out
+
+
+def _check_value_types(algo: str, hp: Mapping[str, JSONValue]) -> None:
+    """Each value has the kind of its SB3 default: an integer for a count, a number for a float, true/false for a
+    bool, a string or a number for a string default (SAC's ent_coef 'auto'); ParameterError names the key."""
+    params = inspect.signature(algo_class(algo).__init__).parameters
+    for key, value in hp.items():
+        default = params[key].default if key in params else inspect.Parameter.empty
+        if isinstance(default, bool):
+            ok = isinstance(value, bool)
+            kind = "true or false"
+        elif isinstance(default, int):  # counts (n_steps, batch_size, ...); train_freq may also be [n, "step"]
+            ok = (isinstance(value, int) and not isinstance(value, bool)) or isinstance(value, list)
+            kind = "an integer"
+        elif isinstance(default, float):
+            ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+            kind = "a finite number"
+        elif isinstance(default, str):
+            ok = isinstance(value, str) or (isinstance(value, int | float) and not isinstance(value, bool))
+            kind = "a string or a number"
+        else:
+            continue
+        if not ok:
+            raise ParameterError(f"hyperparameter {key} of {algo} must be {kind} (default {default!r}); got {value!r}")
 
 
 def model_kwargs(algo: str, hp: Mapping[str, JSONValue], n_actions: int) -> dict[str, Any]:
