@@ -138,7 +138,7 @@ def test_report_figures(tmp_path: Path, seen: dict[str, Figure], capsys: pytest.
     assert "constant" in _titles(imp) and "Hyperparameter" not in _titles(imp)
     assert all("Hyperparameter" not in ax.get_xlabel() + ax.get_ylabel() for ax in imp.get_axes())
     hist = seen["history.png"]
-    assert "penalised" in _titles(hist)
+    assert "infeasible" in _titles(hist)
 
 
 @pytest.mark.slow

@@ -313,8 +313,9 @@ def _constant_label(name: str) -> str:
 
 
 def _history_figure(study: optuna.Study, problem: Problem, path: Path) -> None:
-    """Objective of every trial (log scale) with the best so far; penalised trials (unstable or diverged) are
-    drawn apart in a strip above, so that their large values do not squash the useful decades."""
+    """Objective of every feasible trial (log scale) with the best so far; infeasible trials (a constraint violated,
+    or a diverged episode, whose value sits at the bound) are drawn apart in a strip above, so that they do not
+    squash the useful decades."""
     from matplotlib.figure import Figure
 
     multi = problem.objective.kind == "pareto"
@@ -327,7 +328,7 @@ def _history_figure(study: optuna.Study, problem: Problem, path: Path) -> None:
     if ok:
         n = np.array([t.number for t in ok])
         v = np.array([t.values[0] for t in ok])
-        ax.scatter(n, v, s=10, color=controller_colour("tuned"), alpha=0.6, label="stable trials")
+        ax.scatter(n, v, s=10, color=controller_colour("tuned"), alpha=0.6, label="feasible trials")
         order = np.argsort(n)
         ax.step(n[order], np.minimum.accumulate(v[order]), where="post", color="k", lw=1.2, label="best so far")
     if bad:
@@ -340,17 +341,17 @@ def _history_figure(study: optuna.Study, problem: Problem, path: Path) -> None:
                 marker="x",
                 s=14,
                 color="0.45" if k == 0 else "C3",
-                label=f"{st} (penalised, {len(nb)})",
+                label=f"{st} (infeasible, {len(nb)})",
             )
         ax_bad.set_yticks(range(len(statuses)), statuses)
         ax_bad.set_ylim(-0.7, len(statuses) - 0.3)
         ax_bad.legend(loc="upper right", fontsize=7)
     else:
         ax_bad.set_yticks([])
-        ax_bad.text(0.5, 0.5, "no penalised trial", transform=ax_bad.transAxes, ha="center", va="center", fontsize=8)
-    ax_bad.set_ylabel("penalised")
+        ax_bad.text(0.5, 0.5, "no infeasible trial", transform=ax_bad.transAxes, ha="center", va="center", fontsize=8)
+    ax_bad.set_ylabel("infeasible")
     ax_bad.set_xlabel("trial number")
-    ax_bad.set_title("penalised trials (unstable or diverged; values off the scale below)", fontsize=9)
+    ax_bad.set_title("infeasible trials (a constraint violated or an episode diverged)", fontsize=9)
     ax.set_yscale("log")
     plain_log_ticks(ax)
     ax.set_xlabel("trial number")
