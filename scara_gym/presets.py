@@ -14,6 +14,7 @@ from typing import Any
 
 from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
 from scara_gym.errors import ParameterError, check_keys
+from scara_gym.files import write_text_atomic
 
 THESIS_IPD: tuple[IPDGains, IPDGains] = (
     IPDGains(Ki=0.7678, Kp=0.6332, Kd=0.0408),
@@ -77,11 +78,8 @@ def preset_from_dict(data: dict[str, Any]) -> tuple[JointLaw, JointLaw]:
 
 
 def save_preset(path: str | Path, laws: tuple[JointLaw, JointLaw], meta: dict[str, Any] | None = None) -> None:
-    """Write a preset file (atomically: a temporary file, then rename)."""
-    path = Path(path)
-    tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(preset_to_dict(laws, meta), indent=2) + "\n")
-    tmp.replace(path)
+    """Write a preset file (atomically, honouring the umask: :func:`scara_gym.files.write_text_atomic`)."""
+    write_text_atomic(path, json.dumps(preset_to_dict(laws, meta), indent=2) + "\n")
 
 
 def resolve_preset(name_or_path: str) -> tuple[JointLaw, JointLaw]:

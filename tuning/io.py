@@ -1,8 +1,8 @@
 """The CLI's file handling: atomic writes that honour the umask, output checks made before the work, inputs.
 
-* :func:`open_atomic` is the one way the workbench writes a file: a temporary file in the same folder,
-  renamed over the target when complete (all or nothing), with the permissions a plain ``open()`` would
-  give (``0666 & ~umask``; ``mkstemp`` alone makes ``0600``). :func:`make_dir` is its folder twin.
+* :func:`open_atomic` (from :mod:`scara_gym.files`) is the one way the workbench writes a file: a temporary
+  file in the same folder, renamed over the target when complete (all or nothing), with the permissions a
+  plain ``open()`` would give (``0666 & ~umask``). :func:`make_dir` is its folder twin.
 * :func:`check_output_file` / :func:`check_output_dir` run before any work: the output is not one of the
   inputs (paths resolved), is a file where a file goes and a folder where a folder goes, its folder is
   writable, and a folder is empty, ours (it holds :data:`RUN_MARKER`) or ``--force`` was given.
@@ -16,13 +16,14 @@ import contextlib
 import json
 import os
 import tempfile
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from pathlib import Path
-from typing import IO, TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from scara_gym.errors import UsageError
+from scara_gym.files import open_atomic, umask, write_text_atomic
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -32,40 +33,6 @@ RUN_MARKER = ".scara-run"
 
 FIGURE_HOOKS: list[Callable[[Figure, Path], None]] = []
 """Called with (figure, path) by :func:`save_figure` before it writes (the figure checks of the tests)."""
-
-
-def umask() -> int:
-    """The process umask (read without changing it where /proc allows)."""
-    with contextlib.suppress(OSError, ValueError):
-        for line in Path("/proc/self/status").read_text().splitlines():
-            if line.startswith("Umask:"):
-                return int(line.split()[1], 8)
-    mask = os.umask(0o022)
-    os.umask(mask)
-    return mask
-
-
-@contextlib.contextmanager
-def open_atomic(path: str | Path, mode: str = "w") -> Iterator[IO[Any]]:
-    """Open a temporary file beside ``path`` for writing; renamed onto ``path`` (0666 & ~umask) when the block
-    ends without error. A reader sees the old file or the whole new one; on an error the temporary is removed."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, mode) as fh:
-            yield fh
-        os.chmod(tmp, 0o666 & ~umask())
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def write_text_atomic(path: str | Path, text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` atomically."""
-    with open_atomic(path, "w") as fh:
-        fh.write(text)
 
 
 def _json_default(obj: object) -> object:

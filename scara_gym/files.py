@@ -1,0 +1,52 @@
+"""Atomic file writes that honour the umask: the one way every layer writes a file.
+
+A temporary file in the target's folder is renamed over the target when complete, so a reader sees the old
+file or the whole new one; it gets the permissions a plain ``open()`` would give (``0666 & ~umask``;
+``mkstemp`` alone makes ``0600``). The CLI's file handling (``scara_gym.tuning.io``) builds on it.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import IO, Any
+
+
+def umask() -> int:
+    """The process umask (read without changing it where /proc allows)."""
+    with contextlib.suppress(OSError, ValueError):
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+@contextlib.contextmanager
+def open_atomic(path: str | Path, mode: str = "w") -> Iterator[IO[Any]]:
+    """Open a temporary file beside ``path`` for writing; renamed onto ``path`` (0666 & ~umask) when the block
+    ends without error. A reader sees the old file or the whole new one; on an error the temporary is removed."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, mode) as fh:
+            yield fh
+        os.chmod(tmp, 0o666 & ~umask())
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_text_atomic(path: str | Path, text: str) -> None:
+    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    with open_atomic(path, "w") as fh:
+        fh.write(text)
+
+
+__all__ = ["open_atomic", "umask", "write_text_atomic"]
