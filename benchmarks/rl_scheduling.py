@@ -18,6 +18,12 @@ Compared on the same ``--heldout`` tasks (seed :data:`HELD_OUT_SEED`):
   (``rl.default_hyperparams``), ``--seeds`` seeds each, evaluated every budget / ``--curve-points`` steps on
   the first ``--curve-tasks`` held-out tasks (deterministic policy), the final policy on all of them.
 
+``--start optuna`` runs a residual scheduler: v1's nominal preset (where every episode starts and action 0
+holds) is the Optuna study's best constants, written to ``<out>/optuna_best.json`` with
+:func:`scara_gym.presets.save_preset`, and the box is ``--start-ratio`` around them (default: the tasks'
+ratio). The reward's ``baseline`` stays the thesis preset, so every score stays 1 - J / J_thesis. The default
+``--start thesis`` starts from the thesis preset, as the env does.
+
 ``--budget`` is the env steps per scheduler run and the one-shot agent's episodes (the issue's full run:
 200000); Optuna spends budget / 40 trials x tasks-per-trial episodes (an episode of the scheduler is 40
 steps, so both see the same number of simulated episodes). Prints the table and the wall time per run
@@ -46,6 +52,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import scara_gym  # noqa: F401  (registers the envs)
 from scara_gym.envs import ONESHOT_ID, SCHEDULED_V1_ID
+from scara_gym.presets import save_preset
 from scara_gym.tuning import rl
 from scara_gym.tuning.rl.config import algo_class
 from scara_gym.tuning.rl.defaults import training_budget
@@ -92,9 +99,19 @@ def cdm_scores(n: int) -> np.ndarray:
     return out
 
 
+SCHEDULER_KWARGS: dict[str, Any] = {}
+"""--start optuna: v1 options on top of :func:`task_kwargs` for the scheduler (``preset``, ``ratio``); the
+reward's ``baseline`` is never set here, so it stays the thesis preset."""
+
+
+def scheduler_kwargs() -> dict[str, Any]:
+    """The scheduler env's options: the task distribution plus the start (--start)."""
+    return {**task_kwargs(), **SCHEDULER_KWARGS}
+
+
 def scheduler_scores(policy: Policy, n: int) -> np.ndarray:
     """The scheduler's v1 return (deterministic policy) on the first n held-out tasks."""
-    env = gym.make(SCHEDULED_V1_ID, **task_kwargs())
+    env = gym.make(SCHEDULED_V1_ID, **scheduler_kwargs())
     out = np.empty(n)
     for i in range(n):
         obs, _ = env.reset(seed=HELD_OUT_SEED + i)
@@ -130,12 +147,14 @@ def run_optuna(n_trials: int, k: int, seed: int, n_heldout: int) -> dict[str, An
     study.enqueue_trial(space.centre_raw())
     t0 = time.perf_counter()
     study.optimize(objective, n_trials=n_trials)
-    a, _ = rl.laws_to_action(layout, space.to_params(study.best_trial.params))
+    best_laws = space.to_params(study.best_trial.params)
+    a, _ = rl.laws_to_action(layout, best_laws)
     return {
         "name": f"Optuna fixed constants ({n_trials} trials x {k} tasks)",
         "wall_s": time.perf_counter() - t0,
         "scores": fixed_scores(oneshot_env(), lambda _o: a, n_heldout),
         "train_value": float(study.best_value),
+        "laws": best_laws,
     }
 
 
@@ -147,7 +166,8 @@ def make_model(algo: str, env_id: str, seed: int, n_envs: int | None = None) -> 
     """An SB3 model with the project's hyperparameters of ``algo`` on ``env_id`` (the RL Zoo files)."""
     hp = {**rl.default_hyperparams(algo, env_id), **(HP_OVERRIDES.get(algo, {}) if env_id == SCHEDULED_V1_ID else {})}
     n = int(n_envs or training_budget(algo, env_id)[1])
-    venv: Any = DummyVecEnv([lambda: gym.make(env_id, **task_kwargs()) for _ in range(n)])
+    kwargs = scheduler_kwargs() if env_id == SCHEDULED_V1_ID else task_kwargs()
+    venv: Any = DummyVecEnv([lambda: gym.make(env_id, **kwargs) for _ in range(n)])
     venv.seed(seed)
     norm = hp.pop("normalize", False)
     if norm:
@@ -197,7 +217,7 @@ def run_scheduler(
     cb.points.append((model.num_timesteps, float(scores[:curve_tasks].mean())))
     best = max(p[1] for p in cb.points)
     return {
-        "name": f"{algo.upper()} scheduler seed {seed}",
+        "name": f"{algo.upper()} scheduler{' (residual)' if SCHEDULER_KWARGS else ''} seed {seed}",
         "algo": algo,
         "seed": seed,
         "wall_s": wall,
@@ -238,18 +258,33 @@ def plot(results: list[dict[str, Any]], lines: list[dict[str, Any]], path: Path,
             label=f"{r['algo'].upper()} seed {r['seed']}",
         )
     lows = [min(p[1] for p in r["curve"]) for r in results] or [0.0]
-    for ln, colour in zip(lines, ("black", "tab:red", "tab:green", "tab:purple"), strict=False):
+    for ln, colour in zip(lines, ("black", "tab:red", "tab:green", "tab:brown", "tab:purple"), strict=False):
         m = float(np.mean(ln["scores"]))
         ax.axhline(m, color=colour, linestyle="-", linewidth=1, alpha=0.7, label=f"{ln['name']} ({m:.2f})")
     ax.set_ylim(max(-1.5, min(lows) - 0.1), None)  # the CDM I-PD (about -3.7) may lie below: see its label
     ax.set_xlabel("scheduler env steps (50 ms decisions)")
     ax.set_ylabel("mean score 1 - J / J_thesis on held-out tasks")
-    ax.set_title(f"Gain scheduling on ScaraFuzzyIPD-v1 (budget {budget} steps per run)")
+    start = " from the Optuna best" if SCHEDULER_KWARGS else ""
+    ax.set_title(f"Gain scheduling on ScaraFuzzyIPD-v1{start} (budget {budget} steps per run)")
     ax.legend(fontsize=7, loc="lower right")
     ax.grid(alpha=0.3)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def start_from(optuna_line: dict[str, Any], out: Path, ratio: float | None, n: int) -> dict[str, Any]:
+    """--start optuna: the scheduler's nominal preset becomes the study's best (a preset file in ``out``).
+
+    Returns the row of that start held (action 0 each decision), which must equal the Optuna row."""
+    start = out / "optuna_best.json"
+    save_preset(start, optuna_line["laws"], {"source": optuna_line["name"], "seed": 0})
+    SCHEDULER_KWARGS["preset"] = str(start)
+    if ratio is not None:
+        SCHEDULER_KWARGS["ratio"] = ratio
+    print(f"residual scheduler: starts at {start} (box ratio {scheduler_kwargs()['ratio']:g})", flush=True)
+    zero = np.zeros(gym.make(SCHEDULED_V1_ID, **scheduler_kwargs()).action_space.shape, np.float32)
+    return {"name": "residual start held (v1, action 0)", "scores": scheduler_scores(lambda _o: zero, n)}
 
 
 def main() -> None:
@@ -262,6 +297,15 @@ def main() -> None:
     ap.add_argument("--curve-tasks", type=int, default=16)
     ap.add_argument("--tasks-per-trial", type=int, default=16)
     ap.add_argument("--out", type=Path, default=Path("rl_scheduling"))
+    ap.add_argument(
+        "--start",
+        choices=("thesis", "optuna"),
+        default="thesis",
+        help="the scheduler's nominal preset: the thesis' (the env's default) or the Optuna study's best (residual)",
+    )
+    ap.add_argument(
+        "--start-ratio", type=float, default=None, help="--start optuna: the box x/r .. r x around the start"
+    )
     ap.add_argument(
         "--hp", default="{}", help='JSON {"ppo": {...}, "sac": {...}} updating the scheduler hyperparameters'
     )
@@ -276,7 +320,8 @@ def main() -> None:
         {"name": "CDM I-PD", "scores": cdm_scores(n)},
     ]
     lines.append(run_optuna(max(1, args.budget // 40), args.tasks_per_trial, 0, n))
-    lines.append(run_oneshot(args.budget, 0, n))
+    if args.start == "optuna":
+        lines.append(start_from(lines[-1], args.out, args.start_ratio, n))
     runs = []
     for algo in [a.strip() for a in args.algos.split(",") if a.strip()]:
         for seed in range(args.seeds):
@@ -309,8 +354,12 @@ def main() -> None:
         )
     print(f"total wall time {time.perf_counter() - t_start:.0f} s")
     plot(runs, lines, args.out / "curves.png", args.budget)
-    data = [{**{k: v for k, v in r.items() if k != "scores"}, "scores": r["scores"].tolist()} for r in lines + runs]
-    (args.out / "results.json").write_text(json.dumps({"budget": args.budget, "heldout": n, "results": data}, indent=1))
+    data = [
+        {**{k: v for k, v in r.items() if k not in ("scores", "laws")}, "scores": r["scores"].tolist()}
+        for r in lines + runs
+    ]
+    meta = {"budget": args.budget, "heldout": n, "start": args.start, "scheduler_kwargs": SCHEDULER_KWARGS}
+    (args.out / "results.json").write_text(json.dumps({**meta, "results": data}, indent=1))
     print(f"wrote {args.out / 'curves.png'} and {args.out / 'results.json'}")
 
 
