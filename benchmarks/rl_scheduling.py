@@ -52,6 +52,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import scara_gym  # noqa: F401  (registers the envs)
 from scara_gym.envs import ONESHOT_ID, SCHEDULED_V1_ID
+from scara_gym.errors import ParameterError
 from scara_gym.presets import save_preset
 from scara_gym.tuning import rl
 from scara_gym.tuning.rl.config import algo_class
@@ -100,8 +101,8 @@ def cdm_scores(n: int) -> np.ndarray:
 
 
 SCHEDULER_KWARGS: dict[str, Any] = {}
-"""--start optuna: v1 options on top of :func:`task_kwargs` for the scheduler (``preset``, ``ratio``); the
-reward's ``baseline`` is never set here, so it stays the thesis preset."""
+"""v1 options on top of :func:`task_kwargs` for the scheduler (--v1-kwargs; --start optuna sets ``preset`` and
+``ratio``); the reward's ``baseline`` is never set here, so it stays the thesis preset."""
 
 
 def scheduler_kwargs() -> dict[str, Any]:
@@ -217,7 +218,7 @@ def run_scheduler(
     cb.points.append((model.num_timesteps, float(scores[:curve_tasks].mean())))
     best = max(p[1] for p in cb.points)
     return {
-        "name": f"{algo.upper()} scheduler{' (residual)' if SCHEDULER_KWARGS else ''} seed {seed}",
+        "name": f"{algo.upper()} scheduler{' (residual)' if 'preset' in SCHEDULER_KWARGS else ''} seed {seed}",
         "algo": algo,
         "seed": seed,
         "wall_s": wall,
@@ -264,7 +265,7 @@ def plot(results: list[dict[str, Any]], lines: list[dict[str, Any]], path: Path,
     ax.set_ylim(max(-1.5, min(lows) - 0.1), None)  # the CDM I-PD (about -3.7) may lie below: see its label
     ax.set_xlabel("scheduler env steps (50 ms decisions)")
     ax.set_ylabel("mean score 1 - J / J_thesis on held-out tasks")
-    start = " from the Optuna best" if SCHEDULER_KWARGS else ""
+    start = " from the Optuna best" if "preset" in SCHEDULER_KWARGS else ""
     ax.set_title(f"Gain scheduling on ScaraFuzzyIPD-v1{start} (budget {budget} steps per run)")
     ax.legend(fontsize=7, loc="lower right")
     ax.grid(alpha=0.3)
@@ -287,7 +288,8 @@ def start_from(optuna_line: dict[str, Any], out: Path, ratio: float | None, n: i
     return {"name": "residual start held (v1, action 0)", "scores": scheduler_scores(lambda _o: zero, n)}
 
 
-def main() -> None:
+def parse_args() -> argparse.Namespace:
+    """The command line; --hp and --v1-kwargs go into HP_OVERRIDES and SCHEDULER_KWARGS (checked here)."""
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--budget", type=int, default=FULL_BUDGET, help=f"env steps per run (full run: {FULL_BUDGET})")
     ap.add_argument("--seeds", type=int, default=3)
@@ -307,10 +309,33 @@ def main() -> None:
         "--start-ratio", type=float, default=None, help="--start optuna: the box x/r .. r x around the start"
     )
     ap.add_argument(
+        "--v1-kwargs",
+        default="{}",
+        help='JSON of ScaraFuzzyIPD-v1 options for the scheduler (e.g. {"max_step": 0.02}; not "baseline")',
+    )
+    ap.add_argument(
         "--hp", default="{}", help='JSON {"ppo": {...}, "sac": {...}} updating the scheduler hyperparameters'
     )
     args = ap.parse_args()
-    HP_OVERRIDES.update(json.loads(args.hp))
+    try:
+        HP_OVERRIDES.update(json.loads(args.hp))
+        v1_kwargs = json.loads(args.v1_kwargs)
+    except json.JSONDecodeError as exc:
+        ap.error(f"--hp / --v1-kwargs: not valid JSON: {exc.msg}")
+    if args.start_ratio is not None and args.start != "optuna":
+        ap.error("--start-ratio: only with --start optuna")
+    if not isinstance(v1_kwargs, dict) or "baseline" in v1_kwargs:
+        ap.error('--v1-kwargs: a JSON object without "baseline" (the scores are relative to the thesis preset)')
+    SCHEDULER_KWARGS.update(v1_kwargs)
+    try:
+        gym.make(SCHEDULED_V1_ID, **scheduler_kwargs())
+    except (ParameterError, TypeError) as exc:
+        ap.error(f"--v1-kwargs: {exc}")
+    return args
+
+
+def main() -> None:
+    args = parse_args()
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     args.out.mkdir(parents=True, exist_ok=True)
     n = args.heldout
