@@ -347,6 +347,7 @@ def main() -> None:
     lines.append(run_optuna(max(1, args.budget // 40), args.tasks_per_trial, 0, n))
     if args.start == "optuna":
         lines.append(start_from(lines[-1], args.out, args.start_ratio, n))
+    lines.append(run_oneshot(args.budget, 0, n))
     runs = []
     for algo in [a.strip() for a in args.algos.split(",") if a.strip()]:
         for seed in range(args.seeds):
