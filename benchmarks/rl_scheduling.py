@@ -266,7 +266,7 @@ def plot(results: list[dict[str, Any]], lines: list[dict[str, Any]], path: Path,
     ax.set_xlabel("scheduler env steps (50 ms decisions)")
     ax.set_ylabel("mean score 1 - J / J_thesis on held-out tasks")
     start = " from the Optuna best" if "preset" in SCHEDULER_KWARGS else ""
-    ax.set_title(f"Gain scheduling on ScaraFuzzyIPD-v1{start} (budget {budget} steps per run)")
+    ax.set_title(f"Gain scheduling on ScaraFuzzyIPD-v1{start}\n(budget {budget} steps per run)")
     ax.legend(fontsize=7, loc="lower right")
     ax.grid(alpha=0.3)
     fig.tight_layout()

@@ -117,6 +117,27 @@ def test_the_cdm_baseline_agrees_with_the_one_shot_env() -> None:
         assert info["baseline_J"] == pytest.approx(tinfo["J_baseline"], rel=1e-12)
 
 
+def test_a_preset_start_held_scores_its_constants_against_the_thesis_preset(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """The residual scheduler's premise (benchmarks/rl_scheduling.py --start optuna): with ``preset`` a file of
+    other constants, holding them (action 0) returns their one-shot score 1 - J / J_thesis, since ``baseline``
+    stays the thesis preset."""
+    tune = gym.make(TUNE, stability="none", baseline="thesis", **TASKS)
+    a = np.linspace(-0.4, 0.4, 12).astype(np.float32)
+    path = tmp_path / "start.json"
+    save_preset(path, tune.unwrapped.core.layout.to_laws(a))
+    v1 = gym.make(V1, preset=str(path), **TASKS)
+    assert v1.unwrapped.options.baseline == "thesis"
+    for seed in range(3):
+        tune.reset(seed=seed)
+        _, _, _, _, tinfo = tune.step(a)
+        ret, infos, _ = _episode(v1, np.zeros((40, 12)), seed)
+        assert not tinfo["diverged"] and len(infos) == 41
+        assert infos[-1]["baseline_J"] == pytest.approx(tinfo["J_baseline"], rel=1e-12)
+        assert infos[-1]["J"] == pytest.approx(tinfo["J"], rel=1e-12)
+        assert ret == pytest.approx(1.0 - tinfo["J"] / tinfo["J_baseline"], abs=1e-12)
+    assert abs(ret) > 0.05  # other constants than the thesis': the score is not trivially 0
+
+
 def test_divergence_costs_the_failure_penalty_once(tmp_path) -> None:  # type: ignore[no-untyped-def]
     laws = tuple(law.replace(de_sign="linear", K2=1.0, L_De=1.0) for law in THESIS_FUZZY)
     path = tmp_path / "diverging.json"
