@@ -29,7 +29,8 @@ ratio). The reward's ``baseline`` stays the thesis preset, so every score stays 
 steps, so both see the same number of simulated episodes). Prints the table and the wall time per run
 (and the estimate for the full run), writes ``rl_scheduling/results.json`` and the learning curves of all
 seeds with the baselines as lines to ``rl_scheduling/curves.png``.
-Run: ``nice -n 10 python benchmarks/rl_scheduling.py --budget 20000 --seeds 3``.
+Run: ``nice -n 10 python benchmarks/rl_scheduling.py --budget 20000 --seeds 3`` (the residual scheduler: add
+``--start optuna --start-ratio 3``).
 """
 
 from __future__ import annotations
