@@ -109,6 +109,23 @@ def out_parent(
     return p
 
 
+def plant_parent() -> ArgumentParser:
+    """``--payload KG``, ``--plant PLANT`` and ``--substeps N``, shared by ``simulate`` and ``replay``.
+
+    --plant is checked when the command runs, by the envs' own option definitions (``check_task``), not by
+    argparse choices: naming them here would import numba to print --help."""
+    p = _parent()
+    p.add_argument(
+        "--payload", type=nonnegative_float, default=0.0, metavar="KG",
+        help="end-effector mass [kg] (default 0; the envs' range)",
+    )
+    p.add_argument(
+        "--plant", default="nonlinear", metavar="PLANT", help="plant model: nonlinear (default), linear or decoupled"
+    )
+    p.add_argument("--substeps", type=positive_int, default=1, help="RK4 substeps per period (default 1)")
+    return p
+
+
 def force_parent() -> ArgumentParser:
     """``--force``: write into an existing folder that is not a scara run folder."""
     p = _parent()

@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from scara_gym.errors import UsageError
-from scara_gym.tuning.commands.common import nonnegative_float, out_parent, positive_int
+from scara_gym.tuning.commands.common import out_parent, plant_parent
 
 if TYPE_CHECKING:
     import numpy as np
@@ -23,24 +23,11 @@ HELP = "replay a voltage file through the arm model (open loop)"
 
 
 def parents() -> list[argparse.ArgumentParser]:
-    return [out_parent("file", "columns t,q1,q2,dq1,dq2", required=True, metavar="OUT.csv")]
+    return [out_parent("file", "columns t,q1,q2,dq1,dq2", required=True, metavar="OUT.csv"), plant_parent()]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    # --plant is checked in run() by the envs' own option definitions (check_task), not by argparse choices:
-    # naming them here would import numba to print --help
     p.add_argument("--voltages", required=True, type=Path, metavar="IN.csv", help="columns t,v1,v2 (s, V)")
-    p.add_argument(
-        "--payload",
-        type=nonnegative_float,
-        default=0.0,
-        metavar="KG",
-        help="end-effector mass [kg] (default 0; the envs' range)",
-    )
-    p.add_argument(
-        "--plant", default="nonlinear", metavar="PLANT", help="model to drive: nonlinear (default), linear or decoupled"
-    )
-    p.add_argument("--substeps", type=positive_int, default=1, help="RK4 substeps per input period (default 1)")
 
 
 def read_voltages(path: Path) -> tuple[np.ndarray, np.ndarray]:

@@ -9,8 +9,8 @@ from pathlib import Path
 from scara_gym.tuning.commands.common import (
     nonnegative_float,
     out_parent,
+    plant_parent,
     positive_float,
-    positive_int,
     seed_parent,
 )
 
@@ -23,6 +23,7 @@ def parents() -> list[argparse.ArgumentParser]:
     return [
         seed_parent(0, "seed of the measurement noise (default 0)"),
         out_parent("file", "write t,ref,q1,q2,v1,v2 (s, deg, deg, deg, V, V)", metavar="OUT.csv"),
+        plant_parent(),
     ]
 
 
@@ -43,19 +44,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--joints", default="both", metavar="1|2|both", help="controlled joints (default both)")
     p.add_argument(
-        "--payload", type=nonnegative_float, default=0.0, metavar="KG", help="end-effector mass [kg] (the envs' range)"
-    )
-    p.add_argument(
         "--horizon",
         type=positive_float,
         default=2.0,
         metavar="S",
         help="episode length [s] (default 2; the envs' range)",
     )
-    p.add_argument(
-        "--plant", default="nonlinear", metavar="PLANT", help="plant model: nonlinear (default), linear or decoupled"
-    )
-    p.add_argument("--substeps", type=positive_int, default=1, help="RK4 substeps per 1 ms control period")
     p.add_argument("--noise", type=nonnegative_float, default=0.0, metavar="DEG", help="measurement noise std [deg]")
     p.add_argument("--quantise", action="store_true", help="quantise angles to the encoders' resolution")
     p.add_argument(
