@@ -3,7 +3,10 @@ start is feasible, the best trial is the best feasible one, and a resumed study 
 
 from __future__ import annotations
 
+import importlib
 import math
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -11,6 +14,7 @@ import optuna
 import pytest
 from optuna.samplers._tpe.sampler import _get_infeasible_trial_score
 
+from scara_gym.envs import constraints as env_constraints
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD
 from scara_gym.stability import CONSTRAINT_MODES as STABILITY_MODES
 from scara_gym.stability import constraint_values as stability_constraint_values
@@ -47,8 +51,25 @@ def constrained(tmp_path_factory: pytest.TempPathFactory) -> tuple[optuna.Study,
     return optuna.load_study(study_name="c", storage=open_storage(parse_storage(url), heartbeat_interval=None)), problem
 
 
+def test_the_stability_face_is_lazy_and_complete() -> None:
+    """Every public name resolves from the submodule the face names (and is in that submodule's __all__);
+    the mode list loads without python-control, so the envs can check ``stability=`` cheaply."""
+    import scara_gym.stability as st
+
+    for name, mod in st._EXPORTS.items():
+        sub = importlib.import_module(f"scara_gym.stability.{mod}")
+        assert name in sub.__all__ and getattr(st, name) is getattr(sub, name)
+    assert sorted(st.__all__) == sorted(st._EXPORTS)
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        _ = st.nope
+    code = "import sys, scara_gym.stability.modes, scara_gym.envs.constraints; print('control' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
+
+
 def test_the_mode_list_is_the_stability_modules() -> None:
     assert tuning_constraints.CONSTRAINT_MODES is STABILITY_MODES
+    assert env_constraints.STABILITY_MODES is STABILITY_MODES  # the envs hold no copy of their own
     assert tuple(tuning_constraints.CONSTRAINT_LABELS) == STABILITY_MODES  # every mode named in the tables
     assert "published test" in tuning_constraints.CONSTRAINT_LABELS["thesis"]
     assert not hasattr(tuning_constraints, "importlib") and not hasattr(tuning_constraints, "_stability")

@@ -18,8 +18,8 @@ import numpy as np
 
 from scara_gym.controllers import FuzzyIPDConstants
 from scara_gym.errors import ParameterError, check_choice, check_nonnegative
+from scara_gym.stability.modes import CONSTRAINT_MODES as STABILITY_MODES
 
-STABILITY_MODES = ("thesis", "sound", "none")
 HANDLINGS = ("penalty", "projection", "termination")
 PROJECTION_TOL = 1e-3
 """Bisection stops when the bracket on the shrink factor s is narrower than this."""

@@ -16,16 +16,13 @@ Optuna's ``constraints_func`` convention: a tuple of floats, a trial is feasible
 from __future__ import annotations
 
 import math
-from typing import Literal
 
 from scara_gym.controllers import JointLaw
 from scara_gym.errors import check_choice
 from scara_gym.stability.certificate import DEFAULT_REGION, PlantKind, Region, certify
+from scara_gym.stability.modes import CONSTRAINT_MODES, ConstraintMode
 from scara_gym.stability.thesis import THESIS_PLANT_NORM, Mode, thesis_test
 
-ConstraintMode = Literal["thesis", "sound", "none"]
-CONSTRAINT_MODES: tuple[str, ...] = ("thesis", "sound", "none")
-"""Accepted values of ``mode``."""
 CONSTRAINT_CAP = 1e6
 """Value reported for a violated constraint without any finite measure (a non-finite spectral radius)."""
 UNSTABLE_SLOPE = 1e3
