@@ -155,6 +155,18 @@ def pack_controllers(laws: tuple[JointLaw, JointLaw]) -> np.ndarray:
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
+def pd_output(c: np.ndarray, y: float, dy: float) -> float:
+    """u_PD [V] of the packed law ``c`` at output y [deg] and output change Dy [deg per tick] (its positional path).
+
+    Fuzzy: F(K3 y, L_y; K4 Dy, L_Dy; H_PD); I-PD: K3 y + K4 Dy. :func:`law_step` computes its u_PD with it, and
+    the scheduled env's bumpless switching with the new constants at the last tick's y and Dy.
+    """
+    if c[C_KIND] == KIND_FUZZY:
+        return thesis_map(c[C_K3] * y, c[C_LY], c[C_K4] * dy, c[C_LDY], c[C_HPD])
+    return c[C_K3] * y + c[C_K4] * dy
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def law_step(j: int, sp: float, y: float, mem: np.ndarray, c: np.ndarray, v_sat: float) -> float:
     """One control period of joint j (SPEC section 3): updates ``mem`` in place, returns v(n) [V].
 
@@ -168,10 +180,9 @@ def law_step(j: int, sp: float, y: float, mem: np.ndarray, c: np.ndarray, v_sat:
     dy = y - mem[MEM_YP + j]
     if c[C_KIND] == KIND_FUZZY:
         du_i = thesis_map(c[C_K1] * e, c[C_LE], c[C_DESIGN] * c[C_K2] * de, c[C_LDE], c[C_HI])
-        u_pd = thesis_map(c[C_K3] * y, c[C_LY], c[C_K4] * dy, c[C_LDY], c[C_HPD])
     else:
         du_i = c[C_K1] * e - c[C_K2] * de
-        u_pd = c[C_K3] * y + c[C_K4] * dy
+    u_pd = pd_output(c, y, dy)
     u_i = mem[MEM_UI + j] + du_i
     raw = u_i - u_pd
     if c[C_AW] != 0.0 and abs(raw) > v_sat and (du_i > 0.0) == (raw > 0.0):
@@ -248,4 +259,5 @@ __all__ = [
     "JointLaw",
     "law_step",
     "pack_controllers",
+    "pd_output",
 ]

@@ -175,9 +175,49 @@ def test_the_vector_env_matches_the_single_env() -> None:
         ("max_step", 2.5, "max_step must be a number in (0, 2]"),
         ("baseline", 3, "baseline must be a preset name"),
         ("baseline", "no-such-preset", "baseline:"),
+        ("bumpless", 1, "bumpless must be True or False"),
     ],
 )
 def test_bad_options_name_the_option(option: str, value: object, needle: str) -> None:
     with pytest.raises(ParameterError) as exc:
         gym.make(V1, **{option: value})
     assert needle in str(exc.value)
+
+
+def test_bumpless_is_off_by_default_and_changes_nothing_while_the_constants_are_held() -> None:
+    """The shift is u_PD' - u_PD at the last tick's y and Dy: exactly 0 for unchanged constants, so a held
+    schedule (from any start, changed only at t = 0) runs bitwise the same with and without it."""
+    assert gym.make(V1).unwrapped.options.bumpless is False
+    plain = gym.make(V1, action_mode="absolute", **TASKS)
+    bump = gym.make(V1, action_mode="absolute", bumpless=True, **TASKS)
+    acts = np.tile(np.linspace(-0.5, 0.5, 12), (40, 1))
+    for seed in range(2):
+        r0, i0, o0 = _episode(plain, acts, seed)
+        r1, i1, o1 = _episode(bump, acts, seed)
+        assert r0 == r1 and i0[-1]["J"] == i1[-1]["J"]
+        np.testing.assert_array_equal(np.array(o0), np.array(o1))
+
+
+def test_bumpless_keeps_the_control_signal_continuous_at_a_switch() -> None:
+    """After a switch, the new constants' u_PD at the last tick's y and Dy with the shifted u_I gives the control
+    signal of before the switch (u_I - u_PD unchanged); with the old constants the shift is exactly 0."""
+    from scara_gym.controllers import pd_output
+    from scara_gym.envs.engine import bumpless_shift
+    from scara_gym.kernel import S_UI, S_UPD, S_YP
+
+    env = gym.make(V1, action_mode="absolute", bumpless=True, **TASKS)
+    _episode(env, np.zeros((12, 12)), 3)  # mid-move (moves end after >= 0.5 s; 12 decisions = 0.6 s)
+    core = env.unwrapped.core
+    st = core.batch.state[0]
+    y1, y2 = st[S_YP : S_YP + 2], core.y_prev2[0]
+    for j in range(2):  # y_prev2 is the y(n-2) of the last tick: the old constants reproduce its u_PD
+        assert pd_output(core.ctrls[0, j], y1[j], y1[j] - y2[j]) == st[S_UPD + j]
+    assert np.abs(st[S_UPD : S_UPD + 2]).max() > 0.1  # the positional path carries voltage here
+    new = core.layout.to_ctrl(np.random.default_rng(5).choice([-0.3, 0.3], 12).astype(np.float32))
+    shifted = core.batch.state.copy()
+    bumpless_shift(core.batch.tasks, 0, shifted[0], new, core.y_prev2)
+    np.testing.assert_allclose(shifted[0, S_UI : S_UI + 2] - shifted[0, S_UPD : S_UPD + 2],
+                               st[S_UI : S_UI + 2] - st[S_UPD : S_UPD + 2], atol=1e-12)
+    jump = [pd_output(new[j], y1[j], y1[j] - y2[j]) - st[S_UPD + j] for j in range(2)]
+    assert max(abs(x) for x in jump) > 0.05  # without the shift the signal would jump by this [V]
+    np.testing.assert_array_equal(shifted[0, S_UPD : S_UPD + 2], st[S_UPD : S_UPD + 2] + jump)

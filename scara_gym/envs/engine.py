@@ -25,7 +25,20 @@ import numpy as np
 from numba.core import types
 from numba.experimental import structref
 
-from scara_gym.kernel import M_IAE, M_TV, S_DIV, S_TICK, S_UI, S_VP, BatchArrays, CompiledScenarios, advance
+from scara_gym.controllers import pd_output
+from scara_gym.kernel import (
+    M_IAE,
+    M_TV,
+    S_DIV,
+    S_TICK,
+    S_UI,
+    S_UPD,
+    S_VP,
+    S_YP,
+    BatchArrays,
+    CompiledScenarios,
+    advance,
+)
 from scara_gym.params import DEG
 
 from .spaces import scale_into
@@ -54,7 +67,9 @@ class ScheduledArrays(NamedTuple):
 
     ``k_ticks`` control ticks per decision interval, ``n_steps`` decision intervals per episode,
     ``move_end`` (B,) end of each slot's move [s], ``steps`` (B,) decision intervals done, ``obs`` (B, D)
-    float32 observations.
+    float32 observations; ``bumpless`` whether a change of constants shifts the integral state so that the
+    control signal stays continuous (:func:`bumpless_shift`; ScaraFuzzyIPD-v1's option, False on v0), and
+    ``y_prev2`` (B, 2) the output y(n-2) [deg] of each slot's last slice that it needs.
     """
 
     k_ticks: int
@@ -62,6 +77,8 @@ class ScheduledArrays(NamedTuple):
     move_end: np.ndarray
     steps: np.ndarray
     obs: np.ndarray
+    bumpless: bool
+    y_prev2: np.ndarray
 
 
 class OneShotArrays(NamedTuple):
@@ -166,6 +183,23 @@ def observe_all(a: SlotArrays, which: np.ndarray) -> None:
 
 
 @nb.njit(cache=True)
+def bumpless_shift(tasks: CompiledScenarios, b: int, st: np.ndarray, ctrl: np.ndarray, y_prev2: np.ndarray) -> None:
+    """Bumpless switching to the laws ``ctrl`` (2, CTRL_N) of slot b before its next tick: u_I += u_PD' - u_PD.
+
+    u_PD' is the new laws' positional output at the last tick's y(n-1) and Dy(n-1) = y(n-1) - y(n-2) (``y_prev2``
+    (B, 2) [deg]), u_PD the old laws' there (the state's last u_PD), so u_I - u_PD, the control signal before
+    saturation, is what the old constants gave; the integral path is incremental and needs no shift. With the
+    same constants the shift is exactly 0.
+    """
+    for j in range(2):
+        if tasks.mask[b, j]:
+            y1 = st[S_YP + j]
+            u_new = pd_output(ctrl[j], y1, y1 - y_prev2[b, j])
+            st[S_UI + j] += u_new - st[S_UPD + j]
+            st[S_UPD + j] = u_new
+
+
+@nb.njit(cache=True)
 def _scheduled_slot(a: SlotArrays, b: int, act: np.ndarray) -> None:
     """One decision interval of slot b: scale the action, run k_ticks, reward, count the step, observe."""
     bt, env = a.batch, a.env
@@ -180,7 +214,14 @@ def _scheduled_slot(a: SlotArrays, b: int, act: np.ndarray) -> None:
     if not a.skip[b]:
         before_iae = mb[0, M_IAE] + mb[1, M_IAE]
         before_tv = mb[0, M_TV] + mb[1, M_TV]
-        n_end = min(int(st[S_TICK]) + env.k_ticks, bt.tasks.n_ticks[b])
+        tick = int(st[S_TICK])
+        n_end = min(tick + env.k_ticks, bt.tasks.n_ticks[b])
+        if env.bumpless:  # shift u_I at the switch; the slice in two parts, to keep y(n-2) for the next one
+            if tick > 0:
+                bumpless_shift(bt.tasks, b, st, ctrl, env.y_prev2)
+            advance(bt.tasks, b, st, mb, bt.record, bt.rec[b], ctrl, max(n_end - 1, tick))
+            for j in range(2):
+                env.y_prev2[b, j] = st[S_YP + j]
         advance(bt.tasks, b, st, mb, bt.record, bt.rec[b], ctrl, n_end)
         iae = (mb[0, M_IAE] + mb[1, M_IAE]) - before_iae
         tv = (mb[0, M_TV] + mb[1, M_TV]) - before_tv
@@ -299,6 +340,7 @@ __all__ = [
     "ScheduledArrays",
     "SlotArrays",
     "SlotArraysType",
+    "bumpless_shift",
     "observe_all",
     "oneshot_step",
     "oneshot_step_parallel",

@@ -156,7 +156,10 @@ class ScheduledV1Options(ScheduledOptions):
     whose cost over the same interval the reward is measured against (default the thesis preset, where the
     scheduler starts; 'cdm-ipd' or a preset JSON path also work). ``failure_penalty`` is in units of the
     baseline's episode cost here (default 1: a divergence scores like doubling the baseline's cost), and the
-    decision interval defaults to 50 ms (40 decisions over the 2 s horizon).
+    decision interval defaults to 50 ms (40 decisions over the 2 s horizon). ``bumpless`` (default False): at
+    each change of constants the integral state u_I is shifted by the change of the positional output u_PD
+    (the new constants' u_PD minus the old ones' at the last tick's y and Dy), so the control signal does not
+    jump (:func:`scara_gym.envs.engine.bumpless_shift`).
     """
 
     decision_interval: float = 0.05
@@ -164,6 +167,7 @@ class ScheduledV1Options(ScheduledOptions):
     action_mode: str = "delta"
     max_step: float = 0.1
     baseline: str = "thesis"
+    bumpless: bool = False
 
     def __post_init__(self) -> None:
         super().__post_init__()
@@ -173,6 +177,8 @@ class ScheduledV1Options(ScheduledOptions):
         if isinstance(m, bool) or not isinstance(m, int | float) or not (math.isfinite(m) and 0.0 < m <= MAX_STEP_MAX):
             raise ParameterError(f"max_step must be a number in (0, {MAX_STEP_MAX:g}] (action units per decision); "
                                  f"got {m!r}")
+        if not isinstance(self.bumpless, bool):
+            raise ParameterError(f"bumpless must be True or False; got {self.bumpless!r}")
         object.__setattr__(self, "_baseline_laws", resolve_baseline(self.baseline))
 
     @property

@@ -56,7 +56,15 @@ class ScheduledCore(CoreBase):
 
     def env_arrays(self) -> engine.ScheduledArrays:
         """The scheduled env's own arrays for its jitted step."""
-        return engine.ScheduledArrays(self.k_ticks, self.n_steps, self.move_end, self.steps, self.obs)
+        self.y_prev2 = getattr(self, "y_prev2", None)
+        if self.y_prev2 is None:
+            self.y_prev2 = np.zeros((self.size, 2))
+        return engine.ScheduledArrays(self.k_ticks, self.n_steps, self.move_end, self.steps, self.obs,
+                                      self.bumpless(), self.y_prev2)
+
+    def bumpless(self) -> bool:
+        """Whether a change of constants is bumpless (:func:`~scara_gym.envs.engine.bumpless_shift`); never on v0."""
+        return False
 
     def reset_slot(self, b: int, rng: np.random.Generator, options: dict[str, Any] | None,
                    observe: bool = True) -> dict[str, Any]:

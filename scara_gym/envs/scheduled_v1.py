@@ -95,6 +95,10 @@ class ScheduledV1Core(ScheduledCore):
         self.J = np.zeros(size)
         self._cache: dict[Scenario, tuple[np.ndarray, np.ndarray]] = {}
 
+    def bumpless(self) -> bool:
+        """The ``bumpless`` option (a change of constants shifts u_I so that the control signal is continuous)."""
+        return bool(self.opts.bumpless)  # type: ignore[attr-defined]
+
     def _baseline(self, b: int, scenario: Scenario) -> None:
         """Slot b's baseline IAE and TV per decision interval on ``scenario`` (cached by scenario)."""
         hit = self._cache.get(scenario)
