@@ -1,5 +1,6 @@
 """Does changing the constants during the move beat the best constants chosen per task? The gain scheduler
-(ScaraFuzzyIPD-v1, PPO and SAC, several seeds) against fixed constants on the same held-out tasks.
+(ScaraFuzzyIPD-v2 by default, ``--env`` ScaraFuzzyIPD-v1 for the earlier tables; PPO and SAC, several seeds)
+against fixed constants on the same held-out tasks.
 
 Tasks: the RL default distribution (:data:`scara_gym.tuning.rl.DEFAULT_ENV_KWARGS`): payload 0-1 kg, goals
 20-120 deg per joint, moves of 0.5-1.5 s on the 2 s horizon, the constants within x/10 .. 10x of the thesis
@@ -21,7 +22,8 @@ Compared on the same ``--heldout`` tasks (seed :data:`HELD_OUT_SEED`):
 ``--start optuna`` runs a residual scheduler: v1's nominal preset (where every episode starts and action 0
 holds) is the Optuna study's best constants, written to ``<out>/optuna_best.json`` with
 :func:`scara_gym.presets.save_preset`, and the box is ``--start-ratio`` around them (default: the tasks'
-ratio). The reward's ``baseline`` stays the thesis preset, so every score stays 1 - J / J_thesis. The default
+ratio). The reward's ``baseline`` stays the thesis preset unless ``--reward-baseline start``: then it is the start
+itself, an advantage-style reward (holding the start returns 0); every score stays 1 - J / J_thesis. The default
 ``--start thesis`` starts from the thesis preset, as the env does.
 
 ``--budget`` is the env steps per scheduler run and the one-shot agent's episodes (the issue's full run:
@@ -52,7 +54,7 @@ from stable_baselines3.common.callbacks import BaseCallback
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize
 
 import scara_gym  # noqa: F401  (registers the envs)
-from scara_gym.envs import ONESHOT_ID, SCHEDULED_V1_ID
+from scara_gym.envs import ONESHOT_ID, SCHEDULED_V1_ID, SCHEDULED_V2_ID
 from scara_gym.errors import ParameterError
 from scara_gym.presets import save_preset
 from scara_gym.tuning import rl
@@ -65,6 +67,10 @@ from scara_gym.tuning.study import make_sampler
 HELD_OUT_SEED = 2_000_003
 TRAIN_TASKS_SEED = 3_000_017
 FULL_BUDGET = 200_000
+SCHEDULERS = (SCHEDULED_V2_ID, SCHEDULED_V1_ID)
+"""The scheduler envs --env accepts (v2: v1 with bumpless switching; the first is the default)."""
+SCHEDULER = [SCHEDULERS[0]]
+"""The scheduler env id of this run (--env)."""
 Policy = Any
 
 
@@ -81,7 +87,7 @@ def oneshot_env(**extra: Any) -> gym.Env:
 def fixed_scores(env: gym.Env, act: Any, n: int, seed: int = HELD_OUT_SEED) -> np.ndarray:
     """Score 1 - J / J_thesis of constants held per task (act(obs) -> action) on n tasks."""
     out = np.empty(n)
-    pen = float(gym.make(SCHEDULED_V1_ID).unwrapped.options.failure_penalty)
+    pen = float(gym.make(SCHEDULER[0]).unwrapped.options.failure_penalty)
     for i in range(n):
         obs, _ = env.reset(seed=seed + i)
         _, _, _, _, info = env.step(np.asarray(act(obs), dtype=np.float32))
@@ -103,7 +109,7 @@ def cdm_scores(n: int) -> np.ndarray:
 
 SCHEDULER_KWARGS: dict[str, Any] = {}
 """v1 options on top of :func:`task_kwargs` for the scheduler (--v1-kwargs; --start optuna sets ``preset`` and
-``ratio``); the reward's ``baseline`` is never set here, so it stays the thesis preset."""
+``ratio``, and with --reward-baseline start ``baseline``); --v1-kwargs never sets ``baseline``."""
 
 
 def scheduler_kwargs() -> dict[str, Any]:
@@ -112,16 +118,29 @@ def scheduler_kwargs() -> dict[str, Any]:
 
 
 def scheduler_scores(policy: Policy, n: int) -> np.ndarray:
-    """The scheduler's v1 return (deterministic policy) on the first n held-out tasks."""
-    env = gym.make(SCHEDULED_V1_ID, **scheduler_kwargs())
+    """The scheduler's score 1 - J / J_thesis (deterministic policy) on the first n held-out tasks.
+
+    With the thesis preset as the reward's baseline this is the v1 return; with another baseline
+    (``--reward-baseline start``) the same quantity from the episode's cost J and the thesis preset's interval
+    costs on the same task: (sum over the intervals run of the thesis' cost - J) / J_thesis - failure_penalty
+    if diverged (the v1 return's formula)."""
+    env = gym.make(SCHEDULER[0], **scheduler_kwargs())
+    other = "baseline" in SCHEDULER_KWARGS
+    ref = gym.make(SCHEDULER[0], **{**scheduler_kwargs(), "baseline": "thesis"}) if other else None
     out = np.empty(n)
     for i in range(n):
         obs, _ = env.reset(seed=HELD_OUT_SEED + i)
-        ret, done = 0.0, False
+        ret, done, k, info = 0.0, False, 0, {}
         while not done:
-            obs, r, term, trunc, _ = env.step(policy(obs))
+            obs, r, term, trunc, info = env.step(policy(obs))
             ret += float(r)
+            k += 1
             done = term or trunc
+        if ref is not None:
+            ref.reset(seed=HELD_OUT_SEED + i)
+            core, opts = ref.unwrapped.core, ref.unwrapped.options
+            thesis = core.base_iae[0, :k].sum() + opts.tv_weight * core.base_tv[0, :k].sum()
+            ret = (thesis - info["J"]) / core.base_J[0] - (opts.failure_penalty if info["diverged"] else 0.0)
         out[i] = ret
     return out
 
@@ -166,9 +185,9 @@ HP_OVERRIDES: dict[str, dict[str, Any]] = {}
 
 def make_model(algo: str, env_id: str, seed: int, n_envs: int | None = None) -> BaseAlgorithm:
     """An SB3 model with the project's hyperparameters of ``algo`` on ``env_id`` (the RL Zoo files)."""
-    hp = {**rl.default_hyperparams(algo, env_id), **(HP_OVERRIDES.get(algo, {}) if env_id == SCHEDULED_V1_ID else {})}
+    hp = {**rl.default_hyperparams(algo, env_id), **(HP_OVERRIDES.get(algo, {}) if env_id in SCHEDULERS else {})}
     n = int(n_envs or training_budget(algo, env_id)[1])
-    kwargs = scheduler_kwargs() if env_id == SCHEDULED_V1_ID else task_kwargs()
+    kwargs = scheduler_kwargs() if env_id in SCHEDULERS else task_kwargs()
     venv: Any = DummyVecEnv([lambda: gym.make(env_id, **kwargs) for _ in range(n)])
     venv.seed(seed)
     norm = hp.pop("normalize", False)
@@ -210,7 +229,7 @@ def run_scheduler(
     algo: str, seed: int, budget: int, curve_points: int, curve_tasks: int, n_heldout: int
 ) -> dict[str, Any]:
     torch.set_num_threads(1)
-    model = make_model(algo, SCHEDULED_V1_ID, seed)
+    model = make_model(algo, SCHEDULER[0], seed)
     cb = Curve(max(1, budget // curve_points), curve_tasks)
     t0 = time.perf_counter()
     model.learn(budget, callback=cb)
@@ -267,7 +286,7 @@ def plot(results: list[dict[str, Any]], lines: list[dict[str, Any]], path: Path,
     ax.set_xlabel("scheduler env steps (50 ms decisions)")
     ax.set_ylabel("mean score 1 - J / J_thesis on held-out tasks")
     start = " from the Optuna best" if "preset" in SCHEDULER_KWARGS else ""
-    ax.set_title(f"Gain scheduling on ScaraFuzzyIPD-v1{start}\n(budget {budget} steps per run)")
+    ax.set_title(f"Gain scheduling on {SCHEDULER[0]}{start}\n(budget {budget} steps per run)")
     ax.legend(fontsize=7, loc="lower right")
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -275,18 +294,23 @@ def plot(results: list[dict[str, Any]], lines: list[dict[str, Any]], path: Path,
     plt.close(fig)
 
 
-def start_from(optuna_line: dict[str, Any], out: Path, ratio: float | None, n: int) -> dict[str, Any]:
-    """--start optuna: the scheduler's nominal preset becomes the study's best (a preset file in ``out``).
+def start_from(
+    optuna_line: dict[str, Any], out: Path, ratio: float | None, n: int, reward_start: bool = False
+) -> dict[str, Any]:
+    """--start optuna: the scheduler's nominal preset becomes the study's best (a preset file in ``out``);
+    with ``reward_start`` it is also the reward's baseline (--reward-baseline start).
 
     Returns the row of that start held (action 0 each decision), which must equal the Optuna row."""
     start = out / "optuna_best.json"
     save_preset(start, optuna_line["laws"], {"source": optuna_line["name"], "seed": 0})
     SCHEDULER_KWARGS["preset"] = str(start)
+    if reward_start:
+        SCHEDULER_KWARGS["baseline"] = str(start)
     if ratio is not None:
         SCHEDULER_KWARGS["ratio"] = ratio
     print(f"residual scheduler: starts at {start} (box ratio {scheduler_kwargs()['ratio']:g})", flush=True)
-    zero = np.zeros(gym.make(SCHEDULED_V1_ID, **scheduler_kwargs()).action_space.shape, np.float32)
-    return {"name": "residual start held (v1, action 0)", "scores": scheduler_scores(lambda _o: zero, n)}
+    zero = np.zeros(gym.make(SCHEDULER[0], **scheduler_kwargs()).action_space.shape, np.float32)
+    return {"name": "residual start held (action 0)", "scores": scheduler_scores(lambda _o: zero, n)}
 
 
 def parse_args() -> argparse.Namespace:
@@ -310,9 +334,18 @@ def parse_args() -> argparse.Namespace:
         "--start-ratio", type=float, default=None, help="--start optuna: the box x/r .. r x around the start"
     )
     ap.add_argument(
+        "--reward-baseline",
+        choices=("thesis", "start"),
+        default="thesis",
+        help="the reward's baseline: the thesis preset, or (--start optuna) the start itself, an advantage-style "
+        "reward (holding the start returns 0); the scores stay 1 - J / J_thesis",
+    )
+    ap.add_argument("--no-oneshot", action="store_true", help="skip the one-shot contextual PPO (screening runs)")
+    ap.add_argument("--env", choices=SCHEDULERS, default=SCHEDULERS[0], help="the scheduler env")
+    ap.add_argument(
         "--v1-kwargs",
         default="{}",
-        help='JSON of ScaraFuzzyIPD-v1 options for the scheduler (e.g. {"max_step": 0.02}; not "baseline")',
+        help='JSON of options of the scheduler env (v1 or v2) (e.g. {"max_step": 0.02}; not "baseline")',
     )
     ap.add_argument(
         "--hp", default="{}", help='JSON {"ppo": {...}, "sac": {...}} updating the scheduler hyperparameters'
@@ -323,13 +356,14 @@ def parse_args() -> argparse.Namespace:
         v1_kwargs = json.loads(args.v1_kwargs)
     except json.JSONDecodeError as exc:
         ap.error(f"--hp / --v1-kwargs: not valid JSON: {exc.msg}")
-    if args.start_ratio is not None and args.start != "optuna":
-        ap.error("--start-ratio: only with --start optuna")
+    if (args.start_ratio is not None or args.reward_baseline == "start") and args.start != "optuna":
+        ap.error("--start-ratio, --reward-baseline start: only with --start optuna")
     if not isinstance(v1_kwargs, dict) or "baseline" in v1_kwargs:
         ap.error('--v1-kwargs: a JSON object without "baseline" (the scores are relative to the thesis preset)')
     SCHEDULER_KWARGS.update(v1_kwargs)
+    SCHEDULER[0] = args.env
     try:
-        gym.make(SCHEDULED_V1_ID, **scheduler_kwargs())
+        gym.make(SCHEDULER[0], **scheduler_kwargs())
     except (ParameterError, TypeError) as exc:
         ap.error(f"--v1-kwargs: {exc}")
     return args
@@ -347,8 +381,9 @@ def main() -> None:
     ]
     lines.append(run_optuna(max(1, args.budget // 40), args.tasks_per_trial, 0, n))
     if args.start == "optuna":
-        lines.append(start_from(lines[-1], args.out, args.start_ratio, n))
-    lines.append(run_oneshot(args.budget, 0, n))
+        lines.append(start_from(lines[-1], args.out, args.start_ratio, n, args.reward_baseline == "start"))
+    if not args.no_oneshot:
+        lines.append(run_oneshot(args.budget, 0, n))
     runs = []
     for algo in [a.strip() for a in args.algos.split(",") if a.strip()]:
         for seed in range(args.seeds):
@@ -385,7 +420,8 @@ def main() -> None:
         {**{k: v for k, v in r.items() if k not in ("scores", "laws")}, "scores": r["scores"].tolist()}
         for r in lines + runs
     ]
-    meta = {"budget": args.budget, "heldout": n, "start": args.start, "scheduler_kwargs": SCHEDULER_KWARGS}
+    meta = {"env": SCHEDULER[0], "budget": args.budget, "heldout": n, "start": args.start,
+            "scheduler_kwargs": SCHEDULER_KWARGS, "hp_overrides": HP_OVERRIDES, "reward_baseline": args.reward_baseline}
     (args.out / "results.json").write_text(json.dumps({**meta, "results": data}, indent=1))
     print(f"wrote {args.out / 'curves.png'} and {args.out / 'results.json'}")
 

@@ -12,11 +12,12 @@ as a step at the move's end, (d) as a ramp from 0 at t = 0 to d at the move's en
 
 ``headroom``: TPE studies with the same number of trials, each trial scored on the same ``--tasks`` training
 tasks (seed ``TRAIN_TASKS_SEED``): (1) one fixed constant set (12 dims: the action of v1 in absolute mode,
-constants within x/10 .. 10x of the thesis preset); (2) a two-phase schedule (25 dims: the constants until a
-switch at a fraction s of the move's duration, s in [0.3, 1.5], then other constants), with and without bumpless
-switching; (3) payload-affine constants (24 dims: a = a0 + (m - 0.5 kg) a1 per unit kg, held); (4) the
-two-phase schedule refined from (1)'s best (both phases enqueued at it, bumpless). Writes the fixed best to
-``<out>/optuna_best.json`` (a preset file, the ``switch`` start and ``rl_scheduling --start`` file).
+constants within the tasks' ratio of the thesis preset); (2) a two-phase schedule (25 dims: the constants until
+a switch at a fraction s of the move's duration, s in [0.3, 1.5], then other constants), with and without
+bumpless switching; (3) payload-affine constants (24 dims: a = a0 + (m - 0.5 kg) a1 per unit kg, held); (4)
+the fixed constants and (5) the two-phase schedule (bumpless) refined from (1)'s best in a second study of half
+the trials (enqueued at it: both phases at it), so that (5) - (4) is what scheduling adds at the same search
+effort. Writes the fixed best to ``<out>/optuna_best.json`` (a preset file: the ``switch`` start).
 
 Run: ``nice -n 10 python benchmarks/sched_headroom.py headroom --trials 1500`` then ``... switch --start
 sched_headroom/optuna_best.json``.
@@ -219,10 +220,16 @@ def headroom(args: argparse.Namespace) -> None:
     report(f"payload-affine constants (24 dims, {args.trials} trials)", st,
            payload_affine(vec(st.best_params, "a"), vec(st.best_params, "c")), False, time.perf_counter() - t0)
 
+    n_ref = max(1, args.trials // 2)
+    t0 = time.perf_counter()
+    st = study(lambda t: float(run(train[False], held(suggest(t, "a")), TRAIN_TASKS_SEED).mean()), n_ref, 1,
+               [{f"a{i}": float(a_fix[i]) for i in range(N_ACT)}])
+    report(f"fixed constants refined from the fixed best ({n_ref} trials)", st, held(vec(st.best_params, "a")),
+           False, time.perf_counter() - t0)
+
     t0 = time.perf_counter()
     start = {**{f"a{i}": float(a_fix[i]) for i in range(N_ACT)}, **{f"b{i}": float(a_fix[i]) for i in range(N_ACT)},
              "s": 1.0}
-    n_ref = max(1, args.trials // 2)
     st = study(two_phase_obj(True), n_ref, 1, [start])
     report(f"two-phase refined from the fixed best ({n_ref} trials, bumpless)", st, two_phase_of(st.best_params),
            True, time.perf_counter() - t0)

@@ -34,6 +34,11 @@ COMBOS = {
         {"stability": "thesis", "stability_handling": "projection"},
         {"stability": "thesis", "stability_handling": "termination", "ratio": 30.0},
     ],
+    "ScaraFuzzyIPD-v2": [
+        {},
+        {"action_mode": "absolute", "joints": "1", "tune_gains": True, "decision_interval": 0.02,
+         "max_episode_steps": 100},
+    ],
     "ScaraFuzzyIPDTune-v0": [
         {},
         {"joints": "2", "tune_gains": True, "payload": (0.0, 0.8), "payload_observable": False},

@@ -1,4 +1,5 @@
-"""ScaraFuzzyIPD-v1: rate-limited constants, their observation, the reward relative to a baseline, v0 parity."""
+"""ScaraFuzzyIPD-v1: rate-limited constants, their observation, the reward relative to a baseline, v0 parity;
+bumpless switching (v1's option, v2's default)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from scara_gym.errors import ParameterError
 from scara_gym.kernel import Scenario, simulate
 from scara_gym.presets import THESIS_FUZZY, save_preset
 
-V0, V1, TUNE = "ScaraFuzzyIPD-v0", "ScaraFuzzyIPD-v1", "ScaraFuzzyIPDTune-v0"
+V0, V1, V2, TUNE = "ScaraFuzzyIPD-v0", "ScaraFuzzyIPD-v1", "ScaraFuzzyIPD-v2", "ScaraFuzzyIPDTune-v0"
 TASKS = {"payload": (0.0, 1.0), "goal_deg": (20.0, 120.0), "move_duration": (0.5, 1.5)}
 
 
@@ -221,3 +222,17 @@ def test_bumpless_keeps_the_control_signal_continuous_at_a_switch() -> None:
     jump = [pd_output(new[j], y1[j], y1[j] - y2[j]) - st[S_UPD + j] for j in range(2)]
     assert max(abs(x) for x in jump) > 0.05  # without the shift the signal would jump by this [V]
     np.testing.assert_array_equal(shifted[0, S_UPD : S_UPD + 2], st[S_UPD : S_UPD + 2] + jump)
+
+
+def test_v2_is_v1_with_bumpless_switching_by_default() -> None:
+    """Same spaces; v2's episodes equal v1's with bumpless=True, and differ from v1's default under switching."""
+    v2, v1b, v1 = gym.make(V2, **TASKS), gym.make(V1, bumpless=True, **TASKS), gym.make(V1, **TASKS)
+    assert v2.unwrapped.options.bumpless is True and v1.unwrapped.options.bumpless is False
+    assert v2.observation_space == v1.observation_space and v2.action_space == v1.action_space
+    acts = np.random.default_rng(4).uniform(-1, 1, (40, 12))
+    r2, i2, o2 = _episode(v2, acts, 11)
+    rb, ib, ob = _episode(v1b, acts, 11)
+    r1, _, _ = _episode(v1, acts, 11)
+    assert r2 == rb and i2[-1]["J"] == ib[-1]["J"]
+    np.testing.assert_array_equal(np.array(o2), np.array(ob))
+    assert abs(r2 - r1) > 1e-3  # the constants change every decision here: bumpless matters

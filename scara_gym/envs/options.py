@@ -188,6 +188,18 @@ class ScheduledV1Options(ScheduledOptions):
 
 
 @dataclass(frozen=True)
+class ScheduledV2Options(ScheduledV1Options):
+    """Options of ScaraFuzzyIPD-v2: :class:`ScheduledV1Options` with ``bumpless`` True by default.
+
+    A change of constants during the move then costs about what the same change made once and held costs
+    (``benchmarks/sched_headroom.py switch``), instead of several times as much: the positional u_PD path no
+    longer jumps the control signal at each decision.
+    """
+
+    bumpless: bool = True
+
+
+@dataclass(frozen=True)
 class OneShotOptions(CommonOptions):
     """Options of ScaraFuzzyIPDTune-v0: :class:`CommonOptions` plus ``payload_observable`` and ``baseline``.
 
@@ -229,6 +241,7 @@ __all__ = [
     "OneShotOptions",
     "ScheduledOptions",
     "ScheduledV1Options",
+    "ScheduledV2Options",
     "parse_options",
     "resolve_baseline",
 ]

@@ -17,6 +17,10 @@ What changed from v0 (``benchmarks/sched_diagnose.py`` measures why; see the CHA
   guard trips (the episode terminates). A whole episode without failure returns 1 - J / J_b: 0 is the
   baseline, 0.2 is 20 % less cost.
 * Decision interval 50 ms by default (40 decisions over the 2 s horizon, max_episode_steps = 40).
+
+ScaraFuzzyIPD-v2 is v1 with ``bumpless=True`` by default: at each change of constants the integral state is
+shifted by the change of the positional output u_PD, so the control signal does not jump
+(:func:`scara_gym.envs.engine.bumpless_shift`; v1 keeps ``bumpless=False``, its behaviour unchanged).
 """
 
 from __future__ import annotations
@@ -31,7 +35,7 @@ from gymnasium.vector import AutoresetMode
 from scara_gym.controllers import pack_controllers
 from scara_gym.kernel import JOINT_SETS, M_IAE, M_TV, S_TICK, CompiledScenarios, EpisodeBatch, Scenario, advance
 
-from .options import ScheduledV1Options
+from .options import ScheduledV1Options, ScheduledV2Options
 from .scheduled import ScaraFuzzyIPDEnv, ScheduledCore
 from .tasks import ANGLE_SCALE_DEG, GOAL_MAX_DEG, PAYLOAD_MAX_KG
 from .vector import NativeVectorEnv
@@ -220,4 +224,22 @@ class ScaraFuzzyIPDV1VectorEnv(NativeVectorEnv):
         self.metadata["render_fps"] = round(1.0 / self.core.opts.decision_interval)  # type: ignore[attr-defined]
 
 
-__all__ = ["ScaraFuzzyIPDV1Env", "ScaraFuzzyIPDV1VectorEnv", "ScheduledV1Core"]
+class ScaraFuzzyIPDV2Env(ScaraFuzzyIPDV1Env):
+    """ScaraFuzzyIPD-v2: v1 with bumpless switching by default (:class:`~scara_gym.envs.options.ScheduledV2Options`)."""
+
+    options_class = ScheduledV2Options
+
+
+class ScaraFuzzyIPDV2VectorEnv(ScaraFuzzyIPDV1VectorEnv):
+    """ScaraFuzzyIPD-v2 as a native vector env (options: :class:`~scara_gym.envs.options.ScheduledV2Options`)."""
+
+    options_class = ScheduledV2Options
+
+
+__all__ = [
+    "ScaraFuzzyIPDV1Env",
+    "ScaraFuzzyIPDV1VectorEnv",
+    "ScaraFuzzyIPDV2Env",
+    "ScaraFuzzyIPDV2VectorEnv",
+    "ScheduledV1Core",
+]

@@ -17,7 +17,7 @@ from pathlib import Path
 
 import yaml
 
-from scara_gym.envs import ONESHOT_ID, SCHEDULED_ID, SCHEDULED_V1_ID
+from scara_gym.envs import ONESHOT_ID, SCHEDULED_ID, SCHEDULED_V1_ID, SCHEDULED_V2_ID
 from scara_gym.errors import ParameterError
 from scara_gym.tuning.space import DEFAULT_RATIO
 
@@ -29,8 +29,8 @@ Hyperparams = dict[str, JSONValue]
 ALGOS = ("ppo", "sac", "td3")
 """Supported SB3 algorithms."""
 ON_POLICY = ("ppo",)
-PROJECT_ENVS = (ONESHOT_ID, SCHEDULED_ID, SCHEDULED_V1_ID)
-"""The project's env ids: the one-shot gain proposer (default) and the gain schedulers (v0, v1)."""
+PROJECT_ENVS = (ONESHOT_ID, SCHEDULED_ID, SCHEDULED_V1_ID, SCHEDULED_V2_ID)
+"""The project's env ids: the one-shot gain proposer (default) and the gain schedulers (v0, v1, v2)."""
 DEFAULT_ALGO = ALGOS[0]
 DEFAULT_ENV = PROJECT_ENVS[0]
 VEC_ENVS = ("subproc", "dummy")

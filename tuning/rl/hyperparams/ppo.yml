@@ -45,5 +45,15 @@ ScaraFuzzyIPD-v1:
   policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh, log_std_init=-1.0)"
   normalize: false
 
+# Gain scheduler v2 (v1 with bumpless switching): the same, with a smaller exploration std exp(-2) = 0.14 in rate
+# units (0.014 action units per 50 ms): the residual scheduler of benchmarks/rl_scheduling.py (--start optuna
+# --start-ratio 2 --reward-baseline start) starts at constants that are already good, where exploring costs
+# more than it finds (std 0.37 there: measured in README "Gain scheduling").
+ScaraFuzzyIPD-v2:
+  <<: *oneshot
+  n_steps: 256
+  policy_kwargs: "dict(net_arch=[64, 64], activation_fn=nn.Tanh, log_std_init=-2.0)"
+  normalize: false
+
 # any other env id
 default: *oneshot
