@@ -340,6 +340,12 @@ def parse_args() -> argparse.Namespace:
         help="the reward's baseline: the thesis preset, or (--start optuna) the start itself, an advantage-style "
         "reward (holding the start returns 0); the scores stay 1 - J / J_thesis",
     )
+    ap.add_argument(
+        "--optuna-trials",
+        type=int,
+        default=None,
+        help="trials of the Optuna study (default budget / 40: the same simulated episodes as one scheduler run)",
+    )
     ap.add_argument("--no-oneshot", action="store_true", help="skip the one-shot contextual PPO (screening runs)")
     ap.add_argument("--env", choices=SCHEDULERS, default=SCHEDULERS[0], help="the scheduler env")
     ap.add_argument(
@@ -379,7 +385,7 @@ def main() -> None:
         {"name": "thesis preset", "scores": fixed_scores(oneshot_env(), lambda _o: np.zeros(12), n)},
         {"name": "CDM I-PD", "scores": cdm_scores(n)},
     ]
-    lines.append(run_optuna(max(1, args.budget // 40), args.tasks_per_trial, 0, n))
+    lines.append(run_optuna(args.optuna_trials or max(1, args.budget // 40), args.tasks_per_trial, 0, n))
     if args.start == "optuna":
         lines.append(start_from(lines[-1], args.out, args.start_ratio, n, args.reward_baseline == "start"))
     if not args.no_oneshot:

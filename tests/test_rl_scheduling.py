@@ -1,4 +1,5 @@
-"""The RL workbench's hyperparameters run under RL Zoo on every registered id; the v1 scheduler learns."""
+"""The RL workbench's hyperparameters run under RL Zoo on every registered id; the v1 scheduler learns; the v2
+residual scheduler beats the fixed constants it starts from."""
 
 from __future__ import annotations
 
@@ -14,7 +15,7 @@ import torch
 from stable_baselines3.common.vec_env import DummyVecEnv
 
 import scara_gym  # noqa: F401  (registers the ids)
-from scara_gym.envs import ENV_IDS, SCHEDULED_V1_ID
+from scara_gym.envs import ENV_IDS, ONESHOT_ID, SCHEDULED_V1_ID, SCHEDULED_V2_ID
 from scara_gym.tuning import rl
 from scara_gym.tuning.rl.config import algo_class
 from scara_gym.tuning.rl.defaults import HYPERPARAMS_DIR
@@ -63,8 +64,9 @@ def test_rl_zoo_trains_every_registered_id_with_the_project_hyperparameters(env_
     assert len(runs) == 1 and (runs[0] / f"{env_id}.zip").is_file()
 
 
-def _score(model, n: int) -> np.ndarray:  # type: ignore[no-untyped-def]
-    env = gym.make(SCHEDULED_V1_ID, **tuplify(dict(rl.DEFAULT_ENV_KWARGS[SCHEDULED_V1_ID])))
+def _score(model, n: int, env: gym.Env | None = None) -> np.ndarray:  # type: ignore[no-untyped-def]
+    """The deterministic policy's returns on the first n held-out tasks (v1's default env unless ``env``)."""
+    env = env or gym.make(SCHEDULED_V1_ID, **tuplify(dict(rl.DEFAULT_ENV_KWARGS[SCHEDULED_V1_ID])))
     out = np.empty(n)
     for i in range(n):
         obs, _ = env.reset(seed=HELD_OUT_SEED + i)
@@ -100,3 +102,53 @@ def test_the_v1_scheduler_beats_the_thesis_preset_on_held_out_tasks() -> None:
     assert abs(before.mean()) < 0.05  # the untrained policy stays near the preset (a ~ 0: p ~ 0)
     assert after.mean() > 0.05, after
     assert (after > 0).mean() >= 0.7, after
+
+
+RESIDUAL_STEPS = 20_000
+"""PPO steps of the CI-sized residual scheduler run on v2 (about 20 s of one core)."""
+
+
+def _fixed_start(path: Path, n_trials: int = 200, n_tasks: int = 8) -> None:
+    """A small seeded TPE study of one fixed constant set on training tasks (not the held-out ones), saved."""
+    import optuna
+
+    from scara_gym.presets import save_preset
+
+    kw = tuplify(dict(rl.DEFAULT_ENV_KWARGS[SCHEDULED_V2_ID]))
+    venv = gym.make_vec(ONESHOT_ID, num_envs=n_tasks, vectorization_mode="vector_entry_point",
+                        **{**kw, "stability": "none", "baseline": "thesis"})
+
+    def objective(trial: optuna.Trial) -> float:
+        a = np.array([trial.suggest_float(f"a{i}", -1.0, 1.0) for i in range(12)], np.float32)
+        venv.reset(seed=3_000_017)
+        _, _, _, _, info = venv.step(np.tile(a, (n_tasks, 1)))
+        return float(np.mean(np.where(info["diverged"], -1.0, 1.0 - info["J"] / info["J_baseline"])))
+
+    optuna.logging.set_verbosity(optuna.logging.ERROR)
+    study = optuna.create_study(direction="maximize", sampler=optuna.samplers.TPESampler(seed=0))
+    study.optimize(objective, n_trials=n_trials)
+    a = np.array([study.best_params[f"a{i}"] for i in range(12)], np.float32)
+    save_preset(path, venv.unwrapped.core.layout.to_laws(a))
+
+
+def test_the_v2_residual_scheduler_beats_the_fixed_constants_it_starts_from(tmp_path: Path) -> None:
+    """benchmarks/rl_scheduling.py --start optuna --start-ratio 2 --reward-baseline start, CI-sized: PPO with v2's
+    hyperparameters starts at a study's best fixed constants, rewarded against them on the same task (holding them
+    returns 0); after training its mean return on 16 held-out tasks is positive: it beats those constants."""
+    torch.set_num_threads(1)
+    start = tmp_path / "start.json"
+    _fixed_start(start)
+    kw = {**tuplify(dict(rl.DEFAULT_ENV_KWARGS[SCHEDULED_V2_ID])), "preset": str(start), "baseline": str(start),
+          "ratio": 2.0}
+    env = gym.make(SCHEDULED_V2_ID, **kw)
+    hp = {k: v for k, v in rl.default_hyperparams("ppo", SCHEDULED_V2_ID).items() if k != "normalize"}
+    venv = DummyVecEnv([lambda: gym.make(SCHEDULED_V2_ID, **kw) for _ in range(2)])
+    venv.seed(0)
+    model = algo_class("ppo")(
+        env=venv, seed=0, device="cpu", verbose=0, **rl.model_kwargs("ppo", hp, venv.action_space.shape[0])
+    )
+    before = _score(model, 16, env)
+    model.learn(RESIDUAL_STEPS)
+    after = _score(model, 16, env)
+    assert abs(before.mean()) < 0.01  # the untrained policy holds the start (a ~ 0)
+    assert after.mean() > 0.005, after

@@ -27,4 +27,14 @@ ScaraFuzzyIPD-v1:
   <<: *oneshot
   learning_starts: 1000
 
+# gain scheduler v2, the residual scheduler of benchmarks/rl_scheduling.py (--start optuna --start-ratio 2
+# --reward-baseline start, with max_step 0.02): rewards are small differences from the start (holding it returns
+# 0), next to which SAC's automatic entropy bonus made the policy drift to the box's edges (20k steps: 0.50 and
+# 0.43 against a start of 0.73 with ent_coef auto / 1e-4); a fixed tiny entropy coefficient and a short
+# warm-up of uniform rate commands do not
+ScaraFuzzyIPD-v2:
+  <<: *oneshot
+  learning_starts: 200
+  ent_coef: !!float 1e-5
+
 default: *oneshot
