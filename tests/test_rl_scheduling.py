@@ -105,7 +105,9 @@ def test_the_v1_scheduler_beats_the_thesis_preset_on_held_out_tasks() -> None:
 
 
 RESIDUAL_STEPS = 20_000
-"""PPO steps of the CI-sized residual scheduler run on v2 (about 20 s of one core)."""
+"""PPO steps of the CI-sized residual scheduler run on v2 (about 20 s of one core). Measured (2026-12-16): on these
+16 held-out tasks seeds 0, 1, 2 return +0.045, +0.002, +0.028 (start held: 0; untrained within 0.002 of it),
+better than the start on 69 %, 62 %, 62 % of the tasks; the test runs seed 0."""
 
 
 def _fixed_start(path: Path, n_trials: int = 200, n_tasks: int = 8) -> None:
