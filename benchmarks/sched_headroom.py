@@ -134,6 +134,34 @@ def switch(args: argparse.Namespace) -> None:
             )
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "switch.json").write_text(json.dumps(out, indent=1))
+    plot_switch(out, args.out / "switch.png")
+    print(f"wrote {args.out / 'switch.json'} and {args.out / 'switch.png'}")
+
+
+def plot_switch(out: dict[str, Any], path: Path) -> None:
+    """Bars of the loss against the start held per timing and size, plain vs bumpless (PNG)."""
+    import matplotlib.pyplot as plt
+
+    rows = out["rows"]
+    timings = list(dict.fromkeys(r["timing"] for r in rows))
+    sizes = sorted({r["d"] for r in rows})
+    fig, axes = plt.subplots(1, len(sizes), figsize=(4 * len(sizes), 4), sharey=False)
+    for ax, d in zip(np.atleast_1d(axes), sizes, strict=True):
+        sel = {r["timing"]: r for r in rows if r["d"] == d}
+        x = np.arange(len(timings))
+        for k, (key, colour) in enumerate((("plain", "tab:red"), ("bumpless", "tab:blue"))):
+            loss = [out["start_held"] - sel[t][key] for t in timings]
+            ax.bar(x + (k - 0.5) * 0.4, loss, width=0.4, color=colour, label=key)
+        ax.set_xticks(x, [t.replace(" ", "\n", 1) for t in timings], fontsize=7)
+        ax.set_title(f"change of {d:g} decade (x {10 ** d:.2f})", fontsize=9)
+        ax.set_ylabel("score lost vs start held (1 - J/J_thesis)")
+        ax.grid(alpha=0.3, axis="y")
+        ax.legend(fontsize=7)
+    fig.suptitle(f"Cost of a change of constants by when it is made ({out['heldout']} held-out tasks, "
+                 f"start held: {out['start_held']:.3f})", fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
 
 
 # --- headroom -------------------------------------------------------------------------------------
