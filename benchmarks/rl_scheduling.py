@@ -263,35 +263,60 @@ def run_oneshot(budget: int, seed: int, n_heldout: int) -> dict[str, Any]:
     }
 
 
-def plot(results: list[dict[str, Any]], lines: list[dict[str, Any]], path: Path, budget: int) -> None:
-    fig, ax = plt.subplots(figsize=(8, 5))
+def plot(
+    results: list[dict[str, Any]], lines: list[dict[str, Any]], path: Path, budget: int, title: str, n_curve: int
+) -> None:
+    """Learning curves of every run (mean score on the first ``n_curve`` held-out tasks) with the baselines'
+    means on the same tasks as lines: the whole range (thesis preset included) and a zoom on the top."""
+    fig, axes = plt.subplots(1, 2, figsize=(13, 5))
     colours = {"ppo": "tab:blue", "sac": "tab:orange"}
     styles = ("-", "--", ":", "-.")
-    for r in results:
-        x, y = zip(*r["curve"], strict=True)
-        ax.plot(
-            x,
-            y,
-            color=colours.get(r["algo"], "k"),
-            linestyle=styles[r["seed"] % len(styles)],
-            alpha=0.85,
-            marker=".",
-            label=f"{r['algo'].upper()} seed {r['seed']}",
-        )
+    tops = []
+    for ax in axes:
+        for r in results:
+            x, y = zip(*r["curve"], strict=True)
+            tops.append(max(y))
+            ax.plot(
+                x,
+                y,
+                color=colours.get(r["algo"], "k"),
+                linestyle=styles[r["seed"] % len(styles)],
+                alpha=0.85,
+                marker=".",
+                label=f"{r['algo'].upper()} seed {r['seed']}",
+            )
+        for ln, colour in zip(lines, ("black", "tab:red", "tab:green", "tab:brown", "tab:purple"), strict=False):
+            m = float(np.mean(ln["scores"][:n_curve]))
+            style = ":" if "held" in ln["name"] else "-"
+            ax.axhline(m, color=colour, linestyle=style, linewidth=1.2, alpha=0.8, label=f"{ln['name']} ({m:.3f})")
+        ax.set_xlabel("scheduler env steps (50 ms decisions)")
+        ax.set_ylabel(f"mean score 1 - J / J_thesis, first {n_curve} held-out tasks")
+        ax.grid(alpha=0.3)
     lows = [min(p[1] for p in r["curve"]) for r in results] or [0.0]
-    for ln, colour in zip(lines, ("black", "tab:red", "tab:green", "tab:brown", "tab:purple"), strict=False):
-        m = float(np.mean(ln["scores"]))
-        ax.axhline(m, color=colour, linestyle="-", linewidth=1, alpha=0.7, label=f"{ln['name']} ({m:.2f})")
-    ax.set_ylim(max(-1.5, min(lows) - 0.1), None)  # the CDM I-PD (about -3.7) may lie below: see its label
-    ax.set_xlabel("scheduler env steps (50 ms decisions)")
-    ax.set_ylabel("mean score 1 - J / J_thesis on held-out tasks")
-    start = " from the Optuna best" if "preset" in SCHEDULER_KWARGS else ""
-    ax.set_title(f"Gain scheduling on {SCHEDULER[0]}{start}\n(budget {budget} steps per run)")
-    ax.legend(fontsize=7, loc="lower right")
-    ax.grid(alpha=0.3)
+    axes[0].set_ylim(max(-1.5, min([*lows, 0.0]) - 0.1), None)  # the CDM I-PD (about -3.7) lies below: its label
+    best_fixed = max(float(np.mean(ln["scores"][:n_curve])) for ln in lines)
+    axes[1].set_ylim(best_fixed - 0.12, max([*tops, best_fixed]) + 0.02)
+    axes[0].set_title("whole range")
+    axes[1].set_title("zoom on the best fixed constants")
+    axes[1].legend(fontsize=7, loc="lower right")
+    fig.suptitle(f"{title}\n(budget {budget} steps per run; curves and lines on the same {n_curve} held-out tasks)")
     fig.tight_layout()
     fig.savefig(path, dpi=120)
     plt.close(fig)
+
+
+def title_of(env_id: str, kwargs: dict[str, Any]) -> str:
+    """The figure title: the env and the start."""
+    return f"Gain scheduling on {env_id}{' from the Optuna best (residual)' if 'preset' in kwargs else ''}"
+
+
+def replot(results_json: Path, n_curve: int) -> None:
+    """Redraw ``curves.png`` beside a ``results.json`` of this benchmark."""
+    d = json.loads(results_json.read_text())
+    runs = [r for r in d["results"] if "curve" in r]
+    lines = [r for r in d["results"] if "curve" not in r]
+    title = title_of(d.get("env", SCHEDULED_V1_ID), d.get("scheduler_kwargs", {}))
+    plot(runs, lines, results_json.with_name("curves.png"), d["budget"], title, n_curve)
 
 
 def start_from(
@@ -346,6 +371,7 @@ def parse_args() -> argparse.Namespace:
         default=None,
         help="trials of the Optuna study (default budget / 40: the same simulated episodes as one scheduler run)",
     )
+    ap.add_argument("--replot", type=Path, default=None, help="only redraw curves.png beside this results.json")
     ap.add_argument("--no-oneshot", action="store_true", help="skip the one-shot contextual PPO (screening runs)")
     ap.add_argument("--env", choices=SCHEDULERS, default=SCHEDULERS[0], help="the scheduler env")
     ap.add_argument(
@@ -377,6 +403,9 @@ def parse_args() -> argparse.Namespace:
 
 def main() -> None:
     args = parse_args()
+    if args.replot:
+        replot(args.replot, args.curve_tasks)
+        return
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     args.out.mkdir(parents=True, exist_ok=True)
     n = args.heldout
@@ -421,13 +450,20 @@ def main() -> None:
             f"({args.seeds} seeds x {FULL_BUDGET} steps) would take about {per * FULL_BUDGET * args.seeds / 3600:.1f} h"
         )
     print(f"total wall time {time.perf_counter() - t_start:.0f} s")
-    plot(runs, lines, args.out / "curves.png", args.budget)
+    plot(runs, lines, args.out / "curves.png", args.budget, title_of(SCHEDULER[0], SCHEDULER_KWARGS), args.curve_tasks)
     data = [
         {**{k: v for k, v in r.items() if k not in ("scores", "laws")}, "scores": r["scores"].tolist()}
         for r in lines + runs
     ]
-    meta = {"env": SCHEDULER[0], "budget": args.budget, "heldout": n, "start": args.start,
-            "scheduler_kwargs": SCHEDULER_KWARGS, "hp_overrides": HP_OVERRIDES, "reward_baseline": args.reward_baseline}
+    meta = {
+        "env": SCHEDULER[0],
+        "budget": args.budget,
+        "heldout": n,
+        "start": args.start,
+        "scheduler_kwargs": SCHEDULER_KWARGS,
+        "hp_overrides": HP_OVERRIDES,
+        "reward_baseline": args.reward_baseline,
+    }
     (args.out / "results.json").write_text(json.dumps({**meta, "results": data}, indent=1))
     print(f"wrote {args.out / 'curves.png'} and {args.out / 'results.json'}")
 
