@@ -1,4 +1,5 @@
-"""ScaraFuzzyIPD-v1: rate-limited constants, their observation, the reward relative to a baseline, v0 parity."""
+"""ScaraFuzzyIPD-v1: rate-limited constants, their observation, the reward relative to a baseline, v0 parity;
+bumpless switching (v1's option, v2's default)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ from scara_gym.errors import ParameterError
 from scara_gym.kernel import Scenario, simulate
 from scara_gym.presets import THESIS_FUZZY, save_preset
 
-V0, V1, TUNE = "ScaraFuzzyIPD-v0", "ScaraFuzzyIPD-v1", "ScaraFuzzyIPDTune-v0"
+V0, V1, V2, TUNE = "ScaraFuzzyIPD-v0", "ScaraFuzzyIPD-v1", "ScaraFuzzyIPD-v2", "ScaraFuzzyIPDTune-v0"
 TASKS = {"payload": (0.0, 1.0), "goal_deg": (20.0, 120.0), "move_duration": (0.5, 1.5)}
 
 
@@ -175,9 +176,63 @@ def test_the_vector_env_matches_the_single_env() -> None:
         ("max_step", 2.5, "max_step must be a number in (0, 2]"),
         ("baseline", 3, "baseline must be a preset name"),
         ("baseline", "no-such-preset", "baseline:"),
+        ("bumpless", 1, "bumpless must be True or False"),
     ],
 )
 def test_bad_options_name_the_option(option: str, value: object, needle: str) -> None:
     with pytest.raises(ParameterError) as exc:
         gym.make(V1, **{option: value})
     assert needle in str(exc.value)
+
+
+def test_bumpless_is_off_by_default_and_changes_nothing_while_the_constants_are_held() -> None:
+    """The shift is u_PD' - u_PD at the last tick's y and Dy: exactly 0 for unchanged constants, so a held
+    schedule (from any start, changed only at t = 0) runs bitwise the same with and without it."""
+    assert gym.make(V1).unwrapped.options.bumpless is False
+    plain = gym.make(V1, action_mode="absolute", **TASKS)
+    bump = gym.make(V1, action_mode="absolute", bumpless=True, **TASKS)
+    acts = np.tile(np.linspace(-0.5, 0.5, 12), (40, 1))
+    for seed in range(2):
+        r0, i0, o0 = _episode(plain, acts, seed)
+        r1, i1, o1 = _episode(bump, acts, seed)
+        assert r0 == r1 and i0[-1]["J"] == i1[-1]["J"]
+        np.testing.assert_array_equal(np.array(o0), np.array(o1))
+
+
+def test_bumpless_keeps_the_control_signal_continuous_at_a_switch() -> None:
+    """After a switch, the new constants' u_PD at the last tick's y and Dy with the shifted u_I gives the control
+    signal of before the switch (u_I - u_PD unchanged); with the old constants the shift is exactly 0."""
+    from scara_gym.controllers import pd_output
+    from scara_gym.envs.engine import bumpless_shift
+    from scara_gym.kernel import S_UI, S_UPD, S_YP
+
+    env = gym.make(V1, action_mode="absolute", bumpless=True, **TASKS)
+    _episode(env, np.zeros((12, 12)), 3)  # mid-move (moves end after >= 0.5 s; 12 decisions = 0.6 s)
+    core = env.unwrapped.core
+    st = core.batch.state[0]
+    y1, y2 = st[S_YP : S_YP + 2], core.y_prev2[0]
+    for j in range(2):  # y_prev2 is the y(n-2) of the last tick: the old constants reproduce its u_PD
+        assert pd_output(core.ctrls[0, j], y1[j], y1[j] - y2[j]) == st[S_UPD + j]
+    assert np.abs(st[S_UPD : S_UPD + 2]).max() > 0.1  # the positional path carries voltage here
+    new = core.layout.to_ctrl(np.random.default_rng(5).choice([-0.3, 0.3], 12).astype(np.float32))
+    shifted = core.batch.state.copy()
+    bumpless_shift(core.batch.tasks, 0, shifted[0], new, core.y_prev2)
+    np.testing.assert_allclose(shifted[0, S_UI : S_UI + 2] - shifted[0, S_UPD : S_UPD + 2],
+                               st[S_UI : S_UI + 2] - st[S_UPD : S_UPD + 2], atol=1e-12)
+    jump = [pd_output(new[j], y1[j], y1[j] - y2[j]) - st[S_UPD + j] for j in range(2)]
+    assert max(abs(x) for x in jump) > 0.05  # without the shift the signal would jump by this [V]
+    np.testing.assert_array_equal(shifted[0, S_UPD : S_UPD + 2], st[S_UPD : S_UPD + 2] + jump)
+
+
+def test_v2_is_v1_with_bumpless_switching_by_default() -> None:
+    """Same spaces; v2's episodes equal v1's with bumpless=True, and differ from v1's default under switching."""
+    v2, v1b, v1 = gym.make(V2, **TASKS), gym.make(V1, bumpless=True, **TASKS), gym.make(V1, **TASKS)
+    assert v2.unwrapped.options.bumpless is True and v1.unwrapped.options.bumpless is False
+    assert v2.observation_space == v1.observation_space and v2.action_space == v1.action_space
+    acts = np.random.default_rng(4).uniform(-1, 1, (40, 12))
+    r2, i2, o2 = _episode(v2, acts, 11)
+    rb, ib, ob = _episode(v1b, acts, 11)
+    r1, _, _ = _episode(v1, acts, 11)
+    assert r2 == rb and i2[-1]["J"] == ib[-1]["J"]
+    np.testing.assert_array_equal(np.array(o2), np.array(ob))
+    assert abs(r2 - r1) > 1e-3  # the constants change every decision here: bumpless matters
