@@ -15,11 +15,13 @@ from scara_gym.trajectory import Move
 class TaskFamily:
     """The tasks a set-point certificate covers.
 
-    ``goal_deg[j]``: range of joint j's goal [deg] (a move from ``start_deg`` = 0, along ``profile`` over
+    ``goal_deg[j]``: range of joint j's goal [deg] (a move from ``start_deg[j]``, along ``profile`` over
     ``duration`` s); ``payload``: range [kg]; ``load_torque``: bound on |d_j| [N m] of the load torque on
     each joint; ``load_ticks``: total number of ticks (1 ms) during which a load acts (any placement, any
-    number of pulses); ``q0_max_deg``: bound on the initial offset |q_j(0)| (the controller memory starts at
-    zero, e(-1) = y(-1) = 0, as in the kernel).
+    number of pulses); ``q0_max_deg``: bound on the initial offset |q_j(0) - start_j|. The arm starts at rest
+    with the controller memory at the start's equilibrium (y(-1) = start, e(-1) = 0, u_I(-1) = u_PD(start));
+    for the default start 0 that is the kernel's zero memory (e(-1) = y(-1) = 0); other starts are simulated
+    by :func:`scara_gym.stability.empirical.family_check`, which sets that memory. ``name``: a short label for tables.
     """
 
     goal_deg: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 90.0), (0.0, 90.0))
@@ -29,6 +31,8 @@ class TaskFamily:
     load_torque: tuple[float, float] = (1.0, 0.5)
     load_ticks: int = 200
     q0_max_deg: float = 0.0
+    start_deg: tuple[float, float] = (0.0, 0.0)
+    name: str = "thesis family"
 
     def __post_init__(self) -> None:
         for j in (0, 1):
@@ -46,17 +50,23 @@ class TaskFamily:
         if int(self.load_ticks) != self.load_ticks or self.load_ticks < 0:
             raise ParameterError(f"load_ticks must be an integer >= 0, got {self.load_ticks!r}")
         check_nonnegative("q0_max_deg", self.q0_max_deg)
+        for j in (0, 1):
+            check_finite(f"start_deg[{j}]", self.start_deg[j])
 
     def setpoint_range(self, j: int) -> tuple[float, float]:
-        """Range of joint j's set point over the family [deg] (the move starts at 0)."""
+        """Range of joint j's set point over the family [deg] (the move starts at ``start_deg[j]``)."""
         lo, hi = self.goal_deg[j]
-        return min(0.0, lo), max(0.0, hi)
+        s = self.start_deg[j]
+        return min(s, lo), max(s, hi)
 
     def describe(self) -> str:
         """The family in words."""
         g = self.goal_deg
         off = f" (offsets up to {self.q0_max_deg:g} deg)" if self.q0_max_deg else ""
-        return (f"both joints from rest at 0 deg{off}"
+        st = self.start_deg
+        mem = "" if st == (0.0, 0.0) else ", controller memory at that equilibrium"
+        at = "0 deg" if st[0] == st[1] == 0.0 else f"({st[0]:g}, {st[1]:g}) deg"
+        return (f"{self.name}: both joints from rest at {at}{off}{mem}"
                 f", {self.profile} move over {self.duration:g} s to goals in [{g[0][0]:g}, {g[0][1]:g}] deg "
                 f"(joint 1) and [{g[1][0]:g}, {g[1][1]:g}] deg (joint 2), payload {self.payload[0]:g}-"
                 f"{self.payload[1]:g} kg, load torque up to {self.load_torque[0]:g} N m (joint 1) and "
@@ -66,6 +76,19 @@ class TaskFamily:
 THESIS_FAMILY = TaskFamily()
 """The default family: goals 0-90 deg on both joints, the thesis' cubic 1 s move, 0-1 kg, pulses up to
 1 N m (joint 1) and 0.5 N m (joint 2) for at most 200 ms in all."""
+
+
+def local_family(center_deg: float, half_width_deg: float, *, payload: tuple[float, float] = (0.0, 1.0),
+                 load_torque: tuple[float, float] = (0.0, 0.0), load_ticks: int = 0, duration: float = 1.0
+                 ) -> TaskFamily:
+    """Set-point regulation near a goal band: both joints start at rest at ``center_deg`` (controller memory
+    at that equilibrium) and move (cubic, ``duration`` s) to goals within ``half_width_deg`` of it [deg]."""
+    check_finite("center_deg", center_deg)
+    check_nonnegative("half_width_deg", half_width_deg)
+    g = (center_deg - half_width_deg, center_deg + half_width_deg)
+    return TaskFamily(goal_deg=(g, g), duration=duration, payload=payload, load_torque=load_torque,
+                      load_ticks=load_ticks, start_deg=(center_deg, center_deg),
+                      name=f"near {center_deg:g} deg (+/- {half_width_deg:g} deg)")
 
 
 @dataclass(frozen=True)
@@ -97,4 +120,4 @@ class Region:
                 f"{self.z_volt[0]:.3g} / {self.z_volt[1]:.3g} V (joint 1 / joint 2)")
 
 
-__all__ = ["THESIS_FAMILY", "Region", "TaskFamily"]
+__all__ = ["THESIS_FAMILY", "Region", "TaskFamily", "local_family"]

@@ -100,9 +100,20 @@ from scara_gym.stability.ldi import (
     plant_nodes,
     z_rows,
 )
+from scara_gym.stability.setpoint_lpv import (
+    build_loop,
+    disturbance_rows,
+    exogenous_gains,
+    region_rows,
+    solve_sdp,
+    solve_sdp_schur,
+    verified_rho,
+)
 from scara_gym.trajectory import Move
 
 METHOD_SP = "common quadratic Lyapunov function over the LDI of the maps' gradients, saturation and inertia"
+METHOD_LPV = ("common quadratic Lyapunov function over the LPV inertia box, the maps' gradients and the "
+              "saturation, S-procedure for the Coriolis, intra-tick and ZOH terms (SDP: Clarabel; verified in numpy)")
 
 
 def _profile_steps(family: TaskFamily, T: float) -> np.ndarray:
@@ -278,7 +289,9 @@ def _c_max(family: TaskFamily, iv: list[dict[str, tuple[float, float]]], L: np.n
            rho_total: float, kap_load: float) -> float:
     """c_max >= ||x~(n)||_P for all n (step 5): the initial offset, c(n+1) = rho_total c(n) + kappa_ref |Delta
     s(n)| over the profile, and the load ticks at their worst placement; inf without contraction."""
-    gv = corners([family.goal_deg[0], family.goal_deg[1], iv[0]["kP1"], iv[1]["kP1"]])
+    st = family.start_deg
+    gv = corners([(family.goal_deg[0][0] - st[0], family.goal_deg[0][1] - st[0]),
+                  (family.goal_deg[1][0] - st[1], family.goal_deg[1][1] - st[1]), iv[0]["kP1"], iv[1]["kP1"]])
     dref = np.zeros((len(gv), N_STATE))
     for j in (0, 1):
         dref[:, IQ + j] = gv[:, j] * DEG
@@ -390,6 +403,69 @@ def _lmi_P(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region, 
     return np.diag(sc) @ Xv @ np.diag(sc)
 
 
+def _c_max_lpv(family: TaskFamily, L: np.ndarray, T: float, rho: float, kap_ref: float, kap_load: float) -> float:
+    """c_max >= ||x~(n)||_P for all n (step 5) for the 'lpv' method: the initial offset, the profile's steps
+    and the load ticks at their worst placement; inf without contraction."""
+    q0 = corners([(-family.q0_max_deg, family.q0_max_deg)] * 2)
+    x0 = np.zeros((len(q0), N_STATE))
+    x0[:, IQ:IQ + 2] = q0 * DEG
+    c = float(np.max(np.linalg.norm(x0 @ L, axis=1)))
+    if rho >= 1.0:
+        return math.inf
+    c_max = c
+    for ds in _profile_steps(family, T):
+        c = rho * c + kap_ref * ds
+        c_max = max(c_max, c)
+    return c_max + kap_load * (1.0 - rho ** family.load_ticks) / (1.0 - rho)
+
+
+def _region_bounds(region: Region) -> np.ndarray:
+    """The bounds of :func:`scara_gym.stability.setpoint_lpv.region_rows`' functionals, in their order."""
+    a = region.as_array()
+    return np.concatenate([a[0], a[1], a[2], a[3], a[4]])
+
+
+def _assess_lpv(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region, arm: ArmParams, T: float,
+                v_sat: float, decay_fraction: float, kp: str) -> _Assessment | tuple[float, str]:
+    """Check one region with the 'lpv' method (:mod:`scara_gym.stability.setpoint_lpv`): build the vertices
+    and blocks, ask the SDP for P and tau at a contraction inside the vertices' own, verify in numpy, and
+    bound the trajectory (step 5)."""
+    eps = _sat_lower(laws, region, v_sat)
+    loop = build_loop(laws, family, region, arm, T, v_sat, eps, kp)
+    if isinstance(loop, str):
+        return 1.0, loop
+    rad = loop.rad_max
+    if rad >= 1.0:
+        return rad, "a vertex of the LDI (inertia corner, gradients, saturation) is not Schur stable"
+    rho_sdp = 1.0 - decay_fraction * (1.0 - rad)
+    rho, P = 1.0, None
+    shape = (region_rows(loop), _region_bounds(region),
+             disturbance_rows(loop, family, arm))
+    attempts = (lambda: solve_sdp_schur(loop, rho_sdp, shape=shape), lambda: solve_sdp_schur(loop, rho_sdp),
+                lambda: solve_sdp(loop, rho_sdp), lambda: solve_sdp_schur(loop, rho_sdp, unit_f=False))
+    for attempt in attempts:  # forms and scalings of one SDP: the first candidate the numpy check accepts
+        sol = attempt()
+        if sol is None:
+            continue
+        r = verified_rho(loop, sol[0], sol[1], rho_sdp)
+        if r < rho:
+            rho, P = r, sol[0]
+            break
+    if P is None:
+        return rad, "the SDP found no common Lyapunov function that passes the numpy check"
+    try:
+        L = np.linalg.cholesky(P)
+    except np.linalg.LinAlgError:
+        return rad, "the candidate P is not positive definite"
+    Linv = np.linalg.inv(L)
+    kap_ref, kap_load = exogenous_gains(loop, family, arm, L)
+    c_max = _c_max_lpv(family, L, T, rho, kap_ref, kap_load)
+    implied = c_max * _functional_norms(Linv, loop.rows_z)
+    return _Assessment(P=P, rho=rho, margin_I=0.0, margin_plant=0.0, rho_total=rho, c_max=c_max, implied=implied,
+                       eps=(float(eps[0]), float(eps[1])), intervals=loop.intervals, central_radius=rad,
+                       n_vertices=int(loop.A.shape[0]))
+
+
 @dataclass(frozen=True)
 class SetpointCertificate:
     """Result of :func:`certify_setpoint` (module docstring).
@@ -445,22 +521,34 @@ REGION_CAP = Region((90.0, 90.0), (2.0, 2.0), (2.0, 2.0), (600.0, 600.0), (200.0
 def certify_setpoint(laws: tuple[JointLaw, JointLaw], family: TaskFamily = THESIS_FAMILY, *,
                      arm: ArmParams = THESIS_ARM, T: float = SAMPLE_TIME, v_sat: float = V_SAT,
                      method: str = "lyapunov", iterations: int = 8, q2_step: float = Q2_STEP_DEG,
-                     payload_step: float = PAYLOAD_STEP, min_margin: float = 1e-6, decay: float = 0.2,
-                     region: Region | None = None) -> SetpointCertificate:
+                     payload_step: float = PAYLOAD_STEP, min_margin: float = 1e-7, decay: float = 0.2,
+                     region: Region | None = None, decay_fraction: float = 0.5, kp: str = "vertices"
+                     ) -> SetpointCertificate:
     """Set-point certificate of the two joint laws over ``family`` (module docstring).
 
-    ``method``: 'lyapunov' (P of the central vertex, fast) or 'lmi' (cvxpy/Clarabel, target ``decay`` [1/s]);
-    either P is verified in numpy. ``region``: check this region only (no iteration); otherwise start from
-    :data:`SMALL_REGION` and enlarge to the implied region (x 1.2) for up to ``iterations`` rounds.
+    ``method``: 'lyapunov' (P of the central vertex, fast), 'lmi' (cvxpy/Clarabel, target ``decay`` [1/s])
+    or 'lpv' (exact LPV inertia and the S-procedure, :mod:`scara_gym.stability.setpoint_lpv`: the SDP asks
+    for the contraction 1 - ``decay_fraction`` (1 - rho_v), rho_v the vertices' largest spectral radius;
+    ``kp``: 'vertices' or 'bounded' for the PD map's gradients); every P is verified in numpy. ``region``:
+    check this region only (no iteration); otherwise start from :data:`SMALL_REGION` and enlarge to the
+    implied region (x 1.2) for up to ``iterations`` rounds.
     """
     _check_arguments(laws, method, T, v_sat, min_margin)
-    name = f"{METHOD_SP} (P: {'central Lyapunov equation' if method == 'lyapunov' else 'SDP, Clarabel'})"
+    if not 0.0 < decay_fraction < 1.0:
+        raise ParameterError(f"decay_fraction must be in (0, 1), got {decay_fraction!r}")
+    if kp not in ("vertices", "bounded"):
+        raise ParameterError(f"kp must be 'vertices' or 'bounded', got {kp!r}")
+    name = {"lyapunov": f"{METHOD_SP} (P: central Lyapunov equation)", "lmi": f"{METHOD_SP} (P: SDP, Clarabel)",
+            "lpv": METHOD_LPV}[method]
     reg = region if region is not None else SMALL_REGION
     cap = REGION_CAP.as_array()
     last: _Assessment | tuple[float, str] = (1.0, "no iteration ran")
     for _ in range(max(1, iterations) if region is None else 1):
-        P = _lmi_P(laws, family, reg, arm, T, v_sat, decay) if method == "lmi" else None
-        last = _assess(laws, family, reg, arm, T, v_sat, P, q2_step, payload_step)
+        if method == "lpv":
+            last = _assess_lpv(laws, family, reg, arm, T, v_sat, decay_fraction, kp)
+        else:
+            P = _lmi_P(laws, family, reg, arm, T, v_sat, decay) if method == "lmi" else None
+            last = _assess(laws, family, reg, arm, T, v_sat, P, q2_step, payload_step)
         if isinstance(last, tuple):
             break
         ok_rho = last.rho_total < 1.0 - min_margin
@@ -480,8 +568,8 @@ def _check_arguments(laws: tuple[JointLaw, JointLaw], method: str, T: float, v_s
     """The arguments of :func:`certify_setpoint` that :class:`TaskFamily` and :class:`Region` do not check."""
     if len(laws) != 2:
         raise ParameterError(f"laws must be a pair (joint 1, joint 2), got {len(laws)}")
-    if method not in ("lyapunov", "lmi"):
-        raise ParameterError(f"method must be 'lyapunov' or 'lmi', got {method!r}")
+    if method not in ("lyapunov", "lmi", "lpv"):
+        raise ParameterError(f"method must be 'lyapunov', 'lmi' or 'lpv', got {method!r}")
     check_positive("T", T)
     check_positive("v_sat", v_sat)
     check_nonnegative("min_margin", min_margin)

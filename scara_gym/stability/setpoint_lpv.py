@@ -1,0 +1,511 @@
+"""The set-point certificate's 'lpv' method: exact LPV inertia and norm-bounded uncertainty through the
+S-procedure (see :mod:`scara_gym.stability.setpoint`, whose steps 1, 2 and 5 it shares).
+
+The loop step is x~(n+1) = A(theta) x~ + E p + w_n with
+
+* A(theta) multi-affine in the multilinear weights of the inverse-inertia box's eight corners
+  (:mod:`scara_gym.stability.lpv`), the saturation slope psi per joint and, by default, the PD map's
+  gradient coefficients (kP1, kP2 per joint): its vertices A_v;
+* p the norm-bounded parts: the I map's gradients around their centre (|p_k| <= r_k |f_k x~|, one scalar
+  each; also the PD map's with ``kp='bounded'``), and the plant's deviation from the corner interpolation
+  in the angles (p_q) and the rates (p_w): the ZOH interpolation remainder, the motion of q2 within the
+  tick and the Coriolis term, ||p_q|| <= ||F_q x~||, ||p_w|| <= ||F_w x~|| (Cauchy-Schwarz stacks of the
+  speed, the voltage and the I-map terms; the voltage of the true gradients, not the centre's);
+* w_n exogenous: the set-point steps and the load torque (its ZOH and its share of the tick bounds).
+
+One quadratic V = x~' P x~ for all of it: at every vertex v, with S-procedure multipliers tau >= 0,
+Q_v = [A_v E_v]' P [A_v E_v] - blockdiag(rho^2 P - sum tau_b F_b' F_b, diag(tau)) <= 0. For fixed x~ the
+quadratic form is convex in (A, E, F), which are affine in each vertex parameter separately, so the
+vertices cover the box; and by the S-procedure ||A x~ + E p||_P <= rho ||x~||_P for every admissible p.
+The SDP (cvxpy, Clarabel) only proposes P and tau: :func:`verify` recomputes every Q_v in numpy and
+requires lambda_max(Q_v) <= -1e-9 ||P|| at the reported rho, and P positive definite with margin.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.linalg import solve_discrete_lyapunov
+
+from scara_gym.controllers import JointLaw
+from scara_gym.params import DEG, ArmParams
+from scara_gym.stability.family import Region, TaskFamily
+from scara_gym.stability.ldi import (
+    IE,
+    IQ,
+    IU,
+    IW,
+    IY,
+    N_STATE,
+    RAD2DEG,
+    coefficient_intervals,
+    corners,
+    loop_matrices,
+    z_rows,
+)
+from scara_gym.stability.lpv import LPVPlant, TickBounds, inertia_box, lpv_plant, tick_bounds
+
+SCALE = np.array([RAD2DEG, RAD2DEG, RAD2DEG * 0.05, RAD2DEG * 0.05, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+"""State scaling for the SDP: angles in deg, rates in 20 deg/s, volts, deg."""
+CLARABEL_SETTINGS: dict[str, float | int] = {"max_iter": 300}
+"""Options of the Clarabel solves."""
+LAST_STATUS = ["none"]
+"""The last SDP's solver status (diagnostics only: never a proof)."""
+VERIFY_MARGIN = 1e-9
+"""Relative margin of the numpy check: lambda_max(Q_v) <= -VERIFY_MARGIN ||P||, lambda_min(P) >= it ||P||."""
+
+
+@dataclass(frozen=True, eq=False)
+class LoopLPV:
+    """The loop of one region as vertices and norm-bounded blocks (module docstring).
+
+    ``A`` (V, 10, 10); ``E`` (V, 10, n_p) the columns of p (blocks: q 2, w 2, then one per scalar gradient);
+    ``F`` (V, n_p_rows, 10) with ``blocks`` the (row slice, p slice) of each S-procedure block; ``rows_z``
+    (C, 2, 10): z at the corners of the full gradient box (for the region's |z| bound); ``exo``: the
+    exogenous data for the containment; ``tick`` the tick bounds, ``plant`` the LPV plant."""
+
+    A: np.ndarray
+    E: np.ndarray
+    F: np.ndarray
+    blocks: tuple[tuple[slice, slice], ...]
+    rows_z: np.ndarray
+    intervals: tuple[dict[str, tuple[float, float]], ...]
+    eps: np.ndarray
+    tick: TickBounds
+    plant: LPVPlant
+    rad_max: float
+
+
+def _cs_stack(terms: list[tuple[float, np.ndarray]]) -> np.ndarray:
+    """Rows G with ||G x|| >= sum_i alpha_i ||G_i x|| (Cauchy-Schwarz: (sum a_i u_i)^2 <= (sum a_i) sum a_i u_i^2)."""
+    tot = sum(a for a, _ in terms if a > 0)
+    rows = [math.sqrt(a * tot) * g for a, g in terms if a > 0]
+    return np.vstack(rows) if rows else np.zeros((1, N_STATE))
+
+
+def build_loop(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region, arm: ArmParams, T: float,
+               v_sat: float, eps: np.ndarray, kp: str = "vertices") -> LoopLPV | str:
+    """The vertices and blocks of ``region`` (or why none exist)."""
+    iv = [coefficient_intervals(laws[j], j, family, region) for j in (0, 1)]
+    z_max = float(np.linalg.norm(np.minimum(np.array(region.z_volt), v_sat)))
+    d_max = float(np.linalg.norm(family.load_torque)) if family.load_ticks else 0.0
+    w2 = region.w_deg_s[1]
+    q2_lo, q2_hi = family.setpoint_range(1)
+    pad = region.e_deg[1] + 2.0 * T * w2 + 1e-9
+    m_lo, m_hi = family.payload
+    box = inertia_box(arm, q2_lo - pad, q2_hi + pad, m_lo, m_hi)
+    plant = lpv_plant(arm, box, T)
+    tick = tick_bounds(arm, plant, region.w_deg_s, z_max, d_max, T)
+    if isinstance(tick, str):
+        return tick
+    c = {k: np.array([0.5 * (iv[j][k][0] + iv[j][k][1]) for j in (0, 1)]) for k in ("kI1", "kI2", "kP1", "kP2")}
+    r = {k: np.array([0.5 * (iv[j][k][1] - iv[j][k][0]) for j in (0, 1)]) for k in ("kI1", "kI2", "kP1", "kP2")}
+    psi_iv = [(float(eps[0]), 1.0), (float(eps[1]), 1.0)]
+    if kp == "vertices":
+        V = np.unique(corners([iv[0]["kP1"], iv[1]["kP1"], iv[0]["kP2"], iv[1]["kP2"], *psi_iv]), axis=0)
+        kP1, kP2, psi = V[:, 0:2], V[:, 2:4], V[:, 4:6]
+        bounded = ("kI1", "kI2")
+    else:
+        V = np.unique(corners(psi_iv), axis=0)
+        psi = V
+        kP1 = np.broadcast_to(c["kP1"], psi.shape)
+        kP2 = np.broadcast_to(c["kP2"], psi.shape)
+        bounded = ("kI1", "kI2", "kP1", "kP2")
+    nk = len(V)
+    n_n = plant.A.shape[0]
+    A = loop_matrices(plant.A[:, None], plant.B[:, None], c["kI1"], c["kI2"], kP1[None], kP2[None], psi[None])
+    A = A.reshape(-1, N_STATE, N_STATE)
+    Bv = np.repeat(plant.B, nk, axis=0)  # (V, 4, 2)
+    psiv = np.tile(psi, (n_n, 1))  # (V, 2)
+    # scalar gradient deviations: (name, joint, row f of the multiplied signal, E column kind)
+    f_rows: dict[str, list[np.ndarray]] = {}
+    for j in (0, 1):
+        e = np.zeros(N_STATE)
+        e[IQ + j] = -RAD2DEG  # e = -y~
+        de = e.copy()
+        de[IE + j] = -1.0  # De = e - e~(n-1)
+        y = -e
+        dy = y.copy()
+        dy[IY + j] = -1.0  # Dy = y~ - y~(n-1)
+        f_rows[f"kI1{j}"], f_rows[f"kI2{j}"] = [e], [de]
+        f_rows[f"kP1{j}"], f_rows[f"kP2{j}"] = [y], [dy]
+    scal = [(k, j) for k in bounded for j in (0, 1)]
+    n_p = 4 + len(scal)
+    nv = A.shape[0]
+    E = np.zeros((nv, N_STATE, n_p))
+    E[:, IQ:IQ + 2, 0:2] = np.eye(2)
+    E[:, IW:IW + 2, 2:4] = np.eye(2)
+    f_list, r_list = [], []
+    for i, (k, j) in enumerate(scal):
+        col = np.zeros((nv, N_STATE))
+        sgn = 1.0 if k.startswith("kI") else -1.0  # the I map adds to u_I and z, the PD map subtracts from z
+        col[:, :4] = sgn * Bv[:, :, j] * psiv[:, j:j + 1]
+        if k.startswith("kI"):
+            col[:, IU + j] = 1.0
+        E[:, :, 4 + i] = col
+        f_list.append(f_rows[f"{k}{j}"][0])
+        r_list.append(float(r[k][j]))
+    # the plant deviation's factors: ||v_true|| <= ||V_c x|| + sum_k r_k |f_k x| (psi <= 1)
+    Sw = np.zeros((2, N_STATE))
+    Sw[:, IW:IW + 2] = np.eye(2)
+    _, zr = z_rows(np.broadcast_to(c["kI1"], psiv.shape), np.broadcast_to(c["kI2"], psiv.shape),
+                   np.tile(kP1, (n_n, 1)), np.tile(kP2, (n_n, 1)))
+    Vrows = psiv[:, :, None] * zr  # (V, 2, 10)
+    tb = tick
+    F_blocks = []
+    for v in range(nv):
+        fb = []
+        for g in (tb.g_q, tb.g_w):
+            terms = [(g * tb.a_w + tb.zoh, Sw), (g * tb.a_v + tb.zoh, Vrows[v])]
+            terms += [((g * tb.a_v + tb.zoh) * rk, fk[None]) for rk, fk in zip(r_list, f_list, strict=True)]
+            fb.append(_cs_stack(terms))
+        fb += [rk * fk[None] for rk, fk in zip(r_list, f_list, strict=True)]
+        F_blocks.append(fb)
+    sizes = [b.shape[0] for b in F_blocks[0]]
+    off = np.concatenate([[0], np.cumsum(sizes)])
+    F = np.array([np.vstack(fb) for fb in F_blocks])
+    pslices = [slice(0, 2), slice(2, 4)] + [slice(4 + i, 5 + i) for i in range(len(scal))]
+    blocks = tuple((slice(int(off[b]), int(off[b + 1])), pslices[b]) for b in range(len(sizes)))
+    Vz = np.unique(corners([iv[0]["kI1"], iv[1]["kI1"], iv[0]["kI2"], iv[1]["kI2"], iv[0]["kP1"], iv[1]["kP1"],
+                            iv[0]["kP2"], iv[1]["kP2"]]), axis=0)
+    _, zc = z_rows(Vz[:, 0:2], Vz[:, 2:4], Vz[:, 4:6], Vz[:, 6:8])
+    rad_max = float(np.max(np.abs(np.linalg.eigvals(A))))
+    return LoopLPV(A=A, E=E, F=F, blocks=blocks, rows_z=zc, intervals=tuple(iv), eps=eps, tick=tick, plant=plant,
+                   rad_max=rad_max)
+
+
+def _balance(loop: LoopLPV, rho: float) -> np.ndarray:
+    """A congruence W (x^ = W x) that makes the mean vertex's Lyapunov function the identity: W = L0' S with
+    (A0 / rho0)' P0 (A0 / rho0) - P0 + I = 0 in the scaled coordinates (conditioning only: any W is sound)."""
+    S, Si = np.diag(SCALE), np.diag(1.0 / SCALE)
+    A0 = S @ loop.A.mean(axis=0) @ Si
+    r0 = float(np.max(np.abs(np.linalg.eigvals(A0))))
+    rho0 = max(rho, r0 * (1.0 + 1e-7), 1e-12)
+    P0 = solve_discrete_lyapunov((A0 / rho0).T, np.eye(N_STATE))
+    P0 = 0.5 * (P0 + P0.T)
+    try:
+        L0 = np.linalg.cholesky(P0 / float(np.linalg.eigvalsh(P0)[0]))
+    except np.linalg.LinAlgError:
+        return S
+    return L0.T @ S
+
+
+def solve_sdp(loop: LoopLPV, rho: float, mu: float = 0.0) -> tuple[np.ndarray, np.ndarray] | None:
+    """A candidate (P, tau (V, n_blocks)) from the SDP at contraction ``rho`` (Clarabel); None if the solver
+    finds none. Only a candidate: the proof is :func:`verify`.
+
+    In balanced coordinates (:func:`_balance`) X = I + Y; each vertex's block matrix -Q_v is written as its
+    constant part at Y = 0, tau = 0 (computed in numpy: small entries, no cancellation left to the solver)
+    plus a part linear in (Y, tau), without a Schur complement. Objective: the smallest s with Y <= s I, X >= 1e-3 I
+    (P stays near the mean vertex's Lyapunov function)."""
+    import cvxpy as cp
+
+    W = _balance(loop, rho)
+    Wi = np.linalg.inv(W)
+    As = W @ loop.A @ Wi
+    Es = W @ loop.E
+    Fs = loop.F @ Wi
+    nv, n, n_p = Es.shape
+    # balance each block: ||E_b s_b|| = ||F_b / s_b|| (p_b -> p_b / s_b); tau_b F_b'F_b is unchanged by it
+    sbs = []
+    for rs, ps in loop.blocks:
+        fb = np.maximum(np.linalg.norm(Fs[:, rs], 2, axis=(1, 2)), 1e-300)
+        eb = np.maximum(np.linalg.norm(Es[:, :, ps], 2, axis=(1, 2)), 1e-300)
+        sb = np.sqrt(fb / eb)
+        Fs[:, rs] /= sb[:, None, None]
+        Es[:, :, ps] *= sb[:, None, None]
+        sbs.append(sb)
+    nb = len(loop.blocks)
+    Y = cp.Variable((n, n), symmetric=True)
+    s = cp.Variable()
+    tau = cp.Variable((nv, max(nb, 1)), nonneg=True)
+    cons = [Y << s * np.eye(n), Y >> -(1.0 - 1e-3) * np.eye(n)]
+    m = n + n_p
+    # a congruence of every vertex constraint (it changes no sign) that makes the mean vertex's constant part
+    # the identity in its x block: the slow mode's room (~1 - rho) and the fast modes' (~1) get one scale
+    A0 = As.mean(axis=0)
+    C0 = rho * rho * np.eye(n) - A0.T @ A0
+    w0, U0 = np.linalg.eigh(0.5 * (C0 + C0.T))
+    Tc = np.eye(m)
+    if w0[0] > 0:
+        Tc[:n, :n] = U0 @ np.diag(w0 ** -0.5) @ U0.T
+    for v in range(nv):
+        AE = np.hstack([As[v], Es[v]])
+        C = -(AE.T @ AE)
+        C[:n, :n] += rho * rho * np.eye(n)
+        lin = -(AE.T @ Y @ AE)
+        Jx = np.zeros((m, n))
+        Jx[:n] = np.eye(n)
+        lin = lin + rho * rho * (Jx @ Y @ Jx.T)
+        for b, (rs, ps) in enumerate(loop.blocks):
+            G = np.zeros((m, m))
+            G[:n, :n] = -(Fs[v, rs].T @ Fs[v, rs])
+            G[n + ps.start:n + ps.stop, n + ps.start:n + ps.stop] = np.eye(ps.stop - ps.start)
+            lin = lin + tau[v, b] * G
+        Mv = Tc.T @ (C + lin) @ Tc
+        cons.append(0.5 * (Mv + Mv.T) >> mu * np.eye(m))
+    prob = cp.Problem(cp.Minimize(s), cons)
+    try:
+        prob.solve(solver="CLARABEL", **CLARABEL_SETTINGS)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:  # noqa: BLE001 (a solver failure, Clarabel's Rust panics included, is no answer)
+        LAST_STATUS[0] = f"solver failed: {type(exc).__name__}"
+        return None
+    LAST_STATUS[0] = str(prob.status)
+    if Y.value is None or (nb and tau.value is None):
+        return None
+    Xv = np.eye(n) + 0.5 * (Y.value + Y.value.T)
+    tv = np.maximum(np.asarray(tau.value), 0.0)[:, :nb] if nb else np.zeros((nv, 0))
+    for b in range(nb):  # back to the blocks' own units: tau_b (F_b / s_b)'(F_b / s_b) = (tau_b / s_b^2) F_b'F_b
+        tv[:, b] /= sbs[b] * sbs[b]
+    return W.T @ Xv @ W, tv if nb else np.zeros((nv, 0))
+
+
+def verify(loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho: float, W: np.ndarray | None = None
+           ) -> tuple[bool, float]:
+    """The numpy proof: (every Q_v <= -VERIFY_MARGIN ||X|| at ``rho`` and X > 0 with that margin, the worst
+    lambda_max(Q_v) / ||X||), X = P in the coordinates x^ = W x (default: the scaled ones; a congruence
+    changes no sign, it only sets the scale the margin is relative to)."""
+    W = np.diag(SCALE) if W is None else W
+    Wi = np.linalg.inv(W)
+    X = Wi.T @ P @ Wi
+    X = 0.5 * (X + X.T)
+    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(tau))):
+        return False, math.inf
+    nx = float(np.linalg.norm(X, 2))
+    if float(np.linalg.eigvalsh(X)[0]) < VERIFY_MARGIN * nx:
+        return False, math.inf
+    As = W @ loop.A @ Wi
+    Es = W @ loop.E
+    Fs = loop.F @ Wi
+    worst = -math.inf
+    n = X.shape[0]
+    for v in range(As.shape[0]):
+        AE = np.hstack([As[v], Es[v]])
+        Q = AE.T @ X @ AE
+        Q[:n, :n] -= rho * rho * X
+        for b, (rs, ps) in enumerate(loop.blocks):
+            Q[:n, :n] += tau[v, b] * (Fs[v, rs].T @ Fs[v, rs])
+            Q[n + ps.start:n + ps.stop, n + ps.start:n + ps.stop] -= tau[v, b] * np.eye(ps.stop - ps.start)
+        Q = 0.5 * (Q + Q.T)
+        worst = max(worst, float(np.linalg.eigvalsh(Q)[-1]) / nx)
+    return worst <= -VERIFY_MARGIN, worst
+
+
+def verified_rho(loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho_sdp: float) -> float:
+    """The smallest rho in [rho_sdp, 1) (bisection, 30 steps) that :func:`verify` accepts; 1 if none."""
+    lo, hi = rho_sdp, 1.0
+    if not verify(loop, P, tau, hi - 1e-15)[0]:
+        return 1.0
+    if verify(loop, P, tau, lo)[0]:
+        return lo
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if verify(loop, P, tau, mid)[0]:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def region_rows(loop: LoopLPV) -> np.ndarray:
+    """(10, 10) rows of the region's functionals e, Dy, De, q' (per joint) and z at the gradients' centre."""
+    H = np.zeros((10, N_STATE))
+    for j in (0, 1):
+        H[0 + j, IQ + j] = RAD2DEG
+        H[2 + j, IQ + j], H[2 + j, IY + j] = RAD2DEG, -1.0
+        H[4 + j, IQ + j], H[4 + j, IE + j] = -RAD2DEG, -1.0
+        H[6 + j, IW + j] = RAD2DEG
+    H[8:10] = loop.rows_z.mean(axis=0)
+    return H
+
+
+def disturbance_rows(loop: LoopLPV, family: TaskFamily, arm: ArmParams) -> np.ndarray:
+    """Rows d with ||d||_P <= 1 asked of the shaped SDP: the whole set-point shift (goal corners x kP1 ends),
+    the initial offsets and the load's ZOH times its number of ticks."""
+    iv = loop.intervals
+    st = family.start_deg
+    gv = corners([(family.goal_deg[0][0] - st[0], family.goal_deg[0][1] - st[0]),
+                  (family.goal_deg[1][0] - st[1], family.goal_deg[1][1] - st[1]), iv[0]["kP1"], iv[1]["kP1"]])
+    rows = []
+    for g in gv:
+        d = np.zeros(N_STATE)
+        for j in (0, 1):
+            d[IQ + j], d[IU + j], d[IY + j] = g[j] * DEG, g[2 + j] * g[j], g[j]
+        rows.append(d)
+    if family.q0_max_deg:
+        for q in corners([(-family.q0_max_deg, family.q0_max_deg)] * 2):
+            d = np.zeros(N_STATE)
+            d[IQ:IQ + 2] = q * DEG
+            rows.append(d)
+    D = np.array(family.load_torque)
+    if family.load_ticks and D.any():
+        Kinv = np.diag([1.0 / arm.K_M1, 1.0 / arm.K_M2])
+        for k in range(loop.plant.B.shape[0]):
+            for dv in corners([(-D[0], D[0]), (-D[1], D[1])]):
+                d = np.zeros(N_STATE)
+                d[:4] = -loop.plant.B[k] @ Kinv @ dv * family.load_ticks
+                rows.append(d)
+    rows = [r for r in rows if np.any(r)]
+    return np.array(rows) if rows else np.zeros((0, N_STATE))
+
+
+def exogenous_gains(loop: LoopLPV, family: TaskFamily, arm: ArmParams, L: np.ndarray) -> tuple[float, float]:
+    """(kappa_ref, kappa_load): ||shift of x* per unit |Delta s| of the profile||_P (max over the goal corners
+    and the kP1 interval) and the largest ||w_n||_P of a load tick (its ZOH at the corners, the interpolation
+    remainder and its share of the tick bounds)."""
+    iv = loop.intervals
+    st = family.start_deg
+    gv = corners([(family.goal_deg[0][0] - st[0], family.goal_deg[0][1] - st[0]),
+                  (family.goal_deg[1][0] - st[1], family.goal_deg[1][1] - st[1]), iv[0]["kP1"], iv[1]["kP1"]])
+    dref = np.zeros((len(gv), N_STATE))
+    for j in (0, 1):
+        dref[:, IQ + j] = gv[:, j] * DEG
+        dref[:, IU + j] = gv[:, 2 + j] * gv[:, j]
+        dref[:, IY + j] = gv[:, j]
+    kap_ref = float(np.max(np.linalg.norm(dref @ L, axis=1)))
+    D = np.array(family.load_torque)
+    if not (family.load_ticks > 0 and D.any()):
+        return kap_ref, 0.0
+    Kinv = np.diag([1.0 / arm.K_M1, 1.0 / arm.K_M2])
+    dv = corners([(-D[0], D[0]), (-D[1], D[1])])
+    wl = -np.einsum("kij,jl,vl->kvi", loop.plant.B, Kinv, dv)
+    wpad = np.zeros((*wl.shape[:2], N_STATE))
+    wpad[..., :4] = wl
+    tb = loop.tick
+    Eq = np.zeros((N_STATE, 2))
+    Eq[IQ:IQ + 2] = np.eye(2)
+    Ew = np.zeros((N_STATE, 2))
+    Ew[IW:IW + 2] = np.eye(2)
+    nq, nw = float(np.linalg.norm(L.T @ Eq, 2)), float(np.linalg.norm(L.T @ Ew, 2))
+    dn = float(np.linalg.norm(D))
+    extra = (nq + nw) * tb.zoh * float(np.linalg.norm(Kinv @ D)) + (nq * tb.g_q + nw * tb.g_w) * tb.a_d * dn
+    return kap_ref, float(np.max(np.linalg.norm(wpad @ L, axis=-1))) + extra
+
+
+__all__ = ["SCALE", "VERIFY_MARGIN", "LoopLPV", "build_loop", "exogenous_gains", "solve_sdp", "verified_rho",
+           "verify"]
+
+
+def _q_parts(loop: LoopLPV, X: np.ndarray, W: np.ndarray, v: int) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Q_v at tau = 0 and rho = 0 (``base``) and the matrix each block's tau multiplies, in the coordinates W."""
+    Wi = np.linalg.inv(W)
+    AE = np.hstack([W @ loop.A[v] @ Wi, W @ loop.E[v]])
+    n = X.shape[0]
+    m = AE.shape[1]
+    base = AE.T @ X @ AE
+    Fs = loop.F[v] @ Wi
+    parts = []
+    for rs, ps in loop.blocks:
+        G = np.zeros((m, m))
+        G[:n, :n] = Fs[rs].T @ Fs[rs]
+        G[n + ps.start:n + ps.stop, n + ps.start:n + ps.stop] = -np.eye(ps.stop - ps.start)
+        parts.append(G)
+    return base, parts
+
+
+def best_tau(loop: LoopLPV, P: np.ndarray, rho: float, W: np.ndarray) -> tuple[np.ndarray, float]:
+    """S-procedure multipliers for a fixed P: per vertex, tau >= 0 minimising lambda_max(Q_v) / ||X|| (a convex
+    function of tau; Powell's method on log tau from a balanced start). Returns (tau (V, n_blocks), worst
+    lambda_max / ||X||). Any tau is sound: :func:`verify` checks the result."""
+    from scipy.optimize import minimize
+
+    Wi = np.linalg.inv(W)
+    X = Wi.T @ P @ Wi
+    X = 0.5 * (X + X.T)
+    nx = float(np.linalg.norm(X, 2))
+    n = X.shape[0]
+    nv, nb = loop.A.shape[0], len(loop.blocks)
+    tau = np.zeros((nv, nb))
+    worst = -math.inf
+    for v in range(nv):
+        base, parts = _q_parts(loop, X, W, v)
+        base = base.copy()
+        base[:n, :n] -= rho * rho * X
+
+        def lam(th: np.ndarray, base: np.ndarray = base, parts: list[np.ndarray] = parts) -> float:
+            Q = base + sum(math.exp(t) * G for t, G in zip(th, parts, strict=True))
+            return float(np.linalg.eigvalsh(0.5 * (Q + Q.T))[-1]) / nx
+
+        if nb == 0:
+            worst = max(worst, lam(np.zeros(0)))
+            continue
+        # start: tau_b = ||E_b' X E_b|| (the p block's own need), a common factor scanned on a log grid
+        th0 = np.array([math.log(max(float(np.linalg.norm(-G[n:, n:] @ base[n:, n:], 2)), 1e-300)) for G in parts])
+        best = min((lam(th0 + k), k) for k in np.linspace(-4.0, 12.0, 17))
+        th = th0 + best[1]
+        res = minimize(lam, th, method="Powell", options={"xtol": 1e-3, "ftol": 1e-12, "maxfev": 4000})
+        th = res.x if res.fun < best[0] else th
+        tau[v] = np.exp(th)
+        worst = max(worst, lam(th))
+    return tau, worst
+
+
+def solve_sdp_schur(loop: LoopLPV, rho: float, mu: float = 1e-7, unit_f: bool = True,
+                    shape: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+                    ) -> tuple[np.ndarray, np.ndarray] | None:
+    """The same SDP in Schur form in the scaled coordinates (X >= I, minimise t with X <= t I): the fallback
+    when :func:`solve_sdp` fails (solvers differ in which form they handle); a candidate only. ``unit_f``:
+    scale each block to ||F_b|| = 1 (else balance ||E_b|| = ||F_b||). ``shape`` = (H, bounds, D): shape the
+    invariant ellipsoid instead (d' P d <= 1 for the disturbance vectors D, minimise max_h h' P^-1 h /
+    bound_h^2 over the functionals H: the region the containment step will imply, per unit disturbance)."""
+    import cvxpy as cp
+
+    S, Si = np.diag(SCALE), np.diag(1.0 / SCALE)
+    As, Es, Fs = S @ loop.A @ Si, S @ loop.E, loop.F @ Si
+    nv, n, n_p = Es.shape
+    nb = len(loop.blocks)
+    sbs = []
+    for rs, ps in loop.blocks:
+        fb = np.maximum(np.linalg.norm(Fs[:, rs], 2, axis=(1, 2)), 1e-300)
+        eb = np.maximum(np.linalg.norm(Es[:, :, ps], 2, axis=(1, 2)), 1e-300)
+        sb = fb if unit_f else np.sqrt(fb / eb)
+        Fs[:, rs] /= sb[:, None, None]
+        Es[:, :, ps] *= sb[:, None, None]
+        sbs.append(sb)
+    X = cp.Variable((n, n), symmetric=True)
+    t = cp.Variable()
+    tau = cp.Variable((nv, max(nb, 1)), nonneg=True)
+    if shape is None:
+        cons = [X >> np.eye(n), X << t * np.eye(n)]
+    else:
+        H, bounds, D = shape
+        Hs, Ds = H @ Si, D @ S.T
+        sc = float(np.max(np.abs(Ds)))  # d' X d <= 1 in units where the disturbances are O(1)
+        cons = [X >> 1e-9 * np.eye(n)]
+        cons += [cp.quad_form(d / sc, X) <= 1.0 / sc**2 for d in Ds]
+        for h, bd in zip(Hs, bounds, strict=True):
+            cons.append(cp.bmat([[X, h[:, None]], [h[None, :], cp.reshape(t * bd * bd, (1, 1), order="F")]]) >> 0)
+    for v in range(nv):
+        top = rho * rho * X - (mu * np.eye(n) if shape is None else 0.0)
+        for b, (rs, _) in enumerate(loop.blocks):
+            top = top - tau[v, b] * (Fs[v, rs].T @ Fs[v, rs])
+        if nb:
+            dvec = []
+            for b, (_, ps) in enumerate(loop.blocks):
+                dvec += [tau[v, b]] * (ps.stop - ps.start)
+            D = (1.0 - 1e-6) * cp.diag(cp.hstack(dvec)) - (mu * np.eye(n_p) if shape is None else 0.0)
+            M = cp.bmat([[top, np.zeros((n, n_p)), As[v].T @ X], [np.zeros((n_p, n)), D, Es[v].T @ X],
+                         [X @ As[v], X @ Es[v], X]])
+        else:
+            M = cp.bmat([[top, As[v].T @ X], [X @ As[v], X]])
+        cons.append(0.5 * (M + M.T) >> 0)
+    prob = cp.Problem(cp.Minimize(t), cons)
+    try:
+        prob.solve(solver="CLARABEL", **CLARABEL_SETTINGS)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:  # noqa: BLE001 (a solver failure, Clarabel's Rust panics included, is no answer)
+        LAST_STATUS[0] = f"solver failed: {type(exc).__name__}"
+        return None
+    LAST_STATUS[0] = str(prob.status)
+    if X.value is None:
+        return None
+    tv = np.maximum(np.asarray(tau.value), 0.0)[:, :nb] if nb else np.zeros((nv, 0))
+    for b in range(nb):
+        tv[:, b] /= sbs[b] * sbs[b]
+    Xv = 0.5 * (X.value + X.value.T)
+    return S @ Xv @ S, tv
