@@ -15,16 +15,19 @@ shortened by the tail: the kernel is deterministic, so both runs share their pre
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from scara_gym.controllers import CTRL_N, JointLaw, pack_controllers
+from scara_gym.controllers import CTRL_N, IPDGains, JointLaw, pack_controllers
 from scara_gym.errors import ParameterError, check_positive
-from scara_gym.kernel import Disturbance, Scenario, evaluate
+from scara_gym.fuzzy.thesis import thesis_map
+from scara_gym.kernel import S_EP, S_UI, S_YP, Disturbance, EpisodeBatch, Scenario, evaluate
 from scara_gym.metrics import KERNEL_METRICS
-from scara_gym.params import THESIS_ARM, THESIS_PAYLOAD_KG, V_SAT
+from scara_gym.params import THESIS_ARM, THESIS_PAYLOAD_KG, V_SAT, ArmParams
+from scara_gym.stability.family import TaskFamily
 from scara_gym.trajectory import THESIS_MOVE, Move
 
 _IAE = KERNEL_METRICS.index("iae_deg_s")
@@ -164,4 +167,106 @@ def empirical_check(ctrls: tuple[JointLaw, JointLaw] | Sequence[tuple[JointLaw, 
                            settled_episode=settled, scenarios=scs, bound_deg=bound_deg, settle_deg=settle_deg)
 
 
-__all__ = ["EmpiricalResult", "empirical_check", "random_scenarios"]
+def family_scenarios(family: TaskFamily, n: int = 12, seed: int = 0, *, horizon: float = 6.0,
+                     arm: ArmParams = THESIS_ARM) -> tuple[Scenario, ...]:
+    """Tasks of a :class:`~scara_gym.stability.family.TaskFamily` for simulation: the goal corners at both
+    payload ends with the worst-signed initial offsets, then random tasks (goals, payload, offsets uniform;
+    load pulses of the family's bound, random sign, joint and placement, ``load_ticks`` ms in all)."""
+    if n < 1:
+        raise ParameterError(f"n must be >= 1, got {n}")
+    rng = np.random.default_rng(seed)
+    st, off = family.start_deg, family.q0_max_deg
+    out: list[Scenario] = []
+
+    def make(g: tuple[float, float], m: float, q0: tuple[float, float], dist: tuple[Disturbance, ...], name: str
+             ) -> Scenario:
+        return Scenario(horizon=horizon, payload=m, arm=arm, q0_deg=(st[0] + q0[0], st[1] + q0[1]),
+                        reference=(Move(st[0], g[0], family.duration, profile=family.profile),
+                                   Move(st[1], g[1], family.duration, profile=family.profile)),
+                        disturbances=dist, name=name)
+
+    for g1 in family.goal_deg[0]:
+        for g2 in family.goal_deg[1]:
+            for m in sorted(set(family.payload)):
+                q0 = (-off if g1 >= st[0] else off, -off if g2 >= st[1] else off)
+                out.append(make((g1, g2), m, q0, (), f"corner goals ({g1:g}, {g2:g}) deg, {m:g} kg"))
+    while len(out) < n:
+        g = (float(rng.uniform(*family.goal_deg[0])), float(rng.uniform(*family.goal_deg[1])))
+        m = float(rng.uniform(*family.payload))
+        q0 = (float(rng.uniform(-off, off)), float(rng.uniform(-off, off)))
+        dist: tuple[Disturbance, ...] = ()
+        if family.load_ticks and any(family.load_torque):
+            j = int(rng.integers(1, 3))
+            t0 = float(rng.uniform(0.0, horizon - 1.5 - family.load_ticks * 1e-3))
+            dist = (Disturbance(j, t0, t0 + family.load_ticks * 1e-3,
+                                float(rng.choice([-1.0, 1.0])) * family.load_torque[j - 1]),)
+        out.append(make(g, m, q0, dist, f"random {len(out)}"))
+    return tuple(out[:max(n, len(out))])
+
+
+@dataclass(frozen=True)
+class FamilyCheck:
+    """Per constant set (M) and scenario (S): ``settled`` and ``inside`` (every tick's |e|, |Dy|, |De|, |q'|,
+    |u_I - u_PD| within the region given, per joint), ``max_ratio`` the largest of those over its bound."""
+
+    settled: np.ndarray
+    inside: np.ndarray
+    max_ratio: np.ndarray
+    scenarios: tuple[Scenario, ...]
+
+
+def _steady_memory(law: JointLaw, y0: float) -> float:
+    """u_PD(y0, Dy = 0) [V]: the integral state of the equilibrium at y0 (v = 0)."""
+    if isinstance(law, IPDGains):
+        return law.digital[2] * y0
+    return float(thesis_map(law.K3 * y0, law.L_y, 0.0, law.L_Dy, law.H_PD))
+
+
+def family_check(sets: Sequence[tuple[JointLaw, JointLaw]], scenarios: Sequence[Scenario],
+                 region: np.ndarray | None = None, *, start_deg: tuple[float, float] = (0.0, 0.0),
+                 settle_deg: float = 1.0, tail_s: float = 0.5) -> FamilyCheck:
+    """Simulate every set on every scenario of a family (:func:`family_scenarios`) with the controller memory
+    at the start's equilibrium (y(-1) = start, e(-1) = 0, u_I(-1) = u_PD(start): for start 0 the kernel's own
+    zero memory), recording each tick; ``region`` (5, 2) or (M, 5, 2) as :meth:`Region.as_array`."""
+    M, S = len(sets), len(scenarios)
+    N = max(s.n_ticks for s in scenarios)
+    settled = np.zeros((M, S), dtype=bool)
+    inside = np.ones((M, S), dtype=bool)
+    ratio = np.zeros((M, S))
+    batch = max(1, min(M * S, 4000000 // (N * 12)))
+    pairs = [(i, k) for i in range(M) for k in range(S)]
+    for c0 in range(0, len(pairs), batch):
+        chunk = pairs[c0:c0 + batch]
+        eb = EpisodeBatch(len(chunk), N, record=True)
+        ctrls = np.stack([pack_controllers(sets[i]) for i, _ in chunk])
+        for b, (i, k) in enumerate(chunk):
+            eb.load(b, scenarios[k])
+            for j in (0, 1):
+                eb.state[b, S_UI + j] = _steady_memory(sets[i][j], start_deg[j])
+                eb.state[b, S_YP + j] = start_deg[j]
+                eb.state[b, S_EP + j] = 0.0
+        eb.advance(ctrls, N)
+        div = eb.diverged()
+        for b, (i, k) in enumerate(chunk):
+            n = scenarios[k].n_ticks
+            rec = eb.rec[b, :n]
+            e = rec[:, 0:2] - rec[:, 2:4]
+            tail = np.abs(e[-round(tail_s / scenarios[k].T):]).mean(axis=0)
+            ok = (not div[b]) and np.all(np.isfinite(rec)) and np.all(np.abs(e[-1]) <= settle_deg) and np.all(
+                tail <= settle_deg)
+            settled[i, k] = bool(ok)
+            if region is not None:
+                reg = region[i] if region.ndim == 3 else region
+                y = np.vstack([start_deg, rec[:, 2:4]])
+                ep = np.vstack([[0.0, 0.0], e])
+                sig = np.stack([np.abs(e), np.abs(np.diff(y, axis=0)),
+                                np.abs(np.diff(ep, axis=0)), np.abs(rec[:, 4:6]),
+                                np.abs(rec[:, 8:10] - rec[:, 10:12])], axis=1)  # (n, 5, 2)
+                r = float(np.max(sig / reg[None])) if np.all(np.isfinite(sig)) else math.inf
+                ratio[i, k] = r
+                inside[i, k] = bool(r <= 1.0 and not div[b])
+    return FamilyCheck(settled=settled, inside=inside, max_ratio=ratio, scenarios=tuple(scenarios))
+
+
+__all__ = ["EmpiricalResult", "FamilyCheck", "empirical_check", "family_check", "family_scenarios",
+           "random_scenarios"]

@@ -66,11 +66,18 @@ class TaskFamily:
         st = self.start_deg
         mem = "" if st == (0.0, 0.0) else ", controller memory at that equilibrium"
         at = "0 deg" if st[0] == st[1] == 0.0 else f"({st[0]:g}, {st[1]:g}) deg"
-        return (f"{self.name}: both joints from rest at {at}{off}{mem}"
-                f", {self.profile} move over {self.duration:g} s to goals in [{g[0][0]:g}, {g[0][1]:g}] deg "
-                f"(joint 1) and [{g[1][0]:g}, {g[1][1]:g}] deg (joint 2), payload {self.payload[0]:g}-"
-                f"{self.payload[1]:g} kg, load torque up to {self.load_torque[0]:g} N m (joint 1) and "
-                f"{self.load_torque[1]:g} N m (joint 2) during at most {self.load_ticks} ms in all")
+        if g == ((st[0], st[0]), (st[1], st[1])):
+            task = ", holding the start (no move)"
+        else:
+            task = (f", {self.profile} move over {self.duration:g} s to goals in [{g[0][0]:g}, {g[0][1]:g}] deg "
+                    f"(joint 1) and [{g[1][0]:g}, {g[1][1]:g}] deg (joint 2)")
+        if self.load_ticks and any(self.load_torque):
+            load = (f"load torque up to {self.load_torque[0]:g} N m (joint 1) and {self.load_torque[1]:g} N m "
+                    f"(joint 2) during at most {self.load_ticks} ms in all")
+        else:
+            load = "no load torque"
+        return (f"{self.name}: both joints from rest at {at}{off}{mem}{task}, payload {self.payload[0]:g}-"
+                f"{self.payload[1]:g} kg, {load}")
 
 
 THESIS_FAMILY = TaskFamily()
@@ -79,16 +86,24 @@ THESIS_FAMILY = TaskFamily()
 
 
 def local_family(center_deg: float, half_width_deg: float, *, payload: tuple[float, float] = (0.0, 1.0),
-                 load_torque: tuple[float, float] = (0.0, 0.0), load_ticks: int = 0, duration: float = 1.0
-                 ) -> TaskFamily:
-    """Set-point regulation near a goal band: both joints start at rest at ``center_deg`` (controller memory
-    at that equilibrium) and move (cubic, ``duration`` s) to goals within ``half_width_deg`` of it [deg]."""
+                 load_torque: tuple[float, float] = (0.0, 0.0), load_ticks: int = 0, duration: float = 1.0,
+                 q0_max_deg: float = 0.0) -> TaskFamily:
+    """Set-point regulation near a goal band: both joints start at rest at ``center_deg`` (offsets up to
+    ``q0_max_deg``, controller memory at the center's equilibrium) and move (cubic, ``duration`` s) to goals
+    within ``half_width_deg`` of it [deg]; ``half_width_deg`` = 0 is a hold."""
     check_finite("center_deg", center_deg)
     check_nonnegative("half_width_deg", half_width_deg)
     g = (center_deg - half_width_deg, center_deg + half_width_deg)
     return TaskFamily(goal_deg=(g, g), duration=duration, payload=payload, load_torque=load_torque,
-                      load_ticks=load_ticks, start_deg=(center_deg, center_deg),
-                      name=f"near {center_deg:g} deg (+/- {half_width_deg:g} deg)")
+                      load_ticks=load_ticks, start_deg=(center_deg, center_deg), q0_max_deg=q0_max_deg,
+                      name=(f"near {center_deg:g} deg (+/- {half_width_deg:g} deg)" if half_width_deg
+                            else f"hold at {center_deg:g} deg"))
+
+
+HOLD_FAMILY = TaskFamily(goal_deg=((0.0, 0.0), (0.0, 0.0)), payload=(0.0, 0.1), load_torque=(0.0, 0.0), load_ticks=0,
+                         q0_max_deg=0.05, name="hold at 0 deg")
+"""Regulation at 0 deg (the thesis' rest position, kernel memory zero) from offsets up to 0.05 deg with 0-0.1 kg
+and no load: the local family the 'lpv' certificate certifies sets of (see :mod:`scara_gym.stability.setpoint`)."""
 
 
 @dataclass(frozen=True)
@@ -120,4 +135,4 @@ class Region:
                 f"{self.z_volt[0]:.3g} / {self.z_volt[1]:.3g} V (joint 1 / joint 2)")
 
 
-__all__ = ["THESIS_FAMILY", "Region", "TaskFamily", "local_family"]
+__all__ = ["HOLD_FAMILY", "THESIS_FAMILY", "Region", "TaskFamily", "local_family"]

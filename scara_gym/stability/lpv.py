@@ -21,7 +21,7 @@ import numpy as np
 
 from scara_gym.errors import ParameterError
 from scara_gym.params import DEG, ArmParams
-from scara_gym.stability.ldi import corners, mass_matrix
+from scara_gym.stability.ldi import corners
 from scara_gym.stability.plant import zoh_matrices
 
 _DM_DC = np.array([[2.0, 1.0], [1.0, 0.0]])
@@ -63,11 +63,11 @@ def _sin_max(lo: float, hi: float) -> float:
 
 
 @functools.lru_cache(maxsize=256)
-def inertia_box(arm: ArmParams, q2_lo: float, q2_hi: float, m_lo: float, m_hi: float, n_grid: int = 129
-                ) -> InertiaBox:
+def inertia_box(arm: ArmParams, q2_lo: float, q2_hi: float, m_lo: float, m_hi: float, n_grid: int = 129,
+                m_grid: int = 513) -> InertiaBox:
     """Rigorous box of N's entries over q2 in [q2_lo, q2_hi] deg and payload in [m_lo, m_hi] kg.
 
-    Each entry's range on an n_grid x n_grid grid of (q2, m), widened by the tensor-product interpolation
+    Each entry's range on an n_grid x m_grid grid of (q2, m), widened by the tensor-product interpolation
     bound h_q^2 / 8 sup|d2/dq2^2| + h_m^2 / 8 sup|d2/dm^2| (the bilinear interpolant of a cell lies between its
     nodes' values): with dN = -N dM N, d2N/dm^2 = 2 N M_m N M_m N (M is affine in m) and d2N/dq2^2 = 2 N M_q N
     M_q N - N M_qq N, ||M_q||, ||M_qq|| <= (1 + sqrt 2) r_max; ||N|| <= 1 / (min over the grid of
@@ -76,10 +76,10 @@ def inertia_box(arm: ArmParams, q2_lo: float, q2_hi: float, m_lo: float, m_hi: f
         raise ParameterError(f"inertia_box needs q2_lo <= q2_hi and 0 <= m_lo <= m_hi, got ({q2_lo}, {q2_hi}), "
                              f"({m_lo}, {m_hi})")
     qs = np.linspace(q2_lo, q2_hi, n_grid) * DEG
-    ms = np.linspace(m_lo, m_hi, n_grid)
+    ms = np.linspace(m_lo, m_hi, m_grid)
     r_max = arm.with_payload(m_hi).r
     hq = float(qs[1] - qs[0]) if n_grid > 1 else 0.0
-    hm = float(ms[1] - ms[0]) if n_grid > 1 else 0.0
+    hm = float(ms[1] - ms[0]) if m_grid > 1 else 0.0
     Q, Mm = np.meshgrid(qs, ms, indexing="ij")
     l1, l2 = arm.l1, arm.l2
     p0 = arm.with_payload(0.0)

@@ -104,10 +104,8 @@ from scara_gym.stability.setpoint_lpv import (
     build_loop,
     disturbance_rows,
     exogenous_gains,
+    lyapunov_candidate,
     region_rows,
-    solve_sdp,
-    solve_sdp_schur,
-    verified_rho,
 )
 from scara_gym.trajectory import Move
 
@@ -439,20 +437,11 @@ def _assess_lpv(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Reg
         return rad, "a vertex of the LDI (inertia corner, gradients, saturation) is not Schur stable"
     rho_sdp = 1.0 - decay_fraction * (1.0 - rad)
     rho, P = 1.0, None
-    shape = (region_rows(loop), _region_bounds(region),
-             disturbance_rows(loop, family, arm))
-    attempts = (lambda: solve_sdp_schur(loop, rho_sdp, shape=shape), lambda: solve_sdp_schur(loop, rho_sdp),
-                lambda: solve_sdp(loop, rho_sdp), lambda: solve_sdp_schur(loop, rho_sdp, unit_f=False))
-    for attempt in attempts:  # forms and scalings of one SDP: the first candidate the numpy check accepts
-        sol = attempt()
-        if sol is None:
-            continue
-        r = verified_rho(loop, sol[0], sol[1], rho_sdp)
-        if r < rho:
-            rho, P = r, sol[0]
-            break
-    if P is None:
+    shape = (region_rows(loop), _region_bounds(region), disturbance_rows(loop, family, arm))
+    found = lyapunov_candidate(loop, rho_sdp, shape)
+    if found is None:
         return rad, "the SDP found no common Lyapunov function that passes the numpy check"
+    P, _, rho = found
     try:
         L = np.linalg.cholesky(P)
     except np.linalg.LinAlgError:
@@ -500,11 +489,16 @@ class SetpointCertificate:
         head = "CERTIFIED" if self.certified else "not certified"
         lines = [f"Set-point certificate ({self.method}): {head}, margin {self.margin:.4g}",
                  f"  task family: {self.family.describe()}",
-                 f"  region {'(invariant)' if self.certified else '(tried)'}: {self.region.describe()}",
-                 f"  contraction per tick: vertices {self.rho:.6f} + I-map {self.margin_I:.3g} + plant "
-                 f"(inertia cells, Coriolis) {self.margin_plant:.3g} = {self.rho_total:.6f} (decay "
-                 f"{self.decay_per_s:.4g} /s); saturation sector [{self.sat_lower[0]:.3g}, 1] / "
-                 f"[{self.sat_lower[1]:.3g}, 1]"]
+                 f"  region {'(invariant)' if self.certified else '(tried)'}: {self.region.describe()}"]
+        if self.method == METHOD_LPV:
+            lines.append(f"  contraction per tick (verified in numpy, Coriolis, intra-tick inertia and ZOH terms "
+                         f"inside): {self.rho_total:.6f} (decay {self.decay_per_s:.4g} /s); saturation sector "
+                         f"[{self.sat_lower[0]:.3g}, 1] / [{self.sat_lower[1]:.3g}, 1]")
+        else:
+            lines.append(f"  contraction per tick: vertices {self.rho:.6f} + I-map {self.margin_I:.3g} + plant "
+                         f"(inertia cells, Coriolis) {self.margin_plant:.3g} = {self.rho_total:.6f} (decay "
+                         f"{self.decay_per_s:.4g} /s); saturation sector [{self.sat_lower[0]:.3g}, 1] / "
+                         f"[{self.sat_lower[1]:.3g}, 1]")
         if self.certified:
             lines.append("  => every task of the family stays in the region and converges exponentially to its "
                          f"set point (rate {self.decay_per_s:.4g} /s in the P-norm) once the move and the pulses end")

@@ -85,6 +85,56 @@ def _cs_stack(terms: list[tuple[float, np.ndarray]]) -> np.ndarray:
     return np.vstack(rows) if rows else np.zeros((1, N_STATE))
 
 
+def _gradient_columns(bounded: tuple[str, ...], r: dict[str, np.ndarray], Bv: np.ndarray, psiv: np.ndarray
+                      ) -> tuple[np.ndarray, list[np.ndarray], list[float]]:
+    """E (V, 10, 4 + k): the plant blocks' columns (angles, rates) and one column per norm-bounded gradient
+    (the I map adds to u_I and z, the PD map subtracts from z; z reaches the plant through B_d psi), with the
+    rows f of the signals they multiply (e, De, y~, Dy) and their half-widths r."""
+    f_rows: dict[str, np.ndarray] = {}
+    for j in (0, 1):
+        e = np.zeros(N_STATE)
+        e[IQ + j] = -RAD2DEG  # e = -y~
+        de = e.copy()
+        de[IE + j] = -1.0  # De = e - e~(n-1)
+        dy = -e
+        dy[IY + j] = -1.0  # Dy = y~ - y~(n-1)
+        f_rows[f"kI1{j}"], f_rows[f"kI2{j}"], f_rows[f"kP1{j}"], f_rows[f"kP2{j}"] = e, de, -e, dy
+    scal = [(k, j) for k in bounded for j in (0, 1)]
+    nv = Bv.shape[0]
+    E = np.zeros((nv, N_STATE, 4 + len(scal)))
+    E[:, IQ:IQ + 2, 0:2] = np.eye(2)
+    E[:, IW:IW + 2, 2:4] = np.eye(2)
+    for i, (k, j) in enumerate(scal):
+        sgn = 1.0 if k.startswith("kI") else -1.0
+        E[:, :4, 4 + i] = sgn * Bv[:, :, j] * psiv[:, j:j + 1]
+        if k.startswith("kI"):
+            E[:, IU + j, 4 + i] = 1.0
+    return E, [f_rows[f"{k}{j}"] for k, j in scal], [float(r[k][j]) for k, j in scal]
+
+
+def _blocks(tb: TickBounds, Vrows: np.ndarray, f_list: list[np.ndarray], r_list: list[float]
+            ) -> tuple[np.ndarray, tuple[tuple[slice, slice], ...]]:
+    """F (V, rows, 10) and the (row slice, p slice) of each block: the plant's angle and rate deviations
+    (Cauchy-Schwarz stacks of the speed, the centre voltage ``Vrows`` and the gradient terms, since ||v_true||
+    <= ||V_c x|| + sum_k r_k |f_k x| with psi <= 1), then one scalar block per norm-bounded gradient."""
+    Sw = np.zeros((2, N_STATE))
+    Sw[:, IW:IW + 2] = np.eye(2)
+    F_blocks = []
+    for v in range(Vrows.shape[0]):
+        fb = []
+        for g in (tb.g_q, tb.g_w):
+            terms = [(g * tb.a_w + tb.zoh, Sw), (g * tb.a_v + tb.zoh, Vrows[v])]
+            terms += [((g * tb.a_v + tb.zoh) * rk, fk[None]) for rk, fk in zip(r_list, f_list, strict=True)]
+            fb.append(_cs_stack(terms))
+        fb += [rk * fk[None] for rk, fk in zip(r_list, f_list, strict=True)]
+        F_blocks.append(fb)
+    sizes = [b.shape[0] for b in F_blocks[0]]
+    off = np.concatenate([[0], np.cumsum(sizes)])
+    pslices = [slice(0, 2), slice(2, 4)] + [slice(4 + i, 5 + i) for i in range(len(f_list))]
+    blocks = tuple((slice(int(off[b]), int(off[b + 1])), pslices[b]) for b in range(len(sizes)))
+    return np.array([np.vstack(fb) for fb in F_blocks]), blocks
+
+
 def build_loop(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region, arm: ArmParams, T: float,
                v_sat: float, eps: np.ndarray, kp: str = "vertices") -> LoopLPV | str:
     """The vertices and blocks of ``region`` (or why none exist)."""
@@ -117,57 +167,11 @@ def build_loop(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Regi
     n_n = plant.A.shape[0]
     A = loop_matrices(plant.A[:, None], plant.B[:, None], c["kI1"], c["kI2"], kP1[None], kP2[None], psi[None])
     A = A.reshape(-1, N_STATE, N_STATE)
-    Bv = np.repeat(plant.B, nk, axis=0)  # (V, 4, 2)
     psiv = np.tile(psi, (n_n, 1))  # (V, 2)
-    # scalar gradient deviations: (name, joint, row f of the multiplied signal, E column kind)
-    f_rows: dict[str, list[np.ndarray]] = {}
-    for j in (0, 1):
-        e = np.zeros(N_STATE)
-        e[IQ + j] = -RAD2DEG  # e = -y~
-        de = e.copy()
-        de[IE + j] = -1.0  # De = e - e~(n-1)
-        y = -e
-        dy = y.copy()
-        dy[IY + j] = -1.0  # Dy = y~ - y~(n-1)
-        f_rows[f"kI1{j}"], f_rows[f"kI2{j}"] = [e], [de]
-        f_rows[f"kP1{j}"], f_rows[f"kP2{j}"] = [y], [dy]
-    scal = [(k, j) for k in bounded for j in (0, 1)]
-    n_p = 4 + len(scal)
-    nv = A.shape[0]
-    E = np.zeros((nv, N_STATE, n_p))
-    E[:, IQ:IQ + 2, 0:2] = np.eye(2)
-    E[:, IW:IW + 2, 2:4] = np.eye(2)
-    f_list, r_list = [], []
-    for i, (k, j) in enumerate(scal):
-        col = np.zeros((nv, N_STATE))
-        sgn = 1.0 if k.startswith("kI") else -1.0  # the I map adds to u_I and z, the PD map subtracts from z
-        col[:, :4] = sgn * Bv[:, :, j] * psiv[:, j:j + 1]
-        if k.startswith("kI"):
-            col[:, IU + j] = 1.0
-        E[:, :, 4 + i] = col
-        f_list.append(f_rows[f"{k}{j}"][0])
-        r_list.append(float(r[k][j]))
-    # the plant deviation's factors: ||v_true|| <= ||V_c x|| + sum_k r_k |f_k x| (psi <= 1)
-    Sw = np.zeros((2, N_STATE))
-    Sw[:, IW:IW + 2] = np.eye(2)
+    E, f_list, r_list = _gradient_columns(bounded, r, np.repeat(plant.B, nk, axis=0), psiv)
     _, zr = z_rows(np.broadcast_to(c["kI1"], psiv.shape), np.broadcast_to(c["kI2"], psiv.shape),
                    np.tile(kP1, (n_n, 1)), np.tile(kP2, (n_n, 1)))
-    Vrows = psiv[:, :, None] * zr  # (V, 2, 10)
-    tb = tick
-    F_blocks = []
-    for v in range(nv):
-        fb = []
-        for g in (tb.g_q, tb.g_w):
-            terms = [(g * tb.a_w + tb.zoh, Sw), (g * tb.a_v + tb.zoh, Vrows[v])]
-            terms += [((g * tb.a_v + tb.zoh) * rk, fk[None]) for rk, fk in zip(r_list, f_list, strict=True)]
-            fb.append(_cs_stack(terms))
-        fb += [rk * fk[None] for rk, fk in zip(r_list, f_list, strict=True)]
-        F_blocks.append(fb)
-    sizes = [b.shape[0] for b in F_blocks[0]]
-    off = np.concatenate([[0], np.cumsum(sizes)])
-    F = np.array([np.vstack(fb) for fb in F_blocks])
-    pslices = [slice(0, 2), slice(2, 4)] + [slice(4 + i, 5 + i) for i in range(len(scal))]
-    blocks = tuple((slice(int(off[b]), int(off[b + 1])), pslices[b]) for b in range(len(sizes)))
+    F, blocks = _blocks(tick, psiv[:, :, None] * zr, f_list, r_list)
     Vz = np.unique(corners([iv[0]["kI1"], iv[1]["kI1"], iv[0]["kI2"], iv[1]["kI2"], iv[0]["kP1"], iv[1]["kP1"],
                             iv[0]["kP2"], iv[1]["kP2"]]), axis=0)
     _, zc = z_rows(Vz[:, 0:2], Vz[:, 2:4], Vz[:, 4:6], Vz[:, 6:8])
@@ -192,6 +196,36 @@ def _balance(loop: LoopLPV, rho: float) -> np.ndarray:
     return L0.T @ S
 
 
+def _balance_blocks(loop: LoopLPV, Es: np.ndarray, Fs: np.ndarray, unit_f: bool = False) -> list[np.ndarray]:
+    """Scale each block in place (p_b -> p_b / s_b: E_b s_b, F_b / s_b; tau_b F_b'F_b is unchanged by it):
+    ``unit_f`` makes ||F_b|| = 1, else ||E_b s_b|| = ||F_b / s_b||. Returns the s_b per vertex."""
+    sbs = []
+    for rs, ps in loop.blocks:
+        fb = np.maximum(np.linalg.norm(Fs[:, rs], 2, axis=(1, 2)), 1e-300)
+        eb = np.maximum(np.linalg.norm(Es[:, :, ps], 2, axis=(1, 2)), 1e-300)
+        sb = fb if unit_f else np.sqrt(fb / eb)
+        Fs[:, rs] /= sb[:, None, None]
+        Es[:, :, ps] *= sb[:, None, None]
+        sbs.append(sb)
+    return sbs
+
+
+def _solve(prob: object) -> bool:
+    """Solve with Clarabel; False (and the reason in :data:`LAST_STATUS`) when the solver fails."""
+    import cvxpy as cp
+
+    assert isinstance(prob, cp.Problem)
+    try:
+        prob.solve(solver="CLARABEL", **CLARABEL_SETTINGS)
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:  # a solver failure (Clarabel's Rust panics included) is no answer
+        LAST_STATUS[0] = f"solver failed: {type(exc).__name__}"
+        return False
+    LAST_STATUS[0] = str(prob.status)
+    return True
+
+
 def solve_sdp(loop: LoopLPV, rho: float, mu: float = 0.0) -> tuple[np.ndarray, np.ndarray] | None:
     """A candidate (P, tau (V, n_blocks)) from the SDP at contraction ``rho`` (Clarabel); None if the solver
     finds none. Only a candidate: the proof is :func:`verify`.
@@ -208,15 +242,7 @@ def solve_sdp(loop: LoopLPV, rho: float, mu: float = 0.0) -> tuple[np.ndarray, n
     Es = W @ loop.E
     Fs = loop.F @ Wi
     nv, n, n_p = Es.shape
-    # balance each block: ||E_b s_b|| = ||F_b / s_b|| (p_b -> p_b / s_b); tau_b F_b'F_b is unchanged by it
-    sbs = []
-    for rs, ps in loop.blocks:
-        fb = np.maximum(np.linalg.norm(Fs[:, rs], 2, axis=(1, 2)), 1e-300)
-        eb = np.maximum(np.linalg.norm(Es[:, :, ps], 2, axis=(1, 2)), 1e-300)
-        sb = np.sqrt(fb / eb)
-        Fs[:, rs] /= sb[:, None, None]
-        Es[:, :, ps] *= sb[:, None, None]
-        sbs.append(sb)
+    sbs = _balance_blocks(loop, Es, Fs)
     nb = len(loop.blocks)
     Y = cp.Variable((n, n), symmetric=True)
     s = cp.Variable()
@@ -247,14 +273,8 @@ def solve_sdp(loop: LoopLPV, rho: float, mu: float = 0.0) -> tuple[np.ndarray, n
         Mv = Tc.T @ (C + lin) @ Tc
         cons.append(0.5 * (Mv + Mv.T) >> mu * np.eye(m))
     prob = cp.Problem(cp.Minimize(s), cons)
-    try:
-        prob.solve(solver="CLARABEL", **CLARABEL_SETTINGS)
-    except (KeyboardInterrupt, SystemExit):
-        raise
-    except BaseException as exc:  # noqa: BLE001 (a solver failure, Clarabel's Rust panics included, is no answer)
-        LAST_STATUS[0] = f"solver failed: {type(exc).__name__}"
+    if not _solve(prob):
         return None
-    LAST_STATUS[0] = str(prob.status)
     if Y.value is None or (nb and tau.value is None):
         return None
     Xv = np.eye(n) + 0.5 * (Y.value + Y.value.T)
@@ -386,8 +406,9 @@ def exogenous_gains(loop: LoopLPV, family: TaskFamily, arm: ArmParams, L: np.nda
     return kap_ref, float(np.max(np.linalg.norm(wpad @ L, axis=-1))) + extra
 
 
-__all__ = ["SCALE", "VERIFY_MARGIN", "LoopLPV", "build_loop", "exogenous_gains", "solve_sdp", "verified_rho",
-           "verify"]
+__all__ = ["CLARABEL_SETTINGS", "LAST_STATUS", "SCALE", "VERIFY_MARGIN", "LoopLPV", "best_tau", "build_loop",
+           "disturbance_rows", "exogenous_gains", "lyapunov_candidate", "region_rows", "solve_sdp", "solve_sdp_schur",
+           "verified_rho", "verify"]
 
 
 def _q_parts(loop: LoopLPV, X: np.ndarray, W: np.ndarray, v: int) -> tuple[np.ndarray, list[np.ndarray]]:
@@ -444,6 +465,21 @@ def best_tau(loop: LoopLPV, P: np.ndarray, rho: float, W: np.ndarray) -> tuple[n
     return tau, worst
 
 
+def _shape_constraints(X: object, t: object, shape: tuple[np.ndarray, np.ndarray, np.ndarray], S: np.ndarray
+                       ) -> list:
+    """d' X d <= 1 for the disturbance rows and h' X^-1 h <= t bound_h^2 (Schur) in the scaled coordinates."""
+    import cvxpy as cp
+
+    H, bounds, D = shape
+    Hs, Ds = H @ np.linalg.inv(S), D @ S.T
+    sc = float(np.max(np.abs(Ds))) if Ds.size else 1.0  # d' X d <= 1 in units where the disturbances are O(1)
+    cons = [X >> 1e-9 * np.eye(S.shape[0])]
+    cons += [cp.quad_form(d / sc, X) <= 1.0 / sc**2 for d in Ds]
+    for h, bd in zip(Hs, bounds, strict=True):
+        cons.append(cp.bmat([[X, h[:, None]], [h[None, :], cp.reshape(t * bd * bd, (1, 1), order="F")]]) >> 0)
+    return cons
+
+
 def solve_sdp_schur(loop: LoopLPV, rho: float, mu: float = 1e-7, unit_f: bool = True,
                     shape: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
                     ) -> tuple[np.ndarray, np.ndarray] | None:
@@ -458,27 +494,11 @@ def solve_sdp_schur(loop: LoopLPV, rho: float, mu: float = 1e-7, unit_f: bool = 
     As, Es, Fs = S @ loop.A @ Si, S @ loop.E, loop.F @ Si
     nv, n, n_p = Es.shape
     nb = len(loop.blocks)
-    sbs = []
-    for rs, ps in loop.blocks:
-        fb = np.maximum(np.linalg.norm(Fs[:, rs], 2, axis=(1, 2)), 1e-300)
-        eb = np.maximum(np.linalg.norm(Es[:, :, ps], 2, axis=(1, 2)), 1e-300)
-        sb = fb if unit_f else np.sqrt(fb / eb)
-        Fs[:, rs] /= sb[:, None, None]
-        Es[:, :, ps] *= sb[:, None, None]
-        sbs.append(sb)
+    sbs = _balance_blocks(loop, Es, Fs, unit_f)
     X = cp.Variable((n, n), symmetric=True)
     t = cp.Variable()
     tau = cp.Variable((nv, max(nb, 1)), nonneg=True)
-    if shape is None:
-        cons = [X >> np.eye(n), X << t * np.eye(n)]
-    else:
-        H, bounds, D = shape
-        Hs, Ds = H @ Si, D @ S.T
-        sc = float(np.max(np.abs(Ds)))  # d' X d <= 1 in units where the disturbances are O(1)
-        cons = [X >> 1e-9 * np.eye(n)]
-        cons += [cp.quad_form(d / sc, X) <= 1.0 / sc**2 for d in Ds]
-        for h, bd in zip(Hs, bounds, strict=True):
-            cons.append(cp.bmat([[X, h[:, None]], [h[None, :], cp.reshape(t * bd * bd, (1, 1), order="F")]]) >> 0)
+    cons = [X >> np.eye(n), X << t * np.eye(n)] if shape is None else _shape_constraints(X, t, shape, S)
     for v in range(nv):
         top = rho * rho * X - (mu * np.eye(n) if shape is None else 0.0)
         for b, (rs, _) in enumerate(loop.blocks):
@@ -494,14 +514,8 @@ def solve_sdp_schur(loop: LoopLPV, rho: float, mu: float = 1e-7, unit_f: bool = 
             M = cp.bmat([[top, As[v].T @ X], [X @ As[v], X]])
         cons.append(0.5 * (M + M.T) >> 0)
     prob = cp.Problem(cp.Minimize(t), cons)
-    try:
-        prob.solve(solver="CLARABEL", **CLARABEL_SETTINGS)
-    except (KeyboardInterrupt, SystemExit):
-        raise
-    except BaseException as exc:  # noqa: BLE001 (a solver failure, Clarabel's Rust panics included, is no answer)
-        LAST_STATUS[0] = f"solver failed: {type(exc).__name__}"
+    if not _solve(prob):
         return None
-    LAST_STATUS[0] = str(prob.status)
     if X.value is None:
         return None
     tv = np.maximum(np.asarray(tau.value), 0.0)[:, :nb] if nb else np.zeros((nv, 0))
@@ -509,3 +523,22 @@ def solve_sdp_schur(loop: LoopLPV, rho: float, mu: float = 1e-7, unit_f: bool = 
         tv[:, b] /= sbs[b] * sbs[b]
     Xv = 0.5 * (X.value + X.value.T)
     return S @ Xv @ S, tv
+
+
+def lyapunov_candidate(loop: LoopLPV, rho_sdp: float, shape: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+                       ) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """(P, tau, rho): the first SDP form whose answer the numpy check accepts, with its verified contraction
+    (:func:`verified_rho`): the shaped Schur form (``shape``), the plain Schur form, the balanced form
+    (:func:`solve_sdp`), the Schur form with balanced blocks; None if none passes."""
+    attempts = [lambda: solve_sdp_schur(loop, rho_sdp), lambda: solve_sdp(loop, rho_sdp),
+                lambda: solve_sdp_schur(loop, rho_sdp, unit_f=False)]
+    if shape is not None:
+        attempts.insert(0, lambda: solve_sdp_schur(loop, rho_sdp, shape=shape))
+    for attempt in attempts:
+        sol = attempt()
+        if sol is None:
+            continue
+        rho = verified_rho(loop, sol[0], sol[1], rho_sdp)
+        if rho < 1.0:
+            return sol[0], sol[1], rho
+    return None

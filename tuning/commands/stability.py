@@ -97,6 +97,7 @@ def analyse(
         table44,
         thesis_test,
     )
+    from scara_gym.stability.family import HOLD_FAMILY
 
     jsel = "both" if len(joints) == 2 else str(joints[0] + 1)
     tables: list[dict[str, Any]] = []
@@ -179,6 +180,16 @@ def analyse(
             "region": spc.region.describe(),
             "notes": list(spc.notes),
             "text": spc.describe(),
+        }
+        hold = certify_setpoint(laws, HOLD_FAMILY, method="lpv", kp="bounded")
+        setpoint["local"] = {
+            "certified": hold.certified,
+            "margin": hold.margin,
+            "rho_total": hold.rho_total,
+            "family": hold.family.describe(),
+            "region": hold.region.describe(),
+            "notes": list(hold.notes),
+            "text": hold.describe(),
         }
     local = []
     for sp in (0.0, 90.0):
@@ -266,6 +277,7 @@ def _print(res: dict[str, Any], preset: str) -> None:
         print(f"  note: {n}")
     if res["setpoint"] is not None:
         print("\n" + res["setpoint"]["text"])
+        print(res["setpoint"]["local"]["text"])
     for loc in res["local"]:
         v = "stable" if loc["stable"] else ("UNSTABLE" if loc["unstable"] else "marginal")
         print(

@@ -1,0 +1,100 @@
+"""Usefulness of the set-point certificate (issue 11, part 2) on the thesis neighbourhood.
+
+300 fuzzy constant sets (seed 1; each of the six fuzzy constants per joint log-uniform x/÷10 around the thesis
+preset), the ceilings (locally stable at 0 deg and at 90 deg, on the linearised arm with 0 kg and with 1 kg),
+then for the sets locally stable at both: the 'lpv' certificate on a near-0 and a near-90 local family, what
+each stage of it passes (every vertex of the LDI Schur stable, contraction verified in numpy, region
+invariant = certified), and whether the certified sets settle on the thesis task (0 -> 90 deg, 1 s cubic, 0 and
+0.8 kg) and on sampled tasks of their family (nonlinear arm). Prints the table and the wall time.
+
+    python benchmarks/setpoint_usefulness.py [--half-width 1] [--payload 1] [--offset 0] [--kp bounded]
+    python benchmarks/setpoint_usefulness.py --half-width 0 --offset 0.05 --payload 0.1   # holds
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+import warnings
+
+import numpy as np
+
+from scara_gym.controllers import FUZZY_FIELDS
+from scara_gym.presets import THESIS_FUZZY
+from scara_gym.stability import local_stability
+from scara_gym.stability.empirical import empirical_check, family_check, family_scenarios, random_scenarios
+from scara_gym.stability.family import local_family
+from scara_gym.stability.setpoint import certify_setpoint
+
+
+def neighbourhood(n: int, seed: int) -> list:
+    """Log-uniform x/÷10 on the six fuzzy constants of each joint around the thesis preset (as the tests)."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        f = 10.0 ** rng.uniform(-1.0, 1.0, (2, 6))
+        out.append(tuple(THESIS_FUZZY[j].replace(**{k: getattr(THESIS_FUZZY[j], k) * f[j, i]
+                                                    for i, k in enumerate(FUZZY_FIELDS)}) for j in range(2)))
+    return out
+
+
+def stage(c) -> str:
+    """Which stage of the certificate a set reached."""
+    if c.certified:
+        return "certified"
+    if not np.isfinite(c.rho_total):
+        return "vertex unstable" if any("not Schur" in n for n in c.notes) else "no verified P"
+    return "contraction only"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n-sets", type=int, default=300)
+    ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--half-width", type=float, default=1.0, help="goal band +/- [deg] around 0 and 90 deg")
+    ap.add_argument("--payload", type=float, default=1.0, help="payload range 0..P [kg]")
+    ap.add_argument("--offset", type=float, default=0.0, help="initial offsets up to [deg] (0: none)")
+    ap.add_argument("--kp", default="bounded", choices=("bounded", "vertices"))
+    args = ap.parse_args()
+    warnings.filterwarnings("ignore")
+    t0 = time.perf_counter()
+    sets = neighbourhood(args.n_sets, args.seed)
+    ls = {(sp, m): np.array([local_stability(s, (sp, sp), payload=m).stable for s in sets])
+          for sp in (0.0, 90.0) for m in (0.0, args.payload)}
+    both = ls[(0.0, 0.0)] & ls[(90.0, 0.0)]
+    both_m = both & ls[(0.0, args.payload)] & ls[(90.0, args.payload)]
+    fams = {c: local_family(c, args.half_width, payload=(0.0, args.payload), q0_max_deg=args.offset)
+            for c in (0.0, 90.0)}
+    idx = np.flatnonzero(both)
+    certs = {c: [certify_setpoint(sets[i], fams[c], method="lpv", kp=args.kp) for i in idx] for c in fams}
+    ok = {c: np.array([x.certified for x in certs[c]], dtype=bool) for c in fams}
+    cert_both = ok[0.0] & ok[90.0]
+    print(f"thesis neighbourhood: {args.n_sets} sets (seed {args.seed}); families: {fams[0.0].describe()}; "
+          f"{fams[90.0].describe()}")
+    print(f"{'':44s} count")
+    print(f"{'locally stable at 0 deg (0 kg)':44s} {int(ls[(0.0, 0.0)].sum())}")
+    print(f"{'locally stable at 90 deg (0 kg)':44s} {int(ls[(90.0, 0.0)].sum())}")
+    print(f"{'locally stable at 0 and 90 deg (0 kg)':44s} {int(both.sum())}")
+    print(f"{f'... and with {args.payload:g} kg':44s} {int(both_m.sum())}")
+    for c in fams:
+        st = [stage(x) for x in certs[c]]
+        counts = {k: st.count(k) for k in ("vertex unstable", "no verified P", "contraction only", "certified")}
+        print(f"{f'near {c:g} deg: ' + ', '.join(f'{k} {v}' for k, v in counts.items()):44s}")
+    print(f"{'certified near 0 and near 90 deg':44s} {int(cert_both.sum())} of {int(both.sum())}")
+    any_cert = idx[ok[0.0] | ok[90.0]]
+    if len(any_cert):
+        chosen = [sets[i] for i in any_cert]
+        emp = empirical_check(chosen, random_scenarios(2, 0, horizon=6.0))
+        settled_fam = np.ones(len(chosen), dtype=bool)
+        for c in fams:
+            scs = family_scenarios(fams[c], 12, seed=0)
+            fc = family_check(chosen, scs, start_deg=fams[c].start_deg)
+            mask = np.array([ok[c][list(idx).index(i)] for i in any_cert])
+            settled_fam &= fc.settled.all(axis=1) | ~mask
+        print(f"{'certified (either family): settle thesis task':44s} {int(emp.settled.sum())} of {len(chosen)}")
+        print(f"{'certified: settle their family tasks':44s} {int(settled_fam.sum())} of {len(chosen)}")
+    print(f"wall time {time.perf_counter() - t0:.1f} s")
+
+
+if __name__ == "__main__":
+    main()
