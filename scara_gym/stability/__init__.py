@@ -8,8 +8,9 @@
   :mod:`.sectors` (its region and the maps' gain sectors).
 - :mod:`.slopes`: sound boxes of the fuzzy map's gradient over a box of inputs (the maps as an LDI).
 - :mod:`.setpoint`: the set-point certificate over a task family on the nonlinear arm (experimental: sound as
-  checked, it certifies nothing of the thesis family yet; see its module docstring); :mod:`.family` (the task
-  family and region it covers) and :mod:`.ldi` (its loop as a linear differential inclusion).
+  checked; it certifies nothing of the thesis family, and with method 'lpv' (:mod:`.lpv`, :mod:`.setpoint_lpv`:
+  exact LPV inertia, S-procedure) holds at 0 deg for some sets; see its module docstring); :mod:`.family` (the
+  task families and region it covers) and :mod:`.ldi` (its loop as a linear differential inclusion).
 - :mod:`.empirical`: randomised disturbed simulations of the nonlinear arm (bounded? settled?).
 - :mod:`.constraints`: :func:`constraint_values` for tuning (feasible <= 0).
 """
@@ -29,7 +30,15 @@ from scara_gym.stability.certificate import (
     loop_system,
 )
 from scara_gym.stability.constraints import CONSTRAINT_CAP, CONSTRAINT_MODES, constraint_values
-from scara_gym.stability.empirical import EmpiricalResult, empirical_check, random_scenarios
+from scara_gym.stability.empirical import (
+    EmpiricalResult,
+    FamilyCheck,
+    empirical_check,
+    family_check,
+    family_scenarios,
+    random_scenarios,
+)
+from scara_gym.stability.family import HOLD_FAMILY, local_family
 from scara_gym.stability.gains import (
     JointGainTable,
     MapBounds,
@@ -74,6 +83,7 @@ from scara_gym.stability.thesis import (
 __all__ = [
     "CONSTRAINT_CAP",
     "CONSTRAINT_MODES",
+    "HOLD_FAMILY",
     "IC_GROUPS",
     "METHOD",
     "MODES",
@@ -87,6 +97,7 @@ __all__ = [
     "Certificate",
     "DiscretePlant",
     "EmpiricalResult",
+    "FamilyCheck",
     "GroupAlphas",
     "HinfResult",
     "JointGainTable",
@@ -106,9 +117,12 @@ __all__ = [
     "crossing_frequencies",
     "discrete_plant",
     "empirical_check",
+    "family_check",
+    "family_scenarios",
     "gain_table",
     "gradient_box",
     "hinf_norm",
+    "local_family",
     "local_stability",
     "loop_system",
     "map_bounds",

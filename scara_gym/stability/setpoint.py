@@ -1,9 +1,9 @@
 """A sound certificate of set-point convergence of the (fuzzy) I-PD loop on the *nonlinear* arm, over a task family.
 
-What it proves. For every task of a :class:`TaskFamily` (both joints start at rest at 0 deg with the
-controller memory zero, each moves to a goal in its goal range along the family's profile, any payload in
-the payload range, load-torque pulses up to the stated bound and total duration), the state of the
-nonlinear arm (3.28) under the two joint laws stays in the :class:`Region` (tracking error, rates, joint
+What it proves. For every task of a :class:`TaskFamily` (both joints start at rest at the family's start,
+0 deg by default, with the controller memory at that equilibrium (zero at 0 deg), each moves to a goal in
+its goal range along the family's profile, any payload in the payload range, load-torque pulses up to the
+stated bound and total duration), the state of the nonlinear arm (3.28) under the two joint laws stays in the :class:`Region` (tracking error, rates, joint
 speeds, controller signal, all in deg, deg/s, V) during the move and the pulses, and after them converges
 exponentially to the set point (rate ``decay_per_s``). ``certified`` is a proof under these hypotheses; the
 proof is checked in numpy, never taken from a solver's status.
@@ -43,19 +43,43 @@ Method (one quadratic Lyapunov function V(x~) = x~' P x~ for the whole family, p
    ``method="lmi"``: a cvxpy/Clarabel SDP minimising the vertices' common contraction. Either way the
    numbers above are recomputed from P in numpy: the solver's status is never used as a proof.
 
-Status (measured; why it certifies nothing of the thesis family yet). Every step above is implemented and
-checked (the loop matrix reproduces the kernel on the frozen-inertia plant to 1e-11 deg; the gradient boxes
-contain every finite-difference gradient), so a ``certified`` verdict would be sound. But on the default
-family the plant margin of step 3 is orders of magnitude above the available contraction: for the CDM
-I-PD, with a P from an SDP over the corner nodes the vertex contraction is rho = 0.99980 per tick (room
-2e-4), while the cell/intra-tick/Coriolis margin is 1.76 (q2 cells 2 deg, payload cells 0.05 kg), 0.43 (0.5
-deg, 0.01 kg), of which about 0.19 is Coriolis at 150 deg/s. The triangle-inequality margin multiplies a
-few-percent inertia error by the loop's per-tick feedback gain through v (O(1) in the P-norm: K4 = Kd / T),
-which the fast modes absorb but the bound cannot see. What would fix it: treat M^-1 (three entries) and
-the Coriolis factors r sin q2 q_i' as LPV vertex parameters of the ZOH (multilinear interpolation of exact
-ZOH vertices, remainder O(T^2)), or as norm-bounded uncertainty in an S-procedure LMI whose solution is
-verified by its eigenvalues; and a cutting-plane SDP over the worst vertices (the full SDP over all nodes
-is too slow for tuning, the central Lyapunov P far too poor: rho = 3.19).
+Method 'lpv' (:mod:`scara_gym.stability.setpoint_lpv`, :mod:`scara_gym.stability.lpv`) replaces steps 3-4:
+the inverse inertia N = M^-1 over the family's q2 band and payload range is enclosed in a rigorous box of
+its three entries (grid plus a second-order interpolation bound), the ZOH is exact at the box's 8 corners
+(the multilinear interpolation's remainder is bounded, ~1e-3 of B_d for 0-1 kg), so there is no cell margin;
+the motion of q2 within a tick, the Coriolis term (bounded with the band's |sin q2|: small near 0 deg), the
+ZOH remainder and the I map's (optionally also the PD map's) gradient intervals enter as norm-bounded
+uncertainty through the S-procedure, one multiplier per block and vertex. The SDP (Clarabel, several forms:
+the invariant ellipsoid shaped to the region, plain Schur, balanced) only proposes P and the multipliers;
+every vertex's block matrix is recomputed in numpy and must be <= -1e-9 ||P|| at the reported contraction.
+Each bound is tested against the arm it bounds (tests/test_stability_lpv.py: the box against M^-1 on dense
+samples, the remainder against exact ZOHs, the tick bound against one RK4 tick of the nonlinear arm).
+
+Status (measured, 'lpv'). Sound as far as tested: a counterexample search (2000 sets of the thesis
+neighbourhood, seed 3, pre-filtered to the 5 with the most contraction room, and a bisection toward the
+certification boundary in 2 directions) found no certified set that leaves its region or fails to settle on
+the nonlinear arm. But it is useful only for holds: it certifies regulation at 0 deg from offsets up to
+0.05 deg with 0-0.1 kg (:data:`~scara_gym.stability.family.HOLD_FAMILY`) for some sets, and nothing of a
+move of +/- 1 deg near 0 or 90 deg with 0-1 kg (numbers: ``benchmarks/setpoint_usefulness.py``). Where it
+fails: (a) 9 of the 23 sets locally stable at 0 and 90 deg (0 kg) have an unstable corner of the 0-1 kg
+inertia box near 0 deg (13 are locally stable with 1 kg as well); (b) the contraction room of the rest is
+tiny (spectral radii 0.9984-0.99995 per tick: 5e-5 to 1.6e-3), and Clarabel often returns no candidate
+that passes the numpy check (statuses 'infeasible_inaccurate' or failures; the gradient blocks of the
+derivative channel, 2-5 % wide even for |e| <= 0.5 deg, weigh most); (c) containment: a quadratic
+ellipsoid bounds the rate functionals (Dy, De, z) of a set-point change by 5-14 times the region it
+assumed even after shaping, so any move or load lets the region iteration grow until the saturation
+sector opens; a tube around the nominal response (or polytopic invariant sets) would be needed for moves.
+
+Status of the 'lyapunov' and 'lmi' methods (measured; why they certify nothing of the thesis family).
+Every step above is implemented and checked (the loop matrix reproduces the kernel on the frozen-inertia
+plant to 1e-11 deg; the gradient boxes contain every finite-difference gradient), so a ``certified``
+verdict would be sound. But on the default family the plant margin of step 3 is orders of magnitude above
+the available contraction: for the CDM I-PD, with a P from an SDP over the corner nodes the vertex
+contraction is rho = 0.99980 per tick (room 2e-4), while the cell/intra-tick/Coriolis margin is 1.76 (q2
+cells 2 deg, payload cells 0.05 kg), 0.43 (0.5 deg, 0.01 kg), of which about 0.19 is Coriolis at 150 deg/s.
+The triangle-inequality margin multiplies a few-percent inertia error by the loop's per-tick feedback gain
+through v (O(1) in the P-norm: K4 = Kd / T), which the fast modes absorb but the bound cannot see; method
+'lpv' above removes that margin.
 
 Ceilings measured on the thesis neighbourhood (300 sets, seed 1): 23 are locally stable at 0 and at 90 deg,
 12 at every set point of a 10 deg grid of [0, 90]^2 with 0 and 1 kg, and only 10 have every vertex of the
@@ -64,8 +88,9 @@ per-component gradient-box LDI Schur stable even for a tiny region (|e| <= 0.5 d
 of the 23 is out of reach of this LDI whatever P is; polytopic gradient sets (the band is a curve) or a
 set-point-dependent Lyapunov function would be needed.
 
-What is not claimed: the result holds for the task family only (start at rest at 0 deg; other starts or
-offsets ``q0_max_deg`` must be named in the family), for the nominal arm parameters (no mass/damping
+What is not claimed: the result holds for the task family only (start at rest at ``start_deg`` with the
+controller memory at that equilibrium: the kernel's zero memory for 0 deg; offsets ``q0_max_deg`` must be
+named in the family), for the nominal arm parameters (no mass/damping
 scaling), no measurement noise or quantisation, and RK4 is taken as the arm (the kernel's integrator error at
 1 ms is below 1e-10 deg). Anti-windup laws are certified only where the region keeps |z| <= v_sat (it never
 acts there).
