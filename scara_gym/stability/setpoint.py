@@ -1,12 +1,13 @@
 """A sound certificate of set-point convergence of the (fuzzy) I-PD loop on the *nonlinear* arm, over a task family.
 
-What it proves. For every task of a :class:`TaskFamily` (both joints start at rest at the family's start,
-0 deg by default, with the controller memory at that equilibrium (zero at 0 deg), each moves to a goal in
-its goal range along the family's profile, any payload in the payload range, load-torque pulses up to the
-stated bound and total duration), the state of the nonlinear arm (3.28) under the two joint laws stays in the :class:`Region` (tracking error, rates, joint
-speeds, controller signal, all in deg, deg/s, V) during the move and the pulses, and after them converges
-exponentially to the set point (rate ``decay_per_s``). ``certified`` is a proof under these hypotheses; the
-proof is checked in numpy, never taken from a solver's status.
+What it proves. For every task of a :class:`TaskFamily` (both joints start at rest at the family's start, 0
+deg by default, with the controller memory at that equilibrium (zero at 0 deg), each moves to a goal in its
+goal range along the family's profile, any payload in the payload range, load-torque pulses up to the stated
+bound and total duration), the state of the nonlinear arm (3.28) under the two joint laws stays in the
+:class:`Region` (tracking error, rates, joint speeds, controller signal, all in deg, deg/s, V) during the
+move and the pulses, and after them converges exponentially to the set point (rate ``decay_per_s``).
+``certified`` is a proof under these hypotheses; the proof is checked in numpy, never taken from a solver's
+status.
 
 Method (one quadratic Lyapunov function V(x~) = x~' P x~ for the whole family, per-tick contraction):
 
