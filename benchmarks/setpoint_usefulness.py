@@ -55,6 +55,7 @@ def main() -> None:
     ap.add_argument("--payload", type=float, default=1.0, help="payload range 0..P [kg]")
     ap.add_argument("--offset", type=float, default=0.0, help="initial offsets up to [deg] (0: none)")
     ap.add_argument("--kp", default="bounded", choices=("bounded", "vertices"))
+    ap.add_argument("--decay-fraction", type=float, default=0.2)
     args = ap.parse_args()
     warnings.filterwarnings("ignore")
     t0 = time.perf_counter()
@@ -66,7 +67,8 @@ def main() -> None:
     fams = {c: local_family(c, args.half_width, payload=(0.0, args.payload), q0_max_deg=args.offset)
             for c in (0.0, 90.0)}
     idx = np.flatnonzero(both)
-    certs = {c: [certify_setpoint(sets[i], fams[c], method="lpv", kp=args.kp) for i in idx] for c in fams}
+    certs = {c: [certify_setpoint(sets[i], fams[c], method="lpv", kp=args.kp,
+                                     decay_fraction=args.decay_fraction) for i in idx] for c in fams}
     ok = {c: np.array([x.certified for x in certs[c]], dtype=bool) for c in fams}
     cert_both = ok[0.0] & ok[90.0]
     print(f"thesis neighbourhood: {args.n_sets} sets (seed {args.seed}); families: {fams[0.0].describe()}; "

@@ -140,6 +140,7 @@ def test_no_certified_set_leaves_its_region_or_fails_to_settle() -> None:
     rooms = np.array([room(s) for s in sets])
     cand = [sets[i] for i in np.argsort(-rooms)[:5] if rooms[i] >= 2e-4]
     certified = [(s, c) for s in cand if (c := certify_setpoint(s, small, method="lpv", kp="bounded")).certified]
+    n_random = len(certified)
     base = _neighbourhood(300, seed=1)[28]
     rng = np.random.default_rng(4)
     for _ in range(2):  # the boundary search: bisect along a direction, keep the certified points just inside
@@ -157,7 +158,8 @@ def test_no_certified_set_leaves_its_region_or_fails_to_settle() -> None:
                 certified.append((s, c))
             else:
                 hi = mid
-    print(f"\n{len(certified)} certified of {len(cand)} pre-filtered random sets and 6 boundary points")
+    print(f"\ncertified: {n_random} of {len(cand)} pre-filtered random sets, {len(certified) - n_random} of 6 "
+          "boundary points")
     assert len(certified) >= 2  # the test has teeth
     scs = family_scenarios(small, 10, seed=0, horizon=3.0)
     fc = family_check([s for s, _ in certified], scs, np.array([c.region.as_array() for _, c in certified]))

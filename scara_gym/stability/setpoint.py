@@ -542,7 +542,7 @@ def certify_setpoint(laws: tuple[JointLaw, JointLaw], family: TaskFamily = THESI
                      arm: ArmParams = THESIS_ARM, T: float = SAMPLE_TIME, v_sat: float = V_SAT,
                      method: str = "lyapunov", iterations: int = 8, q2_step: float = Q2_STEP_DEG,
                      payload_step: float = PAYLOAD_STEP, min_margin: float = 1e-7, decay: float = 0.2,
-                     region: Region | None = None, decay_fraction: float = 0.5, kp: str = "vertices"
+                     region: Region | None = None, decay_fraction: float = 0.2, kp: str = "vertices"
                      ) -> SetpointCertificate:
     """Set-point certificate of the two joint laws over ``family`` (module docstring).
 
