@@ -56,20 +56,23 @@ every vertex's block matrix is recomputed in numpy and must be <= -1e-9 ||P|| at
 Each bound is tested against the arm it bounds (tests/test_stability_lpv.py: the box against M^-1 on dense
 samples, the remainder against exact ZOHs, the tick bound against one RK4 tick of the nonlinear arm).
 
-Status (measured, 'lpv'). Sound as far as tested: a counterexample search (2000 sets of the thesis
-neighbourhood, seed 3, pre-filtered to the 5 with the most contraction room, and a bisection toward the
-certification boundary in 2 directions) found no certified set that leaves its region or fails to settle on
-the nonlinear arm. But it is useful only for holds: it certifies regulation at 0 deg from offsets up to
-0.05 deg with 0-0.1 kg (:data:`~scara_gym.stability.family.HOLD_FAMILY`) for some sets, and nothing of a
-move of +/- 1 deg near 0 or 90 deg with 0-1 kg (numbers: ``benchmarks/setpoint_usefulness.py``). Where it
-fails: (a) 9 of the 23 sets locally stable at 0 and 90 deg (0 kg) have an unstable corner of the 0-1 kg
-inertia box near 0 deg (13 are locally stable with 1 kg as well); (b) the contraction room of the rest is
-tiny (spectral radii 0.9984-0.99995 per tick: 5e-5 to 1.6e-3), and Clarabel often returns no candidate
-that passes the numpy check (statuses 'infeasible_inaccurate' or failures; the gradient blocks of the
-derivative channel, 2-5 % wide even for |e| <= 0.5 deg, weigh most); (c) containment: a quadratic
-ellipsoid bounds the rate functionals (Dy, De, z) of a set-point change by 5-14 times the region it
-assumed even after shaping, so any move or load lets the region iteration grow until the saturation
-sector opens; a tube around the nominal response (or polytopic invariant sets) would be needed for moves.
+Status (measured, 'lpv'; ``benchmarks/setpoint_usefulness.py``). Sound as far as tested: a counterexample
+search (2000 sets of the thesis neighbourhood, seed 3, pre-filtered to the 5 with the most contraction room,
+and a bisection toward the certification boundary in 2 directions) found no certified set that leaves its
+region or fails to settle on the nonlinear arm. But it is useful only for holds. Of the 23 sets of the thesis
+neighbourhood (300, seed 1) locally stable at 0 and 90 deg: holding 0 deg from offsets up to 0.05 deg with
+0-0.1 kg (:data:`~scara_gym.stability.family.HOLD_FAMILY`) certifies 3, the same hold at 90 deg 2, both 1;
+a move of +/- 1 deg near 0 or near 90 deg with 0-1 kg certifies none. All 4 certified sets settle on their
+family's tasks; 2 of them settle on the thesis move (outside their family). Where it fails: (a) the 0-1 kg
+inertia box has an unstable corner for 8 (near 0 deg) and 4 (near 90 deg) of the 23 (only 13 of them are
+locally stable with 1 kg at both set points); (b) for most of the rest (19-20 of 23) no SDP candidate
+passes the numpy check: the contraction room is tiny (spectral radii 0.9984-0.99995 per tick), Clarabel
+returns 'optimal_inaccurate' or fails, and asking for a fifth of the room (``decay_fraction`` 0.2) gives
+the most verified contractions (9 of 22 on the hold at 0 deg in the smallest region, against 2 at 0.8);
+(c) containment: a quadratic ellipsoid bounds the rate functionals (Dy, De, z) of any set-point change by
+5-14 times the region it assumed even when shaped to it, so a move lets the region iteration grow until the
+gradient boxes or the saturation sector lose the contraction; a tube around the nominal response (or
+polytopic invariant sets) would be needed for moves.
 
 Status of the 'lyapunov' and 'lmi' methods (measured; why they certify nothing of the thesis family).
 Every step above is implemented and checked (the loop matrix reproduces the kernel on the frozen-inertia
