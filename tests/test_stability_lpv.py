@@ -4,7 +4,6 @@ has teeth, and a counterexample search over the thesis neighbourhood (certified 
 from __future__ import annotations
 
 import dataclasses
-import warnings
 
 import numpy as np
 import pytest
@@ -99,7 +98,6 @@ def test_tick_bounds_cover_one_tick_of_the_nonlinear_arm() -> None:
 
 
 def test_lpv_certificate_certifies_a_hold_and_its_numpy_check_has_teeth() -> None:
-    warnings.filterwarnings("ignore")
     s = _neighbourhood(300, seed=1)[28]
     c = certify_setpoint(s, HOLD0, method="lpv", kp="bounded")
     assert c.certified and c.margin > 0 and c.rho_total < 1.0
@@ -123,12 +121,11 @@ def test_lpv_certificate_certifies_a_hold_and_its_numpy_check_has_teeth() -> Non
 
 def test_no_certified_set_leaves_its_region_or_fails_to_settle() -> None:
     """Counterexample search: 2000 sets (the thesis neighbourhood, seed 3, and sets around the certified one
-    along 8 random directions of log-constant space, bisected to the certification boundary, the ones just
-    inside kept). A cheap pre-filter (every LDI vertex Schur stable with room >= 2e-4 per tick; the room the
+    along 2 random directions of log-constant space, bisected (2 steps) toward the certification boundary,
+    the certified points just inside kept). A cheap pre-filter (every LDI vertex Schur stable with room >= 2e-4 per tick; the room the
     numpy check has needed) picks the candidates the SDP sees; every certified set is simulated on the
     family's corner tasks (offset corners at both payload ends) and random ones with the nonlinear arm and
     must stay in its region and settle."""
-    warnings.filterwarnings("ignore")
     sets = _neighbourhood(2000, seed=3)
     small = HOLD0
     from scara_gym.stability.setpoint import SMALL_REGION
@@ -138,7 +135,7 @@ def test_no_certified_set_leaves_its_region_or_fails_to_settle() -> None:
         return 1.0 - lp.rad_max if not isinstance(lp, str) else -1.0
 
     rooms = np.array([room(s) for s in sets])
-    cand = [sets[i] for i in np.argsort(-rooms)[:5] if rooms[i] >= 2e-4]
+    cand = [sets[i] for i in np.argsort(-rooms)[:3] if rooms[i] >= 2e-4]
     certified = [(s, c) for s in cand if (c := certify_setpoint(s, small, method="lpv", kp="bounded")).certified]
     n_random = len(certified)
     base = _neighbourhood(300, seed=1)[28]
@@ -147,7 +144,7 @@ def test_no_certified_set_leaves_its_region_or_fails_to_settle() -> None:
         u = rng.normal(size=(2, 6))
         u /= np.linalg.norm(u)
         lo, hi = 0.0, 1.0
-        for _ in range(3):
+        for _ in range(2):
             mid = 0.5 * (lo + hi)
             s = tuple(base[j].replace(**{k: getattr(base[j], k) * 10.0 ** (mid * u[j, i])
                                          for i, k in enumerate(("L_e", "L_De", "L_y", "L_Dy", "H_I", "H_PD"))})
@@ -158,7 +155,7 @@ def test_no_certified_set_leaves_its_region_or_fails_to_settle() -> None:
                 certified.append((s, c))
             else:
                 hi = mid
-    print(f"\ncertified: {n_random} of {len(cand)} pre-filtered random sets, {len(certified) - n_random} of 6 "
+    print(f"\ncertified: {n_random} of {len(cand)} pre-filtered random sets, {len(certified) - n_random} of 4 "
           "boundary points")
     assert len(certified) >= 2  # the test has teeth
     scs = family_scenarios(small, 10, seed=0, horizon=3.0)

@@ -57,7 +57,7 @@ Each bound is tested against the arm it bounds (tests/test_stability_lpv.py: the
 samples, the remainder against exact ZOHs, the tick bound against one RK4 tick of the nonlinear arm).
 
 Status (measured, 'lpv'; ``benchmarks/setpoint_usefulness.py``). Sound as far as tested: a counterexample
-search (2000 sets of the thesis neighbourhood, seed 3, pre-filtered to the 5 with the most contraction room,
+search (2000 sets of the thesis neighbourhood, seed 3, pre-filtered to the 3 with the most contraction room,
 and a bisection toward the certification boundary in 2 directions) found no certified set that leaves its
 region or fails to settle on the nonlinear arm. But it is useful only for holds. Of the 23 sets of the thesis
 neighbourhood (300, seed 1) locally stable at 0 and 90 deg: holding 0 deg from offsets up to 0.05 deg with

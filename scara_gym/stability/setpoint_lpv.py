@@ -24,6 +24,7 @@ requires lambda_max(Q_v) <= -1e-9 ||P|| at the reported rho, and P positive defi
 from __future__ import annotations
 
 import math
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -216,7 +217,9 @@ def _solve(prob: object) -> bool:
 
     assert isinstance(prob, cp.Problem)
     try:
-        prob.solve(solver="CLARABEL", **CLARABEL_SETTINGS)
+        with warnings.catch_warnings():  # 'inaccurate' is recorded in LAST_STATUS; the numpy check decides
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver="CLARABEL", **CLARABEL_SETTINGS)
     except (KeyboardInterrupt, SystemExit):
         raise
     except BaseException as exc:  # a solver failure (Clarabel's Rust panics included) is no answer
