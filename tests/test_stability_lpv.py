@@ -120,12 +120,12 @@ def test_lpv_certificate_certifies_a_hold_and_its_numpy_check_has_teeth() -> Non
 
 
 def test_no_certified_set_leaves_its_region_or_fails_to_settle() -> None:
-    """Counterexample search: 2000 sets (the thesis neighbourhood, seed 3, and sets around the certified one
-    along 2 random directions of log-constant space, bisected (2 steps) toward the certification boundary,
-    the certified points just inside kept). A cheap pre-filter (every LDI vertex Schur stable with room >= 2e-4 per tick; the room the
-    numpy check has needed) picks the candidates the SDP sees; every certified set is simulated on the
-    family's corner tasks (offset corners at both payload ends) and random ones with the nonlinear arm and
-    must stay in its region and settle."""
+    """Counterexample search: 2000 sets (the thesis neighbourhood, seed 3, and sets around the certified one along 2
+    random directions of log-constant space, bisected (2 steps) toward the certification boundary, the
+    certified points just inside kept). A cheap pre-filter (every LDI vertex Schur stable with room >= 2e-4
+    per tick; the room the numpy check has needed) picks the candidates the SDP sees; every certified set is
+    simulated on the family's corner tasks (offset corners at both payload ends) and random ones with the
+    nonlinear arm and must stay in its region and settle."""
     sets = _neighbourhood(2000, seed=3)
     small = HOLD0
     from scara_gym.stability.setpoint import SMALL_REGION
