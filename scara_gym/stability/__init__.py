@@ -8,8 +8,9 @@
   :mod:`.sectors` (its region and the maps' gain sectors).
 - :mod:`.slopes`: sound boxes of the fuzzy map's gradient over a box of inputs (the maps as an LDI).
 - :mod:`.setpoint`: the set-point certificate over a task family on the nonlinear arm (experimental: sound as
-  checked, it certifies nothing of the thesis family yet; see its module docstring); :mod:`.family` (the task
-  family and region it covers) and :mod:`.ldi` (its loop as a linear differential inclusion).
+  checked; it certifies nothing of the thesis family, and with method 'lpv' (:mod:`.lpv`, :mod:`.setpoint_lpv`:
+  exact LPV inertia, S-procedure) holds at 0 deg for some sets; see its module docstring); :mod:`.family` (the
+  task families and region it covers) and :mod:`.ldi` (its loop as a linear differential inclusion).
 - :mod:`.empirical`: randomised disturbed simulations of the nonlinear arm (bounded? settled?).
 - :mod:`.constraints`: :func:`constraint_values` for tuning (feasible <= 0); :mod:`.modes` (the modes it takes).
 
@@ -42,7 +43,11 @@ _EXPORTS: dict[str, str] = {
     ),
     **dict.fromkeys(("CONSTRAINT_CAP", "constraint_values"), "constraints"),
     **dict.fromkeys(("CONSTRAINT_MODES",), "modes"),
-    **dict.fromkeys(("EmpiricalResult", "empirical_check", "random_scenarios"), "empirical"),
+    **dict.fromkeys(
+        ("EmpiricalResult", "FamilyCheck", "empirical_check", "family_check", "family_scenarios", "random_scenarios"),
+        "empirical",
+    ),
+    **dict.fromkeys(("HOLD_FAMILY", "local_family"), "family"),
     **dict.fromkeys(
         ("JointGainTable", "MapBounds", "gain_table", "map_bounds", "map_grid", "numeric_map_bounds", "sector_bounds"),
         "gains",
@@ -98,7 +103,15 @@ if TYPE_CHECKING:
         loop_system,
     )
     from scara_gym.stability.constraints import CONSTRAINT_CAP, constraint_values
-    from scara_gym.stability.empirical import EmpiricalResult, empirical_check, random_scenarios
+    from scara_gym.stability.empirical import (
+        EmpiricalResult,
+        FamilyCheck,
+        empirical_check,
+        family_check,
+        family_scenarios,
+        random_scenarios,
+    )
+    from scara_gym.stability.family import HOLD_FAMILY, local_family
     from scara_gym.stability.gains import (
         JointGainTable,
         MapBounds,
@@ -154,6 +167,7 @@ def __dir__() -> list[str]:
 __all__ = [
     "CONSTRAINT_CAP",
     "CONSTRAINT_MODES",
+    "HOLD_FAMILY",
     "IC_GROUPS",
     "METHOD",
     "MODES",
@@ -167,6 +181,7 @@ __all__ = [
     "Certificate",
     "DiscretePlant",
     "EmpiricalResult",
+    "FamilyCheck",
     "GroupAlphas",
     "HinfResult",
     "JointGainTable",
@@ -186,9 +201,12 @@ __all__ = [
     "crossing_frequencies",
     "discrete_plant",
     "empirical_check",
+    "family_check",
+    "family_scenarios",
     "gain_table",
     "gradient_box",
     "hinf_norm",
+    "local_family",
     "local_stability",
     "loop_system",
     "map_bounds",

@@ -1,12 +1,13 @@
 """A sound certificate of set-point convergence of the (fuzzy) I-PD loop on the *nonlinear* arm, over a task family.
 
-What it proves. For every task of a :class:`TaskFamily` (both joints start at rest at 0 deg with the
-controller memory zero, each moves to a goal in its goal range along the family's profile, any payload in
-the payload range, load-torque pulses up to the stated bound and total duration), the state of the
-nonlinear arm (3.28) under the two joint laws stays in the :class:`Region` (tracking error, rates, joint
-speeds, controller signal, all in deg, deg/s, V) during the move and the pulses, and after them converges
-exponentially to the set point (rate ``decay_per_s``). ``certified`` is a proof under these hypotheses; the
-proof is checked in numpy, never taken from a solver's status.
+What it proves. For every task of a :class:`TaskFamily` (both joints start at rest at the family's start, 0
+deg by default, with the controller memory at that equilibrium (zero at 0 deg), each moves to a goal in its
+goal range along the family's profile, any payload in the payload range, load-torque pulses up to the stated
+bound and total duration), the state of the nonlinear arm (3.28) under the two joint laws stays in the
+:class:`Region` (tracking error, rates, joint speeds, controller signal, all in deg, deg/s, V) during the
+move and the pulses, and after them converges exponentially to the set point (rate ``decay_per_s``).
+``certified`` is a proof under these hypotheses; the proof is checked in numpy, never taken from a solver's
+status.
 
 Method (one quadratic Lyapunov function V(x~) = x~' P x~ for the whole family, per-tick contraction):
 
@@ -43,19 +44,46 @@ Method (one quadratic Lyapunov function V(x~) = x~' P x~ for the whole family, p
    ``method="lmi"``: a cvxpy/Clarabel SDP minimising the vertices' common contraction. Either way the
    numbers above are recomputed from P in numpy: the solver's status is never used as a proof.
 
-Status (measured; why it certifies nothing of the thesis family yet). Every step above is implemented and
-checked (the loop matrix reproduces the kernel on the frozen-inertia plant to 1e-11 deg; the gradient boxes
-contain every finite-difference gradient), so a ``certified`` verdict would be sound. But on the default
-family the plant margin of step 3 is orders of magnitude above the available contraction: for the CDM
-I-PD, with a P from an SDP over the corner nodes the vertex contraction is rho = 0.99980 per tick (room
-2e-4), while the cell/intra-tick/Coriolis margin is 1.76 (q2 cells 2 deg, payload cells 0.05 kg), 0.43 (0.5
-deg, 0.01 kg), of which about 0.19 is Coriolis at 150 deg/s. The triangle-inequality margin multiplies a
-few-percent inertia error by the loop's per-tick feedback gain through v (O(1) in the P-norm: K4 = Kd / T),
-which the fast modes absorb but the bound cannot see. What would fix it: treat M^-1 (three entries) and
-the Coriolis factors r sin q2 q_i' as LPV vertex parameters of the ZOH (multilinear interpolation of exact
-ZOH vertices, remainder O(T^2)), or as norm-bounded uncertainty in an S-procedure LMI whose solution is
-verified by its eigenvalues; and a cutting-plane SDP over the worst vertices (the full SDP over all nodes
-is too slow for tuning, the central Lyapunov P far too poor: rho = 3.19).
+Method 'lpv' (:mod:`scara_gym.stability.setpoint_lpv`, :mod:`scara_gym.stability.lpv`) replaces steps 3-4:
+the inverse inertia N = M^-1 over the family's q2 band and payload range is enclosed in a rigorous box of
+its three entries (grid plus a second-order interpolation bound), the ZOH is exact at the box's 8 corners
+(the multilinear interpolation's remainder is bounded, ~1e-3 of B_d for 0-1 kg), so there is no cell margin;
+the motion of q2 within a tick, the Coriolis term (bounded with the band's |sin q2|: small near 0 deg), the
+ZOH remainder and the I map's (optionally also the PD map's) gradient intervals enter as norm-bounded
+uncertainty through the S-procedure, one multiplier per block and vertex. The SDP (Clarabel, several forms:
+the invariant ellipsoid shaped to the region, plain Schur, balanced) only proposes P and the multipliers;
+every vertex's block matrix is recomputed in numpy and must be <= -1e-9 ||P|| at the reported contraction.
+Each bound is tested against the arm it bounds (tests/test_stability_lpv.py: the box against M^-1 on dense
+samples, the remainder against exact ZOHs, the tick bound against one RK4 tick of the nonlinear arm).
+
+Status (measured, 'lpv'; ``benchmarks/setpoint_usefulness.py``). Sound as far as tested: a counterexample
+search (2000 sets of the thesis neighbourhood, seed 3, pre-filtered to the 3 with the most contraction room,
+and a bisection toward the certification boundary in 2 directions) found no certified set that leaves its
+region or fails to settle on the nonlinear arm. But it is useful only for holds. Of the 23 sets of the thesis
+neighbourhood (300, seed 1) locally stable at 0 and 90 deg: holding 0 deg from offsets up to 0.05 deg with
+0-0.1 kg (:data:`~scara_gym.stability.family.HOLD_FAMILY`) certifies 3, the same hold at 90 deg 2, both 1;
+a move of +/- 1 deg near 0 or near 90 deg with 0-1 kg certifies none. All 4 certified sets settle on their
+family's tasks; 2 of them settle on the thesis move (outside their family). Where it fails: (a) the 0-1 kg
+inertia box has an unstable corner for 8 (near 0 deg) and 4 (near 90 deg) of the 23 (only 13 of them are
+locally stable with 1 kg at both set points); (b) for most of the rest (19-20 of 23) no SDP candidate
+passes the numpy check: the contraction room is tiny (spectral radii 0.9984-0.99995 per tick), Clarabel
+returns 'optimal_inaccurate' or fails, and asking for a fifth of the room (``decay_fraction`` 0.2) gives
+the most verified contractions (9 of 22 on the hold at 0 deg in the smallest region, against 2 at 0.8);
+(c) containment: a quadratic ellipsoid bounds the rate functionals (Dy, De, z) of any set-point change by
+5-14 times the region it assumed even when shaped to it, so a move lets the region iteration grow until the
+gradient boxes or the saturation sector lose the contraction; a tube around the nominal response (or
+polytopic invariant sets) would be needed for moves.
+
+Status of the 'lyapunov' and 'lmi' methods (measured; why they certify nothing of the thesis family).
+Every step above is implemented and checked (the loop matrix reproduces the kernel on the frozen-inertia
+plant to 1e-11 deg; the gradient boxes contain every finite-difference gradient), so a ``certified``
+verdict would be sound. But on the default family the plant margin of step 3 is orders of magnitude above
+the available contraction: for the CDM I-PD, with a P from an SDP over the corner nodes the vertex
+contraction is rho = 0.99980 per tick (room 2e-4), while the cell/intra-tick/Coriolis margin is 1.76 (q2
+cells 2 deg, payload cells 0.05 kg), 0.43 (0.5 deg, 0.01 kg), of which about 0.19 is Coriolis at 150 deg/s.
+The triangle-inequality margin multiplies a few-percent inertia error by the loop's per-tick feedback gain
+through v (O(1) in the P-norm: K4 = Kd / T), which the fast modes absorb but the bound cannot see; method
+'lpv' above removes that margin.
 
 Ceilings measured on the thesis neighbourhood (300 sets, seed 1): 23 are locally stable at 0 and at 90 deg,
 12 at every set point of a 10 deg grid of [0, 90]^2 with 0 and 1 kg, and only 10 have every vertex of the
@@ -64,8 +92,9 @@ per-component gradient-box LDI Schur stable even for a tiny region (|e| <= 0.5 d
 of the 23 is out of reach of this LDI whatever P is; polytopic gradient sets (the band is a curve) or a
 set-point-dependent Lyapunov function would be needed.
 
-What is not claimed: the result holds for the task family only (start at rest at 0 deg; other starts or
-offsets ``q0_max_deg`` must be named in the family), for the nominal arm parameters (no mass/damping
+What is not claimed: the result holds for the task family only (start at rest at ``start_deg`` with the
+controller memory at that equilibrium: the kernel's zero memory for 0 deg; offsets ``q0_max_deg`` must be
+named in the family), for the nominal arm parameters (no mass/damping
 scaling), no measurement noise or quantisation, and RK4 is taken as the arm (the kernel's integrator error at
 1 ms is below 1e-10 deg). Anti-windup laws are certified only where the region keeps |z| <= v_sat (it never
 acts there).
@@ -100,9 +129,18 @@ from scara_gym.stability.ldi import (
     plant_nodes,
     z_rows,
 )
+from scara_gym.stability.setpoint_lpv import (
+    build_loop,
+    disturbance_rows,
+    exogenous_gains,
+    lyapunov_candidate,
+    region_rows,
+)
 from scara_gym.trajectory import Move
 
 METHOD_SP = "common quadratic Lyapunov function over the LDI of the maps' gradients, saturation and inertia"
+METHOD_LPV = ("common quadratic Lyapunov function over the LPV inertia box, the maps' gradients and the "
+              "saturation, S-procedure for the Coriolis, intra-tick and ZOH terms (SDP: Clarabel; verified in numpy)")
 
 
 def _profile_steps(family: TaskFamily, T: float) -> np.ndarray:
@@ -278,7 +316,9 @@ def _c_max(family: TaskFamily, iv: list[dict[str, tuple[float, float]]], L: np.n
            rho_total: float, kap_load: float) -> float:
     """c_max >= ||x~(n)||_P for all n (step 5): the initial offset, c(n+1) = rho_total c(n) + kappa_ref |Delta
     s(n)| over the profile, and the load ticks at their worst placement; inf without contraction."""
-    gv = corners([family.goal_deg[0], family.goal_deg[1], iv[0]["kP1"], iv[1]["kP1"]])
+    st = family.start_deg
+    gv = corners([(family.goal_deg[0][0] - st[0], family.goal_deg[0][1] - st[0]),
+                  (family.goal_deg[1][0] - st[1], family.goal_deg[1][1] - st[1]), iv[0]["kP1"], iv[1]["kP1"]])
     dref = np.zeros((len(gv), N_STATE))
     for j in (0, 1):
         dref[:, IQ + j] = gv[:, j] * DEG
@@ -390,6 +430,60 @@ def _lmi_P(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region, 
     return np.diag(sc) @ Xv @ np.diag(sc)
 
 
+def _c_max_lpv(family: TaskFamily, L: np.ndarray, T: float, rho: float, kap_ref: float, kap_load: float) -> float:
+    """c_max >= ||x~(n)||_P for all n (step 5) for the 'lpv' method: the initial offset, the profile's steps
+    and the load ticks at their worst placement; inf without contraction."""
+    q0 = corners([(-family.q0_max_deg, family.q0_max_deg)] * 2)
+    x0 = np.zeros((len(q0), N_STATE))
+    x0[:, IQ:IQ + 2] = q0 * DEG
+    c = float(np.max(np.linalg.norm(x0 @ L, axis=1)))
+    if rho >= 1.0:
+        return math.inf
+    c_max = c
+    for ds in _profile_steps(family, T):
+        c = rho * c + kap_ref * ds
+        c_max = max(c_max, c)
+    return c_max + kap_load * (1.0 - rho ** family.load_ticks) / (1.0 - rho)
+
+
+def _region_bounds(region: Region) -> np.ndarray:
+    """The bounds of :func:`scara_gym.stability.setpoint_lpv.region_rows`' functionals, in their order."""
+    a = region.as_array()
+    return np.concatenate([a[0], a[1], a[2], a[3], a[4]])
+
+
+def _assess_lpv(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region, arm: ArmParams, T: float,
+                v_sat: float, decay_fraction: float, kp: str) -> _Assessment | tuple[float, str]:
+    """Check one region with the 'lpv' method (:mod:`scara_gym.stability.setpoint_lpv`): build the vertices
+    and blocks, ask the SDP for P and tau at a contraction inside the vertices' own, verify in numpy, and
+    bound the trajectory (step 5)."""
+    eps = _sat_lower(laws, region, v_sat)
+    loop = build_loop(laws, family, region, arm, T, v_sat, eps, kp)
+    if isinstance(loop, str):
+        return 1.0, loop
+    rad = loop.rad_max
+    if rad >= 1.0:
+        return rad, "a vertex of the LDI (inertia corner, gradients, saturation) is not Schur stable"
+    rho_sdp = 1.0 - decay_fraction * (1.0 - rad)
+    rho, P = 1.0, None
+    shape = (region_rows(loop), _region_bounds(region), disturbance_rows(loop, family, arm))
+    found = lyapunov_candidate(loop, rho_sdp, shape)
+    if found is None:
+        return rad, "the SDP found no common Lyapunov function that passes the numpy check"
+    P, _, rho = found
+    try:
+        L = np.linalg.cholesky(P)
+    except np.linalg.LinAlgError:
+        return rad, "the candidate P is not positive definite"
+    Linv = np.linalg.inv(L)
+    kap_ref, kap_load = exogenous_gains(loop, family, arm, L)
+    c_max = _c_max_lpv(family, L, T, rho, kap_ref, kap_load)
+    implied = c_max * _functional_norms(Linv, loop.rows_z)
+    return _Assessment(P=P, rho=rho, margin_I=0.0, margin_plant=0.0, rho_total=rho, c_max=c_max, implied=implied,
+                       eps=(float(eps[0]), float(eps[1])), intervals=loop.intervals, central_radius=rad,
+                       n_vertices=int(loop.A.shape[0]))
+
+
 @dataclass(frozen=True)
 class SetpointCertificate:
     """Result of :func:`certify_setpoint` (module docstring).
@@ -424,11 +518,16 @@ class SetpointCertificate:
         head = "CERTIFIED" if self.certified else "not certified"
         lines = [f"Set-point certificate ({self.method}): {head}, margin {self.margin:.4g}",
                  f"  task family: {self.family.describe()}",
-                 f"  region {'(invariant)' if self.certified else '(tried)'}: {self.region.describe()}",
-                 f"  contraction per tick: vertices {self.rho:.6f} + I-map {self.margin_I:.3g} + plant "
-                 f"(inertia cells, Coriolis) {self.margin_plant:.3g} = {self.rho_total:.6f} (decay "
-                 f"{self.decay_per_s:.4g} /s); saturation sector [{self.sat_lower[0]:.3g}, 1] / "
-                 f"[{self.sat_lower[1]:.3g}, 1]"]
+                 f"  region {'(invariant)' if self.certified else '(tried)'}: {self.region.describe()}"]
+        if self.method == METHOD_LPV:
+            lines.append(f"  contraction per tick (verified in numpy, Coriolis, intra-tick inertia and ZOH terms "
+                         f"inside): {self.rho_total:.6f} (decay {self.decay_per_s:.4g} /s); saturation sector "
+                         f"[{self.sat_lower[0]:.3g}, 1] / [{self.sat_lower[1]:.3g}, 1]")
+        else:
+            lines.append(f"  contraction per tick: vertices {self.rho:.6f} + I-map {self.margin_I:.3g} + plant "
+                         f"(inertia cells, Coriolis) {self.margin_plant:.3g} = {self.rho_total:.6f} (decay "
+                         f"{self.decay_per_s:.4g} /s); saturation sector [{self.sat_lower[0]:.3g}, 1] / "
+                         f"[{self.sat_lower[1]:.3g}, 1]")
         if self.certified:
             lines.append("  => every task of the family stays in the region and converges exponentially to its "
                          f"set point (rate {self.decay_per_s:.4g} /s in the P-norm) once the move and the pulses end")
@@ -445,22 +544,34 @@ REGION_CAP = Region((90.0, 90.0), (2.0, 2.0), (2.0, 2.0), (600.0, 600.0), (200.0
 def certify_setpoint(laws: tuple[JointLaw, JointLaw], family: TaskFamily = THESIS_FAMILY, *,
                      arm: ArmParams = THESIS_ARM, T: float = SAMPLE_TIME, v_sat: float = V_SAT,
                      method: str = "lyapunov", iterations: int = 8, q2_step: float = Q2_STEP_DEG,
-                     payload_step: float = PAYLOAD_STEP, min_margin: float = 1e-6, decay: float = 0.2,
-                     region: Region | None = None) -> SetpointCertificate:
+                     payload_step: float = PAYLOAD_STEP, min_margin: float = 1e-7, decay: float = 0.2,
+                     region: Region | None = None, decay_fraction: float = 0.2, kp: str = "vertices"
+                     ) -> SetpointCertificate:
     """Set-point certificate of the two joint laws over ``family`` (module docstring).
 
-    ``method``: 'lyapunov' (P of the central vertex, fast) or 'lmi' (cvxpy/Clarabel, target ``decay`` [1/s]);
-    either P is verified in numpy. ``region``: check this region only (no iteration); otherwise start from
-    :data:`SMALL_REGION` and enlarge to the implied region (x 1.2) for up to ``iterations`` rounds.
+    ``method``: 'lyapunov' (P of the central vertex, fast), 'lmi' (cvxpy/Clarabel, target ``decay`` [1/s])
+    or 'lpv' (exact LPV inertia and the S-procedure, :mod:`scara_gym.stability.setpoint_lpv`: the SDP asks
+    for the contraction 1 - ``decay_fraction`` (1 - rho_v), rho_v the vertices' largest spectral radius;
+    ``kp``: 'vertices' or 'bounded' for the PD map's gradients); every P is verified in numpy. ``region``:
+    check this region only (no iteration); otherwise start from :data:`SMALL_REGION` and enlarge to the
+    implied region (x 1.2) for up to ``iterations`` rounds.
     """
     _check_arguments(laws, method, T, v_sat, min_margin)
-    name = f"{METHOD_SP} (P: {'central Lyapunov equation' if method == 'lyapunov' else 'SDP, Clarabel'})"
+    if not 0.0 < decay_fraction < 1.0:
+        raise ParameterError(f"decay_fraction must be in (0, 1), got {decay_fraction!r}")
+    if kp not in ("vertices", "bounded"):
+        raise ParameterError(f"kp must be 'vertices' or 'bounded', got {kp!r}")
+    name = {"lyapunov": f"{METHOD_SP} (P: central Lyapunov equation)", "lmi": f"{METHOD_SP} (P: SDP, Clarabel)",
+            "lpv": METHOD_LPV}[method]
     reg = region if region is not None else SMALL_REGION
     cap = REGION_CAP.as_array()
     last: _Assessment | tuple[float, str] = (1.0, "no iteration ran")
     for _ in range(max(1, iterations) if region is None else 1):
-        P = _lmi_P(laws, family, reg, arm, T, v_sat, decay) if method == "lmi" else None
-        last = _assess(laws, family, reg, arm, T, v_sat, P, q2_step, payload_step)
+        if method == "lpv":
+            last = _assess_lpv(laws, family, reg, arm, T, v_sat, decay_fraction, kp)
+        else:
+            P = _lmi_P(laws, family, reg, arm, T, v_sat, decay) if method == "lmi" else None
+            last = _assess(laws, family, reg, arm, T, v_sat, P, q2_step, payload_step)
         if isinstance(last, tuple):
             break
         ok_rho = last.rho_total < 1.0 - min_margin
@@ -480,8 +591,8 @@ def _check_arguments(laws: tuple[JointLaw, JointLaw], method: str, T: float, v_s
     """The arguments of :func:`certify_setpoint` that :class:`TaskFamily` and :class:`Region` do not check."""
     if len(laws) != 2:
         raise ParameterError(f"laws must be a pair (joint 1, joint 2), got {len(laws)}")
-    if method not in ("lyapunov", "lmi"):
-        raise ParameterError(f"method must be 'lyapunov' or 'lmi', got {method!r}")
+    if method not in ("lyapunov", "lmi", "lpv"):
+        raise ParameterError(f"method must be 'lyapunov', 'lmi' or 'lpv', got {method!r}")
     check_positive("T", T)
     check_positive("v_sat", v_sat)
     check_nonnegative("min_margin", min_margin)
