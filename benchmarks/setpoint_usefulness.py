@@ -19,23 +19,13 @@ import warnings
 
 import numpy as np
 
-from scara_gym.controllers import FUZZY_FIELDS
-from scara_gym.presets import THESIS_FUZZY
+from scara_gym.presets import thesis_neighbourhood
 from scara_gym.stability import local_stability
 from scara_gym.stability.empirical import empirical_check, family_check, family_scenarios, random_scenarios
 from scara_gym.stability.family import local_family
 from scara_gym.stability.setpoint import certify_setpoint
 
-
-def neighbourhood(n: int, seed: int) -> list:
-    """Log-uniform x/÷10 on the six fuzzy constants of each joint around the thesis preset (as the tests)."""
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n):
-        f = 10.0 ** rng.uniform(-1.0, 1.0, (2, 6))
-        out.append(tuple(THESIS_FUZZY[j].replace(**{k: getattr(THESIS_FUZZY[j], k) * f[j, i]
-                                                    for i, k in enumerate(FUZZY_FIELDS)}) for j in range(2)))
-    return out
+neighbourhood = thesis_neighbourhood
 
 
 def stage(c) -> str:

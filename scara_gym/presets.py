@@ -12,7 +12,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
+import numpy as np
+
+from scara_gym.controllers import FUZZY_FIELDS, FuzzyIPDConstants, IPDGains, JointLaw
 from scara_gym.errors import ParameterError, check_keys
 from scara_gym.files import write_text_atomic
 
@@ -32,6 +34,21 @@ THESIS_FUZZY: tuple[FuzzyIPDConstants, FuzzyIPDConstants] = (
 
 PRESETS: dict[str, tuple[JointLaw, JointLaw]] = {"thesis": THESIS_FUZZY, "cdm-ipd": THESIS_IPD}
 """Named presets: 'thesis' (fuzzy I-PD) and 'cdm-ipd' (the linear baseline)."""
+
+
+def thesis_neighbourhood(n: int, seed: int) -> list[tuple[FuzzyIPDConstants, FuzzyIPDConstants]]:
+    """The thesis neighbourhood the stability tables use: n sets, each of the six fuzzy constants of each joint
+    log-uniform x/÷10 around the thesis preset (gains K1..K4 kept), drawn from ``seed``."""
+    if n < 0:
+        raise ParameterError(f"n must be >= 0, got {n}")
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(n):
+        f = 10.0 ** rng.uniform(-1.0, 1.0, (2, 6))
+        laws = [THESIS_FUZZY[j].replace(**{k: getattr(c, k) * f[j, i] for i, k in enumerate(FUZZY_FIELDS)})
+                for j, c in enumerate(THESIS_FUZZY)]
+        out.append((laws[0], laws[1]))
+    return out
 
 
 def preset_to_dict(laws: tuple[JointLaw, JointLaw], meta: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -114,4 +131,5 @@ __all__ = [
     "preset_to_dict",
     "resolve_preset",
     "save_preset",
+    "thesis_neighbourhood",
 ]

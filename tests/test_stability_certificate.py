@@ -10,11 +10,11 @@ import time
 import numpy as np
 import pytest
 
-from scara_gym.controllers import FUZZY_FIELDS, FuzzyIPDConstants
+from scara_gym.controllers import FuzzyIPDConstants
 from scara_gym.errors import ParameterError
 from scara_gym.kernel import Scenario, simulate
 from scara_gym.params import DEG, THESIS_PAYLOAD_KG
-from scara_gym.presets import THESIS_FUZZY, THESIS_IPD
+from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, thesis_neighbourhood
 from scara_gym.stability import (
     CONSTRAINT_CAP,
     Region,
@@ -170,15 +170,8 @@ def test_constraint_values_sign_convention() -> None:
     assert (time.perf_counter() - t0) / 10 < 0.05  # ~10 ms here; generous for a loaded CI machine
 
 
-def _neighbourhood(n: int, seed: int) -> list[tuple[FuzzyIPDConstants, FuzzyIPDConstants]]:
-    """Log-uniform x/÷10 on the six fuzzy constants of each joint around the thesis preset."""
-    rng = np.random.default_rng(seed)
-    out = []
-    for _ in range(n):
-        f = 10.0 ** rng.uniform(-1.0, 1.0, (2, 6))
-        out.append(tuple(THESIS_FUZZY[j].replace(**{k: getattr(THESIS_FUZZY[j], k) * f[j, i]
-                                                    for i, k in enumerate(FUZZY_FIELDS)}) for j in range(2)))
-    return out  # type: ignore[return-value]
+_neighbourhood = thesis_neighbourhood
+"""The thesis neighbourhood of the README's tables (the lpv tests import it from here)."""
 
 
 def test_no_certified_set_is_unbounded_in_the_thesis_neighbourhood() -> None:

@@ -1,0 +1,99 @@
+"""Attack the set-point certificate's 'lpv' method on the hold family: a seeded random draw of a large sample's
+pre-filter survivors goes to the SDP (the CI test takes only the roomiest), a longer bisection toward the
+certification boundary in more directions, and each certified set simulated on many tasks of its family on
+the nonlinear arm.
+
+    python benchmarks/setpoint_attack.py [--sets 2000] [--directions 6] [--steps 4] [--tasks 64]
+
+Prints: sets sampled, pre-filter survivors, SDP-certified, boundary points certified, and the counterexamples
+(certified sets that leave their region on some tick or do not settle); exit status 1 if there is one.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+
+import numpy as np
+
+from scara_gym.params import THESIS_ARM
+from scara_gym.presets import thesis_neighbourhood
+from scara_gym.stability.empirical import family_check, family_scenarios
+from scara_gym.stability.family import TaskFamily
+from scara_gym.stability.setpoint import SMALL_REGION, certify_setpoint
+from scara_gym.stability.setpoint_lpv import build_loop
+
+HOLD0 = TaskFamily(goal_deg=((0.0, 0.0), (0.0, 0.0)), payload=(0.0, 0.1), load_torque=(0.0, 0.0), load_ticks=0,
+                   q0_max_deg=0.05, name="hold at 0 deg")
+KEYS = ("L_e", "L_De", "L_y", "L_Dy", "H_I", "H_PD")
+
+
+def _room(s: tuple) -> float:
+    lp = build_loop(s, HOLD0, SMALL_REGION, THESIS_ARM, 1e-3, 10.0, np.ones(2), "bounded")
+    return 1.0 - lp.rad_max if not isinstance(lp, str) else -1.0
+
+
+def _scaled(base: tuple, u: np.ndarray, t: float) -> tuple:
+    return tuple(base[j].replace(**{k: getattr(base[j], k) * 10.0 ** (t * u[j, i]) for i, k in enumerate(KEYS)})
+                 for j in range(2))
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--sets", type=int, default=2000)
+    ap.add_argument("--seed", type=int, default=5)
+    ap.add_argument("--min-room", type=float, default=2e-4)
+    ap.add_argument("--directions", type=int, default=6)
+    ap.add_argument("--steps", type=int, default=4)
+    ap.add_argument("--tasks", type=int, default=64)
+    ap.add_argument("--max-sdp", type=int, default=60, help="SDP at most this many survivors (a seeded random draw)")
+    a = ap.parse_args(argv)
+    t0 = time.perf_counter()
+    sets = thesis_neighbourhood(a.sets, seed=a.seed)
+    rooms = np.array([_room(s) for s in sets])
+    ok = np.flatnonzero(rooms >= a.min_room)
+    pick = np.sort(np.random.default_rng(a.seed).permutation(ok)[: a.max_sdp])
+    cand = [sets[i] for i in pick]
+    print(f"{a.sets} sets (seed {a.seed}): {len(ok)} pass the pre-filter (LDI vertices Schur, room >= "
+          f"{a.min_room:g}/tick), the SDP sees {len(cand)}; {time.perf_counter() - t0:.0f} s", flush=True)
+    certified = []
+    for i, s in enumerate(cand):
+        c = certify_setpoint(s, HOLD0, method="lpv", kp="bounded")
+        if c.certified:
+            certified.append((s, c))
+        print(f"  SDP {i + 1}/{len(cand)}: {'certified' if c.certified else 'not certified'}", flush=True)
+    n_rand = len(certified)
+    rng = np.random.default_rng(a.seed + 1)
+    n_bnd = 0
+    for base, _ in list(certified[: max(1, min(3, n_rand))]):
+        for _ in range(a.directions):
+            u = rng.normal(size=(2, 6))
+            u /= np.linalg.norm(u)
+            lo, hi = 0.0, 1.0
+            for _ in range(a.steps):
+                mid = 0.5 * (lo + hi)
+                s = _scaled(base, u, mid)
+                c = certify_setpoint(s, HOLD0, method="lpv", kp="bounded")
+                n_bnd += 1
+                if c.certified:
+                    lo = mid
+                    certified.append((s, c))
+                else:
+                    hi = mid
+    print(f"certified: {n_rand} of {len(cand)} pre-filtered sets; {len(certified) - n_rand} of {n_bnd} boundary "
+          f"points; {time.perf_counter() - t0:.0f} s", flush=True)
+    if not certified:
+        print("nothing certified: nothing to attack")
+        return 0
+    scs = family_scenarios(HOLD0, a.tasks, seed=a.seed, horizon=3.0)
+    fc = family_check([s for s, _ in certified], scs, np.array([c.region.as_array() for _, c in certified]))
+    bad = np.flatnonzero(~(fc.settled.all(axis=1) & fc.inside.all(axis=1)))
+    print(f"simulated {len(certified)} certified sets x {len(scs)} family tasks on the nonlinear arm: "
+          f"{len(bad)} counterexamples; largest |signal| / region bound {float(fc.max_ratio.max()):.3f}; "
+          f"{time.perf_counter() - t0:.0f} s in all")
+    return 1 if len(bad) else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
