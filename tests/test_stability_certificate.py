@@ -10,7 +10,7 @@ import time
 import numpy as np
 import pytest
 
-from scara_gym.controllers import FuzzyIPDConstants
+from scara_gym.controllers import FUZZY_FIELDS, FuzzyIPDConstants
 from scara_gym.errors import ParameterError
 from scara_gym.kernel import Scenario, simulate
 from scara_gym.params import DEG, THESIS_PAYLOAD_KG
@@ -186,3 +186,15 @@ def test_no_certified_set_is_unbounded_in_the_thesis_neighbourhood() -> None:
     assert not (certified & ~emp.bounded).any()  # ... and every one of them stays bounded
     assert (thesis_ok & ~emp.bounded).any()  # while the thesis test passes sets that diverge
     assert all(math.isfinite(c.margin) or not c.certified for c in certs)
+
+
+def test_the_neighbourhood_is_seeded_and_within_a_decade_of_the_thesis_preset() -> None:
+    a, b = thesis_neighbourhood(20, seed=7), thesis_neighbourhood(20, seed=7)
+    assert a == b and a != thesis_neighbourhood(20, seed=8)
+    for laws in a:
+        for law, ref in zip(laws, THESIS_FUZZY, strict=True):
+            r = np.array([getattr(law, k) / getattr(ref, k) for k in FUZZY_FIELDS])
+            assert np.all((r >= 0.1) & (r <= 10.0)) and (law.K1, law.K4) == (ref.K1, ref.K4)
+    assert thesis_neighbourhood(0, seed=0) == []
+    with pytest.raises(ParameterError, match="n must be >= 0"):
+        thesis_neighbourhood(-1, seed=0)
