@@ -33,7 +33,7 @@ ScaraFuzzyIPD-v1:
 # 0.43 against a start of 0.73 with ent_coef auto / 1e-4); a fixed tiny entropy coefficient and a short
 # warm-up of uniform rate commands do not. gamma 0.9 (40 decisions, a dense advantage reward) at max_step 0.015
 # beats the start on 3 seeds at 20k steps (0.757 / 0.756 / 0.752 from 0.733; gamma 0.99: 0.747 / 0.728 / 0.715;
-# gamma 0.9 at max_step 0.02 or 0.01: one seed of three below the start, see REPORT_sac.md)
+# gamma 0.9 at max_step 0.02 or 0.01: one seed of three below the start; README, gain scheduling)
 ScaraFuzzyIPD-v2:
   <<: *oneshot
   learning_starts: 200
