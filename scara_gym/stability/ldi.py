@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,6 +17,7 @@ from scara_gym.params import DEG, ArmParams
 from scara_gym.stability.family import Region, TaskFamily
 from scara_gym.stability.plant import zoh_matrices
 from scara_gym.stability.slopes import gradient_box
+from scara_gym.trajectory import Move
 
 RAD2DEG = 1.0 / DEG
 N_STATE = 10
@@ -154,5 +156,44 @@ def corners(iv: list[tuple[float, float]]) -> np.ndarray:
     return np.stack([g.ravel() for g in grids], axis=1)
 
 
+def profile_steps(family: TaskFamily, T: float) -> np.ndarray:
+    """|s(n+1) - s(n)| of the normalised move profile over its ticks."""
+    n = math.ceil(family.duration / T) + 2
+    s = Move(0.0, 1.0, family.duration, profile=family.profile).sample(n + 1, T)
+    return np.abs(np.diff(s))
+
+
+def reference_gain(family: TaskFamily, iv: Sequence[dict[str, tuple[float, float]]], L: np.ndarray) -> float:
+    """kappa_ref: ||shift of x* per unit |Delta s| of the profile||_P, the max over the goal corners (measured
+    from the start) and the kP1 interval (step 5)."""
+    st = family.start_deg
+    gv = corners([(family.goal_deg[0][0] - st[0], family.goal_deg[0][1] - st[0]),
+                  (family.goal_deg[1][0] - st[1], family.goal_deg[1][1] - st[1]), iv[0]["kP1"], iv[1]["kP1"]])
+    dref = np.zeros((len(gv), N_STATE))
+    for j in (0, 1):
+        dref[:, IQ + j] = gv[:, j] * DEG
+        dref[:, IU + j] = gv[:, 2 + j] * gv[:, j]
+        dref[:, IY + j] = gv[:, j]
+    return float(np.max(np.linalg.norm(dref @ L, axis=1)))
+
+
+def containment_bound(family: TaskFamily, L: np.ndarray, T: float, rho: float, kap_ref: float,
+                      kap_load: float) -> float:
+    """c_max >= ||x~(n)||_P for all n (step 5): the initial offset, c(n+1) = rho c(n) + kappa_ref |Delta s(n)|
+    over the profile, and the load ticks at their worst placement; inf without contraction."""
+    q0 = corners([(-family.q0_max_deg, family.q0_max_deg)] * 2)
+    x0 = np.zeros((len(q0), N_STATE))
+    x0[:, IQ:IQ + 2] = q0 * DEG
+    c = float(np.max(np.linalg.norm(x0 @ L, axis=1)))
+    if rho >= 1.0:
+        return math.inf
+    c_max = c
+    for ds in profile_steps(family, T):
+        c = rho * c + kap_ref * ds
+        c_max = max(c_max, c)
+    return c_max + kap_load * (1.0 - rho ** family.load_ticks) / (1.0 - rho)
+
+
 __all__ = ["IE", "IQ", "IU", "IW", "IY", "N_STATE", "PAYLOAD_STEP", "Q2_STEP_DEG", "RAD2DEG", "PlantNodes",
-           "coefficient_intervals", "corners", "loop_matrices", "mass_matrix", "plant_nodes", "z_rows"]
+           "coefficient_intervals", "containment_bound", "corners", "loop_matrices", "mass_matrix", "plant_nodes",
+           "profile_steps", "reference_gain", "z_rows"]

@@ -124,9 +124,11 @@ from scara_gym.stability.ldi import (
     RAD2DEG,
     PlantNodes,
     coefficient_intervals,
+    containment_bound,
     corners,
     loop_matrices,
     plant_nodes,
+    reference_gain,
     z_rows,
 )
 from scara_gym.stability.setpoint_lpv import (
@@ -136,18 +138,10 @@ from scara_gym.stability.setpoint_lpv import (
     lyapunov_candidate,
     region_rows,
 )
-from scara_gym.trajectory import Move
 
 METHOD_SP = "common quadratic Lyapunov function over the LDI of the maps' gradients, saturation and inertia"
 METHOD_LPV = ("common quadratic Lyapunov function over the LPV inertia box, the maps' gradients and the "
               "saturation, S-procedure for the Coriolis, intra-tick and ZOH terms (SDP: Clarabel; verified in numpy)")
-
-
-def _profile_steps(family: TaskFamily, T: float) -> np.ndarray:
-    """|s(n+1) - s(n)| of the normalised move profile over its ticks."""
-    n = math.ceil(family.duration / T) + 2
-    s = Move(0.0, 1.0, family.duration, profile=family.profile).sample(n + 1, T)
-    return np.abs(np.diff(s))
 
 
 @dataclass
@@ -312,32 +306,6 @@ def _load_gain(family: TaskFamily, arm: ArmParams, nodes: PlantNodes, L: np.ndar
     return float(np.max(np.linalg.norm(wpad @ L, axis=-1))) + float(np.max(extra))
 
 
-def _c_max(family: TaskFamily, iv: list[dict[str, tuple[float, float]]], L: np.ndarray, T: float,
-           rho_total: float, kap_load: float) -> float:
-    """c_max >= ||x~(n)||_P for all n (step 5): the initial offset, c(n+1) = rho_total c(n) + kappa_ref |Delta
-    s(n)| over the profile, and the load ticks at their worst placement; inf without contraction."""
-    st = family.start_deg
-    gv = corners([(family.goal_deg[0][0] - st[0], family.goal_deg[0][1] - st[0]),
-                  (family.goal_deg[1][0] - st[1], family.goal_deg[1][1] - st[1]), iv[0]["kP1"], iv[1]["kP1"]])
-    dref = np.zeros((len(gv), N_STATE))
-    for j in (0, 1):
-        dref[:, IQ + j] = gv[:, j] * DEG
-        dref[:, IU + j] = gv[:, 2 + j] * gv[:, j]
-        dref[:, IY + j] = gv[:, j]
-    kap_ref = float(np.max(np.linalg.norm(dref @ L, axis=1)))
-    q0 = corners([(-family.q0_max_deg, family.q0_max_deg)] * 2)
-    x0 = np.zeros((len(q0), N_STATE))
-    x0[:, IQ:IQ + 2] = q0 * DEG
-    c = float(np.max(np.linalg.norm(x0 @ L, axis=1)))
-    if rho_total >= 1.0:
-        return math.inf
-    c_max = c
-    for ds in _profile_steps(family, T):
-        c = rho_total * c + kap_ref * ds
-        c_max = max(c_max, c)
-    return c_max + kap_load * (1.0 - rho_total ** family.load_ticks) / (1.0 - rho_total)
-
-
 def _functional_norms(Linv: np.ndarray, zr: np.ndarray) -> np.ndarray:
     """(5, 2): sqrt(h' P^-1 h) of each region functional (e, Dy, De, q', z per joint): the implied region per
     unit c_max."""
@@ -383,7 +351,8 @@ def _assess(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region,
     beta_v, zr = _voltage_gain(iv, box, LtInvT)
     margin_plant = tick.margin(_speed_gain(LtInvT), beta_v)
     rho_total = rho + margin_I + margin_plant
-    c_max = _c_max(family, iv, L, T, rho_total, _load_gain(family, arm, nodes, L, tick))
+    c_max = containment_bound(family, L, T, rho_total, reference_gain(family, iv, L),
+                              _load_gain(family, arm, nodes, L, tick))
     implied = c_max * _functional_norms(Linv, zr)
     return _Assessment(P=P, rho=rho, margin_I=margin_I, margin_plant=margin_plant, rho_total=rho_total,
                        c_max=c_max, implied=implied, eps=(float(eps[0]), float(eps[1])), intervals=tuple(iv),
@@ -430,22 +399,6 @@ def _lmi_P(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region, 
     return np.diag(sc) @ Xv @ np.diag(sc)
 
 
-def _c_max_lpv(family: TaskFamily, L: np.ndarray, T: float, rho: float, kap_ref: float, kap_load: float) -> float:
-    """c_max >= ||x~(n)||_P for all n (step 5) for the 'lpv' method: the initial offset, the profile's steps
-    and the load ticks at their worst placement; inf without contraction."""
-    q0 = corners([(-family.q0_max_deg, family.q0_max_deg)] * 2)
-    x0 = np.zeros((len(q0), N_STATE))
-    x0[:, IQ:IQ + 2] = q0 * DEG
-    c = float(np.max(np.linalg.norm(x0 @ L, axis=1)))
-    if rho >= 1.0:
-        return math.inf
-    c_max = c
-    for ds in _profile_steps(family, T):
-        c = rho * c + kap_ref * ds
-        c_max = max(c_max, c)
-    return c_max + kap_load * (1.0 - rho ** family.load_ticks) / (1.0 - rho)
-
-
 def _region_bounds(region: Region) -> np.ndarray:
     """The bounds of :func:`scara_gym.stability.setpoint_lpv.region_rows`' functionals, in their order."""
     a = region.as_array()
@@ -477,7 +430,7 @@ def _assess_lpv(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Reg
         return rad, "the candidate P is not positive definite"
     Linv = np.linalg.inv(L)
     kap_ref, kap_load = exogenous_gains(loop, family, arm, L)
-    c_max = _c_max_lpv(family, L, T, rho, kap_ref, kap_load)
+    c_max = containment_bound(family, L, T, rho, kap_ref, kap_load)
     implied = c_max * _functional_norms(Linv, loop.rows_z)
     return _Assessment(P=P, rho=rho, margin_I=0.0, margin_plant=0.0, rho_total=rho, c_max=c_max, implied=implied,
                        eps=(float(eps[0]), float(eps[1])), intervals=loop.intervals, central_radius=rad,

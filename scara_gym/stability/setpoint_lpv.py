@@ -44,6 +44,7 @@ from scara_gym.stability.ldi import (
     coefficient_intervals,
     corners,
     loop_matrices,
+    reference_gain,
     z_rows,
 )
 from scara_gym.stability.lpv import LPVPlant, TickBounds, inertia_box, lpv_plant, tick_bounds
@@ -380,16 +381,7 @@ def exogenous_gains(loop: LoopLPV, family: TaskFamily, arm: ArmParams, L: np.nda
     """(kappa_ref, kappa_load): ||shift of x* per unit |Delta s| of the profile||_P (max over the goal corners
     and the kP1 interval) and the largest ||w_n||_P of a load tick (its ZOH at the corners, the interpolation
     remainder and its share of the tick bounds)."""
-    iv = loop.intervals
-    st = family.start_deg
-    gv = corners([(family.goal_deg[0][0] - st[0], family.goal_deg[0][1] - st[0]),
-                  (family.goal_deg[1][0] - st[1], family.goal_deg[1][1] - st[1]), iv[0]["kP1"], iv[1]["kP1"]])
-    dref = np.zeros((len(gv), N_STATE))
-    for j in (0, 1):
-        dref[:, IQ + j] = gv[:, j] * DEG
-        dref[:, IU + j] = gv[:, 2 + j] * gv[:, j]
-        dref[:, IY + j] = gv[:, j]
-    kap_ref = float(np.max(np.linalg.norm(dref @ L, axis=1)))
+    kap_ref = reference_gain(family, loop.intervals, L)
     D = np.array(family.load_torque)
     if not (family.load_ticks > 0 and D.any()):
         return kap_ref, 0.0
