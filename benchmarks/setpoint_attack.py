@@ -20,23 +20,14 @@ import numpy as np
 from scara_gym.params import THESIS_ARM
 from scara_gym.presets import thesis_neighbourhood
 from scara_gym.stability.empirical import family_check, family_scenarios
-from scara_gym.stability.family import TaskFamily
-from scara_gym.stability.setpoint import SMALL_REGION, certify_setpoint
+from scara_gym.stability.family import HOLD_FAMILY
+from scara_gym.stability.setpoint import SMALL_REGION, boundary_search, certify_setpoint
 from scara_gym.stability.setpoint_lpv import build_loop
-
-HOLD0 = TaskFamily(goal_deg=((0.0, 0.0), (0.0, 0.0)), payload=(0.0, 0.1), load_torque=(0.0, 0.0), load_ticks=0,
-                   q0_max_deg=0.05, name="hold at 0 deg")
-KEYS = ("L_e", "L_De", "L_y", "L_Dy", "H_I", "H_PD")
 
 
 def _room(s: tuple) -> float:
-    lp = build_loop(s, HOLD0, SMALL_REGION, THESIS_ARM, 1e-3, 10.0, np.ones(2), "bounded")
+    lp = build_loop(s, HOLD_FAMILY, SMALL_REGION, THESIS_ARM, 1e-3, 10.0, np.ones(2), "bounded")
     return 1.0 - lp.rad_max if not isinstance(lp, str) else -1.0
-
-
-def _scaled(base: tuple, u: np.ndarray, t: float) -> tuple:
-    return tuple(base[j].replace(**{k: getattr(base[j], k) * 10.0 ** (t * u[j, i]) for i, k in enumerate(KEYS)})
-                 for j in range(2))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -59,7 +50,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{a.min_room:g}/tick), the SDP sees {len(cand)}; {time.perf_counter() - t0:.0f} s", flush=True)
     certified = []
     for i, s in enumerate(cand):
-        c = certify_setpoint(s, HOLD0, method="lpv", kp="bounded")
+        c = certify_setpoint(s, HOLD_FAMILY, method="lpv", kp="bounded")
         if c.certified:
             certified.append((s, c))
         print(f"  SDP {i + 1}/{len(cand)}: {'certified' if c.certified else 'not certified'}", flush=True)
@@ -69,24 +60,14 @@ def main(argv: list[str] | None = None) -> int:
     for base, _ in list(certified[: max(1, min(3, n_rand))]):
         for _ in range(a.directions):
             u = rng.normal(size=(2, 6))
-            u /= np.linalg.norm(u)
-            lo, hi = 0.0, 1.0
-            for _ in range(a.steps):
-                mid = 0.5 * (lo + hi)
-                s = _scaled(base, u, mid)
-                c = certify_setpoint(s, HOLD0, method="lpv", kp="bounded")
-                n_bnd += 1
-                if c.certified:
-                    lo = mid
-                    certified.append((s, c))
-                else:
-                    hi = mid
+            certified += boundary_search(base, HOLD_FAMILY, u / np.linalg.norm(u), a.steps, method="lpv", kp="bounded")
+            n_bnd += a.steps
     print(f"certified: {n_rand} of {len(cand)} pre-filtered sets; {len(certified) - n_rand} of {n_bnd} boundary "
           f"points; {time.perf_counter() - t0:.0f} s", flush=True)
     if not certified:
         print("nothing certified: nothing to attack")
         return 0
-    scs = family_scenarios(HOLD0, a.tasks, seed=a.seed, horizon=3.0)
+    scs = family_scenarios(HOLD_FAMILY, a.tasks, seed=a.seed, horizon=3.0)
     fc = family_check([s for s, _ in certified], scs, np.array([c.region.as_array() for _, c in certified]))
     bad = np.flatnonzero(~(fc.settled.all(axis=1) & fc.inside.all(axis=1)))
     print(f"simulated {len(certified)} certified sets x {len(scs)} family tasks on the nonlinear arm: "

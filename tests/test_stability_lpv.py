@@ -12,16 +12,15 @@ from scara_gym.dynamics import PLANT_NONLINEAR, rk4_step
 from scara_gym.errors import ParameterError
 from scara_gym.params import DEG, THESIS_ARM
 from scara_gym.stability.empirical import family_check, family_scenarios
-from scara_gym.stability.family import TaskFamily, local_family
+from scara_gym.stability.family import HOLD_FAMILY, local_family
 from scara_gym.stability.ldi import corners, mass_matrix
 from scara_gym.stability.lpv import _continuous, inertia_box, lpv_plant, tick_bounds
 from scara_gym.stability.plant import zoh_matrices
-from scara_gym.stability.setpoint import certify_setpoint
+from scara_gym.stability.setpoint import boundary_search, certify_setpoint
 from scara_gym.stability.setpoint_lpv import build_loop, lyapunov_candidate, verify
 from tests.test_stability_certificate import _neighbourhood
 
-HOLD0 = TaskFamily(goal_deg=((0.0, 0.0), (0.0, 0.0)), payload=(0.0, 0.1), load_torque=(0.0, 0.0), load_ticks=0,
-                   q0_max_deg=0.05, name="hold at 0 deg")
+HOLD0 = HOLD_FAMILY
 """Regulation at 0 deg from offsets up to 0.05 deg, 0-0.1 kg: the family the method certifies some sets of."""
 
 
@@ -142,19 +141,7 @@ def test_no_certified_set_leaves_its_region_or_fails_to_settle() -> None:
     rng = np.random.default_rng(4)
     for _ in range(2):  # the boundary search: bisect along a direction, keep the certified points just inside
         u = rng.normal(size=(2, 6))
-        u /= np.linalg.norm(u)
-        lo, hi = 0.0, 1.0
-        for _ in range(2):
-            mid = 0.5 * (lo + hi)
-            s = tuple(base[j].replace(**{k: getattr(base[j], k) * 10.0 ** (mid * u[j, i])
-                                         for i, k in enumerate(("L_e", "L_De", "L_y", "L_Dy", "H_I", "H_PD"))})
-                      for j in range(2))
-            c = certify_setpoint(s, small, method="lpv", kp="bounded")
-            if c.certified:
-                lo = mid
-                certified.append((s, c))
-            else:
-                hi = mid
+        certified += boundary_search(base, small, u / np.linalg.norm(u), 2, method="lpv", kp="bounded")
     print(f"\ncertified: {n_random} of {len(cand)} pre-filtered random sets, {len(certified) - n_random} of 4 "
           "boundary points")
     assert len(certified) >= 2  # the test has teeth

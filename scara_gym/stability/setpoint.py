@@ -108,7 +108,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
 
-from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
+from scara_gym.controllers import FUZZY_FIELDS, FuzzyIPDConstants, IPDGains, JointLaw
 from scara_gym.errors import ParameterError, check_nonnegative, check_positive
 from scara_gym.params import DEG, SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
 from scara_gym.stability.family import THESIS_FAMILY, Region, TaskFamily
@@ -580,5 +580,28 @@ def _verdict(last: _Assessment | tuple[float, str], reg: Region, family: TaskFam
                                name, tuple(notes))
 
 
+def boundary_search(base: tuple[FuzzyIPDConstants, FuzzyIPDConstants], family: TaskFamily,
+                    direction: np.ndarray, steps: int, **kwargs: object
+                    ) -> list[tuple[tuple[FuzzyIPDConstants, FuzzyIPDConstants], SetpointCertificate]]:
+    """Bisect from ``base`` toward the certification boundary along ``direction`` (2 x 6, in decades of the
+    fuzzy constants L_e .. H_PD per joint) for ``steps`` steps of t in [0, 1] (one certificate each): the
+    points certified on the way, just inside the boundary, for attacking. ``kwargs`` go to
+    :func:`certify_setpoint`."""
+    found = []
+    lo, hi = 0.0, 1.0
+    for _ in range(steps):
+        mid = 0.5 * (lo + hi)
+        a, b = (base[j].replace(**{k: getattr(base[j], k) * 10.0 ** (mid * direction[j, i])
+                                   for i, k in enumerate(FUZZY_FIELDS)}) for j in (0, 1))
+        s = (a, b)
+        c = certify_setpoint(s, family, **kwargs)  # type: ignore[arg-type]
+        if c.certified:
+            lo = mid
+            found.append((s, c))
+        else:
+            hi = mid
+    return found
+
+
 __all__ = ["METHOD_SP", "REGION_CAP", "SMALL_REGION", "THESIS_FAMILY", "Region", "SetpointCertificate",
-           "TaskFamily", "certify_setpoint", "coefficient_intervals"]
+           "TaskFamily", "boundary_search", "certify_setpoint", "coefficient_intervals"]
