@@ -118,6 +118,26 @@ def test_lpv_certificate_certifies_a_hold_and_its_numpy_check_has_teeth() -> Non
     assert not certify_setpoint(THESIS_FUZZY, local_family(0.0, 1.0), method="lpv", kp="bounded").certified
 
 
+def test_the_verdict_is_about_the_region_that_was_assessed() -> None:
+    """A region whose implied region exceeds it is refused, and the certificate names that region, not the
+    enlarged one the iteration would try next (which was never assessed); a certified verdict survives
+    re-assessing exactly the region it names."""
+    from scara_gym.stability.family import Region
+    from scara_gym.stability.setpoint import SMALL_REGION
+
+    s = _neighbourhood(300, seed=1)[3]
+    fam = local_family(0.0, 0.0, payload=(0.0, 0.0), q0_max_deg=0.01)
+    small = Region.from_array(SMALL_REGION.as_array() * 0.1)
+    c = certify_setpoint(s, fam, method="lpv", kp="bounded", region=small)
+    assert c.region == small and c.implied is not None
+    assert np.any(c.implied.as_array() > small.as_array())
+    assert not c.certified and c.margin < 0
+    ok = certify_setpoint(_neighbourhood(300, seed=1)[28], HOLD0, method="lpv", kp="bounded")
+    assert ok.certified and ok.implied is not None and np.all(ok.implied.as_array() <= ok.region.as_array())
+    again = certify_setpoint(_neighbourhood(300, seed=1)[28], HOLD0, method="lpv", kp="bounded", region=ok.region)
+    assert again.certified and again.region == ok.region
+
+
 def test_no_certified_set_leaves_its_region_or_fails_to_settle() -> None:
     """Counterexample search: 2000 sets (the thesis neighbourhood, seed 3, and sets around the certified one along 2
     random directions of log-constant space, bisected (2 steps) toward the certification boundary, the

@@ -519,7 +519,9 @@ def certify_setpoint(laws: tuple[JointLaw, JointLaw], family: TaskFamily = THESI
     reg = region if region is not None else SMALL_REGION
     cap = REGION_CAP.as_array()
     last: _Assessment | tuple[float, str] = (1.0, "no iteration ran")
+    assessed = reg  # the region the last assessment was made for: the verdict is about it, never a later one
     for _ in range(max(1, iterations) if region is None else 1):
+        assessed = reg
         if method == "lpv":
             last = _assess_lpv(laws, family, reg, arm, T, v_sat, decay_fraction, kp)
         else:
@@ -536,7 +538,7 @@ def certify_setpoint(laws: tuple[JointLaw, JointLaw], family: TaskFamily = THESI
         if np.any(nxt > cap):
             break
         reg = Region.from_array(nxt)
-    return _verdict(last, reg, family, name, T, min_margin)
+    return _verdict(last, assessed, family, name, T, min_margin)
 
 
 def _check_arguments(laws: tuple[JointLaw, JointLaw], method: str, T: float, v_sat: float,
