@@ -168,3 +168,35 @@ def test_no_certified_set_leaves_its_region_or_fails_to_settle() -> None:
     scs = family_scenarios(small, 10, seed=0, horizon=3.0)
     fc = family_check([s for s, _ in certified], scs, np.array([c.region.as_array() for _, c in certified]))
     assert fc.settled.all() and fc.inside.all(), fc.max_ratio
+
+
+def test_the_tube_bounds_the_simulated_hold_and_is_tighter_than_the_ellipsoid() -> None:
+    """The hold's implied region (the tube around the nominal response where it is tighter than the ellipsoid)
+    bounds every tick of the nonlinear arm on the family's tasks, offset corners at both payload ends
+    included, and is tight: the fast functionals (Dy, De, z), which the ellipsoid overstated 5-14x, come
+    within a factor 2 of the simulated maxima."""
+    from scara_gym.stability.setpoint_lpv import exogenous_gains, tube_implied
+
+    s = _neighbourhood(300, seed=1)[28]
+    c = certify_setpoint(s, HOLD0, method="lpv", kp="bounded")
+    assert c.certified and c.implied is not None
+    scs = family_scenarios(HOLD0, 10, seed=0, horizon=3.0)
+    implied = c.implied.as_array()
+    fc = family_check([s], scs, implied * (1.0 + 1e-9), start_deg=HOLD0.start_deg)
+    assert fc.inside.all() and fc.settled.all(), fc.max_ratio
+    assert fc.max_ratio.max() > 0.5  # the bound is attained within a factor 2 by some task and functional
+    # against the ellipsoid alone, for the region the certificate names
+    loop = build_loop(s, HOLD0, c.region, THESIS_ARM, 1e-3, 10.0, np.ones(2), "bounded")
+    found = lyapunov_candidate(loop, 1.0 - 0.2 * (1.0 - loop.rad_max), None)
+    assert found is not None
+    P, _, rho = found
+    L = np.linalg.cholesky(P)
+    tube = tube_implied(loop, HOLD0, P, rho, exogenous_gains(loop, HOLD0, THESIS_ARM, L)[1], 1e-3)
+    assert tube is not None
+    assert tube_implied(loop, local_family(0.0, 1.0), P, rho, 0.0, 1e-3) is None  # moves: the ellipsoid only
+    from scara_gym.stability.ldi import containment_bound, reference_gain
+    from scara_gym.stability.setpoint import _functional_norms
+
+    ell = containment_bound(HOLD0, L, 1e-3, rho, reference_gain(HOLD0, loop.intervals, L), 0.0) * _functional_norms(
+        np.linalg.inv(L), loop.rows_z)
+    assert np.all(tube[1:3] < 0.6 * ell[1:3])  # Dy and De: 0.34-0.55 of the ellipsoid's bound (measured)

@@ -137,6 +137,7 @@ from scara_gym.stability.setpoint_lpv import (
     exogenous_gains,
     lyapunov_candidate,
     region_rows,
+    tube_implied,
 )
 
 METHOD_SP = "common quadratic Lyapunov function over the LDI of the maps' gradients, saturation and inertia"
@@ -432,6 +433,9 @@ def _assess_lpv(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Reg
     kap_ref, kap_load = exogenous_gains(loop, family, arm, L)
     c_max = containment_bound(family, L, T, rho, kap_ref, kap_load)
     implied = c_max * _functional_norms(Linv, loop.rows_z)
+    tube = tube_implied(loop, family, P, rho, kap_load, T)
+    if tube is not None:  # two sound bounds: the tighter of each holds
+        implied = np.minimum(implied, tube)
     return _Assessment(P=P, rho=rho, margin_I=0.0, margin_plant=0.0, rho_total=rho, c_max=c_max, implied=implied,
                        eps=(float(eps[0]), float(eps[1])), intervals=loop.intervals, central_radius=rad,
                        n_vertices=int(loop.A.shape[0]))

@@ -401,9 +401,79 @@ def exogenous_gains(loop: LoopLPV, family: TaskFamily, arm: ArmParams, L: np.nda
     return kap_ref, float(np.max(np.linalg.norm(wpad @ L, axis=-1))) + extra
 
 
-__all__ = ["CLARABEL_SETTINGS", "LAST_STATUS", "SCALE", "VERIFY_MARGIN", "LoopLPV", "best_tau", "build_loop",
-           "disturbance_rows", "exogenous_gains", "lyapunov_candidate", "region_rows", "solve_sdp", "solve_sdp_schur",
-           "verified_rho", "verify"]
+TUBE_MAX_TICKS = 60_000
+"""Longest nominal response the tube follows [ticks] (60 s at 1 ms) before it hands over to the ellipsoid."""
+TUBE_TAIL_FRACTION = 0.02
+"""The tube hands over once the nominal response's P-norm is below this fraction of its start."""
+
+
+def tube_implied(loop: LoopLPV, family: TaskFamily, P: np.ndarray, rho: float, kap_load: float, T: float
+                 ) -> np.ndarray | None:
+    """(5, 2) bounds of the region functionals (e, Dy, De, q', z per joint) along a tube around the nominal
+    response, for a hold (no move; None otherwise): every initial offset is a convex combination of the offset
+    box's corners, whose nominal responses x0(n+1) = A0 x0(n) (A0 the mean vertex, inside the polytope) are
+    computed exactly; the deviation d = x~ - x0 obeys d(n+1) = [A d + E p_d] + [(A - A0) x0 + E p_0] (every
+    norm-bounded p splits linearly as p = Delta F x), so with the verified contraction ||d(n+1)||_P <= rho
+    ||d(n)||_P + delta(n), delta(n) = max_v ||(A_v - A0) x0(n)||_P + sum_b max_v ||E_vb||_P max_v ||F_vb x0(n)||
+    (+ the load ticks at their worst placement). Once ||x0||_P has fallen to :data:`TUBE_TAIL_FRACTION` of its
+    start the ellipsoid ||x~||_P <= ||x0(N)||_P + c(N) takes over (||A0||_P <= rho). Sound for the same
+    hypotheses as the ellipsoid; far tighter for the fast functionals (Dy, De, z), which the slow mode's
+    ellipsoid overstates."""
+    st = family.start_deg
+    if any(family.goal_deg[j] != (st[j], st[j]) for j in (0, 1)) or not family.q0_max_deg:
+        return None
+    L = np.linalg.cholesky(P)
+    Linv = np.linalg.inv(L)
+    A0 = loop.A.mean(axis=0)
+    D = loop.A - A0[None]
+    X = np.zeros((4, N_STATE))
+    X[:, IQ:IQ + 2] = corners([(-family.q0_max_deg, family.q0_max_deg)] * 2) * DEG
+    H = region_rows(loop)[:8]
+    hn = np.linalg.norm(H @ Linv.T, axis=1)
+    zc = loop.rows_z  # (C, 2, 10)
+    zn = np.linalg.norm(zc @ Linv.T, axis=-1).max(axis=0)
+    eb = [float(np.max(np.linalg.norm(L.T @ loop.E[:, :, ps], 2, axis=(1, 2)))) for _, ps in loop.blocks]
+    load = kap_load * (1.0 - rho ** family.load_ticks) / (1.0 - rho) if family.load_ticks else 0.0
+    start = float(np.max(np.linalg.norm(X @ L, axis=1)))
+    c, best_h, best_z = 0.0, np.zeros(8), np.zeros(2)
+    for _ in range(TUBE_MAX_TICKS):
+        xn = float(np.max(np.linalg.norm(X @ L, axis=1)))
+        best_h = np.maximum(best_h, np.max(np.abs(X @ H.T), axis=0) + (c + load) * hn)
+        best_z = np.maximum(best_z, np.max(np.abs(np.einsum("cji,ki->ckj", zc, X)), axis=(0, 1)) + (c + load) * zn)
+        if xn <= TUBE_TAIL_FRACTION * start:
+            break
+        dx = np.einsum("vij,kj->vki", D, X) @ L  # (V, 4, 10): L'(A_v - A0) x0, as rows
+        delta = float(np.max(np.linalg.norm(dx, axis=-1)))
+        fx = np.einsum("vri,ki->vkr", loop.F, X)
+        delta += sum(e * float(np.max(np.linalg.norm(fx[:, :, rs], axis=-1))) for e, (rs, _) in zip(eb, loop.blocks,
+                                                                                                     strict=True))
+        c = rho * c + delta
+        X = X @ A0.T
+    tail = float(np.max(np.linalg.norm(X @ L, axis=1))) + c + load
+    out = np.maximum(np.concatenate([best_h, best_z]), tail * np.concatenate([hn, zn]))
+    return out.reshape(5, 2)
+
+
+__all__ = [
+    "CLARABEL_SETTINGS",
+    "LAST_STATUS",
+    "SCALE",
+    "TUBE_MAX_TICKS",
+    "TUBE_TAIL_FRACTION",
+    "VERIFY_MARGIN",
+    "LoopLPV",
+    "best_tau",
+    "build_loop",
+    "disturbance_rows",
+    "exogenous_gains",
+    "lyapunov_candidate",
+    "region_rows",
+    "solve_sdp",
+    "solve_sdp_schur",
+    "tube_implied",
+    "verified_rho",
+    "verify",
+]
 
 
 def _q_parts(loop: LoopLPV, X: np.ndarray, W: np.ndarray, v: int) -> tuple[np.ndarray, list[np.ndarray]]:
