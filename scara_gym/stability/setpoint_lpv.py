@@ -51,8 +51,12 @@ from scara_gym.stability.lpv import LPVPlant, TickBounds, inertia_box, lpv_plant
 
 SCALE = np.array([RAD2DEG, RAD2DEG, RAD2DEG * 0.05, RAD2DEG * 0.05, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
 """State scaling for the SDP: angles in deg, rates in 20 deg/s, volts, deg."""
-CLARABEL_SETTINGS: dict[str, float | int] = {"max_iter": 300}
+CLARABEL_SETTINGS: dict[str, float | int | bool] = {"max_iter": 300}
 """Options of the Clarabel solves."""
+CLARABEL_RETRIES: tuple[dict[str, float | int | bool], ...] = ({"max_iter": 300, "equilibrate_enable": False},)
+"""Options tried when no SDP form's answer passes the numpy check with :data:`CLARABEL_SETTINGS`: without
+Clarabel's equilibration the slow mode's tiny room (~1e-4 per tick) is not scaled away (measured: answers where
+the default fails with a numerical error)."""
 LAST_STATUS = ["none"]
 """The last SDP's solver status (diagnostics only: never a proof)."""
 VERIFY_MARGIN = 1e-9
@@ -212,15 +216,16 @@ def _balance_blocks(loop: LoopLPV, Es: np.ndarray, Fs: np.ndarray, unit_f: bool 
     return sbs
 
 
-def _solve(prob: object) -> bool:
-    """Solve with Clarabel; False (and the reason in :data:`LAST_STATUS`) when the solver fails."""
+def _solve(prob: object, settings: dict[str, float | int | bool] | None = None) -> bool:
+    """Solve with Clarabel (``settings``, default :data:`CLARABEL_SETTINGS`); False (and the reason in
+    :data:`LAST_STATUS`) when the solver fails."""
     import cvxpy as cp
 
     assert isinstance(prob, cp.Problem)
     try:
         with warnings.catch_warnings():  # 'inaccurate' is recorded in LAST_STATUS; the numpy check decides
             warnings.simplefilter("ignore", UserWarning)
-            prob.solve(solver="CLARABEL", **CLARABEL_SETTINGS)
+            prob.solve(solver="CLARABEL", **(CLARABEL_SETTINGS if settings is None else settings))
     except (KeyboardInterrupt, SystemExit):
         raise
     except BaseException as exc:  # a solver failure (Clarabel's Rust panics included) is no answer
@@ -230,7 +235,8 @@ def _solve(prob: object) -> bool:
     return True
 
 
-def solve_sdp(loop: LoopLPV, rho: float, mu: float = 0.0) -> tuple[np.ndarray, np.ndarray] | None:
+def solve_sdp(loop: LoopLPV, rho: float, mu: float = 0.0, settings: dict[str, float | int | bool] | None = None
+              ) -> tuple[np.ndarray, np.ndarray] | None:
     """A candidate (P, tau (V, n_blocks)) from the SDP at contraction ``rho`` (Clarabel); None if the solver
     finds none. Only a candidate: the proof is :func:`verify`.
 
@@ -277,7 +283,7 @@ def solve_sdp(loop: LoopLPV, rho: float, mu: float = 0.0) -> tuple[np.ndarray, n
         Mv = Tc.T @ (C + lin) @ Tc
         cons.append(0.5 * (Mv + Mv.T) >> mu * np.eye(m))
     prob = cp.Problem(cp.Minimize(s), cons)
-    if not _solve(prob):
+    if not _solve(prob, settings):
         return None
     if Y.value is None or (nb and tau.value is None):
         return None
@@ -546,8 +552,8 @@ def _shape_constraints(X: object, t: object, shape: tuple[np.ndarray, np.ndarray
 
 
 def solve_sdp_schur(loop: LoopLPV, rho: float, mu: float = 1e-7, unit_f: bool = True,
-                    shape: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
-                    ) -> tuple[np.ndarray, np.ndarray] | None:
+                    shape: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                    settings: dict[str, float | int | bool] | None = None) -> tuple[np.ndarray, np.ndarray] | None:
     """The same SDP in Schur form in the scaled coordinates (X >= I, minimise t with X <= t I): the fallback
     when :func:`solve_sdp` fails (solvers differ in which form they handle); a candidate only. ``unit_f``:
     scale each block to ||F_b|| = 1 (else balance ||E_b|| = ||F_b||). ``shape`` = (H, bounds, D): shape the
@@ -579,7 +585,7 @@ def solve_sdp_schur(loop: LoopLPV, rho: float, mu: float = 1e-7, unit_f: bool = 
             M = cp.bmat([[top, As[v].T @ X], [X @ As[v], X]])
         cons.append(0.5 * (M + M.T) >> 0)
     prob = cp.Problem(cp.Minimize(t), cons)
-    if not _solve(prob):
+    if not _solve(prob, settings):
         return None
     if X.value is None:
         return None
@@ -594,16 +600,19 @@ def lyapunov_candidate(loop: LoopLPV, rho_sdp: float, shape: tuple[np.ndarray, n
                        ) -> tuple[np.ndarray, np.ndarray, float] | None:
     """(P, tau, rho): the first SDP form whose answer the numpy check accepts, with its verified contraction
     (:func:`verified_rho`): the shaped Schur form (``shape``), the plain Schur form, the balanced form
-    (:func:`solve_sdp`), the Schur form with balanced blocks; None if none passes."""
-    attempts = [lambda: solve_sdp_schur(loop, rho_sdp), lambda: solve_sdp(loop, rho_sdp),
-                lambda: solve_sdp_schur(loop, rho_sdp, unit_f=False)]
-    if shape is not None:
-        attempts.insert(0, lambda: solve_sdp_schur(loop, rho_sdp, shape=shape))
-    for attempt in attempts:
-        sol = attempt()
-        if sol is None:
-            continue
-        rho = verified_rho(loop, sol[0], sol[1], rho_sdp)
-        if rho < 1.0:
-            return sol[0], sol[1], rho
+    (:func:`solve_sdp`), the Schur form with balanced blocks, each with :data:`CLARABEL_SETTINGS`, then with each of
+    :data:`CLARABEL_RETRIES`; None if none passes."""
+    for st in (CLARABEL_SETTINGS, *CLARABEL_RETRIES):
+        attempts = [lambda st=st: solve_sdp_schur(loop, rho_sdp, settings=st),
+                    lambda st=st: solve_sdp(loop, rho_sdp, settings=st),
+                    lambda st=st: solve_sdp_schur(loop, rho_sdp, unit_f=False, settings=st)]
+        if shape is not None:
+            attempts.insert(0, lambda st=st: solve_sdp_schur(loop, rho_sdp, shape=shape, settings=st))
+        for attempt in attempts:
+            sol = attempt()
+            if sol is None:
+                continue
+            rho = verified_rho(loop, sol[0], sol[1], rho_sdp)
+            if rho < 1.0:
+                return sol[0], sol[1], rho
     return None
