@@ -4,9 +4,12 @@ certification boundary in more directions, and each certified set simulated on m
 the nonlinear arm.
 
     python benchmarks/setpoint_attack.py [--sets 2000] [--directions 6] [--steps 4] [--tasks 64]
+                                         [--center 0] [--offset 0.05]
 
-Prints: sets sampled, pre-filter survivors, SDP-certified, boundary points certified, and the counterexamples
-(certified sets that leave their region on some tick or do not settle); exit status 1 if there is one.
+The family: a hold at ``--center`` deg from offsets up to ``--offset`` deg with 0-0.1 kg (the defaults are
+:data:`HOLD_FAMILY`). Prints: sets sampled, pre-filter survivors, SDP-certified, boundary points certified,
+and the counterexamples (certified sets that leave, on some tick, the region the proof implies (the tube or
+ellipsoid bound, inside the certified region) or do not settle); exit status 1 if there is one.
 """
 
 from __future__ import annotations
@@ -20,13 +23,13 @@ import numpy as np
 from scara_gym.params import THESIS_ARM
 from scara_gym.presets import thesis_neighbourhood
 from scara_gym.stability.empirical import family_check, family_scenarios
-from scara_gym.stability.family import HOLD_FAMILY
+from scara_gym.stability.family import HOLD_FAMILY, TaskFamily, local_family
 from scara_gym.stability.setpoint import SMALL_REGION, boundary_search, certify_setpoint
 from scara_gym.stability.setpoint_lpv import build_loop
 
 
-def _room(s: tuple) -> float:
-    lp = build_loop(s, HOLD_FAMILY, SMALL_REGION, THESIS_ARM, 1e-3, 10.0, np.ones(2), "bounded")
+def _room(s: tuple, family: TaskFamily) -> float:
+    lp = build_loop(s, family, SMALL_REGION, THESIS_ARM, 1e-3, 10.0, np.ones(2), "bounded")
     return 1.0 - lp.rad_max if not isinstance(lp, str) else -1.0
 
 
@@ -39,10 +42,14 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=4)
     ap.add_argument("--tasks", type=int, default=64)
     ap.add_argument("--max-sdp", type=int, default=60, help="SDP at most this many survivors (a seeded random draw)")
+    ap.add_argument("--center", type=float, default=HOLD_FAMILY.start_deg[0], help="the hold's set point [deg]")
+    ap.add_argument("--offset", type=float, default=HOLD_FAMILY.q0_max_deg, help="initial offsets up to [deg]")
     a = ap.parse_args(argv)
+    fam = local_family(a.center, 0.0, payload=HOLD_FAMILY.payload, q0_max_deg=a.offset)
+    print(f"family: {fam.describe()}")
     t0 = time.perf_counter()
     sets = thesis_neighbourhood(a.sets, seed=a.seed)
-    rooms = np.array([_room(s) for s in sets])
+    rooms = np.array([_room(s, fam) for s in sets])
     ok = np.flatnonzero(rooms >= a.min_room)
     pick = np.sort(np.random.default_rng(a.seed).permutation(ok)[: a.max_sdp])
     cand = [sets[i] for i in pick]
@@ -50,7 +57,7 @@ def main(argv: list[str] | None = None) -> int:
           f"{a.min_room:g}/tick), the SDP sees {len(cand)}; {time.perf_counter() - t0:.0f} s", flush=True)
     certified = []
     for i, s in enumerate(cand):
-        c = certify_setpoint(s, HOLD_FAMILY, method="lpv", kp="bounded")
+        c = certify_setpoint(s, fam, method="lpv", kp="bounded")
         if c.certified:
             certified.append((s, c))
         print(f"  SDP {i + 1}/{len(cand)}: {'certified' if c.certified else 'not certified'}", flush=True)
@@ -60,18 +67,19 @@ def main(argv: list[str] | None = None) -> int:
     for base, _ in list(certified[: max(1, min(3, n_rand))]):
         for _ in range(a.directions):
             u = rng.normal(size=(2, 6))
-            certified += boundary_search(base, HOLD_FAMILY, u / np.linalg.norm(u), a.steps, method="lpv", kp="bounded")
+            certified += boundary_search(base, fam, u / np.linalg.norm(u), a.steps, method="lpv", kp="bounded")
             n_bnd += a.steps
     print(f"certified: {n_rand} of {len(cand)} pre-filtered sets; {len(certified) - n_rand} of {n_bnd} boundary "
           f"points; {time.perf_counter() - t0:.0f} s", flush=True)
     if not certified:
         print("nothing certified: nothing to attack")
         return 0
-    scs = family_scenarios(HOLD_FAMILY, a.tasks, seed=a.seed, horizon=3.0)
-    fc = family_check([s for s, _ in certified], scs, np.array([c.region.as_array() for _, c in certified]))
+    scs = family_scenarios(fam, a.tasks, seed=a.seed, horizon=3.0)
+    bounds = np.array([c.implied.as_array() * (1.0 + 1e-9) for _, c in certified])  # certified: implied <= region
+    fc = family_check([s for s, _ in certified], scs, bounds, start_deg=fam.start_deg)
     bad = np.flatnonzero(~(fc.settled.all(axis=1) & fc.inside.all(axis=1)))
     print(f"simulated {len(certified)} certified sets x {len(scs)} family tasks on the nonlinear arm: "
-          f"{len(bad)} counterexamples; largest |signal| / region bound {float(fc.max_ratio.max()):.3f}; "
+          f"{len(bad)} counterexamples; largest |signal| / implied bound {float(fc.max_ratio.max()):.3f}; "
           f"{time.perf_counter() - t0:.0f} s in all")
     return 1 if len(bad) else 0
 

@@ -144,7 +144,7 @@ def test_no_certified_set_leaves_its_region_or_fails_to_settle() -> None:
     certified points just inside kept). A cheap pre-filter (every LDI vertex Schur stable with room >= 2e-4
     per tick; the room the numpy check has needed) picks the candidates the SDP sees; every certified set is
     simulated on the family's corner tasks (offset corners at both payload ends) and random ones with the
-    nonlinear arm and must stay in its region and settle."""
+    nonlinear arm and must stay within the bound its proof implies (inside its region) and settle."""
     sets = _neighbourhood(2000, seed=3)
     small = HOLD0
     from scara_gym.stability.setpoint import SMALL_REGION
@@ -166,7 +166,9 @@ def test_no_certified_set_leaves_its_region_or_fails_to_settle() -> None:
           "boundary points")
     assert len(certified) >= 2  # the test has teeth
     scs = family_scenarios(small, 10, seed=0, horizon=3.0)
-    fc = family_check([s for s, _ in certified], scs, np.array([c.region.as_array() for _, c in certified]))
+    # the bound the proof implies (tube or ellipsoid), inside the certified region: the sharper target
+    fc = family_check([s for s, _ in certified], scs, np.array([c.implied.as_array() * (1.0 + 1e-9)
+                                                               for _, c in certified]))
     assert fc.settled.all() and fc.inside.all(), fc.max_ratio
 
 
