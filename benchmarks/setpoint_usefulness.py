@@ -4,8 +4,9 @@
 preset), the ceilings (locally stable at 0 deg and at 90 deg, on the linearised arm with 0 kg and with 1 kg),
 then for the sets locally stable at both: the 'lpv' certificate on a near-0 and a near-90 local family, what
 each stage of it passes (every vertex of the LDI Schur stable, contraction verified in numpy, region
-invariant = certified), and whether the certified sets settle on the thesis task (0 -> 90 deg, 1 s cubic, 0 and
-0.8 kg) and on sampled tasks of their family (nonlinear arm). Prints the table and the wall time.
+invariant = certified), how many of the sets settle on the thesis task (0 -> 90 deg, 1 s cubic, 0 and 0.8 kg,
+6 s) at all, and whether the certified sets settle on it and on sampled tasks of their family (nonlinear arm).
+Prints the table and the wall time.
 
     python benchmarks/setpoint_usefulness.py [--half-width 1] [--payload 1] [--offset 0] [--kp bounded]
     python benchmarks/setpoint_usefulness.py --half-width 0 --offset 0.05 --payload 0.1   # holds
@@ -72,7 +73,12 @@ def main() -> None:
         st = [stage(x) for x in certs[c]]
         counts = {k: st.count(k) for k in ("vertex unstable", "no verified P", "contraction only", "certified")}
         print(f"{f'near {c:g} deg: ' + ', '.join(f'{k} {v}' for k, v in counts.items()):44s}")
-    print(f"{'certified near 0 and near 90 deg':44s} {int(cert_both.sum())} of {int(both.sum())}")
+    print(f"{'certified near 0 and near 90 deg':44s} {int(cert_both.sum())} of {int(both.sum())} "
+          f"(sets {idx[cert_both].tolist()})")
+    thesis = empirical_check([sets[i] for i in idx], random_scenarios(2, 0, horizon=6.0)).settled
+    print(f"{'of the stable at both: settle the thesis task':44s} {int(thesis.sum())} of {int(both.sum())} (sets "
+          f"{idx[thesis].tolist()}): the most a certificate can have with no certified set that fails it")
+    print(f"{'certified at both and settle the thesis task':44s} {int((cert_both & thesis).sum())}")
     any_cert = idx[ok[0.0] | ok[90.0]]
     if len(any_cert):
         chosen = [sets[i] for i in any_cert]
