@@ -411,6 +411,8 @@ TUBE_MAX_TICKS = 60_000
 """Longest nominal response the tube follows [ticks] (60 s at 1 ms) before it hands over to the ellipsoid."""
 TUBE_TAIL_FRACTION = 0.02
 """The tube hands over once the nominal response's P-norm is below this fraction of its start."""
+TUBE_CHUNK = 2000
+"""Ticks of the nominal response the tube bounds at once (vectorised)."""
 
 
 def tube_implied(loop: LoopLPV, family: TaskFamily, P: np.ndarray, rho: float, kap_load: float, T: float
@@ -442,20 +444,35 @@ def tube_implied(loop: LoopLPV, family: TaskFamily, P: np.ndarray, rho: float, k
     load = kap_load * (1.0 - rho ** family.load_ticks) / (1.0 - rho) if family.load_ticks else 0.0
     start = float(np.max(np.linalg.norm(X @ L, axis=1)))
     c, best_h, best_z = 0.0, np.zeros(8), np.zeros(2)
-    for _ in range(TUBE_MAX_TICKS):
-        xn = float(np.max(np.linalg.norm(X @ L, axis=1)))
-        best_h = np.maximum(best_h, np.max(np.abs(X @ H.T), axis=0) + (c + load) * hn)
-        best_z = np.maximum(best_z, np.max(np.abs(np.einsum("cji,ki->ckj", zc, X)), axis=(0, 1)) + (c + load) * zn)
-        if xn <= TUBE_TAIL_FRACTION * start:
+    done = 0
+    while done < TUBE_MAX_TICKS:  # chunks of ticks: the corner responses, then their bounds vectorised
+        k = min(TUBE_CHUNK, TUBE_MAX_TICKS - done)
+        Xs = np.empty((k, *X.shape))
+        for n in range(k):
+            Xs[n] = X
+            X = X @ A0.T
+        xn = np.max(np.linalg.norm(Xs @ L, axis=-1), axis=1)  # (k,)
+        below = np.flatnonzero(xn <= TUBE_TAIL_FRACTION * start)
+        m = int(below[0]) + 1 if below.size else k  # ticks of this chunk the tube covers (the last one included)
+        dx = Xs[:m, None] @ (D.transpose(0, 2, 1) @ L)[None]  # (m, V, 4, 10): rows L'(A_v - A0) x0
+        delta = np.max(np.linalg.norm(dx, axis=-1), axis=(1, 2))
+        fx = Xs[:m, None] @ loop.F.transpose(0, 2, 1)[None]  # (m, V, 4, rows)
+        for e, (rs, _) in zip(eb, loop.blocks, strict=True):
+            delta = delta + e * np.max(np.linalg.norm(fx[..., rs], axis=-1), axis=(1, 2))
+        cs = np.empty(m + 1)  # c(n) for the chunk's ticks and the one after
+        cs[0] = c
+        for n in range(m):
+            cs[n + 1] = rho * cs[n] + delta[n]
+        hx = np.max(np.abs(Xs[:m] @ H.T), axis=1)  # (m, 8)
+        zx = np.max(np.abs(Xs[:m, None] @ zc.transpose(0, 2, 1)[None]), axis=(1, 2))  # (m, 2)
+        best_h = np.maximum(best_h, np.max(hx + (cs[:m, None] + load) * hn[None], axis=0))
+        best_z = np.maximum(best_z, np.max(zx + (cs[:m, None] + load) * zn[None], axis=0))
+        done += m
+        if below.size:  # the tail from the tick where the nominal fell below the fraction
+            c, xlast = float(cs[m - 1]), float(xn[m - 1])
             break
-        dx = np.einsum("vij,kj->vki", D, X) @ L  # (V, 4, 10): L'(A_v - A0) x0, as rows
-        delta = float(np.max(np.linalg.norm(dx, axis=-1)))
-        fx = np.einsum("vri,ki->vkr", loop.F, X)
-        delta += sum(e * float(np.max(np.linalg.norm(fx[:, :, rs], axis=-1))) for e, (rs, _) in zip(eb, loop.blocks,
-                                                                                                     strict=True))
-        c = rho * c + delta
-        X = X @ A0.T
-    tail = float(np.max(np.linalg.norm(X @ L, axis=1))) + c + load
+        c, xlast = float(cs[m]), float(np.max(np.linalg.norm(X @ L, axis=1)))
+    tail = xlast + c + load
     out = np.maximum(np.concatenate([best_h, best_z]), tail * np.concatenate([hn, zn]))
     return out.reshape(5, 2)
 
