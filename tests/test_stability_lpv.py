@@ -195,10 +195,51 @@ def test_the_tube_bounds_the_simulated_hold_and_is_tighter_than_the_ellipsoid() 
     L = np.linalg.cholesky(P)
     tube = tube_implied(loop, HOLD0, P, rho, exogenous_gains(loop, HOLD0, THESIS_ARM, L)[1], 1e-3)
     assert tube is not None
-    assert tube_implied(loop, local_family(0.0, 1.0), P, rho, 0.0, 1e-3) is None  # moves: the ellipsoid only
+    assert tube_implied(loop, local_family(0.0, 0.0), P, rho, 0.0, 1e-3) is None  # a hold without offsets
     from scara_gym.stability.ldi import containment_bound, reference_gain
     from scara_gym.stability.setpoint import _functional_norms
 
     ell = containment_bound(HOLD0, L, 1e-3, rho, reference_gain(HOLD0, loop.intervals, L), 0.0) * _functional_norms(
         np.linalg.inv(L), loop.rows_z)
     assert np.all(tube[1:3] < 0.6 * ell[1:3])  # Dy and De: 0.34-0.55 of the ellipsoid's bound (measured)
+
+
+def test_a_certified_move_stays_in_its_tube_on_the_nonlinear_arm() -> None:
+    """A move (goals within 0.5 deg of 0 deg, 0-0.1 kg): the tube follows the nominal response to the profile
+    (its convention reproduces the kernel, test_setpoint_loop_matrix_reproduces_the_kernel's), and every tick
+    of the nonlinear arm on the family's tasks stays within the implied bound and settles."""
+    s = _neighbourhood(300, seed=1)[28]
+    fam = local_family(0.0, 0.5, payload=(0.0, 0.1))
+    c = certify_setpoint(s, fam, method="lpv", kp="bounded")
+    assert c.certified and c.implied is not None
+    scs = family_scenarios(fam, 16, seed=0, horizon=3.0)
+    fc = family_check([s], scs, c.implied.as_array() * (1.0 + 1e-9), start_deg=fam.start_deg)
+    assert fc.inside.all() and fc.settled.all(), fc.max_ratio
+    assert fc.max_ratio.max() > 0.5  # tight: measured 0.90
+
+
+def test_the_tube_nominal_reproduces_the_kernel_on_a_move() -> None:
+    """The set-point shift's convention behind the tube (x~(n+1) = A x~(n) - (s(n+1) - s(n)) x*'(g), set point
+    g s(n) at tick n): a linear I-PD on the frozen-inertia plant follows the kernel's move to rounding."""
+    from scara_gym.kernel import Scenario, simulate
+    from scara_gym.presets import THESIS_IPD
+    from scara_gym.stability.ldi import IQ, IU, IY, N_STATE, coefficient_intervals, loop_matrices, plant_nodes
+    from scara_gym.stability.setpoint import SMALL_REGION, THESIS_FAMILY
+    from scara_gym.trajectory import Move
+
+    nodes = plant_nodes(THESIS_ARM, -1e-6, 1e-6, 0.0, 0.0, 1e-3, 1.0, 1.0)
+    iv = [coefficient_intervals(THESIS_IPD[j], j, THESIS_FAMILY, SMALL_REGION) for j in (0, 1)]
+    k = {n: np.array([iv[j][n][0] for j in (0, 1)]) for n in ("kI1", "kI2", "kP1", "kP2")}
+    A = loop_matrices(nodes.A[0], nodes.B[0], k["kI1"], k["kI2"], k["kP1"], k["kP2"], np.ones(2))
+    g, n = np.array([0.5, -0.3]), 1500
+    s = Move(0.0, 1.0, 1.0).sample(n + 2, 1e-3)
+    dref = np.zeros(N_STATE)
+    for j in (0, 1):
+        dref[IQ + j], dref[IU + j], dref[IY + j] = g[j] * DEG, k["kP1"][j] * g[j], g[j]
+    x, ys = np.zeros(N_STATE), np.empty((n, 2))
+    for i in range(n):
+        ys[i] = x[IQ:IQ + 2] / DEG + g * s[i]
+        x = A @ x - (s[i + 1] - s[i]) * dref
+    r = simulate(THESIS_IPD, Scenario(plant="linear", horizon=n * 1e-3,
+                                      reference=(Move(0.0, g[0], 1.0), Move(0.0, g[1], 1.0))))
+    assert np.max(np.abs(ys - r.q)) < 1e-9 * 0.3 and np.max(np.abs(r.q)) > 0.3

@@ -44,6 +44,7 @@ from scara_gym.stability.ldi import (
     coefficient_intervals,
     corners,
     loop_matrices,
+    profile_steps,
     reference_gain,
     z_rows,
 )
@@ -415,47 +416,78 @@ TUBE_CHUNK = 2000
 """Ticks of the nominal response the tube bounds at once (vectorised)."""
 
 
+def _tube_corners(loop: LoopLPV, family: TaskFamily, gb: list[tuple[float, float]], L: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, float]:
+    """The tube's corners (goal box [deg from the start] x offset box): their initial states (K, 10), the
+    equilibrium's shift per unit of the profile at the kP1 centre (K, 10), and the largest ||.||_P of the
+    shift's deviation over the kP1 interval."""
+    moving = any(lo != 0.0 or hi != 0.0 for lo, hi in gb)
+    G = corners(gb) if moving else np.zeros((1, 2))
+    Q = corners([(-family.q0_max_deg, family.q0_max_deg)] * 2) if family.q0_max_deg else np.zeros((1, 2))
+    K = len(G) * len(Q)
+    X = np.zeros((K, N_STATE))
+    X[:, IQ:IQ + 2] = np.repeat(Q, len(G), axis=0) * DEG
+    Gk = np.tile(G, (len(Q), 1))
+    kp1 = [loop.intervals[j]["kP1"] for j in (0, 1)]
+    Dref = np.zeros((K, N_STATE))
+    rdev = np.zeros((4 * K, N_STATE))
+    for j in (0, 1):
+        Dref[:, IQ + j], Dref[:, IY + j] = Gk[:, j] * DEG, Gk[:, j]
+        Dref[:, IU + j] = 0.5 * (kp1[j][0] + kp1[j][1]) * Gk[:, j]
+    for i, sg in enumerate(corners([(-1.0, 1.0)] * 2)):
+        for j in (0, 1):
+            rdev[i * K:(i + 1) * K, IU + j] = sg[j] * 0.5 * (kp1[j][1] - kp1[j][0]) * Gk[:, j]
+    return X, Dref, float(np.max(np.linalg.norm(rdev @ L, axis=1)))
+
+
 def tube_implied(loop: LoopLPV, family: TaskFamily, P: np.ndarray, rho: float, kap_load: float, T: float
                  ) -> np.ndarray | None:
     """(5, 2) bounds of the region functionals (e, Dy, De, q', z per joint) along a tube around the nominal
-    response, for a hold (no move; None otherwise): every initial offset is a convex combination of the offset
-    box's corners, whose nominal responses x0(n+1) = A0 x0(n) (A0 the mean vertex, inside the polytope) are
-    computed exactly; the deviation d = x~ - x0 obeys d(n+1) = [A d + E p_d] + [(A - A0) x0 + E p_0] (every
-    norm-bounded p splits linearly as p = Delta F x), so with the verified contraction ||d(n+1)||_P <= rho
-    ||d(n)||_P + delta(n), delta(n) = max_v ||(A_v - A0) x0(n)||_P + sum_b max_v ||E_vb||_P max_v ||F_vb x0(n)||
-    (+ the load ticks at their worst placement). Once ||x0||_P has fallen to :data:`TUBE_TAIL_FRACTION` of its
-    start the ellipsoid ||x~||_P <= ||x0(N)||_P + c(N) takes over (||A0||_P <= rho). Sound for the same
-    hypotheses as the ellipsoid; far tighter for the fast functionals (Dy, De, z), which the slow mode's
-    ellipsoid overstates."""
+    response (None for a hold without offsets): every task is a convex combination of the corners of the goal
+    box x offset box, whose nominal responses x0(n+1) = A0 x0(n) - ds(n) x*'(g) (A0 the mean vertex, inside the
+    polytope; ds the profile's step, x*' the equilibrium's shift per unit of it at the kP1 centre; the
+    convention reproduces the kernel to 1e-14 deg) are computed exactly; the deviation d = x~ - x0 obeys d(n+1)
+    = [A d + E p_d] + [(A - A0) x0 + E p_0] - ds (x*'_true - x*') (every norm-bounded p splits linearly as p =
+    Delta F x), so with the verified contraction ||d(n+1)||_P <= rho ||d(n)||_P + delta(n), delta(n) = max_v
+    ||(A_v - A0) x0(n)||_P + sum_b max_v ||E_vb||_P max_v ||F_vb x0(n)|| + ds(n) max ||x*'_true - x*'||_P (+ the
+    load ticks at their worst placement). Once the profile has ended and ||x0||_P has fallen to
+    :data:`TUBE_TAIL_FRACTION` of its peak, the ellipsoid ||x~||_P <= ||x0(N)||_P + c(N) takes over (||A0||_P
+    <= rho). Sound for the same hypotheses as the ellipsoid; far tighter for the fast functionals (Dy, De, z),
+    which the slow mode's ellipsoid overstates."""
     st = family.start_deg
-    if any(family.goal_deg[j] != (st[j], st[j]) for j in (0, 1)) or not family.q0_max_deg:
+    gb = [(family.goal_deg[j][0] - st[j], family.goal_deg[j][1] - st[j]) for j in (0, 1)]
+    moving = any(lo != 0.0 or hi != 0.0 for lo, hi in gb)
+    if not (moving or family.q0_max_deg):
         return None
     L = np.linalg.cholesky(P)
     Linv = np.linalg.inv(L)
     A0 = loop.A.mean(axis=0)
-    D = loop.A - A0[None]
-    X = np.zeros((4, N_STATE))
-    X[:, IQ:IQ + 2] = corners([(-family.q0_max_deg, family.q0_max_deg)] * 2) * DEG
-    H = region_rows(loop)[:8]
-    hn = np.linalg.norm(H @ Linv.T, axis=1)
-    zc = loop.rows_z  # (C, 2, 10)
-    zn = np.linalg.norm(zc @ Linv.T, axis=-1).max(axis=0)
+    D, (X, Dref, kap_dev) = loop.A - A0[None], _tube_corners(loop, family, gb, L)
+    ds = profile_steps(family, T) if moving else np.zeros(0)
+    H, zc = region_rows(loop)[:8], loop.rows_z  # zc (C, 2, 10): z at the gradient box's corners
+    hn, zn = np.linalg.norm(H @ Linv.T, axis=1), np.linalg.norm(zc @ Linv.T, axis=-1).max(axis=0)
     eb = [float(np.max(np.linalg.norm(L.T @ loop.E[:, :, ps], 2, axis=(1, 2)))) for _, ps in loop.blocks]
     load = kap_load * (1.0 - rho ** family.load_ticks) / (1.0 - rho) if family.load_ticks else 0.0
-    start = float(np.max(np.linalg.norm(X @ L, axis=1)))
+    peak = 0.0
     c, best_h, best_z = 0.0, np.zeros(8), np.zeros(2)
     done = 0
     while done < TUBE_MAX_TICKS:  # chunks of ticks: the corner responses, then their bounds vectorised
         k = min(TUBE_CHUNK, TUBE_MAX_TICKS - done)
         Xs = np.empty((k, *X.shape))
+        dsk = np.zeros(k)
         for n in range(k):
             Xs[n] = X
             X = X @ A0.T
+            if done + n < len(ds):
+                dsk[n] = ds[done + n]
+                X = X - dsk[n] * Dref
         xn = np.max(np.linalg.norm(Xs @ L, axis=-1), axis=1)  # (k,)
-        below = np.flatnonzero(xn <= TUBE_TAIL_FRACTION * start)
+        peak = max(peak, float(np.max(xn)))
+        after = np.arange(done, done + k) >= len(ds)  # the profile has ended: no more set-point shifts
+        below = np.flatnonzero(after & (xn <= TUBE_TAIL_FRACTION * peak))
         m = int(below[0]) + 1 if below.size else k  # ticks of this chunk the tube covers (the last one included)
-        dx = Xs[:m, None] @ (D.transpose(0, 2, 1) @ L)[None]  # (m, V, 4, 10): rows L'(A_v - A0) x0
-        delta = np.max(np.linalg.norm(dx, axis=-1), axis=(1, 2))
+        dx = Xs[:m, None] @ (D.transpose(0, 2, 1) @ L)[None]  # (m, V, K, 10): rows L'(A_v - A0) x0
+        delta = np.max(np.linalg.norm(dx, axis=-1), axis=(1, 2)) + kap_dev * dsk[:m]
         fx = Xs[:m, None] @ loop.F.transpose(0, 2, 1)[None]  # (m, V, 4, rows)
         for e, (rs, _) in zip(eb, loop.blocks, strict=True):
             delta = delta + e * np.max(np.linalg.norm(fx[..., rs], axis=-1), axis=(1, 2))
