@@ -191,9 +191,15 @@ def containment_bound(family: TaskFamily, L: np.ndarray, T: float, rho: float, k
     for ds in profile_steps(family, T):
         c = rho * c + kap_ref * ds
         c_max = max(c_max, c)
-    return c_max + kap_load * (1.0 - rho ** family.load_ticks) / (1.0 - rho)
+    return c_max + load_accumulation(family, rho, kap_load)
+
+
+def load_accumulation(family: TaskFamily, rho: float, kap_load: float) -> float:
+    """The most the family's load ticks add to ||x~||_P at any tick, at their worst placement (the most recent
+    weigh most): kappa_load (1 - rho^ticks) / (1 - rho); 0 without load ticks (needs rho < 1)."""
+    return kap_load * (1.0 - rho ** family.load_ticks) / (1.0 - rho) if family.load_ticks else 0.0
 
 
 __all__ = ["IE", "IQ", "IU", "IW", "IY", "N_STATE", "PAYLOAD_STEP", "Q2_STEP_DEG", "RAD2DEG", "PlantNodes",
-           "coefficient_intervals", "containment_bound", "corners", "loop_matrices", "mass_matrix", "plant_nodes",
-           "profile_steps", "reference_gain", "z_rows"]
+           "coefficient_intervals", "containment_bound", "corners", "load_accumulation", "loop_matrices",
+           "mass_matrix", "plant_nodes", "profile_steps", "reference_gain", "z_rows"]

@@ -43,6 +43,7 @@ from scara_gym.stability.ldi import (
     RAD2DEG,
     coefficient_intervals,
     corners,
+    load_accumulation,
     loop_matrices,
     profile_steps,
     reference_gain,
@@ -442,18 +443,18 @@ def _tube_corners(loop: LoopLPV, family: TaskFamily, gb: list[tuple[float, float
 
 def tube_implied(loop: LoopLPV, family: TaskFamily, P: np.ndarray, rho: float, kap_load: float, T: float
                  ) -> np.ndarray | None:
-    """(5, 2) bounds of the region functionals (e, Dy, De, q', z per joint) along a tube around the nominal
-    response (None for a hold without offsets): every task is a convex combination of the corners of the goal
-    box x offset box, whose nominal responses x0(n+1) = A0 x0(n) - ds(n) x*'(g) (A0 the mean vertex, inside the
-    polytope; ds the profile's step, x*' the equilibrium's shift per unit of it at the kP1 centre; the
-    convention reproduces the kernel to 1e-14 deg) are computed exactly; the deviation d = x~ - x0 obeys d(n+1)
-    = [A d + E p_d] + [(A - A0) x0 + E p_0] - ds (x*'_true - x*') (every norm-bounded p splits linearly as p =
-    Delta F x), so with the verified contraction ||d(n+1)||_P <= rho ||d(n)||_P + delta(n), delta(n) = max_v
-    ||(A_v - A0) x0(n)||_P + sum_b max_v ||E_vb||_P max_v ||F_vb x0(n)|| + ds(n) max ||x*'_true - x*'||_P (+ the
-    load ticks at their worst placement). Once the profile has ended and ||x0||_P has fallen to
-    :data:`TUBE_TAIL_FRACTION` of its peak, the ellipsoid ||x~||_P <= ||x0(N)||_P + c(N) takes over (||A0||_P
-    <= rho). Sound for the same hypotheses as the ellipsoid; far tighter for the fast functionals (Dy, De, z),
-    which the slow mode's ellipsoid overstates."""
+    """(5, 2) bounds of the region functionals (e, Dy, De, q', z per joint) along a tube around the nominal response
+    (None for a hold without offsets, or a profile longer than :data:`TUBE_MAX_TICKS`): every task is a convex
+    combination of the corners of the goal box x offset box, whose nominal responses x0(n+1) = A0 x0(n) - ds(n)
+    x*'(g) (A0 the mean vertex, inside the polytope; ds the profile's step, x*' the equilibrium's shift per unit
+    of it at the kP1 centre; the convention reproduces the kernel to 1e-14 deg) are computed exactly; the
+    deviation d = x~ - x0 obeys d(n+1) = [A d + E p_d] + [(A - A0) x0 + E p_0] - ds (x*'_true - x*') (every
+    norm-bounded p splits linearly as p = Delta F x), so with the verified contraction ||d(n+1)||_P <= rho
+    ||d(n)||_P + delta(n), delta(n) = max_v ||(A_v - A0) x0(n)||_P + sum_b max_v ||E_vb||_P max_v ||F_vb x0(n)||
+    + ds(n) max ||x*'_true - x*'||_P (+ the load ticks at their worst placement). Once the profile has ended and
+    ||x0||_P has fallen to :data:`TUBE_TAIL_FRACTION` of its peak, the ellipsoid ||x~||_P <= ||x0(N)||_P + c(N)
+    takes over (||A0||_P <= rho). Sound for the same hypotheses as the ellipsoid; far tighter for the fast
+    functionals (Dy, De, z), which the slow mode's ellipsoid overstates."""
     st = family.start_deg
     gb = [(family.goal_deg[j][0] - st[j], family.goal_deg[j][1] - st[j]) for j in (0, 1)]
     moving = any(lo != 0.0 or hi != 0.0 for lo, hi in gb)
@@ -467,7 +468,7 @@ def tube_implied(loop: LoopLPV, family: TaskFamily, P: np.ndarray, rho: float, k
     H, zc = region_rows(loop)[:8], loop.rows_z  # zc (C, 2, 10): z at the gradient box's corners
     hn, zn = np.linalg.norm(H @ Linv.T, axis=1), np.linalg.norm(zc @ Linv.T, axis=-1).max(axis=0)
     eb = [float(np.max(np.linalg.norm(L.T @ loop.E[:, :, ps], 2, axis=(1, 2)))) for _, ps in loop.blocks]
-    load = kap_load * (1.0 - rho ** family.load_ticks) / (1.0 - rho) if family.load_ticks else 0.0
+    load = load_accumulation(family, rho, kap_load)
     peak = 0.0
     c, best_h, best_z = 0.0, np.zeros(8), np.zeros(2)
     done = 0
