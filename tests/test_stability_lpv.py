@@ -196,6 +196,9 @@ def test_the_tube_bounds_the_simulated_hold_and_is_tighter_than_the_ellipsoid() 
     tube = tube_implied(loop, HOLD0, P, rho, exogenous_gains(loop, HOLD0, THESIS_ARM, L)[1], 1e-3)
     assert tube is not None
     assert tube_implied(loop, local_family(0.0, 0.0), P, rho, 0.0, 1e-3) is None  # a hold without offsets
+    # a profile longer than the tube follows: the tail could not assume it has ended, so the ellipsoid alone
+    assert tube_implied(loop, local_family(0.0, 0.5, duration=61.0), P, rho, 0.0, 1e-3) is None
+    assert tube_implied(loop, local_family(0.0, 0.5, duration=1.0), P, rho, 0.0, 1e-3) is not None
     from scara_gym.stability.ldi import containment_bound, reference_gain
     from scara_gym.stability.setpoint import _functional_norms
 

@@ -465,6 +465,8 @@ def tube_implied(loop: LoopLPV, family: TaskFamily, P: np.ndarray, rho: float, k
     A0 = loop.A.mean(axis=0)
     D, (X, Dref, kap_dev) = loop.A - A0[None], _tube_corners(loop, family, gb, L)
     ds = profile_steps(family, T) if moving else np.zeros(0)
+    if len(ds) >= TUBE_MAX_TICKS:  # the tail's ellipsoid assumes the profile has ended: the ellipsoid alone
+        return None
     H, zc = region_rows(loop)[:8], loop.rows_z  # zc (C, 2, 10): z at the gradient box's corners
     hn, zn = np.linalg.norm(H @ Linv.T, axis=1), np.linalg.norm(zc @ Linv.T, axis=-1).max(axis=0)
     eb = [float(np.max(np.linalg.norm(L.T @ loop.E[:, :, ps], 2, axis=(1, 2)))) for _, ps in loop.blocks]
