@@ -79,17 +79,16 @@ def main() -> None:
     print(f"{'of the stable at both: settle the thesis task':44s} {int(thesis.sum())} of {int(both.sum())} (sets "
           f"{idx[thesis].tolist()}): the most a certificate can have with no certified set that fails it")
     print(f"{'certified at both and settle the thesis task':44s} {int((cert_both & thesis).sum())}")
-    any_cert = idx[ok[0.0] | ok[90.0]]
+    any_ok = ok[0.0] | ok[90.0]
+    any_cert = idx[any_ok]
     if len(any_cert):
         chosen = [sets[i] for i in any_cert]
-        emp = empirical_check(chosen, random_scenarios(2, 0, horizon=6.0))
         settled_fam = np.ones(len(chosen), dtype=bool)
         for c in fams:
             scs = family_scenarios(fams[c], 12, seed=0)
             fc = family_check(chosen, scs, start_deg=fams[c].start_deg)
-            mask = np.array([ok[c][list(idx).index(i)] for i in any_cert])
-            settled_fam &= fc.settled.all(axis=1) | ~mask
-        print(f"{'certified (either family): settle thesis task':44s} {int(emp.settled.sum())} of {len(chosen)}")
+            settled_fam &= fc.settled.all(axis=1) | ~ok[c][any_ok]
+        print(f"{'certified (either family): settle thesis task':44s} {int(thesis[any_ok].sum())} of {len(chosen)}")
         print(f"{'certified: settle their family tasks':44s} {int(settled_fam.sum())} of {len(chosen)}")
     print(f"wall time {time.perf_counter() - t0:.1f} s")
 
