@@ -226,14 +226,11 @@ def test_the_tube_nominal_reproduces_the_kernel_on_a_move() -> None:
     g s(n) at tick n): a linear I-PD on the frozen-inertia plant follows the kernel's move to rounding."""
     from scara_gym.kernel import Scenario, simulate
     from scara_gym.presets import THESIS_IPD
-    from scara_gym.stability.ldi import IQ, IU, IY, N_STATE, coefficient_intervals, loop_matrices, plant_nodes
-    from scara_gym.stability.setpoint import SMALL_REGION, THESIS_FAMILY
+    from scara_gym.stability.ldi import IQ, IU, IY, N_STATE
     from scara_gym.trajectory import Move
+    from tests.test_stability_setpoint import linear_ipd_loop
 
-    nodes = plant_nodes(THESIS_ARM, -1e-6, 1e-6, 0.0, 0.0, 1e-3, 1.0, 1.0)
-    iv = [coefficient_intervals(THESIS_IPD[j], j, THESIS_FAMILY, SMALL_REGION) for j in (0, 1)]
-    k = {n: np.array([iv[j][n][0] for j in (0, 1)]) for n in ("kI1", "kI2", "kP1", "kP2")}
-    A = loop_matrices(nodes.A[0], nodes.B[0], k["kI1"], k["kI2"], k["kP1"], k["kP2"], np.ones(2))
+    A, k = linear_ipd_loop()
     g, n = np.array([0.5, -0.3]), 1500
     s = Move(0.0, 1.0, 1.0).sample(n + 2, 1e-3)
     dref = np.zeros(N_STATE)

@@ -65,13 +65,19 @@ def test_gradient_box_closed_forms_at_the_thesis_points() -> None:
         gradient_box(H, (1.0, 0.0), (0.0, 0.0))
 
 
-def test_setpoint_loop_matrix_reproduces_the_kernel() -> None:
-    """The certificate's error-coordinate loop (node q2 = 0, no payload, psi = 1) is the kernel's loop on the
-    frozen-inertia ('linear') plant: a hold at 0 deg from a small offset agrees to rounding."""
+def linear_ipd_loop() -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """The certificate's error-coordinate loop of the thesis I-PD (node q2 = 0, no payload, psi = 1) and its
+    (point) coefficients: the kernel's loop on the frozen-inertia ('linear') plant."""
     nodes = _nodes(THESIS_ARM, -1e-6, 1e-6, 0.0, 0.0, 1e-3, 1.0, 1.0)
     iv = [coefficient_intervals(THESIS_IPD[j], j, THESIS_FAMILY, SMALL_REGION) for j in (0, 1)]
     k = {n: np.array([iv[j][n][0] for j in (0, 1)]) for n in ("kI1", "kI2", "kP1", "kP2")}
-    A = _loop(nodes.A[0], nodes.B[0], k["kI1"], k["kI2"], k["kP1"], k["kP2"], np.ones(2))
+    return _loop(nodes.A[0], nodes.B[0], k["kI1"], k["kI2"], k["kP1"], k["kP2"], np.ones(2)), k
+
+
+def test_setpoint_loop_matrix_reproduces_the_kernel() -> None:
+    """The certificate's error-coordinate loop (node q2 = 0, no payload, psi = 1) is the kernel's loop on the
+    frozen-inertia ('linear') plant: a hold at 0 deg from a small offset agrees to rounding."""
+    A, _ = linear_ipd_loop()
     q0 = (0.01, -0.005)
     x = np.zeros(N_STATE)
     x[IQ:IQ + 2] = np.array(q0) * DEG
