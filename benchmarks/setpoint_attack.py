@@ -1,15 +1,18 @@
-"""Attack the set-point certificate's 'lpv' method on the hold family: a seeded random draw of a large sample's
-pre-filter survivors goes to the SDP (the CI test takes only the roomiest), a longer bisection toward the
-certification boundary in more directions, and each certified set simulated on many tasks of its family on
-the nonlinear arm.
+"""Attack the set-point certificate's 'lpv' method on a hold or small-move family: a seeded random draw of a
+large sample's pre-filter survivors goes to the SDP (the CI test takes only the roomiest), a longer bisection
+toward the certification boundary in more directions, and each certified set simulated on many tasks of its
+family on the nonlinear arm.
 
     python benchmarks/setpoint_attack.py [--sets 2000] [--directions 6] [--steps 4] [--tasks 64]
-                                         [--center 0] [--offset 0.05]
+                                         [--center 0] [--offset 0.05] [--half-width 0]
+                                         [--payload 0.1] [--duration 1]
 
-The family: a hold at ``--center`` deg from offsets up to ``--offset`` deg with 0-0.1 kg (the defaults are
-:data:`HOLD_FAMILY`). Prints: sets sampled, pre-filter survivors, SDP-certified, boundary points certified,
-and the counterexamples (certified sets that leave, on some tick, the region the proof implies (the tube or
-ellipsoid bound, inside the certified region) or do not settle); exit status 1 if there is one.
+The family: from rest at ``--center`` deg (offsets up to ``--offset`` deg), a cubic move over ``--duration`` s
+to goals within ``--half-width`` deg of it (0: a hold), payload 0..``--payload`` kg (the defaults are
+:data:`HOLD_FAMILY`); tasks are simulated for the move's duration plus 3 s. Prints: sets sampled, pre-filter
+survivors, SDP-certified, boundary points certified, and the counterexamples (certified sets that leave, on
+some tick, the region the proof implies (the tube or ellipsoid bound, inside the certified region) or do not
+settle); exit status 1 if there is one.
 """
 
 from __future__ import annotations
@@ -44,8 +47,11 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--max-sdp", type=int, default=60, help="SDP at most this many survivors (a seeded random draw)")
     ap.add_argument("--center", type=float, default=HOLD_FAMILY.start_deg[0], help="the hold's set point [deg]")
     ap.add_argument("--offset", type=float, default=HOLD_FAMILY.q0_max_deg, help="initial offsets up to [deg]")
+    ap.add_argument("--half-width", type=float, default=0.0, help="goals within +/- this of the centre [deg]")
+    ap.add_argument("--payload", type=float, default=HOLD_FAMILY.payload[1], help="payload 0..this [kg]")
+    ap.add_argument("--duration", type=float, default=HOLD_FAMILY.duration, help="the move's duration [s]")
     a = ap.parse_args(argv)
-    fam = local_family(a.center, 0.0, payload=HOLD_FAMILY.payload, q0_max_deg=a.offset)
+    fam = local_family(a.center, a.half_width, payload=(0.0, a.payload), q0_max_deg=a.offset, duration=a.duration)
     print(f"family: {fam.describe()}")
     t0 = time.perf_counter()
     sets = thesis_neighbourhood(a.sets, seed=a.seed)
@@ -74,7 +80,7 @@ def main(argv: list[str] | None = None) -> int:
     if not certified:
         print("nothing certified: nothing to attack")
         return 0
-    scs = family_scenarios(fam, a.tasks, seed=a.seed, horizon=3.0)
+    scs = family_scenarios(fam, a.tasks, seed=a.seed, horizon=fam.duration + 3.0 if a.half_width else 3.0)
     bounds = np.array([c.implied.as_array() * (1.0 + 1e-9) for _, c in certified])  # certified: implied <= region
     fc = family_check([s for s, _ in certified], scs, bounds, start_deg=fam.start_deg)
     bad = np.flatnonzero(~(fc.settled.all(axis=1) & fc.inside.all(axis=1)))

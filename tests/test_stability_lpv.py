@@ -15,9 +15,10 @@ from scara_gym.stability.empirical import family_check, family_scenarios
 from scara_gym.stability.family import HOLD_FAMILY, local_family
 from scara_gym.stability.ldi import corners, mass_matrix
 from scara_gym.stability.lpv import _continuous, inertia_box, lpv_plant, tick_bounds
+from scara_gym.stability.lpv_sdp import lyapunov_candidate, verify
 from scara_gym.stability.plant import zoh_matrices
 from scara_gym.stability.setpoint import boundary_search, certify_setpoint
-from scara_gym.stability.setpoint_lpv import build_loop, lyapunov_candidate, verify
+from scara_gym.stability.setpoint_lpv import build_loop
 from tests.test_stability_certificate import _neighbourhood
 
 HOLD0 = HOLD_FAMILY

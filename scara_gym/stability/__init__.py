@@ -9,7 +9,8 @@
 - :mod:`.slopes`: sound boxes of the fuzzy map's gradient over a box of inputs (the maps as an LDI).
 - :mod:`.setpoint`: the set-point certificate over a task family on the nonlinear arm (experimental: sound as
   checked; it certifies nothing of the thesis family, and with method 'lpv' (:mod:`.lpv`, :mod:`.setpoint_lpv`:
-  exact LPV inertia, S-procedure) holds at 0 deg for some sets; see its module docstring); :mod:`.family` (the
+  exact LPV inertia, S-procedure; :mod:`.lpv_sdp`: the SDP and its numpy proof) holds and small moves near 0
+  and 90 deg for some sets; see its module docstring); :mod:`.family` (the
   task families and region it covers) and :mod:`.ldi` (its loop as a linear differential inclusion).
 - :mod:`.empirical`: randomised disturbed simulations of the nonlinear arm (bounded? settled?).
 - :mod:`.constraints`: :func:`constraint_values` for tuning (feasible <= 0); :mod:`.modes` (the modes it takes).

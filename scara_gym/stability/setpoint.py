@@ -132,11 +132,11 @@ from scara_gym.stability.ldi import (
     reference_gain,
     z_rows,
 )
+from scara_gym.stability.lpv_sdp import lyapunov_candidate
 from scara_gym.stability.setpoint_lpv import (
     build_loop,
     disturbance_rows,
     exogenous_gains,
-    lyapunov_candidate,
     region_rows,
     tube_implied,
 )

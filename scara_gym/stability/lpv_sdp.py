@@ -1,0 +1,437 @@
+"""The SDP that proposes the 'lpv' method's common Lyapunov function, and the numpy check that proves it
+(:mod:`scara_gym.stability.setpoint_lpv` builds the loop's vertices and norm-bounded blocks).
+
+At every vertex v of the loop, with S-procedure multipliers tau >= 0,
+Q_v = [A_v E_v]' P [A_v E_v] - blockdiag(rho^2 P - sum tau_b F_b' F_b, diag(tau)) <= 0.
+Clarabel (through cvxpy) only proposes P and tau, in several forms (Schur, balanced, shaped), each retried with
+other solver settings and, when its answer misses the check, re-centred at it (:func:`refine`). The proof is
+:func:`verify`: every Q_v recomputed in numpy with lambda_max(Q_v) <= -1e-9 ||P||, and P positive definite with
+that margin. A solver's status is never read as a certificate.
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+
+import numpy as np
+from scipy.linalg import solve_discrete_lyapunov
+
+from scara_gym.stability.ldi import N_STATE, RAD2DEG
+from scara_gym.stability.setpoint_lpv import LoopLPV
+
+SCALE = np.array([RAD2DEG, RAD2DEG, RAD2DEG * 0.05, RAD2DEG * 0.05, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+"""State scaling for the SDP: angles in deg, rates in 20 deg/s, volts, deg."""
+CLARABEL_SETTINGS: dict[str, float | int | bool] = {"max_iter": 300}
+"""Options of the Clarabel solves."""
+CLARABEL_RETRIES: tuple[dict[str, float | int | bool], ...] = ({"max_iter": 300, "equilibrate_enable": False},)
+"""Options tried when no SDP form's answer passes the numpy check with :data:`CLARABEL_SETTINGS`: without
+Clarabel's equilibration the slow mode's tiny room (~1e-4 per tick) is not scaled away (measured: answers where
+the default fails with a numerical error)."""
+LAST_STATUS = ["none"]
+"""The last SDP's solver status (diagnostics only: never a proof)."""
+VERIFY_MARGIN = 1e-9
+"""Relative margin of the numpy check: lambda_max(Q_v) <= -VERIFY_MARGIN ||P||, lambda_min(P) >= it ||P||."""
+
+
+def _balance(loop: LoopLPV, rho: float) -> np.ndarray:
+    """A congruence W (x^ = W x) that makes the mean vertex's Lyapunov function the identity: W = L0' S with
+    (A0 / rho0)' P0 (A0 / rho0) - P0 + I = 0 in the scaled coordinates (conditioning only: any W is sound)."""
+    S, Si = np.diag(SCALE), np.diag(1.0 / SCALE)
+    A0 = S @ loop.A.mean(axis=0) @ Si
+    r0 = float(np.max(np.abs(np.linalg.eigvals(A0))))
+    rho0 = max(rho, r0 * (1.0 + 1e-7), 1e-12)
+    P0 = solve_discrete_lyapunov((A0 / rho0).T, np.eye(N_STATE))
+    P0 = 0.5 * (P0 + P0.T)
+    try:
+        L0 = np.linalg.cholesky(P0 / float(np.linalg.eigvalsh(P0)[0]))
+    except np.linalg.LinAlgError:
+        return S
+    return L0.T @ S
+
+
+def _balance_blocks(loop: LoopLPV, Es: np.ndarray, Fs: np.ndarray, unit_f: bool = False) -> list[np.ndarray]:
+    """Scale each block in place (p_b -> p_b / s_b: E_b s_b, F_b / s_b; tau_b F_b'F_b is unchanged by it):
+    ``unit_f`` makes ||F_b|| = 1, else ||E_b s_b|| = ||F_b / s_b||. Returns the s_b per vertex."""
+    sbs = []
+    for rs, ps in loop.blocks:
+        fb = np.maximum(np.linalg.norm(Fs[:, rs], 2, axis=(1, 2)), 1e-300)
+        eb = np.maximum(np.linalg.norm(Es[:, :, ps], 2, axis=(1, 2)), 1e-300)
+        sb = fb if unit_f else np.sqrt(fb / eb)
+        Fs[:, rs] /= sb[:, None, None]
+        Es[:, :, ps] *= sb[:, None, None]
+        sbs.append(sb)
+    return sbs
+
+
+def _solve(prob: object, settings: dict[str, float | int | bool] | None = None) -> bool:
+    """Solve with Clarabel (``settings``, default :data:`CLARABEL_SETTINGS`); False (and the reason in
+    :data:`LAST_STATUS`) when the solver fails."""
+    import cvxpy as cp
+
+    assert isinstance(prob, cp.Problem)
+    try:
+        with warnings.catch_warnings():  # 'inaccurate' is recorded in LAST_STATUS; the numpy check decides
+            warnings.simplefilter("ignore", UserWarning)
+            prob.solve(solver="CLARABEL", **(CLARABEL_SETTINGS if settings is None else settings))
+    except (KeyboardInterrupt, SystemExit):
+        raise
+    except BaseException as exc:  # a solver failure (Clarabel's Rust panics included) is no answer
+        LAST_STATUS[0] = f"solver failed: {type(exc).__name__}"
+        return False
+    LAST_STATUS[0] = str(prob.status)
+    return True
+
+
+def solve_sdp(loop: LoopLPV, rho: float, mu: float = 0.0, settings: dict[str, float | int | bool] | None = None
+              ) -> tuple[np.ndarray, np.ndarray] | None:
+    """A candidate (P, tau (V, n_blocks)) from the SDP at contraction ``rho`` (Clarabel); None if the solver
+    finds none. Only a candidate: the proof is :func:`verify`.
+
+    In balanced coordinates (:func:`_balance`) X = I + Y; each vertex's block matrix -Q_v is written as its
+    constant part at Y = 0, tau = 0 (computed in numpy: small entries, no cancellation left to the solver)
+    plus a part linear in (Y, tau), without a Schur complement. Objective: the smallest s with Y <= s I, X >= 1e-3 I
+    (P stays near the mean vertex's Lyapunov function)."""
+    import cvxpy as cp
+
+    W = _balance(loop, rho)
+    Wi = np.linalg.inv(W)
+    As = W @ loop.A @ Wi
+    Es = W @ loop.E
+    Fs = loop.F @ Wi
+    nv, n, n_p = Es.shape
+    sbs = _balance_blocks(loop, Es, Fs)
+    nb = len(loop.blocks)
+    Y = cp.Variable((n, n), symmetric=True)
+    s = cp.Variable()
+    tau = cp.Variable((nv, max(nb, 1)), nonneg=True)
+    cons = [Y << s * np.eye(n), Y >> -(1.0 - 1e-3) * np.eye(n)]
+    m = n + n_p
+    # a congruence of every vertex constraint (it changes no sign) that makes the mean vertex's constant part
+    # the identity in its x block: the slow mode's room (~1 - rho) and the fast modes' (~1) get one scale
+    A0 = As.mean(axis=0)
+    C0 = rho * rho * np.eye(n) - A0.T @ A0
+    w0, U0 = np.linalg.eigh(0.5 * (C0 + C0.T))
+    Tc = np.eye(m)
+    if w0[0] > 0:
+        Tc[:n, :n] = U0 @ np.diag(w0 ** -0.5) @ U0.T
+    for v in range(nv):
+        AE = np.hstack([As[v], Es[v]])
+        C = -(AE.T @ AE)
+        C[:n, :n] += rho * rho * np.eye(n)
+        lin = -(AE.T @ Y @ AE)
+        Jx = np.zeros((m, n))
+        Jx[:n] = np.eye(n)
+        lin = lin + rho * rho * (Jx @ Y @ Jx.T)
+        for b, (rs, ps) in enumerate(loop.blocks):
+            G = np.zeros((m, m))
+            G[:n, :n] = -(Fs[v, rs].T @ Fs[v, rs])
+            G[n + ps.start:n + ps.stop, n + ps.start:n + ps.stop] = np.eye(ps.stop - ps.start)
+            lin = lin + tau[v, b] * G
+        Mv = Tc.T @ (C + lin) @ Tc
+        cons.append(0.5 * (Mv + Mv.T) >> mu * np.eye(m))
+    prob = cp.Problem(cp.Minimize(s), cons)
+    if not _solve(prob, settings):
+        return None
+    if Y.value is None or (nb and tau.value is None):
+        return None
+    Xv = np.eye(n) + 0.5 * (Y.value + Y.value.T)
+    tv = np.maximum(np.asarray(tau.value), 0.0)[:, :nb] if nb else np.zeros((nv, 0))
+    for b in range(nb):  # back to the blocks' own units: tau_b (F_b / s_b)'(F_b / s_b) = (tau_b / s_b^2) F_b'F_b
+        tv[:, b] /= sbs[b] * sbs[b]
+    return W.T @ Xv @ W, tv if nb else np.zeros((nv, 0))
+
+
+def verify(loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho: float, W: np.ndarray | None = None
+           ) -> tuple[bool, float]:
+    """The numpy proof: (every Q_v <= -VERIFY_MARGIN ||X|| at ``rho`` and X > 0 with that margin, the worst
+    lambda_max(Q_v) / ||X||), X = P in the coordinates x^ = W x (default: the scaled ones; a congruence
+    changes no sign, it only sets the scale the margin is relative to)."""
+    W = np.diag(SCALE) if W is None else W
+    Wi = np.linalg.inv(W)
+    X = Wi.T @ P @ Wi
+    X = 0.5 * (X + X.T)
+    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(tau))):
+        return False, math.inf
+    nx = float(np.linalg.norm(X, 2))
+    if float(np.linalg.eigvalsh(X)[0]) < VERIFY_MARGIN * nx:
+        return False, math.inf
+    As = W @ loop.A @ Wi
+    Es = W @ loop.E
+    Fs = loop.F @ Wi
+    worst = -math.inf
+    n = X.shape[0]
+    for v in range(As.shape[0]):
+        AE = np.hstack([As[v], Es[v]])
+        Q = AE.T @ X @ AE
+        Q[:n, :n] -= rho * rho * X
+        for b, (rs, ps) in enumerate(loop.blocks):
+            Q[:n, :n] += tau[v, b] * (Fs[v, rs].T @ Fs[v, rs])
+            Q[n + ps.start:n + ps.stop, n + ps.start:n + ps.stop] -= tau[v, b] * np.eye(ps.stop - ps.start)
+        Q = 0.5 * (Q + Q.T)
+        worst = max(worst, float(np.linalg.eigvalsh(Q)[-1]) / nx)
+    return worst <= -VERIFY_MARGIN, worst
+
+
+def verified_rho(loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho_sdp: float) -> float:
+    """The smallest rho in [rho_sdp, 1) (bisection, 30 steps) that :func:`verify` accepts; 1 if none."""
+    lo, hi = rho_sdp, 1.0
+    if not verify(loop, P, tau, hi - 1e-15)[0]:
+        return 1.0
+    if verify(loop, P, tau, lo)[0]:
+        return lo
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if verify(loop, P, tau, mid)[0]:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def _q_parts(loop: LoopLPV, X: np.ndarray, W: np.ndarray, v: int) -> tuple[np.ndarray, list[np.ndarray]]:
+    """Q_v at tau = 0 and rho = 0 (``base``) and the matrix each block's tau multiplies, in the coordinates W."""
+    Wi = np.linalg.inv(W)
+    AE = np.hstack([W @ loop.A[v] @ Wi, W @ loop.E[v]])
+    n = X.shape[0]
+    m = AE.shape[1]
+    base = AE.T @ X @ AE
+    Fs = loop.F[v] @ Wi
+    parts = []
+    for rs, ps in loop.blocks:
+        G = np.zeros((m, m))
+        G[:n, :n] = Fs[rs].T @ Fs[rs]
+        G[n + ps.start:n + ps.stop, n + ps.start:n + ps.stop] = -np.eye(ps.stop - ps.start)
+        parts.append(G)
+    return base, parts
+
+
+def best_tau(loop: LoopLPV, P: np.ndarray, rho: float, W: np.ndarray) -> tuple[np.ndarray, float]:
+    """S-procedure multipliers for a fixed P: per vertex, tau >= 0 minimising lambda_max(Q_v) / ||X|| (a convex
+    function of tau; Powell's method on log tau from a balanced start). Returns (tau (V, n_blocks), worst
+    lambda_max / ||X||). Any tau is sound: :func:`verify` checks the result."""
+    from scipy.optimize import minimize
+
+    Wi = np.linalg.inv(W)
+    X = Wi.T @ P @ Wi
+    X = 0.5 * (X + X.T)
+    nx = float(np.linalg.norm(X, 2))
+    n = X.shape[0]
+    nv, nb = loop.A.shape[0], len(loop.blocks)
+    tau = np.zeros((nv, nb))
+    worst = -math.inf
+    for v in range(nv):
+        base, parts = _q_parts(loop, X, W, v)
+        base = base.copy()
+        base[:n, :n] -= rho * rho * X
+
+        def lam(th: np.ndarray, base: np.ndarray = base, parts: list[np.ndarray] = parts) -> float:
+            Q = base + sum(math.exp(t) * G for t, G in zip(th, parts, strict=True))
+            return float(np.linalg.eigvalsh(0.5 * (Q + Q.T))[-1]) / nx
+
+        if nb == 0:
+            worst = max(worst, lam(np.zeros(0)))
+            continue
+        # start: tau_b = ||E_b' X E_b|| (the p block's own need), a common factor scanned on a log grid
+        th0 = np.array([math.log(max(float(np.linalg.norm(-G[n:, n:] @ base[n:, n:], 2)), 1e-300)) for G in parts])
+        best = min((lam(th0 + k), k) for k in np.linspace(-4.0, 12.0, 17))
+        th = th0 + best[1]
+        res = minimize(lam, th, method="Powell", options={"xtol": 1e-3, "ftol": 1e-12, "maxfev": 4000})
+        th = res.x if res.fun < best[0] else th
+        tau[v] = np.exp(th)
+        worst = max(worst, lam(th))
+    return tau, worst
+
+
+def _shape_constraints(X: object, t: object, shape: tuple[np.ndarray, np.ndarray, np.ndarray], S: np.ndarray
+                       ) -> list:
+    """d' X d <= 1 for the disturbance rows and h' X^-1 h <= t bound_h^2 (Schur) in the scaled coordinates."""
+    import cvxpy as cp
+
+    H, bounds, D = shape
+    Hs, Ds = H @ np.linalg.inv(S), D @ S.T
+    sc = float(np.max(np.abs(Ds))) if Ds.size else 1.0  # d' X d <= 1 in units where the disturbances are O(1)
+    cons = [X >> 1e-9 * np.eye(S.shape[0])]
+    cons += [cp.quad_form(d / sc, X) <= 1.0 / sc**2 for d in Ds]
+    for h, bd in zip(Hs, bounds, strict=True):
+        cons.append(cp.bmat([[X, h[:, None]], [h[None, :], cp.reshape(t * bd * bd, (1, 1), order="F")]]) >> 0)
+    return cons
+
+
+def solve_sdp_schur(loop: LoopLPV, rho: float, mu: float = 1e-7, unit_f: bool = True,
+                    shape: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                    settings: dict[str, float | int | bool] | None = None) -> tuple[np.ndarray, np.ndarray] | None:
+    """The same SDP in Schur form in the scaled coordinates (X >= I, minimise t with X <= t I): the fallback
+    when :func:`solve_sdp` fails (solvers differ in which form they handle); a candidate only. ``unit_f``:
+    scale each block to ||F_b|| = 1 (else balance ||E_b|| = ||F_b||). ``shape`` = (H, bounds, D): shape the
+    invariant ellipsoid instead (d' P d <= 1 for the disturbance vectors D, minimise max_h h' P^-1 h /
+    bound_h^2 over the functionals H: the region the containment step will imply, per unit disturbance)."""
+    import cvxpy as cp
+
+    S, Si = np.diag(SCALE), np.diag(1.0 / SCALE)
+    As, Es, Fs = S @ loop.A @ Si, S @ loop.E, loop.F @ Si
+    nv, n, n_p = Es.shape
+    nb = len(loop.blocks)
+    sbs = _balance_blocks(loop, Es, Fs, unit_f)
+    X = cp.Variable((n, n), symmetric=True)
+    t = cp.Variable()
+    tau = cp.Variable((nv, max(nb, 1)), nonneg=True)
+    cons = [X >> np.eye(n), X << t * np.eye(n)] if shape is None else _shape_constraints(X, t, shape, S)
+    for v in range(nv):
+        top = rho * rho * X - (mu * np.eye(n) if shape is None else 0.0)
+        for b, (rs, _) in enumerate(loop.blocks):
+            top = top - tau[v, b] * (Fs[v, rs].T @ Fs[v, rs])
+        if nb:
+            dvec = []
+            for b, (_, ps) in enumerate(loop.blocks):
+                dvec += [tau[v, b]] * (ps.stop - ps.start)
+            D = (1.0 - 1e-6) * cp.diag(cp.hstack(dvec)) - (mu * np.eye(n_p) if shape is None else 0.0)
+            M = cp.bmat([[top, np.zeros((n, n_p)), As[v].T @ X], [np.zeros((n_p, n)), D, Es[v].T @ X],
+                         [X @ As[v], X @ Es[v], X]])
+        else:
+            M = cp.bmat([[top, As[v].T @ X], [X @ As[v], X]])
+        cons.append(0.5 * (M + M.T) >> 0)
+    prob = cp.Problem(cp.Minimize(t), cons)
+    if not _solve(prob, settings):
+        return None
+    if X.value is None:
+        return None
+    tv = np.maximum(np.asarray(tau.value), 0.0)[:, :nb] if nb else np.zeros((nv, 0))
+    for b in range(nb):
+        tv[:, b] /= sbs[b] * sbs[b]
+    Xv = 0.5 * (X.value + X.value.T)
+    return S @ Xv @ S, tv
+
+
+REFINE_ITERATIONS = 3
+"""Re-centrings :func:`refine` makes at most."""
+REFINE_TRUST = 0.5
+"""Trust region of one re-centring: -t I <= Y <= t I in the candidate's own coordinates (X = I + Y)."""
+REFINE_SETTINGS: tuple[dict[str, float | int | bool], ...] = (
+    {"max_iter": 300, "equilibrate_enable": False},
+    {"max_iter": 300},
+    {"max_iter": 300, "equilibrate_enable": False, "static_regularization_constant": 1e-6},
+)
+"""Clarabel options one re-centring tries in turn until one returns an answer (measured: without equilibration
+first; the others rescue the cases where it stops with a numerical error)."""
+
+
+def _recentred_blocks(loop: LoopLPV, W: np.ndarray, ts: np.ndarray, rho: float, Es: np.ndarray, Fs: np.ndarray
+                      ) -> list[tuple[np.ndarray, np.ndarray, list[np.ndarray]]]:
+    """Per vertex: -Q_v at the candidate (X = I in the coordinates W, multipliers ``ts`` in the blocks' scaled
+    units), [A_v E_v] in those coordinates, and the matrix each multiplier's change adds to -Q_v."""
+    n, m = N_STATE, N_STATE + Es.shape[2]
+    As = W @ loop.A @ np.linalg.inv(W)
+    out = []
+    for v in range(As.shape[0]):
+        AE = np.hstack([As[v], Es[v]])
+        C = -(AE.T @ AE)
+        C[:n, :n] += rho * rho * np.eye(n)
+        Gs = []
+        for b, (rs, ps) in enumerate(loop.blocks):
+            G = np.zeros((m, m))
+            G[:n, :n] = -(Fs[v, rs].T @ Fs[v, rs])
+            G[n + ps.start:n + ps.stop, n + ps.start:n + ps.stop] = np.eye(ps.stop - ps.start)
+            Gs.append(G)
+            C = C + ts[v, b] * G
+        out.append((C, AE, Gs))
+    return out
+
+
+def refine(loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho: float, iterations: int = REFINE_ITERATIONS,
+           trust: float = REFINE_TRUST) -> tuple[np.ndarray, np.ndarray] | None:
+    """Re-centre the SDP at a candidate (P, tau) that misses :func:`verify`: in coordinates where P is the
+    identity (x^ = W x, W'W = P), each vertex's -Q_v at the candidate is computed in numpy, and Clarabel only
+    finds a correction (Y, dtau), -trust I <= Y <= trust I, tau + dtau >= 0, maximising the smallest eigenvalue
+    of every corrected -Q_v; repeated up to ``iterations`` times, until :func:`verify` accepts. Why: the
+    interior-point answer is accurate to about 1e-8 of the problem's scale, which the slow integral mode's room
+    (1e-5 .. 1e-3 per tick) does not survive; around the candidate the small numbers are in the constant part,
+    exact, and the solver's error is relative to the correction. (P, tau) that pass, or None; a candidate only."""
+    import cvxpy as cp
+
+    Sd, Si = np.diag(SCALE), np.diag(1.0 / SCALE)
+    n, nb = N_STATE, len(loop.blocks)
+    for _ in range(max(1, iterations)):
+        Xs = Si @ P @ Si
+        try:
+            W = np.linalg.cholesky(0.5 * (Xs + Xs.T)).T @ Sd
+        except np.linalg.LinAlgError:
+            return None
+        Es, Fs = W @ loop.E, loop.F @ np.linalg.inv(W)
+        sb = np.array(_balance_blocks(loop, Es, Fs)).T.reshape(loop.A.shape[0], nb)  # (V, n_blocks)
+        ts = tau * sb * sb
+        m = n + Es.shape[2]
+        Y = cp.Variable((n, n), symmetric=True)
+        dt = cp.Variable(ts.shape)
+        t = cp.Variable()
+        cons = [Y << trust * np.eye(n), Y >> -trust * np.eye(n), ts + dt >= 0]
+        Jx = np.zeros((m, n))
+        Jx[:n] = np.eye(n)
+        for v, (C, AE, Gs) in enumerate(_recentred_blocks(loop, W, ts, rho, Es, Fs)):
+            M = C - AE.T @ Y @ AE + rho * rho * (Jx @ Y @ Jx.T)
+            for b, G in enumerate(Gs):
+                M = M + dt[v, b] * G
+            cons.append(0.5 * (M + M.T) >> t * np.eye(m))
+        prob = cp.Problem(cp.Maximize(t), cons)
+        if not any(_solve(prob, st) and Y.value is not None and dt.value is not None for st in REFINE_SETTINGS):
+            return None
+        X = np.eye(n) + 0.5 * (Y.value + Y.value.T)
+        P = W.T @ X @ W
+        P = 0.5 * (P + P.T)
+        tau = np.maximum(ts + dt.value, 0.0) / (sb * sb)
+        if verify(loop, P, tau, rho)[0]:
+            return P, tau
+    return None
+
+
+def lyapunov_candidate(loop: LoopLPV, rho_sdp: float, shape: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+                       ) -> tuple[np.ndarray, np.ndarray, float] | None:
+    """(P, tau, rho): the first SDP form whose answer the numpy check accepts, with its verified contraction
+    (:func:`verified_rho`): the shaped Schur form (``shape``), the plain Schur form, the balanced form
+    (:func:`solve_sdp`), the Schur form with balanced blocks, each with :data:`CLARABEL_SETTINGS`, then with each of
+    :data:`CLARABEL_RETRIES`; if none passes, each answer re-centred (:func:`refine`, in the same order), or, when
+    the solver gave none, the mean vertex's Lyapunov function with the multipliers of :func:`best_tau`; None if
+    nothing passes."""
+    missed: list[tuple[np.ndarray, np.ndarray]] = []
+    for st in (CLARABEL_SETTINGS, *CLARABEL_RETRIES):
+        attempts = [lambda st=st: solve_sdp_schur(loop, rho_sdp, settings=st),
+                    lambda st=st: solve_sdp(loop, rho_sdp, settings=st),
+                    lambda st=st: solve_sdp_schur(loop, rho_sdp, unit_f=False, settings=st)]
+        if shape is not None:
+            attempts.insert(0, lambda st=st: solve_sdp_schur(loop, rho_sdp, shape=shape, settings=st))
+        for attempt in attempts:
+            sol = attempt()
+            if sol is None:
+                continue
+            rho = verified_rho(loop, sol[0], sol[1], rho_sdp)
+            if rho < 1.0:
+                return sol[0], sol[1], rho
+            missed.append(sol)
+    if not missed:
+        W = _balance(loop, rho_sdp)
+        P0 = W.T @ W
+        missed.append((P0, best_tau(loop, P0, rho_sdp, W)[0]))
+    for sol in missed:
+        found = refine(loop, sol[0], sol[1], rho_sdp)
+        if found is not None:
+            return found[0], found[1], verified_rho(loop, found[0], found[1], rho_sdp)
+    return None
+
+
+__all__ = [
+    "CLARABEL_RETRIES",
+    "CLARABEL_SETTINGS",
+    "LAST_STATUS",
+    "REFINE_ITERATIONS",
+    "REFINE_SETTINGS",
+    "REFINE_TRUST",
+    "SCALE",
+    "VERIFY_MARGIN",
+    "best_tau",
+    "lyapunov_candidate",
+    "refine",
+    "solve_sdp",
+    "solve_sdp_schur",
+    "verified_rho",
+    "verify",
+]
