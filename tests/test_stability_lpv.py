@@ -15,9 +15,9 @@ from scara_gym.stability.empirical import family_check, family_scenarios
 from scara_gym.stability.family import HOLD_FAMILY, local_family
 from scara_gym.stability.ldi import corners, mass_matrix
 from scara_gym.stability.lpv import _continuous, inertia_box, lpv_plant, tick_bounds
-from scara_gym.stability.lpv_sdp import lyapunov_candidate, verify
+from scara_gym.stability.lpv_sdp import _balance, best_tau, lyapunov_candidate, refine, verified_rho, verify
 from scara_gym.stability.plant import zoh_matrices
-from scara_gym.stability.setpoint import boundary_search, certify_setpoint
+from scara_gym.stability.setpoint import SMALL_REGION, boundary_search, certify_setpoint
 from scara_gym.stability.setpoint_lpv import build_loop
 from tests.test_stability_certificate import _neighbourhood
 
@@ -117,6 +117,26 @@ def test_lpv_certificate_certifies_a_hold_and_its_numpy_check_has_teeth() -> Non
     from scara_gym.presets import THESIS_FUZZY
 
     assert not certify_setpoint(THESIS_FUZZY, local_family(0.0, 1.0), method="lpv", kp="bounded").certified
+
+
+def test_refine_turns_a_candidate_that_misses_the_check_into_a_verified_one_and_never_forges_one() -> None:
+    """Re-centring (lpv_sdp.refine): from the mean vertex's own Lyapunov function (which misses the numpy check
+    at the SDP's contraction), the corrected candidate passes it; below the vertices' spectral radius, where no
+    P can exist, it returns nothing rather than a candidate that fails."""
+    s = _neighbourhood(300, seed=1)[229]  # a set where the solver's own answers miss the check by ~1e-4
+    fam = local_family(0.0, 0.0, payload=(0.0, 0.1), q0_max_deg=0.01)
+    loop = build_loop(s, fam, SMALL_REGION, THESIS_ARM, 1e-3, 10.0, np.ones(2), "bounded")
+    rho = 1.0 - 0.2 * (1.0 - loop.rad_max)
+    W = _balance(loop, rho)
+    P0 = W.T @ W
+    tau0 = best_tau(loop, P0, rho, W)[0]
+    assert not verify(loop, P0, tau0, rho)[0]
+    found = refine(loop, P0, tau0, rho)
+    assert found is not None
+    P, tau = found
+    assert verify(loop, P, tau, rho)[0] and verified_rho(loop, P, tau, rho) <= rho
+    assert np.all(np.linalg.eigvalsh(P) > 0) and np.all(tau >= 0)
+    assert refine(loop, P0, tau0, 0.999 * loop.rad_max) is None
 
 
 def test_the_verdict_is_about_the_region_that_was_assessed() -> None:

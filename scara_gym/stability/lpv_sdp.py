@@ -303,8 +303,14 @@ def solve_sdp_schur(loop: LoopLPV, rho: float, mu: float = 1e-7, unit_f: bool = 
     return S @ Xv @ S, tv
 
 
-REFINE_ITERATIONS = 3
-"""Re-centrings :func:`refine` makes at most."""
+REFINE_ITERATIONS = 8
+"""Re-centrings :func:`refine` makes at most (measured: 1 from a solver's inaccurate answer, 8 from the mean
+vertex's Lyapunov function)."""
+REFINE_STALL = 0.05
+""":func:`refine` stops when a re-centring raises the smallest eigenvalue by less than this fraction."""
+REFINE_CANDIDATES = 3
+""":func:`lyapunov_candidate` re-centres at most this many of the answers that missed the check (a failing set
+costs about one solve per re-centring)."""
 REFINE_TRUST = 0.5
 """Trust region of one re-centring: -t I <= Y <= t I in the candidate's own coordinates (X = I + Y)."""
 REFINE_SETTINGS: tuple[dict[str, float | int | bool], ...] = (
@@ -351,6 +357,7 @@ def refine(loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho: float, iterations
 
     Sd, Si = np.diag(SCALE), np.diag(1.0 / SCALE)
     n, nb = N_STATE, len(loop.blocks)
+    t_last = -math.inf
     for _ in range(max(1, iterations)):
         Xs = Si @ P @ Si
         try:
@@ -381,6 +388,9 @@ def refine(loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho: float, iterations
         tau = np.maximum(ts + dt.value, 0.0) / (sb * sb)
         if verify(loop, P, tau, rho)[0]:
             return P, tau
+        if t_last > -math.inf and float(t.value) - t_last < REFINE_STALL * abs(t_last):
+            return None
+        t_last = float(t.value)
     return None
 
 
@@ -388,10 +398,10 @@ def lyapunov_candidate(loop: LoopLPV, rho_sdp: float, shape: tuple[np.ndarray, n
                        ) -> tuple[np.ndarray, np.ndarray, float] | None:
     """(P, tau, rho): the first SDP form whose answer the numpy check accepts, with its verified contraction
     (:func:`verified_rho`): the shaped Schur form (``shape``), the plain Schur form, the balanced form
-    (:func:`solve_sdp`), the Schur form with balanced blocks, each with :data:`CLARABEL_SETTINGS`, then with each of
-    :data:`CLARABEL_RETRIES`; if none passes, each answer re-centred (:func:`refine`, in the same order), or, when
-    the solver gave none, the mean vertex's Lyapunov function with the multipliers of :func:`best_tau`; None if
-    nothing passes."""
+    (:func:`solve_sdp`), the Schur form with balanced blocks, each with :data:`CLARABEL_SETTINGS`, then with each
+    of :data:`CLARABEL_RETRIES`; if none passes, the first :data:`REFINE_CANDIDATES` answers re-centred
+    (:func:`refine`), or, when the solver gave none, the mean vertex's Lyapunov function with the multipliers of
+    :func:`best_tau`; None if nothing passes."""
     missed: list[tuple[np.ndarray, np.ndarray]] = []
     for st in (CLARABEL_SETTINGS, *CLARABEL_RETRIES):
         attempts = [lambda st=st: solve_sdp_schur(loop, rho_sdp, settings=st),
@@ -411,7 +421,7 @@ def lyapunov_candidate(loop: LoopLPV, rho_sdp: float, shape: tuple[np.ndarray, n
         W = _balance(loop, rho_sdp)
         P0 = W.T @ W
         missed.append((P0, best_tau(loop, P0, rho_sdp, W)[0]))
-    for sol in missed:
+    for sol in missed[:REFINE_CANDIDATES]:
         found = refine(loop, sol[0], sol[1], rho_sdp)
         if found is not None:
             return found[0], found[1], verified_rho(loop, found[0], found[1], rho_sdp)
