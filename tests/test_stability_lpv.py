@@ -136,6 +136,11 @@ def test_refine_turns_a_candidate_that_misses_the_check_into_a_verified_one_and_
     P, tau = found
     assert verify(loop, P, tau, rho)[0] and verified_rho(loop, P, tau, rho) <= rho
     assert np.all(np.linalg.eigvalsh(P) > 0) and np.all(tau >= 0)
+    # Q_v falls as rho grows, and the check sees it above its rounding: every larger rho passes with a worst
+    # eigenvalue that falls too (multipliers of up to 1e14 made it jitter by 2e-8 ||X||, near rho = 1 by more
+    # than the margin, before the p blocks were scaled)
+    checks = [verify(loop, P, tau, r) for r in np.concatenate([np.linspace(rho, 1.0, 12)[:-1], [1.0 - 1e-15]])]
+    assert all(ok for ok, _ in checks) and np.all(np.diff([w for _, w in checks]) < 0)
     assert refine(loop, P0, tau0, 0.999 * loop.rad_max) is None
 
 

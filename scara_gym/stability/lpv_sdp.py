@@ -30,6 +30,8 @@ Clarabel's equilibration the slow mode's tiny room (~1e-4 per tick) is not scale
 the default fails with a numerical error)."""
 LAST_STATUS = ["none"]
 """The last SDP's solver status (diagnostics only: never a proof)."""
+FLOAT_SAFETY = 10.0
+"""Factor on :func:`_rounding_bound`'s first-order floating-point error bound of the numpy check."""
 VERIFY_MARGIN = 1e-9
 """Relative margin of the numpy check: lambda_max(Q_v) <= -VERIFY_MARGIN ||P||, lambda_min(P) >= it ||P||."""
 
@@ -144,33 +146,56 @@ def solve_sdp(loop: LoopLPV, rho: float, mu: float = 0.0, settings: dict[str, fl
 
 def verify(loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho: float, W: np.ndarray | None = None
            ) -> tuple[bool, float]:
-    """The numpy proof: (every Q_v <= -VERIFY_MARGIN ||X|| at ``rho`` and X > 0 with that margin, the worst
-    lambda_max(Q_v) / ||X||), X = P in the coordinates x^ = W x (default: the scaled ones; a congruence
-    changes no sign, it only sets the scale the margin is relative to)."""
+    """The numpy proof: (every Q_v <= -VERIFY_MARGIN ||X|| at ``rho`` after its floating-point error, and X > 0
+    likewise; the worst (lambda_max(Q_v) + its error bound) / ||X||), X = P in the coordinates x^ = W x (default:
+    the scaled ones; a congruence changes no sign, it only sets the scale the margin is relative to).
+
+    Each p block is first scaled by the congruence diag(I, d_b I), d_b = sqrt(||X|| / tau_b), which changes no
+    sign and keeps Q's entries near ||X|| (multipliers reach 1e14, and Q = E'XE - tau I would then lose its
+    sign to rounding). The error bound (:func:`_rounding_bound`) covers forming Q and its eigenvalues."""
     W = np.diag(SCALE) if W is None else W
     Wi = np.linalg.inv(W)
     X = Wi.T @ P @ Wi
     X = 0.5 * (X + X.T)
-    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(tau))):
+    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(tau))) or np.any(tau < 0):
         return False, math.inf
     nx = float(np.linalg.norm(X, 2))
-    if float(np.linalg.eigvalsh(X)[0]) < VERIFY_MARGIN * nx:
+    n = X.shape[0]
+    if float(np.linalg.eigvalsh(X)[0]) < VERIFY_MARGIN * nx + _rounding_bound(n, [np.abs(X)]):
         return False, math.inf
     As = W @ loop.A @ Wi
     Es = W @ loop.E
     Fs = loop.F @ Wi
+    absX = np.abs(X)
     worst = -math.inf
-    n = X.shape[0]
     for v in range(As.shape[0]):
-        AE = np.hstack([As[v], Es[v]])
+        d = np.ones(Es.shape[2])
+        for b, (_, ps) in enumerate(loop.blocks):
+            if tau[v, b] > 0:
+                d[ps] = math.sqrt(nx / tau[v, b])
+        AE = np.hstack([As[v], Es[v] * d])
         Q = AE.T @ X @ AE
         Q[:n, :n] -= rho * rho * X
+        terms = [np.abs(AE).T @ absX @ np.abs(AE), rho * rho * absX]
         for b, (rs, ps) in enumerate(loop.blocks):
-            Q[:n, :n] += tau[v, b] * (Fs[v, rs].T @ Fs[v, rs])
-            Q[n + ps.start:n + ps.stop, n + ps.start:n + ps.stop] -= tau[v, b] * np.eye(ps.stop - ps.start)
+            FF = Fs[v, rs].T @ Fs[v, rs]
+            Q[:n, :n] += tau[v, b] * FF
+            k = ps.stop - ps.start
+            Q[n + ps.start:n + ps.stop, n + ps.start:n + ps.stop] -= tau[v, b] * d[ps.start] ** 2 * np.eye(k)
+            terms += [tau[v, b] * (np.abs(Fs[v, rs]).T @ np.abs(Fs[v, rs])), tau[v, b] * d[ps.start] ** 2 * np.eye(k)]
         Q = 0.5 * (Q + Q.T)
-        worst = max(worst, float(np.linalg.eigvalsh(Q)[-1]) / nx)
+        err = _rounding_bound(Q.shape[0], terms)
+        worst = max(worst, (float(np.linalg.eigvalsh(Q)[-1]) + err) / nx)
     return worst <= -VERIFY_MARGIN, worst
+
+
+def _rounding_bound(m: int, terms: list[np.ndarray]) -> float:
+    """An upper bound on the floating-point error of a computed m x m symmetric matrix's extreme eigenvalue, from
+    the absolute values of the terms it was summed from: :data:`FLOAT_SAFETY` m^2 u sum ||term||_F (each
+    product's and sum's rounding, |fl(A'XA) - A'XA| <= 2 m u |A|'|X||A| to first order, then the eigensolver's
+    backward error, p(m) u ||Q||), u the unit roundoff."""
+    u = float(np.finfo(float).eps) / 2.0
+    return FLOAT_SAFETY * m * m * u * sum(float(np.linalg.norm(t)) for t in terms)
 
 
 def verified_rho(loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho_sdp: float) -> float:
