@@ -164,6 +164,19 @@ def test_the_verdict_is_about_the_region_that_was_assessed() -> None:
     assert again.certified and again.region == ok.region
 
 
+def test_the_iteration_enlarges_a_region_its_implied_region_only_touches() -> None:
+    """A hold from 0.01 deg offsets implies Dy = De = 0.01 deg per tick exactly (the first tick's derivative kick,
+    which the tube computes exactly), SMALL_REGION's own bound: zero slack is no certificate, so the iteration
+    must enlarge the region rather than stop there."""
+    from scara_gym.stability.setpoint import SMALL_REGION
+
+    fam = local_family(0.0, 0.0, payload=(0.0, 0.1), q0_max_deg=0.01)
+    c = certify_setpoint(_neighbourhood(300, seed=1)[28], fam, method="lpv", kp="bounded")
+    assert c.certified and c.implied is not None and np.all(c.implied.as_array() < c.region.as_array())
+    assert np.any(c.region.as_array() > SMALL_REGION.as_array())
+    assert c.implied.dy_deg[0] >= 0.01 - 1e-12  # the kick itself: the tube's bound is not below it
+
+
 def test_no_certified_set_leaves_its_region_or_fails_to_settle() -> None:
     """Counterexample search: 2000 sets (the thesis neighbourhood, seed 3, and sets around the certified one along 2
     random directions of log-constant space, bisected (2 steps) toward the certification boundary, the

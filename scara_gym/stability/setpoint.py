@@ -535,7 +535,7 @@ def certify_setpoint(laws: tuple[JointLaw, JointLaw], family: TaskFamily = THESI
         if isinstance(last, tuple):
             break
         ok_rho = last.rho_total < 1.0 - min_margin
-        if ok_rho and np.all(last.implied <= reg.as_array()):
+        if ok_rho and np.all(last.implied < reg.as_array()):  # strictly, as the verdict's slack > 0 asks
             break
         if not ok_rho:
             break
