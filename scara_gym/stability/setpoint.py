@@ -57,23 +57,22 @@ Each bound is tested against the arm it bounds (tests/test_stability_lpv.py: the
 samples, the remainder against exact ZOHs, the tick bound against one RK4 tick of the nonlinear arm).
 
 Status (measured, 'lpv'; ``benchmarks/setpoint_usefulness.py``, ``benchmarks/setpoint_attack.py``). Sound as far
-as attacked: 2000 sets, 60 of them through the SDP, and a bisection toward the certification boundary (102
+as attacked: 2000 sets, 60 of them through the SDP, and a bisection toward the certification boundary (113
 certified sets for the hold at 0 deg from 0.01 deg offsets), each simulated on 64 family tasks of the nonlinear
-arm with every tick checked against the bound the proof implies: no counterexample. It is useful for holds and
-small moves. The containment follows a tube around the nominal response (:func:`~scara_gym.stability.
-setpoint_lpv.tube_implied`), which tracks the first tick's derivative kick of an offset exactly where the
-ellipsoid overstated Dy, De and z 5-14x. Of the 23 sets of the thesis neighbourhood (300, seed 1) locally stable
-at 0 and 90 deg: holding 0 deg from offsets up to 0.05 deg with 0-0.1 kg
-(:data:`~scara_gym.stability.family.HOLD_FAMILY`) certifies 7, the same hold at 90 deg 8, both 6; with offsets
-up to 0.01 deg 11, 11 and 8. A move of +/- 1 deg near 0 or near 90 deg with 0-1 kg certifies none; with 0-0.1
-kg, where the tube follows the move, 3 near 0 deg and none near 90 deg. Every certified set settles on its
-family's tasks. Where it fails: (a) the 0-1 kg inertia box has an unstable corner for 8 (near 0 deg) and 4 (near
-90 deg) of the 23 (only 13 of them are locally stable with 1 kg at both set points); (b) for most of the rest no
-SDP candidate passes the numpy check: the contraction room is tiny (spectral radii 0.9984-0.99995 per tick) and
-Clarabel returns 'optimal_inaccurate' or fails (retried without its equilibration, which rescues some); (c) for
+arm with every tick checked against the bound the proof implies: no counterexample; likewise for the hold at
+90 deg and for +/- 0.5 deg moves near 0 deg. It is useful for holds and small moves. The containment follows a
+tube around the nominal response (:func:`~scara_gym.stability.setpoint_lpv.tube_implied`), which tracks the
+first tick's derivative kick of an offset exactly where the ellipsoid overstated Dy, De and z 5-14x; an SDP
+answer that misses the numpy check is re-centred at itself (:func:`~scara_gym.stability.lpv_sdp.refine`). Of
+the 23 sets of the thesis neighbourhood (300, seed 1) locally stable at 0 and 90 deg: holding 0 deg from offsets
+up to 0.01 deg with 0-0.1 kg certifies 19, the same hold at 90 deg 19, both 17; from offsets up to 0.05 deg
+(:data:`~scara_gym.stability.family.HOLD_FAMILY`) 11, 11 and 8. Every certified set settles on its family's
+tasks. Where it fails: (a) the 0-1 kg inertia box has an unstable corner for 8 (near 0 deg) and 4 (near 90 deg)
+of the 23 (only 13 of them are locally stable with 1 kg at both set points), so wider payload ranges would need
+one P per payload cell; (b) for the rest no candidate passes the numpy check even re-centred (3 and 4 of the 23
+for the 0.01 deg holds, 11 and 10 for 0.05 deg, whose wider region widens the gradient intervals); (c) for
 moves, the quadratic ellipsoid bounds the rate functionals (Dy, De, z) of any set-point change by 5-14 times the
-region it assumed even when shaped to it; the tube is tighter, but near 90 deg 7 of the 23 still fail only the
-containment.
+region it assumed even when shaped to it; the tube is tighter, and a +/- 0.5 deg move near 0 deg certifies.
 
 Status of the 'lyapunov' and 'lmi' methods (measured; why they certify nothing of the thesis family).
 Every step above is implemented and checked (the loop matrix reproduces the kernel on the frozen-inertia
