@@ -374,9 +374,10 @@ def refine(loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho: float, iterations
     """Re-centre the SDP at a candidate (P, tau) that misses :func:`verify`: in coordinates where P is the
     identity (x^ = W x, W'W = P), each vertex's -Q_v at the candidate is computed in numpy, and Clarabel only
     finds a correction (Y, dtau), -trust I <= Y <= trust I, tau + dtau >= 0, maximising the smallest eigenvalue
-    of every corrected -Q_v; repeated up to ``iterations`` times, until :func:`verify` accepts. Why: the
+    of every corrected -Q_v; repeated up to ``iterations`` times, until :func:`verify` accepts or the gain
+    stalls (:data:`REFINE_STALL`). Why: the
     interior-point answer is accurate to about 1e-8 of the problem's scale, which the slow integral mode's room
-    (1e-5 .. 1e-3 per tick) does not survive; around the candidate the small numbers are in the constant part,
+    (5e-5 .. 1.6e-3 per tick) does not survive; around the candidate the small numbers are in the constant part,
     exact, and the solver's error is relative to the correction. (P, tau) that pass, or None; a candidate only."""
     import cvxpy as cp
 
