@@ -66,6 +66,38 @@ def _balance_blocks(loop: LoopLPV, Es: np.ndarray, Fs: np.ndarray, unit_f: bool 
     return sbs
 
 
+def _multiplier_blocks(Fv: np.ndarray, blocks: tuple[tuple[slice, slice], ...], n: int, m: int
+                       ) -> list[np.ndarray]:
+    """The matrix each S-procedure multiplier tau_b adds to -Q_v (m x m): -F_b'F_b in the x block, I in its p
+    block (``Fv`` one vertex's F in the coordinates at hand)."""
+    Gs = []
+    for rs, ps in blocks:
+        G = np.zeros((m, m))
+        G[:n, :n] = -(Fv[rs].T @ Fv[rs])
+        G[n + ps.start:n + ps.stop, n + ps.start:n + ps.stop] = np.eye(ps.stop - ps.start)
+        Gs.append(G)
+    return Gs
+
+
+def _vertex_blocks(loop: LoopLPV, W: np.ndarray, ts: np.ndarray, rho: float, Es: np.ndarray, Fs: np.ndarray
+                   ) -> list[tuple[np.ndarray, np.ndarray, list[np.ndarray]]]:
+    """Per vertex, in the coordinates W (x^ = W x) at X = I: -Q_v with the multipliers ``ts`` (in the blocks'
+    scaled units of ``Es``, ``Fs``), [A_v E_v], and the matrix each multiplier's change adds to -Q_v (the
+    constant part the SDPs of :func:`solve_sdp` and :func:`refine` add their linear part to)."""
+    n, m = N_STATE, N_STATE + Es.shape[2]
+    As = W @ loop.A @ np.linalg.inv(W)
+    out = []
+    for v in range(As.shape[0]):
+        AE = np.hstack([As[v], Es[v]])
+        C = -(AE.T @ AE)
+        C[:n, :n] += rho * rho * np.eye(n)
+        Gs = _multiplier_blocks(Fs[v], loop.blocks, n, m)
+        for b, G in enumerate(Gs):
+            C = C + ts[v, b] * G
+        out.append((C, AE, Gs))
+    return out
+
+
 def _solve(prob: object, settings: dict[str, float | int | bool] | None = None) -> bool:
     """Solve with Clarabel (``settings``, default :data:`CLARABEL_SETTINGS`); False (and the reason in
     :data:`LAST_STATUS`) when the solver fails."""
@@ -97,10 +129,8 @@ def solve_sdp(loop: LoopLPV, rho: float, mu: float = 0.0, settings: dict[str, fl
     import cvxpy as cp
 
     W = _balance(loop, rho)
-    Wi = np.linalg.inv(W)
-    As = W @ loop.A @ Wi
     Es = W @ loop.E
-    Fs = loop.F @ Wi
+    Fs = loop.F @ np.linalg.inv(W)
     nv, n, n_p = Es.shape
     sbs = _balance_blocks(loop, Es, Fs)
     nb = len(loop.blocks)
@@ -111,24 +141,18 @@ def solve_sdp(loop: LoopLPV, rho: float, mu: float = 0.0, settings: dict[str, fl
     m = n + n_p
     # a congruence of every vertex constraint (it changes no sign) that makes the mean vertex's constant part
     # the identity in its x block: the slow mode's room (~1 - rho) and the fast modes' (~1) get one scale
-    A0 = As.mean(axis=0)
+    A0 = (W @ loop.A @ np.linalg.inv(W)).mean(axis=0)
     C0 = rho * rho * np.eye(n) - A0.T @ A0
     w0, U0 = np.linalg.eigh(0.5 * (C0 + C0.T))
     Tc = np.eye(m)
     if w0[0] > 0:
         Tc[:n, :n] = U0 @ np.diag(w0 ** -0.5) @ U0.T
-    for v in range(nv):
-        AE = np.hstack([As[v], Es[v]])
-        C = -(AE.T @ AE)
-        C[:n, :n] += rho * rho * np.eye(n)
+    Jx = np.zeros((m, n))
+    Jx[:n] = np.eye(n)
+    for v, (C, AE, Gs) in enumerate(_vertex_blocks(loop, W, np.zeros((nv, nb)), rho, Es, Fs)):
         lin = -(AE.T @ Y @ AE)
-        Jx = np.zeros((m, n))
-        Jx[:n] = np.eye(n)
         lin = lin + rho * rho * (Jx @ Y @ Jx.T)
-        for b, (rs, ps) in enumerate(loop.blocks):
-            G = np.zeros((m, m))
-            G[:n, :n] = -(Fs[v, rs].T @ Fs[v, rs])
-            G[n + ps.start:n + ps.stop, n + ps.start:n + ps.stop] = np.eye(ps.stop - ps.start)
+        for b, G in enumerate(Gs):
             lin = lin + tau[v, b] * G
         Mv = Tc.T @ (C + lin) @ Tc
         cons.append(0.5 * (Mv + Mv.T) >> mu * np.eye(m))
@@ -221,14 +245,7 @@ def _q_parts(loop: LoopLPV, X: np.ndarray, W: np.ndarray, v: int) -> tuple[np.nd
     n = X.shape[0]
     m = AE.shape[1]
     base = AE.T @ X @ AE
-    Fs = loop.F[v] @ Wi
-    parts = []
-    for rs, ps in loop.blocks:
-        G = np.zeros((m, m))
-        G[:n, :n] = Fs[rs].T @ Fs[rs]
-        G[n + ps.start:n + ps.stop, n + ps.start:n + ps.stop] = -np.eye(ps.stop - ps.start)
-        parts.append(G)
-    return base, parts
+    return base, [-G for G in _multiplier_blocks(loop.F[v] @ Wi, loop.blocks, n, m)]
 
 
 def best_tau(loop: LoopLPV, P: np.ndarray, rho: float, W: np.ndarray) -> tuple[np.ndarray, float]:
@@ -347,28 +364,6 @@ REFINE_SETTINGS: tuple[dict[str, float | int | bool], ...] = (
 first; the others rescue the cases where it stops with a numerical error)."""
 
 
-def _recentred_blocks(loop: LoopLPV, W: np.ndarray, ts: np.ndarray, rho: float, Es: np.ndarray, Fs: np.ndarray
-                      ) -> list[tuple[np.ndarray, np.ndarray, list[np.ndarray]]]:
-    """Per vertex: -Q_v at the candidate (X = I in the coordinates W, multipliers ``ts`` in the blocks' scaled
-    units), [A_v E_v] in those coordinates, and the matrix each multiplier's change adds to -Q_v."""
-    n, m = N_STATE, N_STATE + Es.shape[2]
-    As = W @ loop.A @ np.linalg.inv(W)
-    out = []
-    for v in range(As.shape[0]):
-        AE = np.hstack([As[v], Es[v]])
-        C = -(AE.T @ AE)
-        C[:n, :n] += rho * rho * np.eye(n)
-        Gs = []
-        for b, (rs, ps) in enumerate(loop.blocks):
-            G = np.zeros((m, m))
-            G[:n, :n] = -(Fs[v, rs].T @ Fs[v, rs])
-            G[n + ps.start:n + ps.stop, n + ps.start:n + ps.stop] = np.eye(ps.stop - ps.start)
-            Gs.append(G)
-            C = C + ts[v, b] * G
-        out.append((C, AE, Gs))
-    return out
-
-
 def refine(loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho: float, iterations: int = REFINE_ITERATIONS,
            trust: float = REFINE_TRUST) -> tuple[np.ndarray, np.ndarray] | None:
     """Re-centre the SDP at a candidate (P, tau) that misses :func:`verify`: in coordinates where P is the
@@ -400,7 +395,7 @@ def refine(loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho: float, iterations
         cons = [Y << trust * np.eye(n), Y >> -trust * np.eye(n), ts + dt >= 0]
         Jx = np.zeros((m, n))
         Jx[:n] = np.eye(n)
-        for v, (C, AE, Gs) in enumerate(_recentred_blocks(loop, W, ts, rho, Es, Fs)):
+        for v, (C, AE, Gs) in enumerate(_vertex_blocks(loop, W, ts, rho, Es, Fs)):
             M = C - AE.T @ Y @ AE + rho * rho * (Jx @ Y @ Jx.T)
             for b, G in enumerate(Gs):
                 M = M + dt[v, b] * G
@@ -457,9 +452,12 @@ def lyapunov_candidate(loop: LoopLPV, rho_sdp: float, shape: tuple[np.ndarray, n
 __all__ = [
     "CLARABEL_RETRIES",
     "CLARABEL_SETTINGS",
+    "FLOAT_SAFETY",
     "LAST_STATUS",
+    "REFINE_CANDIDATES",
     "REFINE_ITERATIONS",
     "REFINE_SETTINGS",
+    "REFINE_STALL",
     "REFINE_TRUST",
     "SCALE",
     "VERIFY_MARGIN",
