@@ -131,7 +131,7 @@ from scara_gym.stability.ldi import (
     reference_gain,
     z_rows,
 )
-from scara_gym.stability.lpv_sdp import lyapunov_candidate
+from scara_gym.stability.lpv_sdp import SCALE, lyapunov_candidate
 from scara_gym.stability.setpoint_lpv import (
     build_loop,
     disturbance_rows,
@@ -176,7 +176,7 @@ def _lyapunov_P(A0: np.ndarray) -> np.ndarray | None:
     (deg, deg/s, V); None if A0 is not Schur stable."""
     if float(np.max(np.abs(np.linalg.eigvals(A0)))) >= 1.0:
         return None
-    sc = np.array([RAD2DEG, RAD2DEG, RAD2DEG * 0.05, RAD2DEG * 0.05, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    sc = SCALE
     S = np.diag(sc)
     # in scaled coordinates xs = S x: As = S A0 S^-1, solve As' X As - X + I = 0, P = S X S
     As = S @ A0 @ np.diag(1.0 / sc)
@@ -383,7 +383,7 @@ def _lmi_P(laws: tuple[JointLaw, JointLaw], family: TaskFamily, region: Region, 
                   axis=0)
     Av = loop_matrices(np.array(As)[:, None], np.array(Bs)[:, None], cI1, cI2, V[None, :, 0:2], V[None, :, 2:4],
                V[None, :, 4:6]).reshape(-1, N_STATE, N_STATE)
-    sc = np.array([RAD2DEG, RAD2DEG, RAD2DEG * 0.05, RAD2DEG * 0.05, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
+    sc = SCALE
     Asc = np.diag(sc) @ Av @ np.diag(1.0 / sc)
     lam = (1.0 - decay * T) ** 2
     X = cp.Variable((N_STATE, N_STATE), symmetric=True)
