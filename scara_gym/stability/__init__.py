@@ -19,6 +19,8 @@ The set-point certificate (sound, for the nonlinear arm, over a task family):
   :mod:`.lpv_sdp`) and :class:`FrozenCell` (:mod:`.frozen`: frozen inertia cells and margins); their shared
   pieces in :mod:`.assessment`, the loop as a linear differential inclusion in :mod:`.ldi`, the maps' gradient
   boxes in :mod:`.slopes`.
+- :mod:`.workspace`: :func:`cover_workspace`, every hold of a workspace box certified cell by cell (one
+  set-point certificate per cell of set points and payload, failed cells halved).
 - :mod:`.attack`: :func:`boundary_search`, sets just inside the certification boundary, to attack the proof.
 
 Around them: :mod:`.empirical` (randomised simulations of the nonlinear arm), :mod:`.constraints`
@@ -44,10 +46,21 @@ _EXPORTS: dict[str, str] = {
     **dict.fromkeys(("CONSTRAINT_CAP", "constraint_values"), "constraints"),
     **dict.fromkeys(("CONSTRAINT_MODES",), "modes"),
     **dict.fromkeys(
-        ("EmpiricalResult", "FamilyCheck", "empirical_check", "family_check", "family_scenarios", "random_scenarios"),
+        (
+            "EmpiricalResult",
+            "FamilyCheck",
+            "corner_scenarios",
+            "empirical_check",
+            "family_check",
+            "family_scenarios",
+            "random_scenarios",
+        ),
         "empirical",
     ),
-    **dict.fromkeys(("HOLD_FAMILY", "Region", "THESIS_FAMILY", "TaskFamily", "local_family"), "family"),
+    **dict.fromkeys(
+        ("HOLD_FAMILY", "Region", "THESIS_FAMILY", "TaskFamily", "hold_box_family", "local_family"), "family"
+    ),
+    **dict.fromkeys(("WORKSPACE_BOX", "Cell", "CellResult", "WorkspaceCover", "cover_workspace"), "workspace"),
     **dict.fromkeys(
         ("JointGainTable", "MapBounds", "gain_table", "map_bounds", "map_grid", "numeric_map_bounds", "sector_bounds"),
         "gains",
@@ -106,12 +119,20 @@ if TYPE_CHECKING:
     from scara_gym.stability.empirical import (
         EmpiricalResult,
         FamilyCheck,
+        corner_scenarios,
         empirical_check,
         family_check,
         family_scenarios,
         random_scenarios,
     )
-    from scara_gym.stability.family import HOLD_FAMILY, THESIS_FAMILY, Region, TaskFamily, local_family
+    from scara_gym.stability.family import (
+        HOLD_FAMILY,
+        THESIS_FAMILY,
+        Region,
+        TaskFamily,
+        hold_box_family,
+        local_family,
+    )
     from scara_gym.stability.frozen import FrozenCell
     from scara_gym.stability.gains import (
         JointGainTable,
@@ -153,6 +174,7 @@ if TYPE_CHECKING:
         table44,
         thesis_test,
     )
+    from scara_gym.stability.workspace import WORKSPACE_BOX, Cell, CellResult, WorkspaceCover, cover_workspace
 
 
 def __getattr__(name: str) -> Any:
@@ -184,6 +206,9 @@ __all__ = [
     "THESIS_PLANT_NORM",
     "THESIS_PRODUCT",
     "THESIS_TABLE_51",
+    "WORKSPACE_BOX",
+    "Cell",
+    "CellResult",
     "Certificate",
     "DiscretePlant",
     "EmpiricalResult",
@@ -202,12 +227,15 @@ __all__ = [
     "SetpointMethod",
     "TaskFamily",
     "ThesisTest",
+    "WorkspaceCover",
     "boundary_search",
     "certify",
     "certify_box",
     "certify_setpoint",
     "constraint_values",
     "controller_norm",
+    "corner_scenarios",
+    "cover_workspace",
     "crossing_frequencies",
     "discrete_plant",
     "empirical_check",
@@ -216,6 +244,7 @@ __all__ = [
     "gain_table",
     "gradient_box",
     "hinf_norm",
+    "hold_box_family",
     "local_family",
     "local_stability",
     "loop_system",
