@@ -180,7 +180,7 @@ def certify_setpoint(
     elif any(v is not None for v in options.values()):
         given = ", ".join(k for k, v in options.items() if v is not None)
         raise ParameterError(f"{given}: give the options to the method object, not to certify_setpoint")
-    _check_arguments(laws, method, T, v_sat, min_margin)
+    check_setpoint_arguments(laws, method, T, v_sat, min_margin)
     reg = region if region is not None else SMALL_REGION
     cap = REGION_CAP.as_array()
     last: Assessment | Refusal = (1.0, "no iteration ran")
@@ -207,10 +207,11 @@ def certify_setpoint(
     return _verdict(last, assessed, family, method, T, min_margin)
 
 
-def _check_arguments(
+def check_setpoint_arguments(
     laws: tuple[JointLaw, JointLaw], method: object, T: float, v_sat: float, min_margin: float
 ) -> None:
-    """The arguments of :func:`certify_setpoint` that :class:`TaskFamily` and :class:`Region` do not check."""
+    """Raise ParameterError on an argument of :func:`certify_setpoint` that :class:`TaskFamily` and
+    :class:`Region` do not check (the workspace cover checks them once, before its first cell)."""
     if len(laws) != 2:
         raise ParameterError(f"laws must be a pair (joint 1, joint 2), got {len(laws)}")
     if not callable(getattr(method, "assess", None)):
@@ -283,4 +284,4 @@ def _verdict(
     )
 
 
-__all__ = ["REGION_CAP", "SMALL_REGION", "SetpointCertificate", "certify_setpoint"]
+__all__ = ["REGION_CAP", "SMALL_REGION", "SetpointCertificate", "certify_setpoint", "check_setpoint_arguments"]

@@ -315,9 +315,9 @@ def cover_workspace(
     b = _check_box(box)
     if certify is None:
         from scara_gym.stability.methods import LPV
-        from scara_gym.stability.setpoint import _check_arguments
+        from scara_gym.stability.setpoint import check_setpoint_arguments
 
-        _check_arguments(laws, LPV(kp=kp), SAMPLE_TIME, V_SAT, 0.0)
+        check_setpoint_arguments(laws, LPV(kp=kp), SAMPLE_TIME, V_SAT, 0.0)
     minimum = (float(min_q_deg), float(min_q_deg), float(min_payload_kg))
     t0 = time.perf_counter()
     queue: deque[Cell] = deque([Cell(*b)])  # type: ignore[arg-type]
