@@ -323,13 +323,16 @@ class Objective:
 
     def __call__(self, trial: optuna.trial.BaseTrial) -> float | tuple[float, ...]:
         raw = self.space.sample(trial)
-        sc = self.score([self.space.to_params(raw)])
-        trial.set_user_attr("status", sc.status(0))
-        trial.set_user_attr("scores", sc.attrs(0))
+        return self.record(trial, self.score([self.space.to_params(raw)]), 0)
+
+    def record(self, trial: optuna.trial.BaseTrial, sc: Scores, i: int) -> float | tuple[float, ...]:
+        """Record set ``i`` of ``sc`` on ``trial`` (user attributes, constraints) and return its value(s)."""
+        trial.set_user_attr("status", sc.status(i))
+        trial.set_user_attr("scores", sc.attrs(i))
         if self.set_constraints:
-            for key, value in sc.trial_constraints(0).items():
+            for key, value in sc.trial_constraints(i).items():
                 trial.set_constraint(key, value)
-        v = sc.values[0]
+        v = sc.values[i]
         assert all(math.isfinite(x) for x in v)
         return float(v[0]) if self.config.kind == "weighted" else tuple(float(x) for x in v)
 

@@ -28,6 +28,7 @@ import optuna
 from optuna.trial import TrialState
 
 from scara_gym.errors import ParameterError
+from scara_gym.tuning.batch import DEFAULT_BATCH_SIZE, optimize_batched
 from scara_gym.tuning.objectives import PROBLEM_ATTR, Problem
 from scara_gym.tuning.study import (
     CONSTRAINT_SAMPLERS,
@@ -83,7 +84,9 @@ class WorkerSpec:
     """Everything a worker needs besides the stored problem (JSON-serialisable, passed to child processes).
 
     ``n_trials`` counts this worker's trials; ``max_trials`` stops every worker once the study holds that
-    many COMPLETE trials; ``heartbeat_interval`` None turns heartbeats off.
+    many COMPLETE trials; ``heartbeat_interval`` None turns heartbeats off; ``batch_size`` trials are asked
+    and scored together (:mod:`scara_gym.tuning.batch`; None: Optuna's one-trial-at-a-time loop);
+    ``numba_threads`` None: all cores.
     """
 
     storage: str | None
@@ -96,6 +99,7 @@ class WorkerSpec:
     heartbeat_interval: int | None = DEFAULT_HEARTBEAT_S
     grace_period: int | None = DEFAULT_GRACE_S
     numba_threads: int | None = 1
+    batch_size: int | None = DEFAULT_BATCH_SIZE
 
     def to_json(self) -> str:
         """JSON form."""
@@ -190,6 +194,16 @@ def run_worker(
     if study is None or problem is None:
         study, problem = load_worker_study(spec, rank)
     objective = problem.build(set_constraints=spec.sampler in CONSTRAINT_SAMPLERS)
+    if spec.batch_size is not None:
+        return optimize_batched(
+            study,
+            objective,
+            batch_size=spec.batch_size,
+            n_trials=spec.n_trials,
+            timeout=spec.timeout,
+            max_trials=spec.max_trials,
+            progress=progress,
+        )
     return optimize(
         study, objective, n_trials=spec.n_trials, timeout=spec.timeout, max_trials=spec.max_trials, progress=progress
     )

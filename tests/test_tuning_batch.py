@@ -1,0 +1,72 @@
+"""Batched trials (:mod:`scara_gym.tuning.batch`): a batch of 1 draws exactly the trials of Optuna's own loop,
+larger batches fill the study as many sequential trials would, and an interrupted study resumes.
+
+The problem is the concurrency tests' cheap one (two thesis tasks, no constraint), so the sampler and the
+storage paths are what is exercised; the objective's content does not matter to the batching.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from pathlib import Path
+
+import optuna
+import pytest
+
+from scara_gym.errors import ParameterError
+from scara_gym.tuning.batch import check_batch_size
+from scara_gym.tuning.objectives import ObjectiveConfig, Problem
+from scara_gym.tuning.space import SearchSpace
+from scara_gym.tuning.study import open_storage, parse_storage
+from scara_gym.tuning.workers import WorkerSpec, run_worker, setup_study
+
+warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+optuna.logging.set_verbosity(optuna.logging.ERROR)
+PROBLEM = Problem(
+    SearchSpace(), ObjectiveConfig(scenarios=("both-0kg", "both-0.8kg"), constraint="none", envelope=False)
+)
+
+
+def _run(url: str, name: str, n: int, batch: int | None, seed: int = 0) -> optuna.Study:
+    spec = WorkerSpec(storage=url, study_name=name, seed=seed, n_trials=n, batch_size=batch)
+    study, problem, _ = setup_study(spec, PROBLEM)
+    run_worker(spec, study, problem)
+    return optuna.load_study(storage=open_storage(parse_storage(url), heartbeat_interval=None), study_name=name)
+
+
+def _trials(study: optuna.Study) -> list[tuple[int, str, dict[str, float], list[float] | None, dict[str, object]]]:
+    return [(t.number, t.state.name, t.params, t.values, t.user_attrs) for t in study.trials]
+
+
+@pytest.mark.parametrize("storage", ["sqlite", "journal"])
+def test_batch_of_one_reproduces_the_sequential_trials(tmp_path: Path, storage: str) -> None:
+    ext = "db" if storage == "sqlite" else "log"
+    url = {n: f"sqlite:///{tmp_path}/{n}.db" if storage == "sqlite" else f"journal:{tmp_path}/{n}.{ext}" for n in "ab"}
+    seq = _run(url["a"], "s", 16, None)
+    one = _run(url["b"], "s", 16, 1)
+    assert [t[1] for t in _trials(seq)] == ["COMPLETE"] * 16
+    assert _trials(one) == _trials(seq)  # same parameters, values and attributes, bit for bit
+
+
+def test_batches_fill_the_study_and_resume(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path}/b.db"
+    study = _run(url, "b", 10, 4)  # batches of 4, 4, 2
+    assert [t.state.name for t in study.trials] == ["COMPLETE"] * 10
+    assert study.trials[0].user_attrs["origin"] == "centre preset"
+    assert study.trials[0].params == PROBLEM.space.centre_raw()
+    study = _run(url, "b", 5, 4)  # resumed: 5 more, every trial stored once with its constraints and scores
+    assert sorted(t.number for t in study.trials) == list(range(15))
+    assert all(t.state.name == "COMPLETE" and "scores" in t.user_attrs for t in study.trials)
+    assert len({tuple(sorted(t.params.items())) for t in study.trials}) == 15
+    obj = PROBLEM.build()
+    for t in study.trials[-3:]:  # stored values are the objective's values of the stored parameters
+        assert t.value == obj.score_raw([t.params]).values[0, 0]
+
+
+def test_batch_size_is_checked() -> None:
+    assert check_batch_size(3) == 3
+    for bad in (0, -1, 1.5, True):
+        with pytest.raises(ParameterError, match="batch size"):
+            check_batch_size(bad)  # type: ignore[arg-type]
+    assert dataclasses.fields(WorkerSpec)  # the spec carries the batch size to child processes

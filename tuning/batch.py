@@ -1,0 +1,325 @@
+"""Batched trials: ask k trials of the sampler, score their constant sets in one parallel call, tell them.
+
+The sampler runs on an in-memory mirror of the study, so asking k trials (and each ``suggest``) costs no
+storage round trip. The mirror is brought up to date from the storage at the start of every batch: the
+trials other workers added or finished since (read as one delta), and the queued (WAITING) trials this
+batch claims, which the mirror then pops exactly as Optuna pops its queue. With a batch of 1 the sampler
+sees what it sees under ``study.optimize`` and draws the same trials.
+
+RDB storages (SQLite, PostgreSQL) see a batch as two transactions: its trials are written RUNNING with
+their parameters (and heartbeats) before the scores are computed, and finished after. A worker killed
+mid-batch leaves RUNNING trials that the next worker fails after the grace period and retries with the
+same parameters; other workers' samplers see the batch in flight (the constant liar). The journal storage
+gets the same writes through Optuna's public storage calls.
+
+SIGINT/SIGTERM: the batch in flight is recorded as FAIL (user attribute ``interrupted``) and no further
+batch starts; an interrupted run loses at most that batch, and resumes from the storage.
+"""
+
+from __future__ import annotations
+
+import copy
+import datetime
+import signal
+import threading
+import time
+import warnings
+from collections.abc import Sequence
+from typing import Any
+
+import optuna
+from optuna.storages import InMemoryStorage, RDBStorage
+from optuna.trial import FrozenTrial, TrialState
+
+from scara_gym.errors import ParameterError
+from scara_gym.tuning.objectives import Objective
+from scara_gym.tuning.study import Interrupt, Progress, RunResult
+
+DEFAULT_BATCH_SIZE = 4
+"""Trials asked of the sampler and scored together by default (``--batch-size``): two per core on the
+2-core reference machine, few enough that the constant liar keeps TPE's batches apart and that a killed
+worker leaves few trials to retry."""
+
+
+def check_batch_size(batch_size: int) -> int:
+    """Return ``batch_size`` or raise ParameterError (an integer >= 1)."""
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
+        raise ParameterError(f"batch size must be an integer >= 1, got {batch_size!r}")
+    return batch_size
+
+
+def _backend(storage: optuna.storages.BaseStorage) -> optuna.storages.BaseStorage:
+    """The storage under Optuna's trial cache (the RDB storage of an RDB-backed study)."""
+    from optuna.storages._cached_storage import _CachedStorage
+
+    return storage._backend if isinstance(storage, _CachedStorage) else storage
+
+
+class _Mirror:
+    """An in-memory copy of a stored study that the sampler works on (storage trial ids <-> mirror ids)."""
+
+    def __init__(self, study: optuna.Study) -> None:
+        self.study = study
+        self.storage = _backend(study._storage)
+        self.sid = study._study_id
+        self.rdb = isinstance(self.storage, RDBStorage)
+        self.mem = optuna.create_study(storage=InMemoryStorage(), directions=study.directions, sampler=study.sampler)
+        self.to_mem: dict[int, int] = {}  # storage trial id -> mirror trial id
+        self.to_store: dict[int, int] = {}  # mirror trial id -> storage trial id
+        self.mine: set[int] = set()  # storage ids this worker writes
+        self.open: set[int] = set()  # other workers' storage ids mirrored unfinished (re-read at each sync)
+        self.waiting: dict[int, FrozenTrial] = {}  # queued storage trials not claimed yet
+        self.last = -1
+
+    def _delta(self) -> list[FrozenTrial]:
+        """The storage trials added since the last sync, plus the re-read unfinished and queued ones."""
+        again = self.open | set(self.waiting)
+        if self.rdb:
+            return list(self.storage._get_trials(self.sid, None, again, self.last))
+        return [t for t in self.storage.get_all_trials(self.sid, deepcopy=False) if t._trial_id > self.last or
+                t._trial_id in again]
+
+    def sync(self) -> None:
+        """Mirror other workers' new and progressed trials; remember the queued ones."""
+        for t in sorted(self._delta(), key=lambda t: t._trial_id):
+            tid = t._trial_id
+            self.last = max(self.last, tid)
+            self.waiting.pop(tid, None)
+            if tid in self.mine:
+                continue
+            if t.state == TrialState.WAITING:
+                self.waiting[tid] = t
+                continue
+            if tid in self.to_mem:
+                mid = self.to_mem[tid]
+                mirrored = copy.deepcopy(t)
+                mirrored.number, mirrored._trial_id = self.mem._storage.get_trial(mid).number, mid
+                self.mem._storage._set_trial(mid, mirrored)  # type: ignore[attr-defined]
+            else:
+                mid = self.mem._storage.create_new_trial(self.mem._study_id, template_trial=t)
+                self.to_mem[tid], self.to_store[mid] = mid, tid
+            if t.state.is_finished():
+                self.open.discard(tid)
+            else:
+                self.open.add(tid)
+
+    def claim(self, k: int) -> None:
+        """Claim up to ``k`` queued storage trials (atomically, as Optuna pops its queue) into the mirror's queue."""
+        for tid in sorted(self.waiting)[:k] if k > 0 else []:
+            t = self.waiting.pop(tid)
+            try:
+                if not self.storage.set_trial_state_values(tid, state=TrialState.RUNNING):
+                    continue
+            except optuna.exceptions.UpdateFinishedTrialError:
+                continue
+            queued = copy.deepcopy(t)
+            queued.state, queued.datetime_start = TrialState.WAITING, None
+            mid = self.mem._storage.create_new_trial(self.mem._study_id, template_trial=queued)
+            self.to_mem[tid], self.to_store[mid] = mid, tid
+            self.mine.add(tid)
+
+    def queued(self) -> int:
+        """Claimed trials waiting in the mirror's queue."""
+        return len(self.mem._storage.get_all_trials(self.mem._study_id, deepcopy=False, states=(TrialState.WAITING,)))
+
+    def start(self, trials: Sequence[FrozenTrial]) -> list[int]:
+        """Write the asked trials to the storage as RUNNING with their parameters; their storage ids."""
+        new = [t for t in trials if t._trial_id not in self.to_store]
+        claimed = [t for t in trials if t._trial_id in self.to_store]
+        ids = _rdb_start(self.storage, self.sid, new, claimed, self.to_store) if self.rdb else \
+            _api_start(self.storage, self.sid, new, claimed, self.to_store)
+        for t, tid in zip(new, ids, strict=True):
+            self.to_mem[tid], self.to_store[t._trial_id] = t._trial_id, tid
+            self.mine.add(tid)
+        return [self.to_store[t._trial_id] for t in trials]
+
+    def finish(self, trials: Sequence[FrozenTrial]) -> None:
+        """Write the finished mirror trials (attributes, values, state) to the storage."""
+        items = [(self.to_store[t._trial_id], t) for t in trials]
+        if self.rdb:
+            _rdb_finish(self.storage, self.sid, items)
+        else:
+            _api_finish(self.storage, items)
+
+
+def _rdb_start(
+    storage: Any, sid: int, new: Sequence[FrozenTrial], claimed: Sequence[FrozenTrial], to_store: dict[int, int]
+) -> list[int]:
+    """One transaction: insert the new trials RUNNING (parameters, attributes, heartbeat); give the claimed
+    ones their parameters and attributes."""
+    from optuna.storages._rdb import models
+    from optuna.storages._rdb.storage import _create_scoped_session
+
+    hb = storage.get_heartbeat_interval() is not None
+    ids = []
+    with _create_scoped_session(storage.scoped_session) as session:
+        models.StudyModel.find_or_raise_by_id(sid, session, for_update=True)
+        for t in new:
+            row = storage._get_prepared_new_trial(sid, t, session)
+            ids.append(row.trial_id)
+            if hb:
+                session.add(models.TrialHeartbeatModel(trial_id=row.trial_id))
+        for t in claimed:
+            _rdb_write_fields(storage, session, to_store[t._trial_id], t, params=True)
+    return ids
+
+
+def _rdb_write_fields(storage: Any, session: Any, tid: int, t: FrozenTrial, *, params: bool) -> None:
+    from optuna.storages._rdb import models
+
+    if params:
+        for name, value in t.params.items():
+            dist = t.distributions[name]
+            storage._set_trial_param_without_commit(session, tid, name, dist.to_internal_repr(value), dist)
+    for key, value in t.user_attrs.items():
+        storage._set_trial_attr_without_commit(session, models.TrialUserAttributeModel, tid, key, value)
+    for key, value in t.system_attrs.items():
+        storage._set_trial_attr_without_commit(session, models.TrialSystemAttributeModel, tid, key, value)
+
+
+def _rdb_finish(storage: Any, sid: int, items: Sequence[tuple[int, FrozenTrial]]) -> None:
+    """One transaction: attributes, values and final state of the batch's trials still RUNNING in the storage
+    (a trial another worker failed as stale meanwhile is left as it is)."""
+    import sqlalchemy
+    from optuna.storages._rdb import models
+    from optuna.storages._rdb.storage import _create_scoped_session
+
+    with _create_scoped_session(storage.scoped_session) as session:
+        if storage.engine.dialect.name == "sqlite":  # take the write lock first: the state read below holds
+            session.execute(sqlalchemy.text("UPDATE studies SET study_id = study_id WHERE study_id = :s"), {"s": sid})
+        models.StudyModel.find_or_raise_by_id(sid, session, for_update=True)
+        now = datetime.datetime.now()
+        for tid, t in items:
+            row = models.TrialModel.find_or_raise_by_id(tid, session, for_update=True)
+            if row.state != TrialState.RUNNING:
+                continue
+            _rdb_write_fields(storage, session, tid, t, params=False)
+            for k, v in enumerate(t.values or ()):
+                storage._set_trial_value_without_commit(session, row, k, v)
+            row.state, row.datetime_complete = t.state, now
+
+
+def _api_start(
+    storage: Any, sid: int, new: Sequence[FrozenTrial], claimed: Sequence[FrozenTrial], to_store: dict[int, int]
+) -> list[int]:
+    """:func:`_rdb_start` through the public storage calls (storages without sessions)."""
+    ids = [storage.create_new_trial(sid, template_trial=t) for t in new]
+    for t in claimed:
+        tid = to_store[t._trial_id]
+        for name, value in t.params.items():
+            dist = t.distributions[name]
+            storage.set_trial_param(tid, name, dist.to_internal_repr(value), dist)
+    return ids
+
+
+def _api_finish(storage: Any, items: Sequence[tuple[int, FrozenTrial]]) -> None:
+    """:func:`_rdb_finish` through the public storage calls."""
+    for tid, t in items:
+        try:
+            for key, value in t.user_attrs.items():
+                storage.set_trial_user_attr(tid, key, value)
+            for key, value in t.system_attrs.items():
+                storage.set_trial_system_attr(tid, key, value)
+            storage.set_trial_state_values(tid, t.state, t.values)
+        except optuna.exceptions.UpdateFinishedTrialError:
+            continue
+
+
+class _Heartbeat:
+    """A thread that records the heartbeat of the batch's RUNNING trials while they are scored."""
+
+    def __init__(self, storage: Any) -> None:
+        self.storage = storage
+        self.interval = storage.get_heartbeat_interval() if isinstance(storage, RDBStorage) else None
+        self.ids: list[int] = []
+        self.stop = threading.Event()
+        self.thread: threading.Thread | None = None
+        if self.interval is not None:
+            self.thread = threading.Thread(target=self._run, daemon=True)
+            self.thread.start()
+
+    def _run(self) -> None:
+        assert self.interval is not None
+        while not self.stop.wait(self.interval):
+            for tid in list(self.ids):
+                try:
+                    self.storage.record_heartbeat(tid)
+                except Exception:  # noqa: BLE001 - a missed heartbeat only risks a retry
+                    pass
+
+    def close(self) -> None:
+        self.stop.set()
+        if self.thread is not None:
+            self.thread.join()
+
+
+def optimize_batched(
+    study: optuna.Study,
+    objective: Objective,
+    *,
+    batch_size: int = DEFAULT_BATCH_SIZE,
+    n_trials: int | None,
+    timeout: float | None = None,
+    max_trials: int | None = None,
+    progress: Progress | None = None,
+) -> RunResult:
+    """Run trials in batches until ``n_trials`` (this call), ``timeout`` [s] (no batch starts after it) or
+    ``max_trials`` COMPLETE trials in the study; the same contract as :func:`~scara_gym.tuning.study.optimize`.
+
+    Each batch: stale trials failed (and retried), the mirror synchronised, up to ``batch_size`` trials asked,
+    their constant sets scored by ``objective.score`` in one call, each trial recorded and told.
+    """
+    check_batch_size(batch_size)
+    mirror = _Mirror(study)
+    storage = mirror.storage
+    counts: dict[str, int] = {}
+    done = 0
+    t0 = time.perf_counter()
+    beat = _Heartbeat(storage)
+    try:
+        with Interrupt() as intr, warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+            while intr.signum is None:
+                if timeout is not None and time.perf_counter() - t0 >= timeout:
+                    break
+                k = batch_size if n_trials is None else min(batch_size, n_trials - done)
+                if max_trials is not None:
+                    k = min(k, max_trials - storage.get_n_trials(mirror.sid, TrialState.COMPLETE))
+                if k <= 0:
+                    break
+                optuna.storages.fail_stale_trials(study)
+                mirror.sync()
+                mirror.claim(k)
+                trials = [mirror.mem.ask() for _ in range(k)]
+                raws = [objective.space.sample(t) for t in trials]
+                asked = [mirror.mem._storage.get_trial(t._trial_id) for t in trials]
+                beat.ids = mirror.start(asked)
+                try:
+                    sc = objective.score([objective.space.to_params(r) for r in raws])
+                except KeyboardInterrupt:
+                    if intr.signum is None:
+                        raise
+                    sc = None
+                if intr.signum is not None:
+                    name = signal.Signals(intr.signum).name
+                    for t in trials:
+                        t.set_user_attr("interrupted", name)
+                        mirror.mem.tell(t, state=TrialState.FAIL)
+                else:
+                    assert sc is not None
+                    for i, t in enumerate(trials):
+                        mirror.mem.tell(t, objective.record(t, sc, i))
+                told = [mirror.mem._storage.get_trial(t._trial_id) for t in trials]
+                mirror.finish(told)
+                beat.ids = []
+                done += k
+                for t in told:
+                    counts[t.state.name] = counts.get(t.state.name, 0) + 1
+                    if progress is not None:
+                        progress.callback(mirror.mem, t)
+            return RunResult(counts, intr.signum, time.perf_counter() - t0)
+    finally:
+        beat.close()
+
+
+__all__ = ["DEFAULT_BATCH_SIZE", "check_batch_size", "optimize_batched"]
