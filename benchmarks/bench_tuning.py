@@ -1,148 +1,250 @@
-"""Benchmark of the tuning workbench: prints figures, asserts nothing.
+"""Benchmark of the tuning workbench's main job: prints figures, asserts nothing.
 
-1. The simulation inside one trial: ``Objective.score`` of one constant set on the six thesis scenarios
-   (one numba thread, as in a worker), and per set when 64 sets are scored in one kernel call.
-2. Trials/s of the default study (SQLite in WAL mode with heartbeats, multivariate TPE, the default
-   objective and thesis constraint) against the same study whose objective samples the same space but
-   returns a constant (no simulation): the difference is what the simulation costs next to Optuna.
-   The same pair on Optuna's in-memory storage shows how much of the rest is the database.
-3. The wall time of the README main job (``scara tune --n-trials N`` in an empty folder, as a user runs
-   it) and its best value against the thesis constants' value on the default objective.
+1. The objective's batch speed-up: K distinct constant sets (drawn at random from the default space) scored
+   one at a time on one numba thread against all K in one ``Objective.score`` call on every core, with the
+   split of one set's cost into the kernel episodes, the stability certificate and the rest.
+2. The sampler's cost: milliseconds of ``ask`` + ``suggest`` of the default TPE sampler (multivariate, constant
+   liar) per trial around the 100th, 300th and 500th trial of an in-memory study with a constant objective.
+3. The share of a trial spent on compute on the default storage (a SQLite file with heartbeats, the default
+   problem): the time inside ``Objective.score`` over the wall time of ``--trials`` trials, batched as
+   ``scara tune`` runs them (and, with ``--sequential``, one at a time on one core as the previous release).
+4. The README main job, ``scara tune --n-trials N`` in an empty folder: wall time, best value; with
+   ``--peer DIR`` (a checkout of another release, e.g. ``git worktree add /tmp/peer e0ef740``) the same
+   job of that checkout in the same run, alternating, and this checkout's time over the peer's.
 
-The study pairs run one after the other (``--repeats`` times, best kept), so a busy machine disturbs the
-ratios less. Run: ``python benchmarks/bench_tuning.py [--trials 300] [--main-job-trials 500]``.
+Run: ``python benchmarks/bench_tuning.py [--trials 300] [--main-job-trials 500] [--peer /tmp/peer]``.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
 import tempfile
 import time
 import warnings
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numba
 import numpy as np
 import optuna
 
-from scara_gym.presets import THESIS_FUZZY
+import scara_gym
+from scara_gym.tuning.batch import DEFAULT_BATCH_SIZE
 from scara_gym.tuning.objectives import Problem
 from scara_gym.tuning.study import make_sampler
 from scara_gym.tuning.workers import WorkerSpec, run_worker, setup_study
 
+CORES = numba.config.NUMBA_NUM_THREADS
 
-def kernel_cost(problem: Problem, repeats: int = 200) -> tuple[float, float]:
-    """Median seconds of scoring one set, and per set in a batch of 64."""
-    obj = problem.build()
-    obj.score([THESIS_FUZZY])
-    one = []
+_BOOT = """
+import importlib.util, sys
+root = sys.argv.pop(1)
+sys.path.insert(0, root)
+import scara_gym
+for name, rel in (("scara_gym.tuning", "tuning"), ("scara_gym.baselines", "baselines")):
+    spec = importlib.util.spec_from_file_location(name, f"{root}/{rel}/__init__.py",
+                                                  submodule_search_locations=[f"{root}/{rel}"])
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules[name] = mod
+    spec.loader.exec_module(mod)
+    setattr(scara_gym, rel, mod)
+from scara_gym.tuning.cli import main
+sys.stderr.write("scara_gym from " + scara_gym.__file__ + "\\n")
+sys.exit(main())
+"""
+"""Runs ``scara`` of the checkout ROOT (argv[1]) whatever the installed package maps its subpackages to."""
+
+
+def random_sets(problem: Problem, k: int, seed: int = 0) -> list[Any]:
+    """``k`` constant sets drawn at random from the problem's space."""
+    study = optuna.create_study(sampler=optuna.samplers.RandomSampler(seed=seed))
+    return [problem.space.to_params(problem.space.sample(study.ask())) for _ in range(k)]
+
+
+def best_of(fn: Callable[[], Any], repeats: int) -> float:
+    """Shortest wall time of ``repeats`` calls [s]."""
+    out = []
     for _ in range(repeats):
         t0 = time.perf_counter()
-        obj.score([THESIS_FUZZY])
-        one.append(time.perf_counter() - t0)
-    batch = [THESIS_FUZZY] * 64
-    many = []
-    for _ in range(max(3, repeats // 20)):
-        t0 = time.perf_counter()
-        obj.score(batch)
-        many.append((time.perf_counter() - t0) / 64)
-    return float(np.median(one)), float(np.median(many))
+        fn()
+        out.append(time.perf_counter() - t0)
+    return min(out)
 
 
-def study_rate(folder: Path, tag: str, n_trials: int, constant: bool, memory: bool) -> float:
-    """Trials/s of a fresh default study (SQLite file or in-memory) with the real or a constant objective."""
+def batch_speedup(k: int, repeats: int) -> dict[str, float]:
+    """Seconds per set: one at a time on one thread, and K in one call on every core; one set's split."""
+    from scara_gym.controllers import pack_controllers
+    from scara_gym.kernel import evaluate
+    from scara_gym.tuning.constraints import constraint_values
+
     problem = Problem()
-    if memory:
-        study = optuna.create_study(sampler=make_sampler("tpe", 0))
-        study.enqueue_trial(problem.space.centre_raw())
-        objective = problem.build()
-    else:
-        spec = WorkerSpec(storage=f"sqlite:///{folder}/{tag}.db", study_name=tag, n_trials=n_trials)
-        study, problem, _ = setup_study(spec, problem)
-        objective = problem.build()
-    space = problem.space
-
-    def const(trial: optuna.trial.Trial) -> float:
-        space.sample(trial)
-        return 0.0
-
-    t0 = time.perf_counter()
-    if memory:
-        study.optimize(const if constant else objective, n_trials=n_trials)
-    elif constant:
-        study.optimize(const, n_trials=n_trials)
-    else:
-        run_worker(spec, study, problem)
-    return n_trials / (time.perf_counter() - t0)
+    obj = problem.build()
+    sets = random_sets(problem, k)
+    obj.score(sets[:1])
+    numba.set_num_threads(1)
+    one = best_of(lambda: [obj.score([s]) for s in sets], repeats) / k
+    ctrls = np.stack([pack_controllers(s) for s in sets])
+    kernel = best_of(lambda: evaluate(ctrls, obj.scenarios, compiled=obj.compiled), repeats) / k
+    env = obj.envelope
+    envelope = best_of(lambda: env.values(sets), repeats) / k if env is not None else 0.0
+    cert = best_of(lambda: [constraint_values(s, obj.config.constraint) for s in sets], repeats) / k
+    numba.set_num_threads(CORES)
+    many = best_of(lambda: obj.score(sets), repeats) / k
+    numba.set_num_threads(1)
+    return {"one": one, "many": many, "kernel": kernel, "envelope": envelope, "cert": cert}
 
 
-def main_job(n_trials: int) -> dict[str, float]:
-    """Run the README main job in an empty folder; wall time, best and thesis values."""
+def sampler_cost(marks: tuple[int, ...], window: int = 20) -> dict[int, float]:
+    """Mean seconds of ask + suggest per trial over the ``window`` trials before each mark (constant objective)."""
+    problem = Problem()
+    study = optuna.create_study(sampler=make_sampler("tpe", 0))
+    study.enqueue_trial(problem.space.centre_raw())
+    times = []
+    for _ in range(max(marks)):
+        t0 = time.perf_counter()
+        trial = study.ask()
+        problem.space.sample(trial)
+        times.append(time.perf_counter() - t0)
+        study.tell(trial, 0.0)
+    return {m: float(np.mean(times[m - window : m])) for m in marks}
+
+
+def compute_share(folder: Path, tag: str, n_trials: int, batch: int | None) -> tuple[float, float]:
+    """(share of the wall time inside Objective.score, seconds per trial) of a default-storage run."""
+    threads = None if batch is not None else 1
+    spec = WorkerSpec(
+        storage=f"sqlite:///{folder}/{tag}.db",
+        study_name=tag,
+        n_trials=n_trials,
+        batch_size=batch,
+        numba_threads=threads,
+    )
+    study, problem, _ = setup_study(spec, Problem())
+    inside = [0.0]
+    build = Problem.build
+
+    def timed_build(self: Problem, **kw: Any) -> Any:
+        obj = build(self, **kw)
+        score = obj.score
+
+        def timed(laws: Any) -> Any:
+            t0 = time.perf_counter()
+            try:
+                return score(laws)
+            finally:
+                inside[0] += time.perf_counter() - t0
+
+        obj.score = timed  # type: ignore[method-assign]
+        return obj
+
+    Problem.build = timed_build  # type: ignore[method-assign]
+    try:
+        res = run_worker(spec, study, problem)
+    finally:
+        Problem.build = build  # type: ignore[method-assign]
+        numba.set_num_threads(1)
+    return inside[0] / res.elapsed_s, res.elapsed_s / n_trials
+
+
+def main_job(root: Path, n_trials: int) -> dict[str, Any]:
+    """Run ``scara tune --n-trials N`` of checkout ``root`` in an empty folder; wall time and best value."""
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
+        env = {**os.environ, "PYTHONWARNINGS": "ignore"}
         proc = subprocess.run(
-            ["scara", "tune", "--n-trials", str(n_trials), "--no-progress", "--json"],
+            [sys.executable, "-c", _BOOT, str(root), "tune", "--n-trials", str(n_trials), "--no-progress", "--json"],
             cwd=tmp,
             capture_output=True,
             text=True,
-            check=True,
+            env=env,
         )
         wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise SystemExit(f"main job of {root} failed:\n{proc.stderr[-2000:]}")
+    where = [ln for ln in proc.stderr.splitlines() if ln.startswith("scara_gym from ")][-1].split(" ", 2)[2]
+    if not Path(where).resolve().is_relative_to(root.resolve()):
+        raise SystemExit(f"{root}: its subprocess imported scara_gym from {where}")
     out = json.loads(proc.stdout)
     ctrls = {c["label"]: c for c in out["comparison"]["controllers"]}
+    best = out["comparison"]["controllers"][2]
     return {
         "wall_s": wall,
         "optimize_s": out["run"]["elapsed_s"],
         "best": out["summary"]["best"]["values"][0],
         "thesis": ctrls["thesis fuzzy"]["values"][0],
-        "cdm": ctrls["CDM I-PD"]["values"][0],
+        "status": best["status"],
+        "empirical": "-" if best["empirical"] is None else ("pass" if best["empirical"]["passed"] else "FAIL"),
     }
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--trials", type=int, default=300, help="trials per study-rate measurement (default 300)")
-    ap.add_argument("--repeats", type=int, default=2, help="repeats of each study pair (default 2, best kept)")
+    ap.add_argument("--trials", type=int, default=300, help="trials of the compute-share run (default 300)")
+    ap.add_argument("--batch", type=int, default=16, help="sets of the batch speed-up (default 16)")
+    ap.add_argument("--repeats", type=int, default=3, help="repeats of the speed-up timings (best kept)")
+    ap.add_argument("--sequential", action="store_true", help="also the compute share of one-at-a-time trials")
     ap.add_argument("--main-job-trials", type=int, default=500, help="--n-trials of the README main job")
+    ap.add_argument("--main-job-repeats", type=int, default=1, help="alternating runs of this checkout and the peer")
+    ap.add_argument("--peer", type=Path, default=None, help="another checkout whose main job runs in the same run")
     ap.add_argument("--skip-main-job", action="store_true")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     numba.set_num_threads(1)
+    load = os.getloadavg()[0]
 
-    one, per = kernel_cost(Problem())
+    b = batch_speedup(args.batch, args.repeats)
     print(
-        f"simulation per trial (6 scenarios x 2 s, 1 thread): {one * 1e3:.2f} ms; batched x64: "
-        f"{per * 1e3:.2f} ms per set"
+        f"objective, one set at a time on 1 thread: {b['one'] * 1e3:.2f} ms a set (kernel episodes "
+        f"{b['kernel'] * 1e3:.2f}, envelope {b['envelope'] * 1e3:.2f} of which episodes, certificate "
+        f"{b['cert'] * 1e3:.2f}); {args.batch} sets in one call on {CORES} cores: {b['many'] * 1e3:.2f} ms a set "
+        f"-> batch speed-up {b['one'] / b['many']:.2f}x (target >= 1.7x on 2 cores)"
     )
-    best: dict[tuple[bool, bool], float] = {}
+    marks = (100, 300, 500)
+    sc = sampler_cost(marks)
+    print(
+        "sampler (TPE multivariate, constant liar) ask + suggest: "
+        + ", ".join(f"{sc[m] * 1e3:.1f} ms a trial at {m}" for m in marks)
+    )
     with tempfile.TemporaryDirectory() as tmp:
-        for r in range(args.repeats):
-            for memory in (False, True):
-                for constant in (False, True):
-                    tag = f"{'mem' if memory else 'sql'}{'c' if constant else 'o'}{r}"
-                    rate = study_rate(Path(tmp), tag, args.trials, constant, memory)
-                    best[(memory, constant)] = max(best.get((memory, constant), 0.0), rate)
-    for memory in (False, True):
-        real, const = best[(memory, False)], best[(memory, True)]
-        name = "in-memory" if memory else "SQLite (default)"
-        share = 1.0 - real / const
+        share, per = compute_share(Path(tmp), "batched", args.trials, DEFAULT_BATCH_SIZE)
         print(
-            f"{name:>17}, {args.trials} TPE trials: default objective {real:6.1f} trials/s, constant objective "
-            f"{const:6.1f} trials/s -> simulation + constraint = {100 * share:4.1f} % of a trial "
-            f"({(1 / real - 1 / const) * 1e3:.2f} of {1e3 / real:.1f} ms)"
+            f"default storage (SQLite), {args.trials} trials in batches of {DEFAULT_BATCH_SIZE} on {CORES} cores: "
+            f"{per * 1e3:.1f} ms a trial, {share:.2f} of it inside the objective (target >= 0.7)"
         )
+        if args.sequential:
+            share, per = compute_share(Path(tmp), "sequential", args.trials, None)
+            print(
+                f"default storage (SQLite), {args.trials} trials one at a time on 1 core: {per * 1e3:.1f} ms a "
+                f"trial, {share:.2f} of it inside the objective"
+            )
     if not args.skip_main_job:
-        mj = main_job(args.main_job_trials)
-        print(
-            f"README main job `scara tune --n-trials {args.main_job_trials}`: {mj['wall_s']:.1f} s wall "
-            f"({mj['optimize_s']:.1f} s of trials); best {mj['best']:.4f} vs thesis fuzzy {mj['thesis']:.4f} "
-            f"({100 * (1 - mj['best'] / mj['thesis']):.0f} % lower) and CDM I-PD {mj['cdm']:.4f}"
-        )
-    print(f"(python {sys.version.split()[0]}, optuna {optuna.__version__}, numba threads 1)")
+        here = Path(scara_gym.__file__).resolve().parents[1]
+        runs: dict[str, list[dict[str, Any]]] = {"this": [], "peer": []}
+        for _ in range(args.main_job_repeats):
+            if args.peer is not None:
+                runs["peer"].append(main_job(args.peer, args.main_job_trials))
+            runs["this"].append(main_job(here, args.main_job_trials))
+        for who, rs in runs.items():
+            for r in rs:
+                print(
+                    f"main job `scara tune --n-trials {args.main_job_trials}` ({who}: "
+                    f"{here if who == 'this' else args.peer}): {r['wall_s']:.1f} s wall ({r['optimize_s']:.1f} s of "
+                    f"trials); best {r['best']:.4f} ({r['status']}, re-check {r['empirical']}) vs thesis fuzzy "
+                    f"{r['thesis']:.4f}"
+                )
+        if runs["peer"]:
+            ratio = min(r["wall_s"] for r in runs["this"]) / min(r["wall_s"] for r in runs["peer"])
+            print(f"main job wall time, this checkout / peer, same run: {ratio:.2f}x (target <= 0.25x)")
+    print(
+        f"(python {sys.version.split()[0]}, optuna {optuna.__version__}, {CORES} numba threads, "
+        f"load average {load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end)"
+    )
 
 
 if __name__ == "__main__":

@@ -335,7 +335,7 @@ def advance(  # noqa: C901, PLR0915 (the hot loop, above)
     return max(done - n0, 0)
 
 
-@nb.njit(cache=True, parallel=True, error_model="numpy")
+@nb.njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def _evaluate(ctrls: np.ndarray, tasks: CompiledScenarios, met: np.ndarray, div: np.ndarray) -> None:
     M = ctrls.shape[0]
     S = tasks.plant.shape[0]

@@ -25,15 +25,17 @@ import threading
 import time
 import warnings
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import optuna
 from optuna.storages import InMemoryStorage, RDBStorage
 from optuna.trial import FrozenTrial, TrialState
 
 from scara_gym.errors import ParameterError
-from scara_gym.tuning.objectives import Objective
 from scara_gym.tuning.study import Interrupt, Progress, RunResult
+
+if TYPE_CHECKING:
+    from scara_gym.tuning.objectives import Objective
 
 DEFAULT_BATCH_SIZE = 4
 """Trials asked of the sampler and scored together by default (``--batch-size``): two per core on the
@@ -76,8 +78,11 @@ class _Mirror:
         again = self.open | set(self.waiting)
         if self.rdb:
             return list(self.storage._get_trials(self.sid, None, again, self.last))
-        return [t for t in self.storage.get_all_trials(self.sid, deepcopy=False) if t._trial_id > self.last or
-                t._trial_id in again]
+        return [
+            t
+            for t in self.storage.get_all_trials(self.sid, deepcopy=False)
+            if t._trial_id > self.last or t._trial_id in again
+        ]
 
     def sync(self) -> None:
         """Mirror other workers' new and progressed trials; remember the queued ones."""
@@ -126,8 +131,11 @@ class _Mirror:
         """Write the asked trials to the storage as RUNNING with their parameters; their storage ids."""
         new = [t for t in trials if t._trial_id not in self.to_store]
         claimed = [t for t in trials if t._trial_id in self.to_store]
-        ids = _rdb_start(self.storage, self.sid, new, claimed, self.to_store) if self.rdb else \
-            _api_start(self.storage, self.sid, new, claimed, self.to_store)
+        ids = (
+            _rdb_start(self.storage, self.sid, new, claimed, self.to_store)
+            if self.rdb
+            else _api_start(self.storage, self.sid, new, claimed, self.to_store)
+        )
         for t, tid in zip(new, ids, strict=True):
             self.to_mem[tid], self.to_store[t._trial_id] = t._trial_id, tid
             self.mine.add(tid)
@@ -244,13 +252,47 @@ class _Heartbeat:
             for tid in list(self.ids):
                 try:
                     self.storage.record_heartbeat(tid)
-                except Exception:  # noqa: BLE001 - a missed heartbeat only risks a retry
+                except Exception:  # a missed heartbeat only risks a retry
                     pass
 
     def close(self) -> None:
         self.stop.set()
         if self.thread is not None:
             self.thread.join()
+
+
+def _budget(mirror: _Mirror, batch_size: int, left: int | None, max_trials: int | None) -> int:
+    """Trials the next batch may ask: the batch size, capped by this run's trials left and ``max_trials``."""
+    k = batch_size if left is None else min(batch_size, left)
+    if max_trials is not None:
+        k = min(k, max_trials - mirror.storage.get_n_trials(mirror.sid, TrialState.COMPLETE))
+    return k
+
+
+def _run_batch(mirror: _Mirror, objective: Objective, k: int, intr: Interrupt, beat: _Heartbeat) -> list[FrozenTrial]:
+    """Ask, store RUNNING, score, record, tell and store finished ``k`` trials; the told trials."""
+    optuna.storages.fail_stale_trials(mirror.study)
+    mirror.sync()
+    mirror.claim(k)
+    trials = [mirror.mem.ask() for _ in range(k)]
+    raws = [objective.space.sample(t) for t in trials]
+    beat.ids = mirror.start([mirror.mem._storage.get_trial(t._trial_id) for t in trials])
+    try:
+        sc = objective.score([objective.space.to_params(r) for r in raws])
+    except KeyboardInterrupt:  # the second signal: the batch is recorded as interrupted all the same
+        if intr.signum is None:
+            raise
+    if intr.signum is not None:
+        for t in trials:
+            t.set_user_attr("interrupted", signal.Signals(intr.signum).name)
+            mirror.mem.tell(t, state=TrialState.FAIL)
+    else:
+        for i, t in enumerate(trials):
+            mirror.mem.tell(t, objective.record(t, sc, i))
+    told = [mirror.mem._storage.get_trial(t._trial_id) for t in trials]
+    mirror.finish(told)
+    beat.ids = []
+    return told
 
 
 def optimize_batched(
@@ -271,52 +313,22 @@ def optimize_batched(
     """
     check_batch_size(batch_size)
     mirror = _Mirror(study)
-    storage = mirror.storage
     counts: dict[str, int] = {}
     done = 0
     t0 = time.perf_counter()
-    beat = _Heartbeat(storage)
+    beat = _Heartbeat(mirror.storage)
     try:
         with Interrupt() as intr, warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            while intr.signum is None:
-                if timeout is not None and time.perf_counter() - t0 >= timeout:
-                    break
-                k = batch_size if n_trials is None else min(batch_size, n_trials - done)
-                if max_trials is not None:
-                    k = min(k, max_trials - storage.get_n_trials(mirror.sid, TrialState.COMPLETE))
+            while intr.signum is None and (timeout is None or time.perf_counter() - t0 < timeout):
+                k = _budget(mirror, batch_size, None if n_trials is None else n_trials - done, max_trials)
                 if k <= 0:
                     break
-                optuna.storages.fail_stale_trials(study)
-                mirror.sync()
-                mirror.claim(k)
-                trials = [mirror.mem.ask() for _ in range(k)]
-                raws = [objective.space.sample(t) for t in trials]
-                asked = [mirror.mem._storage.get_trial(t._trial_id) for t in trials]
-                beat.ids = mirror.start(asked)
-                try:
-                    sc = objective.score([objective.space.to_params(r) for r in raws])
-                except KeyboardInterrupt:
-                    if intr.signum is None:
-                        raise
-                    sc = None
-                if intr.signum is not None:
-                    name = signal.Signals(intr.signum).name
-                    for t in trials:
-                        t.set_user_attr("interrupted", name)
-                        mirror.mem.tell(t, state=TrialState.FAIL)
-                else:
-                    assert sc is not None
-                    for i, t in enumerate(trials):
-                        mirror.mem.tell(t, objective.record(t, sc, i))
-                told = [mirror.mem._storage.get_trial(t._trial_id) for t in trials]
-                mirror.finish(told)
-                beat.ids = []
-                done += k
-                for t in told:
+                for t in _run_batch(mirror, objective, k, intr, beat):
                     counts[t.state.name] = counts.get(t.state.name, 0) + 1
                     if progress is not None:
                         progress.callback(mirror.mem, t)
+                done += k
             return RunResult(counts, intr.signum, time.perf_counter() - t0)
     finally:
         beat.close()

@@ -32,9 +32,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+import numba
 import numpy as np
 
 from scara_gym.baselines.scenarios import THESIS_SCENARIOS, scenario_set
@@ -258,12 +260,22 @@ class Objective:
         if len(laws) == 0:
             raise ParameterError("score needs at least one constant set")
         ctrls = np.stack([pack_controllers(tuple(p)) for p in laws])  # type: ignore[arg-type]
-        res = evaluate(ctrls, self.scenarios, compiled=self.compiled)
+        threads = numba.get_num_threads()  # thread-local in numba: the episodes run on the caller's count
+        episodes = _episode_thread().submit(self._episodes, ctrls, list(laws), threads)  # no GIL held there
         cons = [constraint_values(p, self.config.constraint, arm=self.arm) for p in laws]
         C = max((len(c) for c in cons), default=0)
         constraints = np.array([list(c) + [0.0] * (C - len(c)) for c in cons], dtype=float).reshape(len(laws), C)
-        env = self.envelope.values(list(laws)) if self.envelope is not None else None
+        res, env = episodes.result()
         return self.score_metrics(res.metrics, res.diverged, constraints, env)
+
+    def _episodes(
+        self, ctrls: np.ndarray, laws: list[tuple[JointLaw, JointLaw]], threads: int
+    ) -> tuple[Any, np.ndarray | None]:
+        """The kernel's part of :meth:`score` on ``threads`` numba threads: the scenario episodes and the
+        envelope constraint (M,) or None."""
+        numba.set_num_threads(threads)
+        res = evaluate(ctrls, self.scenarios, compiled=self.compiled)
+        return res, self.envelope.values(laws) if self.envelope is not None else None
 
     def score_metrics(
         self, metrics: np.ndarray, diverged: np.ndarray, constraints: np.ndarray, envelope: np.ndarray | None = None
@@ -335,6 +347,17 @@ class Objective:
         v = sc.values[i]
         assert all(math.isfinite(x) for x in v)
         return float(v[0]) if self.config.kind == "weighted" else tuple(float(x) for x in v)
+
+
+_EPISODES: list[ThreadPoolExecutor] = []
+
+
+def _episode_thread() -> ThreadPoolExecutor:
+    """The one thread that runs :meth:`Objective.score`'s kernel calls while the caller computes the
+    stability constraint (kernel launches stay on one thread)."""
+    if not _EPISODES:
+        _EPISODES.append(ThreadPoolExecutor(max_workers=1, thread_name_prefix="scara-episodes"))
+    return _EPISODES[0]
 
 
 PROBLEM_ATTR = "scara_problem"

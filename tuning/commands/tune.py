@@ -56,6 +56,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     # their help names the choices and defaults in words (tests/test_cli_errors.py checks them against
     # tuning.objectives): importing the objectives loads the stability package (python-control), 1-2 s
     from scara_gym.baselines.scenarios import THESIS_SCENARIOS
+    from scara_gym.tuning.batch import DEFAULT_BATCH_SIZE
     from scara_gym.tuning.space import CONTROLLER_KINDS, DEFAULT_RATIO, SOUND_RATIO
     from scara_gym.tuning.study import DEFAULT_GRACE_S, DEFAULT_HEARTBEAT_S, SAMPLERS
 
@@ -128,6 +129,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "exceed N is recorded PRUNED unevaluated, so the total is never above N)",
     )
     g.add_argument("--n-jobs", type=jobs_int, default=1, help="worker processes on this machine (default 1)")
+    g.add_argument(
+        "--batch-size",
+        type=positive_int,
+        default=DEFAULT_BATCH_SIZE,
+        metavar="K",
+        help=f"trials asked and scored together, over every core with one worker (default {DEFAULT_BATCH_SIZE}; "
+        "1 draws the trials of one-at-a-time optimisation)",
+    )
     g.add_argument(
         "--heartbeat",
         type=seconds_int,
@@ -292,6 +301,8 @@ def _worker_spec(args: argparse.Namespace, fresh: Problem) -> WorkerSpec:
         max_trials=args.max_trials,
         heartbeat_interval=args.heartbeat,
         grace_period=args.grace,
+        batch_size=args.batch_size,
+        numba_threads=None if args.n_jobs == 1 else 1,  # one worker: its batches' kernel calls use every core
     )
 
 
