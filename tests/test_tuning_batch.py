@@ -70,3 +70,19 @@ def test_batch_size_is_checked() -> None:
         with pytest.raises(ParameterError, match="batch size"):
             check_batch_size(bad)  # type: ignore[arg-type]
     assert dataclasses.fields(WorkerSpec)  # the spec carries the batch size to child processes
+
+
+def test_cli_batch_size_zero_is_a_usage_error(tmp_path: Path) -> None:
+    import subprocess
+    import sys
+
+    code = "import sys; from scara_gym.tuning.cli import main; sys.exit(main())"
+    proc = subprocess.run(
+        [sys.executable, "-c", code, "tune", "--batch-size", "0", "--n-trials", "1"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2
+    assert "--batch-size" in proc.stderr and "Traceback" not in proc.stderr
+    assert list(tmp_path.iterdir()) == []  # nothing created
