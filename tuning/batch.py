@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import copy
 import datetime
+import json
 import signal
 import threading
 import time
@@ -71,6 +72,7 @@ class _Mirror:
         self.mine: set[int] = set()  # storage ids this worker writes
         self.open: set[int] = set()  # other workers' storage ids mirrored unfinished (re-read at each sync)
         self.waiting: dict[int, FrozenTrial] = {}  # queued storage trials not claimed yet
+        self.claimed: dict[int, FrozenTrial] = {}  # mirror id -> the queued storage trial it was claimed as
         self.last = -1
 
     def _delta(self) -> list[FrozenTrial]:
@@ -121,6 +123,7 @@ class _Mirror:
             queued.state, queued.datetime_start = TrialState.WAITING, None
             mid = self.mem._storage.create_new_trial(self.mem._study_id, template_trial=queued)
             self.to_mem[tid], self.to_store[mid] = mid, tid
+            self.claimed[mid] = t
             self.mine.add(tid)
 
     def queued(self) -> int:
@@ -132,7 +135,7 @@ class _Mirror:
         new = [t for t in trials if t._trial_id not in self.to_store]
         claimed = [t for t in trials if t._trial_id in self.to_store]
         ids = (
-            _rdb_start(self.storage, self.sid, new, claimed, self.to_store)
+            _rdb_start(self.storage, self.sid, new, claimed, self.to_store, self.claimed)
             if self.rdb
             else _api_start(self.storage, self.sid, new, claimed, self.to_store)
         )
@@ -141,70 +144,129 @@ class _Mirror:
             self.mine.add(tid)
         return [self.to_store[t._trial_id] for t in trials]
 
-    def finish(self, trials: Sequence[FrozenTrial]) -> None:
-        """Write the finished mirror trials (attributes, values, state) to the storage."""
-        items = [(self.to_store[t._trial_id], t) for t in trials]
+    def finish(self, asked: Sequence[FrozenTrial], trials: Sequence[FrozenTrial]) -> None:
+        """Write the finished mirror trials (attributes, values, state) to the storage; ``asked``: the same
+        trials as :meth:`start` wrote them."""
+        items = [(self.to_store[t._trial_id], a, t) for a, t in zip(asked, trials, strict=True)]
         if self.rdb:
             _rdb_finish(self.storage, self.sid, items)
         else:
-            _api_finish(self.storage, items)
+            _api_finish(self.storage, [(tid, t) for tid, _, t in items])
+
+
+def _param_rows(tid: int, t: FrozenTrial) -> list[dict[str, Any]]:
+    from optuna.distributions import distribution_to_json
+
+    return [
+        {
+            "trial_id": tid,
+            "param_name": name,
+            "param_value": t.distributions[name].to_internal_repr(value),
+            "distribution_json": distribution_to_json(t.distributions[name]),
+        }
+        for name, value in t.params.items()
+    ]
+
+
+def _attr_rows(tid: int, attrs: dict[str, Any]) -> list[dict[str, Any]]:
+    return [{"trial_id": tid, "key": k, "value_json": json.dumps(v)} for k, v in attrs.items()]
+
+
+def _insert(session: Any, model: Any, rows: list[dict[str, Any]]) -> None:
+    if rows:
+        import sqlalchemy
+
+        session.execute(sqlalchemy.insert(model), rows)
 
 
 def _rdb_start(
-    storage: Any, sid: int, new: Sequence[FrozenTrial], claimed: Sequence[FrozenTrial], to_store: dict[int, int]
+    storage: Any,
+    sid: int,
+    new: Sequence[FrozenTrial],
+    claimed: Sequence[FrozenTrial],
+    to_store: dict[int, int],
+    stored: dict[int, FrozenTrial],
 ) -> list[int]:
     """One transaction: insert the new trials RUNNING (parameters, attributes, heartbeat); give the claimed
-    ones their parameters and attributes."""
+    ones their parameters. Parameters are inserted in bulk: the mirror has checked their distributions."""
     from optuna.storages._rdb import models
     from optuna.storages._rdb.storage import _create_scoped_session
 
     hb = storage.get_heartbeat_interval() is not None
     ids = []
+    params: list[dict[str, Any]] = []
+    user: list[dict[str, Any]] = []
+    system: list[dict[str, Any]] = []
     with _create_scoped_session(storage.scoped_session) as session:
         models.StudyModel.find_or_raise_by_id(sid, session, for_update=True)
         for t in new:
-            row = storage._get_prepared_new_trial(sid, t, session)
+            row = models.TrialModel(
+                study_id=sid, number=None, state=TrialState.RUNNING, datetime_start=t.datetime_start
+            )
+            session.add(row)
+            session.flush()
+            row.number = row.count_past_trials(session)
             ids.append(row.trial_id)
-            if hb:
-                session.add(models.TrialHeartbeatModel(trial_id=row.trial_id))
+            params += _param_rows(row.trial_id, t)
+            user += _attr_rows(row.trial_id, t.user_attrs)
+            system += _attr_rows(row.trial_id, t.system_attrs)
         for t in claimed:
-            _rdb_write_fields(storage, session, to_store[t._trial_id], t, params=True)
+            tid, was = to_store[t._trial_id], stored[t._trial_id]
+            params += _param_rows(tid, t)
+            for attrs, old, model, rows in (
+                (t.user_attrs, was.user_attrs, models.TrialUserAttributeModel, user),
+                (t.system_attrs, was.system_attrs, models.TrialSystemAttributeModel, system),
+            ):
+                for k, v in attrs.items():
+                    if k in old and old[k] != v:
+                        storage._set_trial_attr_without_commit(session, model, tid, k, v)
+                rows += _attr_rows(tid, {k: v for k, v in attrs.items() if k not in old})
+        session.flush()
+        _insert(session, models.TrialParamModel, params)
+        _insert(session, models.TrialUserAttributeModel, user)
+        _insert(session, models.TrialSystemAttributeModel, system)
+        if hb:
+            _insert(session, models.TrialHeartbeatModel, [{"trial_id": tid} for tid in ids])
     return ids
 
 
-def _rdb_write_fields(storage: Any, session: Any, tid: int, t: FrozenTrial, *, params: bool) -> None:
-    from optuna.storages._rdb import models
-
-    if params:
-        for name, value in t.params.items():
-            dist = t.distributions[name]
-            storage._set_trial_param_without_commit(session, tid, name, dist.to_internal_repr(value), dist)
-    for key, value in t.user_attrs.items():
-        storage._set_trial_attr_without_commit(session, models.TrialUserAttributeModel, tid, key, value)
-    for key, value in t.system_attrs.items():
-        storage._set_trial_attr_without_commit(session, models.TrialSystemAttributeModel, tid, key, value)
-
-
-def _rdb_finish(storage: Any, sid: int, items: Sequence[tuple[int, FrozenTrial]]) -> None:
-    """One transaction: attributes, values and final state of the batch's trials still RUNNING in the storage
-    (a trial another worker failed as stale meanwhile is left as it is)."""
+def _rdb_finish(storage: Any, sid: int, items: Sequence[tuple[int, FrozenTrial, FrozenTrial]]) -> None:
+    """One transaction: final state, values and the attributes set since the start of the batch's trials still
+    RUNNING in the storage (a trial another worker failed as stale meanwhile is left as it is)."""
     import sqlalchemy
     from optuna.storages._rdb import models
     from optuna.storages._rdb.storage import _create_scoped_session
 
+    now = datetime.datetime.now()
+    trials = models.TrialModel.__table__
+    values: list[dict[str, Any]] = []
+    user: list[dict[str, Any]] = []
+    system: list[dict[str, Any]] = []
     with _create_scoped_session(storage.scoped_session) as session:
-        if storage.engine.dialect.name == "sqlite":  # take the write lock first: the state read below holds
-            session.execute(sqlalchemy.text("UPDATE studies SET study_id = study_id WHERE study_id = :s"), {"s": sid})
-        models.StudyModel.find_or_raise_by_id(sid, session, for_update=True)
-        now = datetime.datetime.now()
-        for tid, t in items:
-            row = models.TrialModel.find_or_raise_by_id(tid, session, for_update=True)
-            if row.state != TrialState.RUNNING:
+        for tid, before, t in items:
+            claim = (
+                sqlalchemy.update(trials)
+                .where(trials.c.trial_id == tid, trials.c.state == TrialState.RUNNING)
+                .values(state=t.state, datetime_complete=now)
+            )
+            if session.execute(claim).rowcount != 1:
                 continue
-            _rdb_write_fields(storage, session, tid, t, params=False)
             for k, v in enumerate(t.values or ()):
-                storage._set_trial_value_without_commit(session, row, k, v)
-            row.state, row.datetime_complete = t.state, now
+                stored, kind = models.TrialValueModel.value_to_stored_repr(v)
+                values.append({"trial_id": tid, "objective": k, "value": stored, "value_type": kind})
+            for rows, attrs, old, model in (
+                (user, t.user_attrs, before.user_attrs, models.TrialUserAttributeModel),
+                (system, t.system_attrs, before.system_attrs, models.TrialSystemAttributeModel),
+            ):
+                table = model.__table__
+                for k, v in attrs.items():
+                    if k in old and old[k] != v:  # rare: an attribute the batch changed
+                        change = sqlalchemy.update(table).where(table.c.trial_id == tid, table.c.key == k)
+                        session.execute(change.values(value_json=json.dumps(v)))
+                rows += _attr_rows(tid, {k: v for k, v in attrs.items() if k not in old})
+        _insert(session, models.TrialValueModel, values)
+        _insert(session, models.TrialUserAttributeModel, user)
+        _insert(session, models.TrialSystemAttributeModel, system)
 
 
 def _api_start(
@@ -276,7 +338,8 @@ def _run_batch(mirror: _Mirror, objective: Objective, k: int, intr: Interrupt, b
     mirror.claim(k)
     trials = [mirror.mem.ask() for _ in range(k)]
     raws = [objective.space.sample(t) for t in trials]
-    beat.ids = mirror.start([mirror.mem._storage.get_trial(t._trial_id) for t in trials])
+    asked = [copy.deepcopy(mirror.mem._storage.get_trial(t._trial_id)) for t in trials]
+    beat.ids = mirror.start(asked)
     try:
         sc = objective.score([objective.space.to_params(r) for r in raws])
     except KeyboardInterrupt:  # the second signal: the batch is recorded as interrupted all the same
@@ -290,7 +353,7 @@ def _run_batch(mirror: _Mirror, objective: Objective, k: int, intr: Interrupt, b
         for i, t in enumerate(trials):
             mirror.mem.tell(t, objective.record(t, sc, i))
     told = [mirror.mem._storage.get_trial(t._trial_id) for t in trials]
-    mirror.finish(told)
+    mirror.finish(asked, told)
     beat.ids = []
     return told
 
