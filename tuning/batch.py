@@ -137,7 +137,7 @@ class _Mirror:
         ids = (
             _rdb_start(self.storage, self.sid, new, claimed, self.to_store, self.claimed)
             if self.rdb
-            else _api_start(self.storage, self.sid, new, claimed, self.to_store)
+            else _api_start(self.storage, self.sid, new, claimed, self.to_store, self.claimed)
         )
         for t, tid in zip(new, ids, strict=True):
             self.to_mem[tid], self.to_store[t._trial_id] = t._trial_id, tid
@@ -212,7 +212,7 @@ def _rdb_start(
             system += _attr_rows(row.trial_id, t.system_attrs)
         for t in claimed:
             tid, was = to_store[t._trial_id], stored[t._trial_id]
-            params += _param_rows(tid, t)
+            params += [r for r in _param_rows(tid, t) if r["param_name"] not in was.params]  # a retry has its own
             for attrs, old, model, rows in (
                 (t.user_attrs, was.user_attrs, models.TrialUserAttributeModel, user),
                 (t.system_attrs, was.system_attrs, models.TrialSystemAttributeModel, system),
@@ -270,13 +270,20 @@ def _rdb_finish(storage: Any, sid: int, items: Sequence[tuple[int, FrozenTrial, 
 
 
 def _api_start(
-    storage: Any, sid: int, new: Sequence[FrozenTrial], claimed: Sequence[FrozenTrial], to_store: dict[int, int]
+    storage: Any,
+    sid: int,
+    new: Sequence[FrozenTrial],
+    claimed: Sequence[FrozenTrial],
+    to_store: dict[int, int],
+    stored: dict[int, FrozenTrial],
 ) -> list[int]:
     """:func:`_rdb_start` through the public storage calls (storages without sessions)."""
     ids = [storage.create_new_trial(sid, template_trial=t) for t in new]
     for t in claimed:
-        tid = to_store[t._trial_id]
+        tid, was = to_store[t._trial_id], stored[t._trial_id]
         for name, value in t.params.items():
+            if name in was.params:  # a retried trial is queued with its parameters
+                continue
             dist = t.distributions[name]
             storage.set_trial_param(tid, name, dist.to_internal_repr(value), dist)
     return ids
