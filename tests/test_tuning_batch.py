@@ -15,7 +15,7 @@ import optuna
 import pytest
 
 from scara_gym.errors import ParameterError
-from scara_gym.tuning.batch import check_batch_size
+from scara_gym.tuning.batch import BATCH_SIZE_MAX, check_batch_size
 from scara_gym.tuning.objectives import ObjectiveConfig, Problem
 from scara_gym.tuning.space import SearchSpace
 from scara_gym.tuning.study import open_storage, parse_storage
@@ -66,23 +66,42 @@ def test_batches_fill_the_study_and_resume(tmp_path: Path) -> None:
 
 def test_batch_size_is_checked() -> None:
     assert check_batch_size(3) == 3
-    for bad in (0, -1, 1.5, True):
+    assert check_batch_size(BATCH_SIZE_MAX) == BATCH_SIZE_MAX
+    for bad in (0, -1, 1.5, True, BATCH_SIZE_MAX + 1):
         with pytest.raises(ParameterError, match="batch size"):
             check_batch_size(bad)  # type: ignore[arg-type]
     assert dataclasses.fields(WorkerSpec)  # the spec carries the batch size to child processes
 
 
-def test_cli_batch_size_zero_is_a_usage_error(tmp_path: Path) -> None:
+@pytest.mark.parametrize("bad", ["0", str(BATCH_SIZE_MAX + 1)])
+def test_cli_batch_size_out_of_range_is_a_usage_error(tmp_path: Path, bad: str) -> None:
     import subprocess
     import sys
 
     code = "import sys; from scara_gym.tuning.cli import main; sys.exit(main())"
     proc = subprocess.run(
-        [sys.executable, "-c", code, "tune", "--batch-size", "0", "--n-trials", "1"],
+        [sys.executable, "-c", code, "tune", "--batch-size", bad, "--n-trials", "1"],
         cwd=tmp_path,
         capture_output=True,
         text=True,
     )
     assert proc.returncode == 2
-    assert "--batch-size" in proc.stderr and "Traceback" not in proc.stderr
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+    assert "--batch-size" in proc.stderr and f"[1, {BATCH_SIZE_MAX}]" in proc.stderr
     assert list(tmp_path.iterdir()) == []  # nothing created
+
+
+def test_batch_of_one_reproduces_the_default_problem(tmp_path: Path) -> None:
+    """The main job's own problem (sound certificate, operating envelope with its corners) at seed 0: a batch
+    of 1 stores the trials of Optuna's loop bit for bit, constraints included."""
+    trials = []
+    for name, batch in (("seq", None), ("one", 1)):
+        spec = WorkerSpec(
+            storage=f"sqlite:///{tmp_path}/{name}.db", study_name="d", seed=0, n_trials=8, batch_size=batch
+        )
+        study, problem, _ = setup_study(spec, Problem())
+        run_worker(spec, study, problem)
+        trials.append([(*t, study.trials[t[0]].system_attrs) for t in _trials(study)])
+    assert trials[0] == trials[1]
+    assert [t[1] for t in trials[0]] == ["COMPLETE"] * 8
+    assert all({"constraints:stability", "constraints:envelope"} <= set(t[5]) for t in trials[0])

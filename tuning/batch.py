@@ -44,10 +44,14 @@ DEFAULT_BATCH_SIZE = 4
 worker leaves few trials to retry."""
 
 
+BATCH_SIZE_MAX = 1024
+"""Largest batch (``--batch-size``): a batch's constant sets and episodes are allocated together."""
+
+
 def check_batch_size(batch_size: int) -> int:
-    """Return ``batch_size`` or raise ParameterError (an integer >= 1)."""
-    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-        raise ParameterError(f"batch size must be an integer >= 1, got {batch_size!r}")
+    """Return ``batch_size`` or raise ParameterError (an integer in [1, :data:`BATCH_SIZE_MAX`])."""
+    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or not 1 <= batch_size <= BATCH_SIZE_MAX:
+        raise ParameterError(f"batch size must be an integer in [1, {BATCH_SIZE_MAX}], got {batch_size!r}")
     return batch_size
 
 
@@ -404,4 +408,4 @@ def optimize_batched(
         beat.close()
 
 
-__all__ = ["DEFAULT_BATCH_SIZE", "check_batch_size", "optimize_batched"]
+__all__ = ["BATCH_SIZE_MAX", "DEFAULT_BATCH_SIZE", "check_batch_size", "optimize_batched"]

@@ -230,6 +230,11 @@ def _number(kind: Callable[[str], Any], accepted: str, ok: Callable[[Any], bool]
     return parse
 
 
+def int_in(lo: int, hi: int) -> Callable[[str], int]:
+    """argparse type: an integer in [lo, hi]."""
+    return _number(int, f"an integer in [{lo}, {hi}]", lambda v: lo <= v <= hi)
+
+
 positive_int = _number(int, "an integer >= 1", lambda v: v >= 1)
 """argparse type: an integer >= 1."""
 nonnegative_int = _number(int, "an integer >= 0", lambda v: v >= 0)
@@ -382,6 +387,7 @@ __all__ = [
     "debug_parent",
     "finite_float",
     "force_parent",
+    "int_in",
     "jobs_int",
     "missing_extra",
     "nonnegative_float",

@@ -21,6 +21,7 @@ from scara_gym.errors import ParameterError, UsageError
 from scara_gym.tuning.commands.common import (
     SEED_MAX,
     arm_parent,
+    int_in,
     jobs_int,
     nonnegative_float,
     positive_float,
@@ -56,7 +57,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     # their help names the choices and defaults in words (tests/test_cli_errors.py checks them against
     # tuning.objectives): importing the objectives loads the stability package (python-control), 1-2 s
     from scara_gym.baselines.scenarios import THESIS_SCENARIOS
-    from scara_gym.tuning.batch import DEFAULT_BATCH_SIZE
+    from scara_gym.tuning.batch import BATCH_SIZE_MAX, DEFAULT_BATCH_SIZE
     from scara_gym.tuning.space import CONTROLLER_KINDS, DEFAULT_RATIO, SOUND_RATIO
     from scara_gym.tuning.study import DEFAULT_GRACE_S, DEFAULT_HEARTBEAT_S, SAMPLERS
 
@@ -131,7 +132,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--n-jobs", type=jobs_int, default=1, help="worker processes on this machine (default 1)")
     g.add_argument(
         "--batch-size",
-        type=positive_int,
+        type=int_in(1, BATCH_SIZE_MAX),
         default=DEFAULT_BATCH_SIZE,
         metavar="K",
         help=f"trials asked and scored together, over every core with one worker (default {DEFAULT_BATCH_SIZE}; "
