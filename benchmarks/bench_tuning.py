@@ -182,6 +182,29 @@ def main_job(root: Path, n_trials: int) -> dict[str, Any]:
     }
 
 
+def main_jobs(n_trials: int, repeats: int, peers: list[Path], emit: Callable[[str], None]) -> None:
+    """The main job of this checkout and of each peer, alternating ``repeats`` times after one warm-up each."""
+    here = Path(scara_gym.__file__).resolve().parents[1]
+    roots = [here, *peers]
+    for root in roots:  # compile (or load) each checkout's numba cache outside the timed runs
+        main_job(root, 2)
+    runs: dict[Path, list[dict[str, Any]]] = {root: [] for root in roots}
+    for _ in range(repeats):
+        for root in roots[::-1]:
+            runs[root].append(main_job(root, n_trials))
+    for root, rs in runs.items():
+        for r in rs:
+            emit(
+                f"main job `scara tune --n-trials {n_trials}` ({'this' if root == here else 'peer'}: "
+                f"{_describe(root)}): {r['wall_s']:.1f} s wall ({r['optimize_s']:.1f} s of trials); best "
+                f"{r['best']:.4f} ({r['status']}, re-check {r['empirical']}) vs thesis fuzzy {r['thesis']:.4f}"
+            )
+    mine = min(r["wall_s"] for r in runs[here])
+    for root in peers:
+        ratio = mine / min(r["wall_s"] for r in runs[root])
+        emit(f"main job wall time, this checkout / {_describe(root)}, same run: {ratio:.2f}x (target <= 0.25x)")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--trials", type=int, default=300, help="trials of the compute-share run (default 300)")
@@ -189,17 +212,25 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3, help="repeats of the speed-up timings (best kept)")
     ap.add_argument("--sequential", action="store_true", help="also the compute share of one-at-a-time trials")
     ap.add_argument("--main-job-trials", type=int, default=500, help="--n-trials of the README main job")
-    ap.add_argument("--main-job-repeats", type=int, default=1, help="alternating runs of this checkout and the peer")
-    ap.add_argument("--peer", type=Path, default=None, help="another checkout whose main job runs in the same run")
+    ap.add_argument("--main-job-repeats", type=int, default=1, help="alternating runs of this checkout and the peers")
+    ap.add_argument(
+        "--peer", type=Path, action="append", default=[], help="another checkout whose main job runs in the same run"
+    )
     ap.add_argument("--skip-main-job", action="store_true")
+    ap.add_argument("--out", type=Path, default=None, help="also write the figures to this Markdown page")
     args = ap.parse_args()
     warnings.simplefilter("ignore")
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     numba.set_num_threads(1)
     load = os.getloadavg()[0]
+    lines: list[str] = []
+
+    def emit(line: str) -> None:
+        print(line, flush=True)
+        lines.append(line)
 
     b = batch_speedup(args.batch, args.repeats)
-    print(
+    emit(
         f"objective, one set at a time on 1 thread: {b['one'] * 1e3:.2f} ms a set (kernel episodes "
         f"{b['kernel'] * 1e3:.2f}, envelope {b['envelope'] * 1e3:.2f} of which episodes, certificate "
         f"{b['cert'] * 1e3:.2f}); {args.batch} sets in one call on {CORES} cores: {b['many'] * 1e3:.2f} ms a set "
@@ -207,44 +238,57 @@ def main() -> None:
     )
     marks = (100, 300, 500)
     sc = sampler_cost(marks)
-    print(
+    emit(
         "sampler (TPE multivariate, constant liar) ask + suggest: "
         + ", ".join(f"{sc[m] * 1e3:.1f} ms a trial at {m}" for m in marks)
     )
     with tempfile.TemporaryDirectory() as tmp:
         share, per = compute_share(Path(tmp), "batched", args.trials, DEFAULT_BATCH_SIZE)
-        print(
+        emit(
             f"default storage (SQLite), {args.trials} trials in batches of {DEFAULT_BATCH_SIZE} on {CORES} cores: "
             f"{per * 1e3:.1f} ms a trial, {share:.2f} of it inside the objective (target >= 0.7)"
         )
         if args.sequential:
             share, per = compute_share(Path(tmp), "sequential", args.trials, None)
-            print(
+            emit(
                 f"default storage (SQLite), {args.trials} trials one at a time on 1 core: {per * 1e3:.1f} ms a "
                 f"trial, {share:.2f} of it inside the objective"
             )
     if not args.skip_main_job:
-        here = Path(scara_gym.__file__).resolve().parents[1]
-        runs: dict[str, list[dict[str, Any]]] = {"this": [], "peer": []}
-        for _ in range(args.main_job_repeats):
-            if args.peer is not None:
-                runs["peer"].append(main_job(args.peer, args.main_job_trials))
-            runs["this"].append(main_job(here, args.main_job_trials))
-        for who, rs in runs.items():
-            for r in rs:
-                print(
-                    f"main job `scara tune --n-trials {args.main_job_trials}` ({who}: "
-                    f"{here if who == 'this' else args.peer}): {r['wall_s']:.1f} s wall ({r['optimize_s']:.1f} s of "
-                    f"trials); best {r['best']:.4f} ({r['status']}, re-check {r['empirical']}) vs thesis fuzzy "
-                    f"{r['thesis']:.4f}"
-                )
-        if runs["peer"]:
-            ratio = min(r["wall_s"] for r in runs["this"]) / min(r["wall_s"] for r in runs["peer"])
-            print(f"main job wall time, this checkout / peer, same run: {ratio:.2f}x (target <= 0.25x)")
-    print(
+        main_jobs(args.main_job_trials, args.main_job_repeats, args.peer, emit)
+    emit(
         f"(python {sys.version.split()[0]}, optuna {optuna.__version__}, {CORES} numba threads, "
         f"load average {load:.1f} at the start, {os.getloadavg()[0]:.1f} at the end)"
     )
+    if args.out is not None:
+        _write_page(args.out, lines)
+
+
+def _describe(root: Path) -> str:
+    """A checkout as 'PATH (commit)'."""
+    proc = subprocess.run(["git", "-C", str(root), "rev-parse", "--short", "HEAD"], capture_output=True, text=True)
+    return f"{root} ({proc.stdout.strip() or 'not a git checkout'})"
+
+
+def _write_page(path: Path, lines: list[str]) -> None:
+    """The figures as a Markdown results page: the command, the date, the machine."""
+    import datetime
+    import platform
+
+    when = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
+    text = [
+        "# The main job's compute: batches, storage, sampler",
+        "",
+        "Written by `benchmarks/bench_tuning.py` (do not edit by hand); docs/tuning-speed.md says what it measures.",
+        "",
+        f"- command: `python benchmarks/bench_tuning.py {' '.join(sys.argv[1:])}`",
+        f"- date: {when}",
+        f"- machine: {platform.platform()}, {platform.machine()}, {os.cpu_count()} cores",
+        "",
+        *[f"- {ln}" for ln in lines],
+        "",
+    ]
+    path.write_text("\n".join(text))
 
 
 if __name__ == "__main__":
