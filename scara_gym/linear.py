@@ -5,23 +5,31 @@ Outputs are joint angles in degrees and inputs are volts, as in the thesis' (5.9
 * :func:`transfer_matrix` - P(s) of (3.33)/(5.9), each element reduced (the s of P12, P21 cancels).
 * :func:`discrete_transfer_matrix` - the ZOH equivalent P(z) of (5.10).
 * :func:`decoupled_models` - the independent joint models (3.38-3.39).
+
+python-control is imported inside the functions that use it: it loads scipy.signal (about 1 s), which the
+circle certificate and the tuning objective never need.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from scara_gym.dynamics import jacobians
 from scara_gym.params import DEG, SAMPLE_TIME, ArmParams
+
+if TYPE_CHECKING:
+    import control
 
 RAD2DEG = 1.0 / DEG
 
 
 def state_space(params: ArmParams, x0: np.ndarray | None = None, v0: np.ndarray | None = None) -> control.StateSpace:
     """Linearisation of (3.28) at (x0, v0) (default the origin): states rad, rad/s; output deg; input V."""
+    import control
+
     x = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float)
     v = np.zeros(2) if v0 is None else np.asarray(v0, dtype=float)
     A, B = jacobians(x, v, params.packed())
@@ -57,6 +65,8 @@ def transfer_coefficients(params: ArmParams) -> TransferCoefficients:
 
 def _element_tf(num: np.ndarray, den: np.ndarray) -> control.TransferFunction:
     """num / (s * den), with a vanishing constant term of num cancelled against the s."""
+    import control
+
     num = np.array(num, dtype=float)
     if abs(num[-1]) <= 1e-12 * np.max(np.abs(num)):
         return control.tf(num[:-1], den)
@@ -76,6 +86,8 @@ def discrete_transfer_matrix(params: ArmParams, dt: float = SAMPLE_TIME) -> list
 
 def discrete_state_space(params: ArmParams, dt: float = SAMPLE_TIME) -> control.StateSpace:
     """ZOH discretisation of :func:`state_space` at the origin (a minimal-free 4-state model)."""
+    import control
+
     return control.c2d(state_space(params), dt, method="zoh")
 
 
@@ -84,6 +96,8 @@ def decoupled_models(params: ArmParams) -> tuple[control.TransferFunction, contr
 
     T_i is the effective time constant of the given arm (with its payload), M_i / B_Mi.
     """
+    import control
+
     M1, M2 = params.decoupled_inertia()
     out = []
     for K, B, M in ((params.K_M1, params.B_M1, M1), (params.K_M2, params.B_M2, M2)):
@@ -109,6 +123,8 @@ def zoh(
     elements: list[list[control.TransferFunction]], dt: float = SAMPLE_TIME
 ) -> list[list[control.TransferFunction]]:
     """ZOH-discretise each SISO element and normalise it monic (the form (5.10) prints)."""
+    import control
+
     out = []
     for row in elements:
         out_row = []

@@ -110,7 +110,9 @@ def test_zoh_of_this_model_matches_510_within_model_tolerance() -> None:
         np.testing.assert_allclose(got_num[big], np.array(num)[big], rtol=1e-3)
         np.testing.assert_allclose(np.ravel(Pz[i][j].den[0][0]), den, rtol=1e-3)
     # unreduced, P12 carries a zero at z = 1 that cancels the integrator pole
-    g = linear.zoh([[linear.control.tf([-13.137, 0.0], [0.03673, 0.4220, 1.0, 0.0])]], 1e-3)[0][0]
+    import control
+
+    g = linear.zoh([[control.tf([-13.137, 0.0], [0.03673, 0.4220, 1.0, 0.0])]], 1e-3)[0][0]
     zeros = np.roots(np.ravel(g.num[0][0]))
     assert np.min(np.abs(zeros - 1.0)) < 1e-6
 

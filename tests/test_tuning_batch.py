@@ -105,3 +105,13 @@ def test_batch_of_one_reproduces_the_default_problem(tmp_path: Path) -> None:
     assert trials[0] == trials[1]
     assert [t[1] for t in trials[0]] == ["COMPLETE"] * 8
     assert all({"constraints:stability", "constraints:envelope"} <= set(t[5]) for t in trials[0])
+
+
+def test_the_main_job_loads_no_python_control() -> None:
+    """The objective and its certificate need no python-control (its import costs every run about a second)."""
+    import subprocess
+    import sys
+
+    code = "import sys, scara_gym.tuning.objectives, scara_gym.stability.certificate; print('control' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"

@@ -11,14 +11,17 @@
   decreasing curve, no supremum). With the 4-digit coefficients the thesis prints, the cubic denominator
   z^3 - 2.989 z^2 + 2.977 z - 0.9886 has a root at 1.0846 and the quadratic z^2 - 1.989 z + 0.9886 one at
   1.0152: the printed model is even unstable.
+
+python-control is imported inside the functions that use it: it loads scipy.signal (about 1 s), which the
+circle certificate and the tuning objective never need.
 """
 
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import control
 import numpy as np
 
 from scara_gym.errors import ParameterError, check_positive
@@ -26,7 +29,10 @@ from scara_gym.linear import discrete_transfer_matrix, printed_transfer_matrix, 
 from scara_gym.params import SAMPLE_TIME, THESIS_ARM, ArmParams
 from scara_gym.stability.thesis import THESIS_PLANT_NORM
 
-TFMatrix = list[list[control.TransferFunction]]
+if TYPE_CHECKING:
+    import control
+
+TFMatrix = list[list["control.TransferFunction"]]
 
 PRINTED_510: tuple[tuple[tuple[np.ndarray, np.ndarray], ...], ...] = (
     (
@@ -44,6 +50,8 @@ first)."""
 
 def printed_510_matrix(dt: float = SAMPLE_TIME) -> TFMatrix:
     """P(z) of (5.10) with the thesis' printed 4-digit coefficients."""
+    import control
+
     return [[control.tf(n, d, dt) for n, d in row] for row in PRINTED_510]
 
 
@@ -247,6 +255,8 @@ def hinf_below(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, gamma
 
 def tf_matrix_hinf(P: TFMatrix) -> float:
     """H-infinity norm of a discrete transfer matrix; math.inf if any element has a pole with |p| >= 1."""
+    import control
+
     pl = poles(P)
     if pl.size and np.max(np.abs(pl)) >= 1.0 - 1e-9:
         return math.inf
