@@ -200,3 +200,14 @@ def test_the_neighbourhood_is_seeded_and_within_a_decade_of_the_thesis_preset() 
     assert thesis_neighbourhood(0, seed=0) == []
     with pytest.raises(ParameterError, match="n must be >= 0"):
         thesis_neighbourhood(-1, seed=0)
+
+
+def test_the_search_gain_is_the_largest_singular_value() -> None:
+    """The D search's sigma_max (from M^H M) agrees with the SVD's to rounding, over scales of 1e-6 .. 1e6."""
+    from scara_gym.stability.certificate import _sv_max
+
+    rng = np.random.default_rng(7)
+    for scale in (1e-6, 1.0, 1e6):
+        M = scale * (rng.normal(size=(64, 6, 6)) + 1j * rng.normal(size=(64, 6, 6)))
+        M[:8, :, 0] *= 1e-9  # nearly rank-deficient members
+        np.testing.assert_allclose(_sv_max(M), np.linalg.svd(M, compute_uv=False)[:, 0], rtol=1e-12)

@@ -230,8 +230,16 @@ def _prepare(
     return _Prepared(pl, coefs, secs_I + secs_P, tuple(laws), center, info)
 
 
+def _sv_max(M: np.ndarray) -> np.ndarray:
+    """sigma_max of each matrix of the stack M (F, k, k), as sqrt(lambda_max(M^H M)): relative error of order
+    the machine epsilon, in half the time of an SVD. It only steers the search for D; the bound is proven by
+    :func:`~scara_gym.stability.norms.hinf_norm`."""
+    H = np.conj(np.swapaxes(M, 1, 2)) @ M
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(H)[:, -1], 0.0))
+
+
 def _peak(G: np.ndarray, d: np.ndarray) -> tuple[float, int]:
-    s = np.linalg.svd(d[None, :, None] * G / d[None, None, :], compute_uv=False)[:, 0]
+    s = _sv_max(d[None, :, None] * G / d[None, None, :])
     i = int(np.argmax(s))
     return float(s[i]), i
 
@@ -293,7 +301,7 @@ def _scaled_gain(sys: LoopSystem, radii: np.ndarray, theta: np.ndarray) -> tuple
         if val < best:
             best, bestd, ib = val, d, i
     for _ in range(2):
-        s = np.linalg.svd(bestd[None, :, None] * G / bestd[None, None, :], compute_uv=False)[:, 0]
+        s = _sv_max(bestd[None, :, None] * G / bestd[None, None, :])
         logd = _coordinate_search(G[np.argsort(s)[-24:]], bestd)
         d = np.exp(logd - logd.max())
         val, i = _peak(G, d)
