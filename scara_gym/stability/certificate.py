@@ -261,15 +261,22 @@ def _coordinate_search(Gs: np.ndarray, d0: np.ndarray) -> np.ndarray:
     logd = np.log(d0)
     cur, _ = _peak(Gs, d0)
     step = 0.7
+    F = len(Gs)
     for _ in range(12):
         improved = False
         for q in range(logd.size):
-            for sgn in (1.0, -1.0):
-                trial = logd.copy()
-                trial[q] += sgn * step
-                val, _ = _peak(Gs, np.exp(trial))
+            # both signs in one call: after a step up improves, the step down returns to the old point,
+            # which cannot improve on it, so testing both from the same point decides the same
+            trials = np.stack([logd, logd])
+            trials[0, q] += step
+            trials[1, q] -= step
+            d = np.exp(trials)
+            s = _sv_max((d[:, None, :, None] * Gs[None] / d[:, None, None, :]).reshape(2 * F, *Gs.shape[1:]))
+            for k in (0, 1):
+                val = float(s[k * F : (k + 1) * F].max())
                 if val < cur * (1 - 1e-9):
-                    cur, logd, improved = val, trial, True
+                    cur, logd, improved = val, trials[k], True
+                    break
         if not improved:
             step *= 0.3
             if step < 1e-3:
