@@ -20,6 +20,7 @@ from scara_gym.errors import ParameterError
 from scara_gym.kernel import M_IAE, M_ISE, M_ITAE, M_TV, evaluate
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD
 from scara_gym.stability.constraints import constraint_values as stability_constraints
+from scara_gym.tuning.batch import DEFAULT_BATCH_SIZE
 from scara_gym.tuning.cli import main
 from scara_gym.tuning.objectives import Objective, ObjectiveConfig, Problem
 from scara_gym.tuning.space import SearchSpace, load_space
@@ -401,5 +402,6 @@ def test_cli_sigint_ends_the_running_trial_as_fail(tmp_path: Path) -> None:
     assert proc.returncode == 128 + signal.SIGINT, err
     assert "Traceback" not in err and "interrupted" in err
     states = _states(db)
-    # the trial in flight (the signal may also land between two trials) ends as FAIL; none stays RUNNING
-    assert "RUNNING" not in states and states.count("FAIL") <= 1 and "FAIL" not in states[:-1]
+    # the batch in flight (the signal may also land between two batches) ends as FAIL; none stays RUNNING
+    n_fail = states.count("FAIL")
+    assert "RUNNING" not in states and n_fail <= DEFAULT_BATCH_SIZE and "FAIL" not in states[: len(states) - n_fail]

@@ -33,7 +33,7 @@ from optuna.storages import InMemoryStorage, RDBStorage
 from optuna.trial import FrozenTrial, TrialState
 
 from scara_gym.errors import ParameterError
-from scara_gym.tuning.study import Interrupt, Progress, RunResult
+from scara_gym.tuning.study import RESERVED_ATTR, Interrupt, Progress, RunResult
 
 if TYPE_CHECKING:
     from scara_gym.tuning.objectives import Objective
@@ -342,8 +342,23 @@ def _budget(mirror: _Mirror, batch_size: int, left: int | None, max_trials: int 
     return k
 
 
-def _run_batch(mirror: _Mirror, objective: Objective, k: int, intr: Interrupt, beat: _Heartbeat) -> list[FrozenTrial]:
-    """Ask, store RUNNING, score, record, tell and store finished ``k`` trials; the told trials."""
+def _over_max_trials(mirror: _Mirror, ids: Sequence[int], max_trials: int | None) -> list[bool]:
+    """For each of the batch's stored trials: whether the COMPLETE trials and the RUNNING trials numbered
+    before it already reach ``max_trials`` (the rule of :func:`~scara_gym.tuning.study.optimize`)."""
+    if max_trials is None:
+        return [False] * len(ids)
+    complete = mirror.storage.get_n_trials(mirror.sid, TrialState.COMPLETE)
+    running = mirror.storage.get_all_trials(mirror.sid, deepcopy=False, states=(TrialState.RUNNING,))
+    number = {t._trial_id: t.number for t in running}
+    numbers = sorted(number.values())
+    return [complete + sum(1 for n in numbers if n < number.get(tid, -1)) >= max_trials for tid in ids]
+
+
+def _run_batch(
+    mirror: _Mirror, objective: Objective, k: int, intr: Interrupt, beat: _Heartbeat, max_trials: int | None
+) -> list[FrozenTrial]:
+    """Ask, store RUNNING, score, record, tell and store finished ``k`` trials; the told trials. A trial over
+    the common total ``max_trials`` is PRUNED unevaluated (user attribute ``over_max_trials``)."""
     optuna.storages.fail_stale_trials(mirror.study)
     mirror.sync()
     mirror.claim(k)
@@ -351,18 +366,22 @@ def _run_batch(mirror: _Mirror, objective: Objective, k: int, intr: Interrupt, b
     raws = [objective.space.sample(t) for t in trials]
     asked = [copy.deepcopy(mirror.mem._storage.get_trial(t._trial_id)) for t in trials]
     beat.ids = mirror.start(asked)
+    over = _over_max_trials(mirror, beat.ids, max_trials)
+    run = [i for i in range(k) if not over[i]]
     try:
-        sc = objective.score([objective.space.to_params(r) for r in raws])
+        sc = objective.score([objective.space.to_params(raws[i]) for i in run]) if run else None
     except KeyboardInterrupt:  # the second signal: the batch is recorded as interrupted all the same
         if intr.signum is None:
             raise
-    if intr.signum is not None:
-        for t in trials:
+    for i, t in enumerate(trials):
+        if over[i]:
+            t.set_user_attr(RESERVED_ATTR, max_trials)
+            mirror.mem.tell(t, state=TrialState.PRUNED)
+        elif intr.signum is not None:
             t.set_user_attr("interrupted", signal.Signals(intr.signum).name)
             mirror.mem.tell(t, state=TrialState.FAIL)
-    else:
-        for i, t in enumerate(trials):
-            mirror.mem.tell(t, objective.record(t, sc, i))
+        else:
+            mirror.mem.tell(t, objective.record(t, sc, run.index(i)))
     told = [mirror.mem._storage.get_trial(t._trial_id) for t in trials]
     mirror.finish(asked, told)
     beat.ids = []
@@ -398,11 +417,14 @@ def optimize_batched(
                 k = _budget(mirror, batch_size, None if n_trials is None else n_trials - done, max_trials)
                 if k <= 0:
                     break
-                for t in _run_batch(mirror, objective, k, intr, beat):
+                told = _run_batch(mirror, objective, k, intr, beat, max_trials)
+                for t in told:
                     counts[t.state.name] = counts.get(t.state.name, 0) + 1
                     if progress is not None:
                         progress.callback(mirror.mem, t)
                 done += k
+                if any(RESERVED_ATTR in t.user_attrs for t in told):
+                    break
             return RunResult(counts, intr.signum, time.perf_counter() - t0)
     finally:
         beat.close()

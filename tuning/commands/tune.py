@@ -402,7 +402,7 @@ def run(args: argparse.Namespace) -> int:
         _print_result(args, spec, study, problem, res)
     if res.interrupted is not None:
         sys.stderr.write(
-            f"scara tune: interrupted by signal {res.interrupted}; a trial in flight was recorded as FAIL\n"
+            f"scara tune: interrupted by signal {res.interrupted}; the trials in flight were recorded as FAIL\n"
         )
         return 128 + res.interrupted
     return 0
