@@ -32,9 +32,11 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
+import numba
 import numpy as np
 
 from scara_gym.baselines.scenarios import THESIS_SCENARIOS, scenario_set
@@ -258,12 +260,22 @@ class Objective:
         if len(laws) == 0:
             raise ParameterError("score needs at least one constant set")
         ctrls = np.stack([pack_controllers(tuple(p)) for p in laws])  # type: ignore[arg-type]
-        res = evaluate(ctrls, self.scenarios, compiled=self.compiled)
+        threads = numba.get_num_threads()  # thread-local in numba: the episodes run on the caller's count
+        episodes = _episode_thread().submit(self._episodes, ctrls, list(laws), threads)  # no GIL held there
         cons = [constraint_values(p, self.config.constraint, arm=self.arm) for p in laws]
         C = max((len(c) for c in cons), default=0)
         constraints = np.array([list(c) + [0.0] * (C - len(c)) for c in cons], dtype=float).reshape(len(laws), C)
-        env = self.envelope.values(list(laws)) if self.envelope is not None else None
+        res, env = episodes.result()
         return self.score_metrics(res.metrics, res.diverged, constraints, env)
+
+    def _episodes(
+        self, ctrls: np.ndarray, laws: list[tuple[JointLaw, JointLaw]], threads: int
+    ) -> tuple[Any, np.ndarray | None]:
+        """The kernel's part of :meth:`score` on ``threads`` numba threads: the scenario episodes and the
+        envelope constraint (M,) or None."""
+        numba.set_num_threads(threads)
+        res = evaluate(ctrls, self.scenarios, compiled=self.compiled)
+        return res, self.envelope.values(laws) if self.envelope is not None else None
 
     def score_metrics(
         self, metrics: np.ndarray, diverged: np.ndarray, constraints: np.ndarray, envelope: np.ndarray | None = None
@@ -323,15 +335,29 @@ class Objective:
 
     def __call__(self, trial: optuna.trial.BaseTrial) -> float | tuple[float, ...]:
         raw = self.space.sample(trial)
-        sc = self.score([self.space.to_params(raw)])
-        trial.set_user_attr("status", sc.status(0))
-        trial.set_user_attr("scores", sc.attrs(0))
+        return self.record(trial, self.score([self.space.to_params(raw)]), 0)
+
+    def record(self, trial: optuna.trial.BaseTrial, sc: Scores, i: int) -> float | tuple[float, ...]:
+        """Record set ``i`` of ``sc`` on ``trial`` (user attributes, constraints) and return its value(s)."""
+        trial.set_user_attr("status", sc.status(i))
+        trial.set_user_attr("scores", sc.attrs(i))
         if self.set_constraints:
-            for key, value in sc.trial_constraints(0).items():
+            for key, value in sc.trial_constraints(i).items():
                 trial.set_constraint(key, value)
-        v = sc.values[0]
+        v = sc.values[i]
         assert all(math.isfinite(x) for x in v)
         return float(v[0]) if self.config.kind == "weighted" else tuple(float(x) for x in v)
+
+
+_EPISODES: list[ThreadPoolExecutor] = []
+
+
+def _episode_thread() -> ThreadPoolExecutor:
+    """The one thread that runs :meth:`Objective.score`'s kernel calls while the caller computes the
+    stability constraint (kernel launches stay on one thread)."""
+    if not _EPISODES:
+        _EPISODES.append(ThreadPoolExecutor(max_workers=1, thread_name_prefix="scara-episodes"))
+    return _EPISODES[0]
 
 
 PROBLEM_ATTR = "scara_problem"

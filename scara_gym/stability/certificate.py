@@ -230,8 +230,16 @@ def _prepare(
     return _Prepared(pl, coefs, secs_I + secs_P, tuple(laws), center, info)
 
 
+def _sv_max(M: np.ndarray) -> np.ndarray:
+    """sigma_max of each matrix of the stack M (F, k, k), as sqrt(lambda_max(M^H M)): relative error of order
+    the machine epsilon, in half the time of an SVD. It only steers the search for D; the bound is proven by
+    :func:`~scara_gym.stability.norms.hinf_norm`."""
+    H = np.conj(np.swapaxes(M, 1, 2)) @ M
+    return np.sqrt(np.maximum(np.linalg.eigvalsh(H)[:, -1], 0.0))
+
+
 def _peak(G: np.ndarray, d: np.ndarray) -> tuple[float, int]:
-    s = np.linalg.svd(d[None, :, None] * G / d[None, None, :], compute_uv=False)[:, 0]
+    s = _sv_max(d[None, :, None] * G / d[None, None, :])
     i = int(np.argmax(s))
     return float(s[i]), i
 
@@ -253,15 +261,22 @@ def _coordinate_search(Gs: np.ndarray, d0: np.ndarray) -> np.ndarray:
     logd = np.log(d0)
     cur, _ = _peak(Gs, d0)
     step = 0.7
+    F = len(Gs)
     for _ in range(12):
         improved = False
         for q in range(logd.size):
-            for sgn in (1.0, -1.0):
-                trial = logd.copy()
-                trial[q] += sgn * step
-                val, _ = _peak(Gs, np.exp(trial))
+            # both signs in one call: after a step up improves, the step down returns to the old point,
+            # which cannot improve on it, so testing both from the same point decides the same
+            trials = np.stack([logd, logd])
+            trials[0, q] += step
+            trials[1, q] -= step
+            d = np.exp(trials)
+            s = _sv_max((d[:, None, :, None] * Gs[None] / d[:, None, None, :]).reshape(2 * F, *Gs.shape[1:]))
+            for k in (0, 1):
+                val = float(s[k * F : (k + 1) * F].max())
                 if val < cur * (1 - 1e-9):
-                    cur, logd, improved = val, trial, True
+                    cur, logd, improved = val, trials[k], True
+                    break
         if not improved:
             step *= 0.3
             if step < 1e-3:
@@ -293,7 +308,7 @@ def _scaled_gain(sys: LoopSystem, radii: np.ndarray, theta: np.ndarray) -> tuple
         if val < best:
             best, bestd, ib = val, d, i
     for _ in range(2):
-        s = np.linalg.svd(bestd[None, :, None] * G / bestd[None, None, :], compute_uv=False)[:, 0]
+        s = _sv_max(bestd[None, :, None] * G / bestd[None, None, :])
         logd = _coordinate_search(G[np.argsort(s)[-24:]], bestd)
         d = np.exp(logd - logd.max())
         val, i = _peak(G, d)

@@ -21,6 +21,7 @@ from scara_gym.errors import ParameterError, UsageError
 from scara_gym.tuning.commands.common import (
     SEED_MAX,
     arm_parent,
+    int_in,
     jobs_int,
     nonnegative_float,
     positive_float,
@@ -56,6 +57,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     # their help names the choices and defaults in words (tests/test_cli_errors.py checks them against
     # tuning.objectives): importing the objectives loads the stability package (python-control), 1-2 s
     from scara_gym.baselines.scenarios import THESIS_SCENARIOS
+    from scara_gym.tuning.batch import BATCH_SIZE_MAX, DEFAULT_BATCH_SIZE
     from scara_gym.tuning.space import CONTROLLER_KINDS, DEFAULT_RATIO, SOUND_RATIO
     from scara_gym.tuning.study import DEFAULT_GRACE_S, DEFAULT_HEARTBEAT_S, SAMPLERS
 
@@ -128,6 +130,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         "exceed N is recorded PRUNED unevaluated, so the total is never above N)",
     )
     g.add_argument("--n-jobs", type=jobs_int, default=1, help="worker processes on this machine (default 1)")
+    g.add_argument(
+        "--batch-size",
+        type=int_in(1, BATCH_SIZE_MAX),
+        default=DEFAULT_BATCH_SIZE,
+        metavar="K",
+        help=f"trials asked and scored together, over every core with one worker (default {DEFAULT_BATCH_SIZE}; "
+        "1 draws the trials of one-at-a-time optimisation)",
+    )
     g.add_argument(
         "--heartbeat",
         type=seconds_int,
@@ -292,6 +302,8 @@ def _worker_spec(args: argparse.Namespace, fresh: Problem) -> WorkerSpec:
         max_trials=args.max_trials,
         heartbeat_interval=args.heartbeat,
         grace_period=args.grace,
+        batch_size=args.batch_size,
+        numba_threads=None if args.n_jobs == 1 else 1,  # one worker: its batches' kernel calls use every core
     )
 
 
@@ -390,7 +402,7 @@ def run(args: argparse.Namespace) -> int:
         _print_result(args, spec, study, problem, res)
     if res.interrupted is not None:
         sys.stderr.write(
-            f"scara tune: interrupted by signal {res.interrupted}; a trial in flight was recorded as FAIL\n"
+            f"scara tune: interrupted by signal {res.interrupted}; the trials in flight were recorded as FAIL\n"
         )
         return 128 + res.interrupted
     return 0

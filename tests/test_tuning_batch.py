@@ -1,0 +1,117 @@
+"""Batched trials (:mod:`scara_gym.tuning.batch`): a batch of 1 draws exactly the trials of Optuna's own loop,
+larger batches fill the study as many sequential trials would, and an interrupted study resumes.
+
+The problem is the concurrency tests' cheap one (two thesis tasks, no constraint), so the sampler and the
+storage paths are what is exercised; the objective's content does not matter to the batching.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from pathlib import Path
+
+import optuna
+import pytest
+
+from scara_gym.errors import ParameterError
+from scara_gym.tuning.batch import BATCH_SIZE_MAX, check_batch_size
+from scara_gym.tuning.objectives import ObjectiveConfig, Problem
+from scara_gym.tuning.space import SearchSpace
+from scara_gym.tuning.study import open_storage, parse_storage
+from scara_gym.tuning.workers import WorkerSpec, run_worker, setup_study
+
+warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+optuna.logging.set_verbosity(optuna.logging.ERROR)
+PROBLEM = Problem(
+    SearchSpace(), ObjectiveConfig(scenarios=("both-0kg", "both-0.8kg"), constraint="none", envelope=False)
+)
+
+
+def _run(url: str, name: str, n: int, batch: int | None, seed: int = 0) -> optuna.Study:
+    spec = WorkerSpec(storage=url, study_name=name, seed=seed, n_trials=n, batch_size=batch)
+    study, problem, _ = setup_study(spec, PROBLEM)
+    run_worker(spec, study, problem)
+    return optuna.load_study(storage=open_storage(parse_storage(url), heartbeat_interval=None), study_name=name)
+
+
+def _trials(study: optuna.Study) -> list[tuple[int, str, dict[str, float], list[float] | None, dict[str, object]]]:
+    return [(t.number, t.state.name, t.params, t.values, t.user_attrs) for t in study.trials]
+
+
+@pytest.mark.parametrize("storage", ["sqlite", "journal"])
+def test_batch_of_one_reproduces_the_sequential_trials(tmp_path: Path, storage: str) -> None:
+    ext = "db" if storage == "sqlite" else "log"
+    url = {n: f"sqlite:///{tmp_path}/{n}.db" if storage == "sqlite" else f"journal:{tmp_path}/{n}.{ext}" for n in "ab"}
+    seq = _run(url["a"], "s", 16, None)
+    one = _run(url["b"], "s", 16, 1)
+    assert [t[1] for t in _trials(seq)] == ["COMPLETE"] * 16
+    assert _trials(one) == _trials(seq)  # same parameters, values and attributes, bit for bit
+
+
+def test_batches_fill_the_study_and_resume(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path}/b.db"
+    study = _run(url, "b", 10, 4)  # batches of 4, 4, 2
+    assert [t.state.name for t in study.trials] == ["COMPLETE"] * 10
+    assert study.trials[0].user_attrs["origin"] == "centre preset"
+    assert study.trials[0].params == PROBLEM.space.centre_raw()
+    study = _run(url, "b", 5, 4)  # resumed: 5 more, every trial stored once with its constraints and scores
+    assert sorted(t.number for t in study.trials) == list(range(15))
+    assert all(t.state.name == "COMPLETE" and "scores" in t.user_attrs for t in study.trials)
+    assert len({tuple(sorted(t.params.items())) for t in study.trials}) == 15
+    obj = PROBLEM.build()
+    for t in study.trials[-3:]:  # stored values are the objective's values of the stored parameters
+        assert t.value == obj.score_raw([t.params]).values[0, 0]
+
+
+def test_batch_size_is_checked() -> None:
+    assert check_batch_size(3) == 3
+    assert check_batch_size(BATCH_SIZE_MAX) == BATCH_SIZE_MAX
+    for bad in (0, -1, 1.5, True, BATCH_SIZE_MAX + 1):
+        with pytest.raises(ParameterError, match="batch size"):
+            check_batch_size(bad)  # type: ignore[arg-type]
+    assert dataclasses.fields(WorkerSpec)  # the spec carries the batch size to child processes
+
+
+@pytest.mark.parametrize("bad", ["0", str(BATCH_SIZE_MAX + 1)])
+def test_cli_batch_size_out_of_range_is_a_usage_error(tmp_path: Path, bad: str) -> None:
+    import subprocess
+    import sys
+
+    code = "import sys; from scara_gym.tuning.cli import main; sys.exit(main())"
+    proc = subprocess.run(
+        [sys.executable, "-c", code, "tune", "--batch-size", bad, "--n-trials", "1"],
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+    )
+    assert proc.returncode == 2
+    assert len(proc.stderr.strip().splitlines()) == 1 and "Traceback" not in proc.stderr
+    assert "--batch-size" in proc.stderr and f"[1, {BATCH_SIZE_MAX}]" in proc.stderr
+    assert list(tmp_path.iterdir()) == []  # nothing created
+
+
+def test_batch_of_one_reproduces_the_default_problem(tmp_path: Path) -> None:
+    """The main job's own problem (sound certificate, operating envelope with its corners) at seed 0: a batch
+    of 1 stores the trials of Optuna's loop bit for bit, constraints included."""
+    trials = []
+    for name, batch in (("seq", None), ("one", 1)):
+        spec = WorkerSpec(
+            storage=f"sqlite:///{tmp_path}/{name}.db", study_name="d", seed=0, n_trials=8, batch_size=batch
+        )
+        study, problem, _ = setup_study(spec, Problem())
+        run_worker(spec, study, problem)
+        trials.append([(*t, study.trials[t[0]].system_attrs) for t in _trials(study)])
+    assert trials[0] == trials[1]
+    assert [t[1] for t in trials[0]] == ["COMPLETE"] * 8
+    assert all({"constraints:stability", "constraints:envelope"} <= set(t[5]) for t in trials[0])
+
+
+def test_the_main_job_loads_no_python_control() -> None:
+    """The objective and its certificate need no python-control (its import costs every run about a second)."""
+    import subprocess
+    import sys
+
+    code = "import sys, scara_gym.tuning.objectives, scara_gym.stability.certificate; print('control' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert out.strip() == "False"
