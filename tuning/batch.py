@@ -83,7 +83,14 @@ class _Mirror:
         """The storage trials added since the last sync, plus the re-read unfinished and queued ones."""
         again = self.open | set(self.waiting)
         if self.rdb:
-            return list(self.storage._get_trials(self.sid, None, again, self.last))
+            if self.last < 0:  # the first sync reads the whole study
+                return list(self.storage._get_trials(self.sid, None, again, self.last))
+            new = _new_trial_ids(self.storage, self.sid, self.last)
+            others = {tid for tid in new if tid not in self.mine}  # this worker's own trials are not re-read
+            self.last = max([self.last, *new])
+            if not (others or again):
+                return []
+            return list(self.storage._get_trials(self.sid, None, again | others, self.last))
         return [
             t
             for t in self.storage.get_all_trials(self.sid, deepcopy=False)
@@ -156,6 +163,18 @@ class _Mirror:
             _rdb_finish(self.storage, self.sid, items)
         else:
             _api_finish(self.storage, [(tid, t) for tid, _, t in items])
+
+
+def _new_trial_ids(storage: Any, sid: int, last: int) -> list[int]:
+    """Ids of the study's stored trials above ``last`` (one query of ids only)."""
+    import sqlalchemy
+    from optuna.storages._rdb import models
+    from optuna.storages._rdb.storage import _create_scoped_session
+
+    trials = models.TrialModel
+    query = sqlalchemy.select(trials.trial_id).where(trials.study_id == sid, trials.trial_id > last)
+    with _create_scoped_session(storage.scoped_session) as session:
+        return [int(i) for i in session.execute(query).scalars().all()]
 
 
 def _param_rows(tid: int, t: FrozenTrial) -> list[dict[str, Any]]:
@@ -314,6 +333,7 @@ class _Heartbeat:
         self.interval = storage.get_heartbeat_interval() if isinstance(storage, RDBStorage) else None
         self.ids: list[int] = []
         self.stop = threading.Event()
+        self.checked: float | None = None  # time.monotonic() of the last look for stale trials
         self.thread: threading.Thread | None = None
         if self.interval is not None:
             self.thread = threading.Thread(target=self._run, daemon=True)
@@ -327,6 +347,18 @@ class _Heartbeat:
                     self.storage.record_heartbeat(tid)
                 except Exception:  # a missed heartbeat only risks a retry
                     pass
+
+    def stale_check_due(self) -> bool:
+        """Whether to look for stale trials now: at the first batch, then once per heartbeat interval of an RDB
+        storage (a trial is stale only after the grace period, several intervals long); at every batch for the
+        other storages (Optuna's own check, a no-op where heartbeats are off)."""
+        if self.interval is None:
+            return True
+        now = time.monotonic()
+        if self.checked is not None and now - self.checked < self.interval:
+            return False
+        self.checked = now
+        return True
 
     def close(self) -> None:
         self.stop.set()
@@ -359,7 +391,8 @@ def _run_batch(
 ) -> list[FrozenTrial]:
     """Ask, store RUNNING, score, record, tell and store finished ``k`` trials; the told trials. A trial over
     the common total ``max_trials`` is PRUNED unevaluated (user attribute ``over_max_trials``)."""
-    optuna.storages.fail_stale_trials(mirror.study)
+    if beat.stale_check_due():
+        optuna.storages.fail_stale_trials(mirror.study)
     mirror.sync()
     mirror.claim(k)
     trials = [mirror.mem.ask() for _ in range(k)]
