@@ -6,7 +6,7 @@ Outputs are joint angles in degrees and inputs are volts, as in the thesis' (5.9
 * :func:`discrete_transfer_matrix` - the ZOH equivalent P(z) of (5.10).
 * :func:`decoupled_models` - the independent joint models (3.38-3.39).
 
-python-control is imported inside the functions that use it: it loads scipy.signal (about 1 s), which the
+python-control is imported inside the functions that use it: it loads scipy.signal, slow to import, which the
 circle certificate and the tuning objective never need.
 """
 

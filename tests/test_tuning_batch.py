@@ -108,7 +108,7 @@ def test_batch_of_one_reproduces_the_default_problem(tmp_path: Path) -> None:
 
 
 def test_the_main_job_loads_no_python_control() -> None:
-    """The objective and its certificate need no python-control (its import costs every run about a second)."""
+    """The objective and its certificate need no python-control (slow to import, it would delay every run)."""
     import subprocess
     import sys
 

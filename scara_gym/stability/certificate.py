@@ -232,7 +232,7 @@ def _prepare(
 
 def _sv_max(M: np.ndarray) -> np.ndarray:
     """sigma_max of each matrix of the stack M (F, k, k), as sqrt(lambda_max(M^H M)): relative error of order
-    the machine epsilon, in half the time of an SVD. It only steers the search for D; the bound is proven by
+    the machine epsilon, for less work than an SVD. It only steers the search for D; the bound is proven by
     :func:`~scara_gym.stability.norms.hinf_norm`."""
     H = np.conj(np.swapaxes(M, 1, 2)) @ M
     return np.sqrt(np.maximum(np.linalg.eigvalsh(H)[:, -1], 0.0))

@@ -12,7 +12,7 @@
   z^3 - 2.989 z^2 + 2.977 z - 0.9886 has a root at 1.0846 and the quadratic z^2 - 1.989 z + 0.9886 one at
   1.0152: the printed model is even unstable.
 
-python-control is imported inside the functions that use it: it loads scipy.signal (about 1 s), which the
+python-control is imported inside the functions that use it: it loads scipy.signal, slow to import, which the
 circle certificate and the tuning objective never need.
 """
 
