@@ -477,7 +477,7 @@ def evaluate(
     return BatchResult(metrics=met, diverged_tick=div, scenarios=tuple(scenarios))
 
 
-@nb.njit(cache=True, parallel=True, error_model="numpy")
+@nb.njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def _advance_many(
     tasks: CompiledScenarios,
     state: np.ndarray,
@@ -492,6 +492,25 @@ def _advance_many(
     for b in nb.prange(state.shape[0]):
         if active[b]:
             advance(tasks, b, state[b], met[b], record, rec[b], ctrls[b], n_end[b])
+
+
+@nb.njit(cache=True, parallel=True, nogil=True, error_model="numpy")
+def _advance_sets(
+    tasks: CompiledScenarios,
+    state: np.ndarray,
+    met: np.ndarray,
+    ctrls: np.ndarray,
+    n: int,
+    active: np.ndarray,
+) -> None:
+    # copy i of slot s is row i * B + s of state and met, and runs the constant set ctrls[i]
+    B = tasks.plant.shape[0]
+    rec = np.zeros((0, 12))
+    for k in nb.prange(state.shape[0]):
+        s = k % B
+        if active[s]:
+            n_end = min(int(state[k, S_TICK]) + n, tasks.n_ticks[s])
+            advance(tasks, s, state[k], met[k], False, rec, ctrls[k // B], n_end)
 
 
 class EpisodeBatch:
@@ -587,6 +606,33 @@ class EpisodeBatch:
         for k in (M_MAXE, M_MAXV, M_FINAL):
             slice_met[..., k] = self.met[..., k]
         return slice_met
+
+    def copies(self, m: int) -> tuple[np.ndarray, np.ndarray]:
+        """State (m * B, STATE_N) and metrics (m * B, 2, N_METRICS) of m copies of every slot as loaded, for
+        :meth:`advance_sets` (copy i of slot b is row i * B + b)."""
+        if m < 1:
+            raise ParameterError(f"copies needs m >= 1, got {m}")
+        return np.tile(self.state, (m, 1)), np.tile(self.met, (m, 1, 1))
+
+    def advance_sets(
+        self, ctrls: np.ndarray, state: np.ndarray, met: np.ndarray, n: int, active: np.ndarray | None = None
+    ) -> None:
+        """Run the next ``n`` ticks (capped at each slot's horizon) of the copies :meth:`copies` made, copy i
+        of every active slot with the constant set ``ctrls[i]`` ((m, 2, CTRL_N)), in place and in one parallel
+        call: m sets on every task cost one launch, not m."""
+        m = state.shape[0] // self.size
+        if ctrls.shape[0] != m or state.shape[0] != m * self.size or met.shape[0] != state.shape[0]:
+            raise ParameterError(
+                f"advance_sets needs ctrls (m, 2, CTRL_N) with state and met of m * {self.size} rows, got "
+                f"{ctrls.shape[0]} sets, {state.shape[0]} and {met.shape[0]} rows"
+            )
+        act = np.ones(self.size, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
+        _advance_sets(self.tasks, state, met, np.ascontiguousarray(ctrls, dtype=np.float64), int(n), act)
+
+    @staticmethod
+    def diverged_rows(state: np.ndarray) -> np.ndarray:
+        """Which rows of a state array (from :meth:`copies`) hit the divergence guard."""
+        return state[:, S_DIV] >= 0.0
 
     def result(self, b: int, scenario: Scenario) -> SimulationResult:
         """Slot b's episode so far as a SimulationResult (needs ``record``); ``scenario`` is the one loaded in b."""

@@ -121,6 +121,37 @@ def test_episode_batch_slices_reproduce_the_whole_episode() -> None:
     assert np.all(eb.rec[1, :, 6] == 0.0)
 
 
+def test_advance_sets_runs_every_set_on_every_slot_as_one_episode_would() -> None:
+    """m constant sets on copies of every slot in one call: bitwise the episodes simulate() runs per set and
+    task, in slices as in one go, with inactive slots left as they are."""
+    scs = [
+        Scenario(payload=0.8),
+        Scenario(joints="2", q0_deg=(0.0, 5.0)),
+        Scenario(disturbances=(Disturbance(1, 0.5, 1.0, 1.0),), noise_std_deg=0.01, seed=2),
+    ]
+    sets = [THESIS_FUZZY, THESIS_IPD]
+    n = max(sc.n_ticks for sc in scs)
+    eb = EpisodeBatch(len(scs), n)
+    for b, sc in enumerate(scs):
+        eb.load(b, sc)
+    ctrls = np.stack([pack_controllers(p) for p in sets])
+    state, met = eb.copies(len(sets))
+    eb.advance_sets(ctrls, state, met, 700, active=np.array([True, False, True]))
+    assert np.all(state[1::3, 0] == eb.state[1, 0]) and np.all(met[1::3] == 0.0)  # slot 1 not run yet
+    eb.advance_sets(ctrls, state, met, n)
+    for i, laws in enumerate(sets):
+        for b, sc in enumerate(scs):
+            single = simulate(laws, sc).metrics
+            for j in range(2):
+                if sc.controlled[j]:
+                    assert dict(zip(KERNEL_METRICS, met[i * len(scs) + b, j], strict=True)) == single[f"joint{j + 1}"]
+    assert not EpisodeBatch.diverged_rows(state).any()
+    with pytest.raises(ParameterError, match="advance_sets needs ctrls"):
+        eb.advance_sets(ctrls[:1], state, met, 10)
+    with pytest.raises(ParameterError, match="m >= 1"):
+        eb.copies(0)
+
+
 def test_noise_is_seeded_and_changes_the_result() -> None:
     base = Scenario(noise_std_deg=0.05, quantise=True, seed=3)
     a = simulate(THESIS_FUZZY, base)

@@ -93,6 +93,15 @@ def test_envelope_agrees_with_the_empirical_check_per_task() -> None:
     assert v[1] == pytest.approx(g[1].max())  # feasible: the margin of the worst task
 
 
+def test_envelope_of_a_batch_is_each_sets_envelope() -> None:
+    """The envelope runs a batch of sets in one kernel call per cut: bitwise the values of one set at a time."""
+    env = EnvelopeCheck()
+    laws = [THESIS_FUZZY, THESIS_IPD, (THESIS_FUZZY[0].replace(H_PD=400.0), THESIS_FUZZY[1].replace(H_PD=400.0))]
+    together = env.task_values(laws)
+    assert together.shape == (3, len(env.scenarios))
+    assert np.array_equal(together, np.concatenate([env.task_values([p]) for p in laws]))
+
+
 def test_constraints_reach_the_sampler_graded_with_real_values(constrained: tuple[optuna.Study, Problem]) -> None:
     study, problem = constrained
     trials = study.get_trials(states=(optuna.trial.TrialState.COMPLETE,))

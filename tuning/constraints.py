@@ -154,28 +154,25 @@ class EnvelopeCheck:
         )
         for k, sc in enumerate(self.scenarios):
             self._batch.load(k, sc)
-        self._start = self._batch.state.copy()
         self._ctrl = np.array([s.controlled for s in self.scenarios])
 
-    def _run(self, ctrl: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """One constant set (2, CTRL_N) on every task: metrics (S, 2, N_METRICS), the settling window's IAE
-        (S, 2) and whether the divergence guard fired (S,)."""
+    def _run(self, ctrls: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Constant sets (M, 2, CTRL_N) on every task, all in each kernel call: metrics (M, S, 2, N_METRICS),
+        the settling window's IAE (M, S, 2) and whether the divergence guard fired (M, S)."""
         eb = self._batch
-        eb.state[:] = self._start
-        eb.met[:] = 0.0
-        ctrls = np.broadcast_to(ctrl, (eb.size, *ctrl.shape))
+        m, S = ctrls.shape[0], eb.size
+        state, met = eb.copies(m)
         for c, group in self._cuts:
-            eb.advance(ctrls, c, active=group)
-        at_cut = eb.met[..., _IAE].copy()
-        eb.advance(ctrls, eb.max_ticks)
-        return eb.met.copy(), eb.met[..., _IAE] - at_cut, eb.diverged()
+            eb.advance_sets(ctrls, state, met, c, active=group)
+        at_cut = met[..., _IAE].copy()
+        eb.advance_sets(ctrls, state, met, eb.max_ticks)
+        tail = met[..., _IAE] - at_cut
+        return met.reshape(m, S, *met.shape[1:]), tail.reshape(m, S, 2), eb.diverged_rows(state).reshape(m, S)
 
     def task_values(self, laws: list[tuple[JointLaw, JointLaw]]) -> np.ndarray:
         """(M, S) per-task values g (<= 0: settled and bounded)."""
-        runs = [self._run(pack_controllers(tuple(p))) for p in laws]  # type: ignore[arg-type]
-        full = np.stack([r[0] for r in runs])
-        tail = np.stack([r[1] for r in runs]) / self.tail_s
-        div = np.stack([r[2] for r in runs])
+        full, tail, div = self._run(np.stack([pack_controllers(tuple(p)) for p in laws]))  # type: ignore[arg-type]
+        tail = tail / self.tail_s
         m = self._ctrl[None]
         maxe = np.where(m, full[..., _MAXE], 0.0).max(axis=2)
         fin = np.where(m, np.abs(full[..., _FINAL]), 0.0).max(axis=2)
