@@ -203,11 +203,77 @@ def test_the_neighbourhood_is_seeded_and_within_a_decade_of_the_thesis_preset() 
 
 
 def test_the_search_gain_is_the_largest_singular_value() -> None:
-    """The D search's sigma_max (from M^H M) agrees with the SVD's to rounding, over scales of 1e-6 .. 1e6."""
-    from scara_gym.stability.certificate import _sv_max
+    """The D search's sigma_max (Laguerre's iteration on M^H M) agrees with the SVD's to rounding, over scales of
+    1e-6 .. 1e6, nearly rank-deficient, rank-one, zero and 1 x 1 matrices and repeated top singular values."""
+    from scara_gym.stability.dscale import sv_max
 
     rng = np.random.default_rng(7)
+
+    def svd(M: np.ndarray) -> np.ndarray:
+        return np.linalg.svd(M, compute_uv=False)[:, 0]
+
     for scale in (1e-6, 1.0, 1e6):
         M = scale * (rng.normal(size=(64, 6, 6)) + 1j * rng.normal(size=(64, 6, 6)))
         M[:8, :, 0] *= 1e-9  # nearly rank-deficient members
-        np.testing.assert_allclose(_sv_max(M), np.linalg.svd(M, compute_uv=False)[:, 0], rtol=1e-12)
+        np.testing.assert_allclose(sv_max(M), svd(M), rtol=1e-12)
+    U = np.linalg.qr(rng.normal(size=(256, 4, 4)) + 1j * rng.normal(size=(256, 4, 4)))[0]
+    V = np.linalg.qr(rng.normal(size=(256, 4, 4)) + 1j * rng.normal(size=(256, 4, 4)))[0]
+    for sv in ([2.0, 2.0, 1.0, 0.5], [2.0, 2.0 * (1 - 1e-9), 1.0, 0.0], [3.0] * 4, [1.0, 0.0, 0.0, 0.0]):
+        M = U @ (np.array(sv)[None, :, None] * V)
+        np.testing.assert_allclose(sv_max(M), sv[0], rtol=1e-12)
+    cols = rng.normal(size=(32, 4, 4)) * 10.0 ** rng.uniform(-6, 6, size=(32, 1, 4))  # wide column scales
+    np.testing.assert_allclose(sv_max(cols + 0j), svd(cols), rtol=1e-12)
+    assert np.array_equal(sv_max(np.zeros((3, 4, 4), complex)), np.zeros(3))
+    np.testing.assert_allclose(sv_max(np.array([[[3 - 4j]]])), [5.0], rtol=1e-15)
+
+
+def test_the_jitted_d_search_takes_the_numpy_searchs_steps() -> None:
+    """The coordinate search on log D reaches the same D as the same search written in numpy with LAPACK's
+    sigma_max, on the frequency responses of certified and uncertified loops."""
+    from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT
+    from scara_gym.stability.certificate import _nominal_radii, _prepare, loop_system
+    from scara_gym.stability.dscale import coordinate_search, peak
+    from scara_gym.stability.norms import freq_response_ss
+    from scara_gym.stability.sectors import DEFAULT_REGION
+
+    def sv(M: np.ndarray) -> np.ndarray:
+        return np.sqrt(np.maximum(np.linalg.eigvalsh(np.conj(np.swapaxes(M, 1, 2)) @ M)[:, -1], 0.0))
+
+    def reference(Gs: np.ndarray, d0: np.ndarray) -> np.ndarray:
+        logd, step = np.log(d0), 0.7
+        cur = float(sv(d0[None, :, None] * Gs / d0[None, None, :]).max())
+        for _ in range(12):
+            improved = False
+            for q in range(logd.size):
+                for sign in (1.0, -1.0):
+                    trial = logd.copy()
+                    trial[q] += sign * step
+                    d = np.exp(trial)
+                    val = float(sv(d[None, :, None] * Gs / d[None, None, :]).max())
+                    if val < cur * (1 - 1e-9):
+                        cur, logd, improved = val, trial, True
+                        break
+            if not improved:
+                step *= 0.3
+                if step < 1e-3:
+                    break
+        return logd
+
+    theta = np.concatenate([[0.0], np.geomspace(1e-4, np.pi, 120)])
+    for laws in [THESIS_FUZZY, *thesis_neighbourhood(6, seed=3)]:  # the I-PD has no deviating channel
+        prep = _prepare(
+            tuple(laws), "linear", "both", None, 0.0, THESIS_ARM, SAMPLE_TIME, DEFAULT_REGION, "sector", V_SAT
+        )
+        _, centers, radii = _nominal_radii(prep, 1.0)
+        sys = loop_system(prep.coefs, centers, prep.plant)
+        keep = radii > 0
+        assert keep.sum() == 4
+        G = radii[keep][None, :, None] * freq_response_ss(
+            sys.A, sys.B[:, keep], sys.C[keep], sys.D[np.ix_(keep, keep)], theta
+        )
+        G = np.ascontiguousarray(G)
+        d0 = np.linspace(1.0, 0.5, int(keep.sum()))
+        np.testing.assert_allclose(coordinate_search(G, d0), reference(G, d0), rtol=0, atol=1e-9)
+        val, i = peak(G, d0)
+        s = sv(d0[None, :, None] * G / d0[None, None, :])
+        assert i == int(np.argmax(s)) and val == pytest.approx(float(s.max()), rel=1e-13)

@@ -76,6 +76,7 @@ import numpy as np
 from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
 from scara_gym.errors import ParameterError, check_choice, check_finite, check_nonnegative, check_positive
 from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
+from scara_gym.stability.dscale import coordinate_search, peak, sv_max
 from scara_gym.stability.norms import default_grid, freq_response_ss, hinf_norm, spectral_radius
 from scara_gym.stability.plant import DiscretePlant, PlantKind, discrete_plant
 from scara_gym.stability.sectors import (
@@ -230,20 +231,6 @@ def _prepare(
     return _Prepared(pl, coefs, secs_I + secs_P, tuple(laws), center, info)
 
 
-def _sv_max(M: np.ndarray) -> np.ndarray:
-    """sigma_max of each matrix of the stack M (F, k, k), as sqrt(lambda_max(M^H M)): relative error of order
-    the machine epsilon, for less work than an SVD. It only steers the search for D; the bound is proven by
-    :func:`~scara_gym.stability.norms.hinf_norm`."""
-    H = np.conj(np.swapaxes(M, 1, 2)) @ M
-    return np.sqrt(np.maximum(np.linalg.eigvalsh(H)[:, -1], 0.0))
-
-
-def _peak(G: np.ndarray, d: np.ndarray) -> tuple[float, int]:
-    s = _sv_max(d[None, :, None] * G / d[None, None, :])
-    i = int(np.argmax(s))
-    return float(s[i]), i
-
-
 def _perron_scaling(M: np.ndarray) -> np.ndarray:
     """d_i = sqrt(left_i / right_i) of the Perron vectors of a nonnegative matrix (balances its gains)."""
     M = M + 1e-12 * max(float(M.max()), 1e-300)
@@ -253,35 +240,6 @@ def _perron_scaling(M: np.ndarray) -> np.ndarray:
     lft = np.abs(vl[:, int(np.argmax(wl.real))])
     d = np.sqrt(np.maximum(lft, 1e-300) / np.maximum(r, 1e-300))
     return d / d.max()
-
-
-def _coordinate_search(Gs: np.ndarray, d0: np.ndarray) -> np.ndarray:
-    """log D from coordinate descent, from ``d0``, on the peak of sigma_max(D Gs D^-1) over the frequencies of
-    ``Gs``: steps of 0.7 in each coordinate, shrunk by 0.3 when none improves, 12 sweeps at most."""
-    logd = np.log(d0)
-    cur, _ = _peak(Gs, d0)
-    step = 0.7
-    F = len(Gs)
-    for _ in range(12):
-        improved = False
-        for q in range(logd.size):
-            # both signs in one call: after a step up improves, the step down returns to the old point,
-            # which cannot improve on it, so testing both from the same point decides the same
-            trials = np.stack([logd, logd])
-            trials[0, q] += step
-            trials[1, q] -= step
-            d = np.exp(trials)
-            s = _sv_max((d[:, None, :, None] * Gs[None] / d[:, None, None, :]).reshape(2 * F, *Gs.shape[1:]))
-            for k in (0, 1):
-                val = float(s[k * F : (k + 1) * F].max())
-                if val < cur * (1 - 1e-9):
-                    cur, logd, improved = val, trials[k], True
-                    break
-        if not improved:
-            step *= 0.3
-            if step < 1e-3:
-                break
-    return logd
 
 
 def _scaled_gain(sys: LoopSystem, radii: np.ndarray, theta: np.ndarray) -> tuple[float, np.ndarray, float]:
@@ -296,22 +254,22 @@ def _scaled_gain(sys: LoopSystem, radii: np.ndarray, theta: np.ndarray) -> tuple
     if k == 0:
         return 0.0, np.ones(0), 0.0
     G = freq_response_ss(sys.A, sys.B[:, keep], sys.C[keep], sys.D[np.ix_(keep, keep)], theta)
-    G = radii[keep][None, :, None] * G
-    best, ib = _peak(G, np.ones(k))
+    G = np.ascontiguousarray(radii[keep][None, :, None] * G)
+    best, ib = peak(G, np.ones(k))
     bestd = np.ones(k)
     if k == 1:
         return best, bestd, float(theta[ib])
     absG = np.abs(G)
     for mat in (absG.max(axis=0), absG[ib]):
         d = _perron_scaling(mat)
-        val, i = _peak(G, d)
+        val, i = peak(G, d)
         if val < best:
             best, bestd, ib = val, d, i
     for _ in range(2):
-        s = _sv_max(bestd[None, :, None] * G / bestd[None, None, :])
-        logd = _coordinate_search(G[np.argsort(s)[-24:]], bestd)
+        s = sv_max(bestd[None, :, None] * G / bestd[None, None, :])
+        logd = coordinate_search(G[np.argsort(s)[-24:]], bestd)
         d = np.exp(logd - logd.max())
-        val, i = _peak(G, d)
+        val, i = peak(G, d)
         if val < best:
             best, bestd, ib = val, d, i
         else:

@@ -1,0 +1,184 @@
+"""The diagonal scaling D of the circle certificate, jitted: sigma_max of stacks of small complex matrices and
+the coordinate search on log D that minimises the peak of sigma_max(D G D^-1) over a frequency grid.
+
+sigma_max(M) is sqrt(lambda_max(M^H M)); lambda_max of the Hermitian matrix H = M^H M comes from Laguerre's
+iteration on det(lambda I - H), started above every eigenvalue (at the largest Gershgorin bound): for a
+polynomial whose roots are all real, Laguerre's iterates from above decrease monotonically to the largest
+root, cubically near a simple one and in one step for a root of full multiplicity. Its terms are the traces
+of (lambda I - H)^-1 and of its square, from an L D L^H factor; the answer agrees with LAPACK's to a few
+units of the last place, for less work on a 4 x 4 matrix. Where the factor breaks down (a pivot that is not
+finite) or the iteration does not converge, LAPACK's eigvalsh gives the value. These values only steer the
+search for D: every bound the certificate states is proven afterwards by the Hamiltonian test of
+:func:`~scara_gym.stability.norms.hinf_norm`.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba as nb
+import numpy as np
+
+_MAX_ITER = 60
+_CONVERGED = 4.0 * np.finfo(float).eps  # relative Laguerre step at which lambda_max is taken as found
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _gershgorin(H: np.ndarray) -> float:  # pragma: no cover - jitted
+    """An upper bound of every eigenvalue of the Hermitian H: its largest absolute row sum (|re| + |im| >= |z|,
+    a bound without a hypot)."""
+    bound = 0.0
+    for i in range(H.shape[0]):
+        r = 0.0
+        for j in range(H.shape[0]):
+            r += abs(H[i, j].real) + abs(H[i, j].imag)
+        bound = max(bound, r)
+    return bound
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _ldl(H: np.ndarray, lam: float, L: np.ndarray, R: np.ndarray) -> int:  # pragma: no cover - jitted
+    """lam I - H = L diag(1 / R) L^H with L unit lower and R the reciprocal pivots, in place. Returns 0, 1 if a
+    pivot is exactly zero (lam is an eigenvalue) or 2 if one is not finite. No square roots: a pivot may turn
+    negative once rounding puts lam a hair below lambda_max, where Laguerre's step still points at it."""
+    k = H.shape[0]
+    for j in range(k):
+        dj = lam - H[j, j].real
+        for p in range(j):
+            dj -= (L[j, p].real ** 2 + L[j, p].imag ** 2) / R[p]
+        if dj == 0.0:
+            return 1
+        if not math.isfinite(dj):
+            return 2
+        R[j] = 1.0 / dj
+        for i in range(j + 1, k):
+            z = -H[i, j]
+            for p in range(j):
+                z -= L[i, p] * np.conj(L[j, p]) / R[p]
+            L[i, j] = z * R[j]
+    return 0
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _traces(L: np.ndarray, R: np.ndarray, X: np.ndarray) -> tuple[float, float]:  # pragma: no cover - jitted
+    """(tr A^-1, tr A^-2) of A = L diag(1 / R) L^H: p'/p and (p'/p)^2 - p''/p of p(lam) = det(lam I - H).
+    With X = L^-1 (unit lower), A^-1 = X^H diag(R) X; X is a work array."""
+    k = L.shape[0]
+    for j in range(k):
+        X[j, j] = 1.0
+        for i in range(j + 1, k):
+            z = -L[i, j]
+            for p in range(j + 1, i):
+                z -= L[i, p] * X[p, j]
+            X[i, j] = z
+    G = 0.0
+    S = 0.0
+    for a in range(k):
+        for b in range(a, k):
+            z = 0.0j
+            for p in range(b, k):
+                z += np.conj(X[p, a]) * X[p, b] * R[p]
+            if a == b:
+                G += z.real
+                S += z.real**2
+            else:
+                S += 2.0 * (z.real**2 + z.imag**2)
+    return G, S
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _lambda_max(H: np.ndarray, L: np.ndarray, X: np.ndarray, R: np.ndarray) -> float:  # pragma: no cover - jitted
+    """Largest eigenvalue of the Hermitian positive semidefinite H (k, k) by Laguerre's iteration from above;
+    L, X (k, k) and R (k,) are work arrays."""
+    k = H.shape[0]
+    lam = _gershgorin(H)
+    if lam == 0.0:
+        return 0.0
+    lam *= 1.0 + 1e-6
+    for _ in range(_MAX_ITER):
+        status = _ldl(H, lam, L, R)
+        if status == 1:  # lam I - H singular: lam is an eigenvalue, and the iterates never pass the largest
+            return lam
+        if status == 2:
+            break
+        G, S = _traces(L, R, X)
+        root = math.sqrt(max((k - 1) * (k * S - G * G), 0.0))
+        step = k / (G + root if G >= 0.0 else G - root)
+        if not math.isfinite(step):
+            break
+        lam -= step
+        if abs(step) <= _CONVERGED * lam:
+            return lam
+    return np.linalg.eigvalsh(H)[-1]
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _scaled_sv(G: np.ndarray, d: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - jitted
+    """out[f] = sigma_max(diag(d) G[f] diag(d)^-1) for every frequency f of G (F, k, k)."""
+    F, k = G.shape[0], G.shape[1]
+    M = np.empty((k, k), dtype=np.complex128)
+    H = np.empty((k, k), dtype=np.complex128)
+    L = np.zeros((k, k), dtype=np.complex128)
+    X = np.zeros((k, k), dtype=np.complex128)
+    R = np.empty(k)
+    for f in range(F):
+        for i in range(k):
+            for j in range(k):
+                M[i, j] = d[i] * G[f, i, j] / d[j]
+        for i in range(k):
+            for j in range(k):
+                z = 0.0j
+                for p in range(k):
+                    z += np.conj(M[p, i]) * M[p, j]
+                H[i, j] = z
+        out[f] = math.sqrt(max(_lambda_max(H, L, X, R), 0.0))
+
+
+@nb.njit(cache=True, error_model="numpy")
+def sv_max(M: np.ndarray) -> np.ndarray:  # pragma: no cover - jitted
+    """sigma_max of each matrix of the stack M (F, k, k) complex."""
+    out = np.empty(M.shape[0])
+    _scaled_sv(M, np.ones(M.shape[1]), out)
+    return out
+
+
+@nb.njit(cache=True, error_model="numpy")
+def peak(G: np.ndarray, d: np.ndarray) -> tuple[float, int]:  # pragma: no cover - jitted
+    """(max over f of sigma_max(diag(d) G[f] diag(d)^-1), the first f attaining it)."""
+    s = np.empty(G.shape[0])
+    _scaled_sv(G, d, s)
+    i = int(np.argmax(s))
+    return s[i], i
+
+
+@nb.njit(cache=True, error_model="numpy")
+def coordinate_search(Gs: np.ndarray, d0: np.ndarray) -> np.ndarray:  # pragma: no cover - jitted
+    """log D from coordinate descent, from ``d0``, on the peak of sigma_max(D Gs D^-1) over the frequencies of
+    ``Gs``: steps of 0.7 in each coordinate (up, then down), shrunk by 0.3 when none improves, 12 sweeps at
+    most."""
+    logd = np.log(d0)
+    cur, _ = peak(Gs, d0)
+    step = 0.7
+    s = np.empty(Gs.shape[0])
+    trial = np.empty_like(logd)
+    for _ in range(12):
+        improved = False
+        for q in range(logd.size):
+            for sign in (1.0, -1.0):
+                trial[:] = logd
+                trial[q] += sign * step
+                _scaled_sv(Gs, np.exp(trial), s)
+                val = s.max()
+                if val < cur * (1 - 1e-9):
+                    cur = val
+                    logd[:] = trial
+                    improved = True
+                    break
+        if not improved:
+            step *= 0.3
+            if step < 1e-3:
+                break
+    return logd
+
+
+__all__ = ["coordinate_search", "peak", "sv_max"]
