@@ -13,10 +13,10 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 import numpy as np
-from matplotlib.figure import Figure
 
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
+    from matplotlib.figure import Figure
 
     from scara_gym.kernel import Scenario, SimulationResult
 
@@ -82,6 +82,8 @@ def plot_responses(results: Mapping[str, SimulationResult], title: str = "", pat
     ``title`` says what is compared (controllers and scenario); without one the figure is titled with the
     controllers and the scenario.
     """
+    from matplotlib.figure import Figure  # here: the tables that share this module's colours load no matplotlib
+
     if not results:
         raise ValueError("results must hold at least one simulation")
     first = next(iter(results.values()))
