@@ -77,11 +77,22 @@ def _make(root: Path) -> None:
 
 
 @pytest.fixture
-def scratch(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
+def one_numba_thread() -> Iterator[None]:
+    """Kernel calls on one thread for the test. numba's runtime count, not the NUMBA_NUM_THREADS variable: numba
+    re-reads its variables at every compile and refuses one that changed after its threads were launched."""
+    import numba
+
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    yield
+    numba.set_num_threads(before)
+
+
+@pytest.fixture
+def scratch(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, one_numba_thread: None) -> Path:
     _make(tmp_path)
     monkeypatch.chdir(tmp_path)
     monkeypatch.delenv("SCARA_DEBUG", raising=False)
-    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
     return tmp_path
 
 
@@ -516,11 +527,12 @@ def test_the_walk_covers_every_command() -> None:
     assert len(WALK) > 100
 
 
-def test_every_option_refuses_hostile_values_in_one_line(tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys):
+def test_every_option_refuses_hostile_values_in_one_line(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys, one_numba_thread: None
+):
     """Each value is refused (exit 2, one line) or accepted (the run starts: stopped by an alarm after 0.5 s, or
     ends with 0); never an internal error, never a traceback, never exit 1."""
     monkeypatch.delenv("SCARA_DEBUG", raising=False)
-    monkeypatch.setenv("NUMBA_NUM_THREADS", "1")
     import importlib
 
     heavy_modules = (
