@@ -213,5 +213,13 @@ def test_hinf_norm_is_exact_on_known_systems() -> None:
     assert r.lower <= r.upper and dense <= r.upper * (1 + 1e-12)  # the upper bound is proven
     assert r.upper <= dense * (1 + 1e-5)  # and tight
     assert hinf_below(A, B, C, D, dense * 1.001) and not hinf_below(A, B, C, D, dense * 0.999)
+    grid = np.linspace(0, np.pi, 200001)
+    peak = float(grid[np.argmax(np.linalg.svd(freq_response_ss(A, B, C, D, grid), compute_uv=False)[:, 0])])
+    for th in (peak, 0.0, np.pi):  # a known value starts the iteration: a proven bound (or none), never a lower one
+        g = float(np.linalg.svd(freq_response_ss(A, B, C, D, np.array([th])), compute_uv=False)[0, 0])
+        k = hinf_norm(A, B, C, D, known=(g, th))
+        assert dense <= k.upper * (1 + 1e-12) and k.lower <= k.upper
+        if th == peak:
+            assert k.upper <= dense * (1 + 1e-5)  # started at the peak: as tight as from the grid
     unstable = hinf_norm(np.array([[1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.zeros((1, 1)))
     assert unstable.upper == math.inf

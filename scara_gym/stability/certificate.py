@@ -334,7 +334,7 @@ def _evaluate(
             dr[:, None] * sys.C[keep],
             dr[:, None] * sys.D[np.ix_(keep, keep)] / d[None, :],
             rtol=1e-6,
-            theta=theta,
+            known=(gain, th),  # the grid's peak at this D, just evaluated: where the iteration starts
         )
         proven = res.upper
         if res.lower > gain:

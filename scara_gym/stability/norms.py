@@ -163,7 +163,7 @@ def freq_response_ss(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
         CV = C @ V
         ViB = np.linalg.solve(V, B)
         res = 1.0 / (z[:, None] - lam[None, :])  # (N, n)
-        return D[None] + np.einsum("pk,Nk,km->Npm", CV, res, ViB)
+        return D[None] + (CV[None] * res[:, None, :]) @ ViB
     M = z[:, None, None] * np.eye(n)[None] - A[None]
     return D[None] + C[None] @ np.linalg.solve(M, np.broadcast_to(B, (z.size, *B.shape)))
 
@@ -199,20 +199,26 @@ def hinf_norm(
     rtol: float = 1e-6,
     theta: np.ndarray | None = None,
     max_iter: int = 50,
+    known: tuple[float, float] | None = None,
 ) -> HinfResult:
     """H-infinity norm of the discrete system (A, B, C, D); infinite if A is not Schur stable.
 
     Lower bound from a grid, then Bruinsma-Steinbuch: gamma = (1 + 2 rtol) * lower; the imaginary-axis
     eigenvalues of the Hamiltonian at gamma bound the intervals where sigma_max > gamma; the midpoints raise
-    the lower bound; repeat until no crossing (then ||G|| < gamma is proven).
+    the lower bound; repeat until no crossing (then ||G|| < gamma is proven). ``known``: (sigma_max of G at
+    some angle, that angle), e.g. the peak of a grid the caller has evaluated already: the start, instead of
+    the grid of ``theta``. Any start is sound; the proof is the final Hamiltonian test.
     """
     A, B, C, D = _check_ss(A, B, C, D)
     if A.shape[0] and spectral_radius(A) >= 1.0 - 1e-12:
         return HinfResult(math.inf, math.inf, 0.0)
-    th = default_grid() if theta is None else np.asarray(theta, dtype=float)
-    s = _sig(A, B, C, D, th)
-    k = int(np.argmax(s))
-    lower, peak = float(s[k]), float(th[k])
+    if known is not None:
+        lower, peak = float(known[0]), float(known[1])
+    else:
+        th = default_grid() if theta is None else np.asarray(theta, dtype=float)
+        s = _sig(A, B, C, D, th)
+        k = int(np.argmax(s))
+        lower, peak = float(s[k]), float(th[k])
     if A.shape[0] == 0:
         sd = float(np.linalg.norm(D, 2))
         return HinfResult(sd, sd, 0.0)
