@@ -298,7 +298,9 @@ def main() -> None:
     started = f"{datetime.datetime.now(datetime.UTC):%Y-%m-%d %H:%M} UTC"
     cache = load_kept(args)
     commands = [c for c in cache.pop(COMMANDS_KEY, []) if c]
-    this = " ".join(["NUMBA_NUM_THREADS=1 python experiments/robust_seeds.py", *sys.argv[1:]])
+    threads = os.environ.get("NUMBA_NUM_THREADS")
+    env = f"NUMBA_NUM_THREADS={threads} " if threads else ""
+    this = " ".join([f"{env}python experiments/robust_seeds.py", *sys.argv[1:]])
     commands += [this] if this not in commands else []
     rows: list[tuple[int, int, dict[str, Any]]] = []
     before: dict[tuple[int, int], dict[str, Any]] = {}
