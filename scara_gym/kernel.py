@@ -580,7 +580,7 @@ class EpisodeBatch:
 
     def diverged(self) -> np.ndarray:
         """(B,) bool: which slots hit the divergence guard."""
-        return self.state[:, S_DIV] >= 0.0
+        return self.diverged_rows(self.state)
 
     def advance(self, ctrls: np.ndarray, n: int, active: np.ndarray | None = None) -> np.ndarray:
         """Run the next ``n`` ticks (capped at each slot's horizon) of the active slots.

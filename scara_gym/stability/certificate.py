@@ -76,7 +76,7 @@ import numpy as np
 from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
 from scara_gym.errors import ParameterError, check_choice, check_finite, check_nonnegative, check_positive
 from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
-from scara_gym.stability.dscale import coordinate_search, peak, sv_max
+from scara_gym.stability.dscale import coordinate_search, peak, scaled_sv_max
 from scara_gym.stability.norms import default_grid, freq_response_ss, hinf_norm, spectral_radius
 from scara_gym.stability.plant import DiscretePlant, PlantKind, discrete_plant
 from scara_gym.stability.sectors import (
@@ -266,7 +266,7 @@ def _scaled_gain(sys: LoopSystem, radii: np.ndarray, theta: np.ndarray) -> tuple
         if val < best:
             best, bestd, ib = val, d, i
     for _ in range(2):
-        s = sv_max(bestd[None, :, None] * G / bestd[None, None, :])
+        s = scaled_sv_max(G, bestd)
         logd = coordinate_search(G[np.argsort(s)[-24:]], bestd)
         d = np.exp(logd - logd.max())
         val, i = peak(G, d)

@@ -135,18 +135,23 @@ def _scaled_sv(G: np.ndarray, d: np.ndarray, out: np.ndarray) -> None:  # pragma
 
 
 @nb.njit(cache=True, error_model="numpy")
+def scaled_sv_max(G: np.ndarray, d: np.ndarray) -> np.ndarray:  # pragma: no cover - jitted
+    """sigma_max(diag(d) G[f] diag(d)^-1) of every matrix f of the stack G (F, k, k) complex."""
+    out = np.empty(G.shape[0])
+    _scaled_sv(G, d, out)
+    return out
+
+
+@nb.njit(cache=True, error_model="numpy")
 def sv_max(M: np.ndarray) -> np.ndarray:  # pragma: no cover - jitted
     """sigma_max of each matrix of the stack M (F, k, k) complex."""
-    out = np.empty(M.shape[0])
-    _scaled_sv(M, np.ones(M.shape[1]), out)
-    return out
+    return scaled_sv_max(M, np.ones(M.shape[1]))
 
 
 @nb.njit(cache=True, error_model="numpy")
 def peak(G: np.ndarray, d: np.ndarray) -> tuple[float, int]:  # pragma: no cover - jitted
     """(max over f of sigma_max(diag(d) G[f] diag(d)^-1), the first f attaining it)."""
-    s = np.empty(G.shape[0])
-    _scaled_sv(G, d, s)
+    s = scaled_sv_max(G, d)
     i = int(np.argmax(s))
     return s[i], i
 
@@ -181,4 +186,4 @@ def coordinate_search(Gs: np.ndarray, d0: np.ndarray) -> np.ndarray:  # pragma: 
     return logd
 
 
-__all__ = ["coordinate_search", "peak", "sv_max"]
+__all__ = ["coordinate_search", "peak", "scaled_sv_max", "sv_max"]
