@@ -13,12 +13,13 @@ from pathlib import Path
 
 import optuna
 import pytest
+from optuna.trial import TrialState
 
 from scara_gym.errors import ParameterError
 from scara_gym.tuning.batch import BATCH_SIZE_MAX, check_batch_size
 from scara_gym.tuning.objectives import ObjectiveConfig, Problem
 from scara_gym.tuning.space import SearchSpace
-from scara_gym.tuning.study import open_storage, parse_storage
+from scara_gym.tuning.study import open_storage, parse_storage, reserved_before
 from scara_gym.tuning.workers import WorkerSpec, run_worker, setup_study
 
 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
@@ -115,3 +116,49 @@ def test_the_main_job_loads_no_python_control() -> None:
     code = "import sys, scara_gym.tuning.objectives, scara_gym.stability.certificate; print('control' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
+
+
+def _finishing_study(tmp_path: Path, n: int) -> tuple[optuna.Study, int]:
+    """A SQLite study with ``n`` RUNNING trials and one RUNNING trial after them (its id returned)."""
+    url = f"sqlite:///{tmp_path}/race.db"
+    study = optuna.create_study(storage=open_storage(parse_storage(url), heartbeat_interval=None), study_name="r")
+    for _ in range(n):
+        study.ask()
+    return study, study.ask()._trial_id
+
+
+def test_reservations_are_read_in_one_snapshot(tmp_path: Path) -> None:
+    """--max-trials of many workers: while another worker's trials go from RUNNING to COMPLETE, a trial numbered
+    after them sees every one of them, either as COMPLETE or as RUNNING ahead of it (read apart, a trial that
+    finishes between the two reads is in neither, and two workers both run a full --max-trials)."""
+    import threading
+
+    n = 150
+    study, mine = _finishing_study(tmp_path, n)
+    ids = [t._trial_id for t in study.get_trials(deepcopy=False) if t._trial_id != mine]
+    storage = study._storage
+    done = threading.Event()
+
+    def finish() -> None:
+        for tid in ids:
+            storage.set_trial_state_values(tid, TrialState.COMPLETE, [0.0])
+        done.set()
+
+    seen = []
+    worker = threading.Thread(target=finish)
+    worker.start()
+    while not done.is_set():
+        seen.append(reserved_before(storage, study._study_id, [mine])[0])
+    worker.join()
+    seen.append(reserved_before(storage, study._study_id, [mine])[0])
+    assert len(seen) > 20
+    assert set(seen) == {n}, f"counts seen while the trials finished: {sorted(set(seen))}"
+
+
+def test_reservations_count_what_precedes_each_trial(tmp_path: Path) -> None:
+    """COMPLETE trials count for every trial; a RUNNING trial counts for those numbered after it only."""
+    study, last = _finishing_study(tmp_path, 3)
+    first, second, third = (t._trial_id for t in study.get_trials(deepcopy=False)[:3])
+    study._storage.set_trial_state_values(second, TrialState.COMPLETE, [1.0])
+    study._storage.set_trial_state_values(third, TrialState.FAIL)
+    assert reserved_before(study._storage, study._study_id, [first, last, second]) == [1, 2, 1]

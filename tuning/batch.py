@@ -33,7 +33,7 @@ from optuna.storages import InMemoryStorage, RDBStorage
 from optuna.trial import FrozenTrial, TrialState
 
 from scara_gym.errors import ParameterError
-from scara_gym.tuning.study import RESERVED_ATTR, Interrupt, Progress, RunResult
+from scara_gym.tuning.study import RESERVED_ATTR, Interrupt, Progress, RunResult, reserved_before, storage_backend
 
 if TYPE_CHECKING:
     from scara_gym.tuning.objectives import Objective
@@ -55,19 +55,12 @@ def check_batch_size(batch_size: int) -> int:
     return batch_size
 
 
-def _backend(storage: optuna.storages.BaseStorage) -> optuna.storages.BaseStorage:
-    """The storage under Optuna's trial cache (the RDB storage of an RDB-backed study)."""
-    from optuna.storages._cached_storage import _CachedStorage
-
-    return storage._backend if isinstance(storage, _CachedStorage) else storage
-
-
 class _Mirror:
     """An in-memory copy of a stored study that the sampler works on (storage trial ids <-> mirror ids)."""
 
     def __init__(self, study: optuna.Study) -> None:
         self.study = study
-        self.storage = _backend(study._storage)
+        self.storage = storage_backend(study._storage)
         self.sid = study._study_id
         self.rdb = isinstance(self.storage, RDBStorage)
         self.mem = optuna.create_study(storage=InMemoryStorage(), directions=study.directions, sampler=study.sampler)
@@ -379,11 +372,7 @@ def _over_max_trials(mirror: _Mirror, ids: Sequence[int], max_trials: int | None
     before it already reach ``max_trials`` (the rule of :func:`~scara_gym.tuning.study.optimize`)."""
     if max_trials is None:
         return [False] * len(ids)
-    complete = mirror.storage.get_n_trials(mirror.sid, TrialState.COMPLETE)
-    running = mirror.storage.get_all_trials(mirror.sid, deepcopy=False, states=(TrialState.RUNNING,))
-    number = {t._trial_id: t.number for t in running}
-    numbers = sorted(number.values())
-    return [complete + sum(1 for n in numbers if n < number.get(tid, -1)) >= max_trials for tid in ids]
+    return [n >= max_trials for n in reserved_before(mirror.storage, mirror.sid, ids)]
 
 
 def _run_batch(

@@ -650,16 +650,43 @@ RESERVED_ATTR = "over_max_trials"
 """Trial user attribute of a trial pruned unevaluated because ``--max-trials`` was already reserved."""
 
 
+def storage_backend(storage: optuna.storages.BaseStorage) -> optuna.storages.BaseStorage:
+    """The storage under Optuna's trial cache (the RDB storage of an RDB-backed study)."""
+    from optuna.storages._cached_storage import _CachedStorage
+
+    return storage._backend if isinstance(storage, _CachedStorage) else storage
+
+
+def reserved_before(storage: optuna.storages.BaseStorage, study_id: int, trial_ids: Sequence[int]) -> list[int]:
+    """For each RUNNING trial of ``trial_ids``: the study's COMPLETE trials plus its RUNNING trials numbered before
+    it, read in one snapshot (read apart, a trial that finishes between the reads would count in neither)."""
+    backend = storage_backend(storage)
+    states = (TrialState.COMPLETE, TrialState.RUNNING)
+    if isinstance(backend, RDBStorage):
+        import sqlalchemy
+        from optuna.storages._rdb import models
+        from optuna.storages._rdb.storage import _create_scoped_session
+
+        tm = models.TrialModel
+        query = sqlalchemy.select(tm.trial_id, tm.number, tm.state).where(tm.study_id == study_id, tm.state.in_(states))
+        with _create_scoped_session(backend.scoped_session) as session:
+            rows = [(int(i), int(n), TrialState(st)) for i, n, st in session.execute(query).all()]
+    else:
+        rows = [
+            (t._trial_id, t.number, t.state) for t in backend.get_all_trials(study_id, deepcopy=False, states=states)
+        ]
+    complete = sum(1 for _, _, st in rows if st == TrialState.COMPLETE)
+    running = {i: n for i, n, st in rows if st == TrialState.RUNNING}
+    numbers = sorted(running.values())
+    return [complete + sum(1 for n in numbers if n < running[i]) if i in running else complete for i in trial_ids]
+
+
 def _reserving(objective: Callable[[optuna.trial.Trial], Any], max_trials: int) -> Callable[[optuna.trial.Trial], Any]:
     """``objective`` that first reserves its place under the common total ``max_trials`` (see :func:`optimize`)."""
 
     def run(trial: optuna.trial.Trial) -> Any:
         study = trial.study
-        complete = study._storage.get_n_trials(study._study_id, TrialState.COMPLETE)
-        ahead = sum(
-            1 for t in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)) if t.number < trial.number
-        )
-        if complete + ahead >= max_trials:
+        if reserved_before(study._storage, study._study_id, [trial._trial_id])[0] >= max_trials:
             trial.set_user_attr(RESERVED_ATTR, max_trials)
             study.stop()
             raise optuna.TrialPruned(f"the study already holds or runs {max_trials} trials (--max-trials)")
@@ -696,6 +723,8 @@ __all__ = [
     "open_storage",
     "optimize",
     "parse_storage",
+    "reserved_before",
+    "storage_backend",
     "storage_errors",
     "trials_by_state",
     "wait_for_study_attr",
