@@ -16,7 +16,7 @@ import pytest
 from optuna.trial import TrialState
 
 from scara_gym.errors import ParameterError
-from scara_gym.tuning.batch import BATCH_SIZE_MAX, check_batch_size
+from scara_gym.tuning.batch import BATCH_SIZE_MAX, check_batch_size, optimize_batched
 from scara_gym.tuning.objectives import ObjectiveConfig, Problem
 from scara_gym.tuning.space import SearchSpace
 from scara_gym.tuning.study import open_storage, parse_storage, reserved_before
@@ -162,3 +162,43 @@ def test_reservations_count_what_precedes_each_trial(tmp_path: Path) -> None:
     study._storage.set_trial_state_values(second, TrialState.COMPLETE, [1.0])
     study._storage.set_trial_state_values(third, TrialState.FAIL)
     assert reserved_before(study._storage, study._study_id, [first, last, second]) == [1, 2, 1]
+
+
+def _pipelined(url: str, n: int, batch: int, max_trials: int | None = None) -> optuna.Study:
+    spec = WorkerSpec(storage=url, study_name="p", seed=3, n_trials=n, batch_size=batch)
+    study, problem, _ = setup_study(spec, PROBLEM)
+    res = optimize_batched(study, problem.build(), batch_size=batch, n_trials=n, max_trials=max_trials, pipeline=True)
+    assert res.interrupted is None
+    return optuna.load_study(storage=open_storage(parse_storage(url), heartbeat_interval=None), study_name="p")
+
+
+def test_pipelined_batches_store_each_trial_with_its_own_scores(tmp_path: Path) -> None:
+    """Asking a batch while the previous one is scored: every trial is stored once, COMPLETE, with the value and
+    the scores of its own parameters (not of the batch beside it), and a seed gives the same trials again."""
+    study = _pipelined(f"sqlite:///{tmp_path}/a.db", 11, 3)  # batches of 3, 3, 3, 2 with two in flight
+    assert [t.state.name for t in study.trials] == ["COMPLETE"] * 11
+    assert sorted(t.number for t in study.trials) == list(range(11))
+    sc = PROBLEM.build().score_raw([t.params for t in study.trials])
+    for i, t in enumerate(study.trials):
+        assert t.value == sc.values[i, 0]
+        assert t.user_attrs["scores"]["tracking"] == float(sc.tracking[i])
+    again = _pipelined(f"sqlite:///{tmp_path}/b.db", 11, 3)
+    assert _trials(again) == _trials(study)
+
+
+def test_pipelined_batches_keep_max_trials(tmp_path: Path) -> None:
+    """A batch asked while another is in flight counts that one's trials: --max-trials holds."""
+    study = _pipelined(f"sqlite:///{tmp_path}/m.db", 40, 4, max_trials=6)
+    states = [t.state.name for t in study.trials]
+    assert states.count("COMPLETE") == 6
+    assert set(states) <= {"COMPLETE", "PRUNED"}
+
+
+def test_submitted_scores_are_the_scores(tmp_path: Path) -> None:
+    """Objective.submit then result (two batches in flight) gives score's values for each batch."""
+    obj = PROBLEM.build()
+    raws = [PROBLEM.space.centre_raw(), *PROBLEM.space.start_candidates()[:3]]
+    sets = [PROBLEM.space.to_params(r) for r in raws]
+    first, second = obj.submit(sets[:2], 1), obj.submit(sets[2:])
+    assert (second.result().values == obj.score(sets[2:]).values).all()
+    assert (first.result().values == obj.score(sets[:2]).values).all()

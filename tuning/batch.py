@@ -26,8 +26,10 @@ import threading
 import time
 import warnings
 from collections.abc import Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
+import numba
 import optuna
 from optuna.storages import InMemoryStorage, RDBStorage
 from optuna.trial import FrozenTrial, TrialState
@@ -36,7 +38,7 @@ from scara_gym.errors import ParameterError
 from scara_gym.tuning.study import RESERVED_ATTR, Interrupt, Progress, RunResult, reserved_before, storage_backend
 
 if TYPE_CHECKING:
-    from scara_gym.tuning.objectives import Objective
+    from scara_gym.tuning.objectives import Objective, PendingScores
 
 DEFAULT_BATCH_SIZE = 4
 """Trials asked of the sampler and scored together by default (``--batch-size``): two per core on the
@@ -375,11 +377,22 @@ def _over_max_trials(mirror: _Mirror, ids: Sequence[int], max_trials: int | None
     return [n >= max_trials for n in reserved_before(mirror.storage, mirror.sid, ids)]
 
 
-def _run_batch(
-    mirror: _Mirror, objective: Objective, k: int, intr: Interrupt, beat: _Heartbeat, max_trials: int | None
-) -> list[FrozenTrial]:
-    """Ask, store RUNNING, score, record, tell and store finished ``k`` trials; the told trials. A trial over
-    the common total ``max_trials`` is PRUNED unevaluated (user attribute ``over_max_trials``)."""
+@dataclass
+class _Batch:
+    """Trials asked and written RUNNING, the constant sets of those within ``max_trials`` submitted."""
+
+    trials: list[optuna.Trial]
+    asked: list[FrozenTrial]  # as :meth:`_Mirror.start` wrote them
+    ids: list[int]  # storage trial ids
+    over: list[bool]  # over the common total max_trials: PRUNED unevaluated
+    run: list[int]  # indices of the trials scored
+    pending: PendingScores | None
+
+
+def _ask(
+    mirror: _Mirror, objective: Objective, k: int, beat: _Heartbeat, max_trials: int | None, threads: int | None
+) -> _Batch:
+    """Ask ``k`` trials, write them RUNNING, submit their constant sets (episodes on ``threads`` numba threads)."""
     if beat.stale_check_due():
         optuna.storages.fail_stale_trials(mirror.study)
     mirror.sync()
@@ -387,26 +400,37 @@ def _run_batch(
     trials = [mirror.mem.ask() for _ in range(k)]
     raws = [objective.space.sample(t) for t in trials]
     asked = [copy.deepcopy(mirror.mem._storage.get_trial(t._trial_id)) for t in trials]
-    beat.ids = mirror.start(asked)
-    over = _over_max_trials(mirror, beat.ids, max_trials)
+    ids = mirror.start(asked)
+    beat.ids = [*beat.ids, *ids]
+    over = _over_max_trials(mirror, ids, max_trials)
     run = [i for i in range(k) if not over[i]]
+    pending = objective.submit([objective.space.to_params(raws[i]) for i in run], threads) if run else None
+    return _Batch(trials, asked, ids, over, run, pending)
+
+
+def _tell(
+    mirror: _Mirror, objective: Objective, b: _Batch, intr: Interrupt, beat: _Heartbeat, max_trials: int | None
+) -> list[FrozenTrial]:
+    """Score, record, tell and store finished the trials of ``b``; the told trials. A trial over the common total
+    ``max_trials`` is PRUNED unevaluated (user attribute ``over_max_trials``), an interrupted one FAIL."""
+    sc = None
     try:
-        sc = objective.score([objective.space.to_params(raws[i]) for i in run]) if run else None
+        sc = b.pending.result() if b.pending is not None else None
     except KeyboardInterrupt:  # the second signal: the batch is recorded as interrupted all the same
         if intr.signum is None:
             raise
-    for i, t in enumerate(trials):
-        if over[i]:
+    for i, t in enumerate(b.trials):
+        if b.over[i]:
             t.set_user_attr(RESERVED_ATTR, max_trials)
             mirror.mem.tell(t, state=TrialState.PRUNED)
         elif intr.signum is not None:
             t.set_user_attr("interrupted", signal.Signals(intr.signum).name)
             mirror.mem.tell(t, state=TrialState.FAIL)
         else:
-            mirror.mem.tell(t, objective.record(t, sc, run.index(i)))
-    told = [mirror.mem._storage.get_trial(t._trial_id) for t in trials]
-    mirror.finish(asked, told)
-    beat.ids = []
+            mirror.mem.tell(t, objective.record(t, sc, b.run.index(i)))
+    told = [mirror.mem._storage.get_trial(t._trial_id) for t in b.trials]
+    mirror.finish(b.asked, told)
+    beat.ids = [i for i in beat.ids if i not in b.ids]
     return told
 
 
@@ -419,34 +443,51 @@ def optimize_batched(
     timeout: float | None = None,
     max_trials: int | None = None,
     progress: Progress | None = None,
+    pipeline: bool = False,
 ) -> RunResult:
     """Run trials in batches until ``n_trials`` (this call), ``timeout`` [s] (no batch starts after it) or
     ``max_trials`` COMPLETE trials in the study; the same contract as :func:`~scara_gym.tuning.study.optimize`.
 
     Each batch: stale trials failed (and retried), the mirror synchronised, up to ``batch_size`` trials asked,
     their constant sets scored by ``objective.score`` in one call, each trial recorded and told.
+
+    With ``pipeline`` the next batch is asked while a batch's episodes run (on all numba threads but one): the
+    sampler then sees the batch in flight only as running trials (the constant liar), so it draws other trials
+    than without, and an interrupt fails the two batches in flight. Off by default: on the default problem it
+    runs faster but finds worse bests (``experiments/pipelined_asks.py``).
     """
     check_batch_size(batch_size)
+    threads = max(1, numba.get_num_threads() - 1) if pipeline else None
     mirror = _Mirror(study)
     counts: dict[str, int] = {}
-    done = 0
     t0 = time.perf_counter()
     beat = _Heartbeat(mirror.storage)
+
+    def tally(told: list[FrozenTrial]) -> bool:
+        """Count the told trials; whether one found ``max_trials`` reached."""
+        for t in told:
+            counts[t.state.name] = counts.get(t.state.name, 0) + 1
+            if progress is not None:
+                progress.callback(mirror.mem, t)
+        return any(RESERVED_ATTR in t.user_attrs for t in told)
+
     try:
         with Interrupt() as intr, warnings.catch_warnings():
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-            while intr.signum is None and (timeout is None or time.perf_counter() - t0 < timeout):
-                k = _budget(mirror, batch_size, None if n_trials is None else n_trials - done, max_trials)
-                if k <= 0:
+            done, stop, flight = 0, False, None
+            while True:
+                stop = stop or intr.signum is not None or (timeout is not None and time.perf_counter() - t0 >= timeout)
+                left = None if n_trials is None else n_trials - done
+                k = 0 if stop else _budget(mirror, batch_size, left, max_trials)
+                nxt = _ask(mirror, objective, k, beat, max_trials, threads) if k > 0 else None
+                done += max(k, 0)
+                if not pipeline and nxt is not None:
+                    flight, nxt = nxt, None
+                if flight is not None:
+                    stop = tally(_tell(mirror, objective, flight, intr, beat, max_trials)) or stop
+                elif nxt is None:
                     break
-                told = _run_batch(mirror, objective, k, intr, beat, max_trials)
-                for t in told:
-                    counts[t.state.name] = counts.get(t.state.name, 0) + 1
-                    if progress is not None:
-                        progress.callback(mirror.mem, t)
-                done += k
-                if any(RESERVED_ATTR in t.user_attrs for t in told):
-                    break
+                flight = nxt
             return RunResult(counts, intr.signum, time.perf_counter() - t0)
     finally:
         beat.close()

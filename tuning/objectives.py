@@ -32,7 +32,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -257,16 +257,17 @@ class Objective:
 
     def score(self, laws: Sequence[tuple[JointLaw, JointLaw]]) -> Scores:
         """Score constant sets (joint-law pairs) in one parallel kernel call."""
+        return self.submit(laws).result()
+
+    def submit(self, laws: Sequence[tuple[JointLaw, JointLaw]], threads: int | None = None) -> PendingScores:
+        """Start the kernel episodes of constant sets on the episode thread, on ``threads`` numba threads (None:
+        the caller's count), and return at once; sets submitted in turn run their episodes in turn."""
         if len(laws) == 0:
             raise ParameterError("score needs at least one constant set")
         ctrls = np.stack([pack_controllers(tuple(p)) for p in laws])  # type: ignore[arg-type]
-        threads = numba.get_num_threads()  # thread-local in numba: the episodes run on the caller's count
+        threads = numba.get_num_threads() if threads is None else threads  # numba's count is thread-local
         episodes = _episode_thread().submit(self._episodes, ctrls, list(laws), threads)  # no GIL held there
-        cons = [constraint_values(p, self.config.constraint, arm=self.arm) for p in laws]
-        C = max((len(c) for c in cons), default=0)
-        constraints = np.array([list(c) + [0.0] * (C - len(c)) for c in cons], dtype=float).reshape(len(laws), C)
-        res, env = episodes.result()
-        return self.score_metrics(res.metrics, res.diverged, constraints, env)
+        return PendingScores(self, tuple(laws), episodes)
 
     def _episodes(
         self, ctrls: np.ndarray, laws: list[tuple[JointLaw, JointLaw]], threads: int
@@ -349,6 +350,24 @@ class Objective:
         return float(v[0]) if self.config.kind == "weighted" else tuple(float(x) for x in v)
 
 
+@dataclass(frozen=True)
+class PendingScores:
+    """Constant sets submitted for scoring (:meth:`Objective.submit`): their episodes run on the episode thread."""
+
+    objective: Objective
+    laws: tuple[tuple[JointLaw, JointLaw], ...]
+    episodes: Future[tuple[Any, np.ndarray | None]]
+
+    def result(self) -> Scores:
+        """The sets' scores: the stability constraint is computed on the calling thread while the episodes run."""
+        obj = self.objective
+        cons = [constraint_values(p, obj.config.constraint, arm=obj.arm) for p in self.laws]
+        C = max((len(c) for c in cons), default=0)
+        constraints = np.array([list(c) + [0.0] * (C - len(c)) for c in cons], dtype=float).reshape(len(cons), C)
+        res, env = self.episodes.result()
+        return obj.score_metrics(res.metrics, res.diverged, constraints, env)
+
+
 _EPISODES: list[ThreadPoolExecutor] = []
 
 
@@ -409,6 +428,7 @@ __all__ = [
     "PROBLEM_ATTR",
     "Objective",
     "ObjectiveConfig",
+    "PendingScores",
     "Problem",
     "Scores",
 ]
