@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import pickle
 
@@ -509,6 +510,23 @@ def test_rgb_array_shows_arm_ghost_and_control_bars() -> None:
     assert abs(end - 128) > 0.25 * half  # the usual half volt or more is plainly visible
     label = np.all(frame[arm_h : arm_h + 20, : 128 - half] == (40, 90, 160), axis=-1)
     assert label.sum() >= 10  # "V1" in link 1's colour left of its bar
+
+
+@pytest.mark.parametrize("links", [(0.2, 0.2), (0.3, 0.1), (0.12, 0.25)])
+def test_rgb_array_draws_the_envs_own_links(links: tuple[float, float]) -> None:
+    """The frame is drawn with the arm's link lengths: at q = 0 the elbow joint lies l1 / (l1 + l2) of the way
+    from the base to the reach circle's radius (0.46 of the arm area's height)."""
+    from scara_gym.envs.render import _JOINT
+
+    arm = dataclasses.replace(THESIS_ARM, l1=links[0], l2=links[1], a1=links[0] / 2, a2=links[1] / 2)
+    env = gym.make(SCHED, arm=arm, render_mode="rgb_array")
+    env.reset(seed=0)
+    frame = env.render()
+    arm_h = int(256 * 0.8)
+    cy, cx = arm_h // 2, 128
+    joints = np.flatnonzero(np.all(frame[cy] == _JOINT, axis=-1))
+    elbow = joints[joints > cx + 15].mean()  # the elbow's disc, beyond the base's
+    assert abs((elbow - cx) - 0.46 * arm_h * links[0] / sum(links)) <= 1.5
 
 
 def test_human_mode_is_silent_without_a_display(recwarn: pytest.WarningsRecorder) -> None:

@@ -15,7 +15,7 @@ from gymnasium.error import ResetNeeded
 
 from scara_gym.errors import ParameterError
 from scara_gym.kernel import S_TICK, S_VP, STATE_N, EpisodeBatch, Scenario
-from scara_gym.params import DEG
+from scara_gym.params import DEG, THESIS_ARM
 
 from . import engine
 from .options import CommonOptions, parse_options
@@ -194,9 +194,10 @@ class CoreBase:
         n = int(st[S_TICK])
         i = min(n, self.batch.max_ticks - 1)
         tasks = self.batch.tasks
-        return draw_frame(
-            st[0:2] / DEG, tasks.ref[b, i], st[S_VP : S_VP + 2], float(tasks.v_sat[b]), n / tasks.n_ticks[b], size
-        )
+        sc = self.scenarios[b]
+        arm = THESIS_ARM if sc is None else sc.arm
+        q, ref, v = st[0:2] / DEG, tasks.ref[b, i], st[S_VP : S_VP + 2]
+        return draw_frame(q, ref, v, float(tasks.v_sat[b]), n / tasks.n_ticks[b], size, links=(arm.l1, arm.l2))
 
 
 def check_render_mode(render_mode: str | None, modes: tuple[str, ...] = RENDER_MODES) -> str | None:

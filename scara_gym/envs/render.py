@@ -82,29 +82,41 @@ def _text(img: np.ndarray, text: str, x: int, y: int, dot: int, color: tuple[int
                     img[max(y0, 0) : min(y0 + dot, h), max(x0, 0) : min(x0 + dot, w)] = color
 
 
-def _pose(q_deg: np.ndarray, centre: tuple[float, float], scale: float) -> list[tuple[float, float]]:
+def _pose(
+    q_deg: np.ndarray, centre: tuple[float, float], scale: float, links: tuple[float, float]
+) -> list[tuple[float, float]]:
     q1, q2 = float(q_deg[0]) * DEG, float(q_deg[1]) * DEG
     if not (math.isfinite(q1) and math.isfinite(q2)):
         q1 = q2 = 0.0
-    l1, l2 = THESIS_ARM.l1 * scale, THESIS_ARM.l2 * scale
+    l1, l2 = links[0] * scale, links[1] * scale
     p1 = (centre[0] + l1 * math.cos(q1), centre[1] - l1 * math.sin(q1))
     p2 = (p1[0] + l2 * math.cos(q1 + q2), p1[1] - l2 * math.sin(q1 + q2))
     return [centre, p1, p2]
 
 
 def draw_frame(
-    q_deg: np.ndarray, ref_deg: np.ndarray, v: np.ndarray, v_sat: float, progress: float, size: int = FRAME_SIZE
+    q_deg: np.ndarray,
+    ref_deg: np.ndarray,
+    v: np.ndarray,
+    v_sat: float,
+    progress: float,
+    size: int = FRAME_SIZE,
+    links: tuple[float, float] = (THESIS_ARM.l1, THESIS_ARM.l2),
 ) -> np.ndarray:
-    """One RGB frame (size, size, 3) uint8: arm at q [deg], ghost at the reference [deg], bars for v / v_sat."""
+    """One RGB frame (size, size, 3) uint8: arm at q [deg], ghost at the reference [deg], bars for v / v_sat;
+    ``links`` the link lengths [m] (the reach fills the frame whatever they are)."""
     img = np.empty((size, size, 3), dtype=np.uint8)
     img[:] = _BG
     arm_h = int(size * 0.8)
     centre = (size / 2.0, arm_h / 2.0)
-    reach = THESIS_ARM.l1 + THESIS_ARM.l2
+    reach = links[0] + links[1]
     scale = 0.46 * arm_h / reach  # pixels per metre
     _fill_ring(img[:arm_h], centre, reach * scale, 1.5, _RING)
     width = max(size / 28.0, 3.0)
-    for pts, colors in ((_pose(ref_deg, centre, scale), (_GHOST, _GHOST)), (_pose(q_deg, centre, scale), _LINKS)):
+    for pts, colors in (
+        (_pose(ref_deg, centre, scale, links), (_GHOST, _GHOST)),
+        (_pose(q_deg, centre, scale, links), _LINKS),
+    ):
         for k in range(2):
             _fill_segment(img, pts[k], pts[k + 1], width, colors[k])
         for p in pts[:2]:
