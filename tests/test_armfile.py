@@ -74,6 +74,8 @@ def test_cli_refuses_a_bad_arm_file_in_one_line_and_writes_nothing(
         ["tune"],
         ["reproduce", "--out", str(tmp_path / "r")],
         ["rl", "train"],
+        ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2"],
+        ["rl", "tune", "--out", str(tmp_path / "hp")],
     ):
         assert main([*argv, "--arm", str(bad)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
@@ -93,6 +95,55 @@ def test_simulate_runs_the_arm_and_refuses_a_second_payload(tmp_path: Path, caps
         assert got[j]["iae_deg_s"] == pytest.approx(ref.metrics[j]["iae_deg_s"], rel=1e-9)
     assert main(["simulate", "--arm", str(path), "--payload", "0.8"]) == 2
     assert "disagree" in capsys.readouterr().err
+
+
+def test_cdm_designs_for_the_arm(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """``scara cdm --arm``: the joint model, and so the gains, are the arm file's (its payload included)."""
+    from scara_gym import cdm
+
+    path = tmp_path / "heavy.json"
+    save_arm(path, HEAVY)
+    argv = ["cdm", "--tau", "0.75", "--gammas", "3.5,3.9809,1.7717", "--json"]
+    got = {}
+    for name, extra in (("thesis", []), ("heavy", ["--arm", str(path)])):
+        assert main([*argv, *extra]) == 0
+        got[name] = json.loads(capsys.readouterr().out)
+    Ap, Bp = cdm.plant_polynomials(1, "coupled", HEAVY)
+    assert got["heavy"]["Ap"] == pytest.approx(Ap.tolist(), rel=1e-12)
+    assert got["heavy"]["Bp"] == pytest.approx(Bp.tolist(), rel=1e-12)
+    assert got["heavy"]["payload"] == HEAVY.payload and got["heavy"]["arm"] == str(path)
+    design = cdm.design_ipd(Ap, Bp, 0.75, [3.5, 3.9809, 1.7717])
+    assert got["heavy"]["gains"]["Kd"] == pytest.approx(design.Kd, rel=1e-9)
+    assert got["heavy"]["gains"]["Kd"] != pytest.approx(got["thesis"]["gains"]["Kd"], rel=1e-3)
+    for extra, message in ((["--plant", "printed"], "--plant printed"), (["--payload", "0.8"], "disagree")):
+        assert main([*argv, "--arm", str(path), *extra]) == 2
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and message in err[0]
+
+
+def test_rl_tune_trains_its_trials_on_the_arm(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``scara rl tune --arm``: every trial's run is on the arm (its config holds the arm file's object, without
+    the payload, which the task randomisation draws), and the printed training command names the arm."""
+    import shlex
+
+    from scara_gym.armfile import arm_from_dict
+
+    monkeypatch.chdir(tmp_path)
+    path = tmp_path / "heavy.json"
+    save_arm(path, HEAVY)
+    argv = ["rl", "tune", "--n-trials", "1", "--timesteps", "64", "--eval-episodes", "2", "--no-progress"]
+    assert main([*argv, "--arm", str(path)]) == 0
+    out = capsys.readouterr().out
+    config = json.loads(next((tmp_path / "runs").rglob("config.json")).read_text())
+    assert arm_from_dict(config["env_kwargs"]["arm"]) == HEAVY.with_payload(0.0)
+    hint = shlex.split(out.split("train with it: ", 1)[1].strip())
+    assert hint[hint.index("--arm") + 1] == str(path)
+    twice = ["--arm", str(path), "--env-kwargs", json.dumps({"arm": str(path)}), "--study-name", "again"]
+    assert main([*argv, *twice]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "given twice" in err[0]
 
 
 def test_every_env_takes_the_arm(tmp_path: Path) -> None:

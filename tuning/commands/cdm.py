@@ -14,13 +14,22 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from scara_gym.errors import UsageError
-from scara_gym.tuning.commands.common import nonnegative_float, positive_float
+from scara_gym.tuning.commands.common import arm_parent, nonnegative_float, positive_float, task_arm
 
 if TYPE_CHECKING:
     import numpy as np
 
 HELP = "CDM I-PD design from tau and stability indices"
 FREE = "free"
+
+
+def parents() -> list[argparse.ArgumentParser]:
+    return [
+        arm_parent(
+            "arm file whose joint model the design is for (from `scara identify` or written by hand; default the "
+            "thesis arm; not with --plant printed, the thesis' printed numbers)"
+        )
+    ]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
@@ -96,6 +105,26 @@ def _json_safe(obj: Any) -> Any:
     return obj
 
 
+def _plot(args: argparse.Namespace, design: Any, Ap: np.ndarray, Bp: np.ndarray) -> None:
+    """The coefficient diagram of the design, with the plant's and the controller's parts, to ``--plot``."""
+    import numpy as np
+
+    from scara_gym import cdm
+    from scara_gym.tuning.io import save_figure
+
+    components = {
+        r"$sA_p$": np.polymul(Ap, [1.0, 0.0]),
+        r"$(K_ds^2+K_ps+K_i)B_p$": np.polymul(Bp, [design.Kd, design.Kp, design.Ki]),
+    }
+    fig = cdm.coefficient_diagram(
+        design.cdm.polynomial,
+        components=components,
+        title=f"CDM I-PD, joint {args.joint} ({args.plant}), "
+        rf"$\tau$ = {design.indices.tau:.4g} s",
+    )
+    save_figure(fig, args.plot, dpi=120)
+
+
 def run(args: argparse.Namespace) -> int:
     """Design, print, optionally plot; 0 on success."""
     from scara_gym.tuning.commands.common import check_task
@@ -107,15 +136,14 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         check_output_file("--plot", args.plot, suffixes=figure_suffixes())
 
-    import numpy as np
-
     from scara_gym import cdm
     from scara_gym.errors import check_choice
-    from scara_gym.params import ArmParams
 
     check_choice("--plant", args.plant, cdm.PLANTS)
+    if args.arm is not None and args.plant == "printed":
+        raise UsageError("--arm needs --plant coupled or decoupled: --plant printed is the thesis' printed model")
 
-    params = ArmParams(payload=args.payload)
+    params = task_arm(args)
     Ap, Bp = cdm.plant_polynomials(args.joint, args.plant, params)
     design = cdm.design_ipd(Ap, Bp, tau, gammas)
     T = float(args.sample_time)
@@ -125,25 +153,14 @@ def run(args: argparse.Namespace) -> int:
     d, ind = design.cdm, design.indices
 
     if args.plot:
-        from scara_gym.tuning.io import save_figure
-
-        components = {
-            r"$sA_p$": np.polymul(Ap, [1.0, 0.0]),
-            r"$(K_ds^2+K_ps+K_i)B_p$": np.polymul(Bp, [design.Kd, design.Kp, design.Ki]),
-        }
-        fig = cdm.coefficient_diagram(
-            d.polynomial,
-            components=components,
-            title=f"CDM I-PD, joint {args.joint} ({args.plant}), "
-            rf"$\tau$ = {ind.tau:.4g} s",
-        )
-        save_figure(fig, args.plot, dpi=120)
+        _plot(args, design, Ap, Bp)
 
     if args.json:
         payload: dict[str, Any] = {
             "joint": args.joint,
             "plant": args.plant,
-            "payload": args.payload,
+            "payload": params.payload,
+            "arm": None if args.arm_file is None else str(args.arm_file),
             "Ap": Ap.tolist(),
             "Bp": Bp.tolist(),
             "target": {"tau": d.tau_target, "gammas": d.gammas_target.tolist(), "free": list(d.free)},
@@ -182,7 +199,8 @@ def run(args: argparse.Namespace) -> int:
     tgt = ", ".join(
         f"{g:.5g}" + (" (free)" if f"gamma_{i}" in free else "") for i, g in enumerate(d.gammas_target, start=1)
     )
-    print(f"CDM I-PD design, joint {args.joint}, plant {args.plant} (payload {args.payload:g} kg)")
+    arm = "" if args.arm_file is None else f", arm {args.arm_file}"
+    print(f"CDM I-PD design, joint {args.joint}, plant {args.plant} (payload {params.payload:g} kg{arm})")
     print(f"  Ap = {_fmt(Ap)}, Bp = {_fmt(Bp)} (highest power first)")
     print(f"  target: tau = {d.tau_target:.5g} s{' (free)' if 'tau' in free else ''}, gamma_1.. = [{tgt}]")
     print(f"  gains: Ki = {design.Ki:.6g} V/(deg s), Kp = {design.Kp:.6g} V/deg, Kd = {design.Kd:.6g} V s/deg")
@@ -219,4 +237,4 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-__all__ = ["FREE", "HELP", "add_arguments", "parse_gammas", "run"]
+__all__ = ["FREE", "HELP", "add_arguments", "parents", "parse_gammas", "run"]

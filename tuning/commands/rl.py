@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import shlex
 import signal
 import sys
 from collections.abc import Iterator
@@ -143,6 +144,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
             seed_parent(d.DEFAULT_SEED, f"seed of every trial's run and of the sampler (default {d.DEFAULT_SEED})"),
             out_parent("dir", "trial runs folder (default runs/hp-<study-name>)"),
             force_parent(),
+            arm_parent(),
         ],
     )
     h.add_argument("--algo", choices=d.ALGOS, default=d.DEFAULT_ALGO, help=f"algorithm (default {d.DEFAULT_ALGO})")
@@ -229,6 +231,20 @@ def _json_object(flag: str, text: str | None) -> dict[str, Any]:
     return value
 
 
+def _env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    """``--env-kwargs`` with ``--arm`` as the env option ``arm`` (the arm file's JSON object, which the run folder
+    then holds). The tasks' payloads come from the task randomisation, as in `scara tune`, so the arm's own is
+    dropped."""
+    env_kwargs = _json_object("--env-kwargs", args.env_kwargs)
+    if args.arm is not None:
+        if "arm" in env_kwargs:
+            raise UsageError("--arm is given twice: also as arm in --env-kwargs")
+        from scara_gym.armfile import arm_to_dict
+
+        env_kwargs["arm"] = arm_to_dict(args.arm.with_payload(0.0))
+    return env_kwargs
+
+
 EVAL_EPISODES_MAX = 100_000
 """Largest ``--eval-episodes``: the evaluation's tasks are drawn as one array (a larger count cannot be held)."""
 
@@ -273,14 +289,9 @@ def _train(args: argparse.Namespace) -> int:
     _nonneg("--eval-freq", args.eval_freq)
     _episodes(args.eval_episodes)
     _nonneg("--checkpoint-freq", args.checkpoint_freq)
-    env_kwargs = _json_object("--env-kwargs", args.env_kwargs)
-    if args.arm is not None:  # the env option arm, as the arm file's JSON object (the run folder holds it); the
-        # tasks' payloads come from the task randomisation, as in `scara tune`, so the arm's own is dropped
-        if "arm" in env_kwargs or args.resume is not None:
-            raise UsageError("--arm is given twice (also in --env-kwargs) or with --resume (the run keeps its arm)")
-        from scara_gym.armfile import arm_to_dict
-
-        env_kwargs["arm"] = arm_to_dict(args.arm.with_payload(0.0))
+    if args.arm is not None and args.resume is not None:
+        raise UsageError("--arm cannot change a run: --resume keeps the run's arm")
+    env_kwargs = _env_kwargs(args)
     hyperparams = _json_object("--hyperparams", args.hyperparams)
     command = ["scara", *sys.argv[1:]] if sys.argv and Path(sys.argv[0]).name == "scara" else ["scara", "rl", "train"]
     progress = sys.stderr.isatty() if args.progress is None else args.progress
@@ -374,7 +385,7 @@ def run_tune(args: argparse.Namespace) -> int:
     base = rl.RunConfig(
         algo=args.algo,
         env_id=env_id,
-        env_kwargs=_json_object("--env-kwargs", args.env_kwargs),
+        env_kwargs=_env_kwargs(args),
         timesteps=args.timesteps,
         n_envs=args.n_envs,
         seed=args.seed,
@@ -411,7 +422,11 @@ def run_tune(args: argparse.Namespace) -> int:
         f"study {name}: {len(done)} complete trial(s); best #{best.number}: mean eval return {best.value:.4f} "
         f"(run {best.user_attrs['run_dir']})"
     )
-    print(f"train with it: scara rl train --algo {args.algo} --hyperparams '{json.dumps(overrides)}'")
+    hint = ["scara", "rl", "train", "--algo", args.algo]
+    for flag, value in (("--env", args.env), ("--env-kwargs", args.env_kwargs), ("--arm", args.arm_file)):
+        if value is not None:  # the env the hyperparameters were tuned on
+            hint += [flag, str(value)]
+    print(f"train with it: {shlex.join([*hint, '--hyperparams', json.dumps(overrides)])}")
     return 0
 
 
