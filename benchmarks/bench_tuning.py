@@ -6,7 +6,8 @@
 2. The sampler's cost: milliseconds of ``ask`` + ``suggest`` of the default TPE sampler (multivariate, constant
    liar) per trial around the 100th, 300th and 500th trial of an in-memory study with a constant objective.
 3. The share of a trial spent on compute on the default storage (a SQLite file with heartbeats, the default
-   problem): the time inside ``Objective.score`` over the wall time of ``--trials`` trials, batched as
+   problem): the time inside the objective (``Objective.submit`` and ``PendingScores.result``, of which
+   ``score`` is made) over the wall time of ``--trials`` trials, batched as
    ``scara tune`` runs them (and, with ``--sequential``, one at a time on one core as the previous release).
 4. The README main job, ``scara tune --n-trials N`` in an empty folder: wall time, best value; with
    ``--peer DIR`` (a checkout of another release, e.g. ``git worktree add /tmp/peer e0ef740``) the same
@@ -26,6 +27,7 @@ import tempfile
 import time
 import warnings
 from collections.abc import Callable
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -115,7 +117,8 @@ def sampler_cost(marks: tuple[int, ...], window: int = 20) -> dict[int, float]:
 
 
 def compute_share(folder: Path, tag: str, n_trials: int, batch: int | None) -> tuple[float, float]:
-    """(share of the wall time inside Objective.score, seconds per trial) of a default-storage run."""
+    """(share of the wall time inside the objective, Objective.submit and PendingScores.result, seconds per
+    trial) of a default-storage run."""
     threads = None if batch is not None else 1
     spec = WorkerSpec(
         storage=f"sqlite:///{folder}/{tag}.db",
@@ -128,18 +131,27 @@ def compute_share(folder: Path, tag: str, n_trials: int, batch: int | None) -> t
     inside = [0.0]
     build = Problem.build
 
-    def timed_build(self: Problem, **kw: Any) -> Any:
-        obj = build(self, **kw)
-        score = obj.score
-
-        def timed(laws: Any) -> Any:
+    def timed(fn: Callable[..., Any]) -> Callable[..., Any]:
+        def run(*args: Any) -> Any:
             t0 = time.perf_counter()
             try:
-                return score(laws)
+                return fn(*args)
             finally:
                 inside[0] += time.perf_counter() - t0
 
-        obj.score = timed  # type: ignore[method-assign]
+        return run
+
+    @dataclass(frozen=True)
+    class TimedPending:  # what submit returns, its result() timed
+        pending: Any
+
+        def result(self) -> Any:
+            return timed(self.pending.result)()
+
+    def timed_build(self: Problem, **kw: Any) -> Any:
+        obj = build(self, **kw)  # a batch is scored by submit (episodes started) and result (joined): both timed
+        submit = timed(obj.submit)
+        obj.submit = lambda *a: TimedPending(submit(*a))  # type: ignore[method-assign]
         return obj
 
     Problem.build = timed_build  # type: ignore[method-assign]
