@@ -385,8 +385,12 @@ class _Batch:
     asked: list[FrozenTrial]  # as :meth:`_Mirror.start` wrote them
     ids: list[int]  # storage trial ids
     over: list[bool]  # over the common total max_trials: PRUNED unevaluated
-    run: list[int]  # indices of the trials scored
-    pending: PendingScores | None
+    pending: PendingScores | None  # the sets of the trials not over
+
+    @property
+    def run(self) -> list[int]:
+        """Indices of the trials scored."""
+        return [i for i, over in enumerate(self.over) if not over]
 
 
 def _ask(
@@ -403,9 +407,8 @@ def _ask(
     ids = mirror.start(asked)
     beat.ids = [*beat.ids, *ids]
     over = _over_max_trials(mirror, ids, max_trials)
-    run = [i for i in range(k) if not over[i]]
-    pending = objective.submit([objective.space.to_params(raws[i]) for i in run], threads) if run else None
-    return _Batch(trials, asked, ids, over, run, pending)
+    sets = [objective.space.to_params(r) for r, o in zip(raws, over, strict=True) if not o]
+    return _Batch(trials, asked, ids, over, objective.submit(sets, threads) if sets else None)
 
 
 def _tell(
@@ -413,7 +416,7 @@ def _tell(
 ) -> list[FrozenTrial]:
     """Score, record, tell and store finished the trials of ``b``; the told trials. A trial over the common total
     ``max_trials`` is PRUNED unevaluated (user attribute ``over_max_trials``), an interrupted one FAIL."""
-    sc = None
+    run, sc = b.run, None
     try:
         sc = b.pending.result() if b.pending is not None else None
     except KeyboardInterrupt:  # the second signal: the batch is recorded as interrupted all the same
@@ -427,7 +430,7 @@ def _tell(
             t.set_user_attr("interrupted", signal.Signals(intr.signum).name)
             mirror.mem.tell(t, state=TrialState.FAIL)
         else:
-            mirror.mem.tell(t, objective.record(t, sc, b.run.index(i)))
+            mirror.mem.tell(t, objective.record(t, sc, run.index(i)))
     told = [mirror.mem._storage.get_trial(t._trial_id) for t in b.trials]
     mirror.finish(b.asked, told)
     beat.ids = [i for i in beat.ids if i not in b.ids]
@@ -449,7 +452,8 @@ def optimize_batched(
     ``max_trials`` COMPLETE trials in the study; the same contract as :func:`~scara_gym.tuning.study.optimize`.
 
     Each batch: stale trials failed (and retried), the mirror synchronised, up to ``batch_size`` trials asked,
-    their constant sets scored by ``objective.score`` in one call, each trial recorded and told.
+    their constant sets scored together (``objective.submit``, then the result: one ``objective.score``), each
+    trial recorded and told.
 
     With ``pipeline`` the next batch is asked while a batch's episodes run (on all numba threads but one): the
     sampler then sees the batch in flight only as running trials (the constant liar), so it draws other trials

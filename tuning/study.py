@@ -24,6 +24,7 @@ at once.
 
 from __future__ import annotations
 
+import bisect
 import contextlib
 import math
 import os
@@ -678,7 +679,7 @@ def reserved_before(storage: optuna.storages.BaseStorage, study_id: int, trial_i
     complete = sum(1 for _, _, st in rows if st == TrialState.COMPLETE)
     running = {i: n for i, n, st in rows if st == TrialState.RUNNING}
     numbers = sorted(running.values())
-    return [complete + sum(1 for n in numbers if n < running[i]) if i in running else complete for i in trial_ids]
+    return [complete + (bisect.bisect_left(numbers, running[i]) if i in running else 0) for i in trial_ids]
 
 
 def _reserving(objective: Callable[[optuna.trial.Trial], Any], max_trials: int) -> Callable[[optuna.trial.Trial], Any]:
