@@ -277,3 +277,23 @@ def test_the_jitted_d_search_takes_the_numpy_searchs_steps() -> None:
         val, i = peak(G, d0)
         s = sv(d0[None, :, None] * G / d0[None, None, :])
         assert i == int(np.argmax(s)) and val == pytest.approx(float(s.max()), rel=1e-13)
+
+
+def test_peak_below_is_the_peak_or_a_witness_that_it_is_not_below() -> None:
+    """peak_below gives peak's value, first argmax and every sigma_max when the peak is below the limit, else a
+    sigma_max at or above it (a witness) and -1, from any starting frequency."""
+    from scara_gym.stability.dscale import peak, peak_below, scaled_sv_max
+
+    rng = np.random.default_rng(11)
+    G = rng.normal(size=(40, 4, 4)) + 1j * rng.normal(size=(40, 4, 4))
+    d = np.array([1.0, 0.3, 2.0, 0.7])
+    top, itop = peak(G, d)
+    G[39] = G[itop]  # the peak attained twice: the first index must win, as np.argmax
+    s = scaled_sv_max(G, d)
+    for first in (0, itop, 17, 39):
+        out = np.full(40, -1.0)
+        val, i = peak_below(G, d, np.nextafter(top, np.inf), first, out)
+        assert (val, i) == (top, itop) and np.array_equal(out, s)
+        for limit in (top, 0.5 * top, s.min()):
+            val, i = peak_below(G, d, limit, first, out)
+            assert i == -1 and val >= limit and val in s

@@ -76,7 +76,7 @@ import numpy as np
 from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
 from scara_gym.errors import ParameterError, check_choice, check_finite, check_nonnegative, check_positive
 from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
-from scara_gym.stability.dscale import coordinate_search, peak, scaled_sv_max
+from scara_gym.stability.dscale import coordinate_search, peak_below, scaled_sv_max
 from scara_gym.stability.norms import default_grid, freq_response_ss, hinf_norm, spectral_radius
 from scara_gym.stability.plant import DiscretePlant, PlantKind, discrete_plant
 from scara_gym.stability.sectors import (
@@ -255,24 +255,29 @@ def _scaled_gain(sys: LoopSystem, radii: np.ndarray, theta: np.ndarray) -> tuple
         return 0.0, np.ones(0), 0.0
     G = freq_response_ss(sys.A, sys.B[:, keep], sys.C[keep], sys.D[np.ix_(keep, keep)], theta)
     G = np.ascontiguousarray(radii[keep][None, :, None] * G)
-    best, ib = peak(G, np.ones(k))
-    bestd = np.ones(k)
+    sv = scaled_sv_max(G, np.ones(k))  # sigma_max over the grid at the best D so far
+    ib = int(np.argmax(sv))
+    best, bestd = float(sv[ib]), np.ones(k)
     if k == 1:
         return best, bestd, float(theta[ib])
     absG = np.abs(G)
+    cand = np.empty_like(sv)
+
+    def better(d: np.ndarray) -> bool:
+        """Whether D = diag(d) lowers the grid peak (then it is the best D); a D that does not is dropped at the
+        first frequency that shows it."""
+        nonlocal best, bestd, ib, sv
+        val, i = peak_below(G, d, best, ib, cand)
+        if i < 0:
+            return False
+        best, bestd, ib, sv = val, d, i, cand.copy()
+        return True
+
     for mat in (absG.max(axis=0), absG[ib]):
-        d = _perron_scaling(mat)
-        val, i = peak(G, d)
-        if val < best:
-            best, bestd, ib = val, d, i
+        better(_perron_scaling(mat))
     for _ in range(2):
-        s = scaled_sv_max(G, bestd)
-        logd = coordinate_search(G[np.argsort(s)[-24:]], bestd)
-        d = np.exp(logd - logd.max())
-        val, i = peak(G, d)
-        if val < best:
-            best, bestd, ib = val, d, i
-        else:
+        logd = coordinate_search(G[np.argsort(sv)[-24:]], bestd)
+        if not better(np.exp(logd - logd.max())):
             break
     return best, bestd, float(theta[ib])
 

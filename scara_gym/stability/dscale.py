@@ -10,6 +10,10 @@ units of the last place, for less work on a 4 x 4 matrix. Where the factor break
 finite) or the iteration does not converge, LAPACK's eigvalsh gives the value. These values only steer the
 search for D: every bound the certificate states is proven afterwards by the Hamiltonian test of
 :func:`~scara_gym.stability.norms.hinf_norm`.
+
+A candidate D only matters if it lowers the peak, so :func:`peak_below` rejects one at the first frequency
+whose sigma_max reaches the current peak, starting from the current peak's frequency; the search takes the
+steps it would take on the whole grid, for a fraction of the work.
 """
 
 from __future__ import annotations
@@ -113,25 +117,70 @@ def _lambda_max(H: np.ndarray, L: np.ndarray, X: np.ndarray, R: np.ndarray) -> f
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _scaled_sv(G: np.ndarray, d: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - jitted
-    """out[f] = sigma_max(diag(d) G[f] diag(d)^-1) for every frequency f of G (F, k, k)."""
-    F, k = G.shape[0], G.shape[1]
+def _sv_at(
+    G: np.ndarray, f: int, d: np.ndarray, M: np.ndarray, H: np.ndarray, L: np.ndarray, X: np.ndarray, R: np.ndarray
+) -> float:  # pragma: no cover - jitted
+    """sigma_max(diag(d) G[f] diag(d)^-1); M, H, L, X (k, k) and R (k,) are work arrays."""
+    k = G.shape[1]
+    for i in range(k):
+        for j in range(k):
+            M[i, j] = d[i] * G[f, i, j] / d[j]
+    for i in range(k):
+        for j in range(k):
+            z = 0.0j
+            for p in range(k):
+                z += np.conj(M[p, i]) * M[p, j]
+            H[i, j] = z
+    return math.sqrt(max(_lambda_max(H, L, X, R), 0.0))
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _work(k: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:  # pragma: no cover - jitted
+    """Work arrays M, H, L, X (k, k) complex and R (k,) of :func:`_sv_at`."""
     M = np.empty((k, k), dtype=np.complex128)
     H = np.empty((k, k), dtype=np.complex128)
-    L = np.zeros((k, k), dtype=np.complex128)
-    X = np.zeros((k, k), dtype=np.complex128)
-    R = np.empty(k)
+    return M, H, np.zeros((k, k), dtype=np.complex128), np.zeros((k, k), dtype=np.complex128), np.empty(k)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _scaled_sv(G: np.ndarray, d: np.ndarray, out: np.ndarray) -> None:  # pragma: no cover - jitted
+    """out[f] = sigma_max(diag(d) G[f] diag(d)^-1) for every frequency f of G (F, k, k)."""
+    M, H, L, X, R = _work(G.shape[1])
+    for f in range(G.shape[0]):
+        out[f] = _sv_at(G, f, d, M, H, L, X, R)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _peak_below(
+    G: np.ndarray,
+    d: np.ndarray,
+    limit: float,
+    first: int,
+    out: np.ndarray,
+    M: np.ndarray,
+    H: np.ndarray,
+    L: np.ndarray,
+    X: np.ndarray,
+    R: np.ndarray,
+) -> tuple[float, int]:  # pragma: no cover - jitted
+    """:func:`peak_below` with its work arrays."""
+    F = G.shape[0]
+    first = min(max(first, 0), F - 1)
+    best = _sv_at(G, first, d, M, H, L, X, R)
+    if not best < limit:
+        return best, -1
+    out[first] = best
+    ib = first
     for f in range(F):
-        for i in range(k):
-            for j in range(k):
-                M[i, j] = d[i] * G[f, i, j] / d[j]
-        for i in range(k):
-            for j in range(k):
-                z = 0.0j
-                for p in range(k):
-                    z += np.conj(M[p, i]) * M[p, j]
-                H[i, j] = z
-        out[f] = math.sqrt(max(_lambda_max(H, L, X, R), 0.0))
+        if f == first:
+            continue
+        s = _sv_at(G, f, d, M, H, L, X, R)
+        if not s < limit:
+            return s, -1
+        out[f] = s
+        if s > best or (s == best and f < ib):  # the first f attaining the peak, as np.argmax
+            best, ib = s, f
+    return best, ib
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -157,25 +206,37 @@ def peak(G: np.ndarray, d: np.ndarray) -> tuple[float, int]:  # pragma: no cover
 
 
 @nb.njit(cache=True, error_model="numpy")
+def peak_below(
+    G: np.ndarray, d: np.ndarray, limit: float, first: int, out: np.ndarray
+) -> tuple[float, int]:  # pragma: no cover - jitted
+    """:func:`peak` and every sigma_max in ``out`` (F,) if the peak is below ``limit``; else (a sigma_max >=
+    ``limit``, -1) from the first frequency found there, ``out`` partly written. Frequency ``first`` is
+    evaluated first: a candidate D that does not lower the peak is rejected at the first frequency that shows
+    it (usually the current peak's), without the rest of the grid."""
+    M, H, L, X, R = _work(G.shape[1])
+    return _peak_below(G, d, limit, first, out, M, H, L, X, R)
+
+
+@nb.njit(cache=True, error_model="numpy")
 def coordinate_search(Gs: np.ndarray, d0: np.ndarray) -> np.ndarray:  # pragma: no cover - jitted
     """log D from coordinate descent, from ``d0``, on the peak of sigma_max(D Gs D^-1) over the frequencies of
     ``Gs``: steps of 0.7 in each coordinate (up, then down), shrunk by 0.3 when none improves, 12 sweeps at
-    most."""
+    most. A step is taken when it lowers the peak by a relative 1e-9."""
     logd = np.log(d0)
-    cur, _ = peak(Gs, d0)
+    cur, first = peak(Gs, d0)
     step = 0.7
-    s = np.empty(Gs.shape[0])
     trial = np.empty_like(logd)
+    s = np.empty(Gs.shape[0])
+    M, H, L, X, R = _work(Gs.shape[1])
     for _ in range(12):
         improved = False
         for q in range(logd.size):
             for sign in (1.0, -1.0):
                 trial[:] = logd
                 trial[q] += sign * step
-                _scaled_sv(Gs, np.exp(trial), s)
-                val = s.max()
-                if val < cur * (1 - 1e-9):
-                    cur = val
+                val, i = _peak_below(Gs, np.exp(trial), cur * (1 - 1e-9), first, s, M, H, L, X, R)
+                if i >= 0:
+                    cur, first = val, i
                     logd[:] = trial
                     improved = True
                     break
@@ -186,4 +247,4 @@ def coordinate_search(Gs: np.ndarray, d0: np.ndarray) -> np.ndarray:  # pragma: 
     return logd
 
 
-__all__ = ["coordinate_search", "peak", "scaled_sv_max", "sv_max"]
+__all__ = ["coordinate_search", "peak", "peak_below", "scaled_sv_max", "sv_max"]
