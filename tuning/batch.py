@@ -458,7 +458,7 @@ def optimize_batched(
     With ``pipeline`` the next batch is asked while a batch's episodes run (on all numba threads but one): the
     sampler then sees the batch in flight only as running trials (the constant liar), so it draws other trials
     than without, and an interrupt fails the two batches in flight. Off by default: on the default problem it
-    runs faster but finds worse bests (``experiments/pipelined_asks.py``).
+    runs faster but finds worse bests (``experiments/faster_asks.py``).
     """
     check_batch_size(batch_size)
     threads = max(1, numba.get_num_threads() - 1) if pipeline else None

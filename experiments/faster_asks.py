@@ -1,13 +1,16 @@
-"""Pipelined asks on the main job: faster, but does the sampler still find as good constants at every seed?
+"""Cheaper asks on the main job: faster, but does the sampler still find as good constants at every seed?
 
-For every seed of ``--seeds``, the main job's problem (``scara tune``'s defaults: the sound certificate and the
-operating envelope, batches of 4) is run twice on a fresh SQLite study in this process, alternating: as
-``scara tune`` runs it (a batch is asked once the one before is told) and pipelined (the next batch is asked while
-a batch's episodes run, :func:`~scara_gym.tuning.batch.optimize_batched` with ``pipeline=True``). Each best gets
-the empirical re-check (seed 0) and the fresh envelope tasks of
-:func:`~scara_gym.tuning.constraints.generalisation_check`. Writes ``docs/results/pipelined_asks.md``.
+What is left of the main job's time outside the compute is Optuna's TPE, asked serially. Two ways to take it
+off the critical path change what the sampler sees: pipelined asks (the next batch is asked while a batch's
+episodes run, :func:`~scara_gym.tuning.batch.optimize_batched` with ``pipeline=True``) and a cheaper ask (TPE
+with half of Optuna's 24 candidates of the expected improvement, ``n_ei_candidates=12``). For every seed of
+``--seeds``, the main job's problem (``scara tune``'s defaults: the sound certificate and the operating
+envelope, batches of 4) is run on a fresh SQLite study in this process as ``scara tune`` runs it and in each
+way, in an order that rotates from seed to seed. Each best gets the empirical re-check (seed 0) and the fresh
+envelope tasks of :func:`~scara_gym.tuning.constraints.generalisation_check`. Writes
+``docs/results/faster_asks.md``.
 
-    python -m experiments.pipelined_asks [--seeds 0,1,2,3,4] [--n-trials 500]
+    python -m experiments.faster_asks [--seeds 0,1,2,3,4] [--n-trials 500]
 """
 
 from __future__ import annotations
@@ -33,8 +36,11 @@ from scara_gym.tuning.report import best_trial, is_feasible
 from scara_gym.tuning.study import CONSTRAINT_SAMPLERS
 from scara_gym.tuning.workers import WorkerSpec, setup_study
 
-MODES = (("as scara tune", False), ("pipelined", True))
-"""(row label, ``pipeline``) of the two runs of every seed."""
+CHEAP_EI_CANDIDATES = 12
+"""``n_ei_candidates`` of the cheaper ask (Optuna's default is 24)."""
+
+MODES = (("as scara tune", False, None), ("pipelined", True, None), ("TPE, 12 candidates", False, CHEAP_EI_CANDIDATES))
+"""(row label, ``pipeline``, TPE's ``n_ei_candidates``: None keeps ``scara tune``'s sampler) of every seed's runs."""
 
 
 def main_job_problem() -> Problem:
@@ -42,11 +48,17 @@ def main_job_problem() -> Problem:
     return problem_from_args(build_parser().parse_args(["tune"]), None)
 
 
-def run(problem: Problem, seed: int, n_trials: int, pipeline: bool) -> dict[str, Any]:
+def run(problem: Problem, seed: int, n_trials: int, pipeline: bool, candidates: int | None) -> dict[str, Any]:
     """One study on a fresh SQLite file: seconds of trials, the best trial and its checks."""
-    with tempfile.TemporaryDirectory(prefix="pipelined_asks_") as tmp:
+    with tempfile.TemporaryDirectory(prefix="faster_asks_") as tmp:
         spec = WorkerSpec(storage=f"sqlite:///{Path(tmp)}/s.db", study_name="s", seed=seed, n_trials=n_trials)
         study, problem, _ = setup_study(spec, problem)
+        if candidates is not None:  # scara tune's TPE (make_sampler) with fewer candidates
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+                study.sampler = optuna.samplers.TPESampler(
+                    seed=seed, multivariate=True, constant_liar=True, n_ei_candidates=candidates
+                )
         objective = problem.build(set_constraints=spec.sampler in CONSTRAINT_SAMPLERS)
         t0 = time.perf_counter()
         res = optimize_batched(study, objective, batch_size=DEFAULT_BATCH_SIZE, n_trials=n_trials, pipeline=pipeline)
@@ -78,18 +90,18 @@ def main() -> None:
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     problem = main_job_problem()
     t_start = time.perf_counter()
-    rows: dict[str, list[dict[str, Any]]] = {label: [] for label, _ in MODES}
+    rows: dict[str, list[dict[str, Any]]] = {label: [] for label, *_ in MODES}
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn())
     with Progress(*columns) as bar:
         task = bar.add_task("studies", total=len(seeds) * len(MODES))
         for k, seed in enumerate(seeds):
-            for label, pipeline in MODES if k % 2 == 0 else MODES[::-1]:  # alternate which runs first
+            for label, pipeline, candidates in MODES[k % len(MODES) :] + MODES[: k % len(MODES)]:  # rotate
                 bar.update(task, description=f"seed {seed}, {label}")
-                rows[label].append({"seed": seed, **run(problem, seed, args.n_trials, pipeline)})
+                rows[label].append({"seed": seed, **run(problem, seed, args.n_trials, pipeline, candidates)})
                 bar.advance(task)
     with printed_report() as report:
         header = ("seed", "trials [s]", "best", "objective", "feasible", "re-check", "settled of 64")
-        for label, _ in MODES:
+        for label, *_ in MODES:
             rs = rows[label]
             print(f"## {label}\n")
             table = [
@@ -105,29 +117,30 @@ def main() -> None:
                 for r in rs
             ]
             print(md_table(header, table) + "\n")
-        plain, piped = rows[MODES[0][0]], rows[MODES[1][0]]
+        plain = rows[MODES[0][0]]
         t_plain = sum(r["trials_s"] for r in plain)
-        t_piped = sum(r["trials_s"] for r in piped)
-        worse = sum(p["value"] > q["value"] for p, q in zip(piped, plain, strict=True))
         print("## Summary\n")
         print(
-            f"- time of trials, pipelined over as `scara tune`: {t_piped / t_plain:.2f}x "
-            f"({t_piped:.0f} s against {t_plain:.0f} s over {len(seeds)} seeds, {args.n_trials} trials each, "
-            f"{numba.get_num_threads()} numba threads, batches of {DEFAULT_BATCH_SIZE})"
+            f"- {len(seeds)} seeds, {args.n_trials} trials each, {numba.get_num_threads()} numba threads, batches of "
+            f"{DEFAULT_BATCH_SIZE}; best over the seeds as `scara tune`: {min(r['value'] for r in plain):.4f}"
         )
-        print(
-            f"- best over the seeds: {min(r['value'] for r in piped):.4f} pipelined, "
-            f"{min(r['value'] for r in plain):.4f} as `scara tune`"
-        )
-        print(f"- seeds at which the pipelined best is worse: {worse} of {len(seeds)}")
+        for label, *_ in MODES[1:]:
+            rs = rows[label]
+            t = sum(r["trials_s"] for r in rs)
+            worse = sum(p["value"] > q["value"] for p, q in zip(rs, plain, strict=True))
+            print(
+                f"- {label}: time of trials {t / t_plain:.2f}x that of `scara tune` ({t:.0f} s against "
+                f"{t_plain:.0f} s); best over the seeds {min(r['value'] for r in rs):.4f}; its best is worse at "
+                f"{worse} of {len(seeds)} seeds"
+            )
         print(
             "- pipelined, the sampler asks each batch before the previous batch's results are told: it sees up to "
             f"{2 * DEFAULT_BATCH_SIZE - 1} trials in flight instead of {DEFAULT_BATCH_SIZE - 1} "
             "(the constant liar's running trials)"
         )
-    title = "Pipelined asks: the main job's time and bests at every seed"
+    title = "Cheaper asks: the main job's time and bests at every seed"
     path = write_results_page(
-        "pipelined_asks", title, report.getvalue(), seed=args.seeds, wall_s=time.perf_counter() - t_start
+        "faster_asks", title, report.getvalue(), seed=args.seeds, wall_s=time.perf_counter() - t_start
     )
     print(f"wrote {path}")
 
