@@ -33,7 +33,7 @@ from scara_gym.tuning.commands.tune import problem_from_args
 from scara_gym.tuning.constraints import empirical_check, generalisation_check
 from scara_gym.tuning.objectives import Problem
 from scara_gym.tuning.report import best_trial, is_feasible
-from scara_gym.tuning.study import CONSTRAINT_SAMPLERS
+from scara_gym.tuning.study import CONSTRAINT_SAMPLERS, make_sampler
 from scara_gym.tuning.workers import WorkerSpec, setup_study
 
 CHEAP_EI_CANDIDATES = 12
@@ -53,12 +53,8 @@ def run(problem: Problem, seed: int, n_trials: int, pipeline: bool, candidates: 
     with tempfile.TemporaryDirectory(prefix="faster_asks_") as tmp:
         spec = WorkerSpec(storage=f"sqlite:///{Path(tmp)}/s.db", study_name="s", seed=seed, n_trials=n_trials)
         study, problem, _ = setup_study(spec, problem)
-        if candidates is not None:  # scara tune's TPE (make_sampler) with fewer candidates
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-                study.sampler = optuna.samplers.TPESampler(
-                    seed=seed, multivariate=True, constant_liar=True, n_ei_candidates=candidates
-                )
+        if candidates is not None:  # scara tune's TPE with fewer candidates
+            study.sampler = make_sampler(spec.sampler, seed, ei_candidates=candidates)
         objective = problem.build(set_constraints=spec.sampler in CONSTRAINT_SAMPLERS)
         t0 = time.perf_counter()
         res = optimize_batched(study, objective, batch_size=DEFAULT_BATCH_SIZE, n_trials=n_trials, pipeline=pipeline)

@@ -258,11 +258,29 @@ def test_seeded_studies_reproduce(tmp_path: Path, sampler: str) -> None:
     assert [p for p, _, _ in runs[2]][1:] != [p for p, _, _ in runs[0]][1:]  # another seed, other trials
 
 
+def test_tpe_ei_candidates_is_optunas_option() -> None:
+    """ei_candidates=24 draws Optuna's default TPE trials; 12 draws other ones from the same seed (the option
+    reaches the sampler)."""
+
+    def proposals(**kw: int) -> list[tuple[float, float]]:
+        study = optuna.create_study(sampler=make_sampler("tpe", 3, **kw))
+        study.optimize(lambda t: (t.suggest_float("x", -2, 2) - 0.3) ** 2 + t.suggest_float("y", -2, 2) ** 2, 25)
+        return [(t.params["x"], t.params["y"]) for t in study.trials]
+
+    default = proposals()
+    assert proposals(ei_candidates=24) == default
+    assert proposals(ei_candidates=12)[:10] == default[:10]  # the random start-up trials
+    assert proposals(ei_candidates=12)[10:] != default[10:]
+
+
 def test_sampler_choices_and_direction_mismatch(tmp_path: Path) -> None:
     with pytest.raises(ParameterError):
         make_sampler("grid", 0)
     with pytest.raises(ParameterError, match="single-objective"):
         make_sampler("cmaes", 0, n_objectives=2)
+    for bad, name in ((0, "tpe"), (True, "tpe"), (12, "random")):
+        with pytest.raises(ParameterError, match="ei_candidates must be an integer >= 1 and needs sampler tpe"):
+            make_sampler(name, 0, ei_candidates=bad)
     storage = open_storage(parse_storage(f"sqlite:///{tmp_path}/d.db"), heartbeat_interval=None)
     create_or_load_study(storage, "x", ["minimize"])
     _, created = create_or_load_study(storage, "x", ["minimize"])

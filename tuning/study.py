@@ -425,16 +425,25 @@ def open_storage(
         return _retry("open storage", lambda: WorkbenchRDBStorage(spec.url, engine_kwargs=kwargs, **hb))
 
 
-def make_sampler(name: str, seed: int | None, *, n_objectives: int = 1) -> optuna.samplers.BaseSampler:
-    """A seeded sampler: 'tpe' (multivariate, constraint-aware), 'cmaes', 'nsga2' or 'random'."""
+def make_sampler(
+    name: str, seed: int | None, *, n_objectives: int = 1, ei_candidates: int | None = None
+) -> optuna.samplers.BaseSampler:
+    """A seeded sampler: 'tpe' (multivariate, constraint-aware), 'cmaes', 'nsga2' or 'random'.
+
+    ``ei_candidates``: TPE's candidates of the expected improvement per ask (None: Optuna's default, 24); fewer
+    make an ask cheaper (``experiments/faster_asks.py`` measures what that costs in bests).
+    """
     if name not in SAMPLERS:
         raise ParameterError(f"sampler must be one of {', '.join(SAMPLERS)}; got {name!r}")
     if name == "cmaes" and n_objectives > 1:
         raise ParameterError("sampler cmaes is single-objective; use nsga2 or tpe for --objective pareto")
+    if ei_candidates is not None and (name != "tpe" or isinstance(ei_candidates, bool) or ei_candidates < 1):
+        raise ParameterError(f"ei_candidates must be an integer >= 1 and needs sampler tpe; got {ei_candidates!r}")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         if name == "tpe":
-            return optuna.samplers.TPESampler(seed=seed, multivariate=True, constant_liar=True)
+            extra = {} if ei_candidates is None else {"n_ei_candidates": int(ei_candidates)}
+            return optuna.samplers.TPESampler(seed=seed, multivariate=True, constant_liar=True, **extra)
         if name == "cmaes":
             return optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False)
         if name == "nsga2":
