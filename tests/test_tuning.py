@@ -278,7 +278,7 @@ def test_sampler_choices_and_direction_mismatch(tmp_path: Path) -> None:
         make_sampler("grid", 0)
     with pytest.raises(ParameterError, match="single-objective"):
         make_sampler("cmaes", 0, n_objectives=2)
-    for bad, name in ((0, "tpe"), (True, "tpe"), (12, "random")):
+    for bad, name in ((0, "tpe"), (True, "tpe"), (12.5, "tpe"), (12, "random")):
         with pytest.raises(ParameterError, match="ei_candidates must be an integer >= 1 and needs sampler tpe"):
             make_sampler(name, 0, ei_candidates=bad)
     storage = open_storage(parse_storage(f"sqlite:///{tmp_path}/d.db"), heartbeat_interval=None)

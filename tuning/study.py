@@ -437,12 +437,14 @@ def make_sampler(
         raise ParameterError(f"sampler must be one of {', '.join(SAMPLERS)}; got {name!r}")
     if name == "cmaes" and n_objectives > 1:
         raise ParameterError("sampler cmaes is single-objective; use nsga2 or tpe for --objective pareto")
-    if ei_candidates is not None and (name != "tpe" or isinstance(ei_candidates, bool) or ei_candidates < 1):
+    if ei_candidates is not None and (
+        name != "tpe" or isinstance(ei_candidates, bool) or not isinstance(ei_candidates, int) or ei_candidates < 1
+    ):
         raise ParameterError(f"ei_candidates must be an integer >= 1 and needs sampler tpe; got {ei_candidates!r}")
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
         if name == "tpe":
-            extra = {} if ei_candidates is None else {"n_ei_candidates": int(ei_candidates)}
+            extra = {} if ei_candidates is None else {"n_ei_candidates": ei_candidates}
             return optuna.samplers.TPESampler(seed=seed, multivariate=True, constant_liar=True, **extra)
         if name == "cmaes":
             return optuna.samplers.CmaEsSampler(seed=seed, warn_independent_sampling=False)
