@@ -8,16 +8,19 @@ storage paths are what is exercised; the objective's content does not matter to 
 from __future__ import annotations
 
 import dataclasses
+import sys
+import threading
 import warnings
 from pathlib import Path
 
+import numpy as np
 import optuna
 import pytest
 from optuna.trial import TrialState
 
 from scara_gym.errors import ParameterError
 from scara_gym.tuning.batch import BATCH_SIZE_MAX, check_batch_size, optimize_batched
-from scara_gym.tuning.objectives import ObjectiveConfig, Problem
+from scara_gym.tuning.objectives import ObjectiveConfig, Problem, Scores, gather
 from scara_gym.tuning.space import SearchSpace
 from scara_gym.tuning.study import open_storage, parse_storage, reserved_before
 from scara_gym.tuning.workers import WorkerSpec, run_worker, setup_study
@@ -202,3 +205,53 @@ def test_submitted_scores_are_the_scores(tmp_path: Path) -> None:
     first, second = obj.submit(sets[:2], 1), obj.submit(sets[2:])
     assert (second.result().values == obj.score(sets[2:]).values).all()
     assert (first.result().values == obj.score(sets[:2]).values).all()
+
+
+def _same_scores(a: Scores, b: Scores) -> None:
+    for name in ("values", "tracking", "smoothness", "constraints", "envelope", "diverged", "feasible"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+
+
+def test_a_batch_of_submissions_scores_as_one_call() -> None:
+    """Sets submitted one by one with one thread-count callable (a batch): a turn that gets two threads takes the
+    submissions queued behind it into its kernel call, and gather gives score's values for all of them, bit for
+    bit, constraint and envelope included; with one thread each submission gets its own turn."""
+    problem = Problem()  # the main job's problem: certificate and envelope
+    obj = problem.build()
+    sets = [problem.space.to_params(r) for r in (problem.space.centre_raw(), *problem.space.start_candidates()[:3])]
+    whole = obj.score(sets)
+    for n in (2, 1):
+        gate, asked = threading.Event(), []
+
+        def threads(n: int = n, gate: threading.Event = gate, asked: list[int] = asked) -> int:
+            gate.wait()  # the first turn waits until the whole batch is queued behind it
+            asked.append(n)
+            return n
+
+        pending = [obj.submit([s], threads) for s in sets]
+        gate.set()
+        _same_scores(gather(pending), whole)
+        assert len(asked) == (1 if n == 2 else len(sets))
+    with pytest.raises(ParameterError, match="at least one"):
+        gather([])
+    with pytest.raises(ParameterError, match="one objective"):
+        gather([obj.submit(sets[:1]), PROBLEM.build().submit(sets[:1])])
+
+
+def test_batched_trials_carry_their_batch_scores(tmp_path: Path) -> None:
+    """The main job's loop (sets submitted as they are asked): each batch's trials store the values, scores and
+    constraints that one score call of the batch's sets gives, and the loop leaves the switch interval as it was."""
+    before = sys.getswitchinterval()
+    spec = WorkerSpec(storage=f"sqlite:///{tmp_path}/d.db", study_name="d", seed=0, n_trials=8, batch_size=4)
+    study, problem, _ = setup_study(spec, Problem())
+    run_worker(spec, study, problem)
+    assert sys.getswitchinterval() == before
+    trials = study.trials
+    assert [t.state.name for t in trials] == ["COMPLETE"] * 8
+    obj = problem.build()
+    for b in (trials[:4], trials[4:]):
+        sc = obj.score_raw([t.params for t in b])
+        for i, t in enumerate(b):
+            assert t.value == sc.values[i, 0]
+            assert t.user_attrs["scores"] == sc.attrs(i)
+            assert t.constraints == sc.trial_constraints(i)

@@ -1,4 +1,4 @@
-"""Batched trials: ask k trials of the sampler, score their constant sets in one parallel call, tell them.
+"""Batched trials: ask k trials of the sampler, score their constant sets on every core, tell them.
 
 The sampler runs on an in-memory mirror of the study, so asking k trials (and each ``suggest``) costs no
 storage round trip. The mirror is brought up to date from the storage at the start of every batch: the
@@ -7,7 +7,7 @@ batch claims, which the mirror then pops exactly as Optuna pops its queue. With 
 sees what it sees under ``study.optimize`` and draws the same trials.
 
 RDB storages (SQLite, PostgreSQL) see a batch as two transactions: its trials are written RUNNING with
-their parameters (and heartbeats) before the scores are computed, and finished after. A worker killed
+their parameters (and heartbeats) once it is asked, while its episodes run, and finished after. A worker killed
 mid-batch leaves RUNNING trials that the next worker fails after the grace period and retries with the
 same parameters; other workers' samplers see the batch in flight (the constant liar). The journal storage
 gets the same writes through Optuna's public storage calls.
@@ -18,14 +18,16 @@ batch starts; an interrupted run loses at most that batch, and resumes from the 
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import datetime
 import json
 import signal
+import sys
 import threading
 import time
 import warnings
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
@@ -35,6 +37,7 @@ from optuna.storages import InMemoryStorage, RDBStorage
 from optuna.trial import FrozenTrial, TrialState
 
 from scara_gym.errors import ParameterError
+from scara_gym.tuning.objectives import gather
 from scara_gym.tuning.study import RESERVED_ATTR, Interrupt, Progress, RunResult, reserved_before, storage_backend
 
 if TYPE_CHECKING:
@@ -44,6 +47,23 @@ DEFAULT_BATCH_SIZE = 4
 """Trials asked of the sampler and scored together by default (``--batch-size``): two per core on the
 2-core reference machine, few enough that the constant liar keeps TPE's batches apart and that a killed
 worker leaves few trials to retry."""
+
+
+SWITCH_INTERVAL_S = 2e-4
+"""The interpreter's GIL switch interval [s] while the batch loop runs (Python's default: 5 ms). The episode
+thread takes the GIL between its kernel calls; while the sampler's Python holds it on the asking thread, each
+hand-over would otherwise wait for up to the whole interval."""
+
+
+@contextlib.contextmanager
+def _switch_interval(seconds: float) -> Iterator[None]:
+    """Set :func:`sys.setswitchinterval` for the block, and restore the caller's after it."""
+    before = sys.getswitchinterval()
+    sys.setswitchinterval(seconds)
+    try:
+        yield
+    finally:
+        sys.setswitchinterval(before)
 
 
 BATCH_SIZE_MAX = 1024
@@ -385,7 +405,7 @@ class _Batch:
     asked: list[FrozenTrial]  # as :meth:`_Mirror.start` wrote them
     ids: list[int]  # storage trial ids
     over: list[bool]  # over the common total max_trials: PRUNED unevaluated
-    pending: PendingScores | None  # the sets of the trials not over
+    pending: list[PendingScores]  # the sets of the trials not over, in order
 
     @property
     def run(self) -> list[int]:
@@ -393,22 +413,46 @@ class _Batch:
         return [i for i, over in enumerate(self.over) if not over]
 
 
+class _Cores:
+    """The numba threads of an episode job, read when the job starts: all but one while the batch is still
+    being asked (the sampler keeps a core), all once it is asked."""
+
+    def __init__(self) -> None:
+        self.all = numba.get_num_threads()  # the asking thread's count (numba's count is thread-local)
+        self.asking = True
+
+    def __call__(self) -> int:
+        return max(1, self.all - 1) if self.asking else self.all
+
+
 def _ask(
     mirror: _Mirror, objective: Objective, k: int, beat: _Heartbeat, max_trials: int | None, threads: int | None
 ) -> _Batch:
-    """Ask ``k`` trials, write them RUNNING, submit their constant sets (episodes on ``threads`` numba threads)."""
+    """Ask ``k`` trials, write them RUNNING and submit their constant sets: each as soon as it is asked, so that
+    its episodes run while the next trials are asked (``threads`` None), or all together once the batch is
+    asked, on ``threads`` numba threads."""
     if beat.stale_check_due():
         optuna.storages.fail_stale_trials(mirror.study)
     mirror.sync()
     mirror.claim(k)
-    trials = [mirror.mem.ask() for _ in range(k)]
-    raws = [objective.space.sample(t) for t in trials]
+    cores = _Cores() if threads is None else None
+    trials, raws, pending = [], [], []
+    for i in range(k):
+        trials.append(mirror.mem.ask())
+        raws.append(objective.space.sample(trials[-1]))
+        if cores is not None:
+            cores.asking = i < k - 1
+            pending.append(objective.submit([objective.space.to_params(raws[-1])], cores))
     asked = [copy.deepcopy(mirror.mem._storage.get_trial(t._trial_id)) for t in trials]
     ids = mirror.start(asked)
     beat.ids = [*beat.ids, *ids]
     over = _over_max_trials(mirror, ids, max_trials)
-    sets = [objective.space.to_params(r) for r, o in zip(raws, over, strict=True) if not o]
-    return _Batch(trials, asked, ids, over, objective.submit(sets, threads) if sets else None)
+    run = [i for i, o in enumerate(over) if not o]
+    if cores is not None:  # a trial over max_trials had its episodes run for nothing: it is PRUNED unevaluated
+        pending = [pending[i] for i in run]
+    elif run:
+        pending = [objective.submit([objective.space.to_params(raws[i]) for i in run], threads)]
+    return _Batch(trials, asked, ids, over, pending)
 
 
 def _tell(
@@ -418,7 +462,7 @@ def _tell(
     ``max_trials`` is PRUNED unevaluated (user attribute ``over_max_trials``), an interrupted one FAIL."""
     run, sc = b.run, None
     try:
-        sc = b.pending.result() if b.pending is not None else None
+        sc = gather(b.pending) if b.pending else None
     except KeyboardInterrupt:  # the second signal: the batch is recorded as interrupted all the same
         if intr.signum is None:
             raise
@@ -452,8 +496,10 @@ def optimize_batched(
     ``max_trials`` COMPLETE trials in the study; the same contract as :func:`~scara_gym.tuning.study.optimize`.
 
     Each batch: stale trials failed (and retried), the mirror synchronised, up to ``batch_size`` trials asked,
-    their constant sets scored together (``objective.submit``, then the result: one ``objective.score``), each
-    trial recorded and told.
+    each trial's constant set submitted as soon as it is asked (its episodes run on the cores the sampler leaves
+    while the next ones are asked; the rest of the batch's sets share one kernel call on every core once the
+    batch is asked), the certificates computed while the episodes finish, each trial recorded and told. The
+    scores are those of one ``objective.score`` of the batch's sets, bit for bit.
 
     With ``pipeline`` the next batch is asked while a batch's episodes run (on all numba threads but one): the
     sampler then sees the batch in flight only as running trials (the constant liar), so it draws other trials
@@ -476,7 +522,7 @@ def optimize_batched(
         return any(RESERVED_ATTR in t.user_attrs for t in told)
 
     try:
-        with Interrupt() as intr, warnings.catch_warnings():
+        with Interrupt() as intr, warnings.catch_warnings(), _switch_interval(SWITCH_INTERVAL_S):
             warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
             done, stop, flight = 0, False, None
             while True:
@@ -497,4 +543,4 @@ def optimize_batched(
         beat.close()
 
 
-__all__ = ["BATCH_SIZE_MAX", "DEFAULT_BATCH_SIZE", "check_batch_size", "optimize_batched"]
+__all__ = ["BATCH_SIZE_MAX", "DEFAULT_BATCH_SIZE", "SWITCH_INTERVAL_S", "check_batch_size", "optimize_batched"]

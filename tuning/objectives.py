@@ -31,7 +31,9 @@ trial scores B + its value, a diverged one 2B. The trial's user attributes say w
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping, Sequence
+import threading
+from collections import deque
+from collections.abc import Callable, Mapping, Sequence
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
@@ -42,7 +44,7 @@ import numpy as np
 from scara_gym.baselines.scenarios import THESIS_SCENARIOS, scenario_set
 from scara_gym.controllers import JointLaw, pack_controllers
 from scara_gym.errors import ParameterError, check_keys, check_nonnegative
-from scara_gym.kernel import M_IAE, M_ISE, M_ITAE, M_TV, Q_MAX_RAD, compile_scenarios, evaluate
+from scara_gym.kernel import M_IAE, M_ISE, M_ITAE, M_TV, Q_MAX_RAD, BatchResult, compile_scenarios, evaluate
 from scara_gym.params import DEG, ArmParams
 from scara_gym.presets import THESIS_IPD
 from scara_gym.tuning.constraints import CONSTRAINT_MODES, EnvelopeCheck, check_mode, constraint_values
@@ -259,19 +261,26 @@ class Objective:
         """Score constant sets (joint-law pairs) in one parallel kernel call."""
         return self.submit(laws).result()
 
-    def submit(self, laws: Sequence[tuple[JointLaw, JointLaw]], threads: int | None = None) -> PendingScores:
-        """Start the kernel episodes of constant sets on the episode thread, on ``threads`` numba threads (None:
-        the caller's count), and return at once; sets submitted in turn run their episodes in turn."""
+    def submit(
+        self, laws: Sequence[tuple[JointLaw, JointLaw]], threads: int | Callable[[], int] | None = None
+    ) -> PendingScores:
+        """Start the kernel episodes of constant sets on the episode thread and return at once; sets submitted
+        in turn run their episodes in turn.
+
+        ``threads``: numba threads for the episodes (None: the caller's count), or a callable that the episode
+        thread asks when the sets' turn comes. Submissions sharing one callable are one batch: a turn that gets
+        more than one thread runs the batch's submissions queued behind it in the same kernel call (each set's
+        episodes are independent, so its scores are those of a call of its own).
+        """
         if len(laws) == 0:
             raise ParameterError("score needs at least one constant set")
         ctrls = np.stack([pack_controllers(tuple(p)) for p in laws])  # type: ignore[arg-type]
         threads = numba.get_num_threads() if threads is None else threads  # numba's count is thread-local
-        episodes = _episode_thread().submit(self._episodes, ctrls, list(laws), threads)  # no GIL held there
-        return PendingScores(self, tuple(laws), episodes)
+        return PendingScores(self, tuple(laws), _EPISODES.submit(self, ctrls, list(laws), threads))
 
     def _episodes(
         self, ctrls: np.ndarray, laws: list[tuple[JointLaw, JointLaw]], threads: int
-    ) -> tuple[Any, np.ndarray | None]:
+    ) -> tuple[BatchResult, np.ndarray | None]:
         """The kernel's part of :meth:`score` on ``threads`` numba threads: the scenario episodes and the
         envelope constraint (M,) or None."""
         numba.set_num_threads(threads)
@@ -360,24 +369,97 @@ class PendingScores:
 
     def result(self) -> Scores:
         """The sets' scores: the stability constraint is computed on the calling thread while the episodes run."""
-        obj = self.objective
-        cons = [constraint_values(p, obj.config.constraint, arm=obj.arm) for p in self.laws]
-        C = max((len(c) for c in cons), default=0)
-        constraints = np.array([list(c) + [0.0] * (C - len(c)) for c in cons], dtype=float).reshape(len(cons), C)
-        res, env = self.episodes.result()
-        return obj.score_metrics(res.metrics, res.diverged, constraints, env)
+        return gather([self])
 
 
-_EPISODES: list[ThreadPoolExecutor] = []
+def gather(pending: Sequence[PendingScores]) -> Scores:
+    """The scores of the sets of several submissions to one objective, in order, as one :class:`Scores` (the same
+    values as one submission of all the sets): every stability constraint is computed on the calling thread
+    first, while the episodes run, then the episodes are waited for."""
+    if not pending:
+        raise ParameterError("gather needs at least one submission")
+    obj = pending[0].objective
+    if any(p.objective is not obj for p in pending):
+        raise ParameterError("gather takes submissions to one objective")
+    laws = [law for p in pending for law in p.laws]
+    cons = [constraint_values(p, obj.config.constraint, arm=obj.arm) for p in laws]
+    C = max((len(c) for c in cons), default=0)
+    constraints = np.array([list(c) + [0.0] * (C - len(c)) for c in cons], dtype=float).reshape(len(cons), C)
+    done = [p.episodes.result() for p in pending]
+    metrics = np.concatenate([res.metrics for res, _ in done])
+    diverged = np.concatenate([res.diverged for res, _ in done])
+    env = None if done[0][1] is None else np.concatenate([e for _, e in done])
+    return obj.score_metrics(metrics, diverged, constraints, env)
 
 
-def _episode_thread() -> ThreadPoolExecutor:
-    """The one thread that runs :meth:`Objective.score`'s kernel calls while the caller computes the
-    stability constraint (kernel launches stay on one thread)."""
-    if not _EPISODES:
-        _EPISODES.append(ThreadPoolExecutor(max_workers=1, thread_name_prefix="scara-episodes"))
-    return _EPISODES[0]
+@dataclass(frozen=True)
+class _Job:
+    """Constant sets (M, 2, CTRL_N) of one submission, waiting for the episode thread."""
 
+    objective: Objective
+    ctrls: np.ndarray
+    laws: list[tuple[JointLaw, JointLaw]]
+    threads: int | Callable[[], int]
+    future: Future[tuple[BatchResult, np.ndarray | None]]
+
+
+class _EpisodeQueue:
+    """The one thread that runs the submissions' kernel calls, in order, while their callers compute the stability
+    constraint (kernel launches stay on one thread; no GIL is held in the kernel)."""
+
+    def __init__(self) -> None:
+        self.jobs: deque[_Job] = deque()
+        self.lock = threading.Lock()
+        self.pool: ThreadPoolExecutor | None = None
+
+    def submit(
+        self,
+        objective: Objective,
+        ctrls: np.ndarray,
+        laws: list[tuple[JointLaw, JointLaw]],
+        threads: int | Callable[[], int],
+    ) -> Future[Any]:
+        job = _Job(objective, ctrls, laws, threads, Future())
+        with self.lock:
+            self.jobs.append(job)
+            if self.pool is None:
+                self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="scara-episodes")
+            pool = self.pool
+        pool.submit(self._turn)
+        return job.future
+
+    def _turn(self) -> None:
+        """Run the next job, with the jobs of its batch queued behind it when it gets more than one thread (a
+        turn finds nothing left when an earlier turn took its job)."""
+        with self.lock:
+            if not self.jobs:
+                return
+            head = self.jobs.popleft()
+        try:
+            n = head.threads() if callable(head.threads) else head.threads
+        except BaseException as e:
+            head.future.set_exception(e)
+            return
+        take = [head]
+        with self.lock:
+            while n > 1 and callable(head.threads) and self.jobs and self.jobs[0].threads is head.threads:
+                take.append(self.jobs.popleft())
+        try:
+            laws = [law for j in take for law in j.laws]
+            res, env = head.objective._episodes(np.concatenate([j.ctrls for j in take]), laws, n)
+        except BaseException as e:
+            for j in take:
+                j.future.set_exception(e)
+            return
+        a = 0
+        for j in take:
+            b = a + len(j.ctrls)
+            part = BatchResult(res.metrics[a:b], res.diverged_tick[a:b], res.scenarios)
+            j.future.set_result((part, None if env is None else env[a:b]))
+            a = b
+
+
+_EPISODES = _EpisodeQueue()
 
 PROBLEM_ATTR = "scara_problem"
 """Study user attribute holding :meth:`Problem.to_dict` (what the study searches and minimises)."""
@@ -431,4 +513,5 @@ __all__ = [
     "PendingScores",
     "Problem",
     "Scores",
+    "gather",
 ]
