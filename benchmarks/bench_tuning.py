@@ -6,8 +6,8 @@
 2. The sampler's cost: milliseconds of ``ask`` + ``suggest`` of the default TPE sampler (multivariate, constant
    liar) per trial around the 100th, 300th and 500th trial of an in-memory study with a constant objective.
 3. The share of a trial spent on compute on the default storage (a SQLite file with heartbeats, the default
-   problem): the time inside the objective (``Objective.submit`` and ``PendingScores.result``, of which
-   ``score`` is made) over the wall time of ``--trials`` trials, batched as
+   problem): the time during which the objective computes (a kernel call on the episode thread or a
+   certificate on the asking thread, their union) over the wall time of ``--trials`` trials, batched as
    ``scara tune`` runs them (and, with ``--sequential``, one at a time on one core as the previous release).
 4. The README main job, ``scara tune --n-trials N`` in an empty folder: wall time, best value; with
    ``--peer DIR`` (a checkout of another release, e.g. ``git worktree add /tmp/peer e0ef740``) the same
@@ -27,7 +27,6 @@ import tempfile
 import time
 import warnings
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -116,9 +115,17 @@ def sampler_cost(marks: tuple[int, ...], window: int = 20) -> dict[int, float]:
     return {m: float(np.mean(times[m - window : m])) for m in marks}
 
 
-def compute_share(folder: Path, tag: str, n_trials: int, batch: int | None) -> tuple[float, float]:
-    """(share of the wall time inside the objective, Objective.submit and PendingScores.result, seconds per
-    trial) of a default-storage run."""
+def compute_share(folder: Path, tag: str, n_trials: int, batch: int | None) -> tuple[float, float, float]:
+    """(share of the wall time during which the objective computes, share of it inside the objective's calls on
+    the asking thread, seconds per trial) of a default-storage run.
+
+    The objective computes while the episode thread runs a kernel call (episodes and envelope) or while the
+    asking thread computes a certificate; the first share is the length of the union of those intervals over
+    the wall time of the trials. The sets' episodes run while the sampler asks the next trials, so the second
+    share (``Objective.submit`` and ``gather``, the previous release's measure) leaves those out."""
+    from scara_gym.tuning import batch as batch_loop
+    from scara_gym.tuning import objectives
+
     threads = None if batch is not None else 1
     spec = WorkerSpec(
         storage=f"sqlite:///{folder}/{tag}.db",
@@ -128,39 +135,47 @@ def compute_share(folder: Path, tag: str, n_trials: int, batch: int | None) -> t
         numba_threads=threads,
     )
     study, problem, _ = setup_study(spec, Problem())
-    inside = [0.0]
-    build = Problem.build
+    spans: list[tuple[float, float]] = []
+    calls: list[tuple[float, float]] = []
+    patched = [
+        (objectives.Objective, "_episodes", spans),
+        (objectives, "constraint_values", spans),  # the name gather calls
+        (objectives.Objective, "submit", calls),
+        (objectives, "gather", calls),  # PendingScores.result's
+        (batch_loop, "gather", calls),  # the batch loop's
+    ]
+    saved = [getattr(owner, name) for owner, name, _ in patched]
 
-    def timed(fn: Callable[..., Any]) -> Callable[..., Any]:
-        def run(*args: Any) -> Any:
+    def timed(fn: Callable[..., Any], into: list[tuple[float, float]]) -> Callable[..., Any]:
+        def run(*args: Any, **kw: Any) -> Any:
             t0 = time.perf_counter()
             try:
-                return fn(*args)
+                return fn(*args, **kw)
             finally:
-                inside[0] += time.perf_counter() - t0
+                into.append((t0, time.perf_counter()))  # list.append is atomic: two threads record here
 
         return run
 
-    @dataclass(frozen=True)
-    class TimedPending:  # what submit returns, its result() timed
-        pending: Any
-
-        def result(self) -> Any:
-            return timed(self.pending.result)()
-
-    def timed_build(self: Problem, **kw: Any) -> Any:
-        obj = build(self, **kw)  # a batch is scored by submit (episodes started) and result (joined): both timed
-        submit = timed(obj.submit)
-        obj.submit = lambda *a: TimedPending(submit(*a))  # type: ignore[method-assign]
-        return obj
-
-    Problem.build = timed_build  # type: ignore[method-assign]
+    for (owner, name, into), fn in zip(patched, saved, strict=True):
+        setattr(owner, name, timed(fn, into))
     try:
         res = run_worker(spec, study, problem)
     finally:
-        Problem.build = build  # type: ignore[method-assign]
+        for (owner, name, _), fn in zip(patched, saved, strict=True):
+            setattr(owner, name, fn)
         numba.set_num_threads(1)
-    return inside[0] / res.elapsed_s, res.elapsed_s / n_trials
+    wall = res.elapsed_s
+    return _union(spans) / wall, _union(calls) / wall, wall / n_trials
+
+
+def _union(spans: list[tuple[float, float]]) -> float:
+    """Total length of the union of intervals [s]."""
+    total, end = 0.0, -np.inf
+    for a, b in sorted(spans):
+        if b > end:
+            total += b - max(a, end)
+            end = b
+    return total
 
 
 def main_job(root: Path, n_trials: int) -> dict[str, Any]:
@@ -255,16 +270,17 @@ def main() -> None:
         + ", ".join(f"{sc[m] * 1e3:.1f} ms a trial at {m}" for m in marks)
     )
     with tempfile.TemporaryDirectory() as tmp:
-        share, per = compute_share(Path(tmp), "batched", args.trials, DEFAULT_BATCH_SIZE)
+        share, inside, per = compute_share(Path(tmp), "batched", args.trials, DEFAULT_BATCH_SIZE)
         emit(
             f"default storage (SQLite), {args.trials} trials in batches of {DEFAULT_BATCH_SIZE} on {CORES} cores: "
-            f"{per * 1e3:.1f} ms a trial, {share:.2f} of it inside the objective (target >= 0.7)"
+            f"{per * 1e3:.1f} ms a trial, {share:.2f} of it computing (target >= 0.7; {inside:.2f} inside the "
+            "objective's calls on the asking thread)"
         )
         if args.sequential:
-            share, per = compute_share(Path(tmp), "sequential", args.trials, None)
+            share, inside, per = compute_share(Path(tmp), "sequential", args.trials, None)
             emit(
                 f"default storage (SQLite), {args.trials} trials one at a time on 1 core: {per * 1e3:.1f} ms a "
-                f"trial, {share:.2f} of it inside the objective"
+                f"trial, {share:.2f} of it computing ({inside:.2f} inside the objective's calls)"
             )
     if not args.skip_main_job:
         main_jobs(args.main_job_trials, args.main_job_repeats, args.peer, emit)
