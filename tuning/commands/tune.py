@@ -10,6 +10,7 @@ comparison table (CDM I-PD, thesis fuzzy, best tuned) is printed; ``scara report
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import shlex
 import sys
@@ -384,6 +385,7 @@ def run(args: argparse.Namespace) -> int:
 
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+    gc.freeze()  # the modules loaded so far live as long as the run: the collector need not scan them again
     fresh = problem_from_args(args, None)  # validates every option before any storage is touched
     spec = _worker_spec(args, fresh)
     storage_spec = parse_storage(args.storage)
@@ -397,6 +399,7 @@ def run(args: argparse.Namespace) -> int:
             f"scara tune: study {spec.study_name!r} {verb} in {storage_spec.display}; sampler {spec.sampler}, "
             f"seed {args.seed}, {args.n_jobs} worker(s)\n"
         )
+    gc.freeze()  # nor the storage, the problem and the kernels' code, which live as long too
     with storage_errors(storage_spec):
         res = _run_trials(args, spec, study, problem)
         _print_result(args, spec, study, problem, res)
