@@ -224,7 +224,7 @@ def test_a_batch_of_submissions_scores_as_one_call() -> None:
         gate, asked = threading.Event(), []
 
         def threads(n: int = n, gate: threading.Event = gate, asked: list[int] = asked) -> int:
-            gate.wait()  # the first turn waits until the whole batch is queued behind it
+            gate.wait(timeout=60)  # the first turn waits until the whole batch is queued behind it
             asked.append(n)
             return n
 
