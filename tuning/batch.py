@@ -7,10 +7,10 @@ batch claims, which the mirror then pops exactly as Optuna pops its queue. With 
 sees what it sees under ``study.optimize`` and draws the same trials.
 
 RDB storages (SQLite, PostgreSQL) see a batch as two transactions: its trials are written RUNNING with
-their parameters (and heartbeats) once it is asked, while its episodes run, and finished after. A worker killed
-mid-batch leaves RUNNING trials that the next worker fails after the grace period and retries with the
-same parameters; other workers' samplers see the batch in flight (the constant liar). The journal storage
-gets the same writes through Optuna's public storage calls.
+their parameters (and heartbeats) once it is asked, while its episodes run, and finished after. A worker
+killed mid-batch leaves RUNNING trials that the next worker fails after the grace period and retries with
+the same parameters; other workers' samplers see the batch in flight (the constant liar). The journal
+storage gets the same writes through Optuna's public storage calls.
 
 SIGINT/SIGTERM: the batch in flight is recorded as FAIL (user attribute ``interrupted``) and no further
 batch starts; an interrupted run loses at most that batch, and resumes from the storage.
