@@ -134,27 +134,30 @@ def test_reservations_are_read_in_one_snapshot(tmp_path: Path) -> None:
     """--max-trials of many workers: while another worker's trials go from RUNNING to COMPLETE, a trial numbered
     after them sees every one of them, either as COMPLETE or as RUNNING ahead of it (read apart, a trial that
     finishes between the two reads is in neither, and two workers both run a full --max-trials)."""
-    import threading
+    import time
 
     n = 150
     study, mine = _finishing_study(tmp_path, n)
     ids = [t._trial_id for t in study.get_trials(deepcopy=False) if t._trial_id != mine]
     storage = study._storage
     done = threading.Event()
+    seen: list[int] = []
 
     def finish() -> None:
         for tid in ids:
             storage.set_trial_state_values(tid, TrialState.COMPLETE, [0.0])
+            read, t0 = len(seen), time.monotonic()
+            while len(seen) == read and time.monotonic() - t0 < 10:  # each finish lands among the reads
+                time.sleep(0)
         done.set()
 
-    seen = []
     worker = threading.Thread(target=finish)
     worker.start()
     while not done.is_set():
         seen.append(reserved_before(storage, study._study_id, [mine])[0])
     worker.join()
     seen.append(reserved_before(storage, study._study_id, [mine])[0])
-    assert len(seen) > 20
+    assert len(seen) > n  # at least one read after each trial finished, the next one overlapping the next finish
     assert set(seen) == {n}, f"counts seen while the trials finished: {sorted(set(seen))}"
 
 
