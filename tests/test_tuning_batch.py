@@ -235,6 +235,17 @@ def test_a_batch_of_submissions_scores_as_one_call() -> None:
         gate.set()
         _same_scores(gather(pending), whole)
         assert len(asked) == (1 if n == 2 else len(sets))
+    gate = threading.Event()
+
+    def shared() -> int:
+        gate.wait(timeout=60)
+        return 2
+
+    other = PROBLEM.build()  # another objective (other scenarios) behind the same callable: not merged into obj's call
+    mine, theirs = obj.submit(sets[:1], shared), other.submit(sets[:1], shared)
+    gate.set()
+    _same_scores(gather([mine]), obj.score(sets[:1]))
+    _same_scores(gather([theirs]), other.score(sets[:1]))
     with pytest.raises(ParameterError, match="at least one"):
         gather([])
     with pytest.raises(ParameterError, match="one objective"):

@@ -268,9 +268,9 @@ class Objective:
         in turn run their episodes in turn.
 
         ``threads``: numba threads for the episodes (None: the caller's count), or a callable that the episode
-        thread asks when the sets' turn comes. Submissions sharing one callable are one batch: a turn that gets
-        more than one thread runs the batch's submissions queued behind it in the same kernel call (each set's
-        episodes are independent, so its scores are those of a call of its own).
+        thread asks when the sets' turn comes. Submissions to one objective sharing one callable are one batch: a
+        turn that gets more than one thread runs the batch's submissions queued behind it in the same kernel
+        call (each set's episodes are independent, so its scores are those of a call of its own).
         """
         if len(laws) == 0:
             raise ParameterError("score needs at least one constant set")
@@ -440,9 +440,13 @@ class _EpisodeQueue:
         except BaseException as e:
             head.future.set_exception(e)
             return
+
+        def same_batch(j: _Job) -> bool:  # one kernel call runs one objective's scenarios
+            return j.threads is head.threads and j.objective is head.objective
+
         take = [head]
         with self.lock:
-            while n > 1 and callable(head.threads) and self.jobs and self.jobs[0].threads is head.threads:
+            while n > 1 and callable(head.threads) and self.jobs and same_batch(self.jobs[0]):
                 take.append(self.jobs.popleft())
         try:
             laws = [law for j in take for law in j.laws]
