@@ -1,11 +1,15 @@
 """Every hold of the workspace: the cell cover (:func:`scara_gym.stability.workspace.cover_workspace`) of set points
 [0, 90]^2 deg x payload [0, 1] kg for the CDM I-PD, the main job's best preset and (optionally) the thesis
-neighbourhood's sets locally stable at every set point of [0, 90]^2 at 0 and 1 kg; writes
-docs/results/workspace_hold.md from the covers' JSON (docs/results/workspace_hold/*.json).
+neighbourhood's sets locally stable at every set point of [0, 90]^2 at 0 and 1 kg; whether a cover's verdicts
+depend on the BLAS thread count; how far a last-bit change of the input moves a certificate's margin (the
+reproducibility threshold); writes docs/results/workspace_hold.md from the stored JSON
+(docs/results/workspace_hold/*.json).
 
-    NUMBA_NUM_THREADS=1 python experiments/workspace_hold.py --run ipd --time-limit 1500
-    NUMBA_NUM_THREADS=1 python experiments/workspace_hold.py --run best --best rep/best_preset.json
-    NUMBA_NUM_THREADS=1 python experiments/workspace_hold.py --run neighbourhood --max-cells 8
+    python experiments/workspace_hold.py --run ipd
+    python experiments/workspace_hold.py --run best --best rep/best_preset.json
+    python experiments/workspace_hold.py --run threads --best rep/best_preset.json   # both presets, 1 and 2 threads
+    python experiments/workspace_hold.py --run noise --best rep/best_preset.json
+    python experiments/workspace_hold.py --run neighbourhood --max-cells 8
     python experiments/workspace_hold.py            # only rewrites the page from the stored covers
 """
 
@@ -49,7 +53,9 @@ def machine() -> str:
 
 def _save(name: str, label: str, cover: dict, args: argparse.Namespace, extra: dict | None = None) -> None:
     STORE.mkdir(parents=True, exist_ok=True)
-    cmd = "NUMBA_NUM_THREADS=1 python experiments/workspace_hold.py " + " ".join(sys.argv[1:])
+    threads = os.environ.get("OPENBLAS_NUM_THREADS")
+    cmd = ("" if threads is None else f"OPENBLAS_NUM_THREADS={threads} ") + "python experiments/workspace_hold.py "
+    cmd += " ".join(sys.argv[1:])
     rec = {
         "name": name,
         "label": label,
@@ -84,6 +90,32 @@ def ceiling_sets(n: int, seed: int) -> list[int]:
     return out
 
 
+def _probe(args: argparse.Namespace) -> None:
+    """Minimum-size cells at the workspace's corners: can the smallest cell certify?"""
+    if not args.best:
+        raise SystemExit("--best FILE.json is needed for --run probe")
+    laws = resolve_preset(args.best)
+    w, m = args.min_q_deg, args.min_payload_kg
+    cells = [
+        Cell((0.0, w), (0.0, w), (0.0, m)),
+        Cell((90.0 - w, 90.0), (90.0 - w, 90.0), (1.0 - m, 1.0)),
+        Cell((0.0, w), (90.0 - w, 90.0), (1.0 - m, 1.0)),
+    ][args.probe]
+    res = _certify_cell(laws, cells, DEFAULT_Q0_MAX_DEG, "bounded")
+    _save(
+        f"probe_{args.probe}",
+        f"main job's best, one minimum cell (probe {args.probe})",
+        {"cell": res.to_dict()},
+        args,
+    )
+
+
+def _child(args: argparse.Namespace) -> None:
+    """One cover in this process, for --run threads (the parent sets the thread count)."""
+    c = cover_workspace(resolve_preset(args.best), **_budget(args))
+    Path(args.child_out).write_text(json.dumps(c.to_json(), allow_nan=False))
+
+
 def run(args: argparse.Namespace) -> None:
     """Compute the covers asked for and store their JSON."""
     if args.run in ("ipd", "all"):
@@ -100,23 +132,8 @@ def run(args: argparse.Namespace) -> None:
             args,
             {"preset": json.loads(Path(args.best).read_text())},
         )
-    if args.run == "probe":  # minimum-size cells at the workspace's corners: can the smallest cell certify?
-        if not args.best:
-            raise SystemExit("--best FILE.json is needed for --run probe")
-        laws = resolve_preset(args.best)
-        w, m = args.min_q_deg, args.min_payload_kg
-        cells = [
-            Cell((0.0, w), (0.0, w), (0.0, m)),
-            Cell((90.0 - w, 90.0), (90.0 - w, 90.0), (1.0 - m, 1.0)),
-            Cell((0.0, w), (90.0 - w, 90.0), (1.0 - m, 1.0)),
-        ][args.probe]
-        res = _certify_cell(laws, cells, DEFAULT_Q0_MAX_DEG, "bounded")
-        _save(
-            f"probe_{args.probe}",
-            f"main job's best, one minimum cell (probe {args.probe})",
-            {"cell": res.to_dict()},
-            args,
-        )
+    if args.run in SINGLE:
+        SINGLE[args.run](args)
     if args.run in ("neighbourhood", "all"):
         t0 = time.perf_counter()
         idx = ceiling_sets(300, 1)
@@ -139,6 +156,84 @@ def run(args: argparse.Namespace) -> None:
         )
 
 
+def _child_cover(preset: str, threads: int, args: argparse.Namespace) -> tuple[dict, float]:
+    """One cover in a fresh process with ``threads`` BLAS threads (the variable is read when numpy loads)."""
+    import subprocess
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp) / "cover.json"
+        env = {**os.environ, "OPENBLAS_NUM_THREADS": str(threads), "OMP_NUM_THREADS": str(threads)}
+        cmd = [sys.executable, __file__, "--run", "child", "--best", preset, "--child-out", str(out)]
+        cmd += ["--max-cells", str(args.max_cells), "--min-q-deg", str(args.min_q_deg)]
+        cmd += ["--min-payload-kg", str(args.min_payload_kg)]
+        if args.time_limit is not None:
+            cmd += ["--time-limit", str(args.time_limit)]
+        t0 = time.perf_counter()
+        subprocess.run(cmd, env=env, check=True)
+        return json.loads(out.read_text()), time.perf_counter() - t0
+
+
+def _cells(cv: dict) -> dict[tuple, dict]:
+    return {
+        (tuple(c["q1_deg"]), tuple(c["q2_deg"]), tuple(c["payload_kg"])): c
+        for c in cv["cells_certified"] + cv["cells_not_certified"] + cv.get("cells_split", [])
+        if c.get("attempted", True)
+    }
+
+
+def _threads(args: argparse.Namespace) -> None:
+    """Each preset's cover with 1 and with 2 BLAS threads: the verdict of every cell both attempted."""
+    presets = [("cdm_ipd", "cdm-ipd")] + ([("main_best", args.best)] if args.best else [])
+    runs = {}
+    for name, preset in presets:
+        a, ta = _child_cover(preset, 1, args)
+        b, tb = _child_cover(preset, 2, args)
+        ca, cb = _cells(a), _cells(b)
+        common = sorted(set(ca) & set(cb))
+        same = [k for k in common if ca[k]["certified"] == cb[k]["certified"]]
+        runs[name] = {
+            "preset": preset,
+            "seconds": [round(ta, 1), round(tb, 1)],
+            "certified": [a["certified"], b["certified"]],
+            "cells_compared": len(common),
+            "same_verdict": len(same),
+            "same_margin": sum(ca[k]["margin"] == cb[k]["margin"] for k in common),
+            "differing": [_fmt_cell(ca[k]) for k in common if k not in same],
+        }
+        print(f"{name}: {len(same)} of {len(common)} cells with the same verdict", flush=True)
+    _save("threads", "the cover's verdicts with 1 and with 2 BLAS threads", {}, args, {"runs": runs})
+
+
+NOISE_REL = (1e-13, -1e-13, 3e-13, -3e-13, 1e-12)
+"""Relative changes of m2 and T1 that :func:`_noise` makes: a few units in the last place of the inputs."""
+
+
+def _noise(args: argparse.Namespace) -> None:
+    """How far a last-bit change of the arm moves a certified cell's margin: the basis of EDGE_MARGIN."""
+    import dataclasses
+
+    from scara_gym.params import THESIS_ARM
+    from scara_gym.stability.setpoint import certify_setpoint
+
+    cases = [("CDM I-PD", THESIS_IPD, Cell((0.0, 90.0), (0.0, 90.0), (0.0, 0.25)))]
+    if args.best:
+        cases.append(("main job's best", resolve_preset(args.best), Cell((0.0, 90.0), (0.0, 22.5), (0.25, 0.5))))
+    rows = []
+    for label, laws, cell in cases:
+        margins, rhos = [], []
+        for rel in (0.0, *NOISE_REL):
+            arm = dataclasses.replace(THESIS_ARM, m2=THESIS_ARM.m2 * (1 + rel), T1=THESIS_ARM.T1 * (1 - rel))
+            c = certify_setpoint(laws, cell.family(DEFAULT_Q0_MAX_DEG), method="lpv", kp="bounded", arm=arm)
+            margins.append(c.margin)
+            rhos.append(c.rho_total)
+            print(f"{label} rel {rel:g}: certified {c.certified}, margin {c.margin:.4f}", flush=True)
+        rows.append(
+            {"label": label, "cell": cell.to_dict(), "rel": [0.0, *NOISE_REL], "margin": margins, "rho_total": rhos}
+        )
+    _save("noise", "a certified cell's margin under last-bit changes of the arm (m2, T1)", {}, args, {"rows": rows})
+
+
 def _fmt_cell(c: dict) -> str:
     q1, q2, m = c["q1_deg"], c["q2_deg"], c["payload_kg"]
     return f"[{q1[0]:g}, {q1[1]:g}] x [{q2[0]:g}, {q2[1]:g}] deg, [{m[0]:g}, {m[1]:g}] kg"
@@ -152,9 +247,24 @@ def _cover_section(cv: dict) -> list[str]:
         f"{cv['seconds']:.0f} s; budget {cv['budget']}{' (ran out)' if cv['budget_exhausted'] else ''}",
         "",
     ]
+    env = cv.get("environment")
+    if env:
+        libs = ", ".join(f"{k} {v}" for k, v in env["libraries"].items())
+        blas = "; ".join(f"{b['api']} {b['version']} ({b['threads']} threads loaded)" for b in env["blas"])
+        out[-1:-1] = [
+            f"- {cv.get('workers', 1)} worker processes; each certificate single-threaded (BLAS and solver: "
+            f"{env['certificate_threads']} and {env['solver_threads']} threads); libraries: {libs}; BLAS: {blas}; "
+            f"thread variables: {env['threads_env']}; {env['machine']}",
+            f"- a cell is called certified only with a margin of at least {cv.get('edge_margin')} "
+            f"(the reproducibility threshold: section 'Reproducibility' below); near the edge: "
+            f"{cv.get('n_near_edge', 0)}; failed at the minimum size: {cv.get('n_failed_at_minimum', 0)} "
+            f"({', '.join(f'{n} {k}' for k, n in cv.get('failures_by_kind', {}).items()) or 'none'})",
+        ]
     tally: dict[str, int] = {}
     for c in cv["cells_not_certified"] + cv.get("cells_split", []):
-        tally[c["reason"]] = tally.get(c["reason"], 0) + 1
+        why = c["reason"].split(" (no counterexample")[0]
+        why = "near the edge" if why.startswith("near the edge") else why
+        tally[why] = tally.get(why, 0) + 1
     if tally:
         out += ["Why cells failed (cells not certified and cells halved, by the certificate's reason):", ""]
         out += [f"- {n} x {why}" for why, n in sorted(tally.items(), key=lambda kv: -kv[1])] + [""]
@@ -173,6 +283,56 @@ def _cover_section(cv: dict) -> list[str]:
         out += [
             f"| {_fmt_cell(c)} | {c['split_along']} | {c['seconds']:.0f} | {c.get('reason', '')} |"
             for c in cv["cells_split"]
+        ]
+    return out
+
+
+def _reproducibility(recs: dict) -> list[str]:
+    """The page's section on the BLAS thread count and the last-bit noise of the margins."""
+    if "threads" not in recs and "noise" not in recs:
+        return []
+    out = ["## Reproducibility", ""]
+    if "threads" in recs:
+        r = recs["threads"]
+        out += [
+            f"The same cover in two fresh processes, with `OPENBLAS_NUM_THREADS=1` and `=2` (command `{r['command']}`, "
+            f"{r['date']}, {r['machine']}):",
+            "",
+            "| preset | cells attempted by both | same verdict | same margin (bitwise) | verdict 1 / 2 threads "
+            "| seconds |",
+            "|---|---|---|---|---|---|",
+        ]
+        for name, x in r["runs"].items():
+            out.append(
+                f"| {name} | {x['cells_compared']} | {x['same_verdict']} | {x['same_margin']} | "
+                f"{x['certified'][0]} / {x['certified'][1]} | {x['seconds'][0]:.0f} / {x['seconds'][1]:.0f} |"
+            )
+        out.append("")
+    if "noise" in recs:
+        r = recs["noise"]
+        out += [
+            "A certified cell's margin when the arm's m2 and T1 change by a few units in the last place (relative "
+            f"changes {NOISE_REL}), as another BLAS, CPU kernel or solver release could change an intermediate "
+            f"result (command `{r['command']}`, {r['date']}):",
+            "",
+            "| preset | cell | margin unchanged | margins perturbed (min, max) | spread |",
+            "|---|---|---|---|---|",
+        ]
+        for row in r["rows"]:
+            m = [x for x in row["margin"][1:] if x is not None]
+            spread = max([*m, row["margin"][0]]) - min([*m, row["margin"][0]])
+            out.append(
+                f"| {row['label']} | {_fmt_cell(row['cell'])} | {row['margin'][0]:.4f} | "
+                f"{min(m):.4f}, {max(m):.4f} | {spread:.4f} |"
+            )
+        out += [
+            "",
+            "The SDP's candidate P moves with such changes (its objective is flat near the optimum), and the margin "
+            "with it; the cover therefore calls a cell certified only when its margin exceeds "
+            "`scara_gym.stability.workspace.EDGE_MARGIN`, which is above the spread measured here, and reports cells "
+            "proved with less as near the edge. Within one machine the verdicts do not depend on the thread count: "
+            "each certificate runs with one BLAS thread and one solver thread.",
+            "",
         ]
     return out
 
@@ -216,6 +376,7 @@ def write_page() -> None:
         if "preset" in r:
             lines.append(f"- preset: `{json.dumps(r['preset'].get('joints'))}`")
         lines += [*_cover_section(r["cover"]), ""]
+    lines += _reproducibility(recs)
     probes = [recs[k] for k in sorted(recs) if k.startswith("probe_")]
     if probes:
         lines += [
@@ -253,9 +414,18 @@ def write_page() -> None:
         fh.write("\n".join(lines).rstrip() + "\n")
 
 
+SINGLE = {"probe": _probe, "child": _child, "threads": _threads, "noise": _noise}
+"""The runs that do one job each."""
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--run", choices=("none", "ipd", "best", "neighbourhood", "all", "probe"), default="none")
+    ap.add_argument(
+        "--run",
+        choices=("none", "ipd", "best", "neighbourhood", "all", "probe", "threads", "noise", "child"),
+        default="none",
+    )
+    ap.add_argument("--child-out", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--probe", type=int, choices=(0, 1, 2), default=0, help="which minimum cell --run probe certifies")
     ap.add_argument("--best", default=None, help="the main job's best_preset.json")
     ap.add_argument("--best-label", default="scara tune --n-trials 500 --seed 0, scara report's best_preset.json")

@@ -44,6 +44,14 @@ def check_nonnegative(name: str, value: float) -> float:
     return v
 
 
+def check_within(name: str, value: float, lo: float, hi: float) -> float:
+    """Return ``float(value)`` or raise ParameterError unless it is finite and within [lo, hi]."""
+    v = check_finite(name, value)
+    if not lo <= v <= hi:
+        raise ParameterError(f"{name} must be within [{lo:g}, {hi:g}], got {value!r}")
+    return v
+
+
 def check_choice(name: str, value: str, choices: tuple[str, ...] | list[str]) -> str:
     """Return ``value`` or raise ParameterError listing the accepted choices."""
     if value not in choices:
@@ -74,4 +82,5 @@ __all__ = [
     "check_keys",
     "check_nonnegative",
     "check_positive",
+    "check_within",
 ]

@@ -160,6 +160,12 @@ THESIS_ARM = ArmParams()
 THESIS_PAYLOAD_KG = 0.8
 """The payload of the thesis' load experiments [kg]."""
 
+PAYLOAD_MAX_KG = 5.0
+"""The largest payload any part of the project accepts [kg] (about four times link 2's mass)."""
+
+ANGLE_MAX_DEG = 180.0
+"""The largest |angle| of a goal, set point or start any part of the project accepts [deg]."""
+
 SAMPLE_TIME = 1e-3
 """Controller sampling period of the thesis [s]."""
 
@@ -171,9 +177,11 @@ ENCODER_COUNTS = (614_400, 507_904)
 
 
 __all__ = [
+    "ANGLE_MAX_DEG",
     "DEG",
     "ENCODER_COUNTS",
     "N_PACKED",
+    "PAYLOAD_MAX_KG",
     "P_B1",
     "P_B2",
     "P_J1",

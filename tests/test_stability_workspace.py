@@ -4,6 +4,7 @@ and a certified cell attacked with nonlinear simulations."""
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
 import json
 import math
@@ -12,6 +13,7 @@ import numpy as np
 import pytest
 
 from scara_gym.errors import ParameterError
+from scara_gym.params import THESIS_ARM
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD
 from scara_gym.stability.family import Region, TaskFamily, hold_box_family, local_family
 from scara_gym.stability.ldi import coefficient_intervals
@@ -192,3 +194,57 @@ def test_a_certified_cell_survives_nonlinear_holds_inside_it() -> None:
     assert res.inside.all(), float(res.max_ratio.max())  # every tick inside the certified region
     assert np.all(res.final_error <= 1e-3 * q0)  # and each hold converges to its own set point
     assert np.all(res.final_error < res.initial_error)
+
+
+class _Hashed:
+    """A stand-in certificate that does not depend on the order of the calls (so it can run in worker processes):
+    a cell is certified when a hash of its bounds says so."""
+
+    def __call__(self, cell: Cell) -> CellResult:
+        ok = hash(tuple(round(x, 9) for b in cell.bounds for x in b)) % 5 < 2
+        return CellResult(cell, ok, 1.0 if ok else -1.0, 0.999, "" if ok else "because", 0.0)
+
+
+def test_a_cover_in_worker_processes_is_the_cover_in_one() -> None:
+    kw = {"max_cells": 200, "min_q_deg": 22.5, "min_payload_kg": 0.25, "certify": _Hashed()}
+    one, two = cover_workspace(THESIS_IPD, workers=1, **kw), cover_workspace(THESIS_IPD, workers=2, **kw)
+    assert two.workers == 2 and one.workers == 1
+    assert [(c.cell, c.certified) for c in one.cells] == [(c.cell, c.certified) for c in two.cells]
+    assert [c.cell for c in one.split] == [c.cell for c in two.split] and one.certificates == two.certificates
+    assert_partition([c.cell for c in two.cells], BOX, np.random.default_rng(0))
+
+
+@pytest.mark.parametrize(
+    "box, needle",
+    [
+        (((0.0, 90.0), (-1e4, 1e4), (0.0, 1.0)), "q2_deg must be within \\[-180, 180\\]"),
+        (((0.0, 90.0), (0.0, 90.0), (0.0, 1e6)), "payload_kg must be within \\[0, 5\\]"),
+    ],
+)
+def test_an_absurd_box_names_the_input_and_its_range(box: tuple, needle: str) -> None:
+    with pytest.raises(ParameterError, match=needle):
+        cover_workspace(THESIS_IPD, box=box)
+    with pytest.raises(ParameterError, match="must be within"):
+        hold_box_family(box[:2], payload=box[2])
+
+
+def test_a_cell_proved_below_the_edge_margin_is_near_the_edge_and_not_certified() -> None:
+    from scara_gym.stability.workspace import CellJob
+
+    cell = Cell((40.0, 45.0), (40.0, 45.0), (0.0, 0.1))
+    job = CellJob(THESIS_IPD, 0.05, "bounded", THESIS_ARM, (1.0, 1.0, 0.01), 0.0)
+    proved = job(cell)
+    assert proved.certified and 0.0 < proved.margin < 1.0
+    strict = dataclasses.replace(job, edge=1.0)(cell)  # a threshold above any margin of this cell
+    assert not strict.certified and strict.reason.startswith("near the edge") and strict.margin == proved.margin
+
+
+def test_a_failing_cell_at_the_minimum_size_carries_the_evidence_that_it_is_unstable() -> None:
+    from scara_gym.stability.workspace import CellJob
+
+    cell = Cell((0.0, 1.0), (0.0, 1.0), (0.0, 0.1))  # the thesis preset is unstable at rest at 0 deg
+    res = CellJob(THESIS_FUZZY, 0.05, "bounded", THESIS_ARM, (1.0, 1.0, 0.1), 0.05)(cell)
+    assert not res.certified and res.evidence is not None
+    assert res.evidence["kind"] == "unstable linearisation" and res.evidence["max_spectral_radius"] > 1.0
+    assert res.reason.startswith("not stable: the loop linearised at the hold")
+    assert json.loads(json.dumps(res.to_dict()))["evidence"]["kind"] == "unstable linearisation"

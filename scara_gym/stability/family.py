@@ -7,7 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scara_gym.errors import ParameterError, check_finite, check_nonnegative, check_positive
+from scara_gym.errors import ParameterError, check_finite, check_nonnegative, check_positive, check_within
+from scara_gym.params import ANGLE_MAX_DEG, PAYLOAD_MAX_KG
 from scara_gym.trajectory import Move
 
 
@@ -45,26 +46,27 @@ class TaskFamily:
     def __post_init__(self) -> None:
         for j in (0, 1):
             lo, hi = self.goal_deg[j]
-            check_finite(f"goal_deg[{j}]", lo)
-            check_finite(f"goal_deg[{j}]", hi)
+            check_within(f"goal_deg[{j}]", lo, -ANGLE_MAX_DEG, ANGLE_MAX_DEG)
+            check_within(f"goal_deg[{j}]", hi, -ANGLE_MAX_DEG, ANGLE_MAX_DEG)
             if lo > hi:
                 raise ParameterError(f"goal_deg[{j}] must be an ordered pair (lo <= hi), got {self.goal_deg[j]}")
             check_nonnegative(f"load_torque[{j}]", self.load_torque[j])
         check_positive("duration", self.duration)
         Move(0.0, 1.0, self.duration, profile=self.profile)  # validates the profile
-        check_nonnegative("payload[0]", self.payload[0])
+        check_within("payload[0]", self.payload[0], 0.0, PAYLOAD_MAX_KG)
+        check_within("payload[1]", self.payload[1], 0.0, PAYLOAD_MAX_KG)
         if not self.payload[1] >= self.payload[0]:
             raise ParameterError(f"payload must be an ordered pair (lo <= hi) of kg, got {self.payload}")
         if int(self.load_ticks) != self.load_ticks or self.load_ticks < 0:
             raise ParameterError(f"load_ticks must be an integer >= 0, got {self.load_ticks!r}")
-        check_nonnegative("q0_max_deg", self.q0_max_deg)
+        check_within("q0_max_deg", self.q0_max_deg, 0.0, ANGLE_MAX_DEG)
         for j in (0, 1):
-            check_finite(f"start_deg[{j}]", self.start_deg[j])
+            check_within(f"start_deg[{j}]", self.start_deg[j], -ANGLE_MAX_DEG, ANGLE_MAX_DEG)
         if self.start_box_deg is not None:
             for j in (0, 1):
                 lo, hi = self.start_box_deg[j]
-                check_finite(f"start_box_deg[{j}]", lo)
-                check_finite(f"start_box_deg[{j}]", hi)
+                check_within(f"start_box_deg[{j}]", lo, -ANGLE_MAX_DEG, ANGLE_MAX_DEG)
+                check_within(f"start_box_deg[{j}]", hi, -ANGLE_MAX_DEG, ANGLE_MAX_DEG)
                 if not lo <= self.start_deg[j] <= hi:
                     raise ParameterError(
                         f"start_box_deg[{j}] must be an ordered pair (lo <= hi) of deg containing "

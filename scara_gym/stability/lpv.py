@@ -98,7 +98,10 @@ def inertia_box(
     dM_cell = _NORM_DM_DC * r_max * 0.5 * hq + _dM_dm_norm(arm) * 0.5 * hm
     lam_lo = float(lam.min()) - dM_cell
     if lam_lo <= 0:
-        raise ParameterError("inertia_box: the grid is too coarse to bound ||M^-1|| (raise n_grid)")
+        raise ParameterError(
+            f"the inertia over q2 in [{q2_lo:g}, {q2_hi:g}] deg and payload [{m_lo:g}, {m_hi:g}] kg cannot be bounded "
+            f"on a {n_grid} x {m_grid} grid: narrow the set-point band or the payload range"
+        )
     n_norm = 1.0 / lam_lo
     mq = _NORM_DM_DC * r_max
     d2q = 2.0 * n_norm**3 * mq * mq + n_norm**2 * mq

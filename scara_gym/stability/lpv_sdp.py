@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import warnings
+from typing import Any
 
 import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
@@ -23,9 +24,25 @@ from scara_gym.stability.assessment import SCALE
 from scara_gym.stability.ldi import N_STATE
 from scara_gym.stability.setpoint_lpv import LoopLPV
 
-CLARABEL_SETTINGS: dict[str, float | int | bool] = {"max_iter": 300}
+SOLVER_BASE: dict[str, float | int | bool] = {
+    "max_iter": 300,
+    "max_threads": 1,
+    "tol_feas": 1e-8,
+    "tol_gap_abs": 1e-8,
+    "tol_gap_rel": 1e-8,
+    "tol_ktratio": 1e-6,
+    "equilibrate_enable": True,
+    "static_regularization_constant": 1e-8,
+    "presolve_enable": True,
+    "chordal_decomposition_enable": True,
+}
+"""Every Clarabel option the solves depend on, fixed here rather than left to the release's defaults (a patch
+release may change a default), with one solver thread: a parallel factorisation's sums may be taken in another
+order with another thread count, and the verdict must not depend on the machine. The per-solve option sets below
+are applied over it."""
+CLARABEL_SETTINGS: dict[str, float | int | bool] = {**SOLVER_BASE}
 """Options of the Clarabel solves."""
-CLARABEL_RETRIES: tuple[dict[str, float | int | bool], ...] = ({"max_iter": 300, "equilibrate_enable": False},)
+CLARABEL_RETRIES: tuple[dict[str, float | int | bool], ...] = ({**SOLVER_BASE, "equilibrate_enable": False},)
 """Options tried when no SDP form's answer passes the numpy check with :data:`CLARABEL_SETTINGS`: without
 Clarabel's equilibration the slow mode's tiny room (~1e-4 per tick) is not scaled away."""
 LAST_STATUS = ["none"]
@@ -39,6 +56,36 @@ TAU_LOG_MAX = 690.0
 """Absolute bound on :func:`best_tau`'s log tau (exp(690) is finite in float64)."""
 VERIFY_MARGIN = 1e-9
 """Relative margin of the numpy check: lambda_max(Q_v) <= -VERIFY_MARGIN ||P||, lambda_min(P) >= it ||P||."""
+
+
+def solver_environment() -> dict[str, Any]:
+    """What a certificate's numbers may depend on beyond its inputs: the library versions, the CPU, and the thread
+    counts (the certificate itself runs single-threaded: :func:`scara_gym.stability.setpoint.single_threaded`)."""
+    import importlib.metadata as md
+    import os
+    import platform
+
+    from threadpoolctl import threadpool_info
+
+    libs = {}
+    for name in ("numpy", "scipy", "cvxpy", "clarabel", "numba"):
+        try:
+            libs[name] = md.version(name)
+        except md.PackageNotFoundError:
+            libs[name] = None
+    blas = [
+        {"api": p.get("internal_api"), "version": p.get("version"), "threads": p.get("num_threads")}
+        for p in threadpool_info()
+        if p.get("user_api") == "blas"
+    ]
+    return {
+        "libraries": libs,
+        "blas": blas,
+        "threads_env": {k: os.environ.get(k) for k in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")},
+        "certificate_threads": 1,
+        "solver_threads": SOLVER_BASE["max_threads"],
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}",
+    }
 
 
 def _balance(loop: LoopLPV, rho: float) -> np.ndarray:
@@ -118,7 +165,8 @@ def _solve(prob: object, settings: dict[str, float | int | bool] | None = None) 
     except BaseException as exc:  # a solver failure (Clarabel's Rust panics included) is no answer
         LAST_STATUS[0] = f"solver failed: {type(exc).__name__}"
         return False
-    LAST_STATUS[0] = str(prob.status)
+    iters = getattr(prob.solver_stats, "num_iters", None)
+    LAST_STATUS[0] = f"{prob.status} ({iters} iterations)"
     return True
 
 
@@ -169,8 +217,9 @@ def solve_sdp(
         return None
     Xv = np.eye(n) + 0.5 * (Y.value + Y.value.T)
     tv = np.maximum(np.asarray(tau.value), 0.0)[:, :nb] if nb else np.zeros((nv, 0))
-    for b in range(nb):  # back to the blocks' own units: tau_b (F_b / s_b)'(F_b / s_b) = (tau_b / s_b^2) F_b'F_b
-        tv[:, b] /= sbs[b] * sbs[b]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # a non-finite tau fails the numpy check
+        for b in range(nb):  # back to the blocks' own units: tau_b (F_b / s_b)'(F_b / s_b) = (tau_b / s_b^2) F_b'F_b
+            tv[:, b] /= sbs[b] * sbs[b]
     return W.T @ Xv @ W, tv if nb else np.zeros((nv, 0))
 
 
@@ -394,8 +443,9 @@ def solve_sdp_schur(
     if X.value is None:
         return None
     tv = np.maximum(np.asarray(tau.value), 0.0)[:, :nb] if nb else np.zeros((nv, 0))
-    for b in range(nb):
-        tv[:, b] /= sbs[b] * sbs[b]
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # a non-finite tau fails the numpy check
+        for b in range(nb):
+            tv[:, b] /= sbs[b] * sbs[b]
     Xv = 0.5 * (X.value + X.value.T)
     return S @ Xv @ S, tv
 
@@ -411,9 +461,9 @@ costs about one solve per re-centring)."""
 REFINE_TRUST = 0.5
 """Trust region of one re-centring: -t I <= Y <= t I in the candidate's own coordinates (X = I + Y)."""
 REFINE_SETTINGS: tuple[dict[str, float | int | bool], ...] = (
-    {"max_iter": 300, "equilibrate_enable": False},
-    {"max_iter": 300},
-    {"max_iter": 300, "equilibrate_enable": False, "static_regularization_constant": 1e-6},
+    {**SOLVER_BASE, "equilibrate_enable": False},
+    {**SOLVER_BASE},
+    {**SOLVER_BASE, "equilibrate_enable": False, "static_regularization_constant": 1e-6},
 )
 """Clarabel options one re-centring tries in turn until one returns an answer: without equilibration first;
 the others rescue the cases where it stops with a numerical error."""
@@ -467,7 +517,8 @@ def refine(
         X = np.eye(n) + 0.5 * (Y.value + Y.value.T)
         P = W.T @ X @ W
         P = 0.5 * (P + P.T)
-        tau = np.maximum(ts + dt.value, 0.0) / (sb * sb)
+        with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # non-finite: the check fails it
+            tau = np.maximum(ts + dt.value, 0.0) / (sb * sb)
         if verify(loop, P, tau, rho)[0]:
             return P, tau
         if t_last > -math.inf and float(t.value) - t_last < REFINE_STALL * abs(t_last):
@@ -523,6 +574,7 @@ __all__ = [
     "REFINE_SETTINGS",
     "REFINE_STALL",
     "REFINE_TRUST",
+    "SOLVER_BASE",
     "TAU_LOG_MAX",
     "TAU_LOG_RANGE",
     "VERIFY_MARGIN",
@@ -531,6 +583,7 @@ __all__ = [
     "refine",
     "solve_sdp",
     "solve_sdp_schur",
+    "solver_environment",
     "verified_rho",
     "verify",
     "verify_vertices",

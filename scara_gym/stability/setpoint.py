@@ -68,7 +68,9 @@ certified only where the region keeps |z| <= v_sat (it never acts there).
 
 from __future__ import annotations
 
+import contextlib
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -181,6 +183,35 @@ def certify_setpoint(
         given = ", ".join(k for k, v in options.items() if v is not None)
         raise ParameterError(f"{given}: give the options to the method object, not to certify_setpoint")
     check_setpoint_arguments(laws, method, T, v_sat, min_margin)
+    if region is not None and np.any(region.as_array() > REGION_CAP.as_array()):
+        raise ParameterError(f"region must lie within the region cap {REGION_CAP.describe()}; got {region.describe()}")
+    with single_threaded():
+        return _iterate(laws, family, method, arm, T, v_sat, iterations, min_margin, region)
+
+
+@contextlib.contextmanager
+def single_threaded() -> Iterator[None]:
+    """Run the block with one BLAS (and OpenMP) thread: a multi-threaded BLAS may sum a product in another order
+    with another thread count, and the certificate's P, margins and verdict must be the same on every machine
+    (the SDP solver's own thread count is fixed in :data:`scara_gym.stability.lpv_sdp.SOLVER_BASE`)."""
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        yield
+
+
+def _iterate(
+    laws: tuple[JointLaw, JointLaw],
+    family: TaskFamily,
+    method: SetpointMethod,
+    arm: ArmParams,
+    T: float,
+    v_sat: float,
+    iterations: int,
+    min_margin: float,
+    region: Region | None,
+) -> SetpointCertificate:
+    """The region iteration of :func:`certify_setpoint` (its docstring) and the verdict."""
     reg = region if region is not None else SMALL_REGION
     cap = REGION_CAP.as_array()
     last: Assessment | Refusal = (1.0, "no iteration ran")
@@ -284,4 +315,11 @@ def _verdict(
     )
 
 
-__all__ = ["REGION_CAP", "SMALL_REGION", "SetpointCertificate", "certify_setpoint", "check_setpoint_arguments"]
+__all__ = [
+    "REGION_CAP",
+    "SMALL_REGION",
+    "SetpointCertificate",
+    "certify_setpoint",
+    "check_setpoint_arguments",
+    "single_threaded",
+]

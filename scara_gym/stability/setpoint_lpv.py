@@ -136,6 +136,81 @@ def _blocks(
     return np.array([np.vstack(fb) for fb in F_blocks]), blocks
 
 
+def prune_blocks(
+    E: np.ndarray, F: np.ndarray, blocks: tuple[tuple[slice, slice], ...]
+) -> tuple[np.ndarray, np.ndarray, tuple[tuple[slice, slice], ...]]:
+    """Drop the blocks whose F_b is zero at every vertex, with their columns of E and rows of F.
+
+    Such a block's p_b obeys ||p_b|| <= ||F_b x~|| = 0, so it is zero and adds nothing to the step: dropping it
+    changes no admissible trajectory (a linear I-PD's gradient blocks are all of this kind, their intervals being
+    points). Kept, it would ask the SDP for a multiplier without a bound (tau_b -> infinity) and make the
+    problem larger.
+
+    Parameters
+    ----------
+    E : ndarray, shape (V, 10, n_p)
+        The columns of p per vertex.
+    F : ndarray, shape (V, n_rows, 10)
+        The rows bounding p per vertex.
+    blocks : tuple of (slice, slice)
+        The (row slice of F, column slice of E) of each block.
+
+    Returns
+    -------
+    E, F, blocks
+        The same with the zero blocks removed (the slices renumbered).
+    """
+    keep = [b for b in blocks if np.any(F[:, b[0]])]
+    if len(keep) == len(blocks):
+        return E, F, blocks
+    rows = np.concatenate([np.arange(rs.start, rs.stop) for rs, _ in keep]) if keep else np.zeros(0, int)
+    cols = np.concatenate([np.arange(ps.start, ps.stop) for _, ps in keep]) if keep else np.zeros(0, int)
+    out, r0, c0 = [], 0, 0
+    for rs, ps in keep:
+        nr, nc = rs.stop - rs.start, ps.stop - ps.start
+        out.append((slice(r0, r0 + nr), slice(c0, c0 + nc)))
+        r0, c0 = r0 + nr, c0 + nc
+    F2 = F[:, rows] if keep else np.zeros((F.shape[0], 1, F.shape[2]))
+    return E[:, :, cols], F2, tuple(out)
+
+
+PAD_ROUNDS = 6
+"""Rounds :func:`_padded_plant` enlarges the inertia box's q2 band at most."""
+
+
+def _padded_plant(
+    arm: ArmParams,
+    region: Region,
+    q2_lo: float,
+    q2_hi: float,
+    m_lo: float,
+    m_hi: float,
+    z_max: float,
+    d_max: float,
+    T: float,
+) -> tuple[LPVPlant, TickBounds] | str:
+    """The LPV plant over a q2 band that contains q2 at every instant of every tick, and its tick bounds.
+
+    At the ticks |q2 - q2*| <= e_max; within a tick q2 moves by at most T (w2 + dw), w2 the region's speed bound at
+    the ticks and dw the speed's growth within a tick (:func:`~scara_gym.stability.lpv.tick_bounds`), which itself
+    depends on the band through the inertia box. So the band is padded by e_max + T (w2 + dw) of the box it was
+    computed on, enlarging it until the pad covers that (a first pad of e_max + 2 T w2 is enough whenever dw <= w2).
+    """
+    w2 = region.w_deg_s[1]
+    pad = region.e_deg[1] + 2.0 * T * w2 + 1e-9
+    for _ in range(PAD_ROUNDS):
+        box = inertia_box(arm, q2_lo - pad, q2_hi + pad, m_lo, m_hi)
+        plant = lpv_plant(arm, box, T)
+        tick = tick_bounds(arm, plant, region.w_deg_s, z_max, d_max, T)
+        if isinstance(tick, str):
+            return tick
+        need = region.e_deg[1] + T * (w2 + tick.dw_tick * RAD2DEG) + 1e-9
+        if need <= pad:
+            return plant, tick
+        pad = 1.05 * need
+    return "the inertia box's q2 band does not contain the joint's motion within a tick (the speed grows too fast)"
+
+
 def build_loop(
     laws: tuple[JointLaw, JointLaw],
     family: TaskFamily,
@@ -150,15 +225,12 @@ def build_loop(
     iv = [coefficient_intervals(laws[j], j, family, region) for j in (0, 1)]
     z_max = float(np.linalg.norm(np.minimum(np.array(region.z_volt), v_sat)))
     d_max = float(np.linalg.norm(family.load_torque)) if family.load_ticks else 0.0
-    w2 = region.w_deg_s[1]
     q2_lo, q2_hi = family.setpoint_range(1)
-    pad = region.e_deg[1] + 2.0 * T * w2 + 1e-9
     m_lo, m_hi = family.payload
-    box = inertia_box(arm, q2_lo - pad, q2_hi + pad, m_lo, m_hi)
-    plant = lpv_plant(arm, box, T)
-    tick = tick_bounds(arm, plant, region.w_deg_s, z_max, d_max, T)
-    if isinstance(tick, str):
-        return tick
+    found = _padded_plant(arm, region, q2_lo, q2_hi, m_lo, m_hi, z_max, d_max, T)
+    if isinstance(found, str):
+        return found
+    plant, tick = found
     c = {k: np.array([0.5 * (iv[j][k][0] + iv[j][k][1]) for j in (0, 1)]) for k in ("kI1", "kI2", "kP1", "kP2")}
     r = {k: np.array([0.5 * (iv[j][k][1] - iv[j][k][0]) for j in (0, 1)]) for k in ("kI1", "kI2", "kP1", "kP2")}
     psi_iv = [(float(eps[0]), 1.0), (float(eps[1]), 1.0)]
@@ -185,6 +257,7 @@ def build_loop(
         np.tile(kP2, (n_n, 1)),
     )
     F, blocks = _blocks(tick, psiv[:, :, None] * zr, f_list, r_list)
+    E, F, blocks = prune_blocks(E, F, blocks)
     Vz = np.unique(
         corners(
             [
@@ -385,12 +458,14 @@ def tube_implied(
 
 
 __all__ = [
+    "PAD_ROUNDS",
     "TUBE_MAX_TICKS",
     "TUBE_TAIL_FRACTION",
     "LoopLPV",
     "build_loop",
     "disturbance_rows",
     "exogenous_gains",
+    "prune_blocks",
     "region_rows",
     "tube_implied",
 ]

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import time
 from collections import deque
 from collections.abc import Callable
@@ -22,9 +23,10 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from scara_gym.errors import ParameterError, check_finite, check_nonnegative, check_positive
-from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
+from scara_gym.errors import ParameterError, check_nonnegative, check_positive, check_within
+from scara_gym.params import ANGLE_MAX_DEG, PAYLOAD_MAX_KG, SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
 from scara_gym.stability.family import TaskFamily, hold_box_family
+from scara_gym.stability.lpv_sdp import solver_environment
 
 if TYPE_CHECKING:
     from scara_gym.controllers import JointLaw
@@ -47,6 +49,15 @@ DEFAULT_MIN_PAYLOAD_KG = 0.125
 """Narrowest payload width of a cell [kg] (1 / 8)."""
 BUDGET_REASON = "not attempted: the compute budget ran out"
 """The reason of a cell the cover never reached."""
+EDGE_MARGIN = 0.05
+"""The smallest certificate margin (:attr:`scara_gym.stability.setpoint.SetpointCertificate.margin`, graded in
+1/s x 1 s and containment slack) at which the cover calls a cell certified. A cell proved with a smaller margin is
+reported as near the edge and split like a failed one: its proof holds on the machine that found it, but a
+last-bit change of the inputs (another BLAS, CPU kernel or solver patch release) moves the SDP's candidate and the
+margin by more than that on some cells (docs/results/workspace_hold.md measures it), so its verdict would not be
+the same on every machine."""
+NEAR_EDGE_REASON = "near the edge: proved with margin {margin:.3g}, below the reproducibility threshold {edge:g}"
+"""The reason of a cell proved with a margin below :data:`EDGE_MARGIN`."""
 
 
 @dataclass(frozen=True)
@@ -60,12 +71,12 @@ class Cell:
     depth: int = 0
 
     def __post_init__(self) -> None:
-        for name, (lo, hi) in zip(DIMENSIONS, self.bounds, strict=True):
-            check_finite(name, lo)
-            check_finite(name, hi)
+        limits = ((-ANGLE_MAX_DEG, ANGLE_MAX_DEG), (-ANGLE_MAX_DEG, ANGLE_MAX_DEG), (0.0, PAYLOAD_MAX_KG))
+        for name, (lo, hi), (a, b) in zip(DIMENSIONS, self.bounds, limits, strict=True):
+            check_within(name, lo, a, b)
+            check_within(name, hi, a, b)
             if lo > hi:
                 raise ParameterError(f"{name} must be an ordered pair (lo <= hi), got {(lo, hi)}")
-        check_nonnegative("payload_kg[0]", self.payload_kg[0])
 
     @property
     def bounds(self) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
@@ -120,6 +131,8 @@ class CellResult:
     seconds: float
     attempted: bool = True
     split_along: str = ""
+    evidence: dict[str, Any] | None = None
+    """Why a cell at the minimum size failed (:func:`diagnose_cell`); None otherwise."""
 
     def to_dict(self) -> dict[str, Any]:
         """JSON form (non-finite floats as null)."""
@@ -139,6 +152,8 @@ class CellResult:
             out["reason"] = self.reason
         if self.split_along:
             out["split_along"] = self.split_along
+        if self.evidence is not None:
+            out["evidence"] = self.evidence
         return out
 
 
@@ -158,6 +173,8 @@ class WorkspaceCover:
     budget_exhausted: bool
     budget: dict[str, float | int | None] = field(default_factory=dict)
     split: tuple[CellResult, ...] = ()
+    workers: int = 1
+    edge_margin: float = EDGE_MARGIN
 
     @property
     def certified(self) -> bool:
@@ -191,13 +208,28 @@ class WorkspaceCover:
             "certificates": self.certificates,
             "budget": dict(self.budget),
             "budget_exhausted": self.budget_exhausted,
+            "workers": self.workers,
+            "edge_margin": self.edge_margin,
+            "environment": solver_environment(),
             "n_cells": len(self.cells),
+            "n_near_edge": sum(c.reason.startswith("near the edge") for c in self.cells),
+            "n_failed_at_minimum": sum(c.evidence is not None for c in self.cells),
+            "failures_by_kind": _kinds(self.cells),
             "n_certified": sum(c.certified for c in self.cells),
             "certified_fraction": self.certified_fraction,
             "cells_certified": [c.to_dict() for c in self.cells if c.certified],
             "cells_not_certified": [c.to_dict() for c in self.cells if not c.certified],
             "cells_split": [c.to_dict() for c in self.split],
         }
+
+
+def _kinds(cells: tuple[CellResult, ...]) -> dict[str, int]:
+    """Cells that failed at the minimum size, counted by their evidence's kind."""
+    out: dict[str, int] = {}
+    for c in cells:
+        if c.evidence is not None:
+            out[c.evidence["kind"]] = out.get(c.evidence["kind"], 0) + 1
+    return out
 
 
 def check_budget(max_cells: int, min_q_deg: float, min_payload_kg: float, time_limit_s: float | None) -> None:
@@ -286,6 +318,223 @@ def _certify_cell(
     return CellResult(cell, bool(c.certified), float(c.margin), float(c.rho_total), reason, time.perf_counter() - t0)
 
 
+DIAGNOSIS_HOLDS = 24
+"""Holds :func:`diagnose_cell` simulates in a failed cell (its 8 corners with both signs of offset, then seeded)."""
+DIAGNOSIS_HORIZON_S = 10.0
+"""How long each of them is simulated [s] (the slowest certified mode's time constant is 3-5 s)."""
+UNSTABLE_RADIUS = 1.0 + 1e-9
+"""A linearisation whose spectral radius exceeds this is unstable beyond the eigensolver's error."""
+
+
+def diagnose_cell(
+    laws: tuple[JointLaw, JointLaw], cell: Cell, q0_max_deg: float = DEFAULT_Q0_MAX_DEG, arm: ArmParams = THESIS_ARM
+) -> dict[str, Any]:
+    """Why a cell at the minimum size is not certified: evidence that the failure is real, or that none was found.
+
+    The loop is linearised at rest at the holds of the cell's 8 corners and its centre (the exact local verdict,
+    :func:`scara_gym.stability.certificate.local_stability` with the linearised arm at that q2 and payload), and
+    :data:`DIAGNOSIS_HOLDS` holds of the cell are simulated on the nonlinear arm for :data:`DIAGNOSIS_HORIZON_S`
+    (:func:`scara_gym.stability.workspace_attack.attack_cell`).
+
+    Parameters
+    ----------
+    laws : tuple of JointLaw
+        The two joint laws.
+    cell : Cell
+        The cell (set points [deg], payload [kg]).
+    q0_max_deg : float
+        The holds' initial offset [deg].
+    arm : ArmParams
+        The arm (its own payload ignored).
+
+    Returns
+    -------
+    dict
+        ``kind``: 'unstable linearisation' (a hold of the cell is locally unstable: no certificate can exist),
+        'simulated hold diverges' (one of the simulated holds diverged or grew), or 'no counterexample' (every
+        linearisation is stable and every simulated hold stayed bounded: the SDP found no proof, which does not
+        show that none exists); ``max_spectral_radius`` and the hold ``at`` which it occurs (q1, q2 [deg], payload
+        [kg]); ``holds_simulated``, ``holds_diverged``, ``holds_grew`` (final error above the initial one);
+        ``worst_final_error_deg``; ``horizon_s``.
+    """
+    from scara_gym.stability.certificate import local_stability
+    from scara_gym.stability.setpoint import REGION_CAP
+    from scara_gym.stability.workspace_attack import attack_cell, hold_tasks
+
+    (a0, a1), (b0, b1), (m0, m1) = cell.bounds
+    points = [(a, b, m) for a in (a0, a1) for b in (b0, b1) for m in (m0, m1)]
+    points.append((0.5 * (a0 + a1), 0.5 * (b0 + b1), 0.5 * (m0 + m1)))
+    worst, at = -math.inf, points[0]
+    for q1, q2, m in points:
+        r = local_stability(laws, (q1, q2), "linear", payload=m, arm=arm.with_payload(0.0)).spectral_radius
+        if r > worst:
+            worst, at = float(r), (q1, q2, m)
+    tasks = hold_tasks(cell, DIAGNOSIS_HOLDS, seed=0, q0_max_deg=max(q0_max_deg, 1e-6))
+    with np.errstate(all="ignore"):  # a diverging hold overflows: that is its verdict, not a warning
+        res = attack_cell(laws, tasks, REGION_CAP, horizon=DIAGNOSIS_HORIZON_S)
+    fin = np.where(res.diverged, np.inf, res.final_error)
+    grew = ~res.diverged & (res.final_error > res.initial_error)
+    if worst > UNSTABLE_RADIUS:
+        kind = "unstable linearisation"
+    elif bool(res.diverged.any() or grew.any()):
+        kind = "simulated hold diverges"
+    else:
+        kind = "no counterexample"
+    return {
+        "kind": kind,
+        "max_spectral_radius": worst,
+        "at": {"q1_deg": at[0], "q2_deg": at[1], "payload_kg": at[2]},
+        "holds_simulated": len(tasks),
+        "holds_diverged": int(res.diverged.sum()),
+        "holds_grew": int(grew.sum()),
+        "worst_final_error_deg": float(np.max(fin)) if np.all(np.isfinite(fin)) else None,
+        "horizon_s": DIAGNOSIS_HORIZON_S,
+    }
+
+
+def evidence_reason(evidence: dict[str, Any], reason: str) -> str:
+    """The reason of a cell that failed at the minimum size, with its :func:`diagnose_cell` evidence in words."""
+    at = evidence["at"]
+    where = f"({at['q1_deg']:g}, {at['q2_deg']:g}) deg, {at['payload_kg']:g} kg"
+    if evidence["kind"] == "unstable linearisation":
+        r = evidence["max_spectral_radius"]
+        return f"not stable: the loop linearised at the hold {where} has spectral radius {r:.6f} > 1"
+    if evidence["kind"] == "simulated hold diverges":
+        return (
+            f"not stable: {evidence['holds_diverged']} of {evidence['holds_simulated']} simulated holds diverged and "
+            f"{evidence['holds_grew']} ended farther from their set point than they started"
+        )
+    return (
+        f"{reason} (no counterexample: linearisations stable, largest spectral radius "
+        f"{evidence['max_spectral_radius']:.6f} at {where}; {evidence['holds_simulated']} simulated holds bounded)"
+    )
+
+
+def _cell_job(
+    laws: tuple[JointLaw, JointLaw],
+    cell: Cell,
+    q0_max_deg: float,
+    kp: str,
+    arm: ArmParams,
+    minimum: tuple[float, float, float],
+    edge: float,
+) -> CellResult:
+    """One cell, as a worker of the cover runs it: the certificate, the reproducibility threshold
+    (:data:`EDGE_MARGIN`), and, for a cell at the minimum size that fails, :func:`diagnose_cell`."""
+    res = _certify_cell(laws, cell, q0_max_deg, kp, arm)
+    if res.certified and res.margin < edge:
+        res = dataclasses.replace(res, certified=False, reason=NEAR_EDGE_REASON.format(margin=res.margin, edge=edge))
+    if not res.certified and not _splittable(cell, minimum):
+        t0 = time.perf_counter()
+        ev = diagnose_cell(laws, cell, q0_max_deg, arm)
+        res = dataclasses.replace(
+            res, evidence=ev, reason=evidence_reason(ev, res.reason), seconds=res.seconds + time.perf_counter() - t0
+        )
+    return res
+
+
+@dataclass(frozen=True)
+class CellJob:
+    """One cell's job with the cover's settings bound (picklable, for the worker processes): :func:`_cell_job`."""
+
+    laws: tuple[JointLaw, JointLaw]
+    q0_max_deg: float
+    kp: str
+    arm: ArmParams
+    minimum: tuple[float, float, float]
+    edge: float
+
+    def __call__(self, cell: Cell) -> CellResult:
+        return _cell_job(self.laws, cell, self.q0_max_deg, self.kp, self.arm, self.minimum, self.edge)
+
+
+def default_workers() -> int:
+    """Processes a cover uses by default: one per core this process may run on."""
+    try:
+        return max(1, len(os.sched_getaffinity(0)))
+    except AttributeError:  # not Linux
+        return max(1, os.cpu_count() or 1)
+
+
+class _Runner:
+    """Runs cell jobs: in this process (``workers`` = 1, or a caller's own certificate) or in a pool of spawned
+    processes (the SDPs are independent; spawn, since a forked child would inherit the parent's BLAS and numba
+    thread pools mid-state). ``submit`` returns a handle; ``wait`` the handles done, in submission order."""
+
+    def __init__(self, workers: int, job: Callable[[Cell], CellResult]) -> None:
+        self.job, self.workers = job, workers
+        self.pool: Any = None
+        self.pending: list[tuple[int, Cell, Any]] = []
+        self.count = 0
+        if workers > 1:
+            import multiprocessing
+            from concurrent.futures import ProcessPoolExecutor
+
+            self.pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
+
+    @property
+    def free(self) -> int:
+        return (self.workers if self.pool is not None else 1) - len(self.pending)
+
+    def submit(self, cell: Cell) -> None:
+        self.count += 1
+        fut = self.pool.submit(self.job, cell) if self.pool is not None else self.job(cell)
+        self.pending.append((self.count, cell, fut))
+
+    def wait(self) -> list[CellResult]:
+        if self.pool is None:
+            out = [r for _, _, r in self.pending]
+            self.pending = []
+            return out
+        from concurrent.futures import FIRST_COMPLETED, wait
+
+        done, _ = wait([f for _, _, f in self.pending], return_when=FIRST_COMPLETED)
+        out = [f.result() for _, _, f in self.pending if f in done]
+        self.pending = [p for p in self.pending if p[2] not in done]
+        return out
+
+    def close(self) -> None:
+        if self.pool is not None:
+            self.pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _halve(
+    runner: _Runner,
+    root: Cell,
+    minimum: tuple[float, float, float],
+    pick: Callable[[Cell, list[int]], int],
+    max_cells: int,
+    time_limit_s: float | None,
+    bar: Any,
+) -> tuple[list[CellResult], list[CellResult], deque[Cell], bool]:
+    """The cover's breadth-first halving: (leaves, halved cells, cells never attempted, budget exhausted)."""
+    t0 = time.perf_counter()
+    queue: deque[Cell] = deque([root])
+    done: list[CellResult] = []
+    split: list[CellResult] = []
+    exhausted = False
+    while queue or runner.pending:
+        while queue and runner.free > 0 and not exhausted:
+            late = time_limit_s is not None and runner.count > 0 and time.perf_counter() - t0 >= time_limit_s
+            exhausted = runner.count >= max_cells or late
+            if not exhausted:
+                runner.submit(queue.popleft())
+        if not runner.pending:
+            break
+        for res in runner.wait():
+            if bar is not None:
+                bar.update(1)
+                bar.set_postfix(certified=sum(c.certified for c in done) + res.certified, queued=len(queue))
+            dims = [] if res.certified else _splittable(res.cell, minimum)
+            if not dims:
+                done.append(res)
+                continue
+            d = pick(res.cell, dims)
+            split.append(dataclasses.replace(res, split_along=DIMENSIONS[d]))
+            queue.extend(res.cell.split(d))
+    return done, split, queue, exhausted
+
+
 def cover_workspace(
     laws: tuple[JointLaw, JointLaw],
     *,
@@ -299,60 +548,88 @@ def cover_workspace(
     progress: bool = False,
     arm: ArmParams = THESIS_ARM,
     certify: Callable[[Cell], CellResult] | None = None,
+    workers: int | None = None,
+    edge_margin: float = EDGE_MARGIN,
 ) -> WorkspaceCover:
     """Cover ``box`` ((q1*, q2*) [deg], payload [kg]) cell by cell (module docstring), breadth first.
 
-    Budget: at most ``max_cells`` certificates, no cell narrower than ``min_q_deg`` / ``min_payload_kg``, no new
-    certificate after ``time_limit_s`` seconds (the first always runs; None: no limit); cells the budget never
-    reached are reported with :data:`BUDGET_REASON` and make the cover uncertified. ``kp``: the certificate's
-    PD-gradient treatment. ``progress``: a tqdm bar on stderr (the ``tuning`` extra). ``arm``: the arm
-    certified (its own payload ignored: the cell's payload range is the family's). ``certify``: replaces the
-    certificate of a cell (for tests of the splitting); it then also picks the widest dimension to split."""
+    Parameters
+    ----------
+    laws : tuple of JointLaw
+        The two joint laws.
+    box : three (lo, hi) pairs
+        q1* [deg], q2* [deg], payload [kg].
+    q0_max_deg : float
+        Initial offset of every hold [deg].
+    max_cells, min_q_deg, min_payload_kg, time_limit_s
+        The budget: at most ``max_cells`` certificates, no cell narrower than ``min_q_deg`` [deg] /
+        ``min_payload_kg`` [kg], no new certificate after ``time_limit_s`` seconds (None: no limit). Cells the
+        budget never reached are reported with :data:`BUDGET_REASON` and make the cover uncertified.
+    kp : {'bounded', 'vertices'}
+        The certificate's PD-gradient treatment.
+    progress : bool
+        A tqdm bar on stderr (the ``tuning`` extra).
+    arm : ArmParams
+        The arm certified (its own payload ignored: the cell's payload range is the family's).
+    certify : callable, optional
+        Replaces the certificate of a cell (for tests of the splitting); it then runs in this process in
+        breadth-first order unless ``workers`` is given (it must then be picklable), and the split takes the
+        widest dimension.
+    workers : int, optional
+        Processes certifying cells at once (default :func:`default_workers`; 1: in this process). The cover
+        (its cells and verdicts) does not depend on it, unless the budget runs out.
+    edge_margin : float
+        A cell is called certified only with a margin of at least this (:data:`EDGE_MARGIN`).
+
+    Returns
+    -------
+    WorkspaceCover
+        The leaf cells, sorted by their bounds, with their verdicts; a cell that failed at the minimum size
+        carries :func:`diagnose_cell`'s evidence.
+
+    Raises
+    ------
+    ParameterError
+        A budget, box, ``kp``, ``workers`` or law outside its range.
+    """
     check_budget(max_cells, min_q_deg, min_payload_kg, time_limit_s)
     check_nonnegative("q0_max_deg", q0_max_deg)
+    check_nonnegative("edge_margin", edge_margin)
     if kp not in ("vertices", "bounded"):
         raise ParameterError(f"kp must be 'vertices' or 'bounded', got {kp!r}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1):
+        raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
     b = _check_box(box)
+    minimum = (float(min_q_deg), float(min_q_deg), float(min_payload_kg))
     if certify is None:
         from scara_gym.stability.methods import LPV
         from scara_gym.stability.setpoint import check_setpoint_arguments
 
         check_setpoint_arguments(laws, LPV(kp=kp), SAMPLE_TIME, V_SAT, 0.0)
-    minimum = (float(min_q_deg), float(min_q_deg), float(min_payload_kg))
+        job: Callable[[Cell], CellResult] = CellJob(laws, float(q0_max_deg), kp, arm, minimum, float(edge_margin))
+        n_workers = default_workers() if workers is None else int(workers)
+    else:
+        job, n_workers = certify, 1 if workers is None else int(workers)
     t0 = time.perf_counter()
-    queue: deque[Cell] = deque([Cell(*b)])  # type: ignore[arg-type]
-    done: list[CellResult] = []
-    split: list[CellResult] = []
-    n_cert = 0
+    if certify is None:
+
+        def pick(cell: Cell, dims: list[int]) -> int:
+            return split_dimension(laws, cell, dims, q0_max_deg=q0_max_deg)
+    else:
+
+        def pick(cell: Cell, dims: list[int]) -> int:
+            return max(dims, key=lambda k: cell.width(k) / (1.0 if k == 2 else 90.0))
+
     bar = None
     if progress:
         from tqdm import tqdm
 
         bar = tqdm(total=max_cells, desc="workspace cells", unit="cert", leave=False)
-    exhausted = False
+    runner = _Runner(min(n_workers, max_cells), job)
     try:
-        while queue:
-            late = time_limit_s is not None and n_cert > 0 and time.perf_counter() - t0 >= time_limit_s
-            if n_cert >= max_cells or late:
-                exhausted = True
-                break
-            cell = queue.popleft()
-            res = certify(cell) if certify is not None else _certify_cell(laws, cell, q0_max_deg, kp, arm)
-            n_cert += 1
-            if bar is not None:
-                bar.update(1)
-                bar.set_postfix(certified=sum(c.certified for c in done) + res.certified, queued=len(queue))
-            dims = [] if res.certified else _splittable(cell, minimum)
-            if res.certified or not dims:
-                done.append(res)
-                continue
-            if certify is not None:
-                d = max(dims, key=lambda k: cell.width(k) / (1.0 if k == 2 else 90.0))
-            else:
-                d = split_dimension(laws, cell, dims, q0_max_deg=q0_max_deg)
-            split.append(dataclasses.replace(res, split_along=DIMENSIONS[d]))
-            queue.extend(cell.split(d))
+        done, split, queue, exhausted = _halve(runner, Cell(*b), minimum, pick, max_cells, time_limit_s, bar)  # type: ignore[arg-type]
     finally:
+        runner.close()
         if bar is not None:
             bar.close()
     done += [CellResult(c, False, math.nan, math.nan, BUDGET_REASON, 0.0, attempted=False) for c in queue]
@@ -362,15 +639,18 @@ def cover_workspace(
         "min_payload_kg": float(min_payload_kg),
         "time_limit_s": None if time_limit_s is None else float(time_limit_s),
     }
+    order = (lambda r: r.cell.bounds) if certify is None or workers is not None else None
     return WorkspaceCover(
         box=b,
-        cells=tuple(done),
+        cells=tuple(sorted(done, key=order) if order else done),
         q0_max_deg=float(q0_max_deg),
         seconds=time.perf_counter() - t0,
-        certificates=n_cert,
+        certificates=runner.count,
         budget_exhausted=exhausted,
         budget=budget,
-        split=tuple(split),
+        split=tuple(sorted(split, key=order) if order else split),
+        workers=runner.workers if runner.pool is not None else 1,
+        edge_margin=float(edge_margin),
     )
 
 
@@ -380,13 +660,21 @@ __all__ = [
     "DEFAULT_MIN_PAYLOAD_KG",
     "DEFAULT_MIN_Q_DEG",
     "DEFAULT_Q0_MAX_DEG",
+    "DIAGNOSIS_HOLDS",
+    "DIAGNOSIS_HORIZON_S",
     "DIMENSIONS",
+    "EDGE_MARGIN",
+    "NEAR_EDGE_REASON",
     "WORKSPACE_BOX",
     "Cell",
+    "CellJob",
     "CellResult",
     "WorkspaceCover",
     "check_budget",
     "cover_workspace",
+    "default_workers",
+    "diagnose_cell",
+    "evidence_reason",
     "split_dimension",
     "spread",
 ]

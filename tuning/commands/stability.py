@@ -94,6 +94,13 @@ def _add_workspace_arguments(p: argparse.ArgumentParser) -> None:
         help="narrowest payload width of a cell [kg] (default %(default)s)",
     )
     g.add_argument(
+        "--workers",
+        type=count_int,
+        default=None,
+        metavar="N",
+        help="processes certifying cells at once (default: one per core); the cover does not depend on it",
+    )
+    g.add_argument(
         "--time-limit",
         type=positive_float,
         default=None,
@@ -126,6 +133,7 @@ def _workspace(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> int
         time_limit_s=args.time_limit,
         progress=sys.stderr.isatty(),
         arm=THESIS_ARM if args.arm is None else args.arm,
+        workers=args.workers,
     )
     res = cover.to_json()
     if args.json:
