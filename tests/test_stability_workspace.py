@@ -158,7 +158,7 @@ def test_cli_prints_the_cover_as_json(capsys: pytest.CaptureFixture[str]) -> Non
         BOX,
         np.random.default_rng(0),
     )
-    assert set(out["budget"]) == {"max_cells", "min_q_deg", "min_payload_kg", "time_limit_s"}
+    assert set(out["budget"]) == {"start_grid", "max_cells", "min_q_deg", "min_payload_kg", "time_limit_s"}
     (root,) = out["cells_split"]  # the whole box: not certified, its reason kept, halved along the payload
     assert root["split_along"] == "payload_kg" and "Schur" in root["reason"]
 
@@ -248,3 +248,19 @@ def test_a_failing_cell_at_the_minimum_size_carries_the_evidence_that_it_is_unst
     assert res.evidence["kind"] == "unstable linearisation" and res.evidence["max_spectral_radius"] > 1.0
     assert res.reason.startswith("not stable: the loop linearised at the hold")
     assert json.loads(json.dumps(res.to_dict()))["evidence"]["kind"] == "unstable linearisation"
+
+
+def test_a_cover_from_a_start_grid_partitions_the_box_and_bad_grids_are_refused() -> None:
+    from scara_gym.stability.workspace import start_cells
+
+    first = start_cells(BOX, (1, 4, 8))
+    assert len(first) == 32 and all(c.depth == 5 for c in first)
+    assert_partition(first, BOX, np.random.default_rng(1))
+    cover = cover_workspace(
+        THESIS_IPD, start_grid=(2, 2, 4), min_q_deg=22.5, min_payload_kg=0.125, certify=_fake(seed=2)
+    )
+    assert_partition([c.cell for c in cover.cells], BOX, np.random.default_rng(2))
+    assert all(c.cell.width(0) <= 45.0 and c.cell.width(2) <= 0.25 for c in cover.cells)
+    for grid, needle in (((1, 3, 1), "powers of two"), ((1, 0, 1), "three integers"), ((1, 1), "three integers")):
+        with pytest.raises(ParameterError, match=needle):
+            cover_workspace(THESIS_IPD, start_grid=grid, certify=_fake())  # type: ignore[arg-type]

@@ -498,9 +498,24 @@ class _Runner:
             self.pool.shutdown(wait=True, cancel_futures=True)
 
 
+def start_cells(box: tuple[tuple[float, float], ...], grid: tuple[int, int, int]) -> list[Cell]:
+    """The cover's first cells: ``box`` halved ``log2(grid[d])`` times along each dimension d (so every boundary
+    is a midpoint the halving itself would make), in breadth-first order."""
+    if len(grid) != 3 or any(isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1 for n in grid):
+        raise ParameterError(f"start_grid must be three integers >= 1 (q1, q2, payload), got {grid!r}")
+    if any(n & (n - 1) for n in grid):
+        raise ParameterError(f"start_grid must be powers of two (each cell a halving of the box), got {grid!r}")
+    cells = [Cell(*box)]  # type: ignore[arg-type]
+    for d, n in enumerate(grid):
+        while n > 1:
+            cells = [h for c in cells for h in c.split(d)]
+            n //= 2
+    return cells
+
+
 def _halve(
     runner: _Runner,
-    root: Cell,
+    root: list[Cell],
     minimum: tuple[float, float, float],
     pick: Callable[[Cell, list[int]], int],
     max_cells: int,
@@ -509,7 +524,7 @@ def _halve(
 ) -> tuple[list[CellResult], list[CellResult], deque[Cell], bool]:
     """The cover's breadth-first halving: (leaves, halved cells, cells never attempted, budget exhausted)."""
     t0 = time.perf_counter()
-    queue: deque[Cell] = deque([root])
+    queue: deque[Cell] = deque(root)
     done: list[CellResult] = []
     split: list[CellResult] = []
     exhausted = False
@@ -550,6 +565,7 @@ def cover_workspace(
     certify: Callable[[Cell], CellResult] | None = None,
     workers: int | None = None,
     edge_margin: float = EDGE_MARGIN,
+    start_grid: tuple[int, int, int] = (1, 1, 1),
 ) -> WorkspaceCover:
     """Cover ``box`` ((q1*, q2*) [deg], payload [kg]) cell by cell (module docstring), breadth first.
 
@@ -580,6 +596,9 @@ def cover_workspace(
         (its cells and verdicts) does not depend on it, unless the budget runs out.
     edge_margin : float
         A cell is called certified only with a margin of at least this (:data:`EDGE_MARGIN`).
+    start_grid : three powers of two
+        The cells the cover starts from, per dimension (:func:`start_cells`; default: the whole box). A finer
+        start skips certificates of large cells that would fail anyway.
 
     Returns
     -------
@@ -600,6 +619,7 @@ def cover_workspace(
     if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int | np.integer) or workers < 1):
         raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
     b = _check_box(box)
+    start_cells(b, start_grid)  # validates the grid before any work
     minimum = (float(min_q_deg), float(min_q_deg), float(min_payload_kg))
     if certify is None:
         from scara_gym.stability.methods import LPV
@@ -627,13 +647,15 @@ def cover_workspace(
         bar = tqdm(total=max_cells, desc="workspace cells", unit="cert", leave=False)
     runner = _Runner(min(n_workers, max_cells), job)
     try:
-        done, split, queue, exhausted = _halve(runner, Cell(*b), minimum, pick, max_cells, time_limit_s, bar)  # type: ignore[arg-type]
+        first = start_cells(b, start_grid)
+        done, split, queue, exhausted = _halve(runner, first, minimum, pick, max_cells, time_limit_s, bar)
     finally:
         runner.close()
         if bar is not None:
             bar.close()
     done += [CellResult(c, False, math.nan, math.nan, BUDGET_REASON, 0.0, attempted=False) for c in queue]
     budget = {
+        "start_grid": [int(n) for n in start_grid],
         "max_cells": int(max_cells),
         "min_q_deg": float(min_q_deg),
         "min_payload_kg": float(min_payload_kg),
@@ -677,4 +699,5 @@ __all__ = [
     "evidence_reason",
     "split_dimension",
     "spread",
+    "start_cells",
 ]

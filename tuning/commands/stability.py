@@ -94,6 +94,13 @@ def _add_workspace_arguments(p: argparse.ArgumentParser) -> None:
         help="narrowest payload width of a cell [kg] (default %(default)s)",
     )
     g.add_argument(
+        "--start-grid",
+        type=_grid,
+        default=(1, 1, 1),
+        metavar="N1,N2,NM",
+        help="cells the cover starts from along q1, q2 and the payload, powers of two (default 1,1,1: the whole box)",
+    )
+    g.add_argument(
         "--workers",
         type=count_int,
         default=None,
@@ -115,6 +122,18 @@ def _add_workspace_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+def _grid(text: str) -> tuple[int, int, int]:
+    """``--start-grid``: three powers of two, comma-separated."""
+    import argparse
+
+    parts = text.split(",")
+    ok = len(parts) == 3 and all(p.strip().isdigit() and 1 <= int(p) <= 64 for p in parts)
+    vals = tuple(int(p) for p in parts) if ok else ()
+    if not ok or any(v & (v - 1) for v in vals):
+        raise argparse.ArgumentTypeError(f"must be three powers of two in [1, 64] as N1,N2,NM; got {text!r}")
+    return vals  # type: ignore[return-value]
+
+
 def _workspace(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> int:
     """``--family workspace-hold``: the cover, as JSON or a summary."""
     import sys
@@ -134,6 +153,7 @@ def _workspace(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> int
         progress=sys.stderr.isatty(),
         arm=THESIS_ARM if args.arm is None else args.arm,
         workers=args.workers,
+        start_grid=args.start_grid,
     )
     res = cover.to_json()
     if args.json:
