@@ -1,9 +1,10 @@
 """Measured equivalence of the exported controllers with the simulator; writes docs/results/export_equivalence.md.
 
-C99 (``scara export``): the thesis fuzzy I-PD and the CDM I-PD, each compiled with cc and the strict flags at
--O2, measured by :func:`scara_gym.tuning.export_check.check_export` (10^6 random map inputs and joint steps,
-the six thesis scenarios in closed loop). ONNX (``scara rl export``): a small PPO, SAC and TD3 run each, the
-largest |onnxruntime - torch| and |onnxruntime - Agent.act| on held-out observations.
+C99 (``scara export``): the thesis fuzzy I-PD, the CDM I-PD, the main job's best and a high-gain I-PD, each
+compiled with cc and the strict flags at -O2, measured (with the bounds of ``--check``) by
+:func:`scara_gym.tuning.export_check.check_export` (10^6 random map inputs and joint steps, the six thesis
+scenarios in closed loop), and the fixed point's headroom. ONNX (``scara rl export``): a small PPO, SAC and
+TD3 run each, the largest |onnxruntime - torch| and |onnxruntime - Agent.act| on held-out observations.
 
     python experiments/export_equivalence.py [--samples 1000000] [--seed 0] [--no-onnx]
 """
@@ -22,20 +23,49 @@ ROOT = Path(__file__).resolve().parents[1]
 OUT = ROOT / "docs" / "results" / "export_equivalence.md"
 
 
-def c_rows(samples: int, seed: int) -> list[str]:
-    from scara_gym.codegen import generate_c
-    from scara_gym.presets import PRESETS
-    from scara_gym.tuning.export_check import check_export
+PRESET_FILES = {
+    "main job's best": ROOT / "tests" / "data" / "main_job_best_preset.json",
+    "high-gain I-PD": ROOT / "tests" / "data" / "high_gain_ipd_preset.json",
+}
+"""Presets measured besides the named ones: the main job's best and a high-gain I-PD (the tests' files)."""
 
-    rows = []
-    for name in ("thesis", "cdm-ipd"):
-        laws = PRESETS[name]
+
+def c_rows(samples: int, seed: int) -> tuple[list[str], list[str]]:
+    """(equivalence rows, fixed-point headroom rows) of the named presets and PRESET_FILES."""
+    from scara_gym.baselines.scenarios import THESIS_SCENARIOS
+    from scara_gym.codegen import generate_c
+    from scara_gym.presets import PRESETS, resolve_preset
+    from scara_gym.tuning.export_check import check_export, fixed_headroom
+
+    rows, headroom = [], []
+    presets = {name: PRESETS[name] for name in ("thesis", "cdm-ipd")}
+    presets |= {name: resolve_preset(str(path)) for name, path in PRESET_FILES.items()}
+    for name, laws in presets.items():
         with tempfile.TemporaryDirectory() as tmp:
             res = check_export(generate_c(laws, precision="all"), laws, tmp, samples=samples, seed=seed)
         for r in res:
-            m = "-" if r.map is None else f"{r.map:.3g}"
-            rows.append(f"| {name} | {r.precision} | {m} | {r.tick:.3g} | {r.loop_max:.3g} |")
-    return rows
+            b = r.bounds
+            m = "-" if r.map is None else f"{r.map:.3g} / {b.map:.3g}"
+            share = max(r.loop[k] / b.loop[k] for k in r.loop)
+            rows.append(
+                f"| {name} | {r.precision} | {m} | {r.tick:.3g} / {b.tick:.3g} | {r.loop_max:.3g} / "
+                f"{b.loop_max:.3g} | {share:.3f} |"
+            )
+        h = fixed_headroom(laws, THESIS_SCENARIOS)
+        init = "any angle" if h.init_at_max_deg == float("inf") else f"abs(y0) < {h.init_at_max_deg:.4g} deg"
+        headroom.append(
+            f"| {name} | {h.angle:.3g} | {h.error:.3g} | {h.u_i:.3g} | {h.u_pd:.3g} | {h.headroom:.3g}x | {init} |"
+        )
+    return rows, headroom
+
+
+def kept_onnx_section() -> list[str]:
+    """The ONNX section of the page as it stands (kept by --no-onnx), or a line saying it was not measured."""
+    if OUT.is_file():
+        text = OUT.read_text()
+        if "## ONNX" in text:
+            return [*text[text.index("## ONNX") :].rstrip("\n").split("\n"), ""]
+    return ["## ONNX (`scara rl export`)", "", "Not measured (run without --no-onnx).", ""]
 
 
 def onnx_rows(seed: int) -> list[str]:
@@ -76,11 +106,14 @@ def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--samples", type=int, default=1_000_000)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--no-onnx", action="store_true", help="skip the ONNX part (no SB3 training)")
+    ap.add_argument(
+        "--no-onnx", action="store_true", help="skip the ONNX part (no SB3 training): keep the page's ONNX section"
+    )
     args = ap.parse_args(argv)
     from scara_gym.files import write_text_atomic
     from scara_gym.tuning.export_check import CFLAGS, OPT
 
+    c_main, c_headroom = c_rows(args.samples, args.seed)
     lines = [
         "# Exported controllers: measured equivalence with the simulator",
         "",
@@ -100,9 +133,20 @@ def main(argv: list[str] | None = None) -> int:
         "only rows whose angles fit Q16.16, abs < 32768 deg) and with the measured angles rounded to Q16.16 "
         "(closed loop).",
         "",
-        "| preset | precision | map max abs(dF)/H | tick max abs(dv) [V] | closed loop max abs(dv) [V] |",
-        "|---|---|---|---|---|",
-        *c_rows(args.samples, args.seed),
+        "Each cell is measured / bound (the bounds `scara export --check` derives from the preset, docs/export.md); "
+        "*share*: the largest measured closed-loop difference over its bound, over the scenarios.",
+        "",
+        "| preset | precision | map max abs(dF)/H | tick max abs(dv) [V] | closed loop max abs(dv) [V] | share |",
+        "|---|---|---|---|---|---|",
+        *c_main,
+        "",
+        "Fixed point (Q16.16, +-32768): the largest magnitudes over the six thesis scenarios (kernel runs) and "
+        "the headroom, 32768 over the largest.",
+        "",
+        "| preset | max abs(y) [deg] | max abs(e) [deg] | max abs(u_I) [V] | max abs(u_PD) [V] | headroom | "
+        "init_at fits for |",
+        "|---|---|---|---|---|---|---|",
+        *c_headroom,
         "",
     ]
     if not args.no_onnx:
@@ -118,6 +162,8 @@ def main(argv: list[str] | None = None) -> int:
             *onnx_rows(args.seed),
             "",
         ]
+    else:
+        lines += kept_onnx_section()
     OUT.parent.mkdir(parents=True, exist_ok=True)
     write_text_atomic(OUT, "\n".join(lines))
     sys.stdout.write("\n".join(lines))

@@ -50,6 +50,14 @@ _C_KEYWORDS = frozenset(
     "while _Bool _Complex _Imaginary".split()
 )
 _SUFFIX = {"double": "", "float": "_f"}
+DEFAULT_MAX_JUMP_DEG = 10.0
+"""Default largest accepted change of a measured angle per tick [deg]: 10^4 deg/s at T = 1 ms, far above
+what the arm reaches at +-8 V (the thesis scenarios move at most 0.2 deg per tick), so only a glitch trips it."""
+FAULT_NONE, FAULT_NONFINITE, FAULT_JUMP = 0, 1, 2
+"""Values of the state's ``fault[j]``: the tick used the measurement (0), or held the last good one because the
+measurement was not finite (1: NaN or infinite, double and float sets) or jumped by more than the limit (2)."""
+HELD_MAX = 1_000_000_000
+"""The state's ``held[j]`` (ticks in a row the measurement has been held) stops counting here (fits a 32-bit long)."""
 
 
 @dataclass(frozen=True)
@@ -81,6 +89,20 @@ def check_precision(precision: str) -> tuple[str, ...]:
     if precision not in PRECISIONS:
         raise ParameterError(f"precision must be one of {', '.join(PRECISIONS)}; got {precision!r}")
     return _SETS.get(precision, (precision,))
+
+
+def check_max_jump(max_jump: float) -> float:
+    """``max_jump`` [deg per tick] if it is a finite number > 0 (the measurement guard's limit).
+
+    Raises
+    ------
+    ParameterError
+        If it is not a finite number > 0.
+    """
+    ok = isinstance(max_jump, int | float) and not isinstance(max_jump, bool) and math.isfinite(max_jump)
+    if not ok or max_jump <= 0:
+        raise ParameterError(f"max_jump must be a finite number > 0 [deg per tick]; got {max_jump!r}")
+    return float(max_jump)
 
 
 def c_literal(x: float, ctype: str) -> str:
@@ -200,7 +222,42 @@ def _map_code(name: str, t: str, lit: Callable[[float], str]) -> str:
 """
 
 
-def _source_part(name: str, precision: str, laws: tuple[JointLaw, JointLaw], fuzzy: bool, v_sat: float) -> str:
+def _guard_code(name: str, t: str, lim: str, zero: str, one: str, finite: bool) -> str:
+    """The measurement guard of one joint's tick: ``y`` becomes the last good angle when the measurement is
+    not finite (double, float) or moved more than ``lim`` per tick since the last good one."""
+    up = name.upper()
+    nonfinite = (
+        f"""if (!(y - y == {zero})) {{ /* NaN or infinite: y - y is NaN, not 0 */
+        fault = {up}_FAULT_NONFINITE;
+    }} else """
+        if finite
+        else ""
+    )
+    return f"""    {t} y = y_in;
+    int fault = {up}_FAULT_NONE;
+    {nonfinite}if (s->primed[j]) {{
+        const {t} d = y - s->y_prev[j];
+        const {t} lim = {lim} * (({t})s->held[j] + {one});
+        if (d > lim || d < -lim) {{
+            fault = {up}_FAULT_JUMP;
+        }}
+    }}
+    if (fault != {up}_FAULT_NONE) {{
+        y = s->y_prev[j]; /* hold the last good angle */
+        if (s->held[j] < {up}_HELD_MAX) {{
+            ++s->held[j];
+        }}
+    }} else {{
+        s->held[j] = 0;
+        s->primed[j] = 1;
+    }}
+    s->fault[j] = fault;
+"""
+
+
+def _source_part(
+    name: str, precision: str, laws: tuple[JointLaw, JointLaw], fuzzy: bool, v_sat: float, max_jump: float
+) -> str:
     sfx = _SUFFIX[precision]
     t = precision
 
@@ -218,6 +275,7 @@ def _source_part(name: str, precision: str, laws: tuple[JointLaw, JointLaw], fuz
         rows.append(f"    {{{vals}, {aw}}} /* joint {j + 1} */")
     struct_fields = "\n".join(f"    {t} {f}; /* {c} */" for f, _, c in fields)
     vs = lit(v_sat)
+    zero, one = lit(0.0), lit(1.0)
     if fuzzy:
         mp = f"{name}_fuzzy_map{sfx}"
         du_i = f"{mp}(c->k1 * e, c->l_e, c->k2 * de, c->l_de, c->h_i)"
@@ -228,6 +286,8 @@ def _source_part(name: str, precision: str, laws: tuple[JointLaw, JointLaw], fuz
         u_pd = "c->k3 * y + c->k4 * dy"
         map_code = ""
     st = f"{name}_state{sfx}"
+    pd = f"{name}_pd{sfx}"
+    guard = _guard_code(name, t, lit(max_jump), zero, one, finite=True)
     return f"""
 /* ---- {precision} ---- */
 
@@ -240,28 +300,55 @@ static const {consts} {name}_joints{sfx}[2] = {{
 {("," + chr(10)).join(rows)}
 }};
 {map_code}
+/* u_PD of joint constants c at the angle y and its change dy (the tick's positional path; init_at uses it
+   with dy = 0, so the first tick after it computes the same number) */
+static {t} {pd}(const {consts} *c, {t} y, {t} dy)
+{{
+    return {u_pd};
+}}
+
 void {name}_init{sfx}({st} *s)
 {{
     int j;
     for (j = 0; j < 2; ++j) {{
-        s->u_i[j] = {lit(0.0)};
-        s->e_prev[j] = {lit(0.0)};
-        s->y_prev[j] = {lit(0.0)};
-        s->u_pd[j] = {lit(0.0)};
+        s->u_i[j] = {zero};
+        s->e_prev[j] = {zero};
+        s->y_prev[j] = {zero};
+        s->u_pd[j] = {zero};
+        s->fault[j] = {name.upper()}_FAULT_NONE;
+        s->held[j] = 0;
+        s->primed[j] = 0;
     }}
 }}
 
-static {t} {name}_joint_step{sfx}({st} *s, int j, {t} ref, {t} y)
+void {name}_init_at{sfx}({st} *s, const {t} y0_deg[2])
+{{
+    int j;
+    {name}_init{sfx}(s);
+    for (j = 0; j < 2; ++j) {{
+        const {t} y0 = y0_deg[j];
+        if (!(y0 - y0 == {zero})) {{ /* not finite: this joint starts as after init */
+            s->fault[j] = {name.upper()}_FAULT_NONFINITE;
+            continue;
+        }}
+        s->y_prev[j] = y0;
+        s->u_pd[j] = {pd}(&{name}_joints{sfx}[j], y0, {zero});
+        s->u_i[j] = s->u_pd[j]; /* u_I - u_PD = 0: the first tick at rest at y0 outputs 0 V */
+        s->primed[j] = 1;
+    }}
+}}
+
+static {t} {name}_joint_step{sfx}({st} *s, int j, {t} ref, {t} y_in)
 {{
     const {consts} *c = &{name}_joints{sfx}[j];
-    const {t} e = ref - y;
+{guard}    const {t} e = ref - y;
     const {t} de = e - s->e_prev[j];
     const {t} dy = y - s->y_prev[j];
     const {t} du_i = {du_i};
-    const {t} u_pd = {u_pd};
+    const {t} u_pd = {pd}(c, y, dy);
     {t} u_i = s->u_i[j] + du_i;
     {t} raw = u_i - u_pd;
-    if (c->anti_windup && (raw > {vs} || raw < -{vs}) && ((du_i > {lit(0.0)}) == (raw > {lit(0.0)}))) {{
+    if (c->anti_windup && (raw > {vs} || raw < -{vs}) && ((du_i > {zero}) == (raw > {zero}))) {{
         u_i = s->u_i[j];
         raw = u_i - u_pd;
     }}
@@ -286,6 +373,11 @@ void {name}_tick{sfx}({st} *s, const {t} ref_deg[2], const {t} y_deg[2], {t} v_o
 """
 
 
+_STATE_GUARD_FIELDS = """    int fault[2];  /* this tick's measurement: {up}_FAULT_NONE (used) or why it was held */
+    long held[2];  /* ticks in a row the measurement has been held (0 after a good one; stops at {up}_HELD_MAX) */
+    int primed[2]; /* 1: y_prev is a measured angle, so the jump test applies (0 after init until a good tick) */"""
+
+
 def _header_part(name: str, precision: str, fuzzy: bool) -> str:
     sfx = _SUFFIX[precision]
     t = precision
@@ -306,14 +398,21 @@ def _header_part(name: str, precision: str, fuzzy: bool) -> str:
 typedef struct {{
     {t} u_i[2];    /* integral state u_I(n) [V] */
     {t} e_prev[2]; /* previous error e(n-1) [deg] */
-    {t} y_prev[2]; /* previous measured angle y(n-1) [deg] */
+    {t} y_prev[2]; /* previous (last good) measured angle y(n-1) [deg] */
     {t} u_pd[2];   /* last PD output u_PD(n) [V] (telemetry; the tick does not read it) */
+{_STATE_GUARD_FIELDS.format(up=name.upper())}
 }} {st};
 
-/* Zero the memory: u_I = 0, e(-1) = y(-1) = 0 (call before the first tick). */
+/* Zero the memory: u_I = 0, e(-1) = y(-1) = 0, as the simulator starts (call before the first tick). */
 void {name}_init{sfx}({st} *s);
 
-/* One sampling period of both joints: reference and measured angles [deg] in, saturated voltages [V] out. */
+/* Start bumplessly at rest at the angles y0 [deg]: y(-1) = y0, e(-1) = 0, u_I = u_PD(y0, Dy = 0), so the
+   first tick at y = ref = y0 outputs 0 V and the jump test applies from it on. */
+void {name}_init_at{sfx}({st} *s, const {t} y0_deg[2]);
+
+/* One sampling period of both joints: reference and measured angles [deg] in, saturated voltages [V] out.
+   A measured angle that is not finite, or that moved more than {name.upper()}_MAX_JUMP_DEG per tick since the
+   last good one, is replaced by the last good one (fault[j] says why, held[j] counts). */
 void {name}_tick{sfx}({st} *s, const {t} ref_deg[2], const {t} y_deg[2], {t} v_out[2]);
 {mp}"""
 
@@ -348,6 +447,12 @@ def _fixed_q16(value: float, what: str) -> int:
     return int(q)
 
 
+def fixed_max_jump(max_jump: float) -> int:
+    """The guard's limit [deg per tick] in Q16.16, at most INT32_MAX (a larger limit accepts every jump an int32
+    angle can make in one tick)."""
+    return int(min(round(max_jump * Q16), (1 << 31) - 1))
+
+
 def _fixed_consts(law: JointLaw, fuzzy: bool) -> tuple[list[tuple[int, int]], list[int]]:
     """The four input multipliers (m, s) and the two singletons in Q16 of one joint's fixed-point tick."""
     from scara_gym.controllers import C_DESIGN, C_HI, C_HPD, C_K1, C_K2, C_K3, C_K4, C_LDE, C_LDY, C_LE, C_LY
@@ -371,18 +476,24 @@ def _fixed_header(name: str) -> str:
 typedef struct {{
     int32_t u_i[2];    /* integral state u_I(n) [V, Q16.16] */
     int32_t e_prev[2]; /* previous error e(n-1) [deg, Q16.16] */
-    int32_t y_prev[2]; /* previous measured angle y(n-1) [deg, Q16.16] */
+    int32_t y_prev[2]; /* previous (last good) measured angle y(n-1) [deg, Q16.16] */
     int32_t u_pd[2];   /* last PD output u_PD(n) [V, Q16.16] (telemetry) */
+{_STATE_GUARD_FIELDS.format(up=name.upper())}
 }} {name}_state_q;
 
 void {name}_init_q({name}_state_q *s);
 
-/* One sampling period, integer arithmetic only (int64 intermediates): angles and voltages in Q16.16. */
+/* Start bumplessly at rest at y0 [deg, Q16.16]: y(-1) = y0, e(-1) = 0, u_I = u_PD(y0, Dy = 0). */
+void {name}_init_at_q({name}_state_q *s, const int32_t y0_q16[2]);
+
+/* One sampling period, integer arithmetic only (int64 intermediates): angles and voltages in Q16.16. A measured
+   angle that moved more than {name.upper()}_MAX_JUMP_DEG per tick since the last good one is held, as in the
+   double tick. */
 void {name}_tick_q({name}_state_q *s, const int32_t ref_q16[2], const int32_t y_q16[2], int32_t v_q16[2]);
 """
 
 
-def _fixed_source(name: str, laws: tuple[JointLaw, JointLaw], fuzzy: bool, v_sat: float) -> str:
+def _fixed_source(name: str, laws: tuple[JointLaw, JointLaw], fuzzy: bool, v_sat: float, max_jump: float) -> str:
     from scara_gym.controllers import C_AW
 
     st = f"{name}_state_q"
@@ -395,6 +506,8 @@ def _fixed_source(name: str, laws: tuple[JointLaw, JointLaw], fuzzy: bool, v_sat
         aw = int(law.packed()[C_AW] != 0.0)
         rows.append(f"    {{{{{ms}}}, {{{ss}}}, {hs[0]}, {hs[1]}, {aw}}} /* joint {j + 1} */")
     vs = _fixed_q16(v_sat, "v_sat")
+    guard = _guard_code(name, "int64_t", str(fixed_max_jump(max_jump)), "0", "1", finite=False)
+    pd_c = f"    const {consts} *c = &{name}_joints_q[j];\n" if fuzzy else ""
     gains = "(K1/L_e, s K2/L_De, K3/L_y, K4/L_Dy) * 2^14" if fuzzy else "K1..K4"
     if fuzzy:
         helpers = f"""
@@ -469,6 +582,12 @@ static int32_t {name}_sat32_q(int64_t x)
     return x > INT32_MAX ? INT32_MAX : (x < -INT32_MAX ? -INT32_MAX : (int32_t)x);
 }}
 {helpers}
+/* u_PD of joint j at the angle y and its change dy [Q16.16] (the tick's positional path, and init_at's) */
+static int64_t {name}_pd_q(int j, int64_t y, int64_t dy)
+{{
+{pd_c}    return {name}_sat32_q({u_pd});
+}}
+
 void {name}_init_q({st} *s)
 {{
     int j;
@@ -477,18 +596,32 @@ void {name}_init_q({st} *s)
         s->e_prev[j] = 0;
         s->y_prev[j] = 0;
         s->u_pd[j] = 0;
+        s->fault[j] = {name.upper()}_FAULT_NONE;
+        s->held[j] = 0;
+        s->primed[j] = 0;
     }}
 }}
 
-static int32_t {name}_joint_step_q({st} *s, int j, int32_t ref, int32_t y32)
+void {name}_init_at_q({st} *s, const int32_t y0_q16[2])
+{{
+    int j;
+    {name}_init_q(s);
+    for (j = 0; j < 2; ++j) {{
+        s->y_prev[j] = y0_q16[j];
+        s->u_pd[j] = (int32_t){name}_pd_q(j, y0_q16[j], 0);
+        s->u_i[j] = s->u_pd[j]; /* u_I - u_PD = 0: the first tick at rest at y0 outputs 0 V */
+        s->primed[j] = 1;
+    }}
+}}
+
+static int32_t {name}_joint_step_q({st} *s, int j, int32_t ref, int32_t y_in)
 {{
     const {consts} *c = &{name}_joints_q[j];
-    const int64_t y = y32;
-    const int64_t e = {name}_sat32_q((int64_t)ref - y);
+{guard}    const int64_t e = {name}_sat32_q((int64_t)ref - y);
     const int64_t de = e - s->e_prev[j];
     const int64_t dy = y - s->y_prev[j];
     const int64_t du_i = {name}_sat32_q({du_i});
-    const int64_t u_pd = {name}_sat32_q({u_pd});
+    const int64_t u_pd = {name}_pd_q(j, y, dy);
     int64_t u_i = {name}_sat32_q(s->u_i[j] + du_i);
     int64_t raw = u_i - u_pd;
     if (c->anti_windup && (raw > {vs} || raw < -{vs}) && ((du_i > 0) == (raw > 0))) {{
@@ -498,7 +631,7 @@ static int32_t {name}_joint_step_q({st} *s, int j, int32_t ref, int32_t y32)
     s->u_i[j] = (int32_t)u_i;
     s->u_pd[j] = (int32_t)u_pd;
     s->e_prev[j] = (int32_t)e;
-    s->y_prev[j] = y32;
+    s->y_prev[j] = (int32_t)y;
     if (raw > {vs}) {{
         return {vs};
     }}
@@ -522,18 +655,43 @@ def generate_c(
     name: str = DEFAULT_NAME,
     precision: str = DEFAULT_PRECISION,
     v_sat: float = V_SAT,
+    max_jump: float = DEFAULT_MAX_JUMP_DEG,
     origin: str = "",
 ) -> CSource:
     """The header ``NAME.h`` and source ``NAME.c`` of the two joint laws (see the module docstring).
 
-    ``precision``: one of :data:`PRECISIONS` ('both': double and float; 'all': also the fixed point);
-    ``v_sat``: the saturation [V] (default the arm's V_SAT); ``origin``: a line naming where the constants came
-    from (written in the comments). The text depends only on these arguments (no date), so the same preset
-    gives the same files.
+    Parameters
+    ----------
+    laws
+        (joint 1, joint 2): two :class:`~scara_gym.controllers.FuzzyIPDConstants` or two
+        :class:`~scara_gym.controllers.IPDGains`.
+    name
+        Prefix of the file names and of every C identifier (:func:`check_name`).
+    precision
+        One of :data:`PRECISIONS` ('both': double and float; 'all': also the fixed point).
+    v_sat
+        The saturation [V] (default the arm's V_SAT).
+    max_jump
+        The measurement guard's limit [deg per tick]: a measured angle further than ``max_jump * (held + 1)``
+        from the last good one is held (default :data:`DEFAULT_MAX_JUMP_DEG`).
+    origin
+        A line naming where the constants came from (written in the comments).
+
+    Returns
+    -------
+    CSource
+        The two texts; they depend only on these arguments (no date), so the same preset gives the same files.
+
+    Raises
+    ------
+    ParameterError
+        A bad name, precision, v_sat or max_jump, laws of two kinds, or a constant the chosen precision cannot
+        hold (named).
     """
     name = check_name(name)
     sets = check_precision(precision)
     v_sat = check_positive("v_sat", v_sat)
+    max_jump = check_max_jump(max_jump)
     from scara_gym.controllers import IPDGains
 
     fuzzy = _check_laws(laws)
@@ -550,6 +708,7 @@ def generate_c(
             for _, slot, _ in _joint_fields(law):
                 c_literal(_packed_value(law, slot), t)
         c_literal(v_sat, t)
+        c_literal(max_jump, t)
     guard = f"{name.upper()}_H"
     kind = "fuzzy I-PD (Mamdani, thesis section 4.3)" if fuzzy else "digital I-PD (thesis eq. 4.7)"
     laws_text = "\n".join(_law_comment(j, law) for j, law in enumerate(laws))
@@ -568,8 +727,10 @@ def generate_c(
 {origin_line} * Constants:
 {laws_text}
  *
- * Contract: call {name}_init{sfx0} once, then {name}_tick{sfx0} every {period:g} s with the references and the
- * measured joint angles [deg]; it returns the voltages [V], saturated at +-{v_sat:g} V.
+ * Contract: call {name}_init{sfx0} (or {name}_init_at{sfx0}, to start at rest where the arm is) once, then
+ * {name}_tick{sfx0} every {period:g} s with the references and the measured joint angles [deg]; it returns the
+ * voltages [V], saturated at +-{v_sat:g} V. A measured angle that is not finite or jumps more than
+ * {max_jump:g} deg per tick is replaced by the last good one and flagged in the state (fault, held).
  * Function sets: {sets_text}.
  * Standard C99, no allocation, no library calls. The law is scara_gym.controllers.law_step:
  * e = ref - y, De = e - e(n-1), Dy = y - y(n-1); u_I += du_I; v = sat(u_I - u_PD).
@@ -578,6 +739,14 @@ def generate_c(
     header = intro + f"\n#ifndef {guard}\n#define {guard}\n"
     header += f"\n#define {name.upper()}_SAMPLE_TIME_S {period!r} /* call period of the tick [s] */\n"
     header += f"#define {name.upper()}_V_SAT {v_sat!r} /* saturation of the voltages [V] */\n"
+    up = name.upper()
+    header += (
+        f"#define {up}_MAX_JUMP_DEG {max_jump!r} /* largest accepted change of a measured angle per tick [deg] */\n"
+        f"#define {up}_FAULT_NONE {FAULT_NONE} /* fault[j]: the tick used the measured angle */\n"
+        f"#define {up}_FAULT_NONFINITE {FAULT_NONFINITE} /* fault[j]: not finite (NaN, inf): last good one held */\n"
+        f"#define {up}_FAULT_JUMP {FAULT_JUMP} /* fault[j]: moved > MAX_JUMP_DEG * (held + 1): last good one held */\n"
+        f"#define {up}_HELD_MAX {HELD_MAX}L /* held[j] stops counting here */\n"
+    )
     if "fixed" in sets:
         header += "\n#include <stdint.h> /* int32_t, int64_t of the fixed-point tick */\n"
     header += '\n#ifdef __cplusplus\nextern "C" {\n#endif\n'
@@ -587,21 +756,32 @@ def generate_c(
 
     source = intro + f'\n#include "{name}.h"\n'
     for t in sets:
-        source += _fixed_source(name, laws, fuzzy, v_sat) if t == "fixed" else _source_part(name, t, laws, fuzzy, v_sat)
+        source += (
+            _fixed_source(name, laws, fuzzy, v_sat, max_jump)
+            if t == "fixed"
+            else _source_part(name, t, laws, fuzzy, v_sat, max_jump)
+        )
     return CSource(f"{name}.h", header, f"{name}.c", source)
 
 
 __all__ = [
+    "DEFAULT_MAX_JUMP_DEG",
     "DEFAULT_NAME",
     "DEFAULT_PRECISION",
+    "FAULT_JUMP",
+    "FAULT_NONE",
+    "FAULT_NONFINITE",
+    "HELD_MAX",
     "NAME_MAX",
     "PRECISIONS",
     "Q16",
     "CSource",
     "Precision",
     "c_literal",
+    "check_max_jump",
     "check_name",
     "check_precision",
     "fixed_gain",
+    "fixed_max_jump",
     "generate_c",
 ]

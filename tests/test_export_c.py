@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from scara_gym.baselines.scenarios import THESIS_SCENARIOS
-from scara_gym.codegen import c_literal, generate_c
+from scara_gym.codegen import FAULT_JUMP, FAULT_NONE, FAULT_NONFINITE, c_literal, generate_c
 from scara_gym.controllers import (
     C_AW,
     C_HI,
@@ -38,9 +38,10 @@ from scara_gym.controllers import (
 )
 from scara_gym.errors import ParameterError
 from scara_gym.fuzzy.regions import closed_form
-from scara_gym.kernel import simulate
+from scara_gym.kernel import Disturbance, Scenario, simulate
 from scara_gym.params import V_SAT
-from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, save_preset
+from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, resolve_preset, save_preset
+from scara_gym.trajectory import Move
 from scara_gym.tuning.cli import main
 from scara_gym.tuning.export_check import (
     CFLAGS,
@@ -49,10 +50,13 @@ from scara_gym.tuning.export_check import (
     check_export,
     find_cc,
     fits_q16,
+    guarded_run,
     law_batch,
+    loop_bound,
     map_batch,
     random_law_inputs,
     random_map_inputs,
+    trajectory_magnitudes,
 )
 
 CC = find_cc()
@@ -74,6 +78,26 @@ LOOP_TOL_F = 1e-3
 """Bound on the per-tick voltage difference [V] of the float law in the closed loop."""
 LOOP_TOL_Q = 2e-3
 """Bound on the per-tick voltage difference [V] of the fixed-point law in the closed loop (its angles in Q16.16)."""
+
+
+BEST_FUZZY = resolve_preset(str(Path(__file__).parent / "data" / "main_job_best_preset.json"))
+"""The main job's best (scara tune --n-trials 500 --seed 0; constants from docs/results/workspace_hold.md):
+singletons of 2400-5900 V, a linear-equivalent derivative gain of 167 V/deg on joint 1."""
+TUNED_IPD = resolve_preset(str(Path(__file__).parent / "data" / "high_gain_ipd_preset.json"))
+"""A high-gain I-PD (K4 = Kd / T = 250 V/deg, ten times the CDM gains), stable on the thesis tasks."""
+
+
+def sum_h_scale(laws: tuple) -> float:
+    """How many hundreds of volts the largest H_I + H_PD of a fuzzy pair holds (at least 1; 1 for an I-PD): the
+    double map's few-ulp difference from thesis_map is relative to H, so a run's tolerance scales with it."""
+    c = pack_controllers(laws)
+    return max(1.0, float(np.max(c[:, C_HI] + c[:, C_HPD])) / 100.0) if c[0, C_KIND] == KIND_FUZZY else 1.0
+
+
+def check_loop_bound(laws: tuple, scenario: Scenario, precision: str) -> float:
+    """The closed-loop bound [V] `scara export --check` derives for ``laws`` on ``scenario``."""
+    ctrl = pack_controllers(laws)
+    return max(loop_bound(precision, ctrl[j], m) for j, m in trajectory_magnitudes(laws, scenario))
 
 
 def build(tmp_path: Path, laws: tuple, tag: str) -> CompiledExport:
@@ -107,6 +131,8 @@ def _laws_variants() -> dict[str, tuple]:
         "fuzzy-aw-linear": (f1.replace(anti_windup=True, de_sign="linear"), f2.replace(anti_windup=True)),
         "cdm-ipd": THESIS_IPD,
         "ipd-aw": tuple(dataclasses.replace(g, anti_windup=True) for g in THESIS_IPD),
+        "best": BEST_FUZZY,
+        "tuned-ipd": TUNED_IPD,
     }
 
 
@@ -273,6 +299,8 @@ def test_cli_export_writes_two_files_that_compile(tmp_path: Path, capsys: pytest
         (["--name", "int"], "--name"),
         (["--precision", "half"], "--precision"),
         (["--preset", "nope.json"], "preset"),
+        (["--max-jump", "0"], "--max-jump"),
+        (["--max-jump", "nan"], "--max-jump"),
     ],
 )
 def test_cli_export_usage_errors(
@@ -326,10 +354,38 @@ def test_fuzzy_constants_round_trip_in_the_source() -> None:
 
 def test_cli_export_check_prints_the_measured_differences(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "ctrl"
-    assert main(["export", "--preset", "cdm-ipd", "--out", str(out), "--precision", "double", "--check"]) == 0
-    rows = [ln.split() for ln in capsys.readouterr().out.splitlines() if ln.strip().startswith(("double", "float"))]
-    assert [r[0] for r in rows] == ["double"]
-    assert rows[0][1] == "-" and float(rows[0][2]) <= LAW_TOL_D and float(rows[0][3]) <= LOOP_TOL_D
+    assert main(["export", "--preset", "cdm-ipd", "--out", str(out), "--precision", "all", "--check"]) == 0
+    text = capsys.readouterr().out
+    rows = [ln.split() for ln in text.splitlines() if ln.startswith(("  double", "  float", "  fixed"))]
+    assert [r[0] for r in rows] == ["double", "float", "fixed"]
+    for r in rows:  # precision, map, bound, tick, bound, loop, bound, result
+        assert r[1] == r[2] == "-" and float(r[3]) <= float(r[4]) and float(r[5]) <= float(r[6]) and r[7] == "ok"
+    assert float(rows[0][3]) <= LAW_TOL_D and float(rows[0][5]) <= LOOP_TOL_D
+    assert "fixed point Q16.16: range +-32768" in text and "headroom" in text
+    assert sorted(p.name for p in out.iterdir() if not p.name.startswith(".")) == ["scara_ctrl.c", "scara_ctrl.h"]
+
+
+def test_cli_export_check_fails_when_the_compiled_code_differs(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """A cc that builds a slightly different controller (it changes K4 of joint 1 by 2.5 %, as a wrong constant
+    or a miscompile would) makes --check exit 1 with one line, and nothing is written."""
+    wrapper = tmp_path / "bin" / "cc"
+    wrapper.parent.mkdir()
+    wrapper.write_text(
+        '#!/bin/sh\nfor a in "$@"; do case "$a" in *ctl.c|*scara_ctrl.c) sed -i \'s/40\\.7557/41.7557/\' "$a";; '
+        f'esac; done\nexec {CC} "$@"\n'
+    )
+    wrapper.chmod(0o755)
+    monkeypatch.setenv("PATH", f"{wrapper.parent}:{__import__('os').environ['PATH']}")
+    assert find_cc() == str(wrapper)
+    out = tmp_path / "ctrl"
+    assert main(["export", "--preset", "thesis", "--out", str(out), "--precision", "double", "--check"]) == 1
+    cap = capsys.readouterr()
+    err = cap.err.strip().splitlines()
+    assert len(err) == 1 and "--check failed" in err[0] and "bound" in err[0], err
+    assert "EXCEEDS" in cap.out
+    assert not out.exists()
 
 
 def test_constants_a_precision_cannot_hold_are_refused_by_name(
@@ -349,3 +405,179 @@ def test_constants_a_precision_cannot_hold_are_refused_by_name(
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "H_I" in err[0]
     assert not out.exists()
+
+
+START_CONTROLLERS = ["thesis", "cdm-ipd", "best", "tuned-ipd"]
+
+
+@pytest.mark.parametrize("controller", START_CONTROLLERS)
+def test_init_at_starts_bumplessly_at_rest(tmp_path: Path, controller: str) -> None:
+    """At rest at 20 deg with the reference at 20 deg, the first tick after init_at outputs |v| < 1e-6 V in every
+    precision (init alone, the simulator's start, outputs a large kick there), and the arm held there stays put."""
+    laws = _laws_variants()[controller]
+    c = build(tmp_path, laws, controller)
+    at20 = np.full((1, 2), 20.0)
+    hold = Scenario(joints="both", horizon=0.5, reference=Move(20.0, 20.0, 0.5), q0_deg=(20.0, 20.0), name="hold")
+    for p in ("double", "float", "fixed"):
+        v, fault, _ = c.run(p, c.new_state(p, y0=(20.0, 20.0)), at20, at20)
+        assert np.all(np.abs(v) < 1e-6) and np.all(fault == FAULT_NONE), (p, v)
+        v0, _, _ = c.run(p, c.new_state(p), at20, at20)
+        assert np.all(np.abs(v0) > 1.0), (p, v0)  # what init_at is for
+        trace = c.closed_loop_trace(p, hold, y0=(20.0, 20.0))
+        assert np.max(np.abs(trace.v)) < 1e-6 and np.max(np.abs(trace.q - 20.0)) < 1e-9, p
+    # after init_at the double tick is the Python law from the same memory (u_I = u_PD(y0, 0), y(-1) = y0)
+    rng = np.random.default_rng(3)
+    y0 = (12.5, -33.0)
+    y = np.array(y0) + np.cumsum(rng.normal(0.0, 0.05, (400, 2)), axis=0)
+    ref = np.array(y0) + np.linspace(0.0, 5.0, 400)[:, None]
+    v_c, f_c, u_c = c.run("double", c.new_state("double", y0=y0), ref, y)
+    v_py, f_py, u_py = guarded_run(laws, ref, y, y0=y0)
+    tol = LAW_TOL_D * sum_h_scale(laws)
+    assert np.max(np.abs(v_c - v_py)) <= tol and np.array_equal(f_c, f_py)
+    assert np.max(np.abs(u_c - u_py) / np.maximum(np.abs(u_py), 1.0)) <= tol
+
+
+def _sensor_stream(n: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """ref, y (n, 2) [deg]: a smooth motion with noise and, on about 2 % of the ticks, NaN, +-inf, 1e30 glitches,
+    jumps of 15 deg and runs of bad samples, so the guard's every branch is taken."""
+    rng = np.random.default_rng(seed)
+    t = np.arange(n) * 1e-3
+    y = np.stack([30.0 * np.sin(2.0 * t), -20.0 * np.cos(1.5 * t)], axis=1) + rng.normal(0.0, 0.01, (n, 2))
+    ref = y + rng.normal(0.0, 1.0, (n, 2))
+    bad = rng.random((n, 2)) < 0.02
+    kinds = rng.integers(0, 5, (n, 2))
+    values = np.choose(kinds, [np.nan, np.inf, -np.inf, 1e30, 0.0])
+    values = np.where(kinds == 4, y + 15.0, values)
+    y = np.where(bad, values, y)
+    y[1000:1006, 0] = np.nan  # a run of six: held counts 1..6, then the next good sample is accepted
+    return ref, y
+
+
+@pytest.mark.parametrize("controller", ["thesis", "fuzzy-aw-linear", "cdm-ipd", "ipd-aw"])
+def test_guard_matches_its_python_reference(tmp_path: Path, controller: str) -> None:
+    """On a stream with NaN, inf, 1e30 and 15-deg jumps the double tick gives the Python reference's (the guard,
+    then law_step) voltages to LAW_TOL_D and the same fault flags; no output is ever non-finite."""
+    laws = _laws_variants()[controller]
+    c = build(tmp_path, laws, controller)
+    ref, y = _sensor_stream(4000, seed=5)
+    v_c, f_c, _ = c.run("double", c.new_state("double"), ref, y)
+    v_py, f_py, _ = guarded_run(laws, ref, y)
+    assert np.array_equal(f_c, f_py)
+    assert np.max(np.abs(v_c - v_py)) <= LAW_TOL_D and np.all(np.isfinite(v_c))
+    for f in (FAULT_NONFINITE, FAULT_JUMP):
+        assert np.sum(f_c == f) > 20, f
+    assert list(f_c[1000:1007, 0]) == [FAULT_NONFINITE] * 6 + [FAULT_NONE]
+    _, info = c.read_state("double", c.new_state("double"))
+    assert list(info) == [0, 0, 0, 0, 0, 0]  # init: no fault, nothing held, not primed
+    v_f, f_f, _ = c.run("float", c.new_state("float"), ref, y)  # the float tick takes the same decisions
+    assert np.array_equal(f_f, f_py) and np.all(np.isfinite(v_f))
+
+
+def rejoin_tol(laws: tuple, scenario: Scenario, precision: str) -> float:
+    """Largest |dv| [V] over the last 500 of 10^4 ticks between a run with one bad sample and the clean run:
+    1e-9 V in double; float and fixed: twice the check's closed-loop bound (each run is within it of the
+    kernel's, and their roundings part once the trajectories do)."""
+    return 1e-9 if precision == "double" else 2.0 * check_loop_bound(laws, scenario, precision)
+
+
+@pytest.mark.parametrize("controller", ["thesis", "cdm-ipd"])
+def test_one_nan_in_ten_thousand_ticks_changes_nothing_after_the_flag_clears(tmp_path: Path, controller: str) -> None:
+    """10^4 ticks of the thesis move in closed loop with one NaN measurement of both joints (mid-move, tick 500;
+    at the hold, tick 9000): the flag is raised on that tick only (the next good sample clears it), nothing before
+    it changes, and the run rejoins the run without the NaN; at the hold the held sample is the sample to 1e-4 V."""
+    laws = _laws_variants()[controller]
+    c = build(tmp_path, laws, controller)
+    s = Scenario(joints="both", horizon=10.0, name="10s")
+    for p in ("double", "float"):
+        clean = c.closed_loop_trace(p, s)
+        assert not clean.fault.any()  # the default limit never trips on the arm's own motion
+        for k in (500, 9000):
+            hit = c.closed_loop_trace(p, s, corrupt={k: (float("nan"), float("nan"))})
+            assert [list(ij) for ij in np.argwhere(hit.fault)] == [[k, 0], [k, 1]], (p, k)
+            assert np.all(hit.fault[k] == FAULT_NONFINITE) and np.all(np.isfinite(hit.v))
+            dv = np.abs(hit.v - clean.v)
+            assert np.max(dv[:k]) == 0.0
+            print(f"{controller} {p} NaN at {k}: |dv| at it {np.max(dv[k]):.3g} V, last 500 {np.max(dv[-500:]):.3g} V")
+            assert np.max(dv[-500:]) <= rejoin_tol(laws, s, p) and np.max(np.abs(hit.q - clean.q)[-500:]) <= 1e-5
+            if k == 9000:  # the arm creeps at 1e-6 deg per tick: the held sample is the sample to 1e-4 V
+                assert np.max(dv) <= max(1e-4, rejoin_tol(laws, s, p) if p != "double" else 0.0), (p, np.max(dv))
+
+
+@pytest.mark.parametrize("controller", ["thesis", "cdm-ipd", "tuned-ipd"])
+def test_a_1e30_glitch_does_not_wind_the_integral(tmp_path: Path, controller: str) -> None:
+    """One sample of +1e30 / -1e30 deg (fixed point: the int32 limit) mid-move is flagged as a jump and held: the
+    integral moves by no more than a normal tick's increment and the run rejoins the clean one. With the guard
+    opened (a 1e31 deg limit) the same glitch winds the integral by volts."""
+    laws = _laws_variants()[controller]
+    c = build(tmp_path, laws, controller)
+    s = Scenario(joints="both", horizon=10.0, name="10s")
+    k = 500
+    for p in ("double", "float", "fixed"):
+        clean = c.closed_loop_trace(p, s)
+        hit = c.closed_loop_trace(p, s, corrupt={k: (1e30, -1e30)})
+        assert [list(ij) for ij in np.argwhere(hit.fault)] == [[k, 0], [k, 1]] and np.all(hit.fault[k] == FAULT_JUMP)
+        normal = np.max(np.abs(np.diff(clean.u_i, axis=0)))
+        assert np.max(np.abs(hit.u_i[k] - hit.u_i[k - 1])) <= normal, p
+        assert np.max(np.abs(hit.v - clean.v)[-500:]) <= rejoin_tol(laws, s, p), p
+    wide = CompiledExport(generate_c(laws, name=NAME, precision="double", max_jump=1e31), tmp_path / "wide")
+    wound = wide.closed_loop_trace("double", Scenario(joints="both", horizon=0.6, name="s"), corrupt={k: (1e30, -1e30)})
+    assert np.max(np.abs(wound.u_i[k] - wound.u_i[k - 1])) > 1.0 and not wound.fault.any()
+
+
+def test_the_jump_limit_is_configurable(tmp_path: Path) -> None:
+    """A limit below the move's 0.19 deg per tick holds samples of the thesis move (and flags them); the default
+    limit holds none over the six thesis tasks (the closed-loop test above runs them)."""
+    tight = CompiledExport(generate_c(THESIS_FUZZY, name=NAME, precision="all", max_jump=0.1), tmp_path / "tight")
+    s = THESIS_SCENARIOS["both-0kg"]
+    for p in ("double", "float", "fixed"):
+        trace = tight.closed_loop_trace(p, s)
+        assert np.sum(trace.fault == FAULT_JUMP) > 10, p
+    assert "#define CTL_MAX_JUMP_DEG 0.1 " in generate_c(THESIS_FUZZY, name=NAME, max_jump=0.1).header
+    with pytest.raises(ParameterError, match="max_jump"):
+        generate_c(THESIS_FUZZY, max_jump=0.0)
+
+
+@pytest.mark.parametrize("controller", ["fuzzy-aw-linear", "ipd-aw"])
+def test_anti_windup_in_closed_loop(tmp_path: Path, controller: str) -> None:
+    """A load torque the amplifier cannot hold (20 N m on joint 1, 6.7 N m on joint 2 for 0.5 s at the hold)
+    saturates the output, so the preset's anti-windup freezes the integral (the kernel's voltages differ with and
+    without it); the compiled tick reproduces the kernel's run with it on, in double to LOOP_TOL_D and in float
+    and fixed point within the check's closed-loop bound."""
+    laws = _laws_variants()[controller]
+    c = build(tmp_path, laws, controller)
+    push = (Disturbance(1, 1.2, 1.7, 20.0), Disturbance(2, 1.2, 1.7, 20.0 / 3))
+    s = Scenario(joints="both", horizon=2.5, disturbances=push, name="push")
+    kernel_v = simulate(laws, s).v
+    plain = tuple(dataclasses.replace(law, anti_windup=False) for law in laws)
+    assert np.max(np.abs(simulate(plain, s).v - kernel_v)) > 0.1  # the freeze is taken
+    assert np.max(np.abs(c.closed_loop("double", s) - kernel_v)) <= LOOP_TOL_D
+    for p in ("float", "fixed"):
+        assert np.max(np.abs(c.closed_loop(p, s) - kernel_v)) <= check_loop_bound(laws, s, p), p
+
+
+@pytest.mark.parametrize("controller", ["thesis", "cdm-ipd", "best", "tuned-ipd"])
+def test_check_bounds_hold_and_follow_the_gains(tmp_path: Path, controller: str) -> None:
+    """check_export's bounds (from the gains and the magnitudes met) hold for every precision on the thesis, CDM,
+    the main job's best and a high-gain I-PD; a code generated from other gains (K4 + 2.5 %) exceeds them."""
+    laws = _laws_variants()[controller]
+    one = {"both-0.8kg": THESIS_SCENARIOS["both-0.8kg"]}
+    res = check_export(
+        generate_c(laws, name=NAME, precision="all"), laws, tmp_path / "ok", samples=20_000, scenarios=one
+    )
+    for r in res:
+        assert r.bounds is not None and r.exceeded() == [], (r.precision, r)
+    off = tuple(dataclasses.replace(law, K4=law.K4 * 1.025) if isinstance(law, FuzzyIPDConstants) else
+                dataclasses.replace(law, Kd=law.Kd * 1.025) for law in laws)  # fmt: skip
+    bad = check_export(
+        generate_c(off, name=NAME, precision="all"), laws, tmp_path / "off", samples=20_000, scenarios=one
+    )
+    assert all(r.exceeded() for r in bad)
+
+
+def test_check_bounds_grow_with_the_gains() -> None:
+    """The float and fixed closed-loop bounds of the main job's best (H up to 5900 V) and of the high-gain I-PD
+    are larger than those of the thesis and CDM presets: the bounds follow the law's sensitivity."""
+    s = THESIS_SCENARIOS["both-0kg"]
+    for p in ("float", "fixed"):
+        assert check_loop_bound(BEST_FUZZY, s, p) > 2 * check_loop_bound(THESIS_FUZZY, s, p)
+        assert check_loop_bound(TUNED_IPD, s, p) > 2 * check_loop_bound(THESIS_IPD, s, p)
