@@ -64,7 +64,9 @@ def kept_onnx_section() -> list[str]:
     if OUT.is_file():
         text = OUT.read_text()
         if "## ONNX" in text:
-            return [*text[text.index("## ONNX") :].rstrip("\n").split("\n"), ""]
+            kept = text[text.index("## ONNX") :].rstrip("\n").split("\n")
+            note = "(Kept from the page's previous run: this one ran with --no-onnx.)"
+            return [kept[0], "", note, *[ln for ln in kept[1:] if ln != note], ""]
     return ["## ONNX (`scara rl export`)", "", "Not measured (run without --no-onnx).", ""]
 
 
@@ -117,7 +119,8 @@ def main(argv: list[str] | None = None) -> int:
     lines = [
         "# Exported controllers: measured equivalence with the simulator",
         "",
-        f"Written by `python experiments/{Path(__file__).name} --samples {args.samples} --seed {args.seed}` on "
+        f"Written by `python experiments/{Path(__file__).name} --samples {args.samples} --seed {args.seed}"
+        f"{' --no-onnx' if args.no_onnx else ''}` on "
         f"{datetime.date.today().isoformat()}, {platform.platform()} ({platform.processor() or platform.machine()}, "
         f"{os.cpu_count()} cores), Python {platform.python_version()}.",
         "",

@@ -1,8 +1,11 @@
 """Standalone C99 of a tuned controller (a preset: fuzzy I-PD or I-PD, both joints) for a controller board.
 
 :func:`generate_c` turns the two joint laws into one header and one source that need nothing beyond the C
-standard library (not even ``math.h``) and allocate nothing: a state struct, ``NAME_init`` and the tick
-``NAME_tick(state, ref_deg[2], y_deg[2], v_out[2])``, called once per sampling period. The tick does what
+standard library (not even ``math.h``) and allocate nothing: a state struct, ``NAME_init`` (the simulator's
+start), ``NAME_init_at(state, y0_deg[2])`` (a bumpless start at rest at y0: u_I = u_PD(y0, 0)) and the tick
+``NAME_tick(state, ref_deg[2], y_deg[2], v_out[2])``, called once per sampling period. The tick first guards
+the measurement (a non-finite angle, or one further than ``max_jump * (held + 1)`` from the last good one, is
+replaced by the last good one and flagged in the state's ``fault``/``held``), then does what
 :func:`scara_gym.controllers.law_step` does, in the same order: e = ref - y, De = e - e(n-1), Dy = y - y(n-1)
 (e(-1) = y(-1) = 0), the integral increment, the positional PD path, u_I + du_I - u_PD, the anti-windup
 freeze and the saturation at +-v_sat. The fuzzy map is written in its closed form over the twelve regions of

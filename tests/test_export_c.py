@@ -581,3 +581,78 @@ def test_check_bounds_grow_with_the_gains() -> None:
     for p in ("float", "fixed"):
         assert check_loop_bound(BEST_FUZZY, s, p) > 2 * check_loop_bound(THESIS_FUZZY, s, p)
         assert check_loop_bound(TUNED_IPD, s, p) > 2 * check_loop_bound(THESIS_IPD, s, p)
+
+
+SANITIZE = ("-fsanitize=address,undefined,float-cast-overflow", "-fno-sanitize-recover=all", "-g", "-O1")
+_SAN_MAIN = r"""
+#include <stdio.h>
+#include "k.h"
+/* 3000 ticks from init_at(20, -20) with a NaN, +-inf, 1e30, -1e300 or a wild int32 sample every 50 ticks */
+int main(void)
+{
+    const double zero = 0.0;
+    double bad[5];
+    int32_t bad_q[3] = {INT32_MAX, -INT32_MAX, 0};
+    double y0[2] = {20.0, -20.0}, v[2];
+    float y0f[2] = {20.0f, -20.0f}, vf[2];
+    int32_t y0q[2] = {20 * 65536, -20 * 65536}, vq[2];
+    k_state s;
+    k_state_f sf;
+    k_state_q sq;
+    long n, faults = 0;
+    bad[0] = zero / zero;
+    bad[1] = 1.0 / zero;
+    bad[2] = -1.0 / zero;
+    bad[3] = 1e30;
+    bad[4] = -1e300;
+    k_init_at(&s, y0);
+    k_init_at_f(&sf, y0f);
+    k_init_at_q(&sq, y0q);
+    for (n = 0; n < 3000; ++n) {
+        double r[2], y[2];
+        float rf[2], yf[2];
+        int32_t rq[2], yq[2];
+        int j;
+        r[0] = 20.0 + 0.01 * (double)n;
+        r[1] = -20.0;
+        y[0] = n % 50 == 0 ? bad[(n / 50) % 5] : 20.0 + 0.005 * (double)n;
+        y[1] = n % 50 == 25 ? bad[(n / 50) % 5] : -20.0;
+        for (j = 0; j < 2; ++j) {
+            rf[j] = (float)r[j];
+            yf[j] = y[j] - y[j] == 0.0 && (y[j] < 1e38 && y[j] > -1e38) ? (float)y[j] : (float)bad[(n / 50) % 3];
+            rq[j] = (int32_t)(r[j] * 65536.0);
+            yq[j] = y[j] - y[j] == 0.0 && (y[j] < 3e4 && y[j] > -3e4) ? (int32_t)(y[j] * 65536.0) : bad_q[n % 3];
+        }
+        k_tick(&s, r, y, v);
+        k_tick_f(&sf, rf, yf, vf);
+        k_tick_q(&sq, rq, yq, vq);
+        faults += (s.fault[0] != K_FAULT_NONE) + (s.fault[1] != K_FAULT_NONE);
+        if (!(v[0] - v[0] == 0.0 && v[1] - v[1] == 0.0 && vf[0] - vf[0] == 0.0f && vf[1] - vf[1] == 0.0f)) {
+            printf("non-finite output at tick %ld\n", n);
+            return 1;
+        }
+    }
+    printf("%ld\n", faults);
+    return 0;
+}
+"""
+
+
+@pytest.mark.parametrize("controller", ["thesis", "cdm-ipd"])
+def test_generated_code_is_clean_under_asan_and_ubsan(tmp_path: Path, controller: str) -> None:
+    """All three sets, from init_at, fed NaN, +-inf, 1e30 and -1e300 (and wild int32 samples in fixed point):
+    no sanitizer report, every output finite, and the double set holds exactly the samples it should (one per
+    bad sample; each is a glitch or not finite)."""
+    code = generate_c(_laws_variants()[controller], name="k", precision="all")
+    for fname, text in code.files().items():
+        (tmp_path / fname).write_text(text)
+    (tmp_path / "main.c").write_text(_SAN_MAIN)
+    exe = tmp_path / "k_san"
+    cmd = [CC, *CFLAGS, *SANITIZE, str(tmp_path / "k.c"), str(tmp_path / "main.c"), "-o", str(exe)]
+    built = subprocess.run(cmd, capture_output=True, text=True)
+    if built.returncode != 0 and "sanitize" in built.stderr + built.stdout:
+        pytest.skip(f"this cc cannot build with sanitizers: {built.stderr.strip().splitlines()[-1:]}")
+    assert built.returncode == 0, built.stderr
+    done = subprocess.run([str(exe)], capture_output=True, text=True, timeout=120)
+    assert done.returncode == 0 and done.stderr == "", done.stdout + done.stderr
+    assert int(done.stdout) == 2 * 3000 // 50  # one bad sample per joint every 50 ticks, each held
