@@ -39,4 +39,6 @@ napoleon_numpy_docstring = True
 scara_optional_pages = ["stability/index", "stability/*", "sim-to-real", "export", "*"]
 
 html_theme = "furo"
+html_static_path = ["_static"]
+html_css_files = ["scara.css"]  # code blocks wrap their long lines (see the file)
 html_title = "scara-gym"

@@ -2,9 +2,9 @@
 
 Conventions, used everywhere in this module:
 
-* A polynomial is a coefficient array **highest power first**, the order of ``numpy.polyval``,
+* A polynomial is a coefficient array, highest power first, the order of ``numpy.polyval``,
   ``numpy.poly1d`` and python-control's ``tf``: ``[a_n, ..., a_1, a_0]``.
-* Indices follow **Manabe**: ``a_i`` is the coefficient of ``s**i``; ``gammas[0]`` is gamma_1, so a list
+* Indices follow Manabe: ``a_i`` is the coefficient of ``s**i``; ``gammas[0]`` is gamma_1, so a list
   of indices reads gamma_1, gamma_2, ... as the thesis prints them (the reverse of the coefficient order).
 * gamma_i = a_i^2 / (a_{i+1} a_{i-1}) for i = 1..n-1, tau = a_1 / a_0 [s], and the stability limits
   gamma_i* = 1/gamma_{i+1} + 1/gamma_{i-1} with gamma_0 = gamma_n = infinity (B.7-B.9).

@@ -2,7 +2,7 @@
 
 The reconciled set of SPEC section 2 (``docs/model.md``; chapter 5.1 masses and lengths, Table A.1/A.2 rotor
 inertias, the identified time constants and the published torque constants). Damping is derived from the identified time
-constants at *no load* (eq. 3.38-3.39 at q2 = 0), so a payload changes inertia only, as on the real arm.
+constants at no load (eq. 3.38-3.39 at q2 = 0), so a payload changes inertia only, as on the real arm.
 Everything downstream (dynamics, linear models, kernels, envs) consumes :meth:`ArmParams.packed`.
 """
 

@@ -21,7 +21,7 @@ offsets, payloads, load pulses, holds near 0 deg and the envelope's large-signal
 ``diverged`` (the share of the objective's scenarios on which the kernel's divergence guard fired). An
 infeasible trial keeps its real objective value; a diverged episode's value is the bound B below which every
 bounded episode scores (computed from the divergence guard: |e| <= max|ref| + Q_MAX, TV <= 2 v_sat N). The
-best trial is the best *feasible* one.
+best trial is the best feasible one.
 
 Samplers that ignore constraints (CMA-ES, ``set_constraints=False``) get penalties instead: an infeasible
 trial scores B + its value, a diverged one 2B. The trial's user attributes say which: ``status`` ('ok',

@@ -5,7 +5,7 @@ For every scenario of the study's problem and every controlled joint: IAE [deg s
 the study's objective, the stability verdicts (thesis condition, sound certificate) and, for tuned
 constants, the empirical re-check (randomised disturbed simulations; flagged when it fails).
 
-The best trial of a single-objective study is the *feasible* COMPLETE trial (status 'ok': every constraint
+The best trial of a single-objective study is the feasible COMPLETE trial (status 'ok': every constraint
 <= 0, nothing diverged) of lowest value; of a Pareto study, the trial of the feasible front with the lowest
 tracking + tv_weight * smoothness. Without a feasible trial it is the least infeasible one (smallest sum of
 constraint violations), and its status says so.

@@ -1,6 +1,6 @@
 """What both envs share: B episode slots on one EpisodeBatch, task loading, stability handling, frames.
 
-A *core* holds B slots (B = 1 for a single env, n for the native vector env); the env classes only add
+A core holds B slots (B = 1 for a single env, n for the native vector env); the env classes only add
 Gymnasium's API around it, so every figure a single env returns is computed by the same code as the vector
 env's.
 """

@@ -208,8 +208,10 @@ class ScaraFuzzyIPDTuneEnv(SingleEnv):
     import gymnasium as gym
     import scara_gym
 
-    env = gym.make("ScaraFuzzyIPDTune-v0", payload=(0.0, 1.0), goal_deg=(20.0, 120.0),
-                   stability="thesis", stability_handling="projection")
+    env = gym.make(
+        "ScaraFuzzyIPDTune-v0", payload=(0.0, 1.0), goal_deg=(20.0, 120.0),
+        stability="thesis", stability_handling="projection",
+    )
     ```
 
     Options: :class:`~scara_gym.envs.options.OneShotOptions` (the common options plus ``payload_observable``

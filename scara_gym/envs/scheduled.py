@@ -195,8 +195,13 @@ class ScaraFuzzyIPDEnv(SingleEnv):
     import gymnasium as gym
     import scara_gym
 
-    env = gym.make("ScaraFuzzyIPD-v0", payload=(0.0, 0.8), goal_deg=(-90.0, 90.0), render_mode="rgb_array")
-    vec = gym.make_vec("ScaraFuzzyIPD-v0", num_envs=64, vectorization_mode="vector_entry_point")
+    env = gym.make(
+        "ScaraFuzzyIPD-v0", payload=(0.0, 0.8), goal_deg=(-90.0, 90.0),
+        render_mode="rgb_array",
+    )
+    vec = gym.make_vec(
+        "ScaraFuzzyIPD-v0", num_envs=64, vectorization_mode="vector_entry_point"
+    )
     ```
 
     Options: :class:`~scara_gym.envs.options.ScheduledOptions` (an out-of-range value raises

@@ -274,7 +274,10 @@ class ScaraFuzzyIPDV2Env(ScaraFuzzyIPDV1Env):
     import gymnasium as gym
     import scara_gym
 
-    env = gym.make("ScaraFuzzyIPDSchedule-v1", payload=(0.0, 1.0), goal_deg=(20.0, 120.0), max_step=0.05)
+    env = gym.make(
+        "ScaraFuzzyIPDSchedule-v1", payload=(0.0, 1.0), goal_deg=(20.0, 120.0),
+        max_step=0.05,
+    )
     ```
 
     Options: :class:`~scara_gym.envs.options.ScheduledV2Options` (those of ``ScaraFuzzyIPD-v0`` plus

@@ -7,7 +7,7 @@ The loop, per controlled joint j, at tick n (degrees, volts; SPEC section 3-4):
     Du_I = phi_I(n) sigma_I,   u_I(n) = u_I(n-1) + Du_I,   u_PD = phi_PD(n) sigma_PD
     v = sat(u_I - u_PD),       y = P v  (the ZOH-discretised plant, no feedthrough)
 
-The fuzzy map is *exactly* F = phi * sigma with a state-dependent gain phi in a sector [a, b]
+The fuzzy map is exactly F = phi * sigma with a state-dependent gain phi in a sector [a, b]
 (:mod:`scara_gym.stability.gains`): [0, H/2] for all inputs; for inputs in a box |x1/L1| <= R1, |x2/L2| <= R2
 the exact sector of :func:`~scara_gym.stability.gains.sector_bounds` ([H/4, H/2] when R1, R2 <= 1, i.e. no
 membership clipped). The box comes from a :class:`~scara_gym.stability.sectors.SectorRegion` (|y|, |e|, |Dy|,
@@ -32,7 +32,7 @@ Method (circle criterion by loop transformation and the scaled small-gain theore
    |delta_k(n)| <= r_k: after scaling by R = diag(r_k) its l2-induced norm is <= 1, and it commutes with any
    constant positive diagonal D. Small-gain theorem (hypothesis 2): ||D R M D^-1||_inf < 1 implies the
    loop is finite-gain l2 stable. D comes from Perron vectors of the gain matrix and a coordinate search on
-   a frequency grid; then the H-inf norm of the scaled system is *proven* by the Hamiltonian
+   a frequency grid; then the H-inf norm of the scaled system is proven by the Hamiltonian
    (Bruinsma-Steinbuch) iteration of :func:`scara_gym.stability.norms.hinf_norm`: the grid only guides,
    the bound does not depend on it. ``min_margin`` (1e-3) is required on top, against rounding.
 4. Well-posedness: sigma_I, sigma_PD depend on y(n) = C x(n) only (strictly proper plant); z depends on the
@@ -59,7 +59,7 @@ What is certified, honestly:
 * Anti-windup (conditional integration) is not modelled: laws with ``anti_windup`` are certified only with
   eps = 1, where it never acts.
 
-The thesis preset is *not* certified, correctly: its linearisation at the origin (the H/4 slopes) is
+The thesis preset is not certified, correctly: its linearisation at the origin (the H/4 slopes) is
 unstable, so a hold at 0 deg diverges from any tiny offset, while at 90 deg the PD map is steeper and the loop
 is stable.
 """

@@ -1,4 +1,4 @@
-"""A sound certificate of set-point convergence of the (fuzzy) I-PD loop on the *nonlinear* arm, over a task family.
+"""A sound certificate of set-point convergence of the (fuzzy) I-PD loop on the nonlinear arm, over a task family.
 
 What it proves. For every task of a :class:`~scara_gym.stability.family.TaskFamily` (both joints start at rest
 at the family's start, 0 deg by default, with the controller memory at that equilibrium (zero at 0 deg), each
