@@ -632,14 +632,17 @@ def coefficient_diagram(
 ) -> Figure:
     """Manabe's coefficient diagram of ``a`` (highest power first): a_i on a log scale against i (highest
     order on the left), gamma_i and gamma_i* on a second log axis, tau in the title. ``components``
-    overlays named polynomials (e.g. s Ap, Ki Bp) by |coefficient|. Returns the (Agg) figure."""
+    overlays named polynomials (e.g. s Ap, Ki Bp) by |coefficient|. Returns the (Agg) figure, with the legend
+    below the panel (inside it, the legend of the two axes' lines would sit on one of them); on a given ``ax``,
+    the legend goes where it covers the fewest of the coefficients."""
     arr = _poly("a", a, min_len=2)
     ind = cdm_indices(arr)
+    own = ax is None
     if ax is None:
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure as _Figure
 
-        fig = _Figure(figsize=(6.4, 4.4))
+        fig = _Figure(figsize=(6.4, 4.8), layout="constrained")
         FigureCanvasAgg(fig)
         ax = fig.add_subplot(1, 1, 1)
     n = ind.degree
@@ -670,7 +673,10 @@ def coefficient_diagram(
     ax2.set_xlim(n + 0.3, -0.3)
     h1, l1 = ax.get_legend_handles_labels()
     h2, l2 = ax2.get_legend_handles_labels()
-    ax.legend(h1 + h2, l1 + l2, loc="best", fontsize="small")
+    if own:
+        ax.figure.legend(h1 + h2, l1 + l2, loc="outside lower center", ncol=min(len(h1 + h2), 3), fontsize="small")
+    else:
+        ax.legend(h1 + h2, l1 + l2, loc="best", fontsize="small")
     ax.set_title(title or rf"coefficient diagram, $\tau$ = {ind.tau:.4g} s")
     return ax.figure  # type: ignore[return-value]
 

@@ -350,7 +350,8 @@ def identify(
 
 
 def plot_fit(result: Identification, title: str = "") -> Figure:
-    """Measured vs fitted angles of every log (one row per log, one column per joint) and the residuals."""
+    """Measured vs fitted angles of every log (one row per log, one column per joint) and the residuals, with one
+    legend below the panels (a legend inside a panel would sit on its trace)."""
     from matplotlib.figure import Figure
 
     logs = result.logs
@@ -364,14 +365,14 @@ def plot_fit(result: Identification, title: str = "") -> Figure:
             ax.set_ylabel(f"q{j + 1} [deg]")
             ax.set_xlabel("t [s]")
             ax.set_title(f"{Path(log.name).name or 'log'}: joint {j + 1}", fontsize=9)
-            ax.legend(fontsize=8)
             ax.grid(alpha=0.3)
             ex = axes[2 * i + 1, j]
             ex.plot(log.t, log.q[:, j] - q_fit[:, j], color="#1f77b4", lw=0.8, label="measured - fitted")
             ex.set_ylabel("residual [deg]")
             ex.set_xlabel("t [s]")
-            ex.legend(fontsize=8)
             ex.grid(alpha=0.3)
+    handles = [*axes[0, 0].get_legend_handles_labels()[0], *axes[1, 0].get_legend_handles_labels()[0]]
+    fig.legend(handles=handles, loc="outside lower center", ncol=len(handles), fontsize=8)
     fig.suptitle(
         title
         or f"identified arm: measured and fitted responses (rms {result.rms_deg[0]:.2g}, {result.rms_deg[1]:.2g} deg)"

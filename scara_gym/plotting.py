@@ -3,14 +3,15 @@
 Rows: (a) response q with the reference, (b) tracking error, (c) control signal v; one column per
 controlled joint; one line per controller. Matplotlib with whatever backend is active (Agg in the CLI).
 :data:`CONTROLLER_COLOURS` gives each controller family one colour in every figure of the project;
-:func:`figure_problems` lists what a reader would miss in a figure (title, axis labels, legend).
+:func:`figure_problems` lists what a reader would miss in a figure (title, axis labels, legend, a readable range
+on every numeric axis, marks left uncovered by the legends, numbers in labels that agree with their data).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -49,8 +50,10 @@ def controller_colour(label: str, index: int = 0) -> str:
 
 def plain_log_ticks(ax: Axes) -> None:
     """Tick labels of a log y axis as plain numbers (0.2, 0.5, 1, 2) rather than 2 x 10^-1, with enough of them to
-    read values in every decade shown (1-2-5 ticks up to about three decades, decades beyond)."""
-    from matplotlib.ticker import FuncFormatter, LogLocator, NullFormatter
+    read values in every decade shown (1-2-5 ticks up to about three decades, decades beyond), and at least two
+    in any range: a range narrower than 1 to 2 (1.00 to 1.04, the objectives of a study near the CDM I-PD) gets
+    evenly spaced ticks (1.01, 1.02, 1.03)."""
+    from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
     class _Locator(LogLocator):
         def tick_values(self, vmin: float, vmax: float) -> np.ndarray:
@@ -59,7 +62,11 @@ def plain_log_ticks(ax: Axes) -> None:
             self._subs = np.array([1.0, 2.0, 5.0]) if decades <= 3.2 else np.array([1.0])
             if decades < 0.7:
                 self._subs = np.arange(1.0, 10.0)
-            return super().tick_values(vmin, vmax)
+            ticks = super().tick_values(vmin, vmax)
+            if lo > 0 and np.count_nonzero((ticks >= lo) & (ticks <= hi)) < 2:
+                even = MaxNLocator(nbins=5, steps=[1, 2, 2.5, 5, 10]).tick_values(lo, hi)
+                ticks = even[even > 0]
+            return ticks
 
     ax.yaxis.set_major_locator(_Locator(base=10.0, subs=(1.0, 2.0, 5.0), numticks=30))
     ax.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
@@ -80,7 +87,7 @@ def plot_responses(results: Mapping[str, SimulationResult], title: str = "", pat
     """Response, error and control signal of each labelled result; saved as PNG when ``path`` is given.
 
     ``title`` says what is compared (controllers and scenario); without one the figure is titled with the
-    controllers and the scenario.
+    controllers and the scenario. One legend below the panels (inside a panel it would sit on a response).
     """
     from matplotlib.figure import Figure  # here: the tables that share this module's colours load no matplotlib
 
@@ -108,8 +115,9 @@ def plot_responses(results: Mapping[str, SimulationResult], title: str = "", pat
         for ax in (ax_q, ax_e, ax_v):
             ax.set_xlabel("time [s]")
             ax.grid(True, alpha=0.3)
-            ax.legend(loc="best", fontsize=7)
         ax_e.axhline(0.0, color="k", lw=0.5)
+    handles = axes[0, 0].get_legend_handles_labels()[0]  # the reference and every controller, as in every panel
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 4), fontsize=8)
     fig.suptitle(fit_title(fig, title or f"{', '.join(results)}: {scenario_title(first.scenario)}"))
     if path is not None:
         fig.savefig(path, dpi=110)
@@ -125,8 +133,28 @@ def fit_title(fig: Figure, text: str, fontsize: float = 12.0) -> str:
     return "\n".join(textwrap.wrap(text, width, break_on_hyphens=False)) or text
 
 
-def figure_problems(fig: Figure) -> list[str]:
-    """What a reader would miss: no title, an axis without a label, several lines without a legend.
+def figure_problems(fig: Figure, values: Mapping[str, float] | None = None) -> list[str]:
+    """What a reader would miss in ``fig``, one line each (empty: nothing).
+
+    No title; an axis without a label, or numbered without a unit; a numeric axis with fewer than two numbered
+    ticks in its range (no scale to read); several series without a legend, or a labelled series left out of
+    it; a legend whose box covers a plotted mark (a point, a line, a bar; lines spanning the whole panel, such
+    as a reference level, may run under it); a number a label states (``(= 1)``, ``(1.01)``) that a horizontal
+    or vertical line so labelled does not sit at; a title past the canvas.
+
+    Parameters
+    ----------
+    fig : Figure
+        The figure, drawn here on an Agg canvas.
+    values : mapping of str to float, optional
+        What the data says, by name: every labelled series whose label contains a name (``"CDM I-PD"``) must
+        state that value where it states a number, and sit at it where it is a horizontal or vertical line
+        (the report's CDM objective, say, against the history's CDM line). Agreement is within 0.5 %.
+
+    Returns
+    -------
+    list of str
+        The problems, each naming its panel (its title, or ``axes k``).
 
     A figure title (suptitle) or a title on every panel counts as the title; colour bars are checked for a
     label; hidden axes are skipped.
@@ -140,24 +168,31 @@ def figure_problems(fig: Figure) -> list[str]:
         problems.append("no title")
     for k, ax in enumerate(axes):
         problems += _axes_problems(fig, ax, ax.get_title() or f"axes {k}", _twins(ax, axes))
-    problems += _layout_problems(fig, axes)
-    return problems
+    problems += _layout_problems(fig, axes, dict(values or {}))
+    return list(dict.fromkeys(problems))  # a problem that a panel and its twin both see, once
 
 
-def _layout_problems(fig: Figure, axes: list[Axes]) -> list[str]:
+def _layout_problems(fig: Figure, axes: list[Axes], values: dict[str, float]) -> list[str]:
     """Drawn on an Agg canvas: every title inside the canvas, every numeric axis with numbered tick labels and a
-    unit in its label (``[...]``), every labelled artist in a legend."""
+    unit in its label (``[...]``), every labelled artist in a legend, no mark under a legend, the numbers of
+    the labels in agreement with their lines and ``values``."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     canvas = fig.canvas if isinstance(fig.canvas, FigureCanvasAgg) else FigureCanvasAgg(fig)
     canvas.draw()
     problems = _title_problems(fig, axes, canvas.get_renderer())
+    panels: list[set[int]] = []
     for k, ax in enumerate(axes):
         if getattr(ax, "_colorbar", None) is not None or hasattr(ax, "get_zlabel"):
             continue
         name = ax.get_title() or f"axes {k}"
         problems += _tick_problems(ax, axes, name, "x") + _tick_problems(ax, axes, name, "y")
         problems += _legend_problems(fig, ax, axes, name)
+        group = {id(a) for a in _twins(ax, axes)}
+        if group not in panels:  # a twin shares its panel's marks and legends: checked once
+            panels.append(group)
+            problems += _covered_problems(fig, ax, axes, name, canvas.get_renderer())
+        problems += _number_problems(ax, name, values)
     return problems
 
 
@@ -196,7 +231,7 @@ def _tick_problems(ax: Axes, axes: list[Axes], name: str, which: str) -> list[st
     number = re.compile(r"[-+\u2212]?(\d+\.?\d*|\.\d+)([eE][-+\u2212]?\d+)?(\s*%)?")
     numeric = [x for x in shown if number.fullmatch(x.strip().replace("$", "")) or "times" in x or "^" in x]
     out = []
-    if numeric and len(numeric) < 2 and len(shown) < 3:
+    if numeric and len(numeric) < 2 and len(numeric) == len(shown):
         out.append(f"{name}: {which} axis numbered only {numeric} (no range to read)")
     if numeric and len(numeric) == len(shown) and label and not _has_unit(label):
         out.append(f"{name}: {which} axis label {label!r} without a unit in [...]")
@@ -214,6 +249,148 @@ def _legend_problems(fig: Figure, ax: Axes, axes: list[Axes], name: str) -> list
         for a in (*ax.lines, *ax.collections, *ax.patches)
         if a.get_label() and not a.get_label().startswith("_") and a.get_label() not in texts
     ]
+
+
+AGREEMENT = 0.005
+"""Relative difference [-] within which a number a label states agrees with its data (0.5 %: "1.01" names
+1.0100, "1" does not)."""
+_STATED = r"(?:=\s*|\()([-+\u2212]?(?:\d+\.?\d*|\.\d+)(?:[eE][-+\u2212]?\d+)?)(?=\s*[),;]|\s*$)"
+
+
+def _stated(label: str) -> list[float]:
+    """The numbers a label states as values: after '=' or alone in parentheses ('CDM I-PD (= 1)', '(1.01)'),
+    not a count or a name inside words ('unstable (infeasible, 17)', 'joint 1')."""
+    import re
+
+    return [float(m.group(1).replace("\u2212", "-")) for m in re.finditer(_STATED, label)]
+
+
+def _agrees(stated: float, value: float) -> bool:
+    return abs(stated - value) <= AGREEMENT * abs(value) or stated == value
+
+
+def _level(line: object) -> tuple[str, float] | None:
+    """('y', y) of a horizontal line, ('x', x) of a vertical one, None otherwise."""
+    xy = np.asarray(line.get_xydata(), dtype=float)  # type: ignore[attr-defined]
+    xy = xy[np.isfinite(xy).all(axis=1)] if xy.ndim == 2 else xy[:0]
+    if len(xy) < 2:
+        return None
+    if np.ptp(xy[:, 1]) == 0 and np.ptp(xy[:, 0]) > 0:
+        return "y", float(xy[0, 1])
+    if np.ptp(xy[:, 0]) == 0 and np.ptp(xy[:, 1]) > 0:
+        return "x", float(xy[0, 0])
+    return None
+
+
+def _number_problems(ax: Axes, name: str, values: dict[str, float]) -> list[str]:
+    """Labels whose stated numbers disagree with the level of their line, or with ``values`` of a name they
+    contain."""
+    out = []
+    for a in (*ax.lines, *ax.collections, *ax.patches):
+        label = a.get_label()
+        if not label or label.startswith("_"):
+            continue
+        stated = _stated(label)
+        level = _level(a) if hasattr(a, "get_xydata") else None
+        if level is not None and stated and not any(_agrees(s, level[1]) for s in stated):
+            out.append(f"{name}: {label!r} states {stated} but its line is at {level[0]} = {level[1]:.6g}")
+        for key, value in values.items():
+            if key not in label:
+                continue
+            if stated and not any(_agrees(s, value) for s in stated):
+                out.append(f"{name}: {label!r} states {stated} but {key} is {value:.6g}")
+            elif level is not None and not _agrees(level[1], value):
+                out.append(f"{name}: {label!r} is drawn at {level[0]} = {level[1]:.6g} but {key} is {value:.6g}")
+    return out
+
+
+def _covered_problems(fig: Figure, ax: Axes, axes: list[Axes], name: str, renderer: object) -> list[str]:
+    """The panel's (and its twins') marks under a legend box: the panel's own legends and the figure's."""
+    from matplotlib.transforms import Bbox
+
+    group = _twins(ax, axes)
+    legends = [lg for a in group if (lg := a.get_legend()) is not None] + list(fig.legends)
+    out = []
+    for lg in legends:
+        if not lg.get_visible():
+            continue
+        box = Bbox.intersection(lg.get_window_extent(renderer), ax.bbox)
+        if box is None or box.width <= 2 or box.height <= 2:
+            continue
+        box = Bbox.from_extents(box.x0 + 1, box.y0 + 1, box.x1 - 1, box.y1 - 1)  # a touching edge covers nothing
+        under = [_mark_name(m) for a in group for m in _marks(a) if _covers(m, box, fig.dpi)]
+        if under:
+            where = "the figure's legend" if lg in fig.legends else "the legend"
+            out.append(f"{name}: {where} covers plotted data ({', '.join(dict.fromkeys(under))})")
+    return out
+
+
+def _marks(ax: Axes) -> list[object]:
+    """The visible data marks of a panel: lines (but those spanning the panel, ``axhline``/``axvline``), point
+    collections, bars and other patches."""
+    lines = [ln for ln in ax.lines if all(ln.get_transform().contains_branch_seperately(ax.transData))]
+    return [a for a in (*lines, *ax.collections, *ax.patches) if a.get_visible()]
+
+
+def _mark_name(a: object) -> str:
+    label = a.get_label()  # type: ignore[attr-defined]
+    return label if label and not label.startswith("_") else type(a).__name__
+
+
+def _inside(pts: np.ndarray, box: object, pad: float) -> bool:
+    """Whether a display point (N x 2) lies in ``box`` grown by ``pad`` [px]."""
+    x0, y0, x1, y1 = box.extents  # type: ignore[attr-defined]
+    return bool(
+        np.any((pts[:, 0] >= x0 - pad) & (pts[:, 0] <= x1 + pad) & (pts[:, 1] >= y0 - pad) & (pts[:, 1] <= y1 + pad))
+    )
+
+
+def _line_covers(a: Any, box: object, dpi: float) -> bool:
+    """Whether a Line2D draws a marker or a stretch of line inside ``box``."""
+    from matplotlib.cbook import STEP_LOOKUP_MAP
+    from matplotlib.path import Path as MPath
+
+    xy = np.asarray(a.get_xydata(), dtype=float)
+    if xy.ndim != 2 or not len(xy):
+        return False
+    style = a.get_drawstyle()
+    if style in STEP_LOOKUP_MAP and style != "default":
+        xy = np.column_stack(STEP_LOOKUP_MAP[style](xy[:, 0], xy[:, 1]))
+    pts = a.get_transform().transform(xy)
+    ok = np.isfinite(pts).all(axis=1)
+    if a.get_marker() not in _NONE and _inside(pts[ok], box, a.get_markersize() * dpi / 144):
+        return True
+    if a.get_linestyle() in _NONE:
+        return False
+    for run in np.split(pts, np.flatnonzero(~ok)):
+        run = run[np.isfinite(run).all(axis=1)]
+        if (len(run) == 1 and _inside(run, box, 0.0)) or (len(run) > 1 and MPath(run).intersects_bbox(box, False)):
+            return True
+    return False
+
+
+_NONE = (None, "None", "none", "", " ")
+
+
+def _covers(a: Any, box: object, dpi: float) -> bool:
+    """Whether artist ``a`` (a line, a collection, a patch) draws inside the display-space ``box``."""
+    from matplotlib.collections import PathCollection, PolyCollection
+    from matplotlib.lines import Line2D
+
+    if isinstance(a, Line2D):
+        return _line_covers(a, box, dpi)
+    if isinstance(a, PathCollection):  # scatter: markers of area s [pt^2] at the offsets
+        offsets = np.asarray(a.get_offsets(), dtype=float)
+        pts = a.get_offset_transform().transform(offsets) if len(offsets) else np.zeros((0, 2))
+        sizes = a.get_sizes()
+        pad = float(np.sqrt(np.max(sizes)) * dpi / 144) if len(sizes) else 0.0
+        return _inside(pts[np.isfinite(pts).all(axis=1)], box, pad)
+    if hasattr(a, "get_paths"):
+        tr, filled = a.get_transform(), isinstance(a, PolyCollection)
+        return any(tr.transform_path(p).intersects_bbox(box, filled=filled) for p in a.get_paths())
+    if hasattr(a, "get_path"):
+        return bool(a.get_transform().transform_path(a.get_path()).intersects_bbox(box, filled=True))
+    return False
 
 
 def _has_unit(label: str) -> bool:
@@ -266,6 +443,7 @@ def response_table(results: Mapping[str, SimulationResult], keys: tuple[str, ...
 
 
 __all__ = [
+    "AGREEMENT",
     "CONTROLLER_COLOURS",
     "controller_colour",
     "figure_problems",

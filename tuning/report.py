@@ -32,7 +32,7 @@ from optuna.trial import FrozenTrial, TrialState
 from scara_gym.controllers import JointLaw
 from scara_gym.errors import ParameterError
 from scara_gym.kernel import SimulationResult, simulate
-from scara_gym.plotting import controller_colour, plain_log_ticks
+from scara_gym.plotting import controller_colour, fit_title, plain_log_ticks
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, preset_to_dict
 from scara_gym.tuning.constraints import CONSTRAINT_LABELS, constraint_values, empirical_check
 from scara_gym.tuning.io import mark_run_dir, save_figure, write_json_atomic, write_text_atomic
@@ -334,10 +334,12 @@ def _constant_label(name: str) -> str:
     return name
 
 
-def _history_figure(study: optuna.Study, problem: Problem, path: Path) -> None:
-    """Objective of every feasible trial (log scale) with the best so far; infeasible trials (a constraint violated,
-    or a diverged episode, whose value sits at the bound) are drawn apart in a strip above, so that they do not
-    squash the useful decades."""
+def _history_figure(study: optuna.Study, problem: Problem, path: Path, cdm: float) -> None:
+    """Objective of every feasible trial (log scale) with the best so far and the CDM I-PD's value ``cdm`` (its
+    objective, 1 + tv-weight, or its tracking, 1, in a Pareto study: the comparison table's number); infeasible
+    trials (a constraint violated, or a diverged episode, whose value sits at the bound) are drawn apart in a strip
+    above, so that they do not squash the useful decades. One legend below both panels, where it covers no
+    trial."""
     from matplotlib.figure import Figure
     from matplotlib.ticker import MaxNLocator
 
@@ -368,7 +370,6 @@ def _history_figure(study: optuna.Study, problem: Problem, path: Path) -> None:
             )
         ax_bad.set_yticks(range(len(statuses)), statuses)
         ax_bad.set_ylim(-0.7, len(statuses) - 0.3)
-        ax_bad.legend(loc="upper right", fontsize=7)
     else:
         ax_bad.set_yticks([])
         ax_bad.text(0.5, 0.5, "no infeasible trial", transform=ax_bad.transAxes, ha="center", va="center", fontsize=8)
@@ -384,9 +385,10 @@ def _history_figure(study: optuna.Study, problem: Problem, path: Path) -> None:
     ax.set_xlabel("trial number")
     ax.set_ylabel(tname)
     ax.grid(True, which="both", alpha=0.3)
-    ax.axhline(1.0, color=controller_colour("CDM I-PD"), lw=0.8, ls="--", label="CDM I-PD (= 1)")
-    ax.legend(loc="upper right", fontsize=8)
-    fig.suptitle(f"Optimisation history of study {study.study_name} ({len(done)} complete trials)")
+    ax.axhline(cdm, color=controller_colour("CDM I-PD"), lw=0.8, ls="--", label=f"CDM I-PD ({cdm:.4g})")
+    handles = [h for a in (ax, ax_bad) for h in a.get_legend_handles_labels()[0]]
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 3), fontsize=8)
+    fig.suptitle(fit_title(fig, f"Optimisation history of study {study.study_name} ({len(done)} complete trials)"))
     save_figure(fig, path)
 
 
@@ -470,7 +472,8 @@ def write_figures(study: optuna.Study, cmp: Comparison, out: Path) -> dict[str, 
     target = (lambda t: t.values[0]) if multi else None
     tname = "tracking" if multi else "objective"
     n_done = len(study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
-    _history_figure(study, cmp.problem, out / "history.png")
+    cdm = next(c for c in cmp.controllers if c["label"] == baseline_entries()[0].label)["values"][0]
+    _history_figure(study, cmp.problem, out / "history.png", cdm)
     files["history"] = "history.png"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
