@@ -123,8 +123,8 @@ def compute_share(folder: Path, tag: str, n_trials: int, batch: int | None) -> t
     asking thread computes a certificate; the first share is the length of the union of those intervals over
     the wall time of the trials. The sets' episodes run while the sampler asks the next trials, so the second
     share (``Objective.submit`` and ``gather``, the previous release's measure) leaves those out."""
-    from scara_gym.tuning import batch as batch_loop
     from scara_gym.tuning import objectives
+    from scara_gym.tuning.batch import loop as batch_loop
 
     threads = None if batch is not None else 1
     spec = WorkerSpec(

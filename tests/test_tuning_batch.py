@@ -20,9 +20,11 @@ from optuna.trial import TrialState
 
 from scara_gym.errors import ParameterError
 from scara_gym.tuning.batch import BATCH_SIZE_MAX, check_batch_size, optimize_batched
+from scara_gym.tuning.batch.episodes import new_id
+from scara_gym.tuning.batch.storage import reserved_before, study_id, trial_id
 from scara_gym.tuning.objectives import ObjectiveConfig, Problem, Scores, gather
 from scara_gym.tuning.space import SearchSpace
-from scara_gym.tuning.study import open_storage, parse_storage, reserved_before
+from scara_gym.tuning.study import open_storage, parse_storage
 from scara_gym.tuning.workers import WorkerSpec, run_worker, setup_study
 
 warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
@@ -127,7 +129,7 @@ def _finishing_study(tmp_path: Path, n: int) -> tuple[optuna.Study, int]:
     study = optuna.create_study(storage=open_storage(parse_storage(url), heartbeat_interval=None), study_name="r")
     for _ in range(n):
         study.ask()
-    return study, study.ask()._trial_id
+    return study, trial_id(study.ask())
 
 
 def test_reservations_are_read_in_one_snapshot(tmp_path: Path) -> None:
@@ -138,7 +140,7 @@ def test_reservations_are_read_in_one_snapshot(tmp_path: Path) -> None:
 
     n = 150
     study, mine = _finishing_study(tmp_path, n)
-    ids = [t._trial_id for t in study.get_trials(deepcopy=False) if t._trial_id != mine]
+    ids = [trial_id(t) for t in study.get_trials(deepcopy=False) if trial_id(t) != mine]
     storage = study._storage
     done = threading.Event()
     seen: list[int] = []
@@ -154,9 +156,9 @@ def test_reservations_are_read_in_one_snapshot(tmp_path: Path) -> None:
     worker = threading.Thread(target=finish)
     worker.start()
     while not done.is_set():
-        seen.append(reserved_before(storage, study._study_id, [mine])[0])
+        seen.append(reserved_before(storage, study_id(study), [mine])[0])
     worker.join()
-    seen.append(reserved_before(storage, study._study_id, [mine])[0])
+    seen.append(reserved_before(storage, study_id(study), [mine])[0])
     assert len(seen) > n  # at least one read after each trial finished, the next one overlapping the next finish
     assert set(seen) == {n}, f"counts seen while the trials finished: {sorted(set(seen))}"
 
@@ -164,10 +166,10 @@ def test_reservations_are_read_in_one_snapshot(tmp_path: Path) -> None:
 def test_reservations_count_what_precedes_each_trial(tmp_path: Path) -> None:
     """COMPLETE trials count for every trial; a RUNNING trial counts for those numbered after it only."""
     study, last = _finishing_study(tmp_path, 3)
-    first, second, third = (t._trial_id for t in study.get_trials(deepcopy=False)[:3])
+    first, second, third = (trial_id(t) for t in study.get_trials(deepcopy=False)[:3])
     study._storage.set_trial_state_values(second, TrialState.COMPLETE, [1.0])
     study._storage.set_trial_state_values(third, TrialState.FAIL)
-    assert reserved_before(study._storage, study._study_id, [first, last, second]) == [1, 2, 1]
+    assert reserved_before(study._storage, study_id(study), [first, last, second]) == [1, 2, 1]
 
 
 def _pipelined(url: str, n: int, batch: int, max_trials: int | None = None) -> optuna.Study:
@@ -216,9 +218,10 @@ def _same_scores(a: Scores, b: Scores) -> None:
 
 
 def test_a_batch_of_submissions_scores_as_one_call() -> None:
-    """Sets submitted one by one with one thread-count callable (a batch): a turn that gets two threads takes the
-    submissions queued behind it into its kernel call, and gather gives score's values for all of them, bit for
-    bit, constraint and envelope included; with one thread each submission gets its own turn."""
+    """Sets submitted one by one under one batch id: a turn that gets two threads takes the submissions of its
+    batch queued behind it into its kernel call (not those of another batch), and gather gives score's values for
+    all of them, bit for bit, constraint and envelope included; with one thread each submission gets its own
+    turn."""
     problem = Problem()  # the main job's problem: certificate and envelope
     obj = problem.build()
     sets = [problem.space.to_params(r) for r in (problem.space.centre_raw(), *problem.space.start_candidates()[:3])]
@@ -231,18 +234,22 @@ def test_a_batch_of_submissions_scores_as_one_call() -> None:
             asked.append(n)
             return n
 
-        pending = [obj.submit([s], threads) for s in sets]
+        batch, apart = new_id(), new_id()
+        pending = [obj.submit([s], threads, batch=batch) for s in sets]
+        alone = obj.submit(sets[:1], threads, batch=apart)  # the same callable, another batch: a turn of its own
         gate.set()
         _same_scores(gather(pending), whole)
-        assert len(asked) == (1 if n == 2 else len(sets))
+        _same_scores(gather([alone]), obj.score(sets[:1]))
+        assert len(asked) == (2 if n == 2 else len(sets) + 1)
     gate = threading.Event()
 
     def shared() -> int:
         gate.wait(timeout=60)
         return 2
 
-    other = PROBLEM.build()  # another objective (other scenarios) behind the same callable: not merged into obj's call
-    mine, theirs = obj.submit(sets[:1], shared), other.submit(sets[:1], shared)
+    other = PROBLEM.build()  # another objective (other scenarios) under the same batch id: not merged into obj's call
+    batch = new_id()
+    mine, theirs = obj.submit(sets[:1], shared, batch=batch), other.submit(sets[:1], shared, batch=batch)
     gate.set()
     _same_scores(gather([mine]), obj.score(sets[:1]))
     _same_scores(gather([theirs]), other.score(sets[:1]))

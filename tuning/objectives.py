@@ -31,10 +31,8 @@ trial scores B + its value, a diverged one 2B. The trial's user attributes say w
 from __future__ import annotations
 
 import math
-import threading
-from collections import deque
 from collections.abc import Callable, Mapping, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
+from concurrent.futures import Future
 from dataclasses import dataclass, field
 from typing import TYPE_CHECKING, Any
 
@@ -47,6 +45,7 @@ from scara_gym.errors import ParameterError, check_keys, check_nonnegative
 from scara_gym.kernel import M_IAE, M_ISE, M_ITAE, M_TV, Q_MAX_RAD, BatchResult, compile_scenarios, evaluate
 from scara_gym.params import DEG, ArmParams
 from scara_gym.presets import THESIS_IPD
+from scara_gym.tuning.batch.episodes import EPISODES, new_id
 from scara_gym.tuning.constraints import CONSTRAINT_MODES, EnvelopeCheck, check_mode, constraint_values
 from scara_gym.tuning.space import SearchSpace
 
@@ -220,6 +219,7 @@ class Objective:
         if config.constraint != "none":
             check_mode(config.constraint)
         self.space, self.config, self.set_constraints = space, config, set_constraints
+        self.id = new_id()  # the objective's part of its batches' episode-queue keys
         self.arm = arm  # the arm tuned for (None: the thesis arm): scenarios, constraint and envelope run on it
         self.scenarios = tuple(scenario_set(config.scenarios, arm=arm))
         self.compiled = compile_scenarios(self.scenarios)
@@ -262,21 +262,27 @@ class Objective:
         return self.submit(laws).result()
 
     def submit(
-        self, laws: Sequence[tuple[JointLaw, JointLaw]], threads: int | Callable[[], int] | None = None
+        self,
+        laws: Sequence[tuple[JointLaw, JointLaw]],
+        threads: int | Callable[[], int] | None = None,
+        *,
+        batch: int | None = None,
     ) -> PendingScores:
         """Start the kernel episodes of constant sets on the episode thread and return at once; sets submitted
-        in turn run their episodes in turn.
+        in turn run their episodes in turn (:mod:`scara_gym.tuning.batch.episodes`).
 
         ``threads``: numba threads for the episodes (None: the caller's count), or a callable that the episode
-        thread asks when the sets' turn comes. Submissions to one objective sharing one callable are one batch: a
-        turn that gets more than one thread runs the batch's submissions queued behind it in the same kernel
-        call (each set's episodes are independent, so its scores are those of a call of its own).
+        thread asks when the sets' turn comes. ``batch``: an id (:func:`~scara_gym.tuning.batch.episodes.new_id`)
+        that makes this objective's submissions carrying it one batch: a turn that gets more than one thread
+        runs the batch's submissions queued behind it in the same kernel call (each set's episodes are
+        independent, so its scores are those of a call of its own). None: a call of its own.
         """
         if len(laws) == 0:
             raise ParameterError("score needs at least one constant set")
         ctrls = np.stack([pack_controllers(tuple(p)) for p in laws])  # type: ignore[arg-type]
         threads = numba.get_num_threads() if threads is None else threads  # numba's count is thread-local
-        return PendingScores(self, tuple(laws), _EPISODES.submit(self, ctrls, list(laws), threads))
+        key = None if batch is None else (self.id, batch)
+        return PendingScores(self, tuple(laws), EPISODES.submit(self._episodes, ctrls, list(laws), threads, key))
 
     def _episodes(
         self, ctrls: np.ndarray, laws: list[tuple[JointLaw, JointLaw]], threads: int
@@ -391,79 +397,6 @@ def gather(pending: Sequence[PendingScores]) -> Scores:
     env = None if done[0][1] is None else np.concatenate([e for _, e in done])
     return obj.score_metrics(metrics, diverged, constraints, env)
 
-
-@dataclass(frozen=True)
-class _Job:
-    """Constant sets (M, 2, CTRL_N) of one submission, waiting for the episode thread."""
-
-    objective: Objective
-    ctrls: np.ndarray
-    laws: list[tuple[JointLaw, JointLaw]]
-    threads: int | Callable[[], int]
-    future: Future[tuple[BatchResult, np.ndarray | None]]
-
-
-class _EpisodeQueue:
-    """The one thread that runs the submissions' kernel calls, in order, while their callers compute the stability
-    constraint (kernel launches stay on one thread; no GIL is held in the kernel)."""
-
-    def __init__(self) -> None:
-        self.jobs: deque[_Job] = deque()
-        self.lock = threading.Lock()
-        self.pool: ThreadPoolExecutor | None = None
-
-    def submit(
-        self,
-        objective: Objective,
-        ctrls: np.ndarray,
-        laws: list[tuple[JointLaw, JointLaw]],
-        threads: int | Callable[[], int],
-    ) -> Future[Any]:
-        job = _Job(objective, ctrls, laws, threads, Future())
-        with self.lock:
-            self.jobs.append(job)
-            if self.pool is None:
-                self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="scara-episodes")
-            pool = self.pool
-        pool.submit(self._turn)
-        return job.future
-
-    def _turn(self) -> None:
-        """Run the next job, with the jobs of its batch queued behind it when it gets more than one thread (a
-        turn finds nothing left when an earlier turn took its job)."""
-        with self.lock:
-            if not self.jobs:
-                return
-            head = self.jobs.popleft()
-        try:
-            n = head.threads() if callable(head.threads) else head.threads
-        except BaseException as e:
-            head.future.set_exception(e)
-            return
-
-        def same_batch(j: _Job) -> bool:  # one kernel call runs one objective's scenarios
-            return j.threads is head.threads and j.objective is head.objective
-
-        take = [head]
-        with self.lock:
-            while n > 1 and callable(head.threads) and self.jobs and same_batch(self.jobs[0]):
-                take.append(self.jobs.popleft())
-        try:
-            laws = [law for j in take for law in j.laws]
-            res, env = head.objective._episodes(np.concatenate([j.ctrls for j in take]), laws, n)
-        except BaseException as e:
-            for j in take:
-                j.future.set_exception(e)
-            return
-        a = 0
-        for j in take:
-            b = a + len(j.ctrls)
-            part = BatchResult(res.metrics[a:b], res.diverged_tick[a:b], res.scenarios)
-            j.future.set_result((part, None if env is None else env[a:b]))
-            a = b
-
-
-_EPISODES = _EpisodeQueue()
 
 PROBLEM_ATTR = "scara_problem"
 """Study user attribute holding :meth:`Problem.to_dict` (what the study searches and minimises)."""

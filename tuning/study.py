@@ -24,13 +24,11 @@ at once.
 
 from __future__ import annotations
 
-import bisect
 import contextlib
 import math
 import os
 import random
 import signal
-import sqlite3
 import time
 import warnings
 from collections.abc import Callable, Iterator, Sequence
@@ -40,10 +38,11 @@ from types import FrameType
 from typing import Any
 
 import optuna
-from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback
+from optuna.storages import RetryHeartbeatStaleTrialCallback
 from optuna.trial import FrozenTrial, TrialState
 
 from scara_gym.errors import ParameterError
+from scara_gym.tuning.batch.storage import SqliteConnector, StoredStudy, WorkbenchRDBStorage, count_trials, trial_id
 
 DEFAULT_STORAGE = "sqlite:///scara_tune.db"
 """Default ``--storage``: a SQLite file in the working directory."""
@@ -55,8 +54,6 @@ DEFAULT_HEARTBEAT_S = 30
 """Default heartbeat interval [s] on RDB storages."""
 DEFAULT_GRACE_S = 90
 """Default grace period [s] after which a trial without heartbeat is failed and retried."""
-SQLITE_TIMEOUT_S = 60.0
-"""How long a SQLite connection waits for a lock held by another worker [s]."""
 CONNECT_TIMEOUT_S = 5
 """Connection timeout for server storages when checking the URL [s]."""
 _SQLITE_MAGIC = b"SQLite format 3\x00"
@@ -266,92 +263,6 @@ def _chain_find(exc: BaseException, kinds: tuple[type[BaseException], ...]) -> B
     return None
 
 
-class _SqliteConnector:
-    """Connection factory for SQLite storages: a long busy timeout, WAL journal, synchronous=NORMAL."""
-
-    def __init__(self, path: str) -> None:
-        self.path = path
-
-    def __call__(self) -> sqlite3.Connection:
-        conn = sqlite3.connect(self.path, timeout=SQLITE_TIMEOUT_S, check_same_thread=False)
-        conn.execute("PRAGMA journal_mode=WAL")
-        conn.execute("PRAGMA synchronous=NORMAL")
-        return conn
-
-
-class WorkbenchRDBStorage(RDBStorage):
-    """RDBStorage with two fixes for many workers.
-
-    Heartbeats from the moment a trial is RUNNING: upstream Optuna records a trial's first heartbeat only
-    when the objective starts, after the sampler has run (tens of ms for TPE), and never fails a RUNNING
-    trial that has no heartbeat, so a worker killed in between left it RUNNING forever. Here the heartbeat is
-    written right after the trial is created or popped from the queue, and a RUNNING trial that still has
-    no heartbeat a grace period after its start is stale too.
-
-    Atomic state changes on SQLite: Python's sqlite3 driver starts a transaction only at the first write, so
-    upstream's read-then-write of a trial's state is not atomic there (PostgreSQL uses SELECT ... FOR
-    UPDATE): two workers could both pop the same WAITING trial (we saw the enqueued first trial run twice) or
-    both fail the same stale trial (and queue two retries). Here those two transitions are single
-    conditional UPDATEs (``... WHERE state = 'WAITING'`` / ``'RUNNING'``).
-    """
-
-    def _is_sqlite(self) -> bool:
-        return self.engine.dialect.name == "sqlite"
-
-    def _create_new_trial(self, study_id: int, template_trial: FrozenTrial | None = None) -> FrozenTrial:
-        # the path of both create_new_trial and Optuna's _CachedStorage
-        trial = super()._create_new_trial(study_id, template_trial)
-        if self.heartbeat_interval is not None and trial.state == TrialState.RUNNING:
-            self.record_heartbeat(trial._trial_id)
-        return trial
-
-    def _claim(self, trial_id: int, new: TrialState, old: TrialState, stamp: str) -> bool:
-        import datetime
-
-        import sqlalchemy
-
-        now = datetime.datetime.now().strftime("%Y-%m-%d %H:%M:%S.%f")
-        query = sqlalchemy.text(
-            f"UPDATE trials SET state = :new, {stamp} = :now WHERE trial_id = :tid AND state = :old"
-        )
-        with self.engine.begin() as conn:
-            res = conn.execute(query, {"new": new.name, "now": now, "tid": trial_id, "old": old.name})
-        return bool(res.rowcount == 1)
-
-    def set_trial_state_values(self, trial_id: int, state: TrialState, values: Sequence[float] | None = None) -> bool:
-        if self._is_sqlite() and state == TrialState.RUNNING:
-            ok = self._claim(trial_id, TrialState.RUNNING, TrialState.WAITING, "datetime_start")
-        elif self._is_sqlite() and state == TrialState.FAIL and values is None:
-            ok = self._claim(trial_id, TrialState.FAIL, TrialState.RUNNING, "datetime_complete")
-            if not ok:
-                number = self.get_trial(trial_id).number
-                raise optuna.exceptions.UpdateFinishedTrialError(
-                    f"Trial#{number} has already finished and can not be updated."
-                )
-        else:
-            ok = super().set_trial_state_values(trial_id, state, values)
-        if ok and state == TrialState.RUNNING and self.heartbeat_interval is not None:
-            self.record_heartbeat(trial_id)
-        return ok
-
-    def _get_stale_trial_ids(self, study_id: int) -> list[int]:
-        import datetime
-
-        import sqlalchemy
-
-        stale = super()._get_stale_trial_ids(study_id)
-        assert self.heartbeat_interval is not None
-        grace = self.grace_period if self.grace_period is not None else 2 * self.heartbeat_interval
-        cutoff = datetime.datetime.now() - datetime.timedelta(seconds=grace)
-        query = sqlalchemy.text(
-            "SELECT t.trial_id FROM trials t LEFT JOIN trial_heartbeats h ON h.trial_id = t.trial_id "
-            "WHERE t.study_id = :sid AND t.state = 'RUNNING' AND h.trial_id IS NULL AND t.datetime_start < :cutoff"
-        )
-        with self.engine.connect() as conn:
-            orphans = [int(r[0]) for r in conn.execute(query, {"sid": study_id, "cutoff": cutoff})]
-        return stale + [t for t in orphans if t not in stale]
-
-
 _RACE_ERRORS: tuple[type[BaseException], ...] = ()
 
 
@@ -417,7 +328,7 @@ def open_storage(
             hb["heartbeat_stale_trial_callback"] = RetryHeartbeatStaleTrialCallback(max_retry=max_retry)
     if spec.kind == "sqlite":
         assert spec.path is not None
-        kwargs: dict[str, Any] = {"creator": _SqliteConnector(str(spec.path))}
+        kwargs: dict[str, Any] = {"creator": SqliteConnector(str(spec.path))}
     else:
         kwargs = {"pool_pre_ping": True, "connect_args": {"connect_timeout": CONNECT_TIMEOUT_S}}
     with warnings.catch_warnings():
@@ -641,7 +552,7 @@ def optimize(
     cbs.append(count)
     if progress is not None:
         cbs.append(progress.callback)
-    if max_trials is not None and study._storage.get_n_trials(study._study_id, TrialState.COMPLETE) >= max_trials:
+    if max_trials is not None and count_trials(study, TrialState.COMPLETE) >= max_trials:
         return RunResult({}, None, 0.0)
     t0 = time.perf_counter()
     with Interrupt() as intr, warnings.catch_warnings():
@@ -662,43 +573,12 @@ RESERVED_ATTR = "over_max_trials"
 """Trial user attribute of a trial pruned unevaluated because ``--max-trials`` was already reserved."""
 
 
-def storage_backend(storage: optuna.storages.BaseStorage) -> optuna.storages.BaseStorage:
-    """The storage under Optuna's trial cache (the RDB storage of an RDB-backed study)."""
-    from optuna.storages._cached_storage import _CachedStorage
-
-    return storage._backend if isinstance(storage, _CachedStorage) else storage
-
-
-def reserved_before(storage: optuna.storages.BaseStorage, study_id: int, trial_ids: Sequence[int]) -> list[int]:
-    """For each RUNNING trial of ``trial_ids``: the study's COMPLETE trials plus its RUNNING trials numbered before
-    it, read in one snapshot (read apart, a trial that finishes between the reads would count in neither)."""
-    backend = storage_backend(storage)
-    states = (TrialState.COMPLETE, TrialState.RUNNING)
-    if isinstance(backend, RDBStorage):
-        import sqlalchemy
-        from optuna.storages._rdb import models
-        from optuna.storages._rdb.storage import _create_scoped_session
-
-        tm = models.TrialModel
-        query = sqlalchemy.select(tm.trial_id, tm.number, tm.state).where(tm.study_id == study_id, tm.state.in_(states))
-        with _create_scoped_session(backend.scoped_session) as session:
-            rows = [(int(i), int(n), TrialState(st)) for i, n, st in session.execute(query).all()]
-    else:
-        rows = [
-            (t._trial_id, t.number, t.state) for t in backend.get_all_trials(study_id, deepcopy=False, states=states)
-        ]
-    complete = sum(1 for _, _, st in rows if st == TrialState.COMPLETE)
-    running = {i: n for i, n, st in rows if st == TrialState.RUNNING}
-    numbers = sorted(running.values())
-    return [complete + (bisect.bisect_left(numbers, running[i]) if i in running else 0) for i in trial_ids]
-
-
 def _reserving(objective: Callable[[optuna.trial.Trial], Any], max_trials: int) -> Callable[[optuna.trial.Trial], Any]:
     """``objective`` that first reserves its place under the common total ``max_trials`` (see :func:`optimize`)."""
 
     def run(trial: optuna.trial.Trial) -> Any:
         study = trial.study
-        if reserved_before(study._storage, study._study_id, [trial._trial_id])[0] >= max_trials:
+        if StoredStudy(study).reserved_before([trial_id(trial)])[0] >= max_trials:
             trial.set_user_attr(RESERVED_ATTR, max_trials)
             study.stop()
             raise optuna.TrialPruned(f"the study already holds or runs {max_trials} trials (--max-trials)")
@@ -727,7 +607,6 @@ __all__ = [
     "RunResult",
     "StorageFailure",
     "StorageSpec",
-    "WorkbenchRDBStorage",
     "check_storage",
     "create_or_load_study",
     "load_study",
@@ -735,8 +614,6 @@ __all__ = [
     "open_storage",
     "optimize",
     "parse_storage",
-    "reserved_before",
-    "storage_backend",
     "storage_errors",
     "trials_by_state",
     "wait_for_study_attr",

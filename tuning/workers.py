@@ -279,7 +279,7 @@ def run_workers(spec: WorkerSpec, n_jobs: int, progress: Progress | None = None,
     ss = parse_storage(spec.storage)
     storage = open_storage(ss, heartbeat_interval=None)
     study = optuna.load_study(storage=storage, study_name=spec.study_name)
-    sid = study._study_id
+    sid = storage.get_study_id_from_name(spec.study_name)
     done_states = (TrialState.COMPLETE, TrialState.FAIL, TrialState.PRUNED)
 
     def n_done() -> int:
