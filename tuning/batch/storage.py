@@ -243,8 +243,9 @@ class StoredStudy:
         return reserved_before(self.storage, self.sid, ids)
 
     def delta(self, last: int, again: set[int], mine: set[int]) -> tuple[list[FrozenTrial], int]:
-        """The trials above id ``last`` (all of them when ``last`` < 0) but those of ``mine`` (this worker's own,
-        not re-read), and the trials ``again``; and the largest trial id seen (``last`` or above)."""
+        """The trials above id ``last`` (all of them when ``last`` < 0) and the trials ``again``, and ``last``
+        raised to the ids the read saw. An RDB storage reads ids first and leaves out the new trials of ``mine``
+        (this worker's own, which the mirror already holds)."""
         if not self.rdb:
             return [
                 t
