@@ -1,0 +1,476 @@
+"""The task certificate, reach then hold: :class:`TaskCell`, :func:`certify_task` and its :class:`TaskVerdict`
+(docs/stability/task.md has the proof step by step).
+
+1. Hold. At the cell's goal g, the set-point certificate (:func:`scara_gym.stability.setpoint.certify_setpoint`,
+   method 'lpv') of the holds of the box g +/- :data:`HOLD_BOX_DEG` deg with the cell's payload range gives P,
+   a verified contraction rho < 1 and a region R in which its per-tick contraction ||x~(n+1)||_P <= rho
+   ||x~(n)||_P holds. The capture level c_cap = min over R's functionals h of bound_h / sqrt(h' P^-1 h) makes
+   the ellipsoid E = {||x~||_P <= c_cap} a subset of R, hence forward invariant, and every state in it
+   converges to the hold's equilibrium (``rho^n c_cap``).
+2. Reach. A verified zonotope enclosure of every trajectory of the cell (:mod:`.reach`), tick by tick, until
+   a tick n_h after the profile's end (the reference constant at g, e(n-1) = g - y(n-1)) whose enclosure lies
+   in E (its P-norm bound <= c_cap).
+3. Every task of the cell is in the enclosure at n_h, so in E, so it stays in R and converges to g.
+
+A cell the enclosure cannot close is halved (payload first, then the initial offset of the joint with the
+larger range) down to minimum widths; certified means every leaf certified. Never raises on numerics: a verdict
+says why not.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from scara_gym.controllers import IPDGains, JointLaw
+from scara_gym.errors import ParameterError, check_finite, check_nonnegative, check_positive
+from scara_gym.kernel import JOINT_SETS
+from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
+from scara_gym.stability.task.arm import arm_constants
+from scara_gym.stability.task.reach import HandoffCheck, ReachResult, enclose, initial_zonotope
+from scara_gym.trajectory import Move
+
+HOLD_BOX_DEG = 0.25
+"""Half-width [deg] of the box of set points of the hold certificate at the goal: its inertia box then covers
+q2 within the region's e_max + 0.25 deg of the goal, beyond the motion of q2 within a tick (issue 33, 5a)."""
+HOLD_OFFSET_DEG = 0.05
+"""Initial offset of the hold family asked of the set-point certificate [deg] (its region iteration needs one)."""
+DEFAULT_HORIZON_S = 10.0
+"""Longest reach the enclosure follows [s] before it gives up."""
+PROFILES = ("cubic", "quintic")
+
+
+@dataclass(frozen=True)
+class TaskCell:
+    """A cell of tasks: the joints under control (``joints`` of :data:`scara_gym.kernel.JOINT_SETS`), the start
+    and the goal [deg] per joint (goal = start: a hold), the move ``profile`` over ``duration`` [s] from t = 0,
+    the payload range [kg], the initial offset box around the start [deg] per joint (both signs), the arm at
+    rest with the controller memory at the start's equilibrium (y(-1) = start, e(-1) = 0, u_I(-1) = K3 start).
+    No load torque, no noise or quantisation, nominal arm."""
+
+    start_deg: tuple[float, float] = (0.0, 0.0)
+    goal_deg: tuple[float, float] = (90.0, 90.0)
+    payload: tuple[float, float] = (0.0, 1.0)
+    offset_deg: tuple[tuple[float, float], tuple[float, float]] = ((-0.5, 0.5), (-0.5, 0.5))
+    profile: str = "cubic"
+    duration: float = 1.0
+    joints: str = "both"
+    name: str = field(default="", compare=False)
+
+    def __post_init__(self) -> None:
+        for j in (0, 1):
+            check_finite(f"start_deg[{j}]", self.start_deg[j])
+            check_finite(f"goal_deg[{j}]", self.goal_deg[j])
+            lo, hi = self.offset_deg[j]
+            check_finite(f"offset_deg[{j}]", lo)
+            check_finite(f"offset_deg[{j}]", hi)
+            if lo > hi:
+                raise ParameterError(f"offset_deg[{j}] must be an ordered pair (lo <= hi) of deg, got {(lo, hi)}")
+        check_nonnegative("payload[0]", self.payload[0])
+        if not self.payload[1] >= self.payload[0]:
+            raise ParameterError(f"payload must be an ordered pair (lo <= hi) of kg, got {self.payload}")
+        if self.profile not in PROFILES:
+            raise ParameterError(f"profile must be one of {', '.join(PROFILES)}; got {self.profile!r}")
+        check_positive("duration", self.duration)
+        if self.joints not in JOINT_SETS:
+            raise ParameterError(f"joints must be one of {', '.join(map(repr, JOINT_SETS))}; got {self.joints!r}")
+
+    @property
+    def is_hold(self) -> bool:
+        """Goal = start: no move."""
+        return tuple(self.goal_deg) == tuple(self.start_deg)
+
+    def references(self) -> tuple[Move, Move]:
+        """The reference of each joint (the kernel's :class:`~scara_gym.trajectory.Move`)."""
+        return tuple(  # type: ignore[return-value]
+            Move(self.start_deg[j], self.goal_deg[j], self.duration, profile=self.profile) for j in (0, 1)
+        )
+
+    def volume(self) -> float:
+        """Product of the positive widths (payload, offsets): the cell's share of a family."""
+        w = [self.payload[1] - self.payload[0]] + [hi - lo for lo, hi in self.offset_deg]
+        return float(np.prod([x for x in w if x > 0])) if any(x > 0 for x in w) else 1.0
+
+    def describe(self) -> str:
+        """The cell in words."""
+        o = self.offset_deg
+        task = (
+            f"hold at ({self.goal_deg[0]:g}, {self.goal_deg[1]:g}) deg"
+            if self.is_hold
+            else f"{self.profile} move over {self.duration:g} s from ({self.start_deg[0]:g}, {self.start_deg[1]:g}) "
+            f"to ({self.goal_deg[0]:g}, {self.goal_deg[1]:g}) deg"
+        )
+        return (
+            f"{self.name + ': ' if self.name else ''}joints {self.joints}, {task}, payload "
+            f"[{self.payload[0]:g}, {self.payload[1]:g}] kg, initial offsets [{o[0][0]:g}, {o[0][1]:g}] x "
+            f"[{o[1][0]:g}, {o[1][1]:g}] deg from rest, controller memory at the start's equilibrium"
+        )
+
+
+def _halve(cell: TaskCell, dim: str) -> tuple[TaskCell, TaskCell]:
+    import dataclasses
+
+    if dim == "payload":
+        a, b = cell.payload
+        m = 0.5 * (a + b)
+        return dataclasses.replace(cell, payload=(a, m)), dataclasses.replace(cell, payload=(m, b))
+    j = 0 if dim == "offset1" else 1
+    lo, hi = cell.offset_deg[j]
+    m = 0.5 * (lo + hi)
+    o1, o2 = list(cell.offset_deg), list(cell.offset_deg)
+    o1[j], o2[j] = (lo, m), (m, hi)
+    return dataclasses.replace(cell, offset_deg=tuple(o1)), dataclasses.replace(cell, offset_deg=tuple(o2))
+
+
+@dataclass
+class HoldStep:
+    """The hold certificate at a goal for a payload range: ``certified``, ``P``, ``rho`` (verified contraction per
+    tick), ``c_cap`` (capture level: the ellipsoid ||x~||_P <= c_cap lies in the region), ``region`` (its
+    words), ``reason`` when not certified, ``seconds``."""
+
+    certified: bool
+    P: np.ndarray | None
+    rho: float
+    c_cap: float
+    region: str
+    reason: str
+    seconds: float
+    region_bounds: list[list[float]] | None = None
+
+
+@dataclass
+class LeafResult:
+    """One leaf cell: the cell, its verdict, why not, the reach's summary, the hold it handed over to."""
+
+    cell: TaskCell
+    certified: bool
+    reason: str
+    reach: ReachResult | None
+    hold: HoldStep | None
+    seconds: float
+    depth: int
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-friendly summary."""
+        r = self.reach
+        out: dict[str, Any] = {
+            "payload_kg": list(self.cell.payload),
+            "offset_deg": [list(o) for o in self.cell.offset_deg],
+            "certified": self.certified,
+            "depth": self.depth,
+            "seconds": round(self.seconds, 3),
+        }
+        if not self.certified:
+            out["reason"] = self.reason
+        if r is not None:
+            out["handoff_tick"] = r.handoff_tick
+            out["handoff_norm"] = r.handoff_norm if math.isfinite(r.handoff_norm) else None
+            out["ticks_enclosed"] = r.ticks
+            out["saturation_straddles"] = r.straddle_ticks
+        if self.hold is not None:
+            out["hold"] = {
+                "certified": self.hold.certified,
+                "rho_per_tick": self.hold.rho,
+                "capture_level": self.hold.c_cap,
+                "region": self.hold.region,
+            }
+        return out
+
+
+@dataclass
+class TaskVerdict:
+    """The answer of :func:`certify_task`: ``certified`` (every leaf of the cell certified), ``reason`` (why not,
+    in words), ``proves`` (what a certified verdict means), ``hypotheses``, ``leaves`` (the leaf cells with their
+    verdicts), ``certified_fraction`` (share of the cell's volume certified), ``seconds``, ``budget_exhausted``."""
+
+    cell: TaskCell
+    certified: bool
+    reason: str
+    proves: str
+    hypotheses: tuple[str, ...]
+    leaves: list[LeafResult]
+    certified_fraction: float
+    seconds: float
+    budget_exhausted: bool = False
+
+    def describe(self) -> str:
+        """The verdict in words."""
+        head = "CERTIFIED" if self.certified else f"not certified, because {self.reason}"
+        lines = [f"Task certificate (reach, then hold): {head}", f"  cell: {self.cell.describe()}"]
+        lines.append(f"  certified fraction of the cell: {self.certified_fraction:.3g} ({len(self.leaves)} leaves)")
+        if self.certified:
+            lines.append(f"  => {self.proves}")
+        lines += [f"  hypothesis: {h}" for h in self.hypotheses]
+        return "\n".join(lines)
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-friendly verdict."""
+        out: dict[str, Any] = {
+            "cell": self.cell.describe(),
+            "certified": self.certified,
+            "certified_fraction": self.certified_fraction,
+            "seconds": round(self.seconds, 3),
+            "budget_exhausted": self.budget_exhausted,
+            "proves": self.proves,
+            "hypotheses": list(self.hypotheses),
+            "leaves": [leaf.to_json() for leaf in self.leaves],
+        }
+        if not self.certified:
+            out["reason"] = self.reason
+        return out
+
+
+HYPOTHESES = (
+    "the arm is the kernel's RK4 tick (1 substep of 1 ms, nominal parameters, no load torque), in real arithmetic",
+    "the laws are linear I-PD (no anti-windup) computed in real arithmetic as law_step; no noise or quantisation",
+    "the payload is constant within a task",
+    "the set-point certificate's hypotheses at the goal (its region, its verified contraction)",
+)
+
+
+def _hold_key(laws: tuple[JointLaw, JointLaw], goal: tuple[float, float], payload: tuple[float, float]) -> tuple:
+    return (tuple(law.packed().tobytes() for law in laws), tuple(goal), tuple(payload))
+
+
+_HOLD_CACHE: dict[tuple, HoldStep] = {}
+
+
+def hold_step(
+    laws: tuple[IPDGains, IPDGains],
+    goal_deg: tuple[float, float],
+    payload: tuple[float, float],
+    arm: ArmParams = THESIS_ARM,
+    T: float = SAMPLE_TIME,
+    v_sat: float = V_SAT,
+) -> HoldStep:
+    """The hold certificate at ``goal_deg`` for ``payload`` and its capture level (module docstring, step 1);
+    cached per (laws, goal, payload)."""
+    key = _hold_key(laws, goal_deg, payload)
+    if key in _HOLD_CACHE:
+        return _HOLD_CACHE[key]
+    from scara_gym.stability.assessment import functional_norms
+    from scara_gym.stability.family import hold_box_family
+    from scara_gym.stability.setpoint import certify_setpoint
+    from scara_gym.stability.setpoint_lpv import build_loop
+
+    t0 = time.perf_counter()
+    box = tuple((g - HOLD_BOX_DEG, g + HOLD_BOX_DEG) for g in goal_deg)
+    fam = hold_box_family(box, payload=payload, q0_max_deg=HOLD_OFFSET_DEG)  # type: ignore[arg-type]
+    try:
+        cert = certify_setpoint(laws, fam, arm=arm, T=T, v_sat=v_sat)
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        out = HoldStep(False, None, math.nan, 0.0, "", f"the hold certificate failed ({exc})", 0.0)
+        _HOLD_CACHE[key] = out
+        return out
+    if not cert.certified or cert.P is None:
+        why = "; ".join(cert.notes) or "its margin is not positive"
+        out = HoldStep(
+            False,
+            None,
+            cert.rho_total,
+            0.0,
+            cert.region.describe(),
+            f"the hold at the goal is not certified for payload [{payload[0]:g}, {payload[1]:g}] kg ({why})",
+            time.perf_counter() - t0,
+        )
+        _HOLD_CACHE[key] = out
+        return out
+    kp = getattr(cert.method, "kp", "bounded")
+    loop = build_loop(laws, fam, cert.region, arm, T, v_sat, np.array(cert.sat_lower), kp)
+    if isinstance(loop, str):
+        out = HoldStep(False, None, cert.rho_total, 0.0, "", f"the hold's loop cannot be rebuilt ({loop})", 0.0)
+        _HOLD_CACHE[key] = out
+        return out
+    Linv = np.linalg.inv(np.linalg.cholesky(cert.P))
+    norms = functional_norms(Linv, loop.rows_z)
+    c_cap = float(np.min(cert.region.as_array() / norms)) * (1.0 - 1e-6)
+    out = HoldStep(
+        True,
+        cert.P,
+        cert.rho_total,
+        c_cap,
+        cert.region.describe(),
+        "",
+        time.perf_counter() - t0,
+        cert.region.as_array().tolist(),
+    )
+    _HOLD_CACHE[key] = out
+    return out
+
+
+def _handoff_from(cell: TaskCell, sp: np.ndarray) -> int:
+    """First tick n with sp(n - 1) = sp(n') = goal for all n' >= n - 1 (the reference held; sp(-1) = start)."""
+    g = np.array(cell.goal_deg)
+    if cell.is_hold:
+        return 0
+    off = np.flatnonzero(np.any(sp != g[None], axis=1))
+    return int(off[-1]) + 2 if off.size else 0
+
+
+def _leaf(
+    laws: tuple[IPDGains, IPDGains],
+    cell: TaskCell,
+    depth: int,
+    horizon_s: float,
+    arm: ArmParams,
+    T: float,
+    v_sat: float,
+    max_gen: int,
+) -> LeafResult:
+    t0 = time.perf_counter()
+    hold = hold_step(laws, cell.goal_deg, cell.payload, arm, T, v_sat)
+    if not hold.certified:
+        return LeafResult(cell, False, hold.reason, None, hold, time.perf_counter() - t0, depth)
+    n = round(horizon_s / T)
+    refs = cell.references()
+    sp = np.stack([r.sample(n, T) for r in refs], axis=1)
+    z0 = initial_zonotope(cell.start_deg, cell.offset_deg, cell.payload, laws)
+    check = HandoffCheck(hold.P, cell.goal_deg, laws)  # type: ignore[arg-type]
+    try:
+        r = enclose(
+            laws,
+            JOINT_SETS[cell.joints],
+            sp,
+            cell.start_deg,
+            z0,
+            arm_constants(arm),
+            T,
+            v_sat,
+            n_ticks=n,
+            handoff=check,
+            handoff_from=_handoff_from(cell, sp),
+            handoff_level=hold.c_cap,
+            max_gen=max_gen,
+            keep=max(10, (2 * max_gen) // 3),
+        )
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:  # a verdict, never a crash
+        return LeafResult(
+            cell, False, f"the enclosure failed numerically ({exc})", None, hold, time.perf_counter() - t0, depth
+        )
+    return LeafResult(cell, r.ok, r.reason, r, hold, time.perf_counter() - t0, depth)
+
+
+def certify_task(  # noqa: C901, PLR0912 (argument checks, the refusals and the split loop)
+    laws: tuple[JointLaw, JointLaw],
+    cell: TaskCell,
+    *,
+    arm: ArmParams = THESIS_ARM,
+    T: float = SAMPLE_TIME,
+    v_sat: float = V_SAT,
+    horizon_s: float = DEFAULT_HORIZON_S,
+    max_leaves: int = 16,
+    min_payload_kg: float = 0.0625,
+    min_offset_deg: float = 0.125,
+    time_limit_s: float = math.inf,
+    max_gen: int = 120,
+) -> TaskVerdict:
+    """The task certificate of ``cell`` for the two joint laws (module docstring): a verdict, never an exception
+    on numerics.
+
+    Parameters
+    ----------
+    laws : the joint laws; only linear :class:`~scara_gym.controllers.IPDGains` without anti-windup are
+        enclosed (others get a "not certified" verdict saying so).
+    cell : the :class:`TaskCell`.
+    arm, T, v_sat : the arm, the period [s] and the saturation [V] (the kernel's defaults).
+    horizon_s : longest reach followed [s].
+    max_leaves : most leaf cells enclosed (each failed leaf wider than the minimum widths is halved).
+    min_payload_kg, min_offset_deg : no split below these widths [kg, deg].
+    time_limit_s : no new leaf after this many seconds (the verdict then says the budget ran out).
+    max_gen : most zonotope generators before the order reduction.
+
+    Returns
+    -------
+    TaskVerdict
+
+    Raises
+    ------
+    ParameterError
+        On bad arguments (not on numerics).
+    """
+    if len(laws) != 2:
+        raise ParameterError(f"laws must be a pair (joint 1, joint 2), got {len(laws)}")
+    check_positive("horizon_s", horizon_s)
+    check_positive("T", T)
+    check_positive("v_sat", v_sat)
+    if int(max_leaves) != max_leaves or max_leaves < 1:
+        raise ParameterError(f"max_leaves must be an integer >= 1, got {max_leaves!r}")
+    check_nonnegative("min_payload_kg", min_payload_kg)
+    check_nonnegative("min_offset_deg", min_offset_deg)
+    proves = (
+        "every task of the cell (any payload of the range, any initial offset of the box, from rest with the "
+        "memory at the start's equilibrium) stays inside the verified enclosure tick by tick, enters the hold "
+        "certificate's invariant ellipsoid at the goal after the move, stays in its region and converges "
+        "exponentially to the goal"
+    )
+    t0 = time.perf_counter()
+
+    def verdict(ok: bool, why: str, leaves: list[LeafResult], frac: float, exhausted: bool = False) -> TaskVerdict:
+        return TaskVerdict(cell, ok, why, proves, HYPOTHESES, leaves, frac, time.perf_counter() - t0, exhausted)
+
+    for law in laws:
+        if not isinstance(law, IPDGains):
+            return verdict(
+                False, "the enclosure covers linear I-PD laws only (a fuzzy law's map is not enclosed yet)", [], 0.0
+            )
+        if law.anti_windup:
+            return verdict(False, "the enclosure does not cover the anti-windup switch", [], 0.0)
+    if cell.joints != "both":
+        return verdict(
+            False,
+            "the hold step needs both joints under control (a free joint has no set point and "
+            "the set-point certificate's loop controls both)",
+            [],
+            0.0,
+        )
+    todo: list[tuple[TaskCell, int]] = [(cell, 0)]
+    leaves: list[LeafResult] = []
+    vol = cell.volume()
+    exhausted = False
+    while todo:
+        c, d = todo.pop(0)
+        if len(leaves) + len(todo) >= max_leaves + 1 or time.perf_counter() - t0 > time_limit_s:
+            exhausted = True
+            leaves.append(LeafResult(c, False, "not attempted: the compute budget ran out", None, None, 0.0, d))
+            continue
+        leaf = _leaf(laws, c, d, horizon_s, arm, T, v_sat, max_gen)  # type: ignore[arg-type]
+        if leaf.certified:
+            leaves.append(leaf)
+            continue
+        dims = []
+        if c.payload[1] - c.payload[0] > min_payload_kg + 1e-12:
+            dims.append(("payload", (c.payload[1] - c.payload[0]) / max(min_payload_kg, 1e-12)))
+        for j in (0, 1):
+            w = c.offset_deg[j][1] - c.offset_deg[j][0]
+            if w > min_offset_deg + 1e-12:
+                dims.append((f"offset{j + 1}", w / max(min_offset_deg, 1e-12) * 0.5))
+        if not dims or len(leaves) + len(todo) + 2 > max_leaves:
+            if dims:
+                exhausted = True
+            leaves.append(leaf)
+            continue
+        dim = max(dims, key=lambda t: t[1])[0]
+        a, b = _halve(c, dim)
+        todo += [(a, d + 1), (b, d + 1)]
+    frac = sum(leaf.cell.volume() for leaf in leaves if leaf.certified) / vol if vol else 0.0
+    ok = all(leaf.certified for leaf in leaves)
+    why = "" if ok else next(leaf.reason for leaf in leaves if not leaf.certified)
+    if not ok and exhausted:
+        why = f"{why} (and the budget of {max_leaves} leaves or {time_limit_s:g} s ran out)"
+    return verdict(ok, why, leaves, float(min(frac, 1.0)), exhausted)
+
+
+__all__ = [
+    "DEFAULT_HORIZON_S",
+    "HOLD_BOX_DEG",
+    "HYPOTHESES",
+    "HoldStep",
+    "TaskCell",
+    "TaskVerdict",
+    "certify_task",
+    "hold_step",
+]

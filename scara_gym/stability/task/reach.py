@@ -1,0 +1,273 @@
+"""The reach step of the task certificate: a verified enclosure of every trajectory of a task cell, tick by
+tick, as a zonotope of the loop's state (docs/stability/task.md has the proof).
+
+State (9): X = (q1, q2 [rad], q1', q2' [rad/s], u_I1(n-1), u_I2(n-1) [V], y1(n-1), y2(n-1) [deg], m [kg]),
+the payload m a constant state. The controller memory e(n-1) is not a state: ``law_step`` stores e(n-1) =
+sp(n-1) - y(n-1), so e(n-1) = sp(n-1) - y(n-1) at every tick (sp(-1) = the start, the memory at the start's
+equilibrium: e(-1) = 0, y(-1) = start, u_I(-1) = u_PD(start) = K3 start).
+
+One tick n of the kernel (:func:`scara_gym.kernel.advance`, :func:`scara_gym.controllers.law_step`, linear
+I-PD, no anti-windup, no noise or quantisation, no load), in real arithmetic:
+
+1. y = q / DEG, e = sp(n) - y, De = e - e(n-1) = Dsp(n) - (y - y(n-1)), Dy = y - y(n-1);
+   u_I = u_I(n-1) + K1 e - K2 De, u_PD = K3 y + K4 Dy, raw = u_I - u_PD: all affine in X (exact images).
+2. v = sat(raw): exact where the cell's raw range lies inside [-v_sat, v_sat] or beyond one end; where it
+   straddles an end, sat(raw) = lambda raw + mu + delta eps with the chord slope lambda in [0, 1] and |eps| <= 1
+   a new generator (the error of a piecewise-linear function against a line is extreme at its breakpoints).
+3. The arm: the RK4 map f of :mod:`.arm` on u = (q, q', v, m). Mean-value form: for every u in the input
+   zonotope Z_u, f(u) = f(c) + J(xi)(u - c) with each row's J(xi) in the interval Jacobian [J] over Z_u's box,
+   so f(u) in f(c) + J_mid (u - c) + [-rad J, rad J] |u - c|, i.e. inside the zonotope with centre mid f(c),
+   generators J_mid G_u and the box rad f(c) + rad[J] r_u (r_u: the box's half-widths).
+4. The memory (u_I, y) is affine in X; rounding of every float product is boxed (:mod:`.zonotope`); when the
+   generators exceed ``max_gen`` the smallest are enclosed by a parallelotope (:func:`.zonotope.reduce`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scara_gym.controllers import IPDGains
+from scara_gym.params import DEG
+from scara_gym.stability.task.arm import arm_enclosure
+from scara_gym.stability.task.zonotope import U52, Zonotope, affine, matmul_err, reduce, with_box
+
+RAD2DEG = 1.0 / DEG
+N_X = 9
+"""State of the enclosure: q1, q2, q1', q2', u_I1, u_I2, y1(n-1), y2(n-1), payload (module docstring)."""
+XQ, XW, XU, XY, XM = 0, 2, 4, 6, 8
+"""Offsets of q, q', u_I(n-1), y(n-1) and the payload in the enclosure's state."""
+GROWTH_LIMITS = np.array([30.0 * DEG, 30.0 * DEG, 600.0 * DEG, 600.0 * DEG, 200.0, 200.0, 30.0, 30.0, math.inf])
+"""Half-widths [rad, rad/s, V, deg] beyond which an enclosure is declared blown up (the cell is then split)."""
+
+
+@dataclass
+class ReachResult:
+    """The enclosure of one cell: ``ok`` (it stayed within :data:`GROWTH_LIMITS` to the end or to the handoff),
+    ``reason`` when not, ``ticks`` run, ``lo`` / ``hi`` (ticks + 1, 9) the interval hull of the state at every
+    tick (row n: before tick n's law), ``handoff_tick`` (the tick whose enclosure lies in the hold ellipsoid,
+    or None), ``handoff_norm`` its bound on ||x~||_P, ``max_gen`` the largest number of generators used,
+    ``straddle_ticks`` the ticks where the voltage straddled a saturation end."""
+
+    ok: bool
+    reason: str
+    ticks: int
+    lo: np.ndarray = field(repr=False)
+    hi: np.ndarray = field(repr=False)
+    handoff_tick: int | None = None
+    handoff_norm: float = math.inf
+    max_gen: int = 0
+    straddle_ticks: int = 0
+
+
+def _sat_enclosure(lo: float, hi: float, vs: float) -> tuple[float, float, float] | None:
+    """(lambda, mu, delta) with sat(r) in lambda r + mu +/- delta on [lo, hi]; None when exact (no straddle)."""
+    if lo >= -vs and hi <= vs:
+        return None
+    if lo >= vs:
+        return 0.0, vs, 0.0
+    if hi <= -vs:
+        return 0.0, -vs, 0.0
+    pts = [lo, hi] + [p for p in (-vs, vs) if lo < p < hi]
+
+    def sat(r: float) -> float:
+        return min(max(r, -vs), vs)
+
+    lam = (sat(hi) - sat(lo)) / (hi - lo)
+    lam = min(max(lam, 0.0), 1.0)
+    errs = [sat(p) - lam * p for p in pts]
+    mu = 0.5 * (max(errs) + min(errs))
+    delta = 0.5 * (max(errs) - min(errs))
+    big = max(abs(p) for p in pts) + vs
+    delta = delta + 8 * U52 * big + 1e-300  # the rounding of lam * p, the errors and mu
+    return lam, mu, delta
+
+
+def initial_zonotope(
+    start_deg: tuple[float, float],
+    offset_deg: tuple[tuple[float, float], tuple[float, float]],
+    payload: tuple[float, float],
+    laws: tuple[IPDGains, IPDGains],
+) -> Zonotope:
+    """The cell's initial set: q = (start + offset) DEG at rest, the memory at the start's equilibrium."""
+    c = np.zeros(N_X)
+    r = np.zeros(N_X)
+    for j in (0, 1):
+        lo, hi = (start_deg[j] + offset_deg[j][0]) * DEG, (start_deg[j] + offset_deg[j][1]) * DEG
+        c[XQ + j] = 0.5 * (lo + hi)
+        r[XQ + j] = 0.5 * (hi - lo) + (abs(lo) + abs(hi)) * 4 * U52 + 1e-300
+        c[XU + j] = laws[j].digital[2] * start_deg[j]
+        r[XU + j] = abs(c[XU + j]) * 4 * U52
+        c[XY + j] = start_deg[j]
+    c[XM] = 0.5 * (payload[0] + payload[1])
+    r[XM] = 0.5 * (payload[1] - payload[0]) + abs(c[XM]) * 4 * U52
+    return with_box(c, np.zeros((N_X, 0)), r)
+
+
+class HandoffCheck:
+    """Bound on sup ||x~||_P over a zonotope at a hold at ``goal_deg``: x~ = (q - g DEG, q', u_I - K3 g,
+    e(n-1) - 0, y(n-1) - g) in the certificate's units, with e(n-1) = g - y(n-1) once sp(n-1) = g."""
+
+    def __init__(self, P: np.ndarray, goal_deg: tuple[float, float], laws: tuple[IPDGains, IPDGains]) -> None:
+        self.Lt = np.linalg.cholesky(P).T
+        A = np.zeros((10, N_X))
+        b = np.zeros(10)
+        for j in (0, 1):
+            g = goal_deg[j]
+            A[0 + j, XQ + j], b[0 + j] = 1.0, -g * DEG
+            A[2 + j, XW + j] = 1.0
+            A[4 + j, XU + j], b[4 + j] = 1.0, -laws[j].digital[2] * g
+            A[6 + j, XY + j], b[6 + j] = -1.0, g
+            A[8 + j, XY + j], b[8 + j] = 1.0, -g
+        self.A, self.b = A, b
+        # g DEG and K3 g are rounded: their error into the box below
+        self.b_err = np.abs(b) * 2 * U52
+
+    def bound(self, z: Zonotope) -> float:
+        """An upper bound of ||x~||_P over the zonotope (triangle inequality or the spectral bound)."""
+        c, G, e = affine(self.A, self.b, z)
+        zz = with_box(c, G, e + self.b_err)
+        lc = self.Lt @ zz.c
+        LG = self.Lt @ zz.G
+        tri = float(np.linalg.norm(LG, axis=0).sum())
+        spec = float(np.linalg.norm(LG, 2)) * math.sqrt(LG.shape[1])
+        return (float(np.linalg.norm(lc)) + min(tri, spec)) * (1.0 + 1e-9)
+
+
+def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as the docstring lists them)
+    laws: tuple[IPDGains, IPDGains],
+    controlled: tuple[bool, bool],
+    sp: np.ndarray,
+    start_deg: tuple[float, float],
+    z0: Zonotope,
+    arm_k: np.ndarray,
+    T: float,
+    v_sat: float,
+    *,
+    n_ticks: int,
+    handoff: HandoffCheck | None = None,
+    handoff_from: int = 0,
+    handoff_level: float = 0.0,
+    check_every: int = 25,
+    max_gen: int = 120,
+    keep: int = 80,
+) -> ReachResult:
+    """Enclose ticks 0 .. n_ticks - 1 of the cell starting in ``z0`` (module docstring); ``sp`` (n_ticks, 2)
+    the set points [deg]; with ``handoff``, stop at the first tick n >= ``handoff_from`` (a multiple of
+    ``check_every``) whose enclosure has ||x~||_P <= ``handoff_level``."""
+    K = [law.digital for law in laws]
+    z = z0
+    lo = np.full((n_ticks + 1, N_X), np.nan)
+    hi = np.full((n_ticks + 1, N_X), np.nan)
+    lo[0], hi[0] = z.hull()
+    prev = np.array(start_deg, dtype=float)
+    gmax, straddles = z.G.shape[1], 0
+    for n in range(n_ticks):
+        if handoff is not None and n >= handoff_from and (n - handoff_from) % check_every == 0:
+            nb = handoff.bound(z)
+            if nb <= handoff_level:
+                return ReachResult(True, "", n, lo[: n + 1], hi[: n + 1], n, nb, gmax, straddles)
+        A = np.zeros((11, N_X))  # rows: u = (q1, q2, w1, w2, v1, v2, m), then u_I1', u_I2', y1', y2'
+        b = np.zeros(11)
+        A[0:4, 0:4] = np.eye(4)
+        A[6, XM] = 1.0
+        new_cols = []
+        for j in (0, 1):
+            if not controlled[j]:
+                A[7 + j, XU + j] = 1.0
+                A[9 + j, XY + j] = 1.0
+                continue
+            k1, k2, k3, k4 = K[j]
+            s, ds = float(sp[n, j]), float(sp[n, j] - prev[j])
+            a = np.zeros(N_X)
+            a[XU + j] = 1.0
+            a[XQ + j] = (k2 - k1 - k3 - k4) * RAD2DEG
+            a[XY + j] = k4 - k2
+            braw = k1 * s - k2 * ds
+            rc, rG, re = affine(a[None], np.array([braw]), z)
+            r_rad = float(np.abs(rG).sum() * (1.0 + 2e-15) + re[0])
+            enc = _sat_enclosure(float(rc[0]) - r_rad, float(rc[0]) + r_rad, v_sat)
+            if enc is None:
+                A[4 + j], b[4 + j] = a, braw
+            else:
+                lam, mu, delta = enc
+                A[4 + j], b[4 + j] = lam * a, lam * braw + mu
+                if delta > 0.0:
+                    col = np.zeros(11)
+                    col[4 + j] = delta
+                    new_cols.append(col)
+                    straddles += 1
+            A[7 + j, XU + j] = 1.0
+            A[7 + j, XQ + j] = (k2 - k1) * RAD2DEG
+            A[7 + j, XY + j] = -k2
+            b[7 + j] = k1 * s - k2 * ds
+            A[9 + j, XQ + j] = RAD2DEG
+        prev = np.array(sp[n], dtype=float)
+        c, G, e = affine(A, b, z)
+        if new_cols:
+            G = np.hstack([G, np.array(new_cols).T * (1.0 + 8 * U52)])
+        zc = with_box(c, G, e)
+        cu, Gu = zc.c[:7], zc.G[:7]
+        ru = np.abs(Gu).sum(axis=1) * (1.0 + 2e-15) + 1e-300
+        if not np.all(np.isfinite(ru)) or np.any(ru[:4] > GROWTH_LIMITS[:4]):
+            return ReachResult(False, _grew(n, ru), n, lo[: n + 1], hi[: n + 1], None, math.inf, gmax, straddles)
+        flo, fhi, _, _ = arm_enclosure(cu, cu, arm_k, T, 1)
+        _, _, Jlo, Jhi = arm_enclosure(cu - ru, cu + ru, arm_k, T, 1)
+        if not (np.all(np.isfinite(Jlo)) and np.all(np.isfinite(Jhi)) and np.all(np.isfinite(flo))):
+            return ReachResult(
+                False,
+                f"the arm's enclosure is not finite at tick {n}",
+                n,
+                lo[: n + 1],
+                hi[: n + 1],
+                None,
+                math.inf,
+                gmax,
+                straddles,
+            )
+        Jm = 0.5 * (Jlo + Jhi)
+        Jr = np.maximum(Jhi - Jm, Jm - Jlo) * (1.0 + 4 * U52)
+        fm = 0.5 * (flo + fhi)
+        fr = np.maximum(fhi - fm, fm - flo) * (1.0 + 4 * U52)
+        Ga, ea = matmul_err(Jm, Gu)
+        box_a = fr + (Jr @ ru) * (1.0 + 1e-12) + ea.sum(axis=1)
+        cn = np.concatenate([fm, zc.c[7:11], zc.c[6:7]])
+        Gn = np.vstack([Ga, zc.G[7:11], zc.G[6:7]])
+        boxn = np.concatenate([box_a, np.zeros(5)])
+        z = with_box(cn, Gn, boxn)
+        gmax = max(gmax, z.G.shape[1])
+        if z.G.shape[1] > max_gen:
+            z = reduce(z, max_gen, keep)
+        lo[n + 1], hi[n + 1] = z.hull()
+        r = z.radius
+        if not np.all(np.isfinite(r)) or np.any(r > GROWTH_LIMITS):
+            return ReachResult(False, _grew(n, r), n + 1, lo[: n + 2], hi[: n + 2], None, math.inf, gmax, straddles)
+    if handoff is not None:
+        nb = handoff.bound(z)
+        if nb <= handoff_level and n_ticks >= handoff_from:
+            return ReachResult(True, "", n_ticks, lo, hi, n_ticks, nb, gmax, straddles)
+        return ReachResult(
+            False,
+            f"the enclosure did not enter the hold's ellipsoid within {n_ticks} ticks (its P-norm bound "
+            f"{nb:.3g} > the capture level {handoff_level:.3g})",
+            n_ticks,
+            lo,
+            hi,
+            None,
+            nb,
+            gmax,
+            straddles,
+        )
+    return ReachResult(True, "", n_ticks, lo, hi, None, math.inf, gmax, straddles)
+
+
+def _grew(n: int, r: np.ndarray) -> str:
+    names = ("q1", "q2", "q1'", "q2'", "u_I1", "u_I2", "y1(n-1)", "y2(n-1)", "payload")
+    units = (DEG, DEG, DEG, DEG, 1.0, 1.0, 1.0, 1.0, 1.0)
+    k = int(np.argmax(np.where(np.isfinite(r), r / GROWTH_LIMITS[: len(r)], np.inf)))
+    return f"the enclosure blew up at tick {n}: half-width of {names[k]} {r[k] / units[k]:.3g} (deg, deg/s or V)"
+
+
+__all__ = ["GROWTH_LIMITS", "N_X", "HandoffCheck", "ReachResult", "enclose", "initial_zonotope"]

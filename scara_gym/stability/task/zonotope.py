@@ -1,0 +1,97 @@
+"""Zonotopes {c + G xi : |xi_i| <= 1} with rounding-safe affine images and order reduction.
+
+Every operation returns a zonotope that contains the exact (real-arithmetic) image of the input set: the
+products are computed in floats and their rounding error, bounded componentwise by gamma (|A| |B|) with
+gamma = (n + 4) 2^-52 for inner dimension n (the textbook bound n u / (1 - n u), u = 2^-53, with room for the
+rounding of the coefficients themselves and of the bound's own evaluation), is added as an axis-aligned box
+(one generator per row).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+U52 = 2.0**-52
+
+
+def gamma(n: int) -> float:
+    """The relative rounding bound of a float dot product of length n (module docstring)."""
+    return (n + 4) * U52
+
+
+def matmul_err(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(fl(A @ B), E) with |A @ B - fl(A @ B)| <= E componentwise, in exact arithmetic."""
+    C = A @ B
+    E = gamma(A.shape[-1]) * (np.abs(A) @ np.abs(B)) * (1.0 + 1e-8)
+    return C, E
+
+
+@dataclass
+class Zonotope:
+    """c (n,), G (n, k)."""
+
+    c: np.ndarray
+    G: np.ndarray
+
+    @property
+    def radius(self) -> np.ndarray:
+        """Half-widths of the interval hull, rounded up."""
+        r = np.abs(self.G).sum(axis=1)
+        return r * (1.0 + gamma(self.G.shape[1])) + 1e-300
+
+    def hull(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) of the interval hull, rounded outward."""
+        r = self.radius
+        lo, hi = self.c - r, self.c + r
+        return lo - np.abs(lo) * 2.0**-51 - 1e-300, hi + np.abs(hi) * 2.0**-51 + 1e-300
+
+
+def affine(A: np.ndarray, b: np.ndarray, z: Zonotope) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The image A z + b as (centre, generators, box half-widths of the rounding) (no box added yet)."""
+    c, ec = matmul_err(A, z.c)
+    c2 = c + b
+    ec = ec + np.abs(c2) * U52 + np.abs(b) * U52
+    G, eg = matmul_err(A, z.G)
+    return c2, G, ec + eg.sum(axis=1)
+
+
+def with_box(c: np.ndarray, G: np.ndarray, box: np.ndarray) -> Zonotope:
+    """The zonotope c + G xi plus the box of half-widths ``box`` (a diagonal generator per nonzero row)."""
+    rows = np.flatnonzero(box > 0)
+    D = np.zeros((c.shape[0], rows.size))
+    D[rows, np.arange(rows.size)] = box[rows] * (1.0 + 4 * U52)
+    return Zonotope(c, np.hstack([G, D]))
+
+
+def reduce(z: Zonotope, max_gen: int, keep: int) -> Zonotope:
+    """Order reduction: keep the ``keep`` largest generators (norm in units of the hull's half-widths) and
+    enclose the rest in a parallelotope whose axes are their principal directions (SVD in the same units),
+    so that the correlations of the dropped generators (e.g. y(n) with y(n-1)) survive. Sound for any basis:
+    the dropped part R = B W exactly up to the residual R - B W, boxed with its rounding bound."""
+    k = z.G.shape[1]
+    if k <= max_gen:
+        return z
+    s = z.radius
+    s = np.where(s > 0, s, 1.0)
+    Gs = z.G / s[:, None]
+    order = np.argsort(-np.linalg.norm(Gs, axis=0))
+    kept, drop = z.G[:, order[:keep]], z.G[:, order[keep:]]
+    Ds = drop / s[:, None]
+    U, _, _ = np.linalg.svd(Ds, full_matrices=False)
+    B = s[:, None] * U  # basis in raw units
+    Binv = U.T / s[None, :]
+    W, ew = matmul_err(Binv, drop)
+    del ew  # W is used as computed: its error from Binv @ drop enters through the residual below
+    scales = np.abs(W).sum(axis=1) * (1.0 + gamma(W.shape[1]))
+    # exact identity: drop = B W + (drop - B W); the residual and its rounding go into a box
+    BW, ebw = matmul_err(B, W)
+    res = np.abs(drop - BW).sum(axis=1) * (1.0 + 4 * U52) + ebw.sum(axis=1) + np.abs(drop).sum(axis=1) * 4 * U52
+    # B diag(scales) in floats: each column's rounding into the box too
+    P = B * scales[None, :]
+    ep = np.abs(P).sum(axis=1) * 2 * U52
+    return with_box(z.c, np.hstack([kept, P]), res + ep)
+
+
+__all__ = ["Zonotope", "affine", "gamma", "matmul_err", "reduce", "with_box"]
