@@ -24,8 +24,14 @@ if TYPE_CHECKING:
     from scara_gym.controllers import JointLaw
 
 HELP = "thesis small-gain test vs true norms, sound certificate, simulations"
-FAMILIES = ("thesis", "workspace-hold")
-"""``--family``: the analysis above (thesis) or the cell cover of every hold of the workspace."""
+FAMILIES = ("thesis", "workspace-hold", "thesis-moves", "thesis-scenarios")
+"""``--family``: the analysis above (thesis), the cell cover of every hold of the workspace, or the task
+certificate of the thesis' moves over the payload range or of the six thesis scenarios at their payloads
+(:mod:`scara_gym.stability.task`)."""
+TASK_MAX_LEAVES = 8
+"""Default leaves per cell of a task family (``--max-cells``)."""
+TASK_TIME_LIMIT_S = 1200.0
+"""Default time limit of a task family [s] (``--time-limit``): the issue's 20 minutes."""
 
 
 def parents() -> list[argparse.ArgumentParser]:
@@ -72,14 +78,17 @@ def _add_workspace_arguments(p: argparse.ArgumentParser) -> None:
         choices=FAMILIES,
         help="thesis (default): the tables, certificates and simulations; workspace-hold: one 'lpv' "
         "certificate per cell of (q1*, q2*, payload) over [0, 90]^2 deg x [0, 1] kg, cells split where "
-        "they fail",
+        "they fail; thesis-moves: the task certificate (reach, then hold) of the thesis' moves (joint 1, joint 2, "
+        "both; 0 -> 90 deg, payload [0, 1] kg, offsets up to --offset-deg, default 0.5 for this family); "
+        "thesis-scenarios: the same for the six thesis scenarios at their payloads (0 and 0.8 kg)",
     )
     g = p.add_argument_group("workspace-hold budget")
     g.add_argument(
         "--max-cells",
         type=count_int,
-        default=ws.DEFAULT_MAX_CELLS,
-        help="certificates at most (default %(default)s)",
+        default=None,
+        help=f"certificates at most (default {ws.DEFAULT_MAX_CELLS}); with a task family: leaves per cell "
+        f"(default {TASK_MAX_LEAVES})",
     )
     g.add_argument(
         "--min-q-deg",
@@ -98,13 +107,13 @@ def _add_workspace_arguments(p: argparse.ArgumentParser) -> None:
         type=positive_float,
         default=None,
         metavar="S",
-        help="no new certificate after S seconds (default: none)",
+        help=f"no new certificate after S seconds (default: none; task families {TASK_TIME_LIMIT_S:g} s)",
     )
     g.add_argument(
         "--offset-deg",
         type=nonnegative_float,
-        default=ws.DEFAULT_Q0_MAX_DEG,
-        help="initial offset of each hold [deg] (default %(default)s)",
+        default=None,
+        help=f"initial offset of each hold or task [deg] (default {ws.DEFAULT_Q0_MAX_DEG}; thesis-moves 0.5)",
     )
 
 
@@ -117,10 +126,12 @@ def _workspace(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> int
 
     if args.joint is not None:
         raise UsageError("--joint: --family workspace-hold certifies both joints together; drop --joint")
+    from scara_gym.stability.workspace import DEFAULT_MAX_CELLS, DEFAULT_Q0_MAX_DEG
+
     cover = cover_workspace(
         laws,
-        q0_max_deg=args.offset_deg,
-        max_cells=args.max_cells,
+        q0_max_deg=DEFAULT_Q0_MAX_DEG if args.offset_deg is None else args.offset_deg,
+        max_cells=DEFAULT_MAX_CELLS if args.max_cells is None else args.max_cells,
         min_q_deg=args.min_q_deg,
         min_payload_kg=args.min_payload_kg,
         time_limit_s=args.time_limit,
@@ -143,6 +154,38 @@ def _workspace(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> int
             f"  [{b[0][0]:g}, {b[0][1]:g}] x [{b[1][0]:g}, {b[1][1]:g}] deg, [{b[2][0]:g}, {b[2][1]:g}] kg: "
             + ("certified" if c.certified else f"not certified: {c.reason}")
         )
+    return 0
+
+
+def _task_family(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> int:
+    """``--family thesis-moves`` or ``thesis-scenarios``: the task certificate of each cell, as JSON or a summary."""
+    from scara_gym.params import THESIS_ARM
+    from scara_gym.stability.task.families import FAMILY_CELLS, THESIS_MOVES_OFFSET_DEG, certify_family
+
+    if args.joint is not None:
+        raise UsageError(
+            f"--joint: --family {args.family} holds the joint-1, joint-2 and both-joint moves; drop --joint"
+        )
+    off = THESIS_MOVES_OFFSET_DEG if args.offset_deg is None else args.offset_deg
+    res = certify_family(
+        laws,
+        args.family,
+        FAMILY_CELLS[args.family](off),
+        max_leaves=TASK_MAX_LEAVES if args.max_cells is None else args.max_cells,
+        time_limit_s=TASK_TIME_LIMIT_S if args.time_limit is None else args.time_limit,
+        arm=THESIS_ARM if args.arm is None else args.arm,
+    )
+    out = res.to_json()
+    if args.json:
+        out["preset"] = args.preset
+        print(json.dumps(_safe(out), indent=2, allow_nan=False))
+        return 0
+    print(
+        f"Family {args.family} of preset {args.preset!r}: {'CERTIFIED' if out['certified'] else 'not certified'} "
+        f"({100 * out['certified_fraction']:.1f} % of the family's volume, {out['seconds']:.0f} s)"
+    )
+    for v in res.verdicts:
+        print(f"  {v.cell.name}: " + ("certified" if v.certified else f"not certified, because {v.reason}"))
     return 0
 
 
@@ -257,6 +300,8 @@ def run(args: argparse.Namespace) -> int:
     check_preset_scale("--preset", laws)
     if args.family == "workspace-hold":
         return _workspace(laws, args)
+    if args.family in ("thesis-moves", "thesis-scenarios"):
+        return _task_family(laws, args)
     joints = (0, 1) if args.joint is None else (args.joint - 1,)
     from scara_gym.params import THESIS_ARM
     from scara_gym.stability import stability_report

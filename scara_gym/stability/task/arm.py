@@ -37,49 +37,57 @@ def arm_constants(arm: ArmParams) -> np.ndarray:
 
 
 @nb.njit(cache=True)
-def _accel(c2, s2, w1, w2, v1, v2, J1, J2, r, k):  # type: ignore[no-untyped-def]
-    """(q1'', q2'') of (3.29) as AD intervals; J1, J2, r the payload's inertias, k the constants."""
-    rc = ia.mul(r, c2)
-    m11 = ia.add(ia.shift(ia.add(J1, J2), k[6]), ia.scale(rc, 2.0))
-    m12 = ia.add(J2, rc)
-    m22 = ia.shift(J2, k[7])
+def _accel(c2, s2, w1, w2, v1, v2, pm, k):  # type: ignore[no-untyped-def]
+    """(q1'', q2'') of (3.29) as AD intervals, written so that the payload m appears as few times as possible
+    (interval arithmetic loses the correlation of repeated variables): M = M0(c2) + m M1(c2) entrywise,
+    m11 = a0 + a1 m, m22 = b0 + b1 m, m12 = g0 + g1 m, det = (a0 b0 - g0^2) + m (a0 b1 + a1 b0 - 2 g0 g1)
+    + m^2 l1^2 l2^2 sin^2 q2 (the m^2 coefficient a1 b1 - g1^2 is exactly that), and the numerators
+    m22 t1 - m12 t2 = (b0 t1 - g0 t2) + m (b1 t1 - g1 t2), m11 t2 - m12 t1 = (a0 t2 - g0 t1) + m (a1 t2 - g1 t1)."""
+    # k: J1(0), J2(0), r(0), l1^2, l2^2, l1 l2, J_M1, J_M2, B_M1, B_M2, K_M1, K_M2
+    a0 = ia.shift(ia.scale(c2, 2.0 * k[2]), k[0] + k[1] + k[6])
+    a1 = ia.shift(ia.scale(c2, 2.0 * k[5]), k[3] + k[4])
+    b0 = ia.shift(ia.scale(c2, 0.0), k[1] + k[7])
+    g0 = ia.shift(ia.scale(c2, k[2]), k[1])
+    g1 = ia.shift(ia.scale(c2, k[5]), k[4])
+    b1 = k[4]
+    r = ia.shift(ia.scale(pm, k[5]), k[2])
     rs = ia.mul(r, s2)
     t1 = ia.sub(ia.scale(v1, k[10]), ia.scale(w1, k[8]))
     t1 = ia.add(t1, ia.mul(rs, ia.add(ia.scale(ia.mul(w1, w2), 2.0), ia.sqr(w2))))
     t2 = ia.sub(ia.scale(v2, k[11]), ia.scale(w2, k[9]))
     t2 = ia.sub(t2, ia.mul(rs, ia.sqr(w1)))
-    det = ia.sub(ia.mul(m11, m22), ia.sqr(m12))
+    d0 = ia.sub(ia.mul(a0, b0), ia.sqr(g0))
+    d1 = ia.sub(ia.add(ia.scale(a0, b1), ia.mul(a1, b0)), ia.scale(ia.mul(g0, g1), 2.0))
+    d2 = ia.scale(ia.sqr(s2), k[3] * k[4])
+    det = ia.add(d0, ia.mul(pm, ia.add(d1, ia.mul(pm, d2))))
     idet = ia.inv(det)
-    a1 = ia.mul(ia.sub(ia.mul(m22, t1), ia.mul(m12, t2)), idet)
-    a2 = ia.mul(ia.sub(ia.mul(m11, t2), ia.mul(m12, t1)), idet)
-    return a1, a2
+    n1 = ia.add(ia.sub(ia.mul(b0, t1), ia.mul(g0, t2)), ia.mul(pm, ia.sub(ia.scale(t1, b1), ia.mul(g1, t2))))
+    n2 = ia.add(ia.sub(ia.mul(a0, t2), ia.mul(g0, t1)), ia.mul(pm, ia.sub(ia.mul(a1, t2), ia.mul(g1, t1))))
+    return ia.mul(n1, idet), ia.mul(n2, idet)
 
 
 @nb.njit(cache=True)
 def _rk4(u: np.ndarray, k: np.ndarray, dt: float, substeps: int) -> np.ndarray:
     """The RK4 map on the AD inputs u (7, 2, 8): the outputs (4, 2, 8)."""
     q1, q2, w1, w2, v1, v2, pm = u[0], u[1], u[2], u[3], u[4], u[5], u[6]
-    J1 = ia.shift(ia.scale(pm, k[3]), k[0])
-    J2 = ia.shift(ia.scale(pm, k[4]), k[1])
-    r = ia.shift(ia.scale(pm, k[5]), k[2])
     h = dt / substeps
     hh = 0.5 * h
     h6 = h / 6.0
     for _ in range(substeps):
         c, s = ia.cos_sin(q2)
-        a1, b1 = _accel(c, s, w1, w2, v1, v2, J1, J2, r, k)
+        a1, b1 = _accel(c, s, w1, w2, v1, v2, pm, k)
         k2w1 = ia.add(w1, ia.scale(a1, hh))
         k2w2 = ia.add(w2, ia.scale(b1, hh))
         c2, s2 = ia.cos_sin(ia.add(q2, ia.scale(w2, hh)))
-        a2, b2 = _accel(c2, s2, k2w1, k2w2, v1, v2, J1, J2, r, k)
+        a2, b2 = _accel(c2, s2, k2w1, k2w2, v1, v2, pm, k)
         k3w1 = ia.add(w1, ia.scale(a2, hh))
         k3w2 = ia.add(w2, ia.scale(b2, hh))
         c3, s3 = ia.cos_sin(ia.add(q2, ia.scale(k2w2, hh)))
-        a3, b3 = _accel(c3, s3, k3w1, k3w2, v1, v2, J1, J2, r, k)
+        a3, b3 = _accel(c3, s3, k3w1, k3w2, v1, v2, pm, k)
         k4w1 = ia.add(w1, ia.scale(a3, h))
         k4w2 = ia.add(w2, ia.scale(b3, h))
         c4, s4 = ia.cos_sin(ia.add(q2, ia.scale(k3w2, h)))
-        a4, b4 = _accel(c4, s4, k4w1, k4w2, v1, v2, J1, J2, r, k)
+        a4, b4 = _accel(c4, s4, k4w1, k4w2, v1, v2, pm, k)
         sw1 = ia.add(ia.add(w1, ia.scale(ia.add(k2w1, k3w1), 2.0)), k4w1)
         sw2 = ia.add(ia.add(w2, ia.scale(ia.add(k2w2, k3w2), 2.0)), k4w2)
         sa1 = ia.add(ia.add(a1, ia.scale(ia.add(a2, a3), 2.0)), a4)

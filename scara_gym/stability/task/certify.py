@@ -322,35 +322,54 @@ def _leaf(
     max_gen: int,
 ) -> LeafResult:
     t0 = time.perf_counter()
-    hold = hold_step(laws, cell.goal_deg, cell.payload, arm, T, v_sat)
-    if not hold.certified:
-        return LeafResult(cell, False, hold.reason, None, hold, time.perf_counter() - t0, depth)
     n = round(horizon_s / T)
     refs = cell.references()
     sp = np.stack([r.sample(n, T) for r in refs], axis=1)
+    hf = min(_handoff_from(cell, sp), n)
     z0 = initial_zonotope(cell.start_deg, cell.offset_deg, cell.payload, laws)
-    check = HandoffCheck(hold.P, cell.goal_deg, laws)  # type: ignore[arg-type]
-    try:
-        r = enclose(
+    k = arm_constants(arm)
+    opts = {"max_gen": max_gen, "keep": max(10, max_gen // 4)}
+    ctl = JOINT_SETS[cell.joints]
+    try:  # the move first (no hold certificate is paid for a reach that blows up during it), then the hold
+        r1 = enclose(laws, ctl, sp, cell.start_deg, z0, k, T, v_sat, n_ticks=hf, **opts)
+        if not r1.ok:
+            return LeafResult(cell, False, r1.reason, r1, None, time.perf_counter() - t0, depth)
+        hold = hold_step(laws, cell.goal_deg, cell.payload, arm, T, v_sat)
+        if not hold.certified:
+            return LeafResult(cell, False, hold.reason, r1, hold, time.perf_counter() - t0, depth)
+        check = HandoffCheck(hold.P, cell.goal_deg, laws)  # type: ignore[arg-type]
+        r2 = enclose(
             laws,
-            JOINT_SETS[cell.joints],
+            ctl,
             sp,
             cell.start_deg,
-            z0,
-            arm_constants(arm),
+            r1.final,
+            k,
             T,
             v_sat,
             n_ticks=n,
-            handoff=check,
-            handoff_from=_handoff_from(cell, sp),
+            n0=hf,
+            handoff=check,  # type: ignore[arg-type]
+            handoff_from=hf,
             handoff_level=hold.c_cap,
-            max_gen=max_gen,
-            keep=max(10, (2 * max_gen) // 3),
+            **opts,
         )
     except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:  # a verdict, never a crash
         return LeafResult(
-            cell, False, f"the enclosure failed numerically ({exc})", None, hold, time.perf_counter() - t0, depth
+            cell, False, f"the enclosure failed numerically ({exc})", None, None, time.perf_counter() - t0, depth
         )
+    r = ReachResult(
+        r2.ok,
+        r2.reason,
+        r2.ticks,
+        np.vstack([r1.lo[:-1], r2.lo]),
+        np.vstack([r1.hi[:-1], r2.hi]),
+        r2.handoff_tick,
+        r2.handoff_norm,
+        max(r1.max_gen, r2.max_gen),
+        r1.straddle_ticks + r2.straddle_ticks,
+        r2.final,
+    )
     return LeafResult(cell, r.ok, r.reason, r, hold, time.perf_counter() - t0, depth)
 
 
@@ -366,7 +385,7 @@ def certify_task(  # noqa: C901, PLR0912 (argument checks, the refusals and the 
     min_payload_kg: float = 0.0625,
     min_offset_deg: float = 0.125,
     time_limit_s: float = math.inf,
-    max_gen: int = 120,
+    max_gen: int = 400,
 ) -> TaskVerdict:
     """The task certificate of ``cell`` for the two joint laws (module docstring): a verdict, never an exception
     on numerics.

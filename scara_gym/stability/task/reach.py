@@ -14,10 +14,12 @@ I-PD, no anti-windup, no noise or quantisation, no load), in real arithmetic:
 2. v = sat(raw): exact where the cell's raw range lies inside [-v_sat, v_sat] or beyond one end; where it
    straddles an end, sat(raw) = lambda raw + mu + delta eps with the chord slope lambda in [0, 1] and |eps| <= 1
    a new generator (the error of a piecewise-linear function against a line is extreme at its breakpoints).
-3. The arm: the RK4 map f of :mod:`.arm` on u = (q, q', v, m). Mean-value form: for every u in the input
-   zonotope Z_u, f(u) = f(c) + J(xi)(u - c) with each row's J(xi) in the interval Jacobian [J] over Z_u's box,
-   so f(u) in f(c) + J_mid (u - c) + [-rad J, rad J] |u - c|, i.e. inside the zonotope with centre mid f(c),
-   generators J_mid G_u and the box rad f(c) + rad[J] r_u (r_u: the box's half-widths).
+3. The arm: the RK4 map f of :mod:`.arm` on u = (p, m), p = (q, q', v). Mean-value form in two parts:
+   f(p, m) = f(p, m_c) + g(p, m~) (m - m_c) (the mean value theorem in m alone, g = df/dm over the whole box)
+   and f(p, m_c) = f(c) + J(xi)(p - p_c) (each row's J(xi) in the interval Jacobian over the box of p with the
+   payload at its centre m_c). So f(u) lies in the zonotope with centre mid f(c), generators [J_mid, g_mid] G_u
+   and the box rad f(c) + rad[J] r_p + rad[g] r_m (r: the box's half-widths): the payload's product with the
+   voltage is counted once, in g's range, not again in the voltage columns.
 4. The memory (u_I, y) is affine in X; rounding of every float product is boxed (:mod:`.zonotope`); when the
    generators exceed ``max_gen`` the smallest are enclosed by a parallelotope (:func:`.zonotope.reduce`).
 """
@@ -60,6 +62,7 @@ class ReachResult:
     handoff_norm: float = math.inf
     max_gen: int = 0
     straddle_ticks: int = 0
+    final: Zonotope | None = field(default=None, repr=False)
 
 
 def _sat_enclosure(lo: float, hi: float, vs: float) -> tuple[float, float, float] | None:
@@ -151,24 +154,27 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
     handoff_from: int = 0,
     handoff_level: float = 0.0,
     check_every: int = 25,
-    max_gen: int = 120,
-    keep: int = 80,
+    max_gen: int = 400,
+    keep: int = 100,
+    n0: int = 0,
 ) -> ReachResult:
     """Enclose ticks 0 .. n_ticks - 1 of the cell starting in ``z0`` (module docstring); ``sp`` (n_ticks, 2)
     the set points [deg]; with ``handoff``, stop at the first tick n >= ``handoff_from`` (a multiple of
-    ``check_every``) whose enclosure has ||x~||_P <= ``handoff_level``."""
+    ``check_every``) whose enclosure has ||x~||_P <= ``handoff_level``. ``n0``: the tick ``z0`` is at (a reach
+    continued from an earlier one's ``final``); rows of ``lo`` / ``hi`` are then ticks n0 .. ."""
     K = [law.digital for law in laws]
     z = z0
-    lo = np.full((n_ticks + 1, N_X), np.nan)
-    hi = np.full((n_ticks + 1, N_X), np.nan)
+    lo = np.full((n_ticks + 1 - n0, N_X), np.nan)
+    hi = np.full((n_ticks + 1 - n0, N_X), np.nan)
     lo[0], hi[0] = z.hull()
-    prev = np.array(start_deg, dtype=float)
+    prev = np.array(start_deg if n0 == 0 else sp[n0 - 1], dtype=float)
     gmax, straddles = z.G.shape[1], 0
-    for n in range(n_ticks):
+    for n in range(n0, n_ticks):
+        i = n - n0
         if handoff is not None and n >= handoff_from and (n - handoff_from) % check_every == 0:
             nb = handoff.bound(z)
             if nb <= handoff_level:
-                return ReachResult(True, "", n, lo[: n + 1], hi[: n + 1], n, nb, gmax, straddles)
+                return ReachResult(True, "", n, lo[: i + 1], hi[: i + 1], n, nb, gmax, straddles, z)
         A = np.zeros((11, N_X))  # rows: u = (q1, q2, w1, w2, v1, v2, m), then u_I1', u_I2', y1', y2'
         b = np.zeros(11)
         A[0:4, 0:4] = np.eye(4)
@@ -212,16 +218,22 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
         cu, Gu = zc.c[:7], zc.G[:7]
         ru = np.abs(Gu).sum(axis=1) * (1.0 + 2e-15) + 1e-300
         if not np.all(np.isfinite(ru)) or np.any(ru[:4] > GROWTH_LIMITS[:4]):
-            return ReachResult(False, _grew(n, ru), n, lo[: n + 1], hi[: n + 1], None, math.inf, gmax, straddles)
+            return ReachResult(False, _grew(n, ru), n, lo[: i + 1], hi[: i + 1], None, math.inf, gmax, straddles)
         flo, fhi, _, _ = arm_enclosure(cu, cu, arm_k, T, 1)
-        _, _, Jlo, Jhi = arm_enclosure(cu - ru, cu + ru, arm_k, T, 1)
+        # columns of (q, q', v) over the box with the payload at its centre; the payload's column over the full box
+        rp = ru.copy()
+        rp[6] = 0.0
+        _, _, Jlo, Jhi = arm_enclosure(cu - rp, cu + rp, arm_k, T, 1)
+        if ru[6] > 0.0:
+            _, _, Jlo_m, Jhi_m = arm_enclosure(cu - ru, cu + ru, arm_k, T, 1)
+            Jlo[:, 6], Jhi[:, 6] = Jlo_m[:, 6], Jhi_m[:, 6]
         if not (np.all(np.isfinite(Jlo)) and np.all(np.isfinite(Jhi)) and np.all(np.isfinite(flo))):
             return ReachResult(
                 False,
                 f"the arm's enclosure is not finite at tick {n}",
                 n,
-                lo[: n + 1],
-                hi[: n + 1],
+                lo[: i + 1],
+                hi[: i + 1],
                 None,
                 math.inf,
                 gmax,
@@ -240,14 +252,14 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
         gmax = max(gmax, z.G.shape[1])
         if z.G.shape[1] > max_gen:
             z = reduce(z, max_gen, keep)
-        lo[n + 1], hi[n + 1] = z.hull()
+        lo[i + 1], hi[i + 1] = z.hull()
         r = z.radius
         if not np.all(np.isfinite(r)) or np.any(r > GROWTH_LIMITS):
-            return ReachResult(False, _grew(n, r), n + 1, lo[: n + 2], hi[: n + 2], None, math.inf, gmax, straddles)
+            return ReachResult(False, _grew(n, r), n + 1, lo[: i + 2], hi[: i + 2], None, math.inf, gmax, straddles)
     if handoff is not None:
         nb = handoff.bound(z)
         if nb <= handoff_level and n_ticks >= handoff_from:
-            return ReachResult(True, "", n_ticks, lo, hi, n_ticks, nb, gmax, straddles)
+            return ReachResult(True, "", n_ticks, lo, hi, n_ticks, nb, gmax, straddles, z)
         return ReachResult(
             False,
             f"the enclosure did not enter the hold's ellipsoid within {n_ticks} ticks (its P-norm bound "
@@ -259,8 +271,9 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
             nb,
             gmax,
             straddles,
+            z,
         )
-    return ReachResult(True, "", n_ticks, lo, hi, None, math.inf, gmax, straddles)
+    return ReachResult(True, "", n_ticks, lo, hi, None, math.inf, gmax, straddles, z)
 
 
 def _grew(n: int, r: np.ndarray) -> str:

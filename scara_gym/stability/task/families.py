@@ -1,0 +1,126 @@
+"""Task families of the task certificate: the cells of a family, each certified by :func:`.certify.certify_task`,
+and the family's verdict (``scara stability --family thesis-moves``)."""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+from typing import Any
+
+from scara_gym.controllers import JointLaw
+from scara_gym.errors import check_nonnegative
+from scara_gym.params import THESIS_ARM, THESIS_PAYLOAD_KG, ArmParams
+from scara_gym.stability.task.certify import TaskCell, TaskVerdict, certify_task
+
+THESIS_MOVES_OFFSET_DEG = 0.5
+"""Initial offsets of the thesis-moves family [deg], both signs (issue 33)."""
+THESIS_MOVES_PAYLOAD = (0.0, 1.0)
+"""Payload range of the thesis-moves family [kg] (it holds the thesis' 0 and 0.8 kg)."""
+
+
+def thesis_moves(offset_deg: float = THESIS_MOVES_OFFSET_DEG) -> list[TaskCell]:
+    """The six thesis scenarios as three cells (joint 1, joint 2, both; the cubic 0 -> 90 deg over 1 s), each
+    with the payload in [0, 1] kg (the thesis' 0 and 0.8 kg inside) and initial offsets up to ``offset_deg``."""
+    check_nonnegative("offset_deg", offset_deg)
+    o = (-offset_deg, offset_deg)
+    return [
+        TaskCell(
+            start_deg=(0.0, 0.0),
+            goal_deg=(90.0, 90.0),
+            payload=THESIS_MOVES_PAYLOAD,
+            offset_deg=(o, o),
+            joints=j,
+            name=f"{'joint' + j if j != 'both' else 'both'} 0->90 deg",
+        )
+        for j in ("1", "2", "both")
+    ]
+
+
+def thesis_scenarios(offset_deg: float = THESIS_MOVES_OFFSET_DEG) -> list[TaskCell]:
+    """The six thesis scenarios at their own payloads (joint 1, joint 2, both; 0 and 0.8 kg, a point payload
+    each; the cubic 0 -> 90 deg over 1 s), with initial offsets up to ``offset_deg`` [deg] of both signs."""
+    check_nonnegative("offset_deg", offset_deg)
+    o = (-offset_deg, offset_deg)
+    return [
+        TaskCell(
+            start_deg=(0.0, 0.0),
+            goal_deg=(90.0, 90.0),
+            payload=(m, m),
+            offset_deg=(o, o),
+            joints=j,
+            name=f"{'joint' + j if j != 'both' else 'both'}-{m:g}kg",
+        )
+        for j in ("1", "2", "both")
+        for m in (0.0, THESIS_PAYLOAD_KG)
+    ]
+
+
+FAMILY_CELLS = {"thesis-moves": thesis_moves, "thesis-scenarios": thesis_scenarios}
+"""The task families by name: each a function of the offset [deg] giving its cells."""
+
+
+@dataclass
+class FamilyResult:
+    """A family's verdicts: ``certified`` (every cell certified), ``certified_fraction`` (the mean of the cells'
+    certified volume fractions), ``verdicts``, ``seconds``, ``budget``."""
+
+    name: str
+    verdicts: list[TaskVerdict]
+    seconds: float
+    budget: dict[str, Any]
+
+    @property
+    def certified(self) -> bool:
+        """Every cell certified."""
+        return all(v.certified for v in self.verdicts)
+
+    @property
+    def certified_fraction(self) -> float:
+        """Mean certified fraction of the cells (each cell weighs the same; a point payload cell's volume is its
+        offset box)."""
+        return sum(v.certified_fraction for v in self.verdicts) / len(self.verdicts) if self.verdicts else 0.0
+
+    def to_json(self) -> dict[str, Any]:
+        """JSON-friendly result."""
+        return {
+            "family": self.name,
+            "certified": self.certified,
+            "certified_fraction": self.certified_fraction,
+            "seconds": round(self.seconds, 3),
+            "budget": self.budget,
+            "budget_exhausted": any(v.budget_exhausted for v in self.verdicts),
+            "cells": [v.to_json() for v in self.verdicts],
+        }
+
+
+def certify_family(
+    laws: tuple[JointLaw, JointLaw],
+    name: str,
+    cells: list[TaskCell],
+    *,
+    max_leaves: int = 8,
+    time_limit_s: float | None = None,
+    arm: ArmParams = THESIS_ARM,
+) -> FamilyResult:
+    """Certify every cell of a family (the budget per cell: ``max_leaves``; ``time_limit_s`` for the whole family,
+    shared out in order: a cell reached after it gets no new leaf and says so)."""
+    t0 = time.perf_counter()
+    out = []
+    limit = math.inf if time_limit_s is None else float(time_limit_s)
+    for cell in cells:
+        left = max(0.0, limit - (time.perf_counter() - t0))
+        out.append(certify_task(laws, cell, max_leaves=max_leaves, time_limit_s=left, arm=arm))
+    budget = {"max_leaves_per_cell": max_leaves, "time_limit_s": time_limit_s}
+    return FamilyResult(name, out, time.perf_counter() - t0, budget)
+
+
+__all__ = [
+    "FAMILY_CELLS",
+    "THESIS_MOVES_OFFSET_DEG",
+    "THESIS_MOVES_PAYLOAD",
+    "FamilyResult",
+    "certify_family",
+    "thesis_moves",
+    "thesis_scenarios",
+]

@@ -1,0 +1,157 @@
+"""The task certificate (reach, then hold): its pieces checked against the kernel (the interval RK4 contains the
+kernel's tick and its Jacobian, the zonotope reduction contains what it reduces), a certified cell checked by
+simulations (every sampled task, 1 and 10 RK4 substeps, inside the enclosure tick by tick and inside the hold's
+ellipsoid after the handoff, converging), and unstable or unsupported laws never certified."""
+
+from __future__ import annotations
+
+import dataclasses
+import itertools
+
+import numpy as np
+import pytest
+
+from scara_gym.controllers import IPDGains
+from scara_gym.dynamics import params_tuple, rk4
+from scara_gym.errors import ParameterError
+from scara_gym.kernel import Scenario, simulate
+from scara_gym.params import DEG, THESIS_ARM
+from scara_gym.presets import THESIS_FUZZY, THESIS_IPD
+from scara_gym.stability.task import TaskCell, certify_task
+from scara_gym.stability.task.arm import arm_constants, arm_enclosure
+from scara_gym.stability.task.zonotope import Zonotope, reduce
+from scara_gym.trajectory import Move
+
+K = arm_constants(THESIS_ARM)
+
+
+def _rk4(u: np.ndarray, substeps: int = 1) -> np.ndarray:
+    p = params_tuple(THESIS_ARM.with_payload(float(u[6])).packed())
+    return np.array(rk4(u[0], u[1], u[2], u[3], u[4], u[5], 0.0, 0.0, 1e-3, substeps, p, 0))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_arm_enclosure_contains_the_kernels_tick_and_jacobian(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    c = np.array(
+        [
+            rng.uniform(-1, 1),
+            rng.uniform(-1, 2),
+            rng.uniform(-3, 3),
+            rng.uniform(-3, 3),
+            *rng.uniform(-8, 8, 2),
+            rng.uniform(0.05, 0.95),
+        ]
+    )
+    r = np.array([0.01, 0.02, 0.1, 0.1, 0.5, 0.5, 0.05]) * rng.uniform(0.1, 1.0)
+    flo, fhi, Jlo, Jhi = arm_enclosure(c - r, c + r, K, 1e-3, 1)
+    pts = [c + r * np.array(s) for s in itertools.product((-1.0, 1.0), repeat=7)][::5]
+    pts += [c + r * rng.uniform(-1, 1, 7) for _ in range(40)]
+    for u in pts:
+        f = _rk4(u)
+        assert np.all(flo <= f) and np.all(f <= fhi)
+        h = 1e-6 * np.maximum(np.abs(u), 1.0)
+        J = np.array([(_rk4(u + h[k] * np.eye(7)[k]) - _rk4(u - h[k] * np.eye(7)[k])) / (2 * h[k]) for k in range(7)]).T
+        tol = 1e-6 * (np.abs(J) + 1e-3)  # the central difference's truncation and rounding
+        assert np.all(Jlo - tol <= J) and np.all(J <= Jhi + tol)
+    # the point enclosure at the centre is tight (a few ulps)
+    plo, phi, _, _ = arm_enclosure(c, c, K, 1e-3, 1)
+    assert np.all(phi - plo <= 1e-13 * (np.abs(_rk4(c)) + 1.0))
+
+
+def test_reduction_contains_the_zonotope() -> None:
+    rng = np.random.default_rng(3)
+    z = Zonotope(rng.normal(size=9), rng.normal(size=(9, 60)) * rng.uniform(0.0, 2.0, 60))
+    zr = reduce(z, 40, 20)
+    assert zr.G.shape[1] <= 20 + 2 * 9
+    for d in rng.normal(size=(2000, 9)):  # support functions: h_z(d) <= h_zr(d) for every direction
+        assert d @ z.c + np.abs(d @ z.G).sum() <= d @ zr.c + np.abs(d @ zr.G).sum() + 1e-12
+
+
+OFF = 0.15
+HOLD = TaskCell(start_deg=(0.0, 0.0), goal_deg=(0.0, 0.0), payload=(0.0, 0.0), offset_deg=((-OFF, OFF), (-OFF, OFF)))
+
+
+@pytest.fixture(scope="module")
+def hold_verdict():  # type: ignore[no-untyped-def]
+    return certify_task(THESIS_IPD, HOLD, max_leaves=1)
+
+
+def _tasks(rng: np.random.Generator) -> list[tuple[float, float]]:
+    corners = list(itertools.product((-OFF, OFF), repeat=2))
+    edges = (
+        [(a, 0.0) for a in (-OFF, OFF)]
+        + [(0.0, b) for b in (-OFF, OFF)]
+        + [(a, rng.uniform(-OFF, OFF)) for a in (-OFF, OFF)]
+    )
+    inside = [tuple(rng.uniform(-OFF, OFF, 2)) for _ in range(12)]
+    return corners + edges + inside  # type: ignore[return-value]
+
+
+def test_certified_hold_cell_checked_by_simulation(hold_verdict) -> None:  # type: ignore[no-untyped-def]
+    v = hold_verdict
+    assert v.certified, v.reason
+    leaf = v.leaves[0]
+    r, hold = leaf.reach, leaf.hold
+    assert r is not None and hold is not None and r.handoff_tick is not None
+    nh = r.handoff_tick
+    L = np.linalg.cholesky(hold.P).T
+    K3 = [law.digital[2] for law in THESIS_IPD]
+    rng = np.random.default_rng(0)
+    horizon = 3.0
+    for (o1, o2), sub in itertools.product(_tasks(rng), (1, 10)):
+        sc = Scenario(joints="both", reference=Move(0.0, 0.0), horizon=horizon, q0_deg=(o1, o2), substeps=sub)
+        res = simulate(THESIS_IPD, sc)
+        assert not res.diverged
+        n = len(res.t)
+        X = np.zeros((n, 9))
+        X[:, 0:2] = res.q * DEG
+        X[:, 2:4] = res.dq * DEG
+        X[1:, 4:6] = res.u_I[:-1]  # u_I(n-1); u_I(-1) = 0 at the start 0
+        X[1:, 6:8] = res.q[:-1]  # y(n-1)
+        tol = 1e-12 * np.abs(X[: nh + 1]) + 1e-15  # the record's deg/rad round trip
+        assert np.all(r.lo[: nh + 1] - tol <= X[: nh + 1]) and np.all(X[: nh + 1] <= r.hi[: nh + 1] + tol), (
+            o1,
+            o2,
+            sub,
+        )
+        # after the handoff: inside the hold's ellipsoid, shrinking at its verified rate (the theorem's claim)
+        xt = np.zeros((n - nh, 10))
+        xt[:, 0:2] = X[nh:, 0:2]
+        xt[:, 2:4] = X[nh:, 2:4]
+        xt[:, 4:6] = X[nh:, 4:6] - np.array(K3) * 0.0
+        xt[:, 6:8] = -X[nh:, 6:8]  # e(n-1) = 0 - y(n-1)
+        xt[:, 8:10] = X[nh:, 6:8]
+        nrm = np.linalg.norm(xt @ L.T, axis=1)
+        bound = hold.c_cap * hold.rho ** np.arange(n - nh)
+        assert np.all(nrm <= bound * (1 + 1e-9)), (o1, o2, sub)
+        assert np.max(np.abs(res.e[-1])) < 0.25 * max(abs(o1), abs(o2), 1e-3)  # converging to the goal
+
+
+def test_unstable_and_unsupported_laws_are_never_certified() -> None:
+    fast = tuple(IPDGains(Ki=g.Ki * 50, Kp=g.Kp * 50, Kd=g.Kd * 50) for g in THESIS_IPD)
+    small = dataclasses.replace(HOLD, offset_deg=((-0.01, 0.01), (-0.01, 0.01)))
+    v = certify_task(fast, small, max_leaves=1)  # type: ignore[arg-type]
+    assert not v.certified and v.reason
+    # the 50x gains do not converge in the kernel from this cell (a saturated limit cycle): right to refuse
+    res = simulate(fast, Scenario(reference=Move(0.0, 0.0), q0_deg=(0.01, -0.01), horizon=1.0))
+    assert np.max(np.abs(res.e[-200:])) > 0.005 and np.max(np.abs(res.v[-200:])) == 8.0
+    for laws, cell, why in [
+        (THESIS_FUZZY, small, "linear I-PD"),
+        (THESIS_IPD, dataclasses.replace(small, joints="1"), "both joints"),
+        (tuple(dataclasses.replace(g, anti_windup=True) for g in THESIS_IPD), small, "anti-windup"),
+    ]:
+        v = certify_task(laws, cell)  # type: ignore[arg-type]
+        assert not v.certified and why in v.reason
+        assert v.to_json()["certified"] is False
+
+
+def test_bad_cells_and_budgets_are_parameter_errors() -> None:
+    with pytest.raises(ParameterError, match="payload"):
+        TaskCell(payload=(1.0, 0.0))
+    with pytest.raises(ParameterError, match="offset_deg"):
+        TaskCell(offset_deg=((0.5, -0.5), (0.0, 0.0)))
+    with pytest.raises(ParameterError, match="profile"):
+        TaskCell(profile="linear")
+    with pytest.raises(ParameterError, match="max_leaves"):
+        certify_task(THESIS_IPD, HOLD, max_leaves=0)
