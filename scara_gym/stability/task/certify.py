@@ -31,7 +31,7 @@ from scara_gym.errors import ParameterError, check_finite, check_nonnegative, ch
 from scara_gym.kernel import JOINT_SETS
 from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
 from scara_gym.stability.task.arm import arm_constants
-from scara_gym.stability.task.reach import HandoffCheck, ReachResult, enclose, initial_zonotope
+from scara_gym.stability.task.reach import HandoffCheck, ReachResult, enclose, initial_zonotope, norm_factor
 from scara_gym.trajectory import Move
 
 HOLD_BOX_DEG = 0.25
@@ -285,9 +285,15 @@ def hold_step(
         out = HoldStep(False, None, cert.rho_total, 0.0, "", f"the hold's loop cannot be rebuilt ({loop})", 0.0)
         _HOLD_CACHE[key] = out
         return out
-    Linv = np.linalg.inv(np.linalg.cholesky(cert.P))
+    L = np.linalg.cholesky(cert.P)
+    Linv = np.linalg.inv(L)
     norms = functional_norms(Linv, loop.rows_z)
-    c_cap = float(np.min(cert.region.as_array() / norms)) * (1.0 - 1e-6)
+    # ||L^-1 h|| <= ||Linv h|| / (1 - ||Linv L - I||) for the float inverse, and the true P^-1 norm within the
+    # Cholesky factor's f (reach.norm_factor): c_cap is lowered by both, and by 1e-6 for the evaluation
+    res = float(np.linalg.norm(Linv @ L - np.eye(L.shape[0]), 2)) * 2.0
+    f = norm_factor(cert.P, L)
+    shrink = (1.0 - res) / f if res < 0.5 and math.isfinite(f) else 0.0
+    c_cap = float(np.min(cert.region.as_array() / norms)) * (1.0 - 1e-6) * shrink
     out = HoldStep(
         True,
         cert.P,

@@ -34,7 +34,7 @@ import numpy as np
 from scara_gym.controllers import IPDGains
 from scara_gym.params import DEG
 from scara_gym.stability.task.arm import arm_enclosure
-from scara_gym.stability.task.zonotope import U52, Zonotope, affine, matmul_err, reduce, with_box
+from scara_gym.stability.task.zonotope import U52, Zonotope, affine, gamma, matmul_err, outward, reduce, with_box
 
 RAD2DEG = 1.0 / DEG
 N_X = 9
@@ -109,12 +109,27 @@ def initial_zonotope(
     return with_box(c, np.zeros((N_X, 0)), r)
 
 
+def norm_factor(P: np.ndarray, L: np.ndarray) -> float:
+    """f >= 1 with sqrt(x' P x) <= f ||L' x|| and sqrt(h' P^-1 h) <= f ||L^-1 h|| for the float Cholesky factor
+    L of P: with E = L L' - P (bounded with its evaluation's rounding), P >= L L' - ||E|| I >= (1 - ||E|| /
+    (lambda_min(P) - ||E||)) L L', so f = (1 - ||E|| / (lambda_min - ||E||))^-1/2 (lambda_min taken 1 % low)."""
+    n = P.shape[0]
+    E = L @ L.T - P
+    e = float(np.linalg.norm(E, 2)) + gamma(n) * float(np.linalg.norm(np.abs(L) @ np.abs(L.T), 2)) * 2.0
+    lam = 0.99 * float(np.min(np.linalg.eigvalsh(P)))
+    if not lam > 2.0 * e:
+        return math.inf
+    return 1.0 / math.sqrt(1.0 - e / (lam - e))
+
+
 class HandoffCheck:
     """Bound on sup ||x~||_P over a zonotope at a hold at ``goal_deg``: x~ = (q - g DEG, q', u_I - K3 g,
     e(n-1) - 0, y(n-1) - g) in the certificate's units, with e(n-1) = g - y(n-1) once sp(n-1) = g."""
 
     def __init__(self, P: np.ndarray, goal_deg: tuple[float, float], laws: tuple[IPDGains, IPDGains]) -> None:
-        self.Lt = np.linalg.cholesky(P).T
+        L = np.linalg.cholesky(P)
+        self.Lt = L.T
+        self.factor = norm_factor(P, L)
         A = np.zeros((10, N_X))
         b = np.zeros(10)
         for j in (0, 1):
@@ -136,7 +151,7 @@ class HandoffCheck:
         LG = self.Lt @ zz.G
         tri = float(np.linalg.norm(LG, axis=0).sum())
         spec = float(np.linalg.norm(LG, 2)) * math.sqrt(LG.shape[1])
-        return (float(np.linalg.norm(lc)) + min(tri, spec)) * (1.0 + 1e-9)
+        return (float(np.linalg.norm(lc)) + min(tri, spec)) * (1.0 + 1e-9) * self.factor
 
 
 def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as the docstring lists them)
@@ -177,6 +192,7 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
                 return ReachResult(True, "", n, lo[: i + 1], hi[: i + 1], n, nb, gmax, straddles, z)
         A = np.zeros((11, N_X))  # rows: u = (q1, q2, w1, w2, v1, v2, m), then u_I1', u_I2', y1', y2'
         b = np.zeros(11)
+        berr = np.zeros(11)  # the offsets' own rounding: k1 sp, k2 Dsp (Dsp rounded too), their difference
         A[0:4, 0:4] = np.eye(4)
         A[6, XM] = 1.0
         new_cols = []
@@ -192,14 +208,16 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
             a[XQ + j] = (k2 - k1 - k3 - k4) * RAD2DEG
             a[XY + j] = k4 - k2
             braw = k1 * s - k2 * ds
-            rc, rG, re = affine(a[None], np.array([braw]), z)
-            r_rad = float(np.abs(rG).sum() * (1.0 + 2e-15) + re[0])
+            eb = 8 * U52 * (abs(k1 * s) + abs(k2 * ds) + abs(braw))
+            rc, rG, re = affine(a[None], np.array([braw]), z, eb)
+            r_rad = float(np.abs(rG).sum() * (1.0 + gamma(rG.shape[1])) + re[0])
             enc = _sat_enclosure(float(rc[0]) - r_rad, float(rc[0]) + r_rad, v_sat)
             if enc is None:
-                A[4 + j], b[4 + j] = a, braw
+                A[4 + j], b[4 + j], berr[4 + j] = a, braw, eb
             else:
                 lam, mu, delta = enc
                 A[4 + j], b[4 + j] = lam * a, lam * braw + mu
+                berr[4 + j] = lam * eb + 8 * U52 * (abs(lam * braw) + abs(mu))
                 if delta > 0.0:
                     col = np.zeros(11)
                     col[4 + j] = delta
@@ -208,24 +226,25 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
             A[7 + j, XU + j] = 1.0
             A[7 + j, XQ + j] = (k2 - k1) * RAD2DEG
             A[7 + j, XY + j] = -k2
-            b[7 + j] = k1 * s - k2 * ds
+            b[7 + j] = braw
+            berr[7 + j] = eb
             A[9 + j, XQ + j] = RAD2DEG
         prev = np.array(sp[n], dtype=float)
-        c, G, e = affine(A, b, z)
+        c, G, e = affine(A, b, z, berr)
         if new_cols:
             G = np.hstack([G, np.array(new_cols).T * (1.0 + 8 * U52)])
         zc = with_box(c, G, e)
         cu, Gu = zc.c[:7], zc.G[:7]
-        ru = np.abs(Gu).sum(axis=1) * (1.0 + 2e-15) + 1e-300
+        ru = np.abs(Gu).sum(axis=1) * (1.0 + gamma(Gu.shape[1])) + 1e-300
         if not np.all(np.isfinite(ru)) or np.any(ru[:4] > GROWTH_LIMITS[:4]):
             return ReachResult(False, _grew(n, ru), n, lo[: i + 1], hi[: i + 1], None, math.inf, gmax, straddles)
         flo, fhi, _, _ = arm_enclosure(cu, cu, arm_k, T, 1)
         # columns of (q, q', v) over the box with the payload at its centre; the payload's column over the full box
         rp = ru.copy()
         rp[6] = 0.0
-        _, _, Jlo, Jhi = arm_enclosure(cu - rp, cu + rp, arm_k, T, 1)
+        _, _, Jlo, Jhi = arm_enclosure(*outward(cu - rp, cu + rp), arm_k, T, 1)
         if ru[6] > 0.0:
-            _, _, Jlo_m, Jhi_m = arm_enclosure(cu - ru, cu + ru, arm_k, T, 1)
+            _, _, Jlo_m, Jhi_m = arm_enclosure(*outward(cu - ru, cu + ru), arm_k, T, 1)
             Jlo[:, 6], Jhi[:, 6] = Jlo_m[:, 6], Jhi_m[:, 6]
         if not (np.all(np.isfinite(Jlo)) and np.all(np.isfinite(Jhi)) and np.all(np.isfinite(flo))):
             return ReachResult(
@@ -283,4 +302,4 @@ def _grew(n: int, r: np.ndarray) -> str:
     return f"the enclosure blew up at tick {n}: half-width of {names[k]} {r[k] / units[k]:.3g} (deg, deg/s or V)"
 
 
-__all__ = ["GROWTH_LIMITS", "N_X", "HandoffCheck", "ReachResult", "enclose", "initial_zonotope"]
+__all__ = ["GROWTH_LIMITS", "N_X", "HandoffCheck", "ReachResult", "enclose", "initial_zonotope", "norm_factor"]

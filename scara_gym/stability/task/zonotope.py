@@ -48,13 +48,21 @@ class Zonotope:
         return lo - np.abs(lo) * 2.0**-51 - 1e-300, hi + np.abs(hi) * 2.0**-51 + 1e-300
 
 
-def affine(A: np.ndarray, b: np.ndarray, z: Zonotope) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The image A z + b as (centre, generators, box half-widths of the rounding) (no box added yet)."""
+def affine(
+    A: np.ndarray, b: np.ndarray, z: Zonotope, b_err: np.ndarray | float = 0.0
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The image A z + b as (centre, generators, box half-widths of the rounding) (no box added yet);
+    ``b_err`` bounds the error of the offsets b themselves (their own evaluation)."""
     c, ec = matmul_err(A, z.c)
     c2 = c + b
-    ec = ec + np.abs(c2) * U52 + np.abs(b) * U52
+    ec = ec + np.abs(c2) * U52 + np.abs(b) * U52 + b_err
     G, eg = matmul_err(A, z.G)
     return c2, G, ec + eg.sum(axis=1)
+
+
+def outward(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Ends pushed outward by more than their rounding (as :func:`scara_gym.stability.task.interval.down`)."""
+    return lo - np.abs(lo) * 2.0**-51 - 1e-300, hi + np.abs(hi) * 2.0**-51 + 1e-300
 
 
 def with_box(c: np.ndarray, G: np.ndarray, box: np.ndarray) -> Zonotope:
@@ -94,4 +102,4 @@ def reduce(z: Zonotope, max_gen: int, keep: int) -> Zonotope:
     return with_box(z.c, np.hstack([kept, P]), res + ep)
 
 
-__all__ = ["Zonotope", "affine", "gamma", "matmul_err", "reduce", "with_box"]
+__all__ = ["Zonotope", "affine", "gamma", "matmul_err", "outward", "reduce", "with_box"]
