@@ -155,3 +155,29 @@ def test_bad_cells_and_budgets_are_parameter_errors() -> None:
         TaskCell(profile="linear")
     with pytest.raises(ParameterError, match="max_leaves"):
         certify_task(THESIS_IPD, HOLD, max_leaves=0)
+
+
+@pytest.mark.parametrize("family", ["thesis-moves", "thesis-scenarios"])
+@pytest.mark.parametrize(
+    "argv", [["--joint", "1"], ["--max-cells", "0"], ["--time-limit", "0"], ["--offset-deg", "-1"]]
+)
+def test_cli_task_family_usage_errors_exit_2_with_one_line(
+    family: str, argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    from scara_gym.tuning.cli import main
+
+    assert main(["stability", "--preset", "cdm-ipd", "--family", family, *argv]) == 2
+    cap = capsys.readouterr()
+    assert cap.out == "" and len(cap.err.strip().splitlines()) == 1 and "Traceback" not in cap.err
+
+
+def test_cli_task_family_refusals_come_back_as_json(capsys: pytest.CaptureFixture[str]) -> None:
+    import json
+
+    from scara_gym.tuning.cli import main
+
+    # the fuzzy preset: every cell refused at once (a verdict per cell, never an exception)
+    assert main(["stability", "--preset", "thesis", "--family", "thesis-scenarios", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["certified"] is False and out["certified_fraction"] == 0.0 and len(out["cells"]) == 6
+    assert all(c["certified"] is False and c["reason"] for c in out["cells"])

@@ -1,0 +1,136 @@
+"""The task certificate (reach, then hold; docs/stability/task.md) on the thesis' moves and on holds from large
+offsets, for the CDM I-PD: writes docs/results/task_certificate.md from the runs' JSON
+(docs/results/task_certificate/*.json).
+
+    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run scenarios
+    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run moves --max-leaves 4 --time-limit 900
+    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run holds
+    python experiments/task_certificate.py            # only rewrites the page from the stored runs
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import sys
+import warnings
+from pathlib import Path
+
+from scara_gym.files import open_atomic
+from scara_gym.presets import THESIS_IPD
+from scara_gym.stability.task import TaskCell
+from scara_gym.stability.task.families import certify_family, thesis_moves, thesis_scenarios
+
+
+def machine() -> str:
+    """The machine in words."""
+    return f"{platform.platform()}, {platform.processor() or platform.machine()}, {os.cpu_count()} cores"
+
+
+ROOT = Path(__file__).resolve().parents[1]
+PAGE = ROOT / "docs" / "results" / "task_certificate.md"
+STORE = ROOT / "docs" / "results" / "task_certificate"
+HOLD_GOALS = ((0.0, 0.0), (45.0, 45.0), (90.0, 90.0))
+"""Set points of the large-offset holds [deg]."""
+HOLD_OFFSETS = ((1.0, 5.0), (-5.0, -1.0))
+"""Sign-definite offset boxes of the holds [deg] (both joints alike)."""
+
+
+def hold_cells() -> list[TaskCell]:
+    """Holds at :data:`HOLD_GOALS` from the offsets :data:`HOLD_OFFSETS` on both joints, 0 and 0.8 kg (points)."""
+    return [
+        TaskCell(
+            start_deg=g,
+            goal_deg=g,
+            payload=(m, m),
+            offset_deg=(o, o),
+            name=f"hold at {g[0]:g} deg, offsets [{o[0]:g}, {o[1]:g}] deg, {m:g} kg",
+        )
+        for g in HOLD_GOALS
+        for o in HOLD_OFFSETS
+        for m in (0.0, 0.8)
+    ]
+
+
+RUNS = {
+    "scenarios": ("the six thesis scenarios at their payloads (0, 0.8 kg), offsets +-0.5 deg", thesis_scenarios),
+    "moves": ("thesis-moves: the three moves with the payload in [0, 1] kg, offsets +-0.5 deg", thesis_moves),
+    "holds": ("holds from 1-5 deg offsets of both signs at 0, 45, 90 deg, 0 and 0.8 kg", None),
+}
+
+
+def run(name: str, args: argparse.Namespace) -> None:
+    label, cells_of = RUNS[name]
+    cells = hold_cells() if cells_of is None else cells_of()
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        res = certify_family(THESIS_IPD, name, cells, max_leaves=args.max_leaves, time_limit_s=args.time_limit)
+    rec = {
+        "name": name,
+        "label": label,
+        "result": res.to_json(),
+        "command": "NUMBA_NUM_THREADS=1 python experiments/task_certificate.py " + " ".join(sys.argv[1:]),
+        "machine": machine(),
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+    }
+    STORE.mkdir(parents=True, exist_ok=True)
+    with open_atomic(STORE / f"{name}.json", "w") as fh:
+        fh.write(json.dumps(rec, indent=1, allow_nan=False))
+
+
+def page() -> str:
+    lines = [
+        "# The task certificate: reach, then hold",
+        "",
+        "Written by `experiments/task_certificate.py` (do not edit by hand). The CDM I-PD "
+        "(`scara_gym.presets.THESIS_IPD`); each cell is certified by `scara_gym.stability.task.certify_task` "
+        "(docs/stability/task.md): a verified enclosure of every task of the cell, handed over to the set-point "
+        "certificate's invariant ellipsoid at the goal.",
+        "",
+    ]
+    for name in RUNS:
+        f = STORE / f"{name}.json"
+        if not f.is_file():
+            continue
+        rec = json.loads(f.read_text())
+        r = rec["result"]
+        lines += [
+            f"## {rec['label']}",
+            "",
+            f"- command: `{rec['command']}`",
+            f"- date: {rec['date']}",
+            f"- machine: {rec['machine']}",
+            f'- verdict: **{"certified" if r["certified"] else "not certified"}** (`"certified": '
+            f"{str(r['certified']).lower()}`), {100 * r['certified_fraction']:.1f} % of the family's volume, "
+            f"{r['seconds']:.0f} s, budget {r['budget']}{' (ran out)' if r['budget_exhausted'] else ''}",
+            "",
+            "| cell | certified | leaves | handoff tick | seconds | reason |",
+            "|---|---|---|---|---|---|",
+        ]
+        for c in r["cells"]:
+            hts = [str(x.get("handoff_tick")) for x in c["leaves"] if x.get("handoff_tick") is not None]
+            lines.append(
+                f"| {c['cell']} | {'yes' if c['certified'] else 'no'} | {len(c['leaves'])} | "
+                f"{', '.join(hts) or '-'} | {c['seconds']:.0f} | {c.get('reason', '')} |"
+            )
+        lines.append("")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--run", choices=tuple(RUNS), action="append", default=[])
+    ap.add_argument("--max-leaves", type=int, default=8)
+    ap.add_argument("--time-limit", type=float, default=1200.0)
+    args = ap.parse_args()
+    for name in args.run:
+        run(name, args)
+    with open_atomic(PAGE, "w") as fh:
+        fh.write(page())
+
+
+if __name__ == "__main__":
+    main()
