@@ -3,7 +3,7 @@ offsets, for the CDM I-PD: writes docs/results/task_certificate.md from the runs
 (docs/results/task_certificate/*.json).
 
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run scenarios
-    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run moves --max-leaves 4 --time-limit 900
+    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run moves --max-leaves 3 --time-limit 600
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run holds
     python experiments/task_certificate.py            # only rewrites the page from the stored runs
 """
@@ -35,8 +35,8 @@ PAGE = ROOT / "docs" / "results" / "task_certificate.md"
 STORE = ROOT / "docs" / "results" / "task_certificate"
 HOLD_GOALS = ((0.0, 0.0), (45.0, 45.0), (90.0, 90.0))
 """Set points of the large-offset holds [deg]."""
-HOLD_OFFSETS = ((1.0, 5.0), (-5.0, -1.0))
-"""Sign-definite offset boxes of the holds [deg] (both joints alike)."""
+HOLD_OFFSETS = ((-5.0, 5.0),)
+"""Offset boxes of the holds [deg] (both joints alike, both signs)."""
 
 
 def hold_cells() -> list[TaskCell]:
@@ -58,7 +58,7 @@ def hold_cells() -> list[TaskCell]:
 RUNS = {
     "scenarios": ("the six thesis scenarios at their payloads (0, 0.8 kg), offsets +-0.5 deg", thesis_scenarios),
     "moves": ("thesis-moves: the three moves with the payload in [0, 1] kg, offsets +-0.5 deg", thesis_moves),
-    "holds": ("holds from 1-5 deg offsets of both signs at 0, 45, 90 deg, 0 and 0.8 kg", None),
+    "holds": ("holds from offsets up to 5 deg of both signs at 0, 45, 90 deg, 0 and 0.8 kg", None),
 }
 
 

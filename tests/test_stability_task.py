@@ -68,6 +68,23 @@ def test_reduction_contains_the_zonotope() -> None:
         assert d @ z.c + np.abs(d @ z.G).sum() <= d @ zr.c + np.abs(d @ zr.G).sum() + 1e-12
 
 
+@pytest.mark.parametrize(("lo", "hi"), [(-20.0, 20.0), (7.9, 8.3), (-8.5, -3.0), (-9.0, 9.5), (-2.0, 2.0), (8.5, 9.0)])
+def test_saturation_enclosure_contains_sat(lo: float, hi: float) -> None:
+    from scara_gym.stability.task.reach import _sat_enclosure
+
+    enc = _sat_enclosure(lo, hi, 8.0)
+    r = np.linspace(lo, hi, 10001)
+    sat = np.clip(r, -8.0, 8.0)
+    if enc is None:  # exact: the range lies inside the linear part
+        assert lo >= -8.0 and hi <= 8.0
+        return
+    lam, mu, delta = enc
+    assert 0.0 <= lam <= 1.0
+    assert np.all(np.abs(sat - (lam * r + mu)) <= delta)
+    if hi > 8.0 > lo:  # a straddle: the band is not trivially wide
+        assert delta < 0.5 * (min(hi, 8.0) - max(lo, -8.0)) + 1e-12
+
+
 OFF = 0.15
 HOLD = TaskCell(start_deg=(0.0, 0.0), goal_deg=(0.0, 0.0), payload=(0.0, 0.0), offset_deg=((-OFF, OFF), (-OFF, OFF)))
 
