@@ -39,6 +39,9 @@ HOLD_BOX_DEG = 0.25
 q2 within the region's e_max + 0.25 deg of the goal, beyond the motion of q2 within a tick (issue 33, 5a)."""
 HOLD_OFFSET_DEG = 0.05
 """Initial offset of the hold family asked of the set-point certificate [deg] (its region iteration needs one)."""
+HOLD_PRECHECK_TICKS = 200
+"""Ticks of a hold's reach enclosed before its hold certificate is computed (a reach that blows up at once costs
+no certificate); the handoff is then checked from this tick on."""
 DEFAULT_HORIZON_S = 10.0
 """Longest reach the enclosure follows [s] before it gives up."""
 PROFILES = ("cubic", "quintic")
@@ -332,12 +335,13 @@ def _leaf(
     refs = cell.references()
     sp = np.stack([r.sample(n, T) for r in refs], axis=1)
     hf = min(_handoff_from(cell, sp), n)
+    pre = min(max(hf, HOLD_PRECHECK_TICKS), n)  # ticks enclosed before the hold certificate is paid for
     z0 = initial_zonotope(cell.start_deg, cell.offset_deg, cell.payload, laws)
     k = arm_constants(arm)
     opts = {"max_gen": max_gen, "keep": max(10, max_gen // 4)}
     ctl = JOINT_SETS[cell.joints]
     try:  # the move first (no hold certificate is paid for a reach that blows up during it), then the hold
-        r1 = enclose(laws, ctl, sp, cell.start_deg, z0, k, T, v_sat, n_ticks=hf, **opts)
+        r1 = enclose(laws, ctl, sp, cell.start_deg, z0, k, T, v_sat, n_ticks=pre, **opts)
         if not r1.ok:
             return LeafResult(cell, False, r1.reason, r1, None, time.perf_counter() - t0, depth)
         hold = hold_step(laws, cell.goal_deg, cell.payload, arm, T, v_sat)
@@ -354,7 +358,7 @@ def _leaf(
             T,
             v_sat,
             n_ticks=n,
-            n0=hf,
+            n0=pre,
             handoff=check,  # type: ignore[arg-type]
             handoff_from=hf,
             handoff_level=hold.c_cap,
