@@ -35,7 +35,6 @@ from scara_gym.stability.workspace import (
     DEFAULT_MIN_Q_DEG,
     DEFAULT_Q0_MAX_DEG,
     Cell,
-    _certify_cell,
     cover_workspace,
 )
 
@@ -90,23 +89,35 @@ def ceiling_sets(n: int, seed: int) -> list[int]:
     return out
 
 
+PROBE_CELLS = (
+    ((0.0, 11.25), (33.75, 45.0), (0.375, 0.5)),
+    ((0.0, 11.25), (56.25, 67.5), (0.875, 1.0)),
+    ((78.75, 90.0), (45.0, 56.25), (0.125, 0.25)),
+    ((78.75, 90.0), (22.5, 33.75), (0.75, 0.875)),
+)
+"""Minimum-size cells (11.25 deg x 11.25 deg x 0.125 kg) where the main job's best cover failed at larger sizes:
+the middle of the q2 range and the heavy payloads."""
+
+
 def _probe(args: argparse.Namespace) -> None:
-    """Minimum-size cells at the workspace's corners: can the smallest cell certify?"""
+    """Minimum-size cells where the main job's best cover fails: can the smallest cell certify, and if not, why?"""
+    from concurrent.futures import ProcessPoolExecutor
+
+    from scara_gym.params import THESIS_ARM
+    from scara_gym.stability.workspace import EDGE_MARGIN, CellJob, default_workers
+
     if not args.best:
         raise SystemExit("--best FILE.json is needed for --run probe")
     laws = resolve_preset(args.best)
-    w, m = args.min_q_deg, args.min_payload_kg
-    cells = [
-        Cell((0.0, w), (0.0, w), (0.0, m)),
-        Cell((90.0 - w, 90.0), (90.0 - w, 90.0), (1.0 - m, 1.0)),
-        Cell((0.0, w), (90.0 - w, 90.0), (1.0 - m, 1.0)),
-    ][args.probe]
-    res = _certify_cell(laws, cells, DEFAULT_Q0_MAX_DEG, "bounded")
+    minimum = (args.min_q_deg, args.min_q_deg, args.min_payload_kg)
+    job = CellJob(laws, DEFAULT_Q0_MAX_DEG, "bounded", THESIS_ARM, minimum, EDGE_MARGIN)
+    cells = [Cell(*b) for b in PROBE_CELLS]
+    with ProcessPoolExecutor(default_workers()) as pool:
+        results = list(pool.map(job, cells))
+    for r in results:
+        print(f"{r.cell.bounds}: certified {r.certified}, {r.seconds:.0f} s, {r.reason}", flush=True)
     _save(
-        f"probe_{args.probe}",
-        f"main job's best, one minimum cell (probe {args.probe})",
-        {"cell": res.to_dict()},
-        args,
+        "probe", "main job's best, minimum cells where its cover fails", {"cells": [r.to_dict() for r in results]}, args
     )
 
 
@@ -377,22 +388,23 @@ def write_page() -> None:
             lines.append(f"- preset: `{json.dumps(r['preset'].get('joints'))}`")
         lines += [*_cover_section(r["cover"]), ""]
     lines += _reproducibility(recs)
-    probes = [recs[k] for k in sorted(recs) if k.startswith("probe_")]
-    if probes:
+    if "probe" in recs:
+        r = recs["probe"]
         lines += [
-            "## The main job's best: minimum cells at the workspace's corners",
+            "## The main job's best: minimum cells where its cover fails",
             "",
-            f"- command: `{probes[0]['command']}` (and `--probe 1`, `--probe 2`)",
-            f"- date: {probes[0]['date']}",
-            f"- machine: {probes[0]['machine']}",
+            f"- command: `{r['command']}`",
+            f"- date: {r['date']}",
+            f"- machine: {r['machine']}",
             "",
-            "| cell (q1*, q2*, payload) | certified | seconds | reason |",
-            "|---|---|---|---|",
+            "| cell (q1*, q2*, payload) | certified | margin | seconds | reason |",
+            "|---|---|---|---|---|",
         ]
-        for r in probes:
-            c = r["cover"]["cell"]
+        for c in r["cover"]["cells"]:
+            m = "-" if c["margin"] is None else f"{c['margin']:.3g}"
             lines.append(
-                f"| {_fmt_cell(c)} | {'yes' if c['certified'] else 'no'} | {c['seconds']:.0f} | {c.get('reason', '')} |"
+                f"| {_fmt_cell(c)} | {'yes' if c['certified'] else 'no'} | {m} | {c['seconds']:.0f} | "
+                f"{c.get('reason', '')} |"
             )
         lines.append("")
     if "neighbourhood" in recs:
@@ -414,7 +426,20 @@ def write_page() -> None:
         fh.write("\n".join(lines).rstrip() + "\n")
 
 
-SINGLE = {"probe": _probe, "child": _child, "threads": _threads, "noise": _noise}
+def _store(args: argparse.Namespace) -> None:
+    """Store a cover made by ``scara stability --preset FILE --family workspace-hold --json`` (``--cover``) as the
+    main job's best, with the command that made it (``--cover-command``)."""
+    cover = json.loads(Path(args.cover).read_text())
+    cover.pop("preset", None)
+    rec = {"preset": json.loads(Path(args.best).read_text())} if args.best else {}
+    _save("main_best", f"main job's best ({args.best_label})", cover, args, rec)
+    data = json.loads((STORE / "main_best.json").read_text())
+    data["command"] = args.cover_command
+    with open_atomic(STORE / "main_best.json", "w") as fh:
+        fh.write(json.dumps(data, indent=1, allow_nan=False))
+
+
+SINGLE = {"probe": _probe, "child": _child, "threads": _threads, "noise": _noise, "store": _store}
 """The runs that do one job each."""
 
 
@@ -422,11 +447,12 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument(
         "--run",
-        choices=("none", "ipd", "best", "neighbourhood", "all", "probe", "threads", "noise", "child"),
+        choices=("none", "ipd", "best", "neighbourhood", "all", *SINGLE),
         default="none",
     )
     ap.add_argument("--child-out", default=None, help=argparse.SUPPRESS)
-    ap.add_argument("--probe", type=int, choices=(0, 1, 2), default=0, help="which minimum cell --run probe certifies")
+    ap.add_argument("--cover", default=None, help="--run store: a cover's JSON from scara stability --json")
+    ap.add_argument("--cover-command", default=None, help="--run store: the command that made it")
     ap.add_argument("--best", default=None, help="the main job's best_preset.json")
     ap.add_argument("--best-label", default="scara tune --n-trials 500 --seed 0, scara report's best_preset.json")
     ap.add_argument("--max-cells", type=int, default=DEFAULT_MAX_CELLS)
