@@ -18,7 +18,7 @@ from typing import Any
 
 from scara_gym.errors import ParameterError, check_keys
 from scara_gym.files import open_atomic
-from scara_gym.params import THESIS_ARM, ArmParams
+from scara_gym.params import NO_LOOP, THESIS_ARM, ArmParams, LoopParams
 
 ARM_FORMAT = "scara-gym-arm"
 """The ``format`` key of an arm file."""
@@ -26,8 +26,12 @@ ARM_FORMAT = "scara-gym-arm"
 ARM_VERSION = 1
 """The ``version`` of the arm-file layout this module writes and reads."""
 
-ARM_FILE_KEYS = ("format", "version", "arm", "meta")
-"""Top-level keys of an arm file (``meta`` is free-form: provenance, fit statistics)."""
+ARM_FILE_KEYS = ("format", "version", "arm", "meta", "loop")
+"""Top-level keys of an arm file (``meta`` is free-form: provenance, fit statistics; ``loop`` optional)."""
+
+LOOP_FIELDS = tuple(f.name for f in dataclasses.fields(LoopParams))
+"""Fields of an arm file's optional ``loop`` object (:class:`~scara_gym.params.LoopParams`: the delay and the
+encoder offsets ``scara identify`` estimates; each 0 when left out)."""
 
 FIELD_UNITS = {
     "m1": "kg",
@@ -65,11 +69,26 @@ def field_range(name: str) -> str:
     return (">= 0" if name in NONNEGATIVE_FIELDS else "> 0") + f" [{FIELD_UNITS[name]}]"
 
 
-def arm_to_dict(arm: ArmParams, meta: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The JSON form of ``arm``: every field, with the format key and version."""
+def arm_to_dict(arm: ArmParams, meta: dict[str, Any] | None = None, loop: LoopParams | None = None) -> dict[str, Any]:
+    """The JSON form of ``arm``: every field, with the format key and version (and ``loop`` when given)."""
     if not isinstance(arm, ArmParams):
         raise ParameterError(f"arm must be an ArmParams; got {type(arm).__name__}")
-    return {"format": ARM_FORMAT, "version": ARM_VERSION, "arm": dataclasses.asdict(arm), "meta": dict(meta or {})}
+    out = {"format": ARM_FORMAT, "version": ARM_VERSION, "arm": dataclasses.asdict(arm), "meta": dict(meta or {})}
+    if loop is not None:
+        out["loop"] = dataclasses.asdict(loop)
+    return out
+
+
+def loop_from_dict(data: object) -> LoopParams:
+    """The :class:`LoopParams` of an arm file's JSON form (:data:`NO_LOOP` without a ``loop`` object);
+    ParameterError naming the field and its range."""
+    if not isinstance(data, dict) or "loop" not in data:
+        return NO_LOOP
+    fields = check_keys("arm file 'loop'", data["loop"], LOOP_FIELDS, kind="field")
+    try:
+        return LoopParams(**fields)
+    except ParameterError as exc:
+        raise ParameterError(f"arm file 'loop': {exc}") from None
 
 
 def _check_field(name: str, value: object) -> float:
@@ -98,6 +117,7 @@ def arm_from_dict(data: object) -> ArmParams:
     if not isinstance(data.get("meta", {}), dict):
         raise ParameterError("arm file 'meta' must be a JSON object")
     values = {name: _check_field(name, value) for name, value in fields.items()}
+    loop_from_dict(data)  # a bad 'loop' is refused wherever the file is read
     try:
         return dataclasses.replace(THESIS_ARM, **values)
     except ParameterError as exc:
@@ -139,9 +159,12 @@ def load_arm(path: str | Path) -> ArmParams:
         raise ParameterError(f"arm file {path}: {exc}") from None
 
 
-def save_arm(path: str | Path, arm: ArmParams, meta: dict[str, Any] | None = None) -> None:
-    """Write ``arm`` as an arm file, atomically (a reader sees the old file or the whole new one)."""
-    text = json.dumps(arm_to_dict(arm, meta), indent=2) + "\n"
+def save_arm(
+    path: str | Path, arm: ArmParams, meta: dict[str, Any] | None = None, loop: LoopParams | None = None
+) -> None:
+    """Write ``arm`` (and ``loop`` when given) as an arm file, atomically (a reader sees the old file or the whole
+    new one)."""
+    text = json.dumps(arm_to_dict(arm, meta, loop), indent=2) + "\n"
     with open_atomic(path, "w") as fh:
         fh.write(text)
 
@@ -180,6 +203,7 @@ __all__ = [
     "ARM_FORMAT",
     "ARM_VERSION",
     "FIELD_UNITS",
+    "LOOP_FIELDS",
     "NONNEGATIVE_FIELDS",
     "ArmLike",
     "arm_from_dict",
@@ -188,6 +212,7 @@ __all__ = [
     "describe_arm",
     "field_range",
     "load_arm",
+    "loop_from_dict",
     "read_arm_file",
     "resolve_arm",
     "save_arm",

@@ -1,4 +1,4 @@
-"""Identify an arm from voltage-to-angle logs: nonlinear least squares on the full model (3.28).
+"""Identify an arm from voltage-to-angle logs: nonlinear least squares on the full model (3.28) and its loop.
 
 A voltage-to-angle experiment determines each joint's equation of motion only up to that joint's torque
 constant, so the fitted quantities are the combinations it can determine (SI units, angles in rad):
@@ -10,12 +10,25 @@ constant, so the fitted quantities are the combinations it can determine (SI uni
 * ``payload``: the end-effector mass [kg], which sets J2 apart from r.
 
 The published K_M1 and the geometry (l1, l2, a1, a2, m1) of the base arm fix the scale; from the fit follow
-K_M2, m2, J_M1, J_M2 and the time constants T1, T2, i.e. a full :class:`ArmParams`. The logged voltages are
-replayed through the model (the kernel's RK4, input held over each period) from the logged initial angles
-(the arm at rest; the initial angles are fitted too), and the angles compared with the logged ones by
-:func:`scipy.optimize.least_squares`, starting from the thesis' identification (the first-order fits of its
-figures 5.2-5.3: B/K = 1/slope, I/K = T/slope, no payload). Intervals are 95 % (Student t) from the
-Jacobian at the solution and the residual variance, each joint's residuals weighted by its own scatter.
+K_M2, m2, J_M1, J_M2 and the time constants T1, T2, i.e. a full :class:`ArmParams`.
+
+Besides the arm, a real log shows its measurement chain (:class:`~scara_gym.params.LoopParams`): a loop delay
+of whole sampling periods (the voltage logged at row k reaches the arm ``delay`` periods later; before the
+first row the arm receives 0 V) and an encoder zero offset (logged angle = true angle + offset). Joint 2's
+offset is estimated (the dynamics depend on the true q2 through cos q2); joint 1's zero is arbitrary (nothing
+depends on q1), so it is not identifiable and is reported as 0. Each log's initial angles and speeds are
+fitted too, so a log need not start at rest.
+
+The fit: (1) a global first stage that needs no start, linear least squares of the model's regressor form on
+Savitzky-Golay derivatives of the logged angles (the equations (3.28) divided by each torque constant are
+linear in the quantities above and mL/K); (2) nonlinear least squares (:func:`scipy.optimize.least_squares`,
+Levenberg-Marquardt) of the logged angles against the model driven by the logged voltages (the kernel's RK4,
+each voltage held until the next row, on the log's own time stamps), from each start: the first stage's, the
+thesis' own identification (figures 5.2-5.3) and the caller's; the lowest-cost physical answer is kept. The
+delay is scanned (or given): the fit is repeated at neighbouring delays and the 95 % interval of the delay is
+the set of delays the likelihood-ratio test (chi^2, 1 degree of freedom) does not reject. The other intervals
+are 95 % (Student t) from the Jacobian at the solution and the residual variance, each joint's residuals
+weighted by its own scatter.
 """
 
 from __future__ import annotations
@@ -24,21 +37,58 @@ import csv
 import dataclasses
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
 
+import numba as nb
 import numpy as np
 
-from scara_gym.dynamics import PLANT_NONLINEAR, simulate_open_loop
+from scara_gym.dynamics import PLANT_NONLINEAR, rk4_step
 from scara_gym.errors import ParameterError
-from scara_gym.params import DEG, N_PACKED, P_B1, P_B2, P_J1, P_J2, P_JM1, P_JM2, P_K1, P_K2, P_R, THESIS_ARM, ArmParams
+from scara_gym.params import (
+    DEG,
+    MAX_DELAY_TICKS,
+    N_PACKED,
+    P_B1,
+    P_B2,
+    P_J1,
+    P_J2,
+    P_JM1,
+    P_JM2,
+    P_K1,
+    P_K2,
+    P_R,
+    THESIS_ARM,
+    V_SAT,
+    ArmParams,
+    LoopParams,
+)
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
 
 LOG_COLUMNS = ("t", "v1", "v2", "q1", "q2")
-"""Columns a log must have (header names, any order; others are ignored): s, V, V, deg, deg."""
+"""Columns a log must have (header names, any order, case ignored): s, V, V, deg, deg."""
+
+KNOWN_EXTRA_COLUMNS = ("ref",)
+"""Columns a log may have that the fit does not use and need no mention (``scara simulate --out`` writes ref)."""
+
+MAX_LOG_BYTES = 64 * 2**20
+"""Largest log file read [bytes] (a 1 kHz log of ten minutes is about 40 MB); larger ones are refused unread."""
+
+MAX_PERIOD_S = 0.05
+"""Largest median sampling period of a log [s]; a larger one is taken for time in milliseconds and refused."""
+
+MAX_GAP_PERIODS = 20
+"""Largest step between two rows [median sampling periods]: dropped rows up to this are bridged (the voltage
+held until the next row); a longer gap is refused (the voltage over it is unknown)."""
+
+RADIAN_SPAN_DEG = 2.0 * math.pi
+"""A file log whose angles both span less than this [deg] is taken for angles in radians and refused."""
+
+V_SAT_TOLERANCE = 1e-9
+"""Relative margin above :data:`~scara_gym.params.V_SAT` still accepted as the saturated value."""
 
 PARAMETERS = ("I1/K1", "I2/K2", "B1/K1", "B2/K2", "r/K1", "r/K2", "payload")
 """The identified quantities, in the order of :attr:`Identification.values`."""
@@ -69,66 +119,200 @@ CONFIDENCE = 0.95
 PAYLOAD_SCALE_KG = THESIS_ARM.m2
 """The payload counts as not identified when its 95 % half-width exceeds this mass [kg] (link 2's)."""
 
+FILTER_WINDOW_S = 0.05
+"""Window of the Savitzky-Golay derivatives of the first stage [s] (cubic; a third of the faster time constant)."""
+
 
 @dataclass(frozen=True)
 class ArmLog:
-    """One experiment: sample times ``t`` [s] (uniform), voltages ``v`` (N, 2) [V], angles ``q`` (N, 2) [deg]."""
+    """One experiment: sample times ``t`` [s] (increasing), voltages ``v`` (N, 2) [V], angles ``q`` (N, 2) [deg].
+
+    ``lines`` are the file's line numbers of the rows (for messages; None: rows counted from 0), ``ignored``
+    the header's columns the fit does not use (beyond :data:`KNOWN_EXTRA_COLUMNS`)."""
 
     t: np.ndarray
     v: np.ndarray
     q: np.ndarray
     name: str = ""
+    lines: tuple[int, ...] | None = field(default=None, repr=False)
+    ignored: tuple[str, ...] = ()
 
     @property
     def period(self) -> float:
-        """Sampling period [s]."""
-        return float(self.t[1] - self.t[0])
+        """Nominal sampling period [s]: the median step of ``t``."""
+        return float(np.median(np.diff(self.t)))
+
+    @property
+    def uniform(self) -> bool:
+        """Whether every step of ``t`` is the nominal period (to 1e-6 relative)."""
+        dt = np.diff(self.t)
+        return bool(np.ptp(dt) <= 1e-6 * self.period)
+
+    def where(self, row: int) -> str:
+        """'line N' of the file (or 'row N' of an array log) of the row index ``row``."""
+        return f"line {self.lines[row]}" if self.lines is not None else f"row {row}"
+
+
+def _csv_fields(line: str) -> list[str]:
+    return next(csv.reader([line]))
+
+
+def parse_log(text: str, name: str = "log") -> ArmLog:
+    """The log of a CSV text (see :func:`read_log`); ParameterError naming the line and what is wrong.
+
+    A leading UTF-8 BOM, blank lines and CRLF line ends are accepted; a duplicated column, a row with more or
+    fewer fields than the header, a non-number, time in milliseconds and angles in radians are refused."""
+    text = text.removeprefix("\ufeff")
+    records = [(i + 1, line) for i, line in enumerate(text.splitlines()) if line.strip()]
+    if not records:
+        raise ParameterError(f"log {name} is empty; expected a CSV header with columns {', '.join(LOG_COLUMNS)}")
+    header = [h.strip().lower() for h in _csv_fields(records[0][1])]
+    for k, h in enumerate(header):
+        if h in header[:k]:
+            raise ParameterError(
+                f"log {name}: column {h!r} appears twice in its header (columns {header.index(h) + 1} and "
+                f"{k + 1}); give each column once"
+            )
+    missing = [c for c in LOG_COLUMNS if c not in header]
+    if missing:
+        raise ParameterError(
+            f"log {name} lacks column(s) {', '.join(missing)} (its header: {', '.join(header)}); "
+            f"expected t, v1, v2, q1, q2 (s, V, V, deg, deg)"
+        )
+    idx = [header.index(c) for c in LOG_COLUMNS]
+    data = np.empty((len(records) - 1, len(LOG_COLUMNS)))
+    for i, (lineno, line) in enumerate(records[1:]):
+        row = _csv_fields(line)
+        if len(row) != len(header):
+            more = "more" if len(row) > len(header) else "fewer"
+            raise ParameterError(
+                f"log {name} line {lineno} has {len(row)} fields, {more} than the header's {len(header)} "
+                f"({', '.join(header)}); got {line.strip()!r}"
+            )
+        try:
+            data[i] = [float(row[k]) for k in idx]
+        except ValueError:
+            raise ParameterError(
+                f"log {name} line {lineno}: expected numbers in columns {', '.join(LOG_COLUMNS)}; got {line.strip()!r}"
+            ) from None
+    ignored = tuple(h for h in header if h not in LOG_COLUMNS and h not in KNOWN_EXTRA_COLUMNS)
+    log = make_log(data[:, 0], data[:, 1:3], data[:, 3:5], name=f"log {name}", lines=tuple(r[0] for r in records[1:]))
+    log = dataclasses.replace(log, name=name, ignored=ignored)
+    check_units(log)
+    return log
+
+
+def check_file(path: str | Path, max_bytes: int = MAX_LOG_BYTES) -> Path:
+    """``path`` if it is a regular file of at most ``max_bytes`` bytes; ParameterError otherwise (checked before
+    reading: a device such as /dev/zero or a fifo would never end)."""
+    path = Path(path)
+    if not path.exists():
+        raise ParameterError(f"log {path} cannot be read: no such file")
+    if not path.is_file():
+        raise ParameterError(f"log {path} is not a regular file (a device or a fifo); expected a CSV log")
+    if (size := path.stat().st_size) > max_bytes:
+        raise ParameterError(f"log {path} holds {size} bytes, more than the {max_bytes} accepted")
+    return path
 
 
 def read_log(path: str | Path) -> ArmLog:
-    """A log CSV with a header naming at least t, v1, v2, q1, q2 (s, V, V, deg, deg); ParameterError otherwise."""
-    path = Path(path)
+    """A log CSV with a header naming at least t, v1, v2, q1, q2 (s, V, V, deg, deg); ParameterError otherwise.
+
+    The file must be regular and at most :data:`MAX_LOG_BYTES` (checked before reading); see :func:`parse_log`
+    and :func:`make_log` for what its rows must hold."""
+    path = check_file(path)
     try:
         text = path.read_bytes().decode("utf-8")
     except UnicodeDecodeError as exc:
         raise ParameterError(f"log {path} is not UTF-8 text (byte {exc.start}); expected a CSV log") from None
     except OSError as exc:
         raise ParameterError(f"log {path} cannot be read: {exc.strerror or exc}") from None
-    rows = list(csv.reader(text.splitlines()))
-    if not rows:
-        raise ParameterError(f"log {path} is empty; expected a CSV header with columns {', '.join(LOG_COLUMNS)}")
-    header = [h.strip() for h in rows[0]]
-    missing = [c for c in LOG_COLUMNS if c not in header]
-    if missing:
-        raise ParameterError(
-            f"log {path} lacks column(s) {', '.join(missing)} (its header: {', '.join(header)}); "
-            f"expected t, v1, v2, q1, q2 (s, V, V, deg, deg)"
-        )
-    idx = [header.index(c) for c in LOG_COLUMNS]
-    data = np.empty((len(rows) - 1, len(LOG_COLUMNS)))
-    for i, row in enumerate(rows[1:]):
-        try:
-            data[i] = [float(row[k]) for k in idx]
-        except (ValueError, IndexError):
-            raise ParameterError(
-                f"log {path} line {i + 2}: expected numbers in columns {', '.join(LOG_COLUMNS)}; got {','.join(row)!r}"
-            ) from None
-    return make_log(data[:, 0], data[:, 1:3], data[:, 3:5], name=str(path))
+    return parse_log(text, str(path))
 
 
-def make_log(t: np.ndarray, v: np.ndarray, q: np.ndarray, name: str = "log") -> ArmLog:
-    """A validated :class:`ArmLog` (uniform time steps, finite values, at least 10 samples)."""
+def make_log(
+    t: np.ndarray, v: np.ndarray, q: np.ndarray, name: str = "log", lines: tuple[int, ...] | None = None
+) -> ArmLog:
+    """A validated :class:`ArmLog`; ParameterError naming the row (``lines``: its file line numbers).
+
+    Parameters
+    ----------
+    t : array (N,)
+        Sample times [s], strictly increasing; dropped rows are accepted up to gaps of :data:`MAX_GAP_PERIODS`
+        median periods (each voltage is held until the next row).
+    v : array (N, 2)
+        Logged voltages [V], within the saturation +-:data:`~scara_gym.params.V_SAT`.
+    q : array (N, 2)
+        Logged angles [deg] (q2 = 0 the straight arm).
+    name, lines
+        The log's name and its rows' line numbers, for messages.
+
+    Returns
+    -------
+    ArmLog
+        At least 10 finite samples.
+
+    Raises
+    ------
+    ParameterError
+        On any of the above, naming the row.
+    """
     t, v, q = np.asarray(t, float), np.asarray(v, float), np.asarray(q, float)
-    if len(t) < 10 or v.shape != (len(t), 2) or q.shape != (len(t), 2):
+    if t.ndim != 1 or len(t) < 10 or v.shape != (len(t), 2) or q.shape != (len(t), 2):
         raise ParameterError(f"{name}: need at least 10 samples of t, v1, v2, q1, q2; got {len(t)}")
-    if not (np.isfinite(t).all() and np.isfinite(v).all() and np.isfinite(q).all()):
-        raise ParameterError(f"{name}: t, v1, v2, q1, q2 must be finite numbers (the log holds NaN or inf)")
-    dt = np.diff(t)
-    if not (dt.min() > 0 and np.ptp(dt) <= 1e-6 * dt.mean()):
+    log = ArmLog(t=t, v=v, q=q, name=name, lines=lines)
+    table = np.column_stack([t, v, q])
+    bad = np.argwhere(~np.isfinite(table))
+    if bad.size:
+        k, c = bad[0]
         raise ParameterError(
-            f"{name}: t must be uniformly spaced and increasing (steps from {dt.min():g} to {dt.max():g} s)"
+            f"{name} {log.where(k)}: {LOG_COLUMNS[c]} = {table[k, c]}; t, v1, v2, q1, q2 must be finite numbers"
         )
-    return ArmLog(t=t, v=v, q=q, name=name)
+    dt = np.diff(t)
+    back = np.flatnonzero(dt <= 0)
+    if back.size:
+        k = int(back[0]) + 1
+        raise ParameterError(
+            f"{name} {log.where(k)}: t = {t[k]:.9g} s does not increase (the row before: {t[k - 1]:.9g} s); "
+            f"rows must be in time order, each time once"
+        )
+    period = float(np.median(dt))
+    gaps = np.flatnonzero(dt > MAX_GAP_PERIODS * period)
+    if gaps.size:
+        k = int(gaps[0]) + 1
+        raise ParameterError(
+            f"{name} {log.where(k)}: a gap of {dt[k - 1]:.6g} s after t = {t[k - 1]:.9g} s ({dt[k - 1] / period:.0f} "
+            f"sampling periods of {period:.6g} s, more than {MAX_GAP_PERIODS}); the voltage over it is unknown: "
+            f"split the log there"
+        )
+    over = np.argwhere(np.abs(v) > V_SAT * (1.0 + V_SAT_TOLERANCE))
+    if over.size:
+        k, j = over[0]
+        raise ParameterError(
+            f"{name} {log.where(k)}: v{j + 1} = {v[k, j]:.6g} V is beyond the amplifier's saturation "
+            f"(+-{V_SAT:g} V), so the arm cannot have received it; log the voltage after the saturation"
+        )
+    return log
+
+
+def check_units(log: ArmLog) -> None:
+    """ParameterError if a log's time looks like milliseconds or its angles like radians (both measured by name).
+
+    Time: a median sampling period above :data:`MAX_PERIOD_S`. Angles: both joints spanning less than
+    :data:`RADIAN_SPAN_DEG` (a log in degrees moving so little cannot identify the coupling anyway)."""
+    period = log.period
+    if period > MAX_PERIOD_S:
+        raise ParameterError(
+            f"log {log.name}: t steps by {period:.6g} (median): milliseconds? this needs seconds (a sampling "
+            f"period of at most {MAX_PERIOD_S:g} s)"
+        )
+    span = np.ptp(log.q, axis=0)
+    if (span < RADIAN_SPAN_DEG).all():
+        j = int(np.argmax(span))
+        raise ParameterError(
+            f"log {log.name}: q{j + 1} spans {span[j]:.3g} (q{2 - j} {span[1 - j]:.3g}): radians? this needs "
+            f"degrees (a log in degrees must move a joint by more than {RADIAN_SPAN_DEG:.3g} deg)"
+        )
 
 
 # --- the parameterisation -------------------------------------------------------------------------------
@@ -206,18 +390,207 @@ def thesis_start() -> np.ndarray:
     return theta_of(THESIS_ARM)
 
 
-# --- the fit --------------------------------------------------------------------------------------------
-def replay(log: ArmLog, packed: np.ndarray, q0_deg: Sequence[float] | None = None, substeps: int = 1) -> np.ndarray:
-    """Angles [deg] (N, 2) of the model driven by the log's voltages, from rest at ``q0_deg`` (the log's first)."""
+# --- the model of a log ------------------------------------------------------------------------------------
+@nb.njit(cache=True, error_model="numpy")
+def _replay_steps(x0: np.ndarray, v: np.ndarray, dts: np.ndarray, substeps: int, p: np.ndarray) -> np.ndarray:
+    """Angles [rad] (N+1, 2) from x0 under the voltages v (N, 2) held over the steps dts (N,) [s]."""
+    n = v.shape[0]
+    out = np.empty((n + 1, 2))
+    x = x0.copy()
+    out[0, 0], out[0, 1] = x[0], x[1]
+    for k in range(n):
+        rk4_step(x, v[k, 0], v[k, 1], 0.0, 0.0, dts[k], substeps, p, PLANT_NONLINEAR)
+        out[k + 1, 0], out[k + 1, 1] = x[0], x[1]
+    return out
+
+
+def _steps(log: ArmLog) -> np.ndarray:
+    """The log's time steps [s]: the nominal period throughout for a uniform log, else its own."""
+    return np.full(len(log.t) - 1, log.period) if log.uniform else np.diff(log.t)
+
+
+def applied_voltages(log: ArmLog, delay: int = 0) -> np.ndarray:
+    """The voltages (N-1, 2) [V] the arm receives over each step [t_k, t_k+1) with a loop delay of ``delay`` ticks.
+
+    Without delay, row k's own; with one, the latest row logged at least ``delay`` nominal periods before t_k
+    (row k - delay of a uniform log), 0 V before the first row (the arm at rest before the log)."""
+    if delay == 0:
+        return np.ascontiguousarray(log.v[:-1])
+    period = log.period
+    src = np.searchsorted(log.t, log.t[:-1] - delay * period + 1e-6 * period, side="right") - 1
+    return np.ascontiguousarray(np.where((src >= 0)[:, None], log.v[np.maximum(src, 0)], 0.0))
+
+
+def replay(
+    log: ArmLog,
+    packed: np.ndarray,
+    q0_deg: Sequence[float] | None = None,
+    substeps: int = 1,
+    *,
+    w0_deg: Sequence[float] | None = None,
+    delay: int = 0,
+    offset_deg: Sequence[float] | None = None,
+) -> np.ndarray:
+    """The angles the log would show [deg] (N, 2) for the model: the arm ``packed`` driven by the log's voltages.
+
+    Parameters
+    ----------
+    log : ArmLog
+        The log (its voltages and time stamps).
+    packed : array (9,)
+        :meth:`ArmParams.packed`.
+    q0_deg, w0_deg : pairs, optional
+        The logged angles [deg] and the speeds [deg/s] at the first row (default the log's first angles, at rest).
+    substeps : int
+        RK4 steps per log step.
+    delay : int
+        Loop delay [ticks] (:func:`applied_voltages`).
+    offset_deg : pair, optional
+        Encoder zero offsets [deg]: logged = true + offset (default none).
+
+    Returns
+    -------
+    array (N, 2)
+        The logged angles of the model [deg].
+    """
+    off = np.zeros(2) if offset_deg is None else np.asarray(offset_deg, float)
     q0 = log.q[0] if q0_deg is None else np.asarray(q0_deg, float)
-    x0 = np.array([q0[0] * DEG, q0[1] * DEG, 0.0, 0.0])
-    x = simulate_open_loop(x0, np.ascontiguousarray(log.v[:-1]), log.period, substeps, packed, PLANT_NONLINEAR)
-    return x[:, :2] / DEG
+    w0 = np.zeros(2) if w0_deg is None else np.asarray(w0_deg, float)
+    x0 = np.concatenate([(q0 - off) * DEG, w0 * DEG])
+    return _replay_steps(x0, applied_voltages(log, delay), _steps(log), substeps, packed) / DEG + off
+
+
+# --- the first stage: linear least squares on filtered derivatives ------------------------------------------
+@dataclass(frozen=True)
+class _LinearStage:
+    theta: np.ndarray
+    rss: float
+    w0_deg: tuple[np.ndarray, ...]
+
+
+def _filtered(log: ArmLog, delay: int) -> tuple[np.ndarray, ...]:
+    """Savitzky-Golay q, q', q'' [rad, rad/s, rad/s^2] and the applied voltage [V] on a uniform grid, smoothed alike."""
+    from scipy.signal import savgol_filter
+
+    period = log.period
+    volts = applied_voltages(log, delay)
+    if log.uniform:
+        q = log.q * DEG
+        idx = np.arange(len(log.t))
+    else:
+        grid = np.arange(log.t[0], log.t[-1], period)
+        q = np.column_stack([np.interp(grid, log.t, log.q[:, j]) for j in range(2)]) * DEG
+        idx = np.searchsorted(log.t, grid, side="right") - 1
+    step = np.minimum(idx, len(volts) - 1)
+    u = 0.5 * (volts[step] + volts[np.maximum(step - 1, 0)])  # the hold before and after each sample
+    n = len(q)
+    window = min(2 * round(FILTER_WINDOW_S / period / 2) + 1, n - (1 - n % 2))
+    window = max(window, 5)
+    args = {"window_length": window, "polyorder": 3, "axis": 0, "delta": period}
+    out = [savgol_filter(q, deriv=d, **args) for d in range(3)]
+    return out[0], out[1], out[2], savgol_filter(u, deriv=0, **args), window
+
+
+def _linear_stage(logs: Sequence[ArmLog], base0: ArmParams, delay: int) -> _LinearStage:
+    """The quantities from (3.28) divided by each torque constant, linear in (I1/K1, r/K1, mL/K1, B1/K1) for joint 1
+    and (I2/K2, r/K2, mL/K2, B2/K2) for joint 2 (J2 = (a2/l1) r + mL l2 (l2 - a2)), on filtered derivatives."""
+    l1, l2, a2 = base0.l1, base0.l2, base0.a2
+    g = l2 * (l2 - a2)
+    rows1, rows2, y1, y2, w0 = [], [], [], [], []
+    for log in logs:
+        q, qd, qdd, u, window = _filtered(log, delay)
+        c, s = np.cos(q[:, 1]), np.sin(q[:, 1])
+        a1_, a2_ = qdd[:, 0], qdd[:, 1]
+        w1, w2 = qd[:, 0], qd[:, 1]
+        cut = slice(window // 2, len(q) - window // 2)
+        rows1.append(
+            np.column_stack([a1_, 2 * (c - 1) * a1_ + (a2 / l1 + c) * a2_ - s * (2 * w1 * w2 + w2**2), g * a2_, w1])[
+                cut
+            ]
+        )
+        rows2.append(np.column_stack([a2_, (a2 / l1 + c) * a1_ + s * w1**2, g * a1_, w2])[cut])
+        y1.append(u[cut, 0])
+        y2.append(u[cut, 1])
+        w0.append(qd[0] / DEG)
+    rss = 0.0
+    sol = []
+    for rows, y in ((rows1, y1), (rows2, y2)):
+        a, b = np.concatenate(rows), np.concatenate(y)
+        scale = np.linalg.norm(a, axis=0)
+        scale[scale == 0] = 1.0
+        x = np.linalg.lstsq(a / scale, b, rcond=None)[0] / scale
+        rss += float(np.sum((a @ x - b) ** 2) / max(np.sum(b**2), 1e-300))
+        sol.append(x)
+    (i1, rk1, psi, b1), (i2, rk2, _, b2) = sol
+    theta = np.array([i1, i2, b1, b2, rk1, rk2, max(psi * base0.K_M1, 0.0)])
+    return _LinearStage(theta=theta, rss=rss, w0_deg=tuple(w0))
+
+
+# --- the fit ------------------------------------------------------------------------------------------------
+N_LOOP = 1
+"""Loop parameters of the fit after :data:`PARAMETERS`: joint 2's encoder offset [deg]."""
+N_STATE = 4
+"""Per-log parameters of the fit: the logged angles [deg] and speeds [deg/s] at the first row."""
+
+
+class _Problem:
+    """The residuals of the logs for x = (PARAMETERS, q2 offset, per log: q1(0), q2(0), q1'(0), q2'(0))."""
+
+    def __init__(self, logs: tuple[ArmLog, ...], base0: ArmParams, substeps: int) -> None:
+        self.logs, self.base0, self.substeps = logs, base0, substeps
+        self.weights = np.ones(2)
+        self.steps = [_steps(log) for log in logs]
+        self._volts: dict[tuple[int, int], np.ndarray] = {}
+
+    def volts(self, i: int, delay: int) -> np.ndarray:
+        key = (i, delay)
+        if key not in self._volts:
+            self._volts[key] = applied_voltages(self.logs[i], delay)
+        return self._volts[key]
+
+    def angles(self, x: np.ndarray, delay: int) -> list[np.ndarray]:
+        """Each log's model angles [deg]."""
+        n0 = len(PARAMETERS) + N_LOOP
+        p = _packed_of(x[: len(PARAMETERS)], self.base0)
+        off = np.array([0.0, x[len(PARAMETERS)]])
+        out = []
+        for i in range(len(self.logs)):
+            k = n0 + N_STATE * i
+            x0 = np.concatenate([(x[k : k + 2] - off) * DEG, x[k + 2 : k + 4] * DEG])
+            out.append(_replay_steps(x0, self.volts(i, delay), self.steps[i], self.substeps, p) / DEG + off)
+        return out
+
+    def residuals(self, x: np.ndarray, delay: int) -> np.ndarray:
+        res = np.concatenate(
+            [((q - log.q) * self.weights).ravel() for q, log in zip(self.angles(x, delay), self.logs, strict=True)]
+        )
+        return np.where(np.isfinite(res), res, 1e6)
+
+    def fit(self, x0: np.ndarray, delay: int) -> object:
+        from scipy.optimize import least_squares
+
+        return least_squares(
+            self.residuals, x0, args=(delay,), x_scale="jac", method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12
+        )
+
+    def raw_rms(self, fit: object) -> np.ndarray:
+        raw = fit.fun.reshape(-1, 2) / self.weights
+        return np.sqrt(np.mean(raw**2, axis=0))
+
+
+@dataclass(frozen=True)
+class StartOutcome:
+    """One start of the fit: its name, the cost it reached and why its answer is not physical (None: it is)."""
+
+    name: str
+    cost: float
+    error: str | None
 
 
 @dataclass(frozen=True)
 class Identification:
-    """The result of :func:`identify`: values, standard errors and 95 % intervals of :data:`PARAMETERS`."""
+    """The result of :func:`identify`: values, standard errors and 95 % intervals of :data:`PARAMETERS`, and the
+    loop: the delay [ticks] with its 95 % set, joint 2's encoder offset [deg] and each log's initial speeds."""
 
     values: np.ndarray
     stderr: np.ndarray
@@ -230,36 +603,89 @@ class Identification:
     q0_deg: np.ndarray
     logs: tuple[ArmLog, ...]
     substeps: int
+    delay: int = 0
+    delay_low: int = 0
+    delay_high: int = 0
+    delay_given: bool = False
+    delays_fitted: tuple[int, ...] = (0,)
+    offset_deg: float = 0.0
+    offset_stderr: float = 0.0
+    offset_low: float = 0.0
+    offset_high: float = 0.0
+    w0_deg: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    w0_stderr: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    starts: tuple[StartOutcome, ...] = ()
+
+    @property
+    def loop(self) -> LoopParams:
+        """The identified measurement chain (the arm file's ``loop``)."""
+        return LoopParams(delay_ticks=self.delay, q1_offset_deg=0.0, q2_offset_deg=self.offset_deg)
 
     def as_dict(self) -> dict[str, object]:
         """JSON-ready summary (the ``meta`` an arm file records)."""
         return {
-            "method": "nonlinear least squares on (3.28), scipy.optimize.least_squares",
+            "method": "linear least squares on filtered derivatives, then nonlinear least squares on (3.28) from "
+            "each start (scipy.optimize.least_squares); delay by likelihood ratio",
             "parameters": {
                 name: {"value": float(v), "ci95": [float(lo), float(hi)], "unit": UNITS[name]}
                 for name, v, lo, hi in zip(PARAMETERS, self.values, self.low, self.high, strict=True)
             },
+            "delay_ticks": {
+                "value": self.delay,
+                "ci95": [self.delay_low, self.delay_high],
+                "given": self.delay_given,
+                "fitted": list(self.delays_fitted),
+            },
+            "q2_offset_deg": {"value": self.offset_deg, "ci95": [self.offset_low, self.offset_high]},
+            "q1_offset_deg": "not identifiable (the dynamics do not depend on q1): 0",
+            "initial_speed_deg_s": {
+                log.name: [float(w) for w in w0] for log, w0 in zip(self.logs, self.w0_deg, strict=True)
+            },
+            "starts": [{"name": s.name, "cost": s.cost, "not_physical": s.error} for s in self.starts],
             "rms_residual_deg": list(self.rms_deg),
             "samples": self.n_samples,
             "logs": [log.name for log in self.logs],
         }
 
     def table(self) -> str:
-        """The values with their intervals and the residual, one line each."""
+        """The values with their intervals, the loop terms and the residual, one line each."""
         lines = [
             f"{name:8s} = {v:.6g} {UNITS[name]}   95% [{lo:.6g}, {hi:.6g}]"
             for name, v, lo, hi in zip(PARAMETERS, self.values, self.low, self.high, strict=True)
         ]
+        how = "given" if self.delay_given else f"likelihood ratio over delays {', '.join(map(str, self.delays_fitted))}"
+        lines.append(f"delay    = {self.delay} ticks   95% [{self.delay_low}, {self.delay_high}]   ({how})")
+        lines.append(
+            f"q2 offset = {self.offset_deg:.4g} deg   95% [{self.offset_low:.4g}, {self.offset_high:.4g}]   "
+            f"(logged - true angle; joint 1's zero is not identifiable: nothing depends on q1)"
+        )
+        for log, w0 in zip(self.logs, self.w0_deg, strict=True):
+            lines.append(f"initial speed of {Path(log.name).name or 'log'}: {w0[0]:.3g}, {w0[1]:.3g} deg/s")
+        lines.append(
+            "starts: "
+            + "; ".join(f"{s.name}: cost {s.cost:.4g}" + (" (not physical)" if s.error else "") for s in self.starts)
+        )
         lines.append(
             f"residual: rms {self.rms_deg[0]:.3g} deg (joint 1), {self.rms_deg[1]:.3g} deg (joint 2) "
             f"over {self.n_samples} samples"
         )
         return "\n".join(lines)
 
+    def model_angles(self, log: ArmLog, q0_deg: Sequence[float], w0_deg: Sequence[float]) -> np.ndarray:
+        """The fitted model's logged angles [deg] for ``log`` from the given first-row angles and speeds."""
+        return replay(
+            log,
+            self.arm.packed(),
+            q0_deg,
+            self.substeps,
+            w0_deg=w0_deg,
+            delay=self.delay,
+            offset_deg=self.loop.offsets_deg,
+        )
+
     def fitted(self) -> list[np.ndarray]:
         """The fitted model's angles [deg] for each log."""
-        p = self.arm.packed()
-        return [replay(log, p, q0, self.substeps) for log, q0 in zip(self.logs, self.q0_deg, strict=True)]
+        return [self.model_angles(log, q0, w0) for log, q0, w0 in zip(self.logs, self.q0_deg, self.w0_deg, strict=True)]
 
 
 def _check_excitation(logs: Sequence[ArmLog]) -> None:
@@ -274,45 +700,50 @@ def _check_excitation(logs: Sequence[ArmLog]) -> None:
             )
 
 
-def identify(
-    logs: Sequence[ArmLog], base: ArmParams = THESIS_ARM, start: Sequence[float] | None = None, substeps: int = 1
-) -> Identification:
-    """Fit :data:`PARAMETERS` to the logs (see the module docstring); ParameterError if one is not identifiable."""
-    from scipy.optimize import least_squares
+def _same_data(a: ArmLog, b: ArmLog) -> bool:
+    return a.t.shape == b.t.shape and all(np.array_equal(x, y) for x, y in ((a.t, b.t), (a.v, b.v), (a.q, b.q)))
+
+
+def _check_distinct(logs: Sequence[ArmLog], what: str = "logs") -> None:
+    for i, a in enumerate(logs):
+        for b in logs[:i]:
+            if _same_data(a, b):
+                raise ParameterError(
+                    f"{what} {b.name} and {a.name} hold the same data: give each experiment once (a log given "
+                    f"twice counts its samples twice and narrows the intervals)"
+                )
+
+
+def _check_delay(delay: int | None) -> None:
+    if delay is not None and (isinstance(delay, bool) or not isinstance(delay, int | np.integer)):
+        raise ParameterError(f"delay must be an integer in [0, {MAX_DELAY_TICKS}] [ticks] or None; got {delay!r}")
+    if delay is not None and not 0 <= delay <= MAX_DELAY_TICKS:
+        raise ParameterError(f"delay must be an integer in [0, {MAX_DELAY_TICKS}] [ticks] or None; got {delay!r}")
+
+
+def _name_of(k: int, logs: Sequence[ArmLog]) -> str:
+    n_theta = len(PARAMETERS)
+    if k < n_theta:
+        return PARAMETERS[k]
+    if k == n_theta:
+        return "joint 2's encoder offset"
+    i, j = divmod(k - n_theta - N_LOOP, N_STATE)
+    what = "initial angle" if j < 2 else "initial speed"
+    return f"the {what} of joint {j % 2 + 1} in {logs[i].name}"
+
+
+def _intervals(prob: _Problem, fit: object) -> tuple[np.ndarray, float]:
+    """Standard errors of every fitted number and the Student-t factor of :data:`CONFIDENCE`; ParameterError naming
+    a quantity the logs cannot determine (a rank-deficient Jacobian, or an interval wider than the value)."""
     from scipy.stats import t as student_t
 
-    logs = tuple(logs)
-    if not logs:
-        raise ParameterError("identify needs at least one log")
-    _check_excitation(logs)
     n_theta = len(PARAMETERS)
-    x0 = np.concatenate(
-        [thesis_start() if start is None else np.asarray(start, float), np.concatenate([log.q[0] for log in logs])]
-    )
-    base0 = dataclasses.replace(base, payload=0.0, damping_scale=1.0, torque_scale=1.0)
-    weights = np.ones(2)
-
-    def residuals(x: np.ndarray) -> np.ndarray:
-        p = _packed_of(x[:n_theta], base0)
-        out = []
-        for i, log in enumerate(logs):
-            q = replay(log, p, x[n_theta + 2 * i : n_theta + 2 * i + 2], substeps)
-            r = (q - log.q) * weights
-            out.append(r.ravel())
-        res = np.concatenate(out)
-        return np.where(np.isfinite(res), res, 1e6)
-
-    fit = least_squares(residuals, x0, x_scale="jac", method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12)
-    raw = fit.fun.reshape(-1, 2) / weights
-    weights = 1.0 / np.maximum(np.sqrt(np.mean(raw**2, axis=0)), 1e-12)
-    fit = least_squares(residuals, fit.x, x_scale="jac", method="lm", xtol=1e-12, ftol=1e-12, gtol=1e-12)
     jac = fit.jac
     scale = np.linalg.norm(jac, axis=0)
     scale[scale == 0] = 1.0
     _, sv, vt = np.linalg.svd(jac / scale, full_matrices=False)
     if sv[-1] <= CONDITION_LIMIT * sv[0]:
-        k = int(np.argmax(np.abs(vt[-1])))
-        name = PARAMETERS[k] if k < n_theta else f"the initial angle of joint {(k - n_theta) % 2 + 1}"
+        name = _name_of(int(np.argmax(np.abs(vt[-1]))), prob.logs)
         raise ParameterError(
             f"the logs cannot identify {name}: the fit is insensitive to it (condition "
             f"{sv[-1] / sv[0]:.2g}); give a log with more motion of both joints (q2 sweeping "
@@ -321,32 +752,281 @@ def identify(
     n, m = fit.fun.size, fit.x.size
     s2 = float(fit.fun @ fit.fun) / max(n - m, 1)
     inv = (vt.T / sv**2) @ vt
-    cov = inv / np.outer(scale, scale) * s2
-    stderr = np.sqrt(np.diag(cov))[:n_theta]
+    stderr = np.sqrt(np.diag(inv / np.outer(scale, scale) * s2))
     tq = float(student_t.ppf(0.5 + CONFIDENCE / 2.0, max(n - m, 1)))
     values = fit.x[:n_theta]
     scale_of = np.append(np.abs(values[:-1]), PAYLOAD_SCALE_KG)  # half-width beyond this: not identified
-    for k in np.flatnonzero(tq * stderr > scale_of):
+    for k in np.flatnonzero(tq * stderr[:n_theta] > scale_of):
         raise ParameterError(
             f"the logs cannot identify {PARAMETERS[k]}: its 95 % interval would be "
             f"{values[k]:.3g} +- {tq * stderr[k]:.3g} {UNITS[PARAMETERS[k]]}; give a log with more "
             f"motion of both joints (q2 sweeping an angle, both joints driven)"
         )
-    raw = fit.fun.reshape(-1, 2) / weights
-    rms = tuple(float(v) for v in np.sqrt(np.mean(raw**2, axis=0)))
+    return stderr, tq
+
+
+def _best_start(
+    prob: _Problem, base: ArmParams, lin: _LinearStage, start: Sequence[float] | None, delay: int
+) -> tuple[object, tuple[StartOutcome, ...]]:
+    """The fit from each start (the caller's, the first stage's, the thesis'): the lowest-cost physical one and the
+    outcome of every start; ParameterError naming the quantity when none is physical."""
+    n_theta = len(PARAMETERS)
+    starts = [] if start is None else [("your start", np.asarray(start, float))]
+    starts += [("first stage (linear least squares)", lin.theta), ("thesis identification", thesis_start())]
+    tail = np.concatenate([np.concatenate([log.q[0], w0]) for log, w0 in zip(prob.logs, lin.w0_deg, strict=True)])
+    outcomes, fits = [], []
+    for name, theta0 in starts:
+        if theta0.shape != (n_theta,) or not np.isfinite(theta0).all():
+            raise ParameterError(f"start must be {n_theta} finite numbers ({', '.join(PARAMETERS)}); got {theta0!r}")
+        fit = prob.fit(np.concatenate([theta0, [0.0], tail]), delay)
+        try:
+            arm_of(fit.x[:n_theta], base)
+            error = None
+        except ParameterError as exc:
+            error = str(exc)
+        outcomes.append(StartOutcome(name=name, cost=float(fit.cost), error=error))
+        fits.append(fit)
+    good = [k for k, o in enumerate(outcomes) if o.error is None]
+    if not good:
+        k = int(np.argmin([o.cost for o in outcomes]))
+        _intervals(prob, fits[k])  # an undetermined quantity is the cause to name, if there is one
+        raise ParameterError(
+            f"from every start ({', '.join(o.name for o in outcomes)}) {outcomes[k].error}; the lowest cost, "
+            f"{outcomes[k].cost:.4g}, is the {outcomes[k].name}'s"
+        )
+    return fits[min(good, key=lambda k: outcomes[k].cost)], tuple(outcomes)
+
+
+def _lr(fitted: dict[int, object], d: int) -> float:
+    """The likelihood-ratio statistic of delay ``d`` against the best fitted delay: n log(RSS_d / RSS_min)."""
+    rss = {e: float(f.fun @ f.fun) for e, f in fitted.items()}
+    return fitted[d].fun.size * math.log(rss[d] / min(rss.values()))
+
+
+def _scan_delay(prob: _Problem, x: np.ndarray, d0: int, scan: bool) -> dict[int, object]:
+    """The fits at ``d0`` and (``scan``) at the delays around it: down the cost from d0, then on each side of the
+    best until the likelihood-ratio test rejects (each fit warm-started from its neighbour's)."""
+    from scipy.stats import chi2
+
+    limit = float(chi2.ppf(CONFIDENCE, 1))
+    fitted = {d0: prob.fit(x, d0)}
+    if not scan:
+        return fitted
+    for _ in range(MAX_DELAY_TICKS + 1):  # walk to the best, then one rejected delay beyond it on each side
+        d_best = min(fitted, key=lambda d: float(fitted[d].fun @ fitted[d].fun))
+        grown = False
+        for direction in (-1, 1):
+            d = d_best
+            while 0 <= d + direction <= MAX_DELAY_TICKS:
+                d += direction
+                if d not in fitted:
+                    fitted[d] = prob.fit(fitted[d - direction].x, d)
+                    grown = True
+                if _lr(fitted, d) > limit:
+                    break
+        if not grown:
+            break
+    return fitted
+
+
+def identify(
+    logs: Sequence[ArmLog],
+    base: ArmParams = THESIS_ARM,
+    start: Sequence[float] | None = None,
+    substeps: int = 1,
+    delay: int | None = None,
+) -> Identification:
+    """Fit :data:`PARAMETERS` and the loop to the logs (see the module docstring).
+
+    Parameters
+    ----------
+    logs : sequence of ArmLog
+        One or more experiments (distinct), fitted together; each has its own initial angles and speeds.
+    base : ArmParams
+        The geometry (l1, l2, a1, a2), m1 and K_M1 the fit keeps.
+    start : sequence of 7 floats, optional
+        A start of your own (:data:`PARAMETERS`, e.g. ``theta_of(arm)``), tried with the first stage's and the
+        thesis'.
+    substeps : int
+        RK4 steps per log step.
+    delay : int, optional
+        The loop delay [ticks] (0 to :data:`~scara_gym.params.MAX_DELAY_TICKS`); None scans it.
+
+    Returns
+    -------
+    Identification
+        The lowest-cost physical answer over the starts, with its intervals.
+
+    Raises
+    ------
+    ParameterError
+        No log, a log given twice, a joint never driven, a quantity the logs cannot determine, or an answer
+        that is not physical from every start (naming the quantity).
+    """
+    from scipy.stats import chi2
+
+    logs = tuple(logs)
+    if not logs:
+        raise ParameterError("identify needs at least one log")
+    _check_excitation(logs)
+    _check_distinct(logs)
+    _check_delay(delay)
+    n_theta = len(PARAMETERS)
+    base0 = dataclasses.replace(base, payload=0.0, damping_scale=1.0, torque_scale=1.0)
+    prob = _Problem(logs, base0, substeps)
+
+    # 1. the first stage at every delay: a start that needs none, and the delay to begin the scan with
+    delays = list(range(MAX_DELAY_TICKS + 1)) if delay is None else [int(delay)]
+    linear = {d: _linear_stage(logs, base0, d) for d in delays}
+    d0 = min(linear, key=lambda d: linear[d].rss)
+    # 2. nonlinear least squares from each start at that delay; the lowest-cost physical answer wins
+    best, outcomes = _best_start(prob, base, linear[d0], start, d0)
+    prob.weights = 1.0 / np.maximum(prob.raw_rms(best), 1e-12)
+    # 3. the delay: the fit at neighbouring delays (warm-started), the likelihood-ratio set of the best
+    fitted = _scan_delay(prob, best.x, d0, scan=delay is None)
+    d_hat = min(fitted, key=lambda d: float(fitted[d].fun @ fitted[d].fun))
+    inside = [d for d in fitted if _lr(fitted, d) <= chi2.ppf(CONFIDENCE, 1)]
+
+    # 4. the final fit at that delay, each joint weighted by its own scatter, and the intervals
+    fit = fitted[d_hat]
+    prob.weights = 1.0 / np.maximum(prob.raw_rms(fit), 1e-12)
+    fit = prob.fit(fit.x, d_hat)
+    stderr_all, tq = _intervals(prob, fit)
+    stderr = stderr_all[:n_theta]
+    values = fit.x[:n_theta]
+    n = fit.fun.size
+    arm = arm_of(values, base)
+    offset, offset_se = float(fit.x[n_theta]), float(stderr_all[n_theta])
+    try:
+        LoopParams(delay_ticks=d_hat, q2_offset_deg=offset)
+    except ParameterError:
+        raise ParameterError(
+            f"the fit puts joint 2's encoder offset at {offset:.4g} deg (logged - true), beyond the "
+            f"accepted range: check that q2 = 0 is the straight arm in the logs (degrees)"
+        ) from None
+    states = fit.x[n_theta + N_LOOP :].reshape(-1, N_STATE)
+    states_se = stderr_all[n_theta + N_LOOP :].reshape(-1, N_STATE)
+    rms = tuple(float(v) for v in prob.raw_rms(fit))
     return Identification(
         values=values,
         stderr=stderr,
         low=values - tq * stderr,
         high=values + tq * stderr,
-        arm=arm_of(values, base),
+        arm=arm,
         rms_deg=rms,
         n_samples=n // 2,
         cost=float(fit.cost),
-        q0_deg=fit.x[n_theta:].reshape(-1, 2),
+        q0_deg=states[:, :2].copy(),
         logs=logs,
         substeps=substeps,
+        delay=int(d_hat),
+        delay_low=int(min(inside)),
+        delay_high=int(max(inside)),
+        delay_given=delay is not None,
+        delays_fitted=tuple(sorted(fitted)),
+        offset_deg=offset,
+        offset_stderr=offset_se,
+        offset_low=offset - tq * offset_se,
+        offset_high=offset + tq * offset_se,
+        w0_deg=states[:, 2:].copy(),
+        w0_stderr=states_se[:, 2:].copy(),
+        starts=tuple(outcomes),
     )
+
+
+# --- validation on logs the fit did not see -----------------------------------------------------------------
+@dataclass(frozen=True)
+class Prediction:
+    """The identified model's prediction of a log the fit did not see: angles [deg] (N, 2), errors per joint."""
+
+    log: ArmLog
+    predicted: np.ndarray
+    q0_deg: np.ndarray
+    w0_deg: np.ndarray
+
+    @property
+    def error(self) -> np.ndarray:
+        """Logged minus predicted angles [deg] (N, 2)."""
+        return self.log.q - self.predicted
+
+    @property
+    def rms_deg(self) -> tuple[float, float]:
+        """Root-mean-square prediction error per joint [deg]."""
+        return tuple(float(v) for v in np.sqrt(np.mean(self.error**2, axis=0)))
+
+    @property
+    def max_deg(self) -> tuple[float, float]:
+        """Largest absolute prediction error per joint [deg]."""
+        return tuple(float(v) for v in np.abs(self.error).max(axis=0))
+
+    def line(self) -> str:
+        """One line: the log and its errors."""
+        r, mx = self.rms_deg, self.max_deg
+        return (
+            f"validation {self.log.name}: prediction error rms {r[0]:.3g} deg (joint 1), {r[1]:.3g} deg (joint 2); "
+            f"max {mx[0]:.3g}, {mx[1]:.3g} deg over {len(self.log.t)} samples"
+        )
+
+
+def predict(result: Identification, log: ArmLog) -> Prediction:
+    """The identified arm and loop driven by a log's voltages: its angles, the model fixed.
+
+    Only the log's initial state (angles and speeds at the first row, four numbers) is fitted; the arm, the
+    delay and the offset are the identification's.
+
+    Parameters
+    ----------
+    result : Identification
+        The fit.
+    log : ArmLog
+        A log the fit did not see.
+
+    Returns
+    -------
+    Prediction
+
+    Raises
+    ------
+    ParameterError
+        If the log is one of the fitted ones.
+    """
+    from scipy.optimize import least_squares
+
+    for seen in result.logs:
+        if _same_data(seen, log):
+            raise ParameterError(
+                f"validation log {log.name} holds the same data as the fitted log {seen.name}: validate on data "
+                f"the fit did not see"
+            )
+    weights = 1.0 / np.maximum(np.asarray(result.rms_deg), 1e-12)
+
+    def residuals(x: np.ndarray) -> np.ndarray:
+        res = ((result.model_angles(log, x[:2], x[2:]) - log.q) * weights).ravel()
+        return np.where(np.isfinite(res), res, 1e6)
+
+    x0 = np.concatenate([log.q[0], np.zeros(2)])
+    x = least_squares(residuals, x0, x_scale="jac", method="lm").x
+    return Prediction(log=log, predicted=result.model_angles(log, x[:2], x[2:]), q0_deg=x[:2], w0_deg=x[2:])
+
+
+def _response_rows(fig: Figure, rows: Sequence[tuple[ArmLog, np.ndarray, str, str]]) -> None:
+    axes = fig.subplots(2 * len(rows), 2, squeeze=False)
+    for i, (log, q_model, label, what) in enumerate(rows):
+        for j in range(2):
+            ax = axes[2 * i, j]
+            ax.plot(log.t, log.q[:, j], color="#7f7f7f", lw=2.2, label="measured")
+            ax.plot(log.t, q_model[:, j], color="#d62728", lw=1.0, ls="--", label=label)
+            ax.set_ylabel(f"q{j + 1} [deg]")
+            ax.set_xlabel("t [s]")
+            ax.set_title(f"{Path(log.name).name or 'log'} ({what}): joint {j + 1}", fontsize=9)
+            ax.legend(fontsize=8)
+            ax.grid(alpha=0.3)
+            ex = axes[2 * i + 1, j]
+            ex.plot(log.t, log.q[:, j] - q_model[:, j], color="#1f77b4", lw=0.8, label=f"measured - {label}")
+            ex.set_ylabel("error [deg]")
+            ex.set_xlabel("t [s]")
+            ex.legend(fontsize=8)
+            ex.grid(alpha=0.3)
 
 
 def plot_fit(result: Identification, title: str = "") -> Figure:
@@ -355,27 +1035,22 @@ def plot_fit(result: Identification, title: str = "") -> Figure:
 
     logs = result.logs
     fig = Figure(figsize=(10, 2.6 * 2 * len(logs) + 0.6), layout="constrained")
-    axes = fig.subplots(2 * len(logs), 2, squeeze=False)
-    for i, (log, q_fit) in enumerate(zip(logs, result.fitted(), strict=True)):
-        for j in range(2):
-            ax = axes[2 * i, j]
-            ax.plot(log.t, log.q[:, j], color="#7f7f7f", lw=2.2, label="measured")
-            ax.plot(log.t, q_fit[:, j], color="#d62728", lw=1.0, ls="--", label="fitted model")
-            ax.set_ylabel(f"q{j + 1} [deg]")
-            ax.set_xlabel("t [s]")
-            ax.set_title(f"{Path(log.name).name or 'log'}: joint {j + 1}", fontsize=9)
-            ax.legend(fontsize=8)
-            ax.grid(alpha=0.3)
-            ex = axes[2 * i + 1, j]
-            ex.plot(log.t, log.q[:, j] - q_fit[:, j], color="#1f77b4", lw=0.8, label="measured - fitted")
-            ex.set_ylabel("residual [deg]")
-            ex.set_xlabel("t [s]")
-            ex.legend(fontsize=8)
-            ex.grid(alpha=0.3)
+    _response_rows(fig, [(log, q, "fitted model", "fitted") for log, q in zip(logs, result.fitted(), strict=True)])
     fig.suptitle(
         title
         or f"identified arm: measured and fitted responses (rms {result.rms_deg[0]:.2g}, {result.rms_deg[1]:.2g} deg)"
     )
+    return fig
+
+
+def plot_validation(predictions: Sequence[Prediction], title: str = "") -> Figure:
+    """Measured vs predicted angles of every validation log and the prediction errors [deg]."""
+    from matplotlib.figure import Figure
+
+    fig = Figure(figsize=(10, 2.6 * 2 * len(predictions) + 0.6), layout="constrained")
+    _response_rows(fig, [(p.log, p.predicted, "predicted", "not fitted") for p in predictions])
+    worst = max(max(p.rms_deg) for p in predictions)
+    fig.suptitle(title or f"identified arm on logs the fit did not see: prediction error rms up to {worst:.2g} deg")
     return fig
 
 
@@ -389,18 +1064,35 @@ def quantise(q_deg: np.ndarray, step_deg: float) -> np.ndarray:
 __all__ = [
     "CONDITION_LIMIT",
     "CONFIDENCE",
+    "FILTER_WINDOW_S",
     "JOINT_PARAMETERS",
+    "KNOWN_EXTRA_COLUMNS",
     "LOG_COLUMNS",
+    "MAX_GAP_PERIODS",
+    "MAX_LOG_BYTES",
+    "MAX_PERIOD_S",
     "MIN_EXCITATION_V",
+    "N_LOOP",
+    "N_STATE",
     "PARAMETERS",
     "PAYLOAD_SCALE_KG",
+    "RADIAN_SPAN_DEG",
     "UNITS",
+    "V_SAT_TOLERANCE",
     "ArmLog",
     "Identification",
+    "Prediction",
+    "StartOutcome",
+    "applied_voltages",
     "arm_of",
+    "check_file",
+    "check_units",
     "identify",
     "make_log",
+    "parse_log",
     "plot_fit",
+    "plot_validation",
+    "predict",
     "quantise",
     "read_log",
     "replay",

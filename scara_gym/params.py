@@ -169,10 +169,62 @@ V_SAT = 8.0
 ENCODER_COUNTS = (614_400, 507_904)
 """Encoder resolution of joints 1 and 2 [counts/rev]."""
 
+MAX_DELAY_TICKS = 20
+"""Largest loop delay a :class:`LoopParams` holds [sampling periods] (``scara identify`` scans 0 to this)."""
+
+MAX_ENCODER_OFFSET_DEG = 10.0
+"""Largest encoder zero offset a :class:`LoopParams` holds, either sign [deg]."""
+
+
+@dataclass(frozen=True)
+class LoopParams:
+    """The measurement chain between a real arm and its log: what a log shows besides the arm (3.28).
+
+    Attributes:
+        delay_ticks: loop delay [sampling periods]: the voltage logged at row k reaches the arm ``delay_ticks``
+            periods later (0 to :data:`MAX_DELAY_TICKS`).
+        q1_offset_deg, q2_offset_deg: encoder zero offsets [deg]: a joint's logged angle is its true angle plus
+            the offset (q2 = 0 is the straight arm; |offset| <= :data:`MAX_ENCODER_OFFSET_DEG`).
+
+    The default (all zero) is the model of every simulation: the kernel, the envs and the certificates have no
+    delay and read the true angles; ``scara identify`` estimates these terms and records them in the arm file.
+    """
+
+    delay_ticks: int = 0
+    q1_offset_deg: float = 0.0
+    q2_offset_deg: float = 0.0
+
+    def __post_init__(self) -> None:
+        d = self.delay_ticks
+        if isinstance(d, bool) or not isinstance(d, int | np.integer) or not 0 <= d <= MAX_DELAY_TICKS:
+            raise ParameterError(f"delay_ticks must be an integer in [0, {MAX_DELAY_TICKS}] [ticks]; got {d!r}")
+        object.__setattr__(self, "delay_ticks", int(d))
+        for name in ("q1_offset_deg", "q2_offset_deg"):
+            v = getattr(self, name)
+            ok = not isinstance(v, bool) and isinstance(v, int | float) and abs(v) <= MAX_ENCODER_OFFSET_DEG
+            if not ok:
+                raise ParameterError(
+                    f"{name} must be a number in [-{MAX_ENCODER_OFFSET_DEG:g}, {MAX_ENCODER_OFFSET_DEG:g}] [deg]; "
+                    f"got {v!r}"
+                )
+            object.__setattr__(self, name, float(v))
+
+    @property
+    def offsets_deg(self) -> np.ndarray:
+        """(q1_offset_deg, q2_offset_deg) as an array [deg]."""
+        return np.array([self.q1_offset_deg, self.q2_offset_deg])
+
+
+NO_LOOP = LoopParams()
+"""The default measurement chain: no delay, no encoder offsets (every simulation's)."""
+
 
 __all__ = [
     "DEG",
     "ENCODER_COUNTS",
+    "MAX_DELAY_TICKS",
+    "MAX_ENCODER_OFFSET_DEG",
+    "NO_LOOP",
     "N_PACKED",
     "P_B1",
     "P_B2",
@@ -188,4 +240,5 @@ __all__ = [
     "THESIS_PAYLOAD_KG",
     "V_SAT",
     "ArmParams",
+    "LoopParams",
 ]

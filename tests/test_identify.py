@@ -1,4 +1,5 @@
-"""``scara identify`` and scara_gym.identify: exact recovery, interval coverage on noisy logs, refusals."""
+"""``scara identify`` and scara_gym.identify: exact recovery, interval coverage on noisy logs, refusals, real logs
+(delay, encoder offset, gaps, a poor start), logs as files come, and validation on data the fit did not see."""
 
 from __future__ import annotations
 
@@ -12,20 +13,27 @@ import pytest
 from scara_gym.armfile import load_arm
 from scara_gym.errors import ParameterError
 from scara_gym.identify import (
+    MAX_GAP_PERIODS,
+    MAX_LOG_BYTES,
     PARAMETERS,
     arm_of,
     identify,
     make_log,
+    parse_log,
     plot_fit,
+    plot_validation,
+    predict,
     quantise,
     read_log,
+    replay,
     thesis_start,
     theta_of,
 )
 from scara_gym.kernel import Scenario, simulate
-from scara_gym.params import DEG, THESIS_ARM
+from scara_gym.params import DEG, NO_LOOP, THESIS_ARM, V_SAT, LoopParams
 from scara_gym.plotting import figure_problems
 from scara_gym.presets import THESIS_FUZZY
+from scara_gym.trajectory import Waypoints
 from scara_gym.tuning.cli import main
 
 OTHER_ARM = dataclasses.replace(THESIS_ARM, m2=THESIS_ARM.m2 * 1.2, payload=0.5)
@@ -92,7 +100,7 @@ def test_true_parameters_inside_the_95_intervals_on_noisy_quantised_logs(other_a
     for seed in range(6):
         rng = np.random.default_rng(seed)
         q = quantise(res.q + rng.normal(0.0, 0.01, res.q.shape), 0.01)
-        fit = identify([make_log(res.t, res.v, q, name=f"seed {seed}")])
+        fit = identify([make_log(res.t, res.v, q, name=f"seed {seed}")], delay=0)  # the kernel's loop has none
         inside.append((fit.low <= truth) & (truth <= fit.high))
         assert 0.008 < fit.rms_deg[0] < 0.013 and 0.008 < fit.rms_deg[1] < 0.013  # the noise and the steps
         np.testing.assert_allclose(fit.values, truth, rtol=0.05)
@@ -140,3 +148,260 @@ def test_a_log_too_short_to_identify_a_parameter_is_refused_by_name() -> None:
     q = x[:, :2] / DEG + np.random.default_rng(0).normal(0.0, 0.01, (n, 2))
     with pytest.raises(ParameterError, match=r"the logs cannot identify .*/K|payload"):
         identify([make_log(np.arange(n) * 1e-3, v, q)])
+
+
+# --- a real arm's log: delay, encoder offset, noise, quantisation, arms far from the thesis ------------------------
+REAL_NOISE_DEG = 0.02
+"""The logged angles' noise (and the controller's) [deg]."""
+REAL_STEP_DEG = 0.01
+"""The logs' quantisation [deg]."""
+REAL_DELAY = 1
+"""The loop delay of the logs [ticks]: the voltage logged at row k reaches the arm at row k + 1."""
+REAL_OFFSET_DEG = np.array([0.3, 0.3])
+"""Both encoders' zero offsets [deg] (logged = true + offset)."""
+REAL_RATIOS = (
+    ((1.3, 0.7, 1.5, 0.6, 1.2, 0.8), 0.3),
+    ((1.2, 1.5, 0.7, 1.4, 1.5, 1.5), 0.5),
+    ((0.7, 0.6, 0.5, 1.5, 0.6, 0.55), 0.1),
+)
+"""Three arms: each identifiable quantity the thesis' times a factor in [0.5, 1.5] (I1/K1, I2/K2, B1/K1, B2/K2,
+r/K1, r/K2), and a payload [kg]."""
+FRESH_REFERENCE = (Waypoints((0.0, -40.0, 30.0), (0.8, 1.0)), Waypoints((0.0, 60.0, -30.0), (0.7, 1.1)))
+"""An excitation the fit never sees (the fitted logs follow the thesis move)."""
+
+
+def _real_arm(k: int) -> object:
+    ratios, payload = REAL_RATIOS[k]
+    return arm_of(np.append(theta_of(THESIS_ARM)[:6] * np.array(ratios), payload))
+
+
+def _real_log(arm: object, reference: object, seed: int, horizon: float = 3.0) -> tuple[object, np.ndarray]:
+    """A log from the kernel's closed loop with the imperfections a real loop adds: the log's voltage column runs
+    one tick ahead of the voltage the arm received (a one-tick delay), the angles carry the encoders' offsets,
+    noise and quantisation. Returns the log and the true logged angles (offsets, no noise)."""
+    res = simulate(
+        THESIS_FUZZY, Scenario(arm=arm, reference=reference, horizon=horizon, noise_std_deg=REAL_NOISE_DEG, seed=seed)
+    )
+    truth = res.q[:-REAL_DELAY] + REAL_OFFSET_DEG
+    rng = np.random.default_rng(seed + 1000)
+    q = quantise(truth + rng.normal(0.0, REAL_NOISE_DEG, truth.shape), REAL_STEP_DEG)
+    return make_log(res.t[:-REAL_DELAY], res.v[REAL_DELAY:], q, name=f"arm seed {seed}"), truth
+
+
+FITTED_REFERENCE = Waypoints((0.0, 90.0, -30.0), (1.0, 1.2))
+"""The fitted logs' reference on both joints: out to 90 deg and back past 0 (q2 sweeps both signs)."""
+
+
+@pytest.fixture(scope="module")
+def real_fits() -> list[tuple[object, object, object]]:
+    """Two logs per arm (seeds 2k, 2k + 1), each fitted on its own: (arm, log, fit)."""
+    out = []
+    for k in range(len(REAL_RATIOS)):
+        arm = _real_arm(k)
+        for seed in (2 * k, 2 * k + 1):
+            log, _ = _real_log(arm, FITTED_REFERENCE, seed=seed)
+            out.append((arm, log, identify([log])))
+    return out
+
+
+def test_real_logs_from_arms_far_from_the_thesis_fit_with_honest_intervals(real_fits: list) -> None:
+    """Three arms up to +-50 % from the thesis per identifiable quantity, logs with noise 0.02 deg, quantisation,
+    a one-tick delay and 0.3 deg encoder offsets: no log refused, the delay found, >= 90 % of the 54 intervals
+    (7 quantities, the delay, joint 2's offset; two logs per arm) hold the truth, and each fit predicts a fresh
+    excitation within 0.05 deg of its true angles."""
+    inside = []
+    for seed, (arm, _, fit) in enumerate(real_fits):
+        ratios = theta_of(arm)[:6] / theta_of(THESIS_ARM)[:6]
+        assert (np.abs(ratios - 1) <= 0.5 + 1e-9).all() and np.abs(ratios - 1).max() >= 0.4
+        truth = theta_of(arm)
+        assert fit.delay == REAL_DELAY
+        inside += list((fit.low <= truth) & (truth <= fit.high))
+        inside.append(fit.delay_low <= REAL_DELAY <= fit.delay_high)
+        inside.append(fit.offset_low <= REAL_OFFSET_DEG[1] <= fit.offset_high)
+        assert 0.018 < min(fit.rms_deg) and max(fit.rms_deg) < 0.023  # the noise and the steps, nothing else
+        fresh, fresh_truth = _real_log(arm, FRESH_REFERENCE, seed=10 + seed)
+        pred = predict(fit, fresh)
+        assert np.abs(pred.predicted - fresh_truth).max() < 0.05
+        assert max(pred.rms_deg) < 1.2 * REAL_NOISE_DEG  # against the noisy log: the noise, hardly more
+    rate = float(np.mean(inside))
+    assert len(inside) == 54 and rate >= 0.9, f"coverage {rate:.2f}"
+
+
+def test_the_loop_terms_are_written_to_the_arm_file(real_fits: list, tmp_path: Path) -> None:
+    from scara_gym.armfile import loop_from_dict, read_arm_file, save_arm
+
+    _, _, fit = real_fits[0]
+    path = tmp_path / "arm.json"
+    save_arm(path, fit.arm, meta={"identified": fit.as_dict()}, loop=fit.loop)
+    data = read_arm_file(path)
+    assert loop_from_dict(data) == LoopParams(delay_ticks=REAL_DELAY, q2_offset_deg=fit.offset_deg)
+    assert load_arm(path) == fit.arm
+    json.dumps(fit.as_dict())  # the meta is JSON
+    assert loop_from_dict({"arm": {}}) is NO_LOOP or loop_from_dict({"arm": {}}) == NO_LOOP
+    bad = dict(data, loop={"delay_ticks": 1.5})
+    with pytest.raises(ParameterError, match=r"delay_ticks must be an integer in \[0, 20\]"):
+        loop_from_dict(bad)
+    with pytest.raises(ParameterError, match="q2_offset_deg"):
+        LoopParams(q2_offset_deg=float("nan"))
+
+
+def test_the_fit_does_not_depend_on_its_start(real_fits: list) -> None:
+    """From a start far off (every quantity a third of the truth, no payload), the same answer as the default
+    starts'; a start that is not 7 numbers is refused."""
+    arm, log, fit = real_fits[2]
+    bad_start = theta_of(arm) * np.array([1 / 3] * 6 + [0.0])
+    again = identify([log], start=bad_start, delay=REAL_DELAY)
+    assert again.starts[0].name == "your start"
+    np.testing.assert_allclose(again.values, fit.values, rtol=1e-6, atol=1e-9)
+    assert again.delay_given and (again.delay_low, again.delay_high) == (REAL_DELAY, REAL_DELAY)
+    with pytest.raises(ParameterError, match="start must be 7 finite numbers"):
+        identify([log], start=[1.0, 2.0])
+    with pytest.raises(ParameterError, match="same data"):
+        identify([log, dataclasses.replace(log, name="copy")])
+    with pytest.raises(ParameterError, match=r"delay must be an integer in \[0, 20\]"):
+        identify([log], delay=21)
+
+
+def test_validation_figure_has_title_labels_and_legend(real_fits: list) -> None:
+    arm, log, fit = real_fits[4]
+    fresh, _ = _real_log(arm, FRESH_REFERENCE, seed=20, horizon=1.0)
+    pred = predict(fit, fresh)
+    assert "validation" in pred.line() and "prediction error" in pred.line()
+    assert figure_problems(plot_validation([pred])) == []
+    with pytest.raises(ParameterError, match="did not see"):
+        predict(fit, log)
+
+
+# --- logs as they come ------------------------------------------------------------------------------------------
+def _csv(res: object, header: str = "t,v1,v2,q1,q2", newline: str = "\n") -> str:
+    table = np.column_stack([res.t, res.v, res.q])
+    rows = [",".join(f"{x:.12g}" for x in row) for row in table]
+    return newline.join([header, *rows]) + newline
+
+
+def _with_column(text: str, name: str, value: str) -> str:
+    """The CSV text with one more column: ``name`` in the header, ``value`` in every row."""
+    header, *rows = text.splitlines()
+    return "\n".join([f"{header},{name}", *(f"{row},{value}" for row in rows)]) + "\n"
+
+
+@pytest.fixture(scope="module")
+def short_episode() -> object:
+    return simulate(THESIS_FUZZY, Scenario(horizon=0.5))
+
+
+def test_a_bom_crlf_and_blank_lines_read_as_the_plain_file(short_episode: object) -> None:
+    plain = parse_log(_csv(short_episode), "plain")
+    messy = parse_log(
+        "\ufeff\r\n" + _csv(short_episode, newline="\r\n").replace("\r\n0.1,", "\r\n\r\n0.1,") + "\r\n\n", "messy"
+    )
+    for a, b in ((plain.t, messy.t), (plain.v, messy.v), (plain.q, messy.q)):
+        np.testing.assert_array_equal(a, b)
+    assert messy.ignored == ()
+
+
+def test_malformed_logs_are_refused_naming_the_line_or_column(short_episode: object) -> None:
+    text = _csv(short_episode)
+    lines = text.splitlines()
+    with pytest.raises(ParameterError, match=r"column 'q1' appears twice in its header \(columns 4 and 6\)"):
+        parse_log(_with_column(text, "q1", "0"), "dup")
+    extra = "\n".join([*lines[:5], lines[5] + ",7", *lines[6:]])
+    with pytest.raises(ParameterError, match=r"line 6 has 6 fields, more than the header's 5"):
+        parse_log(extra, "extra")
+    log = parse_log(_with_column(text, "temp", "20"), "x")
+    assert log.ignored == ("temp",)
+    sat = "\n".join([*lines[:8], "0.007,50,0,0,0", *lines[9:]])
+    with pytest.raises(
+        ParameterError, match=rf"line 9: v1 = 50 V is beyond the amplifier's saturation \(\+-{V_SAT:g} V\)"
+    ):
+        parse_log(sat, "sat")
+    back = "\n".join([*lines[:8], lines[7], *lines[9:]])
+    with pytest.raises(ParameterError, match=r"line 9: t = .* does not increase"):
+        parse_log(back, "back")
+    gap = "\n".join([*lines[:20], *lines[20 + MAX_GAP_PERIODS + 1 :]])
+    with pytest.raises(ParameterError, match=r"line 21: a gap of .* split the log there"):
+        parse_log(gap, "gap")
+
+
+def test_units_are_checked_by_name(short_episode: object) -> None:
+    res = short_episode
+    rad = dataclasses.replace(res, q=res.q * DEG)
+    with pytest.raises(ParameterError, match=r"q1 spans 0.623 \(q2 0.592\): radians\? this needs degrees"):
+        parse_log(_csv(rad), "rad")
+    ms = dataclasses.replace(res, t=res.t * 1000.0)
+    with pytest.raises(ParameterError, match=r"t steps by 1 \(median\): milliseconds\? this needs seconds"):
+        parse_log(_csv(ms), "ms")
+
+
+def test_dropped_rows_are_simulated_on_the_logs_own_times() -> None:
+    """Rows dropped where the voltage does not change: the replay on the remaining time stamps is the full log's
+    replay at those rows (one 2 ms RK4 step against two 1 ms steps: 1e-9 deg)."""
+    from scara_gym.dynamics import simulate_open_loop
+
+    n = 400
+    v = np.repeat(np.array([[0.5, -0.4], [-0.3, 0.6], [0.2, 0.1], [-0.6, -0.5]]), n // 4, axis=0)
+    p = THESIS_ARM.with_payload(0.3).packed()
+    x = simulate_open_loop(np.zeros(4), v[:-1], 1e-3, 1, p, 0)
+    t, q = np.arange(n) * 1e-3, x[:, :2] / DEG
+    keep = np.setdiff1d(np.arange(n), [31, 57, 58, 222, 350])  # inside constant-voltage stretches
+    full = replay(make_log(t, v, q), p)
+    gappy = make_log(t[keep], v[keep], q[keep])
+    assert not gappy.uniform
+    np.testing.assert_allclose(replay(gappy, p), full[keep], atol=1e-9)
+
+
+def test_cli_refuses_bad_log_files_before_reading(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    import os
+
+    good = tmp_path / "good.csv"
+    good.write_text(_csv(simulate(THESIS_FUZZY, Scenario(horizon=0.05))))
+    huge = tmp_path / "huge.csv"
+    with huge.open("wb") as fh:
+        fh.truncate(MAX_LOG_BYTES + 1)  # sparse: nothing is written
+    fifo = tmp_path / "fifo.csv"
+    os.mkfifo(fifo)
+    out = tmp_path / "arm.json"
+    cases = [
+        (["--log", str(good), "--log", str(tmp_path / "." / "good.csv")], "is given twice"),
+        (["--log", str(good), "--validate", str(good)], "is given twice"),
+        (["--log", "/dev/zero"], "is not a file"),
+        (["--log", str(fifo)], "is not a file"),
+        (["--log", str(huge)], f"more than the {MAX_LOG_BYTES} accepted"),
+        (["--log", str(good), "--delay", "21"], "--delay"),
+        (["--log", str(good), "--validate-plot", str(tmp_path / "v.png")], "--validate-plot needs --validate"),
+        (["--log", str(good), "--start", str(good)], "--start"),
+    ]
+    for argv, expected in cases:
+        assert main(["identify", *argv, "--out", str(out)]) == 2, argv
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and expected in err, (argv, err)
+        assert not out.exists()
+
+
+def test_cli_start_delay_and_validation(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """`scara identify` on a real-like log with --start, --delay and --validate: the arm file holds the loop
+    terms and the validation, the prediction figure is written."""
+    from scara_gym.armfile import loop_from_dict, read_arm_file, save_arm
+
+    arm = _real_arm(0)
+    log, _ = _real_log(arm, FITTED_REFERENCE, seed=7, horizon=2.5)
+    fresh, _ = _real_log(arm, FRESH_REFERENCE, seed=6, horizon=2.0)
+    paths = []
+    for name, lg in (("log.csv", log), ("fresh.csv", fresh)):
+        path = tmp_path / name
+        table = np.column_stack([lg.t, lg.v, lg.q, lg.t * 0 + 21.5])
+        np.savetxt(path, table, delimiter=",", header="t,v1,v2,q1,q2,temp", comments="", fmt="%.12g")
+        paths.append(path)
+    start, out, png = tmp_path / "start.json", tmp_path / "arm.json", tmp_path / "pred.png"
+    save_arm(start, THESIS_ARM.with_payload(0.1))
+    argv = ["identify", "--log", str(paths[0]), "--start", str(start), "--delay", "1", "--out", str(out)]
+    assert main([*argv, "--validate", str(paths[1]), "--validate-plot", str(png)]) == 0
+    printed = capsys.readouterr().out
+    assert "your start" in printed and "delay    = 1 ticks" in printed and "(given)" in printed
+    assert "note: " in printed and "temp" in printed
+    assert f"validation {paths[1]}: prediction error rms" in printed
+    data = read_arm_file(out)
+    assert loop_from_dict(data).delay_ticks == 1
+    assert abs(loop_from_dict(data).q2_offset_deg - REAL_OFFSET_DEG[1]) < 0.2
+    assert max(data["meta"]["validated"][str(paths[1])]["rms_deg"]) < 1.5 * REAL_NOISE_DEG
+    assert png.stat().st_size > 0

@@ -200,13 +200,16 @@ def figure_suffixes() -> tuple[str, ...]:
     return tuple(sorted(FigureCanvasAgg(Figure()).get_supported_filetypes()))
 
 
-def read_text(flag: str, path: Path, what: str) -> str:
-    """The UTF-8 text of an input file; UsageError naming the option if missing, unreadable or binary."""
+def read_text(flag: str, path: Path, what: str, max_bytes: int | None = None) -> str:
+    """The UTF-8 text of an input file; UsageError naming the option if missing, not a regular file (a device, a
+    fifo), larger than ``max_bytes`` (checked before reading; None: no limit), unreadable or binary."""
     path = Path(path)
     if not path.exists():
         raise UsageError(f"{flag}: no such file {path}")
     if not path.is_file():
         raise UsageError(f"{flag}: {path} is not a file (expected {what})")
+    if max_bytes is not None and (size := path.stat().st_size) > max_bytes:
+        raise UsageError(f"{flag}: {path} holds {size} bytes, more than the {max_bytes} accepted (expected {what})")
     try:
         data = path.read_bytes()
     except OSError as exc:
