@@ -14,10 +14,10 @@ K_M2, m2, J_M1, J_M2 and the time constants T1, T2, i.e. a full :class:`ArmParam
 
 Besides the arm, a real log shows its measurement chain (:class:`~scara_gym.params.LoopParams`): a loop delay
 of whole sampling periods (the voltage logged at row k reaches the arm ``delay`` periods later; before the
-first row the arm receives 0 V) and an encoder zero offset (logged angle = true angle + offset). Joint 2's
-offset is estimated (the dynamics depend on the true q2 through cos q2); joint 1's zero is arbitrary (nothing
-depends on q1), so it is not identifiable and is reported as 0. Each log's initial angles and speeds are
-fitted too, so a log need not start at rest.
+first row it receives the first row's voltage) and an encoder zero offset (logged angle = true angle +
+offset). Joint 2's offset is estimated (the dynamics depend on the true q2 through cos q2); joint 1's zero is
+arbitrary (nothing depends on q1), so it is not identifiable and is reported as 0. Each log's initial angles
+and speeds are fitted too, so a log need not start at rest.
 
 The fit: (1) a global first stage that needs no start, linear least squares of the model's regressor form on
 Savitzky-Golay derivatives of the logged angles (the equations (3.28) divided by each torque constant are
@@ -413,12 +413,13 @@ def applied_voltages(log: ArmLog, delay: int = 0) -> np.ndarray:
     """The voltages (N-1, 2) [V] the arm receives over each step [t_k, t_k+1) with a loop delay of ``delay`` ticks.
 
     Without delay, row k's own; with one, the latest row logged at least ``delay`` nominal periods before t_k
-    (row k - delay of a uniform log), 0 V before the first row (the arm at rest before the log)."""
+    (row k - delay of a uniform log), and the first row's before it (the log does not say what came before; an
+    arm at rest under no voltage logs 0 V there, a moving one about its last voltage)."""
     if delay == 0:
         return np.ascontiguousarray(log.v[:-1])
     period = log.period
     src = np.searchsorted(log.t, log.t[:-1] - delay * period + 1e-6 * period, side="right") - 1
-    return np.ascontiguousarray(np.where((src >= 0)[:, None], log.v[np.maximum(src, 0)], 0.0))
+    return np.ascontiguousarray(log.v[np.maximum(src, 0)])
 
 
 def replay(

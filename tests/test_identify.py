@@ -227,6 +227,20 @@ def test_real_logs_from_arms_far_from_the_thesis_fit_with_honest_intervals(real_
     assert len(inside) == 54 and rate >= 0.9, f"coverage {rate:.2f}"
 
 
+def test_a_log_that_starts_in_motion_is_fitted_with_its_initial_speed() -> None:
+    """The first 0.4 s of a log cut off: the arm moves at about 100 deg/s at the first row; the fit estimates that
+    speed (within 2 deg/s: the voltage before the first row is not logged) and the arm within 1 %."""
+    arm = _real_arm(1)
+    res = simulate(THESIS_FUZZY, Scenario(arm=arm, reference=FITTED_REFERENCE, horizon=3.0))
+    cut = 400
+    rng = np.random.default_rng(7)
+    q = quantise(res.q[cut:] + rng.normal(0.0, REAL_NOISE_DEG, res.q[cut:].shape), REAL_STEP_DEG)
+    fit = identify([make_log(res.t[cut:] - res.t[cut], res.v[cut:], q, name="moving")], delay=0)
+    assert np.abs(res.dq[cut]).max() > 50.0
+    np.testing.assert_allclose(fit.w0_deg[0], res.dq[cut], atol=2.0)
+    np.testing.assert_allclose(fit.values, theta_of(arm), rtol=0.01)
+
+
 def test_the_loop_terms_are_written_to_the_arm_file(real_fits: list, tmp_path: Path) -> None:
     from scara_gym.armfile import loop_from_dict, read_arm_file, save_arm
 
