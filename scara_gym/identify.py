@@ -469,8 +469,9 @@ class _LinearStage:
     w0_deg: tuple[np.ndarray, ...]
 
 
-def _filtered(log: ArmLog, delay: int) -> tuple[np.ndarray, ...]:
-    """Savitzky-Golay q, q', q'' [rad, rad/s, rad/s^2] and the applied voltage [V] on a uniform grid, smoothed alike."""
+def _filtered(log: ArmLog, delay: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+    """Savitzky-Golay q, q', q'' [rad, rad/s, rad/s^2] and the applied voltage [V] on a uniform grid (a log with
+    dropped rows interpolated onto it), smoothed alike, and the filter's window [samples]."""
     from scipy.signal import savgol_filter
 
     period = log.period
