@@ -84,6 +84,14 @@ MAX_GAP_PERIODS = 20
 """Largest step between two rows [median sampling periods]: dropped rows up to this are bridged (the voltage
 held until the next row); a longer gap is refused (the voltage over it is unknown)."""
 
+GRID_TOLERANCE = 0.01
+"""A log whose every time stamp lies within this fraction of a period of the grid t0 + k T is on that grid: the
+ticks it lacks are dropped rows, whose voltages the fit estimates; other logs are simulated on their own time
+stamps, each voltage held until the next row."""
+
+MAX_DROPPED_ROWS = 50
+"""Most rows a log on a grid may lack (each dropped row's two voltages are fitted)."""
+
 RADIAN_SPAN_DEG = 2.0 * math.pi
 """A file log whose angles both span less than this [deg] is taken for angles in radians and refused."""
 
@@ -147,6 +155,22 @@ class ArmLog:
         """Whether every step of ``t`` is the nominal period (to 1e-6 relative)."""
         dt = np.diff(self.t)
         return bool(np.ptp(dt) <= 1e-6 * self.period)
+
+    @property
+    def ticks(self) -> np.ndarray | None:
+        """Each row's tick on the grid t0 + k period (``arange(N)`` for a uniform log), or None when the time stamps
+        are off any grid by more than :data:`GRID_TOLERANCE` periods (jitter)."""
+        k = (self.t - self.t[0]) / self.period
+        r = np.round(k)
+        return r.astype(np.int64) if np.abs(k - r).max() <= GRID_TOLERANCE else None
+
+    @property
+    def dropped(self) -> np.ndarray:
+        """The grid ticks the log lacks (dropped rows; empty for a uniform or jittered log)."""
+        ticks = self.ticks
+        if ticks is None:
+            return np.zeros(0, np.int64)
+        return np.setdiff1d(np.arange(ticks[-1] + 1), ticks)
 
     def where(self, row: int) -> str:
         """'line N' of the file (or 'row N' of an array log) of the row index ``row``."""
@@ -285,6 +309,12 @@ def make_log(
             f"sampling periods of {period:.6g} s, more than {MAX_GAP_PERIODS}); the voltage over it is unknown: "
             f"split the log there"
         )
+    if (n_dropped := len(log.dropped)) > MAX_DROPPED_ROWS:
+        first = int(np.searchsorted(log.ticks, log.dropped[0]))
+        raise ParameterError(
+            f"{name}: {n_dropped} rows of its {period:.6g} s grid are missing (the first before {log.where(first)}); "
+            f"at most {MAX_DROPPED_ROWS} dropped rows are bridged (their voltages are estimated): split the log"
+        )
     over = np.argwhere(np.abs(v) > V_SAT * (1.0 + V_SAT_TOLERANCE))
     if over.size:
         k, j = over[0]
@@ -404,13 +434,9 @@ def _replay_steps(x0: np.ndarray, v: np.ndarray, dts: np.ndarray, substeps: int,
     return out
 
 
-def _steps(log: ArmLog) -> np.ndarray:
-    """The log's time steps [s]: the nominal period throughout for a uniform log, else its own."""
-    return np.full(len(log.t) - 1, log.period) if log.uniform else np.diff(log.t)
-
-
 def applied_voltages(log: ArmLog, delay: int = 0) -> np.ndarray:
-    """The voltages (N-1, 2) [V] the arm receives over each step [t_k, t_k+1) with a loop delay of ``delay`` ticks.
+    """The voltages (N-1, 2) [V] the arm receives over each step [t_k, t_k+1) with a loop delay of ``delay`` ticks,
+    on the log's own time stamps.
 
     Without delay, row k's own; with one, the latest row logged at least ``delay`` nominal periods before t_k
     (row k - delay of a uniform log), and the first row's before it (the log does not say what came before; an
@@ -422,6 +448,34 @@ def applied_voltages(log: ArmLog, delay: int = 0) -> np.ndarray:
     return np.ascontiguousarray(log.v[np.maximum(src, 0)])
 
 
+def held_dropped(log: ArmLog) -> np.ndarray:
+    """The voltages (n_dropped, 2) [V] of a log's dropped rows held from the row before each (the fit's start)."""
+    ticks = log.ticks
+    if ticks is None or not len(log.dropped):
+        return np.zeros((0, 2))
+    return log.v[np.searchsorted(ticks, log.dropped) - 1]
+
+
+def _grid_inputs(
+    log: ArmLog, delay: int, dropped_v: np.ndarray | None = None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(applied voltages (M-1, 2) [V], steps (M-1,) [s], the rows' indices among the M simulated instants).
+
+    A log on a grid is simulated on the whole grid, its dropped rows' voltages ``dropped_v`` (default held from
+    the row before), the voltage of tick k reaching the arm at tick k + delay; a jittered log on its own time
+    stamps (:func:`applied_voltages`)."""
+    ticks = log.ticks
+    if ticks is None:
+        return applied_voltages(log, delay), np.diff(log.t), np.arange(len(log.t))
+    m = int(ticks[-1]) + 1
+    v = np.empty((m, 2))
+    v[ticks] = log.v
+    if m > len(ticks):
+        v[log.dropped] = held_dropped(log) if dropped_v is None else np.asarray(dropped_v, float).reshape(-1, 2)
+    src = np.maximum(np.arange(m - 1) - delay, 0)
+    return np.ascontiguousarray(v[src]), np.full(m - 1, log.period), ticks
+
+
 def replay(
     log: ArmLog,
     packed: np.ndarray,
@@ -431,6 +485,7 @@ def replay(
     w0_deg: Sequence[float] | None = None,
     delay: int = 0,
     offset_deg: Sequence[float] | None = None,
+    dropped_v: np.ndarray | None = None,
 ) -> np.ndarray:
     """The angles the log would show [deg] (N, 2) for the model: the arm ``packed`` driven by the log's voltages.
 
@@ -448,6 +503,8 @@ def replay(
         Loop delay [ticks] (:func:`applied_voltages`).
     offset_deg : pair, optional
         Encoder zero offsets [deg]: logged = true + offset (default none).
+    dropped_v : array (n_dropped, 2), optional
+        The voltages of the log's dropped rows [V] (:attr:`ArmLog.dropped`; default held from the row before).
 
     Returns
     -------
@@ -458,7 +515,8 @@ def replay(
     q0 = log.q[0] if q0_deg is None else np.asarray(q0_deg, float)
     w0 = np.zeros(2) if w0_deg is None else np.asarray(w0_deg, float)
     x0 = np.concatenate([(q0 - off) * DEG, w0 * DEG])
-    return _replay_steps(x0, applied_voltages(log, delay), _steps(log), substeps, packed) / DEG + off
+    volts, steps, rows = _grid_inputs(log, delay, dropped_v)
+    return _replay_steps(x0, volts, steps, substeps, packed)[rows] / DEG + off
 
 
 # --- the first stage: linear least squares on filtered derivatives ------------------------------------------
@@ -536,19 +594,31 @@ N_STATE = 4
 
 
 class _Problem:
-    """The residuals of the logs for x = (PARAMETERS, q2 offset, per log: q1(0), q2(0), q1'(0), q2'(0))."""
+    """The residuals of the logs for x = (PARAMETERS, q2 offset, per log: q1(0), q2(0), q1'(0), q2'(0), then per log
+    the voltages of its dropped rows)."""
 
     def __init__(self, logs: tuple[ArmLog, ...], base0: ArmParams, substeps: int) -> None:
         self.logs, self.base0, self.substeps = logs, base0, substeps
         self.weights = np.ones(2)
-        self.steps = [_steps(log) for log in logs]
-        self._volts: dict[tuple[int, int], np.ndarray] = {}
+        n0 = len(PARAMETERS) + N_LOOP + N_STATE * len(logs)
+        sizes = [2 * len(log.dropped) for log in logs]
+        ends = n0 + np.cumsum(sizes)
+        self.dropped_slices = [slice(int(e - k), int(e)) for e, k in zip(ends, sizes, strict=True)]
+        self._inputs: dict[tuple[int, int], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}
 
-    def volts(self, i: int, delay: int) -> np.ndarray:
+    def tail(self, w0: Sequence[np.ndarray]) -> np.ndarray:
+        """The per-log part of a start: the logged first angles, the speeds ``w0`` and the held dropped voltages."""
+        states = [np.concatenate([log.q[0], w]) for log, w in zip(self.logs, w0, strict=True)]
+        return np.concatenate([*states, *(held_dropped(log).ravel() for log in self.logs)])
+
+    def inputs(self, i: int, delay: int, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        sl = self.dropped_slices[i]
+        if sl.stop > sl.start:
+            return _grid_inputs(self.logs[i], delay, x[sl])
         key = (i, delay)
-        if key not in self._volts:
-            self._volts[key] = applied_voltages(self.logs[i], delay)
-        return self._volts[key]
+        if key not in self._inputs:
+            self._inputs[key] = _grid_inputs(self.logs[i], delay)
+        return self._inputs[key]
 
     def angles(self, x: np.ndarray, delay: int) -> list[np.ndarray]:
         """Each log's model angles [deg]."""
@@ -559,7 +629,8 @@ class _Problem:
         for i in range(len(self.logs)):
             k = n0 + N_STATE * i
             x0 = np.concatenate([(x[k : k + 2] - off) * DEG, x[k + 2 : k + 4] * DEG])
-            out.append(_replay_steps(x0, self.volts(i, delay), self.steps[i], self.substeps, p) / DEG + off)
+            volts, steps, rows = self.inputs(i, delay, x)
+            out.append(_replay_steps(x0, volts, steps, self.substeps, p)[rows] / DEG + off)
         return out
 
     def residuals(self, x: np.ndarray, delay: int) -> np.ndarray:
@@ -592,7 +663,8 @@ class StartOutcome:
 @dataclass(frozen=True)
 class Identification:
     """The result of :func:`identify`: values, standard errors and 95 % intervals of :data:`PARAMETERS`, and the
-    loop: the delay [ticks] with its 95 % set, joint 2's encoder offset [deg] and each log's initial speeds."""
+    loop: the delay [ticks] with its 95 % set, joint 2's encoder offset [deg], each log's initial speeds [deg/s]
+    and the voltages of its dropped rows [V]."""
 
     values: np.ndarray
     stderr: np.ndarray
@@ -617,6 +689,7 @@ class Identification:
     w0_deg: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     w0_stderr: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     starts: tuple[StartOutcome, ...] = ()
+    dropped_v: tuple[np.ndarray, ...] = ()
 
     @property
     def loop(self) -> LoopParams:
@@ -673,8 +746,11 @@ class Identification:
         )
         return "\n".join(lines)
 
-    def model_angles(self, log: ArmLog, q0_deg: Sequence[float], w0_deg: Sequence[float]) -> np.ndarray:
-        """The fitted model's logged angles [deg] for ``log`` from the given first-row angles and speeds."""
+    def model_angles(
+        self, log: ArmLog, q0_deg: Sequence[float], w0_deg: Sequence[float], dropped_v: np.ndarray | None = None
+    ) -> np.ndarray:
+        """The fitted model's logged angles [deg] for ``log`` from the given first-row angles and speeds (and
+        voltages of its dropped rows)."""
         return replay(
             log,
             self.arm.packed(),
@@ -683,11 +759,16 @@ class Identification:
             w0_deg=w0_deg,
             delay=self.delay,
             offset_deg=self.loop.offsets_deg,
+            dropped_v=dropped_v,
         )
 
     def fitted(self) -> list[np.ndarray]:
         """The fitted model's angles [deg] for each log."""
-        return [self.model_angles(log, q0, w0) for log, q0, w0 in zip(self.logs, self.q0_deg, self.w0_deg, strict=True)]
+        dropped = self.dropped_v or (None,) * len(self.logs)
+        return [
+            self.model_angles(log, q0, w0, d)
+            for log, q0, w0, d in zip(self.logs, self.q0_deg, self.w0_deg, dropped, strict=True)
+        ]
 
 
 def _check_excitation(logs: Sequence[ArmLog]) -> None:
@@ -730,31 +811,43 @@ def _name_of(k: int, logs: Sequence[ArmLog]) -> str:
     if k == n_theta:
         return "joint 2's encoder offset"
     i, j = divmod(k - n_theta - N_LOOP, N_STATE)
-    what = "initial angle" if j < 2 else "initial speed"
-    return f"the {what} of joint {j % 2 + 1} in {logs[i].name}"
+    if i < len(logs):
+        what = "initial angle" if j < 2 else "initial speed"
+        return f"the {what} of joint {j % 2 + 1} in {logs[i].name}"
+    return "the voltage of a dropped row"
 
 
 def _intervals(prob: _Problem, fit: object) -> tuple[np.ndarray, float]:
     """Standard errors of every fitted number and the Student-t factor of :data:`CONFIDENCE`; ParameterError naming
-    a quantity the logs cannot determine (a rank-deficient Jacobian, or an interval wider than the value)."""
+    a quantity the logs cannot determine (a rank-deficient Jacobian, or an interval wider than the value).
+
+    A dropped row's voltage the logs cannot determine (one near the end, that reaches the arm too late to show) is
+    a nuisance: it leaves the covariance (its standard error inf), it is not refused."""
     from scipy.stats import t as student_t
 
     n_theta = len(PARAMETERS)
-    jac = fit.jac
-    scale = np.linalg.norm(jac, axis=0)
-    scale[scale == 0] = 1.0
-    _, sv, vt = np.linalg.svd(jac / scale, full_matrices=False)
-    if sv[-1] <= CONDITION_LIMIT * sv[0]:
-        name = _name_of(int(np.argmax(np.abs(vt[-1]))), prob.logs)
-        raise ParameterError(
-            f"the logs cannot identify {name}: the fit is insensitive to it (condition "
-            f"{sv[-1] / sv[0]:.2g}); give a log with more motion of both joints (q2 sweeping "
-            f"an angle, both joints driven)"
-        )
+    first_dropped = n_theta + N_LOOP + N_STATE * len(prob.logs)
+    keep = np.arange(fit.x.size)
+    while True:
+        jac = fit.jac[:, keep]
+        scale = np.linalg.norm(jac, axis=0)
+        scale[scale == 0] = 1.0
+        _, sv, vt = np.linalg.svd(jac / scale, full_matrices=False)
+        if sv[-1] > CONDITION_LIMIT * sv[0]:
+            break
+        k = int(keep[np.argmax(np.abs(vt[-1]))])
+        if k < first_dropped:
+            raise ParameterError(
+                f"the logs cannot identify {_name_of(k, prob.logs)}: the fit is insensitive to it (condition "
+                f"{sv[-1] / sv[0]:.2g}); give a log with more motion of both joints (q2 sweeping "
+                f"an angle, both joints driven)"
+            )
+        keep = keep[keep != k]
     n, m = fit.fun.size, fit.x.size
     s2 = float(fit.fun @ fit.fun) / max(n - m, 1)
     inv = (vt.T / sv**2) @ vt
-    stderr = np.sqrt(np.diag(inv / np.outer(scale, scale) * s2))
+    stderr = np.full(m, np.inf)
+    stderr[keep] = np.sqrt(np.diag(inv / np.outer(scale, scale) * s2))
     tq = float(student_t.ppf(0.5 + CONFIDENCE / 2.0, max(n - m, 1)))
     values = fit.x[:n_theta]
     scale_of = np.append(np.abs(values[:-1]), PAYLOAD_SCALE_KG)  # half-width beyond this: not identified
@@ -775,7 +868,7 @@ def _best_start(
     n_theta = len(PARAMETERS)
     starts = [] if start is None else [("your start", np.asarray(start, float))]
     starts += [("first stage (linear least squares)", lin.theta), ("thesis identification", thesis_start())]
-    tail = np.concatenate([np.concatenate([log.q[0], w0]) for log, w0 in zip(prob.logs, lin.w0_deg, strict=True)])
+    tail = prob.tail(lin.w0_deg)
     outcomes, fits = [], []
     for name, theta0 in starts:
         if theta0.shape != (n_theta,) or not np.isfinite(theta0).all():
@@ -906,8 +999,10 @@ def identify(
             f"the fit puts joint 2's encoder offset at {offset:.4g} deg (logged - true), beyond the "
             f"accepted range: check that q2 = 0 is the straight arm in the logs (degrees)"
         ) from None
-    states = fit.x[n_theta + N_LOOP :].reshape(-1, N_STATE)
-    states_se = stderr_all[n_theta + N_LOOP :].reshape(-1, N_STATE)
+    n_states = n_theta + N_LOOP + N_STATE * len(logs)
+    states = fit.x[n_theta + N_LOOP : n_states].reshape(-1, N_STATE)
+    states_se = stderr_all[n_theta + N_LOOP : n_states].reshape(-1, N_STATE)
+    dropped_v = tuple(fit.x[sl].reshape(-1, 2).copy() for sl in prob.dropped_slices)
     rms = tuple(float(v) for v in prob.raw_rms(fit))
     return Identification(
         values=values,
@@ -933,6 +1028,7 @@ def identify(
         w0_deg=states[:, 2:].copy(),
         w0_stderr=states_se[:, 2:].copy(),
         starts=tuple(outcomes),
+        dropped_v=dropped_v,
     )
 
 
@@ -973,8 +1069,8 @@ class Prediction:
 def predict(result: Identification, log: ArmLog) -> Prediction:
     """The identified arm and loop driven by a log's voltages: its angles, the model fixed.
 
-    Only the log's initial state (angles and speeds at the first row, four numbers) is fitted; the arm, the
-    delay and the offset are the identification's.
+    Only the log's initial state (angles and speeds at the first row, four numbers) and the voltages of its
+    dropped rows are fitted; the arm, the delay and the offset are the identification's.
 
     Parameters
     ----------
@@ -1002,13 +1098,16 @@ def predict(result: Identification, log: ArmLog) -> Prediction:
             )
     weights = 1.0 / np.maximum(np.asarray(result.rms_deg), 1e-12)
 
+    def angles(x: np.ndarray) -> np.ndarray:
+        return result.model_angles(log, x[:2], x[2:4], x[4:] if x.size > 4 else None)
+
     def residuals(x: np.ndarray) -> np.ndarray:
-        res = ((result.model_angles(log, x[:2], x[2:]) - log.q) * weights).ravel()
+        res = ((angles(x) - log.q) * weights).ravel()
         return np.where(np.isfinite(res), res, 1e6)
 
-    x0 = np.concatenate([log.q[0], np.zeros(2)])
+    x0 = np.concatenate([log.q[0], np.zeros(2), held_dropped(log).ravel()])
     x = least_squares(residuals, x0, x_scale="jac", method="lm").x
-    return Prediction(log=log, predicted=result.model_angles(log, x[:2], x[2:]), q0_deg=x[:2], w0_deg=x[2:])
+    return Prediction(log=log, predicted=angles(x), q0_deg=x[:2], w0_deg=x[2:4])
 
 
 def _response_rows(fig: Figure, rows: Sequence[tuple[ArmLog, np.ndarray, str, str]]) -> None:
@@ -1067,9 +1166,11 @@ __all__ = [
     "CONDITION_LIMIT",
     "CONFIDENCE",
     "FILTER_WINDOW_S",
+    "GRID_TOLERANCE",
     "JOINT_PARAMETERS",
     "KNOWN_EXTRA_COLUMNS",
     "LOG_COLUMNS",
+    "MAX_DROPPED_ROWS",
     "MAX_GAP_PERIODS",
     "MAX_LOG_BYTES",
     "MAX_PERIOD_S",
@@ -1089,6 +1190,7 @@ __all__ = [
     "arm_of",
     "check_file",
     "check_units",
+    "held_dropped",
     "identify",
     "make_log",
     "parse_log",

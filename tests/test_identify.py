@@ -13,6 +13,7 @@ import pytest
 from scara_gym.armfile import load_arm
 from scara_gym.errors import ParameterError
 from scara_gym.identify import (
+    MAX_DROPPED_ROWS,
     MAX_GAP_PERIODS,
     MAX_LOG_BYTES,
     PARAMETERS,
@@ -347,9 +348,10 @@ def test_units_are_checked_by_name(short_episode: object) -> None:
         parse_log(_csv(ms), "ms")
 
 
-def test_dropped_rows_are_simulated_on_the_logs_own_times() -> None:
-    """Rows dropped where the voltage does not change: the replay on the remaining time stamps is the full log's
-    replay at those rows (one 2 ms RK4 step against two 1 ms steps: 1e-9 deg)."""
+def test_dropped_rows_are_simulated_on_the_logs_grid() -> None:
+    """Rows dropped where the voltage does not change: the replay on the log's grid, each dropped row's voltage
+    held from the row before, is the full log's replay at the remaining rows; a log lacking more rows than
+    MAX_DROPPED_ROWS is refused."""
     from scara_gym.dynamics import simulate_open_loop
 
     n = 400
@@ -360,8 +362,27 @@ def test_dropped_rows_are_simulated_on_the_logs_own_times() -> None:
     keep = np.setdiff1d(np.arange(n), [31, 57, 58, 222, 350])  # inside constant-voltage stretches
     full = replay(make_log(t, v, q), p)
     gappy = make_log(t[keep], v[keep], q[keep])
-    assert not gappy.uniform
+    assert not gappy.uniform and list(gappy.dropped) == [31, 57, 58, 222, 350]
     np.testing.assert_allclose(replay(gappy, p), full[keep], atol=1e-9)
+    sparse = np.setdiff1d(np.arange(n), np.arange(10, 10 + 6 * 60, 6))  # 60 single rows dropped
+    with pytest.raises(ParameterError, match=rf"60 rows .* before row 10\); at most {MAX_DROPPED_ROWS} dropped rows"):
+        make_log(t[sparse], v[sparse], q[sparse])
+
+
+def test_a_real_log_with_dropped_rows_is_identified(real_fits: list) -> None:
+    """Five rows dropped from a real-like log (issue 34: refused as "t must be uniformly spaced"): the fit, on the
+    log's 1 ms grid with the dropped rows' voltages estimated, finds the delay and the arm within its intervals
+    (held from the row before instead, the closed loop's tick-to-tick voltage noise of about 0.5 V moved the
+    delay to 2 ticks and the residual to 5 times the noise)."""
+    arm, log, _ = real_fits[0]
+    keep = np.setdiff1d(np.arange(len(log.t)), [400, 900, 901, 1500, 2400])
+    gappy = make_log(log.t[keep], log.v[keep], log.q[keep], name="gappy")
+    fit = identify([gappy])
+    assert fit.delay == REAL_DELAY
+    truth = theta_of(arm)
+    assert np.mean((fit.low <= truth) & (truth <= fit.high)) >= 6 / 7
+    assert max(fit.rms_deg) < 0.023
+    assert [d.shape for d in fit.dropped_v] == [(5, 2)]
 
 
 def test_cli_refuses_bad_log_files_before_reading(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
