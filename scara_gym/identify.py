@@ -23,7 +23,8 @@ The fit: (1) a global first stage that needs no start, linear least squares of t
 Savitzky-Golay derivatives of the logged angles (the equations (3.28) divided by each torque constant are
 linear in the quantities above and mL/K); (2) nonlinear least squares (:func:`scipy.optimize.least_squares`,
 Levenberg-Marquardt) of the logged angles against the model driven by the logged voltages (the kernel's RK4,
-each voltage held until the next row, on the log's own time stamps), from each start: the first stage's, the
+each voltage held until the next row; on the log's grid with the voltages of its dropped rows fitted too, or on
+its own time stamps when they are jittered), from each start: the first stage's, the
 thesis' own identification (figures 5.2-5.3) and the caller's; the lowest-cost physical answer is kept. The
 delay is scanned (or given): the fit is repeated at neighbouring delays and the 95 % interval of the delay is
 the set of delays the likelihood-ratio test (chi^2, 1 degree of freedom) does not reject. The other intervals
@@ -81,8 +82,8 @@ MAX_PERIOD_S = 0.05
 """Largest median sampling period of a log [s]; a larger one is taken for time in milliseconds and refused."""
 
 MAX_GAP_PERIODS = 20
-"""Largest step between two rows [median sampling periods]: dropped rows up to this are bridged (the voltage
-held until the next row); a longer gap is refused (the voltage over it is unknown)."""
+"""Largest step between two rows [median sampling periods]: dropped rows up to this are bridged (see
+:data:`GRID_TOLERANCE`); a longer gap is refused (the voltage over it is unknown)."""
 
 GRID_TOLERANCE = 0.01
 """A log whose every time stamp lies within this fraction of a period of the grid t0 + k T is on that grid: the
@@ -263,7 +264,7 @@ def make_log(
     ----------
     t : array (N,)
         Sample times [s], strictly increasing; dropped rows are accepted up to gaps of :data:`MAX_GAP_PERIODS`
-        median periods (each voltage is held until the next row).
+        median periods and :data:`MAX_DROPPED_ROWS` in all (their voltages are fitted).
     v : array (N, 2)
         Logged voltages [V], within the saturation +-:data:`~scara_gym.params.V_SAT`.
     q : array (N, 2)

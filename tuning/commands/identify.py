@@ -1,7 +1,7 @@
 """``scara identify``: fit an arm file to voltage-to-angle logs (nonlinear least squares on the full model).
 
 Each LOG.csv has a header naming at least t, v1, v2, q1, q2 (s, V, V, deg, deg; any order, other columns
-ignored and named), the time strictly increasing (dropped rows bridged, each voltage held until the next row):
+ignored and named), the time strictly increasing (dropped rows bridged: their voltages are estimated):
 what ``scara simulate --out`` writes, or a real arm's log. The fit starts from a linear least-squares first
 stage, the thesis' identification and ``--start``; it scans the loop delay (or takes ``--delay``), estimates
 joint 2's encoder offset and each log's initial speeds, prints each identified quantity with its 95 % interval
