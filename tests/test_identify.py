@@ -406,6 +406,9 @@ def test_cli_refuses_bad_log_files_before_reading(tmp_path: Path, capsys: pytest
         (["--log", str(good), "--validate-plot", str(tmp_path / "v.png")], "--validate-plot needs --validate"),
         (["--log", str(good), "--start", str(good)], "--start"),
     ]
+    for path, expected in (("/dev/zero", "not a regular file"), (fifo, "not a regular file"), (huge, "accepted")):
+        with pytest.raises(ParameterError, match=expected):
+            read_log(path)  # the Python API checks before reading too
     for argv, expected in cases:
         assert main(["identify", *argv, "--out", str(out)]) == 2, argv
         err = capsys.readouterr().err
