@@ -16,9 +16,9 @@ import math
 from pathlib import Path
 from typing import Any
 
-from scara_gym.errors import ParameterError, check_keys
-from scara_gym.files import open_atomic
-from scara_gym.params import THESIS_ARM, ArmParams
+from scara_gym.errors import ParameterError, check_keys, check_meta
+from scara_gym.files import open_atomic, read_json
+from scara_gym.params import ARM_RANGES, ARM_UNITS, THESIS_ARM, ArmParams, arm_range, check_arm_field
 
 ARM_FORMAT = "scara-gym-arm"
 """The ``format`` key of an arm file."""
@@ -29,28 +29,11 @@ ARM_VERSION = 1
 ARM_FILE_KEYS = ("format", "version", "arm", "meta")
 """Top-level keys of an arm file (``meta`` is free-form: provenance, fit statistics)."""
 
-FIELD_UNITS = {
-    "m1": "kg",
-    "m2": "kg",
-    "l1": "m",
-    "l2": "m",
-    "a1": "m",
-    "a2": "m",
-    "J_M1": "kg m^2",
-    "J_M2": "kg m^2",
-    "T1": "s",
-    "T2": "s",
-    "K_M1_deg": "N m/V per deg-unit",
-    "K_M2_deg": "N m/V per deg-unit",
-    "payload": "kg",
-    "mass_scale": "1",
-    "damping_scale": "1",
-    "torque_scale": "1",
-}
-"""Unit of each :class:`ArmParams` field, as the messages and the docs name it."""
+FIELD_UNITS = ARM_UNITS
+"""Unit of each :class:`ArmParams` field (:data:`scara_gym.params.ARM_UNITS`)."""
 
-NONNEGATIVE_FIELDS = ("payload",)
-"""Fields that may be zero; every other field must be > 0."""
+NONNEGATIVE_FIELDS = tuple(name for name, (lo, _) in ARM_RANGES.items() if lo == 0.0)
+"""Fields that may be zero (their range starts at 0); every other field's range starts above 0."""
 
 ArmLike = ArmParams | str | Path | dict[str, Any]
 """What an ``arm=`` argument accepts: the parameters, the path of an arm file, or its JSON object."""
@@ -61,8 +44,8 @@ def _field_names() -> tuple[str, ...]:
 
 
 def field_range(name: str) -> str:
-    """The accepted range of an arm field, as the error messages state it."""
-    return (">= 0" if name in NONNEGATIVE_FIELDS else "> 0") + f" [{FIELD_UNITS[name]}]"
+    """The accepted range of an arm field, as the error messages state it (:func:`scara_gym.params.arm_range`)."""
+    return arm_range(name)
 
 
 def arm_to_dict(arm: ArmParams, meta: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -73,13 +56,10 @@ def arm_to_dict(arm: ArmParams, meta: dict[str, Any] | None = None) -> dict[str,
 
 
 def _check_field(name: str, value: object) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float):
-        raise ParameterError(f"arm field {name!r} must be a number {field_range(name)}; got {value!r}")
-    v = float(value)
-    ok = math.isfinite(v) and (v >= 0.0 if name in NONNEGATIVE_FIELDS else v > 0.0)
-    if not ok:
-        raise ParameterError(f"arm field {name!r} must be {field_range(name)}; got {value!r}")
-    return v
+    try:
+        return check_arm_field(name, value)
+    except ParameterError as exc:
+        raise ParameterError(f"field {name!r}{str(exc)[len(name) :]}") from None
 
 
 def arm_from_dict(data: object) -> ArmParams:
@@ -95,8 +75,7 @@ def arm_from_dict(data: object) -> ArmParams:
     if "arm" not in data:
         raise ParameterError("arm file must have an 'arm' object of ArmParams fields")
     fields = check_keys("arm file 'arm'", data["arm"], _field_names(), kind="field")
-    if not isinstance(data.get("meta", {}), dict):
-        raise ParameterError("arm file 'meta' must be a JSON object")
+    check_meta("arm file", data)
     values = {name: _check_field(name, value) for name, value in fields.items()}
     try:
         return dataclasses.replace(THESIS_ARM, **values)
@@ -111,20 +90,9 @@ def arm_meta(data: dict[str, Any]) -> dict[str, Any]:
 
 
 def read_arm_file(path: str | Path) -> dict[str, Any]:
-    """The JSON object of an arm file; ParameterError (naming the file) if unreadable, not UTF-8 or not JSON."""
-    path = Path(path)
-    try:
-        text = path.read_bytes().decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise ParameterError(
-            f"arm file {path} is not UTF-8 text (byte {exc.start}); expected an arm JSON file"
-        ) from None
-    except OSError as exc:
-        raise ParameterError(f"arm file {path} cannot be read: {exc.strerror or exc}") from None
-    try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise ParameterError(f"arm file {path} is not valid JSON: {exc.msg} at line {exc.lineno}") from None
+    """The JSON object of an arm file; ParameterError (naming the file) if it is not a readable regular file, not
+    UTF-8 or not strict JSON (:func:`scara_gym.files.read_json`), or not an object."""
+    data = read_json(path, "arm file")
     if not isinstance(data, dict):
         raise ParameterError(f"arm file {path} holds a JSON {type(data).__name__}; expected an object")
     return data

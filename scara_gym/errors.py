@@ -66,12 +66,26 @@ def check_keys(
     return dict(data)
 
 
+def check_meta(what: str, data: dict[str, Any]) -> None:
+    """ParameterError unless ``data``'s ``meta`` (free-form provenance of an arm or preset file), if present, is a JSON
+    object: the one rule for the ``meta`` of every file format."""
+    if not isinstance(data.get("meta", {}), Mapping):
+        raise ParameterError(f"{what} 'meta' must be a JSON object {{...}}; got {type(data['meta']).__name__}")
+
+
+class SimulationError(RuntimeError):
+    """An episode whose state turned non-finite (the model's numbers left the float range): exit status 1, one
+    line naming the episode and the tick; never reported with metrics."""
+
+
 __all__ = [
     "ParameterError",
+    "SimulationError",
     "UsageError",
     "check_choice",
     "check_finite",
     "check_keys",
+    "check_meta",
     "check_nonnegative",
     "check_positive",
 ]

@@ -29,7 +29,7 @@ import numpy as np
 
 from scara_gym.controllers import CTRL_N, MEM_EP, MEM_N, MEM_UI, MEM_UPD, MEM_YP, JointLaw, law_step, pack_controllers
 from scara_gym.dynamics import PLANTS, params_tuple, plant_code, rk4
-from scara_gym.errors import ParameterError, check_nonnegative, check_positive
+from scara_gym.errors import ParameterError, SimulationError, check_nonnegative, check_positive
 from scara_gym.metrics import KERNEL_METRICS, joint_metrics
 from scara_gym.params import DEG, ENCODER_COUNTS, SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
 from scara_gym.trajectory import THESIS_MOVE, Move, Waypoints
@@ -356,6 +356,9 @@ class SimulationResult:
     Arrays have shape (N,) or (N, 2) (columns: joint 1, joint 2): ``t`` [s], ``ref``, ``q`` [deg], ``dq``
     [deg/s], ``v``, ``u_I``, ``u_PD`` [V]. ``metrics`` maps 'joint1'/'joint2' (controlled joints only) to the
     kernel metrics. After a divergence the arrays hold NaN from ``diverged_at`` on; metrics stay finite.
+    ``nonfinite`` says that the state itself turned non-finite (inf or NaN: the model's numbers left the float
+    range, not a controller that drove the arm past its bounds); such an episode has no result to report, and
+    :meth:`check_finite` raises for it.
     """
 
     scenario: Scenario
@@ -369,6 +372,34 @@ class SimulationResult:
     metrics: dict[str, dict[str, float]]
     diverged: bool
     diverged_at: float | None
+    nonfinite: bool = False
+
+    def check_finite(self, what: str = "the episode") -> SimulationResult:
+        """This result, or SimulationError if its state turned non-finite (checked on the result, outside the
+        jitted loop).
+
+        Parameters
+        ----------
+        what : str
+            What the episode is, as the message names it.
+
+        Returns
+        -------
+        SimulationResult
+            ``self``.
+
+        Raises
+        ------
+        SimulationError
+            Naming ``what`` and the time [s] of the tick whose step left the float range.
+        """
+        if self.nonfinite:
+            at = self.diverged_at if self.diverged_at is not None else self.t[-1]
+            raise SimulationError(
+                f"{what}: the state turned non-finite (inf or NaN) in the step after t = {at:.3f} s; the arm's or "
+                "the controller's numbers leave the float range, so there is no result to report"
+            )
+        return self
 
     @property
     def e(self) -> np.ndarray:
@@ -410,11 +441,14 @@ def simulate(laws: tuple[JointLaw, JointLaw] | np.ndarray, scenario: Scenario = 
     met = np.zeros((2, N_METRICS))
     rec = np.full((N, 12), np.nan)
     advance(cs, 0, st, met, True, rec, ctrl, N)
-    return _result(scenario, cs.ref[0, :N].copy(), rec, met, int(st[S_DIV]))
+    return _result(scenario, cs.ref[0, :N].copy(), rec, met, int(st[S_DIV]), st)
 
 
-def _result(scenario: Scenario, ref: np.ndarray, rec: np.ndarray, met: np.ndarray, div: int) -> SimulationResult:
-    """The SimulationResult of one recorded episode: ref (N, 2), the rows of :func:`advance` (N, 12), metrics."""
+def _result(
+    scenario: Scenario, ref: np.ndarray, rec: np.ndarray, met: np.ndarray, div: int, state: np.ndarray
+) -> SimulationResult:
+    """The SimulationResult of one recorded episode: ref (N, 2), the rows of :func:`advance` (N, 12), metrics;
+    ``state`` its final state (non-finite where a step left the float range)."""
     return SimulationResult(
         scenario=scenario,
         t=np.arange(len(ref)) * scenario.T,
@@ -427,6 +461,7 @@ def _result(scenario: Scenario, ref: np.ndarray, rec: np.ndarray, met: np.ndarra
         metrics=_metric_dict(met, scenario.controlled),
         diverged=div >= 0,
         diverged_at=(div * scenario.T) if div >= 0 else None,
+        nonfinite=bool(div >= 0 and not np.all(np.isfinite(state[S_X : S_X + 4]))),
     )
 
 
@@ -640,7 +675,12 @@ class EpisodeBatch:
             raise ParameterError("EpisodeBatch.result needs an EpisodeBatch built with record=True")
         n = int(self.tasks.n_ticks[b])
         return _result(
-            scenario, self.tasks.ref[b, :n].copy(), self.rec[b, :n].copy(), self.met[b], int(self.state[b, S_DIV])
+            scenario,
+            self.tasks.ref[b, :n].copy(),
+            self.rec[b, :n].copy(),
+            self.met[b],
+            int(self.state[b, S_DIV]),
+            self.state[b],
         )
 
 

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scara_gym.errors import ParameterError, check_nonnegative, check_positive
+from scara_gym.errors import ParameterError
 
 DEG = math.pi / 180.0
 """Radians per degree."""
@@ -22,6 +22,106 @@ DEG = math.pi / 180.0
 # Index layout of the packed parameter vector consumed by the jitted dynamics.
 P_J1, P_J2, P_R, P_JM1, P_JM2, P_B1, P_B2, P_K1, P_K2 = range(9)
 N_PACKED = 9
+
+
+SAMPLE_TIME = 1e-3
+"""Controller sampling period of the thesis [s]."""
+
+PAYLOAD_MAX_KG = 5.0
+"""Heaviest payload [kg] the arm model, the envs and the CLI accept (the motors' rated load region)."""
+
+ARM_UNITS: dict[str, str] = {
+    "m1": "kg",
+    "m2": "kg",
+    "l1": "m",
+    "l2": "m",
+    "a1": "m",
+    "a2": "m",
+    "J_M1": "kg m^2",
+    "J_M2": "kg m^2",
+    "T1": "s",
+    "T2": "s",
+    "K_M1_deg": "N m/V per deg-unit",
+    "K_M2_deg": "N m/V per deg-unit",
+    "payload": "kg",
+    "mass_scale": "1",
+    "damping_scale": "1",
+    "torque_scale": "1",
+}
+"""Unit of each :class:`ArmParams` field, as the messages and the docs name it."""
+
+ARM_RANGES: dict[str, tuple[float, float]] = {
+    "m1": (1e-3, 1e3),
+    "m2": (1e-3, 1e3),
+    "l1": (1e-3, 10.0),
+    "l2": (1e-3, 10.0),
+    "a1": (1e-4, 15.0),
+    "a2": (1e-4, 15.0),
+    "J_M1": (1e-6, 1e2),
+    "J_M2": (1e-6, 1e2),
+    "T1": (SAMPLE_TIME, 1e2),
+    "T2": (SAMPLE_TIME, 1e2),
+    "K_M1_deg": (1e-2, 1e5),
+    "K_M2_deg": (1e-2, 1e5),
+    "payload": (0.0, PAYLOAD_MAX_KG),
+    "mass_scale": (1e-2, 1e2),
+    "damping_scale": (1e-2, 1e2),
+    "torque_scale": (1e-2, 1e2),
+}
+"""The physical range [lo, hi] of each :class:`ArmParams` field (units :data:`ARM_UNITS`), defined once: the
+arm's constructor, arm files (``--arm``, ``arm=``) and the docs use it. Masses 1 g to 1 t, links 1 mm to 10 m
+(a centre of mass up to 1.5 link lengths out), rotor inertias 1e-6 to 100 kg m^2, torque constants 1e-2 to 1e5
+(the thesis' 158 and 76), time constants from one control tick (an RK4 step of 1 ms is stable for them) to
+100 s, the payload the envs' 0 to 5 kg, the perturbation scales 1/100 to 100. Each range holds the thesis arm
+with orders of magnitude to spare; beyond it the products of the dynamics leave the float range or the arm
+cannot move within an episode (a 1e300 kg link, a 1e-300 s time constant), which no simulation would report
+as a result."""
+
+
+def _shown(value: object) -> str:
+    """``value`` for a message: an integer too long to read is described, not printed."""
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 10**20:
+        return f"an integer of {len(str(abs(value)))} digits"
+    return repr(value)
+
+
+def arm_range(name: str) -> str:
+    """The accepted range of the arm field ``name`` as the messages and docs state it: ``[0.001, 1000] kg``."""
+    lo, hi = ARM_RANGES[name]
+    unit = ARM_UNITS[name]
+    return f"[{lo:g}, {hi:g}]" + ("" if unit == "1" else f" {unit}")
+
+
+def check_arm_field(name: str, value: object) -> float:
+    """``value`` as a float, or ParameterError unless it is a real number within the field's range.
+
+    Parameters
+    ----------
+    name : str
+        An :class:`ArmParams` field.
+    value : object
+        Its value (SI units, see :data:`ARM_UNITS`).
+
+    Returns
+    -------
+    float
+        The value.
+
+    Raises
+    ------
+    ParameterError
+        Naming the field and :func:`arm_range` unless ``value`` is an int or float (not bool) in the range.
+    """
+    if isinstance(value, bool) or not isinstance(value, int | float | np.integer | np.floating):
+        raise ParameterError(f"{name} must be a number in {arm_range(name)}; got {_shown(value)}")
+    lo, hi = ARM_RANGES[name]
+    try:
+        v = float(value)
+    except OverflowError:  # an integer beyond the float range
+        v = math.inf
+    if not (lo <= v <= hi):
+        raise ParameterError(f"{name} must be in {arm_range(name)}; got {_shown(value)}")
+    return v
 
 
 @dataclass(frozen=True)
@@ -58,25 +158,8 @@ class ArmParams:
     torque_scale: float = 1.0
 
     def __post_init__(self) -> None:
-        for name in (
-            "m1",
-            "m2",
-            "l1",
-            "l2",
-            "a1",
-            "a2",
-            "J_M1",
-            "J_M2",
-            "T1",
-            "T2",
-            "K_M1_deg",
-            "K_M2_deg",
-            "mass_scale",
-            "damping_scale",
-            "torque_scale",
-        ):
-            check_positive(name, getattr(self, name))
-        check_nonnegative("payload", self.payload)
+        for f in dataclasses.fields(self):
+            check_arm_field(f.name, getattr(self, f.name))
         if self.a1 > self.l1 * 1.5 or self.a2 > self.l2 * 1.5:
             raise ParameterError("a1, a2 (centre of mass) must lie within 1.5 link lengths of the joint")
 
@@ -160,20 +243,24 @@ THESIS_ARM = ArmParams()
 THESIS_PAYLOAD_KG = 0.8
 """The payload of the thesis' load experiments [kg]."""
 
-SAMPLE_TIME = 1e-3
-"""Controller sampling period of the thesis [s]."""
-
 V_SAT = 8.0
 """D/A output saturation [V]."""
+
+V_SAT_MAX = 1e3
+"""Largest saturation voltage [V] a command accepts for a generated controller (an amplifier's output; 125 times
+the thesis' 8 V): beyond it the fixed-point and float ticks' products leave their ranges."""
 
 ENCODER_COUNTS = (614_400, 507_904)
 """Encoder resolution of joints 1 and 2 [counts/rev]."""
 
 
 __all__ = [
+    "ARM_RANGES",
+    "ARM_UNITS",
     "DEG",
     "ENCODER_COUNTS",
     "N_PACKED",
+    "PAYLOAD_MAX_KG",
     "P_B1",
     "P_B2",
     "P_J1",
@@ -187,5 +274,8 @@ __all__ = [
     "THESIS_ARM",
     "THESIS_PAYLOAD_KG",
     "V_SAT",
+    "V_SAT_MAX",
     "ArmParams",
+    "arm_range",
+    "check_arm_field",
 ]

@@ -15,8 +15,8 @@ from typing import Any
 import numpy as np
 
 from scara_gym.controllers import FUZZY_FIELDS, FuzzyIPDConstants, IPDGains, JointLaw
-from scara_gym.errors import ParameterError, check_keys
-from scara_gym.files import write_text_atomic
+from scara_gym.errors import ParameterError, check_keys, check_meta
+from scara_gym.files import read_json, write_text_atomic
 
 THESIS_IPD: tuple[IPDGains, IPDGains] = (
     IPDGains(Ki=0.7678, Kp=0.6332, Kd=0.0408),
@@ -51,6 +51,11 @@ THESIS_FUZZY: tuple[FuzzyIPDConstants, FuzzyIPDConstants] = (
     ),
 )
 """The thesis' Mamdani fuzzy I-PD constants of chapter 5.2."""
+
+PRESET_SCALE_MAX = 1e6
+"""How many times the thesis preset's value (of the same field and joint; the CDM I-PD's for I-PD gains) a preset
+constant or a search range's end may be, either way: beyond it the law's products overflow the float range or the
+arm can only saturate, which no measurement would tell apart."""
 
 PRESETS: dict[str, tuple[JointLaw, JointLaw]] = {"thesis": THESIS_FUZZY, "cdm-ipd": THESIS_IPD}
 """Named presets: 'thesis' (fuzzy I-PD) and 'cdm-ipd' (the linear baseline)."""
@@ -94,6 +99,11 @@ def _check_joint_fields(kind: str, i: int, fields: object) -> dict[str, Any]:
     for name, value in data.items():
         if types[name] == "float" and (isinstance(value, bool) or not isinstance(value, int | float)):
             raise ParameterError(f"preset 'joints'[{i}] field {name!r} must be a number; got {value!r}")
+        if types[name] == "float" and isinstance(value, int) and abs(value) > 1e308:
+            raise ParameterError(
+                f"preset 'joints'[{i}] field {name!r} is an integer of {len(str(abs(value)))} digits, beyond the "
+                "float range"
+            )
         if types[name] == "bool" and not isinstance(value, bool):
             raise ParameterError(f"preset 'joints'[{i}] field {name!r} must be true or false; got {value!r}")
     return data
@@ -108,6 +118,7 @@ def preset_from_dict(data: dict[str, Any]) -> tuple[JointLaw, JointLaw]:
         raise ParameterError(f"preset 'kind' must be 'fuzzy' or 'ipd', got {kind!r}")
     if not isinstance(joints, list) or len(joints) != 2:
         raise ParameterError("preset 'joints' must be a list of two objects (joint 1, joint 2)")
+    check_meta("preset", data)
     cls = FuzzyIPDConstants if kind == "fuzzy" else IPDGains
     try:
         laws = tuple(cls(**_check_joint_fields(kind, i, j)) for i, j in enumerate(joints))
@@ -126,20 +137,11 @@ def resolve_preset(name_or_path: str) -> tuple[JointLaw, JointLaw]:
     if name_or_path in PRESETS:
         return PRESETS[name_or_path]
     path = Path(name_or_path)
-    if not path.is_file():
+    if not path.exists():
         raise ParameterError(
             f"preset must be one of {', '.join(PRESETS)} or an existing JSON file; got {name_or_path!r}"
         )
-    try:
-        data = json.loads(path.read_bytes().decode("utf-8"))
-    except UnicodeDecodeError as exc:
-        raise ParameterError(
-            f"preset file {path} is not UTF-8 text (byte {exc.start}); expected a preset JSON file"
-        ) from None
-    except json.JSONDecodeError as exc:
-        raise ParameterError(f"preset file {path} is not valid JSON: {exc.msg} at line {exc.lineno}") from None
-    except OSError as exc:
-        raise ParameterError(f"preset file {path} cannot be read: {exc.strerror}") from None
+    data = read_json(path, "preset file")  # a folder, device or fifo, a huge or non-JSON file: refused, unread
     try:
         return preset_from_dict(data)
     except ParameterError as exc:
@@ -149,6 +151,7 @@ def resolve_preset(name_or_path: str) -> tuple[JointLaw, JointLaw]:
 __all__ = [
     "PRESETS",
     "PRESET_KEYS",
+    "PRESET_SCALE_MAX",
     "THESIS_FUZZY",
     "THESIS_IPD",
     "preset_from_dict",

@@ -45,11 +45,16 @@ def test_round_trip_through_a_file(tmp_path: Path) -> None:
     ("data", "message"),
     [
         ({"arm": {"m3": 1.0}}, "unknown field(s) 'm3'"),
-        ({"arm": {"m2": -1.0}}, "'m2' must be > 0 [kg]"),
-        ({"arm": {"payload": -0.1}}, "'payload' must be >= 0 [kg]"),
-        ({"arm": {"T1": "fast"}}, "'T1' must be a number > 0 [s]"),
+        ({"arm": {"m2": -1.0}}, "'m2' must be in [0.001, 1000] kg; got -1.0"),
+        ({"arm": {"m2": 1e300}}, "'m2' must be in [0.001, 1000] kg; got 1e+300"),
+        ({"arm": {"m2": 10**400}}, "'m2' must be in [0.001, 1000] kg; got an integer of 401 digits"),
+        ({"arm": {"T1": 1e-300}}, "'T1' must be in [0.001, 100] s"),
+        ({"arm": {"payload": -0.1}}, "'payload' must be in [0, 5] kg"),
+        ({"arm": {"payload": 10}}, "field 'payload' must be in [0, 5] kg; got 10"),
+        ({"arm": {"T1": "fast"}}, "'T1' must be a number in [0.001, 100] s"),
         ({"arm": {"J_M1": True}}, "'J_M1' must be a number"),
-        ({"arm": {"m1": float("nan")}}, "'m1' must be > 0"),
+        ({"arm": {"m1": float("nan")}}, "'m1' must be in [0.001, 1000] kg"),
+        ({"arm": {}, "meta": "a string"}, "'meta' must be a JSON object"),
         ({"arm": {}, "format": "urdf"}, "'format' must be 'scara-gym-arm'"),
         ({"arm": {}, "version": 2}, "'version' must be 1"),
         ({"arms": {}}, "unknown key(s) 'arms'"),
@@ -79,7 +84,7 @@ def test_cli_refuses_a_bad_arm_file_in_one_line_and_writes_nothing(
     ):
         assert main([*argv, "--arm", str(bad)]) == 2
         err = capsys.readouterr().err.strip().splitlines()
-        assert len(err) == 1 and "--arm" in err[0] and "'K_M2_deg' must be > 0" in err[0], err
+        assert len(err) == 1 and "--arm" in err[0] and "'K_M2_deg' must be in [0.01, 100000]" in err[0], err
     assert main(["simulate", "--arm", str(tmp_path / "missing.json")]) == 2
     assert "is not a file" in capsys.readouterr().err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.json"]

@@ -297,7 +297,7 @@ CASES: list[tuple[str, list[str], int, str]] = [
     ("export-v-sat", ["export", "--preset", "thesis", "--out", "new", "--v-sat", "0"], 2, "--v-sat"),
     # --- identify (and --arm, shared by simulate, replay, reproduce, stability, tune, rl train)
     ("identify-no-q", ["identify", "--log", "v.csv", "--out", "arm.json"], 2, "lacks column(s) q1, q2"),
-    ("identify-missing-log", ["identify", "--log", "nope.csv", "--out", "arm.json"], 2, "cannot be read"),
+    ("identify-missing-log", ["identify", "--log", "nope.csv", "--out", "arm.json"], 2, "no such file"),
     ("identify-binary-log", ["identify", "--log", "v_binary.csv", "--out", "arm.json"], 2, "not UTF-8"),
     ("identify-out-is-input", ["identify", "--log", "v.csv", "--out", "v.csv"], 2, "--out"),
     ("identify-out-dir", ["identify", "--log", "v.csv", "--out", "emptydir"], 2, "is a folder"),
@@ -374,11 +374,16 @@ def test_missing_extra_names_the_pip_command(
     from scara_gym.tuning.commands.common import CPU_TORCH
 
     assert err.strip() == (
-        "scara rl train: error: this command needs the rl extra (stable_baselines3, torch, tensorboard, pandas, "
-        'yaml, onnx, onnxruntime, onnxscript); stable_baselines3 is not installed: pip install "scara-gym[rl]" '
+        "scara rl train: error: this command needs stable_baselines3, which is not installed (part of the rl extra: "
+        "stable_baselines3, torch, tensorboard, pandas, yaml, onnx, onnxruntime, onnxscript): "
+        'pip install "scara-gym[rl]" '
         f"(for the CPU-only PyTorch, without the CUDA packages, first: {CPU_TORCH})"
     )
     assert _tree(scratch) == before
+    from .conftest import REPO
+
+    documented = " ".join((REPO / "docs" / "cli.md").read_text().split())
+    assert "error: this command needs stable_baselines3, which is not installed (part of the rl extra" in documented
 
 
 def test_our_folder_is_reused_and_a_foreign_one_needs_force(scratch: Path, capsys: pytest.CaptureFixture[str]) -> None:

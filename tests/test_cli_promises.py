@@ -10,8 +10,10 @@ introspects the argparse parsers, so a new command or option is covered without 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import hashlib
 import json
+import math
 import os
 import shutil
 import signal
@@ -22,7 +24,7 @@ from pathlib import Path
 
 import pytest
 
-from scara_gym.presets import THESIS_FUZZY, preset_to_dict
+from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, preset_to_dict
 from scara_gym.tuning.cli import COMMANDS, build_parser, main
 from scara_gym.tuning.commands.common import SEED_MAX, STUDY_NAME_MAX
 from scara_gym.tuning.io import RUN_MARKER
@@ -43,6 +45,40 @@ def _volts(v: float) -> bytes:
 LONG = "n" * 256
 """A file name one byte over the limit of the common file systems."""
 
+DEEP = 100_000
+"""Nesting depth of the deep JSON inputs (Python's reader recurses, and gave up with a RecursionError)."""
+
+BIG_INT = 10**400
+"""An integer of 401 digits: valid JSON, beyond the float range."""
+
+
+def _arm(**fields: object) -> bytes:
+    return json.dumps({"format": "scara-gym-arm", "version": 1, "arm": fields}).encode()
+
+
+def _absurd_values(name: str) -> list[tuple[str, object]]:
+    """(tag, value) of the absurd values of one arm field: 1e300, 1e-300 (where the range does not start at 0:
+    a payload of 1e-300 kg is a legal, if light, payload) and a 401-digit integer."""
+    from scara_gym.params import ARM_RANGES
+
+    out: list[tuple[str, object]] = [("1e300", 1e300), ("int400", BIG_INT)]
+    if ARM_RANGES[name][0] > 0.0:
+        out.insert(1, ("1e-300", 1e-300))
+    return out
+
+
+def _arm_field_files() -> dict[str, bytes]:
+    from scara_gym.params import ARM_RANGES
+
+    return {f"arm-{n}-{tag}.json": _arm(**{n: v}) for n in ARM_RANGES for tag, v in _absurd_values(n)}
+
+
+def _meta_string_preset() -> bytes:
+    d = preset_to_dict(THESIS_FUZZY)
+    d["meta"] = "a string"
+    return json.dumps(d).encode()
+
+
 FILES: dict[str, bytes] = {
     "good.json": _preset(),
     "k3.json": _preset(K3=1e308),
@@ -55,6 +91,18 @@ FILES: dict[str, bytes] = {
     "corrupt/model/meta.json": json.dumps({"algo": "ppo", "env_id": "ScaraFuzzyIPDTune-v0", "timesteps": 8}).encode(),
     "badmeta/model/model.zip": b"PK",
     "badmeta/model/meta.json": b"{not json",
+    "deep.json": b"[" * DEEP + b"]" * DEEP,
+    "dup.json": b'{"kind": "fuzzy", "kind": "ipd"}',
+    "deepmeta/model/model.zip": b"PK",
+    "deepmeta/model/meta.json": b"[" * DEEP + b"]" * DEEP,
+    "dupmeta/model/model.zip": b"PK",
+    "dupmeta/model/meta.json": b'{"algo": "ppo", "algo": "a2c", "env_id": "ScaraFuzzyIPDTune-v0"}',
+    "pay10.json": _arm(payload=10),
+    "ipd.json": json.dumps(preset_to_dict(THESIS_IPD)).encode(),
+    "metastr.json": _meta_string_preset(),
+    "ratio1e300.json": b'{"ratio": 1e300}',
+    "heavy.json": _arm(m2=1.488),
+    **_arm_field_files(),
 }
 """The scratch folder every case starts from (path -> content)."""
 
@@ -138,6 +186,7 @@ def _check(argv: list[str], code: int, needle: str, root: Path, capsys: pytest.C
     assert rc == code, (argv, rc, err)
     assert len(lines) == 1 and lines[0].strip(), f"expected one line on stderr, got {err!r}"
     assert "Traceback" not in err and "internal error" not in err, err
+    assert "Warning" not in err and "warning:" not in err, f"a Python warning escaped: {err!r}"
     assert needle.lower() in err.lower(), (needle, err)
     assert _tree(root) == before, "a file was changed, removed or added"
     return err
@@ -193,12 +242,119 @@ CASES: list[tuple[str, str, list[str], int, str]] = [
     ("names", "export-out-256", ["export", "--preset", "thesis", "--out", LONG], 2, "255"),
     ("words", "export-out-under-file", ["export", "--preset", "thesis", "--out", "afile/ctrl"], 2, "is a file"),
     ("foreign", "rl-export-corrupt-zip", ["rl", "export", "--model", "corrupt", "--out", "p.onnx"], 2, "model"),
+    # inputs that raised an internal error: usage errors before any work, nothing created
+    (
+        "internal",
+        "tune-space-ratio-1e300",
+        ["tune", "--space", "ratio1e300.json", "--storage", "sqlite:///s.db"],
+        2,
+        "ratio must be in (1, 1000]",
+    ),
+    # a failure leaves nothing behind: no storage file, no run folder or marker
+    ("left", "tune-arm-payload-10", ["tune", "--arm", "pay10.json", "--storage", "sqlite:///tb.db"], 2, "'payload'"),
+    ("left", "reproduce-arm-payload-10", ["reproduce", "--out", "D", "--arm", "pay10.json"], 2, "'payload'"),
+    # one line means one line: no Python warning before it
+    (
+        "warnings",
+        "export-v-sat-1e300",
+        ["export", "--preset", "thesis", "--out", "ctrl", "--v-sat", "1e300"],
+        2,
+        "--v-sat: expected a number in (0, 1000]",
+    ),
+    # the right cause: the arm file and its field, not an option that was not given
+    (
+        "words",
+        "simulate-arm-payload-10",
+        ["simulate", "--arm", "pay10.json"],
+        2,
+        "arm file pay10.json: field 'payload' must be in [0, 5] kg; got 10",
+    ),
+    # silently accepted before
+    (
+        "silent",
+        "simulate-controller-and-preset",
+        ["simulate", "--controller", "fuzzy", "--preset", "ipd.json"],
+        2,
+        "--controller fuzzy and --preset ipd.json both name the controller",
+    ),
+    (
+        "silent",
+        "simulate-preset-meta-string",
+        ["simulate", "--preset", "metastr.json"],
+        2,
+        "'meta' must be a JSON object",
+    ),
 ]
+
+ARM_COMMANDS: list[tuple[str, ...]] = []
+"""Every command with ``--arm`` (found by the option walk below, filled in after it)."""
+
+
+def _generated_cases() -> list[tuple[str, str, list[str], int, str]]:
+    """Rows generated from the definitions: every arm field at 1e300, 1e-300 and a 401-digit integer; an absurd
+    arm under every command that takes one; every JSON input nested 10^5 deep and with a key given twice."""
+    from scara_gym.params import ARM_RANGES
+
+    out = [
+        (
+            "absurd",
+            f"arm-{n}-{tag}",
+            ["simulate", "--arm", f"arm-{n}-{tag}.json", "--out", "o.csv"],
+            2,
+            f"field '{n}' must be in",
+        )
+        for n in ARM_RANGES
+        for tag, _ in _absurd_values(n)
+    ]
+    out += [
+        (
+            "absurd",
+            f"{'-'.join(w)}-arm-m2-1e300",
+            [*w, *BASE[w], "--arm", "arm-m2-1e300.json"],
+            2,
+            "field 'm2' must be in [0.001, 1000] kg",
+        )
+        for w in ARM_COMMANDS
+    ]
+    json_inputs: list[tuple[str, list[str], str]] = [
+        ("simulate-arm", ["simulate", "--arm", "{f}"], "arm file {f}"),
+        ("simulate-preset", ["simulate", "--preset", "{f}"], "--preset {f}"),
+        ("stability-preset", ["stability", "--preset", "{f}"], "--preset {f}"),
+        ("export-preset", ["export", "--preset", "{f}", "--out", "ctrl"], "preset file {f}"),
+        ("tune-space", ["tune", "--space", "{f}", "--storage", "sqlite:///s.db"], "--space {f}"),
+        ("rl-eval-model-meta", ["rl", "eval", "--model", "{m}"], "model metadata {m}/model/meta.json"),
+    ]
+    deep, twice = " nests deeper than 64 levels", ": the key {k!r} appears twice"
+    for kind, f, m, needle in (("deep", "deep.json", "deepmeta", deep), ("dup", "dup.json", "dupmeta", twice)):
+        for name, argv, where in json_inputs:
+            key = "algo" if "{m}" in where else "kind"
+            out.append(
+                (
+                    "json",
+                    f"{name}-{kind}",
+                    [a.format(f=f, m=m) for a in argv],
+                    2,
+                    where.format(f=f, m=m) + needle.format(k=key),
+                )
+            )
+        for opt in ("--env-kwargs", "--hyperparams"):
+            text = "[" * DEEP + "]" * DEEP if kind == "deep" else '{"a": 1, "a": 2}'
+            out.append(
+                (
+                    "json",
+                    f"rl-train{opt}-{kind}",
+                    ["rl", "train", "--out", "r", opt, text],
+                    2,
+                    opt + needle.format(k="a"),
+                )
+            )
+    return out
 
 
 def test_the_table_covers_every_class_and_command() -> None:
     assert len({c[1] for c in CASES}) == len(CASES)
-    assert {c[0] for c in CASES} >= {"absurd", "library", "names", "foreign", "words"}
+    assert {c[0] for c in CASES} >= {"absurd", "library", "names", "foreign", "words", "internal", "left", "silent"}
+    assert len(ARM_COMMANDS) >= 8 and len(GENERATED) > 60
     assert set(COMMANDS) <= {c[2][0] for c in CASES}
     assert {"train", "tune", "eval"} <= {c[2][1] for c in CASES if c[2][0] == "rl"}
 
@@ -588,6 +744,149 @@ def test_every_option_refuses_hostile_values_in_one_line(
         signal.signal(signal.SIGALRM, old)
         os.chdir(REPO)
     assert not bad, "\n".join(map(repr, bad))
+
+
+# --- generated rows: every arm field, every command with --arm, every JSON input, every input file option
+
+ARM_COMMANDS[:] = [w for w, p in _leaf_parsers() if any("--arm" in a.option_strings for a in p._actions)]
+GENERATED = _generated_cases()
+
+
+@pytest.mark.parametrize(
+    ("argv", "code", "needle"), [c[2:] for c in GENERATED], ids=[f"{c[0]}-{c[1]}" for c in GENERATED]
+)
+def test_generated_promise_kept(
+    scratch: Path, argv: list[str], code: int, needle: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _check(argv, code, needle, scratch, capsys)
+
+
+@pytest.fixture(scope="module")
+def special_files(tmp_path_factory: pytest.TempPathFactory) -> dict[str, str]:
+    """/dev/zero, a fifo and a 1 GiB sparse file (outside the scratch folder, whose tree the checks read)."""
+    d = tmp_path_factory.mktemp("special")
+    os.mkfifo(d / "fifo")
+    with open(d / "sparse", "wb") as fh:
+        fh.truncate(2**30)
+    return {"dev-zero": "/dev/zero", "fifo": str(d / "fifo"), "sparse-1GiB": str(d / "sparse")}
+
+
+FILE_OPTIONS: list[list[str]] = [
+    ["simulate", "--arm", "{p}"],
+    ["simulate", "--preset", "{p}"],
+    ["stability", "--preset", "{p}"],
+    ["export", "--preset", "{p}", "--out", "ctrl"],
+    ["replay", "--voltages", "{p}", "--out", "o.csv"],
+    ["identify", "--log", "{p}", "--out", "arm.json"],
+    ["tune", "--space", "{p}", "--storage", "sqlite:///s.db"],
+]
+"""Every input file option (each command's own reading of it; ``--arm`` is one action shared by all)."""
+
+
+def test_file_options_cover_every_input_file() -> None:
+    """Every option whose value names an input JSON or CSV file (found by the walk) has rows below (``--arm`` once:
+    it is one argparse action shared by every command)."""
+    found = {
+        (w[0], a.option_strings[0])
+        for w, p in _leaf_parsers()
+        for a in p._actions
+        if a.option_strings
+        and a.option_strings[0] not in ("--out", "--arm")
+        and str(a.metavar or "").lower().endswith((".json", ".csv"))
+    }
+    assert found and found <= {(o[0], o[1]) for o in FILE_OPTIONS}
+
+
+@pytest.mark.parametrize("kind", ["dev-zero", "fifo", "sparse-1GiB"])
+@pytest.mark.parametrize("argv", FILE_OPTIONS, ids=[f"{a[0]}{a[1]}" for a in FILE_OPTIONS])
+def test_input_files_that_are_no_files_are_refused_unread(
+    scratch: Path, special_files: dict[str, str], kind: str, argv: list[str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    needle = "bytes long; at most" if kind.startswith("sparse") else "not a file"
+    _check([a.format(p=special_files[kind]) for a in argv], 2, needle, scratch, capsys)
+
+
+# --- the right words, the right ending
+
+
+def test_resuming_with_another_arm_is_one_short_line(
+    one_trial_study: tuple[Path, str, str], scratch: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    _, db, name = one_trial_study
+    argv = [
+        "tune",
+        "--storage",
+        db,
+        "--study-name",
+        name,
+        "--arm",
+        "heavy.json",
+        "--no-empirical",
+        "--scenarios",
+        "joint1-0kg",
+        "--no-envelope",
+        "--n-trials",
+        "1",
+    ]
+    err = _check(argv, 2, "tuned for the thesis arm, not the thesis arm with m2=1.488", scratch, capsys)
+    assert len(err.strip()) < 200 and "None" not in err, err
+
+
+def test_a_closed_pipe_ends_the_command_quietly(monkeypatch: pytest.MonkeyPatch, capsys) -> None:
+    """``scara cdm --json | head -c 400``: the reader has gone; exit 141 (128 + SIGPIPE) and nothing on stderr."""
+    import io
+
+    r, w = os.pipe()
+    os.close(r)
+    out = io.TextIOWrapper(io.FileIO(w, "w"), write_through=False)
+    monkeypatch.setattr(sys, "stdout", out)
+    rc = main(["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--json"])
+    monkeypatch.undo()
+    assert rc == 128 + signal.SIGPIPE
+    assert capsys.readouterr().err == ""
+
+
+def test_a_nonfinite_episode_is_a_named_failure_never_a_result() -> None:
+    """A load torque of 1e300 N m (finite) drives the state past the float range: the result says so and
+    ``check_finite`` raises naming the episode and the time, where the metrics alone would read as a score."""
+    from scara_gym.errors import SimulationError
+    from scara_gym.kernel import Disturbance, Scenario, simulate
+
+    push = Disturbance(joint=1, t_start=0.05, t_end=0.1, torque=1e300)
+    res = simulate(THESIS_FUZZY, Scenario(horizon=0.2, disturbances=(push,)))
+    assert res.diverged and res.nonfinite and res.diverged_at == pytest.approx(0.05)
+    with pytest.raises(SimulationError, match=r"^the push: the state turned non-finite .* after t = 0\.050 s"):
+        res.check_finite("the push")
+    hard = simulate(THESIS_FUZZY, Scenario(horizon=0.2, disturbances=(dataclasses.replace(push, torque=1e5),)))
+    assert hard.diverged and not hard.nonfinite and hard.check_finite() is hard  # out of bounds, but a result
+
+
+@pytest.mark.parametrize("corner", ["lo", "hi"])
+def test_arms_at_the_corners_of_the_ranges_give_a_result_or_a_named_failure(
+    scratch: Path, corner: str, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Every field at the low (or high) end of its range: finite metrics (exit 0) or one line (exit 1)."""
+    from scara_gym.params import ARM_RANGES
+
+    fields = {n: r[0 if corner == "lo" else 1] for n, r in ARM_RANGES.items()}
+    fields["a1"], fields["a2"] = min(fields["a1"], 1.5 * fields["l1"]), min(fields["a2"], 1.5 * fields["l2"])
+    (scratch / "corner.json").write_bytes(_arm(**fields))
+    rc = main(["simulate", "--arm", "corner.json", "--horizon", "0.5", "--json"])
+    cap = capsys.readouterr()
+    if rc == 0:
+        metrics = json.loads(cap.out)
+        assert all(math.isfinite(v) for m in metrics.values() if isinstance(m, dict) for v in m.values())
+    else:
+        assert rc == 1 and len(cap.err.splitlines()) == 1 and "non-finite" in cap.err, cap.err
+
+
+def test_rl_train_says_once_what_it_trained_on(scratch: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """64 steps inside PPO's first rollout (the defaults' n_steps x n_envs is larger): collected, none trained on;
+    never "trained 64 steps" beside it."""
+    argv = ["rl", "train", "--timesteps", "64", "--vec-env", "dummy", "--eval-episodes", "1", "--out", "run"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "collected 64 steps and trained on 0 of them" in out and "trained 64 steps" not in out, out
 
 
 # --- figures with degenerate inputs: one trial, only infeasible trials, one joint

@@ -7,8 +7,12 @@ the heavy modules (python-control, scipy, matplotlib, torch, optuna) inside ``ru
 stays fast.
 
 Errors: a usage error (bad value, bad path, bad input file) prints one line on stderr and exits 2; a
-run-time I/O error (a disk that refuses the write) or a missing optional extra one line and exit 1;
-``--debug`` (or ``SCARA_DEBUG=1``) adds the traceback.
+run-time I/O error (a disk that refuses the write), an episode whose state left the float range or a missing
+optional extra one line and exit 1; ``--debug`` (or ``SCARA_DEBUG=1``) adds the traceback. A reader that closes
+the pipe (``scara cdm --json | head``) ends the command quietly with 141 (128 + SIGPIPE), as Unix tools do. Python
+warnings raised while a command runs are collected: a failed command prints only its one line, a command that
+succeeds prints each distinct warning as one ``warning:`` line (the commands check their inputs so that none
+is raised).
 """
 
 from __future__ import annotations
@@ -16,13 +20,15 @@ from __future__ import annotations
 import argparse
 import errno
 import os
+import signal
 import sys
 import traceback
+import warnings
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from types import ModuleType
 
-from scara_gym.errors import ParameterError, UsageError
+from scara_gym.errors import ParameterError, SimulationError, UsageError
 from scara_gym.tuning.commands import cdm, export, identify, replay, report, reproduce, rl, simulate, stability, tune
 from scara_gym.tuning.commands.common import DEBUG_ENV, NAME_MAX, ArgumentParser, debug_parent, missing_extra
 
@@ -121,11 +127,48 @@ def _check_no_nul(argv: Sequence[str]) -> None:
         raise UsageError(f"argument {bad.split(chr(0))[0]!r}... holds a NUL byte, which no file name or value may hold")
 
 
+def _quiet_stdout() -> None:
+    """Point stdout at /dev/null, so that the interpreter's last flush into a closed pipe raises nothing."""
+    try:
+        fd = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(fd, sys.stdout.fileno())
+        os.close(fd)
+    except (OSError, ValueError, AttributeError):  # no real file descriptor (a test's captured stdout)
+        pass
+
+
+def _prog(argv: Sequence[str]) -> str:
+    """The name the messages start with: ``scara``, ``scara simulate``, ``scara rl train`` (known before parsing,
+    so that an error raised while an option is parsed names its command too)."""
+    command = _selected(argv)
+    if not command:
+        return "scara"
+    rest = list(argv[list(argv).index(command[0]) + 1 :])
+    sub = f" {rest[0]}" if command[0] == "rl" and rest and not rest[0].startswith("-") else ""
+    return f"scara {command[0]}{sub}"
+
+
+def _run(argv: list[str], prog: str, caught: list[warnings.WarningMessage]) -> int:
+    """Parse and run one command; the warnings ``caught`` meanwhile are printed as one line each after it."""
+    _check_no_nul(argv)
+    parser = build_parser(_selected(argv))
+    args = parser.parse_args(argv)
+    status = int(COMMANDS[args.command].run(args))
+    sys.stdout.flush()  # a closed pipe shows here, inside the handlers, not at the interpreter's exit
+    seen = set()
+    for w in caught:
+        line = f"{prog}: warning: {' '.join(str(w.message).split())} ({w.category.__name__})"
+        if line not in seen:
+            seen.add(line)
+            sys.stderr.write(line + "\n")
+    return status
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``scara``; returns the exit status (0 ok, 1 failure, 2 usage error, 128+N killed by signal N)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = os.environ.get(DEBUG_ENV, "") not in ("", "0") or "--debug" in argv
-    prog = "scara"
+    prog = _prog(argv)
 
     def fail(message: str, code: int) -> int:
         if debug:
@@ -134,20 +177,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         return code
 
     try:
-        _check_no_nul(argv)
-        parser = build_parser(_selected(argv))
-        args = parser.parse_args(argv)
-        prog = f"scara {args.command}" + (f" {args.rl_command}" if getattr(args, "rl_command", None) else "")
-        return int(COMMANDS[args.command].run(args))
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("default")
+            return _run(argv, prog, caught)
     except SystemExit as exc:  # argparse: --help, --version and its own one-line usage errors
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
-    except (UsageError, ParameterError) as exc:
-        return fail(str(exc), 2)
+    except (UsageError, ParameterError, SimulationError) as exc:  # a run-time failure of the model: exit 1
+        return fail(str(exc), 1 if isinstance(exc, SimulationError) else 2)
     except ModuleNotFoundError as exc:
-        extra = missing_extra(exc)
-        if extra is None:
-            return fail(f"{exc} (a broken installation; run with --debug for the traceback)", 1)
-        return fail(extra, 1)
+        return fail(missing_extra(exc) or f"{exc} (a broken installation; run with --debug for the traceback)", 1)
+    except BrokenPipeError:  # the reader closed the pipe (`| head`): not an error, stop quietly
+        _quiet_stdout()
+        return 128 + signal.SIGPIPE
     except OSError as exc:  # a name longer than the file system takes is the caller's to fix: a usage error
         return fail(_os_error(exc), 2 if exc.errno == errno.ENAMETOOLONG else 1)
     except KeyboardInterrupt:

@@ -15,14 +15,15 @@ from __future__ import annotations
 import contextlib
 import json
 import os
+import shutil
 import tempfile
-from collections.abc import Callable, Iterable, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from scara_gym.errors import UsageError
+from scara_gym.errors import ParameterError, UsageError
 from scara_gym.files import open_atomic, umask, write_text_atomic
 
 if TYPE_CHECKING:
@@ -79,6 +80,26 @@ def mark_run_dir(path: str | Path, command: str) -> Path:
     if not marker.exists():
         write_text_atomic(marker, f"written by scara {command}\n")
     return path
+
+
+@contextlib.contextmanager
+def undo_on_failure(path: str | Path) -> Iterator[Path]:
+    """Run the block that writes the output folder ``path``; if it fails (an exception, Ctrl-C included), remove
+    what the block created: the whole folder if it did not exist before, else the files and folders that were
+    not there (a failed command leaves nothing behind; what existed is never touched)."""
+    path = Path(path)
+    existed = path.is_dir()
+    before = {p for p in path.rglob("*")} if existed else set()
+    try:
+        yield path
+    except BaseException:
+        if not existed:
+            shutil.rmtree(path, ignore_errors=True)
+        else:
+            for p in sorted(set(path.rglob("*")) - before, key=lambda q: len(q.parts), reverse=True):
+                with contextlib.suppress(OSError):
+                    shutil.rmtree(p) if p.is_dir() and not p.is_symlink() else p.unlink()
+        raise
 
 
 def save_figure(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
@@ -201,16 +222,15 @@ def figure_suffixes() -> tuple[str, ...]:
 
 
 def read_text(flag: str, path: Path, what: str) -> str:
-    """The UTF-8 text of an input file; UsageError naming the option if missing, unreadable or binary."""
+    """The UTF-8 text of an input file; UsageError naming the option if missing, not a regular file (a device, a
+    fifo), too large (:data:`scara_gym.files.INPUT_MAX_BYTES`), unreadable or binary."""
+    from scara_gym.files import read_input
+
     path = Path(path)
-    if not path.exists():
-        raise UsageError(f"{flag}: no such file {path}")
-    if not path.is_file():
-        raise UsageError(f"{flag}: {path} is not a file (expected {what})")
     try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise UsageError(f"{flag}: cannot read {path} ({exc.strerror})") from None
+        data = read_input(path, flag)
+    except ParameterError as exc:
+        raise UsageError(f"{exc} (expected {what})") from None
     if b"\0" in data:
         raise UsageError(f"{flag}: {path} is a binary file, not {what}")
     try:
@@ -220,14 +240,15 @@ def read_text(flag: str, path: Path, what: str) -> str:
 
 
 def read_json_object(flag: str, path: Path, what: str) -> dict[str, Any]:
-    """An input JSON file whose top level is an object; UsageError naming the option otherwise."""
+    """An input JSON file whose top level is an object, parsed strictly (:func:`scara_gym.files.parse_json`: no
+    duplicate keys, no NaN, bounded depth); UsageError naming the option otherwise."""
+    from scara_gym.files import parse_json
+
     text = read_text(flag, path, what)
     try:
-        data = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise UsageError(
-            f"{flag}: {path} is not valid JSON ({exc.msg} at line {exc.lineno}); expected {what}"
-        ) from None
+        data = parse_json(text, f"{flag} {path}")
+    except ParameterError as exc:
+        raise UsageError(f"{exc}; expected {what}") from None
     if not isinstance(data, dict):
         raise UsageError(f"{flag}: {path} holds a JSON {type(data).__name__}; expected {what} (a JSON object)")
     return data
@@ -248,6 +269,7 @@ __all__ = [
     "read_text",
     "save_figure",
     "umask",
+    "undo_on_failure",
     "write_csv_atomic",
     "write_json_atomic",
     "write_text_atomic",

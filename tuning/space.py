@@ -15,7 +15,6 @@ searched.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from collections.abc import Mapping
 from dataclasses import dataclass
@@ -24,7 +23,15 @@ from typing import TYPE_CHECKING, Any
 
 from scara_gym.controllers import FUZZY_FIELDS, GAIN_FIELDS, FuzzyIPDConstants, IPDGains, JointLaw
 from scara_gym.errors import ParameterError, check_keys, check_positive
-from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, preset_from_dict, preset_to_dict, resolve_preset
+from scara_gym.files import read_json
+from scara_gym.presets import (
+    PRESET_SCALE_MAX,
+    THESIS_FUZZY,
+    THESIS_IPD,
+    preset_from_dict,
+    preset_to_dict,
+    resolve_preset,
+)
 
 if TYPE_CHECKING:
     import optuna
@@ -83,6 +90,10 @@ START_SCALES = (1.0, 2.0, 3.0, 5.0)
 """Widths of the linear range of the feasible-start candidates, as multiples of the centre's L constants."""
 START_GAINS = (1.0, 1.5, 2.0)
 """Loop-gain multiples of the CDM I-PD tried as feasible starts."""
+
+RATIO_MAX = 1e3
+"""Largest ``ratio``: the 'all' group reaches K / L at ratio**2, which must stay within
+:data:`scara_gym.presets.PRESET_SCALE_MAX` (1e6) of the thesis value."""
 
 DEFAULT_RATIO = 10.0
 """Default half-width of every log range: x0/10 .. 10 x0 (a decade each way). Wide enough that the tuned
@@ -176,8 +187,10 @@ class SearchSpace:
             self, "params", _expand_params(self.controller, tuple(self.params or DEFAULT_PARAMS[self.controller]))
         )
         check_positive("ratio", self.ratio)
-        if not self.ratio > 1.0:
-            raise ParameterError(f"ratio must be > 1 (the range is centre/ratio .. centre*ratio), got {self.ratio}")
+        if not 1.0 < self.ratio <= RATIO_MAX:
+            raise ParameterError(
+                f"ratio must be in (1, {RATIO_MAX:g}] (the range is centre/ratio .. centre*ratio), got {self.ratio}"
+            )
         joints = tuple(sorted(set(self.joints)))
         if not joints or any(j not in (1, 2) for j in joints):
             raise ParameterError(f"joints must be a non-empty subset of (1, 2), got {self.joints!r}")
@@ -195,9 +208,20 @@ class SearchSpace:
                 raise ParameterError(f"bounds: {n!r} is not a searched parameter; searched: {', '.join(sorted(names))}")
             if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo < hi):
                 raise ParameterError(f"bounds[{n!r}] must satisfy 0 < low < high (log scale), got ({lo}, {hi})")
+        self._check_ranges()
+
+    def _check_ranges(self) -> None:
+        """Every dimension log-scalable and within :data:`PRESET_SCALE_MAX` of the thesis value either way."""
         for d in self.dimensions():
             if not (0.0 < d.low < d.high):
                 raise ParameterError(f"{d.name}: centre value {d.centre} cannot be log-scaled; give bounds for it")
+            ref = abs(float(getattr(DEFAULT_CENTRES[self.controller][d.joint - 1], d.field)))
+            lo, hi = ref / PRESET_SCALE_MAX, ref * PRESET_SCALE_MAX
+            if ref > 0.0 and not (lo <= d.low and d.high <= hi):
+                raise ParameterError(
+                    f"{d.name}: the range [{d.low:g}, {d.high:g}] leaves the accepted [{lo:g}, {hi:g}] "
+                    f"({PRESET_SCALE_MAX:g} times the thesis value {ref:g} either way)"
+                )
 
     def _dims_unchecked(self) -> list[Dimension]:
         assert self.centre is not None and self.params is not None
@@ -317,12 +341,7 @@ class SearchSpace:
 def load_space(path: str | Path) -> SearchSpace:
     """A search space from a JSON file with the keys of :meth:`SearchSpace.to_dict` (all optional)."""
     p = Path(path)
-    if not p.is_file():
-        raise ParameterError(f"search space file {p} does not exist")
-    try:
-        data = json.loads(p.read_text())
-    except json.JSONDecodeError as exc:
-        raise ParameterError(f"search space file {p} is not valid JSON: {exc.msg} at line {exc.lineno}") from None
+    data = read_json(p, "search space file")
     if not isinstance(data, dict):
         raise ParameterError(f"search space file {p} must hold a JSON object")
     return SearchSpace.from_dict(data)
@@ -335,6 +354,7 @@ __all__ = [
     "IPD_FIELDS",
     "LOOP_FIELDS",
     "PARAM_GROUPS",
+    "RATIO_MAX",
     "SOUND_PARAMS",
     "SOUND_RATIO",
     "START_GAINS",

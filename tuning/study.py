@@ -216,7 +216,7 @@ def _failure_reason(exc: BaseException) -> str:
     return lines[0] if lines else type(exc).__name__
 
 
-def _storage_files(spec: StorageSpec) -> list[Path]:
+def storage_files(spec: StorageSpec) -> list[Path]:
     """The files a file storage consists of (SQLite's -wal, -shm and -journal beside the database)."""
     if spec.path is None:
         return []
@@ -232,7 +232,7 @@ def storage_errors(spec: StorageSpec, *, creating: bool = False) -> Iterator[Non
     made (files that existed before are never touched)."""
     from sqlalchemy.exc import SQLAlchemyError
 
-    before = {p for p in _storage_files(spec) if p.exists()}
+    before = {p for p in storage_files(spec) if p.exists()}
     kinds: tuple[type[BaseException], ...] = (SQLAlchemyError, optuna.exceptions.StorageInternalError)
     if spec.kind == "journal":
         kinds = (*kinds, OSError)
@@ -245,7 +245,7 @@ def storage_errors(spec: StorageSpec, *, creating: bool = False) -> Iterator[Non
         if cause is None:
             raise
         if creating:
-            for p in _storage_files(spec):
+            for p in storage_files(spec):
                 if p not in before:
                     with contextlib.suppress(OSError):
                         p.unlink()
@@ -738,6 +738,7 @@ __all__ = [
     "reserved_before",
     "storage_backend",
     "storage_errors",
+    "storage_files",
     "trials_by_state",
     "wait_for_study_attr",
 ]

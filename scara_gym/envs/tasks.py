@@ -20,12 +20,12 @@ import numpy as np
 from scara_gym.dynamics import PLANTS
 from scara_gym.errors import ParameterError
 from scara_gym.kernel import JOINT_SETS, Scenario
-from scara_gym.params import SAMPLE_TIME, THESIS_ARM, ArmParams
+from scara_gym.params import PAYLOAD_MAX_KG, SAMPLE_TIME, THESIS_ARM, ArmParams
 from scara_gym.trajectory import Move
 
 Range = float | tuple[float, float]
 
-PAYLOAD_MAX_KG = 5.0
+
 GOAL_MAX_DEG = 180.0
 HORIZON_MAX_S = 60.0
 PERTURBATION_MAX = 0.9

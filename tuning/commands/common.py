@@ -163,7 +163,7 @@ class _ArmAction(argparse.Action):
         from scara_gym.armfile import load_arm
 
         path = Path(values)
-        if not path.is_file():
+        if not path.exists():
             raise argparse.ArgumentError(self, f"{path} is not a file; give an arm JSON file (`scara identify --out`)")
         try:
             arm = load_arm(path)
@@ -202,7 +202,10 @@ def task_arm(args: argparse.Namespace) -> Any:
             f"--payload {payload:g} kg and the arm file's payload {arm.payload:g} kg disagree: give "
             "the payload once (leave --payload out to use the arm file's)"
         )
-    return arm.with_payload(payload or arm.payload)
+    try:
+        return arm.with_payload(payload or arm.payload)
+    except ParameterError as exc:  # the arm file's own payload was checked when it was read: this is --payload
+        raise UsageError(f"--payload{str(exc)[len('payload') :]}") from None
 
 
 def force_parent() -> ArgumentParser:
@@ -233,6 +236,12 @@ def _number(kind: Callable[[str], Any], accepted: str, ok: Callable[[Any], bool]
 def int_in(lo: int, hi: int) -> Callable[[str], int]:
     """argparse type: an integer in [lo, hi]."""
     return _number(int, f"an integer in [{lo}, {hi}]", lambda v: lo <= v <= hi)
+
+
+def float_in(lo: float, hi: float, *, lo_open: bool = False) -> Callable[[str], float]:
+    """argparse type: a finite number in [lo, hi] (in (lo, hi] with ``lo_open``)."""
+    accepted = f"a number in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
+    return _number(float, accepted, lambda v: (lo < v if lo_open else lo <= v) and v <= hi)
 
 
 positive_int = _number(int, "an integer >= 1", lambda v: v >= 1)
@@ -279,8 +288,8 @@ def missing_extra(exc: ModuleNotFoundError) -> str | None:
     if extra is None:
         return None
     msg = (
-        f"this command needs the {extra} extra ({', '.join(EXTRA_MODULES[extra])}); {top} is not installed: "
-        f'pip install "scara-gym[{extra}]"'
+        f"this command needs {top}, which is not installed (part of the {extra} extra: "
+        f'{", ".join(EXTRA_MODULES[extra])}): pip install "scara-gym[{extra}]"'
     )
     if extra == "rl":
         msg += f" (for the CPU-only PyTorch, without the CUDA packages, first: {CPU_TORCH})"
@@ -309,17 +318,12 @@ def check_storage_file(spec: Any) -> None:
         )
 
 
-PRESET_SCALE_MAX = 1e6
-"""How many times the thesis preset's value (of the same field and joint) a preset constant may be: beyond it the
-law's products overflow the float range or the arm can only saturate, which no measurement would tell apart."""
-
-
 def check_preset_scale(flag: str, laws: Any) -> None:
     """UsageError naming the field unless every numeric constant of ``laws`` (one law per joint) is finite and at
     most :data:`PRESET_SCALE_MAX` times the thesis preset's value of that field (the CDM I-PD's for I-PD gains)."""
     import dataclasses
 
-    from scara_gym.presets import THESIS_FUZZY, THESIS_IPD
+    from scara_gym.presets import PRESET_SCALE_MAX, THESIS_FUZZY, THESIS_IPD
 
     for j, law in enumerate(laws):
         ref = next((r[j] for r in (THESIS_FUZZY, THESIS_IPD) if type(r[j]) is type(law)), None)
@@ -374,7 +378,6 @@ __all__ = [
     "EXTRA_MODULES",
     "NAME_MAX",
     "N_JOBS_MAX",
-    "PRESET_SCALE_MAX",
     "SECONDS_MAX",
     "SEED_MAX",
     "STUDY_NAME_MAX",
@@ -386,6 +389,7 @@ __all__ = [
     "count_int",
     "debug_parent",
     "finite_float",
+    "float_in",
     "force_parent",
     "int_in",
     "jobs_int",

@@ -14,7 +14,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from scara_gym.tuning.commands.common import force_parent, out_parent, positive_float
+from scara_gym.tuning.commands.common import float_in, force_parent, out_parent
 
 HELP = "write a tuned controller (preset) as standalone C99 (.h and .c)"
 
@@ -29,7 +29,7 @@ def parents() -> list[argparse.ArgumentParser]:
 def add_arguments(p: argparse.ArgumentParser) -> None:
     """The ``export`` options."""
     from scara_gym.codegen import DEFAULT_NAME, DEFAULT_PRECISION, NAME_MAX, PRECISIONS
-    from scara_gym.params import V_SAT
+    from scara_gym.params import V_SAT, V_SAT_MAX
 
     p.add_argument(
         "--preset",
@@ -52,10 +52,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument(
         "--v-sat",
-        type=positive_float,
+        type=float_in(0.0, V_SAT_MAX, lo_open=True),
         default=V_SAT,
         metavar="V",
-        help=f"saturation of the voltages [V] (default {V_SAT:g}, the amplifiers' limit of the simulations)",
+        help=f"saturation of the voltages [V] in (0, {V_SAT_MAX:g}] (default {V_SAT:g}, the amplifiers' limit of "
+        "the simulations)",
     )
     p.add_argument(
         "--check",
@@ -72,7 +73,8 @@ def run(args: argparse.Namespace) -> int:
     from scara_gym.codegen import check_name, check_precision, generate_c
     from scara_gym.errors import ParameterError, UsageError
     from scara_gym.presets import PRESETS, resolve_preset
-    from scara_gym.tuning.io import check_output_dir, mark_run_dir, write_text_atomic
+    from scara_gym.tuning.commands.common import check_preset_scale
+    from scara_gym.tuning.io import check_output_dir, mark_run_dir, undo_on_failure, write_text_atomic
 
     try:
         check_name(args.name)
@@ -89,12 +91,17 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError("--check needs a C compiler: cc is not on PATH (leave --check out to only write)")
     preset_path = None if args.preset in PRESETS else Path(args.preset)
     check_output_dir("--out", args.out, force=args.force, inputs=[("--preset", preset_path)])
-    laws = resolve_preset(args.preset)
+    try:
+        laws = resolve_preset(args.preset)
+    except ParameterError as exc:
+        raise UsageError(f"--preset: {exc}") from None
+    check_preset_scale("--preset", laws)
     origin = f"preset {args.preset}" if preset_path is None else f"preset file {preset_path.name}"
     code = generate_c(laws, name=args.name, precision=args.precision, v_sat=args.v_sat, origin=origin)
-    out = mark_run_dir(args.out, "export")
-    for fname, text in code.files().items():
-        write_text_atomic(out / fname, text)
+    with undo_on_failure(args.out):
+        out = mark_run_dir(args.out, "export")
+        for fname, text in code.files().items():
+            write_text_atomic(out / fname, text)
     kind = "fuzzy I-PD" if "fuzzy_map" in code.header else "I-PD"
     sets = " and ".join(check_precision(args.precision))
     print(f"wrote {out / code.header_name} and {out / code.source_name} ({kind}, {sets})")

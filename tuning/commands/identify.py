@@ -43,8 +43,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from scara_gym.errors import ParameterError, UsageError
+    from scara_gym.files import check_input
     from scara_gym.tuning.io import check_output_file, figure_suffixes
 
+    for path in args.log:  # a device, a fifo or a huge file: refused before a byte is read
+        try:
+            check_input(path, "--log")
+        except ParameterError as exc:
+            raise UsageError(str(exc)) from None
     inputs = [("--log", path) for path in args.log]
     if args.arm_file is not None:
         inputs.append(("--arm", args.arm_file))

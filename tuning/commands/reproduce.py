@@ -39,13 +39,16 @@ def run(args: argparse.Namespace) -> int:
     check_output_dir("--out", args.out, force=args.force)
 
     from scara_gym.baselines.reproduce import reproduce
-    from scara_gym.tuning.io import save_figure, write_json_atomic, write_text_atomic
+    from scara_gym.tuning.io import save_figure, undo_on_failure, write_json_atomic, write_text_atomic
 
-    out = mark_run_dir(args.out, "reproduce")
-    kw = {} if args.arm is None else {"arm": args.arm}  # the arm file's payload is replaced by each task's
-    rep = reproduce(out, plant=args.plant, save=save_figure, **kw)
-    write_json_atomic(out / "metrics.json", rep.rows())
-    write_text_atomic(out / "metrics.md", rep.markdown() + "\n")
+    with undo_on_failure(args.out):  # a failed run leaves no folder, marker or partial figures
+        out = mark_run_dir(args.out, "reproduce")
+        kw = {} if args.arm is None else {"arm": args.arm}  # the arm file's payload is replaced by each task's
+        rep = reproduce(out, plant=args.plant, save=save_figure, **kw)
+        for (name, ctrl), res in rep.results.items():
+            res.check_finite(f"{name} with the {ctrl}")
+        write_json_atomic(out / "metrics.json", rep.rows())
+        write_text_atomic(out / "metrics.md", rep.markdown() + "\n")
     print(json.dumps(rep.rows(), indent=2) if args.json else rep.markdown())
     if not args.json:
         print(f"\nfigures: {', '.join(str(p) for p in rep.figures)}")

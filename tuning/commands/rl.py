@@ -21,7 +21,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
-from scara_gym.errors import UsageError
+from scara_gym.errors import ParameterError, UsageError
 from scara_gym.tuning.commands.common import (
     ArgumentParser,
     arm_parent,
@@ -222,10 +222,12 @@ def run(args: argparse.Namespace) -> int:
 def _json_object(flag: str, text: str | None) -> dict[str, Any]:
     if text is None:
         return {}
+    from scara_gym.files import parse_json
+
     try:
-        value = json.loads(text)
-    except json.JSONDecodeError as exc:
-        raise UsageError(f"{flag} is not valid JSON: {exc.msg} at character {exc.pos}") from None
+        value = parse_json(text, flag)
+    except ParameterError as exc:
+        raise UsageError(str(exc)) from None
     if not isinstance(value, dict):
         raise UsageError(f'{flag} must be a JSON object {{"name": value, ...}}; got {type(value).__name__}')
     return value
@@ -353,11 +355,13 @@ def _report_train(result: Any, as_json: bool) -> int:
     if as_json:
         print(json.dumps(s))
         return 0
-    print(f"trained {s['timesteps']} steps; model in {s['model_dir']}")
-    if s["untrained_steps"]:
+    total, untrained = int(s["timesteps"]), int(s["untrained_steps"])
+    if not untrained:
+        print(f"trained {total} steps; model in {s['model_dir']}")
+    else:  # the budget ended inside a rollout: say what was collected and what was trained on, once
         print(
-            f"note: the budget ended inside a rollout; its last {s['untrained_steps']} steps were collected but not "
-            "trained on (use a multiple of n_steps x n_envs to avoid this)"
+            f"collected {total} steps and trained on {total - untrained} of them; model in {s['model_dir']} (the "
+            f"last {untrained} ended inside a rollout; use a multiple of n_steps x n_envs to train on every step)"
         )
     ev = s["final_eval"]
     if ev is not None:

@@ -35,13 +35,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--controller",
         choices=sorted(CONTROLLER_PRESETS),
-        default="fuzzy",
+        default=None,
         help="ipd: the CDM I-PD baseline; fuzzy: the thesis fuzzy I-PD (default)",
     )
     p.add_argument(
         "--preset",
         metavar="NAME|FILE.json",
-        help="controller preset (overrides --controller): "
+        help="controller preset (instead of --controller; not with it): "
         "'thesis', 'cdm-ipd' or a preset file written by `scara report`",
     )
     p.add_argument("--joints", default="both", metavar="1|2|both", help="controlled joints (default both)")
@@ -66,8 +66,20 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def controller_name(args: argparse.Namespace) -> str:
     """What the figure and the output call the controller: the thesis' name or the preset file's name."""
     names = {"thesis": "thesis fuzzy I-PD", "cdm-ipd": "CDM I-PD"}
-    preset = args.preset or CONTROLLER_PRESETS[args.controller]
+    preset = args.preset or CONTROLLER_PRESETS[args.controller or "fuzzy"]
     return names.get(preset, f"preset {Path(preset).stem}")
+
+
+def _preset(args: argparse.Namespace) -> str:
+    """The preset name or file of --controller or --preset; UsageError for both (they would disagree silently)."""
+    from scara_gym.errors import UsageError
+
+    if args.controller is not None and args.preset is not None:
+        raise UsageError(
+            f"--controller {args.controller} and --preset {args.preset} both name the controller; give one "
+            "(a preset file holds its own kind)"
+        )
+    return args.preset or CONTROLLER_PRESETS[args.controller or "fuzzy"]
 
 
 def run(args: argparse.Namespace) -> int:
@@ -75,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
     from scara_gym.tuning.commands.common import check_task, task_arm
     from scara_gym.tuning.io import check_output_file, figure_suffixes, read_json_object
 
+    preset = _preset(args)
     arm = task_arm(args)  # --arm with --payload, given once
     task = {
         "joints": args.joints,
@@ -86,7 +99,6 @@ def run(args: argparse.Namespace) -> int:
         "quantise": args.quantise,
     }
     check_task(**task)  # the envs' ranges, before any work
-    preset = args.preset or CONTROLLER_PRESETS[args.controller]
     preset_path = None
     if preset not in CONTROLLER_PRESETS.values():
         preset_path = Path(preset)
@@ -110,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
         raise UsageError(f"--preset: {exc}") from None
     check_preset_scale("--preset", laws)
     scenario = Scenario(**task, arm=arm, seed=args.seed)
-    res = simulate(laws, scenario)
+    res = simulate(laws, scenario).check_finite(f"the {controller_name(args)} episode")
     if args.out:
         from scara_gym.tuning.io import write_csv_atomic
 

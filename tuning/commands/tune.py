@@ -317,6 +317,14 @@ def _open_study(args: argparse.Namespace, spec: WorkerSpec, fresh: Problem) -> t
     storage = open_spec_storage(spec, create=True)
     stored = get_stored(storage, name)
     problem = fresh if stored is None else problem_from_args(args, stored)
+    if stored is not None and problem.arm != stored.arm:
+        from scara_gym.armfile import describe_arm
+        from scara_gym.params import THESIS_ARM
+
+        raise UsageError(
+            f"study {name!r} was tuned for the {describe_arm(stored.arm or THESIS_ARM)}, not the "
+            f"{describe_arm(problem.arm or THESIS_ARM)}: resume it with its own arm or pick a new --study-name"
+        )
     if stored is not None and problem.to_dict() != stored.to_dict():
         diff = "; ".join(_differences(stored.to_dict(), problem.to_dict()))
         raise UsageError(
@@ -377,11 +385,31 @@ def _print_result(args: argparse.Namespace, spec: WorkerSpec, study: Any, proble
     sys.stderr.write(f"figures and preset: scara report --study-name {shlex.quote(spec.study_name)}{where}\n")
 
 
+def _remove_if_empty(storage_spec: Any, study: Any, files_before: set[Path]) -> None:
+    """Delete ``study`` unless it holds a COMPLETE trial, and the storage files this run created unless another
+    study lives in them (the cleanup of a run that failed; best effort: the failure is what gets reported)."""
+    import contextlib
+
+    import optuna
+
+    with contextlib.suppress(Exception):
+        if study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)):
+            return
+        optuna.delete_study(study_name=study.study_name, storage=study._storage)
+        if optuna.get_all_study_summaries(study._storage, include_best_trial=False):
+            return
+        from scara_gym.tuning.study import storage_files
+
+        for p in storage_files(storage_spec):
+            if p not in files_before:
+                p.unlink(missing_ok=True)
+
+
 def run(args: argparse.Namespace) -> int:
     import optuna
 
     from scara_gym.tuning.commands.common import check_storage_file
-    from scara_gym.tuning.study import parse_storage, storage_errors
+    from scara_gym.tuning.study import parse_storage, storage_errors, storage_files
 
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
@@ -390,6 +418,7 @@ def run(args: argparse.Namespace) -> int:
     spec = _worker_spec(args, fresh)
     storage_spec = parse_storage(args.storage)
     check_storage_file(storage_spec)
+    files_before = {p for p in storage_files(storage_spec) if p.exists()}
     with storage_errors(storage_spec, creating=True):
         study, problem, created = _open_study(args, spec, fresh)
     if not args.json:
@@ -400,8 +429,14 @@ def run(args: argparse.Namespace) -> int:
             f"seed {args.seed}, {args.n_jobs} worker(s)\n"
         )
     gc.freeze()  # nor the storage, the problem and the kernels' code, which live as long too
+    try:
+        with storage_errors(storage_spec):
+            res = _run_trials(args, spec, study, problem)
+    except Exception:
+        if created:  # a study this run created and that failed before any trial completed leaves nothing behind
+            _remove_if_empty(storage_spec, study, files_before)
+        raise
     with storage_errors(storage_spec):
-        res = _run_trials(args, spec, study, problem)
         _print_result(args, spec, study, problem, res)
     if res.interrupted is not None:
         sys.stderr.write(

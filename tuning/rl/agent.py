@@ -7,7 +7,6 @@ interval), ``current_scenario()`` and ``applied_controllers()``.
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 import pickle
 from collections.abc import Mapping
@@ -24,6 +23,7 @@ from scara_gym.envs.base import SingleEnv
 from scara_gym.envs.options import ScheduledOptions
 from scara_gym.envs.spaces import ActionLayout, laws_from_ctrl
 from scara_gym.errors import ParameterError
+from scara_gym.files import read_json
 from scara_gym.kernel import JOINT_SETS, EpisodeBatch, Scenario, SimulationResult
 
 from .checkpoints import latest_checkpoint, read_state, set_threads
@@ -78,11 +78,13 @@ def resolve_model_dir(path: str | Path) -> Path:
 def _meta(d: Path) -> dict[str, JSONValue]:
     """A model folder's meta.json, or for a checkpoint folder (run/checkpoints/step_N) the run's config."""
     if (d / META_FILE).is_file():
-        return json.loads((d / META_FILE).read_text())
+        return read_json(d / META_FILE, "model metadata")
     cfg = d.parent.parent / CONFIG_FILE
     if not cfg.is_file():
         raise ParameterError(f"{d}: no {META_FILE} and no run {CONFIG_FILE} two levels up")
-    meta = json.loads(cfg.read_text())
+    meta = read_json(cfg, "run config")
+    if not isinstance(meta, dict):
+        raise ParameterError(f"run config {cfg} holds a JSON {type(meta).__name__}; expected an object")
     meta["timesteps"] = int(read_state(d)["num_timesteps"])
     return meta
 

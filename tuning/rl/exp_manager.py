@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import json
 import shutil
 import sys
 from collections.abc import Sequence
@@ -28,6 +27,7 @@ from stable_baselines3.common.vec_env import VecNormalize
 import scara_gym
 from scara_gym.envs import ONESHOT_ID
 from scara_gym.errors import ParameterError
+from scara_gym.files import read_json
 from scara_gym.tuning.io import write_json_atomic
 
 from .callbacks import RunCallback
@@ -155,7 +155,9 @@ def _stored_config(run_dir: Path) -> tuple[RunConfig, list[JSONValue]]:
         raise ParameterError(
             f"{run_dir} is not a training run (no {CONFIG_FILE}); --resume takes the --out folder of `scara rl train`"
         )
-    stored = json.loads(cfg_path.read_text())
+    stored = read_json(cfg_path, "run config")
+    if not isinstance(stored, dict):
+        raise ParameterError(f"run config {cfg_path} holds a JSON {type(stored).__name__}; expected an object")
     history = stored.pop("resumed", [])
     stored.pop("command", None)
     stored.pop("versions", None)
@@ -204,7 +206,7 @@ def resume(
     write_json_atomic(
         cfg_path,
         {
-            **json.loads(cfg_path.read_text()),
+            **read_json(cfg_path, "run config"),
             "timesteps": config.timesteps,
             "resumed": [*history, {"from_step": done, "command": list(command or [])}],
         },
