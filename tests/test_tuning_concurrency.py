@@ -304,3 +304,53 @@ def test_eight_postgresql_workers_values_equal_a_recomputation(pg: PgServer, tmp
         assert list(t.values) == pytest.approx(list(values), rel=1e-13, abs=0)
         assert t.user_attrs["status"] == status
     assert len({tuple(sorted(t.params.items())) for t in study.trials}) == 160
+
+
+# ---------------------------------------------------------------- --max-trials under load
+
+DELAYED = HERE / "tuning_delayed_worker.py"
+
+
+def _max_trials_under_delays(url: str, sync: Path, *, max_trials: int = 3, n_workers: int = 2) -> list[str]:
+    """Create the study as ``scara tune`` does, run ``n_workers`` delayed workers (every storage step of a batch
+    preceded and followed by a random sleep of up to 0.2 s) with ``max_trials``; the study's trial states."""
+    from scara_gym.tuning.objectives import ObjectiveConfig, Problem
+    from scara_gym.tuning.space import SearchSpace
+    from scara_gym.tuning.workers import WorkerSpec, setup_study
+
+    problem = Problem(SearchSpace(), ObjectiveConfig(scenarios=("joint1-0kg",), constraint="none", envelope=False))
+    setup_study(WorkerSpec(storage=url, study_name="mt", seed=0, max_trials=max_trials), problem)
+    sync.mkdir()
+    procs = [
+        subprocess.Popen(
+            [sys.executable, str(DELAYED), url, "mt", str(max_trials), str(k), str(sync), "0.2", "1"],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env=ENV,
+        )
+        for k in range(n_workers)
+    ]
+    deadline = time.monotonic() + 150
+    while len(list(sync.glob("ready-*"))) < n_workers:
+        assert time.monotonic() < deadline, "workers did not start"
+        assert all(p.poll() is None for p in procs), [p.communicate() for p in procs if p.poll() is not None]
+        time.sleep(0.05)
+    (sync / "go").touch()
+    for p in procs:
+        _, err = p.communicate(timeout=300)
+        assert p.returncode == 0, err[-3000:]
+    return [t.state.name for t in _study(url, "mt").trials]
+
+
+@pytest.mark.parametrize("run", range(2))
+def test_max_trials_is_a_common_total_under_delays_on_sqlite(tmp_path: Path, run: int) -> None:
+    states = _max_trials_under_delays(f"sqlite:///{tmp_path}/mt.db", tmp_path / "sync")
+    assert states.count("COMPLETE") == 3 and set(states) <= {"COMPLETE", "PRUNED"}, states
+
+
+@pytest.mark.postgres
+@pytest.mark.parametrize("run", range(2))
+def test_max_trials_is_a_common_total_under_delays_on_postgresql(pg: PgServer, tmp_path: Path, run: int) -> None:
+    states = _max_trials_under_delays(pg.new_database(f"mt{run}"), tmp_path / "sync")
+    assert states.count("COMPLETE") == 3 and set(states) <= {"COMPLETE", "PRUNED"}, states
