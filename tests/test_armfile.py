@@ -219,7 +219,8 @@ def test_tune_and_report_name_the_arm(tmp_path: Path, capsys: pytest.CaptureFixt
     other = tmp_path / "other.json"
     save_arm(other, THESIS_ARM.with_payload(0.2))
     assert main(["tune", "--arm", str(other), "--n-trials", "1", *base]) == 2  # another arm: another problem
-    assert "another problem" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "was tuned for the thesis arm with m2=1.488, payload=0.5, not the thesis arm with payload=0.2" in err, err
     assert main(["report", "--no-empirical", "--out", str(tmp_path / "rep"), *base]) == 0
     assert "payload=0.5" in (tmp_path / "rep" / "table.txt").read_text()
 

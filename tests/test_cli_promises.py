@@ -4,7 +4,11 @@ infeasible trial reported as the tuned best; ``--max-trials`` a common total.
 
 The table runs on real files in a scratch folder (the working directory), a real full tmpfs (root only; skipped
 with the reason elsewhere), a real study (made once per module) and a real corrupt model folder. The option walk
-introspects the argparse parsers, so a new command or option is covered without editing this file.
+introspects the argparse parsers, so a new command or option is covered without editing this file. The generated rows
+(:data:`GENERATED`) come from the definitions too: every arm field (``ARM_RANGES``) at 1e300, 1e-300 and a
+401-digit integer, an absurd arm under every command with ``--arm``, every JSON input nested 10^5 deep and with a
+key given twice; every input file option is given /dev/zero, a fifo and a 1 GiB sparse file. Each row checks the
+exit status, exactly one stderr line naming the cause, no Python warning and no file created or changed.
 """
 
 from __future__ import annotations

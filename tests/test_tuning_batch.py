@@ -170,6 +170,24 @@ def test_reservations_count_what_precedes_each_trial(tmp_path: Path) -> None:
     assert reserved_before(study._storage, study._study_id, [first, last, second]) == [1, 2, 1]
 
 
+def test_a_queued_retry_holds_its_place_under_max_trials(tmp_path: Path) -> None:
+    """The race of --max-trials 2 with two workers: worker A's trial #1 is failed as stale and queued again (#2,
+    WAITING: what the stale check's retry does) while worker B, whose last look saw no queued trial, asks a new
+    one (#3). Counting only RUNNING trials, #3 was reserved at place 1 and so was #2 once A claimed it: three
+    trials ran under --max-trials 2. The queued retry holds its place, so #3 is over."""
+    storage = open_storage(parse_storage(f"sqlite:///{tmp_path}/r.db"), heartbeat_interval=None)
+    study = optuna.create_study(storage=storage, study_name="r")
+    sid = study._study_id
+    first, stale = study.ask(), study.ask()  # #0 and #1, RUNNING
+    storage.set_trial_state_values(stale._trial_id, TrialState.FAIL)
+    study.enqueue_trial({"x": 1.0})  # #2, the retry, WAITING
+    new = storage.create_new_trial(sid, template_trial=None)  # #3, RUNNING: worker B's new trial
+    retry = next(t for t in study.get_trials(deepcopy=False) if t.state == TrialState.WAITING)._trial_id
+    assert reserved_before(storage, sid, [first._trial_id, new]) == [0, 2]  # #3 behind #0 and the queued #2
+    assert storage.set_trial_state_values(retry, TrialState.RUNNING)  # worker A claims the retry
+    assert reserved_before(storage, sid, [first._trial_id, retry, new]) == [0, 1, 2]  # under 2: #0 and #2 only
+
+
 def _pipelined(url: str, n: int, batch: int, max_trials: int | None = None) -> optuna.Study:
     spec = WorkerSpec(storage=url, study_name="p", seed=3, n_trials=n, batch_size=batch)
     study, problem, _ = setup_study(spec, PROBLEM)

@@ -5,6 +5,8 @@
 - 8 PostgreSQL workers x 20 trials: 160 trials whose values equal a recomputation;
 - a ``scara tune`` worker killed with SIGKILL mid-trial: after the grace period its trial is failed and
   retried with the same parameters by the next worker, and the study reaches its trial count.
+- ``--max-trials 3`` with two workers whose batch steps are delayed at random (a loaded machine): exactly 3
+  COMPLETE trials, the rest PRUNED, on SQLite and on PostgreSQL.
 
 The PostgreSQL cluster is created by the fixture (initdb + pg_ctl on loopback, run as an unprivileged user
 when the tests run as root); the PostgreSQL tests are skipped only when no PostgreSQL binaries exist.

@@ -390,7 +390,7 @@ def _budget(mirror: _Mirror, batch_size: int, left: int | None, max_trials: int 
 
 
 def _over_max_trials(mirror: _Mirror, ids: Sequence[int], max_trials: int | None) -> list[bool]:
-    """For each of the batch's stored trials: whether the COMPLETE trials and the RUNNING trials numbered
+    """For each of the batch's stored trials: whether the COMPLETE trials and the RUNNING or queued trials numbered
     before it already reach ``max_trials`` (the rule of :func:`~scara_gym.tuning.study.optimize`)."""
     if max_trials is None:
         return [False] * len(ids)

@@ -177,8 +177,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return code
 
     try:
-        with warnings.catch_warnings(record=True) as caught:
-            warnings.simplefilter("default")
+        with warnings.catch_warnings(record=True) as caught:  # the filters in force still apply (ignore, error)
             return _run(argv, prog, caught)
     except SystemExit as exc:  # argparse: --help, --version and its own one-line usage errors
         return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)

@@ -623,7 +623,7 @@ def optimize(
     """Run trials until ``n_trials`` (this call), ``timeout`` [s] or ``max_trials`` COMPLETE in the study.
 
     ``max_trials`` is a common total of all workers: before its objective runs, a trial counts the COMPLETE trials
-    and the RUNNING trials numbered before it (reserved by other workers); if they reach ``max_trials`` it is
+    and the RUNNING or queued trials numbered before it (:func:`reserved_before`); if they reach ``max_trials`` it is
     PRUNED unevaluated and this worker stops, so the study never holds more than ``max_trials`` COMPLETE trials
     (fewer only if a reserved trial then fails). SIGINT/SIGTERM end the trial in flight as FAIL and return with
     ``interrupted`` set (no exception).
@@ -670,10 +670,16 @@ def storage_backend(storage: optuna.storages.BaseStorage) -> optuna.storages.Bas
 
 
 def reserved_before(storage: optuna.storages.BaseStorage, study_id: int, trial_ids: Sequence[int]) -> list[int]:
-    """For each RUNNING trial of ``trial_ids``: the study's COMPLETE trials plus its RUNNING trials numbered before
-    it, read in one snapshot (read apart, a trial that finishes between the reads would count in neither)."""
+    """For each RUNNING trial of ``trial_ids``: the study's COMPLETE trials plus its RUNNING and queued (WAITING)
+    trials numbered before it, read in one snapshot (read apart, a trial that finishes between the reads would
+    count in neither).
+
+    A queued trial holds its place: it is run by whichever worker claims it, and its claim counts only the trials
+    numbered before it. Counting only the RUNNING ones, a trial queued while a later-numbered one was reserved (the
+    retry of a trial failed as stale, queued by one worker while another asks new trials) was reserved too once
+    claimed, and both ran past ``--max-trials``."""
     backend = storage_backend(storage)
-    states = (TrialState.COMPLETE, TrialState.RUNNING)
+    states = (TrialState.COMPLETE, TrialState.RUNNING, TrialState.WAITING)
     if isinstance(backend, RDBStorage):
         import sqlalchemy
         from optuna.storages._rdb import models
@@ -689,8 +695,8 @@ def reserved_before(storage: optuna.storages.BaseStorage, study_id: int, trial_i
         ]
     complete = sum(1 for _, _, st in rows if st == TrialState.COMPLETE)
     running = {i: n for i, n, st in rows if st == TrialState.RUNNING}
-    numbers = sorted(running.values())
-    return [complete + (bisect.bisect_left(numbers, running[i]) if i in running else 0) for i in trial_ids]
+    ahead = sorted(n for _, n, st in rows if st != TrialState.COMPLETE)  # RUNNING or queued
+    return [complete + (bisect.bisect_left(ahead, running[i]) if i in running else 0) for i in trial_ids]
 
 
 def _reserving(objective: Callable[[optuna.trial.Trial], Any], max_trials: int) -> Callable[[optuna.trial.Trial], Any]:

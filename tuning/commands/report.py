@@ -57,9 +57,10 @@ def run(args: argparse.Namespace) -> int:
         study = load_study(storage, name)
         versus = [load_study(storage, v) for v in args.versus]
 
+    from scara_gym.tuning.io import undo_on_failure
     from scara_gym.tuning.report import write_report
 
-    with storage_errors(spec):
+    with storage_errors(spec), undo_on_failure(out):  # a failed report leaves no folder or partial files
         rep = write_report(study, out, versus=versus, empirical=not args.no_empirical, storage_display=spec.display)
     print(rep["table"])
     if not rep["feasible"]:

@@ -10,6 +10,7 @@ comparison table (CDM I-PD, thesis fuzzy, best tuned) is printed; ``scara report
 from __future__ import annotations
 
 import argparse
+import contextlib
 import gc
 import json
 import shlex
@@ -388,8 +389,6 @@ def _print_result(args: argparse.Namespace, spec: WorkerSpec, study: Any, proble
 def _remove_if_empty(storage_spec: Any, study: Any, files_before: set[Path]) -> None:
     """Delete ``study`` unless it holds a COMPLETE trial, and the storage files this run created unless another
     study lives in them (the cleanup of a run that failed; best effort: the failure is what gets reported)."""
-    import contextlib
-
     import optuna
 
     with contextlib.suppress(Exception):
@@ -419,8 +418,15 @@ def run(args: argparse.Namespace) -> int:
     storage_spec = parse_storage(args.storage)
     check_storage_file(storage_spec)
     files_before = {p for p in storage_files(storage_spec) if p.exists()}
-    with storage_errors(storage_spec, creating=True):
-        study, problem, created = _open_study(args, spec, fresh)
+    try:
+        with storage_errors(storage_spec, creating=True):
+            study, problem, created = _open_study(args, spec, fresh)
+    except Exception:  # whatever failed while the study was set up: the storage files this run made go too
+        for p in storage_files(storage_spec):
+            if p not in files_before:
+                with contextlib.suppress(OSError):  # a read-only file system: the failure is what is reported
+                    p.unlink(missing_ok=True)
+        raise
     if not args.json:
         before = len(study.get_trials(deepcopy=False))
         verb = "created" if created else f"resumed ({before} trials so far)"
