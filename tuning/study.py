@@ -213,7 +213,7 @@ def _failure_reason(exc: BaseException) -> str:
     return lines[0] if lines else type(exc).__name__
 
 
-def _storage_files(spec: StorageSpec) -> list[Path]:
+def storage_files(spec: StorageSpec) -> list[Path]:
     """The files a file storage consists of (SQLite's -wal, -shm and -journal beside the database)."""
     if spec.path is None:
         return []
@@ -229,7 +229,7 @@ def storage_errors(spec: StorageSpec, *, creating: bool = False) -> Iterator[Non
     made (files that existed before are never touched)."""
     from sqlalchemy.exc import SQLAlchemyError
 
-    before = {p for p in _storage_files(spec) if p.exists()}
+    before = {p for p in storage_files(spec) if p.exists()}
     kinds: tuple[type[BaseException], ...] = (SQLAlchemyError, optuna.exceptions.StorageInternalError)
     if spec.kind == "journal":
         kinds = (*kinds, OSError)
@@ -242,7 +242,7 @@ def storage_errors(spec: StorageSpec, *, creating: bool = False) -> Iterator[Non
         if cause is None:
             raise
         if creating:
-            for p in _storage_files(spec):
+            for p in storage_files(spec):
                 if p not in before:
                     with contextlib.suppress(OSError):
                         p.unlink()
@@ -534,7 +534,7 @@ def optimize(
     """Run trials until ``n_trials`` (this call), ``timeout`` [s] or ``max_trials`` COMPLETE in the study.
 
     ``max_trials`` is a common total of all workers: before its objective runs, a trial counts the COMPLETE trials
-    and the RUNNING trials numbered before it (reserved by other workers); if they reach ``max_trials`` it is
+    and the RUNNING or queued trials numbered before it (:func:`reserved_before`); if they reach ``max_trials`` it is
     PRUNED unevaluated and this worker stops, so the study never holds more than ``max_trials`` COMPLETE trials
     (fewer only if a reserved trial then fails). SIGINT/SIGTERM end the trial in flight as FAIL and return with
     ``interrupted`` set (no exception).
@@ -615,6 +615,7 @@ __all__ = [
     "optimize",
     "parse_storage",
     "storage_errors",
+    "storage_files",
     "trials_by_state",
     "wait_for_study_attr",
 ]

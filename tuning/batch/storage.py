@@ -80,10 +80,15 @@ def count_trials(study: optuna.Study, state: TrialState) -> int:
 
 def reserved_before(storage: optuna.storages.BaseStorage, sid: int, trial_ids: Sequence[int]) -> list[int]:
     """For each RUNNING trial of ``trial_ids`` of the study of id ``sid``: the study's COMPLETE trials plus its RUNNING
-    trials numbered before it, read in one snapshot (read apart, a trial that finishes between the reads would
-    count in neither); the COMPLETE count alone for a trial that is not RUNNING."""
+    and queued (WAITING) trials numbered before it, read in one snapshot (read apart, a trial that finishes between
+    the reads would count in neither); the COMPLETE count alone for a trial that is not RUNNING.
+
+    A queued trial holds its place: it is run by whichever worker claims it, and its claim counts only the trials
+    numbered before it. Counting only the RUNNING ones, a trial queued while a later-numbered one was reserved (the
+    retry of a trial failed as stale, queued by one worker while another asks new trials) was reserved too once
+    claimed, and both ran past ``--max-trials``."""
     backend = storage_backend(storage)
-    states = (TrialState.COMPLETE, TrialState.RUNNING)
+    states = (TrialState.COMPLETE, TrialState.RUNNING, TrialState.WAITING)
     if isinstance(backend, RDBStorage):
         import sqlalchemy
         from optuna.storages._rdb import models
@@ -97,8 +102,8 @@ def reserved_before(storage: optuna.storages.BaseStorage, sid: int, trial_ids: S
         rows = [(trial_id(t), t.number, t.state) for t in backend.get_all_trials(sid, deepcopy=False, states=states)]
     complete = sum(1 for _, _, st in rows if st == TrialState.COMPLETE)
     running = {i: n for i, n, st in rows if st == TrialState.RUNNING}
-    numbers = sorted(running.values())
-    return [complete + (bisect.bisect_left(numbers, running[i]) if i in running else 0) for i in trial_ids]
+    ahead = sorted(n for _, n, st in rows if st != TrialState.COMPLETE)  # RUNNING or queued
+    return [complete + (bisect.bisect_left(ahead, running[i]) if i in running else 0) for i in trial_ids]
 
 
 class SqliteConnector:

@@ -78,8 +78,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _check_inputs(args: argparse.Namespace) -> list[tuple[str, Path]]:
-    """The input files, each given once (resolved paths); UsageError naming the one given twice."""
-    from scara_gym.errors import UsageError
+    """The input files, each given once (resolved paths) and each a regular file of a bounded size (a device, a
+    fifo or a huge file is refused before a byte is read); UsageError naming the one that is not."""
+    from scara_gym.errors import ParameterError, UsageError
+    from scara_gym.files import check_input
 
     inputs = [("--log", path) for path in args.log] + [("--validate", path) for path in args.validate]
     seen: dict[Path, str] = {}
@@ -91,6 +93,10 @@ def _check_inputs(args: argparse.Namespace) -> list[tuple[str, Path]]:
                 "narrows the intervals; a fitted log is no validation)"
             )
         seen[key] = flag
+        try:
+            check_input(path, flag)
+        except ParameterError as exc:
+            raise UsageError(str(exc)) from None
     if args.validate_plot and not args.validate:
         raise UsageError("--validate-plot needs --validate LOG2.csv (the logs to predict)")
     return inputs
