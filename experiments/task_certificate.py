@@ -3,7 +3,7 @@ offsets, for the CDM I-PD: writes docs/results/task_certificate.md from the runs
 (docs/results/task_certificate/*.json).
 
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run scenarios
-    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run moves --max-leaves 3 --time-limit 600
+    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run moves --max-leaves 8 --time-limit 1200
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run holds
     python experiments/task_certificate.py            # only rewrites the page from the stored runs
 """
