@@ -31,7 +31,7 @@ from scara_gym.controllers import CTRL_N, MEM_EP, MEM_N, MEM_UI, MEM_UPD, MEM_YP
 from scara_gym.dynamics import PLANTS, params_tuple, plant_code, rk4
 from scara_gym.errors import ParameterError, check_nonnegative, check_positive
 from scara_gym.metrics import KERNEL_METRICS, joint_metrics
-from scara_gym.params import DEG, ENCODER_COUNTS, SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
+from scara_gym.params import DEG, ENCODER_COUNTS, SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams, one_payload
 from scara_gym.trajectory import THESIS_MOVE, Move, Waypoints
 
 Q_MAX_RAD = 4.0 * math.pi
@@ -53,6 +53,17 @@ S_VP = S_MEM + MEM_N  # 2 previous voltages v(n-1) [V]
 S_TICK = 14  # next tick index
 S_DIV = 15  # tick of divergence, -1 if none
 STATE_N = 16
+
+# episode record layout: the columns of one recorded tick rec[n, :], each a pair (joint 1, joint 2)
+R_REF = 0  # references ref(n) [deg]
+R_Q = 2  # angles q(nT) [deg]
+R_DQ = 4  # rates dq(nT) [deg/s]
+R_V = 6  # voltages v(n) [V]
+R_UI = 8  # integral states u_I(n) [V]
+R_UPD = 10  # PD outputs u_PD(n) [V]
+REC_N = 12
+REC_REF, REC_Q, REC_DQ, REC_V, REC_UI, REC_UPD = (slice(c, c + 2) for c in (R_REF, R_Q, R_DQ, R_V, R_UI, R_UPD))
+"""The record's column pairs as slices, for reading ``rec[..., REC_Q]`` back (the (N, 2) angles)."""
 
 JOINT_SETS = {"1": (True, False), "2": (False, True), "both": (True, True)}
 """Accepted values of ``joints``: which joints are under control."""
@@ -113,14 +124,7 @@ class Scenario:
             got = repr(j) if isinstance(j, str) else f"{j!r} of type {type(j).__name__} (give the string {str(j)!r})"
             raise ParameterError(f"joints must be one of the strings {', '.join(map(repr, JOINT_SETS))}; got {got}")
         plant_code(self.plant)
-        check_nonnegative("payload", self.payload)
-        if self.payload and self.arm.payload and self.payload != self.arm.payload:
-            raise ParameterError(
-                f"payload is given twice, as payload={self.payload:g} kg and on the arm "
-                f"(arm.payload={self.arm.payload:g} kg): give it once"
-            )
-        if not self.payload:
-            object.__setattr__(self, "payload", float(self.arm.payload))
+        object.__setattr__(self, "payload", one_payload(self.payload, self.arm))
         check_positive("horizon", self.horizon)
         check_positive("T", self.T)
         if not (isinstance(self.substeps, int | np.integer) and self.substeps >= 1):
@@ -186,7 +190,7 @@ class CompiledScenarios(NamedTuple):
 class BatchArrays(NamedTuple):
     """The arrays of an :class:`EpisodeBatch` as one argument of the jitted code: tasks and episode state.
 
-    ``state`` (B, STATE_N), ``met`` (B, 2, N_METRICS), ``rec`` (B, N or 0, 12); ``record`` says whether
+    ``state`` (B, STATE_N), ``met`` (B, 2, N_METRICS), ``rec`` (B, N or 0, REC_N); ``record`` says whether
     :func:`advance` writes the rows of ``rec``.
     """
 
@@ -258,8 +262,8 @@ def advance(  # noqa: C901, PLR0915 (the hot loop, above)
     """Run ticks st[S_TICK] .. n_end-1 of one episode of scenario ``s`` of ``tasks`` in place; returns the ticks run.
 
     ``st`` is the episode's state vector (STATE_N), ``ctrl`` its (2, CTRL_N) joint laws; ``met`` (2, N_METRICS)
-    accumulates the metrics; with ``record`` the rows of ``rec`` (N, 12) get [ref1, ref2, q1, q2, dq1, dq2
-    (deg, deg/s), v1, v2, uI1, uI2, uPD1, uPD2] at each tick.
+    accumulates the metrics; with ``record`` row n of ``rec`` (N, REC_N) gets tick n's pairs (joint 1, joint 2) in
+    the columns R_REF, R_Q, R_DQ (deg, deg/s), R_V, R_UI, R_UPD (V).
     """
     n0 = int(st[S_TICK])
     if st[S_DIV] >= 0.0:
@@ -304,18 +308,18 @@ def advance(  # noqa: C901, PLR0915 (the hot loop, above)
             else:
                 v2 = vj
         if record:
-            rec[n, 0] = ref[n, 0]
-            rec[n, 1] = ref[n, 1]
-            rec[n, 2] = q1 / DEG
-            rec[n, 3] = q2 / DEG
-            rec[n, 4] = w1 / DEG
-            rec[n, 5] = w2 / DEG
-            rec[n, 6] = v1
-            rec[n, 7] = v2
-            rec[n, 8] = st[S_UI]
-            rec[n, 9] = st[S_UI + 1]
-            rec[n, 10] = st[S_UPD]
-            rec[n, 11] = st[S_UPD + 1]
+            rec[n, R_REF] = ref[n, 0]
+            rec[n, R_REF + 1] = ref[n, 1]
+            rec[n, R_Q] = q1 / DEG
+            rec[n, R_Q + 1] = q2 / DEG
+            rec[n, R_DQ] = w1 / DEG
+            rec[n, R_DQ + 1] = w2 / DEG
+            rec[n, R_V] = v1
+            rec[n, R_V + 1] = v2
+            rec[n, R_UI] = st[S_UI]
+            rec[n, R_UI + 1] = st[S_UI + 1]
+            rec[n, R_UPD] = st[S_UPD]
+            rec[n, R_UPD + 1] = st[S_UPD + 1]
         d1 = dist[n, 0] if has_dist else 0.0
         d2 = dist[n, 1] if has_dist else 0.0
         q1, q2, w1, w2 = rk4(q1, q2, w1, w2, v1, v2, d1, d2, T, substeps, arm, plant)
@@ -339,7 +343,7 @@ def advance(  # noqa: C901, PLR0915 (the hot loop, above)
 def _evaluate(ctrls: np.ndarray, tasks: CompiledScenarios, met: np.ndarray, div: np.ndarray) -> None:
     M = ctrls.shape[0]
     S = tasks.plant.shape[0]
-    rec = np.zeros((0, 12))
+    rec = np.zeros((0, REC_N))
     for k in nb.prange(M * S):
         i = k // S
         s = k % S
@@ -408,22 +412,22 @@ def simulate(laws: tuple[JointLaw, JointLaw] | np.ndarray, scenario: Scenario = 
     st = np.empty(STATE_N)
     _reset_state(st, cs.q0[0])
     met = np.zeros((2, N_METRICS))
-    rec = np.full((N, 12), np.nan)
+    rec = np.full((N, REC_N), np.nan)
     advance(cs, 0, st, met, True, rec, ctrl, N)
     return _result(scenario, cs.ref[0, :N].copy(), rec, met, int(st[S_DIV]))
 
 
 def _result(scenario: Scenario, ref: np.ndarray, rec: np.ndarray, met: np.ndarray, div: int) -> SimulationResult:
-    """The SimulationResult of one recorded episode: ref (N, 2), the rows of :func:`advance` (N, 12), metrics."""
+    """The SimulationResult of one recorded episode: ref (N, 2), the rows of :func:`advance` (N, REC_N), metrics."""
     return SimulationResult(
         scenario=scenario,
         t=np.arange(len(ref)) * scenario.T,
         ref=ref,
-        q=rec[:, 2:4],
-        dq=rec[:, 4:6],
-        v=rec[:, 6:8],
-        u_I=rec[:, 8:10],
-        u_PD=rec[:, 10:12],
+        q=rec[:, REC_Q],
+        dq=rec[:, REC_DQ],
+        v=rec[:, REC_V],
+        u_I=rec[:, REC_UI],
+        u_PD=rec[:, REC_UPD],
         metrics=_metric_dict(met, scenario.controlled),
         diverged=div >= 0,
         diverged_at=(div * scenario.T) if div >= 0 else None,
@@ -505,7 +509,7 @@ def _advance_sets(
 ) -> None:
     # copy i of slot s is row i * B + s of state and met, and runs the constant set ctrls[i]
     B = tasks.plant.shape[0]
-    rec = np.zeros((0, 12))
+    rec = np.zeros((0, REC_N))
     for k in nb.prange(state.shape[0]):
         s = k % B
         if active[s]:
@@ -519,7 +523,7 @@ class EpisodeBatch:
     Every slot holds one scenario (its horizon at most ``max_ticks``); ``load`` puts a scenario in a slot and
     resets it; ``advance`` runs the next ``n`` ticks of every active slot with its own controller array and
     returns the metrics accumulated over that slice. With ``record`` the per-tick rows (see :func:`advance`)
-    are kept in ``rec`` (B, max_ticks, 12). ``tasks`` holds the slots' task arrays and ``arrays`` all of
+    are kept in ``rec`` (B, max_ticks, REC_N). ``tasks`` holds the slots' task arrays and ``arrays`` all of
     them as the one argument of the jitted code (built once here; ``load`` writes their rows in place).
     """
 
@@ -546,7 +550,7 @@ class EpisodeBatch:
         )
         self.state = np.zeros((B, STATE_N))
         self.met = np.zeros((B, 2, N_METRICS))
-        self.rec = np.full((B, N if record else 0, 12), np.nan)
+        self.rec = np.full((B, N if record else 0, REC_N), np.nan)
         self.arrays = BatchArrays(self.tasks, self.state, self.met, self.rec, record)
 
     def load(self, b: int, scenario: Scenario) -> None:
@@ -649,6 +653,19 @@ __all__ = [
     "JOINT_SETS",
     "PLANTS",
     "Q_MAX_RAD",
+    "REC_DQ",
+    "REC_N",
+    "REC_Q",
+    "REC_REF",
+    "REC_UI",
+    "REC_UPD",
+    "REC_V",
+    "R_DQ",
+    "R_Q",
+    "R_REF",
+    "R_UI",
+    "R_UPD",
+    "R_V",
     "BatchArrays",
     "BatchResult",
     "CompiledScenarios",

@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -154,6 +155,44 @@ class ArmParams:
         return out
 
 
+def one_payload(payload: Any, arm: ArmParams, *, name: str = "payload") -> Any:
+    """The payload of a task that can be given as an argument or on its arm: the payload is given once.
+
+    The one rule of every place that takes both a payload and an arm (scenarios, env options, the stability
+    plant and report, the command line): two sources of the same quantity could disagree silently.
+
+    Parameters
+    ----------
+    payload : float, (float, float) or None
+        The payload given as an argument [kg] (a range where the caller draws it); ``None`` or 0 means not
+        given.
+    arm : ArmParams
+        The arm, whose ``payload`` [kg] is 0 when it carries none.
+    name : str
+        The argument's name in the error message (``"--payload"`` on the command line).
+
+    Returns
+    -------
+    float or (float, float)
+        ``payload`` when it is given, else the arm's payload [kg].
+
+    Raises
+    ------
+    ParameterError
+        If a scalar ``payload`` is negative or not finite, or if both ``payload`` and the arm carry a payload
+        and the two differ.
+    """
+    if payload is None or (not isinstance(payload, tuple | list) and check_nonnegative(name, payload) == 0.0):
+        return arm.payload
+    if arm.payload != 0.0 and payload != arm.payload:
+        shown = payload if isinstance(payload, tuple | list) else f"{payload:g}"
+        raise ParameterError(
+            f"payload is given twice and the two disagree: {name}={shown} kg and an arm carrying "
+            f"{arm.payload:g} kg; give it once (leave {name} at 0 to take the arm's)"
+        )
+    return payload
+
+
 THESIS_ARM = ArmParams()
 """The reconciled thesis arm (SPEC section 2), no payload."""
 
@@ -188,4 +227,5 @@ __all__ = [
     "THESIS_PAYLOAD_KG",
     "V_SAT",
     "ArmParams",
+    "one_payload",
 ]

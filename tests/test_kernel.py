@@ -13,7 +13,7 @@ import pytest
 from scara_gym.baselines.scenarios import CONTROLLERS, THESIS_SCENARIOS
 from scara_gym.controllers import JointController, pack_controllers
 from scara_gym.errors import ParameterError
-from scara_gym.kernel import Disturbance, EpisodeBatch, Scenario, evaluate, simulate
+from scara_gym.kernel import R_V, REC_Q, REC_V, Disturbance, EpisodeBatch, Scenario, evaluate, simulate
 from scara_gym.metrics import CANONICAL_METRICS, KERNEL_METRICS, joint_metrics
 from scara_gym.params import THESIS_ARM
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD
@@ -115,10 +115,10 @@ def test_episode_batch_slices_reproduce_the_whole_episode() -> None:
     iae = 0.0
     while eb.tick(0) < sc.n_ticks:
         iae += eb.advance(ctrl, 37)[0, 0, 0]
-    np.testing.assert_array_equal(eb.rec[0, :, 2:4], whole.q)
-    np.testing.assert_array_equal(eb.rec[0, :, 6:8], whole.v)
+    np.testing.assert_array_equal(eb.rec[0, :, REC_Q], whole.q)
+    np.testing.assert_array_equal(eb.rec[0, :, REC_V], whole.v)
     assert iae == pytest.approx(whole.metrics["joint1"]["iae_deg_s"], rel=1e-12)
-    assert np.all(eb.rec[1, :, 6] == 0.0)
+    assert np.all(eb.rec[1, :, R_V] == 0.0)
 
 
 def test_advance_sets_runs_every_set_on_every_slot_as_one_episode_would() -> None:
@@ -237,6 +237,29 @@ def test_payload_on_the_arm_or_on_the_scenario_is_one_task() -> None:
     assert Scenario(payload=0.8, arm=THESIS_ARM.with_payload(0.8)).payload == 0.8  # the same value twice is fine
     with pytest.raises(ParameterError, match="payload is given twice"):
         Scenario(payload=0.5, arm=THESIS_ARM.with_payload(0.8))
+
+
+def test_every_place_that_takes_a_payload_and_an_arm_refuses_two_payloads_by_one_rule() -> None:
+    from scara_gym.envs.options import CommonOptions
+    from scara_gym.params import one_payload
+    from scara_gym.stability import discrete_plant
+
+    heavy = THESIS_ARM.with_payload(0.8)
+    assert one_payload(None, heavy) == one_payload(0.0, heavy) == one_payload(0.8, heavy) == 0.8
+    assert one_payload(0.5, THESIS_ARM) == 0.5 and one_payload((0.0, 1.0), THESIS_ARM) == (0.0, 1.0)
+    messages = set()
+    for make in (
+        lambda: Scenario(payload=0.5, arm=heavy),
+        lambda: CommonOptions(payload=0.5, arm=heavy),
+        lambda: discrete_plant("linear", payload=0.5, arm=heavy),
+    ):
+        with pytest.raises(ParameterError, match="payload is given twice") as err:
+            make()
+        messages.add(str(err.value))
+    assert len(messages) == 1  # one rule, one message
+    assert CommonOptions(payload=0.8, arm=heavy).tasks.sample(np.random.default_rng(0)).arm_params().payload == 0.8
+    with pytest.raises(ParameterError, match="payload must be >= 0"):
+        one_payload(-0.1, THESIS_ARM)
 
 
 def test_thesis_claims_hold() -> None:

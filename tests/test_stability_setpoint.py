@@ -105,7 +105,7 @@ def test_discrete_plant_takes_the_payload_one_way_only() -> None:
     assert not np.array_equal(a.A, discrete_plant("linear").A)  # the payload matters
     same = discrete_plant("linear", payload=0.8, arm=THESIS_ARM.with_payload(0.8))  # the same value: one meaning
     assert np.array_equal(same.A, a.A)
-    with pytest.raises(ParameterError, match="payload given twice"):
+    with pytest.raises(ParameterError, match="payload is given twice"):
         discrete_plant("linear", payload=0.5, arm=THESIS_ARM.with_payload(0.8))
 
 

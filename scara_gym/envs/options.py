@@ -15,7 +15,7 @@ from typing import Any, TypeVar
 from scara_gym.armfile import resolve_arm
 from scara_gym.controllers import JointLaw
 from scara_gym.errors import ParameterError, check_keys, check_nonnegative
-from scara_gym.params import SAMPLE_TIME, THESIS_ARM, ArmParams
+from scara_gym.params import SAMPLE_TIME, THESIS_ARM, ArmParams, one_payload
 from scara_gym.presets import resolve_preset
 
 from .constraints import StabilityConstraint
@@ -70,11 +70,6 @@ class CommonOptions:
         check_nonnegative("tv_weight", self.tv_weight)
         check_nonnegative("failure_penalty", self.failure_penalty)
         arm = resolve_arm(self.arm)
-        if arm.payload and self.payload != 0.0:
-            raise ParameterError(
-                f"payload is given twice: payload={self.payload!r} kg and an arm carrying "
-                f"{arm.payload:g} kg; leave payload at 0 or give an arm without one"
-            )
         object.__setattr__(self, "_arm", arm)
         object.__setattr__(
             self,
@@ -97,6 +92,7 @@ class CommonOptions:
                 payload_observable=self._payload_observable(),
             ),
         )
+        one_payload(self.payload, arm)  # after the task distribution has checked the payload's range
         if not isinstance(self.preset, str):
             raise ParameterError(f"preset must be a preset name or a preset JSON path; got {self.preset!r}")
         object.__setattr__(

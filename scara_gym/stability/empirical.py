@@ -24,7 +24,20 @@ import numpy as np
 from scara_gym.controllers import CTRL_N, IPDGains, JointLaw, pack_controllers
 from scara_gym.errors import ParameterError, check_positive
 from scara_gym.fuzzy.thesis import thesis_map
-from scara_gym.kernel import S_EP, S_UI, S_YP, Disturbance, EpisodeBatch, Scenario, evaluate
+from scara_gym.kernel import (
+    REC_DQ,
+    REC_Q,
+    REC_REF,
+    REC_UI,
+    REC_UPD,
+    S_EP,
+    S_UI,
+    S_YP,
+    Disturbance,
+    EpisodeBatch,
+    Scenario,
+    evaluate,
+)
 from scara_gym.metrics import KERNEL_METRICS
 from scara_gym.params import THESIS_ARM, THESIS_PAYLOAD_KG, V_SAT, ArmParams
 from scara_gym.stability.family import TaskFamily
@@ -403,7 +416,7 @@ def family_check(
         for b, (i, k) in enumerate(chunk):
             n = scenarios[k].n_ticks
             rec = eb.rec[b, :n]
-            e = rec[:, 0:2] - rec[:, 2:4]
+            e = rec[:, REC_REF] - rec[:, REC_Q]
             tail = np.abs(e[-round(tail_s / scenarios[k].T) :]).mean(axis=0)
             ok = (
                 (not div[b])
@@ -414,15 +427,15 @@ def family_check(
             settled[i, k] = bool(ok)
             if region is not None:
                 reg = region[i] if region.ndim == 3 else region
-                y = np.vstack([start_deg, rec[:, 2:4]])
+                y = np.vstack([start_deg, rec[:, REC_Q]])
                 ep = np.vstack([[0.0, 0.0], e])
                 sig = np.stack(
                     [
                         np.abs(e),
                         np.abs(np.diff(y, axis=0)),
                         np.abs(np.diff(ep, axis=0)),
-                        np.abs(rec[:, 4:6]),
-                        np.abs(rec[:, 8:10] - rec[:, 10:12]),
+                        np.abs(rec[:, REC_DQ]),
+                        np.abs(rec[:, REC_UI] - rec[:, REC_UPD]),
                     ],
                     axis=1,
                 )  # (n, 5, 2)

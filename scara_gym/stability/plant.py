@@ -11,9 +11,9 @@ import numpy as np
 from scipy.linalg import expm
 
 from scara_gym.dynamics import jacobians
-from scara_gym.errors import ParameterError, check_choice, check_finite, check_nonnegative, check_positive
+from scara_gym.errors import ParameterError, check_choice, check_finite, check_positive
 from scara_gym.linear import RAD2DEG
-from scara_gym.params import DEG, SAMPLE_TIME, THESIS_ARM, ArmParams
+from scara_gym.params import DEG, SAMPLE_TIME, THESIS_ARM, ArmParams, one_payload
 
 PlantKind = Literal["linear", "decoupled"]
 PLANT_KINDS: tuple[str, ...] = ("linear", "decoupled")
@@ -44,19 +44,6 @@ class DiscretePlant:
     description: str
 
 
-def _one_payload(arm: ArmParams, payload: float | None) -> float:
-    """The payload [kg] given either by ``payload`` or by ``arm``, never both (two sources could disagree)."""
-    if payload is None:
-        return arm.payload
-    check_nonnegative("payload", payload)
-    if arm.payload != 0.0 and payload != arm.payload:
-        raise ParameterError(
-            f"payload given twice: payload={payload!r} kg and an arm carrying {arm.payload!r} kg; "
-            "pass the payload in one of them only"
-        )
-    return float(payload)
-
-
 @functools.lru_cache(maxsize=64)
 def discrete_plant(
     kind: PlantKind = "linear",
@@ -73,14 +60,14 @@ def discrete_plant(
     'decoupled': (3.36-3.39), each joint alone with its q2 = 0 inertia. With one controlled joint the other
     joint's voltage is 0 and its angle (which feeds nothing back at rest) is dropped.
 
-    The payload is given one way only: ``payload`` [kg] for an arm without one, or an ``arm`` that carries it
-    (``payload=None``, the default, takes the arm's own); both at once raise ParameterError.
+    The payload is given once (:func:`scara_gym.params.one_payload`): ``payload`` [kg], or an ``arm`` that
+    carries it (``payload=None`` or 0 takes the arm's own); two different values raise ParameterError.
     """
     check_choice("plant", kind, PLANT_KINDS)
     check_choice("joints", joints, tuple(JOINTS))
     check_finite("q2_deg", q2_deg)
     check_positive("T", T)
-    payload = _one_payload(arm, payload)
+    payload = float(one_payload(payload, arm))
     p = arm.with_payload(payload)
     if kind == "linear":
         Ac, Bc = jacobians(np.array([0.0, q2_deg * DEG, 0.0, 0.0]), np.zeros(2), p.packed())

@@ -12,7 +12,7 @@ from typing import Any
 
 from scara_gym.controllers import FuzzyIPDConstants, JointLaw
 from scara_gym.errors import ParameterError
-from scara_gym.params import THESIS_ARM, ArmParams
+from scara_gym.params import THESIS_ARM, ArmParams, one_payload
 from scara_gym.presets import THESIS_FUZZY
 from scara_gym.stability.certificate import certify, local_stability
 from scara_gym.stability.empirical import empirical_check, random_scenarios
@@ -54,7 +54,7 @@ def stability_report(
         raise ParameterError(f"joints must be (0,), (1,) or (0, 1), got {joints!r}")
 
     jsel = "both" if len(joints) == 2 else str(joints[0] + 1)
-    loaded = arm.with_payload(payload or arm.payload)  # the certificate's plant: the payload given once
+    loaded = arm.with_payload(one_payload(payload, arm))  # the certificate's plant
     tables: list[dict[str, Any]] = []
     for j in joints:
         law = laws[j]

@@ -80,7 +80,7 @@ def attack_cell(
     checking every tick's |e|, |Dy|, |De|, |q'|, |u_I - u_PD| against ``region`` as
     :func:`scara_gym.stability.empirical.family_check` does."""
     from scara_gym.controllers import pack_controllers
-    from scara_gym.kernel import S_EP, S_UI, S_YP, EpisodeBatch
+    from scara_gym.kernel import REC_DQ, REC_Q, REC_REF, REC_UI, REC_UPD, S_EP, S_UI, S_YP, EpisodeBatch
     from scara_gym.stability.empirical import _steady_memory
 
     check_positive("horizon", horizon)
@@ -104,16 +104,16 @@ def attack_cell(
         if div[b] or not np.all(np.isfinite(rec)):
             div[b] = True
             continue
-        e = rec[:, 0:2] - rec[:, 2:4]
-        y = np.vstack([t.setpoint_deg, rec[:, 2:4]])
+        e = rec[:, REC_REF] - rec[:, REC_Q]
+        y = np.vstack([t.setpoint_deg, rec[:, REC_Q]])
         ep = np.vstack([[0.0, 0.0], e])
         sig = np.stack(
             [
                 np.abs(e),
                 np.abs(np.diff(y, axis=0)),
                 np.abs(np.diff(ep, axis=0)),
-                np.abs(rec[:, 4:6]),
-                np.abs(rec[:, 8:10] - rec[:, 10:12]),
+                np.abs(rec[:, REC_DQ]),
+                np.abs(rec[:, REC_UI] - rec[:, REC_UPD]),
             ],
             axis=1,
         )  # (N, 5, 2)

@@ -193,16 +193,10 @@ def arm_parent(
 def task_arm(args: argparse.Namespace) -> Any:
     """The arm of ``--arm`` (or the thesis arm) carrying ``--payload`` where the command has one: the payload is
     given once (``--payload`` 0 takes the arm file's), two different non-zero values are a usage error."""
-    from scara_gym.params import THESIS_ARM
+    from scara_gym.params import THESIS_ARM, one_payload
 
     arm = getattr(args, "arm", None) or THESIS_ARM
-    payload = float(getattr(args, "payload", 0.0) or 0.0)
-    if payload and arm.payload and payload != arm.payload:
-        raise UsageError(
-            f"--payload {payload:g} kg and the arm file's payload {arm.payload:g} kg disagree: give "
-            "the payload once (leave --payload out to use the arm file's)"
-        )
-    return arm.with_payload(payload or arm.payload)
+    return arm.with_payload(float(one_payload(getattr(args, "payload", None), arm, name="--payload")))
 
 
 def force_parent() -> ArgumentParser:
