@@ -21,8 +21,8 @@ DOCS = Path(__file__).resolve().parents[1] / "docs"
 sys.path.insert(0, str(DOCS / "_ext"))
 import scara_pages  # noqa: E402
 
-from scara_gym.envs.oneshot import ScaraFuzzyIPDTuneEnv  # noqa: E402
-from scara_gym.envs.scheduled import ScaraFuzzyIPDEnv  # noqa: E402
+from scara_gym.envs.fuzzy_ipd import ScaraFuzzyIPDEnv  # noqa: E402
+from scara_gym.envs.fuzzy_ipd_tune import ScaraFuzzyIPDTuneEnv  # noqa: E402
 
 
 @pytest.fixture(scope="module")

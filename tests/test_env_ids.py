@@ -50,3 +50,27 @@ def test_a_former_id_makes_the_same_env_with_a_deprecation_warning(old: str) -> 
     with pytest.warns(DeprecationWarning, match=f"{old} is deprecated"):
         vec = gym.make_vec(old, num_envs=2, vectorization_mode="vector_entry_point")
     assert vec.reset(seed=0)[0].shape == (2, *env_new.observation_space.shape)
+
+
+def test_each_id_family_has_one_module_whose_classes_are_named_after_its_ids() -> None:
+    for env_id in ENV_IDS:
+        spec = gym.spec(env_id)
+        family, version = env_id.rsplit("-v", 1)
+        module, cls = str(spec.entry_point).split(":")
+        vector_module, vector_cls = str(spec.vector_entry_point).split(":")
+        rest = family.removeprefix("ScaraFuzzyIPD").lower()
+        assert module == vector_module == "scara_gym.envs.fuzzy_ipd" + (f"_{rest}" if rest else ""), env_id
+        assert cls in (f"{family}Env", f"{family}V{version}Env") and vector_cls == cls[: -len("Env")] + "VectorEnv"
+
+
+def test_the_former_class_and_module_names_still_import_the_same_classes() -> None:
+    from scara_gym.envs import fuzzy_ipd, fuzzy_ipd_schedule, fuzzy_ipd_tune, oneshot, options, scheduled, vector
+
+    assert fuzzy_ipd_schedule.ScaraFuzzyIPDV1Env is fuzzy_ipd_schedule.ScaraFuzzyIPDScheduleV0Env
+    assert fuzzy_ipd_schedule.ScaraFuzzyIPDV2Env is fuzzy_ipd_schedule.ScaraFuzzyIPDScheduleV1Env
+    assert fuzzy_ipd_schedule.ScaraFuzzyIPDV2VectorEnv is fuzzy_ipd_schedule.ScaraFuzzyIPDScheduleV1VectorEnv
+    assert options.ScheduledV2Options is options.ScheduleV1Options
+    assert scheduled.ScaraFuzzyIPDEnv is fuzzy_ipd.ScaraFuzzyIPDEnv
+    assert oneshot.ScaraFuzzyIPDTuneEnv is fuzzy_ipd_tune.ScaraFuzzyIPDTuneEnv
+    assert vector.ScaraFuzzyIPDVectorEnv is fuzzy_ipd.ScaraFuzzyIPDVectorEnv
+    assert vector.ScaraFuzzyIPDTuneVectorEnv is fuzzy_ipd_tune.ScaraFuzzyIPDTuneVectorEnv

@@ -1,14 +1,14 @@
 """Gymnasium environments of scara-gym, registered on ``import scara_gym``.
 
-* ``ScaraFuzzyIPD-v0`` (:class:`~scara_gym.envs.scheduled.ScaraFuzzyIPDEnv`): the fuzzy constants of each
+* ``ScaraFuzzyIPD-v0`` (:class:`~scara_gym.envs.fuzzy_ipd.ScaraFuzzyIPDEnv`): the fuzzy constants of each
   20 ms interval are the action; max_episode_steps = 100 (2 s horizon).
-* ``ScaraFuzzyIPDSchedule-v0`` (:class:`~scara_gym.envs.scheduled_v1.ScaraFuzzyIPDV1Env`): a gain scheduler
-  that moves the constants at a bounded rate, sees them and the task, and is scored against a baseline over
-  the same interval; one decision per 50 ms, max_episode_steps = 40.
-* ``ScaraFuzzyIPDSchedule-v1`` (:class:`~scara_gym.envs.scheduled_v1.ScaraFuzzyIPDV2Env`): the same env with
-  bumpless switching by default (a change of constants shifts the integral state so that the control signal
-  stays continuous).
-* ``ScaraFuzzyIPDTune-v0`` (:class:`~scara_gym.envs.oneshot.ScaraFuzzyIPDTuneEnv`): one-shot proposal of the
+* ``ScaraFuzzyIPDSchedule-v0`` (:class:`~scara_gym.envs.fuzzy_ipd_schedule.ScaraFuzzyIPDScheduleV0Env`): a gain
+  scheduler that moves the constants at a bounded rate, sees them and the task, and is scored against a
+  baseline over the same interval; one decision per 50 ms, max_episode_steps = 40.
+* ``ScaraFuzzyIPDSchedule-v1`` (:class:`~scara_gym.envs.fuzzy_ipd_schedule.ScaraFuzzyIPDScheduleV1Env`): the same env
+  with bumpless switching by default (a change of constants shifts the integral state so that the control
+  signal stays continuous).
+* ``ScaraFuzzyIPDTune-v0`` (:class:`~scara_gym.envs.fuzzy_ipd_tune.ScaraFuzzyIPDTuneEnv`): one-shot proposal of the
   constants for a task, reward log(J_baseline / J), one step per episode.
 
 The scheduler is a different env from ``ScaraFuzzyIPD-v0`` (other actions, observations and rewards), so it has
@@ -18,7 +18,9 @@ a name of its own: a Gymnasium version number marks the same env changed. Its fo
 (which reads the specs' names and versions) sees no ``ScaraFuzzyIPD`` newer than v0 and ``ScaraFuzzyIPD-v0``
 makes without a warning.
 
-All have a native vector form: ``gym.make_vec(id, num_envs=n, vectorization_mode="vector_entry_point")``.
+One module per id family (``fuzzy_ipd``, ``fuzzy_ipd_schedule``, ``fuzzy_ipd_tune``), with classes named after
+their ids; each env's native vector form is in its module:
+``gym.make_vec(id, num_envs=n, vectorization_mode="vector_entry_point")``.
 Options: :mod:`scara_gym.envs.options`. The env modules are imported only when an env is made.
 """
 
@@ -48,16 +50,19 @@ SCHEDULED_V1_MAX_EPISODE_STEPS = 40
 """Registered TimeLimit of ScaraFuzzyIPDSchedule-v0 and -v1: the default 2 s horizon over 50 ms intervals."""
 
 _ENTRY_POINTS = {
-    SCHEDULED_ID: ("scara_gym.envs.scheduled:ScaraFuzzyIPDEnv", "scara_gym.envs.vector:ScaraFuzzyIPDVectorEnv"),
+    SCHEDULED_ID: ("scara_gym.envs.fuzzy_ipd:ScaraFuzzyIPDEnv", "scara_gym.envs.fuzzy_ipd:ScaraFuzzyIPDVectorEnv"),
     SCHEDULE_V0_ID: (
-        "scara_gym.envs.scheduled_v1:ScaraFuzzyIPDV1Env",
-        "scara_gym.envs.scheduled_v1:ScaraFuzzyIPDV1VectorEnv",
+        "scara_gym.envs.fuzzy_ipd_schedule:ScaraFuzzyIPDScheduleV0Env",
+        "scara_gym.envs.fuzzy_ipd_schedule:ScaraFuzzyIPDScheduleV0VectorEnv",
     ),
     SCHEDULE_V1_ID: (
-        "scara_gym.envs.scheduled_v1:ScaraFuzzyIPDV2Env",
-        "scara_gym.envs.scheduled_v1:ScaraFuzzyIPDV2VectorEnv",
+        "scara_gym.envs.fuzzy_ipd_schedule:ScaraFuzzyIPDScheduleV1Env",
+        "scara_gym.envs.fuzzy_ipd_schedule:ScaraFuzzyIPDScheduleV1VectorEnv",
     ),
-    ONESHOT_ID: ("scara_gym.envs.oneshot:ScaraFuzzyIPDTuneEnv", "scara_gym.envs.vector:ScaraFuzzyIPDTuneVectorEnv"),
+    ONESHOT_ID: (
+        "scara_gym.envs.fuzzy_ipd_tune:ScaraFuzzyIPDTuneEnv",
+        "scara_gym.envs.fuzzy_ipd_tune:ScaraFuzzyIPDTuneVectorEnv",
+    ),
 }
 _MAX_EPISODE_STEPS = {
     SCHEDULED_ID: SCHEDULED_MAX_EPISODE_STEPS,

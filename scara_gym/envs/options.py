@@ -181,7 +181,7 @@ MAX_STEP_MAX = 2.0
 
 
 @dataclass(frozen=True)
-class ScheduledV1Options(ScheduledOptions):
+class ScheduleV0Options(ScheduledOptions):
     """Options of ScaraFuzzyIPDSchedule-v0: :class:`ScheduledOptions` plus ``action_mode``, ``max_step``, ``baseline``.
 
     ``action_mode`` 'delta' (default): the action is a rate command, the constants' log-space position p (in
@@ -223,8 +223,8 @@ class ScheduledV1Options(ScheduledOptions):
 
 
 @dataclass(frozen=True)
-class ScheduledV2Options(ScheduledV1Options):
-    """Options of ScaraFuzzyIPDSchedule-v1: :class:`ScheduledV1Options` with ``bumpless`` True by default.
+class ScheduleV1Options(ScheduleV0Options):
+    """Options of ScaraFuzzyIPDSchedule-v1: :class:`ScheduleV0Options` with ``bumpless`` True by default.
 
     The positional u_PD path then no longer jumps the control signal at each change of constants, so a change
     during the move costs about what the same change made once and held costs.
@@ -268,14 +268,20 @@ def parse_options(cls: type[O], options: dict[str, Any]) -> O:
     return cls(**check_keys("env", options, [f.name for f in dataclasses.fields(cls)], kind="option"))
 
 
+ScheduledV1Options = ScheduleV0Options
+"""Former name of :class:`ScheduleV0Options`."""
+ScheduledV2Options = ScheduleV1Options
+"""Former name of :class:`ScheduleV1Options`."""
+
+
 __all__ = [
     "ACTION_MODES",
     "MAX_STEP_MAX",
     "CommonOptions",
     "OneShotOptions",
+    "ScheduleV0Options",
+    "ScheduleV1Options",
     "ScheduledOptions",
-    "ScheduledV1Options",
-    "ScheduledV2Options",
     "parse_options",
     "resolve_baseline",
 ]

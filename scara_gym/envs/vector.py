@@ -7,6 +7,9 @@ like TimeLimit, and the autoreset mode is NEXT_STEP by default (a sub-env that e
 step, which returns its reset observation with reward 0 and the reset info), or SAME_STEP (reset at once;
 ``info['final_obs']`` and ``info['final_info']`` hold the last step) or DISABLED (reset with
 ``reset(options={'reset_mask': mask})``). Infos are batched dicts with ``_key`` masks.
+
+Each env's vector form lives in the env's module beside it (``fuzzy_ipd``, ``fuzzy_ipd_schedule``,
+``fuzzy_ipd_tune``); this module holds their common base.
 """
 
 from __future__ import annotations
@@ -23,9 +26,7 @@ from scara_gym.errors import ParameterError
 
 from ._infos import add_infos, masked_tree
 from .base import check_render_mode
-from .oneshot import OneShotCore
-from .options import CommonOptions, OneShotOptions, ScheduledOptions, parse_options
-from .scheduled import ScheduledCore
+from .options import CommonOptions, parse_options
 
 
 class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
@@ -188,36 +189,19 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         return tuple(self.core.frame(b) for b in range(self.num_envs))
 
 
-class ScaraFuzzyIPDVectorEnv(NativeVectorEnv):
-    """ScaraFuzzyIPD-v0 as a native vector env (options: :class:`~scara_gym.envs.options.ScheduledOptions`)."""
-
-    options_class = ScheduledOptions
-    core_class = ScheduledCore
-    core: ScheduledCore
-
-    def __init__(
-        self,
-        num_envs: int = 1,
-        max_episode_steps: int | None = None,
-        render_mode: str | None = None,
-        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-        **options: Any,
-    ) -> None:
-        super().__init__(num_envs, max_episode_steps, render_mode, autoreset_mode, **options)
-        self.metadata["render_fps"] = round(1.0 / self.core.opts.decision_interval)
+_MOVED = {
+    "ScaraFuzzyIPDVectorEnv": "scara_gym.envs.fuzzy_ipd",
+    "ScaraFuzzyIPDTuneVectorEnv": "scara_gym.envs.fuzzy_ipd_tune",
+}
+"""Former names of this module -> the env module that holds them now (still importable from here)."""
 
 
-class ScaraFuzzyIPDTuneVectorEnv(NativeVectorEnv):
-    """ScaraFuzzyIPDTune-v0 as a native vector env (options: :class:`~scara_gym.envs.options.OneShotOptions`)."""
+def __getattr__(name: str) -> Any:
+    if name in _MOVED:
+        import importlib
 
-    metadata: ClassVar[dict[str, Any]] = {
-        "render_modes": ["rgb_array"],
-        "render_fps": 4,
-        "autoreset_mode": AutoresetMode.NEXT_STEP,
-    }
-    options_class = OneShotOptions
-    core_class = OneShotCore
-    core: OneShotCore
+        return getattr(importlib.import_module(_MOVED[name]), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
-__all__ = ["NativeVectorEnv", "ScaraFuzzyIPDTuneVectorEnv", "ScaraFuzzyIPDVectorEnv"]
+__all__ = ["NativeVectorEnv"]

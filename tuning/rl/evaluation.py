@@ -15,7 +15,7 @@ import gymnasium as gym
 import numpy as np
 
 from scara_gym.envs.base import SingleEnv
-from scara_gym.envs.oneshot import ScaraFuzzyIPDTuneEnv
+from scara_gym.envs.fuzzy_ipd_tune import ScaraFuzzyIPDTuneEnv
 from scara_gym.kernel import Scenario, simulate
 from scara_gym.presets import THESIS_IPD
 

@@ -2,7 +2,7 @@
 and is scored against a baseline over the same interval.
 
 The env's documentation (Gymnasium's sections, rendered as its page of the docs site) is the docstring of
-:class:`ScaraFuzzyIPDV2Env`, the latest version (``ScaraFuzzyIPDSchedule-v1``).
+:class:`ScaraFuzzyIPDScheduleV1Env`, the latest version (``ScaraFuzzyIPDSchedule-v1``).
 """
 
 from __future__ import annotations
@@ -17,8 +17,8 @@ from gymnasium.vector import AutoresetMode
 from scara_gym.controllers import pack_controllers
 from scara_gym.kernel import JOINT_SETS, M_IAE, M_TV, S_TICK, CompiledScenarios, EpisodeBatch, Scenario, advance
 
-from .options import ScheduledV1Options, ScheduledV2Options
-from .scheduled import ScaraFuzzyIPDEnv, ScheduledCore
+from .fuzzy_ipd import ScaraFuzzyIPDEnv, ScheduledCore
+from .options import ScheduleV0Options, ScheduleV1Options
 from .tasks import ANGLE_SCALE_DEG, GOAL_MAX_DEG, PAYLOAD_MAX_KG
 from .vector import NativeVectorEnv
 
@@ -53,11 +53,11 @@ def baseline_intervals(
         tv[k] = (met[0, M_TV] + met[1, M_TV]) - t0
 
 
-class ScheduledV1Core(ScheduledCore):
+class ScheduleCore(ScheduledCore):
     """B slots of the gain scheduler: ScaraFuzzyIPD-v0's core plus the constants' position, the context and the
     baseline."""
 
-    def __init__(self, size: int, opts: ScheduledV1Options) -> None:
+    def __init__(self, size: int, opts: ScheduleV0Options) -> None:
         super().__init__(size, opts)
         self.v1 = opts
         self.obs0 = self.obs  # v0's rows, written by the jitted step (bound in its arguments)
@@ -176,27 +176,29 @@ class ScheduledV1Core(ScheduledCore):
         return out
 
 
-class ScaraFuzzyIPDV1Env(ScaraFuzzyIPDEnv):
-    """ScaraFuzzyIPDSchedule-v0: the gain scheduler without bumpless switching (see :class:`ScaraFuzzyIPDV2Env`).
+class ScaraFuzzyIPDScheduleV0Env(ScaraFuzzyIPDEnv):
+    """ScaraFuzzyIPDSchedule-v0: the gain scheduler without bumpless switching.
 
-    Options: :class:`~scara_gym.envs.options.ScheduledV1Options`.
+    Its documentation is that of the latest version, :class:`ScaraFuzzyIPDScheduleV1Env`.
+
+    Options: :class:`~scara_gym.envs.options.ScheduleV0Options`.
     """
 
-    options_class = ScheduledV1Options
-    core_class = ScheduledV1Core
-    _core: ScheduledV1Core
+    options_class = ScheduleV0Options
+    core_class = ScheduleCore
+    _core: ScheduleCore
 
     def constants(self) -> dict[str, dict[str, float]]:
         """The constants in effect (the last step's, or the nominal after reset), per controlled joint."""
         return self._core.layout.constants(self._core.layout.to_ctrl(self._core.pos[0]))
 
 
-class ScaraFuzzyIPDV1VectorEnv(NativeVectorEnv):
-    """ScaraFuzzyIPDSchedule-v0 as a native vector env (options: :class:`~.options.ScheduledV1Options`)."""
+class ScaraFuzzyIPDScheduleV0VectorEnv(NativeVectorEnv):
+    """ScaraFuzzyIPDSchedule-v0 as a native vector env (options: :class:`~.options.ScheduleV0Options`)."""
 
-    options_class = ScheduledV1Options
-    core_class = ScheduledV1Core
-    core: ScheduledV1Core
+    options_class = ScheduleV0Options
+    core_class = ScheduleCore
+    core: ScheduleCore
 
     def __init__(
         self,
@@ -210,7 +212,7 @@ class ScaraFuzzyIPDV1VectorEnv(NativeVectorEnv):
         self.metadata["render_fps"] = round(1.0 / self.core.opts.decision_interval)  # type: ignore[attr-defined]
 
 
-class ScaraFuzzyIPDV2Env(ScaraFuzzyIPDV1Env):
+class ScaraFuzzyIPDScheduleV1Env(ScaraFuzzyIPDScheduleV0Env):
     """A gain scheduler of the fuzzy I-PD: rate-limited changes of the constants, scored against a baseline.
 
     ## Description
@@ -277,7 +279,7 @@ class ScaraFuzzyIPDV2Env(ScaraFuzzyIPDV1Env):
     env = gym.make("ScaraFuzzyIPDSchedule-v1", payload=(0.0, 1.0), goal_deg=(20.0, 120.0), max_step=0.05)
     ```
 
-    Options: :class:`~scara_gym.envs.options.ScheduledV2Options` (those of ``ScaraFuzzyIPD-v0`` plus
+    Options: :class:`~scara_gym.envs.options.ScheduleV1Options` (those of ``ScaraFuzzyIPD-v0`` plus
     ``action_mode``, ``max_step``, ``baseline``, ``bumpless``).
 
     ## Version History
@@ -287,19 +289,27 @@ class ScaraFuzzyIPDV2Env(ScaraFuzzyIPDV1Env):
     - v0: initial version, without bumpless switching. Formerly ``ScaraFuzzyIPD-v1`` (deprecated alias).
     """
 
-    options_class = ScheduledV2Options
+    options_class = ScheduleV1Options
 
 
-class ScaraFuzzyIPDV2VectorEnv(ScaraFuzzyIPDV1VectorEnv):
-    """ScaraFuzzyIPDSchedule-v1 as a native vector env (options: :class:`~.options.ScheduledV2Options`)."""
+class ScaraFuzzyIPDScheduleV1VectorEnv(ScaraFuzzyIPDScheduleV0VectorEnv):
+    """ScaraFuzzyIPDSchedule-v1 as a native vector env (options: :class:`~.options.ScheduleV1Options`)."""
 
-    options_class = ScheduledV2Options
+    options_class = ScheduleV1Options
+
+
+# the former names (ScaraFuzzyIPDSchedule-v0 and -v1 were ScaraFuzzyIPD-v1 and -v2)
+ScaraFuzzyIPDV1Env = ScaraFuzzyIPDScheduleV0Env
+ScaraFuzzyIPDV1VectorEnv = ScaraFuzzyIPDScheduleV0VectorEnv
+ScaraFuzzyIPDV2Env = ScaraFuzzyIPDScheduleV1Env
+ScaraFuzzyIPDV2VectorEnv = ScaraFuzzyIPDScheduleV1VectorEnv
+ScheduledV1Core = ScheduleCore
 
 
 __all__ = [
-    "ScaraFuzzyIPDV1Env",
-    "ScaraFuzzyIPDV1VectorEnv",
-    "ScaraFuzzyIPDV2Env",
-    "ScaraFuzzyIPDV2VectorEnv",
-    "ScheduledV1Core",
+    "ScaraFuzzyIPDScheduleV0Env",
+    "ScaraFuzzyIPDScheduleV0VectorEnv",
+    "ScaraFuzzyIPDScheduleV1Env",
+    "ScaraFuzzyIPDScheduleV1VectorEnv",
+    "ScheduleCore",
 ]
