@@ -14,6 +14,7 @@ from pathlib import Path
 from matplotlib.figure import Figure
 
 from scara_gym.baselines.scenarios import CONTROLLERS, THESIS_FIGURES, THESIS_SCENARIOS
+from scara_gym.files import save_figure
 from scara_gym.kernel import SimulationResult, simulate
 from scara_gym.metrics import CANONICAL_METRICS
 from scara_gym.params import THESIS_ARM, ArmParams
@@ -49,14 +50,10 @@ class Reproduction:
         return "\n".join(lines)
 
 
-def _savefig(fig: Figure, path: Path) -> None:
-    fig.savefig(path, dpi=110)
-
-
 def reproduce(
     out_dir: str | Path | None = None,
     plant: str = "nonlinear",
-    save: Callable[[Figure, Path], object] = _savefig,
+    save: Callable[[Figure, Path], object] = save_figure,
     arm: ArmParams = THESIS_ARM,
 ) -> Reproduction:
     """Run the twelve scenarios; with ``out_dir``, write fig5_4.png ... fig5_9.png there through ``save``.

@@ -27,7 +27,16 @@ import numba
 import numpy as np
 
 from scara_gym.controllers import pack_controllers
-from scara_gym.kernel import N_METRICS, STATE_N, Scenario, _reset_state, advance, compile_scenarios, evaluate
+from scara_gym.kernel import (
+    N_METRICS,
+    REC_N,
+    STATE_N,
+    Scenario,
+    advance,
+    compile_scenarios,
+    evaluate,
+    reset_state,
+)
 from scara_gym.presets import THESIS_FUZZY
 
 REFERENCE = next(
@@ -48,10 +57,10 @@ def _episode() -> tuple[Callable[[bool], None], int]:
     st = np.empty(STATE_N)
     met = np.zeros((2, N_METRICS))
     N = int(cs.n_ticks[0])
-    recs = {False: np.zeros((0, 12)), True: np.zeros((N, 12))}
+    recs = {False: np.zeros((0, REC_N)), True: np.zeros((N, REC_N))}
 
     def run(record: bool) -> None:
-        _reset_state(st, cs.q0[0])
+        reset_state(st, cs.q0[0])
         met[:] = 0.0
         advance(cs, 0, st, met, record, recs[record], ctrl, N)
 

@@ -156,9 +156,13 @@ class Losses(BaseCallback):
     def _on_step(self) -> bool:
         if self.num_timesteps >= self._next:
             self._next += self.every
-            res = run_policy(self.eval_env, self.policy_fn(), self.seeds)
-            self.curve.append((self.num_timesteps, res["mean_return"], res["divergence_rate"], res["mean_length"]))
+            self.evaluate_now()
         return True
+
+    def evaluate_now(self) -> None:
+        """Add the held-out curve's point at the current step."""
+        res = run_policy(self.eval_env, self.policy_fn(), self.seeds)
+        self.curve.append((self.num_timesteps, res["mean_return"], res["divergence_rate"], res["mean_length"]))
 
     def _on_rollout_start(self) -> None:
         vals = self.model.logger.name_to_value
@@ -201,8 +205,7 @@ def train_figures(
     cb = Losses(make(env_id, kwargs), seeds, every, norm)
     t0 = time.perf_counter()
     model.learn(steps, callback=cb)
-    cb._next = 0
-    cb._on_step()
+    cb.evaluate_now()  # the curve's last point, after the last update
     wall = time.perf_counter() - t0
     print(f"3. PPO, {steps} steps, seed {seed} ({wall:.0f} s); held-out mean return / divergence / length:")
     for n, ret, div, length in cb.curve:

@@ -31,7 +31,7 @@ from scara_gym.stability.workspace import (
     DEFAULT_MIN_Q_DEG,
     DEFAULT_Q0_MAX_DEG,
     Cell,
-    _certify_cell,
+    certify_cell,
     cover_workspace,
 )
 
@@ -110,7 +110,7 @@ def run(args: argparse.Namespace) -> None:
             Cell((90.0 - w, 90.0), (90.0 - w, 90.0), (1.0 - m, 1.0)),
             Cell((0.0, w), (90.0 - w, 90.0), (1.0 - m, 1.0)),
         ][args.probe]
-        res = _certify_cell(laws, cells, DEFAULT_Q0_MAX_DEG, "bounded")
+        res = certify_cell(laws, cells, DEFAULT_Q0_MAX_DEG, "bounded")
         _save(
             f"probe_{args.probe}",
             f"main job's best, one minimum cell (probe {args.probe})",

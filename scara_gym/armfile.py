@@ -131,7 +131,23 @@ def read_arm_file(path: str | Path) -> dict[str, Any]:
 
 
 def load_arm(path: str | Path) -> ArmParams:
-    """The arm of an arm file; ParameterError naming the file and what is wrong."""
+    """The arm of an arm file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The arm file (JSON, as :func:`save_arm` writes it).
+
+    Returns
+    -------
+    ArmParams
+        The arm.
+
+    Raises
+    ------
+    ParameterError
+        Naming the file and what is wrong: unreadable, not JSON, unknown keys, or a value out of its range.
+    """
     data = read_arm_file(path)
     try:
         return arm_from_dict(data)
@@ -140,15 +156,47 @@ def load_arm(path: str | Path) -> ArmParams:
 
 
 def save_arm(path: str | Path, arm: ArmParams, meta: dict[str, Any] | None = None) -> None:
-    """Write ``arm`` as an arm file, atomically (a reader sees the old file or the whole new one)."""
+    """Write ``arm`` as an arm file, atomically (a reader sees the old file or the whole new one).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file written.
+    arm : ArmParams
+        The arm.
+    meta : dict or None
+        Free-form JSON metadata stored beside the arm's fields (e.g. how it was identified).
+
+    Raises
+    ------
+    OSError
+        If the file cannot be written (it is then unchanged).
+    """
     text = json.dumps(arm_to_dict(arm, meta), indent=2) + "\n"
     with open_atomic(path, "w") as fh:
         fh.write(text)
 
 
 def resolve_arm(arm: ArmLike | None, name: str = "arm") -> ArmParams:
-    """``arm`` as :class:`ArmParams`: itself, the arm of the file it names or of the JSON object it is, or the
-    thesis arm for None."""
+    """``arm`` as :class:`ArmParams`: what every ``--arm`` and ``arm=`` accepts.
+
+    Parameters
+    ----------
+    arm : ArmParams, str, Path, dict or None
+        An arm, the path of an arm file, its JSON object, or None for the thesis arm.
+    name : str
+        The argument's name in error messages.
+
+    Returns
+    -------
+    ArmParams
+        The arm.
+
+    Raises
+    ------
+    ParameterError
+        If ``arm`` is of another type, or the file or object is not a valid arm.
+    """
     if arm is None:
         return THESIS_ARM
     if isinstance(arm, ArmParams):

@@ -31,7 +31,6 @@ from scara_gym import linear
 from scara_gym.controllers import IPDGains
 from scara_gym.errors import ParameterError, check_choice, check_positive
 from scara_gym.params import SAMPLE_TIME, THESIS_ARM, ArmParams
-from scara_gym.presets import THESIS_IPD
 
 if TYPE_CHECKING:  # pragma: no cover
     from matplotlib.axes import Axes
@@ -520,13 +519,29 @@ def design_ipd(
 
     For a type-1 third-order plant (the arm's P_jj of (5.9)) P has degree 4: three gammas and tau are four
     conditions on the three gains, so the fit is least squares unless one index is left free (None).
+
+    Parameters
+    ----------
+    Ap, Bp : sequence of float
+        The plant's denominator and numerator, highest power first (:func:`plant_polynomials`).
+    tau : float or None
+        The equivalent time constant [s]; None leaves it free.
+    gammas : sequence of float or None
+        gamma_1, gamma_2, ...; a None leaves that index free.
+
+    Returns
+    -------
+    IPDDesign
+        Ki, Kp, Kd (deg in, V out) and the underlying :class:`CDMDesign`.
+
+    Raises
+    ------
+    ParameterError
+        If an index is out of range, or the conditions cannot determine the gains.
     """
     d = design(Ap, Bp, Ac=[1.0, 0.0], Bc=[None, None, None], tau=tau, gammas=gammas)
     Kd, Kp, Ki = (float(v) for v in d.Bc)
     return IPDDesign(Ki=Ki, Kp=Kp, Kd=Kd, cdm=d)
-
-
-# ----------------------------------------------------------------------------------------- the arm
 
 
 def plant_polynomials(
@@ -547,81 +562,16 @@ def plant_polynomials(
     return np.ravel(g.den[0][0]).astype(float), np.ravel(g.num[0][0]).astype(float)
 
 
-@dataclass(frozen=True)
-class StatedIndices:
-    """tau [s] and gamma_1, gamma_2, ... as the thesis states them for one joint."""
-
-    tau: float
-    gammas: tuple[float, ...]
-    source: str
+_PUBLISHED = ("APPENDIX_B_STATED", "THESIS_STATED", "PublishedJointReport", "StatedIndices", "report_published")
+"""Names of :mod:`scara_gym.cdm_published` (the thesis' gains against its stated indices), still reachable here."""
 
 
-THESIS_STATED: tuple[StatedIndices, StatedIndices] = (
-    StatedIndices(0.75, (3.5, 3.9809, 1.7717), "chapter 5.2"),
-    StatedIndices(0.9, (3.5, 4.6377, 6.7118), "chapter 5.2"),
-)
-"""The indices chapter 5.2 says give the published I-PD gains (presets.THESIS_IPD)."""
+def __getattr__(name: str) -> object:
+    if name in _PUBLISHED:  # imported on first use: cdm_published builds on this module
+        from scara_gym import cdm_published
 
-APPENDIX_B_STATED: tuple[StatedIndices, StatedIndices] = (
-    StatedIndices(0.45, (2.0, 4.0, 1.5917), "appendix B"),
-    StatedIndices(0.45, (2.0, 4.0, 3.5923), "appendix B"),
-)
-"""The other indices appendix B quotes for the same design."""
-
-
-@dataclass(frozen=True)
-class PublishedJointReport:
-    """For one joint: the published gains, the stated indices, and what the gains really give.
-
-    ``achieved[plant]`` are the indices of the published gains on each joint model; ``redesign[plant]``
-    the I-PD designed from the chapter-5.2 indices: 'least squares' uses all stated gammas (the first n-1
-    for the decoupled model, which has only two), 'gamma_1 free' keeps tau, gamma_2, gamma_3 exact and
-    solves for gamma_1 (square; on the coupled P_11 it gives SPEC's Ki = 1.956, Kp = 1.161, Kd = 0.0432).
-    """
-
-    joint: int
-    gains: IPDGains
-    stated: StatedIndices
-    appendix_b: StatedIndices
-    achieved: Mapping[str, CDMIndices]
-    redesign: Mapping[str, Mapping[str, IPDDesign]]
-
-
-def report_published(params: ArmParams = THESIS_ARM) -> tuple[PublishedJointReport, PublishedJointReport]:
-    """The indices the published CDM I-PD gains really give, next to the indices the thesis states.
-
-    Found with it: the four stated indices over-determine the three gains; on the unloaded arm they are
-    inconsistent (least-squares residual 0.09 joint 1, 0.03 joint 2), on the arm with the 0.8 kg payload
-    consistent to 4e-4 (gamma_1 comes out 3.50 when left free), yet the gains they give there (Ki 1.74,
-    Kp 0.733, Kd 0.0335; joint 2: 1.92, 0.935, 0.0552) are still not the published ones.
-    """
-    out = []
-    for j in (1, 2):
-        gains, stated = THESIS_IPD[j - 1], THESIS_STATED[j - 1]
-        achieved: dict[str, CDMIndices] = {}
-        redesign: dict[str, dict[str, IPDDesign]] = {}
-        for plant in PLANTS:
-            Ap, Bp = plant_polynomials(j, plant, params)
-            achieved[plant] = cdm_indices(characteristic_polynomial(Ap, Bp, gains.Ki, gains.Kp, gains.Kd))
-            n_g = achieved[plant].degree - 1
-            readings = {"least squares": design_ipd(Ap, Bp, stated.tau, stated.gammas[:n_g])}
-            if n_g == len(stated.gammas):
-                readings["gamma_1 free"] = design_ipd(Ap, Bp, stated.tau, (None, *stated.gammas[1:]))
-            redesign[plant] = readings
-        out.append(
-            PublishedJointReport(
-                joint=j,
-                gains=gains,
-                stated=stated,
-                appendix_b=APPENDIX_B_STATED[j - 1],
-                achieved=achieved,
-                redesign=redesign,
-            )
-        )
-    return out[0], out[1]
-
-
-# ----------------------------------------------------------------------------------------- diagram
+        return getattr(cdm_published, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def coefficient_diagram(
@@ -676,17 +626,13 @@ def coefficient_diagram(
 
 
 __all__ = [
-    "APPENDIX_B_STATED",
     "LIPATOV_FACTOR",
     "MAX_FREE",
     "PLANTS",
-    "THESIS_STATED",
     "CDMDesign",
     "CDMIndices",
     "IPDDesign",
     "Plant",
-    "PublishedJointReport",
-    "StatedIndices",
     "Template",
     "cdm_indices",
     "characteristic_polynomial",
@@ -696,7 +642,6 @@ __all__ = [
     "equivalent_time_constant",
     "is_hurwitz",
     "plant_polynomials",
-    "report_published",
     "stability_indices",
     "stability_limits",
     "target_polynomial",

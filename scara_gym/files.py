@@ -43,7 +43,25 @@ def _temp_prefix(name: str) -> str:
 @contextlib.contextmanager
 def open_atomic(path: str | Path, mode: str = "w") -> Iterator[IO[Any]]:
     """Open a temporary file beside ``path`` for writing; renamed onto ``path`` (0666 & ~umask) when the block
-    ends without error. A reader sees the old file or the whole new one; on an error the temporary is removed."""
+    ends without error. A reader sees the old file or the whole new one; on an error the temporary is removed.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write; its folder is created.
+    mode : str
+        The mode of :func:`open` for writing: ``"w"`` (text) or ``"wb"`` (bytes).
+
+    Returns
+    -------
+    contextmanager of file object
+        The temporary file, open for writing.
+
+    Raises
+    ------
+    OSError
+        If the folder cannot be created or the file written or renamed; ``path`` is then unchanged.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=_temp_prefix(path.name), suffix=".tmp", dir=path.parent)
@@ -58,9 +76,54 @@ def open_atomic(path: str | Path, mode: str = "w") -> Iterator[IO[Any]]:
 
 
 def write_text_atomic(path: str | Path, text: str) -> None:
-    """Write ``text`` (UTF-8) to ``path`` atomically."""
+    """Write ``text`` (UTF-8) to ``path`` atomically (:func:`open_atomic`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file to write.
+    text : str
+        Its whole content.
+
+    Raises
+    ------
+    OSError
+        If the file cannot be written; ``path`` is then unchanged.
+    """
     with open_atomic(path, "w") as fh:
         fh.write(text)
 
 
-__all__ = ["TEMP_NAME_MAX", "open_atomic", "umask", "write_text_atomic"]
+def save_figure(fig: Any, path: str | Path, dpi: int = 110, fmt: str | None = None) -> Path:
+    """Write a matplotlib figure to ``path`` atomically (through :func:`open_atomic`).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : str or Path
+        The file written; its folder is created.
+    dpi : int
+        Resolution [dots per inch].
+    fmt : str or None
+        The image format; ``None`` takes the one ``path``'s suffix names (PNG without a suffix).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    OSError
+        If the folder cannot be created or the file cannot be written (the target is then unchanged).
+    ValueError
+        If matplotlib does not know the format.
+    """
+    path = Path(path)
+    with open_atomic(path, "wb") as fh:
+        fig.savefig(fh, format=fmt or path.suffix.lstrip(".").lower() or "png", dpi=dpi)
+    return path
+
+
+__all__ = ["TEMP_NAME_MAX", "open_atomic", "save_figure", "umask", "write_text_atomic"]

@@ -10,34 +10,39 @@ A divergence guard stops an episode whose state turns non-finite or leaves the p
 (|q| > ``Q_MAX_RAD`` or |dq| > ``DQ_MAX_RAD_S``); it is reported by ``diverged`` and the tick, never as
 NaN metrics (the metrics then cover the ticks before it).
 
-Layers: :class:`Scenario` (the task data) -> :func:`compile_scenarios` (the stacked arrays, one
-:class:`CompiledScenarios` named tuple that crosses into numba as one argument) -> the jitted ``advance``
-core -> :func:`simulate` (one episode, full trajectory, :class:`SimulationResult`), :func:`evaluate` (many
-constant sets x scenarios in parallel, metrics only) and :class:`EpisodeBatch` (B episodes advanced slice
-by slice in one call: the envs' engine).
+Layers: :class:`Scenario` (the task data, from :mod:`scara_gym.scenario`) -> :func:`compile_scenarios` (the
+stacked arrays, one :class:`CompiledScenarios` named tuple that crosses into numba as one argument) -> the
+jitted ``advance`` core -> :func:`simulate` (one episode, full trajectory, :class:`SimulationResult`),
+:func:`evaluate` (many constant sets x scenarios in parallel, metrics only) and :class:`EpisodeBatch` (B episodes
+advanced slice by slice in one call: the envs' engine).
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numba as nb
 import numpy as np
 
 from scara_gym.controllers import CTRL_N, MEM_EP, MEM_N, MEM_UI, MEM_UPD, MEM_YP, JointLaw, law_step, pack_controllers
-from scara_gym.dynamics import PLANTS, params_tuple, plant_code, rk4
-from scara_gym.errors import ParameterError, check_nonnegative, check_positive
+from scara_gym.dynamics import PLANTS, params_tuple, rk4
+from scara_gym.errors import ParameterError
 from scara_gym.metrics import KERNEL_METRICS, joint_metrics
-from scara_gym.params import DEG, ENCODER_COUNTS, SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams, one_payload
-from scara_gym.trajectory import THESIS_MOVE, Move, Waypoints
+from scara_gym.params import DEG, SAMPLE_TIME, THESIS_ARM, V_SAT
+from scara_gym.scenario import JOINT_SETS as JOINT_SETS  # re-exported: the tasks' names are reachable from the kernel
+from scara_gym.scenario import CompiledScenarios, Scenario, compile_scenarios
+from scara_gym.scenario import Disturbance as Disturbance
 
 Q_MAX_RAD = 4.0 * math.pi
 """Divergence bound on |q| [rad] (two turns: far outside any move of the workbench)."""
 DQ_MAX_RAD_S = 200.0
 """Divergence bound on |dq| [rad/s] (eight times the saturated no-load speed of joint 1)."""
+
+DEFAULT_SCENARIO = Scenario()
+"""The default task of :func:`simulate`: ``Scenario()``, both joints without payload on the thesis move for 2 s."""
 
 N_METRICS = len(KERNEL_METRICS)
 M_IAE, M_ISE, M_ITAE, M_MAXE, M_FINAL, M_MAXV, M_TV = range(N_METRICS)
@@ -65,127 +70,6 @@ REC_N = 12
 REC_REF, REC_Q, REC_DQ, REC_V, REC_UI, REC_UPD = (slice(c, c + 2) for c in (R_REF, R_Q, R_DQ, R_V, R_UI, R_UPD))
 """The record's column pairs as slices, for reading ``rec[..., REC_Q]`` back (the (N, 2) angles)."""
 
-JOINT_SETS = {"1": (True, False), "2": (False, True), "both": (True, True)}
-"""Accepted values of ``joints``: which joints are under control."""
-
-
-@dataclass(frozen=True)
-class Disturbance:
-    """A load-torque pulse of ``torque`` [N m] on ``joint`` (1 or 2) over [t_start, t_end) [s]."""
-
-    joint: int
-    t_start: float
-    t_end: float
-    torque: float
-
-    def __post_init__(self) -> None:
-        if self.joint not in (1, 2):
-            raise ParameterError(f"disturbance joint must be 1 or 2, got {self.joint!r}")
-        check_nonnegative("disturbance t_start", self.t_start)
-        if not self.t_end > self.t_start:
-            raise ParameterError("disturbance t_end must be > t_start")
-        if not math.isfinite(self.torque):
-            raise ParameterError("disturbance torque must be finite")
-
-
-@dataclass(frozen=True)
-class Scenario:
-    """One closed-loop task: which joints, plant, arm (with payload), reference, horizon and imperfections.
-
-    The payload [kg] is given once: either as ``payload`` or on the arm (``arm=THESIS_ARM.with_payload(m)``);
-    ``payload=0`` (the default) takes the arm's, and two different non-zero values are refused. After
-    construction ``payload`` is the payload simulated.
-
-    ``reference`` is one trajectory for both joints or a pair (joint 1, joint 2); ``noise_std_deg`` is the
-    standard deviation of additive measurement noise [deg] drawn from ``seed``; ``quantise`` applies the
-    encoders' resolution; ``q0_deg`` is the initial angle [deg] (controller memory starts at e(-1) =
-    y(-1) = 0 as in the thesis).
-    """
-
-    joints: str = "both"
-    payload: float = 0.0
-    plant: str = "nonlinear"
-    horizon: float = 2.0
-    reference: Move | Waypoints | tuple[Move | Waypoints, Move | Waypoints] = THESIS_MOVE
-    arm: ArmParams = THESIS_ARM
-    T: float = SAMPLE_TIME
-    substeps: int = 1
-    v_sat: float = V_SAT
-    noise_std_deg: float = 0.0
-    quantise: bool = False
-    disturbances: tuple[Disturbance, ...] = ()
-    q0_deg: tuple[float, float] = (0.0, 0.0)
-    seed: int = 0
-    name: str = field(default="", compare=False)
-
-    def __post_init__(self) -> None:
-        if self.joints not in JOINT_SETS:
-            j = self.joints
-            got = repr(j) if isinstance(j, str) else f"{j!r} of type {type(j).__name__} (give the string {str(j)!r})"
-            raise ParameterError(f"joints must be one of the strings {', '.join(map(repr, JOINT_SETS))}; got {got}")
-        plant_code(self.plant)
-        object.__setattr__(self, "payload", one_payload(self.payload, self.arm))
-        check_positive("horizon", self.horizon)
-        check_positive("T", self.T)
-        if not (isinstance(self.substeps, int | np.integer) and self.substeps >= 1):
-            raise ParameterError(f"substeps must be an integer >= 1, got {self.substeps!r}")
-        check_positive("v_sat", self.v_sat)
-        check_nonnegative("noise_std_deg", self.noise_std_deg)
-        if self.n_ticks < 1:
-            raise ParameterError("horizon must cover at least one control period T")
-
-    @property
-    def n_ticks(self) -> int:
-        """Number of control ticks N = round(horizon / T)."""
-        return round(self.horizon / self.T)
-
-    @property
-    def controlled(self) -> tuple[bool, bool]:
-        """Which joints are under control."""
-        return JOINT_SETS[self.joints]
-
-    def references(self) -> tuple[Move | Waypoints, Move | Waypoints]:
-        """The reference of each joint."""
-        ref = self.reference
-        return ref if isinstance(ref, tuple) else (ref, ref)
-
-    def arm_params(self) -> ArmParams:
-        """The arm with this scenario's payload (the one given, on the arm or as ``payload``)."""
-        return self.arm.with_payload(self.payload)
-
-    def label(self) -> str:
-        """A short human-readable name."""
-        if self.name:
-            return self.name
-        j = {"1": "joint 1", "2": "joint 2", "both": "both joints"}[self.joints]
-        return f"{j}, {self.payload:g} kg, {self.plant}"
-
-
-class CompiledScenarios(NamedTuple):
-    """Scenarios stacked into the arrays the jitted core reads (padded to the longest horizon).
-
-    A named tuple, so that numba takes it as one argument: the task arrays of S scenarios (or of the B slots
-    of an :class:`EpisodeBatch`) travel into the jitted code together, indexed by scenario.
-    """
-
-    ref: np.ndarray  # (S, N, 2) deg
-    arm: np.ndarray  # (S, 9)
-    plant: np.ndarray  # (S,) int
-    mask: np.ndarray  # (S, 2) bool
-    n_ticks: np.ndarray  # (S,) int
-    noise: np.ndarray  # (S, N, 2) deg, or (S, 0, 2)
-    dist: np.ndarray  # (S, N, 2) N m, or (S, 0, 2)
-    counts: np.ndarray  # (S, 2) encoder counts/rev, 0 = no quantisation
-    q0: np.ndarray  # (S, 2) rad
-    T: np.ndarray  # (S,)
-    substeps: np.ndarray  # (S,) int
-    v_sat: np.ndarray  # (S,)
-
-    @property
-    def size(self) -> int:
-        """Number of scenarios S."""
-        return int(self.plant.shape[0])
-
 
 class BatchArrays(NamedTuple):
     """The arrays of an :class:`EpisodeBatch` as one argument of the jitted code: tasks and episode state.
@@ -201,45 +85,9 @@ class BatchArrays(NamedTuple):
     record: bool
 
 
-def compile_scenarios(scenarios: Sequence[Scenario]) -> CompiledScenarios:
-    """Stack scenarios into arrays; noise is drawn here from each scenario's seed."""
-    if len(scenarios) == 0:
-        raise ParameterError("scenarios must not be empty")
-    S = len(scenarios)
-    N = max(s.n_ticks for s in scenarios)
-    ref = np.zeros((S, N, 2))
-    any_noise = any(s.noise_std_deg > 0 for s in scenarios)
-    any_dist = any(s.disturbances for s in scenarios)
-    noise = np.zeros((S, N if any_noise else 0, 2))
-    dist = np.zeros((S, N if any_dist else 0, 2))
-    for i, s in enumerate(scenarios):
-        n = s.n_ticks
-        for j, r in enumerate(s.references()):
-            ref[i, :n, j] = r.sample(n, s.T)
-            ref[i, n:, j] = ref[i, n - 1, j] if n else 0.0
-        if s.noise_std_deg > 0:
-            noise[i, :n] = np.random.default_rng(s.seed).normal(0.0, s.noise_std_deg, size=(n, 2))
-        for d in s.disturbances:
-            t = np.arange(n) * s.T
-            dist[i, :n, d.joint - 1] += np.where((t >= d.t_start) & (t < d.t_end), d.torque, 0.0)
-    return CompiledScenarios(
-        ref=ref,
-        arm=np.stack([s.arm_params().packed() for s in scenarios]),
-        plant=np.array([plant_code(s.plant) for s in scenarios], dtype=np.int64),
-        mask=np.array([s.controlled for s in scenarios], dtype=np.bool_),
-        n_ticks=np.array([s.n_ticks for s in scenarios], dtype=np.int64),
-        noise=noise,
-        dist=dist,
-        counts=np.array([ENCODER_COUNTS if s.quantise else (0, 0) for s in scenarios], dtype=np.float64),
-        q0=np.array([s.q0_deg for s in scenarios], dtype=np.float64) * DEG,
-        T=np.array([s.T for s in scenarios]),
-        substeps=np.array([s.substeps for s in scenarios], dtype=np.int64),
-        v_sat=np.array([s.v_sat for s in scenarios]),
-    )
-
-
 @nb.njit(cache=True, error_model="numpy")
-def _reset_state(st: np.ndarray, q0: np.ndarray) -> None:
+def reset_state(st: np.ndarray, q0: np.ndarray) -> None:
+    """Set an episode's state vector ``st`` (STATE_N) to the start of an episode from angles ``q0`` [rad]."""
     st[:] = 0.0
     st[S_X] = q0[0]
     st[S_X + 1] = q0[1]
@@ -348,7 +196,7 @@ def _evaluate(ctrls: np.ndarray, tasks: CompiledScenarios, met: np.ndarray, div:
         i = k // S
         s = k % S
         st = np.empty(STATE_N)
-        _reset_state(st, tasks.q0[s])
+        reset_state(st, tasks.q0[s])
         advance(tasks, s, st, met[i, s], False, rec, ctrls[i], tasks.n_ticks[s])
         div[i, s] = st[S_DIV]
 
@@ -404,13 +252,32 @@ def _as_ctrl(laws: tuple[JointLaw, JointLaw] | np.ndarray) -> np.ndarray:
     return arr
 
 
-def simulate(laws: tuple[JointLaw, JointLaw] | np.ndarray, scenario: Scenario = Scenario()) -> SimulationResult:
-    """Run one episode of the two joint laws on ``scenario`` and return its trajectory and metrics."""
+def simulate(laws: tuple[JointLaw, JointLaw] | np.ndarray, scenario: Scenario = DEFAULT_SCENARIO) -> SimulationResult:
+    """Run one episode of the two joint laws on ``scenario`` and return its trajectory and metrics.
+
+    Parameters
+    ----------
+    laws : (JointLaw, JointLaw) or ndarray
+        The laws of joints 1 and 2 (an uncontrolled joint's law is ignored), or their packed (2, CTRL_N) array.
+    scenario : Scenario
+        The task (default :data:`DEFAULT_SCENARIO`).
+
+    Returns
+    -------
+    SimulationResult
+        Every tick's reference, angles [deg], rates [deg/s], voltages and controller terms [V], the metrics of
+        each controlled joint, and whether and when [s] the divergence guard stopped the episode.
+
+    Raises
+    ------
+    ParameterError
+        If the packed array does not have the shape (2, CTRL_N).
+    """
     ctrl = _as_ctrl(laws)
     cs = compile_scenarios([scenario])
     N = int(cs.n_ticks[0])
     st = np.empty(STATE_N)
-    _reset_state(st, cs.q0[0])
+    reset_state(st, cs.q0[0])
     met = np.zeros((2, N_METRICS))
     rec = np.full((N, REC_N), np.nan)
     advance(cs, 0, st, met, True, rec, ctrl, N)
@@ -464,8 +331,24 @@ def evaluate(
 ) -> BatchResult:
     """Metrics of every constant set on every scenario, in parallel over all cores (numba prange).
 
-    ``ctrls`` is an (M, 2, CTRL_N) array or a sequence of joint-law pairs. Pass ``compiled`` (from
-    :func:`compile_scenarios` of the same scenarios) to skip re-stacking in a hot loop.
+    Parameters
+    ----------
+    ctrls : ndarray or sequence of (JointLaw, JointLaw)
+        M constant sets: an (M, 2, CTRL_N) array or a sequence of joint-law pairs.
+    scenarios : sequence of Scenario
+        The S tasks.
+    compiled : CompiledScenarios or None
+        :func:`compile_scenarios` of the same scenarios, to skip re-stacking them in a hot loop.
+
+    Returns
+    -------
+    BatchResult
+        The metrics (M, S, 2, N_METRICS) and the tick of divergence (M, S) (-1: none) of every pair.
+
+    Raises
+    ------
+    ParameterError
+        If ``ctrls`` is an array of another shape, or ``scenarios`` is empty.
     """
     if isinstance(ctrls, np.ndarray):
         arr = np.ascontiguousarray(ctrls, dtype=np.float64)
@@ -525,6 +408,22 @@ class EpisodeBatch:
     returns the metrics accumulated over that slice. With ``record`` the per-tick rows (see :func:`advance`)
     are kept in ``rec`` (B, max_ticks, REC_N). ``tasks`` holds the slots' task arrays and ``arrays`` all of
     them as the one argument of the jitted code (built once here; ``load`` writes their rows in place).
+
+    Parameters
+    ----------
+    size : int
+        The number of slots B, >= 1.
+    max_ticks : int
+        The longest horizon a slot can hold [ticks], >= 1.
+    record : bool
+        Keep every tick's row in ``rec``.
+    noise, disturbances : bool
+        Room for measurement noise and load pulses (without it, a scenario that has them is refused).
+
+    Raises
+    ------
+    ParameterError
+        If ``size`` or ``max_ticks`` is below 1.
     """
 
     def __init__(
@@ -554,7 +453,20 @@ class EpisodeBatch:
         self.arrays = BatchArrays(self.tasks, self.state, self.met, self.rec, record)
 
     def load(self, b: int, scenario: Scenario) -> None:
-        """Put ``scenario`` in slot b and reset its episode to tick 0."""
+        """Put ``scenario`` in slot b and reset its episode to tick 0.
+
+        Parameters
+        ----------
+        b : int
+            The slot, 0 <= b < B.
+        scenario : Scenario
+            The task.
+
+        Raises
+        ------
+        ParameterError
+            If its horizon exceeds ``max_ticks``, or it has noise or load pulses the batch was built without.
+        """
         cs = compile_scenarios([scenario])
         n = int(cs.n_ticks[0])
         if n > self.max_ticks:
@@ -573,7 +485,7 @@ class EpisodeBatch:
                 into[b, : given.shape[1]] = given[0]
         for name in ("arm", "plant", "mask", "n_ticks", "counts", "q0", "T", "substeps", "v_sat"):
             getattr(tk, name)[b] = getattr(cs, name)[0]
-        _reset_state(self.state[b], cs.q0[0])
+        reset_state(self.state[b], cs.q0[0])
         self.met[b] = 0.0
         if self.record:
             self.rec[b] = np.nan
@@ -589,8 +501,20 @@ class EpisodeBatch:
     def advance(self, ctrls: np.ndarray, n: int, active: np.ndarray | None = None) -> np.ndarray:
         """Run the next ``n`` ticks (capped at each slot's horizon) of the active slots.
 
-        ``ctrls`` is (B, 2, CTRL_N). Returns (B, 2, N_METRICS): the additive metrics (IAE, ISE, ITAE, TV)
-        of this slice alone, and the episode's running max |e|, final e and max |v|.
+        Parameters
+        ----------
+        ctrls : ndarray
+            Every slot's joint laws, (B, 2, CTRL_N).
+        n : int
+            The ticks to run.
+        active : ndarray or None
+            (B,) bool: the slots to run (default all).
+
+        Returns
+        -------
+        ndarray
+            (B, 2, N_METRICS): the additive metrics (IAE, ISE, ITAE, TV) of this slice alone, and the episode's
+            running max |e|, final e and max |v|.
         """
         act = np.ones(self.size, dtype=np.bool_) if active is None else np.asarray(active, dtype=np.bool_)
         before = self.met.copy()
@@ -649,8 +573,8 @@ class EpisodeBatch:
 
 
 __all__ = [
+    "DEFAULT_SCENARIO",
     "DQ_MAX_RAD_S",
-    "JOINT_SETS",
     "PLANTS",
     "Q_MAX_RAD",
     "REC_DQ",
@@ -668,13 +592,10 @@ __all__ = [
     "R_V",
     "BatchArrays",
     "BatchResult",
-    "CompiledScenarios",
-    "Disturbance",
     "EpisodeBatch",
-    "Scenario",
     "SimulationResult",
     "advance",
-    "compile_scenarios",
     "evaluate",
+    "reset_state",
     "simulate",
 ]

@@ -132,7 +132,23 @@ class ArmParams:
         return self.J_M1 + J1 + J2 + 2.0 * r, self.J_M2 + J2
 
     def with_payload(self, payload: float) -> ArmParams:
-        """The same arm carrying ``payload`` kg at the end effector."""
+        """The same arm carrying a payload at the end effector.
+
+        Parameters
+        ----------
+        payload : float
+            The payload [kg], >= 0.
+
+        Returns
+        -------
+        ArmParams
+            A copy of this arm with ``payload``.
+
+        Raises
+        ------
+        ParameterError
+            If ``payload`` is negative or not finite.
+        """
         return dataclasses.replace(self, payload=payload)
 
     def perturbed(self, *, mass_scale: float = 1.0, damping_scale: float = 1.0, torque_scale: float = 1.0) -> ArmParams:

@@ -14,6 +14,8 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from scara_gym.files import save_figure
+
 if TYPE_CHECKING:
     from matplotlib.axes import Axes
     from matplotlib.figure import Figure
@@ -112,7 +114,7 @@ def plot_responses(results: Mapping[str, SimulationResult], title: str = "", pat
         ax_e.axhline(0.0, color="k", lw=0.5)
     fig.suptitle(fit_title(fig, title or f"{', '.join(results)}: {scenario_title(first.scenario)}"))
     if path is not None:
-        fig.savefig(path, dpi=110)
+        save_figure(fig, path)
     return fig
 
 

@@ -117,12 +117,43 @@ def preset_from_dict(data: dict[str, Any]) -> tuple[JointLaw, JointLaw]:
 
 
 def save_preset(path: str | Path, laws: tuple[JointLaw, JointLaw], meta: dict[str, Any] | None = None) -> None:
-    """Write a preset file (atomically, honouring the umask: :func:`scara_gym.files.write_text_atomic`)."""
+    """Write a preset file (atomically, honouring the umask: :func:`scara_gym.files.write_text_atomic`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file written.
+    laws : (JointLaw, JointLaw)
+        The laws of joints 1 and 2.
+    meta : dict or None
+        Free-form JSON metadata stored with them.
+
+    Raises
+    ------
+    OSError
+        If the file cannot be written (it is then unchanged).
+    """
     write_text_atomic(path, json.dumps(preset_to_dict(laws, meta), indent=2) + "\n")
 
 
 def resolve_preset(name_or_path: str) -> tuple[JointLaw, JointLaw]:
-    """A named preset ('thesis', 'cdm-ipd') or a preset JSON file path."""
+    """The laws of a named preset or of a preset file.
+
+    Parameters
+    ----------
+    name_or_path : str
+        A preset name ('thesis', 'cdm-ipd') or the path of a preset JSON file.
+
+    Returns
+    -------
+    (JointLaw, JointLaw)
+        The laws of joints 1 and 2.
+
+    Raises
+    ------
+    ParameterError
+        If it is neither a name nor an existing file, or the file is not a valid preset.
+    """
     if name_or_path in PRESETS:
         return PRESETS[name_or_path]
     path = Path(name_or_path)

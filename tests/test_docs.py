@@ -55,6 +55,17 @@ def test_the_site_builds_without_warnings_and_has_its_pages(site: Path) -> None:
         assert f"{n}. " in model
 
 
+def test_the_api_reference_renders_the_numpydoc_sections(site: Path) -> None:
+    import re
+
+    html = (site / "api" / "scara_gym.kernel.html").read_text()
+    simulate = html[html.index('id="scara_gym.kernel.simulate"') :]
+    simulate = simulate[: simulate.index("</dd>", simulate.index("Raises"))]
+    for section in ("Parameters", "Returns", "Raises"):
+        assert re.search(rf">{section}<", simulate), section  # a field list, not the literal text of the docstring
+    assert "laws" in simulate and "ParameterError" in simulate and "----------" not in simulate
+
+
 @pytest.mark.parametrize("cls", [ScaraFuzzyIPDEnv, ScaraFuzzyIPDTuneEnv])
 def test_an_env_page_is_its_class_docstring_in_gymnasiums_sections(site: Path, cls: type) -> None:
     name = {ScaraFuzzyIPDEnv: "ScaraFuzzyIPD", ScaraFuzzyIPDTuneEnv: "ScaraFuzzyIPDTune"}[cls]

@@ -74,3 +74,22 @@ def test_the_former_class_and_module_names_still_import_the_same_classes() -> No
     assert oneshot.ScaraFuzzyIPDTuneEnv is fuzzy_ipd_tune.ScaraFuzzyIPDTuneEnv
     assert vector.ScaraFuzzyIPDVectorEnv is fuzzy_ipd.ScaraFuzzyIPDVectorEnv
     assert vector.ScaraFuzzyIPDTuneVectorEnv is fuzzy_ipd_tune.ScaraFuzzyIPDTuneVectorEnv
+
+
+@pytest.mark.parametrize(
+    ("env_id", "kwargs", "fps"),
+    [
+        ("ScaraFuzzyIPD-v0", {}, 50),
+        ("ScaraFuzzyIPD-v0", {"decision_interval": 0.01}, 100),
+        ("ScaraFuzzyIPDSchedule-v1", {}, 20),
+        ("ScaraFuzzyIPDTune-v0", {}, 4),
+    ],
+)
+def test_a_vector_env_renders_a_frame_per_decision_interval_like_its_single_env(
+    env_id: str, kwargs: dict, fps: int
+) -> None:
+    vec = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point", **kwargs)
+    single = gym.make(env_id, **kwargs)
+    assert vec.metadata["render_fps"] == single.metadata["render_fps"] == fps
+    vec.close()
+    single.close()

@@ -42,6 +42,7 @@ from scara_gym.controllers import (
 )
 from scara_gym.dynamics import params_tuple, rk4
 from scara_gym.errors import ParameterError
+from scara_gym.files import write_text_atomic
 from scara_gym.fuzzy.thesis import thesis_map
 from scara_gym.kernel import Scenario, compile_scenarios, simulate
 from scara_gym.params import DEG, V_SAT
@@ -125,7 +126,7 @@ class CompiledExport:
         folder = Path(folder)
         folder.mkdir(parents=True, exist_ok=True)
         for fname, text in code.files().items():
-            (folder / fname).write_text(text)
+            write_text_atomic(folder / fname, text)
         self.name = code.header_name[:-2]
         self.fuzzy = f"{self.name}_fuzzy_map(" in code.header or f"{self.name}_fuzzy_map_f(" in code.header
         self.precisions = tuple(p for p in _SFX if f"{self.name}_tick{_SFX[p]}(" in code.header)
@@ -133,7 +134,7 @@ class CompiledExport:
         for p in self.precisions:
             fmt = {"s": _SFX[p], "t": _CTYPE[p], "name": self.name}
             harness += (_HARNESS_MAP.format(**fmt) if self.fuzzy and p != "fixed" else "") + _HARNESS_LAW.format(**fmt)
-        (folder / "harness.c").write_text(harness)
+        write_text_atomic(folder / "harness.c", harness)
         lib = folder / f"lib{self.name}_check.so"
         cmd = [
             cc,

@@ -22,6 +22,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from scara_gym import files
 from scara_gym.errors import UsageError
 from scara_gym.files import open_atomic, umask, write_text_atomic
 
@@ -87,9 +88,7 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
     path = Path(path)
     for hook in FIGURE_HOOKS:
         hook(fig, path)
-    with open_atomic(path, "wb") as fh:
-        fig.savefig(fh, format=path.suffix.lstrip(".").lower() or "png", dpi=dpi)
-    return path
+    return files.save_figure(fig, path, dpi)
 
 
 def _resolved(p: Path) -> Path:

@@ -11,7 +11,6 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 from gymnasium.error import ResetNeeded
-from gymnasium.vector import AutoresetMode
 
 from scara_gym.kernel import JOINT_SETS, S_TICK
 from scara_gym.params import SAMPLE_TIME
@@ -253,17 +252,6 @@ class ScaraFuzzyIPDVectorEnv(NativeVectorEnv):
     options_class = ScheduledOptions
     core_class = ScheduledCore
     core: ScheduledCore
-
-    def __init__(
-        self,
-        num_envs: int = 1,
-        max_episode_steps: int | None = None,
-        render_mode: str | None = None,
-        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-        **options: Any,
-    ) -> None:
-        super().__init__(num_envs, max_episode_steps, render_mode, autoreset_mode, **options)
-        self.metadata["render_fps"] = round(1.0 / self.core.opts.decision_interval)
 
 
 __all__ = ["ScaraFuzzyIPDEnv", "ScaraFuzzyIPDVectorEnv", "ScheduledCore"]

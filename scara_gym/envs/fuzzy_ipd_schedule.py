@@ -12,7 +12,6 @@ from typing import Any
 import numba as nb
 import numpy as np
 from gymnasium import spaces
-from gymnasium.vector import AutoresetMode
 
 from scara_gym.controllers import pack_controllers
 from scara_gym.kernel import JOINT_SETS, M_IAE, M_TV, S_TICK, CompiledScenarios, EpisodeBatch, Scenario, advance
@@ -199,17 +198,6 @@ class ScaraFuzzyIPDScheduleV0VectorEnv(NativeVectorEnv):
     options_class = ScheduleV0Options
     core_class = ScheduleCore
     core: ScheduleCore
-
-    def __init__(
-        self,
-        num_envs: int = 1,
-        max_episode_steps: int | None = None,
-        render_mode: str | None = None,
-        autoreset_mode: AutoresetMode | str = AutoresetMode.NEXT_STEP,
-        **options: Any,
-    ) -> None:
-        super().__init__(num_envs, max_episode_steps, render_mode, autoreset_mode, **options)
-        self.metadata["render_fps"] = round(1.0 / self.core.opts.decision_interval)  # type: ignore[attr-defined]
 
 
 class ScaraFuzzyIPDScheduleV1Env(ScaraFuzzyIPDScheduleV0Env):

@@ -75,6 +75,9 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         self.max_episode_steps = max_episode_steps
         self.autoreset_mode = mode
         self.metadata = {**type(self).metadata, "autoreset_mode": mode}
+        interval = getattr(self.core.opts, "decision_interval", None)
+        if interval:  # a frame per decision interval, as the single env (the one-shot env keeps its class's rate)
+            self.metadata["render_fps"] = round(1.0 / interval)
         self.single_observation_space = self.core.observation_space
         self.single_action_space = self.core.action_space
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)

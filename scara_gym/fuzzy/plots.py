@@ -17,6 +17,7 @@ from matplotlib.figure import Figure
 from numpy.typing import ArrayLike
 
 from scara_gym.errors import ParameterError, check_choice, check_positive
+from scara_gym.files import save_figure
 from scara_gym.fuzzy.engine import ANY, LinguisticVariable, MamdaniEngine
 from scara_gym.fuzzy.membership import Singleton
 from scara_gym.fuzzy.regions import REGION_LABELS, regions
@@ -26,7 +27,7 @@ PathArg = str | PathLike[str] | None
 
 def _save(fig: Figure, path: PathArg) -> Figure:
     if path is not None:
-        fig.savefig(path, format="png", dpi=110)
+        save_figure(fig, path, fmt="png")
     return fig
 
 

@@ -264,10 +264,11 @@ def split_dimension(
     return min(scored)[3]
 
 
-def _certify_cell(
+def certify_cell(
     laws: tuple[JointLaw, JointLaw], cell: Cell, q0_max_deg: float, kp: str, arm: ArmParams = THESIS_ARM
 ) -> CellResult:
-    """One cell's certificate; an arithmetic failure inside it is a 'not certified' with its reason."""
+    """One cell's set-point certificate (the LPV method); an arithmetic failure inside it is a 'not certified' with
+    its reason."""
     from scara_gym.stability.setpoint import certify_setpoint
 
     t0 = time.perf_counter()
@@ -337,7 +338,7 @@ def cover_workspace(
                 exhausted = True
                 break
             cell = queue.popleft()
-            res = certify(cell) if certify is not None else _certify_cell(laws, cell, q0_max_deg, kp, arm)
+            res = certify(cell) if certify is not None else certify_cell(laws, cell, q0_max_deg, kp, arm)
             n_cert += 1
             if bar is not None:
                 bar.update(1)
@@ -385,6 +386,7 @@ __all__ = [
     "Cell",
     "CellResult",
     "WorkspaceCover",
+    "certify_cell",
     "check_budget",
     "cover_workspace",
     "split_dimension",

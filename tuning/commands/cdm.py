@@ -136,7 +136,7 @@ def run(args: argparse.Namespace) -> int:
     if args.plot:
         check_output_file("--plot", args.plot, suffixes=figure_suffixes())
 
-    from scara_gym import cdm
+    from scara_gym import cdm, cdm_published
     from scara_gym.errors import check_choice
 
     check_choice("--plant", args.plant, cdm.PLANTS)
@@ -148,7 +148,7 @@ def run(args: argparse.Namespace) -> int:
     design = cdm.design_ipd(Ap, Bp, tau, gammas)
     T = float(args.sample_time)
     K1, K2, K3, K4 = design.digital(T)
-    published = cdm.report_published(params)[args.joint - 1]
+    published = cdm_published.report_published(params)[args.joint - 1]
     pub_ind = published.achieved[args.plant]
     d, ind = design.cdm, design.indices
 

@@ -7,6 +7,8 @@ import math
 
 from stable_baselines3.common.callbacks import BaseCallback
 
+from scara_gym.files import open_atomic
+
 from .checkpoints import CallbackState
 from .defaults import BEST_DIR, EVAL_FILE, ON_POLICY
 from .evaluation import EvalResult
@@ -77,7 +79,11 @@ class RunCallback(BaseCallback):
         for k, v in s.items():
             self.logger.record(f"eval/{k}", v)
         new = self.eval_rows == 0
-        with open(self.session.out / EVAL_FILE, "w" if new else "a", newline="") as fh:
+        path = self.session.out / EVAL_FILE
+        with open_atomic(path, "w") as fh:  # the file again with one more row: a reader never sees half a row
+            if not new and path.is_file():
+                with open(path, newline="") as old:
+                    fh.write(old.read())
             w = csv.writer(fh)
             if new:
                 w.writerow(EVAL_COLUMNS)

@@ -25,7 +25,7 @@ from stable_baselines3.common.off_policy_algorithm import OffPolicyAlgorithm
 from stable_baselines3.common.on_policy_algorithm import OnPolicyAlgorithm
 from stable_baselines3.common.vec_env import VecEnv, VecMonitor, VecNormalize
 
-from scara_gym.tuning.io import make_temp_dir, write_json_atomic, write_text_atomic
+from scara_gym.tuning.io import make_temp_dir, open_atomic, write_json_atomic, write_text_atomic
 
 from .defaults import (
     BUFFER_FILE,
@@ -174,7 +174,7 @@ def truncate_csv(path: Path, header_lines: int, rows: int) -> None:
     if not path.is_file():
         return
     lines = path.read_text().splitlines(keepends=True)
-    path.write_text("".join(lines[: header_lines + rows]))
+    write_text_atomic(path, "".join(lines[: header_lines + rows]))
 
 
 def save_checkpoint(
@@ -214,7 +214,7 @@ def save_checkpoint(
             "sde": sde_state(model),
             "callback": callback_state,
         }
-        with open(tmp / STATE_FILE, "wb") as fh:
+        with open_atomic(tmp / STATE_FILE, "wb") as fh:
             pickle.dump(state, fh)
         final = ckdir / name
         publish_dir(tmp, final)
