@@ -48,12 +48,46 @@ def _json_default(obj: object) -> object:
 
 
 def write_json_atomic(path: str | Path, data: Any, default: Callable[[Any], Any] = _json_default) -> None:
-    """Write ``data`` as indented JSON (NumPy values and paths converted) to ``path`` atomically."""
+    """Write ``data`` as indented JSON (NumPy values and paths converted) to ``path`` atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file written.
+    data : object
+        What JSON can hold, with NumPy scalars and arrays and paths among the values.
+    default : callable
+        Converts a value JSON cannot hold (``json.dumps``'s ``default``).
+
+    Raises
+    ------
+    TypeError
+        If a value cannot be converted.
+    OSError
+        If the file cannot be written (it is then unchanged).
+    """
     write_text_atomic(path, json.dumps(data, indent=2, default=default) + "\n")
 
 
 def write_csv_atomic(path: str | Path, header: Sequence[str], table: np.ndarray, fmt: str = "%.10g") -> None:
-    """Write a numeric table as CSV (header line, comma-separated) atomically."""
+    """Write a numeric table as CSV (header line, comma-separated) atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+        The file written.
+    header : sequence of str
+        The column names.
+    table : ndarray
+        The rows, one column per name.
+    fmt : str
+        The numbers' format (``numpy.savetxt``'s).
+
+    Raises
+    ------
+    OSError
+        If the file cannot be written (it is then unchanged).
+    """
     with open_atomic(path, "w") as fh:
         np.savetxt(fh, table, delimiter=",", header=",".join(header), comments="", fmt=fmt)
 
@@ -84,7 +118,27 @@ def mark_run_dir(path: str | Path, command: str) -> Path:
 
 def save_figure(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
     """Write ``fig`` to ``path`` atomically in the format its suffix names (PNG for the CLI's figures), after
-    the :data:`FIGURE_HOOKS` have seen it."""
+    the :data:`FIGURE_HOOKS` have seen it.
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    path : str or Path
+        The file written.
+    dpi : int
+        Resolution [dots per inch].
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    OSError
+        If the file cannot be written (it is then unchanged).
+    """
     path = Path(path)
     for hook in FIGURE_HOOKS:
         hook(fig, path)
@@ -141,7 +195,29 @@ def _check_writable(flag: str, folder: Path) -> None:
 def check_output_file(
     flag: str, path: Path, *, inputs: Iterable[tuple[str, Path | None]] = (), suffixes: Sequence[str] = ()
 ) -> Path:
-    """Check an output file path before the work: not an input, not a folder, folder writable, suffix."""
+    """Check an output file path before the work: not an input, not a folder, folder writable, suffix.
+
+    Parameters
+    ----------
+    flag : str
+        The option that names the file, for the error message (``--plot``).
+    path : Path
+        The output file.
+    inputs : iterable of (str, Path or None)
+        The command's input files by option: the output may not be one of them.
+    suffixes : sequence of str
+        The accepted suffixes without the dot (none: any).
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    UsageError
+        Naming ``flag`` and what is wrong, before anything is written.
+    """
     path = Path(path)
     _check_names(flag, path)
     if suffixes and path.suffix.lower().lstrip(".") not in suffixes:
@@ -169,7 +245,29 @@ def check_output_file(
 def check_output_dir(
     flag: str, path: Path, *, force: bool = False, inputs: Iterable[tuple[str, Path | None]] = ()
 ) -> Path:
-    """Check an output folder before the work: not an input, not a file, writable, empty or ours (or --force)."""
+    """Check an output folder before the work: not an input, not a file, writable, empty or ours (or --force).
+
+    Parameters
+    ----------
+    flag : str
+        The option that names the folder, for the error message (``--out``).
+    path : Path
+        The output folder.
+    force : bool
+        Accept a non-empty folder that scara did not write (``--force``).
+    inputs : iterable of (str, Path or None)
+        The command's inputs by option: the folder may not be one of them.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    UsageError
+        Naming ``flag`` and what is wrong, before anything is written.
+    """
     path = Path(path)
     _check_names(flag, path)
     _check_not_input(flag, path, inputs)
