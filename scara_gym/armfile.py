@@ -66,7 +66,25 @@ def field_range(name: str) -> str:
 
 
 def arm_to_dict(arm: ArmParams, meta: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The JSON form of ``arm``: every field, with the format key and version."""
+    """The JSON form of ``arm``: every field, with the format key and version.
+
+    Parameters
+    ----------
+    arm : ArmParams
+        The arm.
+    meta : dict or None
+        Free-form JSON metadata stored beside the fields.
+
+    Returns
+    -------
+    dict
+        ``{"format", "version", "arm": {field: value}, "meta"}``, as :func:`save_arm` writes it.
+
+    Raises
+    ------
+    ParameterError
+        If ``arm`` is not an :class:`~scara_gym.params.ArmParams`.
+    """
     if not isinstance(arm, ArmParams):
         raise ParameterError(f"arm must be an ArmParams; got {type(arm).__name__}")
     return {"format": ARM_FORMAT, "version": ARM_VERSION, "arm": dataclasses.asdict(arm), "meta": dict(meta or {})}
@@ -83,7 +101,24 @@ def _check_field(name: str, value: object) -> float:
 
 
 def arm_from_dict(data: object) -> ArmParams:
-    """Parse the JSON form (or a bare object of fields); ParameterError naming the field and its range."""
+    """Parse the JSON form of an arm (:func:`arm_to_dict`).
+
+    Parameters
+    ----------
+    data : object
+        The JSON object of an arm file.
+
+    Returns
+    -------
+    ArmParams
+        The arm; fields the object leaves out are the thesis arm's.
+
+    Raises
+    ------
+    ParameterError
+        Naming the key or field and its accepted range: an unknown key, another format or version, or a value
+        out of range.
+    """
     data = check_keys("arm file", data, ARM_FILE_KEYS)
     if data.get("format", ARM_FORMAT) != ARM_FORMAT:
         raise ParameterError(f"arm file 'format' must be {ARM_FORMAT!r}; got {data.get('format')!r}")

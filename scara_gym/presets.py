@@ -100,7 +100,23 @@ def _check_joint_fields(kind: str, i: int, fields: object) -> dict[str, Any]:
 
 
 def preset_from_dict(data: dict[str, Any]) -> tuple[JointLaw, JointLaw]:
-    """Parse the JSON form; raises ParameterError naming what is wrong (unknown keys included)."""
+    """Parse the JSON form of a preset (:func:`preset_to_dict`).
+
+    Parameters
+    ----------
+    data : dict
+        The JSON object of a preset file.
+
+    Returns
+    -------
+    (JointLaw, JointLaw)
+        The laws of joints 1 and 2.
+
+    Raises
+    ------
+    ParameterError
+        Naming what is wrong: an unknown key or kind, or a field of the wrong type or out of range.
+    """
     data = check_keys("preset", data, PRESET_KEYS)
     kind = data.get("kind")
     joints = data.get("joints")
