@@ -176,7 +176,7 @@ def load_arm(path: str | Path) -> ArmParams:
     Returns
     -------
     ArmParams
-        The arm.
+        The arm the file holds.
 
     Raises
     ------
@@ -225,7 +225,7 @@ def resolve_arm(arm: ArmLike | None, name: str = "arm") -> ArmParams:
     Returns
     -------
     ArmParams
-        The arm.
+        The arm that ``arm`` gives or names.
 
     Raises
     ------

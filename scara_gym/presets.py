@@ -74,7 +74,20 @@ def thesis_neighbourhood(n: int, seed: int) -> list[tuple[FuzzyIPDConstants, Fuz
 
 
 def preset_to_dict(laws: tuple[JointLaw, JointLaw], meta: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The JSON form of a pair of joint laws."""
+    """The JSON form of a pair of joint laws.
+
+    Parameters
+    ----------
+    laws : (JointLaw, JointLaw)
+        The laws of joints 1 and 2.
+    meta : dict or None
+        Free-form JSON metadata stored with them.
+
+    Returns
+    -------
+    dict
+        The preset file's object (:func:`preset_from_dict` reads it back).
+    """
     kinds = {type(law) for law in laws}
     if len(kinds) != 1:
         raise ParameterError("a preset's two joints must be of the same kind (both fuzzy or both ipd)")

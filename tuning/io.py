@@ -123,21 +123,21 @@ def save_figure(fig: Figure, path: str | Path, dpi: int = 110) -> Path:
     Parameters
     ----------
     fig : matplotlib.figure.Figure
-        The figure.
+        The figure the hooks check, then written by :func:`scara_gym.files.save_figure`.
     path : str or Path
-        The file written.
+        The CLI's output file (checked before the work by :func:`check_output_file`).
     dpi : int
         Resolution [dots per inch].
 
     Returns
     -------
     Path
-        ``path``.
+        The file written, as a Path.
 
     Raises
     ------
     OSError
-        If the file cannot be written (it is then unchanged).
+        If the disk refuses the write (the file is then unchanged).
     """
     path = Path(path)
     for hook in FIGURE_HOOKS:
@@ -211,12 +211,12 @@ def check_output_file(
     Returns
     -------
     Path
-        ``path``.
+        The output file, as a Path.
 
     Raises
     ------
     UsageError
-        Naming ``flag`` and what is wrong, before anything is written.
+        Naming ``flag`` and what is wrong with the file, before anything is written.
     """
     path = Path(path)
     _check_names(flag, path)
@@ -261,12 +261,12 @@ def check_output_dir(
     Returns
     -------
     Path
-        ``path``.
+        The output folder, as a Path.
 
     Raises
     ------
     UsageError
-        Naming ``flag`` and what is wrong, before anything is written.
+        Naming ``flag`` and what is wrong with the folder, before anything is written.
     """
     path = Path(path)
     _check_names(flag, path)

@@ -72,7 +72,18 @@ _MAX_EPISODE_STEPS = {
 
 
 def canonical_id(env_id: str) -> str:
-    """The current id of ``env_id``: a former id (:data:`LEGACY_IDS`) -> its new name; any other id unchanged."""
+    """The current id of ``env_id``: a former id (:data:`LEGACY_IDS`) -> its new name; any other id unchanged.
+
+    Parameters
+    ----------
+    env_id : str
+        A Gymnasium env id.
+
+    Returns
+    -------
+    str
+        The id that names the same env now.
+    """
     return LEGACY_IDS.get(env_id, env_id)
 
 
