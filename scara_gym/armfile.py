@@ -62,7 +62,27 @@ def field_range(name: str) -> str:
 
 
 def arm_to_dict(arm: ArmParams, meta: dict[str, Any] | None = None, loop: LoopParams | None = None) -> dict[str, Any]:
-    """The JSON form of ``arm``: every field, with the format key and version (and ``loop`` when given)."""
+    """The JSON form of ``arm``: every field, with the format key and version (and ``loop`` when given).
+
+    Parameters
+    ----------
+    arm : ArmParams
+        The arm.
+    meta : dict or None
+        Free-form JSON metadata stored beside the fields.
+    loop : LoopParams or None
+        The measurement loop's terms (delay, encoder offsets), stored as the ``loop`` object when given.
+
+    Returns
+    -------
+    dict
+        ``{"format", "version", "arm": {field: value}, "meta"}`` (and ``"loop"``), as :func:`save_arm` writes it.
+
+    Raises
+    ------
+    ParameterError
+        If ``arm`` is not an :class:`~scara_gym.params.ArmParams`.
+    """
     if not isinstance(arm, ArmParams):
         raise ParameterError(f"arm must be an ArmParams; got {type(arm).__name__}")
     out = {"format": ARM_FORMAT, "version": ARM_VERSION, "arm": dataclasses.asdict(arm), "meta": dict(meta or {})}
@@ -91,7 +111,24 @@ def _check_field(name: str, value: object) -> float:
 
 
 def arm_from_dict(data: object) -> ArmParams:
-    """Parse the JSON form (or a bare object of fields); ParameterError naming the field and its range."""
+    """Parse the JSON form of an arm (:func:`arm_to_dict`).
+
+    Parameters
+    ----------
+    data : object
+        The JSON object of an arm file.
+
+    Returns
+    -------
+    ArmParams
+        The arm; fields the object leaves out are the thesis arm's.
+
+    Raises
+    ------
+    ParameterError
+        Naming the key or field and its accepted range: an unknown key, another format or version, or a value
+        out of range.
+    """
     data = check_keys("arm file", data, ARM_FILE_KEYS)
     if data.get("format", ARM_FORMAT) != ARM_FORMAT:
         raise ParameterError(f"arm file 'format' must be {ARM_FORMAT!r}; got {data.get('format')!r}")
@@ -128,7 +165,23 @@ def read_arm_file(path: str | Path) -> dict[str, Any]:
 
 
 def load_arm(path: str | Path) -> ArmParams:
-    """The arm of an arm file; ParameterError naming the file and what is wrong."""
+    """The arm of an arm file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The arm file (JSON, as :func:`save_arm` writes it).
+
+    Returns
+    -------
+    ArmParams
+        The arm the file holds.
+
+    Raises
+    ------
+    ParameterError
+        Naming the file and what is wrong: unreadable, not JSON, unknown keys, or a value out of its range.
+    """
     data = read_arm_file(path)
     try:
         return arm_from_dict(data)
@@ -140,15 +193,49 @@ def save_arm(
     path: str | Path, arm: ArmParams, meta: dict[str, Any] | None = None, loop: LoopParams | None = None
 ) -> None:
     """Write ``arm`` (and ``loop`` when given) as an arm file, atomically (a reader sees the old file or the whole
-    new one)."""
+    new one).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file written.
+    arm : ArmParams
+        The arm.
+    meta : dict or None
+        Free-form JSON metadata stored beside the arm's fields (e.g. how it was identified).
+    loop : LoopParams or None
+        The measurement loop's terms, stored as the ``loop`` object when given.
+
+    Raises
+    ------
+    OSError
+        If the file cannot be written (it is then unchanged).
+    """
     text = json.dumps(arm_to_dict(arm, meta, loop), indent=2) + "\n"
     with open_atomic(path, "w") as fh:
         fh.write(text)
 
 
 def resolve_arm(arm: ArmLike | None, name: str = "arm") -> ArmParams:
-    """``arm`` as :class:`ArmParams`: itself, the arm of the file it names or of the JSON object it is, or the
-    thesis arm for None."""
+    """``arm`` as :class:`ArmParams`: what every ``--arm`` and ``arm=`` accepts.
+
+    Parameters
+    ----------
+    arm : ArmParams, str, Path, dict or None
+        An arm, the path of an arm file, its JSON object, or None for the thesis arm.
+    name : str
+        The argument's name in error messages.
+
+    Returns
+    -------
+    ArmParams
+        The arm that ``arm`` gives or names.
+
+    Raises
+    ------
+    ParameterError
+        If ``arm`` is of another type, or the file or object is not a valid arm.
+    """
     if arm is None:
         return THESIS_ARM
     if isinstance(arm, ArmParams):

@@ -11,10 +11,11 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
-from scara_gym.errors import ParameterError
+from scara_gym.errors import ParameterError, check_nonnegative
 
 DEG = math.pi / 180.0
 """Radians per degree."""
@@ -217,7 +218,23 @@ class ArmParams:
         return self.J_M1 + J1 + J2 + 2.0 * r, self.J_M2 + J2
 
     def with_payload(self, payload: float) -> ArmParams:
-        """The same arm carrying ``payload`` kg at the end effector."""
+        """The same arm carrying a payload at the end effector.
+
+        Parameters
+        ----------
+        payload : float
+            The payload [kg], >= 0.
+
+        Returns
+        -------
+        ArmParams
+            A copy of this arm with ``payload``.
+
+        Raises
+        ------
+        ParameterError
+            If ``payload`` is negative or not finite.
+        """
         return dataclasses.replace(self, payload=payload)
 
     def perturbed(self, *, mass_scale: float = 1.0, damping_scale: float = 1.0, torque_scale: float = 1.0) -> ArmParams:
@@ -238,6 +255,44 @@ class ArmParams:
         out[P_B1], out[P_B2] = self.B_M1, self.B_M2
         out[P_K1], out[P_K2] = self.K_M1, self.K_M2
         return out
+
+
+def one_payload(payload: Any, arm: ArmParams, *, name: str = "payload") -> Any:
+    """The payload of a task that can be given as an argument or on its arm: the payload is given once.
+
+    The one rule of every place that takes both a payload and an arm (scenarios, env options, the stability
+    plant and report, the command line): two sources of the same quantity could disagree silently.
+
+    Parameters
+    ----------
+    payload : float, (float, float) or None
+        The payload given as an argument [kg] (a range where the caller draws it); ``None`` or 0 means not
+        given.
+    arm : ArmParams
+        The arm, whose ``payload`` [kg] is 0 when it carries none.
+    name : str
+        The argument's name in the error message (``"--payload"`` on the command line).
+
+    Returns
+    -------
+    float or (float, float)
+        ``payload`` when it is given, else the arm's payload [kg].
+
+    Raises
+    ------
+    ParameterError
+        If a scalar ``payload`` is negative or not finite, or if both ``payload`` and the arm carry a payload
+        and the two differ.
+    """
+    if payload is None or (not isinstance(payload, tuple | list) and check_nonnegative(name, payload) == 0.0):
+        return arm.payload
+    if arm.payload != 0.0 and payload != arm.payload:
+        shown = payload if isinstance(payload, tuple | list) else f"{payload:g}"
+        raise ParameterError(
+            f"payload is given twice and the two disagree: {name}={shown} kg and an arm carrying "
+            f"{arm.payload:g} kg; give it once (leave {name} at 0 to take the arm's)"
+        )
+    return payload
 
 
 THESIS_ARM = ArmParams()
@@ -335,4 +390,5 @@ __all__ = [
     "LoopParams",
     "arm_range",
     "check_arm_field",
+    "one_payload",
 ]

@@ -22,8 +22,8 @@ DOCS = Path(__file__).resolve().parents[1] / "docs"
 sys.path.insert(0, str(DOCS / "_ext"))
 import scara_pages  # noqa: E402
 
-from scara_gym.envs.oneshot import ScaraFuzzyIPDTuneEnv  # noqa: E402
-from scara_gym.envs.scheduled import ScaraFuzzyIPDEnv  # noqa: E402
+from scara_gym.envs.fuzzy_ipd import ScaraFuzzyIPDEnv  # noqa: E402
+from scara_gym.envs.fuzzy_ipd_tune import ScaraFuzzyIPDTuneEnv  # noqa: E402
 
 
 @pytest.fixture(scope="module")
@@ -81,6 +81,17 @@ def test_the_site_builds_without_warnings_and_has_its_pages(site: Path) -> None:
     model = _text(site / "model.html")
     for n in range(1, 7):
         assert f"{n}. " in model
+
+
+def test_the_api_reference_renders_the_numpydoc_sections(site: Path) -> None:
+    import re
+
+    html = (site / "api" / "scara_gym.kernel.html").read_text()
+    simulate = html[html.index('id="scara_gym.kernel.simulate"') :]
+    simulate = simulate[: simulate.index("</dd>", simulate.index("Raises"))]
+    for section in ("Parameters", "Returns", "Raises"):
+        assert re.search(rf">{section}<", simulate), section  # a field list, not the literal text of the docstring
+    assert "laws" in simulate and "ParameterError" in simulate and "----------" not in simulate
 
 
 @pytest.mark.parametrize("cls", [ScaraFuzzyIPDEnv, ScaraFuzzyIPDTuneEnv])

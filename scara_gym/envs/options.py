@@ -15,7 +15,7 @@ from typing import Any, TypeVar
 from scara_gym.armfile import resolve_arm
 from scara_gym.controllers import JointLaw
 from scara_gym.errors import ParameterError, check_keys, check_nonnegative
-from scara_gym.params import SAMPLE_TIME, THESIS_ARM, ArmParams
+from scara_gym.params import SAMPLE_TIME, THESIS_ARM, ArmParams, one_payload
 from scara_gym.presets import resolve_preset
 
 from .constraints import StabilityConstraint
@@ -70,11 +70,6 @@ class CommonOptions:
         check_nonnegative("tv_weight", self.tv_weight)
         check_nonnegative("failure_penalty", self.failure_penalty)
         arm = resolve_arm(self.arm)
-        if arm.payload and self.payload != 0.0:
-            raise ParameterError(
-                f"payload is given twice: payload={self.payload!r} kg and an arm carrying "
-                f"{arm.payload:g} kg; leave payload at 0 or give an arm without one"
-            )
         object.__setattr__(self, "_arm", arm)
         object.__setattr__(
             self,
@@ -97,6 +92,7 @@ class CommonOptions:
                 payload_observable=self._payload_observable(),
             ),
         )
+        one_payload(self.payload, arm)  # after the task distribution has checked the payload's range
         if not isinstance(self.preset, str):
             raise ParameterError(f"preset must be a preset name or a preset JSON path; got {self.preset!r}")
         object.__setattr__(
@@ -185,7 +181,7 @@ MAX_STEP_MAX = 2.0
 
 
 @dataclass(frozen=True)
-class ScheduledV1Options(ScheduledOptions):
+class ScheduleV0Options(ScheduledOptions):
     """Options of ScaraFuzzyIPDSchedule-v0: :class:`ScheduledOptions` plus ``action_mode``, ``max_step``, ``baseline``.
 
     ``action_mode`` 'delta' (default): the action is a rate command, the constants' log-space position p (in
@@ -227,8 +223,8 @@ class ScheduledV1Options(ScheduledOptions):
 
 
 @dataclass(frozen=True)
-class ScheduledV2Options(ScheduledV1Options):
-    """Options of ScaraFuzzyIPDSchedule-v1: :class:`ScheduledV1Options` with ``bumpless`` True by default.
+class ScheduleV1Options(ScheduleV0Options):
+    """Options of ScaraFuzzyIPDSchedule-v1: :class:`ScheduleV0Options` with ``bumpless`` True by default.
 
     The positional u_PD path then no longer jumps the control signal at each change of constants, so a change
     during the move costs about what the same change made once and held costs.
@@ -272,14 +268,20 @@ def parse_options(cls: type[O], options: dict[str, Any]) -> O:
     return cls(**check_keys("env", options, [f.name for f in dataclasses.fields(cls)], kind="option"))
 
 
+ScheduledV1Options = ScheduleV0Options
+"""Former name of :class:`ScheduleV0Options`."""
+ScheduledV2Options = ScheduleV1Options
+"""Former name of :class:`ScheduleV1Options`."""
+
+
 __all__ = [
     "ACTION_MODES",
     "MAX_STEP_MAX",
     "CommonOptions",
     "OneShotOptions",
+    "ScheduleV0Options",
+    "ScheduleV1Options",
     "ScheduledOptions",
-    "ScheduledV1Options",
-    "ScheduledV2Options",
     "parse_options",
     "resolve_baseline",
 ]

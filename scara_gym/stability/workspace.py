@@ -296,10 +296,11 @@ def split_dimension(
     return min(scored)[3]
 
 
-def _certify_cell(
+def certify_cell(
     laws: tuple[JointLaw, JointLaw], cell: Cell, q0_max_deg: float, kp: str, arm: ArmParams = THESIS_ARM
 ) -> CellResult:
-    """One cell's certificate; an arithmetic failure inside it is a 'not certified' with its reason."""
+    """One cell's set-point certificate (the LPV method); an arithmetic failure inside it is a 'not certified' with
+    its reason."""
     from scara_gym.stability.setpoint import certify_setpoint
 
     t0 = time.perf_counter()
@@ -421,7 +422,7 @@ def _cell_job(
 ) -> CellResult:
     """One cell, as a worker of the cover runs it: the certificate, the reproducibility threshold
     (:data:`EDGE_MARGIN`), and, for a cell at the minimum size that fails, :func:`diagnose_cell`."""
-    res = _certify_cell(laws, cell, q0_max_deg, kp, arm)
+    res = certify_cell(laws, cell, q0_max_deg, kp, arm)
     if res.certified and res.margin < edge:
         res = dataclasses.replace(res, certified=False, reason=NEAR_EDGE_REASON.format(margin=res.margin, edge=edge))
     if not res.certified and not _splittable(cell, minimum):
@@ -692,6 +693,7 @@ __all__ = [
     "CellJob",
     "CellResult",
     "WorkspaceCover",
+    "certify_cell",
     "check_budget",
     "cover_workspace",
     "default_workers",
