@@ -298,7 +298,7 @@ CASES: list[tuple[str, list[str], int, str]] = [
     # --- identify (and --arm, shared by simulate, replay, reproduce, stability, tune, rl train)
     ("identify-no-q", ["identify", "--log", "v.csv", "--out", "arm.json"], 2, "lacks column(s) q1, q2"),
     ("identify-missing-log", ["identify", "--log", "nope.csv", "--out", "arm.json"], 2, "no such file"),
-    ("identify-binary-log", ["identify", "--log", "v_binary.csv", "--out", "arm.json"], 2, "not UTF-8"),
+    ("identify-binary-log", ["identify", "--log", "v_binary.csv", "--out", "arm.json"], 2, "binary"),
     ("identify-out-is-input", ["identify", "--log", "v.csv", "--out", "v.csv"], 2, "--out"),
     ("identify-out-dir", ["identify", "--log", "v.csv", "--out", "emptydir"], 2, "is a folder"),
     ("arm-preset-file", ["simulate", "--arm", "good.json"], 2, "unknown key(s)"),
