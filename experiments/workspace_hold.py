@@ -216,7 +216,7 @@ def _threads(args: argparse.Namespace) -> None:
     _save("threads", "the cover's verdicts with 1 and with 2 BLAS threads", {}, args, {"runs": runs})
 
 
-NOISE_REL = (1e-13, -1e-13, 3e-13, -3e-13, 1e-12)
+NOISE_REL = (1e-13, -1e-13, 2e-13, -2e-13, 3e-13, -3e-13, 5e-13, -5e-13, 1e-12, -1e-12)
 """Relative changes of m2 and T1 that :func:`_noise` makes: a few units in the last place of the inputs."""
 
 
@@ -359,7 +359,7 @@ def write_page() -> None:
         "the stated offset, any payload of the cell's range, no load (docs/stability/workspace.md).",
         "",
     ]
-    rows = [(recs[k]["label"], recs[k]["cover"]) for k in ("cdm_ipd", "main_best") if k in recs]
+    rows = [(recs[k]["label"], recs[k]["cover"]) for k in COVERS if k in recs]
     if "neighbourhood" in recs:
         rows += [(f"neighbourhood set {i}", cv) for i, cv in recs["neighbourhood"]["covers"].items()]
     if rows:
@@ -372,7 +372,7 @@ def write_page() -> None:
             for lab, cv in rows
         ]
         lines.append("")
-    for key in ("cdm_ipd", "main_best"):
+    for key in COVERS:
         if key not in recs:
             continue
         r = recs[key]
@@ -426,16 +426,22 @@ def write_page() -> None:
         fh.write("\n".join(lines).rstrip() + "\n")
 
 
+COVERS = ("cdm_ipd", "main_best", "main_best_whole")
+"""The stored covers the page shows, in its order."""
+
+
 def _store(args: argparse.Namespace) -> None:
     """Store a cover made by ``scara stability --preset FILE --family workspace-hold --json`` (``--cover``) as the
     main job's best, with the command that made it (``--cover-command``)."""
     cover = json.loads(Path(args.cover).read_text())
     cover.pop("preset", None)
     rec = {"preset": json.loads(Path(args.best).read_text())} if args.best else {}
-    _save("main_best", f"main job's best ({args.best_label})", cover, args, rec)
-    data = json.loads((STORE / "main_best.json").read_text())
+    name = args.store_name
+    label = f"main job's best ({args.best_label})" + ("" if name == "main_best" else f", {args.store_label}")
+    _save(name, label, cover, args, rec)
+    data = json.loads((STORE / f"{name}.json").read_text())
     data["command"] = args.cover_command
-    with open_atomic(STORE / "main_best.json", "w") as fh:
+    with open_atomic(STORE / f"{name}.json", "w") as fh:
         fh.write(json.dumps(data, indent=1, allow_nan=False))
 
 
@@ -453,6 +459,8 @@ def main() -> None:
     ap.add_argument("--child-out", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--cover", default=None, help="--run store: a cover's JSON from scara stability --json")
     ap.add_argument("--cover-command", default=None, help="--run store: the command that made it")
+    ap.add_argument("--store-name", default="main_best", choices=COVERS[1:], help="--run store: which record")
+    ap.add_argument("--store-label", default="", help="--run store: what tells this record from main_best")
     ap.add_argument("--best", default=None, help="the main job's best_preset.json")
     ap.add_argument("--best-label", default="scara tune --n-trials 500 --seed 0, scara report's best_preset.json")
     ap.add_argument("--max-cells", type=int, default=DEFAULT_MAX_CELLS)
