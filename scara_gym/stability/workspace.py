@@ -53,9 +53,9 @@ EDGE_MARGIN = 0.05
 """The smallest certificate margin (:attr:`scara_gym.stability.setpoint.SetpointCertificate.margin`, graded in
 1/s x 1 s and containment slack) at which the cover calls a cell certified. A cell proved with a smaller margin is
 reported as near the edge and split like a failed one: its proof holds on the machine that found it, but a
-last-bit change of the inputs (another BLAS, CPU kernel or solver patch release) moves the SDP's candidate and the
-margin by more than that on some cells (docs/results/workspace_hold.md measures it), so its verdict would not be
-the same on every machine."""
+last-bit change of the inputs (another BLAS, CPU kernel or solver patch release) moves the SDP's candidate and with
+it the margin (docs/results/workspace_hold.md measures by how much), so a cell proved with a small margin could be
+refused on another machine."""
 NEAR_EDGE_REASON = "near the edge: proved with margin {margin:.3g}, below the reproducibility threshold {edge:g}"
 """The reason of a cell proved with a margin below :data:`EDGE_MARGIN`."""
 
