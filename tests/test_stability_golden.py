@@ -8,8 +8,8 @@ tolerance stated for its name in :data:`TOLERANCES` (relative ``rtol`` and absol
 can honestly promise across machines and library releases: the published test and the local radii are closed
 forms (1e-9); the circle criterion's frequency grid and scaling search and the frozen-cell method's Lyapunov
 equation are deterministic linear algebra (1e-6); the 'lpv' certificate's P comes from an interior-point SDP
-whose answer moves with the last bits of its input (a relative change of 1e-13 of one arm parameter moves its
-margin by up to 0.05: docs/results/workspace_hold.md), so its verdicts are exact and its numbers loose.
+whose answer moves with the last bits of its input (docs/results/workspace_hold.md measures how far its margin moves),
+so its verdicts are exact and its numbers loose.
 
 Regenerate the golden values after a deliberate change of a method's formulation, and say why in the commit:
 
