@@ -399,8 +399,8 @@ def test_cli_refuses_bad_log_files_before_reading(tmp_path: Path, capsys: pytest
     cases = [
         (["--log", str(good), "--log", str(tmp_path / "." / "good.csv")], "is given twice"),
         (["--log", str(good), "--validate", str(good)], "is given twice"),
-        (["--log", "/dev/zero"], "is not a file"),
-        (["--log", str(fifo)], "is not a file"),
+        (["--log", "/dev/zero"], "fifo or socket, not a file"),
+        (["--log", str(fifo)], "fifo or socket, not a file"),
         (["--log", str(huge)], f"more than the {MAX_LOG_BYTES} accepted"),
         (["--log", str(good), "--delay", "21"], "--delay"),
         (["--log", str(good), "--validate-plot", str(tmp_path / "v.png")], "--validate-plot needs --validate"),

@@ -4,6 +4,7 @@ certified" with a reason, never an exception."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -13,7 +14,7 @@ from scara_gym.params import THESIS_ARM
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, thesis_neighbourhood
 from scara_gym.stability.family import Region, TaskFamily, local_family
 from scara_gym.stability.lpv_sdp import TAU_LOG_MAX, best_tau
-from scara_gym.stability.setpoint import SMALL_REGION, SetpointCertificate, certify_setpoint
+from scara_gym.stability.setpoint import REGION_CAP, SMALL_REGION, SetpointCertificate, certify_setpoint
 from scara_gym.stability.setpoint_lpv import build_loop
 
 
@@ -79,7 +80,9 @@ def test_certify_setpoint_returns_only_verdicts_over_its_domain() -> None:
         region = (
             None
             if rng.random() < 0.7
-            else Region.from_array(SMALL_REGION.as_array() * 10.0 ** rng.uniform(-2, 2, (5, 2)))
+            else Region.from_array(  # within the cap: a region beyond it is a ParameterError, not a verdict
+                np.minimum(SMALL_REGION.as_array() * 10.0 ** rng.uniform(-2, 2, (5, 2)), REGION_CAP.as_array())
+            )
         )
         _assert_verdict(certify_setpoint(laws, fam, method=method, region=region, iterations=int(rng.integers(1, 4))))
     for _ in range(3):  # the 'lpv' method, one region each: most random sets stop at an unstable vertex
@@ -117,8 +120,16 @@ def test_best_tau_stays_finite_where_a_multiplier_would_grow_without_bound() -> 
         q0_max_deg=0.01,
         name="hold at 90 deg",
     )
-    loop = build_loop(THESIS_IPD, fam, SMALL_REGION, THESIS_ARM, 1e-3, 10.0, np.ones(2), "bounded")
-    assert not isinstance(loop, str)
+    built = build_loop(THESIS_IPD, fam, SMALL_REGION, THESIS_ARM, 1e-3, 10.0, np.ones(2), "bounded")
+    assert not isinstance(built, str)
+    assert all(np.any(built.F[:, rs]) for rs, _ in built.blocks)  # the loop drops its blocks without uncertainty
+    nv, r0, p0 = built.A.shape[0], built.F.shape[1], built.E.shape[2]
+    loop = dataclasses.replace(  # one put back by hand: a linear I-PD's gradient block, F = 0 at every vertex
+        built,
+        E=np.concatenate([built.E, built.E[:, :, :1]], axis=2),
+        F=np.concatenate([built.F, np.zeros((nv, 1, built.F.shape[2]))], axis=1),
+        blocks=(*built.blocks, (slice(r0, r0 + 1), slice(p0, p0 + 1))),
+    )
     assert any(not np.any(loop.F[:, rs]) for rs, _ in loop.blocks)  # a block with no uncertainty
     rho = 1.0 - 0.2 * (1.0 - loop.rad_max)
     W = _balance(loop, rho)

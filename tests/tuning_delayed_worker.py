@@ -22,7 +22,8 @@ warnings.simplefilter("ignore")
 
 import optuna  # noqa: E402
 
-from scara_gym.tuning import batch  # noqa: E402
+from scara_gym.tuning.batch import loop, mirror  # noqa: E402
+from scara_gym.tuning.batch.storage import study_storage  # noqa: E402
 from scara_gym.tuning.workers import WorkerSpec, load_worker_study, run_worker  # noqa: E402
 
 
@@ -49,14 +50,14 @@ def main(argv: list[str]) -> int:
     optuna.logging.set_verbosity(optuna.logging.ERROR)
     rng = random.Random(seed)
     for cls, attr in (
-        (batch._Mirror, "sync"),
-        (batch._Mirror, "claim"),
-        (batch._Mirror, "start"),
-        (batch._Mirror, "finish"),
+        (mirror.Mirror, "sync"),
+        (mirror.Mirror, "claim"),
+        (mirror.Mirror, "start"),
+        (mirror.Mirror, "finish"),
+        (loop._Run, "_over_max_trials"),
     ):
         setattr(cls, attr, _delayed(getattr(cls, attr), rng, delay))
-    batch._over_max_trials = _delayed(batch._over_max_trials, rng, delay)
-    size = int(argv[6]) if len(argv) > 6 else batch.DEFAULT_BATCH_SIZE
+    size = int(argv[6]) if len(argv) > 6 else loop.DEFAULT_BATCH_SIZE
     spec = WorkerSpec(
         storage=storage, study_name=name, seed=seed, max_trials=max_trials, numba_threads=1, batch_size=size
     )
@@ -64,7 +65,7 @@ def main(argv: list[str]) -> int:
     while not (sync / "go").exists():
         time.sleep(0.001)
     study, problem = load_worker_study(spec, seed)
-    storage_backend = batch.storage_backend(study._storage)
+    storage_backend = study_storage(study)
     storage_backend.set_trial_state_values = _delayed(storage_backend.set_trial_state_values, rng, delay)
     res = run_worker(spec, study, problem)
     print(json.dumps({"states": res.states}), flush=True)

@@ -394,8 +394,11 @@ def _remove_if_empty(storage_spec: Any, study: Any, files_before: set[Path]) -> 
     with contextlib.suppress(Exception):
         if study.get_trials(deepcopy=False, states=(optuna.trial.TrialState.COMPLETE,)):
             return
-        optuna.delete_study(study_name=study.study_name, storage=study._storage)
-        if optuna.get_all_study_summaries(study._storage, include_best_trial=False):
+        from scara_gym.tuning.batch.storage import study_storage
+
+        storage = study_storage(study)
+        optuna.delete_study(study_name=study.study_name, storage=storage)
+        if optuna.get_all_study_summaries(storage, include_best_trial=False):
             return
         from scara_gym.tuning.study import storage_files
 

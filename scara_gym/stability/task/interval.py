@@ -1,10 +1,10 @@
 """Interval arithmetic with first derivatives (forward mode), outward rounded: the enclosures of the task
 certificate's one-tick map are built from it.
 
-An *AD interval* of ``nd`` directions is a float array ``a`` of shape (2, 1 + nd): ``a[0]`` the lower and
+An AD interval of ``nd`` directions is a float array ``a`` of shape (2, 1 + nd): ``a[0]`` the lower and
 ``a[1]`` the upper ends, column 0 the value, columns 1..nd the partial derivatives with respect to the
 ``nd`` inputs. Evaluated on input intervals that form a box X, every operation returns intervals that contain
-the value and the gradient of the exact (real-arithmetic) function at *every* point of X: the value by the
+the value and the gradient of the exact (real-arithmetic) function at every point of X: the value by the
 inclusion property of interval arithmetic, the gradient by the same applied to the chain and product rules.
 
 Rounding. Every computed end is pushed outward by :func:`down` / :func:`up`: a correctly rounded +, -, *, /
