@@ -782,8 +782,8 @@ FILE_OPTIONS: list[list[str]] = [
     ["export", "--preset", "{p}", "--out", "ctrl"],
     ["replay", "--voltages", "{p}", "--out", "o.csv"],
     ["identify", "--log", "{p}", "--out", "arm.json"],
-    ["identify", "--log", "big.csv", "--validate", "{p}", "--out", "arm.json"],
-    ["identify", "--log", "big.csv", "--start", "{p}", "--out", "arm.json"],
+    ["identify", "--validate", "{p}", "--log", "big.csv", "--out", "arm.json"],
+    ["identify", "--start", "{p}", "--log", "big.csv", "--out", "arm.json"],
     ["tune", "--space", "{p}", "--storage", "sqlite:///s.db"],
 ]
 """Every input file option (each command's own reading of it; ``--arm`` is one action shared by all)."""
