@@ -436,13 +436,10 @@ def _store(args: argparse.Namespace) -> None:
     cover = json.loads(Path(args.cover).read_text())
     cover.pop("preset", None)
     rec = {"preset": json.loads(Path(args.best).read_text())} if args.best else {}
+    rec["command"] = args.cover_command  # the command that made the cover, not this script's (extra keys win)
     name = args.store_name
     label = f"main job's best ({args.best_label})" + ("" if name == "main_best" else f", {args.store_label}")
     _save(name, label, cover, args, rec)
-    data = json.loads((STORE / f"{name}.json").read_text())
-    data["command"] = args.cover_command
-    with open_atomic(STORE / f"{name}.json", "w") as fh:
-        fh.write(json.dumps(data, indent=1, allow_nan=False))
 
 
 SINGLE = {"probe": _probe, "child": _child, "threads": _threads, "noise": _noise, "store": _store}
