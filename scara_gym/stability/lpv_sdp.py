@@ -528,16 +528,24 @@ def refine(
 
 
 def lyapunov_candidate(
-    loop: LoopLPV, rho_sdp: float, shape: tuple[np.ndarray, np.ndarray, np.ndarray] | None
+    loop: LoopLPV,
+    rho_sdp: float,
+    shape: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+    quick: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, float] | None:
     """(P, tau, rho): the first SDP form whose answer the numpy check accepts, with its verified contraction
     (:func:`verified_rho`): the shaped Schur form (``shape``), the plain Schur form, the balanced form
     (:func:`solve_sdp`), the Schur form with balanced blocks, each with :data:`CLARABEL_SETTINGS`, then with each
     of :data:`CLARABEL_RETRIES`; if none passes, the first :data:`REFINE_CANDIDATES` answers re-centred
     (:func:`refine`), or, when the solver gave none, the mean vertex's Lyapunov function with the multipliers of
-    :func:`best_tau`; None if nothing passes."""
+    :func:`best_tau`; None if nothing passes.
+
+    ``quick``: the first form only, with :data:`CLARABEL_SETTINGS`, and no re-centring. Where it finds a P, it is
+    the P of the full search (the full search returns its first form's answer when that passes); where it does
+    not, the full search might still: a quick 'no' is for a caller that has a cheaper way on (a cover that splits
+    the cell), not a verdict at the last resort."""
     missed: list[tuple[np.ndarray, np.ndarray]] = []
-    for st in (CLARABEL_SETTINGS, *CLARABEL_RETRIES):
+    for st in (CLARABEL_SETTINGS,) if quick else (CLARABEL_SETTINGS, *CLARABEL_RETRIES):
         attempts = [
             lambda st=st: solve_sdp_schur(loop, rho_sdp, settings=st),
             lambda st=st: solve_sdp(loop, rho_sdp, settings=st),
@@ -545,7 +553,7 @@ def lyapunov_candidate(
         ]
         if shape is not None:
             attempts.insert(0, lambda st=st: solve_sdp_schur(loop, rho_sdp, shape=shape, settings=st))
-        for attempt in attempts:
+        for attempt in attempts[:1] if quick else attempts:
             sol = attempt()
             if sol is None:
                 continue
@@ -553,6 +561,8 @@ def lyapunov_candidate(
             if rho < 1.0:
                 return sol[0], sol[1], rho
             missed.append(sol)
+    if quick:
+        return None
     if not missed:
         W = _balance(loop, rho_sdp)
         P0 = W.T @ W

@@ -78,15 +78,20 @@ def _region_bounds(region: Region) -> np.ndarray:
 class LPV:
     """The 'lpv' set-point method: the SDP asks for the contraction 1 - ``decay_fraction`` (1 - rho_v), rho_v
     the vertices' largest spectral radius; ``kp``: the PD map's gradients as LDI 'vertices' or as norm-'bounded'
-    blocks (fewer vertices: faster). Every P is verified in numpy."""
+    blocks (fewer vertices: faster); ``quick``: the SDP's first form only (a fast 'no' for a caller that can
+    split its family instead: :func:`scara_gym.stability.lpv_sdp.lyapunov_candidate`). Every P is verified in
+    numpy."""
 
     decay_fraction: float = 0.2
     kp: Literal["vertices", "bounded"] = "bounded"
+    quick: bool = False
 
     def __post_init__(self) -> None:
         if not 0.0 < self.decay_fraction < 1.0:
             raise ParameterError(f"decay_fraction must be in (0, 1), got {self.decay_fraction!r}")
         check_choice("kp", self.kp, KP_FORMS)
+        if not isinstance(self.quick, bool):
+            raise ParameterError(f"quick must be True or False, got {self.quick!r}")
 
     @property
     def name(self) -> str:
@@ -122,7 +127,7 @@ class LPV:
             return rad, "a vertex of the LDI (inertia corner, gradients, saturation) is not Schur stable"
         rho_sdp = 1.0 - self.decay_fraction * (1.0 - rad)
         shape = (region_rows(loop), _region_bounds(region), disturbance_rows(loop, family, arm))
-        found = lyapunov_candidate(loop, rho_sdp, shape)
+        found = lyapunov_candidate(loop, rho_sdp, shape, quick=self.quick)
         if found is None:
             return rad, "the SDP found no common Lyapunov function that passes the numpy check"
         P, _, rho = found

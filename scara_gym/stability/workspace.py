@@ -41,7 +41,7 @@ WORKSPACE_BOX: tuple[tuple[float, float], tuple[float, float], tuple[float, floa
 """The workspace the cover certifies by default: set points [0, 90]^2 deg, payload [0, 1] kg."""
 DEFAULT_Q0_MAX_DEG = 0.05
 """Initial offset of each hold [deg] (that of :data:`scara_gym.stability.family.HOLD_FAMILY`)."""
-DEFAULT_MAX_CELLS = 64
+DEFAULT_MAX_CELLS = 256
 """Certificates a cover computes at most (each takes tens of seconds)."""
 DEFAULT_MIN_Q_DEG = 11.25
 """Narrowest set-point width of a cell [deg] (90 / 8)."""
@@ -58,6 +58,10 @@ it the margin (docs/results/workspace_hold.md measures by how much), so a cell p
 refused on another machine."""
 NEAR_EDGE_REASON = "near the edge: proved with margin {margin:.3g}, below the reproducibility threshold {edge:g}"
 """The reason of a cell proved with a margin below :data:`EDGE_MARGIN`."""
+QUICK_NOTE = " (quick search: the cell is split rather than searched further)"
+"""Appended to the reason of a cell that failed the quick search (:class:`scara_gym.stability.methods.LPV`'s
+``quick``): a cell that can still be split is halved after the SDP's first form fails, since a failing cell's
+full search solves several more SDPs; a cell at the minimum size always gets the full search."""
 
 
 @dataclass(frozen=True)
@@ -297,15 +301,21 @@ def split_dimension(
 
 
 def certify_cell(
-    laws: tuple[JointLaw, JointLaw], cell: Cell, q0_max_deg: float, kp: str, arm: ArmParams = THESIS_ARM
+    laws: tuple[JointLaw, JointLaw],
+    cell: Cell,
+    q0_max_deg: float,
+    kp: str,
+    arm: ArmParams = THESIS_ARM,
+    quick: bool = False,
 ) -> CellResult:
-    """One cell's set-point certificate (the LPV method); an arithmetic failure inside it is a 'not certified' with
-    its reason."""
+    """One cell's set-point certificate (the LPV method; ``quick``: its fast search, for a cell the cover can still
+    split); an arithmetic failure inside it is a 'not certified' with its reason."""
+    from scara_gym.stability.methods import LPV
     from scara_gym.stability.setpoint import certify_setpoint
 
     t0 = time.perf_counter()
     try:
-        c = certify_setpoint(laws, cell.family(q0_max_deg), method="lpv", kp=kp, arm=arm.with_payload(0.0))
+        c = certify_setpoint(laws, cell.family(q0_max_deg), method=LPV(kp=kp, quick=quick), arm=arm.with_payload(0.0))
     except (ArithmeticError, np.linalg.LinAlgError) as exc:
         return CellResult(
             cell,
@@ -316,6 +326,8 @@ def certify_cell(
             time.perf_counter() - t0,
         )
     reason = "" if c.certified else ("; ".join(c.notes) or f"margin {c.margin:.3g} <= 0")
+    if reason and quick:
+        reason += QUICK_NOTE
     return CellResult(cell, bool(c.certified), float(c.margin), float(c.rho_total), reason, time.perf_counter() - t0)
 
 
@@ -420,9 +432,10 @@ def _cell_job(
     minimum: tuple[float, float, float],
     edge: float,
 ) -> CellResult:
-    """One cell, as a worker of the cover runs it: the certificate, the reproducibility threshold
-    (:data:`EDGE_MARGIN`), and, for a cell at the minimum size that fails, :func:`diagnose_cell`."""
-    res = certify_cell(laws, cell, q0_max_deg, kp, arm)
+    """One cell, as a worker of the cover runs it: the certificate (its quick search while the cell can still be
+    split, the full one at the minimum size), the reproducibility threshold (:data:`EDGE_MARGIN`), and, for a
+    cell at the minimum size that fails, :func:`diagnose_cell`."""
+    res = certify_cell(laws, cell, q0_max_deg, kp, arm, quick=bool(_splittable(cell, minimum)))
     if res.certified and res.margin < edge:
         res = dataclasses.replace(res, certified=False, reason=NEAR_EDGE_REASON.format(margin=res.margin, edge=edge))
     if not res.certified and not _splittable(cell, minimum):
@@ -688,6 +701,7 @@ __all__ = [
     "DIMENSIONS",
     "EDGE_MARGIN",
     "NEAR_EDGE_REASON",
+    "QUICK_NOTE",
     "WORKSPACE_BOX",
     "Cell",
     "CellJob",
