@@ -75,7 +75,9 @@ def _fake(fails: set[int] | None = None, seed: int = 0):
 
 @pytest.mark.parametrize("seed", range(4))
 def test_the_cover_partitions_the_box_and_is_certified_iff_every_cell_is(seed: int) -> None:
-    cover = cover_workspace(THESIS_IPD, max_cells=200, min_q_deg=22.5, min_payload_kg=0.25, certify=_fake(seed=seed))
+    cover = cover_workspace(
+        THESIS_IPD, max_cells=200, min_q_deg=22.5, min_q2_deg=22.5, min_payload_kg=0.25, certify=_fake(seed=seed)
+    )
     cells = [c.cell for c in cover.cells]
     assert_partition(cells, BOX, np.random.default_rng(seed))
     assert not cover.budget_exhausted
@@ -113,6 +115,7 @@ def test_all_certified_is_certified_and_a_budget_that_runs_out_is_not() -> None:
         ({"max_cells": 2.5}, "max_cells"),
         ({"max_cells": True}, "max_cells"),
         ({"min_q_deg": 0.0}, "min_q_deg"),
+        ({"min_q2_deg": 0.0}, "min_q2_deg"),
         ({"min_payload_kg": -1.0}, "min_payload_kg"),
         ({"time_limit_s": 0.0}, "time_limit_s"),
         ({"time_limit_s": math.nan}, "time_limit_s"),
@@ -158,7 +161,14 @@ def test_cli_prints_the_cover_as_json(capsys: pytest.CaptureFixture[str]) -> Non
         BOX,
         np.random.default_rng(0),
     )
-    assert set(out["budget"]) == {"start_grid", "max_cells", "min_q_deg", "min_payload_kg", "time_limit_s"}
+    assert set(out["budget"]) == {
+        "start_grid",
+        "max_cells",
+        "min_q_deg",
+        "min_q2_deg",
+        "min_payload_kg",
+        "time_limit_s",
+    }
     (root,) = out["cells_split"]  # the whole box: not certified, its reason kept, halved along the payload
     assert root["split_along"] == "payload_kg" and "Schur" in root["reason"]
 
@@ -206,7 +216,7 @@ class _Hashed:
 
 
 def test_a_cover_in_worker_processes_is_the_cover_in_one() -> None:
-    kw = {"max_cells": 200, "min_q_deg": 22.5, "min_payload_kg": 0.25, "certify": _Hashed()}
+    kw = {"max_cells": 200, "min_q_deg": 22.5, "min_q2_deg": 22.5, "min_payload_kg": 0.25, "certify": _Hashed()}
     one, two = cover_workspace(THESIS_IPD, workers=1, **kw), cover_workspace(THESIS_IPD, workers=2, **kw)
     assert two.workers == 2 and one.workers == 1
     assert [(c.cell, c.certified) for c in one.cells] == [(c.cell, c.certified) for c in two.cells]
@@ -257,10 +267,25 @@ def test_a_cover_from_a_start_grid_partitions_the_box_and_bad_grids_are_refused(
     assert len(first) == 32 and all(c.depth == 5 for c in first)
     assert_partition(first, BOX, np.random.default_rng(1))
     cover = cover_workspace(
-        THESIS_IPD, start_grid=(2, 2, 4), min_q_deg=22.5, min_payload_kg=0.125, certify=_fake(seed=2)
+        THESIS_IPD, start_grid=(2, 2, 4), min_q_deg=22.5, min_q2_deg=22.5, min_payload_kg=0.125, certify=_fake(seed=2)
     )
     assert_partition([c.cell for c in cover.cells], BOX, np.random.default_rng(2))
     assert all(c.cell.width(0) <= 45.0 and c.cell.width(2) <= 0.25 for c in cover.cells)
     for grid, needle in (((1, 3, 1), "powers of two"), ((1, 0, 1), "three integers"), ((1, 1), "three integers")):
         with pytest.raises(ParameterError, match=needle):
             cover_workspace(THESIS_IPD, start_grid=grid, certify=_fake())  # type: ignore[arg-type]
+
+
+def test_the_quick_search_proves_what_the_full_one_proves_with_the_same_numbers() -> None:
+    from scara_gym.stability.workspace import QUICK_NOTE, certify_cell
+
+    cell = Cell((0.0, 90.0), (0.0, 90.0), (0.0, 0.25))  # a cell of the CDM I-PD's cover (the SDP's first form)
+    quick, full = (certify_cell(THESIS_IPD, cell, 0.05, "bounded", quick=q) for q in (True, False))
+    assert quick.certified and full.certified
+    assert (quick.margin, quick.rho_total) == (full.margin, full.rho_total)  # the same P: the same numbers
+    whole = certify_cell(THESIS_IPD, Cell(*BOX), 0.05, "bounded", quick=True)  # fails: the cover halves it
+    assert not whole.certified and whole.reason.endswith(QUICK_NOTE)
+    with pytest.raises(ParameterError, match="quick must be True or False"):
+        from scara_gym.stability.methods import LPV
+
+        LPV(quick="yes")  # type: ignore[arg-type]

@@ -44,7 +44,11 @@ DEFAULT_Q0_MAX_DEG = 0.05
 DEFAULT_MAX_CELLS = 256
 """Certificates a cover computes at most (each takes tens of seconds)."""
 DEFAULT_MIN_Q_DEG = 11.25
-"""Narrowest set-point width of a cell [deg] (90 / 8)."""
+"""Narrowest width of a cell in q1* [deg] (90 / 8)."""
+DEFAULT_MIN_Q2_DEG = 5.625
+"""Narrowest width of a cell in q2* [deg] (90 / 16): finer than q1*, since q2 sets the arm's inertia and q1 only
+the fuzzy PD map's gradient box; the high-payload cells of a high-gain preset need it (docs/results/workspace_hold.md
+lists the cells that do)."""
 DEFAULT_MIN_PAYLOAD_KG = 0.125
 """Narrowest payload width of a cell [kg] (1 / 8)."""
 BUDGET_REASON = "not attempted: the compute budget ran out"
@@ -236,11 +240,18 @@ def _kinds(cells: tuple[CellResult, ...]) -> dict[str, int]:
     return out
 
 
-def check_budget(max_cells: int, min_q_deg: float, min_payload_kg: float, time_limit_s: float | None) -> None:
+def check_budget(
+    max_cells: int,
+    min_q_deg: float,
+    min_payload_kg: float,
+    time_limit_s: float | None,
+    min_q2_deg: float = DEFAULT_MIN_Q2_DEG,
+) -> None:
     """The compute budget of :func:`cover_workspace`: a clear error naming the parameter and its range."""
     if isinstance(max_cells, bool) or not isinstance(max_cells, int | np.integer) or max_cells < 1:
         raise ParameterError(f"max_cells must be an integer >= 1, got {max_cells!r}")
     check_positive("min_q_deg", min_q_deg)
+    check_positive("min_q2_deg", min_q2_deg)
     check_positive("min_payload_kg", min_payload_kg)
     if time_limit_s is not None:
         check_positive("time_limit_s", time_limit_s)
@@ -574,6 +585,7 @@ def cover_workspace(
     min_payload_kg: float = DEFAULT_MIN_PAYLOAD_KG,
     time_limit_s: float | None = None,
     kp: str = "bounded",
+    min_q2_deg: float = DEFAULT_MIN_Q2_DEG,
     progress: bool = False,
     arm: ArmParams = THESIS_ARM,
     certify: Callable[[Cell], CellResult] | None = None,
@@ -591,10 +603,11 @@ def cover_workspace(
         q1* [deg], q2* [deg], payload [kg].
     q0_max_deg : float
         Initial offset of every hold [deg].
-    max_cells, min_q_deg, min_payload_kg, time_limit_s
-        The budget: at most ``max_cells`` certificates, no cell narrower than ``min_q_deg`` [deg] /
-        ``min_payload_kg`` [kg], no new certificate after ``time_limit_s`` seconds (None: no limit). Cells the
-        budget never reached are reported with :data:`BUDGET_REASON` and make the cover uncertified.
+    max_cells, min_q_deg, min_q2_deg, min_payload_kg, time_limit_s
+        The budget: at most ``max_cells`` certificates, no cell narrower than ``min_q_deg`` in q1*,
+        ``min_q2_deg`` in q2* [deg] and ``min_payload_kg`` [kg], no new certificate after ``time_limit_s``
+        seconds (None: no limit). Cells the budget never reached are reported with :data:`BUDGET_REASON` and
+        make the cover uncertified.
     kp : {'bounded', 'vertices'}
         The certificate's PD-gradient treatment.
     progress : bool
@@ -625,7 +638,7 @@ def cover_workspace(
     ParameterError
         A budget, box, ``kp``, ``workers`` or law outside its range.
     """
-    check_budget(max_cells, min_q_deg, min_payload_kg, time_limit_s)
+    check_budget(max_cells, min_q_deg, min_payload_kg, time_limit_s, min_q2_deg)
     check_nonnegative("q0_max_deg", q0_max_deg)
     check_nonnegative("edge_margin", edge_margin)
     if kp not in ("vertices", "bounded"):
@@ -634,7 +647,7 @@ def cover_workspace(
         raise ParameterError(f"workers must be an integer >= 1, got {workers!r}")
     b = _check_box(box)
     start_cells(b, start_grid)  # validates the grid before any work
-    minimum = (float(min_q_deg), float(min_q_deg), float(min_payload_kg))
+    minimum = (float(min_q_deg), float(min_q2_deg), float(min_payload_kg))
     if certify is None:
         from scara_gym.stability.methods import LPV
         from scara_gym.stability.setpoint import check_setpoint_arguments
@@ -672,6 +685,7 @@ def cover_workspace(
         "start_grid": [int(n) for n in start_grid],
         "max_cells": int(max_cells),
         "min_q_deg": float(min_q_deg),
+        "min_q2_deg": float(min_q2_deg),
         "min_payload_kg": float(min_payload_kg),
         "time_limit_s": None if time_limit_s is None else float(time_limit_s),
     }
@@ -694,6 +708,7 @@ __all__ = [
     "BUDGET_REASON",
     "DEFAULT_MAX_CELLS",
     "DEFAULT_MIN_PAYLOAD_KG",
+    "DEFAULT_MIN_Q2_DEG",
     "DEFAULT_MIN_Q_DEG",
     "DEFAULT_Q0_MAX_DEG",
     "DIAGNOSIS_HOLDS",

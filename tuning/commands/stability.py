@@ -94,7 +94,13 @@ def _add_workspace_arguments(p: argparse.ArgumentParser) -> None:
         "--min-q-deg",
         type=positive_float,
         default=ws.DEFAULT_MIN_Q_DEG,
-        help="narrowest set-point width of a cell [deg] (default %(default)s)",
+        help="narrowest width of a cell in q1* [deg] (default %(default)s)",
+    )
+    g.add_argument(
+        "--min-q2-deg",
+        type=positive_float,
+        default=ws.DEFAULT_MIN_Q2_DEG,
+        help="narrowest width of a cell in q2* [deg] (default %(default)s)",
     )
     g.add_argument(
         "--min-payload-kg",
@@ -159,6 +165,7 @@ def _workspace(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> int
         q0_max_deg=DEFAULT_Q0_MAX_DEG if args.offset_deg is None else args.offset_deg,
         max_cells=DEFAULT_MAX_CELLS if args.max_cells is None else args.max_cells,
         min_q_deg=args.min_q_deg,
+        min_q2_deg=args.min_q2_deg,
         min_payload_kg=args.min_payload_kg,
         time_limit_s=args.time_limit,
         progress=sys.stderr.isatty(),
