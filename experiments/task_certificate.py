@@ -3,7 +3,7 @@ offsets, for the CDM I-PD: writes docs/results/task_certificate.md from the runs
 (docs/results/task_certificate/*.json).
 
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run scenarios
-    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run moves --max-leaves 8 --time-limit 1200
+    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run moves --time-limit 1200
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run holds
     python experiments/task_certificate.py            # only rewrites the page from the stored runs
 """
@@ -22,6 +22,7 @@ from pathlib import Path
 from scara_gym.files import open_atomic
 from scara_gym.presets import THESIS_IPD
 from scara_gym.stability.task import TaskCell
+from scara_gym.stability.task.certify import DEFAULT_MAX_LEAVES
 from scara_gym.stability.task.families import certify_family, thesis_moves, thesis_scenarios
 
 
@@ -123,7 +124,7 @@ def page() -> str:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--run", choices=tuple(RUNS), action="append", default=[])
-    ap.add_argument("--max-leaves", type=int, default=8)
+    ap.add_argument("--max-leaves", type=int, default=DEFAULT_MAX_LEAVES)
     ap.add_argument("--time-limit", type=float, default=1200.0)
     args = ap.parse_args()
     for name in args.run:

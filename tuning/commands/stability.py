@@ -28,8 +28,6 @@ FAMILIES = ("thesis", "workspace-hold", "thesis-moves", "thesis-scenarios")
 """``--family``: the analysis above (thesis), the cell cover of every hold of the workspace, or the task
 certificate of the thesis' moves over the payload range or of the six thesis scenarios at their payloads
 (:mod:`scara_gym.stability.task`)."""
-TASK_MAX_LEAVES = 8
-"""Default leaves per cell of a task family (``--max-cells``)."""
 TASK_TIME_LIMIT_S = 1200.0
 """Default time limit of a task family [s] (``--time-limit``): the issue's 20 minutes."""
 
@@ -71,6 +69,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _add_workspace_arguments(p: argparse.ArgumentParser) -> None:
     """``--family`` and the cell cover's budget (:func:`scara_gym.stability.workspace.cover_workspace`)."""
     from scara_gym.stability import workspace as ws
+    from scara_gym.stability.task.certify import DEFAULT_MAX_LEAVES
 
     p.add_argument(
         "--family",
@@ -88,7 +87,7 @@ def _add_workspace_arguments(p: argparse.ArgumentParser) -> None:
         type=count_int,
         default=None,
         help=f"certificates at most (default {ws.DEFAULT_MAX_CELLS}); with a task family: leaves per cell "
-        f"(default {TASK_MAX_LEAVES})",
+        f"(default {DEFAULT_MAX_LEAVES})",
     )
     g.add_argument(
         "--min-q-deg",
@@ -195,6 +194,7 @@ def _workspace(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> int
 def _task_family(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> int:
     """``--family thesis-moves`` or ``thesis-scenarios``: the task certificate of each cell, as JSON or a summary."""
     from scara_gym.params import THESIS_ARM
+    from scara_gym.stability.task.certify import DEFAULT_MAX_LEAVES
     from scara_gym.stability.task.families import FAMILY_CELLS, THESIS_MOVES_OFFSET_DEG, certify_family
 
     if args.joint is not None:
@@ -206,7 +206,7 @@ def _task_family(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> i
         laws,
         args.family,
         FAMILY_CELLS[args.family](off),
-        max_leaves=TASK_MAX_LEAVES if args.max_cells is None else args.max_cells,
+        max_leaves=DEFAULT_MAX_LEAVES if args.max_cells is None else args.max_cells,
         time_limit_s=TASK_TIME_LIMIT_S if args.time_limit is None else args.time_limit,
         arm=THESIS_ARM if args.arm is None else args.arm,
     )

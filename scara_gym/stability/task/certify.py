@@ -44,6 +44,13 @@ HOLD_PRECHECK_TICKS = 200
 no certificate); the handoff is then checked from this tick on."""
 DEFAULT_HORIZON_S = 10.0
 """Longest reach the enclosure follows [s] before it gives up."""
+DEFAULT_MAX_LEAVES = 16
+"""Leaf cells :func:`certify_task` encloses at most per cell (a payload range of 1 kg is halved to 0.125 kg
+leaves: 8 of them)."""
+DEFAULT_MAX_GEN = 1000
+"""Zonotope generators before the order reduction (down to a quarter of them): reductions must stay rare, since
+each wraps a little and the slow integral mode's contraction per tick is small; a payload range adds generators
+every tick (docs/stability/task.md, Lemma 5)."""
 PROFILES = ("cubic", "quintic")
 
 
@@ -391,11 +398,11 @@ def certify_task(  # noqa: C901, PLR0912 (argument checks, the refusals and the 
     T: float = SAMPLE_TIME,
     v_sat: float = V_SAT,
     horizon_s: float = DEFAULT_HORIZON_S,
-    max_leaves: int = 16,
+    max_leaves: int = DEFAULT_MAX_LEAVES,
     min_payload_kg: float = 0.0625,
     min_offset_deg: float = 0.125,
     time_limit_s: float = math.inf,
-    max_gen: int = 400,
+    max_gen: int = DEFAULT_MAX_GEN,
 ) -> TaskVerdict:
     """The task certificate of ``cell`` for the two joint laws (module docstring): a verdict, never an exception
     on numerics.
@@ -495,6 +502,8 @@ def certify_task(  # noqa: C901, PLR0912 (argument checks, the refusals and the 
 
 __all__ = [
     "DEFAULT_HORIZON_S",
+    "DEFAULT_MAX_GEN",
+    "DEFAULT_MAX_LEAVES",
     "HOLD_BOX_DEG",
     "HYPOTHESES",
     "HoldStep",

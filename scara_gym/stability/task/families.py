@@ -11,7 +11,7 @@ from typing import Any
 from scara_gym.controllers import JointLaw
 from scara_gym.errors import check_nonnegative
 from scara_gym.params import THESIS_ARM, THESIS_PAYLOAD_KG, ArmParams
-from scara_gym.stability.task.certify import TaskCell, TaskVerdict, certify_task
+from scara_gym.stability.task.certify import DEFAULT_MAX_LEAVES, TaskCell, TaskVerdict, certify_task
 
 THESIS_MOVES_OFFSET_DEG = 0.5
 """Initial offsets of the thesis-moves family [deg], both signs (issue 33)."""
@@ -99,7 +99,7 @@ def certify_family(
     name: str,
     cells: list[TaskCell],
     *,
-    max_leaves: int = 8,
+    max_leaves: int = DEFAULT_MAX_LEAVES,
     time_limit_s: float | None = None,
     arm: ArmParams = THESIS_ARM,
 ) -> FamilyResult:
