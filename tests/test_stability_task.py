@@ -105,44 +105,77 @@ def _tasks(rng: np.random.Generator) -> list[tuple[float, float]]:
     return corners + edges + inside  # type: ignore[return-value]
 
 
-def test_certified_hold_cell_checked_by_simulation(hold_verdict) -> None:  # type: ignore[no-untyped-def]
-    v = hold_verdict
+def _check_by_simulation(v, tasks: list[tuple[float, float, float]], horizon: float) -> None:  # type: ignore[no-untyped-def]
+    """Every task (offset 1, offset 2 [deg], payload [kg]) of the certified one-leaf verdict ``v``, with 1 and 10
+    RK4 substeps: inside the enclosure tick by tick up to the handoff, then inside the hold's ellipsoid and
+    shrinking at its verified rate (the theorem's claim), and converging to the goal."""
     assert v.certified, v.reason
-    leaf = v.leaves[0]
+    cell, leaf = v.cell, v.leaves[0]
     r, hold = leaf.reach, leaf.hold
     assert r is not None and hold is not None and r.handoff_tick is not None
     nh = r.handoff_tick
     L = np.linalg.cholesky(hold.P).T
-    K3 = [law.digital[2] for law in THESIS_IPD]
-    rng = np.random.default_rng(0)
-    horizon = 3.0
-    for (o1, o2), sub in itertools.product(_tasks(rng), (1, 10)):
-        sc = Scenario(joints="both", reference=Move(0.0, 0.0), horizon=horizon, q0_deg=(o1, o2), substeps=sub)
+    K3 = np.array([law.digital[2] for law in THESIS_IPD])
+    g = np.array(cell.goal_deg)
+    for (o1, o2, m), sub in itertools.product(tasks, (1, 10)):
+        assert cell.payload[0] <= m <= cell.payload[1]
+        refs = cell.references()
+        sc = Scenario(
+            joints="both",
+            reference=refs,
+            horizon=horizon,
+            q0_deg=(cell.start_deg[0] + o1, cell.start_deg[1] + o2),
+            substeps=sub,
+            payload=m,
+        )
         res = simulate(THESIS_IPD, sc)
         assert not res.diverged
         n = len(res.t)
         X = np.zeros((n, 9))
         X[:, 0:2] = res.q * DEG
         X[:, 2:4] = res.dq * DEG
-        X[1:, 4:6] = res.u_I[:-1]  # u_I(n-1); u_I(-1) = 0 at the start 0
+        X[0, 4:6] = K3 * np.array(cell.start_deg)  # u_I(-1): the memory at the start's equilibrium
+        X[1:, 4:6] = res.u_I[:-1]
+        X[0, 6:8] = cell.start_deg
         X[1:, 6:8] = res.q[:-1]  # y(n-1)
+        X[:, 8] = m
         tol = 1e-12 * np.abs(X[: nh + 1]) + 1e-15  # the record's deg/rad round trip
-        assert np.all(r.lo[: nh + 1] - tol <= X[: nh + 1]) and np.all(X[: nh + 1] <= r.hi[: nh + 1] + tol), (
-            o1,
-            o2,
-            sub,
-        )
-        # after the handoff: inside the hold's ellipsoid, shrinking at its verified rate (the theorem's claim)
+        inside = (r.lo[: nh + 1] - tol <= X[: nh + 1]) & (X[: nh + 1] <= r.hi[: nh + 1] + tol)
+        assert np.all(inside[:, :8]), (o1, o2, m, sub)
         xt = np.zeros((n - nh, 10))
-        xt[:, 0:2] = X[nh:, 0:2]
+        xt[:, 0:2] = X[nh:, 0:2] - g * DEG
         xt[:, 2:4] = X[nh:, 2:4]
-        xt[:, 4:6] = X[nh:, 4:6] - np.array(K3) * 0.0
-        xt[:, 6:8] = -X[nh:, 6:8]  # e(n-1) = 0 - y(n-1)
-        xt[:, 8:10] = X[nh:, 6:8]
+        xt[:, 4:6] = X[nh:, 4:6] - K3 * g
+        xt[:, 6:8] = g - X[nh:, 6:8]  # e(n-1) = g - y(n-1)
+        xt[:, 8:10] = X[nh:, 6:8] - g
         nrm = np.linalg.norm(xt @ L.T, axis=1)
         bound = hold.c_cap * hold.rho ** np.arange(n - nh)
-        assert np.all(nrm <= bound * (1 + 1e-9)), (o1, o2, sub)
+        assert np.all(nrm <= bound * (1 + 1e-9)), (o1, o2, m, sub)
         assert np.max(np.abs(res.e[-1])) < 0.25 * max(abs(o1), abs(o2), 1e-3)  # converging to the goal
+
+
+def test_certified_hold_cell_checked_by_simulation(hold_verdict) -> None:  # type: ignore[no-untyped-def]
+    rng = np.random.default_rng(0)
+    _check_by_simulation(hold_verdict, [(o1, o2, 0.0) for o1, o2 in _tasks(rng)], horizon=3.0)
+
+
+MOVE = TaskCell(
+    start_deg=(0.0, 0.0),
+    goal_deg=(90.0, 90.0),
+    payload=(0.8, 0.825),
+    offset_deg=((-0.1, 0.1), (-0.1, 0.1)),
+    name="both 0->90 deg, a payload range",
+)
+
+
+def test_a_move_with_a_payload_range_is_certified_and_checked_by_simulation() -> None:
+    v = certify_task(THESIS_IPD, MOVE, max_leaves=1)
+    rng = np.random.default_rng(1)
+    lo, hi = MOVE.payload
+    tasks = [(o1, o2, m) for (o1, o2) in itertools.product((-0.1, 0.1), repeat=2) for m in (lo, hi)]
+    tasks += [(*rng.uniform(-0.1, 0.1, 2), rng.uniform(lo, hi)) for _ in range(6)]
+    horizon = (v.leaves[0].reach.handoff_tick + 1000) * 1e-3 if v.certified else 1.0
+    _check_by_simulation(v, tasks, horizon=horizon)
 
 
 def test_unstable_and_unsupported_laws_are_never_certified() -> None:
