@@ -32,6 +32,7 @@ from scara_gym.presets import THESIS_IPD, resolve_preset, thesis_neighbourhood
 from scara_gym.stability.workspace import (
     DEFAULT_MAX_CELLS,
     DEFAULT_MIN_PAYLOAD_KG,
+    DEFAULT_MIN_Q2_DEG,
     DEFAULT_MIN_Q_DEG,
     DEFAULT_Q0_MAX_DEG,
     Cell,
@@ -72,6 +73,7 @@ def _budget(args: argparse.Namespace) -> dict:
     return {
         "max_cells": args.max_cells,
         "min_q_deg": args.min_q_deg,
+        "min_q2_deg": args.min_q2_deg,
         "min_payload_kg": args.min_payload_kg,
         "time_limit_s": args.time_limit,
     }
@@ -109,7 +111,7 @@ def _probe(args: argparse.Namespace) -> None:
     if not args.best:
         raise SystemExit("--best FILE.json is needed for --run probe")
     laws = resolve_preset(args.best)
-    minimum = (args.min_q_deg, args.min_q_deg, args.min_payload_kg)
+    minimum = (args.min_q_deg, args.min_q2_deg, args.min_payload_kg)
     job = CellJob(laws, DEFAULT_Q0_MAX_DEG, "bounded", THESIS_ARM, minimum, EDGE_MARGIN)
     cells = [Cell(*b) for b in PROBE_CELLS]
     with ProcessPoolExecutor(default_workers()) as pool:
@@ -122,9 +124,20 @@ def _probe(args: argparse.Namespace) -> None:
 
 
 def _child(args: argparse.Namespace) -> None:
-    """One cover in this process, for --run threads (the parent sets the thread count)."""
-    c = cover_workspace(resolve_preset(args.best), **_budget(args))
-    Path(args.child_out).write_text(json.dumps(c.to_json(), allow_nan=False))
+    """One cover in this process, for --run threads (the parent sets the thread count); with ``--child-cells``,
+    only those cells, each as the cover's worker certifies it (its quick or full search, the edge margin)."""
+    if args.child_cells is None:
+        c = cover_workspace(resolve_preset(args.best), **_budget(args))
+        Path(args.child_out).write_text(json.dumps(c.to_json(), allow_nan=False))
+        return
+    from scara_gym.params import THESIS_ARM
+    from scara_gym.stability.workspace import EDGE_MARGIN, CellJob
+
+    minimum = (args.min_q_deg, args.min_q2_deg, args.min_payload_kg)
+    job = CellJob(resolve_preset(args.best), DEFAULT_Q0_MAX_DEG, "bounded", THESIS_ARM, minimum, EDGE_MARGIN)
+    cells = [Cell(tuple(c["q1_deg"]), tuple(c["q2_deg"]), tuple(c["payload_kg"])) for c in json.loads(args.child_cells)]
+    out = [job(c).to_dict() for c in cells]
+    Path(args.child_out).write_text(json.dumps({"cells_certified": [], "cells_not_certified": out, "certified": None}))
 
 
 def run(args: argparse.Namespace) -> None:
@@ -167,8 +180,11 @@ def run(args: argparse.Namespace) -> None:
         )
 
 
-def _child_cover(preset: str, threads: int, args: argparse.Namespace) -> tuple[dict, float]:
-    """One cover in a fresh process with ``threads`` BLAS threads (the variable is read when numpy loads)."""
+def _child_cover(
+    preset: str, threads: int, args: argparse.Namespace, cells: list[dict] | None = None
+) -> tuple[dict, float]:
+    """One cover (or only ``cells``) in a fresh process with ``threads`` BLAS threads (the variable is read when
+    numpy loads)."""
     import subprocess
     import tempfile
 
@@ -177,7 +193,9 @@ def _child_cover(preset: str, threads: int, args: argparse.Namespace) -> tuple[d
         env = {**os.environ, "OPENBLAS_NUM_THREADS": str(threads), "OMP_NUM_THREADS": str(threads)}
         cmd = [sys.executable, __file__, "--run", "child", "--best", preset, "--child-out", str(out)]
         cmd += ["--max-cells", str(args.max_cells), "--min-q-deg", str(args.min_q_deg)]
-        cmd += ["--min-payload-kg", str(args.min_payload_kg)]
+        cmd += ["--min-payload-kg", str(args.min_payload_kg), "--min-q2-deg", str(args.min_q2_deg)]
+        if cells is not None:
+            cmd += ["--child-cells", json.dumps(cells)]
         if args.time_limit is not None:
             cmd += ["--time-limit", str(args.time_limit)]
         t0 = time.perf_counter()
@@ -193,13 +211,25 @@ def _cells(cv: dict) -> dict[tuple, dict]:
     }
 
 
+def threads_sample(cover: dict, n_certified: int) -> list[dict]:
+    """The cells of a stored cover that :func:`_threads` re-certifies when a whole cover is too dear: every leaf
+    not certified (failed, near the edge) and ``n_certified`` certified leaves spread over the list."""
+    ok = cover["cells_certified"]
+    step = max(1, len(ok) // max(1, n_certified))
+    return [c for c in cover["cells_not_certified"] if c.get("attempted", True)] + ok[::step][:n_certified]
+
+
 def _threads(args: argparse.Namespace) -> None:
-    """Each preset's cover with 1 and with 2 BLAS threads: the verdict of every cell both attempted."""
+    """Each preset's cover with 1 and with 2 BLAS threads: the verdict of every cell both attempted (with
+    ``--threads-sample N``, the main job's best's stored cover is sampled instead: :func:`threads_sample`)."""
     presets = [("cdm_ipd", "cdm-ipd")] + ([("main_best", args.best)] if args.best else [])
     runs = {}
     for name, preset in presets:
-        a, ta = _child_cover(preset, 1, args)
-        b, tb = _child_cover(preset, 2, args)
+        cells = None
+        if name == "main_best" and args.threads_sample:
+            cells = threads_sample(json.loads((STORE / "main_best.json").read_text())["cover"], args.threads_sample)
+        a, ta = _child_cover(preset, 1, args, cells)
+        b, tb = _child_cover(preset, 2, args, cells)
         ca, cb = _cells(a), _cells(b)
         common = sorted(set(ca) & set(cb))
         same = [k for k in common if ca[k]["certified"] == cb[k]["certified"]]
@@ -211,6 +241,7 @@ def _threads(args: argparse.Namespace) -> None:
             "same_verdict": len(same),
             "same_margin": sum(ca[k]["margin"] == cb[k]["margin"] for k in common),
             "differing": [_fmt_cell(ca[k]) for k in common if k not in same],
+            "scope": "whole cover" if cells is None else f"{len(cells)} cells of the stored cover (threads_sample)",
         }
         print(f"{name}: {len(same)} of {len(common)} cells with the same verdict", flush=True)
     _save("threads", "the cover's verdicts with 1 and with 2 BLAS threads", {}, args, {"runs": runs})
@@ -309,14 +340,15 @@ def _reproducibility(recs: dict) -> list[str]:
             f"The same cover in two fresh processes, with `OPENBLAS_NUM_THREADS=1` and `=2` (command `{r['command']}`, "
             f"{r['date']}, {r['machine']}):",
             "",
-            "| preset | cells attempted by both | same verdict | same margin (bitwise) | verdict 1 / 2 threads "
-            "| seconds |",
-            "|---|---|---|---|---|---|",
+            "| preset | what was re-run | cells attempted by both | same verdict | same margin (bitwise) | "
+            "verdict 1 / 2 threads | seconds |",
+            "|---|---|---|---|---|---|---|",
         ]
         for name, x in r["runs"].items():
             out.append(
-                f"| {name} | {x['cells_compared']} | {x['same_verdict']} | {x['same_margin']} | "
-                f"{x['certified'][0]} / {x['certified'][1]} | {x['seconds'][0]:.0f} / {x['seconds'][1]:.0f} |"
+                f"| {name} | {x.get('scope', 'whole cover')} | {x['cells_compared']} | {x['same_verdict']} | "
+                f"{x['same_margin']} | {' / '.join('-' if v is None else str(v) for v in x['certified'])} | "
+                f"{x['seconds'][0]:.0f} / {x['seconds'][1]:.0f} |"
             )
         out.append("")
     if "noise" in recs:
@@ -454,6 +486,8 @@ def main() -> None:
         default="none",
     )
     ap.add_argument("--child-out", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--child-cells", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--threads-sample", type=int, default=0, help="--run threads: sample N certified cells")
     ap.add_argument("--cover", default=None, help="--run store: a cover's JSON from scara stability --json")
     ap.add_argument("--cover-command", default=None, help="--run store: the command that made it")
     ap.add_argument("--store-name", default="main_best", choices=COVERS[1:], help="--run store: which record")
@@ -462,6 +496,7 @@ def main() -> None:
     ap.add_argument("--best-label", default="scara tune --n-trials 500 --seed 0, scara report's best_preset.json")
     ap.add_argument("--max-cells", type=int, default=DEFAULT_MAX_CELLS)
     ap.add_argument("--min-q-deg", type=float, default=DEFAULT_MIN_Q_DEG)
+    ap.add_argument("--min-q2-deg", type=float, default=DEFAULT_MIN_Q2_DEG)
     ap.add_argument("--min-payload-kg", type=float, default=DEFAULT_MIN_PAYLOAD_KG)
     ap.add_argument("--time-limit", type=float, default=None, help="seconds per cover")
     ap.add_argument("--n-neighbours", type=int, default=12, help="ceiling sets to cover")
