@@ -25,11 +25,11 @@ import numpy as np
 
 from scara_gym.params import THESIS_ARM
 from scara_gym.presets import thesis_neighbourhood
-from scara_gym.stability.attack import boundary_search
-from scara_gym.stability.empirical import family_check, family_scenarios
-from scara_gym.stability.family import HOLD_FAMILY, TaskFamily, local_family
-from scara_gym.stability.setpoint import SMALL_REGION, certify_setpoint
-from scara_gym.stability.setpoint_lpv import build_loop
+from scara_gym.stability.checks.attack import boundary_search
+from scara_gym.stability.checks.empirical import family_check, family_scenarios
+from scara_gym.stability.setpoint.certify import SMALL_REGION, certify_setpoint
+from scara_gym.stability.setpoint.family import HOLD_FAMILY, TaskFamily, local_family
+from scara_gym.stability.setpoint.lpv.loop import build_loop
 
 
 def _room(s: tuple, family: TaskFamily) -> float:

@@ -30,9 +30,9 @@ import numpy as np
 
 from scara_gym.presets import thesis_neighbourhood
 from scara_gym.stability import local_stability
-from scara_gym.stability.empirical import empirical_check, family_check, family_scenarios, random_scenarios
-from scara_gym.stability.family import local_family
-from scara_gym.stability.setpoint import certify_setpoint
+from scara_gym.stability.checks.empirical import empirical_check, family_check, family_scenarios, random_scenarios
+from scara_gym.stability.setpoint.certify import certify_setpoint
+from scara_gym.stability.setpoint.family import local_family
 
 OUT = Path(__file__).resolve().parent.parent / "docs" / "results" / "setpoint_usefulness.md"
 """The results page this script writes."""

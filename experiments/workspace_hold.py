@@ -1,5 +1,5 @@
-"""Every hold of the workspace: the cell cover (:func:`scara_gym.stability.workspace.cover_workspace`) of set points
-[0, 90]^2 deg x payload [0, 1] kg for the CDM I-PD, the main job's best preset and (optionally) the thesis
+"""Every hold of the workspace: the cell cover (:func:`scara_gym.stability.setpoint.workspace.cover_workspace`) of set
+points [0, 90]^2 deg x payload [0, 1] kg for the CDM I-PD, the main job's best preset and (optionally) the thesis
 neighbourhood's sets locally stable at every set point of [0, 90]^2 at 0 and 1 kg; whether a cover's verdicts
 depend on the BLAS thread count; how far a last-bit change of the input moves a certificate's margin (the
 reproducibility threshold); writes docs/results/workspace_hold.md from the stored JSON
@@ -29,7 +29,7 @@ import numpy as np
 
 from scara_gym.files import open_atomic
 from scara_gym.presets import THESIS_IPD, resolve_preset, thesis_neighbourhood
-from scara_gym.stability.workspace import (
+from scara_gym.stability.setpoint.workspace import (
     DEFAULT_MAX_CELLS,
     DEFAULT_MIN_PAYLOAD_KG,
     DEFAULT_MIN_Q_DEG,
@@ -104,7 +104,7 @@ def _probe(args: argparse.Namespace) -> None:
     from concurrent.futures import ProcessPoolExecutor
 
     from scara_gym.params import THESIS_ARM
-    from scara_gym.stability.workspace import EDGE_MARGIN, CellJob, default_workers
+    from scara_gym.stability.setpoint.workspace import EDGE_MARGIN, CellJob, default_workers
 
     if not args.best:
         raise SystemExit("--best FILE.json is needed for --run probe")
@@ -225,7 +225,7 @@ def _noise(args: argparse.Namespace) -> None:
     import dataclasses
 
     from scara_gym.params import THESIS_ARM
-    from scara_gym.stability.setpoint import certify_setpoint
+    from scara_gym.stability.setpoint.certify import certify_setpoint
 
     cases = [("CDM I-PD", THESIS_IPD, Cell((0.0, 90.0), (0.0, 90.0), (0.0, 0.25)))]
     if args.best:
@@ -340,9 +340,9 @@ def _reproducibility(recs: dict) -> list[str]:
             "",
             "The SDP's candidate P moves with such changes (its objective is flat near the optimum), and the margin "
             "with it; the cover therefore calls a cell certified only when its margin exceeds "
-            "`scara_gym.stability.workspace.EDGE_MARGIN`, which is above the spread measured here, and reports cells "
-            "proved with less as near the edge. Within one machine the verdicts do not depend on the thread count: "
-            "each certificate runs with one BLAS thread and one solver thread.",
+            "`scara_gym.stability.setpoint.workspace.EDGE_MARGIN`, which is above the spread measured here, and "
+            "reports cells proved with less as near the edge. Within one machine the verdicts do not depend on the "
+            "thread count: each certificate runs with one BLAS thread and one solver thread.",
             "",
         ]
     return out

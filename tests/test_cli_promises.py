@@ -706,7 +706,7 @@ def test_every_option_refuses_hostile_values_in_one_line(
         "sympy",
         "scara_gym.tuning.rl.agent",
         "scara_gym.tuning.report",
-        "scara_gym.stability.setpoint_lpv",
+        "scara_gym.stability.setpoint.lpv.loop",
         "scara_gym.baselines.reproduce",
     )
     for heavy in heavy_modules:

@@ -36,7 +36,7 @@ from scara_gym.stability import (
     tf_matrix_hinf,
     thesis_test,
 )
-from scara_gym.stability.norms import PRINTED_510, freq_response_ss, hinf_below
+from scara_gym.stability.published.norms import PRINTED_510, freq_response_ss, hinf_below
 
 # ----------------------------------------------------------------------------------- Table 5.1, 0.4747
 

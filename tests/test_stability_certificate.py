@@ -27,7 +27,7 @@ from scara_gym.stability import (
     random_scenarios,
     thesis_test,
 )
-from scara_gym.stability.sectors import rate_bounds as _rate_bounds
+from scara_gym.stability.circle.sectors import rate_bounds as _rate_bounds
 from scara_gym.trajectory import Move
 
 HOLD_ZERO = Move(0.0, 0.0, 1.0)
@@ -205,7 +205,7 @@ def test_the_neighbourhood_is_seeded_and_within_a_decade_of_the_thesis_preset() 
 def test_the_search_gain_is_the_largest_singular_value() -> None:
     """The D search's sigma_max (Laguerre's iteration on M^H M) agrees with the SVD's to rounding, over scales of
     1e-6 .. 1e6, nearly rank-deficient, rank-one, zero and 1 x 1 matrices and repeated top singular values."""
-    from scara_gym.stability.dscale import sv_max
+    from scara_gym.stability.circle.dscale import sv_max
 
     rng = np.random.default_rng(7)
 
@@ -231,10 +231,10 @@ def test_the_jitted_d_search_takes_the_numpy_searchs_steps() -> None:
     """The coordinate search on log D reaches the same D as the same search written in numpy with LAPACK's
     sigma_max, on the frequency responses of certified and uncertified loops."""
     from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT
-    from scara_gym.stability.certificate import _nominal_radii, _prepare, loop_system
-    from scara_gym.stability.dscale import coordinate_search, peak
-    from scara_gym.stability.norms import freq_response_ss
-    from scara_gym.stability.sectors import DEFAULT_REGION
+    from scara_gym.stability.circle.certificate import _nominal_radii, _prepare, loop_system
+    from scara_gym.stability.circle.dscale import coordinate_search, peak
+    from scara_gym.stability.circle.sectors import DEFAULT_REGION
+    from scara_gym.stability.published.norms import freq_response_ss
 
     def sv(M: np.ndarray) -> np.ndarray:
         return np.sqrt(np.maximum(np.linalg.eigvalsh(np.conj(np.swapaxes(M, 1, 2)) @ M)[:, -1], 0.0))
@@ -282,7 +282,7 @@ def test_the_jitted_d_search_takes_the_numpy_searchs_steps() -> None:
 def test_peak_below_is_the_peak_or_a_witness_that_it_is_not_below() -> None:
     """peak_below gives peak's value, first argmax and every sigma_max when the peak is below the limit, else a
     sigma_max at or above it (a witness) and -1, from any starting frequency."""
-    from scara_gym.stability.dscale import peak, peak_below, scaled_sv_max
+    from scara_gym.stability.circle.dscale import peak, peak_below, scaled_sv_max
 
     rng = np.random.default_rng(11)
     G = rng.normal(size=(40, 4, 4)) + 1j * rng.normal(size=(40, 4, 4))

@@ -12,10 +12,10 @@ import numpy as np
 from scara_gym.controllers import FUZZY_FIELDS, GAIN_FIELDS, IPDGains, JointLaw
 from scara_gym.params import THESIS_ARM
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, thesis_neighbourhood
-from scara_gym.stability.family import Region, TaskFamily, local_family
-from scara_gym.stability.lpv_sdp import TAU_LOG_MAX, best_tau
-from scara_gym.stability.setpoint import REGION_CAP, SMALL_REGION, SetpointCertificate, certify_setpoint
-from scara_gym.stability.setpoint_lpv import build_loop
+from scara_gym.stability.setpoint.certify import REGION_CAP, SMALL_REGION, SetpointCertificate, certify_setpoint
+from scara_gym.stability.setpoint.family import Region, TaskFamily, local_family
+from scara_gym.stability.setpoint.lpv.loop import build_loop
+from scara_gym.stability.setpoint.lpv.sdp import TAU_LOG_MAX, best_tau
 
 
 def _law(rng: np.random.Generator, j: int) -> JointLaw:
@@ -111,7 +111,7 @@ def test_best_tau_stays_finite_where_a_multiplier_would_grow_without_bound() -> 
     """With a linear I-PD every gradient interval is a point: those blocks' rows are zero, so a larger multiplier
     never hurts and the search is pushed toward tau -> infinity, where exp leaves float range. The clipped
     search returns finite multipliers within its range."""
-    from scara_gym.stability.lpv_sdp import _balance
+    from scara_gym.stability.setpoint.lpv.sdp import _balance
 
     fam = TaskFamily(
         goal_deg=((90.0, 90.0), (90.0, 90.0)),

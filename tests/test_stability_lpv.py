@@ -11,15 +11,15 @@ import pytest
 from scara_gym.dynamics import PLANT_NONLINEAR, rk4_step
 from scara_gym.errors import ParameterError
 from scara_gym.params import DEG, THESIS_ARM
-from scara_gym.stability.attack import boundary_search
-from scara_gym.stability.empirical import family_check, family_scenarios
-from scara_gym.stability.family import HOLD_FAMILY, local_family
-from scara_gym.stability.ldi import corners, mass_matrix
-from scara_gym.stability.lpv import _continuous, inertia_box, lpv_plant, tick_bounds
-from scara_gym.stability.lpv_sdp import _balance, best_tau, lyapunov_candidate, refine, verified_rho, verify
-from scara_gym.stability.plant import zoh_matrices
-from scara_gym.stability.setpoint import SMALL_REGION, certify_setpoint
-from scara_gym.stability.setpoint_lpv import build_loop
+from scara_gym.stability.checks.attack import boundary_search
+from scara_gym.stability.checks.empirical import family_check, family_scenarios
+from scara_gym.stability.circle.plant import zoh_matrices
+from scara_gym.stability.setpoint.certify import SMALL_REGION, certify_setpoint
+from scara_gym.stability.setpoint.family import HOLD_FAMILY, local_family
+from scara_gym.stability.setpoint.ldi import corners, mass_matrix
+from scara_gym.stability.setpoint.lpv.loop import build_loop
+from scara_gym.stability.setpoint.lpv.plant import _continuous, inertia_box, lpv_plant, tick_bounds
+from scara_gym.stability.setpoint.lpv.sdp import _balance, best_tau, lyapunov_candidate, refine, verified_rho, verify
 from tests.test_stability_certificate import _neighbourhood
 
 HOLD0 = HOLD_FAMILY
@@ -130,7 +130,7 @@ def test_lpv_certificate_certifies_a_hold_and_its_numpy_check_has_teeth() -> Non
 
 
 def test_refine_turns_a_candidate_that_misses_the_check_into_a_verified_one_and_never_forges_one() -> None:
-    """Re-centring (lpv_sdp.refine): from the mean vertex's own Lyapunov function (which misses the numpy check
+    """Re-centring (lpv.sdp.refine): from the mean vertex's own Lyapunov function (which misses the numpy check
     at the SDP's contraction), the corrected candidate passes it; below the vertices' spectral radius, where no
     P can exist, it returns nothing rather than a candidate that fails."""
     s = _neighbourhood(300, seed=1)[229]  # a set where the solver's own answers miss the check by ~1e-4
@@ -158,8 +158,8 @@ def test_the_verdict_is_about_the_region_that_was_assessed() -> None:
     """A region whose implied region exceeds it is refused, and the certificate names that region, not the
     enlarged one the iteration would try next (which was never assessed); a certified verdict survives
     re-assessing exactly the region it names."""
-    from scara_gym.stability.family import Region
-    from scara_gym.stability.setpoint import SMALL_REGION
+    from scara_gym.stability.setpoint.certify import SMALL_REGION
+    from scara_gym.stability.setpoint.family import Region
 
     s = _neighbourhood(300, seed=1)[3]
     fam = local_family(0.0, 0.0, payload=(0.0, 0.0), q0_max_deg=0.01)
@@ -178,7 +178,7 @@ def test_the_iteration_enlarges_a_region_its_implied_region_only_touches() -> No
     """A hold from 0.01 deg offsets implies Dy = De = 0.01 deg per tick exactly (the first tick's derivative kick,
     which the tube computes exactly), SMALL_REGION's own bound: zero slack is no certificate, so the iteration
     must enlarge the region rather than stop there."""
-    from scara_gym.stability.setpoint import SMALL_REGION
+    from scara_gym.stability.setpoint.certify import SMALL_REGION
 
     fam = local_family(0.0, 0.0, payload=(0.0, 0.1), q0_max_deg=0.01)
     c = certify_setpoint(_neighbourhood(300, seed=1)[28], fam, method="lpv", kp="bounded")
@@ -196,7 +196,7 @@ def test_no_certified_set_leaves_its_region_or_fails_to_settle() -> None:
     nonlinear arm and must stay within the bound its proof implies (inside its region) and settle."""
     sets = _neighbourhood(2000, seed=3)
     small = HOLD0
-    from scara_gym.stability.setpoint import SMALL_REGION
+    from scara_gym.stability.setpoint.certify import SMALL_REGION
 
     def room(s: tuple) -> float:
         lp = build_loop(s, small, SMALL_REGION, THESIS_ARM, 1e-3, 10.0, np.ones(2), "bounded")
@@ -229,7 +229,7 @@ def test_the_tube_bounds_the_simulated_hold_and_is_tighter_than_the_ellipsoid() 
     bounds every tick of the nonlinear arm on the family's tasks, offset corners at both payload ends
     included, and is tight: the fast functionals (Dy, De, z), which the ellipsoid overstated 5-14x, come
     within a factor 2 of the simulated maxima."""
-    from scara_gym.stability.setpoint_lpv import exogenous_gains, tube_implied
+    from scara_gym.stability.setpoint.lpv.loop import exogenous_gains, tube_implied
 
     s = _neighbourhood(300, seed=1)[28]
     c = certify_setpoint(s, HOLD0, method="lpv", kp="bounded")
@@ -251,8 +251,8 @@ def test_the_tube_bounds_the_simulated_hold_and_is_tighter_than_the_ellipsoid() 
     # a profile longer than the tube follows: the tail could not assume it has ended, so the ellipsoid alone
     assert tube_implied(loop, local_family(0.0, 0.5, duration=61.0), P, rho, 0.0, 1e-3) is None
     assert tube_implied(loop, local_family(0.0, 0.5, duration=1.0), P, rho, 0.0, 1e-3) is not None
-    from scara_gym.stability.assessment import functional_norms
-    from scara_gym.stability.ldi import containment_bound, reference_gain
+    from scara_gym.stability.setpoint.assessment import functional_norms
+    from scara_gym.stability.setpoint.ldi import containment_bound, reference_gain
 
     ell = containment_bound(HOLD0, L, 1e-3, rho, reference_gain(HOLD0, loop.intervals, L), 0.0) * functional_norms(
         np.linalg.inv(L), loop.rows_z
@@ -279,7 +279,7 @@ def test_the_tube_nominal_reproduces_the_kernel_on_a_move() -> None:
     g s(n) at tick n): a linear I-PD on the frozen-inertia plant follows the kernel's move to rounding."""
     from scara_gym.kernel import Scenario, simulate
     from scara_gym.presets import THESIS_IPD
-    from scara_gym.stability.ldi import IQ, IU, IY, N_STATE
+    from scara_gym.stability.setpoint.ldi import IQ, IU, IY, N_STATE
     from scara_gym.trajectory import Move
     from tests.test_stability_setpoint import linear_ipd_loop
 

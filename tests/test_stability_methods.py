@@ -14,14 +14,14 @@ import scara_gym.stability as st
 from scara_gym.errors import ParameterError
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD
 from scara_gym.stability import LPV, FrozenCell, certify_setpoint, local_family
-from scara_gym.stability.methods import DEFAULT_METHOD, METHOD_NAMES, method_from_name
+from scara_gym.stability.setpoint.methods import DEFAULT_METHOD, METHOD_NAMES, method_from_name
 
 TINY_HOLD = local_family(0.0, 0.0, payload=(0.0, 0.0), q0_max_deg=0.01)
 """A hold at 0 deg from 0.01 deg offsets with no payload: cheap for every method."""
 
 
 def _modules() -> list[object]:
-    return [importlib.import_module(f"scara_gym.stability.{m.name}") for m in pkgutil.iter_modules(st.__path__)]
+    return [importlib.import_module(m.name) for m in pkgutil.walk_packages(st.__path__, "scara_gym.stability.")]
 
 
 def test_the_default_method_is_the_lpv_object_and_names_map_to_objects() -> None:
@@ -74,8 +74,11 @@ def test_one_class_per_name_and_no_reexports() -> None:
         for m in _modules()
         if inspect.isclass(getattr(m, "Region", None)) and m.Region.__module__ == m.__name__
     }  # type: ignore[attr-defined]
-    assert regions == {"scara_gym.stability.family"} and st.Region.__module__ == "scara_gym.stability.family"
-    assert st.SectorRegion.__module__ == "scara_gym.stability.sectors"
+    assert (
+        regions == {"scara_gym.stability.setpoint.family"}
+        and st.Region.__module__ == "scara_gym.stability.setpoint.family"
+    )
+    assert st.SectorRegion.__module__ == "scara_gym.stability.circle.sectors"
     for mod in _modules():
         if hasattr(mod, "__path__"):  # a subpackage's face lists its modules' names by design
             continue

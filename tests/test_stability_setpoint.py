@@ -14,12 +14,12 @@ from scara_gym.kernel import EpisodeBatch, Scenario, simulate
 from scara_gym.params import DEG, THESIS_ARM, THESIS_PAYLOAD_KG
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD
 from scara_gym.stability import certify, certify_box, discrete_plant, map_grid
-from scara_gym.stability.family import THESIS_FAMILY, TaskFamily
-from scara_gym.stability.ldi import IQ, N_STATE, coefficient_intervals
-from scara_gym.stability.ldi import loop_matrices as _loop
-from scara_gym.stability.ldi import plant_nodes as _nodes
-from scara_gym.stability.setpoint import SMALL_REGION, certify_setpoint
-from scara_gym.stability.slopes import gradient_box
+from scara_gym.stability.setpoint.certify import SMALL_REGION, certify_setpoint
+from scara_gym.stability.setpoint.family import THESIS_FAMILY, TaskFamily
+from scara_gym.stability.setpoint.ldi import IQ, N_STATE, coefficient_intervals
+from scara_gym.stability.setpoint.ldi import loop_matrices as _loop
+from scara_gym.stability.setpoint.ldi import plant_nodes as _nodes
+from scara_gym.stability.setpoint.slopes import gradient_box
 from scara_gym.trajectory import Move
 from tests.test_stability_certificate import _neighbourhood
 

@@ -1,7 +1,7 @@
 """The vertex step of the 'lpv' set-point certificate: the vertex conditions prove the Lyapunov decrease at every
 interior parameter of the box (docs/stability/vertex.md), checked in numpy at sampled interior parameters of a
 certified loop, and a constructed formulation that passes every vertex but not its interior is caught both by
-the interior check and by lpv_sdp.verify."""
+the interior check and by lpv.sdp.verify."""
 
 from __future__ import annotations
 
@@ -12,11 +12,11 @@ import pytest
 
 from scara_gym.params import THESIS_ARM
 from scara_gym.presets import thesis_neighbourhood
-from scara_gym.stability.family import HOLD_FAMILY
-from scara_gym.stability.ldi import corners, loop_matrices, z_rows
-from scara_gym.stability.lpv_sdp import lyapunov_candidate, verify, verify_vertices, vertices_cover_box
-from scara_gym.stability.setpoint import SMALL_REGION
-from scara_gym.stability.setpoint_lpv import LoopLPV, _blocks, _gradient_columns, build_loop
+from scara_gym.stability.setpoint.certify import SMALL_REGION
+from scara_gym.stability.setpoint.family import HOLD_FAMILY
+from scara_gym.stability.setpoint.ldi import corners, loop_matrices, z_rows
+from scara_gym.stability.setpoint.lpv.loop import LoopLPV, _blocks, _gradient_columns, build_loop
+from scara_gym.stability.setpoint.lpv.sdp import lyapunov_candidate, verify, verify_vertices, vertices_cover_box
 
 EPS = np.array([0.9, 0.95])
 """A saturation sector wider than the region needs (sound, more conservative): psi moves the voltage rows of F."""

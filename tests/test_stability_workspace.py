@@ -15,9 +15,9 @@ import pytest
 from scara_gym.errors import ParameterError
 from scara_gym.params import THESIS_ARM
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD
-from scara_gym.stability.family import Region, TaskFamily, hold_box_family, local_family
-from scara_gym.stability.ldi import coefficient_intervals
-from scara_gym.stability.workspace import BUDGET_REASON, WORKSPACE_BOX, Cell, CellResult, cover_workspace
+from scara_gym.stability.setpoint.family import Region, TaskFamily, hold_box_family, local_family
+from scara_gym.stability.setpoint.ldi import coefficient_intervals
+from scara_gym.stability.setpoint.workspace import BUDGET_REASON, WORKSPACE_BOX, Cell, CellResult, cover_workspace
 from scara_gym.tuning.cli import main
 
 BOX = WORKSPACE_BOX
@@ -181,8 +181,8 @@ ATTACK_REGION = Region(
 
 @pytest.mark.slow
 def test_a_certified_cell_survives_nonlinear_holds_inside_it() -> None:
-    from scara_gym.stability.setpoint import certify_setpoint
-    from scara_gym.stability.workspace_attack import attack_cell, hold_tasks
+    from scara_gym.stability.checks.workspace_attack import attack_cell, hold_tasks
+    from scara_gym.stability.setpoint.certify import certify_setpoint
 
     q0 = 0.05
     cert = certify_setpoint(THESIS_IPD, ATTACK_CELL.family(q0), method="lpv", kp="bounded", region=ATTACK_REGION)
@@ -229,7 +229,7 @@ def test_an_absurd_box_names_the_input_and_its_range(box: tuple, needle: str) ->
 
 
 def test_a_cell_proved_below_the_edge_margin_is_near_the_edge_and_not_certified() -> None:
-    from scara_gym.stability.workspace import CellJob
+    from scara_gym.stability.setpoint.workspace import CellJob
 
     cell = Cell((40.0, 45.0), (40.0, 45.0), (0.0, 0.1))
     job = CellJob(THESIS_IPD, 0.05, "bounded", THESIS_ARM, (1.0, 1.0, 0.01), 0.0)
@@ -240,7 +240,7 @@ def test_a_cell_proved_below_the_edge_margin_is_near_the_edge_and_not_certified(
 
 
 def test_a_failing_cell_at_the_minimum_size_carries_the_evidence_that_it_is_unstable() -> None:
-    from scara_gym.stability.workspace import CellJob
+    from scara_gym.stability.setpoint.workspace import CellJob
 
     cell = Cell((0.0, 1.0), (0.0, 1.0), (0.0, 0.1))  # the thesis preset is unstable at rest at 0 deg
     res = CellJob(THESIS_FUZZY, 0.05, "bounded", THESIS_ARM, (1.0, 1.0, 0.1), 0.05)(cell)
@@ -251,7 +251,7 @@ def test_a_failing_cell_at_the_minimum_size_carries_the_evidence_that_it_is_unst
 
 
 def test_a_cover_from_a_start_grid_partitions_the_box_and_bad_grids_are_refused() -> None:
-    from scara_gym.stability.workspace import start_cells
+    from scara_gym.stability.setpoint.workspace import start_cells
 
     first = start_cells(BOX, (1, 4, 8))
     assert len(first) == 32 and all(c.depth == 5 for c in first)

@@ -118,7 +118,10 @@ def test_the_main_job_loads_no_python_control() -> None:
     import subprocess
     import sys
 
-    code = "import sys, scara_gym.tuning.objectives, scara_gym.stability.certificate; print('control' in sys.modules)"
+    code = (
+        "import sys, scara_gym.tuning.objectives, scara_gym.stability.circle.certificate; "
+        "print('control' in sys.modules)"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
 

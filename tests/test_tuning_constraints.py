@@ -18,7 +18,7 @@ from scara_gym.envs import constraints as env_constraints
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD
 from scara_gym.stability import CONSTRAINT_MODES as STABILITY_MODES
 from scara_gym.stability import constraint_values as stability_constraint_values
-from scara_gym.stability.empirical import empirical_check as stability_empirical_check
+from scara_gym.stability.checks.empirical import empirical_check as stability_empirical_check
 from scara_gym.tuning import constraints as tuning_constraints
 from scara_gym.tuning.cli import main
 from scara_gym.tuning.constraints import EnvelopeCheck, envelope_scenarios

@@ -16,7 +16,7 @@ import pytest
 from scara_gym.controllers import FuzzyIPDConstants
 from scara_gym.params import THESIS_ARM, V_SAT
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD
-from scara_gym.stability.empirical import (
+from scara_gym.stability.checks.empirical import (
     PULSE_LENGTH_S,
     PULSE_SETTLE_S,
     PULSE_START_MIN_S,

@@ -6,9 +6,9 @@ has something to follow among infeasible trials:
 * ``constraint_values(laws, mode)``: :func:`scara_gym.stability.constraint_values` ('thesis': the
   published condition (4.25), not a proof; 'sound': the project's certificate; 'none': no value).
 * :class:`EnvelopeCheck`: the empirical check's task families run as a constraint (randomised goals,
-  initial offsets, payloads and load-torque pulses of :func:`scara_gym.stability.empirical.random_scenarios`,
+  initial offsets, payloads and load-torque pulses of :func:`scara_gym.stability.checks.empirical.random_scenarios`,
   holds near 0 deg, where the fuzzy PD map is flattest, and the families' large-signal corners of
-  :func:`scara_gym.stability.empirical.corner_scenarios`: a few random draws seldom come near the largest
+  :func:`scara_gym.stability.checks.empirical.corner_scenarios`: a few random draws seldom come near the largest
   offsets, payload and pulses together, which is where a high-gain loop saturates and winds up). Its random
   scenarios are drawn from another seed than the re-check of the best trial (:func:`empirical_check`, seed 0),
   so the re-check stays independent.
@@ -32,7 +32,7 @@ from scara_gym.params import THESIS_ARM, V_SAT, ArmParams
 from scara_gym.stability import CONSTRAINT_MODES
 from scara_gym.stability import constraint_values as _stability_constraint_values
 from scara_gym.stability import empirical_check as _stability_empirical_check
-from scara_gym.stability.empirical import corner_scenarios, random_scenarios
+from scara_gym.stability.checks.empirical import corner_scenarios, random_scenarios
 from scara_gym.trajectory import THESIS_MOVE, Move
 
 CONSTRAINT_LABELS = {
@@ -89,7 +89,7 @@ def envelope_scenarios(
     """The envelope constraint's tasks on ``arm`` (payloads the tasks'): ``n_random`` of the empirical check's
     families (the two thesis tasks first), one hold at 0 deg from each of :data:`ENVELOPE_HOLD_OFFSETS_DEG` (the
     last with a pulse of a third of joint 1's stall torque after 2 s) and, with ``corners``, the families'
-    large-signal corners (:func:`~scara_gym.stability.empirical.corner_scenarios`: largest offsets of both signs,
+    large-signal corners (:func:`~scara_gym.stability.checks.empirical.corner_scenarios`: largest offsets of both signs,
     payload and load pulses), which a few random draws rarely come near and a high-gain loop fails first."""
     scs = list(random_scenarios(n_random, seed, horizon=horizon, arm=arm))
     hold = Move(0.0, 0.0, THESIS_MOVE.duration)

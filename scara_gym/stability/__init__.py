@@ -2,33 +2,34 @@
 
 The published test (4.25), reproduced, which certifies nothing:
 
-- :mod:`.thesis`: Table 4.4 / Table 5.1 and (alpha_I + alpha_PD) ||P|| < 1 as published; :mod:`.norms` (the
-  plant's true H-infinity norm: infinite) and :mod:`.gains` (the fuzzy maps' true slopes and sectors).
+- :mod:`.published.thesis`: Table 4.4 / Table 5.1 and (alpha_I + alpha_PD) ||P|| < 1 as published;
+  :mod:`.published.norms` (the plant's true H-infinity norm: infinite) and :mod:`.published.gains` (the fuzzy maps' true
+  slopes and sectors).
 
 The circle criterion (sound, for the linearised arm, under signal bounds):
 
-- :mod:`.certificate`: :func:`certify` and :func:`certify_box` (the multivariable circle criterion with
-  saturation), :func:`local_stability` (Lyapunov's indirect method at a set point); :mod:`.plant` (the ZOH
-  plant it closes the loop with) and :mod:`.sectors` (its :class:`SectorRegion` and the gain sectors).
+- :mod:`.circle.certificate`: :func:`certify` and :func:`certify_box` (the multivariable circle criterion with
+  saturation), :func:`local_stability` (Lyapunov's indirect method at a set point); :mod:`.circle.plant` (the ZOH
+  plant it closes the loop with) and :mod:`.circle.sectors` (its :class:`SectorRegion` and the gain sectors).
 
 The set-point certificate (sound, for the nonlinear arm, over a task family):
 
-- :mod:`.setpoint`: :func:`certify_setpoint` (the region iteration and the verdict) for a :class:`TaskFamily`
-  and its invariant :class:`Region` (:mod:`.family`); the methods are objects (:mod:`.methods`): :class:`LPV`
-  (the default: exact LPV inertia, :mod:`.lpv`, :mod:`.setpoint_lpv`, and the SDP with its numpy proof,
-  :mod:`.lpv_sdp`) and :class:`FrozenCell` (:mod:`.frozen`: frozen inertia cells and margins); their shared
-  pieces in :mod:`.assessment`, the loop as a linear differential inclusion in :mod:`.ldi`, the maps' gradient
-  boxes in :mod:`.slopes`.
-- :mod:`.workspace`: :func:`cover_workspace`, every hold of a workspace box certified cell by cell (one
+- :mod:`.setpoint.certify`: :func:`certify_setpoint` (the region iteration and the verdict) for a :class:`TaskFamily`
+  and its invariant :class:`Region` (:mod:`.setpoint.family`); the methods are objects (:mod:`.setpoint.methods`):
+  :class:`LPV` (the default: exact LPV inertia, :mod:`.setpoint.lpv.plant`, :mod:`.setpoint.lpv.loop`, and the SDP with
+  its numpy proof, :mod:`.setpoint.lpv.sdp`) and :class:`FrozenCell` (:mod:`.setpoint.frozen`: frozen inertia cells and
+  margins); their shared pieces in :mod:`.setpoint.assessment`, the loop as a linear differential inclusion in
+  :mod:`.setpoint.ldi`, the maps' gradient boxes in :mod:`.setpoint.slopes`.
+- :mod:`.setpoint.workspace`: :func:`cover_workspace`, every hold of a workspace box certified cell by cell (one
   set-point certificate per cell of set points and payload, failed cells halved).
-- :mod:`.attack`: :func:`boundary_search`, sets just inside the certification boundary, to attack the proof.
+- :mod:`.checks.attack`: :func:`boundary_search`, sets just inside the certification boundary, to attack the proof.
 
-Around them: :mod:`.empirical` (randomised simulations of the nonlinear arm), :mod:`.constraints`
+Around them: :mod:`.checks.empirical` (randomised simulations of the nonlinear arm), :mod:`.constraints`
 (:func:`constraint_values` for tuning; the modes in :mod:`.modes`), :mod:`.report` (:func:`stability_report`,
 all of it for one pair of laws, as ``scara stability`` prints it).
 
 The package face is lazy (PEP 562): a name is imported from its submodule on first use, so importing a
-leaf such as :mod:`.modes` or :mod:`.family` does not load python-control (about 1.2 s).
+leaf such as :mod:`.modes` or :mod:`.setpoint.family` does not load python-control (about 1.2 s).
 """
 
 from __future__ import annotations
@@ -39,10 +40,10 @@ from typing import TYPE_CHECKING, Any
 _EXPORTS: dict[str, str] = {
     **dict.fromkeys(
         ("Certificate", "LocalStability", "METHOD", "certify", "certify_box", "local_stability", "loop_system"),
-        "certificate",
+        "circle.certificate",
     ),
-    **dict.fromkeys(("DiscretePlant", "PLANT_KINDS", "discrete_plant"), "plant"),
-    **dict.fromkeys(("Sector", "SectorRegion"), "sectors"),
+    **dict.fromkeys(("DiscretePlant", "PLANT_KINDS", "discrete_plant"), "circle.plant"),
+    **dict.fromkeys(("Sector", "SectorRegion"), "circle.sectors"),
     **dict.fromkeys(("CONSTRAINT_CAP", "constraint_values"), "constraints"),
     **dict.fromkeys(("CONSTRAINT_MODES",), "modes"),
     **dict.fromkeys(
@@ -55,15 +56,15 @@ _EXPORTS: dict[str, str] = {
             "family_scenarios",
             "random_scenarios",
         ),
-        "empirical",
+        "checks.empirical",
     ),
     **dict.fromkeys(
-        ("HOLD_FAMILY", "Region", "THESIS_FAMILY", "TaskFamily", "hold_box_family", "local_family"), "family"
+        ("HOLD_FAMILY", "Region", "THESIS_FAMILY", "TaskFamily", "hold_box_family", "local_family"), "setpoint.family"
     ),
-    **dict.fromkeys(("WORKSPACE_BOX", "Cell", "CellResult", "WorkspaceCover", "cover_workspace"), "workspace"),
+    **dict.fromkeys(("WORKSPACE_BOX", "Cell", "CellResult", "WorkspaceCover", "cover_workspace"), "setpoint.workspace"),
     **dict.fromkeys(
         ("JointGainTable", "MapBounds", "gain_table", "map_bounds", "map_grid", "numeric_map_bounds", "sector_bounds"),
-        "gains",
+        "published.gains",
     ),
     **dict.fromkeys(
         (
@@ -77,14 +78,14 @@ _EXPORTS: dict[str, str] = {
             "sigma_max",
             "tf_matrix_hinf",
         ),
-        "norms",
+        "published.norms",
     ),
-    **dict.fromkeys(("SetpointCertificate", "certify_setpoint"), "setpoint"),
-    **dict.fromkeys(("LPV", "SetpointMethod"), "methods"),
-    **dict.fromkeys(("FrozenCell",), "frozen"),
-    **dict.fromkeys(("boundary_search",), "attack"),
+    **dict.fromkeys(("SetpointCertificate", "certify_setpoint"), "setpoint.certify"),
+    **dict.fromkeys(("LPV", "SetpointMethod"), "setpoint.methods"),
+    **dict.fromkeys(("FrozenCell",), "setpoint.frozen"),
+    **dict.fromkeys(("boundary_search",), "checks.attack"),
     **dict.fromkeys(("stability_report",), "report"),
-    **dict.fromkeys(("gradient_box",), "slopes"),
+    **dict.fromkeys(("gradient_box",), "setpoint.slopes"),
     **dict.fromkeys(
         (
             "GroupAlphas",
@@ -99,24 +100,14 @@ _EXPORTS: dict[str, str] = {
             "table44",
             "thesis_test",
         ),
-        "thesis",
+        "published.thesis",
     ),
 }
 """Each public name and the submodule that defines it."""
 
 if TYPE_CHECKING:
-    from scara_gym.stability.attack import boundary_search
-    from scara_gym.stability.certificate import (
-        METHOD,
-        Certificate,
-        LocalStability,
-        certify,
-        certify_box,
-        local_stability,
-        loop_system,
-    )
-    from scara_gym.stability.constraints import CONSTRAINT_CAP, constraint_values
-    from scara_gym.stability.empirical import (
+    from scara_gym.stability.checks.attack import boundary_search
+    from scara_gym.stability.checks.empirical import (
         EmpiricalResult,
         FamilyCheck,
         corner_scenarios,
@@ -125,16 +116,20 @@ if TYPE_CHECKING:
         family_scenarios,
         random_scenarios,
     )
-    from scara_gym.stability.family import (
-        HOLD_FAMILY,
-        THESIS_FAMILY,
-        Region,
-        TaskFamily,
-        hold_box_family,
-        local_family,
+    from scara_gym.stability.circle.certificate import (
+        METHOD,
+        Certificate,
+        LocalStability,
+        certify,
+        certify_box,
+        local_stability,
+        loop_system,
     )
-    from scara_gym.stability.frozen import FrozenCell
-    from scara_gym.stability.gains import (
+    from scara_gym.stability.circle.plant import PLANT_KINDS, DiscretePlant, discrete_plant
+    from scara_gym.stability.circle.sectors import Sector, SectorRegion
+    from scara_gym.stability.constraints import CONSTRAINT_CAP, constraint_values
+    from scara_gym.stability.modes import CONSTRAINT_MODES
+    from scara_gym.stability.published.gains import (
         JointGainTable,
         MapBounds,
         gain_table,
@@ -143,9 +138,7 @@ if TYPE_CHECKING:
         numeric_map_bounds,
         sector_bounds,
     )
-    from scara_gym.stability.methods import LPV, SetpointMethod
-    from scara_gym.stability.modes import CONSTRAINT_MODES
-    from scara_gym.stability.norms import (
+    from scara_gym.stability.published.norms import (
         PRINTED_510,
         HinfResult,
         PlantNormReport,
@@ -156,12 +149,7 @@ if TYPE_CHECKING:
         sigma_max,
         tf_matrix_hinf,
     )
-    from scara_gym.stability.plant import PLANT_KINDS, DiscretePlant, discrete_plant
-    from scara_gym.stability.report import stability_report
-    from scara_gym.stability.sectors import Sector, SectorRegion
-    from scara_gym.stability.setpoint import SetpointCertificate, certify_setpoint
-    from scara_gym.stability.slopes import gradient_box
-    from scara_gym.stability.thesis import (
+    from scara_gym.stability.published.thesis import (
         IC_GROUPS,
         MODES,
         THESIS_CONTROLLER_NORM,
@@ -174,7 +162,20 @@ if TYPE_CHECKING:
         table44,
         thesis_test,
     )
-    from scara_gym.stability.workspace import WORKSPACE_BOX, Cell, CellResult, WorkspaceCover, cover_workspace
+    from scara_gym.stability.report import stability_report
+    from scara_gym.stability.setpoint.certify import SetpointCertificate, certify_setpoint
+    from scara_gym.stability.setpoint.family import (
+        HOLD_FAMILY,
+        THESIS_FAMILY,
+        Region,
+        TaskFamily,
+        hold_box_family,
+        local_family,
+    )
+    from scara_gym.stability.setpoint.frozen import FrozenCell
+    from scara_gym.stability.setpoint.methods import LPV, SetpointMethod
+    from scara_gym.stability.setpoint.slopes import gradient_box
+    from scara_gym.stability.setpoint.workspace import WORKSPACE_BOX, Cell, CellResult, WorkspaceCover, cover_workspace
 
 
 def __getattr__(name: str) -> Any:

@@ -5,7 +5,7 @@ Optuna's ``constraints_func`` convention: a tuple of floats, a trial is feasible
 * ``mode="thesis"``: (alpha_I + alpha_PD)_j ||P|| - 1 for j = 1, 2 (Table 4.4 in ``thesis_mode``, ||P|| =
   0.0179): the published condition (4.25), which certifies nothing (||P|| is infinite) and barely
   constrains the integral constants; kept because users asked for it.
-* ``mode="sound"``: (min_margin - margin,) of :func:`scara_gym.stability.certificate.certify` at a fixed
+* ``mode="sound"``: (min_margin - margin,) of :func:`scara_gym.stability.circle.certificate.certify` at a fixed
   saturation sector (default eps = 1: the certificate assumes the actuator does not saturate): <= 0 exactly
   when certified. An unstable nominal loop gives 1 + 1e3 (rho - 1) (rho: its spectral radius), graded so a
   sampler can follow it; ``CONSTRAINT_CAP`` only where not even rho is finite. About 10 ms per call (the plant's
@@ -20,11 +20,11 @@ import math
 from scara_gym.controllers import JointLaw
 from scara_gym.errors import check_choice
 from scara_gym.params import THESIS_ARM, ArmParams
-from scara_gym.stability.certificate import certify
+from scara_gym.stability.circle.certificate import certify
+from scara_gym.stability.circle.plant import PlantKind
+from scara_gym.stability.circle.sectors import DEFAULT_REGION, SectorRegion
 from scara_gym.stability.modes import CONSTRAINT_MODES, ConstraintMode
-from scara_gym.stability.plant import PlantKind
-from scara_gym.stability.sectors import DEFAULT_REGION, SectorRegion
-from scara_gym.stability.thesis import THESIS_PLANT_NORM, Mode, thesis_test
+from scara_gym.stability.published.thesis import THESIS_PLANT_NORM, Mode, thesis_test
 
 CONSTRAINT_CAP = 1e6
 """Value reported for a violated constraint without any finite measure (a non-finite spectral radius)."""

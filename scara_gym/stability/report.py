@@ -2,7 +2,7 @@
 prints): Table 5.1 as published, as the thesis computes it, as printed and by our derivation, with the fuzzy
 maps' true gains; the thesis verdict (4.25); the plant's true H-infinity norm; the circle-criterion certificate
 with its hypotheses; the set-point certificate over the thesis family (frozen-cell method: fast, and no method
-certifies that family) and over :data:`~scara_gym.stability.family.HOLD_FAMILY` (the default method);
+certifies that family) and over :data:`~scara_gym.stability.setpoint.family.HOLD_FAMILY` (the default method);
 Lyapunov's indirect method at 0 and 90 deg; randomised simulations of the nonlinear arm."""
 
 from __future__ import annotations
@@ -14,16 +14,12 @@ from scara_gym.controllers import FuzzyIPDConstants, JointLaw
 from scara_gym.errors import ParameterError
 from scara_gym.params import THESIS_ARM, ArmParams, one_payload
 from scara_gym.presets import THESIS_FUZZY
-from scara_gym.stability.certificate import certify, local_stability
-from scara_gym.stability.empirical import empirical_check, random_scenarios
-from scara_gym.stability.family import HOLD_FAMILY, THESIS_FAMILY
-from scara_gym.stability.frozen import FrozenCell
-from scara_gym.stability.gains import gain_table
-from scara_gym.stability.methods import DEFAULT_METHOD
-from scara_gym.stability.norms import plant_norm_report
-from scara_gym.stability.plant import PlantKind
-from scara_gym.stability.setpoint import certify_setpoint
-from scara_gym.stability.thesis import (
+from scara_gym.stability.checks.empirical import empirical_check, random_scenarios
+from scara_gym.stability.circle.certificate import certify, local_stability
+from scara_gym.stability.circle.plant import PlantKind
+from scara_gym.stability.published.gains import gain_table
+from scara_gym.stability.published.norms import plant_norm_report
+from scara_gym.stability.published.thesis import (
     IC_GROUPS,
     THESIS_PLANT_NORM,
     THESIS_PRODUCT,
@@ -31,6 +27,10 @@ from scara_gym.stability.thesis import (
     table44,
     thesis_test,
 )
+from scara_gym.stability.setpoint.certify import certify_setpoint
+from scara_gym.stability.setpoint.family import HOLD_FAMILY, THESIS_FAMILY
+from scara_gym.stability.setpoint.frozen import FrozenCell
+from scara_gym.stability.setpoint.methods import DEFAULT_METHOD
 
 
 def _is_thesis(law: JointLaw, j: int) -> bool:

@@ -69,8 +69,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def _add_workspace_arguments(p: argparse.ArgumentParser) -> None:
-    """``--family`` and the cell cover's budget (:func:`scara_gym.stability.workspace.cover_workspace`)."""
-    from scara_gym.stability import workspace as ws
+    """``--family`` and the cell cover's budget (:func:`scara_gym.stability.setpoint.workspace.cover_workspace`)."""
+    from scara_gym.stability.setpoint import workspace as ws
 
     p.add_argument(
         "--family",
@@ -148,11 +148,11 @@ def _workspace(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> int
     import sys
 
     from scara_gym.params import THESIS_ARM
-    from scara_gym.stability.workspace import cover_workspace
+    from scara_gym.stability.setpoint.workspace import cover_workspace
 
     if args.joint is not None:
         raise UsageError("--joint: --family workspace-hold certifies both joints together; drop --joint")
-    from scara_gym.stability.workspace import DEFAULT_MAX_CELLS, DEFAULT_Q0_MAX_DEG
+    from scara_gym.stability.setpoint.workspace import DEFAULT_MAX_CELLS, DEFAULT_Q0_MAX_DEG
 
     cover = cover_workspace(
         laws,

@@ -1,7 +1,7 @@
 """The task certificate, reach then hold: :class:`TaskCell`, :func:`certify_task` and its :class:`TaskVerdict`
 (docs/stability/task.md has the proof step by step).
 
-1. Hold. At the cell's goal g, the set-point certificate (:func:`scara_gym.stability.setpoint.certify_setpoint`,
+1. Hold. At the cell's goal g, the set-point certificate (:func:`scara_gym.stability.setpoint.certify.certify_setpoint`,
    method 'lpv') of the holds of the box g +/- :data:`HOLD_BOX_DEG` deg with the cell's payload range gives P,
    a verified contraction rho < 1 and a region R in which its per-tick contraction ||x~(n+1)||_P <= rho
    ||x~(n)||_P holds. The capture level c_cap = min over R's functionals h of bound_h / sqrt(h' P^-1 h) makes
@@ -255,10 +255,10 @@ def hold_step(
     key = _hold_key(laws, goal_deg, payload)
     if key in _HOLD_CACHE:
         return _HOLD_CACHE[key]
-    from scara_gym.stability.assessment import functional_norms
-    from scara_gym.stability.family import hold_box_family
-    from scara_gym.stability.setpoint import certify_setpoint
-    from scara_gym.stability.setpoint_lpv import build_loop
+    from scara_gym.stability.setpoint.assessment import functional_norms
+    from scara_gym.stability.setpoint.certify import certify_setpoint
+    from scara_gym.stability.setpoint.family import hold_box_family
+    from scara_gym.stability.setpoint.lpv.loop import build_loop
 
     t0 = time.perf_counter()
     box = tuple((g - HOLD_BOX_DEG, g + HOLD_BOX_DEG) for g in goal_deg)

@@ -22,8 +22,9 @@ Three readings of Table 4.4 (``mode``):
   K3, where the printed table has K2 and K4. The corners have constant outputs (alpha 0).
 
 None of this certifies anything: ||P|| = sup_{|z|=1} |P(z)| is infinite for the integrating arm
-(:mod:`scara_gym.stability.norms`), so (4.25) can never hold; see :mod:`scara_gym.stability.certificate`
-for a sound test. The thesis test is kept for reproduction and as the tuning constraint users asked for.
+(:mod:`scara_gym.stability.published.norms`), so (4.25) can never hold; see
+:mod:`scara_gym.stability.circle.certificate` for a sound test. The thesis test is kept for reproduction and as the
+tuning constraint users asked for.
 """
 
 from __future__ import annotations

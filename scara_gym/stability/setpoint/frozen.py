@@ -1,11 +1,11 @@
 """The set-point certificate's frozen-cell method: the inertia frozen at the nodes of a (q2, payload) grid,
 the cells' variation, the motion within a tick and the Coriolis term as margins added by the triangle
-inequality (steps 3-4 of :mod:`scara_gym.stability.setpoint`).
+inequality (steps 3-4 of :mod:`scara_gym.stability.setpoint.certify`).
 
 It is sound but weak: the margin multiplies a few-percent inertia error by the loop's per-tick feedback gain
 through the voltage (O(1) in the P-norm: K4 = Kd / T), which the fast modes absorb but the bound cannot see, so
 the margins exceed the contraction's room on the thesis family. Kept as the fast, simple reference of the
-containment step; :class:`scara_gym.stability.methods.LPV` removes the cell margin.
+containment step; :class:`scara_gym.stability.setpoint.methods.LPV` removes the cell margin.
 """
 
 from __future__ import annotations
@@ -20,9 +20,9 @@ from scipy.linalg import solve_discrete_lyapunov
 from scara_gym.controllers import JointLaw
 from scara_gym.errors import check_choice, check_nonnegative, check_positive
 from scara_gym.params import DEG, ArmParams
-from scara_gym.stability.assessment import SCALE, Assessment, Refusal, functional_norms, sat_lower
-from scara_gym.stability.family import Region, TaskFamily
-from scara_gym.stability.ldi import (
+from scara_gym.stability.setpoint.assessment import SCALE, Assessment, Refusal, functional_norms, sat_lower
+from scara_gym.stability.setpoint.family import Region, TaskFamily
+from scara_gym.stability.setpoint.ldi import (
     IE,
     IQ,
     IU,
@@ -263,12 +263,12 @@ def _sdp_P(
     v_sat: float,
     decay: float,
 ) -> np.ndarray | None:
-    """A candidate P from the package's SDP (:func:`scara_gym.stability.lpv_sdp.solve_sdp_schur`, no
+    """A candidate P from the package's SDP (:func:`scara_gym.stability.setpoint.lpv.sdp.solve_sdp_schur`, no
     norm-bounded blocks): A_v' P A_v <= (1 - decay T)^2 P at the vertices of the corner nodes (q2 at both ends
     and the middle of its range, both payload ends), minimising the condition number in scaled coordinates.
     Only a candidate: :func:`_assess` verifies it on every node in numpy."""
-    from scara_gym.stability.lpv_sdp import solve_sdp_schur
-    from scara_gym.stability.setpoint_lpv import LoopLPV
+    from scara_gym.stability.setpoint.lpv.loop import LoopLPV
+    from scara_gym.stability.setpoint.lpv.sdp import solve_sdp_schur
 
     eps = sat_lower(laws, region, v_sat)
     q2_lo, q2_hi = family.setpoint_range(1)

@@ -1,10 +1,10 @@
 """The set-point certificate's methods as objects: each proposes a Lyapunov function for one region of one task
-family and bounds the trajectory with it (:meth:`SetpointMethod.assess`); :func:`~scara_gym.stability.setpoint.
+family and bounds the trajectory with it (:meth:`SetpointMethod.assess`); :func:`~scara_gym.stability.setpoint.certify.
 certify_setpoint` iterates the region and gives the verdict.
 
-- :class:`LPV`: exact LPV inertia and the S-procedure (:mod:`.setpoint_lpv` builds the loop, :mod:`.lpv_sdp`
+- :class:`LPV`: exact LPV inertia and the S-procedure (:mod:`.lpv.loop` builds the loop, :mod:`.lpv.sdp`
   proposes P by SDP and proves it in numpy). The default: the one that certifies holds and small moves.
-- :class:`~scara_gym.stability.frozen.FrozenCell`: the inertia frozen on a grid, the rest as margins
+- :class:`~scara_gym.stability.setpoint.frozen.FrozenCell`: the inertia frozen on a grid, the rest as margins
   (:mod:`.frozen`); fast, sound, and too weak for the thesis family.
 
 :data:`METHOD_NAMES` maps the names the API also accepts ('lyapunov', 'lmi', 'lpv') to these objects.
@@ -21,10 +21,10 @@ import numpy as np
 from scara_gym.controllers import JointLaw
 from scara_gym.errors import ParameterError, check_choice
 from scara_gym.params import ArmParams
-from scara_gym.stability.assessment import Assessment, Refusal, functional_norms, sat_lower
-from scara_gym.stability.family import Region, TaskFamily
-from scara_gym.stability.frozen import FrozenCell
-from scara_gym.stability.ldi import containment_bound
+from scara_gym.stability.setpoint.assessment import Assessment, Refusal, functional_norms, sat_lower
+from scara_gym.stability.setpoint.family import Region, TaskFamily
+from scara_gym.stability.setpoint.frozen import FrozenCell
+from scara_gym.stability.setpoint.ldi import containment_bound
 
 METHOD_LPV = (
     "common quadratic Lyapunov function over the LPV inertia box, the maps' gradients and the "
@@ -36,7 +36,7 @@ KP_FORMS: tuple[str, ...] = ("vertices", "bounded")
 
 
 class SetpointMethod(Protocol):
-    """What :func:`~scara_gym.stability.setpoint.certify_setpoint` needs of a method."""
+    """What :func:`~scara_gym.stability.setpoint.certify.certify_setpoint` needs of a method."""
 
     @property
     def name(self) -> str:
@@ -69,7 +69,7 @@ class SetpointMethod(Protocol):
 
 
 def _region_bounds(region: Region) -> np.ndarray:
-    """The bounds of :func:`scara_gym.stability.setpoint_lpv.region_rows`' functionals, in their order."""
+    """The bounds of :func:`scara_gym.stability.setpoint.lpv.loop.region_rows`' functionals, in their order."""
     a = region.as_array()
     return np.concatenate([a[0], a[1], a[2], a[3], a[4]])
 
@@ -104,14 +104,14 @@ class LPV:
     ) -> Assessment | Refusal:
         """Build the vertices and blocks, ask the SDP for P and tau at a contraction inside the vertices' own,
         verify in numpy, and bound the trajectory (the tighter of the ellipsoid and the tube)."""
-        from scara_gym.stability.lpv_sdp import lyapunov_candidate
-        from scara_gym.stability.setpoint_lpv import (
+        from scara_gym.stability.setpoint.lpv.loop import (
             build_loop,
             disturbance_rows,
             exogenous_gains,
             region_rows,
             tube_implied,
         )
+        from scara_gym.stability.setpoint.lpv.sdp import lyapunov_candidate
 
         eps = sat_lower(laws, region, v_sat)
         loop = build_loop(laws, family, region, arm, T, v_sat, eps, self.kp)
@@ -183,7 +183,8 @@ METHOD_NAMES: dict[str, tuple[type, dict[str, str]]] = {
     "lmi": (FrozenCell, {"candidate": "sdp"}),
     "lpv": (LPV, {}),
 }
-"""The names :func:`~scara_gym.stability.setpoint.certify_setpoint` also accepts: the class and its fixed options."""
+"""The names :func:`~scara_gym.stability.setpoint.certify.certify_setpoint` also accepts: the class and its fixed
+options."""
 
 
 def method_from_name(name: str, **options: object) -> SetpointMethod:

@@ -40,7 +40,7 @@ from scara_gym.kernel import (
 )
 from scara_gym.metrics import KERNEL_METRICS
 from scara_gym.params import THESIS_ARM, THESIS_PAYLOAD_KG, V_SAT, ArmParams
-from scara_gym.stability.family import TaskFamily
+from scara_gym.stability.setpoint.family import TaskFamily
 from scara_gym.trajectory import THESIS_MOVE, Move
 
 _IAE = KERNEL_METRICS.index("iae_deg_s")
@@ -317,7 +317,7 @@ def empirical_check(
 def family_scenarios(
     family: TaskFamily, n: int = 12, seed: int = 0, *, horizon: float = 6.0, arm: ArmParams = THESIS_ARM
 ) -> tuple[Scenario, ...]:
-    """Tasks of a :class:`~scara_gym.stability.family.TaskFamily` for simulation: the goal corners at both
+    """Tasks of a :class:`~scara_gym.stability.setpoint.family.TaskFamily` for simulation: the goal corners at both
     payload ends with the worst-signed initial offsets, then random tasks (goals, payload, offsets uniform;
     load pulses of the family's bound, random sign, joint and placement, ``load_ticks`` ms in all)."""
     if n < 1:

@@ -1,10 +1,10 @@
 """A sound certificate of set-point convergence of the (fuzzy) I-PD loop on the nonlinear arm, over a task family.
 
-What it proves. For every task of a :class:`~scara_gym.stability.family.TaskFamily` (both joints start at rest
+What it proves. For every task of a :class:`~scara_gym.stability.setpoint.family.TaskFamily` (both joints start at rest
 at the family's start, 0 deg by default, with the controller memory at that equilibrium (zero at 0 deg), each
 moves to a goal in its goal range along the family's profile, any payload in the payload range, load-torque
 pulses up to the stated bound and total duration), the state of the nonlinear arm (3.28) under the two joint
-laws stays in the :class:`~scara_gym.stability.family.Region` (tracking error, rates, joint speeds, controller
+laws stays in the :class:`~scara_gym.stability.setpoint.family.Region` (tracking error, rates, joint speeds, controller
 signal, all in deg, deg/s, V) during the move and the pulses, and after them converges exponentially to the set
 point (rate ``decay_per_s``). ``certified`` is a proof under these hypotheses; the proof is checked in numpy,
 never taken from a solver's status.
@@ -18,7 +18,7 @@ Method (one quadratic Lyapunov function V(x~) = x~' P x~ for the whole family, p
 2. The fuzzy maps as a linear differential inclusion. F is Lipschitz and piecewise rational; by Lebourg's
    mean-value theorem F(x) - F(x*) = g . (x - x*) with g a Clarke gradient on the segment. For the PD map
    the segment joins (K3 sp, 0) and (K3 y, K4 Dy), inside the box K3 [sp_min - e_max, sp_max + e_max] x
-   K4 [-Dy_max, Dy_max]; for the I map (0, 0) and (K1 e, s K2 De). :func:`scara_gym.stability.slopes.
+   K4 [-Dy_max, Dy_max]; for the I map (0, 0) and (K1 e, s K2 De). :func:`scara_gym.stability.setpoint.slopes.
    gradient_box` bounds every gradient component over these boxes (closed forms of the twelve regions). So
    Du_I = kI1 e + kI2 De and u_PD - u_PD* = kP1 y~ + kP2 Dy with the k's in known intervals (a linear I-PD
    has point intervals). The saturation: sat(z) = psi z with psi in [eps, 1] while |z| <= v_sat / eps.
@@ -40,21 +40,22 @@ Method (one quadratic Lyapunov function V(x~) = x~' P x~ for the whole family, p
    |h' x~| <= bound, and sup over the ellipsoid is c_max sqrt(h' P^-1 h): the region is invariant if each is
    within its bound. :func:`certify_setpoint` starts from a small region and enlarges it to the implied one
    (a monotone iteration) until it is self-consistent or cannot be.
-6. P: a method object proposes it (:mod:`scara_gym.stability.methods`): :class:`~scara_gym.stability.frozen.
-   FrozenCell` from the discrete Lyapunov equation of the central vertex or an SDP over the corner nodes, with
-   steps 3-4 as above; the numbers are recomputed from P in numpy: a solver's status is never used as a proof.
+6. P: a method object proposes it (:mod:`scara_gym.stability.setpoint.methods`):
+   :class:`~scara_gym.stability.setpoint.frozen.FrozenCell` from the discrete Lyapunov equation of the central vertex
+   or an SDP over the corner nodes, with steps 3-4 as above; the numbers are recomputed from P in numpy: a solver's
+   status is never used as a proof.
 
-Method :class:`~scara_gym.stability.methods.LPV` (the default; :mod:`scara_gym.stability.setpoint_lpv`,
-:mod:`scara_gym.stability.lpv`) replaces steps 3-4: the inverse inertia N = M^-1 over the family's q2 band and
-payload range is enclosed in a rigorous box of its three entries (grid plus a second-order interpolation bound),
-the ZOH is exact at the box's 8 corners (the multilinear interpolation's remainder is bounded), so there is no
+Method :class:`~scara_gym.stability.setpoint.methods.LPV` (the default; :mod:`scara_gym.stability.setpoint.lpv.loop`,
+:mod:`scara_gym.stability.setpoint.lpv.plant`) replaces steps 3-4: the inverse inertia N = M^-1 over the family's q2
+band and payload range is enclosed in a rigorous box of its three entries (grid plus a second-order interpolation
+bound), the ZOH is exact at the box's 8 corners (the multilinear interpolation's remainder is bounded), so there is no
 cell margin; the motion of q2 within a tick, the Coriolis term (bounded with the band's |sin q2|: small near 0
 deg), the ZOH remainder and the I map's (optionally also the PD map's) gradient intervals enter as norm-bounded
 uncertainty through the S-procedure, one multiplier per block and vertex. The SDP (Clarabel, several forms: the
 invariant ellipsoid shaped to the region, plain Schur, balanced) only proposes P and the multipliers; every
 vertex's block matrix is recomputed in numpy and must be <= -1e-9 ||P|| at the reported contraction. The
 containment follows the tighter of the ellipsoid and a tube around the nominal response
-(:func:`~scara_gym.stability.setpoint_lpv.tube_implied`). The frozen-cell margin of step 3 multiplies an inertia
+(:func:`~scara_gym.stability.setpoint.lpv.loop.tube_implied`). The frozen-cell margin of step 3 multiplies an inertia
 error by the loop's per-tick feedback gain through v, which the fast modes absorb but the bound cannot see; this
 method has no such margin, and it is the one that certifies holds and small moves of thesis-like loops. Neither
 method certifies the whole thesis family for the thesis or the CDM preset.
@@ -78,9 +79,9 @@ import numpy as np
 from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
 from scara_gym.errors import ParameterError, check_nonnegative, check_positive
 from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
-from scara_gym.stability.assessment import Assessment, Refusal
-from scara_gym.stability.family import THESIS_FAMILY, Region, TaskFamily
-from scara_gym.stability.methods import DEFAULT_METHOD, SetpointMethod, method_from_name
+from scara_gym.stability.setpoint.assessment import Assessment, Refusal
+from scara_gym.stability.setpoint.family import THESIS_FAMILY, Region, TaskFamily
+from scara_gym.stability.setpoint.methods import DEFAULT_METHOD, SetpointMethod, method_from_name
 
 
 @dataclass(frozen=True)
@@ -95,7 +96,7 @@ class SetpointCertificate:
     when the contraction fails); ``sat_lower``: eps per joint; ``central_radius``: spectral radius of the
     central vertex; ``method``: the method object that proposed P; ``notes``: why not, in words; ``P``: the
     Lyapunov matrix the numbers were computed from (x~' P x~ in the state units of
-    :mod:`scara_gym.stability.ldi`; None when no assessment exists).
+    :mod:`scara_gym.stability.setpoint.ldi`; None when no assessment exists).
     """
 
     certified: bool
@@ -162,13 +163,13 @@ def certify_setpoint(
 ) -> SetpointCertificate:
     """Set-point certificate of the two joint laws over ``family`` (module docstring).
 
-    ``method``: a method object (:mod:`scara_gym.stability.methods`: :class:`~scara_gym.stability.methods.LPV`,
-    the default, or :class:`~scara_gym.stability.frozen.FrozenCell`), or one of the names of
-    :data:`~scara_gym.stability.methods.METHOD_NAMES` ('lpv', 'lyapunov', 'lmi') with that method's options
-    given here (``q2_step``, ``payload_step``, ``decay`` for the frozen-cell ones; ``decay_fraction``, ``kp``
-    for 'lpv'). ``region``: check this region only (no iteration); otherwise start from :data:`SMALL_REGION`
-    and enlarge to the implied region (x 1.2) for up to ``iterations`` rounds. The verdict is about the last
-    region assessed.
+    ``method``: a method object (:mod:`scara_gym.stability.setpoint.methods`:
+    :class:`~scara_gym.stability.setpoint.methods.LPV`, the default, or
+    :class:`~scara_gym.stability.setpoint.frozen.FrozenCell`), or one of the names of
+    :data:`~scara_gym.stability.setpoint.methods.METHOD_NAMES` ('lpv', 'lyapunov', 'lmi') with that method's options
+    given here (``q2_step``, ``payload_step``, ``decay`` for the frozen-cell ones; ``decay_fraction``, ``kp`` for
+    'lpv'). ``region``: check this region only (no iteration); otherwise start from :data:`SMALL_REGION` and enlarge to
+    the implied region (x 1.2) for up to ``iterations`` rounds. The verdict is about the last region assessed.
     """
     options = {
         "q2_step": q2_step,
@@ -193,7 +194,7 @@ def certify_setpoint(
 def single_threaded() -> Iterator[None]:
     """Run the block with one BLAS (and OpenMP) thread: a multi-threaded BLAS may sum a product in another order
     with another thread count, and the certificate's P, margins and verdict must be the same on every machine
-    (the SDP solver's own thread count is fixed in :data:`scara_gym.stability.lpv_sdp.SOLVER_BASE`)."""
+    (the SDP solver's own thread count is fixed in :data:`scara_gym.stability.setpoint.lpv.sdp.SOLVER_BASE`)."""
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1):

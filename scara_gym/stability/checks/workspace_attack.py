@@ -1,5 +1,5 @@
-"""Attacks on a cell of the workspace cover (:mod:`scara_gym.stability.workspace`): nonlinear simulations of holds
-inside the cell, to check a certificate rather than trust it. Not part of the proof."""
+"""Attacks on a cell of the workspace cover (:mod:`scara_gym.stability.setpoint.workspace`): nonlinear simulations of
+holds inside the cell, to check a certificate rather than trust it. Not part of the proof."""
 
 from __future__ import annotations
 
@@ -9,12 +9,12 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from scara_gym.errors import ParameterError, check_nonnegative, check_positive
-from scara_gym.stability.workspace import Cell
+from scara_gym.stability.setpoint.workspace import Cell
 
 if TYPE_CHECKING:
     from scara_gym.controllers import JointLaw
     from scara_gym.kernel import Scenario
-    from scara_gym.stability.family import Region
+    from scara_gym.stability.setpoint.family import Region
 
 
 @dataclass(frozen=True)
@@ -78,10 +78,10 @@ def attack_cell(
     """Simulate every hold on the nonlinear arm (the kernel, RK4 at 1 ms) from rest at its start with the
     controller memory at its set point's equilibrium (y(-1) = set point, e(-1) = 0, u_I(-1) = u_PD(set point)),
     checking every tick's |e|, |Dy|, |De|, |q'|, |u_I - u_PD| against ``region`` as
-    :func:`scara_gym.stability.empirical.family_check` does."""
+    :func:`scara_gym.stability.checks.empirical.family_check` does."""
     from scara_gym.controllers import pack_controllers
     from scara_gym.kernel import REC_DQ, REC_Q, REC_REF, REC_UI, REC_UPD, S_EP, S_UI, S_YP, EpisodeBatch
-    from scara_gym.stability.empirical import _steady_memory
+    from scara_gym.stability.checks.empirical import _steady_memory
 
     check_positive("horizon", horizon)
     n = len(tasks)

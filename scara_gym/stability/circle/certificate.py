@@ -8,9 +8,9 @@ The loop, per controlled joint j, at tick n (degrees, volts; SPEC section 3-4):
     v = sat(u_I - u_PD),       y = P v  (the ZOH-discretised plant, no feedthrough)
 
 The fuzzy map is exactly F = phi * sigma with a state-dependent gain phi in a sector [a, b]
-(:mod:`scara_gym.stability.gains`): [0, H/2] for all inputs; for inputs in a box |x1/L1| <= R1, |x2/L2| <= R2
-the exact sector of :func:`~scara_gym.stability.gains.sector_bounds` ([H/4, H/2] when R1, R2 <= 1, i.e. no
-membership clipped). The box comes from a :class:`~scara_gym.stability.sectors.SectorRegion` (|y|, |e|, |Dy|,
+(:mod:`scara_gym.stability.published.gains`): [0, H/2] for all inputs; for inputs in a box |x1/L1| <= R1, |x2/L2| <= R2
+the exact sector of :func:`~scara_gym.stability.published.gains.sector_bounds` ([H/4, H/2] when R1, R2 <= 1, i.e. no
+membership clipped). The box comes from a :class:`~scara_gym.stability.circle.sectors.SectorRegion` (|y|, |e|, |Dy|,
 |De| per joint); the rate bounds default to an a-priori bound of the plant (|Dy| <= v_sat times the l1 norm of
 v -> Dy), which holds whatever the controller does. The saturation is sat(z) = psi(n) z with psi in [eps, 1],
 valid while |z| <= v_sat / eps (eps = 0: everywhere; eps = 1: the actuator does not saturate). A linear I-PD
@@ -33,7 +33,7 @@ Method (circle criterion by loop transformation and the scaled small-gain theore
    constant positive diagonal D. Small-gain theorem (hypothesis 2): ||D R M D^-1||_inf < 1 implies the
    loop is finite-gain l2 stable. D comes from Perron vectors of the gain matrix and a coordinate search on
    a frequency grid; then the H-inf norm of the scaled system is proven by the Hamiltonian
-   (Bruinsma-Steinbuch) iteration of :func:`scara_gym.stability.norms.hinf_norm`: the grid only guides,
+   (Bruinsma-Steinbuch) iteration of :func:`scara_gym.stability.published.norms.hinf_norm`: the grid only guides,
    the bound does not depend on it. ``min_margin`` (1e-3) is required on top, against rounding.
 4. Well-posedness: sigma_I, sigma_PD depend on y(n) = C x(n) only (strictly proper plant); z depends on the
    deviations w_I, w_PD of the same tick but not on w_sat: no algebraic cycle (and sigma_max(D) < 1).
@@ -55,7 +55,7 @@ What is certified, honestly:
   means the certificate assumes an unsaturated actuator.
 * For one plant: the linear arm at rest at angle q2 with a payload (or the decoupled models). For the
   nonlinear arm it is the linearisation's certificate, not a proof for the configuration-dependent inertia;
-  the randomised simulations of :mod:`scara_gym.stability.empirical` check the rest.
+  the randomised simulations of :mod:`scara_gym.stability.checks.empirical` check the rest.
 * Anti-windup (conditional integration) is not modelled: laws with ``anti_windup`` are certified only with
   eps = 1, where it never acts.
 
@@ -76,10 +76,9 @@ import numpy as np
 from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
 from scara_gym.errors import ParameterError, check_choice, check_finite, check_nonnegative, check_positive
 from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
-from scara_gym.stability.dscale import coordinate_search, peak_below, scaled_sv_max
-from scara_gym.stability.norms import default_grid, freq_response_ss, hinf_norm, spectral_radius
-from scara_gym.stability.plant import DiscretePlant, PlantKind, discrete_plant
-from scara_gym.stability.sectors import (
+from scara_gym.stability.circle.dscale import coordinate_search, peak_below, scaled_sv_max
+from scara_gym.stability.circle.plant import DiscretePlant, PlantKind, discrete_plant
+from scara_gym.stability.circle.sectors import (
     DEFAULT_REGION,
     Center,
     Sector,
@@ -88,6 +87,7 @@ from scara_gym.stability.sectors import (
     joint_channels,
     sat_sector,
 )
+from scara_gym.stability.published.norms import default_grid, freq_response_ss, hinf_norm, spectral_radius
 
 METHOD = "multivariable circle criterion (scaled small gain, Hamiltonian-verified H-inf bound)"
 

@@ -27,7 +27,7 @@ import numpy as np
 from scara_gym.errors import ParameterError, check_positive
 from scara_gym.linear import discrete_transfer_matrix, printed_transfer_matrix, zoh
 from scara_gym.params import SAMPLE_TIME, THESIS_ARM, ArmParams
-from scara_gym.stability.thesis import THESIS_PLANT_NORM
+from scara_gym.stability.published.thesis import THESIS_PLANT_NORM
 
 if TYPE_CHECKING:
     import control
@@ -313,7 +313,7 @@ def plant_norm_report(
     arm: ArmParams = THESIS_ARM, dt: float = SAMPLE_TIME, level: float = THESIS_PLANT_NORM
 ) -> PlantNormReport:
     """Norms of the arm's P(z) (the ZOH of its (5.9)) and of the printed (5.10)."""
-    from scara_gym.stability.thesis import THESIS_CONTROLLER_NORM, THESIS_PRODUCT
+    from scara_gym.stability.published.thesis import THESIS_CONTROLLER_NORM, THESIS_PRODUCT
 
     P = discrete_transfer_matrix(arm, dt)
     Pp = printed_510_matrix(dt)

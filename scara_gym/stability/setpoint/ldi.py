@@ -1,6 +1,6 @@
 """The set-point certificate's loop as a linear differential inclusion: the arm's ZOH with the inertia frozen
 at grid nodes of (q2, payload), the intervals of the fuzzy maps' gradients, and the closed-loop step matrices
-of the error state x~ (see :mod:`scara_gym.stability.setpoint`, steps 1-4)."""
+of the error state x~ (see :mod:`scara_gym.stability.setpoint.certify`, steps 1-4)."""
 
 from __future__ import annotations
 
@@ -14,9 +14,9 @@ import numpy as np
 from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
 from scara_gym.errors import ParameterError
 from scara_gym.params import DEG, ArmParams
-from scara_gym.stability.family import Region, TaskFamily
-from scara_gym.stability.plant import zoh_matrices
-from scara_gym.stability.slopes import gradient_box
+from scara_gym.stability.circle.plant import zoh_matrices
+from scara_gym.stability.setpoint.family import Region, TaskFamily
+from scara_gym.stability.setpoint.slopes import gradient_box
 from scara_gym.trajectory import Move
 
 RAD2DEG = 1.0 / DEG

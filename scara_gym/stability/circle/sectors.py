@@ -12,8 +12,8 @@ import numpy as np
 from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
 from scara_gym.errors import ParameterError, check_positive
 from scara_gym.params import SAMPLE_TIME
-from scara_gym.stability.gains import sector_bounds
-from scara_gym.stability.plant import DiscretePlant
+from scara_gym.stability.circle.plant import DiscretePlant
+from scara_gym.stability.published.gains import sector_bounds
 
 Center = Literal["sector", "linear"]
 

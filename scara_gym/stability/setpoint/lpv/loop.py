@@ -1,10 +1,10 @@
 """The set-point certificate's 'lpv' method: exact LPV inertia and norm-bounded uncertainty through the
-S-procedure (see :mod:`scara_gym.stability.setpoint`, whose steps 1, 2 and 5 it shares).
+S-procedure (see :mod:`scara_gym.stability.setpoint.certify`, whose steps 1, 2 and 5 it shares).
 
 The loop step is x~(n+1) = A(theta) x~ + E p + w_n with
 
 * A(theta) multi-affine in the multilinear weights of the inverse-inertia box's eight corners
-  (:mod:`scara_gym.stability.lpv`), the saturation slope psi per joint and, by default, the PD map's
+  (:mod:`scara_gym.stability.setpoint.lpv.plant`), the saturation slope psi per joint and, by default, the PD map's
   gradient coefficients (kP1, kP2 per joint): its vertices A_v;
 * p the norm-bounded parts: the I map's gradients around their centre (|p_k| <= r_k |f_k x~|, one scalar
   each; also the PD map's with ``kp='bounded'``), and the plant's deviation from the corner interpolation
@@ -22,7 +22,7 @@ gradients): writing an admissible p_b as Delta_b F_b(theta) x~ with ||Delta_b|| 
 sum_b E_b(theta) Delta_b F_b(theta) x~ is multi-affine in theta, hence the convex combination, with the
 multilinear weights, of the vertex steps with p_vb = Delta_b F_vb x~, each admissible at its vertex; the norm
 is convex. The multipliers may differ per vertex (docs/stability/vertex.md has the proof). The SDP (cvxpy,
-Clarabel) only proposes P and tau: :func:`scara_gym.stability.lpv_sdp.verify` checks that structure and
+Clarabel) only proposes P and tau: :func:`scara_gym.stability.setpoint.lpv.sdp.verify` checks that structure and
 recomputes every Q_v in numpy, requiring lambda_max(Q_v) <= -1e-9 ||P|| at the reported rho, and P positive
 definite with margin.
 """
@@ -36,8 +36,8 @@ import numpy as np
 
 from scara_gym.controllers import JointLaw
 from scara_gym.params import DEG, ArmParams
-from scara_gym.stability.family import Region, TaskFamily
-from scara_gym.stability.ldi import (
+from scara_gym.stability.setpoint.family import Region, TaskFamily
+from scara_gym.stability.setpoint.ldi import (
     IE,
     IQ,
     IU,
@@ -53,7 +53,7 @@ from scara_gym.stability.ldi import (
     reference_gain,
     z_rows,
 )
-from scara_gym.stability.lpv import LPVPlant, TickBounds, inertia_box, lpv_plant, tick_bounds
+from scara_gym.stability.setpoint.lpv.plant import LPVPlant, TickBounds, inertia_box, lpv_plant, tick_bounds
 
 
 @dataclass(frozen=True, eq=False)
@@ -192,9 +192,9 @@ def _padded_plant(
     """The LPV plant over a q2 band that contains q2 at every instant of every tick, and its tick bounds.
 
     At the ticks |q2 - q2*| <= e_max; within a tick q2 moves by at most T (w2 + dw), w2 the region's speed bound at
-    the ticks and dw the speed's growth within a tick (:func:`~scara_gym.stability.lpv.tick_bounds`), which itself
-    depends on the band through the inertia box. So the band is padded by e_max + T (w2 + dw) of the box it was
-    computed on, enlarging it until the pad covers that (a first pad of e_max + 2 T w2 is enough whenever dw <= w2).
+    the ticks and dw the speed's growth within a tick (:func:`~scara_gym.stability.setpoint.lpv.plant.tick_bounds`),
+    which itself depends on the band through the inertia box. So the band is padded by e_max + T (w2 + dw) of the box it
+    was computed on, enlarging it until the pad covers that (a first pad of e_max + 2 T w2 is enough whenever dw <= w2).
     """
     w2 = region.w_deg_s[1]
     pad = region.e_deg[1] + 2.0 * T * w2 + 1e-9

@@ -1,14 +1,14 @@
 """Tools that attack the set-point certificate rather than prove anything: points just inside its certification
 boundary, where a counterexample would be found first if the proof were wrong (simulate them with
-:func:`scara_gym.stability.empirical.family_check`)."""
+:func:`scara_gym.stability.checks.empirical.family_check`)."""
 
 from __future__ import annotations
 
 import numpy as np
 
 from scara_gym.controllers import FUZZY_FIELDS, FuzzyIPDConstants
-from scara_gym.stability.family import TaskFamily
-from scara_gym.stability.setpoint import SetpointCertificate, certify_setpoint
+from scara_gym.stability.setpoint.certify import SetpointCertificate, certify_setpoint
+from scara_gym.stability.setpoint.family import TaskFamily
 
 
 def boundary_search(

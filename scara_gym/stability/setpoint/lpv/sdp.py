@@ -1,5 +1,5 @@
 """The SDP that proposes the 'lpv' method's common Lyapunov function, and the numpy check that proves it
-(:mod:`scara_gym.stability.setpoint_lpv` builds the loop's vertices and norm-bounded blocks).
+(:mod:`scara_gym.stability.setpoint.lpv.loop` builds the loop's vertices and norm-bounded blocks).
 
 At every vertex v of the loop, with S-procedure multipliers tau >= 0,
 Q_v = [A_v E_v]' P [A_v E_v] - blockdiag(rho^2 P - sum tau_b F_b' F_b, diag(tau)) <= 0.
@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
 
-from scara_gym.stability.assessment import SCALE
-from scara_gym.stability.ldi import N_STATE
-from scara_gym.stability.setpoint_lpv import LoopLPV
+from scara_gym.stability.setpoint.assessment import SCALE
+from scara_gym.stability.setpoint.ldi import N_STATE
+from scara_gym.stability.setpoint.lpv.loop import LoopLPV
 
 SOLVER_BASE: dict[str, float | int | bool] = {
     "max_iter": 300,
@@ -60,7 +60,8 @@ VERIFY_MARGIN = 1e-9
 
 def solver_environment() -> dict[str, Any]:
     """What a certificate's numbers may depend on beyond its inputs: the library versions, the CPU, and the thread
-    counts (the certificate itself runs single-threaded: :func:`scara_gym.stability.setpoint.single_threaded`)."""
+    counts (the certificate itself runs single-threaded:
+    :func:`scara_gym.stability.setpoint.certify.single_threaded`)."""
     import importlib.metadata as md
     import os
     import platform

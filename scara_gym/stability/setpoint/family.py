@@ -22,7 +22,8 @@ class TaskFamily:
     number of pulses); ``q0_max_deg``: bound on the initial offset |q_j(0) - start_j|. The arm starts at rest
     with the controller memory at the start's equilibrium (y(-1) = start, e(-1) = 0, u_I(-1) = u_PD(start));
     for the default start 0 that is the kernel's zero memory (e(-1) = y(-1) = 0); other starts are simulated
-    by :func:`scara_gym.stability.empirical.family_check`, which sets that memory. ``name``: a short label for tables.
+    by :func:`scara_gym.stability.checks.empirical.family_check`, which sets that memory. ``name``: a short label for
+    tables.
 
     ``start_box_deg``: optional box [deg] of starts per joint (``start_deg`` inside it). With it, the family also
     holds every task above translated by t (start ``start_deg + t`` inside the box, goals ``goal + t``, offsets,
@@ -190,7 +191,8 @@ HOLD_FAMILY = TaskFamily(
     name="hold at 0 deg",
 )
 """Regulation at 0 deg (the thesis' rest position, kernel memory zero) from offsets up to 0.05 deg with 0-0.1 kg
-and no load: the local family the 'lpv' certificate certifies sets of (see :mod:`scara_gym.stability.setpoint`)."""
+and no load: the local family the 'lpv' certificate certifies sets of (see
+:mod:`scara_gym.stability.setpoint.certify`)."""
 
 
 @dataclass(frozen=True)

@@ -9,7 +9,7 @@ min(n1, n2) equals p1 + p2 - 1 identically, and the four strengths sum to 2 - ma
   phi = 0 in the corners IC8/IC12. On the inner square (no membership clipped) phi = H / (2 (2 - max(|a|,
   |b|))) in [H/4, H/2]; :func:`sector_bounds` gives the exact sector for any box |a| <= R1, |b| <= R2.
   These are the sectors the sound certificate uses, on the scalar channel sigma
-  (:mod:`scara_gym.stability.certificate`).
+  (:mod:`scara_gym.stability.circle.certificate`).
 * sup |dF/dx_i| = 3H/(2 L_i) (inner square, near (L1, L2)), H/(4 L_i) at the origin (the Table 4.4 IC1-4
   value), H/(2 L_i) in the strips.
 * |F| <= (H/(2 L1)) |x1| + (H/(2 L2)) |x2| (tight) and |F| <= H.

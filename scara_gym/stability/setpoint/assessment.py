@@ -1,6 +1,6 @@
 """What a set-point method returns for one region, and the pieces every method computes the same way: the
 state scaling of its Lyapunov solves, the saturation sector of a region and the region functionals' norms
-(steps 2 and 5 of :mod:`scara_gym.stability.setpoint`)."""
+(steps 2 and 5 of :mod:`scara_gym.stability.setpoint.certify`)."""
 
 from __future__ import annotations
 
@@ -9,8 +9,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from scara_gym.controllers import JointLaw
-from scara_gym.stability.family import Region
-from scara_gym.stability.ldi import IE, IQ, IW, IY, N_STATE, RAD2DEG
+from scara_gym.stability.setpoint.family import Region
+from scara_gym.stability.setpoint.ldi import IE, IQ, IW, IY, N_STATE, RAD2DEG
 
 SCALE = np.array([RAD2DEG, RAD2DEG, RAD2DEG * 0.05, RAD2DEG * 0.05, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
 """State scaling of the Lyapunov solves (x_scaled = SCALE x~): angles in deg, rates in 20 deg/s, volts, deg."""

@@ -1,7 +1,8 @@
 """Every hold of the workspace: a cover of the box of set points (q1*, q2*) [deg] x payloads [kg] by cells, each
-with its own verified set-point certificate (:func:`scara_gym.stability.setpoint.certify_setpoint`, method 'lpv').
+with its own verified set-point certificate (:func:`scara_gym.stability.setpoint.certify.certify_setpoint`, method
+'lpv').
 
-A cell's family (:func:`scara_gym.stability.family.hold_box_family`) is every hold of a set point inside the
+A cell's family (:func:`scara_gym.stability.setpoint.family.hold_box_family`) is every hold of a set point inside the
 cell's angle box, from rest within ``q0_max_deg`` of it (controller memory at its equilibrium), with any constant
 payload of the cell's range and no load. The cells come from halving: a cell that no certificate covers is split
 in two along the dimension whose wider half has the narrowest uncertainty sets (:func:`spread`: the dimension
@@ -25,8 +26,8 @@ import numpy as np
 
 from scara_gym.errors import ParameterError, check_nonnegative, check_positive, check_within
 from scara_gym.params import ANGLE_MAX_DEG, PAYLOAD_MAX_KG, SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
-from scara_gym.stability.family import TaskFamily, hold_box_family
-from scara_gym.stability.lpv_sdp import solver_environment
+from scara_gym.stability.setpoint.family import TaskFamily, hold_box_family
+from scara_gym.stability.setpoint.lpv.sdp import solver_environment
 
 if TYPE_CHECKING:
     from scara_gym.controllers import JointLaw
@@ -40,7 +41,7 @@ WORKSPACE_BOX: tuple[tuple[float, float], tuple[float, float], tuple[float, floa
 )
 """The workspace the cover certifies by default: set points [0, 90]^2 deg, payload [0, 1] kg."""
 DEFAULT_Q0_MAX_DEG = 0.05
-"""Initial offset of each hold [deg] (that of :data:`scara_gym.stability.family.HOLD_FAMILY`)."""
+"""Initial offset of each hold [deg] (that of :data:`scara_gym.stability.setpoint.family.HOLD_FAMILY`)."""
 DEFAULT_MAX_CELLS = 64
 """Certificates a cover computes at most (each takes tens of seconds)."""
 DEFAULT_MIN_Q_DEG = 11.25
@@ -50,7 +51,7 @@ DEFAULT_MIN_PAYLOAD_KG = 0.125
 BUDGET_REASON = "not attempted: the compute budget ran out"
 """The reason of a cell the cover never reached."""
 EDGE_MARGIN = 0.05
-"""The smallest certificate margin (:attr:`scara_gym.stability.setpoint.SetpointCertificate.margin`, graded in
+"""The smallest certificate margin (:attr:`scara_gym.stability.setpoint.certify.SetpointCertificate.margin`, graded in
 1/s x 1 s and containment slack) at which the cover calls a cell certified. A cell proved with a smaller margin is
 reported as near the edge and split like a failed one: its proof holds on the machine that found it, but a
 last-bit change of the inputs (another BLAS, CPU kernel or solver patch release) moves the SDP's candidate and with
@@ -261,9 +262,9 @@ def spread(laws: tuple[JointLaw, JointLaw], cell: Cell, q0_max_deg: float = DEFA
     """How wide the cell's uncertainty sets are: the relative widths (width / |centre|) of the inverse-inertia
     box's three entries (q2, payload) plus those of the PD map's gradient intervals per joint (q1, q2; points
     for a linear I-PD), at the certificate's starting region. The cheap score that picks the split."""
-    from scara_gym.stability.ldi import coefficient_intervals
-    from scara_gym.stability.lpv import inertia_box
-    from scara_gym.stability.setpoint import SMALL_REGION
+    from scara_gym.stability.setpoint.certify import SMALL_REGION
+    from scara_gym.stability.setpoint.ldi import coefficient_intervals
+    from scara_gym.stability.setpoint.lpv.plant import inertia_box
 
     fam = cell.family(q0_max_deg)
     pad = SMALL_REGION.e_deg[1] + 2.0 * SAMPLE_TIME * SMALL_REGION.w_deg_s[1]
@@ -301,7 +302,7 @@ def certify_cell(
 ) -> CellResult:
     """One cell's set-point certificate (the LPV method); an arithmetic failure inside it is a 'not certified' with
     its reason."""
-    from scara_gym.stability.setpoint import certify_setpoint
+    from scara_gym.stability.setpoint.certify import certify_setpoint
 
     t0 = time.perf_counter()
     try:
@@ -333,9 +334,9 @@ def diagnose_cell(
     """Why a cell at the minimum size is not certified: evidence that the failure is real, or that none was found.
 
     The loop is linearised at rest at the holds of the cell's 8 corners and its centre (the exact local verdict,
-    :func:`scara_gym.stability.certificate.local_stability` with the linearised arm at that q2 and payload), and
+    :func:`scara_gym.stability.circle.certificate.local_stability` with the linearised arm at that q2 and payload), and
     :data:`DIAGNOSIS_HOLDS` holds of the cell are simulated on the nonlinear arm for :data:`DIAGNOSIS_HORIZON_S`
-    (:func:`scara_gym.stability.workspace_attack.attack_cell`).
+    (:func:`scara_gym.stability.checks.workspace_attack.attack_cell`).
 
     Parameters
     ----------
@@ -358,9 +359,9 @@ def diagnose_cell(
         [kg]); ``holds_simulated``, ``holds_diverged``, ``holds_grew`` (final error above the initial one);
         ``worst_final_error_deg``; ``horizon_s``.
     """
-    from scara_gym.stability.certificate import local_stability
-    from scara_gym.stability.setpoint import REGION_CAP
-    from scara_gym.stability.workspace_attack import attack_cell, hold_tasks
+    from scara_gym.stability.checks.workspace_attack import attack_cell, hold_tasks
+    from scara_gym.stability.circle.certificate import local_stability
+    from scara_gym.stability.setpoint.certify import REGION_CAP
 
     (a0, a1), (b0, b1), (m0, m1) = cell.bounds
     points = [(a, b, m) for a in (a0, a1) for b in (b0, b1) for m in (m0, m1)]
@@ -623,8 +624,8 @@ def cover_workspace(
     start_cells(b, start_grid)  # validates the grid before any work
     minimum = (float(min_q_deg), float(min_q_deg), float(min_payload_kg))
     if certify is None:
-        from scara_gym.stability.methods import LPV
-        from scara_gym.stability.setpoint import check_setpoint_arguments
+        from scara_gym.stability.setpoint.certify import check_setpoint_arguments
+        from scara_gym.stability.setpoint.methods import LPV
 
         check_setpoint_arguments(laws, LPV(kp=kp), SAMPLE_TIME, V_SAT, 0.0)
         job: Callable[[Cell], CellResult] = CellJob(laws, float(q0_max_deg), kp, arm, minimum, float(edge_margin))

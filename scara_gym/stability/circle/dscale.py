@@ -9,7 +9,7 @@ of (lambda I - H)^-1 and of its square, from an L D L^H factor; the answer agree
 units of the last place, for less work on a 4 x 4 matrix. Where the factor breaks down (a pivot that is not
 finite) or the iteration does not converge, LAPACK's eigvalsh gives the value. These values only steer the
 search for D: every bound the certificate states is proven afterwards by the Hamiltonian test of
-:func:`~scara_gym.stability.norms.hinf_norm`.
+:func:`~scara_gym.stability.published.norms.hinf_norm`.
 
 A candidate D only matters if it lowers the peak, so :func:`peak_below` rejects one at the first frequency
 whose sigma_max reaches the current peak, starting from the current peak's frequency; the search takes the

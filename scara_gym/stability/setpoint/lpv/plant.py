@@ -1,6 +1,6 @@
 """The arm as a linear parameter-varying (LPV) plant for the set-point certificate: the inverse inertia
 N = M^-1(q2, payload) enclosed in a box of its three entries, the exact ZOH at the box's eight corners, and
-rigorous bounds on everything the corners leave out (see :mod:`scara_gym.stability.setpoint`, method 'lpv').
+rigorous bounds on everything the corners leave out (see :mod:`scara_gym.stability.setpoint.certify`, method 'lpv').
 
 The continuous plant in error coordinates is q~'' = N (K_M v - B q~' - c(q, q') - d) (SI: rad, rad/s, V,
 N m), affine in (n11, n12, n22) for a frozen N. :func:`inertia_box` bounds the entries of N over q2 in a
@@ -21,8 +21,8 @@ import numpy as np
 
 from scara_gym.errors import ParameterError
 from scara_gym.params import DEG, ArmParams
-from scara_gym.stability.ldi import corners
-from scara_gym.stability.plant import zoh_matrices
+from scara_gym.stability.circle.plant import zoh_matrices
+from scara_gym.stability.setpoint.ldi import corners
 
 _DM_DC = np.array([[2.0, 1.0], [1.0, 0.0]])
 """dM / d(r cos q2): M = M0 + r cos q2 [[2, 1], [1, 0]]."""

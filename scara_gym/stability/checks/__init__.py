@@ -1,0 +1,3 @@
+"""Checks of the proofs, which prove nothing themselves: randomised simulations of the nonlinear arm
+(:mod:`.empirical`), sets just inside the certification boundary (:mod:`.attack`) and nonlinear simulations of
+the holds inside a workspace cell (:mod:`.workspace_attack`). The names are public at :mod:`scara_gym.stability`."""
