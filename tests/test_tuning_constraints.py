@@ -52,19 +52,23 @@ def constrained(tmp_path_factory: pytest.TempPathFactory) -> tuple[optuna.Study,
 
 
 def test_the_stability_face_is_lazy_and_complete() -> None:
-    """Every public name resolves from the submodule the face names (and is in that submodule's __all__);
-    the mode list loads without python-control, so the envs can check ``stability=`` cheaply."""
+    """Every public name resolves from the submodule the face names (and is in that submodule's __all__), but
+    the mode list, which the face holds itself: it loads no submodule (nor python-control), so the envs can check
+    ``stability=`` cheaply."""
     import scara_gym.stability as st
 
     for name, mod in st._EXPORTS.items():
         sub = importlib.import_module(f"scara_gym.stability.{mod}")
         assert name in sub.__all__ and getattr(st, name) is getattr(sub, name)
-    assert sorted(st.__all__) == sorted(st._EXPORTS)
+    assert sorted(st.__all__) == sorted(["CONSTRAINT_MODES", "ConstraintMode", *st._EXPORTS])
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
         _ = st.nope
-    code = "import sys, scara_gym.stability.modes, scara_gym.envs.constraints; print('control' in sys.modules)"
+    code = (
+        "import sys, scara_gym.envs.constraints; "
+        "print('control' in sys.modules, any(m.startswith('scara_gym.stability.') for m in sys.modules))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
-    assert out.strip() == "False"
+    assert out.strip() == "False False"
 
 
 def test_the_mode_list_is_the_stability_modules() -> None:

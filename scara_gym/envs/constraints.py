@@ -19,7 +19,7 @@ import numpy as np
 from scara_gym.controllers import FuzzyIPDConstants
 from scara_gym.errors import ParameterError, check_choice, check_nonnegative
 from scara_gym.params import ArmParams
-from scara_gym.stability.modes import CONSTRAINT_MODES as STABILITY_MODES
+from scara_gym.stability import CONSTRAINT_MODES as STABILITY_MODES
 
 HANDLINGS = ("penalty", "projection", "termination")
 PROJECTION_TOL = 1e-3

@@ -1,41 +1,36 @@
-"""Stability analysis of the (fuzzy) I-PD loop, laid out by method (docs/stability/index.md).
+"""Stability analysis of the (fuzzy) I-PD loop, one folder per method (docs/stability/index.md).
 
-The published test (4.25), reproduced, which certifies nothing:
+- :mod:`.published`: the published test (4.25), reproduced, which certifies nothing (Table 4.4 / Table 5.1 in
+  :mod:`.published.thesis`; the plant's true H-infinity norm, infinite, in :mod:`.published.norms`; the fuzzy
+  maps' true slopes and sectors in :mod:`.published.gains`).
+- :mod:`.circle`: the circle criterion (sound, for the linearised arm, under signal bounds): :func:`certify`,
+  :func:`certify_box` and :func:`local_stability` in :mod:`.circle.certificate`, with its plant, its sectors and
+  its search for the scaling D beside it.
+- :mod:`.setpoint`: the set-point certificate (sound, for the nonlinear arm, over a task family):
+  :func:`certify_setpoint` over a :class:`TaskFamily` and its invariant :class:`Region`, the methods as objects
+  (:class:`LPV`, the default, with its plant, loop and SDP in :mod:`.setpoint.lpv`; :class:`FrozenCell`), and
+  :func:`cover_workspace`, every hold of a workspace box certified cell by cell.
+- :mod:`.task`: the task certificate, reach then hold.
+- :mod:`.checks`: what checks the proofs and proves nothing: randomised simulations (:func:`empirical_check`,
+  :func:`family_check`), :func:`boundary_search` and the attacks on a workspace cell.
 
-- :mod:`.published.thesis`: Table 4.4 / Table 5.1 and (alpha_I + alpha_PD) ||P|| < 1 as published;
-  :mod:`.published.norms` (the plant's true H-infinity norm: infinite) and :mod:`.published.gains` (the fuzzy maps' true
-  slopes and sectors).
+Around them: :mod:`.constraints` (:func:`constraint_values` for tuning, in one of the :data:`CONSTRAINT_MODES`
+defined here) and :mod:`.report` (:func:`stability_report`, all of it for one pair of laws, as ``scara
+stability`` prints it).
 
-The circle criterion (sound, for the linearised arm, under signal bounds):
-
-- :mod:`.circle.certificate`: :func:`certify` and :func:`certify_box` (the multivariable circle criterion with
-  saturation), :func:`local_stability` (Lyapunov's indirect method at a set point); :mod:`.circle.plant` (the ZOH
-  plant it closes the loop with) and :mod:`.circle.sectors` (its :class:`SectorRegion` and the gain sectors).
-
-The set-point certificate (sound, for the nonlinear arm, over a task family):
-
-- :mod:`.setpoint.certify`: :func:`certify_setpoint` (the region iteration and the verdict) for a :class:`TaskFamily`
-  and its invariant :class:`Region` (:mod:`.setpoint.family`); the methods are objects (:mod:`.setpoint.methods`):
-  :class:`LPV` (the default: exact LPV inertia, :mod:`.setpoint.lpv.plant`, :mod:`.setpoint.lpv.loop`, and the SDP with
-  its numpy proof, :mod:`.setpoint.lpv.sdp`) and :class:`FrozenCell` (:mod:`.setpoint.frozen`: frozen inertia cells and
-  margins); their shared pieces in :mod:`.setpoint.assessment`, the loop as a linear differential inclusion in
-  :mod:`.setpoint.ldi`, the maps' gradient boxes in :mod:`.setpoint.slopes`.
-- :mod:`.setpoint.workspace`: :func:`cover_workspace`, every hold of a workspace box certified cell by cell (one
-  set-point certificate per cell of set points and payload, failed cells halved).
-- :mod:`.checks.attack`: :func:`boundary_search`, sets just inside the certification boundary, to attack the proof.
-
-Around them: :mod:`.checks.empirical` (randomised simulations of the nonlinear arm), :mod:`.constraints`
-(:func:`constraint_values` for tuning; the modes in :mod:`.modes`), :mod:`.report` (:func:`stability_report`,
-all of it for one pair of laws, as ``scara stability`` prints it).
-
-The package face is lazy (PEP 562): a name is imported from its submodule on first use, so importing a
-leaf such as :mod:`.modes` or :mod:`.setpoint.family` does not load python-control (about 1.2 s).
+The package face is lazy (PEP 562): a name is imported from its submodule on first use, so importing the face
+(for :data:`CONSTRAINT_MODES`, which the envs, the tuning layer and the CLI check ``stability=`` against) or a leaf
+such as :mod:`.setpoint.family` does not load python-control (about 1.2 s).
 """
 
 from __future__ import annotations
 
 import importlib
-from typing import TYPE_CHECKING, Any
+from typing import Any, Literal
+
+ConstraintMode = Literal["thesis", "sound", "none"]
+CONSTRAINT_MODES: tuple[str, ...] = ("thesis", "sound", "none")
+"""Accepted values of a stability constraint's ``mode``: the published test, the sound certificate, none."""
 
 _EXPORTS: dict[str, str] = {
     **dict.fromkeys(
@@ -45,7 +40,6 @@ _EXPORTS: dict[str, str] = {
     **dict.fromkeys(("DiscretePlant", "PLANT_KINDS", "discrete_plant"), "circle.plant"),
     **dict.fromkeys(("Sector", "SectorRegion"), "circle.sectors"),
     **dict.fromkeys(("CONSTRAINT_CAP", "constraint_values"), "constraints"),
-    **dict.fromkeys(("CONSTRAINT_MODES",), "modes"),
     **dict.fromkeys(
         (
             "EmpiricalResult",
@@ -103,79 +97,7 @@ _EXPORTS: dict[str, str] = {
         "published.thesis",
     ),
 }
-"""Each public name and the submodule that defines it."""
-
-if TYPE_CHECKING:
-    from scara_gym.stability.checks.attack import boundary_search
-    from scara_gym.stability.checks.empirical import (
-        EmpiricalResult,
-        FamilyCheck,
-        corner_scenarios,
-        empirical_check,
-        family_check,
-        family_scenarios,
-        random_scenarios,
-    )
-    from scara_gym.stability.circle.certificate import (
-        METHOD,
-        Certificate,
-        LocalStability,
-        certify,
-        certify_box,
-        local_stability,
-        loop_system,
-    )
-    from scara_gym.stability.circle.plant import PLANT_KINDS, DiscretePlant, discrete_plant
-    from scara_gym.stability.circle.sectors import Sector, SectorRegion
-    from scara_gym.stability.constraints import CONSTRAINT_CAP, constraint_values
-    from scara_gym.stability.modes import CONSTRAINT_MODES
-    from scara_gym.stability.published.gains import (
-        JointGainTable,
-        MapBounds,
-        gain_table,
-        map_bounds,
-        map_grid,
-        numeric_map_bounds,
-        sector_bounds,
-    )
-    from scara_gym.stability.published.norms import (
-        PRINTED_510,
-        HinfResult,
-        PlantNormReport,
-        crossing_frequencies,
-        hinf_norm,
-        plant_norm_report,
-        printed_510_matrix,
-        sigma_max,
-        tf_matrix_hinf,
-    )
-    from scara_gym.stability.published.thesis import (
-        IC_GROUPS,
-        MODES,
-        THESIS_CONTROLLER_NORM,
-        THESIS_PLANT_NORM,
-        THESIS_PRODUCT,
-        THESIS_TABLE_51,
-        GroupAlphas,
-        ThesisTest,
-        controller_norm,
-        table44,
-        thesis_test,
-    )
-    from scara_gym.stability.report import stability_report
-    from scara_gym.stability.setpoint.certify import SetpointCertificate, certify_setpoint
-    from scara_gym.stability.setpoint.family import (
-        HOLD_FAMILY,
-        THESIS_FAMILY,
-        Region,
-        TaskFamily,
-        hold_box_family,
-        local_family,
-    )
-    from scara_gym.stability.setpoint.frozen import FrozenCell
-    from scara_gym.stability.setpoint.methods import LPV, SetpointMethod
-    from scara_gym.stability.setpoint.slopes import gradient_box
-    from scara_gym.stability.setpoint.workspace import WORKSPACE_BOX, Cell, CellResult, WorkspaceCover, cover_workspace
+"""Each public name (but the two mode names above, defined here) and the submodule that defines it."""
 
 
 def __getattr__(name: str) -> Any:
@@ -192,73 +114,4 @@ def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_EXPORTS))
 
 
-__all__ = [
-    "CONSTRAINT_CAP",
-    "CONSTRAINT_MODES",
-    "HOLD_FAMILY",
-    "IC_GROUPS",
-    "LPV",
-    "METHOD",
-    "MODES",
-    "PLANT_KINDS",
-    "PRINTED_510",
-    "THESIS_CONTROLLER_NORM",
-    "THESIS_FAMILY",
-    "THESIS_PLANT_NORM",
-    "THESIS_PRODUCT",
-    "THESIS_TABLE_51",
-    "WORKSPACE_BOX",
-    "Cell",
-    "CellResult",
-    "Certificate",
-    "DiscretePlant",
-    "EmpiricalResult",
-    "FamilyCheck",
-    "FrozenCell",
-    "GroupAlphas",
-    "HinfResult",
-    "JointGainTable",
-    "LocalStability",
-    "MapBounds",
-    "PlantNormReport",
-    "Region",
-    "Sector",
-    "SectorRegion",
-    "SetpointCertificate",
-    "SetpointMethod",
-    "TaskFamily",
-    "ThesisTest",
-    "WorkspaceCover",
-    "boundary_search",
-    "certify",
-    "certify_box",
-    "certify_setpoint",
-    "constraint_values",
-    "controller_norm",
-    "corner_scenarios",
-    "cover_workspace",
-    "crossing_frequencies",
-    "discrete_plant",
-    "empirical_check",
-    "family_check",
-    "family_scenarios",
-    "gain_table",
-    "gradient_box",
-    "hinf_norm",
-    "hold_box_family",
-    "local_family",
-    "local_stability",
-    "loop_system",
-    "map_bounds",
-    "map_grid",
-    "numeric_map_bounds",
-    "plant_norm_report",
-    "printed_510_matrix",
-    "random_scenarios",
-    "sector_bounds",
-    "sigma_max",
-    "stability_report",
-    "table44",
-    "tf_matrix_hinf",
-    "thesis_test",
-]
+__all__ = ["CONSTRAINT_MODES", "ConstraintMode", *_EXPORTS]

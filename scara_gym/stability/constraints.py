@@ -20,10 +20,10 @@ import math
 from scara_gym.controllers import JointLaw
 from scara_gym.errors import check_choice
 from scara_gym.params import THESIS_ARM, ArmParams
+from scara_gym.stability import CONSTRAINT_MODES, ConstraintMode
 from scara_gym.stability.circle.certificate import certify
 from scara_gym.stability.circle.plant import PlantKind
 from scara_gym.stability.circle.sectors import DEFAULT_REGION, SectorRegion
-from scara_gym.stability.modes import CONSTRAINT_MODES, ConstraintMode
 from scara_gym.stability.published.thesis import THESIS_PLANT_NORM, Mode, thesis_test
 
 CONSTRAINT_CAP = 1e6
@@ -65,4 +65,4 @@ def constraint_values(
     return (value if math.isfinite(value) and value < CONSTRAINT_CAP else CONSTRAINT_CAP,)
 
 
-__all__ = ["CONSTRAINT_CAP", "CONSTRAINT_MODES", "UNSTABLE_SLOPE", "ConstraintMode", "constraint_values"]
+__all__ = ["CONSTRAINT_CAP", "UNSTABLE_SLOPE", "constraint_values"]
