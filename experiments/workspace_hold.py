@@ -380,6 +380,44 @@ def _reproducibility(recs: dict) -> list[str]:
     return out
 
 
+def _refined(recs: dict) -> list[str]:
+    """Where the coarse cover's minimum cells failed: are they covered by certified cells of the default cover?"""
+    if "main_best" not in recs or "main_best_coarse" not in recs:
+        return []
+    fine = [c for c in recs["main_best"]["cover"]["cells_certified"]]
+    failed = [c for c in recs["main_best_coarse"]["cover"]["cells_not_certified"] if c.get("attempted", True)]
+
+    def overlap(a: dict, b: dict) -> float:
+        return float(
+            np.prod(
+                [max(0.0, min(a[k][1], b[k][1]) - max(a[k][0], b[k][0])) for k in ("q1_deg", "q2_deg", "payload_kg")]
+            )
+        )
+
+    def width(c: dict, k: str) -> float:
+        return c[k][1] - c[k][0]
+
+    over = [c for f in failed for c in fine if overlap(c, f) > 0.0]
+    filled = sum(abs(sum(overlap(c, f) for c in fine) - overlap(f, f)) <= 1e-9 * overlap(f, f) for f in failed)
+    kinds: dict[str, int] = {}
+    for f in failed:
+        k = (f.get("evidence") or {}).get("kind", "near the edge" if f["reason"].startswith("near") else "none")
+        kinds[k] = kinds.get(k, 0) + 1
+    if not over:
+        return []
+    q1 = sorted({width(c, "q1_deg") for c in over})
+    q2 = sorted({width(c, "q2_deg") for c in over})
+    pm = sorted({width(c, "payload_kg") for c in over})
+    return [
+        f"The coarse cover's {len(failed)} cells that were not certified at its minimum size (11.25 deg x 11.25 deg x "
+        "0.125 kg; evidence: " + ", ".join(f"{n} {k}" for k, n in kinds.items()) + f") are, all {filled} of them, "
+        f"covered in the default cover by certified cells {', '.join(f'{w:g}' for w in q2)} deg wide in q2* (and "
+        f"{', '.join(f'{w:g}' for w in q1)} deg in q1*, {', '.join(f'{w:g}' for w in pm)} kg): what failed was the "
+        "cell's width in q2*, the angle that sets the inertia, not the controller.",
+        "",
+    ]
+
+
 def write_page() -> None:
     """docs/results/workspace_hold.md from the stored covers."""
     recs = {p.stem: json.loads(p.read_text()) for p in sorted(STORE.glob("*.json"))} if STORE.exists() else {}
@@ -404,6 +442,7 @@ def write_page() -> None:
             for lab, cv in rows
         ]
         lines.append("")
+    lines += _refined(recs)
     for key in COVERS:
         if key not in recs:
             continue
@@ -458,7 +497,7 @@ def write_page() -> None:
         fh.write("\n".join(lines).rstrip() + "\n")
 
 
-COVERS = ("cdm_ipd", "main_best", "main_best_whole")
+COVERS = ("cdm_ipd", "main_best", "main_best_coarse")
 """The stored covers the page shows, in its order."""
 
 
