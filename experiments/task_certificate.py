@@ -5,6 +5,8 @@ offsets, for the CDM I-PD: writes docs/results/task_certificate.md from the runs
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run scenarios
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run moves --time-limit 1200
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run holds
+    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run hold-offset --time-limit 900
+    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run home-moves --time-limit 900
     python experiments/task_certificate.py            # only rewrites the page from the stored runs
 """
 
@@ -23,7 +25,7 @@ from scara_gym.files import open_atomic
 from scara_gym.presets import THESIS_IPD
 from scara_gym.stability.task import TaskCell
 from scara_gym.stability.task.certify import DEFAULT_MAX_LEAVES
-from scara_gym.stability.task.families import certify_family, thesis_moves, thesis_scenarios
+from scara_gym.stability.task.families import certify_family, home_moves, hold_offset, thesis_moves, thesis_scenarios
 
 
 def machine() -> str:
@@ -60,6 +62,14 @@ RUNS = {
     "scenarios": ("the six thesis scenarios at their payloads (0, 0.8 kg), offsets +-0.5 deg", thesis_scenarios),
     "moves": ("thesis-moves: the three moves with the payload in [0, 1] kg, offsets +-0.5 deg", thesis_moves),
     "holds": ("holds from offsets up to 5 deg of both signs at 0, 45, 90 deg, 0 and 0.8 kg", None),
+    "hold-offset": (
+        "hold-offset: holds of every set point of [0, 90]^2 deg from offsets up to 20 deg, payload [0, 1] kg",
+        hold_offset,
+    ),
+    "home-moves": (
+        "home-moves: the thesis cubic from rest at (0, 0) deg to every goal of [0, 90]^2 deg, payload [0, 1] kg",
+        home_moves,
+    ),
 }
 
 

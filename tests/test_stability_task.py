@@ -23,6 +23,7 @@ from scara_gym.stability.task.zonotope import Zonotope, reduce
 from scara_gym.trajectory import Move
 
 K = arm_constants(THESIS_ARM)
+TASK_FAMILY_NAMES = ("thesis-moves", "thesis-scenarios", "hold-offset", "home-moves")
 
 
 def _rk4(u: np.ndarray, substeps: int = 1) -> np.ndarray:
@@ -105,10 +106,14 @@ def _tasks(rng: np.random.Generator) -> list[tuple[float, float]]:
     return corners + edges + inside  # type: ignore[return-value]
 
 
-def _check_by_simulation(v, tasks: list[tuple[float, float, float]], horizon: float) -> None:  # type: ignore[no-untyped-def]
-    """Every task (offset 1, offset 2 [deg], payload [kg]) of the certified one-leaf verdict ``v``, with 1 and 10
-    RK4 substeps: inside the enclosure tick by tick up to the handoff, then inside the hold's ellipsoid and
-    shrinking at its verified rate (the theorem's claim), and converging to the goal."""
+def _check_by_simulation(v, tasks: list[tuple[float, ...]], horizon: float) -> None:  # type: ignore[no-untyped-def]
+    """Every task (offset 1, offset 2 [deg], payload [kg], and optionally the set point's deviation th1, th2
+    [deg] in the cell's box) of the certified one-leaf verdict ``v``, with 1 and 10 RK4 substeps, from rest with
+    the memory at the start's equilibrium: inside the enclosure tick by tick up to the handoff, then inside the
+    hold's ellipsoid and shrinking at its verified rate (the theorem's claim), and converging to the goal."""
+    from scara_gym.controllers import pack_controllers
+    from scara_gym.kernel import REC_DQ, REC_Q, REC_UI, S_EP, S_UI, S_YP, EpisodeBatch
+
     assert v.certified, v.reason
     cell, leaf = v.cell, v.leaves[0]
     r, hold = leaf.reach, leaf.hold
@@ -116,32 +121,36 @@ def _check_by_simulation(v, tasks: list[tuple[float, float, float]], horizon: fl
     nh = r.handoff_tick
     L = np.linalg.cholesky(hold.P).T
     K3 = np.array([law.digital[2] for law in THESIS_IPD])
-    g = np.array(cell.goal_deg)
-    for (o1, o2, m), sub in itertools.product(tasks, (1, 10)):
-        assert cell.payload[0] <= m <= cell.payload[1]
-        refs = cell.references()
-        sc = Scenario(
-            joints="both",
-            reference=refs,
-            horizon=horizon,
-            q0_deg=(cell.start_deg[0] + o1, cell.start_deg[1] + o2),
-            substeps=sub,
-            payload=m,
-        )
-        res = simulate(THESIS_IPD, sc)
-        assert not res.diverged
-        n = len(res.t)
-        X = np.zeros((n, 9))
-        X[:, 0:2] = res.q * DEG
-        X[:, 2:4] = res.dq * DEG
-        X[0, 4:6] = K3 * np.array(cell.start_deg)  # u_I(-1): the memory at the start's equilibrium
-        X[1:, 4:6] = res.u_I[:-1]
-        X[0, 6:8] = cell.start_deg
-        X[1:, 6:8] = res.q[:-1]  # y(n-1)
+    for task, sub in itertools.product(tasks, (1, 10)):
+        o1, o2, m = task[:3]
+        th = np.array(task[3:5] if len(task) > 3 else (0.0, 0.0))
+        assert cell.payload[0] <= m <= cell.payload[1] and np.all(np.abs(th) <= np.array(cell.box_hw_deg))
+        g = np.array(cell.goal_deg) + th
+        start = g if cell.is_hold else np.array(cell.start_deg)
+        refs = tuple(Move(start[j], g[j], cell.duration, profile=cell.profile) for j in (0, 1))
+        sc = Scenario(reference=refs, horizon=horizon, q0_deg=(start[0] + o1, start[1] + o2), substeps=sub, payload=m)
+        eb = EpisodeBatch(1, sc.n_ticks, record=True)
+        eb.load(0, sc)
+        eb.state[0, S_UI : S_UI + 2] = K3 * start  # the memory at the start's equilibrium
+        eb.state[0, S_YP : S_YP + 2] = start
+        eb.state[0, S_EP : S_EP + 2] = 0.0
+        eb.advance(pack_controllers(THESIS_IPD)[None], sc.n_ticks)
+        assert not eb.diverged()[0]
+        rec = eb.rec[0]
+        q, dq, u_i = rec[:, REC_Q], rec[:, REC_DQ], rec[:, REC_UI]
+        n = len(q)
+        X = np.zeros((n, 11))
+        X[:, 0:2] = q * DEG
+        X[:, 2:4] = dq * DEG
+        X[0, 4:6] = K3 * start
+        X[1:, 4:6] = u_i[:-1]
+        X[0, 6:8] = start
+        X[1:, 6:8] = q[:-1]  # y(n-1)
         X[:, 8] = m
+        X[:, 9:11] = th
         tol = 1e-12 * np.abs(X[: nh + 1]) + 1e-15  # the record's deg/rad round trip
         inside = (r.lo[: nh + 1] - tol <= X[: nh + 1]) & (X[: nh + 1] <= r.hi[: nh + 1] + tol)
-        assert np.all(inside[:, :8]), (o1, o2, m, sub)
+        assert np.all(inside), (task, sub)
         xt = np.zeros((n - nh, 10))
         xt[:, 0:2] = X[nh:, 0:2] - g * DEG
         xt[:, 2:4] = X[nh:, 2:4]
@@ -150,8 +159,8 @@ def _check_by_simulation(v, tasks: list[tuple[float, float, float]], horizon: fl
         xt[:, 8:10] = X[nh:, 6:8] - g
         nrm = np.linalg.norm(xt @ L.T, axis=1)
         bound = hold.c_cap * hold.rho ** np.arange(n - nh)
-        assert np.all(nrm <= bound * (1 + 1e-9)), (o1, o2, m, sub)
-        assert np.max(np.abs(res.e[-1])) < 0.25 * max(abs(o1), abs(o2), 1e-3)  # converging to the goal
+        assert np.all(nrm <= bound * (1 + 1e-9)), (task, sub)
+        assert np.max(np.abs(g - q[-1])) < 0.25 * max(abs(o1), abs(o2), 1e-3)  # converging to the goal
 
 
 def test_certified_hold_cell_checked_by_simulation(hold_verdict) -> None:  # type: ignore[no-untyped-def]
@@ -174,6 +183,28 @@ def test_a_move_with_a_payload_range_is_certified_and_checked_by_simulation() ->
     lo, hi = MOVE.payload
     tasks = [(o1, o2, m) for (o1, o2) in itertools.product((-0.1, 0.1), repeat=2) for m in (lo, hi)]
     tasks += [(*rng.uniform(-0.1, 0.1, 2), rng.uniform(lo, hi)) for _ in range(6)]
+    horizon = (v.leaves[0].reach.handoff_tick + 1000) * 1e-3 if v.certified else 1.0
+    _check_by_simulation(v, tasks, horizon=horizon)
+
+
+BOX_HOLD = TaskCell(
+    start_deg=(42.0, 42.0),
+    goal_deg=(42.0, 42.0),
+    payload=(0.0, 0.0),
+    offset_deg=((-1.0, 1.0), (-1.0, 1.0)),
+    box_hw_deg=(3.0, 3.0),
+    name="holds of a box of set points",
+)
+BOX_MOVE = dataclasses.replace(MOVE, payload=(0.8, 0.8), box_hw_deg=(2.0, 2.0), name="moves to a box of goals")
+
+
+@pytest.mark.parametrize("cell", [BOX_HOLD, BOX_MOVE], ids=["holds", "moves"])
+def test_a_box_of_set_points_is_certified_and_checked_by_simulation(cell: TaskCell) -> None:
+    v = certify_task(THESIS_IPD, cell, max_leaves=1)
+    rng = np.random.default_rng(2)
+    o, (h1, h2), m = cell.offset_deg[0][1], cell.box_hw_deg, cell.payload[0]
+    corners = [(a, b, m, t1, t2) for a in (-o, o) for b in (-o, o) for t1 in (-h1, h1) for t2 in (-h2, h2)]
+    tasks = corners[::3] + [(*rng.uniform(-o, o, 2), m, *rng.uniform(-1, 1, 2) * (h1, h2)) for _ in range(4)]
     horizon = (v.leaves[0].reach.handoff_tick + 1000) * 1e-3 if v.certified else 1.0
     _check_by_simulation(v, tasks, horizon=horizon)
 
@@ -207,7 +238,17 @@ def test_bad_cells_and_budgets_are_parameter_errors() -> None:
         certify_task(THESIS_IPD, HOLD, max_leaves=0)
 
 
-@pytest.mark.parametrize("family", ["thesis-moves", "thesis-scenarios"])
+def test_the_cli_names_every_task_family() -> None:
+    from scara_gym.stability.task.families import FAMILY_CELLS, FAMILY_OFFSET_DEG, hold_offset
+    from scara_gym.tuning.commands.stability import TASK_FAMILIES
+
+    assert set(TASK_FAMILIES) == set(FAMILY_CELLS) == set(FAMILY_OFFSET_DEG)
+    cells = hold_offset()  # the boxes tile [0, 90]^2 deg
+    assert sum(c.volume() for c in cells) == pytest.approx(90.0 * 90.0 * 40.0 * 40.0 * 1.0)
+    assert all(c.is_hold and c.offset_deg[0] == (-20.0, 20.0) for c in cells)
+
+
+@pytest.mark.parametrize("family", list(TASK_FAMILY_NAMES))
 @pytest.mark.parametrize(
     "argv", [["--joint", "1"], ["--max-cells", "0"], ["--time-limit", "0"], ["--offset-deg", "-1"]]
 )

@@ -24,7 +24,10 @@ if TYPE_CHECKING:
     from scara_gym.controllers import JointLaw
 
 HELP = "thesis small-gain test vs true norms, sound certificate, simulations"
-FAMILIES = ("thesis", "workspace-hold", "thesis-moves", "thesis-scenarios")
+TASK_FAMILIES = ("thesis-moves", "thesis-scenarios", "hold-offset", "home-moves")
+"""The task certificate's families (the keys of :data:`scara_gym.stability.task.families.FAMILY_CELLS`, named here
+so that the parser need not import the certificate; a test checks the two agree)."""
+FAMILIES = ("thesis", "workspace-hold", *TASK_FAMILIES)
 """``--family``: the analysis above (thesis), the cell cover of every hold of the workspace, or the task
 certificate of the thesis' moves over the payload range or of the six thesis scenarios at their payloads
 (:mod:`scara_gym.stability.task`)."""
@@ -79,7 +82,10 @@ def _add_workspace_arguments(p: argparse.ArgumentParser) -> None:
         "certificate per cell of (q1*, q2*, payload) over [0, 90]^2 deg x [0, 1] kg, cells split where "
         "they fail; thesis-moves: the task certificate (reach, then hold) of the thesis' moves (joint 1, joint 2, "
         "both; 0 -> 90 deg, payload [0, 1] kg, offsets up to --offset-deg, default 0.5 for this family); "
-        "thesis-scenarios: the same for the six thesis scenarios at their payloads (0 and 0.8 kg)",
+        "thesis-scenarios: the same for the six thesis scenarios at their payloads (0 and 0.8 kg); "
+        "hold-offset: holds of every set point of [0, 90]^2 deg from offsets up to --offset-deg (default 20), "
+        "payload [0, 1] kg; home-moves: the thesis cubic from rest at (0, 0) to every goal of [0, 90]^2 deg, "
+        "payload [0, 1] kg",
     )
     g = p.add_argument_group("workspace-hold budget")
     g.add_argument(
@@ -132,7 +138,8 @@ def _add_workspace_arguments(p: argparse.ArgumentParser) -> None:
         "--offset-deg",
         type=nonnegative_float,
         default=None,
-        help=f"initial offset of each hold or task [deg] (default {ws.DEFAULT_Q0_MAX_DEG}; thesis-moves 0.5)",
+        help=f"initial offset of each hold or task [deg] (default {ws.DEFAULT_Q0_MAX_DEG}; thesis-moves and "
+        "thesis-scenarios 0.5, hold-offset 20, home-moves 0)",
     )
 
 
@@ -192,16 +199,16 @@ def _workspace(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> int
 
 
 def _task_family(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> int:
-    """``--family thesis-moves`` or ``thesis-scenarios``: the task certificate of each cell, as JSON or a summary."""
+    """A task family (:data:`TASK_FAMILIES`): the task certificate of each cell, as JSON or a summary."""
     from scara_gym.params import THESIS_ARM
     from scara_gym.stability.task.certify import DEFAULT_MAX_LEAVES
-    from scara_gym.stability.task.families import FAMILY_CELLS, THESIS_MOVES_OFFSET_DEG, certify_family
+    from scara_gym.stability.task.families import FAMILY_CELLS, FAMILY_OFFSET_DEG, certify_family
 
     if args.joint is not None:
         raise UsageError(
             f"--joint: --family {args.family} holds the joint-1, joint-2 and both-joint moves; drop --joint"
         )
-    off = THESIS_MOVES_OFFSET_DEG if args.offset_deg is None else args.offset_deg
+    off = FAMILY_OFFSET_DEG[args.family] if args.offset_deg is None else args.offset_deg
     res = certify_family(
         laws,
         args.family,
@@ -335,7 +342,7 @@ def run(args: argparse.Namespace) -> int:
     check_preset_scale("--preset", laws)
     if args.family == "workspace-hold":
         return _workspace(laws, args)
-    if args.family in ("thesis-moves", "thesis-scenarios"):
+    if args.family in TASK_FAMILIES:
         return _task_family(laws, args)
     joints = (0, 1) if args.joint is None else (args.joint - 1,)
     from scara_gym.params import THESIS_ARM

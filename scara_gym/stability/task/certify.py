@@ -60,7 +60,11 @@ class TaskCell:
     and the goal [deg] per joint (goal = start: a hold), the move ``profile`` over ``duration`` [s] from t = 0,
     the payload range [kg], the initial offset box around the start [deg] per joint (both signs), the arm at
     rest with the controller memory at the start's equilibrium (y(-1) = start, e(-1) = 0, u_I(-1) = K3 start).
-    No load torque, no noise or quantisation, nominal arm."""
+    No load torque, no noise or quantisation, nominal arm.
+
+    ``box_hw_deg`` (per joint, default 0: a point) makes the cell's set point a box: a hold's set point (its
+    start and goal) anywhere in ``start_deg`` +/- it, a move's goal anywhere in ``goal_deg`` +/- it (its start
+    exact). Each task of the cell has one set point (or goal) of the box, constant within the task."""
 
     start_deg: tuple[float, float] = (0.0, 0.0)
     goal_deg: tuple[float, float] = (90.0, 90.0)
@@ -70,11 +74,14 @@ class TaskCell:
     duration: float = 1.0
     joints: str = "both"
     name: str = field(default="", compare=False)
+    box_hw_deg: tuple[float, float] = (0.0, 0.0)
 
     def __post_init__(self) -> None:
         for j in (0, 1):
             check_finite(f"start_deg[{j}]", self.start_deg[j])
             check_finite(f"goal_deg[{j}]", self.goal_deg[j])
+            check_finite(f"box_hw_deg[{j}]", self.box_hw_deg[j])
+            check_nonnegative(f"box_hw_deg[{j}]", self.box_hw_deg[j])
             lo, hi = self.offset_deg[j]
             check_finite(f"offset_deg[{j}]", lo)
             check_finite(f"offset_deg[{j}]", hi)
@@ -100,19 +107,30 @@ class TaskCell:
             Move(self.start_deg[j], self.goal_deg[j], self.duration, profile=self.profile) for j in (0, 1)
         )
 
+    @property
+    def goal_box_deg(self) -> tuple[tuple[float, float], tuple[float, float]]:
+        """The box of goals (a hold's set points) [deg] per joint."""
+        return tuple((g - h, g + h) for g, h in zip(self.goal_deg, self.box_hw_deg, strict=True))  # type: ignore[return-value]
+
     def volume(self) -> float:
-        """Product of the positive widths (payload, offsets): the cell's share of a family."""
+        """Product of the positive widths (payload, offsets, set-point box): the cell's share of a family."""
         w = [self.payload[1] - self.payload[0]] + [hi - lo for lo, hi in self.offset_deg]
+        w += [2.0 * h for h in self.box_hw_deg]
         return float(np.prod([x for x in w if x > 0])) if any(x > 0 for x in w) else 1.0
 
     def describe(self) -> str:
         """The cell in words."""
         o = self.offset_deg
+        if any(self.box_hw_deg):
+            (a, b), (c, d) = self.goal_box_deg
+            where = f"[{a:g}, {b:g}] x [{c:g}, {d:g}] deg"
+        else:
+            where = f"({self.goal_deg[0]:g}, {self.goal_deg[1]:g}) deg"
         task = (
-            f"hold at ({self.goal_deg[0]:g}, {self.goal_deg[1]:g}) deg"
+            f"hold at {where}"
             if self.is_hold
             else f"{self.profile} move over {self.duration:g} s from ({self.start_deg[0]:g}, {self.start_deg[1]:g}) "
-            f"to ({self.goal_deg[0]:g}, {self.goal_deg[1]:g}) deg"
+            f"to {where}"
         )
         return (
             f"{self.name + ': ' if self.name else ''}joints {self.joints}, {task}, payload "
@@ -128,6 +146,17 @@ def _halve(cell: TaskCell, dim: str) -> tuple[TaskCell, TaskCell]:
         a, b = cell.payload
         m = 0.5 * (a + b)
         return dataclasses.replace(cell, payload=(a, m)), dataclasses.replace(cell, payload=(m, b))
+    if dim.startswith("box"):
+        j = int(dim[3]) - 1
+        hw = list(cell.box_hw_deg)
+        hw[j] *= 0.5
+        halves = []
+        for sg in (-1.0, 1.0):
+            g = list(cell.goal_deg)
+            g[j] += sg * hw[j]
+            st = g if cell.is_hold else list(cell.start_deg)
+            halves.append(dataclasses.replace(cell, goal_deg=tuple(g), start_deg=tuple(st), box_hw_deg=tuple(hw)))
+        return halves[0], halves[1]
     j = 0 if dim == "offset1" else 1
     lo, hi = cell.offset_deg[j]
     m = 0.5 * (lo + hi)
@@ -170,6 +199,7 @@ class LeafResult:
         out: dict[str, Any] = {
             "payload_kg": list(self.cell.payload),
             "offset_deg": [list(o) for o in self.cell.offset_deg],
+            "goal_box_deg": [list(b) for b in self.cell.goal_box_deg],
             "certified": self.certified,
             "depth": self.depth,
             "seconds": round(self.seconds, 3),
@@ -242,8 +272,10 @@ HYPOTHESES = (
 )
 
 
-def _hold_key(laws: tuple[JointLaw, JointLaw], goal: tuple[float, float], payload: tuple[float, float]) -> tuple:
-    return (tuple(law.packed().tobytes() for law in laws), tuple(goal), tuple(payload))
+def _hold_key(
+    laws: tuple[JointLaw, JointLaw], goal: tuple[float, float], payload: tuple[float, float], hw: tuple[float, float]
+) -> tuple:
+    return (tuple(law.packed().tobytes() for law in laws), tuple(goal), tuple(payload), tuple(hw))
 
 
 _HOLD_CACHE: dict[tuple, HoldStep] = {}
@@ -256,10 +288,11 @@ def hold_step(
     arm: ArmParams = THESIS_ARM,
     T: float = SAMPLE_TIME,
     v_sat: float = V_SAT,
+    box_hw_deg: tuple[float, float] = (0.0, 0.0),
 ) -> HoldStep:
-    """The hold certificate at ``goal_deg`` for ``payload`` and its capture level (module docstring, step 1);
-    cached per (laws, goal, payload)."""
-    key = _hold_key(laws, goal_deg, payload)
+    """The hold certificate at ``goal_deg`` (+/- ``box_hw_deg``, a box of goals) for ``payload`` and its capture
+    level (module docstring, step 1); cached per (laws, goal, payload, box)."""
+    key = _hold_key(laws, goal_deg, payload, box_hw_deg)
     if key in _HOLD_CACHE:
         return _HOLD_CACHE[key]
     from scara_gym.stability.setpoint.assessment import functional_norms
@@ -268,7 +301,7 @@ def hold_step(
     from scara_gym.stability.setpoint.lpv.loop import build_loop
 
     t0 = time.perf_counter()
-    box = tuple((g - HOLD_BOX_DEG, g + HOLD_BOX_DEG) for g in goal_deg)
+    box = tuple((g - h - HOLD_BOX_DEG, g + h + HOLD_BOX_DEG) for g, h in zip(goal_deg, box_hw_deg, strict=True))
     fam = hold_box_family(box, payload=payload, q0_max_deg=HOLD_OFFSET_DEG)  # type: ignore[arg-type]
     try:
         cert = certify_setpoint(laws, fam, arm=arm, T=T, v_sat=v_sat)
@@ -341,17 +374,21 @@ def _leaf(
     n = round(horizon_s / T)
     refs = cell.references()
     sp = np.stack([r.sample(n, T) for r in refs], axis=1)
+    # w(n): the weight of the goal's deviation th in sp(n): 1 for a hold, the profile's shape for a move
+    shape = Move(0.0, 1.0, cell.duration, profile=cell.profile).sample(n, T)
+    sp_w = np.ones((n, 2)) if cell.is_hold else np.stack([shape, shape], axis=1)
+    sp_abs = np.array([abs(cell.start_deg[j]) + abs(cell.goal_deg[j]) + cell.box_hw_deg[j] for j in (0, 1)])
     hf = min(_handoff_from(cell, sp), n)
     pre = min(max(hf, HOLD_PRECHECK_TICKS), n)  # ticks enclosed before the hold certificate is paid for
-    z0 = initial_zonotope(cell.start_deg, cell.offset_deg, cell.payload, laws)
+    z0 = initial_zonotope(cell.start_deg, cell.offset_deg, cell.payload, laws, cell.box_hw_deg, cell.is_hold)
     k = arm_constants(arm)
     opts = {"max_gen": max_gen, "keep": max(10, max_gen // 4)}
     ctl = JOINT_SETS[cell.joints]
     try:  # the move first (no hold certificate is paid for a reach that blows up during it), then the hold
-        r1 = enclose(laws, ctl, sp, cell.start_deg, z0, k, T, v_sat, n_ticks=pre, **opts)
+        r1 = enclose(laws, ctl, sp, cell.start_deg, z0, sp_w, sp_abs, k, T, v_sat, n_ticks=pre, **opts)
         if not r1.ok:
             return LeafResult(cell, False, r1.reason, r1, None, time.perf_counter() - t0, depth)
-        hold = hold_step(laws, cell.goal_deg, cell.payload, arm, T, v_sat)
+        hold = hold_step(laws, cell.goal_deg, cell.payload, arm, T, v_sat, cell.box_hw_deg)
         if not hold.certified:
             return LeafResult(cell, False, hold.reason, r1, hold, time.perf_counter() - t0, depth)
         check = HandoffCheck(hold.P, cell.goal_deg, laws)  # type: ignore[arg-type]
@@ -361,6 +398,8 @@ def _leaf(
             sp,
             cell.start_deg,
             r1.final,
+            sp_w,
+            sp_abs,
             k,
             T,
             v_sat,
@@ -390,7 +429,7 @@ def _leaf(
     return LeafResult(cell, r.ok, r.reason, r, hold, time.perf_counter() - t0, depth)
 
 
-def certify_task(  # noqa: C901, PLR0912 (argument checks, the refusals and the split loop)
+def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals and the split loop)
     laws: tuple[JointLaw, JointLaw],
     cell: TaskCell,
     *,
@@ -403,6 +442,7 @@ def certify_task(  # noqa: C901, PLR0912 (argument checks, the refusals and the 
     min_offset_deg: float = 0.125,
     time_limit_s: float = math.inf,
     max_gen: int = DEFAULT_MAX_GEN,
+    min_box_deg: float = 0.5,
 ) -> TaskVerdict:
     """The task certificate of ``cell`` for the two joint laws (module docstring): a verdict, never an exception
     on numerics.
@@ -415,7 +455,8 @@ def certify_task(  # noqa: C901, PLR0912 (argument checks, the refusals and the 
     arm, T, v_sat : the arm, the period [s] and the saturation [V] (the kernel's defaults).
     horizon_s : longest reach followed [s].
     max_leaves : most leaf cells enclosed (each failed leaf wider than the minimum widths is halved).
-    min_payload_kg, min_offset_deg : no split below these widths [kg, deg].
+    min_payload_kg, min_offset_deg, min_box_deg : no split below these widths [kg, deg, deg] (the last of the
+        cell's box of set points).
     time_limit_s : no new leaf after this many seconds (the verdict then says the budget ran out).
     max_gen : most zonotope generators before the order reduction.
 
@@ -437,6 +478,7 @@ def certify_task(  # noqa: C901, PLR0912 (argument checks, the refusals and the 
         raise ParameterError(f"max_leaves must be an integer >= 1, got {max_leaves!r}")
     check_nonnegative("min_payload_kg", min_payload_kg)
     check_nonnegative("min_offset_deg", min_offset_deg)
+    check_nonnegative("min_box_deg", min_box_deg)
     proves = (
         "every task of the cell (any payload of the range, any initial offset of the box, from rest with the "
         "memory at the start's equilibrium) stays inside the verified enclosure tick by tick, enters the hold "
@@ -484,6 +526,9 @@ def certify_task(  # noqa: C901, PLR0912 (argument checks, the refusals and the 
             w = c.offset_deg[j][1] - c.offset_deg[j][0]
             if w > min_offset_deg + 1e-12:
                 dims.append((f"offset{j + 1}", w / max(min_offset_deg, 1e-12) * 0.5))
+            wb = 2.0 * c.box_hw_deg[j]
+            if wb > min_box_deg + 1e-12:
+                dims.append((f"box{j + 1}", wb / max(min_box_deg, 1e-12) * 0.5))
         if not dims or len(leaves) + len(todo) + 2 > max_leaves:
             if dims:
                 exhausted = True

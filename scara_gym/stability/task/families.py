@@ -56,8 +56,71 @@ def thesis_scenarios(offset_deg: float = THESIS_MOVES_OFFSET_DEG) -> list[TaskCe
     ]
 
 
-FAMILY_CELLS = {"thesis-moves": thesis_moves, "thesis-scenarios": thesis_scenarios}
+HOLD_OFFSET_DEG = 20.0
+"""Initial offsets of the hold-offset family [deg], both signs (``--offset-deg``; issue 33)."""
+WORKSPACE_GRID_DEG = 22.5
+"""Width [deg] of the boxes of set points the hold-offset and home-moves families start from (a 4 x 4 grid of
+[0, 90]^2 deg); :func:`.certify.certify_task` halves a box that fails."""
+
+
+def _grid() -> list[tuple[float, float]]:
+    h = 0.5 * WORKSPACE_GRID_DEG
+    centres = [h + WORKSPACE_GRID_DEG * k for k in range(round(90.0 / WORKSPACE_GRID_DEG))]
+    return [(a, b) for a in centres for b in centres]
+
+
+def hold_offset(offset_deg: float = HOLD_OFFSET_DEG) -> list[TaskCell]:
+    """Holds of every set point of [0, 90]^2 deg from rest at offsets up to ``offset_deg`` [deg] of both signs,
+    payload [0, 1] kg: a 4 x 4 grid of boxes of set points, one cell each."""
+    check_nonnegative("offset_deg", offset_deg)
+    o = (-offset_deg, offset_deg)
+    h = 0.5 * WORKSPACE_GRID_DEG
+    return [
+        TaskCell(
+            start_deg=c,
+            goal_deg=c,
+            payload=THESIS_MOVES_PAYLOAD,
+            offset_deg=(o, o),
+            box_hw_deg=(h, h),
+            name=f"holds at [{c[0] - h:g}, {c[0] + h:g}] x [{c[1] - h:g}, {c[1] + h:g}] deg",
+        )
+        for c in _grid()
+    ]
+
+
+def home_moves(offset_deg: float = 0.0) -> list[TaskCell]:
+    """Moves from rest at (0, 0) deg (offsets up to ``offset_deg`` [deg], default none) to every goal of
+    [0, 90]^2 deg, the thesis cubic over 1 s, payload [0, 1] kg: a 4 x 4 grid of boxes of goals, one cell each."""
+    check_nonnegative("offset_deg", offset_deg)
+    o = (-offset_deg, offset_deg)
+    h = 0.5 * WORKSPACE_GRID_DEG
+    return [
+        TaskCell(
+            start_deg=(0.0, 0.0),
+            goal_deg=c,
+            payload=THESIS_MOVES_PAYLOAD,
+            offset_deg=(o, o),
+            box_hw_deg=(h, h),
+            name=f"home to [{c[0] - h:g}, {c[0] + h:g}] x [{c[1] - h:g}, {c[1] + h:g}] deg",
+        )
+        for c in _grid()
+    ]
+
+
+FAMILY_CELLS = {
+    "thesis-moves": thesis_moves,
+    "thesis-scenarios": thesis_scenarios,
+    "hold-offset": hold_offset,
+    "home-moves": home_moves,
+}
 """The task families by name: each a function of the offset [deg] giving its cells."""
+FAMILY_OFFSET_DEG = {
+    "thesis-moves": THESIS_MOVES_OFFSET_DEG,
+    "thesis-scenarios": THESIS_MOVES_OFFSET_DEG,
+    "hold-offset": HOLD_OFFSET_DEG,
+    "home-moves": 0.0,
+}
+"""Each family's default initial offset [deg] (``--offset-deg``)."""
 
 
 @dataclass
@@ -117,10 +180,15 @@ def certify_family(
 
 __all__ = [
     "FAMILY_CELLS",
+    "FAMILY_OFFSET_DEG",
+    "HOLD_OFFSET_DEG",
     "THESIS_MOVES_OFFSET_DEG",
     "THESIS_MOVES_PAYLOAD",
+    "WORKSPACE_GRID_DEG",
     "FamilyResult",
     "certify_family",
+    "hold_offset",
+    "home_moves",
     "thesis_moves",
     "thesis_scenarios",
 ]

@@ -1,8 +1,13 @@
 """The reach step of the task certificate: a verified enclosure of every trajectory of a task cell, tick by
 tick, as a zonotope of the loop's state (docs/stability/task.md has the proof).
 
-State (9): X = (q1, q2 [rad], q1', q2' [rad/s], u_I1(n-1), u_I2(n-1) [V], y1(n-1), y2(n-1) [deg], m [kg]),
-the payload m a constant state. The controller memory e(n-1) is not a state: ``law_step`` stores e(n-1) =
+State (11): X = (q1, q2 [rad], q1', q2' [rad/s], u_I1(n-1), u_I2(n-1) [V], y1(n-1), y2(n-1) [deg], m [kg],
+th1, th2 [deg]), the payload m and the set point's deviation th from the cell's centre constant states: the set
+point of a tick is sp(n) = sp_c(n) + w(n) th, with sp_c the centre task's and w(n) = 1 for a hold, the profile's
+shape in [0, 1] for a move (whose goal is the uncertain one). sp is affine in th exactly; the kernel's own
+rounding of start + (goal - start) shape is boxed with the law's.
+
+The controller memory e(n-1) is not a state: ``law_step`` stores e(n-1) =
 sp(n-1) - y(n-1), so e(n-1) = sp(n-1) - y(n-1) at every tick (sp(-1) = the start, the memory at the start's
 equilibrium: e(-1) = 0, y(-1) = start, u_I(-1) = u_PD(start) = K3 start).
 
@@ -37,11 +42,13 @@ from scara_gym.stability.task.arm import arm_enclosure
 from scara_gym.stability.task.zonotope import U52, Zonotope, affine, gamma, matmul_err, outward, reduce, with_box
 
 RAD2DEG = 1.0 / DEG
-N_X = 9
-"""State of the enclosure: q1, q2, q1', q2', u_I1, u_I2, y1(n-1), y2(n-1), payload (module docstring)."""
-XQ, XW, XU, XY, XM = 0, 2, 4, 6, 8
-"""Offsets of q, q', u_I(n-1), y(n-1) and the payload in the enclosure's state."""
-GROWTH_LIMITS = np.array([30.0 * DEG, 30.0 * DEG, 600.0 * DEG, 600.0 * DEG, 200.0, 200.0, 30.0, 30.0, math.inf])
+N_X = 11
+"""State of the enclosure: q1, q2, q1', q2', u_I1, u_I2, y1(n-1), y2(n-1), payload, th1, th2 (module docstring)."""
+XQ, XW, XU, XY, XM, XS = 0, 2, 4, 6, 8, 9
+"""Offsets of q, q', u_I(n-1), y(n-1), the payload and the set point's deviation in the enclosure's state."""
+GROWTH_LIMITS = np.array(
+    [30.0 * DEG, 30.0 * DEG, 600.0 * DEG, 600.0 * DEG, 200.0, 200.0, 30.0, 30.0, math.inf, math.inf, math.inf]
+)
 """Half-widths [rad, rad/s, V, deg] beyond which an enclosure is declared blown up (the cell is then split)."""
 
 
@@ -93,20 +100,34 @@ def initial_zonotope(
     offset_deg: tuple[tuple[float, float], tuple[float, float]],
     payload: tuple[float, float],
     laws: tuple[IPDGains, IPDGains],
+    box_hw_deg: tuple[float, float] = (0.0, 0.0),
+    hold: bool = True,
 ) -> Zonotope:
-    """The cell's initial set: q = (start + offset) DEG at rest, the memory at the start's equilibrium."""
+    """The cell's initial set: q = (start + offset) DEG at rest, the memory at the start's equilibrium; with a
+    box of set points (``box_hw_deg``), th in +/- it: for a hold the start moves with it (q, y(-1) and
+    u_I(-1) = K3 start on one generator per joint), for a move only the goal does (th alone)."""
     c = np.zeros(N_X)
     r = np.zeros(N_X)
+    G = np.zeros((N_X, 2))
     for j in (0, 1):
+        h = float(box_hw_deg[j])
         lo, hi = (start_deg[j] + offset_deg[j][0]) * DEG, (start_deg[j] + offset_deg[j][1]) * DEG
+        big = abs(start_deg[j]) + h + max(abs(offset_deg[j][0]), abs(offset_deg[j][1]))
         c[XQ + j] = 0.5 * (lo + hi)
-        r[XQ + j] = 0.5 * (hi - lo) + (abs(lo) + abs(hi)) * 4 * U52 + 1e-300
-        c[XU + j] = laws[j].digital[2] * start_deg[j]
-        r[XU + j] = abs(c[XU + j]) * 4 * U52
+        r[XQ + j] = 0.5 * (hi - lo) + (abs(lo) + abs(hi)) * 4 * U52 + big * DEG * 8 * U52 + 1e-300
+        k3 = laws[j].digital[2]
+        c[XU + j] = k3 * start_deg[j]
+        r[XU + j] = (abs(c[XU + j]) + abs(k3) * h) * 4 * U52
         c[XY + j] = start_deg[j]
+        G[XS + j, j] = h
+        if hold:
+            G[XQ + j, j] = h * DEG
+            G[XU + j, j] = k3 * h
+            G[XY + j, j] = h
     c[XM] = 0.5 * (payload[0] + payload[1])
     r[XM] = 0.5 * (payload[1] - payload[0]) + abs(c[XM]) * 4 * U52
-    return with_box(c, np.zeros((N_X, 0)), r)
+    G = G[:, np.any(G != 0.0, axis=0)]
+    return with_box(c, G * (1.0 + 4 * U52), r)
 
 
 def norm_factor(P: np.ndarray, L: np.ndarray) -> float:
@@ -132,13 +153,13 @@ class HandoffCheck:
         self.factor = norm_factor(P, L)
         A = np.zeros((10, N_X))
         b = np.zeros(10)
-        for j in (0, 1):
-            g = goal_deg[j]
-            A[0 + j, XQ + j], b[0 + j] = 1.0, -g * DEG
+        for j in (0, 1):  # the goal is goal_deg + th (th = 0 for a point cell)
+            g, k3 = goal_deg[j], laws[j].digital[2]
+            A[0 + j, XQ + j], A[0 + j, XS + j], b[0 + j] = 1.0, -DEG, -g * DEG
             A[2 + j, XW + j] = 1.0
-            A[4 + j, XU + j], b[4 + j] = 1.0, -laws[j].digital[2] * g
-            A[6 + j, XY + j], b[6 + j] = -1.0, g
-            A[8 + j, XY + j], b[8 + j] = 1.0, -g
+            A[4 + j, XU + j], A[4 + j, XS + j], b[4 + j] = 1.0, -k3, -k3 * g
+            A[6 + j, XY + j], A[6 + j, XS + j], b[6 + j] = -1.0, 1.0, g
+            A[8 + j, XY + j], A[8 + j, XS + j], b[8 + j] = 1.0, -1.0, -g
         self.A, self.b = A, b
         # g DEG and K3 g are rounded: their error into the box below
         self.b_err = np.abs(b) * 2 * U52
@@ -160,6 +181,8 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
     sp: np.ndarray,
     start_deg: tuple[float, float],
     z0: Zonotope,
+    sp_w: np.ndarray,
+    sp_abs: np.ndarray,
     arm_k: np.ndarray,
     T: float,
     v_sat: float,
@@ -174,7 +197,9 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
     n0: int = 0,
 ) -> ReachResult:
     """Enclose ticks 0 .. n_ticks - 1 of the cell starting in ``z0`` (module docstring); ``sp`` (n_ticks, 2)
-    the set points [deg]; with ``handoff``, stop at the first tick n >= ``handoff_from`` (a multiple of
+    the centre task's set points [deg], ``sp_w`` (n_ticks, 2) their weights w(n) on th, ``sp_abs`` (2,) a bound
+    on |start| + |goal| over the cell's tasks [deg] (for the kernel's rounding of the set points); with
+    ``handoff``, stop at the first tick n >= ``handoff_from`` (a multiple of
     ``check_every``) whose enclosure has ||x~||_P <= ``handoff_level``. ``n0``: the tick ``z0`` is at (a reach
     continued from an earlier one's ``final``); rows of ``lo`` / ``hi`` are then ticks n0 .. ."""
     K = [law.digital for law in laws]
@@ -183,6 +208,7 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
     hi = np.full((n_ticks + 1 - n0, N_X), np.nan)
     lo[0], hi[0] = z.hull()
     prev = np.array(start_deg if n0 == 0 else sp[n0 - 1], dtype=float)
+    prev_w = np.array(sp_w[0] if n0 == 0 else sp_w[n0 - 1], dtype=float)  # sp(-1) = the start: w(-1) = w(0)
     gmax, straddles = z.G.shape[1], 0
     for n in range(n0, n_ticks):
         i = n - n0
@@ -190,11 +216,12 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
             nb = handoff.bound(z)
             if nb <= handoff_level:
                 return ReachResult(True, "", n, lo[: i + 1], hi[: i + 1], n, nb, gmax, straddles, z)
-        A = np.zeros((11, N_X))  # rows: u = (q1, q2, w1, w2, v1, v2, m), then u_I1', u_I2', y1', y2'
-        b = np.zeros(11)
-        berr = np.zeros(11)  # the offsets' own rounding: k1 sp, k2 Dsp (Dsp rounded too), their difference
+        A = np.zeros((13, N_X))  # rows: u = (q1, q2, w1, w2, v1, v2, m), then u_I1', u_I2', y1', y2', th1, th2
+        b = np.zeros(13)
+        berr = np.zeros(13)  # the offsets' own rounding: k1 sp, k2 Dsp (Dsp rounded too), their difference
         A[0:4, 0:4] = np.eye(4)
         A[6, XM] = 1.0
+        A[11, XS], A[12, XS + 1] = 1.0, 1.0
         new_cols = []
         for j in (0, 1):
             if not controlled[j]:
@@ -203,12 +230,16 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
                 continue
             k1, k2, k3, k4 = K[j]
             s, ds = float(sp[n, j]), float(sp[n, j] - prev[j])
+            w, dw = float(sp_w[n, j]), float(sp_w[n, j] - prev_w[j])
             a = np.zeros(N_X)
             a[XU + j] = 1.0
             a[XQ + j] = (k2 - k1 - k3 - k4) * RAD2DEG
             a[XY + j] = k4 - k2
+            a[XS + j] = k1 * w - k2 * dw
             braw = k1 * s - k2 * ds
             eb = 8 * U52 * (abs(k1 * s) + abs(k2 * ds) + abs(braw))
+            if w != 0.0 or dw != 0.0:  # a box of set points: the kernel rounds each task's own sp(n) and Dsp(n)
+                eb += 8 * U52 * (abs(k1) + 2.0 * abs(k2)) * float(sp_abs[j])
             rc, rG, re = affine(a[None], np.array([braw]), z, eb)
             r_rad = float(np.abs(rG).sum() * (1.0 + gamma(rG.shape[1])) + re[0])
             enc = _sat_enclosure(float(rc[0]) - r_rad, float(rc[0]) + r_rad, v_sat)
@@ -219,17 +250,19 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
                 A[4 + j], b[4 + j] = lam * a, lam * braw + mu
                 berr[4 + j] = lam * eb + 8 * U52 * (abs(lam * braw) + abs(mu))
                 if delta > 0.0:
-                    col = np.zeros(11)
+                    col = np.zeros(A.shape[0])
                     col[4 + j] = delta
                     new_cols.append(col)
                     straddles += 1
             A[7 + j, XU + j] = 1.0
             A[7 + j, XQ + j] = (k2 - k1) * RAD2DEG
             A[7 + j, XY + j] = -k2
+            A[7 + j, XS + j] = a[XS + j]
             b[7 + j] = braw
             berr[7 + j] = eb
             A[9 + j, XQ + j] = RAD2DEG
         prev = np.array(sp[n], dtype=float)
+        prev_w = np.array(sp_w[n], dtype=float)
         c, G, e = affine(A, b, z, berr)
         if new_cols:
             G = np.hstack([G, np.array(new_cols).T * (1.0 + 8 * U52)])
@@ -264,9 +297,9 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
         fr = np.maximum(fhi - fm, fm - flo) * (1.0 + 4 * U52)
         Ga, ea = matmul_err(Jm, Gu)
         box_a = fr + (Jr @ ru) * (1.0 + 1e-12) + ea.sum(axis=1)
-        cn = np.concatenate([fm, zc.c[7:11], zc.c[6:7]])
-        Gn = np.vstack([Ga, zc.G[7:11], zc.G[6:7]])
-        boxn = np.concatenate([box_a, np.zeros(5)])
+        cn = np.concatenate([fm, zc.c[7:11], zc.c[6:7], zc.c[11:13]])
+        Gn = np.vstack([Ga, zc.G[7:11], zc.G[6:7], zc.G[11:13]])
+        boxn = np.concatenate([box_a, np.zeros(7)])
         z = with_box(cn, Gn, boxn)
         gmax = max(gmax, z.G.shape[1])
         if z.G.shape[1] > max_gen:
@@ -296,8 +329,8 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
 
 
 def _grew(n: int, r: np.ndarray) -> str:
-    names = ("q1", "q2", "q1'", "q2'", "u_I1", "u_I2", "y1(n-1)", "y2(n-1)", "payload")
-    units = (DEG, DEG, DEG, DEG, 1.0, 1.0, 1.0, 1.0, 1.0)
+    names = ("q1", "q2", "q1'", "q2'", "u_I1", "u_I2", "y1(n-1)", "y2(n-1)", "payload", "th1", "th2")
+    units = (DEG, DEG, DEG, DEG, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
     k = int(np.argmax(np.where(np.isfinite(r), r / GROWTH_LIMITS[: len(r)], np.inf)))
     return f"the enclosure blew up at tick {n}: half-width of {names[k]} {r[k] / units[k]:.3g} (deg, deg/s or V)"
 
