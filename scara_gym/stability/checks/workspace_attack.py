@@ -80,8 +80,8 @@ def attack_cell(
     checking every tick's |e|, |Dy|, |De|, |q'|, |u_I - u_PD| against ``region`` as
     :func:`scara_gym.stability.checks.empirical.family_check` does."""
     from scara_gym.controllers import pack_controllers
-    from scara_gym.kernel import REC_DQ, REC_Q, REC_REF, REC_UI, REC_UPD, S_EP, S_UI, S_YP, EpisodeBatch
-    from scara_gym.stability.checks.empirical import _steady_memory
+    from scara_gym.kernel import REC_Q, REC_REF, EpisodeBatch
+    from scara_gym.stability.checks.empirical import load_at_equilibrium, region_ratio
 
     check_positive("horizon", horizon)
     n = len(tasks)
@@ -89,11 +89,7 @@ def attack_cell(
     N = scs[0].n_ticks
     eb = EpisodeBatch(n, N, record=True)
     for b, (t, sc) in enumerate(zip(tasks, scs, strict=True)):
-        eb.load(b, sc)
-        for j in (0, 1):
-            eb.state[b, S_UI + j] = _steady_memory(laws[j], t.setpoint_deg[j])
-            eb.state[b, S_YP + j] = t.setpoint_deg[j]
-            eb.state[b, S_EP + j] = 0.0
+        load_at_equilibrium(eb, b, sc, laws, t.setpoint_deg)
     eb.advance(np.repeat(pack_controllers(laws)[None], n, axis=0), N)
     div = np.asarray(eb.diverged(), dtype=bool)
     reg = region.as_array()
@@ -104,22 +100,9 @@ def attack_cell(
         if div[b] or not np.all(np.isfinite(rec)):
             div[b] = True
             continue
-        e = rec[:, REC_REF] - rec[:, REC_Q]
-        y = np.vstack([t.setpoint_deg, rec[:, REC_Q]])
-        ep = np.vstack([[0.0, 0.0], e])
-        sig = np.stack(
-            [
-                np.abs(e),
-                np.abs(np.diff(y, axis=0)),
-                np.abs(np.diff(ep, axis=0)),
-                np.abs(rec[:, REC_DQ]),
-                np.abs(rec[:, REC_UI] - rec[:, REC_UPD]),
-            ],
-            axis=1,
-        )  # (N, 5, 2)
-        rat[b] = float(np.max(sig / reg[None]))
+        rat[b] = region_ratio(rec, t.setpoint_deg, reg)
         ins[b] = bool(rat[b] <= 1.0)
-        fin[b] = float(np.max(np.abs(e[-1])))
+        fin[b] = float(np.max(np.abs(rec[-1, REC_REF] - rec[-1, REC_Q])))
     return CellAttack(tasks=tasks, initial_error=ini, final_error=fin, inside=ins, max_ratio=rat, diverged=div)
 
 

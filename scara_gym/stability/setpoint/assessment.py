@@ -5,6 +5,7 @@ state scaling of its Lyapunov solves, the saturation sector of a region and the 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -15,8 +16,16 @@ from scara_gym.stability.setpoint.ldi import IE, IQ, IW, IY, N_STATE, RAD2DEG
 SCALE = np.array([RAD2DEG, RAD2DEG, RAD2DEG * 0.05, RAD2DEG * 0.05, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
 """State scaling of the Lyapunov solves (x_scaled = SCALE x~): angles in deg, rates in 20 deg/s, volts, deg."""
 
-Refusal = tuple[float, str]
-"""A region a method could not assess: (spectral radius of its central or worst vertex, why, in words)."""
+
+class Refusal(NamedTuple):
+    """A region a method could not assess: the spectral radius of its central or worst vertex and why, in words.
+
+    A tuple, so that :func:`~scara_gym.stability.setpoint.certify.certify_setpoint` tells it from an
+    :class:`Assessment` by ``isinstance(result, tuple)``, and a method may return a plain ``(radius, why)``.
+    """
+
+    radius: float
+    why: str
 
 
 @dataclass

@@ -215,7 +215,7 @@ def _iterate(
     """The region iteration of :func:`certify_setpoint` (its docstring) and the verdict."""
     reg = region if region is not None else SMALL_REGION
     cap = REGION_CAP.as_array()
-    last: Assessment | Refusal = (1.0, "no iteration ran")
+    last: Assessment | Refusal = Refusal(1.0, "no iteration ran")
     assessed = reg  # the region the last assessment was made for: the verdict is about it, never a later one
     for _ in range(max(1, iterations) if region is None else 1):
         assessed = reg
@@ -224,7 +224,7 @@ def _iterate(
         except ParameterError:  # bad input is the caller's error, not a verdict
             raise
         except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:  # no proof: a verdict, not a crash
-            last = (1.0, f"the assessment failed numerically ({type(exc).__name__}: {exc})")
+            last = Refusal(1.0, f"the assessment failed numerically ({type(exc).__name__}: {exc})")
         if isinstance(last, tuple):
             break
         ok_rho = last.rho_total < 1.0 - min_margin

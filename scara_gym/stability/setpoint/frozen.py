@@ -218,11 +218,11 @@ def _assess(
     if P is None:
         P = _lyapunov_P(A0)
         if P is None:
-            return rad0, "the central vertex (mid gradients, mid saturation, middle node) is not Schur stable"
+            return Refusal(rad0, "the central vertex (mid gradients, mid saturation, middle node) is not Schur stable")
     try:
         L = np.linalg.cholesky(P)
     except np.linalg.LinAlgError:
-        return rad0, "the candidate P is not positive definite"
+        return Refusal(rad0, "the candidate P is not positive definite")
     Lt = L.T
     Linv = np.linalg.inv(L)  # ||x||_P = ||L' x||; P^-1 = Linv' Linv
     LtInvT = Linv.T  # (L')^-1
