@@ -230,10 +230,11 @@ def test_the_search_gain_is_the_largest_singular_value() -> None:
 def test_the_jitted_d_search_takes_the_numpy_searchs_steps() -> None:
     """The coordinate search on log D reaches the same D as the same search written in numpy with LAPACK's
     sigma_max, on the frequency responses of certified and uncertified loops."""
-    from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT
-    from scara_gym.stability.circle.certificate import _nominal_radii, _prepare, loop_system
+    from scara_gym.params import V_SAT
+    from scara_gym.stability.circle.certificate import loop_system
     from scara_gym.stability.circle.dscale import coordinate_search, peak
-    from scara_gym.stability.circle.sectors import DEFAULT_REGION
+    from scara_gym.stability.circle.plant import discrete_plant
+    from scara_gym.stability.circle.sectors import DEFAULT_REGION, loop_sectors
     from scara_gym.stability.published.norms import freq_response_ss
 
     def sv(M: np.ndarray) -> np.ndarray:
@@ -260,12 +261,11 @@ def test_the_jitted_d_search_takes_the_numpy_searchs_steps() -> None:
         return logd
 
     theta = np.concatenate([[0.0], np.geomspace(1e-4, np.pi, 120)])
+    plant = discrete_plant("linear")
     for laws in [THESIS_FUZZY, *thesis_neighbourhood(6, seed=3)]:  # the I-PD has no deviating channel
-        prep = _prepare(
-            tuple(laws), "linear", "both", None, 0.0, THESIS_ARM, SAMPLE_TIME, DEFAULT_REGION, "sector", V_SAT
-        )
-        _, centers, radii = _nominal_radii(prep, 1.0)
-        sys = loop_system(prep.coefs, centers, prep.plant)
+        ls = loop_sectors(tuple(laws), plant, DEFAULT_REGION, "sector", V_SAT, 1.0)
+        radii = ls.radii
+        sys = loop_system(ls.coefs, ls.centers, plant)
         keep = radii > 0
         assert keep.sum() == 4
         G = radii[keep][None, :, None] * freq_response_ss(

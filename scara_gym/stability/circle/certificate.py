@@ -76,16 +76,14 @@ import numpy as np
 from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
 from scara_gym.errors import ParameterError, check_choice, check_finite, check_nonnegative, check_positive
 from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
-from scara_gym.stability.circle.dscale import coordinate_search, peak_below, scaled_sv_max
+from scara_gym.stability.circle.dscale import best_scaling
 from scara_gym.stability.circle.plant import DiscretePlant, PlantKind, discrete_plant
 from scara_gym.stability.circle.sectors import (
     DEFAULT_REGION,
     Center,
     Sector,
     SectorRegion,
-    centred,
-    joint_channels,
-    sat_sector,
+    loop_sectors,
 )
 from scara_gym.stability.published.norms import default_grid, freq_response_ss, hinf_norm, spectral_radius
 
@@ -190,123 +188,66 @@ class Certificate:
         )
 
 
-@dataclass
-class _Prepared:
+@dataclass(frozen=True)
+class _Loop:
+    """What every evaluation of one :func:`certify` or :func:`certify_box` call shares beside the laws: the plant,
+    the sectors' region and centring, and the test's options."""
+
     plant: DiscretePlant
-    coefs: list[tuple[float, float, float, float]]
-    map_sectors: list[Sector]
-    laws: tuple[JointLaw, ...]
+    region: SectorRegion | None
     center: Center
-    info: dict[str, float]
+    v_sat: float
+    theta: np.ndarray
+    verify: bool
+    min_margin: float
 
 
-def _prepare(
-    laws: tuple[JointLaw, JointLaw],
+def _loop(
     plant: PlantKind | DiscretePlant,
     joints: str,
     payload: float | None,
     q2_deg: float,
     arm: ArmParams,
     T: float,
+    v_sat: float,
     region: SectorRegion | None,
     center: Center,
-    v_sat: float,
-) -> _Prepared:
-    if len(laws) != 2:
-        raise ParameterError(f"laws must be a pair (joint 1, joint 2), got {len(laws)}")
+    min_margin: float,
+    n_grid: int,
+    verify: bool,
+) -> _Loop:
+    """The arguments :func:`certify` and :func:`certify_box` share, checked, with the plant built."""
+    check_positive("v_sat", v_sat)
+    check_nonnegative("min_margin", min_margin)
     check_choice("center", center, ("sector", "linear"))
     pl = (
         plant
         if isinstance(plant, DiscretePlant)
         else discrete_plant(plant, joints=joints, payload=payload, q2_deg=q2_deg, arm=arm, T=T)
     )
-    coefs, secs_I, secs_P = [], [], []
-    info: dict[str, float] = {}
-    for j in pl.joints:
-        c, (sI, sP), inf_j = joint_channels(laws[j], j, region, center, pl, v_sat)
-        coefs.append(c)
-        secs_I.append(sI)
-        secs_P.append(sP)
-        info.update(inf_j)
-    return _Prepared(pl, coefs, secs_I + secs_P, tuple(laws), center, info)
+    return _Loop(pl, region, center, v_sat, _grid(n_grid), verify, min_margin)
 
 
-def _perron_scaling(M: np.ndarray) -> np.ndarray:
-    """d_i = sqrt(left_i / right_i) of the Perron vectors of a nonnegative matrix (balances its gains)."""
-    M = M + 1e-12 * max(float(M.max()), 1e-300)
-    wr, vr = np.linalg.eig(M)
-    wl, vl = np.linalg.eig(M.T)
-    r = np.abs(vr[:, int(np.argmax(wr.real))])
-    lft = np.abs(vl[:, int(np.argmax(wl.real))])
-    d = np.sqrt(np.maximum(lft, 1e-300) / np.maximum(r, 1e-300))
-    return d / d.max()
-
-
-def _scaled_gain(sys: LoopSystem, radii: np.ndarray, theta: np.ndarray) -> tuple[float, np.ndarray, float]:
-    """Grid estimate of min over constant diagonal D of sup sigma_max(D R M D^-1) (kept channels only).
-
-    D starts from the Perron scalings of the peak-gain matrix and of |R M| at the peak, then a few
-    coordinate sweeps on log D over the frequencies near the peak; the result is re-evaluated on the whole
-    grid. Returns (gain, D, theta of the peak). Any D is sound; this only makes the bound tighter.
-    """
-    keep = radii > 0
-    k = int(keep.sum())
-    if k == 0:
-        return 0.0, np.ones(0), 0.0
-    G = freq_response_ss(sys.A, sys.B[:, keep], sys.C[keep], sys.D[np.ix_(keep, keep)], theta)
-    G = np.ascontiguousarray(radii[keep][None, :, None] * G)
-    sv = scaled_sv_max(G, np.ones(k))  # sigma_max over the grid at the best D so far
-    ib = int(np.argmax(sv))
-    best, bestd = float(sv[ib]), np.ones(k)
-    if k == 1:
-        return best, bestd, float(theta[ib])
-    absG = np.abs(G)
-    cand = np.empty_like(sv)
-
-    def better(d: np.ndarray) -> bool:
-        """Whether D = diag(d) lowers the grid peak (then it is the best D); a D that does not is dropped at the
-        first frequency that shows it."""
-        nonlocal best, bestd, ib, sv
-        val, i = peak_below(G, d, best, ib, cand)
-        if i < 0:
-            return False
-        best, bestd, ib, sv = val, d, i, cand.copy()
-        return True
-
-    for mat in (absG.max(axis=0), absG[ib]):
-        better(_perron_scaling(mat))
-    for _ in range(2):
-        logd = coordinate_search(G[np.argsort(sv)[-24:]], bestd)
-        if not better(np.exp(logd - logd.max())):
-            break
-    return best, bestd, float(theta[ib])
-
-
-def _nominal_radii(prep: _Prepared, eps: float) -> tuple[list[Sector], np.ndarray, np.ndarray]:
-    sat = [sat_sector(j, eps, prep.center) for j in prep.plant.joints]
-    sectors = [*prep.map_sectors, *sat]
-    return sectors, np.array([s.center for s in sectors]), np.array([s.radius for s in sectors])
-
-
-def _evaluate(
-    prep: _Prepared, eps: float, theta: np.ndarray, verify: bool, min_margin: float, v_sat: float
-) -> Certificate:
-    m = len(prep.plant.joints)
-    sectors, centers, radii = _nominal_radii(prep, eps)
-    sys = loop_system(prep.coefs, centers, prep.plant)
-    rho = spectral_radius(sys.A)
-    lin_centers = centers.copy()
-    for idx, j in enumerate(prep.plant.joints):
-        law = prep.laws[j]
+def _evaluate(laws: tuple[JointLaw, ...], hi: tuple[JointLaw, ...] | None, loop: _Loop, eps: float) -> Certificate:
+    """The certificate of the loop of ``laws`` (``hi``: a box's upper corner) at the saturation sector [eps, 1]:
+    the channels' sectors, the nominal loop, its stability, the grid's best scaling D and the proven H-inf bound
+    of the scaled loop."""
+    plant = loop.plant
+    ls = loop_sectors(laws, plant, loop.region, loop.center, loop.v_sat, eps, hi)
+    m = len(plant.joints)
+    lin_centers = ls.centers.copy()
+    for idx, j in enumerate(plant.joints):
+        law = laws[j]
         if isinstance(law, FuzzyIPDConstants):
             lin_centers[idx], lin_centers[m + idx] = law.H_I / 4.0, law.H_PD / 4.0
     lin_centers[2 * m :] = 1.0
-    rho_lin = spectral_radius(loop_system(prep.coefs, lin_centers, prep.plant).A)
-    region = dict(prep.info)
-    for j in prep.plant.joints:
-        region[f"|u_I{j + 1} - u_PD{j + 1}| max [V]"] = v_sat / eps if eps > 0 else math.inf
+    sys = loop_system(ls.coefs, ls.centers, plant)
+    lin = loop_system(ls.coefs, lin_centers, plant)
+    rho, rho_lin = spectral_radius(sys.A), spectral_radius(lin.A)
+    region = dict(ls.info)
+    for j in plant.joints:
+        region[f"|u_I{j + 1} - u_PD{j + 1}| max [V]"] = loop.v_sat / eps if eps > 0 else math.inf
     notes: list[str] = []
-    T = prep.plant.T
     if rho >= 1.0:
         notes.append("nominal loop (sector centres) not stable: the circle criterion cannot apply")
         return Certificate(
@@ -316,23 +257,26 @@ def _evaluate(
             math.inf,
             rho,
             rho_lin,
-            tuple(sectors),
+            ls.sectors,
             (),
             eps,
             region,
             0.0,
             METHOD,
-            prep.plant.description,
+            plant.description,
             tuple(notes),
         )
-    gain, d, th = _scaled_gain(sys, radii, theta)
-    keep = radii > 0
+    keep = ls.radii > 0
+    gain, d, th = 0.0, np.ones(0), 0.0
+    if keep.any():
+        G = freq_response_ss(sys.A, sys.B[:, keep], sys.C[keep], sys.D[np.ix_(keep, keep)], loop.theta)
+        gain, d, th = best_scaling(np.ascontiguousarray(ls.radii[keep][None, :, None] * G), loop.theta)
     proven = gain
     if not keep.any():
         notes.append("no channel has a deviation: the certificate is the nominal loop's stability")
-    elif verify:
+    elif loop.verify:
         # the grid value is a lower bound; the Hamiltonian iteration proves the upper bound
-        dr = d * radii[keep]
+        dr = d * ls.radii[keep]
         res = hinf_norm(
             sys.A,
             sys.B[:, keep] / d[None, :],
@@ -347,7 +291,7 @@ def _evaluate(
         if not math.isfinite(proven):
             notes.append("the Hamiltonian iteration did not converge: no proven bound")
     margin = 1.0 - proven
-    certified = bool(margin > min_margin)
+    certified = bool(margin > loop.min_margin)
     return Certificate(
         certified,
         margin,
@@ -355,15 +299,63 @@ def _evaluate(
         gain,
         rho,
         rho_lin,
-        tuple(sectors),
+        ls.sectors,
         tuple(float(x) for x in d),
         eps,
         region,
-        th / (2 * math.pi * T),
+        th / (2 * math.pi * plant.T),
         METHOD,
-        prep.plant.description,
+        plant.description,
         tuple(notes),
     )
+
+
+def _check_sat_lower(sat_lower: float | None, windup: bool) -> None:
+    if sat_lower is None:
+        return
+    check_nonnegative("sat_lower", sat_lower)
+    if sat_lower > 1.0:
+        raise ParameterError(f"sat_lower must be in [0, 1], got {sat_lower!r}")
+    if windup and sat_lower < 1.0:
+        raise ParameterError(
+            "sat_lower must be 1 for laws with anti_windup (conditional integration is not "
+            "modelled; it never acts while the actuator does not saturate)"
+        )
+
+
+def _search(
+    laws: tuple[JointLaw, ...],
+    hi: tuple[JointLaw, ...] | None,
+    loop: _Loop,
+    sat_lower: float | None,
+    search_steps: int,
+) -> Certificate:
+    """The certificate at the saturation sector ``sat_lower``, or (None) at the smallest eps that certifies: eps = 1
+    (the actuator never saturates), then eps = 0 (everywhere), then ``search_steps`` bisections between them."""
+    windup = any(getattr(laws[j], "anti_windup", False) for j in loop.plant.joints)
+    _check_sat_lower(sat_lower, windup)
+    eps = 1.0 if sat_lower is None else float(sat_lower)
+    best: Certificate | None = None
+    below, above = 0.0, 1.0  # certified at above, not at below, once both ends are evaluated
+    for step in range(-2, search_steps):  # step -2: eps = 1, -1: eps = 0, then the bisection
+        c = _evaluate(laws, hi, loop, eps)
+        if sat_lower is not None:
+            return c
+        if step == -2:
+            if not c.certified or windup:
+                return c
+            best, eps = c, 0.0
+            continue
+        if step == -1:
+            if c.certified:
+                return c
+        elif c.certified:
+            above, best = eps, c
+        else:
+            below = eps
+        eps = 0.5 * (below + above)
+    assert best is not None  # the certificate at eps = 1
+    return best
 
 
 def certify(
@@ -394,50 +386,10 @@ def certify(
     1 - gain (absorbs the floating-point tolerance of the Hamiltonian test). ``plant`` may also be a
     :class:`DiscretePlant` (then joints, payload, q2_deg, arm and T are taken from it).
     """
-    check_positive("v_sat", v_sat)
-    check_nonnegative("min_margin", min_margin)
-    prep = _prepare(laws, plant, joints, payload, q2_deg, arm, T, region, center, v_sat)
-    return _certify_prepared(prep, laws, n_grid, sat_lower, verify, min_margin, v_sat, search_steps)
-
-
-def _certify_prepared(
-    prep: _Prepared,
-    laws: tuple[JointLaw, JointLaw],
-    n_grid: int,
-    sat_lower: float | None,
-    verify: bool,
-    min_margin: float,
-    v_sat: float,
-    search_steps: int,
-) -> Certificate:
-    """The saturation-sector search of :func:`certify` on prepared channels and sectors."""
-    theta = _grid(n_grid)
-    windup = any(getattr(laws[j], "anti_windup", False) for j in prep.plant.joints)
-    if sat_lower is not None:
-        eps = check_nonnegative("sat_lower", sat_lower)
-        if eps > 1.0:
-            raise ParameterError(f"sat_lower must be in [0, 1], got {sat_lower!r}")
-        if windup and eps < 1.0:
-            raise ParameterError(
-                "sat_lower must be 1 for laws with anti_windup (conditional integration is not "
-                "modelled; it never acts while the actuator does not saturate)"
-            )
-        return _evaluate(prep, eps, theta, verify, min_margin, v_sat)
-    best = _evaluate(prep, 1.0, theta, verify, min_margin, v_sat)
-    if not best.certified or windup:
-        return best
-    zero = _evaluate(prep, 0.0, theta, verify, min_margin, v_sat)
-    if zero.certified:
-        return zero
-    lo, hi = 0.0, 1.0  # certified at hi, not at lo
-    for _ in range(search_steps):
-        mid = 0.5 * (lo + hi)
-        c = _evaluate(prep, mid, theta, verify, min_margin, v_sat)
-        if c.certified:
-            hi, best = mid, c
-        else:
-            lo = mid
-    return best
+    if len(laws) != 2:
+        raise ParameterError(f"laws must be a pair (joint 1, joint 2), got {len(laws)}")
+    loop = _loop(plant, joints, payload, q2_deg, arm, T, v_sat, region, center, min_margin, n_grid, verify)
+    return _search(tuple(laws), None, loop, sat_lower, search_steps)
 
 
 def _box_pair(lo: JointLaw, hi: JointLaw, j: int) -> None:
@@ -485,20 +437,12 @@ def certify_box(
     over a switch without a jump. The other constants must be equal in lo and hi (they define the
     channels). Arguments as :func:`certify`.
     """
-    check_positive("v_sat", v_sat)
-    check_nonnegative("min_margin", min_margin)
     if len(lo) != 2 or len(hi) != 2:
         raise ParameterError("lo and hi must be pairs (joint 1, joint 2)")
     for j in (0, 1):
         _box_pair(lo[j], hi[j], j)
-    p_lo = _prepare(lo, plant, joints, payload, q2_deg, arm, T, region, center, v_sat)
-    p_hi = _prepare(hi, plant, joints, payload, q2_deg, arm, T, region, center, v_sat)
-    secs = []
-    for a, b in zip(p_lo.map_sectors, p_hi.map_sectors, strict=True):
-        lin = 0.5 * (a.center + b.center) if center == "linear" else 0.0
-        secs.append(centred(a.channel, min(a.lower, b.lower), max(a.upper, b.upper), lin, center, a.unit))
-    prep = _Prepared(p_lo.plant, p_lo.coefs, secs, p_lo.laws, center, p_lo.info)
-    return _certify_prepared(prep, lo, n_grid, sat_lower, verify, min_margin, v_sat, search_steps)
+    loop = _loop(plant, joints, payload, q2_deg, arm, T, v_sat, region, center, min_margin, n_grid, verify)
+    return _search(tuple(lo), tuple(hi), loop, sat_lower, search_steps)
 
 
 # ------------------------------------------------------------------------------ local (indirect) test

@@ -13,7 +13,8 @@ search for D: every bound the certificate states is proven afterwards by the Ham
 
 A candidate D only matters if it lowers the peak, so :func:`peak_below` rejects one at the first frequency
 whose sigma_max reaches the current peak, starting from the current peak's frequency; the search takes the
-steps it would take on the whole grid, for a fraction of the work.
+steps it would take on the whole grid, for a fraction of the work. :func:`best_scaling` runs the whole search
+on one loop's frequency response: Perron scalings first, then the coordinate search.
 """
 
 from __future__ import annotations
@@ -247,4 +248,51 @@ def coordinate_search(Gs: np.ndarray, d0: np.ndarray) -> np.ndarray:  # pragma: 
     return logd
 
 
-__all__ = ["coordinate_search", "peak", "peak_below", "scaled_sv_max", "sv_max"]
+def _perron_scaling(M: np.ndarray) -> np.ndarray:
+    """d_i = sqrt(left_i / right_i) of the Perron vectors of a nonnegative matrix (balances its gains)."""
+    M = M + 1e-12 * max(float(M.max()), 1e-300)
+    wr, vr = np.linalg.eig(M)
+    wl, vl = np.linalg.eig(M.T)
+    r = np.abs(vr[:, int(np.argmax(wr.real))])
+    lft = np.abs(vl[:, int(np.argmax(wl.real))])
+    d = np.sqrt(np.maximum(lft, 1e-300) / np.maximum(r, 1e-300))
+    return d / d.max()
+
+
+def best_scaling(G: np.ndarray, theta: np.ndarray) -> tuple[float, np.ndarray, float]:
+    """Grid estimate of min over constant diagonal D of sup sigma_max(D G D^-1), G (n_freq, k, k) the scaled
+    loop's frequency response at the angles ``theta`` [rad per tick].
+
+    D starts from the Perron scalings of the peak-gain matrix and of |G| at the peak, then a few coordinate
+    sweeps on log D over the frequencies near the peak; the result is re-evaluated on the whole grid. Returns
+    (gain, D, theta of the peak). Any D is sound; this only makes the bound tighter.
+    """
+    k = G.shape[1]
+    sv = scaled_sv_max(G, np.ones(k))  # sigma_max over the grid at the best D so far
+    ib = int(np.argmax(sv))
+    best, bestd = float(sv[ib]), np.ones(k)
+    if k == 1:
+        return best, bestd, float(theta[ib])
+    absG = np.abs(G)
+    cand = np.empty_like(sv)
+
+    def better(d: np.ndarray) -> bool:
+        """Whether D = diag(d) lowers the grid peak (then it is the best D); a D that does not is dropped at the
+        first frequency that shows it."""
+        nonlocal best, bestd, ib, sv
+        val, i = peak_below(G, d, best, ib, cand)
+        if i < 0:
+            return False
+        best, bestd, ib, sv = val, d, i, cand.copy()
+        return True
+
+    for mat in (absG.max(axis=0), absG[ib]):
+        better(_perron_scaling(mat))
+    for _ in range(2):
+        logd = coordinate_search(G[np.argsort(sv)[-24:]], bestd)
+        if not better(np.exp(logd - logd.max())):
+            break
+    return best, bestd, float(theta[ib])
+
+
+__all__ = ["best_scaling", "coordinate_search", "peak", "peak_below", "scaled_sv_max", "sv_max"]

@@ -140,14 +140,64 @@ def sat_sector(j: int, eps: float, center: Center) -> Sector:
     return centred(f"sat{j + 1}", eps, 1.0, 1.0, center, "-")
 
 
+@dataclass(frozen=True)
+class LoopSectors:
+    """The circle criterion's channels of one loop at one saturation sector: ``coefs`` (a1, a2, b1, b2) of
+    :func:`joint_channels` per controlled joint, ``sectors`` [I..., PD..., sat...] with their ``centers`` and
+    ``radii``, and ``info`` the region bounds (with the map ratios R)."""
+
+    coefs: list[tuple[float, float, float, float]]
+    sectors: tuple[Sector, ...]
+    centers: np.ndarray
+    radii: np.ndarray
+    info: dict[str, float]
+
+
+def loop_sectors(
+    laws: tuple[JointLaw, ...],
+    plant: DiscretePlant,
+    region: SectorRegion | None,
+    center: Center,
+    v_sat: float,
+    eps: float,
+    hi: tuple[JointLaw, ...] | None = None,
+) -> LoopSectors:
+    """Every channel of the loop of ``laws`` with ``plant``: the maps' sectors in ``region`` and the saturation's
+    [eps, 1]. With ``hi`` (the upper corner of a box of H_I, H_PD) each map's sector is the union of the two
+    corners' (the channels, the region bounds and the coefficients are the lower corner's)."""
+    coefs, secs_I, secs_P = [], [], []
+    info: dict[str, float] = {}
+    for j in plant.joints:
+        c, (sI, sP), inf_j = joint_channels(laws[j], j, region, center, plant, v_sat)
+        if hi is not None:
+            _, (hI, hP), _ = joint_channels(hi[j], j, region, center, plant, v_sat)
+            sI, sP = _union(sI, hI, center), _union(sP, hP, center)
+        coefs.append(c)
+        secs_I.append(sI)
+        secs_P.append(sP)
+        info.update(inf_j)
+    sectors = (*secs_I, *secs_P, *(sat_sector(j, eps, center) for j in plant.joints))
+    return LoopSectors(
+        coefs, sectors, np.array([s.center for s in sectors]), np.array([s.radius for s in sectors]), info
+    )
+
+
+def _union(a: Sector, b: Sector, center: Center) -> Sector:
+    """The sector of a channel whose gain may lie in a's or in b's (a box's two corners)."""
+    lin = 0.5 * (a.center + b.center) if center == "linear" else 0.0
+    return centred(a.channel, min(a.lower, b.lower), max(a.upper, b.upper), lin, center, a.unit)
+
+
 __all__ = [
     "DEFAULT_REGION",
     "REFERENCE_STEP_DEG",
     "Center",
+    "LoopSectors",
     "Sector",
     "SectorRegion",
     "centred",
     "joint_channels",
+    "loop_sectors",
     "rate_bounds",
     "region_ratios",
     "sat_sector",
