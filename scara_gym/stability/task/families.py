@@ -167,12 +167,13 @@ def certify_family(
     arm: ArmParams = THESIS_ARM,
 ) -> FamilyResult:
     """Certify every cell of a family (the budget per cell: ``max_leaves``; ``time_limit_s`` for the whole family,
-    shared out in order: a cell reached after it gets no new leaf and says so)."""
+    shared out fairly: each cell may use the time left over the cells left, so a hard first cell cannot starve the
+    others, and the time a cell leaves unused passes on)."""
     t0 = time.perf_counter()
     out = []
     limit = math.inf if time_limit_s is None else float(time_limit_s)
-    for cell in cells:
-        left = max(0.0, limit - (time.perf_counter() - t0))
+    for i, cell in enumerate(cells):
+        left = max(0.0, limit - (time.perf_counter() - t0)) / (len(cells) - i)
         out.append(certify_task(laws, cell, max_leaves=max_leaves, time_limit_s=left, arm=arm))
     budget = {"max_leaves_per_cell": max_leaves, "time_limit_s": time_limit_s}
     return FamilyResult(name, out, time.perf_counter() - t0, budget)
