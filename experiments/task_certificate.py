@@ -5,8 +5,8 @@ offsets, for the CDM I-PD: writes docs/results/task_certificate.md from the runs
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run scenarios
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run moves --time-limit 1200
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run holds
-    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run hold-offset --time-limit 900
-    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run home-moves --time-limit 900
+    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run hold-offset --max-leaves 512 --time-limit 1200
+    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run home-moves --max-leaves 512 --time-limit 1200
     python experiments/task_certificate.py            # only rewrites the page from the stored runs
 """
 
