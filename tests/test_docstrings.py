@@ -1,0 +1,267 @@
+"""Every public function and class of the API reference has numpydoc sections: a function with parameters names each
+in ``Parameters``, one that returns something has ``Returns`` (or ``Yields``), a class names its constructor's
+parameters in ``Parameters`` (or a dataclass its fields in ``Attributes``), and each public method follows the
+function rule. The modules are the ones the docs build documents (docs/_ext/scara_pages.py's walk)."""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+import inspect
+import re
+import sys
+from collections.abc import Callable, Iterator
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "docs" / "_ext"))
+from scara_pages import public_modules
+
+EXCLUDED_PACKAGES = ("scara_gym.stability",)
+"""scara_gym.stability is being moved into subpackages (issue 32); its docstrings get their sections there, and this
+exclusion goes when they do."""
+
+PENDING: frozenset[str] = frozenset(
+    {
+        "scara_gym.armfile",
+        "scara_gym.baselines.reproduce",
+        "scara_gym.baselines.scenarios",
+        "scara_gym.cdm",
+        "scara_gym.cdm_published",
+        "scara_gym.codegen",
+        "scara_gym.controllers",
+        "scara_gym.dynamics",
+        "scara_gym.envs.base",
+        "scara_gym.envs.constraints",
+        "scara_gym.envs.engine",
+        "scara_gym.envs.fuzzy_ipd",
+        "scara_gym.envs.fuzzy_ipd_schedule",
+        "scara_gym.envs.fuzzy_ipd_tune",
+        "scara_gym.envs.options",
+        "scara_gym.envs.render",
+        "scara_gym.envs.spaces",
+        "scara_gym.envs.tasks",
+        "scara_gym.envs.vector",
+        "scara_gym.errors",
+        "scara_gym.files",
+        "scara_gym.fuzzy.engine",
+        "scara_gym.fuzzy.membership",
+        "scara_gym.fuzzy.plots",
+        "scara_gym.fuzzy.regions",
+        "scara_gym.identify",
+        "scara_gym.kernel",
+        "scara_gym.linear",
+        "scara_gym.metrics",
+        "scara_gym.params",
+        "scara_gym.plotting",
+        "scara_gym.presets",
+        "scara_gym.scenario",
+        "scara_gym.trajectory",
+        "scara_gym.tuning.batch.episodes",
+        "scara_gym.tuning.batch.loop",
+        "scara_gym.tuning.batch.mirror",
+        "scara_gym.tuning.batch.storage",
+        "scara_gym.tuning.cli",
+        "scara_gym.tuning.commands.cdm",
+        "scara_gym.tuning.commands.common",
+        "scara_gym.tuning.commands.export",
+        "scara_gym.tuning.commands.identify",
+        "scara_gym.tuning.commands.replay",
+        "scara_gym.tuning.commands.report",
+        "scara_gym.tuning.commands.reproduce",
+        "scara_gym.tuning.commands.rl",
+        "scara_gym.tuning.commands.rl_export",
+        "scara_gym.tuning.commands.simulate",
+        "scara_gym.tuning.commands.stability",
+        "scara_gym.tuning.commands.tune",
+        "scara_gym.tuning.constraints",
+        "scara_gym.tuning.export_check",
+        "scara_gym.tuning.io",
+        "scara_gym.tuning.objectives",
+        "scara_gym.tuning.report",
+        "scara_gym.tuning.rl.agent",
+        "scara_gym.tuning.rl.callbacks",
+        "scara_gym.tuning.rl.checkpoints",
+        "scara_gym.tuning.rl.config",
+        "scara_gym.tuning.rl.defaults",
+        "scara_gym.tuning.rl.eval_report",
+        "scara_gym.tuning.rl.evaluation",
+        "scara_gym.tuning.rl.exp_manager",
+        "scara_gym.tuning.rl.export",
+        "scara_gym.tuning.rl.held_out",
+        "scara_gym.tuning.rl.hyperparams_opt",
+        "scara_gym.tuning.rl.plots",
+        "scara_gym.tuning.rl.session",
+        "scara_gym.tuning.rl.vec_env",
+        "scara_gym.tuning.space",
+        "scara_gym.tuning.study",
+    }
+)
+"""Modules whose docstrings do not have their sections yet (issue 32); each leaves this list when it gets them."""
+
+_HEADER = re.compile(r"^([A-Z][A-Za-z ]*)\n-{3,}[ \t]*$", re.M)
+_ENTRY = re.compile(r"^(\S[^\n]*?)(?:\s+:\s+.*)?$")
+
+
+def sections(doc: str) -> dict[str, str]:
+    """The numpydoc sections of a (dedented) docstring: header -> its body. A header is a line followed by a line of
+    dashes."""
+    found = list(_HEADER.finditer(doc))
+    return {m.group(1).strip(): doc[m.end() : nxt.start() if nxt else len(doc)] for m, nxt in _pairs(found)}
+
+
+def _pairs(found: list[re.Match[str]]) -> Iterator[tuple[re.Match[str], re.Match[str] | None]]:
+    for i, m in enumerate(found):
+        yield m, found[i + 1] if i + 1 < len(found) else None
+
+
+def named(body: str) -> set[str]:
+    """The names a Parameters-like section documents: its unindented lines' ``a, b : type`` heads (``*args`` and
+    ``**kwargs`` without their stars)."""
+    names: set[str] = set()
+    for line in body.splitlines():
+        if not line or line[0].isspace():
+            continue
+        head = _ENTRY.match(line)
+        if head:
+            names.update(n.strip().lstrip("*").rstrip("\\").replace("\\", "") for n in head.group(1).split(","))
+    return names
+
+
+def _params(func: Callable[..., Any]) -> list[str]:
+    try:
+        sig = inspect.signature(func)
+    except (TypeError, ValueError):  # a builtin without a signature
+        return []
+    return [p for p in sig.parameters if p not in ("self", "cls")]
+
+
+def _returns_something(func: Callable[..., Any]) -> bool:
+    try:
+        annotation = inspect.signature(func, eval_str=False).return_annotation
+    except (TypeError, ValueError):
+        return False
+    return annotation not in (inspect.Signature.empty, None, "None", "NoReturn", "Never")
+
+
+def function_problems(func: Callable[..., Any]) -> list[str]:
+    """What the docstring of ``func`` lacks under the function rule."""
+    doc = inspect.getdoc(func) or ""
+    found = sections(doc)
+    problems = []
+    if not doc.strip():
+        return ["no docstring"]
+    params = _params(func)
+    if params:
+        documented = named(found.get("Parameters", ""))
+        missing = [p for p in params if p not in documented]
+        if missing:
+            problems.append(f"Parameters does not name {', '.join(missing)}")
+    if _returns_something(func) and not ({"Returns", "Yields"} & found.keys()):
+        problems.append("no Returns (or Yields) section")
+    return problems
+
+
+def class_problems(cls: type) -> list[str]:
+    """What the docstring of ``cls`` lacks: its constructor's parameters (a dataclass's init fields) unnamed in its
+    Parameters or Attributes sections (or its ``__init__``'s Parameters)."""
+    doc = inspect.getdoc(cls) or ""
+    if not doc.strip():
+        return ["no docstring"]
+    found = sections(doc)
+    if dataclasses.is_dataclass(cls):
+        wanted = [f.name for f in dataclasses.fields(cls) if f.init]
+    elif "__init__" in vars(cls) or "__new__" in vars(cls):
+        wanted = _params(cls)
+    else:
+        return []
+    documented = named(found.get("Parameters", "")) | named(found.get("Attributes", ""))
+    init = vars(cls).get("__init__")
+    if init is not None and init.__doc__:
+        documented |= named(sections(inspect.getdoc(init) or "").get("Parameters", ""))
+    missing = [p for p in wanted if p not in documented]
+    return [f"Parameters/Attributes does not name {', '.join(missing)}"] if missing else []
+
+
+def _methods(cls: type) -> Iterator[tuple[str, Callable[..., Any]]]:
+    """The public methods defined in the class body (properties and inherited methods left out)."""
+    for name, value in vars(cls).items():
+        if name.startswith("_"):
+            continue
+        if isinstance(value, staticmethod | classmethod):
+            value = value.__func__
+        if inspect.isfunction(value):
+            yield name, value
+
+
+def checked_modules() -> list[str]:
+    """The docs build's public modules less the excluded packages and the pending modules."""
+    return [
+        m
+        for m in public_modules()
+        if not any(m == p or m.startswith(p + ".") for p in EXCLUDED_PACKAGES) and m not in PENDING
+    ]
+
+
+def module_problems(module: str) -> list[str]:
+    """Every problem of the public functions, classes and methods defined in ``module`` (names in ``__all__``)."""
+    mod = importlib.import_module(module)
+    problems = []
+    for name in mod.__all__:
+        obj = getattr(mod, name)
+        if getattr(obj, "__module__", None) != module:  # re-exported: checked where it is defined
+            continue
+        if inspect.isfunction(obj):
+            problems += [f"{module}.{name}: {p}" for p in function_problems(obj)]
+        elif inspect.isclass(obj):
+            problems += [f"{module}.{name}: {p}" for p in class_problems(obj)]
+            for meth_name, meth in _methods(obj):
+                problems += [f"{module}.{name}.{meth_name}: {p}" for p in function_problems(meth)]
+    return problems
+
+
+@pytest.mark.parametrize("module", checked_modules())
+def test_every_public_function_and_class_has_its_numpydoc_sections(module: str) -> None:
+    problems = module_problems(module)
+    assert not problems, "\n".join(problems)
+
+
+def test_the_pending_and_excluded_modules_are_modules_of_the_api_reference() -> None:
+    modules = set(public_modules())
+    assert PENDING <= modules, sorted(PENDING - modules)
+    for package in EXCLUDED_PACKAGES:
+        assert package in modules, package
+
+
+def test_the_checker_finds_a_missing_section() -> None:
+    def documented(T: float, n: int = 1) -> float:
+        """Summary.
+
+        Parameters
+        ----------
+        T : float
+            Sample time [s].
+        n : int
+            Count.
+
+        Returns
+        -------
+        float
+            The product [s].
+        """
+        return T * n
+
+    def undocumented(T: float, n: int = 1) -> float:
+        """Summary.
+
+        Parameters
+        ----------
+        T : float
+            Sample time [s].
+        """
+        return T * n
+
+    assert function_problems(documented) == []
+    assert function_problems(undocumented) == ["Parameters does not name n", "no Returns (or Yields) section"]
