@@ -90,7 +90,18 @@ def _shown(value: object) -> str:
 
 
 def arm_range(name: str) -> str:
-    """The accepted range of the arm field ``name`` as the messages and docs state it: ``[0.001, 1000] kg``."""
+    """The accepted range of an arm field as the messages and docs state it: ``[0.001, 1000] kg``.
+
+    Parameters
+    ----------
+    name : str
+        An :class:`ArmParams` field.
+
+    Returns
+    -------
+    str
+        Its range from :data:`ARM_RANGES` with its unit from :data:`ARM_UNITS` (none for a scale factor).
+    """
     lo, hi = ARM_RANGES[name]
     unit = ARM_UNITS[name]
     return f"[{lo:g}, {hi:g}]" + ("" if unit == "1" else f" {unit}")
@@ -132,16 +143,33 @@ def check_arm_field(name: str, value: object) -> float:
 class ArmParams:
     """Two-link direct-drive SCARA arm with actuators (thesis eq. 3.28). SI units unless stated.
 
-    Attributes:
-        m1, m2: link masses [kg].
-        l1, l2: link lengths [m].
-        a1, a2: distance of each link's centre of mass from its joint [m].
-        J_M1, J_M2: rotor inertias [kg m^2].
-        T1, T2: identified open-loop time constants at no load [s].
-        K_M1_deg, K_M2_deg: torque constants as published, per degree [N m / V / deg-unit].
-        payload: point mass at the end effector, distance l2 from joint 2 [kg].
-        mass_scale, damping_scale, torque_scale: multiplicative perturbations (1 = nominal) of the link
-            masses, the damping constants and the torque constants, for robustness studies.
+    Each field must lie in its range of :data:`ARM_RANGES`.
+
+    Attributes
+    ----------
+    m1, m2 : float
+        Link masses [kg].
+    l1, l2 : float
+        Link lengths [m].
+    a1, a2 : float
+        Distance of each link's centre of mass from its joint [m].
+    J_M1, J_M2 : float
+        Rotor inertias [kg m^2].
+    T1, T2 : float
+        Identified open-loop time constants at no load [s].
+    K_M1_deg, K_M2_deg : float
+        Torque constants as published, per degree [N m / V / deg-unit].
+    payload : float
+        Point mass at the end effector, distance l2 from joint 2 [kg].
+    mass_scale, damping_scale, torque_scale : float
+        Multiplicative perturbations (1 = nominal) of the link masses, the damping constants and the torque
+        constants, for robustness studies.
+
+    Raises
+    ------
+    ParameterError
+        Naming the field and its range if a field is not a real number within :data:`ARM_RANGES`, or if a centre
+        of mass lies beyond 1.5 link lengths of its joint.
     """
 
     m1: float = 12.27
@@ -213,7 +241,13 @@ class ArmParams:
         return self.K_M2_deg * DEG * self.torque_scale
 
     def decoupled_inertia(self) -> tuple[float, float]:
-        """Effective inertias of the decoupled joint models (3.36-3.37): (J_M1+J1+J2+2r, J_M2+J2)."""
+        """Effective inertias of the decoupled joint models (3.36-3.37).
+
+        Returns
+        -------
+        (float, float)
+            J_M1 + J1 + J2 + 2r and J_M2 + J2 at this arm's payload [kg m^2].
+        """
         J1, J2, r = self._inertia(self.payload)
         return self.J_M1 + J1 + J2 + 2.0 * r, self.J_M2 + J2
 
@@ -238,7 +272,24 @@ class ArmParams:
         return dataclasses.replace(self, payload=payload)
 
     def perturbed(self, *, mass_scale: float = 1.0, damping_scale: float = 1.0, torque_scale: float = 1.0) -> ArmParams:
-        """The same arm with masses, damping and torque constants scaled by the given factors."""
+        """The same arm with masses, damping and torque constants scaled by the given factors.
+
+        Parameters
+        ----------
+        mass_scale, damping_scale, torque_scale : float
+            Factors (1 = unchanged) multiplying this arm's own scales of the link masses, the damping constants
+            and the torque constants.
+
+        Returns
+        -------
+        ArmParams
+            A copy of this arm with the scales multiplied.
+
+        Raises
+        ------
+        ParameterError
+            If a resulting scale is outside its range of :data:`ARM_RANGES`.
+        """
         return dataclasses.replace(
             self,
             mass_scale=self.mass_scale * mass_scale,
@@ -247,7 +298,13 @@ class ArmParams:
         )
 
     def packed(self) -> np.ndarray:
-        """Float64 vector [J1, J2, r, J_M1, J_M2, B_M1, B_M2, K_M1, K_M2] (SI) for the jitted code."""
+        """The arm as the float64 vector the jitted code reads.
+
+        Returns
+        -------
+        ndarray
+            [J1, J2, r, J_M1, J_M2, B_M1, B_M2, K_M1, K_M2] in SI units, shape (:data:`N_PACKED`,).
+        """
         J1, J2, r = self._inertia(self.payload)
         out = np.empty(N_PACKED)
         out[P_J1], out[P_J2], out[P_R] = J1, J2, r
@@ -322,14 +379,23 @@ MAX_ENCODER_OFFSET_DEG = 10.0
 class LoopParams:
     """The measurement chain between a real arm and its log: what a log shows besides the arm (3.28).
 
-    Attributes:
-        delay_ticks: loop delay [sampling periods]: the voltage logged at row k reaches the arm ``delay_ticks``
-            periods later (0 to :data:`MAX_DELAY_TICKS`).
-        q1_offset_deg, q2_offset_deg: encoder zero offsets [deg]: a joint's logged angle is its true angle plus
-            the offset (q2 = 0 is the straight arm; |offset| <= :data:`MAX_ENCODER_OFFSET_DEG`).
-
     The default (all zero) is the model of every simulation: the kernel, the envs and the certificates have no
     delay and read the true angles; ``scara identify`` estimates these terms and records them in the arm file.
+
+    Attributes
+    ----------
+    delay_ticks : int
+        Loop delay [sampling periods]: the voltage logged at row k reaches the arm ``delay_ticks`` periods later
+        (0 to :data:`MAX_DELAY_TICKS`).
+    q1_offset_deg, q2_offset_deg : float
+        Encoder zero offsets [deg]: a joint's logged angle is its true angle plus the offset (q2 = 0 is the
+        straight arm; |offset| <= :data:`MAX_ENCODER_OFFSET_DEG`).
+
+    Raises
+    ------
+    ParameterError
+        Naming the field and its range if ``delay_ticks`` is not an integer in [0, :data:`MAX_DELAY_TICKS`] or an
+        offset is not a number within :data:`MAX_ENCODER_OFFSET_DEG`.
     """
 
     delay_ticks: int = 0
