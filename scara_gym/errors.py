@@ -21,7 +21,25 @@ class UsageError(Exception):
 
 
 def check_finite(name: str, value: float) -> float:
-    """Return ``float(value)`` or raise ParameterError if it is NaN or infinite."""
+    """``value`` as a float, or ParameterError if it is NaN or infinite.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, as the message names it.
+    value : float
+        Its value.
+
+    Returns
+    -------
+    float
+        ``float(value)``.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``name`` if the value is NaN or infinite.
+    """
     v = float(value)
     if not math.isfinite(v):
         raise ParameterError(f"{name} must be a finite number, got {value!r}")
@@ -29,7 +47,25 @@ def check_finite(name: str, value: float) -> float:
 
 
 def check_positive(name: str, value: float) -> float:
-    """Return ``float(value)`` or raise ParameterError unless it is finite and > 0."""
+    """``value`` as a float, or ParameterError unless it is finite and > 0.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, as the message names it.
+    value : float
+        Its value.
+
+    Returns
+    -------
+    float
+        ``float(value)``.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``name`` unless the value is finite and > 0.
+    """
     v = check_finite(name, value)
     if v <= 0.0:
         raise ParameterError(f"{name} must be > 0, got {value!r}")
@@ -37,7 +73,25 @@ def check_positive(name: str, value: float) -> float:
 
 
 def check_nonnegative(name: str, value: float) -> float:
-    """Return ``float(value)`` or raise ParameterError unless it is finite and >= 0."""
+    """``value`` as a float, or ParameterError unless it is finite and >= 0.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, as the message names it.
+    value : float
+        Its value.
+
+    Returns
+    -------
+    float
+        ``float(value)``.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``name`` unless the value is finite and >= 0.
+    """
     v = check_finite(name, value)
     if v < 0.0:
         raise ParameterError(f"{name} must be >= 0, got {value!r}")
@@ -45,7 +99,27 @@ def check_nonnegative(name: str, value: float) -> float:
 
 
 def check_within(name: str, value: float, lo: float, hi: float) -> float:
-    """Return ``float(value)`` or raise ParameterError unless it is finite and within [lo, hi]."""
+    """``value`` as a float, or ParameterError unless it is finite and within [lo, hi].
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, as the message names it.
+    value : float
+        Its value.
+    lo, hi : float
+        The accepted range, both ends included (in the value's units).
+
+    Returns
+    -------
+    float
+        ``float(value)``.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``name`` and the range unless the value is finite and within it.
+    """
     v = check_finite(name, value)
     if not lo <= v <= hi:
         raise ParameterError(f"{name} must be within [{lo:g}, {hi:g}], got {value!r}")
@@ -53,7 +127,27 @@ def check_within(name: str, value: float, lo: float, hi: float) -> float:
 
 
 def check_choice(name: str, value: str, choices: tuple[str, ...] | list[str]) -> str:
-    """Return ``value`` or raise ParameterError listing the accepted choices."""
+    """``value``, or ParameterError listing the accepted choices.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name, as the message names it.
+    value : str
+        Its value.
+    choices : tuple of str or list of str
+        The accepted values.
+
+    Returns
+    -------
+    str
+        ``value``.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``name`` and every choice if ``value`` is not one of ``choices``.
+    """
     if value not in choices:
         raise ParameterError(f"{name} must be one of {', '.join(map(str, choices))}; got {value!r}")
     return value
@@ -62,8 +156,31 @@ def check_choice(name: str, value: str, choices: tuple[str, ...] | list[str]) ->
 def check_keys(
     what: str, data: object, accepted: tuple[str, ...] | list[str] | set[str], kind: str = "key"
 ) -> dict[str, Any]:
-    """``data`` as a dict, or ParameterError if it is not a mapping (JSON object) or has keys outside ``accepted``
-    (the one unknown-key check of every ``from_dict`` and option parser; ``kind`` names the keys: key, option)."""
+    """``data`` as a dict, or ParameterError if it is not a mapping (JSON object) or has keys outside ``accepted``.
+
+    The one unknown-key check of every ``from_dict`` and option parser.
+
+    Parameters
+    ----------
+    what : str
+        What ``data`` is, as the message names it (a file, an option group).
+    data : object
+        The value read.
+    accepted : tuple, list or set of str
+        The keys it may have.
+    kind : str
+        What the keys are called in the message: ``"key"``, ``"option"``.
+
+    Returns
+    -------
+    dict
+        A copy of ``data`` as a dict.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``what`` if ``data`` is not a mapping, or naming the unknown keys and listing ``accepted``.
+    """
     if not isinstance(data, Mapping):
         raise ParameterError(f"{what} must be a JSON object {{...}}; got {type(data).__name__}")
     unknown = sorted(set(data) - set(accepted))
@@ -76,7 +193,20 @@ def check_keys(
 
 def check_meta(what: str, data: dict[str, Any]) -> None:
     """ParameterError unless ``data``'s ``meta`` (free-form provenance of an arm or preset file), if present, is a JSON
-    object: the one rule for the ``meta`` of every file format."""
+    object: the one rule for the ``meta`` of every file format.
+
+    Parameters
+    ----------
+    what : str
+        The file, as the message names it.
+    data : dict
+        Its parsed content.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``what`` if ``data["meta"]`` is present and not a mapping.
+    """
     if not isinstance(data.get("meta", {}), Mapping):
         raise ParameterError(f"{what} 'meta' must be a JSON object {{...}}; got {type(data['meta']).__name__}")
 
