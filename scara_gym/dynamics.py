@@ -30,7 +30,23 @@ PLANTS = ("nonlinear", "linear", "decoupled")
 
 
 def plant_code(name: str) -> int:
-    """The integer code of a plant name ('nonlinear', 'linear' or 'decoupled')."""
+    """The integer code of a plant name.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`PLANTS`: ``"nonlinear"``, ``"linear"`` or ``"decoupled"``.
+
+    Returns
+    -------
+    int
+        Its index in :data:`PLANTS` (:data:`PLANT_NONLINEAR`, :data:`PLANT_LINEAR`, :data:`PLANT_DECOUPLED`).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``plant`` and the choices if ``name`` is not one of :data:`PLANTS`.
+    """
     return PLANTS.index(check_choice("plant", name, PLANTS))
 
 
@@ -48,7 +64,22 @@ def _mass_matrix_cs(c2: float, p: np.ndarray, plant: int) -> tuple[float, float,
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def mass_matrix(q2: float, p: np.ndarray, plant: int) -> tuple[float, float, float]:
-    """Entries (M11, M12, M22) of the inertia matrix M~(q) of (3.28) for the given plant [kg m^2]."""
+    """Entries of the inertia matrix M~(q) of (3.28) for the given plant.
+
+    Parameters
+    ----------
+    q2 : float
+        Joint-2 angle [rad] (ignored by the linear and decoupled plants).
+    p : ndarray or tuple of float
+        The packed arm, :meth:`ArmParams.packed` (or its :func:`params_tuple`).
+    plant : int
+        :data:`PLANT_NONLINEAR`, :data:`PLANT_LINEAR` or :data:`PLANT_DECOUPLED`.
+
+    Returns
+    -------
+    (float, float, float)
+        M11, M12, M22 [kg m^2].
+    """
     return _mass_matrix_cs(math.cos(q2), p, plant)
 
 
@@ -72,7 +103,28 @@ def _accel_cs(
 def accel(
     q2: float, dq1: float, dq2: float, v1: float, v2: float, d1: float, d2: float, p: np.ndarray, plant: int
 ) -> tuple[float, float]:
-    """Joint accelerations q'' [rad/s^2] from (3.29): M~^-1 (K_M v - d - V~)."""
+    """Joint accelerations from (3.29): M~^-1 (K_M v - d - V~).
+
+    Parameters
+    ----------
+    q2 : float
+        Joint-2 angle [rad].
+    dq1, dq2 : float
+        Joint rates [rad/s].
+    v1, v2 : float
+        Motor voltages [V].
+    d1, d2 : float
+        Load torques opposing the motors [N m].
+    p : ndarray or tuple of float
+        The packed arm, :meth:`ArmParams.packed` (or its :func:`params_tuple`).
+    plant : int
+        :data:`PLANT_NONLINEAR`, :data:`PLANT_LINEAR` or :data:`PLANT_DECOUPLED`.
+
+    Returns
+    -------
+    (float, float)
+        q1'' and q2'' [rad/s^2].
+    """
     return _accel_cs(math.cos(q2), math.sin(q2), dq1, dq2, v1, v2, d1, d2, p, plant)
 
 
@@ -105,6 +157,19 @@ def _rotate(c: float, s: float, d: float) -> tuple[float, float]:
 def params_tuple(p: np.ndarray) -> tuple[float, float, float, float, float, float, float, float, float]:
     """The packed parameters as a tuple of floats, for hot loops.
 
+    Parameters
+    ----------
+    p : ndarray
+        :meth:`ArmParams.packed`, shape (:data:`N_PACKED`,).
+
+    Returns
+    -------
+    tuple of float
+        Its :data:`N_PACKED` entries.
+
+    Notes
+    -----
+
     Every inlined call that takes an array updates its reference count (an atomic call that also stops the
     compiler from keeping anything in registers across it); a tuple of floats costs nothing. The functions
     here index either alike.
@@ -129,8 +194,31 @@ def rk4(
 ) -> tuple[float, float, float, float]:
     """The state (q1, q2, dq1, dq2) after ``dt`` seconds of ``substeps`` classical RK4 steps, input held (ZOH).
 
-    On scalars, so that a caller's loop keeps the state in registers (see :func:`rk4_step` for arrays);
-    ``p`` is :meth:`ArmParams.packed` or, in a hot loop, its :func:`params_tuple`.
+    On scalars, so that a caller's loop keeps the state in registers (see :func:`rk4_step` for arrays).
+
+    Parameters
+    ----------
+    q1, q2 : float
+        Joint angles [rad] at the start.
+    w1, w2 : float
+        Joint rates [rad/s] at the start.
+    v1, v2 : float
+        Motor voltages [V], held over ``dt``.
+    d1, d2 : float
+        Load torques opposing the motors [N m], held over ``dt``.
+    dt : float
+        Time to advance [s].
+    substeps : int
+        Number of RK4 steps of ``dt / substeps`` each.
+    p : ndarray or tuple of float
+        The packed arm, :meth:`ArmParams.packed` (or its :func:`params_tuple`).
+    plant : int
+        :data:`PLANT_NONLINEAR`, :data:`PLANT_LINEAR` or :data:`PLANT_DECOUPLED`.
+
+    Returns
+    -------
+    (float, float, float, float)
+        q1, q2 [rad], dq1, dq2 [rad/s] after ``dt``.
     """
     h = dt / substeps
     for _ in range(substeps):
@@ -158,13 +246,48 @@ def rk4(
 def rk4_step(
     x: np.ndarray, v1: float, v2: float, d1: float, d2: float, dt: float, substeps: int, p: np.ndarray, plant: int
 ) -> None:
-    """Advance x in place by ``dt`` seconds with ``substeps`` classical RK4 steps, input held (ZOH)."""
+    """Advance a state in place by ``dt`` seconds with ``substeps`` classical RK4 steps, input held (ZOH).
+
+    Parameters
+    ----------
+    x : ndarray
+        State [q1, q2, dq1, dq2] [rad, rad/s], shape (4,); overwritten.
+    v1, v2 : float
+        Motor voltages [V].
+    d1, d2 : float
+        Load torques opposing the motors [N m].
+    dt : float
+        Time to advance [s].
+    substeps : int
+        Number of RK4 steps.
+    p : ndarray or tuple of float
+        The packed arm, :meth:`ArmParams.packed` (or its :func:`params_tuple`).
+    plant : int
+        :data:`PLANT_NONLINEAR`, :data:`PLANT_LINEAR` or :data:`PLANT_DECOUPLED`.
+    """
     x[0], x[1], x[2], x[3] = rk4(x[0], x[1], x[2], x[3], v1, v2, d1, d2, dt, substeps, params_tuple(p), plant)
 
 
 @nb.njit(cache=True, error_model="numpy")
 def derivative(x: np.ndarray, v: np.ndarray, p: np.ndarray, plant: int) -> np.ndarray:
-    """dx/dt = f(x, v) of the chosen plant (no load torque), as a new array."""
+    """dx/dt = f(x, v) of the chosen plant (no load torque).
+
+    Parameters
+    ----------
+    x : ndarray
+        State [q1, q2, dq1, dq2] [rad, rad/s], shape (4,).
+    v : ndarray
+        Motor voltages [V], shape (2,).
+    p : ndarray or tuple of float
+        The packed arm, :meth:`ArmParams.packed` (or its :func:`params_tuple`).
+    plant : int
+        :data:`PLANT_NONLINEAR`, :data:`PLANT_LINEAR` or :data:`PLANT_DECOUPLED`.
+
+    Returns
+    -------
+    ndarray
+        [dq1, dq2, q1'', q2''] [rad/s, rad/s^2], a new array of shape (4,).
+    """
     a1, a2 = accel(x[1], x[2], x[3], v[0], v[1], 0.0, 0.0, p, plant)
     return np.array([x[2], x[3], a1, a2])
 
@@ -173,7 +296,28 @@ def derivative(x: np.ndarray, v: np.ndarray, p: np.ndarray, plant: int) -> np.nd
 def simulate_open_loop(
     x0: np.ndarray, v: np.ndarray, dt: float, substeps: int, p: np.ndarray, plant: int
 ) -> np.ndarray:
-    """States at t = 0, dt, ..., N dt for the voltages v (N, 2) held over each period; shape (N+1, 4)."""
+    """States at t = 0, dt, ..., N dt for voltages held over each period (no load torque).
+
+    Parameters
+    ----------
+    x0 : ndarray
+        Initial state [q1, q2, dq1, dq2] [rad, rad/s], shape (4,).
+    v : ndarray
+        Motor voltages [V], shape (N, 2), row k held over period k.
+    dt : float
+        Period [s].
+    substeps : int
+        RK4 steps per period.
+    p : ndarray or tuple of float
+        The packed arm, :meth:`ArmParams.packed` (or its :func:`params_tuple`).
+    plant : int
+        :data:`PLANT_NONLINEAR`, :data:`PLANT_LINEAR` or :data:`PLANT_DECOUPLED`.
+
+    Returns
+    -------
+    ndarray
+        The states, shape (N + 1, 4), the first ``x0``.
+    """
     n = v.shape[0]
     out = np.empty((n + 1, 4))
     x = x0.copy()
@@ -186,9 +330,25 @@ def simulate_open_loop(
 
 @nb.njit(cache=True, error_model="numpy")
 def jacobians(x: np.ndarray, v: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Analytic A = df/dx (4x4) and B = df/dv (4x2) of the nonlinear model (3.31-3.32) at (x, v).
+    """Analytic A = df/dx and B = df/dv of the nonlinear model (3.31-3.32) at (x, v).
 
     Uses q'' = M^-1 (tau - V): d q''/dz = M^-1 (d tau/dz - dV/dz - (dM/dz) q'').
+
+    Parameters
+    ----------
+    x : ndarray
+        State [q1, q2, dq1, dq2] [rad, rad/s], shape (4,).
+    v : ndarray
+        Motor voltages [V], shape (2,).
+    p : ndarray
+        The packed arm, :meth:`ArmParams.packed`.
+
+    Returns
+    -------
+    A : ndarray
+        df/dx, shape (4, 4) [1/s, rad/s^2 per rad or per rad/s].
+    B : ndarray
+        df/dv, shape (4, 2) [rad/s^2 per V].
     """
     q2, w1, w2 = x[1], x[2], x[3]
     c2, s2 = math.cos(q2), math.sin(q2)
@@ -226,7 +386,20 @@ def jacobians(x: np.ndarray, v: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, 
 
 @nb.njit(cache=True, error_model="numpy")
 def kinetic_energy(x: np.ndarray, p: np.ndarray) -> float:
-    """Kinetic energy 0.5 q'^T M~(q) q' of arm and rotors [J]."""
+    """Kinetic energy 0.5 q'^T M~(q) q' of arm and rotors.
+
+    Parameters
+    ----------
+    x : ndarray
+        State [q1, q2, dq1, dq2] [rad, rad/s], shape (4,).
+    p : ndarray
+        The packed arm, :meth:`ArmParams.packed`.
+
+    Returns
+    -------
+    float
+        The energy [J].
+    """
     m11, m12, m22 = mass_matrix(x[1], p, PLANT_NONLINEAR)
     return 0.5 * (m11 * x[2] ** 2 + 2.0 * m12 * x[2] * x[3] + m22 * x[3] ** 2)
 
