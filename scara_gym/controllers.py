@@ -43,7 +43,23 @@ DeSign = Literal["published", "linear"]
 class IPDGains:
     """Digital I-PD of eq. (4.7): K1 = Ki T, K2 = Ki T / 2, K3 = Kp, K4 = Kd / T.
 
-    Ki [V/(deg s)], Kp [V/deg], Kd [V s/deg] are the continuous CDM gains, T the sampling period [s].
+    Attributes
+    ----------
+    Ki : float
+        Continuous integral gain [V/(deg s)], >= 0.
+    Kp : float
+        Continuous proportional gain [V/deg], >= 0.
+    Kd : float
+        Continuous derivative gain [V s/deg], >= 0.
+    T : float
+        Sampling period [s], > 0.
+    anti_windup : bool
+        Freeze the integral while it would push further into saturation.
+
+    Raises
+    ------
+    ParameterError
+        Naming the gain if a gain is negative or not finite, or ``T`` is not > 0.
     """
 
     Ki: float
@@ -63,7 +79,13 @@ class IPDGains:
         return self.Ki * self.T, self.Ki * self.T / 2.0, self.Kp, self.Kd / self.T
 
     def packed(self) -> np.ndarray:
-        """The kernel's float vector for this joint controller."""
+        """The kernel's float vector for this joint controller.
+
+        Returns
+        -------
+        ndarray
+            The packed law, shape (:data:`CTRL_N`,), in the layout of the module docstring.
+        """
         out = np.zeros(CTRL_N)
         out[C_K1 : C_K4 + 1] = self.digital
         out[C_LE : C_HPD + 1] = 1.0  # unused by the linear law; kept positive so every vector is valid
@@ -73,7 +95,13 @@ class IPDGains:
         return out
 
     def as_dict(self) -> dict[str, float | bool]:
-        """JSON-friendly fields."""
+        """JSON-friendly fields.
+
+        Returns
+        -------
+        dict
+            Every field by name.
+        """
         return dataclasses.asdict(self)
 
 
@@ -82,9 +110,26 @@ class FuzzyIPDConstants:
     """Mamdani fuzzy I-PD of section 4.3 for one joint.
 
     du_I = F(K1 e, L_e; K2 De, L_De; H_I) accumulates into u_I; u_PD = F(K3 y, L_y; K4 Dy, L_Dy; H_PD);
-    v = sat(u_I - u_PD). The L's are the ramp half-widths of the scaled inputs [V], the H's the output
-    singletons [V]. ``de_sign='linear'`` feeds -K2 De (the sign of the linear I part) instead of the
-    published +K2 De.
+    v = sat(u_I - u_PD).
+
+    Attributes
+    ----------
+    K1, K2, K3, K4 : float
+        Input scalings of e, De, y and Dy [V/deg], >= 0.
+    L_e, L_De, L_y, L_Dy : float
+        Ramp half-widths of the scaled inputs [V], > 0.
+    H_I, H_PD : float
+        Output singletons of the I and PD maps [V], >= 0.
+    de_sign : {"published", "linear"}
+        ``"linear"`` feeds -K2 De (the sign of the linear I part) instead of the published +K2 De.
+    anti_windup : bool
+        Freeze the integral while it would push further into saturation.
+
+    Raises
+    ------
+    ParameterError
+        Naming the field if a constant is negative (a half-width not > 0) or not finite, or ``de_sign`` is
+        neither choice.
     """
 
     K1: float
@@ -111,7 +156,13 @@ class FuzzyIPDConstants:
             raise ParameterError(f"de_sign must be 'published' or 'linear', got {self.de_sign!r}")
 
     def packed(self) -> np.ndarray:
-        """The kernel's float vector for this joint controller."""
+        """The kernel's float vector for this joint controller.
+
+        Returns
+        -------
+        ndarray
+            The packed law, shape (:data:`CTRL_N`,), in the layout of the module docstring.
+        """
         out = np.zeros(CTRL_N)
         out[C_K1 : C_K4 + 1] = (self.K1, self.K2, self.K3, self.K4)
         out[C_LE : C_HPD + 1] = [getattr(self, f) for f in FUZZY_FIELDS]
@@ -121,11 +172,33 @@ class FuzzyIPDConstants:
         return out
 
     def fuzzy_constants(self) -> dict[str, float]:
-        """The six fuzzy constants by name."""
+        """The six fuzzy constants by name.
+
+        Returns
+        -------
+        dict of str to float
+            L_e, L_De, L_y, L_Dy, H_I, H_PD [V].
+        """
         return {f: getattr(self, f) for f in FUZZY_FIELDS}
 
     def replace(self, **changes: float | str | bool) -> FuzzyIPDConstants:
-        """A copy with some fields changed (validated); unknown names raise ParameterError."""
+        """A copy with some fields changed (validated).
+
+        Parameters
+        ----------
+        **changes : float, str or bool
+            New values of fields, by name.
+
+        Returns
+        -------
+        FuzzyIPDConstants
+            The copy.
+
+        Raises
+        ------
+        ParameterError
+            Naming the unknown fields and the accepted ones, or naming a field whose new value is out of range.
+        """
         names = {f.name for f in dataclasses.fields(self)}
         unknown = set(changes) - names
         if unknown:
@@ -136,6 +209,11 @@ class FuzzyIPDConstants:
         """Digital gains (K1', K2', K3', K4') of the I-PD the map equals near the origin (F ~ H/4 sum x/L).
 
         K2' carries the published sign convention: the published rules add +K2 De to the I increment.
+
+        Returns
+        -------
+        (float, float, float, float)
+            K1', K2' [V/deg per tick], K3' [V/deg], K4' [V/deg per tick], as :attr:`IPDGains.digital`.
         """
         s = 1.0 if self.de_sign == "published" else -1.0
         return (
@@ -146,7 +224,13 @@ class FuzzyIPDConstants:
         )
 
     def as_dict(self) -> dict[str, float | str | bool]:
-        """JSON-friendly fields."""
+        """JSON-friendly fields.
+
+        Returns
+        -------
+        dict
+            Every field by name.
+        """
         return dataclasses.asdict(self)
 
 
@@ -154,16 +238,41 @@ JointLaw = IPDGains | FuzzyIPDConstants
 
 
 def pack_controllers(laws: tuple[JointLaw, JointLaw]) -> np.ndarray:
-    """Stack two joint laws into the kernel's (2, CTRL_N) array."""
+    """Stack two joint laws into the kernel's array.
+
+    Parameters
+    ----------
+    laws : (JointLaw, JointLaw)
+        The laws of joints 1 and 2.
+
+    Returns
+    -------
+    ndarray
+        Their packed vectors, shape (2, :data:`CTRL_N`).
+    """
     return np.stack([laws[0].packed(), laws[1].packed()])
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def pd_output(c: np.ndarray, y: float, dy: float) -> float:
-    """u_PD [V] of the packed law ``c`` at output y [deg] and output change Dy [deg per tick] (its positional path).
+    """u_PD of a packed law (its positional path).
 
     Fuzzy: F(K3 y, L_y; K4 Dy, L_Dy; H_PD); I-PD: K3 y + K4 Dy. :func:`law_step` computes its u_PD with it, and
     the scheduled env's bumpless switching with the new constants at the last tick's y and Dy.
+
+    Parameters
+    ----------
+    c : ndarray
+        The joint's packed law, shape (:data:`CTRL_N`,).
+    y : float
+        Output [deg].
+    dy : float
+        Output change since the last tick [deg per tick].
+
+    Returns
+    -------
+    float
+        u_PD [V].
     """
     if c[C_KIND] == KIND_FUZZY:
         return thesis_map(c[C_K3] * y, c[C_LY], c[C_K4] * dy, c[C_LDY], c[C_HPD])
@@ -172,12 +281,32 @@ def pd_output(c: np.ndarray, y: float, dy: float) -> float:
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def law_step(j: int, sp: float, y: float, mem: np.ndarray, c: np.ndarray, v_sat: float) -> float:
-    """One control period of joint j (SPEC section 3): updates ``mem`` in place, returns v(n) [V].
+    """One control period of a joint (SPEC section 3): updates ``mem`` in place, returns v(n).
 
-    ``c`` is the joint's packed law; e = sp - y, De = e - e(n-1), Dy = y - y(n-1) with e(-1) = y(-1) = 0.
+    e = sp - y, De = e - e(n-1), Dy = y - y(n-1) with e(-1) = y(-1) = 0.
     I-PD: u_I += K1 e - K2 De, u_PD = K3 y + K4 Dy. Fuzzy: u_I += F(K1 e, L_e; s K2 De, L_De; H_I),
     u_PD = F(K3 y, L_y; K4 Dy, L_Dy; H_PD) with s = +1 (published rules) or -1. v = sat(u_I - u_PD);
     with anti-windup the integral is frozen while it would push further into saturation.
+
+    Parameters
+    ----------
+    j : int
+        The joint, 0 or 1 (its slots of ``mem``).
+    sp : float
+        Set point [deg].
+    y : float
+        Measured output [deg].
+    mem : ndarray
+        The two joints' controller memory, shape (:data:`MEM_N`,); updated in place.
+    c : ndarray
+        The joint's packed law, shape (:data:`CTRL_N`,).
+    v_sat : float
+        Output saturation [V], > 0.
+
+    Returns
+    -------
+    float
+        The saturated voltage v(n) [V].
     """
     e = sp - y
     de = e - mem[MEM_EP + j]
@@ -205,6 +334,18 @@ class JointController:
     Calls the same jitted :func:`law_step` as the kernels, so a hand-written loop (a real-time target, a
     notebook) runs exactly the law that was tuned. ``step`` takes the set point and the measured output at
     tick n and returns the saturated voltage v(n).
+
+    Parameters
+    ----------
+    law : IPDGains or FuzzyIPDConstants
+        The joint's law.
+    v_sat : float
+        Output saturation [V], > 0 (default :data:`~scara_gym.params.V_SAT`).
+
+    Raises
+    ------
+    ParameterError
+        If ``v_sat`` is not finite and > 0.
     """
 
     def __init__(self, law: JointLaw, v_sat: float = V_SAT) -> None:
@@ -228,7 +369,25 @@ class JointController:
         return float(self._mem[MEM_UPD])
 
     def step(self, sp: float, y: float) -> float:
-        """One control period: returns sat(u_I(n) - u_PD(n)) [V]."""
+        """One control period.
+
+        Parameters
+        ----------
+        sp : float
+            Set point at tick n [deg].
+        y : float
+            Measured output at tick n [deg].
+
+        Returns
+        -------
+        float
+            sat(u_I(n) - u_PD(n)) [V].
+
+        Raises
+        ------
+        ParameterError
+            Naming ``sp`` or ``y`` if it is not finite.
+        """
         return law_step(0, check_finite("sp", sp), check_finite("y", y), self._mem, self._packed, self.v_sat)
 
 

@@ -13,7 +13,22 @@ import numba as nb
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
 def thesis_map(x1: float, L1: float, x2: float, L2: float, H: float) -> float:
-    """Output of the thesis fuzzy map for inputs x1, x2 with ramp half-widths L1, L2 > 0 and singleton H."""
+    """Output of the thesis fuzzy map: two ramp inputs, four rules, min inference, singleton outputs.
+
+    Parameters
+    ----------
+    x1, x2 : float
+        The scaled inputs [V].
+    L1, L2 : float
+        Their ramp half-widths [V], > 0 (not checked here: the controllers validate them).
+    H : float
+        The output singleton [V].
+
+    Returns
+    -------
+    float
+        The map's output [V], in [-H, H].
+    """
     p1 = min(max((L1 + x1) / (2.0 * L1), 0.0), 1.0)
     p2 = min(max((L2 + x2) / (2.0 * L2), 0.0), 1.0)
     n1 = 1.0 - p1
