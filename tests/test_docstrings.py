@@ -31,8 +31,6 @@ PENDING: frozenset[str] = frozenset(
         "scara_gym.cdm",
         "scara_gym.cdm_published",
         "scara_gym.codegen",
-        "scara_gym.controllers",
-        "scara_gym.dynamics",
         "scara_gym.envs.base",
         "scara_gym.envs.constraints",
         "scara_gym.envs.engine",
@@ -44,7 +42,6 @@ PENDING: frozenset[str] = frozenset(
         "scara_gym.envs.spaces",
         "scara_gym.envs.tasks",
         "scara_gym.envs.vector",
-        "scara_gym.errors",
         "scara_gym.files",
         "scara_gym.fuzzy.engine",
         "scara_gym.fuzzy.membership",
@@ -54,7 +51,6 @@ PENDING: frozenset[str] = frozenset(
         "scara_gym.kernel",
         "scara_gym.linear",
         "scara_gym.metrics",
-        "scara_gym.params",
         "scara_gym.plotting",
         "scara_gym.presets",
         "scara_gym.scenario",
@@ -213,6 +209,7 @@ def module_problems(module: str) -> list[str]:
         obj = getattr(mod, name)
         if getattr(obj, "__module__", None) != module:  # re-exported: checked where it is defined
             continue
+        obj = getattr(obj, "py_func", obj)  # a numba-jitted function: its Python function
         if inspect.isfunction(obj):
             problems += [f"{module}.{name}: {p}" for p in function_problems(obj)]
         elif inspect.isclass(obj):
