@@ -74,8 +74,18 @@ REC_REF, REC_Q, REC_DQ, REC_V, REC_UI, REC_UPD = (slice(c, c + 2) for c in (R_RE
 class BatchArrays(NamedTuple):
     """The arrays of an :class:`EpisodeBatch` as one argument of the jitted code: tasks and episode state.
 
-    ``state`` (B, STATE_N), ``met`` (B, 2, N_METRICS), ``rec`` (B, N or 0, REC_N); ``record`` says whether
-    :func:`advance` writes the rows of ``rec``.
+    Parameters
+    ----------
+    tasks : CompiledScenarios
+        The slots' task arrays.
+    state : ndarray
+        Every slot's episode state, shape (B, STATE_N).
+    met : ndarray
+        Every slot's accumulated metrics, shape (B, 2, N_METRICS).
+    rec : ndarray
+        Every slot's per-tick rows, shape (B, N or 0, REC_N).
+    record : bool
+        Whether :func:`advance` writes the rows of ``rec``.
     """
 
     tasks: CompiledScenarios
@@ -87,7 +97,15 @@ class BatchArrays(NamedTuple):
 
 @nb.njit(cache=True, error_model="numpy")
 def reset_state(st: np.ndarray, q0: np.ndarray) -> None:
-    """Set an episode's state vector ``st`` (STATE_N) to the start of an episode from angles ``q0`` [rad]."""
+    """Set an episode's state vector to the start of an episode.
+
+    Parameters
+    ----------
+    st : ndarray
+        The episode's state vector, shape (STATE_N,); overwritten.
+    q0 : ndarray
+        The start angles [rad], shape (2,).
+    """
     st[:] = 0.0
     st[S_X] = q0[0]
     st[S_X + 1] = q0[1]
@@ -107,11 +125,32 @@ def advance(  # noqa: C901, PLR0915 (the hot loop, above)
     ctrl: np.ndarray,
     n_end: int,
 ) -> int:
-    """Run ticks st[S_TICK] .. n_end-1 of one episode of scenario ``s`` of ``tasks`` in place; returns the ticks run.
+    """Run ticks st[S_TICK] .. n_end-1 of one episode in place.
 
-    ``st`` is the episode's state vector (STATE_N), ``ctrl`` its (2, CTRL_N) joint laws; ``met`` (2, N_METRICS)
-    accumulates the metrics; with ``record`` row n of ``rec`` (N, REC_N) gets tick n's pairs (joint 1, joint 2) in
-    the columns R_REF, R_Q, R_DQ (deg, deg/s), R_V, R_UI, R_UPD (V).
+    Parameters
+    ----------
+    tasks : CompiledScenarios
+        The compiled tasks.
+    s : int
+        The episode's scenario, a row of ``tasks``.
+    st : ndarray
+        The episode's state vector, shape (STATE_N,); updated in place.
+    met : ndarray
+        Its metrics, shape (2, N_METRICS); accumulated in place.
+    record : bool
+        Write the rows of ``rec``.
+    rec : ndarray
+        With ``record``, row n (shape (N, REC_N)) gets tick n's pairs (joint 1, joint 2) in the columns R_REF,
+        R_Q, R_DQ [deg, deg/s], R_V, R_UI, R_UPD [V].
+    ctrl : ndarray
+        The two joint laws, shape (2, CTRL_N).
+    n_end : int
+        The tick to stop before.
+
+    Returns
+    -------
+    int
+        The number of ticks run (0 for an episode that has diverged).
     """
     n0 = int(st[S_TICK])
     if st[S_DIV] >= 0.0:
@@ -205,12 +244,35 @@ def _evaluate(ctrls: np.ndarray, tasks: CompiledScenarios, met: np.ndarray, div:
 class SimulationResult:
     """One closed-loop episode (like python-control's TimeResponseData): arrays per tick and metrics.
 
-    Arrays have shape (N,) or (N, 2) (columns: joint 1, joint 2): ``t`` [s], ``ref``, ``q`` [deg], ``dq``
-    [deg/s], ``v``, ``u_I``, ``u_PD`` [V]. ``metrics`` maps 'joint1'/'joint2' (controlled joints only) to the
-    kernel metrics. After a divergence the arrays hold NaN from ``diverged_at`` on; metrics stay finite.
-    ``nonfinite`` says that the state itself turned non-finite (inf or NaN: the model's numbers left the float
-    range, not a controller that drove the arm past its bounds); such an episode has no result to report, and
-    :meth:`check_finite` raises for it.
+    Arrays have shape (N,) or (N, 2) (columns: joint 1, joint 2). After a divergence the arrays hold NaN from
+    ``diverged_at`` on; metrics stay finite.
+
+    Attributes
+    ----------
+    scenario : Scenario
+        The task.
+    t : ndarray
+        Tick times [s], shape (N,).
+    ref : ndarray
+        References [deg], shape (N, 2).
+    q : ndarray
+        Joint angles [deg], shape (N, 2).
+    dq : ndarray
+        Joint rates [deg/s], shape (N, 2).
+    v : ndarray
+        Saturated voltages [V], shape (N, 2).
+    u_I, u_PD : ndarray
+        Integral state and PD output [V], shape (N, 2).
+    metrics : dict
+        ``"joint1"``/``"joint2"`` (controlled joints only) to the kernel metrics by name.
+    diverged : bool
+        The divergence guard stopped the episode.
+    diverged_at : float or None
+        When it did [s].
+    nonfinite : bool
+        The state itself turned non-finite (inf or NaN: the model's numbers left the float range, not a
+        controller that drove the arm past its bounds); such an episode has no result to report, and
+        :meth:`check_finite` raises for it.
     """
 
     scenario: Scenario
@@ -259,7 +321,13 @@ class SimulationResult:
         return self.ref - self.q
 
     def full_metrics(self) -> dict[str, dict[str, float]]:
-        """Every metric of :func:`scara_gym.metrics.joint_metrics` (overshoot, settling time ...) per joint."""
+        """Every metric of :func:`scara_gym.metrics.joint_metrics` (overshoot, settling time ...) per joint.
+
+        Returns
+        -------
+        dict
+            ``"joint1"``/``"joint2"`` (controlled joints only) to its metrics by name, from the finite rows.
+        """
         out = {}
         for j, on in enumerate(self.scenario.controlled):
             if on:
@@ -338,9 +406,17 @@ def _result(
 
 @dataclass(frozen=True)
 class BatchResult:
-    """Metrics of M constant sets on S scenarios: ``metrics`` (M, S, 2, N_METRICS), ``diverged`` (M, S).
+    """Metrics of M constant sets on S scenarios.
 
-    ``metrics[..., j, :]`` of an uncontrolled joint is zero; ``diverged_tick`` is -1 where none.
+    Attributes
+    ----------
+    metrics : ndarray
+        Shape (M, S, 2, N_METRICS), in the order of :data:`~scara_gym.metrics.KERNEL_METRICS`; zero for an
+        uncontrolled joint.
+    diverged_tick : ndarray
+        Shape (M, S): the tick the divergence guard stopped the episode at, -1 where none.
+    scenarios : tuple of Scenario
+        The S tasks.
     """
 
     metrics: np.ndarray
@@ -353,7 +429,23 @@ class BatchResult:
         return self.diverged_tick >= 0
 
     def metric(self, name: str) -> np.ndarray:
-        """One metric by name, shape (M, S, 2)."""
+        """One metric by name.
+
+        Parameters
+        ----------
+        name : str
+            One of :data:`~scara_gym.metrics.KERNEL_METRICS`.
+
+        Returns
+        -------
+        ndarray
+            Its values, shape (M, S, 2).
+
+        Raises
+        ------
+        ParameterError
+            Naming the choices if ``name`` is not a kernel metric.
+        """
         if name not in KERNEL_METRICS:
             raise ParameterError(f"metric must be one of {', '.join(KERNEL_METRICS)}; got {name!r}")
         return self.metrics[..., KERNEL_METRICS.index(name)]
@@ -526,11 +618,28 @@ class EpisodeBatch:
             self.rec[b] = np.nan
 
     def tick(self, b: int) -> int:
-        """Next tick index of slot b."""
+        """Next tick index of a slot.
+
+        Parameters
+        ----------
+        b : int
+            The slot.
+
+        Returns
+        -------
+        int
+            Its next tick.
+        """
         return int(self.state[b, S_TICK])
 
     def diverged(self) -> np.ndarray:
-        """(B,) bool: which slots hit the divergence guard."""
+        """Which slots hit the divergence guard.
+
+        Returns
+        -------
+        ndarray
+            Shape (B,), bool.
+        """
         return self.diverged_rows(self.state)
 
     def advance(self, ctrls: np.ndarray, n: int, active: np.ndarray | None = None) -> np.ndarray:
@@ -571,8 +680,25 @@ class EpisodeBatch:
         return slice_met
 
     def copies(self, m: int) -> tuple[np.ndarray, np.ndarray]:
-        """State (m * B, STATE_N) and metrics (m * B, 2, N_METRICS) of m copies of every slot as loaded, for
-        :meth:`advance_sets` (copy i of slot b is row i * B + b)."""
+        """m copies of every slot as loaded, for :meth:`advance_sets` (copy i of slot b is row i * B + b).
+
+        Parameters
+        ----------
+        m : int
+            The number of copies, >= 1.
+
+        Returns
+        -------
+        state : ndarray
+            Shape (m * B, STATE_N).
+        met : ndarray
+            Shape (m * B, 2, N_METRICS).
+
+        Raises
+        ------
+        ParameterError
+            If ``m`` is below 1.
+        """
         if m < 1:
             raise ParameterError(f"copies needs m >= 1, got {m}")
         return np.tile(self.state, (m, 1)), np.tile(self.met, (m, 1, 1))
@@ -581,8 +707,25 @@ class EpisodeBatch:
         self, ctrls: np.ndarray, state: np.ndarray, met: np.ndarray, n: int, active: np.ndarray | None = None
     ) -> None:
         """Run the next ``n`` ticks (capped at each slot's horizon) of the copies :meth:`copies` made, copy i
-        of every active slot with the constant set ``ctrls[i]`` ((m, 2, CTRL_N)), in place and in one parallel
-        call: m sets on every task cost one launch, not m."""
+        of every active slot with the constant set ``ctrls[i]``, in place and in one parallel call: m sets on
+        every task cost one launch, not m.
+
+        Parameters
+        ----------
+        ctrls : ndarray
+            The m constant sets, shape (m, 2, CTRL_N).
+        state, met : ndarray
+            The copies' state and metrics from :meth:`copies`; updated in place.
+        n : int
+            The ticks to run.
+        active : ndarray or None
+            (B,) bool: the slots to run (default all).
+
+        Raises
+        ------
+        ParameterError
+            If the number of sets and the rows of ``state`` and ``met`` do not agree.
+        """
         m = state.shape[0] // self.size
         if ctrls.shape[0] != m or state.shape[0] != m * self.size or met.shape[0] != state.shape[0]:
             raise ParameterError(
@@ -594,11 +737,40 @@ class EpisodeBatch:
 
     @staticmethod
     def diverged_rows(state: np.ndarray) -> np.ndarray:
-        """Which rows of a state array (from :meth:`copies`) hit the divergence guard."""
+        """Which rows of a state array hit the divergence guard.
+
+        Parameters
+        ----------
+        state : ndarray
+            A state array (from :meth:`copies`), shape (rows, STATE_N).
+
+        Returns
+        -------
+        ndarray
+            Shape (rows,), bool.
+        """
         return state[:, S_DIV] >= 0.0
 
     def result(self, b: int, scenario: Scenario) -> SimulationResult:
-        """Slot b's episode so far as a SimulationResult (needs ``record``); ``scenario`` is the one loaded in b."""
+        """A slot's episode so far.
+
+        Parameters
+        ----------
+        b : int
+            The slot.
+        scenario : Scenario
+            The scenario loaded in it.
+
+        Returns
+        -------
+        SimulationResult
+            Its recorded rows and metrics.
+
+        Raises
+        ------
+        ParameterError
+            If the batch was built without ``record``.
+        """
         if not self.record:
             raise ParameterError("EpisodeBatch.result needs an EpisodeBatch built with record=True")
         n = int(self.tasks.n_ticks[b])
