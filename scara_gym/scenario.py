@@ -146,16 +146,34 @@ class Scenario:
         return JOINT_SETS[self.joints]
 
     def references(self) -> tuple[Move | Waypoints, Move | Waypoints]:
-        """The reference of each joint."""
+        """The reference of each joint.
+
+        Returns
+        -------
+        (Move or Waypoints, Move or Waypoints)
+            Joint 1's and joint 2's (one reference given for both is returned twice).
+        """
         ref = self.reference
         return ref if isinstance(ref, tuple) else (ref, ref)
 
     def arm_params(self) -> ArmParams:
-        """The arm with this scenario's payload (the one given, on the arm or as ``payload``)."""
+        """The arm with this scenario's payload (the one given, on the arm or as ``payload``).
+
+        Returns
+        -------
+        ArmParams
+            ``arm`` carrying ``payload`` [kg].
+        """
         return self.arm.with_payload(self.payload)
 
     def label(self) -> str:
-        """A short human-readable name."""
+        """A short human-readable name.
+
+        Returns
+        -------
+        str
+            ``name`` if given, else the joints, payload [kg] and plant.
+        """
         if self.name:
             return self.name
         j = {"1": "joint 1", "2": "joint 2", "both": "both joints"}[self.joints]
@@ -167,6 +185,33 @@ class CompiledScenarios(NamedTuple):
 
     A named tuple, so that numba takes it as one argument: the task arrays of S scenarios (or of the B slots
     of a :class:`~scara_gym.kernel.EpisodeBatch`) travel into the jitted code together, indexed by scenario.
+
+    Parameters
+    ----------
+    ref : ndarray
+        References [deg], shape (S, N, 2), each held at its last value past its horizon.
+    arm : ndarray
+        Packed arms (:meth:`~scara_gym.params.ArmParams.packed`), shape (S, N_PACKED).
+    plant : ndarray
+        Plant codes (:func:`~scara_gym.dynamics.plant_code`), shape (S,), int.
+    mask : ndarray
+        Controlled joints, shape (S, 2), bool.
+    n_ticks : ndarray
+        Horizons [ticks], shape (S,), int.
+    noise : ndarray
+        Measurement noise [deg], shape (S, N, 2), or (S, 0, 2) when no scenario has any.
+    dist : ndarray
+        Load torques [N m], shape (S, N, 2), or (S, 0, 2) when no scenario has any.
+    counts : ndarray
+        Encoder resolution [counts/rev], shape (S, 2); 0 = no quantisation.
+    q0 : ndarray
+        Start angles [rad], shape (S, 2).
+    T : ndarray
+        Sampling periods [s], shape (S,).
+    substeps : ndarray
+        RK4 steps per period, shape (S,), int.
+    v_sat : ndarray
+        Output saturations [V], shape (S,).
     """
 
     ref: np.ndarray  # (S, N, 2) deg
@@ -189,7 +234,23 @@ class CompiledScenarios(NamedTuple):
 
 
 def compile_scenarios(scenarios: Sequence[Scenario]) -> CompiledScenarios:
-    """Stack scenarios into arrays; noise is drawn here from each scenario's seed."""
+    """Stack scenarios into the arrays of the jitted core; noise is drawn here from each scenario's seed.
+
+    Parameters
+    ----------
+    scenarios : sequence of Scenario
+        The S tasks, at least one.
+
+    Returns
+    -------
+    CompiledScenarios
+        Their arrays, padded to the longest horizon.
+
+    Raises
+    ------
+    ParameterError
+        If ``scenarios`` is empty.
+    """
     if len(scenarios) == 0:
         raise ParameterError("scenarios must not be empty")
     S = len(scenarios)
