@@ -15,10 +15,27 @@ from scara_gym.errors import ParameterError, check_finite, check_nonnegative, ch
 
 @dataclass(frozen=True)
 class Move:
-    """A point-to-point move from ``start`` to ``goal`` [deg] over ``duration`` [s] from ``t0`` [s].
+    """A point-to-point move from ``start`` to ``goal`` over ``duration`` from ``t0``.
 
-    ``profile`` 'cubic' is (C.7): q = q0 + (qf - q0)(3 s^2 - 2 s^3), s = (t - t0)/duration (zero velocity at
-    both ends); 'quintic' adds zero acceleration at both ends: 10 s^3 - 15 s^4 + 6 s^5.
+    Attributes
+    ----------
+    start : float
+        Start angle [deg], held before ``t0``.
+    goal : float
+        Goal angle [deg], held after the move.
+    duration : float
+        Length of the move [s], > 0.
+    t0 : float
+        Start time of the move [s], >= 0.
+    profile : {"cubic", "quintic"}
+        ``"cubic"`` is (C.7): q = q0 + (qf - q0)(3 s^2 - 2 s^3), s = (t - t0)/duration (zero velocity at both
+        ends); ``"quintic"`` adds zero acceleration at both ends: 10 s^3 - 15 s^4 + 6 s^5.
+
+    Raises
+    ------
+    ParameterError
+        Naming the field if an angle is not finite, ``duration`` is not > 0, ``t0`` is negative, or
+        ``profile`` is neither choice.
     """
 
     start: float = 0.0
@@ -41,7 +58,18 @@ class Move:
         return self.t0 + self.duration
 
     def position(self, t: np.ndarray | float) -> np.ndarray:
-        """Set point [deg] at time(s) t [s]."""
+        """Set point at time(s) t.
+
+        Parameters
+        ----------
+        t : float or ndarray
+            Time(s) [s].
+
+        Returns
+        -------
+        ndarray
+            The set point(s) [deg], the shape of ``t``.
+        """
         s = np.clip((np.asarray(t, dtype=float) - self.t0) / self.duration, 0.0, 1.0)
         if self.profile == "cubic":
             shape = s * s * (3.0 - 2.0 * s)
@@ -50,7 +78,18 @@ class Move:
         return self.start + (self.goal - self.start) * shape
 
     def velocity(self, t: np.ndarray | float) -> np.ndarray:
-        """Set-point rate [deg/s] at time(s) t [s]."""
+        """Set-point rate at time(s) t.
+
+        Parameters
+        ----------
+        t : float or ndarray
+            Time(s) [s].
+
+        Returns
+        -------
+        ndarray
+            The rate(s) [deg/s], the shape of ``t``; zero outside the move.
+        """
         tt = np.asarray(t, dtype=float)
         s = np.clip((tt - self.t0) / self.duration, 0.0, 1.0)
         inside = (tt >= self.t0) & (tt <= self.t_end)
@@ -58,15 +97,43 @@ class Move:
         return np.where(inside, (self.goal - self.start) * ds / self.duration, 0.0)
 
     def sample(self, n: int, T: float) -> np.ndarray:
-        """Set points at t = 0, T, ..., (n-1) T [deg], shape (n,)."""
+        """Set points at t = 0, T, ..., (n-1) T.
+
+        Parameters
+        ----------
+        n : int
+            Number of ticks.
+        T : float
+            Sampling period [s].
+
+        Returns
+        -------
+        ndarray
+            The set points [deg], shape (n,).
+        """
         return self.position(np.arange(n) * T)
 
 
 @dataclass(frozen=True)
 class Waypoints:
-    """A piecewise trajectory through ``points`` [deg], each segment a Move of the given profile.
+    """A piecewise trajectory through waypoints, each segment a :class:`Move` of the given profile.
 
-    ``durations`` [s] has one entry per segment; ``dwell`` [s] is the hold at each intermediate waypoint.
+    Attributes
+    ----------
+    points : tuple of float
+        The waypoints [deg], at least two.
+    durations : tuple of float
+        The length of each segment [s], one entry per segment, each > 0.
+    dwell : float
+        The hold at each intermediate waypoint [s], >= 0.
+    profile : {"cubic", "quintic"}
+        Every segment's profile (see :class:`Move`).
+
+    Raises
+    ------
+    ParameterError
+        If there are fewer than two points, ``durations`` has not one entry per segment, ``dwell`` is negative,
+        or a segment is invalid as a :class:`Move`.
     """
 
     points: tuple[float, ...]
@@ -99,7 +166,18 @@ class Waypoints:
         return self.moves[-1].t_end
 
     def position(self, t: np.ndarray | float) -> np.ndarray:
-        """Set point [deg] at time(s) t [s]."""
+        """Set point at time(s) t.
+
+        Parameters
+        ----------
+        t : float or ndarray
+            Time(s) [s].
+
+        Returns
+        -------
+        ndarray
+            The set point(s) [deg], the shape of ``t``.
+        """
         tt = np.asarray(t, dtype=float)
         out = np.full(tt.shape, float(self.points[0]))
         for m in self.moves:
@@ -107,7 +185,20 @@ class Waypoints:
         return out
 
     def sample(self, n: int, T: float) -> np.ndarray:
-        """Set points at t = 0, T, ..., (n-1) T [deg], shape (n,)."""
+        """Set points at t = 0, T, ..., (n-1) T.
+
+        Parameters
+        ----------
+        n : int
+            Number of ticks.
+        T : float
+            Sampling period [s].
+
+        Returns
+        -------
+        ndarray
+            The set points [deg], shape (n,).
+        """
         return self.position(np.arange(n) * T)
 
 
