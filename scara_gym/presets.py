@@ -62,8 +62,26 @@ PRESETS: dict[str, tuple[JointLaw, JointLaw]] = {"thesis": THESIS_FUZZY, "cdm-ip
 
 
 def thesis_neighbourhood(n: int, seed: int) -> list[tuple[FuzzyIPDConstants, FuzzyIPDConstants]]:
-    """The thesis neighbourhood the stability tables use: n sets, each of the six fuzzy constants of each joint
-    log-uniform x/÷10 around the thesis preset (gains K1..K4 kept), drawn from ``seed``."""
+    """The thesis neighbourhood the stability tables use: each of the six fuzzy constants of each joint
+    log-uniform x/÷10 around the thesis preset (gains K1..K4 kept).
+
+    Parameters
+    ----------
+    n : int
+        Number of sets, >= 0.
+    seed : int
+        Seed of the draw (the same seed gives the same sets).
+
+    Returns
+    -------
+    list of (FuzzyIPDConstants, FuzzyIPDConstants)
+        The n pairs of joint laws.
+
+    Raises
+    ------
+    ParameterError
+        If ``n`` is negative.
+    """
     if n < 0:
         raise ParameterError(f"n must be >= 0, got {n}")
     rng = np.random.default_rng(seed)
