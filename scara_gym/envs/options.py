@@ -27,20 +27,58 @@ from .tasks import Range, TaskDistribution
 class CommonOptions:
     """Options of both envs.
 
-    Task (drawn at each reset, see :mod:`scara_gym.envs.tasks`): ``joints`` ('1', '2', 'both'), ``plant``
-    ('nonlinear', 'linear', 'decoupled' or a tuple to draw from), ``horizon`` [s], ``payload`` [kg],
-    ``goal_deg``, ``move_duration`` [s], ``profile`` ('cubic', 'quintic'), ``mass_perturbation``,
-    ``damping_perturbation``, ``torque_perturbation`` (relative half-widths), ``noise_std_deg``,
-    ``quantise`` (encoder resolution), ``substeps`` (RK4 steps per 1 ms tick), ``arm`` (an
-    :class:`~scara_gym.params.ArmParams` or the path of an arm JSON file, e.g. from ``scara identify``; default
-    the thesis arm; an arm that carries a payload sets the tasks' payload, and then ``payload`` must stay 0).
-    Action: ``preset`` (nominal fuzzy constants: 'thesis' or a preset JSON path), ``ratio`` (a = +-1 scales
-    a constant by ratio^+-1), ``tune_gains`` (K1..K4 in the action too).
-    Stability (:func:`scara_gym.stability.constraint_values` of the constants run, the uncontrolled joint at
-    its nominal law): ``stability`` ('thesis', 'sound', 'none'), ``stability_handling`` ('penalty', 'projection',
-    'termination'), ``stability_penalty`` (reward per unit of constraint violation).
-    Cost: J = sum over joints of IAE + ``tv_weight`` * TV [deg s, with tv_weight in deg s / V];
-    ``failure_penalty``: the cost of divergence or of an action ended by termination handling.
+    The task options are drawn at each reset (see :mod:`scara_gym.envs.tasks`); a range ``(lo, hi)`` is drawn
+    uniformly, a number is fixed. The episode cost is J = sum over joints of IAE + ``tv_weight`` * TV.
+
+    Attributes
+    ----------
+    joints : {"1", "2", "both"}
+        The controlled joints.
+    plant : str or tuple of str
+        ``"nonlinear"``, ``"linear"``, ``"decoupled"``, or a tuple to draw from.
+    horizon : float
+        Episode length [s].
+    payload : float or (float, float)
+        Payload [kg].
+    goal_deg : float or (float, float)
+        Goal of the move [deg].
+    move_duration : float or (float, float)
+        Duration of the move [s].
+    profile : {"cubic", "quintic"}
+        The move's profile (see :class:`~scara_gym.trajectory.Move`).
+    mass_perturbation, damping_perturbation, torque_perturbation : float
+        Relative half-widths of the drawn scales of the link masses, damping and torque constants (0 = nominal).
+    noise_std_deg : float or (float, float)
+        Measurement noise standard deviation [deg].
+    quantise : bool
+        Quantise the measured angles to the encoder resolution.
+    substeps : int
+        RK4 steps per 1 ms tick.
+    preset : str
+        Nominal fuzzy constants of the action: ``"thesis"`` or a preset JSON path.
+    ratio : float
+        An action of +-1 scales a constant by ratio^+-1.
+    tune_gains : bool
+        K1..K4 in the action too.
+    stability : {"thesis", "sound", "none"}
+        The stability test of the constants run (:func:`scara_gym.stability.constraint_values`, the uncontrolled
+        joint at its nominal law).
+    stability_handling : {"penalty", "projection", "termination"}
+        What a violation of the stability test does.
+    stability_penalty : float
+        Reward per unit of constraint violation.
+    tv_weight : float
+        Weight of the total variation of the voltage in the cost [deg s / V], >= 0.
+    failure_penalty : float
+        The cost of divergence or of an action ended by termination handling, >= 0.
+    arm : ArmParams, str, dict or None
+        The arm, or the path of an arm JSON file (e.g. from ``scara identify``); default the thesis arm. An arm
+        that carries a payload sets the tasks' payload, and then ``payload`` must stay 0.
+
+    Raises
+    ------
+    ParameterError
+        Naming the option and its accepted range or choices when a value is out of range.
     """
 
     joints: str = "both"
@@ -115,7 +153,19 @@ class CommonOptions:
         return self._layout  # type: ignore[attr-defined,no-any-return]
 
     def constraint(self) -> StabilityConstraint:
-        """A fresh stability constraint handler (raises if the mode is unavailable or the nominal infeasible)."""
+        """A fresh stability constraint handler.
+
+        Returns
+        -------
+        StabilityConstraint
+            The handler of ``stability``, ``stability_handling`` and ``stability_penalty`` at the action's nominal
+            laws.
+
+        Raises
+        ------
+        ParameterError
+            If the mode is unavailable or the nominal constants fail it.
+        """
         return StabilityConstraint(
             self.stability,
             self.stability_handling,
@@ -127,10 +177,18 @@ class CommonOptions:
 
 @dataclass(frozen=True)
 class ScheduledOptions(CommonOptions):
-    """Options of ScaraFuzzyIPD-v0: :class:`CommonOptions` plus ``decision_interval`` [s].
+    """Options of ScaraFuzzyIPD-v0: :class:`CommonOptions` plus ``decision_interval``.
 
-    The decision interval must be a whole number of 1 ms control ticks, and the horizon a whole number of
-    decision intervals (max_episode_steps = horizon / decision_interval).
+    Attributes
+    ----------
+    decision_interval : float
+        Time between actions [s]: a whole number of 1 ms control ticks, and the horizon a whole number of
+        decision intervals (max_episode_steps = horizon / decision_interval).
+
+    Raises
+    ------
+    ParameterError
+        If the decision interval is not a whole number of ticks or does not divide the horizon.
     """
 
     decision_interval: float = 0.02
@@ -165,7 +223,23 @@ class ScheduledOptions(CommonOptions):
 
 
 def resolve_baseline(baseline: object) -> tuple[JointLaw, JointLaw]:
-    """The laws of a ``baseline`` option (a preset name, 'cdm-ipd', or a preset JSON path); ParameterError if bad."""
+    """The laws of a ``baseline`` option.
+
+    Parameters
+    ----------
+    baseline : str
+        A preset name, ``"cdm-ipd"``, or a preset JSON path.
+
+    Returns
+    -------
+    (JointLaw, JointLaw)
+        The laws of joints 1 and 2.
+
+    Raises
+    ------
+    ParameterError
+        Prefixed ``baseline:`` if it is not a string or names no preset.
+    """
     if not isinstance(baseline, str):
         raise ParameterError(f"baseline must be a preset name or a preset JSON path; got {baseline!r}")
     try:
@@ -194,6 +268,26 @@ class ScheduleV0Options(ScheduledOptions):
     each change of constants the integral state u_I is shifted by the change of the positional output u_PD
     (the new constants' u_PD minus the old ones' at the last tick's y and Dy), so the control signal does not
     jump (:func:`scara_gym.envs.engine.bumpless_shift`).
+
+    Attributes
+    ----------
+    decision_interval : float
+        Time between actions [s] (default 0.05).
+    failure_penalty : float
+        The cost of a divergence, in units of the baseline's episode cost (default 1).
+    action_mode : {"delta", "absolute"}
+        :data:`ACTION_MODES`.
+    max_step : float
+        The largest change of p per decision in ``"delta"`` mode [action units], in (0, :data:`MAX_STEP_MAX`].
+    baseline : str
+        The reward's reference controller: a preset name, ``"cdm-ipd"`` or a preset JSON path.
+    bumpless : bool
+        Shift u_I at each change of constants so the control signal does not jump.
+
+    Raises
+    ------
+    ParameterError
+        Naming the option if ``action_mode``, ``max_step``, ``bumpless`` or ``baseline`` is not accepted.
     """
 
     decision_interval: float = 0.05
@@ -218,7 +312,7 @@ class ScheduleV0Options(ScheduledOptions):
 
     @property
     def baseline_laws(self) -> tuple[JointLaw, JointLaw]:
-        """The baseline controller of the reward."""
+        """The baseline controller of the reward, as (joint 1, joint 2) laws."""
         return self._baseline_laws  # type: ignore[attr-defined,no-any-return]
 
 
@@ -228,6 +322,11 @@ class ScheduleV1Options(ScheduleV0Options):
 
     The positional u_PD path then no longer jumps the control signal at each change of constants, so a change
     during the move costs about what the same change made once and held costs.
+
+    Attributes
+    ----------
+    bumpless : bool
+        As in :class:`ScheduleV0Options`, default True.
     """
 
     bumpless: bool = True
@@ -241,6 +340,20 @@ class OneShotOptions(CommonOptions):
     I-PD) or any preset name or JSON path. ``stability`` defaults to 'thesis' here (the thesis' published
     condition, a cheap closed form), while ScaraFuzzyIPD-v0 defaults to 'none': a test of frozen constants
     says nothing about constants switched every 20 ms, and it would cost much of the step rate.
+
+    Attributes
+    ----------
+    stability : {"thesis", "sound", "none"}
+        As in :class:`CommonOptions`, default ``"thesis"``.
+    payload_observable : bool
+        The payload is part of the observation.
+    baseline : str
+        The reward's reference controller: ``"cdm-ipd"``, a preset name or a preset JSON path.
+
+    Raises
+    ------
+    ParameterError
+        If ``baseline`` names no preset.
     """
 
     stability: str = "thesis"
@@ -264,7 +377,25 @@ O = TypeVar("O", bound=CommonOptions)
 
 
 def parse_options(cls: type[O], options: dict[str, Any]) -> O:
-    """``cls(**options)``, turning an unknown option name into a ParameterError that lists the accepted ones."""
+    """``cls(**options)``, turning an unknown option name into a ParameterError that lists the accepted ones.
+
+    Parameters
+    ----------
+    cls : type
+        An options dataclass (:class:`CommonOptions` or a subclass).
+    options : dict
+        The keyword arguments of ``gym.make``.
+
+    Returns
+    -------
+    CommonOptions
+        The validated options.
+
+    Raises
+    ------
+    ParameterError
+        Naming an unknown option and the accepted ones, or an option out of its range.
+    """
     return cls(**check_keys("env", options, [f.name for f in dataclasses.fields(cls)], kind="option"))
 
 
