@@ -37,7 +37,29 @@ _N_UNIFORM = 9  # uniforms drawn per reset (payload, goal1, goal2, duration, 3 s
 
 
 def check_range(name: str, value: object, lo: float, hi: float, *, lo_open: bool = False) -> tuple[float, float]:
-    """``value`` as (a, b) with lo <= a <= b <= hi (lo < a with ``lo_open``); ParameterError naming ``name``."""
+    """A range option as a pair.
+
+    Parameters
+    ----------
+    name : str
+        The option, as the message names it.
+    value : object
+        A number (held constant) or a pair (lo, hi).
+    lo, hi : float
+        The accepted bounds (in the option's units).
+    lo_open : bool
+        Exclude ``lo`` itself.
+
+    Returns
+    -------
+    (float, float)
+        (a, b) with lo <= a <= b <= hi (lo < a with ``lo_open``); (v, v) for a number v.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``name`` and the accepted range if ``value`` is not a finite number or pair within it.
+    """
     rng = "(" if lo_open else "["
     accepted = f"a number or a pair (lo, hi) within {rng}{lo:g}, {hi:g}]"
     if isinstance(value, bool):
@@ -81,8 +103,42 @@ def _check_plants(joints: object, plant: object) -> tuple[str, ...]:
 class TaskDistribution:
     """The distribution of tasks an env draws from at each reset (see the module docstring).
 
-    ``plant`` is one plant name or a tuple of names to draw from; ``payload_observable`` says whether the
-    one-shot env shows the payload in its observation.
+    The fields are the task options of :class:`~scara_gym.envs.options.CommonOptions`, which documents their
+    units; a :data:`Range` is a number or a pair (lo, hi) drawn uniformly.
+
+    Attributes
+    ----------
+    joints : {"1", "2", "both"}
+        The controlled joints.
+    plant : str or tuple of str
+        One plant name or a tuple of names to draw from.
+    horizon : float
+        Episode length [s], in (0, :data:`HORIZON_MAX_S`].
+    payload : Range
+        Payload [kg], within [0, PAYLOAD_MAX_KG].
+    goal_deg : Range
+        Goal of each joint's move [deg], within +-:data:`GOAL_MAX_DEG`.
+    move_duration : Range
+        Duration of the move [s], at most ``horizon``.
+    profile : {"cubic", "quintic"}
+        The move's profile.
+    mass_perturbation, damping_perturbation, torque_perturbation : float
+        Relative half-widths of the drawn scales, in [0, :data:`PERTURBATION_MAX`].
+    noise_std_deg : Range
+        Measurement noise standard deviation [deg], within [0, :data:`NOISE_MAX_DEG`].
+    quantise : bool
+        Quantise the measured angles to the encoder resolution.
+    substeps : int
+        RK4 steps per tick, 1 to :data:`SUBSTEPS_MAX`.
+    payload_observable : bool
+        The one-shot env shows the payload in its observation.
+    arm : ArmParams
+        The nominal arm.
+
+    Raises
+    ------
+    ParameterError
+        Naming the field and its accepted range or choices.
     """
 
     joints: str
@@ -169,7 +225,18 @@ class TaskDistribution:
         return self._noise[1] > 0.0  # type: ignore[attr-defined,no-any-return]
 
     def sample(self, rng: np.random.Generator) -> Scenario:
-        """Draw one task (always the same number of draws from ``rng``)."""
+        """Draw one task (always the same number of draws from ``rng``).
+
+        Parameters
+        ----------
+        rng : numpy.random.Generator
+            The env's generator.
+
+        Returns
+        -------
+        Scenario
+            The task.
+        """
         u = rng.random(_N_UNIFORM)
         noise_seed = int(rng.integers(0, 2**31 - 1))
         if self._fixed is not None:  # type: ignore[attr-defined]
@@ -205,7 +272,23 @@ class TaskDistribution:
         )  # the seed matters only with noise (cache key)
 
     def check_scenario(self, scenario: object) -> Scenario:
-        """A user-given scenario (reset option 'scenario') that fits this env: same joints and horizon."""
+        """A user-given scenario (reset option ``scenario``) that fits this env: same joints and horizon.
+
+        Parameters
+        ----------
+        scenario : object
+            The reset option's value.
+
+        Returns
+        -------
+        Scenario
+            ``scenario``.
+
+        Raises
+        ------
+        ParameterError
+            If it is not a Scenario, or its joints or horizon differ from this distribution's.
+        """
         if not isinstance(scenario, Scenario):
             raise ParameterError(
                 f"reset option 'scenario' must be a scara_gym.kernel.Scenario; got {type(scenario).__name__}"
@@ -223,7 +306,18 @@ class TaskDistribution:
 
 
 def task_context(scenario: Scenario) -> dict[str, float | str]:
-    """What defines a task, for info and for the one-shot observation (goals [deg], move end [s], ...)."""
+    """What defines a task, for info and for the one-shot observation.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The task.
+
+    Returns
+    -------
+    dict
+        Its goals [deg], move end [s], payload [kg] and the other quantities that define it, by name.
+    """
     refs = scenario.references()
     arm = scenario.arm
     return {
