@@ -27,7 +27,22 @@ RATIO_MAX = 1000.0
 
 @nb.njit(cache=True)
 def scale_into(ctrl: np.ndarray, a: np.ndarray, amap: np.ndarray, nominal: np.ndarray, ratio: float) -> None:
-    """ctrl (2, CTRL_N) <- nominal, then ctrl[j, f] = nominal[j, f] * ratio**clip(a[k], -1, 1) for amap[k] = (j, f)."""
+    """Write the packed laws of an action: ctrl <- nominal, then ctrl[j, f] = nominal[j, f] * ratio**clip(a[k], -1, 1)
+    for amap[k] = (j, f).
+
+    Parameters
+    ----------
+    ctrl : ndarray
+        The output, shape (2, CTRL_N); overwritten.
+    a : ndarray
+        The action, shape (size,); entries outside [-1, 1] act as -1 or 1.
+    amap : ndarray
+        (size, 2) int: the (joint index, packed index) each action entry sets (:attr:`ActionLayout.amap`).
+    nominal : ndarray
+        The nominal packed laws, shape (2, CTRL_N).
+    ratio : float
+        The factor reached at a = +-1, > 1.
+    """
     for j in range(2):
         for f in range(ctrl.shape[1]):
             ctrl[j, f] = nominal[j, f]
@@ -54,8 +69,22 @@ def _nominal_pair(
 class ActionLayout:
     """What each action entry means: joints under control, the nominal constants, the ratio, the fields.
 
-    ``preset`` is a preset name ('thesis'), a preset JSON path, or a pair of :class:`FuzzyIPDConstants`;
-    ``ratio`` > 1 is the factor reached at a = +-1.
+    Attributes
+    ----------
+    joints : {"1", "2", "both"}
+        The joints under control.
+    preset : str or (FuzzyIPDConstants, FuzzyIPDConstants)
+        The nominal constants (a = 0): a preset name (``"thesis"``), a preset JSON path, or a pair of laws.
+    ratio : float
+        The factor reached at a = +-1, in (1, :data:`RATIO_MAX`].
+    tune_gains : bool
+        K1..K4 are action entries too.
+
+    Raises
+    ------
+    ParameterError
+        Naming the field if ``joints``, ``ratio`` or ``tune_gains`` is not accepted, or ``preset`` names no fuzzy
+        I-PD preset.
     """
 
     joints: str = "both"
@@ -81,7 +110,18 @@ class ActionLayout:
 
     @staticmethod
     def packed_index(field: str) -> int:
-        """Index of a constant (fuzzy field or gain) in the packed controller vector."""
+        """Index of a constant in the packed controller vector.
+
+        Parameters
+        ----------
+        field : str
+            A fuzzy constant (:data:`~scara_gym.controllers.FUZZY_FIELDS`) or a gain (``"K1"`` .. ``"K4"``).
+
+        Returns
+        -------
+        int
+            Its index.
+        """
         if field in FUZZY_FIELDS:
             return C_LE + FUZZY_FIELDS.index(field)
         return C_K1 + GAIN_FIELDS.index(field)
@@ -118,14 +158,36 @@ class ActionLayout:
         return tuple(f"joint{j + 1}.{fields[i % len(fields)]}" for i, j in enumerate(self._amap[:, 0]))  # type: ignore[attr-defined]
 
     def space(self) -> spaces.Box:
-        """Box(-1, 1, (size,), float32)."""
+        """The action space.
+
+        Returns
+        -------
+        gymnasium.spaces.Box
+            Box(-1, 1, (size,), float32).
+        """
         return spaces.Box(-1.0, 1.0, shape=(self.size,), dtype=np.float32)
 
     def validate(self, action: object, batch: int | None = None) -> np.ndarray:
-        """The action as a float64 array of shape (size,) (or (batch, size)); ParameterError if wrong.
+        """The action as a float64 array.
 
-        Wrong shapes and NaN or infinite entries raise; finite entries outside [-1, 1] are kept (the kernel
-        clips them, so a = 100 acts exactly like a = 1).
+        Finite entries outside [-1, 1] are kept (the kernel clips them, so a = 100 acts exactly like a = 1).
+
+        Parameters
+        ----------
+        action : array_like
+            One action, or ``batch`` of them.
+        batch : int or None
+            The number of actions (None: one).
+
+        Returns
+        -------
+        ndarray
+            Shape (size,), or (batch, size).
+
+        Raises
+        ------
+        ParameterError
+            If the action is not numeric, has the wrong shape, or has NaN or infinite entries.
         """
         shape = self._shape if batch is None else (batch, self._shape[0])  # type: ignore[attr-defined]
         try:
@@ -139,7 +201,18 @@ class ActionLayout:
         return a
 
     def to_ctrl(self, action: np.ndarray) -> np.ndarray:
-        """The packed (2, CTRL_N) controller array for one (validated) action."""
+        """The packed controller array of one action.
+
+        Parameters
+        ----------
+        action : ndarray
+            A validated action, shape (size,).
+
+        Returns
+        -------
+        ndarray
+            Shape (2, CTRL_N).
+        """
         out = np.empty((2, CTRL_N))
         scale_into(
             out,
@@ -151,11 +224,33 @@ class ActionLayout:
         return out
 
     def to_laws(self, action: np.ndarray) -> tuple[FuzzyIPDConstants, FuzzyIPDConstants]:
-        """The two joint laws for one (validated) action (the uncontrolled joint keeps its nominal law)."""
+        """The two joint laws of one action (the uncontrolled joint keeps its nominal law).
+
+        Parameters
+        ----------
+        action : ndarray
+            A validated action, shape (size,).
+
+        Returns
+        -------
+        (FuzzyIPDConstants, FuzzyIPDConstants)
+            The laws of joints 1 and 2.
+        """
         return laws_from_ctrl(self.nominal_laws, self.to_ctrl(action))
 
     def constants(self, ctrl: np.ndarray) -> dict[str, dict[str, float]]:
-        """The tuned constants of each controlled joint from a packed array: {'joint1': {'L_e': ...}}."""
+        """The tuned constants of each controlled joint from a packed array.
+
+        Parameters
+        ----------
+        ctrl : ndarray
+            Packed laws, shape (2, CTRL_N).
+
+        Returns
+        -------
+        dict
+            ``{"joint1": {"L_e": ...}}``: the :attr:`fields` of each controlled joint.
+        """
         fields = self.fields
         out: dict[str, dict[str, float]] = {}
         for j in range(2):
@@ -167,7 +262,25 @@ class ActionLayout:
 def laws_from_ctrl(
     nominal: tuple[FuzzyIPDConstants, FuzzyIPDConstants], ctrl: np.ndarray
 ) -> tuple[FuzzyIPDConstants, FuzzyIPDConstants]:
-    """FuzzyIPDConstants with the fuzzy constants and gains of a packed array (other fields from ``nominal``)."""
+    """FuzzyIPDConstants with the fuzzy constants and gains of a packed array.
+
+    Parameters
+    ----------
+    nominal : (FuzzyIPDConstants, FuzzyIPDConstants)
+        The laws whose other fields (``de_sign``, ``anti_windup``) are kept.
+    ctrl : ndarray
+        Packed laws, shape (2, CTRL_N).
+
+    Returns
+    -------
+    (FuzzyIPDConstants, FuzzyIPDConstants)
+        The laws of joints 1 and 2.
+
+    Raises
+    ------
+    ParameterError
+        If a constant of ``ctrl`` is out of its range.
+    """
     out = []
     for j in range(2):
         changes = {f: float(ctrl[j, C_LE + i]) for i, f in enumerate(FUZZY_FIELDS)}
