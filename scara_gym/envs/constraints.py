@@ -45,8 +45,25 @@ def _constraint_function() -> Callable[..., tuple[float, ...]]:
 class StabilityConstraint:
     """Constraint values of a pair of joint laws under ``mode``, with a bounded cache keyed by the constants.
 
-    ``nominal`` is the env's nominal pair (action 0): its values fix the number of constraint values, and
-    it must be feasible for ``projection``.
+    Parameters
+    ----------
+    mode : str
+        One of :data:`STABILITY_MODES` (``"none"``: no constraint).
+    handling : str
+        One of :data:`HANDLINGS`.
+    penalty : float
+        Reward per unit of violation under ``"penalty"`` handling, >= 0.
+    nominal : (FuzzyIPDConstants, FuzzyIPDConstants)
+        The env's nominal pair (action 0): its values fix the number of constraint values, and it must be
+        feasible for ``"projection"``.
+    arm : ArmParams or None
+        The env's arm (None: the thesis arm).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``stability``, ``stability_handling`` or ``stability_penalty`` if it is not accepted, if the mode
+        needs scara_gym.stability and it is missing, or if ``"projection"`` is asked with an infeasible nominal.
     """
 
     def __init__(self, mode: str, handling: str, penalty: float, nominal: Laws, arm: ArmParams | None = None) -> None:
@@ -78,7 +95,20 @@ class StabilityConstraint:
         return vals
 
     def values(self, key: bytes, make_laws: Callable[[], Laws]) -> np.ndarray:
-        """The constraint values (feasible <= 0) of the laws ``make_laws()``; ``key`` identifies them (cache)."""
+        """The constraint values of a pair of laws, from the cache when it holds them.
+
+        Parameters
+        ----------
+        key : bytes
+            Identifies the laws (the cache key).
+        make_laws : callable
+            Returns the laws; called only on a cache miss.
+
+        Returns
+        -------
+        ndarray
+            The values, shape (n_values,); feasible when every value is <= 0.
+        """
         if self._fn is None:
             return self.nominal_values
         hit = self._cache.get(key)
@@ -95,13 +125,36 @@ class StabilityConstraint:
 
     @staticmethod
     def violation(values: np.ndarray) -> float:
-        """sum(max(g, 0)); a NaN value (no verdict) counts as a violation of 1."""
+        """The total violation sum(max(g, 0)); a NaN value (no verdict) counts as a violation of 1.
+
+        Parameters
+        ----------
+        values : ndarray
+            Constraint values.
+
+        Returns
+        -------
+        float
+            The violation, 0 when feasible.
+        """
         return float(sum(1.0 if g != g else max(g, 0.0) for g in values.tolist()))  # g != g: NaN
 
     def project(self, action: np.ndarray, evaluate: Callable[[np.ndarray], np.ndarray]) -> tuple[np.ndarray, float]:
-        """The feasible action s * clip(action) with the largest s in [0, 1] found by bisection, and s.
+        """The feasible action s * clip(action) with the largest s in [0, 1] found by bisection.
 
-        ``evaluate(a)`` returns the constraint values of action a; s = 0 (the nominal set) is feasible.
+        Parameters
+        ----------
+        action : ndarray
+            The action.
+        evaluate : callable
+            ``evaluate(a)`` returns the constraint values of action a; s = 0 (the nominal set) is feasible.
+
+        Returns
+        -------
+        action : ndarray
+            The feasible action.
+        s : float
+            The shrink factor, within :data:`PROJECTION_TOL` of the largest feasible one.
         """
         a = np.clip(action, -1.0, 1.0)
         if self.violation(evaluate(a)) == 0.0:

@@ -103,8 +103,30 @@ def draw_frame(
     size: int = FRAME_SIZE,
     links: tuple[float, float] = (THESIS_ARM.l1, THESIS_ARM.l2),
 ) -> np.ndarray:
-    """One RGB frame (size, size, 3) uint8: arm at q [deg], ghost at the reference [deg], bars for v / v_sat;
-    ``links`` the link lengths [m] (the reach fills the frame whatever they are)."""
+    """One RGB frame: the arm, a ghost at the reference pose, a bar per control signal, a progress line.
+
+    Parameters
+    ----------
+    q_deg : ndarray
+        Joint angles [deg], shape (2,).
+    ref_deg : ndarray
+        Reference angles [deg], shape (2,) (the ghost).
+    v : ndarray
+        Voltages [V], shape (2,), drawn on a square-root scale of v / v_sat.
+    v_sat : float
+        Saturation voltage [V], > 0.
+    progress : float
+        Episode progress in [0, 1] (the line along the bottom).
+    size : int
+        Frame width and height [pixels].
+    links : (float, float)
+        Link lengths [m] (the reach fills the frame whatever they are).
+
+    Returns
+    -------
+    ndarray
+        The frame, shape (size, size, 3), uint8.
+    """
     img = np.empty((size, size, 3), dtype=np.uint8)
     img[:] = _BG
     arm_h = int(size * 0.8)
@@ -147,7 +169,13 @@ def draw_frame(
 
 
 class HumanViewer:
-    """A matplotlib window that shows frames; does nothing with a non-interactive backend."""
+    """A matplotlib window that shows frames; does nothing with a non-interactive backend.
+
+    Parameters
+    ----------
+    fps : float
+        Frames per second [1/s] (each :meth:`show` pauses 1/fps).
+    """
 
     def __init__(self, fps: float) -> None:
         self.fps = fps
@@ -165,7 +193,13 @@ class HumanViewer:
         return self._enabled
 
     def show(self, frame: np.ndarray) -> None:
-        """Show one frame (and pause for 1/fps so the window updates)."""
+        """Show one frame (and pause for 1/fps so the window updates).
+
+        Parameters
+        ----------
+        frame : ndarray
+            An RGB frame from :func:`draw_frame`.
+        """
         if not self._interactive():
             return
         import matplotlib.pyplot as plt
