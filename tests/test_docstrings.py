@@ -32,15 +32,10 @@ PENDING: frozenset[str] = frozenset(
         "scara_gym.cdm_published",
         "scara_gym.codegen",
         "scara_gym.envs.base",
-        "scara_gym.envs.constraints",
         "scara_gym.envs.engine",
         "scara_gym.envs.fuzzy_ipd",
         "scara_gym.envs.fuzzy_ipd_schedule",
         "scara_gym.envs.fuzzy_ipd_tune",
-        "scara_gym.envs.options",
-        "scara_gym.envs.render",
-        "scara_gym.envs.spaces",
-        "scara_gym.envs.tasks",
         "scara_gym.envs.vector",
         "scara_gym.files",
         "scara_gym.fuzzy.engine",
@@ -157,14 +152,18 @@ def function_problems(func: Callable[..., Any]) -> list[str]:
 
 
 def class_problems(cls: type) -> list[str]:
-    """What the docstring of ``cls`` lacks: its constructor's parameters (a dataclass's init fields) unnamed in its
-    Parameters or Attributes sections (or its ``__init__``'s Parameters)."""
+    """What the docstring of ``cls`` lacks: its constructor's parameters (a dataclass's init fields declared in it)
+    unnamed in its Parameters or Attributes sections (or its ``__init__``'s Parameters). An env class documents its
+    arguments in Gymnasium's ``## Arguments`` section instead, which its env page shows."""
     doc = inspect.getdoc(cls) or ""
     if not doc.strip():
         return ["no docstring"]
+    if any(line.strip() == "## Arguments" for line in doc.splitlines()):
+        return []  # an env class: Gymnasium's Markdown sections, its arguments on its env page (docs/_ext)
     found = sections(doc)
     if dataclasses.is_dataclass(cls):
-        wanted = [f.name for f in dataclasses.fields(cls) if f.init]
+        own = vars(cls).get("__annotations__", {})
+        wanted = [f.name for f in dataclasses.fields(cls) if f.init and f.name in own]  # inherited: on the base
     elif "__init__" in vars(cls) or "__new__" in vars(cls):
         wanted = _params(cls)
     else:
