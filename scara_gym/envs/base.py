@@ -29,7 +29,20 @@ RESET_OPTIONS = ("scenario",)
 
 
 class CoreBase:
-    """Slots, their scenarios, the controller arrays and the stability bookkeeping of B sub-envs."""
+    """Slots, their scenarios, the controller arrays and the stability bookkeeping of B sub-envs.
+
+    Parameters
+    ----------
+    size : int
+        The number of slots B, >= 1.
+    opts : CommonOptions
+        The env's validated options.
+
+    Raises
+    ------
+    ParameterError
+        If the stability mode is unavailable or the nominal constants fail it.
+    """
 
     terms: tuple[str, ...] = ()
 
@@ -59,7 +72,13 @@ class CoreBase:
         self.init_state = np.zeros((size, STATE_N))  # each slot's state right after EpisodeBatch.load
 
     def env_arrays(self) -> engine.ScheduledArrays | engine.OneShotArrays:
-        """The env's own arrays for its jitted step (each core says which)."""
+        """The env's own arrays for its jitted step (each core says which).
+
+        Returns
+        -------
+        ScheduledArrays or OneShotArrays
+            The arrays of :mod:`scara_gym.envs.engine` this core's step reads and writes.
+        """
         raise NotImplementedError
 
     def bind_arrays(self) -> None:
@@ -93,7 +112,27 @@ class CoreBase:
 
     # --- tasks ----------------------------------------------------------------------------------
     def load(self, b: int, rng: np.random.Generator, options: dict[str, Any] | None) -> Scenario:
-        """Put a task in slot b: ``options['scenario']`` if given, else one drawn from ``rng``."""
+        """Put a task in a slot: ``options["scenario"]`` if given, else one drawn from ``rng``.
+
+        Parameters
+        ----------
+        b : int
+            The slot.
+        rng : numpy.random.Generator
+            The env's generator.
+        options : dict or None
+            The reset options (keys :data:`RESET_OPTIONS`).
+
+        Returns
+        -------
+        Scenario
+            The slot's task.
+
+        Raises
+        ------
+        ParameterError
+            Naming an unknown reset option, or a ``scenario`` that does not fit the env.
+        """
         scenario = None
         if options:
             unknown = sorted(set(options) - set(RESET_OPTIONS))
@@ -122,15 +161,43 @@ class CoreBase:
         return scenario
 
     def observe(self, which: np.ndarray) -> None:
-        """Recompute the observation rows of the slots in ``which`` (nothing to do unless a core says so)."""
+        """Recompute the observation rows of some slots (nothing to do unless a core says so).
+
+        Parameters
+        ----------
+        which : ndarray
+            (B,) bool: the slots.
+        """
 
     def reset_info(self, b: int) -> dict[str, Any]:
-        """The info of a reset: the task's context."""
+        """The info of a reset: the task's context.
+
+        Parameters
+        ----------
+        b : int
+            The slot.
+
+        Returns
+        -------
+        dict
+            :func:`~scara_gym.envs.tasks.task_context` of its task.
+        """
         return {"task": dict(self.contexts[b])}
 
     # --- stability ------------------------------------------------------------------------------
     def constraint_values(self, action: np.ndarray) -> np.ndarray:
-        """Constraint values of one action (cached by its constants)."""
+        """Constraint values of one action (cached by its constants).
+
+        Parameters
+        ----------
+        action : ndarray
+            One action, shape (size,).
+
+        Returns
+        -------
+        ndarray
+            Its constraint values (feasible when all <= 0).
+        """
         ctrl = self.layout.to_ctrl(action)
         return self.constraint.values(ctrl.tobytes(), lambda: laws_from_ctrl(self.layout.nominal_laws, ctrl))
 
@@ -138,7 +205,21 @@ class CoreBase:
         """Handle the constraint for the active slots; returns the actions to run (projected where asked).
 
         Sets ``stab_term`` (the reward term), ``skip`` (termination handling: do not run), ``violation``,
-        ``stab_values`` and ``proj_scale``. ``steps_left`` counts the decision intervals after this one.
+        ``stab_values`` and ``proj_scale``.
+
+        Parameters
+        ----------
+        actions : ndarray
+            Every slot's action, shape (B, size).
+        active : ndarray
+            (B,) bool: the slots that step.
+        steps_left : ndarray
+            (B,) int: the decision intervals after this one (the termination penalty covers them).
+
+        Returns
+        -------
+        ndarray
+            The actions to run, shape (B, size).
         """
         if not self.constraint.active:  # skip and stab_term stay all zero
             return actions
@@ -161,7 +242,19 @@ class CoreBase:
         return out
 
     def slot_stability_info(self, b: int) -> dict[str, Any]:
-        """Slot b's stability entries for info (empty with stability='none')."""
+        """A slot's stability entries for info.
+
+        Parameters
+        ----------
+        b : int
+            The slot.
+
+        Returns
+        -------
+        dict
+            ``stability`` (values, violation, feasible) and, with projection, ``projection_scale``; empty with
+            ``stability="none"``.
+        """
         if not self.constraint.active:
             return {}
         viol = float(self.violation[b])
@@ -173,7 +266,13 @@ class CoreBase:
         return out
 
     def stability_info(self) -> dict[str, Any]:
-        """Batched stability entries for info (empty with stability='none')."""
+        """Batched stability entries for info.
+
+        Returns
+        -------
+        dict
+            As :meth:`slot_stability_info`, with arrays over the B slots; empty with ``stability="none"``.
+        """
         if not self.constraint.active:
             return {}
         out: dict[str, Any] = {
@@ -184,12 +283,31 @@ class CoreBase:
         return out
 
     def terms_info(self) -> dict[str, np.ndarray]:
-        """Batched reward terms by name."""
+        """Batched reward terms by name.
+
+        Returns
+        -------
+        dict of str to ndarray
+            Each term of ``terms``, shape (B,).
+        """
         return {name: self.term_values[:, k] for k, name in enumerate(self.terms)}
 
     # --- rendering ------------------------------------------------------------------------------
     def frame(self, b: int, size: int = FRAME_SIZE) -> np.ndarray:
-        """The rgb_array frame of slot b at its current tick."""
+        """The rgb_array frame of a slot at its current tick.
+
+        Parameters
+        ----------
+        b : int
+            The slot.
+        size : int
+            Frame width and height [pixels].
+
+        Returns
+        -------
+        ndarray
+            The frame, shape (size, size, 3), uint8 (:func:`~scara_gym.envs.render.draw_frame`).
+        """
         st = self.batch.state[b]
         n = int(st[S_TICK])
         i = min(n, self.batch.max_ticks - 1)
@@ -201,7 +319,25 @@ class CoreBase:
 
 
 def check_render_mode(render_mode: str | None, modes: tuple[str, ...] = RENDER_MODES) -> str | None:
-    """``render_mode`` if it is None or one of ``modes``, else ParameterError."""
+    """``render_mode`` if it is None or one of ``modes``.
+
+    Parameters
+    ----------
+    render_mode : str or None
+        The requested mode.
+    modes : tuple of str
+        The accepted modes.
+
+    Returns
+    -------
+    str or None
+        ``render_mode``.
+
+    Raises
+    ------
+    ParameterError
+        Listing ``modes`` if ``render_mode`` is none of them.
+    """
     if render_mode is not None and render_mode not in modes:
         raise ParameterError(f"render_mode must be None or one of {', '.join(modes)}; got {render_mode!r}")
     return render_mode
@@ -211,6 +347,18 @@ class SingleEnv(gym.Env[np.ndarray, np.ndarray]):
     """A Gymnasium env on a one-slot core: construction, reset, render, close and pickling.
 
     Subclasses set ``options_class`` and ``core_class`` and implement ``step``.
+
+    Parameters
+    ----------
+    render_mode : {None, "rgb_array", "human"}
+        Gymnasium's render mode.
+    **options
+        The env's options (the fields of ``options_class``).
+
+    Raises
+    ------
+    ParameterError
+        Naming an unknown option, an option out of range, or an unknown render mode.
     """
 
     metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 50}
@@ -230,6 +378,27 @@ class SingleEnv(gym.Env[np.ndarray, np.ndarray]):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
+        """Start an episode (Gymnasium's ``reset``).
+
+        Parameters
+        ----------
+        seed : int or None
+            Seeds the env's generator (the task drawn is then the same at every run).
+        options : dict or None
+            ``{"scenario": Scenario}`` runs that task instead of a drawn one.
+
+        Returns
+        -------
+        observation : ndarray
+            The first observation.
+        info : dict
+            The task's context.
+
+        Raises
+        ------
+        ParameterError
+            Naming an unknown reset option, or a scenario that does not fit the env.
+        """
         super().reset(seed=seed)
         info = self._core.reset_slot(0, self.np_random, options)
         self._needs_reset = False
@@ -245,6 +414,13 @@ class SingleEnv(gym.Env[np.ndarray, np.ndarray]):
         return ResetNeeded(why)
 
     def render(self) -> np.ndarray | None:
+        """The current frame (Gymnasium's ``render``).
+
+        Returns
+        -------
+        ndarray or None
+            With ``render_mode="rgb_array"``, the frame (size, size, 3) uint8; else None (``"human"`` shows it).
+        """
         if self.render_mode is None:
             return None
         frame = self._core.frame(0)
@@ -256,14 +432,27 @@ class SingleEnv(gym.Env[np.ndarray, np.ndarray]):
         return None
 
     def current_scenario(self) -> Scenario | None:
-        """The kernel scenario of the current episode (None before the first reset), e.g. to replay or score it."""
+        """The kernel scenario of the current episode, e.g. to replay or score it.
+
+        Returns
+        -------
+        Scenario or None
+            None before the first reset.
+        """
         return self._core.scenarios[0]
 
     def applied_controllers(self) -> np.ndarray:
-        """A copy of the packed (2, CTRL_N) controller array the last step ran (the nominal set before a step)."""
+        """The controllers the last step ran.
+
+        Returns
+        -------
+        ndarray
+            A copy of the packed array, shape (2, CTRL_N) (the nominal set before a step).
+        """
         return self._core.ctrls[0].copy()
 
     def close(self) -> None:
+        """Close the human viewer's window, if one is open."""
         if self._viewer is not None:
             self._viewer.close()
             self._viewer = None
