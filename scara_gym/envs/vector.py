@@ -30,7 +30,27 @@ from .options import CommonOptions, parse_options
 
 
 class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
-    """A VectorEnv over the slots of one core (subclasses set ``options_class`` and ``core_class``)."""
+    """A VectorEnv over the slots of one core (subclasses set ``options_class`` and ``core_class``).
+
+    Parameters
+    ----------
+    num_envs : int
+        The number of sub-envs, >= 1.
+    max_episode_steps : int or None
+        Truncate after this many steps, in [1, the horizon's decision intervals] (None: the horizon's).
+    render_mode : {None, "rgb_array"}
+        Gymnasium's render mode.
+    autoreset_mode : AutoresetMode or str
+        Gymnasium's autoreset mode (default ``NEXT_STEP``).
+    **options
+        The env's options (the fields of ``options_class``).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``num_envs``, ``max_episode_steps``, ``autoreset_mode``, ``render_mode`` or an option whose value
+        is not accepted.
+    """
 
     metadata: ClassVar[dict[str, Any]] = {
         "render_modes": ["rgb_array"],
@@ -110,7 +130,28 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
     def reset(
         self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset every sub-env (or those in ``options['reset_mask']``); seed int s gives sub-env i seed s + i."""
+        """Reset every sub-env, or those in ``options["reset_mask"]`` (Gymnasium's ``reset``).
+
+        Parameters
+        ----------
+        seed : int, list of (int or None), or None
+            An int s gives sub-env i the seed s + i; a list gives one seed per sub-env.
+        options : dict or None
+            ``reset_mask`` ((num_envs,) bool, at least one True) and the single env's reset options
+            (``scenario``).
+
+        Returns
+        -------
+        observations : ndarray
+            Shape (num_envs, obs size).
+        infos : dict
+            Gymnasium's vector infos of the reset sub-envs.
+
+        Raises
+        ------
+        ParameterError
+            If ``seed`` or ``reset_mask`` has the wrong form, or a reset option is not accepted.
+        """
         if seed is None:
             seeds: list[int | None] = [None] * self.num_envs
         elif isinstance(seed, int | np.integer) and not isinstance(seed, bool):
@@ -139,7 +180,31 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
 
     # --- stepping -------------------------------------------------------------------------------
     def step(self, actions: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, dict[str, Any]]:
-        """Step every sub-env in one kernel call (autoresetting as ``autoreset_mode`` says)."""
+        """Step every sub-env in one kernel call, autoresetting as ``autoreset_mode`` says (Gymnasium's ``step``).
+
+        Parameters
+        ----------
+        actions : ndarray
+            Shape (num_envs, action size).
+
+        Returns
+        -------
+        observations : ndarray
+            Shape (num_envs, obs size).
+        rewards : ndarray
+            Shape (num_envs,).
+        terminated, truncated : ndarray
+            Shape (num_envs,), bool.
+        infos : dict
+            Gymnasium's vector infos.
+
+        Raises
+        ------
+        ResetNeeded
+            Before the first reset, or with ``autoreset_mode`` DISABLED when an ended sub-env steps.
+        ParameterError
+            If ``actions`` has the wrong shape or non-finite entries.
+        """
         if not self._started:
             raise ResetNeeded("call reset() before step()")
         core = self.core
@@ -186,7 +251,13 @@ class NativeVectorEnv(VectorEnv[np.ndarray, np.ndarray, np.ndarray]):
         return core.obs.copy(), reward, terminated, truncated, infos
 
     def render(self) -> tuple[np.ndarray, ...] | None:
-        """One rgb_array frame per sub-env (render_mode='rgb_array')."""
+        """One frame per sub-env (Gymnasium's ``render``).
+
+        Returns
+        -------
+        tuple of ndarray or None
+            With ``render_mode="rgb_array"``, each sub-env's (size, size, 3) uint8 frame; else None.
+        """
         if self.render_mode is None:
             return None
         return tuple(self.core.frame(b) for b in range(self.num_envs))
