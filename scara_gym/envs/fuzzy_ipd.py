@@ -22,7 +22,15 @@ from .vector import NativeVectorEnv
 
 
 class ScheduledCore(CoreBase):
-    """B slots of the scheduled env."""
+    """B slots of the scheduled env.
+
+    Parameters
+    ----------
+    size : int
+        The number of slots B, >= 1.
+    opts : ScheduledOptions
+        The env's validated options.
+    """
 
     terms = engine.SCHEDULED_TERMS
 
@@ -44,7 +52,13 @@ class ScheduledCore(CoreBase):
         self.bind_arrays()
 
     def env_arrays(self) -> engine.ScheduledArrays:
-        """The scheduled env's own arrays for its jitted step."""
+        """The scheduled env's own arrays for its jitted step.
+
+        Returns
+        -------
+        ScheduledArrays
+            Decision interval, steps, move ends, observations and the bumpless state of the B slots.
+        """
         self.y_prev2 = getattr(self, "y_prev2", None)
         if self.y_prev2 is None:
             self.y_prev2 = np.zeros((self.size, 2))
@@ -53,13 +67,41 @@ class ScheduledCore(CoreBase):
         )
 
     def bumpless(self) -> bool:
-        """Whether a change of constants is bumpless (:func:`~scara_gym.envs.engine.bumpless_shift`); never on v0."""
+        """Whether a change of constants is bumpless (:func:`~scara_gym.envs.engine.bumpless_shift`).
+
+        Returns
+        -------
+        bool
+            False: never on this env.
+        """
         return False
 
     def reset_slot(
         self, b: int, rng: np.random.Generator, options: dict[str, Any] | None, observe: bool = True
     ) -> dict[str, Any]:
-        """Load a task in slot b and (unless ``observe`` is False: call :meth:`observe`) observe it."""
+        """Load a task in a slot and observe it.
+
+        Parameters
+        ----------
+        b : int
+            The slot.
+        rng : numpy.random.Generator
+            Its generator.
+        options : dict or None
+            The reset options (``scenario``).
+        observe : bool
+            Compute the slot's observation now (False: the caller calls :meth:`observe` for several slots).
+
+        Returns
+        -------
+        dict
+            The reset's info (the task's context).
+
+        Raises
+        ------
+        ParameterError
+            Naming an unknown reset option, or a scenario that does not fit the env.
+        """
         self.load(b, rng, options)
         self.move_end[b] = self.contexts[b]["move_end_s"]
         self.steps[b] = 0
@@ -70,31 +112,83 @@ class ScheduledCore(CoreBase):
         return self.reset_info(b)
 
     def observe(self, which: np.ndarray) -> None:
-        """Recompute the observation rows of the slots in ``which`` (bool mask)."""
+        """Recompute the observation rows of some slots.
+
+        Parameters
+        ----------
+        which : ndarray
+            (B,) bool: the slots.
+        """
         engine.observe_all(self.arrays, which)
 
     def step(self, actions: np.ndarray, active: np.ndarray) -> None:
-        """Run one decision interval of the active slots (actions validated, shape (B, A))."""
+        """Run one decision interval of the active slots.
+
+        Parameters
+        ----------
+        actions : ndarray
+            Validated actions, shape (B, size).
+        active : ndarray
+            (B,) bool: the slots that step.
+        """
         self.run_interval(self.stable_actions(actions, active), active)
 
     def stable_actions(self, actions: np.ndarray, active: np.ndarray) -> np.ndarray:
-        """The actions to run after stability handling (the actions themselves with stability='none')."""
+        """The actions to run after stability handling.
+
+        Parameters
+        ----------
+        actions : ndarray
+            Validated actions, shape (B, size).
+        active : ndarray
+            (B,) bool: the slots that step.
+
+        Returns
+        -------
+        ndarray
+            The actions to run (the actions themselves with ``stability="none"``).
+        """
         if not self.constraint.active:
             return actions
         np.subtract(self.n_steps - 1, self.steps, out=self.steps_left)
         return self.apply_stability(actions, active, self.steps_left)
 
     def run_interval(self, run: np.ndarray, active: np.ndarray) -> None:
-        """Run one decision interval of the active slots with the (absolute) actions ``run`` in the kernel."""
+        """Run one decision interval of the active slots in the kernel.
+
+        Parameters
+        ----------
+        run : ndarray
+            The (absolute) actions to run, shape (B, size).
+        active : ndarray
+            (B,) bool: the slots that step.
+        """
         step = engine.scheduled_step_parallel if self.size > 1 else engine.scheduled_step
         step(self.arrays, run, active)
 
     def terminated(self) -> np.ndarray:
-        """(B,) bool: divergence, or an infeasible action under termination handling."""
+        """Which slots ended.
+
+        Returns
+        -------
+        ndarray
+            (B,) bool: divergence, or an infeasible action under termination handling.
+        """
         return self.diverged | self.skip
 
     def slot_info(self, b: int) -> dict[str, Any]:
-        """Slot b's info of the last step (the same as index_tree(step_info(), b), built faster)."""
+        """A slot's info of the last step (the same as ``index_tree(step_info(), b)``, built faster).
+
+        Parameters
+        ----------
+        b : int
+            The slot.
+
+        Returns
+        -------
+        dict
+            Its reward terms, tick, time [s], divergence flag and stability entries.
+        """
         tick = int(self.batch.state[b, S_TICK])
         out: dict[str, Any] = {
             "reward_terms": dict(zip(self.terms, self.term_values[b].tolist(), strict=True)),
@@ -107,7 +201,13 @@ class ScheduledCore(CoreBase):
         return out
 
     def step_info(self) -> dict[str, Any]:
-        """The batched info of the last step."""
+        """The batched info of the last step.
+
+        Returns
+        -------
+        dict
+            As :meth:`slot_info`, with arrays over the B slots.
+        """
         ticks = self.batch.state[:, S_TICK].astype(np.int64)
         out: dict[str, Any] = {
             "reward_terms": self.terms_info(),
@@ -228,6 +328,33 @@ class ScaraFuzzyIPDEnv(SingleEnv):
         return self._core
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Run one decision interval (Gymnasium's ``step``).
+
+        Parameters
+        ----------
+        action : ndarray
+            The action, shape (size,) in [-1, 1] (entries beyond act as -1 or 1).
+
+        Returns
+        -------
+        observation : ndarray
+            The next observation.
+        reward : float
+            The step's reward.
+        terminated : bool
+            Divergence, or an infeasible action under termination handling.
+        truncated : bool
+            Always False (TimeLimit truncates).
+        info : dict
+            The step's reward terms, tick, time [s], divergence flag and stability entries.
+
+        Raises
+        ------
+        ResetNeeded
+            Before the first reset or after the episode ended.
+        ParameterError
+            If the action has the wrong shape or non-finite entries.
+        """
         core = self._core
         if self._needs_reset:
             raise self._reset_needed("the episode is over (terminated): call reset()")
@@ -247,7 +374,13 @@ class ScaraFuzzyIPDEnv(SingleEnv):
         return core.obs[0].copy(), float(core.reward[0]), terminated, False, info
 
     def constants(self) -> dict[str, dict[str, float]]:
-        """The constants the last step ran with, per controlled joint."""
+        """The constants the last step ran with, per controlled joint.
+
+        Returns
+        -------
+        dict
+            ``{"joint1": {"L_e": ...}}`` (:meth:`~scara_gym.envs.spaces.ActionLayout.constants`).
+        """
         return self._core.layout.constants(self._core.ctrls[0])
 
 

@@ -54,7 +54,15 @@ def baseline_intervals(
 
 class ScheduleCore(ScheduledCore):
     """B slots of the gain scheduler: ScaraFuzzyIPD-v0's core plus the constants' position, the context and the
-    baseline."""
+    baseline.
+
+    Parameters
+    ----------
+    size : int
+        The number of slots B, >= 1.
+    opts : ScheduleV0Options
+        The env's validated options.
+    """
 
     def __init__(self, size: int, opts: ScheduleV0Options) -> None:
         super().__init__(size, opts)
@@ -82,7 +90,13 @@ class ScheduleCore(ScheduledCore):
         self._cache: dict[Scenario, tuple[np.ndarray, np.ndarray]] = {}
 
     def bumpless(self) -> bool:
-        """The ``bumpless`` option (a change of constants shifts u_I so that the control signal is continuous)."""
+        """The ``bumpless`` option.
+
+        Returns
+        -------
+        bool
+            Whether a change of constants shifts u_I so that the control signal is continuous.
+        """
         return bool(self.opts.bumpless)  # type: ignore[attr-defined]
 
     def _baseline(self, b: int, scenario: Scenario) -> None:
@@ -105,7 +119,30 @@ class ScheduleCore(ScheduledCore):
     def reset_slot(
         self, b: int, rng: np.random.Generator, options: dict[str, Any] | None, observe: bool = True
     ) -> dict[str, Any]:
-        """Load a task in slot b, its baseline costs and context; the constants back at the nominal."""
+        """Load a task in a slot with its baseline costs and context, the constants back at the nominal, and
+        observe it.
+
+        Parameters
+        ----------
+        b : int
+            The slot.
+        rng : numpy.random.Generator
+            Its generator.
+        options : dict or None
+            The reset options (``scenario``).
+        observe : bool
+            Compute the slot's observation now (False: the caller calls :meth:`observe` for several slots).
+
+        Returns
+        -------
+        dict
+            The reset's info (the task's context).
+
+        Raises
+        ------
+        ParameterError
+            Naming an unknown reset option, or a scenario that does not fit the env.
+        """
         info = super().reset_slot(b, rng, options, observe=False)
         if self.changed[b]:
             scenario = self.scenarios[b]
@@ -126,7 +163,13 @@ class ScheduleCore(ScheduledCore):
         return info
 
     def observe(self, which: np.ndarray) -> None:
-        """Recompute the observation rows of the slots in ``which`` (v0's entries, then p; context is set at reset)."""
+        """Recompute the observation rows of some slots (v0's entries, then p; the context is set at reset).
+
+        Parameters
+        ----------
+        which : ndarray
+            (B,) bool: the slots.
+        """
         super().observe(which)
         self._fill(which)
 
@@ -135,7 +178,15 @@ class ScheduleCore(ScheduledCore):
         self.obs[which, self.n_obs0 + self.n_ctx :] = self.pos[which]
 
     def step(self, actions: np.ndarray, active: np.ndarray) -> None:
-        """One decision interval of the active slots: move p, run, rescore against the baseline, observe."""
+        """One decision interval of the active slots: move p, run, rescore against the baseline, observe.
+
+        Parameters
+        ----------
+        actions : ndarray
+            Validated actions, shape (B, size).
+        active : ndarray
+            (B,) bool: the slots that step.
+        """
         a = np.clip(actions, -1.0, 1.0)
         if self.v1.action_mode == "delta":
             target = np.clip(self.pos + self.v1.max_step * a, -1.0, 1.0)
@@ -163,13 +214,31 @@ class ScheduleCore(ScheduledCore):
         self._fill(active)
 
     def slot_info(self, b: int) -> dict[str, Any]:
-        """v0's step info plus the constants in effect (p), the episode's cost so far and the baseline's."""
+        """A slot's info of the last step: v0's plus the constants in effect (p), the episode's cost so far and the
+        baseline's.
+
+        Parameters
+        ----------
+        b : int
+            The slot.
+
+        Returns
+        -------
+        dict
+            The entries by name.
+        """
         out = super().slot_info(b)
         out.update({"position": self.pos[b].copy(), "J": float(self.J[b]), "baseline_J": float(self.base_J[b])})
         return out
 
     def step_info(self) -> dict[str, Any]:
-        """The batched info of the last step."""
+        """The batched info of the last step.
+
+        Returns
+        -------
+        dict
+            As :meth:`slot_info`, with arrays over the B slots.
+        """
         out = super().step_info()
         out.update({"position": self.pos.copy(), "J": self.J.copy(), "baseline_J": self.base_J.copy()})
         return out
@@ -188,7 +257,13 @@ class ScaraFuzzyIPDScheduleV0Env(ScaraFuzzyIPDEnv):
     _core: ScheduleCore
 
     def constants(self) -> dict[str, dict[str, float]]:
-        """The constants in effect (the last step's, or the nominal after reset), per controlled joint."""
+        """The constants in effect (the last step's, or the nominal after reset), per controlled joint.
+
+        Returns
+        -------
+        dict
+            ``{"joint1": {"L_e": ...}}`` (:meth:`~scara_gym.envs.spaces.ActionLayout.constants`).
+        """
         return self._core.layout.constants(self._core.layout.to_ctrl(self._core.pos[0]))
 
 

@@ -29,7 +29,15 @@ CACHE_MAX = 65536
 
 
 class OneShotCore(CoreBase):
-    """B slots of the one-shot env."""
+    """B slots of the one-shot env.
+
+    Parameters
+    ----------
+    size : int
+        The number of slots B, >= 1.
+    opts : OneShotOptions
+        The env's validated options.
+    """
 
     terms = engine.ONESHOT_TERMS
     n_steps = 1
@@ -63,7 +71,13 @@ class OneShotCore(CoreBase):
         self.bind_arrays()
 
     def env_arrays(self) -> engine.OneShotArrays:
-        """The one-shot env's own arrays for its jitted step."""
+        """The one-shot env's own arrays for its jitted step.
+
+        Returns
+        -------
+        OneShotArrays
+            The baseline and episode state of the B slots.
+        """
         return engine.OneShotArrays(
             self.need_base, self.base_ctrl, self.init_state, self.base_state, self.base_met, self.base_J, self.J
         )
@@ -71,7 +85,29 @@ class OneShotCore(CoreBase):
     def reset_slot(
         self, b: int, rng: np.random.Generator, options: dict[str, Any] | None, observe: bool = True
     ) -> dict[str, Any]:
-        """Load a task in slot b, look up its baseline and set its observation (always: ``observe`` is moot)."""
+        """Load a task in a slot, look up its baseline and set its observation.
+
+        Parameters
+        ----------
+        b : int
+            The slot.
+        rng : numpy.random.Generator
+            Its generator.
+        options : dict or None
+            The reset options (``scenario``).
+        observe : bool
+            Moot here: the observation is always set.
+
+        Returns
+        -------
+        dict
+            The reset's info (the task's context).
+
+        Raises
+        ------
+        ParameterError
+            Naming an unknown reset option, or a scenario that does not fit the env.
+        """
         scenario = self.load(b, rng, options)
         if self.changed[b]:  # else the slot's baseline entries and observation are this scenario's already
             hit = self._cache.get(scenario)
@@ -90,7 +126,15 @@ class OneShotCore(CoreBase):
         return self.reset_info(b)
 
     def step(self, actions: np.ndarray, active: np.ndarray) -> None:
-        """Run the whole episode of every active slot (actions validated, shape (B, A))."""
+        """Run the whole episode of every active slot.
+
+        Parameters
+        ----------
+        actions : ndarray
+            Validated actions, shape (B, size).
+        active : ndarray
+            (B,) bool: the slots that step.
+        """
         run = self.apply_stability(actions, active, self._no_steps_left)
         step = engine.oneshot_step_parallel if self.size > 1 else engine.oneshot_step
         step(self.arrays, run, active)
@@ -102,7 +146,13 @@ class OneShotCore(CoreBase):
             self.need_base[b] = False
 
     def terminated(self) -> np.ndarray:
-        """(B,) bool: always True after the step."""
+        """Which slots ended.
+
+        Returns
+        -------
+        ndarray
+            (B,) bool: always True after the step.
+        """
         return np.ones(self.size, dtype=np.bool_)
 
     def _metric_tree(self, met: np.ndarray) -> dict[str, dict[str, np.ndarray]]:
@@ -112,7 +162,18 @@ class OneShotCore(CoreBase):
         return {f"joint{j + 1}": dict(zip(KERNEL_METRICS, met[j].tolist(), strict=True)) for j in self.controlled}
 
     def slot_info(self, b: int) -> dict[str, Any]:
-        """Slot b's info of the last step (the same as index_tree(step_info(), b), built faster)."""
+        """A slot's info of the last step (the same as ``index_tree(step_info(), b)``, built faster).
+
+        Parameters
+        ----------
+        b : int
+            The slot.
+
+        Returns
+        -------
+        dict
+            Its reward terms, metrics, the baseline's and stability entries.
+        """
         ctrl = self.ctrls[b]
         idx = self._const_idx
         out: dict[str, Any] = {
@@ -132,7 +193,13 @@ class OneShotCore(CoreBase):
         return out
 
     def step_info(self) -> dict[str, Any]:
-        """The batched info of the last step."""
+        """The batched info of the last step.
+
+        Returns
+        -------
+        dict
+            As :meth:`slot_info`, with arrays over the B slots.
+        """
         consts = {
             f"joint{j + 1}": {f: self.ctrls[:, j, self.layout.packed_index(f)] for f in self.layout.fields}
             for j in self.controlled
@@ -235,6 +302,33 @@ class ScaraFuzzyIPDTuneEnv(SingleEnv):
         return self._core
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Run one whole episode with the proposed constants (Gymnasium's ``step``).
+
+        Parameters
+        ----------
+        action : ndarray
+            The action, shape (size,) in [-1, 1] (entries beyond act as -1 or 1).
+
+        Returns
+        -------
+        observation : ndarray
+            The next observation.
+        reward : float
+            The step's reward.
+        terminated : bool
+            Always True: one step is the episode.
+        truncated : bool
+            Always False (TimeLimit truncates).
+        info : dict
+            The episode's reward terms, metrics, the baseline's and stability entries.
+
+        Raises
+        ------
+        ResetNeeded
+            Before the first reset or after the episode ended.
+        ParameterError
+            If the action has the wrong shape or non-finite entries.
+        """
         if self._needs_reset:
             raise self._reset_needed("the one-shot episode is over: call reset()")
         core = self._core
