@@ -65,11 +65,23 @@ def _clean(x: float) -> float:
 class ScheduledArrays(NamedTuple):
     """The scheduled env's own arrays (the ``env`` field of its :class:`SlotArrays`).
 
-    ``k_ticks`` control ticks per decision interval, ``n_steps`` decision intervals per episode,
-    ``move_end`` (B,) end of each slot's move [s], ``steps`` (B,) decision intervals done, ``obs`` (B, D)
-    float32 observations; ``bumpless`` whether a change of constants shifts the integral state so that the
-    control signal stays continuous (:func:`bumpless_shift`; the gain scheduler's option, off on
-    ScaraFuzzyIPD-v0), and ``y_prev2`` (B, 2) the output y(n-2) [deg] of each slot's last slice that it needs.
+    Parameters
+    ----------
+    k_ticks : int
+        Control ticks per decision interval.
+    n_steps : int
+        Decision intervals per episode.
+    move_end : ndarray
+        (B,): end of each slot's move [s].
+    steps : ndarray
+        (B,) int: decision intervals done.
+    obs : ndarray
+        (B, D) float32: the observations.
+    bumpless : bool
+        Whether a change of constants shifts the integral state so that the control signal stays continuous
+        (:func:`bumpless_shift`; the gain scheduler's option, off on ScaraFuzzyIPD-v0).
+    y_prev2 : ndarray
+        (B, 2): the output y(n-2) [deg] of each slot's last slice, which :func:`bumpless_shift` needs.
     """
 
     k_ticks: int
@@ -84,9 +96,22 @@ class ScheduledArrays(NamedTuple):
 class OneShotArrays(NamedTuple):
     """The one-shot env's own arrays (the ``env`` field of its :class:`SlotArrays`).
 
-    The baseline controller ``base_ctrl`` (2, CTRL_N) runs from ``init_state`` (B, STATE_N), each slot's
-    state right after loading, in ``base_state`` into ``base_met`` (B, 2, N_METRICS) and ``base_J`` (B,)
-    where ``need_base`` (B,) says so; ``J`` (B,) is the cost of the slot's own episode.
+    Parameters
+    ----------
+    need_base : ndarray
+        (B,) bool: the slots whose baseline runs at the next step (not cached).
+    base_ctrl : ndarray
+        (2, CTRL_N): the baseline controller.
+    init_state : ndarray
+        (B, STATE_N): each slot's state right after loading, where the baseline starts.
+    base_state : ndarray
+        (B, STATE_N): the baseline's episode state.
+    base_met : ndarray
+        (B, 2, N_METRICS): the baseline's metrics.
+    base_J : ndarray
+        (B,): the baseline's cost [deg s].
+    J : ndarray
+        (B,): the cost of the slot's own episode [deg s].
     """
 
     need_base: np.ndarray
@@ -103,6 +128,18 @@ class SlotArraysType(types.StructRef):
     """numba type of :class:`SlotArrays` (its fields' types, literals widened)."""
 
     def preprocess_fields(self, fields: tuple[tuple[str, types.Type], ...]) -> tuple[tuple[str, types.Type], ...]:
+        """The fields' types with literal types widened (numba's hook, called when the type is built).
+
+        Parameters
+        ----------
+        fields : tuple of (str, numba type)
+            The fields and their types as numba inferred them.
+
+        Returns
+        -------
+        tuple of (str, numba type)
+            The same fields, each type :func:`numba.types.unliteral`.
+        """
         return tuple((name, types.unliteral(typ)) for name, typ in fields)
 
 
@@ -144,6 +181,34 @@ def slot_arrays(
     """A :class:`SlotArrays` of these arrays.
 
     Built in jitted, cached code: the proxy's own constructor would compile afresh in every process.
+
+    Parameters
+    ----------
+    batch : BatchArrays
+        The :class:`~scara_gym.kernel.EpisodeBatch`'s arrays.
+    skip : ndarray
+        (B,) bool: slots that run no ticks (an infeasible action under termination handling).
+    amap, nominal : ndarray
+        The action layout (see :func:`scara_gym.envs.spaces.scale_into`).
+    par : ndarray
+        [ratio, tv_weight, failure_penalty].
+    ctrls : ndarray
+        (B, 2, CTRL_N): the laws run.
+    stab_term : ndarray
+        (B,): the stability reward term.
+    terms : ndarray
+        (B, n_terms): the reward terms written.
+    reward : ndarray
+        (B,): the rewards written.
+    diverged : ndarray
+        (B,) bool: the divergence flags written.
+    env : ScheduledArrays or OneShotArrays
+        The env's own arrays.
+
+    Returns
+    -------
+    SlotArrays
+        The struct (it holds the arrays, not copies).
     """
     return SlotArrays(batch, skip, amap, nominal, par, ctrls, stab_term, terms, reward, diverged, env)
 
@@ -179,7 +244,15 @@ def _observe(b: int, tasks: CompiledScenarios, state: np.ndarray, move_end: np.n
 
 @nb.njit(cache=True)
 def observe_all(a: SlotArrays, which: np.ndarray) -> None:
-    """Scheduled-env observation rows of the slots in ``which`` (bool mask) into ``a.env.obs`` (B, D) float32."""
+    """Scheduled-env observation rows of some slots into ``a.env.obs`` (B, D) float32.
+
+    Parameters
+    ----------
+    a : SlotArrays
+        The core's arrays (``env`` a :class:`ScheduledArrays`).
+    which : ndarray
+        (B,) bool: the slots.
+    """
     for b in range(which.shape[0]):
         if which[b]:
             _observe(b, a.batch.tasks, a.batch.state, a.env.move_end, a.env.obs)
@@ -200,6 +273,19 @@ def bumpless_shift(tasks: CompiledScenarios, b: int, st: np.ndarray, ctrl: np.nd
     (B, 2) [deg]), u_PD the old laws' there (the state's last u_PD), so u_I - u_PD, the control signal before
     saturation, is what the old constants gave; the integral path is incremental and needs no shift. With the
     same constants the shift is exactly 0.
+
+    Parameters
+    ----------
+    tasks : CompiledScenarios
+        The slots' tasks (their controlled joints).
+    b : int
+        The slot.
+    st : ndarray
+        Its episode state, shape (STATE_N,); u_I and u_PD updated in place.
+    ctrl : ndarray
+        The new laws, shape (2, CTRL_N).
+    y_prev2 : ndarray
+        (B, 2): each slot's output y(n-2) [deg].
     """
     for j in range(2):
         if tasks.mask[b, j]:
@@ -257,6 +343,15 @@ def scheduled_step(a: SlotArrays, act: np.ndarray, active: np.ndarray) -> None:
     ``act`` (B, A) the actions; slots with ``a.skip`` run no ticks (an infeasible action under termination
     handling); ``a.env.steps`` counts the decision intervals done of ``n_steps`` (divergence charge). Serial
     (a single env); :func:`scheduled_step_parallel` spreads the slots over the cores.
+
+    Parameters
+    ----------
+    a : SlotArrays
+        The core's arrays; written in place.
+    act : ndarray
+        (B, size): the actions.
+    active : ndarray
+        (B,) bool: the slots that step.
     """
     for b in range(active.shape[0]):
         if active[b]:
@@ -265,7 +360,17 @@ def scheduled_step(a: SlotArrays, act: np.ndarray, active: np.ndarray) -> None:
 
 @nb.njit(cache=True, parallel=True)
 def scheduled_step_parallel(a: SlotArrays, act: np.ndarray, active: np.ndarray) -> None:
-    """:func:`scheduled_step` with the slots spread over all cores (for many slots: a vector env)."""
+    """:func:`scheduled_step` with the slots spread over all cores (for many slots: a vector env).
+
+    Parameters
+    ----------
+    a : SlotArrays
+        The core's arrays; written in place.
+    act : ndarray
+        (B, size): the actions.
+    active : ndarray
+        (B,) bool: the slots that step.
+    """
     for b in nb.prange(active.shape[0]):
         if active[b]:
             _scheduled_slot(a, b, act)
@@ -326,6 +431,15 @@ def oneshot_step(a: SlotArrays, act: np.ndarray, active: np.ndarray) -> None:
     accumulates into ``base_met``/``base_J``; reward terms: log(J_base / J), the stability term, and
     -failure_penalty on divergence (the log term is then 0). Serial (a single env);
     :func:`oneshot_step_parallel` spreads the slots over the cores.
+
+    Parameters
+    ----------
+    a : SlotArrays
+        The core's arrays; written in place.
+    act : ndarray
+        (B, size): the actions.
+    active : ndarray
+        (B,) bool: the slots that step.
     """
     for b in range(active.shape[0]):
         if active[b]:
@@ -334,7 +448,17 @@ def oneshot_step(a: SlotArrays, act: np.ndarray, active: np.ndarray) -> None:
 
 @nb.njit(cache=True, parallel=True)
 def oneshot_step_parallel(a: SlotArrays, act: np.ndarray, active: np.ndarray) -> None:
-    """:func:`oneshot_step` with the slots spread over all cores (a vector env)."""
+    """:func:`oneshot_step` with the slots spread over all cores (a vector env).
+
+    Parameters
+    ----------
+    a : SlotArrays
+        The core's arrays; written in place.
+    act : ndarray
+        (B, size): the actions.
+    active : ndarray
+        (B,) bool: the slots that step.
+    """
     for b in nb.prange(active.shape[0]):
         if active[b]:
             _oneshot_slot(a, b, act)
