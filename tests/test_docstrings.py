@@ -31,12 +31,6 @@ PENDING: frozenset[str] = frozenset(
         "scara_gym.cdm",
         "scara_gym.cdm_published",
         "scara_gym.codegen",
-        "scara_gym.envs.base",
-        "scara_gym.envs.engine",
-        "scara_gym.envs.fuzzy_ipd",
-        "scara_gym.envs.fuzzy_ipd_schedule",
-        "scara_gym.envs.fuzzy_ipd_tune",
-        "scara_gym.envs.vector",
         "scara_gym.files",
         "scara_gym.fuzzy.engine",
         "scara_gym.fuzzy.membership",
@@ -117,6 +111,12 @@ def named(body: str) -> set[str]:
     return names
 
 
+def _own_doc(obj: Any) -> str:
+    """The object's own docstring, dedented: not one inherited from a base class (the docs build has
+    ``autodoc_inherit_docstrings = False``)."""
+    return inspect.cleandoc(obj.__doc__ or "")
+
+
 def _params(func: Callable[..., Any]) -> list[str]:
     try:
         sig = inspect.signature(func)
@@ -135,7 +135,7 @@ def _returns_something(func: Callable[..., Any]) -> bool:
 
 def function_problems(func: Callable[..., Any]) -> list[str]:
     """What the docstring of ``func`` lacks under the function rule."""
-    doc = inspect.getdoc(func) or ""
+    doc = _own_doc(func)
     found = sections(doc)
     problems = []
     if not doc.strip():
@@ -155,7 +155,7 @@ def class_problems(cls: type) -> list[str]:
     """What the docstring of ``cls`` lacks: its constructor's parameters (a dataclass's init fields declared in it)
     unnamed in its Parameters or Attributes sections (or its ``__init__``'s Parameters). An env class documents its
     arguments in Gymnasium's ``## Arguments`` section instead, which its env page shows."""
-    doc = inspect.getdoc(cls) or ""
+    doc = _own_doc(cls)
     if not doc.strip():
         return ["no docstring"]
     if any(line.strip() == "## Arguments" for line in doc.splitlines()):
@@ -171,7 +171,7 @@ def class_problems(cls: type) -> list[str]:
     documented = named(found.get("Parameters", "")) | named(found.get("Attributes", ""))
     init = vars(cls).get("__init__")
     if init is not None and init.__doc__:
-        documented |= named(sections(inspect.getdoc(init) or "").get("Parameters", ""))
+        documented |= named(sections(_own_doc(init)).get("Parameters", ""))
     missing = [p for p in wanted if p not in documented]
     return [f"Parameters/Attributes does not name {', '.join(missing)}"] if missing else []
 
