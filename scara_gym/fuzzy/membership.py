@@ -25,7 +25,15 @@ class MembershipFunction(Protocol):
 
     def __call__(self, x: ArrayLike) -> NDArray[np.float64]: ...
 
-    def extent(self) -> tuple[float, float]: ...
+    def extent(self) -> tuple[float, float]:
+        """The interval a plot should show.
+
+        Returns
+        -------
+        (float, float)
+            Its finite ends (the unit of x).
+        """
+        ...
 
 
 def _field(cls: str, name: str, value: float) -> float:
@@ -48,8 +56,20 @@ def _as_array(x: ArrayLike) -> NDArray[np.float64]:
 class Ramp:
     """Shoulder set: rising ``clip((x - left)/(right - left), 0, 1)`` or, if not rising, 1 minus that.
 
-    ``left < right`` are the break points (same unit as x). The falling ramp is computed as the exact
-    complement of the rising one so that mu_n + mu_p == 1 holds in floating point, as in the thesis.
+    The falling ramp is computed as the exact complement of the rising one so that mu_n + mu_p == 1 holds in
+    floating point, as in the thesis.
+
+    Attributes
+    ----------
+    left, right : float
+        The break points, left < right (the unit of x).
+    rising : bool
+        Rising (0 left of ``left``, 1 right of ``right``) or falling.
+
+    Raises
+    ------
+    ParameterError
+        If a break point is not finite, ``right`` is not > ``left``, or ``rising`` is not a bool.
     """
 
     left: float
@@ -68,13 +88,45 @@ class Ramp:
 
     @classmethod
     def thesis_positive(cls, L: float) -> Ramp:
-        """The thesis' 'positive' set clip((L + x)/(2L), 0, 1), L > 0 (eq. after 4.9)."""
+        """The thesis' "positive" set clip((L + x)/(2L), 0, 1) (eq. after 4.9).
+
+        Parameters
+        ----------
+        L : float
+            The ramp half-width, > 0 (the unit of x).
+
+        Returns
+        -------
+        Ramp
+            The rising ramp from -L to L.
+
+        Raises
+        ------
+        ParameterError
+            If ``L`` is not finite and > 0.
+        """
         L = check_positive("L", L)
         return cls(-L, L, True)
 
     @classmethod
     def thesis_negative(cls, L: float) -> Ramp:
-        """The thesis' 'negative' set, 1 - clip((L + x)/(2L), 0, 1), L > 0."""
+        """The thesis' "negative" set, 1 - clip((L + x)/(2L), 0, 1).
+
+        Parameters
+        ----------
+        L : float
+            The ramp half-width, > 0 (the unit of x).
+
+        Returns
+        -------
+        Ramp
+            The falling ramp from -L to L.
+
+        Raises
+        ------
+        ParameterError
+            If ``L`` is not finite and > 0.
+        """
         L = check_positive("L", L)
         return cls(-L, L, False)
 
@@ -83,13 +135,31 @@ class Ramp:
         return up if self.rising else 1.0 - up
 
     def extent(self) -> tuple[float, float]:
+        """The interval a plot should show.
+
+        Returns
+        -------
+        (float, float)
+            The break points widened by half the ramp's width on each side (the unit of x).
+        """
         w = self.right - self.left
         return (self.left - 0.5 * w, self.right + 0.5 * w)
 
 
 @dataclass(frozen=True)
 class Triangle:
-    """Triangle with feet ``a``, ``c`` and peak ``b`` (a <= b <= c, a < c); a == b or b == c is a shoulder."""
+    """Triangle with feet ``a``, ``c`` and peak ``b``; a == b or b == c is a shoulder.
+
+    Attributes
+    ----------
+    a, b, c : float
+        Left foot, peak, right foot: a <= b <= c, a < c (the unit of x).
+
+    Raises
+    ------
+    ParameterError
+        Naming the point if one is not finite or out of order.
+    """
 
     a: float
     b: float
@@ -107,12 +177,30 @@ class Triangle:
         return _trapezoid(_as_array(x), self.a, self.b, self.b, self.c)
 
     def extent(self) -> tuple[float, float]:
+        """The interval a plot should show.
+
+        Returns
+        -------
+        (float, float)
+            The feet (a, c) (the unit of x).
+        """
         return (self.a, self.c)
 
 
 @dataclass(frozen=True)
 class Trapezoid:
-    """Trapezoid with feet ``a``, ``d`` and plateau [b, c] (a <= b <= c <= d, a < d)."""
+    """Trapezoid with feet ``a``, ``d`` and plateau [b, c].
+
+    Attributes
+    ----------
+    a, b, c, d : float
+        Left foot, plateau ends, right foot: a <= b <= c <= d, a < d (the unit of x).
+
+    Raises
+    ------
+    ParameterError
+        Naming the point if one is not finite or out of order.
+    """
 
     a: float
     b: float
@@ -131,6 +219,13 @@ class Trapezoid:
         return _trapezoid(_as_array(x), self.a, self.b, self.c, self.d)
 
     def extent(self) -> tuple[float, float]:
+        """The interval a plot should show.
+
+        Returns
+        -------
+        (float, float)
+            The feet (a, d) (the unit of x).
+        """
         return (self.a, self.d)
 
 
@@ -144,7 +239,20 @@ def _trapezoid(x: NDArray[np.float64], a: float, b: float, c: float, d: float) -
 
 @dataclass(frozen=True)
 class Gaussian:
-    """Gaussian exp(-(x - mean)^2 / (2 sigma^2)), sigma > 0."""
+    """Gaussian exp(-(x - mean)^2 / (2 sigma^2)).
+
+    Attributes
+    ----------
+    mean : float
+        The centre (the unit of x).
+    sigma : float
+        The width, > 0 (the unit of x).
+
+    Raises
+    ------
+    ParameterError
+        If ``mean`` is not finite or ``sigma`` is not finite and > 0.
+    """
 
     mean: float
     sigma: float
@@ -158,12 +266,30 @@ class Gaussian:
         return np.exp(-0.5 * z * z)
 
     def extent(self) -> tuple[float, float]:
+        """The interval a plot should show.
+
+        Returns
+        -------
+        (float, float)
+            mean +- 4 sigma (the unit of x).
+        """
         return (self.mean - 4.0 * self.sigma, self.mean + 4.0 * self.sigma)
 
 
 @dataclass(frozen=True)
 class Singleton:
-    """Fuzzy singleton at ``value``: membership 1 there and 0 elsewhere (a consequent, eq. 4.14)."""
+    """Fuzzy singleton: membership 1 at one value and 0 elsewhere (a consequent, eq. 4.14).
+
+    Attributes
+    ----------
+    value : float
+        Where the membership is 1 (the unit of the output).
+
+    Raises
+    ------
+    ParameterError
+        If ``value`` is not finite.
+    """
 
     value: float
 
@@ -174,17 +300,53 @@ class Singleton:
         return np.where(_as_array(x) == self.value, 1.0, 0.0)
 
     def extent(self) -> tuple[float, float]:
+        """The interval a plot should show.
+
+        Returns
+        -------
+        (float, float)
+            The value padded by a tenth of max(1, |value|) on each side (the unit of x).
+        """
         pad = max(1.0, abs(self.value)) * 0.1
         return (self.value - pad, self.value + pad)
 
 
 def is_singleton(mf: object) -> bool:
-    """True when ``mf`` is a point-mass consequent (handled exactly, without a grid)."""
+    """Whether a membership function is a point-mass consequent (handled exactly, without a grid).
+
+    Parameters
+    ----------
+    mf : object
+        The membership function.
+
+    Returns
+    -------
+    bool
+        True for a :class:`Singleton`.
+    """
     return isinstance(mf, Singleton)
 
 
 def check_membership(name: str, mf: object) -> MembershipFunction:
-    """Return ``mf`` or raise ParameterError unless it is callable and has ``extent()``."""
+    """``mf``, or ParameterError unless it is a membership function with a finite extent.
+
+    Parameters
+    ----------
+    name : str
+        What ``mf`` is, as the message names it.
+    mf : object
+        The candidate.
+
+    Returns
+    -------
+    MembershipFunction
+        ``mf``.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``name`` unless ``mf`` is callable with an ``extent()`` whose ends are finite.
+    """
     if not isinstance(mf, MembershipFunction):
         raise ParameterError(f"{name} must be a membership function (Ramp, Triangle, ...), got {mf!r}")
     lo, hi = mf.extent()
