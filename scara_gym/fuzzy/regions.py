@@ -118,18 +118,72 @@ def _labels(a: NDArray, b: NDArray) -> NDArray[np.int64]:
 
 
 def regions(x1: ArrayLike, L1: float, x2: ArrayLike, L2: float) -> NDArray[np.int64]:
-    """Region label (1..12) of every input pair, vectorised; see the module docstring for ties."""
+    """Region label of every input pair, vectorised; see the module docstring for ties.
+
+    Parameters
+    ----------
+    x1, x2 : float or array_like
+        The scaled inputs [V] (broadcast together).
+    L1, L2 : float
+        Their ramp half-widths [V], > 0.
+
+    Returns
+    -------
+    ndarray of int
+        The labels 1..12 (IC1..IC12), the broadcast shape.
+
+    Raises
+    ------
+    ParameterError
+        If a half-width is not finite and > 0, or an input is NaN.
+    """
     a, b = _normalised(x1, L1, x2, L2)
     return _labels(a, b)
 
 
 def region_of(x1: float, L1: float, x2: float, L2: float) -> int:
-    """Region label (1..12, i.e. IC1..IC12) of one input pair (x1, x2) for ramp half-widths L1, L2 > 0."""
+    """Region label of one input pair.
+
+    Parameters
+    ----------
+    x1, x2 : float
+        The scaled inputs [V].
+    L1, L2 : float
+        Their ramp half-widths [V], > 0.
+
+    Returns
+    -------
+    int
+        The label 1..12 (IC1..IC12).
+
+    Raises
+    ------
+    ParameterError
+        If a half-width is not finite and > 0, or an input is NaN.
+    """
     return int(regions(float(x1), L1, float(x2), L2))
 
 
 def closed_form_memberships(x1: ArrayLike, L1: float, x2: ArrayLike, L2: float) -> NDArray[np.float64]:
-    """Rule strengths (mu_1..mu_4) from the region table (our Table 4.1), shape (4, *broadcast shape)."""
+    """Rule strengths from the region table (our Table 4.1).
+
+    Parameters
+    ----------
+    x1, x2 : float or array_like
+        The scaled inputs [V] (broadcast together).
+    L1, L2 : float
+        Their ramp half-widths [V], > 0.
+
+    Returns
+    -------
+    ndarray
+        mu_1..mu_4, shape (4, broadcast shape).
+
+    Raises
+    ------
+    ParameterError
+        If a half-width is not finite and > 0, or an input is NaN.
+    """
     a, b = _normalised(x1, L1, x2, L2)
     lab = _labels(a, b)
     n1, p1, n2, p2 = (1.0 - a) / 2.0, (1.0 + a) / 2.0, (1.0 - b) / 2.0, (1.0 + b) / 2.0
@@ -157,7 +211,27 @@ def closed_form_memberships(x1: ArrayLike, L1: float, x2: ArrayLike, L2: float) 
 
 
 def closed_form(x1: ArrayLike, L1: float, x2: ArrayLike, L2: float, H: float) -> NDArray[np.float64] | float:
-    """The thesis map F from its per-region closed form (module docstring table); float for scalars."""
+    """The thesis map F from its per-region closed form (module docstring table).
+
+    Parameters
+    ----------
+    x1, x2 : float or array_like
+        The scaled inputs [V] (broadcast together).
+    L1, L2 : float
+        Their ramp half-widths [V], > 0.
+    H : float
+        The output singleton [V], >= 0.
+
+    Returns
+    -------
+    ndarray or float
+        F [V], the broadcast shape; a float for scalar inputs.
+
+    Raises
+    ------
+    ParameterError
+        If a half-width is not finite and > 0, ``H`` is negative, or an input is NaN.
+    """
     H = check_nonnegative("H", H)
     a, b = _normalised(x1, L1, x2, L2)
     lab = _labels(a, b)
@@ -184,11 +258,20 @@ def closed_form(x1: ArrayLike, L1: float, x2: ArrayLike, L2: float, H: float) ->
 class MapGains:
     """Exact slopes and bounds of F(x1, L1; x2, L2; H) (units: output unit per input unit).
 
-    ``origin_slope``: (dF/dx1, dF/dx2) at 0 = (H/(4 L1), H/(4 L2)); ``max_slope``: sup |dF/dx_i| over the
-    plane = (3H/(2 L1), 3H/(2 L2)); ``region_slopes[k]``: the sups in region k; ``sector``: (H/(2 L1),
-    H/(2 L2)), the tight coefficients of |F| <= c1 |x1| + c2 |x2| (and F (x1/L1 + x2/L2) >= 0);
-    ``lipschitz``: 2H, the tight constant of |F(x) - F(x')| <= lipschitz * max(|dx1|/L1, |dx2|/L2);
-    ``bound``: sup |F| = H.
+    Attributes
+    ----------
+    origin_slope : (float, float)
+        (dF/dx1, dF/dx2) at 0 = (H/(4 L1), H/(4 L2)).
+    max_slope : (float, float)
+        sup |dF/dx_i| over the plane = (3H/(2 L1), 3H/(2 L2)).
+    region_slopes : Mapping of int to (float, float)
+        The sups in region k, by label.
+    sector : (float, float)
+        (H/(2 L1), H/(2 L2)), the tight coefficients of |F| <= c1 |x1| + c2 |x2| (and F (x1/L1 + x2/L2) >= 0).
+    lipschitz : float
+        2H, the tight constant of |F(x) - F(x')| <= lipschitz * max(|dx1|/L1, |dx2|/L2) [V].
+    bound : float
+        sup |F| = H [V].
     """
 
     origin_slope: tuple[float, float]
@@ -200,7 +283,25 @@ class MapGains:
 
 
 def max_gains(L1: float, L2: float, H: float) -> MapGains:
-    """Exact gains of the thesis map from the closed forms (derivation in the module docstring)."""
+    """Exact gains of the thesis map from the closed forms (derivation in the module docstring).
+
+    Parameters
+    ----------
+    L1, L2 : float
+        The ramp half-widths [V], > 0.
+    H : float
+        The output singleton [V], >= 0.
+
+    Returns
+    -------
+    MapGains
+        The slopes and bounds.
+
+    Raises
+    ------
+    ParameterError
+        If a half-width is not finite and > 0 or ``H`` is negative.
+    """
     L1 = check_positive("L1", L1)
     L2 = check_positive("L2", L2)
     H = check_nonnegative("H", H)
