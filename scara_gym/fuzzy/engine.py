@@ -59,7 +59,27 @@ _CHUNK_ELEMENTS = 2_000_000
 
 # --------------------------------------------------------------------------------------------- operators
 def implication(method: str, w: ArrayLike, mu_b: ArrayLike) -> NDArray[np.float64]:
-    """Rule outcome of firing strength ``w`` and consequent degree ``mu_b`` by a Table 2.1 method."""
+    """Rule outcome of a firing strength and a consequent degree by a Table 2.1 method.
+
+    Parameters
+    ----------
+    method : str
+        One of :data:`INFERENCE_METHODS`.
+    w : array_like
+        Firing strengths in [0, 1].
+    mu_b : array_like
+        Consequent degrees in [0, 1] (broadcast against ``w``).
+
+    Returns
+    -------
+    ndarray
+        The outcome degrees, the broadcast shape.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``inference`` if ``method`` is not one of the choices.
+    """
     check_choice("inference", method, INFERENCE_METHODS)
     w_ = np.asarray(w, dtype=np.float64)
     b_ = np.asarray(mu_b, dtype=np.float64)
@@ -74,7 +94,27 @@ def implication(method: str, w: ArrayLike, mu_b: ArrayLike) -> NDArray[np.float6
 
 
 def and_combine(method: str, degrees: Sequence[NDArray[np.float64]], shape: tuple[int, ...]) -> NDArray:
-    """AND of antecedent degrees by "min" or "product"; the empty AND (all inputs "any") is 1."""
+    """AND of antecedent degrees; the empty AND (all inputs "any") is 1.
+
+    Parameters
+    ----------
+    method : str
+        One of :data:`AND_METHODS` (``"min"``, ``"product"``).
+    degrees : sequence of ndarray
+        The antecedent degrees, each broadcastable to ``shape``.
+    shape : tuple of int
+        The shape of the result.
+
+    Returns
+    -------
+    ndarray
+        The combined degrees, shape ``shape``.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``and_method`` if ``method`` is not one of the choices.
+    """
     check_choice("and_method", method, AND_METHODS)
     if not degrees:
         return np.ones(shape)
@@ -87,8 +127,26 @@ def and_combine(method: str, degrees: Sequence[NDArray[np.float64]], shape: tupl
 def generalized_defuzzify(m: ArrayLike, y: ArrayLike, alpha: float) -> NDArray[np.float64]:
     """Eq. (2.24) over axis 0: sum m^alpha y / sum m^alpha; alpha = inf gives the mean of maximum.
 
-    ``m`` has shape (K, ...) (the degrees of K points), ``y`` broadcasts against it (usually shape (K,)
-    expanded, or the same shape). Points with m = 0 are left out; an all-zero column gives NaN.
+    Points with m = 0 are left out; an all-zero column gives NaN.
+
+    Parameters
+    ----------
+    m : array_like
+        The degrees of K points, shape (K, ...), K >= 1.
+    y : array_like
+        The points' positions (the output's unit): shape (K,), expanded against ``m``, or the shape of ``m``.
+    alpha : float
+        The exponent, >= 0, or inf for the mean of maximum (1: centroid).
+
+    Returns
+    -------
+    ndarray
+        The crisp outputs, shape ``m.shape[1:]``.
+
+    Raises
+    ------
+    ParameterError
+        If ``alpha`` is negative or NaN, or ``m`` has no points.
     """
     alpha = _check_alpha(alpha)
     m_ = np.asarray(m, dtype=np.float64)
@@ -121,8 +179,23 @@ def _check_alpha(alpha: float) -> float:
 # ------------------------------------------------------------------------------------------- structures
 @dataclass(frozen=True, eq=False)
 class LinguisticVariable:
-    """A named variable with named terms (membership functions); ``universe`` = (lo, hi) is the range
-    shown in plots and, for an output with set-valued terms, the defuzzification grid's span."""
+    """A named variable with named terms (membership functions).
+
+    Attributes
+    ----------
+    name : str
+        The variable's name, non-empty.
+    terms : Mapping of str to MembershipFunction
+        At least one term, by name (non-empty, not ``ANY``).
+    universe : (float, float) or None
+        (lo, hi), hi > lo: the range shown in plots and, for an output with set-valued terms, the
+        defuzzification grid's span (None: the union of the terms' extents).
+
+    Raises
+    ------
+    ParameterError
+        If the name, a term name, a term's membership function or the universe is not accepted.
+    """
 
     name: str
     terms: Mapping[str, MembershipFunction]
@@ -160,14 +233,31 @@ class LinguisticVariable:
         return all(is_singleton(mf) for mf in self.terms.values())
 
     def span(self) -> tuple[float, float]:
-        """``universe`` if given, else the union of the terms' extents (for plots)."""
+        """The variable's range for plots.
+
+        Returns
+        -------
+        (float, float)
+            ``universe`` if given, else the union of the terms' extents.
+        """
         if self.universe is not None:
             return self.universe
         ext = [mf.extent() for mf in self.terms.values()]
         return (min(e[0] for e in ext), max(e[1] for e in ext))
 
     def fuzzify(self, x: ArrayLike) -> dict[str, NDArray[np.float64]]:
-        """Degree of every term at crisp value(s) ``x`` (same shape as x)."""
+        """Degree of every term at crisp value(s).
+
+        Parameters
+        ----------
+        x : float or array_like
+            The crisp value(s).
+
+        Returns
+        -------
+        dict of str to ndarray
+            Each term's degrees, the shape of ``x``.
+        """
         return {t: np.asarray(mf(x), dtype=np.float64) for t, mf in self.terms.items()}
 
 
@@ -175,8 +265,12 @@ class LinguisticVariable:
 class Rule:
     """IF input_1 is antecedent[0] AND ... THEN output_1 is consequent[0], ... (eq. 2.24 form).
 
-    ``antecedent`` has one term name (or ``ANY``) per engine input, in input order; ``consequent`` one term
-    name (or None: no statement) per output, in output order.
+    Attributes
+    ----------
+    antecedent : tuple of str
+        One term name (or ``ANY``) per engine input, in input order.
+    consequent : tuple of (str or None)
+        One term name (or None: no statement) per output, in output order.
     """
 
     antecedent: tuple[str, ...]
@@ -191,9 +285,18 @@ class Rule:
 class RuleActivations:
     """What the engine does at one input point (MATLAB ruleview): per-rule degrees and outputs.
 
-    ``degrees[r, i]`` is rule r's antecedent degree for input i (1.0 for "any"); ``strength[r]`` the AND
-    of a row (firing strength); ``per_output[name][r]`` the strength with which rule r acts on that output
-    (0 where the rule has no consequent for it); ``outputs[name]`` the crisp outputs.
+    Attributes
+    ----------
+    x : tuple of float
+        The input point.
+    degrees : ndarray
+        (rules, inputs): rule r's antecedent degree for input i (1.0 for "any").
+    strength : ndarray
+        (rules,): the AND of a row (firing strength).
+    per_output : Mapping of str to ndarray
+        The strength with which rule r acts on each output (0 where the rule has no consequent for it).
+    outputs : Mapping of str to float
+        The crisp outputs.
     """
 
     x: tuple[float, ...]
@@ -205,7 +308,17 @@ class RuleActivations:
 
 @dataclass(frozen=True)
 class Surface:
-    """Control surface of a two-input map (MATLAB gensurf): z[j, i] = F(x1[i], x2[j])."""
+    """Control surface of a two-input map (MATLAB gensurf): z[j, i] = F(x1[i], x2[j]).
+
+    Attributes
+    ----------
+    x1, x2 : ndarray
+        The grids of the two inputs.
+    z : ndarray
+        The output, shape (len(x2), len(x1)).
+    output : str
+        The output's name.
+    """
 
     x1: NDArray[np.float64]
     x2: NDArray[np.float64]
@@ -217,9 +330,28 @@ class Surface:
 class MamdaniEngine:
     """Mamdani rule base with explicit operators; see the module docstring for the semantics.
 
-    ``and_method`` in AND_METHODS, ``inference`` in INFERENCE_METHODS (Table 2.1), ``aggregation`` in
-    AGGREGATIONS ("rule" = eq. 4.14, "term" = max-union), ``alpha`` >= 0 or inf (eq. 2.24),
-    ``grid_points`` >= 3: output grid size for set-valued outputs (unused for singleton outputs).
+    Attributes
+    ----------
+    inputs, outputs : tuple of LinguisticVariable
+        The input and output variables.
+    rules : tuple of Rule
+        The rule base.
+    and_method : str
+        One of :data:`AND_METHODS`.
+    inference : str
+        One of :data:`INFERENCE_METHODS` (Table 2.1).
+    aggregation : str
+        One of :data:`AGGREGATIONS` (``"rule"`` = eq. 4.14, ``"term"`` = max-union).
+    alpha : float
+        The defuzzifier's exponent, >= 0 or inf (eq. 2.24).
+    grid_points : int
+        Output grid size for set-valued outputs, >= 3 (unused for singleton outputs).
+
+    Raises
+    ------
+    ParameterError
+        Naming the field if a method is not one of its choices, a number is out of range, or a rule does not
+        match the variables.
     """
 
     inputs: tuple[LinguisticVariable, ...]
@@ -298,7 +430,23 @@ class MamdaniEngine:
         return tuple(v.name for v in self.outputs)
 
     def output_grid(self, output: str) -> NDArray[np.float64]:
-        """The defuzzification grid of a set-valued output: linspace(lo, hi, grid_points)."""
+        """The defuzzification grid of a set-valued output.
+
+        Parameters
+        ----------
+        output : str
+            The output's name.
+
+        Returns
+        -------
+        ndarray
+            linspace(lo, hi, grid_points) over the output's span.
+
+        Raises
+        ------
+        ParameterError
+            If the output is singleton-valued or not one of the engine's.
+        """
         v = self.outputs[self._output_index(output)]
         if v.singleton_valued:
             raise ParameterError(f"output {output!r} is singleton-valued and has no grid")
@@ -333,12 +481,44 @@ class MamdaniEngine:
         return w
 
     def firing_strengths(self, *xs: ArrayLike) -> NDArray[np.float64]:
-        """Firing strength of every rule, shape (n_rules, *broadcast shape of the inputs)."""
+        """Firing strength of every rule.
+
+        Parameters
+        ----------
+        *xs : array_like
+            One array per input, broadcast together.
+
+        Returns
+        -------
+        ndarray
+            Shape (n_rules, broadcast shape of the inputs).
+
+        Raises
+        ------
+        ParameterError
+            If the number of inputs is wrong.
+        """
         b = self._broadcast(xs)
         return self._strengths(self._degrees(b), b[0].shape)
 
     def evaluate(self, *xs: ArrayLike) -> dict[str, NDArray[np.float64]]:
-        """Crisp value of every output at the input arrays (one per input, broadcast together)."""
+        """Crisp value of every output at the input arrays.
+
+        Parameters
+        ----------
+        *xs : array_like
+            One array per input, broadcast together.
+
+        Returns
+        -------
+        dict of str to ndarray
+            Each output's values, the broadcast shape.
+
+        Raises
+        ------
+        ParameterError
+            If the number of inputs is wrong.
+        """
         b = self._broadcast(xs)
         shape = b[0].shape
         w = self._strengths(self._degrees(b), shape)
@@ -399,8 +579,25 @@ class MamdaniEngine:
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
         """Each rule's implied outcome for ``output`` at one input point, before aggregation.
 
-        Singleton output: (positions (R_o,), degrees (R_o,)); set output: (grid (G,), degrees (R_o, G)),
-        R_o being the rules with a consequent for that output, in rule order.
+        Parameters
+        ----------
+        x : sequence of float
+            The input point, one value per input.
+        output : str or None
+            The output's name (None for a single-output engine).
+
+        Returns
+        -------
+        y : ndarray
+            Singleton output: the positions (R_o,); set output: the grid (G,).
+        m : ndarray
+            The degrees, (R_o,) or (R_o, G), R_o being the rules with a consequent for that output, in rule
+            order.
+
+        Raises
+        ------
+        ParameterError
+            If ``output`` is not one of the engine's (or None for a multi-output engine).
         """
         j = self._output_index(output)
         out = self.outputs[j]
@@ -418,7 +615,27 @@ class MamdaniEngine:
     def aggregated_output(
         self, x: Sequence[float], output: str | None = None
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The aggregated outcome (points y_k, degrees m_k) that the defuzzifier sees at one input point."""
+        """The aggregated outcome that the defuzzifier sees at one input point.
+
+        Parameters
+        ----------
+        x : sequence of float
+            The input point, one value per input.
+        output : str or None
+            The output's name (None for a single-output engine).
+
+        Returns
+        -------
+        y : ndarray
+            The points y_k.
+        m : ndarray
+            Their degrees m_k.
+
+        Raises
+        ------
+        ParameterError
+            If ``output`` is not one of the engine's (or None for a multi-output engine).
+        """
         j = self._output_index(output)
         out = self.outputs[j]
         y, m = self.rule_outputs(x, out.name)
@@ -432,7 +649,18 @@ class MamdaniEngine:
         return y, np.sum(m, axis=0)
 
     def rule_activations(self, x: Sequence[float]) -> RuleActivations:
-        """Per-rule antecedent degrees, firing strengths per rule and output, and outputs at one point."""
+        """Per-rule antecedent degrees, firing strengths per rule and output, and outputs at one point.
+
+        Parameters
+        ----------
+        x : sequence of float
+            The input point, one value per input.
+
+        Returns
+        -------
+        RuleActivations
+            What the engine does there.
+        """
         xs = [float(v) for v in x]
         b = self._broadcast(xs)
         fz = self._degrees(b)
@@ -447,7 +675,25 @@ class MamdaniEngine:
         return RuleActivations(tuple(xs), deg, w.copy(), MappingProxyType(per), MappingProxyType(outs))
 
     def surface(self, x1_grid: ArrayLike, x2_grid: ArrayLike, output: str | None = None) -> Surface:
-        """Output over the grid x1_grid x x2_grid of a two-input engine; z[j, i] = F(x1[i], x2[j])."""
+        """Output over a grid of a two-input engine; z[j, i] = F(x1[i], x2[j]).
+
+        Parameters
+        ----------
+        x1_grid, x2_grid : array_like
+            The grids of the two inputs, at least 2 points each.
+        output : str or None
+            The output's name (None for a single-output engine).
+
+        Returns
+        -------
+        Surface
+            The grids and the output over them.
+
+        Raises
+        ------
+        ParameterError
+            If the engine does not have two inputs, a grid is too short, or ``output`` is not accepted.
+        """
         if len(self.inputs) != 2:
             raise ParameterError(f"surface needs a two-input engine, this one has {len(self.inputs)}")
         j = self._output_index(output)
@@ -468,7 +714,25 @@ def thesis_engine(L1: float, L2: float, H: float, aggregation: str = "rule") -> 
     output "u" with singleton terms "negative" (-H), "zero" (0), "positive" (+H); rules (n,n)->negative,
     (n,p)->zero, (p,n)->zero, (p,p)->positive; AND = min; centroid (alpha = 1). ``aggregation`` "rule" is
     the thesis' eq. 4.14 (agrees with :func:`thesis_map` to 1e-12); "term" is the max-union variant.
-    L1, L2 > 0 and H >= 0 in the inputs' and output's units.
+
+    Parameters
+    ----------
+    L1, L2 : float
+        The ramp half-widths of the inputs, > 0 (the inputs' unit, [V] in the controllers).
+    H : float
+        The output singleton, >= 0 (the output's unit, [V]).
+    aggregation : {"rule", "term"}
+        The aggregation.
+
+    Returns
+    -------
+    MamdaniEngine
+        The engine.
+
+    Raises
+    ------
+    ParameterError
+        If a half-width is not > 0, ``H`` is negative, or ``aggregation`` is not a choice.
     """
     L1 = check_positive("L1", L1)
     L2 = check_positive("L2", L2)
