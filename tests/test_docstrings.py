@@ -32,10 +32,7 @@ PENDING: frozenset[str] = frozenset(
         "scara_gym.cdm_published",
         "scara_gym.codegen",
         "scara_gym.files",
-        "scara_gym.fuzzy.engine",
-        "scara_gym.fuzzy.membership",
         "scara_gym.fuzzy.plots",
-        "scara_gym.fuzzy.regions",
         "scara_gym.identify",
         "scara_gym.linear",
         "scara_gym.metrics",
@@ -161,6 +158,8 @@ def class_problems(cls: type) -> list[str]:
     if any(line.strip() == "## Arguments" for line in doc.splitlines()):
         return []  # an env class: Gymnasium's Markdown sections, its arguments on its env page (docs/_ext)
     found = sections(doc)
+    if getattr(cls, "_is_protocol", False):  # an interface: nothing to construct
+        return []
     if dataclasses.is_dataclass(cls):
         own = vars(cls).get("__annotations__", {})
         wanted = [f.name for f in dataclasses.fields(cls) if f.init and f.name in own]  # inherited: on the base
