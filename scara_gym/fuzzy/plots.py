@@ -55,7 +55,29 @@ def plot_membership(
     title: str | None = None,
 ) -> Figure:
     """Membership functions of one variable, several, or all of an engine's inputs and outputs (plotmf);
-    one panel per variable, titled with its name (``title``: a title for the whole figure)."""
+    one panel per variable, titled with its name.
+
+    Parameters
+    ----------
+    variables : LinguisticVariable, sequence of LinguisticVariable, or MamdaniEngine
+        The variables (an engine: its inputs and outputs).
+    path : str, Path or None
+        Where to write the figure as PNG (None: not written; an existing file is replaced atomically).
+    n_points : int
+        Points per curve.
+    title : str or None
+        A title for the whole figure.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+
+    Raises
+    ------
+    ParameterError
+        If there is no variable.
+    """
     if isinstance(variables, MamdaniEngine):
         vs = list(variables.inputs + variables.outputs)
     elif isinstance(variables, LinguisticVariable):
@@ -87,9 +109,35 @@ def plot_surface(
 ) -> Figure:
     """Control surface of a two-input engine (gensurf) as a 3-D surface ("3d") or filled contours ("contour").
 
-    ``labels`` (x1, x2, output) default to the variables' names with ``unit`` (the thesis maps work in
-    volts: scaled inputs K1 e, K2 De or K3 y, K4 Dy and the output increment, all [V]); ``title`` defaults
-    to 'control surface <output> = F(<x1>, <x2>)'.
+    Parameters
+    ----------
+    engine : MamdaniEngine
+        A two-input engine.
+    x1_grid, x2_grid : array_like
+        The grids of the two inputs, at least 2 points each.
+    path : str, Path or None
+        Where to write the figure as PNG (None: not written; an existing file is replaced atomically).
+    kind : {"3d", "contour"}
+        A 3-D surface or filled contours.
+    output : str or None
+        The output's name (None for a single-output engine).
+    labels : sequence of str or None
+        The axis labels (x1, x2, output); default the variables' names with ``unit``.
+    title : str or None
+        Default ``"control surface <output> = F(<x1>, <x2>)"``.
+    unit : str
+        The unit of the default labels (the thesis maps work in volts: scaled inputs K1 e, K2 De or K3 y,
+        K4 Dy and the output increment, all [V]).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+
+    Raises
+    ------
+    ParameterError
+        If ``kind`` is not a choice, ``labels`` is not three strings, or the engine or grids do not fit.
     """
     check_choice("kind", kind, ("3d", "contour"))
     s = engine.surface(x1_grid, x2_grid, output)
@@ -142,7 +190,31 @@ def plot_rule_view(
     engine: MamdaniEngine, x: Sequence[float], path: PathArg = None, output: str | None = None, n_points: int = 401
 ) -> Figure:
     """Rule view at one input point (ruleview): one row per rule, antecedents shaded to their degree, the
-    rule's implied outcome, and a last row with the aggregated outcome and the crisp output."""
+    rule's implied outcome, and a last row with the aggregated outcome and the crisp output.
+
+    Parameters
+    ----------
+    engine : MamdaniEngine
+        The engine.
+    x : sequence of float
+        The input point, one value per input.
+    path : str, Path or None
+        Where to write the figure as PNG (None: not written; an existing file is replaced atomically).
+    output : str or None
+        The output's name (None for a single-output engine).
+    n_points : int
+        Points per curve, > 0.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+
+    Raises
+    ------
+    ParameterError
+        If ``n_points`` is not > 0 or ``output`` is not one of the engine's.
+    """
     n_points = int(check_positive("n_points", n_points))
     act = engine.rule_activations(x)
     j = engine.output_names.index(output) if output is not None else 0
@@ -189,7 +261,29 @@ def plot_rule_view(
 
 
 def plot_regions(L1: float, L2: float, path: PathArg = None, span: float = 2.0, n_points: int = 401) -> Figure:
-    """Map of the regions IC1..IC12 of the thesis map over |x_i| <= span * L_i (stands in for figs 4.8-4.9)."""
+    """Map of the regions IC1..IC12 of the thesis map over |x_i| <= span * L_i (stands in for figs 4.8-4.9).
+
+    Parameters
+    ----------
+    L1, L2 : float
+        The ramp half-widths [V], > 0.
+    path : str, Path or None
+        Where to write the figure as PNG (None: not written; an existing file is replaced atomically).
+    span : float
+        The plotted half-range in half-widths, > 0.
+    n_points : int
+        Grid points per axis.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+
+    Raises
+    ------
+    ParameterError
+        If a half-width or ``span`` is not > 0.
+    """
     L1 = check_positive("L1", L1)
     L2 = check_positive("L2", L2)
     span = check_positive("span", span)
