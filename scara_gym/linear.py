@@ -27,7 +27,22 @@ RAD2DEG = 1.0 / DEG
 
 
 def state_space(params: ArmParams, x0: np.ndarray | None = None, v0: np.ndarray | None = None) -> control.StateSpace:
-    """Linearisation of (3.28) at (x0, v0) (default the origin): states rad, rad/s; output deg; input V."""
+    """Linearisation of (3.28) at an operating point.
+
+    Parameters
+    ----------
+    params : ArmParams
+        The arm (with its payload).
+    x0 : ndarray or None
+        The state [q1, q2, dq1, dq2] [rad, rad/s] (default the origin).
+    v0 : ndarray or None
+        The input voltages [V] (default zero).
+
+    Returns
+    -------
+    control.StateSpace
+        States [rad, rad/s], outputs the angles [deg], inputs the voltages [V].
+    """
     import control
 
     x = np.zeros(4) if x0 is None else np.asarray(x0, dtype=float)
@@ -41,7 +56,12 @@ def state_space(params: ArmParams, x0: np.ndarray | None = None, v0: np.ndarray 
 class TransferCoefficients:
     """P(s) at the origin in the thesis' normalised form N_ij(s) / (s (d2 s^2 + d1 s + 1)).
 
-    ``den`` is [d2, d1, 1]; ``num[i][j]`` the numerator polynomial (highest power first) in deg/V.
+    Attributes
+    ----------
+    den : ndarray
+        [d2, d1, 1] (d2 [s^2], d1 [s]).
+    num : ((ndarray, ndarray), (ndarray, ndarray))
+        ``num[i][j]``: the numerator polynomial (highest power first) [deg/V].
     """
 
     den: np.ndarray
@@ -49,7 +69,18 @@ class TransferCoefficients:
 
 
 def transfer_coefficients(params: ArmParams) -> TransferCoefficients:
-    """Coefficients of (3.33) at the origin, normalised as (5.9) prints them."""
+    """Coefficients of (3.33) at the origin, normalised as (5.9) prints them.
+
+    Parameters
+    ----------
+    params : ArmParams
+        The arm (with its payload).
+
+    Returns
+    -------
+    TransferCoefficients
+        The common denominator and the four numerators.
+    """
     A, B = jacobians(np.zeros(4), np.zeros(2), params.packed())
     a33, a34, a43, a44 = A[2, 2], A[2, 3], A[3, 2], A[3, 3]
     b31, b32, b41, b42 = B[2, 0], B[2, 1], B[3, 0], B[3, 1]
@@ -74,18 +105,55 @@ def _element_tf(num: np.ndarray, den: np.ndarray) -> control.TransferFunction:
 
 
 def transfer_matrix(params: ArmParams) -> list[list[control.TransferFunction]]:
-    """P(s) of (5.9) as a 2x2 nested list of reduced SISO transfer functions [deg/V]."""
+    """P(s) of (5.9) as a 2x2 nested list of reduced SISO transfer functions.
+
+    Parameters
+    ----------
+    params : ArmParams
+        The arm (with its payload).
+
+    Returns
+    -------
+    list of list of control.TransferFunction
+        The 2x2 elements [deg/V], row i the output of joint i+1, column j the input of joint j+1.
+    """
     c = transfer_coefficients(params)
     return [[_element_tf(c.num[i][j], c.den) for j in range(2)] for i in range(2)]
 
 
 def discrete_transfer_matrix(params: ArmParams, dt: float = SAMPLE_TIME) -> list[list[control.TransferFunction]]:
-    """ZOH equivalent P(z) of each reduced element of P(s) of this arm, monic as (5.10) prints it."""
+    """ZOH equivalent P(z) of each reduced element of P(s) of this arm, monic as (5.10) prints it.
+
+    Parameters
+    ----------
+    params : ArmParams
+        The arm (with its payload).
+    dt : float
+        Sampling period [s] (default the thesis' 1 ms).
+
+    Returns
+    -------
+    list of list of control.TransferFunction
+        The 2x2 elements [deg/V] of period ``dt``, row i the output of joint i+1, column j the input of joint j+1.
+    """
     return zoh(transfer_matrix(params), dt)
 
 
 def discrete_state_space(params: ArmParams, dt: float = SAMPLE_TIME) -> control.StateSpace:
-    """ZOH discretisation of :func:`state_space` at the origin (a minimal-free 4-state model)."""
+    """ZOH discretisation of :func:`state_space` at the origin (a minimal-free 4-state model).
+
+    Parameters
+    ----------
+    params : ArmParams
+        The arm (with its payload).
+    dt : float
+        Sampling period [s] (default the thesis' 1 ms).
+
+    Returns
+    -------
+    control.StateSpace
+        The discrete model, period ``dt``.
+    """
     import control
 
     return control.c2d(state_space(params), dt, method="zoh")
@@ -95,6 +163,16 @@ def decoupled_models(params: ArmParams) -> tuple[control.TransferFunction, contr
     """Independent joint models (3.38-3.39): (K_Mi / B_Mi) / (s (T_i s + 1)) in deg/V.
 
     T_i is the effective time constant of the given arm (with its payload), M_i / B_Mi.
+
+    Parameters
+    ----------
+    params : ArmParams
+        The arm (with its payload).
+
+    Returns
+    -------
+    (control.TransferFunction, control.TransferFunction)
+        The models of joints 1 and 2 [deg/V].
     """
     import control
 
@@ -115,14 +193,33 @@ PRINTED_59_NUM = (
 
 
 def printed_transfer_matrix() -> list[list[control.TransferFunction]]:
-    """P(s) of (5.9) with the thesis' printed coefficients (the source of its (5.10))."""
+    """P(s) of (5.9) with the thesis' printed coefficients (the source of its (5.10)).
+
+    Returns
+    -------
+    list of list of control.TransferFunction
+        The 2x2 elements [deg/V], row i the output of joint i+1, column j the input of joint j+1.
+    """
     return [[_element_tf(PRINTED_59_NUM[i][j], PRINTED_59_DEN) for j in range(2)] for i in range(2)]
 
 
 def zoh(
     elements: list[list[control.TransferFunction]], dt: float = SAMPLE_TIME
 ) -> list[list[control.TransferFunction]]:
-    """ZOH-discretise each SISO element and normalise it monic (the form (5.10) prints)."""
+    """ZOH-discretise each SISO element and normalise it monic (the form (5.10) prints).
+
+    Parameters
+    ----------
+    elements : list of list of control.TransferFunction
+        Continuous SISO elements.
+    dt : float
+        Sampling period [s] (default the thesis' 1 ms).
+
+    Returns
+    -------
+    list of list of control.TransferFunction
+        The discrete elements, in the same layout.
+    """
     import control
 
     out = []
