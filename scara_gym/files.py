@@ -26,7 +26,13 @@ from scara_gym.errors import ParameterError
 
 
 def umask() -> int:
-    """The process umask (read without changing it where /proc allows)."""
+    """The process umask (read without changing it where /proc allows).
+
+    Returns
+    -------
+    int
+        The mask, e.g. 0o022.
+    """
     with contextlib.suppress(OSError, ValueError):
         for line in Path("/proc/self/status").read_text().splitlines():
             if line.startswith("Umask:"):

@@ -34,7 +34,31 @@ def joint_metrics(
     goal: float | None = None,
     tail: float = 0.1,
 ) -> dict[str, float]:
-    """All metrics of one joint. ``t`` [s] uniform, ``ref``, ``y`` [deg], ``v`` [V]; goal defaults to ref[-1]."""
+    """All metrics of one joint: those of :data:`KERNEL_METRICS`, overshoot, settling time, steady-state error.
+
+    Parameters
+    ----------
+    t : ndarray
+        Uniform tick times [s], shape (N,).
+    ref : ndarray
+        Reference [deg], shape (N,).
+    y : ndarray
+        Joint angle [deg], shape (N,).
+    v : ndarray
+        Voltage [V], shape (N,).
+    start : float or None
+        Start of the move [deg] (default ref[0]).
+    goal : float or None
+        Goal of the move [deg] (default ref[-1]); overshoot and the 2 % settling band are taken about it.
+    tail : float
+        Length of the end window whose mean error is the steady-state error [s].
+
+    Returns
+    -------
+    dict of str to float
+        Each metric by name (units in the names: deg, deg s, s; settling time inf if the episode ends
+        outside the band).
+    """
     t, ref, y, v = (np.asarray(a, dtype=float) for a in (t, ref, y, v))
     T = float(t[1] - t[0]) if t.size > 1 else 1.0
     e = ref - y
