@@ -83,19 +83,67 @@ def _nonzero(a: np.ndarray) -> np.ndarray:
 
 
 def stability_indices(a: Sequence[float] | np.ndarray) -> np.ndarray:
-    """gamma_1..gamma_{n-1} of the polynomial ``a`` (highest power first): gamma_i = a_i^2/(a_{i+1} a_{i-1})."""
+    """Stability indices of a polynomial: gamma_i = a_i^2/(a_{i+1} a_{i-1}).
+
+    Parameters
+    ----------
+    a : sequence of float or ndarray
+        The polynomial's coefficients, highest power first (degree >= 1, every coefficient nonzero).
+
+    Returns
+    -------
+    ndarray
+        gamma_1..gamma_{n-1}.
+
+    Raises
+    ------
+    ParameterError
+        If ``a`` is not a 1-D sequence of finite coefficients of degree >= 1, or a coefficient is zero.
+    """
     asc = _nonzero(_poly("a", a, min_len=2))
     return asc[1:-1] ** 2 / (asc[2:] * asc[:-2])
 
 
 def equivalent_time_constant(a: Sequence[float] | np.ndarray) -> float:
-    """tau = a_1 / a_0 [s] of the polynomial ``a`` (highest power first), eq. (B.8)."""
+    """Equivalent time constant tau = a_1 / a_0 of a polynomial, eq. (B.8).
+
+    Parameters
+    ----------
+    a : sequence of float or ndarray
+        The polynomial's coefficients, highest power first (degree >= 1, every coefficient nonzero).
+
+    Returns
+    -------
+    float
+        tau [s].
+
+    Raises
+    ------
+    ParameterError
+        If ``a`` is not a 1-D sequence of finite coefficients of degree >= 1, or a coefficient is zero.
+    """
     asc = _nonzero(_poly("a", a, min_len=2))
     return float(asc[1] / asc[0])
 
 
 def stability_limits(gammas: Sequence[float] | np.ndarray) -> np.ndarray:
-    """gamma_i* = 1/gamma_{i+1} + 1/gamma_{i-1} (gamma_0 = gamma_n = infinity) for gammas = gamma_1.., (B.9)."""
+    """Stability limits gamma_i* = 1/gamma_{i+1} + 1/gamma_{i-1} (gamma_0 = gamma_n = infinity), (B.9).
+
+    Parameters
+    ----------
+    gammas : sequence of float or ndarray
+        gamma_1, gamma_2, ..., each finite and > 0.
+
+    Returns
+    -------
+    ndarray
+        gamma_1*, gamma_2*, ...
+
+    Raises
+    ------
+    ParameterError
+        If a gamma is not finite and > 0.
+    """
     g = np.asarray(gammas, dtype=float).ravel()
     if not np.all(np.isfinite(g)) or np.any(g <= 0):
         raise ParameterError(f"gammas must be finite and > 0, got {list(g)}")
@@ -107,6 +155,25 @@ def target_polynomial(tau: float, gammas: Sequence[float], a0: float = 1.0) -> n
     """Manabe's target polynomial (B.10-B.11), highest power first: a_1 = tau a_0, a_{i+1} = a_i^2/(gamma_i a_{i-1}).
 
     Equivalently a_i = a_0 tau^i / (gamma_{i-1} gamma_{i-2}^2 ... gamma_1^{i-1}); the degree is len(gammas) + 1.
+
+    Parameters
+    ----------
+    tau : float
+        Equivalent time constant [s], > 0.
+    gammas : sequence of float
+        gamma_1, gamma_2, ..., each finite and > 0.
+    a0 : float
+        The constant coefficient (the scale).
+
+    Returns
+    -------
+    ndarray
+        The coefficients, highest power first.
+
+    Raises
+    ------
+    ParameterError
+        If ``tau`` is not > 0 or a gamma is not finite and > 0.
     """
     tau = check_positive("tau", tau)
     g = _check_gammas(gammas)
@@ -128,7 +195,23 @@ def _check_gammas(gammas: Sequence[float]) -> list[float]:
 
 
 def is_hurwitz(a: Sequence[float] | np.ndarray) -> bool:
-    """True if every root of ``a`` (highest power first) lies in the open left half plane."""
+    """Whether every root of a polynomial lies in the open left half plane.
+
+    Parameters
+    ----------
+    a : sequence of float or ndarray
+        The coefficients, highest power first.
+
+    Returns
+    -------
+    bool
+        True for a Hurwitz polynomial (a constant is).
+
+    Raises
+    ------
+    ParameterError
+        If ``a`` is not a 1-D sequence of finite coefficients.
+    """
     arr = _poly("a", a)
     return bool(arr.size == 1 or np.all(np.roots(arr).real < 0.0))
 
@@ -137,10 +220,23 @@ def is_hurwitz(a: Sequence[float] | np.ndarray) -> bool:
 class CDMIndices:
     """CDM view of one characteristic polynomial (Manabe's convention: gammas[0] = gamma_1).
 
-    ``satisfied``: every gamma_i exceeds its limit gamma_i* (the CDM design rule; for degree <= 4 this is
-    exactly Hurwitz stability given positive coefficients). ``lipatov_sufficient``: all a_i > 0 and
-    gamma_i > 1.12 gamma_i* for every i, which proves stability. ``lipatov_unstable``: some a_i <= 0 or
-    gamma_i gamma_{i+1} <= 1 (a_i a_{i+1} <= a_{i-1} a_{i+2}), which proves instability.
+    Attributes
+    ----------
+    coefficients : ndarray
+        The polynomial, highest power first.
+    gammas : ndarray
+        gamma_1..gamma_{n-1}.
+    gamma_limits : ndarray
+        gamma_1*..gamma_{n-1}* (NaN where a gamma is not positive).
+    tau : float
+        Equivalent time constant [s].
+    satisfied : bool
+        Every gamma_i exceeds its limit gamma_i* (the CDM design rule; for degree <= 4 this is exactly Hurwitz
+        stability given positive coefficients).
+    lipatov_sufficient : bool
+        All a_i > 0 and gamma_i > 1.12 gamma_i* for every i, which proves stability.
+    lipatov_unstable : bool
+        Some a_i <= 0 or gamma_i gamma_{i+1} <= 1 (a_i a_{i+1} <= a_{i-1} a_{i+2}), which proves instability.
     """
 
     coefficients: np.ndarray
@@ -157,7 +253,13 @@ class CDMIndices:
         return self.coefficients.size - 1
 
     def as_dict(self) -> dict[str, object]:
-        """JSON-friendly fields."""
+        """JSON-friendly fields.
+
+        Returns
+        -------
+        dict
+            Every field by name, arrays as lists.
+        """
         return {
             "coefficients": self.coefficients.tolist(),
             "gammas": self.gammas.tolist(),
@@ -170,7 +272,23 @@ class CDMIndices:
 
 
 def cdm_indices(a: Sequence[float] | np.ndarray) -> CDMIndices:
-    """tau, gammas, limits and the stability flags of the polynomial ``a`` (highest power first)."""
+    """tau, gammas, limits and the stability flags of a polynomial.
+
+    Parameters
+    ----------
+    a : sequence of float or ndarray
+        The polynomial's coefficients, highest power first (degree >= 1).
+
+    Returns
+    -------
+    CDMIndices
+        Its CDM view.
+
+    Raises
+    ------
+    ParameterError
+        If ``a`` is not a 1-D sequence of finite coefficients of degree >= 1, or a coefficient is zero.
+    """
     arr = _poly("a", a, min_len=2)
     gammas = stability_indices(arr)
     tau = equivalent_time_constant(arr)
@@ -194,7 +312,29 @@ def cdm_indices(a: Sequence[float] | np.ndarray) -> CDMIndices:
 
 
 def characteristic_polynomial(Ap: Sequence[float], Bp: Sequence[float], Ki: float, Kp: float, Kd: float) -> np.ndarray:
-    """P(s) = s Ap(s) + Bp(s) (Kd s^2 + Kp s + Ki) of the I-PD loop around Bp/Ap, highest power first."""
+    """P(s) = s Ap(s) + Bp(s) (Kd s^2 + Kp s + Ki) of the I-PD loop around Bp/Ap.
+
+    Parameters
+    ----------
+    Ap, Bp : sequence of float
+        The plant's denominator and numerator, highest power first.
+    Ki : float
+        Integral gain [V/(deg s)].
+    Kp : float
+        Proportional gain [V/deg].
+    Kd : float
+        Derivative gain [V s/deg].
+
+    Returns
+    -------
+    ndarray
+        P(s), highest power first.
+
+    Raises
+    ------
+    ParameterError
+        If a polynomial has non-finite coefficients or a gain is not finite.
+    """
     ap, bp = _poly("Ap", Ap), _poly("Bp", Bp)
     gains = [float(x) for x in (Kd, Kp, Ki)]
     if not all(math.isfinite(x) for x in gains):
@@ -212,10 +352,30 @@ Template = Sequence[float | None]
 class CDMDesign:
     """Result of :func:`design`: the controller, the achieved polynomial and how well it meets the target.
 
-    ``target`` is a_0 P_T(s) with the requested tau and gammas (free ones as solved, in ``tau_target`` and
-    ``gammas_target``); ``errors`` the relative coefficient errors P_i / target_i - 1 (highest power first),
-    ``residual`` their largest magnitude (0 up to rounding when the system is square and solvable).
-    ``at_bound`` names free indices that ended at the edge of their search range (no exact solution).
+    Attributes
+    ----------
+    Ac, Bc : ndarray
+        The controller polynomials, highest power first.
+    polynomial : ndarray
+        The achieved characteristic polynomial Ac Ap + Bc Bp.
+    target : ndarray
+        a_0 P_T(s) with the requested tau and gammas (free ones as solved).
+    tau_target : float
+        The target's tau [s].
+    gammas_target : ndarray
+        The target's gammas.
+    free : tuple of str
+        The indices that were solved for (``"tau"``, ``"gamma_1"``, ...).
+    at_bound : tuple of str
+        The free indices that ended at the edge of their search range (no exact solution).
+    errors : ndarray
+        The relative coefficient errors P_i / target_i - 1 (highest power first).
+    residual : float
+        Their largest magnitude (0 up to rounding when the system is square and solvable).
+    n_equations, n_unknowns : int
+        Coefficient equations and unknowns (free coefficients, the a_0 scale, free indices).
+    indices : CDMIndices
+        The CDM view of the achieved polynomial.
     """
 
     Ac: np.ndarray
@@ -351,13 +511,32 @@ def design(
 ) -> CDMDesign:
     """Solve Ac Ap + Bc Bp = a_0 P_T(tau, gammas) for the free (None) coefficients of Ac and Bc.
 
-    Ap, Bp: the plant Bp/Ap, highest power first. Ac, Bc: controller templates, highest power first, a
-    number fixes a coefficient and None frees it. tau [s] > 0 and gammas = (gamma_1, .., gamma_{n-1}) > 0,
-    n = deg P; any of them may be None (free: solved for). The equations are the n + 1 coefficients; the
-    unknowns the free coefficients, a_0 (unless nothing is fixed, then a_0 = 1) and the free indices. The
-    coefficients are fitted in relative terms by (linear) least squares; free indices by a multi-start
-    nonlinear least squares on top. Over-determined systems report their residual; under-determined or
-    rank-deficient ones raise ParameterError.
+    The equations are the n + 1 coefficients; the unknowns the free coefficients, a_0 (unless nothing is
+    fixed, then a_0 = 1) and the free indices. The coefficients are fitted in relative terms by (linear) least
+    squares; free indices by a multi-start nonlinear least squares on top. Over-determined systems report
+    their residual.
+
+    Parameters
+    ----------
+    Ap, Bp : sequence of float
+        The plant Bp/Ap, highest power first.
+    Ac, Bc : Template
+        Controller templates, highest power first: a number fixes a coefficient and None frees it.
+    tau : float or None
+        The target's equivalent time constant [s], > 0, or None (free: solved for).
+    gammas : sequence of (float or None)
+        gamma_1, .., gamma_{n-1} (n = deg P), each > 0 or None (free); at most :data:`MAX_FREE` indices free.
+
+    Returns
+    -------
+    CDMDesign
+        The controller, the achieved polynomial and how well it meets the target.
+
+    Raises
+    ------
+    ParameterError
+        If a polynomial or index is not accepted, too many indices are free, or the system is
+        under-determined or rank-deficient.
     """
     ap, bp = _poly("Ap", Ap), _poly("Bp", Bp)
     prob = _Problem(ap, bp, Ac, Bc)
@@ -490,7 +669,19 @@ def _indices_or_nan(poly: np.ndarray) -> CDMIndices:
 
 @dataclass(frozen=True)
 class IPDDesign:
-    """A CDM I-PD design: Ki [V/(deg s)], Kp [V/deg], Kd [V s/deg] and the underlying :class:`CDMDesign`."""
+    """A CDM I-PD design: the continuous gains and the underlying :class:`CDMDesign`.
+
+    Attributes
+    ----------
+    Ki : float
+        Integral gain [V/(deg s)].
+    Kp : float
+        Proportional gain [V/deg].
+    Kd : float
+        Derivative gain [V s/deg].
+    cdm : CDMDesign
+        The design behind them.
+    """
 
     Ki: float
     Kp: float
@@ -503,12 +694,44 @@ class IPDDesign:
         return self.cdm.indices
 
     def digital(self, T: float = SAMPLE_TIME) -> tuple[float, float, float, float]:
-        """(K1, K2, K3, K4) of (4.7) at sampling period T [s]: Ki T, Ki T / 2, Kp, Kd / T."""
+        """The digital gains of (4.7): Ki T, Ki T / 2, Kp, Kd / T.
+
+        Parameters
+        ----------
+        T : float
+            Sampling period [s], > 0.
+
+        Returns
+        -------
+        (float, float, float, float)
+            K1, K2, K3, K4.
+
+        Raises
+        ------
+        ParameterError
+            If ``T`` is not > 0.
+        """
         T = check_positive("T", T)
         return self.Ki * T, self.Ki * T / 2.0, self.Kp, self.Kd / T
 
     def gains(self, T: float = SAMPLE_TIME) -> IPDGains:
-        """The controller object (raises ParameterError if a designed gain is negative)."""
+        """The controller object.
+
+        Parameters
+        ----------
+        T : float
+            Sampling period [s], > 0.
+
+        Returns
+        -------
+        IPDGains
+            The I-PD with these gains.
+
+        Raises
+        ------
+        ParameterError
+            If a designed gain is negative or ``T`` is not > 0.
+        """
         return IPDGains(Ki=self.Ki, Kp=self.Kp, Kd=self.Kd, T=T)
 
 
@@ -547,8 +770,28 @@ def design_ipd(
 def plant_polynomials(
     joint: int, plant: Plant = "coupled", params: ArmParams = THESIS_ARM
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(Ap, Bp) of joint 1 or 2, highest power first, deg/V: P_jj of (5.9) ('coupled' from ``params``,
-    'printed' as the thesis prints it) or the decoupled model (3.38-3.39) ('decoupled')."""
+    """The plant polynomials of one joint.
+
+    Parameters
+    ----------
+    joint : int
+        1 or 2.
+    plant : {"coupled", "decoupled", "printed"}
+        P_jj of (5.9) computed from ``params`` (``"coupled"``) or as the thesis prints it (``"printed"``), or
+        the decoupled model (3.38-3.39).
+    params : ArmParams
+        The arm (unused for ``"printed"``).
+
+    Returns
+    -------
+    Ap, Bp : ndarray
+        Denominator and numerator, highest power first [deg/V].
+
+    Raises
+    ------
+    ParameterError
+        If ``joint`` is not 1 or 2 or ``plant`` is not a choice.
+    """
     if joint not in (1, 2):
         raise ParameterError(f"joint must be 1 or 2, got {joint!r}")
     check_choice("plant", plant, PLANTS)
@@ -580,11 +823,31 @@ def coefficient_diagram(
     components: Mapping[str, Sequence[float]] | None = None,
     title: str | None = None,
 ) -> Figure:
-    """Manabe's coefficient diagram of ``a`` (highest power first): a_i on a log scale against i (highest
-    order on the left), gamma_i and gamma_i* on a second log axis, tau in the title. ``components``
-    overlays named polynomials (e.g. s Ap, Ki Bp) by |coefficient|. Returns the (Agg) figure, with the legend
-    below the panel (inside it, the legend of the two axes' lines would sit on one of them); on a given ``ax``,
-    the legend goes where it covers the fewest of the coefficients."""
+    """Manabe's coefficient diagram: a_i on a log scale against i (highest order on the left), gamma_i and
+    gamma_i* on a second log axis, tau in the title.
+
+    Parameters
+    ----------
+    a : sequence of float or ndarray
+        The polynomial, highest power first (degree >= 1).
+    ax : matplotlib.axes.Axes or None
+        Draw into it (the legend goes where it covers the fewest of the coefficients), or None: a new figure
+        with the legend below the panel (inside it, the legend of the two axes' lines would sit on one of them).
+    components : Mapping of str to sequence of float, or None
+        Named polynomials (e.g. s Ap, Ki Bp) overlaid by |coefficient|.
+    title : str or None
+        The axes title (default "coefficient diagram" with tau [s]).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The (Agg) figure.
+
+    Raises
+    ------
+    ParameterError
+        If ``a`` is not a polynomial of degree >= 1 with finite, nonzero coefficients.
+    """
     arr = _poly("a", a, min_len=2)
     ind = cdm_indices(arr)
     own = ax is None
