@@ -26,7 +26,17 @@ from scara_gym.presets import THESIS_IPD
 
 @dataclass(frozen=True)
 class StatedIndices:
-    """tau [s] and gamma_1, gamma_2, ... as the thesis states them for one joint."""
+    """The CDM indices as the thesis states them for one joint.
+
+    Attributes
+    ----------
+    tau : float
+        Equivalent time constant [s].
+    gammas : tuple of float
+        gamma_1, gamma_2, ...
+    source : str
+        Where the thesis states them (``"chapter 5.2"``, ``"appendix B"``).
+    """
 
     tau: float
     gammas: tuple[float, ...]
@@ -50,10 +60,24 @@ APPENDIX_B_STATED: tuple[StatedIndices, StatedIndices] = (
 class PublishedJointReport:
     """For one joint: the published gains, the stated indices, and what the gains really give.
 
-    ``achieved[plant]`` are the indices of the published gains on each joint model; ``redesign[plant]``
-    the I-PD designed from the chapter-5.2 indices: 'least squares' uses all stated gammas (the first n-1
-    for the decoupled model, which has only two), 'gamma_1 free' keeps tau, gamma_2, gamma_3 exact and
-    solves for gamma_1 (square; on the coupled P_11 it gives SPEC's Ki = 1.956, Kp = 1.161, Kd = 0.0432).
+    Attributes
+    ----------
+    joint : int
+        1 or 2.
+    gains : IPDGains
+        The published gains.
+    stated : StatedIndices
+        The indices chapter 5.2 states.
+    appendix_b : StatedIndices
+        The indices appendix B states.
+    achieved : Mapping of str to CDMIndices
+        ``achieved[plant]``: the indices of the published gains on each joint model of
+        :data:`~scara_gym.cdm.PLANTS`.
+    redesign : Mapping of str to Mapping of str to IPDDesign
+        ``redesign[plant]``: the I-PD designed from the chapter-5.2 indices: ``"least squares"`` uses all
+        stated gammas (the first n-1 for the decoupled model, which has only two), ``"gamma_1 free"`` keeps
+        tau, gamma_2, gamma_3 exact and solves for gamma_1 (square; on the coupled P_11 it gives SPEC's
+        Ki = 1.956, Kp = 1.161, Kd = 0.0432).
     """
 
     joint: int
@@ -71,6 +95,16 @@ def report_published(params: ArmParams = THESIS_ARM) -> tuple[PublishedJointRepo
     inconsistent (least-squares residual 0.09 joint 1, 0.03 joint 2), on the arm with the 0.8 kg payload
     consistent to 4e-4 (gamma_1 comes out 3.50 when left free), yet the gains they give there (Ki 1.74,
     Kp 0.733, Kd 0.0335; joint 2: 1.92, 0.935, 0.0552) are still not the published ones.
+
+    Parameters
+    ----------
+    params : ArmParams
+        The arm the coupled and decoupled models are computed from.
+
+    Returns
+    -------
+    (PublishedJointReport, PublishedJointReport)
+        The reports of joints 1 and 2.
     """
     out = []
     for j in (1, 2):
