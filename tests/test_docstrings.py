@@ -28,8 +28,6 @@ PENDING: frozenset[str] = frozenset(
         "scara_gym.armfile",
         "scara_gym.baselines.reproduce",
         "scara_gym.baselines.scenarios",
-        "scara_gym.cdm",
-        "scara_gym.cdm_published",
         "scara_gym.codegen",
         "scara_gym.identify",
         "scara_gym.plotting",
