@@ -57,7 +57,18 @@ def _field_names() -> tuple[str, ...]:
 
 
 def field_range(name: str) -> str:
-    """The accepted range of an arm field, as the error messages state it (:func:`scara_gym.params.arm_range`)."""
+    """The accepted range of an arm field, as the error messages state it (:func:`scara_gym.params.arm_range`).
+
+    Parameters
+    ----------
+    name : str
+        An :class:`~scara_gym.params.ArmParams` field.
+
+    Returns
+    -------
+    str
+        Its range with its unit, e.g. ``[0.001, 1000] kg``.
+    """
     return arm_range(name)
 
 
@@ -92,8 +103,23 @@ def arm_to_dict(arm: ArmParams, meta: dict[str, Any] | None = None, loop: LoopPa
 
 
 def loop_from_dict(data: object) -> LoopParams:
-    """The :class:`LoopParams` of an arm file's JSON form (:data:`NO_LOOP` without a ``loop`` object);
-    ParameterError naming the field and its range."""
+    """The :class:`LoopParams` of an arm file's JSON form.
+
+    Parameters
+    ----------
+    data : object
+        The JSON object of an arm file.
+
+    Returns
+    -------
+    LoopParams
+        Its ``loop`` object's fields (:data:`NO_LOOP` without a ``loop`` object).
+
+    Raises
+    ------
+    ParameterError
+        Naming an unknown field, or a field out of its range.
+    """
     if not isinstance(data, dict) or "loop" not in data:
         return NO_LOOP
     fields = check_keys("arm file 'loop'", data["loop"], LOOP_FIELDS, kind="field")
@@ -150,14 +176,41 @@ def arm_from_dict(data: object) -> ArmParams:
 
 
 def arm_meta(data: dict[str, Any]) -> dict[str, Any]:
-    """The ``meta`` object of an arm file's JSON form (empty if none)."""
+    """The ``meta`` object of an arm file's JSON form.
+
+    Parameters
+    ----------
+    data : dict
+        The JSON object of an arm file.
+
+    Returns
+    -------
+    dict
+        A copy of its ``meta`` (empty if none).
+    """
     meta = data.get("meta", {}) if isinstance(data, dict) else {}
     return dict(meta) if isinstance(meta, dict) else {}
 
 
 def read_arm_file(path: str | Path) -> dict[str, Any]:
-    """The JSON object of an arm file; ParameterError (naming the file) if it is not a readable regular file, not
-    UTF-8 or not strict JSON (:func:`scara_gym.files.read_json`), or not an object."""
+    """The JSON object of an arm file.
+
+    Parameters
+    ----------
+    path : str or Path
+        The arm file.
+
+    Returns
+    -------
+    dict
+        Its JSON object.
+
+    Raises
+    ------
+    ParameterError
+        Naming the file if it is not a readable regular file, not UTF-8 or not strict JSON
+        (:func:`scara_gym.files.read_json`), or not an object.
+    """
     data = read_json(path, "arm file")
     if not isinstance(data, dict):
         raise ParameterError(f"arm file {path} holds a JSON {type(data).__name__}; expected an object")
@@ -253,7 +306,19 @@ def resolve_arm(arm: ArmLike | None, name: str = "arm") -> ArmParams:
 
 
 def describe_arm(arm: ArmParams) -> str:
-    """One line naming an arm: 'thesis arm' or the fields that differ from it."""
+    """One line naming an arm.
+
+    Parameters
+    ----------
+    arm : ArmParams
+        The arm.
+
+    Returns
+    -------
+    str
+        ``"thesis arm"``, or ``"thesis arm with "`` and the fields that differ from it (relative tolerance 1e-6)
+        as ``name=value``.
+    """
     diff = [
         f"{f.name}={getattr(arm, f.name):.6g}"
         for f in dataclasses.fields(ArmParams)
