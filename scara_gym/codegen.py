@@ -65,7 +65,19 @@ HELD_MAX = 1_000_000_000
 
 @dataclass(frozen=True)
 class CSource:
-    """The generated pair: ``header`` (file ``header_name``) and ``source`` (file ``source_name``)."""
+    """The generated pair of C files.
+
+    Attributes
+    ----------
+    header_name : str
+        The header's file name.
+    header : str
+        Its text.
+    source_name : str
+        The source's file name.
+    source : str
+        Its text.
+    """
 
     header_name: str
     header: str
@@ -73,12 +85,34 @@ class CSource:
     source: str
 
     def files(self) -> dict[str, str]:
-        """File name -> text."""
+        """The two files.
+
+        Returns
+        -------
+        dict of str to str
+            File name -> text.
+        """
         return {self.header_name: self.header, self.source_name: self.source}
 
 
 def check_name(name: str) -> str:
-    """``name`` if it is a usable C identifier prefix (a letter, then letters, digits, _; at most NAME_MAX)."""
+    """``name`` if it is a usable C identifier prefix.
+
+    Parameters
+    ----------
+    name : str
+        The prefix: a letter, then letters, digits, _; at most :data:`NAME_MAX` characters; not a C keyword.
+
+    Returns
+    -------
+    str
+        ``name``.
+
+    Raises
+    ------
+    ParameterError
+        If it is not such an identifier.
+    """
     if not isinstance(name, str) or not _NAME_RE.fullmatch(name) or len(name) > NAME_MAX or name in _C_KEYWORDS:
         raise ParameterError(
             f"name must be a C identifier of 1 to {NAME_MAX} characters (a letter, then letters, digits or _; "
@@ -88,14 +122,40 @@ def check_name(name: str) -> str:
 
 
 def check_precision(precision: str) -> tuple[str, ...]:
-    """The function sets to generate for ``precision`` (one of :data:`PRECISIONS`)."""
+    """The function sets to generate for a precision.
+
+    Parameters
+    ----------
+    precision : str
+        One of :data:`PRECISIONS`.
+
+    Returns
+    -------
+    tuple of str
+        The function sets it names.
+
+    Raises
+    ------
+    ParameterError
+        Listing the choices if ``precision`` is none of them.
+    """
     if precision not in PRECISIONS:
         raise ParameterError(f"precision must be one of {', '.join(PRECISIONS)}; got {precision!r}")
     return _SETS.get(precision, (precision,))
 
 
 def check_max_jump(max_jump: float) -> float:
-    """``max_jump`` [deg per tick] if it is a finite number > 0 (the measurement guard's limit).
+    """``max_jump`` if it is a finite number > 0 (the measurement guard's limit).
+
+    Parameters
+    ----------
+    max_jump : float
+        The limit [deg per tick].
+
+    Returns
+    -------
+    float
+        ``max_jump``.
 
     Raises
     ------
@@ -109,8 +169,26 @@ def check_max_jump(max_jump: float) -> float:
 
 
 def c_literal(x: float, ctype: str) -> str:
-    """A C literal of ``x`` that the compiler reads back exactly: shortest round-trip decimal of the double,
-    or, for ``float``, of the nearest float (with the ``f`` suffix)."""
+    """A C literal that the compiler reads back exactly: shortest round-trip decimal of the double, or, for
+    ``float``, of the nearest float (with the ``f`` suffix).
+
+    Parameters
+    ----------
+    x : float
+        The constant.
+    ctype : str
+        ``"double"`` or ``"float"``.
+
+    Returns
+    -------
+    str
+        The literal.
+
+    Raises
+    ------
+    ParameterError
+        If ``x`` is not finite or overflows a float.
+    """
     x = float(x)
     if not math.isfinite(x):
         raise ParameterError(f"constant {x!r} is not finite: no C literal")
@@ -426,8 +504,25 @@ _MANT_BITS = 29  # |mantissa| < 2^29, so a mantissa times a 33-bit difference st
 
 
 def fixed_gain(value: float, what: str) -> tuple[int, int]:
-    """(m, s) with m * 2^-s the nearest 29-bit-mantissa value of ``value`` (0 <= s <= 62): the fixed-point
-    form of one multiplier. Refuses a value outside what the shifts reach."""
+    """The fixed-point form of one multiplier.
+
+    Parameters
+    ----------
+    value : float
+        The multiplier.
+    what : str
+        What it is, as the message names it.
+
+    Returns
+    -------
+    m, s : int
+        m * 2^-s the nearest 29-bit-mantissa value of ``value``, 0 <= s <= 62.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``what`` if the value is outside what the shifts reach (about 1e-10 .. 5e8).
+    """
     if value == 0.0:
         return 0, 0
     s = _MANT_BITS - 1 - math.frexp(abs(value))[1] + 1
@@ -451,8 +546,18 @@ def _fixed_q16(value: float, what: str) -> int:
 
 
 def fixed_max_jump(max_jump: float) -> int:
-    """The guard's limit [deg per tick] in Q16.16, at most INT32_MAX (a larger limit accepts every jump an int32
-    angle can make in one tick)."""
+    """The guard's limit in Q16.16.
+
+    Parameters
+    ----------
+    max_jump : float
+        The limit [deg per tick], > 0.
+
+    Returns
+    -------
+    int
+        It in Q16.16, at most INT32_MAX (a larger limit accepts every jump an int32 angle can make in one tick).
+    """
     return int(min(round(max_jump * Q16), (1 << 31) - 1))
 
 
