@@ -42,7 +42,20 @@ _KEYWORDS = (
 
 
 def controller_colour(label: str, index: int = 0) -> str:
-    """The colour of a controller label ('CDM I-PD', 'thesis fuzzy I-PD', 'tuned fuzzy #7', 'agent', ...)."""
+    """The colour of a controller label.
+
+    Parameters
+    ----------
+    label : str
+        The label (``"CDM I-PD"``, ``"thesis fuzzy I-PD"``, ``"tuned fuzzy #7"``, ``"agent"``, ...).
+    index : int
+        Its position among the labels shown, for a label of no known family.
+
+    Returns
+    -------
+    str
+        The colour: its family's from :data:`CONTROLLER_COLOURS`, else one of the others by ``index``.
+    """
     low = label.lower()
     for key, family in _KEYWORDS:
         if key in low:
@@ -54,7 +67,13 @@ def plain_log_ticks(ax: Axes) -> None:
     """Tick labels of a log y axis as plain numbers (0.2, 0.5, 1, 2) rather than 2 x 10^-1, with enough of them to
     read values in every decade shown (1-2-5 ticks up to about three decades, decades beyond), and at least two
     in any range: a range narrower than 1 to 2 (1.00 to 1.04, the objectives of a study near the CDM I-PD) gets
-    evenly spaced ticks (1.01, 1.02, 1.03)."""
+    evenly spaced ticks (1.01, 1.02, 1.03).
+
+    Parameters
+    ----------
+    ax : matplotlib.axes.Axes
+        Axes with a log y axis; its locator and formatters are set.
+    """
     from matplotlib.ticker import FuncFormatter, LogLocator, MaxNLocator, NullFormatter
 
     class _Locator(LogLocator):
@@ -76,8 +95,19 @@ def plain_log_ticks(ax: Axes) -> None:
 
 
 def scenario_title(scenario: Scenario) -> str:
-    """The scenario as the thesis names it: '1st link (0.8 kg load)', 'both links (no load)' (+ plant if not
-    the nonlinear arm, + horizon if not 2 s)."""
+    """The scenario as the thesis names it.
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The task.
+
+    Returns
+    -------
+    str
+        ``"1st link (0.8 kg load)"``, ``"both links (no load)"`` (+ the plant if not the nonlinear arm, + the
+        horizon [s] if not 2 s).
+    """
     links = {"1": "1st link", "2": "2nd link", "both": "both links"}[scenario.joints]
     load = "no load" if scenario.payload == 0 else f"{scenario.payload:g} kg load"
     extra = "" if scenario.plant == "nonlinear" else f", {scenario.plant} plant"
@@ -88,8 +118,26 @@ def scenario_title(scenario: Scenario) -> str:
 def plot_responses(results: Mapping[str, SimulationResult], title: str = "", path: str | Path | None = None) -> Figure:
     """Response, error and control signal of each labelled result; saved as PNG when ``path`` is given.
 
-    ``title`` says what is compared (controllers and scenario); without one the figure is titled with the
-    controllers and the scenario. One legend below the panels (inside a panel it would sit on a response).
+    One legend below the panels (inside a panel it would sit on a response).
+
+    Parameters
+    ----------
+    results : Mapping of str to SimulationResult
+        The results by controller label, at least one, all of the same scenario.
+    title : str
+        What is compared (controllers and scenario); empty: the controllers and the scenario.
+    path : str, Path or None
+        Where to write the PNG (atomically), or None.
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        Angle [deg], error [deg] and control signal [V] against time [s], one column per controlled joint.
+
+    Raises
+    ------
+    ValueError
+        If ``results`` is empty.
     """
     from matplotlib.figure import Figure  # here: the tables that share this module's colours load no matplotlib
 
@@ -127,8 +175,23 @@ def plot_responses(results: Mapping[str, SimulationResult], title: str = "", pat
 
 
 def fit_title(fig: Figure, text: str, fontsize: float = 12.0) -> str:
-    """``text`` wrapped into lines that fit the figure's width at ``fontsize`` [pt] (a suptitle of a one-joint
-    figure would run past both edges)."""
+    """A title wrapped into lines that fit the figure's width (a suptitle of a one-joint figure would run past
+    both edges).
+
+    Parameters
+    ----------
+    fig : matplotlib.figure.Figure
+        The figure.
+    text : str
+        The title.
+    fontsize : float
+        Its font size [pt].
+
+    Returns
+    -------
+    str
+        ``text`` with line breaks.
+    """
     import textwrap
 
     width = max(20, int(fig.get_figwidth() * 72.0 / (0.6 * fontsize)))
@@ -436,7 +499,20 @@ def _axes_problems(fig: Figure, ax: Axes, name: str, group: list[Axes]) -> list[
 
 
 def response_table(results: Mapping[str, SimulationResult], keys: tuple[str, ...]) -> list[dict[str, object]]:
-    """Rows (controller, joint, metric values) for a set of labelled results."""
+    """Rows (controller, joint, metric values) for a set of labelled results.
+
+    Parameters
+    ----------
+    results : Mapping of str to SimulationResult
+        The results by controller label.
+    keys : tuple of str
+        The metrics of each row (kernel metric names).
+
+    Returns
+    -------
+    list of dict
+        One row per result and controlled joint, the metrics rounded to 6 decimals.
+    """
     rows: list[dict[str, object]] = []
     for label, res in results.items():
         for joint, m in res.metrics.items():
