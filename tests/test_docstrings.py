@@ -25,12 +25,9 @@ exclusion goes when they do."""
 
 PENDING: frozenset[str] = frozenset(
     {
-        "scara_gym.armfile",
         "scara_gym.baselines.reproduce",
         "scara_gym.baselines.scenarios",
-        "scara_gym.codegen",
         "scara_gym.identify",
-        "scara_gym.plotting",
         "scara_gym.tuning.batch.episodes",
         "scara_gym.tuning.batch.loop",
         "scara_gym.tuning.batch.mirror",
