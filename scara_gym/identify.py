@@ -134,10 +134,23 @@ FILTER_WINDOW_S = 0.05
 
 @dataclass(frozen=True)
 class ArmLog:
-    """One experiment: sample times ``t`` [s] (increasing), voltages ``v`` (N, 2) [V], angles ``q`` (N, 2) [deg].
+    """One experiment: sample times, voltages and angles.
 
-    ``lines`` are the file's line numbers of the rows (for messages; None: rows counted from 0), ``ignored``
-    the header's columns the fit does not use (beyond :data:`KNOWN_EXTRA_COLUMNS`)."""
+    Attributes
+    ----------
+    t : ndarray
+        Sample times [s], (N,), increasing.
+    v : ndarray
+        Voltages [V], (N, 2).
+    q : ndarray
+        Angles [deg], (N, 2).
+    name : str
+        The log's name in messages (its file).
+    lines : tuple of int or None
+        The file's line numbers of the rows (for messages; None: rows counted from 0).
+    ignored : tuple of str
+        The header's columns the fit does not use (beyond :data:`KNOWN_EXTRA_COLUMNS`).
+    """
 
     t: np.ndarray
     v: np.ndarray
@@ -174,7 +187,18 @@ class ArmLog:
         return np.setdiff1d(np.arange(ticks[-1] + 1), ticks)
 
     def where(self, row: int) -> str:
-        """'line N' of the file (or 'row N' of an array log) of the row index ``row``."""
+        """Where a row is, for messages.
+
+        Parameters
+        ----------
+        row : int
+            The row index.
+
+        Returns
+        -------
+        str
+            ``"line N"`` of the file, or ``"row N"`` of an array log.
+        """
         return f"line {self.lines[row]}" if self.lines is not None else f"row {row}"
 
 
@@ -183,10 +207,28 @@ def _csv_fields(line: str) -> list[str]:
 
 
 def parse_log(text: str, name: str = "log") -> ArmLog:
-    """The log of a CSV text (see :func:`read_log`); ParameterError naming the line and what is wrong.
+    """The log of a CSV text (see :func:`read_log`).
 
     A leading UTF-8 BOM, blank lines and CRLF line ends are accepted; a duplicated column, a row with more or
-    fewer fields than the header, a non-number, time in milliseconds and angles in radians are refused."""
+    fewer fields than the header, a non-number, time in milliseconds and angles in radians are refused.
+
+    Parameters
+    ----------
+    text : str
+        The CSV text.
+    name : str
+        The log's name in messages.
+
+    Returns
+    -------
+    ArmLog
+        The log.
+
+    Raises
+    ------
+    ParameterError
+        Naming the line and what is wrong.
+    """
     text = text.removeprefix("\ufeff")
     records = [(i + 1, line) for i, line in enumerate(text.splitlines()) if line.strip()]
     if not records:
@@ -228,8 +270,26 @@ def parse_log(text: str, name: str = "log") -> ArmLog:
 
 
 def check_file(path: str | Path, max_bytes: int = MAX_LOG_BYTES) -> Path:
-    """``path`` if it is a regular file of at most ``max_bytes`` bytes; ParameterError otherwise (checked before
-    reading: a device such as /dev/zero or a fifo would never end)."""
+    """``path`` if it is a regular file of at most ``max_bytes`` bytes (checked before reading: a device such as
+    /dev/zero or a fifo would never end).
+
+    Parameters
+    ----------
+    path : str or Path
+        The log file.
+    max_bytes : int
+        The largest size accepted [bytes].
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    ParameterError
+        If it does not exist, is not a regular file, or is larger.
+    """
     path = Path(path)
     if not path.exists():
         raise ParameterError(f"log {path} cannot be read: no such file")
@@ -241,10 +301,26 @@ def check_file(path: str | Path, max_bytes: int = MAX_LOG_BYTES) -> Path:
 
 
 def read_log(path: str | Path) -> ArmLog:
-    """A log CSV with a header naming at least t, v1, v2, q1, q2 (s, V, V, deg, deg); ParameterError otherwise.
+    """A log CSV with a header naming at least t, v1, v2, q1, q2 (s, V, V, deg, deg).
 
     The file must be regular and at most :data:`MAX_LOG_BYTES` (checked before reading); see :func:`parse_log`
-    and :func:`make_log` for what its rows must hold."""
+    and :func:`make_log` for what its rows must hold.
+
+    Parameters
+    ----------
+    path : str or Path
+        The log file.
+
+    Returns
+    -------
+    ArmLog
+        The log, named by its path.
+
+    Raises
+    ------
+    ParameterError
+        Naming the file (and the line) if it cannot be read, is not UTF-8, or its content is refused.
+    """
     path = check_file(path)
     try:
         text = path.read_bytes().decode("utf-8")
@@ -330,7 +406,18 @@ def check_units(log: ArmLog) -> None:
     """ParameterError if a log's time looks like milliseconds or its angles like radians (both measured by name).
 
     Time: a median sampling period above :data:`MAX_PERIOD_S`. Angles: both joints spanning less than
-    :data:`RADIAN_SPAN_DEG` (a log in degrees moving so little cannot identify the coupling anyway)."""
+    :data:`RADIAN_SPAN_DEG` (a log in degrees moving so little cannot identify the coupling anyway).
+
+    Parameters
+    ----------
+    log : ArmLog
+        The log.
+
+    Raises
+    ------
+    ParameterError
+        Naming the log and the suspected unit.
+    """
     period = log.period
     if period > MAX_PERIOD_S:
         raise ParameterError(
@@ -348,7 +435,18 @@ def check_units(log: ArmLog) -> None:
 
 # --- the parameterisation -------------------------------------------------------------------------------
 def theta_of(arm: ArmParams) -> np.ndarray:
-    """The identified quantities (:data:`PARAMETERS`) of an arm."""
+    """The identified quantities of an arm.
+
+    Parameters
+    ----------
+    arm : ArmParams
+        The arm.
+
+    Returns
+    -------
+    ndarray
+        Its values of :data:`PARAMETERS` (units :data:`UNITS`).
+    """
     p = arm.packed()
     k1, k2 = p[P_K1], p[P_K2]
     return np.array(
@@ -384,9 +482,25 @@ def _packed_of(theta: np.ndarray, base: ArmParams) -> np.ndarray:
 
 
 def arm_of(theta: Sequence[float], base: ArmParams = THESIS_ARM) -> ArmParams:
-    """The :class:`ArmParams` whose identified quantities are ``theta`` (base geometry, m1 and K_M1).
+    """The :class:`ArmParams` whose identified quantities are ``theta``.
 
-    ParameterError if they imply a non-physical arm (negative link mass or rotor inertia)."""
+    Parameters
+    ----------
+    theta : sequence of float
+        Values of :data:`PARAMETERS` (units :data:`UNITS`).
+    base : ArmParams
+        The arm whose geometry, m1 and K_M1 are kept.
+
+    Returns
+    -------
+    ArmParams
+        The arm.
+
+    Raises
+    ------
+    ParameterError
+        If they imply a non-physical arm (negative link mass or rotor inertia).
+    """
     theta = np.asarray(theta, float)
     base = dataclasses.replace(base, payload=0.0, damping_scale=1.0, torque_scale=1.0)
     p = _packed_of(theta, base)
@@ -417,7 +531,13 @@ def arm_of(theta: Sequence[float], base: ArmParams = THESIS_ARM) -> ArmParams:
 
 
 def thesis_start() -> np.ndarray:
-    """The starting point: the thesis' own identification (first-order fits of figures 5.2-5.3, no payload)."""
+    """The starting point: the thesis' own identification (first-order fits of figures 5.2-5.3, no payload).
+
+    Returns
+    -------
+    ndarray
+        :func:`theta_of` the thesis arm.
+    """
     return theta_of(THESIS_ARM)
 
 
@@ -441,7 +561,20 @@ def applied_voltages(log: ArmLog, delay: int = 0) -> np.ndarray:
 
     Without delay, row k's own; with one, the latest row logged at least ``delay`` nominal periods before t_k
     (row k - delay of a uniform log), and the first row's before it (the log does not say what came before; an
-    arm at rest under no voltage logs 0 V there, a moving one about its last voltage)."""
+    arm at rest under no voltage logs 0 V there, a moving one about its last voltage).
+
+    Parameters
+    ----------
+    log : ArmLog
+        The log.
+    delay : int
+        The loop delay [ticks], >= 0.
+
+    Returns
+    -------
+    ndarray
+        The voltages [V], (N-1, 2).
+    """
     if delay == 0:
         return np.ascontiguousarray(log.v[:-1])
     period = log.period
@@ -450,7 +583,18 @@ def applied_voltages(log: ArmLog, delay: int = 0) -> np.ndarray:
 
 
 def held_dropped(log: ArmLog) -> np.ndarray:
-    """The voltages (n_dropped, 2) [V] of a log's dropped rows held from the row before each (the fit's start)."""
+    """The voltages of a log's dropped rows held from the row before each (the fit's start).
+
+    Parameters
+    ----------
+    log : ArmLog
+        The log.
+
+    Returns
+    -------
+    ndarray
+        The voltages [V], (n_dropped, 2).
+    """
     ticks = log.ticks
     if ticks is None or not len(log.dropped):
         return np.zeros((0, 2))
@@ -654,7 +798,17 @@ class _Problem:
 
 @dataclass(frozen=True)
 class StartOutcome:
-    """One start of the fit: its name, the cost it reached and why its answer is not physical (None: it is)."""
+    """One start of the fit.
+
+    Attributes
+    ----------
+    name : str
+        The start's name.
+    cost : float
+        The cost it reached (least squares: half the sum of squared residuals, each joint weighted by its scatter).
+    error : str or None
+        Why its answer is not physical (None: it is).
+    """
 
     name: str
     cost: float
@@ -663,9 +817,45 @@ class StartOutcome:
 
 @dataclass(frozen=True)
 class Identification:
-    """The result of :func:`identify`: values, standard errors and 95 % intervals of :data:`PARAMETERS`, and the
-    loop: the delay [ticks] with its 95 % set, joint 2's encoder offset [deg], each log's initial speeds [deg/s]
-    and the voltages of its dropped rows [V]."""
+    """The result of :func:`identify`: the arm's identified quantities and the loop.
+
+    Attributes
+    ----------
+    values, stderr, low, high : ndarray
+        Values, standard errors and 95 % intervals of :data:`PARAMETERS` (units :data:`UNITS`).
+    arm : ArmParams
+        The identified arm.
+    rms_deg : (float, float)
+        Root-mean-square residual per joint [deg].
+    n_samples : int
+        Samples fitted, over all logs.
+    cost : float
+        The final cost (least squares: half the sum of squared residuals, each joint weighted by its scatter).
+    q0_deg : ndarray
+        Each log's first-row angles [deg], (n_logs, 2).
+    logs : tuple of ArmLog
+        The logs fitted.
+    substeps : int
+        RK4 steps per sample.
+    delay : int
+        The loop delay [ticks].
+    delay_low, delay_high : int
+        Its 95 % set [ticks].
+    delay_given : bool
+        The delay was given, not fitted.
+    delays_fitted : tuple of int
+        The delays the likelihood ratio compared [ticks].
+    offset_deg, offset_stderr : float
+        Joint 2's encoder offset and its standard error [deg].
+    offset_low, offset_high : float
+        Its 95 % interval [deg].
+    w0_deg, w0_stderr : ndarray
+        Each log's initial speeds and their standard errors [deg/s], (n_logs, 2).
+    starts : tuple of StartOutcome
+        The starts of the fit.
+    dropped_v : tuple of ndarray
+        The fitted voltages of each log's dropped rows [V].
+    """
 
     values: np.ndarray
     stderr: np.ndarray
@@ -698,7 +888,13 @@ class Identification:
         return LoopParams(delay_ticks=self.delay, q1_offset_deg=0.0, q2_offset_deg=self.offset_deg)
 
     def as_dict(self) -> dict[str, object]:
-        """JSON-ready summary (the ``meta`` an arm file records)."""
+        """JSON-ready summary (the ``meta`` an arm file records).
+
+        Returns
+        -------
+        dict
+            The method, the parameters with their intervals and units, the loop, the starts and the residual.
+        """
         return {
             "method": "linear least squares on filtered derivatives, then nonlinear least squares on (3.28) from "
             "each start (scipy.optimize.least_squares); delay by likelihood ratio",
@@ -724,7 +920,13 @@ class Identification:
         }
 
     def table(self) -> str:
-        """The values with their intervals, the loop terms and the residual, one line each."""
+        """The values with their intervals, the loop terms and the residual, one line each.
+
+        Returns
+        -------
+        str
+            The lines.
+        """
         lines = [
             f"{name:8s} = {v:.6g} {UNITS[name]}   95% [{lo:.6g}, {hi:.6g}]"
             for name, v, lo, hi in zip(PARAMETERS, self.values, self.low, self.high, strict=True)
@@ -750,8 +952,24 @@ class Identification:
     def model_angles(
         self, log: ArmLog, q0_deg: Sequence[float], w0_deg: Sequence[float], dropped_v: np.ndarray | None = None
     ) -> np.ndarray:
-        """The fitted model's logged angles [deg] for ``log`` from the given first-row angles and speeds (and
-        voltages of its dropped rows)."""
+        """The fitted model's logged angles for a log.
+
+        Parameters
+        ----------
+        log : ArmLog
+            The log.
+        q0_deg : sequence of float
+            First-row angles [deg].
+        w0_deg : sequence of float
+            First-row speeds [deg/s].
+        dropped_v : ndarray or None
+            Voltages of its dropped rows [V] (None: held from the row before).
+
+        Returns
+        -------
+        ndarray
+            The angles [deg], (N, 2).
+        """
         return replay(
             log,
             self.arm.packed(),
@@ -764,7 +982,13 @@ class Identification:
         )
 
     def fitted(self) -> list[np.ndarray]:
-        """The fitted model's angles [deg] for each log."""
+        """The fitted model's angles for each log.
+
+        Returns
+        -------
+        list of ndarray
+            The angles [deg], (N, 2) each.
+        """
         dropped = self.dropped_v or (None,) * len(self.logs)
         return [
             self.model_angles(log, q0, w0, d)
@@ -1036,7 +1260,19 @@ def identify(
 # --- validation on logs the fit did not see -----------------------------------------------------------------
 @dataclass(frozen=True)
 class Prediction:
-    """The identified model's prediction of a log the fit did not see: angles [deg] (N, 2), errors per joint."""
+    """The identified model's prediction of a log the fit did not see.
+
+    Attributes
+    ----------
+    log : ArmLog
+        The log.
+    predicted : ndarray
+        The predicted angles [deg], (N, 2).
+    q0_deg : ndarray
+        The fitted first-row angles [deg].
+    w0_deg : ndarray
+        The fitted first-row speeds [deg/s].
+    """
 
     log: ArmLog
     predicted: np.ndarray
@@ -1059,7 +1295,13 @@ class Prediction:
         return tuple(float(v) for v in np.abs(self.error).max(axis=0))
 
     def line(self) -> str:
-        """One line: the log and its errors."""
+        """One line: the log and its errors.
+
+        Returns
+        -------
+        str
+            The log's name, rms and largest error per joint [deg] and its number of samples.
+        """
         r, mx = self.rms_deg, self.max_deg
         return (
             f"validation {self.log.name}: prediction error rms {r[0]:.3g} deg (joint 1), {r[1]:.3g} deg (joint 2); "
@@ -1135,7 +1377,20 @@ def _response_rows(fig: Figure, rows: Sequence[tuple[ArmLog, np.ndarray, str, st
 
 def plot_fit(result: Identification, title: str = "") -> Figure:
     """Measured vs fitted angles of every log (one row per log, one column per joint) and the residuals, with one
-    legend below the panels (a legend inside a panel would sit on its trace)."""
+    legend below the panels (a legend inside a panel would sit on its trace).
+
+    Parameters
+    ----------
+    result : Identification
+        The fit.
+    title : str
+        The figure's title (empty: the residual).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     from matplotlib.figure import Figure
 
     logs = result.logs
@@ -1149,7 +1404,20 @@ def plot_fit(result: Identification, title: str = "") -> Figure:
 
 
 def plot_validation(predictions: Sequence[Prediction], title: str = "") -> Figure:
-    """Measured vs predicted angles of every validation log and the prediction errors [deg]."""
+    """Measured vs predicted angles of every validation log and the prediction errors [deg].
+
+    Parameters
+    ----------
+    predictions : sequence of Prediction
+        The predictions, at least one.
+    title : str
+        The figure's title (empty: the largest rms error).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+        The figure.
+    """
     from matplotlib.figure import Figure
 
     fig = Figure(figsize=(10, 2.6 * 2 * len(predictions) + 0.6), layout="constrained")
@@ -1160,7 +1428,25 @@ def plot_validation(predictions: Sequence[Prediction], title: str = "") -> Figur
 
 
 def quantise(q_deg: np.ndarray, step_deg: float) -> np.ndarray:
-    """Angles rounded to an encoder step [deg] (a synthetic log's quantisation)."""
+    """Angles rounded to an encoder step (a synthetic log's quantisation).
+
+    Parameters
+    ----------
+    q_deg : ndarray
+        Angles [deg].
+    step_deg : float
+        The encoder step [deg], > 0.
+
+    Returns
+    -------
+    ndarray
+        The rounded angles [deg].
+
+    Raises
+    ------
+    ParameterError
+        If ``step_deg`` is not finite and > 0.
+    """
     if not step_deg > 0 or not math.isfinite(step_deg):
         raise ParameterError(f"step_deg must be > 0, got {step_deg!r}")
     return np.round(np.asarray(q_deg) / step_deg) * step_deg
