@@ -27,7 +27,6 @@ PENDING: frozenset[str] = frozenset(
     {
         "scara_gym.baselines.reproduce",
         "scara_gym.baselines.scenarios",
-        "scara_gym.identify",
         "scara_gym.tuning.batch.episodes",
         "scara_gym.tuning.batch.loop",
         "scara_gym.tuning.batch.mirror",
