@@ -25,13 +25,27 @@ LABELS = {"ipd": "CDM I-PD", "fuzzy": "fuzzy I-PD (thesis)"}
 
 @dataclass(frozen=True)
 class Reproduction:
-    """The twelve results by (scenario name, controller) and the figure files written."""
+    """The twelve results of the reproduction and the figure files written.
+
+    Attributes
+    ----------
+    results : dict
+        (scenario name, controller) -> its simulation.
+    figures : tuple of Path
+        The figure files written (none without an output folder).
+    """
 
     results: dict[tuple[str, str], SimulationResult]
     figures: tuple[Path, ...]
 
     def rows(self) -> list[dict[str, object]]:
-        """One row per (scenario, controller, joint) with the canonical metrics."""
+        """One row per (scenario, controller, joint) with the canonical metrics.
+
+        Returns
+        -------
+        list of dict
+            The rows, the metrics of :data:`~scara_gym.metrics.CANONICAL_METRICS` by name.
+        """
         out: list[dict[str, object]] = []
         for (name, ctrl), res in self.results.items():
             for joint, m in res.metrics.items():
@@ -41,7 +55,13 @@ class Reproduction:
         return out
 
     def markdown(self) -> str:
-        """The metrics table as Markdown."""
+        """The metrics table as Markdown.
+
+        Returns
+        -------
+        str
+            The table of :meth:`rows`, values to 4 significant digits.
+        """
         head = "| scenario | controller | joint | " + " | ".join(CANONICAL_METRICS) + " |"
         lines = [head, "|" + "---|" * (3 + len(CANONICAL_METRICS))]
         for r in self.rows():
@@ -56,9 +76,29 @@ def reproduce(
     save: Callable[[Figure, Path], object] = save_figure,
     arm: ArmParams = THESIS_ARM,
 ) -> Reproduction:
-    """Run the twelve scenarios; with ``out_dir``, write fig5_4.png ... fig5_9.png there through ``save``.
+    """Run the twelve scenarios and, with an output folder, write the thesis' figures 5.4 to 5.9.
 
-    ``arm`` is the arm simulated (its own payload replaced by each task's 0 or 0.8 kg)."""
+    Parameters
+    ----------
+    out_dir : str, Path or None
+        Where fig5_4.png ... fig5_9.png are written (created if missing); None: no figures.
+    plant : str
+        The plant simulated (:data:`~scara_gym.dynamics.PLANTS`).
+    save : callable
+        ``save(figure, path)`` writes a figure (default :func:`~scara_gym.files.save_figure`, atomic).
+    arm : ArmParams
+        The arm simulated (its own payload replaced by each task's 0 or 0.8 kg).
+
+    Returns
+    -------
+    Reproduction
+        The results and the figure files.
+
+    Raises
+    ------
+    ParameterError
+        If ``plant`` is not one of the plants.
+    """
     import dataclasses
 
     results: dict[tuple[str, str], SimulationResult] = {}

@@ -48,8 +48,29 @@ def scenario_set(
     horizon: float | None = None,
     arm: ArmParams | None = None,
 ) -> list[Scenario]:
-    """The named thesis scenarios (all six by default), optionally on another plant, horizon or arm (whose
-    own payload is replaced by each task's)."""
+    """The named thesis scenarios, optionally on another plant, horizon or arm.
+
+    Parameters
+    ----------
+    names : iterable of str or None
+        Names of :data:`THESIS_SCENARIOS` (None: all six).
+    plant : str or None
+        Another plant (:data:`~scara_gym.dynamics.PLANTS`).
+    horizon : float or None
+        Another episode length [s].
+    arm : ArmParams or None
+        Another arm (its own payload replaced by each task's).
+
+    Returns
+    -------
+    list of Scenario
+        The scenarios, in the order of ``names``.
+
+    Raises
+    ------
+    ParameterError
+        Naming an unknown scenario and listing the accepted ones, or a plant or horizon out of range.
+    """
     import dataclasses
 
     chosen = list(THESIS_SCENARIOS) if names is None else list(names)
