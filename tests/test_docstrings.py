@@ -25,8 +25,6 @@ exclusion goes when they do."""
 
 PENDING: frozenset[str] = frozenset(
     {
-        "scara_gym.baselines.reproduce",
-        "scara_gym.baselines.scenarios",
         "scara_gym.tuning.batch.episodes",
         "scara_gym.tuning.batch.loop",
         "scara_gym.tuning.batch.mirror",
