@@ -71,16 +71,40 @@ an x/10 box."""
 
 
 def default_ratio(controller: str, constraint: str) -> float:
-    """The ``ratio`` of a new study that gives none: :data:`SOUND_RATIO` for fuzzy constants under the 'sound'
-    constraint, else :data:`DEFAULT_RATIO`."""
+    """The ``ratio`` of a new study that gives none.
+
+    Parameters
+    ----------
+    controller : str
+        One of :data:`CONTROLLER_KINDS`.
+    constraint : str
+        The study's stability constraint (``"sound"`` changes the default).
+
+    Returns
+    -------
+    float
+        :data:`SOUND_RATIO` for fuzzy constants under the ``"sound"`` constraint, else :data:`DEFAULT_RATIO`.
+    """
     if controller not in CONTROLLER_KINDS:
         raise ParameterError(f"controller must be one of {', '.join(CONTROLLER_KINDS)}; got {controller!r}")
     return SOUND_RATIO if (constraint == "sound" and controller == "fuzzy") else DEFAULT_RATIO
 
 
 def default_params(controller: str, constraint: str) -> tuple[str, ...]:
-    """The parameters a study searches when ``params`` is not given: :data:`SOUND_PARAMS` under the 'sound'
-    constraint, else :data:`DEFAULT_PARAMS`."""
+    """The parameters a study searches when ``params`` is not given.
+
+    Parameters
+    ----------
+    controller : str
+        One of :data:`CONTROLLER_KINDS`.
+    constraint : str
+        The study's stability constraint (``"sound"`` changes the default).
+
+    Returns
+    -------
+    tuple of str
+        :data:`SOUND_PARAMS` under the ``"sound"`` constraint, else :data:`DEFAULT_PARAMS`, of ``controller``.
+    """
     if controller not in CONTROLLER_KINDS:
         raise ParameterError(f"controller must be one of {', '.join(CONTROLLER_KINDS)}; got {controller!r}")
     return (SOUND_PARAMS if constraint == "sound" else DEFAULT_PARAMS)[controller]
@@ -104,7 +128,21 @@ DEFAULT_CENTRES: dict[str, tuple[JointLaw, JointLaw]] = {"fuzzy": THESIS_FUZZY, 
 
 @dataclass(frozen=True)
 class Dimension:
-    """One searched constant: Optuna name, joint (1 or 2), field, log-uniform range [low, high], centre."""
+    """One searched constant.
+
+    Attributes
+    ----------
+    name : str
+        Its Optuna name (``j1_L_e``).
+    joint : int
+        1 or 2.
+    field : str
+        The law's field.
+    low, high : float
+        The log-uniform range (the field's unit).
+    centre : float
+        The centre preset's value.
+    """
 
     name: str
     joint: int
@@ -169,8 +207,26 @@ def _start_joint(
 class SearchSpace:
     """Log-uniform ranges around ``centre`` for ``params`` of the ``joints`` (see the module docstring).
 
-    ``bounds`` maps Optuna names (``j1_L_e``) to explicit (low, high) ranges that replace the ratio rule.
-    ``centre`` defaults to the thesis fuzzy preset ('fuzzy') or the CDM I-PD baseline ('ipd').
+    Attributes
+    ----------
+    controller : str
+        One of :data:`CONTROLLER_KINDS`.
+    params : tuple of str or None
+        The searched fields or groups (:data:`PARAM_GROUPS`); None: :data:`DEFAULT_PARAMS` of ``controller``.
+    ratio : float
+        Each range is centre/ratio .. centre*ratio, ratio in (1, :data:`RATIO_MAX`].
+    joints : tuple of int
+        The tuned joints, a non-empty subset of (1, 2).
+    bounds : tuple of (str, float, float)
+        Optuna names (``j1_L_e``) with explicit (low, high) ranges, 0 < low < high, that replace the ratio rule.
+    centre : (JointLaw, JointLaw) or None
+        The centre; None: the thesis fuzzy preset (``"fuzzy"``) or the CDM I-PD baseline (``"ipd"``).
+
+    Raises
+    ------
+    ParameterError
+        Naming the field whose value is not accepted, or a range beyond PRESET_SCALE_MAX of the thesis
+        value.
     """
 
     controller: str = "fuzzy"
@@ -234,7 +290,13 @@ class SearchSpace:
         return out
 
     def dimensions(self) -> tuple[Dimension, ...]:
-        """The searched constants in sampling order (joint 1 first), with their ranges."""
+        """The searched constants in sampling order (joint 1 first), with their ranges.
+
+        Returns
+        -------
+        tuple of Dimension
+            The dimensions.
+        """
         override = {n: (lo, hi) for n, lo, hi in self.bounds}
         dims = []
         for d in self._dims_unchecked():
@@ -249,11 +311,38 @@ class SearchSpace:
         return tuple(d.name for d in self.dimensions())
 
     def sample(self, trial: optuna.trial.BaseTrial) -> dict[str, float]:
-        """Draw every dimension from ``trial`` (log-uniform); returns the raw dict {name: value}."""
+        """Draw every dimension from a trial (log-uniform).
+
+        Parameters
+        ----------
+        trial : optuna.trial.BaseTrial
+            The trial.
+
+        Returns
+        -------
+        dict of str to float
+            The raw dict {name: value}.
+        """
         return {d.name: float(trial.suggest_float(d.name, d.low, d.high, log=True)) for d in self.dimensions()}
 
     def to_params(self, raw: Mapping[str, float]) -> tuple[JointLaw, JointLaw]:
-        """The two joint laws for a raw dict (missing names keep the centre value; unknown names raise)."""
+        """The two joint laws for a raw dict.
+
+        Parameters
+        ----------
+        raw : Mapping of str to float
+            {Optuna name: value}; missing names keep the centre value.
+
+        Returns
+        -------
+        (JointLaw, JointLaw)
+            The laws of joints 1 and 2.
+
+        Raises
+        ------
+        ParameterError
+            Naming unknown names, or a value out of its field's range.
+        """
         assert self.centre is not None
         dims = {d.name: d for d in self.dimensions()}
         unknown = set(raw) - set(dims)
@@ -272,7 +361,13 @@ class SearchSpace:
         (:data:`START_GAINS`), with the maps' linear ranges (L / K, in deg) widened c-fold (:data:`START_SCALES`):
         candidates for a feasible first trial. The maps depend on K and L only through K / L, so a pair of which
         one is not searched is expressed through the other. Only candidates this space can express (inside its
-        ranges) are returned; none for ``controller='ipd'`` (its centre, the CDM I-PD, is one)."""
+        ranges) are returned; none for ``controller='ipd'`` (its centre, the CDM I-PD, is one).
+
+        Returns
+        -------
+        list of dict of str to float
+            The raw dicts.
+        """
         assert self.centre is not None
         if self.controller != "fuzzy":
             return []
@@ -293,11 +388,23 @@ class SearchSpace:
         return out
 
     def centre_raw(self) -> dict[str, float]:
-        """The raw dict of the centre preset (enqueued as a study's first trial)."""
+        """The raw dict of the centre preset (enqueued as a study's first trial).
+
+        Returns
+        -------
+        dict of str to float
+            {Optuna name: centre value}.
+        """
         return {d.name: d.centre for d in self.dimensions() if d.low <= d.centre <= d.high}
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON form (stored in the study so that a resume or a report rebuilds the same space)."""
+        """JSON form (stored in the study so that a resume or a report rebuilds the same space).
+
+        Returns
+        -------
+        dict
+            Every field, the centre as preset JSON.
+        """
         assert self.centre is not None
         return {
             "controller": self.controller,
@@ -310,7 +417,23 @@ class SearchSpace:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> SearchSpace:
-        """Inverse of :meth:`to_dict`; ``centre`` may also be a preset name or file path. Unknown keys raise."""
+        """Inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        data : Mapping
+            The keys of :meth:`to_dict` (all optional); ``centre`` may also be a preset name or file path.
+
+        Returns
+        -------
+        SearchSpace
+            The space.
+
+        Raises
+        ------
+        ParameterError
+            Naming unknown keys or a value that is not accepted.
+        """
         known = {"controller", "params", "ratio", "joints", "bounds", "centre"}
         data = check_keys("search space", data, known)
         centre = data.get("centre")
@@ -339,7 +462,23 @@ class SearchSpace:
 
 
 def load_space(path: str | Path) -> SearchSpace:
-    """A search space from a JSON file with the keys of :meth:`SearchSpace.to_dict` (all optional)."""
+    """A search space from a JSON file with the keys of :meth:`SearchSpace.to_dict` (all optional).
+
+    Parameters
+    ----------
+    path : str or Path
+        The file.
+
+    Returns
+    -------
+    SearchSpace
+        The space.
+
+    Raises
+    ------
+    ParameterError
+        Naming the file if it cannot be read or is not a JSON object, or a key or value that is not accepted.
+    """
     p = Path(path)
     data = read_json(p, "search space file")
     if not isinstance(data, dict):
