@@ -94,22 +94,64 @@ def write_csv_atomic(path: str | Path, header: Sequence[str], table: np.ndarray,
 
 
 def make_dir(path: str | Path) -> Path:
-    """Create ``path`` (and parents) with the permissions of a plain mkdir (0777 & ~umask); returns it."""
+    """Create a folder (and its parents) with the permissions of a plain mkdir (0777 & ~umask).
+
+    Parameters
+    ----------
+    path : str or Path
+        The folder; an existing one is kept.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    OSError
+        If it cannot be created.
+    """
     path = Path(path)
     path.mkdir(parents=True, exist_ok=True)
     return path
 
 
 def make_temp_dir(parent: str | Path, prefix: str) -> Path:
-    """A new temporary folder in ``parent`` (to be renamed into place) with a plain mkdir's permissions
-    (``mkdtemp`` alone makes 0700, which a colleague or a service cannot read)."""
+    """A new temporary folder (to be renamed into place) with a plain mkdir's permissions (``mkdtemp`` alone makes
+    0700, which a colleague or a service cannot read).
+
+    Parameters
+    ----------
+    parent : str or Path
+        The folder it is made in.
+    prefix : str
+        The start of its name.
+
+    Returns
+    -------
+    Path
+        The new folder.
+    """
     tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=parent))
     os.chmod(tmp, 0o777 & ~umask())
     return tmp
 
 
 def mark_run_dir(path: str | Path, command: str) -> Path:
-    """Create the run folder ``path`` and mark it as ours (:data:`RUN_MARKER`)."""
+    """Create a run folder and mark it as ours (:data:`RUN_MARKER`).
+
+    Parameters
+    ----------
+    path : str or Path
+        The run folder.
+    command : str
+        The command that writes it, named in the marker.
+
+    Returns
+    -------
+    Path
+        ``path``.
+    """
     path = make_dir(path)
     marker = path / RUN_MARKER
     if not marker.exists():
@@ -121,7 +163,18 @@ def mark_run_dir(path: str | Path, command: str) -> Path:
 def undo_on_failure(path: str | Path) -> Iterator[Path]:
     """Run the block that writes the output folder ``path``; if it fails (an exception, Ctrl-C included), remove
     what the block created: the whole folder if it did not exist before, else the files and folders that were
-    not there (a failed command leaves nothing behind; what existed is never touched)."""
+    not there (a failed command leaves nothing behind; what existed is never touched).
+
+    Parameters
+    ----------
+    path : str or Path
+        The output folder.
+
+    Yields
+    ------
+    Path
+        ``path``.
+    """
     path = Path(path)
     existed = path.is_dir()
     before = {p for p in path.rglob("*")} if existed else set()
@@ -304,14 +357,40 @@ def check_output_dir(
 
 
 def check_within(flag: str, base: Path, path: Path) -> Path:
-    """``path`` unless it resolves outside ``base`` (a name with / or .. in it)."""
+    """``path`` unless it resolves outside ``base`` (a name with / or .. in it).
+
+    Parameters
+    ----------
+    flag : str
+        The option, as the message names it.
+    base : Path
+        The folder the path must lie in.
+    path : Path
+        The path.
+
+    Returns
+    -------
+    Path
+        ``path``.
+
+    Raises
+    ------
+    UsageError
+        Naming ``flag`` if it lies outside ``base``.
+    """
     if _resolved(base) not in (_resolved(path), *_resolved(path).parents):
         raise UsageError(f"{flag}: {path} lies outside {base}")
     return path
 
 
 def figure_suffixes() -> tuple[str, ...]:
-    """File suffixes matplotlib's Agg canvas can write (png, pdf, svg, ...)."""
+    """File suffixes matplotlib's Agg canvas can write.
+
+    Returns
+    -------
+    tuple of str
+        png, pdf, svg, ..., sorted.
+    """
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -319,9 +398,31 @@ def figure_suffixes() -> tuple[str, ...]:
 
 
 def read_text(flag: str, path: Path, what: str, max_bytes: int | None = None) -> str:
-    """The UTF-8 text of an input file; UsageError naming the option if missing, not a regular file (a device, a
-    fifo), larger than ``max_bytes`` (checked before reading; None: :data:`scara_gym.files.INPUT_MAX_BYTES`),
-    unreadable or binary."""
+    """The UTF-8 text of an input file.
+
+    Parameters
+    ----------
+    flag : str
+        The option, as the message names it.
+    path : Path
+        The file.
+    what : str
+        What the file should hold, as the message names it.
+    max_bytes : int or None
+        The largest size accepted [bytes], checked before reading (None:
+        :data:`scara_gym.files.INPUT_MAX_BYTES`).
+
+    Returns
+    -------
+    str
+        Its text.
+
+    Raises
+    ------
+    UsageError
+        Naming ``flag`` if the file is missing, not a regular file (a device, a fifo), larger, unreadable or
+        binary.
+    """
     from scara_gym.files import read_input
 
     path = Path(path)
@@ -341,7 +442,27 @@ def read_text(flag: str, path: Path, what: str, max_bytes: int | None = None) ->
 
 def read_json_object(flag: str, path: Path, what: str) -> dict[str, Any]:
     """An input JSON file whose top level is an object, parsed strictly (:func:`scara_gym.files.parse_json`: no
-    duplicate keys, no NaN, bounded depth); UsageError naming the option otherwise."""
+    duplicate keys, no NaN, bounded depth).
+
+    Parameters
+    ----------
+    flag : str
+        The option, as the message names it.
+    path : Path
+        The file.
+    what : str
+        What the file should hold, as the message names it.
+
+    Returns
+    -------
+    dict
+        Its JSON object.
+
+    Raises
+    ------
+    UsageError
+        Naming ``flag`` if the file cannot be read (:func:`read_text`), is not strict JSON, or is not an object.
+    """
     from scara_gym.files import parse_json
 
     text = read_text(flag, path, what)
