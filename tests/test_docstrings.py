@@ -44,7 +44,6 @@ PENDING: frozenset[str] = frozenset(
         "scara_gym.tuning.commands.tune",
         "scara_gym.tuning.constraints",
         "scara_gym.tuning.export_check",
-        "scara_gym.tuning.io",
         "scara_gym.tuning.objectives",
         "scara_gym.tuning.report",
         "scara_gym.tuning.rl.agent",
@@ -61,7 +60,6 @@ PENDING: frozenset[str] = frozenset(
         "scara_gym.tuning.rl.plots",
         "scara_gym.tuning.rl.session",
         "scara_gym.tuning.rl.vec_env",
-        "scara_gym.tuning.space",
         "scara_gym.tuning.study",
     }
 )
