@@ -44,13 +44,48 @@ CONSTRAINT_LABELS = {
 
 
 def check_mode(mode: str) -> str:
-    """Return ``mode`` or raise ParameterError listing the accepted constraint modes."""
+    """``mode``, or ParameterError listing the accepted constraint modes.
+
+    Parameters
+    ----------
+    mode : str
+        One of :data:`CONSTRAINT_MODES`.
+
+    Returns
+    -------
+    str
+        ``mode``.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``constraint`` and the choices.
+    """
     return check_choice("constraint", mode, CONSTRAINT_MODES)
 
 
 def constraint_values(laws: tuple[JointLaw, JointLaw], mode: str, arm: ArmParams | None = None) -> tuple[float, ...]:
-    """Constraint values of a pair of joint laws under ``mode`` (feasible when every value is <= 0), on ``arm``
-    (None: the thesis arm)."""
+    """Constraint values of a pair of joint laws.
+
+    Parameters
+    ----------
+    laws : (JointLaw, JointLaw)
+        The laws of joints 1 and 2.
+    mode : str
+        One of :data:`CONSTRAINT_MODES` (``"none"``: no values).
+    arm : ArmParams or None
+        The arm (None: the thesis arm).
+
+    Returns
+    -------
+    tuple of float
+        The values, feasible when every value is <= 0.
+
+    Raises
+    ------
+    ParameterError
+        If ``mode`` is not a choice.
+    """
     check_mode(mode)
     if mode == "none":
         return ()
@@ -90,7 +125,26 @@ def envelope_scenarios(
     families (the two thesis tasks first), one hold at 0 deg from each of :data:`ENVELOPE_HOLD_OFFSETS_DEG` (the
     last with a pulse of a third of joint 1's stall torque after 2 s) and, with ``corners``, the families'
     large-signal corners (:func:`~scara_gym.stability.empirical.corner_scenarios`: largest offsets of both signs,
-    payload and load pulses), which a few random draws rarely come near and a high-gain loop fails first."""
+    payload and load pulses), which a few random draws rarely come near and a high-gain loop fails first.
+
+    Parameters
+    ----------
+    n_random : int
+        Number of random tasks.
+    seed : int
+        Seed of their draw.
+    horizon : float
+        Each task's length [s].
+    arm : ArmParams
+        The arm (its payload replaced by each task's).
+    corners : bool
+        Add the families' large-signal corners.
+
+    Returns
+    -------
+    tuple of Scenario
+        The tasks.
+    """
     scs = list(random_scenarios(n_random, seed, horizon=horizon, arm=arm))
     hold = Move(0.0, 0.0, THESIS_MOVE.duration)
     stall1 = arm.K_M1 * V_SAT
@@ -120,6 +174,24 @@ class EnvelopeCheck:
     settled and bounded; a diverged task counts at least ``log10(Q_MAX / settle_deg)``). The constraint
     value is the mean over the tasks of max(g, 0) when some task fails (the fewer and the smaller the
     failures, the better), else max g (<= 0, the margin of the worst task). Dimensionless, finite.
+
+    Parameters
+    ----------
+    scenarios : tuple of Scenario or None
+        The tasks (None: :func:`envelope_scenarios` on ``arm``); each longer than ``tail_s``.
+    tail_s : float
+        Length of the settling window at each task's end [s], > 0.
+    settle_deg : float
+        Settled: the final and the tail's mean |e| at most this [deg], > 0.
+    bound_deg : float
+        Bounded: max |e| at most this [deg], > 0.
+    arm : ArmParams or None
+        The arm of the default tasks (None: the thesis arm).
+
+    Raises
+    ------
+    ParameterError
+        If there is no task, a tolerance is not > 0, or a task's horizon does not exceed ``tail_s``.
     """
 
     def __init__(
@@ -170,7 +242,18 @@ class EnvelopeCheck:
         return met.reshape(m, S, *met.shape[1:]), tail.reshape(m, S, 2), eb.diverged_rows(state).reshape(m, S)
 
     def task_values(self, laws: list[tuple[JointLaw, JointLaw]]) -> np.ndarray:
-        """(M, S) per-task values g (<= 0: settled and bounded)."""
+        """Per-task values g (<= 0: settled and bounded).
+
+        Parameters
+        ----------
+        laws : list of (JointLaw, JointLaw)
+            M pairs of joint laws.
+
+        Returns
+        -------
+        ndarray
+            Shape (M, S).
+        """
         full, tail, div = self._run(np.stack([pack_controllers(tuple(p)) for p in laws]))  # type: ignore[arg-type]
         tail = tail / self.tail_s
         m = self._ctrl[None]
@@ -186,7 +269,18 @@ class EnvelopeCheck:
         return np.clip(g, -9.0, 9.0)
 
     def values(self, laws: list[tuple[JointLaw, JointLaw]]) -> np.ndarray:
-        """(M,) constraint values (see the class docstring)."""
+        """Constraint values (see the class docstring).
+
+        Parameters
+        ----------
+        laws : list of (JointLaw, JointLaw)
+            M pairs of joint laws.
+
+        Returns
+        -------
+        ndarray
+            Shape (M,).
+        """
         g = self.task_values(laws)
         fail = (g > 0).any(axis=1)
         return np.where(fail, np.maximum(g, 0.0).mean(axis=1), g.max(axis=1))
@@ -205,9 +299,23 @@ def _jsonable(x: Any) -> Any:
 
 
 def empirical_check(laws: tuple[JointLaw, JointLaw], seed: int = 0, arm: ArmParams | None = None) -> dict[str, Any]:
-    """Verdict of the randomised disturbed simulations for ``laws`` (on ``arm``; None: the thesis arm): 'passed'
-    (bounded and settled on every random scenario), 'bounded', 'settled', the number of scenarios and the worst
-    episode."""
+    """Verdict of the randomised disturbed simulations for a pair of laws.
+
+    Parameters
+    ----------
+    laws : (JointLaw, JointLaw)
+        The laws of joints 1 and 2.
+    seed : int
+        Seed of the random scenarios.
+    arm : ArmParams or None
+        The arm (None: the thesis arm).
+
+    Returns
+    -------
+    dict
+        ``passed`` (bounded and settled on every random scenario), ``bounded``, ``settled``, ``seed``, the number
+        of scenarios, the tolerances [deg] and the worst episode.
+    """
     kw = {} if arm is None else {"arm": arm}  # the arm a study is tuned for
     res = _stability_empirical_check([laws], seed=seed, **kw)
     bounded, settled = bool(res.bounded[0]), bool(res.settled[0])
@@ -230,7 +338,20 @@ GENERALISATION_N_TASKS = 64
 
 
 def generalisation_scenarios(n: int = GENERALISATION_N_TASKS, seed: int = GENERALISATION_SEED) -> tuple[Scenario, ...]:
-    """``n`` fresh tasks of the envelope's random families (no thesis task) drawn from ``seed``."""
+    """Fresh tasks of the envelope's random families (no thesis task).
+
+    Parameters
+    ----------
+    n : int
+        Number of tasks.
+    seed : int
+        Seed of their draw.
+
+    Returns
+    -------
+    tuple of Scenario
+        The tasks.
+    """
     return random_scenarios(n, seed, horizon=ENVELOPE_HORIZON_S, include_thesis=False)
 
 
@@ -238,7 +359,22 @@ def generalisation_check(
     laws: tuple[JointLaw, JointLaw], n: int = GENERALISATION_N_TASKS, seed: int = GENERALISATION_SEED
 ) -> dict[str, Any]:
     """On how many of :func:`generalisation_scenarios` ``laws`` settle (bounded, and settled as the envelope
-    defines it): what the constants do on tasks that nothing they were selected on contained."""
+    defines it): what the constants do on tasks that nothing they were selected on contained.
+
+    Parameters
+    ----------
+    laws : (JointLaw, JointLaw)
+        The laws of joints 1 and 2.
+    n : int
+        Number of tasks.
+    seed : int
+        Seed of their draw.
+
+    Returns
+    -------
+    dict
+        ``settled`` (how many), ``n_tasks``, ``seed`` and the labels of the ``failed`` tasks.
+    """
     scs = generalisation_scenarios(n, seed)
     res = _stability_empirical_check(
         [laws], scenarios=scs, tail_s=ENVELOPE_TAIL_S, bound_deg=ENVELOPE_BOUND_DEG, settle_deg=ENVELOPE_SETTLE_DEG
