@@ -42,7 +42,6 @@ PENDING: frozenset[str] = frozenset(
         "scara_gym.tuning.commands.simulate",
         "scara_gym.tuning.commands.stability",
         "scara_gym.tuning.commands.tune",
-        "scara_gym.tuning.constraints",
         "scara_gym.tuning.export_check",
         "scara_gym.tuning.objectives",
         "scara_gym.tuning.report",
