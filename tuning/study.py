@@ -61,8 +61,19 @@ _SQLITE_MAGIC = b"SQLite format 3\x00"
 
 @dataclass(frozen=True)
 class StorageSpec:
-    """A validated ``--storage``: ``kind`` 'sqlite', 'server' or 'journal', the SQLAlchemy URL (or journal
-    path), the file path for file storages and a password-free ``display`` string."""
+    """A validated ``--storage``.
+
+    Attributes
+    ----------
+    kind : {"sqlite", "server", "journal"}
+        The kind of storage.
+    url : str
+        The SQLAlchemy URL (or the journal's path).
+    path : Path or None
+        The file of a file storage (None for a server).
+    display : str
+        The storage as messages show it (no password).
+    """
 
     kind: str
     url: str
@@ -86,7 +97,23 @@ def _fix_postgres_driver(url: Any) -> Any:
 
 
 def parse_storage(storage: str | None) -> StorageSpec:
-    """Parse a ``--storage`` value (None -> the default SQLite file); ParameterError if malformed."""
+    """Parse a ``--storage`` value.
+
+    Parameters
+    ----------
+    storage : str or None
+        ``sqlite:///FILE.db``, a server URL or ``journal:PATH`` (None: :data:`DEFAULT_STORAGE`).
+
+    Returns
+    -------
+    StorageSpec
+        The validated storage.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``--storage`` if the value is empty, malformed, in memory or without a database name.
+    """
     from sqlalchemy.engine import make_url
     from sqlalchemy.exc import ArgumentError
 
@@ -165,6 +192,18 @@ def check_storage(spec: StorageSpec, *, create: bool) -> None:
 
     File storages: the folder must exist and be writable, an existing file must be of the right kind.
     Servers: one connection is opened (and closed) with a short timeout.
+
+    Parameters
+    ----------
+    spec : StorageSpec
+        The storage (:func:`parse_storage`).
+    create : bool
+        The storage may be created (else it must exist).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``--storage`` and what is wrong.
     """
     if spec.kind in ("sqlite", "journal"):
         _check_file_storage(spec, create=create)
@@ -214,7 +253,18 @@ def _failure_reason(exc: BaseException) -> str:
 
 
 def storage_files(spec: StorageSpec) -> list[Path]:
-    """The files a file storage consists of (SQLite's -wal, -shm and -journal beside the database)."""
+    """The files a file storage consists of (SQLite's -wal, -shm and -journal beside the database).
+
+    Parameters
+    ----------
+    spec : StorageSpec
+        The storage (:func:`parse_storage`).
+
+    Returns
+    -------
+    list of Path
+        The files (none for a server).
+    """
     if spec.path is None:
         return []
     if spec.kind == "journal":
@@ -225,8 +275,26 @@ def storage_files(spec: StorageSpec) -> list[Path]:
 @contextlib.contextmanager
 def storage_errors(spec: StorageSpec, *, creating: bool = False) -> Iterator[None]:
     """Turn a storage that fails while in use (SQLAlchemy, Optuna's StorageInternalError, an OSError of a journal)
-    into :class:`StorageFailure`. ``creating``: the block creates the storage, and a failure removes the files it
-    made (files that existed before are never touched)."""
+    into :class:`StorageFailure`.
+
+    Parameters
+    ----------
+    spec : StorageSpec
+        The storage (:func:`parse_storage`).
+    creating : bool
+        The block creates the storage, and a failure removes the files it made (files that existed before are
+        never touched).
+
+    Yields
+    ------
+    None
+        Inside the block.
+
+    Raises
+    ------
+    StorageFailure
+        If the storage fails inside the block.
+    """
     from sqlalchemy.exc import SQLAlchemyError
 
     before = {p for p in storage_files(spec) if p.exists()}
@@ -308,7 +376,23 @@ def open_storage(
 ) -> optuna.storages.BaseStorage:
     """Open (creating tables if needed) the storage of ``spec``; RDB storages get heartbeats and retries.
 
-    ``heartbeat_interval=None`` turns heartbeats off. Call :func:`check_storage` first.
+    Call :func:`check_storage` first.
+
+    Parameters
+    ----------
+    spec : StorageSpec
+        The storage (:func:`parse_storage`).
+    heartbeat_interval : int or None
+        Time between a running trial's heartbeats [s] (None: no heartbeats).
+    grace_period : int or None
+        Time without a heartbeat after which a running trial counts as stale [s].
+    max_retry : int or None
+        Times a stale trial is retried.
+
+    Returns
+    -------
+    optuna.storages.BaseStorage
+        The storage.
     """
     if spec.kind == "journal":
         from optuna.storages.journal import JournalFileBackend, JournalStorage
@@ -341,8 +425,28 @@ def make_sampler(
 ) -> optuna.samplers.BaseSampler:
     """A seeded sampler: 'tpe' (multivariate, constraint-aware), 'cmaes', 'nsga2' or 'random'.
 
-    ``ei_candidates``: TPE's candidates of the expected improvement per ask (None: Optuna's default, 24); fewer
-    make an ask cheaper (``experiments/faster_asks.py`` measures what that costs in bests).
+    Parameters
+    ----------
+    name : str
+        One of :data:`SAMPLERS`.
+    seed : int or None
+        The sampler's seed.
+    n_objectives : int
+        Objectives of the study (NSGA-II for several).
+    ei_candidates : int or None
+        TPE's candidates of the expected improvement per ask (None: Optuna's default, 24); fewer make an ask
+        cheaper (``experiments/faster_asks.py`` measures what that costs in bests).
+
+    Returns
+    -------
+    optuna.samplers.BaseSampler
+        The sampler.
+
+    Raises
+    ------
+    ParameterError
+        If ``name`` is not a choice, cmaes is asked for several objectives, or ``ei_candidates`` is not an integer
+        >= 1 of a TPE sampler.
     """
     if name not in SAMPLERS:
         raise ParameterError(f"sampler must be one of {', '.join(SAMPLERS)}; got {name!r}")
@@ -374,8 +478,32 @@ def create_or_load_study(
     """Create study ``name`` or load it if it exists; returns (study, created). Safe under concurrency.
 
     Exactly one of many simultaneous callers gets ``created=True`` and runs ``on_create`` (e.g. to record the
-    problem and enqueue the centre preset); the others load the study. A loaded study must have the same
-    directions, else ParameterError.
+    problem and enqueue the centre preset); the others load the study.
+
+    Parameters
+    ----------
+    storage : optuna.storages.BaseStorage
+        The storage.
+    name : str
+        The study's name.
+    directions : sequence of str
+        ``"minimize"`` or ``"maximize"`` per objective.
+    sampler : optuna.samplers.BaseSampler or None
+        The sampler.
+    on_create : callable or None
+        Run with the study by the caller that creates it.
+
+    Returns
+    -------
+    study : optuna.Study
+        The study.
+    created : bool
+        This caller created it.
+
+    Raises
+    ------
+    ParameterError
+        If a loaded study has other directions.
     """
 
     def attempt() -> tuple[optuna.Study, bool]:
@@ -406,7 +534,27 @@ def create_or_load_study(
 def load_study(
     storage: optuna.storages.BaseStorage, name: str, sampler: optuna.samplers.BaseSampler | None = None
 ) -> optuna.Study:
-    """Load an existing study; ParameterError naming the studies that exist when it does not."""
+    """Load an existing study.
+
+    Parameters
+    ----------
+    storage : optuna.storages.BaseStorage
+        The storage.
+    name : str
+        The study's name.
+    sampler : optuna.samplers.BaseSampler or None
+        The sampler.
+
+    Returns
+    -------
+    optuna.Study
+        The study.
+
+    Raises
+    ------
+    ParameterError
+        Naming the studies that exist when it does not.
+    """
     names = [s.study_name for s in optuna.get_all_study_summaries(storage, include_best_trial=False)]
     if name not in names:
         raise ParameterError(f"no study named {name!r} in this storage; studies: {', '.join(names) or 'none'}")
@@ -414,7 +562,27 @@ def load_study(
 
 
 def wait_for_study_attr(study: optuna.Study, key: str, timeout: float = 60.0) -> Any:
-    """The study user attribute ``key``, waiting for the creating worker to write it (ParameterError if never)."""
+    """A study user attribute, waiting for the creating worker to write it.
+
+    Parameters
+    ----------
+    study : optuna.Study
+        The study.
+    key : str
+        The attribute.
+    timeout : float
+        How long to wait [s].
+
+    Returns
+    -------
+    object
+        Its value.
+
+    Raises
+    ------
+    ParameterError
+        If it is not written within ``timeout``.
+    """
     deadline = time.monotonic() + timeout
     wait = 0.02
     while True:
@@ -457,7 +625,18 @@ class Interrupt:
         self.signum = signum
 
     def wrap(self, objective: Callable[[optuna.trial.Trial], Any]) -> Callable[[optuna.trial.Trial], Any]:
-        """``objective`` that raises KeyboardInterrupt (trial -> FAIL) once a signal has arrived."""
+        """``objective`` that raises KeyboardInterrupt (trial -> FAIL) once a signal has arrived.
+
+        Parameters
+        ----------
+        objective : callable
+            The study's objective.
+
+        Returns
+        -------
+        callable
+            The wrapped objective.
+        """
 
         def run(trial: optuna.trial.Trial) -> Any:
             if self.signum is not None:
@@ -471,13 +650,31 @@ class Interrupt:
         return run
 
     def callback(self, study: optuna.Study, trial: FrozenTrial) -> None:
-        """Optuna callback: stop the study once a signal has arrived."""
+        """Optuna callback: stop the study once a signal has arrived.
+
+        Parameters
+        ----------
+        study : optuna.Study
+            The study.
+        trial : FrozenTrial
+            The trial that finished.
+        """
         if self.signum is not None:
             study.stop()
 
 
 class Progress:
-    """A tqdm progress bar fed by an Optuna callback (one tick per finished trial, best feasible value shown)."""
+    """A tqdm progress bar fed by an Optuna callback (one tick per finished trial, best feasible value shown).
+
+    Parameters
+    ----------
+    total : int or None
+        The trials expected (None: unknown).
+    enabled : bool or None
+        Show the bar (None: tqdm decides, on a terminal).
+    desc : str
+        The bar's label.
+    """
 
     def __init__(self, total: int | None, enabled: bool | None = None, desc: str = "trials") -> None:
         from tqdm.auto import tqdm
@@ -493,14 +690,30 @@ class Progress:
         self.best = math.inf
 
     def update(self, n: int = 1, best: float | None = None) -> None:
-        """Advance by n trials; show ``best`` when given."""
+        """Advance the bar.
+
+        Parameters
+        ----------
+        n : int
+            Trials finished.
+        best : float or None
+            A new objective value, shown when it is the best so far.
+        """
         if best is not None and best < self.best:
             self.best = best
             self.bar.set_postfix(best=f"{best:.5g}", refresh=False)
         self.bar.update(n)
 
     def callback(self, study: optuna.Study, trial: FrozenTrial) -> None:
-        """Optuna callback."""
+        """Optuna callback: one tick, with the trial's value when it is feasible and single-objective.
+
+        Parameters
+        ----------
+        study : optuna.Study
+            The study.
+        trial : FrozenTrial
+            The trial that finished.
+        """
         feasible = trial.user_attrs.get("status", "ok") == "ok"
         best = (
             trial.value if (trial.state == TrialState.COMPLETE and len(trial.values or ()) == 1 and feasible) else None
@@ -514,7 +727,17 @@ class Progress:
 
 @dataclass(frozen=True)
 class RunResult:
-    """What one optimize call did: trials finished by state name, and the signal that stopped it (if any)."""
+    """What one optimize call did.
+
+    Attributes
+    ----------
+    states : dict of str to int
+        Trials finished, by state name.
+    interrupted : int or None
+        The signal that stopped it (None: none).
+    elapsed_s : float
+        Its duration [s].
+    """
 
     states: dict[str, int]
     interrupted: int | None
@@ -538,6 +761,28 @@ def optimize(
     PRUNED unevaluated and this worker stops, so the study never holds more than ``max_trials`` COMPLETE trials
     (fewer only if a reserved trial then fails). SIGINT/SIGTERM end the trial in flight as FAIL and return with
     ``interrupted`` set (no exception).
+
+    Parameters
+    ----------
+    study : optuna.Study
+        The study.
+    objective : callable
+        The objective.
+    n_trials : int or None
+        Trials of this call (None: no limit).
+    timeout : float or None
+        Time limit of this call [s].
+    max_trials : int or None
+        COMPLETE trials of the study, all workers together.
+    progress : Progress or None
+        The progress bar fed.
+    callbacks : sequence of callable
+        Further Optuna callbacks.
+
+    Returns
+    -------
+    RunResult
+        The trials finished by state and the signal, if one stopped it.
     """
     if max_trials is not None:
         objective = _reserving(objective, max_trials)
@@ -588,7 +833,18 @@ def _reserving(objective: Callable[[optuna.trial.Trial], Any], max_trials: int) 
 
 
 def trials_by_state(study: optuna.Study) -> dict[str, int]:
-    """Number of the study's trials per state name."""
+    """Number of the study's trials per state name.
+
+    Parameters
+    ----------
+    study : optuna.Study
+        The study.
+
+    Returns
+    -------
+    dict of str to int
+        State name -> count.
+    """
     out: dict[str, int] = {}
     for t in study.get_trials(deepcopy=False):
         out[t.state.name] = out.get(t.state.name, 0) + 1
