@@ -59,7 +59,6 @@ PENDING: frozenset[str] = frozenset(
         "scara_gym.tuning.rl.plots",
         "scara_gym.tuning.rl.session",
         "scara_gym.tuning.rl.vec_env",
-        "scara_gym.tuning.study",
     }
 )
 """Modules whose docstrings do not have their sections yet (issue 32); each leaves this list when it gets them."""
