@@ -94,6 +94,20 @@ def test_the_api_reference_renders_the_numpydoc_sections(site: Path) -> None:
     assert "laws" in simulate and "ParameterError" in simulate and "----------" not in simulate
 
 
+def test_a_dataclass_s_attributes_section_renders_one_entry_per_field_with_its_units(site: Path) -> None:
+    import dataclasses
+    import re
+
+    from scara_gym.trajectory import Move
+
+    html = (site / "api" / "scara_gym.trajectory.html").read_text()
+    move = html[html.index('id="scara_gym.trajectory.Move"') : html.index('id="scara_gym.trajectory.Move.t_end"')]
+    for f in dataclasses.fields(Move):  # napoleon's Attributes: an attribute entry per field, not the raw section
+        assert f'id="scara_gym.trajectory.Move.{f.name}"' in move, f.name
+    assert "Length of the move [s]" in move and "----------" not in move
+    assert re.search(r">Raises<", move)
+
+
 @pytest.mark.parametrize("cls", [ScaraFuzzyIPDEnv, ScaraFuzzyIPDTuneEnv])
 def test_an_env_page_is_its_class_docstring_in_gymnasiums_sections(site: Path, cls: type) -> None:
     name = {ScaraFuzzyIPDEnv: "ScaraFuzzyIPD", ScaraFuzzyIPDTuneEnv: "ScaraFuzzyIPDTune"}[cls]
