@@ -66,7 +66,19 @@ VERDICT_FOOTNOTE = (
 
 @dataclass(frozen=True)
 class Entry:
-    """A controller in the comparison: label, the two joint laws and, for tuned constants, the trial."""
+    """A controller in the comparison.
+
+    Attributes
+    ----------
+    label : str
+        Its name in tables and legends.
+    laws : (JointLaw, JointLaw)
+        The laws of joints 1 and 2.
+    study : str or None
+        For tuned constants, the study's name.
+    trial : int or None
+        For tuned constants, the trial's number.
+    """
 
     label: str
     laws: tuple[JointLaw, JointLaw]
@@ -78,8 +90,18 @@ class Entry:
 class Comparison:
     """Metrics of several controllers on a problem's scenarios (see the module docstring).
 
-    ``rows``: one dict per (scenario, joint, controller); ``controllers``: one dict per controller with the
-    objective, its components, status and stability verdicts; ``results[(label, scenario)]`` the episodes.
+    Attributes
+    ----------
+    problem : Problem
+        The problem compared on.
+    entries : tuple of Entry
+        The controllers.
+    rows : list of dict
+        One per (scenario, joint, controller), with the metrics.
+    controllers : list of dict
+        One per controller with the objective, its components, status and stability verdicts.
+    results : dict
+        (label, scenario name) -> the episode.
     """
 
     problem: Problem
@@ -89,7 +111,13 @@ class Comparison:
     results: dict[tuple[str, str], SimulationResult] = field(repr=False)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON-friendly form (without the trajectories)."""
+        """JSON-friendly form (without the trajectories).
+
+        Returns
+        -------
+        dict
+            The problem, the rows and the controllers.
+        """
         return {"problem": self.problem.to_dict(), "rows": self.rows, "controllers": self.controllers}
 
 
@@ -104,7 +132,24 @@ def _verdict(laws: tuple[JointLaw, JointLaw], mode: str, arm: Any = None) -> dic
 def compare(
     problem: Problem, entries: Sequence[Entry], *, empirical: bool = True, objective: Objective | None = None
 ) -> Comparison:
-    """Simulate every entry on the problem's scenarios and score it; ``empirical`` re-checks tuned entries."""
+    """Simulate every entry on the problem's scenarios and score it.
+
+    Parameters
+    ----------
+    problem : Problem
+        The problem.
+    entries : sequence of Entry
+        The controllers.
+    empirical : bool
+        Re-check tuned entries with the randomised disturbed simulations.
+    objective : Objective or None
+        The problem's built objective, if the caller has it (None: built here).
+
+    Returns
+    -------
+    Comparison
+        The metrics, scores and episodes.
+    """
     obj = objective if objective is not None else problem.build()
     scores = obj.score([e.laws for e in entries])
     rows: list[dict[str, Any]] = []
@@ -170,7 +215,18 @@ def _yes(v: bool | None) -> str:
 
 
 def format_table(cmp: Comparison) -> str:
-    """The comparison as fixed-width text (one block per scenario, then the per-controller summary)."""
+    """The comparison as fixed-width text (one block per scenario, then the per-controller summary).
+
+    Parameters
+    ----------
+    cmp : Comparison
+        The comparison.
+
+    Returns
+    -------
+    str
+        The table.
+    """
     cfg = cmp.problem.objective
     wlabel = max(len(e.label) for e in cmp.entries)
     head = f"{'scenario':<14} {'joint':>5}  {'controller':<{wlabel}}" + "".join(f" {h:>13}" for _, h in TABLE_METRICS)
@@ -230,7 +286,18 @@ def format_table(cmp: Comparison) -> str:
 
 
 def arm_lines(problem: Problem) -> list[str]:
-    """The line naming the arm a study is tuned for (none for the thesis arm)."""
+    """The line naming the arm a study is tuned for.
+
+    Parameters
+    ----------
+    problem : Problem
+        The study's problem.
+
+    Returns
+    -------
+    list of str
+        The line (none for the thesis arm).
+    """
     if problem.arm is None:
         return []
     from scara_gym.armfile import describe_arm
@@ -239,7 +306,23 @@ def arm_lines(problem: Problem) -> list[str]:
 
 
 def study_problem(study: optuna.Study) -> Problem:
-    """The problem recorded in a study by ``scara tune`` (ParameterError if it has none)."""
+    """The problem recorded in a study by ``scara tune``.
+
+    Parameters
+    ----------
+    study : optuna.Study
+        A study created by ``scara tune``.
+
+    Returns
+    -------
+    Problem
+        The problem.
+
+    Raises
+    ------
+    ParameterError
+        If the study has none.
+    """
     data = study.user_attrs.get(PROBLEM_ATTR)
     if data is None:
         raise ParameterError(f"study {study.study_name!r} was not created by `scara tune` (no {PROBLEM_ATTR!r})")
@@ -247,7 +330,25 @@ def study_problem(study: optuna.Study) -> Problem:
 
 
 def best_trial(study: optuna.Study, problem: Problem) -> FrozenTrial:
-    """The study's best trial (see the module docstring); ParameterError if nothing has completed."""
+    """The study's best trial (see the module docstring).
+
+    Parameters
+    ----------
+    study : optuna.Study
+        A study created by ``scara tune``.
+    problem : Problem
+        Its problem (:func:`study_problem`).
+
+    Returns
+    -------
+    FrozenTrial
+        The best feasible trial, else the least infeasible one.
+
+    Raises
+    ------
+    ParameterError
+        If no trial has completed.
+    """
     done = study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,))
     if not done:
         raise ParameterError(f"study {study.study_name!r} has no COMPLETE trial yet")
@@ -277,17 +378,60 @@ def _non_dominated(trials: Sequence[FrozenTrial]) -> list[FrozenTrial]:
 
 
 def is_feasible(trial: FrozenTrial) -> bool:
-    """Whether a COMPLETE trial satisfies every constraint and nothing diverged (its status is 'ok')."""
+    """Whether a COMPLETE trial satisfies every constraint and nothing diverged.
+
+    Parameters
+    ----------
+    trial : FrozenTrial
+        A COMPLETE trial.
+
+    Returns
+    -------
+    bool
+        Its status is ``"ok"``.
+    """
     return trial.user_attrs.get("status") == "ok"
 
 
 def has_feasible(study: optuna.Study) -> bool:
-    """Whether the study holds a feasible COMPLETE trial (else :func:`best_trial` is the least infeasible)."""
+    """Whether the study holds a feasible COMPLETE trial (else :func:`best_trial` is the least infeasible).
+
+    Parameters
+    ----------
+    study : optuna.Study
+        The study.
+
+    Returns
+    -------
+    bool
+        Some COMPLETE trial is feasible.
+    """
     return any(is_feasible(t) for t in study.get_trials(deepcopy=False, states=(TrialState.COMPLETE,)))
 
 
 def tuned_entry(study: optuna.Study, problem: Problem, label: str | None = None) -> Entry:
-    """The best constants of a study as a comparison entry (labelled 'least infeasible' without a feasible trial)."""
+    """The best constants of a study as a comparison entry.
+
+    Parameters
+    ----------
+    study : optuna.Study
+        A study created by ``scara tune``.
+    problem : Problem
+        Its problem (:func:`study_problem`).
+    label : str or None
+        The entry's label (None: ``"tuned"``, or ``"least infeasible"`` without a feasible trial, with the
+        controller and the trial's number).
+
+    Returns
+    -------
+    Entry
+        The entry.
+
+    Raises
+    ------
+    ParameterError
+        If no trial has completed.
+    """
     t = best_trial(study, problem)
     kind = "tuned" if is_feasible(t) else "least infeasible"
     name = label or f"{kind} {problem.space.controller} #{t.number}"
@@ -295,7 +439,13 @@ def tuned_entry(study: optuna.Study, problem: Problem, label: str | None = None)
 
 
 def baseline_entries() -> list[Entry]:
-    """The CDM I-PD baseline and the thesis fuzzy preset."""
+    """The CDM I-PD baseline and the thesis fuzzy preset.
+
+    Returns
+    -------
+    list of Entry
+        The two entries.
+    """
     return [Entry("CDM I-PD", THESIS_IPD), Entry("thesis fuzzy", THESIS_FUZZY)]
 
 
@@ -456,7 +606,22 @@ def _pareto_scatter(study: optuna.Study, cmp: Comparison, path: Path) -> list[in
 
 
 def write_figures(study: optuna.Study, cmp: Comparison, out: Path) -> dict[str, Any]:
-    """Response figures per scenario, the optimisation history, the constants' importances, the Pareto plot."""
+    """Response figures per scenario, the optimisation history, the constants' importances, the Pareto plot.
+
+    Parameters
+    ----------
+    study : optuna.Study
+        The study.
+    cmp : Comparison
+        Its comparison.
+    out : Path
+        The report folder the PNG files are written to (atomically).
+
+    Returns
+    -------
+    dict
+        The file names written, by figure.
+    """
     import optuna.visualization.matplotlib as ovm
 
     from scara_gym.plotting import plot_responses, scenario_title
@@ -511,7 +676,25 @@ def write_figures(study: optuna.Study, cmp: Comparison, out: Path) -> dict[str, 
 
 
 def study_summary(study: optuna.Study, problem: Problem) -> dict[str, Any]:
-    """Counts by state and status, the best trial and the centre trial of a study."""
+    """Counts by state and status, the best trial and the centre trial of a study.
+
+    Parameters
+    ----------
+    study : optuna.Study
+        A study created by ``scara tune``.
+    problem : Problem
+        Its problem (:func:`study_problem`).
+
+    Returns
+    -------
+    dict
+        The summary, JSON-friendly.
+
+    Raises
+    ------
+    ParameterError
+        If no trial has completed.
+    """
     trials = study.get_trials(deepcopy=False)
     states: dict[str, int] = {}
     statuses: dict[str, int] = {}
@@ -545,7 +728,32 @@ def write_report(
     empirical: bool = True,
     storage_display: str = "",
 ) -> dict[str, Any]:
-    """Write the report of ``study`` (and tuned entries of the ``versus`` studies) into folder ``out``."""
+    """Write the report of a study (and tuned entries of other studies) into a folder.
+
+    Parameters
+    ----------
+    study : optuna.Study
+        A study created by ``scara tune``.
+    out : str or Path
+        The report folder.
+    versus : sequence of optuna.Study
+        Studies whose tuned constants are compared too.
+    empirical : bool
+        Re-check tuned entries with the randomised disturbed simulations.
+    storage_display : str
+        The storage as the report names it.
+
+    Returns
+    -------
+    dict
+        ``table`` (the text of table.txt), ``report`` (the content of report.json), ``comparison`` and
+        ``feasible`` (whether the study holds a feasible trial, and best_preset.json was written).
+
+    Raises
+    ------
+    ParameterError
+        If a study was not created by ``scara tune`` or has no completed trial.
+    """
     problem = study_problem(study)
     entries = [*baseline_entries(), tuned_entry(study, problem)]
     for other in versus:
