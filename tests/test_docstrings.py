@@ -44,7 +44,6 @@ PENDING: frozenset[str] = frozenset(
         "scara_gym.tuning.commands.tune",
         "scara_gym.tuning.export_check",
         "scara_gym.tuning.objectives",
-        "scara_gym.tuning.report",
         "scara_gym.tuning.rl.agent",
         "scara_gym.tuning.rl.callbacks",
         "scara_gym.tuning.rl.checkpoints",
