@@ -72,7 +72,27 @@ class ObjectiveConfig:
     """What a study minimises: scenarios (names of THESIS_SCENARIOS) and weights, cost, smoothness, and
     subject to what: the stability ``constraint`` mode and the operating ``envelope`` (module docstring).
 
-    ``weights`` empty means uniform; otherwise one non-negative weight per scenario (normalised to sum 1).
+    Attributes
+    ----------
+    scenarios : tuple of str
+        Names of :data:`~scara_gym.baselines.scenarios.THESIS_SCENARIOS`, at least one, none repeated.
+    weights : tuple of float
+        Empty: uniform; otherwise one non-negative weight per scenario (normalised to sum 1), not all zero.
+    cost : str
+        The tracking cost, one of :data:`COSTS` (normalised by the CDM I-PD's).
+    tv_weight : float
+        Weight of the smoothness (TV over the CDM I-PD's) in a weighted objective, >= 0.
+    kind : str
+        One of :data:`OBJECTIVE_KINDS`: ``"weighted"`` (one value) or ``"pareto"`` (tracking and smoothness).
+    constraint : str
+        The stability constraint mode, one of :data:`CONSTRAINT_MODES`.
+    envelope : bool
+        Add the operating-envelope constraint.
+
+    Raises
+    ------
+    ParameterError
+        Naming the field whose value is not accepted.
     """
 
     scenarios: tuple[str, ...] = tuple(THESIS_SCENARIOS)
@@ -125,12 +145,24 @@ class ObjectiveConfig:
         return ["minimize"] * self.n_objectives
 
     def normalised_weights(self) -> np.ndarray:
-        """(S,) scenario weights summing to 1."""
+        """The scenario weights summing to 1.
+
+        Returns
+        -------
+        ndarray
+            Shape (S,).
+        """
         w = np.array(self.weights) if self.weights else np.ones(len(self.scenarios))
         return w / w.sum()
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON form (stored in the study)."""
+        """JSON form (stored in the study).
+
+        Returns
+        -------
+        dict
+            Every field.
+        """
         return {
             "scenarios": list(self.scenarios),
             "weights": list(self.weights),
@@ -143,7 +175,23 @@ class ObjectiveConfig:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> ObjectiveConfig:
-        """Inverse of :meth:`to_dict`; unknown keys raise."""
+        """Inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        data : Mapping
+            The keys of :meth:`to_dict` (all optional).
+
+        Returns
+        -------
+        ObjectiveConfig
+            The config.
+
+        Raises
+        ------
+        ParameterError
+            Naming unknown keys or a value that is not accepted.
+        """
         known = {"scenarios", "weights", "cost", "tv_weight", "kind", "constraint", "envelope"}
         data = check_keys("objective config", data, known)
         return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in data.items()})
@@ -162,9 +210,24 @@ def graded(g: float) -> float:
 class Scores:
     """Scores of M constant sets: components (M,), per scenario (M, S), flags and the objective values (M, K).
 
-    ``constraints`` is (M, C): the stability mode's values (C = 0 for 'none'); ``envelope`` (M,) the envelope
-    constraint (NaN when it is off); ``feasible``: every stability and envelope value <= 0 and no scenario
-    diverged.
+    Attributes
+    ----------
+    tracking, smoothness : ndarray
+        (M,): the weighted cost and TV, each over the CDM I-PD's.
+    scenario_tracking, scenario_smoothness : ndarray
+        (M, S): the same per scenario.
+    diverged : ndarray
+        (M, S) bool: the divergence guard fired.
+    constraints : ndarray
+        (M, C): the stability mode's values (C = 0 for ``"none"``).
+    envelope : ndarray
+        (M,): the envelope constraint (NaN when it is off).
+    feasible : ndarray
+        (M,) bool: every stability and envelope value <= 0 and no scenario diverged.
+    values : ndarray
+        (M, K): the objective values a study records.
+    scenario_names : tuple of str
+        The S scenarios' names.
     """
 
     tracking: np.ndarray
@@ -179,13 +242,35 @@ class Scores:
     scenario_names: tuple[str, ...]
 
     def status(self, i: int) -> str:
-        """'diverged', 'unstable' or 'ok' for constant set i."""
+        """The status of one constant set.
+
+        Parameters
+        ----------
+        i : int
+            The constant set.
+
+        Returns
+        -------
+        str
+            ``"diverged"``, ``"unstable"`` or ``"ok"``.
+        """
         if self.diverged[i].any():
             return STATUS_DIVERGED
         return STATUS_OK if self.feasible[i] else STATUS_UNSTABLE
 
     def attrs(self, i: int) -> dict[str, Any]:
-        """JSON-friendly summary of constant set i (stored as the trial's ``scores`` user attribute)."""
+        """JSON-friendly summary of one constant set (stored as the trial's ``scores`` user attribute).
+
+        Parameters
+        ----------
+        i : int
+            The constant set.
+
+        Returns
+        -------
+        dict
+            Tracking, smoothness, the diverged scenarios, the constraint and envelope values.
+        """
         return {
             "tracking": float(self.tracking[i]),
             "smoothness": float(self.smoothness[i]),
@@ -195,7 +280,18 @@ class Scores:
         }
 
     def trial_constraints(self, i: int) -> dict[str, float]:
-        """The named Optuna constraint values of set i (:data:`CONSTRAINT_NAMES`; feasible when all <= 0)."""
+        """The named Optuna constraint values of one constant set.
+
+        Parameters
+        ----------
+        i : int
+            The constant set.
+
+        Returns
+        -------
+        dict of str to float
+            By :data:`CONSTRAINT_NAMES`; feasible when all <= 0.
+        """
         out = {"diverged": float(self.diverged[i].mean())}
         if self.constraints.shape[1]:
             out["stability"] = graded(float(self.constraints[i].max()))
@@ -211,6 +307,22 @@ class Objective:
     sets in one kernel call; ``__call__(trial)`` samples the space, scores one set, records the user
     attributes and the constraints (``trial.set_constraint``; with ``set_constraints=False`` they become
     penalties instead, for samplers that ignore constraints) and returns the value(s).
+
+    Parameters
+    ----------
+    space : SearchSpace
+        What is searched.
+    config : ObjectiveConfig
+        What is minimised, subject to what.
+    set_constraints : bool
+        Give the sampler the constraints (False: penalties in the values).
+    arm : ArmParams or None
+        The arm tuned for (None: the thesis arm): scenarios, constraint and envelope run on it.
+
+    Raises
+    ------
+    ParameterError
+        If the constraint mode is unavailable, or the CDM baseline diverges or has a zero cost on the scenarios.
     """
 
     def __init__(
@@ -258,7 +370,23 @@ class Objective:
         return self.config.directions
 
     def score(self, laws: Sequence[tuple[JointLaw, JointLaw]]) -> Scores:
-        """Score constant sets (joint-law pairs) in one parallel kernel call."""
+        """Score constant sets in one parallel kernel call.
+
+        Parameters
+        ----------
+        laws : sequence of (JointLaw, JointLaw)
+            M constant sets, at least one.
+
+        Returns
+        -------
+        Scores
+            Their scores.
+
+        Raises
+        ------
+        ParameterError
+            If ``laws`` is empty.
+        """
         return self.submit(laws).result()
 
     def submit(
@@ -276,6 +404,25 @@ class Objective:
         that makes this objective's submissions carrying it one batch: a turn that gets more than one thread
         runs the batch's submissions queued behind it in the same kernel call (each set's episodes are
         independent, so its scores are those of a call of its own). None: a call of its own.
+
+        Parameters
+        ----------
+        laws : sequence of (JointLaw, JointLaw)
+            M constant sets, at least one.
+        threads : int, callable or None
+            Numba threads for the episodes (see above).
+        batch : int or None
+            The batch id (see above).
+
+        Returns
+        -------
+        PendingScores
+            The submission; its :meth:`~PendingScores.result` waits for the scores.
+
+        Raises
+        ------
+        ParameterError
+            If ``laws`` is empty.
         """
         if len(laws) == 0:
             raise ParameterError("score needs at least one constant set")
@@ -302,6 +449,27 @@ class Objective:
 
         :meth:`score` runs constant sets through the kernel and lands here; a controller that is not a
         constant set (e.g. an RL gain schedule) is scored the same way from its own episodes.
+
+        Parameters
+        ----------
+        metrics : ndarray
+            Kernel metrics, (M, S, 2, N_METRICS).
+        diverged : ndarray
+            (M, S) bool.
+        constraints : ndarray
+            Stability values, (M, C).
+        envelope : ndarray or None
+            Envelope values, (M,) (None: not checked).
+
+        Returns
+        -------
+        Scores
+            The scores.
+
+        Raises
+        ------
+        ParameterError
+            If a value of an episode that did not diverge is not finite.
         """
         k = COSTS[self.config.cost]
         m = self.mask[None]
@@ -341,11 +509,33 @@ class Objective:
         )
 
     def score_raw(self, raws: Sequence[Mapping[str, float]]) -> Scores:
-        """Score raw parameter dicts of this space."""
+        """Score raw parameter dicts of this space.
+
+        Parameters
+        ----------
+        raws : sequence of Mapping of str to float
+            {Optuna name: value} per constant set.
+
+        Returns
+        -------
+        Scores
+            Their scores.
+        """
         return self.score([self.space.to_params(r) for r in raws])
 
     def value(self, laws: tuple[JointLaw, JointLaw]) -> float | tuple[float, ...]:
-        """The objective value(s) of one constant set, as a study records them."""
+        """The objective value(s) of one constant set, as a study records them.
+
+        Parameters
+        ----------
+        laws : (JointLaw, JointLaw)
+            The constant set.
+
+        Returns
+        -------
+        float or tuple of float
+            One value (``"weighted"``) or (tracking, smoothness) (``"pareto"``).
+        """
         v = self.score([laws]).values[0]
         return float(v[0]) if self.config.kind == "weighted" else tuple(float(x) for x in v)
 
@@ -354,7 +544,22 @@ class Objective:
         return self.record(trial, self.score([self.space.to_params(raw)]), 0)
 
     def record(self, trial: optuna.trial.BaseTrial, sc: Scores, i: int) -> float | tuple[float, ...]:
-        """Record set ``i`` of ``sc`` on ``trial`` (user attributes, constraints) and return its value(s)."""
+        """Record one constant set's scores on a trial (user attributes, constraints).
+
+        Parameters
+        ----------
+        trial : optuna.trial.BaseTrial
+            The trial.
+        sc : Scores
+            The scores.
+        i : int
+            The set's index in ``sc``.
+
+        Returns
+        -------
+        float or tuple of float
+            Its value(s), as :meth:`value`.
+        """
         trial.set_user_attr("status", sc.status(i))
         trial.set_user_attr("scores", sc.attrs(i))
         if self.set_constraints:
@@ -367,21 +572,53 @@ class Objective:
 
 @dataclass(frozen=True)
 class PendingScores:
-    """Constant sets submitted for scoring (:meth:`Objective.submit`): their episodes run on the episode thread."""
+    """Constant sets submitted for scoring (:meth:`Objective.submit`): their episodes run on the episode thread.
+
+    Attributes
+    ----------
+    objective : Objective
+        The objective.
+    laws : tuple of (JointLaw, JointLaw)
+        The sets.
+    episodes : Future
+        The episodes' kernel result and envelope values.
+    """
 
     objective: Objective
     laws: tuple[tuple[JointLaw, JointLaw], ...]
     episodes: Future[tuple[Any, np.ndarray | None]]
 
     def result(self) -> Scores:
-        """The sets' scores: the stability constraint is computed on the calling thread while the episodes run."""
+        """The sets' scores: the stability constraint is computed on the calling thread while the episodes run.
+
+        Returns
+        -------
+        Scores
+            The scores.
+        """
         return gather([self])
 
 
 def gather(pending: Sequence[PendingScores]) -> Scores:
     """The scores of the sets of several submissions to one objective, in order, as one :class:`Scores` (the same
     values as one submission of all the sets): every stability constraint is computed on the calling thread
-    first, while the episodes run, then the episodes are waited for."""
+    first, while the episodes run, then the episodes are waited for.
+
+    Parameters
+    ----------
+    pending : sequence of PendingScores
+        Submissions to one objective, at least one.
+
+    Returns
+    -------
+    Scores
+        The scores of all their sets.
+
+    Raises
+    ------
+    ParameterError
+        If there is no submission or they are to different objectives.
+    """
     if not pending:
         raise ParameterError("gather needs at least one submission")
     obj = pending[0].objective
@@ -404,19 +641,45 @@ PROBLEM_ATTR = "scara_problem"
 
 @dataclass(frozen=True)
 class Problem:
-    """A tuning problem: the search space, the objective and the arm tuned for (None: the thesis arm); stored
-    with the study so workers agree."""
+    """A tuning problem, stored with the study so workers agree.
+
+    Attributes
+    ----------
+    space : SearchSpace
+        The search space.
+    objective : ObjectiveConfig
+        The objective.
+    arm : ArmParams or None
+        The arm tuned for (None: the thesis arm).
+    """
 
     space: SearchSpace = field(default_factory=SearchSpace)
     objective: ObjectiveConfig = field(default_factory=ObjectiveConfig)
     arm: ArmParams | None = None
 
     def build(self, *, set_constraints: bool = True) -> Objective:
-        """The callable objective (computes the CDM baseline once)."""
+        """The callable objective (computes the CDM baseline once).
+
+        Parameters
+        ----------
+        set_constraints : bool
+            Give the sampler the constraints (False: penalties in the values).
+
+        Returns
+        -------
+        Objective
+            The objective.
+        """
         return Objective(self.space, self.objective, set_constraints=set_constraints, arm=self.arm)
 
     def to_dict(self) -> dict[str, Any]:
-        """JSON form (the arm, as its arm-file object, only when it is not the thesis arm)."""
+        """JSON form.
+
+        Returns
+        -------
+        dict
+            ``space``, ``objective`` and, when it is not the thesis arm, ``arm`` as its arm-file object.
+        """
         out: dict[str, Any] = {"space": self.space.to_dict(), "objective": self.objective.to_dict()}
         if self.arm is not None:
             from scara_gym.armfile import arm_to_dict
@@ -426,7 +689,23 @@ class Problem:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> Problem:
-        """Inverse of :meth:`to_dict`."""
+        """Inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        data : Mapping
+            ``space``, ``objective`` (and ``arm``).
+
+        Returns
+        -------
+        Problem
+            The problem.
+
+        Raises
+        ------
+        ParameterError
+            If the keys are not these or a value is not accepted.
+        """
         if not isinstance(data, Mapping) or not {"space", "objective"} <= set(data) <= {"space", "objective", "arm"}:
             raise ParameterError("a stored problem must be an object with keys 'space' and 'objective' (and 'arm')")
         arm = None
