@@ -43,7 +43,6 @@ PENDING: frozenset[str] = frozenset(
         "scara_gym.tuning.commands.stability",
         "scara_gym.tuning.commands.tune",
         "scara_gym.tuning.export_check",
-        "scara_gym.tuning.objectives",
         "scara_gym.tuning.rl.agent",
         "scara_gym.tuning.rl.callbacks",
         "scara_gym.tuning.rl.checkpoints",
