@@ -33,7 +33,13 @@ _IDS = itertools.count(1)
 
 
 def new_id() -> int:
-    """A new id, unique in this process: of an objective or of a batch (the parts of a queue key)."""
+    """A new id, unique in this process: of an objective or of a batch (the parts of a queue key).
+
+    Returns
+    -------
+    int
+        The id.
+    """
     return next(_IDS)
 
 
@@ -65,9 +71,26 @@ class EpisodeQueue:
         threads: int | Callable[[], int],
         key: Hashable | None = None,
     ) -> Future[tuple[BatchResult, np.ndarray | None]]:
-        """Queue ``run`` of the sets ``ctrls`` (with their ``laws``) on ``threads`` numba threads (or a callable
-        asked when the turn comes); the future of its (episodes, envelope). ``key``: merge with the submissions
-        of the same key queued behind it (None: never)."""
+        """Queue the episodes of constant sets for the episode thread.
+
+        Parameters
+        ----------
+        run : callable
+            ``run(ctrls, laws, threads)`` runs the episodes and returns (episodes, envelope).
+        ctrls : ndarray
+            The sets, (M, 2, CTRL_N).
+        laws : list
+            Their joint laws.
+        threads : int or callable
+            Numba threads for the episodes, or a callable asked when the turn comes.
+        key : Hashable or None
+            Merge with the submissions of the same key queued behind it (None: never).
+
+        Returns
+        -------
+        Future
+            Of the (episodes, envelope) of these sets.
+        """
         job = _Job(key, run, ctrls, laws, threads, Future())
         with self.lock:
             self.jobs.append(job)

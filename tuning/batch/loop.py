@@ -64,7 +64,23 @@ BATCH_SIZE_MAX = 1024
 
 
 def check_batch_size(batch_size: int) -> int:
-    """Return ``batch_size`` or raise ParameterError (an integer in [1, :data:`BATCH_SIZE_MAX`])."""
+    """``batch_size``, or ParameterError unless it is an integer in [1, :data:`BATCH_SIZE_MAX`].
+
+    Parameters
+    ----------
+    batch_size : int
+        Trials asked per batch.
+
+    Returns
+    -------
+    int
+        ``batch_size``.
+
+    Raises
+    ------
+    ParameterError
+        If it is not such an integer.
+    """
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or not 1 <= batch_size <= BATCH_SIZE_MAX:
         raise ParameterError(f"batch size must be an integer in [1, {BATCH_SIZE_MAX}], got {batch_size!r}")
     return batch_size
@@ -266,6 +282,35 @@ def optimize_batched(
     sampler then sees the batch in flight only as running trials (the constant liar), so it draws other trials
     than without, and an interrupt fails the two batches in flight. Off by default: on the default problem it
     runs faster but finds worse bests (``experiments/faster_asks.py``).
+
+    Parameters
+    ----------
+    study : optuna.Study
+        The study.
+    objective : Objective
+        Its objective.
+    batch_size : int
+        Trials asked per batch, in [1, :data:`BATCH_SIZE_MAX`].
+    n_trials : int or None
+        Trials of this call (None: no limit).
+    timeout : float or None
+        Time limit of this call [s].
+    max_trials : int or None
+        COMPLETE trials of the study, all workers together.
+    progress : Progress or None
+        The progress bar fed.
+    pipeline : bool
+        Ask the next batch while a batch's episodes run.
+
+    Returns
+    -------
+    RunResult
+        The trials finished by state and the signal, if one stopped it.
+
+    Raises
+    ------
+    ParameterError
+        If ``batch_size`` is not accepted.
     """
     check_batch_size(batch_size)
     threads = max(1, numba.get_num_threads() - 1) if pipeline else None

@@ -19,7 +19,13 @@ from scara_gym.tuning.batch.storage import MemoryStudy, StoredStudy, trial_id
 
 class Mirror:
     """An in-memory copy of a stored study (storage trial ids <-> mirror ids); ``mem.study`` is the study the
-    sampler asks and tells, ``stored`` the storage side."""
+    sampler asks and tells, ``stored`` the storage side.
+
+    Parameters
+    ----------
+    study : optuna.Study
+        The stored study (its directions and sampler are the mirror's).
+    """
 
     def __init__(self, study: optuna.Study) -> None:
         self.study = study
@@ -56,7 +62,13 @@ class Mirror:
                 self.open.add(tid)
 
     def claim(self, k: int) -> None:
-        """Claim up to ``k`` queued storage trials (atomically, as Optuna pops its queue) into the mirror's queue."""
+        """Claim queued storage trials (atomically, as Optuna pops its queue) into the mirror's queue.
+
+        Parameters
+        ----------
+        k : int
+            The most trials claimed.
+        """
         for tid in sorted(self.waiting)[:k] if k > 0 else []:
             t = self.waiting.pop(tid)
             if not self.stored.claim(tid):
@@ -69,7 +81,18 @@ class Mirror:
             self.mine.add(tid)
 
     def start(self, trials: Sequence[FrozenTrial]) -> list[int]:
-        """Write the asked mirror trials to the storage as RUNNING with their parameters; their storage ids."""
+        """Write the asked mirror trials to the storage as RUNNING with their parameters.
+
+        Parameters
+        ----------
+        trials : sequence of FrozenTrial
+            The asked mirror trials.
+
+        Returns
+        -------
+        list of int
+            Their storage ids.
+        """
         new = [t for t in trials if trial_id(t) not in self.to_store]
         claimed = [
             (self.to_store[trial_id(t)], t, self.claimed[trial_id(t)]) for t in trials if trial_id(t) in self.to_store
@@ -81,8 +104,15 @@ class Mirror:
         return [self.to_store[trial_id(t)] for t in trials]
 
     def finish(self, asked: Sequence[FrozenTrial], trials: Sequence[FrozenTrial]) -> None:
-        """Write the finished mirror trials (attributes, values, state) to the storage; ``asked``: the same
-        trials as :meth:`start` wrote them."""
+        """Write the finished mirror trials (attributes, values, state) to the storage.
+
+        Parameters
+        ----------
+        asked : sequence of FrozenTrial
+            The same trials as :meth:`start` wrote them.
+        trials : sequence of FrozenTrial
+            The finished trials.
+        """
         self.stored.finish([(self.to_store[trial_id(t)], a, t) for a, t in zip(asked, trials, strict=True)])
 
 
