@@ -35,7 +35,21 @@ from scara_gym.tuning.commands.common import DEBUG_ENV, NAME_MAX, ArgumentParser
 
 @dataclass(frozen=True)
 class Command:
-    """One row of the command table."""
+    """One row of the command table.
+
+    Attributes
+    ----------
+    help : str
+        The command's line in ``scara --help``.
+    parents : callable
+        Returns the parsers whose options the command shares.
+    add_arguments : callable
+        Adds the command's own options to its parser.
+    run : callable
+        Runs the command on the parsed options; returns the exit status.
+    description : str
+        The first line of the command module's docstring.
+    """
 
     help: str
     parents: Callable[[], list[argparse.ArgumentParser]]
@@ -45,7 +59,18 @@ class Command:
 
     @classmethod
     def of(cls, module: ModuleType) -> Command:
-        """The command defined by a module of ``scara_gym.tuning.commands``."""
+        """The command defined by a module of ``scara_gym.tuning.commands``.
+
+        Parameters
+        ----------
+        module : module
+            The command's module (its ``HELP``, ``add_arguments``, ``run`` and optional ``parents``).
+
+        Returns
+        -------
+        Command
+            The row.
+        """
         return cls(
             module.HELP,
             getattr(module, "parents", list),
@@ -85,7 +110,18 @@ EPILOG = (
 
 
 def build_parser(full: Sequence[str] | None = None) -> ArgumentParser:
-    """The top-level parser; the commands in ``full`` (default: all) get their options, the others only a name."""
+    """The top-level parser.
+
+    Parameters
+    ----------
+    full : sequence of str or None
+        The commands that get their options (None: all); the others get only a name.
+
+    Returns
+    -------
+    ArgumentParser
+        The parser.
+    """
     from scara_gym import __version__
 
     parser = ArgumentParser(prog="scara", description=DESCRIPTION, epilog=EPILOG, parents=[debug_parent()])
@@ -165,7 +201,18 @@ def _run(argv: list[str], prog: str, caught: list[warnings.WarningMessage]) -> i
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``scara``; returns the exit status (0 ok, 1 failure, 2 usage error, 128+N killed by signal N)."""
+    """Run ``scara``.
+
+    Parameters
+    ----------
+    argv : sequence of str or None
+        The arguments (None: ``sys.argv[1:]``).
+
+    Returns
+    -------
+    int
+        The exit status: 0 ok, 1 failure, 2 usage error (one line on stderr), 128+N killed by signal N.
+    """
     argv = list(sys.argv[1:] if argv is None else argv)
     debug = os.environ.get(DEBUG_ENV, "") not in ("", "0") or "--debug" in argv
     prog = _prog(argv)
