@@ -25,11 +25,7 @@ exclusion goes when they do."""
 
 PENDING: frozenset[str] = frozenset(
     {
-        "scara_gym.tuning.batch.episodes",
-        "scara_gym.tuning.batch.loop",
-        "scara_gym.tuning.batch.mirror",
         "scara_gym.tuning.batch.storage",
-        "scara_gym.tuning.cli",
         "scara_gym.tuning.commands.cdm",
         "scara_gym.tuning.commands.common",
         "scara_gym.tuning.commands.export",
