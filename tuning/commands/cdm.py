@@ -24,6 +24,13 @@ FREE = "free"
 
 
 def parents() -> list[argparse.ArgumentParser]:
+    """The shared option groups of ``scara cdm`` (argparse parents).
+
+    Returns
+    -------
+    list of argparse.ArgumentParser
+        The parent parsers.
+    """
     return [
         arm_parent(
             "arm file whose joint model the design is for (from `scara identify` or written by hand; default the "
@@ -33,7 +40,13 @@ def parents() -> list[argparse.ArgumentParser]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The ``cdm`` options."""
+    """The ``cdm`` options.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     from scara_gym.params import SAMPLE_TIME
 
     p.add_argument("--tau", required=True, help="equivalent time constant tau [s] > 0, or 'free'")
@@ -83,7 +96,23 @@ def _parse_value(name: str, text: str) -> float | None:
 
 
 def parse_gammas(text: str) -> list[float | None]:
-    """'3.5,free,1.77' -> [3.5, None, 1.77] (gamma_1 first)."""
+    """Parse ``--gammas``: ``3.5,free,1.77`` -> [3.5, None, 1.77] (gamma_1 first).
+
+    Parameters
+    ----------
+    text : str
+        The option's value.
+
+    Returns
+    -------
+    list of (float or None)
+        The gammas, None where free.
+
+    Raises
+    ------
+    UsageError
+        Naming ``--gammas`` if the list is empty or an entry is not a number > 0 or ``free``.
+    """
     parts = [t for t in text.split(",")]
     if not text.strip() or any(not t.strip() for t in parts):
         raise UsageError(f"--gammas must be a comma-separated list gamma_1,gamma_2,..., got {text!r}")
@@ -126,7 +155,23 @@ def _plot(args: argparse.Namespace, design: Any, Ap: np.ndarray, Bp: np.ndarray)
 
 
 def run(args: argparse.Namespace) -> int:
-    """Design, print, optionally plot; 0 on success."""
+    """Design, print, optionally plot; 0 on success.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        The exit status (0 on success).
+
+    Raises
+    ------
+    UsageError
+        For a bad option value or input file (the CLI prints it as one line and exits 2).
+    """
     from scara_gym.tuning.commands.common import check_task
     from scara_gym.tuning.io import check_output_file, figure_suffixes
 

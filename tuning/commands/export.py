@@ -22,6 +22,13 @@ HELP = "write a tuned controller (preset) as standalone C99 (.h and .c)"
 
 
 def parents() -> list[argparse.ArgumentParser]:
+    """The shared option groups of ``scara export`` (argparse parents).
+
+    Returns
+    -------
+    list of argparse.ArgumentParser
+        The parent parsers.
+    """
     return [
         out_parent("dir", "output folder (new, empty, or written by scara; else --force)", required=True),
         force_parent(),
@@ -29,7 +36,13 @@ def parents() -> list[argparse.ArgumentParser]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The ``export`` options."""
+    """The ``export`` options.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     from scara_gym.codegen import DEFAULT_MAX_JUMP_DEG, DEFAULT_NAME, DEFAULT_PRECISION, NAME_MAX, PRECISIONS
     from scara_gym.params import V_SAT, V_SAT_MAX
 
@@ -78,7 +91,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Check everything, generate the text, then write the two files; 0 on success."""
+    """Check everything, generate the text, then write the two files; 0 on success.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        The exit status (0 on success).
+
+    Raises
+    ------
+    UsageError
+        For a bad option value or input file (the CLI prints it as one line and exits 2).
+    """
     import sys
 
     from scara_gym.codegen import check_name, check_precision, generate_c

@@ -24,6 +24,13 @@ HELP = "replay a voltage file through the arm model (open loop)"
 
 
 def parents() -> list[argparse.ArgumentParser]:
+    """The shared option groups of ``scara replay`` (argparse parents).
+
+    Returns
+    -------
+    list of argparse.ArgumentParser
+        The parent parsers.
+    """
     return [
         out_parent("file", "columns t,q1,q2,dq1,dq2", required=True, metavar="OUT.csv"),
         plant_parent(),
@@ -32,6 +39,13 @@ def parents() -> list[argparse.ArgumentParser]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the ``scara replay`` options.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     p.add_argument("--voltages", required=True, type=Path, metavar="IN.csv", help="columns t,v1,v2 (s, V)")
 
 
@@ -51,7 +65,25 @@ def _check_voltage_range(path: Path, table: np.ndarray) -> None:
 
 
 def read_voltages(path: Path) -> tuple[np.ndarray, np.ndarray]:
-    """Parse and validate IN.csv; returns t (N,) [s] and v (N, 2) [V]; UsageError names the problem."""
+    """Parse and validate the ``--voltages`` file.
+
+    Parameters
+    ----------
+    path : Path
+        IN.csv, columns t, v1, v2 [s, V, V].
+
+    Returns
+    -------
+    t : ndarray
+        (N,) [s].
+    v : ndarray
+        (N, 2) [V].
+
+    Raises
+    ------
+    UsageError
+        Naming the problem.
+    """
     import numpy as np
 
     from scara_gym.tuning.io import read_text
@@ -96,6 +128,23 @@ def read_voltages(path: Path) -> tuple[np.ndarray, np.ndarray]:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``scara replay``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        The exit status (0 on success).
+
+    Raises
+    ------
+    UsageError
+        For a bad option value or input file (the CLI prints it as one line and exits 2).
+    """
     from scara_gym.tuning.commands.common import check_task, task_arm
     from scara_gym.tuning.io import check_output_file
 

@@ -14,6 +14,13 @@ DEFAULT_STUDY = "scara-fuzzy"
 
 
 def parents() -> list[argparse.ArgumentParser]:
+    """The shared option groups of ``scara report`` (argparse parents).
+
+    Returns
+    -------
+    list of argparse.ArgumentParser
+        The parent parsers.
+    """
     return [
         storage_parent(f"study to report (default {DEFAULT_STUDY})"),
         out_parent("dir", "output folder (default report-<study-name>)"),
@@ -22,6 +29,13 @@ def parents() -> list[argparse.ArgumentParser]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the ``scara report`` options.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     p.add_argument(
         "--versus",
         action="append",
@@ -34,6 +48,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``scara report``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        The exit status (0 on success).
+    """
     import warnings
 
     import matplotlib

@@ -12,6 +12,13 @@ HELP = "reproduce thesis figures 5.4-5.9 and their metrics table"
 
 
 def parents() -> list[argparse.ArgumentParser]:
+    """The shared option groups of ``scara reproduce`` (argparse parents).
+
+    Returns
+    -------
+    list of argparse.ArgumentParser
+        The parent parsers.
+    """
     return [
         out_parent(
             "dir",
@@ -24,6 +31,13 @@ def parents() -> list[argparse.ArgumentParser]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the ``scara reproduce`` options.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     # --plant is checked in run() by the envs' own option definitions (check_task); see simulate
     p.add_argument(
         "--plant", default="nonlinear", metavar="PLANT", help="plant model: nonlinear (default), linear or decoupled"
@@ -32,6 +46,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``scara reproduce``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        The exit status (0 on success).
+    """
     from scara_gym.tuning.commands.common import check_task
     from scara_gym.tuning.io import check_output_dir, mark_run_dir
 

@@ -53,6 +53,13 @@ _TRAIN_OPTIONS = (
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the ``scara rl`` options.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     # the RL defaults (tuning.rl.defaults imports numba through the search space) load only when `scara rl` is
     # the command being run, so `scara --help` stays fast; SB3 and torch load in the run functions
     from scara_gym.tuning.rl import defaults as d
@@ -215,7 +222,23 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Run the chosen action (train, tune, eval)."""
+    """Run the chosen action (train, tune, eval).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        The exit status (0 on success).
+
+    Raises
+    ------
+    UsageError
+        For a bad option value or input file (the CLI prints it as one line and exits 2).
+    """
     return int(args.func(args))
 
 
@@ -277,6 +300,18 @@ def _sigterm_as_interrupt() -> Iterator[None]:
 
 
 def run_train(args: argparse.Namespace) -> int:
+    """Run ``scara rl train`` (SIGTERM ends it as Ctrl-C does).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        The exit status (0 on success).
+    """
     with _sigterm_as_interrupt():
         return _train(args)
 
@@ -374,6 +409,18 @@ def _report_train(result: Any, as_json: bool) -> int:
 
 
 def run_tune(args: argparse.Namespace) -> int:
+    """Run ``scara rl tune``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        The exit status (0 on success).
+    """
     import optuna
 
     from scara_gym.tuning import rl
@@ -435,6 +482,18 @@ def run_tune(args: argparse.Namespace) -> int:
 
 
 def run_eval(args: argparse.Namespace) -> int:
+    """Run ``scara rl eval``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        The exit status (0 on success).
+    """
     from scara_gym.tuning import rl
     from scara_gym.tuning.rl import defaults as d
 

@@ -17,7 +17,13 @@ from scara_gym.tuning.commands.common import count_int, debug_parent, seed_paren
 
 
 def add_parser(rl_sub: Any) -> None:
-    """Add the ``export`` action to the subparsers of ``scara rl``."""
+    """Add the ``export`` action to the subparsers of ``scara rl``.
+
+    Parameters
+    ----------
+    rl_sub : argparse subparsers action
+        The subparsers of ``scara rl``.
+    """
     from scara_gym.tuning.rl import defaults as d
 
     x = rl_sub.add_parser(
@@ -50,7 +56,18 @@ def add_parser(rl_sub: Any) -> None:
 
 
 def run_export(args: argparse.Namespace) -> int:
-    """Check the paths, load, export, verify, write; 0 on success."""
+    """Check the paths, load, export, verify, write.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        The exit status (0 on success).
+    """
     from scara_gym.tuning.io import check_output_file
     from scara_gym.tuning.rl.agent import resolve_model_dir
 

@@ -21,6 +21,13 @@ CONTROLLER_PRESETS = {"ipd": "cdm-ipd", "fuzzy": "thesis"}
 
 
 def parents() -> list[argparse.ArgumentParser]:
+    """The shared option groups of ``scara simulate`` (argparse parents).
+
+    Returns
+    -------
+    list of argparse.ArgumentParser
+        The parent parsers.
+    """
     return [
         seed_parent(0, "seed of the measurement noise (default 0)"),
         out_parent("file", "write t,ref,q1,q2,v1,v2 (s, deg, deg, deg, V, V)", metavar="OUT.csv"),
@@ -30,6 +37,13 @@ def parents() -> list[argparse.ArgumentParser]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the ``scara simulate`` options.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     # --joints and --plant are checked in run() by the envs' own option definitions (check_task): naming the
     # choices here would import the kernel (numba) to print --help
     p.add_argument(
@@ -64,7 +78,18 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def controller_name(args: argparse.Namespace) -> str:
-    """What the figure and the output call the controller: the thesis' name or the preset file's name."""
+    """What the figure and the output call the controller.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options (``--preset``, ``--controller``).
+
+    Returns
+    -------
+    str
+        The thesis' name of the controller, or ``"preset <file stem>"``.
+    """
     names = {"thesis": "thesis fuzzy I-PD", "cdm-ipd": "CDM I-PD"}
     preset = args.preset or CONTROLLER_PRESETS[args.controller or "fuzzy"]
     return names.get(preset, f"preset {Path(preset).stem}")
@@ -83,6 +108,23 @@ def _preset(args: argparse.Namespace) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``scara simulate``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        The exit status (0 on success).
+
+    Raises
+    ------
+    UsageError
+        For a bad option value or input file (the CLI prints it as one line and exits 2).
+    """
     from scara_gym.errors import ParameterError, UsageError
     from scara_gym.tuning.commands.common import check_task, task_arm
     from scara_gym.tuning.io import check_output_file, figure_suffixes, read_json_object

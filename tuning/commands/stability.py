@@ -35,11 +35,24 @@ TASK_TIME_LIMIT_S = 1200.0
 
 
 def parents() -> list[argparse.ArgumentParser]:
+    """The shared option groups of ``scara stability`` (argparse parents).
+
+    Returns
+    -------
+    list of argparse.ArgumentParser
+        The parent parsers.
+    """
     return [seed_parent(0, "seed of the randomised simulations (default 0)"), arm_parent()]
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The ``stability`` options."""
+    """The ``stability`` options.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     p.add_argument(
         "--preset", default="thesis", metavar="thesis|cdm-ipd|FILE.json", help="controller preset (default thesis)"
     )
@@ -307,7 +320,23 @@ def _print(res: dict[str, Any], preset: str) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Analyse and print; 0 on success."""
+    """Analyse and print; 0 on success.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        The exit status (0 on success).
+
+    Raises
+    ------
+    UsageError
+        For a bad option value or input file (the CLI prints it as one line and exits 2).
+    """
     from scara_gym.presets import PRESETS, resolve_preset
     from scara_gym.tuning.commands.common import check_task, task_arm
     from scara_gym.tuning.io import read_json_object

@@ -43,6 +43,13 @@ DEFAULT_N_TRIALS = 500
 
 
 def parents() -> list[argparse.ArgumentParser]:
+    """The shared option groups of ``scara tune`` (argparse parents).
+
+    Returns
+    -------
+    list of argparse.ArgumentParser
+        The parent parsers.
+    """
     return [
         storage_parent("study to create or resume (default scara-<controller>, with -pareto for --objective pareto)"),
         seed_parent(
@@ -55,6 +62,13 @@ def parents() -> list[argparse.ArgumentParser]:
 
 
 def add_arguments(p: argparse.ArgumentParser) -> None:
+    """Add the ``scara tune`` options.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The command's parser.
+    """
     # --objective, --cost, --tv-weight and --constraint are checked by ObjectiveConfig when the command runs, and
     # their help names the choices and defaults in words (tests/test_cli_errors.py checks them against
     # tuning.objectives): importing the objectives loads the stability package (python-control), 1-2 s
@@ -162,7 +176,25 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def parse_scenarios(text: str) -> tuple[tuple[str, ...], tuple[float, ...]]:
-    """'a,b:2,c' -> names and weights (weights empty when none is given)."""
+    """Parse ``--scenarios``: ``a,b:2,c`` -> names and weights.
+
+    Parameters
+    ----------
+    text : str
+        The option's value.
+
+    Returns
+    -------
+    names : tuple of str
+        The scenario names.
+    weights : tuple of float
+        Their weights (empty when none is given; 1 where one is missing).
+
+    Raises
+    ------
+    ParameterError
+        Naming ``--scenarios`` if a weight is not a number or no scenario is named.
+    """
     names, weights, any_w = [], [], False
     for item in (s.strip() for s in text.split(",")):
         if not item:
@@ -256,7 +288,20 @@ def _objective(args: argparse.Namespace, base: Problem | None) -> ObjectiveConfi
 
 
 def problem_from_args(args: argparse.Namespace, base: Problem | None) -> Problem:
-    """The problem the options describe, starting from ``base`` (a stored problem) or the defaults."""
+    """The problem the options describe.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+    base : Problem or None
+        A stored problem to start from (None: the defaults).
+
+    Returns
+    -------
+    Problem
+        The problem.
+    """
     from scara_gym.params import THESIS_ARM
     from scara_gym.tuning.objectives import Problem
     from scara_gym.tuning.space import SearchSpace
@@ -408,6 +453,23 @@ def _remove_if_empty(storage_spec: Any, study: Any, files_before: set[Path]) -> 
 
 
 def run(args: argparse.Namespace) -> int:
+    """Run ``scara tune``.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options.
+
+    Returns
+    -------
+    int
+        The exit status (0 on success).
+
+    Raises
+    ------
+    UsageError
+        For a bad option value or input file (the CLI prints it as one line and exits 2).
+    """
     import optuna
 
     from scara_gym.tuning.commands.common import check_storage_file
