@@ -26,18 +26,7 @@ exclusion goes when they do."""
 PENDING: frozenset[str] = frozenset(
     {
         "scara_gym.tuning.batch.storage",
-        "scara_gym.tuning.commands.cdm",
         "scara_gym.tuning.commands.common",
-        "scara_gym.tuning.commands.export",
-        "scara_gym.tuning.commands.identify",
-        "scara_gym.tuning.commands.replay",
-        "scara_gym.tuning.commands.report",
-        "scara_gym.tuning.commands.reproduce",
-        "scara_gym.tuning.commands.rl",
-        "scara_gym.tuning.commands.rl_export",
-        "scara_gym.tuning.commands.simulate",
-        "scara_gym.tuning.commands.stability",
-        "scara_gym.tuning.commands.tune",
         "scara_gym.tuning.export_check",
         "scara_gym.tuning.rl.agent",
         "scara_gym.tuning.rl.callbacks",
