@@ -37,7 +37,25 @@ Laws = tuple[JointLaw, JointLaw]
 
 @dataclass(frozen=True)
 class Agent:
-    """A trained policy with what it needs to act: the SB3 model, its observation normaliser, its env."""
+    """A trained policy with what it needs to act: the SB3 model, its observation normaliser, its env.
+
+    Attributes
+    ----------
+    model : stable_baselines3.common.base_class.BaseAlgorithm
+        The SB3 model.
+    normalizer : VecNormalize or None
+        Its observation normaliser (None: observations used raw).
+    algo : str
+        The algorithm's name (:data:`ALGOS`).
+    env_id : str
+        The env it was trained on.
+    env_kwargs : Mapping
+        That env's options.
+    path : Path
+        The model folder.
+    timesteps : int
+        Environment steps it was trained for.
+    """
 
     model: BaseAlgorithm
     normalizer: VecNormalize | None
@@ -48,18 +66,56 @@ class Agent:
     timesteps: int
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        """The deterministic action for one raw observation."""
+        """The deterministic action for one raw observation.
+
+        Parameters
+        ----------
+        obs : ndarray
+            The env's observation (normalised here when the agent has a normaliser).
+
+        Returns
+        -------
+        ndarray
+            The action.
+        """
         x = self.normalizer.normalize_obs(obs) if self.normalizer is not None else obs
         action, _ = self.model.predict(x, deterministic=True)
         return np.asarray(action)
 
     def make_env(self, **overrides: JSONValue) -> gym.Env:
-        """A fresh env of the kind the agent was trained on (options updated with ``overrides``)."""
+        """A fresh env of the kind the agent was trained on.
+
+        Parameters
+        ----------
+        **overrides
+            Env options replacing those it was trained with.
+
+        Returns
+        -------
+        gymnasium.Env
+            The env.
+        """
         return make_env(self.env_id, {**dict(self.env_kwargs), **overrides})
 
 
 def resolve_model_dir(path: str | Path) -> Path:
-    """The folder holding model.zip: ``path`` itself, a run's final model, or else its newest checkpoint."""
+    """The folder holding model.zip.
+
+    Parameters
+    ----------
+    path : str or Path
+        A model folder, or the ``--out`` folder of ``scara rl train``.
+
+    Returns
+    -------
+    Path
+        ``path`` itself, the run's final model, or else its newest checkpoint.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``--model`` if there is no such folder or no model in it.
+    """
     p = Path(path)
     if not p.is_dir():
         raise ParameterError(
@@ -90,7 +146,24 @@ def _meta(d: Path) -> dict[str, JSONValue]:
 
 
 def load_agent(path: str | Path) -> Agent:
-    """Load the agent in ``path`` (see :func:`resolve_model_dir`) for prediction on the CPU."""
+    """Load an agent for prediction on the CPU.
+
+    Parameters
+    ----------
+    path : str or Path
+        As :func:`resolve_model_dir` takes it.
+
+    Returns
+    -------
+    Agent
+        The agent.
+
+    Raises
+    ------
+    ParameterError
+        If the folder, its metadata, its model or its normaliser cannot be read, or the model's spaces are not
+        its env's.
+    """
     d = resolve_model_dir(path)
     try:
         meta = _meta(d)
@@ -143,7 +216,26 @@ def laws_to_action(layout: ActionLayout, laws: Laws) -> tuple[np.ndarray, float]
     """The action a with c = c_nominal * ratio**a for every constant of ``layout``, and max |a| before clipping.
 
     The inverse of the env's action mapping, for putting given constants (e.g. an Optuna study's best) through
-    the same env; constants the layout does not tune must equal the nominal ones (else ParameterError).
+    the same env.
+
+    Parameters
+    ----------
+    layout : ActionLayout
+        The env's action layout.
+    laws : (JointLaw, JointLaw)
+        The constants.
+
+    Returns
+    -------
+    action : ndarray
+        float32, clipped to [-1, 1].
+    max_abs : float
+        max |a| before clipping (> 1: the constants lie outside the action's box).
+
+    Raises
+    ------
+    ParameterError
+        If a constant the layout does not tune differs from the nominal one.
     """
     ctrl = pack_controllers(tuple(laws))
     nominal, amap = layout.nominal, layout.amap
@@ -162,7 +254,23 @@ def laws_to_action(layout: ActionLayout, laws: Laws) -> tuple[np.ndarray, float]
 
 
 def project_env(env: gym.Env) -> SingleEnv:
-    """The project env under ``env``'s wrappers (ParameterError for another env)."""
+    """The project env under an env's wrappers.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        A wrapped env.
+
+    Returns
+    -------
+    SingleEnv
+        The project env it wraps.
+
+    Raises
+    ------
+    ParameterError
+        For another env.
+    """
     base = env.unwrapped
     if not isinstance(base, SingleEnv):
         raise ParameterError(f"this needs one of the project's envs, not {type(base).__name__}")
@@ -174,6 +282,29 @@ def propose(agent: Agent, env: gym.Env, scenario: Scenario) -> tuple[Laws, float
 
     The scenario is run with the env's joints (its context is what the agent sees); the constants returned
     are those the env ran (after projection, if the env projects onto the stability constraint).
+
+    Parameters
+    ----------
+    agent : Agent
+        The trained agent.
+    env : gymnasium.Env
+        An env of the project (wrappers allowed), a one-shot env.
+    scenario : Scenario
+        The task.
+
+    Returns
+    -------
+    laws : (FuzzyIPDConstants, FuzzyIPDConstants)
+        The constants run.
+    reward : float
+        The episode's return.
+    info : dict
+        The step's info.
+
+    Raises
+    ------
+    ParameterError
+        If ``env`` is not one of the project's envs.
     """
     base = project_env(env)
     layout = base.options.layout
@@ -188,6 +319,29 @@ def schedule(agent: Agent, env: gym.Env, scenario: Scenario) -> tuple[Simulation
     Returns the :class:`~scara_gym.kernel.SimulationResult`, the (steps, 2, CTRL_N) controller arrays the env
     ran at each decision and the env's return. The replay runs the same controller arrays over the same
     slices, so its metrics are the env's (checked in the tests).
+
+    Parameters
+    ----------
+    agent : Agent
+        The trained agent.
+    env : gymnasium.Env
+        An env of the project (wrappers allowed), a gain-scheduling env.
+    scenario : Scenario
+        The task.
+
+    Returns
+    -------
+    result : SimulationResult
+        The replayed episode.
+    ctrls : ndarray
+        (steps, 2, CTRL_N): the controllers run at each decision.
+    total : float
+        The env's return.
+
+    Raises
+    ------
+    ParameterError
+        If ``env`` is not a gain-scheduling env of the project.
     """
     base = project_env(env)
     if not isinstance(base.options, ScheduledOptions):

@@ -27,9 +27,16 @@ Policy = Callable[[np.ndarray], np.ndarray]
 class EvalResult:
     """Returns of the agent and of the references on the same seeded tasks (one entry per episode).
 
-    ``thesis``: the nominal constants held (action 0; the thesis preset by default). ``cdm``: the CDM I-PD
-    baseline's return (:func:`cdm_returns`; NaN on envs other than the project's). ``infos``: the last
-    step's info of each agent episode.
+    Attributes
+    ----------
+    agent : ndarray
+        The agent's returns.
+    thesis : ndarray
+        The returns of the nominal constants held (action 0; the thesis preset by default).
+    cdm : ndarray
+        The CDM I-PD baseline's returns (:func:`cdm_returns`; NaN on envs other than the project's).
+    infos : tuple of dict
+        The last step's info of each agent episode.
     """
 
     agent: np.ndarray
@@ -38,7 +45,14 @@ class EvalResult:
     infos: tuple[dict[str, Any], ...] = ()
 
     def summary(self) -> dict[str, float]:
-        """Means and the agent's margins over the references."""
+        """Means and the agent's margins over the references.
+
+        Returns
+        -------
+        dict of str to float
+            The means, the agent's standard deviation, its mean margin over the thesis preset and the fraction
+            of tasks it beats it on.
+        """
         return {
             "agent_mean": float(self.agent.mean()),
             "agent_std": float(self.agent.std()),
@@ -53,8 +67,16 @@ class EvalResult:
 class HeldOut:
     """Every controller's return on the held-out tasks (by name), the tasks' contexts, the agent's proposals.
 
-    ``constants``: per task, the constants the agent proposed (one-shot env; empty for a scheduler);
-    ``summary``: the statistics and win rates of ``scara rl eval`` (JSON).
+    Attributes
+    ----------
+    returns : dict of str to ndarray
+        Each controller's returns, by name.
+    contexts : list of dict
+        The tasks' contexts.
+    constants : list of dict
+        Per task, the constants the agent proposed (one-shot env; empty for a scheduler).
+    summary : dict
+        The statistics and win rates of ``scara rl eval`` (JSON).
     """
 
     returns: dict[str, np.ndarray]
@@ -64,7 +86,18 @@ class HeldOut:
 
 
 def nominal_policy(env: gym.Env) -> Policy:
-    """The policy that always plays action 0: the env's nominal constants (the thesis preset by default)."""
+    """The policy that always plays action 0: the env's nominal constants (the thesis preset by default).
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        The env (its action space's shape).
+
+    Returns
+    -------
+    callable
+        obs -> the zero action.
+    """
     zero = np.zeros(env.action_space.shape, dtype=env.action_space.dtype)
     return lambda _obs: zero
 
@@ -72,7 +105,23 @@ def nominal_policy(env: gym.Env) -> Policy:
 def rollout_returns(policy: Policy, env: gym.Env, episodes: int, seed: int) -> tuple[np.ndarray, list[dict[str, Any]]]:
     """Return of ``policy`` (obs -> action) on ``episodes`` tasks: reset(seed), then plain resets.
 
-    Also the last step's info of every episode.
+    Parameters
+    ----------
+    policy : callable
+        obs -> action.
+    env : gymnasium.Env
+        The env.
+    episodes : int
+        Number of tasks.
+    seed : int
+        Seed of the first reset (the others are plain resets).
+
+    Returns
+    -------
+    returns : ndarray
+        (episodes,).
+    infos : list of dict
+        The last step's info of every episode.
     """
     returns = np.zeros(episodes)
     infos: list[dict[str, Any]] = []
@@ -91,7 +140,22 @@ def rollout_returns(policy: Policy, env: gym.Env, episodes: int, seed: int) -> t
 
 
 def task_scenarios(env: gym.Env, episodes: int, seed: int) -> list[Scenario]:
-    """The kernel scenarios of the tasks :func:`rollout_returns` runs with the same ``seed`` (a project env)."""
+    """The kernel scenarios of the tasks :func:`rollout_returns` runs with the same ``seed``.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        A project env.
+    episodes : int
+        Number of tasks.
+    seed : int
+        Seed of the first reset (the others are plain resets).
+
+    Returns
+    -------
+    list of Scenario
+        The tasks.
+    """
     base = env.unwrapped
     if not isinstance(base, SingleEnv):
         raise TypeError(f"task_scenarios needs one of the project's envs, not {type(base).__name__}")
@@ -112,6 +176,20 @@ def cdm_returns(env: gym.Env, episodes: int, seed: int) -> np.ndarray:
     On the one-shot env it is 0 by construction (reward log(J_CDM / J)). On the gain scheduler it is -J_CDM,
     J = sum over the controlled joints of IAE + tv_weight * TV (the scheduler's return without failures),
     from the kernel on the same scenarios. NaN on an env that is not the project's.
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        The env.
+    episodes : int
+        Number of tasks.
+    seed : int
+        Seed of the first reset (the others are plain resets).
+
+    Returns
+    -------
+    ndarray
+        (episodes,).
     """
     base = env.unwrapped
     if isinstance(base, ScaraFuzzyIPDTuneEnv):
