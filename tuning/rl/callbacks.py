@@ -31,6 +31,13 @@ class RunCallback(BaseCallback):
 
     Evaluations go to TensorBoard (``eval/*``) and evaluations.csv; the best agent so far is saved in
     ``best/``. With PPO a budget that ends inside a rollout stops exactly there (``stopped_mid_rollout``).
+
+    Parameters
+    ----------
+    session : Session
+        The training run (its config, evaluation env and folders).
+    target : int
+        The env steps at which training stops.
     """
 
     def __init__(self, session: Session, target: int) -> None:
@@ -46,7 +53,14 @@ class RunCallback(BaseCallback):
         self.stopped_mid_rollout = False
 
     def state_dict(self) -> CallbackState:
-        """The counters to checkpoint."""
+        """The counters to checkpoint.
+
+        Returns
+        -------
+        CallbackState
+            The next evaluation and checkpoint steps, the last evaluation's step, the best return, the rows
+            written.
+        """
         return CallbackState(
             next_eval=self.next_eval,
             next_ckpt=self.next_ckpt,
@@ -56,7 +70,13 @@ class RunCallback(BaseCallback):
         )
 
     def load_state_dict(self, state: CallbackState) -> None:
-        """Restore the counters of :meth:`state_dict`."""
+        """Restore the counters of :meth:`state_dict`.
+
+        Parameters
+        ----------
+        state : CallbackState
+            As :meth:`state_dict` returned it.
+        """
         self.next_eval, self.next_ckpt = state["next_eval"], state["next_ckpt"]
         self.last_eval_step, self.best, self.eval_rows = state["last_eval_step"], state["best"], state["eval_rows"]
 
@@ -72,7 +92,13 @@ class RunCallback(BaseCallback):
             self.session.save_checkpoint(self.state_dict())
 
     def evaluate(self) -> EvalResult:
-        """Evaluate now, log to TensorBoard and evaluations.csv, keep the best model."""
+        """Evaluate now, log to TensorBoard and evaluations.csv, keep the best model.
+
+        Returns
+        -------
+        EvalResult
+            The evaluation.
+        """
         n = self.model.num_timesteps
         res = self.session.evaluate()
         s = res.summary()

@@ -51,13 +51,47 @@ _VECNORM_OPTIONS = {"norm_obs", "norm_reward", "clip_obs", "clip_reward", "gamma
 
 
 def algo_class(algo: str) -> type[BaseAlgorithm]:
-    """The SB3 class of ``algo``."""
+    """The SB3 class of an algorithm.
+
+    Parameters
+    ----------
+    algo : str
+        One of the algorithms (:data:`ALGO_CLASSES`).
+
+    Returns
+    -------
+    type
+        The Stable-Baselines3 class.
+
+    Raises
+    ------
+    ParameterError
+        If ``algo`` is not one of them.
+    """
     check_algo(algo)
     return ALGO_CLASSES[algo]
 
 
 def check_hyperparams(algo: str, hp: Mapping[str, JSONValue]) -> Hyperparams:
-    """``hp`` validated against ``algo``'s SB3 constructor; ParameterError names an unknown or bad key."""
+    """Hyperparameters validated against an algorithm's SB3 constructor.
+
+    Parameters
+    ----------
+    algo : str
+        One of the algorithms (:data:`ALGO_CLASSES`).
+    hp : Mapping
+        The hyperparameters (RL Zoo's names).
+
+    Returns
+    -------
+    Hyperparams
+        ``hp`` validated.
+
+    Raises
+    ------
+    ParameterError
+        Naming an unknown or bad key.
+    """
     accepted = set(inspect.signature(algo_class(algo).__init__).parameters) - _NOT_HYPERPARAMS
     accepted |= {"policy", "normalize"} | ({"action_noise_std"} if algo not in ON_POLICY else set())
     unknown = sorted(set(hp) - accepted)
@@ -112,7 +146,22 @@ def _check_value_types(algo: str, hp: Mapping[str, JSONValue]) -> None:
 
 
 def model_kwargs(algo: str, hp: Mapping[str, JSONValue], n_actions: int) -> dict[str, Any]:
-    """SB3 constructor arguments from validated hyperparameters (activation names -> torch classes, noise)."""
+    """SB3 constructor arguments from validated hyperparameters (activation names -> torch classes, noise).
+
+    Parameters
+    ----------
+    algo : str
+        One of the algorithms (:data:`ALGO_CLASSES`).
+    hp : Mapping
+        Validated hyperparameters (:func:`check_hyperparams`).
+    n_actions : int
+        The action's size (of the exploration noise of off-policy algorithms).
+
+    Returns
+    -------
+    dict
+        The keyword arguments.
+    """
     kw: dict[str, Any] = {k: copy.deepcopy(v) for k, v in hp.items() if k not in OWN_KEYS}
     pk = kw.get("policy_kwargs")
     if pk and "activation_fn" in pk:
@@ -138,6 +187,42 @@ class RunConfig:
     n_timesteps and n_envs. ``eval_freq`` and ``checkpoint_freq`` are in the same steps (0: never; the final
     evaluation and checkpoint are always made; default: a tenth of the budget, and the evaluation period).
     ``hyperparams`` override the defaults key by key.
+
+    Attributes
+    ----------
+    algo : str
+        The algorithm (:data:`ALGO_CLASSES`).
+    env_id : str
+        The env.
+    env_kwargs : Mapping
+        Updates of the default env options.
+    timesteps : int or None
+        Env steps over all sub-envs, a multiple of ``n_envs`` (None: the RL Zoo entry's).
+    n_envs : int or None
+        Sub-envs (None: the RL Zoo entry's).
+    seed : int
+        Training seed, >= 0.
+    vec_env : str
+        The vector env kind (:data:`~.defaults.VEC_ENVS`).
+    eval_freq : int or None
+        Env steps between evaluations (0: only the final one; None: a tenth of the budget).
+    eval_episodes : int
+        Tasks per evaluation, >= 1.
+    eval_seed : int
+        Seed of the evaluation tasks, >= 0.
+    checkpoint_freq : int or None
+        Env steps between checkpoints (0: only the final one; None: the evaluation period).
+    hyperparams : Mapping
+        Overrides of the default hyperparameters.
+    progress_bar : bool
+        Show SB3's progress bar.
+    verbose : int
+        SB3's verbosity.
+
+    Raises
+    ------
+    ParameterError
+        Naming the field whose value is not accepted.
     """
 
     algo: str = DEFAULT_ALGO
@@ -204,7 +289,13 @@ class RunConfig:
         return int(per_env) * self.envs
 
     def to_dict(self) -> dict[str, JSONValue]:
-        """JSON form."""
+        """JSON form.
+
+        Returns
+        -------
+        dict
+            Every field.
+        """
         d = dataclasses.asdict(self)
         d["env_kwargs"] = dict(self.env_kwargs)
         d["hyperparams"] = dict(self.hyperparams)
@@ -212,7 +303,23 @@ class RunConfig:
 
     @classmethod
     def from_dict(cls, data: Mapping[str, Any]) -> RunConfig:
-        """Inverse of :meth:`to_dict` (unknown keys raise ParameterError)."""
+        """Inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        data : Mapping
+            The fields (all optional).
+
+        Returns
+        -------
+        RunConfig
+            The config.
+
+        Raises
+        ------
+        ParameterError
+            Naming unknown keys or a value that is not accepted.
+        """
         return cls(**check_keys("run config", data, {f.name for f in dataclasses.fields(cls)}))
 
 

@@ -63,7 +63,18 @@ from .vec_env import check_env_id, make_env
 class TrainResult:
     """What a training session produced: the run folder, the steps done, the final evaluation.
 
-    ``untrained_steps``: steps of a last, partial PPO rollout that were collected but not trained on.
+    Attributes
+    ----------
+    run_dir : Path
+        The run folder.
+    timesteps : int
+        Env steps done.
+    final_eval : EvalResult or None
+        The final evaluation.
+    model_dir : Path
+        The folder of the final model.
+    untrained_steps : int
+        Steps of a last, partial PPO rollout that were collected but not trained on.
     """
 
     run_dir: Path
@@ -73,7 +84,13 @@ class TrainResult:
     untrained_steps: int = 0
 
     def summary(self) -> dict[str, JSONValue]:
-        """JSON form."""
+        """JSON form.
+
+        Returns
+        -------
+        dict
+            Every field, the evaluation as its summary.
+        """
         return {
             "run_dir": str(self.run_dir),
             "timesteps": self.timesteps,
@@ -117,7 +134,26 @@ def train(
 ) -> TrainResult:
     """Train a new agent into the empty or new folder ``out`` (see the module docstring for what it holds).
 
-    ``callbacks`` are extra SB3 callbacks; ``command`` is the command line stored in config.json.
+    Parameters
+    ----------
+    config : RunConfig
+        The run.
+    out : str or Path
+        The run folder, empty or new.
+    callbacks : sequence of BaseCallback
+        Extra SB3 callbacks.
+    command : sequence of str or None
+        The command line stored in config.json.
+
+    Returns
+    -------
+    TrainResult
+        What the session produced.
+
+    Raises
+    ------
+    ParameterError
+        If ``out`` already holds a run, or the budget or the env options are not accepted.
     """
     _check_budget(config)
     out = Path(out)
@@ -187,6 +223,29 @@ def resume(
     ``progress_bar`` (a display choice, not part of the run) overrides the stored one for this session.
     Without a checkpoint the run restarts from scratch. The result equals that of a run that was never
     interrupted.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        The run folder.
+    timesteps : int or None
+        The new budget [env steps] (None: the stored one).
+    progress_bar : bool or None
+        Override the stored display choice for this session.
+    callbacks : sequence of BaseCallback
+        Extra SB3 callbacks.
+    command : sequence of str or None
+        The command line recorded in the run's history.
+
+    Returns
+    -------
+    TrainResult
+        What the session produced.
+
+    Raises
+    ------
+    ParameterError
+        If the folder holds no run or the budget is not accepted.
     """
     run_dir = Path(run_dir)
     config, history = _stored_config(run_dir)

@@ -63,7 +63,28 @@ def _study_returns(agent: Agent, env: gym.Env, laws: Laws, episodes: int, seed: 
 
 
 def heldout(agent: Agent, env: gym.Env, episodes: int, seed: int, optuna_laws: Laws | None, scheduler: bool) -> HeldOut:
-    """Returns of the agent, the thesis preset, the CDM baseline and the study's best on seeded held-out tasks."""
+    """Returns of the agent, the thesis preset, the CDM baseline and the study's best on seeded held-out tasks.
+
+    Parameters
+    ----------
+    agent : Agent
+        The trained agent.
+    env : gymnasium.Env
+        The env of the tasks.
+    episodes : int
+        Number of tasks.
+    seed : int
+        Seed of the first reset.
+    optuna_laws : (JointLaw, JointLaw) or None
+        A study's best constants, run through the same env (None: none).
+    scheduler : bool
+        The env is a gain scheduler (no proposed constants per task).
+
+    Returns
+    -------
+    HeldOut
+        Every controller's returns, the tasks' contexts, the agent's proposals and the summary.
+    """
     returns: dict[str, np.ndarray] = {}
     constants: list[dict[str, dict[str, float]]] = []
     policies: dict[str, Policy] = {"agent": agent.act, "thesis": nominal_policy(env)}

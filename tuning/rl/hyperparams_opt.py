@@ -38,6 +38,18 @@ def sample_hyperparams(algo: str, trial: optuna.Trial) -> Hyperparams:
 
     PPO: learning rate, rollout length, minibatch, epochs, clip range, initial exploration (log std), width.
     SAC/TD3: learning rate, minibatch, warm-up, tau, width; TD3 also its exploration noise.
+
+    Parameters
+    ----------
+    algo : str
+        ``"ppo"``, ``"sac"`` or ``"td3"``.
+    trial : optuna.Trial
+        The trial that samples them.
+
+    Returns
+    -------
+    Hyperparams
+        The overrides.
     """
     width = trial.suggest_categorical("width", [32, 64, 128])
     if algo == "ppo":
@@ -66,7 +78,15 @@ def sample_hyperparams(algo: str, trial: optuna.Trial) -> Hyperparams:
 
 
 class TrialObjective:
-    """Trains ``base`` with a trial's sampled hyperparameters into ``out/trial_NNNN``; returns its mean eval return."""
+    """Trains ``base`` with a trial's sampled hyperparameters into ``out/trial_NNNN``; returns its mean eval return.
+
+    Parameters
+    ----------
+    base : RunConfig
+        The run each trial varies.
+    out : Path
+        The folder of the trial runs.
+    """
 
     def __init__(self, base: RunConfig, out: Path) -> None:
         self.base = base
@@ -102,6 +122,35 @@ def tune_hyperparams(
 
     Storage URLs, safe creation, resume by name, heartbeats and SIGINT handling are those of ``scara tune``
     (:mod:`scara_gym.tuning.study`). Trial runs go to ``out/trial_NNNN``.
+
+    Parameters
+    ----------
+    base : RunConfig
+        The run each trial varies.
+    out : str or Path
+        The folder of the trial runs.
+    storage : str or None
+        The ``--storage`` of the study (None: the default SQLite file).
+    study_name : str
+        The study's name (created, or resumed when it exists).
+    n_trials : int
+        Trials of this call.
+    sampler : str
+        The sampler (:data:`~scara_gym.tuning.study.SAMPLERS`).
+    seed : int
+        The sampler's seed.
+    progress : bool
+        Show a progress bar.
+
+    Returns
+    -------
+    optuna.Study
+        The study.
+
+    Raises
+    ------
+    ParameterError
+        If the storage or the sampler is not accepted, or a resumed study tunes another run.
     """
     spec = parse_storage(storage)
     check_storage(spec, create=True)
