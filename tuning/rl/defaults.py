@@ -84,7 +84,18 @@ so agents and studies search the same constants."""
 
 
 def check_algo(algo: str) -> None:
-    """ParameterError unless ``algo`` is one of :data:`ALGOS`."""
+    """ParameterError unless ``algo`` is one of :data:`ALGOS`.
+
+    Parameters
+    ----------
+    algo : str
+        The algorithm's name.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``algo`` and the choices.
+    """
     if algo not in ALGOS:
         raise ParameterError(f"algo must be one of {', '.join(ALGOS)}; got {algo!r}")
 
@@ -96,20 +107,66 @@ def _zoo_file(algo: str) -> dict[str, dict[str, JSONValue]]:
 
 
 def zoo_entry(algo: str, env_id: str) -> dict[str, JSONValue]:
-    """The RL Zoo entry of ``algo`` for ``env_id`` (its 'default' entry for an env it does not name), a copy."""
+    """The RL Zoo entry of an algorithm for an env.
+
+    Parameters
+    ----------
+    algo : str
+        One of :data:`ALGOS`.
+    env_id : str
+        The env's id.
+
+    Returns
+    -------
+    dict
+        A copy of the entry (the ``default`` entry for an env the file does not name).
+
+    Raises
+    ------
+    ParameterError
+        If ``algo`` is not one of :data:`ALGOS`.
+    """
     check_algo(algo)
     table = _zoo_file(algo)
     return copy.deepcopy(table.get(canonical_id(env_id), table["default"]))
 
 
 def training_budget(algo: str, env_id: str) -> tuple[int, int]:
-    """The default (timesteps, n_envs) of ``algo`` on ``env_id``: the Zoo entry's n_timesteps and n_envs."""
+    """The default budget of an algorithm on an env: the Zoo entry's n_timesteps and n_envs.
+
+    Parameters
+    ----------
+    algo : str
+        One of :data:`ALGOS`.
+    env_id : str
+        The env's id.
+
+    Returns
+    -------
+    timesteps : int
+        Env steps over all sub-envs.
+    n_envs : int
+        Sub-envs.
+    """
     entry = zoo_entry(algo, env_id)
     return int(entry["n_timesteps"]), int(entry.get("n_envs", 1))
 
 
 def default_eval_freq(timesteps: int, n_envs: int) -> int:
-    """Steps between evaluations by default: a tenth of the budget, a multiple of ``n_envs`` (at least one step)."""
+    """Steps between evaluations by default: a tenth of the budget, a multiple of ``n_envs`` (at least one step).
+
+    Parameters
+    ----------
+    timesteps : int
+        The budget [env steps].
+    n_envs : int
+        Sub-envs.
+
+    Returns
+    -------
+    int
+        The period [env steps].
+    """
     return max(n_envs, timesteps // EVAL_FREQ_FRACTION // n_envs * n_envs)
 
 
@@ -118,6 +175,21 @@ def parse_kwargs(text: str) -> dict[str, JSONValue]:
 
     ``nn.<Class>`` becomes its activation name (:data:`ACTIVATIONS`); anything else must be a literal. Parsed,
     never evaluated.
+
+    Parameters
+    ----------
+    text : str
+        The keyword string.
+
+    Returns
+    -------
+    dict
+        The JSON object.
+
+    Raises
+    ------
+    ParameterError
+        If the string is not a dict of literals and ``nn.<Class>`` activations.
     """
     try:
         node = ast.parse(text, mode="eval").body
@@ -148,7 +220,18 @@ def _literal(node: ast.expr, text: str) -> JSONValue:
 def from_zoo(entry: Mapping[str, JSONValue]) -> Hyperparams:
     """An RL Zoo entry in the stored JSON form: kwargs strings parsed, ``noise_type: normal`` + ``noise_std`` as
     ``action_noise_std``, ``normalize`` false or VecNormalize options with the algorithm's gamma (as RL Zoo
-    does), the run keys (n_timesteps, n_envs) left out."""
+    does), the run keys (n_timesteps, n_envs) left out.
+
+    Parameters
+    ----------
+    entry : Mapping
+        An RL Zoo entry.
+
+    Returns
+    -------
+    Hyperparams
+        The stored form.
+    """
     hp = {k: copy.deepcopy(v) for k, v in entry.items() if k not in _RUN_KEYS}
     if isinstance(hp.get("policy_kwargs"), str):
         hp["policy_kwargs"] = parse_kwargs(hp["policy_kwargs"])
@@ -170,12 +253,38 @@ def from_zoo(entry: Mapping[str, JSONValue]) -> Hyperparams:
 
 
 def default_hyperparams(algo: str, env_id: str = DEFAULT_ENV) -> Hyperparams:
-    """The default hyperparameters of ``algo`` on ``env_id`` in the stored JSON form (see ``hyperparams/*.yml``)."""
+    """The default hyperparameters of an algorithm on an env in the stored JSON form (see ``hyperparams/*.yml``).
+
+    Parameters
+    ----------
+    algo : str
+        One of :data:`ALGOS`.
+    env_id : str
+        The env's id.
+
+    Returns
+    -------
+    Hyperparams
+        :func:`from_zoo` of its :func:`zoo_entry`.
+    """
     return from_zoo(zoo_entry(algo, env_id))
 
 
 def resolved_env_kwargs(env_id: str, env_kwargs: Mapping[str, JSONValue] | None) -> dict[str, JSONValue]:
-    """The project default task randomisation of ``env_id`` updated with ``env_kwargs`` (JSON values)."""
+    """The project default task randomisation of an env updated with given options.
+
+    Parameters
+    ----------
+    env_id : str
+        The env's id.
+    env_kwargs : Mapping or None
+        Options replacing the defaults key by key.
+
+    Returns
+    -------
+    dict
+        The options, as JSON values.
+    """
     out = copy.deepcopy(DEFAULT_ENV_KWARGS.get(canonical_id(env_id), {}))
     out.update(json.loads(json.dumps(dict(env_kwargs or {}))))
     return out

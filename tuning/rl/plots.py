@@ -20,7 +20,15 @@ HELDOUT_CONTEXT = ("goal1_deg", "goal2_deg", "move_end_s", "payload_kg")
 
 
 def write_heldout_csv(held: HeldOut, path: Path) -> None:
-    """One row per held-out task: its context and every controller's return."""
+    """One row per held-out task: its context and every controller's return.
+
+    Parameters
+    ----------
+    held : HeldOut
+        The held-out evaluation.
+    path : Path
+        The file written (atomically).
+    """
     names = list(held.returns)
     with open_atomic(path, "w") as fh:
         w = csv.writer(fh)
@@ -37,7 +45,19 @@ def write_heldout_csv(held: HeldOut, path: Path) -> None:
 
 
 def write_schedule_csv(layout: ActionLayout, decision_interval: float, ctrls: np.ndarray, path: Path) -> None:
-    """A gain schedule as CSV: the decision time [s] and each tuned constant (``layout.names``) per decision."""
+    """A gain schedule as CSV: the decision time [s] and each tuned constant (``layout.names``) per decision.
+
+    Parameters
+    ----------
+    layout : ActionLayout
+        The env's action layout.
+    decision_interval : float
+        Time between decisions [s].
+    ctrls : ndarray
+        (steps, 2, CTRL_N): the controllers run at each decision.
+    path : Path
+        The file written (atomically).
+    """
     t = np.arange(len(ctrls)) * decision_interval
     table = np.column_stack([t, *[ctrls[:, j, f] for j, f in layout.amap]])
     write_csv_atomic(path, ["t_s", *layout.names], table)
@@ -60,7 +80,15 @@ _GROUPS = (
 
 
 def plot_heldout(held: HeldOut, path: Path) -> None:
-    """Box plot of every controller's return over the held-out tasks."""
+    """Box plot of every controller's return over the held-out tasks, written to ``path``.
+
+    Parameters
+    ----------
+    held : HeldOut
+        The held-out evaluation.
+    path : Path
+        The file written (atomically).
+    """
     fig = Figure(figsize=(7, 4.5), layout="constrained")
     ax = fig.subplots()
     data = held.returns
@@ -92,7 +120,20 @@ def plot_heldout(held: HeldOut, path: Path) -> None:
 def explaining_variable(held: HeldOut, joint: str | None = None) -> str:
     """The task variable (of :data:`CONTEXT_AXES`) that best explains the proposals: the largest mean |rank
     correlation| with the log constants (the payload when nothing varies). With ``joint`` ('joint1'), only that
-    joint's constants count, against the variables of that joint's task (its own goal, the payload, the move)."""
+    joint's constants count, against the variables of that joint's task (its own goal, the payload, the move).
+
+    Parameters
+    ----------
+    held : HeldOut
+        The held-out evaluation (of a one-shot env).
+    joint : str or None
+        ``"joint1"`` or ``"joint2"`` (None: both).
+
+    Returns
+    -------
+    str
+        The variable's name.
+    """
     consts = held.constants
     rows = [[v for name, j in c.items() if joint is None or name == joint for v in j.values()] for c in consts]
     logs = np.log(np.array(rows, dtype=float))
@@ -114,7 +155,15 @@ def explaining_variable(held: HeldOut, joint: str | None = None) -> str:
 
 def plot_constants(held: HeldOut, path: Path) -> None:
     """The agent's proposed constants against the task variable that explains them best, one row per joint and
-    one panel per kind of constant (L, H, K: at most three), with the thesis preset's values dashed."""
+    one panel per kind of constant (L, H, K: at most three), with the thesis preset's values dashed.
+
+    Parameters
+    ----------
+    held : HeldOut
+        The held-out evaluation.
+    path : Path
+        The file written (atomically).
+    """
     consts = held.constants
     joints = list(consts[0])
     fields = list(consts[0][joints[0]])
