@@ -53,7 +53,17 @@ PRESET_SCENARIO = "both-0kg"
 
 @dataclass(frozen=True)
 class RunEvaluation:
-    """What :func:`evaluate_run` produced: the comparison table, the JSON report and the folder written."""
+    """What :func:`evaluate_run` produced.
+
+    Attributes
+    ----------
+    table : str
+        The comparison table.
+    report : dict
+        The JSON report.
+    out : Path
+        The folder written.
+    """
 
     table: str
     report: dict[str, Any]
@@ -62,7 +72,17 @@ class RunEvaluation:
 
 @dataclass
 class AgentRuns:
-    """The agent on each thesis scenario: its episode, and the constants (one-shot) or schedule it ran."""
+    """The agent on each thesis scenario.
+
+    Attributes
+    ----------
+    results : dict of str to SimulationResult
+        Its episode, by scenario name.
+    laws : dict of str to (JointLaw, JointLaw)
+        The constants it proposed (one-shot env), by scenario name.
+    schedules : dict of str to ndarray
+        The schedule it ran (gain scheduler), (steps, 2, CTRL_N), by scenario name.
+    """
 
     results: dict[str, SimulationResult] = field(default_factory=dict)
     laws: dict[str, Laws] = field(default_factory=dict)
@@ -77,7 +97,27 @@ def _fits(sc: Scenario, joints: str, scheduler: bool) -> bool:
 
 
 def thesis_scenarios_for(env: SingleEnv, scheduler: bool) -> tuple[list[Scenario], list[str]]:
-    """The thesis scenarios the agent can be evaluated on, and notes on those it cannot."""
+    """The thesis scenarios the agent can be evaluated on, and notes on those it cannot.
+
+    Parameters
+    ----------
+    env : SingleEnv
+        The agent's env (its joints and horizon).
+    scheduler : bool
+        The agent is a gain scheduler (it runs its own joints only).
+
+    Returns
+    -------
+    scenarios : list of Scenario
+        The scenarios that fit.
+    notes : list of str
+        Why each other one is skipped.
+
+    Raises
+    ------
+    ParameterError
+        If none fits.
+    """
     joints, horizon = env.options.layout.joints, env.options.tasks.horizon
     chosen, notes = [], []
     for name, sc in THESIS_SCENARIOS.items():
@@ -103,7 +143,24 @@ def _problem(names: tuple[str, ...], study: optuna.Study | None, study_label: st
 
 
 def run_agent(agent: Agent, env: gym.Env, scenarios: list[Scenario], scheduler: bool) -> AgentRuns:
-    """The agent's episode on every scenario (a scheduler's replayed in the kernel with full trajectories)."""
+    """The agent's episode on every scenario (a scheduler's replayed in the kernel with full trajectories).
+
+    Parameters
+    ----------
+    agent : Agent
+        The agent.
+    env : gymnasium.Env
+        Its env.
+    scenarios : list of Scenario
+        The scenarios.
+    scheduler : bool
+        The agent is a gain scheduler.
+
+    Returns
+    -------
+    AgentRuns
+        The episodes, and the constants or schedules run.
+    """
     runs = AgentRuns()
     for sc in scenarios:
         if scheduler:
@@ -160,7 +217,26 @@ def _distinct(laws: list[Laws]) -> list[Laws]:
 def agent_controller(
     objective: Objective, label: str, runs: AgentRuns, scenarios: list[Scenario], *, empirical: bool
 ) -> dict[str, Any]:
-    """The agent's summary row, scored by ``objective`` from its episodes (the form of report.compare's rows)."""
+    """The agent's summary row, scored by an objective from its episodes (the form of report.compare's rows).
+
+    Parameters
+    ----------
+    objective : Objective
+        The objective of the comparison.
+    label : str
+        The agent's label.
+    runs : AgentRuns
+        The agent's episodes.
+    scenarios : list of Scenario
+        The scenarios.
+    empirical : bool
+        Re-check the constants it ran with the randomised disturbed simulations.
+
+    Returns
+    -------
+    dict
+        The row.
+    """
     metrics = np.stack([_kernel_metrics(runs.results[sc.name]) for sc in scenarios])[None]
     diverged = np.array([[runs.results[sc.name].diverged for sc in scenarios]])
     law_sets = _distinct(list(runs.laws.values()))
@@ -200,7 +276,26 @@ def _agent_rows(label: str, sc: Scenario, res: SimulationResult, j: int) -> dict
 def with_agent(
     full: Comparison, agent_entry: Entry, controller: dict[str, Any], runs: AgentRuns, scenarios: list[Scenario]
 ) -> Comparison:
-    """``full`` with the agent added: its row after the others' in every (scenario, joint) block."""
+    """A comparison with the agent added: its row after the others' in every (scenario, joint) block.
+
+    Parameters
+    ----------
+    full : Comparison
+        The comparison of the other controllers.
+    agent_entry : Entry
+        The agent's entry.
+    controller : dict
+        Its summary row (:func:`agent_controller`).
+    runs : AgentRuns
+        The agent's episodes.
+    scenarios : list of Scenario
+        The scenarios.
+
+    Returns
+    -------
+    Comparison
+        The comparison with the agent.
+    """
     rows: list[dict[str, Any]] = []
     for sc in scenarios:
         for j in range(2):
@@ -218,7 +313,20 @@ def with_agent(
 
 
 def schedule_preset(env: SingleEnv, ctrls: np.ndarray) -> Laws:
-    """The geometric mean over the decisions of each constant of a schedule, as joint laws."""
+    """The geometric mean over the decisions of each constant of a schedule, as joint laws.
+
+    Parameters
+    ----------
+    env : SingleEnv
+        The scheduler's env (its nominal laws).
+    ctrls : ndarray
+        The schedule, (steps, 2, CTRL_N).
+
+    Returns
+    -------
+    (FuzzyIPDConstants, FuzzyIPDConstants)
+        The laws.
+    """
     mean = np.exp(np.log(np.abs(ctrls) + 1e-300).mean(axis=0)) * np.sign(ctrls[0])
     return laws_from_ctrl(env.options.layout.nominal_laws, mean)
 
@@ -279,6 +387,33 @@ def evaluate_run(
     agent's constants as preset files: ``agent_preset.json`` (the thesis task without load) and
     ``presets/<scenario>.json``. For a gain scheduler the preset is the geometric mean of its constants
     over the episode (a schedule is not a constant set; ``schedule_<scenario>.csv`` holds the schedule).
+
+    Parameters
+    ----------
+    model : str or Path
+        The agent (as :func:`~.agent.resolve_model_dir` takes it).
+    out : str, Path or None
+        The folder written (None: ``<model>/eval``).
+    episodes : int
+        Held-out tasks, >= 1.
+    seed : int
+        Seed of the held-out tasks.
+    study : optuna.Study or None
+        A study whose best constants are compared too.
+    study_label : str
+        Their label.
+    empirical : bool
+        Re-check tuned constants with the randomised disturbed simulations.
+
+    Returns
+    -------
+    RunEvaluation
+        The table, the report and the folder.
+
+    Raises
+    ------
+    ParameterError
+        If ``episodes`` is not accepted, the agent cannot be loaded, or it is not an agent of the project's envs.
     """
     if not (isinstance(episodes, int) and episodes >= 1):
         raise ParameterError(f"episodes must be an integer >= 1; got {episodes!r}")

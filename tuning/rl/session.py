@@ -24,6 +24,13 @@ class Session:
 
     ``base_venv`` is the vector env of the sub-envs, ``monitor`` the episode monitor on it (monitor.csv),
     ``venv`` what the model trains on (the monitor, or VecNormalize over it).
+
+    Parameters
+    ----------
+    config : RunConfig
+        The run.
+    out : Path
+        The run folder.
     """
 
     def __init__(self, config: RunConfig, out: Path) -> None:
@@ -47,6 +54,11 @@ class Session:
 
         On resume (``resume_monitor_rows``: the episodes the checkpoint counted) the monitor file keeps its
         first rows and is appended to; the VecNormalize wrapper then comes from the checkpoint.
+
+        Parameters
+        ----------
+        resume_monitor_rows : int or None
+            The episodes the checkpoint counted (None: a new run).
         """
         cfg = self.config
         self.base_venv = make_vec_env(cfg)
@@ -81,19 +93,49 @@ class Session:
         return self.model
 
     def policy(self, obs: np.ndarray) -> np.ndarray:
-        """The deterministic action for one raw observation (normalised like in training)."""
+        """The deterministic action for one raw observation (normalised like in training).
+
+        Parameters
+        ----------
+        obs : ndarray
+            The observation.
+
+        Returns
+        -------
+        ndarray
+            The action.
+        """
         norm = self.normalize
         x = norm.normalize_obs(obs) if norm is not None else obs
         action, _ = self.trained.predict(x, deterministic=True)
         return action
 
     def save_checkpoint(self, callback_state: CallbackState) -> Path:
-        """Write a complete checkpoint of the current (clean) training state; returns its folder."""
+        """Write a complete checkpoint of the current (clean) training state.
+
+        Parameters
+        ----------
+        callback_state : CallbackState
+            The run callback's counters.
+
+        Returns
+        -------
+        Path
+            The checkpoint's folder.
+        """
         assert self.venv is not None and self.monitor is not None
         return save_checkpoint(self.out, self.trained, self.venv, self.monitor, self.normalize, callback_state)
 
     def save_model(self, dest: Path, meta: Mapping[str, JSONValue]) -> None:
-        """The policy and the meta.json that :func:`~.agent.load_agent` reads (algo, env, env options, ``meta``)."""
+        """Write the policy and the meta.json that :func:`~.agent.load_agent` reads.
+
+        Parameters
+        ----------
+        dest : Path
+            The model folder.
+        meta : Mapping
+            Entries of meta.json besides the algorithm, the env and its options.
+        """
         cfg = self.config
         save_model(
             dest,
@@ -106,6 +148,11 @@ class Session:
         """The periodic evaluation (agent vs thesis preset vs CDM on the run's fixed eval tasks).
 
         Runs in the main process on its own env and leaves every training RNG as it found it.
+
+        Returns
+        -------
+        EvalResult
+            The returns on the run's eval tasks.
         """
         cfg = self.config
         saved = rng_states()
