@@ -29,9 +29,7 @@ PENDING: frozenset[str] = frozenset(
         "scara_gym.tuning.commands.common",
         "scara_gym.tuning.export_check",
         "scara_gym.tuning.rl.checkpoints",
-        "scara_gym.tuning.rl.eval_report",
         "scara_gym.tuning.rl.export",
-        "scara_gym.tuning.rl.session",
         "scara_gym.tuning.rl.vec_env",
     }
 )
