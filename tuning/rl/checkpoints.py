@@ -98,12 +98,24 @@ class CheckpointState(TypedDict):
 
 
 def rng_states() -> RngStates:
-    """The global RNG states SB3 draws from: Python's, NumPy's legacy one (minibatches, action noise), PyTorch's."""
+    """The global RNG states SB3 draws from: Python's, NumPy's legacy one (minibatches, action noise), PyTorch's.
+
+    Returns
+    -------
+    RngStates
+        The three states.
+    """
     return {"python": random.getstate(), "numpy": np.random.get_state(), "torch": torch.get_rng_state()}  # noqa: NPY002
 
 
 def set_rng_states(states: RngStates) -> None:
-    """Restore what :func:`rng_states` returned."""
+    """Restore what :func:`rng_states` returned.
+
+    Parameters
+    ----------
+    states : RngStates
+        The states.
+    """
     random.setstate(states["python"])
     np.random.set_state(states["numpy"])  # noqa: NPY002
     torch.set_rng_state(states["torch"])
@@ -119,7 +131,18 @@ def _sde_net(model: BaseAlgorithm) -> torch.nn.Module:
 
 
 def sde_state(model: BaseAlgorithm) -> SdeState | None:
-    """gSDE's exploration matrices (drawn at the start of each rollout, before the checkpoint is taken)."""
+    """gSDE's exploration matrices (drawn at the start of each rollout, before the checkpoint is taken).
+
+    Parameters
+    ----------
+    model : BaseAlgorithm
+        The SB3 model.
+
+    Returns
+    -------
+    SdeState or None
+        Copies of the matrices (None without gSDE).
+    """
     if not getattr(model, "use_sde", False):
         return None
     dist = _sde_net(model).action_dist
@@ -127,7 +150,15 @@ def sde_state(model: BaseAlgorithm) -> SdeState | None:
 
 
 def restore_sde(model: BaseAlgorithm, state: SdeState | None) -> None:
-    """Put the checkpoint's gSDE matrices back and skip the one redraw that resuming the rollout would add."""
+    """Put the checkpoint's gSDE matrices back and skip the one redraw that resuming the rollout would add.
+
+    Parameters
+    ----------
+    model : BaseAlgorithm
+        The SB3 model.
+    state : SdeState or None
+        As :func:`sde_state` returned it (None: nothing to do).
+    """
     if state is None:
         return
     net = _sde_net(model)
@@ -141,7 +172,15 @@ def restore_sde(model: BaseAlgorithm, state: SdeState | None) -> None:
 
 
 def publish_dir(tmp: Path, final: Path) -> None:
-    """Move the finished folder ``tmp`` to ``final`` (replacing it; the old copy is removed afterwards)."""
+    """Move a finished folder into place (replacing the old one, which is removed afterwards).
+
+    Parameters
+    ----------
+    tmp : Path
+        The finished folder.
+    final : Path
+        Its place.
+    """
     old = None
     if final.exists():
         old = final.with_name(f".{final.name}.old-{os.getpid()}")
@@ -154,7 +193,18 @@ def publish_dir(tmp: Path, final: Path) -> None:
 
 
 def latest_checkpoint(run_dir: str | Path) -> Path | None:
-    """The newest complete checkpoint folder of a run (the one ``checkpoints/LATEST`` names), or None."""
+    """The newest complete checkpoint folder of a run.
+
+    Parameters
+    ----------
+    run_dir : str or Path
+        The run folder.
+
+    Returns
+    -------
+    Path or None
+        The folder ``checkpoints/LATEST`` names, or None without a complete one.
+    """
     ckdir = Path(run_dir) / CHECKPOINTS_DIR
     pointer = ckdir / LATEST
     if not pointer.is_file():
@@ -164,13 +214,34 @@ def latest_checkpoint(run_dir: str | Path) -> Path | None:
 
 
 def read_state(ckpt: Path) -> CheckpointState:
-    """The state record of checkpoint folder ``ckpt`` (see :func:`save_checkpoint`)."""
+    """The state record of a checkpoint folder (see :func:`save_checkpoint`).
+
+    Parameters
+    ----------
+    ckpt : Path
+        The checkpoint folder.
+
+    Returns
+    -------
+    CheckpointState
+        Its record.
+    """
     with open(ckpt / STATE_FILE, "rb") as fh:
         return pickle.load(fh)
 
 
 def truncate_csv(path: Path, header_lines: int, rows: int) -> None:
-    """Keep the header lines and the first ``rows`` data rows of a CSV (drops rows written after a checkpoint)."""
+    """Keep the header lines and the first data rows of a CSV (drops rows written after a checkpoint).
+
+    Parameters
+    ----------
+    path : Path
+        The CSV (nothing happens if it does not exist); rewritten atomically.
+    header_lines : int
+        Its header lines.
+    rows : int
+        The data rows kept.
+    """
     if not path.is_file():
         return
     lines = path.read_text().splitlines(keepends=True)
@@ -187,8 +258,25 @@ def save_checkpoint(
 ) -> Path:
     """Write a complete checkpoint of the current (clean) training state into ``run_dir``; returns its folder.
 
-    ``venv`` is the env the model trains on (its sub-envs give their replay records), ``monitor`` the
-    episode monitor under it, ``normalize`` its VecNormalize wrapper if any.
+    Parameters
+    ----------
+    run_dir : Path
+        The run folder.
+    model : BaseAlgorithm
+        The SB3 model.
+    venv : VecEnv
+        The env the model trains on (its sub-envs give their replay records).
+    monitor : VecMonitor
+        The episode monitor under it.
+    normalize : VecNormalize or None
+        Its VecNormalize wrapper, if any.
+    callback_state : CallbackState
+        The run callback's counters.
+
+    Returns
+    -------
+    Path
+        The checkpoint's folder.
     """
     ckdir = run_dir / CHECKPOINTS_DIR
     ckdir.mkdir(parents=True, exist_ok=True)
@@ -228,7 +316,19 @@ def save_checkpoint(
 
 
 def save_model(dest: Path, model: BaseAlgorithm, normalize: VecNormalize | None, meta: Mapping[str, JSONValue]) -> None:
-    """The policy for :func:`~.agent.load_agent` (model.zip, VecNormalize statistics, meta.json), atomically."""
+    """Write the policy for :func:`~.agent.load_agent` (model.zip, VecNormalize statistics, meta.json), atomically.
+
+    Parameters
+    ----------
+    dest : Path
+        The model folder (replaced as a whole).
+    model : BaseAlgorithm
+        The SB3 model.
+    normalize : VecNormalize or None
+        The observation normaliser, if any.
+    meta : Mapping
+        The content of meta.json.
+    """
     dest.parent.mkdir(parents=True, exist_ok=True)
     tmp = make_temp_dir(dest.parent, f".{dest.name}.")
     try:
