@@ -42,7 +42,18 @@ class ExportCheckError(RuntimeError):
 
 
 class DeterministicActor(torch.nn.Module):
-    """Raw observation batch -> the deterministic action of an SB3 PPO, SAC or TD3 policy (float32)."""
+    """Raw observation batch -> the deterministic action of an SB3 PPO, SAC or TD3 policy (float32).
+
+    Parameters
+    ----------
+    agent : Agent
+        The agent (its policy and observation normaliser are copied into the module).
+
+    Raises
+    ------
+    ParameterError
+        If its observation or action space is not a Box.
+    """
 
     def __init__(self, agent: Agent) -> None:
         super().__init__()
@@ -69,6 +80,18 @@ class DeterministicActor(torch.nn.Module):
         self.eval()
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """The deterministic actions of a batch of raw observations.
+
+        Parameters
+        ----------
+        obs : torch.Tensor
+            (batch, obs_dim).
+
+        Returns
+        -------
+        torch.Tensor
+            (batch, action_dim), float32, within the action space's bounds.
+        """
         x = obs.float()
         if self.norm_obs:
             x = torch.clamp((x - self.obs_mean) / self.obs_scale, -self.clip_obs, self.clip_obs)
@@ -86,7 +109,27 @@ class DeterministicActor(torch.nn.Module):
 
 @dataclass(frozen=True)
 class OnnxExport:
-    """What :func:`export_onnx` wrote and its check: max |ONNX - torch| and |ONNX - Agent.act| (action units)."""
+    """What :func:`export_onnx` wrote and its check.
+
+    Attributes
+    ----------
+    path : Path
+        The ONNX file.
+    algo : str
+        The agent's algorithm.
+    env_id : str
+        Its env.
+    obs_dim, action_dim : int
+        The sizes of the model's input and output.
+    observations : int
+        Observations the check ran on.
+    seed : int
+        Seed of their resets.
+    max_abs_torch : float
+        max |ONNX - torch| (action units).
+    max_abs_predict : float
+        max |ONNX - Agent.act| (action units).
+    """
 
     path: Path
     algo: str
@@ -99,12 +142,34 @@ class OnnxExport:
     max_abs_predict: float
 
     def summary(self) -> dict[str, Any]:
-        """JSON-friendly fields."""
+        """JSON-friendly fields.
+
+        Returns
+        -------
+        dict
+            Every field, the path as a string.
+        """
         return {k: (str(v) if isinstance(v, Path) else v) for k, v in self.__dict__.items()}
 
 
 def load_for_export(path: str | Path) -> Agent:
-    """:func:`load_agent`, with a model that is not a scara run's or that cannot be read refused as one line."""
+    """:func:`load_agent`, with a model that is not a scara run's or that cannot be read refused as one line.
+
+    Parameters
+    ----------
+    path : str or Path
+        The run or model folder.
+
+    Returns
+    -------
+    Agent
+        The agent.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``--model`` if it cannot be loaded.
+    """
     try:
         return load_agent(path)
     except ParameterError:
@@ -118,7 +183,22 @@ def load_for_export(path: str | Path) -> Agent:
 
 
 def held_out_observations(agent: Agent, n: int, seed: int) -> np.ndarray:
-    """n observations of the agent's env: its reset observations at seeds seed, seed + 1, ... (float32)."""
+    """Observations of the agent's env: its reset observations at seeds seed, seed + 1, ...
+
+    Parameters
+    ----------
+    agent : Agent
+        The agent.
+    n : int
+        Number of observations.
+    seed : int
+        The first reset's seed.
+
+    Returns
+    -------
+    ndarray
+        (n, obs_dim), float32.
+    """
     env = agent.make_env()
     try:
         return np.stack([np.asarray(env.reset(seed=seed + i)[0], dtype=np.float32) for i in range(n)])
@@ -127,7 +207,20 @@ def held_out_observations(agent: Agent, n: int, seed: int) -> np.ndarray:
 
 
 def to_onnx_bytes(actor: DeterministicActor, obs_dim: int) -> bytes:
-    """The ONNX model of ``actor`` (dynamic batch size, input ``obs``, output ``action``) as bytes."""
+    """The ONNX model of an actor (dynamic batch size, input ``obs``, output ``action``) as bytes.
+
+    Parameters
+    ----------
+    actor : DeterministicActor
+        The module.
+    obs_dim : int
+        The observation's size.
+
+    Returns
+    -------
+    bytes
+        The serialised ONNX model.
+    """
     import onnx
 
     example = torch.zeros((2, obs_dim), dtype=torch.float32)
@@ -173,6 +266,31 @@ def export_onnx(
     The check runs onnxruntime on ``observations`` held-out observations of the agent's env (reset at
     ``seed``, ``seed + 1``, ...) against the torch module and against ``Agent.act``; a difference above ``tol``
     raises :class:`ExportCheckError` and nothing is written.
+
+    Parameters
+    ----------
+    model : str or Path
+        The run or model folder.
+    out : str or Path
+        The ONNX file written (atomically).
+    observations : int
+        Observations the check runs on.
+    seed : int
+        Seed of their resets.
+    tol : float
+        The largest difference accepted (action units).
+
+    Returns
+    -------
+    OnnxExport
+        The file and its check.
+
+    Raises
+    ------
+    ParameterError
+        If the model cannot be loaded or exported.
+    ExportCheckError
+        If the exported model differs from the agent by more than ``tol``.
     """
     import onnxruntime as ort
 
