@@ -42,7 +42,18 @@ PackedError = tuple[bytes | None, str, str, str]
 
 
 def check_env_id(env_id: str) -> None:
-    """ParameterError unless ``env_id`` is one of the project's registered ids (or a former id of one)."""
+    """ParameterError unless ``env_id`` is one of the project's registered ids (or a former id of one).
+
+    Parameters
+    ----------
+    env_id : str
+        The env id.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``--env`` and the project's ids.
+    """
     from scara_gym.envs import canonical_id
 
     if canonical_id(env_id) not in PROJECT_ENVS or env_id not in gym.registry:
@@ -55,7 +66,18 @@ def check_env_id(env_id: str) -> None:
 
 
 def tuplify(obj: JSONValue) -> object:
-    """JSON lists -> tuples (the envs take ranges and tuples of names as tuples)."""
+    """JSON lists -> tuples (the envs take ranges and tuples of names as tuples).
+
+    Parameters
+    ----------
+    obj : JSON value
+        The value, lists and dicts nested.
+
+    Returns
+    -------
+    object
+        The same value with every list a tuple.
+    """
     if isinstance(obj, list):
         return tuple(tuplify(x) for x in obj)
     if isinstance(obj, dict):
@@ -64,7 +86,25 @@ def tuplify(obj: JSONValue) -> object:
 
 
 def make_env(env_id: str, env_kwargs: Mapping[str, JSONValue]) -> gym.Env:
-    """``gym.make(env_id, **env_kwargs)``; bad kwargs raise ParameterError naming them."""
+    """``gym.make(env_id, **env_kwargs)``.
+
+    Parameters
+    ----------
+    env_id : str
+        One of the project's env ids.
+    env_kwargs : Mapping
+        The env's options (JSON values; lists become tuples).
+
+    Returns
+    -------
+    gymnasium.Env
+        The env.
+
+    Raises
+    ------
+    ParameterError
+        If the id is not the project's or an option is not accepted.
+    """
     check_env_id(env_id)
     try:
         return gym.make(env_id, **tuplify(dict(env_kwargs)))
@@ -78,6 +118,11 @@ class ReplayableEnv(gym.Wrapper):
     :meth:`get_replay_state` returns that record; :meth:`set_replay_state` resets with the recorded seed or
     RNG state and replays the actions, returning the observation reached. This relies on the env being
     deterministic given its RNG and the actions (the project's envs are tested for it).
+
+    Parameters
+    ----------
+    env : gymnasium.Env
+        The env wrapped.
     """
 
     def __init__(self, env: gym.Env) -> None:
@@ -91,7 +136,22 @@ class ReplayableEnv(gym.Wrapper):
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
     ) -> tuple[np.ndarray, dict[str, Any]]:
-        """Reset, remembering the seed (or the RNG state it starts from) and the options."""
+        """Reset, remembering the seed (or the RNG state it starts from) and the options.
+
+        Parameters
+        ----------
+        seed : int or None
+            As Gymnasium's ``reset``.
+        options : dict or None
+            As Gymnasium's ``reset``.
+
+        Returns
+        -------
+        observation : ndarray
+            The first observation.
+        info : dict
+            The reset's info.
+        """
         self._reset_seed = seed
         rng = getattr(self.env.unwrapped, "_np_random", None)
         self._reset_rng = copy.deepcopy(rng) if seed is None else None
@@ -101,12 +161,34 @@ class ReplayableEnv(gym.Wrapper):
         return self.env.reset(seed=seed, options=options)
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
-        """Step and record the action."""
+        """Step and record the action.
+
+        Parameters
+        ----------
+        action : ndarray
+            The action.
+
+        Returns
+        -------
+        tuple
+            Gymnasium's (observation, reward, terminated, truncated, info).
+        """
         self._actions.append(np.array(action, copy=True))
         return self.env.step(action)
 
     def get_replay_state(self) -> ReplayRecord:
-        """The record (picklable): seed or RNG before the last reset, reset options, actions since."""
+        """The record (picklable): seed or RNG before the last reset, reset options, actions since.
+
+        Returns
+        -------
+        ReplayRecord
+            The record.
+
+        Raises
+        ------
+        RuntimeError
+            If the env has not been reset from a seed or a seeded RNG.
+        """
         if not self._has_reset:
             raise RuntimeError(
                 "ReplayableEnv: the env has not been reset from a seed or a seeded RNG; its state cannot be replayed"
@@ -119,7 +201,23 @@ class ReplayableEnv(gym.Wrapper):
         }
 
     def set_replay_state(self, state: ReplayRecord) -> np.ndarray:
-        """Bring the env to the recorded state (reset, then the recorded actions); returns the observation."""
+        """Bring the env to the recorded state (reset, then the recorded actions).
+
+        Parameters
+        ----------
+        state : ReplayRecord
+            As :meth:`get_replay_state` returned it.
+
+        Returns
+        -------
+        ndarray
+            The observation reached.
+
+        Raises
+        ------
+        RuntimeError
+            If the replayed episode ends early (the env is not deterministic).
+        """
         seed = state["seed"]
         if seed is None:
             self.env.unwrapped.np_random = copy.deepcopy(state["rng"])
@@ -134,7 +232,13 @@ class ReplayableEnv(gym.Wrapper):
 
 
 class RemoteTraceback(Exception):
-    """The traceback of an exception raised in a worker process (the cause of the re-raised exception)."""
+    """The traceback of an exception raised in a worker process (the cause of the re-raised exception).
+
+    Parameters
+    ----------
+    tb : str
+        The worker's formatted traceback.
+    """
 
     def __init__(self, tb: str) -> None:
         super().__init__(tb)
@@ -233,6 +337,13 @@ class WorkerVecEnv(SubprocVecEnv):
     if it does not exit within ``join_timeout`` s) and is re-raised here with its original type and
     message, the worker's traceback attached as ``__cause__``. Workers ignore SIGINT: Ctrl-C interrupts
     the parent, whose :meth:`close` ends them.
+
+    Parameters
+    ----------
+    env_fns : sequence of callable
+        One ``() -> env`` per worker.
+    start_method : str or None
+        The multiprocessing start method (None: SB3's choice).
     """
 
     join_timeout = 10.0
@@ -301,12 +412,36 @@ class WorkerVecEnv(SubprocVecEnv):
         self.closed = True
 
     def step_wait(self) -> VecEnvStepReturn:
+        """Wait for the workers' steps (SB3's ``step_wait``).
+
+        Returns
+        -------
+        VecEnvStepReturn
+            Observations, rewards, dones and infos of every sub-env.
+
+        Raises
+        ------
+        Exception
+            An exception a worker raised, with its type and message (the worker's traceback as ``__cause__``).
+        """
         results = self._gather(self.remotes)
         self.waiting = False
         obs, rews, dones, infos, self.reset_infos = zip(*results, strict=True)
         return _stack_obs(obs, self.observation_space), np.stack(rews), np.stack(dones), infos
 
     def reset(self) -> np.ndarray:  # type: ignore[override]
+        """Reset every sub-env with its pending seed and options (SB3's ``reset``).
+
+        Returns
+        -------
+        ndarray
+            The stacked observations.
+
+        Raises
+        ------
+        Exception
+            An exception a worker raised, with its type and message (the worker's traceback as ``__cause__``).
+        """
         for env_idx, remote in enumerate(self.remotes):
             remote.send(("reset", (self._seeds[env_idx], self._options[env_idx])))
         results = self._gather(self.remotes)
@@ -316,6 +451,7 @@ class WorkerVecEnv(SubprocVecEnv):
         return _stack_obs(obs, self.observation_space)
 
     def close(self) -> None:
+        """End the workers (joined, then terminated after ``join_timeout`` s); an interrupted step is drained."""
         if self.closed:
             return
         if self.waiting:
@@ -328,6 +464,13 @@ class WorkerVecEnv(SubprocVecEnv):
         self._shutdown()
 
     def get_images(self) -> Sequence[np.ndarray | None]:
+        """Every sub-env's frame (SB3's ``get_images``).
+
+        Returns
+        -------
+        sequence of (ndarray or None)
+            The rgb_array frames (None each without ``render_mode="rgb_array"``).
+        """
         if self.render_mode != "rgb_array":
             return [None for _ in self.remotes]
         for pipe in self.remotes:
@@ -341,25 +484,117 @@ class WorkerVecEnv(SubprocVecEnv):
         return self._gather(target)
 
     def has_attr(self, attr_name: str) -> bool:
+        """Whether every sub-env has an attribute.
+
+        Parameters
+        ----------
+        attr_name : str
+            The attribute.
+
+        Returns
+        -------
+        bool
+            True if all have it.
+        """
         return all(self._call("has_attr", attr_name, None))
 
     def get_attr(self, attr_name: str, indices: VecEnvIndices = None) -> list[Any]:
+        """An attribute of some sub-envs.
+
+        Parameters
+        ----------
+        attr_name : str
+            The attribute.
+        indices : None, int or sequence of int
+            The sub-envs (None: all).
+
+        Returns
+        -------
+        list
+            Its value in each.
+
+        Raises
+        ------
+        Exception
+            An exception a worker raised, with its type and message (the worker's traceback as ``__cause__``).
+        """
         return self._call("get_attr", attr_name, indices)
 
     def set_attr(self, attr_name: str, value: Any, indices: VecEnvIndices = None) -> None:
+        """Set an attribute of some sub-envs.
+
+        Parameters
+        ----------
+        attr_name : str
+            The attribute.
+        value : object
+            Its new value.
+        indices : None, int or sequence of int
+            The sub-envs (None: all).
+
+        Raises
+        ------
+        Exception
+            An exception a worker raised, with its type and message (the worker's traceback as ``__cause__``).
+        """
         self._call("set_attr", (attr_name, value), indices)
 
     def env_method(
         self, method_name: str, *method_args: Any, indices: VecEnvIndices = None, **method_kwargs: Any
     ) -> list[Any]:
+        """Call a method of some sub-envs.
+
+        Parameters
+        ----------
+        method_name : str
+            The method.
+        *method_args
+            Its positional arguments.
+        indices : None, int or sequence of int
+            The sub-envs (None: all).
+        **method_kwargs
+            Its keyword arguments.
+
+        Returns
+        -------
+        list
+            What it returned in each.
+
+        Raises
+        ------
+        Exception
+            An exception a worker raised, with its type and message (the worker's traceback as ``__cause__``).
+        """
         return self._call("env_method", (method_name, method_args, method_kwargs), indices)
 
     def env_is_wrapped(self, wrapper_class: type[gym.Wrapper], indices: VecEnvIndices = None) -> list[bool]:
+        """Whether some sub-envs are wrapped by a wrapper class.
+
+        Parameters
+        ----------
+        wrapper_class : type
+            The gymnasium wrapper class.
+        indices : None, int or sequence of int
+            The sub-envs (None: all).
+
+        Returns
+        -------
+        list of bool
+            One per sub-env.
+        """
         return self._call("is_wrapped", wrapper_class, indices)
 
 
 class EnvFactory:
-    """A picklable ``() -> env``: the replayable env ``env_id`` with ``env_kwargs`` (what each worker builds)."""
+    """A picklable ``() -> env``: the replayable env ``env_id`` with ``env_kwargs`` (what each worker builds).
+
+    Parameters
+    ----------
+    env_id : str
+        One of the project's env ids.
+    env_kwargs : Mapping
+        The env's options.
+    """
 
     def __init__(self, env_id: str, env_kwargs: Mapping[str, JSONValue]) -> None:
         self.env_id = env_id
@@ -370,7 +605,18 @@ class EnvFactory:
 
 
 def make_vec_env(config: RunConfig) -> VecEnv:
-    """The run's vector env (unseeded: SB3 seeds it with seed + i at the first reset), not yet monitored."""
+    """The run's vector env (unseeded: SB3 seeds it with seed + i at the first reset), not yet monitored.
+
+    Parameters
+    ----------
+    config : RunConfig
+        The run (its env, options, sub-envs and vector env kind).
+
+    Returns
+    -------
+    VecEnv
+        A :class:`WorkerVecEnv` (``vec_env="subproc"``) or SB3's DummyVecEnv of :class:`EnvFactory` envs.
+    """
     fns = [EnvFactory(config.env_id, config.env_kwargs) for _ in range(config.envs)]
     return WorkerVecEnv(fns) if config.vec_env == "subproc" else DummyVecEnv(fns)
 
