@@ -28,7 +28,6 @@ PENDING: frozenset[str] = frozenset(
         "scara_gym.tuning.batch.storage",
         "scara_gym.tuning.commands.common",
         "scara_gym.tuning.export_check",
-        "scara_gym.tuning.rl.vec_env",
     }
 )
 """Modules whose docstrings do not have their sections yet (issue 32); each leaves this list when it gets them."""
