@@ -25,7 +25,7 @@ from scara_gym.files import open_atomic
 from scara_gym.presets import THESIS_IPD
 from scara_gym.stability.task import TaskCell
 from scara_gym.stability.task.certify import DEFAULT_MAX_LEAVES
-from scara_gym.stability.task.families import certify_family, home_moves, hold_offset, thesis_moves, thesis_scenarios
+from scara_gym.stability.task.families import certify_family, hold_offset, home_moves, thesis_moves, thesis_scenarios
 
 
 def machine() -> str:
