@@ -2,7 +2,9 @@
 
 An arm file is a JSON object ``{"format": "scara-gym-arm", "version": 1, "arm": {...}, "meta": {...}}`` whose
 ``arm`` object holds any of the :class:`ArmParams` fields (SI units; the torque constants per degree as
-published); a field left out takes the thesis value. Unknown fields, non-numbers and values outside a field's
+published); a field left out takes the thesis value. The Coulomb friction fields (``fc1``, ``fc2``, ``fc_speed``)
+are written only when they differ from their defaults (no friction), so a friction-free arm's file, and every
+file written before them, reads and writes as before. Unknown fields, non-numbers and values outside a field's
 range are refused with a :class:`~scara_gym.errors.ParameterError` that names the field and the range, so an
 identified arm (``scara identify``) or a hand-written one can be given to every command (``--arm``), env
 (``arm=``) and analysis.
@@ -21,6 +23,7 @@ from scara_gym.files import open_atomic, read_json
 from scara_gym.params import (
     ARM_RANGES,
     ARM_UNITS,
+    COULOMB_FIELDS,
     NO_LOOP,
     THESIS_ARM,
     ArmParams,
@@ -76,7 +79,8 @@ def arm_to_dict(arm: ArmParams, meta: dict[str, Any] | None = None, loop: LoopPa
     Returns
     -------
     dict
-        ``{"format", "version", "arm": {field: value}, "meta"}`` (and ``"loop"``), as :func:`save_arm` writes it.
+        ``{"format", "version", "arm": {field: value}, "meta"}`` (and ``"loop"``), as :func:`save_arm` writes it;
+        the Coulomb fields only where they differ from their defaults.
 
     Raises
     ------
@@ -85,7 +89,12 @@ def arm_to_dict(arm: ArmParams, meta: dict[str, Any] | None = None, loop: LoopPa
     """
     if not isinstance(arm, ArmParams):
         raise ParameterError(f"arm must be an ArmParams; got {type(arm).__name__}")
-    out = {"format": ARM_FORMAT, "version": ARM_VERSION, "arm": dataclasses.asdict(arm), "meta": dict(meta or {})}
+    fields = {
+        name: value
+        for name, value in dataclasses.asdict(arm).items()
+        if name not in COULOMB_FIELDS or value != getattr(THESIS_ARM, name)
+    }  # without friction the file is as before the Coulomb term existed
+    out = {"format": ARM_FORMAT, "version": ARM_VERSION, "arm": fields, "meta": dict(meta or {})}
     if loop is not None:
         out["loop"] = dataclasses.asdict(loop)
     return out

@@ -9,6 +9,13 @@ Three plants share one code path, selected by an integer ``plant``:
   this is the model behind the transfer matrix (5.9).
 * ``PLANT_DECOUPLED`` (2): the independent joint models (3.36-3.37), the diagonal of M~(0).
 
+An arm with Coulomb friction (``fc1``, ``fc2`` of :class:`~scara_gym.params.ArmParams`) adds -fc_i tanh(q_i' / v_s)
+to joint i's torque in the nonlinear and the decoupled plants (both are nonlinear models of the arm; the smooth
+sign keeps the fixed-step RK4 accurate through rest). The linear plant has none: it is the linearisation at
+rest, where sign(q') has no derivative, and the model of the transfer matrix, the CDM design and the
+certificates, none of which covers Coulomb friction. With fc_i = 0 the term is skipped, not added as 0.0, so the
+thesis model's numbers are unchanged bit for bit (and a non-finite speed is not turned into a NaN torque).
+
 Gravity plays no part (planar SCARA). The kernels, the envs and the analysis all call these functions.
 """
 
@@ -20,7 +27,7 @@ import numba as nb
 import numpy as np
 
 from scara_gym.errors import check_choice
-from scara_gym.params import P_B1, P_B2, P_J1, P_J2, P_JM1, P_JM2, P_K1, P_K2, P_R
+from scara_gym.params import P_B1, P_B2, P_FC1, P_FC2, P_INV_VS, P_J1, P_J2, P_JM1, P_JM2, P_K1, P_K2, P_R
 
 PLANT_NONLINEAR = 0
 PLANT_LINEAR = 1
@@ -64,6 +71,11 @@ def _accel_cs(
         rs2 = p[P_R] * s2
         t1 += rs2 * (2.0 * dq1 * dq2 + dq2 * dq2)
         t2 -= rs2 * dq1 * dq1
+    if plant != PLANT_LINEAR:  # Coulomb friction, smooth sign; skipped (not added as 0.0) when absent
+        if p[P_FC1] != 0.0:
+            t1 -= p[P_FC1] * math.tanh(dq1 * p[P_INV_VS])
+        if p[P_FC2] != 0.0:
+            t2 -= p[P_FC2] * math.tanh(dq2 * p[P_INV_VS])
     inv_det = 1.0 / (m11 * m22 - m12 * m12)
     return (m22 * t1 - m12 * t2) * inv_det, (m11 * t2 - m12 * t1) * inv_det
 
@@ -102,14 +114,16 @@ def _rotate(c: float, s: float, d: float) -> tuple[float, float]:
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
-def params_tuple(p: np.ndarray) -> tuple[float, float, float, float, float, float, float, float, float]:
+def params_tuple(
+    p: np.ndarray,
+) -> tuple[float, float, float, float, float, float, float, float, float, float, float, float]:
     """The packed parameters as a tuple of floats, for hot loops.
 
     Every inlined call that takes an array updates its reference count (an atomic call that also stops the
     compiler from keeping anything in registers across it); a tuple of floats costs nothing. The functions
     here index either alike.
     """
-    return p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8]  # the N_PACKED entries
+    return p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11]  # the N_PACKED entries
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -188,8 +202,13 @@ def simulate_open_loop(
 def jacobians(x: np.ndarray, v: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Analytic A = df/dx (4x4) and B = df/dv (4x2) of the nonlinear model (3.31-3.32) at (x, v).
 
-    Uses q'' = M^-1 (tau - V): d q''/dz = M^-1 (d tau/dz - dV/dz - (dM/dz) q'').
+    Uses q'' = M^-1 (tau - V): d q''/dz = M^-1 (d tau/dz - dV/dz - (dM/dz) q''). The model of (3.31-3.32),
+    without Coulomb friction: the linearised plant has none (see the module docstring), so an arm's fc1, fc2 are
+    left out here as in ``PLANT_LINEAR``.
     """
+    if p[P_FC1] != 0.0 or p[P_FC2] != 0.0:
+        p = p.copy()
+        p[P_FC1] = p[P_FC2] = 0.0
     q2, w1, w2 = x[1], x[2], x[3]
     c2, s2 = math.cos(q2), math.sin(q2)
     J1, J2, r = p[P_J1], p[P_J2], p[P_R]

@@ -20,13 +20,26 @@ from scara_gym.errors import ParameterError, check_nonnegative
 DEG = math.pi / 180.0
 """Radians per degree."""
 
-# Index layout of the packed parameter vector consumed by the jitted dynamics.
-P_J1, P_J2, P_R, P_JM1, P_JM2, P_B1, P_B2, P_K1, P_K2 = range(9)
-N_PACKED = 9
+# Index layout of the packed parameter vector consumed by the jitted dynamics: the inertias, damping and torque
+# constants of (3.28), then the Coulomb friction torques and the inverse of their smoothing speed.
+P_J1, P_J2, P_R, P_JM1, P_JM2, P_B1, P_B2, P_K1, P_K2, P_FC1, P_FC2, P_INV_VS = range(12)
+N_PACKED = 12
 
 
 SAMPLE_TIME = 1e-3
 """Controller sampling period of the thesis [s]."""
+
+COULOMB_SPEED = 0.01
+"""Default smoothing speed v_s of the Coulomb friction term tanh(q' / v_s) [rad/s] (0.57 deg/s: the sign to within
+1e-8 above 0.1 rad/s; smooth enough for the 1 ms RK4 step up to fc = 0.5 N m on the thesis arm, see
+:data:`COULOMB_STIFFNESS_MAX`)."""
+
+COULOMB_STIFFNESS_MAX = 2.0
+"""Largest SAMPLE_TIME * max(fc) / (fc_speed lambda_min(M~)) an arm may have (the classical RK4 is stable on the
+negative real axis up to 2.78; the margin keeps the step accurate too)."""
+
+COULOMB_FIELDS = ("fc1", "fc2", "fc_speed")
+"""The :class:`ArmParams` fields of the Coulomb friction term (an arm file leaves them out at their defaults)."""
 
 PAYLOAD_MAX_KG = 5.0
 """Heaviest payload [kg] the arm model, the envs and the CLI accept (the motors' rated load region)."""
@@ -51,6 +64,9 @@ ARM_UNITS: dict[str, str] = {
     "mass_scale": "1",
     "damping_scale": "1",
     "torque_scale": "1",
+    "fc1": "N m",
+    "fc2": "N m",
+    "fc_speed": "rad/s",
 }
 """Unit of each :class:`ArmParams` field, as the messages and the docs name it."""
 
@@ -71,12 +87,17 @@ ARM_RANGES: dict[str, tuple[float, float]] = {
     "mass_scale": (1e-2, 1e2),
     "damping_scale": (1e-2, 1e2),
     "torque_scale": (1e-2, 1e2),
+    "fc1": (0.0, 1e2),
+    "fc2": (0.0, 1e2),
+    "fc_speed": (1e-4, 10.0),
 }
 """The physical range [lo, hi] of each :class:`ArmParams` field (units :data:`ARM_UNITS`), defined once: the
 arm's constructor, arm files (``--arm``, ``arm=``) and the docs use it. Masses 1 g to 1 t, links 1 mm to 10 m
 (a centre of mass up to 1.5 link lengths out), rotor inertias 1e-6 to 100 kg m^2, torque constants 1e-2 to 1e5
 (the thesis' 158 and 76), time constants from one control tick (an RK4 step of 1 ms is stable for them) to
-100 s, the payload the envs' 0 to 5 kg, the perturbation scales 1/100 to 100. Each range holds the thesis arm
+100 s, the payload the envs' 0 to 5 kg, the perturbation scales 1/100 to 100, the Coulomb friction torques 0 (none,
+the thesis model) to 100 N m (the motors give at most 22 and 11 N m at 8 V) and their smoothing speed 1e-4 to
+10 rad/s (see :class:`ArmParams`). Each range holds the thesis arm
 with orders of magnitude to spare; beyond it the products of the dynamics leave the float range or the arm
 cannot move within an episode (a 1e300 kg link, a 1e-300 s time constant), which no simulation would report
 as a result."""
@@ -142,6 +163,20 @@ class ArmParams:
         payload: point mass at the end effector, distance l2 from joint 2 [kg].
         mass_scale, damping_scale, torque_scale: multiplicative perturbations (1 = nominal) of the link
             masses, the damping constants and the torque constants, for robustness studies.
+        fc1, fc2: Coulomb friction torques of the joints [N m]; 0 (the default) is the thesis model, viscous
+            damping only.
+        fc_speed: the smoothing speed v_s of the Coulomb term [rad/s].
+
+    Coulomb friction adds -fc_i tanh(q_i' / v_s) to joint i's torque in the nonlinear and decoupled plants
+    (:mod:`scara_gym.dynamics`; the linearised plant has none: sign(q') has no derivative at rest). The smooth
+    sign is the model on purpose: the exact sign(q') is discontinuous at rest, where a fixed-step RK4 would
+    chatter about q' = 0 and lose its order, while tanh keeps the right-hand side smooth and, for
+    |q'| >> v_s, is the sign to within exp(-2 |q'| / v_s). v_s must stay large enough for the 1 ms RK4 step:
+    near rest the term acts as a damping fc_i / v_s, so an arm whose SAMPLE_TIME * max(fc_i) / (v_s
+    lambda_min(M~)) exceeds :data:`COULOMB_STIFFNESS_MAX` is refused (lambda_min over q2). With fc1 = fc2 = 0
+    the term is not evaluated at all, so every result of the thesis model is unchanged bit for bit. The
+    stability certificates do not cover an arm with Coulomb friction and refuse it
+    (:func:`check_no_coulomb`).
     """
 
     m1: float = 12.27
@@ -160,12 +195,39 @@ class ArmParams:
     mass_scale: float = 1.0
     damping_scale: float = 1.0
     torque_scale: float = 1.0
+    fc1: float = 0.0
+    fc2: float = 0.0
+    fc_speed: float = COULOMB_SPEED
 
     def __post_init__(self) -> None:
         for f in dataclasses.fields(self):
             check_arm_field(f.name, getattr(self, f.name))
         if self.a1 > self.l1 * 1.5 or self.a2 > self.l2 * 1.5:
             raise ParameterError("a1, a2 (centre of mass) must lie within 1.5 link lengths of the joint")
+        if self.has_coulomb:
+            stiffness = SAMPLE_TIME * max(self.fc1, self.fc2) / (self.fc_speed * self._min_inertia())
+            if not stiffness <= COULOMB_STIFFNESS_MAX:
+                raise ParameterError(
+                    f"Coulomb friction fc1={self.fc1:g}, fc2={self.fc2:g} N m with fc_speed={self.fc_speed:g} rad/s "
+                    f"is too stiff for the {SAMPLE_TIME * 1e3:g} ms RK4 step (SAMPLE_TIME max(fc) / (fc_speed "
+                    f"lambda_min(M)) = {stiffness:.3g}, must be <= {COULOMB_STIFFNESS_MAX:g}); raise fc_speed to at "
+                    f"least {self.fc_speed * stiffness / COULOMB_STIFFNESS_MAX:.3g} rad/s"
+                )
+
+    @property
+    def has_coulomb(self) -> bool:
+        """Whether the arm has Coulomb friction (fc1 or fc2 non-zero)."""
+        return self.fc1 != 0.0 or self.fc2 != 0.0
+
+    def _min_inertia(self) -> float:
+        """The smallest eigenvalue of M~(q) over q2 [kg m^2] (M~ is affine in cos q2: the least is at cos q2 = +-1)."""
+        J1, J2, r = self._inertia(self.payload)
+        least = math.inf
+        for c2 in (1.0, -1.0):
+            m11, m12, m22 = J1 + J2 + self.J_M1 + 2.0 * r * c2, J2 + r * c2, J2 + self.J_M2
+            mean, half = 0.5 * (m11 + m22), math.hypot(0.5 * (m11 - m22), m12)
+            least = min(least, mean - half)
+        return least
 
     # --- derived inertial quantities (point masses, eq. 3.17) -----------------------------------
     def _inertia(self, payload: float) -> tuple[float, float, float]:
@@ -247,14 +309,43 @@ class ArmParams:
         )
 
     def packed(self) -> np.ndarray:
-        """Float64 vector [J1, J2, r, J_M1, J_M2, B_M1, B_M2, K_M1, K_M2] (SI) for the jitted code."""
+        """Float64 vector [J1, J2, r, J_M1, J_M2, B_M1, B_M2, K_M1, K_M2, fc1, fc2, 1/fc_speed] (SI) for the jitted
+        code."""
         J1, J2, r = self._inertia(self.payload)
         out = np.empty(N_PACKED)
         out[P_J1], out[P_J2], out[P_R] = J1, J2, r
         out[P_JM1], out[P_JM2] = self.J_M1, self.J_M2
         out[P_B1], out[P_B2] = self.B_M1, self.B_M2
         out[P_K1], out[P_K2] = self.K_M1, self.K_M2
+        out[P_FC1], out[P_FC2], out[P_INV_VS] = self.fc1, self.fc2, 1.0 / self.fc_speed
         return out
+
+
+def check_no_coulomb(arm: ArmParams, where: str) -> None:
+    """ParameterError unless ``arm`` is free of Coulomb friction: the one refusal of every stability certificate.
+
+    The certificates (Lyapunov, set-point, workspace, task) are proved for the model with viscous damping only;
+    a Coulomb term is a hypothesis they do not cover, so an arm that has one is refused by name, not certified
+    silently as if it had none.
+
+    Parameters
+    ----------
+    arm : ArmParams
+        The arm a certificate was asked for.
+    where : str
+        The entry point, for the message (``"certify"``).
+
+    Raises
+    ------
+    ParameterError
+        Naming fc1 and fc2 [N m] if either is non-zero.
+    """
+    if arm.has_coulomb:
+        raise ParameterError(
+            f"arm has Coulomb friction fc1={arm.fc1:g}, fc2={arm.fc2:g} N m: the certificates do not cover it "
+            f"({where} is proved for viscous damping only); give the arm with fc1 = fc2 = 0 to certify its "
+            f"friction-free model, or check the friction by simulation"
+        )
 
 
 def one_payload(payload: Any, arm: ArmParams, *, name: str = "payload") -> Any:
@@ -365,6 +456,9 @@ __all__ = [
     "ANGLE_MAX_DEG",
     "ARM_RANGES",
     "ARM_UNITS",
+    "COULOMB_FIELDS",
+    "COULOMB_SPEED",
+    "COULOMB_STIFFNESS_MAX",
     "DEG",
     "ENCODER_COUNTS",
     "MAX_DELAY_TICKS",
@@ -374,6 +468,9 @@ __all__ = [
     "PAYLOAD_MAX_KG",
     "P_B1",
     "P_B2",
+    "P_FC1",
+    "P_FC2",
+    "P_INV_VS",
     "P_J1",
     "P_J2",
     "P_JM1",
@@ -390,5 +487,6 @@ __all__ = [
     "LoopParams",
     "arm_range",
     "check_arm_field",
+    "check_no_coulomb",
     "one_payload",
 ]

@@ -170,7 +170,7 @@ class CompiledScenarios(NamedTuple):
     """
 
     ref: np.ndarray  # (S, N, 2) deg
-    arm: np.ndarray  # (S, 9)
+    arm: np.ndarray  # (S, N_PACKED)
     plant: np.ndarray  # (S,) int
     mask: np.ndarray  # (S, 2) bool
     n_ticks: np.ndarray  # (S,) int
