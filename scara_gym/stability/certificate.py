@@ -75,7 +75,7 @@ import numpy as np
 
 from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
 from scara_gym.errors import ParameterError, check_choice, check_finite, check_nonnegative, check_positive
-from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
+from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams, check_no_coulomb
 from scara_gym.stability.dscale import coordinate_search, peak_below, scaled_sv_max
 from scara_gym.stability.norms import default_grid, freq_response_ss, hinf_norm, spectral_radius
 from scara_gym.stability.plant import DiscretePlant, PlantKind, discrete_plant
@@ -394,6 +394,7 @@ def certify(
     1 - gain (absorbs the floating-point tolerance of the Hamiltonian test). ``plant`` may also be a
     :class:`DiscretePlant` (then joints, payload, q2_deg, arm and T are taken from it).
     """
+    check_no_coulomb(arm, "certify")
     check_positive("v_sat", v_sat)
     check_nonnegative("min_margin", min_margin)
     prep = _prepare(laws, plant, joints, payload, q2_deg, arm, T, region, center, v_sat)
@@ -485,6 +486,7 @@ def certify_box(
     over a switch without a jump. The other constants must be equal in lo and hi (they define the
     channels). Arguments as :func:`certify`.
     """
+    check_no_coulomb(arm, "certify_box")
     check_positive("v_sat", v_sat)
     check_nonnegative("min_margin", min_margin)
     if len(lo) != 2 or len(hi) != 2:
@@ -545,6 +547,7 @@ def local_stability(
 ) -> LocalStability:
     """Linearise the whole loop at rest at the set point (the arm at q2 = set point 2 for 'linear') and
     return its spectral radius: the exact local verdict the sector certificate cannot give."""
+    check_no_coulomb(arm, "local_stability")
     sp = (check_finite("setpoint_deg[0]", setpoint_deg[0]), check_finite("setpoint_deg[1]", setpoint_deg[1]))
     q2 = sp[1] if plant == "linear" and joints != "1" else 0.0
     pl = discrete_plant(plant, joints=joints, payload=payload, q2_deg=q2, arm=arm, T=T)

@@ -13,7 +13,7 @@ from scipy.linalg import expm
 from scara_gym.dynamics import jacobians
 from scara_gym.errors import ParameterError, check_choice, check_finite, check_positive
 from scara_gym.linear import RAD2DEG
-from scara_gym.params import DEG, SAMPLE_TIME, THESIS_ARM, ArmParams, one_payload
+from scara_gym.params import DEG, SAMPLE_TIME, THESIS_ARM, ArmParams, check_no_coulomb, one_payload
 
 PlantKind = Literal["linear", "decoupled"]
 PLANT_KINDS: tuple[str, ...] = ("linear", "decoupled")
@@ -63,6 +63,7 @@ def discrete_plant(
     The payload is given once (:func:`scara_gym.params.one_payload`): ``payload`` [kg], or an ``arm`` that
     carries it (``payload=None`` or 0 takes the arm's own); two different values raise ParameterError.
     """
+    check_no_coulomb(arm, "discrete_plant")
     check_choice("plant", kind, PLANT_KINDS)
     check_choice("joints", joints, tuple(JOINTS))
     check_finite("q2_deg", q2_deg)

@@ -12,7 +12,7 @@ from typing import Any
 
 from scara_gym.controllers import FuzzyIPDConstants, JointLaw
 from scara_gym.errors import ParameterError
-from scara_gym.params import THESIS_ARM, ArmParams, one_payload
+from scara_gym.params import THESIS_ARM, ArmParams, check_no_coulomb, one_payload
 from scara_gym.presets import THESIS_FUZZY
 from scara_gym.stability.certificate import certify, local_stability
 from scara_gym.stability.empirical import empirical_check, random_scenarios
@@ -50,6 +50,7 @@ def stability_report(
     """Every analysis of the package for one pair of laws, as a JSON-friendly dict (module docstring):
     ``joints`` the controlled joints (0-based), ``plant`` and ``payload`` [kg] the circle criterion's plant
     (0: the arm's own payload), ``n_scenarios`` randomised simulations drawn at ``seed``, all on ``arm``."""
+    check_no_coulomb(arm, "stability_report")
     if not joints or any(j not in (0, 1) for j in joints) or len(set(joints)) != len(joints):
         raise ParameterError(f"joints must be (0,), (1,) or (0, 1), got {joints!r}")
 

@@ -77,7 +77,7 @@ import numpy as np
 
 from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
 from scara_gym.errors import ParameterError, check_nonnegative, check_positive
-from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
+from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams, check_no_coulomb
 from scara_gym.stability.assessment import Assessment, Refusal
 from scara_gym.stability.family import THESIS_FAMILY, Region, TaskFamily
 from scara_gym.stability.methods import DEFAULT_METHOD, SetpointMethod, method_from_name
@@ -170,6 +170,7 @@ def certify_setpoint(
     and enlarge to the implied region (x 1.2) for up to ``iterations`` rounds. The verdict is about the last
     region assessed.
     """
+    check_no_coulomb(arm, "certify_setpoint")
     options = {
         "q2_step": q2_step,
         "payload_step": payload_step,

@@ -24,7 +24,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from scara_gym.errors import ParameterError, check_nonnegative, check_positive, check_within
-from scara_gym.params import ANGLE_MAX_DEG, PAYLOAD_MAX_KG, SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
+from scara_gym.params import ANGLE_MAX_DEG, PAYLOAD_MAX_KG, SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams, check_no_coulomb
 from scara_gym.stability.family import TaskFamily, hold_box_family
 from scara_gym.stability.lpv_sdp import solver_environment
 
@@ -612,6 +612,7 @@ def cover_workspace(
     ParameterError
         A budget, box, ``kp``, ``workers`` or law outside its range.
     """
+    check_no_coulomb(arm, "cover_workspace")
     check_budget(max_cells, min_q_deg, min_payload_kg, time_limit_s)
     check_nonnegative("q0_max_deg", q0_max_deg)
     check_nonnegative("edge_margin", edge_margin)

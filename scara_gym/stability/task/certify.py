@@ -29,7 +29,7 @@ import numpy as np
 from scara_gym.controllers import IPDGains, JointLaw
 from scara_gym.errors import ParameterError, check_finite, check_nonnegative, check_positive
 from scara_gym.kernel import JOINT_SETS
-from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
+from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams, check_no_coulomb
 from scara_gym.stability.task.arm import arm_constants
 from scara_gym.stability.task.reach import HandoffCheck, ReachResult, enclose, initial_zonotope, norm_factor
 from scara_gym.trajectory import Move
@@ -421,6 +421,7 @@ def certify_task(  # noqa: C901, PLR0912 (argument checks, the refusals and the 
     ParameterError
         On bad arguments (not on numerics).
     """
+    check_no_coulomb(arm, "certify_task")
     if len(laws) != 2:
         raise ParameterError(f"laws must be a pair (joint 1, joint 2), got {len(laws)}")
     check_positive("horizon_s", horizon_s)
