@@ -119,7 +119,7 @@ def advance(  # noqa: C901, PLR0915 (the hot loop, above)
     ref, plant, mask = tasks.ref[s], tasks.plant[s], tasks.mask[s]
     noise, dist, counts = tasks.noise[s], tasks.dist[s], tasks.counts[s]
     T, substeps, v_sat = tasks.T[s], tasks.substeps[s], tasks.v_sat[s]
-    arm = params_tuple(tasks.arm[s])  # floats, not an array: no reference counting in the RK4 stages
+    arm = params_tuple(tasks.arm[s])  # N_PACKED floats (the Coulomb terms too), not an array: no refcounting
     mem = st[S_MEM : S_MEM + MEM_N]
     has_noise = noise.shape[0] > 0
     has_dist = dist.shape[0] > 0
