@@ -12,6 +12,12 @@ constant, so the fitted quantities are the combinations it can determine (SI uni
 The published K_M1 and the geometry (l1, l2, a1, a2, m1) of the base arm fix the scale; from the fit follow
 K_M2, m2, J_M1, J_M2 and the time constants T1, T2, i.e. a full :class:`ArmParams`.
 
+Asked for (``friction="coulomb"``), each joint's Coulomb friction torque is fitted too, over its torque
+constant: ``Fc1/K1``, ``Fc2/K2`` [V] (:data:`FRICTION_PARAMETERS`), the voltage that balances the friction,
+with the smooth sign tanh(q' / v_s) of :mod:`scara_gym.dynamics` at the base arm's ``fc_speed`` (fixed: the
+term is then linear in the friction, in the first stage's regressor as in the damping's column). Without it
+(the default) the model has viscous damping only and every output is as before the term existed.
+
 Besides the arm, a real log shows its measurement chain (:class:`~scara_gym.params.LoopParams`): a loop delay
 of whole sampling periods (the voltage logged at row k reaches the arm ``delay`` periods later; before the
 first row it receives the first row's voltage) and an encoder zero offset (logged angle = true angle +
@@ -46,13 +52,17 @@ import numba as nb
 import numpy as np
 
 from scara_gym.dynamics import PLANT_NONLINEAR, rk4_step
-from scara_gym.errors import ParameterError
+from scara_gym.errors import ParameterError, check_choice
 from scara_gym.params import (
     DEG,
+    FRICTION_MODELS,
     MAX_DELAY_TICKS,
     N_PACKED,
     P_B1,
     P_B2,
+    P_FC1,
+    P_FC2,
+    P_INV_VS,
     P_J1,
     P_J2,
     P_JM1,
@@ -102,6 +112,13 @@ V_SAT_TOLERANCE = 1e-9
 PARAMETERS = ("I1/K1", "I2/K2", "B1/K1", "B2/K2", "r/K1", "r/K2", "payload")
 """The identified quantities, in the order of :attr:`Identification.values`."""
 
+FRICTION_PARAMETERS = ("Fc1/K1", "Fc2/K2")
+"""The Coulomb friction torques over each torque constant [V], identified after :data:`PARAMETERS` when asked."""
+
+FRICTION_SCALE_V = 1.0
+"""A friction quantity counts as not identified when its 95 % half-width exceeds this voltage [V] (an eighth of
+the saturation)."""
+
 UNITS = {
     "I1/K1": "V s^2/rad",
     "I2/K2": "V s^2/rad",
@@ -110,6 +127,8 @@ UNITS = {
     "r/K1": "V s^2/rad",
     "r/K2": "V s^2/rad",
     "payload": "kg",
+    "Fc1/K1": "V",
+    "Fc2/K2": "V",
 }
 """Unit of each identified quantity."""
 
@@ -364,9 +383,15 @@ def theta_of(arm: ArmParams) -> np.ndarray:
     )
 
 
+def friction_of(arm: ArmParams) -> np.ndarray:
+    """The identified friction quantities (:data:`FRICTION_PARAMETERS`) of an arm [V]."""
+    return np.array([arm.fc1 / arm.K_M1, arm.fc2 / arm.K_M2])
+
+
 def _packed_of(theta: np.ndarray, base: ArmParams) -> np.ndarray:
-    """The packed vector of (3.28) for ``theta`` on the base arm's geometry and K_M1 (no validation)."""
-    i1, i2, b1, b2, rk1, rk2, m_l = theta
+    """The packed vector of (3.28) for ``theta`` on the base arm's geometry, K_M1 and fc_speed (no validation):
+    :data:`PARAMETERS`, then :data:`FRICTION_PARAMETERS` when fitted (no friction otherwise)."""
+    i1, i2, b1, b2, rk1, rk2, m_l = theta[: len(PARAMETERS)]
     k1 = base.K_M1
     r = rk1 * k1
     k2 = r / rk2
@@ -380,14 +405,20 @@ def _packed_of(theta: np.ndarray, base: ArmParams) -> np.ndarray:
     p[P_JM2] = i2 * k2 - j2
     p[P_B1], p[P_B2] = b1 * k1, b2 * k2
     p[P_K1], p[P_K2] = k1, k2
+    fc = theta[len(PARAMETERS) :]
+    p[P_FC1], p[P_FC2] = (fc[0] * k1, fc[1] * k2) if len(fc) else (0.0, 0.0)
+    p[P_INV_VS] = 1.0 / base.fc_speed
     return p
 
 
 def arm_of(theta: Sequence[float], base: ArmParams = THESIS_ARM) -> ArmParams:
-    """The :class:`ArmParams` whose identified quantities are ``theta`` (base geometry, m1 and K_M1).
+    """The :class:`ArmParams` whose identified quantities are ``theta`` (base geometry, m1, K_M1 and fc_speed):
+    :data:`PARAMETERS`, then optionally :data:`FRICTION_PARAMETERS` (without them the arm has no friction).
 
-    ParameterError if they imply a non-physical arm (negative link mass or rotor inertia)."""
+    ParameterError if they imply a non-physical arm (negative link mass or rotor inertia). A friction fitted below 0
+    (noise on an arm with none) gives an arm with none on that joint."""
     theta = np.asarray(theta, float)
+    friction = theta[len(PARAMETERS) :]
     base = dataclasses.replace(base, payload=0.0, damping_scale=1.0, torque_scale=1.0)
     p = _packed_of(theta, base)
     m_l = float(theta[6])
@@ -413,7 +444,8 @@ def arm_of(theta: Sequence[float], base: ArmParams = THESIS_ARM) -> ArmParams:
     no_load = arm.packed()  # T only scales B: derive T from the fitted damping at no load
     t1 = (no_load[P_JM1] + no_load[P_J1] + no_load[P_J2] + 2.0 * no_load[P_R]) / p[P_B1]
     t2 = (no_load[P_JM2] + no_load[P_J2]) / p[P_B2]
-    return dataclasses.replace(arm, T1=float(t1), T2=float(t2), payload=max(m_l, 0.0))
+    fc1, fc2 = (max(float(p[P_FC1]), 0.0), max(float(p[P_FC2]), 0.0)) if len(friction) else (0.0, 0.0)
+    return dataclasses.replace(arm, T1=float(t1), T2=float(t2), payload=max(m_l, 0.0), fc1=fc1, fc2=fc2)
 
 
 def thesis_start() -> np.ndarray:
@@ -494,7 +526,7 @@ def replay(
     ----------
     log : ArmLog
         The log (its voltages and time stamps).
-    packed : array (9,)
+    packed : array (N_PACKED,)
         :meth:`ArmParams.packed`.
     q0_deg, w0_deg : pairs, optional
         The logged angles [deg] and the speeds [deg/s] at the first row (default the log's first angles, at rest).
@@ -552,9 +584,10 @@ def _filtered(log: ArmLog, delay: int) -> tuple[np.ndarray, np.ndarray, np.ndarr
     return out[0], out[1], out[2], savgol_filter(u, deriv=0, **args), window
 
 
-def _linear_stage(logs: Sequence[ArmLog], base0: ArmParams, delay: int) -> _LinearStage:
+def _linear_stage(logs: Sequence[ArmLog], base0: ArmParams, delay: int, friction: bool = False) -> _LinearStage:
     """The quantities from (3.28) divided by each torque constant, linear in (I1/K1, r/K1, mL/K1, B1/K1) for joint 1
-    and (I2/K2, r/K2, mL/K2, B2/K2) for joint 2 (J2 = (a2/l1) r + mL l2 (l2 - a2)), on filtered derivatives."""
+    and (I2/K2, r/K2, mL/K2, B2/K2) for joint 2 (J2 = (a2/l1) r + mL l2 (l2 - a2)), on filtered derivatives; with
+    ``friction`` also in Fc1/K1 and Fc2/K2 (a column tanh(q' / v_s) beside the damping's q')."""
     l1, l2, a2 = base0.l1, base0.l2, base0.a2
     g = l2 * (l2 - a2)
     rows1, rows2, y1, y2, w0 = [], [], [], [], []
@@ -564,12 +597,13 @@ def _linear_stage(logs: Sequence[ArmLog], base0: ArmParams, delay: int) -> _Line
         a1_, a2_ = qdd[:, 0], qdd[:, 1]
         w1, w2 = qd[:, 0], qd[:, 1]
         cut = slice(window // 2, len(q) - window // 2)
-        rows1.append(
-            np.column_stack([a1_, 2 * (c - 1) * a1_ + (a2 / l1 + c) * a2_ - s * (2 * w1 * w2 + w2**2), g * a2_, w1])[
-                cut
-            ]
-        )
-        rows2.append(np.column_stack([a2_, (a2 / l1 + c) * a1_ + s * w1**2, g * a1_, w2])[cut])
+        cols1 = [a1_, 2 * (c - 1) * a1_ + (a2 / l1 + c) * a2_ - s * (2 * w1 * w2 + w2**2), g * a2_, w1]
+        cols2 = [a2_, (a2 / l1 + c) * a1_ + s * w1**2, g * a1_, w2]
+        if friction:
+            cols1.append(np.tanh(w1 / base0.fc_speed))
+            cols2.append(np.tanh(w2 / base0.fc_speed))
+        rows1.append(np.column_stack(cols1)[cut])
+        rows2.append(np.column_stack(cols2)[cut])
         y1.append(u[cut, 0])
         y2.append(u[cut, 1])
         w0.append(qd[0] / DEG)
@@ -582,8 +616,8 @@ def _linear_stage(logs: Sequence[ArmLog], base0: ArmParams, delay: int) -> _Line
         x = np.linalg.lstsq(a / scale, b, rcond=None)[0] / scale
         rss += float(np.sum((a @ x - b) ** 2) / max(np.sum(b**2), 1e-300))
         sol.append(x)
-    (i1, rk1, psi, b1), (i2, rk2, _, b2) = sol
-    theta = np.array([i1, i2, b1, b2, rk1, rk2, max(psi * base0.K_M1, 0.0)])
+    (i1, rk1, psi, b1, *f1), (i2, rk2, _, b2, *f2) = sol
+    theta = np.array([i1, i2, b1, b2, rk1, rk2, max(psi * base0.K_M1, 0.0), *(max(f, 0.0) for f in (*f1, *f2))])
     return _LinearStage(theta=theta, rss=rss, w0_deg=tuple(w0))
 
 
@@ -598,10 +632,12 @@ class _Problem:
     """The residuals of the logs for x = (PARAMETERS, q2 offset, per log: q1(0), q2(0), q1'(0), q2'(0), then per log
     the voltages of its dropped rows)."""
 
-    def __init__(self, logs: tuple[ArmLog, ...], base0: ArmParams, substeps: int) -> None:
+    def __init__(self, logs: tuple[ArmLog, ...], base0: ArmParams, substeps: int, friction: bool = False) -> None:
         self.logs, self.base0, self.substeps = logs, base0, substeps
+        self.names = PARAMETERS + FRICTION_PARAMETERS if friction else PARAMETERS
+        self.n_theta = len(self.names)
         self.weights = np.ones(2)
-        n0 = len(PARAMETERS) + N_LOOP + N_STATE * len(logs)
+        n0 = self.n_theta + N_LOOP + N_STATE * len(logs)
         sizes = [2 * len(log.dropped) for log in logs]
         ends = n0 + np.cumsum(sizes)
         self.dropped_slices = [slice(int(e - k), int(e)) for e, k in zip(ends, sizes, strict=True)]
@@ -623,9 +659,9 @@ class _Problem:
 
     def angles(self, x: np.ndarray, delay: int) -> list[np.ndarray]:
         """Each log's model angles [deg]."""
-        n0 = len(PARAMETERS) + N_LOOP
-        p = _packed_of(x[: len(PARAMETERS)], self.base0)
-        off = np.array([0.0, x[len(PARAMETERS)]])
+        n0 = self.n_theta + N_LOOP
+        p = _packed_of(x[: self.n_theta], self.base0)
+        off = np.array([0.0, x[self.n_theta]])
         out = []
         for i in range(len(self.logs)):
             k = n0 + N_STATE * i
@@ -663,9 +699,10 @@ class StartOutcome:
 
 @dataclass(frozen=True)
 class Identification:
-    """The result of :func:`identify`: values, standard errors and 95 % intervals of :data:`PARAMETERS`, and the
-    loop: the delay [ticks] with its 95 % set, joint 2's encoder offset [deg], each log's initial speeds [deg/s]
-    and the voltages of its dropped rows [V]."""
+    """The result of :func:`identify`: values, standard errors and 95 % intervals of the quantities ``names``
+    (:data:`PARAMETERS`, then :data:`FRICTION_PARAMETERS` when friction was fitted), and the loop: the delay
+    [ticks] with its 95 % set, joint 2's encoder offset [deg], each log's initial speeds [deg/s] and the voltages
+    of its dropped rows [V]."""
 
     values: np.ndarray
     stderr: np.ndarray
@@ -691,6 +728,7 @@ class Identification:
     w0_stderr: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     starts: tuple[StartOutcome, ...] = ()
     dropped_v: tuple[np.ndarray, ...] = ()
+    names: tuple[str, ...] = PARAMETERS
 
     @property
     def loop(self) -> LoopParams:
@@ -698,13 +736,13 @@ class Identification:
         return LoopParams(delay_ticks=self.delay, q1_offset_deg=0.0, q2_offset_deg=self.offset_deg)
 
     def as_dict(self) -> dict[str, object]:
-        """JSON-ready summary (the ``meta`` an arm file records)."""
-        return {
+        """JSON-ready summary (the ``meta`` an arm file records; ``friction`` only when it was fitted)."""
+        out: dict[str, object] = {
             "method": "linear least squares on filtered derivatives, then nonlinear least squares on (3.28) from "
             "each start (scipy.optimize.least_squares); delay by likelihood ratio",
             "parameters": {
                 name: {"value": float(v), "ci95": [float(lo), float(hi)], "unit": UNITS[name]}
-                for name, v, lo, hi in zip(PARAMETERS, self.values, self.low, self.high, strict=True)
+                for name, v, lo, hi in zip(self.names, self.values, self.low, self.high, strict=True)
             },
             "delay_ticks": {
                 "value": self.delay,
@@ -722,13 +760,25 @@ class Identification:
             "samples": self.n_samples,
             "logs": [log.name for log in self.logs],
         }
+        if self.names != PARAMETERS:
+            out["friction"] = {
+                "model": "coulomb: -fc tanh(dq / fc_speed), fc_speed fixed at the base arm's",
+                "fc_speed_rad_s": self.arm.fc_speed,
+                "fc_N_m": [self.arm.fc1, self.arm.fc2],
+            }
+        return out
 
     def table(self) -> str:
         """The values with their intervals, the loop terms and the residual, one line each."""
         lines = [
             f"{name:8s} = {v:.6g} {UNITS[name]}   95% [{lo:.6g}, {hi:.6g}]"
-            for name, v, lo, hi in zip(PARAMETERS, self.values, self.low, self.high, strict=True)
+            for name, v, lo, hi in zip(self.names, self.values, self.low, self.high, strict=True)
         ]
+        if self.names != PARAMETERS:
+            lines.append(
+                f"friction = {self.arm.fc1:.4g}, {self.arm.fc2:.4g} N m (joints 1, 2: Fc/K times the torque "
+                f"constant; smooth sign tanh(dq / {self.arm.fc_speed:g} rad/s))"
+            )
         how = "given" if self.delay_given else f"likelihood ratio over delays {', '.join(map(str, self.delays_fitted))}"
         lines.append(f"delay    = {self.delay} ticks   95% [{self.delay_low}, {self.delay_high}]   ({how})")
         lines.append(
@@ -805,10 +855,10 @@ def _check_delay(delay: int | None) -> None:
         raise ParameterError(f"delay must be an integer in [0, {MAX_DELAY_TICKS}] [ticks] or None; got {delay!r}")
 
 
-def _name_of(k: int, logs: Sequence[ArmLog]) -> str:
-    n_theta = len(PARAMETERS)
+def _name_of(k: int, logs: Sequence[ArmLog], names: tuple[str, ...] = PARAMETERS) -> str:
+    n_theta = len(names)
     if k < n_theta:
-        return PARAMETERS[k]
+        return names[k]
     if k == n_theta:
         return "joint 2's encoder offset"
     i, j = divmod(k - n_theta - N_LOOP, N_STATE)
@@ -826,7 +876,7 @@ def _intervals(prob: _Problem, fit: object) -> tuple[np.ndarray, float]:
     a nuisance: it leaves the covariance (its standard error inf), it is not refused."""
     from scipy.stats import t as student_t
 
-    n_theta = len(PARAMETERS)
+    n_theta, names = prob.n_theta, prob.names
     first_dropped = n_theta + N_LOOP + N_STATE * len(prob.logs)
     keep = np.arange(fit.x.size)
     while True:
@@ -839,7 +889,7 @@ def _intervals(prob: _Problem, fit: object) -> tuple[np.ndarray, float]:
         k = int(keep[np.argmax(np.abs(vt[-1]))])
         if k < first_dropped:
             raise ParameterError(
-                f"the logs cannot identify {_name_of(k, prob.logs)}: the fit is insensitive to it (condition "
+                f"the logs cannot identify {_name_of(k, prob.logs, names)}: the fit is insensitive to it (condition "
                 f"{sv[-1] / sv[0]:.2g}); give a log with more motion of both joints (q2 sweeping "
                 f"an angle, both joints driven)"
             )
@@ -851,11 +901,12 @@ def _intervals(prob: _Problem, fit: object) -> tuple[np.ndarray, float]:
     stderr[keep] = np.sqrt(np.diag(inv / np.outer(scale, scale) * s2))
     tq = float(student_t.ppf(0.5 + CONFIDENCE / 2.0, max(n - m, 1)))
     values = fit.x[:n_theta]
-    scale_of = np.append(np.abs(values[:-1]), PAYLOAD_SCALE_KG)  # half-width beyond this: not identified
+    scale_of = np.append(np.abs(values[: len(PARAMETERS) - 1]), PAYLOAD_SCALE_KG)  # half-width beyond: not identified
+    scale_of = np.append(scale_of, [FRICTION_SCALE_V] * (n_theta - len(PARAMETERS)))
     for k in np.flatnonzero(tq * stderr[:n_theta] > scale_of):
         raise ParameterError(
-            f"the logs cannot identify {PARAMETERS[k]}: its 95 % interval would be "
-            f"{values[k]:.3g} +- {tq * stderr[k]:.3g} {UNITS[PARAMETERS[k]]}; give a log with more "
+            f"the logs cannot identify {names[k]}: its 95 % interval would be "
+            f"{values[k]:.3g} +- {tq * stderr[k]:.3g} {UNITS[names[k]]}; give a log with more "
             f"motion of both joints (q2 sweeping an angle, both joints driven)"
         )
     return stderr, tq
@@ -868,15 +919,16 @@ def _best_start(
     outcome of every start; ParameterError naming the quantity when none is physical."""
     n_theta = len(PARAMETERS)
     starts = [] if start is None else [("your start", np.asarray(start, float))]
-    starts += [("first stage (linear least squares)", lin.theta), ("thesis identification", thesis_start())]
+    starts += [("first stage (linear least squares)", lin.theta[:n_theta]), ("thesis identification", thesis_start())]
     tail = prob.tail(lin.w0_deg)
     outcomes, fits = [], []
     for name, theta0 in starts:
         if theta0.shape != (n_theta,) or not np.isfinite(theta0).all():
             raise ParameterError(f"start must be {n_theta} finite numbers ({', '.join(PARAMETERS)}); got {theta0!r}")
-        fit = prob.fit(np.concatenate([theta0, [0.0], tail]), delay)
+        friction0 = lin.theta[n_theta:]  # every start takes the first stage's friction (none when not fitted)
+        fit = prob.fit(np.concatenate([theta0, friction0, [0.0], tail]), delay)
         try:
-            arm_of(fit.x[:n_theta], base)
+            arm_of(fit.x[: prob.n_theta], base)
             error = None
         except ParameterError as exc:
             error = str(exc)
@@ -931,6 +983,7 @@ def identify(
     start: Sequence[float] | None = None,
     substeps: int = 1,
     delay: int | None = None,
+    friction: str = "none",
 ) -> Identification:
     """Fit :data:`PARAMETERS` and the loop to the logs (see the module docstring).
 
@@ -947,6 +1000,9 @@ def identify(
         RK4 steps per log step.
     delay : int, optional
         The loop delay [ticks] (0 to :data:`~scara_gym.params.MAX_DELAY_TICKS`); None scans it.
+    friction : {"none", "coulomb"}
+        "coulomb" fits each joint's Coulomb friction too (:data:`FRICTION_PARAMETERS`, at the base arm's
+        ``fc_speed``); "none" (the default) fits the model with viscous damping only, as before the term existed.
 
     Returns
     -------
@@ -967,13 +1023,14 @@ def identify(
     _check_excitation(logs)
     _check_distinct(logs)
     _check_delay(delay)
-    n_theta = len(PARAMETERS)
+    coulomb = check_choice("friction", friction, FRICTION_MODELS) == "coulomb"
     base0 = dataclasses.replace(base, payload=0.0, damping_scale=1.0, torque_scale=1.0)
-    prob = _Problem(logs, base0, substeps)
+    prob = _Problem(logs, base0, substeps, coulomb)
+    n_theta = prob.n_theta
 
     # 1. the first stage at every delay: a start that needs none, and the delay to begin the scan with
     delays = list(range(MAX_DELAY_TICKS + 1)) if delay is None else [int(delay)]
-    linear = {d: _linear_stage(logs, base0, d) for d in delays}
+    linear = {d: _linear_stage(logs, base0, d, coulomb) for d in delays}
     d0 = min(linear, key=lambda d: linear[d].rss)
     # 2. nonlinear least squares from each start at that delay; the lowest-cost physical answer wins
     best, outcomes = _best_start(prob, base, linear[d0], start, d0)
@@ -1030,6 +1087,7 @@ def identify(
         w0_stderr=states_se[:, 2:].copy(),
         starts=tuple(outcomes),
         dropped_v=dropped_v,
+        names=prob.names,
     )
 
 
@@ -1170,6 +1228,9 @@ __all__ = [
     "CONDITION_LIMIT",
     "CONFIDENCE",
     "FILTER_WINDOW_S",
+    "FRICTION_MODELS",
+    "FRICTION_PARAMETERS",
+    "FRICTION_SCALE_V",
     "GRID_TOLERANCE",
     "JOINT_PARAMETERS",
     "KNOWN_EXTRA_COLUMNS",
@@ -1194,6 +1255,7 @@ __all__ = [
     "arm_of",
     "check_file",
     "check_units",
+    "friction_of",
     "held_dropped",
     "identify",
     "make_log",

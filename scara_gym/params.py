@@ -41,6 +41,10 @@ negative real axis up to 2.78; the margin keeps the step accurate too)."""
 COULOMB_FIELDS = ("fc1", "fc2", "fc_speed")
 """The :class:`ArmParams` fields of the Coulomb friction term (an arm file leaves them out at their defaults)."""
 
+FRICTION_MODELS = ("none", "coulomb")
+"""What ``scara identify --friction`` (``identify(friction=)``) accepts: no friction term (the default) or Coulomb
+friction per joint."""
+
 PAYLOAD_MAX_KG = 5.0
 """Heaviest payload [kg] the arm model, the envs and the CLI accept (the motors' rated load region)."""
 
@@ -461,6 +465,7 @@ __all__ = [
     "COULOMB_STIFFNESS_MAX",
     "DEG",
     "ENCODER_COUNTS",
+    "FRICTION_MODELS",
     "MAX_DELAY_TICKS",
     "MAX_ENCODER_OFFSET_DEG",
     "NO_LOOP",

@@ -443,3 +443,63 @@ def test_cli_start_delay_and_validation(tmp_path: Path, capsys: pytest.CaptureFi
     assert abs(loop_from_dict(data).q2_offset_deg - REAL_OFFSET_DEG[1]) < 0.2
     assert max(data["meta"]["validated"][str(paths[1])]["rms_deg"]) < 1.5 * REAL_NOISE_DEG
     assert png.stat().st_size > 0
+
+
+# --- Coulomb friction (asked for with friction="coulomb" / --friction coulomb) ---------------------------------
+FRICTION_ARMS = ((0, 0.2, 0.1), (1, 0.05, 0.3))
+"""(arm of REAL_RATIOS, fc1, fc2 [N m]): Coulomb torques of 1 to 3 % of each motor's torque at 8 V."""
+
+
+@pytest.fixture(scope="module")
+def friction_fits() -> list[tuple[object, object]]:
+    """One real-like log per friction arm (noise, quantisation, a one-tick delay, offsets), fitted with friction."""
+    out = []
+    for k, fc1, fc2 in FRICTION_ARMS:
+        arm = dataclasses.replace(_real_arm(k), fc1=fc1, fc2=fc2)
+        log, _ = _real_log(arm, FITTED_REFERENCE, seed=30 + k)
+        out.append((arm, identify([log], friction="coulomb")))
+    return out
+
+
+def test_coulomb_friction_is_identified_with_honest_intervals(friction_fits: list) -> None:
+    """Arms with Coulomb friction 0.05-0.3 N m, logs with noise 0.02 deg: both friction intervals of each fit hold
+    the truth, >= 90 % of all the intervals do, the arm carries the friction and the residual is the noise."""
+    from scara_gym.identify import FRICTION_PARAMETERS, friction_of
+
+    inside = []
+    for arm, fit in friction_fits:
+        assert fit.names == PARAMETERS + FRICTION_PARAMETERS and fit.delay == REAL_DELAY
+        truth = np.append(theta_of(arm), friction_of(arm))
+        held = (fit.low <= truth) & (truth <= fit.high)
+        assert held[-2:].all(), (fit.low[-2:], truth[-2:], fit.high[-2:])
+        inside += list(held)
+        np.testing.assert_allclose([fit.arm.fc1, fit.arm.fc2], [arm.fc1, arm.fc2], rtol=0.05)
+        assert max(fit.rms_deg) < 0.023
+        assert "Fc1/K1" in fit.table() and "friction = " in fit.table() and "friction" in fit.as_dict()
+    assert np.mean(inside) >= 0.9
+
+
+def test_friction_off_by_default_and_on_a_friction_free_log(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Without --friction the fit and its arm file have no friction term; with --friction coulomb on a friction-free
+    log the friction found is below 1e-3 N m (2 % of the least friction the test above identifies) and resolved to
+    2e-3 N m."""
+    log, _ = _real_log(_real_arm(0), FITTED_REFERENCE, seed=40, horizon=2.5)
+    path = tmp_path / "log.csv"
+    np.savetxt(path, np.column_stack([log.t, log.v, log.q]), delimiter=",", header="t,v1,v2,q1,q2", comments="")
+    for friction, out in (([], tmp_path / "off.json"), (["--friction", "coulomb"], tmp_path / "on.json")):
+        assert main(["identify", "--log", str(path), "--delay", "1", "--out", str(out), *friction]) == 0
+        printed = capsys.readouterr().out
+        data = json.loads(out.read_text())
+        params = data["meta"]["identified"]["parameters"]
+        if not friction:
+            assert "Fc1/K1" not in printed and "friction" not in data["meta"]["identified"]
+            assert not {"fc1", "fc2", "fc_speed"} & set(data["arm"]) and list(params) == list(PARAMETERS)
+        else:
+            assert "Fc1/K1" in printed and "Fc2/K2" in printed
+            fitted = load_arm(out)
+            for name, k in (("Fc1/K1", fitted.K_M1), ("Fc2/K2", fitted.K_M2)):
+                lo, hi = params[name]["ci95"]
+                value = params[name]["value"]
+                assert abs(value) * k < 1e-3 and (hi - lo) / 2 * k < 2e-3, (name, lo, value, hi)  # N m
+    assert main(["identify", "--log", str(path), "--out", str(tmp_path / "x.json"), "--friction", "dry"]) == 2
+    assert "--friction" in capsys.readouterr().err

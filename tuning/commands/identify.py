@@ -4,7 +4,8 @@ Each LOG.csv has a header naming at least t, v1, v2, q1, q2 (s, V, V, deg, deg; 
 ignored and named), the time strictly increasing (dropped rows bridged: their voltages are estimated):
 what ``scara simulate --out`` writes, or a real arm's log. The fit starts from a linear least-squares first
 stage, the thesis' identification and ``--start``; it scans the loop delay (or takes ``--delay``), estimates
-joint 2's encoder offset and each log's initial speeds, prints each identified quantity with its 95 % interval
+joint 2's encoder offset and each log's initial speeds (and, with ``--friction coulomb``, each joint's Coulomb
+friction), prints each identified quantity with its 95 % interval
 and the residual, and writes ARM.json (and the measured/fitted figure with ``--plot``). ``--validate`` predicts
 logs the fit did not see and prints (``--validate-plot``: plots) the prediction error.
 """
@@ -15,7 +16,7 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from scara_gym.params import MAX_DELAY_TICKS
+from scara_gym.params import FRICTION_MODELS, MAX_DELAY_TICKS
 from scara_gym.tuning.commands.common import arm_parent, int_in, out_parent, substeps_int
 
 HELP = "identify an arm from logs (t, v1, v2, q1, q2) and write an arm file"
@@ -60,6 +61,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=None,
         metavar="N",
         help=f"the loop delay in sampling periods, 0 to {MAX_DELAY_TICKS} (default: estimated by scanning)",
+    )
+    p.add_argument(
+        "--friction",
+        choices=FRICTION_MODELS,
+        default="none",
+        help="'coulomb': fit each joint's Coulomb friction too (Fc1/K1, Fc2/K2 with their 95 %% intervals, written "
+        "to the arm file as fc1, fc2); default 'none': viscous damping only",
     )
     p.add_argument(
         "--validate",
@@ -162,7 +170,14 @@ def run(args: argparse.Namespace) -> int:
         checks = [
             parse_log(read_text("--validate", p, LOG_WHAT, max_bytes=MAX_LOG_BYTES), str(p)) for p in args.validate
         ]
-        result = identify(logs, base=args.arm or THESIS_ARM, start=start, substeps=args.substeps, delay=args.delay)
+        result = identify(
+            logs,
+            base=args.arm or THESIS_ARM,
+            start=start,
+            substeps=args.substeps,
+            delay=args.delay,
+            friction=args.friction,
+        )
         predictions = [predict(result, log) for log in checks]
     except ParameterError as exc:
         raise UsageError(str(exc)) from None
