@@ -75,7 +75,7 @@ import numpy as np
 
 from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
 from scara_gym.errors import ParameterError, check_choice, check_finite, check_nonnegative, check_positive
-from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams
+from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams, check_no_coulomb
 from scara_gym.stability.circle.dscale import best_scaling
 from scara_gym.stability.circle.plant import DiscretePlant, PlantKind, discrete_plant
 from scara_gym.stability.circle.sectors import (
@@ -386,6 +386,7 @@ def certify(
     1 - gain (absorbs the floating-point tolerance of the Hamiltonian test). ``plant`` may also be a
     :class:`DiscretePlant` (then joints, payload, q2_deg, arm and T are taken from it).
     """
+    check_no_coulomb(arm, "certify")
     if len(laws) != 2:
         raise ParameterError(f"laws must be a pair (joint 1, joint 2), got {len(laws)}")
     loop = _loop(plant, joints, payload, q2_deg, arm, T, v_sat, region, center, min_margin, n_grid, verify)
@@ -437,6 +438,7 @@ def certify_box(
     over a switch without a jump. The other constants must be equal in lo and hi (they define the
     channels). Arguments as :func:`certify`.
     """
+    check_no_coulomb(arm, "certify_box")
     if len(lo) != 2 or len(hi) != 2:
         raise ParameterError("lo and hi must be pairs (joint 1, joint 2)")
     for j in (0, 1):
@@ -489,6 +491,7 @@ def local_stability(
 ) -> LocalStability:
     """Linearise the whole loop at rest at the set point (the arm at q2 = set point 2 for 'linear') and
     return its spectral radius: the exact local verdict the sector certificate cannot give."""
+    check_no_coulomb(arm, "local_stability")
     sp = (check_finite("setpoint_deg[0]", setpoint_deg[0]), check_finite("setpoint_deg[1]", setpoint_deg[1]))
     q2 = sp[1] if plant == "linear" and joints != "1" else 0.0
     pl = discrete_plant(plant, joints=joints, payload=payload, q2_deg=q2, arm=arm, T=T)
