@@ -482,7 +482,18 @@ def theta_of(arm: ArmParams) -> np.ndarray:
 
 
 def friction_of(arm: ArmParams) -> np.ndarray:
-    """The identified friction quantities (:data:`FRICTION_PARAMETERS`) of an arm [V]."""
+    """The identified friction quantities (:data:`FRICTION_PARAMETERS`) of an arm.
+
+    Parameters
+    ----------
+    arm : ArmParams
+        The arm.
+
+    Returns
+    -------
+    ndarray
+        [fc1 / K_M1, fc2 / K_M2]: each joint's Coulomb torque over its torque constant [V], shape (2,).
+    """
     return np.array([arm.fc1 / arm.K_M1, arm.fc2 / arm.K_M2])
 
 
