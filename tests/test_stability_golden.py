@@ -106,21 +106,16 @@ def published() -> dict[str, Any]:
     return _num(out)
 
 
+def _attrs(obj: Any, names: str) -> dict[str, Any]:
+    """The attributes ``names`` (space-separated) of ``obj`` by name, in that order."""
+    return {n: getattr(obj, n) for n in names.split()}
+
+
 def _circle(c: Any) -> dict[str, Any]:
     return {
-        "certified": c.certified,
-        "margin": c.margin,
-        "gain": c.gain,
-        "gain_grid": c.gain_grid,
-        "spectral_radius": c.spectral_radius,
-        "linear_equivalent_radius": c.linear_equivalent_radius,
+        **_attrs(c, "certified margin gain gain_grid spectral_radius linear_equivalent_radius"),
         "sectors": [[s.channel, s.lower, s.upper, s.center, s.radius, s.unit] for s in c.sectors],
-        "scaling": c.scaling,
-        "sat_lower": c.sat_lower,
-        "region": c.region,
-        "peak_hz": c.peak_hz,
-        "plant": c.plant,
-        "notes": c.notes,
+        **_attrs(c, "scaling sat_lower region peak_hz plant notes"),
     }
 
 
@@ -132,13 +127,7 @@ def circle() -> dict[str, Any]:
         out[f"{k}"] = _circle(certify(laws))
         for sp in (0.0, 90.0):
             ls = local_stability(laws, (sp, sp))
-            out[f"{k}/local_{sp:g}"] = {
-                "spectral_radius": ls.spectral_radius,
-                "stable": ls.stable,
-                "unstable": ls.unstable,
-                "slopes": ls.slopes,
-                "plant": ls.plant,
-            }
+            out[f"{k}/local_{sp:g}"] = _attrs(ls, "spectral_radius stable unstable slopes plant")
     out["cdm_ipd/decoupled_joint1_0.5kg"] = _circle(certify(THESIS_IPD, "decoupled", joints="1", payload=0.5))
     out["neighbour_28/sat_0.5_linear_centre"] = _circle(certify(nb[28], sat_lower=0.5, center="linear"))
     lo = tuple(c.replace(H_I=0.9 * c.H_I, H_PD=0.9 * c.H_PD) for c in nb[28])
@@ -149,21 +138,12 @@ def circle() -> dict[str, Any]:
 
 def _setpoint(c: Any) -> dict[str, Any]:
     return {
-        "certified": c.certified,
-        "margin": c.margin,
-        "rho": c.rho,
-        "margin_I": c.margin_I,
-        "margin_plant": c.margin_plant,
-        "rho_total": c.rho_total,
-        "decay_per_s": c.decay_per_s,
-        "c_max": c.c_max,
+        **_attrs(c, "certified margin rho margin_I margin_plant rho_total decay_per_s c_max"),
         "region": c.region.as_array(),
         "implied": None if c.implied is None else c.implied.as_array(),
-        "sat_lower": c.sat_lower,
-        "central_radius": c.central_radius,
+        **_attrs(c, "sat_lower central_radius"),
         "family": c.family.describe(),
-        "notes": c.notes,
-        "P": c.P,
+        **_attrs(c, "notes P"),
     }
 
 
