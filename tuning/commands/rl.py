@@ -150,28 +150,10 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     h.add_argument("--algo", choices=d.ALGOS, default=d.DEFAULT_ALGO, help=f"algorithm (default {d.DEFAULT_ALGO})")
     h.add_argument("--env", metavar="ID", help=f"env id (default {d.DEFAULT_ENV})")
     h.add_argument("--env-kwargs", metavar="JSON", help="env options over the default task randomisation")
-    h.add_argument(
-        "--timesteps",
-        type=int,
-        default=d.TUNE_TIMESTEPS,
-        metavar="N",
-        help=f"training steps per trial (default {d.TUNE_TIMESTEPS})",
-    )
-    h.add_argument(
-        "--n-trials",
-        type=int,
-        default=d.TUNE_N_TRIALS,
-        metavar="N",
-        help=f"trials of this run (default {d.TUNE_N_TRIALS})",
-    )
+    _count_option(h, "--timesteps", d.TUNE_TIMESTEPS, "training steps per trial")
+    _count_option(h, "--n-trials", d.TUNE_N_TRIALS, "trials of this run")
     h.add_argument("--n-envs", type=jobs_int, metavar="N", help=f"parallel envs (default: n_envs of {zoo} {n_envs})")
-    h.add_argument(
-        "--eval-episodes",
-        type=int,
-        default=d.TUNE_EVAL_EPISODES,
-        metavar="N",
-        help=f"eval tasks per trial (default {d.TUNE_EVAL_EPISODES})",
-    )
+    _count_option(h, "--eval-episodes", d.TUNE_EVAL_EPISODES, "eval tasks per trial")
     h.add_argument("--sampler", choices=("tpe", "random"), default="tpe", help="Optuna sampler (default tpe)")
     h.add_argument(
         "--vec-env", choices=d.VEC_ENVS, default=d.TUNE_VEC_ENV, help=f"vector env (default {d.TUNE_VEC_ENV})"
@@ -198,13 +180,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="DIR",
         help="run folder of `scara rl train` (or a model/checkpoint folder)",
     )
-    e.add_argument(
-        "--episodes",
-        type=int,
-        default=d.HELD_OUT_EPISODES,
-        metavar="N",
-        help=f"held-out randomised tasks (default {d.HELD_OUT_EPISODES})",
-    )
+    _count_option(e, "--episodes", d.HELD_OUT_EPISODES, "held-out randomised tasks")
     e.add_argument("--no-empirical", action="store_true", help="skip the empirical re-check of tuned constants")
     e.add_argument("--json", action="store_true", help="print the held-out summary as JSON after the table")
     e.set_defaults(func=run_eval)
@@ -212,6 +188,11 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     from scara_gym.tuning.commands import rl_export
 
     rl_export.add_parser(rl_sub)
+
+
+def _count_option(p: argparse.ArgumentParser, flag: str, default: int, what: str) -> None:
+    """Add the whole-number option ``flag`` (metavar N) whose help is ``what`` and its default."""
+    p.add_argument(flag, type=int, default=default, metavar="N", help=f"{what} (default {default})")
 
 
 def run(args: argparse.Namespace) -> int:
