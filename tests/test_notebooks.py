@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 import matplotlib
+import matplotlib.style
 import nbformat
 import numpy as np
 import optuna
@@ -88,9 +89,11 @@ def same_pixels(a: Path, b: Path) -> bool:
     return x.shape == y.shape and bool(np.array_equal(x, y))
 
 
-def assert_same_files(ours: Path, cli: Path) -> None:
+def assert_same_files(ours: Path, cli: Path, expected: tuple[str, ...] = ()) -> None:
     """Every file the CLI wrote is in ``ours`` with the same content (PNGs: same pixels; JSON: same data); the
     CLI's run-folder marker (:data:`RUN_MARKER`, its own bookkeeping, not a result) aside."""
+    for f in expected:  # the files the CLI must have written, first
+        assert (cli / f).is_file(), f
     files = sorted(p.relative_to(cli) for p in cli.rglob("*") if p.is_file() and p.name != RUN_MARKER)
     assert files, f"the CLI wrote nothing into {cli}"
     for rel in files:
@@ -223,18 +226,20 @@ def test_02_report_equals_scara_report_on_the_same_study(nb02: Path, tmp_path: P
             str(tmp_path),
         ]
     )
-    for f in (
-        "table.txt",
-        "report.json",
-        "best_preset.json",
-        "history.png",
-        "importances.png",
-        "pareto.png",
-        "responses_both-0kg.png",
-        "responses_both-0.8kg.png",
-    ):
-        assert (tmp_path / f).is_file(), f
-    assert_same_files(nb02 / "report", tmp_path)
+    assert_same_files(
+        nb02 / "report",
+        tmp_path,
+        (
+            "table.txt",
+            "report.json",
+            "best_preset.json",
+            "history.png",
+            "importances.png",
+            "pareto.png",
+            "responses_both-0kg.png",
+            "responses_both-0.8kg.png",
+        ),
+    )
 
 
 def test_02_study_budget_comparison_and_surfaces(nb02: Path) -> None:
@@ -290,17 +295,19 @@ def test_03_evaluation_equals_scara_rl_eval(nb03: Path, tmp_path: Path) -> None:
             str(tmp_path),
         ]
     )
-    for f in (
-        "table.txt",
-        "eval.json",
-        "heldout.csv",
-        "heldout_returns.png",
-        "constants.png",
-        "responses_both-0kg.png",
-        "agent_preset.json",
-    ):
-        assert (tmp_path / f).is_file(), f
-    assert_same_files(nb03 / "eval", tmp_path)
+    assert_same_files(
+        nb03 / "eval",
+        tmp_path,
+        (
+            "table.txt",
+            "eval.json",
+            "heldout.csv",
+            "heldout_returns.png",
+            "constants.png",
+            "responses_both-0kg.png",
+            "agent_preset.json",
+        ),
+    )
 
 
 def test_03_training_equals_scara_rl_train_and_learns(nb03: Path, tmp_path: Path) -> None:
@@ -308,26 +315,12 @@ def test_03_training_equals_scara_rl_train_and_learns(nb03: Path, tmp_path: Path
 
     cfg = json.loads((nb03 / "run" / rl.CONFIG_FILE).read_text())
     assert cfg["timesteps"] == RL_PARAMS["timesteps"] and cfg["env_id"] == "ScaraFuzzyIPDTune-v0"
+    keys = ("algo", "timesteps", "n_envs", "seed", "eval_freq", "eval_episodes", "checkpoint_freq", "vec_env")
     run_cli(
         [
             "rl",
             "train",
-            "--algo",
-            cfg["algo"],
-            "--timesteps",
-            str(cfg["timesteps"]),
-            "--n-envs",
-            str(cfg["n_envs"]),
-            "--seed",
-            str(cfg["seed"]),
-            "--eval-freq",
-            str(cfg["eval_freq"]),
-            "--eval-episodes",
-            str(cfg["eval_episodes"]),
-            "--checkpoint-freq",
-            str(cfg["checkpoint_freq"]),
-            "--vec-env",
-            cfg["vec_env"],
+            *(arg for k in keys for arg in (f"--{k.replace('_', '-')}", str(cfg[k]))),  # the run's config as flags
             "--no-progress",
             "--out",
             str(tmp_path),
