@@ -7,7 +7,6 @@ import os
 import signal
 import sqlite3
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -33,9 +32,9 @@ from scara_gym.tuning.study import (
 )
 from scara_gym.tuning.workers import WorkerSpec, run_worker, setup_study
 
+from ._helpers import ENV, SCARA, popen_scara
+
 optuna.logging.set_verbosity(optuna.logging.ERROR)
-ENV = {**os.environ, "PYTHONWARNINGS": "ignore"}
-SCARA = [sys.executable, "-c", "import sys; from scara_gym.tuning.cli import main; sys.exit(main())"]
 
 
 # ---------------------------------------------------------------- search space
@@ -387,9 +386,8 @@ def test_cli_tune_resumes_by_name_and_refuses_a_changed_problem(tmp_path: Path, 
 
 def test_cli_sigint_ends_the_running_trial_as_fail(tmp_path: Path) -> None:
     db = tmp_path / "i.db"
-    proc = subprocess.Popen(
+    proc = popen_scara(
         [
-            *SCARA,
             "tune",
             "--storage",
             f"sqlite:///{db}",
@@ -400,11 +398,7 @@ def test_cli_sigint_ends_the_running_trial_as_fail(tmp_path: Path) -> None:
             "--sampler",
             "random",
         ],
-        cwd=tmp_path,
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-        env=ENV,
+        tmp_path,
     )
     deadline = time.monotonic() + 90
     while time.monotonic() < deadline:

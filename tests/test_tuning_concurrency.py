@@ -36,11 +36,11 @@ import pytest
 from scara_gym.tuning.report import study_problem
 from scara_gym.tuning.study import open_storage, parse_storage
 
+from ._helpers import ENV, SCARA, popen_scara, release_together
+
 optuna.logging.set_verbosity(optuna.logging.ERROR)
 HERE = Path(__file__).resolve().parent
 WORKER = HERE / "tuning_worker.py"
-ENV = {**os.environ, "PYTHONWARNINGS": "ignore"}
-SCARA = [sys.executable, "-c", "import sys; from scara_gym.tuning.cli import main; sys.exit(main())"]
 
 
 # ---------------------------------------------------------------- PostgreSQL fixture
@@ -130,29 +130,8 @@ def _study(url: str, name: str) -> optuna.Study:
 
 def _start_workers_at_once(url: str, name: str, n_workers: int, n_trials: int, sync: Path) -> list[dict]:
     """Start the worker script n times, release them together once all have imported; their JSON results."""
-    sync.mkdir()
-    procs = [
-        subprocess.Popen(
-            [sys.executable, str(WORKER), url, name, str(n_trials), str(k), str(sync)],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env=ENV,
-        )
-        for k in range(n_workers)
-    ]
-    deadline = time.monotonic() + 150
-    while len(list(sync.glob("ready-*"))) < n_workers:
-        assert time.monotonic() < deadline, "workers did not start"
-        assert all(p.poll() is None for p in procs), [p.communicate() for p in procs if p.poll() is not None]
-        time.sleep(0.05)
-    (sync / "go").touch()
-    results = []
-    for p in procs:
-        out, err = p.communicate(timeout=300)
-        assert p.returncode == 0, err[-3000:]
-        results.append(json.loads(out.strip().splitlines()[-1]))
-    return results
+    argvs = [[sys.executable, str(WORKER), url, name, str(n_trials), str(k), str(sync)] for k in range(n_workers)]
+    return [json.loads(out.strip().splitlines()[-1]) for out in release_together(argvs, sync)]
 
 
 def _check_all_succeeded(url: str, name: str, results: list[dict], n_workers: int, n_trials: int) -> None:
@@ -176,9 +155,8 @@ def _sqlite_states(db: Path) -> list[tuple[int, str]]:
 def test_two_cli_processes_share_one_sqlite_study(tmp_path: Path) -> None:
     url = f"sqlite:///{tmp_path}/two.db"
     procs = [
-        subprocess.Popen(
+        popen_scara(
             [
-                *SCARA,
                 "tune",
                 "--storage",
                 url,
@@ -192,11 +170,7 @@ def test_two_cli_processes_share_one_sqlite_study(tmp_path: Path) -> None:
                 "--no-progress",
                 "--no-empirical",
             ],
-            cwd=tmp_path,
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env=ENV,
+            tmp_path,
         )
         for seed in (0, 1)
     ]
@@ -322,26 +296,13 @@ def _max_trials_under_delays(url: str, sync: Path, *, max_trials: int = 3, n_wor
 
     problem = Problem(SearchSpace(), ObjectiveConfig(scenarios=("joint1-0kg",), constraint="none", envelope=False))
     setup_study(WorkerSpec(storage=url, study_name="mt", seed=0, max_trials=max_trials), problem)
-    sync.mkdir()
-    procs = [
-        subprocess.Popen(
-            [sys.executable, str(DELAYED), url, "mt", str(max_trials), str(k), str(sync), "0.2", "1"],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env=ENV,
-        )
-        for k in range(n_workers)
-    ]
-    deadline = time.monotonic() + 150
-    while len(list(sync.glob("ready-*"))) < n_workers:
-        assert time.monotonic() < deadline, "workers did not start"
-        assert all(p.poll() is None for p in procs), [p.communicate() for p in procs if p.poll() is not None]
-        time.sleep(0.05)
-    (sync / "go").touch()
-    for p in procs:
-        _, err = p.communicate(timeout=300)
-        assert p.returncode == 0, err[-3000:]
+    release_together(
+        [
+            [sys.executable, str(DELAYED), url, "mt", str(max_trials), str(k), str(sync), "0.2", "1"]
+            for k in range(n_workers)
+        ],
+        sync,
+    )
     return [t.state.name for t in _study(url, "mt").trials]
 
 
