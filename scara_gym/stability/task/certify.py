@@ -510,8 +510,8 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
     leaves: list[LeafResult] = []
     vol = cell.volume()
     exhausted = False
-    while todo:
-        c, d = todo.pop(0)
+    while todo:  # depth first: a budget that runs out leaves certified leaves behind, not only large failed ones
+        c, d = todo.pop()
         if len(leaves) + len(todo) >= max_leaves + 1 or time.perf_counter() - t0 > time_limit_s:
             exhausted = True
             leaves.append(LeafResult(c, False, "not attempted: the compute budget ran out", None, None, 0.0, d))
@@ -537,7 +537,7 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
             continue
         dim = max(dims, key=lambda t: t[1])[0]
         a, b = _halve(c, dim)
-        todo += [(a, d + 1), (b, d + 1)]
+        todo += [(b, d + 1), (a, d + 1)]  # the lower half first
     frac = sum(leaf.cell.volume() for leaf in leaves if leaf.certified) / vol if vol else 0.0
     ok = all(leaf.certified for leaf in leaves)
     why = "" if ok else next(leaf.reason for leaf in leaves if not leaf.certified)
