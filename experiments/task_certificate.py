@@ -5,8 +5,8 @@ offsets, for the CDM I-PD: writes docs/results/task_certificate.md from the runs
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run scenarios
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run moves --time-limit 1200
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run holds
-    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run hold-offset --max-leaves 512 --time-limit 1200
-    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run home-moves --max-leaves 512 --time-limit 1200
+    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run hold-offset --max-leaves 512 --time-limit 600
+    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run home-moves --max-leaves 512 --time-limit 600
     python experiments/task_certificate.py            # only rewrites the page from the stored runs
 """
 
@@ -115,7 +115,7 @@ def page() -> str:
             f"- date: {rec['date']}",
             f"- machine: {rec['machine']}",
             f'- verdict: **{"certified" if r["certified"] else "not certified"}** (`"certified": '
-            f"{str(r['certified']).lower()}`), {100 * r['certified_fraction']:.1f} % of the family's volume, "
+            f"{str(r['certified']).lower()}`), {100 * r['certified_fraction']:.3g} % of the family's volume, "
             f"{r['seconds']:.0f} s, budget {r['budget']}{' (ran out)' if r['budget_exhausted'] else ''}",
             "",
             "| cell | certified | leaves | handoff tick | seconds | reason |",
