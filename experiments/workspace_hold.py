@@ -384,8 +384,9 @@ def _refined(recs: dict) -> list[str]:
     """Where the coarse cover's minimum cells failed: are they covered by certified cells of the default cover?"""
     if "main_best" not in recs or "main_best_coarse" not in recs:
         return []
-    fine = [c for c in recs["main_best"]["cover"]["cells_certified"]]
-    failed = [c for c in recs["main_best_coarse"]["cover"]["cells_not_certified"] if c.get("attempted", True)]
+    fine = recs["main_best"]["cover"]["cells_certified"]
+    coarse = recs["main_best_coarse"]["cover"]
+    failed = [c for c in coarse["cells_not_certified"] if c.get("attempted", True)]
 
     def overlap(a: dict, b: dict) -> float:
         return float(
@@ -408,12 +409,20 @@ def _refined(recs: dict) -> list[str]:
     q1 = sorted({width(c, "q1_deg") for c in over})
     q2 = sorted({width(c, "q2_deg") for c in over})
     pm = sorted({width(c, "payload_kg") for c in over})
+    b = coarse["budget"]
+    q2_min = b.get("min_q2_deg", b["min_q_deg"])
+    why = (
+        ": what failed was the cell's width in q2*, the angle that sets the inertia, not the controller"
+        if filled == len(failed) and max(q2) < q2_min
+        else ""
+    )
     return [
-        f"The coarse cover's {len(failed)} cells that were not certified at its minimum size (11.25 deg x 11.25 deg x "
-        "0.125 kg; evidence: " + ", ".join(f"{n} {k}" for k, n in kinds.items()) + f") are, all {filled} of them, "
-        f"covered in the default cover by certified cells {', '.join(f'{w:g}' for w in q2)} deg wide in q2* (and "
-        f"{', '.join(f'{w:g}' for w in q1)} deg in q1*, {', '.join(f'{w:g}' for w in pm)} kg): what failed was the "
-        "cell's width in q2*, the angle that sets the inertia, not the controller.",
+        f"The coarse cover's {len(failed)} cells that were not certified at its minimum size ({b['min_q_deg']:g} deg x "
+        f"{q2_min:g} deg x {b['min_payload_kg']:g} kg; evidence: "
+        + ", ".join(f"{n} {k}" for k, n in kinds.items())
+        + f") are, {filled} of {len(failed)}, covered in the default cover by certified cells "
+        f"{', '.join(f'{w:g}' for w in q2)} deg wide in q2* (and {', '.join(f'{w:g}' for w in q1)} deg in q1*, "
+        f"{', '.join(f'{w:g}' for w in pm)} kg){why}.",
         "",
     ]
 
