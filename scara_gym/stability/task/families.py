@@ -63,48 +63,41 @@ WORKSPACE_GRID_DEG = 22.5
 [0, 90]^2 deg); :func:`.certify.certify_task` halves a box that fails."""
 
 
-def _grid() -> list[tuple[float, float]]:
+HOME_MOVES_OFFSET_DEG = 0.0
+"""Initial offsets of the home-moves family [deg] (none: the arm starts exactly at home)."""
+
+
+def _workspace_cells(offset_deg: float, hold: bool) -> list[TaskCell]:
+    """A 4 x 4 grid of boxes of set points over [0, 90]^2 deg (:data:`WORKSPACE_GRID_DEG` wide), one cell each:
+    holds of each box (``hold``) or moves from rest at (0, 0) deg to each box of goals; payload [0, 1] kg,
+    offsets up to ``offset_deg`` [deg] of both signs."""
+    check_nonnegative("offset_deg", offset_deg)
+    o = (-offset_deg, offset_deg)
     h = 0.5 * WORKSPACE_GRID_DEG
     centres = [h + WORKSPACE_GRID_DEG * k for k in range(round(90.0 / WORKSPACE_GRID_DEG))]
-    return [(a, b) for a in centres for b in centres]
+    return [
+        TaskCell(
+            start_deg=c if hold else (0.0, 0.0),
+            goal_deg=c,
+            payload=THESIS_MOVES_PAYLOAD,
+            offset_deg=(o, o),
+            box_hw_deg=(h, h),
+            name=f"{'holds at' if hold else 'home to'} [{c[0] - h:g}, {c[0] + h:g}] x [{c[1] - h:g}, {c[1] + h:g}] deg",
+        )
+        for c in ((a, b) for a in centres for b in centres)
+    ]
 
 
 def hold_offset(offset_deg: float = HOLD_OFFSET_DEG) -> list[TaskCell]:
     """Holds of every set point of [0, 90]^2 deg from rest at offsets up to ``offset_deg`` [deg] of both signs,
     payload [0, 1] kg: a 4 x 4 grid of boxes of set points, one cell each."""
-    check_nonnegative("offset_deg", offset_deg)
-    o = (-offset_deg, offset_deg)
-    h = 0.5 * WORKSPACE_GRID_DEG
-    return [
-        TaskCell(
-            start_deg=c,
-            goal_deg=c,
-            payload=THESIS_MOVES_PAYLOAD,
-            offset_deg=(o, o),
-            box_hw_deg=(h, h),
-            name=f"holds at [{c[0] - h:g}, {c[0] + h:g}] x [{c[1] - h:g}, {c[1] + h:g}] deg",
-        )
-        for c in _grid()
-    ]
+    return _workspace_cells(offset_deg, hold=True)
 
 
-def home_moves(offset_deg: float = 0.0) -> list[TaskCell]:
+def home_moves(offset_deg: float = HOME_MOVES_OFFSET_DEG) -> list[TaskCell]:
     """Moves from rest at (0, 0) deg (offsets up to ``offset_deg`` [deg], default none) to every goal of
     [0, 90]^2 deg, the thesis cubic over 1 s, payload [0, 1] kg: a 4 x 4 grid of boxes of goals, one cell each."""
-    check_nonnegative("offset_deg", offset_deg)
-    o = (-offset_deg, offset_deg)
-    h = 0.5 * WORKSPACE_GRID_DEG
-    return [
-        TaskCell(
-            start_deg=(0.0, 0.0),
-            goal_deg=c,
-            payload=THESIS_MOVES_PAYLOAD,
-            offset_deg=(o, o),
-            box_hw_deg=(h, h),
-            name=f"home to [{c[0] - h:g}, {c[0] + h:g}] x [{c[1] - h:g}, {c[1] + h:g}] deg",
-        )
-        for c in _grid()
-    ]
+    return _workspace_cells(offset_deg, hold=False)
 
 
 FAMILY_CELLS = {
@@ -118,7 +111,7 @@ FAMILY_OFFSET_DEG = {
     "thesis-moves": THESIS_MOVES_OFFSET_DEG,
     "thesis-scenarios": THESIS_MOVES_OFFSET_DEG,
     "hold-offset": HOLD_OFFSET_DEG,
-    "home-moves": 0.0,
+    "home-moves": HOME_MOVES_OFFSET_DEG,
 }
 """Each family's default initial offset [deg] (``--offset-deg``)."""
 
@@ -183,6 +176,7 @@ __all__ = [
     "FAMILY_CELLS",
     "FAMILY_OFFSET_DEG",
     "HOLD_OFFSET_DEG",
+    "HOME_MOVES_OFFSET_DEG",
     "THESIS_MOVES_OFFSET_DEG",
     "THESIS_MOVES_PAYLOAD",
     "WORKSPACE_GRID_DEG",
