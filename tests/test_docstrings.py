@@ -26,7 +26,6 @@ exclusion goes when they do."""
 PENDING: frozenset[str] = frozenset(
     {
         "scara_gym.tuning.batch.storage",
-        "scara_gym.tuning.commands.common",
         "scara_gym.tuning.export_check",
     }
 )

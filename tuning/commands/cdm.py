@@ -14,7 +14,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from scara_gym.errors import UsageError
-from scara_gym.tuning.commands.common import arm_parent, nonnegative_float, positive_float, task_arm
+from scara_gym.tuning.commands.common import add_payload_argument, arm_parent, command_doc, positive_float, task_arm
 
 if TYPE_CHECKING:
     import numpy as np
@@ -23,14 +23,8 @@ HELP = "CDM I-PD design from tau and stability indices"
 FREE = "free"
 
 
+@command_doc("The shared option groups of ``scara cdm`` (argparse parents).")
 def parents() -> list[argparse.ArgumentParser]:
-    """The shared option groups of ``scara cdm`` (argparse parents).
-
-    Returns
-    -------
-    list of argparse.ArgumentParser
-        The parent parsers.
-    """
     return [
         arm_parent(
             "arm file whose joint model the design is for (from `scara identify` or written by hand; default the "
@@ -39,14 +33,8 @@ def parents() -> list[argparse.ArgumentParser]:
     ]
 
 
+@command_doc("The ``cdm`` options.")
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The ``cdm`` options.
-
-    Parameters
-    ----------
-    p : argparse.ArgumentParser
-        The command's parser.
-    """
     from scara_gym.params import SAMPLE_TIME
 
     p.add_argument("--tau", required=True, help="equivalent time constant tau [s] > 0, or 'free'")
@@ -65,7 +53,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help="joint model: coupled = P_jj of (5.9) from the arm, printed = P_jj of (5.9) as "
         "printed, decoupled = (3.38-3.39) (default coupled)",
     )
-    p.add_argument("--payload", type=nonnegative_float, default=0.0, help="end-effector payload [kg] (default 0)")
+    add_payload_argument(p)
     p.add_argument(
         "--sample-time",
         type=positive_float,
@@ -154,24 +142,8 @@ def _plot(args: argparse.Namespace, design: Any, Ap: np.ndarray, Bp: np.ndarray)
     save_figure(fig, args.plot, dpi=120)
 
 
+@command_doc("Design, print, optionally plot; 0 on success.")
 def run(args: argparse.Namespace) -> int:
-    """Design, print, optionally plot; 0 on success.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-
-    Returns
-    -------
-    int
-        The exit status (0 on success).
-
-    Raises
-    ------
-    UsageError
-        For a bad option value or input file (the CLI prints it as one line and exits 2).
-    """
     from scara_gym.tuning.commands.common import check_task
     from scara_gym.tuning.io import check_output_file, figure_suffixes
 

@@ -1,9 +1,12 @@
 """What the ``scara`` subcommands share: the one-line argparse, parent parsers of the shared options, types.
 
 Optuna's CLI shape: every shared option (``--debug``, ``--storage``/``--study-name``, ``--seed``, ``--out``,
-``--force``) is defined once here, as a parent parser a command lists in ``parents=``; a command's own
-default goes in through the factory's arguments. This module imports nothing heavy, so that building the
-parsers (``scara --help``) stays fast.
+``--force``, ``--arm``, ``--payload``, ``--plant``) is defined once here, as a parent parser a command lists in
+``parents=`` or as an ``add_*_argument`` function where the option stands among the command's own (the order
+``--help`` lists them in); a command's own default goes in through the factory's arguments. The sections of the
+command protocol's docstrings (``parents``, ``add_arguments``, ``run``) are written once too (:func:`command_doc`),
+and so is the loading of a ``--preset`` (:func:`load_preset`). This module imports nothing heavy, so that
+building the parsers (``scara --help``) stays fast.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ import math
 import sys
 from collections.abc import Callable
 from pathlib import Path
-from typing import Any, NoReturn
+from typing import Any, NoReturn, TypeVar
 
 from scara_gym.errors import ParameterError, UsageError
 
@@ -39,19 +42,109 @@ EXTRAS = {
 
 
 class ArgumentParser(argparse.ArgumentParser):
-    """argparse that reports usage errors as one line (``scara <cmd>: error: ...``) and exit 2."""
+    """argparse that reports usage errors as one line (``scara <cmd>: error: ...``) and exit 2.
+
+    Parameters
+    ----------
+    *args, **kwargs
+        As :class:`argparse.ArgumentParser`.
+    """
 
     def error(self, message: str) -> NoReturn:
+        """Write ``<prog>: error: <message>`` as one line on stderr and exit 2.
+
+        Parameters
+        ----------
+        message : str
+            argparse's message.
+
+        Raises
+        ------
+        SystemExit
+            Always, with status 2.
+        """
         sys.stderr.write(f"{self.prog}: error: {message}\n")
         raise SystemExit(2)
 
 
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+_COMMAND_SECTIONS = {
+    "parents": """
+Returns
+-------
+list of argparse.ArgumentParser
+    The parent parsers (their options come first in ``--help``).
+""",
+    "add_arguments": """
+Parameters
+----------
+p : argparse.ArgumentParser
+    The command's parser.
+""",
+    "run": """
+Parameters
+----------
+args : argparse.Namespace
+    The parsed options.
+
+Returns
+-------
+int
+    The exit status (0 on success).
+
+Raises
+------
+UsageError
+    For a bad option value or input file (the CLI prints it as one line and exits 2).
+""",
+}
+"""The numpydoc sections of the command protocol's functions (:class:`scara_gym.tuning.cli.Command`), by role."""
+
+
+def command_doc(summary: str) -> Callable[[_F], _F]:
+    """Decorator giving a command module's ``parents``, ``add_arguments`` or ``run*`` function its docstring.
+
+    The docstring is ``summary`` followed by the numpydoc sections every command's function of that role
+    shares (a function whose name starts with ``run`` is a handler), so that they are written once.
+
+    Parameters
+    ----------
+    summary : str
+        The function's own first line(s).
+
+    Returns
+    -------
+    callable
+        The decorator; it returns the function it is given, with ``__doc__`` set.
+
+    Raises
+    ------
+    KeyError
+        When the decorated function is not one of the protocol's (``parents``, ``add_arguments``, ``run*``).
+    """
+
+    def document(func: _F) -> _F:
+        role = "run" if func.__name__.startswith("run") else func.__name__
+        func.__doc__ = f"{summary}\n{_COMMAND_SECTIONS[role]}"
+        return func
+
+    return document
+
+
 def _parent() -> ArgumentParser:
+    """An argparse parent: a parser without its own ``-h``."""
     return ArgumentParser(add_help=False)
 
 
 def debug_parent() -> ArgumentParser:
-    """``--debug``: show the traceback of an error (also ``SCARA_DEBUG=1``)."""
+    """``--debug``: show the traceback of an error (also ``SCARA_DEBUG=1``).
+
+    Returns
+    -------
+    ArgumentParser
+        A parent holding ``--debug`` (absent from the namespace unless given).
+    """
     p = _parent()
     p.add_argument(
         "--debug",
@@ -73,7 +166,26 @@ N_JOBS_MAX = 256
 
 
 def study_name(text: str) -> str:
-    """argparse type of ``--study-name``: non-empty, and usable inside a folder name (no / \\ or leading .)."""
+    """argparse type of ``--study-name``: non-empty, and usable inside a folder name (no / \\ or leading .).
+
+    ``scara report`` names its output folder ``report-<study-name>``, so the name must fit a file name.
+
+    Parameters
+    ----------
+    text : str
+        The ``--study-name`` (or ``--versus``) value as given.
+
+    Returns
+    -------
+    str
+        The name, stripped of surrounding white space.
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        When it is empty, holds / \\ NUL or a control character, starts with '.', or is longer than
+        :data:`STUDY_NAME_MAX` bytes.
+    """
     name = text.strip()
     if not name:
         raise argparse.ArgumentTypeError("must not be empty (leave the option out for the default study)")
@@ -92,7 +204,18 @@ def study_name(text: str) -> str:
 
 
 def storage_parent(study_help: str) -> ArgumentParser:
-    """``--storage URL`` and ``--study-name NAME``, shared by ``tune``, ``report`` and ``rl tune|eval``."""
+    """``--storage URL`` and ``--study-name NAME``, shared by ``tune``, ``report`` and ``rl tune|eval``.
+
+    Parameters
+    ----------
+    study_help : str
+        The help of ``--study-name`` (what the study is for and its default).
+
+    Returns
+    -------
+    ArgumentParser
+        A parent holding ``--storage`` and ``--study-name`` (both None unless given).
+    """
     from scara_gym.tuning.study import DEFAULT_STORAGE
 
     p = _parent()
@@ -107,7 +230,20 @@ def storage_parent(study_help: str) -> ArgumentParser:
 
 
 def seed_parent(default: int | None, help: str) -> ArgumentParser:
-    """``--seed S`` (an integer >= 0)."""
+    """``--seed S``: an integer in [0, :data:`SEED_MAX`].
+
+    Parameters
+    ----------
+    default : int or None
+        The default seed (None: the command picks one).
+    help : str
+        The option's help.
+
+    Returns
+    -------
+    ArgumentParser
+        A parent holding ``--seed``, checked by :data:`seed_int` while parsing.
+    """
     p = _parent()
     p.add_argument("--seed", type=seed_int, default=default, metavar="S", help=help)
     return p
@@ -116,7 +252,26 @@ def seed_parent(default: int | None, help: str) -> ArgumentParser:
 def out_parent(
     kind: str, help: str, *, default: Path | None = None, required: bool = False, metavar: str | None = None
 ) -> ArgumentParser:
-    """``--out PATH`` of a command writing one file (``kind='file'``) or a run folder (``kind='dir'``)."""
+    """``--out PATH`` of a command writing one file (``kind='file'``) or a run folder (``kind='dir'``).
+
+    Parameters
+    ----------
+    kind : {'file', 'dir'}
+        What the command writes (it picks the metavar FILE or DIR).
+    help : str
+        The option's help.
+    default : Path or None
+        The default path.
+    required : bool
+        Whether the option must be given.
+    metavar : str or None
+        The metavar instead of FILE or DIR.
+
+    Returns
+    -------
+    ArgumentParser
+        A parent holding ``--out`` as a Path (checked by the command, before any work).
+    """
     p = _parent()
     p.add_argument(
         "--out",
@@ -129,22 +284,53 @@ def out_parent(
     return p
 
 
-def plant_parent() -> ArgumentParser:
-    """``--payload KG``, ``--plant PLANT`` and ``--substeps N``, shared by ``simulate`` and ``replay``.
+def add_payload_argument(p: argparse.ArgumentParser, what: str = "end-effector mass") -> None:
+    """Add ``--payload KG``: the end-effector payload [kg] (default 0), in the envs' range (checked by
+    :func:`check_task` when the command runs) and given once with ``--arm`` (:func:`task_arm`).
 
-    --plant is checked when the command runs, by the envs' own option definitions (``check_task``), not by
-    argparse choices: naming them here would import numba to print --help."""
-    p = _parent()
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The parser (or argument group) to add it to.
+    what : str
+        What the payload is, as its help says it (the unit and the default follow).
+    """
     p.add_argument(
         "--payload",
         type=nonnegative_float,
         default=0.0,
         metavar="KG",
-        help="end-effector mass [kg] (default 0; the envs' range)",
+        help=f"{what} [kg] (default 0; the envs' range)",
     )
+
+
+def add_plant_argument(p: argparse.ArgumentParser) -> None:
+    """Add ``--plant PLANT``: the simulated plant model, nonlinear (default), linear or decoupled.
+
+    --plant is checked when the command runs, by the envs' own option definitions (:func:`check_task`), not by
+    argparse choices: naming them here would import numba to print --help.
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The parser (or argument group) to add it to.
+    """
     p.add_argument(
         "--plant", default="nonlinear", metavar="PLANT", help="plant model: nonlinear (default), linear or decoupled"
     )
+
+
+def plant_parent() -> ArgumentParser:
+    """``--payload KG``, ``--plant PLANT`` and ``--substeps N``, shared by ``simulate`` and ``replay``.
+
+    Returns
+    -------
+    ArgumentParser
+        A parent holding ``--payload``, ``--plant`` and ``--substeps``, in this order.
+    """
+    p = _parent()
+    add_payload_argument(p)
+    add_plant_argument(p)
     p.add_argument("--substeps", type=positive_int, default=1, help="RK4 substeps per period (default 1)")
     return p
 
@@ -177,7 +363,18 @@ def arm_parent(
     help: str = "arm file (from `scara identify` or written by hand; default the thesis arm)",
 ) -> ArgumentParser:
     """``--arm ARM.json``: the arm to simulate, certify or tune for (default the thesis arm); see
-    :mod:`scara_gym.armfile`. ``args.arm`` is the ArmParams (None: the thesis arm), ``args.arm_file`` its path."""
+    :mod:`scara_gym.armfile`. ``args.arm`` is the ArmParams (None: the thesis arm), ``args.arm_file`` its path.
+
+    Parameters
+    ----------
+    help : str
+        The option's help.
+
+    Returns
+    -------
+    ArgumentParser
+        The parent parser; a missing or invalid arm file is a one-line usage error while parsing.
+    """
     p = _parent()
     p.add_argument(
         "--arm",
@@ -192,7 +389,23 @@ def arm_parent(
 
 def task_arm(args: argparse.Namespace) -> Any:
     """The arm of ``--arm`` (or the thesis arm) carrying ``--payload`` where the command has one: the payload is
-    given once (``--payload`` 0 takes the arm file's), two different non-zero values are a usage error."""
+    given once (``--payload`` 0 takes the arm file's), two different non-zero values are a usage error.
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        The parsed options (``arm`` and ``payload`` where the command has them).
+
+    Returns
+    -------
+    ArmParams
+        The arm with its payload [kg].
+
+    Raises
+    ------
+    UsageError
+        Naming ``--payload``, for two different payloads or one outside the arm's range.
+    """
     from scara_gym.params import THESIS_ARM, one_payload
 
     arm = getattr(args, "arm", None) or THESIS_ARM
@@ -207,7 +420,13 @@ def task_arm(args: argparse.Namespace) -> Any:
 
 
 def force_parent() -> ArgumentParser:
-    """``--force``: write into an existing folder that is not a scara run folder."""
+    """``--force``: write into an existing folder that is not a scara run folder.
+
+    Returns
+    -------
+    ArgumentParser
+        A parent holding ``--force`` (False unless given).
+    """
     p = _parent()
     p.add_argument(
         "--force",
@@ -218,6 +437,8 @@ def force_parent() -> ArgumentParser:
 
 
 def _number(kind: Callable[[str], Any], accepted: str, ok: Callable[[Any], bool]) -> Callable[[str], Any]:
+    """An argparse type: ``kind(text)`` where ``ok`` accepts it, else a message saying it expected ``accepted``."""
+
     def parse(text: str) -> Any:
         try:
             v = kind(text)
@@ -228,16 +449,57 @@ def _number(kind: Callable[[str], Any], accepted: str, ok: Callable[[Any], bool]
         return v
 
     parse.__name__ = accepted  # argparse names the type in its messages
+    parse.__doc__ = f"""argparse type: {accepted}.
+
+    Parameters
+    ----------
+    text : str
+        What the command line gave.
+
+    Returns
+    -------
+    {kind.__name__}
+        ``{kind.__name__}(text)``, checked.
+
+    Raises
+    ------
+    argparse.ArgumentTypeError
+        When it is not {accepted}: argparse prints it as a one-line usage error (exit 2).
+    """
     return parse
 
 
 def int_in(lo: int, hi: int) -> Callable[[str], int]:
-    """argparse type: an integer in [lo, hi]."""
+    """argparse type: an integer in [lo, hi].
+
+    Parameters
+    ----------
+    lo, hi : int
+        The accepted range, both ends included.
+
+    Returns
+    -------
+    callable
+        The type (``str -> int``; argparse.ArgumentTypeError outside the range).
+    """
     return _number(int, f"an integer in [{lo}, {hi}]", lambda v: lo <= v <= hi)
 
 
 def float_in(lo: float, hi: float, *, lo_open: bool = False) -> Callable[[str], float]:
-    """argparse type: a finite number in [lo, hi] (in (lo, hi] with ``lo_open``)."""
+    """argparse type: a finite number in [lo, hi] (in (lo, hi] with ``lo_open``).
+
+    Parameters
+    ----------
+    lo, hi : float
+        The accepted range.
+    lo_open : bool
+        Whether ``lo`` itself is refused.
+
+    Returns
+    -------
+    callable
+        The type (``str -> float``; argparse.ArgumentTypeError outside the range).
+    """
     accepted = f"a number in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
     return _number(float, accepted, lambda v: (lo < v if lo_open else lo <= v) and v <= hi)
 
@@ -280,7 +542,18 @@ def missing_extra(exc: ModuleNotFoundError) -> str | None:
     """The one-line 'install the extra' message for a missing optional dependency (None if not optional).
 
     It names the extra and the module that is missing (torch may be missing under an installed
-    stable_baselines3); for the rl extra it says how to get PyTorch's CPU build first."""
+    stable_baselines3); for the rl extra it says how to get PyTorch's CPU build first.
+
+    Parameters
+    ----------
+    exc : ModuleNotFoundError
+        The import error.
+
+    Returns
+    -------
+    str or None
+        The message, or None when the missing module is not an optional dependency.
+    """
     top = (exc.name or "").split(".")[0]
     extra = EXTRAS.get(top)
     if extra is None:
@@ -295,7 +568,18 @@ def missing_extra(exc: ModuleNotFoundError) -> str | None:
 
 
 def check_storage_file(spec: Any) -> None:
-    """A ``journal:PATH`` storage that exists must be an Optuna journal (JSON lines with an ``op_code``)."""
+    """A ``journal:PATH`` storage that exists must be an Optuna journal (JSON lines with an ``op_code``).
+
+    Parameters
+    ----------
+    spec : StorageSpec
+        The parsed ``--storage`` (:func:`scara_gym.tuning.study.parse_storage`).
+
+    Raises
+    ------
+    UsageError
+        Naming ``--storage``, when the file's first line is not a journal record.
+    """
     import json
 
     if spec.kind != "journal" or spec.path is None or not Path(spec.path).is_file():
@@ -318,7 +602,20 @@ def check_storage_file(spec: Any) -> None:
 
 def check_preset_scale(flag: str, laws: Any) -> None:
     """UsageError naming the field unless every numeric constant of ``laws`` (one law per joint) is finite and at
-    most :data:`PRESET_SCALE_MAX` times the thesis preset's value of that field (the CDM I-PD's for I-PD gains)."""
+    most :data:`PRESET_SCALE_MAX` times the thesis preset's value of that field (the CDM I-PD's for I-PD gains).
+
+    Parameters
+    ----------
+    flag : str
+        The option the message names.
+    laws : sequence of JointLaw
+        One law per joint.
+
+    Raises
+    ------
+    UsageError
+        Naming ``flag``, the joint, the field and the accepted range.
+    """
     import dataclasses
 
     from scara_gym.presets import PRESET_SCALE_MAX, THESIS_FUZZY, THESIS_IPD
@@ -339,6 +636,37 @@ def check_preset_scale(flag: str, laws: Any) -> None:
                 )
 
 
+def load_preset(value: str, flag: str = "--preset") -> Any:
+    """The control laws of a ``--preset`` value: a named preset or a preset JSON file, each constant within
+    :func:`check_preset_scale`'s range.
+
+    Parameters
+    ----------
+    value : str
+        A name of :data:`scara_gym.presets.PRESETS` or the path of a preset JSON file.
+    flag : str
+        The option the messages name.
+
+    Returns
+    -------
+    tuple of JointLaw
+        One law per joint.
+
+    Raises
+    ------
+    UsageError
+        Naming ``flag``, for an unknown name, an unreadable or malformed file, or a constant out of range.
+    """
+    from scara_gym.presets import resolve_preset
+
+    try:
+        laws = resolve_preset(value)
+    except ParameterError as exc:
+        raise UsageError(f"{flag}: {exc}") from None
+    check_preset_scale(flag, laws)
+    return laws
+
+
 _TASK_FLAGS = {
     "payload": "--payload",
     "horizon": "--horizon",
@@ -352,7 +680,16 @@ _TASK_FLAGS = {
 def check_task(**options: Any) -> None:
     """Validate task options through the envs' own definitions (same ranges, same messages, CLI flag names).
 
-    ``options`` are env option names (``payload``, ``horizon``, ``noise_std_deg``, ``substeps``, ...).
+    Parameters
+    ----------
+    **options
+        Env option names (``payload`` [kg], ``horizon`` [s], ``noise_std_deg`` [deg], ``substeps``, ``plant``,
+        ``joints``, ...) and their values.
+
+    Raises
+    ------
+    UsageError
+        Naming the CLI flag (``--payload``, ``--horizon``, ``--noise``, ...) and its accepted range.
     """
     from scara_gym.envs.options import CommonOptions
 
@@ -380,10 +717,13 @@ __all__ = [
     "SEED_MAX",
     "STUDY_NAME_MAX",
     "ArgumentParser",
+    "add_payload_argument",
+    "add_plant_argument",
     "arm_parent",
     "check_preset_scale",
     "check_storage_file",
     "check_task",
+    "command_doc",
     "count_int",
     "debug_parent",
     "finite_float",
@@ -391,6 +731,7 @@ __all__ = [
     "force_parent",
     "int_in",
     "jobs_int",
+    "load_preset",
     "missing_extra",
     "nonnegative_float",
     "nonnegative_int",

@@ -16,33 +16,21 @@ import argparse
 from pathlib import Path
 from typing import Any
 
-from scara_gym.tuning.commands.common import float_in, force_parent, out_parent, positive_float
+from scara_gym.tuning.commands.common import command_doc, float_in, force_parent, out_parent, positive_float
 
 HELP = "write a tuned controller (preset) as standalone C99 (.h and .c)"
 
 
+@command_doc("The shared option groups of ``scara export`` (argparse parents).")
 def parents() -> list[argparse.ArgumentParser]:
-    """The shared option groups of ``scara export`` (argparse parents).
-
-    Returns
-    -------
-    list of argparse.ArgumentParser
-        The parent parsers.
-    """
     return [
         out_parent("dir", "output folder (new, empty, or written by scara; else --force)", required=True),
         force_parent(),
     ]
 
 
+@command_doc("The ``export`` options.")
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The ``export`` options.
-
-    Parameters
-    ----------
-    p : argparse.ArgumentParser
-        The command's parser.
-    """
     from scara_gym.codegen import DEFAULT_MAX_JUMP_DEG, DEFAULT_NAME, DEFAULT_PRECISION, NAME_MAX, PRECISIONS
     from scara_gym.params import V_SAT, V_SAT_MAX
 
@@ -90,30 +78,14 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
 
 
+@command_doc("Check everything, generate the text, then write the two files; 0 on success.")
 def run(args: argparse.Namespace) -> int:
-    """Check everything, generate the text, then write the two files; 0 on success.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-
-    Returns
-    -------
-    int
-        The exit status (0 on success).
-
-    Raises
-    ------
-    UsageError
-        For a bad option value or input file (the CLI prints it as one line and exits 2).
-    """
     import sys
 
     from scara_gym.codegen import check_name, check_precision, generate_c
     from scara_gym.errors import ParameterError, UsageError
-    from scara_gym.presets import PRESETS, resolve_preset
-    from scara_gym.tuning.commands.common import check_preset_scale
+    from scara_gym.presets import PRESETS
+    from scara_gym.tuning.commands.common import load_preset
     from scara_gym.tuning.io import check_output_dir, mark_run_dir, undo_on_failure, write_text_atomic
 
     try:
@@ -131,11 +103,7 @@ def run(args: argparse.Namespace) -> int:
             raise UsageError("--check needs a C compiler: cc is not on PATH (leave --check out to only write)")
     preset_path = None if args.preset in PRESETS else Path(args.preset)
     check_output_dir("--out", args.out, force=args.force, inputs=[("--preset", preset_path)])
-    try:
-        laws = resolve_preset(args.preset)
-    except ParameterError as exc:
-        raise UsageError(f"--preset: {exc}") from None
-    check_preset_scale("--preset", laws)
+    laws = load_preset(args.preset)
     origin = f"preset {args.preset}" if preset_path is None else f"preset file {preset_path.name}"
     code = generate_c(
         laws, name=args.name, precision=args.precision, v_sat=args.v_sat, max_jump=args.max_jump, origin=origin

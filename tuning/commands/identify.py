@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from scara_gym.params import FRICTION_MODELS, MAX_DELAY_TICKS
-from scara_gym.tuning.commands.common import arm_parent, int_in, out_parent, substeps_int
+from scara_gym.tuning.commands.common import arm_parent, command_doc, int_in, out_parent, substeps_int
 
 HELP = "identify an arm from logs (t, v1, v2, q1, q2) and write an arm file"
 
@@ -25,28 +25,16 @@ LOG_WHAT = "a CSV log with columns t, v1, v2, q1, q2 (s, V, V, deg, deg)"
 """What a ``--log`` / ``--validate`` file must be, as the messages say it."""
 
 
+@command_doc("The shared option groups of ``scara identify`` (argparse parents).")
 def parents() -> list[argparse.ArgumentParser]:
-    """The shared option groups of ``scara identify`` (argparse parents).
-
-    Returns
-    -------
-    list of argparse.ArgumentParser
-        The parent parsers.
-    """
     return [
         out_parent("file", "the identified arm file (JSON)", required=True, metavar="ARM.json"),
         arm_parent("base arm: the geometry (l1, l2, a1, a2), m1 and K_M1 the fit keeps (default the thesis arm)"),
     ]
 
 
+@command_doc("Add the ``scara identify`` options.")
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """Add the ``scara identify`` options.
-
-    Parameters
-    ----------
-    p : argparse.ArgumentParser
-        The command's parser.
-    """
     p.add_argument(
         "--log",
         action="append",
@@ -150,24 +138,8 @@ def _print(result: Any, logs: list[Any], predictions: list[Any]) -> None:
         print(prediction.line())
 
 
+@command_doc("Run ``scara identify``.")
 def run(args: argparse.Namespace) -> int:
-    """Run ``scara identify``.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-
-    Returns
-    -------
-    int
-        The exit status (0 on success).
-
-    Raises
-    ------
-    UsageError
-        For a bad option value or input file (the CLI prints it as one line and exits 2).
-    """
     from scara_gym.errors import ParameterError, UsageError
     from scara_gym.tuning.io import read_json_object, read_text, save_figure
 

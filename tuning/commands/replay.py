@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from scara_gym.errors import UsageError
-from scara_gym.tuning.commands.common import arm_parent, out_parent, plant_parent
+from scara_gym.tuning.commands.common import arm_parent, command_doc, out_parent, plant_parent
 
 if TYPE_CHECKING:
     import numpy as np
@@ -23,14 +23,8 @@ if TYPE_CHECKING:
 HELP = "replay a voltage file through the arm model (open loop)"
 
 
+@command_doc("The shared option groups of ``scara replay`` (argparse parents).")
 def parents() -> list[argparse.ArgumentParser]:
-    """The shared option groups of ``scara replay`` (argparse parents).
-
-    Returns
-    -------
-    list of argparse.ArgumentParser
-        The parent parsers.
-    """
     return [
         out_parent("file", "columns t,q1,q2,dq1,dq2", required=True, metavar="OUT.csv"),
         plant_parent(),
@@ -38,14 +32,8 @@ def parents() -> list[argparse.ArgumentParser]:
     ]
 
 
+@command_doc("Add the ``scara replay`` options.")
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """Add the ``scara replay`` options.
-
-    Parameters
-    ----------
-    p : argparse.ArgumentParser
-        The command's parser.
-    """
     p.add_argument("--voltages", required=True, type=Path, metavar="IN.csv", help="columns t,v1,v2 (s, V)")
 
 
@@ -127,24 +115,8 @@ def read_voltages(path: Path) -> tuple[np.ndarray, np.ndarray]:
     return t, out[:, 1:]
 
 
+@command_doc("Run ``scara replay``.")
 def run(args: argparse.Namespace) -> int:
-    """Run ``scara replay``.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-
-    Returns
-    -------
-    int
-        The exit status (0 on success).
-
-    Raises
-    ------
-    UsageError
-        For a bad option value or input file (the CLI prints it as one line and exits 2).
-    """
     from scara_gym.tuning.commands.common import check_task, task_arm
     from scara_gym.tuning.io import check_output_file
 

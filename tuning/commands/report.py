@@ -6,21 +6,15 @@ import argparse
 import sys
 from pathlib import Path
 
-from scara_gym.tuning.commands.common import force_parent, out_parent, storage_parent, study_name
+from scara_gym.tuning.commands.common import command_doc, force_parent, out_parent, storage_parent, study_name
 
 HELP = "report a tuning study: comparison table, figures, JSON, preset file"
 DEFAULT_STUDY = "scara-fuzzy"
 """The study reported when --study-name is not given (the default study of ``scara tune``)."""
 
 
+@command_doc("The shared option groups of ``scara report`` (argparse parents).")
 def parents() -> list[argparse.ArgumentParser]:
-    """The shared option groups of ``scara report`` (argparse parents).
-
-    Returns
-    -------
-    list of argparse.ArgumentParser
-        The parent parsers.
-    """
     return [
         storage_parent(f"study to report (default {DEFAULT_STUDY})"),
         out_parent("dir", "output folder (default report-<study-name>)"),
@@ -28,14 +22,8 @@ def parents() -> list[argparse.ArgumentParser]:
     ]
 
 
+@command_doc("Add the ``scara report`` options.")
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """Add the ``scara report`` options.
-
-    Parameters
-    ----------
-    p : argparse.ArgumentParser
-        The command's parser.
-    """
     p.add_argument(
         "--versus",
         action="append",
@@ -47,19 +35,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--no-empirical", action="store_true", help="skip the empirical re-check of tuned constants")
 
 
+@command_doc("Run ``scara report``.")
 def run(args: argparse.Namespace) -> int:
-    """Run ``scara report``.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-
-    Returns
-    -------
-    int
-        The exit status (0 on success).
-    """
     import warnings
 
     import matplotlib

@@ -6,19 +6,13 @@ import argparse
 import json
 from pathlib import Path
 
-from scara_gym.tuning.commands.common import arm_parent, force_parent, out_parent
+from scara_gym.tuning.commands.common import add_plant_argument, arm_parent, command_doc, force_parent, out_parent
 
 HELP = "reproduce thesis figures 5.4-5.9 and their metrics table"
 
 
+@command_doc("The shared option groups of ``scara reproduce`` (argparse parents).")
 def parents() -> list[argparse.ArgumentParser]:
-    """The shared option groups of ``scara reproduce`` (argparse parents).
-
-    Returns
-    -------
-    list of argparse.ArgumentParser
-        The parent parsers.
-    """
     return [
         out_parent(
             "dir",
@@ -30,34 +24,14 @@ def parents() -> list[argparse.ArgumentParser]:
     ]
 
 
+@command_doc("Add the ``scara reproduce`` options.")
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """Add the ``scara reproduce`` options.
-
-    Parameters
-    ----------
-    p : argparse.ArgumentParser
-        The command's parser.
-    """
-    # --plant is checked in run() by the envs' own option definitions (check_task); see simulate
-    p.add_argument(
-        "--plant", default="nonlinear", metavar="PLANT", help="plant model: nonlinear (default), linear or decoupled"
-    )
+    add_plant_argument(p)  # checked in run() by the envs' own option definitions (check_task)
     p.add_argument("--json", action="store_true", help="print the table as JSON instead of Markdown")
 
 
+@command_doc("Run ``scara reproduce``.")
 def run(args: argparse.Namespace) -> int:
-    """Run ``scara reproduce``.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-
-    Returns
-    -------
-    int
-        The exit status (0 on success).
-    """
     from scara_gym.tuning.commands.common import check_task
     from scara_gym.tuning.io import check_output_dir, mark_run_dir
 

@@ -25,6 +25,7 @@ from scara_gym.errors import ParameterError, UsageError
 from scara_gym.tuning.commands.common import (
     ArgumentParser,
     arm_parent,
+    command_doc,
     debug_parent,
     force_parent,
     jobs_int,
@@ -52,14 +53,8 @@ _TRAIN_OPTIONS = (
 """Options that define a run; with --resume they come from the stored config (only --timesteps may change)."""
 
 
+@command_doc("Add the ``scara rl`` options.")
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """Add the ``scara rl`` options.
-
-    Parameters
-    ----------
-    p : argparse.ArgumentParser
-        The command's parser.
-    """
     # the RL defaults (tuning.rl.defaults imports numba through the search space) load only when `scara rl` is
     # the command being run, so `scara --help` stays fast; SB3 and torch load in the run functions
     from scara_gym.tuning.rl import defaults as d
@@ -202,24 +197,8 @@ def _count_option(p: argparse.ArgumentParser, flag: str, default: int, what: str
     p.add_argument(flag, type=int, default=default, metavar="N", help=f"{what} (default {default})")
 
 
+@command_doc("Run the chosen action (train, tune, eval).")
 def run(args: argparse.Namespace) -> int:
-    """Run the chosen action (train, tune, eval).
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-
-    Returns
-    -------
-    int
-        The exit status (0 on success).
-
-    Raises
-    ------
-    UsageError
-        For a bad option value or input file (the CLI prints it as one line and exits 2).
-    """
     return int(args.func(args))
 
 
@@ -280,19 +259,8 @@ def _sigterm_as_interrupt() -> Iterator[None]:
         signal.signal(signal.SIGTERM, old)
 
 
+@command_doc("Run ``scara rl train`` (SIGTERM ends it as Ctrl-C does).")
 def run_train(args: argparse.Namespace) -> int:
-    """Run ``scara rl train`` (SIGTERM ends it as Ctrl-C does).
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-
-    Returns
-    -------
-    int
-        The exit status (0 on success).
-    """
     with _sigterm_as_interrupt():
         return _train(args)
 
@@ -389,19 +357,8 @@ def _report_train(result: Any, as_json: bool) -> int:
     return 0
 
 
+@command_doc("Run ``scara rl tune``.")
 def run_tune(args: argparse.Namespace) -> int:
-    """Run ``scara rl tune``.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-
-    Returns
-    -------
-    int
-        The exit status (0 on success).
-    """
     import optuna
 
     from scara_gym.tuning import rl
@@ -462,19 +419,8 @@ def run_tune(args: argparse.Namespace) -> int:
     return 0
 
 
+@command_doc("Run ``scara rl eval``.")
 def run_eval(args: argparse.Namespace) -> int:
-    """Run ``scara rl eval``.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-
-    Returns
-    -------
-    int
-        The exit status (0 on success).
-    """
     from scara_gym.tuning import rl
     from scara_gym.tuning.rl import defaults as d
 

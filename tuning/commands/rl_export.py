@@ -13,7 +13,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
-from scara_gym.tuning.commands.common import count_int, debug_parent, seed_parent
+from scara_gym.tuning.commands.common import command_doc, count_int, debug_parent, seed_parent
 
 
 def add_parser(rl_sub: Any) -> None:
@@ -55,19 +55,8 @@ def add_parser(rl_sub: Any) -> None:
     x.set_defaults(func=run_export)
 
 
+@command_doc("Check the paths, load, export, verify, write.")
 def run_export(args: argparse.Namespace) -> int:
-    """Check the paths, load, export, verify, write.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-
-    Returns
-    -------
-    int
-        The exit status (0 on success).
-    """
     from scara_gym.tuning.io import check_output_file
     from scara_gym.tuning.rl.agent import resolve_model_dir
 

@@ -8,6 +8,7 @@ from pathlib import Path
 
 from scara_gym.tuning.commands.common import (
     arm_parent,
+    command_doc,
     nonnegative_float,
     out_parent,
     plant_parent,
@@ -20,14 +21,8 @@ CONTROLLER_PRESETS = {"ipd": "cdm-ipd", "fuzzy": "thesis"}
 """--controller -> the preset it runs."""
 
 
+@command_doc("The shared option groups of ``scara simulate`` (argparse parents).")
 def parents() -> list[argparse.ArgumentParser]:
-    """The shared option groups of ``scara simulate`` (argparse parents).
-
-    Returns
-    -------
-    list of argparse.ArgumentParser
-        The parent parsers.
-    """
     return [
         seed_parent(0, "seed of the measurement noise (default 0)"),
         out_parent("file", "write t,ref,q1,q2,v1,v2 (s, deg, deg, deg, V, V)", metavar="OUT.csv"),
@@ -36,14 +31,8 @@ def parents() -> list[argparse.ArgumentParser]:
     ]
 
 
+@command_doc("Add the ``scara simulate`` options.")
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """Add the ``scara simulate`` options.
-
-    Parameters
-    ----------
-    p : argparse.ArgumentParser
-        The command's parser.
-    """
     # --joints and --plant are checked in run() by the envs' own option definitions (check_task): naming the
     # choices here would import the kernel (numba) to print --help
     p.add_argument(
@@ -107,25 +96,8 @@ def _preset(args: argparse.Namespace) -> str:
     return args.preset or CONTROLLER_PRESETS[args.controller or "fuzzy"]
 
 
+@command_doc("Run ``scara simulate``.")
 def run(args: argparse.Namespace) -> int:
-    """Run ``scara simulate``.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-
-    Returns
-    -------
-    int
-        The exit status (0 on success).
-
-    Raises
-    ------
-    UsageError
-        For a bad option value or input file (the CLI prints it as one line and exits 2).
-    """
-    from scara_gym.errors import ParameterError, UsageError
     from scara_gym.tuning.commands.common import check_task, task_arm
     from scara_gym.tuning.io import check_output_file, figure_suffixes, read_json_object
 
@@ -155,14 +127,9 @@ def run(args: argparse.Namespace) -> int:
 
     from scara_gym.kernel import Scenario, simulate
     from scara_gym.metrics import CANONICAL_METRICS
-    from scara_gym.presets import resolve_preset
-    from scara_gym.tuning.commands.common import check_preset_scale
+    from scara_gym.tuning.commands.common import load_preset
 
-    try:
-        laws = resolve_preset(preset)
-    except ParameterError as exc:
-        raise UsageError(f"--preset: {exc}") from None
-    check_preset_scale("--preset", laws)
+    laws = load_preset(preset)
     scenario = Scenario(**task, arm=arm, seed=args.seed)
     res = simulate(laws, scenario).check_finite(f"the {controller_name(args)} episode")
     if args.out:

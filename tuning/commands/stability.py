@@ -11,9 +11,11 @@ import json
 import math
 from typing import TYPE_CHECKING, Any
 
-from scara_gym.errors import ParameterError, UsageError
+from scara_gym.errors import UsageError
 from scara_gym.tuning.commands.common import (
+    add_payload_argument,
     arm_parent,
+    command_doc,
     count_int,
     nonnegative_float,
     positive_float,
@@ -35,25 +37,13 @@ TASK_TIME_LIMIT_S = 1200.0
 """Default time limit of a task family [s] (``--time-limit``): the issue's 20 minutes."""
 
 
+@command_doc("The shared option groups of ``scara stability`` (argparse parents).")
 def parents() -> list[argparse.ArgumentParser]:
-    """The shared option groups of ``scara stability`` (argparse parents).
-
-    Returns
-    -------
-    list of argparse.ArgumentParser
-        The parent parsers.
-    """
     return [seed_parent(0, "seed of the randomised simulations (default 0)"), arm_parent()]
 
 
+@command_doc("The ``stability`` options.")
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """The ``stability`` options.
-
-    Parameters
-    ----------
-    p : argparse.ArgumentParser
-        The command's parser.
-    """
     p.add_argument(
         "--preset", default="thesis", metavar="thesis|cdm-ipd|FILE.json", help="controller preset (default thesis)"
     )
@@ -71,12 +61,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="PLANT",
         help="plant of the certificate: linear (coupled linearisation) or decoupled (default linear)",
     )
-    p.add_argument(
-        "--payload",
-        type=nonnegative_float,
-        default=0.0,
-        help="payload of the certificate's plant [kg] (default 0; the envs' range)",
-    )
+    add_payload_argument(p, "payload of the certificate's plant")
     p.add_argument("--scenarios", type=count_int, default=16, help="randomised simulations (default 16)")
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
     _add_workspace_arguments(p)
@@ -108,24 +93,12 @@ def _add_workspace_arguments(p: argparse.ArgumentParser) -> None:
         help=f"certificates at most (default {ws.DEFAULT_MAX_CELLS}); with a task family: leaves per cell "
         f"(default {DEFAULT_MAX_LEAVES})",
     )
-    g.add_argument(
-        "--min-q-deg",
-        type=positive_float,
-        default=ws.DEFAULT_MIN_Q_DEG,
-        help="narrowest width of a cell in q1* [deg] (default %(default)s)",
-    )
-    g.add_argument(
-        "--min-q2-deg",
-        type=positive_float,
-        default=ws.DEFAULT_MIN_Q2_DEG,
-        help="narrowest width of a cell in q2* [deg] (default %(default)s)",
-    )
-    g.add_argument(
-        "--min-payload-kg",
-        type=positive_float,
-        default=ws.DEFAULT_MIN_PAYLOAD_KG,
-        help="narrowest payload width of a cell [kg] (default %(default)s)",
-    )
+    for flag, default, what in (
+        ("--min-q-deg", ws.DEFAULT_MIN_Q_DEG, "narrowest width of a cell in q1* [deg]"),
+        ("--min-q2-deg", ws.DEFAULT_MIN_Q2_DEG, "narrowest width of a cell in q2* [deg]"),
+        ("--min-payload-kg", ws.DEFAULT_MIN_PAYLOAD_KG, "narrowest payload width of a cell [kg]"),
+    ):
+        g.add_argument(flag, type=positive_float, default=default, help=f"{what} (default %(default)s)")
     g.add_argument(
         "--start-grid",
         type=_grid,
@@ -333,26 +306,10 @@ def _print(res: dict[str, Any], preset: str) -> None:
     )
 
 
+@command_doc("Analyse and print; 0 on success.")
 def run(args: argparse.Namespace) -> int:
-    """Analyse and print; 0 on success.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-
-    Returns
-    -------
-    int
-        The exit status (0 on success).
-
-    Raises
-    ------
-    UsageError
-        For a bad option value or input file (the CLI prints it as one line and exits 2).
-    """
-    from scara_gym.presets import PRESETS, resolve_preset
-    from scara_gym.tuning.commands.common import check_task, task_arm
+    from scara_gym.presets import PRESETS
+    from scara_gym.tuning.commands.common import check_task, load_preset, task_arm
     from scara_gym.tuning.io import read_json_object
 
     check_task(payload=task_arm(args).payload)  # --arm with --payload, given once
@@ -362,13 +319,7 @@ def run(args: argparse.Namespace) -> int:
     check_choice("--plant", args.plant, PLANT_KINDS)
     if args.preset not in PRESETS:
         read_json_object("--preset", args.preset, "a preset JSON file")
-    try:
-        laws = resolve_preset(args.preset)
-    except ParameterError as exc:
-        raise UsageError(f"--preset: {exc}") from None
-    from scara_gym.tuning.commands.common import check_preset_scale
-
-    check_preset_scale("--preset", laws)
+    laws = load_preset(args.preset)
     if args.family == "workspace-hold":
         return _workspace(laws, args)
     if args.family in TASK_FAMILIES:

@@ -23,6 +23,7 @@ from scara_gym.errors import ParameterError, UsageError
 from scara_gym.tuning.commands.common import (
     SEED_MAX,
     arm_parent,
+    command_doc,
     int_in,
     jobs_int,
     nonnegative_float,
@@ -42,14 +43,8 @@ DEFAULT_N_TRIALS = 500
 """Trials of a run that gives neither --n-trials, --timeout nor --max-trials (about a minute on 2 cores)."""
 
 
+@command_doc("The shared option groups of ``scara tune`` (argparse parents).")
 def parents() -> list[argparse.ArgumentParser]:
-    """The shared option groups of ``scara tune`` (argparse parents).
-
-    Returns
-    -------
-    list of argparse.ArgumentParser
-        The parent parsers.
-    """
     return [
         storage_parent("study to create or resume (default scara-<controller>, with -pareto for --objective pareto)"),
         seed_parent(
@@ -61,14 +56,8 @@ def parents() -> list[argparse.ArgumentParser]:
     ]
 
 
+@command_doc("Add the ``scara tune`` options.")
 def add_arguments(p: argparse.ArgumentParser) -> None:
-    """Add the ``scara tune`` options.
-
-    Parameters
-    ----------
-    p : argparse.ArgumentParser
-        The command's parser.
-    """
     # --objective, --cost, --tv-weight and --constraint are checked by ObjectiveConfig when the command runs, and
     # their help names the choices and defaults in words (tests/test_cli_errors.py checks them against
     # tuning.objectives): importing the objectives loads the stability package (python-control), 1-2 s
@@ -452,24 +441,8 @@ def _remove_if_empty(storage_spec: Any, study: Any, files_before: set[Path]) -> 
                 p.unlink(missing_ok=True)
 
 
+@command_doc("Run ``scara tune``.")
 def run(args: argparse.Namespace) -> int:
-    """Run ``scara tune``.
-
-    Parameters
-    ----------
-    args : argparse.Namespace
-        The parsed options.
-
-    Returns
-    -------
-    int
-        The exit status (0 on success).
-
-    Raises
-    ------
-    UsageError
-        For a bad option value or input file (the CLI prints it as one line and exits 2).
-    """
     import optuna
 
     from scara_gym.tuning.commands.common import check_storage_file

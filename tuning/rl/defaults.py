@@ -136,10 +136,8 @@ def training_budget(algo: str, env_id: str) -> tuple[int, int]:
 
     Parameters
     ----------
-    algo : str
-        One of :data:`ALGOS`.
-    env_id : str
-        The env's id.
+    algo, env_id : str
+        The algorithm (one of :data:`ALGOS`) and the env's id, as :func:`zoo_entry` takes them.
 
     Returns
     -------
@@ -257,10 +255,9 @@ def default_hyperparams(algo: str, env_id: str = DEFAULT_ENV) -> Hyperparams:
 
     Parameters
     ----------
-    algo : str
-        One of :data:`ALGOS`.
-    env_id : str
-        The env's id.
+    algo, env_id : str
+        The algorithm (one of :data:`ALGOS`) and the env's id (default :data:`DEFAULT_ENV`), as :func:`zoo_entry`
+        takes them.
 
     Returns
     -------
