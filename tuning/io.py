@@ -104,12 +104,12 @@ def make_dir(path: str | Path) -> Path:
     Returns
     -------
     Path
-        ``path``.
+        ``path`` as a Path, the folder now existing.
 
     Raises
     ------
     OSError
-        If it cannot be created.
+        When the folder cannot be created (a file in its way, a read-only or full file system).
     """
     path = Path(path)
     path.mkdir(parents=True, exist_ok=True)
@@ -323,24 +323,20 @@ def check_output_dir(
 
     Parameters
     ----------
-    flag : str
-        The option that names the folder, for the error message (``--out``).
-    path : Path
-        The output folder.
+    flag, path, inputs
+        As for :func:`check_output_file`, with ``path`` the output folder.
     force : bool
         Accept a non-empty folder that scara did not write (``--force``).
-    inputs : iterable of (str, Path or None)
-        The command's inputs by option: the folder may not be one of them.
 
     Returns
     -------
     Path
-        The output folder, as a Path.
+        ``path`` as a Path: a new folder to create, or one scara may write into.
 
     Raises
     ------
     UsageError
-        Naming ``flag`` and what is wrong with the folder, before anything is written.
+        As :func:`check_output_file` does, and for a non-empty folder without the run marker (unless ``force``).
     """
     path = Path(path)
     _check_names(flag, path)
@@ -366,12 +362,12 @@ def check_within(flag: str, base: Path, path: Path) -> Path:
     base : Path
         The folder the path must lie in.
     path : Path
-        The path.
+        The path to check (relative paths are taken from the working directory).
 
     Returns
     -------
     Path
-        ``path``.
+        ``path`` itself, unchanged, when it lies in ``base``.
 
     Raises
     ------
@@ -446,17 +442,13 @@ def read_json_object(flag: str, path: Path, what: str) -> dict[str, Any]:
 
     Parameters
     ----------
-    flag : str
-        The option, as the message names it.
-    path : Path
-        The file.
-    what : str
-        What the file should hold, as the message names it.
+    flag, path, what
+        As for :func:`read_text` (its size limit is :data:`scara_gym.files.INPUT_MAX_BYTES`).
 
     Returns
     -------
     dict
-        Its JSON object.
+        The file's top-level object, its keys in the file's order.
 
     Raises
     ------

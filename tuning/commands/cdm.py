@@ -10,11 +10,17 @@ from __future__ import annotations
 import argparse
 import json
 import math
-from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 from scara_gym.errors import UsageError
-from scara_gym.tuning.commands.common import add_payload_argument, arm_parent, command_doc, positive_float, task_arm
+from scara_gym.tuning.commands.common import (
+    add_payload_argument,
+    add_plot_argument,
+    arm_parent,
+    command_doc,
+    positive_float,
+    task_arm,
+)
 
 if TYPE_CHECKING:
     import numpy as np
@@ -61,12 +67,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         help=f"sampling period T [s] for K1..K4 (default {SAMPLE_TIME})",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object instead of text")
-    p.add_argument(
-        "--plot",
-        type=Path,
-        metavar="OUT.png",
-        help="write the coefficient diagram to this file (any suffix matplotlib writes)",
-    )
+    add_plot_argument(p, "the coefficient diagram to this file")
 
 
 def _parse_value(name: str, text: str) -> float | None:
@@ -89,7 +90,7 @@ def parse_gammas(text: str) -> list[float | None]:
     Parameters
     ----------
     text : str
-        The option's value.
+        The ``--gammas`` list as given, gamma_1 first.
 
     Returns
     -------

@@ -320,6 +320,24 @@ def add_plant_argument(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_plot_argument(p: argparse.ArgumentParser, what: str, metavar: str = "OUT.png") -> None:
+    """Add ``--plot OUT.png``: a figure file of any suffix matplotlib writes (checked by the command against
+    :func:`scara_gym.tuning.io.figure_suffixes` before any work).
+
+    Parameters
+    ----------
+    p : argparse.ArgumentParser
+        The parser (or argument group) to add it to.
+    what : str
+        What the figure shows, as its help says it (``write <what> (...)``).
+    metavar : str
+        The file's name in the help.
+    """
+    p.add_argument(
+        "--plot", type=Path, metavar=metavar, help=f"write {what} (any suffix matplotlib writes: png, pdf, svg, ...)"
+    )
+
+
 def plant_parent() -> ArgumentParser:
     """``--payload KG``, ``--plant PLANT`` and ``--substeps N``, shared by ``simulate`` and ``replay``.
 
@@ -719,6 +737,7 @@ __all__ = [
     "ArgumentParser",
     "add_payload_argument",
     "add_plant_argument",
+    "add_plot_argument",
     "arm_parent",
     "check_preset_scale",
     "check_storage_file",

@@ -17,7 +17,14 @@ from pathlib import Path
 from typing import Any
 
 from scara_gym.params import FRICTION_MODELS, MAX_DELAY_TICKS
-from scara_gym.tuning.commands.common import arm_parent, command_doc, int_in, out_parent, substeps_int
+from scara_gym.tuning.commands.common import (
+    add_plot_argument,
+    arm_parent,
+    command_doc,
+    int_in,
+    out_parent,
+    substeps_int,
+)
 
 HELP = "identify an arm from logs (t, v1, v2, q1, q2) and write an arm file"
 
@@ -43,7 +50,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         metavar="LOG.csv",
         help="a log with columns t, v1, v2, q1, q2 (s, V, V, deg, deg); repeat for several experiments",
     )
-    p.add_argument("--plot", type=Path, metavar="FIT.png", help="write the measured and fitted responses")
+    add_plot_argument(p, "the measured and fitted responses", metavar="FIT.png")
     p.add_argument(
         "--substeps",
         type=substeps_int,

@@ -7,6 +7,7 @@ import json
 from pathlib import Path
 
 from scara_gym.tuning.commands.common import (
+    add_plot_argument,
     arm_parent,
     command_doc,
     nonnegative_float,
@@ -57,12 +58,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     )
     p.add_argument("--noise", type=nonnegative_float, default=0.0, metavar="DEG", help="measurement noise std [deg]")
     p.add_argument("--quantise", action="store_true", help="quantise angles to the encoders' resolution")
-    p.add_argument(
-        "--plot",
-        type=Path,
-        metavar="OUT.png",
-        help="write the response/error/control figure (any suffix matplotlib writes: png, pdf, svg, ...)",
-    )
+    add_plot_argument(p, "the response/error/control figure")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
 
 

@@ -141,8 +141,8 @@ def _grid(text: str) -> tuple[int, int, int]:
     return vals  # type: ignore[return-value]
 
 
-def _workspace(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> int:
-    """``--family workspace-hold``: the cover, as JSON or a summary."""
+def _workspace(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> Any:
+    """``--family workspace-hold``: the cover (a WorkspaceCover)."""
     import sys
 
     from scara_gym.params import THESIS_ARM
@@ -165,11 +165,11 @@ def _workspace(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> int
         workers=args.workers,
         start_grid=args.start_grid,
     )
-    res = cover.to_json()
-    if args.json:
-        res["preset"] = args.preset
-        print(json.dumps(_safe(res), indent=2, allow_nan=False))
-        return 0
+    return cover
+
+
+def _print_workspace(cover: Any, res: dict[str, Any], args: argparse.Namespace) -> None:
+    """The summary of a workspace cover (``res``: its JSON form): the verdict and one line per cell."""
     print(
         f"Workspace holds of preset {args.preset!r}: {'CERTIFIED' if res['certified'] else 'not certified'} "
         f"({res['n_certified']} of {res['n_cells']} cells, {100 * res['certified_fraction']:.1f} % of [0, 90]^2 deg "
@@ -181,11 +181,10 @@ def _workspace(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> int
             f"  [{b[0][0]:g}, {b[0][1]:g}] x [{b[1][0]:g}, {b[1][1]:g}] deg, [{b[2][0]:g}, {b[2][1]:g}] kg: "
             + ("certified" if c.certified else f"not certified: {c.reason}")
         )
-    return 0
 
 
-def _task_family(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> int:
-    """A task family (:data:`TASK_FAMILIES`): the task certificate of each cell, as JSON or a summary."""
+def _task_family(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> Any:
+    """A task family (:data:`TASK_FAMILIES`): the task certificate of each cell (a FamilyResult)."""
     from scara_gym.params import THESIS_ARM
     from scara_gym.stability.task.certify import DEFAULT_MAX_LEAVES
     from scara_gym.stability.task.families import FAMILY_CELLS, FAMILY_OFFSET_DEG, certify_family
@@ -203,18 +202,17 @@ def _task_family(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> i
         time_limit_s=TASK_TIME_LIMIT_S if args.time_limit is None else args.time_limit,
         arm=THESIS_ARM if args.arm is None else args.arm,
     )
-    out = res.to_json()
-    if args.json:
-        out["preset"] = args.preset
-        print(json.dumps(_safe(out), indent=2, allow_nan=False))
-        return 0
+    return res
+
+
+def _print_family(res: Any, out: dict[str, Any], args: argparse.Namespace) -> None:
+    """The summary of a task family's certificate (``out``: its JSON form): the verdict and one line per cell."""
     print(
         f"Family {args.family} of preset {args.preset!r}: {'CERTIFIED' if out['certified'] else 'not certified'} "
         f"({100 * out['certified_fraction']:.1f} % of the family's volume, {out['seconds']:.0f} s)"
     )
     for v in res.verdicts:
         print(f"  {v.cell.name}: " + ("certified" if v.certified else f"not certified, because {v.reason}"))
-    return 0
 
 
 def _safe(obj: Any) -> Any:
@@ -228,6 +226,13 @@ def _safe(obj: Any) -> Any:
     if isinstance(obj, complex):
         return [obj.real, obj.imag]
     return obj
+
+
+def _print_json(res: dict[str, Any], preset: str) -> int:
+    """Print ``res`` with the ``--preset`` it is of as one strict JSON object (:func:`_safe`); 0."""
+    res["preset"] = preset
+    print(json.dumps(_safe(res), indent=2, allow_nan=False))
+    return 0
 
 
 def _f(x: float, spec: str = ".4f") -> str:
@@ -320,10 +325,15 @@ def run(args: argparse.Namespace) -> int:
     if args.preset not in PRESETS:
         read_json_object("--preset", args.preset, "a preset JSON file")
     laws = load_preset(args.preset)
-    if args.family == "workspace-hold":
-        return _workspace(laws, args)
-    if args.family in TASK_FAMILIES:
-        return _task_family(laws, args)
+    if args.family in FAMILIES[1:]:  # a cover or a task certificate: JSON or a summary
+        certify, show = (
+            (_workspace, _print_workspace) if args.family == "workspace-hold" else (_task_family, _print_family)
+        )
+        result = certify(laws, args)
+        if args.json:
+            return _print_json(result.to_json(), args.preset)
+        show(result, result.to_json(), args)
+        return 0
     joints = (0, 1) if args.joint is None else (args.joint - 1,)
     from scara_gym.params import THESIS_ARM
     from scara_gym.stability import stability_report
@@ -337,10 +347,8 @@ def run(args: argparse.Namespace) -> int:
         if not args.json:
             print(f"Arm: {args.arm_file} ({res['arm']['description']})")
     if args.json:
-        res["preset"] = args.preset
-        print(json.dumps(_safe(res), indent=2, allow_nan=False))
-    else:
-        _print(res, args.preset)
+        return _print_json(res, args.preset)
+    _print(res, args.preset)
     return 0
 
 
