@@ -1,4 +1,4 @@
-"""Helpers shared by the test files that run ``scara`` or worker scripts in child processes."""
+"""Helpers shared by the test files: running ``scara`` or worker scripts in child processes, small RL runs."""
 
 from __future__ import annotations
 
@@ -8,12 +8,35 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
+from typing import Any
 
 ENV = {**os.environ, "PYTHONWARNINGS": "ignore"}
 """The child processes' environment: this one, with Python's warnings off (their stderr is asserted on)."""
 
 SCARA = [sys.executable, "-c", "import sys; from scara_gym.tuning.cli import main; sys.exit(main())"]
 """The ``scara`` command of this interpreter (the installed entry point may belong to another venv)."""
+
+
+SMALL_PPO = {"n_steps": 64, "batch_size": 64}
+"""PPO hyperparameters of the small test runs (one 64-step rollout per env between updates)."""
+
+
+def run_config(**changes: Any) -> Any:
+    """A small RL run's config: PPO, 256 env steps on 2 dummy-vectorised envs, seed 0, evaluated only at the end
+    on 8 tasks, with :data:`SMALL_PPO`; ``changes`` replace fields."""
+    from scara_gym.tuning import rl
+
+    base: dict[str, Any] = {
+        "algo": "ppo",
+        "timesteps": 256,
+        "n_envs": 2,
+        "seed": 0,
+        "vec_env": "dummy",
+        "eval_freq": 0,
+        "eval_episodes": 8,
+        "hyperparams": SMALL_PPO,
+    }
+    return rl.RunConfig(**{**base, **changes})
 
 
 def popen_scara(args: Sequence[str], cwd: Path) -> subprocess.Popen[str]:

@@ -12,6 +12,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shlex
 import shutil
 import subprocess
 import sys
@@ -78,36 +79,13 @@ def _tree(root: Path) -> dict[str, str]:
     return out
 
 
-@pytest.fixture(scope="module")
-def ro_mount(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path | None]:
-    """A real read-only tmpfs (root only); None, with the reason recorded, where it cannot be mounted."""
-    d = tmp_path_factory.mktemp("ro")
-    reason = None
-    if shutil.which("mount") is None or os.geteuid() != 0:
-        reason = "needs root and mount(8) for a read-only tmpfs"
-    else:
-        r = subprocess.run(
-            ["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(d)], capture_output=True, text=True
-        )
-        if r.returncode != 0:
-            reason = f"mount -t tmpfs -o ro failed: {r.stderr.strip()}"
-    if reason is not None:
-        yield None
-        return
-    try:
-        yield d
-    finally:
-        subprocess.run(["umount", str(d)], check=False)
-
-
-@pytest.fixture(scope="module")
-def full_mount(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path | None]:
-    """A real 16 KiB tmpfs that fills up mid-write (a run-time I/O error); None where it cannot be mounted."""
-    d = tmp_path_factory.mktemp("full")
+def _tmpfs(d: Path, options: str) -> Iterator[Path | None]:
+    """A real tmpfs mounted on ``d`` with ``options`` while the fixture lives, unmounted after; None where it cannot
+    be mounted (it needs root and mount(8))."""
     if shutil.which("mount") is None or os.geteuid() != 0:
         yield None
         return
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=16k", "tmpfs", str(d)], capture_output=True)
+    r = subprocess.run(["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(d)], capture_output=True)
     if r.returncode != 0:
         yield None
         return
@@ -115,6 +93,18 @@ def full_mount(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path | None
         yield d
     finally:
         subprocess.run(["umount", str(d)], check=False)
+
+
+@pytest.fixture(scope="module")
+def ro_mount(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path | None]:
+    """A real read-only tmpfs (root only); None where it cannot be mounted."""
+    yield from _tmpfs(tmp_path_factory.mktemp("ro"), "ro,size=64k")
+
+
+@pytest.fixture(scope="module")
+def full_mount(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Path | None]:
+    """A real 16 KiB tmpfs that fills up mid-write (a run-time I/O error); None where it cannot be mounted."""
+    yield from _tmpfs(tmp_path_factory.mktemp("full"), "size=16k")
 
 
 @pytest.fixture
@@ -143,167 +133,160 @@ def _check(argv: list[str], code: int, needle: str, root: Path, capsys: pytest.C
     return err
 
 
-# (id, argv, exit status, text the one line must contain). Paths are relative to the scratch folder.
-CASES: list[tuple[str, list[str], int, str]] = [
-    # --- the entry point
-    ("no-command", [], 2, "required"),
-    ("unknown-command", ["fly"], 2, "invalid choice"),
-    ("unknown-option", ["--frobnicate", "simulate"], 2, "unrecognized"),
-    # --- simulate: values (one range for the CLI and the envs)
-    ("sim-controller", ["simulate", "--controller", "pid"], 2, "--controller"),
-    ("sim-joints-3", ["simulate", "--joints", "3"], 2, "--joints"),
-    ("sim-payload-neg", ["simulate", "--payload", "-2"], 2, "--payload"),
-    ("sim-payload-1e9", ["simulate", "--payload", "1e9"], 2, "[0, 5]"),
-    ("sim-payload-nan", ["simulate", "--payload", "nan"], 2, "--payload"),
-    ("sim-horizon-0", ["simulate", "--horizon", "0"], 2, "--horizon"),
-    ("sim-horizon-1e9", ["simulate", "--horizon", "1e9"], 2, "(0, 60]"),
-    ("sim-horizon-inf", ["simulate", "--horizon", "inf"], 2, "--horizon"),
-    ("sim-horizon-text", ["simulate", "--horizon", "abc"], 2, "--horizon"),
-    ("sim-noise-99", ["simulate", "--noise", "99"], 2, "--noise"),
-    ("sim-substeps-0", ["simulate", "--substeps", "0"], 2, "--substeps"),
-    ("sim-substeps-1000", ["simulate", "--substeps", "1000"], 2, "--substeps"),
-    ("sim-plant", ["simulate", "--plant", "rigid"], 2, "--plant"),
-    ("sim-seed-neg", ["simulate", "--seed", "-1"], 2, "--seed"),
-    # --- simulate: preset files
-    ("sim-preset-name", ["simulate", "--preset", "nope"], 2, "--preset"),
-    ("sim-preset-binary", ["simulate", "--preset", "binary.json"], 2, "binary"),
-    ("sim-preset-latin1", ["simulate", "--preset", "latin1.json"], 2, "UTF-8"),
-    ("sim-preset-list", ["simulate", "--preset", "list.json"], 2, "list"),
-    ("sim-preset-string", ["simulate", "--preset", "string.json"], 2, "JSON str"),
-    ("sim-preset-broken", ["simulate", "--preset", "broken.json"], 2, "not valid JSON"),
-    ("sim-preset-wrongtype", ["simulate", "--preset", "wrongtype.json"], 2, "'L_e' must be a number"),
-    ("sim-preset-bool", ["simulate", "--preset", "booltype.json"], 2, "'K1' must be a number"),
-    ("sim-preset-unknownkey", ["simulate", "--preset", "unknownkey.json"], 2, "unknown key(s) 'gains'"),
-    ("sim-preset-unknownfield", ["simulate", "--preset", "unknownfield.json"], 2, "'L_ee'"),
-    ("sim-preset-kind", ["simulate", "--preset", "badkind.json"], 2, "'kind'"),
-    ("sim-preset-onejoint", ["simulate", "--preset", "onejoint.json"], 2, "two objects"),
-    ("sim-preset-folder", ["simulate", "--preset", "emptydir"], 2, "not a file"),
-    # --- simulate: outputs (checked before the simulation)
-    ("sim-out-is-preset", ["simulate", "--preset", "good.json", "--out", "good.json"], 2, "same path"),
-    (
-        "sim-out-is-preset-alias",
-        ["simulate", "--preset", "good.json", "--out", "./emptydir/../good.json"],
-        2,
-        "same path",
-    ),
-    ("sim-plot-is-out", ["simulate", "--out", "new.png", "--plot", "new.png"], 2, "same path"),
-    ("sim-plot-is-preset", ["simulate", "--preset", "good.json", "--plot", "good.json"], 2, "--plot"),
-    ("sim-out-folder", ["simulate", "--out", "emptydir"], 2, "is a folder"),
-    ("sim-out-nofolder", ["simulate", "--out", "missing/x.csv"], 2, "does not exist"),
-    ("sim-plot-suffix", ["simulate", "--plot", "fig.xyz"], 2, ".png"),
-    ("sim-plot-nosuffix", ["simulate", "--plot", "fig"], 2, "unsupported"),
-    ("sim-plot-folder", ["simulate", "--plot", "emptydir"], 2, "--plot"),
-    ("sim-study-name", ["simulate", "--study-name", "x"], 2, "unrecognized"),
-    # --- replay
-    ("replay-missing", ["replay", "--voltages", "nope.csv", "--out", "o.csv"], 2, "no such file"),
-    ("replay-binary", ["replay", "--voltages", "v_binary.csv", "--out", "o.csv"], 2, "binary"),
-    ("replay-latin1", ["replay", "--voltages", "v_latin1.csv", "--out", "o.csv"], 2, "UTF-8"),
-    ("replay-text", ["replay", "--voltages", "v_text.csv", "--out", "o.csv"], 2, "line 2"),
-    ("replay-nonuniform", ["replay", "--voltages", "v_nonuniform.csv", "--out", "o.csv"], 2, "uniform"),
-    ("replay-missingcol", ["replay", "--voltages", "v_missingcol.csv", "--out", "o.csv"], 2, "v2"),
-    ("replay-out-is-input", ["replay", "--voltages", "v.csv", "--out", "v.csv"], 2, "same path"),
-    ("replay-out-folder", ["replay", "--voltages", "v.csv", "--out", "emptydir"], 2, "is a folder"),
-    ("replay-payload-1e9", ["replay", "--voltages", "v.csv", "--out", "o.csv", "--payload", "1e9"], 2, "--payload"),
-    ("replay-substeps-0", ["replay", "--voltages", "v.csv", "--out", "o.csv", "--substeps", "0"], 2, "--substeps"),
-    ("replay-no-out", ["replay", "--voltages", "v.csv"], 2, "--out"),
-    # --- reproduce
-    ("repro-foreign", ["reproduce", "--out", "foreign"], 2, "--force"),
-    ("repro-file", ["reproduce", "--out", "afile"], 2, "is a file"),
-    ("repro-under-file", ["reproduce", "--out", "afile/sub"], 2, "not a folder"),
-    ("repro-plant", ["reproduce", "--plant", "rigid"], 2, "--plant"),
-    # --- cdm
-    ("cdm-tau", ["cdm", "--tau", "0", "--gammas", "2.5,2,2"], 2, "--tau"),
-    ("cdm-gamma", ["cdm", "--tau", "0.75", "--gammas", "3.5,abc,1.7"], 2, "gamma_2"),
-    ("cdm-plant", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--plant", "rigid"], 2, "--plant"),
-    ("cdm-payload", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--payload", "1e9"], 2, "--payload"),
-    ("cdm-sample-time", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--sample-time", "0"], 2, "--sample-time"),
-    ("cdm-plot-suffix", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--plot", "cd.doc"], 2, "--plot"),
-    (
-        "cdm-plot-nofolder",
-        ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--plot", "missing/cd.png"],
-        2,
-        "does not exist",
-    ),
-    ("cdm-plot-is-file-input", ["cdm", "--tau", "0.75", "--gammas", "2.5,2,2", "--plot", "emptydir"], 2, "--plot"),
-    # --- stability
-    ("stab-plant", ["stability", "--plant", "rigid"], 2, "--plant"),
-    ("stab-payload", ["stability", "--payload", "7"], 2, "--payload"),
-    ("stab-scenarios", ["stability", "--scenarios", "0"], 2, "--scenarios"),
-    ("stab-preset-binary", ["stability", "--preset", "binary.json"], 2, "binary"),
-    ("stab-preset-wrongtype", ["stability", "--preset", "wrongtype.json"], 2, "'L_e'"),
-    ("stab-preset-list", ["stability", "--preset", "list.json"], 2, "list"),
-    # --- tune (the errors come before any storage is created)
-    ("tune-study-empty", ["tune", "--study-name", ""], 2, "must not be empty"),
-    ("tune-study-blank", ["tune", "--study-name", "  "], 2, "must not be empty"),
-    ("tune-study-slash", ["tune", "--study-name", "a/b"], 2, "--study-name"),
-    ("tune-study-dotdot", ["tune", "--study-name", ".."], 2, "--study-name"),
-    (
-        "tune-journal-not",
-        ["tune", "--storage", "journal:notajournal.log", "--n-trials", "1"],
-        2,
-        "not an Optuna journal",
-    ),
-    ("tune-journal-binary", ["tune", "--storage", "journal:binary.log", "--n-trials", "1"], 2, "journal"),
-    ("tune-sqlite-not", ["tune", "--storage", "sqlite:///notsqlite.db", "--n-trials", "1"], 2, "not a SQLite"),
-    ("tune-storage-scheme", ["tune", "--storage", "ftp://x/y", "--n-trials", "1"], 2, "--storage"),
-    ("tune-storage-folder", ["tune", "--storage", "sqlite:///missing/x.db", "--n-trials", "1"], 2, "does not exist"),
-    ("tune-space-list", ["tune", "--space", "space_list.json"], 2, "list"),
-    ("tune-space-binary", ["tune", "--space", "space_binary.json"], 2, "binary"),
-    ("tune-space-unknown", ["tune", "--space", "space_unknown.json"], 2, "bogus"),
-    ("tune-space-ratio-text", ["tune", "--space", "space_ratio_text.json"], 2, "'ratio' = 'ten' has the wrong type"),
-    ("tune-space-params-int", ["tune", "--space", "space_params_int.json"], 2, "'params' = 5"),
-    ("tune-space-missing", ["tune", "--space", "nope.json"], 2, "no such file"),
-    ("tune-ratio", ["tune", "--ratio", "0"], 2, "--ratio"),
-    ("tune-n-trials", ["tune", "--n-trials", "0"], 2, "--n-trials"),
-    ("tune-scenarios", ["tune", "--scenarios", "nowhere"], 2, "nowhere"),
-    ("tune-sampler", ["tune", "--sampler", "grid"], 2, "--sampler"),
-    ("tune-seed", ["tune", "--seed", "-3"], 2, "--seed"),
-    ("tune-cost", ["tune", "--cost", "l2"], 2, "--cost must be one of iae"),
-    ("tune-objective", ["tune", "--objective", "single"], 2, "--objective must be one of"),
-    ("tune-constraint", ["tune", "--constraint", "lyapunov"], 2, "--constraint must be one of"),
-    # --- report
-    ("report-no-db", ["report", "--storage", "sqlite:///nothere.db"], 2, "no such study file"),
-    ("report-journal-not", ["report", "--storage", "journal:notajournal.log"], 2, "not an Optuna journal"),
-    ("report-study-slash", ["report", "--study-name", "../x"], 2, "--study-name"),
-    ("report-versus-slash", ["report", "--versus", "a/b"], 2, "--versus"),
-    ("report-study-empty", ["report", "--study-name", ""], 2, "must not be empty"),
-    # --- rl (its parsers load nothing heavy; the checks come before SB3 trains anything)
-    ("rl-no-action", ["rl"], 2, "required"),
-    ("rl-train-algo", ["rl", "train", "--algo", "dqn"], 2, "--algo"),
-    ("rl-train-seed", ["rl", "train", "--seed", "-1"], 2, "--seed"),
-    ("rl-train-foreign", ["rl", "train", "--out", "foreign", "--timesteps", "8"], 2, "--force"),
-    ("rl-train-file", ["rl", "train", "--out", "afile", "--timesteps", "8"], 2, "is a file"),
-    ("rl-train-env-kwargs", ["rl", "train", "--env-kwargs", "[1]", "--out", "new"], 2, "--env-kwargs"),
-    (
-        "rl-train-hp-type",
-        ["rl", "train", "--hyperparams", '{"learning_rate": "fast"}', "--out", "new"],
-        2,
-        "learning_rate",
-    ),
-    ("rl-train-hp-int", ["rl", "train", "--hyperparams", '{"n_steps": 64.5}', "--out", "new"], 2, "n_steps"),
-    ("rl-eval-nomodel", ["rl", "eval", "--model", "model"], 2, "--model"),
-    ("rl-eval-missing", ["rl", "eval", "--model", "nope"], 2, "--model"),
-    ("rl-tune-study-empty", ["rl", "tune", "--study-name", ""], 2, "must not be empty"),
-    ("rl-tune-foreign", ["rl", "tune", "--out", "foreign"], 2, "--force"),
-    ("rl-export-nomodel", ["rl", "export", "--model", "model", "--out", "p.onnx"], 2, "--model"),
-    ("rl-export-missing", ["rl", "export", "--model", "nope", "--out", "p.onnx"], 2, "--model"),
-    # --- export
-    ("export-foreign", ["export", "--preset", "thesis", "--out", "foreign"], 2, "--force"),
-    ("export-file", ["export", "--preset", "thesis", "--out", "afile"], 2, "is a file"),
-    ("export-preset-binary", ["export", "--preset", "space_binary.json", "--out", "new"], 2, "not UTF-8"),
-    ("export-preset-kind", ["export", "--preset", "space_unknown.json", "--out", "new"], 2, "preset"),
-    ("export-name", ["export", "--preset", "thesis", "--out", "new", "--name", "a-b"], 2, "--name"),
-    ("export-precision", ["export", "--preset", "thesis", "--out", "new", "--precision", "half"], 2, "--precision"),
-    ("export-v-sat", ["export", "--preset", "thesis", "--out", "new", "--v-sat", "0"], 2, "--v-sat"),
-    # --- identify (and --arm, shared by simulate, replay, reproduce, stability, tune, rl train)
-    ("identify-no-q", ["identify", "--log", "v.csv", "--out", "arm.json"], 2, "lacks column(s) q1, q2"),
-    ("identify-missing-log", ["identify", "--log", "nope.csv", "--out", "arm.json"], 2, "no such file"),
-    ("identify-binary-log", ["identify", "--log", "v_binary.csv", "--out", "arm.json"], 2, "binary"),
-    ("identify-out-is-input", ["identify", "--log", "v.csv", "--out", "v.csv"], 2, "--out"),
-    ("identify-out-dir", ["identify", "--log", "v.csv", "--out", "emptydir"], 2, "is a folder"),
-    ("arm-preset-file", ["simulate", "--arm", "good.json"], 2, "unknown key(s)"),
-    ("arm-binary", ["tune", "--arm", "binary.json"], 2, "not UTF-8"),
-]
+def _table(text: str) -> list[tuple[str, list[str], int, str]]:
+    """The cases of a table whose rows read ``id | text the one line must contain | argv`` (the argv split as a
+    shell splits it; lines starting with # are headings); each case is a usage error, exit status 2."""
+    rows = []
+    for line in text.splitlines():
+        if line.strip() and not line.startswith("#"):
+            name, needle, argv = (part.strip() for part in line.split("|"))
+            rows.append((name, shlex.split(argv), 2, needle))
+    return rows
+
+
+# Paths are relative to the scratch folder.
+CASES: list[tuple[str, list[str], int, str]] = _table(
+    """
+# --- the entry point
+no-command              | required               |
+unknown-command         | invalid choice         | fly
+unknown-option          | unrecognized           | --frobnicate simulate
+# --- simulate: values (one range for the CLI and the envs)
+sim-controller          | --controller           | simulate --controller pid
+sim-joints-3            | --joints               | simulate --joints 3
+sim-payload-neg         | --payload              | simulate --payload -2
+sim-payload-1e9         | [0, 5]                 | simulate --payload 1e9
+sim-payload-nan         | --payload              | simulate --payload nan
+sim-horizon-0           | --horizon              | simulate --horizon 0
+sim-horizon-1e9         | (0, 60]                | simulate --horizon 1e9
+sim-horizon-inf         | --horizon              | simulate --horizon inf
+sim-horizon-text        | --horizon              | simulate --horizon abc
+sim-noise-99            | --noise                | simulate --noise 99
+sim-substeps-0          | --substeps             | simulate --substeps 0
+sim-substeps-1000       | --substeps             | simulate --substeps 1000
+sim-plant               | --plant                | simulate --plant rigid
+sim-seed-neg            | --seed                 | simulate --seed -1
+# --- simulate: preset files
+sim-preset-name         | --preset               | simulate --preset nope
+sim-preset-binary       | binary                 | simulate --preset binary.json
+sim-preset-latin1       | UTF-8                  | simulate --preset latin1.json
+sim-preset-list         | list                   | simulate --preset list.json
+sim-preset-string       | JSON str               | simulate --preset string.json
+sim-preset-broken       | not valid JSON         | simulate --preset broken.json
+sim-preset-wrongtype    | 'L_e' must be a number | simulate --preset wrongtype.json
+sim-preset-bool         | 'K1' must be a number  | simulate --preset booltype.json
+sim-preset-unknownkey   | unknown key(s) 'gains' | simulate --preset unknownkey.json
+sim-preset-unknownfield | 'L_ee'                 | simulate --preset unknownfield.json
+sim-preset-kind         | 'kind'                 | simulate --preset badkind.json
+sim-preset-onejoint     | two objects            | simulate --preset onejoint.json
+sim-preset-folder       | not a file             | simulate --preset emptydir
+# --- simulate: outputs (checked before the simulation)
+sim-out-is-preset       | same path              | simulate --preset good.json --out good.json
+sim-out-is-preset-alias | same path              | simulate --preset good.json --out ./emptydir/../good.json
+sim-plot-is-out         | same path              | simulate --out new.png --plot new.png
+sim-plot-is-preset      | --plot                 | simulate --preset good.json --plot good.json
+sim-out-folder          | is a folder            | simulate --out emptydir
+sim-out-nofolder        | does not exist         | simulate --out missing/x.csv
+sim-plot-suffix         | .png                   | simulate --plot fig.xyz
+sim-plot-nosuffix       | unsupported            | simulate --plot fig
+sim-plot-folder         | --plot                 | simulate --plot emptydir
+sim-study-name          | unrecognized           | simulate --study-name x
+# --- replay
+replay-missing          | no such file           | replay --voltages nope.csv --out o.csv
+replay-binary           | binary                 | replay --voltages v_binary.csv --out o.csv
+replay-latin1           | UTF-8                  | replay --voltages v_latin1.csv --out o.csv
+replay-text             | line 2                 | replay --voltages v_text.csv --out o.csv
+replay-nonuniform       | uniform                | replay --voltages v_nonuniform.csv --out o.csv
+replay-missingcol       | v2                     | replay --voltages v_missingcol.csv --out o.csv
+replay-out-is-input     | same path              | replay --voltages v.csv --out v.csv
+replay-out-folder       | is a folder            | replay --voltages v.csv --out emptydir
+replay-payload-1e9      | --payload              | replay --voltages v.csv --out o.csv --payload 1e9
+replay-substeps-0       | --substeps             | replay --voltages v.csv --out o.csv --substeps 0
+replay-no-out           | --out                  | replay --voltages v.csv
+# --- reproduce
+repro-foreign           | --force                | reproduce --out foreign
+repro-file              | is a file              | reproduce --out afile
+repro-under-file        | not a folder           | reproduce --out afile/sub
+repro-plant             | --plant                | reproduce --plant rigid
+# --- cdm
+cdm-tau                 | --tau                  | cdm --tau 0 --gammas 2.5,2,2
+cdm-gamma               | gamma_2                | cdm --tau 0.75 --gammas 3.5,abc,1.7
+cdm-plant               | --plant                | cdm --tau 0.75 --gammas 2.5,2,2 --plant rigid
+cdm-payload             | --payload              | cdm --tau 0.75 --gammas 2.5,2,2 --payload 1e9
+cdm-sample-time         | --sample-time          | cdm --tau 0.75 --gammas 2.5,2,2 --sample-time 0
+cdm-plot-suffix         | --plot                 | cdm --tau 0.75 --gammas 2.5,2,2 --plot cd.doc
+cdm-plot-nofolder       | does not exist         | cdm --tau 0.75 --gammas 2.5,2,2 --plot missing/cd.png
+cdm-plot-is-file-input  | --plot                 | cdm --tau 0.75 --gammas 2.5,2,2 --plot emptydir
+# --- stability
+stab-plant              | --plant                | stability --plant rigid
+stab-payload            | --payload              | stability --payload 7
+stab-scenarios          | --scenarios            | stability --scenarios 0
+stab-preset-binary      | binary                 | stability --preset binary.json
+stab-preset-wrongtype   | 'L_e'                  | stability --preset wrongtype.json
+stab-preset-list        | list                   | stability --preset list.json
+# --- tune (the errors come before any storage is created)
+tune-study-empty        | must not be empty      | tune --study-name ''
+tune-study-blank        | must not be empty      | tune --study-name '  '
+tune-study-slash        | --study-name           | tune --study-name a/b
+tune-study-dotdot       | --study-name           | tune --study-name ..
+tune-journal-not        | not an Optuna journal  | tune --storage journal:notajournal.log --n-trials 1
+tune-journal-binary     | journal                | tune --storage journal:binary.log --n-trials 1
+tune-sqlite-not         | not a SQLite           | tune --storage sqlite:///notsqlite.db --n-trials 1
+tune-storage-scheme     | --storage              | tune --storage ftp://x/y --n-trials 1
+tune-storage-folder     | does not exist         | tune --storage sqlite:///missing/x.db --n-trials 1
+tune-space-list         | list                   | tune --space space_list.json
+tune-space-binary       | binary                 | tune --space space_binary.json
+tune-space-unknown      | bogus                  | tune --space space_unknown.json
+tune-space-ratio-text   | 'ratio' = 'ten' has the wrong type | tune --space space_ratio_text.json
+tune-space-params-int   | 'params' = 5           | tune --space space_params_int.json
+tune-space-missing      | no such file           | tune --space nope.json
+tune-ratio              | --ratio                | tune --ratio 0
+tune-n-trials           | --n-trials             | tune --n-trials 0
+tune-scenarios          | nowhere                | tune --scenarios nowhere
+tune-sampler            | --sampler              | tune --sampler grid
+tune-seed               | --seed                 | tune --seed -3
+tune-cost               | --cost must be one of iae | tune --cost l2
+tune-objective          | --objective must be one of | tune --objective single
+tune-constraint         | --constraint must be one of | tune --constraint lyapunov
+# --- report
+report-no-db            | no such study file     | report --storage sqlite:///nothere.db
+report-journal-not      | not an Optuna journal  | report --storage journal:notajournal.log
+report-study-slash      | --study-name           | report --study-name ../x
+report-versus-slash     | --versus               | report --versus a/b
+report-study-empty      | must not be empty      | report --study-name ''
+# --- rl (its parsers load nothing heavy; the checks come before SB3 trains anything)
+rl-no-action            | required               | rl
+rl-train-algo           | --algo                 | rl train --algo dqn
+rl-train-seed           | --seed                 | rl train --seed -1
+rl-train-foreign        | --force                | rl train --out foreign --timesteps 8
+rl-train-file           | is a file              | rl train --out afile --timesteps 8
+rl-train-env-kwargs     | --env-kwargs           | rl train --env-kwargs '[1]' --out new
+rl-train-hp-type        | learning_rate          | rl train --hyperparams '{"learning_rate": "fast"}' --out new
+rl-train-hp-int         | n_steps                | rl train --hyperparams '{"n_steps": 64.5}' --out new
+rl-eval-nomodel         | --model                | rl eval --model model
+rl-eval-missing         | --model                | rl eval --model nope
+rl-tune-study-empty     | must not be empty      | rl tune --study-name ''
+rl-tune-foreign         | --force                | rl tune --out foreign
+rl-export-nomodel       | --model                | rl export --model model --out p.onnx
+rl-export-missing       | --model                | rl export --model nope --out p.onnx
+# --- export
+export-foreign          | --force                | export --preset thesis --out foreign
+export-file             | is a file              | export --preset thesis --out afile
+export-preset-binary    | not UTF-8              | export --preset space_binary.json --out new
+export-preset-kind      | preset                 | export --preset space_unknown.json --out new
+export-name             | --name                 | export --preset thesis --out new --name a-b
+export-precision        | --precision            | export --preset thesis --out new --precision half
+export-v-sat            | --v-sat                | export --preset thesis --out new --v-sat 0
+# --- identify (and --arm, shared by simulate, replay, reproduce, stability, tune, rl train)
+identify-no-q           | lacks column(s) q1, q2 | identify --log v.csv --out arm.json
+identify-missing-log    | no such file           | identify --log nope.csv --out arm.json
+identify-binary-log     | binary                 | identify --log v_binary.csv --out arm.json
+identify-out-is-input   | --out                  | identify --log v.csv --out v.csv
+identify-out-dir        | is a folder            | identify --log v.csv --out emptydir
+arm-preset-file         | unknown key(s)         | simulate --arm good.json
+arm-binary              | not UTF-8              | tune --arm binary.json
+"""
+)
 
 
 def test_the_table_is_large_and_covers_every_command() -> None:

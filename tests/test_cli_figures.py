@@ -69,24 +69,8 @@ def test_one_colour_per_controller_family() -> None:
 
 
 def test_simulate_and_cdm_figures(tmp_path: Path, seen: dict[str, Figure], capsys: pytest.CaptureFixture) -> None:
-    assert (
-        main(
-            [
-                "simulate",
-                "--controller",
-                "ipd",
-                "--joints",
-                "1",
-                "--payload",
-                "0.8",
-                "--horizon",
-                "0.5",
-                "--plot",
-                str(tmp_path / "sim.png"),
-            ]
-        )
-        == 0
-    )
+    argv = "simulate --controller ipd --joints 1 --payload 0.8 --horizon 0.5 --plot".split()
+    assert main([*argv, str(tmp_path / "sim.png")]) == 0
     assert main(["cdm", "--tau", "0.75", "--gammas", "free,3.9809,1.7717", "--plot", str(tmp_path / "cd.svg")]) == 0
     capsys.readouterr()
     _assert_readable(seen)

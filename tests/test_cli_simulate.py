@@ -29,27 +29,8 @@ def test_simulate_json_matches_the_c_reference(capsys: pytest.CaptureFixture[str
 
 def test_simulate_csv_and_plot(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out, png = tmp_path / "o.csv", tmp_path / "o.png"
-    assert (
-        main(
-            [
-                "simulate",
-                "--controller",
-                "ipd",
-                "--joints",
-                "2",
-                "--horizon",
-                "0.5",
-                "--plant",
-                "linear",
-                "--out",
-                str(out),
-                "--plot",
-                str(png),
-                "--json",
-            ]
-        )
-        == 0
-    )
+    argv = "simulate --controller ipd --joints 2 --horizon 0.5 --plant linear --json".split()
+    assert main([*argv, "--out", str(out), "--plot", str(png)]) == 0
     assert set(json.loads(capsys.readouterr().out)) == {"joint2"}
     assert out.read_text().splitlines()[0] == "t,ref,q1,q2,v1,v2"
     table = np.loadtxt(out, delimiter=",", skiprows=1)

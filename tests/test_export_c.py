@@ -16,26 +16,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from scara_gym import controllers as ctl  # the packed columns: ctl.C_HI, ctl.C_K1, ...
 from scara_gym.baselines.scenarios import THESIS_SCENARIOS
 from scara_gym.codegen import FAULT_JUMP, FAULT_NONE, FAULT_NONFINITE, c_literal, generate_c
-from scara_gym.controllers import (
-    C_AW,
-    C_HI,
-    C_HPD,
-    C_K1,
-    C_K2,
-    C_K3,
-    C_K4,
-    C_KIND,
-    C_LDE,
-    C_LDY,
-    C_LE,
-    C_LY,
-    KIND_FUZZY,
-    FuzzyIPDConstants,
-    JointController,
-    pack_controllers,
-)
+from scara_gym.controllers import KIND_FUZZY, FuzzyIPDConstants, JointController, pack_controllers
 from scara_gym.errors import ParameterError
 from scara_gym.fuzzy.regions import closed_form
 from scara_gym.kernel import Disturbance, Scenario, simulate
@@ -91,7 +75,7 @@ def sum_h_scale(laws: tuple) -> float:
     """How many hundreds of volts the largest H_I + H_PD of a fuzzy pair holds (at least 1; 1 for an I-PD): the
     double map's few-ulp difference from thesis_map is relative to H, so a run's tolerance scales with it."""
     c = pack_controllers(laws)
-    return max(1.0, float(np.max(c[:, C_HI] + c[:, C_HPD])) / 100.0) if c[0, C_KIND] == KIND_FUZZY else 1.0
+    return max(1.0, float(np.max(c[:, ctl.C_HI] + c[:, ctl.C_HPD])) / 100.0) if c[0, ctl.C_KIND] == KIND_FUZZY else 1.0
 
 
 def check_loop_bound(laws: tuple, scenario: Scenario, precision: str) -> float:
@@ -115,11 +99,14 @@ def fixed_tick_bound(ctrl: np.ndarray, ref: np.ndarray, y: np.ndarray, mem: np.n
     """
     e = ref - y
     de, dy = e - mem[:, 2:4], y - mem[:, 4:6]
-    if ctrl[0, C_KIND] == KIND_FUZZY:
-        h = ctrl[:, C_HI] + ctrl[:, C_HPD]
+    if ctrl[0, ctl.C_KIND] == KIND_FUZZY:
+        h = ctrl[:, ctl.C_HI] + ctrl[:, ctl.C_HPD]
         return np.broadcast_to(2.0**-15 + h * (2.5 * 2.0**-29 + 2.0**-31), e.shape)
     terms = (
-        np.abs(ctrl[:, C_K1] * e) + np.abs(ctrl[:, C_K2] * de) + np.abs(ctrl[:, C_K3] * y) + np.abs(ctrl[:, C_K4] * dy)
+        np.abs(ctrl[:, ctl.C_K1] * e)
+        + np.abs(ctrl[:, ctl.C_K2] * de)
+        + np.abs(ctrl[:, ctl.C_K3] * y)
+        + np.abs(ctrl[:, ctl.C_K4] * dy)
     )
     return 4 * 2.0**-17 + 2.0**-29 * terms
 
@@ -217,7 +204,7 @@ def test_tick_matches_law_step_on_random_inputs(tmp_path: Path, variant: str) ->
     assert np.mean(np.abs(v_py) == V_SAT) > 0.05 and np.mean(np.abs(v_py) < V_SAT) > 0.05  # both branches hit
     if laws[0].anti_windup:  # the freeze branch is taken on a fair share of the draws
         plain = ctrl.copy()
-        plain[:, C_AW] = 0.0
+        plain[:, ctl.C_AW] = 0.0
         mem_plain = mem.copy()
         law_batch(ref, y, mem_plain, plain, V_SAT)
         assert np.mean(mem_plain[:, 0] != mem_py[:, 0]) > 0.05
@@ -332,24 +319,16 @@ def test_cli_export_refuses_a_foreign_folder_and_its_input(tmp_path: Path, capsy
 
 def test_fuzzy_constants_round_trip_in_the_source() -> None:
     """Every packed constant appears in the double source as a literal that reads back to the same double."""
-    law = FuzzyIPDConstants(
-        K1=1 / 3,
-        K2=2 / 7,
-        K3=0.1,
-        K4=1e-7,
-        L_e=0.3,
-        L_De=7.1,
-        L_y=1e5,
-        L_Dy=3.3,
-        H_I=2 / 3,
-        H_PD=1e-3,
-        de_sign="linear",
-    )
+    odd = {"K1": 1 / 3, "K2": 2 / 7, "H_I": 2 / 3}  # no short decimal form: the literal must carry 17 digits
+    law = FuzzyIPDConstants(**odd, K3=0.1, K4=1e-7, L_e=0.3, L_De=7.1, L_y=1e5, L_Dy=3.3, H_PD=1e-3, de_sign="linear")
     src = generate_c((law, law), name=NAME, precision="double").source
     row = src.split(f"{NAME}_joints[2] = {{")[1].split("}")[0].strip().lstrip("{")
     vals = [float(v) for v in row.split(",")[:-1]]
     c = law.packed()
-    assert vals == [c[C_K1], -c[C_K2], c[C_K3], c[C_K4], c[C_LE], c[C_LDE], c[C_LY], c[C_LDY], c[C_HI], c[C_HPD]]
+    columns = ("C_K1", "C_K2", "C_K3", "C_K4", "C_LE", "C_LDE", "C_LY", "C_LDY", "C_HI", "C_HPD")
+    want = [float(c[getattr(ctl, name)]) for name in columns]
+    want[1] = -want[1]  # the source holds -K2
+    assert vals == want
 
 
 def test_cli_export_check_prints_the_measured_differences(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

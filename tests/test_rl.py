@@ -7,11 +7,9 @@ every comparison is exact (bit-equal parameters, rewards and buffers), never a t
 from __future__ import annotations
 
 import json
-import os
 import pickle
 import signal
 import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -24,12 +22,10 @@ from scara_gym.errors import ParameterError
 from scara_gym.presets import THESIS_FUZZY, resolve_preset
 from scara_gym.tuning import rl
 from scara_gym.tuning.cli import main
+from tests._helpers import ENV, SCARA, SMALL_PPO, run_config
 
 TUNE = "ScaraFuzzyIPDTune-v0"
 SCHED = "ScaraFuzzyIPD-v0"
-SMALL_PPO = {"n_steps": 64, "batch_size": 64}
-ENV = {**os.environ, "PYTHONWARNINGS": "ignore"}
-SCARA = [sys.executable, "-c", "import sys; from scara_gym.tuning.cli import main; sys.exit(main())"]
 
 
 def _default_sigint() -> None:
@@ -92,21 +88,6 @@ def assert_same_state(a: Path, b: Path, algo: str) -> None:
         assert torch.equal(sa[k], sb[k]), k
 
 
-def cfg(**kw: object) -> rl.RunConfig:
-    base = {
-        "algo": "ppo",
-        "timesteps": 256,
-        "n_envs": 2,
-        "seed": 0,
-        "vec_env": "dummy",
-        "eval_freq": 0,
-        "eval_episodes": 8,
-        "hyperparams": SMALL_PPO,
-    }
-    base.update(kw)
-    return rl.RunConfig(**base)  # type: ignore[arg-type]
-
-
 # ---------------------------------------------------------------------------------------------------------
 # a trained agent shared by the learning, save/load and evaluation tests
 
@@ -115,19 +96,7 @@ def cfg(**kw: object) -> rl.RunConfig:
 def trained(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """PPO on the one-shot env, seed 0, 2,048 simulated episodes (the CI learning budget)."""
     out = tmp_path_factory.mktemp("rl") / "ppo"
-    rl.train(
-        rl.RunConfig(
-            algo="ppo",
-            timesteps=2048,
-            n_envs=2,
-            seed=0,
-            vec_env="dummy",
-            eval_freq=1024,
-            eval_episodes=16,
-            checkpoint_freq=1024,
-        ),
-        out,
-    )
+    rl.train(run_config(timesteps=2048, eval_freq=1024, eval_episodes=16, checkpoint_freq=1024, hyperparams={}), out)
     return out
 
 
@@ -183,9 +152,9 @@ def test_save_load_same_predictions(trained: Path, tmp_path: Path) -> None:
 
 def test_deterministic_training_same_rewards_twice(tmp_path: Path) -> None:
     """Same seed, same rewards and parameters: twice, once in this process and once in worker processes."""
-    rl.train(cfg(vec_env="dummy"), tmp_path / "a")
-    rl.train(cfg(vec_env="subproc"), tmp_path / "b")
-    rl.train(cfg(seed=1), tmp_path / "c")
+    rl.train(run_config(vec_env="dummy"), tmp_path / "a")
+    rl.train(run_config(vec_env="subproc"), tmp_path / "b")
+    rl.train(run_config(seed=1), tmp_path / "c")
     ra, rb, rc = (monitor_rewards(tmp_path / x) for x in "abc")
     assert len(ra) == 256 and ra == rb
     assert ra != rc  # another seed, other tasks and actions
@@ -205,7 +174,7 @@ def test_deterministic_training_same_rewards_twice(tmp_path: Path) -> None:
 def test_resume_after_interruption_is_exact(
     tmp_path: Path, algo: str, env_id: str, hp: dict, total: int, ckpt: int, crash: int
 ) -> None:
-    c = cfg(
+    c = run_config(
         algo=algo, env_id=env_id, hyperparams=hp, timesteps=total, checkpoint_freq=ckpt, eval_freq=ckpt, eval_episodes=2
     )
     ref = rl.train(c, tmp_path / "ref")
@@ -276,7 +245,7 @@ def test_resume_after_sigkill_through_the_cli(tmp_path: Path) -> None:
     )
     assert r.returncode == 0, r.stderr
     assert "trained 2048 steps" in r.stdout
-    rl.train(cfg(timesteps=2048, checkpoint_freq=256), tmp_path / "ref")
+    rl.train(run_config(timesteps=2048, checkpoint_freq=256), tmp_path / "ref")
     assert_same_state(tmp_path / "ref", out, "ppo")
     assert monitor_rewards(tmp_path / "ref") == monitor_rewards(out)
     stored = json.loads((out / rl.CONFIG_FILE).read_text())
@@ -417,7 +386,7 @@ def test_scheduler_agent_replay_matches_the_env_and_evaluates(tmp_path: Path) ->
     from scara_gym.baselines.scenarios import THESIS_SCENARIOS
 
     run = tmp_path / "sched"
-    rl.train(cfg(env_id=SCHED, timesteps=128, eval_episodes=2), run)
+    rl.train(run_config(env_id=SCHED, timesteps=128, eval_episodes=2), run)
     agent = rl.load_agent(run)
     env = agent.make_env()
     res, ctrls, ret = rl.schedule(agent, env, THESIS_SCENARIOS["both-0kg"])
@@ -502,7 +471,7 @@ def test_hyperparams_files_read_as_rl_zoo_reads_them() -> None:
 def test_hyperparameter_search_through_the_study_storage(tmp_path: Path) -> None:
     import optuna
 
-    base = cfg(timesteps=128, eval_episodes=4)
+    base = run_config(timesteps=128, eval_episodes=4)
     url = f"journal:{tmp_path / 'hp.log'}"
     study = rl.tune_hyperparams(base, tmp_path / "hp", storage=url, study_name="hp", n_trials=2, seed=0)
     done = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
@@ -516,7 +485,7 @@ def test_hyperparameter_search_through_the_study_storage(tmp_path: Path) -> None
     again = rl.tune_hyperparams(base, tmp_path / "hp", storage=url, study_name="hp", n_trials=1, seed=0)
     assert len(again.trials) == 3  # resumed by name
     with pytest.raises(ParameterError, match="another base configuration"):
-        rl.tune_hyperparams(cfg(timesteps=256), tmp_path / "hp", storage=url, study_name="hp", n_trials=1)
+        rl.tune_hyperparams(run_config(timesteps=256), tmp_path / "hp", storage=url, study_name="hp", n_trials=1)
 
 
 def _descendants(pid: int) -> set[int]:

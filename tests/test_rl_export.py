@@ -14,6 +14,7 @@ import torch
 from scara_gym.tuning import rl
 from scara_gym.tuning.cli import main
 from scara_gym.tuning.rl.export import EXPORT_TOL, INPUT_NAME, OUTPUT_NAME, DeterministicActor
+from tests._helpers import SMALL_PPO, run_config
 
 ort = pytest.importorskip("onnxruntime")
 
@@ -22,19 +23,8 @@ ort = pytest.importorskip("onnxruntime")
 def run(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A tiny PPO run (256 one-shot episodes) with observation normalisation, so the normaliser is exported too."""
     out = tmp_path_factory.mktemp("rl-export") / "ppo"
-    rl.train(
-        rl.RunConfig(
-            algo="ppo",
-            timesteps=256,
-            n_envs=2,
-            seed=0,
-            vec_env="dummy",
-            eval_freq=0,
-            eval_episodes=2,
-            hyperparams={"n_steps": 64, "batch_size": 64, "normalize": {"norm_obs": True, "norm_reward": False}},
-        ),
-        out,
-    )
+    normalize = {"normalize": {"norm_obs": True, "norm_reward": False}}
+    rl.train(run_config(eval_episodes=2, hyperparams={**SMALL_PPO, **normalize}), out)
     return out
 
 
