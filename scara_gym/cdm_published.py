@@ -1,6 +1,6 @@
 """The thesis' published CDM I-PD gains against the indices it states for them (chapter 5.2, appendix B).
 
-:func:`report_published` designs the I-PD again from the stated indices (:func:`scara_gym.cdm.design_ipd`) on
+:func:`report_published` designs the I-PD again from the stated indices (:func:`scara_gym.cdm.ipd.design_ipd`) on
 each joint model and gives the indices the published gains (:data:`scara_gym.presets.THESIS_IPD`) really
 have. The names are also reachable as ``scara_gym.cdm.report_published`` etc.
 """
@@ -72,7 +72,7 @@ class PublishedJointReport:
         The indices appendix B states.
     achieved : Mapping of str to CDMIndices
         ``achieved[plant]``: the indices of the published gains on each joint model of
-        :data:`~scara_gym.cdm.PLANTS`.
+        :data:`~scara_gym.cdm.ipd.PLANTS`.
     redesign : Mapping of str to Mapping of str to IPDDesign
         ``redesign[plant]``: the I-PD designed from the chapter-5.2 indices: ``"least squares"`` uses all
         stated gammas (the first n-1 for the decoupled model, which has only two), ``"gamma_1 free"`` keeps

@@ -184,7 +184,7 @@ class CompiledScenarios(NamedTuple):
     """Scenarios stacked into the arrays the jitted core reads (padded to the longest horizon).
 
     A named tuple, so that numba takes it as one argument: the task arrays of S scenarios (or of the B slots
-    of a :class:`~scara_gym.kernel.EpisodeBatch`) travel into the jitted code together, indexed by scenario.
+    of a :class:`~scara_gym.kernel.batch.EpisodeBatch`) travel into the jitted code together, indexed by scenario.
 
     Parameters
     ----------

@@ -86,8 +86,8 @@ def test_the_site_builds_without_warnings_and_has_its_pages(site: Path) -> None:
 def test_the_api_reference_renders_the_numpydoc_sections(site: Path) -> None:
     import re
 
-    html = (site / "api" / "scara_gym.kernel.html").read_text()
-    simulate = html[html.index('id="scara_gym.kernel.simulate"') :]
+    html = (site / "api" / "scara_gym.kernel.episode.html").read_text()  # the face's page is not indexed: no ids
+    simulate = html[html.index('id="scara_gym.kernel.episode.simulate"') :]
     simulate = simulate[: simulate.index("</dd>", simulate.index("Raises"))]
     for section in ("Parameters", "Returns", "Raises"):
         assert re.search(rf">{section}<", simulate), section  # a field list, not the literal text of the docstring
