@@ -31,7 +31,8 @@ from scara_gym.errors import ParameterError, check_finite, check_nonnegative, ch
 from scara_gym.kernel import JOINT_SETS
 from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams, check_no_coulomb
 from scara_gym.stability.task.arm import arm_constants
-from scara_gym.stability.task.reach import HandoffCheck, ReachResult, enclose, initial_zonotope, norm_factor
+from scara_gym.stability.task.free_hold import FreeHandoff
+from scara_gym.stability.task.reach import Handoff, HandoffCheck, ReachResult, enclose, initial_zonotope, norm_factor
 from scara_gym.trajectory import Move
 
 HOLD_BOX_DEG = 0.25
@@ -360,6 +361,14 @@ def _handoff_from(cell: TaskCell, sp: np.ndarray) -> int:
     return int(off[-1]) + 2 if off.size else 0
 
 
+def _free_hold_step(free: FreeHandoff) -> HoldStep:
+    """The certificate a single-joint cell handed over to, as a :class:`HoldStep` (uncertified if none)."""
+    h = free.hold
+    if h is None:
+        return HoldStep(False, None, math.nan, 0.0, "", free.reason, 0.0)
+    return HoldStep(True, h.P, h.rho, h.c_cap, h.describe(), "", h.seconds, [list(h.box)])
+
+
 def _leaf(
     laws: tuple[IPDGains, IPDGains],
     cell: TaskCell,
@@ -388,10 +397,17 @@ def _leaf(
         r1 = enclose(laws, ctl, sp, cell.start_deg, z0, sp_w, sp_abs, k, T, v_sat, n_ticks=pre, **opts)
         if not r1.ok:
             return LeafResult(cell, False, r1.reason, r1, None, time.perf_counter() - t0, depth)
-        hold = hold_step(laws, cell.goal_deg, cell.payload, arm, T, v_sat, cell.box_hw_deg)
-        if not hold.certified:
-            return LeafResult(cell, False, hold.reason, r1, hold, time.perf_counter() - t0, depth)
-        check = HandoffCheck(hold.P, cell.goal_deg, laws)  # type: ignore[arg-type]
+        free: FreeHandoff | None = None
+        if cell.joints == "both":
+            hold = hold_step(laws, cell.goal_deg, cell.payload, arm, T, v_sat, cell.box_hw_deg)
+            if not hold.certified:
+                return LeafResult(cell, False, hold.reason, r1, hold, time.perf_counter() - t0, depth)
+            check: Handoff = HandoffCheck(hold.P, cell.goal_deg, laws)  # type: ignore[arg-type]
+            level = hold.c_cap
+        else:  # one joint free: the hold is certified on the way, for the free joint 2's hull (free_hold)
+            c = int(cell.joints)
+            free = FreeHandoff(laws[c - 1], c, cell.goal_deg[c - 1], cell.payload, k, T, v_sat)
+            check, level = free, 1.0
         r2 = enclose(
             laws,
             ctl,
@@ -405,18 +421,23 @@ def _leaf(
             v_sat,
             n_ticks=n,
             n0=pre,
-            handoff=check,  # type: ignore[arg-type]
+            handoff=check,
             handoff_from=hf,
-            handoff_level=hold.c_cap,
+            handoff_level=level,
             **opts,
         )
+        if free is not None:
+            hold = _free_hold_step(free)
     except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:  # a verdict, never a crash
         return LeafResult(
             cell, False, f"the enclosure failed numerically ({exc})", None, None, time.perf_counter() - t0, depth
         )
+    reason = r2.reason
+    if not r2.ok and free is not None and not hold.certified:
+        reason = f"{reason}; {free.reason}"
     r = ReachResult(
         r2.ok,
-        r2.reason,
+        reason,
         r2.ticks,
         np.vstack([r1.lo[:-1], r2.lo]),
         np.vstack([r1.hi[:-1], r2.hi]),
@@ -486,6 +507,15 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
         "certificate's invariant ellipsoid at the goal after the move, stays in its region and converges "
         "exponentially to the goal"
     )
+    if cell.joints != "both":
+        c, f = int(cell.joints), 3 - int(cell.joints)
+        proves = (
+            f"every task of the cell (any payload of the range, any initial offset of the box, from rest with the "
+            f"memory at the start's equilibrium; joint {f} free at 0 V) stays inside the verified enclosure tick by "
+            f"tick, enters the invariant ellipsoid of the hold of joint {c} with joint {f} free, stays in its region "
+            f"and converges exponentially: joint {c} to its goal, both speeds to 0"
+            + (", joint 2's angle to a limit inside the certificate's interval" if f == 2 else "")
+        )
     t0 = time.perf_counter()
 
     def verdict(ok: bool, why: str, leaves: list[LeafResult], frac: float, exhausted: bool = False) -> TaskVerdict:
@@ -498,14 +528,8 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
             )
         if law.anti_windup:
             return verdict(False, "the enclosure does not cover the anti-windup switch", [], 0.0)
-    if cell.joints != "both":
-        return verdict(
-            False,
-            "the hold step needs both joints under control (a free joint has no set point and "
-            "the set-point certificate's loop controls both)",
-            [],
-            0.0,
-        )
+    if cell.joints != "both" and any(cell.box_hw_deg):
+        return verdict(False, "a single-joint cell with a box of goals is not enclosed (give a point goal)", [], 0.0)
     todo: list[tuple[TaskCell, int]] = [(cell, 0)]
     leaves: list[LeafResult] = []
     vol = cell.volume()

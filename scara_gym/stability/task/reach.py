@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import Protocol
 
 import numpy as np
 
@@ -143,6 +144,15 @@ def norm_factor(P: np.ndarray, L: np.ndarray) -> float:
     return 1.0 / math.sqrt(1.0 - e / (lam - e))
 
 
+class Handoff(Protocol):
+    """A test of the handoff: :meth:`bound` of the enclosure's zonotope, compared with the reach's
+    ``handoff_level``."""
+
+    def bound(self, z: Zonotope) -> float:
+        """An upper bound of the hold's norm over the zonotope (or a ratio to its capture level)."""
+        ...
+
+
 class HandoffCheck:
     """Bound on sup ||x~||_P over a zonotope at a hold at ``goal_deg``: x~ = (q - g DEG, q', u_I - K3 g,
     e(n-1) - 0, y(n-1) - g) in the certificate's units, with e(n-1) = g - y(n-1) once sp(n-1) = g."""
@@ -188,7 +198,7 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
     v_sat: float,
     *,
     n_ticks: int,
-    handoff: HandoffCheck | None = None,
+    handoff: Handoff | None = None,
     handoff_from: int = 0,
     handoff_level: float = 0.0,
     check_every: int = 25,
@@ -335,4 +345,13 @@ def _grew(n: int, r: np.ndarray) -> str:
     return f"the enclosure blew up at tick {n}: half-width of {names[k]} {r[k] / units[k]:.3g} (deg, deg/s or V)"
 
 
-__all__ = ["GROWTH_LIMITS", "N_X", "HandoffCheck", "ReachResult", "enclose", "initial_zonotope", "norm_factor"]
+__all__ = [
+    "GROWTH_LIMITS",
+    "N_X",
+    "Handoff",
+    "HandoffCheck",
+    "ReachResult",
+    "enclose",
+    "initial_zonotope",
+    "norm_factor",
+]

@@ -1,0 +1,420 @@
+"""The hold step of the task certificate with one joint free (a single-joint move: the other joint gets 0 V):
+a robust quadratic contraction of the controlled joint's error, both joints' speeds and the controller memory,
+for every Jacobian of the one-tick map in an interval matrix (docs/stability/task.md, "One joint free").
+
+A free joint has no set point, so the set-point certificate (which controls both joints) does not apply. What
+converges is the reduced error x~ = (q_c - g DEG [rad], q1' [rad/s], q2' [rad/s], u_Ic(n-1) - K3 g [V],
+y_c(n-1) - g [deg]) of the controlled joint c at its goal g; the free joint's angle is a parameter of the map
+(joint 2's sets the inertia; joint 1's enters nothing), confined to an interval Q by a drift bound.
+
+The map. Once the reference is at g (so e_c(n-1) = g - y_c(n-1), Lemma 0 of the task page), one tick is, in
+real arithmetic, x~(n+1) = F(x~(n); q_f, m) with F linear in the law's rows (u_I, y: exact, and v = a_v' x~,
+unsaturated in the region) and the kernel's RK4 tick f for the arm's rows. F(0; q_f, m) = 0 for every q_f and
+m (at rest with 0 V the arm stays). For x~ in a box B, q_f in Q and m in M, the mean value theorem row by row
+gives F(x~) = A x~ with each row of A in the row of the interval matrix [A] = [J] S (S: the exact linear map
+from x~ to the arm's inputs, [J] the interval Jacobian of f over the box of inputs, :func:`.arm.arm_enclosure`).
+
+The certificate. Write [A] = A_0 + sum_k delta_k r_k e_(i_k) e_(j_k)', |delta_k| <= 1, one term per uncertain
+entry. Then x+ = A_0 x + E w with w_k = delta_k x_(j_k), so w_k^2 <= x_(j_k)^2, and (S-procedure) if P > 0,
+lambda_k >= 0 and
+
+    M = [[A_0' P A_0 - rho^2 P + sum_k lambda_k e_(j_k) e_(j_k)',  A_0' P E],
+         [E' P A_0,                                               E' P E - diag(lambda)]]  <= 0
+
+then x+' P x+ <= rho^2 x' P x for every such x+, i.e. ||F(x~)||_P <= rho ||x~||_P on B. The SDP (cvxpy with
+Clarabel, bisection on rho) only proposes P and lambda; :func:`verify` checks M <= 0 and P > 0 in numpy with a
+bound on the evaluation's rounding (Weyl), so a solver's status is never the proof. The capture level c_cap is
+the largest c with the ellipsoid {||x~||_P <= c} inside B and inside |v| <= v_sat; it is forward invariant.
+
+The drift. The free joint 2's angle moves by Delta q2 = f_q2 - q2 = a' x~ with a in an interval row (the same
+mean value argument), so |Delta q2| <= kappa ||x~||_P, and from a handoff at level c the total drift is at most
+D = c kappa / (1 - rho): the certificate holds for every tick after a handoff whose q2 hull widened by D lies in
+Q (induction on the tick: q2(n) in Q and x~(n) in the ellipsoid give both at n + 1).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+import warnings
+from dataclasses import dataclass
+
+import numpy as np
+
+from scara_gym.controllers import IPDGains
+from scara_gym.params import DEG
+from scara_gym.stability.task.arm import arm_enclosure
+from scara_gym.stability.task.reach import N_X, XQ, XU, XW, XY, norm_factor
+from scara_gym.stability.task.zonotope import U52, Zonotope, affine, gamma, outward, with_box
+
+RAD2DEG = 1.0 / DEG
+N_R = 5
+"""Reduced error state: q_c - g DEG [rad], q1', q2' [rad/s], u_Ic(n-1) - K3 g [V], y_c(n-1) - g [deg]."""
+BOX_TEMPLATE = np.array([0.2 * DEG, 2.0 * DEG, 2.0 * DEG, 0.5, 0.2])
+"""The region B's half-widths at scale 1 [rad, rad/s, rad/s, V, deg]; :func:`free_hold_step` tries the scales
+:data:`BOX_SCALES` from the largest down and keeps the first it certifies."""
+BOX_SCALES = (4.0, 2.0, 1.0, 0.5, 0.25, 0.125)
+RHO_TOL = 2e-6
+"""Bisection tolerance on rho (per tick)."""
+Q_GRID = 0.05 * DEG
+Q_PAD = 0.5 * DEG
+"""Joint 2's interval Q for a free joint 2: its hull at the handoff test widened by Q_PAD and rounded out to a
+multiple of Q_GRID [rad] (hulls a tick apart then share a certificate)."""
+SMALL_TERM = 1e-7
+"""Uncertainty terms smaller than this (in the SDP's coordinates) are bounded after the SDP, not in it."""
+
+
+@dataclass
+class FreeHold:
+    """A verified hold with joint ``free`` (1 or 2) free: ``P`` (5 x 5, in x~'s units), ``rho`` (verified
+    contraction per tick), ``c_cap`` (capture level), ``kappa`` (drift of q2 per unit of ||x~||_P [rad]),
+    ``q_free`` (the interval Q of joint 2's angle it holds for [rad]; None when joint 1 is free; a handoff at
+    level c needs joint 2's hull widened by c kappa / (1 - rho) inside Q), ``box`` (B's
+    half-widths), ``seconds``."""
+
+    controlled: int
+    goal_deg: float
+    P: np.ndarray
+    rho: float
+    c_cap: float
+    kappa: float
+    q_free: tuple[float, float] | None
+    box: np.ndarray
+    seconds: float
+
+    def describe(self) -> str:
+        """The region in words."""
+        b = self.box
+        q = "" if self.q_free is None else f", q2 in [{self.q_free[0] / DEG:.4g}, {self.q_free[1] / DEG:.4g}] deg"
+        return (
+            f"|q{self.controlled} - g| <= {b[0] / DEG:.3g} deg, |q'| <= {b[1] / DEG:.3g}, {b[2] / DEG:.3g} deg/s, "
+            f"|u_I - K3 g| <= {b[3]:.3g} V, |y(n-1) - g| <= {b[4]:.3g} deg, v unsaturated{q}"
+        )
+
+
+def _input_map(law: IPDGains, c: int) -> np.ndarray:
+    """S (7 x 5): the arm's inputs u = (q1, q2, q1', q2', v1, v2, m) as a linear function of x~ (offsets apart)."""
+    k1, k2, k3, k4 = law.digital
+    S = np.zeros((7, N_R))
+    S[c, 0] = 1.0
+    S[2, 1] = 1.0
+    S[3, 2] = 1.0
+    S[4 + c, 0] = (k2 - k1 - k3 - k4) * RAD2DEG
+    S[4 + c, 3] = 1.0
+    S[4 + c, 4] = k4 - k2
+    return S
+
+
+def interval_matrix(
+    law: IPDGains,
+    c: int,
+    goal_deg: float,
+    box: np.ndarray,
+    q_free: tuple[float, float] | None,
+    payload: tuple[float, float],
+    arm_k: np.ndarray,
+    T: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(A_0, E, C, a_0, R_a): the one-tick map's Jacobians in x~ over the box |x~| <= ``box``, joint 2's angle
+    in ``q_free`` (when free) and the payload range, as A_0 + E diag(delta) C with |delta_k| <= 1 (one term per
+    uncertain entry (i, j) of the arm's interval Jacobian [J], E's column r_ij e_i and C's row the input map's row
+    S_j, so that an entry's uncertainty multiplies the input it belongs to, the voltage whole; and one per law
+    coefficient for its rounding); and joint 2's drift row a = f_q2 - q2 = a_0 + sum_k delta_k R_a[k] (none when
+    joint 2 is controlled), all widened by their evaluation's rounding."""
+    k1, k2, _, _ = law.digital
+    S = _input_map(law, c)
+    ustar = np.zeros(7)
+    ustar[c] = goal_deg * DEG
+    ur = np.abs(S) @ box * (1.0 + gamma(N_R)) + np.abs(ustar) * 2 * U52
+    lo, hi = ustar - ur, ustar + ur
+    if q_free is not None:
+        lo[1], hi[1] = q_free
+    lo[6], hi[6] = payload
+    _, _, Jlo, Jhi = arm_enclosure(*outward(lo, hi), arm_k, T, 1)
+    Jm = 0.5 * (Jlo + Jhi)
+    Jr = np.maximum(Jhi - Jm, Jm - Jlo) * (1.0 + 4 * U52)
+    used = np.flatnonzero(np.any(S != 0.0, axis=1))  # the inputs that move with x~
+    rows = (c, 2, 3)  # the outputs q_c, q1', q2'
+    A0 = np.zeros((N_R, N_R))
+    A0[0:3] = Jm[list(rows)][:, used] @ S[used]
+    A0[3] = [(k2 - k1) * RAD2DEG, 0.0, 0.0, 1.0, -k2]
+    A0[4, 0] = RAD2DEG
+    Ecols, Crows = [], []
+    for i, out in enumerate(rows):
+        # the product's rounding: a box per entry, gamma |J_mid| |S|, as terms of their own (rows of C unit vectors)
+        err = gamma(len(used)) * (np.abs(Jm[out, used]) @ np.abs(S[used]))
+        for j in used:
+            if Jr[out, j] > 0.0:
+                e = np.zeros(N_R)
+                e[i] = Jr[out, j]
+                Ecols.append(e)
+                Crows.append(S[j].copy())
+        for j in np.flatnonzero(err > 0.0):
+            e = np.zeros(N_R)
+            e[i] = err[j]
+            Ecols.append(e)
+            Crows.append(np.eye(N_R)[j])
+    for i in (3, 4):  # the law's coefficients as floats
+        for j in np.flatnonzero(A0[i] != 0.0):
+            e = np.zeros(N_R)
+            e[i] = abs(A0[i, j]) * 4 * U52
+            Ecols.append(e)
+            Crows.append(np.eye(N_R)[j])
+    E = np.array(Ecols).T if Ecols else np.zeros((N_R, 0))
+    C = np.array(Crows) if Crows else np.zeros((0, N_R))
+    if q_free is None:
+        return A0, E, C, np.zeros(N_R), np.zeros((0, N_R))
+    # the drift row a = [J]_q2 S: a_0 plus terms r_j S_j (the uncertain entries) and the rounding per entry
+    a0 = Jm[1, used] @ S[used]
+    a_err = gamma(len(used)) * (np.abs(Jm[1, used]) @ np.abs(S[used]))
+    terms = [Jr[1, j] * S[j] for j in used if Jr[1, j] > 0.0] + [a_err[j] * np.eye(N_R)[j] for j in range(N_R)]
+    return A0, E, C, a0, np.array(terms)
+
+
+def _lmi(A: np.ndarray, E: np.ndarray, C: np.ndarray, P: np.ndarray, lam: np.ndarray, rho: float) -> np.ndarray:
+    """M of the module docstring for A_0 = ``A``, the terms E, C and the multipliers lambda."""
+    top = A.T @ P @ A - rho**2 * P + C.T @ (lam[:, None] * C)
+    off = A.T @ P @ E
+    bot = E.T @ P @ E - np.diag(lam)
+    M = np.block([[top, off], [off.T, bot]])
+    return 0.5 * (M + M.T)
+
+
+def verify(A: np.ndarray, E: np.ndarray, C: np.ndarray, P: np.ndarray, lam: np.ndarray, rho: float) -> bool:
+    """True when P > 0, lambda >= 0 and M <= 0 (module docstring) hold in real arithmetic for these floats:
+    the largest eigenvalue of the float M plus a bound on its rounding and on the eigensolver's error is < 0,
+    and the least eigenvalue of P minus the same kind of bound is > 0 (Weyl's inequality)."""
+    if not (np.all(np.isfinite(P)) and np.all(np.isfinite(lam)) and np.all(lam >= 0.0)):
+        return False
+    P = 0.5 * (P + P.T)
+    n, K = A.shape[0], E.shape[1]
+    M = _lmi(A, E, C, P, lam, rho)
+    B = np.hstack([np.abs(A), np.abs(E)])
+    absM = B.T @ np.abs(P) @ B
+    absM[:n, :n] += rho**2 * np.abs(P) + np.abs(C).T @ (lam[:, None] * np.abs(C))
+    absM[n:, n:] += np.diag(lam)
+    err = 4.0 * gamma(2 * (n + K)) * float(np.linalg.norm(absM, "fro"))
+    eig_err = 16.0 * (n + K) * U52 * float(np.linalg.norm(M, 2))
+    p_err = 16.0 * n * U52 * float(np.linalg.norm(P, 2))
+    return bool(np.max(np.linalg.eigvalsh(M)) + err + eig_err < 0.0 and np.min(np.linalg.eigvalsh(P)) > p_err)
+
+
+def _solve(A: np.ndarray, E: np.ndarray, C: np.ndarray, rho: float) -> tuple[np.ndarray, np.ndarray] | None:
+    """A candidate (P, lambda) for the LMI at ``rho`` from the SDP (P >= I, M <= -eps I), or None."""
+    import cvxpy as cp
+
+    n, K = A.shape[0], E.shape[1]
+    P = cp.Variable((n, n), symmetric=True)
+    lam = cp.Variable(K, nonneg=True)
+    top = A.T @ P @ A - rho**2 * P + C.T @ cp.diag(lam) @ C
+    off = A.T @ P @ E
+    bot = E.T @ P @ E - cp.diag(lam)
+    M = cp.bmat([[top, off], [off.T, bot]])
+    cons = [P >> np.eye(n), 0.5 * (M + M.T) << -1e-8 * np.eye(n + K)]
+    prob = cp.Problem(cp.Minimize(cp.trace(P)), cons)
+    try:
+        with warnings.catch_warnings():  # an inaccurate answer is caught by verify, not by a warning
+            warnings.simplefilter("ignore")
+            prob.solve(solver=cp.CLARABEL)
+    except (cp.error.SolverError, ArithmeticError, ValueError):
+        return None
+    if P.value is None or lam.value is None:
+        return None
+    return np.array(P.value), np.maximum(np.array(lam.value), 0.0)
+
+
+def _preconditioner(Ah: np.ndarray) -> np.ndarray | None:
+    """T_0 with T_0' T_0 = P_0, the nominal map's Lyapunov matrix (A' P_0 A - P_0 = -I), or None."""
+    import scipy.linalg as sl
+
+    try:
+        P0 = sl.solve_discrete_lyapunov(Ah.T, np.eye(Ah.shape[0]))
+        return np.linalg.cholesky(0.5 * (P0 + P0.T)).T
+    except (np.linalg.LinAlgError, ValueError):
+        return None
+
+
+def _contraction(A0: np.ndarray, E: np.ndarray, C: np.ndarray, box: np.ndarray) -> tuple[float, np.ndarray] | None:
+    """The smallest verified rho < 1 (bisection to :data:`RHO_TOL`) and its P in x~'s units, or None.
+
+    The SDP is solved in coordinates where the nominal map's Lyapunov matrix (A_0' P_0 A_0 - P_0 = -I) is the
+    identity (the slow integral mode makes P_0 ill-conditioned otherwise); terms whose size there is below
+    :data:`SMALL_TERM` are left out of the SDP and added after it as a perturbation Delta with
+    |Delta| <= sum_k |E_k| |C_k| entrywise: ||Delta x||_P <= sqrt(cond P) ||Delta||_2 ||x||_P, so the verified
+    rate is rho + sqrt(cond P) || sum_k |E_k| |C_k| ||_2. Every check is made on the returned P in x~ / box
+    coordinates, whatever coordinates found it."""
+    if not (np.all(np.isfinite(A0)) and np.all(np.isfinite(E)) and np.all(np.isfinite(C))):
+        return None
+    D = box  # x^ = x~ / box: A^ = D^-1 A D, E^ = D^-1 E, C^ = C D
+    Ah = A0 * D[None, :] / D[:, None]
+    Eh = E / D[:, None] * (1.0 + 4 * U52)
+    Ch = C * D[None, :] * (1.0 + 4 * U52)
+    r0 = float(np.max(np.abs(np.linalg.eigvals(Ah))))
+    T0 = _preconditioner(Ah) if r0 < 1.0 else None
+    if T0 is None:
+        return None
+    Ti = np.linalg.inv(T0)
+    At, Et, Ct = T0 @ Ah @ Ti, T0 @ Eh, Ch @ Ti
+    big = np.linalg.norm(Et, axis=0) * np.linalg.norm(Ct, axis=1) > SMALL_TERM
+    Eb, Cb = Eh[:, big], Ch[big]
+    small = np.abs(Eh[:, ~big]) @ np.abs(Ch[~big])
+    eps = float(np.linalg.norm(small, 2)) * (1.0 + 1e-6) + 1e-300 if small.size else 0.0
+
+    def attempt(rho: float) -> np.ndarray | None:
+        sol = _solve(At, Et[:, big], Ct[big], rho)
+        if sol is None:
+            return None
+        Ph = T0.T @ sol[0] @ T0
+        Ph = 0.5 * (Ph + Ph.T)
+        if not verify(Ah, Eb, Cb, Ph, sol[1], rho):
+            return None
+        ev = np.linalg.eigvalsh(Ph)
+        if not ev[0] > 0.0 or rho + math.sqrt(ev[-1] / ev[0]) * (1.0 + 1e-6) * eps >= 1.0:
+            return None
+        return Ph
+
+    hi = 1.0 - 1e-7
+    Ph = attempt(hi)
+    if Ph is None:
+        return None
+    best = (hi, Ph)
+    lo = r0
+    while hi - lo > RHO_TOL:
+        mid = 0.5 * (lo + hi)
+        Ph = attempt(mid)
+        if Ph is not None:
+            best, hi = (mid, Ph), mid
+        else:
+            lo = mid
+    rho, Ph = best
+    ev = np.linalg.eigvalsh(Ph)
+    rho_total = rho + math.sqrt(ev[-1] / ev[0]) * (1.0 + 1e-6) * eps
+    Dinv = 1.0 / D
+    return rho_total, Ph * Dinv[:, None] * Dinv[None, :]
+
+
+def free_hold_step(
+    law: IPDGains,
+    controlled: int,
+    goal_deg: float,
+    payload: tuple[float, float],
+    q_free: tuple[float, float] | None,
+    arm_k: np.ndarray,
+    T: float,
+    v_sat: float,
+) -> FreeHold | str:
+    """The hold of joint ``controlled`` (1 or 2) at ``goal_deg`` with the other joint free (module docstring),
+    for joint 2's angle in ``q_free`` [rad] (when joint 2 is free) and the payload range [kg]: a verified
+    :class:`FreeHold`, or why not (a string)."""
+    t0 = time.perf_counter()
+    c = controlled - 1
+    k1, k2, k3, k4 = law.digital
+    a_v = np.array([(k2 - k1 - k3 - k4) * RAD2DEG, 0.0, 0.0, 1.0, k4 - k2])
+    why = "no box scale gave a verified contraction"
+    for scale in BOX_SCALES:
+        box = BOX_TEMPLATE * scale
+        A0, E, C, a0, Ra = interval_matrix(law, c, goal_deg, box, q_free, payload, arm_k, T)
+        got = _contraction(A0, E, C, box)
+        if got is None:
+            continue
+        rho, P = got
+        L = np.linalg.cholesky(P)
+        f = norm_factor(P, L)
+        if not math.isfinite(f):
+            why = "the certificate's P is too ill-conditioned to bound its norms"
+            continue
+        Pinv = np.linalg.inv(P)
+        res = float(np.linalg.norm(Pinv @ P - np.eye(N_R), 2))
+        if not res < 1e-6:
+            continue
+        infl = f * (1.0 + 2.0 * res)  # sqrt(h' P^-1 h) for the true inverse, above the float one's
+        norms = np.sqrt(np.maximum(np.diag(Pinv), 0.0)) * infl
+        nv = math.sqrt(max(float(a_v @ Pinv @ a_v), 0.0)) * infl * (1.0 + 1e-9)
+        c_cap = float(min(np.min(box / norms), v_sat / nv)) * (1.0 - 1e-6)
+        kappa = 0.0
+        if q_free is not None:
+            terms = [math.sqrt(max(float(a @ Pinv @ a), 0.0)) for a in (a0, *Ra)]
+            kappa = (terms[0] + sum(terms[1:])) * infl * (1.0 + 1e-9)
+        return FreeHold(controlled, goal_deg, P, rho, c_cap, kappa, q_free, box, time.perf_counter() - t0)
+    return why
+
+
+class FreeHandoff:
+    """The handoff test of a single-joint cell: the reduced error x~ as an affine function of the reach's state,
+    and the certificate at the goal, recomputed when joint 2's hull leaves the interval it holds for.
+
+    :meth:`bound` returns ||x~||_P / c_cap over a zonotope (<= 1: inside the capture ellipsoid) when the free
+    joint 2's hull widened by the drift bound from that level, ||x~||_P kappa / (1 - rho), lies in the
+    certificate's interval Q; else inf. ``hold`` is the certificate of the last test, ``attempts`` the number
+    of certificates computed, ``reason`` why the last one failed."""
+
+    def __init__(
+        self,
+        law: IPDGains,
+        controlled: int,
+        goal_deg: float,
+        payload: tuple[float, float],
+        arm_k: np.ndarray,
+        T: float,
+        v_sat: float,
+    ) -> None:
+        self.law, self.controlled, self.goal_deg = law, controlled, goal_deg
+        self.payload, self.arm_k, self.T, self.v_sat = payload, arm_k, T, v_sat
+        c = controlled - 1
+        k3 = law.digital[2]
+        A = np.zeros((N_R, N_X))
+        b = np.zeros(N_R)
+        A[0, XQ + c], b[0] = 1.0, -goal_deg * DEG
+        A[1, XW] = 1.0
+        A[2, XW + 1] = 1.0
+        A[3, XU + c], b[3] = 1.0, -k3 * goal_deg
+        A[4, XY + c], b[4] = 1.0, -goal_deg
+        self.A, self.b, self.b_err = A, b, np.abs(b) * 2 * U52
+        self.hold: FreeHold | None = None
+        self.attempts = 0
+        self.reason = "the enclosure never came inside the hold's largest region"
+        self._tried: dict[tuple[float, float] | None, FreeHold | str] = {}
+
+    def _certificate(self, q2lo: float, q2hi: float) -> FreeHold | None:
+        key = None
+        if self.controlled == 1:  # joint 2 free: an interval around its hull, on a grid so that nearby hulls share
+            key = (math.floor((q2lo - Q_PAD) / Q_GRID) * Q_GRID, math.ceil((q2hi + Q_PAD) / Q_GRID) * Q_GRID)
+        if key not in self._tried:
+            self.attempts += 1
+            self._tried[key] = free_hold_step(
+                self.law, self.controlled, self.goal_deg, self.payload, key, self.arm_k, self.T, self.v_sat
+            )
+        got = self._tried[key]
+        if isinstance(got, str):
+            self.reason = f"the hold of joint {self.controlled} with the other joint free is not certified ({got})"
+            return None
+        return got
+
+    def bound(self, z: Zonotope) -> float:
+        """||x~||_P / c_cap over the zonotope, or inf (class docstring)."""
+        c, G, e = affine(self.A, self.b, z)
+        zz = with_box(c, G, e + self.b_err)
+        if np.any(np.abs(zz.c) + zz.radius > BOX_TEMPLATE * BOX_SCALES[0]):
+            return math.inf  # outside the largest region: no certificate can take it
+        lo, hi = z.hull()
+        q2lo, q2hi = float(lo[XQ + 1]), float(hi[XQ + 1])
+        h = self.hold
+        if h is None or (h.q_free is not None and not (q2lo >= h.q_free[0] and q2hi <= h.q_free[1])):
+            h = self._certificate(q2lo, q2hi)
+            if h is None:
+                return math.inf
+            self.hold = h
+        L = np.linalg.cholesky(h.P)
+        f = norm_factor(h.P, L)
+        LG = L.T @ zz.G
+        tri = float(np.linalg.norm(LG, axis=0).sum())
+        spec = float(np.linalg.norm(LG, 2)) * math.sqrt(max(LG.shape[1], 1))
+        nb = (float(np.linalg.norm(L.T @ zz.c)) + min(tri, spec)) * (1.0 + 1e-9) * f
+        if h.q_free is not None:
+            d = nb * h.kappa / (1.0 - h.rho) * (1.0 + 1e-9)
+            if not (q2lo - d >= h.q_free[0] and q2hi + d <= h.q_free[1]):
+                return math.inf
+        return nb / h.c_cap
+
+
+__all__ = ["BOX_SCALES", "BOX_TEMPLATE", "FreeHandoff", "FreeHold", "free_hold_step", "interval_matrix", "verify"]
