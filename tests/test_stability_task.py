@@ -219,12 +219,110 @@ def test_unstable_and_unsupported_laws_are_never_certified() -> None:
     assert np.max(np.abs(res.e[-200:])) > 0.005 and np.max(np.abs(res.v[-200:])) == 8.0
     for laws, cell, why in [
         (THESIS_FUZZY, small, "linear I-PD"),
-        (THESIS_IPD, dataclasses.replace(small, joints="1"), "both joints"),
+        (THESIS_IPD, dataclasses.replace(small, joints="1", box_hw_deg=(1.0, 1.0)), "box of goals"),
         (tuple(dataclasses.replace(g, anti_windup=True) for g in THESIS_IPD), small, "anti-windup"),
     ]:
         v = certify_task(laws, cell)  # type: ignore[arg-type]
         assert not v.certified and why in v.reason
         assert v.to_json()["certified"] is False
+
+
+def _check_single_joint_by_simulation(v, tasks: list[tuple[float, float, float]]) -> None:  # type: ignore[no-untyped-def]
+    """Every task (offset 1, offset 2 [deg], payload [kg]) of the certified one-leaf single-joint verdict ``v``,
+    with 1 and 10 RK4 substeps: the arm's state and the controlled joint's memory inside the enclosure tick by
+    tick up to the handoff, then the reduced error inside the free hold's ellipsoid and shrinking at its verified
+    rate, joint 2's angle inside the certificate's interval (joint 2 free), the controlled joint converging."""
+    from scara_gym.controllers import pack_controllers
+    from scara_gym.kernel import REC_DQ, REC_Q, REC_UI, REC_V, S_EP, S_UI, S_YP, EpisodeBatch
+
+    assert v.certified, v.reason
+    cell, leaf = v.cell, v.leaves[0]
+    r, hold = leaf.reach, leaf.hold
+    assert r is not None and hold is not None and r.handoff_tick is not None
+    c = int(cell.joints) - 1
+    nh, g, K3 = r.handoff_tick, cell.goal_deg[c], THESIS_IPD[c].digital[2]
+    L = np.linalg.cholesky(hold.P).T
+    for (o1, o2, m), sub in itertools.product(tasks, (1, 10)):
+        refs = tuple(Move(cell.start_deg[j], cell.goal_deg[j], cell.duration) for j in (0, 1))
+        sc = Scenario(
+            joints=cell.joints, reference=refs, horizon=(nh + 1500) * 1e-3, q0_deg=(o1, o2), substeps=sub, payload=m
+        )
+        eb = EpisodeBatch(1, sc.n_ticks, record=True)
+        eb.load(0, sc)
+        eb.state[0, S_UI : S_UI + 2] = 0.0  # the memory at the start's equilibrium (start = 0)
+        eb.state[0, S_YP : S_YP + 2] = 0.0
+        eb.state[0, S_EP : S_EP + 2] = 0.0
+        eb.advance(pack_controllers(THESIS_IPD)[None], sc.n_ticks)
+        assert not eb.diverged()[0]
+        rec = eb.rec[0]
+        assert np.all(rec[:, REC_V][:, 1 - c] == 0.0)  # the free joint gets 0 V
+        q, dq = rec[:, REC_Q], rec[:, REC_DQ]
+        n = len(q)
+        X = np.full((n, 11), np.nan)
+        X[:, 0:2], X[:, 2:4], X[:, 8] = q * DEG, dq * DEG, m
+        X[0, 4 + c], X[1:, 4 + c] = 0.0, rec[:-1, REC_UI][:, c]
+        X[0, 6 + c], X[1:, 6 + c] = 0.0, q[:-1, c]
+        cols = [0, 1, 2, 3, 4 + c, 6 + c, 8]
+        Xc = X[: nh + 1, cols]
+        tol = 1e-12 * np.abs(Xc) + 1e-15
+        assert np.all((r.lo[: nh + 1, cols] - tol <= Xc) & (Xc <= r.hi[: nh + 1, cols] + tol)), (o1, o2, m, sub)
+        xt = np.column_stack([X[nh:, c] - g * DEG, X[nh:, 2], X[nh:, 3], X[nh:, 4 + c] - K3 * g, X[nh:, 6 + c] - g])
+        nrm = np.linalg.norm(xt @ L.T, axis=1)
+        assert np.all(nrm <= hold.c_cap * hold.rho ** np.arange(n - nh) * (1 + 1e-9)), (o1, o2, m, sub)
+        assert abs(g - q[-1, c]) < 0.05 and np.all(np.abs(dq[-1]) < 0.5)
+
+
+SINGLE = {
+    "joint 2, joint 1 free": TaskCell(payload=(0.0, 0.0625), offset_deg=((-0.25, 0.25), (-0.25, 0.25)), joints="2"),
+    "joint 1, joint 2 free": TaskCell(payload=(0.8, 0.8), offset_deg=((-0.25, 0.25), (-0.25, 0.25)), joints="1"),
+}
+
+
+@pytest.mark.parametrize("cell", list(SINGLE.values()), ids=list(SINGLE))
+def test_a_single_joint_move_is_certified_and_checked_by_simulation(cell: TaskCell) -> None:
+    v = certify_task(THESIS_IPD, cell, max_leaves=1)
+    rng = np.random.default_rng(3)
+    lo, hi = cell.payload
+    o = cell.offset_deg[0][1]
+    tasks = [(a, b, mm) for a in (-o, o) for b in (-o, o) for mm in {lo, hi}]
+    tasks += [(*rng.uniform(-o, o, 2), rng.uniform(lo, hi)) for _ in range(4)]
+    _check_single_joint_by_simulation(v, tasks)  # type: ignore[arg-type]
+    leaf = v.leaves[0]
+    if cell.joints == "1":  # joint 2's angle stays in the interval its hold was certified for
+        assert "q2 in [" in leaf.hold.region
+
+
+def test_the_free_hold_contracts_on_the_kernels_tick() -> None:
+    """The verified rate of a free hold against the nonlinear tick itself: states sampled on and inside the
+    capture ellipsoid, joint 2's angle over its interval, the payload over its range, one kernel tick of the
+    law and the arm: ||x~(n+1)||_P <= rho ||x~(n)||_P."""
+    from scara_gym.params import SAMPLE_TIME, V_SAT
+    from scara_gym.stability.task.free_hold import free_hold_step
+
+    rng = np.random.default_rng(4)
+    for c, q_free, pl in [(2, None, (0.0, 0.125)), (1, (6.0 * DEG, 7.5 * DEG), (0.875, 1.0))]:
+        h = free_hold_step(THESIS_IPD[c - 1], c, 90.0, pl, q_free, K, SAMPLE_TIME, V_SAT)
+        assert not isinstance(h, str), h
+        assert 0.99 < h.rho < 1.0 and h.c_cap > 0.0
+        k1, k2, k3, k4 = THESIS_IPD[c - 1].digital
+        Lt = np.linalg.cholesky(h.P).T
+        worst = 0.0
+        for _ in range(400):
+            d = rng.normal(size=5)
+            x = np.linalg.solve(Lt, d / np.linalg.norm(d)) * h.c_cap * rng.uniform(0.2, 1.0) ** 0.2
+            y, yp, ui = 90.0 + x[0] / DEG, 90.0 + x[4], k3 * 90.0 + x[3]
+            e, de, dy = 90.0 - y, (90.0 - y) - (90.0 - yp), y - yp
+            ui_n = ui + k1 * e - k2 * de
+            v = ui_n - (k3 * y + k4 * dy)
+            assert abs(v) <= V_SAT  # the region is unsaturated
+            u = np.zeros(7)
+            u[c - 1] = 90.0 * DEG + x[0]
+            u[2 - c] = rng.uniform(*q_free) if q_free else rng.uniform(-1.0, 1.0)
+            u[2], u[3], u[4 + c - 1], u[6] = x[1], x[2], v, rng.uniform(*pl)
+            f = _rk4(u)
+            xn = np.array([f[c - 1] - 90.0 * DEG, f[2], f[3], ui_n - k3 * 90.0, y - 90.0])
+            worst = max(worst, np.linalg.norm(Lt @ xn) / np.linalg.norm(Lt @ x))
+        assert worst <= h.rho * (1 + 1e-9), (c, worst, h.rho)
 
 
 def test_bad_cells_and_budgets_are_parameter_errors() -> None:
