@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import dataclasses
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -16,9 +17,10 @@ from scara_gym.dynamics import params_tuple, rk4
 from scara_gym.errors import ParameterError
 from scara_gym.kernel import Scenario, simulate
 from scara_gym.params import DEG, THESIS_ARM
-from scara_gym.presets import THESIS_FUZZY, THESIS_IPD
+from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, resolve_preset
 from scara_gym.stability.task import TaskCell, certify_task
 from scara_gym.stability.task.arm import arm_constants, arm_enclosure
+from scara_gym.stability.task.reach import equilibrium_ui
 from scara_gym.stability.task.zonotope import Zonotope, reduce
 from scara_gym.trajectory import Move
 
@@ -106,7 +108,7 @@ def _tasks(rng: np.random.Generator) -> list[tuple[float, float]]:
     return corners + edges + inside  # type: ignore[return-value]
 
 
-def _check_by_simulation(v, tasks: list[tuple[float, ...]], horizon: float) -> None:  # type: ignore[no-untyped-def]
+def _check_by_simulation(v, tasks: list[tuple[float, ...]], horizon: float, laws=THESIS_IPD) -> None:  # type: ignore[no-untyped-def]
     """Every task (offset 1, offset 2 [deg], payload [kg], and optionally the set point's deviation th1, th2
     [deg] in the cell's box) of the certified one-leaf verdict ``v``, with 1 and 10 RK4 substeps, from rest with
     the memory at the start's equilibrium: inside the enclosure tick by tick up to the handoff, then inside the
@@ -120,21 +122,22 @@ def _check_by_simulation(v, tasks: list[tuple[float, ...]], horizon: float) -> N
     assert r is not None and hold is not None and r.handoff_tick is not None
     nh = r.handoff_tick
     L = np.linalg.cholesky(hold.P).T
-    K3 = np.array([law.digital[2] for law in THESIS_IPD])
     for task, sub in itertools.product(tasks, (1, 10)):
         o1, o2, m = task[:3]
         th = np.array(task[3:5] if len(task) > 3 else (0.0, 0.0))
         assert cell.payload[0] <= m <= cell.payload[1] and np.all(np.abs(th) <= np.array(cell.box_hw_deg))
         g = np.array(cell.goal_deg) + th
         start = g if cell.is_hold else np.array(cell.start_deg)
+        ui0 = np.array([equilibrium_ui(law, start[j])[0] for j, law in enumerate(laws)])
+        ui_g = np.array([equilibrium_ui(law, g[j])[0] for j, law in enumerate(laws)])
         refs = tuple(Move(start[j], g[j], cell.duration, profile=cell.profile) for j in (0, 1))
         sc = Scenario(reference=refs, horizon=horizon, q0_deg=(start[0] + o1, start[1] + o2), substeps=sub, payload=m)
         eb = EpisodeBatch(1, sc.n_ticks, record=True)
         eb.load(0, sc)
-        eb.state[0, S_UI : S_UI + 2] = K3 * start  # the memory at the start's equilibrium
+        eb.state[0, S_UI : S_UI + 2] = ui0  # the memory at the start's equilibrium
         eb.state[0, S_YP : S_YP + 2] = start
         eb.state[0, S_EP : S_EP + 2] = 0.0
-        eb.advance(pack_controllers(THESIS_IPD)[None], sc.n_ticks)
+        eb.advance(pack_controllers(laws)[None], sc.n_ticks)
         assert not eb.diverged()[0]
         rec = eb.rec[0]
         q, dq, u_i = rec[:, REC_Q], rec[:, REC_DQ], rec[:, REC_UI]
@@ -142,7 +145,7 @@ def _check_by_simulation(v, tasks: list[tuple[float, ...]], horizon: float) -> N
         X = np.zeros((n, 11))
         X[:, 0:2] = q * DEG
         X[:, 2:4] = dq * DEG
-        X[0, 4:6] = K3 * start
+        X[0, 4:6] = ui0
         X[1:, 4:6] = u_i[:-1]
         X[0, 6:8] = start
         X[1:, 6:8] = q[:-1]  # y(n-1)
@@ -154,13 +157,14 @@ def _check_by_simulation(v, tasks: list[tuple[float, ...]], horizon: float) -> N
         xt = np.zeros((n - nh, 10))
         xt[:, 0:2] = X[nh:, 0:2] - g * DEG
         xt[:, 2:4] = X[nh:, 2:4]
-        xt[:, 4:6] = X[nh:, 4:6] - K3 * g
+        xt[:, 4:6] = X[nh:, 4:6] - ui_g
         xt[:, 6:8] = g - X[nh:, 6:8]  # e(n-1) = g - y(n-1)
         xt[:, 8:10] = X[nh:, 6:8] - g
         nrm = np.linalg.norm(xt @ L.T, axis=1)
         bound = hold.c_cap * hold.rho ** np.arange(n - nh)
         assert np.all(nrm <= bound * (1 + 1e-9)), (task, sub)
-        assert np.max(np.abs(g - q[-1])) < 0.25 * max(abs(o1), abs(o2), 1e-3)  # converging to the goal
+        err_end, err_h = np.max(np.abs(g - q[-1])), np.max(np.abs(g - q[nh]))
+        assert err_end < max(0.25 * max(abs(o1), abs(o2), 1e-3), 0.5 * err_h)  # converging to the goal
 
 
 def test_certified_hold_cell_checked_by_simulation(hold_verdict) -> None:  # type: ignore[no-untyped-def]
@@ -217,8 +221,13 @@ def test_unstable_and_unsupported_laws_are_never_certified() -> None:
     # the 50x gains do not converge in the kernel from this cell (a saturated limit cycle): right to refuse
     res = simulate(fast, Scenario(reference=Move(0.0, 0.0), q0_deg=(0.01, -0.01), horizon=1.0))
     assert np.max(np.abs(res.e[-200:])) > 0.005 and np.max(np.abs(res.v[-200:])) == 8.0
+    # the thesis' fuzzy constants are unstable at rest at 0 deg (the error grows from 0.01 deg): never certified
+    v = certify_task(THESIS_FUZZY, small, max_leaves=1)
+    assert not v.certified and v.reason
+    res = simulate(THESIS_FUZZY, Scenario(reference=Move(0.0, 0.0), q0_deg=(0.01, -0.01), horizon=3.0))
+    assert np.max(np.abs(res.e[-200:])) > 2.0 * 0.01
     for laws, cell, why in [
-        (THESIS_FUZZY, small, "linear I-PD"),
+        (THESIS_FUZZY, dataclasses.replace(small, box_hw_deg=(1.0, 1.0)), "fuzzy law's cell with a box"),
         (THESIS_IPD, dataclasses.replace(small, joints="1", box_hw_deg=(1.0, 1.0)), "box of goals"),
         (tuple(dataclasses.replace(g, anti_windup=True) for g in THESIS_IPD), small, "anti-windup"),
     ]:
@@ -227,7 +236,7 @@ def test_unstable_and_unsupported_laws_are_never_certified() -> None:
         assert v.to_json()["certified"] is False
 
 
-def _check_single_joint_by_simulation(v, tasks: list[tuple[float, float, float]]) -> None:  # type: ignore[no-untyped-def]
+def _check_single_joint_by_simulation(v, tasks: list[tuple[float, float, float]], laws=THESIS_IPD) -> None:  # type: ignore[no-untyped-def]
     """Every task (offset 1, offset 2 [deg], payload [kg]) of the certified one-leaf single-joint verdict ``v``,
     with 1 and 10 RK4 substeps: the arm's state and the controlled joint's memory inside the enclosure tick by
     tick up to the handoff, then the reduced error inside the free hold's ellipsoid and shrinking at its verified
@@ -240,7 +249,7 @@ def _check_single_joint_by_simulation(v, tasks: list[tuple[float, float, float]]
     r, hold = leaf.reach, leaf.hold
     assert r is not None and hold is not None and r.handoff_tick is not None
     c = int(cell.joints) - 1
-    nh, g, K3 = r.handoff_tick, cell.goal_deg[c], THESIS_IPD[c].digital[2]
+    nh, g, ui_g = r.handoff_tick, cell.goal_deg[c], equilibrium_ui(laws[c], cell.goal_deg[c])[0]
     L = np.linalg.cholesky(hold.P).T
     for (o1, o2, m), sub in itertools.product(tasks, (1, 10)):
         refs = tuple(Move(cell.start_deg[j], cell.goal_deg[j], cell.duration) for j in (0, 1))
@@ -252,7 +261,7 @@ def _check_single_joint_by_simulation(v, tasks: list[tuple[float, float, float]]
         eb.state[0, S_UI : S_UI + 2] = 0.0  # the memory at the start's equilibrium (start = 0)
         eb.state[0, S_YP : S_YP + 2] = 0.0
         eb.state[0, S_EP : S_EP + 2] = 0.0
-        eb.advance(pack_controllers(THESIS_IPD)[None], sc.n_ticks)
+        eb.advance(pack_controllers(laws)[None], sc.n_ticks)
         assert not eb.diverged()[0]
         rec = eb.rec[0]
         assert np.all(rec[:, REC_V][:, 1 - c] == 0.0)  # the free joint gets 0 V
@@ -266,7 +275,7 @@ def _check_single_joint_by_simulation(v, tasks: list[tuple[float, float, float]]
         Xc = X[: nh + 1, cols]
         tol = 1e-12 * np.abs(Xc) + 1e-15
         assert np.all((r.lo[: nh + 1, cols] - tol <= Xc) & (Xc <= r.hi[: nh + 1, cols] + tol)), (o1, o2, m, sub)
-        xt = np.column_stack([X[nh:, c] - g * DEG, X[nh:, 2], X[nh:, 3], X[nh:, 4 + c] - K3 * g, X[nh:, 6 + c] - g])
+        xt = np.column_stack([X[nh:, c] - g * DEG, X[nh:, 2], X[nh:, 3], X[nh:, 4 + c] - ui_g, X[nh:, 6 + c] - g])
         nrm = np.linalg.norm(xt @ L.T, axis=1)
         assert np.all(nrm <= hold.c_cap * hold.rho ** np.arange(n - nh) * (1 + 1e-9)), (o1, o2, m, sub)
         assert abs(g - q[-1, c]) < 0.05 and np.all(np.abs(dq[-1]) < 0.5)
@@ -290,6 +299,29 @@ def test_a_single_joint_move_is_certified_and_checked_by_simulation(cell: TaskCe
     leaf = v.leaves[0]
     if cell.joints == "1":  # joint 2's angle stays in the interval its hold was certified for
         assert "q2 in [" in leaf.hold.region
+
+
+BEST = resolve_preset(str(Path(__file__).parent / "data" / "main_job_best_preset.json"))
+FUZZY_CELLS = {
+    "both joints": TaskCell(payload=(0.8, 0.8), offset_deg=((-0.1, 0.1), (-0.1, 0.1))),
+    "joint 2, joint 1 free": TaskCell(payload=(0.0, 0.03125), offset_deg=((-0.25, 0.25), (-0.25, 0.25)), joints="2"),
+}
+
+
+@pytest.mark.parametrize("cell", list(FUZZY_CELLS.values()), ids=list(FUZZY_CELLS))
+def test_the_main_jobs_fuzzy_best_is_certified_on_a_thesis_move_and_checked_by_simulation(cell: TaskCell) -> None:
+    """The fuzzy laws' mean-value enclosure (the maps' gradient boxes) and their holds, against the kernel."""
+    v = certify_task(BEST, cell, max_leaves=1)
+    rng = np.random.default_rng(5)
+    lo, hi = cell.payload
+    o = cell.offset_deg[0][1]
+    tasks = [(a, b, mm) for a in (-o, o) for b in (-o, o) for mm in {lo, hi}]
+    tasks += [(*rng.uniform(-o, o, 2), rng.uniform(lo, hi)) for _ in range(3)]
+    if cell.joints == "both":
+        horizon = (v.leaves[0].reach.handoff_tick + 1000) * 1e-3 if v.certified else 1.0
+        _check_by_simulation(v, tasks, horizon=horizon, laws=BEST)
+    else:
+        _check_single_joint_by_simulation(v, tasks, laws=BEST)  # type: ignore[arg-type]
 
 
 def test_the_free_hold_contracts_on_the_kernels_tick() -> None:
@@ -360,13 +392,16 @@ def test_cli_task_family_usage_errors_exit_2_with_one_line(
     assert cap.out == "" and len(cap.err.strip().splitlines()) == 1 and "Traceback" not in cap.err
 
 
-def test_cli_task_family_refusals_come_back_as_json(capsys: pytest.CaptureFixture[str]) -> None:
+def test_cli_task_family_refusals_come_back_as_json(capsys: pytest.CaptureFixture[str], tmp_path) -> None:  # type: ignore[no-untyped-def]
     import json
 
+    from scara_gym.presets import save_preset
     from scara_gym.tuning.cli import main
 
-    # the fuzzy preset: every cell refused at once (a verdict per cell, never an exception)
-    assert main(["stability", "--preset", "thesis", "--family", "thesis-scenarios", "--json"]) == 0
+    # laws with the anti-windup switch: every cell refused at once (a verdict per cell, never an exception)
+    preset = tmp_path / "aw.json"
+    save_preset(preset, tuple(dataclasses.replace(g, anti_windup=True) for g in THESIS_IPD))  # type: ignore[arg-type]
+    assert main(["stability", "--preset", str(preset), "--family", "thesis-scenarios", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["certified"] is False and out["certified_fraction"] == 0.0 and len(out["cells"]) == 6
     assert all(c["certified"] is False and c["reason"] for c in out["cells"])

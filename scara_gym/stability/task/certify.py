@@ -26,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from scara_gym.controllers import IPDGains, JointLaw
+from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
 from scara_gym.errors import ParameterError, check_finite, check_nonnegative, check_positive
 from scara_gym.kernel import JOINT_SETS
 from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams, check_no_coulomb
@@ -522,12 +522,18 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
         return TaskVerdict(cell, ok, why, proves, HYPOTHESES, leaves, frac, time.perf_counter() - t0, exhausted)
 
     for law in laws:
-        if not isinstance(law, IPDGains):
-            return verdict(
-                False, "the enclosure covers linear I-PD laws only (a fuzzy law's map is not enclosed yet)", [], 0.0
-            )
+        if not isinstance(law, (IPDGains, FuzzyIPDConstants)):
+            return verdict(False, f"the enclosure covers I-PD and fuzzy I-PD laws, not {type(law).__name__}", [], 0.0)
         if law.anti_windup:
             return verdict(False, "the enclosure does not cover the anti-windup switch", [], 0.0)
+    fuzzy = any(isinstance(law, FuzzyIPDConstants) for law in laws)
+    if fuzzy and any(cell.box_hw_deg):
+        return verdict(
+            False,
+            "a fuzzy law's cell with a box of set points is not enclosed (its equilibrium memory is not affine)",
+            [],
+            0.0,
+        )
     if cell.joints != "both" and any(cell.box_hw_deg):
         return verdict(False, "a single-joint cell with a box of goals is not enclosed (give a point goal)", [], 0.0)
     todo: list[tuple[TaskCell, int]] = [(cell, 0)]

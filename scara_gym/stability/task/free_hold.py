@@ -41,10 +41,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scara_gym.controllers import IPDGains
+from scara_gym.controllers import (
+    C_DESIGN,
+    C_HI,
+    C_HPD,
+    C_K1,
+    C_K2,
+    C_K3,
+    C_K4,
+    C_LDE,
+    C_LDY,
+    C_LE,
+    C_LY,
+    FuzzyIPDConstants,
+    JointLaw,
+)
 from scara_gym.params import DEG
+from scara_gym.stability.setpoint.slopes import gradient_box
 from scara_gym.stability.task.arm import arm_enclosure
-from scara_gym.stability.task.reach import N_X, XQ, XU, XW, XY, norm_factor
+from scara_gym.stability.task.reach import N_X, XQ, XU, XW, XY, equilibrium_ui, norm_factor
 from scara_gym.stability.task.zonotope import U52, Zonotope, affine, gamma, outward, with_box
 
 RAD2DEG = 1.0 / DEG
@@ -60,7 +75,7 @@ Q_GRID = 0.05 * DEG
 Q_PAD = 0.5 * DEG
 """Joint 2's interval Q for a free joint 2: its hull at the handoff test widened by Q_PAD and rounded out to a
 multiple of Q_GRID [rad] (hulls a tick apart then share a certificate)."""
-SMALL_TERM = 1e-7
+SMALL_TERM = 1e-9
 """Uncertainty terms smaller than this (in the SDP's coordinates) are bounded after the SDP, not in it."""
 
 
@@ -88,25 +103,54 @@ class FreeHold:
         q = "" if self.q_free is None else f", q2 in [{self.q_free[0] / DEG:.4g}, {self.q_free[1] / DEG:.4g}] deg"
         return (
             f"|q{self.controlled} - g| <= {b[0] / DEG:.3g} deg, |q'| <= {b[1] / DEG:.3g}, {b[2] / DEG:.3g} deg/s, "
-            f"|u_I - K3 g| <= {b[3]:.3g} V, |y(n-1) - g| <= {b[4]:.3g} deg, v unsaturated{q}"
+            f"|u_I - u_I*| <= {b[3]:.3g} V, |y(n-1) - g| <= {b[4]:.3g} deg, v unsaturated{q}"
         )
 
 
-def _input_map(law: IPDGains, c: int) -> np.ndarray:
-    """S (7 x 5): the arm's inputs u = (q1, q2, q1', q2', v1, v2, m) as a linear function of x~ (offsets apart)."""
-    k1, k2, k3, k4 = law.digital
-    S = np.zeros((7, N_R))
-    S[c, 0] = 1.0
-    S[2, 1] = 1.0
-    S[3, 2] = 1.0
-    S[4 + c, 0] = (k2 - k1 - k3 - k4) * RAD2DEG
-    S[4 + c, 3] = 1.0
-    S[4 + c, 4] = k4 - k2
-    return S
+def _law_rows(
+    law: JointLaw, c: int, goal_deg: float, box: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The law of the controlled joint in x~ (rows over x~'s 5 entries): (u_I(n) - u_I*, v, the terms of u_I's
+    uncertainty, the terms of v's). An I-PD is exact: u_I(n) - K3 g = x3 + (K2 - K1) y~ - K2 x4 and v = x3 +
+    (K2 - K1 - K3 - K4) y~ + (K4 - K2) x4 (y~ = x0 / DEG), no terms. A fuzzy law in mean-value form over the
+    region's box (Lebourg, with the gradient boxes of
+    :func:`~scara_gym.stability.setpoint.slopes.gradient_box`): du_I = F_I(a, b) - F_I(0, 0) = g_a a + g_b b and
+    u_PD - u_PD* = g'_a (a' - a'*) + g'_b b', each gradient its centre plus a term (its radius times its input's
+    row): a = K1 e / L_e, b = s K2 De / L_De, a' = K3 y / L_y, b' = K4 Dy / L_Dy, with e = -y~, De = -(y~ - x4),
+    Dy = y~ - x4 once the reference is at g."""
+    y = np.array([RAD2DEG, 0.0, 0.0, 0.0, 0.0])
+    dy = np.array([RAD2DEG, 0.0, 0.0, 0.0, -1.0])
+    ui = np.array([0.0, 0.0, 0.0, 1.0, 0.0])
+    if not isinstance(law, FuzzyIPDConstants):
+        k1, k2, k3, k4 = law.digital
+        ui_row = np.array([(k2 - k1) * RAD2DEG, 0.0, 0.0, 1.0, -k2])
+        v_row = np.array([(k2 - k1 - k3 - k4) * RAD2DEG, 0.0, 0.0, 1.0, k4 - k2])
+        return ui_row, v_row, np.zeros((0, N_R)), np.zeros((0, N_R))
+    p = law.packed()
+    k1, k2, k3, k4, sgn = p[C_K1], p[C_K2], p[C_K3], p[C_K4], p[C_DESIGN]
+    forms_i = (-k1 / p[C_LE] * y, -sgn * k2 / p[C_LDE] * dy)  # a, b of the I map as rows over x~
+    ra = [float(np.abs(f) @ box) * (1.0 + gamma(N_R)) for f in forms_i]
+    ga, gb = gradient_box(p[C_HI], (-ra[0], ra[0]), (-ra[1], ra[1]))
+    a0 = k3 * goal_deg / p[C_LY]
+    forms_p = (k3 / p[C_LY] * y, k4 / p[C_LDY] * dy)
+    rp = [float(np.abs(f) @ box) * (1.0 + gamma(N_R)) + abs(a0) * 4 * U52 for f in forms_p]
+    gpa, gpb = gradient_box(p[C_HPD], (a0 - rp[0], a0 + rp[0]), (-rp[1], rp[1]))
+    mid = [0.5 * (g[0] + g[1]) for g in (ga, gb, gpa, gpb)]
+    rad = [0.5 * (g[1] - g[0]) * (1.0 + 4 * U52) for g in (ga, gb, gpa, gpb)]
+    du_i = mid[0] * forms_i[0] + mid[1] * forms_i[1]
+    u_pd = mid[2] * forms_p[0] + mid[3] * forms_p[1]
+    ui_row = ui + du_i
+    v_row = ui + du_i - u_pd
+    rnd = 8 * U52 * (np.abs(du_i) + np.abs(u_pd) + 1.0)  # the rows' own rounding, as a term per entry
+    ui_terms = np.array([rad[0] * forms_i[0], rad[1] * forms_i[1], *np.diag(rnd)])
+    v_terms = np.array(
+        [rad[0] * forms_i[0], rad[1] * forms_i[1], rad[2] * forms_p[0], rad[3] * forms_p[1], *np.diag(rnd)]
+    )
+    return ui_row, v_row, ui_terms, v_terms
 
 
-def interval_matrix(
-    law: IPDGains,
+def interval_matrix(  # noqa: C901, PLR0915 (the inputs, the arm rows, the law rows and their terms in order)
+    law: JointLaw,
     c: int,
     goal_deg: float,
     box: np.ndarray,
@@ -121,11 +165,17 @@ def interval_matrix(
     S_j, so that an entry's uncertainty multiplies the input it belongs to, the voltage whole; and one per law
     coefficient for its rounding); and joint 2's drift row a = f_q2 - q2 = a_0 + sum_k delta_k R_a[k] (none when
     joint 2 is controlled), all widened by their evaluation's rounding."""
-    k1, k2, _, _ = law.digital
-    S = _input_map(law, c)
+    ui_row, v_row, ui_terms, v_terms = _law_rows(law, c, goal_deg, box)
+    S = np.zeros((7, N_R))  # the arm's inputs u = (q1, q2, q1', q2', v1, v2, m) as a linear function of x~
+    S[c, 0] = 1.0
+    S[2, 1] = 1.0
+    S[3, 2] = 1.0
+    S[4 + c] = v_row
     ustar = np.zeros(7)
     ustar[c] = goal_deg * DEG
     ur = np.abs(S) @ box * (1.0 + gamma(N_R)) + np.abs(ustar) * 2 * U52
+    if v_terms.size:
+        ur[4 + c] += float((np.abs(v_terms) @ box).sum()) * (1.0 + gamma(N_R))
     lo, hi = ustar - ur, ustar + ur
     if q_free is not None:
         lo[1], hi[1] = q_free
@@ -137,9 +187,22 @@ def interval_matrix(
     rows = (c, 2, 3)  # the outputs q_c, q1', q2'
     A0 = np.zeros((N_R, N_R))
     A0[0:3] = Jm[list(rows)][:, used] @ S[used]
-    A0[3] = [(k2 - k1) * RAD2DEG, 0.0, 0.0, 1.0, -k2]
+    A0[3] = ui_row
     A0[4, 0] = RAD2DEG
     Ecols, Crows = [], []
+
+    def term(i: int, scale: float, row: np.ndarray) -> None:
+        e = np.zeros(N_R)
+        e[i] = scale
+        Ecols.append(e)
+        Crows.append(row)
+
+    for t in ui_terms:
+        term(3, 1.0, t)
+    for i, out in enumerate(rows):
+        for t in v_terms:  # the voltage's uncertainty through the arm's voltage column, centre and radius
+            term(i, Jm[out, 4 + c], t)
+            term(i, Jr[out, 4 + c], t)
     for i, out in enumerate(rows):
         # the product's rounding: a box per entry, gamma |J_mid| |S|, as terms of their own (rows of C unit vectors)
         err = gamma(len(used)) * (np.abs(Jm[out, used]) @ np.abs(S[used]))
@@ -168,6 +231,7 @@ def interval_matrix(
     a0 = Jm[1, used] @ S[used]
     a_err = gamma(len(used)) * (np.abs(Jm[1, used]) @ np.abs(S[used]))
     terms = [Jr[1, j] * S[j] for j in used if Jr[1, j] > 0.0] + [a_err[j] * np.eye(N_R)[j] for j in range(N_R)]
+    terms += [(abs(Jm[1, 4 + c]) + Jr[1, 4 + c]) * t for t in v_terms]
     return A0, E, C, a0, np.array(terms)
 
 
@@ -234,15 +298,32 @@ def _preconditioner(Ah: np.ndarray) -> np.ndarray | None:
         return None
 
 
+def _small_rate(P: np.ndarray, small: np.ndarray) -> float:
+    """A bound on ||Delta x||_P / ||x||_P for every Delta with |Delta| <= ``small`` entrywise: with P = L L',
+    ||L' Delta L^-T||_2 <= || |L'| small |L^-T| ||_2, widened by the float inverse's residual (inf if P is not
+    positive definite)."""
+    if not np.any(small):
+        return 0.0
+    try:
+        L = np.linalg.cholesky(P)
+    except np.linalg.LinAlgError:
+        return math.inf
+    Li = np.linalg.inv(L)
+    res = float(np.linalg.norm(Li @ L - np.eye(L.shape[0]), 2))
+    if not res < 0.5:
+        return math.inf
+    return float(np.linalg.norm(np.abs(L.T) @ small @ np.abs(Li.T), 2)) * (1.0 + 4.0 * res) * (1.0 + 1e-6)
+
+
 def _contraction(A0: np.ndarray, E: np.ndarray, C: np.ndarray, box: np.ndarray) -> tuple[float, np.ndarray] | None:
     """The smallest verified rho < 1 (bisection to :data:`RHO_TOL`) and its P in x~'s units, or None.
 
     The SDP is solved in coordinates where the nominal map's Lyapunov matrix (A_0' P_0 A_0 - P_0 = -I) is the
     identity (the slow integral mode makes P_0 ill-conditioned otherwise); terms whose size there is below
     :data:`SMALL_TERM` are left out of the SDP and added after it as a perturbation Delta with
-    |Delta| <= sum_k |E_k| |C_k| entrywise: ||Delta x||_P <= sqrt(cond P) ||Delta||_2 ||x||_P, so the verified
-    rate is rho + sqrt(cond P) || sum_k |E_k| |C_k| ||_2. Every check is made on the returned P in x~ / box
-    coordinates, whatever coordinates found it."""
+    |Delta| <= sum_k |E_k| |C_k| entrywise (:func:`_small_rate`), so the verified rate is rho plus its bound;
+    each kept term's E_k and C_k are balanced in norm (the same product) for the solver. Every check is made on
+    the returned P in x~ / box coordinates, whatever coordinates found it."""
     if not (np.all(np.isfinite(A0)) and np.all(np.isfinite(E)) and np.all(np.isfinite(C))):
         return None
     D = box  # x^ = x~ / box: A^ = D^-1 A D, E^ = D^-1 E, C^ = C D
@@ -256,45 +337,43 @@ def _contraction(A0: np.ndarray, E: np.ndarray, C: np.ndarray, box: np.ndarray) 
     Ti = np.linalg.inv(T0)
     At, Et, Ct = T0 @ Ah @ Ti, T0 @ Eh, Ch @ Ti
     big = np.linalg.norm(Et, axis=0) * np.linalg.norm(Ct, axis=1) > SMALL_TERM
-    Eb, Cb = Eh[:, big], Ch[big]
+    # each term's E_k and C_k balanced (E_k t, C_k / t: the same product, so the same set of maps) for the solver
+    t = np.sqrt(np.linalg.norm(Ct[big], axis=1) / np.linalg.norm(Et[:, big], axis=0))
+    Et, Ct = Et[:, big] * t[None, :], Ct[big] / t[:, None]
+    Eb, Cb = Eh[:, big] * t[None, :], Ch[big] / t[:, None]
     small = np.abs(Eh[:, ~big]) @ np.abs(Ch[~big])
-    eps = float(np.linalg.norm(small, 2)) * (1.0 + 1e-6) + 1e-300 if small.size else 0.0
 
     def attempt(rho: float) -> np.ndarray | None:
-        sol = _solve(At, Et[:, big], Ct[big], rho)
+        sol = _solve(At, Et, Ct, rho)
         if sol is None:
             return None
         Ph = T0.T @ sol[0] @ T0
         Ph = 0.5 * (Ph + Ph.T)
         if not verify(Ah, Eb, Cb, Ph, sol[1], rho):
             return None
-        ev = np.linalg.eigvalsh(Ph)
-        if not ev[0] > 0.0 or rho + math.sqrt(ev[-1] / ev[0]) * (1.0 + 1e-6) * eps >= 1.0:
+        if not rho + _small_rate(Ph, small) < 1.0:
             return None
         return Ph
 
-    hi = 1.0 - 1e-7
-    Ph = attempt(hi)
-    if Ph is None:
-        return None
-    best = (hi, Ph)
-    lo = r0
-    while hi - lo > RHO_TOL:
+    lo, hi = r0, 1.0 - 1e-7
+    best: tuple[float, np.ndarray] | None = None
+    while hi - lo > RHO_TOL:  # feasibility is monotone in rho: the least verified rho to RHO_TOL
         mid = 0.5 * (lo + hi)
         Ph = attempt(mid)
         if Ph is not None:
             best, hi = (mid, Ph), mid
         else:
             lo = mid
+    if best is None:
+        return None
     rho, Ph = best
-    ev = np.linalg.eigvalsh(Ph)
-    rho_total = rho + math.sqrt(ev[-1] / ev[0]) * (1.0 + 1e-6) * eps
+    rho_total = rho + _small_rate(Ph, small)
     Dinv = 1.0 / D
     return rho_total, Ph * Dinv[:, None] * Dinv[None, :]
 
 
 def free_hold_step(
-    law: IPDGains,
+    law: JointLaw,
     controlled: int,
     goal_deg: float,
     payload: tuple[float, float],
@@ -308,8 +387,6 @@ def free_hold_step(
     :class:`FreeHold`, or why not (a string)."""
     t0 = time.perf_counter()
     c = controlled - 1
-    k1, k2, k3, k4 = law.digital
-    a_v = np.array([(k2 - k1 - k3 - k4) * RAD2DEG, 0.0, 0.0, 1.0, k4 - k2])
     why = "no box scale gave a verified contraction"
     for scale in BOX_SCALES:
         box = BOX_TEMPLATE * scale
@@ -329,7 +406,8 @@ def free_hold_step(
             continue
         infl = f * (1.0 + 2.0 * res)  # sqrt(h' P^-1 h) for the true inverse, above the float one's
         norms = np.sqrt(np.maximum(np.diag(Pinv), 0.0)) * infl
-        nv = math.sqrt(max(float(a_v @ Pinv @ a_v), 0.0)) * infl * (1.0 + 1e-9)
+        _, v_row, _, v_terms = _law_rows(law, c, goal_deg, box)
+        nv = sum(math.sqrt(max(float(a @ Pinv @ a), 0.0)) for a in (v_row, *v_terms)) * infl * (1.0 + 1e-9)
         c_cap = float(min(np.min(box / norms), v_sat / nv)) * (1.0 - 1e-6)
         kappa = 0.0
         if q_free is not None:
@@ -350,7 +428,7 @@ class FreeHandoff:
 
     def __init__(
         self,
-        law: IPDGains,
+        law: JointLaw,
         controlled: int,
         goal_deg: float,
         payload: tuple[float, float],
@@ -361,15 +439,16 @@ class FreeHandoff:
         self.law, self.controlled, self.goal_deg = law, controlled, goal_deg
         self.payload, self.arm_k, self.T, self.v_sat = payload, arm_k, T, v_sat
         c = controlled - 1
-        k3 = law.digital[2]
+        ui, ui_err = equilibrium_ui(law, goal_deg)
         A = np.zeros((N_R, N_X))
         b = np.zeros(N_R)
         A[0, XQ + c], b[0] = 1.0, -goal_deg * DEG
         A[1, XW] = 1.0
         A[2, XW + 1] = 1.0
-        A[3, XU + c], b[3] = 1.0, -k3 * goal_deg
+        A[3, XU + c], b[3] = 1.0, -ui
         A[4, XY + c], b[4] = 1.0, -goal_deg
         self.A, self.b, self.b_err = A, b, np.abs(b) * 2 * U52
+        self.b_err[3] = max(self.b_err[3], ui_err)
         self.hold: FreeHold | None = None
         self.attempts = 0
         self.reason = "the enclosure never came inside the hold's largest region"

@@ -37,8 +37,25 @@ from typing import Protocol
 
 import numpy as np
 
-from scara_gym.controllers import IPDGains
+from scara_gym.controllers import (
+    C_DESIGN,
+    C_HI,
+    C_HPD,
+    C_K1,
+    C_K2,
+    C_K3,
+    C_K4,
+    C_LDE,
+    C_LDY,
+    C_LE,
+    C_LY,
+    FuzzyIPDConstants,
+    IPDGains,
+    JointLaw,
+)
+from scara_gym.fuzzy.thesis import thesis_map
 from scara_gym.params import DEG
+from scara_gym.stability.setpoint.slopes import gradient_box
 from scara_gym.stability.task.arm import arm_enclosure
 from scara_gym.stability.task.zonotope import U52, Zonotope, affine, gamma, matmul_err, outward, reduce, with_box
 
@@ -96,11 +113,75 @@ def _sat_enclosure(lo: float, hi: float, vs: float) -> tuple[float, float, float
     return lam, mu, delta
 
 
+MAP_ROUNDING = 256 * U52
+"""Bound on the float thesis map's error relative to H: |fl(F) - F| <= MAP_ROUNDING |H| (its value is a ratio of
+sums of at most four memberships, each a few correctly rounded operations from the inputs)."""
+
+
+def equilibrium_ui(law: JointLaw, g: float) -> tuple[float, float]:
+    """(u_I*, its rounding bound) [V]: the integral memory at rest at the set point g [deg], u_PD(g, 0): K3 g for
+    an I-PD, F(K3 g, L_y; 0, L_Dy; H_PD) for a fuzzy I-PD."""
+    if isinstance(law, FuzzyIPDConstants):
+        c = law.packed()
+        return float(thesis_map(c[C_K3] * g, c[C_LY], 0.0, c[C_LDY], c[C_HPD])), MAP_ROUNDING * abs(c[C_HPD]) * 2
+    k3 = law.digital[2]
+    return k3 * g, abs(k3 * g) * 2 * U52
+
+
+def _map_enclosure(
+    z: Zonotope, rows: np.ndarray, offs: np.ndarray, errs: np.ndarray, H: float, L: tuple[float, float]
+) -> tuple[np.ndarray, float, float]:
+    """The thesis map F(x1, L1; x2, L2; H) of two affine functions x_i = rows[i] . X + offs[i] (with ``errs`` the
+    offsets' rounding) over the zonotope, in mean-value form (Lebourg: F(x) = F(c) + g . (x - c) with g in the
+    gradient box over the inputs' box, :func:`~scara_gym.stability.setpoint.slopes.gradient_box`): (the row of
+    the linear part g_mid . (x - c) over X, its offset, the radius of the rest)."""
+    a_rows = rows / np.array(L)[:, None]
+    a_offs = offs / np.array(L)
+    a_errs = (errs + np.abs(offs) * 2 * U52) / np.array(L) + np.abs(a_offs) * 2 * U52
+    c, G, e = affine(a_rows, a_offs, z, a_errs)
+    r = np.abs(G).sum(axis=1) * (1.0 + gamma(G.shape[1])) + e
+    (ga_lo, ga_hi), (gb_lo, gb_hi) = gradient_box(H, (c[0] - r[0], c[0] + r[0]), (c[1] - r[1], c[1] + r[1]))
+    gm = np.array([0.5 * (ga_lo + ga_hi), 0.5 * (gb_lo + gb_hi)])
+    gr = np.array([0.5 * (ga_hi - ga_lo), 0.5 * (gb_hi - gb_lo)]) * (1.0 + 4 * U52)
+    fc = float(thesis_map(c[0] * L[0], L[0], c[1] * L[1], L[1], H))
+    row = gm @ a_rows
+    off = fc + gm @ (a_offs - c)
+    rem = float(gr @ r + np.abs(gm) @ e) + MAP_ROUNDING * abs(H) * 2
+    rem += 8 * U52 * (abs(fc) + float(np.abs(gm) @ (np.abs(a_offs) + np.abs(c))) + float(np.abs(row).sum()))
+    return row, off, rem * (1.0 + 1e-12)
+
+
+def _fuzzy_rows(
+    packed: np.ndarray, j: int, z: Zonotope, s: float, ds: float, w: float, dw: float, eb_sp: float
+) -> tuple[np.ndarray, float, float, np.ndarray, float, float]:
+    """The fuzzy law of joint j at one tick in mean-value form over the zonotope: (row, offset, remainder) of
+    du_I = F(K1 e, L_e; s K2 De, L_De; H_I) and of u_PD = F(K3 y, L_y; K4 Dy, L_Dy; H_PD), e, De, Dy affine in X
+    (Lemma 0), ``eb_sp`` the set points' rounding in e and De [deg]."""
+    k1, k2, k3, k4 = packed[C_K1], packed[C_K2], packed[C_K3], packed[C_K4]
+    sgn = packed[C_DESIGN]
+    yv = np.zeros(N_X)
+    yv[XQ + j] = RAD2DEG
+    ev = -yv.copy()
+    ev[XS + j] += w
+    dev = -yv.copy()
+    dev[XY + j] += 1.0
+    dev[XS + j] += dw
+    dyv = yv.copy()
+    dyv[XY + j] -= 1.0
+    rows_i = np.array([k1 * ev, sgn * k2 * dev])
+    offs_i = np.array([k1 * s, sgn * k2 * ds])
+    errs_i = np.array([abs(k1) * eb_sp, abs(k2) * 2 * eb_sp])
+    ri, oi, remi = _map_enclosure(z, rows_i, offs_i, errs_i, packed[C_HI], (packed[C_LE], packed[C_LDE]))
+    rows_p = np.array([k3 * yv, k4 * dyv])
+    rp, op, remp = _map_enclosure(z, rows_p, np.zeros(2), np.zeros(2), packed[C_HPD], (packed[C_LY], packed[C_LDY]))
+    return ri, oi, remi, rp, op, remp
+
+
 def initial_zonotope(
     start_deg: tuple[float, float],
     offset_deg: tuple[tuple[float, float], tuple[float, float]],
     payload: tuple[float, float],
-    laws: tuple[IPDGains, IPDGains],
+    laws: tuple[JointLaw, JointLaw],
     box_hw_deg: tuple[float, float] = (0.0, 0.0),
     hold: bool = True,
 ) -> Zonotope:
@@ -116,9 +197,13 @@ def initial_zonotope(
         big = abs(start_deg[j]) + h + max(abs(offset_deg[j][0]), abs(offset_deg[j][1]))
         c[XQ + j] = 0.5 * (lo + hi)
         r[XQ + j] = 0.5 * (hi - lo) + (abs(lo) + abs(hi)) * 4 * U52 + big * DEG * 8 * U52 + 1e-300
-        k3 = laws[j].digital[2]
-        c[XU + j] = k3 * start_deg[j]
-        r[XU + j] = (abs(c[XU + j]) + abs(k3) * h) * 4 * U52
+        if isinstance(laws[j], FuzzyIPDConstants):  # a point start (the certificate refuses a fuzzy box)
+            c[XU + j], r[XU + j] = equilibrium_ui(laws[j], start_deg[j])
+            k3 = 0.0
+        else:
+            k3 = laws[j].digital[2]
+            c[XU + j] = k3 * start_deg[j]
+            r[XU + j] = (abs(c[XU + j]) + abs(k3) * h) * 4 * U52
         c[XY + j] = start_deg[j]
         G[XS + j, j] = h
         if hold:
@@ -157,22 +242,26 @@ class HandoffCheck:
     """Bound on sup ||x~||_P over a zonotope at a hold at ``goal_deg``: x~ = (q - g DEG, q', u_I - K3 g,
     e(n-1) - 0, y(n-1) - g) in the certificate's units, with e(n-1) = g - y(n-1) once sp(n-1) = g."""
 
-    def __init__(self, P: np.ndarray, goal_deg: tuple[float, float], laws: tuple[IPDGains, IPDGains]) -> None:
+    def __init__(self, P: np.ndarray, goal_deg: tuple[float, float], laws: tuple[JointLaw, JointLaw]) -> None:
         L = np.linalg.cholesky(P)
         self.Lt = L.T
         self.factor = norm_factor(P, L)
         A = np.zeros((10, N_X))
         b = np.zeros(10)
-        for j in (0, 1):  # the goal is goal_deg + th (th = 0 for a point cell)
-            g, k3 = goal_deg[j], laws[j].digital[2]
+        ui_err = np.zeros(2)
+        for j in (0, 1):  # the goal is goal_deg + th (th = 0 for a point cell, the only kind for a fuzzy law)
+            g = goal_deg[j]
+            k3 = 0.0 if isinstance(laws[j], FuzzyIPDConstants) else laws[j].digital[2]
+            ui, ui_err[j] = equilibrium_ui(laws[j], g)
             A[0 + j, XQ + j], A[0 + j, XS + j], b[0 + j] = 1.0, -DEG, -g * DEG
             A[2 + j, XW + j] = 1.0
-            A[4 + j, XU + j], A[4 + j, XS + j], b[4 + j] = 1.0, -k3, -k3 * g
+            A[4 + j, XU + j], A[4 + j, XS + j], b[4 + j] = 1.0, -k3, -ui
             A[6 + j, XY + j], A[6 + j, XS + j], b[6 + j] = -1.0, 1.0, g
             A[8 + j, XY + j], A[8 + j, XS + j], b[8 + j] = 1.0, -1.0, -g
         self.A, self.b = A, b
-        # g DEG and K3 g are rounded: their error into the box below
+        # g DEG and u_I* are rounded: their error into the box below
         self.b_err = np.abs(b) * 2 * U52
+        self.b_err[4:6] = np.maximum(self.b_err[4:6], ui_err)
 
     def bound(self, z: Zonotope) -> float:
         """An upper bound of ||x~||_P over the zonotope (triangle inequality or the spectral bound)."""
@@ -212,7 +301,8 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
     ``handoff``, stop at the first tick n >= ``handoff_from`` (a multiple of
     ``check_every``) whose enclosure has ||x~||_P <= ``handoff_level``. ``n0``: the tick ``z0`` is at (a reach
     continued from an earlier one's ``final``); rows of ``lo`` / ``hi`` are then ticks n0 .. ."""
-    K = [law.digital for law in laws]
+    K = [None if isinstance(law, FuzzyIPDConstants) else law.digital for law in laws]
+    packed = [law.packed() for law in laws]
     z = z0
     lo = np.full((n_ticks + 1 - n0, N_X), np.nan)
     hi = np.full((n_ticks + 1 - n0, N_X), np.nan)
@@ -220,6 +310,9 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
     prev = np.array(start_deg if n0 == 0 else sp[n0 - 1], dtype=float)
     prev_w = np.array(sp_w[0] if n0 == 0 else sp_w[n0 - 1], dtype=float)  # sp(-1) = the start: w(-1) = w(0)
     gmax, straddles = z.G.shape[1], 0
+    limits = GROWTH_LIMITS.copy()
+    if not controlled[0]:  # a free joint 1's angle enters nothing (the planar arm's dynamics do not depend on q1)
+        limits[XQ] = math.inf
     for n in range(n0, n_ticks):
         i = n - n0
         if handoff is not None and n >= handoff_from and (n - handoff_from) % check_every == 0:
@@ -238,9 +331,12 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
                 A[7 + j, XU + j] = 1.0
                 A[9 + j, XY + j] = 1.0
                 continue
-            k1, k2, k3, k4 = K[j]
             s, ds = float(sp[n, j]), float(sp[n, j] - prev[j])
             w, dw = float(sp_w[n, j]), float(sp_w[n, j] - prev_w[j])
+            if K[j] is None:  # a fuzzy law: its two maps in mean-value form, their remainders new generators
+                straddles += _fuzzy_tick(A, b, berr, new_cols, packed[j], j, z, s, ds, w, dw, float(sp_abs[j]), v_sat)
+                continue
+            k1, k2, k3, k4 = K[j]
             a = np.zeros(N_X)
             a[XU + j] = 1.0
             a[XQ + j] = (k2 - k1 - k3 - k4) * RAD2DEG
@@ -279,8 +375,10 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
         zc = with_box(c, G, e)
         cu, Gu = zc.c[:7], zc.G[:7]
         ru = np.abs(Gu).sum(axis=1) * (1.0 + gamma(Gu.shape[1])) + 1e-300
-        if not np.all(np.isfinite(ru)) or np.any(ru[:4] > GROWTH_LIMITS[:4]):
-            return ReachResult(False, _grew(n, ru), n, lo[: i + 1], hi[: i + 1], None, math.inf, gmax, straddles)
+        if not np.all(np.isfinite(ru)) or np.any(ru[:4] > limits[:4]):
+            return ReachResult(
+                False, _grew(n, ru, limits), n, lo[: i + 1], hi[: i + 1], None, math.inf, gmax, straddles
+            )
         flo, fhi, _, _ = arm_enclosure(cu, cu, arm_k, T, 1)
         # columns of (q, q', v) over the box with the payload at its centre; the payload's column over the full box
         rp = ru.copy()
@@ -316,8 +414,10 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
             z = reduce(z, max_gen, keep)
         lo[i + 1], hi[i + 1] = z.hull()
         r = z.radius
-        if not np.all(np.isfinite(r)) or np.any(r > GROWTH_LIMITS):
-            return ReachResult(False, _grew(n, r), n + 1, lo[: i + 2], hi[: i + 2], None, math.inf, gmax, straddles)
+        if not np.all(np.isfinite(r)) or np.any(r > limits):
+            return ReachResult(
+                False, _grew(n, r, limits), n + 1, lo[: i + 2], hi[: i + 2], None, math.inf, gmax, straddles
+            )
     if handoff is not None:
         nb = handoff.bound(z)
         if nb <= handoff_level and n_ticks >= handoff_from:
@@ -338,10 +438,63 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
     return ReachResult(True, "", n_ticks, lo, hi, None, math.inf, gmax, straddles, z)
 
 
-def _grew(n: int, r: np.ndarray) -> str:
+def _fuzzy_tick(
+    A: np.ndarray,
+    b: np.ndarray,
+    berr: np.ndarray,
+    new_cols: list[np.ndarray],
+    packed: np.ndarray,
+    j: int,
+    z: Zonotope,
+    s: float,
+    ds: float,
+    w: float,
+    dw: float,
+    sp_abs: float,
+    v_sat: float,
+) -> int:
+    """Fill joint j's rows of one tick of :func:`enclose` for a fuzzy law: v = sat(u_I(n-1) + du_I - u_PD) (row
+    4 + j) and u_I(n) = u_I(n-1) + du_I (row 7 + j), each map in mean-value form (:func:`_fuzzy_rows`) with its
+    remainder a new generator shared by both rows; returns 1 when the voltage straddles a saturation end."""
+    eb_sp = 8 * U52 * (abs(s) + abs(ds) + (2.0 * sp_abs if (w != 0.0 or dw != 0.0) else 0.0))
+    ri, oi, remi, rp, op, remp = _fuzzy_rows(packed, j, z, s, ds, w, dw, eb_sp)
+    a = ri - rp
+    a[XU + j] += 1.0
+    braw = oi - op
+    eb = 8 * U52 * (abs(oi) + abs(op) + abs(braw))
+    rc, rG, re = affine(a[None], np.array([braw]), z, eb)
+    r_rad = float(np.abs(rG).sum() * (1.0 + gamma(rG.shape[1])) + re[0]) + remi + remp
+    enc = _sat_enclosure(float(rc[0]) - r_rad, float(rc[0]) + r_rad, v_sat)
+    lam, straddle = 1.0, 0
+    if enc is None:
+        A[4 + j], b[4 + j], berr[4 + j] = a, braw, eb
+    else:
+        lam, mu, delta = enc
+        A[4 + j], b[4 + j] = lam * a, lam * braw + mu
+        berr[4 + j] = lam * eb + 8 * U52 * (abs(lam * braw) + abs(mu))
+        if delta > 0.0:
+            col = np.zeros(A.shape[0])
+            col[4 + j] = delta
+            new_cols.append(col)
+            straddle = 1
+    for rem, sign, in_ui in ((remi, 1.0, True), (remp, -1.0, False)):
+        col = np.zeros(A.shape[0])
+        col[4 + j] = lam * sign * rem * (1.0 + 4 * U52)
+        if in_ui:
+            col[7 + j] = rem
+        new_cols.append(col)
+    A[7 + j] = ri
+    A[7 + j, XU + j] += 1.0
+    b[7 + j] = oi
+    berr[7 + j] = 8 * U52 * abs(oi)
+    A[9 + j, XQ + j] = RAD2DEG
+    return straddle
+
+
+def _grew(n: int, r: np.ndarray, limits: np.ndarray) -> str:
     names = ("q1", "q2", "q1'", "q2'", "u_I1", "u_I2", "y1(n-1)", "y2(n-1)", "payload", "th1", "th2")
     units = (DEG, DEG, DEG, DEG, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0)
-    k = int(np.argmax(np.where(np.isfinite(r), r / GROWTH_LIMITS[: len(r)], np.inf)))
+    k = int(np.argmax(np.where(np.isfinite(r), r / limits[: len(r)], np.inf)))
     return f"the enclosure blew up at tick {n}: half-width of {names[k]} {r[k] / units[k]:.3g} (deg, deg/s or V)"
 
 
