@@ -163,8 +163,7 @@ def _check_by_simulation(v, tasks: list[tuple[float, ...]], horizon: float, laws
         nrm = np.linalg.norm(xt @ L.T, axis=1)
         bound = hold.c_cap * hold.rho ** np.arange(n - nh)
         assert np.all(nrm <= bound * (1 + 1e-9)), (task, sub)
-        err_end, err_h = np.max(np.abs(g - q[-1])), np.max(np.abs(g - q[nh]))
-        assert err_end < max(0.25 * max(abs(o1), abs(o2), 1e-3), 0.5 * err_h)  # converging to the goal
+        assert np.max(np.abs(g - q[-1])) < max(0.25 * max(abs(o1), abs(o2), 1e-3), 0.5 * np.max(np.abs(g - q[nh])))
 
 
 def test_certified_hold_cell_checked_by_simulation(hold_verdict) -> None:  # type: ignore[no-untyped-def]
