@@ -1,9 +1,10 @@
 """The task certificate (reach, then hold; docs/stability/task.md) on the thesis' moves and on holds from large
-offsets, for the CDM I-PD: writes docs/results/task_certificate.md from the runs' JSON
-(docs/results/task_certificate/*.json).
+offsets, for the CDM I-PD and the main job's best (tests/data/main_job_best_preset.json): writes
+docs/results/task_certificate.md from the runs' JSON (docs/results/task_certificate/<preset>/*.json).
 
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run scenarios
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run moves --time-limit 1200
+    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --preset main_best --run moves --time-limit 1200
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run holds
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run hold-offset --max-leaves 512 --time-limit 600
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run home-moves --max-leaves 512 --time-limit 600
@@ -22,7 +23,7 @@ import warnings
 from pathlib import Path
 
 from scara_gym.files import open_atomic
-from scara_gym.presets import THESIS_IPD
+from scara_gym.presets import THESIS_IPD, resolve_preset
 from scara_gym.stability.task import TaskCell
 from scara_gym.stability.task.certify import DEFAULT_MAX_LEAVES
 from scara_gym.stability.task.families import certify_family, hold_offset, home_moves, thesis_moves, thesis_scenarios
@@ -36,6 +37,14 @@ def machine() -> str:
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "results" / "task_certificate.md"
 STORE = ROOT / "docs" / "results" / "task_certificate"
+PRESETS = {
+    "cdm_ipd": ("the CDM I-PD (`scara_gym.presets.THESIS_IPD`)", lambda: THESIS_IPD),
+    "main_best": (
+        "the main job's best (`scara tune --n-trials 500 --seed 0`, fuzzy I-PD: tests/data/main_job_best_preset.json)",
+        lambda: resolve_preset(str(ROOT / "tests" / "data" / "main_job_best_preset.json")),
+    ),
+}
+"""The controllers the page reports, by the name of their folder of runs."""
 HOLD_GOALS = ((0.0, 0.0), (45.0, 45.0), (90.0, 90.0))
 """Set points of the large-offset holds [deg]."""
 HOLD_OFFSETS = ((-5.0, 5.0),)
@@ -78,7 +87,8 @@ def run(name: str, args: argparse.Namespace) -> None:
     cells = hold_cells() if cells_of is None else cells_of()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        res = certify_family(THESIS_IPD, name, cells, max_leaves=args.max_leaves, time_limit_s=args.time_limit)
+        laws = PRESETS[args.preset][1]()
+        res = certify_family(laws, name, cells, max_leaves=args.max_leaves, time_limit_s=args.time_limit)
     rec = {
         "name": name,
         "label": label,
@@ -87,8 +97,8 @@ def run(name: str, args: argparse.Namespace) -> None:
         "machine": machine(),
         "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
     }
-    STORE.mkdir(parents=True, exist_ok=True)
-    with open_atomic(STORE / f"{name}.json", "w") as fh:
+    (STORE / args.preset).mkdir(parents=True, exist_ok=True)
+    with open_atomic(STORE / args.preset / f"{name}.json", "w") as fh:
         fh.write(json.dumps(rec, indent=1, allow_nan=False))
 
 
@@ -96,44 +106,50 @@ def page() -> str:
     lines = [
         "# The task certificate: reach, then hold",
         "",
-        "Written by `experiments/task_certificate.py` (do not edit by hand). The CDM I-PD "
-        "(`scara_gym.presets.THESIS_IPD`); each cell is certified by `scara_gym.stability.task.certify_task` "
-        "(docs/stability/task.md): a verified enclosure of every task of the cell, handed over to the set-point "
-        "certificate's invariant ellipsoid at the goal.",
+        "Written by `experiments/task_certificate.py` (do not edit by hand). Each cell is certified by "
+        "`scara_gym.stability.task.certify_task` (docs/stability/task.md): a verified enclosure of every task of "
+        "the cell, handed over to the invariant ellipsoid of a hold certificate at the goal (the set-point "
+        "certificate with both joints under control, the free hold with one).",
         "",
     ]
-    for name in RUNS:
-        f = STORE / f"{name}.json"
-        if not f.is_file():
-            continue
-        rec = json.loads(f.read_text())
-        r = rec["result"]
-        lines += [
-            f"## {rec['label']}",
-            "",
-            f"- command: `{rec['command']}`",
-            f"- date: {rec['date']}",
-            f"- machine: {rec['machine']}",
-            f'- verdict: **{"certified" if r["certified"] else "not certified"}** (`"certified": '
-            f"{str(r['certified']).lower()}`), {100 * r['certified_fraction']:.3g} % of the family's volume, "
-            f"{r['seconds']:.0f} s, budget {r['budget']}{' (ran out)' if r['budget_exhausted'] else ''}",
-            "",
-            "| cell | certified | leaves | handoff tick | seconds | reason |",
-            "|---|---|---|---|---|---|",
-        ]
-        for c in r["cells"]:
-            hts = [str(x.get("handoff_tick")) for x in c["leaves"] if x.get("handoff_tick") is not None]
-            lines.append(
-                f"| {c['cell']} | {'yes' if c['certified'] else 'no'} | {len(c['leaves'])} | "
-                f"{', '.join(hts) or '-'} | {c['seconds']:.0f} | {c.get('reason', '')} |"
-            )
-        lines.append("")
+    for tag, (who, _) in PRESETS.items():
+        for name in RUNS:
+            f = STORE / tag / f"{name}.json"
+            if f.is_file():
+                lines += _section(json.loads(f.read_text()), who)
     return "\n".join(lines) + "\n"
+
+
+def _section(rec: dict, who: str) -> list[str]:
+    """One run's section of the page."""
+    r = rec["result"]
+    lines = [
+        f"## {rec['label']}: {who}",
+        "",
+        f"- command: `{rec['command']}`",
+        f"- date: {rec['date']}",
+        f"- machine: {rec['machine']}",
+        f'- verdict: **{"certified" if r["certified"] else "not certified"}** (`"certified": '
+        f"{str(r['certified']).lower()}`), {100 * r['certified_fraction']:.3g} % of the family's volume, "
+        f"{r['seconds']:.0f} s, budget {r['budget']}{' (ran out)' if r['budget_exhausted'] else ''}",
+        "",
+        "| cell | certified | leaves | handoff tick | seconds | reason |",
+        "|---|---|---|---|---|---|",
+    ]
+    for c in r["cells"]:
+        hts = [str(x.get("handoff_tick")) for x in c["leaves"] if x.get("handoff_tick") is not None]
+        lines.append(
+            f"| {c['cell']} | {'yes' if c['certified'] else 'no'} | {len(c['leaves'])} | "
+            f"{', '.join(hts) or '-'} | {c['seconds']:.0f} | {c.get('reason', '')} |"
+        )
+    lines.append("")
+    return lines
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--run", choices=tuple(RUNS), action="append", default=[])
+    ap.add_argument("--preset", choices=tuple(PRESETS), default="cdm_ipd")
     ap.add_argument("--max-leaves", type=int, default=DEFAULT_MAX_LEAVES)
     ap.add_argument("--time-limit", type=float, default=1200.0)
     args = ap.parse_args()

@@ -73,6 +73,8 @@ RHO_TOL = 2e-6
 """Bisection tolerance on rho (per tick)."""
 Q_GRID = 0.05 * DEG
 Q_PAD = 0.5 * DEG
+Q_MAX = 5.0 * DEG
+"""Widest hull of a free joint 2 [rad] for which a certificate is tried (a wider one would only fail, slowly)."""
 """Joint 2's interval Q for a free joint 2: its hull at the handoff test widened by Q_PAD and rounded out to a
 multiple of Q_GRID [rad] (hulls a tick apart then share a certificate)."""
 SMALL_TERM = 1e-9
@@ -478,6 +480,8 @@ class FreeHandoff:
         lo, hi = z.hull()
         q2lo, q2hi = float(lo[XQ + 1]), float(hi[XQ + 1])
         h = self.hold
+        if self.controlled == 1 and q2hi - q2lo > Q_MAX:
+            return math.inf
         if h is None or (h.q_free is not None and not (q2lo >= h.q_free[0] and q2hi <= h.q_free[1])):
             h = self._certificate(q2lo, q2hi)
             if h is None:
