@@ -348,7 +348,7 @@ def test_the_history_of_a_long_study_reads(n: int, tmp_path: Path, seen: dict[st
     import optuna
 
     from scara_gym.tuning.objectives import Problem
-    from scara_gym.tuning.report import _history_figure
+    from scara_gym.tuning.report_figures import _history_figure
 
     rng = np.random.default_rng(0)
     study = optuna.create_study(study_name=f"{n} trials")
