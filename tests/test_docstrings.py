@@ -27,7 +27,6 @@ PENDING: frozenset[str] = frozenset(
     {
         "scara_gym.tuning.batch.storage",
         "scara_gym.tuning.commands.common",
-        "scara_gym.tuning.export_check",
     }
 )
 """Modules whose docstrings do not have their sections yet (issue 32); each leaves this list when it gets them."""
