@@ -1,8 +1,10 @@
 """Fuzzy inference: a general Mamdani engine, the thesis map (jitted fast path), its regions and gains.
 
 - :mod:`.membership`: Ramp, Triangle, Trapezoid, Gaussian, Singleton.
-- :mod:`.engine`: LinguisticVariable, Rule, MamdaniEngine (Table 2.1 inference, eq. 2.24 defuzzifier,
+- :mod:`.engine`: MamdaniEngine (Table 2.1 inference, eq. 2.24 defuzzifier,
   rule-wise or term-wise aggregation), thesis_engine.
+- :mod:`.operators`: the AND of the antecedents, the Table 2.1 implications, the eq. 2.24 defuzzifier.
+- :mod:`.variables`: LinguisticVariable, Rule, and the records RuleActivations and Surface.
 - :mod:`.thesis`: the jitted ``thesis_map`` the kernels call.
 - :mod:`.regions`: IC1..IC12, closed forms, exact slopes and sector bounds (max_gains).
 - :mod:`.plots`: membership, surface, rule-view and region figures (import it explicitly; it loads matplotlib).

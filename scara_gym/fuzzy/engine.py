@@ -28,12 +28,14 @@ otherwise. An output's terms must be all singletons or all sets.
 
 Evaluation is vectorised: inputs are arrays that broadcast together. NaN inputs give NaN outputs. The
 jitted :func:`scara_gym.fuzzy.thesis.thesis_map` is the fast path of :func:`thesis_engine`.
+
+The operators (steps 2, 3 and 5) are in :mod:`scara_gym.fuzzy.operators`, the variables, rules and the records
+of the introspection in :mod:`scara_gym.fuzzy.variables`; their names are re-exported here.
 """
 
 from __future__ import annotations
 
-import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from types import MappingProxyType
 
@@ -41,289 +43,21 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from scara_gym.errors import ParameterError, check_choice, check_nonnegative, check_positive
-from scara_gym.fuzzy.membership import MembershipFunction, Ramp, Singleton, check_membership, is_singleton
-
-ANY = "any"
-"""Antecedent entry meaning "this input does not matter for the rule"."""
-
-AND_METHODS = ("min", "product")
-INFERENCE_METHODS = ("mamdani_min", "larsen_product", "drastic_product", "bounded_product")
-AGGREGATIONS = ("rule", "term")
-
-MOM_RTOL = 1e-12
-"""Relative tolerance that decides which points share the maximum for alpha = inf (mean of maximum)."""
+from scara_gym.fuzzy.membership import MembershipFunction, Ramp, Singleton, is_singleton
+from scara_gym.fuzzy.operators import (
+    AGGREGATIONS,
+    AND_METHODS,
+    INFERENCE_METHODS,
+    MOM_RTOL,
+    _check_alpha,
+    and_combine,
+    generalized_defuzzify,
+    implication,
+)
+from scara_gym.fuzzy.variables import ANY, LinguisticVariable, Rule, RuleActivations, Surface
 
 _CHUNK_ELEMENTS = 2_000_000
 """Largest rules x grid x points block evaluated at once for set-valued outputs (memory bound)."""
-
-
-# --------------------------------------------------------------------------------------------- operators
-def implication(method: str, w: ArrayLike, mu_b: ArrayLike) -> NDArray[np.float64]:
-    """Rule outcome of a firing strength and a consequent degree by a Table 2.1 method.
-
-    Parameters
-    ----------
-    method : str
-        One of :data:`INFERENCE_METHODS`.
-    w : array_like
-        Firing strengths in [0, 1].
-    mu_b : array_like
-        Consequent degrees in [0, 1] (broadcast against ``w``).
-
-    Returns
-    -------
-    ndarray
-        The outcome degrees, the broadcast shape.
-
-    Raises
-    ------
-    ParameterError
-        Naming ``inference`` if ``method`` is not one of the choices.
-    """
-    check_choice("inference", method, INFERENCE_METHODS)
-    w_ = np.asarray(w, dtype=np.float64)
-    b_ = np.asarray(mu_b, dtype=np.float64)
-    if method == "mamdani_min":
-        return np.minimum(w_, b_)
-    if method == "larsen_product":
-        return w_ * b_
-    if method == "bounded_product":
-        return np.maximum(0.0, w_ + b_ - 1.0)
-    # drastic product: w where mu_B = 1, mu_B where w = 1, 0 where both are < 1
-    return np.where(b_ == 1.0, w_, np.where(w_ == 1.0, b_, 0.0))
-
-
-def and_combine(method: str, degrees: Sequence[NDArray[np.float64]], shape: tuple[int, ...]) -> NDArray:
-    """AND of antecedent degrees; the empty AND (all inputs "any") is 1.
-
-    Parameters
-    ----------
-    method : str
-        One of :data:`AND_METHODS` (``"min"``, ``"product"``).
-    degrees : sequence of ndarray
-        The antecedent degrees, each broadcastable to ``shape``.
-    shape : tuple of int
-        The shape of the result.
-
-    Returns
-    -------
-    ndarray
-        The combined degrees, shape ``shape``.
-
-    Raises
-    ------
-    ParameterError
-        Naming ``and_method`` if ``method`` is not one of the choices.
-    """
-    check_choice("and_method", method, AND_METHODS)
-    if not degrees:
-        return np.ones(shape)
-    out = np.broadcast_to(degrees[0], shape).astype(np.float64, copy=True)
-    for d in degrees[1:]:
-        out = np.minimum(out, d) if method == "min" else out * d
-    return out
-
-
-def generalized_defuzzify(m: ArrayLike, y: ArrayLike, alpha: float) -> NDArray[np.float64]:
-    """Eq. (2.24) over axis 0: sum m^alpha y / sum m^alpha; alpha = inf gives the mean of maximum.
-
-    Points with m = 0 are left out; an all-zero column gives NaN.
-
-    Parameters
-    ----------
-    m : array_like
-        The degrees of K points, shape (K, ...), K >= 1.
-    y : array_like
-        The points' positions (the output's unit): shape (K,), expanded against ``m``, or the shape of ``m``.
-    alpha : float
-        The exponent, >= 0, or inf for the mean of maximum (1: centroid).
-
-    Returns
-    -------
-    ndarray
-        The crisp outputs, shape ``m.shape[1:]``.
-
-    Raises
-    ------
-    ParameterError
-        If ``alpha`` is negative or NaN, or ``m`` has no points.
-    """
-    alpha = _check_alpha(alpha)
-    m_ = np.asarray(m, dtype=np.float64)
-    y_ = np.asarray(y, dtype=np.float64)
-    if y_.ndim == 1 and m_.ndim > 1:
-        y_ = y_.reshape(y_.shape + (1,) * (m_.ndim - 1))
-    if m_.ndim == 0 or m_.shape[0] == 0:
-        raise ParameterError("generalized_defuzzify needs at least one point (m must have shape (K, ...), K >= 1)")
-    with np.errstate(invalid="ignore", divide="ignore"):
-        if alpha == 1.0:
-            wts = m_
-        else:
-            mx = np.max(m_, axis=0)
-            if math.isinf(alpha):
-                wts = np.where((m_ > 0.0) & (m_ >= mx * (1.0 - MOM_RTOL)), 1.0, 0.0)
-            else:
-                wts = np.where(m_ > 0.0, (m_ / mx) ** alpha, 0.0)
-        den = np.sum(wts, axis=0)
-        num = np.sum(wts * y_, axis=0)
-        return np.where(den > 0.0, num / den, np.nan)
-
-
-def _check_alpha(alpha: float) -> float:
-    a = float(alpha)
-    if math.isnan(a) or a < 0.0:
-        raise ParameterError(f"alpha must be >= 0 (or inf for the mean of maximum), got {alpha!r}")
-    return a
-
-
-# ------------------------------------------------------------------------------------------- structures
-@dataclass(frozen=True, eq=False)
-class LinguisticVariable:
-    """A named variable with named terms (membership functions).
-
-    Attributes
-    ----------
-    name : str
-        The variable's name, non-empty.
-    terms : Mapping of str to MembershipFunction
-        At least one term, by name (non-empty, not ``ANY``).
-    universe : (float, float) or None
-        (lo, hi), hi > lo: the range shown in plots and, for an output with set-valued terms, the
-        defuzzification grid's span (None: the union of the terms' extents).
-
-    Raises
-    ------
-    ParameterError
-        If the name, a term name, a term's membership function or the universe is not accepted.
-    """
-
-    name: str
-    terms: Mapping[str, MembershipFunction]
-    universe: tuple[float, float] | None = None
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.name, str) or not self.name:
-            raise ParameterError(f"LinguisticVariable.name must be a non-empty string, got {self.name!r}")
-        terms = dict(self.terms)
-        if not terms:
-            raise ParameterError(f"LinguisticVariable.terms of {self.name!r} must name at least one term")
-        for t, mf in terms.items():
-            if not isinstance(t, str) or not t or t == ANY:
-                raise ParameterError(
-                    f"term names of {self.name!r} must be non-empty strings other than {ANY!r}, got {t!r}"
-                )
-            check_membership(f"{self.name}.terms[{t!r}]", mf)
-        object.__setattr__(self, "terms", MappingProxyType(terms))
-        if self.universe is not None:
-            lo, hi = (float(v) for v in self.universe)
-            if not (math.isfinite(lo) and math.isfinite(hi) and hi > lo):
-                raise ParameterError(
-                    f"LinguisticVariable.universe of {self.name!r} must be finite (lo, hi) "
-                    f"with hi > lo, got {self.universe!r}"
-                )
-            object.__setattr__(self, "universe", (lo, hi))
-
-    @property
-    def term_names(self) -> tuple[str, ...]:
-        return tuple(self.terms)
-
-    @property
-    def singleton_valued(self) -> bool:
-        """True when every term is a Singleton (point-mass consequents)."""
-        return all(is_singleton(mf) for mf in self.terms.values())
-
-    def span(self) -> tuple[float, float]:
-        """The variable's range for plots.
-
-        Returns
-        -------
-        (float, float)
-            ``universe`` if given, else the union of the terms' extents.
-        """
-        if self.universe is not None:
-            return self.universe
-        ext = [mf.extent() for mf in self.terms.values()]
-        return (min(e[0] for e in ext), max(e[1] for e in ext))
-
-    def fuzzify(self, x: ArrayLike) -> dict[str, NDArray[np.float64]]:
-        """Degree of every term at crisp value(s).
-
-        Parameters
-        ----------
-        x : float or array_like
-            The crisp value(s).
-
-        Returns
-        -------
-        dict of str to ndarray
-            Each term's degrees, the shape of ``x``.
-        """
-        return {t: np.asarray(mf(x), dtype=np.float64) for t, mf in self.terms.items()}
-
-
-@dataclass(frozen=True)
-class Rule:
-    """IF input_1 is antecedent[0] AND ... THEN output_1 is consequent[0], ... (eq. 2.24 form).
-
-    Attributes
-    ----------
-    antecedent : tuple of str
-        One term name (or ``ANY``) per engine input, in input order.
-    consequent : tuple of (str or None)
-        One term name (or None: no statement) per output, in output order.
-    """
-
-    antecedent: tuple[str, ...]
-    consequent: tuple[str | None, ...]
-
-    def __post_init__(self) -> None:
-        object.__setattr__(self, "antecedent", tuple(self.antecedent))
-        object.__setattr__(self, "consequent", tuple(self.consequent))
-
-
-@dataclass(frozen=True)
-class RuleActivations:
-    """What the engine does at one input point (MATLAB ruleview): per-rule degrees and outputs.
-
-    Attributes
-    ----------
-    x : tuple of float
-        The input point.
-    degrees : ndarray
-        (rules, inputs): rule r's antecedent degree for input i (1.0 for "any").
-    strength : ndarray
-        (rules,): the AND of a row (firing strength).
-    per_output : Mapping of str to ndarray
-        The strength with which rule r acts on each output (0 where the rule has no consequent for it).
-    outputs : Mapping of str to float
-        The crisp outputs.
-    """
-
-    x: tuple[float, ...]
-    degrees: NDArray[np.float64]
-    strength: NDArray[np.float64]
-    per_output: Mapping[str, NDArray[np.float64]]
-    outputs: Mapping[str, float]
-
-
-@dataclass(frozen=True)
-class Surface:
-    """Control surface of a two-input map (MATLAB gensurf): z[j, i] = F(x1[i], x2[j]).
-
-    Attributes
-    ----------
-    x1, x2 : ndarray
-        The grids of the two inputs.
-    z : ndarray
-        The output, shape (len(x2), len(x1)).
-    output : str
-        The output's name.
-    """
-
-    x1: NDArray[np.float64]
-    x2: NDArray[np.float64]
-    z: NDArray[np.float64]
-    output: str
 
 
 @dataclass(frozen=True, eq=False)
