@@ -106,7 +106,6 @@ class LawMagnitudes:
     du_i: float
     u_pd: float
     freeze: bool = False
-    """True when the anti-windup freeze engaged over these ticks (see :func:`loop_bound`)."""
 
     @classmethod
     def of(

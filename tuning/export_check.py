@@ -53,26 +53,35 @@ from scara_gym.controllers import (
 from scara_gym.fuzzy.thesis import thesis_map
 from scara_gym.kernel import Scenario, simulate
 from scara_gym.params import V_SAT
+from scara_gym.tuning.export_bounds import FIXED_RANGE as FIXED_RANGE
+from scara_gym.tuning.export_bounds import LOOP_ARITH_MARGIN as LOOP_ARITH_MARGIN
+from scara_gym.tuning.export_bounds import LOOP_MARGIN as LOOP_MARGIN
+from scara_gym.tuning.export_bounds import MAP_ROUNDINGS as MAP_ROUNDINGS
+from scara_gym.tuning.export_bounds import Q16_HALF_STEP as Q16_HALF_STEP
+from scara_gym.tuning.export_bounds import UNIT_ROUNDOFF as UNIT_ROUNDOFF
 from scara_gym.tuning.export_bounds import (
-    FIXED_RANGE,
-    LOOP_ARITH_MARGIN,
-    LOOP_MARGIN,
-    MAP_ROUNDINGS,
-    Q16_HALF_STEP,
-    UNIT_ROUNDOFF,
     Bounds,
-    FixedHeadroom,
     LawMagnitudes,
-    fixed_headroom,
-    input_rounding,
-    input_sensitivity,
     loop_bound,
     map_bound,
-    slope_bound,
     tick_arithmetic_bound,
     trajectory_magnitudes,
 )
-from scara_gym.tuning.export_compiled import CFLAGS, OPT, CompiledExport, LoopTrace, as_seen, find_cc, from_c, to_c
+from scara_gym.tuning.export_bounds import FixedHeadroom as FixedHeadroom
+from scara_gym.tuning.export_bounds import fixed_headroom as fixed_headroom
+from scara_gym.tuning.export_bounds import input_rounding as input_rounding
+from scara_gym.tuning.export_bounds import input_sensitivity as input_sensitivity
+from scara_gym.tuning.export_bounds import slope_bound as slope_bound
+from scara_gym.tuning.export_compiled import CFLAGS as CFLAGS
+from scara_gym.tuning.export_compiled import OPT as OPT
+from scara_gym.tuning.export_compiled import (
+    CompiledExport,
+    as_seen,
+)
+from scara_gym.tuning.export_compiled import LoopTrace as LoopTrace
+from scara_gym.tuning.export_compiled import find_cc as find_cc
+from scara_gym.tuning.export_compiled import from_c as from_c
+from scara_gym.tuning.export_compiled import to_c as to_c
 
 DEFAULT_SAMPLES = 1_000_000
 """Random inputs of a check: map evaluations, and joint steps of the tick (two per tick)."""
@@ -432,39 +441,14 @@ def check_export(
 
 
 __all__ = [
-    "CFLAGS",
     "DEFAULT_SAMPLES",
-    "FIXED_RANGE",
-    "LOOP_ARITH_MARGIN",
-    "LOOP_MARGIN",
-    "MAP_ROUNDINGS",
-    "OPT",
-    "Q16_HALF_STEP",
-    "UNIT_ROUNDOFF",
-    "Bounds",
-    "CompiledExport",
     "Equivalence",
-    "FixedHeadroom",
-    "LawMagnitudes",
-    "LoopTrace",
-    "as_seen",
     "check_export",
-    "find_cc",
     "fits_q16",
-    "fixed_headroom",
-    "from_c",
     "guarded_run",
-    "input_rounding",
-    "input_sensitivity",
     "law_batch",
-    "loop_bound",
     "map_batch",
-    "map_bound",
     "normalised_draws",
     "random_law_inputs",
     "random_map_inputs",
-    "slope_bound",
-    "tick_arithmetic_bound",
-    "to_c",
-    "trajectory_magnitudes",
 ]

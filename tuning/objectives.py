@@ -48,16 +48,16 @@ from scara_gym.presets import THESIS_IPD
 from scara_gym.tuning.batch.episodes import EPISODES, new_id
 from scara_gym.tuning.constraints import CONSTRAINT_MODES as CONSTRAINT_MODES  # re-exported: its former path
 from scara_gym.tuning.constraints import EnvelopeCheck, check_mode, constraint_values
+from scara_gym.tuning.objective_config import CONSTRAINT_NAMES as CONSTRAINT_NAMES
 from scara_gym.tuning.objective_config import (
-    CONSTRAINT_NAMES,
     COSTS,
-    DEFAULT_CONSTRAINT,
-    DEFAULT_ENVELOPE,
-    DEFAULT_TV_WEIGHT,
-    OBJECTIVE_KINDS,
     ObjectiveConfig,
     Scores,
 )
+from scara_gym.tuning.objective_config import DEFAULT_CONSTRAINT as DEFAULT_CONSTRAINT
+from scara_gym.tuning.objective_config import DEFAULT_ENVELOPE as DEFAULT_ENVELOPE
+from scara_gym.tuning.objective_config import DEFAULT_TV_WEIGHT as DEFAULT_TV_WEIGHT
+from scara_gym.tuning.objective_config import OBJECTIVE_KINDS as OBJECTIVE_KINDS
 from scara_gym.tuning.space import SearchSpace
 
 if TYPE_CHECKING:
@@ -481,17 +481,9 @@ class Problem:
 
 
 __all__ = [
-    "CONSTRAINT_NAMES",
-    "COSTS",
-    "DEFAULT_CONSTRAINT",
-    "DEFAULT_ENVELOPE",
-    "DEFAULT_TV_WEIGHT",
-    "OBJECTIVE_KINDS",
     "PROBLEM_ATTR",
     "Objective",
-    "ObjectiveConfig",
     "PendingScores",
     "Problem",
-    "Scores",
     "gather",
 ]

@@ -29,22 +29,31 @@ import optuna
 
 from scara_gym.errors import ParameterError
 from scara_gym.presets import preset_to_dict
+from scara_gym.tuning.comparison import TABLE_METRICS as TABLE_METRICS
 from scara_gym.tuning.comparison import (
-    TABLE_METRICS,
+    VERDICT_MODES as VERDICT_MODES,
+)
+from scara_gym.tuning.comparison import (
     Comparison,
     Entry,
-    arm_lines,
     baseline_entries,
     compare,
     format_table,
 )
-from scara_gym.tuning.comparison import (
-    VERDICT_MODES as VERDICT_MODES,  # re-exported: the former path of the comparison's names
-)
+from scara_gym.tuning.comparison import arm_lines as arm_lines
 from scara_gym.tuning.io import mark_run_dir, write_json_atomic, write_text_atomic
 from scara_gym.tuning.objectives import Problem
-from scara_gym.tuning.report_figures import write_figures
-from scara_gym.tuning.trials import best_trial, has_feasible, is_feasible, study_problem, study_summary, tuned_entry
+from scara_gym.tuning.report_figures import (
+    write_figures,
+)
+from scara_gym.tuning.trials import best_trial as best_trial
+from scara_gym.tuning.trials import (
+    has_feasible,
+    study_problem,
+    study_summary,
+    tuned_entry,
+)
+from scara_gym.tuning.trials import is_feasible as is_feasible
 
 
 def write_report(
@@ -140,19 +149,5 @@ def _json_default(x: Any) -> Any:
 
 
 __all__ = [
-    "TABLE_METRICS",
-    "Comparison",
-    "Entry",
-    "arm_lines",
-    "baseline_entries",
-    "best_trial",
-    "compare",
-    "format_table",
-    "has_feasible",
-    "is_feasible",
-    "study_problem",
-    "study_summary",
-    "tuned_entry",
-    "write_figures",
     "write_report",
 ]

@@ -27,19 +27,17 @@ from optuna.trial import FrozenTrial, TrialState
 
 from scara_gym.errors import ParameterError
 from scara_gym.tuning.batch.storage import StoredStudy, count_trials, trial_id
-from scara_gym.tuning.storage import (
-    DEFAULT_GRACE_S,
-    DEFAULT_HEARTBEAT_S,
-    DEFAULT_STORAGE,
-    StorageFailure,
-    StorageSpec,
-    _retry,
-    check_storage,
-    open_storage,
-    parse_storage,
-    storage_errors,
-    storage_files,
-)
+from scara_gym.tuning.storage import DEFAULT_GRACE_S as DEFAULT_GRACE_S
+from scara_gym.tuning.storage import DEFAULT_HEARTBEAT_S as DEFAULT_HEARTBEAT_S
+from scara_gym.tuning.storage import DEFAULT_STORAGE as DEFAULT_STORAGE
+from scara_gym.tuning.storage import StorageFailure as StorageFailure
+from scara_gym.tuning.storage import StorageSpec as StorageSpec
+from scara_gym.tuning.storage import _retry
+from scara_gym.tuning.storage import check_storage as check_storage
+from scara_gym.tuning.storage import open_storage as open_storage
+from scara_gym.tuning.storage import parse_storage as parse_storage
+from scara_gym.tuning.storage import storage_errors as storage_errors
+from scara_gym.tuning.storage import storage_files as storage_files
 
 SAMPLERS = ("tpe", "cmaes", "nsga2", "random")
 """Accepted ``--sampler`` values."""
@@ -480,25 +478,15 @@ def trials_by_state(study: optuna.Study) -> dict[str, int]:
 
 __all__ = [
     "CONSTRAINT_SAMPLERS",
-    "DEFAULT_GRACE_S",
-    "DEFAULT_HEARTBEAT_S",
-    "DEFAULT_STORAGE",
     "RESERVED_ATTR",
     "SAMPLERS",
     "Interrupt",
     "Progress",
     "RunResult",
-    "StorageFailure",
-    "StorageSpec",
-    "check_storage",
     "create_or_load_study",
     "load_study",
     "make_sampler",
-    "open_storage",
     "optimize",
-    "parse_storage",
-    "storage_errors",
-    "storage_files",
     "trials_by_state",
     "wait_for_study_attr",
 ]

@@ -48,13 +48,19 @@ from scara_gym.fuzzy.operators import (
     AGGREGATIONS,
     AND_METHODS,
     INFERENCE_METHODS,
-    MOM_RTOL,
     _check_alpha,
     and_combine,
     generalized_defuzzify,
     implication,
 )
-from scara_gym.fuzzy.variables import ANY, LinguisticVariable, Rule, RuleActivations, Surface
+from scara_gym.fuzzy.operators import MOM_RTOL as MOM_RTOL
+from scara_gym.fuzzy.variables import (
+    ANY,
+    LinguisticVariable,
+    Rule,
+    RuleActivations,
+    Surface,
+)
 
 _CHUNK_ELEMENTS = 2_000_000
 """Largest rules x grid x points block evaluated at once for set-valued outputs (memory bound)."""
@@ -490,18 +496,6 @@ def thesis_engine(L1: float, L2: float, H: float, aggregation: str = "rule") -> 
 
 
 __all__ = [
-    "AGGREGATIONS",
-    "AND_METHODS",
-    "ANY",
-    "INFERENCE_METHODS",
-    "MOM_RTOL",
-    "LinguisticVariable",
     "MamdaniEngine",
-    "Rule",
-    "RuleActivations",
-    "Surface",
-    "and_combine",
-    "generalized_defuzzify",
-    "implication",
     "thesis_engine",
 ]
