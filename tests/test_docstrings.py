@@ -26,7 +26,6 @@ exclusion goes when they do."""
 PENDING: frozenset[str] = frozenset(
     {
         "scara_gym.tuning.batch.storage",
-        "scara_gym.tuning.export_check",
     }
 )
 """Modules whose docstrings do not have their sections yet (issue 32); each leaves this list when it gets them."""
