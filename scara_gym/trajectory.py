@@ -13,8 +13,29 @@ import numpy as np
 from scara_gym.errors import ParameterError, check_finite, check_nonnegative, check_positive
 
 
+class Trajectory:
+    """What every trajectory shares: :meth:`sample` at ticks of its ``position(t)`` [deg], which each defines."""
+
+    def sample(self, n: int, T: float) -> np.ndarray:
+        """Set points at t = 0, T, ..., (n-1) T.
+
+        Parameters
+        ----------
+        n : int
+            Number of ticks.
+        T : float
+            Sampling period [s].
+
+        Returns
+        -------
+        ndarray
+            The set points [deg], shape (n,).
+        """
+        return self.position(np.arange(n) * T)  # type: ignore[attr-defined, no-any-return]
+
+
 @dataclass(frozen=True)
-class Move:
+class Move(Trajectory):
     """A point-to-point move from ``start`` to ``goal`` over ``duration`` from ``t0``.
 
     Attributes
@@ -96,26 +117,9 @@ class Move:
         ds = 6.0 * s * (1.0 - s) if self.profile == "cubic" else 30.0 * s**2 * (1.0 - s) ** 2
         return np.where(inside, (self.goal - self.start) * ds / self.duration, 0.0)
 
-    def sample(self, n: int, T: float) -> np.ndarray:
-        """Set points at t = 0, T, ..., (n-1) T.
-
-        Parameters
-        ----------
-        n : int
-            Number of ticks.
-        T : float
-            Sampling period [s].
-
-        Returns
-        -------
-        ndarray
-            The set points [deg], shape (n,).
-        """
-        return self.position(np.arange(n) * T)
-
 
 @dataclass(frozen=True)
-class Waypoints:
+class Waypoints(Trajectory):
     """A piecewise trajectory through waypoints, each segment a :class:`Move` of the given profile.
 
     Attributes
@@ -184,26 +188,9 @@ class Waypoints:
             out = np.where(tt >= m.t0, m.position(tt), out)
         return out
 
-    def sample(self, n: int, T: float) -> np.ndarray:
-        """Set points at t = 0, T, ..., (n-1) T.
-
-        Parameters
-        ----------
-        n : int
-            Number of ticks.
-        T : float
-            Sampling period [s].
-
-        Returns
-        -------
-        ndarray
-            The set points [deg], shape (n,).
-        """
-        return self.position(np.arange(n) * T)
-
 
 THESIS_MOVE = Move(0.0, 90.0, 1.0)
 """The thesis trajectory (C.7): 0 to 90 deg in 1 s, q_d = 270 t^2 - 180 t^3, held after."""
 
 
-__all__ = ["THESIS_MOVE", "Move", "Waypoints"]
+__all__ = ["THESIS_MOVE", "Move", "Trajectory", "Waypoints"]

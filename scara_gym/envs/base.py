@@ -7,7 +7,7 @@ env's.
 
 from __future__ import annotations
 
-from typing import Any, ClassVar
+from typing import Any, ClassVar, Generic, TypeVar
 
 import gymnasium as gym
 import numpy as np
@@ -343,7 +343,11 @@ def check_render_mode(render_mode: str | None, modes: tuple[str, ...] = RENDER_M
     return render_mode
 
 
-class SingleEnv(gym.Env[np.ndarray, np.ndarray]):
+CoreT = TypeVar("CoreT", bound=CoreBase)
+_ONE = np.ones(1, dtype=np.bool_)  # the active mask of a one-slot core
+
+
+class SingleEnv(gym.Env[np.ndarray, np.ndarray], Generic[CoreT]):
     """A Gymnasium env on a one-slot core: construction, reset, render, close and pickling.
 
     Subclasses set ``options_class`` and ``core_class`` and implement ``step``.
@@ -364,6 +368,7 @@ class SingleEnv(gym.Env[np.ndarray, np.ndarray]):
     metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 50}
     options_class: ClassVar[type[CommonOptions]]
     core_class: ClassVar[type[Any]]
+    _core: CoreT
 
     def __init__(self, render_mode: str | None = None, **options: Any) -> None:
         self.render_mode = check_render_mode(render_mode)
@@ -406,6 +411,23 @@ class SingleEnv(gym.Env[np.ndarray, np.ndarray]):
         if self.render_mode == "human":
             self.render()
         return self._core.obs[0].copy(), info
+
+    @property
+    def core(self) -> CoreT:
+        """The slot engine (one slot)."""
+        return self._core
+
+    def _advance(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
+        """Validate ``action``, run the core's step on the slot, render (human): ``step``'s five results."""
+        core: Any = self._core
+        a = core.layout.validate(action)
+        core.step(a[None, :], _ONE)
+        terminated = bool(core.terminated()[0])
+        self._needs_reset = terminated
+        info = core.slot_info(0)
+        if self.render_mode == "human":
+            self.render()
+        return core.obs[0].copy(), float(core.reward[0]), terminated, False, info
 
     def _reset_needed(self, why: str) -> ResetNeeded:
         """The error of a step without a live episode: never reset yet, or ``why`` (the episode ended)."""

@@ -105,11 +105,16 @@ class ScheduledCore(CoreBase):
         self.load(b, rng, options)
         self.move_end[b] = self.contexts[b]["move_end_s"]
         self.steps[b] = 0
+        info = self.reset_info(b)
+        self._reset_more(b, info)
         if observe:
             which = np.zeros(self.size, dtype=np.bool_)
             which[b] = True
             self.observe(which)
-        return self.reset_info(b)
+        return info
+
+    def _reset_more(self, b: int, info: dict[str, Any]) -> None:
+        """What a subclass adds to a slot's reset before it is observed (``info``: the reset's info, in place)."""
 
     def observe(self, which: np.ndarray) -> None:
         """Recompute the observation rows of some slots.
@@ -198,7 +203,12 @@ class ScheduledCore(CoreBase):
         }
         if self.constraint.active:
             out.update(self.slot_stability_info(b))
+        out.update(self._more_info(b))
         return out
+
+    def _more_info(self, b: int | None) -> dict[str, Any]:
+        """The info entries a subclass adds after the stability entries: of slot ``b``, or batched (None)."""
+        return {}
 
     def step_info(self) -> dict[str, Any]:
         """The batched info of the last step.
@@ -216,13 +226,11 @@ class ScheduledCore(CoreBase):
             "diverged": self.diverged,
         }
         out.update(self.stability_info())
+        out.update(self._more_info(None))
         return out
 
 
-_ONE = np.ones(1, dtype=np.bool_)
-
-
-class ScaraFuzzyIPDEnv(SingleEnv):
+class ScaraFuzzyIPDEnv(SingleEnv[ScheduledCore]):
     """Gain scheduling of the thesis fuzzy I-PD on the direct-drive SCARA arm, one decision per 20 ms.
 
     ## Description
@@ -316,16 +324,10 @@ class ScaraFuzzyIPDEnv(SingleEnv):
 
     options_class = ScheduledOptions
     core_class = ScheduledCore
-    _core: ScheduledCore
 
     def __init__(self, render_mode: str | None = None, **options: Any) -> None:
         super().__init__(render_mode, **options)
         self.metadata = {**type(self).metadata, "render_fps": round(1.0 / self._core.opts.decision_interval)}
-
-    @property
-    def core(self) -> ScheduledCore:
-        """The slot engine (one slot)."""
-        return self._core
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Run one decision interval (Gymnasium's ``step``).
@@ -364,14 +366,7 @@ class ScaraFuzzyIPDEnv(SingleEnv):
                 f"when changing horizon or decision_interval, pass max_episode_steps={core.n_steps} "
                 "to gym.make so that TimeLimit truncates there"
             )
-        a = core.layout.validate(action)
-        core.step(a[None, :], _ONE)
-        terminated = bool(core.diverged[0] or core.skip[0])
-        self._needs_reset = terminated
-        info = core.slot_info(0)
-        if self.render_mode == "human":
-            self.render()
-        return core.obs[0].copy(), float(core.reward[0]), terminated, False, info
+        return self._advance(action)
 
     def constants(self) -> dict[str, dict[str, float]]:
         """The constants the last step ran with, per controlled joint.

@@ -18,7 +18,7 @@ from scara_gym.kernel import JOINT_SETS, M_IAE, M_TV, S_TICK, CompiledScenarios,
 
 from .fuzzy_ipd import ScaraFuzzyIPDEnv, ScheduledCore
 from .options import ScheduleV0Options, ScheduleV1Options
-from .tasks import ANGLE_SCALE_DEG, GOAL_MAX_DEG, PAYLOAD_MAX_KG
+from .tasks import context_bounds, context_row
 from .vector import NativeVectorEnv
 
 CACHE_MAX = 4096
@@ -71,8 +71,7 @@ class ScheduleCore(ScheduledCore):
         controlled = [j for j in range(2) if JOINT_SETS[opts.joints][j]]
         self.controlled = controlled
         n_act = self.layout.size
-        ctx_low = [-GOAL_MAX_DEG / ANGLE_SCALE_DEG] * len(controlled) + [0.0, 0.0]
-        ctx_high = [GOAL_MAX_DEG / ANGLE_SCALE_DEG] * len(controlled) + [1.0, PAYLOAD_MAX_KG]
+        ctx_low, ctx_high = context_bounds(len(controlled), True)
         base = self.observation_space
         low = np.concatenate([base.low, ctx_low, -np.ones(n_act)]).astype(np.float32)
         high = np.concatenate([base.high, ctx_high, np.ones(n_act)]).astype(np.float32)
@@ -116,51 +115,19 @@ class ScheduleCore(ScheduledCore):
         tvw = float(self.v1.tv_weight)
         self.base_J[b] = max(float(hit[0].sum() + tvw * hit[1].sum()), J_FLOOR)
 
-    def reset_slot(
-        self, b: int, rng: np.random.Generator, options: dict[str, Any] | None, observe: bool = True
-    ) -> dict[str, Any]:
-        """Load a task in a slot with its baseline costs and context, the constants back at the nominal, and
-        observe it.
-
-        Parameters
-        ----------
-        b : int
-            The slot.
-        rng : numpy.random.Generator
-            Its generator.
-        options : dict or None
-            The reset options (``scenario``).
-        observe : bool
-            Compute the slot's observation now (False: the caller calls :meth:`observe` for several slots).
-
-        Returns
-        -------
-        dict
-            The reset's info (the task's context).
-
-        Raises
-        ------
-        ParameterError
-            Naming an unknown reset option, or a scenario that does not fit the env.
-        """
-        info = super().reset_slot(b, rng, options, observe=False)
+    def _reset_more(self, b: int, info: dict[str, Any]) -> None:
+        """The slot's baseline costs (a new task), its context entries, p and J back at 0, ``baseline_J`` in info."""
         if self.changed[b]:
             scenario = self.scenarios[b]
             assert scenario is not None
             self._baseline(b, scenario)
         ctx = self.contexts[b]
-        row = [float(ctx[f"goal{j + 1}_deg"]) / ANGLE_SCALE_DEG for j in self.controlled]  # type: ignore[arg-type]
-        row += [float(ctx["move_end_s"]) / self.tasks.horizon, float(ctx["payload_kg"])]  # type: ignore[arg-type]
+        row = context_row(ctx, self.controlled, self.tasks.horizon, True)
         lo, hi = self.n_obs0, self.n_obs0 + self.n_ctx
         self.obs[b, lo:hi] = np.clip(row, self.observation_space.low[lo:hi], self.observation_space.high[lo:hi])
         self.pos[b] = 0.0
         self.J[b] = 0.0
-        if observe:
-            which = np.zeros(self.size, dtype=np.bool_)
-            which[b] = True
-            self.observe(which)
         info["baseline_J"] = float(self.base_J[b])
-        return info
 
     def observe(self, which: np.ndarray) -> None:
         """Recompute the observation rows of some slots (v0's entries, then p; the context is set at reset).
@@ -213,35 +180,11 @@ class ScheduleCore(ScheduledCore):
         self.reward[rows] = terms[rows].sum(axis=1)
         self._fill(active)
 
-    def slot_info(self, b: int) -> dict[str, Any]:
-        """A slot's info of the last step: v0's plus the constants in effect (p), the episode's cost so far and the
-        baseline's.
-
-        Parameters
-        ----------
-        b : int
-            The slot.
-
-        Returns
-        -------
-        dict
-            The entries by name.
-        """
-        out = super().slot_info(b)
-        out.update({"position": self.pos[b].copy(), "J": float(self.J[b]), "baseline_J": float(self.base_J[b])})
-        return out
-
-    def step_info(self) -> dict[str, Any]:
-        """The batched info of the last step.
-
-        Returns
-        -------
-        dict
-            As :meth:`slot_info`, with arrays over the B slots.
-        """
-        out = super().step_info()
-        out.update({"position": self.pos.copy(), "J": self.J.copy(), "baseline_J": self.base_J.copy()})
-        return out
+    def _more_info(self, b: int | None) -> dict[str, Any]:
+        """The constants in effect (p), the episode's cost so far and the baseline's: of slot ``b``, or batched."""
+        if b is None:
+            return {"position": self.pos.copy(), "J": self.J.copy(), "baseline_J": self.base_J.copy()}
+        return {"position": self.pos[b].copy(), "J": float(self.J[b]), "baseline_J": float(self.base_J[b])}
 
 
 class ScaraFuzzyIPDScheduleV0Env(ScaraFuzzyIPDEnv):

@@ -19,9 +19,8 @@ from scara_gym.metrics import KERNEL_METRICS
 
 from . import engine
 from .base import RENDER_MODES, CoreBase, SingleEnv
-from .fuzzy_ipd import _ONE
 from .options import OneShotOptions
-from .tasks import ANGLE_SCALE_DEG, GOAL_MAX_DEG, PAYLOAD_MAX_KG
+from .tasks import context_bounds, context_row
 from .vector import NativeVectorEnv
 
 CACHE_MAX = 65536
@@ -46,11 +45,7 @@ class OneShotCore(CoreBase):
         super().__init__(size, opts)
         controlled = tuple(j for j in range(2) if JOINT_SETS[opts.joints][j])
         self.controlled = controlled
-        low = [-GOAL_MAX_DEG / ANGLE_SCALE_DEG] * len(controlled) + [0.0]
-        high = [GOAL_MAX_DEG / ANGLE_SCALE_DEG] * len(controlled) + [1.0]
-        if opts.payload_observable:
-            low.append(0.0)
-            high.append(PAYLOAD_MAX_KG)
+        low, high = context_bounds(len(controlled), opts.payload_observable)
         low += [0.0] * len(PLANTS)
         high += [1.0] * len(PLANTS)
         self.observation_space = spaces.Box(
@@ -115,10 +110,7 @@ class OneShotCore(CoreBase):
             if hit is not None:
                 self.base_met[b], self.base_J[b], self.base_div[b] = hit
             ctx = self.contexts[b]
-            row = [ctx[f"goal{j + 1}_deg"] / ANGLE_SCALE_DEG for j in self.controlled]  # type: ignore[operator]
-            row.append(ctx["move_end_s"] / self.tasks.horizon)  # type: ignore[operator]
-            if self.tasks.payload_observable:
-                row.append(ctx["payload_kg"])  # type: ignore[arg-type]
+            row = context_row(ctx, self.controlled, self.tasks.horizon, self.tasks.payload_observable)
             row += [float(ctx["plant"] == p) for p in PLANTS]
             self.obs[b] = np.clip(
                 np.array(row, dtype=np.float32), self.observation_space.low, self.observation_space.high
@@ -218,7 +210,7 @@ class OneShotCore(CoreBase):
         return out
 
 
-class ScaraFuzzyIPDTuneEnv(SingleEnv):
+class ScaraFuzzyIPDTuneEnv(SingleEnv[OneShotCore]):
     """One-shot proposal of the fuzzy I-PD constants for a task: a contextual gain-tuning benchmark.
 
     ## Description
@@ -294,12 +286,6 @@ class ScaraFuzzyIPDTuneEnv(SingleEnv):
     metadata: ClassVar[dict[str, Any]] = {"render_modes": list(RENDER_MODES), "render_fps": 4}
     options_class = OneShotOptions
     core_class = OneShotCore
-    _core: OneShotCore
-
-    @property
-    def core(self) -> OneShotCore:
-        """The slot engine (one slot)."""
-        return self._core
 
     def step(self, action: np.ndarray) -> tuple[np.ndarray, float, bool, bool, dict[str, Any]]:
         """Run one whole episode with the proposed constants (Gymnasium's ``step``).
@@ -331,14 +317,7 @@ class ScaraFuzzyIPDTuneEnv(SingleEnv):
         """
         if self._needs_reset:
             raise self._reset_needed("the one-shot episode is over: call reset()")
-        core = self._core
-        a = core.layout.validate(action)
-        core.step(a[None, :], _ONE)
-        self._needs_reset = True
-        info = core.slot_info(0)
-        if self.render_mode == "human":
-            self.render()
-        return core.obs[0].copy(), float(core.reward[0]), True, False, info
+        return self._advance(action)
 
 
 class ScaraFuzzyIPDTuneVectorEnv(NativeVectorEnv):

@@ -13,6 +13,7 @@ where they give the thesis scenario (0 -> 90 deg in 1 s, 2 s horizon, no load, n
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -333,6 +334,57 @@ def task_context(scenario: Scenario) -> dict[str, float | str]:
     }
 
 
+def context_bounds(n_controlled: int, payload: bool) -> tuple[list[float], list[float]]:
+    """The bounds of the task-context entries of an observation (:func:`context_row`'s entries).
+
+    Parameters
+    ----------
+    n_controlled : int
+        The number of controlled joints (one goal entry each).
+    payload : bool
+        Whether the payload entry follows the move end's.
+
+    Returns
+    -------
+    low, high : list of float
+        Goals / ANGLE_SCALE_DEG in +-GOAL_MAX_DEG / ANGLE_SCALE_DEG, the move end / horizon in [0, 1], then the
+        payload in [0, PAYLOAD_MAX_KG] [kg].
+    """
+    low = [-GOAL_MAX_DEG / ANGLE_SCALE_DEG] * n_controlled + [0.0]
+    high = [GOAL_MAX_DEG / ANGLE_SCALE_DEG] * n_controlled + [1.0]
+    if payload:
+        low.append(0.0)
+        high.append(PAYLOAD_MAX_KG)
+    return low, high
+
+
+def context_row(ctx: dict[str, float | str], controlled: Sequence[int], horizon: float, payload: bool) -> list[float]:
+    """The task-context entries of an observation, unclipped (bounds: :func:`context_bounds`).
+
+    Parameters
+    ----------
+    ctx : dict
+        The task's :func:`task_context`.
+    controlled : sequence of int
+        The controlled joints (0, 1).
+    horizon : float
+        The episode's horizon [s].
+    payload : bool
+        Whether the payload [kg] follows the move end.
+
+    Returns
+    -------
+    list of float
+        Each controlled joint's goal / ANGLE_SCALE_DEG [deg / 90], the move end / ``horizon`` [-], then the payload
+        [kg].
+    """
+    row = [float(ctx[f"goal{j + 1}_deg"]) / ANGLE_SCALE_DEG for j in controlled]
+    row.append(float(ctx["move_end_s"]) / horizon)
+    if payload:
+        row.append(float(ctx["payload_kg"]))
+    return row
+
+
 __all__ = [
     "ANGLE_SCALE_DEG",
     "GOAL_MAX_DEG",
@@ -344,5 +396,7 @@ __all__ = [
     "Range",
     "TaskDistribution",
     "check_range",
+    "context_bounds",
+    "context_row",
     "task_context",
 ]
