@@ -19,13 +19,14 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "docs" / "_ext"))
 from scara_pages import public_modules
 
-EXCLUDED_PACKAGES = ("scara_gym.stability",)
-"""scara_gym.stability is being moved into subpackages (issue 32); its docstrings get their sections there, and this
-exclusion goes when they do."""
+EXCLUDED_PACKAGES = ("scara_gym.stability.task",)
+"""scara_gym.stability.task is being written (issue 32); its docstrings get their sections there, and this exclusion
+goes when they do."""
 
 PENDING: frozenset[str] = frozenset(
     {
-        "scara_gym.tuning.batch.storage",
+        "scara_gym.stability.checks.workspace_attack",
+        "scara_gym.stability.setpoint.workspace",
         "scara_gym.tuning.commands.common",
         "scara_gym.tuning.export_check",
     }

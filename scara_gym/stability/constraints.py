@@ -48,7 +48,44 @@ def constraint_values(
     arm: ArmParams = THESIS_ARM,
 ) -> tuple[float, ...]:
     """Constraint values for a pair of joint laws; feasible iff every value is <= 0 (module docstring); 'sound'
-    certifies the loop on ``arm``."""
+    certifies the loop on ``arm``.
+
+    Parameters
+    ----------
+    laws : tuple of JointLaw
+        The laws of joint 1 and joint 2.
+    mode : {"thesis", "sound", "none"}
+        The constraint.
+    thesis_mode : {"thesis", "printed", "derived"}
+        The reading of Table 4.4 ('thesis' mode).
+    plant_norm : float
+        ||P|| [deg/V] ('thesis' mode).
+    plant : {"linear", "decoupled"}
+        The circle criterion's plant ('sound' mode).
+    payload : float or None
+        Its payload [kg] (None: the arm's own).
+    region : SectorRegion or None
+        The sectors' signal bounds ('sound' mode).
+    sat_lower : float
+        The saturation sector's lower end eps [-] ('sound' mode).
+    min_margin : float
+        The margin required [-] ('sound' mode).
+    n_grid : int
+        Points of the frequency grid ('sound' mode).
+    arm : ArmParams
+        The arm.
+
+    Returns
+    -------
+    tuple of float
+        Two values ('thesis'), one ('sound', at most :data:`CONSTRAINT_CAP`) or none ('none').
+
+    Raises
+    ------
+    ParameterError
+        If ``mode`` is unknown, or as :func:`~scara_gym.stability.published.thesis.thesis_test` and
+        :func:`~scara_gym.stability.circle.certificate.certify`.
+    """
     check_choice("mode", mode, CONSTRAINT_MODES)
     if mode == "none":
         return ()

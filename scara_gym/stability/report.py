@@ -47,9 +47,36 @@ def stability_report(
     seed: int = 0,
     arm: ArmParams = THESIS_ARM,
 ) -> dict[str, Any]:
-    """Every analysis of the package for one pair of laws, as a JSON-friendly dict (module docstring):
-    ``joints`` the controlled joints (0-based), ``plant`` and ``payload`` [kg] the circle criterion's plant
-    (0: the arm's own payload), ``n_scenarios`` randomised simulations drawn at ``seed``, all on ``arm``."""
+    """Every analysis of the package for one pair of laws, as a JSON-friendly dict (module docstring).
+
+    Parameters
+    ----------
+    laws : tuple of JointLaw
+        The laws of joint 1 and joint 2.
+    joints : tuple of int
+        The controlled joints (0-based): (0,), (1,) or (0, 1).
+    plant : {"linear", "decoupled"}
+        The circle criterion's plant.
+    payload : float
+        Its payload [kg] (0: the arm's own payload).
+    n_scenarios : int
+        Randomised simulations.
+    seed : int
+        Seed of the simulations.
+    arm : ArmParams
+        The arm of every analysis (without Coulomb friction).
+
+    Returns
+    -------
+    dict
+        By analysis: 'joints', 'tables', 'thesis', 'plant_norm', 'sound', 'local', 'setpoint', 'empirical'.
+
+    Raises
+    ------
+    ParameterError
+        If ``joints`` is none of the three, the payload is given twice with two values, or the arm has Coulomb
+        friction.
+    """
     check_no_coulomb(arm, "stability_report")
     if not joints or any(j not in (0, 1) for j in joints) or len(set(joints)) != len(joints):
         raise ParameterError(f"joints must be (0,), (1,) or (0, 1), got {joints!r}")

@@ -52,29 +52,86 @@ SQLITE_TIMEOUT_S = 60.0
 
 
 def trial_id(trial: FrozenTrial | optuna.trial.BaseTrial) -> int:
-    """The storage id of a trial (Optuna keeps it private; numbers are per study, ids per storage)."""
+    """The storage id of a trial (Optuna keeps it private; numbers are per study, ids per storage).
+
+    Parameters
+    ----------
+    trial : FrozenTrial or optuna.trial.BaseTrial
+        The trial.
+
+    Returns
+    -------
+    int
+        Its id in the storage.
+    """
     return int(trial._trial_id)  # type: ignore[union-attr]
 
 
 def study_id(study: optuna.Study) -> int:
-    """The storage id of a study."""
+    """The storage id of a study.
+
+    Parameters
+    ----------
+    study : optuna.Study
+        A study of any storage.
+
+    Returns
+    -------
+    int
+        Its id in the storage.
+    """
     return int(study._study_id)
 
 
 def storage_backend(storage: optuna.storages.BaseStorage) -> optuna.storages.BaseStorage:
-    """The storage under Optuna's trial cache (the RDB storage of an RDB-backed study)."""
+    """The storage under Optuna's trial cache (the RDB storage of an RDB-backed study).
+
+    Parameters
+    ----------
+    storage : optuna.storages.BaseStorage
+        A study's storage, cached or not.
+
+    Returns
+    -------
+    optuna.storages.BaseStorage
+        The cache's backend, or ``storage`` itself when it is not a cache.
+    """
     from optuna.storages._cached_storage import _CachedStorage
 
     return storage._backend if isinstance(storage, _CachedStorage) else storage
 
 
 def study_storage(study: optuna.Study) -> optuna.storages.BaseStorage:
-    """The storage of ``study``, under Optuna's trial cache."""
+    """The storage of ``study``, under Optuna's trial cache.
+
+    Parameters
+    ----------
+    study : optuna.Study
+        The study, RDB-backed or not.
+
+    Returns
+    -------
+    optuna.storages.BaseStorage
+        :func:`storage_backend` of its storage.
+    """
     return storage_backend(study._storage)
 
 
 def count_trials(study: optuna.Study, state: TrialState) -> int:
-    """The number of the study's stored trials in ``state`` (one count query on an RDB storage)."""
+    """The number of the study's stored trials in ``state`` (one count query on an RDB storage).
+
+    Parameters
+    ----------
+    study : optuna.Study
+        The study whose stored trials are counted.
+    state : TrialState
+        The state counted.
+
+    Returns
+    -------
+    int
+        The number of its trials in that state (all workers).
+    """
     return int(study._storage.get_n_trials(study._study_id, state))
 
 
@@ -86,7 +143,22 @@ def reserved_before(storage: optuna.storages.BaseStorage, sid: int, trial_ids: S
     A queued trial holds its place: it is run by whichever worker claims it, and its claim counts only the trials
     numbered before it. Counting only the RUNNING ones, a trial queued while a later-numbered one was reserved (the
     retry of a trial failed as stale, queued by one worker while another asks new trials) was reserved too once
-    claimed, and both ran past ``--max-trials``."""
+    claimed, and both ran past ``--max-trials``.
+
+    Parameters
+    ----------
+    storage : optuna.storages.BaseStorage
+        The study's storage (cached or not).
+    sid : int
+        The study's storage id.
+    trial_ids : sequence of int
+        Storage ids of trials of that study.
+
+    Returns
+    -------
+    list of int
+        One count per entry of ``trial_ids``, in their order.
+    """
     backend = storage_backend(storage)
     states = (TrialState.COMPLETE, TrialState.RUNNING, TrialState.WAITING)
     if isinstance(backend, RDBStorage):
@@ -108,7 +180,13 @@ def reserved_before(storage: optuna.storages.BaseStorage, sid: int, trial_ids: S
 
 class SqliteConnector:
     """Connection factory for SQLite storages: a long busy timeout, WAL journal, synchronous=NORMAL (which triples
-    Optuna's trial rate and lets workers on one machine share the file)."""
+    Optuna's trial rate and lets workers on one machine share the file).
+
+    Parameters
+    ----------
+    path : str
+        The SQLite database file; each call opens a new connection to it (busy timeout :data:`SQLITE_TIMEOUT_S` [s]).
+    """
 
     def __init__(self, path: str) -> None:
         self.path = path
@@ -158,6 +236,27 @@ class WorkbenchRDBStorage(RDBStorage):
         return bool(res.rowcount == 1)
 
     def set_trial_state_values(self, trial_id: int, state: TrialState, values: Sequence[float] | None = None) -> bool:
+        """Change a trial's state (and values), atomically on SQLite; record the first heartbeat of a trial set RUNNING.
+
+        Parameters
+        ----------
+        trial_id : int
+            The trial's storage id.
+        state : TrialState
+            The new state.
+        values : sequence of float or None
+            The objective values of a finished trial.
+
+        Returns
+        -------
+        bool
+            Whether the state was changed (False: a queued trial another worker has claimed).
+
+        Raises
+        ------
+        optuna.exceptions.UpdateFinishedTrialError
+            If the trial has finished already (on SQLite, failing a trial no longer RUNNING).
+        """
         if self._is_sqlite() and state == TrialState.RUNNING:
             ok = self._claim(trial_id, TrialState.RUNNING, TrialState.WAITING, "datetime_start")
         elif self._is_sqlite() and state == TrialState.FAIL and values is None:
@@ -190,8 +289,20 @@ class WorkbenchRDBStorage(RDBStorage):
 
 
 class MemoryStudy:
-    """An in-memory study (the batch loop's mirror) with the writes its public API lacks; ``study`` is the
-    :class:`optuna.Study` the sampler asks and tells."""
+    """An in-memory study (the batch loop's mirror) with the writes its public API lacks.
+
+    Parameters
+    ----------
+    directions : sequence of optuna.study.StudyDirection
+        The study's objective directions.
+    sampler : optuna.samplers.BaseSampler
+        The sampler the batch loop asks.
+
+    Attributes
+    ----------
+    study : optuna.Study
+        The in-memory study the sampler asks and tells.
+    """
 
     def __init__(self, directions: Sequence[optuna.study.StudyDirection], sampler: optuna.samplers.BaseSampler) -> None:
         self.study = optuna.create_study(storage=InMemoryStorage(), directions=directions, sampler=sampler)
@@ -199,15 +310,45 @@ class MemoryStudy:
         self._sid = study_id(self.study)
 
     def get(self, mid: int) -> FrozenTrial:
-        """Trial ``mid`` as the mirror holds it (not a copy: do not change it)."""
+        """Trial ``mid`` as the mirror holds it (not a copy: do not change it).
+
+        Parameters
+        ----------
+        mid : int
+            The trial's mirror id.
+
+        Returns
+        -------
+        FrozenTrial
+            The mirror's own trial object.
+        """
         return self._mem.get_trial(mid)  # type: ignore[no-any-return]
 
     def add(self, template: FrozenTrial) -> int:
-        """Add a trial made after ``template`` (its state, parameters, attributes); its mirror id."""
+        """Add a trial made after ``template`` (its state, parameters, attributes).
+
+        Parameters
+        ----------
+        template : FrozenTrial
+            The trial copied.
+
+        Returns
+        -------
+        int
+            The new trial's mirror id.
+        """
         return int(self._mem.create_new_trial(self._sid, template_trial=template))
 
     def replace(self, mid: int, trial: FrozenTrial) -> None:
-        """Replace trial ``mid`` by (a copy of) ``trial``, keeping the mirror's number and id."""
+        """Replace trial ``mid`` by (a copy of) ``trial``, keeping the mirror's number and id.
+
+        Parameters
+        ----------
+        mid : int
+            The mirror id of the trial replaced.
+        trial : FrozenTrial
+            The trial put in its place (copied).
+        """
         import copy
 
         mirrored = copy.deepcopy(trial)
@@ -224,7 +365,13 @@ Finished = tuple[int, FrozenTrial, FrozenTrial]
 class StoredStudy:
     """A study's stored trials as the batch loop reads and writes them: one query for the trials added since a
     trial id, one transaction to start a batch and one to finish it on RDB storages (SQLite, PostgreSQL);
-    Optuna's public storage calls on the others (the journal file)."""
+    Optuna's public storage calls on the others (the journal file).
+
+    Parameters
+    ----------
+    study : optuna.Study
+        The stored study (its storage is read under Optuna's trial cache).
+    """
 
     def __init__(self, study: optuna.Study) -> None:
         self.storage = study_storage(study)
@@ -232,25 +379,71 @@ class StoredStudy:
         self.rdb = isinstance(self.storage, RDBStorage)
 
     def heartbeat_interval(self) -> int | None:
-        """The storage's heartbeat interval [s]; None where it has no heartbeats."""
+        """The storage's heartbeat interval.
+
+        Returns
+        -------
+        int or None
+            The interval [s]; None where the storage has no heartbeats.
+        """
         return self.storage.get_heartbeat_interval() if isinstance(self.storage, RDBStorage) else None
 
     def record_heartbeat(self, tid: int) -> None:
-        """Record the heartbeat of stored trial ``tid``."""
+        """Record the heartbeat of stored trial ``tid``.
+
+        Parameters
+        ----------
+        tid : int
+            The trial's storage id.
+        """
         self.storage.record_heartbeat(tid)  # type: ignore[attr-defined]
 
     def n_complete(self) -> int:
-        """The study's COMPLETE trials (all workers)."""
+        """The study's COMPLETE trials (all workers).
+
+        Returns
+        -------
+        int
+            Their number.
+        """
         return int(self.storage.get_n_trials(self.sid, TrialState.COMPLETE))
 
     def reserved_before(self, ids: Sequence[int]) -> list[int]:
-        """:func:`reserved_before` of the stored trials ``ids``."""
+        """:func:`reserved_before` of the stored trials ``ids``.
+
+        Parameters
+        ----------
+        ids : sequence of int
+            Storage ids of the study's trials.
+
+        Returns
+        -------
+        list of int
+            One count per id, in their order.
+        """
         return reserved_before(self.storage, self.sid, ids)
 
     def delta(self, last: int, again: set[int], mine: set[int]) -> tuple[list[FrozenTrial], int]:
         """The trials above id ``last`` (all of them when ``last`` < 0) and the trials ``again``, and ``last``
         raised to the ids the read saw. An RDB storage reads ids first and leaves out the new trials of ``mine``
-        (this worker's own, which the mirror already holds)."""
+        (this worker's own, which the mirror already holds).
+
+        Parameters
+        ----------
+        last : int
+            The highest storage id read before (-1: none yet).
+        again : set of int
+            Storage ids to read again whatever their id (trials not finished at the last read).
+        mine : set of int
+            Storage ids of this worker's own trials.
+
+        Returns
+        -------
+        trials : list of FrozenTrial
+            The trials read.
+        last : int
+            The highest storage id seen.
+        """
         if not self.rdb:
             return [
                 t
@@ -279,16 +472,38 @@ class StoredStudy:
             return [int(i) for i in session.execute(query).scalars().all()]
 
     def claim(self, tid: int) -> bool:
-        """Claim queued trial ``tid`` (WAITING -> RUNNING, atomically as Optuna pops its queue); False if another
-        worker has it."""
+        """Claim queued trial ``tid`` (WAITING -> RUNNING, atomically as Optuna pops its queue).
+
+        Parameters
+        ----------
+        tid : int
+            The queued trial's storage id.
+
+        Returns
+        -------
+        bool
+            True if this worker has it; False if another worker has it.
+        """
         try:
             return bool(self.storage.set_trial_state_values(tid, state=TrialState.RUNNING))
         except optuna.exceptions.UpdateFinishedTrialError:
             return False
 
     def start(self, new: Sequence[FrozenTrial], claimed: Sequence[Claimed]) -> list[int]:
-        """Write the ``new`` trials RUNNING with their parameters and attributes, and give the ``claimed`` ones
-        theirs; the new trials' storage ids."""
+        """Write the ``new`` trials RUNNING with their parameters and attributes, and give the ``claimed`` ones theirs.
+
+        Parameters
+        ----------
+        new : sequence of FrozenTrial
+            The trials asked of the mirror, to be created in the storage.
+        claimed : sequence of Claimed
+            The queued trials this worker claimed, as asked and as stored.
+
+        Returns
+        -------
+        list of int
+            The new trials' storage ids, in their order.
+        """
         if self.rdb:
             return _rdb_start(self.storage, self.sid, new, claimed)
         ids = [self.storage.create_new_trial(self.sid, template_trial=t) for t in new]
@@ -302,7 +517,13 @@ class StoredStudy:
 
     def finish(self, items: Sequence[Finished]) -> None:
         """Write the finished trials (attributes, values, state) of those still RUNNING in the storage (a trial
-        another worker failed as stale meanwhile is left as it is)."""
+        another worker failed as stale meanwhile is left as it is).
+
+        Parameters
+        ----------
+        items : sequence of Finished
+            The batch's trials: storage id, as started, as told.
+        """
         if self.rdb:
             _rdb_finish(self.storage, items)
             return

@@ -18,10 +18,32 @@ def boundary_search(
     steps: int,
     **kwargs: object,
 ) -> list[tuple[tuple[FuzzyIPDConstants, FuzzyIPDConstants], SetpointCertificate]]:
-    """Bisect from ``base`` toward the certification boundary along ``direction`` (2 x 6, in decades of the
-    fuzzy constants L_e .. H_PD per joint) for ``steps`` steps of t in [0, 1] (one certificate each): the
-    points certified on the way, just inside the boundary, for attacking. ``kwargs`` go to
-    :func:`certify_setpoint`."""
+    """Bisect from ``base`` toward the certification boundary along ``direction`` for ``steps`` steps of t in
+    [0, 1] (one certificate each): the points certified on the way, just inside the boundary, for attacking.
+
+    Parameters
+    ----------
+    base : tuple of FuzzyIPDConstants
+        The starting pair of joint constants.
+    family : TaskFamily
+        The task family certified.
+    direction : ndarray
+        (2, 6): the step per joint in decades of the fuzzy constants L_e .. H_PD at t = 1.
+    steps : int
+        Bisection steps (one certificate each).
+    **kwargs
+        Passed to :func:`~scara_gym.stability.setpoint.certify.certify_setpoint`.
+
+    Returns
+    -------
+    list of (tuple of FuzzyIPDConstants, SetpointCertificate)
+        The certified points met, in the order found, with their certificates.
+
+    Raises
+    ------
+    ParameterError
+        As :func:`~scara_gym.stability.setpoint.certify.certify_setpoint`, or if a scaled constant leaves its range.
+    """
     found = []
     lo, hi = 0.0, 1.0
     for _ in range(steps):

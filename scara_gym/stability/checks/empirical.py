@@ -79,12 +79,45 @@ def random_scenarios(
     joints: str = "both",
     arm: ArmParams = THESIS_ARM,
 ) -> tuple[Scenario, ...]:
-    """n scenarios (see the module docstring), drawn from ``seed``; ``joints`` as in :class:`Scenario`; on
-    ``arm`` (its own payload replaced by each scenario's).
+    """n scenarios (see the module docstring), drawn from ``seed``, on ``arm`` (its own payload replaced by each
+    scenario's).
 
     Pulses: start uniform in [:data:`PULSE_START_MIN_S`, horizon - :data:`PULSE_SETTLE_S`], length within
     :data:`PULSE_LENGTH_S`, torque up to ``torque_fraction`` of the joint's stall torque K_M v_sat (22.1 N m,
     10.6 N m), either sign.
+
+    Parameters
+    ----------
+    n : int
+        Number of scenarios, >= 1.
+    seed : int
+        Seed of the draw.
+    horizon : float
+        Each scenario's horizon [s], >= 3.
+    q0_max_deg : float
+        Largest initial offset |q_j(0)| [deg].
+    payload_max : float
+        Largest payload [kg].
+    goal_max_deg : float
+        Largest |goal| of the move [deg].
+    torque_fraction : float
+        Largest load pulse, as a fraction of the joint's stall torque [-].
+    include_thesis : bool
+        Scenarios 0 and 1 are the thesis task without and with 0.8 kg.
+    joints : {"1", "2", "both"}
+        The controlled joints, as in :class:`~scara_gym.kernel.Scenario`.
+    arm : ArmParams
+        The arm.
+
+    Returns
+    -------
+    tuple of Scenario
+        The n scenarios.
+
+    Raises
+    ------
+    ParameterError
+        If ``n`` < 1 or ``horizon`` is not >= 3 s.
     """
     if n < 1:
         raise ParameterError(f"n must be >= 1, got {n}")
@@ -150,6 +183,31 @@ def corner_scenarios(
     saturates from the first tick and a weakly damped one winds up. Load pulses: a hold at 0 deg (joint 1's
     largest inertia) hit by the largest pulse on each joint, as long and as late as the distribution allows,
     where a weak integral action recovers too slowly to settle by the horizon.
+
+    Parameters
+    ----------
+    horizon : float
+        Each scenario's horizon [s], >= PULSE_START_MIN_S + PULSE_SETTLE_S.
+    q0_max_deg : float
+        The largest initial offset [deg].
+    payload_max : float
+        The payload of every corner [kg].
+    goal_max_deg : float
+        The largest |goal| [deg].
+    torque_fraction : float
+        The pulses' torque, as a fraction of the joint's stall torque [-].
+    arm : ArmParams
+        The arm.
+
+    Returns
+    -------
+    tuple of Scenario
+        The corner scenarios.
+
+    Raises
+    ------
+    ParameterError
+        If ``horizon`` is too short for a pulse and its settling.
     """
     check_positive("horizon", horizon)
     if horizon < PULSE_START_MIN_S + PULSE_SETTLE_S:
@@ -193,10 +251,27 @@ def corner_scenarios(
 
 @dataclass(frozen=True)
 class EmpiricalResult:
-    """Per constant set (M) and scenario (S): ``max_error`` [deg] (max over joints of max |e|),
-    ``final_error`` (max |e(N-1)|), ``tail_error`` (max over joints of the tail's mean |e|), ``diverged``;
-    per set: ``bounded`` and ``settled`` on every scenario. ``worst``: the worst episode (set index,
-    scenario label and its figures)."""
+    """Per constant set (M) and scenario (S) the figures of :func:`empirical_check`; ``worst``: the worst episode.
+
+    Attributes
+    ----------
+    max_error : ndarray
+        (M, S) max over joints of max |e| [deg].
+    final_error : ndarray
+        (M, S) max |e(N-1)| [deg].
+    tail_error : ndarray
+        (M, S) max over joints of the tail's mean |e| [deg].
+    diverged : ndarray
+        (M, S) bool: the divergence guard fired.
+    bounded_episode, settled_episode : ndarray
+        (M, S) bool: bounded, settled (module docstring).
+    scenarios : tuple of Scenario
+        The S scenarios.
+    bound_deg : float
+        The bound of ``bounded`` [deg].
+    settle_deg : float
+        The tolerance of ``settled`` [deg].
+    """
 
     max_error: np.ndarray
     final_error: np.ndarray
@@ -279,7 +354,40 @@ def empirical_check(
     settle_deg: float = 1.0,
     arm: ArmParams = THESIS_ARM,
 ) -> EmpiricalResult:
-    """Simulate every constant set on every scenario (default :func:`random_scenarios` on ``arm``) and classify."""
+    """Simulate every constant set on every scenario (default :func:`random_scenarios` on ``arm``) and classify.
+
+    Parameters
+    ----------
+    ctrls : tuple of JointLaw, sequence of them, or ndarray
+        One pair of joint laws, M pairs, or packed controllers of shape (M, 2, CTRL_N).
+    scenarios : sequence of Scenario or None
+        The scenarios (None: ``n_scenarios`` of :func:`random_scenarios` at ``seed``, ``horizon``).
+    n_scenarios : int
+        Number of random scenarios.
+    seed : int
+        Seed of the random scenarios.
+    horizon : float
+        Horizon of the random scenarios [s].
+    tail_s : float
+        The tail of ``settled`` [s], > 0, shorter than every horizon.
+    bound_deg : float
+        The bound of ``bounded`` [deg], > 0.
+    settle_deg : float
+        The tolerance of ``settled`` [deg], > 0.
+    arm : ArmParams
+        The arm of the random scenarios.
+
+    Returns
+    -------
+    EmpiricalResult
+        The figures of every (set, scenario) episode.
+
+    Raises
+    ------
+    ParameterError
+        Naming a bound that is not > 0, packed controllers of the wrong shape, or a scenario not longer than
+        ``tail_s``.
+    """
     check_positive("tail_s", tail_s)
     check_positive("bound_deg", bound_deg)
     check_positive("settle_deg", settle_deg)
@@ -319,7 +427,31 @@ def family_scenarios(
 ) -> tuple[Scenario, ...]:
     """Tasks of a :class:`~scara_gym.stability.setpoint.family.TaskFamily` for simulation: the goal corners at both
     payload ends with the worst-signed initial offsets, then random tasks (goals, payload, offsets uniform;
-    load pulses of the family's bound, random sign, joint and placement, ``load_ticks`` ms in all)."""
+    load pulses of the family's bound, random sign, joint and placement, ``load_ticks`` ms in all).
+
+    Parameters
+    ----------
+    family : TaskFamily
+        The family.
+    n : int
+        Number of scenarios in all, >= 1.
+    seed : int
+        Seed of the random tasks.
+    horizon : float
+        Each scenario's horizon [s].
+    arm : ArmParams
+        The arm.
+
+    Returns
+    -------
+    tuple of Scenario
+        The scenarios, corners first.
+
+    Raises
+    ------
+    ParameterError
+        If ``n`` < 1.
+    """
     if n < 1:
         raise ParameterError(f"n must be >= 1, got {n}")
     rng = np.random.default_rng(seed)
@@ -366,8 +498,19 @@ def family_scenarios(
 
 @dataclass(frozen=True)
 class FamilyCheck:
-    """Per constant set (M) and scenario (S): ``settled`` and ``inside`` (every tick's |e|, |Dy|, |De|, |q'|,
-    |u_I - u_PD| within the region given, per joint), ``max_ratio`` the largest of those over its bound."""
+    """Per constant set (M) and scenario (S): the results of :func:`family_check`.
+
+    Attributes
+    ----------
+    settled : ndarray
+        (M, S) bool: settled as in :func:`empirical_check`.
+    inside : ndarray
+        (M, S) bool: every tick's |e|, |Dy|, |De|, |q'|, |u_I - u_PD| within the region given, per joint.
+    max_ratio : ndarray
+        (M, S) the largest of those over its bound [-].
+    scenarios : tuple of Scenario
+        The S scenarios.
+    """
 
     settled: np.ndarray
     inside: np.ndarray
@@ -454,7 +597,29 @@ def family_check(
 ) -> FamilyCheck:
     """Simulate every set on every scenario of a family (:func:`family_scenarios`) with the controller memory
     at the start's equilibrium (y(-1) = start, e(-1) = 0, u_I(-1) = u_PD(start): for start 0 the kernel's own
-    zero memory), recording each tick; ``region`` (5, 2) or (M, 5, 2) as :meth:`Region.as_array`."""
+    zero memory), recording each tick.
+
+    Parameters
+    ----------
+    sets : sequence of tuple of JointLaw
+        The M pairs of joint laws.
+    scenarios : sequence of Scenario
+        The S scenarios.
+    region : ndarray or None
+        (5, 2) or (M, 5, 2) bounds as :meth:`~scara_gym.stability.setpoint.family.Region.as_array` (None: ``inside``
+        is not checked, all True).
+    start_deg : tuple of float
+        The start the memory is at rest at, per joint [deg].
+    settle_deg : float
+        The tolerance of ``settled`` [deg].
+    tail_s : float
+        The tail of ``settled`` [s].
+
+    Returns
+    -------
+    FamilyCheck
+        The results of every (set, scenario) episode.
+    """
     M, S = len(sets), len(scenarios)
     N = max(s.n_ticks for s in scenarios)
     settled = np.zeros((M, S), dtype=bool)

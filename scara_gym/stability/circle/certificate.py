@@ -99,6 +99,19 @@ class LoopSystem:
 
     State: plant states, then u_I(n-1), e(n-1), y(n-1) per controlled joint. Channels (w and q alike): I
     of each joint, PD of each joint, sat of each joint.
+
+    Attributes
+    ----------
+    A : ndarray
+        (N, N) the state matrix, N = plant states + 3 x controlled joints.
+    B : ndarray
+        (N, 3 m) from w (the deviations, [V] for the maps' and the saturation's inputs).
+    C : ndarray
+        (3 m, N) to q (sigma_I, sigma_PD [-], z [V]).
+    D : ndarray
+        (3 m, 3 m) the feedthrough from w to q.
+    channels : tuple of str
+        The channel names ('I1', ..., 'PD1', ..., 'sat1', ...).
     """
 
     A: np.ndarray
@@ -111,7 +124,22 @@ class LoopSystem:
 def loop_system(
     coefs: list[tuple[float, float, float, float]], centers: np.ndarray, plant: DiscretePlant
 ) -> LoopSystem:
-    """Closed nominal loop for per-joint input coefficients and channel centres [cI..., cPD..., cs...]."""
+    """Closed nominal loop for per-joint input coefficients and channel centres [cI..., cPD..., cs...].
+
+    Parameters
+    ----------
+    coefs : list of tuple of float
+        (a1, a2, b1, b2) per controlled joint (:func:`~scara_gym.stability.circle.sectors.joint_channels`).
+    centers : ndarray
+        (3 m,) the channels' centres: [V] for the maps, [-] for the saturation.
+    plant : DiscretePlant
+        The plant.
+
+    Returns
+    -------
+    LoopSystem
+        The nominal loop from w to q.
+    """
     Ad, Bd, Cy = plant.A, plant.B, plant.C
     n, m = Ad.shape[0], Cy.shape[0]
     N = n + 3 * m
@@ -155,13 +183,37 @@ def loop_system(
 class Certificate:
     """Result of :func:`certify`.
 
-    ``certified``: the loop is proven stable under the stated sector hypotheses; ``margin`` = 1 - ``gain``
-    (``gain``: the proven bound on ||D R M D^-1||_inf, ``gain_grid`` its grid estimate; margin -inf if the
-    nominal loop is unstable); ``spectral_radius`` of the nominal loop (sector centres);
-    ``linear_equivalent_radius``: of the loop with the maps replaced by their linearisation at the origin
-    (H/4, :meth:`FuzzyIPDConstants.linear_equivalent`) and no saturation; ``sectors``; ``scaling`` (D, one
-    per channel with a deviation); ``sat_lower`` (eps); ``region``: the hypotheses in physical units (and
-    the map ratios R = max |x / L|); ``peak_hz``: where the scaled gain peaks; ``method``; ``plant``.
+    Attributes
+    ----------
+    certified : bool
+        The loop is proven stable under the stated sector hypotheses.
+    margin : float
+        1 - ``gain`` [-] (-inf if the nominal loop is unstable).
+    gain : float
+        The proven bound on ||D R M D^-1||_inf [-].
+    gain_grid : float
+        Its grid estimate [-].
+    spectral_radius : float
+        Of the nominal loop (sector centres).
+    linear_equivalent_radius : float
+        Of the loop with the maps replaced by their linearisation at the origin (H/4,
+        :meth:`FuzzyIPDConstants.linear_equivalent`) and no saturation.
+    sectors : tuple of Sector
+        Every channel's sector.
+    scaling : tuple of float
+        D, one per channel with a deviation [-].
+    sat_lower : float
+        eps, the saturation sector's lower end [-].
+    region : dict of str to float
+        The hypotheses in physical units [deg, deg per tick] (and the map ratios R = max |x / L|).
+    peak_hz : float
+        Where the scaled gain peaks [Hz].
+    method : str
+        The method in words.
+    plant : str
+        The plant in words.
+    notes : tuple of str
+        Remarks on how the verdict was reached.
     """
 
     certified: bool
@@ -180,7 +232,13 @@ class Certificate:
     notes: tuple[str, ...] = field(default_factory=tuple)
 
     def summary(self) -> str:
-        """One line: verdict, margin, nominal spectral radius, saturation sector."""
+        """One line: verdict, margin, nominal spectral radius, saturation sector.
+
+        Returns
+        -------
+        str
+            The line.
+        """
         verdict = "certified" if self.certified else "not certified"
         return (
             f"{verdict} (margin {self.margin:.4g}, gain {self.gain:.4g}, nominal spectral radius "
@@ -379,12 +437,51 @@ def certify(
     """Circle-criterion certificate of the loop (module docstring); ``certified`` is a proof under its
     hypotheses (``Certificate.region``), ``margin`` how far inside it is.
 
-    ``region``: the signal bounds the fuzzy maps' sectors are computed for (None: all signals, sector
-    [0, H/2]). ``sat_lower`` eps in [0, 1]: the saturation's sector [eps, 1] (valid while |u_I - u_PD| <=
-    v_sat / eps); None searches, by bisection in ``search_steps`` steps, the smallest eps that certifies,
-    starting from eps = 1 (actuator never saturated) and eps = 0 (everywhere). ``min_margin``: required
-    1 - gain (absorbs the floating-point tolerance of the Hamiltonian test). ``plant`` may also be a
-    :class:`DiscretePlant` (then joints, payload, q2_deg, arm and T are taken from it).
+    Parameters
+    ----------
+    laws : tuple of JointLaw
+        The laws of joint 1 and joint 2 (FuzzyIPDConstants or IPDGains).
+    plant : {"linear", "decoupled"} or DiscretePlant
+        The plant; a :class:`DiscretePlant` brings its own joints, payload, q2_deg, arm and T.
+    joints : {"1", "2", "both"}
+        The controlled joints.
+    payload : float or None
+        The payload [kg] (None: the arm's own; given once, :func:`scara_gym.params.one_payload`).
+    q2_deg : float
+        The elbow angle of the 'linear' plant [deg].
+    arm : ArmParams
+        The arm (without Coulomb friction).
+    T : float
+        Sample time [s].
+    v_sat : float
+        The actuator's saturation [V], > 0.
+    region : SectorRegion or None
+        The signal bounds the fuzzy maps' sectors are computed for (None: all signals, sector [0, H/2]).
+    sat_lower : float or None
+        eps in [0, 1]: the saturation's sector [eps, 1] (valid while |u_I - u_PD| <= v_sat / eps); None searches,
+        by bisection in ``search_steps`` steps, the smallest eps that certifies, starting from eps = 1 (actuator
+        never saturated) and eps = 0 (everywhere). 1 for laws with anti-windup.
+    center : {"sector", "linear"}
+        The sectors' centres: their midpoints (the circle criterion proper) or the maps' slopes at the origin.
+    min_margin : float
+        Required 1 - gain [-], >= 0 (absorbs the floating-point tolerance of the Hamiltonian test).
+    n_grid : int
+        Points of the frequency grid that guides the scaling, >= 50.
+    verify : bool
+        Prove the H-inf bound by the Hamiltonian iteration (False: the grid's value, a lower bound).
+    search_steps : int
+        Bisection steps of the search for eps (``sat_lower=None``).
+
+    Returns
+    -------
+    Certificate
+        The verdict, the margin and the hypotheses.
+
+    Raises
+    ------
+    ParameterError
+        If ``laws`` is not a pair, an argument is out of its range (naming it), a law is of another kind, or the arm
+        has Coulomb friction.
     """
     check_no_coulomb(arm, "certify")
     if len(laws) != 2:
@@ -436,7 +533,26 @@ def certify_box(
     sigma with sigma = K1 e / L_e + s K2 De / L_De (resp. the PD channel) independent of H, and phi's sector
     scales with H, so the union over the box is [lower(H_lo), upper(H_hi)]; the integral state u_I carries
     over a switch without a jump. The other constants must be equal in lo and hi (they define the
-    channels). Arguments as :func:`certify`.
+    channels).
+
+    Parameters
+    ----------
+    lo, hi : tuple of JointLaw
+        The box's corners per joint (joint 1, joint 2): FuzzyIPDConstants equal but in H_I and H_PD [V], lo's <=
+        hi's (or equal IPDGains).
+    plant, joints, payload, q2_deg, arm, T, v_sat, region, sat_lower, center, min_margin, n_grid, verify, search_steps
+        As :func:`certify`.
+
+    Returns
+    -------
+    Certificate
+        The verdict for the whole box.
+
+    Raises
+    ------
+    ParameterError
+        If ``lo`` or ``hi`` is not a pair, the corners differ in more than H_I and H_PD or are not ordered, or as
+        :func:`certify`.
     """
     check_no_coulomb(arm, "certify_box")
     if len(lo) != 2 or len(hi) != 2:
@@ -454,10 +570,24 @@ def certify_box(
 class LocalStability:
     """Lyapunov's indirect method at the equilibrium y = set point (e = De = Dy = 0, v = 0).
 
-    ``stable``: the loop linearised there is Schur stable (spectral radius < 1), which proves local
-    exponential stability of that equilibrium (the maps are differentiable there unless the set point puts
-    K3 y exactly on a region boundary |K3 y| = L_y); ``unstable``: spectral radius > 1 proves it unstable
-    (small perturbations grow). ``slopes[j]`` = (dDu_I/de, dDu_I/dDe, du_PD/dy, du_PD/dDy) [V/deg].
+    The loop linearised there being Schur stable proves local exponential stability of that equilibrium (the
+    maps are differentiable there unless the set point puts K3 y exactly on a region boundary |K3 y| = L_y); a
+    spectral radius > 1 proves it unstable (small perturbations grow).
+
+    Attributes
+    ----------
+    setpoint_deg : tuple of float
+        The set point of each joint [deg].
+    spectral_radius : float
+        Of the linearised loop.
+    stable : bool
+        Spectral radius < 1.
+    unstable : bool
+        Spectral radius > 1.
+    slopes : tuple of tuple of float
+        ``slopes[j]`` = (dDu_I/de, dDu_I/dDe, du_PD/dy, du_PD/dDy) [V/deg].
+    plant : str
+        The plant in words.
     """
 
     setpoint_deg: tuple[float, float]
@@ -490,7 +620,29 @@ def local_stability(
     T: float = SAMPLE_TIME,
 ) -> LocalStability:
     """Linearise the whole loop at rest at the set point (the arm at q2 = set point 2 for 'linear') and
-    return its spectral radius: the exact local verdict the sector certificate cannot give."""
+    return its spectral radius: the exact local verdict the sector certificate cannot give.
+
+    Parameters
+    ----------
+    laws : tuple of JointLaw
+        The laws of joint 1 and joint 2.
+    setpoint_deg : tuple of float
+        The set point of each joint [deg].
+    plant, joints, payload, arm, T
+        The plant linearised, as :func:`~scara_gym.stability.circle.plant.discrete_plant` (at q2 = the set point
+        of joint 2 for 'linear').
+
+    Returns
+    -------
+    LocalStability
+        The spectral radius and the verdicts.
+
+    Raises
+    ------
+    ParameterError
+        If a set point is not finite, a law is of another kind, an argument of the plant is out of range, or the
+        arm has Coulomb friction.
+    """
     check_no_coulomb(arm, "local_stability")
     sp = (check_finite("setpoint_deg[0]", setpoint_deg[0]), check_finite("setpoint_deg[1]", setpoint_deg[1]))
     q2 = sp[1] if plant == "linear" and joints != "1" else 0.0

@@ -186,7 +186,20 @@ def _peak_below(
 
 @nb.njit(cache=True, error_model="numpy")
 def scaled_sv_max(G: np.ndarray, d: np.ndarray) -> np.ndarray:  # pragma: no cover - jitted
-    """sigma_max(diag(d) G[f] diag(d)^-1) of every matrix f of the stack G (F, k, k) complex."""
+    """sigma_max(diag(d) G[f] diag(d)^-1) of every matrix f of the stack G.
+
+    Parameters
+    ----------
+    G : ndarray
+        (F, k, k) complex: the stack (a loop's frequency response, scaled channels [-]).
+    d : ndarray
+        (k,) the diagonal of D, > 0 [-].
+
+    Returns
+    -------
+    ndarray
+        (F,) the largest singular values [-].
+    """
     out = np.empty(G.shape[0])
     _scaled_sv(G, d, out)
     return out
@@ -194,13 +207,39 @@ def scaled_sv_max(G: np.ndarray, d: np.ndarray) -> np.ndarray:  # pragma: no cov
 
 @nb.njit(cache=True, error_model="numpy")
 def sv_max(M: np.ndarray) -> np.ndarray:  # pragma: no cover - jitted
-    """sigma_max of each matrix of the stack M (F, k, k) complex."""
+    """sigma_max of each matrix of the stack M.
+
+    Parameters
+    ----------
+    M : ndarray
+        (F, k, k) complex: the stack.
+
+    Returns
+    -------
+    ndarray
+        (F,) the largest singular values, in the unit of ``M``.
+    """
     return scaled_sv_max(M, np.ones(M.shape[1]))
 
 
 @nb.njit(cache=True, error_model="numpy")
 def peak(G: np.ndarray, d: np.ndarray) -> tuple[float, int]:  # pragma: no cover - jitted
-    """(max over f of sigma_max(diag(d) G[f] diag(d)^-1), the first f attaining it)."""
+    """(max over f of sigma_max(diag(d) G[f] diag(d)^-1), the first f attaining it).
+
+    Parameters
+    ----------
+    G : ndarray
+        (F, k, k) complex: the stack.
+    d : ndarray
+        (k,) the diagonal of D, > 0 [-].
+
+    Returns
+    -------
+    value : float
+        The peak [-].
+    index : int
+        The first frequency index attaining it.
+    """
     s = scaled_sv_max(G, d)
     i = int(np.argmax(s))
     return s[i], i
@@ -210,10 +249,29 @@ def peak(G: np.ndarray, d: np.ndarray) -> tuple[float, int]:  # pragma: no cover
 def peak_below(
     G: np.ndarray, d: np.ndarray, limit: float, first: int, out: np.ndarray
 ) -> tuple[float, int]:  # pragma: no cover - jitted
-    """:func:`peak` and every sigma_max in ``out`` (F,) if the peak is below ``limit``; else (a sigma_max >=
-    ``limit``, -1) from the first frequency found there, ``out`` partly written. Frequency ``first`` is
-    evaluated first: a candidate D that does not lower the peak is rejected at the first frequency that shows
-    it (usually the current peak's), without the rest of the grid."""
+    """:func:`peak` and every sigma_max in ``out`` if the peak is below ``limit``; else (a sigma_max >= ``limit``,
+    -1) from the first frequency found there, ``out`` partly written. Frequency ``first`` is evaluated first: a
+    candidate D that does not lower the peak is rejected at the first frequency that shows it (usually the
+    current peak's), without the rest of the grid.
+
+    Parameters
+    ----------
+    G, d
+        As :func:`peak`.
+    limit : float
+        The peak to beat [-].
+    first : int
+        The frequency index evaluated first.
+    out : ndarray
+        (F,) written with each sigma_max (in full only when the peak is below ``limit``).
+
+    Returns
+    -------
+    value : float
+        The peak, or a sigma_max >= ``limit``.
+    index : int
+        The peak's frequency index, or -1 if the peak is not below ``limit``.
+    """
     M, H, L, X, R = _work(G.shape[1])
     return _peak_below(G, d, limit, first, out, M, H, L, X, R)
 
@@ -222,7 +280,20 @@ def peak_below(
 def coordinate_search(Gs: np.ndarray, d0: np.ndarray) -> np.ndarray:  # pragma: no cover - jitted
     """log D from coordinate descent, from ``d0``, on the peak of sigma_max(D Gs D^-1) over the frequencies of
     ``Gs``: steps of 0.7 in each coordinate (up, then down), shrunk by 0.3 when none improves, 12 sweeps at
-    most. A step is taken when it lowers the peak by a relative 1e-9."""
+    most. A step is taken when it lowers the peak by a relative 1e-9.
+
+    Parameters
+    ----------
+    Gs : ndarray
+        (F, k, k) complex: the frequencies searched over.
+    d0 : ndarray
+        (k,) the starting diagonal of D, > 0 [-].
+
+    Returns
+    -------
+    ndarray
+        (k,) log of the diagonal found (natural log).
+    """
     logd = np.log(d0)
     cur, first = peak(Gs, d0)
     step = 0.7
@@ -260,12 +331,27 @@ def _perron_scaling(M: np.ndarray) -> np.ndarray:
 
 
 def best_scaling(G: np.ndarray, theta: np.ndarray) -> tuple[float, np.ndarray, float]:
-    """Grid estimate of min over constant diagonal D of sup sigma_max(D G D^-1), G (n_freq, k, k) the scaled
-    loop's frequency response at the angles ``theta`` [rad per tick].
+    """Grid estimate of min over constant diagonal D of sup sigma_max(D G D^-1).
 
     D starts from the Perron scalings of the peak-gain matrix and of |G| at the peak, then a few coordinate
-    sweeps on log D over the frequencies near the peak; the result is re-evaluated on the whole grid. Returns
-    (gain, D, theta of the peak). Any D is sound; this only makes the bound tighter.
+    sweeps on log D over the frequencies near the peak; the result is re-evaluated on the whole grid. Any D is
+    sound; this only makes the bound tighter.
+
+    Parameters
+    ----------
+    G : ndarray
+        (n_freq, k, k) complex: the scaled loop's frequency response [-].
+    theta : ndarray
+        (n_freq,) its angles [rad per tick].
+
+    Returns
+    -------
+    gain : float
+        The peak of sigma_max(D G D^-1) on the grid [-].
+    D : ndarray
+        (k,) the diagonal of D [-].
+    theta_peak : float
+        The angle of the peak [rad per tick].
     """
     k = G.shape[1]
     sv = scaled_sv_max(G, np.ones(k))  # sigma_max over the grid at the best D so far

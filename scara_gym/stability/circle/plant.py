@@ -24,7 +24,24 @@ JOINTS = {"1": (0,), "2": (1,), "both": (0, 1)}
 
 def zoh_matrices(Ac: np.ndarray, Bc: np.ndarray, T: float) -> tuple[np.ndarray, np.ndarray]:
     """Zero-order-hold discretisation of x' = Ac x + Bc v at sample time ``T`` [s]: (A, B) of x+ = A x + B v
-    (one matrix exponential of the block [[Ac, Bc], [0, 0]] T)."""
+    (one matrix exponential of the block [[Ac, Bc], [0, 0]] T).
+
+    Parameters
+    ----------
+    Ac : ndarray
+        (n, n) the continuous state matrix [1/s].
+    Bc : ndarray
+        (n, m) the continuous input matrix (state unit per s per input unit).
+    T : float
+        Sample time [s].
+
+    Returns
+    -------
+    A : ndarray
+        (n, n) the discrete state matrix.
+    B : ndarray
+        (n, m) the discrete input matrix (state unit per input unit).
+    """
     n, m = Ac.shape[0], Bc.shape[1]
     big = np.zeros((n + m, n + m))
     big[:n, :n], big[:n, n:] = Ac * T, Bc * T
@@ -34,7 +51,23 @@ def zoh_matrices(Ac: np.ndarray, Bc: np.ndarray, T: float) -> tuple[np.ndarray, 
 
 @dataclass(frozen=True, eq=False)
 class DiscretePlant:
-    """ZOH-discretised plant x+ = A x + B v, y = C x (y in deg of the controlled joints, v in V)."""
+    """ZOH-discretised plant x+ = A x + B v, y = C x (y in deg of the controlled joints, v in V).
+
+    Attributes
+    ----------
+    A : ndarray
+        The state matrix (states: the controlled angles [rad], both rates [rad/s]).
+    B : ndarray
+        The input matrix [rad/V, rad/s/V], one column per controlled joint.
+    C : ndarray
+        The output matrix [deg/rad].
+    T : float
+        Sample time [s].
+    joints : tuple of int
+        The controlled joints (0, 1).
+    description : str
+        The plant in words.
+    """
 
     A: np.ndarray
     B: np.ndarray
@@ -62,6 +95,32 @@ def discrete_plant(
 
     The payload is given once (:func:`scara_gym.params.one_payload`): ``payload`` [kg], or an ``arm`` that
     carries it (``payload=None`` or 0 takes the arm's own); two different values raise ParameterError.
+
+    Parameters
+    ----------
+    kind : {"linear", "decoupled"}
+        The plant.
+    joints : {"1", "2", "both"}
+        The controlled joints.
+    payload : float or None
+        The payload [kg] (None: the arm's own).
+    q2_deg : float
+        The elbow angle of the linearisation [deg] ('linear' only).
+    arm : ArmParams
+        The arm.
+    T : float
+        Sample time [s], > 0.
+
+    Returns
+    -------
+    DiscretePlant
+        The plant (read-only arrays).
+
+    Raises
+    ------
+    ParameterError
+        If a choice is unknown, ``q2_deg`` is not finite or given to the 'decoupled' plant, ``T`` is not > 0, the
+        payload is given twice with two values, or the arm has Coulomb friction.
     """
     check_no_coulomb(arm, "discrete_plant")
     check_choice("plant", kind, PLANT_KINDS)

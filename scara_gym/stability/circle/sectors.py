@@ -22,12 +22,26 @@ Center = Literal["sector", "linear"]
 class SectorRegion:
     """Signal bounds (every controlled joint) under which the certificate's sectors hold.
 
-    ``y_max_deg`` bounds |y| and ``e_max_deg`` |e| [deg]; ``dy_max_deg`` |Dy| and ``de_max_deg`` |De|
-    [deg per tick]. ``None`` for dy_max means the a-priori bound of the linear plant at rest without load
-    torque: |Dy_j| <= v_sat * sum_i ||h_ji||_1 (the l1 norm of the impulse response from v_i to Dy_j, i.e.
-    its peak-to-peak gain), valid whatever the controller does; ``None`` for de_max means dy_max plus the
-    steepest thesis reference step (1.5 * 90 deg/s * T). The defaults cover the thesis move 0 -> 90 deg
-    with room for offsets and overshoot.
+    The defaults cover the thesis move 0 -> 90 deg with room for offsets and overshoot.
+
+    Attributes
+    ----------
+    y_max_deg : float
+        Bound of |y| [deg], > 0.
+    e_max_deg : float
+        Bound of |e| [deg], > 0.
+    dy_max_deg : float or None
+        Bound of |Dy| [deg per tick], > 0; None: the a-priori bound of the linear plant at rest without load
+        torque, |Dy_j| <= v_sat * sum_i ||h_ji||_1 (the l1 norm of the impulse response from v_i to Dy_j, i.e.
+        its peak-to-peak gain), valid whatever the controller does.
+    de_max_deg : float or None
+        Bound of |De| [deg per tick], > 0; None: dy_max plus the steepest thesis reference step
+        (1.5 * 90 deg/s * T).
+
+    Raises
+    ------
+    ParameterError
+        Naming a bound that is not finite and > 0.
     """
 
     y_max_deg: float = 135.0
@@ -53,7 +67,20 @@ REFERENCE_STEP_DEG = 1.5 * 90.0 * SAMPLE_TIME
 
 @functools.lru_cache(maxsize=64)
 def rate_bounds(plant: DiscretePlant, v_sat: float) -> tuple[float, ...]:
-    """a-priori |Dy_j| bound per controlled joint: v_sat times the l1 norm of v -> Dy (linear plant)."""
+    """a-priori |Dy_j| bound per controlled joint: v_sat times the l1 norm of v -> Dy (linear plant).
+
+    Parameters
+    ----------
+    plant : DiscretePlant
+        The plant.
+    v_sat : float
+        The actuator's saturation [V].
+
+    Returns
+    -------
+    tuple of float
+        The bound per controlled joint [deg per tick].
+    """
     A, B, C = plant.A, plant.B, plant.C
     # Dy(n) = C (x(n) - x(n-1)): impulse response C (A - I) A^(k-1) B for k >= 1, C B at k = 0
     n = A.shape[0]
@@ -71,7 +98,30 @@ def rate_bounds(plant: DiscretePlant, v_sat: float) -> tuple[float, ...]:
 def region_ratios(
     law: FuzzyIPDConstants, j: int, region: SectorRegion, plant: DiscretePlant, v_sat: float
 ) -> tuple[tuple[float, float], tuple[float, float], dict[str, float]]:
-    """(R_e, R_De) of the I map, (R_y, R_Dy) of the PD map (bounds of |x / L|) and the bounds used [deg]."""
+    """(R_e, R_De) of the I map, (R_y, R_Dy) of the PD map (bounds of |x / L|) and the bounds used [deg].
+
+    Parameters
+    ----------
+    law : FuzzyIPDConstants
+        The joint's constants.
+    j : int
+        The joint (0, 1), one of ``plant.joints``.
+    region : SectorRegion
+        The signal bounds.
+    plant : DiscretePlant
+        The plant (for the a-priori rate bounds).
+    v_sat : float
+        The actuator's saturation [V].
+
+    Returns
+    -------
+    ratios_I : tuple of float
+        (R_e, R_De) [-].
+    ratios_PD : tuple of float
+        (R_y, R_Dy) [-].
+    bounds : dict of str to float
+        The bounds of y, e [deg] and Dy, De [deg per tick] used.
+    """
     k = plant.joints.index(j)
     dy = region.dy_max_deg if region.dy_max_deg is not None else rate_bounds(plant, v_sat)[k]
     de = region.de_max_deg if region.de_max_deg is not None else dy + REFERENCE_STEP_DEG
@@ -85,7 +135,19 @@ def region_ratios(
 
 @dataclass(frozen=True)
 class Sector:
-    """A gain sector [lower, upper] of one nonlinearity channel and the centre/radius the test used."""
+    """A gain sector [lower, upper] of one nonlinearity channel and the centre/radius the test used.
+
+    Attributes
+    ----------
+    channel : str
+        The channel ('I1', 'PD2', 'sat1', ...).
+    lower, upper : float
+        The sector's ends, in ``unit``.
+    center, radius : float
+        The loop transformation's centre and radius, in ``unit``.
+    unit : str
+        'V' for a fuzzy map (per unit of its channel sigma), '-' for the saturation or a linear law.
+    """
 
     channel: str
     lower: float
@@ -97,7 +159,26 @@ class Sector:
 
 def centred(name: str, lo: float, hi: float, lin: float, center: Center, unit: str) -> Sector:
     """The sector [lo, hi] with its centre and radius: the midpoint (``center="sector"``) or ``lin`` (the
-    linearisation at the origin, ``"linear"``) and the largest deviation from it."""
+    linearisation at the origin, ``"linear"``) and the largest deviation from it.
+
+    Parameters
+    ----------
+    name : str
+        The channel.
+    lo, hi : float
+        The sector's ends, in ``unit``.
+    lin : float
+        The slope at the origin, in ``unit`` (the centre with ``center="linear"``).
+    center : {"sector", "linear"}
+        Where the centre lies.
+    unit : str
+        The sector's unit.
+
+    Returns
+    -------
+    Sector
+        The sector with its centre and radius.
+    """
     if center == "sector":
         return Sector(name, lo, hi, 0.5 * (lo + hi), 0.5 * (hi - lo), unit)
     return Sector(name, lo, hi, lin, max(hi - lin, lin - lo), unit)
@@ -107,7 +188,35 @@ def joint_channels(
     law: JointLaw, j: int, region: SectorRegion | None, center: Center, plant: DiscretePlant, v_sat: float
 ) -> tuple[tuple[float, float, float, float], list[Sector], dict[str, float]]:
     """(a1, a2, b1, b2) of sigma_I = a1 e + a2 De, sigma_PD = b1 y + b2 Dy, the I and PD sectors and the
-    region bounds (with the map ratios R)."""
+    region bounds (with the map ratios R).
+
+    Parameters
+    ----------
+    law : FuzzyIPDConstants or IPDGains
+        The law whose channels are written.
+    j : int
+        Its joint (0, 1), one of ``plant.joints``.
+    region : SectorRegion or None
+        The signal bounds (None: all signals).
+    center : {"sector", "linear"}
+        Where the sectors' centres lie.
+    plant, v_sat
+        As :func:`region_ratios`.
+
+    Returns
+    -------
+    coefs : tuple of float
+        (a1, a2, b1, b2) [1/deg] (the linear gains [V/deg] for an I-PD).
+    sectors : list of Sector
+        The I and the PD map's sectors.
+    info : dict of str to float
+        The region bounds and map ratios by name (empty for an I-PD or without a region).
+
+    Raises
+    ------
+    ParameterError
+        If ``law`` is neither IPDGains nor FuzzyIPDConstants.
+    """
     if isinstance(law, IPDGains):
         K1, K2, K3, K4 = law.digital
         return (
@@ -136,15 +245,40 @@ def joint_channels(
 
 
 def sat_sector(j: int, eps: float, center: Center) -> Sector:
-    """The saturation channel of joint j: sat(z) = psi z with psi in [eps, 1], centred per ``center``."""
+    """The saturation channel of joint j: sat(z) = psi z with psi in [eps, 1], centred per ``center``.
+
+    Parameters
+    ----------
+    j : int
+        The joint (0, 1).
+    eps : float
+        The sector's lower end, in [0, 1] [-].
+    center : {"sector", "linear"}
+        Where the centre lies.
+
+    Returns
+    -------
+    Sector
+        The channel 'sat<j+1>'.
+    """
     return centred(f"sat{j + 1}", eps, 1.0, 1.0, center, "-")
 
 
 @dataclass(frozen=True)
 class LoopSectors:
-    """The circle criterion's channels of one loop at one saturation sector: ``coefs`` (a1, a2, b1, b2) of
-    :func:`joint_channels` per controlled joint, ``sectors`` [I..., PD..., sat...] with their ``centers`` and
-    ``radii``, and ``info`` the region bounds (with the map ratios R)."""
+    """The circle criterion's channels of one loop at one saturation sector.
+
+    Attributes
+    ----------
+    coefs : list of tuple of float
+        (a1, a2, b1, b2) of :func:`joint_channels` per controlled joint.
+    sectors : tuple of Sector
+        [I..., PD..., sat...].
+    centers, radii : ndarray
+        The sectors' centres and radii, in their order.
+    info : dict of str to float
+        The region bounds (with the map ratios R).
+    """
 
     coefs: list[tuple[float, float, float, float]]
     sectors: tuple[Sector, ...]
@@ -164,7 +298,35 @@ def loop_sectors(
 ) -> LoopSectors:
     """Every channel of the loop of ``laws`` with ``plant``: the maps' sectors in ``region`` and the saturation's
     [eps, 1]. With ``hi`` (the upper corner of a box of H_I, H_PD) each map's sector is the union of the two
-    corners' (the channels, the region bounds and the coefficients are the lower corner's)."""
+    corners' (the channels, the region bounds and the coefficients are the lower corner's).
+
+    Parameters
+    ----------
+    laws : tuple of JointLaw
+        The laws of joint 1 and joint 2 (the box's lower corner with ``hi``).
+    plant : DiscretePlant
+        The plant.
+    region : SectorRegion or None
+        The signal bounds (None: all signals).
+    center : {"sector", "linear"}
+        Where the sectors' centres lie.
+    v_sat : float
+        The actuator's saturation [V].
+    eps : float
+        The saturation sector's lower end [-].
+    hi : tuple of JointLaw or None
+        The box's upper corner.
+
+    Returns
+    -------
+    LoopSectors
+        The channels.
+
+    Raises
+    ------
+    ParameterError
+        If a law is neither IPDGains nor FuzzyIPDConstants.
+    """
     coefs, secs_I, secs_P = [], [], []
     info: dict[str, float] = {}
     for j in plant.joints:

@@ -42,7 +42,27 @@ def _map_grid(a1: np.ndarray, L1: float, a2: np.ndarray, L2: float, H: float) ->
 
 
 def map_grid(x1: np.ndarray, L1: float, x2: np.ndarray, L2: float, H: float) -> np.ndarray:
-    """F on the tensor grid x1 x x2 (shape (len(x1), len(x2))), from the jitted thesis map."""
+    """F on the tensor grid x1 x x2, from the jitted thesis map.
+
+    Parameters
+    ----------
+    x1, x2 : ndarray
+        The grid's scaled inputs [V], 1-D.
+    L1, L2 : float
+        The map's ramp half-widths [V], > 0.
+    H : float
+        The map's output scale (H_I or H_PD) [V], >= 0.
+
+    Returns
+    -------
+    ndarray
+        F [V], shape (len(x1), len(x2)).
+
+    Raises
+    ------
+    ParameterError
+        If a half-width is not finite and > 0, or ``H`` is negative.
+    """
     check_positive("L1", L1)
     check_positive("L2", L2)
     check_nonnegative("H", H)
@@ -54,10 +74,28 @@ def map_grid(x1: np.ndarray, L1: float, x2: np.ndarray, L2: float, H: float) -> 
 def sector_bounds(H: float, R1: float | None = 1.0, R2: float | None = None) -> tuple[float, float]:
     """Exact [phi_min, phi_max] of F = phi * (x1/L1 + x2/L2) over the box |x1/L1| <= R1, |x2/L2| <= R2.
 
-    ``R2`` defaults to ``R1``; ``R1=None`` means all inputs: [0, H/2]. With m = max(R1, R2):
-    phi_max = H / (2 (2 - min(m, 1))); phi_min = H/4 if m <= 1 (no membership clipped), 0 if both R >= 1
-    (then F = 0 at a = R1, b = -1 while a + b != 0), else, with R_big > 1 > R_small,
+    With m = max(R1, R2): phi_max = H / (2 (2 - min(m, 1))); phi_min = H/4 if m <= 1 (no membership clipped),
+    0 if both R >= 1 (then F = 0 at a = R1, b = -1 while a + b != 0), else, with R_big > 1 > R_small,
     min(H/4, H (1 - R_small) / (2 (R_big - R_small))) (at a = R_big, b = -R_small, where s1 = 1).
+
+    Parameters
+    ----------
+    H : float
+        The output scale [V], >= 0.
+    R1 : float or None
+        The box's half-width in x1/L1 [-], > 0; None means all inputs: [0, H/2].
+    R2 : float or None
+        The same in x2/L2 (None: ``R1``).
+
+    Returns
+    -------
+    tuple of float
+        (phi_min, phi_max) [V].
+
+    Raises
+    ------
+    ParameterError
+        If ``H`` is negative or a half-width is not > 0.
     """
     H = check_nonnegative("H", H)
     if R1 is None:
@@ -77,12 +115,24 @@ def sector_bounds(H: float, R1: float | None = 1.0, R2: float | None = None) -> 
 
 @dataclass(frozen=True)
 class MapBounds:
-    """Gains of F(x1, L1; x2, L2; H) per input (output unit per input unit).
+    """Gains of F(x1, L1; x2, L2; H) per input (output unit per input unit, [V/V]).
 
-    ``origin_slope``, ``max_slope`` (sup |dF/dx_i|), ``group_slopes`` (sup |dF/dx_i| per IC group of
-    Table 4.4), ``sector`` (the tight c_i of |F| <= c1 |x1| + c2 |x2|), ``phi_range`` (range of
-    F / (x1/L1 + x2/L2) over the domain), ``phi_range_inner`` (the same on the inner square) and ``bound``
-    (sup |F|).
+    Attributes
+    ----------
+    origin_slope : tuple of float
+        dF/dx_i at the origin.
+    max_slope : tuple of float
+        sup |dF/dx_i|.
+    group_slopes : dict of str to tuple of float
+        sup |dF/dx_i| per IC group of Table 4.4.
+    sector : tuple of float
+        The tight c_i of |F| <= c1 |x1| + c2 |x2|.
+    phi_range : tuple of float
+        Range of F / (x1/L1 + x2/L2) over the domain [V].
+    phi_range_inner : tuple of float
+        The same on the inner square [V].
+    bound : float
+        sup |F| [V].
     """
 
     origin_slope: tuple[float, float]
@@ -98,7 +148,23 @@ _GROUPS = {"IC1-IC4": (1, 2, 3, 4), "IC5,IC9": (5, 9), "IC7,IC11": (7, 11), "IC6
 
 
 def map_bounds(L1: float, L2: float, H: float) -> MapBounds:
-    """The exact gains from the closed form (module docstring)."""
+    """The exact gains from the closed form (module docstring).
+
+    Parameters
+    ----------
+    L1, L2, H
+        As :func:`map_grid`.
+
+    Returns
+    -------
+    MapBounds
+        The gains in closed form.
+
+    Raises
+    ------
+    ParameterError
+        If a half-width is not finite and > 0, or ``H`` is negative.
+    """
     L1, L2 = check_positive("L1", L1), check_positive("L2", L2)
     H = check_nonnegative("H", H)
     return MapBounds(
@@ -122,6 +188,25 @@ def numeric_map_bounds(L1: float, L2: float, H: float, n: int = 1201, span: floa
 
     Slopes are one-sided differences between neighbouring grid points (exact for the piecewise-rational
     map up to O(h)); a group's slope is the largest difference whose both ends lie in that group.
+
+    Parameters
+    ----------
+    L1, L2, H
+        As :func:`map_grid`.
+    n : int
+        Grid points per input, >= 11.
+    span : float
+        The grid's half-width in units of L_i, > 0.
+
+    Returns
+    -------
+    MapBounds
+        The measured gains.
+
+    Raises
+    ------
+    ParameterError
+        If ``n`` < 11, ``span`` is not > 0, a half-width is not > 0 or ``H`` is negative.
     """
     if n < 11:
         raise ParameterError(f"n must be >= 11, got {n}")
@@ -169,9 +254,16 @@ def numeric_map_bounds(L1: float, L2: float, H: float, n: int = 1201, span: floa
 class JointGainTable:
     """One joint's true gains in controller units next to the thesis' alpha (all [V/deg]).
 
-    For the I map the inputs are e and De (x1 = K1 e, x2 = K2 De); for the PD map y and Dy. ``slope_*``:
-    sup of |d Du / d input| (K times sup |dF/dx|); ``sector_*``: the tight coefficients of |Du| <= c_e |e| +
-    c_De |De| (resp. y, Dy); ``origin_*``: the slopes at the origin (= the thesis' IC1-IC4 terms).
+    For the I map the inputs are e and De (x1 = K1 e, x2 = K2 De); for the PD map y and Dy.
+
+    Attributes
+    ----------
+    slope_I, slope_PD : tuple of float
+        sup of |d Du / d input| (K times sup |dF/dx|) [V/deg].
+    sector_I, sector_PD : tuple of float
+        The tight coefficients of |Du| <= c_e |e| + c_De |De| (resp. y, Dy) [V/deg].
+    origin_I, origin_PD : tuple of float
+        The slopes at the origin (= the thesis' IC1-IC4 terms) [V/deg].
     """
 
     slope_I: tuple[float, float]
@@ -183,7 +275,23 @@ class JointGainTable:
 
 
 def gain_table(c: FuzzyIPDConstants) -> JointGainTable:
-    """True gains of one joint's two fuzzy maps, in V per deg (per deg per tick for De, Dy)."""
+    """True gains of one joint's two fuzzy maps, in V per deg (per deg per tick for De, Dy).
+
+    Parameters
+    ----------
+    c : FuzzyIPDConstants
+        The joint's constants.
+
+    Returns
+    -------
+    JointGainTable
+        Its gains [V/deg].
+
+    Raises
+    ------
+    ParameterError
+        If a constant is out of the maps' range (a half-width not > 0, H negative).
+    """
     bi = map_bounds(c.L_e, c.L_De, c.H_I)
     bp = map_bounds(c.L_y, c.L_Dy, c.H_PD)
 

@@ -49,7 +49,18 @@ first)."""
 
 
 def printed_510_matrix(dt: float = SAMPLE_TIME) -> TFMatrix:
-    """P(z) of (5.10) with the thesis' printed 4-digit coefficients."""
+    """P(z) of (5.10) with the thesis' printed 4-digit coefficients.
+
+    Parameters
+    ----------
+    dt : float
+        Sampling period [s] of the transfer functions.
+
+    Returns
+    -------
+    list of list of control.TransferFunction
+        The 2x2 elements [deg/V] (:data:`PRINTED_510`).
+    """
     import control
 
     return [[control.tf(n, d, dt) for n, d in row] for row in PRINTED_510]
@@ -60,7 +71,22 @@ def _tf_coeffs(g: control.TransferFunction) -> tuple[np.ndarray, np.ndarray]:
 
 
 def frequency_response(P: TFMatrix, f_hz: np.ndarray, dt: float = SAMPLE_TIME) -> np.ndarray:
-    """P(e^{j 2 pi f dt}) of a nested-list transfer matrix at frequencies f_hz [Hz]: shape (N, rows, cols)."""
+    """P(e^{j 2 pi f dt}) of a nested-list transfer matrix at frequencies f_hz [Hz].
+
+    Parameters
+    ----------
+    P : list of list of control.TransferFunction
+        The discrete transfer matrix (rows x cols elements).
+    f_hz : ndarray
+        Frequencies [Hz].
+    dt : float
+        Sampling period [s].
+
+    Returns
+    -------
+    ndarray
+        The complex responses, shape (N, rows, cols), in the unit of ``P``.
+    """
     z = np.exp(2j * np.pi * np.asarray(f_hz, dtype=float) * dt)
     out = np.empty((z.size, len(P), len(P[0])), dtype=complex)
     for i, row in enumerate(P):
@@ -71,7 +97,18 @@ def frequency_response(P: TFMatrix, f_hz: np.ndarray, dt: float = SAMPLE_TIME) -
 
 
 def sigma_max(P: TFMatrix, f_hz: np.ndarray, dt: float = SAMPLE_TIME) -> np.ndarray:
-    """Largest singular value of P(e^{j 2 pi f dt}) at each frequency [deg/V]."""
+    """Largest singular value of P(e^{j 2 pi f dt}) at each frequency [deg/V].
+
+    Parameters
+    ----------
+    P, f_hz, dt
+        As :func:`frequency_response`.
+
+    Returns
+    -------
+    ndarray
+        sigma_max at each frequency, shape (N,), in the unit of ``P`` [deg/V].
+    """
     return np.linalg.svd(frequency_response(P, f_hz, dt), compute_uv=False)[:, 0]
 
 
@@ -79,7 +116,29 @@ def crossing_frequencies(
     P: TFMatrix, level: float = THESIS_PLANT_NORM, dt: float = SAMPLE_TIME, n: int = 20001
 ) -> tuple[float, ...]:
     """Frequencies [Hz] in (0, Nyquist) where sigma_max(P) crosses ``level`` (grid of n log-spaced points,
-    each crossing refined by bisection to 1e-9 relative)."""
+    each crossing refined by bisection to 1e-9 relative).
+
+    Parameters
+    ----------
+    P : list of list of control.TransferFunction
+        The discrete transfer matrix.
+    level : float
+        The level, > 0, in the unit of ``P`` [deg/V] (default the thesis' plant norm 0.0179).
+    dt : float
+        Sampling period [s].
+    n : int
+        Number of grid points.
+
+    Returns
+    -------
+    tuple of float
+        The crossings [Hz], ascending.
+
+    Raises
+    ------
+    ParameterError
+        If ``level`` is not finite and > 0.
+    """
     check_positive("level", level)
     nyq = 0.5 / dt
     f = np.geomspace(nyq * 1e-6, nyq * (1 - 1e-9), n)
@@ -103,7 +162,18 @@ def crossing_frequencies(
 
 
 def poles(P: TFMatrix) -> np.ndarray:
-    """All roots of the element denominators of a transfer matrix (with repetitions across elements)."""
+    """All roots of the element denominators of a transfer matrix (with repetitions across elements).
+
+    Parameters
+    ----------
+    P : list of list of control.TransferFunction
+        The discrete transfer matrix.
+
+    Returns
+    -------
+    ndarray
+        The poles (complex, z plane).
+    """
     return np.concatenate([np.roots(_tf_coeffs(g)[1]) for row in P for g in row])
 
 
@@ -119,7 +189,18 @@ def _check_ss(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray) -> tup
 
 
 def spectral_radius(A: np.ndarray) -> float:
-    """max |eig(A)| (0 for an empty matrix)."""
+    """max |eig(A)| (0 for an empty matrix).
+
+    Parameters
+    ----------
+    A : ndarray
+        A square matrix.
+
+    Returns
+    -------
+    float
+        Its spectral radius.
+    """
     A = np.asarray(A, dtype=float)
     return float(np.max(np.abs(np.linalg.eigvals(A)))) if A.size else 0.0
 
@@ -153,7 +234,20 @@ def _hamiltonian_crossings(
 
 
 def freq_response_ss(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, theta: np.ndarray) -> np.ndarray:
-    """G(e^{j theta}) = D + C (zI - A)^-1 B at angles theta [rad/sample]: shape (N, p, m)."""
+    """G(e^{j theta}) = D + C (zI - A)^-1 B at angles theta [rad/sample].
+
+    Parameters
+    ----------
+    A, B, C, D : ndarray
+        The discrete state-space system, shapes (n, n), (n, m), (p, n), (p, m).
+    theta : ndarray
+        Angles [rad/sample], shape (N,).
+
+    Returns
+    -------
+    ndarray
+        The complex responses, shape (N, p, m).
+    """
     z = np.exp(1j * np.asarray(theta, dtype=float))
     n = A.shape[0]
     if n == 0:
@@ -169,7 +263,18 @@ def freq_response_ss(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray,
 
 
 def default_grid(n: int = 400) -> np.ndarray:
-    """Angles [rad/sample]: 0, a log grid from 1e-6 to pi and pi itself."""
+    """Angles [rad/sample]: 0, a log grid from 1e-6 to pi and pi itself.
+
+    Parameters
+    ----------
+    n : int
+        Number of angles in all.
+
+    Returns
+    -------
+    ndarray
+        The angles [rad/sample], shape (n,), ascending.
+    """
     return np.concatenate([[0.0], np.geomspace(1e-6, math.pi, n - 2), [math.pi]])
 
 
@@ -179,7 +284,17 @@ def _sig(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, theta: np.n
 
 @dataclass(frozen=True)
 class HinfResult:
-    """||G||_inf in [lower, upper] (upper proven by a Hamiltonian test), attained near ``theta_peak``."""
+    """||G||_inf in [lower, upper] (upper proven by a Hamiltonian test), attained near ``theta_peak``.
+
+    Attributes
+    ----------
+    lower : float
+        A value of sigma_max(G) found (a lower bound of the norm), in the unit of G.
+    upper : float
+        The proven upper bound (math.inf: not proven, or G unstable).
+    theta_peak : float
+        The angle of ``lower`` [rad/sample].
+    """
 
     lower: float
     upper: float
@@ -205,9 +320,32 @@ def hinf_norm(
 
     Lower bound from a grid, then Bruinsma-Steinbuch: gamma = (1 + 2 rtol) * lower; the imaginary-axis
     eigenvalues of the Hamiltonian at gamma bound the intervals where sigma_max > gamma; the midpoints raise
-    the lower bound; repeat until no crossing (then ||G|| < gamma is proven). ``known``: (sigma_max of G at
-    some angle, that angle), e.g. the peak of a grid the caller has evaluated already: the start, instead of
-    the grid of ``theta``. Any start is sound; the proof is the final Hamiltonian test.
+    the lower bound; repeat until no crossing (then ||G|| < gamma is proven). Any start is sound; the proof is
+    the final Hamiltonian test.
+
+    Parameters
+    ----------
+    A, B, C, D : ndarray
+        The discrete state-space system, shapes (n, n), (n, m), (p, n), (p, m).
+    rtol : float
+        Relative tolerance between the bounds.
+    theta : ndarray or None
+        Angles [rad/sample] of the starting grid (None: :func:`default_grid`).
+    max_iter : int
+        Most Hamiltonian iterations.
+    known : tuple of float or None
+        (sigma_max of G at some angle, that angle [rad/sample]), e.g. the peak of a grid the caller has evaluated
+        already: the start, instead of the grid of ``theta``.
+
+    Returns
+    -------
+    HinfResult
+        The bounds and the peak's angle (upper math.inf if ``max_iter`` ran out without a proof).
+
+    Raises
+    ------
+    ParameterError
+        If the shapes of A, B, C, D do not fit together.
     """
     A, B, C, D = _check_ss(A, B, C, D)
     if A.shape[0] and spectral_radius(A) >= 1.0 - 1e-12:
@@ -248,7 +386,25 @@ def hinf_norm(
 
 
 def hinf_below(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, gamma: float) -> bool:
-    """Proof that ||G||_inf < gamma for the stable discrete system (A, B, C, D) (Hamiltonian test)."""
+    """Proof that ||G||_inf < gamma for the stable discrete system (A, B, C, D) (Hamiltonian test).
+
+    Parameters
+    ----------
+    A, B, C, D : ndarray
+        The discrete state-space system.
+    gamma : float
+        The bound, in the unit of G.
+
+    Returns
+    -------
+    bool
+        True if ||G||_inf < gamma is proven; False otherwise (A not Schur stable included).
+
+    Raises
+    ------
+    ParameterError
+        If the shapes of A, B, C, D do not fit together.
+    """
     A, B, C, D = _check_ss(A, B, C, D)
     if A.shape[0] == 0:
         return float(np.linalg.norm(D, 2)) < gamma
@@ -260,7 +416,18 @@ def hinf_below(A: np.ndarray, B: np.ndarray, C: np.ndarray, D: np.ndarray, gamma
 
 
 def tf_matrix_hinf(P: TFMatrix) -> float:
-    """H-infinity norm of a discrete transfer matrix; math.inf if any element has a pole with |p| >= 1."""
+    """H-infinity norm of a discrete transfer matrix; math.inf if any element has a pole with |p| >= 1.
+
+    Parameters
+    ----------
+    P : list of list of control.TransferFunction
+        The discrete transfer matrix, realised block-diagonally (one state block per element).
+
+    Returns
+    -------
+    float
+        The proven upper bound of ||P||_inf, in the unit of ``P`` (math.inf: a pole on or outside the unit circle).
+    """
     import control
 
     pl = poles(P)
@@ -291,10 +458,24 @@ def tf_matrix_hinf(P: TFMatrix) -> float:
 class PlantNormReport:
     """The thesis' plant norm next to the truth.
 
-    ``hinf``: ||P||_inf of the model's ZOH P(z) (math.inf: pole at z = 1); ``hinf_printed``: of the printed
-    (5.10) (math.inf: poles outside the unit circle); ``max_pole``: max |pole| of the model's P(z);
-    ``printed_cubic_roots`` / ``printed_quadratic_roots``: roots of the printed denominators; ``crossing_hz``:
-    where sigma_max(P) = ``level`` (0.0179); ``thesis_norm`` and ``implied_norm`` (0.4747 / 26.4813).
+    Attributes
+    ----------
+    hinf : float
+        ||P||_inf of the model's ZOH P(z) [deg/V] (math.inf: pole at z = 1).
+    hinf_printed : float
+        The same of the printed (5.10) (math.inf: poles outside the unit circle).
+    max_pole : float
+        max |pole| of the model's P(z).
+    printed_cubic_roots, printed_quadratic_roots : tuple of complex
+        Roots of the printed denominators.
+    level : float
+        The level of the crossings [deg/V] (0.0179).
+    crossing_hz : tuple of float
+        Where sigma_max(P) = ``level`` [Hz].
+    crossing_hz_printed59 : tuple of float
+        The same for the ZOH of the printed (5.9) [Hz].
+    thesis_norm, implied_norm : float
+        The thesis' plant norm and the one its product implies (0.4747 / 26.4813) [deg/V].
     """
 
     hinf: float
@@ -312,7 +493,27 @@ class PlantNormReport:
 def plant_norm_report(
     arm: ArmParams = THESIS_ARM, dt: float = SAMPLE_TIME, level: float = THESIS_PLANT_NORM
 ) -> PlantNormReport:
-    """Norms of the arm's P(z) (the ZOH of its (5.9)) and of the printed (5.10)."""
+    """Norms of the arm's P(z) (the ZOH of its (5.9)) and of the printed (5.10).
+
+    Parameters
+    ----------
+    arm : ArmParams
+        The arm.
+    dt : float
+        Sampling period [s].
+    level : float
+        The level whose crossings are reported [deg/V].
+
+    Returns
+    -------
+    PlantNormReport
+        The norms, poles and crossings.
+
+    Raises
+    ------
+    ParameterError
+        If ``level`` is not finite and > 0.
+    """
     from scara_gym.stability.published.thesis import THESIS_CONTROLLER_NORM, THESIS_PRODUCT
 
     P = discrete_transfer_matrix(arm, dt)

@@ -57,7 +57,15 @@ THESIS_CONTROLLER_NORM = 26.4813
 
 @dataclass(frozen=True)
 class GroupAlphas:
-    """alpha_I and alpha_PD [V/deg] of one IC group of Table 4.4."""
+    """alpha_I and alpha_PD [V/deg] of one IC group of Table 4.4.
+
+    Attributes
+    ----------
+    group : str
+        The IC group (one of :data:`IC_GROUPS`, or 'linear' for an I-PD).
+    alpha_I, alpha_PD : float
+        The I map's and the PD map's alpha [V/deg].
+    """
 
     group: str
     alpha_I: float
@@ -74,6 +82,23 @@ def table44(law: JointLaw, mode: Mode = "thesis") -> tuple[GroupAlphas, ...]:
 
     For a linear I-PD (IPDGains) the same bookkeeping gives one group, 'linear': alpha_I = K1 + K2,
     alpha_PD = K3 + K4 (every mode).
+
+    Parameters
+    ----------
+    law : FuzzyIPDConstants or IPDGains
+        The joint's law.
+    mode : {"thesis", "printed", "derived"}
+        The reading of Table 4.4 (module docstring).
+
+    Returns
+    -------
+    tuple of GroupAlphas
+        The four groups' alphas [V/deg] (one for an I-PD).
+
+    Raises
+    ------
+    ParameterError
+        If ``mode`` is none of :data:`MODES` or ``law`` is neither kind.
     """
     check_choice("mode", mode, MODES)
     if isinstance(law, IPDGains):
@@ -104,7 +129,25 @@ def table44(law: JointLaw, mode: Mode = "thesis") -> tuple[GroupAlphas, ...]:
 
 
 def controller_norm(law: JointLaw, mode: Mode = "thesis") -> float:
-    """max over the IC groups of alpha_I + alpha_PD for one joint [V/deg]."""
+    """max over the IC groups of alpha_I + alpha_PD for one joint [V/deg].
+
+    Parameters
+    ----------
+    law : FuzzyIPDConstants or IPDGains
+        The joint's law.
+    mode : {"thesis", "printed", "derived"}
+        The reading of Table 4.4.
+
+    Returns
+    -------
+    float
+        The joint's controller norm [V/deg].
+
+    Raises
+    ------
+    ParameterError
+        As :func:`table44`.
+    """
     return max(g.total for g in table44(law, mode))
 
 
@@ -112,9 +155,24 @@ def controller_norm(law: JointLaw, mode: Mode = "thesis") -> float:
 class ThesisTest:
     """The thesis' condition (4.25) for a pair of joint laws.
 
-    ``tables[j]`` holds joint j+1's Table 4.4 rows; ``joint_norms`` their maxima; ``controller_norm`` the
-    maximum over both joints (the thesis' 26.4813); ``product`` = controller_norm * plant_norm;
-    ``joint_products`` the same per joint; ``satisfied``: product < 1 (the thesis' verdict, not a proof).
+    Attributes
+    ----------
+    mode : str
+        The reading of Table 4.4.
+    plant_norm : float
+        ||P|| used [deg/V].
+    tables : tuple of tuple of GroupAlphas
+        ``tables[j]``: joint j+1's Table 4.4 rows.
+    joint_norms : tuple of float
+        Their maxima [V/deg].
+    controller_norm : float
+        The maximum over both joints [V/deg] (the thesis' 26.4813).
+    product : float
+        controller_norm * plant_norm [-].
+    joint_products : tuple of float
+        The same per joint [-].
+    satisfied : bool
+        product < 1 (the thesis' verdict, not a proof).
     """
 
     mode: str
@@ -135,7 +193,27 @@ class ThesisTest:
 def thesis_test(
     laws: tuple[JointLaw, JointLaw], mode: Mode = "thesis", plant_norm: float = THESIS_PLANT_NORM
 ) -> ThesisTest:
-    """Evaluate (alpha_I + alpha_PD) ||P|| < 1 with Table 4.4 in the given reading and ||P|| = plant_norm."""
+    """Evaluate (alpha_I + alpha_PD) ||P|| < 1 with Table 4.4 in the given reading and ||P|| = plant_norm.
+
+    Parameters
+    ----------
+    laws : tuple of JointLaw
+        The laws of joint 1 and joint 2.
+    mode : {"thesis", "printed", "derived"}
+        The reading of Table 4.4.
+    plant_norm : float
+        ||P|| [deg/V], > 0 (default the printed 0.0179).
+
+    Returns
+    -------
+    ThesisTest
+        The tables, norms, products and the verdict.
+
+    Raises
+    ------
+    ParameterError
+        If ``plant_norm`` is not > 0, ``laws`` is not a pair, or as :func:`table44`.
+    """
     check_positive("plant_norm", plant_norm)
     if len(laws) != 2:
         raise ParameterError(f"laws must be a pair (joint 1, joint 2), got {len(laws)} laws")

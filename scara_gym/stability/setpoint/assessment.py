@@ -22,6 +22,13 @@ class Refusal(NamedTuple):
 
     A tuple, so that :func:`~scara_gym.stability.setpoint.certify.certify_setpoint` tells it from an
     :class:`Assessment` by ``isinstance(result, tuple)``, and a method may return a plain ``(radius, why)``.
+
+    Parameters
+    ----------
+    radius : float
+        The spectral radius [-].
+    why : str
+        The reason.
     """
 
     radius: float
@@ -30,11 +37,31 @@ class Refusal(NamedTuple):
 
 @dataclass
 class Assessment:
-    """Every number of one method's check of one region with one P: ``rho`` the vertex contraction per tick,
-    ``margin_I`` and ``margin_plant`` the margins added to it (0 where the method has none), ``rho_total`` the
-    proven contraction, ``c_max`` the bound on ||x~||_P, ``implied`` (5, 2) the region the bound implies,
-    ``eps`` the saturation sector's lower end per joint, ``intervals`` the gradient intervals per joint,
-    ``central_radius`` the spectral radius the method reports, ``n_vertices`` the vertex matrices checked."""
+    """Every number of one method's check of one region with one P.
+
+    Attributes
+    ----------
+    P : ndarray
+        (10, 10) the Lyapunov matrix, in the scaled coordinates of :data:`SCALE`.
+    rho : float
+        The vertex contraction per tick [-].
+    margin_I, margin_plant : float
+        The margins added to it [-] (0 where the method has none).
+    rho_total : float
+        The proven contraction per tick [-].
+    c_max : float
+        The bound on ||x~||_P.
+    implied : ndarray
+        (5, 2) the region the bound implies (rows as :meth:`Region.as_array`).
+    eps : tuple of float
+        The saturation sector's lower end per joint [-].
+    intervals : tuple of dict
+        The gradient intervals per joint, by coefficient name.
+    central_radius : float
+        The spectral radius the method reports [-].
+    n_vertices : int
+        The vertex matrices checked.
+    """
 
     P: np.ndarray
     rho: float
@@ -50,14 +77,41 @@ class Assessment:
 
 
 def sat_lower(laws: tuple[JointLaw, JointLaw], region: Region, v_sat: float) -> np.ndarray:
-    """eps per joint: the saturation's sector [eps, 1] on |z| <= z_volt (1 for anti-windup laws)."""
+    """eps per joint: the saturation's sector [eps, 1] on |z| <= z_volt (1 for anti-windup laws).
+
+    Parameters
+    ----------
+    laws : tuple of JointLaw
+        The laws of joint 1 and joint 2.
+    region : Region
+        The region (its ``z_volt`` [V]).
+    v_sat : float
+        The actuator's saturation [V].
+
+    Returns
+    -------
+    ndarray
+        (2,) eps per joint [-].
+    """
     aw = tuple(bool(getattr(law, "anti_windup", False)) for law in laws)
     return np.array([1.0 if aw[j] else min(1.0, v_sat / region.z_volt[j]) for j in (0, 1)])
 
 
 def functional_norms(Linv: np.ndarray, zr: np.ndarray) -> np.ndarray:
-    """(5, 2): sqrt(h' P^-1 h) of each region functional (e, Dy, De, q', z per joint), P^-1 = Linv' Linv and
-    ``zr`` the z rows at the gradient box's corners: the implied region per unit c_max."""
+    """sqrt(h' P^-1 h) of each region functional (e, Dy, De, q', z per joint): the implied region per unit c_max.
+
+    Parameters
+    ----------
+    Linv : ndarray
+        (10, 10) the inverse Cholesky factor of P (P^-1 = Linv' Linv).
+    zr : ndarray
+        The z rows at the gradient box's corners, (n, 2, 10).
+
+    Returns
+    -------
+    ndarray
+        (5, 2): rows e [deg], Dy, De [deg per tick], q' [deg/s], z [V] per unit c_max.
+    """
     H = np.zeros((4, 2, N_STATE))
     for j in (0, 1):
         H[0, j, IQ + j] = RAD2DEG

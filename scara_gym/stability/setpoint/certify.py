@@ -88,15 +88,40 @@ from scara_gym.stability.setpoint.methods import DEFAULT_METHOD, SetpointMethod,
 class SetpointCertificate:
     """Result of :func:`certify_setpoint` (module docstring).
 
-    ``certified``: the family's tasks provably stay in ``region`` and converge (``margin`` > 0). ``margin``:
-    graded and finite for every law, min((1 - min_margin - rho_total) / T [1/s] x 1 s, containment slack
-    min(1 - implied / region)); negative when not certified, so a sampler can follow it. ``rho`` (vertex
-    contraction), ``margin_I``, ``margin_plant``, ``rho_total`` (per tick); ``decay_per_s`` = (1 -
-    rho_total) / T; ``c_max``: the bound on ||x~||_P; ``implied``: the region the ellipsoid implies (None
-    when the contraction fails); ``sat_lower``: eps per joint; ``central_radius``: spectral radius of the
-    central vertex; ``method``: the method object that proposed P; ``notes``: why not, in words; ``P``: the
-    Lyapunov matrix the numbers were computed from (x~' P x~ in the state units of
-    :mod:`scara_gym.stability.setpoint.ldi`; None when no assessment exists).
+    Attributes
+    ----------
+    certified : bool
+        The family's tasks provably stay in ``region`` and converge (``margin`` > 0).
+    margin : float
+        Graded and finite for every law, min((1 - min_margin - rho_total) / T [1/s] x 1 s, containment slack
+        min(1 - implied / region)) [-]; negative when not certified, so a sampler can follow it.
+    rho : float
+        The vertex contraction per tick [-].
+    margin_I, margin_plant : float
+        The margins added to it per tick [-].
+    rho_total : float
+        The proven contraction per tick [-].
+    decay_per_s : float
+        (1 - rho_total) / T [1/s].
+    c_max : float
+        The bound on ||x~||_P.
+    region : Region
+        The region assessed (invariant when certified).
+    implied : Region or None
+        The region the ellipsoid implies (None when the contraction fails).
+    sat_lower : tuple of float
+        eps per joint [-].
+    central_radius : float
+        Spectral radius of the central vertex [-].
+    family : TaskFamily
+        The task family.
+    method : SetpointMethod
+        The method object that proposed P.
+    notes : tuple of str
+        Why not, in words.
+    P : ndarray or None
+        The Lyapunov matrix the numbers were computed from (x~' P x~ in the state units of
+        :mod:`scara_gym.stability.setpoint.ldi`; None when no assessment exists).
     """
 
     certified: bool
@@ -117,7 +142,13 @@ class SetpointCertificate:
     P: np.ndarray | None = field(default=None, repr=False, compare=False)
 
     def describe(self) -> str:
-        """The verdict, the certified task family and the invariant region in words."""
+        """The verdict, the certified task family and the invariant region in words.
+
+        Returns
+        -------
+        str
+            Several lines: heading, family, region, contraction, conclusion and notes.
+        """
         head = "CERTIFIED" if self.certified else "not certified"
         lines = [
             f"Set-point certificate ({self.method.name}): {head}, margin {self.margin:.4g}",
@@ -163,13 +194,50 @@ def certify_setpoint(
 ) -> SetpointCertificate:
     """Set-point certificate of the two joint laws over ``family`` (module docstring).
 
-    ``method``: a method object (:mod:`scara_gym.stability.setpoint.methods`:
-    :class:`~scara_gym.stability.setpoint.methods.LPV`, the default, or
-    :class:`~scara_gym.stability.setpoint.frozen.FrozenCell`), or one of the names of
-    :data:`~scara_gym.stability.setpoint.methods.METHOD_NAMES` ('lpv', 'lyapunov', 'lmi') with that method's options
-    given here (``q2_step``, ``payload_step``, ``decay`` for the frozen-cell ones; ``decay_fraction``, ``kp`` for
-    'lpv'). ``region``: check this region only (no iteration); otherwise start from :data:`SMALL_REGION` and enlarge to
-    the implied region (x 1.2) for up to ``iterations`` rounds. The verdict is about the last region assessed.
+    Without ``region`` the iteration starts from :data:`SMALL_REGION` and enlarges to the implied region (x 1.2)
+    for up to ``iterations`` rounds. The verdict is about the last region assessed.
+
+    Parameters
+    ----------
+    laws : tuple of JointLaw
+        The laws of joint 1 and joint 2 (FuzzyIPDConstants or IPDGains).
+    family : TaskFamily
+        The tasks covered.
+    method : SetpointMethod or str
+        A method object (:mod:`scara_gym.stability.setpoint.methods`:
+        :class:`~scara_gym.stability.setpoint.methods.LPV`, the default, or
+        :class:`~scara_gym.stability.setpoint.frozen.FrozenCell`), or one of the names of
+        :data:`~scara_gym.stability.setpoint.methods.METHOD_NAMES` ('lpv', 'lyapunov', 'lmi') with that method's
+        options given here.
+    arm : ArmParams
+        The arm (without Coulomb friction).
+    T : float
+        Sample time [s], > 0.
+    v_sat : float
+        The actuator's saturation [V], > 0.
+    iterations : int
+        Most rounds of the region iteration.
+    min_margin : float
+        Required 1 - rho_total per tick [-], >= 0.
+    region : Region or None
+        Check this region only (no iteration), within :data:`REGION_CAP`.
+    q2_step, payload_step, decay : float or None
+        Options of the frozen-cell methods named by a string: grid spacing [deg], [kg], target decay [1/s].
+    decay_fraction : float or None
+        Option of 'lpv' given by name: the contraction asked of the SDP [-].
+    kp : {"vertices", "bounded"} or None
+        Option of 'lpv' given by name: how the PD map's gradients enter.
+
+    Returns
+    -------
+    SetpointCertificate
+        The verdict, the margins and the region.
+
+    Raises
+    ------
+    ParameterError
+        If an argument is out of its range (naming it), an option is given with a method object or is not one of
+        the named method's, ``region`` exceeds the cap, or the arm has Coulomb friction.
     """
     check_no_coulomb(arm, "certify_setpoint")
     options = {
@@ -195,7 +263,13 @@ def certify_setpoint(
 def single_threaded() -> Iterator[None]:
     """Run the block with one BLAS (and OpenMP) thread: a multi-threaded BLAS may sum a product in another order
     with another thread count, and the certificate's P, margins and verdict must be the same on every machine
-    (the SDP solver's own thread count is fixed in :data:`scara_gym.stability.setpoint.lpv.sdp.SOLVER_BASE`)."""
+    (the SDP solver's own thread count is fixed in :data:`scara_gym.stability.setpoint.lpv.sdp.SOLVER_BASE`).
+
+    Yields
+    ------
+    None
+        Inside the block, the thread limits hold.
+    """
     from threadpoolctl import threadpool_limits
 
     with threadpool_limits(limits=1):
@@ -244,7 +318,26 @@ def check_setpoint_arguments(
     laws: tuple[JointLaw, JointLaw], method: object, T: float, v_sat: float, min_margin: float
 ) -> None:
     """Raise ParameterError on an argument of :func:`certify_setpoint` that :class:`TaskFamily` and
-    :class:`Region` do not check (the workspace cover checks them once, before its first cell)."""
+    :class:`Region` do not check (the workspace cover checks them once, before its first cell).
+
+    Parameters
+    ----------
+    laws : tuple of JointLaw
+        The laws of joint 1 and joint 2.
+    method : object
+        The method object (it must have ``assess``).
+    T : float
+        Sample time [s], > 0.
+    v_sat : float
+        The actuator's saturation [V], > 0.
+    min_margin : float
+        Required margin per tick [-], >= 0.
+
+    Raises
+    ------
+    ParameterError
+        Naming the argument out of its range, a law of another kind, or a method without ``assess``.
+    """
     if len(laws) != 2:
         raise ParameterError(f"laws must be a pair (joint 1, joint 2), got {len(laws)}")
     if not callable(getattr(method, "assess", None)):

@@ -16,21 +16,43 @@ from scara_gym.trajectory import Move
 class TaskFamily:
     """The tasks a set-point certificate covers.
 
-    ``goal_deg[j]``: range of joint j's goal [deg] (a move from ``start_deg[j]``, along ``profile`` over
-    ``duration`` s); ``payload``: range [kg]; ``load_torque``: bound on |d_j| [N m] of the load torque on
-    each joint; ``load_ticks``: total number of ticks (1 ms) during which a load acts (any placement, any
-    number of pulses); ``q0_max_deg``: bound on the initial offset |q_j(0) - start_j|. The arm starts at rest
-    with the controller memory at the start's equilibrium (y(-1) = start, e(-1) = 0, u_I(-1) = u_PD(start));
-    for the default start 0 that is the kernel's zero memory (e(-1) = y(-1) = 0); other starts are simulated
-    by :func:`scara_gym.stability.checks.empirical.family_check`, which sets that memory. ``name``: a short label for
-    tables.
+    The arm starts at rest with the controller memory at the start's equilibrium (y(-1) = start, e(-1) = 0,
+    u_I(-1) = u_PD(start)); for the default start 0 that is the kernel's zero memory (e(-1) = y(-1) = 0); other
+    starts are simulated by :func:`scara_gym.stability.checks.empirical.family_check`, which sets that memory.
 
-    ``start_box_deg``: optional box [deg] of starts per joint (``start_deg`` inside it). With it, the family also
-    holds every task above translated by t (start ``start_deg + t`` inside the box, goals ``goal + t``, offsets,
-    payload and load as stated, the memory at the translated start's equilibrium): the arm's dynamics do not
-    depend on q1 and every rest state is an equilibrium (v* = 0), so in error coordinates a translated task is
-    the same recursion, and the certificate covers the translates through :meth:`setpoint_range` (the range of
-    set points its gradient and inertia boxes are built over). ``None``: the start is ``start_deg`` alone.
+    With ``start_box_deg`` the family also holds every task translated by t (start ``start_deg + t`` inside the box,
+    goals ``goal + t``, offsets, payload and load as stated, the memory at the translated start's equilibrium): the
+    arm's dynamics do not depend on q1 and every rest state is an equilibrium (v* = 0), so in error coordinates a
+    translated task is the same recursion, and the certificate covers the translates through :meth:`setpoint_range`
+    (the range of set points its gradient and inertia boxes are built over).
+
+    Attributes
+    ----------
+    goal_deg : tuple of (float, float)
+        ``goal_deg[j]``: range (lo <= hi) of joint j's goal [deg], within +-ANGLE_MAX_DEG.
+    duration : float
+        The move's duration [s], > 0.
+    profile : {"cubic", "quintic"}
+        The move's profile (:class:`~scara_gym.trajectory.Move`).
+    payload : tuple of float
+        Range of the payload [kg], ordered, within [0, PAYLOAD_MAX_KG].
+    load_torque : tuple of float
+        Bound on |d_j| [N m] of the load torque on each joint, >= 0.
+    load_ticks : int
+        Total number of ticks (1 ms) during which a load acts (any placement, any number of pulses), >= 0.
+    q0_max_deg : float
+        Bound on the initial offset |q_j(0) - start_j| [deg].
+    start_deg : tuple of float
+        The start of each joint [deg].
+    name : str
+        A short label for tables.
+    start_box_deg : tuple of (float, float) or None
+        Box [deg] of starts per joint (``start_deg`` inside it); None: the start is ``start_deg`` alone.
+
+    Raises
+    ------
+    ParameterError
+        Naming the field that is out of its range or not an ordered pair.
     """
 
     goal_deg: tuple[tuple[float, float], tuple[float, float]] = ((0.0, 90.0), (0.0, 90.0))
@@ -75,8 +97,19 @@ class TaskFamily:
                     )
 
     def setpoint_range(self, j: int) -> tuple[float, float]:
-        """Range of joint j's set point over the family [deg]: the move from ``start_deg[j]`` to the goals, over
-        every start of ``start_box_deg`` when one is given (each translate's set points)."""
+        """Range of joint j's set point over the family: the move from ``start_deg[j]`` to the goals, over every start
+        of ``start_box_deg`` when one is given (each translate's set points).
+
+        Parameters
+        ----------
+        j : int
+            The joint (0, 1).
+
+        Returns
+        -------
+        tuple of float
+            (lo, hi) [deg].
+        """
         lo, hi = self.goal_deg[j]
         s = self.start_deg[j]
         lo, hi = min(s, lo), max(s, hi)
@@ -86,7 +119,13 @@ class TaskFamily:
         return lo, hi
 
     def describe(self) -> str:
-        """The family in words."""
+        """The family in words.
+
+        Returns
+        -------
+        str
+            One sentence: starts, offsets, moves, payload and load.
+        """
         g = self.goal_deg
         off = f" (offsets up to {self.q0_max_deg:g} deg)" if self.q0_max_deg else ""
         st = self.start_deg
@@ -139,7 +178,36 @@ def local_family(
 ) -> TaskFamily:
     """Set-point regulation near a goal band: both joints start at rest at ``center_deg`` (offsets up to
     ``q0_max_deg``, controller memory at the center's equilibrium) and move (cubic, ``duration`` s) to goals
-    within ``half_width_deg`` of it [deg]; ``half_width_deg`` = 0 is a hold."""
+    within ``half_width_deg`` of it; ``half_width_deg`` = 0 is a hold.
+
+    Parameters
+    ----------
+    center_deg : float
+        The start of both joints [deg].
+    half_width_deg : float
+        Half-width of the goal band around it [deg], >= 0.
+    payload : tuple of float
+        Range of the payload [kg].
+    load_torque : tuple of float
+        Bound of each joint's load torque [N m].
+    load_ticks : int
+        Ticks (1 ms) of load in all.
+    duration : float
+        The move's duration [s].
+    q0_max_deg : float
+        Bound on the initial offset [deg].
+
+    Returns
+    -------
+    TaskFamily
+        The family, named after its band.
+
+    Raises
+    ------
+    ParameterError
+        If ``center_deg`` is not finite, ``half_width_deg`` is negative, or a field is out of the range of
+        :class:`TaskFamily`.
+    """
     check_finite("center_deg", center_deg)
     check_nonnegative("half_width_deg", half_width_deg)
     g = (center_deg - half_width_deg, center_deg + half_width_deg)
@@ -165,9 +233,33 @@ def hold_box_family(
     load_torque: tuple[float, float] = (0.0, 0.0),
     load_ticks: int = 0,
 ) -> TaskFamily:
-    """Holds of any set point in ``box_deg`` (per joint, deg): the arm starts at rest within ``q0_max_deg`` of
-    the set point with the controller memory at its equilibrium, the reference stays at the set point
-    (:attr:`TaskFamily.start_box_deg`); payload [kg] and load as in :class:`TaskFamily`."""
+    """Holds of any set point in ``box_deg``: the arm starts at rest within ``q0_max_deg`` of the set point with the
+    controller memory at its equilibrium, the reference stays at the set point (:attr:`TaskFamily.start_box_deg`);
+    payload and load as in :class:`TaskFamily`.
+
+    Parameters
+    ----------
+    box_deg : tuple of (float, float)
+        The set points' box per joint [deg].
+    payload : tuple of float
+        Range of the payload [kg].
+    q0_max_deg : float
+        Bound on the initial offset from the set point [deg].
+    load_torque : tuple of float
+        Bound of each joint's load torque [N m].
+    load_ticks : int
+        Ticks (1 ms) of load in all.
+
+    Returns
+    -------
+    TaskFamily
+        The family, named after its box.
+
+    Raises
+    ------
+    ParameterError
+        If a field is out of the range of :class:`TaskFamily`.
+    """
     c = tuple(0.5 * (box_deg[j][0] + box_deg[j][1]) for j in (0, 1))
     b = ((float(box_deg[0][0]), float(box_deg[0][1])), (float(box_deg[1][0]), float(box_deg[1][1])))
     return TaskFamily(
@@ -197,8 +289,21 @@ and no load: the local family the 'lpv' certificate certifies sets of (see
 
 @dataclass(frozen=True)
 class Region:
-    """Invariant region of the certificate, per joint: |e| [deg], |Dy|, |De| [deg per tick], |q'| [deg/s],
-    |z| = |u_I - u_PD - v*| [V] (the saturation's sector [v_sat / z, 1] holds there)."""
+    """Invariant region of the certificate, per joint (the saturation's sector [v_sat / z, 1] holds there).
+
+    Attributes
+    ----------
+    e_deg : tuple of float
+        Bound of |e| per joint [deg].
+    dy_deg : tuple of float
+        Bound of |Dy| [deg per tick].
+    de_deg : tuple of float
+        Bound of |De| [deg per tick].
+    w_deg_s : tuple of float
+        Bound of |q'| [deg/s].
+    z_volt : tuple of float
+        Bound of |z| = |u_I - u_PD - v*| [V].
+    """
 
     e_deg: tuple[float, float]
     dy_deg: tuple[float, float]
@@ -207,17 +312,40 @@ class Region:
     z_volt: tuple[float, float]
 
     def as_array(self) -> np.ndarray:
-        """(5, 2): rows e, Dy, De, q', z."""
+        """The region as an array.
+
+        Returns
+        -------
+        ndarray
+            (5, 2): rows e, Dy, De, q', z (units of the fields), columns the joints.
+        """
         return np.array([self.e_deg, self.dy_deg, self.de_deg, self.w_deg_s, self.z_volt], dtype=float)
 
     @staticmethod
     def from_array(a: np.ndarray) -> Region:
-        """Inverse of :meth:`as_array`."""
+        """Inverse of :meth:`as_array`.
+
+        Parameters
+        ----------
+        a : ndarray
+            (5, 2): rows e, Dy, De, q', z.
+
+        Returns
+        -------
+        Region
+            The region.
+        """
         t = [(float(r[0]), float(r[1])) for r in a]
         return Region(*t)  # type: ignore[arg-type]
 
     def describe(self) -> str:
-        """The region in words."""
+        """The region in words.
+
+        Returns
+        -------
+        str
+            Each bound of joint 1 / joint 2 with its unit.
+        """
         return (
             f"|e| <= {self.e_deg[0]:.3g} / {self.e_deg[1]:.3g} deg, |Dy| <= {self.dy_deg[0]:.3g} / "
             f"{self.dy_deg[1]:.3g} deg per tick, |De| <= {self.de_deg[0]:.3g} / {self.de_deg[1]:.3g} deg per "

@@ -307,10 +307,25 @@ def _sdp_P(
 
 @dataclass(frozen=True)
 class FrozenCell:
-    """The frozen-cell set-point method (module docstring): P from the central vertex's discrete Lyapunov
-    equation (``candidate="lyapunov"``, fast) or from the SDP over the corner nodes at the target decay
-    ``decay`` [1/s] (``"sdp"``); the inertia grid spacing ``q2_step`` [deg] and ``payload_step`` [kg]. Every
-    number is recomputed from P in numpy."""
+    """The frozen-cell set-point method (module docstring). Every number is recomputed from P in numpy.
+
+    Attributes
+    ----------
+    candidate : {"lyapunov", "sdp"}
+        Where P comes from: the central vertex's discrete Lyapunov equation (fast) or the SDP over the corner
+        nodes at the target decay ``decay``.
+    q2_step : float
+        The inertia grid's spacing in q2 [deg], > 0.
+    payload_step : float
+        The inertia grid's spacing in payload [kg], > 0.
+    decay : float
+        The SDP's target decay [1/s], >= 0.
+
+    Raises
+    ------
+    ParameterError
+        Naming the field out of its range.
+    """
 
     candidate: Literal["lyapunov", "sdp"] = "lyapunov"
     q2_step: float = Q2_STEP_DEG
@@ -338,7 +353,18 @@ class FrozenCell:
         T: float,
         v_sat: float,
     ) -> Assessment | Refusal:
-        """Check ``region`` for ``family``: the assessment with its P, or why none exists."""
+        """Check ``region`` for ``family``: the assessment with its P, or why none exists.
+
+        Parameters
+        ----------
+        laws, family, region, arm, T, v_sat
+            As :meth:`~scara_gym.stability.setpoint.methods.SetpointMethod.assess`.
+
+        Returns
+        -------
+        Assessment or Refusal
+            The numbers of the check with the two margins, or why none exists.
+        """
         P = _sdp_P(laws, family, region, arm, T, v_sat, self.decay) if self.candidate == "sdp" else None
         return _assess(laws, family, region, arm, T, v_sat, P, self.q2_step, self.payload_step)
 
@@ -351,7 +377,18 @@ class FrozenCell:
         decay_per_s: float,
         eps: tuple[float, float],
     ) -> str:
-        """The certificate's contraction line: the vertices and the two margins added to them."""
+        """The certificate's contraction line: the vertices and the two margins added to them.
+
+        Parameters
+        ----------
+        rho, margin_I, margin_plant, rho_total, decay_per_s, eps
+            As :meth:`~scara_gym.stability.setpoint.methods.SetpointMethod.contraction_line`.
+
+        Returns
+        -------
+        str
+            The line.
+        """
         return (
             f"  contraction per tick: vertices {rho:.6f} + I-map {margin_I:.3g} + plant (inertia cells, "
             f"Coriolis) {margin_plant:.3g} = {rho_total:.6f} (decay {decay_per_s:.4g} /s); saturation sector "

@@ -33,8 +33,27 @@ PAYLOAD_STEP = 0.05
 
 @dataclass(frozen=True, eq=False)
 class PlantNodes:
-    """ZOH plant at grid nodes: A (K, 4, 4), B (K, 4, 2); lam = lambda_min(M) at each node; dM = sup
-    ||M(theta) - M(node)|| over a cell; r_max = the coupling inertia r at the largest payload."""
+    """ZOH plant at grid nodes of (q2, payload), K nodes.
+
+    Attributes
+    ----------
+    q2_deg : ndarray
+        (K,) each node's q2 [deg].
+    payload : ndarray
+        (K,) each node's payload [kg].
+    A : ndarray
+        (K, 4, 4) the discrete state matrices (states q [rad], q' [rad/s]).
+    B : ndarray
+        (K, 4, 2) the discrete input matrices [rad/V, rad/s/V].
+    Ac : ndarray
+        (K, 4, 4) the continuous state matrices [1/s].
+    lam : ndarray
+        (K,) lambda_min(M) of the inertia matrix at each node [kg m^2].
+    dM : float
+        sup ||M(theta) - M(node)|| over a cell [kg m^2].
+    r_max : float
+        The coupling inertia r at the largest payload [kg m^2].
+    """
 
     q2_deg: np.ndarray
     payload: np.ndarray
@@ -47,6 +66,22 @@ class PlantNodes:
 
 
 def mass_matrix(arm: ArmParams, q2: float, payload: float) -> np.ndarray:
+    """The arm's inertia matrix M(q2) with the motors' inertias.
+
+    Parameters
+    ----------
+    arm : ArmParams
+        The arm.
+    q2 : float
+        The elbow angle [rad].
+    payload : float
+        The payload [kg].
+
+    Returns
+    -------
+    ndarray
+        (2, 2) M [kg m^2].
+    """
     p = arm.with_payload(payload)
     J1, J2, r = p.J1, p.J2, p.r
     c2 = math.cos(q2)
@@ -58,7 +93,28 @@ def plant_nodes(
     arm: ArmParams, q2_lo: float, q2_hi: float, m_lo: float, m_hi: float, T: float, q2_step: float, m_step: float
 ) -> PlantNodes:
     """Grid nodes covering q2 in [q2_lo, q2_hi] deg and payload in [m_lo, m_hi] kg: cell centres of equal
-    cells at most ``q2_step`` by ``m_step`` wide (every theta of the box lies in some cell)."""
+    cells at most ``q2_step`` by ``m_step`` wide (every theta of the box lies in some cell).
+
+    Parameters
+    ----------
+    arm : ArmParams
+        The arm (its inertias and motors).
+    q2_lo, q2_hi : float
+        The band of the elbow angle q2 the nodes cover [deg].
+    m_lo, m_hi : float
+        The payload range the nodes cover [kg].
+    T : float
+        Sample time [s].
+    q2_step : float
+        Largest cell width in q2 [deg], > 0.
+    m_step : float
+        Largest cell width in payload [kg], > 0.
+
+    Returns
+    -------
+    PlantNodes
+        The nodes (cached by the arguments).
+    """
     nq = max(1, math.ceil((q2_hi - q2_lo) / q2_step - 1e-9))
     hq = (q2_hi - q2_lo) / nq
     q2s = q2_lo + hq * (np.arange(nq) + 0.5)
@@ -107,7 +163,29 @@ def _interval(lo: float, hi: float) -> tuple[float, float]:
 
 def coefficient_intervals(law: JointLaw, j: int, family: TaskFamily, region: Region) -> dict[str, tuple[float, float]]:
     """Intervals of kI1 = dDu_I/de, kI2 = dDu_I/dDe, kP1 = du_PD/dy, kP2 = du_PD/dDy [V/deg] over the region
-    (module docstring, step 2); point intervals for a linear I-PD."""
+    (module docstring, step 2); point intervals for a linear I-PD.
+
+    Parameters
+    ----------
+    law : FuzzyIPDConstants or IPDGains
+        The joint's law.
+    j : int
+        The joint (0, 1).
+    family : TaskFamily
+        The family (its set-point range).
+    region : Region
+        The region.
+
+    Returns
+    -------
+    dict of str to tuple of float
+        (lo, hi) [V/deg] by name: 'kI1', 'kI2', 'kP1', 'kP2'.
+
+    Raises
+    ------
+    ParameterError
+        If ``law`` is neither IPDGains nor FuzzyIPDConstants.
+    """
     if isinstance(law, IPDGains):
         K1, K2, K3, K4 = law.digital
         return {"kI1": (K1, K1), "kI2": (-K2, -K2), "kP1": (K3, K3), "kP2": (K4, K4)}
@@ -134,8 +212,20 @@ def coefficient_intervals(law: JointLaw, j: int, family: TaskFamily, region: Reg
 
 
 def z_rows(kI1: np.ndarray, kI2: np.ndarray, kP1: np.ndarray, kP2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Rows (..., 2, 10) of u_I(n) - u_I* (``uin``) and z = u_I(n) - u_PD(n) - v* (``z``) for coefficient
-    arrays (..., 2)."""
+    """Rows of u_I(n) - u_I* (``uin``) and z = u_I(n) - u_PD(n) - v* (``z``) for coefficient arrays.
+
+    Parameters
+    ----------
+    kI1, kI2, kP1, kP2 : ndarray
+        (..., 2) the gradient coefficients per joint [V/deg].
+
+    Returns
+    -------
+    uin : ndarray
+        (..., 2, 10) rows of u_I(n) - u_I* over x~ [V per state unit].
+    z : ndarray
+        (..., 2, 10) rows of z [V per state unit].
+    """
     shape = kI1.shape[:-1]
     uin = np.zeros((*shape, 2, N_STATE))
     for j in (0, 1):
@@ -152,8 +242,24 @@ def z_rows(kI1: np.ndarray, kI2: np.ndarray, kP1: np.ndarray, kP2: np.ndarray) -
 def loop_matrices(
     Ad: np.ndarray, Bd: np.ndarray, kI1: np.ndarray, kI2: np.ndarray, kP1: np.ndarray, kP2: np.ndarray, psi: np.ndarray
 ) -> np.ndarray:
-    """Closed-loop step matrices (..., 10, 10) of x~ for plant (..., 4, 4), (..., 4, 2) and coefficients
-    (..., 2) (broadcast)."""
+    """Closed-loop step matrices of x~ for a plant and gradient coefficients (broadcast).
+
+    Parameters
+    ----------
+    Ad : ndarray
+        (..., 4, 4) the plant's discrete state matrices.
+    Bd : ndarray
+        (..., 4, 2) the plant's discrete input matrices [rad/V, rad/s/V].
+    kI1, kI2, kP1, kP2 : ndarray
+        (..., 2) the gradient coefficients per joint [V/deg].
+    psi : ndarray
+        (..., 2) the saturation's gain per joint [-].
+
+    Returns
+    -------
+    ndarray
+        (..., 10, 10) the step matrices of x~ (:data:`N_STATE`).
+    """
     kI1, kI2, kP1, kP2, psi = np.broadcast_arrays(kI1, kI2, kP1, kP2, psi)
     uin, z = z_rows(kI1, kI2, kP1, kP2)
     shape = np.broadcast_shapes(Ad.shape[:-2], kI1.shape[:-1])
@@ -168,13 +274,37 @@ def loop_matrices(
 
 
 def corners(iv: list[tuple[float, float]]) -> np.ndarray:
-    """All 2^k corners of a box given as k intervals, shape (2^k, k)."""
+    """All 2^k corners of a box given as k intervals.
+
+    Parameters
+    ----------
+    iv : list of tuple of float
+        The k intervals (lo, hi).
+
+    Returns
+    -------
+    ndarray
+        (2^k, k) the corners.
+    """
     grids = np.meshgrid(*[np.array(v) for v in iv], indexing="ij")
     return np.stack([g.ravel() for g in grids], axis=1)
 
 
 def profile_steps(family: TaskFamily, T: float) -> np.ndarray:
-    """|s(n+1) - s(n)| of the normalised move profile over its ticks."""
+    """|s(n+1) - s(n)| of the normalised move profile over its ticks.
+
+    Parameters
+    ----------
+    family : TaskFamily
+        The family (its duration and profile).
+    T : float
+        Sample time [s].
+
+    Returns
+    -------
+    ndarray
+        The steps of s in [0, 1] per tick [-].
+    """
     n = math.ceil(family.duration / T) + 2
     s = Move(0.0, 1.0, family.duration, profile=family.profile).sample(n + 1, T)
     return np.abs(np.diff(s))
@@ -182,7 +312,22 @@ def profile_steps(family: TaskFamily, T: float) -> np.ndarray:
 
 def reference_gain(family: TaskFamily, iv: Sequence[dict[str, tuple[float, float]]], L: np.ndarray) -> float:
     """kappa_ref: ||shift of x* per unit |Delta s| of the profile||_P, the max over the goal corners (measured
-    from the start) and the kP1 interval (step 5)."""
+    from the start) and the kP1 interval (step 5).
+
+    Parameters
+    ----------
+    family : TaskFamily
+        The family (its goals and start).
+    iv : sequence of dict
+        Each joint's :func:`coefficient_intervals`.
+    L : ndarray
+        (10, 10) the Cholesky factor of P (||x||_P = ||L' x||).
+
+    Returns
+    -------
+    float
+        kappa_ref, in units of ||x~||_P per unit of s.
+    """
     st = family.start_deg
     gv = corners(
         [
@@ -204,7 +349,28 @@ def containment_bound(
     family: TaskFamily, L: np.ndarray, T: float, rho: float, kap_ref: float, kap_load: float
 ) -> float:
     """c_max >= ||x~(n)||_P for all n (step 5): the initial offset, c(n+1) = rho c(n) + kappa_ref |Delta s(n)|
-    over the profile, and the load ticks at their worst placement; inf without contraction."""
+    over the profile, and the load ticks at their worst placement; inf without contraction.
+
+    Parameters
+    ----------
+    family : TaskFamily
+        The family (offsets, profile, load ticks).
+    L : ndarray
+        (10, 10) the Cholesky factor of P.
+    T : float
+        Sample time [s].
+    rho : float
+        The proven contraction per tick [-].
+    kap_ref : float
+        :func:`reference_gain`.
+    kap_load : float
+        The largest ||d||_P of one load tick.
+
+    Returns
+    -------
+    float
+        c_max (math.inf if ``rho`` >= 1).
+    """
     q0 = corners([(-family.q0_max_deg, family.q0_max_deg)] * 2)
     x0 = np.zeros((len(q0), N_STATE))
     x0[:, IQ : IQ + 2] = q0 * DEG
@@ -220,7 +386,22 @@ def containment_bound(
 
 def load_accumulation(family: TaskFamily, rho: float, kap_load: float) -> float:
     """The most the family's load ticks add to ||x~||_P at any tick, at their worst placement (the most recent
-    weigh most): kappa_load (1 - rho^ticks) / (1 - rho); 0 without load ticks (needs rho < 1)."""
+    weigh most): kappa_load (1 - rho^ticks) / (1 - rho); 0 without load ticks (needs rho < 1).
+
+    Parameters
+    ----------
+    family : TaskFamily
+        The family (its load ticks).
+    rho : float
+        The contraction per tick, < 1 [-].
+    kap_load : float
+        The largest ||d||_P of one load tick.
+
+    Returns
+    -------
+    float
+        The accumulated bound, in units of ||x~||_P.
+    """
     return kap_load * (1.0 - rho**family.load_ticks) / (1.0 - rho) if family.load_ticks else 0.0
 
 

@@ -52,7 +52,28 @@ class SetpointMethod(Protocol):
         T: float,
         v_sat: float,
     ) -> Assessment | Refusal:
-        """Check ``region`` for ``family``: the assessment with its P, or why none exists."""
+        """Check ``region`` for ``family``: the assessment with its P, or why none exists.
+
+        Parameters
+        ----------
+        laws : tuple of JointLaw
+            The laws of joint 1 and joint 2.
+        family : TaskFamily
+            The tasks.
+        region : Region
+            The region assessed.
+        arm : ArmParams
+            The arm.
+        T : float
+            Sample time [s].
+        v_sat : float
+            The actuator's saturation [V].
+
+        Returns
+        -------
+        Assessment or Refusal
+            The numbers of the check, or (spectral radius, why no assessment exists).
+        """
         ...
 
     def contraction_line(
@@ -64,7 +85,26 @@ class SetpointMethod(Protocol):
         decay_per_s: float,
         eps: tuple[float, float],
     ) -> str:
-        """The certificate's contraction line in words."""
+        """The certificate's contraction line in words.
+
+        Parameters
+        ----------
+        rho : float
+            The vertex contraction per tick [-].
+        margin_I, margin_plant : float
+            The margins added to it [-].
+        rho_total : float
+            The proven contraction per tick [-] (inf: none found).
+        decay_per_s : float
+            The decay rate [1/s].
+        eps : tuple of float
+            The saturation sector's lower end per joint [-].
+
+        Returns
+        -------
+        str
+            The line, indented for :meth:`~scara_gym.stability.setpoint.certify.SetpointCertificate.describe`.
+        """
         ...
 
 
@@ -76,11 +116,24 @@ def _region_bounds(region: Region) -> np.ndarray:
 
 @dataclass(frozen=True)
 class LPV:
-    """The 'lpv' set-point method: the SDP asks for the contraction 1 - ``decay_fraction`` (1 - rho_v), rho_v
-    the vertices' largest spectral radius; ``kp``: the PD map's gradients as LDI 'vertices' or as norm-'bounded'
-    blocks (fewer vertices: faster); ``quick``: the SDP's first form only (a fast 'no' for a caller that can
-    split its family instead: :func:`scara_gym.stability.setpoint.lpv.sdp.lyapunov_candidate`). Every P is verified in
-    numpy."""
+    """The 'lpv' set-point method. Every P is verified in numpy.
+
+    Attributes
+    ----------
+    decay_fraction : float
+        In (0, 1): the SDP asks for the contraction 1 - ``decay_fraction`` (1 - rho_v), rho_v the vertices'
+        largest spectral radius [-].
+    kp : {"vertices", "bounded"}
+        The PD map's gradients as LDI 'vertices' or as norm-'bounded' blocks (fewer vertices: faster).
+    quick : bool
+        The SDP's first form only (a fast 'no' for a caller that can split its family instead:
+        :func:`scara_gym.stability.setpoint.lpv.sdp.lyapunov_candidate`).
+
+    Raises
+    ------
+    ParameterError
+        Naming the field out of its range.
+    """
 
     decay_fraction: float = 0.2
     kp: Literal["vertices", "bounded"] = "bounded"
@@ -108,7 +161,18 @@ class LPV:
         v_sat: float,
     ) -> Assessment | Refusal:
         """Build the vertices and blocks, ask the SDP for P and tau at a contraction inside the vertices' own,
-        verify in numpy, and bound the trajectory (the tighter of the ellipsoid and the tube)."""
+        verify in numpy, and bound the trajectory (the tighter of the ellipsoid and the tube).
+
+        Parameters
+        ----------
+        laws, family, region, arm, T, v_sat
+            As :meth:`SetpointMethod.assess`.
+
+        Returns
+        -------
+        Assessment or Refusal
+            The numbers of the check (margins 0: the plant terms are inside the contraction), or why none exists.
+        """
         from scara_gym.stability.setpoint.lpv.loop import (
             build_loop,
             disturbance_rows,
@@ -166,7 +230,18 @@ class LPV:
         eps: tuple[float, float],
     ) -> str:
         """The certificate's contraction line: one verified number, every plant term inside it (none when no
-        common Lyapunov function was found)."""
+        common Lyapunov function was found).
+
+        Parameters
+        ----------
+        rho, margin_I, margin_plant, rho_total, decay_per_s, eps
+            As :meth:`SetpointMethod.contraction_line` (only ``rho_total``, ``decay_per_s`` and ``eps`` are shown).
+
+        Returns
+        -------
+        str
+            The line.
+        """
         if not math.isfinite(rho_total):
             return (
                 "  contraction per tick: none found (no common Lyapunov function over the box: the SDP found none, "
@@ -193,8 +268,25 @@ options."""
 
 
 def method_from_name(name: str, **options: object) -> SetpointMethod:
-    """The method object a name of :data:`METHOD_NAMES` stands for, with ``options`` (None: the default) for
-    its fields; an option the method does not have is a ParameterError."""
+    """The method object a name of :data:`METHOD_NAMES` stands for, with ``options`` for its fields.
+
+    Parameters
+    ----------
+    name : {"lyapunov", "lmi", "lpv"}
+        The method's name.
+    **options
+        Values of the method's fields (None: the default).
+
+    Returns
+    -------
+    SetpointMethod
+        The method object.
+
+    Raises
+    ------
+    ParameterError
+        If ``name`` is unknown or an option is not one of the method's (or fixed by the name).
+    """
     if name not in METHOD_NAMES:
         raise ParameterError(
             f"method must be one of {', '.join(repr(k) for k in METHOD_NAMES)} or a method object, got {name!r}"

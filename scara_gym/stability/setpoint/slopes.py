@@ -61,7 +61,25 @@ def gradient_box(
 ) -> tuple[tuple[float, float], tuple[float, float]]:
     """Bounds ([lo, hi] of dF/da, [lo, hi] of dF/db) of the thesis map over the box a x b (normalised inputs
     a = x1/L1, b = x2/L2; multiply by 1/L_i for dF/dx_i). Sound: every (Clarke) gradient in the box lies in
-    the product of the two intervals."""
+    the product of the two intervals.
+
+    Parameters
+    ----------
+    H : float
+        The map's output scale [V], >= 0.
+    a, b : tuple of float
+        The box's intervals (lo <= hi) of the normalised inputs [-].
+
+    Returns
+    -------
+    tuple of (float, float)
+        ([lo, hi] of dF/da, [lo, hi] of dF/db) [V].
+
+    Raises
+    ------
+    ParameterError
+        If ``H`` is negative or an interval is not finite and ordered.
+    """
     H = check_nonnegative("H", H)
     (a_lo, a_hi), (b_lo, b_hi) = (float(a[0]), float(a[1])), (float(b[0]), float(b[1]))
     if not (a_lo <= a_hi and b_lo <= b_hi) or not np.isfinite([a_lo, a_hi, b_lo, b_hi]).all():

@@ -60,10 +60,29 @@ from scara_gym.stability.setpoint.lpv.plant import LPVPlant, TickBounds, inertia
 class LoopLPV:
     """The loop of one region as vertices and norm-bounded blocks (module docstring).
 
-    ``A`` (V, 10, 10); ``E`` (V, 10, n_p) the columns of p (blocks: q 2, w 2, then one per scalar gradient);
-    ``F`` (V, n_p_rows, 10) with ``blocks`` the (row slice, p slice) of each S-procedure block; ``rows_z``
-    (C, 2, 10): z at the corners of the full gradient box (for the region's |z| bound); ``exo``: the
-    exogenous data for the containment; ``tick`` the tick bounds, ``plant`` the LPV plant."""
+    Attributes
+    ----------
+    A : ndarray
+        (V, 10, 10) the vertices' step matrices of x~.
+    E : ndarray
+        (V, 10, n_p) the columns of p (blocks: q 2, w 2, then one per scalar gradient).
+    F : ndarray
+        (V, n_p_rows, 10) the rows bounding p.
+    blocks : tuple of (slice, slice)
+        The (row slice of F, column slice of E) of each S-procedure block.
+    rows_z : ndarray
+        (C, 2, 10): z at the corners of the full gradient box (for the region's |z| bound) [V per state unit].
+    intervals : tuple of dict
+        The gradient intervals per joint [V/deg], by coefficient name.
+    eps : ndarray
+        (2,) the saturation sector's lower end per joint [-].
+    tick : TickBounds
+        The tick bounds.
+    plant : LPVPlant
+        The LPV plant.
+    rad_max : float
+        The vertices' largest spectral radius [-].
+    """
 
     A: np.ndarray
     E: np.ndarray
@@ -221,7 +240,22 @@ def build_loop(
     eps: np.ndarray,
     kp: str = "vertices",
 ) -> LoopLPV | str:
-    """The vertices and blocks of ``region`` (or why none exist)."""
+    """The vertices and blocks of ``region`` (or why none exist).
+
+    Parameters
+    ----------
+    laws, family, region, arm, T, v_sat
+        As :meth:`~scara_gym.stability.setpoint.methods.SetpointMethod.assess`.
+    eps : ndarray
+        (2,) the saturation sector's lower end per joint [-].
+    kp : {"vertices", "bounded"}
+        The PD map's gradients as vertices or as norm-bounded blocks.
+
+    Returns
+    -------
+    LoopLPV or str
+        The loop, or why it cannot be built, in words.
+    """
     iv = [coefficient_intervals(laws[j], j, family, region) for j in (0, 1)]
     z_max = float(np.linalg.norm(np.minimum(np.array(region.z_volt), v_sat)))
     d_max = float(np.linalg.norm(family.load_torque)) if family.load_ticks else 0.0
@@ -281,7 +315,18 @@ def build_loop(
 
 
 def region_rows(loop: LoopLPV) -> np.ndarray:
-    """(10, 10) rows of the region's functionals e, Dy, De, q' (per joint) and z at the gradients' centre."""
+    """(10, 10) rows of the region's functionals e, Dy, De, q' (per joint) and z at the gradients' centre.
+
+    Parameters
+    ----------
+    loop : LoopLPV
+        The loop.
+
+    Returns
+    -------
+    ndarray
+        (10, 10) the rows (e [deg], Dy, De [deg per tick], q' [deg/s], z [V] per state unit).
+    """
     H = np.zeros((10, N_STATE))
     for j in (0, 1):
         H[0 + j, IQ + j] = RAD2DEG
@@ -294,7 +339,22 @@ def region_rows(loop: LoopLPV) -> np.ndarray:
 
 def disturbance_rows(loop: LoopLPV, family: TaskFamily, arm: ArmParams) -> np.ndarray:
     """Rows d with ||d||_P <= 1 asked of the shaped SDP: the whole set-point shift (goal corners x kP1 ends),
-    the initial offsets and the load's ZOH times its number of ticks."""
+    the initial offsets and the load's ZOH times its number of ticks.
+
+    Parameters
+    ----------
+    loop : LoopLPV
+        The loop.
+    family : TaskFamily
+        The tasks (goals, offsets, load).
+    arm : ArmParams
+        The arm (its motor constants).
+
+    Returns
+    -------
+    ndarray
+        (n, 10) the rows, in the units of x~.
+    """
     iv = loop.intervals
     st = family.start_deg
     gv = corners(
@@ -331,7 +391,24 @@ def disturbance_rows(loop: LoopLPV, family: TaskFamily, arm: ArmParams) -> np.nd
 def exogenous_gains(loop: LoopLPV, family: TaskFamily, arm: ArmParams, L: np.ndarray) -> tuple[float, float]:
     """(kappa_ref, kappa_load): ||shift of x* per unit |Delta s| of the profile||_P (max over the goal corners
     and the kP1 interval) and the largest ||w_n||_P of a load tick (its ZOH at the corners, the interpolation
-    remainder and its share of the tick bounds)."""
+    remainder and its share of the tick bounds).
+
+    Parameters
+    ----------
+    loop : LoopLPV
+        The region's loop (its plant corners, intervals and tick bounds).
+    family : TaskFamily
+        The tasks (goal corners, start, load bound).
+    arm : ArmParams
+        The arm (its motor constants K_M).
+    L : ndarray
+        (10, 10) the Cholesky factor of P.
+
+    Returns
+    -------
+    tuple of float
+        (kappa_ref, kappa_load), in units of ||x~||_P (per unit of s, per load tick).
+    """
     kap_ref = reference_gain(family, loop.intervals, L)
     D = np.array(family.load_torque)
     if not (family.load_ticks > 0 and D.any()):
@@ -389,17 +466,39 @@ def tube_implied(
     loop: LoopLPV, family: TaskFamily, P: np.ndarray, rho: float, kap_load: float, T: float
 ) -> np.ndarray | None:
     """(5, 2) bounds of the region functionals (e, Dy, De, q', z per joint) along a tube around the nominal response
-    (None for a hold without offsets, or a profile longer than :data:`TUBE_MAX_TICKS`): every task is a convex
-    combination of the corners of the goal box x offset box, whose nominal responses x0(n+1) = A0 x0(n) - ds(n)
-    x*'(g) (A0 the mean vertex, inside the polytope; ds the profile's step, x*' the equilibrium's shift per unit
-    of it at the kP1 centre, the kernel's convention) are computed exactly; the
+    (None for a hold without offsets, or a profile longer than :data:`TUBE_MAX_TICKS`).
+
+    Every task is a convex combination of the corners of the goal box x offset box, whose nominal responses
+    x0(n+1) = A0 x0(n) - ds(n) x*'(g) (A0 the mean vertex, inside the polytope; ds the profile's step, x*' the
+    equilibrium's shift per unit of it at the kP1 centre, the kernel's convention) are computed exactly; the
     deviation d = x~ - x0 obeys d(n+1) = [A d + E p_d] + [(A - A0) x0 + E p_0] - ds (x*'_true - x*') (every
     norm-bounded p splits linearly as p = Delta F x), so with the verified contraction ||d(n+1)||_P <= rho
     ||d(n)||_P + delta(n), delta(n) = max_v ||(A_v - A0) x0(n)||_P + sum_b max_v ||E_vb||_P max_v ||F_vb x0(n)||
     + ds(n) max ||x*'_true - x*'||_P (+ the load ticks at their worst placement). Once the profile has ended and
     ||x0||_P has fallen to :data:`TUBE_TAIL_FRACTION` of its peak, the ellipsoid ||x~||_P <= ||x0(N)||_P + c(N)
     takes over (||A0||_P <= rho). Sound for the same hypotheses as the ellipsoid; far tighter for the fast
-    functionals (Dy, De, z), which the slow mode's ellipsoid overstates."""
+    functionals (Dy, De, z), which the slow mode's ellipsoid overstates.
+
+    Parameters
+    ----------
+    loop : LoopLPV
+        The loop.
+    family : TaskFamily
+        The tasks.
+    P : ndarray
+        (10, 10) the verified Lyapunov matrix.
+    rho : float
+        Its verified contraction per tick [-].
+    kap_load : float
+        The largest ||w_n||_P of a load tick.
+    T : float
+        Sample time [s].
+
+    Returns
+    -------
+    ndarray or None
+        (5, 2): rows e [deg], Dy, De [deg per tick], q' [deg/s], z [V]; None where no tube is computed.
+    """
     st = family.start_deg
     gb = [(family.goal_deg[j][0] - st[j], family.goal_deg[j][1] - st[j]) for j in (0, 1)]
     moving = any(lo != 0.0 or hi != 0.0 for lo, hi in gb)

@@ -38,9 +38,25 @@ def _dM_dm_norm(arm: ArmParams) -> float:
 
 @dataclass(frozen=True, eq=False)
 class InertiaBox:
-    """Box of the entries (n11, n12, n22) of N = M^-1 over q2 in [q2_lo, q2_hi] deg and payload in [m_lo, m_hi]
-    kg; ``n_norm`` bounds ||N||_2, ``dn_dq2`` bounds ||dN/dq2|| [1/(kg m^2 rad)], ``sin_max`` bounds |sin q2|,
-    ``r_max`` the coupling inertia r [kg m^2] over the box."""
+    """Box of the entries (n11, n12, n22) of N = M^-1 over q2 in [q2_lo, q2_hi] deg and payload in [m_lo, m_hi] kg.
+
+    Attributes
+    ----------
+    lo, hi : ndarray
+        (3,) the entries' lower and upper bounds [1/(kg m^2)].
+    n_norm : float
+        Bound of ||N||_2 [1/(kg m^2)].
+    dn_dq2 : float
+        Bound of ||dN/dq2|| [1/(kg m^2 rad)].
+    sin_max : float
+        Bound of |sin q2| over the box.
+    r_max : float
+        The coupling inertia r over the box [kg m^2].
+    q2_deg : tuple of float
+        The box's q2 range [deg].
+    payload : tuple of float
+        The box's payload range [kg].
+    """
 
     lo: np.ndarray
     hi: np.ndarray
@@ -72,7 +88,24 @@ def inertia_box(
     bound h_q^2 / 8 sup|d2/dq2^2| + h_m^2 / 8 sup|d2/dm^2| (the bilinear interpolant of a cell lies between its
     nodes' values): with dN = -N dM N, d2N/dm^2 = 2 N M_m N M_m N (M is affine in m) and d2N/dq2^2 = 2 N M_q N
     M_q N - N M_qq N, ||M_q||, ||M_qq|| <= (1 + sqrt 2) r_max; ||N|| <= 1 / (min over the grid of
-    lambda_min(M) - the cell's sup ||M - M(node)||) (Weyl)."""
+    lambda_min(M) - the cell's sup ||M - M(node)||) (Weyl).
+
+    Parameters
+    ----------
+    arm : ArmParams
+        The arm.
+    q2_lo, q2_hi : float
+        The range of q2 [deg].
+    m_lo, m_hi : float
+        The range of the payload [kg].
+    n_grid, m_grid : int
+        Grid points in q2 and in payload.
+
+    Returns
+    -------
+    InertiaBox
+        The enclosure (cached by the arguments).
+    """
     if not (q2_lo <= q2_hi and 0.0 <= m_lo <= m_hi):
         raise ParameterError(
             f"inertia_box needs q2_lo <= q2_hi and 0 <= m_lo <= m_hi, got ({q2_lo}, {q2_hi}), ({m_lo}, {m_hi})"
@@ -122,9 +155,22 @@ def inertia_box(
 
 @dataclass(frozen=True, eq=False)
 class LPVPlant:
-    """ZOH of the frozen-inertia plant at the corners of an :class:`InertiaBox`: A (8, 4, 4), B (4, 2) per
-    corner; ``delta_zoh`` bounds ||[A_d, B_d](N) - sum_i lambda_i(N) [A_d, B_d](N_i)||_2 over the box
-    (lambda: the multilinear weights, a convex combination); ``box`` the enclosure."""
+    """ZOH of the frozen-inertia plant at the corners of an :class:`InertiaBox`.
+
+    Attributes
+    ----------
+    A : ndarray
+        (8, 4, 4) the corners' discrete state matrices.
+    B : ndarray
+        (8, 4, 2) the corners' discrete input matrices [rad/V, rad/s/V].
+    N : ndarray
+        The corners' inverse inertia entries [1/(kg m^2)].
+    delta_zoh : float
+        Bound of ||[A_d, B_d](N) - sum_i lambda_i(N) [A_d, B_d](N_i)||_2 over the box (lambda: the multilinear
+        weights, a convex combination).
+    box : InertiaBox
+        The enclosure.
+    """
 
     A: np.ndarray
     B: np.ndarray
@@ -148,7 +194,22 @@ def lpv_plant(arm: ArmParams, box: InertiaBox, T: float) -> LPVPlant:
 
     The remainder of multilinear interpolation of f(n) on a box is at most sum_k h_k^2 / 8 sup ||d^2 f /
     dn_k^2||; f = the [A_d, B_d] block of exp(X(n)), X = T [[Ac, Bc], [0, 0]] affine in n with dX/dn_k = Y_k,
-    and ||d^2/ds^2 exp(X + s Y)|| <= ||Y||^2 exp(sup ||X||)."""
+    and ||d^2/ds^2 exp(X + s Y)|| <= ||Y||^2 exp(sup ||X||).
+
+    Parameters
+    ----------
+    arm : ArmParams
+        The arm.
+    box : InertiaBox
+        The enclosure.
+    T : float
+        Sample time [s].
+
+    Returns
+    -------
+    LPVPlant
+        The corners' ZOHs and the remainder (cached by the arguments).
+    """
     As, Bs, Ns = [], [], []
     Kd = np.diag([arm.K_M1, arm.K_M2])
     Bm = np.diag([arm.B_M1, arm.B_M2])
@@ -175,9 +236,29 @@ def lpv_plant(arm: ArmParams, box: InertiaBox, T: float) -> LPVPlant:
 @dataclass(frozen=True)
 class TickBounds:
     """The acceleration the frozen-inertia ZOH leaves out within one tick, bounded per unit of the state:
-    sup_s ||a(s)|| <= a_w ||q~'(n)|| + a_v ||v(n)|| + a_d ||d(n)|| [rad/s^2]; it moves the next state by at
-    most g_q sup||a|| in the angles and g_w sup||a|| in the rates; ``zoh`` adds delta_zoh (||q~'|| + ||v||)
-    (+ delta_zoh ||K_M^-1 d||) to both."""
+    sup_s ||a(s)|| <= a_w ||q~'(n)|| + a_v ||v(n)|| + a_d ||d(n)|| [rad/s^2].
+
+    Attributes
+    ----------
+    a_w : float
+        Per unit of ||q~'(n)|| [1/s].
+    a_v : float
+        Per unit of ||v(n)|| [rad/s^2/V].
+    a_d : float
+        Per unit of ||d(n)|| [rad/s^2/(N m)].
+    g_q : float
+        The next state's angles move by at most g_q sup||a|| [s^2].
+    g_w : float
+        The next state's rates move by at most g_w sup||a|| [s].
+    zoh : float
+        delta_zoh: adds delta_zoh (||q~'|| + ||v||) (+ delta_zoh ||K_M^-1 d||) to both.
+    k_coriolis : float
+        k_C, the Coriolis term's bound per unit of ||q~'|| [1/s].
+    dn_tick : float
+        Bound of ||N(s) - N0|| within a tick [1/(kg m^2)].
+    dw_tick : float
+        The speeds' growth within a tick [rad/s].
+    """
 
     a_w: float
     a_v: float
@@ -193,8 +274,8 @@ class TickBounds:
 def tick_bounds(
     arm: ArmParams, plant: LPVPlant, w_max_deg_s: tuple[float, float], v_max: float, d_max: float, T: float
 ) -> TickBounds | str:
-    """:class:`TickBounds` for joint speeds up to ``w_max_deg_s`` at the ticks, |v| <= ``v_max`` [V] and loads
-    ||d|| <= ``d_max`` [N m] (or why none exist).
+    """:class:`TickBounds` for joint speeds up to ``w_max_deg_s`` at the ticks, |v| <= ``v_max`` and loads
+    ||d|| <= ``d_max`` (or why none exist).
 
     With N0 = N(q2(nT)) frozen over the tick, the true acceleration differs by a(s) = (N(s) - N0)(K_M v - B
     q~'(s) - d) - N(s) c(s), ||N(s) - N0|| <= dn = T w2 sup||dN/dq2||, ||c|| <= k_C ||q~'|| with k_C = r
@@ -202,7 +283,28 @@ def tick_bounds(
     the tick, the tick bounds plus the growth over one tick, found as a verified fixed point), and sup_s
     ||q~'(s)|| <= (||q~'(n)|| + T ||N|| (K ||v|| + ||d||)) / (1 - T ||N|| (B + k_C)) (Gronwall). Variation of
     constants then moves (q, q') by int_0^T exp(Ac (T - s)) [0; a(s)] ds: at most T^2/2 e^{T ||N|| B}
-    sup||a|| in q and T e^{T ||N|| B} sup||a|| in q'."""
+    sup||a|| in q and T e^{T ||N|| B} sup||a|| in q'.
+
+    Parameters
+    ----------
+    arm : ArmParams
+        The arm.
+    plant : LPVPlant
+        The LPV plant.
+    w_max_deg_s : tuple of float
+        The joint speeds' bounds at the ticks [deg/s].
+    v_max : float
+        Bound of |v| [V].
+    d_max : float
+        Bound of the load ||d|| [N m].
+    T : float
+        Sample time [s].
+
+    Returns
+    -------
+    TickBounds or str
+        The bounds, or why none exist (the Gronwall factor or the fixed point fails), in words.
+    """
     box = plant.box
     n = box.n_norm
     kB = max(arm.B_M1, arm.B_M2)

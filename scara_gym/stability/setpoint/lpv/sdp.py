@@ -61,7 +61,13 @@ VERIFY_MARGIN = 1e-9
 def solver_environment() -> dict[str, Any]:
     """What a certificate's numbers may depend on beyond its inputs: the library versions, the CPU, and the thread
     counts (the certificate itself runs single-threaded:
-    :func:`scara_gym.stability.setpoint.certify.single_threaded`)."""
+    :func:`scara_gym.stability.setpoint.certify.single_threaded`).
+
+    Returns
+    -------
+    dict of str to object
+        The versions, the CPU and the thread counts by name (JSON-serialisable).
+    """
     import importlib.metadata as md
     import os
     import platform
@@ -174,13 +180,30 @@ def _solve(prob: object, settings: dict[str, float | int | bool] | None = None) 
 def solve_sdp(
     loop: LoopLPV, rho: float, mu: float = 0.0, settings: dict[str, float | int | bool] | None = None
 ) -> tuple[np.ndarray, np.ndarray] | None:
-    """A candidate (P, tau (V, n_blocks)) from the SDP at contraction ``rho`` (Clarabel); None if the solver
-    finds none. Only a candidate: the proof is :func:`verify`.
+    """A candidate (P, tau) from the SDP at contraction ``rho`` (Clarabel); None if the solver finds none. Only a
+    candidate: the proof is :func:`verify`.
 
     In balanced coordinates (:func:`_balance`) X = I + Y; each vertex's block matrix -Q_v is written as its
     constant part at Y = 0, tau = 0 (computed in numpy: small entries, no cancellation left to the solver)
     plus a part linear in (Y, tau), without a Schur complement. Objective: the smallest s with Y <= s I, X >= 1e-3 I
-    (P stays near the mean vertex's Lyapunov function)."""
+    (P stays near the mean vertex's Lyapunov function).
+
+    Parameters
+    ----------
+    loop : LoopLPV
+        The loop's vertices and blocks.
+    rho : float
+        The contraction per tick asked [-].
+    mu : float
+        Extra margin asked of each vertex condition [-].
+    settings : dict or None
+        Clarabel's settings (None: :data:`SOLVER_BASE` and the defaults).
+
+    Returns
+    -------
+    tuple of ndarray or None
+        (P (10, 10), tau (V, n_blocks)), or None.
+    """
     import cvxpy as cp
 
     W = _balance(loop, rho)
@@ -228,7 +251,18 @@ def vertices_cover_box(loop: LoopLPV) -> bool:
     """Whether the vertex conditions of ``loop`` prove its whole parameter box: every block's E_b or F_b is the
     same at all vertices, so that for any x~ and ||Delta_b|| <= 1 the step A x~ + sum_b E_b Delta_b F_b x~ is
     multi-affine in the parameters and a convex combination of admissible vertex steps
-    (docs/stability/vertex.md). The multipliers tau may differ per vertex either way."""
+    (docs/stability/vertex.md). The multipliers tau may differ per vertex either way.
+
+    Parameters
+    ----------
+    loop : LoopLPV
+        The loop's vertices and blocks.
+
+    Returns
+    -------
+    bool
+        True if the vertices cover the box.
+    """
     for rs, ps in loop.blocks:
         Eb, Fb = loop.E[:, :, ps], loop.F[:, rs]
         if not (
@@ -242,8 +276,20 @@ def vertices_cover_box(loop: LoopLPV) -> bool:
 def verify(
     loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho: float, W: np.ndarray | None = None
 ) -> tuple[bool, float]:
-    """The numpy proof: :func:`vertices_cover_box` and :func:`verify_vertices` (whose result it returns; (False,
-    inf) when the vertices do not cover the box)."""
+    """The numpy proof: :func:`vertices_cover_box` and :func:`verify_vertices`.
+
+    Parameters
+    ----------
+    loop, P, tau, rho, W
+        As :func:`verify_vertices`.
+
+    Returns
+    -------
+    ok : bool
+        Whether the conditions hold.
+    worst : float
+        :func:`verify_vertices`' worst value (inf when the vertices do not cover the box).
+    """
     if not vertices_cover_box(loop):
         return False, math.inf
     return verify_vertices(loop, P, tau, rho, W)
@@ -252,14 +298,35 @@ def verify(
 def verify_vertices(
     loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho: float, W: np.ndarray | None = None
 ) -> tuple[bool, float]:
-    """The vertex conditions in numpy: (every Q_v <= -VERIFY_MARGIN ||X|| at ``rho`` after its floating-point
-    error, and X > 0 likewise; the worst (lambda_max(Q_v) + its error bound) / ||X||), X = P in the coordinates
-    x^ = W x (default: the scaled ones; a congruence changes no sign, it only sets the scale the margin is
-    relative to). They prove the box only with :func:`vertices_cover_box`.
+    """The vertex conditions in numpy: every Q_v <= -VERIFY_MARGIN ||X|| at ``rho`` after its floating-point
+    error, and X > 0 likewise, X = P in the coordinates x^ = W x (default: the scaled ones; a congruence changes
+    no sign, it only sets the scale the margin is relative to). They prove the box only with
+    :func:`vertices_cover_box`.
 
     Each p block is first scaled by the congruence diag(I, d_b I), d_b = sqrt(||X|| / tau_b), which changes no
     sign and keeps Q's entries near ||X|| (multipliers reach 1e14, and Q = E'XE - tau I would then lose its
-    sign to rounding). The error bound (:func:`_rounding_bound`) covers forming Q and its eigenvalues."""
+    sign to rounding). The error bound (:func:`_rounding_bound`) covers forming Q and its eigenvalues.
+
+    Parameters
+    ----------
+    loop : LoopLPV
+        The loop's vertices and blocks.
+    P : ndarray
+        (10, 10) the candidate Lyapunov matrix.
+    tau : ndarray
+        (V, n_blocks) the S-procedure multipliers, >= 0.
+    rho : float
+        The contraction per tick to prove [-].
+    W : ndarray or None
+        The coordinates x^ = W x (None: the scaled ones).
+
+    Returns
+    -------
+    ok : bool
+        Whether every condition holds.
+    worst : float
+        The worst (lambda_max(Q_v) + its error bound) / ||X|| [-].
+    """
     W = np.diag(SCALE) if W is None else W
     Wi = np.linalg.inv(W)
     X = Wi.T @ P @ Wi
@@ -306,7 +373,20 @@ def _rounding_bound(m: int, terms: list[np.ndarray]) -> float:
 
 
 def verified_rho(loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho_sdp: float) -> float:
-    """The smallest rho in [rho_sdp, 1) (bisection, 30 steps) that :func:`verify` accepts; 1 if none."""
+    """The smallest rho in [rho_sdp, 1) (bisection, 30 steps) that :func:`verify` accepts.
+
+    Parameters
+    ----------
+    loop, P, tau
+        As :func:`verify_vertices`.
+    rho_sdp : float
+        The contraction the SDP was asked for [-].
+
+    Returns
+    -------
+    float
+        The verified contraction per tick [-]; 1 if none.
+    """
     lo, hi = rho_sdp, 1.0
     if not verify(loop, P, tau, hi - 1e-15)[0]:
         return 1.0
@@ -334,7 +414,26 @@ def _q_parts(loop: LoopLPV, X: np.ndarray, W: np.ndarray, v: int) -> tuple[np.nd
 def best_tau(loop: LoopLPV, P: np.ndarray, rho: float, W: np.ndarray) -> tuple[np.ndarray, float]:
     """S-procedure multipliers for a fixed P: per vertex, tau >= 0 minimising lambda_max(Q_v) / ||X|| (a convex
     function of tau; Powell's method on log tau from a balanced start, clipped to :data:`TAU_LOG_RANGE` around
-    it). Returns (tau (V, n_blocks), worst lambda_max / ||X||). Any tau is sound: :func:`verify` checks it."""
+    it). Any tau is sound: :func:`verify` checks it.
+
+    Parameters
+    ----------
+    loop : LoopLPV
+        The loop's vertices and blocks.
+    P : ndarray
+        (10, 10) the Lyapunov matrix.
+    rho : float
+        The contraction per tick [-].
+    W : ndarray
+        The coordinates x^ = W x.
+
+    Returns
+    -------
+    tau : ndarray
+        (V, n_blocks) the multipliers.
+    worst : float
+        The worst lambda_max / ||X|| [-].
+    """
     from scipy.optimize import minimize
 
     Wi = np.linalg.inv(W)
@@ -404,10 +503,26 @@ def solve_sdp_schur(
     settings: dict[str, float | int | bool] | None = None,
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """The same SDP in Schur form in the scaled coordinates (X >= I, minimise t with X <= t I): the fallback
-    when :func:`solve_sdp` fails (solvers differ in which form they handle); a candidate only. ``unit_f``:
-    scale each block to ||F_b|| = 1 (else balance ||E_b|| = ||F_b||). ``shape`` = (H, bounds, D): shape the
-    invariant ellipsoid instead (d' P d <= 1 for the disturbance vectors D, minimise max_h h' P^-1 h /
-    bound_h^2 over the functionals H: the region the containment step will imply, per unit disturbance)."""
+    when :func:`solve_sdp` fails (solvers differ in which form they handle); a candidate only.
+
+    Parameters
+    ----------
+    loop, rho, mu
+        As :func:`solve_sdp`.
+    unit_f : bool
+        Scale each block to ||F_b|| = 1 (else balance ||E_b|| = ||F_b||).
+    shape : tuple of ndarray or None
+        (H, bounds, D): shape the invariant ellipsoid instead (d' P d <= 1 for the disturbance vectors D, minimise
+        max_h h' P^-1 h / bound_h^2 over the functionals H: the region the containment step will imply, per unit
+        disturbance).
+    settings : dict or None
+        Clarabel's settings (None: :data:`SOLVER_BASE` and the defaults).
+
+    Returns
+    -------
+    tuple of ndarray or None
+        (P (10, 10), tau (V, n_blocks)), or None if the solver finds none.
+    """
     import cvxpy as cp
 
     S, Si = np.diag(SCALE), np.diag(1.0 / SCALE)
@@ -478,14 +593,33 @@ def refine(
     iterations: int = REFINE_ITERATIONS,
     trust: float = REFINE_TRUST,
 ) -> tuple[np.ndarray, np.ndarray] | None:
-    """Re-centre the SDP at a candidate (P, tau) that misses :func:`verify`: in coordinates where P is the
-    identity (x^ = W x, W'W = P), each vertex's -Q_v at the candidate is computed in numpy, and Clarabel only
-    finds a correction (Y, dtau), -trust I <= Y <= trust I, tau + dtau >= 0, maximising the smallest eigenvalue
-    of every corrected -Q_v; repeated up to ``iterations`` times, until :func:`verify` accepts or the gain
-    stalls (:data:`REFINE_STALL`). Why: the
-    interior-point answer is accurate to about 1e-8 of the problem's scale, which the slow integral mode's room
-    (5e-5 .. 1.6e-3 per tick) does not survive; around the candidate the small numbers are in the constant part,
-    exact, and the solver's error is relative to the correction. (P, tau) that pass, or None; a candidate only."""
+    """Re-centre the SDP at a candidate (P, tau) that misses :func:`verify`.
+
+    In coordinates where P is the identity (x^ = W x, W'W = P), each vertex's -Q_v at the candidate is computed in
+    numpy, and Clarabel only finds a correction (Y, dtau), -trust I <= Y <= trust I, tau + dtau >= 0, maximising the
+    smallest eigenvalue of every corrected -Q_v; repeated up to ``iterations`` times, until :func:`verify` accepts or
+    the gain stalls (:data:`REFINE_STALL`). Why: the interior-point answer is accurate to about 1e-8 of the problem's
+    scale, which the slow integral mode's room (5e-5 .. 1.6e-3 per tick) does not survive; around the candidate the
+    small numbers are in the constant part, exact, and the solver's error is relative to the correction.
+
+    Parameters
+    ----------
+    loop : LoopLPV
+        The loop's vertices and blocks.
+    P, tau
+        The candidate that missed, as :func:`verify_vertices` takes it.
+    rho : float
+        The contraction per tick to prove [-].
+    iterations : int
+        Most re-centrings.
+    trust : float
+        The bound of each correction ||Y|| in the candidate's coordinates [-].
+
+    Returns
+    -------
+    tuple of ndarray or None
+        (P, tau) that pass :func:`verify`, or None; a candidate only.
+    """
     import cvxpy as cp
 
     Sd, Si = np.diag(SCALE), np.diag(1.0 / SCALE)
@@ -534,17 +668,33 @@ def lyapunov_candidate(
     shape: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
     quick: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, float] | None:
-    """(P, tau, rho): the first SDP form whose answer the numpy check accepts, with its verified contraction
-    (:func:`verified_rho`): the shaped Schur form (``shape``), the plain Schur form, the balanced form
-    (:func:`solve_sdp`), the Schur form with balanced blocks, each with :data:`CLARABEL_SETTINGS`, then with each
-    of :data:`CLARABEL_RETRIES`; if none passes, the first :data:`REFINE_CANDIDATES` answers re-centred
-    (:func:`refine`), or, when the solver gave none, the mean vertex's Lyapunov function with the multipliers of
-    :func:`best_tau`; None if nothing passes.
+    """(P, tau, rho): the first SDP form whose answer the numpy check accepts, with its verified contraction.
 
-    ``quick``: the first form only, with :data:`CLARABEL_SETTINGS`, and no re-centring. Where it finds a P, it is
-    the P of the full search (the full search returns its first form's answer when that passes); where it does
-    not, the full search might still: a quick 'no' is for a caller that has a cheaper way on (a cover that splits
-    the cell), not a verdict at the last resort."""
+    The forms (:func:`verified_rho` gives the contraction): the shaped Schur form (``shape``), the plain Schur form,
+    the balanced form (:func:`solve_sdp`), the Schur form with balanced blocks, each with :data:`CLARABEL_SETTINGS`,
+    then with each of :data:`CLARABEL_RETRIES`; if none passes, the first :data:`REFINE_CANDIDATES` answers
+    re-centred (:func:`refine`), or, when the solver gave none, the mean vertex's Lyapunov function with the
+    multipliers of :func:`best_tau`.
+
+    Parameters
+    ----------
+    loop : LoopLPV
+        The loop's vertices and blocks.
+    rho_sdp : float
+        The contraction per tick asked of the SDP [-].
+    shape : tuple of ndarray or None
+        (H, bounds, D) of the shaped form (:func:`solve_sdp_schur`); None: the shaped form is skipped.
+    quick : bool
+        The first form only, with :data:`CLARABEL_SETTINGS`, and no re-centring. Where it finds a P, it is the P of
+        the full search (the full search returns its first form's answer when that passes); where it does not, the
+        full search might still: a quick 'no' is for a caller that has a cheaper way on (a cover that splits the
+        cell), not a verdict at the last resort.
+
+    Returns
+    -------
+    tuple or None
+        (P (10, 10), tau (V, n_blocks), rho [-]), or None if nothing passes.
+    """
     missed: list[tuple[np.ndarray, np.ndarray]] = []
     for st in (CLARABEL_SETTINGS,) if quick else (CLARABEL_SETTINGS, *CLARABEL_RETRIES):
         attempts = [
