@@ -11,7 +11,9 @@ tracking + tv_weight * smoothness. Without a feasible trial it is the least infe
 constraint violations), and its status says so.
 
 :func:`write_report` writes ``report.json``, ``table.txt``, ``best_preset.json`` (a preset file for
-``scara simulate --preset``, the envs and ``scara rl``), ``responses_<scenario>.png`` (response, error and
+``scara simulate --preset``, the envs and ``scara rl``), ``certified_preset.json`` (the certified best of
+``scara tune --certify``, when the study has one: :mod:`scara_gym.tuning.certified`), ``responses_<scenario>.png``
+(response, error and
 control signal of the three controllers), ``history.png``, ``importances.png`` and ``pareto.png``.
 
 Its pieces, re-exported here: the comparison and its table (:mod:`~scara_gym.tuning.comparison`), the study read
@@ -29,6 +31,7 @@ import optuna
 
 from scara_gym.errors import ParameterError
 from scara_gym.presets import preset_to_dict
+from scara_gym.tuning.certified import CERTIFIED_ATTR
 from scara_gym.tuning.comparison import TABLE_METRICS as TABLE_METRICS
 from scara_gym.tuning.comparison import (
     VERDICT_MODES as VERDICT_MODES,
@@ -111,9 +114,12 @@ def write_report(
         _write_best_preset(out, study, tuned, cmp, problem, storage_display)
     files["preset"] = "best_preset.json" if feasible else None
     files["table"] = "table.txt"
+    certified = study.user_attrs.get(CERTIFIED_ATTR)
+    files["certified_preset"] = _write_certified_preset(out, study, problem, certified, storage_display)
     report = {
         "storage": storage_display,
         "feasible": feasible,
+        "certified": certified,
         "summary": study_summary(study, problem),
         "comparison": cmp.to_dict(),
         "files": files,
@@ -138,6 +144,21 @@ def _write_best_preset(
             },
         ),
     )
+
+
+def _write_certified_preset(
+    out: Path, study: optuna.Study, problem: Problem, certified: dict[str, Any] | None, storage_display: str
+) -> str | None:
+    """``certified_preset.json``: the certified best of ``scara tune --certify`` (None, and a stale file removed,
+    when the study has none)."""
+    trial = None if certified is None else certified.get("certified_trial")
+    if trial is None:
+        (out / "certified_preset.json").unlink(missing_ok=True)
+        return None
+    t = next(x for x in study.get_trials(deepcopy=False) if x.number == trial)
+    meta = {"study": study.study_name, "trial": trial, "storage": storage_display, "certified_for": certified}
+    write_json_atomic(out / "certified_preset.json", preset_to_dict(problem.space.to_params(t.params), meta=meta))
+    return "certified_preset.json"
 
 
 def _json_default(x: Any) -> Any:

@@ -66,6 +66,11 @@ def run(args: argparse.Namespace) -> int:
     with storage_errors(spec), undo_on_failure(out):  # a failed report leaves no folder or partial files
         rep = write_report(study, out, versus=versus, empirical=not args.no_empirical, storage_display=spec.display)
     print(rep["table"])
+    cert = rep["report"]["certified"]
+    if cert is not None:
+        from scara_gym.tuning.certified import CertifiedTuning
+
+        sys.stderr.write(f"scara report: {CertifiedTuning.from_dict(cert).describe()}\n")
     if not rep["feasible"]:
         sys.stderr.write(
             f"scara report: study {name!r} has no feasible trial (every complete trial violates a constraint or "

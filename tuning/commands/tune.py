@@ -24,6 +24,7 @@ from scara_gym.tuning.commands.common import (
     SEED_MAX,
     arm_parent,
     command_doc,
+    count_int,
     int_in,
     jobs_int,
     nonnegative_float,
@@ -162,6 +163,32 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--no-table", action="store_true", help="do not print the comparison table at the end")
     g.add_argument("--no-empirical", action="store_true", help="skip the empirical re-check of the best trial")
     g.add_argument("--json", action="store_true", help="print the summary and comparison as JSON")
+    from scara_gym.tuning.certified import DEFAULT_CANDIDATES, DEFAULT_CERTIFY_TIME_S
+    from scara_gym.tuning.commands.stability import TASK_FAMILIES
+
+    g = p.add_argument_group("certified tuning (the task certificate of the best feasible trials, after the study)")
+    g.add_argument(
+        "--certify",
+        choices=TASK_FAMILIES,
+        metavar="FAMILY",
+        help="certify the feasible trials in the order of their objective on a task family "
+        f"({', '.join(TASK_FAMILIES)}) until one is certified: the certified best (stored in the study; "
+        "`scara report` names it)",
+    )
+    g.add_argument(
+        "--certify-candidates",
+        type=count_int,
+        default=DEFAULT_CANDIDATES,
+        metavar="N",
+        help=f"feasible trials certified at most (default {DEFAULT_CANDIDATES})",
+    )
+    g.add_argument(
+        "--certify-time",
+        type=positive_float,
+        default=DEFAULT_CERTIFY_TIME_S,
+        metavar="S",
+        help=f"time for the whole certification [s] (default {DEFAULT_CERTIFY_TIME_S:g})",
+    )
 
 
 def parse_scenarios(text: str) -> tuple[tuple[str, ...], tuple[float, ...]]:
@@ -392,8 +419,39 @@ def _run_trials(args: argparse.Namespace, spec: WorkerSpec, study: Any, problem:
         progress.close()
 
 
-def _print_result(args: argparse.Namespace, spec: WorkerSpec, study: Any, problem: Problem, res: Any) -> None:
-    """The run's summary (stderr), the comparison table (stdout), or one JSON object."""
+def _certify(args: argparse.Namespace, study: Any, problem: Problem) -> Any:
+    """``--certify``: the certified best (:func:`scara_gym.tuning.certified.certify_study`), None without a feasible
+    trial; one line per candidate on stderr as it comes (unless ``--json``)."""
+    from scara_gym.tuning.certified import certify_study
+    from scara_gym.tuning.trials import has_feasible
+
+    if not has_feasible(study):
+        if not args.json:
+            sys.stderr.write(f"scara tune: --certify {args.certify}: no feasible trial to certify\n")
+        return None
+
+    def show(c: Any) -> None:
+        if not args.json:
+            verdict = "certified" if c.certified else f"not certified ({100 * c.certified_fraction:.3g} %: {c.reason})"
+            sys.stderr.write(
+                f"scara tune: {args.certify}: trial #{c.trial} (objective {c.value:.6g}) {verdict}, {c.seconds:.0f} s\n"
+            )
+
+    return certify_study(
+        study,
+        problem,
+        args.certify,
+        max_candidates=args.certify_candidates,
+        time_limit_s=args.certify_time,
+        on_candidate=show,
+    )
+
+
+def _print_result(
+    args: argparse.Namespace, spec: WorkerSpec, study: Any, problem: Problem, res: Any, certified: Any = None
+) -> None:
+    """The run's summary (stderr), the comparison table (stdout), or one JSON object (with ``certified``, the
+    certified best, when ``--certify`` was given)."""
     from scara_gym.tuning.report import baseline_entries, compare, format_table, study_summary, tuned_entry
 
     summary = study_summary(study, problem)
@@ -404,7 +462,10 @@ def _print_result(args: argparse.Namespace, spec: WorkerSpec, study: Any, proble
         study.set_user_attr(f"empirical_check_trial_{entries[2].trial}", cmp.controllers[2]["empirical"])
     if args.json:
         run = {"states": res.states, "interrupted": res.interrupted, "elapsed_s": res.elapsed_s}
-        print(json.dumps({"run": run, "summary": summary, "comparison": cmp.to_dict() if cmp else None}, default=str))
+        out = {"run": run, "summary": summary, "comparison": cmp.to_dict() if cmp else None}
+        if args.certify is not None:
+            out["certified"] = None if certified is None else certified.to_dict()
+        print(json.dumps(out, default=str))
         return
     ran = ", ".join(f"{v} {k}" for k, v in sorted(res.states.items())) or "no trials"
     vals = ", ".join(f"{v:.6g}" for v in summary["best"]["values"])
@@ -414,6 +475,8 @@ def _print_result(args: argparse.Namespace, spec: WorkerSpec, study: Any, proble
     best = "best trial" if has_feasible(study) else "no feasible trial yet; least infeasible trial"
     number = summary["best"]["number"]
     sys.stderr.write(f"scara tune: {ran} in {res.elapsed_s:.1f} s; {best} #{number}: {what} {vals}\n")
+    if certified is not None:
+        sys.stderr.write(f"scara tune: {certified.describe()}\n")
     if cmp is not None:
         print(format_table(cmp))
     where = "" if args.storage is None else f" --storage {shlex.quote(args.storage)}"
@@ -480,8 +543,12 @@ def run(args: argparse.Namespace) -> int:
         if created:  # a study this run created and that failed before any trial completed leaves nothing behind
             _remove_if_empty(storage_spec, study, files_before)
         raise
+    certified = None
+    if args.certify is not None and res.interrupted is None:
+        with storage_errors(storage_spec):
+            certified = _certify(args, study, problem)
     with storage_errors(storage_spec):
-        _print_result(args, spec, study, problem, res)
+        _print_result(args, spec, study, problem, res, certified)
     if res.interrupted is not None:
         sys.stderr.write(
             f"scara tune: interrupted by signal {res.interrupted}; the trials in flight were recorded as FAIL\n"
