@@ -19,10 +19,6 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "docs" / "_ext"))
 from scara_pages import public_modules
 
-EXCLUDED_PACKAGES = ("scara_gym.stability.task",)
-"""scara_gym.stability.task is being written (issue 32); its docstrings get their sections there, and this exclusion
-goes when they do."""
-
 PENDING: frozenset[str] = frozenset(
     {
         "scara_gym.stability.checks.workspace_attack",
@@ -139,12 +135,8 @@ def _methods(cls: type) -> Iterator[tuple[str, Callable[..., Any]]]:
 
 
 def checked_modules() -> list[str]:
-    """The docs build's public modules less the excluded packages and the pending modules."""
-    return [
-        m
-        for m in public_modules()
-        if not any(m == p or m.startswith(p + ".") for p in EXCLUDED_PACKAGES) and m not in PENDING
-    ]
+    """The docs build's public modules less the pending modules."""
+    return [m for m in public_modules() if m not in PENDING]
 
 
 def module_problems(module: str) -> list[str]:
@@ -171,11 +163,9 @@ def test_every_public_function_and_class_has_its_numpydoc_sections(module: str) 
     assert not problems, "\n".join(problems)
 
 
-def test_the_pending_and_excluded_modules_are_modules_of_the_api_reference() -> None:
+def test_the_pending_modules_are_modules_of_the_api_reference() -> None:
     modules = set(public_modules())
     assert PENDING <= modules, sorted(PENDING - modules)
-    for package in EXCLUDED_PACKAGES:
-        assert package in modules, package
 
 
 def test_the_checker_finds_a_missing_section() -> None:

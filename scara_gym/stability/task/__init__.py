@@ -1,8 +1,8 @@
 """The task certificate, reach then hold (docs/stability/task.md): a verified zonotope enclosure of every
 trajectory of a task cell of the nonlinear sampled-data loop (:mod:`.reach`, built on the outward-rounded
 interval RK4 of :mod:`.arm` and :mod:`.interval`, and the sound zonotope operations of :mod:`.zonotope`), handed
-over to the set-point certificate's invariant ellipsoid at the goal (:mod:`.certify`); task families in
-:mod:`.families`."""
+over to the set-point certificate's invariant ellipsoid at the goal (:mod:`.certify`), or with one joint free to
+the free hold's (:mod:`.free_hold`); task families in :mod:`.families`."""
 
 from scara_gym.stability.task.certify import HOLD_BOX_DEG, HoldStep, TaskCell, TaskVerdict, certify_task, hold_step
 

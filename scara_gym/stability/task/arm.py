@@ -28,8 +28,19 @@ N_OUT = 4
 
 
 def arm_constants(arm: ArmParams) -> np.ndarray:
-    """(J1(0), J2(0), r(0), dJ1/dm, dJ2/dm, dr/dm, J_M1, J_M2, B_M1, B_M2, K_M1, K_M2): the packed parameters
-    of :meth:`ArmParams.packed` as affine functions of the payload [SI]."""
+    """The packed parameters of :meth:`ArmParams.packed` as affine functions of the payload.
+
+    Parameters
+    ----------
+    arm : ArmParams
+        The arm; its own ``payload`` does not enter (the payload is an input of the map, module docstring).
+
+    Returns
+    -------
+    ndarray
+        (12,) J1(0), J2(0), r(0) [kg m^2], dJ1/dm, dJ2/dm, dr/dm [m^2], J_M1, J_M2, B_M1, B_M2, K_M1, K_M2 [SI, as
+        :meth:`ArmParams.packed`]: the ``k`` of :func:`arm_enclosure`.
+    """
     p0 = arm.with_payload(0.0).packed()
     return np.array(
         [p0[0], p0[1], p0[2], arm.l1**2, arm.l2**2, arm.l1 * arm.l2, p0[3], p0[4], p0[5], p0[6], p0[7], p0[8]]
@@ -106,8 +117,28 @@ def _rk4(u: np.ndarray, k: np.ndarray, dt: float, substeps: int) -> np.ndarray:
 def arm_enclosure(
     lo: np.ndarray, hi: np.ndarray, k: np.ndarray, dt: float, substeps: int
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(f_lo, f_hi, J_lo, J_hi): the outputs (4,) and the Jacobian (4, 7) of the arm's tick enclosed over the
-    input box [lo, hi] (7,) (module docstring; ``k`` from :func:`arm_constants`, ``dt`` the period [s])."""
+    """The arm's tick and its Jacobian enclosed over a box of inputs (module docstring).
+
+    Parameters
+    ----------
+    lo, hi : ndarray
+        (7,) the ends of the input box U: q1, q2 [rad], q1', q2' [rad/s], v1, v2 [V], payload [kg]
+        (:data:`N_IN`); lo = hi encloses the map at a point.
+    k : ndarray
+        The arm's constants, from :func:`arm_constants`.
+    dt : float
+        The control period T over which the voltage is held [s].
+    substeps : int
+        RK4 steps of h = dt / substeps (the kernel's tick: 1).
+
+    Returns
+    -------
+    f_lo, f_hi : ndarray
+        (4,) ends of intervals containing the next q1, q2 [rad], q1', q2' [rad/s] (:data:`N_OUT`) at every point
+        of U; NaN where an inertia determinant's interval contains 0.
+    J_lo, J_hi : ndarray
+        (4, 7) ends of intervals containing the Jacobian of the map (outputs by inputs) at every point of U.
+    """
     out = _rk4(ia.variables(lo, hi), k, dt, substeps)
     return out[:, 0, 0].copy(), out[:, 1, 0].copy(), out[:, 0, 1:].copy(), out[:, 1, 1:].copy()
 

@@ -12,9 +12,12 @@
    in E (its P-norm bound <= c_cap).
 3. Every task of the cell is in the enclosure at n_h, so in E, so it stays in R and converges to g.
 
-A cell the enclosure cannot close is halved (payload first, then the initial offset of the joint with the
-larger range) down to minimum widths; certified means every leaf certified. Never raises on numerics: a verdict
-says why not.
+With one joint under control (``joints`` '1' or '2') the hold is the free hold of :mod:`.free_hold` instead,
+certified during the reach (Theorem B of the page).
+
+A cell the enclosure cannot close is halved (along the payload, an initial offset or the box of set points,
+whichever is widest relative to its minimum width) down to minimum widths; certified means every leaf certified.
+Never raises on numerics: a verdict says why not.
 """
 
 from __future__ import annotations
@@ -54,6 +57,7 @@ DEFAULT_MAX_GEN = 1000
 each wraps a little and the slow integral mode's contraction per tick is small; a payload range adds generators
 every tick (docs/stability/task.md, Lemma 5)."""
 PROFILES = ("cubic", "quintic")
+"""The move profiles a :class:`TaskCell` accepts (:class:`~scara_gym.trajectory.Move`'s)."""
 
 
 @dataclass(frozen=True)
@@ -66,7 +70,37 @@ class TaskCell:
 
     ``box_hw_deg`` (per joint, default 0: a point) makes the cell's set point a box: a hold's set point (its
     start and goal) anywhere in ``start_deg`` +/- it, a move's goal anywhere in ``goal_deg`` +/- it (its start
-    exact). Each task of the cell has one set point (or goal) of the box, constant within the task."""
+    exact). Each task of the cell has one set point (or goal) of the box, constant within the task.
+
+    Attributes
+    ----------
+    start_deg : tuple of float
+        The start per joint [deg] (a hold's set point).
+    goal_deg : tuple of float
+        The goal per joint [deg]; equal to ``start_deg``: a hold.
+    payload : tuple of float
+        The payload range (lo, hi) [kg], 0 <= lo <= hi.
+    offset_deg : tuple of (float, float)
+        The initial offset's range (lo, hi) per joint around the start [deg].
+    profile : str
+        The move's profile, one of :data:`PROFILES`.
+    duration : float
+        The move's duration from t = 0 [s], > 0.
+    joints : str
+        The joints under control, one of :data:`scara_gym.kernel.JOINT_SETS` ('both', '1', '2'); a joint not
+        under control gets 0 V.
+    name : str
+        A label for reports (not compared).
+    box_hw_deg : tuple of float
+        The half-width of the box of set points per joint [deg], >= 0.
+
+    Raises
+    ------
+    ParameterError
+        If an angle, offset or half-width is not finite, an offset range or the payload range is not ordered, the
+        payload is negative, a half-width is negative, the profile or the joints are not among the accepted, or
+        the duration is not positive (naming the field).
+    """
 
     start_deg: tuple[float, float] = (0.0, 0.0)
     goal_deg: tuple[float, float] = (90.0, 90.0)
@@ -104,7 +138,13 @@ class TaskCell:
         return tuple(self.goal_deg) == tuple(self.start_deg)
 
     def references(self) -> tuple[Move, Move]:
-        """The reference of each joint (the kernel's :class:`~scara_gym.trajectory.Move`)."""
+        """The reference of each joint, as the kernel follows it.
+
+        Returns
+        -------
+        tuple of Move
+            (joint 1, joint 2): the :class:`~scara_gym.trajectory.Move` from the start to the goal.
+        """
         return tuple(  # type: ignore[return-value]
             Move(self.start_deg[j], self.goal_deg[j], self.duration, profile=self.profile) for j in (0, 1)
         )
@@ -115,13 +155,26 @@ class TaskCell:
         return tuple((g - h, g + h) for g, h in zip(self.goal_deg, self.box_hw_deg, strict=True))  # type: ignore[return-value]
 
     def volume(self) -> float:
-        """Product of the positive widths (payload, offsets, set-point box): the cell's share of a family."""
+        """The cell's measure, whose shares make the certified fraction.
+
+        Returns
+        -------
+        float
+            The product of the positive widths (payload [kg], offsets [deg], set-point box [deg]); 1 when none is
+            positive (a point cell).
+        """
         w = [self.payload[1] - self.payload[0]] + [hi - lo for lo, hi in self.offset_deg]
         w += [2.0 * h for h in self.box_hw_deg]
         return float(np.prod([x for x in w if x > 0])) if any(x > 0 for x in w) else 1.0
 
     def describe(self) -> str:
-        """The cell in words."""
+        """The cell in words.
+
+        Returns
+        -------
+        str
+            One line: the joints, the hold or move, the payload range and the offsets.
+        """
         o = self.offset_deg
         if any(self.box_hw_deg):
             (a, b), (c, d) = self.goal_box_deg
@@ -169,9 +222,29 @@ def _halve(cell: TaskCell, dim: str) -> tuple[TaskCell, TaskCell]:
 
 @dataclass
 class HoldStep:
-    """The hold certificate at a goal for a payload range: ``certified``, ``P``, ``rho`` (verified contraction per
-    tick), ``c_cap`` (capture level: the ellipsoid ||x~||_P <= c_cap lies in the region), ``region`` (its
-    words), ``reason`` when not certified, ``seconds``."""
+    """The hold certificate at a goal for a payload range (:func:`hold_step`; docs/stability/task.md, Lemma 6).
+
+    Attributes
+    ----------
+    certified : bool
+        The hold is certified.
+    P : ndarray or None
+        Its Lyapunov matrix (in the state units of :mod:`scara_gym.stability.setpoint.ldi`; for a single-joint
+        cell the free hold's, :class:`~scara_gym.stability.task.free_hold.FreeHold`); None when not certified.
+    rho : float
+        Its verified contraction of ||x~||_P per tick [-] (NaN when none was computed).
+    c_cap : float
+        The capture level: the ellipsoid ||x~||_P <= c_cap lies in the region (0 when not certified).
+    region : str
+        The invariant region in words (the region tried when not certified; "" when there is none).
+    reason : str
+        Why not certified, in words ("" when certified).
+    seconds : float
+        Time spent on it [s].
+    region_bounds : list of list of float or None
+        The region's bounds as numbers (the set-point region's per functional, or the free hold's B); None when
+        not certified.
+    """
 
     certified: bool
     P: np.ndarray | None
@@ -185,7 +258,25 @@ class HoldStep:
 
 @dataclass
 class LeafResult:
-    """One leaf cell: the cell, its verdict, why not, the reach's summary, the hold it handed over to."""
+    """One leaf cell of :func:`certify_task`'s splitting.
+
+    Attributes
+    ----------
+    cell : TaskCell
+        The leaf.
+    certified : bool
+        Its verdict.
+    reason : str
+        Why not, in words.
+    reach : ReachResult or None
+        The reach's enclosure (None when not attempted or it failed numerically).
+    hold : HoldStep or None
+        The hold it handed over to (None when the reach failed first).
+    seconds : float
+        Time spent on it [s].
+    depth : int
+        Halvings from the cell.
+    """
 
     cell: TaskCell
     certified: bool
@@ -196,7 +287,13 @@ class LeafResult:
     depth: int
 
     def to_json(self) -> dict[str, Any]:
-        """JSON-friendly summary."""
+        """JSON-friendly summary (docs/stability/task.md lists the keys).
+
+        Returns
+        -------
+        dict
+            The leaf's payload, offsets, goal box, verdict, reach summary and hold.
+        """
         r = self.reach
         out: dict[str, Any] = {
             "payload_kg": list(self.cell.payload),
@@ -227,7 +324,29 @@ class LeafResult:
 class TaskVerdict:
     """The answer of :func:`certify_task`: ``certified`` (every leaf of the cell certified), ``reason`` (why not,
     in words), ``proves`` (what a certified verdict means), ``hypotheses``, ``leaves`` (the leaf cells with their
-    verdicts), ``certified_fraction`` (share of the cell's volume certified), ``seconds``, ``budget_exhausted``."""
+    verdicts), ``certified_fraction`` (share of the cell's volume certified), ``seconds``, ``budget_exhausted``.
+
+    Attributes
+    ----------
+    cell : TaskCell
+        The cell asked about.
+    certified : bool
+        Every leaf of the cell certified.
+    reason : str
+        Why not, in words ("" when certified).
+    proves : str
+        What a certified verdict means, in words.
+    hypotheses : tuple of str
+        What the proof assumes (:data:`HYPOTHESES`).
+    leaves : list of LeafResult
+        The leaf cells with their verdicts; empty when the laws were refused.
+    certified_fraction : float
+        The certified leaves' share of the cell's volume (:meth:`TaskCell.volume`) [-].
+    seconds : float
+        Time spent [s].
+    budget_exhausted : bool
+        The leaf or time budget ran out before every leaf was tried or split.
+    """
 
     cell: TaskCell
     certified: bool
@@ -240,7 +359,13 @@ class TaskVerdict:
     budget_exhausted: bool = False
 
     def describe(self) -> str:
-        """The verdict in words."""
+        """The verdict in words.
+
+        Returns
+        -------
+        str
+            Several lines: heading, cell, certified fraction, what it proves and the hypotheses.
+        """
         head = "CERTIFIED" if self.certified else f"not certified, because {self.reason}"
         lines = [f"Task certificate (reach, then hold): {head}", f"  cell: {self.cell.describe()}"]
         lines.append(f"  certified fraction of the cell: {self.certified_fraction:.3g} ({len(self.leaves)} leaves)")
@@ -250,7 +375,13 @@ class TaskVerdict:
         return "\n".join(lines)
 
     def to_json(self) -> dict[str, Any]:
-        """JSON-friendly verdict."""
+        """JSON-friendly verdict (docs/stability/task.md lists the keys).
+
+        Returns
+        -------
+        dict
+            The cell in words, the verdict, fraction, budget, what it proves, hypotheses and leaves.
+        """
         out: dict[str, Any] = {
             "cell": self.cell.describe(),
             "certified": self.certified,
@@ -272,6 +403,7 @@ HYPOTHESES = (
     "the payload is constant within a task",
     "the set-point certificate's hypotheses at the goal (its region, its verified contraction)",
 )
+"""The hypotheses every :class:`TaskVerdict` states, in words (docs/stability/task.md, Hypotheses)."""
 
 
 def _hold_key(
@@ -293,7 +425,32 @@ def hold_step(
     box_hw_deg: tuple[float, float] = (0.0, 0.0),
 ) -> HoldStep:
     """The hold certificate at ``goal_deg`` (+/- ``box_hw_deg``, a box of goals) for ``payload`` and its capture
-    level (module docstring, step 1); cached per (laws, goal, payload, box)."""
+    level (module docstring, step 1); cached per (laws, goal, payload, box).
+
+    Parameters
+    ----------
+    laws : tuple of IPDGains
+        The joint laws (FuzzyIPDConstants too, as the set-point certificate takes them).
+    goal_deg : tuple of float
+        The goal per joint [deg].
+    payload : tuple of float
+        The payload range [kg].
+    arm : ArmParams
+        The arm.
+    T : float
+        The period [s].
+    v_sat : float
+        The saturation [V].
+    box_hw_deg : tuple of float
+        The half-width of the box of goals per joint [deg]; the certificate covers it widened by
+        :data:`HOLD_BOX_DEG`.
+
+    Returns
+    -------
+    HoldStep
+        Certified with P, rho and c_cap, or not with the reason (a failed or uncertified set-point certificate,
+        never an exception on numerics).
+    """
     key = _hold_key(laws, goal_deg, payload, box_hw_deg)
     if key in _HOLD_CACHE:
         return _HOLD_CACHE[key]
@@ -469,27 +626,50 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
     """The task certificate of ``cell`` for the two joint laws (module docstring): a verdict, never an exception
     on numerics.
 
+    A leaf that is not certified is halved along its widest dimension relative to its minimum width (payload,
+    either joint's offset, either joint's box of set points), depth first, the lower half first
+    (docs/stability/task.md, Splitting).
+
     Parameters
     ----------
-    laws : the joint laws; only linear :class:`~scara_gym.controllers.IPDGains` without anti-windup are
-        enclosed (others get a "not certified" verdict saying so).
-    cell : the :class:`TaskCell`.
-    arm, T, v_sat : the arm, the period [s] and the saturation [V] (the kernel's defaults).
-    horizon_s : longest reach followed [s].
-    max_leaves : most leaf cells enclosed (each failed leaf wider than the minimum widths is halved).
-    min_payload_kg, min_offset_deg, min_box_deg : no split below these widths [kg, deg, deg] (the last of the
-        cell's box of set points).
-    time_limit_s : no new leaf after this many seconds (the verdict then says the budget ran out).
-    max_gen : most zonotope generators before the order reduction.
+    laws : tuple of JointLaw
+        The laws of joint 1 and joint 2: linear :class:`~scara_gym.controllers.IPDGains` and fuzzy
+        :class:`~scara_gym.controllers.FuzzyIPDConstants` without anti-windup are enclosed; other laws, the
+        anti-windup switch, a fuzzy law's cell with a box of set points and a single-joint cell with a box of goals
+        get a "not certified" verdict saying why.
+    cell : TaskCell
+        The cell of tasks.
+    arm : ArmParams
+        The arm (nominal, without Coulomb friction).
+    T : float
+        The period [s], > 0.
+    v_sat : float
+        The saturation [V], > 0.
+    horizon_s : float
+        The longest reach followed [s], > 0.
+    max_leaves : int
+        Most leaf cells per cell, >= 1.
+    min_payload_kg : float
+        No split of the payload range below this width [kg], >= 0.
+    min_offset_deg : float
+        No split of an offset range below this width [deg], >= 0.
+    time_limit_s : float
+        No new leaf after this many seconds [s] (the verdict then says the budget ran out).
+    max_gen : int
+        Most zonotope generators before the order reduction (down to a quarter of them).
+    min_box_deg : float
+        No split of the box of set points below this width [deg], >= 0.
 
     Returns
     -------
     TaskVerdict
+        The verdict, its leaves and the certified fraction of the cell.
 
     Raises
     ------
     ParameterError
-        On bad arguments (not on numerics).
+        If ``laws`` is not a pair, an argument is out of its range (naming it) or the arm has Coulomb friction;
+        never on numerics.
     """
     check_no_coulomb(arm, "certify_task")
     if len(laws) != 2:

@@ -21,7 +21,23 @@ THESIS_MOVES_PAYLOAD = (0.0, 1.0)
 
 def thesis_moves(offset_deg: float = THESIS_MOVES_OFFSET_DEG) -> list[TaskCell]:
     """The six thesis scenarios as three cells (joint 1, joint 2, both; the cubic 0 -> 90 deg over 1 s), each
-    with the payload in [0, 1] kg (the thesis' 0 and 0.8 kg inside) and initial offsets up to ``offset_deg``."""
+    with the payload in [0, 1] kg (the thesis' 0 and 0.8 kg inside) and initial offsets up to ``offset_deg``.
+
+    Parameters
+    ----------
+    offset_deg : float
+        The largest initial offset per joint, both signs [deg], >= 0.
+
+    Returns
+    -------
+    list of TaskCell
+        The three cells.
+
+    Raises
+    ------
+    ParameterError
+        If ``offset_deg`` is negative or not finite.
+    """
     check_nonnegative("offset_deg", offset_deg)
     o = (-offset_deg, offset_deg)
     return [
@@ -39,7 +55,23 @@ def thesis_moves(offset_deg: float = THESIS_MOVES_OFFSET_DEG) -> list[TaskCell]:
 
 def thesis_scenarios(offset_deg: float = THESIS_MOVES_OFFSET_DEG) -> list[TaskCell]:
     """The six thesis scenarios at their own payloads (joint 1, joint 2, both; 0 and 0.8 kg, a point payload
-    each; the cubic 0 -> 90 deg over 1 s), with initial offsets up to ``offset_deg`` [deg] of both signs."""
+    each; the cubic 0 -> 90 deg over 1 s), with initial offsets up to ``offset_deg`` [deg] of both signs.
+
+    Parameters
+    ----------
+    offset_deg : float
+        The largest initial offset per joint [deg], both signs, as in :func:`thesis_moves`.
+
+    Returns
+    -------
+    list of TaskCell
+        The six cells.
+
+    Raises
+    ------
+    ParameterError
+        If ``offset_deg`` is negative or not finite (as :func:`thesis_moves`).
+    """
     check_nonnegative("offset_deg", offset_deg)
     o = (-offset_deg, offset_deg)
     return [
@@ -90,13 +122,45 @@ def _workspace_cells(offset_deg: float, hold: bool) -> list[TaskCell]:
 
 def hold_offset(offset_deg: float = HOLD_OFFSET_DEG) -> list[TaskCell]:
     """Holds of every set point of [0, 90]^2 deg from rest at offsets up to ``offset_deg`` [deg] of both signs,
-    payload [0, 1] kg: a 4 x 4 grid of boxes of set points, one cell each."""
+    payload [0, 1] kg: a 4 x 4 grid of boxes of set points, one cell each.
+
+    Parameters
+    ----------
+    offset_deg : float
+        The largest initial offset per joint from the set point [deg], both signs, >= 0.
+
+    Returns
+    -------
+    list of TaskCell
+        The 16 cells, each a box :data:`WORKSPACE_GRID_DEG` wide.
+
+    Raises
+    ------
+    ParameterError
+        If ``offset_deg`` is negative or not finite.
+    """
     return _workspace_cells(offset_deg, hold=True)
 
 
 def home_moves(offset_deg: float = HOME_MOVES_OFFSET_DEG) -> list[TaskCell]:
     """Moves from rest at (0, 0) deg (offsets up to ``offset_deg`` [deg], default none) to every goal of
-    [0, 90]^2 deg, the thesis cubic over 1 s, payload [0, 1] kg: a 4 x 4 grid of boxes of goals, one cell each."""
+    [0, 90]^2 deg, the thesis cubic over 1 s, payload [0, 1] kg: a 4 x 4 grid of boxes of goals, one cell each.
+
+    Parameters
+    ----------
+    offset_deg : float
+        The largest initial offset per joint from home [deg], both signs, >= 0 (default 0).
+
+    Returns
+    -------
+    list of TaskCell
+        The 16 cells, as :func:`hold_offset`'s but moves from home.
+
+    Raises
+    ------
+    ParameterError
+        As :func:`hold_offset`.
+    """
     return _workspace_cells(offset_deg, hold=False)
 
 
@@ -118,8 +182,20 @@ FAMILY_OFFSET_DEG = {
 
 @dataclass
 class FamilyResult:
-    """A family's verdicts: ``certified`` (every cell certified), ``certified_fraction`` (the mean of the cells'
-    certified volume fractions), ``verdicts``, ``seconds``, ``budget``."""
+    """A family's verdicts (:func:`certify_family`), with ``certified`` (every cell certified) and
+    ``certified_fraction`` (the mean of the cells' certified volume fractions).
+
+    Attributes
+    ----------
+    name : str
+        The family's name (a key of :data:`FAMILY_CELLS`, or the caller's).
+    verdicts : list of TaskVerdict
+        One per cell, in the cells' order.
+    seconds : float
+        Time spent [s].
+    budget : dict
+        The budget it ran under: ``max_leaves_per_cell`` and ``time_limit_s`` [s] (None: none).
+    """
 
     name: str
     verdicts: list[TaskVerdict]
@@ -138,7 +214,14 @@ class FamilyResult:
         return sum(v.certified_fraction for v in self.verdicts) / len(self.verdicts) if self.verdicts else 0.0
 
     def to_json(self) -> dict[str, Any]:
-        """JSON-friendly result."""
+        """JSON-friendly result (docs/stability/task.md lists the keys).
+
+        Returns
+        -------
+        dict
+            The family, its verdict, fraction, time, budget and each cell's :meth:`TaskVerdict.to_json
+            <scara_gym.stability.task.certify.TaskVerdict.to_json>`.
+        """
         return {
             "family": self.name,
             "certified": self.certified,
@@ -159,9 +242,34 @@ def certify_family(
     time_limit_s: float | None = None,
     arm: ArmParams = THESIS_ARM,
 ) -> FamilyResult:
-    """Certify every cell of a family (the budget per cell: ``max_leaves``; ``time_limit_s`` for the whole family,
-    shared out fairly: each cell may use the time left over the cells left, so a hard first cell cannot starve the
-    others, and the time a cell leaves unused passes on)."""
+    """Certify every cell of a family with :func:`.certify.certify_task`.
+
+    Parameters
+    ----------
+    laws : tuple of JointLaw
+        The laws of joint 1 and joint 2 (as :func:`.certify.certify_task`).
+    name : str
+        The family's name, for the result.
+    cells : list of TaskCell
+        Its cells (e.g. from :data:`FAMILY_CELLS`).
+    max_leaves : int
+        The leaf budget per cell.
+    time_limit_s : float or None
+        Seconds for the whole family [s] (None: no limit), shared out fairly: each cell may use the time left over
+        the cells left, so a hard first cell cannot starve the others, and the time a cell leaves unused passes on.
+    arm : ArmParams
+        The arm.
+
+    Returns
+    -------
+    FamilyResult
+        The cells' verdicts.
+
+    Raises
+    ------
+    ParameterError
+        As :func:`.certify.certify_task`, on the first cell.
+    """
     t0 = time.perf_counter()
     out = []
     limit = math.inf if time_limit_s is None else float(time_limit_s)

@@ -63,31 +63,52 @@ from scara_gym.stability.task.reach import N_X, XQ, XU, XW, XY, equilibrium_ui, 
 from scara_gym.stability.task.zonotope import U52, Zonotope, affine, gamma, outward, with_box
 
 RAD2DEG = 1.0 / DEG
+"""Degrees per radian."""
 N_R = 5
 """Reduced error state: q_c - g DEG [rad], q1', q2' [rad/s], u_Ic(n-1) - K3 g [V], y_c(n-1) - g [deg]."""
 BOX_TEMPLATE = np.array([0.2 * DEG, 2.0 * DEG, 2.0 * DEG, 0.5, 0.2])
 """The region B's half-widths at scale 1 [rad, rad/s, rad/s, V, deg]; :func:`free_hold_step` tries the scales
 :data:`BOX_SCALES` from the largest down and keeps the first it certifies."""
 BOX_SCALES = (4.0, 2.0, 1.0, 0.5, 0.25, 0.125)
+"""The scales of :data:`BOX_TEMPLATE` tried, the largest first."""
 RHO_TOL = 2e-6
 """Bisection tolerance on rho (per tick)."""
 Q_GRID = 0.05 * DEG
 Q_PAD = 0.5 * DEG
-Q_MAX = 5.0 * DEG
-"""Widest hull of a free joint 2 [rad] for which a certificate is tried (a wider one would only fail, slowly)."""
 """Joint 2's interval Q for a free joint 2: its hull at the handoff test widened by Q_PAD and rounded out to a
 multiple of Q_GRID [rad] (hulls a tick apart then share a certificate)."""
+Q_MAX = 5.0 * DEG
+"""Widest hull of a free joint 2 [rad] for which a certificate is tried (a wider one would only fail, slowly)."""
 SMALL_TERM = 1e-9
 """Uncertainty terms smaller than this (in the SDP's coordinates) are bounded after the SDP, not in it."""
 
 
 @dataclass
 class FreeHold:
-    """A verified hold with joint ``free`` (1 or 2) free: ``P`` (5 x 5, in x~'s units), ``rho`` (verified
-    contraction per tick), ``c_cap`` (capture level), ``kappa`` (drift of q2 per unit of ||x~||_P [rad]),
-    ``q_free`` (the interval Q of joint 2's angle it holds for [rad]; None when joint 1 is free; a handoff at
-    level c needs joint 2's hull widened by c kappa / (1 - rho) inside Q), ``box`` (B's
-    half-widths), ``seconds``."""
+    """A verified hold of one joint with the other free (module docstring; docs/stability/task.md, Lemmas 8, 9).
+
+    Attributes
+    ----------
+    controlled : int
+        The joint under control, 1 or 2 (the other gets 0 V).
+    goal_deg : float
+        Its goal g [deg].
+    P : ndarray
+        (5, 5) the verified Lyapunov matrix, in x~'s units (:data:`N_R`).
+    rho : float
+        The verified contraction of ||x~||_P per tick [-], < 1.
+    c_cap : float
+        The capture level: the ellipsoid ||x~||_P <= c_cap lies in the region B and in |v| <= v_sat.
+    kappa : float
+        The drift of q2 per tick per unit of ||x~||_P [rad] (0 when joint 2 is controlled).
+    q_free : tuple of float or None
+        The interval Q of joint 2's angle it holds for [rad]; None when joint 1 is free. A handoff at level c
+        needs joint 2's hull widened by c kappa / (1 - rho) inside Q.
+    box : ndarray
+        (5,) B's half-widths [rad, rad/s, rad/s, V, deg].
+    seconds : float
+        Time spent finding it [s].
+    """
 
     controlled: int
     goal_deg: float
@@ -100,7 +121,13 @@ class FreeHold:
     seconds: float
 
     def describe(self) -> str:
-        """The region in words."""
+        """The region in words.
+
+        Returns
+        -------
+        str
+            B's bounds in deg, deg/s and V, and Q when joint 2 is free.
+        """
         b = self.box
         q = "" if self.q_free is None else f", q2 in [{self.q_free[0] / DEG:.4g}, {self.q_free[1] / DEG:.4g}] deg"
         return (
@@ -161,12 +188,45 @@ def interval_matrix(  # noqa: C901, PLR0915 (the inputs, the arm rows, the law r
     arm_k: np.ndarray,
     T: float,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """(A_0, E, C, a_0, R_a): the one-tick map's Jacobians in x~ over the box |x~| <= ``box``, joint 2's angle
-    in ``q_free`` (when free) and the payload range, as A_0 + E diag(delta) C with |delta_k| <= 1 (one term per
-    uncertain entry (i, j) of the arm's interval Jacobian [J], E's column r_ij e_i and C's row the input map's row
-    S_j, so that an entry's uncertainty multiplies the input it belongs to, the voltage whole; and one per law
-    coefficient for its rounding); and joint 2's drift row a = f_q2 - q2 = a_0 + sum_k delta_k R_a[k] (none when
-    joint 2 is controlled), all widened by their evaluation's rounding."""
+    """The one-tick map's Jacobians in x~ as an interval matrix A_0 + E diag(delta) C, |delta_k| <= 1 (module
+    docstring; docs/stability/task.md, Lemmas 8 and 9).
+
+    One term per uncertain entry (i, j) of the arm's interval Jacobian [J] (E's column r_ij e_i and C's row the
+    input map's row S_j, so that an entry's uncertainty multiplies the input it belongs to, the voltage whole),
+    and one per rounded product or law coefficient; all widened by their evaluation's rounding.
+
+    Parameters
+    ----------
+    law : JointLaw
+        The controlled joint's law (IPDGains, or FuzzyIPDConstants in mean-value form over the box).
+    c : int
+        The controlled joint's index, 0 or 1.
+    goal_deg : float
+        Its goal g [deg].
+    box : ndarray
+        (5,) the region B's half-widths [rad, rad/s, rad/s, V, deg]: the Jacobians hold for |x~| <= box.
+    q_free : tuple of float or None
+        The interval Q of a free joint 2's angle [rad]; None when joint 2 is controlled.
+    payload : tuple of float
+        The payload range [kg].
+    arm_k : ndarray
+        The arm's constants, :func:`~scara_gym.stability.task.arm.arm_constants`.
+    T : float
+        The period [s].
+
+    Returns
+    -------
+    A_0 : ndarray
+        (5, 5) the centre.
+    E : ndarray
+        (5, K) the terms' columns.
+    C : ndarray
+        (K, 5) their rows.
+    a_0 : ndarray
+        (5,) the centre of joint 2's drift row a (f_q2 - q2 = a' x~); zeros when joint 2 is controlled.
+    R_a : ndarray
+        (K_a, 5) its terms, a = a_0 + sum_k delta_k R_a[k]; none when joint 2 is controlled.
+    """
     ui_row, v_row, ui_terms, v_terms = _law_rows(law, c, goal_deg, box)
     S = np.zeros((7, N_R))  # the arm's inputs u = (q1, q2, q1', q2', v1, v2, m) as a linear function of x~
     S[c, 0] = 1.0
@@ -247,9 +307,28 @@ def _lmi(A: np.ndarray, E: np.ndarray, C: np.ndarray, P: np.ndarray, lam: np.nda
 
 
 def verify(A: np.ndarray, E: np.ndarray, C: np.ndarray, P: np.ndarray, lam: np.ndarray, rho: float) -> bool:
-    """True when P > 0, lambda >= 0 and M <= 0 (module docstring) hold in real arithmetic for these floats:
-    the largest eigenvalue of the float M plus a bound on its rounding and on the eigensolver's error is < 0,
-    and the least eigenvalue of P minus the same kind of bound is > 0 (Weyl's inequality)."""
+    """Whether P > 0, lambda >= 0 and M <= 0 (module docstring) hold in real arithmetic for these floats: the
+    largest eigenvalue of the float M plus a bound on its rounding and on the eigensolver's error is < 0, and the
+    least eigenvalue of P minus the same kind of bound is > 0 (Weyl's inequality). The proof of the contraction:
+    the SDP only proposes P and lambda.
+
+    Parameters
+    ----------
+    A, E, C : ndarray
+        The interval matrix A_0 + E diag(delta) C (:func:`interval_matrix`, in the units P is in).
+    P : ndarray
+        (n, n) the candidate Lyapunov matrix.
+    lam : ndarray
+        (K,) the S-procedure's multipliers, one per term.
+    rho : float
+        The contraction per tick to verify [-].
+
+    Returns
+    -------
+    bool
+        True when ||x+||_P <= rho ||x||_P is proved for every map of the interval matrix; False also for a
+        non-finite P or lambda, or a negative lambda.
+    """
     if not (np.all(np.isfinite(P)) and np.all(np.isfinite(lam)) and np.all(lam >= 0.0)):
         return False
     P = 0.5 * (P + P.T)
@@ -384,9 +463,34 @@ def free_hold_step(
     T: float,
     v_sat: float,
 ) -> FreeHold | str:
-    """The hold of joint ``controlled`` (1 or 2) at ``goal_deg`` with the other joint free (module docstring),
-    for joint 2's angle in ``q_free`` [rad] (when joint 2 is free) and the payload range [kg]: a verified
-    :class:`FreeHold`, or why not (a string)."""
+    """The hold of one joint at its goal with the other joint free (module docstring; docs/stability/task.md,
+    Lemma 8): the region B tried at the scales :data:`BOX_SCALES` of :data:`BOX_TEMPLATE`, the largest first,
+    rho bisected to :data:`RHO_TOL`.
+
+    Parameters
+    ----------
+    law : JointLaw
+        The controlled joint's law.
+    controlled : int
+        The joint under control, 1 or 2.
+    goal_deg : float
+        Its goal [deg].
+    payload : tuple of float
+        The payload range [kg].
+    q_free : tuple of float or None
+        The interval Q of joint 2's angle [rad] when joint 2 is free; None when joint 1 is.
+    arm_k : ndarray
+        The arm's constants, :func:`~scara_gym.stability.task.arm.arm_constants`.
+    T : float
+        The period [s].
+    v_sat : float
+        The saturation [V] (the capture ellipsoid keeps the voltage inside it).
+
+    Returns
+    -------
+    FreeHold or str
+        The verified hold at the first scale certified, or why none was (in words).
+    """
     t0 = time.perf_counter()
     c = controlled - 1
     why = "no box scale gave a verified contraction"
@@ -426,7 +530,13 @@ class FreeHandoff:
     :meth:`bound` returns ||x~||_P / c_cap over a zonotope (<= 1: inside the capture ellipsoid) when the free
     joint 2's hull widened by the drift bound from that level, ||x~||_P kappa / (1 - rho), lies in the
     certificate's interval Q; else inf. ``hold`` is the certificate of the last test, ``attempts`` the number
-    of certificates computed, ``reason`` why the last one failed."""
+    of certificates computed, ``reason`` why the last one failed.
+
+    Parameters
+    ----------
+    law, controlled, goal_deg, payload, arm_k, T, v_sat
+        As :func:`free_hold_step` (the interval Q is chosen by each test from joint 2's hull).
+    """
 
     def __init__(
         self,
@@ -472,7 +582,20 @@ class FreeHandoff:
         return got
 
     def bound(self, z: Zonotope) -> float:
-        """||x~||_P / c_cap over the zonotope, or inf (class docstring)."""
+        """||x~||_P / c_cap over the zonotope, or inf (class docstring; docs/stability/task.md, Theorem B).
+
+        Parameters
+        ----------
+        z : Zonotope
+            As :meth:`Handoff.bound <scara_gym.stability.task.reach.Handoff.bound>`.
+
+        Returns
+        -------
+        float
+            The ratio bound (<= 1: every task of ``z`` is inside the capture ellipsoid); inf outside the largest
+            region, for a free joint 2's hull wider than :data:`Q_MAX`, without a certificate, or when the drift
+            could leave Q.
+        """
         c, G, e = affine(self.A, self.b, z)
         zz = with_box(c, G, e + self.b_err)
         if np.any(np.abs(zz.c) + zz.radius > BOX_TEMPLATE * BOX_SCALES[0]):

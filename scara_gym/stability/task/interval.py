@@ -31,26 +31,72 @@ TINY = 2.0**-1000
 
 @nb.njit(cache=True, inline="always")
 def down(x: float) -> float:
-    """A float <= every real within half an ulp of ``x`` (the exact value of a correctly rounded result x)."""
+    """A float <= every real within half an ulp of ``x`` (the exact value of a correctly rounded result x).
+
+    Parameters
+    ----------
+    x : float
+        A correctly rounded result.
+
+    Returns
+    -------
+    float
+        x pushed down by :data:`REL` relative and :data:`TINY` absolute.
+    """
     return x - abs(x) * REL - TINY
 
 
 @nb.njit(cache=True, inline="always")
 def up(x: float) -> float:
-    """A float >= every real within half an ulp of ``x``."""
+    """A float >= every real within half an ulp of ``x``: the upper twin of :func:`down`.
+
+    Parameters
+    ----------
+    x : float
+        A correctly rounded result, as for :func:`down`.
+
+    Returns
+    -------
+    float
+        x pushed up by the same amount.
+    """
     return x + abs(x) * REL + TINY
 
 
 @nb.njit(cache=True, inline="always")
 def imul(alo: float, ahi: float, blo: float, bhi: float) -> tuple[float, float]:
-    """Outward-rounded product of two scalar intervals."""
+    """Outward-rounded product of two scalar intervals.
+
+    Parameters
+    ----------
+    alo, ahi : float
+        The first interval's ends.
+    blo, bhi : float
+        The second's.
+
+    Returns
+    -------
+    lo, hi : float
+        An interval containing a b for every a in [alo, ahi], b in [blo, bhi].
+    """
     p1, p2, p3, p4 = alo * blo, alo * bhi, ahi * blo, ahi * bhi
     return down(min(min(p1, p2), min(p3, p4))), up(max(max(p1, p2), max(p3, p4)))
 
 
 @nb.njit(cache=True)
 def variables(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
-    """The inputs as AD intervals: (n, 2, 1 + n), input k with value [lo_k, hi_k] and gradient e_k."""
+    """The inputs as AD intervals, the start of an enclosure over the box [lo, hi].
+
+    Parameters
+    ----------
+    lo, hi : ndarray
+        (n,) the box's ends, in the inputs' own units.
+
+    Returns
+    -------
+    ndarray
+        (n, 2, 1 + n): input k with value [lo_k, hi_k] and gradient e_k (exactly).
+    """
     n = lo.shape[0]
     out = np.zeros((n, 2, 1 + n))
     for k in range(n):
@@ -63,7 +109,20 @@ def variables(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
 
 @nb.njit(cache=True)
 def const(c: float, m: int) -> np.ndarray:
-    """The exact float constant ``c`` as an AD interval of m columns (zero gradient)."""
+    """The exact float constant ``c`` as an AD interval (zero gradient).
+
+    Parameters
+    ----------
+    c : float
+        The constant, taken as exact.
+    m : int
+        Columns, 1 + the number of directions nd.
+
+    Returns
+    -------
+    ndarray
+        (2, m) with value [c, c].
+    """
     out = np.zeros((2, m))
     out[0, 0] = c
     out[1, 0] = c
@@ -72,7 +131,18 @@ def const(c: float, m: int) -> np.ndarray:
 
 @nb.njit(cache=True)
 def add(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a + b."""
+    """a + b.
+
+    Parameters
+    ----------
+    a, b : ndarray
+        AD intervals (2, 1 + nd) over the same directions (module docstring).
+
+    Returns
+    -------
+    ndarray
+        (2, 1 + nd) an enclosure of the sum's value and gradient.
+    """
     out = np.empty_like(a)
     for k in range(a.shape[1]):
         out[0, k] = down(a[0, k] + b[0, k])
@@ -82,7 +152,18 @@ def add(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 @nb.njit(cache=True)
 def sub(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a - b."""
+    """a - b.
+
+    Parameters
+    ----------
+    a, b : ndarray
+        As :func:`add` (the difference pairs a's lower end with b's upper, and a's upper with b's lower).
+
+    Returns
+    -------
+    ndarray
+        The difference, enclosed.
+    """
     out = np.empty_like(a)
     for k in range(a.shape[1]):
         out[0, k] = down(a[0, k] - b[1, k])
@@ -92,7 +173,20 @@ def sub(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 @nb.njit(cache=True)
 def scale(a: np.ndarray, c: float) -> np.ndarray:
-    """c a for a float constant c (exact as given)."""
+    """c a for a float constant c (exact as given).
+
+    Parameters
+    ----------
+    a : ndarray
+        An AD interval (2, 1 + nd).
+    c : float
+        The factor.
+
+    Returns
+    -------
+    ndarray
+        The product, value and gradient scaled.
+    """
     out = np.empty_like(a)
     for k in range(a.shape[1]):
         lo, hi = imul(a[0, k], a[1, k], c, c)
@@ -103,7 +197,20 @@ def scale(a: np.ndarray, c: float) -> np.ndarray:
 
 @nb.njit(cache=True)
 def shift(a: np.ndarray, c: float) -> np.ndarray:
-    """a + c for a float constant c."""
+    """a + c for a float constant c (the gradient unchanged).
+
+    Parameters
+    ----------
+    a : ndarray
+        As :func:`scale`.
+    c : float
+        The offset.
+
+    Returns
+    -------
+    ndarray
+        The shifted interval.
+    """
     out = a.copy()
     out[0, 0] = down(a[0, 0] + c)
     out[1, 0] = up(a[1, 0] + c)
@@ -112,7 +219,18 @@ def shift(a: np.ndarray, c: float) -> np.ndarray:
 
 @nb.njit(cache=True)
 def mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """a b (product rule: (ab)' in a' [b] + [a] b')."""
+    """a b (product rule: (ab)' in a' [b] + [a] b').
+
+    Parameters
+    ----------
+    a, b : ndarray
+        As :func:`add`; a variable that occurs in both widens the enclosure (the correlation is lost).
+
+    Returns
+    -------
+    ndarray
+        An enclosure of the product and its gradient.
+    """
     out = np.empty_like(a)
     lo, hi = imul(a[0, 0], a[1, 0], b[0, 0], b[1, 0])
     out[0, 0] = lo
@@ -127,7 +245,18 @@ def mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 @nb.njit(cache=True)
 def sqr(a: np.ndarray) -> np.ndarray:
-    """a^2 (the value's square is >= 0; the derivative 2 a a')."""
+    """a^2 (the value's square is >= 0; the derivative 2 a a').
+
+    Parameters
+    ----------
+    a : ndarray
+        An AD interval; a single use, so tighter than ``mul(a, a)``.
+
+    Returns
+    -------
+    ndarray
+        The square, enclosed.
+    """
     lo, hi = a[0, 0], a[1, 0]
     if lo >= 0.0:
         slo, shi = down(lo * lo), up(hi * hi)
@@ -147,8 +276,18 @@ def sqr(a: np.ndarray) -> np.ndarray:
 
 @nb.njit(cache=True)
 def inv(a: np.ndarray) -> np.ndarray:
-    """1 / a for a value interval of one sign (NaN ends, which fail every later check, when it contains 0);
-    the derivative -a' / a^2."""
+    """1 / a for a value interval of one sign; the derivative -a' / a^2.
+
+    Parameters
+    ----------
+    a : ndarray
+        An AD interval (2, 1 + nd).
+
+    Returns
+    -------
+    ndarray
+        The reciprocal, enclosed; all NaN when a's value interval contains 0 (NaN fails every later check).
+    """
     lo, hi = a[0, 0], a[1, 0]
     out = np.empty_like(a)
     if lo <= 0.0 <= hi:
@@ -189,7 +328,18 @@ def _cos_range(lo: float, hi: float) -> tuple[float, float]:
 
 @nb.njit(cache=True)
 def cos_sin(a: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(cos a, sin a) with derivatives (-sin a a', cos a a')."""
+    """(cos a, sin a) with derivatives (-sin a a', cos a a').
+
+    Parameters
+    ----------
+    a : ndarray
+        An AD interval of an angle [rad].
+
+    Returns
+    -------
+    cos, sin : ndarray
+        Enclosures within [-1, 1] that take in every extremum inside a's range (module docstring, Rounding).
+    """
     lo, hi = a[0, 0], a[1, 0]
     clo, chi = _cos_range(lo, hi)
     # sin x = cos(x - pi/2); x - pi/2 in floats (pi/2 rounded, the difference rounded) is widened first

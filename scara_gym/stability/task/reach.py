@@ -60,6 +60,7 @@ from scara_gym.stability.task.arm import arm_enclosure
 from scara_gym.stability.task.zonotope import U52, Zonotope, affine, gamma, matmul_err, outward, reduce, with_box
 
 RAD2DEG = 1.0 / DEG
+"""Degrees per radian."""
 N_X = 11
 """State of the enclosure: q1, q2, q1', q2', u_I1, u_I2, y1(n-1), y2(n-1), payload, th1, th2 (module docstring)."""
 XQ, XW, XU, XY, XM, XS = 0, 2, 4, 6, 8, 9
@@ -72,11 +73,33 @@ GROWTH_LIMITS = np.array(
 
 @dataclass
 class ReachResult:
-    """The enclosure of one cell: ``ok`` (it stayed within :data:`GROWTH_LIMITS` to the end or to the handoff),
-    ``reason`` when not, ``ticks`` run, ``lo`` / ``hi`` (ticks + 1, 9) the interval hull of the state at every
-    tick (row n: before tick n's law), ``handoff_tick`` (the tick whose enclosure lies in the hold ellipsoid,
-    or None), ``handoff_norm`` its bound on ||x~||_P, ``max_gen`` the largest number of generators used,
-    ``straddle_ticks`` the ticks where the voltage straddled a saturation end."""
+    """The enclosure of one cell, the answer of :func:`enclose`.
+
+    Attributes
+    ----------
+    ok : bool
+        It stayed within :data:`GROWTH_LIMITS` and finite to the end, or to the handoff when one was asked for.
+    reason : str
+        Why not, in words ("" when ok).
+    ticks : int
+        The tick the enclosure reached (where it stopped, blew up or handed over).
+    lo, hi : ndarray
+        (rows, :data:`N_X`) the interval hull of the state X (module docstring; [rad, rad/s, V, deg, kg, deg]),
+        row i before the law of tick n0 + i (n0 the reach's first tick: 0 for a leaf of
+        :func:`~scara_gym.stability.task.certify.certify_task`).
+    handoff_tick : int or None
+        The tick whose enclosure lies in the hold's ellipsoid (:class:`Handoff`), or None.
+    handoff_norm : float
+        The handoff test's bound (its P-norm bound on x~, or the ratio to the capture level of
+        :class:`~scara_gym.stability.task.free_hold.FreeHandoff`) at the passing test, or at the last tick when
+        none passed; inf when the enclosure blew up or no test was asked for.
+    max_gen : int
+        The largest number of generators the zonotope had.
+    straddle_ticks : int
+        Joint-ticks at which the voltage's range straddled a saturation end (Lemma 2's chord enclosure).
+    final : Zonotope or None
+        The last tick's zonotope, from which a reach can continue; None when it blew up.
+    """
 
     ok: bool
     reason: str
@@ -119,8 +142,23 @@ sums of at most four memberships, each a few correctly rounded operations from t
 
 
 def equilibrium_ui(law: JointLaw, g: float) -> tuple[float, float]:
-    """(u_I*, its rounding bound) [V]: the integral memory at rest at the set point g [deg], u_PD(g, 0): K3 g for
-    an I-PD, F(K3 g, L_y; 0, L_Dy; H_PD) for a fuzzy I-PD."""
+    """The integral memory at rest at a set point: u_PD(g, 0), K3 g for an I-PD, F(K3 g, L_y; 0, L_Dy; H_PD) for
+    a fuzzy I-PD.
+
+    Parameters
+    ----------
+    law : JointLaw
+        The joint's law (IPDGains or FuzzyIPDConstants).
+    g : float
+        The set point [deg].
+
+    Returns
+    -------
+    ui : float
+        u_I* as a float [V].
+    err : float
+        A bound on its rounding [V].
+    """
     if isinstance(law, FuzzyIPDConstants):
         c = law.packed()
         return float(thesis_map(c[C_K3] * g, c[C_LY], 0.0, c[C_LDY], c[C_HPD])), MAP_ROUNDING * abs(c[C_HPD]) * 2
@@ -185,9 +223,31 @@ def initial_zonotope(
     box_hw_deg: tuple[float, float] = (0.0, 0.0),
     hold: bool = True,
 ) -> Zonotope:
-    """The cell's initial set: q = (start + offset) DEG at rest, the memory at the start's equilibrium; with a
-    box of set points (``box_hw_deg``), th in +/- it: for a hold the start moves with it (q, y(-1) and
-    u_I(-1) = K3 start on one generator per joint), for a move only the goal does (th alone)."""
+    """The cell's initial set Z_0 (docs/stability/task.md, Theorem A): q = (start + offset) DEG at rest, the
+    memory at the start's equilibrium; with a box of set points, th in +/- ``box_hw_deg``: for a hold the start
+    moves with it (q, y(-1) and u_I(-1) = K3 start on one generator per joint), for a move only the goal does (th
+    alone).
+
+    Parameters
+    ----------
+    start_deg : tuple of float
+        The start per joint [deg].
+    offset_deg : tuple of (float, float)
+        The initial offset's range (lo, hi) per joint [deg].
+    payload : tuple of float
+        The payload range (lo, hi) [kg].
+    laws : tuple of JointLaw
+        The joint laws (their u_I at the start's equilibrium, :func:`equilibrium_ui`).
+    box_hw_deg : tuple of float
+        The half-width of the box of set points per joint [deg] (0: a point).
+    hold : bool
+        The cell is a hold (the start is the set point) rather than a move.
+
+    Returns
+    -------
+    Zonotope
+        Z_0 in the state of :data:`N_X`, widened by the rounding of (start + offset) DEG and of the memory.
+    """
     c = np.zeros(N_X)
     r = np.zeros(N_X)
     G = np.zeros((N_X, 2))
@@ -217,9 +277,24 @@ def initial_zonotope(
 
 
 def norm_factor(P: np.ndarray, L: np.ndarray) -> float:
-    """f >= 1 with sqrt(x' P x) <= f ||L' x|| and sqrt(h' P^-1 h) <= f ||L^-1 h|| for the float Cholesky factor
-    L of P: with E = L L' - P (bounded with its evaluation's rounding), P >= L L' - ||E|| I >= (1 - ||E|| /
-    (lambda_min(P) - ||E||)) L L', so f = (1 - ||E|| / (lambda_min - ||E||))^-1/2 (lambda_min taken 1 % low)."""
+    """The factor by which norms through a float Cholesky factor may fall short of the P-norm.
+
+    With E = L L' - P (bounded with its evaluation's rounding), P >= L L' - ||E|| I >= (1 - ||E|| /
+    (lambda_min(P) - ||E||)) L L', so f = (1 - ||E|| / (lambda_min - ||E||))^-1/2 (lambda_min taken 1 % low).
+
+    Parameters
+    ----------
+    P : ndarray
+        (n, n) a symmetric positive definite matrix.
+    L : ndarray
+        (n, n) its float Cholesky factor (P ~ L L').
+
+    Returns
+    -------
+    float
+        f >= 1 with sqrt(x' P x) <= f ||L' x|| and sqrt(h' P^-1 h) <= f ||L^-1 h|| for every x, h; inf when
+        lambda_min(P) is not above twice ||E||.
+    """
     n = P.shape[0]
     E = L @ L.T - P
     e = float(np.linalg.norm(E, 2)) + gamma(n) * float(np.linalg.norm(np.abs(L) @ np.abs(L.T), 2)) * 2.0
@@ -231,16 +306,39 @@ def norm_factor(P: np.ndarray, L: np.ndarray) -> float:
 
 class Handoff(Protocol):
     """A test of the handoff: :meth:`bound` of the enclosure's zonotope, compared with the reach's
-    ``handoff_level``."""
+    ``handoff_level`` (docs/stability/task.md, Lemma 7)."""
 
     def bound(self, z: Zonotope) -> float:
-        """An upper bound of the hold's norm over the zonotope (or a ratio to its capture level)."""
+        """An upper bound of the hold's norm over the zonotope (or a ratio to its capture level).
+
+        Parameters
+        ----------
+        z : Zonotope
+            The enclosure of the reach's state X (:data:`N_X`) at a tick after the reference has reached the goal.
+
+        Returns
+        -------
+        float
+            The bound; every task whose state lies in ``z`` has the hold's norm at most this.
+        """
         ...
 
 
 class HandoffCheck:
     """Bound on sup ||x~||_P over a zonotope at a hold at ``goal_deg``: x~ = (q - g DEG, q', u_I - K3 g,
-    e(n-1) - 0, y(n-1) - g) in the certificate's units, with e(n-1) = g - y(n-1) once sp(n-1) = g."""
+    e(n-1) - 0, y(n-1) - g) in the certificate's units, with e(n-1) = g - y(n-1) once sp(n-1) = g; with a box
+    of goals g = ``goal_deg`` + th (Lemma 7).
+
+    Parameters
+    ----------
+    P : ndarray
+        (10, 10) the hold certificate's Lyapunov matrix, in the state units of
+        :mod:`scara_gym.stability.setpoint.ldi` (``P`` of :func:`~scara_gym.stability.task.certify.hold_step`).
+    goal_deg : tuple of float
+        The goal per joint (the centre of a box of goals) [deg].
+    laws : tuple of JointLaw
+        The joint laws (their u_I* at the goal, :func:`equilibrium_ui`).
+    """
 
     def __init__(self, P: np.ndarray, goal_deg: tuple[float, float], laws: tuple[JointLaw, JointLaw]) -> None:
         L = np.linalg.cholesky(P)
@@ -264,7 +362,18 @@ class HandoffCheck:
         self.b_err[4:6] = np.maximum(self.b_err[4:6], ui_err)
 
     def bound(self, z: Zonotope) -> float:
-        """An upper bound of ||x~||_P over the zonotope (triangle inequality or the spectral bound)."""
+        """An upper bound of ||x~||_P over the zonotope (triangle inequality or the spectral bound, Lemma 7).
+
+        Parameters
+        ----------
+        z : Zonotope
+            As :meth:`Handoff.bound`.
+
+        Returns
+        -------
+        float
+            The bound, widened by the evaluation's rounding and :func:`norm_factor`.
+        """
         c, G, e = affine(self.A, self.b, z)
         zz = with_box(c, G, e + self.b_err)
         lc = self.Lt @ zz.c
@@ -295,12 +404,54 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
     keep: int = 100,
     n0: int = 0,
 ) -> ReachResult:
-    """Enclose ticks 0 .. n_ticks - 1 of the cell starting in ``z0`` (module docstring); ``sp`` (n_ticks, 2)
-    the centre task's set points [deg], ``sp_w`` (n_ticks, 2) their weights w(n) on th, ``sp_abs`` (2,) a bound
-    on |start| + |goal| over the cell's tasks [deg] (for the kernel's rounding of the set points); with
-    ``handoff``, stop at the first tick n >= ``handoff_from`` (a multiple of
-    ``check_every``) whose enclosure has ||x~||_P <= ``handoff_level``. ``n0``: the tick ``z0`` is at (a reach
-    continued from an earlier one's ``final``); rows of ``lo`` / ``hi`` are then ticks n0 .. ."""
+    """Enclose ticks n0 .. n_ticks - 1 of the cell starting in ``z0`` (module docstring; docs/stability/task.md,
+    Theorem A); with ``handoff``, stop at the first tested tick whose enclosure passes it.
+
+    Parameters
+    ----------
+    laws : tuple of IPDGains
+        The joint laws (FuzzyIPDConstants too: their maps in mean-value form); no anti-windup.
+    controlled : tuple of bool
+        Per joint, under control; a joint that is not gets 0 V (its memory kept).
+    sp : ndarray
+        (n_ticks, 2) the centre task's set points per tick [deg].
+    start_deg : tuple of float
+        The start per joint [deg] (sp(-1), for a reach from tick 0).
+    z0 : Zonotope
+        The state X (:data:`N_X`) at tick ``n0``: :func:`initial_zonotope`, or an earlier reach's ``final``.
+    sp_w : ndarray
+        (n_ticks, 2) the weights w(n) of the set point's deviation th in sp(n) (1 for a hold, the profile's shape
+        for a move) [-].
+    sp_abs : ndarray
+        (2,) a bound on |start| + |goal| over the cell's tasks per joint [deg] (for the kernel's rounding of each
+        task's set points).
+    arm_k : ndarray
+        The arm's constants, :func:`~scara_gym.stability.task.arm.arm_constants`.
+    T : float
+        The period [s].
+    v_sat : float
+        The saturation [V].
+    n_ticks : int
+        The tick to enclose up to (exclusive).
+    handoff : Handoff or None
+        The handoff test (None: enclose every tick).
+    handoff_from : int
+        The first tick tested: from then on every ``check_every`` ticks, and at ``n_ticks``.
+    handoff_level : float
+        The test passes when its bound is <= this.
+    check_every : int
+        Ticks between tests.
+    max_gen, keep : int
+        The order reduction's thresholds (:func:`~scara_gym.stability.task.zonotope.reduce`).
+    n0 : int
+        The tick ``z0`` is at (a reach continued from an earlier one's ``final``).
+
+    Returns
+    -------
+    ReachResult
+        Not ok when the enclosure blew up (beyond :data:`GROWTH_LIMITS` or not finite) or, with ``handoff``, did
+        not pass the test by ``n_ticks``; rows of ``lo`` / ``hi`` are ticks n0, n0 + 1, ...
+    """
     K = [None if isinstance(law, FuzzyIPDConstants) else law.digital for law in laws]
     packed = [law.packed() for law in laws]
     z = z0

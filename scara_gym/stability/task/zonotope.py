@@ -14,15 +14,40 @@ from dataclasses import dataclass
 import numpy as np
 
 U52 = 2.0**-52
+"""The unit of the rounding bounds: one ulp of 1 (twice the unit roundoff u = 2^-53)."""
 
 
 def gamma(n: int) -> float:
-    """The relative rounding bound of a float dot product of length n (module docstring)."""
+    """The relative rounding bound of a float dot product (module docstring).
+
+    Parameters
+    ----------
+    n : int
+        Its length (the inner dimension).
+
+    Returns
+    -------
+    float
+        (n + 4) 2^-52: |fl(a . x) - a . x| <= gamma(n) |a| . |x|.
+    """
     return (n + 4) * U52
 
 
 def matmul_err(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(fl(A @ B), E) with |A @ B - fl(A @ B)| <= E componentwise, in exact arithmetic."""
+    """A float matrix product and a bound on its rounding.
+
+    Parameters
+    ----------
+    A, B : ndarray
+        Float matrices (or A a matrix and B a vector) of matching inner dimension.
+
+    Returns
+    -------
+    C : ndarray
+        fl(A @ B).
+    E : ndarray
+        A bound with |A @ B - C| <= E componentwise, the exact product in real arithmetic.
+    """
     C = A @ B
     E = gamma(A.shape[-1]) * (np.abs(A) @ np.abs(B)) * (1.0 + 1e-8)
     return C, E
@@ -30,7 +55,15 @@ def matmul_err(A: np.ndarray, B: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass
 class Zonotope:
-    """c (n,), G (n, k)."""
+    """The zonotope {c + G xi : |xi_i| <= 1} (module docstring).
+
+    Attributes
+    ----------
+    c : ndarray
+        (n,) the centre.
+    G : ndarray
+        (n, k) the generators, one a column.
+    """
 
     c: np.ndarray
     G: np.ndarray
@@ -42,7 +75,13 @@ class Zonotope:
         return r * (1.0 + gamma(self.G.shape[1])) + 1e-300
 
     def hull(self) -> tuple[np.ndarray, np.ndarray]:
-        """(lo, hi) of the interval hull, rounded outward."""
+        """The interval hull, rounded outward.
+
+        Returns
+        -------
+        lo, hi : ndarray
+            (n,) its ends: every point of the zonotope lies in [lo, hi].
+        """
         r = self.radius
         lo, hi = self.c - r, self.c + r
         return lo - np.abs(lo) * 2.0**-51 - 1e-300, hi + np.abs(hi) * 2.0**-51 + 1e-300
@@ -51,8 +90,28 @@ class Zonotope:
 def affine(
     A: np.ndarray, b: np.ndarray, z: Zonotope, b_err: np.ndarray | float = 0.0
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """The image A z + b as (centre, generators, box half-widths of the rounding) (no box added yet);
-    ``b_err`` bounds the error of the offsets b themselves (their own evaluation)."""
+    """The image A z + b of a zonotope, with the rounding of the products as a box (not added yet).
+
+    Parameters
+    ----------
+    A : ndarray
+        (m, n) the map's matrix.
+    b : ndarray
+        (m,) its offsets.
+    z : Zonotope
+        The set, in n dimensions.
+    b_err : ndarray or float
+        A bound on the error of the offsets b themselves (their own evaluation).
+
+    Returns
+    -------
+    c : ndarray
+        (m,) the image's centre.
+    G : ndarray
+        (m, k) its generators.
+    box : ndarray
+        (m,) half-widths of the rounding: {A x + b : x in z} lies in ``with_box(c, G, box)``.
+    """
     c, ec = matmul_err(A, z.c)
     c2 = c + b
     ec = ec + np.abs(c2) * U52 + np.abs(b) * U52 + b_err
@@ -61,12 +120,38 @@ def affine(
 
 
 def outward(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Ends pushed outward by more than their rounding (as :func:`scara_gym.stability.task.interval.down`)."""
+    """Ends pushed outward by more than their rounding (as :func:`scara_gym.stability.task.interval.down`).
+
+    Parameters
+    ----------
+    lo, hi : ndarray
+        The ends of a box, each a correctly rounded result.
+
+    Returns
+    -------
+    lo, hi : ndarray
+        The box widened to contain every real its rounded ends stand for.
+    """
     return lo - np.abs(lo) * 2.0**-51 - 1e-300, hi + np.abs(hi) * 2.0**-51 + 1e-300
 
 
 def with_box(c: np.ndarray, G: np.ndarray, box: np.ndarray) -> Zonotope:
-    """The zonotope c + G xi plus the box of half-widths ``box`` (a diagonal generator per nonzero row)."""
+    """The zonotope c + G xi plus a box (a diagonal generator per nonzero row).
+
+    Parameters
+    ----------
+    c : ndarray
+        (n,) the centre.
+    G : ndarray
+        (n, k) the generators.
+    box : ndarray
+        (n,) the box's half-widths (as :func:`affine` returns them).
+
+    Returns
+    -------
+    Zonotope
+        The Minkowski sum, the box's generators rounded up.
+    """
     rows = np.flatnonzero(box > 0)
     D = np.zeros((c.shape[0], rows.size))
     D[rows, np.arange(rows.size)] = box[rows] * (1.0 + 4 * U52)
@@ -74,10 +159,27 @@ def with_box(c: np.ndarray, G: np.ndarray, box: np.ndarray) -> Zonotope:
 
 
 def reduce(z: Zonotope, max_gen: int, keep: int) -> Zonotope:
-    """Order reduction: keep the ``keep`` largest generators (norm in units of the hull's half-widths) and
-    enclose the rest in a parallelotope whose axes are their principal directions (SVD in the same units),
-    so that the correlations of the dropped generators (e.g. y(n) with y(n-1)) survive. Sound for any basis:
-    the dropped part R = B W exactly up to the residual R - B W, boxed with its rounding bound."""
+    """Order reduction: a zonotope with fewer generators that contains ``z`` (docs/stability/task.md, Lemma 5).
+
+    Keep the ``keep`` largest generators (norm in units of the hull's half-widths) and enclose the rest in a
+    parallelotope whose axes are their principal directions (SVD in the same units), so that the correlations of
+    the dropped generators (e.g. y(n) with y(n-1)) survive. Sound for any basis: the dropped part R = B W exactly
+    up to the residual R - B W, boxed with its rounding bound.
+
+    Parameters
+    ----------
+    z : Zonotope
+        The set.
+    max_gen : int
+        Reduce only when ``z`` has more generators than this.
+    keep : int
+        Generators kept as they are.
+
+    Returns
+    -------
+    Zonotope
+        ``z`` itself when it has at most ``max_gen`` generators; else one with at most ``keep`` + n + n.
+    """
     k = z.G.shape[1]
     if k <= max_gen:
         return z
