@@ -23,12 +23,7 @@ EXCLUDED_PACKAGES = ("scara_gym.stability.task",)
 """scara_gym.stability.task is being written (issue 32); its docstrings get their sections there, and this exclusion
 goes when they do."""
 
-PENDING: frozenset[str] = frozenset(
-    {
-        "scara_gym.stability.checks.workspace_attack",
-        "scara_gym.stability.setpoint.workspace",
-    }
-)
+PENDING: frozenset[str] = frozenset()
 """Modules whose docstrings do not have their sections yet (issue 32); each leaves this list when it gets them."""
 
 _HEADER = re.compile(r"^([A-Z][A-Za-z ]*)\n-{3,}[ \t]*$", re.M)

@@ -69,7 +69,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def _add_workspace_arguments(p: argparse.ArgumentParser) -> None:
     """``--family`` and the cell cover's budget (:func:`scara_gym.stability.setpoint.workspace.cover_workspace`)."""
-    from scara_gym.stability.setpoint import workspace as ws
+    from scara_gym.stability.setpoint import cells as ws
     from scara_gym.stability.task.certify import DEFAULT_MAX_LEAVES
 
     p.add_argument(
@@ -150,7 +150,7 @@ def _workspace(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> Any
 
     if args.joint is not None:
         raise UsageError("--joint: --family workspace-hold certifies both joints together; drop --joint")
-    from scara_gym.stability.setpoint.workspace import DEFAULT_MAX_CELLS, DEFAULT_Q0_MAX_DEG
+    from scara_gym.stability.setpoint.cells import DEFAULT_MAX_CELLS, DEFAULT_Q0_MAX_DEG
 
     cover = cover_workspace(
         laws,

@@ -1,5 +1,6 @@
-"""Attacks on a cell of the workspace cover (:mod:`scara_gym.stability.setpoint.workspace`): nonlinear simulations of
-holds inside the cell, to check a certificate rather than trust it. Not part of the proof."""
+"""Attacks on a cell of the workspace cover (:mod:`scara_gym.stability.setpoint.workspace`, its cells in
+:mod:`scara_gym.stability.setpoint.cells`): nonlinear simulations of holds inside the cell, to check a certificate
+rather than trust it. Not part of the proof."""
 
 from __future__ import annotations
 
@@ -9,7 +10,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from scara_gym.errors import ParameterError, check_nonnegative, check_positive
-from scara_gym.stability.setpoint.workspace import Cell
+from scara_gym.stability.setpoint.cells import Cell
 
 if TYPE_CHECKING:
     from scara_gym.controllers import JointLaw
@@ -19,7 +20,17 @@ if TYPE_CHECKING:
 
 @dataclass(frozen=True)
 class HoldTask:
-    """One hold: set point ``setpoint_deg`` [deg], start ``q0_deg`` [deg] (at rest), ``payload`` [kg]."""
+    """One hold: set point ``setpoint_deg`` [deg], start ``q0_deg`` [deg] (at rest), ``payload`` [kg].
+
+    Attributes
+    ----------
+    setpoint_deg : (float, float)
+        The set point (q1*, q2*) [deg].
+    q0_deg : (float, float)
+        The start (q1, q2) [deg], at rest.
+    payload : float
+        The constant payload [kg].
+    """
 
     setpoint_deg: tuple[float, float]
     q0_deg: tuple[float, float]
@@ -28,7 +39,29 @@ class HoldTask:
 
 def hold_tasks(cell: Cell, n: int, seed: int, *, q0_max_deg: float) -> tuple[HoldTask, ...]:
     """``n`` holds of the cell: first its corners with the largest offsets of both signs (payload ends),
-    then set points, offsets and payloads uniform in the cell (seeded)."""
+    then set points, offsets and payloads uniform in the cell (seeded).
+
+    Parameters
+    ----------
+    cell : Cell
+        The cell (set points [deg], payload [kg]).
+    n : int
+        Holds wanted, >= 1 (the first up to 8 are the corners).
+    seed : int
+        Seed of the uniform draws.
+    q0_max_deg : float
+        Largest offset of a start from its set point per joint [deg], >= 0.
+
+    Returns
+    -------
+    tuple of HoldTask
+        ``n`` holds.
+
+    Raises
+    ------
+    ParameterError
+        ``n`` < 1 or ``q0_max_deg`` negative.
+    """
     if n < 1:
         raise ParameterError(f"n must be >= 1, got {n}")
     check_nonnegative("q0_max_deg", q0_max_deg)
@@ -48,7 +81,23 @@ def hold_tasks(cell: Cell, n: int, seed: int, *, q0_max_deg: float) -> tuple[Hol
 @dataclass(frozen=True)
 class CellAttack:
     """Per task: ``initial_error`` and ``final_error`` max |e| over both joints [deg], ``inside`` (every tick in
-    the region given), ``max_ratio`` (largest signal over its bound), ``diverged``."""
+    the region given), ``max_ratio`` (largest signal over its bound), ``diverged``.
+
+    Attributes
+    ----------
+    tasks : tuple of HoldTask
+        The holds simulated.
+    initial_error : numpy.ndarray
+        Per task, max |e| over both joints at the start [deg].
+    final_error : numpy.ndarray
+        Per task, max |e| over both joints at the last tick [deg]; inf for a diverged one.
+    inside : numpy.ndarray
+        Per task, whether every tick stayed in the region given (bool).
+    max_ratio : numpy.ndarray
+        Per task, the largest signal over its bound (dimensionless; inf for a diverged one).
+    diverged : numpy.ndarray
+        Per task, whether the simulation diverged (bool).
+    """
 
     tasks: tuple[HoldTask, ...]
     initial_error: np.ndarray
@@ -78,7 +127,30 @@ def attack_cell(
     """Simulate every hold on the nonlinear arm (the kernel, RK4 at 1 ms) from rest at its start with the
     controller memory at its set point's equilibrium (y(-1) = set point, e(-1) = 0, u_I(-1) = u_PD(set point)),
     checking every tick's |e|, |Dy|, |De|, |q'|, |u_I - u_PD| against ``region`` as
-    :func:`scara_gym.stability.checks.empirical.family_check` does."""
+    :func:`scara_gym.stability.checks.empirical.family_check` does.
+
+    Parameters
+    ----------
+    laws : tuple of JointLaw
+        The two joint laws.
+    tasks : tuple of HoldTask
+        The holds (:func:`hold_tasks`).
+    region : Region
+        The region every tick is checked against (bounds in deg and deg/s).
+    horizon : float
+        Length of each simulation [s], > 0.
+
+    Returns
+    -------
+    CellAttack
+        Per task: its initial and final errors [deg], whether it stayed inside ``region``, its largest ratio to
+        the region's bounds, whether it diverged.
+
+    Raises
+    ------
+    ParameterError
+        ``horizon`` not positive.
+    """
     from scara_gym.controllers import pack_controllers
     from scara_gym.kernel import REC_Q, REC_REF, EpisodeBatch
     from scara_gym.stability.checks.empirical import load_at_equilibrium, region_ratio

@@ -9,6 +9,10 @@ in two along the dimension whose wider half has the narrowest uncertainty sets (
 that matters; q1 only moves the fuzzy PD map's gradient box, q2 also the inertia, the payload the inertia only),
 down to a minimum width per dimension. Halving keeps the cells' union the box exactly (each split shares its midpoint),
 with overlaps on boundaries only. ``certified`` is true only when every cell of the box is certified.
+
+The cells, their verdicts and the cover's defaults live in :mod:`scara_gym.stability.setpoint.cells`, the evidence of a
+cell that fails at the minimum size in :mod:`scara_gym.stability.checks.workspace_diagnosis`; both are re-exported
+here.
 """
 
 from __future__ import annotations
@@ -19,256 +23,50 @@ import os
 import time
 from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from scara_gym.errors import ParameterError, check_nonnegative, check_positive, check_within
-from scara_gym.params import (
-    ANGLE_MAX_DEG,
-    PAYLOAD_MAX_KG,
-    SAMPLE_TIME,
-    THESIS_ARM,
-    V_SAT,
-    ArmParams,
-    check_no_coulomb,
+from scara_gym.errors import ParameterError, check_nonnegative
+from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams, check_no_coulomb
+from scara_gym.stability.checks.workspace_diagnosis import (
+    DIAGNOSIS_HOLDS,
+    DIAGNOSIS_HORIZON_S,
+    diagnose_cell,
+    evidence_reason,
 )
-from scara_gym.stability.setpoint.family import TaskFamily, hold_box_family
-from scara_gym.stability.setpoint.lpv.sdp import solver_environment
+from scara_gym.stability.setpoint.cells import (
+    BUDGET_REASON,
+    DEFAULT_MAX_CELLS,
+    DEFAULT_MIN_PAYLOAD_KG,
+    DEFAULT_MIN_Q2_DEG,
+    DEFAULT_MIN_Q_DEG,
+    DEFAULT_Q0_MAX_DEG,
+    DIMENSIONS,
+    EDGE_MARGIN,
+    NEAR_EDGE_REASON,
+    WORKSPACE_BOX,
+    Cell,
+    CellResult,
+    WorkspaceCover,
+    check_budget,
+)
 
 if TYPE_CHECKING:
     from scara_gym.controllers import JointLaw
 
-DIMENSIONS = ("q1_deg", "q2_deg", "payload_kg")
-"""The cover's dimensions, in the order of :attr:`Cell.bounds`."""
-WORKSPACE_BOX: tuple[tuple[float, float], tuple[float, float], tuple[float, float]] = (
-    (0.0, 90.0),
-    (0.0, 90.0),
-    (0.0, 1.0),
-)
-"""The workspace the cover certifies by default: set points [0, 90]^2 deg, payload [0, 1] kg."""
-DEFAULT_Q0_MAX_DEG = 0.05
-"""Initial offset of each hold [deg] (that of :data:`scara_gym.stability.setpoint.family.HOLD_FAMILY`)."""
-DEFAULT_MAX_CELLS = 256
-"""Certificates a cover computes at most (each takes tens of seconds)."""
-DEFAULT_MIN_Q_DEG = 11.25
-"""Narrowest width of a cell in q1* [deg] (90 / 8)."""
-DEFAULT_MIN_Q2_DEG = 5.625
-"""Narrowest width of a cell in q2* [deg] (90 / 16): finer than q1*, since q2 sets the arm's inertia and q1 only
-the fuzzy PD map's gradient box; the high-payload cells of a high-gain preset need it (docs/results/workspace_hold.md
-lists the cells that do)."""
-DEFAULT_MIN_PAYLOAD_KG = 0.125
-"""Narrowest payload width of a cell [kg] (1 / 8)."""
-BUDGET_REASON = "not attempted: the compute budget ran out"
-"""The reason of a cell the cover never reached."""
-EDGE_MARGIN = 0.05
-"""The smallest certificate margin (:attr:`scara_gym.stability.setpoint.certify.SetpointCertificate.margin`, graded in
-1/s x 1 s and containment slack) at which the cover calls a cell certified. A cell proved with a smaller margin is
-reported as near the edge and split like a failed one: its proof holds on the machine that found it, but a
-last-bit change of the inputs (another BLAS, CPU kernel or solver patch release) moves the SDP's candidate and with
-it the margin (docs/results/workspace_hold.md measures by how much), so a cell proved with a small margin could be
-refused on another machine."""
-NEAR_EDGE_REASON = "near the edge: proved with margin {margin:.3g}, below the reproducibility threshold {edge:g}"
-"""The reason of a cell proved with a margin below :data:`EDGE_MARGIN`."""
+
 QUICK_NOTE = " (quick search: the cell is split rather than searched further)"
 """Appended to the reason of a cell that failed the quick search (:class:`scara_gym.stability.setpoint.methods.LPV`'s
 ``quick``): a cell that can still be split is halved after the SDP's first form fails, since a failing cell's
 full search solves several more SDPs; a cell at the minimum size always gets the full search."""
 
 
-@dataclass(frozen=True)
-class Cell:
-    """A cell of the cover: set points q1* in ``q1_deg``, q2* in ``q2_deg`` [deg], payload in ``payload_kg``
-    [kg]; ``depth``: halvings from the cover's box."""
-
-    q1_deg: tuple[float, float]
-    q2_deg: tuple[float, float]
-    payload_kg: tuple[float, float]
-    depth: int = 0
-
-    def __post_init__(self) -> None:
-        limits = ((-ANGLE_MAX_DEG, ANGLE_MAX_DEG), (-ANGLE_MAX_DEG, ANGLE_MAX_DEG), (0.0, PAYLOAD_MAX_KG))
-        for name, (lo, hi), (a, b) in zip(DIMENSIONS, self.bounds, limits, strict=True):
-            check_within(name, lo, a, b)
-            check_within(name, hi, a, b)
-            if lo > hi:
-                raise ParameterError(f"{name} must be an ordered pair (lo <= hi), got {(lo, hi)}")
-
-    @property
-    def bounds(self) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
-        """(q1, q2, payload) ranges, in :data:`DIMENSIONS` order."""
-        return (self.q1_deg, self.q2_deg, self.payload_kg)
-
-    def width(self, d: int) -> float:
-        """Width of dimension ``d`` (deg or kg)."""
-        lo, hi = self.bounds[d]
-        return hi - lo
-
-    def split(self, d: int) -> tuple[Cell, Cell]:
-        """The two halves along dimension ``d``; they share the midpoint exactly."""
-        if d not in (0, 1, 2):
-            raise ParameterError(f"dimension must be 0, 1 or 2 ({', '.join(DIMENSIONS)}), got {d!r}")
-        lo, hi = self.bounds[d]
-        mid = 0.5 * (lo + hi)
-        b0, b1 = list(self.bounds), list(self.bounds)
-        b0[d], b1[d] = (lo, mid), (mid, hi)
-        return Cell(*b0, depth=self.depth + 1), Cell(*b1, depth=self.depth + 1)  # type: ignore[misc]
-
-    def family(self, q0_max_deg: float = DEFAULT_Q0_MAX_DEG) -> TaskFamily:
-        """The cell's task family: every hold of a set point of the cell (module docstring)."""
-        return hold_box_family((self.q1_deg, self.q2_deg), payload=self.payload_kg, q0_max_deg=q0_max_deg)
-
-    def contains(self, point: tuple[float, float, float]) -> bool:
-        """Whether (q1*, q2*, payload) lies in the closed cell."""
-        return all(lo <= x <= hi for x, (lo, hi) in zip(point, self.bounds, strict=True))
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON form: the three ranges and the depth."""
-        return {
-            "q1_deg": list(self.q1_deg),
-            "q2_deg": list(self.q2_deg),
-            "payload_kg": list(self.payload_kg),
-            "depth": self.depth,
-        }
-
-
-@dataclass(frozen=True)
-class CellResult:
-    """The verdict on one cell: ``certified``, the certificate's ``margin`` and contraction ``rho_total`` per
-    tick (NaN when none), ``reason`` (why not, from the certificate's notes; empty when certified),
-    ``seconds`` spent, ``attempted`` (False for a cell the budget never reached), ``split_along``: the dimension
-    (:data:`DIMENSIONS`) a failed cell was halved along ('' for a leaf)."""
-
-    cell: Cell
-    certified: bool
-    margin: float
-    rho_total: float
-    reason: str
-    seconds: float
-    attempted: bool = True
-    split_along: str = ""
-    evidence: dict[str, Any] | None = None
-    """Why a cell at the minimum size failed (:func:`diagnose_cell`); None otherwise."""
-
-    def to_dict(self) -> dict[str, Any]:
-        """JSON form (non-finite floats as null)."""
-
-        def fin(x: float) -> float | None:
-            return float(x) if math.isfinite(x) else None
-
-        out = self.cell.to_dict()
-        out.update(
-            certified=self.certified,
-            margin=fin(self.margin),
-            rho_total=fin(self.rho_total),
-            seconds=round(self.seconds, 3),
-            attempted=self.attempted,
-        )
-        if not self.certified:
-            out["reason"] = self.reason
-        if self.split_along:
-            out["split_along"] = self.split_along
-        if self.evidence is not None:
-            out["evidence"] = self.evidence
-        return out
-
-
-@dataclass(frozen=True)
-class WorkspaceCover:
-    """Result of :func:`cover_workspace`: the leaf cells (their union is ``box``) with their verdicts.
-
-    ``certified``: every cell certified (so every hold of ``box`` is); false when a cell failed at the minimum
-    size or the budget ran out (``budget_exhausted``). ``certificates``: certificates computed; ``split``: the
-    cells that failed and were halved, with their reasons (not part of the cover)."""
-
-    box: tuple[tuple[float, float], tuple[float, float], tuple[float, float]]
-    cells: tuple[CellResult, ...]
-    q0_max_deg: float
-    seconds: float
-    certificates: int
-    budget_exhausted: bool
-    budget: dict[str, float | int | None] = field(default_factory=dict)
-    split: tuple[CellResult, ...] = ()
-    workers: int = 1
-    edge_margin: float = EDGE_MARGIN
-
-    @property
-    def certified(self) -> bool:
-        """True only when every cell of the box is certified."""
-        return bool(self.cells) and not self.budget_exhausted and all(c.certified for c in self.cells)
-
-    @property
-    def certified_fraction(self) -> float:
-        """Share of the box's volume in certified cells (a degenerate dimension counts as width 1)."""
-
-        def vol(b: tuple[tuple[float, float], ...]) -> float:
-            return float(np.prod([(hi - lo) if hi > lo else 1.0 for lo, hi in b]))
-
-        total = vol(self.box)
-        return sum(vol(c.cell.bounds) for c in self.cells if c.certified) / total
-
-    def failing(self) -> tuple[CellResult, ...]:
-        """The cells not certified (failed at the minimum size, or never reached)."""
-        return tuple(c for c in self.cells if not c.certified)
-
-    def to_json(self) -> dict[str, Any]:
-        """The cover as a JSON-friendly dict: ``certified``, the box, the counts, the cells certified and not."""
-        return {
-            "certified": self.certified,
-            "box": {k: list(v) for k, v in zip(DIMENSIONS, self.box, strict=True)},
-            "q0_max_deg": self.q0_max_deg,
-            "family": "holds of every set point of a cell from rest within "
-            f"{self.q0_max_deg:g} deg, any payload of its range, no load",
-            "method": "lpv",
-            "seconds": round(self.seconds, 2),
-            "certificates": self.certificates,
-            "budget": dict(self.budget),
-            "budget_exhausted": self.budget_exhausted,
-            "workers": self.workers,
-            "edge_margin": self.edge_margin,
-            "environment": solver_environment(),
-            "n_cells": len(self.cells),
-            "n_near_edge": sum(c.reason.startswith("near the edge") for c in self.cells),
-            "n_failed_at_minimum": sum(c.evidence is not None for c in self.cells),
-            "failures_by_kind": _kinds(self.cells),
-            "n_certified": sum(c.certified for c in self.cells),
-            "certified_fraction": self.certified_fraction,
-            "cells_certified": [c.to_dict() for c in self.cells if c.certified],
-            "cells_not_certified": [c.to_dict() for c in self.cells if not c.certified],
-            "cells_split": [c.to_dict() for c in self.split],
-        }
-
-
-def _kinds(cells: tuple[CellResult, ...]) -> dict[str, int]:
-    """Cells that failed at the minimum size, counted by their evidence's kind."""
-    out: dict[str, int] = {}
-    for c in cells:
-        if c.evidence is not None:
-            out[c.evidence["kind"]] = out.get(c.evidence["kind"], 0) + 1
-    return out
-
-
-def check_budget(
-    max_cells: int,
-    min_q_deg: float,
-    min_payload_kg: float,
-    time_limit_s: float | None,
-    min_q2_deg: float = DEFAULT_MIN_Q2_DEG,
-) -> None:
-    """The compute budget of :func:`cover_workspace`: a clear error naming the parameter and its range."""
-    if isinstance(max_cells, bool) or not isinstance(max_cells, int | np.integer) or max_cells < 1:
-        raise ParameterError(f"max_cells must be an integer >= 1, got {max_cells!r}")
-    check_positive("min_q_deg", min_q_deg)
-    check_positive("min_q2_deg", min_q2_deg)
-    check_positive("min_payload_kg", min_payload_kg)
-    if time_limit_s is not None:
-        check_positive("time_limit_s", time_limit_s)
-
-
 def _check_box(
     box: tuple[tuple[float, float], ...],
 ) -> tuple[tuple[float, float], tuple[float, float], tuple[float, float]]:
+    """The box as three (lo, hi) float pairs, checked as a :class:`Cell` is."""
     if len(box) != 3:
         raise ParameterError(f"box must give three ranges ({', '.join(DIMENSIONS)}), got {len(box)}")
     b = tuple((float(lo), float(hi)) for lo, hi in box)
@@ -284,7 +82,22 @@ def _splittable(cell: Cell, minimum: tuple[float, float, float]) -> list[int]:
 def spread(laws: tuple[JointLaw, JointLaw], cell: Cell, q0_max_deg: float = DEFAULT_Q0_MAX_DEG) -> float:
     """How wide the cell's uncertainty sets are: the relative widths (width / |centre|) of the inverse-inertia
     box's three entries (q2, payload) plus those of the PD map's gradient intervals per joint (q1, q2; points
-    for a linear I-PD), at the certificate's starting region. The cheap score that picks the split."""
+    for a linear I-PD), at the certificate's starting region. The cheap score that picks the split.
+
+    Parameters
+    ----------
+    laws : tuple of JointLaw
+        The two joint laws.
+    cell : Cell
+        The cell (set points [deg], payload [kg]).
+    q0_max_deg : float
+        Initial offset of every hold [deg].
+
+    Returns
+    -------
+    float
+        The sum of the relative widths (dimensionless, >= 0; 0 for point sets).
+    """
     from scara_gym.stability.setpoint.certify import SMALL_REGION
     from scara_gym.stability.setpoint.ldi import coefficient_intervals
     from scara_gym.stability.setpoint.lpv.plant import inertia_box
@@ -307,7 +120,29 @@ def split_dimension(
 ) -> int:
     """The dimension of ``dims`` to halve ``cell`` along: the one whose wider half has the smallest
     :func:`spread`; a dimension the uncertainty sets do not depend on (both halves as the cell: q1 for a linear
-    I-PD) only when no other is left; ties go to the widest relative to the box's unit (90 deg, 1 kg)."""
+    I-PD) only when no other is left; ties go to the widest relative to the box's unit (90 deg, 1 kg).
+
+    Parameters
+    ----------
+    laws : tuple of JointLaw
+        The two joint laws.
+    cell : Cell
+        The cell to halve (set points [deg], payload [kg]).
+    dims : list of int
+        The dimensions it may be halved along (indices of :data:`DIMENSIONS`).
+    q0_max_deg : float
+        Initial offset of every hold [deg].
+
+    Returns
+    -------
+    int
+        The dimension chosen, one of ``dims``.
+
+    Raises
+    ------
+    ParameterError
+        ``dims`` empty, or a dimension not 0, 1 or 2.
+    """
     if not dims:
         raise ParameterError("dims must name at least one dimension to split")
     parent = spread(laws, cell, q0_max_deg)
@@ -329,7 +164,34 @@ def certify_cell(
     quick: bool = False,
 ) -> CellResult:
     """One cell's set-point certificate (the LPV method; ``quick``: its fast search, for a cell the cover can still
-    split); an arithmetic failure inside it is a 'not certified' with its reason."""
+    split); an arithmetic failure inside it is a 'not certified' with its reason.
+
+    Parameters
+    ----------
+    laws : tuple of JointLaw
+        The two joint laws.
+    cell : Cell
+        The cell (set points [deg], payload [kg]).
+    q0_max_deg : float
+        Initial offset of every hold [deg].
+    kp : {'bounded', 'vertices'}
+        The certificate's PD-gradient treatment.
+    arm : ArmParams
+        The arm certified (its own payload ignored: the cell's payload range is the family's).
+    quick : bool
+        The LPV method's fast search (:data:`QUICK_NOTE` is appended to a failure's reason).
+
+    Returns
+    -------
+    CellResult
+        The verdict, the certificate's margin and contraction per tick (NaN when the certificate failed), the
+        reason of a failure and the seconds spent [s].
+
+    Raises
+    ------
+    ParameterError
+        A law, ``kp`` or arm the certificate refuses.
+    """
     from scara_gym.stability.setpoint.certify import certify_setpoint
     from scara_gym.stability.setpoint.methods import LPV
 
@@ -351,98 +213,6 @@ def certify_cell(
     return CellResult(cell, bool(c.certified), float(c.margin), float(c.rho_total), reason, time.perf_counter() - t0)
 
 
-DIAGNOSIS_HOLDS = 24
-"""Holds :func:`diagnose_cell` simulates in a failed cell (its 8 corners with both signs of offset, then seeded)."""
-DIAGNOSIS_HORIZON_S = 10.0
-"""How long each of them is simulated [s] (the slowest certified mode's time constant is 3-5 s)."""
-UNSTABLE_RADIUS = 1.0 + 1e-9
-"""A linearisation whose spectral radius exceeds this is unstable beyond the eigensolver's error."""
-
-
-def diagnose_cell(
-    laws: tuple[JointLaw, JointLaw], cell: Cell, q0_max_deg: float = DEFAULT_Q0_MAX_DEG, arm: ArmParams = THESIS_ARM
-) -> dict[str, Any]:
-    """Why a cell at the minimum size is not certified: evidence that the failure is real, or that none was found.
-
-    The loop is linearised at rest at the holds of the cell's 8 corners and its centre (the exact local verdict,
-    :func:`scara_gym.stability.circle.certificate.local_stability` with the linearised arm at that q2 and payload), and
-    :data:`DIAGNOSIS_HOLDS` holds of the cell are simulated on the nonlinear arm for :data:`DIAGNOSIS_HORIZON_S`
-    (:func:`scara_gym.stability.checks.workspace_attack.attack_cell`).
-
-    Parameters
-    ----------
-    laws : tuple of JointLaw
-        The two joint laws.
-    cell : Cell
-        The cell (set points [deg], payload [kg]).
-    q0_max_deg : float
-        The holds' initial offset [deg].
-    arm : ArmParams
-        The arm (its own payload ignored).
-
-    Returns
-    -------
-    dict
-        ``kind``: 'unstable linearisation' (a hold of the cell is locally unstable: no certificate can exist),
-        'simulated hold diverges' (one of the simulated holds diverged or grew), or 'no counterexample' (every
-        linearisation is stable and every simulated hold stayed bounded: the SDP found no proof, which does not
-        show that none exists); ``max_spectral_radius`` and the hold ``at`` which it occurs (q1, q2 [deg], payload
-        [kg]); ``holds_simulated``, ``holds_diverged``, ``holds_grew`` (final error above the initial one);
-        ``worst_final_error_deg``; ``horizon_s``.
-    """
-    from scara_gym.stability.checks.workspace_attack import attack_cell, hold_tasks
-    from scara_gym.stability.circle.certificate import local_stability
-    from scara_gym.stability.setpoint.certify import REGION_CAP
-
-    (a0, a1), (b0, b1), (m0, m1) = cell.bounds
-    points = [(a, b, m) for a in (a0, a1) for b in (b0, b1) for m in (m0, m1)]
-    points.append((0.5 * (a0 + a1), 0.5 * (b0 + b1), 0.5 * (m0 + m1)))
-    worst, at = -math.inf, points[0]
-    for q1, q2, m in points:
-        r = local_stability(laws, (q1, q2), "linear", payload=m, arm=arm.with_payload(0.0)).spectral_radius
-        if r > worst:
-            worst, at = float(r), (q1, q2, m)
-    tasks = hold_tasks(cell, DIAGNOSIS_HOLDS, seed=0, q0_max_deg=max(q0_max_deg, 1e-6))
-    with np.errstate(all="ignore"):  # a diverging hold overflows: that is its verdict, not a warning
-        res = attack_cell(laws, tasks, REGION_CAP, horizon=DIAGNOSIS_HORIZON_S)
-    fin = np.where(res.diverged, np.inf, res.final_error)
-    grew = ~res.diverged & (res.final_error > res.initial_error)
-    if worst > UNSTABLE_RADIUS:
-        kind = "unstable linearisation"
-    elif bool(res.diverged.any() or grew.any()):
-        kind = "simulated hold diverges"
-    else:
-        kind = "no counterexample"
-    return {
-        "kind": kind,
-        "max_spectral_radius": worst,
-        "at": {"q1_deg": at[0], "q2_deg": at[1], "payload_kg": at[2]},
-        "holds_simulated": len(tasks),
-        "holds_diverged": int(res.diverged.sum()),
-        "holds_grew": int(grew.sum()),
-        "worst_final_error_deg": float(np.max(fin)) if np.all(np.isfinite(fin)) else None,
-        "horizon_s": DIAGNOSIS_HORIZON_S,
-    }
-
-
-def evidence_reason(evidence: dict[str, Any], reason: str) -> str:
-    """The reason of a cell that failed at the minimum size, with its :func:`diagnose_cell` evidence in words."""
-    at = evidence["at"]
-    where = f"({at['q1_deg']:g}, {at['q2_deg']:g}) deg, {at['payload_kg']:g} kg"
-    if evidence["kind"] == "unstable linearisation":
-        r = evidence["max_spectral_radius"]
-        return f"not stable: the loop linearised at the hold {where} has spectral radius {r:.6f} > 1"
-    if evidence["kind"] == "simulated hold diverges":
-        return (
-            f"not stable: {evidence['holds_diverged']} of {evidence['holds_simulated']} simulated holds diverged and "
-            f"{evidence['holds_grew']} ended farther from their set point than they started"
-        )
-    return (
-        f"{reason} (no counterexample: linearisations stable, largest spectral radius "
-        f"{evidence['max_spectral_radius']:.6f} at {where}; {evidence['holds_simulated']} simulated holds bounded)"
-    )
-
-
 def _cell_job(
     laws: tuple[JointLaw, JointLaw],
     cell: Cell,
@@ -454,7 +224,7 @@ def _cell_job(
 ) -> CellResult:
     """One cell, as a worker of the cover runs it: the certificate (its quick search while the cell can still be
     split, the full one at the minimum size), the reproducibility threshold (:data:`EDGE_MARGIN`), and, for a
-    cell at the minimum size that fails, :func:`diagnose_cell`."""
+    cell at the minimum size that fails, :func:`~scara_gym.stability.checks.workspace_diagnosis.diagnose_cell`."""
     res = certify_cell(laws, cell, q0_max_deg, kp, arm, quick=bool(_splittable(cell, minimum)))
     if res.certified and res.margin < edge:
         res = dataclasses.replace(res, certified=False, reason=NEAR_EDGE_REASON.format(margin=res.margin, edge=edge))
@@ -469,7 +239,25 @@ def _cell_job(
 
 @dataclass(frozen=True)
 class CellJob:
-    """One cell's job with the cover's settings bound (picklable, for the worker processes): :func:`_cell_job`."""
+    """One cell's job with the cover's settings bound (picklable, for the worker processes): :func:`_cell_job`.
+
+    Calling it with a :class:`Cell` returns that cell's :class:`CellResult`.
+
+    Attributes
+    ----------
+    laws : tuple of JointLaw
+        The two joint laws.
+    q0_max_deg : float
+        Initial offset of every hold [deg].
+    kp : {'bounded', 'vertices'}
+        The certificate's PD-gradient treatment.
+    arm : ArmParams
+        The arm certified (its own payload ignored).
+    minimum : (float, float, float)
+        The narrowest cell widths: q1* [deg], q2* [deg], payload [kg].
+    edge : float
+        The smallest margin at which a cell is called certified (:data:`EDGE_MARGIN`).
+    """
 
     laws: tuple[JointLaw, JointLaw]
     q0_max_deg: float
@@ -483,7 +271,13 @@ class CellJob:
 
 
 def default_workers() -> int:
-    """Processes a cover uses by default: one per core this process may run on."""
+    """Processes a cover uses by default: one per core this process may run on.
+
+    Returns
+    -------
+    int
+        The cores in this process's affinity mask (the CPU count where there is none), at least 1.
+    """
     try:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # not Linux
@@ -534,7 +328,25 @@ class _Runner:
 
 def start_cells(box: tuple[tuple[float, float], ...], grid: tuple[int, int, int]) -> list[Cell]:
     """The cover's first cells: ``box`` halved ``log2(grid[d])`` times along each dimension d (so every boundary
-    is a midpoint the halving itself would make), in breadth-first order."""
+    is a midpoint the halving itself would make), in breadth-first order.
+
+    Parameters
+    ----------
+    box : three (lo, hi) pairs
+        q1* [deg], q2* [deg], payload [kg].
+    grid : three powers of two
+        The number of cells per dimension (q1*, q2*, payload).
+
+    Returns
+    -------
+    list of Cell
+        ``grid[0] * grid[1] * grid[2]`` cells whose union is ``box``.
+
+    Raises
+    ------
+    ParameterError
+        ``grid`` not three integers >= 1 that are powers of two, or a range of ``box`` outside its limits.
+    """
     if len(grid) != 3 or any(isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 1 for n in grid):
         raise ParameterError(f"start_grid must be three integers >= 1 (q1, q2, payload), got {grid!r}")
     if any(n & (n - 1) for n in grid):
@@ -640,7 +452,7 @@ def cover_workspace(
     -------
     WorkspaceCover
         The leaf cells, sorted by their bounds, with their verdicts; a cell that failed at the minimum size
-        carries :func:`diagnose_cell`'s evidence.
+        carries :func:`~scara_gym.stability.checks.workspace_diagnosis.diagnose_cell`'s evidence.
 
     Raises
     ------
