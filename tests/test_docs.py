@@ -152,6 +152,18 @@ def test_plain_text_formulas_of_the_docstrings_are_escaped_for_rest() -> None:
     assert scara_pages.rst_roles_to_myst(":class:`~a.B` and :func:`c`") == "{class}`~a.B` and {func}`c`"
 
 
+def test_a_class_a_module_re_exports_is_documented_where_it_is_defined_only() -> None:
+    from scara_gym.stability.setpoint import cells, workspace
+
+    moved = scara_pages.reexported_classes(workspace.__name__)
+    assert moved == ["Cell", "CellResult", "WorkspaceCover"] and all(
+        getattr(cells, n) is getattr(workspace, n) for n in moved
+    )
+    assert f":exclude-members: {', '.join(moved)}" in scara_pages.api_page(workspace.__name__)
+    assert ":exclude-members:" not in scara_pages.api_page(cells.__name__)
+    assert scara_pages.reexported_classes("scara_gym.stability") == []  # the face's page, not indexed, shows them
+
+
 def test_raw_markup_is_found_in_a_page_that_shows_it() -> None:
     shown = (
         "<p>A polynomial is a coefficient array **highest power first**, a *core* holds slots, see "

@@ -131,8 +131,20 @@ def public_modules() -> list[str]:
     return sorted(set(found))
 
 
+def reexported_classes(module: str) -> list[str]:
+    """The classes a module (not a package) lists in ``__all__`` but defines elsewhere: their page is the defining
+    module's, since a class documented twice makes every type description that names it ambiguous."""
+    mod = importlib.import_module(module)
+    if hasattr(mod, "__path__"):  # a package face: its page is not indexed, so it documents what it re-exports
+        return []
+    return [
+        n for n in getattr(mod, "__all__", ()) if inspect.isclass(obj := getattr(mod, n)) and obj.__module__ != module
+    ]
+
+
 def api_page(module: str) -> str:
     """The autodoc page of one module."""
+    moved = reexported_classes(module)
     return "\n".join(
         [
             f"# `{module}`",
@@ -140,6 +152,7 @@ def api_page(module: str) -> str:
             "```{eval-rst}",
             f".. automodule:: {module}",
             "   :members:",
+            *([f"   :exclude-members: {', '.join(moved)}"] if moved else []),
             "   :no-index:" if hasattr(importlib.import_module(module), "__path__") else "",
             "```",
             "",

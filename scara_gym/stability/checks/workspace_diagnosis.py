@@ -1,5 +1,5 @@
 """Why a cell of the workspace cover failed at the minimum size (:mod:`scara_gym.stability.setpoint.workspace`): the
-loop linearised at the cell's corner holds, and nonlinear simulations of its holds
+loop linearised at the holds of the cell's corners and centre, and nonlinear simulations of its holds
 (:mod:`scara_gym.stability.checks.workspace_attack`). Evidence that a failure is real, or that none was found; not
 part of the proof."""
 
