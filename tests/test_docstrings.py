@@ -19,12 +19,7 @@ import pytest
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "docs" / "_ext"))
 from scara_pages import public_modules
 
-PENDING: frozenset[str] = frozenset(
-    {
-        "scara_gym.stability.checks.workspace_attack",
-        "scara_gym.stability.setpoint.workspace",
-    }
-)
+PENDING: frozenset[str] = frozenset()
 """Modules whose docstrings do not have their sections yet (issue 32); each leaves this list when it gets them."""
 
 _HEADER = re.compile(r"^([A-Z][A-Za-z ]*)\n-{3,}[ \t]*$", re.M)
