@@ -404,3 +404,14 @@ def test_cli_task_family_refusals_come_back_as_json(capsys: pytest.CaptureFixtur
     out = json.loads(capsys.readouterr().out)
     assert out["certified"] is False and out["certified_fraction"] == 0.0 and len(out["cells"]) == 6
     assert all(c["certified"] is False and c["reason"] for c in out["cells"])
+
+
+def test_a_failed_single_joint_leaf_is_strict_json() -> None:
+    """A free hold that was never certified (its rate unknown) comes back as JSON without NaN."""
+    import json
+
+    cell = TaskCell(payload=(0.875, 1.0), offset_deg=((-0.5, 0.5), (-0.5, 0.5)), joints="1")
+    v = certify_task(THESIS_IPD, cell, max_leaves=1)
+    assert not v.certified and v.reason
+    out = json.loads(json.dumps(v.to_json(), allow_nan=False))
+    assert out["leaves"][0]["hold"]["rho_per_tick"] is None

@@ -313,8 +313,8 @@ class LeafResult:
         if self.hold is not None:
             out["hold"] = {
                 "certified": self.hold.certified,
-                "rho_per_tick": self.hold.rho,
-                "capture_level": self.hold.c_cap,
+                "rho_per_tick": self.hold.rho if math.isfinite(self.hold.rho) else None,
+                "capture_level": self.hold.c_cap if math.isfinite(self.hold.c_cap) else None,
                 "region": self.hold.region,
             }
         return out
