@@ -1,2 +1,3 @@
 """The LPV set-point method's pieces: the inertia box with the exact ZOH at its corners (:mod:`.plant`), the loop
-over it with its norm-bounded uncertainty (:mod:`.loop`) and the SDP with its numpy proof (:mod:`.sdp`)."""
+over it with its norm-bounded uncertainty (:mod:`.loop`), the SDP (:mod:`.sdp`) and its numpy proof
+(:mod:`.proof`)."""

@@ -22,7 +22,7 @@ gradients): writing an admissible p_b as Delta_b F_b(theta) x~ with ||Delta_b|| 
 sum_b E_b(theta) Delta_b F_b(theta) x~ is multi-affine in theta, hence the convex combination, with the
 multilinear weights, of the vertex steps with p_vb = Delta_b F_vb x~, each admissible at its vertex; the norm
 is convex. The multipliers may differ per vertex (docs/stability/vertex.md has the proof). The SDP (cvxpy,
-Clarabel) only proposes P and tau: :func:`scara_gym.stability.setpoint.lpv.sdp.verify` checks that structure and
+Clarabel) only proposes P and tau: :func:`scara_gym.stability.setpoint.lpv.proof.verify` checks that structure and
 recomputes every Q_v in numpy, requiring lambda_max(Q_v) <= -1e-9 ||P|| at the reported rho, and P positive
 definite with margin.
 """

@@ -1,14 +1,13 @@
-"""The SDP that proposes the 'lpv' method's common Lyapunov function, and the numpy check that proves it
-(:mod:`scara_gym.stability.setpoint.lpv.loop` builds the loop's vertices and norm-bounded blocks).
+"""The SDP that proposes the 'lpv' method's common Lyapunov function (:mod:`scara_gym.stability.setpoint.lpv.loop`
+builds the loop's vertices and norm-bounded blocks; :mod:`scara_gym.stability.setpoint.lpv.proof` proves it).
 
 At every vertex v of the loop, with S-procedure multipliers tau >= 0,
 Q_v = [A_v E_v]' P [A_v E_v] - blockdiag(rho^2 P - sum tau_b F_b' F_b, diag(tau)) <= 0.
 Clarabel (through cvxpy) only proposes P and tau, in several forms (Schur, balanced, shaped), each retried with
 other solver settings and, when its answer misses the check, re-centred at it (:func:`refine`). The proof is
-:func:`verify`: the loop has the structure under which its vertices cover its parameter box
-(:func:`vertices_cover_box`: every block's E_b or F_b is the same at all vertices; docs/stability/vertex.md),
-and every Q_v recomputed in numpy has lambda_max(Q_v) <= -1e-9 ||P||, with P positive definite with that
-margin. A solver's status is never read as a certificate.
+:func:`~scara_gym.stability.setpoint.lpv.proof.verify` (in numpy, of its own module): the loop has the structure
+under which its vertices cover its parameter box and every Q_v recomputed in numpy has lambda_max(Q_v) <= -1e-9
+||P||, with P positive definite with that margin. A solver's status is never read as a certificate.
 """
 
 from __future__ import annotations
@@ -23,6 +22,12 @@ from scipy.linalg import solve_discrete_lyapunov
 from scara_gym.stability.setpoint.assessment import SCALE
 from scara_gym.stability.setpoint.ldi import N_STATE
 from scara_gym.stability.setpoint.lpv.loop import LoopLPV
+from scara_gym.stability.setpoint.lpv.proof import FLOAT_SAFETY as FLOAT_SAFETY
+from scara_gym.stability.setpoint.lpv.proof import VERIFY_MARGIN as VERIFY_MARGIN
+from scara_gym.stability.setpoint.lpv.proof import verified_rho as verified_rho
+from scara_gym.stability.setpoint.lpv.proof import verify as verify
+from scara_gym.stability.setpoint.lpv.proof import verify_vertices as verify_vertices
+from scara_gym.stability.setpoint.lpv.proof import vertices_cover_box as vertices_cover_box
 
 SOLVER_BASE: dict[str, float | int | bool] = {
     "max_iter": 300,
@@ -47,15 +52,11 @@ CLARABEL_RETRIES: tuple[dict[str, float | int | bool], ...] = ({**SOLVER_BASE, "
 Clarabel's equilibration the slow mode's tiny room (~1e-4 per tick) is not scaled away."""
 LAST_STATUS = ["none"]
 """The last SDP's solver status (diagnostics only: never a proof)."""
-FLOAT_SAFETY = 10.0
-"""Factor on :func:`_rounding_bound`'s first-order floating-point error bound of the numpy check."""
 TAU_LOG_RANGE = 80.0
 """:func:`best_tau`'s log tau_b is clipped to this distance from its start (the p block's own need): a block
 without uncertainty (F_b = 0) wants tau_b -> infinity, and an unbounded search runs past exp's range."""
 TAU_LOG_MAX = 690.0
 """Absolute bound on :func:`best_tau`'s log tau (exp(690) is finite in float64)."""
-VERIFY_MARGIN = 1e-9
-"""Relative margin of the numpy check: lambda_max(Q_v) <= -VERIFY_MARGIN ||P||, lambda_min(P) >= it ||P||."""
 
 
 def solver_environment() -> dict[str, Any]:
@@ -181,7 +182,7 @@ def solve_sdp(
     loop: LoopLPV, rho: float, mu: float = 0.0, settings: dict[str, float | int | bool] | None = None
 ) -> tuple[np.ndarray, np.ndarray] | None:
     """A candidate (P, tau) from the SDP at contraction ``rho`` (Clarabel); None if the solver finds none. Only a
-    candidate: the proof is :func:`verify`.
+    candidate: the proof is :func:`~.proof.verify`.
 
     In balanced coordinates (:func:`_balance`) X = I + Y; each vertex's block matrix -Q_v is written as its
     constant part at Y = 0, tau = 0 (computed in numpy: small entries, no cancellation left to the solver)
@@ -247,160 +248,6 @@ def solve_sdp(
     return W.T @ Xv @ W, tv if nb else np.zeros((nv, 0))
 
 
-def vertices_cover_box(loop: LoopLPV) -> bool:
-    """Whether the vertex conditions of ``loop`` prove its whole parameter box: every block's E_b or F_b is the
-    same at all vertices, so that for any x~ and ||Delta_b|| <= 1 the step A x~ + sum_b E_b Delta_b F_b x~ is
-    multi-affine in the parameters and a convex combination of admissible vertex steps
-    (docs/stability/vertex.md). The multipliers tau may differ per vertex either way.
-
-    Parameters
-    ----------
-    loop : LoopLPV
-        The loop's vertices and blocks.
-
-    Returns
-    -------
-    bool
-        True if the vertices cover the box.
-    """
-    for rs, ps in loop.blocks:
-        Eb, Fb = loop.E[:, :, ps], loop.F[:, rs]
-        if not (
-            np.array_equal(Eb, np.broadcast_to(Eb[:1], Eb.shape))
-            or np.array_equal(Fb, np.broadcast_to(Fb[:1], Fb.shape))
-        ):
-            return False
-    return True
-
-
-def verify(
-    loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho: float, W: np.ndarray | None = None
-) -> tuple[bool, float]:
-    """The numpy proof: :func:`vertices_cover_box` and :func:`verify_vertices`.
-
-    Parameters
-    ----------
-    loop, P, tau, rho, W
-        As :func:`verify_vertices`.
-
-    Returns
-    -------
-    ok : bool
-        Whether the conditions hold.
-    worst : float
-        :func:`verify_vertices`' worst value (inf when the vertices do not cover the box).
-    """
-    if not vertices_cover_box(loop):
-        return False, math.inf
-    return verify_vertices(loop, P, tau, rho, W)
-
-
-def verify_vertices(
-    loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho: float, W: np.ndarray | None = None
-) -> tuple[bool, float]:
-    """The vertex conditions in numpy: every Q_v <= -VERIFY_MARGIN ||X|| at ``rho`` after its floating-point
-    error, and X > 0 likewise, X = P in the coordinates x^ = W x (default: the scaled ones; a congruence changes
-    no sign, it only sets the scale the margin is relative to). They prove the box only with
-    :func:`vertices_cover_box`.
-
-    Each p block is first scaled by the congruence diag(I, d_b I), d_b = sqrt(||X|| / tau_b), which changes no
-    sign and keeps Q's entries near ||X|| (multipliers reach 1e14, and Q = E'XE - tau I would then lose its
-    sign to rounding). The error bound (:func:`_rounding_bound`) covers forming Q and its eigenvalues.
-
-    Parameters
-    ----------
-    loop : LoopLPV
-        The loop's vertices and blocks.
-    P : ndarray
-        (10, 10) the candidate Lyapunov matrix.
-    tau : ndarray
-        (V, n_blocks) the S-procedure multipliers, >= 0.
-    rho : float
-        The contraction per tick to prove [-].
-    W : ndarray or None
-        The coordinates x^ = W x (None: the scaled ones).
-
-    Returns
-    -------
-    ok : bool
-        Whether every condition holds.
-    worst : float
-        The worst (lambda_max(Q_v) + its error bound) / ||X|| [-].
-    """
-    W = np.diag(SCALE) if W is None else W
-    Wi = np.linalg.inv(W)
-    X = Wi.T @ P @ Wi
-    X = 0.5 * (X + X.T)
-    if not (np.all(np.isfinite(X)) and np.all(np.isfinite(tau))) or np.any(tau < 0):
-        return False, math.inf
-    nx = float(np.linalg.norm(X, 2))
-    n = X.shape[0]
-    if float(np.linalg.eigvalsh(X)[0]) < VERIFY_MARGIN * nx + _rounding_bound(n, [np.abs(X)]):
-        return False, math.inf
-    As = W @ loop.A @ Wi
-    Es = W @ loop.E
-    Fs = loop.F @ Wi
-    absX = np.abs(X)
-    worst = -math.inf
-    for v in range(As.shape[0]):
-        d = np.ones(Es.shape[2])
-        for b, (_, ps) in enumerate(loop.blocks):
-            if tau[v, b] > 0:
-                d[ps] = math.sqrt(nx / tau[v, b])
-        AE = np.hstack([As[v], Es[v] * d])
-        Q = AE.T @ X @ AE
-        Q[:n, :n] -= rho * rho * X
-        terms = [np.abs(AE).T @ absX @ np.abs(AE), rho * rho * absX]
-        for b, (rs, ps) in enumerate(loop.blocks):
-            FF = Fs[v, rs].T @ Fs[v, rs]
-            Q[:n, :n] += tau[v, b] * FF
-            k = ps.stop - ps.start
-            Q[n + ps.start : n + ps.stop, n + ps.start : n + ps.stop] -= tau[v, b] * d[ps.start] ** 2 * np.eye(k)
-            terms += [tau[v, b] * (np.abs(Fs[v, rs]).T @ np.abs(Fs[v, rs])), tau[v, b] * d[ps.start] ** 2 * np.eye(k)]
-        Q = 0.5 * (Q + Q.T)
-        err = _rounding_bound(Q.shape[0], terms)
-        worst = max(worst, (float(np.linalg.eigvalsh(Q)[-1]) + err) / nx)
-    return worst <= -VERIFY_MARGIN, worst
-
-
-def _rounding_bound(m: int, terms: list[np.ndarray]) -> float:
-    """An upper bound on the floating-point error of a computed m x m symmetric matrix's extreme eigenvalue, from
-    the absolute values of the terms it was summed from: :data:`FLOAT_SAFETY` m^2 u sum ||term||_F (each
-    product's and sum's rounding, |fl(A'XA) - A'XA| <= 2 m u |A|'|X||A| to first order, then the eigensolver's
-    backward error, p(m) u ||Q||), u the unit roundoff."""
-    u = float(np.finfo(float).eps) / 2.0
-    return FLOAT_SAFETY * m * m * u * sum(float(np.linalg.norm(t)) for t in terms)
-
-
-def verified_rho(loop: LoopLPV, P: np.ndarray, tau: np.ndarray, rho_sdp: float) -> float:
-    """The smallest rho in [rho_sdp, 1) (bisection, 30 steps) that :func:`verify` accepts.
-
-    Parameters
-    ----------
-    loop, P, tau
-        As :func:`verify_vertices`.
-    rho_sdp : float
-        The contraction the SDP was asked for [-].
-
-    Returns
-    -------
-    float
-        The verified contraction per tick [-]; 1 if none.
-    """
-    lo, hi = rho_sdp, 1.0
-    if not verify(loop, P, tau, hi - 1e-15)[0]:
-        return 1.0
-    if verify(loop, P, tau, lo)[0]:
-        return lo
-    for _ in range(30):
-        mid = 0.5 * (lo + hi)
-        if verify(loop, P, tau, mid)[0]:
-            hi = mid
-        else:
-            lo = mid
-    return hi
-
-
 def _q_parts(loop: LoopLPV, X: np.ndarray, W: np.ndarray, v: int) -> tuple[np.ndarray, list[np.ndarray]]:
     """Q_v at tau = 0 and rho = 0 (``base``) and the matrix each block's tau multiplies, in the coordinates W."""
     Wi = np.linalg.inv(W)
@@ -414,7 +261,7 @@ def _q_parts(loop: LoopLPV, X: np.ndarray, W: np.ndarray, v: int) -> tuple[np.nd
 def best_tau(loop: LoopLPV, P: np.ndarray, rho: float, W: np.ndarray) -> tuple[np.ndarray, float]:
     """S-procedure multipliers for a fixed P: per vertex, tau >= 0 minimising lambda_max(Q_v) / ||X|| (a convex
     function of tau; Powell's method on log tau from a balanced start, clipped to :data:`TAU_LOG_RANGE` around
-    it). Any tau is sound: :func:`verify` checks it.
+    it). Any tau is sound: :func:`~.proof.verify` checks it.
 
     Parameters
     ----------
@@ -593,7 +440,7 @@ def refine(
     iterations: int = REFINE_ITERATIONS,
     trust: float = REFINE_TRUST,
 ) -> tuple[np.ndarray, np.ndarray] | None:
-    """Re-centre the SDP at a candidate (P, tau) that misses :func:`verify`.
+    """Re-centre the SDP at a candidate (P, tau) that misses :func:`~.proof.verify`.
 
     In coordinates where P is the identity (x^ = W x, W'W = P), each vertex's -Q_v at the candidate is computed in
     numpy, and Clarabel only finds a correction (Y, dtau), -trust I <= Y <= trust I, tau + dtau >= 0, maximising the
@@ -607,7 +454,7 @@ def refine(
     loop : LoopLPV
         The loop's vertices and blocks.
     P, tau
-        The candidate that missed, as :func:`verify_vertices` takes it.
+        The candidate that missed, as :func:`~.proof.verify_vertices` takes it.
     rho : float
         The contraction per tick to prove [-].
     iterations : int
@@ -618,7 +465,7 @@ def refine(
     Returns
     -------
     tuple of ndarray or None
-        (P, tau) that pass :func:`verify`, or None; a candidate only.
+        (P, tau) that pass :func:`~.proof.verify`, or None; a candidate only.
     """
     import cvxpy as cp
 
@@ -728,7 +575,6 @@ def lyapunov_candidate(
 __all__ = [
     "CLARABEL_RETRIES",
     "CLARABEL_SETTINGS",
-    "FLOAT_SAFETY",
     "LAST_STATUS",
     "REFINE_CANDIDATES",
     "REFINE_ITERATIONS",
@@ -738,15 +584,10 @@ __all__ = [
     "SOLVER_BASE",
     "TAU_LOG_MAX",
     "TAU_LOG_RANGE",
-    "VERIFY_MARGIN",
     "best_tau",
     "lyapunov_candidate",
     "refine",
     "solve_sdp",
     "solve_sdp_schur",
     "solver_environment",
-    "verified_rho",
-    "verify",
-    "verify_vertices",
-    "vertices_cover_box",
 ]
