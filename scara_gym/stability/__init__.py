@@ -4,8 +4,8 @@
   :mod:`.published.thesis`; the plant's true H-infinity norm, infinite, in :mod:`.published.norms`; the fuzzy
   maps' true slopes and sectors in :mod:`.published.gains`).
 - :mod:`.circle`: the circle criterion (sound, for the linearised arm, under signal bounds): :func:`certify`,
-  :func:`certify_box` and :func:`local_stability` in :mod:`.circle.certificate`, with its plant, its sectors and
-  its search for the scaling D beside it.
+  :func:`certify_box` in :mod:`.circle.certificate` (:func:`local_stability` in :mod:`.circle.local`), with its
+  nominal loop, its plant, its sectors and its search for the scaling D beside it.
 - :mod:`.setpoint`: the set-point certificate (sound, for the nonlinear arm, over a task family):
   :func:`certify_setpoint` over a :class:`TaskFamily` and its invariant :class:`Region`, the methods as objects
   (:class:`LPV`, the default, with its plant, loop and SDP in :mod:`.setpoint.lpv`; :class:`FrozenCell`), and
@@ -34,9 +34,11 @@ CONSTRAINT_MODES: tuple[str, ...] = ("thesis", "sound", "none")
 
 _EXPORTS: dict[str, str] = {
     **dict.fromkeys(
-        ("Certificate", "LocalStability", "METHOD", "certify", "certify_box", "local_stability", "loop_system"),
+        ("Certificate", "METHOD", "certify", "certify_box"),
         "circle.certificate",
     ),
+    **dict.fromkeys(("LocalStability", "local_stability"), "circle.local"),
+    **dict.fromkeys(("loop_system",), "circle.loop"),
     **dict.fromkeys(("DiscretePlant", "PLANT_KINDS", "discrete_plant"), "circle.plant"),
     **dict.fromkeys(("Sector", "SectorRegion"), "circle.sectors"),
     **dict.fromkeys(("CONSTRAINT_CAP", "constraint_values"), "constraints"),

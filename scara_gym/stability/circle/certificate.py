@@ -45,8 +45,9 @@ Method (circle criterion by loop transformation and the scaled small-gain theore
 What is certified, honestly:
 
 * BIBO/ISS, not convergence to a non-zero set point: the sectors bound F / sigma, not the map's slopes
-  around an equilibrium y = sp != 0. :func:`local_stability` (Lyapunov's indirect method at the set point)
-  gives that verdict; a certified loop can settle slowly or with an offset from the set point.
+  around an equilibrium y = sp != 0. :func:`~scara_gym.stability.circle.local.local_stability` (Lyapunov's
+  indirect method at the set point) gives that verdict; a certified loop can settle slowly or with an offset from
+  the set point.
 * Locally: with ``region=None`` and ``sat_lower=0`` the sectors hold everywhere, but then phi_PD = 0 and
   psi = 0 are admissible, and an integrating arm with an integral controller and no proportional action is
   not stable: no law of this structure can be certified globally (saturating integral loops do wind up).
@@ -74,9 +75,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
-from scara_gym.errors import ParameterError, check_choice, check_finite, check_nonnegative, check_positive
+from scara_gym.errors import ParameterError, check_choice, check_nonnegative, check_positive
 from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams, check_no_coulomb
 from scara_gym.stability.circle.dscale import best_scaling
+from scara_gym.stability.circle.local import LocalStability as LocalStability
+from scara_gym.stability.circle.local import local_stability as local_stability
+from scara_gym.stability.circle.loop import LoopSystem as LoopSystem
+from scara_gym.stability.circle.loop import loop_system as loop_system
 from scara_gym.stability.circle.plant import DiscretePlant, PlantKind, discrete_plant
 from scara_gym.stability.circle.sectors import (
     DEFAULT_REGION,
@@ -88,92 +93,6 @@ from scara_gym.stability.circle.sectors import (
 from scara_gym.stability.published.norms import default_grid, freq_response_ss, hinf_norm, spectral_radius
 
 METHOD = "multivariable circle criterion (scaled small gain, Hamiltonian-verified H-inf bound)"
-
-
-# ------------------------------------------------------------------------------------------ the loop
-
-
-@dataclass(frozen=True)
-class LoopSystem:
-    """The nominal closed loop as an LTI system from the deviations w to the nonlinearity inputs q.
-
-    State: plant states, then u_I(n-1), e(n-1), y(n-1) per controlled joint. Channels (w and q alike): I
-    of each joint, PD of each joint, sat of each joint.
-
-    Attributes
-    ----------
-    A : ndarray
-        (N, N) the state matrix, N = plant states + 3 x controlled joints.
-    B : ndarray
-        (N, 3 m) from w (the deviations, [V] for the maps' and the saturation's inputs).
-    C : ndarray
-        (3 m, N) to q (sigma_I, sigma_PD [-], z [V]).
-    D : ndarray
-        (3 m, 3 m) the feedthrough from w to q.
-    channels : tuple of str
-        The channel names ('I1', ..., 'PD1', ..., 'sat1', ...).
-    """
-
-    A: np.ndarray
-    B: np.ndarray
-    C: np.ndarray
-    D: np.ndarray
-    channels: tuple[str, ...]
-
-
-def loop_system(
-    coefs: list[tuple[float, float, float, float]], centers: np.ndarray, plant: DiscretePlant
-) -> LoopSystem:
-    """Closed nominal loop for per-joint input coefficients and channel centres [cI..., cPD..., cs...].
-
-    Parameters
-    ----------
-    coefs : list of tuple of float
-        (a1, a2, b1, b2) per controlled joint (:func:`~scara_gym.stability.circle.sectors.joint_channels`).
-    centers : ndarray
-        (3 m,) the channels' centres: [V] for the maps, [-] for the saturation.
-    plant : DiscretePlant
-        The plant.
-
-    Returns
-    -------
-    LoopSystem
-        The nominal loop from w to q.
-    """
-    Ad, Bd, Cy = plant.A, plant.B, plant.C
-    n, m = Ad.shape[0], Cy.shape[0]
-    N = n + 3 * m
-    a1, a2, b1, b2 = (np.array([c[k] for c in coefs]) for k in range(4))
-    cI, cP, cS = centers[:m], centers[m : 2 * m], centers[2 * m :]
-    iU, iE, iY = slice(n, n + m), slice(n + m, n + 2 * m), slice(n + 2 * m, n + 3 * m)
-    SI = np.zeros((m, N))
-    SI[:, :n] = -(a1 + a2)[:, None] * Cy
-    SI[:, iE] = -np.diag(a2)
-    SP = np.zeros((m, N))
-    SP[:, :n] = (b1 + b2)[:, None] * Cy
-    SP[:, iY] = -np.diag(b2)
-    Z = np.zeros((m, N))
-    Z[:, iU] = np.eye(m)
-    Z += cI[:, None] * SI - cP[:, None] * SP
-    # D matrix from w = (wI, wPD, wsat) to q = (sigmaI, sigmaPD, z)
-    D = np.zeros((3 * m, 3 * m))
-    D[2 * m :, :m] = np.eye(m)
-    D[2 * m :, m : 2 * m] = -np.eye(m)
-    A = np.zeros((N, N))
-    B = np.zeros((N, 3 * m))
-    A[:n] = Bd @ (cS[:, None] * Z)
-    A[:n, :n] += Ad
-    B[:n, :m] = Bd * cS[None, :]
-    B[:n, m : 2 * m] = -Bd * cS[None, :]
-    B[:n, 2 * m :] = Bd
-    A[iU] = cI[:, None] * SI
-    A[iU, iU] += np.eye(m)
-    B[iU, :m] = np.eye(m)
-    A[iE, :n] = -Cy
-    A[iY, :n] = Cy
-    C = np.vstack([SI, SP, Z])
-    names = tuple(f"{k}{j + 1}" for k in ("I", "PD", "sat") for j in plant.joints)
-    return LoopSystem(A=A, B=B, C=C, D=D, channels=names)
 
 
 # ------------------------------------------------------------------------------------- small gain
@@ -563,117 +482,6 @@ def certify_box(
     return _search(tuple(lo), tuple(hi), loop, sat_lower, search_steps)
 
 
-# ------------------------------------------------------------------------------ local (indirect) test
-
-
-@dataclass(frozen=True)
-class LocalStability:
-    """Lyapunov's indirect method at the equilibrium y = set point (e = De = Dy = 0, v = 0).
-
-    The loop linearised there being Schur stable proves local exponential stability of that equilibrium (the
-    maps are differentiable there unless the set point puts K3 y exactly on a region boundary |K3 y| = L_y); a
-    spectral radius > 1 proves it unstable (small perturbations grow).
-
-    Attributes
-    ----------
-    setpoint_deg : tuple of float
-        The set point of each joint [deg].
-    spectral_radius : float
-        Of the linearised loop.
-    stable : bool
-        Spectral radius < 1.
-    unstable : bool
-        Spectral radius > 1.
-    slopes : tuple of tuple of float
-        ``slopes[j]`` = (dDu_I/de, dDu_I/dDe, du_PD/dy, du_PD/dDy) [V/deg].
-    plant : str
-        The plant in words.
-    """
-
-    setpoint_deg: tuple[float, float]
-    spectral_radius: float
-    stable: bool
-    unstable: bool
-    slopes: tuple[tuple[float, float, float, float], ...]
-    plant: str
-
-
-def _map_gradient(x1: float, L1: float, x2: float, L2: float, H: float) -> tuple[float, float]:
-    """(dF/dx1, dF/dx2) by central differences of the jitted map (step 1e-7 L, exact on each smooth piece)."""
-    from scara_gym.fuzzy.thesis import thesis_map
-
-    h1, h2 = 1e-7 * L1, 1e-7 * L2
-    return (
-        (thesis_map(x1 + h1, L1, x2, L2, H) - thesis_map(x1 - h1, L1, x2, L2, H)) / (2 * h1),
-        (thesis_map(x1, L1, x2 + h2, L2, H) - thesis_map(x1, L1, x2 - h2, L2, H)) / (2 * h2),
-    )
-
-
-def local_stability(
-    laws: tuple[JointLaw, JointLaw],
-    setpoint_deg: tuple[float, float] = (90.0, 90.0),
-    plant: PlantKind = "linear",
-    *,
-    joints: str = "both",
-    payload: float | None = None,
-    arm: ArmParams = THESIS_ARM,
-    T: float = SAMPLE_TIME,
-) -> LocalStability:
-    """Linearise the whole loop at rest at the set point (the arm at q2 = set point 2 for 'linear') and
-    return its spectral radius: the exact local verdict the sector certificate cannot give.
-
-    Parameters
-    ----------
-    laws : tuple of JointLaw
-        The laws of joint 1 and joint 2.
-    setpoint_deg : tuple of float
-        The set point of each joint [deg].
-    plant, joints, payload, arm, T
-        The plant linearised, as :func:`~scara_gym.stability.circle.plant.discrete_plant` (at q2 = the set point
-        of joint 2 for 'linear').
-
-    Returns
-    -------
-    LocalStability
-        The spectral radius and the verdicts.
-
-    Raises
-    ------
-    ParameterError
-        If a set point is not finite, a law is of another kind, an argument of the plant is out of range, or the
-        arm has Coulomb friction.
-    """
-    check_no_coulomb(arm, "local_stability")
-    sp = (check_finite("setpoint_deg[0]", setpoint_deg[0]), check_finite("setpoint_deg[1]", setpoint_deg[1]))
-    q2 = sp[1] if plant == "linear" and joints != "1" else 0.0
-    pl = discrete_plant(plant, joints=joints, payload=payload, q2_deg=q2, arm=arm, T=T)
-    coefs, slopes = [], []
-    for j in pl.joints:
-        law = laws[j]
-        if isinstance(law, IPDGains):
-            K1, K2, K3, K4 = law.digital
-            c = (K1, -K2, K3, K4)
-        elif isinstance(law, FuzzyIPDConstants):
-            s = 1.0 if law.de_sign == "published" else -1.0
-            gI = _map_gradient(0.0, law.L_e, 0.0, law.L_De, law.H_I)
-            gP = _map_gradient(law.K3 * sp[j], law.L_y, 0.0, law.L_Dy, law.H_PD)
-            c = (gI[0] * law.K1, s * gI[1] * law.K2, gP[0] * law.K3, gP[1] * law.K4)
-        else:
-            raise ParameterError(f"law must be IPDGains or FuzzyIPDConstants, got {type(law).__name__}")
-        coefs.append(c)
-        slopes.append((c[0], c[1], c[2], c[3]))
-    m = len(pl.joints)
-    rho = spectral_radius(loop_system(coefs, np.ones(3 * m), pl).A)
-    return LocalStability(
-        setpoint_deg=sp,
-        spectral_radius=rho,
-        stable=rho < 1.0 - 1e-12,
-        unstable=rho > 1.0 + 1e-12,
-        slopes=tuple(slopes),
-        plant=pl.description,
-    )
-
-
 @functools.lru_cache(maxsize=8)
 def _grid_cached(n: int) -> np.ndarray:
     g = default_grid(n)
@@ -690,10 +498,6 @@ def _grid(n: int) -> np.ndarray:
 __all__ = [
     "METHOD",
     "Certificate",
-    "LocalStability",
-    "LoopSystem",
     "certify",
     "certify_box",
-    "local_stability",
-    "loop_system",
 ]
