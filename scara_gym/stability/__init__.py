@@ -43,17 +43,10 @@ _EXPORTS: dict[str, str] = {
     **dict.fromkeys(("Sector", "SectorRegion"), "circle.sectors"),
     **dict.fromkeys(("CONSTRAINT_CAP", "constraint_values"), "constraints"),
     **dict.fromkeys(
-        (
-            "EmpiricalResult",
-            "FamilyCheck",
-            "corner_scenarios",
-            "empirical_check",
-            "family_check",
-            "family_scenarios",
-            "random_scenarios",
-        ),
+        ("EmpiricalResult", "FamilyCheck", "empirical_check", "family_check"),
         "checks.empirical",
     ),
+    **dict.fromkeys(("corner_scenarios", "family_scenarios", "random_scenarios"), "checks.scenarios"),
     **dict.fromkeys(
         ("HOLD_FAMILY", "Region", "THESIS_FAMILY", "TaskFamily", "hold_box_family", "local_family"), "setpoint.family"
     ),

@@ -1,9 +1,10 @@
 """Empirical stability: randomised, disturbed closed-loop simulations of the nonlinear arm (seeded).
 
-Each scenario controls both joints of the nonlinear arm (RK4 at T) over a long horizon: a random payload,
-random initial angles, a cubic move from 0 to a random goal per joint (goals near 0 matter: the fuzzy PD map
-is flattest at y = 0), and one load-torque pulse on a random joint after the move. Scenario 0 is the thesis
-task (0 -> 90 deg, no load, no offset, no pulse) and scenario 1 the same with 0.8 kg.
+Each scenario (:mod:`~scara_gym.stability.checks.scenarios` draws them) controls both joints of the nonlinear arm
+(RK4 at T) over a long horizon: a random payload, random initial angles, a cubic move from 0 to a random goal per
+joint (goals near 0 matter: the fuzzy PD map is flattest at y = 0), and one load-torque pulse on a random joint
+after the move. Scenario 0 is the thesis task (0 -> 90 deg, no load, no offset, no pulse) and scenario 1 the same
+with 0.8 kg.
 
 Per episode: ``bounded`` = the kernel's divergence guard never fired and max |e| <= ``bound_deg``;
 ``settled`` = bounded, |e(N-1)| <= ``settle_deg`` and mean |e| over the last ``tail_s`` seconds <=
@@ -15,238 +16,40 @@ shortened by the tail: the kernel is deterministic, so both runs share their pre
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from scara_gym.controllers import CTRL_N, IPDGains, JointLaw, pack_controllers
+from scara_gym.controllers import CTRL_N, JointLaw, pack_controllers
 from scara_gym.errors import ParameterError, check_positive
-from scara_gym.fuzzy.thesis import thesis_map
 from scara_gym.kernel import (
-    REC_DQ,
     REC_Q,
     REC_REF,
-    REC_UI,
-    REC_UPD,
-    S_EP,
-    S_UI,
-    S_YP,
-    Disturbance,
     EpisodeBatch,
     Scenario,
     evaluate,
 )
 from scara_gym.metrics import KERNEL_METRICS
-from scara_gym.params import THESIS_ARM, THESIS_PAYLOAD_KG, V_SAT, ArmParams
-from scara_gym.stability.setpoint.family import TaskFamily
-from scara_gym.trajectory import THESIS_MOVE, Move
+from scara_gym.params import THESIS_ARM, ArmParams
+from scara_gym.stability.checks.region import load_at_equilibrium as load_at_equilibrium
+from scara_gym.stability.checks.region import region_ratio as region_ratio
+from scara_gym.stability.checks.scenarios import CORNER_GOALS_DEG as CORNER_GOALS_DEG
+from scara_gym.stability.checks.scenarios import PULSE_LENGTH_S as PULSE_LENGTH_S
+from scara_gym.stability.checks.scenarios import PULSE_SETTLE_S as PULSE_SETTLE_S
+from scara_gym.stability.checks.scenarios import PULSE_START_MIN_S as PULSE_START_MIN_S
+from scara_gym.stability.checks.scenarios import RANDOM_GOAL_MAX_DEG as RANDOM_GOAL_MAX_DEG
+from scara_gym.stability.checks.scenarios import RANDOM_HORIZON_S as RANDOM_HORIZON_S
+from scara_gym.stability.checks.scenarios import RANDOM_PAYLOAD_MAX_KG as RANDOM_PAYLOAD_MAX_KG
+from scara_gym.stability.checks.scenarios import RANDOM_Q0_MAX_DEG as RANDOM_Q0_MAX_DEG
+from scara_gym.stability.checks.scenarios import RANDOM_TORQUE_FRACTION as RANDOM_TORQUE_FRACTION
+from scara_gym.stability.checks.scenarios import corner_scenarios as corner_scenarios
+from scara_gym.stability.checks.scenarios import family_scenarios as family_scenarios
+from scara_gym.stability.checks.scenarios import random_scenarios as random_scenarios
 
 _IAE = KERNEL_METRICS.index("iae_deg_s")
 _MAXE = KERNEL_METRICS.index("max_abs_e_deg")
 _FINAL = KERNEL_METRICS.index("final_e_deg")
-
-
-RANDOM_HORIZON_S = 6.0
-"""Default horizon of the random tasks [s]."""
-RANDOM_Q0_MAX_DEG = 20.0
-"""Largest initial offset |q_j(0)| of a random task [deg] (the reference starts at 0)."""
-RANDOM_PAYLOAD_MAX_KG = 1.0
-"""Largest payload of a random task [kg]."""
-RANDOM_GOAL_MAX_DEG = 90.0
-"""Largest |goal| of a random task's move [deg]."""
-RANDOM_TORQUE_FRACTION = 0.5
-"""Largest load pulse of a random task, as a fraction of the joint's stall torque K_M v_sat."""
-PULSE_START_MIN_S = 1.2
-"""Earliest start of a random task's load pulse [s] (after the 1 s move)."""
-PULSE_SETTLE_S = 1.5
-"""Latest start of a load pulse before the horizon [s]: the time left to recover and settle."""
-PULSE_LENGTH_S = (0.02, 0.2)
-"""Shortest and longest load pulse of a random task [s]."""
-
-
-def random_scenarios(
-    n: int = 8,
-    seed: int = 0,
-    *,
-    horizon: float = RANDOM_HORIZON_S,
-    q0_max_deg: float = RANDOM_Q0_MAX_DEG,
-    payload_max: float = RANDOM_PAYLOAD_MAX_KG,
-    goal_max_deg: float = RANDOM_GOAL_MAX_DEG,
-    torque_fraction: float = RANDOM_TORQUE_FRACTION,
-    include_thesis: bool = True,
-    joints: str = "both",
-    arm: ArmParams = THESIS_ARM,
-) -> tuple[Scenario, ...]:
-    """n scenarios (see the module docstring), drawn from ``seed``, on ``arm`` (its own payload replaced by each
-    scenario's).
-
-    Pulses: start uniform in [:data:`PULSE_START_MIN_S`, horizon - :data:`PULSE_SETTLE_S`], length within
-    :data:`PULSE_LENGTH_S`, torque up to ``torque_fraction`` of the joint's stall torque K_M v_sat (22.1 N m,
-    10.6 N m), either sign.
-
-    Parameters
-    ----------
-    n : int
-        Number of scenarios, >= 1.
-    seed : int
-        Seed of the draw.
-    horizon : float
-        Each scenario's horizon [s], >= 3.
-    q0_max_deg : float
-        Largest initial offset |q_j(0)| [deg].
-    payload_max : float
-        Largest payload [kg].
-    goal_max_deg : float
-        Largest |goal| of the move [deg].
-    torque_fraction : float
-        Largest load pulse, as a fraction of the joint's stall torque [-].
-    include_thesis : bool
-        Scenarios 0 and 1 are the thesis task without and with 0.8 kg.
-    joints : {"1", "2", "both"}
-        The controlled joints, as in :class:`~scara_gym.kernel.Scenario`.
-    arm : ArmParams
-        The arm.
-
-    Returns
-    -------
-    tuple of Scenario
-        The n scenarios.
-
-    Raises
-    ------
-    ParameterError
-        If ``n`` < 1 or ``horizon`` is not >= 3 s.
-    """
-    if n < 1:
-        raise ParameterError(f"n must be >= 1, got {n}")
-    check_positive("horizon", horizon)
-    if horizon < 3.0:
-        raise ParameterError(f"horizon must be >= 3 s (move, pulse, settling), got {horizon!r}")
-    rng = np.random.default_rng(seed)
-    stall = (arm.K_M1 * V_SAT, arm.K_M2 * V_SAT)
-    arm = arm.with_payload(0.0)
-    out: list[Scenario] = []
-    if include_thesis:
-        out.append(Scenario(joints=joints, horizon=horizon, arm=arm, name="thesis task, no load"))
-        if n > 1:
-            out.append(
-                Scenario(joints=joints, horizon=horizon, payload=THESIS_PAYLOAD_KG, arm=arm, name="thesis task, 0.8 kg")
-            )
-    while len(out) < n:
-        k = len(out)
-        goals = rng.uniform(-goal_max_deg, goal_max_deg, 2)
-        q0 = rng.uniform(-q0_max_deg, q0_max_deg, 2)
-        joint = int(rng.integers(1, 3))
-        t0 = float(rng.uniform(PULSE_START_MIN_S, horizon - PULSE_SETTLE_S))
-        dur = float(rng.uniform(*PULSE_LENGTH_S))
-        torque = float(rng.choice([-1.0, 1.0]) * rng.uniform(0.1, 1.0) * torque_fraction * stall[joint - 1])
-        payload = float(rng.uniform(0.0, payload_max))
-        out.append(
-            Scenario(
-                joints=joints,
-                horizon=horizon,
-                payload=payload,
-                arm=arm,
-                q0_deg=(float(q0[0]), float(q0[1])),
-                reference=(
-                    Move(0.0, float(goals[0]), THESIS_MOVE.duration),
-                    Move(0.0, float(goals[1]), THESIS_MOVE.duration),
-                ),
-                disturbances=(Disturbance(joint, t0, t0 + dur, torque),),
-                name=f"random {k}: goals ({goals[0]:.1f}, {goals[1]:.1f}) deg, q0 ({q0[0]:.1f}, {q0[1]:.1f}) deg, "
-                f"{payload:.2f} kg, {torque:+.1f} N m on joint {joint} at {t0:.2f} s",
-            )
-        )
-    return tuple(out)
-
-
-CORNER_GOALS_DEG = ((0.0, 0.0), (1.0, 1.0), (1.0, -1.0))
-"""Goals of the corner tasks, as multiples of the largest goal: holds at 0 and the largest moves, same and opposite
-signs (the arm and the fuzzy maps are odd, so the mirrored tasks are the same tasks)."""
-
-
-def corner_scenarios(
-    horizon: float = RANDOM_HORIZON_S,
-    *,
-    q0_max_deg: float = RANDOM_Q0_MAX_DEG,
-    payload_max: float = RANDOM_PAYLOAD_MAX_KG,
-    goal_max_deg: float = RANDOM_GOAL_MAX_DEG,
-    torque_fraction: float = RANDOM_TORQUE_FRACTION,
-    arm: ArmParams = THESIS_ARM,
-) -> tuple[Scenario, ...]:
-    """The large-signal corners of :func:`random_scenarios`' distribution on ``arm``, all at the largest payload.
-
-    Offset starts: every goal of :data:`CORNER_GOALS_DEG` from the largest initial offsets of both signs per
-    joint (a hold at 0 from two of them: the other two are its mirror images), where an aggressive loop
-    saturates from the first tick and a weakly damped one winds up. Load pulses: a hold at 0 deg (joint 1's
-    largest inertia) hit by the largest pulse on each joint, as long and as late as the distribution allows,
-    where a weak integral action recovers too slowly to settle by the horizon.
-
-    Parameters
-    ----------
-    horizon : float
-        Each scenario's horizon [s], >= PULSE_START_MIN_S + PULSE_SETTLE_S.
-    q0_max_deg : float
-        The largest initial offset [deg].
-    payload_max : float
-        The payload of every corner [kg].
-    goal_max_deg : float
-        The largest |goal| [deg].
-    torque_fraction : float
-        The pulses' torque, as a fraction of the joint's stall torque [-].
-    arm : ArmParams
-        The arm.
-
-    Returns
-    -------
-    tuple of Scenario
-        The corner scenarios.
-
-    Raises
-    ------
-    ParameterError
-        If ``horizon`` is too short for a pulse and its settling.
-    """
-    check_positive("horizon", horizon)
-    if horizon < PULSE_START_MIN_S + PULSE_SETTLE_S:
-        raise ParameterError(f"horizon must be >= {PULSE_START_MIN_S + PULSE_SETTLE_S:g} s, got {horizon!r}")
-    stall = (arm.K_M1 * V_SAT, arm.K_M2 * V_SAT)
-    arm = arm.with_payload(0.0)
-    off = q0_max_deg
-    out: list[Scenario] = []
-    for g1, g2 in CORNER_GOALS_DEG:
-        goals = (g1 * goal_max_deg, g2 * goal_max_deg)
-        signs = ((1, 1), (1, -1)) if goals == (0.0, 0.0) else ((1, 1), (1, -1), (-1, 1), (-1, -1))
-        for s1, s2 in signs:
-            q0 = (s1 * off, s2 * off)
-            out.append(
-                Scenario(
-                    horizon=horizon,
-                    payload=payload_max,
-                    arm=arm,
-                    q0_deg=q0,
-                    reference=(Move(0.0, goals[0], THESIS_MOVE.duration), Move(0.0, goals[1], THESIS_MOVE.duration)),
-                    name=f"corner: goals ({goals[0]:g}, {goals[1]:g}) deg, q0 ({q0[0]:+g}, {q0[1]:+g}) deg, "
-                    f"{payload_max:g} kg",
-                )
-            )
-    t0 = horizon - PULSE_SETTLE_S
-    hold = Move(0.0, 0.0, THESIS_MOVE.duration)
-    for j in (1, 2):
-        torque = torque_fraction * stall[j - 1]
-        out.append(
-            Scenario(
-                horizon=horizon,
-                payload=payload_max,
-                arm=arm,
-                reference=(hold, hold),
-                disturbances=(Disturbance(j, t0, t0 + PULSE_LENGTH_S[1], torque),),
-                name=f"corner: at rest at 0 deg, {payload_max:g} kg, {torque:+.1f} N m on joint {j} at {t0:g} s",
-            )
-        )
-    return tuple(out)
 
 
 @dataclass(frozen=True)
@@ -361,7 +164,7 @@ def empirical_check(
     ctrls : tuple of JointLaw, sequence of them, or ndarray
         One pair of joint laws, M pairs, or packed controllers of shape (M, 2, CTRL_N).
     scenarios : sequence of Scenario or None
-        The scenarios (None: ``n_scenarios`` of :func:`random_scenarios` at ``seed``, ``horizon``).
+        The scenarios (None: ``n_scenarios`` of :func:`~.scenarios.random_scenarios` at ``seed``, ``horizon``).
     n_scenarios : int
         Number of random scenarios.
     seed : int
@@ -422,80 +225,6 @@ def empirical_check(
     )
 
 
-def family_scenarios(
-    family: TaskFamily, n: int = 12, seed: int = 0, *, horizon: float = 6.0, arm: ArmParams = THESIS_ARM
-) -> tuple[Scenario, ...]:
-    """Tasks of a :class:`~scara_gym.stability.setpoint.family.TaskFamily` for simulation: the goal corners at both
-    payload ends with the worst-signed initial offsets, then random tasks (goals, payload, offsets uniform;
-    load pulses of the family's bound, random sign, joint and placement, ``load_ticks`` ms in all).
-
-    Parameters
-    ----------
-    family : TaskFamily
-        The family.
-    n : int
-        Number of scenarios in all, >= 1.
-    seed : int
-        Seed of the random tasks.
-    horizon : float
-        Each scenario's horizon [s].
-    arm : ArmParams
-        The arm.
-
-    Returns
-    -------
-    tuple of Scenario
-        The scenarios, corners first.
-
-    Raises
-    ------
-    ParameterError
-        If ``n`` < 1.
-    """
-    if n < 1:
-        raise ParameterError(f"n must be >= 1, got {n}")
-    rng = np.random.default_rng(seed)
-    st, off = family.start_deg, family.q0_max_deg
-    out: list[Scenario] = []
-
-    def make(
-        g: tuple[float, float], m: float, q0: tuple[float, float], dist: tuple[Disturbance, ...], name: str
-    ) -> Scenario:
-        return Scenario(
-            horizon=horizon,
-            payload=m,
-            arm=arm,
-            q0_deg=(st[0] + q0[0], st[1] + q0[1]),
-            reference=(
-                Move(st[0], g[0], family.duration, profile=family.profile),
-                Move(st[1], g[1], family.duration, profile=family.profile),
-            ),
-            disturbances=dist,
-            name=name,
-        )
-
-    for g1 in family.goal_deg[0]:
-        for g2 in family.goal_deg[1]:
-            for m in sorted(set(family.payload)):
-                q0 = (-off if g1 >= st[0] else off, -off if g2 >= st[1] else off)
-                out.append(make((g1, g2), m, q0, (), f"corner goals ({g1:g}, {g2:g}) deg, {m:g} kg"))
-    while len(out) < n:
-        g = (float(rng.uniform(*family.goal_deg[0])), float(rng.uniform(*family.goal_deg[1])))
-        m = float(rng.uniform(*family.payload))
-        q0 = (float(rng.uniform(-off, off)), float(rng.uniform(-off, off)))
-        dist: tuple[Disturbance, ...] = ()
-        if family.load_ticks and any(family.load_torque):
-            j = int(rng.integers(1, 3))
-            t0 = float(rng.uniform(0.0, horizon - 1.5 - family.load_ticks * 1e-3))
-            dist = (
-                Disturbance(
-                    j, t0, t0 + family.load_ticks * 1e-3, float(rng.choice([-1.0, 1.0])) * family.load_torque[j - 1]
-                ),
-            )
-        out.append(make(g, m, q0, dist, f"random {len(out)}"))
-    return tuple(out[: max(n, len(out))])
-
-
 @dataclass(frozen=True)
 class FamilyCheck:
     """Per constant set (M) and scenario (S): the results of :func:`family_check`.
@@ -516,74 +245,6 @@ class FamilyCheck:
     inside: np.ndarray
     max_ratio: np.ndarray
     scenarios: tuple[Scenario, ...]
-
-
-def _steady_memory(law: JointLaw, y0: float) -> float:
-    """u_PD(y0, Dy = 0) [V]: the integral state of the equilibrium at y0 (v = 0)."""
-    if isinstance(law, IPDGains):
-        return law.digital[2] * y0
-    return float(thesis_map(law.K3 * y0, law.L_y, 0.0, law.L_Dy, law.H_PD))
-
-
-def load_at_equilibrium(
-    eb: EpisodeBatch, b: int, scenario: Scenario, laws: tuple[JointLaw, JointLaw], start_deg: Sequence[float]
-) -> None:
-    """Load ``scenario`` into episode ``b`` of ``eb`` with the controller memory at the equilibrium of the start.
-
-    Parameters
-    ----------
-    eb : EpisodeBatch
-        The batch, built with ``record=True`` where the episode's signals are to be checked.
-    b : int
-        The episode's index in the batch.
-    scenario : Scenario
-        The task; its arm starts at rest at its ``q0_deg``.
-    laws : tuple of JointLaw
-        The two joints' laws.
-    start_deg : sequence of float
-        The angles the memory is at rest at, per joint [deg]: y(-1) = start, e(-1) = 0, u_I(-1) = u_PD(start)
-        (for start 0 the kernel's own zero memory).
-    """
-    eb.load(b, scenario)
-    for j in (0, 1):
-        eb.state[b, S_UI + j] = _steady_memory(laws[j], start_deg[j])
-        eb.state[b, S_YP + j] = start_deg[j]
-        eb.state[b, S_EP + j] = 0.0
-
-
-def region_ratio(rec: np.ndarray, start_deg: Sequence[float], region: np.ndarray) -> float:
-    """The largest signal of a recorded episode over its bound in a set-point region.
-
-    Parameters
-    ----------
-    rec : ndarray, shape (n, REC_N)
-        The kernel's record of the episode's n ticks.
-    start_deg : sequence of float
-        The memory's angles before the first tick (y(-1), with e(-1) = 0), per joint [deg].
-    region : ndarray, shape (5, 2)
-        The bounds of |e| [deg], |Dy| and |De| [deg per tick], |q'| [deg/s] and |u_I - u_PD| [V] per joint, as
-        :meth:`~scara_gym.stability.setpoint.family.Region.as_array`.
-
-    Returns
-    -------
-    float
-        max over the ticks, signals and joints of signal / bound: at most 1 when every tick is in the region;
-        inf when a signal is not finite.
-    """
-    e = rec[:, REC_REF] - rec[:, REC_Q]
-    y = np.vstack([start_deg, rec[:, REC_Q]])
-    ep = np.vstack([[0.0, 0.0], e])
-    sig = np.stack(
-        [
-            np.abs(e),
-            np.abs(np.diff(y, axis=0)),
-            np.abs(np.diff(ep, axis=0)),
-            np.abs(rec[:, REC_DQ]),
-            np.abs(rec[:, REC_UI] - rec[:, REC_UPD]),
-        ],
-        axis=1,
-    )  # (n, 5, 2)
-    return float(np.max(sig / region[None])) if np.all(np.isfinite(sig)) else math.inf
 
 
 def family_check(
@@ -655,22 +316,8 @@ def family_check(
 
 
 __all__ = [
-    "CORNER_GOALS_DEG",
-    "PULSE_LENGTH_S",
-    "PULSE_SETTLE_S",
-    "PULSE_START_MIN_S",
-    "RANDOM_GOAL_MAX_DEG",
-    "RANDOM_HORIZON_S",
-    "RANDOM_PAYLOAD_MAX_KG",
-    "RANDOM_Q0_MAX_DEG",
-    "RANDOM_TORQUE_FRACTION",
     "EmpiricalResult",
     "FamilyCheck",
-    "corner_scenarios",
     "empirical_check",
     "family_check",
-    "family_scenarios",
-    "load_at_equilibrium",
-    "random_scenarios",
-    "region_ratio",
 ]
