@@ -11,8 +11,10 @@ killed mid-batch leaves RUNNING trials that the next worker fails after the grac
 the same parameters; other workers' samplers see the batch in flight (the constant liar). The journal
 storage gets the same writes through Optuna's public storage calls.
 
-Four modules, each importing only those before it:
+Five modules, each importing only those before it:
 
+- :mod:`.records`: the records the loop hands the storage (a claimed and a finished trial, a trial's parameters and
+  attributes as rows), plain data.
 - :mod:`.storage`: every private Optuna name and every SQL statement of the project, behind a small interface
   (the stored study as the loop reads and writes it, the in-memory study, the workbench's RDB storage).
 - :mod:`.episodes`: the episode queue, the one thread that runs the kernel calls of submitted constant sets;

@@ -31,6 +31,10 @@ import optuna
 from optuna.storages import InMemoryStorage, RDBStorage
 from optuna.trial import FrozenTrial, TrialState
 
+from scara_gym.tuning.batch.records import Claimed as Claimed
+from scara_gym.tuning.batch.records import Finished as Finished
+from scara_gym.tuning.batch.records import attr_rows, param_rows
+
 PRIVATE_NAMES = (
     "optuna.storages._rdb.storage._create_scoped_session",
     "optuna.storages._rdb.models",
@@ -356,12 +360,6 @@ class MemoryStudy:
         self._mem._set_trial(mid, mirrored)
 
 
-Claimed = tuple[int, FrozenTrial, FrozenTrial]
-"""A claimed queued trial: (storage id, the trial as asked, the trial as stored when it was claimed)."""
-Finished = tuple[int, FrozenTrial, FrozenTrial]
-"""A finished trial: (storage id, the trial as :meth:`StoredStudy.start` wrote it, the trial as told)."""
-
-
 class StoredStudy:
     """A study's stored trials as the batch loop reads and writes them: one query for the trials added since a
     trial id, one transaction to start a batch and one to finish it on RDB storages (SQLite, PostgreSQL);
@@ -538,24 +536,6 @@ class StoredStudy:
                 continue
 
 
-def _param_rows(tid: int, t: FrozenTrial) -> list[dict[str, Any]]:
-    from optuna.distributions import distribution_to_json
-
-    return [
-        {
-            "trial_id": tid,
-            "param_name": name,
-            "param_value": t.distributions[name].to_internal_repr(value),
-            "distribution_json": distribution_to_json(t.distributions[name]),
-        }
-        for name, value in t.params.items()
-    ]
-
-
-def _attr_rows(tid: int, attrs: dict[str, Any]) -> list[dict[str, Any]]:
-    return [{"trial_id": tid, "key": k, "value_json": json.dumps(v)} for k, v in attrs.items()]
-
-
 def _insert(session: Any, model: Any, rows: list[dict[str, Any]]) -> None:
     if rows:
         import sqlalchemy
@@ -584,11 +564,11 @@ def _rdb_start(storage: Any, sid: int, new: Sequence[FrozenTrial], claimed: Sequ
             session.flush()
             row.number = row.count_past_trials(session)
             ids.append(row.trial_id)
-            params += _param_rows(row.trial_id, t)
-            user += _attr_rows(row.trial_id, t.user_attrs)
-            system += _attr_rows(row.trial_id, t.system_attrs)
+            params += param_rows(row.trial_id, t)
+            user += attr_rows(row.trial_id, t.user_attrs)
+            system += attr_rows(row.trial_id, t.system_attrs)
         for tid, t, was in claimed:
-            params += [r for r in _param_rows(tid, t) if r["param_name"] not in was.params]  # a retry has its own
+            params += [r for r in param_rows(tid, t) if r["param_name"] not in was.params]  # a retry has its own
             for attrs, old, model, rows in (
                 (t.user_attrs, was.user_attrs, models.TrialUserAttributeModel, user),
                 (t.system_attrs, was.system_attrs, models.TrialSystemAttributeModel, system),
@@ -596,7 +576,7 @@ def _rdb_start(storage: Any, sid: int, new: Sequence[FrozenTrial], claimed: Sequ
                 for k, v in attrs.items():
                     if k in old and old[k] != v:
                         storage._set_trial_attr_without_commit(session, model, tid, k, v)
-                rows += _attr_rows(tid, {k: v for k, v in attrs.items() if k not in old})
+                rows += attr_rows(tid, {k: v for k, v in attrs.items() if k not in old})
         session.flush()
         _insert(session, models.TrialParamModel, params)
         _insert(session, models.TrialUserAttributeModel, user)
@@ -639,7 +619,7 @@ def _rdb_finish(storage: Any, items: Sequence[Finished]) -> None:
                     if k in old and old[k] != v:  # rare: an attribute the batch changed
                         change = sqlalchemy.update(table).where(table.c.trial_id == tid, table.c.key == k)
                         session.execute(change.values(value_json=json.dumps(v)))
-                rows += _attr_rows(tid, {k: v for k, v in attrs.items() if k not in old})
+                rows += attr_rows(tid, {k: v for k, v in attrs.items() if k not in old})
         _insert(session, models.TrialValueModel, values)
         _insert(session, models.TrialUserAttributeModel, user)
         _insert(session, models.TrialSystemAttributeModel, system)
@@ -648,8 +628,6 @@ def _rdb_finish(storage: Any, items: Sequence[Finished]) -> None:
 __all__ = [
     "PRIVATE_NAMES",
     "SQLITE_TIMEOUT_S",
-    "Claimed",
-    "Finished",
     "MemoryStudy",
     "SqliteConnector",
     "StoredStudy",
