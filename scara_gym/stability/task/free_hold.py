@@ -59,7 +59,8 @@ from scara_gym.controllers import (
 from scara_gym.params import DEG
 from scara_gym.stability.setpoint.slopes import gradient_box
 from scara_gym.stability.task.arm import arm_enclosure
-from scara_gym.stability.task.reach import N_X, XQ, XU, XW, XY, equilibrium_ui, norm_factor
+from scara_gym.stability.task.handoff import norm_factor
+from scara_gym.stability.task.reach import N_X, XQ, XU, XW, XY, equilibrium_ui
 from scara_gym.stability.task.zonotope import U52, Zonotope, affine, gamma, outward, with_box
 
 RAD2DEG = 1.0 / DEG
