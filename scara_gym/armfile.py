@@ -150,8 +150,8 @@ def arm_from_dict(data: object) -> ArmParams:
 
     Parameters
     ----------
-    data : object
-        The JSON object of an arm file.
+    data
+        As :func:`loop_from_dict`.
 
     Returns
     -------
@@ -320,7 +320,7 @@ def describe_arm(arm: ArmParams) -> str:
     Parameters
     ----------
     arm : ArmParams
-        The arm.
+        The arm to name.
 
     Returns
     -------

@@ -109,8 +109,8 @@ def transfer_matrix(params: ArmParams) -> list[list[control.TransferFunction]]:
 
     Parameters
     ----------
-    params : ArmParams
-        The arm (with its payload).
+    params
+        As :func:`transfer_coefficients`.
 
     Returns
     -------
@@ -144,10 +144,8 @@ def discrete_state_space(params: ArmParams, dt: float = SAMPLE_TIME) -> control.
 
     Parameters
     ----------
-    params : ArmParams
-        The arm (with its payload).
-    dt : float
-        Sampling period [s] (default the thesis' 1 ms).
+    params, dt
+        As :func:`discrete_transfer_matrix`.
 
     Returns
     -------
@@ -166,8 +164,8 @@ def decoupled_models(params: ArmParams) -> tuple[control.TransferFunction, contr
 
     Parameters
     ----------
-    params : ArmParams
-        The arm (with its payload).
+    params
+        As :func:`transfer_matrix`.
 
     Returns
     -------

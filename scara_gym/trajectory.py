@@ -103,8 +103,8 @@ class Move(Trajectory):
 
         Parameters
         ----------
-        t : float or ndarray
-            Time(s) [s].
+        t
+            As :meth:`position`.
 
         Returns
         -------
@@ -170,17 +170,17 @@ class Waypoints(Trajectory):
         return self.moves[-1].t_end
 
     def position(self, t: np.ndarray | float) -> np.ndarray:
-        """Set point at time(s) t.
+        """The set point at time(s) t: the last move begun by then (its goal once it ends), the first point before any.
 
         Parameters
         ----------
-        t : float or ndarray
-            Time(s) [s].
+        t
+            As :meth:`Move.position`.
 
         Returns
         -------
         ndarray
-            The set point(s) [deg], the shape of ``t``.
+            As :meth:`Move.position`.
         """
         tt = np.asarray(t, dtype=float)
         out = np.full(tt.shape, float(self.points[0]))

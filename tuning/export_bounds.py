@@ -189,10 +189,8 @@ def input_sensitivity(c: np.ndarray, mag: LawMagnitudes) -> float:
 
     Parameters
     ----------
-    c : np.ndarray
-        (CTRL_N,) the joint's packed law.
-    mag : LawMagnitudes
-        The magnitudes the law meets.
+    c, mag
+        As :func:`tick_arithmetic_bound`.
 
     Returns
     -------
@@ -213,8 +211,8 @@ def input_rounding(precision: str, angle: float) -> float:
 
     Parameters
     ----------
-    precision : {"double", "float", "fixed"}
-        The generated tick's number format.
+    precision
+        As :func:`tick_arithmetic_bound`.
     angle : float
         The largest angle magnitude [deg].
 
@@ -237,10 +235,8 @@ def loop_bound(precision: str, c: np.ndarray, mag: LawMagnitudes) -> float:
 
     Parameters
     ----------
-    precision : {"double", "float", "fixed"}
-        The generated tick's number format.
-    c : np.ndarray
-        (CTRL_N,) the joint's packed law.
+    precision, c
+        As :func:`tick_arithmetic_bound`.
     mag : LawMagnitudes
         The magnitudes the loop's ticks meet.
 

@@ -135,8 +135,8 @@ def from_c(precision: str, x: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    precision : {"double", "float", "fixed"}
-        The generated tick's number format.
+    precision
+        As :func:`to_c`.
     x : np.ndarray
         The tick's numbers (Q16.16 int32 for fixed).
 
@@ -153,10 +153,8 @@ def as_seen(precision: str, x: np.ndarray) -> np.ndarray:
 
     Parameters
     ----------
-    precision : {"double", "float", "fixed"}
-        The generated tick's number format.
-    x : np.ndarray
-        Angles [deg] or voltages [V].
+    precision, x
+        As :func:`to_c`.
 
     Returns
     -------
@@ -374,10 +372,8 @@ class CompiledExport:
         ----------
         precision : {"double", "float"}
             One of :attr:`precisions` (the fixed-point map is internal to its tick).
-        x1, l1, x2, l2 : np.ndarray
-            The map's two inputs and their scales, one length.
-        h : np.ndarray
-            The output singleton [V], the same length.
+        x1, l1, x2, l2, h : np.ndarray
+            As :func:`~tuning.export_check.map_batch` takes them.
 
         Returns
         -------
@@ -432,10 +428,8 @@ class CompiledExport:
 
         Parameters
         ----------
-        precision : str
-            One of :attr:`precisions`.
-        scenario : Scenario
-            The task.
+        precision, scenario
+            As :meth:`closed_loop_trace`.
 
         Returns
         -------

@@ -364,12 +364,8 @@ def scheduled_step_parallel(a: SlotArrays, act: np.ndarray, active: np.ndarray) 
 
     Parameters
     ----------
-    a : SlotArrays
-        The core's arrays; written in place.
-    act : ndarray
-        (B, size): the actions.
-    active : ndarray
-        (B,) bool: the slots that step.
+    a, act, active
+        As :func:`scheduled_step`.
     """
     for b in nb.prange(active.shape[0]):
         if active[b]:
@@ -434,12 +430,8 @@ def oneshot_step(a: SlotArrays, act: np.ndarray, active: np.ndarray) -> None:
 
     Parameters
     ----------
-    a : SlotArrays
-        The core's arrays; written in place.
-    act : ndarray
-        (B, size): the actions.
-    active : ndarray
-        (B,) bool: the slots that step.
+    a, act, active
+        As :func:`scheduled_step`.
     """
     for b in range(active.shape[0]):
         if active[b]:
@@ -452,12 +444,8 @@ def oneshot_step_parallel(a: SlotArrays, act: np.ndarray, active: np.ndarray) ->
 
     Parameters
     ----------
-    a : SlotArrays
-        The core's arrays; written in place.
-    act : ndarray
-        (B, size): the actions.
-    active : ndarray
-        (B,) bool: the slots that step.
+    a, act, active
+        As :func:`oneshot_step`.
     """
     for b in nb.prange(active.shape[0]):
         if active[b]:

@@ -355,14 +355,12 @@ class MamdaniEngine:
     def aggregated_output(
         self, x: Sequence[float], output: str | None = None
     ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """The aggregated outcome that the defuzzifier sees at one input point.
+        """The aggregated outcome that the defuzzifier sees at one input point (errors as :meth:`rule_outputs`).
 
         Parameters
         ----------
-        x : sequence of float
-            The input point, one value per input.
-        output : str or None
-            The output's name (None for a single-output engine).
+        x, output
+            As :meth:`rule_outputs`.
 
         Returns
         -------
@@ -370,11 +368,6 @@ class MamdaniEngine:
             The points y_k.
         m : ndarray
             Their degrees m_k.
-
-        Raises
-        ------
-        ParameterError
-            If ``output`` is not one of the engine's (or None for a multi-output engine).
         """
         j = self._output_index(output)
         out = self.outputs[j]

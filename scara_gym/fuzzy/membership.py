@@ -10,7 +10,7 @@ of the thesis' rules; the engine treats it as a point mass, not as a function sa
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import Protocol, runtime_checkable
 
 import numpy as np
@@ -110,22 +110,17 @@ class Ramp:
 
     @classmethod
     def thesis_negative(cls, L: float) -> Ramp:
-        """The thesis' "negative" set, 1 - clip((L + x)/(2L), 0, 1).
+        """The thesis' "negative" set, 1 - clip((L + x)/(2L), 0, 1); parameters and errors as :meth:`thesis_positive`.
 
         Parameters
         ----------
         L : float
-            The ramp half-width, > 0 (the unit of x).
+            As :meth:`thesis_positive`.
 
         Returns
         -------
         Ramp
             The falling ramp from -L to L.
-
-        Raises
-        ------
-        ParameterError
-            If ``L`` is not finite and > 0.
         """
         L = check_positive("L", L)
         return cls(-L, L, False)
@@ -146,8 +141,33 @@ class Ramp:
         return (self.left - 0.5 * w, self.right + 0.5 * w)
 
 
+class _Points:
+    """A set given by its points in order (its dataclass fields, the unit of x): their checks and its extent."""
+
+    def __post_init__(self) -> None:
+        cls = type(self).__name__
+        names = tuple(f.name for f in fields(self))  # type: ignore[arg-type]
+        vals = tuple(_field(cls, n, getattr(self, n)) for n in names)
+        _ordered(cls, names, vals)
+        if not vals[-1] > vals[0]:
+            raise ParameterError(f"{cls}.{names[-1]} must be > {cls}.{names[0]} ({vals[0]!r}), got {vals[-1]!r}")
+        for n, v in zip(names, vals, strict=True):
+            object.__setattr__(self, n, v)
+
+    def extent(self) -> tuple[float, float]:
+        """The interval a plot should show.
+
+        Returns
+        -------
+        (float, float)
+            The feet, the first and the last point (the unit of x).
+        """
+        names = [f.name for f in fields(self)]  # type: ignore[arg-type]
+        return (getattr(self, names[0]), getattr(self, names[-1]))
+
+
 @dataclass(frozen=True)
-class Triangle:
+class Triangle(_Points):
     """Triangle with feet ``a``, ``c`` and peak ``b``; a == b or b == c is a shoulder.
 
     Attributes
@@ -165,41 +185,18 @@ class Triangle:
     b: float
     c: float
 
-    def __post_init__(self) -> None:
-        vals = tuple(_field("Triangle", n, getattr(self, n)) for n in ("a", "b", "c"))
-        _ordered("Triangle", ("a", "b", "c"), vals)
-        if not vals[2] > vals[0]:
-            raise ParameterError(f"Triangle.c must be > Triangle.a ({vals[0]!r}), got {vals[2]!r}")
-        for n, v in zip(("a", "b", "c"), vals, strict=True):
-            object.__setattr__(self, n, v)
-
     def __call__(self, x: ArrayLike) -> NDArray[np.float64]:
         return _trapezoid(_as_array(x), self.a, self.b, self.b, self.c)
 
-    def extent(self) -> tuple[float, float]:
-        """The interval a plot should show.
-
-        Returns
-        -------
-        (float, float)
-            The feet (a, c) (the unit of x).
-        """
-        return (self.a, self.c)
-
 
 @dataclass(frozen=True)
-class Trapezoid:
-    """Trapezoid with feet ``a``, ``d`` and plateau [b, c].
+class Trapezoid(_Points):
+    """Trapezoid with feet ``a``, ``d`` and plateau [b, c]; raises ParameterError as :class:`Triangle` does.
 
     Attributes
     ----------
     a, b, c, d : float
         Left foot, plateau ends, right foot: a <= b <= c <= d, a < d (the unit of x).
-
-    Raises
-    ------
-    ParameterError
-        Naming the point if one is not finite or out of order.
     """
 
     a: float
@@ -207,26 +204,8 @@ class Trapezoid:
     c: float
     d: float
 
-    def __post_init__(self) -> None:
-        vals = tuple(_field("Trapezoid", n, getattr(self, n)) for n in ("a", "b", "c", "d"))
-        _ordered("Trapezoid", ("a", "b", "c", "d"), vals)
-        if not vals[3] > vals[0]:
-            raise ParameterError(f"Trapezoid.d must be > Trapezoid.a ({vals[0]!r}), got {vals[3]!r}")
-        for n, v in zip(("a", "b", "c", "d"), vals, strict=True):
-            object.__setattr__(self, n, v)
-
     def __call__(self, x: ArrayLike) -> NDArray[np.float64]:
         return _trapezoid(_as_array(x), self.a, self.b, self.c, self.d)
-
-    def extent(self) -> tuple[float, float]:
-        """The interval a plot should show.
-
-        Returns
-        -------
-        (float, float)
-            The feet (a, d) (the unit of x).
-        """
-        return (self.a, self.d)
 
 
 def _trapezoid(x: NDArray[np.float64], a: float, b: float, c: float, d: float) -> NDArray[np.float64]:

@@ -142,47 +142,33 @@ def regions(x1: ArrayLike, L1: float, x2: ArrayLike, L2: float) -> NDArray[np.in
 
 
 def region_of(x1: float, L1: float, x2: float, L2: float) -> int:
-    """Region label of one input pair.
+    """Region label of one input pair (errors as :func:`regions`).
 
     Parameters
     ----------
-    x1, x2 : float
-        The scaled inputs [V].
-    L1, L2 : float
-        Their ramp half-widths [V], > 0.
+    x1, L1, x2, L2 : float
+        As :func:`regions`, the inputs scalars.
 
     Returns
     -------
     int
         The label 1..12 (IC1..IC12).
-
-    Raises
-    ------
-    ParameterError
-        If a half-width is not finite and > 0, or an input is NaN.
     """
     return int(regions(float(x1), L1, float(x2), L2))
 
 
 def closed_form_memberships(x1: ArrayLike, L1: float, x2: ArrayLike, L2: float) -> NDArray[np.float64]:
-    """Rule strengths from the region table (our Table 4.1).
+    """Rule strengths from the region table (our Table 4.1); errors as :func:`regions`.
 
     Parameters
     ----------
-    x1, x2 : float or array_like
-        The scaled inputs [V] (broadcast together).
-    L1, L2 : float
-        Their ramp half-widths [V], > 0.
+    x1, L1, x2, L2
+        As :func:`regions`.
 
     Returns
     -------
     ndarray
         mu_1..mu_4, shape (4, broadcast shape).
-
-    Raises
-    ------
-    ParameterError
-        If a half-width is not finite and > 0, or an input is NaN.
     """
     a, b = _normalised(x1, L1, x2, L2)
     lab = _labels(a, b)
@@ -215,10 +201,8 @@ def closed_form(x1: ArrayLike, L1: float, x2: ArrayLike, L2: float, H: float) ->
 
     Parameters
     ----------
-    x1, x2 : float or array_like
-        The scaled inputs [V] (broadcast together).
-    L1, L2 : float
-        Their ramp half-widths [V], > 0.
+    x1, L1, x2, L2
+        As :func:`regions`.
     H : float
         The output singleton [V], >= 0.
 
@@ -230,7 +214,7 @@ def closed_form(x1: ArrayLike, L1: float, x2: ArrayLike, L2: float, H: float) ->
     Raises
     ------
     ParameterError
-        If a half-width is not finite and > 0, ``H`` is negative, or an input is NaN.
+        As :func:`regions`, or if ``H`` is negative.
     """
     H = check_nonnegative("H", H)
     a, b = _normalised(x1, L1, x2, L2)
@@ -287,10 +271,8 @@ def max_gains(L1: float, L2: float, H: float) -> MapGains:
 
     Parameters
     ----------
-    L1, L2 : float
-        The ramp half-widths [V], > 0.
-    H : float
-        The output singleton [V], >= 0.
+    L1, L2, H
+        As :func:`closed_form`.
 
     Returns
     -------
