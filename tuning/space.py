@@ -336,7 +336,7 @@ class SearchSpace:
         Returns
         -------
         (JointLaw, JointLaw)
-            The laws of joints 1 and 2.
+            The laws of joints 1 and 2 at those values.
 
         Raises
         ------

@@ -247,7 +247,7 @@ class CoreBase:
         Parameters
         ----------
         b : int
-            The slot.
+            The slot (0 to B - 1).
 
         Returns
         -------

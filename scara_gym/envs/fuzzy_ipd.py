@@ -26,10 +26,8 @@ class ScheduledCore(CoreBase):
 
     Parameters
     ----------
-    size : int
-        The number of slots B, >= 1.
-    opts : ScheduledOptions
-        The env's validated options.
+    size, opts
+        As :class:`~scara_gym.envs.base.CoreBase` (``opts`` a :class:`ScheduledOptions`).
     """
 
     terms = engine.SCHEDULED_TERMS
@@ -83,12 +81,8 @@ class ScheduledCore(CoreBase):
 
         Parameters
         ----------
-        b : int
-            The slot.
-        rng : numpy.random.Generator
-            Its generator.
-        options : dict or None
-            The reset options (``scenario``).
+        b, rng, options
+            As :meth:`~scara_gym.envs.base.CoreBase.load`.
         observe : bool
             Compute the slot's observation now (False: the caller calls :meth:`observe` for several slots).
 
@@ -143,10 +137,8 @@ class ScheduledCore(CoreBase):
 
         Parameters
         ----------
-        actions : ndarray
-            Validated actions, shape (B, size).
-        active : ndarray
-            (B,) bool: the slots that step.
+        actions, active
+            As :meth:`step`.
 
         Returns
         -------
@@ -186,8 +178,8 @@ class ScheduledCore(CoreBase):
 
         Parameters
         ----------
-        b : int
-            The slot.
+        b
+            As :meth:`~scara_gym.envs.base.CoreBase.reset_info`.
 
         Returns
         -------

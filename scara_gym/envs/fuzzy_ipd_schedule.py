@@ -58,10 +58,8 @@ class ScheduleCore(ScheduledCore):
 
     Parameters
     ----------
-    size : int
-        The number of slots B, >= 1.
-    opts : ScheduleV0Options
-        The env's validated options.
+    size, opts
+        As :class:`~scara_gym.envs.fuzzy_ipd.ScheduledCore` (``opts`` a :class:`ScheduleV0Options`).
     """
 
     def __init__(self, size: int, opts: ScheduleV0Options) -> None:
@@ -149,10 +147,8 @@ class ScheduleCore(ScheduledCore):
 
         Parameters
         ----------
-        actions : ndarray
-            Validated actions, shape (B, size).
-        active : ndarray
-            (B,) bool: the slots that step.
+        actions, active
+            As :meth:`ScheduledCore.step <scara_gym.envs.fuzzy_ipd.ScheduledCore.step>`.
         """
         a = np.clip(actions, -1.0, 1.0)
         if self.v1.action_mode == "delta":

@@ -32,10 +32,8 @@ class OneShotCore(CoreBase):
 
     Parameters
     ----------
-    size : int
-        The number of slots B, >= 1.
-    opts : OneShotOptions
-        The env's validated options.
+    size, opts
+        As :class:`CoreBase <scara_gym.envs.base.CoreBase>` (``opts`` a :class:`OneShotOptions`).
     """
 
     terms = engine.ONESHOT_TERMS
@@ -84,24 +82,19 @@ class OneShotCore(CoreBase):
 
         Parameters
         ----------
-        b : int
-            The slot.
-        rng : numpy.random.Generator
-            Its generator.
-        options : dict or None
-            The reset options (``scenario``).
-        observe : bool
-            Moot here: the observation is always set.
+        b, rng, options, observe
+            As :meth:`~scara_gym.envs.fuzzy_ipd.ScheduledCore.reset_slot`; ``observe`` is moot here (the observation
+            is always set).
 
         Returns
         -------
         dict
-            The reset's info (the task's context).
+            The reset's info, the task's context (:meth:`~scara_gym.envs.base.CoreBase.reset_info`).
 
         Raises
         ------
         ParameterError
-            Naming an unknown reset option, or a scenario that does not fit the env.
+            As :meth:`CoreBase.load <scara_gym.envs.base.CoreBase.load>`.
         """
         scenario = self.load(b, rng, options)
         if self.changed[b]:  # else the slot's baseline entries and observation are this scenario's already
@@ -122,10 +115,8 @@ class OneShotCore(CoreBase):
 
         Parameters
         ----------
-        actions : ndarray
-            Validated actions, shape (B, size).
-        active : ndarray
-            (B,) bool: the slots that step.
+        actions, active
+            As :meth:`~scara_gym.envs.fuzzy_ipd.ScheduledCore.step`.
         """
         run = self.apply_stability(actions, active, self._no_steps_left)
         step = engine.oneshot_step_parallel if self.size > 1 else engine.oneshot_step
@@ -138,7 +129,7 @@ class OneShotCore(CoreBase):
             self.need_base[b] = False
 
     def terminated(self) -> np.ndarray:
-        """Which slots ended.
+        """Which slots ended: all, one step being the episode.
 
         Returns
         -------
@@ -154,12 +145,12 @@ class OneShotCore(CoreBase):
         return {f"joint{j + 1}": dict(zip(KERNEL_METRICS, met[j].tolist(), strict=True)) for j in self.controlled}
 
     def slot_info(self, b: int) -> dict[str, Any]:
-        """A slot's info of the last step (the same as ``index_tree(step_info(), b)``, built faster).
+        """The info of slot ``b`` after its episode (``index_tree(step_info(), b)``, built faster).
 
         Parameters
         ----------
         b : int
-            The slot.
+            The slot (0 to B - 1), as :meth:`~scara_gym.envs.fuzzy_ipd.ScheduledCore.slot_info` takes it.
 
         Returns
         -------
@@ -185,12 +176,12 @@ class OneShotCore(CoreBase):
         return out
 
     def step_info(self) -> dict[str, Any]:
-        """The batched info of the last step.
+        """The batched info of the episodes just run.
 
         Returns
         -------
         dict
-            As :meth:`slot_info`, with arrays over the B slots.
+            The entries of :meth:`slot_info` as arrays over the B slots.
         """
         consts = {
             f"joint{j + 1}": {f: self.ctrls[:, j, self.layout.packed_index(f)] for f in self.layout.fields}
@@ -292,28 +283,20 @@ class ScaraFuzzyIPDTuneEnv(SingleEnv[OneShotCore]):
 
         Parameters
         ----------
-        action : ndarray
-            The action, shape (size,) in [-1, 1] (entries beyond act as -1 or 1).
+        action
+            As :meth:`ScaraFuzzyIPDEnv.step <scara_gym.envs.fuzzy_ipd.ScaraFuzzyIPDEnv.step>`.
 
         Returns
         -------
-        observation : ndarray
-            The next observation.
-        reward : float
-            The step's reward.
-        terminated : bool
-            Always True: one step is the episode.
-        truncated : bool
-            Always False (TimeLimit truncates).
-        info : dict
-            The episode's reward terms, metrics, the baseline's and stability entries.
+        observation, reward, terminated, truncated, info
+            As :meth:`ScaraFuzzyIPDEnv.step <scara_gym.envs.fuzzy_ipd.ScaraFuzzyIPDEnv.step>`, but ``terminated`` is
+            always True (one step is the episode) and ``info`` holds the episode's reward terms, metrics, the
+            baseline's and stability entries.
 
         Raises
         ------
-        ResetNeeded
-            Before the first reset or after the episode ended.
-        ParameterError
-            If the action has the wrong shape or non-finite entries.
+        ResetNeeded, ParameterError
+            As :meth:`ScaraFuzzyIPDEnv.step <scara_gym.envs.fuzzy_ipd.ScaraFuzzyIPDEnv.step>`.
         """
         if self._needs_reset:
             raise self._reset_needed("the one-shot episode is over: call reset()")

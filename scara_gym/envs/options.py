@@ -233,7 +233,7 @@ def resolve_baseline(baseline: object) -> tuple[JointLaw, JointLaw]:
     Returns
     -------
     (JointLaw, JointLaw)
-        The laws of joints 1 and 2.
+        The baseline laws of joints 1 and 2.
 
     Raises
     ------

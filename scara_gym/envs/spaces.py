@@ -228,8 +228,8 @@ class ActionLayout:
 
         Parameters
         ----------
-        action : ndarray
-            A validated action, shape (size,).
+        action
+            As :meth:`to_ctrl`.
 
         Returns
         -------

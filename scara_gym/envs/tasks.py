@@ -312,7 +312,7 @@ def task_context(scenario: Scenario) -> dict[str, float | str]:
     Parameters
     ----------
     scenario : Scenario
-        The task.
+        The task to describe.
 
     Returns
     -------

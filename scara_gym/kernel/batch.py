@@ -159,7 +159,7 @@ class EpisodeBatch:
         Parameters
         ----------
         b : int
-            The slot.
+            The slot index.
 
         Returns
         -------

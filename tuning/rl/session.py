@@ -116,7 +116,7 @@ class Session:
         Parameters
         ----------
         callback_state : CallbackState
-            The run callback's counters.
+            The run callback's counters, which a resumed run continues from.
 
         Returns
         -------

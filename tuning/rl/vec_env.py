@@ -140,9 +140,7 @@ class ReplayableEnv(gym.Wrapper):
 
         Parameters
         ----------
-        seed : int or None
-            As Gymnasium's ``reset``.
-        options : dict or None
+        seed, options
             As Gymnasium's ``reset``.
 
         Returns
