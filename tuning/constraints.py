@@ -273,8 +273,8 @@ class EnvelopeCheck:
 
         Parameters
         ----------
-        laws : list of (JointLaw, JointLaw)
-            M pairs of joint laws.
+        laws
+            As :meth:`task_values`.
 
         Returns
         -------
@@ -365,10 +365,8 @@ def generalisation_check(
     ----------
     laws : (JointLaw, JointLaw)
         The laws of joints 1 and 2.
-    n : int
-        Number of tasks.
-    seed : int
-        Seed of their draw.
+    n, seed
+        As :func:`generalisation_scenarios`.
 
     Returns
     -------

@@ -244,8 +244,8 @@ class Scores:
 
         Parameters
         ----------
-        i : int
-            The constant set.
+        i
+            As :meth:`status`.
 
         Returns
         -------
@@ -265,8 +265,8 @@ class Scores:
 
         Parameters
         ----------
-        i : int
-            The constant set.
+        i
+            As :meth:`attrs`.
 
         Returns
         -------

@@ -463,7 +463,7 @@ class Problem:
         Returns
         -------
         Problem
-            The problem.
+            The problem these keys describe.
 
         Raises
         ------

@@ -95,10 +95,8 @@ def default_params(controller: str, constraint: str) -> tuple[str, ...]:
 
     Parameters
     ----------
-    controller : str
-        One of :data:`CONTROLLER_KINDS`.
-    constraint : str
-        The study's stability constraint (``"sound"`` changes the default).
+    controller, constraint
+        As :func:`default_ratio`.
 
     Returns
     -------
@@ -427,7 +425,7 @@ class SearchSpace:
         Returns
         -------
         SearchSpace
-            The space.
+            The space these keys describe.
 
         Raises
         ------

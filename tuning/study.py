@@ -163,12 +163,8 @@ def load_study(
 
     Parameters
     ----------
-    storage : optuna.storages.BaseStorage
-        The storage.
-    name : str
-        The study's name.
-    sampler : optuna.samplers.BaseSampler or None
-        The sampler.
+    storage, name, sampler
+        As :func:`create_or_load_study`.
 
     Returns
     -------
@@ -334,10 +330,8 @@ class Progress:
 
         Parameters
         ----------
-        study : optuna.Study
-            The study.
-        trial : FrozenTrial
-            The trial that finished.
+        study, trial
+            As :meth:`Interrupt.callback`.
         """
         feasible = trial.user_attrs.get("status", "ok") == "ok"
         best = (

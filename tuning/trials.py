@@ -114,8 +114,8 @@ def has_feasible(study: optuna.Study) -> bool:
 
     Parameters
     ----------
-    study : optuna.Study
-        The study.
+    study
+        As :func:`best_trial`.
 
     Returns
     -------
@@ -130,10 +130,8 @@ def tuned_entry(study: optuna.Study, problem: Problem, label: str | None = None)
 
     Parameters
     ----------
-    study : optuna.Study
-        A study created by ``scara tune``.
-    problem : Problem
-        Its problem (:func:`study_problem`).
+    study, problem
+        As :func:`best_trial`.
     label : str or None
         The entry's label (None: ``"tuned"``, or ``"least infeasible"`` without a feasible trial, with the
         controller and the trial's number).
@@ -159,10 +157,8 @@ def study_summary(study: optuna.Study, problem: Problem) -> dict[str, Any]:
 
     Parameters
     ----------
-    study : optuna.Study
-        A study created by ``scara tune``.
-    problem : Problem
-        Its problem (:func:`study_problem`).
+    study, problem
+        As :func:`best_trial`.
 
     Returns
     -------

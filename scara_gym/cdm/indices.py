@@ -69,8 +69,8 @@ def equivalent_time_constant(a: Sequence[float] | np.ndarray) -> float:
 
     Parameters
     ----------
-    a : sequence of float or ndarray
-        The polynomial's coefficients, highest power first (degree >= 1, every coefficient nonzero).
+    a
+        As :func:`stability_indices`.
 
     Returns
     -------
@@ -278,12 +278,8 @@ def characteristic_polynomial(Ap: Sequence[float], Bp: Sequence[float], Ki: floa
     ----------
     Ap, Bp : sequence of float
         The plant's denominator and numerator, highest power first.
-    Ki : float
-        Integral gain [V/(deg s)].
-    Kp : float
-        Proportional gain [V/deg].
-    Kd : float
-        Derivative gain [V s/deg].
+    Ki, Kp, Kd : float
+        The integral, proportional and derivative gains [V/(deg s), V/deg, V s/deg].
 
     Returns
     -------

@@ -75,8 +75,8 @@ class IPDDesign:
 
         Parameters
         ----------
-        T : float
-            Sampling period [s], > 0.
+        T
+            As :meth:`digital`.
 
         Returns
         -------

@@ -71,7 +71,7 @@ def plot_membership(
     Returns
     -------
     matplotlib.figure.Figure
-        The figure.
+        The figure, one panel per variable.
 
     Raises
     ------
@@ -115,8 +115,8 @@ def plot_surface(
         A two-input engine.
     x1_grid, x2_grid : array_like
         The grids of the two inputs, at least 2 points each.
-    path : str, Path or None
-        Where to write the figure as PNG (None: not written; an existing file is replaced atomically).
+    path
+        As :func:`plot_membership`.
     kind : {"3d", "contour"}
         A 3-D surface or filled contours.
     output : str or None
@@ -132,7 +132,7 @@ def plot_surface(
     Returns
     -------
     matplotlib.figure.Figure
-        The figure.
+        The figure: the surface or the contours.
 
     Raises
     ------
@@ -198,8 +198,8 @@ def plot_rule_view(
         The engine.
     x : sequence of float
         The input point, one value per input.
-    path : str, Path or None
-        Where to write the figure as PNG (None: not written; an existing file is replaced atomically).
+    path
+        As :func:`plot_membership`.
     output : str or None
         The output's name (None for a single-output engine).
     n_points : int
@@ -208,7 +208,7 @@ def plot_rule_view(
     Returns
     -------
     matplotlib.figure.Figure
-        The figure.
+        The figure, a row per rule and the aggregated row.
 
     Raises
     ------
@@ -267,8 +267,8 @@ def plot_regions(L1: float, L2: float, path: PathArg = None, span: float = 2.0, 
     ----------
     L1, L2 : float
         The ramp half-widths [V], > 0.
-    path : str, Path or None
-        Where to write the figure as PNG (None: not written; an existing file is replaced atomically).
+    path
+        As :func:`plot_membership`.
     span : float
         The plotted half-range in half-widths, > 0.
     n_points : int
@@ -277,7 +277,7 @@ def plot_regions(L1: float, L2: float, path: PathArg = None, span: float = 2.0, 
     Returns
     -------
     matplotlib.figure.Figure
-        The figure.
+        The figure, the map of the regions.
 
     Raises
     ------

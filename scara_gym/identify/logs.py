@@ -201,7 +201,7 @@ def check_file(path: str | Path, max_bytes: int = MAX_LOG_BYTES) -> Path:
     Returns
     -------
     Path
-        ``path``.
+        ``path`` as a Path, checked.
 
     Raises
     ------

@@ -322,12 +322,8 @@ def schedule(agent: Agent, env: gym.Env, scenario: Scenario) -> tuple[Simulation
 
     Parameters
     ----------
-    agent : Agent
-        The trained agent.
-    env : gymnasium.Env
-        An env of the project (wrappers allowed), a gain-scheduling env.
-    scenario : Scenario
-        The task.
+    agent, env, scenario
+        As :func:`propose`, ``env`` a gain-scheduling env.
 
     Returns
     -------

@@ -30,7 +30,7 @@ class EvalResult:
     Attributes
     ----------
     agent : ndarray
-        The agent's returns.
+        The returns of the agent's actions.
     thesis : ndarray
         The returns of the nominal constants held (action 0; the thesis preset by default).
     cdm : ndarray
@@ -146,10 +146,8 @@ def task_scenarios(env: gym.Env, episodes: int, seed: int) -> list[Scenario]:
     ----------
     env : gymnasium.Env
         A project env.
-    episodes : int
-        Number of tasks.
-    seed : int
-        Seed of the first reset (the others are plain resets).
+    episodes, seed
+        As :func:`rollout_returns`.
 
     Returns
     -------
@@ -179,12 +177,8 @@ def cdm_returns(env: gym.Env, episodes: int, seed: int) -> np.ndarray:
 
     Parameters
     ----------
-    env : gymnasium.Env
-        The env.
-    episodes : int
-        Number of tasks.
-    seed : int
-        Seed of the first reset (the others are plain resets).
+    env, episodes, seed
+        As :func:`rollout_returns`.
 
     Returns
     -------

@@ -240,7 +240,7 @@ def resume(
     Returns
     -------
     TrainResult
-        What the session produced.
+        What the resumed session produced (as :func:`train`).
 
     Raises
     ------

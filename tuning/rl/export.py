@@ -157,13 +157,13 @@ def load_for_export(path: str | Path) -> Agent:
 
     Parameters
     ----------
-    path : str or Path
-        The run or model folder.
+    path
+        As :func:`~tuning.rl.agent.load_agent`.
 
     Returns
     -------
     Agent
-        The agent.
+        The agent, as :func:`~tuning.rl.agent.load_agent` loads it.
 
     Raises
     ------

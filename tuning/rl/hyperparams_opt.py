@@ -145,7 +145,7 @@ def tune_hyperparams(
     Returns
     -------
     optuna.Study
-        The study.
+        The hyperparameter study, new or resumed.
 
     Raises
     ------

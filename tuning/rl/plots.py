@@ -84,10 +84,8 @@ def plot_heldout(held: HeldOut, path: Path) -> None:
 
     Parameters
     ----------
-    held : HeldOut
-        The held-out evaluation.
-    path : Path
-        The file written (atomically).
+    held, path
+        As :func:`write_heldout_csv`.
     """
     fig = Figure(figsize=(7, 4.5), layout="constrained")
     ax = fig.subplots()
@@ -159,10 +157,8 @@ def plot_constants(held: HeldOut, path: Path) -> None:
 
     Parameters
     ----------
-    held : HeldOut
-        The held-out evaluation.
-    path : Path
-        The file written (atomically).
+    held, path
+        As :func:`write_heldout_csv`.
     """
     consts = held.constants
     joints = list(consts[0])
