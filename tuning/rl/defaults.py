@@ -89,7 +89,7 @@ def check_algo(algo: str) -> None:
     Parameters
     ----------
     algo : str
-        The algorithm's name.
+        The algorithm's name, as the user gave it.
 
     Raises
     ------
