@@ -168,7 +168,7 @@ class _Points:
 
 @dataclass(frozen=True)
 class Triangle(_Points):
-    """Triangle with feet ``a``, ``c`` and peak ``b``; a == b or b == c is a shoulder.
+    """Triangle with feet ``a``, ``c`` and peak ``b``; a == b or b == c is a shoulder; ``extent()`` is (a, c).
 
     Attributes
     ----------
@@ -191,7 +191,7 @@ class Triangle(_Points):
 
 @dataclass(frozen=True)
 class Trapezoid(_Points):
-    """Trapezoid with feet ``a``, ``d`` and plateau [b, c]; raises ParameterError as :class:`Triangle` does.
+    """Trapezoid with feet ``a``, ``d`` and plateau [b, c]; ``extent()`` is (a, d); errors as :class:`Triangle`.
 
     Attributes
     ----------
