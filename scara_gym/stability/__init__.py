@@ -50,7 +50,8 @@ _EXPORTS: dict[str, str] = {
     **dict.fromkeys(
         ("HOLD_FAMILY", "Region", "THESIS_FAMILY", "TaskFamily", "hold_box_family", "local_family"), "setpoint.family"
     ),
-    **dict.fromkeys(("WORKSPACE_BOX", "Cell", "CellResult", "WorkspaceCover", "cover_workspace"), "setpoint.workspace"),
+    **dict.fromkeys(("WORKSPACE_BOX", "Cell", "CellResult", "WorkspaceCover"), "setpoint.cells"),
+    "cover_workspace": "setpoint.workspace",
     **dict.fromkeys(
         ("JointGainTable", "MapBounds", "gain_table", "map_bounds", "map_grid", "numeric_map_bounds", "sector_bounds"),
         "published.gains",
