@@ -152,14 +152,21 @@ def test_plain_text_formulas_of_the_docstrings_are_escaped_for_rest() -> None:
     assert scara_pages.rst_roles_to_myst(":class:`~a.B` and :func:`c`") == "{class}`~a.B` and {func}`c`"
 
 
-def test_a_class_a_module_re_exports_is_documented_where_it_is_defined_only() -> None:
-    from scara_gym.stability.setpoint import cells, workspace
+def test_a_class_a_module_re_exports_is_documented_where_it_is_defined_only(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    import types
 
-    moved = scara_pages.reexported_classes(workspace.__name__)
-    assert moved == ["Cell", "CellResult", "WorkspaceCover"] and all(
-        getattr(cells, n) is getattr(workspace, n) for n in moved
-    )
-    assert f":exclude-members: {', '.join(moved)}" in scara_pages.api_page(workspace.__name__)
+    from scara_gym.stability.setpoint import cells
+
+    mod = types.ModuleType("scara_docs_reexporter")  # a module listing a class of another module in __all__
+    mod.Cell = cells.Cell  # type: ignore[attr-defined]
+    mod.__all__ = ["Cell"]  # type: ignore[attr-defined]
+    monkeypatch.setitem(sys.modules, mod.__name__, mod)
+    assert scara_pages.reexported_classes(mod.__name__) == ["Cell"]
+    assert ":exclude-members: Cell" in scara_pages.api_page(mod.__name__)
+    # no public module of the project lists another's class: each is documented once, where it is defined
+    assert all(scara_pages.reexported_classes(m) == [] for m in scara_pages.public_modules())
     assert ":exclude-members:" not in scara_pages.api_page(cells.__name__)
     assert scara_pages.reexported_classes("scara_gym.stability") == []  # the face's page, not indexed, shows them
 
