@@ -78,8 +78,9 @@ Q_GRID = 0.05 * DEG
 Q_PAD = 0.5 * DEG
 """Joint 2's interval Q for a free joint 2: its hull at the handoff test widened by Q_PAD and rounded out to a
 multiple of Q_GRID [rad] (hulls a tick apart then share a certificate)."""
-Q_MAX = 5.0 * DEG
-"""Widest hull of a free joint 2 [rad] for which a certificate is tried (a wider one would only fail, slowly)."""
+Q_MAX = 20.0 * DEG
+"""Widest hull of a free joint 2 [rad] for which a certificate is tried: the hulls of the leaves that close are a few
+deg wide; one of tens of deg (early in the hold) would only fail, slowly."""
 SMALL_TERM = 1e-9
 """Uncertainty terms smaller than this (in the SDP's coordinates) are bounded after the SDP, not in it."""
 
