@@ -410,20 +410,7 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
             eb = 8 * U52 * (abs(k1 * s) + abs(k2 * ds) + abs(braw))
             if w != 0.0 or dw != 0.0:  # a box of set points: the kernel rounds each task's own sp(n) and Dsp(n)
                 eb += 8 * U52 * (abs(k1) + 2.0 * abs(k2)) * float(sp_abs[j])
-            rc, rG, re = affine(a[None], np.array([braw]), z, eb)
-            r_rad = float(np.abs(rG).sum() * (1.0 + gamma(rG.shape[1])) + re[0])
-            enc = _sat_enclosure(float(rc[0]) - r_rad, float(rc[0]) + r_rad, v_sat)
-            if enc is None:
-                A[4 + j], b[4 + j], berr[4 + j] = a, braw, eb
-            else:
-                lam, mu, delta = enc
-                A[4 + j], b[4 + j] = lam * a, lam * braw + mu
-                berr[4 + j] = lam * eb + 8 * U52 * (abs(lam * braw) + abs(mu))
-                if delta > 0.0:
-                    col = np.zeros(A.shape[0])
-                    col[4 + j] = delta
-                    new_cols.append(col)
-                    straddles += 1
+            straddles += _voltage_row(A, b, berr, new_cols, j, z, a, braw, eb, v_sat)[1]
             A[7 + j, XU + j] = 1.0
             A[7 + j, XQ + j] = (k2 - k1) * RAD2DEG
             A[7 + j, XY + j] = -k2
@@ -502,6 +489,39 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
     return ReachResult(True, "", n_ticks, lo, hi, None, math.inf, gmax, straddles, z)
 
 
+def _voltage_row(
+    A: np.ndarray,
+    b: np.ndarray,
+    berr: np.ndarray,
+    new_cols: list[np.ndarray],
+    j: int,
+    z: Zonotope,
+    a: np.ndarray,
+    braw: float,
+    eb: float,
+    v_sat: float,
+    extra_rad: float = 0.0,
+) -> tuple[float, int]:
+    """Joint j's voltage row (4 + j) of one tick: v = sat(a . X + braw) by Lemma 2, ``eb`` the offset's rounding,
+    ``extra_rad`` the radius of generators the raw voltage has beyond a . X (a fuzzy law's remainders); the chord's
+    error a new generator when the range straddles a saturation end. Returns (the chord slope, 1 if it straddled)."""
+    rc, rG, re = affine(a[None], np.array([braw]), z, eb)
+    r_rad = float(np.abs(rG).sum() * (1.0 + gamma(rG.shape[1])) + re[0]) + extra_rad
+    enc = _sat_enclosure(float(rc[0]) - r_rad, float(rc[0]) + r_rad, v_sat)
+    if enc is None:
+        A[4 + j], b[4 + j], berr[4 + j] = a, braw, eb
+        return 1.0, 0
+    lam, mu, delta = enc
+    A[4 + j], b[4 + j] = lam * a, lam * braw + mu
+    berr[4 + j] = lam * eb + 8 * U52 * (abs(lam * braw) + abs(mu))
+    if delta > 0.0:
+        col = np.zeros(A.shape[0])
+        col[4 + j] = delta
+        new_cols.append(col)
+        return lam, 1
+    return lam, 0
+
+
 def _fuzzy_tick(
     A: np.ndarray,
     b: np.ndarray,
@@ -526,21 +546,7 @@ def _fuzzy_tick(
     a[XU + j] += 1.0
     braw = oi - op
     eb = 8 * U52 * (abs(oi) + abs(op) + abs(braw))
-    rc, rG, re = affine(a[None], np.array([braw]), z, eb)
-    r_rad = float(np.abs(rG).sum() * (1.0 + gamma(rG.shape[1])) + re[0]) + remi + remp
-    enc = _sat_enclosure(float(rc[0]) - r_rad, float(rc[0]) + r_rad, v_sat)
-    lam, straddle = 1.0, 0
-    if enc is None:
-        A[4 + j], b[4 + j], berr[4 + j] = a, braw, eb
-    else:
-        lam, mu, delta = enc
-        A[4 + j], b[4 + j] = lam * a, lam * braw + mu
-        berr[4 + j] = lam * eb + 8 * U52 * (abs(lam * braw) + abs(mu))
-        if delta > 0.0:
-            col = np.zeros(A.shape[0])
-            col[4 + j] = delta
-            new_cols.append(col)
-            straddle = 1
+    lam, straddle = _voltage_row(A, b, berr, new_cols, j, z, a, braw, eb, v_sat, remi + remp)
     for rem, sign, in_ui in ((remi, 1.0, True), (remp, -1.0, False)):
         col = np.zeros(A.shape[0])
         col[4 + j] = lam * sign * rem * (1.0 + 4 * U52)
