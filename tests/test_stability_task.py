@@ -71,6 +71,21 @@ def test_reduction_contains_the_zonotope() -> None:
         assert d @ z.c + np.abs(d @ z.G).sum() <= d @ zr.c + np.abs(d @ zr.G).sum() + 1e-12
 
 
+@pytest.mark.parametrize("boxed", [(1,), (0, 4)])
+def test_reduction_with_boxed_rows_contains_the_zonotope_and_keeps_their_hull(boxed: tuple[int, ...]) -> None:
+    rng = np.random.default_rng(4)
+    z = Zonotope(rng.normal(size=9), rng.normal(size=(9, 60)) * rng.uniform(0.0, 2.0, 60))
+    zr = reduce(z, 40, 20, boxed)
+    plain = reduce(z, 40, 20)
+    for d in rng.normal(size=(2000, 9)):
+        assert d @ z.c + np.abs(d @ z.G).sum() <= d @ zr.c + np.abs(d @ zr.G).sum() + 1e-12
+    # a boxed row's hull is the input's to rounding: reductions do not widen it (the parallelotope's does)
+    r_in, r_out, r_plain = z.radius, zr.radius, plain.radius
+    for i in boxed:
+        assert r_out[i] <= r_in[i] * (1.0 + 1e-12)
+        assert r_plain[i] > r_in[i] * (1.0 + 1e-6)
+
+
 @pytest.mark.parametrize(("lo", "hi"), [(-20.0, 20.0), (7.9, 8.3), (-8.5, -3.0), (-9.0, 9.5), (-2.0, 2.0), (8.5, 9.0)])
 def test_saturation_enclosure_contains_sat(lo: float, hi: float) -> None:
     from scara_gym.stability.task.reach import _sat_enclosure

@@ -377,6 +377,8 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
     limits = GROWTH_LIMITS.copy()
     if not controlled[0]:  # a free joint 1's angle enters nothing (the planar arm's dynamics do not depend on q1)
         limits[XQ] = math.inf
+    # a free joint's angle: nothing contracts it, so its share of a reduction is boxed on its own row (Lemma 5)
+    free_rows = tuple(XQ + j for j in (0, 1) if not controlled[j])
     for n in range(n0, n_ticks):
         i = n - n0
         if handoff is not None and n >= handoff_from and (n - handoff_from) % check_every == 0:
@@ -462,7 +464,7 @@ def enclose(  # noqa: C901, PLR0912, PLR0915 (one tick's steps 1-4 in order, as 
         z = with_box(cn, Gn, boxn)
         gmax = max(gmax, z.G.shape[1])
         if z.G.shape[1] > max_gen:
-            z = reduce(z, max_gen, keep)
+            z = reduce(z, max_gen, keep, free_rows)
         lo[i + 1], hi[i + 1] = z.hull()
         r = z.radius
         if not np.all(np.isfinite(r)) or np.any(r > limits):

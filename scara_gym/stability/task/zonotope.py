@@ -158,7 +158,7 @@ def with_box(c: np.ndarray, G: np.ndarray, box: np.ndarray) -> Zonotope:
     return Zonotope(c, np.hstack([G, D]))
 
 
-def reduce(z: Zonotope, max_gen: int, keep: int) -> Zonotope:
+def reduce(z: Zonotope, max_gen: int, keep: int, boxed: tuple[int, ...] = ()) -> Zonotope:
     """Order reduction: a zonotope with fewer generators that contains ``z`` (docs/stability/task.md, Lemma 5).
 
     Keep the ``keep`` largest generators (norm in units of the hull's half-widths) and enclose the rest in a
@@ -174,6 +174,10 @@ def reduce(z: Zonotope, max_gen: int, keep: int) -> Zonotope:
         Reduce only when ``z`` has more generators than this.
     keep : int
         Generators kept as they are.
+    boxed : tuple of int
+        Rows whose share of the dropped generators is enclosed by its own interval (sum of |.|) rather than in the
+        parallelotope: for a coordinate that nothing contracts (a free joint's angle), whose wrapping by the
+        parallelotope would add up reduction after reduction.
 
     Returns
     -------
@@ -187,7 +191,13 @@ def reduce(z: Zonotope, max_gen: int, keep: int) -> Zonotope:
     s = np.where(s > 0, s, 1.0)
     Gs = z.G / s[:, None]
     order = np.argsort(-np.linalg.norm(Gs, axis=0))
-    kept, drop = z.G[:, order[:keep]], z.G[:, order[keep:]]
+    kept, drop_all = z.G[:, order[:keep]], z.G[:, order[keep:]]
+    rows = np.array([i for i in range(z.c.shape[0]) if i not in boxed], dtype=int)
+    own = np.zeros(z.c.shape[0])  # the boxed rows' dropped part: |D_i xi| <= sum_k |D_ik|
+    if len(boxed):
+        b = list(boxed)
+        own[b] = np.abs(drop_all[b]).sum(axis=1) * (1.0 + gamma(drop_all.shape[1]))
+    drop, s = drop_all[rows], s[rows]
     Ds = drop / s[:, None]
     U, _, _ = np.linalg.svd(Ds, full_matrices=False)
     B = s[:, None] * U  # basis in raw units
@@ -201,7 +211,11 @@ def reduce(z: Zonotope, max_gen: int, keep: int) -> Zonotope:
     # B diag(scales) in floats: each column's rounding into the box too
     P = B * scales[None, :]
     ep = np.abs(P).sum(axis=1) * 2 * U52
-    return with_box(z.c, np.hstack([kept, P]), res + ep)
+    Pn = np.zeros((z.c.shape[0], P.shape[1]))
+    Pn[rows] = P
+    box = own.copy()
+    box[rows] += res + ep
+    return with_box(z.c, np.hstack([kept, Pn]), box)
 
 
 __all__ = ["Zonotope", "affine", "gamma", "matmul_err", "outward", "reduce", "with_box"]
