@@ -378,6 +378,7 @@ def _leaf(
     T: float,
     v_sat: float,
     max_gen: int,
+    shared: dict[Any, Any],
 ) -> LeafResult:
     t0 = time.perf_counter()
     n = round(horizon_s / T)
@@ -406,7 +407,7 @@ def _leaf(
             level = hold.c_cap
         else:  # one joint free: the hold is certified on the way, for the free joint 2's hull (free_hold)
             c = int(cell.joints)
-            free = FreeHandoff(laws[c - 1], c, cell.goal_deg[c - 1], cell.payload, k, T, v_sat)
+            free = FreeHandoff(laws[c - 1], c, cell.goal_deg[c - 1], cell.payload, k, T, v_sat, shared)
             check, level = free, 1.0
         r2 = enclose(
             laws,
@@ -560,6 +561,7 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
     if cell.joints != "both" and any(cell.box_hw_deg):
         return verdict(False, "a single-joint cell with a box of goals is not enclosed (give a point goal)", [], 0.0)
     todo: list[tuple[TaskCell, int]] = [(cell, 0)]
+    shared: dict[Any, Any] = {}  # free holds computed by one leaf, for its siblings (FreeHandoff)
     leaves: list[LeafResult] = []
     vol = cell.volume()
     exhausted = False
@@ -569,7 +571,7 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
             exhausted = True
             leaves.append(LeafResult(c, False, "not attempted: the compute budget ran out", None, None, 0.0, d))
             continue
-        leaf = _leaf(laws, c, d, horizon_s, arm, T, v_sat, max_gen)  # type: ignore[arg-type]
+        leaf = _leaf(laws, c, d, horizon_s, arm, T, v_sat, max_gen, shared)  # type: ignore[arg-type]
         if leaf.certified:
             leaves.append(leaf)
             continue

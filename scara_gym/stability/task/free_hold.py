@@ -81,6 +81,11 @@ multiple of Q_GRID [rad] (hulls a tick apart then share a certificate)."""
 Q_MAX = 20.0 * DEG
 """Widest hull of a free joint 2 [rad] for which a certificate is tried: the hulls of the leaves that close are a few
 deg wide; one of tens of deg (early in the hold) would only fail, slowly."""
+Q_WIDE = 40.0 * DEG
+"""Widest interval Q [rad] tried for the drift of a free joint 2 (:meth:`FreeHandoff.bound`)."""
+DRIFT_MARGIN = 1.5
+"""An interval Q chosen for the drift d of a free joint 2 is its hull widened by DRIFT_MARGIN d (the drift shrinks
+as the enclosure does, so one certificate serves the tests that follow)."""
 SMALL_TERM = 1e-9
 """Uncertainty terms smaller than this (in the SDP's coordinates) are bounded after the SDP, not in it."""
 
@@ -538,6 +543,9 @@ class FreeHandoff:
     ----------
     law, controlled, goal_deg, payload, arm_k, T, v_sat
         As :func:`free_hold_step` (the interval Q is chosen by each test from joint 2's hull).
+    shared : dict or None
+        Certificates computed so far, by (payload range, Q), shared by the handoffs of one cell's leaves: a
+        certificate for a payload range and an interval Q holds for any range and interval inside them.
     """
 
     def __init__(
@@ -549,6 +557,7 @@ class FreeHandoff:
         arm_k: np.ndarray,
         T: float,
         v_sat: float,
+        shared: dict[tuple[tuple[float, float], tuple[float, float] | None], FreeHold | str] | None = None,
     ) -> None:
         self.law, self.controlled, self.goal_deg = law, controlled, goal_deg
         self.payload, self.arm_k, self.T, self.v_sat = payload, arm_k, T, v_sat
@@ -566,22 +575,57 @@ class FreeHandoff:
         self.hold: FreeHold | None = None
         self.attempts = 0
         self.reason = "the enclosure never came inside the hold's largest region"
-        self._tried: dict[tuple[float, float] | None, FreeHold | str] = {}
+        self._tried = {} if shared is None else shared
+        self._failed_width = math.inf  # the narrowest interval Q whose certificate failed [rad]
 
-    def _certificate(self, q2lo: float, q2hi: float) -> FreeHold | None:
+    def _reuse(self, need_lo: float, need_hi: float) -> FreeHold | None:
+        """A certificate already computed whose payload range and interval Q hold the leaf's and [need_lo,
+        need_hi], the narrowest such Q first; None if there is none."""
+        fits = [
+            h
+            for (pay, key), h in self._tried.items()
+            if isinstance(h, FreeHold)
+            and key is not None
+            and pay[0] <= self.payload[0]
+            and pay[1] >= self.payload[1]
+            and key[0] <= need_lo
+            and key[1] >= need_hi
+        ]
+        return min(fits, key=lambda h: h.q_free[1] - h.q_free[0]) if fits else None  # type: ignore[index]
+
+    def _certificate(self, q2lo: float, q2hi: float, pad: float = Q_PAD) -> FreeHold | None:
         key = None
         if self.controlled == 1:  # joint 2 free: an interval around its hull, on a grid so that nearby hulls share
-            key = (math.floor((q2lo - Q_PAD) / Q_GRID) * Q_GRID, math.ceil((q2hi + Q_PAD) / Q_GRID) * Q_GRID)
-        if key not in self._tried:
+            key = (math.floor((q2lo - pad) / Q_GRID) * Q_GRID, math.ceil((q2hi + pad) / Q_GRID) * Q_GRID)
+            got_old = self._reuse(q2lo - pad, q2hi + pad)
+            if got_old is not None:
+                return got_old
+            if key[1] - key[0] >= self._failed_width:
+                return None
+        full = (self.payload, key)
+        if full not in self._tried:
             self.attempts += 1
-            self._tried[key] = free_hold_step(
+            self._tried[full] = free_hold_step(
                 self.law, self.controlled, self.goal_deg, self.payload, key, self.arm_k, self.T, self.v_sat
             )
-        got = self._tried[key]
+        got = self._tried[full]
         if isinstance(got, str):
             self.reason = f"the hold of joint {self.controlled} with the other joint free is not certified ({got})"
+            if key is not None:
+                self._failed_width = min(self._failed_width, key[1] - key[0])
             return None
         return got
+
+    def _ratio(self, h: FreeHold, zz: Zonotope) -> tuple[float, float]:
+        """(||x~||_P / c_cap bound, the drift bound d [rad]) of the zonotope ``zz`` of x~ under ``h``."""
+        L = np.linalg.cholesky(h.P)
+        f = norm_factor(h.P, L)
+        LG = L.T @ zz.G
+        tri = float(np.linalg.norm(LG, axis=0).sum())
+        spec = float(np.linalg.norm(LG, 2)) * math.sqrt(max(LG.shape[1], 1))
+        nb = (float(np.linalg.norm(L.T @ zz.c)) + min(tri, spec)) * (1.0 + 1e-9) * f
+        d = nb * h.kappa / (1.0 - h.rho) * (1.0 + 1e-9) if h.q_free is not None else 0.0
+        return nb / h.c_cap, d
 
     def bound(self, z: Zonotope) -> float:
         """||x~||_P / c_cap over the zonotope, or inf (class docstring; docs/stability/task.md, Theorem B).
@@ -612,17 +656,21 @@ class FreeHandoff:
             if h is None:
                 return math.inf
             self.hold = h
-        L = np.linalg.cholesky(h.P)
-        f = norm_factor(h.P, L)
-        LG = L.T @ zz.G
-        tri = float(np.linalg.norm(LG, axis=0).sum())
-        spec = float(np.linalg.norm(LG, 2)) * math.sqrt(max(LG.shape[1], 1))
-        nb = (float(np.linalg.norm(L.T @ zz.c)) + min(tri, spec)) * (1.0 + 1e-9) * f
-        if h.q_free is not None:
-            d = nb * h.kappa / (1.0 - h.rho) * (1.0 + 1e-9)
-            if not (q2lo - d >= h.q_free[0] and q2hi + d <= h.q_free[1]):
-                return math.inf
-        return nb / h.c_cap
+        ratio, d = self._ratio(h, zz)
+        if h.q_free is None or (q2lo - d >= h.q_free[0] and q2hi + d <= h.q_free[1]):
+            return ratio
+        # joint 2 could drift out of Q: an interval Q for that drift, if the enclosure is in the capture ellipsoid
+        pad = max(Q_PAD, DRIFT_MARGIN * d)
+        if ratio > 1.0 or q2hi - q2lo + 2.0 * pad > Q_WIDE:
+            return math.inf
+        h2 = self._certificate(q2lo, q2hi, pad)
+        if h2 is None:
+            return math.inf
+        self.hold = h2
+        ratio, d = self._ratio(h2, zz)
+        if not (q2lo - d >= h2.q_free[0] and q2hi + d <= h2.q_free[1]):  # type: ignore[index]
+            return math.inf
+        return ratio
 
 
 __all__ = ["BOX_SCALES", "BOX_TEMPLATE", "FreeHandoff", "FreeHold", "free_hold_step", "interval_matrix", "verify"]
