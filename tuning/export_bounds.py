@@ -78,6 +78,23 @@ def slope_bound(h: float, m: float) -> float:
     return h * (2.0 + m) / (2.0 * (2.0 - m) ** 2)
 
 
+def input_scales(c: np.ndarray) -> tuple[tuple[float, float], ...]:
+    """The fuzzy law's four map inputs as (gain, scale) pairs, the normalised input being gain x / scale of
+    x = e, De, y, Dy: (K1, L_e), (s K2, L_De), (K3, L_y), (K4, L_Dy), s the De sign.
+
+    Parameters
+    ----------
+    c : np.ndarray
+        (CTRL_N,) the joint's packed law.
+
+    Returns
+    -------
+    tuple of (float, float)
+        (gain, scale) of e, De, y and Dy, in that order.
+    """
+    return (c[C_K1], c[C_LE]), (c[C_DESIGN] * c[C_K2], c[C_LDE]), (c[C_K3], c[C_LY]), (c[C_K4], c[C_LDY])
+
+
 @dataclass(frozen=True)
 class LawMagnitudes:
     """The largest magnitudes one joint's law meets over a set of ticks: the normalised map inputs (fuzzy:
@@ -130,8 +147,7 @@ class LawMagnitudes:
         e = ref - y
         de, dy = e - e_prev, y - y_prev
         if c[C_KIND] == KIND_FUZZY:
-            xs = (c[C_K1] * e / c[C_LE], c[C_DESIGN] * c[C_K2] * de / c[C_LDE], c[C_K3] * y / c[C_LY])
-            xs = (*xs, c[C_K4] * dy / c[C_LDY])
+            xs = tuple(gain * x / scale for (gain, scale), x in zip(input_scales(c), (e, de, y, dy), strict=True))
             du_max, pd_max = float(c[C_HI]), float(c[C_HPD])
             a_i, b_i, a_pd, b_pd = (float(np.max(np.abs(x), initial=0.0)) for x in xs)
             du_max = min(du_max, slope_bound(c[C_HI], max(a_i, b_i)) * (a_i + b_i))
@@ -413,6 +429,7 @@ __all__ = [
     "LawMagnitudes",
     "fixed_headroom",
     "input_rounding",
+    "input_scales",
     "input_sensitivity",
     "loop_bound",
     "map_bound",

@@ -30,16 +30,7 @@ from scara_gym.codegen import (
     CSource,
 )
 from scara_gym.controllers import (
-    C_DESIGN,
-    C_K1,
-    C_K2,
-    C_K3,
-    C_K4,
     C_KIND,
-    C_LDE,
-    C_LDY,
-    C_LE,
-    C_LY,
     KIND_FUZZY,
     MEM_N,
     MEM_UI,
@@ -62,6 +53,7 @@ from scara_gym.tuning.export_bounds import UNIT_ROUNDOFF as UNIT_ROUNDOFF
 from scara_gym.tuning.export_bounds import (
     Bounds,
     LawMagnitudes,
+    input_scales,
     loop_bound,
     map_bound,
     tick_arithmetic_bound,
@@ -267,7 +259,7 @@ def random_law_inputs(
     for j in range(2):
         c = ctrl[j]
         if c[C_KIND] == KIND_FUZZY:
-            scale = [c[C_LE] / c[C_K1], c[C_LDE] / (c[C_DESIGN] * c[C_K2]), c[C_LY] / c[C_K3], c[C_LDY] / c[C_K4]]
+            scale = [s / gain for gain, s in input_scales(c)]
             scale = [s if np.isfinite(s) else 50.0 for s in scale]  # a zero gain: its input is always 0
         else:
             scale = [50.0] * 4
