@@ -407,6 +407,40 @@ def open_storage(
         return _retry("open storage", lambda: WorkbenchRDBStorage(spec.url, engine_kwargs=kwargs, **hb))
 
 
+def open_checked_storage(
+    storage: str | None,
+    *,
+    create: bool,
+    heartbeat_interval: int | None = DEFAULT_HEARTBEAT_S,
+    grace_period: int | None = DEFAULT_GRACE_S,
+) -> optuna.storages.BaseStorage:
+    """A ``--storage`` value parsed (:func:`parse_storage`), checked (:func:`check_storage`) and opened
+    (:func:`open_storage`): nothing is created before the checks pass.
+
+    Parameters
+    ----------
+    storage : str or None
+        The ``--storage`` value (None: :data:`DEFAULT_STORAGE`).
+    create : bool
+        The storage may be created (else it must exist).
+    heartbeat_interval, grace_period
+        As :func:`open_storage` [s].
+
+    Returns
+    -------
+    optuna.storages.BaseStorage
+        The storage.
+
+    Raises
+    ------
+    ParameterError
+        Naming ``--storage`` and what is wrong.
+    """
+    spec = parse_storage(storage)
+    check_storage(spec, create=create)
+    return open_storage(spec, heartbeat_interval=heartbeat_interval, grace_period=grace_period)
+
+
 __all__ = [
     "CONNECT_TIMEOUT_S",
     "DEFAULT_GRACE_S",
@@ -415,6 +449,7 @@ __all__ = [
     "StorageFailure",
     "StorageSpec",
     "check_storage",
+    "open_checked_storage",
     "open_storage",
     "parse_storage",
     "storage_errors",

@@ -34,6 +34,7 @@ from scara_gym.tuning.storage import StorageFailure as StorageFailure
 from scara_gym.tuning.storage import StorageSpec as StorageSpec
 from scara_gym.tuning.storage import _retry
 from scara_gym.tuning.storage import check_storage as check_storage
+from scara_gym.tuning.storage import open_checked_storage as open_checked_storage
 from scara_gym.tuning.storage import open_storage as open_storage
 from scara_gym.tuning.storage import parse_storage as parse_storage
 from scara_gym.tuning.storage import storage_errors as storage_errors

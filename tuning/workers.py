@@ -36,9 +36,9 @@ from scara_gym.tuning.study import (
     DEFAULT_HEARTBEAT_S,
     Progress,
     RunResult,
-    check_storage,
     create_or_load_study,
     make_sampler,
+    open_checked_storage,
     open_storage,
     optimize,
     parse_storage,
@@ -112,9 +112,9 @@ class WorkerSpec:
 
 
 def _open(spec: WorkerSpec, *, create: bool) -> optuna.storages.BaseStorage:
-    ss = parse_storage(spec.storage)
-    check_storage(ss, create=create)
-    return open_storage(ss, heartbeat_interval=spec.heartbeat_interval, grace_period=spec.grace_period)
+    return open_checked_storage(
+        spec.storage, create=create, heartbeat_interval=spec.heartbeat_interval, grace_period=spec.grace_period
+    )
 
 
 def open_spec_storage(spec: WorkerSpec, *, create: bool = True) -> optuna.storages.BaseStorage:

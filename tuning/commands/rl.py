@@ -438,13 +438,12 @@ def run_eval(args: argparse.Namespace) -> int:
 
         import optuna
 
-        from scara_gym.tuning.study import check_storage, load_study, open_storage, parse_storage
+        from scara_gym.tuning.study import load_study, open_checked_storage
 
         optuna.logging.set_verbosity(optuna.logging.ERROR)
         warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
-        spec = parse_storage(args.storage)
-        check_storage(spec, create=False)
-        study = load_study(open_storage(spec, heartbeat_interval=None), args.study_name)
+        storage = open_checked_storage(args.storage, create=False, heartbeat_interval=None)
+        study = load_study(storage, args.study_name)
     try:
         ev = rl.evaluate_run(
             args.model,

@@ -16,12 +16,10 @@ import optuna
 from scara_gym.errors import ParameterError
 from scara_gym.tuning.study import (
     Progress,
-    check_storage,
     create_or_load_study,
     make_sampler,
-    open_storage,
+    open_checked_storage,
     optimize,
-    parse_storage,
     wait_for_study_attr,
 )
 
@@ -152,11 +150,10 @@ def tune_hyperparams(
     ParameterError
         If the storage or the sampler is not accepted, or a resumed study tunes another run.
     """
-    spec = parse_storage(storage)
-    check_storage(spec, create=True)
+    opened = open_checked_storage(storage, create=True)
     stored = base.to_dict()
     study, created = create_or_load_study(
-        open_storage(spec),
+        opened,
         study_name,
         ["maximize"],
         make_sampler(sampler, seed),
