@@ -291,14 +291,8 @@ def optimize_batched(
         Its objective.
     batch_size : int
         Trials asked per batch, in [1, :data:`BATCH_SIZE_MAX`].
-    n_trials : int or None
-        Trials of this call (None: no limit).
-    timeout : float or None
-        Time limit of this call [s].
-    max_trials : int or None
-        COMPLETE trials of the study, all workers together.
-    progress : Progress or None
-        The progress bar fed.
+    n_trials, timeout, max_trials, progress
+        As :func:`~scara_gym.tuning.study.optimize`.
     pipeline : bool
         Ask the next batch while a batch's episodes run.
 
