@@ -70,7 +70,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def _add_workspace_arguments(p: argparse.ArgumentParser) -> None:
     """``--family`` and the cell cover's budget (:func:`scara_gym.stability.setpoint.workspace.cover_workspace`)."""
     from scara_gym.stability.setpoint import cells as ws
-    from scara_gym.stability.task.certify import DEFAULT_MAX_LEAVES
+    from scara_gym.stability.task.limits import DEFAULT_MAX_LEAVES
 
     p.add_argument(
         "--family",
@@ -186,8 +186,8 @@ def _print_workspace(cover: Any, res: dict[str, Any], args: argparse.Namespace) 
 def _task_family(laws: tuple[JointLaw, JointLaw], args: argparse.Namespace) -> Any:
     """A task family (:data:`TASK_FAMILIES`): the task certificate of each cell (a FamilyResult)."""
     from scara_gym.params import THESIS_ARM
-    from scara_gym.stability.task.certify import DEFAULT_MAX_LEAVES
     from scara_gym.stability.task.families import FAMILY_CELLS, FAMILY_OFFSET_DEG, certify_family
+    from scara_gym.stability.task.limits import DEFAULT_MAX_LEAVES
 
     if args.joint is not None:
         raise UsageError(

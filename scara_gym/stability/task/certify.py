@@ -39,6 +39,7 @@ from scara_gym.stability.task.cell import TaskCell as TaskCell
 from scara_gym.stability.task.cell import halve_cell
 from scara_gym.stability.task.free_hold import FreeHandoff
 from scara_gym.stability.task.handoff import HandoffCheck, norm_factor
+from scara_gym.stability.task.limits import DEFAULT_MAX_LEAVES as DEFAULT_MAX_LEAVES
 from scara_gym.stability.task.reach import Handoff, ReachResult, enclose, initial_zonotope
 from scara_gym.trajectory import Move
 
@@ -52,10 +53,6 @@ HOLD_PRECHECK_TICKS = 200
 no certificate); the handoff is then checked from this tick on."""
 DEFAULT_HORIZON_S = 10.0
 """Longest reach the enclosure follows [s] before it gives up."""
-DEFAULT_MAX_LEAVES = 512
-"""Leaf cells :func:`certify_task` encloses at most per cell: a joint-1 move with joint 2 free over [0, 1] kg and
-offsets of +-0.5 deg needs a few hundred (payload ranges of 0.0625 kg, offsets down to 0.125 deg), the move of
-both joints 8; the time limit is the budget that binds."""
 DEFAULT_MAX_GEN = 1000
 """Zonotope generators before the order reduction (down to a quarter of them): reductions must stay rare, since
 each wraps a little and the slow integral mode's contraction per tick is small; a payload range adds generators
