@@ -21,44 +21,9 @@ the preset's packed numbers, and the float code the nearest float of each.
 
 from __future__ import annotations
 
-from scara_gym.codegen.common import (
-    DEFAULT_MAX_JUMP_DEG,
-    DEFAULT_NAME,
-    DEFAULT_PRECISION,
-    FAULT_JUMP,
-    FAULT_NONE,
-    FAULT_NONFINITE,
-    HELD_MAX,
-    NAME_MAX,
-    PRECISIONS,
-    CSource,
-    Precision,
-    c_literal,
-    check_max_jump,
-    check_name,
-    check_precision,
-)
-from scara_gym.codegen.fixed import Q16, fixed_gain, fixed_max_jump
-from scara_gym.codegen.generate import generate_c
+from scara_gym.codegen import common, fixed, generate
+from scara_gym.codegen.common import *  # noqa: F403  (the face re-exports every public name of its modules)
+from scara_gym.codegen.fixed import *  # noqa: F403
+from scara_gym.codegen.generate import *  # noqa: F403
 
-__all__ = [
-    "DEFAULT_MAX_JUMP_DEG",
-    "DEFAULT_NAME",
-    "DEFAULT_PRECISION",
-    "FAULT_JUMP",
-    "FAULT_NONE",
-    "FAULT_NONFINITE",
-    "HELD_MAX",
-    "NAME_MAX",
-    "PRECISIONS",
-    "Q16",
-    "CSource",
-    "Precision",
-    "c_literal",
-    "check_max_jump",
-    "check_name",
-    "check_precision",
-    "fixed_gain",
-    "fixed_max_jump",
-    "generate_c",
-]
+__all__ = [*common.__all__, *fixed.__all__, *generate.__all__]

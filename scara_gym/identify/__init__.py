@@ -40,95 +40,23 @@ weighted by its own scatter.
 
 from __future__ import annotations
 
-from scara_gym.identify.first_stage import FILTER_WINDOW_S
-from scara_gym.identify.fit import (
-    CONDITION_LIMIT,
-    CONFIDENCE,
-    FRICTION_SCALE_V,
-    MIN_EXCITATION_V,
-    N_LOOP,
-    N_STATE,
-    PAYLOAD_SCALE_KG,
-    identify,
-)
-from scara_gym.identify.logs import (
-    GRID_TOLERANCE,
-    KNOWN_EXTRA_COLUMNS,
-    LOG_COLUMNS,
-    MAX_DROPPED_ROWS,
-    MAX_GAP_PERIODS,
-    MAX_LOG_BYTES,
-    MAX_PERIOD_S,
-    RADIAN_SPAN_DEG,
-    V_SAT_TOLERANCE,
-    ArmLog,
-    check_file,
-    check_units,
-    make_log,
-    parse_log,
-    quantise,
-    read_log,
-)
-from scara_gym.identify.model import (
-    FRICTION_PARAMETERS,
-    JOINT_PARAMETERS,
-    PARAMETERS,
-    UNITS,
-    applied_voltages,
-    arm_of,
-    friction_of,
-    held_dropped,
-    replay,
-    thesis_start,
-    theta_of,
-)
-from scara_gym.identify.plots import plot_fit, plot_validation
-from scara_gym.identify.result import Identification, StartOutcome
-from scara_gym.identify.validation import Prediction, predict
+from scara_gym.identify import first_stage, fit, logs, model, plots, result, validation
+from scara_gym.identify.first_stage import *  # noqa: F403  (the face re-exports every public name of its modules)
+from scara_gym.identify.fit import *  # noqa: F403
+from scara_gym.identify.logs import *  # noqa: F403
+from scara_gym.identify.model import *  # noqa: F403
+from scara_gym.identify.plots import *  # noqa: F403
+from scara_gym.identify.result import *  # noqa: F403
+from scara_gym.identify.validation import *  # noqa: F403
 from scara_gym.params import FRICTION_MODELS
 
 __all__ = [
-    "CONDITION_LIMIT",
-    "CONFIDENCE",
-    "FILTER_WINDOW_S",
     "FRICTION_MODELS",
-    "FRICTION_PARAMETERS",
-    "FRICTION_SCALE_V",
-    "GRID_TOLERANCE",
-    "JOINT_PARAMETERS",
-    "KNOWN_EXTRA_COLUMNS",
-    "LOG_COLUMNS",
-    "MAX_DROPPED_ROWS",
-    "MAX_GAP_PERIODS",
-    "MAX_LOG_BYTES",
-    "MAX_PERIOD_S",
-    "MIN_EXCITATION_V",
-    "N_LOOP",
-    "N_STATE",
-    "PARAMETERS",
-    "PAYLOAD_SCALE_KG",
-    "RADIAN_SPAN_DEG",
-    "UNITS",
-    "V_SAT_TOLERANCE",
-    "ArmLog",
-    "Identification",
-    "Prediction",
-    "StartOutcome",
-    "applied_voltages",
-    "arm_of",
-    "check_file",
-    "check_units",
-    "friction_of",
-    "held_dropped",
-    "identify",
-    "make_log",
-    "parse_log",
-    "plot_fit",
-    "plot_validation",
-    "predict",
-    "quantise",
-    "read_log",
-    "replay",
-    "thesis_start",
-    "theta_of",
+    *first_stage.__all__,
+    *fit.__all__,
+    *logs.__all__,
+    *model.__all__,
+    *plots.__all__,
+    *result.__all__,
+    *validation.__all__,
 ]

@@ -20,45 +20,9 @@ advanced slice by slice in one call: the envs' engine).
 from __future__ import annotations
 
 from scara_gym.dynamics import PLANTS
+from scara_gym.kernel import core
 from scara_gym.kernel.batch import EpisodeBatch
-from scara_gym.kernel.core import (
-    DQ_MAX_RAD_S,
-    Q_MAX_RAD,
-    R_DQ,
-    R_Q,
-    R_REF,
-    R_UI,
-    R_UPD,
-    R_V,
-    REC_DQ,
-    REC_N,
-    REC_Q,
-    REC_REF,
-    REC_UI,
-    REC_UPD,
-    REC_V,
-    BatchArrays,
-    advance,
-    reset_state,
-)
-from scara_gym.kernel.core import M_FINAL as M_FINAL
-from scara_gym.kernel.core import M_IAE as M_IAE
-from scara_gym.kernel.core import M_ISE as M_ISE
-from scara_gym.kernel.core import M_ITAE as M_ITAE
-from scara_gym.kernel.core import M_MAXE as M_MAXE
-from scara_gym.kernel.core import M_MAXV as M_MAXV
-from scara_gym.kernel.core import M_TV as M_TV
-from scara_gym.kernel.core import N_METRICS as N_METRICS
-from scara_gym.kernel.core import S_DIV as S_DIV
-from scara_gym.kernel.core import S_EP as S_EP
-from scara_gym.kernel.core import S_MEM as S_MEM
-from scara_gym.kernel.core import S_TICK as S_TICK
-from scara_gym.kernel.core import S_UI as S_UI
-from scara_gym.kernel.core import S_UPD as S_UPD
-from scara_gym.kernel.core import S_VP as S_VP
-from scara_gym.kernel.core import S_X as S_X
-from scara_gym.kernel.core import S_YP as S_YP
-from scara_gym.kernel.core import STATE_N as STATE_N
+from scara_gym.kernel.core import *  # noqa: F403  (the face re-exports every public name of the core)
 from scara_gym.kernel.episode import DEFAULT_SCENARIO, SimulationResult, simulate
 from scara_gym.kernel.evaluation import BatchResult, evaluate
 from scara_gym.scenario import JOINT_SETS as JOINT_SETS  # re-exported: the tasks' names are reachable from the kernel
@@ -69,28 +33,11 @@ from scara_gym.scenario import compile_scenarios as compile_scenarios
 
 __all__ = [
     "DEFAULT_SCENARIO",
-    "DQ_MAX_RAD_S",
     "PLANTS",
-    "Q_MAX_RAD",
-    "REC_DQ",
-    "REC_N",
-    "REC_Q",
-    "REC_REF",
-    "REC_UI",
-    "REC_UPD",
-    "REC_V",
-    "R_DQ",
-    "R_Q",
-    "R_REF",
-    "R_UI",
-    "R_UPD",
-    "R_V",
-    "BatchArrays",
     "BatchResult",
     "EpisodeBatch",
     "SimulationResult",
-    "advance",
     "evaluate",
-    "reset_state",
     "simulate",
+    *core.__all__,
 ]
