@@ -11,6 +11,7 @@ Packed layout (``CTRL_N`` floats per joint): K1, K2, K3, K4, L_e, L_De, L_y, L_D
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Literal
 
@@ -37,6 +38,18 @@ GAIN_FIELDS = ("K1", "K2", "K3", "K4")
 """Names of the digital gains, in packed order."""
 
 DeSign = Literal["published", "linear"]
+
+
+def _packed(gains: Sequence[float], fuzzy: Sequence[float], kind: int, de_sign: float, anti_windup: bool) -> np.ndarray:
+    """One joint law's kernel vector in the layout of the module docstring: the four digital gains, the six fuzzy
+    constants, the kind, the De sign (+1 or -1) and the anti-windup flag (0 or 1)."""
+    out = np.zeros(CTRL_N)
+    out[C_K1 : C_K4 + 1] = gains
+    out[C_LE : C_HPD + 1] = fuzzy
+    out[C_KIND] = kind
+    out[C_DESIGN] = de_sign
+    out[C_AW] = float(anti_windup)
+    return out
 
 
 @dataclass(frozen=True)
@@ -86,13 +99,8 @@ class IPDGains:
         ndarray
             The packed law, shape (:data:`CTRL_N`,), in the layout of the module docstring.
         """
-        out = np.zeros(CTRL_N)
-        out[C_K1 : C_K4 + 1] = self.digital
-        out[C_LE : C_HPD + 1] = 1.0  # unused by the linear law; kept positive so every vector is valid
-        out[C_KIND] = KIND_IPD
-        out[C_DESIGN] = 1.0
-        out[C_AW] = float(self.anti_windup)
-        return out
+        # the fuzzy constants are unused by the linear law; kept positive so every vector is valid
+        return _packed(self.digital, (1.0,) * len(FUZZY_FIELDS), KIND_IPD, 1.0, self.anti_windup)
 
     def as_dict(self) -> dict[str, float | bool]:
         """JSON-friendly fields.
@@ -163,13 +171,9 @@ class FuzzyIPDConstants:
         ndarray
             The packed law, shape (:data:`CTRL_N`,), in the layout of the module docstring.
         """
-        out = np.zeros(CTRL_N)
-        out[C_K1 : C_K4 + 1] = (self.K1, self.K2, self.K3, self.K4)
-        out[C_LE : C_HPD + 1] = [getattr(self, f) for f in FUZZY_FIELDS]
-        out[C_KIND] = KIND_FUZZY
-        out[C_DESIGN] = 1.0 if self.de_sign == "published" else -1.0
-        out[C_AW] = float(self.anti_windup)
-        return out
+        gains = [getattr(self, f) for f in GAIN_FIELDS]
+        fuzzy = [getattr(self, f) for f in FUZZY_FIELDS]
+        return _packed(gains, fuzzy, KIND_FUZZY, 1.0 if self.de_sign == "published" else -1.0, self.anti_windup)
 
     def fuzzy_constants(self) -> dict[str, float]:
         """The six fuzzy constants by name.
