@@ -24,31 +24,22 @@ THESIS_IPD: tuple[IPDGains, IPDGains] = (
 )
 """CDM-tuned digital I-PD of chapter 5.2 (the baseline)."""
 
+_THESIS_FUZZY_TABLE: dict[str, tuple[float, float]] = {  # field: (joint 1, joint 2)
+    "K1": (7.6775e-4, 8.4260e-4),
+    "K2": (3.8388e-4, 4.2130e-4),
+    "K3": (0.6332, 0.6780),
+    "K4": (40.7557, 44.5353),
+    "L_e": (14.0, 16.0),
+    "L_De": (50.0, 50.0),
+    "L_y": (75.0, 95.0),
+    "L_Dy": (95.0, 92.5),
+    "H_I": (205.0, 205.0),
+    "H_PD": (100.0, 110.0),
+}
+
 THESIS_FUZZY: tuple[FuzzyIPDConstants, FuzzyIPDConstants] = (
-    FuzzyIPDConstants(
-        K1=7.6775e-4,
-        K2=3.8388e-4,
-        K3=0.6332,
-        K4=40.7557,
-        L_e=14.0,
-        L_De=50.0,
-        L_y=75.0,
-        L_Dy=95.0,
-        H_I=205.0,
-        H_PD=100.0,
-    ),
-    FuzzyIPDConstants(
-        K1=8.4260e-4,
-        K2=4.2130e-4,
-        K3=0.6780,
-        K4=44.5353,
-        L_e=16.0,
-        L_De=50.0,
-        L_y=95.0,
-        L_Dy=92.5,
-        H_I=205.0,
-        H_PD=110.0,
-    ),
+    FuzzyIPDConstants(**{field: pair[0] for field, pair in _THESIS_FUZZY_TABLE.items()}),
+    FuzzyIPDConstants(**{field: pair[1] for field, pair in _THESIS_FUZZY_TABLE.items()}),
 )
 """The thesis' Mamdani fuzzy I-PD constants of chapter 5.2."""
 
