@@ -23,6 +23,7 @@ import platform
 import sys
 import time
 import warnings
+from collections.abc import Iterable
 from pathlib import Path
 
 import numpy as np
@@ -281,6 +282,28 @@ def _fmt_cell(c: dict) -> str:
     return f"[{q1[0]:g}, {q1[1]:g}] x [{q2[0]:g}, {q2[1]:g}] deg, [{m[0]:g}, {m[1]:g}] kg"
 
 
+def _table(head: tuple[str, ...], rows: Iterable[Iterable[object]]) -> list[str]:
+    """A Markdown table: the header, the separator and one line per row."""
+    return [
+        "| " + " | ".join(head) + " |",
+        "|" + "---|" * len(head),
+        *("| " + " | ".join(map(str, row)) + " |" for row in rows),
+    ]
+
+
+def _provenance(r: dict) -> list[str]:
+    """A record's command, date and machine, one bullet each."""
+    return [f"- command: `{r['command']}`", f"- date: {r['date']}", f"- machine: {r['machine']}"]
+
+
+def _margin(c: dict) -> str:
+    return "-" if c["margin"] is None else f"{c['margin']:.3g}"
+
+
+def _yes(flag: bool) -> str:
+    return "yes" if flag else "no"
+
+
 def _cover_section(cv: dict) -> list[str]:
     out = [
         f'- verdict: **{"certified" if cv["certified"] else "not certified"}** (`"certified": '
@@ -310,22 +333,19 @@ def _cover_section(cv: dict) -> list[str]:
     if tally:
         out += ["Why cells failed (cells not certified and cells halved, by the certificate's reason):", ""]
         out += [f"- {n} x {why}" for why, n in sorted(tally.items(), key=lambda kv: -kv[1])] + [""]
-    out += ["| cell (q1*, q2*, payload) | certified | margin | reason |", "|---|---|---|---|"]
-    for c in cv["cells_certified"] + cv["cells_not_certified"]:
-        m = "-" if c["margin"] is None else f"{c['margin']:.3g}"
-        out.append(f"| {_fmt_cell(c)} | {'yes' if c['certified'] else 'no'} | {m} | {c.get('reason', '')} |")
+    out += _table(
+        ("cell (q1*, q2*, payload)", "certified", "margin", "reason"),
+        [
+            (_fmt_cell(c), _yes(c["certified"]), _margin(c), c.get("reason", ""))
+            for c in cv["cells_certified"] + cv["cells_not_certified"]
+        ],
+    )
     if cv.get("cells_split"):
-        out += [
-            "",
-            "Cells that failed and were halved (not part of the cover):",
-            "",
-            "| cell | halved along | seconds | reason |",
-            "|---|---|---|---|",
-        ]
-        out += [
-            f"| {_fmt_cell(c)} | {c['split_along']} | {c['seconds']:.0f} | {c.get('reason', '')} |"
-            for c in cv["cells_split"]
-        ]
+        out += ["", "Cells that failed and were halved (not part of the cover):", ""]
+        out += _table(
+            ("cell", "halved along", "seconds", "reason"),
+            [(_fmt_cell(c), c["split_along"], f"{c['seconds']:.0f}", c.get("reason", "")) for c in cv["cells_split"]],
+        )
     return out
 
 
@@ -340,16 +360,30 @@ def _reproducibility(recs: dict) -> list[str]:
             f"The same cover in two fresh processes, with `OPENBLAS_NUM_THREADS=1` and `=2` (command `{r['command']}`, "
             f"{r['date']}, {r['machine']}):",
             "",
-            "| preset | what was re-run | cells attempted by both | same verdict | same margin (bitwise) | "
-            "verdict 1 / 2 threads | seconds |",
-            "|---|---|---|---|---|---|---|",
         ]
-        for name, x in r["runs"].items():
-            out.append(
-                f"| {name} | {x.get('scope', 'whole cover')} | {x['cells_compared']} | {x['same_verdict']} | "
-                f"{x['same_margin']} | {' / '.join('-' if v is None else str(v) for v in x['certified'])} | "
-                f"{x['seconds'][0]:.0f} / {x['seconds'][1]:.0f} |"
-            )
+        out += _table(
+            (
+                "preset",
+                "what was re-run",
+                "cells attempted by both",
+                "same verdict",
+                "same margin (bitwise)",
+                "verdict 1 / 2 threads",
+                "seconds",
+            ),
+            [
+                (
+                    name,
+                    x.get("scope", "whole cover"),
+                    x["cells_compared"],
+                    x["same_verdict"],
+                    x["same_margin"],
+                    " / ".join("-" if v is None else str(v) for v in x["certified"]),
+                    f"{x['seconds'][0]:.0f} / {x['seconds'][1]:.0f}",
+                )
+                for name, x in r["runs"].items()
+            ],
+        )
         out.append("")
     if "noise" in recs:
         r = recs["noise"]
@@ -358,16 +392,21 @@ def _reproducibility(recs: dict) -> list[str]:
             f"changes {NOISE_REL}), as another BLAS, CPU kernel or solver release could change an intermediate "
             f"result (command `{r['command']}`, {r['date']}):",
             "",
-            "| preset | cell | margin unchanged | margins perturbed (min, max) | spread |",
-            "|---|---|---|---|---|",
         ]
+        rows = []
         for row in r["rows"]:
             m = [x for x in row["margin"][1:] if x is not None]
             spread = max([*m, row["margin"][0]]) - min([*m, row["margin"][0]])
-            out.append(
-                f"| {row['label']} | {_fmt_cell(row['cell'])} | {row['margin'][0]:.4f} | "
-                f"{min(m):.4f}, {max(m):.4f} | {spread:.4f} |"
+            rows.append(
+                (
+                    row["label"],
+                    _fmt_cell(row["cell"]),
+                    f"{row['margin'][0]:.4f}",
+                    f"{min(m):.4f}, {max(m):.4f}",
+                    f"{spread:.4f}",
+                )
             )
+        out += _table(("preset", "cell", "margin unchanged", "margins perturbed (min, max)", "spread"), rows)
         out += [
             "",
             "The SDP's candidate P moves with such changes (its objective is flat near the optimum), and the margin "
@@ -442,59 +481,57 @@ def write_page() -> None:
     if "neighbourhood" in recs:
         rows += [(f"neighbourhood set {i}", cv) for i, cv in recs["neighbourhood"]["covers"].items()]
     if rows:
-        head = "| preset | certified | cells certified | share of the box | certificates | seconds | budget ran out |"
-        lines += [head, "|---|---|---|---|---|---|---|"]
-        lines += [
-            f"| {lab} | {'yes' if cv['certified'] else 'no'} | {cv['n_certified']} of {cv['n_cells']} | "
-            f"{100.0 * cv['certified_fraction']:.1f} % | {cv['certificates']} | {cv['seconds']:.0f} | "
-            f"{'yes' if cv['budget_exhausted'] else 'no'} |"
-            for lab, cv in rows
-        ]
+        lines += _table(
+            (
+                "preset",
+                "certified",
+                "cells certified",
+                "share of the box",
+                "certificates",
+                "seconds",
+                "budget ran out",
+            ),
+            [
+                (
+                    lab,
+                    _yes(cv["certified"]),
+                    f"{cv['n_certified']} of {cv['n_cells']}",
+                    f"{100.0 * cv['certified_fraction']:.1f} %",
+                    cv["certificates"],
+                    f"{cv['seconds']:.0f}",
+                    _yes(cv["budget_exhausted"]),
+                )
+                for lab, cv in rows
+            ],
+        )
         lines.append("")
     lines += _refined(recs)
     for key in COVERS:
         if key not in recs:
             continue
         r = recs[key]
-        lines += [
-            f"## {r['label']}",
-            "",
-            f"- command: `{r['command']}`",
-            f"- date: {r['date']}",
-            f"- machine: {r['machine']}",
-            f"- offsets up to {r['cover']['q0_max_deg']:g} deg",
-        ]
+        lines += [f"## {r['label']}", "", *_provenance(r), f"- offsets up to {r['cover']['q0_max_deg']:g} deg"]
         if "preset" in r:
             lines.append(f"- preset: `{json.dumps(r['preset'].get('joints'))}`")
         lines += [*_cover_section(r["cover"]), ""]
     lines += _reproducibility(recs)
     if "probe" in recs:
         r = recs["probe"]
-        lines += [
-            "## The main job's best: minimum cells where its cover fails",
-            "",
-            f"- command: `{r['command']}`",
-            f"- date: {r['date']}",
-            f"- machine: {r['machine']}",
-            "",
-            "| cell (q1*, q2*, payload) | certified | margin | seconds | reason |",
-            "|---|---|---|---|---|",
-        ]
-        for c in r["cover"]["cells"]:
-            m = "-" if c["margin"] is None else f"{c['margin']:.3g}"
-            lines.append(
-                f"| {_fmt_cell(c)} | {'yes' if c['certified'] else 'no'} | {m} | {c['seconds']:.0f} | "
-                f"{c.get('reason', '')} |"
-            )
+        lines += ["## The main job's best: minimum cells where its cover fails", "", *_provenance(r), ""]
+        lines += _table(
+            ("cell (q1*, q2*, payload)", "certified", "margin", "seconds", "reason"),
+            [
+                (_fmt_cell(c), _yes(c["certified"]), _margin(c), f"{c['seconds']:.0f}", c.get("reason", ""))
+                for c in r["cover"]["cells"]
+            ],
+        )
         lines.append("")
     if "neighbourhood" in recs:
         r = recs["neighbourhood"]
         lines += [
             f"## {r['label']}",
             "",
-            f"- command: `{r['command']}`",
-            f"- date: {r['date']}",
-            f"- machine: {r['machine']}",
+            *_provenance(r),
             f"- ceiling: {len(r['ceiling_indices'])} of 300 sets (indices {r['ceiling_indices']}; "
             f"{r['ceiling_seconds']:.0f} s); covered (coarsely, within the budget): {len(r['covers'])}, "
             f"certified: {sum(cv['certified'] for cv in r['covers'].values())}",
