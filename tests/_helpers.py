@@ -20,6 +20,10 @@ SCARA = [sys.executable, "-c", "import sys; from scara_gym.tuning.cli import mai
 SMALL_PPO = {"n_steps": 64, "batch_size": 64}
 """PPO hyperparameters of the small test runs (one 64-step rollout per env between updates)."""
 
+QUICK_TUNE = ("--constraint", "none", "--no-envelope", "--scenarios", "both-0kg", "--no-progress")
+"""``scara tune`` options of a study that runs in seconds: no stability constraint, no envelope tasks, one named
+scenario, no progress bar."""
+
 
 def run_config(**changes: Any) -> Any:
     """A small RL run's config: PPO, 256 env steps on 2 dummy-vectorised envs, seed 0, evaluated only at the end

@@ -24,6 +24,7 @@ from scara_gym.kernel import Scenario, simulate
 from scara_gym.params import THESIS_ARM
 from scara_gym.presets import THESIS_FUZZY
 from scara_gym.tuning.cli import main
+from tests._helpers import QUICK_TUNE
 
 HEAVY = dataclasses.replace(THESIS_ARM, m2=1.488, payload=0.5)
 
@@ -189,26 +190,7 @@ def test_tune_and_report_name_the_arm(tmp_path: Path, capsys: pytest.CaptureFixt
     path, storage = tmp_path / "heavy.json", f"journal:{tmp_path / 'j.log'}"
     save_arm(path, HEAVY)
     base = ["--storage", storage, "--study-name", "s"]
-    assert (
-        main(
-            [
-                "tune",
-                "--arm",
-                str(path),
-                "--n-trials",
-                "2",
-                "--constraint",
-                "none",
-                "--no-envelope",
-                "--scenarios",
-                "both-0kg",
-                "--no-progress",
-                "--no-empirical",
-                *base,
-            ]
-        )
-        == 0
-    )
+    assert main(["tune", "--arm", str(path), "--n-trials", "2", *QUICK_TUNE, "--no-empirical", *base]) == 0
     assert "Arm (tuned for" in capsys.readouterr().out
     from scara_gym.tuning.study import open_storage, parse_storage
 

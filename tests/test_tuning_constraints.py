@@ -27,6 +27,7 @@ from scara_gym.tuning.report import best_trial
 from scara_gym.tuning.space import SearchSpace, default_params
 from scara_gym.tuning.study import open_storage, parse_storage
 from scara_gym.tuning.workers import ORIGIN_ATTR, WorkerSpec, run_worker, sampler_seed, setup_study
+from tests._helpers import QUICK_TUNE
 
 optuna.logging.set_verbosity(optuna.logging.WARNING)
 
@@ -189,12 +190,7 @@ def test_a_resumed_study_never_resamples_its_trials(
         "0",
         "--n-trials",
         "14",
-        "--constraint",
-        "none",
-        "--no-envelope",
-        "--scenarios",
-        "both-0kg",
-        "--no-progress",
+        *QUICK_TUNE,
         "--no-table",
     ]
     assert main(args) == 0
