@@ -572,7 +572,8 @@ def test_help_loads_no_heavy_module() -> None:
         "for argv in (['--help'], ['simulate', '--help'], ['replay', '--help'], ['stability', '--help']):\n"
         "    with contextlib.redirect_stdout(io.StringIO()):\n"
         "        main(argv)\n"
-        "heavy = ('matplotlib', 'control', 'torch', 'stable_baselines3', 'optuna', 'scipy.optimize', 'cvxpy')\n"
+        "heavy = ('matplotlib', 'control', 'torch', 'stable_baselines3', 'optuna', 'scipy.optimize', 'cvxpy',\n"
+        "         'numba', 'scara_gym.stability.task.certify')\n"
         "print([m for m in heavy if m in sys.modules])\n"
     )
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, cwd=REPO)
