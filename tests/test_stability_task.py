@@ -123,13 +123,49 @@ def _tasks(rng: np.random.Generator) -> list[tuple[float, float]]:
     return corners + edges + inside  # type: ignore[return-value]
 
 
-def _check_by_simulation(v, tasks: list[tuple[float, ...]], horizon: float, laws=THESIS_IPD) -> None:  # type: ignore[no-untyped-def]
+def _simulate_tasks(cell, laws, packed, part: np.ndarray, sub: int, horizon: float):  # type: ignore[no-untyped-def]
+    """The kernel's trajectories of the tasks ``part`` (rows: o1, o2 [deg], m [kg], th1, th2 [deg]) of a cell with
+    ``sub`` RK4 substeps, as the enclosure's state X (tasks, ticks, 11), with each task's goal and u_I* there."""
+    from scara_gym.kernel import REC_DQ, REC_Q, REC_UI, S_EP, S_UI, S_YP, EpisodeBatch
+
+    o, m, th = part[:, 0:2], part[:, 2], part[:, 3:5]
+    assert np.all((cell.payload[0] <= m) & (m <= cell.payload[1]))
+    assert np.all(np.abs(th) <= np.array(cell.box_hw_deg))
+    g = np.array(cell.goal_deg) + th
+    start = g if cell.is_hold else np.broadcast_to(np.array(cell.start_deg), g.shape)
+    ui0 = np.array([[equilibrium_ui(law, s[j])[0] for j, law in enumerate(laws)] for s in start])
+    ui_g = np.array([[equilibrium_ui(law, gg[j])[0] for j, law in enumerate(laws)] for gg in g])
+    n_ticks = round(horizon / 1e-3)
+    eb = EpisodeBatch(len(part), n_ticks, record=True, noise=False, disturbances=False)
+    for k in range(len(part)):
+        refs = tuple(Move(start[k, j], g[k, j], cell.duration, profile=cell.profile) for j in (0, 1))
+        q0 = (start[k, 0] + o[k, 0], start[k, 1] + o[k, 1])
+        eb.load(k, Scenario(reference=refs, horizon=horizon, q0_deg=q0, substeps=sub, payload=float(m[k])))
+    eb.state[:, S_UI : S_UI + 2] = ui0  # the memory at the start's equilibrium
+    eb.state[:, S_YP : S_YP + 2] = start
+    eb.state[:, S_EP : S_EP + 2] = 0.0
+    eb.advance(np.broadcast_to(packed, (len(part), *packed.shape)).copy(), n_ticks)
+    assert not np.any(eb.diverged())
+    q, dq, u_i = eb.rec[:, :, REC_Q], eb.rec[:, :, REC_DQ], eb.rec[:, :, REC_UI]
+    X = np.zeros((len(part), q.shape[1], 11))
+    X[:, :, 0:2] = q * DEG
+    X[:, :, 2:4] = dq * DEG
+    X[:, 0, 4:6] = ui0
+    X[:, 1:, 4:6] = u_i[:, :-1]
+    X[:, 0, 6:8] = start
+    X[:, 1:, 6:8] = q[:, :-1]  # y(n-1)
+    X[:, :, 8] = m[:, None]
+    X[:, :, 9:11] = th[:, None, :]
+    return X, g, ui_g
+
+
+def _check_by_simulation(v, tasks, horizon: float, laws=THESIS_IPD, chunk: int = 500) -> None:  # type: ignore[no-untyped-def]
     """Every task (offset 1, offset 2 [deg], payload [kg], and optionally the set point's deviation th1, th2
     [deg] in the cell's box) of the certified one-leaf verdict ``v``, with 1 and 10 RK4 substeps, from rest with
     the memory at the start's equilibrium: inside the enclosure tick by tick up to the handoff, then inside the
-    hold's ellipsoid and shrinking at its verified rate (the theorem's claim), and converging to the goal."""
+    hold's ellipsoid and shrinking at its verified rate (the theorem's claim), and converging to the goal. The
+    tasks run ``chunk`` at a time in one kernel batch."""
     from scara_gym.controllers import pack_controllers
-    from scara_gym.kernel import REC_DQ, REC_Q, REC_UI, S_EP, S_UI, S_YP, EpisodeBatch
 
     assert v.certified, v.reason
     cell, leaf = v.cell, v.leaves[0]
@@ -137,53 +173,58 @@ def _check_by_simulation(v, tasks: list[tuple[float, ...]], horizon: float, laws
     assert r is not None and hold is not None and r.handoff_tick is not None
     nh = r.handoff_tick
     L = np.linalg.cholesky(hold.P).T
-    for task, sub in itertools.product(tasks, (1, 10)):
-        o1, o2, m = task[:3]
-        th = np.array(task[3:5] if len(task) > 3 else (0.0, 0.0))
-        assert cell.payload[0] <= m <= cell.payload[1] and np.all(np.abs(th) <= np.array(cell.box_hw_deg))
-        g = np.array(cell.goal_deg) + th
-        start = g if cell.is_hold else np.array(cell.start_deg)
-        ui0 = np.array([equilibrium_ui(law, start[j])[0] for j, law in enumerate(laws)])
-        ui_g = np.array([equilibrium_ui(law, g[j])[0] for j, law in enumerate(laws)])
-        refs = tuple(Move(start[j], g[j], cell.duration, profile=cell.profile) for j in (0, 1))
-        sc = Scenario(reference=refs, horizon=horizon, q0_deg=(start[0] + o1, start[1] + o2), substeps=sub, payload=m)
-        eb = EpisodeBatch(1, sc.n_ticks, record=True)
-        eb.load(0, sc)
-        eb.state[0, S_UI : S_UI + 2] = ui0  # the memory at the start's equilibrium
-        eb.state[0, S_YP : S_YP + 2] = start
-        eb.state[0, S_EP : S_EP + 2] = 0.0
-        eb.advance(pack_controllers(laws)[None], sc.n_ticks)
-        assert not eb.diverged()[0]
-        rec = eb.rec[0]
-        q, dq, u_i = rec[:, REC_Q], rec[:, REC_DQ], rec[:, REC_UI]
-        n = len(q)
-        X = np.zeros((n, 11))
-        X[:, 0:2] = q * DEG
-        X[:, 2:4] = dq * DEG
-        X[0, 4:6] = ui0
-        X[1:, 4:6] = u_i[:-1]
-        X[0, 6:8] = start
-        X[1:, 6:8] = q[:-1]  # y(n-1)
-        X[:, 8] = m
-        X[:, 9:11] = th
-        tol = 1e-12 * np.abs(X[: nh + 1]) + 1e-15  # the record's deg/rad round trip
-        inside = (r.lo[: nh + 1] - tol <= X[: nh + 1]) & (X[: nh + 1] <= r.hi[: nh + 1] + tol)
-        assert np.all(inside), (task, sub)
-        xt = np.zeros((n - nh, 10))
-        xt[:, 0:2] = X[nh:, 0:2] - g * DEG
-        xt[:, 2:4] = X[nh:, 2:4]
-        xt[:, 4:6] = X[nh:, 4:6] - ui_g
-        xt[:, 6:8] = g - X[nh:, 6:8]  # e(n-1) = g - y(n-1)
-        xt[:, 8:10] = X[nh:, 6:8] - g
-        nrm = np.linalg.norm(xt @ L.T, axis=1)
+    tasks = np.array([tuple(t) + (0.0, 0.0) * (len(t) == 3) for t in tasks], dtype=float)
+    packed = pack_controllers(laws)
+    for sub, i0 in itertools.product((1, 10), range(0, len(tasks), chunk)):
+        part = tasks[i0 : i0 + chunk]
+        o = part[:, 0:2]
+        X, g, ui_g = _simulate_tasks(cell, laws, packed, part, sub, horizon)
+        q = X[:, :, 0:2] / DEG
+        n = X.shape[1]
+        Xh = X[:, : nh + 1]
+        tol = 1e-12 * np.abs(Xh) + 1e-15  # the record's deg/rad round trip
+        inside = np.all((r.lo[None, : nh + 1] - tol <= Xh) & (Xh <= r.hi[None, : nh + 1] + tol), axis=(1, 2))
+        assert np.all(inside), (part[~inside][:3], sub)
+        xt = np.zeros((len(part), n - nh, 10))
+        xt[:, :, 0:2] = X[:, nh:, 0:2] - g[:, None, :] * DEG
+        xt[:, :, 2:4] = X[:, nh:, 2:4]
+        xt[:, :, 4:6] = X[:, nh:, 4:6] - ui_g[:, None, :]
+        xt[:, :, 6:8] = g[:, None, :] - X[:, nh:, 6:8]  # e(n-1) = g - y(n-1)
+        xt[:, :, 8:10] = X[:, nh:, 6:8] - g[:, None, :]
+        nrm = np.linalg.norm(xt @ L.T, axis=2)
         bound = hold.c_cap * hold.rho ** np.arange(n - nh)
-        assert np.all(nrm <= bound * (1 + 1e-9)), (task, sub)
-        assert np.max(np.abs(g - q[-1])) < max(0.25 * max(abs(o1), abs(o2), 1e-3), 0.5 * np.max(np.abs(g - q[nh])))
+        ok = np.all(nrm <= bound[None] * (1 + 1e-9), axis=1)
+        assert np.all(ok), (part[~ok][:3], sub)
+        err_end = np.max(np.abs(g - q[:, -1]), axis=1)
+        err_nh = np.max(np.abs(g - q[:, nh]), axis=1)
+        conv = err_end < np.maximum(0.25 * np.maximum(np.max(np.abs(o), axis=1), 1e-3), 0.5 * err_nh)
+        assert np.all(conv), (part[~conv][:3], sub)
+
+
+def _sample_offsets(rng: np.random.Generator, box: tuple[tuple[float, float], ...], n: int) -> np.ndarray:
+    """``n`` points of a box: its corners, points on its edges (one coordinate at an end), the rest uniform."""
+    lo, hi = np.array([b[0] for b in box]), np.array([b[1] for b in box])
+    corners = np.array(list(itertools.product(*box)), dtype=float)
+    n_edge = (n - len(corners)) // 4
+    edge = rng.uniform(lo, hi, (n_edge, len(box)))
+    k = rng.integers(0, len(box), n_edge)
+    edge[np.arange(n_edge), k] = np.where(rng.random(n_edge) < 0.5, lo[k], hi[k])
+    rest = rng.uniform(lo, hi, (n - len(corners) - n_edge, len(box)))
+    return np.vstack([corners, edge, rest])
 
 
 def test_certified_hold_cell_checked_by_simulation(hold_verdict) -> None:  # type: ignore[no-untyped-def]
     rng = np.random.default_rng(0)
     _check_by_simulation(hold_verdict, [(o1, o2, 0.0) for o1, o2 in _tasks(rng)], horizon=3.0)
+
+
+def test_ten_thousand_tasks_of_a_certified_cell_stay_in_its_enclosure_and_converge(hold_verdict) -> None:  # type: ignore[no-untyped-def]
+    """Issue 33's sampling test: 10^4 tasks of the certified hold cell (its corners, edges and inside), each with
+    1 and 10 RK4 substeps, inside the enclosure to the handoff, inside the shrinking ellipsoid after it."""
+    pts = _sample_offsets(np.random.default_rng(7), HOLD.offset_deg, 10_000)
+    assert len(pts) == 10_000
+    nh = hold_verdict.leaves[0].reach.handoff_tick
+    _check_by_simulation(hold_verdict, [(o1, o2, 0.0) for o1, o2 in pts], horizon=(nh + 1000) * 1e-3)
 
 
 MOVE = TaskCell(
