@@ -28,8 +28,7 @@ The face is lazy (a name imports its module on first use): the storage and the e
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from scara_gym.lazy import lazy_exports
 
 _EXPORTS = {
     "BATCH_SIZE_MAX": "loop",
@@ -41,15 +40,4 @@ _EXPORTS = {
 """The package's public names and their modules."""
 
 __all__ = sorted(_EXPORTS)
-
-
-def __getattr__(name: str) -> Any:
-    if name not in _EXPORTS:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.{_EXPORTS[name]}"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted([*globals(), *_EXPORTS])
+__getattr__, __dir__ = lazy_exports(__name__, {name: f".{module}" for name, module in _EXPORTS.items()})

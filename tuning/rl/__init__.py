@@ -24,7 +24,7 @@ reading the defaults (``scara --help``) does not load SB3 and PyTorch.
 
 from __future__ import annotations
 
-import importlib
+from scara_gym.lazy import lazy_exports
 
 _EXPORTS: dict[str, tuple[str, ...]] = {
     "defaults": (
@@ -80,18 +80,6 @@ _ALIASES = {"JOINTS_OF": ("scara_gym.kernel", "JOINT_SETS")}
 __all__ = sorted([*_WHERE, *_ALIASES])
 
 
-def __getattr__(name: str) -> object:
-    """Import the submodule that defines ``name`` on first use and keep the name here."""
-    if name in _WHERE:
-        value = getattr(importlib.import_module(f"{__name__}.{_WHERE[name]}"), name)
-    elif name in _ALIASES:
-        module, attr = _ALIASES[name]
-        value = getattr(importlib.import_module(module), attr)
-    else:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *__all__})
+__getattr__, __dir__ = lazy_exports(
+    __name__, {**{n: f".{m}" for n, m in _WHERE.items()}, **{n: f"{m}:{a}" for n, (m, a) in _ALIASES.items()}}
+)

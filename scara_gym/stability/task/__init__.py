@@ -6,20 +6,10 @@ the free hold's (:mod:`.free_hold`); task families in :mod:`.families`."""
 
 from __future__ import annotations
 
-import importlib
+from scara_gym.lazy import lazy_exports
 
 __all__ = ["HOLD_BOX_DEG", "HoldStep", "TaskCell", "TaskVerdict", "certify_task", "hold_step"]
 
-
-def __getattr__(name: str) -> object:
-    """Import :mod:`.certify` on first use of one of its names (PEP 562), so that a leaf such as :mod:`.limits`,
-    which the CLI's parser reads, loads without the certificate."""
-    if name not in __all__:
-        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-    value = getattr(importlib.import_module(f"{__name__}.certify"), name)
-    globals()[name] = value
-    return value
-
-
-def __dir__() -> list[str]:
-    return sorted({*globals(), *__all__})
+# certify is imported on first use of one of its names, so that a leaf such as .limits, which the CLI's parser
+# reads, loads without the certificate
+__getattr__, __dir__ = lazy_exports(__name__, dict.fromkeys(__all__, ".certify"))
