@@ -19,6 +19,21 @@ THESIS_MOVES_PAYLOAD = (0.0, 1.0)
 """Payload range of the thesis-moves family [kg] (it holds the thesis' 0 and 0.8 kg)."""
 
 
+THESIS_JOINTS = ("1", "2", "both")
+"""The joints moved in the thesis' scenarios: joint 1 (joint 2 free), joint 2 (joint 1 free), both."""
+
+
+def _thesis_cell(joints: str, payload: tuple[float, float], offset_deg: float, suffix: str) -> TaskCell:
+    """The thesis' cubic 0 -> 90 deg over 1 s of ``joints`` with this payload range and offsets up to
+    ``offset_deg`` of both signs, named after the joints and ``suffix``."""
+    check_nonnegative("offset_deg", offset_deg)
+    o = (-offset_deg, offset_deg)
+    name = f"{'joint' + joints if joints != 'both' else 'both'}{suffix}"
+    return TaskCell(
+        start_deg=(0.0, 0.0), goal_deg=(90.0, 90.0), payload=payload, offset_deg=(o, o), joints=joints, name=name
+    )
+
+
 def thesis_moves(offset_deg: float = THESIS_MOVES_OFFSET_DEG) -> list[TaskCell]:
     """The six thesis scenarios as three cells (joint 1, joint 2, both; the cubic 0 -> 90 deg over 1 s), each
     with the payload in [0, 1] kg (the thesis' 0 and 0.8 kg inside) and initial offsets up to ``offset_deg``.
@@ -38,19 +53,7 @@ def thesis_moves(offset_deg: float = THESIS_MOVES_OFFSET_DEG) -> list[TaskCell]:
     ParameterError
         If ``offset_deg`` is negative or not finite.
     """
-    check_nonnegative("offset_deg", offset_deg)
-    o = (-offset_deg, offset_deg)
-    return [
-        TaskCell(
-            start_deg=(0.0, 0.0),
-            goal_deg=(90.0, 90.0),
-            payload=THESIS_MOVES_PAYLOAD,
-            offset_deg=(o, o),
-            joints=j,
-            name=f"{'joint' + j if j != 'both' else 'both'} 0->90 deg",
-        )
-        for j in ("1", "2", "both")
-    ]
+    return [_thesis_cell(j, THESIS_MOVES_PAYLOAD, offset_deg, " 0->90 deg") for j in THESIS_JOINTS]
 
 
 def thesis_scenarios(offset_deg: float = THESIS_MOVES_OFFSET_DEG) -> list[TaskCell]:
@@ -72,20 +75,7 @@ def thesis_scenarios(offset_deg: float = THESIS_MOVES_OFFSET_DEG) -> list[TaskCe
     ParameterError
         If ``offset_deg`` is negative or not finite (as :func:`thesis_moves`).
     """
-    check_nonnegative("offset_deg", offset_deg)
-    o = (-offset_deg, offset_deg)
-    return [
-        TaskCell(
-            start_deg=(0.0, 0.0),
-            goal_deg=(90.0, 90.0),
-            payload=(m, m),
-            offset_deg=(o, o),
-            joints=j,
-            name=f"{'joint' + j if j != 'both' else 'both'}-{m:g}kg",
-        )
-        for j in ("1", "2", "both")
-        for m in (0.0, THESIS_PAYLOAD_KG)
-    ]
+    return [_thesis_cell(j, (m, m), offset_deg, f"-{m:g}kg") for j in THESIS_JOINTS for m in (0.0, THESIS_PAYLOAD_KG)]
 
 
 HOLD_OFFSET_DEG = 20.0
@@ -285,6 +275,7 @@ __all__ = [
     "FAMILY_OFFSET_DEG",
     "HOLD_OFFSET_DEG",
     "HOME_MOVES_OFFSET_DEG",
+    "THESIS_JOINTS",
     "THESIS_MOVES_OFFSET_DEG",
     "THESIS_MOVES_PAYLOAD",
     "WORKSPACE_GRID_DEG",
