@@ -336,6 +336,14 @@ def _check_single_joint_by_simulation(v, tasks: list[tuple[float, float, float]]
         assert abs(g - q[-1, c]) < 0.05 and np.all(np.abs(dq[-1]) < 0.5)
 
 
+def _corners_and_random(cell: TaskCell, rng: np.random.Generator, n: int) -> list[tuple[float, float, float]]:
+    """Tasks (o1, o2 [deg], m [kg]) of a cell with a symmetric offset box: its corners, then ``n`` random ones."""
+    lo, hi = cell.payload
+    o = cell.offset_deg[0][1]
+    tasks = [(a, b, mm) for a in (-o, o) for b in (-o, o) for mm in {lo, hi}]
+    return tasks + [(*rng.uniform(-o, o, 2), rng.uniform(lo, hi)) for _ in range(n)]
+
+
 SINGLE = {
     "joint 2, joint 1 free": TaskCell(payload=(0.0, 0.0625), offset_deg=((-0.25, 0.25), (-0.25, 0.25)), joints="2"),
     "joint 1, joint 2 free": TaskCell(payload=(0.8, 0.8), offset_deg=((-0.25, 0.25), (-0.25, 0.25)), joints="1"),
@@ -345,11 +353,7 @@ SINGLE = {
 @pytest.mark.parametrize("cell", list(SINGLE.values()), ids=list(SINGLE))
 def test_a_single_joint_move_is_certified_and_checked_by_simulation(cell: TaskCell) -> None:
     v = certify_task(THESIS_IPD, cell, max_leaves=1)
-    rng = np.random.default_rng(3)
-    lo, hi = cell.payload
-    o = cell.offset_deg[0][1]
-    tasks = [(a, b, mm) for a in (-o, o) for b in (-o, o) for mm in {lo, hi}]
-    tasks += [(*rng.uniform(-o, o, 2), rng.uniform(lo, hi)) for _ in range(4)]
+    tasks = _corners_and_random(cell, np.random.default_rng(3), 4)
     _check_single_joint_by_simulation(v, tasks)  # type: ignore[arg-type]
     leaf = v.leaves[0]
     if cell.joints == "1":  # joint 2's angle stays in the interval its hold was certified for
@@ -367,11 +371,7 @@ FUZZY_CELLS = {
 def test_the_main_jobs_fuzzy_best_is_certified_on_a_thesis_move_and_checked_by_simulation(cell: TaskCell) -> None:
     """The fuzzy laws' mean-value enclosure (the maps' gradient boxes) and their holds, against the kernel."""
     v = certify_task(BEST, cell, max_leaves=1)
-    rng = np.random.default_rng(5)
-    lo, hi = cell.payload
-    o = cell.offset_deg[0][1]
-    tasks = [(a, b, mm) for a in (-o, o) for b in (-o, o) for mm in {lo, hi}]
-    tasks += [(*rng.uniform(-o, o, 2), rng.uniform(lo, hi)) for _ in range(3)]
+    tasks = _corners_and_random(cell, np.random.default_rng(5), 3)
     if cell.joints == "both":
         horizon = (v.leaves[0].reach.handoff_tick + 1000) * 1e-3 if v.certified else 1.0
         _check_by_simulation(v, tasks, horizon=horizon, laws=BEST)
