@@ -282,13 +282,50 @@ def test_unstable_and_unsupported_laws_are_never_certified() -> None:
     res = simulate(THESIS_FUZZY, Scenario(reference=Move(0.0, 0.0), q0_deg=(0.01, -0.01), horizon=3.0))
     assert np.max(np.abs(res.e[-200:])) > 2.0 * 0.01
     for laws, cell, why in [
-        (THESIS_FUZZY, dataclasses.replace(small, box_hw_deg=(1.0, 1.0)), "fuzzy law's cell with a box"),
         (THESIS_IPD, dataclasses.replace(small, joints="1", box_hw_deg=(1.0, 1.0)), "box of goals"),
         (tuple(dataclasses.replace(g, anti_windup=True) for g in THESIS_IPD), small, "anti-windup"),
     ]:
         v = certify_task(laws, cell)  # type: ignore[arg-type]
         assert not v.certified and why in v.reason
         assert v.to_json()["certified"] is False
+
+
+FUZZY_BOXES = {
+    "holds": TaskCell(
+        start_deg=(42.0, 42.0),
+        goal_deg=(42.0, 42.0),
+        payload=(0.0, 0.0),
+        offset_deg=((-0.5, 0.5), (-0.5, 0.5)),
+        box_hw_deg=(1.0, 1.0),
+    ),
+    "moves": TaskCell(payload=(0.8, 0.8), offset_deg=((-0.1, 0.1), (-0.1, 0.1)), box_hw_deg=(1.0, 1.0)),
+}
+
+
+@pytest.mark.parametrize("cell", list(FUZZY_BOXES.values()), ids=list(FUZZY_BOXES))
+def test_a_fuzzy_laws_box_of_set_points_is_certified_and_checked_by_simulation(cell: TaskCell) -> None:
+    """The fuzzy memory at the equilibrium of a box of set points, F_PD(K3 g, 0), in mean-value form (at the
+    start of a hold and at the handoff), against the kernel at the box's corners and inside."""
+    v = certify_task(BEST, cell, max_leaves=1)
+    rng = np.random.default_rng(8)
+    o, (h1, h2), m = cell.offset_deg[0][1], cell.box_hw_deg, cell.payload[0]
+    corners = [(a, b, m, t1, t2) for a in (-o, o) for b in (-o, o) for t1 in (-h1, h1) for t2 in (-h2, h2)]
+    tasks = corners[::3] + [(*rng.uniform(-o, o, 2), m, *rng.uniform(-1, 1, 2) * (h1, h2)) for _ in range(4)]
+    horizon = (v.leaves[0].reach.handoff_tick + 1000) * 1e-3 if v.certified else 1.0
+    _check_by_simulation(v, tasks, horizon=horizon, laws=BEST)
+
+
+def test_the_fuzzy_equilibrium_memory_of_a_box_contains_the_maps_values() -> None:
+    from scara_gym.stability.task.reach import equilibrium_ui_box
+
+    for law in BEST:
+        for g, h in ((42.0, 1.0), (90.0, 11.25), (0.0, 22.5), (5.0, 0.0)):
+            ui, slope, err = equilibrium_ui_box(law, g, h)
+            for th in np.linspace(-h, h, 201):
+                assert abs(equilibrium_ui(law, g + th)[0] - (ui + slope * th)) <= err
+            if h > 0:  # the remainder is a fraction of the range of u_I* over the box, not all of it
+                span = np.ptp([equilibrium_ui(law, g + th)[0] for th in np.linspace(-h, h, 201)])
+                assert err <= 0.5 * span + 1e-9
 
 
 def _check_single_joint_by_simulation(v, tasks: list[tuple[float, float, float]], laws=THESIS_IPD) -> None:  # type: ignore[no-untyped-def]

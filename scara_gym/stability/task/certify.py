@@ -400,7 +400,7 @@ def _leaf(
             hold = hold_step(laws, cell.goal_deg, cell.payload, arm, T, v_sat, cell.box_hw_deg)
             if not hold.certified:
                 return LeafResult(cell, False, hold.reason, r1, hold, time.perf_counter() - t0, depth)
-            check: Handoff = HandoffCheck(hold.P, cell.goal_deg, laws)  # type: ignore[arg-type]
+            check: Handoff = HandoffCheck(hold.P, cell.goal_deg, laws, cell.box_hw_deg)  # type: ignore[arg-type]
             level = hold.c_cap
         else:  # one joint free: the hold is certified on the way, for the free joint 2's hull (free_hold)
             c = int(cell.joints)
@@ -475,8 +475,7 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
     laws : tuple of JointLaw
         The laws of joint 1 and joint 2: linear :class:`~scara_gym.controllers.IPDGains` and fuzzy
         :class:`~scara_gym.controllers.FuzzyIPDConstants` without anti-windup are enclosed; other laws, the
-        anti-windup switch, a fuzzy law's cell with a box of set points and a single-joint cell with a box of goals
-        get a "not certified" verdict saying why.
+        anti-windup switch and a single-joint cell with a box of goals get a "not certified" verdict saying why.
     cell : TaskCell
         The cell of tasks.
     arm : ArmParams
@@ -547,14 +546,6 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
             return verdict(False, f"the enclosure covers I-PD and fuzzy I-PD laws, not {type(law).__name__}", [], 0.0)
         if law.anti_windup:
             return verdict(False, "the enclosure does not cover the anti-windup switch", [], 0.0)
-    fuzzy = any(isinstance(law, FuzzyIPDConstants) for law in laws)
-    if fuzzy and any(cell.box_hw_deg):
-        return verdict(
-            False,
-            "a fuzzy law's cell with a box of set points is not enclosed (its equilibrium memory is not affine)",
-            [],
-            0.0,
-        )
     if cell.joints != "both" and any(cell.box_hw_deg):
         return verdict(False, "a single-joint cell with a box of goals is not enclosed (give a point goal)", [], 0.0)
     todo: list[tuple[TaskCell, int]] = [(cell, 0)]

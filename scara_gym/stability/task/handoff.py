@@ -10,7 +10,7 @@ import numpy as np
 
 from scara_gym.controllers import FuzzyIPDConstants, JointLaw
 from scara_gym.params import DEG
-from scara_gym.stability.task.reach import N_X, XQ, XS, XU, XW, XY, equilibrium_ui
+from scara_gym.stability.task.reach import N_X, XQ, XS, XU, XW, XY, equilibrium_ui, equilibrium_ui_box
 from scara_gym.stability.task.zonotope import U52, Zonotope, affine, gamma, with_box
 
 
@@ -56,19 +56,31 @@ class HandoffCheck:
         The goal per joint (the centre of a box of goals) [deg].
     laws : tuple of JointLaw
         The joint laws (their u_I* at the goal, :func:`equilibrium_ui`).
+    box_hw_deg : tuple of float
+        The half-width of the box of goals per joint [deg] (a fuzzy law's u_I* over it:
+        :func:`~scara_gym.stability.task.reach.equilibrium_ui_box`).
     """
 
-    def __init__(self, P: np.ndarray, goal_deg: tuple[float, float], laws: tuple[JointLaw, JointLaw]) -> None:
+    def __init__(
+        self,
+        P: np.ndarray,
+        goal_deg: tuple[float, float],
+        laws: tuple[JointLaw, JointLaw],
+        box_hw_deg: tuple[float, float] = (0.0, 0.0),
+    ) -> None:
         L = np.linalg.cholesky(P)
         self.Lt = L.T
         self.factor = norm_factor(P, L)
         A = np.zeros((10, N_X))
         b = np.zeros(10)
         ui_err = np.zeros(2)
-        for j in (0, 1):  # the goal is goal_deg + th (th = 0 for a point cell, the only kind for a fuzzy law)
+        for j in (0, 1):  # the goal is goal_deg + th, u_I*(g) affine in th with a remainder (equilibrium_ui_box)
             g = goal_deg[j]
-            k3 = 0.0 if isinstance(laws[j], FuzzyIPDConstants) else laws[j].digital[2]
-            ui, ui_err[j] = equilibrium_ui(laws[j], g)
+            if isinstance(laws[j], FuzzyIPDConstants):
+                ui, k3, ui_err[j] = equilibrium_ui_box(laws[j], g, box_hw_deg[j])
+            else:
+                k3 = laws[j].digital[2]
+                ui, ui_err[j] = equilibrium_ui(laws[j], g)
             A[0 + j, XQ + j], A[0 + j, XS + j], b[0 + j] = 1.0, -DEG, -g * DEG
             A[2 + j, XW + j] = 1.0
             A[4 + j, XU + j], A[4 + j, XS + j], b[4 + j] = 1.0, -k3, -ui

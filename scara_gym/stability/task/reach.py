@@ -166,6 +166,45 @@ def equilibrium_ui(law: JointLaw, g: float) -> tuple[float, float]:
     return k3 * g, abs(k3 * g) * 2 * U52
 
 
+def equilibrium_ui_box(law: JointLaw, g: float, h: float) -> tuple[float, float, float]:
+    """The integral memory at rest at every set point of g +/- h, affine in the deviation th with a remainder:
+    u_I*(g + th) in ui + slope th +/- err for |th| <= h (exact for an I-PD, K3 (g + th); the mean value form of
+    the thesis map over the box for a fuzzy I-PD, Lemma 4').
+
+    Parameters
+    ----------
+    law : JointLaw
+        The joint's law (IPDGains or FuzzyIPDConstants).
+    g : float
+        The box's centre [deg].
+    h : float
+        Its half-width [deg], >= 0 (0: :func:`equilibrium_ui` at g, slope 0 for a fuzzy law).
+
+    Returns
+    -------
+    ui : float
+        u_I* at the centre, as a float [V].
+    slope : float
+        The affine part's slope [V/deg].
+    err : float
+        A bound on the remainder and on the rounding of ui and of slope th [V].
+    """
+    if not isinstance(law, FuzzyIPDConstants):
+        k3 = law.digital[2]
+        return k3 * g, k3, (abs(k3 * g) + abs(k3) * h) * 4 * U52
+    ui, err = equilibrium_ui(law, g)
+    if h == 0.0:
+        return ui, 0.0, err
+    c = law.packed()
+    k3, ly, H = c[C_K3], c[C_LY], c[C_HPD]
+    a0, a1 = sorted((k3 * (g - h) / ly, k3 * (g + h) / ly))
+    (ga_lo, ga_hi), _ = gradient_box(H, (a0 - abs(a0) * 4 * U52, a1 + abs(a1) * 4 * U52), (0.0, 0.0))
+    gm, gr = 0.5 * (ga_lo + ga_hi), 0.5 * (ga_hi - ga_lo) * (1.0 + 4 * U52)
+    slope = gm * k3 / ly
+    rem = gr * abs(k3) * h / ly + 8 * U52 * (abs(slope) * h + abs(gm) * abs(k3) * h / ly)
+    return ui, slope, (err + rem) * (1.0 + 1e-12)
+
+
 def _map_enclosure(
     z: Zonotope, rows: np.ndarray, offs: np.ndarray, errs: np.ndarray, H: float, L: tuple[float, float]
 ) -> tuple[np.ndarray, float, float]:
@@ -257,13 +296,8 @@ def initial_zonotope(
         big = abs(start_deg[j]) + h + max(abs(offset_deg[j][0]), abs(offset_deg[j][1]))
         c[XQ + j] = 0.5 * (lo + hi)
         r[XQ + j] = 0.5 * (hi - lo) + (abs(lo) + abs(hi)) * 4 * U52 + big * DEG * 8 * U52 + 1e-300
-        if isinstance(laws[j], FuzzyIPDConstants):  # a point start (the certificate refuses a fuzzy box)
-            c[XU + j], r[XU + j] = equilibrium_ui(laws[j], start_deg[j])
-            k3 = 0.0
-        else:
-            k3 = laws[j].digital[2]
-            c[XU + j] = k3 * start_deg[j]
-            r[XU + j] = (abs(c[XU + j]) + abs(k3) * h) * 4 * U52
+        # the memory at the start's equilibrium, u_I* affine in th (the start moves with th only for a hold)
+        c[XU + j], k3, r[XU + j] = equilibrium_ui_box(laws[j], start_deg[j], h if hold else 0.0)
         c[XY + j] = start_deg[j]
         G[XS + j, j] = h
         if hold:
@@ -577,5 +611,6 @@ __all__ = [
     "ReachResult",
     "enclose",
     "equilibrium_ui",
+    "equilibrium_ui_box",
     "initial_zonotope",
 ]
