@@ -15,9 +15,10 @@ import pytest
 from scara_gym.errors import ParameterError
 from scara_gym.params import THESIS_ARM
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD
+from scara_gym.stability.setpoint.cells import BUDGET_REASON, WORKSPACE_BOX, Cell, CellResult
 from scara_gym.stability.setpoint.family import Region, TaskFamily, hold_box_family, local_family
 from scara_gym.stability.setpoint.ldi import coefficient_intervals
-from scara_gym.stability.setpoint.workspace import BUDGET_REASON, WORKSPACE_BOX, Cell, CellResult, cover_workspace
+from scara_gym.stability.setpoint.workspace import cover_workspace
 from scara_gym.tuning.cli import main
 
 BOX = WORKSPACE_BOX

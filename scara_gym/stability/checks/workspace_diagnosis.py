@@ -38,12 +38,8 @@ def diagnose_cell(
 
     Parameters
     ----------
-    laws : tuple of JointLaw
-        The two joint laws.
-    cell : Cell
-        The cell (set points [deg], payload [kg]).
-    q0_max_deg : float
-        The holds' initial offset [deg].
+    laws, cell, q0_max_deg
+        As :func:`scara_gym.stability.setpoint.workspace.spread`.
     arm : ArmParams
         The arm (its own payload ignored).
 

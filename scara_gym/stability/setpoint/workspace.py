@@ -11,8 +11,7 @@ down to a minimum width per dimension. Halving keeps the cells' union the box ex
 with overlaps on boundaries only. ``certified`` is true only when every cell of the box is certified.
 
 The cells, their verdicts and the cover's defaults live in :mod:`scara_gym.stability.setpoint.cells`, the evidence of a
-cell that fails at the minimum size in :mod:`scara_gym.stability.checks.workspace_diagnosis`; both are re-exported
-here.
+cell that fails at the minimum size in :mod:`scara_gym.stability.checks.workspace_diagnosis`.
 """
 
 from __future__ import annotations
@@ -30,12 +29,7 @@ import numpy as np
 
 from scara_gym.errors import ParameterError, check_nonnegative
 from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams, check_no_coulomb
-from scara_gym.stability.checks.workspace_diagnosis import (
-    DIAGNOSIS_HOLDS,
-    DIAGNOSIS_HORIZON_S,
-    diagnose_cell,
-    evidence_reason,
-)
+from scara_gym.stability.checks.workspace_diagnosis import diagnose_cell, evidence_reason
 from scara_gym.stability.setpoint.cells import (
     BUDGET_REASON,
     DEFAULT_MAX_CELLS,
@@ -124,14 +118,12 @@ def split_dimension(
 
     Parameters
     ----------
-    laws : tuple of JointLaw
-        The two joint laws.
     cell : Cell
         The cell to halve (set points [deg], payload [kg]).
     dims : list of int
         The dimensions it may be halved along (indices of :data:`DIMENSIONS`).
-    q0_max_deg : float
-        Initial offset of every hold [deg].
+    laws, q0_max_deg
+        As :func:`spread`.
 
     Returns
     -------
@@ -168,12 +160,8 @@ def certify_cell(
 
     Parameters
     ----------
-    laws : tuple of JointLaw
-        The two joint laws.
-    cell : Cell
-        The cell (set points [deg], payload [kg]).
-    q0_max_deg : float
-        Initial offset of every hold [deg].
+    laws, cell, q0_max_deg
+        As :func:`spread`.
     kp : {'bounded', 'vertices'}
         The certificate's PD-gradient treatment.
     arm : ArmParams
@@ -527,19 +515,7 @@ def cover_workspace(
 
 
 __all__ = [
-    "BUDGET_REASON",
-    "DEFAULT_MAX_CELLS",
-    "DEFAULT_MIN_PAYLOAD_KG",
-    "DEFAULT_MIN_Q2_DEG",
-    "DEFAULT_MIN_Q_DEG",
-    "DEFAULT_Q0_MAX_DEG",
-    "DIAGNOSIS_HOLDS",
-    "DIAGNOSIS_HORIZON_S",
-    "DIMENSIONS",
-    "EDGE_MARGIN",
-    "NEAR_EDGE_REASON",
     "QUICK_NOTE",
-    "WORKSPACE_BOX",
     "CellJob",
     "certify_cell",
     "cover_workspace",
