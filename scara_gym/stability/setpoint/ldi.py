@@ -310,9 +310,9 @@ def profile_steps(family: TaskFamily, T: float) -> np.ndarray:
     return np.abs(np.diff(s))
 
 
-def reference_gain(family: TaskFamily, iv: Sequence[dict[str, tuple[float, float]]], L: np.ndarray) -> float:
-    """kappa_ref: ||shift of x* per unit |Delta s| of the profile||_P, the max over the goal corners (measured
-    from the start) and the kP1 interval (step 5).
+def shift_rows(family: TaskFamily, iv: Sequence[dict[str, tuple[float, float]]]) -> np.ndarray:
+    """The shift of x* per unit of the profile s at the goal corners (measured from the start) and the kP1
+    interval's ends: the rows whose P-norms bound the reference's push (step 5).
 
     Parameters
     ----------
@@ -320,13 +320,11 @@ def reference_gain(family: TaskFamily, iv: Sequence[dict[str, tuple[float, float
         The family (its goals and start).
     iv : sequence of dict
         Each joint's :func:`coefficient_intervals`.
-    L : ndarray
-        (10, 10) the Cholesky factor of P (||x||_P = ||L' x||).
 
     Returns
     -------
-    float
-        kappa_ref, in units of ||x~||_P per unit of s.
+    ndarray
+        (n, 10) the rows, in the units of x~ per unit of s.
     """
     st = family.start_deg
     gv = corners(
@@ -342,7 +340,25 @@ def reference_gain(family: TaskFamily, iv: Sequence[dict[str, tuple[float, float
         dref[:, IQ + j] = gv[:, j] * DEG
         dref[:, IU + j] = gv[:, 2 + j] * gv[:, j]
         dref[:, IY + j] = gv[:, j]
-    return float(np.max(np.linalg.norm(dref @ L, axis=1)))
+    return dref
+
+
+def reference_gain(family: TaskFamily, iv: Sequence[dict[str, tuple[float, float]]], L: np.ndarray) -> float:
+    """kappa_ref: ||shift of x* per unit |Delta s| of the profile||_P, the max over :func:`shift_rows` (step 5).
+
+    Parameters
+    ----------
+    family, iv
+        As :func:`shift_rows`.
+    L : ndarray
+        (10, 10) the Cholesky factor of P (||x||_P = ||L' x||).
+
+    Returns
+    -------
+    float
+        kappa_ref, in units of ||x~||_P per unit of s.
+    """
+    return float(np.max(np.linalg.norm(shift_rows(family, iv) @ L, axis=1)))
 
 
 def containment_bound(
@@ -425,5 +441,6 @@ __all__ = [
     "plant_nodes",
     "profile_steps",
     "reference_gain",
+    "shift_rows",
     "z_rows",
 ]

@@ -51,6 +51,7 @@ from scara_gym.stability.setpoint.ldi import (
     loop_matrices,
     profile_steps,
     reference_gain,
+    shift_rows,
     z_rows,
 )
 from scara_gym.stability.setpoint.lpv.plant import LPVPlant, TickBounds, inertia_box, lpv_plant, tick_bounds
@@ -355,22 +356,7 @@ def disturbance_rows(loop: LoopLPV, family: TaskFamily, arm: ArmParams) -> np.nd
     ndarray
         (n, 10) the rows, in the units of x~.
     """
-    iv = loop.intervals
-    st = family.start_deg
-    gv = corners(
-        [
-            (family.goal_deg[0][0] - st[0], family.goal_deg[0][1] - st[0]),
-            (family.goal_deg[1][0] - st[1], family.goal_deg[1][1] - st[1]),
-            iv[0]["kP1"],
-            iv[1]["kP1"],
-        ]
-    )
-    rows = []
-    for g in gv:
-        d = np.zeros(N_STATE)
-        for j in (0, 1):
-            d[IQ + j], d[IU + j], d[IY + j] = g[j] * DEG, g[2 + j] * g[j], g[j]
-        rows.append(d)
+    rows = list(shift_rows(family, loop.intervals))
     if family.q0_max_deg:
         for q in corners([(-family.q0_max_deg, family.q0_max_deg)] * 2):
             d = np.zeros(N_STATE)
