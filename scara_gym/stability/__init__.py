@@ -71,6 +71,7 @@ _EXPORTS: dict[str, str] = {
         "published.norms",
     ),
     **dict.fromkeys(("SetpointCertificate", "certify_setpoint"), "setpoint.certify"),
+    **dict.fromkeys(("SetpointProblem",), "setpoint.assessment"),
     **dict.fromkeys(("LPV", "SetpointMethod"), "setpoint.methods"),
     **dict.fromkeys(("FrozenCell",), "setpoint.frozen"),
     **dict.fromkeys(("boundary_search",), "checks.attack"),

@@ -1,6 +1,6 @@
-"""What a set-point method returns for one region, and the pieces every method computes the same way: the
-state scaling of its Lyapunov solves, the saturation sector of a region and the region functionals' norms
-(steps 2 and 5 of :mod:`scara_gym.stability.setpoint.certify`)."""
+"""What a set-point method is asked about (:class:`SetpointProblem`) and returns for one region, and the pieces
+every method computes the same way: the state scaling of its Lyapunov solves, the saturation sector of a region
+and the region functionals' norms (steps 2 and 5 of :mod:`scara_gym.stability.setpoint.certify`)."""
 
 from __future__ import annotations
 
@@ -10,11 +10,38 @@ from typing import NamedTuple
 import numpy as np
 
 from scara_gym.controllers import JointLaw
-from scara_gym.stability.setpoint.family import Region
+from scara_gym.params import ArmParams
+from scara_gym.stability.setpoint.family import Region, TaskFamily
 from scara_gym.stability.setpoint.ldi import IE, IQ, IW, IY, N_STATE, RAD2DEG
 
 SCALE = np.array([RAD2DEG, RAD2DEG, RAD2DEG * 0.05, RAD2DEG * 0.05, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0])
 """State scaling of the Lyapunov solves (x_scaled = SCALE x~): angles in deg, rates in 20 deg/s, volts, deg."""
+
+
+@dataclass(frozen=True)
+class SetpointProblem:
+    """The loop and the tasks whose regions a set-point method assesses (one per certificate; the region
+    iteration asks for one region of it at a time).
+
+    Attributes
+    ----------
+    laws : tuple of JointLaw
+        The laws of joint 1 and joint 2.
+    family : TaskFamily
+        The tasks.
+    arm : ArmParams
+        The arm.
+    T : float
+        Sample time [s].
+    v_sat : float
+        The actuator's saturation [V].
+    """
+
+    laws: tuple[JointLaw, JointLaw]
+    family: TaskFamily
+    arm: ArmParams
+    T: float
+    v_sat: float
 
 
 class Refusal(NamedTuple):
@@ -123,4 +150,4 @@ def functional_norms(Linv: np.ndarray, zr: np.ndarray) -> np.ndarray:
     return np.vstack([hn, zn[None]])
 
 
-__all__ = ["SCALE", "Assessment", "Refusal", "functional_norms", "sat_lower"]
+__all__ = ["SCALE", "Assessment", "Refusal", "SetpointProblem", "functional_norms", "sat_lower"]

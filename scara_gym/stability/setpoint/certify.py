@@ -79,7 +79,7 @@ import numpy as np
 from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
 from scara_gym.errors import ParameterError, check_nonnegative, check_positive
 from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams, check_no_coulomb
-from scara_gym.stability.setpoint.assessment import Assessment, Refusal
+from scara_gym.stability.setpoint.assessment import Assessment, Refusal, SetpointProblem
 from scara_gym.stability.setpoint.family import THESIS_FAMILY, Region, TaskFamily
 from scara_gym.stability.setpoint.methods import DEFAULT_METHOD, SetpointMethod, method_from_name
 
@@ -155,11 +155,7 @@ class SetpointCertificate:
             f"  task family: {self.family.describe()}",
             f"  region {'(invariant)' if self.certified else '(tried)'}: {self.region.describe()}",
         ]
-        lines.append(
-            self.method.contraction_line(
-                self.rho, self.margin_I, self.margin_plant, self.rho_total, self.decay_per_s, self.sat_lower
-            )
-        )
+        lines.append(self.method.contraction_line(self))
         if self.certified:
             lines.append(
                 "  => every task of the family stays in the region and converges exponentially to its "
@@ -290,12 +286,13 @@ def _iterate(
     """The region iteration of :func:`certify_setpoint` (its docstring) and the verdict."""
     reg = region if region is not None else SMALL_REGION
     cap = REGION_CAP.as_array()
+    problem = SetpointProblem(laws, family, arm, T, v_sat)
     last: Assessment | Refusal = Refusal(1.0, "no iteration ran")
     assessed = reg  # the region the last assessment was made for: the verdict is about it, never a later one
     for _ in range(max(1, iterations) if region is None else 1):
         assessed = reg
         try:
-            last = method.assess(laws, family, reg, arm, T, v_sat)
+            last = method.assess(problem, reg)
         except ParameterError:  # bad input is the caller's error, not a verdict
             raise
         except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:  # no proof: a verdict, not a crash

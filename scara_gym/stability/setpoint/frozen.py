@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
 import numpy as np
 from scipy.linalg import solve_discrete_lyapunov
@@ -20,7 +20,14 @@ from scipy.linalg import solve_discrete_lyapunov
 from scara_gym.controllers import JointLaw
 from scara_gym.errors import check_choice, check_nonnegative, check_positive
 from scara_gym.params import DEG, ArmParams
-from scara_gym.stability.setpoint.assessment import SCALE, Assessment, Refusal, functional_norms, sat_lower
+from scara_gym.stability.setpoint.assessment import (
+    SCALE,
+    Assessment,
+    Refusal,
+    SetpointProblem,
+    functional_norms,
+    sat_lower,
+)
 from scara_gym.stability.setpoint.family import Region, TaskFamily
 from scara_gym.stability.setpoint.ldi import (
     IE,
@@ -40,6 +47,9 @@ from scara_gym.stability.setpoint.ldi import (
     reference_gain,
     z_rows,
 )
+
+if TYPE_CHECKING:
+    from scara_gym.stability.setpoint.certify import SetpointCertificate
 
 METHOD_FROZEN = "common quadratic Lyapunov function over the LDI of the maps' gradients, saturation and inertia"
 """The frozen-cell method in words (its :attr:`FrozenCell.name` adds where P comes from)."""
@@ -195,20 +205,13 @@ def _load_gain(family: TaskFamily, arm: ArmParams, nodes: PlantNodes, L: np.ndar
 
 
 def _assess(
-    laws: tuple[JointLaw, JointLaw],
-    family: TaskFamily,
-    region: Region,
-    arm: ArmParams,
-    T: float,
-    v_sat: float,
-    P: np.ndarray | None,
-    q2_step: float,
-    m_step: float,
+    problem: SetpointProblem, region: Region, P: np.ndarray | None, q2_step: float, m_step: float
 ) -> Assessment | tuple[float, str]:
     """Check one region with P (None: the central Lyapunov P). Returns the assessment, or (spectral radius
     of the central vertex, why no assessment exists)."""
+    laws, family, arm, T = problem.laws, problem.family, problem.arm, problem.T
     R = region
-    eps = sat_lower(laws, R, v_sat)
+    eps = sat_lower(laws, R, problem.v_sat)
     q2_lo, q2_hi = family.setpoint_range(1)
     nodes = plant_nodes(
         arm, q2_lo - R.e_deg[1], q2_hi + R.e_deg[1], family.payload[0], family.payload[1], T, q2_step, m_step
@@ -254,15 +257,7 @@ def _assess(
     )
 
 
-def _sdp_P(
-    laws: tuple[JointLaw, JointLaw],
-    family: TaskFamily,
-    region: Region,
-    arm: ArmParams,
-    T: float,
-    v_sat: float,
-    decay: float,
-) -> np.ndarray | None:
+def _sdp_P(problem: SetpointProblem, region: Region, decay: float) -> np.ndarray | None:
     """A candidate P from the package's SDP (:func:`scara_gym.stability.setpoint.lpv.sdp.solve_sdp_schur`, no
     norm-bounded blocks): A_v' P A_v <= (1 - decay T)^2 P at the vertices of the corner nodes (q2 at both ends
     and the middle of its range, both payload ends), minimising the condition number in scaled coordinates.
@@ -270,7 +265,8 @@ def _sdp_P(
     from scara_gym.stability.setpoint.lpv.loop import LoopLPV
     from scara_gym.stability.setpoint.lpv.sdp import solve_sdp_schur
 
-    eps = sat_lower(laws, region, v_sat)
+    laws, family, arm, T = problem.laws, problem.family, problem.arm, problem.T
+    eps = sat_lower(laws, region, problem.v_sat)
     q2_lo, q2_hi = family.setpoint_range(1)
     q2s = (q2_lo - region.e_deg[1], 0.5 * (q2_lo + q2_hi), q2_hi + region.e_deg[1])
     As, Bs = [], []
@@ -344,20 +340,12 @@ class FrozenCell:
         src = "central Lyapunov equation" if self.candidate == "lyapunov" else "SDP, Clarabel"
         return f"{METHOD_FROZEN} (P: {src})"
 
-    def assess(
-        self,
-        laws: tuple[JointLaw, JointLaw],
-        family: TaskFamily,
-        region: Region,
-        arm: ArmParams,
-        T: float,
-        v_sat: float,
-    ) -> Assessment | Refusal:
-        """Check ``region`` for ``family``: the assessment with its P, or why none exists.
+    def assess(self, problem: SetpointProblem, region: Region) -> Assessment | Refusal:
+        """Check ``region`` of ``problem`` with P from :attr:`candidate`: the assessment, or why none exists.
 
         Parameters
         ----------
-        laws, family, region, arm, T, v_sat
+        problem, region
             As :meth:`~scara_gym.stability.setpoint.methods.SetpointMethod.assess`.
 
         Returns
@@ -365,34 +353,28 @@ class FrozenCell:
         Assessment or Refusal
             The numbers of the check with the two margins, or why none exists.
         """
-        P = _sdp_P(laws, family, region, arm, T, v_sat, self.decay) if self.candidate == "sdp" else None
-        return _assess(laws, family, region, arm, T, v_sat, P, self.q2_step, self.payload_step)
+        P = _sdp_P(problem, region, self.decay) if self.candidate == "sdp" else None
+        return _assess(problem, region, P, self.q2_step, self.payload_step)
 
-    def contraction_line(
-        self,
-        rho: float,
-        margin_I: float,
-        margin_plant: float,
-        rho_total: float,
-        decay_per_s: float,
-        eps: tuple[float, float],
-    ) -> str:
+    def contraction_line(self, cert: SetpointCertificate) -> str:
         """The certificate's contraction line: the vertices and the two margins added to them.
 
         Parameters
         ----------
-        rho, margin_I, margin_plant, rho_total, decay_per_s, eps
-            As :meth:`~scara_gym.stability.setpoint.methods.SetpointMethod.contraction_line`.
+        cert : SetpointCertificate
+            The certificate whose ``rho``, margins, ``rho_total``, ``decay_per_s`` and ``sat_lower`` the line
+            shows.
 
         Returns
         -------
         str
             The line.
         """
+        eps = cert.sat_lower
         return (
-            f"  contraction per tick: vertices {rho:.6f} + I-map {margin_I:.3g} + plant (inertia cells, "
-            f"Coriolis) {margin_plant:.3g} = {rho_total:.6f} (decay {decay_per_s:.4g} /s); saturation sector "
-            f"[{eps[0]:.3g}, 1] / [{eps[1]:.3g}, 1]"
+            f"  contraction per tick: vertices {cert.rho:.6f} + I-map {cert.margin_I:.3g} + plant (inertia cells, "
+            f"Coriolis) {cert.margin_plant:.3g} = {cert.rho_total:.6f} (decay {cert.decay_per_s:.4g} /s); "
+            f"saturation sector [{eps[0]:.3g}, 1] / [{eps[1]:.3g}, 1]"
         )
 
 

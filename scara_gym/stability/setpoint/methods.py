@@ -14,17 +14,18 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Literal, Protocol
+from typing import TYPE_CHECKING, Literal, Protocol
 
 import numpy as np
 
-from scara_gym.controllers import JointLaw
 from scara_gym.errors import ParameterError, check_choice
-from scara_gym.params import ArmParams
-from scara_gym.stability.setpoint.assessment import Assessment, Refusal, functional_norms, sat_lower
-from scara_gym.stability.setpoint.family import Region, TaskFamily
+from scara_gym.stability.setpoint.assessment import Assessment, Refusal, SetpointProblem, functional_norms, sat_lower
+from scara_gym.stability.setpoint.family import Region
 from scara_gym.stability.setpoint.frozen import FrozenCell
 from scara_gym.stability.setpoint.ldi import containment_bound
+
+if TYPE_CHECKING:
+    from scara_gym.stability.setpoint.certify import SetpointCertificate
 
 METHOD_LPV = (
     "common quadratic Lyapunov function over the LPV inertia box, the maps' gradients and the "
@@ -43,31 +44,15 @@ class SetpointMethod(Protocol):
         """The method in words (the certificate's heading)."""
         ...
 
-    def assess(
-        self,
-        laws: tuple[JointLaw, JointLaw],
-        family: TaskFamily,
-        region: Region,
-        arm: ArmParams,
-        T: float,
-        v_sat: float,
-    ) -> Assessment | Refusal:
-        """Check ``region`` for ``family``: the assessment with its P, or why none exists.
+    def assess(self, problem: SetpointProblem, region: Region) -> Assessment | Refusal:
+        """Check ``region`` of ``problem``: the assessment with its P, or why none exists.
 
         Parameters
         ----------
-        laws : tuple of JointLaw
-            The laws of joint 1 and joint 2.
-        family : TaskFamily
-            The tasks.
+        problem : SetpointProblem
+            The laws, the tasks and the plant.
         region : Region
-            The region assessed.
-        arm : ArmParams
-            The arm.
-        T : float
-            Sample time [s].
-        v_sat : float
-            The actuator's saturation [V].
+            The region assessed: the bounds on e, Dy, De, q' and z per joint.
 
         Returns
         -------
@@ -76,29 +61,14 @@ class SetpointMethod(Protocol):
         """
         ...
 
-    def contraction_line(
-        self,
-        rho: float,
-        margin_I: float,
-        margin_plant: float,
-        rho_total: float,
-        decay_per_s: float,
-        eps: tuple[float, float],
-    ) -> str:
+    def contraction_line(self, cert: SetpointCertificate) -> str:
         """The certificate's contraction line in words.
 
         Parameters
         ----------
-        rho : float
-            The vertex contraction per tick [-].
-        margin_I, margin_plant : float
-            The margins added to it [-].
-        rho_total : float
-            The proven contraction per tick [-] (inf: none found).
-        decay_per_s : float
-            The decay rate [1/s].
-        eps : tuple of float
-            The saturation sector's lower end per joint [-].
+        cert : SetpointCertificate
+            The certificate: its ``rho``, ``margin_I``, ``margin_plant``, ``rho_total`` (inf: none found),
+            ``decay_per_s`` and ``sat_lower`` are the numbers the line may show.
 
         Returns
         -------
@@ -151,21 +121,13 @@ class LPV:
         """The method in words."""
         return METHOD_LPV
 
-    def assess(
-        self,
-        laws: tuple[JointLaw, JointLaw],
-        family: TaskFamily,
-        region: Region,
-        arm: ArmParams,
-        T: float,
-        v_sat: float,
-    ) -> Assessment | Refusal:
+    def assess(self, problem: SetpointProblem, region: Region) -> Assessment | Refusal:
         """Build the vertices and blocks, ask the SDP for P and tau at a contraction inside the vertices' own,
         verify in numpy, and bound the trajectory (the tighter of the ellipsoid and the tube).
 
         Parameters
         ----------
-        laws, family, region, arm, T, v_sat
+        problem, region
             As :meth:`SetpointMethod.assess`.
 
         Returns
@@ -182,8 +144,9 @@ class LPV:
         )
         from scara_gym.stability.setpoint.lpv.sdp import lyapunov_candidate
 
-        eps = sat_lower(laws, region, v_sat)
-        loop = build_loop(laws, family, region, arm, T, v_sat, eps, self.kp)
+        family, arm, T = problem.family, problem.arm, problem.T
+        eps = sat_lower(problem.laws, region, problem.v_sat)
+        loop = build_loop(problem.laws, family, region, arm, T, problem.v_sat, eps, self.kp)
         if isinstance(loop, str):
             return 1.0, loop
         rad = loop.rad_max
@@ -220,28 +183,22 @@ class LPV:
             n_vertices=int(loop.A.shape[0]),
         )
 
-    def contraction_line(
-        self,
-        rho: float,
-        margin_I: float,
-        margin_plant: float,
-        rho_total: float,
-        decay_per_s: float,
-        eps: tuple[float, float],
-    ) -> str:
+    def contraction_line(self, cert: SetpointCertificate) -> str:
         """The certificate's contraction line: one verified number, every plant term inside it (none when no
         common Lyapunov function was found).
 
         Parameters
         ----------
-        rho, margin_I, margin_plant, rho_total, decay_per_s, eps
-            As :meth:`SetpointMethod.contraction_line` (only ``rho_total``, ``decay_per_s`` and ``eps`` are shown).
+        cert : SetpointCertificate
+            As :meth:`SetpointMethod.contraction_line` (only ``rho_total``, ``decay_per_s`` and ``sat_lower`` are
+            shown).
 
         Returns
         -------
         str
             The line.
         """
+        rho_total, eps = cert.rho_total, cert.sat_lower
         if not math.isfinite(rho_total):
             return (
                 "  contraction per tick: none found (no common Lyapunov function over the box: the SDP found none, "
@@ -249,7 +206,7 @@ class LPV:
             )
         return (
             f"  contraction per tick (verified in numpy, Coriolis, intra-tick inertia and ZOH terms inside): "
-            f"{rho_total:.6f} (decay {decay_per_s:.4g} /s); saturation sector [{eps[0]:.3g}, 1] / "
+            f"{rho_total:.6f} (decay {cert.decay_per_s:.4g} /s); saturation sector [{eps[0]:.3g}, 1] / "
             f"[{eps[1]:.3g}, 1]"
         )
 

@@ -245,8 +245,10 @@ def build_loop(
 
     Parameters
     ----------
-    laws, family, region, arm, T, v_sat
-        As :meth:`~scara_gym.stability.setpoint.methods.SetpointMethod.assess`.
+    laws, family, arm, T, v_sat
+        The fields of a :class:`~scara_gym.stability.setpoint.assessment.SetpointProblem`.
+    region : Region
+        The region.
     eps : ndarray
         (2,) the saturation sector's lower end per joint [-].
     kp : {"vertices", "bounded"}
