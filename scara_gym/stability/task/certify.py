@@ -39,6 +39,7 @@ from scara_gym.stability.task.cell import TaskCell as TaskCell
 from scara_gym.stability.task.cell import halve_cell
 from scara_gym.stability.task.free_hold import FreeHandoff
 from scara_gym.stability.task.handoff import HandoffCheck, norm_factor
+from scara_gym.stability.task.limits import DEFAULT_MAX_LEAVES as DEFAULT_MAX_LEAVES
 from scara_gym.stability.task.reach import Handoff, ReachResult, enclose, initial_zonotope
 from scara_gym.trajectory import Move
 
@@ -52,10 +53,6 @@ HOLD_PRECHECK_TICKS = 200
 no certificate); the handoff is then checked from this tick on."""
 DEFAULT_HORIZON_S = 10.0
 """Longest reach the enclosure follows [s] before it gives up."""
-DEFAULT_MAX_LEAVES = 512
-"""Leaf cells :func:`certify_task` encloses at most per cell: a joint-1 move with joint 2 free over [0, 1] kg and
-offsets of +-0.5 deg needs a few hundred (payload ranges of 0.0625 kg, offsets down to 0.125 deg), the move of
-both joints 8; the time limit is the budget that binds."""
 DEFAULT_MAX_GEN = 1000
 """Zonotope generators before the order reduction (down to a quarter of them): reductions must stay rare, since
 each wraps a little and the slow integral mode's contraction per tick is small; a payload range adds generators
@@ -378,6 +375,7 @@ def _leaf(
     T: float,
     v_sat: float,
     max_gen: int,
+    shared: dict[Any, Any],
 ) -> LeafResult:
     t0 = time.perf_counter()
     n = round(horizon_s / T)
@@ -406,7 +404,7 @@ def _leaf(
             level = hold.c_cap
         else:  # one joint free: the hold is certified on the way, for the free joint 2's hull (free_hold)
             c = int(cell.joints)
-            free = FreeHandoff(laws[c - 1], c, cell.goal_deg[c - 1], cell.payload, k, T, v_sat)
+            free = FreeHandoff(laws[c - 1], c, cell.goal_deg[c - 1], cell.payload, k, T, v_sat, shared)
             check, level = free, 1.0
         r2 = enclose(
             laws,
@@ -560,6 +558,7 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
     if cell.joints != "both" and any(cell.box_hw_deg):
         return verdict(False, "a single-joint cell with a box of goals is not enclosed (give a point goal)", [], 0.0)
     todo: list[tuple[TaskCell, int]] = [(cell, 0)]
+    shared: dict[Any, Any] = {}  # free holds computed by one leaf, for its siblings (FreeHandoff)
     leaves: list[LeafResult] = []
     vol = cell.volume()
     exhausted = False
@@ -569,7 +568,7 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
             exhausted = True
             leaves.append(LeafResult(c, False, "not attempted: the compute budget ran out", None, None, 0.0, d))
             continue
-        leaf = _leaf(laws, c, d, horizon_s, arm, T, v_sat, max_gen)  # type: ignore[arg-type]
+        leaf = _leaf(laws, c, d, horizon_s, arm, T, v_sat, max_gen, shared)  # type: ignore[arg-type]
         if leaf.certified:
             leaves.append(leaf)
             continue
