@@ -8,8 +8,9 @@
   nominal loop, its plant, its sectors and its search for the scaling D beside it.
 - :mod:`.setpoint`: the set-point certificate (sound, for the nonlinear arm, over a task family):
   :func:`certify_setpoint` over a :class:`TaskFamily` and its invariant :class:`Region`, the methods as objects
-  (:class:`LPV`, the default, with its plant, loop and SDP in :mod:`.setpoint.lpv`; :class:`FrozenCell`), and
-  :func:`cover_workspace`, every hold of a workspace box certified cell by cell.
+  (:class:`LPV`, the default, with its plant, loop and SDP in :mod:`.setpoint.lpv`; :class:`FrozenCell`), each
+  assessing one region of a :class:`SetpointProblem`, and :func:`cover_workspace`, every hold of a workspace box
+  certified cell by cell.
 - :mod:`.task`: the task certificate, reach then hold.
 - :mod:`.checks`: what checks the proofs and proves nothing: randomised simulations (:func:`empirical_check`,
   :func:`family_check`), :func:`boundary_search` and the attacks on a workspace cell.
