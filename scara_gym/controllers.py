@@ -241,6 +241,29 @@ class FuzzyIPDConstants:
 JointLaw = IPDGains | FuzzyIPDConstants
 
 
+def check_joint_law(law: object) -> JointLaw:
+    """``law``, or ParameterError unless it is a joint law of a kind the analyses take.
+
+    Parameters
+    ----------
+    law : object
+        The candidate.
+
+    Returns
+    -------
+    JointLaw
+        ``law`` itself.
+
+    Raises
+    ------
+    ParameterError
+        If ``law`` is neither IPDGains nor FuzzyIPDConstants (naming its type).
+    """
+    if not isinstance(law, IPDGains | FuzzyIPDConstants):
+        raise ParameterError(f"law must be IPDGains or FuzzyIPDConstants, got {type(law).__name__}")
+    return law
+
+
 def pack_controllers(laws: tuple[JointLaw, JointLaw]) -> np.ndarray:
     """Stack two joint laws into the kernel's array.
 
@@ -424,6 +447,7 @@ __all__ = [
     "IPDGains",
     "JointController",
     "JointLaw",
+    "check_joint_law",
     "law_step",
     "pack_controllers",
     "pd_output",

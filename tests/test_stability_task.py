@@ -257,13 +257,18 @@ BOX_HOLD = TaskCell(
 BOX_MOVE = dataclasses.replace(MOVE, payload=(0.8, 0.8), box_hw_deg=(2.0, 2.0), name="moves to a box of goals")
 
 
+def _box_tasks(cell: TaskCell, rng: np.random.Generator) -> list[tuple[float, ...]]:
+    """Tasks (o1, o2 [deg], m [kg], th1, th2 [deg]) of a cell with a box of set points: every third corner of
+    (offsets x box), then four random ones."""
+    o, (h1, h2), m = cell.offset_deg[0][1], cell.box_hw_deg, cell.payload[0]
+    corners = [(a, b, m, t1, t2) for a in (-o, o) for b in (-o, o) for t1 in (-h1, h1) for t2 in (-h2, h2)]
+    return corners[::3] + [(*rng.uniform(-o, o, 2), m, *rng.uniform(-1, 1, 2) * (h1, h2)) for _ in range(4)]
+
+
 @pytest.mark.parametrize("cell", [BOX_HOLD, BOX_MOVE], ids=["holds", "moves"])
 def test_a_box_of_set_points_is_certified_and_checked_by_simulation(cell: TaskCell) -> None:
     v = certify_task(THESIS_IPD, cell, max_leaves=1)
-    rng = np.random.default_rng(2)
-    o, (h1, h2), m = cell.offset_deg[0][1], cell.box_hw_deg, cell.payload[0]
-    corners = [(a, b, m, t1, t2) for a in (-o, o) for b in (-o, o) for t1 in (-h1, h1) for t2 in (-h2, h2)]
-    tasks = corners[::3] + [(*rng.uniform(-o, o, 2), m, *rng.uniform(-1, 1, 2) * (h1, h2)) for _ in range(4)]
+    tasks = _box_tasks(cell, np.random.default_rng(2))
     horizon = (v.leaves[0].reach.handoff_tick + 1000) * 1e-3 if v.certified else 1.0
     _check_by_simulation(v, tasks, horizon=horizon)
 
@@ -307,10 +312,7 @@ def test_a_fuzzy_laws_box_of_set_points_is_certified_and_checked_by_simulation(c
     """The fuzzy memory at the equilibrium of a box of set points, F_PD(K3 g, 0), in mean-value form (at the
     start of a hold and at the handoff), against the kernel at the box's corners and inside."""
     v = certify_task(BEST, cell, max_leaves=1)
-    rng = np.random.default_rng(8)
-    o, (h1, h2), m = cell.offset_deg[0][1], cell.box_hw_deg, cell.payload[0]
-    corners = [(a, b, m, t1, t2) for a in (-o, o) for b in (-o, o) for t1 in (-h1, h1) for t2 in (-h2, h2)]
-    tasks = corners[::3] + [(*rng.uniform(-o, o, 2), m, *rng.uniform(-1, 1, 2) * (h1, h2)) for _ in range(4)]
+    tasks = _box_tasks(cell, np.random.default_rng(8))
     horizon = (v.leaves[0].reach.handoff_tick + 1000) * 1e-3 if v.certified else 1.0
     _check_by_simulation(v, tasks, horizon=horizon, laws=BEST)
 

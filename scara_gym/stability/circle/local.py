@@ -12,8 +12,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
-from scara_gym.errors import ParameterError, check_finite
+from scara_gym.controllers import IPDGains, JointLaw, check_joint_law
+from scara_gym.errors import check_finite
 from scara_gym.params import SAMPLE_TIME, THESIS_ARM, ArmParams, check_no_coulomb
 from scara_gym.stability.circle.loop import loop_system
 from scara_gym.stability.circle.plant import PlantKind, discrete_plant
@@ -103,17 +103,15 @@ def local_stability(
     pl = discrete_plant(plant, joints=joints, payload=payload, q2_deg=q2, arm=arm, T=T)
     coefs, slopes = [], []
     for j in pl.joints:
-        law = laws[j]
+        law = check_joint_law(laws[j])
         if isinstance(law, IPDGains):
             K1, K2, K3, K4 = law.digital
             c = (K1, -K2, K3, K4)
-        elif isinstance(law, FuzzyIPDConstants):
+        else:
             s = 1.0 if law.de_sign == "published" else -1.0
             gI = _map_gradient(0.0, law.L_e, 0.0, law.L_De, law.H_I)
             gP = _map_gradient(law.K3 * sp[j], law.L_y, 0.0, law.L_Dy, law.H_PD)
             c = (gI[0] * law.K1, s * gI[1] * law.K2, gP[0] * law.K3, gP[1] * law.K4)
-        else:
-            raise ParameterError(f"law must be IPDGains or FuzzyIPDConstants, got {type(law).__name__}")
         coefs.append(c)
         slopes.append((c[0], c[1], c[2], c[3]))
     m = len(pl.joints)

@@ -9,8 +9,8 @@ from typing import Literal
 
 import numpy as np
 
-from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
-from scara_gym.errors import ParameterError, check_positive
+from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw, check_joint_law
+from scara_gym.errors import check_positive
 from scara_gym.params import SAMPLE_TIME
 from scara_gym.stability.circle.plant import DiscretePlant
 from scara_gym.stability.published.gains import sector_bounds
@@ -217,15 +217,13 @@ def joint_channels(
     ParameterError
         If ``law`` is neither IPDGains nor FuzzyIPDConstants.
     """
-    if isinstance(law, IPDGains):
+    if isinstance(check_joint_law(law), IPDGains):
         K1, K2, K3, K4 = law.digital
         return (
             (K1, -K2, K3, K4),
             [Sector(f"I{j + 1}", 1.0, 1.0, 1.0, 0.0, "-"), Sector(f"PD{j + 1}", 1.0, 1.0, 1.0, 0.0, "-")],
             {},
         )
-    if not isinstance(law, FuzzyIPDConstants):
-        raise ParameterError(f"law must be IPDGains or FuzzyIPDConstants, got {type(law).__name__}")
     s = 1.0 if law.de_sign == "published" else -1.0
     coef = (law.K1 / law.L_e, s * law.K2 / law.L_De, law.K3 / law.L_y, law.K4 / law.L_Dy)
     info: dict[str, float] = {}

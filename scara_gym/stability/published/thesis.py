@@ -32,7 +32,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
+from scara_gym.controllers import IPDGains, JointLaw, check_joint_law
 from scara_gym.errors import ParameterError, check_choice, check_positive
 
 Mode = Literal["thesis", "printed", "derived"]
@@ -101,11 +101,9 @@ def table44(law: JointLaw, mode: Mode = "thesis") -> tuple[GroupAlphas, ...]:
         If ``mode`` is none of :data:`MODES` or ``law`` is neither kind.
     """
     check_choice("mode", mode, MODES)
-    if isinstance(law, IPDGains):
+    if isinstance(check_joint_law(law), IPDGains):
         K1, K2, K3, K4 = law.digital
         return (GroupAlphas("linear", K1 + K2, K3 + K4),)
-    if not isinstance(law, FuzzyIPDConstants):
-        raise ParameterError(f"law must be IPDGains or FuzzyIPDConstants, got {type(law).__name__}")
     c = law
     HI, HPD = c.H_I, c.H_PD
     if mode == "derived":

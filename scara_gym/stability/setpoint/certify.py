@@ -76,7 +76,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
+from scara_gym.controllers import JointLaw, check_joint_law
 from scara_gym.errors import ParameterError, check_nonnegative, check_positive
 from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams, check_no_coulomb
 from scara_gym.stability.setpoint.assessment import Assessment, Refusal, SetpointProblem
@@ -343,8 +343,7 @@ def check_setpoint_arguments(
     check_positive("v_sat", v_sat)
     check_nonnegative("min_margin", min_margin)
     for law in laws:
-        if not isinstance(law, IPDGains | FuzzyIPDConstants):
-            raise ParameterError(f"law must be IPDGains or FuzzyIPDConstants, got {type(law).__name__}")
+        check_joint_law(law)
 
 
 def _verdict(

@@ -11,8 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
-from scara_gym.errors import ParameterError
+from scara_gym.controllers import IPDGains, JointLaw, check_joint_law
 from scara_gym.params import DEG, ArmParams
 from scara_gym.stability.circle.plant import zoh_matrices
 from scara_gym.stability.setpoint.family import Region, TaskFamily
@@ -186,11 +185,9 @@ def coefficient_intervals(law: JointLaw, j: int, family: TaskFamily, region: Reg
     ParameterError
         If ``law`` is neither IPDGains nor FuzzyIPDConstants.
     """
-    if isinstance(law, IPDGains):
+    if isinstance(check_joint_law(law), IPDGains):
         K1, K2, K3, K4 = law.digital
         return {"kI1": (K1, K1), "kI2": (-K2, -K2), "kP1": (K3, K3), "kP2": (K4, K4)}
-    if not isinstance(law, FuzzyIPDConstants):
-        raise ParameterError(f"law must be IPDGains or FuzzyIPDConstants, got {type(law).__name__}")
     e, dy, de = region.e_deg[j], region.dy_deg[j], region.de_deg[j]
     lo, hi = family.setpoint_range(j)
     s = 1.0 if law.de_sign == "published" else -1.0
