@@ -37,7 +37,7 @@ from scara_gym.stability.task.arm import arm_constants
 from scara_gym.stability.task.cell import PROFILES as PROFILES
 from scara_gym.stability.task.cell import TaskCell as TaskCell
 from scara_gym.stability.task.cell import halve_cell
-from scara_gym.stability.task.free_hold import FreeHandoff
+from scara_gym.stability.task.free_handoff import FreeHandoff
 from scara_gym.stability.task.handoff import HandoffCheck, norm_factor
 from scara_gym.stability.task.limits import DEFAULT_MAX_LEAVES as DEFAULT_MAX_LEAVES
 from scara_gym.stability.task.reach import Handoff, ReachResult, enclose, initial_zonotope

@@ -91,7 +91,7 @@ class ReachResult:
         The tick whose enclosure lies in the hold's ellipsoid (:class:`Handoff`), or None.
     handoff_norm : float
         The handoff test's bound (its P-norm bound on x~, or the ratio to the capture level of
-        :class:`~scara_gym.stability.task.free_hold.FreeHandoff`) at the passing test, or at the last tick when
+        :class:`~scara_gym.stability.task.free_handoff.FreeHandoff`) at the passing test, or at the last tick when
         none passed; inf when the enclosure blew up or no test was asked for.
     max_gen : int
         The largest number of generators the zonotope had.
