@@ -12,7 +12,7 @@ import numpy as np
 from scara_gym.controllers import JointLaw
 from scara_gym.params import DEG
 from scara_gym.stability.task.free_hold import BOX_SCALES, BOX_TEMPLATE, N_R, FreeHold, free_hold_step
-from scara_gym.stability.task.handoff import norm_factor
+from scara_gym.stability.task.handoff import norm_factor, p_norm_bound
 from scara_gym.stability.task.reach import N_X, XQ, XU, XW, XY, equilibrium_ui
 from scara_gym.stability.task.zonotope import U52, Zonotope, affine, with_box
 
@@ -119,11 +119,7 @@ class FreeHandoff:
     def _ratio(self, h: FreeHold, zz: Zonotope) -> tuple[float, float]:
         """(||x~||_P / c_cap bound, the drift bound d [rad]) of the zonotope ``zz`` of x~ under ``h``."""
         L = np.linalg.cholesky(h.P)
-        f = norm_factor(h.P, L)
-        LG = L.T @ zz.G
-        tri = float(np.linalg.norm(LG, axis=0).sum())
-        spec = float(np.linalg.norm(LG, 2)) * math.sqrt(max(LG.shape[1], 1))
-        nb = (float(np.linalg.norm(L.T @ zz.c)) + min(tri, spec)) * (1.0 + 1e-9) * f
+        nb = p_norm_bound(L.T, norm_factor(h.P, L), zz)
         d = nb * h.kappa / (1.0 - h.rho) * (1.0 + 1e-9) if h.q_free is not None else 0.0
         return nb / h.c_cap, d
 

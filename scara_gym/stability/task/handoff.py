@@ -42,6 +42,31 @@ def norm_factor(P: np.ndarray, L: np.ndarray) -> float:
     return 1.0 / math.sqrt(1.0 - e / (lam - e))
 
 
+def p_norm_bound(Lt: np.ndarray, factor: float, z: Zonotope) -> float:
+    """An upper bound of sqrt(x' P x) over a zonotope (Lemma 7): ||L' c|| plus the smaller of the triangle
+    inequality over the generators and the spectral bound sqrt(k) ||L' G||_2, widened by the evaluation's rounding
+    and by :func:`norm_factor`.
+
+    Parameters
+    ----------
+    Lt : ndarray
+        (n, n) the transposed float Cholesky factor of P.
+    factor : float
+        Its :func:`norm_factor`.
+    z : Zonotope
+        The set, in n dimensions.
+
+    Returns
+    -------
+    float
+        The bound.
+    """
+    LG = Lt @ z.G
+    tri = float(np.linalg.norm(LG, axis=0).sum())
+    spec = float(np.linalg.norm(LG, 2)) * math.sqrt(max(LG.shape[1], 1))
+    return (float(np.linalg.norm(Lt @ z.c)) + min(tri, spec)) * (1.0 + 1e-9) * factor
+
+
 class HandoffCheck:
     """Bound on sup ||x~||_P over a zonotope at a hold at ``goal_deg``: x~ = (q - g DEG, q', u_I - K3 g,
     e(n-1) - 0, y(n-1) - g) in the certificate's units, with e(n-1) = g - y(n-1) once sp(n-1) = g; with a box
@@ -105,12 +130,7 @@ class HandoffCheck:
             The bound, widened by the evaluation's rounding and :func:`norm_factor`.
         """
         c, G, e = affine(self.A, self.b, z)
-        zz = with_box(c, G, e + self.b_err)
-        lc = self.Lt @ zz.c
-        LG = self.Lt @ zz.G
-        tri = float(np.linalg.norm(LG, axis=0).sum())
-        spec = float(np.linalg.norm(LG, 2)) * math.sqrt(LG.shape[1])
-        return (float(np.linalg.norm(lc)) + min(tri, spec)) * (1.0 + 1e-9) * self.factor
+        return p_norm_bound(self.Lt, self.factor, with_box(c, G, e + self.b_err))
 
 
-__all__ = ["HandoffCheck", "norm_factor"]
+__all__ = ["HandoffCheck", "norm_factor", "p_norm_bound"]
