@@ -125,8 +125,9 @@ def _tasks(rng: np.random.Generator) -> list[tuple[float, float]]:
 
 def _simulate_tasks(cell, laws, packed, part: np.ndarray, sub: int, horizon: float):  # type: ignore[no-untyped-def]
     """The kernel's trajectories of the tasks ``part`` (rows: o1, o2 [deg], m [kg], th1, th2 [deg]) of a cell with
-    ``sub`` RK4 substeps, as the enclosure's state X (tasks, ticks, 11), with each task's goal and u_I* there."""
-    from scara_gym.kernel import REC_DQ, REC_Q, REC_UI, S_EP, S_UI, S_YP, EpisodeBatch
+    ``sub`` RK4 substeps, as the enclosure's state X (tasks, ticks, 11), with each task's goal and u_I* there and
+    the voltages (tasks, ticks, 2) [V]."""
+    from scara_gym.kernel import REC_DQ, REC_Q, REC_UI, REC_V, S_EP, S_UI, S_YP, EpisodeBatch
 
     o, m, th = part[:, 0:2], part[:, 2], part[:, 3:5]
     assert np.all((cell.payload[0] <= m) & (m <= cell.payload[1]))
@@ -140,7 +141,8 @@ def _simulate_tasks(cell, laws, packed, part: np.ndarray, sub: int, horizon: flo
     for k in range(len(part)):
         refs = tuple(Move(start[k, j], g[k, j], cell.duration, profile=cell.profile) for j in (0, 1))
         q0 = (start[k, 0] + o[k, 0], start[k, 1] + o[k, 1])
-        eb.load(k, Scenario(reference=refs, horizon=horizon, q0_deg=q0, substeps=sub, payload=float(m[k])))
+        sc = Scenario(joints=cell.joints, reference=refs, horizon=horizon, q0_deg=q0, substeps=sub, payload=float(m[k]))
+        eb.load(k, sc)
     eb.state[:, S_UI : S_UI + 2] = ui0  # the memory at the start's equilibrium
     eb.state[:, S_YP : S_YP + 2] = start
     eb.state[:, S_EP : S_EP + 2] = 0.0
@@ -156,7 +158,7 @@ def _simulate_tasks(cell, laws, packed, part: np.ndarray, sub: int, horizon: flo
     X[:, 1:, 6:8] = q[:, :-1]  # y(n-1)
     X[:, :, 8] = m[:, None]
     X[:, :, 9:11] = th[:, None, :]
-    return X, g, ui_g
+    return X, g, ui_g, eb.rec[:, :, REC_V]
 
 
 def _check_by_simulation(v, tasks, horizon: float, laws=THESIS_IPD, chunk: int = 500) -> None:  # type: ignore[no-untyped-def]
@@ -178,7 +180,7 @@ def _check_by_simulation(v, tasks, horizon: float, laws=THESIS_IPD, chunk: int =
     for sub, i0 in itertools.product((1, 10), range(0, len(tasks), chunk)):
         part = tasks[i0 : i0 + chunk]
         o = part[:, 0:2]
-        X, g, ui_g = _simulate_tasks(cell, laws, packed, part, sub, horizon)
+        X, g, ui_g, _ = _simulate_tasks(cell, laws, packed, part, sub, horizon)
         q = X[:, :, 0:2] / DEG
         n = X.shape[1]
         Xh = X[:, : nh + 1]
@@ -336,7 +338,6 @@ def _check_single_joint_by_simulation(v, tasks: list[tuple[float, float, float]]
     tick up to the handoff, then the reduced error inside the free hold's ellipsoid and shrinking at its verified
     rate, joint 2's angle inside the certificate's interval (joint 2 free), the controlled joint converging."""
     from scara_gym.controllers import pack_controllers
-    from scara_gym.kernel import REC_DQ, REC_Q, REC_UI, REC_V, S_EP, S_UI, S_YP, EpisodeBatch
 
     assert v.certified, v.reason
     cell, leaf = v.cell, v.leaves[0]
@@ -345,34 +346,28 @@ def _check_single_joint_by_simulation(v, tasks: list[tuple[float, float, float]]
     c = int(cell.joints) - 1
     nh, g, ui_g = r.handoff_tick, cell.goal_deg[c], equilibrium_ui(laws[c], cell.goal_deg[c])[0]
     L = np.linalg.cholesky(hold.P).T
-    for (o1, o2, m), sub in itertools.product(tasks, (1, 10)):
-        refs = tuple(Move(cell.start_deg[j], cell.goal_deg[j], cell.duration) for j in (0, 1))
-        sc = Scenario(
-            joints=cell.joints, reference=refs, horizon=(nh + 1500) * 1e-3, q0_deg=(o1, o2), substeps=sub, payload=m
-        )
-        eb = EpisodeBatch(1, sc.n_ticks, record=True)
-        eb.load(0, sc)
-        eb.state[0, S_UI : S_UI + 2] = 0.0  # the memory at the start's equilibrium (start = 0)
-        eb.state[0, S_YP : S_YP + 2] = 0.0
-        eb.state[0, S_EP : S_EP + 2] = 0.0
-        eb.advance(pack_controllers(laws)[None], sc.n_ticks)
-        assert not eb.diverged()[0]
-        rec = eb.rec[0]
-        assert np.all(rec[:, REC_V][:, 1 - c] == 0.0)  # the free joint gets 0 V
-        q, dq = rec[:, REC_Q], rec[:, REC_DQ]
-        n = len(q)
-        X = np.full((n, 11), np.nan)
-        X[:, 0:2], X[:, 2:4], X[:, 8] = q * DEG, dq * DEG, m
-        X[0, 4 + c], X[1:, 4 + c] = 0.0, rec[:-1, REC_UI][:, c]
-        X[0, 6 + c], X[1:, 6 + c] = 0.0, q[:-1, c]
-        cols = [0, 1, 2, 3, 4 + c, 6 + c, 8]
-        Xc = X[: nh + 1, cols]
+    part = np.array([(o1, o2, m, 0.0, 0.0) for o1, o2, m in tasks])
+    cols = [0, 1, 2, 3, 4 + c, 6 + c, 8]  # the free joint's memory is not a state of the enclosure
+    for sub in (1, 10):
+        X, _, _, volts = _simulate_tasks(cell, laws, pack_controllers(laws), part, sub, (nh + 1500) * 1e-3)
+        assert np.all(volts[:, :, 1 - c] == 0.0)  # the free joint gets 0 V
+        n = X.shape[1]
+        Xc = X[:, : nh + 1, cols]
         tol = 1e-12 * np.abs(Xc) + 1e-15
-        assert np.all((r.lo[: nh + 1, cols] - tol <= Xc) & (Xc <= r.hi[: nh + 1, cols] + tol)), (o1, o2, m, sub)
-        xt = np.column_stack([X[nh:, c] - g * DEG, X[nh:, 2], X[nh:, 3], X[nh:, 4 + c] - ui_g, X[nh:, 6 + c] - g])
-        nrm = np.linalg.norm(xt @ L.T, axis=1)
-        assert np.all(nrm <= hold.c_cap * hold.rho ** np.arange(n - nh) * (1 + 1e-9)), (o1, o2, m, sub)
-        assert abs(g - q[-1, c]) < 0.05 and np.all(np.abs(dq[-1]) < 0.5)
+        inside = np.all(
+            (r.lo[None, : nh + 1, cols] - tol <= Xc) & (Xc <= r.hi[None, : nh + 1, cols] + tol), axis=(1, 2)
+        )
+        assert np.all(inside), (part[~inside][:3], sub)
+        Xh = X[:, nh:]
+        xt = np.stack(
+            [Xh[..., c] - g * DEG, Xh[..., 2], Xh[..., 3], Xh[..., 4 + c] - ui_g, Xh[..., 6 + c] - g], axis=-1
+        )
+        nrm = np.linalg.norm(xt @ L.T, axis=2)
+        ok = np.all(nrm <= hold.c_cap * hold.rho ** np.arange(n - nh)[None] * (1 + 1e-9), axis=1)
+        assert np.all(ok), (part[~ok][:3], sub)
+        q_end, dq_end = X[:, -1, 0:2] / DEG, X[:, -1, 2:4] / DEG
+        conv = (np.abs(g - q_end[:, c]) < 0.05) & np.all(np.abs(dq_end) < 0.5, axis=1)
+        assert np.all(conv), (part[~conv][:3], sub)
 
 
 def _corners_and_random(cell: TaskCell, rng: np.random.Generator, n: int) -> list[tuple[float, float, float]]:
