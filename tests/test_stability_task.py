@@ -297,6 +297,29 @@ def test_unstable_and_unsupported_laws_are_never_certified() -> None:
         assert v.to_json()["certified"] is False
 
 
+def test_stop_on_failure_stops_at_the_first_failed_leaf_and_cell_with_the_same_verdict() -> None:
+    from scara_gym.stability.task.families import certify_family
+
+    fast = tuple(IPDGains(Ki=g.Ki * 50, Kp=g.Kp * 50, Kd=g.Kd * 50) for g in THESIS_IPD)
+    cell = dataclasses.replace(HOLD, payload=(0.0, 0.125), offset_deg=((-0.01, 0.01), (-0.01, 0.01)))
+    kw = {"min_payload_kg": 0.0625, "min_offset_deg": 1.0}  # one halving, along the payload
+    full = certify_task(fast, cell, **kw)  # type: ignore[arg-type]
+    stop = certify_task(fast, cell, stop_on_failure=True, **kw)  # type: ignore[arg-type]
+    assert not full.certified and not stop.certified and stop.reason == full.reason
+    assert (
+        [lf.cell.payload for lf in full.leaves]
+        == [lf.cell.payload for lf in stop.leaves]
+        == [(0, 0.0625), (0.0625, 0.125)]
+    )
+    assert full.leaves[1].reach is not None and "not attempted" not in full.leaves[1].reason
+    assert stop.leaves[0].reason == full.leaves[0].reason
+    assert stop.leaves[1].reach is None and "not attempted" in stop.leaves[1].reason
+    fam = certify_family(fast, "two", [cell, HOLD], stop_on_failure=True)  # type: ignore[arg-type]
+    assert not fam.certified and fam.certified_fraction == 0.0 and len(fam.verdicts) == 2
+    assert "not attempted: an earlier cell" in fam.verdicts[1].reason and fam.verdicts[1].seconds == 0.0
+    assert fam.to_json()["cells"][1]["certified"] is False
+
+
 FUZZY_BOXES = {
     "holds": TaskCell(
         start_deg=(42.0, 42.0),

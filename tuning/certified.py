@@ -201,7 +201,10 @@ def certify_study(
     max_candidates : int
         Trials certified at most, >= 1.
     time_limit_s : float
-        Time for the whole certification [s], > 0; each candidate gets what is left.
+        Time for the whole certification [s], > 0, shared out fairly: each candidate may use the time left over
+        the candidates left (the time a candidate leaves unused passes on). A candidate's certification stops at
+        its first cell or leaf that fails (:func:`~scara_gym.stability.task.families.certify_family`'s
+        ``stop_on_failure``): only a yes or no is needed.
     on_candidate : callable or None
         Called with each candidate's verdict as it comes (progress).
 
@@ -232,12 +235,14 @@ def certify_study(
         family, value(trials[0]), budget={"max_candidates": int(max_candidates), "time_limit_s": time_limit_s}
     )
     t0 = time.perf_counter()
-    for t in trials[: int(max_candidates)]:
+    tried = trials[: int(max_candidates)]
+    for i, t in enumerate(tried):
         left = time_limit_s - (time.perf_counter() - t0)
         if left <= 0.0:
             break
         laws = problem.space.to_params(t.params)
-        res = certify_family(laws, family, the_cells, time_limit_s=left)
+        share = left / (len(tried) - i)  # fair: a hard candidate cannot starve the next; unused time passes on
+        res = certify_family(laws, family, the_cells, time_limit_s=share, stop_on_failure=True)
         why = "" if res.certified else next((v.reason for v in res.verdicts if not v.certified), "")
         cand = Candidate(t.number, value(t), res.certified, res.certified_fraction, res.seconds, why)
         out.candidates.append(cand)

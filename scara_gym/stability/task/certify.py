@@ -448,6 +448,45 @@ def _leaf(
     return LeafResult(cell, r.ok, r.reason, r, hold, time.perf_counter() - t0, depth)
 
 
+def _proves(cell: TaskCell) -> str:
+    """What a certified verdict of ``cell`` proves, in words."""
+    if cell.joints == "both":
+        return (
+            "every task of the cell (any payload of the range, any initial offset of the box, from rest with the "
+            "memory at the start's equilibrium) stays inside the verified enclosure tick by tick, enters the hold "
+            "certificate's invariant ellipsoid at the goal after the move, stays in its region and converges "
+            "exponentially to the goal"
+        )
+    c, f = int(cell.joints), 3 - int(cell.joints)
+    return (
+        f"every task of the cell (any payload of the range, any initial offset of the box, from rest with the "
+        f"memory at the start's equilibrium; joint {f} free at 0 V) stays inside the verified enclosure tick by "
+        f"tick, enters the invariant ellipsoid of the hold of joint {c} with joint {f} free, stays in its region "
+        f"and converges exponentially: joint {c} to its goal, both speeds to 0"
+        + (", joint 2's angle to a limit inside the certificate's interval" if f == 2 else "")
+    )
+
+
+def not_attempted(cell: TaskCell, why: str) -> TaskVerdict:
+    """The verdict of a cell that was not tried (e.g. :func:`.families.certify_family` stopped at an earlier
+    cell's failure).
+
+    Parameters
+    ----------
+    cell : TaskCell
+        The cell.
+    why : str
+        Why it was not tried, in words.
+
+    Returns
+    -------
+    TaskVerdict
+        Not certified, one leaf (the cell) "not attempted", certified fraction 0.
+    """
+    leaf = LeafResult(cell, False, f"not attempted: {why}", None, None, 0.0, 0)
+    return TaskVerdict(cell, False, leaf.reason, _proves(cell), HYPOTHESES, [leaf], 0.0, 0.0)
+
+
 def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals and the split loop)
     laws: tuple[JointLaw, JointLaw],
     cell: TaskCell,
@@ -462,6 +501,7 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
     time_limit_s: float = math.inf,
     max_gen: int = DEFAULT_MAX_GEN,
     min_box_deg: float = 0.5,
+    stop_on_failure: bool = False,
 ) -> TaskVerdict:
     """The task certificate of ``cell`` for the two joint laws (module docstring): a verdict, never an exception
     on numerics.
@@ -498,6 +538,10 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
         Most zonotope generators before the order reduction (down to a quarter of them).
     min_box_deg : float
         No split of the box of set points below this width [deg], >= 0.
+    stop_on_failure : bool
+        Stop at the first leaf that fails at the smallest widths (the cell can then not be certified): the leaves
+        not yet tried are left "not attempted". For a yes-or-no answer (certified tuning); False follows every
+        leaf, for the certified fraction.
 
     Returns
     -------
@@ -521,21 +565,7 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
     check_nonnegative("min_payload_kg", min_payload_kg)
     check_nonnegative("min_offset_deg", min_offset_deg)
     check_nonnegative("min_box_deg", min_box_deg)
-    proves = (
-        "every task of the cell (any payload of the range, any initial offset of the box, from rest with the "
-        "memory at the start's equilibrium) stays inside the verified enclosure tick by tick, enters the hold "
-        "certificate's invariant ellipsoid at the goal after the move, stays in its region and converges "
-        "exponentially to the goal"
-    )
-    if cell.joints != "both":
-        c, f = int(cell.joints), 3 - int(cell.joints)
-        proves = (
-            f"every task of the cell (any payload of the range, any initial offset of the box, from rest with the "
-            f"memory at the start's equilibrium; joint {f} free at 0 V) stays inside the verified enclosure tick by "
-            f"tick, enters the invariant ellipsoid of the hold of joint {c} with joint {f} free, stays in its region "
-            f"and converges exponentially: joint {c} to its goal, both speeds to 0"
-            + (", joint 2's angle to a limit inside the certificate's interval" if f == 2 else "")
-        )
+    proves = _proves(cell)
     t0 = time.perf_counter()
 
     def verdict(ok: bool, why: str, leaves: list[LeafResult], frac: float, exhausted: bool = False) -> TaskVerdict:
@@ -577,6 +607,10 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
             if dims:
                 exhausted = True
             leaves.append(leaf)
+            if stop_on_failure and not dims:
+                why = "not attempted: a leaf failed at the smallest widths (stop_on_failure)"
+                leaves += [LeafResult(c, False, why, None, None, 0.0, d) for c, d in reversed(todo)]
+                break
             continue
         dim = max(dims, key=lambda t: t[1])[0]
         a, b = halve_cell(c, dim)
@@ -599,4 +633,5 @@ __all__ = [
     "TaskVerdict",
     "certify_task",
     "hold_step",
+    "not_attempted",
 ]

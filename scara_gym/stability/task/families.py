@@ -11,7 +11,7 @@ from typing import Any
 from scara_gym.controllers import JointLaw
 from scara_gym.errors import check_nonnegative
 from scara_gym.params import THESIS_ARM, THESIS_PAYLOAD_KG, ArmParams
-from scara_gym.stability.task.certify import DEFAULT_MAX_LEAVES, TaskCell, TaskVerdict, certify_task
+from scara_gym.stability.task.certify import DEFAULT_MAX_LEAVES, TaskCell, TaskVerdict, certify_task, not_attempted
 
 THESIS_MOVES_OFFSET_DEG = 0.5
 """Initial offsets of the thesis-moves family [deg], both signs (issue 33)."""
@@ -231,6 +231,7 @@ def certify_family(
     max_leaves: int = DEFAULT_MAX_LEAVES,
     time_limit_s: float | None = None,
     arm: ArmParams = THESIS_ARM,
+    stop_on_failure: bool = False,
 ) -> FamilyResult:
     """Certify every cell of a family with :func:`.certify.certify_task`.
 
@@ -249,6 +250,10 @@ def certify_family(
         the cells left, so a hard first cell cannot starve the others, and the time a cell leaves unused passes on.
     arm : ArmParams
         The arm.
+    stop_on_failure : bool
+        Stop at the first cell not certified (the family is then not certified; the cells after it are "not
+        attempted"), and within a cell at the first leaf that fails at the smallest widths
+        (:func:`.certify.certify_task`). For a yes-or-no answer (certified tuning).
 
     Returns
     -------
@@ -264,8 +269,13 @@ def certify_family(
     out = []
     limit = math.inf if time_limit_s is None else float(time_limit_s)
     for i, cell in enumerate(cells):
+        if stop_on_failure and out and not out[-1].certified:
+            out += [not_attempted(c, "an earlier cell of the family was not certified") for c in cells[i:]]
+            break
         left = max(0.0, limit - (time.perf_counter() - t0)) / (len(cells) - i)
-        out.append(certify_task(laws, cell, max_leaves=max_leaves, time_limit_s=left, arm=arm))
+        out.append(
+            certify_task(laws, cell, max_leaves=max_leaves, time_limit_s=left, arm=arm, stop_on_failure=stop_on_failure)
+        )
     budget = {"max_leaves_per_cell": max_leaves, "time_limit_s": time_limit_s}
     return FamilyResult(name, out, time.perf_counter() - t0, budget)
 
