@@ -8,8 +8,8 @@ into one line on stderr and exit status 2.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from typing import Any
+from collections.abc import Callable, Mapping
+from typing import Any, TypeVar
 
 
 class ParameterError(ValueError):
@@ -20,15 +20,26 @@ class UsageError(Exception):
     """A bad command line or input file (value, path, file content): one line on stderr, exit status 2."""
 
 
-def check_finite(name: str, value: float) -> float:
-    """``value`` as a float, or ParameterError if it is NaN or infinite.
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+
+def _float_check(rule: str, bounds: str = "") -> Callable[[_F], _F]:
+    """Decorator giving a float check (``check_finite``, ``check_positive``, ...) its docstring.
+
+    The checks take a name and a value and return the value as a float, so their numpydoc sections are one text,
+    written here once: ``rule`` says when the check raises (``"unless it is finite and > 0"``); ``bounds`` is the
+    Parameters entry of any further arguments (the range of :func:`check_within`).
+    """
+
+    def document(func: _F) -> _F:
+        func.__doc__ = f"""``value`` as a float, or ParameterError {rule}.
 
     Parameters
     ----------
     name : str
         The parameter's name, as the message names it.
     value : float
-        Its value.
+        Its value.{bounds}
 
     Returns
     -------
@@ -38,88 +49,44 @@ def check_finite(name: str, value: float) -> float:
     Raises
     ------
     ParameterError
-        Naming ``name`` if the value is NaN or infinite.
+        Naming ``name`` and what it must be, {rule}.
     """
+        return func
+
+    return document
+
+
+@_float_check("if it is NaN or infinite")
+def check_finite(name: str, value: float) -> float:
     v = float(value)
     if not math.isfinite(v):
         raise ParameterError(f"{name} must be a finite number, got {value!r}")
     return v
 
 
+@_float_check("unless it is finite and > 0")
 def check_positive(name: str, value: float) -> float:
-    """``value`` as a float, or ParameterError unless it is finite and > 0.
-
-    Parameters
-    ----------
-    name : str
-        The parameter's name, as the message names it.
-    value : float
-        Its value.
-
-    Returns
-    -------
-    float
-        ``float(value)``.
-
-    Raises
-    ------
-    ParameterError
-        Naming ``name`` unless the value is finite and > 0.
-    """
     v = check_finite(name, value)
     if v <= 0.0:
         raise ParameterError(f"{name} must be > 0, got {value!r}")
     return v
 
 
+@_float_check("unless it is finite and >= 0")
 def check_nonnegative(name: str, value: float) -> float:
-    """``value`` as a float, or ParameterError unless it is finite and >= 0.
-
-    Parameters
-    ----------
-    name : str
-        The parameter's name, as the message names it.
-    value : float
-        Its value.
-
-    Returns
-    -------
-    float
-        ``float(value)``.
-
-    Raises
-    ------
-    ParameterError
-        Naming ``name`` unless the value is finite and >= 0.
-    """
     v = check_finite(name, value)
     if v < 0.0:
         raise ParameterError(f"{name} must be >= 0, got {value!r}")
     return v
 
 
-def check_within(name: str, value: float, lo: float, hi: float) -> float:
-    """``value`` as a float, or ParameterError unless it is finite and within [lo, hi].
-
-    Parameters
-    ----------
-    name : str
-        The parameter's name, as the message names it.
-    value : float
-        Its value.
+@_float_check(
+    "unless it is finite and within [lo, hi]",
+    bounds="""
     lo, hi : float
-        The accepted range, both ends included (in the value's units).
-
-    Returns
-    -------
-    float
-        ``float(value)``.
-
-    Raises
-    ------
-    ParameterError
-        Naming ``name`` and the range unless the value is finite and within it.
-    """
+        The accepted range, both ends included (in the value's units).""",
+)
+def check_within(name: str, value: float, lo: float, hi: float) -> float:
     v = check_finite(name, value)
     if not lo <= v <= hi:
         raise ParameterError(f"{name} must be within [{lo:g}, {hi:g}], got {value!r}")
