@@ -22,6 +22,10 @@ Gravity plays no part (planar SCARA). The kernels, the envs and the analysis all
 from __future__ import annotations
 
 import math
+import re
+import textwrap
+from collections.abc import Callable
+from typing import Any, TypeVar
 
 import numba as nb
 import numpy as np
@@ -34,6 +38,38 @@ PLANT_LINEAR = 1
 PLANT_DECOUPLED = 2
 PLANTS = ("nonlinear", "linear", "decoupled")
 """Plant names, indexed by the integer codes above."""
+
+_F = TypeVar("_F", bound=Callable[..., Any])
+
+_ENTRIES = {
+    "x": """x : ndarray
+    State [q1, q2, dq1, dq2] [rad, rad/s], shape (4,).""",
+    "v": """v : ndarray
+    Motor voltages [V], shape (2,).""",
+    "d": """d1, d2 : float
+    Load torques opposing the motors [N m].""",
+    "dt": """dt : float
+    Time to advance [s].""",
+    "p": """p : ndarray or tuple of float
+    The packed arm, :meth:`ArmParams.packed` (or its :func:`params_tuple`).""",
+    "p_array": """p : ndarray
+    The packed arm, :meth:`ArmParams.packed`.""",
+    "plant": """plant : int
+    :data:`PLANT_NONLINEAR`, :data:`PLANT_LINEAR` or :data:`PLANT_DECOUPLED`.""",
+}
+"""The numpydoc Parameters entries that several functions here share, written once (see :func:`_shared_entries`)."""
+
+_ENTRY_LINE = re.compile(r"^( *)%\((\w+)\)s$", re.M)
+
+
+def _shared_entries(func: _F) -> _F:
+    """Fill ``func``'s docstring from :data:`_ENTRIES`: a line ``%(name)s`` becomes that entry, indented as the line.
+
+    Applied under ``nb.njit``, so that the dispatcher, which takes its ``__doc__`` from the function, shows the
+    filled text; the function's code is untouched.
+    """
+    func.__doc__ = _ENTRY_LINE.sub(lambda m: textwrap.indent(_ENTRIES[m[2]], m[1]), func.__doc__ or "")
+    return func
 
 
 def plant_code(name: str) -> int:
@@ -70,6 +106,7 @@ def _mass_matrix_cs(c2: float, p: np.ndarray, plant: int) -> tuple[float, float,
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
+@_shared_entries
 def mass_matrix(q2: float, p: np.ndarray, plant: int) -> tuple[float, float, float]:
     """Entries of the inertia matrix M~(q) of (3.28) for the given plant.
 
@@ -77,10 +114,8 @@ def mass_matrix(q2: float, p: np.ndarray, plant: int) -> tuple[float, float, flo
     ----------
     q2 : float
         Joint-2 angle [rad] (ignored by the linear and decoupled plants).
-    p : ndarray or tuple of float
-        The packed arm, :meth:`ArmParams.packed` (or its :func:`params_tuple`).
-    plant : int
-        :data:`PLANT_NONLINEAR`, :data:`PLANT_LINEAR` or :data:`PLANT_DECOUPLED`.
+    %(p)s
+    %(plant)s
 
     Returns
     -------
@@ -112,6 +147,7 @@ def _accel_cs(
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
+@_shared_entries
 def accel(
     q2: float, dq1: float, dq2: float, v1: float, v2: float, d1: float, d2: float, p: np.ndarray, plant: int
 ) -> tuple[float, float]:
@@ -125,12 +161,9 @@ def accel(
         Joint rates [rad/s].
     v1, v2 : float
         Motor voltages [V].
-    d1, d2 : float
-        Load torques opposing the motors [N m].
-    p : ndarray or tuple of float
-        The packed arm, :meth:`ArmParams.packed` (or its :func:`params_tuple`).
-    plant : int
-        :data:`PLANT_NONLINEAR`, :data:`PLANT_LINEAR` or :data:`PLANT_DECOUPLED`.
+    %(d)s
+    %(p)s
+    %(plant)s
 
     Returns
     -------
@@ -192,6 +225,7 @@ def params_tuple(
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
+@_shared_entries
 def rk4(
     q1: float,
     q2: float,
@@ -220,14 +254,11 @@ def rk4(
         Motor voltages [V], held over ``dt``.
     d1, d2 : float
         Load torques opposing the motors [N m], held over ``dt``.
-    dt : float
-        Time to advance [s].
+    %(dt)s
     substeps : int
         Number of RK4 steps of ``dt / substeps`` each.
-    p : ndarray or tuple of float
-        The packed arm, :meth:`ArmParams.packed` (or its :func:`params_tuple`).
-    plant : int
-        :data:`PLANT_NONLINEAR`, :data:`PLANT_LINEAR` or :data:`PLANT_DECOUPLED`.
+    %(p)s
+    %(plant)s
 
     Returns
     -------
@@ -257,6 +288,7 @@ def rk4(
 
 
 @nb.njit(cache=True, error_model="numpy")
+@_shared_entries
 def rk4_step(
     x: np.ndarray, v1: float, v2: float, d1: float, d2: float, dt: float, substeps: int, p: np.ndarray, plant: int
 ) -> None:
@@ -268,34 +300,27 @@ def rk4_step(
         State [q1, q2, dq1, dq2] [rad, rad/s], shape (4,); overwritten.
     v1, v2 : float
         Motor voltages [V].
-    d1, d2 : float
-        Load torques opposing the motors [N m].
-    dt : float
-        Time to advance [s].
+    %(d)s
+    %(dt)s
     substeps : int
         Number of RK4 steps.
-    p : ndarray or tuple of float
-        The packed arm, :meth:`ArmParams.packed` (or its :func:`params_tuple`).
-    plant : int
-        :data:`PLANT_NONLINEAR`, :data:`PLANT_LINEAR` or :data:`PLANT_DECOUPLED`.
+    %(p)s
+    %(plant)s
     """
     x[0], x[1], x[2], x[3] = rk4(x[0], x[1], x[2], x[3], v1, v2, d1, d2, dt, substeps, params_tuple(p), plant)
 
 
 @nb.njit(cache=True, error_model="numpy")
+@_shared_entries
 def derivative(x: np.ndarray, v: np.ndarray, p: np.ndarray, plant: int) -> np.ndarray:
     """dx/dt = f(x, v) of the chosen plant (no load torque).
 
     Parameters
     ----------
-    x : ndarray
-        State [q1, q2, dq1, dq2] [rad, rad/s], shape (4,).
-    v : ndarray
-        Motor voltages [V], shape (2,).
-    p : ndarray or tuple of float
-        The packed arm, :meth:`ArmParams.packed` (or its :func:`params_tuple`).
-    plant : int
-        :data:`PLANT_NONLINEAR`, :data:`PLANT_LINEAR` or :data:`PLANT_DECOUPLED`.
+    %(x)s
+    %(v)s
+    %(p)s
+    %(plant)s
 
     Returns
     -------
@@ -307,6 +332,7 @@ def derivative(x: np.ndarray, v: np.ndarray, p: np.ndarray, plant: int) -> np.nd
 
 
 @nb.njit(cache=True, error_model="numpy")
+@_shared_entries
 def simulate_open_loop(
     x0: np.ndarray, v: np.ndarray, dt: float, substeps: int, p: np.ndarray, plant: int
 ) -> np.ndarray:
@@ -322,10 +348,8 @@ def simulate_open_loop(
         Period [s].
     substeps : int
         RK4 steps per period.
-    p : ndarray or tuple of float
-        The packed arm, :meth:`ArmParams.packed` (or its :func:`params_tuple`).
-    plant : int
-        :data:`PLANT_NONLINEAR`, :data:`PLANT_LINEAR` or :data:`PLANT_DECOUPLED`.
+    %(p)s
+    %(plant)s
 
     Returns
     -------
@@ -343,6 +367,7 @@ def simulate_open_loop(
 
 
 @nb.njit(cache=True, error_model="numpy")
+@_shared_entries
 def jacobians(x: np.ndarray, v: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Analytic A = df/dx and B = df/dv of the nonlinear model (3.31-3.32) at (x, v).
 
@@ -352,12 +377,9 @@ def jacobians(x: np.ndarray, v: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, 
 
     Parameters
     ----------
-    x : ndarray
-        State [q1, q2, dq1, dq2] [rad, rad/s], shape (4,).
-    v : ndarray
-        Motor voltages [V], shape (2,).
-    p : ndarray
-        The packed arm, :meth:`ArmParams.packed`.
+    %(x)s
+    %(v)s
+    %(p_array)s
 
     Returns
     -------
@@ -404,15 +426,14 @@ def jacobians(x: np.ndarray, v: np.ndarray, p: np.ndarray) -> tuple[np.ndarray, 
 
 
 @nb.njit(cache=True, error_model="numpy")
+@_shared_entries
 def kinetic_energy(x: np.ndarray, p: np.ndarray) -> float:
     """Kinetic energy 0.5 q'^T M~(q) q' of arm and rotors.
 
     Parameters
     ----------
-    x : ndarray
-        State [q1, q2, dq1, dq2] [rad, rad/s], shape (4,).
-    p : ndarray
-        The packed arm, :meth:`ArmParams.packed`.
+    %(x)s
+    %(p_array)s
 
     Returns
     -------
