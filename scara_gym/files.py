@@ -160,10 +160,8 @@ def read_input(path: str | Path, what: str) -> bytes:
 
     Parameters
     ----------
-    path : str or Path
-        The file to read.
-    what : str
-        What the file is, as the messages name it (``"arm file"``, ``"--voltages"``); the path follows it.
+    path, what
+        As :func:`check_input`, which checks the file first.
 
     Returns
     -------

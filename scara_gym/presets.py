@@ -196,7 +196,7 @@ def resolve_preset(name_or_path: str) -> tuple[JointLaw, JointLaw]:
     Returns
     -------
     (JointLaw, JointLaw)
-        The laws of joints 1 and 2.
+        The laws of joints 1 and 2: the named preset's (:data:`PRESETS`) or the file's (:func:`preset_from_dict`).
 
     Raises
     ------
