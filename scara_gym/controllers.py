@@ -13,6 +13,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass
+from enum import IntEnum
 from typing import Literal
 
 import numba as nb
@@ -22,8 +23,47 @@ from scara_gym.errors import ParameterError, check_finite, check_nonnegative, ch
 from scara_gym.fuzzy.thesis import thesis_map
 from scara_gym.params import SAMPLE_TIME, V_SAT
 
-(C_K1, C_K2, C_K3, C_K4, C_LE, C_LDE, C_LY, C_LDY, C_HI, C_HPD, C_KIND, C_DESIGN, C_AW) = range(13)
-CTRL_N = 13
+
+class LawColumn(IntEnum):
+    """The columns of one joint's packed law (the layout of the module docstring), by name.
+
+    Code outside the kernel indexes a packed law through this one name: ``from scara_gym.controllers import
+    LawColumn as C``, then ``c[C.HI]``. The flat names ``C_K1`` .. ``C_AW`` are the same numbers as plain ints:
+    the jitted kernel reads those (numba folds a module-level int into a constant), and they stay importable.
+
+    Attributes
+    ----------
+    K1, K2, K3, K4 : int
+        The digital gains [V/deg]: the I-PD's of eq. (4.7), the fuzzy law's input scalings.
+    LE, LDE, LY, LDY : int
+        The fuzzy maps' ramp half-widths L_e, L_De, L_y, L_Dy [V].
+    HI, HPD : int
+        The fuzzy maps' output singletons H_I, H_PD [V].
+    KIND : int
+        The law's kind, :data:`KIND_IPD` or :data:`KIND_FUZZY`.
+    DESIGN : int
+        The De sign s: +1 the published rules, -1 the linear-consistent sign.
+    AW : int
+        Anti-windup, 0 (off) or 1 (on).
+    """
+
+    K1 = 0
+    K2 = 1
+    K3 = 2
+    K4 = 3
+    LE = 4
+    LDE = 5
+    LY = 6
+    LDY = 7
+    HI = 8
+    HPD = 9
+    KIND = 10
+    DESIGN = 11
+    AW = 12
+
+
+(C_K1, C_K2, C_K3, C_K4, C_LE, C_LDE, C_LY, C_LDY, C_HI, C_HPD, C_KIND, C_DESIGN, C_AW) = (int(c) for c in LawColumn)
+CTRL_N = len(LawColumn)
 
 # Controller memory of the two joints (one float vector, the kernels embed it in their episode state):
 # u_I(n-1) [V], e(n-1) [deg], y(n-1) [deg] and the last u_PD [V], each for joint 1 then joint 2.
@@ -447,6 +487,7 @@ __all__ = [
     "IPDGains",
     "JointController",
     "JointLaw",
+    "LawColumn",
     "check_joint_law",
     "law_step",
     "pack_controllers",

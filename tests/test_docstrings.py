@@ -1,11 +1,13 @@
 """Every public function and class of the API reference has numpydoc sections: a function with parameters names each
 in ``Parameters``, one that returns something has ``Returns`` (or ``Yields``), a class names its constructor's
-parameters in ``Parameters`` (or a dataclass its fields in ``Attributes``), and each public method follows the
-function rule. The modules are the ones the docs build documents (docs/_ext/scara_pages.py's walk)."""
+parameters in ``Parameters`` (or a dataclass its fields, an enumeration its members, in ``Attributes``), and each
+public method follows the function rule. The modules are the ones the docs build documents (docs/_ext/scara_pages.py's
+walk)."""
 
 from __future__ import annotations
 
 import dataclasses
+import enum
 import importlib
 import inspect
 import re
@@ -93,8 +95,9 @@ def function_problems(func: Callable[..., Any]) -> list[str]:
 
 def class_problems(cls: type) -> list[str]:
     """What the docstring of ``cls`` lacks: its constructor's parameters (a dataclass's init fields declared in it)
-    unnamed in its Parameters or Attributes sections (or its ``__init__``'s Parameters). An env class documents its
-    arguments in Gymnasium's ``## Arguments`` section instead, which its env page shows."""
+    unnamed in its Parameters or Attributes sections (or its ``__init__``'s Parameters); an enumeration's members
+    unnamed in its Attributes. An env class documents its arguments in Gymnasium's ``## Arguments`` section instead,
+    which its env page shows."""
     doc = _own_doc(cls)
     if not doc.strip():
         return ["no docstring"]
@@ -103,7 +106,9 @@ def class_problems(cls: type) -> list[str]:
     found = sections(doc)
     if getattr(cls, "_is_protocol", False):  # an interface: nothing to construct
         return []
-    if dataclasses.is_dataclass(cls):
+    if issubclass(cls, enum.Enum):  # an enumeration: nothing to construct, its members named in Attributes
+        wanted = list(cls.__members__)
+    elif dataclasses.is_dataclass(cls):
         own = vars(cls).get("__annotations__", {})
         wanted = [f.name for f in dataclasses.fields(cls) if f.init and f.name in own]  # inherited: on the base
     elif "__init__" in vars(cls) or "__new__" in vars(cls):
@@ -193,3 +198,19 @@ def test_the_checker_finds_a_missing_section() -> None:
 
     assert function_problems(documented) == []
     assert function_problems(undocumented) == ["Parameters does not name n", "no Returns (or Yields) section"]
+
+
+def test_the_checker_finds_an_enumeration_member_left_unnamed() -> None:
+    class Column(enum.IntEnum):
+        """Summary.
+
+        Attributes
+        ----------
+        A : int
+            The first column.
+        """
+
+        A = 0
+        B = 1
+
+    assert class_problems(Column) == ["Parameters/Attributes does not name B"]
