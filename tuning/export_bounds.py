@@ -14,23 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scara_gym.controllers import (
-    C_DESIGN,
-    C_HI,
-    C_HPD,
-    C_K1,
-    C_K2,
-    C_K3,
-    C_K4,
-    C_KIND,
-    C_LDE,
-    C_LDY,
-    C_LE,
-    C_LY,
-    KIND_FUZZY,
-    JointLaw,
-    pack_controllers,
-)
+from scara_gym.controllers import KIND_FUZZY, JointLaw, pack_controllers
+from scara_gym.controllers import LawColumn as C
 from scara_gym.kernel import Scenario, simulate
 
 UNIT_ROUNDOFF = {"double": 2.0**-53, "float": 2.0**-24}
@@ -92,7 +77,7 @@ def input_scales(c: np.ndarray) -> tuple[tuple[float, float], ...]:
     tuple of (float, float)
         (gain, scale) of e, De, y and Dy, in that order.
     """
-    return (c[C_K1], c[C_LE]), (c[C_DESIGN] * c[C_K2], c[C_LDE]), (c[C_K3], c[C_LY]), (c[C_K4], c[C_LDY])
+    return (c[C.K1], c[C.LE]), (c[C.DESIGN] * c[C.K2], c[C.LDE]), (c[C.K3], c[C.LY]), (c[C.K4], c[C.LDY])
 
 
 @dataclass(frozen=True)
@@ -146,15 +131,15 @@ class LawMagnitudes:
         """
         e = ref - y
         de, dy = e - e_prev, y - y_prev
-        if c[C_KIND] == KIND_FUZZY:
+        if c[C.KIND] == KIND_FUZZY:
             xs = tuple(gain * x / scale for (gain, scale), x in zip(input_scales(c), (e, de, y, dy), strict=True))
-            du_max, pd_max = float(c[C_HI]), float(c[C_HPD])
+            du_max, pd_max = float(c[C.HI]), float(c[C.HPD])
             a_i, b_i, a_pd, b_pd = (float(np.max(np.abs(x), initial=0.0)) for x in xs)
-            du_max = min(du_max, slope_bound(c[C_HI], max(a_i, b_i)) * (a_i + b_i))
-            pd_max = min(pd_max, slope_bound(c[C_HPD], max(a_pd, b_pd)) * (a_pd + b_pd))
+            du_max = min(du_max, slope_bound(c[C.HI], max(a_i, b_i)) * (a_i + b_i))
+            pd_max = min(pd_max, slope_bound(c[C.HPD], max(a_pd, b_pd)) * (a_pd + b_pd))
             inputs = (a_i, b_i, a_pd, b_pd)
         else:
-            ps = (c[C_K1] * e, c[C_K2] * de, c[C_K3] * y, c[C_K4] * dy)
+            ps = (c[C.K1] * e, c[C.K2] * de, c[C.K3] * y, c[C.K4] * dy)
             inputs = tuple(float(np.max(np.abs(x), initial=0.0)) for x in ps)  # type: ignore[assignment]
             du_max, pd_max = inputs[0] + inputs[1], inputs[2] + inputs[3]
         angle = float(np.max(np.abs(np.concatenate([ref, y])), initial=0.0))
@@ -184,16 +169,16 @@ def tick_arithmetic_bound(precision: str, c: np.ndarray, mag: LawMagnitudes) -> 
     float
         The bound [V].
     """
-    fuzzy = c[C_KIND] == KIND_FUZZY
+    fuzzy = c[C.KIND] == KIND_FUZZY
     if precision == "fixed":
         if fuzzy:
-            return 2.0**-15 + (c[C_HI] + c[C_HPD]) * (2.5 * 2.0**-29 + 2.0**-31)
+            return 2.0**-15 + (c[C.HI] + c[C.HPD]) * (2.5 * 2.0**-29 + 2.0**-31)
         return 4 * 2.0**-17 + 2.0**-29 * sum(mag.inputs)
     u = UNIT_ROUNDOFF[precision]
     if fuzzy:
         a_i, b_i, a_pd, b_pd = mag.inputs
-        slopes = slope_bound(c[C_HI], max(a_i, b_i)) * (min(a_i, 1.0) + min(b_i, 1.0))
-        slopes += slope_bound(c[C_HPD], max(a_pd, b_pd)) * (min(a_pd, 1.0) + min(b_pd, 1.0))
+        slopes = slope_bound(c[C.HI], max(a_i, b_i)) * (min(a_i, 1.0) + min(b_i, 1.0))
+        slopes += slope_bound(c[C.HPD], max(a_pd, b_pd)) * (min(a_pd, 1.0) + min(b_pd, 1.0))
         return u * (8.0 * (mag.du_i + mag.u_pd) + 4.0 * slopes + 2.0 * (mag.u_i + mag.du_i + mag.u_pd))
     return u * (6.0 * sum(mag.inputs) + 2.0 * mag.u_i)
 
@@ -213,12 +198,12 @@ def input_sensitivity(c: np.ndarray, mag: LawMagnitudes) -> float:
     float
         G [V/deg].
     """
-    if c[C_KIND] == KIND_FUZZY:
+    if c[C.KIND] == KIND_FUZZY:
         a_i, b_i, a_pd, b_pd = mag.inputs
-        s_i, s_pd = slope_bound(c[C_HI], max(a_i, b_i)), slope_bound(c[C_HPD], max(a_pd, b_pd))
-        g = (s_i * c[C_K1] / c[C_LE], s_i * c[C_K2] / c[C_LDE], s_pd * c[C_K3] / c[C_LY], s_pd * c[C_K4] / c[C_LDY])
+        s_i, s_pd = slope_bound(c[C.HI], max(a_i, b_i)), slope_bound(c[C.HPD], max(a_pd, b_pd))
+        g = (s_i * c[C.K1] / c[C.LE], s_i * c[C.K2] / c[C.LDE], s_pd * c[C.K3] / c[C.LY], s_pd * c[C.K4] / c[C.LDY])
     else:
-        g = (c[C_K1], c[C_K2], c[C_K3], c[C_K4])
+        g = (c[C.K1], c[C.K2], c[C.K3], c[C.K4])
     return float(2.0 * g[0] + 4.0 * g[1] + g[2] + 2.0 * g[3])
 
 
@@ -409,10 +394,10 @@ def fixed_headroom(laws: tuple[JointLaw, JointLaw], scenarios: Mapping[str, Scen
             error = max(error, float(np.max(np.abs(r.ref[ok, j] - r.q[ok, j]))))
             u_i = max(u_i, float(np.max(np.abs(r.u_I[ok, j]))))
             u_pd = max(u_pd, float(np.max(np.abs(r.u_PD[ok, j]))))
-    if ctrl[0, C_KIND] == KIND_FUZZY:
+    if ctrl[0, C.KIND] == KIND_FUZZY:
         init_max = float("inf")  # |u_PD| <= H_PD, which the generator checked fits Q16.16
     else:
-        k3 = float(np.max(ctrl[:, C_K3]))
+        k3 = float(np.max(ctrl[:, C.K3]))
         init_max = float("inf") if k3 <= 1.0 else FIXED_RANGE / k3  # |K3 y0| < 32768 for every |y0| < 32768
     return FixedHeadroom(angle, error, u_i, u_pd, init_max)
 

@@ -41,21 +41,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scara_gym.controllers import (
-    C_DESIGN,
-    C_HI,
-    C_HPD,
-    C_K1,
-    C_K2,
-    C_K3,
-    C_K4,
-    C_LDE,
-    C_LDY,
-    C_LE,
-    C_LY,
-    FuzzyIPDConstants,
-    JointLaw,
-)
+from scara_gym.controllers import FuzzyIPDConstants, JointLaw
+from scara_gym.controllers import LawColumn as C
 from scara_gym.params import DEG
 from scara_gym.stability.setpoint.slopes import gradient_box
 from scara_gym.stability.task.arm import arm_enclosure
@@ -150,14 +137,14 @@ def _law_rows(
         v_row = np.array([(k2 - k1 - k3 - k4) * RAD2DEG, 0.0, 0.0, 1.0, k4 - k2])
         return ui_row, v_row, np.zeros((0, N_R)), np.zeros((0, N_R))
     p = law.packed()
-    k1, k2, k3, k4, sgn = p[C_K1], p[C_K2], p[C_K3], p[C_K4], p[C_DESIGN]
-    forms_i = (-k1 / p[C_LE] * y, -sgn * k2 / p[C_LDE] * dy)  # a, b of the I map as rows over x~
+    k1, k2, k3, k4, sgn = p[C.K1], p[C.K2], p[C.K3], p[C.K4], p[C.DESIGN]
+    forms_i = (-k1 / p[C.LE] * y, -sgn * k2 / p[C.LDE] * dy)  # a, b of the I map as rows over x~
     ra = [float(np.abs(f) @ box) * (1.0 + gamma(N_R)) for f in forms_i]
-    ga, gb = gradient_box(p[C_HI], (-ra[0], ra[0]), (-ra[1], ra[1]))
-    a0 = k3 * goal_deg / p[C_LY]
-    forms_p = (k3 / p[C_LY] * y, k4 / p[C_LDY] * dy)
+    ga, gb = gradient_box(p[C.HI], (-ra[0], ra[0]), (-ra[1], ra[1]))
+    a0 = k3 * goal_deg / p[C.LY]
+    forms_p = (k3 / p[C.LY] * y, k4 / p[C.LDY] * dy)
     rp = [float(np.abs(f) @ box) * (1.0 + gamma(N_R)) + abs(a0) * 4 * U52 for f in forms_p]
-    gpa, gpb = gradient_box(p[C_HPD], (a0 - rp[0], a0 + rp[0]), (-rp[1], rp[1]))
+    gpa, gpb = gradient_box(p[C.HPD], (a0 - rp[0], a0 + rp[0]), (-rp[1], rp[1]))
     mid = [0.5 * (g[0] + g[1]) for g in (ga, gb, gpa, gpb)]
     rad = [0.5 * (g[1] - g[0]) * (1.0 + 4 * U52) for g in (ga, gb, gpa, gpb)]
     du_i = mid[0] * forms_i[0] + mid[1] * forms_i[1]

@@ -37,22 +37,8 @@ from typing import Protocol
 
 import numpy as np
 
-from scara_gym.controllers import (
-    C_DESIGN,
-    C_HI,
-    C_HPD,
-    C_K1,
-    C_K2,
-    C_K3,
-    C_K4,
-    C_LDE,
-    C_LDY,
-    C_LE,
-    C_LY,
-    FuzzyIPDConstants,
-    IPDGains,
-    JointLaw,
-)
+from scara_gym.controllers import FuzzyIPDConstants, IPDGains, JointLaw
+from scara_gym.controllers import LawColumn as C
 from scara_gym.fuzzy.thesis import thesis_map
 from scara_gym.params import DEG
 from scara_gym.stability.setpoint.slopes import gradient_box
@@ -161,7 +147,7 @@ def equilibrium_ui(law: JointLaw, g: float) -> tuple[float, float]:
     """
     if isinstance(law, FuzzyIPDConstants):
         c = law.packed()
-        return float(thesis_map(c[C_K3] * g, c[C_LY], 0.0, c[C_LDY], c[C_HPD])), MAP_ROUNDING * abs(c[C_HPD]) * 2
+        return float(thesis_map(c[C.K3] * g, c[C.LY], 0.0, c[C.LDY], c[C.HPD])), MAP_ROUNDING * abs(c[C.HPD]) * 2
     k3 = law.digital[2]
     return k3 * g, abs(k3 * g) * 2 * U52
 
@@ -196,7 +182,7 @@ def equilibrium_ui_box(law: JointLaw, g: float, h: float) -> tuple[float, float,
     if h == 0.0:
         return ui, 0.0, err
     c = law.packed()
-    k3, ly, H = c[C_K3], c[C_LY], c[C_HPD]
+    k3, ly, H = c[C.K3], c[C.LY], c[C.HPD]
     a0, a1 = sorted((k3 * (g - h) / ly, k3 * (g + h) / ly))
     (ga_lo, ga_hi), _ = gradient_box(H, (a0 - abs(a0) * 4 * U52, a1 + abs(a1) * 4 * U52), (0.0, 0.0))
     gm, gr = 0.5 * (ga_lo + ga_hi), 0.5 * (ga_hi - ga_lo) * (1.0 + 4 * U52)
@@ -234,8 +220,8 @@ def _fuzzy_rows(
     """The fuzzy law of joint j at one tick in mean-value form over the zonotope: (row, offset, remainder) of
     du_I = F(K1 e, L_e; s K2 De, L_De; H_I) and of u_PD = F(K3 y, L_y; K4 Dy, L_Dy; H_PD), e, De, Dy affine in X
     (Lemma 0), ``eb_sp`` the set points' rounding in e and De [deg]."""
-    k1, k2, k3, k4 = packed[C_K1], packed[C_K2], packed[C_K3], packed[C_K4]
-    sgn = packed[C_DESIGN]
+    k1, k2, k3, k4 = packed[C.K1], packed[C.K2], packed[C.K3], packed[C.K4]
+    sgn = packed[C.DESIGN]
     yv = np.zeros(N_X)
     yv[XQ + j] = RAD2DEG
     ev = -yv.copy()
@@ -248,9 +234,9 @@ def _fuzzy_rows(
     rows_i = np.array([k1 * ev, sgn * k2 * dev])
     offs_i = np.array([k1 * s, sgn * k2 * ds])
     errs_i = np.array([abs(k1) * eb_sp, abs(k2) * 2 * eb_sp])
-    ri, oi, remi = _map_enclosure(z, rows_i, offs_i, errs_i, packed[C_HI], (packed[C_LE], packed[C_LDE]))
+    ri, oi, remi = _map_enclosure(z, rows_i, offs_i, errs_i, packed[C.HI], (packed[C.LE], packed[C.LDE]))
     rows_p = np.array([k3 * yv, k4 * dyv])
-    rp, op, remp = _map_enclosure(z, rows_p, np.zeros(2), np.zeros(2), packed[C_HPD], (packed[C_LY], packed[C_LDY]))
+    rp, op, remp = _map_enclosure(z, rows_p, np.zeros(2), np.zeros(2), packed[C.HPD], (packed[C.LY], packed[C.LDY]))
     return ri, oi, remi, rp, op, remp
 
 
