@@ -184,6 +184,33 @@ def centred(name: str, lo: float, hi: float, lin: float, center: Center, unit: s
     return Sector(name, lo, hi, lin, max(hi - lin, lin - lo), unit)
 
 
+def channel_coefficients(law: JointLaw) -> tuple[float, float, float, float]:
+    """(a1, a2, b1, b2) of a law's channels sigma_I = a1 e + a2 De, sigma_PD = b1 y + b2 Dy (SPEC section 3-4):
+    K1 / L_e, s K2 / L_De, K3 / L_y, K4 / L_Dy with s = +1 for the published De sign and -1 for the
+    linear-consistent one; for a linear I-PD its digital gains (K1, -K2, K3, K4), the channels of a unit sector.
+
+    Parameters
+    ----------
+    law : FuzzyIPDConstants or IPDGains
+        The joint's law.
+
+    Returns
+    -------
+    tuple of float
+        (a1, a2, b1, b2) [1/deg] (the linear gains [V/deg] for an I-PD).
+
+    Raises
+    ------
+    ParameterError
+        If ``law`` is neither IPDGains nor FuzzyIPDConstants.
+    """
+    if isinstance(check_joint_law(law), IPDGains):
+        K1, K2, K3, K4 = law.digital
+        return (K1, -K2, K3, K4)
+    s = 1.0 if law.de_sign == "published" else -1.0
+    return (law.K1 / law.L_e, s * law.K2 / law.L_De, law.K3 / law.L_y, law.K4 / law.L_Dy)
+
+
 def joint_channels(
     law: JointLaw, j: int, region: SectorRegion | None, center: Center, plant: DiscretePlant, v_sat: float
 ) -> tuple[tuple[float, float, float, float], list[Sector], dict[str, float]]:
@@ -206,7 +233,7 @@ def joint_channels(
     Returns
     -------
     coefs : tuple of float
-        (a1, a2, b1, b2) [1/deg] (the linear gains [V/deg] for an I-PD).
+        The law's :func:`channel_coefficients`.
     sectors : list of Sector
         The I and the PD map's sectors.
     info : dict of str to float
@@ -217,15 +244,9 @@ def joint_channels(
     ParameterError
         If ``law`` is neither IPDGains nor FuzzyIPDConstants.
     """
-    if isinstance(check_joint_law(law), IPDGains):
-        K1, K2, K3, K4 = law.digital
-        return (
-            (K1, -K2, K3, K4),
-            [Sector(f"I{j + 1}", 1.0, 1.0, 1.0, 0.0, "-"), Sector(f"PD{j + 1}", 1.0, 1.0, 1.0, 0.0, "-")],
-            {},
-        )
-    s = 1.0 if law.de_sign == "published" else -1.0
-    coef = (law.K1 / law.L_e, s * law.K2 / law.L_De, law.K3 / law.L_y, law.K4 / law.L_Dy)
+    coef = channel_coefficients(law)
+    if isinstance(law, IPDGains):
+        return coef, [Sector(f"I{j + 1}", 1.0, 1.0, 1.0, 0.0, "-"), Sector(f"PD{j + 1}", 1.0, 1.0, 1.0, 0.0, "-")], {}
     info: dict[str, float] = {}
     if region is None:
         rI = rP = (None, None)
@@ -356,6 +377,7 @@ __all__ = [
     "Sector",
     "SectorRegion",
     "centred",
+    "channel_coefficients",
     "joint_channels",
     "loop_sectors",
     "rate_bounds",

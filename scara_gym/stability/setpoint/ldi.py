@@ -11,9 +11,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scara_gym.controllers import IPDGains, JointLaw, check_joint_law
+from scara_gym.controllers import IPDGains, JointLaw
 from scara_gym.params import DEG, ArmParams
 from scara_gym.stability.circle.plant import zoh_matrices
+from scara_gym.stability.circle.sectors import channel_coefficients
 from scara_gym.stability.setpoint.family import Region, TaskFamily
 from scara_gym.stability.setpoint.slopes import gradient_box
 from scara_gym.trajectory import Move
@@ -183,14 +184,13 @@ def coefficient_intervals(law: JointLaw, j: int, family: TaskFamily, region: Reg
     Raises
     ------
     ParameterError
-        If ``law`` is neither IPDGains nor FuzzyIPDConstants.
+        As :func:`~scara_gym.stability.circle.sectors.channel_coefficients`.
     """
-    if isinstance(check_joint_law(law), IPDGains):
-        K1, K2, K3, K4 = law.digital
-        return {"kI1": (K1, K1), "kI2": (-K2, -K2), "kP1": (K3, K3), "kP2": (K4, K4)}
+    cI1, cI2, cP1, cP2 = channel_coefficients(law)
+    if isinstance(law, IPDGains):
+        return {"kI1": (cI1, cI1), "kI2": (cI2, cI2), "kP1": (cP1, cP1), "kP2": (cP2, cP2)}
     e, dy, de = region.e_deg[j], region.dy_deg[j], region.de_deg[j]
     lo, hi = family.setpoint_range(j)
-    s = 1.0 if law.de_sign == "published" else -1.0
     ia, ib = gradient_box(
         law.H_I, (-law.K1 * e / law.L_e, law.K1 * e / law.L_e), (-law.K2 * de / law.L_De, law.K2 * de / law.L_De)
     )
@@ -199,7 +199,6 @@ def coefficient_intervals(law: JointLaw, j: int, family: TaskFamily, region: Reg
         (law.K3 * (lo - e) / law.L_y, law.K3 * (hi + e) / law.L_y),
         (-law.K4 * dy / law.L_Dy, law.K4 * dy / law.L_Dy),
     )
-    cI1, cI2, cP1, cP2 = law.K1 / law.L_e, s * law.K2 / law.L_De, law.K3 / law.L_y, law.K4 / law.L_Dy
     return {
         "kI1": _interval(cI1 * ia[0], cI1 * ia[1]),
         "kI2": _interval(cI2 * ib[0], cI2 * ib[1]),
