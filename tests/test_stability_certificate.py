@@ -17,8 +17,10 @@ from scara_gym.params import DEG, THESIS_PAYLOAD_KG
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, thesis_neighbourhood
 from scara_gym.stability import (
     CONSTRAINT_CAP,
+    CircleCriterion,
     SectorRegion,
     certify,
+    certify_box,
     constraint_values,
     discrete_plant,
     empirical_check,
@@ -120,6 +122,20 @@ def test_certificate_hypotheses_and_sectors() -> None:
     assert certify(aw).sat_lower == 1.0
     with pytest.raises(ParameterError, match="anti_windup"):
         certify(aw, sat_lower=0.5)
+
+
+def test_certify_is_the_circle_criterion_object_with_its_keywords() -> None:
+    """The functions build one CircleCriterion from their keywords and one plant: the same certificate, field for
+    field; the object refuses an option out of its range when it is made, naming it."""
+    opts = {"sat_lower": 0.5, "center": "linear", "n_grid": 100}
+    plant = discrete_plant("linear", q2_deg=60.0)
+    assert CircleCriterion(**opts).certify(THESIS_IPD, plant) == certify(THESIS_IPD, q2_deg=60.0, **opts)  # type: ignore[arg-type]
+    lo = tuple(c.replace(H_I=0.9 * c.H_I, H_PD=0.9 * c.H_PD) for c in THESIS_FUZZY)
+    box = CircleCriterion(sat_lower=1.0).certify_box(lo, THESIS_FUZZY, discrete_plant("linear"))
+    assert box == certify_box(lo, THESIS_FUZZY, sat_lower=1.0)
+    for field, value in (("v_sat", 0.0), ("min_margin", -1.0), ("center", "mid"), ("n_grid", 10), ("sat_lower", 2.0)):
+        with pytest.raises(ParameterError, match=field):
+            CircleCriterion(**{field: value})  # type: ignore[arg-type]
 
 
 def test_grid_value_is_confirmed_by_the_hamiltonian() -> None:

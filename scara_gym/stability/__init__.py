@@ -4,7 +4,8 @@
   :mod:`.published.thesis`; the plant's true H-infinity norm, infinite, in :mod:`.published.norms`; the fuzzy
   maps' true slopes and sectors in :mod:`.published.gains`).
 - :mod:`.circle`: the circle criterion (sound, for the linearised arm, under signal bounds): :func:`certify`,
-  :func:`certify_box` in :mod:`.circle.certificate` (:func:`local_stability` in :mod:`.circle.local`), with its
+  :func:`certify_box` in :mod:`.circle.certificate`, both built on the method object :class:`CircleCriterion`
+  (:func:`local_stability` in :mod:`.circle.local`), with its
   nominal loop, its plant, its sectors and its search for the scaling D beside it.
 - :mod:`.setpoint`: the set-point certificate (sound, for the nonlinear arm, over a task family):
   :func:`certify_setpoint` over a :class:`TaskFamily` and its invariant :class:`Region`, the methods as objects
@@ -35,7 +36,7 @@ CONSTRAINT_MODES: tuple[str, ...] = ("thesis", "sound", "none")
 
 _EXPORTS: dict[str, str] = {
     **dict.fromkeys(
-        ("Certificate", "METHOD", "certify", "certify_box"),
+        ("Certificate", "CircleCriterion", "METHOD", "certify", "certify_box"),
         "circle.certificate",
     ),
     **dict.fromkeys(("LocalStability", "local_stability"), "circle.local"),

@@ -71,6 +71,7 @@ import dataclasses
 import functools
 import math
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -165,213 +166,31 @@ class Certificate:
         )
 
 
-@dataclass(frozen=True)
-class _Loop:
-    """What every evaluation of one :func:`certify` or :func:`certify_box` call shares beside the laws: the plant,
-    the sectors' region and centring, and the test's options."""
-
-    plant: DiscretePlant
-    region: SectorRegion | None
-    center: Center
-    v_sat: float
-    theta: np.ndarray
-    verify: bool
-    min_margin: float
-
-
-def _loop(
-    plant: PlantKind | DiscretePlant,
-    joints: str,
-    payload: float | None,
-    q2_deg: float,
-    arm: ArmParams,
-    T: float,
-    v_sat: float,
-    region: SectorRegion | None,
-    center: Center,
-    min_margin: float,
-    n_grid: int,
-    verify: bool,
-) -> _Loop:
-    """The arguments :func:`certify` and :func:`certify_box` share, checked, with the plant built."""
-    check_positive("v_sat", v_sat)
-    check_nonnegative("min_margin", min_margin)
-    check_choice("center", center, ("sector", "linear"))
-    pl = (
-        plant
-        if isinstance(plant, DiscretePlant)
-        else discrete_plant(plant, joints=joints, payload=payload, q2_deg=q2_deg, arm=arm, T=T)
-    )
-    return _Loop(pl, region, center, v_sat, _grid(n_grid), verify, min_margin)
-
-
-def _evaluate(laws: tuple[JointLaw, ...], hi: tuple[JointLaw, ...] | None, loop: _Loop, eps: float) -> Certificate:
-    """The certificate of the loop of ``laws`` (``hi``: a box's upper corner) at the saturation sector [eps, 1]:
-    the channels' sectors, the nominal loop, its stability, the grid's best scaling D and the proven H-inf bound
-    of the scaled loop."""
-    plant = loop.plant
-    ls = loop_sectors(laws, plant, loop.region, loop.center, loop.v_sat, eps, hi)
-    m = len(plant.joints)
-    lin_centers = ls.centers.copy()
-    for idx, j in enumerate(plant.joints):
-        law = laws[j]
-        if isinstance(law, FuzzyIPDConstants):
-            lin_centers[idx], lin_centers[m + idx] = law.H_I / 4.0, law.H_PD / 4.0
-    lin_centers[2 * m :] = 1.0
-    sys = loop_system(ls.coefs, ls.centers, plant)
-    lin = loop_system(ls.coefs, lin_centers, plant)
-    rho, rho_lin = spectral_radius(sys.A), spectral_radius(lin.A)
-    region = dict(ls.info)
-    for j in plant.joints:
-        region[f"|u_I{j + 1} - u_PD{j + 1}| max [V]"] = loop.v_sat / eps if eps > 0 else math.inf
-    notes: list[str] = []
-    if rho >= 1.0:
-        notes.append("nominal loop (sector centres) not stable: the circle criterion cannot apply")
-        return Certificate(
-            False,
-            -math.inf,
-            math.inf,
-            math.inf,
-            rho,
-            rho_lin,
-            ls.sectors,
-            (),
-            eps,
-            region,
-            0.0,
-            METHOD,
-            plant.description,
-            tuple(notes),
-        )
-    keep = ls.radii > 0
-    gain, d, th = 0.0, np.ones(0), 0.0
-    if keep.any():
-        G = freq_response_ss(sys.A, sys.B[:, keep], sys.C[keep], sys.D[np.ix_(keep, keep)], loop.theta)
-        gain, d, th = best_scaling(np.ascontiguousarray(ls.radii[keep][None, :, None] * G), loop.theta)
-    proven = gain
-    if not keep.any():
-        notes.append("no channel has a deviation: the certificate is the nominal loop's stability")
-    elif loop.verify:
-        # the grid value is a lower bound; the Hamiltonian iteration proves the upper bound
-        dr = d * ls.radii[keep]
-        res = hinf_norm(
-            sys.A,
-            sys.B[:, keep] / d[None, :],
-            dr[:, None] * sys.C[keep],
-            dr[:, None] * sys.D[np.ix_(keep, keep)] / d[None, :],
-            rtol=1e-6,
-            known=(gain, th),  # the grid's peak at this D, just evaluated: where the iteration starts
-        )
-        proven = res.upper
-        if res.lower > gain:
-            th = res.theta_peak
-        if not math.isfinite(proven):
-            notes.append("the Hamiltonian iteration did not converge: no proven bound")
-    margin = 1.0 - proven
-    certified = bool(margin > loop.min_margin)
-    return Certificate(
-        certified,
-        margin,
-        proven,
-        gain,
-        rho,
-        rho_lin,
-        ls.sectors,
-        tuple(float(x) for x in d),
-        eps,
-        region,
-        th / (2 * math.pi * plant.T),
-        METHOD,
-        plant.description,
-        tuple(notes),
-    )
-
-
-def _check_sat_lower(sat_lower: float | None, windup: bool) -> None:
-    if sat_lower is None:
+def _box_pair(lo: JointLaw, hi: JointLaw, j: int) -> None:
+    """Check that lo and hi bound a box of H_I, H_PD only (the circle criterion's channels fix the rest)."""
+    if isinstance(lo, IPDGains) or isinstance(hi, IPDGains):
+        if lo != hi:
+            raise ParameterError(f"joint {j + 1}: a box of linear I-PD gains is not supported (lo must equal hi)")
         return
-    check_nonnegative("sat_lower", sat_lower)
-    if sat_lower > 1.0:
-        raise ParameterError(f"sat_lower must be in [0, 1], got {sat_lower!r}")
-    if windup and sat_lower < 1.0:
+    if not (isinstance(lo, FuzzyIPDConstants) and isinstance(hi, FuzzyIPDConstants)):
+        raise ParameterError(f"joint {j + 1}: lo and hi must both be FuzzyIPDConstants or equal IPDGains")
+    if dataclasses.replace(hi, H_I=lo.H_I, H_PD=lo.H_PD) != lo:
         raise ParameterError(
-            "sat_lower must be 1 for laws with anti_windup (conditional integration is not "
-            "modelled; it never acts while the actuator does not saturate)"
+            f"joint {j + 1}: lo and hi may differ in H_I and H_PD only (K1..K4 and the L's fix the channels "
+            "sigma = K e / L of the circle criterion; a box in them has no common channel)"
         )
+    if lo.H_I > hi.H_I or lo.H_PD > hi.H_PD:
+        raise ParameterError(f"joint {j + 1}: need lo.H_I <= hi.H_I and lo.H_PD <= hi.H_PD")
 
 
-def _search(
-    laws: tuple[JointLaw, ...],
-    hi: tuple[JointLaw, ...] | None,
-    loop: _Loop,
-    sat_lower: float | None,
-    search_steps: int,
-) -> Certificate:
-    """The certificate at the saturation sector ``sat_lower``, or (None) at the smallest eps that certifies: eps = 1
-    (the actuator never saturates), then eps = 0 (everywhere), then ``search_steps`` bisections between them."""
-    windup = any(getattr(laws[j], "anti_windup", False) for j in loop.plant.joints)
-    _check_sat_lower(sat_lower, windup)
-    eps = 1.0 if sat_lower is None else float(sat_lower)
-    best: Certificate | None = None
-    below, above = 0.0, 1.0  # certified at above, not at below, once both ends are evaluated
-    for step in range(-2, search_steps):  # step -2: eps = 1, -1: eps = 0, then the bisection
-        c = _evaluate(laws, hi, loop, eps)
-        if sat_lower is not None:
-            return c
-        if step == -2:
-            if not c.certified or windup:
-                return c
-            best, eps = c, 0.0
-            continue
-        if step == -1:
-            if c.certified:
-                return c
-        elif c.certified:
-            above, best = eps, c
-        else:
-            below = eps
-        eps = 0.5 * (below + above)
-    assert best is not None  # the certificate at eps = 1
-    return best
+@dataclass(frozen=True)
+class CircleCriterion:
+    """The circle criterion (module docstring) as a method object: its options, apart from the plant and the laws.
+    :meth:`certify` proves one pair of laws, :meth:`certify_box` every law of a box switching in time;
+    :func:`certify` and :func:`certify_box` build one from their keywords.
 
-
-def certify(
-    laws: tuple[JointLaw, JointLaw],
-    plant: PlantKind | DiscretePlant = "linear",
-    *,
-    joints: str = "both",
-    payload: float | None = None,
-    q2_deg: float = 0.0,
-    arm: ArmParams = THESIS_ARM,
-    T: float = SAMPLE_TIME,
-    v_sat: float = V_SAT,
-    region: SectorRegion | None = DEFAULT_REGION,
-    sat_lower: float | None = None,
-    center: Center = "sector",
-    min_margin: float = 1e-3,
-    n_grid: int = 400,
-    verify: bool = True,
-    search_steps: int = 8,
-) -> Certificate:
-    """Circle-criterion certificate of the loop (module docstring); ``certified`` is a proof under its
-    hypotheses (``Certificate.region``), ``margin`` how far inside it is.
-
-    Parameters
+    Attributes
     ----------
-    laws : tuple of JointLaw
-        The laws of joint 1 and joint 2 (FuzzyIPDConstants or IPDGains).
-    plant : {"linear", "decoupled"} or DiscretePlant
-        The plant; a :class:`DiscretePlant` brings its own joints, payload, q2_deg, arm and T.
-    joints : {"1", "2", "both"}
-        The controlled joints.
-    payload : float or None
-        The payload [kg] (None: the arm's own; given once, :func:`scara_gym.params.one_payload`).
-    q2_deg : float
-        The elbow angle of the 'linear' plant [deg].
-    arm : ArmParams
-        The arm (without Coulomb friction).
-    T : float
-        Sample time [s].
     v_sat : float
         The actuator's saturation [V], > 0.
     region : SectorRegion or None
@@ -391,95 +210,307 @@ def certify(
     search_steps : int
         Bisection steps of the search for eps (``sat_lower=None``).
 
-    Returns
-    -------
-    Certificate
-        The verdict, the margin and the hypotheses.
-
     Raises
     ------
     ParameterError
-        If ``laws`` is not a pair, an argument is out of its range (naming it), a law is of another kind, or the arm
-        has Coulomb friction.
+        Naming the field out of its range.
     """
-    check_no_coulomb(arm, "certify")
-    if len(laws) != 2:
-        raise ParameterError(f"laws must be a pair (joint 1, joint 2), got {len(laws)}")
-    loop = _loop(plant, joints, payload, q2_deg, arm, T, v_sat, region, center, min_margin, n_grid, verify)
-    return _search(tuple(laws), None, loop, sat_lower, search_steps)
 
+    v_sat: float = V_SAT
+    region: SectorRegion | None = DEFAULT_REGION
+    sat_lower: float | None = None
+    center: Center = "sector"
+    min_margin: float = 1e-3
+    n_grid: int = 400
+    verify: bool = True
+    search_steps: int = 8
 
-def _box_pair(lo: JointLaw, hi: JointLaw, j: int) -> None:
-    """Check that lo and hi bound a box of H_I, H_PD only (the circle criterion's channels fix the rest)."""
-    if isinstance(lo, IPDGains) or isinstance(hi, IPDGains):
-        if lo != hi:
-            raise ParameterError(f"joint {j + 1}: a box of linear I-PD gains is not supported (lo must equal hi)")
-        return
-    if not (isinstance(lo, FuzzyIPDConstants) and isinstance(hi, FuzzyIPDConstants)):
-        raise ParameterError(f"joint {j + 1}: lo and hi must both be FuzzyIPDConstants or equal IPDGains")
-    if dataclasses.replace(hi, H_I=lo.H_I, H_PD=lo.H_PD) != lo:
-        raise ParameterError(
-            f"joint {j + 1}: lo and hi may differ in H_I and H_PD only (K1..K4 and the L's fix the channels "
-            "sigma = K e / L of the circle criterion; a box in them has no common channel)"
+    def __post_init__(self) -> None:
+        check_positive("v_sat", self.v_sat)
+        check_nonnegative("min_margin", self.min_margin)
+        check_choice("center", self.center, ("sector", "linear"))
+        _grid(self.n_grid)
+        if self.sat_lower is not None:
+            check_nonnegative("sat_lower", self.sat_lower)
+            if self.sat_lower > 1.0:
+                raise ParameterError(f"sat_lower must be in [0, 1], got {self.sat_lower!r}")
+
+    def certify(self, laws: tuple[JointLaw, JointLaw], plant: DiscretePlant) -> Certificate:
+        """The certificate of the loop of ``laws`` with ``plant``; ``certified`` is a proof under its hypotheses
+        (``Certificate.region``), ``margin`` how far inside it is.
+
+        Parameters
+        ----------
+        laws : tuple of JointLaw
+            The laws of joint 1 and joint 2 (FuzzyIPDConstants or IPDGains).
+        plant : DiscretePlant
+            The plant (:func:`~scara_gym.stability.circle.plant.discrete_plant`).
+
+        Returns
+        -------
+        Certificate
+            The verdict, the margin and the hypotheses.
+
+        Raises
+        ------
+        ParameterError
+            If ``laws`` is not a pair, a law is of another kind, or ``sat_lower`` < 1 for a law with anti-windup.
+        """
+        if len(laws) != 2:
+            raise ParameterError(f"laws must be a pair (joint 1, joint 2), got {len(laws)}")
+        return self._search(tuple(laws), None, plant)
+
+    def certify_box(
+        self, lo: tuple[JointLaw, JointLaw], hi: tuple[JointLaw, JointLaw], plant: DiscretePlant
+    ) -> Certificate:
+        """The certificate of every law with H_I, H_PD between ``lo``'s and ``hi``'s, switching arbitrarily in time
+        (certified switching).
+
+        Sound because the circle criterion already allows a time-varying gain phi(n) in each sector: F = phi *
+        sigma with sigma = K1 e / L_e + s K2 De / L_De (resp. the PD channel) independent of H, and phi's sector
+        scales with H, so the union over the box is [lower(H_lo), upper(H_hi)]; the integral state u_I carries
+        over a switch without a jump. The other constants must be equal in lo and hi (they define the
+        channels).
+
+        Parameters
+        ----------
+        lo, hi : tuple of JointLaw
+            The box's corners per joint (joint 1, joint 2): FuzzyIPDConstants equal but in H_I and H_PD [V], lo's
+            <= hi's (or equal IPDGains).
+        plant : DiscretePlant
+            The plant (:func:`~scara_gym.stability.circle.plant.discrete_plant`).
+
+        Returns
+        -------
+        Certificate
+            The verdict for the whole box.
+
+        Raises
+        ------
+        ParameterError
+            If ``lo`` or ``hi`` is not a pair, the corners differ in more than H_I and H_PD or are not ordered, or
+            as :meth:`certify`.
+        """
+        if len(lo) != 2 or len(hi) != 2:
+            raise ParameterError("lo and hi must be pairs (joint 1, joint 2)")
+        for j in (0, 1):
+            _box_pair(lo[j], hi[j], j)
+        return self._search(tuple(lo), tuple(hi), plant)
+
+    def _search(self, laws: tuple[JointLaw, ...], hi: tuple[JointLaw, ...] | None, plant: DiscretePlant) -> Certificate:
+        """The certificate at the saturation sector ``sat_lower``, or (None) at the smallest eps that certifies:
+        eps = 1 (the actuator never saturates), then eps = 0 (everywhere), then ``search_steps`` bisections between
+        them."""
+        sat_lower = self.sat_lower
+        windup = any(getattr(laws[j], "anti_windup", False) for j in plant.joints)
+        if windup and sat_lower is not None and sat_lower < 1.0:
+            raise ParameterError(
+                "sat_lower must be 1 for laws with anti_windup (conditional integration is not "
+                "modelled; it never acts while the actuator does not saturate)"
+            )
+        eps = 1.0 if sat_lower is None else float(sat_lower)
+        best: Certificate | None = None
+        below, above = 0.0, 1.0  # certified at above, not at below, once both ends are evaluated
+        for step in range(-2, self.search_steps):  # step -2: eps = 1, -1: eps = 0, then the bisection
+            c = self._evaluate(laws, hi, plant, eps)
+            if sat_lower is not None:
+                return c
+            if step == -2:
+                if not c.certified or windup:
+                    return c
+                best, eps = c, 0.0
+                continue
+            if step == -1:
+                if c.certified:
+                    return c
+            elif c.certified:
+                above, best = eps, c
+            else:
+                below = eps
+            eps = 0.5 * (below + above)
+        assert best is not None  # the certificate at eps = 1
+        return best
+
+    def _evaluate(
+        self, laws: tuple[JointLaw, ...], hi: tuple[JointLaw, ...] | None, plant: DiscretePlant, eps: float
+    ) -> Certificate:
+        """The certificate of the loop of ``laws`` (``hi``: a box's upper corner) at the saturation sector [eps, 1]:
+        the channels' sectors, the nominal loop, its stability, the grid's best scaling D and the proven H-inf
+        bound of the scaled loop."""
+        theta = _grid(self.n_grid)
+        ls = loop_sectors(laws, plant, self.region, self.center, self.v_sat, eps, hi)
+        m = len(plant.joints)
+        lin_centers = ls.centers.copy()
+        for idx, j in enumerate(plant.joints):
+            law = laws[j]
+            if isinstance(law, FuzzyIPDConstants):
+                lin_centers[idx], lin_centers[m + idx] = law.H_I / 4.0, law.H_PD / 4.0
+        lin_centers[2 * m :] = 1.0
+        sys = loop_system(ls.coefs, ls.centers, plant)
+        lin = loop_system(ls.coefs, lin_centers, plant)
+        rho, rho_lin = spectral_radius(sys.A), spectral_radius(lin.A)
+        region = dict(ls.info)
+        for j in plant.joints:
+            region[f"|u_I{j + 1} - u_PD{j + 1}| max [V]"] = self.v_sat / eps if eps > 0 else math.inf
+        notes: list[str] = []
+        if rho >= 1.0:
+            notes.append("nominal loop (sector centres) not stable: the circle criterion cannot apply")
+            return Certificate(
+                False,
+                -math.inf,
+                math.inf,
+                math.inf,
+                rho,
+                rho_lin,
+                ls.sectors,
+                (),
+                eps,
+                region,
+                0.0,
+                METHOD,
+                plant.description,
+                tuple(notes),
+            )
+        keep = ls.radii > 0
+        gain, d, th = 0.0, np.ones(0), 0.0
+        if keep.any():
+            G = freq_response_ss(sys.A, sys.B[:, keep], sys.C[keep], sys.D[np.ix_(keep, keep)], theta)
+            gain, d, th = best_scaling(np.ascontiguousarray(ls.radii[keep][None, :, None] * G), theta)
+        proven = gain
+        if not keep.any():
+            notes.append("no channel has a deviation: the certificate is the nominal loop's stability")
+        elif self.verify:
+            # the grid value is a lower bound; the Hamiltonian iteration proves the upper bound
+            dr = d * ls.radii[keep]
+            res = hinf_norm(
+                sys.A,
+                sys.B[:, keep] / d[None, :],
+                dr[:, None] * sys.C[keep],
+                dr[:, None] * sys.D[np.ix_(keep, keep)] / d[None, :],
+                rtol=1e-6,
+                known=(gain, th),  # the grid's peak at this D, just evaluated: where the iteration starts
+            )
+            proven = res.upper
+            if res.lower > gain:
+                th = res.theta_peak
+            if not math.isfinite(proven):
+                notes.append("the Hamiltonian iteration did not converge: no proven bound")
+        margin = 1.0 - proven
+        certified = bool(margin > self.min_margin)
+        return Certificate(
+            certified,
+            margin,
+            proven,
+            gain,
+            rho,
+            rho_lin,
+            ls.sectors,
+            tuple(float(x) for x in d),
+            eps,
+            region,
+            th / (2 * math.pi * plant.T),
+            METHOD,
+            plant.description,
+            tuple(notes),
         )
-    if lo.H_I > hi.H_I or lo.H_PD > hi.H_PD:
-        raise ParameterError(f"joint {j + 1}: need lo.H_I <= hi.H_I and lo.H_PD <= hi.H_PD")
 
 
-def certify_box(
-    lo: tuple[JointLaw, JointLaw],
-    hi: tuple[JointLaw, JointLaw],
-    plant: PlantKind | DiscretePlant = "linear",
+def _criterion_and_plant(
+    where: str,
+    plant: PlantKind | DiscretePlant,
     *,
     joints: str = "both",
     payload: float | None = None,
     q2_deg: float = 0.0,
     arm: ArmParams = THESIS_ARM,
     T: float = SAMPLE_TIME,
-    v_sat: float = V_SAT,
-    region: SectorRegion | None = DEFAULT_REGION,
-    sat_lower: float | None = None,
-    center: Center = "sector",
-    min_margin: float = 1e-3,
-    n_grid: int = 400,
-    verify: bool = True,
-    search_steps: int = 8,
+    **options: Any,
+) -> tuple[CircleCriterion, DiscretePlant]:
+    """The keywords :func:`certify` and :func:`certify_box` share: an arm with Coulomb friction refused (naming
+    ``where``), the criterion's options (the fields of :class:`CircleCriterion`) checked, the plant built (a
+    :class:`DiscretePlant` brings its own)."""
+    check_no_coulomb(arm, where)
+    criterion = CircleCriterion(**options)
+    if not isinstance(plant, DiscretePlant):
+        plant = discrete_plant(plant, joints=joints, payload=payload, q2_deg=q2_deg, arm=arm, T=T)
+    return criterion, plant
+
+
+def certify(
+    laws: tuple[JointLaw, JointLaw], plant: PlantKind | DiscretePlant = "linear", **options: Any
+) -> Certificate:
+    """Circle-criterion certificate of the loop (module docstring): :meth:`CircleCriterion.certify` with the
+    criterion and the plant built from the keywords. ``certified`` is a proof under its hypotheses
+    (``Certificate.region``), ``margin`` how far inside it is.
+
+    Parameters
+    ----------
+    laws : tuple of JointLaw
+        The laws of joint 1 and joint 2 (FuzzyIPDConstants or IPDGains).
+    plant : {"linear", "decoupled"} or DiscretePlant
+        The plant; a :class:`DiscretePlant` brings its own joints, payload, q2_deg, arm and T.
+    **options
+        Keyword-only: the plant's (below) and the criterion's, the fields of :class:`CircleCriterion` with their
+        defaults (``v_sat``, ``region``, ``sat_lower``, ``center``, ``min_margin``, ``n_grid``, ``verify``,
+        ``search_steps``).
+
+    Other Parameters
+    ----------------
+    joints : {"1", "2", "both"}
+        The controlled joints (default both).
+    payload : float or None
+        The payload [kg] (None, the default: the arm's own; given once, :func:`scara_gym.params.one_payload`).
+    q2_deg : float
+        The elbow angle of the 'linear' plant [deg] (default 0).
+    arm : ArmParams
+        The arm, without Coulomb friction (default the thesis arm).
+    T : float
+        Sample time [s] (default the thesis' 1 ms).
+
+    Returns
+    -------
+    Certificate
+        As :meth:`CircleCriterion.certify`.
+
+    Raises
+    ------
+    ParameterError
+        If an option is out of its range (naming it) or the arm has Coulomb friction, or as
+        :meth:`CircleCriterion.certify`.
+    """
+    criterion, pl = _criterion_and_plant("certify", plant, **options)
+    return criterion.certify(laws, pl)
+
+
+def certify_box(
+    lo: tuple[JointLaw, JointLaw],
+    hi: tuple[JointLaw, JointLaw],
+    plant: PlantKind | DiscretePlant = "linear",
+    **options: Any,
 ) -> Certificate:
     """Circle-criterion certificate of every law with H_I, H_PD between ``lo``'s and ``hi``'s, switching
-    arbitrarily in time (certified switching).
-
-    Sound because the circle criterion already allows a time-varying gain phi(n) in each sector: F = phi *
-    sigma with sigma = K1 e / L_e + s K2 De / L_De (resp. the PD channel) independent of H, and phi's sector
-    scales with H, so the union over the box is [lower(H_lo), upper(H_hi)]; the integral state u_I carries
-    over a switch without a jump. The other constants must be equal in lo and hi (they define the
-    channels).
+    arbitrarily in time (certified switching): :meth:`CircleCriterion.certify_box` with the criterion and the plant
+    built from the keywords.
 
     Parameters
     ----------
     lo, hi : tuple of JointLaw
-        The box's corners per joint (joint 1, joint 2): FuzzyIPDConstants equal but in H_I and H_PD [V], lo's <=
-        hi's (or equal IPDGains).
-    plant, joints, payload, q2_deg, arm, T, v_sat, region, sat_lower, center, min_margin, n_grid, verify, search_steps
+        The box's corners per joint (joint 1, joint 2), as :meth:`CircleCriterion.certify_box`.
+    plant, **options
         As :func:`certify`.
 
     Returns
     -------
     Certificate
-        The verdict for the whole box.
+        As :meth:`CircleCriterion.certify_box`.
 
     Raises
     ------
     ParameterError
-        If ``lo`` or ``hi`` is not a pair, the corners differ in more than H_I and H_PD or are not ordered, or as
-        :func:`certify`.
+        As :func:`certify` (for the options and the arm) and :meth:`CircleCriterion.certify_box` (for the box).
     """
-    check_no_coulomb(arm, "certify_box")
-    if len(lo) != 2 or len(hi) != 2:
-        raise ParameterError("lo and hi must be pairs (joint 1, joint 2)")
-    for j in (0, 1):
-        _box_pair(lo[j], hi[j], j)
-    loop = _loop(plant, joints, payload, q2_deg, arm, T, v_sat, region, center, min_margin, n_grid, verify)
-    return _search(tuple(lo), tuple(hi), loop, sat_lower, search_steps)
+    criterion, pl = _criterion_and_plant("certify_box", plant, **options)
+    return criterion.certify_box(lo, hi, pl)
 
 
 @functools.lru_cache(maxsize=8)
@@ -498,6 +529,7 @@ def _grid(n: int) -> np.ndarray:
 __all__ = [
     "METHOD",
     "Certificate",
+    "CircleCriterion",
     "certify",
     "certify_box",
 ]
