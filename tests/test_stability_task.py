@@ -297,7 +297,7 @@ def test_unstable_and_unsupported_laws_are_never_certified() -> None:
         assert v.to_json()["certified"] is False
 
 
-def test_stop_on_failure_stops_at_the_first_failed_leaf_and_cell_with_the_same_verdict() -> None:
+def test_stop_on_failure_answers_no_at_the_first_failed_leaf_and_cell_with_the_same_verdict() -> None:
     from scara_gym.stability.task.families import certify_family
 
     fast = tuple(IPDGains(Ki=g.Ki * 50, Kp=g.Kp * 50, Kd=g.Kd * 50) for g in THESIS_IPD)
@@ -305,15 +305,16 @@ def test_stop_on_failure_stops_at_the_first_failed_leaf_and_cell_with_the_same_v
     kw = {"min_payload_kg": 0.0625, "min_offset_deg": 1.0}  # one halving, along the payload
     full = certify_task(fast, cell, **kw)  # type: ignore[arg-type]
     stop = certify_task(fast, cell, stop_on_failure=True, **kw)  # type: ignore[arg-type]
-    assert not full.certified and not stop.certified and stop.reason == full.reason
-    assert (
-        [lf.cell.payload for lf in full.leaves]
-        == [lf.cell.payload for lf in stop.leaves]
-        == [(0, 0.0625), (0.0625, 0.125)]
-    )
-    assert full.leaves[1].reach is not None and "not attempted" not in full.leaves[1].reason
-    assert stop.leaves[0].reason == full.leaves[0].reason
-    assert stop.leaves[1].reach is None and "not attempted" in stop.leaves[1].reason
+    assert not full.certified and not stop.certified
+    assert [lf.cell.payload for lf in full.leaves] == [(0, 0.0625), (0.0625, 0.125)]
+    assert all(lf.reach is not None and "not attempted" not in lf.reason for lf in full.leaves)
+    # the upper-corner leaf first, the same leaf and reason as the full search's
+    assert [lf.cell.payload for lf in stop.leaves] == [(0.0625, 0.125)] and stop.certified_fraction == 0.0
+    assert stop.leaves[0].reason == full.leaves[1].reason and stop.leaves[0].reason in stop.reason
+    # a cell whose upper corner is certified is searched as without the option, to the same verdict
+    ok_full = certify_task(THESIS_IPD, cell, **kw)
+    ok_stop = certify_task(THESIS_IPD, cell, stop_on_failure=True, **kw)
+    assert ok_full.certified and ok_stop.certified and ok_stop.certified_fraction == ok_full.certified_fraction == 1.0
     fam = certify_family(fast, "two", [cell, HOLD], stop_on_failure=True)  # type: ignore[arg-type]
     assert not fam.certified and fam.certified_fraction == 0.0 and len(fam.verdicts) == 2
     assert "not attempted: an earlier cell" in fam.verdicts[1].reason and fam.verdicts[1].seconds == 0.0

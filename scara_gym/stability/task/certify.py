@@ -467,6 +467,33 @@ def _proves(cell: TaskCell) -> str:
     )
 
 
+def _split_dims(c: TaskCell, widths: tuple[float, float, float]) -> list[tuple[str, float]]:
+    """The dimensions of ``c`` wider than their minimum (``widths``: payload [kg], offset [deg], box [deg]), each
+    with its width relative to that minimum (offsets and boxes weighted by a half): the widest is halved."""
+    min_payload_kg, min_offset_deg, min_box_deg = widths
+    dims = []
+    if c.payload[1] - c.payload[0] > min_payload_kg + 1e-12:
+        dims.append(("payload", (c.payload[1] - c.payload[0]) / max(min_payload_kg, 1e-12)))
+    for j in (0, 1):
+        w = c.offset_deg[j][1] - c.offset_deg[j][0]
+        if w > min_offset_deg + 1e-12:
+            dims.append((f"offset{j + 1}", w / max(min_offset_deg, 1e-12) * 0.5))
+        wb = 2.0 * c.box_hw_deg[j]
+        if wb > min_box_deg + 1e-12:
+            dims.append((f"box{j + 1}", wb / max(min_box_deg, 1e-12) * 0.5))
+    return dims
+
+
+def _upper_corner_leaf(cell: TaskCell, widths: tuple[float, float, float]) -> tuple[TaskCell, int]:
+    """The leaf at the smallest widths that the splitting reaches by always taking the upper half (the largest
+    payload, offsets and set points of the cell), and its depth."""
+    c, d = cell, 0
+    while dims := _split_dims(c, widths):
+        c = halve_cell(c, max(dims, key=lambda t: t[1])[0])[1]
+        d += 1
+    return c, d
+
+
 def not_attempted(cell: TaskCell, why: str) -> TaskVerdict:
     """The verdict of a cell that was not tried (e.g. :func:`.families.certify_family` stopped at an earlier
     cell's failure).
@@ -539,9 +566,11 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
     min_box_deg : float
         No split of the box of set points below this width [deg], >= 0.
     stop_on_failure : bool
-        Stop at the first leaf that fails at the smallest widths (the cell can then not be certified): the leaves
-        not yet tried are left "not attempted". For a yes-or-no answer (certified tuning); False follows every
-        leaf, for the certified fraction.
+        For a yes-or-no answer (certified tuning): first try the leaf at the smallest widths in the cell's upper
+        corner (largest payload, offsets and set points, where the hold is commonly hardest), and answer "not
+        certified" at once if it fails; then stop at the first leaf that fails at the smallest widths, the leaves
+        not yet tried left "not attempted". The full search could only do better where an ancestor of a failed
+        leaf is certified though the leaf is not. False follows every leaf, for the certified fraction.
 
     Returns
     -------
@@ -578,8 +607,14 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
             return verdict(False, "the enclosure does not cover the anti-windup switch", [], 0.0)
     if cell.joints != "both" and any(cell.box_hw_deg):
         return verdict(False, "a single-joint cell with a box of goals is not enclosed (give a point goal)", [], 0.0)
+    widths = (min_payload_kg, min_offset_deg, min_box_deg)
     todo: list[tuple[TaskCell, int]] = [(cell, 0)]
     shared: dict[Any, Any] = {}  # free holds computed by one leaf, for its siblings (FreeHandoff)
+    if stop_on_failure and (probe := _upper_corner_leaf(cell, widths))[1] > 0:
+        leaf = _leaf(laws, probe[0], probe[1], horizon_s, arm, T, v_sat, max_gen, shared)  # type: ignore[arg-type]
+        if not leaf.certified:
+            why = f"its upper-corner leaf at the smallest widths is not certified (stop_on_failure): {leaf.reason}"
+            return verdict(False, why, [leaf], 0.0)
     leaves: list[LeafResult] = []
     vol = cell.volume()
     exhausted = False
@@ -593,16 +628,7 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
         if leaf.certified:
             leaves.append(leaf)
             continue
-        dims = []
-        if c.payload[1] - c.payload[0] > min_payload_kg + 1e-12:
-            dims.append(("payload", (c.payload[1] - c.payload[0]) / max(min_payload_kg, 1e-12)))
-        for j in (0, 1):
-            w = c.offset_deg[j][1] - c.offset_deg[j][0]
-            if w > min_offset_deg + 1e-12:
-                dims.append((f"offset{j + 1}", w / max(min_offset_deg, 1e-12) * 0.5))
-            wb = 2.0 * c.box_hw_deg[j]
-            if wb > min_box_deg + 1e-12:
-                dims.append((f"box{j + 1}", wb / max(min_box_deg, 1e-12) * 0.5))
+        dims = _split_dims(c, widths)
         if not dims or len(leaves) + len(todo) + 2 > max_leaves:
             if dims:
                 exhausted = True
