@@ -3,8 +3,8 @@ beside the best feasible trial; writes docs/results/certified_tuning.md from the
 (docs/results/certified_tuning/*.json).
 
     NUMBA_NUM_THREADS=1 python experiments/certified_tuning.py --family thesis-scenarios
-    NUMBA_NUM_THREADS=1 python experiments/certified_tuning.py --family thesis-moves --certify-time 1800 \
-        --certify-candidates 10
+    NUMBA_NUM_THREADS=1 python experiments/certified_tuning.py --family thesis-moves --certify-candidates 300 \
+        --certify-time 3600 --certify-candidate-time 900
     python experiments/certified_tuning.py --from-db scara_tune.db --family thesis-scenarios   # a finished run
     python experiments/certified_tuning.py            # only rewrites the page from the stored runs
 """
@@ -125,6 +125,7 @@ def run(args: argparse.Namespace) -> dict:
     """Run the main job with ``--certify`` in a fresh folder and record it."""
     extra = ["--certify", args.family, "--certify-time", f"{args.certify_time:g}"]
     extra += ["--certify-candidates", str(args.certify_candidates)]
+    extra += ["--certify-candidate-time", f"{args.certify_candidate_time:g}"]
     with tempfile.TemporaryDirectory() as tmp:
         subprocess.run([sys.executable, "-m", "scara_gym.tuning.cli", *TUNE, *extra], cwd=tmp, check=True)
         rec = record(Path(tmp) / "scara_tune.db", args.family, "scara " + " ".join(TUNE + extra))
@@ -214,6 +215,7 @@ def main() -> None:
     ap.add_argument("--family", choices=("thesis-scenarios", "thesis-moves", "hold-offset", "home-moves"))
     ap.add_argument("--certify-time", type=float, default=3600.0)
     ap.add_argument("--certify-candidates", type=int, default=5)
+    ap.add_argument("--certify-candidate-time", type=float, default=1200.0)
     ap.add_argument("--from-db", type=Path, help="record a finished `scara tune --certify` run's SQLite file")
     ap.add_argument("--command", default=None, help="with --from-db: the command that made it")
     ap.add_argument("--note", default="", help="the conditions of the run (load), on the page")

@@ -75,10 +75,13 @@ def test_bad_families_and_budgets_are_refused_by_name(study, capsys: pytest.Capt
         certify_study(st, problem, "thesis-moves", max_candidates=0)
     with pytest.raises(ParameterError, match="time_limit_s"):
         certify_study(st, problem, "thesis-moves", time_limit_s=0.0)
+    with pytest.raises(ParameterError, match="candidate_time_s"):
+        certify_study(st, problem, "thesis-moves", candidate_time_s=-1.0)
     for bad in (
         ["--certify", "nope"],
         ["--certify", "thesis-moves", "--certify-candidates", "0"],
         ["--certify", "thesis-moves", "--certify-time", "-1"],
+        ["--certify", "thesis-moves", "--certify-candidate-time", "0"],
     ):
         argv = ["tune", "--n-trials", "1", "--storage", url, "--study-name", "c", *bad]
         assert main(argv) == 2

@@ -31,6 +31,9 @@ DEFAULT_CANDIDATES = 5
 """Feasible trials certified at most (``scara tune --certify-candidates``)."""
 DEFAULT_CERTIFY_TIME_S = 3600.0
 """Time for the whole certification [s] (``scara tune --certify-time``)."""
+DEFAULT_CANDIDATE_TIME_S = 1200.0
+"""Time for one candidate at most [s] (``scara tune --certify-candidate-time``): a hard candidate cannot take the
+time of the ones after it."""
 
 
 @dataclass(frozen=True)
@@ -76,7 +79,7 @@ class CertifiedTuning:
     seconds : float
         Time of the whole certification [s].
     budget : dict
-        ``max_candidates`` and ``time_limit_s``.
+        ``max_candidates``, ``time_limit_s`` and ``candidate_time_s``.
     """
 
     family: str
@@ -184,6 +187,7 @@ def certify_study(
     cells: Sequence[TaskCell] | None = None,
     max_candidates: int = DEFAULT_CANDIDATES,
     time_limit_s: float = DEFAULT_CERTIFY_TIME_S,
+    candidate_time_s: float = DEFAULT_CANDIDATE_TIME_S,
     on_candidate: Callable[[Candidate], None] | None = None,
 ) -> CertifiedTuning:
     """Certify the study's feasible trials on a task family in the order of their objective (module docstring).
@@ -201,10 +205,11 @@ def certify_study(
     max_candidates : int
         Trials certified at most, >= 1.
     time_limit_s : float
-        Time for the whole certification [s], > 0, shared out fairly: each candidate may use the time left over
-        the candidates left (the time a candidate leaves unused passes on). A candidate's certification stops at
-        its first cell or leaf that fails (:func:`~scara_gym.stability.task.families.certify_family`'s
-        ``stop_on_failure``): only a yes or no is needed.
+        Time for the whole certification [s], > 0.
+    candidate_time_s : float
+        Time for one candidate at most [s], > 0. A candidate's certification stops at its first cell or leaf that
+        fails (:func:`~scara_gym.stability.task.families.certify_family`'s ``stop_on_failure``): only a yes or no
+        is needed, and a law whose hardest corner fails is rejected in seconds.
     on_candidate : callable or None
         Called with each candidate's verdict as it comes (progress).
 
@@ -216,8 +221,8 @@ def certify_study(
     Raises
     ------
     ParameterError
-        Naming ``family``, ``max_candidates`` or ``time_limit_s`` when out of range, or when the study has no
-        feasible trial.
+        Naming ``family``, ``max_candidates``, ``time_limit_s`` or ``candidate_time_s`` when out of range, or when
+        the study has no feasible trial.
     """
     from scara_gym.stability.task.families import FAMILY_CELLS, certify_family
 
@@ -226,23 +231,21 @@ def certify_study(
     if int(max_candidates) != max_candidates or max_candidates < 1:
         raise ParameterError(f"max_candidates must be an integer >= 1, got {max_candidates!r}")
     check_positive("time_limit_s", time_limit_s)
+    check_positive("candidate_time_s", candidate_time_s)
     trials = ranked_feasible(study, problem)
     if not trials:
         raise ParameterError(f"study {study.study_name!r} has no feasible trial to certify")
     value = _objective_value(problem)
     the_cells = list(cells) if cells is not None else FAMILY_CELLS[family]()
-    out = CertifiedTuning(
-        family, value(trials[0]), budget={"max_candidates": int(max_candidates), "time_limit_s": time_limit_s}
-    )
+    budget = {"max_candidates": int(max_candidates), "time_limit_s": time_limit_s, "candidate_time_s": candidate_time_s}
+    out = CertifiedTuning(family, value(trials[0]), budget=budget)
     t0 = time.perf_counter()
-    tried = trials[: int(max_candidates)]
-    for i, t in enumerate(tried):
+    for t in trials[: int(max_candidates)]:
         left = time_limit_s - (time.perf_counter() - t0)
         if left <= 0.0:
             break
         laws = problem.space.to_params(t.params)
-        share = left / (len(tried) - i)  # fair: a hard candidate cannot starve the next; unused time passes on
-        res = certify_family(laws, family, the_cells, time_limit_s=share, stop_on_failure=True)
+        res = certify_family(laws, family, the_cells, time_limit_s=min(left, candidate_time_s), stop_on_failure=True)
         why = "" if res.certified else next((v.reason for v in res.verdicts if not v.certified), "")
         cand = Candidate(t.number, value(t), res.certified, res.certified_fraction, res.seconds, why)
         out.candidates.append(cand)
@@ -258,6 +261,7 @@ def certify_study(
 __all__ = [
     "CERTIFIED_ATTR",
     "DEFAULT_CANDIDATES",
+    "DEFAULT_CANDIDATE_TIME_S",
     "DEFAULT_CERTIFY_TIME_S",
     "Candidate",
     "CertifiedTuning",

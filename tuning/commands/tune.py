@@ -163,7 +163,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--no-table", action="store_true", help="do not print the comparison table at the end")
     g.add_argument("--no-empirical", action="store_true", help="skip the empirical re-check of the best trial")
     g.add_argument("--json", action="store_true", help="print the summary and comparison as JSON")
-    from scara_gym.tuning.certified import DEFAULT_CANDIDATES, DEFAULT_CERTIFY_TIME_S
+    from scara_gym.tuning.certified import DEFAULT_CANDIDATE_TIME_S, DEFAULT_CANDIDATES, DEFAULT_CERTIFY_TIME_S
     from scara_gym.tuning.commands.stability import TASK_FAMILIES
 
     g = p.add_argument_group("certified tuning (the task certificate of the best feasible trials, after the study)")
@@ -188,6 +188,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
         default=DEFAULT_CERTIFY_TIME_S,
         metavar="S",
         help=f"time for the whole certification [s] (default {DEFAULT_CERTIFY_TIME_S:g})",
+    )
+    g.add_argument(
+        "--certify-candidate-time",
+        type=positive_float,
+        default=DEFAULT_CANDIDATE_TIME_S,
+        metavar="S",
+        help=f"time for one candidate at most [s] (default {DEFAULT_CANDIDATE_TIME_S:g})",
     )
 
 
@@ -443,6 +450,7 @@ def _certify(args: argparse.Namespace, study: Any, problem: Problem) -> Any:
         args.certify,
         max_candidates=args.certify_candidates,
         time_limit_s=args.certify_time,
+        candidate_time_s=args.certify_candidate_time,
         on_candidate=show,
     )
 
