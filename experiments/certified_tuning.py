@@ -68,6 +68,8 @@ def compare(db: Path, ref: Path) -> dict:
 
 FREE_Q_HW_DEG = 0.01
 """Half-width of the interval Q of the diagnosis' free holds [deg], around joint 2's final angle."""
+DIAGNOSED = 8
+"""The first candidates diagnosed (and the certified one, if any)."""
 SMALLEST_LEAF_KG = 0.0625
 """The payload width of the task certificate's smallest leaf [kg] (``certify_task``'s ``min_payload_kg``)."""
 
@@ -130,9 +132,9 @@ def run(args: argparse.Namespace) -> dict:
         subprocess.run([sys.executable, "-m", "scara_gym.tuning.cli", *TUNE, *extra], cwd=tmp, check=True)
         rec = record(Path(tmp) / "scara_tune.db", args.family, "scara " + " ".join(TUNE + extra))
         if args.family in ("thesis-moves", "thesis-scenarios"):
-            rec["diagnosis"] = diagnose(
-                Path(tmp) / "scara_tune.db", [c["trial"] for c in rec["certified"]["candidates"]]
-            )
+            cands = rec["certified"]["candidates"]
+            some = [c["trial"] for c in cands[:DIAGNOSED]] + [c["trial"] for c in cands[DIAGNOSED:] if c["certified"]]
+            rec["diagnosis"] = diagnose(Path(tmp) / "scara_tune.db", some)
         return rec
 
 
