@@ -635,7 +635,7 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
             leaves.append(leaf)
             if stop_on_failure and not dims:
                 why = "not attempted: a leaf failed at the smallest widths (stop_on_failure)"
-                leaves += [LeafResult(c, False, why, None, None, 0.0, d) for c, d in reversed(todo)]
+                leaves += [LeafResult(rest, False, why, None, None, 0.0, k) for rest, k in reversed(todo)]
                 break
             continue
         dim = max(dims, key=lambda t: t[1])[0]
