@@ -6,6 +6,7 @@ ellipsoid after the handoff, converging), and unstable or unsupported laws never
 from __future__ import annotations
 
 import dataclasses
+import functools
 import itertools
 from pathlib import Path
 
@@ -105,6 +106,12 @@ def test_saturation_enclosure_contains_sat(lo: float, hi: float) -> None:
 
 OFF = 0.15
 HOLD = TaskCell(start_deg=(0.0, 0.0), goal_deg=(0.0, 0.0), payload=(0.0, 0.0), offset_deg=((-OFF, OFF), (-OFF, OFF)))
+
+
+@functools.cache
+def _one_leaf(laws, cell: TaskCell):  # type: ignore[no-untyped-def]
+    """The one-leaf verdict of a cell, computed once for the tests that check it."""
+    return certify_task(laws, cell, max_leaves=1)
 
 
 @pytest.fixture(scope="module")
@@ -337,7 +344,7 @@ FUZZY_BOXES = {
 def test_a_fuzzy_laws_box_of_set_points_is_certified_and_checked_by_simulation(cell: TaskCell) -> None:
     """The fuzzy memory at the equilibrium of a box of set points, F_PD(K3 g, 0), in mean-value form (at the
     start of a hold and at the handoff), against the kernel at the box's corners and inside."""
-    v = certify_task(BEST, cell, max_leaves=1)
+    v = _one_leaf(BEST, cell)
     tasks = _box_tasks(cell, np.random.default_rng(8))
     horizon = (v.leaves[0].reach.handoff_tick + 1000) * 1e-3 if v.certified else 1.0
     _check_by_simulation(v, tasks, horizon=horizon, laws=BEST)
@@ -356,11 +363,12 @@ def test_the_fuzzy_equilibrium_memory_of_a_box_contains_the_maps_values() -> Non
                 assert err <= 0.5 * span + 1e-9
 
 
-def _check_single_joint_by_simulation(v, tasks: list[tuple[float, float, float]], laws=THESIS_IPD) -> None:  # type: ignore[no-untyped-def]
+def _check_single_joint_by_simulation(v, tasks, laws=THESIS_IPD, chunk: int = 500) -> None:  # type: ignore[no-untyped-def]
     """Every task (offset 1, offset 2 [deg], payload [kg]) of the certified one-leaf single-joint verdict ``v``,
     with 1 and 10 RK4 substeps: the arm's state and the controlled joint's memory inside the enclosure tick by
     tick up to the handoff, then the reduced error inside the free hold's ellipsoid and shrinking at its verified
-    rate, joint 2's angle inside the certificate's interval (joint 2 free), the controlled joint converging."""
+    rate, joint 2's angle inside the certificate's interval (joint 2 free), the controlled joint converging. The
+    tasks run ``chunk`` at a time in one kernel batch."""
     from scara_gym.controllers import pack_controllers
 
     assert v.certified, v.reason
@@ -370,9 +378,10 @@ def _check_single_joint_by_simulation(v, tasks: list[tuple[float, float, float]]
     c = int(cell.joints) - 1
     nh, g, ui_g = r.handoff_tick, cell.goal_deg[c], equilibrium_ui(laws[c], cell.goal_deg[c])[0]
     L = np.linalg.cholesky(hold.P).T
-    part = np.array([(o1, o2, m, 0.0, 0.0) for o1, o2, m in tasks])
+    tasks = np.array([(o1, o2, m, 0.0, 0.0) for o1, o2, m in tasks])
     cols = [0, 1, 2, 3, 4 + c, 6 + c, 8]  # the free joint's memory is not a state of the enclosure
-    for sub in (1, 10):
+    for sub, i0 in itertools.product((1, 10), range(0, len(tasks), chunk)):
+        part = tasks[i0 : i0 + chunk]
         X, _, _, volts = _simulate_tasks(cell, laws, pack_controllers(laws), part, sub, (nh + 1500) * 1e-3)
         assert np.all(volts[:, :, 1 - c] == 0.0)  # the free joint gets 0 V
         n = X.shape[1]
@@ -410,7 +419,7 @@ SINGLE = {
 
 @pytest.mark.parametrize("cell", list(SINGLE.values()), ids=list(SINGLE))
 def test_a_single_joint_move_is_certified_and_checked_by_simulation(cell: TaskCell) -> None:
-    v = certify_task(THESIS_IPD, cell, max_leaves=1)
+    v = _one_leaf(THESIS_IPD, cell)
     tasks = _corners_and_random(cell, np.random.default_rng(3), 4)
     _check_single_joint_by_simulation(v, tasks)  # type: ignore[arg-type]
     leaf = v.leaves[0]
@@ -435,6 +444,27 @@ def test_the_main_jobs_fuzzy_best_is_certified_on_a_thesis_move_and_checked_by_s
         _check_by_simulation(v, tasks, horizon=horizon, laws=BEST)
     else:
         _check_single_joint_by_simulation(v, tasks, laws=BEST)  # type: ignore[arg-type]
+
+
+SAMPLED = {"the fuzzy best's holds of a box of set points": (BEST, FUZZY_BOXES["holds"])}
+"""Cells sampled 10^4 times beside the I-PD's hold cell (a single-joint move, with its 7 s to the handoff, costs
+about two minutes more, beyond the suite's time)."""
+
+
+@pytest.mark.parametrize(("laws", "cell"), list(SAMPLED.values()), ids=list(SAMPLED))
+def test_ten_thousand_tasks_of_a_fuzzy_box_cell_stay_in_its_enclosure_and_converge(laws, cell: TaskCell) -> None:  # type: ignore[no-untyped-def]
+    """Issue 33's sampling test on another kind of certified cell (a fuzzy law, a box of set points): 10^4 tasks over
+    the cell's whole box (offsets, payload and set points: corners, edges, inside), each with 1 and 10 RK4
+    substeps, as the checks above."""
+    v = _one_leaf(laws, cell)
+    box = (*cell.offset_deg, cell.payload, *((-h, h) for h in cell.box_hw_deg))
+    pts = _sample_offsets(np.random.default_rng(11), box, 10_000)
+    assert len(pts) == 10_000
+    if cell.joints == "both":
+        horizon = (v.leaves[0].reach.handoff_tick + 1000) * 1e-3
+        _check_by_simulation(v, [tuple(p) for p in pts], horizon=horizon, laws=laws)
+    else:
+        _check_single_joint_by_simulation(v, [tuple(p[:3]) for p in pts], laws=laws)
 
 
 def test_the_free_hold_contracts_on_the_kernels_tick() -> None:
