@@ -189,4 +189,57 @@ def halve_cell(cell: TaskCell, dim: str) -> tuple[TaskCell, TaskCell]:
     return dataclasses.replace(cell, offset_deg=tuple(o1)), dataclasses.replace(cell, offset_deg=tuple(o2))
 
 
-__all__ = ["PROFILES", "TaskCell", "halve_cell"]
+def split_dims(cell: TaskCell, widths: tuple[float, float, float]) -> list[tuple[str, float]]:
+    """The dimensions of a cell wider than their minimum, each with its width relative to that minimum (offsets and
+    boxes weighted by a half): the splitting halves the widest (docs/stability/task.md, Splitting).
+
+    Parameters
+    ----------
+    cell : TaskCell
+        The cell.
+    widths : tuple of float
+        The minimum widths: payload [kg], offset [deg], box of set points [deg].
+
+    Returns
+    -------
+    list of (str, float)
+        The dimensions (as :func:`halve_cell` names them) that can still be halved, with their relative widths.
+    """
+    min_payload_kg, min_offset_deg, min_box_deg = widths
+    dims = []
+    if cell.payload[1] - cell.payload[0] > min_payload_kg + 1e-12:
+        dims.append(("payload", (cell.payload[1] - cell.payload[0]) / max(min_payload_kg, 1e-12)))
+    for j in (0, 1):
+        w = cell.offset_deg[j][1] - cell.offset_deg[j][0]
+        if w > min_offset_deg + 1e-12:
+            dims.append((f"offset{j + 1}", w / max(min_offset_deg, 1e-12) * 0.5))
+        wb = 2.0 * cell.box_hw_deg[j]
+        if wb > min_box_deg + 1e-12:
+            dims.append((f"box{j + 1}", wb / max(min_box_deg, 1e-12) * 0.5))
+    return dims
+
+
+def upper_corner_leaf(cell: TaskCell, widths: tuple[float, float, float]) -> tuple[TaskCell, int]:
+    """The leaf at the smallest widths that the splitting reaches by always taking the upper half: the largest
+    payload, offsets and set points of the cell.
+
+    Parameters
+    ----------
+    cell : TaskCell
+        The cell.
+    widths : tuple of float
+        The minimum widths, as :func:`split_dims`.
+
+    Returns
+    -------
+    tuple of (TaskCell, int)
+        The leaf and its depth (halvings from the cell; 0 when the cell cannot be halved).
+    """
+    c, d = cell, 0
+    while dims := split_dims(c, widths):
+        c = halve_cell(c, max(dims, key=lambda t: t[1])[0])[1]
+        d += 1
+    return c, d
+
+
+__all__ = ["PROFILES", "TaskCell", "halve_cell", "split_dims", "upper_corner_leaf"]

@@ -36,7 +36,7 @@ from scara_gym.params import SAMPLE_TIME, THESIS_ARM, V_SAT, ArmParams, check_no
 from scara_gym.stability.task.arm import arm_constants
 from scara_gym.stability.task.cell import PROFILES as PROFILES
 from scara_gym.stability.task.cell import TaskCell as TaskCell
-from scara_gym.stability.task.cell import halve_cell
+from scara_gym.stability.task.cell import halve_cell, split_dims, upper_corner_leaf
 from scara_gym.stability.task.free_handoff import FreeHandoff
 from scara_gym.stability.task.handoff import HandoffCheck, norm_factor
 from scara_gym.stability.task.limits import DEFAULT_MAX_LEAVES as DEFAULT_MAX_LEAVES
@@ -467,33 +467,6 @@ def _proves(cell: TaskCell) -> str:
     )
 
 
-def _split_dims(c: TaskCell, widths: tuple[float, float, float]) -> list[tuple[str, float]]:
-    """The dimensions of ``c`` wider than their minimum (``widths``: payload [kg], offset [deg], box [deg]), each
-    with its width relative to that minimum (offsets and boxes weighted by a half): the widest is halved."""
-    min_payload_kg, min_offset_deg, min_box_deg = widths
-    dims = []
-    if c.payload[1] - c.payload[0] > min_payload_kg + 1e-12:
-        dims.append(("payload", (c.payload[1] - c.payload[0]) / max(min_payload_kg, 1e-12)))
-    for j in (0, 1):
-        w = c.offset_deg[j][1] - c.offset_deg[j][0]
-        if w > min_offset_deg + 1e-12:
-            dims.append((f"offset{j + 1}", w / max(min_offset_deg, 1e-12) * 0.5))
-        wb = 2.0 * c.box_hw_deg[j]
-        if wb > min_box_deg + 1e-12:
-            dims.append((f"box{j + 1}", wb / max(min_box_deg, 1e-12) * 0.5))
-    return dims
-
-
-def _upper_corner_leaf(cell: TaskCell, widths: tuple[float, float, float]) -> tuple[TaskCell, int]:
-    """The leaf at the smallest widths that the splitting reaches by always taking the upper half (the largest
-    payload, offsets and set points of the cell), and its depth."""
-    c, d = cell, 0
-    while dims := _split_dims(c, widths):
-        c = halve_cell(c, max(dims, key=lambda t: t[1])[0])[1]
-        d += 1
-    return c, d
-
-
 def not_attempted(cell: TaskCell, why: str) -> TaskVerdict:
     """The verdict of a cell that was not tried (e.g. :func:`.families.certify_family` stopped at an earlier
     cell's failure).
@@ -610,11 +583,13 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
     widths = (min_payload_kg, min_offset_deg, min_box_deg)
     todo: list[tuple[TaskCell, int]] = [(cell, 0)]
     shared: dict[Any, Any] = {}  # free holds computed by one leaf, for its siblings (FreeHandoff)
-    if stop_on_failure and (probe := _upper_corner_leaf(cell, widths))[1] > 0:
+    tried: dict[TaskCell, LeafResult] = {}  # the upper-corner leaf, when the search reaches it again
+    if stop_on_failure and (probe := upper_corner_leaf(cell, widths))[1] > 0:
         leaf = _leaf(laws, probe[0], probe[1], horizon_s, arm, T, v_sat, max_gen, shared)  # type: ignore[arg-type]
         if not leaf.certified:
             why = f"its upper-corner leaf at the smallest widths is not certified (stop_on_failure): {leaf.reason}"
             return verdict(False, why, [leaf], 0.0)
+        tried[probe[0]] = leaf
     leaves: list[LeafResult] = []
     vol = cell.volume()
     exhausted = False
@@ -624,11 +599,11 @@ def certify_task(  # noqa: C901, PLR0912, PLR0915 (argument checks, the refusals
             exhausted = True
             leaves.append(LeafResult(c, False, "not attempted: the compute budget ran out", None, None, 0.0, d))
             continue
-        leaf = _leaf(laws, c, d, horizon_s, arm, T, v_sat, max_gen, shared)  # type: ignore[arg-type]
+        leaf = tried.pop(c, None) or _leaf(laws, c, d, horizon_s, arm, T, v_sat, max_gen, shared)  # type: ignore[arg-type]
         if leaf.certified:
             leaves.append(leaf)
             continue
-        dims = _split_dims(c, widths)
+        dims = split_dims(c, widths)
         if not dims or len(leaves) + len(todo) + 2 > max_leaves:
             if dims:
                 exhausted = True
