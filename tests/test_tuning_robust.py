@@ -14,6 +14,7 @@ import optuna
 import pytest
 
 from scara_gym.controllers import FuzzyIPDConstants
+from scara_gym.errors import ParameterError
 from scara_gym.params import THESIS_ARM, V_SAT
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD
 from scara_gym.stability.checks.empirical import (
@@ -23,7 +24,9 @@ from scara_gym.stability.checks.empirical import (
     RANDOM_GOAL_MAX_DEG,
     RANDOM_PAYLOAD_MAX_KG,
     RANDOM_Q0_MAX_DEG,
+    RANDOM_RANGES,
     RANDOM_TORQUE_FRACTION,
+    ScenarioRanges,
     corner_scenarios,
     random_scenarios,
 )
@@ -70,23 +73,60 @@ HIGH_GAIN = (
 constraint's seed but diverges from an offset start with a heavy payload."""
 
 
-def test_the_corners_lie_in_the_envelope_distribution() -> None:
-    scs = corner_scenarios()
+_NARROW = ScenarioRanges(q0_max_deg=5.0, payload_max=0.3, goal_max_deg=45.0, torque_fraction=0.2)
+"""Ranges other than the defaults, so that a corner taken from a default instead of the ranges shows."""
+
+
+def test_the_default_ranges_are_the_documented_constants() -> None:
+    assert (RANDOM_RANGES.q0_max_deg, RANDOM_RANGES.payload_max) == (RANDOM_Q0_MAX_DEG, RANDOM_PAYLOAD_MAX_KG)
+    assert (RANDOM_RANGES.goal_max_deg, RANDOM_RANGES.torque_fraction) == (RANDOM_GOAL_MAX_DEG, RANDOM_TORQUE_FRACTION)
+
+
+@pytest.mark.parametrize(
+    ("field", "value"),
+    [
+        ("q0_max_deg", -1.0),
+        ("q0_max_deg", 181.0),
+        ("payload_max", -0.1),
+        ("goal_max_deg", 200.0),
+        ("torque_fraction", -0.5),
+        ("payload_max", float("nan")),
+    ],
+)
+def test_scenario_ranges_refuse_bad_values_by_name(field: str, value: float) -> None:
+    with pytest.raises(ParameterError, match=field):
+        ScenarioRanges(**{field: value})
+
+
+@pytest.mark.parametrize("ranges", [RANDOM_RANGES, _NARROW], ids=["default", "narrow"])
+def test_the_corners_lie_in_the_envelope_distribution(ranges: ScenarioRanges) -> None:
+    scs = corner_scenarios(ranges=ranges)
     stall = (THESIS_ARM.K_M1 * V_SAT, THESIS_ARM.K_M2 * V_SAT)
     assert len(scs) == len(set(scs)) == 12
     offsets = set()
     for s in scs:
-        assert s.payload == RANDOM_PAYLOAD_MAX_KG and s.horizon == 6.0
-        assert all(abs(q) in (0.0, RANDOM_Q0_MAX_DEG) for q in s.q0_deg)
+        assert s.payload == ranges.payload_max and s.horizon == 6.0
+        assert all(abs(q) in (0.0, ranges.q0_max_deg) for q in s.q0_deg)
         offsets.add(s.q0_deg)
-        assert all(abs(r.goal) in (0.0, RANDOM_GOAL_MAX_DEG) and r.start == 0.0 for r in s.references())
+        assert all(abs(r.goal) in (0.0, ranges.goal_max_deg) and r.start == 0.0 for r in s.references())
         for d in s.disturbances:  # the largest pulse, as long and as late as the random tasks allow
             assert PULSE_START_MIN_S <= d.t_start == pytest.approx(s.horizon - PULSE_SETTLE_S)
             assert d.t_end - d.t_start == pytest.approx(PULSE_LENGTH_S[1])
-            assert abs(d.torque) == pytest.approx(RANDOM_TORQUE_FRACTION * stall[d.joint - 1])
+            assert abs(d.torque) == pytest.approx(ranges.torque_fraction * stall[d.joint - 1])
     # the largest offsets of both signs on each joint, and a pulse on each joint
-    assert offsets == {(a * RANDOM_Q0_MAX_DEG, b * RANDOM_Q0_MAX_DEG) for a in (-1, 1) for b in (-1, 1)} | {(0, 0)}
+    q = ranges.q0_max_deg
+    assert offsets == {(a * q, b * q) for a in (-1, 1) for b in (-1, 1)} | {(0, 0)}
     assert sorted(d.joint for s in scs for d in s.disturbances) == [1, 2]
+    # the random tasks of the same ranges lie inside the box the corners span
+    for s in random_scenarios(40, 3, ranges=ranges, include_thesis=False):
+        assert 0.0 <= s.payload <= ranges.payload_max
+        assert all(abs(x) <= q for x in s.q0_deg)
+        assert all(abs(r.goal) <= ranges.goal_max_deg for r in s.references())
+        assert all(abs(d.torque) <= ranges.torque_fraction * stall[d.joint - 1] for d in s.disturbances)
+
+
+def test_the_envelope_ends_in_the_default_corners() -> None:
+    scs = corner_scenarios()
     env = envelope_scenarios()
     assert env[-len(scs) :] == scs and envelope_scenarios(corners=False) == env[: -len(scs)]
 

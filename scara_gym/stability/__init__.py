@@ -48,7 +48,7 @@ _EXPORTS: dict[str, str] = {
         ("EmpiricalResult", "FamilyCheck", "empirical_check", "family_check"),
         "checks.empirical",
     ),
-    **dict.fromkeys(("corner_scenarios", "family_scenarios", "random_scenarios"), "checks.scenarios"),
+    **dict.fromkeys(("ScenarioRanges", "corner_scenarios", "family_scenarios", "random_scenarios"), "checks.scenarios"),
     **dict.fromkeys(
         ("HOLD_FAMILY", "Region", "THESIS_FAMILY", "TaskFamily", "hold_box_family", "local_family"), "setpoint.family"
     ),

@@ -42,7 +42,9 @@ from scara_gym.stability.checks.scenarios import RANDOM_GOAL_MAX_DEG as RANDOM_G
 from scara_gym.stability.checks.scenarios import RANDOM_HORIZON_S as RANDOM_HORIZON_S
 from scara_gym.stability.checks.scenarios import RANDOM_PAYLOAD_MAX_KG as RANDOM_PAYLOAD_MAX_KG
 from scara_gym.stability.checks.scenarios import RANDOM_Q0_MAX_DEG as RANDOM_Q0_MAX_DEG
+from scara_gym.stability.checks.scenarios import RANDOM_RANGES as RANDOM_RANGES
 from scara_gym.stability.checks.scenarios import RANDOM_TORQUE_FRACTION as RANDOM_TORQUE_FRACTION
+from scara_gym.stability.checks.scenarios import ScenarioRanges as ScenarioRanges
 from scara_gym.stability.checks.scenarios import corner_scenarios as corner_scenarios
 from scara_gym.stability.checks.scenarios import family_scenarios as family_scenarios
 from scara_gym.stability.checks.scenarios import random_scenarios as random_scenarios

@@ -9,14 +9,16 @@ draws the tasks of a :class:`~scara_gym.stability.setpoint.family.TaskFamily`. A
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
-from scara_gym.errors import ParameterError, check_positive
+from scara_gym.errors import ParameterError, check_nonnegative, check_positive, check_within
 from scara_gym.kernel import (
     Disturbance,
     Scenario,
 )
-from scara_gym.params import THESIS_ARM, THESIS_PAYLOAD_KG, V_SAT, ArmParams
+from scara_gym.params import ANGLE_MAX_DEG, THESIS_ARM, THESIS_PAYLOAD_KG, V_SAT, ArmParams
 from scara_gym.stability.setpoint.family import TaskFamily
 from scara_gym.trajectory import THESIS_MOVE, Move
 
@@ -38,15 +40,50 @@ PULSE_LENGTH_S = (0.02, 0.2)
 """Shortest and longest load pulse of a random task [s]."""
 
 
+@dataclasses.dataclass(frozen=True)
+class ScenarioRanges:
+    """The ranges of the random tasks' distribution, shared by :func:`random_scenarios` (draws inside them) and
+    :func:`corner_scenarios` (takes their ends).
+
+    Parameters
+    ----------
+    q0_max_deg : float
+        Largest initial offset |q_j(0)| [deg], in [0, ANGLE_MAX_DEG] (the reference starts at 0).
+    payload_max : float
+        Largest payload [kg], >= 0.
+    goal_max_deg : float
+        Largest |goal| of the move [deg], in [0, ANGLE_MAX_DEG].
+    torque_fraction : float
+        Largest load pulse, as a fraction of the joint's stall torque K_M v_sat [-], >= 0.
+
+    Raises
+    ------
+    ParameterError
+        If a field is outside its range (the message names it).
+    """
+
+    q0_max_deg: float = RANDOM_Q0_MAX_DEG
+    payload_max: float = RANDOM_PAYLOAD_MAX_KG
+    goal_max_deg: float = RANDOM_GOAL_MAX_DEG
+    torque_fraction: float = RANDOM_TORQUE_FRACTION
+
+    def __post_init__(self) -> None:
+        check_within("q0_max_deg", self.q0_max_deg, 0.0, ANGLE_MAX_DEG)
+        check_nonnegative("payload_max", self.payload_max)
+        check_within("goal_max_deg", self.goal_max_deg, 0.0, ANGLE_MAX_DEG)
+        check_nonnegative("torque_fraction", self.torque_fraction)
+
+
+RANDOM_RANGES = ScenarioRanges()
+"""The default ranges of the random and corner tasks."""
+
+
 def random_scenarios(
     n: int = 8,
     seed: int = 0,
     *,
     horizon: float = RANDOM_HORIZON_S,
-    q0_max_deg: float = RANDOM_Q0_MAX_DEG,
-    payload_max: float = RANDOM_PAYLOAD_MAX_KG,
-    goal_max_deg: float = RANDOM_GOAL_MAX_DEG,
-    torque_fraction: float = RANDOM_TORQUE_FRACTION,
+    ranges: ScenarioRanges = RANDOM_RANGES,
     include_thesis: bool = True,
     joints: str = "both",
     arm: ArmParams = THESIS_ARM,
@@ -55,7 +92,7 @@ def random_scenarios(
     scenario's).
 
     Pulses: start uniform in [:data:`PULSE_START_MIN_S`, horizon - :data:`PULSE_SETTLE_S`], length within
-    :data:`PULSE_LENGTH_S`, torque up to ``torque_fraction`` of the joint's stall torque K_M v_sat (22.1 N m,
+    :data:`PULSE_LENGTH_S`, torque up to ``ranges.torque_fraction`` of the joint's stall torque K_M v_sat (22.1 N m,
     10.6 N m), either sign.
 
     Parameters
@@ -66,14 +103,8 @@ def random_scenarios(
         Seed of the draw.
     horizon : float
         Each scenario's horizon [s], >= 3.
-    q0_max_deg : float
-        Largest initial offset |q_j(0)| [deg].
-    payload_max : float
-        Largest payload [kg].
-    goal_max_deg : float
-        Largest |goal| of the move [deg].
-    torque_fraction : float
-        Largest load pulse, as a fraction of the joint's stall torque [-].
+    ranges : ScenarioRanges
+        The ranges the offsets, payloads, goals and pulses are drawn in.
     include_thesis : bool
         Scenarios 0 and 1 are the thesis task without and with 0.8 kg.
     joints : {"1", "2", "both"}
@@ -108,13 +139,13 @@ def random_scenarios(
             )
     while len(out) < n:
         k = len(out)
-        goals = rng.uniform(-goal_max_deg, goal_max_deg, 2)
-        q0 = rng.uniform(-q0_max_deg, q0_max_deg, 2)
+        goals = rng.uniform(-ranges.goal_max_deg, ranges.goal_max_deg, 2)
+        q0 = rng.uniform(-ranges.q0_max_deg, ranges.q0_max_deg, 2)
         joint = int(rng.integers(1, 3))
         t0 = float(rng.uniform(PULSE_START_MIN_S, horizon - PULSE_SETTLE_S))
         dur = float(rng.uniform(*PULSE_LENGTH_S))
-        torque = float(rng.choice([-1.0, 1.0]) * rng.uniform(0.1, 1.0) * torque_fraction * stall[joint - 1])
-        payload = float(rng.uniform(0.0, payload_max))
+        torque = float(rng.choice([-1.0, 1.0]) * rng.uniform(0.1, 1.0) * ranges.torque_fraction * stall[joint - 1])
+        payload = float(rng.uniform(0.0, ranges.payload_max))
         out.append(
             Scenario(
                 joints=joints,
@@ -142,10 +173,7 @@ signs (the arm and the fuzzy maps are odd, so the mirrored tasks are the same ta
 def corner_scenarios(
     horizon: float = RANDOM_HORIZON_S,
     *,
-    q0_max_deg: float = RANDOM_Q0_MAX_DEG,
-    payload_max: float = RANDOM_PAYLOAD_MAX_KG,
-    goal_max_deg: float = RANDOM_GOAL_MAX_DEG,
-    torque_fraction: float = RANDOM_TORQUE_FRACTION,
+    ranges: ScenarioRanges = RANDOM_RANGES,
     arm: ArmParams = THESIS_ARM,
 ) -> tuple[Scenario, ...]:
     """The large-signal corners of :func:`random_scenarios`' distribution on ``arm``, all at the largest payload.
@@ -160,14 +188,9 @@ def corner_scenarios(
     ----------
     horizon : float
         Each scenario's horizon [s], >= PULSE_START_MIN_S + PULSE_SETTLE_S.
-    q0_max_deg : float
-        The largest initial offset [deg].
-    payload_max : float
-        The payload of every corner [kg].
-    goal_max_deg : float
-        The largest |goal| [deg].
-    torque_fraction : float
-        The pulses' torque, as a fraction of the joint's stall torque [-].
+    ranges : ScenarioRanges
+        The ranges whose ends the corners take: the largest offsets and goals, every corner at the largest
+        payload, the pulses at the largest torque.
     arm : ArmParams
         The arm.
 
@@ -186,10 +209,10 @@ def corner_scenarios(
         raise ParameterError(f"horizon must be >= {PULSE_START_MIN_S + PULSE_SETTLE_S:g} s, got {horizon!r}")
     stall = (arm.K_M1 * V_SAT, arm.K_M2 * V_SAT)
     arm = arm.with_payload(0.0)
-    off = q0_max_deg
+    off, payload_max = ranges.q0_max_deg, ranges.payload_max
     out: list[Scenario] = []
     for g1, g2 in CORNER_GOALS_DEG:
-        goals = (g1 * goal_max_deg, g2 * goal_max_deg)
+        goals = (g1 * ranges.goal_max_deg, g2 * ranges.goal_max_deg)
         signs = ((1, 1), (1, -1)) if goals == (0.0, 0.0) else ((1, 1), (1, -1), (-1, 1), (-1, -1))
         for s1, s2 in signs:
             q0 = (s1 * off, s2 * off)
@@ -207,7 +230,7 @@ def corner_scenarios(
     t0 = horizon - PULSE_SETTLE_S
     hold = Move(0.0, 0.0, THESIS_MOVE.duration)
     for j in (1, 2):
-        torque = torque_fraction * stall[j - 1]
+        torque = ranges.torque_fraction * stall[j - 1]
         out.append(
             Scenario(
                 horizon=horizon,
@@ -304,7 +327,9 @@ __all__ = [
     "RANDOM_HORIZON_S",
     "RANDOM_PAYLOAD_MAX_KG",
     "RANDOM_Q0_MAX_DEG",
+    "RANDOM_RANGES",
     "RANDOM_TORQUE_FRACTION",
+    "ScenarioRanges",
     "corner_scenarios",
     "family_scenarios",
     "random_scenarios",
