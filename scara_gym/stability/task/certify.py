@@ -51,8 +51,10 @@ HOLD_OFFSET_DEG = 0.05
 HOLD_PRECHECK_TICKS = 200
 """Ticks of a hold's reach enclosed before its hold certificate is computed (a reach that blows up at once costs
 no certificate); the handoff is then checked from this tick on."""
-DEFAULT_HORIZON_S = 10.0
-"""Longest reach the enclosure follows [s] before it gives up."""
+DEFAULT_HORIZON_S = 25.0
+"""Longest reach the enclosure follows [s] before it gives up: long enough for the slow integral mode of a fuzzy
+I-PD whose small-signal law is the CDM I-PD (its enclosure enters the hold's ellipsoid after more than 10 s on the
+thesis' joint-1 move); a certified leaf stops at its handoff, so only a failing one pays for the length."""
 DEFAULT_MAX_GEN = 1000
 """Zonotope generators before the order reduction (down to a quarter of them): reductions must stay rare, since
 each wraps a little and the slow integral mode's contraction per tick is small; a payload range adds generators
