@@ -17,13 +17,15 @@ from scara_gym.controllers import IPDGains
 from scara_gym.dynamics import params_tuple, rk4
 from scara_gym.errors import ParameterError
 from scara_gym.kernel import Scenario, simulate
-from scara_gym.params import DEG, THESIS_ARM
+from scara_gym.params import DEG, SAMPLE_TIME, THESIS_ARM
 from scara_gym.presets import THESIS_FUZZY, THESIS_IPD, resolve_preset
 from scara_gym.stability.task import TaskCell, certify_task
 from scara_gym.stability.task.arm import arm_constants, arm_enclosure
+from scara_gym.stability.task.certify import DEFAULT_HORIZON_S
 from scara_gym.stability.task.reach import equilibrium_ui
 from scara_gym.stability.task.zonotope import Zonotope, reduce
 from scara_gym.trajectory import Move
+from scara_gym.tuning.space import SearchSpace
 
 K = arm_constants(THESIS_ARM)
 TASK_FAMILY_NAMES = ("thesis-moves", "thesis-scenarios", "hold-offset", "home-moves")
@@ -444,6 +446,18 @@ def test_the_main_jobs_fuzzy_best_is_certified_on_a_thesis_move_and_checked_by_s
         _check_by_simulation(v, tasks, horizon=horizon, laws=BEST)
     else:
         _check_single_joint_by_simulation(v, tasks, laws=BEST)  # type: ignore[arg-type]
+
+
+def test_a_slowly_settling_fuzzy_law_hands_over_after_ten_seconds_inside_its_enclosure() -> None:
+    """A fuzzy I-PD whose small-signal law is the CDM I-PD (a feasible start of the default search space) enters its
+    hold only after 10 s of the joint-2 move: the reason the horizon is longer, checked against the kernel."""
+    space = SearchSpace()
+    laws = space.to_params(space.start_candidates()[1])
+    cell = TaskCell(payload=(0.0, 0.0625), offset_deg=((-0.125, 0.125), (-0.125, 0.125)), joints="2")
+    v = certify_task(laws, cell, max_leaves=1)
+    assert v.certified, v.reason
+    assert 10.0 / SAMPLE_TIME < v.leaves[0].reach.handoff_tick < DEFAULT_HORIZON_S / SAMPLE_TIME
+    _check_single_joint_by_simulation(v, _corners_and_random(cell, np.random.default_rng(7), 3), laws=laws)
 
 
 SAMPLED = {"the fuzzy best's holds of a box of set points": (BEST, FUZZY_BOXES["holds"])}
