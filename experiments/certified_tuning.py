@@ -130,12 +130,19 @@ def run(args: argparse.Namespace) -> dict:
     extra += ["--certify-candidate-time", f"{args.certify_candidate_time:g}"]
     with tempfile.TemporaryDirectory() as tmp:
         subprocess.run([sys.executable, "-m", "scara_gym.tuning.cli", *TUNE, *extra], cwd=tmp, check=True)
-        rec = record(Path(tmp) / "scara_tune.db", args.family, "scara " + " ".join(TUNE + extra))
-        if args.family in ("thesis-moves", "thesis-scenarios"):
-            cands = rec["certified"]["candidates"]
-            some = [c["trial"] for c in cands[:DIAGNOSED]] + [c["trial"] for c in cands[DIAGNOSED:] if c["certified"]]
-            rec["diagnosis"] = diagnose(Path(tmp) / "scara_tune.db", some)
-        return rec
+        return with_diagnosis(
+            record(Path(tmp) / "scara_tune.db", args.family, "scara " + " ".join(TUNE + extra)),
+            Path(tmp) / "scara_tune.db",
+        )
+
+
+def with_diagnosis(rec: dict, db: Path) -> dict:
+    """``rec`` with the diagnosis of the first candidates and of the certified one (the thesis' families)."""
+    if rec["family"] in ("thesis-moves", "thesis-scenarios"):
+        cands = rec["certified"]["candidates"]
+        some = [c["trial"] for c in cands[:DIAGNOSED]] + [c["trial"] for c in cands[DIAGNOSED:] if c["certified"]]
+        rec["diagnosis"] = diagnose(db, some)
+    return rec
 
 
 def page() -> str:
@@ -226,7 +233,7 @@ def main() -> None:
     if args.family is not None:
         if args.from_db is not None:
             cmd = args.command or f"scara {' '.join(TUNE)} --certify {args.family}"
-            rec = record(args.from_db, args.family, cmd)
+            rec = with_diagnosis(record(args.from_db, args.family, cmd), args.from_db)
         else:
             rec = run(args)
         rec["note"] = args.note
