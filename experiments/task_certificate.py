@@ -8,6 +8,7 @@ docs/results/task_certificate.md from the runs' JSON (docs/results/task_certific
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run holds
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run hold-offset --max-leaves 512 --time-limit 600
     NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --run home-moves --max-leaves 512 --time-limit 600
+    NUMBA_NUM_THREADS=1 python experiments/task_certificate.py --preset main_best --widths
     python experiments/task_certificate.py            # only rewrites the page from the stored runs
 """
 
@@ -19,13 +20,15 @@ import json
 import os
 import platform
 import sys
+import time
 import warnings
 from pathlib import Path
 
 from scara_gym.files import open_atomic
 from scara_gym.presets import THESIS_IPD, resolve_preset
-from scara_gym.stability.task import TaskCell
-from scara_gym.stability.task.certify import DEFAULT_MAX_LEAVES
+from scara_gym.stability.task import TaskCell, certify_task
+from scara_gym.stability.task.cell import upper_corner_leaf
+from scara_gym.stability.task.certify import DEFAULT_HORIZON_S, DEFAULT_MAX_LEAVES
 from scara_gym.stability.task.families import certify_family, hold_offset, home_moves, thesis_moves, thesis_scenarios
 
 
@@ -102,6 +105,80 @@ def run(name: str, args: argparse.Namespace) -> None:
         fh.write(json.dumps(rec, indent=1, allow_nan=False))
 
 
+LEAF_WIDTHS = (
+    (1 / 16, 1 / 8),
+    (1 / 16, 1 / 32),
+    (1 / 64, 1 / 8),
+    (1 / 128, 1 / 8),
+    (1 / 256, 1 / 8),
+    (1 / 256, 1 / 32),
+)
+"""(payload [kg], offset [deg]) widths of the smallest leaf tried on the joint-1 move's upper corner; the first is
+:func:`certify_task`'s default."""
+
+
+def widths(args: argparse.Namespace) -> None:
+    """The upper-corner leaf of thesis-moves' joint-1 cell (joint 2 free) at each of :data:`LEAF_WIDTHS`."""
+    cell = thesis_moves()[0]
+    rows = []
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        laws = PRESETS[args.preset][1]()
+        for wm, wo in LEAF_WIDTHS:
+            leaf = upper_corner_leaf(cell, (wm, wo, 0.5))[0]
+            t0 = time.perf_counter()
+            v = certify_task(laws, leaf, max_leaves=1)
+            r = v.leaves[0].reach
+            rows.append(
+                {
+                    "payload_width_kg": wm,
+                    "offset_width_deg": wo,
+                    "leaves_of_the_cell": round(cell.volume() / leaf.volume()),
+                    "certified": v.certified,
+                    "handoff_tick": None if r is None else r.handoff_tick,
+                    "seconds": round(time.perf_counter() - t0, 1),
+                    "reason": v.leaves[0].reason,
+                }
+            )
+            print(rows[-1], flush=True)
+    rec = {
+        "cell": cell.describe(),
+        "horizon_s": DEFAULT_HORIZON_S,
+        "rows": rows,
+        "command": "NUMBA_NUM_THREADS=1 python experiments/task_certificate.py " + " ".join(sys.argv[1:]),
+        "machine": machine(),
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+    }
+    (STORE / args.preset).mkdir(parents=True, exist_ok=True)
+    with open_atomic(STORE / args.preset / "widths.json", "w") as fh:
+        fh.write(json.dumps(rec, indent=1, allow_nan=False))
+
+
+def _widths_section(rec: dict, who: str) -> list[str]:
+    """The leaf-width run's section of the page."""
+    lines = [
+        f"## The joint-1 move's upper-corner leaf by leaf width: {who}",
+        "",
+        f"- command: `{rec['command']}`",
+        f"- date: {rec['date']}",
+        f"- machine: {rec['machine']}",
+        f"- cell: {rec['cell']}; horizon {rec['horizon_s']:g} s",
+        "- the leaf at the largest payload and offsets, as small as the widths allow; 'leaves of the cell': how many "
+        "leaves of that size the cell holds (what a whole search at these widths could need)",
+        "",
+        "| payload width [kg] | offset width [deg] | leaves of the cell | certified | handoff tick | s | reason |",
+        "|---|---|---|---|---|---|---|",
+    ]
+    for r in rec["rows"]:
+        lines.append(
+            f"| 1/{round(1 / r['payload_width_kg'])} | 1/{round(1 / r['offset_width_deg'])} | "
+            f"{r['leaves_of_the_cell']} | {'yes' if r['certified'] else 'no'} | {r['handoff_tick'] or '-'} | "
+            f"{r['seconds']:.0f} | {r['reason']} |"
+        )
+    lines.append("")
+    return lines
+
+
 def page() -> str:
     lines = [
         "# The task certificate: reach, then hold",
@@ -117,6 +194,8 @@ def page() -> str:
             f = STORE / tag / f"{name}.json"
             if f.is_file():
                 lines += _section(json.loads(f.read_text()), who)
+        if (f := STORE / tag / "widths.json").is_file():
+            lines += _widths_section(json.loads(f.read_text()), who)
     return "\n".join(lines) + "\n"
 
 
@@ -152,9 +231,12 @@ def main() -> None:
     ap.add_argument("--preset", choices=tuple(PRESETS), default="cdm_ipd")
     ap.add_argument("--max-leaves", type=int, default=DEFAULT_MAX_LEAVES)
     ap.add_argument("--time-limit", type=float, default=1200.0)
+    ap.add_argument("--widths", action="store_true", help="the joint-1 move's upper-corner leaf by leaf width")
     args = ap.parse_args()
     for name in args.run:
         run(name, args)
+    if args.widths:
+        widths(args)
     with open_atomic(PAGE, "w") as fh:
         fh.write(page())
 
