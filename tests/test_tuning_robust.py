@@ -88,6 +88,7 @@ def test_the_default_ranges_are_the_documented_constants() -> None:
         ("q0_max_deg", -1.0),
         ("q0_max_deg", 181.0),
         ("payload_max", -0.1),
+        ("payload_max", 6.0),
         ("goal_max_deg", 200.0),
         ("torque_fraction", -0.5),
         ("payload_max", float("nan")),

@@ -18,7 +18,7 @@ from scara_gym.kernel import (
     Disturbance,
     Scenario,
 )
-from scara_gym.params import ANGLE_MAX_DEG, THESIS_ARM, THESIS_PAYLOAD_KG, V_SAT, ArmParams
+from scara_gym.params import ANGLE_MAX_DEG, PAYLOAD_MAX_KG, THESIS_ARM, THESIS_PAYLOAD_KG, V_SAT, ArmParams
 from scara_gym.stability.setpoint.family import TaskFamily
 from scara_gym.trajectory import THESIS_MOVE, Move
 
@@ -50,7 +50,7 @@ class ScenarioRanges:
     q0_max_deg : float
         Largest initial offset |q_j(0)| [deg], in [0, ANGLE_MAX_DEG] (the reference starts at 0).
     payload_max : float
-        Largest payload [kg], >= 0.
+        Largest payload [kg], in [0, PAYLOAD_MAX_KG] (the arm's payload range, as a task family's).
     goal_max_deg : float
         Largest |goal| of the move [deg], in [0, ANGLE_MAX_DEG].
     torque_fraction : float
@@ -69,7 +69,7 @@ class ScenarioRanges:
 
     def __post_init__(self) -> None:
         check_within("q0_max_deg", self.q0_max_deg, 0.0, ANGLE_MAX_DEG)
-        check_nonnegative("payload_max", self.payload_max)
+        check_within("payload_max", self.payload_max, 0.0, PAYLOAD_MAX_KG)
         check_within("goal_max_deg", self.goal_max_deg, 0.0, ANGLE_MAX_DEG)
         check_nonnegative("torque_fraction", self.torque_fraction)
 
