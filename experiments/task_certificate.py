@@ -37,6 +37,22 @@ def machine() -> str:
     return f"{platform.platform()}, {platform.processor() or platform.machine()}, {os.cpu_count()} cores"
 
 
+def provenance() -> dict:
+    """How a run was made: its command, machine, date and the certificate's horizon."""
+    return {
+        "command": "NUMBA_NUM_THREADS=1 python experiments/task_certificate.py " + " ".join(sys.argv[1:]),
+        "machine": machine(),
+        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
+        "horizon_s": DEFAULT_HORIZON_S,
+    }
+
+
+def _provenance_lines(rec: dict) -> list[str]:
+    """The command, date and machine lines of a run's section (and its horizon, for the runs that stored it)."""
+    horizon = f"; task certificate horizon {rec['horizon_s']:g} s" if "horizon_s" in rec else ""
+    return [f"- command: `{rec['command']}`", f"- date: {rec['date']}", f"- machine: {rec['machine']}{horizon}"]
+
+
 ROOT = Path(__file__).resolve().parents[1]
 PAGE = ROOT / "docs" / "results" / "task_certificate.md"
 STORE = ROOT / "docs" / "results" / "task_certificate"
@@ -92,14 +108,7 @@ def run(name: str, args: argparse.Namespace) -> None:
         warnings.simplefilter("ignore", RuntimeWarning)
         laws = PRESETS[args.preset][1]()
         res = certify_family(laws, name, cells, max_leaves=args.max_leaves, time_limit_s=args.time_limit)
-    rec = {
-        "name": name,
-        "label": label,
-        "result": res.to_json(),
-        "command": "NUMBA_NUM_THREADS=1 python experiments/task_certificate.py " + " ".join(sys.argv[1:]),
-        "machine": machine(),
-        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
-    }
+    rec = {"name": name, "label": label, "result": res.to_json(), **provenance()}
     (STORE / args.preset).mkdir(parents=True, exist_ok=True)
     with open_atomic(STORE / args.preset / f"{name}.json", "w") as fh:
         fh.write(json.dumps(rec, indent=1, allow_nan=False))
@@ -141,14 +150,7 @@ def widths(args: argparse.Namespace) -> None:
                 }
             )
             print(rows[-1], flush=True)
-    rec = {
-        "cell": cell.describe(),
-        "horizon_s": DEFAULT_HORIZON_S,
-        "rows": rows,
-        "command": "NUMBA_NUM_THREADS=1 python experiments/task_certificate.py " + " ".join(sys.argv[1:]),
-        "machine": machine(),
-        "date": datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC"),
-    }
+    rec = {"cell": cell.describe(), "rows": rows, **provenance()}
     (STORE / args.preset).mkdir(parents=True, exist_ok=True)
     with open_atomic(STORE / args.preset / "widths.json", "w") as fh:
         fh.write(json.dumps(rec, indent=1, allow_nan=False))
@@ -159,10 +161,8 @@ def _widths_section(rec: dict, who: str) -> list[str]:
     lines = [
         f"## The joint-1 move's upper-corner leaf by leaf width: {who}",
         "",
-        f"- command: `{rec['command']}`",
-        f"- date: {rec['date']}",
-        f"- machine: {rec['machine']}",
-        f"- cell: {rec['cell']}; horizon {rec['horizon_s']:g} s",
+        *_provenance_lines(rec),
+        f"- cell: {rec['cell']}",
         "- the leaf at the largest payload and offsets, as small as the widths allow; 'leaves of the cell': how many "
         "leaves of that size the cell holds (what a whole search at these widths could need)",
         "",
@@ -205,9 +205,7 @@ def _section(rec: dict, who: str) -> list[str]:
     lines = [
         f"## {rec['label']}: {who}",
         "",
-        f"- command: `{rec['command']}`",
-        f"- date: {rec['date']}",
-        f"- machine: {rec['machine']}",
+        *_provenance_lines(rec),
         f'- verdict: **{"certified" if r["certified"] else "not certified"}** (`"certified": '
         f"{str(r['certified']).lower()}`), {100 * r['certified_fraction']:.3g} % of the family's volume, "
         f"{r['seconds']:.0f} s, budget {r['budget']}{' (ran out)' if r['budget_exhausted'] else ''}",
